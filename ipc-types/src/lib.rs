@@ -1,0 +1,34 @@
+//! The contract between the ArUcoGlide pipeline's processes.
+//!
+//! Every message here crosses a process boundary through iceoryx2 shared memory, so each one is
+//! `#[repr(C)]`, [`ZeroCopySend`](iceoryx2::prelude::ZeroCopySend), free of pointers and heap
+//! data, and has a fixed size. Booleans and enums travel as integers (`u8` / `u32`) because a
+//! corrupt or foreign writer must never be able to place an invalid `bool` or enum discriminant
+//! in our address space; each such field has a typed accessor that returns `None` for a value
+//! this version does not know, and consumers treat `None` as "no data" (FDCM).
+//!
+//! Units are SI everywhere (metres, radians, seconds, nanoseconds of `CLOCK_MONOTONIC`), and
+//! every spatial field names its frame in its suffix:
+//! - `_cam`: the camera's optical frame (OpenCV convention: x right, y down, z forward);
+//! - `_base`: the UR10's base frame;
+//! - `_marker`: the frame of an ArUco marker (x right, y up, z out of its printed face).
+//!
+//! Rotations are Rodrigues vectors (axis × angle, radians) of the rotation that maps vectors
+//! of the named child frame into the parent frame, e.g. `marker_rotation_cam` maps marker-frame
+//! vectors into the camera frame (OpenCV's `rvec`).
+//!
+//! [`CONTRACT_VERSION`] is part of every type name, so processes built from two different
+//! versions of this crate refuse to connect instead of misreading each other's bytes.
+
+mod messages;
+mod names;
+mod stamp;
+
+pub use messages::*;
+pub use names::{InstanceNameError, ServiceNames, StageId, validate_instance_name};
+pub use stamp::{Stamp, monotonic_now_ns};
+
+/// Version of the message layouts. Bump it with any change to a message's fields; it is part of
+/// every iceoryx2 type name, so mismatched processes fail to open the service instead of
+/// reading garbage.
+pub const CONTRACT_VERSION: u32 = 1;

@@ -1,0 +1,615 @@
+//! The messages. Each is `#[repr(C)]`, fixed-size and pointer-free; `u8` fields named like a
+//! predicate (`visible`, `fdcm`) are booleans: 0 is false, anything else true.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::Stamp;
+
+// ---------------------------------------------------------------------------------------------
+// Frames
+// ---------------------------------------------------------------------------------------------
+
+/// Pixel layouts a frame can have.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PixelFormat {
+    /// One byte per pixel, 8-bit luminance.
+    Gray8 = 1,
+    /// Three bytes per pixel, blue-green-red (OpenCV's CV_8UC3).
+    Bgr8 = 2,
+}
+
+impl PixelFormat {
+    /// Bytes per pixel.
+    pub fn bytes_per_pixel(self) -> usize {
+        match self {
+            PixelFormat::Gray8 => 1,
+            PixelFormat::Bgr8 => 3,
+        }
+    }
+
+    /// The format with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        match value {
+            1 => Some(PixelFormat::Gray8),
+            2 => Some(PixelFormat::Bgr8),
+            _ => None,
+        }
+    }
+}
+
+/// The user header of a frame sample; the pixels follow as the sample's `[u8]` payload, row
+/// after row, each row `row_stride_bytes` long.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("glide::FrameHeader/v1")]
+pub struct FrameHeader {
+    /// `seq` is the frame number; `origin_seq` equals `seq` and `origin_capture_ns` is the
+    /// capture time (for a webcam: when `read()` returned).
+    pub stamp: Stamp,
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Bytes from the start of one row to the next (≥ width × bytes per pixel).
+    pub row_stride_bytes: u32,
+    /// A [`PixelFormat`] wire value.
+    pub pixel_format: u32,
+    /// Bytes of pixel data the camera wrote (≤ the sample's payload length).
+    pub payload_len_bytes: u64,
+}
+
+/// Why a frame header cannot describe the payload it came with.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FrameHeaderError {
+    /// The pixel format value is not one this version knows.
+    #[error("unknown pixel format {0}")]
+    UnknownPixelFormat(u32),
+    /// Width or height is zero.
+    #[error("empty image {width}x{height}")]
+    Empty {
+        /// Width, pixels.
+        width: u32,
+        /// Height, pixels.
+        height: u32,
+    },
+    /// A row is shorter than width × bytes per pixel.
+    #[error("row stride {stride} bytes is shorter than a row of {width} pixels of {bpp} bytes")]
+    StrideTooShort {
+        /// Stride, bytes.
+        stride: u32,
+        /// Width, pixels.
+        width: u32,
+        /// Bytes per pixel.
+        bpp: usize,
+    },
+    /// The header claims more bytes than the payload has.
+    #[error("header needs {needed} bytes of pixels but the payload has {available}")]
+    PayloadTooShort {
+        /// Bytes the header's geometry needs.
+        needed: u64,
+        /// Bytes the payload has.
+        available: u64,
+    },
+}
+
+impl FrameHeader {
+    /// Checks the header against a payload of `payload_len` bytes and returns the pixel format.
+    /// A frame that fails this is dropped and counted by its consumer.
+    pub fn validate(&self, payload_len: usize) -> Result<PixelFormat, FrameHeaderError> {
+        let format = PixelFormat::from_u32(self.pixel_format)
+            .ok_or(FrameHeaderError::UnknownPixelFormat(self.pixel_format))?;
+        if self.width_px == 0 || self.height_px == 0 {
+            return Err(FrameHeaderError::Empty {
+                width: self.width_px,
+                height: self.height_px,
+            });
+        }
+        let bpp = format.bytes_per_pixel();
+        let row_bytes = self.width_px as u64 * bpp as u64;
+        if (self.row_stride_bytes as u64) < row_bytes {
+            return Err(FrameHeaderError::StrideTooShort {
+                stride: self.row_stride_bytes,
+                width: self.width_px,
+                bpp,
+            });
+        }
+        let needed = self.row_stride_bytes as u64 * (self.height_px as u64 - 1) + row_bytes;
+        let available = (payload_len as u64).min(self.payload_len_bytes);
+        if needed > available {
+            return Err(FrameHeaderError::PayloadTooShort { needed, available });
+        }
+        Ok(format)
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Perception
+// ---------------------------------------------------------------------------------------------
+
+/// Why a hand observation has no usable marker.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ObservationStatus {
+    /// The marker was found and its pose estimated.
+    Visible = 0,
+    /// No marker with the hand's id in this frame.
+    NotDetected = 1,
+    /// The frame's header disagreed with its payload; it was dropped.
+    FrameRejected = 2,
+    /// The marker was found but no pose passed the quality checks (reprojection error, size).
+    PoseRejected = 3,
+}
+
+impl ObservationStatus {
+    /// The status with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        match value {
+            0 => Some(Self::Visible),
+            1 => Some(Self::NotDetected),
+            2 => Some(Self::FrameRejected),
+            3 => Some(Self::PoseRejected),
+            _ => None,
+        }
+    }
+}
+
+/// The wearable's marker as seen in one frame. Published for every frame, visible or not.
+///
+/// When `visible` is 0 every spatial and quality field is 0 and carries no meaning.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::HandObservation/v1")]
+pub struct HandObservation {
+    /// `origin_*` name the frame this observation was made from.
+    pub stamp: Stamp,
+    /// An [`ObservationStatus`] wire value.
+    pub status: u32,
+    /// The hand marker's ArUco id.
+    pub marker_id: u32,
+    /// 1 when the marker was found and its pose passed the quality checks.
+    pub visible: u8,
+    /// 1 when the two IPPE pose solutions explained the corners almost equally well
+    /// (`ambiguity_ratio` above the configured threshold): the orientation was chosen by
+    /// continuity with the previous pose, or is uncertain when there was none.
+    pub ambiguous: u8,
+    /// 1 when the chosen orientation differs from the previous frame's by more than the
+    /// configured rate allows (the pose solutions flipped and nothing could hold them).
+    pub orientation_jump: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 5],
+    /// Origin of the marker (its centre) in the camera frame, metres.
+    pub marker_in_cam_m: [f64; 3],
+    /// Rotation marker → camera, Rodrigues vector, radians.
+    pub marker_rotation_cam: [f64; 3],
+    /// The tracked hand point (the marker origin plus the configured hand offset) in the robot
+    /// base frame, metres, through the extrinsic calibration `T_B^C`.
+    pub hand_in_base_m: [f64; 3],
+    /// Rotation marker → base, Rodrigues vector, radians.
+    pub marker_rotation_base: [f64; 3],
+    /// Inclination of the marker's face about the camera x axis, radians: `asin(n_y)` with `n`
+    /// the marker's z axis in the camera frame; 0 when the face looks straight at the camera.
+    pub inclination_x_rad: f64,
+    /// Inclination of the marker's face about the camera y axis, radians:
+    /// `atan2(-n_x, -n_z)`.
+    pub inclination_y_rad: f64,
+    /// RMS distance between the detected corners and the chosen pose's reprojection, pixels.
+    pub reprojection_error_px: f64,
+    /// The same for the other IPPE solution, pixels.
+    pub alternate_reprojection_error_px: f64,
+    /// `reprojection_error_px / alternate_reprojection_error_px`, in [0, 1]; near 1 the two
+    /// orientations are indistinguishable from this frame alone.
+    pub ambiguity_ratio: f64,
+    /// Mean side length of the detected marker, pixels.
+    pub marker_size_px: f64,
+    /// How much to believe this observation, in [0, 1] (reprojection error, size, ambiguity and
+    /// orientation continuity combined; see the detector's docs).
+    pub confidence: f64,
+}
+
+impl HandObservation {
+    /// The [`ObservationStatus`], or `None` for an unknown wire value.
+    pub fn status(&self) -> Option<ObservationStatus> {
+        ObservationStatus::from_u32(self.status)
+    }
+
+    /// True when visible and every number is finite: the only observations a consumer may act
+    /// on.
+    pub fn is_usable(&self) -> bool {
+        self.visible != 0
+            && self.status() == Some(ObservationStatus::Visible)
+            && self
+                .hand_in_base_m
+                .iter()
+                .chain(self.marker_in_cam_m.iter())
+                .chain([self.inclination_x_rad, self.inclination_y_rad].iter())
+                .all(|v| v.is_finite())
+    }
+}
+
+/// What the simulated workcell really rendered in one frame, for tests and accuracy tools.
+/// Published on its own service, stamped with the frame it describes; never read by the
+/// control path.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::GroundTruth/v1")]
+pub struct GroundTruth {
+    /// Same `seq` / `origin_seq` / `origin_capture_ns` as the frame it describes.
+    pub stamp: Stamp,
+    /// 1 when the hand marker was drawn whole inside the image (not occluded, in view, facing
+    /// the camera).
+    pub hand_marker_visible: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 7],
+    /// Hand marker origin in the camera frame, metres.
+    pub hand_marker_in_cam_m: [f64; 3],
+    /// Rotation hand marker → camera, Rodrigues vector, radians.
+    pub hand_marker_rotation_cam: [f64; 3],
+    /// The hand point in the base frame, metres.
+    pub hand_in_base_m: [f64; 3],
+    /// True inclination of the hand marker about the camera x axis, radians.
+    pub inclination_x_rad: f64,
+    /// True inclination of the hand marker about the camera y axis, radians.
+    pub inclination_y_rad: f64,
+    /// Camera origin in the base frame, metres (the true `T_B^C` translation).
+    pub camera_in_base_m: [f64; 3],
+    /// Rotation camera → base, Rodrigues vector, radians.
+    pub camera_rotation_base: [f64; 3],
+}
+
+// ---------------------------------------------------------------------------------------------
+// Safety and control (refined by later stages)
+// ---------------------------------------------------------------------------------------------
+
+/// The paper's safety modes (§II-C).
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SafetyMode {
+    /// `d_RO > d_AT`: position controller, no vibration.
+    Free = 1,
+    /// `d_ACT < d_RO ≤ d_AT`: avoidance, one motor.
+    Avoid = 2,
+    /// `d_RO ≤ d_ACT`: FDCM, both motors.
+    Critical = 3,
+    /// Marker not visible or stale: FDCM, both motors.
+    Lost = 4,
+}
+
+impl SafetyMode {
+    /// The mode with this wire value, if any.
+    pub fn from_u8(value: u8) -> Option<Self> {
+        match value {
+            1 => Some(Self::Free),
+            2 => Some(Self::Avoid),
+            3 => Some(Self::Critical),
+            4 => Some(Self::Lost),
+            _ => None,
+        }
+    }
+}
+
+/// Why the robot is (or must be) in Free Drive Control Mode. A bit set: several can hold.
+pub mod fdcm_reason {
+    /// The hand is inside `d_ACT` (or not yet out beyond `d_DCT`).
+    pub const HAND_TOO_CLOSE: u32 = 1 << 0;
+    /// The marker is not visible.
+    pub const MARKER_LOST: u32 = 1 << 1;
+    /// The latest hand observation is older than its allowed age.
+    pub const HAND_STALE: u32 = 1 << 2;
+    /// The robot state is missing or stale.
+    pub const ROBOT_STATE_STALE: u32 = 1 << 3;
+    /// A message held NaN, infinity or an unknown enum value.
+    pub const BAD_DATA: u32 = 1 << 4;
+    /// The watchdog's override is active.
+    pub const OVERRIDE: u32 = 1 << 5;
+    /// The safety state itself is missing or stale (seen by control / device-io).
+    pub const SAFETY_STALE: u32 = 1 << 6;
+    /// The robot command is missing or stale (seen by device-io).
+    pub const COMMAND_STALE: u32 = 1 << 7;
+    /// The stage is starting up and has not yet seen every input.
+    pub const STARTING: u32 = 1 << 8;
+}
+
+/// The supervisor's verdict, published on every hand and robot-state update.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::SafetyState/v1")]
+pub struct SafetyState {
+    /// Origin: the frame of the hand observation used.
+    pub stamp: Stamp,
+    /// A [`SafetyMode`] wire value.
+    pub mode: u8,
+    /// 1 when the robot must be in FDCM.
+    pub fdcm: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 2],
+    /// The [`fdcm_reason`] bits that hold (0 when `fdcm` is 0).
+    pub fdcm_reason: u32,
+    /// When the current FDCM episode began, ns (0 when not in FDCM).
+    pub fdcm_since_ns: u64,
+    /// `d_RO`: distance TCP → hand, metres (NaN-free; 0 when the hand is not known).
+    pub d_ro_m: f64,
+    /// The hand point used, base frame, metres.
+    pub hand_in_base_m: [f64; 3],
+    /// The TCP position used, base frame, metres.
+    pub tcp_in_base_m: [f64; 3],
+}
+
+/// What device-io must make the robot do.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotCommandKind {
+    /// Follow `joint_speed_rad_s` (URScript `speedj`).
+    JointSpeed = 1,
+    /// Free Drive Control Mode (URScript `freedrive_mode`).
+    Freedrive = 2,
+    /// Decelerate to standstill (URScript `stopj`).
+    Stop = 3,
+}
+
+impl RobotCommandKind {
+    /// The kind with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        match value {
+            1 => Some(Self::JointSpeed),
+            2 => Some(Self::Freedrive),
+            3 => Some(Self::Stop),
+            _ => None,
+        }
+    }
+}
+
+/// The controller's command, at the robot's rate.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::RobotCommand/v1")]
+pub struct RobotCommand {
+    /// Origin: the frame behind the safety state used.
+    pub stamp: Stamp,
+    /// A [`RobotCommandKind`] wire value.
+    pub kind: u32,
+    /// The [`fdcm_reason`] bits behind a Freedrive or Stop command.
+    pub reason: u32,
+    /// Joint speed targets, joints 1–6, rad/s.
+    pub joint_speed_rad_s: [f64; 6],
+    /// Joint acceleration bound to reach them (or to stop), rad/s².
+    pub joint_accel_rad_s2: f64,
+    /// Monotonic time after which device-io must not act on this command, ns.
+    pub valid_until_ns: u64,
+}
+
+/// The robot's own mode as reported by its driver.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RobotMode {
+    /// Following joint speed commands.
+    Running = 1,
+    /// In freedrive.
+    Freedrive = 2,
+    /// Standing still under a stop.
+    Stopped = 3,
+    /// Protective stop or other fault: needs the operator.
+    Fault = 4,
+}
+
+impl RobotMode {
+    /// The mode with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        match value {
+            1 => Some(Self::Running),
+            2 => Some(Self::Freedrive),
+            3 => Some(Self::Stopped),
+            4 => Some(Self::Fault),
+            _ => None,
+        }
+    }
+}
+
+/// The measured robot state, at the controller's rate.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::RobotState/v1")]
+pub struct RobotState {
+    /// No origin frame; `publish_ns` is when device-io received it from the controller.
+    pub stamp: Stamp,
+    /// A [`RobotMode`] wire value.
+    pub mode: u32,
+    /// The controller's safety mode, as the driver reports it (UR's numbering).
+    pub safety_mode: u32,
+    /// The controller's own clock, seconds.
+    pub controller_time_s: f64,
+    /// Measured joint positions, joints 1–6, radians.
+    pub q_rad: [f64; 6],
+    /// Measured joint speeds, joints 1–6, rad/s.
+    pub qd_rad_s: [f64; 6],
+    /// TCP position in the base frame, metres.
+    pub tcp_in_base_m: [f64; 3],
+    /// TCP rotation → base, Rodrigues vector, radians.
+    pub tcp_rotation_base: [f64; 3],
+    /// TCP linear velocity in the base frame, m/s.
+    pub tcp_velocity_base_m_s: [f64; 3],
+}
+
+/// The supervisor's command to the wearable.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::WearableCommand/v1")]
+pub struct WearableCommand {
+    /// Origin: the frame of the hand observation used.
+    pub stamp: Stamp,
+    /// Servo angle targets (lower, upper), radians, within the servos' range.
+    pub servo_angle_rad: [f64; 2],
+    /// Vibration motors (left, right): 1 on, 0 off.
+    pub motor_on: [u8; 2],
+    /// The [`SafetyMode`] wire value the motors express.
+    pub mode: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 5],
+}
+
+/// What the wearable reports back.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::WearableState/v1")]
+pub struct WearableState {
+    /// `publish_ns` is when device-io received it.
+    pub stamp: Stamp,
+    /// Servo angles reached (lower, upper), radians.
+    pub servo_angle_rad: [f64; 2],
+    /// Vibration motors (left, right) as the device drives them.
+    pub motor_on: [u8; 2],
+    /// 1 while the link to the device is up.
+    pub link_up: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 1],
+    /// The device's firmware version.
+    pub firmware_version: u32,
+    /// Fault bits reported by the device.
+    pub faults: u32,
+    /// Padding, always 0.
+    pub reserved2: u32,
+}
+
+/// Why the watchdog forces FDCM.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverrideCause {
+    /// Nothing: the override is released.
+    None = 0,
+    /// A stage missed its heartbeat deadline.
+    MissedDeadline = 1,
+    /// A stage's node was reported dead.
+    Dead = 2,
+    /// A stage's process exited.
+    Exited = 3,
+    /// Stages are starting and not all have been healthy for the hold time.
+    Starting = 4,
+    /// The pipeline is shutting down.
+    ShuttingDown = 5,
+}
+
+/// The watchdog's override, published on every change and periodically.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("glide::Override/v1")]
+pub struct Override {
+    /// No origin frame.
+    pub stamp: Stamp,
+    /// 1 while FDCM is forced.
+    pub force_fdcm: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 3],
+    /// The [`crate::StageId`] wire value of the stage that caused it (0: none).
+    pub stage: u32,
+    /// An [`OverrideCause`] wire value.
+    pub cause: u32,
+    /// Padding, always 0.
+    pub reserved2: u32,
+    /// When the override was raised, ns (0 when released).
+    pub since_ns: u64,
+}
+
+/// A stage's health report, published with each heartbeat notification.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("glide::Heartbeat/v1")]
+pub struct Heartbeat {
+    /// `seq` counts heartbeats; no origin frame.
+    pub stamp: Stamp,
+    /// The [`crate::StageId`] wire value.
+    pub stage: u32,
+    /// The stage's process id.
+    pub pid: u32,
+    /// Inputs processed since start (frames for the camera and detector).
+    pub processed: u64,
+    /// Inputs dropped since start (malformed, late or failed).
+    pub dropped: u64,
+    /// Outputs that met the stage's success criterion (e.g. frames with the marker found).
+    pub succeeded: u64,
+    /// Heap allocations since start (0 when the stage does not count them).
+    pub allocations: u64,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use core::mem::size_of;
+
+    /// The layouts are the contract: a change here must bump `CONTRACT_VERSION`.
+    #[test]
+    fn layouts_are_pinned() {
+        assert_eq!(size_of::<Stamp>(), 48);
+        assert_eq!(size_of::<FrameHeader>(), 72);
+        assert_eq!(size_of::<HandObservation>(), 48 + 16 + 12 * 8 + 7 * 8);
+        assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 17 * 8);
+        assert_eq!(size_of::<SafetyState>(), 48 + 16 + 7 * 8);
+        assert_eq!(size_of::<RobotCommand>(), 48 + 8 + 8 * 8);
+        assert_eq!(size_of::<RobotState>(), 48 + 16 + 21 * 8);
+        assert_eq!(size_of::<WearableCommand>(), 48 + 16 + 8);
+        assert_eq!(size_of::<WearableState>(), 48 + 16 + 16);
+        assert_eq!(size_of::<Override>(), 48 + 24);
+        assert_eq!(size_of::<Heartbeat>(), 48 + 40);
+        assert_eq!(crate::CONTRACT_VERSION, 1);
+    }
+
+    fn gray_header(w: u32, h: u32, stride: u32, len: u64) -> FrameHeader {
+        FrameHeader {
+            width_px: w,
+            height_px: h,
+            row_stride_bytes: stride,
+            pixel_format: PixelFormat::Gray8 as u32,
+            payload_len_bytes: len,
+            ..FrameHeader::default()
+        }
+    }
+
+    #[test]
+    fn frame_header_validation() {
+        assert_eq!(
+            gray_header(640, 480, 640, 640 * 480).validate(640 * 480),
+            Ok(PixelFormat::Gray8)
+        );
+        // The last row needs no padding after it.
+        assert!(gray_header(4, 2, 8, 12).validate(12).is_ok());
+        assert!(matches!(
+            gray_header(640, 480, 640, 640 * 480).validate(1000),
+            Err(FrameHeaderError::PayloadTooShort { .. })
+        ));
+        assert!(matches!(
+            gray_header(640, 480, 320, 640 * 480).validate(640 * 480),
+            Err(FrameHeaderError::StrideTooShort { .. })
+        ));
+        assert!(matches!(
+            gray_header(0, 480, 640, 0).validate(0),
+            Err(FrameHeaderError::Empty { .. })
+        ));
+        let mut bad = gray_header(4, 4, 4, 16);
+        bad.pixel_format = 77;
+        assert_eq!(
+            bad.validate(16),
+            Err(FrameHeaderError::UnknownPixelFormat(77))
+        );
+        let mut bgr = gray_header(4, 4, 12, 48);
+        bgr.pixel_format = PixelFormat::Bgr8 as u32;
+        assert_eq!(bgr.validate(48), Ok(PixelFormat::Bgr8));
+        assert!(bgr.validate(47).is_err());
+    }
+
+    #[test]
+    fn usable_needs_visible_and_finite() {
+        let mut obs = HandObservation {
+            visible: 1,
+            status: ObservationStatus::Visible as u32,
+            ..HandObservation::default()
+        };
+        assert!(obs.is_usable());
+        obs.hand_in_base_m[1] = f64::NAN;
+        assert!(!obs.is_usable());
+        obs.hand_in_base_m[1] = 0.0;
+        obs.status = 42;
+        assert!(!obs.is_usable());
+        obs.status = 0;
+        obs.visible = 0;
+        assert!(!obs.is_usable());
+    }
+}

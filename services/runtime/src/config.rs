@@ -1,0 +1,631 @@
+//! The workcell configuration: one TOML file (`config/workcell.toml`) read by every stage and
+//! tool. It is parsed strictly (unknown keys are errors, so a typo cannot silently fall back to
+//! a default) and validated before any stage touches shared memory or hardware; every error
+//! names the file, the field and what was expected.
+//!
+//! Relative paths in the file are relative to the folder the file is in.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+/// A configuration that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML or does not match the schema.
+    #[error("config file {path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message (it names the key and the line).
+        message: String,
+    },
+    /// A field has a value that cannot be safe or cannot work.
+    #[error("config file {path}: field `{field}` is {found}; expected {expected}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The dotted field name.
+        field: String,
+        /// The value found.
+        found: String,
+        /// What the field must be.
+        expected: String,
+    },
+}
+
+/// Where the camera stage gets its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SourceKind {
+    /// The simulated workcell, rendered with OpenCV.
+    Sim,
+    /// A V4L2 webcam through OpenCV's `VideoCapture`.
+    Device,
+    /// A video file or a folder of images.
+    File,
+}
+
+/// Pixel layout the camera publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PixelFormatName {
+    /// 8-bit gray: what detection needs, a third of the bytes.
+    Gray8,
+    /// 8-bit BGR, as webcams deliver it.
+    Bgr8,
+}
+
+impl PixelFormatName {
+    /// The wire format.
+    pub fn wire(self) -> ipc_types::PixelFormat {
+        match self {
+            PixelFormatName::Gray8 => ipc_types::PixelFormat::Gray8,
+            PixelFormatName::Bgr8 => ipc_types::PixelFormat::Bgr8,
+        }
+    }
+}
+
+/// How a file source is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pace {
+    /// At `camera.fps_hz` (the file's own rate is not trusted: many files report 0 or 1000).
+    Native,
+    /// As fast as the consumer takes them.
+    Fast,
+}
+
+/// The predefined ArUco dictionaries (OpenCV's names).
+#[allow(non_camel_case_types, missing_docs)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+pub enum ArucoDictionary {
+    DICT_4X4_50,
+    DICT_4X4_100,
+    DICT_4X4_250,
+    DICT_4X4_1000,
+    DICT_5X5_50,
+    DICT_5X5_100,
+    DICT_5X5_250,
+    DICT_5X5_1000,
+    DICT_6X6_50,
+    DICT_6X6_100,
+    DICT_6X6_250,
+    DICT_6X6_1000,
+    DICT_7X7_50,
+    DICT_7X7_100,
+    DICT_7X7_250,
+    DICT_7X7_1000,
+    DICT_ARUCO_ORIGINAL,
+}
+
+impl ArucoDictionary {
+    /// Every dictionary, in OpenCV's enum order (`PREDEFINED_DICTIONARY_NAME`).
+    pub const ALL: [ArucoDictionary; 17] = [
+        Self::DICT_4X4_50,
+        Self::DICT_4X4_100,
+        Self::DICT_4X4_250,
+        Self::DICT_4X4_1000,
+        Self::DICT_5X5_50,
+        Self::DICT_5X5_100,
+        Self::DICT_5X5_250,
+        Self::DICT_5X5_1000,
+        Self::DICT_6X6_50,
+        Self::DICT_6X6_100,
+        Self::DICT_6X6_250,
+        Self::DICT_6X6_1000,
+        Self::DICT_7X7_50,
+        Self::DICT_7X7_100,
+        Self::DICT_7X7_250,
+        Self::DICT_7X7_1000,
+        Self::DICT_ARUCO_ORIGINAL,
+    ];
+
+    /// Parses OpenCV's name, e.g. `DICT_4X4_50`.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|d| d.name() == name)
+    }
+
+    /// OpenCV's name.
+    pub fn name(self) -> &'static str {
+        const NAMES: [&str; 17] = [
+            "DICT_4X4_50",
+            "DICT_4X4_100",
+            "DICT_4X4_250",
+            "DICT_4X4_1000",
+            "DICT_5X5_50",
+            "DICT_5X5_100",
+            "DICT_5X5_250",
+            "DICT_5X5_1000",
+            "DICT_6X6_50",
+            "DICT_6X6_100",
+            "DICT_6X6_250",
+            "DICT_6X6_1000",
+            "DICT_7X7_50",
+            "DICT_7X7_100",
+            "DICT_7X7_250",
+            "DICT_7X7_1000",
+            "DICT_ARUCO_ORIGINAL",
+        ];
+        NAMES[self as usize]
+    }
+
+    /// How many markers the dictionary holds.
+    pub fn size(self) -> u32 {
+        match self {
+            Self::DICT_ARUCO_ORIGINAL => 1024,
+            other => [50, 100, 250, 1000][other as usize % 4],
+        }
+    }
+
+    /// Bits per marker side (without the border).
+    pub fn bits(self) -> u32 {
+        match self {
+            Self::DICT_ARUCO_ORIGINAL => 5,
+            other => 4 + other as u32 / 4,
+        }
+    }
+}
+
+/// `[camera]`: the camera stage and its source.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// `sim`, `device` or `file`.
+    pub source: SourceKind,
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Frame rate, Hz.
+    pub fps_hz: f64,
+    /// `gray8` or `bgr8`.
+    pub pixel_format: PixelFormatName,
+    /// Camera intrinsics: an OpenCV calibration YAML or a ROS `camera_info` YAML.
+    pub intrinsics_file: PathBuf,
+    /// `[camera.device]`, for `source = "device"`.
+    #[serde(default)]
+    pub device: Option<DeviceSourceConfig>,
+    /// `[camera.file]`, for `source = "file"`.
+    #[serde(default)]
+    pub file: Option<FileSourceConfig>,
+    /// `[camera.sim]`, for `source = "sim"`.
+    #[serde(default)]
+    pub sim: Option<SimSourceConfig>,
+}
+
+/// `[camera.device]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceSourceConfig {
+    /// A V4L2 index (`"0"`) or device path (`"/dev/video0"`).
+    pub device: String,
+    /// FourCC to request, e.g. `"MJPG"` (the C930e needs MJPEG for 1080p at 30 fps).
+    #[serde(default)]
+    pub fourcc: Option<String>,
+}
+
+/// `[camera.file]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileSourceConfig {
+    /// A video file, or a folder of images taken in name order.
+    pub path: PathBuf,
+    /// `native` (at `fps_hz`) or `fast`.
+    pub pace: Pace,
+    /// Start again at the end instead of stopping.
+    #[serde(default)]
+    pub loop_playback: bool,
+}
+
+/// `[camera.sim]`: the simulated workcell.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSourceConfig {
+    /// Scenario name (a file `<name>.toml` in `scenarios_dir`) or a path to a scenario file.
+    pub scenario: String,
+    /// Where scenario files live.
+    pub scenarios_dir: PathBuf,
+    /// The simulated camera's true position, base frame, metres.
+    pub camera_position_base_m: [f64; 3],
+    /// The point the simulated camera looks at, base frame, metres (its up is base +z).
+    pub camera_look_at_base_m: [f64; 3],
+    /// Seed of the pixel noise.
+    pub seed: u64,
+}
+
+/// `[markers]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MarkersConfig {
+    /// The predefined dictionary both markers come from.
+    pub dictionary: ArucoDictionary,
+    /// `[markers.hand]`: the wearable's marker.
+    pub hand: HandMarkerConfig,
+    /// `[markers.reference]`: the calibration marker on the table.
+    pub reference: ReferenceMarkerConfig,
+}
+
+/// `[markers.hand]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HandMarkerConfig {
+    /// Marker id.
+    pub id: u32,
+    /// Side of the black square, metres.
+    pub side_m: f64,
+    /// The tracked hand point in the marker's frame, metres.
+    #[serde(default)]
+    pub hand_offset_marker_m: [f64; 3],
+}
+
+/// `[markers.reference]`: `T_B^M` of the paper's eq. (1).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReferenceMarkerConfig {
+    /// Marker id.
+    pub id: u32,
+    /// Side of the black square, metres.
+    pub side_m: f64,
+    /// Marker origin in the base frame, metres.
+    pub position_base_m: [f64; 3],
+    /// Marker orientation in the base frame as roll, pitch, yaw (radians; `R = Rz(yaw)
+    /// Ry(pitch) Rx(roll)`). All zeros: the marker lies flat, its x along base x, face up.
+    pub rpy_base_rad: [f64; 3],
+}
+
+/// `[calibration]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// The extrinsic calibration `T_B^C` written by `glide-calibrate`.
+    pub extrinsics_file: PathBuf,
+}
+
+/// How the detector refines the marker corners.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CornerRefinement {
+    /// Fit a line to each edge of the marker's black square (from many sub-pixel edge
+    /// crossings) and intersect them: unbiased under blur, on the marker region only.
+    EdgeLines,
+    /// OpenCV's `cornerSubPix` (biased inward under blur: the marker looks smaller and further).
+    Subpix,
+    /// The contour corners as detected.
+    None,
+}
+
+fn default_refinement() -> CornerRefinement {
+    CornerRefinement::EdgeLines
+}
+fn default_max_reprojection_error_px() -> f64 {
+    2.0
+}
+fn default_min_marker_size_px() -> f64 {
+    12.0
+}
+fn default_ambiguity_ratio() -> f64 {
+    0.6
+}
+fn default_max_orientation_rate_rad_s() -> f64 {
+    6.0
+}
+fn default_continuity_window_s() -> f64 {
+    0.5
+}
+
+/// `[detector]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DetectorConfig {
+    /// `edge-lines` (default), `subpix` or `none`.
+    #[serde(default = "default_refinement")]
+    pub corner_refinement: CornerRefinement,
+    /// A pose whose RMS reprojection error exceeds this is rejected, pixels.
+    #[serde(default = "default_max_reprojection_error_px")]
+    pub max_reprojection_error_px: f64,
+    /// A marker smaller than this (mean side) is rejected, pixels.
+    #[serde(default = "default_min_marker_size_px")]
+    pub min_marker_size_px: f64,
+    /// Error ratio (best / other IPPE solution) above which the pose is ambiguous.
+    #[serde(default = "default_ambiguity_ratio")]
+    pub ambiguity_ratio: f64,
+    /// Fastest plausible turn of the marker, rad/s; a faster change is an orientation jump.
+    #[serde(default = "default_max_orientation_rate_rad_s")]
+    pub max_orientation_rate_rad_s: f64,
+    /// How long a previous pose is trusted to resolve an ambiguous one, seconds.
+    #[serde(default = "default_continuity_window_s")]
+    pub continuity_window_s: f64,
+}
+
+impl Default for DetectorConfig {
+    fn default() -> Self {
+        Self {
+            corner_refinement: default_refinement(),
+            max_reprojection_error_px: default_max_reprojection_error_px(),
+            min_marker_size_px: default_min_marker_size_px(),
+            ambiguity_ratio: default_ambiguity_ratio(),
+            max_orientation_rate_rad_s: default_max_orientation_rate_rad_s(),
+            continuity_window_s: default_continuity_window_s(),
+        }
+    }
+}
+
+/// `[stages.<name>]`: a stage's heartbeat timing.
+#[derive(Debug, Clone, Copy, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageTiming {
+    /// The stage sends a heartbeat at least this often, seconds.
+    pub heartbeat_period_s: f64,
+    /// A stage silent for longer than this has missed its deadline, seconds.
+    pub deadline_s: f64,
+}
+
+/// `[stages]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StagesConfig {
+    /// The camera stage.
+    pub camera: StageTiming,
+    /// The detector stage.
+    pub detector: StageTiming,
+}
+
+/// The whole workcell file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorkcellConfig {
+    /// Root of every service name; two pipelines with different instances never meet.
+    pub instance: String,
+    /// `[camera]`.
+    pub camera: CameraConfig,
+    /// `[markers]`.
+    pub markers: MarkersConfig,
+    /// `[calibration]`.
+    pub calibration: CalibrationConfig,
+    /// `[detector]`.
+    #[serde(default)]
+    pub detector: DetectorConfig,
+    /// `[stages]`.
+    pub stages: StagesConfig,
+    /// The file this was read from (set by [`WorkcellConfig::load`]).
+    #[serde(skip)]
+    pub source_path: PathBuf,
+}
+
+impl WorkcellConfig {
+    /// Reads, parses and validates `path`; relative paths inside become relative to its folder.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates `text` as if read from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
+        let mut config: WorkcellConfig =
+            toml::from_str(text).map_err(|e| ConfigError::Parse {
+                path: path.to_owned(),
+                message: e.to_string(),
+            })?;
+        config.source_path = path.to_owned();
+        let dir = path.parent().unwrap_or_else(|| Path::new("."));
+        config.resolve_paths(dir);
+        config.validate()?;
+        Ok(config)
+    }
+
+    fn resolve_paths(&mut self, dir: &Path) {
+        let fix = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = dir.join(&*p);
+            }
+        };
+        fix(&mut self.camera.intrinsics_file);
+        fix(&mut self.calibration.extrinsics_file);
+        if let Some(file) = self.camera.file.as_mut() {
+            fix(&mut file.path);
+        }
+        if let Some(sim) = self.camera.sim.as_mut() {
+            fix(&mut sim.scenarios_dir);
+        }
+    }
+
+    fn invalid(&self, field: &str, found: impl ToString, expected: &str) -> ConfigError {
+        ConfigError::Invalid {
+            path: self.source_path.clone(),
+            field: field.to_owned(),
+            found: found.to_string(),
+            expected: expected.to_owned(),
+        }
+    }
+
+    fn check_positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
+        if value.is_finite() && value > 0.0 {
+            Ok(())
+        } else {
+            Err(self.invalid(field, value, "a finite number greater than 0"))
+        }
+    }
+
+    fn check_finite(&self, field: &str, values: &[f64]) -> Result<(), ConfigError> {
+        match values.iter().find(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(v) => Err(self.invalid(field, v, "finite numbers")),
+        }
+    }
+
+    fn validate(&self) -> Result<(), ConfigError> {
+        if let Err(e) = ipc_types::validate_instance_name(&self.instance) {
+            return Err(self.invalid("instance", format!("'{}'", self.instance), &e.to_string()));
+        }
+        let cam = &self.camera;
+        for (field, value) in [("camera.width_px", cam.width_px), ("camera.height_px", cam.height_px)]
+        {
+            if !(16..=8192).contains(&value) {
+                return Err(self.invalid(field, value, "16 to 8192 pixels"));
+            }
+        }
+        if !(cam.fps_hz.is_finite() && cam.fps_hz > 0.0 && cam.fps_hz <= 240.0) {
+            return Err(self.invalid("camera.fps_hz", cam.fps_hz, "more than 0 and at most 240 Hz"));
+        }
+        match cam.source {
+            SourceKind::Sim => {
+                let Some(sim) = &cam.sim else {
+                    return Err(self.invalid("camera.sim", "missing", "a [camera.sim] section for source = \"sim\""));
+                };
+                self.check_finite("camera.sim.camera_position_base_m", &sim.camera_position_base_m)?;
+                self.check_finite("camera.sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
+                let d: f64 = (0..3)
+                    .map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                if d < 0.05 {
+                    return Err(self.invalid("camera.sim.camera_look_at_base_m", format!("{d:.3} m from the camera"), "a point at least 0.05 m from camera_position_base_m"));
+                }
+                if sim.scenario.is_empty() {
+                    return Err(self.invalid("camera.sim.scenario", "''", "a scenario name or file"));
+                }
+            }
+            SourceKind::Device => {
+                let Some(dev) = &cam.device else {
+                    return Err(self.invalid("camera.device", "missing", "a [camera.device] section for source = \"device\""));
+                };
+                if let Some(f) = &dev.fourcc {
+                    if f.len() != 4 || !f.is_ascii() {
+                        return Err(self.invalid("camera.device.fourcc", format!("'{f}'"), "four ASCII characters, e.g. \"MJPG\""));
+                    }
+                }
+            }
+            SourceKind::File => {
+                if cam.file.is_none() {
+                    return Err(self.invalid("camera.file", "missing", "a [camera.file] section for source = \"file\""));
+                }
+            }
+        }
+        let m = &self.markers;
+        let size = m.dictionary.size();
+        if m.hand.id >= size {
+            return Err(self.invalid("markers.hand.id", m.hand.id, &format!("an id below {size}, the size of {}", m.dictionary.name())));
+        }
+        if m.reference.id >= size {
+            return Err(self.invalid("markers.reference.id", m.reference.id, &format!("an id below {size}, the size of {}", m.dictionary.name())));
+        }
+        if m.hand.id == m.reference.id {
+            return Err(self.invalid("markers.hand.id", m.hand.id, "an id other than markers.reference.id"));
+        }
+        self.check_positive("markers.hand.side_m", m.hand.side_m)?;
+        self.check_positive("markers.reference.side_m", m.reference.side_m)?;
+        self.check_finite("markers.hand.hand_offset_marker_m", &m.hand.hand_offset_marker_m)?;
+        self.check_finite("markers.reference.position_base_m", &m.reference.position_base_m)?;
+        self.check_finite("markers.reference.rpy_base_rad", &m.reference.rpy_base_rad)?;
+
+        let d = &self.detector;
+        self.check_positive("detector.max_reprojection_error_px", d.max_reprojection_error_px)?;
+        self.check_positive("detector.min_marker_size_px", d.min_marker_size_px)?;
+        self.check_positive("detector.max_orientation_rate_rad_s", d.max_orientation_rate_rad_s)?;
+        self.check_positive("detector.continuity_window_s", d.continuity_window_s)?;
+        if !(d.ambiguity_ratio > 0.0 && d.ambiguity_ratio < 1.0) {
+            return Err(self.invalid("detector.ambiguity_ratio", d.ambiguity_ratio, "a number between 0 and 1"));
+        }
+
+        for (name, timing) in [("camera", self.stages.camera), ("detector", self.stages.detector)] {
+            self.check_positive(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s)?;
+            self.check_positive(&format!("stages.{name}.deadline_s"), timing.deadline_s)?;
+            if timing.deadline_s <= timing.heartbeat_period_s {
+                return Err(self.invalid(&format!("stages.{name}.deadline_s"), timing.deadline_s, &format!("more than stages.{name}.heartbeat_period_s ({})", timing.heartbeat_period_s)));
+            }
+        }
+        let frame_period = 1.0 / cam.fps_hz;
+        if self.stages.camera.deadline_s <= frame_period {
+            return Err(self.invalid("stages.camera.deadline_s", self.stages.camera.deadline_s, &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)")));
+        }
+        Ok(())
+    }
+
+    /// The largest frame the camera may publish, bytes (sizes the shared-memory pool).
+    pub fn max_frame_bytes(&self) -> usize {
+        self.camera.width_px as usize
+            * self.camera.height_px as usize
+            * self.camera.pixel_format.wire().bytes_per_pixel()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shipped workcell file parses and validates.
+    #[test]
+    fn shipped_config_is_valid() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        let config = WorkcellConfig::load(&path).expect("config/workcell.toml is valid");
+        assert_eq!(config.camera.source, SourceKind::Sim);
+        assert!(config.camera.intrinsics_file.is_absolute() || config.camera.intrinsics_file.starts_with(path.parent().unwrap_or(Path::new("."))));
+    }
+
+    fn shipped_text() -> String {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        std::fs::read_to_string(path).expect("config/workcell.toml is readable")
+    }
+
+    fn parse_with(from: &str, to: &str) -> Result<WorkcellConfig, ConfigError> {
+        let text = shipped_text();
+        assert!(text.contains(from), "the shipped config has `{from}`");
+        WorkcellConfig::parse(&text.replacen(from, to, 1), Path::new("/cfg/workcell.toml"))
+    }
+
+    fn expect_invalid(from: &str, to: &str, field: &str) {
+        match parse_with(from, to) {
+            Err(ConfigError::Invalid { field: f, path, .. }) => {
+                assert_eq!(f, field);
+                assert_eq!(path, Path::new("/cfg/workcell.toml"));
+            }
+            other => panic!("expected an invalid `{field}`, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn unsafe_or_broken_values_are_refused_with_their_field() {
+        expect_invalid("side_m = 0.08", "side_m = 0.0", "markers.hand.side_m");
+        expect_invalid("fps_hz = 30.0", "fps_hz = -1.0", "camera.fps_hz");
+        expect_invalid("instance = \"workcell\"", "instance = \"a b\"", "instance");
+        expect_invalid("id = 7", "id = 500", "markers.hand.id");
+    }
+
+    #[test]
+    fn unknown_keys_and_dictionaries_are_parse_errors() {
+        let err = parse_with("fps_hz = 30.0", "fps_hz = 30.0\nfsp = 3").expect_err("typo refused");
+        assert!(err.to_string().contains("fsp"), "{err}");
+        let err = parse_with("dictionary = \"DICT_4X4_50\"", "dictionary = \"DICT_9X9_1\"")
+            .expect_err("unknown dictionary refused");
+        assert!(err.to_string().contains("DICT_9X9_1"), "{err}");
+    }
+
+    #[test]
+    fn missing_file_names_the_path() {
+        let err = WorkcellConfig::load(Path::new("/nonexistent/workcell.toml")).expect_err("no file");
+        assert!(err.to_string().contains("/nonexistent/workcell.toml"), "{err}");
+    }
+
+    #[test]
+    fn dictionary_table() {
+        for d in ArucoDictionary::ALL {
+            assert_eq!(ArucoDictionary::from_name(d.name()), Some(d));
+        }
+        assert_eq!(ArucoDictionary::DICT_4X4_50.size(), 50);
+        assert_eq!(ArucoDictionary::DICT_6X6_1000.size(), 1000);
+        assert_eq!(ArucoDictionary::DICT_6X6_1000.bits(), 6);
+        assert_eq!(ArucoDictionary::DICT_ARUCO_ORIGINAL.size(), 1024);
+    }
+}

@@ -1,0 +1,71 @@
+//! The stage runtime shared by every ArUcoGlide stage and tool: the workcell configuration
+//! ([`config`]), the stage's node, heartbeat, signal handling and the ports with the QoS the
+//! whole pipeline agrees on ([`stage`]), and the way a binary reports a fatal error
+//! ([`exit_on_error`]).
+//!
+//! A stage's logic never depends on this crate: it is plain Rust driven by its unit tests.
+//! Only a stage's `main.rs` and its thin run loop wire that logic to these services.
+
+pub mod config;
+pub mod stage;
+
+pub use config::{ConfigError, WorkcellConfig};
+pub use stage::{Flow, HealthCounters, Ipc, Stage, StageError};
+
+use std::process::ExitCode;
+
+/// Exit code for a configuration or input that cannot be used.
+pub const EXIT_BAD_INPUT: u8 = 2;
+/// Exit code for a failure at run time (shared memory, device, I/O).
+pub const EXIT_RUNTIME: u8 = 1;
+
+/// A fatal error of a binary, with the exit code it maps to.
+#[derive(Debug)]
+pub struct Fatal {
+    /// The message, with its context chain already joined.
+    pub message: String,
+    /// [`EXIT_BAD_INPUT`] or [`EXIT_RUNTIME`].
+    pub code: u8,
+}
+
+impl Fatal {
+    /// Bad input: config, calibration, arguments, unreadable files.
+    pub fn bad_input(message: impl std::fmt::Display) -> Self {
+        Self {
+            message: message.to_string(),
+            code: EXIT_BAD_INPUT,
+        }
+    }
+
+    /// A failure while running.
+    pub fn runtime(message: impl std::fmt::Display) -> Self {
+        Self {
+            message: message.to_string(),
+            code: EXIT_RUNTIME,
+        }
+    }
+}
+
+impl From<ConfigError> for Fatal {
+    fn from(e: ConfigError) -> Self {
+        Fatal::bad_input(e)
+    }
+}
+
+impl From<StageError> for Fatal {
+    fn from(e: StageError) -> Self {
+        Fatal::runtime(e)
+    }
+}
+
+/// Turns a binary's result into its exit code, printing `<program>: error: <message>` on
+/// failure: no panic, no backtrace, a code that says what kind of failure it was.
+pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(fatal) => {
+            eprintln!("{program}: error: {}", fatal.message);
+            ExitCode::from(fatal.code)
+        }
+    }
+}

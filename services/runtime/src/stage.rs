@@ -1,0 +1,351 @@
+//! What every stage repeats: its node, its heartbeat, signal handling, and the ports with the
+//! QoS the whole pipeline agrees on.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use ipc_types::{FrameHeader, Heartbeat, ServiceNames, Stamp, StageId, monotonic_now_ns};
+
+use crate::config::StageTiming;
+
+/// The iceoryx2 service flavour every stage uses: inter-process, shared memory.
+pub type Ipc = ipc::Service;
+
+/// Subscribers a data service admits: its consumer, the tools (latency-probe, calibration,
+/// tests) and room for a restarting consumer whose dead port is not yet cleaned up.
+pub const MAX_SUBSCRIBERS: usize = 8;
+/// Publishers a data service admits: its producer and a restarted producer overlapping the
+/// clean-up of the dead one.
+pub const MAX_PUBLISHERS: usize = 2;
+/// Nodes a service admits.
+pub const MAX_NODES: usize = 16;
+/// Samples a subscriber queues; older ones are overwritten, so a slow consumer always gets
+/// the newest data instead of a backlog.
+pub const SUBSCRIBER_BUFFER: usize = 2;
+/// Samples a subscriber may hold at once (a frame through detection, plus one).
+pub const SUBSCRIBER_BORROWED: usize = 2;
+
+/// Alignment of frame payloads, bytes (a cache line; OpenCV's SIMD loads like it).
+pub const FRAME_ALIGNMENT: usize = 64;
+
+/// A stage that cannot start or run.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The instance name cannot root service names.
+    #[error("instance name: {0}")]
+    Instance(#[from] ipc_types::InstanceNameError),
+    /// iceoryx2 refused an operation; `what` says which.
+    #[error("{what}: {detail}")]
+    Ipc {
+        /// The operation, e.g. "open service glide/x/frames".
+        what: String,
+        /// iceoryx2's error.
+        detail: String,
+    },
+}
+
+/// Maps an iceoryx2 error to [`StageError::Ipc`], naming the operation.
+macro_rules! ipc {
+    ($expr:expr, $($what:tt)+) => {
+        $expr.map_err(|e| StageError::Ipc { what: format!($($what)+), detail: format!("{e:?}") })
+    };
+}
+
+/// Whether a loop goes on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Flow {
+    /// Keep going.
+    Continue,
+    /// SIGINT or SIGTERM arrived: finish up and return.
+    Stop,
+}
+
+/// Counters a stage reports with each heartbeat.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct HealthCounters {
+    /// Inputs processed.
+    pub processed: u64,
+    /// Inputs dropped.
+    pub dropped: u64,
+    /// Outputs that met the stage's success criterion.
+    pub succeeded: u64,
+}
+
+/// A running stage: its node, its heartbeat and its health report.
+///
+/// Signal handling is iceoryx2's own (SIGINT and SIGTERM end [`Stage::wait`] and any
+/// [`WaitSet`] of the stage's); `ctrlc` is not used, since iceoryx2 would silently replace its
+/// handler. The handler is installed in [`Stage::start`], so a signal during start-up is not
+/// lost and the stage still leaves through its normal path, releasing its shared memory.
+pub struct Stage {
+    id: StageId,
+    names: ServiceNames,
+    node: Node<Ipc>,
+    heartbeat: Notifier<Ipc>,
+    health: Publisher<Ipc, Heartbeat, ()>,
+    heartbeat_seq: u64,
+    stop: AtomicBool,
+    _heartbeat_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
+    _health_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
+}
+
+impl Stage {
+    /// Creates the stage's node (named `<stage>@<instance>`), installs signal handling, and
+    /// opens its heartbeat (an event service with `timing.deadline_s` as its deadline) and its
+    /// health service.
+    pub fn start(id: StageId, instance: &str, timing: StageTiming) -> Result<Self, StageError> {
+        let names = ServiceNames::new(instance)?;
+        quiet_iceoryx2_logs();
+        let node_name = format!("{}@{}", id.as_str(), instance);
+        let node_name = ipc!(NodeName::new(&node_name), "node name '{node_name}'")?;
+        let node = ipc!(
+            NodeBuilder::new()
+                .name(&node_name)
+                .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+                .create::<Ipc>(),
+            "create node for stage {id}"
+        )?;
+        // Installs iceoryx2's SIGINT/SIGTERM handler now instead of at the first wait.
+        let stop = AtomicBool::new(matches!(
+            node.wait(Duration::ZERO),
+            Err(NodeWaitFailure::TerminationRequest)
+        ));
+
+        let heartbeat_service = open_heartbeat_service(&node, &names, id, timing)?;
+        let heartbeat = ipc!(
+            heartbeat_service.notifier_builder().create(),
+            "create heartbeat notifier of {id}"
+        )?;
+        let health_name = names.health(id);
+        let health_service = open_pubsub::<Heartbeat>(&node, &health_name)?;
+        let health = ipc!(
+            health_service.publisher_builder().create(),
+            "create publisher on {health_name}"
+        )?;
+        Ok(Self {
+            id,
+            names,
+            node,
+            heartbeat,
+            health,
+            heartbeat_seq: 0,
+            stop,
+            _heartbeat_service: heartbeat_service,
+            _health_service: health_service,
+        })
+    }
+
+    /// The stage's identity.
+    pub fn id(&self) -> StageId {
+        self.id
+    }
+
+    /// The service names of this pipeline instance.
+    pub fn names(&self) -> &ServiceNames {
+        &self.names
+    }
+
+    /// The stage's node, to open its data services with.
+    pub fn node(&self) -> &Node<Ipc> {
+        &self.node
+    }
+
+    /// Sends a heartbeat: the deadline event the watchdog waits on, and the health report.
+    /// A late notification (`MissedDeadline`) is still delivered and is not an error here: the
+    /// watchdog already knows.
+    pub fn beat(&mut self, counters: HealthCounters) {
+        self.heartbeat_seq += 1;
+        if let Ok(sample) = self.health.loan_uninit() {
+            let sample = sample.write_payload(Heartbeat {
+                stamp: Stamp {
+                    seq: self.heartbeat_seq,
+                    publish_ns: monotonic_now_ns(),
+                    ..Stamp::default()
+                },
+                stage: self.id as u32,
+                pid: std::process::id(),
+                processed: counters.processed,
+                dropped: counters.dropped,
+                succeeded: counters.succeeded,
+                allocations: 0,
+            });
+            let _ = sample.send();
+        }
+        let _ = self.heartbeat.notify();
+    }
+
+    /// Sleeps for `cycle` (or until a signal). Returns [`Flow::Stop`] once SIGINT or SIGTERM
+    /// has arrived; other interruptions (SIGSTOP/SIGCONT) just end the sleep early.
+    pub fn wait(&self, cycle: Duration) -> Flow {
+        if self.stop_requested() {
+            return Flow::Stop;
+        }
+        match self.node.wait(cycle) {
+            Ok(()) | Err(NodeWaitFailure::Interrupt) => self.poll_stop(),
+            Err(NodeWaitFailure::TerminationRequest) => self.request_stop(),
+        }
+    }
+
+    /// Checks for a pending termination request without sleeping.
+    pub fn poll_stop(&self) -> Flow {
+        if self.stop_requested() {
+            return Flow::Stop;
+        }
+        match self.node.wait(Duration::ZERO) {
+            Err(NodeWaitFailure::TerminationRequest) => self.request_stop(),
+            _ => Flow::Continue,
+        }
+    }
+
+    /// Records a termination request seen elsewhere (e.g. by a [`WaitSet`]). iceoryx2 reports
+    /// a signal once, so whoever sees it must record it here.
+    pub fn request_stop(&self) -> Flow {
+        self.stop.store(true, Ordering::SeqCst);
+        Flow::Stop
+    }
+
+    /// True once SIGINT or SIGTERM has been seen.
+    pub fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+
+    /// Opens (or creates) the publish–subscribe service `name` with the pipeline's QoS and
+    /// creates a publisher on it.
+    pub fn publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Publisher<Ipc, T, ()>, StageError> {
+        let service = open_pubsub::<T>(&self.node, name)?;
+        ipc!(service.publisher_builder().create(), "create publisher on {name}")
+    }
+
+    /// Opens (or creates) the publish–subscribe service `name` and creates a subscriber on it.
+    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + 'static>(
+        &self,
+        name: &str,
+    ) -> Result<Subscriber<Ipc, T, ()>, StageError> {
+        let service = open_pubsub::<T>(&self.node, name)?;
+        ipc!(
+            service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create(),
+            "create subscriber on {name}"
+        )
+    }
+
+    /// A notifier on the wake-up event of `data_service`.
+    pub fn wakeup_notifier(&self, data_service: &str) -> Result<Notifier<Ipc>, StageError> {
+        let name = self.names.wakeup(data_service);
+        let service = open_wakeup_service(&self.node, &name)?;
+        ipc!(service.notifier_builder().create(), "create notifier on {name}")
+    }
+
+    /// A listener on the wake-up event of `data_service`, to attach to a [`WaitSet`].
+    pub fn wakeup_listener(&self, data_service: &str) -> Result<Listener<Ipc>, StageError> {
+        let name = self.names.wakeup(data_service);
+        let service = open_wakeup_service(&self.node, &name)?;
+        ipc!(service.listener_builder().create(), "create listener on {name}")
+    }
+}
+
+/// iceoryx2 warns on every start that no config file was loaded; our pipeline needs none.
+/// `IOX2_LOG_LEVEL` still turns its logs back on.
+pub fn quiet_iceoryx2_logs() {
+    set_log_level_from_env_or(LogLevel::Error);
+}
+
+fn service_name(name: &str) -> Result<ServiceName, StageError> {
+    ipc!(ServiceName::new(name), "service name '{name}'")
+}
+
+/// Opens or creates the publish–subscribe service `name` with the pipeline-wide QoS. Every
+/// process opens data services through this, so their settings always agree.
+pub fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, StageError>
+{
+    ipc!(
+        node.service_builder(&service_name(name)?)
+            .publish_subscribe::<T>()
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create(),
+        "open service {name}"
+    )
+}
+
+/// Opens or creates the frames service: `[u8]` pixels with a [`FrameHeader`] user header,
+/// 64-byte aligned so OpenCV's vector code works on the pixels in place.
+pub fn open_frames_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>, StageError>
+{
+    let alignment = Alignment::new(FRAME_ALIGNMENT).ok_or_else(|| StageError::Ipc {
+        what: format!("align frames of {name}"),
+        detail: format!("{FRAME_ALIGNMENT} is not a power of two"),
+    })?;
+    ipc!(
+        node.service_builder(&service_name(name)?)
+            .publish_subscribe::<[u8]>()
+            .user_header::<FrameHeader>()
+            .payload_alignment(alignment)
+            .max_publishers(MAX_PUBLISHERS)
+            .max_subscribers(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
+            .history_size(0)
+            .enable_safe_overflow(true)
+            .open_or_create(),
+        "open frames service {name}"
+    )
+}
+
+/// Opens or creates a wake-up event service.
+pub fn open_wakeup_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, StageError> {
+    ipc!(
+        node.service_builder(&service_name(name)?)
+            .event()
+            .max_notifiers(MAX_PUBLISHERS + 2)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create(),
+        "open event service {name}"
+    )
+}
+
+/// Opens or creates the heartbeat event service of `stage`, with its deadline. The watchdog
+/// opens the same service through this function, so the deadline always matches (iceoryx2
+/// refuses a mismatch with `IncompatibleDeadline`).
+pub fn open_heartbeat_service(
+    node: &Node<Ipc>,
+    names: &ServiceNames,
+    stage: StageId,
+    timing: StageTiming,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, StageError> {
+    let name = names.heartbeat(stage);
+    ipc!(
+        node.service_builder(&service_name(&name)?)
+            .event()
+            .deadline(Duration::from_secs_f64(timing.deadline_s))
+            .max_notifiers(MAX_PUBLISHERS)
+            .max_listeners(MAX_SUBSCRIBERS)
+            .max_nodes(MAX_NODES)
+            .open_or_create(),
+        "open heartbeat service {name}"
+    )
+}
