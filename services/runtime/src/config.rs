@@ -553,6 +553,23 @@ impl WorkcellConfig {
         Ok(())
     }
 
+    /// Applies command-line overrides: another instance name (tests run pipelines side by
+    /// side), another scenario for the simulated workcell.
+    pub fn apply_overrides(&mut self, instance: Option<&str>, scenario: Option<&str>) -> Result<(), ConfigError> {
+        if let Some(instance) = instance {
+            self.instance = instance.to_owned();
+        }
+        if let Some(scenario) = scenario {
+            match self.camera.sim.as_mut() {
+                Some(sim) => sim.scenario = scenario.to_owned(),
+                None => {
+                    return Err(self.invalid("camera.sim.scenario", format!("'{scenario}' given on the command line"), "a [camera.sim] section (--scenario only applies to the simulated workcell)"));
+                }
+            }
+        }
+        self.validate()
+    }
+
     /// The largest frame the camera may publish, bytes (sizes the shared-memory pool).
     pub fn max_frame_bytes(&self) -> usize {
         self.camera.width_px as usize

@@ -69,3 +69,24 @@ pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
         }
     }
 }
+
+/// The command-line arguments every stage and tool shares, to `#[command(flatten)]` into its
+/// own.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// The workcell configuration file.
+    #[arg(long, default_value = "config/workcell.toml")]
+    pub config: std::path::PathBuf,
+    /// Run under another instance name than the config's (service names are rooted at it).
+    #[arg(long)]
+    pub instance: Option<String>,
+}
+
+impl CommonArgs {
+    /// Loads the config and applies `--instance`, plus a scenario override when given.
+    pub fn load(&self, scenario: Option<&str>) -> Result<WorkcellConfig, ConfigError> {
+        let mut config = WorkcellConfig::load(&self.config)?;
+        config.apply_overrides(self.instance.as_deref(), scenario)?;
+        Ok(config)
+    }
+}

@@ -1,0 +1,15 @@
+//! The camera stage: frames from the simulated workcell, a V4L2 webcam, or a video file /
+//! image folder, written straight into loaned iceoryx2 shared memory and published with a
+//! [`ipc_types::FrameHeader`]. The simulated workcell also publishes its ground truth.
+//!
+//! - [`scenario`]: scenario files (hand path, marker orientation, occlusions, image effects);
+//! - [`render`]: the OpenCV marker renderer with blur and noise;
+//! - [`sim`]: the simulated workcell (camera, reference marker, hand marker);
+//! - [`source`]: the three sources behind one interface;
+//! - [`run`]: the stage loop that wires a source to its services.
+
+pub mod render;
+pub mod run;
+pub mod scenario;
+pub mod sim;
+pub mod source;

@@ -1,0 +1,406 @@
+//! The simulated webcam: renders ArUco markers at known poses into a frame with OpenCV, then
+//! blurs it and adds pixel noise the way a webcam does.
+//!
+//! Each marker is a texture (OpenCV's `draw_marker`, with a white quiet zone one cell wide)
+//! mapped into the image by the homography its four projected corners define, warped only over
+//! the marker's bounding box. Textures exist at several cell sizes; the one closest to the
+//! projected cell size is used, so edges are neither blocky nor aliased. The camera is a
+//! distortion-free pinhole (the simulated camera's intrinsics must say so).
+
+use nalgebra::{Matrix3, Point3, SMatrix, SVector};
+use opencv::core::{self, CV_8UC1, CV_16SC1, Mat, Point, Rect, Scalar, Size, Vector};
+use opencv::prelude::*;
+use opencv::{aruco, imgproc};
+
+use glide_runtime::config::ArucoDictionary;
+use glide_vision::mats;
+use glide_vision::{CameraIntrinsics, Pose};
+use ipc_types::PixelFormat;
+
+use crate::scenario::ImageEffects;
+
+/// Rendering failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// The simulated camera must be a pinhole.
+    #[error("the simulated camera's intrinsics have lens distortion {0:?}; the renderer draws a distortion-free pinhole camera, so give it zero distortion coefficients")]
+    Distorted(Vec<f64>),
+    /// OpenCV failed.
+    #[error("OpenCV: {0}")]
+    OpenCv(#[from] opencv::Error),
+    /// OpenCV reallocated the output instead of writing into it.
+    #[error("OpenCV reallocated the output frame instead of writing into shared memory")]
+    Reallocated,
+}
+
+/// Grey level of a marker's black cells (not 0, so noise is not clipped).
+const MARKER_BLACK: f64 = 25.0;
+/// Grey level of a marker's white cells and quiet zone.
+const MARKER_WHITE: f64 = 225.0;
+/// Cell sizes of the texture pyramid, pixels.
+const TEXTURE_CELLS_PX: [i32; 5] = [3, 6, 12, 24, 48];
+/// Noise frames generated at start and cycled through.
+const NOISE_POOL: usize = 6;
+
+/// A marker to draw, and where.
+#[derive(Debug, Clone, Copy)]
+pub struct MarkerInView {
+    /// Its id (must be one the renderer was made for).
+    pub id: u32,
+    /// Side of the black square, metres.
+    pub side_m: f64,
+    /// Its pose in the camera frame.
+    pub marker_in_cam: Pose,
+    /// Draw an occluder over it instead.
+    pub occluded: bool,
+}
+
+struct Texture {
+    cell_px: i32,
+    image: Mat,
+}
+
+/// Renders frames of one size.
+pub struct Renderer {
+    intrinsics: CameraIntrinsics,
+    bits: u32,
+    textures: Vec<(u32, Vec<Texture>)>,
+    background: Mat,
+    scratch: Mat,
+    blurred: Mat,
+    gray_out: Mat,
+    noise: Vec<Mat>,
+    noise_next: usize,
+    blur_sigma_px: f64,
+}
+
+impl Renderer {
+    /// A renderer for `intrinsics`' image size, able to draw the markers `ids` of `dictionary`.
+    pub fn new(
+        intrinsics: &CameraIntrinsics,
+        dictionary: ArucoDictionary,
+        ids: &[u32],
+        effects: &ImageEffects,
+        seed: u64,
+    ) -> Result<Self, RenderError> {
+        if intrinsics.distortion.iter().any(|d| *d != 0.0) {
+            return Err(RenderError::Distorted(intrinsics.distortion.clone()));
+        }
+        let dict = mats::dictionary(dictionary)?;
+        let bits = dictionary.bits();
+        let mut textures = Vec::new();
+        for &id in ids {
+            let mut pyramid = Vec::new();
+            for cell_px in TEXTURE_CELLS_PX {
+                pyramid.push(Texture { cell_px, image: marker_texture(&dict, id, bits, cell_px)? });
+            }
+            textures.push((id, pyramid));
+        }
+        let (w, h) = (intrinsics.width_px as i32, intrinsics.height_px as i32);
+        core::set_rng_seed(seed as i32)?;
+        let background = make_background(w, h, effects)?;
+        let mut noise = Vec::new();
+        if effects.noise_sigma > 0.0 {
+            for _ in 0..NOISE_POOL {
+                let mut n = Mat::new_rows_cols_with_default(h, w, CV_16SC1, Scalar::all(0.0))?;
+                core::randn(&mut n, &Scalar::all(0.0), &Scalar::all(effects.noise_sigma))?;
+                noise.push(n);
+            }
+        }
+        let zeros = || Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(0.0));
+        Ok(Self {
+            intrinsics: intrinsics.clone(),
+            bits,
+            textures,
+            scratch: background.clone(),
+            background,
+            blurred: zeros()?,
+            gray_out: zeros()?,
+            noise,
+            noise_next: 0,
+            blur_sigma_px: effects.blur_sigma_px,
+        })
+    }
+
+    /// Pixel coordinates of a camera-frame point, or `None` behind the camera.
+    pub fn project(&self, p_cam: &Point3<f64>) -> Option<(f64, f64)> {
+        if p_cam.z < 1e-3 {
+            return None;
+        }
+        let k = &self.intrinsics;
+        Some((k.fx * p_cam.x / p_cam.z + k.cx, k.fy * p_cam.y / p_cam.z + k.cy))
+    }
+
+    /// Renders `markers` (farthest first) into `out`, which must be a `width × height` Mat of
+    /// `format` (a view over a shared-memory sample, or an owned Mat): OpenCV writes into it in
+    /// place. Returns a bit per marker: set when it was drawn whole inside the image and not
+    /// occluded.
+    pub fn render(
+        &mut self,
+        markers: &[MarkerInView],
+        out: &mut (impl core::ToOutputArray + MatTraitConst),
+        format: PixelFormat,
+    ) -> Result<u32, RenderError> {
+        let out_data = out.data();
+        self.background.copy_to(&mut self.scratch)?;
+        let mut order: [usize; 8] = [0, 1, 2, 3, 4, 5, 6, 7];
+        let n = markers.len().min(order.len());
+        order[..n].sort_by(|&a, &b| {
+            let za = markers[a].marker_in_cam.translation.z;
+            let zb = markers[b].marker_in_cam.translation.z;
+            zb.total_cmp(&za)
+        });
+        let mut visible = 0u32;
+        for &i in &order[..n] {
+            if self.draw_marker(&markers[i])? {
+                visible |= 1 << i;
+            }
+        }
+
+        // Blur, then noise; the last operation writes into the output (or into a grey buffer
+        // that is converted into a BGR output).
+        let source = if self.blur_sigma_px > 0.0 {
+            imgproc::gaussian_blur(
+                &self.scratch,
+                &mut self.blurred,
+                Size::new(0, 0),
+                self.blur_sigma_px,
+                self.blur_sigma_px,
+                core::BORDER_REPLICATE,
+            )?;
+            &self.blurred
+        } else {
+            &self.scratch
+        };
+        let gray_target: &mut Mat = &mut self.gray_out;
+        match format {
+            PixelFormat::Gray8 => finish(source, &self.noise, self.noise_next, out)?,
+            PixelFormat::Bgr8 => {
+                finish(source, &self.noise, self.noise_next, gray_target)?;
+                imgproc::cvt_color(gray_target, out, imgproc::COLOR_GRAY2BGR, 0)?;
+            }
+        }
+        self.noise_next = (self.noise_next + 1) % self.noise.len().max(1);
+        if !std::ptr::eq(out.data(), out_data) {
+            return Err(RenderError::Reallocated);
+        }
+        Ok(visible)
+    }
+
+    /// Draws one marker (or its occluder) into the scratch frame; true when it lies whole
+    /// inside the image, faces the camera and is not occluded.
+    fn draw_marker(&mut self, marker: &MarkerInView) -> Result<bool, RenderError> {
+        let Some(pyramid) = self.textures.iter().find(|(id, _)| *id == marker.id).map(|(_, p)| p) else {
+            return Ok(false);
+        };
+        // The face must look towards the camera: its normal against the line of sight.
+        let normal = marker.marker_in_cam.rotation * nalgebra::Vector3::z();
+        if normal.dot(&marker.marker_in_cam.translation.vector) >= 0.0 {
+            return Ok(false);
+        }
+        let cells = self.bits as f64 + 4.0; // bits + black border + quiet zone, per side
+        let half_canvas = marker.side_m / 2.0 * cells / (self.bits as f64 + 2.0);
+        let half_marker = marker.side_m / 2.0;
+        // Canvas corners in the marker frame: top-left, top-right, bottom-right, bottom-left.
+        let canvas = [(-1.0, 1.0), (1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)];
+        let mut img = [(0.0, 0.0); 4];
+        let mut inside = true;
+        for (k, (sx, sy)) in canvas.iter().enumerate() {
+            let p = marker.marker_in_cam * Point3::new(sx * half_canvas, sy * half_canvas, 0.0);
+            let Some(uv) = self.project(&p) else {
+                return Ok(false);
+            };
+            img[k] = uv;
+            let pm = marker.marker_in_cam * Point3::new(sx * half_marker, sy * half_marker, 0.0);
+            match self.project(&pm) {
+                Some((u, v)) => {
+                    let (w, h) = (self.intrinsics.width_px as f64, self.intrinsics.height_px as f64);
+                    inside &= u >= 1.0 && v >= 1.0 && u <= w - 2.0 && v <= h - 2.0;
+                }
+                None => inside = false,
+            }
+        }
+        let (w, h) = (self.intrinsics.width_px as i32, self.intrinsics.height_px as i32);
+        let x0 = img.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor().max(0.0) as i32;
+        let y0 = img.iter().map(|p| p.1).fold(f64::INFINITY, f64::min).floor().max(0.0) as i32;
+        let x1 = (img.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max).ceil() as i32 + 1).min(w);
+        let y1 = (img.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max).ceil() as i32 + 1).min(h);
+        if x1 <= x0 || y1 <= y0 {
+            return Ok(false);
+        }
+
+        if marker.occluded {
+            // Something (a tool, the other hand) in front of the marker.
+            let poly: Vector<Point> = img.iter().map(|(u, v)| Point::new(*u as i32, *v as i32)).collect();
+            imgproc::fill_convex_poly(&mut self.scratch, &poly, Scalar::all(70.0), imgproc::LINE_AA, 0)?;
+            return Ok(false);
+        }
+
+        // Pick the texture whose cell size is closest to the projected one.
+        let side_px = ((img[0].0 - img[1].0).hypot(img[0].1 - img[1].1)
+            + (img[1].0 - img[2].0).hypot(img[1].1 - img[2].1))
+            / 2.0;
+        let projected_cell = side_px / cells;
+        let texture = pyramid
+            .iter()
+            .min_by(|a, b| {
+                let ra = (a.cell_px as f64 / projected_cell).ln().abs();
+                let rb = (b.cell_px as f64 / projected_cell).ln().abs();
+                ra.total_cmp(&rb)
+            })
+            .unwrap_or(&pyramid[0]);
+        let s = texture.image.cols() as f64;
+        // Texture pixel centres are at integer coordinates, so its outer edge is at -0.5 and
+        // s - 0.5; image pixel centres are at integer coordinates too (OpenCV's convention).
+        let tex = [(-0.5, -0.5), (s - 0.5, -0.5), (s - 0.5, s - 0.5), (-0.5, s - 0.5)];
+        let dst: [(f64, f64); 4] = img.map(|(u, v)| (u - x0 as f64, v - y0 as f64));
+        let Some(hmat) = homography(&tex, &dst) else {
+            return Ok(false);
+        };
+        let h_cv = Mat::from_slice_2d(&[
+            [hmat[(0, 0)], hmat[(0, 1)], hmat[(0, 2)]],
+            [hmat[(1, 0)], hmat[(1, 1)], hmat[(1, 2)]],
+            [hmat[(2, 0)], hmat[(2, 1)], hmat[(2, 2)]],
+        ])?;
+        let rect = Rect::new(x0, y0, x1 - x0, y1 - y0);
+        let mut roi = Mat::roi_mut(&mut self.scratch, rect)?;
+        imgproc::warp_perspective(
+            &texture.image,
+            &mut roi,
+            &h_cv,
+            rect.size(),
+            imgproc::INTER_LINEAR,
+            core::BORDER_TRANSPARENT,
+            Scalar::default(),
+        )?;
+        Ok(inside)
+    }
+}
+
+/// Writes `source` (+ noise) into `out`.
+fn finish(
+    source: &Mat,
+    noise: &[Mat],
+    next: usize,
+    out: &mut impl core::ToOutputArray,
+) -> Result<(), RenderError> {
+    match noise.get(next) {
+        Some(n) => core::add(source, n, out, &core::no_array(), core::CV_8U)?,
+        None => source.copy_to(out)?,
+    }
+    Ok(())
+}
+
+/// The homography mapping the four `src` points onto the four `dst` points (DLT with h33 = 1).
+pub fn homography(src: &[(f64, f64); 4], dst: &[(f64, f64); 4]) -> Option<Matrix3<f64>> {
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for k in 0..4 {
+        let (x, y) = src[k];
+        let (u, v) = dst[k];
+        a.set_row(2 * k, &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]));
+        a.set_row(2 * k + 1, &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]));
+        b[2 * k] = u;
+        b[2 * k + 1] = v;
+    }
+    let h = a.lu().solve(&b)?;
+    Some(Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0))
+}
+
+/// A marker with a one-cell white quiet zone, `cell_px` pixels a cell, in the renderer's grey
+/// levels.
+fn marker_texture(
+    dict: &core::Ptr<aruco::Dictionary>,
+    id: u32,
+    bits: u32,
+    cell_px: i32,
+) -> Result<Mat, RenderError> {
+    let marker_px = (bits as i32 + 2) * cell_px;
+    let canvas_px = marker_px + 2 * cell_px;
+    let mut marker = Mat::default();
+    aruco::draw_marker(dict, id as i32, marker_px, &mut marker, 1)?;
+    let mut canvas = Mat::new_rows_cols_with_default(canvas_px, canvas_px, CV_8UC1, Scalar::all(255.0))?;
+    {
+        let mut roi = Mat::roi_mut(&mut canvas, Rect::new(cell_px, cell_px, marker_px, marker_px))?;
+        marker.copy_to(&mut roi)?;
+    }
+    let mut texture = Mat::default();
+    canvas.convert_to(&mut texture, CV_8UC1, (MARKER_WHITE - MARKER_BLACK) / 255.0, MARKER_BLACK)?;
+    Ok(texture)
+}
+
+/// The table: a soft gradient around the configured grey, with optional clutter.
+fn make_background(w: i32, h: i32, effects: &ImageEffects) -> Result<Mat, RenderError> {
+    let base = effects.background_gray as f64;
+    let mut bg = Mat::new_rows_cols_with_default(h, w, CV_8UC1, Scalar::all(base))?;
+    // A gentle vertical light fall-off, as over a real table.
+    for row in 0..h {
+        let shade = base * (1.0 - 0.15 * row as f64 / h as f64);
+        let mut line = Mat::roi_mut(&mut bg, Rect::new(0, row, w, 1))?;
+        line.set_to(&Scalar::all(shade), &core::no_array())?;
+    }
+    let mut rng = core::RNG::new(0x5eed)?;
+    for _ in 0..effects.clutter_rectangles {
+        let rw = rng.uniform(w / 40, w / 8)?;
+        let rh = rng.uniform(h / 40, h / 8)?;
+        let x = rng.uniform(0, w - rw)?;
+        let y = rng.uniform(0, h - rh)?;
+        let shade = if rng.uniform(0, 2)? == 0 { 30.0 } else { 230.0 };
+        imgproc::rectangle(&mut bg, Rect::new(x, y, rw, rh), Scalar::all(shade), -1, imgproc::LINE_8, 0)?;
+    }
+    Ok(bg)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn homography_maps_the_corners() {
+        let src = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
+        let dst = [(5.0, 5.0), (25.0, 7.0), (24.0, 30.0), (3.0, 26.0)];
+        let h = homography(&src, &dst).expect("solvable");
+        for k in 0..4 {
+            let p = h * nalgebra::Vector3::new(src[k].0, src[k].1, 1.0);
+            assert!((p.x / p.z - dst[k].0).abs() < 1e-9 && (p.y / p.z - dst[k].1).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn refuses_a_distorted_camera() {
+        let mut k = CameraIntrinsics::pinhole(64, 48, 50.0);
+        k.distortion[0] = 0.1;
+        let r = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[1], &ImageEffects::default(), 1);
+        assert!(matches!(r, Err(RenderError::Distorted(_))));
+    }
+
+    #[test]
+    fn renders_in_place_and_reports_visibility() {
+        let k = CameraIntrinsics::pinhole(320, 240, 300.0);
+        let mut r = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[3], &ImageEffects { noise_sigma: 2.0, blur_sigma_px: 0.6, ..ImageEffects::default() }, 1).expect("renderer");
+        let mut bytes = vec![0u8; 320 * 240];
+        let ptr = bytes.as_ptr();
+        let facing = glide_vision::pose::facing_camera();
+        let ahead = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.6), facing);
+        let marker = MarkerInView { id: 3, side_m: 0.08, marker_in_cam: ahead, occluded: false };
+        {
+            let mut view = mats::view_mut(&mut bytes, 320, 240, PixelFormat::Gray8, 320).expect("view");
+            let visible = r.render(&[marker], &mut view, PixelFormat::Gray8).expect("render");
+            assert_eq!(visible, 1);
+            assert!(mats::still_views(&view, ptr, 320, 240, PixelFormat::Gray8));
+        }
+        // The marker's black border is at the image centre's left: 40 px marker, border 6.7 px.
+        let centre_row = &bytes[120 * 320..121 * 320];
+        let border = centre_row[160 - 17] as i32;
+        let background = centre_row[10] as i32;
+        assert!(border < 60, "black border {border}");
+        assert!(background > 100, "background {background}");
+        // Behind the camera or turned away: not drawn.
+        let away = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.6), nalgebra::UnitQuaternion::identity());
+        let mut out = Mat::new_rows_cols_with_default(240, 320, CV_8UC1, Scalar::all(0.0)).expect("mat");
+        let visible = r.render(&[MarkerInView { marker_in_cam: away, ..marker }], &mut out, PixelFormat::Gray8).expect("render");
+        assert_eq!(visible, 0);
+        let occluded = r.render(&[MarkerInView { occluded: true, ..marker }], &mut out, PixelFormat::Gray8).expect("render");
+        assert_eq!(occluded, 0);
+    }
+}

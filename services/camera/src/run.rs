@@ -1,0 +1,151 @@
+//! The camera stage's loop: grab into a loaned sample, stamp, publish, wake the detector,
+//! heartbeat. Paced by the webcam itself, or to `camera.fps_hz` for the simulated and file
+//! sources.
+
+use std::time::Duration;
+
+use iceoryx2::prelude::AllocationStrategy;
+use glide_runtime::config::WorkcellConfig;
+use glide_runtime::stage::open_frames_service;
+use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
+use glide_vision::mats;
+use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, monotonic_now_ns};
+
+use crate::source::{FrameSource, Grab, Source};
+
+/// What a finished run did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct CameraSummary {
+    /// Frames published.
+    pub frames: u64,
+    /// Frames that could not be published (no free sample, or OpenCV wrote elsewhere).
+    pub dropped: u64,
+    /// Seconds from the first to the last frame.
+    pub elapsed_s: f64,
+}
+
+/// Runs the camera stage until SIGINT/SIGTERM, the end of a file, or `max_frames`.
+pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSummary, Fatal> {
+    let mut source = Source::open(config).map_err(Fatal::bad_input)?;
+    let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera)?;
+    let names = stage.names().clone();
+    let format = config.camera.pixel_format.wire();
+    let (width, height) = (config.camera.width_px, config.camera.height_px);
+    let stride = width as usize * format.bytes_per_pixel();
+    let frame_bytes = config.max_frame_bytes();
+
+    let frames_service = open_frames_service(stage.node(), &names.frames())?;
+    let publisher = frames_service
+        .publisher_builder()
+        .initial_max_slice_len(frame_bytes)
+        .allocation_strategy(AllocationStrategy::Static)
+        .max_loaned_samples(2)
+        .create()
+        .map_err(|e| Fatal::runtime(format!("create frame publisher on {}: {e:?}", names.frames())))?;
+    let truth_publisher = stage.publisher::<GroundTruth>(&names.ground_truth())?;
+    let wakeup = stage.wakeup_notifier(&names.frames())?;
+
+    println!(
+        "glide-camera: {} -> {} ({}x{} {:?}, {} Hz)",
+        source.describe(),
+        names.frames(),
+        width,
+        height,
+        format,
+        config.camera.fps_hz
+    );
+
+    let period = Duration::from_secs_f64(1.0 / config.camera.fps_hz);
+    let start_ns = monotonic_now_ns();
+    let mut counters = HealthCounters::default();
+    let mut index: u64 = 0;
+    let mut last_ns = start_ns;
+    loop {
+        if max_frames.is_some_and(|m| index >= m) {
+            break;
+        }
+        if !source.self_paced() {
+            let due_ns = start_ns + (index as f64 * period.as_nanos() as f64) as u64;
+            let now = monotonic_now_ns();
+            if due_ns > now && stage.wait(Duration::from_nanos(due_ns - now)) == Flow::Stop {
+                break;
+            }
+        }
+        if stage.poll_stop() == Flow::Stop {
+            break;
+        }
+
+        let mut sample = match publisher.loan_slice_uninit(frame_bytes) {
+            Ok(s) => s,
+            Err(e) => {
+                counters.dropped += 1;
+                eprintln!("glide-camera: no free frame sample ({e:?}); frame {index} dropped");
+                index += 1;
+                stage.beat(counters);
+                continue;
+            }
+        };
+        let payload = sample.payload_mut();
+        let data_ptr = payload.as_ptr().cast::<u8>();
+        // SAFETY: u8 has no invalid bit patterns and MaybeUninit<u8> has u8's layout; every
+        // byte of the frame is written by the source below (the frame has no row padding)
+        // before `assume_init`, and a sample whose grab failed is dropped unsent.
+        let bytes: &mut [u8] = unsafe { std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len()) };
+        let grab = {
+            let mut view = mats::view_mut(bytes, width, height, format, stride).map_err(Fatal::runtime)?;
+            let grab = source.grab(index, &mut view, format);
+            if grab.is_ok() && !mats::still_views(&view, data_ptr, width, height, format) {
+                counters.dropped += 1;
+                eprintln!("glide-camera: OpenCV reallocated the frame instead of writing into shared memory; frame {index} dropped");
+                index += 1;
+                continue;
+            }
+            grab
+        };
+        let grab = match grab {
+            Ok(g) => g,
+            Err(e) => return Err(Fatal::runtime(e)),
+        };
+        let truth = match grab {
+            Grab::Ended => {
+                println!("glide-camera: the input ended after {index} frames");
+                break;
+            }
+            Grab::Frame(truth) => truth,
+        };
+        let capture_ns = monotonic_now_ns();
+        let seq = index + 1;
+        *sample.user_header_mut() = FrameHeader {
+            stamp: Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() },
+            width_px: width,
+            height_px: height,
+            row_stride_bytes: stride as u32,
+            pixel_format: format as u32,
+            payload_len_bytes: frame_bytes as u64,
+        };
+        // SAFETY: every byte was written by the source (see above).
+        let sample = unsafe { sample.assume_init() };
+        if let Err(e) = sample.send() {
+            counters.dropped += 1;
+            eprintln!("glide-camera: sending frame {seq} failed: {e:?}");
+        } else {
+            counters.processed += 1;
+            counters.succeeded += 1;
+        }
+        if let Some(mut truth) = truth {
+            truth.stamp = Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: monotonic_now_ns(), ..Stamp::default() };
+            if let Ok(s) = truth_publisher.loan_uninit() {
+                let _ = s.write_payload(truth).send();
+            }
+        }
+        let _ = wakeup.notify();
+        stage.beat(counters);
+        last_ns = capture_ns;
+        index += 1;
+    }
+    Ok(CameraSummary {
+        frames: counters.processed,
+        dropped: counters.dropped,
+        elapsed_s: last_ns.saturating_sub(start_ns) as f64 * 1e-9,
+    })
+}

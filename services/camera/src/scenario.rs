@@ -1,0 +1,315 @@
+//! Scenario files (`config/scenarios/<name>.toml`): what the simulated hand does — its path,
+//! the orientation the wearable holds its marker at, when it is occluded — and the image
+//! effects of the simulated webcam.
+//!
+//! ```toml
+//! description = "the hand crosses the robot's path"
+//! loop_path = true               # start again after the last keyframe
+//!
+//! [image]
+//! background_gray = 140          # 0-255
+//! noise_sigma = 2.0              # per-pixel Gaussian noise, grey levels
+//! blur_sigma_px = 0.6            # Gaussian blur (focus, motion), pixels
+//! clutter_rectangles = 0         # static dark and bright rectangles on the table
+//!
+//! [[keyframe]]                   # linear interpolation between keyframes
+//! t_s = 0.0
+//! marker_in_base_m = [0.6, 0.3, 0.2]
+//! inclination_x_rad = 0.349      # about the camera x axis (the wearable's 20 deg target)
+//! inclination_y_rad = 0.698      # about the camera y axis (40 deg)
+//! roll_rad = 0.0                 # about the marker's own normal
+//!
+//! [[occlusion]]                  # marker hidden from start_s to end_s (scenario time)
+//! start_s = 4.0
+//! end_s = 5.5
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+/// A scenario that cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("cannot read scenario {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// Not TOML, or not the schema.
+    #[error("scenario {path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The parser's message.
+        message: String,
+    },
+    /// A value that cannot work.
+    #[error("scenario {path}: field `{field}` is {found}; expected {expected}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// The field.
+        field: String,
+        /// The value.
+        found: String,
+        /// What it must be.
+        expected: String,
+    },
+}
+
+fn default_background() -> u8 {
+    140
+}
+fn default_true() -> bool {
+    true
+}
+
+/// `[image]`: what the simulated webcam does to the picture.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageEffects {
+    /// Grey level of the table, 0–255.
+    #[serde(default = "default_background")]
+    pub background_gray: u8,
+    /// Standard deviation of the per-pixel noise, grey levels.
+    #[serde(default)]
+    pub noise_sigma: f64,
+    /// Standard deviation of the Gaussian blur, pixels (0: none).
+    #[serde(default)]
+    pub blur_sigma_px: f64,
+    /// Static rectangles on the table that a detector must reject.
+    #[serde(default)]
+    pub clutter_rectangles: u32,
+}
+
+impl Default for ImageEffects {
+    fn default() -> Self {
+        Self {
+            background_gray: default_background(),
+            noise_sigma: 0.0,
+            blur_sigma_px: 0.0,
+            clutter_rectangles: 0,
+        }
+    }
+}
+
+/// `[[keyframe]]`: where the hand marker is at `t_s`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Keyframe {
+    /// Scenario time, seconds.
+    pub t_s: f64,
+    /// The marker's centre, base frame, metres.
+    pub marker_in_base_m: [f64; 3],
+    /// Inclination of the marker's face about the camera x axis, radians.
+    pub inclination_x_rad: f64,
+    /// Inclination about the camera y axis, radians.
+    pub inclination_y_rad: f64,
+    /// Rotation about the marker's own normal, radians.
+    #[serde(default)]
+    pub roll_rad: f64,
+}
+
+/// `[[occlusion]]`: the marker is hidden in `[start_s, end_s)`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Occlusion {
+    /// Start, scenario seconds.
+    pub start_s: f64,
+    /// End, scenario seconds.
+    pub end_s: f64,
+}
+
+/// A whole scenario.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// What it shows.
+    pub description: String,
+    /// Start again after the last keyframe (occlusions repeat with it).
+    #[serde(default = "default_true")]
+    pub loop_path: bool,
+    /// The webcam's image effects.
+    #[serde(default)]
+    pub image: ImageEffects,
+    /// The hand path.
+    #[serde(rename = "keyframe")]
+    pub keyframes: Vec<Keyframe>,
+    /// When the marker is hidden.
+    #[serde(default, rename = "occlusion")]
+    pub occlusions: Vec<Occlusion>,
+}
+
+/// The hand marker at one instant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandMarkerState {
+    /// Marker centre, base frame, metres.
+    pub marker_in_base_m: [f64; 3],
+    /// Inclination about the camera x axis, radians.
+    pub inclination_x_rad: f64,
+    /// Inclination about the camera y axis, radians.
+    pub inclination_y_rad: f64,
+    /// Roll about the marker normal, radians.
+    pub roll_rad: f64,
+    /// Hidden by an occlusion.
+    pub occluded: bool,
+}
+
+impl Scenario {
+    /// Finds a scenario by name in `dir` (`<dir>/<name>.toml`), or takes `name_or_path` as a
+    /// path when it names a file.
+    pub fn resolve(name_or_path: &str, dir: &Path) -> PathBuf {
+        let as_path = Path::new(name_or_path);
+        if as_path.extension().is_some_and(|e| e == "toml") || as_path.components().count() > 1 {
+            as_path.to_owned()
+        } else {
+            dir.join(format!("{name_or_path}.toml"))
+        }
+    }
+
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::parse(&text, path)
+    }
+
+    /// Parses and validates scenario text as if read from `path`.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let scenario: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
+        let invalid = |field: String, found: String, expected: &str| ScenarioError::Invalid {
+            path: path.to_owned(),
+            field,
+            found,
+            expected: expected.to_owned(),
+        };
+        if scenario.keyframes.is_empty() {
+            return Err(invalid("keyframe".into(), "empty".into(), "at least one [[keyframe]]"));
+        }
+        let mut last_t = f64::NEG_INFINITY;
+        for (i, k) in scenario.keyframes.iter().enumerate() {
+            let numbers = [k.t_s, k.inclination_x_rad, k.inclination_y_rad, k.roll_rad];
+            if numbers.iter().chain(k.marker_in_base_m.iter()).any(|v| !v.is_finite()) {
+                return Err(invalid(format!("keyframe[{i}]"), "a non-finite number".into(), "finite numbers"));
+            }
+            if i == 0 && k.t_s != 0.0 {
+                return Err(invalid("keyframe[0].t_s".into(), k.t_s.to_string(), "0 (the path starts at t = 0)"));
+            }
+            if k.t_s <= last_t {
+                return Err(invalid(format!("keyframe[{i}].t_s"), k.t_s.to_string(), "a time later than the keyframe before"));
+            }
+            for (name, v) in [("inclination_x_rad", k.inclination_x_rad), ("inclination_y_rad", k.inclination_y_rad)] {
+                if v.abs() >= std::f64::consts::FRAC_PI_2 {
+                    return Err(invalid(format!("keyframe[{i}].{name}"), v.to_string(), "less than pi/2 in magnitude (the face must look towards the camera)"));
+                }
+            }
+            last_t = k.t_s;
+        }
+        for (i, o) in scenario.occlusions.iter().enumerate() {
+            if !(o.start_s.is_finite() && o.end_s.is_finite() && o.start_s >= 0.0 && o.end_s > o.start_s) {
+                return Err(invalid(format!("occlusion[{i}]"), format!("[{}, {})", o.start_s, o.end_s), "0 <= start_s < end_s"));
+            }
+        }
+        let fx = &scenario.image;
+        if !(fx.noise_sigma.is_finite() && (0.0..=50.0).contains(&fx.noise_sigma)) {
+            return Err(invalid("image.noise_sigma".into(), fx.noise_sigma.to_string(), "0 to 50 grey levels"));
+        }
+        if !(fx.blur_sigma_px.is_finite() && (0.0..=10.0).contains(&fx.blur_sigma_px)) {
+            return Err(invalid("image.blur_sigma_px".into(), fx.blur_sigma_px.to_string(), "0 to 10 pixels"));
+        }
+        if fx.clutter_rectangles > 200 {
+            return Err(invalid("image.clutter_rectangles".into(), fx.clutter_rectangles.to_string(), "at most 200"));
+        }
+        Ok(scenario)
+    }
+
+    /// Length of one pass of the path, seconds.
+    pub fn period_s(&self) -> f64 {
+        self.keyframes.last().map_or(0.0, |k| k.t_s)
+    }
+
+    /// The hand marker at scenario time `t_s` (≥ 0).
+    pub fn at(&self, t_s: f64) -> HandMarkerState {
+        let period = self.period_s();
+        let t = if self.loop_path && period > 0.0 { t_s.rem_euclid(period) } else { t_s.min(period) };
+        let frames = &self.keyframes;
+        let i = frames.partition_point(|k| k.t_s <= t).saturating_sub(1);
+        let a = frames[i];
+        let b = frames.get(i + 1).copied().unwrap_or(a);
+        let w = if b.t_s > a.t_s { ((t - a.t_s) / (b.t_s - a.t_s)).clamp(0.0, 1.0) } else { 0.0 };
+        let lerp = |x: f64, y: f64| x + (y - x) * w;
+        HandMarkerState {
+            marker_in_base_m: [
+                lerp(a.marker_in_base_m[0], b.marker_in_base_m[0]),
+                lerp(a.marker_in_base_m[1], b.marker_in_base_m[1]),
+                lerp(a.marker_in_base_m[2], b.marker_in_base_m[2]),
+            ],
+            inclination_x_rad: lerp(a.inclination_x_rad, b.inclination_x_rad),
+            inclination_y_rad: lerp(a.inclination_y_rad, b.inclination_y_rad),
+            roll_rad: lerp(a.roll_rad, b.roll_rad),
+            occluded: self.occlusions.iter().any(|o| t >= o.start_s && t < o.end_s),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TWO: &str = "description = \"t\"\n[[keyframe]]\nt_s = 0.0\nmarker_in_base_m = [0.0, 0.0, 0.0]\ninclination_x_rad = 0.0\ninclination_y_rad = 0.0\n[[keyframe]]\nt_s = 2.0\nmarker_in_base_m = [1.0, 2.0, 0.0]\ninclination_x_rad = 0.2\ninclination_y_rad = 0.4\n[[occlusion]]\nstart_s = 1.0\nend_s = 1.5\n";
+
+    #[test]
+    fn interpolates_loops_and_occludes() {
+        let s = Scenario::parse(TWO, Path::new("two.toml")).expect("valid");
+        let mid = s.at(1.0);
+        assert_eq!(mid.marker_in_base_m, [0.5, 1.0, 0.0]);
+        assert!((mid.inclination_y_rad - 0.2).abs() < 1e-12);
+        assert!(mid.occluded);
+        assert!(!s.at(1.5).occluded);
+        // Looped: t = 2.5 is t = 0.5 of the next pass.
+        assert_eq!(s.at(2.5).marker_in_base_m, [0.25, 0.5, 0.0]);
+        assert!(s.at(3.2).occluded);
+    }
+
+    #[test]
+    fn holds_the_last_keyframe_without_loop() {
+        let s = Scenario::parse(&format!("loop_path = false\n{TWO}"), Path::new("x.toml")).expect("valid");
+        assert_eq!(s.at(10.0).marker_in_base_m, [1.0, 2.0, 0.0]);
+    }
+
+    #[test]
+    fn bad_scenarios_name_the_field() {
+        let bad = TWO.replace("t_s = 2.0", "t_s = 0.0");
+        let err = Scenario::parse(&bad, Path::new("bad.toml")).expect_err("refused");
+        assert!(err.to_string().contains("keyframe[1].t_s"), "{err}");
+        let bad = TWO.replace("end_s = 1.5", "end_s = 0.5");
+        let err = Scenario::parse(&bad, Path::new("bad.toml")).expect_err("refused");
+        assert!(err.to_string().contains("occlusion[0]"), "{err}");
+        let err = Scenario::parse("description = \"x\"\n", Path::new("bad.toml")).expect_err("refused");
+        assert!(err.to_string().contains("keyframe"), "{err}");
+    }
+
+    #[test]
+    fn shipped_scenarios_are_valid() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
+        let mut count = 0;
+        for entry in std::fs::read_dir(&dir).expect("scenarios folder") {
+            let path = entry.expect("entry").path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                Scenario::load(&path).unwrap_or_else(|e| panic!("{e}"));
+                count += 1;
+            }
+        }
+        assert!(count >= 1);
+        assert_eq!(Scenario::resolve("collaborative-task", &dir), dir.join("collaborative-task.toml"));
+    }
+}

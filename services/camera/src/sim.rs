@@ -1,0 +1,103 @@
+//! The simulated workcell as the camera sees it: the reference marker fixed on the table, the
+//! wearable's marker following the scenario's hand path at the orientation the wearable holds
+//! it, a camera at a known pose. It renders frames and knows the truth about each.
+
+use nalgebra::{Point3, Translation3, Vector3};
+
+use glide_runtime::config::MarkersConfig;
+use glide_vision::pose::{self, Pose};
+use glide_vision::CameraIntrinsics;
+use ipc_types::{GroundTruth, PixelFormat};
+use opencv::core::ToOutputArray;
+use opencv::prelude::MatTraitConst;
+
+use crate::render::{MarkerInView, RenderError, Renderer};
+use crate::scenario::{HandMarkerState, Scenario};
+
+/// The simulated workcell.
+pub struct SimWorkcell {
+    renderer: Renderer,
+    scenario: Scenario,
+    camera_in_base: Pose,
+    reference_in_base: Pose,
+    markers: MarkersConfig,
+}
+
+impl SimWorkcell {
+    /// A workcell seen by a camera with `intrinsics` at `camera_in_base`.
+    pub fn new(
+        intrinsics: &CameraIntrinsics,
+        camera_in_base: Pose,
+        markers: &MarkersConfig,
+        scenario: Scenario,
+        seed: u64,
+    ) -> Result<Self, RenderError> {
+        let renderer = Renderer::new(
+            intrinsics,
+            markers.dictionary,
+            &[markers.reference.id, markers.hand.id],
+            &scenario.image,
+            seed,
+        )?;
+        let reference_in_base = Pose::from_parts(
+            Translation3::from(Vector3::from(markers.reference.position_base_m)),
+            pose::rotation_from_rpy(markers.reference.rpy_base_rad),
+        );
+        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone() })
+    }
+
+    /// The camera's true pose in the base frame.
+    pub fn camera_in_base(&self) -> Pose {
+        self.camera_in_base
+    }
+
+    /// The hand marker's pose in the camera frame at scenario time `t_s`, with its state.
+    pub fn hand_marker_at(&self, t_s: f64) -> (Pose, HandMarkerState) {
+        let state = self.scenario.at(t_s);
+        let position_cam = self.camera_in_base.inverse() * Point3::from(state.marker_in_base_m);
+        let rotation_cam =
+            pose::marker_rotation_from_inclinations(state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
+        (Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam), state)
+    }
+
+    /// Renders the frame at scenario time `t_s` into `out` and returns what it shows (the
+    /// stamp is left for the caller to fill in).
+    pub fn render_at(
+        &mut self,
+        t_s: f64,
+        out: &mut (impl ToOutputArray + MatTraitConst),
+        format: PixelFormat,
+    ) -> Result<GroundTruth, RenderError> {
+        let (hand_in_cam, state) = self.hand_marker_at(t_s);
+        let reference_in_cam = self.camera_in_base.inverse() * self.reference_in_base;
+        let markers = [
+            MarkerInView {
+                id: self.markers.reference.id,
+                side_m: self.markers.reference.side_m,
+                marker_in_cam: reference_in_cam,
+                occluded: false,
+            },
+            MarkerInView {
+                id: self.markers.hand.id,
+                side_m: self.markers.hand.side_m,
+                marker_in_cam: hand_in_cam,
+                occluded: state.occluded,
+            },
+        ];
+        let visible = self.renderer.render(&markers, out, format)?;
+        let hand_in_base = self.camera_in_base * hand_in_cam;
+        let hand_point = hand_in_base * Point3::from(self.markers.hand.hand_offset_marker_m);
+        let (ix, iy) = pose::inclinations(&hand_in_cam.rotation);
+        Ok(GroundTruth {
+            hand_marker_visible: u8::from(visible & 0b10 != 0),
+            hand_marker_in_cam_m: pose::position(&hand_in_cam),
+            hand_marker_rotation_cam: pose::rodrigues(&hand_in_cam.rotation),
+            hand_in_base_m: hand_point.coords.into(),
+            inclination_x_rad: ix,
+            inclination_y_rad: iy,
+            camera_in_base_m: pose::position(&self.camera_in_base),
+            camera_rotation_base: pose::rodrigues(&self.camera_in_base.rotation),
+            ..GroundTruth::default()
+        })
+    }
+}

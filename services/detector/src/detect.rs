@@ -1,0 +1,277 @@
+//! ArUco detection and IPPE pose estimation on one grey image: OpenCV finds the markers, the
+//! corners are refined (edge lines by default), and `solvePnPGeneric` with `IPPE_SQUARE`
+//! returns both pose solutions with their reprojection errors.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use opencv::core::{self, Mat, Point2d, Point2f, Point3d, Ptr, Size, TermCriteria, Vector};
+use opencv::prelude::*;
+use opencv::{aruco, calib3d, imgproc};
+
+use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_vision::{CameraIntrinsics, mats};
+
+use crate::ambiguity::PoseCandidate;
+use crate::refine::{self, EdgePoints, EdgeRefineParams, GrayImage};
+
+/// Most markers handled in one frame (the rest are ignored).
+pub const MAX_MARKERS: usize = 16;
+
+/// One marker found in a frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MarkerDetection {
+    /// Its id.
+    pub id: u32,
+    /// Refined corners in OpenCV's order (top-left, top-right, bottom-right, bottom-left of
+    /// the marker), image pixels (undistorted ones when edge lines refined them on a camera
+    /// with lens distortion).
+    pub corners_px: [(f64, f64); 4],
+    /// Mean side length, pixels.
+    pub size_px: f64,
+    /// The corners were refined by the configured method (false: it failed, contour corners
+    /// used).
+    pub refined: bool,
+    /// The pose solutions (one or two are valid, see `candidate_count`).
+    pub candidates: [PoseCandidate; 2],
+    /// How many of `candidates` are valid (0 when no pose could be computed).
+    pub candidate_count: usize,
+}
+
+impl MarkerDetection {
+    /// The valid pose candidates.
+    pub fn candidates(&self) -> &[PoseCandidate] {
+        &self.candidates[..self.candidate_count]
+    }
+}
+
+/// Detects markers of one dictionary with one camera.
+pub struct MarkerDetector {
+    dictionary: Ptr<aruco::Dictionary>,
+    parameters: Ptr<aruco::DetectorParameters>,
+    refinement: CornerRefinement,
+    edge_params: EdgeRefineParams,
+    intrinsics: CameraIntrinsics,
+    camera_matrix: Mat,
+    distortion: Mat,
+    no_distortion: Mat,
+    corners: Vector<Vector<Point2f>>,
+    ids: Vector<i32>,
+    rejected: Vector<Vector<Point2f>>,
+    edges: EdgePoints,
+    object_points: Vector<Point3d>,
+    image_points: Vector<Point2d>,
+    rvecs: Vector<Mat>,
+    tvecs: Vector<Mat>,
+    errors: Mat,
+    subpix: Vector<Point2f>,
+}
+
+/// OpenCV failed.
+#[derive(Debug, thiserror::Error)]
+#[error("OpenCV: {0}")]
+pub struct DetectError(#[from] pub opencv::Error);
+
+impl MarkerDetector {
+    /// A detector for `dictionary` seen through `intrinsics`.
+    pub fn new(dictionary: ArucoDictionary, refinement: CornerRefinement, intrinsics: &CameraIntrinsics) -> Result<Self, DetectError> {
+        let mut parameters = aruco::DetectorParameters::create()?;
+        // Our refinement (or cornerSubPix below) runs on the marker region only; OpenCV's
+        // built-in refinement would run first for nothing.
+        parameters.set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
+        let k = intrinsics.camera_matrix();
+        let camera_matrix = Mat::from_slice_2d(&[[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]])?;
+        let distortion = if intrinsics.distortion.is_empty() {
+            Mat::from_slice(&[0.0f64; 5])?.try_clone()?
+        } else {
+            Mat::from_slice(&intrinsics.distortion)?.try_clone()?
+        };
+        Ok(Self {
+            dictionary: mats::dictionary(dictionary)?,
+            parameters,
+            refinement,
+            edge_params: EdgeRefineParams::new(dictionary.bits()),
+            intrinsics: intrinsics.clone(),
+            camera_matrix,
+            distortion,
+            no_distortion: Mat::from_slice(&[0.0f64; 5])?.try_clone()?,
+            corners: Vector::new(),
+            ids: Vector::new(),
+            rejected: Vector::new(),
+            edges: EdgePoints::default(),
+            object_points: Vector::with_capacity(4),
+            image_points: Vector::with_capacity(4),
+            rvecs: Vector::new(),
+            tvecs: Vector::new(),
+            errors: Mat::default(),
+            subpix: Vector::with_capacity(4),
+        })
+    }
+
+    /// The camera this detector assumes.
+    pub fn intrinsics(&self) -> &CameraIntrinsics {
+        &self.intrinsics
+    }
+
+    /// Finds markers in the grey image `gray` and estimates the pose of each whose side
+    /// `side_of(id)` knows (metres); others are skipped. Detections go into `out` (cleared
+    /// first; at most [`MAX_MARKERS`]).
+    pub fn detect(
+        &mut self,
+        gray: &(impl MatTraitConst + core::ToInputArray),
+        side_of: impl Fn(u32) -> Option<f64>,
+        out: &mut Vec<MarkerDetection>,
+    ) -> Result<(), DetectError> {
+        out.clear();
+        aruco::detect_markers(gray, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+        let stride = gray.mat_step().get(0).copied().unwrap_or(0);
+        let image = match gray.data_bytes() {
+            Ok(data) if gray.typ() == core::CV_8UC1 => {
+                Some(GrayImage { data, width: gray.cols() as usize, height: gray.rows() as usize, stride })
+            }
+            _ => None,
+        };
+        for i in 0..self.ids.len().min(MAX_MARKERS) {
+            let id = self.ids.get(i)?;
+            let Ok(id) = u32::try_from(id) else { continue };
+            let Some(side_m) = side_of(id) else { continue };
+            let raw = self.corners.get(i)?;
+            if raw.len() != 4 {
+                continue;
+            }
+            let mut corners = [(0.0, 0.0); 4];
+            for (k, c) in corners.iter_mut().enumerate() {
+                let p = raw.get(k)?;
+                *c = (p.x as f64, p.y as f64);
+            }
+            let (refined_corners, refined, undistorted) = match (self.refinement, image) {
+                (CornerRefinement::EdgeLines, Some(img)) => self.refine_edges(&img, &corners)?,
+                (CornerRefinement::Subpix, _) => (self.refine_subpix(gray, &raw)?, true, false),
+                _ => (corners, false, false),
+            };
+            let final_corners = if refined { refined_corners } else { corners };
+            let size_px = (0..4)
+                .map(|k| {
+                    let (a, b) = (final_corners[k], final_corners[(k + 1) % 4]);
+                    (a.0 - b.0).hypot(a.1 - b.1)
+                })
+                .sum::<f64>()
+                / 4.0;
+            let mut detection = MarkerDetection {
+                id,
+                corners_px: final_corners,
+                size_px,
+                refined,
+                candidates: [PoseCandidate { rotation: UnitQuaternion::identity(), translation: Vector3::zeros(), error_px: f64::INFINITY }; 2],
+                candidate_count: 0,
+            };
+            let pose_corners = if refined && undistorted { refined_corners } else { final_corners };
+            self.solve(&pose_corners, side_m, refined && undistorted, &mut detection)?;
+            out.push(detection);
+        }
+        Ok(())
+    }
+
+    /// Edge-line refinement. Returns the corners, whether it worked, and whether they are in
+    /// undistorted pixel coordinates (when the camera has distortion, the edge points are
+    /// undistorted before the lines are fitted, since edges are straight only there).
+    fn refine_edges(&mut self, image: &GrayImage<'_>, corners: &[(f64, f64); 4]) -> Result<([(f64, f64); 4], bool, bool), DetectError> {
+        if !refine::find_edge_points(image, corners, &self.edge_params, &mut self.edges) {
+            return Ok((*corners, false, false));
+        }
+        let distorted = self.intrinsics.distortion.iter().any(|d| *d != 0.0);
+        if distorted {
+            for k in 0..4 {
+                let side = self.edges.side_mut(k);
+                if side.is_empty() {
+                    continue;
+                }
+                let src: Vector<Point2d> = side.iter().map(|(x, y)| Point2d::new(*x, *y)).collect();
+                let mut dst: Vector<Point2d> = Vector::new();
+                calib3d::undistort_points(&src, &mut dst, &self.camera_matrix, &self.distortion, &core::no_array(), &self.camera_matrix)?;
+                for (p, q) in side.iter_mut().zip(dst.iter()) {
+                    *p = (q.x, q.y);
+                }
+            }
+        }
+        match refine::corners_from_edges(&self.edges, self.edge_params.min_points) {
+            Some(refined) => {
+                // Distorted coordinates can move further; otherwise a refined corner must stay
+                // near the contour corner, or the fit latched onto something else.
+                let cell = corners_side(corners) / (self.edge_params.bits as f64 + 2.0);
+                let limit = (0.5 * cell).max(2.0);
+                let sane = distorted
+                    || (0..4).all(|k| (refined[k].0 - corners[k].0).hypot(refined[k].1 - corners[k].1) <= limit);
+                Ok(if sane { (refined, true, distorted) } else { (*corners, false, false) })
+            }
+            None => Ok((*corners, false, false)),
+        }
+    }
+
+    fn refine_subpix(&mut self, gray: &(impl MatTraitConst + core::ToInputArray), raw: &Vector<Point2f>) -> Result<[(f64, f64); 4], DetectError> {
+        self.subpix.clear();
+        for p in raw.iter() {
+            self.subpix.push(p);
+        }
+        let criteria = TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 30, 0.01)?;
+        imgproc::corner_sub_pix(gray, &mut self.subpix, Size::new(5, 5), Size::new(-1, -1), criteria)?;
+        let mut out = [(0.0, 0.0); 4];
+        for (k, c) in out.iter_mut().enumerate() {
+            let p = self.subpix.get(k)?;
+            *c = (p.x as f64, p.y as f64);
+        }
+        Ok(out)
+    }
+
+    /// Both IPPE solutions with their RMS reprojection errors.
+    fn solve(&mut self, corners: &[(f64, f64); 4], side_m: f64, undistorted: bool, detection: &mut MarkerDetection) -> Result<(), DetectError> {
+        let h = side_m / 2.0;
+        self.object_points.clear();
+        for (x, y) in [(-h, h), (h, h), (h, -h), (-h, -h)] {
+            self.object_points.push(Point3d::new(x, y, 0.0));
+        }
+        self.image_points.clear();
+        for (x, y) in corners {
+            self.image_points.push(Point2d::new(*x, *y));
+        }
+        let distortion = if undistorted { &self.no_distortion } else { &self.distortion };
+        let solutions = calib3d::solve_pnp_generic(
+            &self.object_points,
+            &self.image_points,
+            &self.camera_matrix,
+            distortion,
+            &mut self.rvecs,
+            &mut self.tvecs,
+            false,
+            calib3d::SolvePnPMethod::SOLVEPNP_IPPE_SQUARE,
+            &Mat::default(),
+            &Mat::default(),
+            &mut self.errors,
+        )?;
+        let n = (solutions.max(0) as usize).min(2).min(self.rvecs.len()).min(self.tvecs.len());
+        let mut count = 0;
+        for s in 0..n {
+            let (rvec, tvec) = (self.rvecs.get(s)?, self.tvecs.get(s)?);
+            let r = vec3(&rvec)?;
+            let t = vec3(&tvec)?;
+            let error_px = if self.errors.total() > s { *self.errors.at::<f64>(s as i32)? } else { f64::INFINITY };
+            if r.iter().chain(t.iter()).any(|v| !v.is_finite()) || !error_px.is_finite() || t[2] <= 0.0 {
+                continue;
+            }
+            detection.candidates[count] = PoseCandidate {
+                rotation: UnitQuaternion::from_scaled_axis(Vector3::from(r)),
+                translation: Vector3::from(t),
+                error_px,
+            };
+            count += 1;
+        }
+        detection.candidate_count = count;
+        Ok(())
+    }
+}
+
+fn corners_side(c: &[(f64, f64); 4]) -> f64 {
+    (0..4).map(|k| (c[k].0 - c[(k + 1) % 4].0).hypot(c[k].1 - c[(k + 1) % 4].1)).sum::<f64>() / 4.0
+}
+
+fn vec3(m: &Mat) -> opencv::Result<[f64; 3]> {
+    Ok([*m.at::<f64>(0)?, *m.at::<f64>(1)?, *m.at::<f64>(2)?])
+}

@@ -1,0 +1,16 @@
+//! The detector stage: finds the wearable's ArUco marker in each frame, estimates its pose,
+//! and publishes a [`ipc_types::HandObservation`] for every frame, visible or not.
+//!
+//! - [`refine`]: edge-line corner refinement (pure Rust, unbiased under blur);
+//! - [`ambiguity`]: choosing between the two IPPE pose solutions, with continuity;
+//! - [`detect`]: OpenCV detection and `solvePnPGeneric` (IPPE_SQUARE);
+//! - [`observe`]: the hand observation in the camera and base frames;
+//! - [`track`]: offline tracking of recordings into JSON lines;
+//! - [`run`]: the stage loop wiring it to its services.
+
+pub mod ambiguity;
+pub mod detect;
+pub mod observe;
+pub mod refine;
+pub mod run;
+pub mod track;

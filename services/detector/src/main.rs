@@ -1,0 +1,93 @@
+//! `glide-detector`: the detector stage (`run`, the default) and offline tracking (`track`).
+//! See the crate docs of `glide_detector`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_detector::track::{self, TrackError, TrackOptions};
+
+/// The detector stage of the ArUcoGlide pipeline, and offline marker tracking.
+#[derive(Parser)]
+#[command(version, about)]
+struct Args {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Stop after this many frames (the stage).
+    #[arg(long)]
+    frames: Option<u64>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the detector stage (the default).
+    Run,
+    /// Track every marker of a dictionary in a video file or image folder into JSON lines.
+    Track {
+        /// A video file, or a folder of images (taken in name order).
+        #[arg(long)]
+        input: PathBuf,
+        /// Camera calibration: OpenCV calibration YAML or ROS camera_info YAML.
+        #[arg(long)]
+        calibration: PathBuf,
+        /// ArUco dictionary, e.g. DICT_4X4_50.
+        #[arg(long, value_parser = track::parse_dictionary)]
+        dictionary: ArucoDictionary,
+        /// Marker side length, metres.
+        #[arg(long)]
+        marker_length: f64,
+        /// Output file, one JSON object per input frame.
+        #[arg(long)]
+        output: PathBuf,
+        /// Corner refinement: edge-lines, subpix or none.
+        #[arg(long, default_value = "edge-lines", value_parser = parse_refinement)]
+        corner_refinement: CornerRefinement,
+    },
+}
+
+fn parse_refinement(name: &str) -> Result<CornerRefinement, String> {
+    match name {
+        "edge-lines" => Ok(CornerRefinement::EdgeLines),
+        "subpix" => Ok(CornerRefinement::Subpix),
+        "none" => Ok(CornerRefinement::None),
+        other => Err(format!("unknown corner refinement '{other}'; expected edge-lines, subpix or none")),
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    exit_on_error("glide-detector", run(args))
+}
+
+fn run(args: Args) -> Result<(), Fatal> {
+    match args.command {
+        None | Some(Command::Run) => {
+            let config = args.common.load(None)?;
+            let s = glide_detector::run::run(&config, args.frames)?;
+            println!(
+                "glide-detector: summary frames={} visible={} dropped={} rejected={}",
+                s.frames, s.visible, s.dropped, s.rejected
+            );
+            Ok(())
+        }
+        Some(Command::Track { input, calibration, dictionary, marker_length, output, corner_refinement }) => {
+            let options = TrackOptions { input, calibration, dictionary, marker_length_m: marker_length, output, corner_refinement };
+            track::check_output(&options.output).map_err(Fatal::bad_input)?;
+            let summary = track::track(&options).map_err(|e| match e {
+                TrackError::Detect(_) | TrackError::OpenCv(_) => Fatal::runtime(e),
+                other => Fatal::bad_input(other),
+            })?;
+            println!(
+                "glide-detector: tracked {} frames, markers in {} -> {}",
+                summary.frames,
+                summary.frames_with_markers,
+                options.output.display()
+            );
+            Ok(())
+        }
+    }
+}

@@ -1,0 +1,185 @@
+//! The detector stage's loop: woken by the camera's frame event (or its heartbeat interval),
+//! it takes the newest frame in place from shared memory, observes the hand, and publishes
+//! the observation. Older frames still queued are skipped (counted as dropped): the newest
+//! frame is the one that matters for safety.
+
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+use opencv::core::Mat;
+use opencv::imgproc;
+
+use glide_runtime::config::WorkcellConfig;
+use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_frames_service};
+use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use glide_vision::{CameraIntrinsics, Extrinsics, mats};
+use ipc_types::{HandObservation, ObservationStatus, PixelFormat, Stamp, StageId, monotonic_now_ns};
+
+use crate::observe::HandObserver;
+
+/// What a finished run did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DetectorSummary {
+    /// Frames observed.
+    pub frames: u64,
+    /// Frames in which the hand marker was visible.
+    pub visible: u64,
+    /// Frames skipped (a newer one was waiting) or rejected (bad header).
+    pub dropped: u64,
+    /// Frames whose header disagreed with their payload.
+    pub rejected: u64,
+}
+
+/// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
+pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorSummary, Fatal> {
+    let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)
+        .map_err(Fatal::bad_input)?;
+    let extrinsics = Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
+    let mut observer = HandObserver::new(
+        config.markers.dictionary,
+        &config.markers.hand,
+        &config.detector,
+        &intrinsics,
+        extrinsics.camera_in_base(),
+    )
+    .map_err(Fatal::runtime)?;
+
+    let mut stage = Stage::start(StageId::Detector, &config.instance, config.stages.detector)?;
+    let names = stage.names().clone();
+    let frames_service = open_frames_service(stage.node(), &names.frames())?;
+    let subscriber = frames_service
+        .subscriber_builder()
+        .buffer_size(SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| Fatal::runtime(format!("create frame subscriber on {}: {e:?}", names.frames())))?;
+    let hand_publisher = stage.publisher::<HandObservation>(&names.hand())?;
+    let hand_wakeup = stage.wakeup_notifier(&names.hand())?;
+    let frames_listener = stage.wakeup_listener(&names.frames())?;
+
+    let waitset = WaitSetBuilder::new()
+        .create::<Ipc>()
+        .map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
+    let frame_guard = waitset
+        .attach_notification(&frames_listener)
+        .map_err(|e| Fatal::runtime(format!("attach frame listener: {e:?}")))?;
+    let tick_guard = waitset
+        .attach_interval(Duration::from_secs_f64(config.stages.detector.heartbeat_period_s))
+        .map_err(|e| Fatal::runtime(format!("attach heartbeat interval: {e:?}")))?;
+
+    println!(
+        "glide-detector: {} -> {} (marker {} of {}, {} m, corners {:?})",
+        names.frames(),
+        names.hand(),
+        config.markers.hand.id,
+        config.markers.dictionary.name(),
+        config.markers.hand.side_m,
+        config.detector.corner_refinement
+    );
+
+    let mut summary = DetectorSummary::default();
+    let mut counters = HealthCounters::default();
+    let mut gray = Mat::default();
+    let mut seq: u64 = 0;
+    let mut logged_rejections = 0u32;
+    while max_frames.is_none_or(|m| summary.frames < m) {
+        let mut woken_by_frame = false;
+        let mut tick = false;
+        let result = waitset.wait_and_process_once(|id| {
+            woken_by_frame |= id.has_event_from(&frame_guard);
+            tick |= id.has_event_from(&tick_guard);
+            CallbackProgression::Continue
+        });
+        match result {
+            Ok(WaitSetRunResult::TerminationRequest) => {
+                stage.request_stop();
+                break;
+            }
+            Ok(_) => {}
+            Err(e) => return Err(Fatal::runtime(format!("waitset: {e:?}"))),
+        }
+        if stage.poll_stop() == Flow::Stop {
+            break;
+        }
+        if woken_by_frame {
+            let _ = frames_listener.try_wait(|_| {});
+        }
+
+        // The newest frame; older ones queued behind it are skipped.
+        let mut newest = None;
+        loop {
+            match subscriber.receive() {
+                Ok(Some(sample)) => {
+                    if newest.replace(sample).is_some() {
+                        summary.dropped += 1;
+                    }
+                }
+                Ok(None) => break,
+                Err(e) => {
+                    eprintln!("glide-detector: receiving a frame failed: {e:?}");
+                    break;
+                }
+            }
+        }
+        if let Some(sample) = newest {
+            let received_ns = monotonic_now_ns();
+            let header = *sample.user_header();
+            let payload: &[u8] = sample.payload();
+            let observation = match header.validate(payload.len()) {
+                Err(e) => {
+                    summary.rejected += 1;
+                    summary.dropped += 1;
+                    if logged_rejections < 5 {
+                        logged_rejections += 1;
+                        eprintln!("glide-detector: frame {} dropped: {e}", header.stamp.seq);
+                    }
+                    observer.not_visible(ObservationStatus::FrameRejected)
+                }
+                Ok(format) => {
+                    let view = mats::view(payload, header.width_px, header.height_px, format, header.row_stride_bytes as usize)
+                        .map_err(Fatal::runtime)?;
+                    let t_ns = header.stamp.origin_capture_ns;
+                    let observed = match format {
+                        PixelFormat::Gray8 => observer.observe(&view, t_ns),
+                        PixelFormat::Bgr8 => imgproc::cvt_color(&view, &mut gray, imgproc::COLOR_BGR2GRAY, 0)
+                            .map_err(crate::detect::DetectError::from)
+                            .and_then(|()| observer.observe(&gray, t_ns)),
+                    };
+                    match observed {
+                        Ok(o) => o,
+                        Err(e) => {
+                            eprintln!("glide-detector: frame {}: {e}", header.stamp.seq);
+                            observer.not_visible(ObservationStatus::PoseRejected)
+                        }
+                    }
+                }
+            };
+            drop(sample);
+            seq += 1;
+            let mut observation = observation;
+            observation.stamp = Stamp {
+                seq,
+                origin_seq: header.stamp.origin_seq,
+                origin_capture_ns: header.stamp.origin_capture_ns,
+                input_publish_ns: header.stamp.publish_ns,
+                input_received_ns: received_ns,
+                publish_ns: monotonic_now_ns(),
+            };
+            if let Ok(s) = hand_publisher.loan_uninit() {
+                let _ = s.write_payload(observation).send();
+            }
+            let _ = hand_wakeup.notify();
+            summary.frames += 1;
+            counters.processed += 1;
+            if observation.visible != 0 {
+                summary.visible += 1;
+                counters.succeeded += 1;
+            }
+            counters.dropped = summary.dropped;
+            stage.beat(counters);
+        } else if tick {
+            stage.beat(counters);
+        }
+    }
+    Ok(summary)
+}
