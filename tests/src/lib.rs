@@ -1,0 +1,218 @@
+//! The end-to-end harness: starts the real stage binaries as child processes under an
+//! instance name of their own, reads what they publish over real iceoryx2 shared memory, and
+//! stops them with SIGTERM the way an operator would.
+//!
+//! Tests that start processes take [`serial`] first: on a 2-core CI machine, pipelines run
+//! one at a time so their timing does not depend on each other.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::{Duration, Instant};
+
+use glide_runtime::stage::{Ipc, open_pubsub};
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+static SERIAL: Mutex<()> = Mutex::new(());
+
+/// Holds the one-pipeline-at-a-time lock (a failed test does not poison it for the rest).
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+/// The repository's root folder.
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// The folder with the stage binaries: `GLIDE_BIN_DIR`, or the profile folder this test runs
+/// from (`target/<profile>/deps/..`).
+pub fn bin_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("GLIDE_BIN_DIR") {
+        return PathBuf::from(dir);
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    exe.parent().and_then(Path::parent).expect("target/<profile>").to_owned()
+}
+
+/// A stage or tool binary; panics with a hint when it was not built.
+pub fn bin(name: &str) -> PathBuf {
+    let path = bin_dir().join(name);
+    assert!(path.is_file(), "{} is missing: build the workspace binaries first (tests/run.sh does)", path.display());
+    path
+}
+
+/// An instance name no other test or pipeline on this machine uses.
+pub fn unique_instance(prefix: &str) -> String {
+    static COUNTER: AtomicU32 = AtomicU32::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::SeqCst);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.subsec_nanos())
+        .unwrap_or(0);
+    format!("{prefix}-{}-{n}-{}", std::process::id(), nanos % 100_000)
+}
+
+/// The shipped workcell configuration.
+pub fn workcell_config() -> PathBuf {
+    repo_root().join("config/workcell.toml")
+}
+
+/// Runs a binary to completion and returns its output.
+pub fn run_to_end(program: &Path, args: &[&str]) -> Output {
+    Command::new(program).args(args).current_dir(repo_root()).output().expect("spawn")
+}
+
+/// A child process stopped with SIGTERM (then SIGKILL) when dropped.
+pub struct Stage {
+    /// Its name, for messages.
+    pub name: String,
+    child: Option<Child>,
+}
+
+impl Stage {
+    /// Spawns `program args` in the repository root, output captured.
+    pub fn spawn(name: &str, program: &Path, args: &[&str]) -> Self {
+        let child = Command::new(program)
+            .args(args)
+            .current_dir(repo_root())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {}: {e}", program.display()));
+        Self { name: name.to_owned(), child: Some(child) }
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, Child::id)
+    }
+
+    /// True while the process runs.
+    pub fn is_running(&mut self) -> bool {
+        matches!(self.child.as_mut().map(Child::try_wait), Some(Ok(None)))
+    }
+
+    /// Sends SIGTERM and waits up to `timeout` for the exit; SIGKILL after that. Returns the
+    /// exit status and the captured output.
+    pub fn stop(&mut self, timeout: Duration) -> (Option<ExitStatus>, String) {
+        let Some(child) = self.child.take() else { return (None, String::new()) };
+        // SAFETY: plain kill(2) on our own child's pid.
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        wait_with_timeout(child, timeout)
+    }
+
+    /// Waits up to `timeout` for the process to exit by itself (SIGKILL after that).
+    pub fn wait(&mut self, timeout: Duration) -> (Option<ExitStatus>, String) {
+        let Some(child) = self.child.take() else { return (None, String::new()) };
+        wait_with_timeout(child, timeout)
+    }
+}
+
+fn wait_with_timeout(mut child: Child, timeout: Duration) -> (Option<ExitStatus>, String) {
+    let start = Instant::now();
+    let status = loop {
+        match child.try_wait() {
+            Ok(Some(status)) => break Some(status),
+            Ok(None) if start.elapsed() < timeout => std::thread::sleep(Duration::from_millis(20)),
+            _ => {
+                let _ = child.kill();
+                let _ = child.wait();
+                break None;
+            }
+        }
+    };
+    let output = child.wait_with_output().map(|o| {
+        format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+    });
+    (status, output.unwrap_or_default())
+}
+
+impl Drop for Stage {
+    fn drop(&mut self) {
+        if self.child.is_some() {
+            let _ = self.stop(Duration::from_secs(3));
+        }
+    }
+}
+
+/// A test's own iceoryx2 node, to read (and write) the pipeline's services.
+pub struct Probe {
+    /// The node.
+    pub node: Node<Ipc>,
+}
+
+impl Probe {
+    /// A node named after the test.
+    pub fn new(name: &str) -> Self {
+        glide_runtime::stage::quiet_iceoryx2_logs();
+        let node_name = NodeName::new(name).expect("node name");
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .expect("test node");
+        Self { node }
+    }
+
+    /// A subscriber on the data service `name` with the pipeline's QoS.
+    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, name: &str) -> Subscriber<Ipc, T, ()> {
+        open_pubsub::<T>(&self.node, name)
+            .expect("open service")
+            .subscriber_builder()
+            .buffer_size(glide_runtime::stage::SUBSCRIBER_BUFFER)
+            .create()
+            .expect("subscriber")
+    }
+}
+
+/// Takes every sample waiting on `subscriber`.
+pub fn drain<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscriber: &Subscriber<Ipc, T, ()>, into: &mut Vec<T>) {
+    while let Ok(Some(sample)) = subscriber.receive() {
+        into.push(*sample.payload());
+    }
+}
+
+/// The `q`-quantile (0..1) of `values` (sorted in place).
+pub fn quantile(values: &mut [f64], q: f64) -> f64 {
+    assert!(!values.is_empty(), "no values");
+    values.sort_by(f64::total_cmp);
+    let i = ((values.len() - 1) as f64 * q).round() as usize;
+    values[i]
+}
+
+/// Writes a copy of the shipped workcell config with `replacements` (each `(from, to)` must
+/// occur) into `dir`, its relative paths made absolute so it works from anywhere.
+pub fn config_with(dir: &Path, replacements: &[(&str, &str)]) -> PathBuf {
+    let config_dir = repo_root().join("config");
+    let mut text = std::fs::read_to_string(workcell_config()).expect("read config/workcell.toml");
+    for key in ["intrinsics_file", "scenarios_dir", "extrinsics_file", "path"] {
+        let prefix = format!("\n{key} = \"");
+        if let Some(start) = text.find(&prefix) {
+            let value_start = start + prefix.len();
+            text.insert_str(value_start, &format!("{}/", config_dir.display()));
+        }
+    }
+    for (from, to) in replacements {
+        assert!(text.contains(from), "config/workcell.toml has no `{from}`");
+        text = text.replacen(from, to, 1);
+    }
+    let path = dir.join("workcell.toml");
+    std::fs::write(&path, text).expect("write test config");
+    path
+}
+
+/// Files iceoryx2 keeps in /dev/shm right now.
+pub fn shm_files() -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|entries| {
+            entries
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with("iox2_"))
+                .collect()
+        })
+        .unwrap_or_default()
+}
