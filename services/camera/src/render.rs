@@ -7,13 +7,14 @@
 //! projected cell size is used, so edges are neither blocky nor aliased. The camera is a
 //! distortion-free pinhole (the simulated camera's intrinsics must say so).
 
-use nalgebra::{Matrix3, Point3, SMatrix, SVector};
+use nalgebra::Point3;
 use opencv::core::{self, CV_8UC1, CV_16SC1, Mat, Point, Rect, Scalar, Size, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
 use glide_runtime::config::ArucoDictionary;
 use glide_vision::mats;
+use glide_vision::pose::homography;
 use glide_vision::{CameraIntrinsics, Pose};
 use ipc_types::PixelFormat;
 
@@ -69,6 +70,7 @@ pub struct Renderer {
     scratch: Mat,
     blurred: Mat,
     gray_out: Mat,
+    supersampled: Mat,
     noise: Vec<Mat>,
     noise_next: usize,
     blur_sigma_px: f64,
@@ -116,6 +118,7 @@ impl Renderer {
             background,
             blurred: zeros()?,
             gray_out: zeros()?,
+            supersampled: Mat::default(),
             noise,
             noise_next: 0,
             blur_sigma_px: effects.blur_sigma_px,
@@ -236,24 +239,32 @@ impl Renderer {
             return Ok(false);
         }
 
-        // Pick the texture whose cell size is closest to the projected one.
+        // A camera pixel integrates the light over its area. Point-sampling a sharp edge would
+        // misplace it by up to a tenth of a pixel, so small markers are drawn at `factor`
+        // times the resolution and area-averaged down into the frame.
         let side_px = ((img[0].0 - img[1].0).hypot(img[0].1 - img[1].1)
             + (img[1].0 - img[2].0).hypot(img[1].1 - img[2].1))
             / 2.0;
         let projected_cell = side_px / cells;
+        let factor: i32 = if projected_cell < 6.0 { 4 } else if projected_cell < 16.0 { 2 } else { 1 };
+        let f = factor as f64;
+        // Pick the texture whose cell size is closest to the supersampled one.
         let texture = pyramid
             .iter()
             .min_by(|a, b| {
-                let ra = (a.cell_px as f64 / projected_cell).ln().abs();
-                let rb = (b.cell_px as f64 / projected_cell).ln().abs();
+                let ra = (a.cell_px as f64 / (projected_cell * f)).ln().abs();
+                let rb = (b.cell_px as f64 / (projected_cell * f)).ln().abs();
                 ra.total_cmp(&rb)
             })
             .unwrap_or(&pyramid[0]);
         let s = texture.image.cols() as f64;
         // Texture pixel centres are at integer coordinates, so its outer edge is at -0.5 and
-        // s - 0.5; image pixel centres are at integer coordinates too (OpenCV's convention).
+        // s - 0.5. Image pixel centres are at integer coordinates too (OpenCV's convention);
+        // supersampled pixel i of the region starting at x0 has its centre at image
+        // x0 - 0.5 + (i + 0.5) / f.
         let tex = [(-0.5, -0.5), (s - 0.5, -0.5), (s - 0.5, s - 0.5), (-0.5, s - 0.5)];
-        let dst: [(f64, f64); 4] = img.map(|(u, v)| (u - x0 as f64, v - y0 as f64));
+        let to_ss = |u: f64, origin: i32| (u - origin as f64 + 0.5) * f - 0.5;
+        let dst: [(f64, f64); 4] = img.map(|(u, v)| (to_ss(u, x0), to_ss(v, y0)));
         let Some(hmat) = homography(&tex, &dst) else {
             return Ok(false);
         };
@@ -264,15 +275,14 @@ impl Renderer {
         ])?;
         let rect = Rect::new(x0, y0, x1 - x0, y1 - y0);
         let mut roi = Mat::roi_mut(&mut self.scratch, rect)?;
-        imgproc::warp_perspective(
-            &texture.image,
-            &mut roi,
-            &h_cv,
-            rect.size(),
-            imgproc::INTER_LINEAR,
-            core::BORDER_TRANSPARENT,
-            Scalar::default(),
-        )?;
+        if factor == 1 {
+            imgproc::warp_perspective(&texture.image, &mut roi, &h_cv, rect.size(), imgproc::INTER_LINEAR, core::BORDER_TRANSPARENT, Scalar::default())?;
+        } else {
+            let ss_size = Size::new(rect.width * factor, rect.height * factor);
+            imgproc::resize(&roi, &mut self.supersampled, ss_size, 0.0, 0.0, imgproc::INTER_NEAREST)?;
+            imgproc::warp_perspective(&texture.image, &mut self.supersampled, &h_cv, ss_size, imgproc::INTER_LINEAR, core::BORDER_TRANSPARENT, Scalar::default())?;
+            imgproc::resize(&self.supersampled, &mut roi, rect.size(), 0.0, 0.0, imgproc::INTER_AREA)?;
+        }
         Ok(inside)
     }
 }
@@ -289,22 +299,6 @@ fn finish(
         None => source.copy_to(out)?,
     }
     Ok(())
-}
-
-/// The homography mapping the four `src` points onto the four `dst` points (DLT with h33 = 1).
-pub fn homography(src: &[(f64, f64); 4], dst: &[(f64, f64); 4]) -> Option<Matrix3<f64>> {
-    let mut a = SMatrix::<f64, 8, 8>::zeros();
-    let mut b = SVector::<f64, 8>::zeros();
-    for k in 0..4 {
-        let (x, y) = src[k];
-        let (u, v) = dst[k];
-        a.set_row(2 * k, &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]));
-        a.set_row(2 * k + 1, &nalgebra::RowSVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]));
-        b[2 * k] = u;
-        b[2 * k + 1] = v;
-    }
-    let h = a.lu().solve(&b)?;
-    Some(Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0))
 }
 
 /// A marker with a one-cell white quiet zone, `cell_px` pixels a cell, in the renderer's grey
@@ -354,17 +348,6 @@ fn make_background(w: i32, h: i32, effects: &ImageEffects) -> Result<Mat, Render
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn homography_maps_the_corners() {
-        let src = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
-        let dst = [(5.0, 5.0), (25.0, 7.0), (24.0, 30.0), (3.0, 26.0)];
-        let h = homography(&src, &dst).expect("solvable");
-        for k in 0..4 {
-            let p = h * nalgebra::Vector3::new(src[k].0, src[k].1, 1.0);
-            assert!((p.x / p.z - dst[k].0).abs() < 1e-9 && (p.y / p.z - dst[k].1).abs() < 1e-9);
-        }
-    }
 
     #[test]
     fn refuses_a_distorted_camera() {

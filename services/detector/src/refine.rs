@@ -84,6 +84,7 @@ impl Default for EdgePoints {
 }
 
 impl EdgePoints {
+
     /// The points found on side `k` (from corner k to corner k+1).
     pub fn side(&self, k: usize) -> &[(f64, f64)] {
         &self.points[k][..self.counts[k]]
@@ -143,37 +144,48 @@ fn edge_crossing(image: &GrayImage<'_>, p: (f64, f64), n: (f64, f64), reach: f64
         *v = image.sample(p.0 + n.0 * t, p.1 + n.1 * t)?;
     }
     let profile = &profile[..steps];
-    let ends = (steps / 6).max(2);
-    let dark = profile[..ends].iter().sum::<f64>() / ends as f64;
-    let bright = profile[steps - ends..].iter().sum::<f64>() / ends as f64;
-    if bright - dark < min_contrast {
+    // The two levels are the extremes of the lightly smoothed profile: the middle of the
+    // black border and the white margin. (Averaging the profile's ends instead would let the
+    // white data bits behind a thin border pull the dark level up under blur, which moves the
+    // crossing inwards: exactly the bias this refinement exists to avoid.) Noise pushes the
+    // minimum down and the maximum up by the same amount, so their midpoint stays put.
+    let smooth = |i: usize| (profile[i.saturating_sub(1)] + profile[i] + profile[(i + 1).min(steps - 1)]) / 3.0;
+    let (mut i_dark, mut i_bright) = (0, steps - 1);
+    for i in 0..steps {
+        if smooth(i) < smooth(i_dark) {
+            i_dark = i;
+        }
+        if smooth(i) > smooth(i_bright) {
+            i_bright = i;
+        }
+    }
+    let (dark, bright) = (smooth(i_dark), smooth(i_bright));
+    if bright - dark < min_contrast || i_dark >= i_bright {
         return None;
     }
-    let half = (dark + bright) / 2.0;
-    // The crossing nearest the nominal edge: walk out from the middle both ways.
-    let middle = steps / 2;
-    let crossing_at = |i: usize| -> Option<f64> {
+    let level = |fraction: f64| dark + (bright - dark) * fraction;
+    // Where the profile crosses `value` between samples i and i + 1.
+    let crossing_at = |i: usize, value: f64| -> Option<f64> {
         let (v0, v1) = (profile[i], profile[i + 1]);
-        if (v0 - half) * (v1 - half) <= 0.0 && v0 != v1 {
-            let f = (half - v0) / (v1 - v0);
+        if (v0 - value) * (v1 - value) <= 0.0 && v0 != v1 {
+            let f = (value - v0) / (v1 - v0);
             Some(-reach + (i as f64 + f) * PROFILE_STEP_PX)
         } else {
             None
         }
     };
-    for off in 0..steps {
-        if middle + off + 1 < steps {
-            if let Some(t) = crossing_at(middle + off) {
-                return Some(t);
-            }
-        }
-        if off > 0 && middle >= off && middle - off + 1 < steps {
-            if let Some(t) = crossing_at(middle - off) {
-                return Some(t);
+    // The half-way crossing between the darkest and the brightest point, nearest the nominal
+    // edge.
+    let middle = steps / 2;
+    let mut best: Option<(usize, f64)> = None;
+    for i in i_dark..i_bright {
+        if let Some(t) = crossing_at(i, level(0.5)) {
+            if best.is_none_or(|(j, _)| i.abs_diff(middle) < j.abs_diff(middle)) {
+                best = Some((i, t));
             }
         }
     }
-    None
+    best.map(|(_, t)| t)
 }
 
 /// A line `n · x = c` with unit normal `n`.

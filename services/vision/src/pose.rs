@@ -5,7 +5,7 @@
 //! robot base, and each marker (x right, y up, z out of its printed face, OpenCV's ArUco
 //! convention).
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, RowSVector, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3};
 
 /// A rigid transform.
 pub type Pose = Isometry3<f64>;
@@ -98,6 +98,22 @@ pub fn normal_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
     let na: Unit<Vector3<f64>> = Unit::new_normalize(a * Vector3::z());
     let nb: Unit<Vector3<f64>> = Unit::new_normalize(b * Vector3::z());
     na.dot(&nb).clamp(-1.0, 1.0).acos()
+}
+
+/// The homography mapping the four `src` points onto the four `dst` points (DLT with h33 = 1).
+pub fn homography(src: &[(f64, f64); 4], dst: &[(f64, f64); 4]) -> Option<Matrix3<f64>> {
+    let mut a = SMatrix::<f64, 8, 8>::zeros();
+    let mut b = SVector::<f64, 8>::zeros();
+    for k in 0..4 {
+        let (x, y) = src[k];
+        let (u, v) = dst[k];
+        a.set_row(2 * k, &RowSVector::<f64, 8>::from_row_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]));
+        a.set_row(2 * k + 1, &RowSVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]));
+        b[2 * k] = u;
+        b[2 * k + 1] = v;
+    }
+    let h = a.lu().solve(&b)?;
+    Some(Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0))
 }
 
 #[cfg(test)]
@@ -195,4 +211,16 @@ mod tests {
         let r = rotation_from_rpy([0.0, 0.0, FRAC_PI_2]);
         assert!(close3((r * Vector3::x()).into(), [0.0, 1.0, 0.0]));
     }
+
+    #[test]
+    fn homography_maps_the_corners() {
+        let src = [(0.0, 0.0), (10.0, 0.0), (10.0, 10.0), (0.0, 10.0)];
+        let dst = [(5.0, 5.0), (25.0, 7.0), (24.0, 30.0), (3.0, 26.0)];
+        let h = homography(&src, &dst).expect("solvable");
+        for k in 0..4 {
+            let p = h * nalgebra::Vector3::new(src[k].0, src[k].1, 1.0);
+            assert!((p.x / p.z - dst[k].0).abs() < 1e-9 && (p.y / p.z - dst[k].1).abs() < 1e-9);
+        }
+    }
+
 }
