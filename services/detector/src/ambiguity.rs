@@ -10,9 +10,11 @@
 //! 2. Above it the pose is *ambiguous*: with a previous pose younger than
 //!    `continuity_window_s`, the solution whose face normal is closer to it wins; without one,
 //!    the best by error, reported as ambiguous with low confidence.
-//! 3. Whatever won, a face normal that turned faster than `max_orientation_rate_rad_s` (plus a
-//!    noise allowance) since the previous pose is an *orientation jump*: reported, with low
-//!    confidence, never passed on silently.
+//! 3. Whatever won, it is an *orientation jump* — reported, with low confidence, never passed
+//!    on silently — when its face normal turned faster than `max_orientation_rate_rad_s` (plus
+//!    a noise allowance) since the previous pose, or when it is the solution farther from the
+//!    previous pose (a switch between the two solutions: continuity held one, and the error
+//!    now clearly prefers the other).
 //!
 //! Confidence is the product of four factors in [0, 1]: reprojection error against its limit,
 //! marker size against its minimum, ambiguity (1, 0.7 resolved by continuity, 0.4 unresolved)
@@ -25,6 +27,9 @@ use glide_vision::pose::normal_angle;
 
 /// Normal change allowed on top of the rate limit, for pose noise, radians.
 const JUMP_NOISE_RAD: f64 = 0.15;
+/// How much farther from the previous pose the chosen solution must be than the other one
+/// to count as a switch between the solutions, radians (1°: below it the two are the same).
+const SWITCH_MARGIN_RAD: f64 = 0.0175;
 
 /// One pose solution.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -123,7 +128,12 @@ impl OrientationTracker {
 
         let jump = previous.is_some_and(|(prev, t)| {
             let dt = (t_ns - t) as f64 * 1e-9;
-            normal_angle(&candidates[chosen].rotation, &prev) > self.max_rate_rad_s * dt + JUMP_NOISE_RAD
+            let turned = normal_angle(&candidates[chosen].rotation, &prev);
+            let too_fast = turned > self.max_rate_rad_s * dt + JUMP_NOISE_RAD;
+            let alternative = if chosen == best { other } else { Some(best) };
+            let switched = alternative
+                .is_some_and(|a| turned > normal_angle(&candidates[a].rotation, &prev) + SWITCH_MARGIN_RAD);
+            too_fast || switched
         });
         self.last = Some((candidates[chosen].rotation, t_ns));
 
@@ -215,6 +225,23 @@ mod tests {
         let mut t = tracker();
         t.select(&[candidate(0.3, 0.7, 0.1)], 0, 60.0);
         let sel = t.select(&[candidate(0.3, 0.8, 0.1)], 100 * MS, 60.0).expect("some");
+        assert!(!sel.jump);
+    }
+
+    #[test]
+    fn a_switch_to_the_solution_farther_from_the_previous_pose_is_a_jump() {
+        let mut t = tracker();
+        // Held by continuity on the solution at (−0.05, −0.04) …
+        t.select(&[candidate(-0.05, -0.04, 0.3), candidate(0.06, 0.03, 0.4)], 0, 60.0);
+        // … until the error clearly prefers the mirrored one: a slow turn by the rate limit
+        // (0.15 rad), but the solution farther from the previous pose won.
+        let sel = t.select(&[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.03, 0.1)], 33 * MS, 60.0).expect("some");
+        assert_eq!(sel.chosen, 1);
+        assert!(!sel.ambiguous);
+        assert!(sel.jump, "a switch between the two solutions is never silent");
+        // Staying on the nearer solution is no jump.
+        let sel = t.select(&[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.035, 0.1)], 66 * MS, 60.0).expect("some");
+        assert_eq!(sel.chosen, 1);
         assert!(!sel.jump);
     }
 
