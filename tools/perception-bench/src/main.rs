@@ -1,0 +1,180 @@
+//! `perception-bench`: where the perception half's time goes.
+//!
+//! ```text
+//! perception-bench detect [--frames 300]          detection time per frame, three resolutions
+//! perception-bench hop [--instance workcell] [--duration 20]
+//!                                                 frame hop camera -> detector, on a running
+//!                                                 pipeline (services/start.sh --sim)
+//! ```
+//!
+//! `detect` renders the simulated workcell's hand marker (webcam-like blur and noise, and a
+//! cluttered variant) with the camera stage's renderer and times the detector's whole
+//! observation step (OpenCV detection, corner refinement, IPPE, continuity) per frame, for each
+//! corner refinement. `hop` reads the hand observations' stamps: the hop is the time from the
+//! camera publishing a frame to the detector taking it from shared memory, the detection time
+//! from taking it to publishing the observation.
+
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use clap::{Parser, Subcommand};
+use hdrhistogram::Histogram;
+use iceoryx2::prelude::*;
+use nalgebra::Translation3;
+use opencv::core::{CV_8UC1, Mat, Scalar};
+
+use glide_camera::render::{MarkerInView, Renderer};
+use glide_camera::scenario::ImageEffects;
+use glide_detector::observe::HandObserver;
+use glide_runtime::config::{ArucoDictionary, CornerRefinement, DetectorConfig, HandMarkerConfig};
+use glide_runtime::stage::{Ipc, SUBSCRIBER_BUFFER, open_pubsub, quiet_iceoryx2_logs};
+use glide_runtime::{Fatal, exit_on_error};
+use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
+use glide_vision::CameraIntrinsics;
+use ipc_types::{HandObservation, PixelFormat, ServiceNames};
+
+#[derive(Parser)]
+#[command(version, about)]
+struct Args {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Detection time per frame at 640x480, 1280x720 and 1920x1080.
+    Detect {
+        /// Frames per case.
+        #[arg(long, default_value_t = 300)]
+        frames: u32,
+    },
+    /// Frame hop camera -> detector and detection time on a running pipeline.
+    Hop {
+        /// The pipeline's instance name.
+        #[arg(long, default_value = "workcell")]
+        instance: String,
+        /// Seconds to listen.
+        #[arg(long, default_value_t = 20.0)]
+        duration: f64,
+    },
+}
+
+fn main() -> ExitCode {
+    exit_on_error("perception-bench", run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Fatal> {
+    match args.command {
+        Command::Detect { frames } => detect(frames),
+        Command::Hop { instance, duration } => hop(&instance, duration),
+    }
+}
+
+fn histogram() -> Result<Histogram<u64>, Fatal> {
+    Histogram::<u64>::new_with_bounds(1, 60_000_000_000, 3).map_err(|e| Fatal::runtime(format!("histogram: {e}")))
+}
+
+fn ms(h: &Histogram<u64>, q: f64) -> f64 {
+    h.value_at_quantile(q) as f64 / 1e6
+}
+
+fn detect(frames: u32) -> Result<(), Fatal> {
+    let cv = |e: opencv::Error| Fatal::runtime(format!("OpenCV: {e}"));
+    println!("detection time per frame (HandObserver::observe: detect + refine + IPPE + continuity), {frames} frames a case");
+    println!("{:<11} {:<10} {:<11} {:>8} {:>8} {:>8} {:>7}", "resolution", "scene", "corners", "p50 ms", "p99 ms", "max ms", "found");
+    // The C930e's ~82° horizontal field of view at each resolution.
+    for (w, h, f) in [(640u32, 480u32, 365.0), (1280, 720, 730.0), (1920, 1080, 1095.0)] {
+        let k = CameraIntrinsics::pinhole(w, h, f);
+        for (scene, effects) in [
+            ("webcam", ImageEffects { background_gray: 150, noise_sigma: 2.0, blur_sigma_px: 0.6, clutter_rectangles: 0 }),
+            ("cluttered", ImageEffects { background_gray: 150, noise_sigma: 8.0, blur_sigma_px: 0.6, clutter_rectangles: 40 }),
+        ] {
+            let mut renderer = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 3).map_err(Fatal::runtime)?;
+            // Render once, time many: the renderer's cost is not the detector's.
+            let mut images = Vec::new();
+            for i in 0..30 {
+                let t = i as f64 / 30.0;
+                let pose = Pose::from_parts(
+                    Translation3::new(-0.3 + 0.6 * t, -0.1 + 0.2 * t, 1.0 + 0.3 * t),
+                    marker_rotation_from_inclinations(0.349, 0.698 - 0.2 * t, 0.3),
+                );
+                let mut m = Mat::new_rows_cols_with_default(h as i32, w as i32, CV_8UC1, Scalar::all(0.0)).map_err(cv)?;
+                renderer
+                    .render(&[MarkerInView { id: 7, side_m: 0.08, marker_in_cam: pose, occluded: false }], &mut m, PixelFormat::Gray8)
+                    .map_err(Fatal::runtime)?;
+                images.push(m);
+            }
+            for refinement in [CornerRefinement::EdgeLines, CornerRefinement::Subpix, CornerRefinement::None] {
+                let config = DetectorConfig { corner_refinement: refinement, ..DetectorConfig::default() };
+                let hand = HandMarkerConfig { id: 7, side_m: 0.08, hand_offset_marker_m: [0.0; 3] };
+                let mut observer = HandObserver::new(ArucoDictionary::DICT_4X4_50, &hand, &config, &k, Pose::identity()).map_err(Fatal::runtime)?;
+                let mut hist = histogram()?;
+                let mut found = 0;
+                for i in 0..frames as usize {
+                    let start = Instant::now();
+                    let obs = observer.observe(&images[i % images.len()], i as u64 * 33_333_333).map_err(Fatal::runtime)?;
+                    let _ = hist.record(start.elapsed().as_nanos() as u64);
+                    found += usize::from(obs.visible != 0);
+                }
+                println!(
+                    "{:<11} {:<10} {:<11} {:>8.2} {:>8.2} {:>8.2} {:>6.1}%",
+                    format!("{w}x{h}"),
+                    scene,
+                    format!("{refinement:?}"),
+                    ms(&hist, 0.5),
+                    ms(&hist, 0.99),
+                    hist.max() as f64 / 1e6,
+                    100.0 * found as f64 / frames as f64
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn hop(instance: &str, duration: f64) -> Result<(), Fatal> {
+    let names = ServiceNames::new(instance).map_err(Fatal::bad_input)?;
+    quiet_iceoryx2_logs();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
+        .create::<Ipc>()
+        .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
+    let subscriber = open_pubsub::<HandObservation>(&node, &names.hand())?
+        .subscriber_builder()
+        .buffer_size(SUBSCRIBER_BUFFER)
+        .create()
+        .map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.hand())))?;
+    let (mut hop, mut detection, mut capture_to_hand) = (histogram()?, histogram()?, histogram()?);
+    let start = Instant::now();
+    let mut last_seq = 0;
+    let mut gaps = 0u64;
+    while start.elapsed() < Duration::from_secs_f64(duration) {
+        while let Ok(Some(sample)) = subscriber.receive() {
+            let s = sample.payload().stamp;
+            if last_seq != 0 && s.seq > last_seq + 1 {
+                gaps += s.seq - last_seq - 1;
+            }
+            last_seq = s.seq;
+            if s.input_publish_ns > 0 && s.input_received_ns >= s.input_publish_ns && s.publish_ns >= s.input_received_ns {
+                let _ = hop.record((s.input_received_ns - s.input_publish_ns).max(1));
+                let _ = detection.record((s.publish_ns - s.input_received_ns).max(1));
+                let _ = capture_to_hand.record((s.publish_ns - s.origin_capture_ns).max(1));
+            }
+        }
+        if node.wait(Duration::from_millis(2)).is_err() {
+            break;
+        }
+    }
+    if hop.is_empty() {
+        return Err(Fatal::runtime(format!(
+            "no hand observations on {} in {duration} s: is a pipeline with instance '{instance}' running (services/start.sh --sim)?",
+            names.hand()
+        )));
+    }
+    println!("{} observations on {} in {duration} s ({gaps} lost to this reader)", hop.len(), names.hand());
+    println!("{:<34} {:>9} {:>9} {:>9} {:>9}", "", "p50 ms", "p90 ms", "p99 ms", "max ms");
+    for (label, h) in [("frame hop camera -> detector", &hop), ("detection (take frame -> publish)", &detection), ("capture -> hand published", &capture_to_hand)] {
+        println!("{label:<34} {:>9.3} {:>9.3} {:>9.3} {:>9.3}", ms(h, 0.5), ms(h, 0.9), ms(h, 0.99), h.max() as f64 / 1e6);
+    }
+    Ok(())
+}
