@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Starts the ArUcoGlide pipeline: camera -> detector (later stages join as they are built).
+# Starts the ArUcoGlide pipeline: camera -> detector -> supervisor -> control -> device-io
+# (simulated UR10 and wearable).
 #
 #   services/start.sh --sim                     the simulated workcell, until Ctrl-C
 #   services/start.sh --sim --duration 20       ... stops by itself after 20 s, exit 0
@@ -61,7 +62,7 @@ if [[ $build -eq 1 ]]; then
     echo "start.sh: building the pipeline (release) where anything changed"
     (cd "$root" && cargo build --release --bins -q) || { echo "start.sh: build failed" >&2; exit 1; }
 fi
-for b in glide-camera glide-detector; do
+for b in glide-camera glide-detector glide-supervisor glide-control glide-device-io; do
     [[ -x "$bin_dir/$b" ]] || { echo "start.sh: stage binary $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
 done
 
@@ -87,7 +88,11 @@ stopping=0
 trap 'stopping=1' INT TERM
 
 echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, scenario $scenario}"
-# The detector first, so it is listening when the first frame arrives.
+# Consumers first, so each is listening when its input starts; device-io holds the robot in
+# freedrive until fresh commands arrive.
+start_stage device-io "$bin_dir/glide-device-io" "${common[@]}" --journal "$run_dir/device-io.journal.jsonl"
+start_stage supervisor "$bin_dir/glide-supervisor" "${common[@]}" --journal "$run_dir/supervisor.journal.jsonl"
+start_stage control "$bin_dir/glide-control" "${common[@]}" --journal "$run_dir/control.journal.jsonl"
 start_stage detector "$bin_dir/glide-detector" "${common[@]}"
 start_stage camera "$bin_dir/glide-camera" "${camera_args[@]}"
 
@@ -114,10 +119,11 @@ while true; do
     fi
 done
 
-# Stop the camera first, then the detector, each with SIGTERM (clean exit, shared memory
-# released); anything still alive after 5 s is killed.
+# Stop the controller first (device-io then holds the arm in freedrive: its commands go stale),
+# then the camera, the detector, the supervisor, and device-io last, each with SIGTERM (clean
+# exit, shared memory released); anything still alive after 5 s is killed.
 status=0
-for i in 1 0; do
+for i in 2 4 3 1 0; do
     pid="${pids[$i]}"
     kill -TERM "$pid" 2>/dev/null
     for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
@@ -135,6 +141,9 @@ for i in 1 0; do
     fi
 done
 [[ -n "$failed" ]] && status=1
+
+# One journal for the run, in time order.
+cat "$run_dir"/*.journal.jsonl 2>/dev/null | sed -E 's/.*"t_ns":([0-9]+).*/\1 &/' | sort -n -k1,1 | cut -d' ' -f2- >"$run_dir/journal.jsonl"
 
 elapsed=$(awk -v s="$start_s" -v n="$(date +%s.%N)" 'BEGIN { printf "%.1f", n - s }')
 cam=$(grep -h "summary" "$run_dir/camera.log" 2>/dev/null | tail -n 1)

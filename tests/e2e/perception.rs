@@ -177,3 +177,51 @@ fn detector_drops_a_frame_whose_header_disagrees_with_its_payload() {
     // SIGTERM released the detector's shared memory, and the probe's went with it.
     assert_eq!(shm_files().len(), shm_before, "shared memory left behind: {:?}", shm_files());
 }
+
+/// The `file` source through the real processes: a folder of images and a video file, each
+/// played as fast as the detector takes them; the camera stops by itself at the end.
+#[test]
+fn file_source_plays_an_image_folder_and_a_video_to_the_end() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let images = dir.path().join("images");
+    std::fs::create_dir(&images).expect("mkdir");
+    let video = dir.path().join("clip.avi");
+    let frames = 45;
+    // The hand marker moving across a plain background, drawn with OpenCV.
+    glide_e2e::write_marker_frames(&images, &video, frames);
+
+    for (what, path) in [("image folder", images.clone()), ("video", video.clone())] {
+        let instance = unique_instance("e2e-file");
+        let names = ServiceNames::new(&instance).expect("instance");
+        let config = glide_e2e::config_with(
+            dir.path(),
+            &[("source = \"sim\"", "source = \"file\""), ("path = \"", &format!("path = \"{}\" #", path.display())), ("pace = \"native\"", "pace = \"fast\"")],
+        );
+        let config = config.to_str().expect("utf-8").to_owned();
+        let probe = Probe::new("e2e-file");
+        let hand_sub = probe.subscriber::<HandObservation>(&names.hand());
+        let mut detector = Stage::spawn("detector", &bin("glide-detector"), &["--config", &config, "--instance", &instance]);
+        std::thread::sleep(Duration::from_millis(500));
+        let mut camera = Stage::spawn("camera", &bin("glide-camera"), &["--config", &config, "--instance", &instance]);
+        let mut seen = Vec::new();
+        let deadline = Instant::now() + Duration::from_secs(30);
+        while camera.is_running() && Instant::now() < deadline {
+            drain(&hand_sub, &mut seen);
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let (status, camera_out) = camera.wait(Duration::from_secs(5));
+        assert_eq!(status.and_then(|s| s.code()), Some(0), "{what}: the camera exits 0 at the end of its input\n{camera_out}");
+        assert!(camera_out.contains(&format!("the input ended after {frames} frames")), "{what}:\n{camera_out}");
+        std::thread::sleep(Duration::from_millis(300));
+        drain(&hand_sub, &mut seen);
+        let (status, detector_out) = detector.stop(Duration::from_secs(10));
+        assert_eq!(status.and_then(|s| s.code()), Some(0), "{what}: detector\n{detector_out}");
+        // As fast as the detector takes them: some frames may be skipped for newer ones, but
+        // most arrive, and the marker is found in them.
+        assert!(seen.len() >= frames / 2, "{what}: {} observations of {frames} frames", seen.len());
+        let visible = seen.iter().filter(|h| h.is_usable()).count();
+        let missed: Vec<(u64, u32, f64)> = seen.iter().filter(|h| !h.is_usable()).map(|h| (h.stamp.origin_seq, h.status, h.reprojection_error_px)).collect();
+        assert!(visible as f64 >= 0.95 * seen.len() as f64, "{what}: marker in {visible} of {} observations; missed (frame, status, error): {missed:?}", seen.len());
+    }
+}

@@ -216,3 +216,41 @@ pub fn shm_files() -> Vec<String> {
         })
         .unwrap_or_default()
 }
+
+/// Writes `count` 1280×720 frames of the hand marker (id 7 of DICT_4X4_50, 8 cm, the shipped
+/// config's) drifting across the view at the wearable's 20°/40° inclination, rendered by the
+/// simulated camera with webcam blur and noise, as PNG files into `folder` and as an MJPEG
+/// video (`.avi`, OpenCV's FFMPEG writer) at `video`.
+pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
+    use glide_camera::render::{MarkerInView, Renderer};
+    use glide_camera::scenario::ImageEffects;
+    use glide_runtime::config::ArucoDictionary;
+    use glide_vision::CameraIntrinsics;
+    use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
+    use ipc_types::PixelFormat;
+    use opencv::core::{CV_8UC3, Mat, Scalar, Size};
+    use opencv::prelude::*;
+    use opencv::{imgcodecs, videoio};
+
+    let k = CameraIntrinsics::pinhole(1280, 720, 730.0);
+    let effects = ImageEffects { background_gray: 150, noise_sigma: 2.0, blur_sigma_px: 0.6, clutter_rectangles: 0 };
+    let mut renderer = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 9).expect("renderer");
+    let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').expect("fourcc");
+    let mut writer = videoio::VideoWriter::new_with_backend(video.to_str().expect("utf-8"), videoio::CAP_FFMPEG, fourcc, 30.0, Size::new(1280, 720), true)
+        .expect("video writer");
+    assert!(writer.is_opened().expect("is_opened"), "OpenCV cannot write {}", video.display());
+    let mut frame = Mat::new_rows_cols_with_default(720, 1280, CV_8UC3, Scalar::all(0.0)).expect("frame");
+    for i in 0..count {
+        let t = i as f64 / count as f64;
+        let pose = Pose::from_parts(
+            nalgebra::Translation3::new(-0.25 + 0.5 * t, -0.1 + 0.15 * t, 1.1),
+            marker_rotation_from_inclinations(0.349, 0.698, 0.3 * t),
+        );
+        renderer
+            .render(&[MarkerInView { id: 7, side_m: 0.08, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Bgr8)
+            .expect("render");
+        imgcodecs::imwrite_def(&folder.join(format!("frame_{i:03}.png")), &frame).expect("png");
+        writer.write(&frame).expect("video frame");
+    }
+    writer.release().expect("close video");
+}

@@ -9,7 +9,7 @@ use glide_runtime::config::WorkcellConfig;
 use glide_runtime::stage::open_frames_service;
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
-use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, monotonic_now_ns};
+use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
 
 use crate::source::{FrameSource, Grab, Source};
 
@@ -43,6 +43,9 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSum
         .create()
         .map_err(|e| Fatal::runtime(format!("create frame publisher on {}: {e:?}", names.frames())))?;
     let truth_publisher = stage.publisher::<GroundTruth>(&names.ground_truth())?;
+    // The simulated wearable's servos turn the simulated marker: the orientation control loop
+    // closes through the rendered image.
+    let wearable_sub = if source.is_sim() { Some(stage.subscriber::<WearableState>(&names.wearable_state())?) } else { None };
     let wakeup = stage.wakeup_notifier(&names.frames())?;
 
     println!(
@@ -75,6 +78,11 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSum
             break;
         }
 
+        if let Some(sub) = &wearable_sub {
+            while let Ok(Some(w)) = sub.receive() {
+                source.set_wearable_servos(w.payload().servo_angle_rad);
+            }
+        }
         let mut sample = match publisher.loan_slice_uninit(frame_bytes) {
             Ok(s) => s,
             Err(e) => {

@@ -21,7 +21,11 @@ pub struct SimWorkcell {
     camera_in_base: Pose,
     reference_in_base: Pose,
     markers: MarkersConfig,
+    servo_rad: [f64; 2],
 }
+
+/// The servos' centre, radians: there the marker shows the scenario's forearm inclinations.
+pub const SERVO_CENTRE_RAD: f64 = std::f64::consts::FRAC_PI_2;
 
 impl SimWorkcell {
     /// A workcell seen by a camera with `intrinsics` at `camera_in_base`.
@@ -43,7 +47,18 @@ impl SimWorkcell {
             Translation3::from(Vector3::from(markers.reference.position_base_m)),
             pose::rotation_from_rpy(markers.reference.rpy_base_rad),
         );
-        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone() })
+        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone(), servo_rad: [SERVO_CENTRE_RAD; 2] })
+    }
+
+    /// The wearable's servo angles (lower, upper), radians, as the simulated device reports
+    /// them. The wearable's model (the same the supervisor's orientation controller assumes):
+    /// the marker's inclination about the camera y axis is the forearm's plus
+    /// `lower − π/2`, about the x axis the forearm's plus `upper − π/2`. The scenario's
+    /// inclinations are the forearm's.
+    pub fn set_servo_angles(&mut self, servo_rad: [f64; 2]) {
+        if servo_rad.iter().all(|a| a.is_finite()) {
+            self.servo_rad = servo_rad;
+        }
     }
 
     /// The camera's true pose in the base frame.
@@ -55,8 +70,9 @@ impl SimWorkcell {
     pub fn hand_marker_at(&self, t_s: f64) -> (Pose, HandMarkerState) {
         let state = self.scenario.at(t_s);
         let position_cam = self.camera_in_base.inverse() * Point3::from(state.marker_in_base_m);
-        let rotation_cam =
-            pose::marker_rotation_from_inclinations(state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
+        let inclination_x = state.inclination_x_rad + (self.servo_rad[1] - SERVO_CENTRE_RAD);
+        let inclination_y = state.inclination_y_rad + (self.servo_rad[0] - SERVO_CENTRE_RAD);
+        let rotation_cam = pose::marker_rotation_from_inclinations(inclination_x, inclination_y, state.roll_rad);
         (Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam), state)
     }
 

@@ -131,6 +131,21 @@ impl Source {
     }
 }
 
+impl Source {
+    /// Tells the simulated workcell where the wearable's servos are (no effect on a camera
+    /// or a file).
+    pub fn set_wearable_servos(&mut self, servo_rad: [f64; 2]) {
+        if let Source::Sim(s) = self {
+            s.workcell.set_servo_angles(servo_rad);
+        }
+    }
+
+    /// True for the simulated workcell.
+    pub fn is_sim(&self) -> bool {
+        matches!(self, Source::Sim(_))
+    }
+}
+
 impl FrameSource for Source {
     fn grab(
         &mut self,

@@ -303,6 +303,14 @@ pub enum CornerRefinement {
     None,
 }
 
+/// The UR10's tool speed limit, m/s (common drivers' figure).
+pub const UR10_MAX_TCP_SPEED_M_S: f64 = 3.0;
+/// Furthest a waypoint may be from the base, metres: the 1.3 m reach less a margin for the
+/// tool and for the wrist to keep its orientation.
+pub const UR10_SAFE_REACH_M: f64 = 1.15;
+/// Nearest a waypoint may be to the base axis region, metres (inside it the arm folds on itself).
+pub const UR10_MIN_REACH_M: f64 = 0.3;
+
 fn default_refinement() -> CornerRefinement {
     CornerRefinement::EdgeLines
 }
@@ -377,6 +385,102 @@ pub struct StagesConfig {
     pub camera: StageTiming,
     /// The detector stage.
     pub detector: StageTiming,
+    /// The safety supervisor.
+    pub supervisor: StageTiming,
+    /// The controller.
+    pub control: StageTiming,
+    /// Device I/O.
+    pub device_io: StageTiming,
+}
+
+/// Which UR10.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RobotModel {
+    /// CB3 controller (125 Hz RTDE).
+    Cb3,
+    /// e-Series (500 Hz RTDE).
+    ESeries,
+}
+
+/// `[robot]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotConfig {
+    /// `cb3` or `e-series` (kinematics).
+    pub model: RobotModel,
+    /// Controller rate, Hz (500 e-Series, 125 CB3).
+    pub rate_hz: f64,
+    /// The simulated arm's starting joint positions, radians.
+    pub initial_q_rad: [f64; 6],
+    /// A robot command older than this means FDCM at device-io, seconds.
+    pub command_deadline_s: f64,
+}
+
+/// `[safety]`: the paper's thresholds (§II-C, §IV).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetyConfig {
+    /// `d_ACT`: FDCM at or below this hand distance, metres.
+    pub d_act_m: f64,
+    /// `d_AT`: avoidance (and one motor) at or below this, metres.
+    pub d_at_m: f64,
+    /// `d_DCT`: FDCM entered for a close hand ends only above this, metres.
+    pub d_dct_m: f64,
+    /// A hand observation older than this (from its frame's capture) means Mode 4, seconds.
+    pub max_hand_age_s: f64,
+    /// A robot state older than this means FDCM, seconds.
+    pub max_robot_state_age_s: f64,
+    /// A hand observation less confident than this counts as not seen.
+    pub min_confidence: f64,
+}
+
+/// `[orientation]`: the wearable's marker-orientation controller.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OrientationConfig {
+    /// Target inclination about the camera x axis, radians (20°).
+    pub target_x_rad: f64,
+    /// Target inclination about the camera y axis, radians (40°).
+    pub target_y_rad: f64,
+    /// Hysteresis band: no correction while within it, radians (±5°).
+    pub band_rad: f64,
+    /// A correction stops within this of the target, radians.
+    pub settle_rad: f64,
+}
+
+/// `[control]`: the APF controller (paper §II-C) and its task.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlConfig {
+    /// TCP speed limit, m/s (the paper's 0.2).
+    pub max_tcp_speed_m_s: f64,
+    /// `τ`, the space-null attenuation constant, 1/m.
+    pub tau_per_m: f64,
+    /// `k_PC1`, m/s.
+    pub k_pc1_m_s: f64,
+    /// `k_PC2`, 1/m.
+    pub k_pc2_per_m: f64,
+    /// `θ_OBS`: obstacle type 1 below this angle, radians.
+    pub theta_obs_rad: f64,
+    /// `v_rep1` normal gain, m/s.
+    pub k_rep1_normal_m_s: f64,
+    /// `v_rep1` tangential gain, m/s.
+    pub k_rep1_tangent_m_s: f64,
+    /// `v_rep1` binormal gain, m/s.
+    pub k_rep1_binormal_m_s: f64,
+    /// `v_rep2` normal gain, m/s.
+    pub k_rep2_m_s: f64,
+    /// Gain holding the tool orientation, 1/s.
+    pub orientation_gain_per_s: f64,
+    /// A safety state older than this means FDCM, seconds.
+    pub max_safety_age_s: f64,
+    /// A command is valid for this long after it is published, seconds.
+    pub command_valid_s: f64,
+    /// A waypoint counts as reached within this distance, metres.
+    pub waypoint_tolerance_m: f64,
+    /// The task: TCP waypoints in the base frame, metres, visited in order and looped.
+    pub waypoints_base_m: Vec<[f64; 3]>,
 }
 
 /// The whole workcell file.
@@ -396,6 +500,14 @@ pub struct WorkcellConfig {
     pub detector: DetectorConfig,
     /// `[stages]`.
     pub stages: StagesConfig,
+    /// `[robot]`.
+    pub robot: RobotConfig,
+    /// `[safety]`.
+    pub safety: SafetyConfig,
+    /// `[orientation]`.
+    pub orientation: OrientationConfig,
+    /// `[control]`.
+    pub control: ControlConfig,
     /// The file this was read from (set by [`WorkcellConfig::load`]).
     #[serde(skip)]
     pub source_path: PathBuf,
@@ -539,16 +651,87 @@ impl WorkcellConfig {
             return Err(self.invalid("detector.ambiguity_ratio", d.ambiguity_ratio, "a number between 0 and 1"));
         }
 
-        for (name, timing) in [("camera", self.stages.camera), ("detector", self.stages.detector)] {
+        let st = &self.stages;
+        for (name, timing) in [("camera", st.camera), ("detector", st.detector), ("supervisor", st.supervisor), ("control", st.control), ("device_io", st.device_io)] {
             self.check_positive(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s)?;
             self.check_positive(&format!("stages.{name}.deadline_s"), timing.deadline_s)?;
             if timing.deadline_s <= timing.heartbeat_period_s {
                 return Err(self.invalid(&format!("stages.{name}.deadline_s"), timing.deadline_s, &format!("more than stages.{name}.heartbeat_period_s ({})", timing.heartbeat_period_s)));
             }
         }
+        self.validate_robot_and_safety()?;
         let frame_period = 1.0 / cam.fps_hz;
         if self.stages.camera.deadline_s <= frame_period {
             return Err(self.invalid("stages.camera.deadline_s", self.stages.camera.deadline_s, &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)")));
+        }
+        Ok(())
+    }
+
+    fn validate_robot_and_safety(&self) -> Result<(), ConfigError> {
+        let r = &self.robot;
+        if !(r.rate_hz.is_finite() && r.rate_hz >= 10.0 && r.rate_hz <= 1000.0) {
+            return Err(self.invalid("robot.rate_hz", r.rate_hz, "10 to 1000 Hz (500 e-Series, 125 CB3)"));
+        }
+        self.check_finite("robot.initial_q_rad", &r.initial_q_rad)?;
+        self.check_positive("robot.command_deadline_s", r.command_deadline_s)?;
+
+        let s = &self.safety;
+        for (field, v) in [("safety.d_act_m", s.d_act_m), ("safety.d_at_m", s.d_at_m), ("safety.d_dct_m", s.d_dct_m), ("safety.max_hand_age_s", s.max_hand_age_s), ("safety.max_robot_state_age_s", s.max_robot_state_age_s)] {
+            self.check_positive(field, v)?;
+        }
+        if s.d_act_m >= s.d_at_m {
+            return Err(self.invalid("safety.d_act_m", s.d_act_m, &format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m)));
+        }
+        if s.d_dct_m <= s.d_act_m {
+            return Err(self.invalid("safety.d_dct_m", s.d_dct_m, &format!("more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis", s.d_act_m)));
+        }
+        if !(0.0..1.0).contains(&s.min_confidence) {
+            return Err(self.invalid("safety.min_confidence", s.min_confidence, "0 to below 1"));
+        }
+
+        let o = &self.orientation;
+        self.check_finite("orientation.target_x_rad", &[o.target_x_rad, o.target_y_rad])?;
+        self.check_positive("orientation.band_rad", o.band_rad)?;
+        self.check_positive("orientation.settle_rad", o.settle_rad)?;
+        if o.settle_rad >= o.band_rad {
+            return Err(self.invalid("orientation.settle_rad", o.settle_rad, &format!("less than orientation.band_rad ({})", o.band_rad)));
+        }
+
+        let c = &self.control;
+        if !(c.max_tcp_speed_m_s.is_finite() && c.max_tcp_speed_m_s > 0.0 && c.max_tcp_speed_m_s <= UR10_MAX_TCP_SPEED_M_S) {
+            return Err(self.invalid("control.max_tcp_speed_m_s", c.max_tcp_speed_m_s, &format!("more than 0 and at most the UR10's {UR10_MAX_TCP_SPEED_M_S} m/s")));
+        }
+        for (field, v) in [
+            ("control.tau_per_m", c.tau_per_m),
+            ("control.k_pc1_m_s", c.k_pc1_m_s),
+            ("control.k_pc2_per_m", c.k_pc2_per_m),
+            ("control.k_rep1_normal_m_s", c.k_rep1_normal_m_s),
+            ("control.k_rep1_tangent_m_s", c.k_rep1_tangent_m_s),
+            ("control.k_rep1_binormal_m_s", c.k_rep1_binormal_m_s),
+            ("control.k_rep2_m_s", c.k_rep2_m_s),
+            ("control.orientation_gain_per_s", c.orientation_gain_per_s),
+            ("control.max_safety_age_s", c.max_safety_age_s),
+            ("control.command_valid_s", c.command_valid_s),
+            ("control.waypoint_tolerance_m", c.waypoint_tolerance_m),
+        ] {
+            self.check_positive(field, v)?;
+        }
+        if !(c.theta_obs_rad > 0.0 && c.theta_obs_rad < std::f64::consts::PI) {
+            return Err(self.invalid("control.theta_obs_rad", c.theta_obs_rad, "between 0 and pi"));
+        }
+        if c.command_valid_s > r.command_deadline_s {
+            return Err(self.invalid("control.command_valid_s", c.command_valid_s, &format!("at most robot.command_deadline_s ({})", r.command_deadline_s)));
+        }
+        if c.waypoints_base_m.len() < 2 {
+            return Err(self.invalid("control.waypoints_base_m", c.waypoints_base_m.len(), "at least two waypoints"));
+        }
+        for (i, w) in c.waypoints_base_m.iter().enumerate() {
+            let field = format!("control.waypoints_base_m[{i}]");
+            self.check_finite(&field, w)?;
+            let reach = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+            if reach > UR10_SAFE_REACH_M || reach < UR10_MIN_REACH_M || w[2] < 0.0 {
+                return Err(self.invalid(&field, format!("{w:?} ({reach:.3} m from the base)"), &format!("a point above the table (z >= 0) between {UR10_MIN_REACH_M} and {UR10_SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)")));
+            }
         }
         Ok(())
     }

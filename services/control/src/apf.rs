@@ -1,0 +1,468 @@
+//! The paper's artificial-potential-field controller (§II-C), as pure functions of the TCP,
+//! goal and hand positions in the robot base frame. It returns the TCP velocity; the caller maps
+//! it to joint speeds with the UR10's damped inverse (the paper's `J⁻¹`).
+//!
+//! With `d_RO = |x_R − x_O|` (TCP to hand) and `n = (x_R − x_O) / d_RO` (away from the hand):
+//!
+//! - **Case 1**, `d_RO > d_AT` or no hand: the position controller of eq. (2),
+//!   `v_PC = ẋ_G + k_PC1 tanh(k_PC2 e)`, `e = x_G − x_R`, tanh applied per axis.
+//! - **Case 2**, `d_ACT < d_RO ≤ d_AT`: eqs. (3) and (4),
+//!   `v = v_PC (1 − e^{−τ d_RO}) + v_rep e^{−τ d_RO}`. `θ_C` is the angle between the TCP
+//!   velocity (`v_PC` while the TCP is nearly still) and `x_O − x_R`. `θ_C < θ_OBS`: type 1,
+//!   heading into the hand, `v_rep = v_rep1`; otherwise (or with no heading at all) type 2,
+//!   `v_rep = v_rep2 = k_rep2 n`.
+//! - **Case 3**, `d_RO ≤ d_ACT`: zero velocity, [`ApfCase::Critical`]. Entering and leaving
+//!   FDCM (with the `d_DCT` hysteresis) is the safety supervisor's decision, not this module's.
+//!
+//! The result is scaled down to `max_tcp_speed_m_s`. Any non-finite input, or parameters that
+//! fail [`ApfParams::validate`], give `Critical` and zero velocity: stop when in doubt.
+//!
+//! # `v_rep1`, our design
+//!
+//! The paper says only that `v_rep1` is made of three repulsive terms that turn the TCP away
+//! (from the earlier CobotGear work, unpublished). Ours:
+//!
+//! `v_rep1 = k_n n + k_t t + k_b (n × t)`
+//!
+//! - `k_n n` pushes straight away from the hand, as `v_rep2` does.
+//! - `t` is the unit direction of the part of the goal direction `e = x_G − x_R` perpendicular
+//!   to `n`: the TCP slides around the hand toward the goal instead of braking in front of it.
+//!   Not the measured velocity: fed back through it, the `n × t` term would turn `t` a little
+//!   every cycle and the TCP would spiral around `n`. Not `v_PC` either: its per-axis tanh
+//!   saturates the big axis only, so off the straight line its perpendicular part points back
+//!   to the line, and the TCP settles in front of the hand (an APF local minimum).
+//! - `k_b (n × t)` moves out of the plane of `n` and `t`, a second way around the hand (and,
+//!   on the head-on fallback below, upward, away from the table).
+//! - Head-on (the perpendicular part below `HEAD_ON_SIN` of `|e|`, about 3°), `t` is a
+//!   fixed axis so the choice does not flicker with noise: `t = z_base × n` (horizontal), or
+//!   `x_base × n` when `n` is within about 6° of vertical.
+//!
+//! # Default gains
+//!
+//! - `k_PC1 = 0.2 m/s`, `k_PC2 = 10 /m`: each axis saturates at the paper's 0.2 m/s limit from
+//!   about 0.2 m out (`tanh 2 = 0.96`) and near the goal the controller is linear with gain
+//!   `k_PC1 k_PC2 = 2 /s` (time constant 0.5 s), so it arrives without overshoot.
+//! - `τ = 5 /m`: the repulsion weight `e^{−τ d}` is 0.22 at `d_AT` and 0.61 at `d_ACT`.
+//! - `k_n = 0.4 m/s`: heading straight at a still hand at 0.2 m/s, the normal parts cancel where
+//!   `0.2 (1 − w) = 0.4 w`, `w = 1/3`, `d = ln(3)/τ = 0.22 m`, between `d_ACT` and `d_AT`.
+//! - `k_t = 0.4 m/s`: at that standoff the slide is `0.4 / 3 = 0.13 m/s`, most of the speed
+//!   budget, so the TCP gets around rather than hovering. `k_b = 0.1 m/s`: a smaller
+//!   out-of-plane share.
+//! - `k_rep2 = 0.3 m/s`: type 2 approaches the hand at most at `0.2 cos 45° = 0.14 m/s`, which
+//!   this balances at `w = 0.32`, `d = 0.23 m`, about the same standoff.
+//!
+//! Passing a still hand on the straight line to the goal, the TCP goes around it with a closest
+//! approach of 0.16 m (0.19 m when 10 cm off the line), near the paper's 17.5–20 cm (see the
+//! closed-loop test). Type 1 and type 2 then alternate almost every cycle: type 1's slide turns
+//! the velocity past `θ_OBS`, and type 2's pure normal term turns it back. That is the paper's
+//! classification as written; a real arm's lag damps it.
+
+use glide_ur10::MAX_TCP_SPEED_M_S;
+use nalgebra::Vector3;
+
+/// Below this TCP speed the measured velocity's direction is noise, so `θ_C` uses `v_PC`; when
+/// `v_PC` is slower too there is no heading and the obstacle counts as type 2.
+pub const STILL_SPEED_M_S: f64 = 0.005;
+/// `sin` of the largest angle between `e` and `−n` treated as a head-on approach (≈ 3°).
+pub const HEAD_ON_SIN: f64 = 0.05;
+/// `|n × z_base|` below which `n` counts as vertical for the fallback tangent (≈ 6°).
+const VERTICAL_SIN: f64 = 0.1;
+
+/// The controller's thresholds and gains. Distances in m, speeds in m/s, angles in rad.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApfParams {
+    /// `d_ACT`, critical distance: at or below it the robot stops (case 3).
+    pub d_act_m: f64,
+    /// `d_AT`, avoidance threshold: above it the position controller runs alone (case 1).
+    pub d_at_m: f64,
+    /// `τ`, attenuation of the blend weight `e^{−τ d_RO}` in eqs. (3), (4).
+    pub tau_per_m: f64,
+    /// `k_PC1`, the position controller's per-axis saturation speed, eq. (2).
+    pub k_pc1_m_s: f64,
+    /// `k_PC2`, the position controller's error scale, eq. (2).
+    pub k_pc2_per_m: f64,
+    /// `θ_OBS`: below it the obstacle is type 1.
+    pub theta_obs_rad: f64,
+    /// `k_n` of `v_rep1`, along `n`.
+    pub k_rep1_normal_m_s: f64,
+    /// `k_t` of `v_rep1`, along `t`.
+    pub k_rep1_tangent_m_s: f64,
+    /// `k_b` of `v_rep1`, along `n × t`.
+    pub k_rep1_binormal_m_s: f64,
+    /// `k_rep2`, `v_rep2 = k_rep2 n`.
+    pub k_rep2_m_s: f64,
+    /// The TCP speed limit, at most the robot's [`MAX_TCP_SPEED_M_S`].
+    pub max_tcp_speed_m_s: f64,
+}
+
+impl Default for ApfParams {
+    /// The paper's thresholds and speed limit; gains as argued in the module docs.
+    fn default() -> Self {
+        Self {
+            d_act_m: 0.10,
+            d_at_m: 0.30,
+            tau_per_m: 5.0,
+            k_pc1_m_s: 0.2,
+            k_pc2_per_m: 10.0,
+            theta_obs_rad: 45f64.to_radians(),
+            k_rep1_normal_m_s: 0.4,
+            k_rep1_tangent_m_s: 0.4,
+            k_rep1_binormal_m_s: 0.1,
+            k_rep2_m_s: 0.3,
+            max_tcp_speed_m_s: 0.2,
+        }
+    }
+}
+
+/// Why a parameter set is rejected; each names the field and the rule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ApfParamError {
+    #[error("{field} must be finite and > 0, got {value}")]
+    NotPositive { field: &'static str, value: f64 },
+    #[error("d_act_m must be less than d_at_m, got d_act_m = {d_act_m}, d_at_m = {d_at_m}")]
+    ThresholdOrder { d_act_m: f64, d_at_m: f64 },
+    #[error("max_tcp_speed_m_s must be at most the robot's {MAX_TCP_SPEED_M_S} m/s, got {value}")]
+    SpeedAboveRobotLimit { value: f64 },
+    #[error("theta_obs_rad must be less than π, got {value}")]
+    ThetaObsNotBelowPi { value: f64 },
+}
+
+impl ApfParams {
+    pub fn validate(&self) -> Result<(), ApfParamError> {
+        let positive = [
+            ("d_act_m", self.d_act_m),
+            ("d_at_m", self.d_at_m),
+            ("tau_per_m", self.tau_per_m),
+            ("k_pc1_m_s", self.k_pc1_m_s),
+            ("k_pc2_per_m", self.k_pc2_per_m),
+            ("theta_obs_rad", self.theta_obs_rad),
+            ("k_rep1_normal_m_s", self.k_rep1_normal_m_s),
+            ("k_rep1_tangent_m_s", self.k_rep1_tangent_m_s),
+            ("k_rep1_binormal_m_s", self.k_rep1_binormal_m_s),
+            ("k_rep2_m_s", self.k_rep2_m_s),
+            ("max_tcp_speed_m_s", self.max_tcp_speed_m_s),
+        ];
+        if let Some(&(field, value)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(ApfParamError::NotPositive { field, value });
+        }
+        if self.d_act_m >= self.d_at_m {
+            return Err(ApfParamError::ThresholdOrder { d_act_m: self.d_act_m, d_at_m: self.d_at_m });
+        }
+        if self.max_tcp_speed_m_s > MAX_TCP_SPEED_M_S {
+            return Err(ApfParamError::SpeedAboveRobotLimit { value: self.max_tcp_speed_m_s });
+        }
+        if self.theta_obs_rad >= std::f64::consts::PI {
+            return Err(ApfParamError::ThetaObsNotBelowPi { value: self.theta_obs_rad });
+        }
+        Ok(())
+    }
+}
+
+/// Which branch of the behaviour tree produced the velocity.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ApfCase {
+    /// Case 1: position controller, eq. (2).
+    Position,
+    /// Case 2, type 1 (heading into the hand): eq. (3).
+    AvoidType1,
+    /// Case 2, type 2: eq. (4).
+    AvoidType2,
+    /// Case 3 (or bad input): stop; the supervisor runs FDCM.
+    Critical,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApfOutput {
+    pub case: ApfCase,
+    /// The commanded TCP velocity, already within `max_tcp_speed_m_s`.
+    pub velocity_base_m_s: Vector3<f64>,
+    /// `d_RO` when a hand was given and the inputs and parameters were valid.
+    pub d_ro_m: Option<f64>,
+    /// `θ_C`, computed in case 2 only, and only when the TCP has a heading.
+    pub theta_c_rad: Option<f64>,
+}
+
+/// One control step of the APF controller; see the module docs.
+pub fn apf_velocity(
+    p: &ApfParams,
+    tcp_base_m: Vector3<f64>,
+    tcp_velocity_base_m_s: Vector3<f64>,
+    goal_base_m: Vector3<f64>,
+    goal_velocity_base_m_s: Vector3<f64>,
+    hand_base_m: Option<Vector3<f64>>,
+) -> ApfOutput {
+    let stop = |d_ro_m| ApfOutput {
+        case: ApfCase::Critical,
+        velocity_base_m_s: Vector3::zeros(),
+        d_ro_m,
+        theta_c_rad: None,
+    };
+    let finite = [tcp_base_m, tcp_velocity_base_m_s, goal_base_m, goal_velocity_base_m_s]
+        .iter()
+        .chain(hand_base_m.iter())
+        .all(|v| v.iter().all(|x| x.is_finite()));
+    if !finite || p.validate().is_err() {
+        return stop(None);
+    }
+    let limit = |case, v: Vector3<f64>, d_ro_m, theta_c_rad| ApfOutput {
+        case,
+        velocity_base_m_s: limit_speed(v, p.max_tcp_speed_m_s),
+        d_ro_m,
+        theta_c_rad,
+    };
+
+    // Eq. (2), in task space.
+    let error = goal_base_m - tcp_base_m;
+    let v_pc = goal_velocity_base_m_s + error.map(|e| p.k_pc1_m_s * (p.k_pc2_per_m * e).tanh());
+
+    let Some(hand) = hand_base_m else {
+        return limit(ApfCase::Position, v_pc, None, None);
+    };
+    let away = tcp_base_m - hand;
+    let d_ro = away.norm();
+    if d_ro > p.d_at_m {
+        return limit(ApfCase::Position, v_pc, Some(d_ro), None);
+    }
+    if d_ro <= p.d_act_m {
+        return stop(Some(d_ro));
+    }
+    let n = away / d_ro; // d_RO > d_ACT > 0.
+
+    let heading = if tcp_velocity_base_m_s.norm() >= STILL_SPEED_M_S { tcp_velocity_base_m_s } else { v_pc };
+    let theta_c = (heading.norm() >= STILL_SPEED_M_S)
+        .then(|| (heading.dot(&-n) / heading.norm()).clamp(-1.0, 1.0).acos());
+    let (case, v_rep) = match theta_c {
+        Some(theta) if theta < p.theta_obs_rad => (ApfCase::AvoidType1, v_rep1(p, n, error)),
+        _ => (ApfCase::AvoidType2, p.k_rep2_m_s * n),
+    };
+    // Eqs. (3) and (4): the repulsion takes over as the hand gets closer.
+    let w = (-p.tau_per_m * d_ro).exp();
+    limit(case, v_pc * (1.0 - w) + v_rep * w, Some(d_ro), theta_c)
+}
+
+/// `v_rep1 = k_n n + k_t t + k_b (n × t)`, `t` along the part of `e = x_G − x_R` perpendicular
+/// to `n`.
+fn v_rep1(p: &ApfParams, n: Vector3<f64>, error: Vector3<f64>) -> Vector3<f64> {
+    let perpendicular = error - n * error.dot(&n);
+    let t = if perpendicular.norm() > HEAD_ON_SIN * error.norm() {
+        perpendicular.normalize()
+    } else {
+        fallback_tangent(n)
+    };
+    p.k_rep1_normal_m_s * n + p.k_rep1_tangent_m_s * t + p.k_rep1_binormal_m_s * n.cross(&t)
+}
+
+/// A fixed unit tangent for a head-on approach: horizontal `z × n`, so `n × t` points up; for a
+/// vertical `n`, `x × n`.
+fn fallback_tangent(n: Vector3<f64>) -> Vector3<f64> {
+    let horizontal = Vector3::z().cross(&n);
+    if horizontal.norm() > VERTICAL_SIN { horizontal.normalize() } else { Vector3::x().cross(&n).normalize() }
+}
+
+fn limit_speed(v: Vector3<f64>, max_m_s: f64) -> Vector3<f64> {
+    let speed = v.norm();
+    if speed > max_m_s { v * (max_m_s / speed) } else { v }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TOL: f64 = 1e-7;
+
+    fn close(a: Vector3<f64>, b: Vector3<f64>) -> bool {
+        (a - b).norm() < TOL
+    }
+
+    /// TCP at the origin, hand and goal given, TCP velocity given.
+    fn run(hand: Option<Vector3<f64>>, goal: Vector3<f64>, tcp_velocity: Vector3<f64>) -> ApfOutput {
+        apf_velocity(&ApfParams::default(), Vector3::zeros(), tcp_velocity, goal, Vector3::zeros(), hand)
+    }
+
+    #[test]
+    fn case1_is_the_tanh_position_controller() {
+        // e = (0.05, −0.1, 0): 0.2 tanh(10 · 0.05) = 0.2 · 0.46211716 = 0.09242343,
+        // 0.2 tanh(−1) = −0.2 · 0.76159416 = −0.15231883; plus ẋ_G = (0, 0, 0.01).
+        // |v| = 0.1784 < 0.2, so not limited.
+        let p = ApfParams::default();
+        let goal = Vector3::new(1.05, 0.9, 0.5);
+        let tcp = Vector3::new(1.0, 1.0, 0.5);
+        let goal_velocity = Vector3::new(0.0, 0.0, 0.01);
+        let expected = Vector3::new(0.09242343, -0.15231883, 0.01);
+        let no_hand = apf_velocity(&p, tcp, Vector3::zeros(), goal, goal_velocity, None);
+        assert_eq!(no_hand.case, ApfCase::Position);
+        assert!(close(no_hand.velocity_base_m_s, expected), "{:?}", no_hand.velocity_base_m_s);
+        assert_eq!(no_hand.d_ro_m, None);
+        // A hand 0.5 m away (> d_AT) changes nothing but reports d_RO.
+        let far = tcp + Vector3::new(0.0, 0.3, 0.4);
+        let out = apf_velocity(&p, tcp, Vector3::zeros(), goal, goal_velocity, Some(far));
+        assert_eq!(out.case, ApfCase::Position);
+        assert!(close(out.velocity_base_m_s, expected));
+        assert!((out.d_ro_m.expect("hand given") - 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn case2_blends_with_exp_weight() {
+        // Hand at (0.2, 0, 0): d = 0.2, n = (−1, 0, 0), w = e^{−5 · 0.2} = e^{−1} = 0.36787944.
+        // Goal (0, 0.05, 0): v_PC = (0, 0.2 tanh 0.5, 0) = (0, 0.09242343, 0).
+        // TCP moving along +y: θ_C = 90° ≥ 45°, type 2, v_rep2 = 0.3 n.
+        // v = v_PC (1 − w) + 0.3 n w = (−0.3 · 0.36787944, 0.09242343 · 0.63212056, 0)
+        //   = (−0.11036383, 0.05842275, 0).
+        let out = run(Some(Vector3::new(0.2, 0.0, 0.0)), Vector3::new(0.0, 0.05, 0.0), Vector3::y() * 0.1);
+        assert_eq!(out.case, ApfCase::AvoidType2);
+        assert!(close(out.velocity_base_m_s, Vector3::new(-0.11036383, 0.05842275, 0.0)));
+        assert!((out.theta_c_rad.expect("heading") - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn v_rep2_is_along_n() {
+        // TCP still at its goal: no heading, type 2, v = w k_rep2 n exactly.
+        // Hand at −0.25 (1, 2, 2)/3 → d = 0.25, n = (1, 2, 2)/3, w = e^{−1.25} = 0.28650480,
+        // v = 0.3 · 0.28650480 · (1, 2, 2)/3 = (0.02865048, 0.05730096, 0.05730096).
+        let n = Vector3::new(1.0, 2.0, 2.0) / 3.0;
+        let out = run(Some(-0.25 * n), Vector3::zeros(), Vector3::zeros());
+        assert_eq!(out.case, ApfCase::AvoidType2);
+        assert_eq!(out.theta_c_rad, None);
+        assert!(close(out.velocity_base_m_s, Vector3::new(0.02865048, 0.05730096, 0.05730096)));
+    }
+
+    #[test]
+    fn type_switches_at_theta_obs() {
+        // Robot→obstacle is +x; the TCP velocity at 45° ∓ 0.01° from it in the xy plane.
+        let hand = Some(Vector3::new(0.2, 0.0, 0.0));
+        let goal = Vector3::new(0.0, 0.1, 0.0);
+        for (degrees, case) in [(44.99, ApfCase::AvoidType1), (45.01, ApfCase::AvoidType2)] {
+            let a = f64::to_radians(degrees);
+            let out = run(hand, goal, Vector3::new(a.cos(), a.sin(), 0.0) * 0.1);
+            assert_eq!(out.case, case, "at {degrees}°");
+            assert!((out.theta_c_rad.expect("heading") - a).abs() < 1e-9);
+        }
+        // A still TCP is judged by v_PC: goal behind the hand, so heading into it.
+        let out = run(hand, Vector3::new(0.5, 0.0, 0.0), Vector3::zeros());
+        assert_eq!(out.case, ApfCase::AvoidType1);
+    }
+
+    #[test]
+    fn v_rep1_has_normal_tangent_and_binormal_parts() {
+        // Hand at (0.25, 0, 0): d = 0.25, n = (−1, 0, 0), w = e^{−1.25} = 0.28650480.
+        // Goal (0.05, 0.02, 0): v_PC = 0.2 (tanh 0.5, tanh 0.2, 0) = (0.09242343, 0.03947506, 0),
+        // 23° off +x: type 1. The part of e = (0.05, 0.02, 0) ⊥ n is along y: t = (0, 1, 0),
+        // n × t = (0, 0, −1). v_rep1 = 0.4 n + 0.4 t + 0.1 (n × t) = (−0.4, 0.4, −0.1).
+        // v = v_PC · 0.71349520 + v_rep1 · 0.28650480:
+        //   x = 0.06594367 − 0.11460192 = −0.04865824
+        //   y = 0.02816527 + 0.11460192 =  0.14276719
+        //   z = −0.02865048                 (|v| = 0.1535 < 0.2, not limited)
+        let goal = Vector3::new(0.05, 0.02, 0.0);
+        let v_pc = Vector3::new(0.09242343, 0.03947506, 0.0);
+        let out = run(Some(Vector3::new(0.25, 0.0, 0.0)), goal, v_pc);
+        assert_eq!(out.case, ApfCase::AvoidType1);
+        assert!(close(out.velocity_base_m_s, Vector3::new(-0.04865824, 0.14276719, -0.02865048)));
+    }
+
+    #[test]
+    fn head_on_uses_the_fixed_axis() {
+        // Horizontal: hand at (0.2, 0, 0), goal (0.5, 0, 0) straight behind it, n = (−1, 0, 0).
+        // e = (0.5, 0, 0) has no part ⊥ n: t = z × n = (0, −1, 0), n × t = (0, 0, 1) (up).
+        // v_rep1 = (−0.4, −0.4, 0.1); v_PC = (0.2 tanh 5, 0, 0) = (0.19998184, 0, 0).
+        // w = e^{−1}: v = (0.19998184 · 0.63212056 − 0.4 w, −0.4 w, 0.1 w)
+        //   = (0.12641263 − 0.14715178, −0.14715178, 0.03678794).
+        let v_pc = Vector3::new(0.19998184, 0.0, 0.0);
+        let out = run(Some(Vector3::new(0.2, 0.0, 0.0)), Vector3::new(0.5, 0.0, 0.0), v_pc);
+        assert_eq!(out.case, ApfCase::AvoidType1);
+        assert!(close(out.velocity_base_m_s, Vector3::new(-0.02073915, -0.14715178, 0.03678794)));
+
+        // Vertical: hand at (0, 0, 0.2), goal above it, n = (0, 0, −1): t = x × n = (0, 1, 0),
+        // n × t = (1, 0, 0). v = (0.1 w, 0.4 w, 0.19998184 (1 − w) − 0.4 w).
+        let v_pc = Vector3::new(0.0, 0.0, 0.19998184);
+        let out = run(Some(Vector3::new(0.0, 0.0, 0.2)), Vector3::new(0.0, 0.0, 0.5), v_pc);
+        assert_eq!(out.case, ApfCase::AvoidType1);
+        assert!(close(out.velocity_base_m_s, Vector3::new(0.03678794, 0.14715178, -0.02073915)));
+    }
+
+    #[test]
+    fn case3_stops_at_and_below_d_act() {
+        let goal = Vector3::new(0.5, 0.0, 0.0);
+        for d in [0.1, 0.05, 0.0] {
+            let out = run(Some(Vector3::new(d, 0.0, 0.0)), goal, Vector3::zeros());
+            assert_eq!(out.case, ApfCase::Critical, "at d = {d}");
+            assert_eq!(out.velocity_base_m_s, Vector3::zeros());
+            assert_eq!(out.d_ro_m, Some(d));
+        }
+        let just_outside = run(Some(Vector3::new(0.1001, 0.0, 0.0)), goal, Vector3::zeros());
+        assert_eq!(just_outside.case, ApfCase::AvoidType1);
+    }
+
+    #[test]
+    fn speed_is_limited_keeping_direction() {
+        // e = (1, 1, 1): each axis 0.2 tanh 10 ≈ 0.2, |v| ≈ 0.346 → scaled to 0.2 along (1,1,1)/√3,
+        // 0.11547005 per axis.
+        let out = run(None, Vector3::new(1.0, 1.0, 1.0), Vector3::zeros());
+        assert!(close(out.velocity_base_m_s, Vector3::repeat(0.11547005)));
+        assert!((out.velocity_base_m_s.norm() - 0.2).abs() < 1e-12);
+    }
+
+    #[test]
+    fn non_finite_input_stops() {
+        let p = ApfParams::default();
+        let z = Vector3::zeros();
+        let nan = Vector3::new(f64::NAN, 0.0, 0.0);
+        let inf = Vector3::new(0.0, f64::INFINITY, 0.0);
+        let goal = Vector3::new(0.5, 0.0, 0.0);
+        for out in [
+            apf_velocity(&p, nan, z, goal, z, None),
+            apf_velocity(&p, z, inf, goal, z, None),
+            apf_velocity(&p, z, z, nan, z, None),
+            apf_velocity(&p, z, z, goal, nan, None),
+            apf_velocity(&p, z, z, goal, z, Some(inf)),
+        ] {
+            assert_eq!(out.case, ApfCase::Critical);
+            assert_eq!(out.velocity_base_m_s, z);
+        }
+        let bad = ApfParams { tau_per_m: f64::NAN, ..p };
+        assert_eq!(apf_velocity(&bad, z, z, goal, z, None).case, ApfCase::Critical);
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let p = ApfParams::default();
+        assert_eq!(p.validate(), Ok(()));
+        let cases = [
+            (ApfParams { tau_per_m: 0.0, ..p }, "tau_per_m"),
+            (ApfParams { k_pc1_m_s: f64::NAN, ..p }, "k_pc1_m_s"),
+            (ApfParams { k_rep1_binormal_m_s: -0.1, ..p }, "k_rep1_binormal_m_s"),
+            (ApfParams { d_act_m: 0.3, ..p }, "d_act_m must be less than d_at_m"),
+            (ApfParams { max_tcp_speed_m_s: 0.0, ..p }, "max_tcp_speed_m_s must be finite and > 0"),
+            (ApfParams { max_tcp_speed_m_s: 3.5, ..p }, "max_tcp_speed_m_s must be at most"),
+            (ApfParams { theta_obs_rad: 0.0, ..p }, "theta_obs_rad must be finite and > 0"),
+            (ApfParams { theta_obs_rad: 3.2, ..p }, "theta_obs_rad must be less than π"),
+        ];
+        for (params, wanted) in cases {
+            let message = params.validate().expect_err(wanted).to_string();
+            assert!(message.contains(wanted), "{message:?} lacks {wanted:?}");
+        }
+    }
+
+    #[test]
+    fn goes_around_a_still_hand() {
+        // The TCP follows its command exactly at 125 Hz (the measured velocity is the last
+        // command); the hand sits on, then 10 cm off, the straight line to the goal 0.8 m away.
+        let p = ApfParams::default();
+        let goal = Vector3::new(-0.7, 0.4, 0.4);
+        for (hand, min_clearance_m) in
+            [(Vector3::new(-0.7, 0.0, 0.4), 0.15), (Vector3::new(-0.8, 0.0, 0.4), 0.18)]
+        {
+            let (mut x, mut v, dt) = (Vector3::new(-0.7, -0.4, 0.4), Vector3::zeros(), 0.008);
+            let mut closest = f64::INFINITY;
+            let mut steps = 0;
+            while (goal - x).norm() > 0.01 {
+                let out = apf_velocity(&p, x, v, goal, Vector3::zeros(), Some(hand));
+                v = out.velocity_base_m_s;
+                x += v * dt;
+                closest = closest.min((x - hand).norm());
+                steps += 1;
+                assert!(steps < 1500, "stuck at {x:?}, {:.3} m from the hand", (x - hand).norm());
+            }
+            assert!(closest > min_clearance_m, "closest approach {closest:.3} m");
+        }
+    }
+}

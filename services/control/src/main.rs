@@ -1,0 +1,35 @@
+//! `glide-control`: the control stage. See the crate docs of `glide_control`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use glide_runtime::journal::Journal;
+use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+
+/// The APF controller of the ArUcoGlide pipeline.
+#[derive(Parser)]
+#[command(version, about)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Append safety-relevant events to this JSON-lines journal.
+    #[arg(long)]
+    journal: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    exit_on_error("glide-control", run(args))
+}
+
+fn run(args: Args) -> Result<(), Fatal> {
+    let config = args.common.load(None)?;
+    let mut journal = Journal::open(args.journal.as_deref(), "control").map_err(Fatal::bad_input)?;
+    let s = glide_control::run::run(&config, &mut journal)?;
+    println!(
+        "glide-control: summary commands={} freedrive={} cycles={} tcp_path_m={:.3}",
+        s.commands, s.freedrive, s.cycles, s.tcp_path_m
+    );
+    Ok(())
+}

@@ -1,0 +1,41 @@
+//! The interfaces device-io drives hardware through. The simulated UR10 and wearable here
+//! implement them now; the RTDE client and the serial wearable link implement the same ones,
+//! so only the driver changes between the desk and the workcell.
+
+use ipc_types::{RobotState, WearableCommand, WearableState};
+
+use crate::guard::RobotAction;
+
+/// A driver failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DriverError {
+    /// The link to the device is down.
+    #[error("link to {device} lost: {why}")]
+    LinkLost {
+        /// Which device.
+        device: String,
+        /// Why.
+        why: String,
+    },
+}
+
+/// The robot, one controller cycle at a time.
+pub trait RobotDriver {
+    /// Applies `action` for one cycle and returns the measured state (stamp left to the
+    /// caller).
+    fn cycle(&mut self, action: &RobotAction) -> Result<RobotState, DriverError>;
+
+    /// The controller's cycle, seconds (2 ms e-Series, 8 ms CB3).
+    fn period_s(&self) -> f64;
+
+    /// True when `cycle` itself waits for the controller's clock (a real RTDE link);
+    /// otherwise the stage paces the loop.
+    fn self_paced(&self) -> bool;
+}
+
+/// The wearable.
+pub trait WearableDriver {
+    /// Sends the newest command (`None`: nothing fresh to send) and advances `dt_s`; returns
+    /// the device's state (stamp left to the caller).
+    fn cycle(&mut self, command: Option<&WearableCommand>, dt_s: f64) -> Result<WearableState, DriverError>;
+}

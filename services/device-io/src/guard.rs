@@ -1,0 +1,117 @@
+//! What the robot may do this cycle, decided from the newest command, the watchdog's
+//! override and the clock — and nothing else. A command that is missing, expired, malformed or
+//! overridden means Free Drive Control Mode, whatever any other process thinks.
+
+use ipc_types::{Override, RobotCommand, RobotCommandKind, fdcm_reason};
+
+/// What the robot driver is told to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum RobotAction {
+    /// Follow these joint speeds (rad/s), reaching them at most at `accel_rad_s2`.
+    JointSpeed {
+        /// Targets, joints 1–6, rad/s.
+        qd_rad_s: [f64; 6],
+        /// Acceleration bound, rad/s².
+        accel_rad_s2: f64,
+    },
+    /// Free Drive Control Mode, for the given [`fdcm_reason`] bits.
+    Freedrive {
+        /// Why.
+        reason: u32,
+    },
+    /// Decelerate to standstill.
+    Stop {
+        /// Why (the controller's bits).
+        reason: u32,
+    },
+}
+
+/// Decides the action from the newest command and override at `now_ns`.
+///
+/// `command_deadline_ns` bounds a command's age by its publish time in addition to its own
+/// `valid_until_ns`, so a controller with a wrong clock cannot keep the robot moving.
+pub fn decide(command: Option<&RobotCommand>, override_: Option<&Override>, now_ns: u64, command_deadline_ns: u64) -> RobotAction {
+    if override_.is_some_and(|o| o.force_fdcm != 0) {
+        return RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE };
+    }
+    let Some(c) = command else {
+        return RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE | fdcm_reason::STARTING };
+    };
+    let expired = now_ns > c.valid_until_ns || now_ns.saturating_sub(c.stamp.publish_ns) > command_deadline_ns || c.stamp.publish_ns > now_ns;
+    if expired {
+        return RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE };
+    }
+    match RobotCommandKind::from_u32(c.kind) {
+        Some(RobotCommandKind::JointSpeed) => {
+            let finite = c.joint_speed_rad_s.iter().all(|v| v.is_finite()) && c.joint_accel_rad_s2.is_finite() && c.joint_accel_rad_s2 > 0.0;
+            if finite {
+                RobotAction::JointSpeed { qd_rad_s: c.joint_speed_rad_s, accel_rad_s2: c.joint_accel_rad_s2 }
+            } else {
+                RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA }
+            }
+        }
+        Some(RobotCommandKind::Freedrive) => RobotAction::Freedrive { reason: c.reason },
+        Some(RobotCommandKind::Stop) => RobotAction::Stop { reason: c.reason },
+        None => RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::Stamp;
+
+    const MS: u64 = 1_000_000;
+
+    fn speed_command(publish_ns: u64, valid_for_ns: u64) -> RobotCommand {
+        RobotCommand {
+            stamp: Stamp { publish_ns, ..Stamp::default() },
+            kind: RobotCommandKind::JointSpeed as u32,
+            reason: 0,
+            joint_speed_rad_s: [0.1, -0.2, 0.0, 0.0, 0.0, 0.05],
+            joint_accel_rad_s2: 2.0,
+            valid_until_ns: publish_ns + valid_for_ns,
+        }
+    }
+
+    #[test]
+    fn a_fresh_command_is_followed() {
+        let c = speed_command(1000 * MS, 20 * MS);
+        assert_eq!(
+            decide(Some(&c), None, 1010 * MS, 50 * MS),
+            RobotAction::JointSpeed { qd_rad_s: c.joint_speed_rad_s, accel_rad_s2: 2.0 }
+        );
+    }
+
+    #[test]
+    fn missing_expired_or_future_commands_mean_freedrive() {
+        assert!(matches!(decide(None, None, 5, 50 * MS), RobotAction::Freedrive { reason } if reason & fdcm_reason::COMMAND_STALE != 0));
+        let c = speed_command(1000 * MS, 20 * MS);
+        // 21 ms later: past its own validity.
+        assert_eq!(decide(Some(&c), None, 1021 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        // A long validity cannot outlast the device-side deadline.
+        let long = speed_command(1000 * MS, 10_000 * MS);
+        assert_eq!(decide(Some(&long), None, 1051 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        // Published "in the future": a clock that is not ours.
+        assert_eq!(decide(Some(&c), None, 999 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+    }
+
+    #[test]
+    fn override_and_bad_data_mean_freedrive() {
+        let c = speed_command(1000 * MS, 20 * MS);
+        let o = Override { force_fdcm: 1, ..Override::default() };
+        assert_eq!(decide(Some(&c), Some(&o), 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE });
+        let released = Override::default();
+        assert!(matches!(decide(Some(&c), Some(&released), 1001 * MS, 50 * MS), RobotAction::JointSpeed { .. }));
+        let mut nan = c;
+        nan.joint_speed_rad_s[2] = f64::NAN;
+        assert_eq!(decide(Some(&nan), None, 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        let mut unknown = c;
+        unknown.kind = 99;
+        assert_eq!(decide(Some(&unknown), None, 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        let mut stop = c;
+        stop.kind = RobotCommandKind::Stop as u32;
+        stop.reason = fdcm_reason::SAFETY_STALE;
+        assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
+    }
+}

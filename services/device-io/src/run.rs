@@ -1,0 +1,137 @@
+//! The device-I/O loop, at the robot controller's rate: newest command → guard → robot driver
+//! → robot state; newest wearable command → wearable driver → wearable state; heartbeat.
+
+use std::time::Duration;
+
+use glide_runtime::config::{RobotModel, WorkcellConfig};
+use glide_runtime::journal::Journal;
+use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
+use glide_ur10::Ur10;
+use ipc_types::{
+    Override, RobotCommand, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
+};
+
+use crate::driver::{RobotDriver, WearableDriver};
+use crate::guard::{self, RobotAction};
+use crate::sim_robot::SimUr10;
+use crate::sim_wearable::SimWearable;
+
+/// What a finished run did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct DeviceIoSummary {
+    /// Controller cycles run.
+    pub cycles: u64,
+    /// Cycles in which the robot was held in freedrive.
+    pub freedrive_cycles: u64,
+}
+
+/// Keeps the newest sample of a subscriber.
+fn newest<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
+    subscriber: &iceoryx2::port::subscriber::Subscriber<glide_runtime::Ipc, T, ()>,
+    keep: &mut Option<T>,
+) {
+    while let Ok(Some(sample)) = subscriber.receive() {
+        *keep = Some(*sample.payload());
+    }
+}
+
+/// Runs device-io with the simulated UR10 and wearable until SIGINT/SIGTERM.
+pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSummary, Fatal> {
+    let robot_cfg = &config.robot;
+    let arm = match robot_cfg.model {
+        RobotModel::Cb3 => Ur10::cb3(),
+        RobotModel::ESeries => Ur10::e_series(),
+    };
+    let mut robot = SimUr10::new(arm, robot_cfg.initial_q_rad, robot_cfg.rate_hz);
+    let mut wearable = SimWearable::default();
+
+    let mut stage = Stage::start(StageId::DeviceIo, &config.instance, config.stages.device_io)?;
+    let names = stage.names().clone();
+    let command_sub = stage.subscriber::<RobotCommand>(&names.robot_cmd())?;
+    let override_sub = stage.subscriber::<Override>(&names.override_())?;
+    let wearable_cmd_sub = stage.subscriber::<WearableCommand>(&names.wearable_cmd())?;
+    let state_pub = stage.publisher::<RobotState>(&names.robot_state())?;
+    let state_wakeup = stage.wakeup_notifier(&names.robot_state())?;
+    let wearable_pub = stage.publisher::<WearableState>(&names.wearable_state())?;
+    println!(
+        "glide-device-io: simulated {:?} at {} Hz, simulated wearable; commands older than {} s mean freedrive",
+        robot_cfg.model, robot_cfg.rate_hz, robot_cfg.command_deadline_s
+    );
+    journal.event("stage_started", &[]);
+
+    let period_s = robot.period_s();
+    let period_ns = (period_s * 1e9) as u64;
+    let deadline_ns = (robot_cfg.command_deadline_s * 1e9) as u64;
+    let (mut command, mut override_, mut wearable_cmd) = (None, None, None);
+    let mut summary = DeviceIoSummary::default();
+    let mut counters = HealthCounters::default();
+    let mut last_action_kind: Option<(bool, u32)> = None;
+    let mut seq = 0u64;
+    let start_ns = monotonic_now_ns();
+    let heartbeat_every = ((config.stages.device_io.heartbeat_period_s / period_s).round() as u64).max(1);
+    loop {
+        if !robot.self_paced() {
+            let due = start_ns + summary.cycles * period_ns;
+            let now = monotonic_now_ns();
+            if due > now && stage.wait(Duration::from_nanos(due - now)) == Flow::Stop {
+                break;
+            }
+        }
+        if stage.poll_stop() == Flow::Stop {
+            break;
+        }
+        newest(&command_sub, &mut command);
+        newest(&override_sub, &mut override_);
+        newest(&wearable_cmd_sub, &mut wearable_cmd);
+        let now = monotonic_now_ns();
+        let action = guard::decide(command.as_ref(), override_.as_ref(), now, deadline_ns);
+        let freedrive = matches!(action, RobotAction::Freedrive { .. });
+        let reason = match action {
+            RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
+            RobotAction::JointSpeed { .. } => 0,
+        };
+        if last_action_kind != Some((freedrive, reason)) {
+            let kind = match action {
+                RobotAction::JointSpeed { .. } => "joint_speed",
+                RobotAction::Freedrive { .. } => "freedrive",
+                RobotAction::Stop { .. } => "stop",
+            };
+            journal.event("robot_action", &[("action", kind.into()), ("reason", reason.into())]);
+            last_action_kind = Some((freedrive, reason));
+        }
+        summary.freedrive_cycles += u64::from(freedrive);
+
+        let mut state = robot.cycle(&action).map_err(Fatal::runtime)?;
+        seq += 1;
+        let received = monotonic_now_ns();
+        state.stamp = Stamp {
+            seq,
+            origin_seq: command.map_or(0, |c| c.stamp.origin_seq),
+            origin_capture_ns: command.map_or(0, |c| c.stamp.origin_capture_ns),
+            input_publish_ns: command.map_or(0, |c| c.stamp.publish_ns),
+            input_received_ns: received,
+            publish_ns: received,
+        };
+        debug_assert!(RobotMode::from_u32(state.mode).is_some());
+        if let Ok(s) = state_pub.loan_uninit() {
+            let _ = s.write_payload(state).send();
+        }
+        let _ = state_wakeup.notify();
+
+        let fresh_wearable = wearable_cmd.filter(|c| now.saturating_sub(c.stamp.publish_ns) < 500_000_000);
+        let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
+        wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
+        if let Ok(s) = wearable_pub.loan_uninit() {
+            let _ = s.write_payload(wstate).send();
+        }
+
+        summary.cycles += 1;
+        counters.processed += 1;
+        counters.succeeded += u64::from(!freedrive);
+        if summary.cycles % heartbeat_every == 0 {
+            stage.beat(counters);
+        }
+    }
+    journal.event("stage_stopped", &[]);
+    Ok(summary)
+}

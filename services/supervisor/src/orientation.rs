@@ -1,0 +1,538 @@
+//! The marker-orientation controller: steers the wearable's two SG90 servos so the marker's
+//! face stays near 40° about the camera y axis and 20° about its x axis (paper §III, Exp. 2:
+//! "a hysteresis controller, which guaranteed both angles stayed within a 10 degrees range
+//! centered around the desired values"; design.md: ±5° band).
+//!
+//! # The wearable model
+//!
+//! Each servo turns the marker about one camera axis, and an angle added at the servo adds the
+//! same angle to the marker's inclination (the simulated wearable is built this way; see
+//! [`model_inclinations`]):
+//!
+//! ```text
+//! inclination_y = forearm_y + (servo_lower − π/2)     // lower servo, index 0
+//! inclination_x = forearm_x + (servo_upper − π/2)     // upper servo, index 1
+//! ```
+//!
+//! with `forearm_*` the inclination the marker would have with both servos centred (π/2), set
+//! by how the person holds their arm. So the servo angle that reaches a target inclination is
+//! `servo_now + (target − measured)`, without knowing the forearm's pose. If the real device's
+//! servos turn the other way, this sign is what changes.
+//!
+//! # The hysteresis, per axis
+//!
+//! - **Holding**: the command does not change while `|target − measured| ≤ band`, so a hand
+//!   that shakes a little does not make the servos chatter.
+//! - **Correcting**: once the error leaves the band, every update commands
+//!   `servo_now + error` (clamped to the servo range) until `|error| ≤ settle`; then the axis
+//!   holds again at its last command.
+//!
+//! Measurements that are missing (`None`: no usable observation) or not finite, and servo
+//! angles that are not finite, leave that axis's command and state unchanged (design.md
+//! "The four modes": marker lost → keep the last orientation).
+
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// The servo angle at the centre of an SG90's range, where the model's offset is zero, radians.
+pub const SERVO_CENTRE_RAD: f64 = FRAC_PI_2;
+
+/// The marker inclinations `(about camera x, about camera y)` the wearable model gives for a
+/// forearm pose and the servo angles `[lower, upper]`, radians (see the module docs).
+pub fn model_inclinations(
+    forearm_x_rad: f64,
+    forearm_y_rad: f64,
+    servo_rad: [f64; 2],
+) -> (f64, f64) {
+    (
+        forearm_x_rad + (servo_rad[1] - SERVO_CENTRE_RAD),
+        forearm_y_rad + (servo_rad[0] - SERVO_CENTRE_RAD),
+    )
+}
+
+/// Targets and limits of the orientation controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OrientationParams {
+    /// Target inclination about the camera x axis (paper: 20°), radians, in [−π/2, π/2].
+    pub target_x_rad: f64,
+    /// Target inclination about the camera y axis (paper: 40°), radians, in [−π, π].
+    pub target_y_rad: f64,
+    /// Half-width of the hold band around each target (paper: ±5°), radians.
+    pub band_rad: f64,
+    /// A correcting axis stops once within this of its target, radians; `0 < settle < band`.
+    pub settle_rad: f64,
+    /// Lowest servo angle (SG90: 0), radians.
+    pub servo_min_rad: f64,
+    /// Highest servo angle (SG90: π), radians.
+    pub servo_max_rad: f64,
+}
+
+impl Default for OrientationParams {
+    /// The paper's targets and band; a 1° settle (about an SG90's resolution); its 0..π range.
+    fn default() -> Self {
+        Self {
+            target_x_rad: 20f64.to_radians(),
+            target_y_rad: 40f64.to_radians(),
+            band_rad: 5f64.to_radians(),
+            settle_rad: 1f64.to_radians(),
+            servo_min_rad: 0.0,
+            servo_max_rad: PI,
+        }
+    }
+}
+
+/// An [`OrientationParams`] field that breaks its rule.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum OrientationParamError {
+    /// The field is NaN or infinite.
+    #[error("orientation parameter {field} = {value} must be a finite number")]
+    NotFinite {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// The field must be strictly positive.
+    #[error("orientation parameter {field} = {value} must be greater than 0")]
+    NotPositive {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
+    /// A target outside the range its inclination can take.
+    #[error("orientation parameter {field} = {value} must be in [{min}, {max}]")]
+    OutOfRange {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// Lowest allowed value.
+        min: f64,
+        /// Highest allowed value.
+        max: f64,
+    },
+    /// The field must be strictly less than another one.
+    #[error("orientation parameter {field} = {value} must be less than {other} = {other_value}")]
+    NotLessThan {
+        /// The field's name.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+        /// The field it must stay below.
+        other: &'static str,
+        /// That field's value.
+        other_value: f64,
+    },
+}
+
+impl OrientationParams {
+    /// Checks the rules: every field finite; `target_x_rad` in [−π/2, π/2] (the range of
+    /// `asin`), `target_y_rad` in [−π, π] (of `atan2`); `band_rad > 0`; `0 < settle_rad <
+    /// band_rad`; `servo_min_rad < servo_max_rad`.
+    pub fn validate(&self) -> Result<(), OrientationParamError> {
+        for (field, value) in [
+            ("target_x_rad", self.target_x_rad),
+            ("target_y_rad", self.target_y_rad),
+            ("band_rad", self.band_rad),
+            ("settle_rad", self.settle_rad),
+            ("servo_min_rad", self.servo_min_rad),
+            ("servo_max_rad", self.servo_max_rad),
+        ] {
+            if !value.is_finite() {
+                return Err(OrientationParamError::NotFinite { field, value });
+            }
+        }
+        for (field, value, limit) in [
+            ("target_x_rad", self.target_x_rad, FRAC_PI_2),
+            ("target_y_rad", self.target_y_rad, PI),
+        ] {
+            if !(-limit..=limit).contains(&value) {
+                return Err(OrientationParamError::OutOfRange {
+                    field,
+                    value,
+                    min: -limit,
+                    max: limit,
+                });
+            }
+        }
+        for (field, value) in [("band_rad", self.band_rad), ("settle_rad", self.settle_rad)] {
+            if value <= 0.0 {
+                return Err(OrientationParamError::NotPositive { field, value });
+            }
+        }
+        // Settle inside the band is the hysteresis: stop well inside, restart only outside.
+        if self.settle_rad >= self.band_rad {
+            return Err(OrientationParamError::NotLessThan {
+                field: "settle_rad",
+                value: self.settle_rad,
+                other: "band_rad",
+                other_value: self.band_rad,
+            });
+        }
+        if self.servo_min_rad >= self.servo_max_rad {
+            return Err(OrientationParamError::NotLessThan {
+                field: "servo_min_rad",
+                value: self.servo_min_rad,
+                other: "servo_max_rad",
+                other_value: self.servo_max_rad,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The hysteresis controller of the wearable's two servos. Servo arrays are `[lower, upper]`:
+/// the lower servo turns the marker about the camera y axis, the upper about the x axis.
+#[derive(Debug, Clone)]
+pub struct ServoController {
+    params: OrientationParams,
+    /// The last command, `[lower, upper]`, radians; `None` before the first update.
+    command_rad: Option<[f64; 2]>,
+    /// Per servo: true while correcting (left the band, not yet settled).
+    correcting: [bool; 2],
+}
+
+/// `a` wrapped into [−π, π]: the shortest turn between two angles.
+fn wrap_pi(a: f64) -> f64 {
+    let w = a.rem_euclid(2.0 * PI);
+    if w > PI { w - 2.0 * PI } else { w }
+}
+
+impl ServoController {
+    /// A controller holding, with no command yet.
+    pub fn new(params: OrientationParams) -> Result<Self, OrientationParamError> {
+        params.validate()?;
+        Ok(Self {
+            params,
+            command_rad: None,
+            correcting: [false; 2],
+        })
+    }
+
+    /// The parameters in force.
+    pub fn params(&self) -> &OrientationParams {
+        &self.params
+    }
+
+    /// The last command `[lower, upper]`, radians, if any.
+    pub fn command_rad(&self) -> Option<[f64; 2]> {
+        self.command_rad
+    }
+
+    /// Per servo `[lower, upper]`: true while the axis is correcting.
+    pub fn correcting(&self) -> [bool; 2] {
+        self.correcting
+    }
+
+    /// From the measured inclinations (only when the observation is usable; None → hold the
+    /// last command) and the servos' current angles, the servo targets [lower, upper].
+    ///
+    /// Before the first command, holding means staying where the servos are (clamped to the
+    /// range), or the range's middle for a servo whose angle is not finite.
+    pub fn update(
+        &mut self,
+        measured_x_rad: Option<f64>,
+        measured_y_rad: Option<f64>,
+        servo_now_rad: [f64; 2],
+    ) -> [f64; 2] {
+        let (lo, hi) = (self.params.servo_min_rad, self.params.servo_max_rad);
+        let clamp = |a: f64| a.clamp(lo, hi);
+        let mut command = self.command_rad.unwrap_or_else(|| {
+            servo_now_rad.map(|a| {
+                if a.is_finite() {
+                    clamp(a)
+                } else {
+                    0.5 * (lo + hi)
+                }
+            })
+        });
+        // Index by servo: the lower one serves the y inclination, the upper one the x.
+        let measured = [measured_y_rad, measured_x_rad];
+        let target = [self.params.target_y_rad, self.params.target_x_rad];
+        for servo in 0..2 {
+            let (Some(m), now) = (measured[servo], servo_now_rad[servo]) else {
+                continue;
+            };
+            if !m.is_finite() || !now.is_finite() {
+                continue;
+            }
+            let error = wrap_pi(target[servo] - m);
+            if self.correcting[servo] {
+                if error.abs() <= self.params.settle_rad {
+                    // Settled: hold at the last command.
+                    self.correcting[servo] = false;
+                    continue;
+                }
+            } else if error.abs() > self.params.band_rad {
+                self.correcting[servo] = true;
+            } else {
+                continue;
+            }
+            // The model is additive, so the angle that cancels the error is now + error.
+            command[servo] = clamp(now + error);
+        }
+        self.command_rad = Some(command);
+        command
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deg(d: f64) -> f64 {
+        d.to_radians()
+    }
+
+    fn controller() -> ServoController {
+        match ServoController::new(OrientationParams::default()) {
+            Ok(c) => c,
+            Err(e) => panic!("default params rejected: {e}"),
+        }
+    }
+
+    fn close(a: [f64; 2], b: [f64; 2]) -> bool {
+        (a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12
+    }
+
+    const C: f64 = SERVO_CENTRE_RAD;
+
+    #[test]
+    fn defaults_are_the_papers() {
+        let p = OrientationParams::default();
+        assert!((p.target_x_rad - 0.349_065_850_398_865_9).abs() < 1e-15);
+        assert!((p.target_y_rad - 0.698_131_700_797_731_8).abs() < 1e-15);
+        assert!((p.band_rad - 0.087_266_462_599_716_48).abs() < 1e-15);
+        assert_eq!((p.servo_min_rad, p.servo_max_rad), (0.0, PI));
+        assert_eq!(p.validate(), Ok(()));
+    }
+
+    #[test]
+    fn model_is_additive_about_the_centre() {
+        let (x, y) = model_inclinations(deg(10.0), deg(30.0), [C + deg(10.0), C + deg(10.0)]);
+        assert!((x - deg(20.0)).abs() < 1e-12 && (y - deg(40.0)).abs() < 1e-12);
+        let (x, y) = model_inclinations(0.0, 0.0, [C, C]);
+        assert_eq!((x, y), (0.0, 0.0));
+    }
+
+    #[test]
+    fn inside_band_holds() {
+        let mut c = controller();
+        // First update: +4.9° on y, −4.9° on x, both inside ±5° → stay where the servos are.
+        let cmd = c.update(Some(deg(20.0 - 4.9)), Some(deg(40.0 + 4.9)), [C, C]);
+        assert_eq!(cmd, [C, C]);
+        assert_eq!(c.correcting(), [false, false]);
+        // The servos read back slightly elsewhere (dead band); the command does not follow.
+        let cmd = c.update(Some(deg(24.0)), Some(deg(36.0)), [C + 0.01, C - 0.01]);
+        assert_eq!(cmd, [C, C]);
+        // Just inside the band edge still holds.
+        let cmd = c.update(Some(deg(24.999)), Some(deg(35.001)), [C, C]);
+        assert_eq!(cmd, [C, C]);
+    }
+
+    #[test]
+    fn outside_band_moves_by_the_error() {
+        let mut c = controller();
+        // y measured 46° (6° above 40°): lower servo from 90° to 84°.
+        // x measured 12° (8° below 20°): upper servo from 90° to 98°.
+        let cmd = c.update(Some(deg(12.0)), Some(deg(46.0)), [C, C]);
+        assert!(close(cmd, [C - deg(6.0), C + deg(8.0)]), "{cmd:?}");
+        assert_eq!(c.correcting(), [true, true]);
+    }
+
+    #[test]
+    fn corrects_until_settled_then_holds() {
+        let mut c = controller();
+        // y 6° out → correct: lower = 90° − 6° = 84°.
+        let cmd = c.update(Some(deg(20.0)), Some(deg(46.0)), [C, C]);
+        assert!(close(cmd, [C - deg(6.0), C]), "{cmd:?}");
+        // The servo has only reached 87° and the marker reads 43°: inside the band but not
+        // settled → keep correcting from where the servo is: 87° − 3° = 84°.
+        let cmd = c.update(Some(deg(20.0)), Some(deg(43.0)), [C - deg(3.0), C]);
+        assert!(close(cmd, [C - deg(6.0), C]), "{cmd:?}");
+        assert_eq!(c.correcting(), [true, false]);
+        // 1.5° off, still more than the 1° settle: 84° + (−1.5°) = 82.5° from an 84° servo.
+        let cmd = c.update(Some(deg(20.0)), Some(deg(41.5)), [C - deg(6.0), C]);
+        assert!(close(cmd, [C - deg(7.5), C]), "{cmd:?}");
+        // 0.5° off: settled → hold at 82.5°.
+        let held = c.update(Some(deg(20.0)), Some(deg(40.5)), [C - deg(7.5), C]);
+        assert!(close(held, [C - deg(7.5), C]), "{held:?}");
+        assert_eq!(c.correcting(), [false, false]);
+        // Drifting back to 4° off stays held (inside the band again).
+        let cmd = c.update(Some(deg(20.0)), Some(deg(44.0)), [C - deg(7.5), C]);
+        assert_eq!(cmd, held);
+    }
+
+    #[test]
+    fn clamps_at_the_range_ends() {
+        let mut c = controller();
+        // Needs +30° on the upper servo from 170°: clamps at 180°.
+        let cmd = c.update(Some(deg(-10.0)), Some(deg(40.0)), [C, deg(170.0)]);
+        assert_eq!(cmd[1], PI);
+        assert_eq!(cmd[0], C);
+        // Still 20° short: keeps correcting, the command stays clamped (no chatter).
+        let cmd = c.update(Some(deg(0.0)), Some(deg(40.0)), [C, PI]);
+        assert_eq!(cmd[1], PI);
+        assert_eq!(c.correcting(), [false, true]);
+
+        let mut c = controller();
+        // Needs −30° on the lower servo from 10°: clamps at 0.
+        let cmd = c.update(Some(deg(20.0)), Some(deg(70.0)), [deg(10.0), C]);
+        assert_eq!(cmd[0], 0.0);
+
+        // A servo reading outside the range is clamped when held too.
+        let mut c = controller();
+        let cmd = c.update(None, None, [-0.2, 3.5]);
+        assert_eq!(cmd, [0.0, PI]);
+    }
+
+    #[test]
+    fn none_and_non_finite_hold() {
+        let mut c = controller();
+        let first = c.update(Some(deg(10.0)), Some(deg(50.0)), [C, C]);
+        assert!(close(first, [C - deg(10.0), C + deg(10.0)]));
+        for (mx, my) in [
+            (None, None),
+            (Some(f64::NAN), Some(f64::NAN)),
+            (Some(f64::INFINITY), Some(f64::NEG_INFINITY)),
+        ] {
+            let cmd = c.update(mx, my, [C, C]);
+            assert_eq!(cmd, first, "{mx:?} {my:?}");
+            assert_eq!(c.correcting(), [true, true], "the axis state is kept");
+        }
+        // A servo angle that is not finite cannot be corrected from: hold.
+        let cmd = c.update(Some(deg(10.0)), Some(deg(50.0)), [f64::NAN, f64::NAN]);
+        assert_eq!(cmd, first);
+        // Before any command, holding with unreadable servos means the range's middle.
+        let mut c = controller();
+        assert_eq!(c.update(None, None, [f64::NAN, C - 0.1]), [C, C - 0.1]);
+        assert_eq!(c.command_rad(), Some([C, C - 0.1]));
+    }
+
+    #[test]
+    fn axes_are_independent() {
+        let mut c = controller();
+        // x 7° out, y inside: only the upper servo moves; y measurement missing later holds y.
+        let cmd = c.update(Some(deg(27.0)), Some(deg(41.0)), [C, C]);
+        assert!(close(cmd, [C, C - deg(7.0)]), "{cmd:?}");
+        let cmd = c.update(Some(deg(24.0)), None, [C + 0.3, C - deg(7.0)]);
+        assert!(close(cmd, [C, C - deg(11.0)]), "{cmd:?}");
+    }
+
+    #[test]
+    fn closed_loop_settles_and_stops() {
+        // The simulated wearable: servos reach their command each step, the forearm tilts once.
+        let mut c = controller();
+        let mut servo = [C, C];
+        let mut forearm = (deg(5.0), deg(25.0)); // needs +15° on both servos
+        let mut moves = 0;
+        for step in 0..40 {
+            if step == 20 {
+                forearm = (deg(-3.0), deg(31.0));
+            }
+            let (mx, my) = model_inclinations(forearm.0, forearm.1, servo);
+            let cmd = c.update(Some(mx), Some(my), servo);
+            if cmd != servo {
+                moves += 1;
+            }
+            servo = cmd;
+        }
+        let (mx, my) = model_inclinations(forearm.0, forearm.1, servo);
+        assert!((mx - deg(20.0)).abs() <= deg(1.0) && (my - deg(40.0)).abs() <= deg(1.0));
+        // One correction per tilt: no chatter.
+        assert_eq!(moves, 2);
+        assert_eq!(c.correcting(), [false, false]);
+    }
+
+    #[test]
+    fn error_wraps_to_the_shorter_turn() {
+        let mut c = controller();
+        // y measured −170°: 40 − (−170) = 210°, i.e. −150° the short way → clamps at 0 from 90°.
+        let cmd = c.update(Some(deg(20.0)), Some(deg(-170.0)), [C, C]);
+        assert_eq!(cmd[0], 0.0);
+    }
+
+    #[test]
+    fn param_validation() {
+        let ok = OrientationParams::default();
+        let bad = |f: fn(&mut OrientationParams)| {
+            let mut p = ok;
+            f(&mut p);
+            p.validate()
+        };
+        assert_eq!(
+            bad(|p| p.band_rad = 0.0),
+            Err(OrientationParamError::NotPositive {
+                field: "band_rad",
+                value: 0.0
+            })
+        );
+        assert_eq!(
+            bad(|p| p.settle_rad = -0.01),
+            Err(OrientationParamError::NotPositive {
+                field: "settle_rad",
+                value: -0.01
+            })
+        );
+        assert!(matches!(
+            bad(|p| p.settle_rad = p.band_rad),
+            Err(OrientationParamError::NotLessThan {
+                field: "settle_rad",
+                other: "band_rad",
+                ..
+            })
+        ));
+        assert!(matches!(
+            bad(|p| p.target_y_rad = f64::NAN),
+            Err(OrientationParamError::NotFinite {
+                field: "target_y_rad",
+                ..
+            })
+        ));
+        assert!(matches!(
+            bad(|p| p.target_x_rad = 2.0),
+            Err(OrientationParamError::OutOfRange {
+                field: "target_x_rad",
+                ..
+            })
+        ));
+        assert!(matches!(
+            bad(|p| p.target_y_rad = -4.0),
+            Err(OrientationParamError::OutOfRange {
+                field: "target_y_rad",
+                ..
+            })
+        ));
+        assert_eq!(
+            bad(|p| p.servo_min_rad = PI),
+            Err(OrientationParamError::NotLessThan {
+                field: "servo_min_rad",
+                value: PI,
+                other: "servo_max_rad",
+                other_value: PI
+            })
+        );
+        assert!(matches!(
+            bad(|p| p.servo_max_rad = f64::INFINITY),
+            Err(OrientationParamError::NotFinite {
+                field: "servo_max_rad",
+                ..
+            })
+        ));
+        assert!(
+            ServoController::new(OrientationParams {
+                band_rad: -1.0,
+                ..ok
+            })
+            .is_err()
+        );
+        let msg = bad(|p| p.settle_rad = 1.0)
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            msg.contains("settle_rad") && msg.contains("less than band_rad"),
+            "{msg}"
+        );
+    }
+}

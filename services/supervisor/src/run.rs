@@ -1,0 +1,213 @@
+//! The supervisor's loop: woken by every hand observation and every robot state (or its
+//! heartbeat interval), it judges the newest of each with the mode machine, publishes the
+//! safety state, and commands the wearable: motors per mode, servos from the orientation
+//! controller.
+
+use std::time::Duration;
+
+use iceoryx2::prelude::*;
+use iceoryx2::waitset::WaitSetRunResult;
+
+use glide_runtime::config::WorkcellConfig;
+use glide_runtime::journal::Journal;
+use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use ipc_types::{
+    HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
+};
+
+use crate::{Inputs, ModeMachine, OrientationParams, SafetyParams, ServoController, Verdict};
+
+/// What a finished run did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SupervisorSummary {
+    /// Safety states published.
+    pub verdicts: u64,
+    /// FDCM episodes begun.
+    pub fdcm_entries: u64,
+}
+
+fn newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
+    subscriber: &iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
+    keep: &mut Option<T>,
+) -> bool {
+    let mut got = false;
+    while let Ok(Some(sample)) = subscriber.receive() {
+        *keep = Some(*sample.payload());
+        got = true;
+    }
+    got
+}
+
+/// The mode machine's and orientation controller's parameters from the config.
+pub fn params(config: &WorkcellConfig) -> Result<(SafetyParams, OrientationParams), Fatal> {
+    let s = &config.safety;
+    let safety = SafetyParams {
+        d_act_m: s.d_act_m,
+        d_at_m: s.d_at_m,
+        d_dct_m: s.d_dct_m,
+        max_hand_age_s: s.max_hand_age_s,
+        max_robot_state_age_s: s.max_robot_state_age_s,
+        min_confidence: s.min_confidence,
+    };
+    let o = &config.orientation;
+    let orientation = OrientationParams {
+        target_x_rad: o.target_x_rad,
+        target_y_rad: o.target_y_rad,
+        band_rad: o.band_rad,
+        settle_rad: o.settle_rad,
+        ..OrientationParams::default()
+    };
+    let path = config.source_path.display();
+    safety.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [safety]: {e}")))?;
+    orientation.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [orientation]: {e}")))?;
+    Ok((safety, orientation))
+}
+
+/// Runs the supervisor until SIGINT/SIGTERM.
+pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorSummary, Fatal> {
+    let (safety_params, orientation_params) = params(config)?;
+    let mut machine = ModeMachine::new(safety_params).map_err(Fatal::bad_input)?;
+    let mut servos = ServoController::new(orientation_params).map_err(Fatal::bad_input)?;
+
+    let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor)?;
+    let names = stage.names().clone();
+    let hand_sub = stage.subscriber::<HandObservation>(&names.hand())?;
+    let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
+    let override_sub = stage.subscriber::<Override>(&names.override_())?;
+    let wearable_sub = stage.subscriber::<WearableState>(&names.wearable_state())?;
+    let safety_pub = stage.publisher::<SafetyState>(&names.safety())?;
+    let safety_wakeup = stage.wakeup_notifier(&names.safety())?;
+    let wearable_pub = stage.publisher::<WearableCommand>(&names.wearable_cmd())?;
+    let hand_listener = stage.wakeup_listener(&names.hand())?;
+    let robot_listener = stage.wakeup_listener(&names.robot_state())?;
+
+    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
+    let hand_guard = waitset.attach_notification(&hand_listener).map_err(|e| Fatal::runtime(format!("attach hand listener: {e:?}")))?;
+    let robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
+    let _tick = waitset
+        .attach_interval(Duration::from_secs_f64(config.stages.supervisor.heartbeat_period_s))
+        .map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
+    println!(
+        "glide-supervisor: {} + {} -> {}, {} (d_ACT {} m, d_AT {} m, d_DCT {} m)",
+        names.hand(),
+        names.robot_state(),
+        names.safety(),
+        names.wearable_cmd(),
+        config.safety.d_act_m,
+        config.safety.d_at_m,
+        config.safety.d_dct_m
+    );
+    journal.event("stage_started", &[]);
+
+    let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
+    let mut summary = SupervisorSummary::default();
+    let mut counters = HealthCounters::default();
+    let mut last: Option<Verdict> = None;
+    let mut seq = 0u64;
+    let mut last_beat_ns = 0u64;
+    let beat_ns = (config.stages.supervisor.heartbeat_period_s * 1e9) as u64;
+    loop {
+        let result = waitset.wait_and_process_once(|id| {
+            if id.has_event_from(&hand_guard) {
+                let _ = hand_listener.try_wait(|_| {});
+            }
+            if id.has_event_from(&robot_guard) {
+                let _ = robot_listener.try_wait(|_| {});
+            }
+            CallbackProgression::Continue
+        });
+        if let Ok(WaitSetRunResult::TerminationRequest) = result {
+            stage.request_stop();
+            break;
+        }
+        if let Err(e) = result {
+            return Err(Fatal::runtime(format!("waitset: {e:?}")));
+        }
+        if stage.poll_stop() == Flow::Stop {
+            break;
+        }
+        let new_hand = newest(&hand_sub, &mut hand);
+        newest(&robot_sub, &mut robot);
+        newest(&override_sub, &mut override_);
+        newest(&wearable_sub, &mut wearable);
+
+        let now = monotonic_now_ns();
+        let verdict = machine.update(&Inputs {
+            now_ns: now,
+            hand: hand.as_ref(),
+            robot: robot.as_ref(),
+            override_active: override_.is_some_and(|o: Override| o.force_fdcm != 0),
+        });
+        record_changes(journal, last.as_ref(), &verdict, &mut summary);
+        last = Some(verdict);
+
+        seq += 1;
+        let origin = hand.map(|h: HandObservation| h.stamp).unwrap_or_default();
+        let stamp = Stamp {
+            seq,
+            origin_seq: origin.origin_seq,
+            origin_capture_ns: origin.origin_capture_ns,
+            input_publish_ns: origin.publish_ns,
+            input_received_ns: now,
+            publish_ns: monotonic_now_ns(),
+        };
+        let state = SafetyState {
+            stamp,
+            mode: verdict.mode as u8,
+            fdcm: u8::from(verdict.fdcm),
+            fdcm_reason: verdict.fdcm_reason,
+            fdcm_since_ns: verdict.fdcm_since_ns,
+            d_ro_m: verdict.d_ro_m.unwrap_or(0.0),
+            hand_in_base_m: verdict.hand_in_base_m.unwrap_or_default(),
+            tcp_in_base_m: verdict.tcp_in_base_m.unwrap_or_default(),
+            ..SafetyState::default()
+        };
+        if let Ok(s) = safety_pub.loan_uninit() {
+            let _ = s.write_payload(state).send();
+        }
+        let _ = safety_wakeup.notify();
+
+        // The servos follow the marker's measured inclination only when a new, usable
+        // observation came in; otherwise they hold.
+        let usable = hand.filter(|h| new_hand && h.is_usable() && verdict.hand_in_base_m.is_some());
+        let servo_now = wearable.map_or([crate::SERVO_CENTRE_RAD; 2], |w: WearableState| w.servo_angle_rad);
+        let servo_cmd = servos.update(usable.map(|h| h.inclination_x_rad), usable.map(|h| h.inclination_y_rad), servo_now);
+        let command = WearableCommand {
+            stamp,
+            servo_angle_rad: servo_cmd,
+            motor_on: verdict.motors_on.map(u8::from),
+            mode: verdict.mode as u8,
+            ..WearableCommand::default()
+        };
+        if let Ok(s) = wearable_pub.loan_uninit() {
+            let _ = s.write_payload(command).send();
+        }
+
+        summary.verdicts += 1;
+        counters.processed += 1;
+        counters.succeeded += u64::from(!verdict.fdcm);
+        if now.saturating_sub(last_beat_ns) >= beat_ns / 2 {
+            stage.beat(counters);
+            last_beat_ns = now;
+        }
+    }
+    journal.event("stage_stopped", &[]);
+    Ok(summary)
+}
+
+/// Journals mode changes (with `d_RO`) and FDCM entry and exit (with why).
+fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, summary: &mut SupervisorSummary) {
+    let d_ro = now.d_ro_m.map_or(serde_json::Value::Null, serde_json::Value::from);
+    if last.is_none_or(|l| l.mode != now.mode) {
+        journal.event("mode", &[("mode", (now.mode as u8).into()), ("d_ro_m", d_ro.clone())]);
+    }
+    let was_fdcm = last.is_some_and(|l| l.fdcm);
+    if now.fdcm && !was_fdcm {
+        summary.fdcm_entries += 1;
+        journal.event("fdcm_entered", &[("reason", now.fdcm_reason.into()), ("d_ro_m", d_ro.clone())]);
+    } else if !now.fdcm && was_fdcm {
+        journal.event("fdcm_left", &[("d_ro_m", d_ro)]);
+    } else if now.fdcm && last.is_some_and(|l| l.fdcm_reason != now.fdcm_reason) {
+        journal.event("fdcm_reason", &[("reason", now.fdcm_reason.into())]);
+    }
+}
