@@ -14,9 +14,12 @@
 #   --instance NAME    instance name (service names are rooted at it; default: the config's)
 #   --run-dir DIR      where stage logs go (default: runs/<timestamp>/)
 #   --no-build         do not install packages or build; use the binaries in target/release
+#   --baseline DIR     the run folder of a no-person run: summary.json then gives the
+#                      avoidance path (the extra TCP path per task cycle)
 #
-# Stage output goes to <run-dir>/<stage>.log; the console shows what runs and, at the end, a
-# summary. Exit codes: 0 after --duration or Ctrl-C with every stage stopped cleanly; 1 when a
+# Stage output goes to <run-dir>/<stage>.log; the run's records to <run-dir>/journal.jsonl (one
+# line per safety-relevant event, CLOCK_MONOTONIC ns) and <run-dir>/summary.json; the console
+# shows what runs and, at the end, a summary. Exit codes: 0 after --duration or Ctrl-C with every stage stopped cleanly; 1 when a
 # stage failed or stopped by itself; 2 for bad arguments.
 set -uo pipefail
 
@@ -28,6 +31,7 @@ duration=""
 instance=""
 run_dir=""
 build=1
+baseline=""
 
 die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--no-build]" >&2; exit 2; }
 
@@ -40,7 +44,8 @@ while (($#)); do
         --instance) [[ $# -ge 2 ]] || die_usage "--instance needs a name"; instance="$2"; shift ;;
         --run-dir) [[ $# -ge 2 ]] || die_usage "--run-dir needs a folder"; run_dir="$2"; shift ;;
         --no-build) build=0 ;;
-        -h|--help) sed -n '2,22p' "$0"; exit 0 ;;
+        --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
+        -h|--help) sed -n '2,27p' "$0"; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
     shift
@@ -62,7 +67,7 @@ if [[ $build -eq 1 ]]; then
     echo "start.sh: building the pipeline (release) where anything changed"
     (cd "$root" && cargo build --release --bins -q) || { echo "start.sh: build failed" >&2; exit 1; }
 fi
-for b in glide-camera glide-detector glide-supervisor glide-control glide-device-io; do
+for b in glide-camera glide-detector glide-supervisor glide-control glide-device-io glide-report; do
     [[ -x "$bin_dir/$b" ]] || { echo "start.sh: stage binary $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
 done
 
@@ -93,8 +98,8 @@ echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, sce
 start_stage device-io "$bin_dir/glide-device-io" "${common[@]}" --journal "$run_dir/device-io.journal.jsonl"
 start_stage supervisor "$bin_dir/glide-supervisor" "${common[@]}" --journal "$run_dir/supervisor.journal.jsonl"
 start_stage control "$bin_dir/glide-control" "${common[@]}" --journal "$run_dir/control.journal.jsonl"
-start_stage detector "$bin_dir/glide-detector" "${common[@]}"
-start_stage camera "$bin_dir/glide-camera" "${camera_args[@]}"
+start_stage detector "$bin_dir/glide-detector" "${common[@]}" --journal "$run_dir/detector.journal.jsonl"
+start_stage camera "$bin_dir/glide-camera" "${camera_args[@]}" --journal "$run_dir/camera.journal.jsonl"
 
 start_s=$(date +%s.%N)
 failed=""
@@ -142,8 +147,8 @@ for i in 2 4 3 1 0; do
 done
 [[ -n "$failed" ]] && status=1
 
-# One journal for the run, in time order.
-cat "$run_dir"/*.journal.jsonl 2>/dev/null | sed -E 's/.*"t_ns":([0-9]+).*/\1 &/' | sort -n -k1,1 | cut -d' ' -f2- >"$run_dir/journal.jsonl"
+# The run's records: journal.jsonl (every stage's events in time order) and summary.json.
+"$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} || status=1
 
 elapsed=$(awk -v s="$start_s" -v n="$(date +%s.%N)" 'BEGIN { printf "%.1f", n - s }')
 cam=$(grep -h "summary" "$run_dir/camera.log" 2>/dev/null | tail -n 1)
@@ -151,7 +156,7 @@ det=$(grep -h "summary" "$run_dir/detector.log" 2>/dev/null | tail -n 1)
 field() { sed -n "s/.*$1=\([0-9.]*\).*/\1/p" <<<"$2"; }
 frames=$(field frames "$cam"); rate=$(field rate_hz "$cam")
 observed=$(field frames "$det"); visible=$(field visible "$det"); dropped=$(field dropped "$det")
-echo "start.sh: summary after ${elapsed} s (logs in $run_dir)"
+echo "start.sh: summary after ${elapsed} s (logs, journal.jsonl and summary.json in $run_dir)"
 echo "  camera:   ${frames:-?} frames captured at ${rate:-?} Hz"
 if [[ -n "$observed" && -n "$visible" && "$observed" -gt 0 ]]; then
     pct=$(awk -v v="$visible" -v o="$observed" 'BEGIN { printf "%.1f", 100 * v / o }')

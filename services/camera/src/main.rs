@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// The camera stage of the ArUcoGlide pipeline.
@@ -17,6 +18,9 @@ struct Args {
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
+    /// Append the stage's start and stop (with its counts) to this JSON-lines journal.
+    #[arg(long)]
+    journal: Option<std::path::PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -26,11 +30,14 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
+    let mut journal = Journal::open(args.journal.as_deref(), "camera").map_err(Fatal::bad_input)?;
+    journal.event("stage_started", &[]);
     let summary = glide_camera::run::run(&config, args.frames)?;
     let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };
     println!(
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",
         summary.frames, summary.dropped
     );
+    journal.event("stage_stopped", &[("messages", summary.frames.into()), ("dropped", summary.dropped.into()), ("rate_hz", rate.into())]);
     Ok(())
 }

@@ -236,7 +236,15 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         counters.processed += 1;
         counters.succeeded += u64::from(kind == RobotCommandKind::JointSpeed);
     }
-    journal.event("stage_stopped", &[]);
+    journal.event(
+        "stage_stopped",
+        &[
+            ("messages", summary.commands.into()),
+            ("freedrive_commands", summary.freedrive.into()),
+            ("task_cycles", summary.cycles.into()),
+            ("tcp_path_m", summary.tcp_path_m.into()),
+        ],
+    );
     Ok(summary)
 }
 

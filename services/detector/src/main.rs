@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 use glide_detector::track::{self, TrackError, TrackOptions};
 
@@ -20,6 +21,9 @@ struct Args {
     /// Stop after this many frames (the stage).
     #[arg(long)]
     frames: Option<u64>,
+    /// Append the stage's start and stop (with its counts) to this JSON-lines journal.
+    #[arg(long)]
+    journal: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -67,11 +71,14 @@ fn run(args: Args) -> Result<(), Fatal> {
     match args.command {
         None | Some(Command::Run) => {
             let config = args.common.load(None)?;
+            let mut journal = Journal::open(args.journal.as_deref(), "detector").map_err(Fatal::bad_input)?;
+            journal.event("stage_started", &[]);
             let s = glide_detector::run::run(&config, args.frames)?;
             println!(
                 "glide-detector: summary frames={} visible={} dropped={} rejected={}",
                 s.frames, s.visible, s.dropped, s.rejected
             );
+            journal.event("stage_stopped", &[("messages", s.frames.into()), ("visible", s.visible.into()), ("dropped", s.dropped.into()), ("rejected", s.rejected.into())]);
             Ok(())
         }
         Some(Command::Track { input, calibration, dictionary, marker_length, output, corner_refinement }) => {

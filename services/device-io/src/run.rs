@@ -132,6 +132,6 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
             stage.beat(counters);
         }
     }
-    journal.event("stage_stopped", &[]);
+    journal.event("stage_stopped", &[("messages", summary.cycles.into()), ("freedrive_cycles", summary.freedrive_cycles.into())]);
     Ok(summary)
 }

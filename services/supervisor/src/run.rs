@@ -24,6 +24,29 @@ pub struct SupervisorSummary {
     pub verdicts: u64,
     /// FDCM episodes begun.
     pub fdcm_entries: u64,
+    /// Seconds spent in modes 1–4.
+    pub mode_time_s: [f64; 4],
+    /// Smallest `d_RO` seen, metres (infinite when never known).
+    pub min_d_ro_m: f64,
+    /// Time-weighted sum of `d_RO` and the time it was known, for the mean.
+    d_ro_integral: f64,
+    d_ro_time_s: f64,
+}
+
+impl SupervisorSummary {
+    /// Time-weighted mean `d_RO`, metres.
+    pub fn mean_d_ro_m(&self) -> Option<f64> {
+        (self.d_ro_time_s > 0.0).then(|| self.d_ro_integral / self.d_ro_time_s)
+    }
+
+    fn account(&mut self, verdict: &Verdict, dt_s: f64) {
+        self.mode_time_s[(verdict.mode as usize).saturating_sub(1).min(3)] += dt_s;
+        if let Some(d) = verdict.d_ro_m {
+            self.min_d_ro_m = self.min_d_ro_m.min(d);
+            self.d_ro_integral += d * dt_s;
+            self.d_ro_time_s += dt_s;
+        }
+    }
 }
 
 fn newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
@@ -100,7 +123,8 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     journal.event("stage_started", &[]);
 
     let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
-    let mut summary = SupervisorSummary::default();
+    let mut summary = SupervisorSummary { min_d_ro_m: f64::INFINITY, ..SupervisorSummary::default() };
+    let mut last_verdict_ns = 0u64;
     let mut counters = HealthCounters::default();
     let mut last: Option<Verdict> = None;
     let mut seq = 0u64;
@@ -139,7 +163,11 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             override_active: override_.is_some_and(|o: Override| o.force_fdcm != 0),
         });
         record_changes(journal, last.as_ref(), &verdict, &mut summary);
+        if let Some(prev) = last.as_ref() {
+            summary.account(prev, now.saturating_sub(last_verdict_ns) as f64 * 1e-9);
+        }
         last = Some(verdict);
+        last_verdict_ns = now;
 
         seq += 1;
         let origin = hand.map(|h: HandObservation| h.stamp).unwrap_or_default();
@@ -191,7 +219,17 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             last_beat_ns = now;
         }
     }
-    journal.event("stage_stopped", &[]);
+    let finite = |v: f64| if v.is_finite() { serde_json::Value::from(v) } else { serde_json::Value::Null };
+    journal.event(
+        "stage_stopped",
+        &[
+            ("messages", summary.verdicts.into()),
+            ("fdcm_entries", summary.fdcm_entries.into()),
+            ("mode_time_s", serde_json::Value::from(summary.mode_time_s.to_vec())),
+            ("min_d_ro_m", finite(summary.min_d_ro_m)),
+            ("mean_d_ro_m", summary.mean_d_ro_m().map_or(serde_json::Value::Null, serde_json::Value::from)),
+        ],
+    );
     Ok(summary)
 }
 

@@ -1,0 +1,198 @@
+//! Run records. Every stage journals its safety-relevant events to `<stage>.journal.jsonl` in
+//! the run folder and, when it stops, its counts; this merges them in time order into
+//! `journal.jsonl` and condenses them into `summary.json`: per-stage message counts and rates,
+//! time in each safety mode, minimum and mean `d_RO`, FDCM entries, the TCP's path length,
+//! task cycles, and — given the run folder of a no-person run — the avoidance path (the path
+//! the TCP travelled per task cycle beyond the no-person run's, as the paper reports it).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde_json::{Map, Value, json};
+
+/// A run folder that cannot be read or written.
+#[derive(Debug, thiserror::Error)]
+pub enum ReportError {
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A journal line is not JSON with a `t_ns`.
+    #[error("{path}, line {line}: not a journal entry ({why})")]
+    BadLine {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// Why.
+        why: String,
+    },
+    /// The folder has no stage journals.
+    #[error("{0} has no <stage>.journal.jsonl files: is it a run folder of services/start.sh?")]
+    NoJournals(PathBuf),
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
+    move |source| ReportError::Io { path: path.to_owned(), source }
+}
+
+/// Every entry of every stage journal in `run_dir`, in time order.
+pub fn read_journals(run_dir: &Path) -> Result<Vec<Map<String, Value>>, ReportError> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir)
+        .map_err(io(run_dir))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".journal.jsonl")))
+        .collect();
+    files.sort();
+    if files.is_empty() {
+        return Err(ReportError::NoJournals(run_dir.to_owned()));
+    }
+    let mut entries = Vec::new();
+    for file in &files {
+        let text = std::fs::read_to_string(file).map_err(io(file))?;
+        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let bad = |why: String| ReportError::BadLine { path: file.clone(), line: i + 1, why };
+            let value: Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
+            let Value::Object(map) = value else { return Err(bad("not an object".into())) };
+            if map.get("t_ns").and_then(Value::as_u64).is_none() {
+                return Err(bad("no t_ns".into()));
+            }
+            entries.push(map);
+        }
+    }
+    entries.sort_by_key(|m| m.get("t_ns").and_then(Value::as_u64).unwrap_or(0));
+    Ok(entries)
+}
+
+fn number(m: &Map<String, Value>, key: &str) -> Option<f64> {
+    m.get(key).and_then(Value::as_f64)
+}
+
+/// The summary of a run from its time-ordered journal entries.
+pub fn summarize(entries: &[Map<String, Value>], baseline: Option<&Value>) -> Value {
+    let t = |m: &Map<String, Value>| m.get("t_ns").and_then(Value::as_u64).unwrap_or(0);
+    let (first, last) = (entries.first().map_or(0, t), entries.last().map_or(0, t));
+    let mut stages = BTreeMap::new();
+    let mut started = BTreeMap::new();
+    for e in entries {
+        let Some(stage) = e.get("stage").and_then(Value::as_str) else { continue };
+        match e.get("event").and_then(Value::as_str) {
+            Some("stage_started") => {
+                started.insert(stage.to_owned(), t(e));
+            }
+            Some("stage_stopped") => {
+                let mut fields: Map<String, Value> = e.iter().filter(|(k, _)| !matches!(k.as_str(), "t_ns" | "stage" | "event")).map(|(k, v)| (k.clone(), v.clone())).collect();
+                let ran_s = started.get(stage).map_or(0.0, |s| t(e).saturating_sub(*s) as f64 * 1e-9);
+                if let (Some(n), true) = (number(&fields, "messages"), ran_s > 0.0) {
+                    fields.insert("messages_per_s".into(), json!(n / ran_s));
+                }
+                fields.insert("ran_s".into(), json!(ran_s));
+                stages.insert(stage.to_owned(), Value::Object(fields));
+            }
+            _ => {}
+        }
+    }
+    let stage_field = |stage: &str, key: &str| stages.get(stage).and_then(|v| v.get(key)).cloned().unwrap_or(Value::Null);
+    let cycles = stage_field("control", "task_cycles").as_f64();
+    let path = stage_field("control", "tcp_path_m").as_f64();
+    let path_per_cycle = match (path, cycles) {
+        (Some(p), Some(c)) if c > 0.0 => Some(p / c),
+        _ => None,
+    };
+    let duration_s = last.saturating_sub(first) as f64 * 1e-9;
+    let baseline_per_cycle = baseline.and_then(|b| b.get("tcp_path_per_cycle_m")).and_then(Value::as_f64);
+    let avoidance = match (path_per_cycle, baseline_per_cycle) {
+        (Some(p), Some(b)) => json!(p - b),
+        _ => Value::Null,
+    };
+    let mode_times = stage_field("supervisor", "mode_time_s");
+    json!({
+        "duration_s": duration_s,
+        "stages": stages,
+        "mode_time_s": {
+            "1_free": mode_times.get(0).cloned().unwrap_or(Value::Null),
+            "2_avoid": mode_times.get(1).cloned().unwrap_or(Value::Null),
+            "3_critical": mode_times.get(2).cloned().unwrap_or(Value::Null),
+            "4_lost": mode_times.get(3).cloned().unwrap_or(Value::Null),
+        },
+        "min_d_ro_m": stage_field("supervisor", "min_d_ro_m"),
+        "mean_d_ro_m": stage_field("supervisor", "mean_d_ro_m"),
+        "fdcm_entries": stage_field("supervisor", "fdcm_entries"),
+        "tcp_path_m": path,
+        "task_cycles": cycles,
+        "task_cycle_time_s": cycles.filter(|c| *c > 0.0).map(|c| duration_s / c),
+        "tcp_path_per_cycle_m": path_per_cycle,
+        "avoidance_path_m": avoidance,
+    })
+}
+
+/// Merges the journals of `run_dir` into `journal.jsonl` and writes `summary.json`; returns
+/// the summary.
+pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, ReportError> {
+    let entries = read_journals(run_dir)?;
+    let merged: String = entries.iter().map(|e| format!("{}\n", Value::Object(e.clone()))).collect();
+    let journal = run_dir.join("journal.jsonl");
+    std::fs::write(&journal, merged).map_err(io(&journal))?;
+    let baseline = match baseline_dir {
+        None => None,
+        Some(dir) => {
+            let file = dir.join("summary.json");
+            let text = std::fs::read_to_string(&file).map_err(io(&file))?;
+            Some(serde_json::from_str(&text).map_err(|e| ReportError::BadLine { path: file.clone(), line: 1, why: e.to_string() })?)
+        }
+    };
+    let summary = summarize(&entries, baseline.as_ref());
+    let file = run_dir.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io { path: file.clone(), source: std::io::Error::other(e) })?;
+    std::fs::write(&file, text + "\n").map_err(io(&file))?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn merges_in_time_order_and_summarizes() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(
+            dir.path().join("supervisor.journal.jsonl"),
+            "{\"t_ns\":1000000000,\"stage\":\"supervisor\",\"event\":\"stage_started\"}\n{\"t_ns\":3000000000,\"stage\":\"supervisor\",\"event\":\"fdcm_entered\",\"reason\":1}\n{\"t_ns\":11000000000,\"stage\":\"supervisor\",\"event\":\"stage_stopped\",\"messages\":500,\"fdcm_entries\":2,\"mode_time_s\":[6.0,3.0,0.5,0.5],\"min_d_ro_m\":0.08,\"mean_d_ro_m\":0.4}\n",
+        )
+        .expect("write");
+        std::fs::write(
+            dir.path().join("control.journal.jsonl"),
+            "{\"t_ns\":1500000000,\"stage\":\"control\",\"event\":\"stage_started\"}\n{\"t_ns\":10500000000,\"stage\":\"control\",\"event\":\"stage_stopped\",\"messages\":4500,\"task_cycles\":2,\"tcp_path_m\":3.0}\n",
+        )
+        .expect("write");
+        let summary = report(dir.path(), None).expect("report");
+        let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal");
+        let times: Vec<u64> = journal.lines().map(|l| serde_json::from_str::<Value>(l).expect("json")["t_ns"].as_u64().expect("t")).collect();
+        assert_eq!(times, vec![1_000_000_000, 1_500_000_000, 3_000_000_000, 10_500_000_000, 11_000_000_000]);
+        assert_eq!(summary["duration_s"].as_f64(), Some(10.0));
+        assert_eq!(summary["stages"]["control"]["messages_per_s"].as_f64(), Some(500.0));
+        assert_eq!(summary["tcp_path_per_cycle_m"].as_f64(), Some(1.5));
+        assert_eq!(summary["task_cycle_time_s"].as_f64(), Some(5.0));
+        assert_eq!(summary["mode_time_s"]["3_critical"].as_f64(), Some(0.5));
+        assert_eq!(summary["min_d_ro_m"].as_f64(), Some(0.08));
+        assert!(summary["avoidance_path_m"].is_null());
+        // With a baseline of 1.2 m a cycle: 0.3 m of avoidance path a cycle.
+        let base = tempfile::tempdir().expect("tempdir");
+        std::fs::write(base.path().join("summary.json"), "{\"tcp_path_per_cycle_m\": 1.2}").expect("write");
+        let summary = report(dir.path(), Some(base.path())).expect("report");
+        assert!((summary["avoidance_path_m"].as_f64().expect("number") - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn bad_folders_and_lines_are_named() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        assert!(matches!(report(dir.path(), None), Err(ReportError::NoJournals(_))));
+        std::fs::write(dir.path().join("x.journal.jsonl"), "{\"t_ns\":1}\nnot json\n").expect("write");
+        let err = report(dir.path(), None).expect_err("bad line");
+        assert!(err.to_string().contains("x.journal.jsonl, line 2"), "{err}");
+    }
+}
