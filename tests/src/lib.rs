@@ -254,3 +254,55 @@ pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
     }
     writer.release().expect("close video");
 }
+
+/// A finished `services/start.sh --sim` run.
+pub struct Run {
+    /// Its instance name.
+    pub instance: String,
+    /// Its run folder (deleted with this value).
+    pub dir: tempfile::TempDir,
+    /// start.sh's stdout.
+    pub stdout: String,
+    /// `summary.json`.
+    pub summary: serde_json::Value,
+    /// `journal.jsonl`, in time order.
+    pub journal: Vec<serde_json::Value>,
+}
+
+impl Run {
+    /// Journal entries of `stage` with `event`.
+    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+        self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
+    }
+}
+
+/// Runs `services/start.sh --sim --scenario <scenario> --duration <seconds>` under `instance`
+/// (from [`unique_instance`]), calling `poll()` every few milliseconds while it runs; asserts
+/// that it exits 0 and returns its records.
+pub fn run_scenario(scenario: &str, seconds: u64, instance: &str, mut poll: impl FnMut()) -> Run {
+    let instance = instance.to_owned();
+    let dir = tempfile::tempdir().expect("run dir");
+    let started = Instant::now();
+    let mut child = Command::new(repo_root().join("services/start.sh"))
+        .args(["--sim", "--scenario", scenario, "--duration", &seconds.to_string(), "--no-build", "--instance", instance.as_str()])
+        .arg("--run-dir")
+        .arg(dir.path())
+        .env("GLIDE_BIN_DIR", bin_dir())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start.sh");
+    while child.try_wait().expect("poll start.sh").is_none() {
+        poll();
+        std::thread::sleep(Duration::from_millis(2));
+        assert!(started.elapsed() < Duration::from_secs(seconds + 60), "start.sh did not stop after --duration");
+    }
+    poll();
+    let output = child.wait_with_output().expect("start.sh output");
+    let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
+    assert_eq!(output.status.code(), Some(0), "start.sh exit code\nstdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&output.stderr));
+    let read = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    let summary = serde_json::from_str(&read("summary.json")).expect("summary.json is JSON");
+    let journal = read("journal.jsonl").lines().map(|l| serde_json::from_str(l).expect("a journal line is JSON")).collect();
+    Run { instance, dir, stdout, summary, journal }
+}

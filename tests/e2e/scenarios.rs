@@ -1,0 +1,192 @@
+//! The paper's modes proven on the real processes: each scenario runs `services/start.sh --sim`
+//! (camera, detector, supervisor, control and device-io over real iceoryx2 shared memory, the
+//! simulated UR10 and wearable behind device-io's driver interfaces), and the test asserts the
+//! behaviour from the run's journal and summary and from what it reads in shared memory.
+
+use glide_e2e::{Probe, Run, drain, run_scenario, serial, unique_instance};
+use glide_runtime::config::WorkcellConfig;
+use ipc_types::{HandObservation, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};
+
+fn config() -> WorkcellConfig {
+    WorkcellConfig::load(&glide_e2e::workcell_config()).expect("config/workcell.toml")
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+fn t(v: &serde_json::Value) -> u64 {
+    v["t_ns"].as_u64().expect("t_ns")
+}
+
+/// From the pipeline being up (the start-up FDCM released) to the first stage stopping: where
+/// the scenario itself plays.
+fn playing(run: &Run) -> (u64, u64) {
+    let up = run.events("supervisor", "fdcm_left").next().map(t).expect("the start-up FDCM was released");
+    let down = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t).min().expect("stages stopped");
+    (up, down)
+}
+
+#[test]
+fn no_person_the_task_runs_without_fdcm() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-no-person");
+    let run = run_scenario("no-person", 20, &instance, || {});
+    let (up, down) = playing(&run);
+    let entries: Vec<_> = run.events("supervisor", "fdcm_entered").filter(|e| (up..down).contains(&t(e))).collect();
+    assert!(entries.is_empty(), "FDCM while nobody was there: {entries:?}");
+    assert!(f(&run.summary["task_cycles"]) >= 1.0, "{}", run.summary);
+    assert!(f(&run.summary["min_d_ro_m"]) > config().safety.d_at_m, "{}", run.summary);
+    assert_eq!(f(&run.summary["mode_time_s"]["3_critical"]), 0.0);
+    let first = t(&run.journal[0]);
+    assert!(up - first < 2_000_000_000, "FDCM held {} ms at start-up", (up - first) / 1_000_000);
+}
+
+#[test]
+fn crossing_bends_the_tcp_path_away_and_stays_out_of_the_critical_zone() {
+    let _serial = serial();
+    let cfg = config();
+    let instance = unique_instance("e2e-crossing");
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = Probe::new("e2e-crossing");
+    let robot_sub = probe.subscriber::<RobotState>(&names.robot_state());
+    let safety_sub = probe.subscriber::<SafetyState>(&names.safety());
+    let (mut robot, mut safety) = (Vec::new(), Vec::new());
+    let run = run_scenario("crossing", 24, &instance, || {
+        drain(&robot_sub, &mut robot);
+        drain(&safety_sub, &mut safety);
+    });
+    // The hand sat 20 cm beside the path (x = 0.80 m against the path's 0.60 m) while the robot
+    // passed: the robot avoided (mode 2, the avoidance cases) ...
+    assert!(f(&run.summary["mode_time_s"]["2_avoid"]) > 0.5, "{}", run.summary);
+    assert!(run.events("control", "control_case").any(|e| e["case"].as_str().is_some_and(|c| c.starts_with("avoid"))), "no avoidance");
+    // ... and d_RO never fell below d_ACT while the robot was free to move.
+    for s in safety.iter().filter(|s| s.fdcm == 0 && s.mode != 0) {
+        assert!(s.d_ro_m > cfg.safety.d_act_m, "d_RO {:.3} m without FDCM: {s:?}", s.d_ro_m);
+    }
+    // Bent away: passing the hand (|y| < 5 cm on the middle segment, z > 0.3 m) while avoiding
+    // it, the TCP was pushed off its line (x = 0.60 m, where the no-person run stays within a
+    // millimetre) to the side away from the hand (smaller x).
+    safety.sort_by_key(|s| s.stamp.publish_ns);
+    let mode_at = |ns: u64| safety.partition_point(|s| s.stamp.publish_ns <= ns).checked_sub(1).map(|i| safety[i].mode);
+    let passing: Vec<&RobotState> = robot
+        .iter()
+        .filter(|r| r.tcp_in_base_m[1].abs() < 0.05 && r.tcp_in_base_m[2] > 0.3 && mode_at(r.stamp.publish_ns) == Some(SafetyMode::Avoid as u8))
+        .collect();
+    assert!(!passing.is_empty(), "the TCP never passed the hand while avoiding it ({} states read)", robot.len());
+    let min_x = passing.iter().map(|r| r.tcp_in_base_m[0]).fold(f64::INFINITY, f64::min);
+    println!("crossing: {} passing states, min x {min_x:.3}", passing.len());
+    assert!(min_x < 0.60 - 0.01, "the TCP passed the hand at x = {min_x:.3} m: not bent away from it");
+    println!("crossing: min d_RO {:.3} m, TCP passed the hand at x = {min_x:.3} m (line at 0.60 m)", f(&run.summary["min_d_ro_m"]));
+}
+
+#[test]
+fn critical_zone_enters_fdcm_below_d_act_and_leaves_only_above_d_dct() {
+    let _serial = serial();
+    let cfg = config();
+    let instance = unique_instance("e2e-critical");
+    let run = run_scenario("critical-zone", 14, &instance, || {});
+    let (up, down) = playing(&run);
+    let mut episodes = 0;
+    let mut open: Option<u64> = None;
+    for e in run.journal.iter().filter(|e| t(e) > up && t(e) < down && e["stage"] == "supervisor") {
+        match e["event"].as_str() {
+            Some("fdcm_entered") => {
+                let reason = e["reason"].as_u64().expect("reason") as u32;
+                assert!(reason & fdcm_reason::HAND_TOO_CLOSE != 0, "FDCM for another reason: {e}");
+                assert!(f(&e["d_ro_m"]) <= cfg.safety.d_act_m + 1e-9, "entered at d_RO {}", e["d_ro_m"]);
+                open = Some(t(e));
+                episodes += 1;
+            }
+            Some("fdcm_left") => {
+                assert!(f(&e["d_ro_m"]) > cfg.safety.d_dct_m, "left at d_RO {} (d_DCT {})", e["d_ro_m"], cfg.safety.d_dct_m);
+                let entered = open.take().expect("left an FDCM that was entered");
+                // device-io put the arm in freedrive during the episode.
+                let freedrive = run.events("device-io", "robot_action").any(|a| a["action"] == "freedrive" && (entered..t(e)).contains(&t(a)));
+                assert!(freedrive, "no freedrive at device-io between {entered} and {}", t(e));
+            }
+            _ => {}
+        }
+    }
+    assert!(episodes >= 1, "the hand never entered the critical zone");
+}
+
+#[test]
+fn occlusion_gives_mode_4_both_motors_and_freedrive_at_once() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-occlusion");
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = Probe::new("e2e-occlusion");
+    let command_sub = probe.subscriber::<WearableCommand>(&names.wearable_cmd());
+    let wearable_sub = probe.subscriber::<WearableState>(&names.wearable_state());
+    let hand_sub = probe.subscriber::<HandObservation>(&names.hand());
+    let (mut commands, mut wearable, mut hands) = (Vec::new(), Vec::new(), Vec::new());
+    let run = run_scenario("occlusion", 12, &instance, || {
+        drain(&command_sub, &mut commands);
+        drain(&wearable_sub, &mut wearable);
+        drain(&hand_sub, &mut hands);
+    });
+    let (up, down) = playing(&run);
+    let lost: Vec<_> = run
+        .events("supervisor", "fdcm_entered")
+        .filter(|e| (up..down).contains(&t(e)) && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::MARKER_LOST != 0))
+        .collect();
+    assert!(!lost.is_empty(), "the occlusion never gave Mode 4");
+    for e in &lost {
+        // The robot is in freedrive within a control period or two of the verdict (2 ms at
+        // 500 Hz; the bound allows for a loaded 2-core machine).
+        let freedrive = run.events("device-io", "robot_action").find(|a| a["action"] == "freedrive" && t(a) >= t(e)).map(t).expect("freedrive after Mode 4");
+        let delay_ms = (freedrive - t(e)) as f64 / 1e6;
+        assert!(delay_ms < 50.0, "freedrive {delay_ms:.1} ms after Mode 4");
+        println!("occlusion: freedrive {delay_ms:.2} ms after the supervisor's Mode 4");
+        let mode4 = run.events("supervisor", "mode").any(|m| m["mode"] == 4 && t(m) <= t(e) + 1_000_000);
+        assert!(mode4, "FDCM for a lost marker without Mode 4");
+    }
+    // The vibration motors follow the mode table in every command, and the wearable turned both
+    // on during the occlusion.
+    for c in &commands {
+        let expected = match SafetyMode::from_u8(c.mode) {
+            Some(SafetyMode::Free) => [0, 0],
+            Some(SafetyMode::Avoid) => [1, 0],
+            Some(SafetyMode::Critical | SafetyMode::Lost) => [1, 1],
+            None => panic!("unknown mode in {c:?}"),
+        };
+        assert_eq!(c.motor_on, expected, "{c:?}");
+    }
+    assert!(commands.iter().any(|c| c.mode == SafetyMode::Lost as u8), "no Mode 4 command read");
+    assert!(wearable.iter().any(|w| w.motor_on == [1, 1]), "the wearable never ran both motors");
+    assert!(hands.iter().any(|h| !h.is_usable()) && hands.iter().any(|h| h.is_usable()));
+}
+
+#[test]
+fn collaborative_task_keeps_the_marker_in_its_band_and_reports_the_papers_figures() {
+    let _serial = serial();
+    let cfg = config();
+    let instance = unique_instance("e2e-collab");
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = Probe::new("e2e-collab");
+    let hand_sub = probe.subscriber::<HandObservation>(&names.hand());
+    let mut hands = Vec::new();
+    let run = run_scenario("collaborative-task", 24, &instance, || drain(&hand_sub, &mut hands));
+    // The forearm wanders 5–25° off the 20°/40° target; after the servos have settled (3 s),
+    // the marker's measured inclinations stay in the ±5° band, with 3° for the servos' travel
+    // and the camera's latency while the forearm turns.
+    let start = hands.iter().find(|h| h.is_usable()).map(|h| h.stamp.origin_capture_ns).expect("a usable observation");
+    let settled: Vec<&HandObservation> = hands.iter().filter(|h| h.is_usable() && h.stamp.origin_capture_ns > start + 3_000_000_000).collect();
+    assert!(settled.len() > 300, "{} settled observations", settled.len());
+    let o = &cfg.orientation;
+    let margin = 3f64.to_radians();
+    let worst_x = settled.iter().map(|h| (h.inclination_x_rad - o.target_x_rad).abs()).fold(0.0, f64::max);
+    let worst_y = settled.iter().map(|h| (h.inclination_y_rad - o.target_y_rad).abs()).fold(0.0, f64::max);
+    assert!(worst_x < o.band_rad + margin, "θx {:.1}° off the target", worst_x.to_degrees());
+    assert!(worst_y < o.band_rad + margin, "θy {:.1}° off the target", worst_y.to_degrees());
+    for key in ["min_d_ro_m", "mean_d_ro_m", "tcp_path_m", "task_cycles", "fdcm_entries"] {
+        assert!(run.summary[key].is_number(), "summary.json lacks {key}: {}", run.summary);
+    }
+    println!(
+        "collaborative-task: worst θx {:.1}°, θy {:.1}° off target; summary {}",
+        worst_x.to_degrees(),
+        worst_y.to_degrees(),
+        run.summary
+    );
+}
