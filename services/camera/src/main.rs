@@ -3,7 +3,6 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// The camera stage of the ArUcoGlide pipeline.
@@ -18,9 +17,6 @@ struct Args {
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
-    /// Append the stage's start and stop (with its counts) to this JSON-lines journal.
-    #[arg(long)]
-    journal: Option<std::path::PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -30,7 +26,7 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
-    let mut journal = Journal::open(args.journal.as_deref(), "camera").map_err(Fatal::bad_input)?;
+    let mut journal = args.common.open_journal("camera")?;
     journal.event("stage_started", &[]);
     let summary = glide_camera::run::run(&config, args.frames)?;
     let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };

@@ -1,10 +1,8 @@
 //! `glide-control`: the control stage. See the crate docs of `glide_control`.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// The APF controller of the ArUcoGlide pipeline.
@@ -13,9 +11,6 @@ use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// Append safety-relevant events to this JSON-lines journal.
-    #[arg(long)]
-    journal: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -25,7 +20,7 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
-    let mut journal = Journal::open(args.journal.as_deref(), "control").map_err(Fatal::bad_input)?;
+    let mut journal = args.common.open_journal("control")?;
     let s = glide_control::run::run(&config, &mut journal)?;
     println!(
         "glide-control: summary commands={} freedrive={} cycles={} tcp_path_m={:.3}",

@@ -13,6 +13,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use glide_runtime::config::{RobotModel, WorkcellConfig};
 use glide_runtime::journal::Journal;
+use glide_runtime::stage::take_newest;
 use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
 use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, Ur10, limit_joint_speeds};
 use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyMode, SafetyState, Stamp, StageId, fdcm_reason, monotonic_now_ns};
@@ -142,12 +143,8 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         if stage.poll_stop() == Flow::Stop {
             break;
         }
-        while let Ok(Some(s)) = robot_sub.receive() {
-            robot = Some(*s.payload());
-        }
-        while let Ok(Some(s)) = safety_sub.receive() {
-            safety = Some(*s.payload());
-        }
+        take_newest(&robot_sub, &mut robot);
+        take_newest(&safety_sub, &mut safety);
         let now = monotonic_now_ns();
         if now.saturating_sub(last_beat_ns) >= beat_ns / 2 {
             stage.beat(counters);

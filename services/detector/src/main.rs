@@ -6,7 +6,6 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use glide_runtime::config::{ArucoDictionary, CornerRefinement};
-use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 use glide_detector::track::{self, TrackError, TrackOptions};
 
@@ -21,9 +20,6 @@ struct Args {
     /// Stop after this many frames (the stage).
     #[arg(long)]
     frames: Option<u64>,
-    /// Append the stage's start and stop (with its counts) to this JSON-lines journal.
-    #[arg(long)]
-    journal: Option<PathBuf>,
 }
 
 #[derive(Subcommand)]
@@ -71,7 +67,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     match args.command {
         None | Some(Command::Run) => {
             let config = args.common.load(None)?;
-            let mut journal = Journal::open(args.journal.as_deref(), "detector").map_err(Fatal::bad_input)?;
+            let mut journal = args.common.open_journal("detector")?;
             journal.event("stage_started", &[]);
             let s = glide_detector::run::run(&config, args.frames)?;
             println!(

@@ -1,10 +1,8 @@
 //! `glide-device-io`: the device-I/O stage. See the crate docs of `glide_device_io`.
 
-use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_runtime::journal::Journal;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// The device-I/O stage of the ArUcoGlide pipeline (simulated UR10 and wearable).
@@ -13,9 +11,6 @@ use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
-    /// Append safety-relevant events to this JSON-lines journal.
-    #[arg(long)]
-    journal: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -25,7 +20,7 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
-    let mut journal = Journal::open(args.journal.as_deref(), "device-io").map_err(Fatal::bad_input)?;
+    let mut journal = args.common.open_journal("device-io")?;
     let s = glide_device_io::run::run(&config, &mut journal)?;
     println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);
     Ok(())

@@ -5,6 +5,7 @@ use std::time::Duration;
 
 use glide_runtime::config::{RobotModel, WorkcellConfig};
 use glide_runtime::journal::Journal;
+use glide_runtime::stage::take_newest;
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_ur10::Ur10;
 use ipc_types::{
@@ -23,16 +24,6 @@ pub struct DeviceIoSummary {
     pub cycles: u64,
     /// Cycles in which the robot was held in freedrive.
     pub freedrive_cycles: u64,
-}
-
-/// Keeps the newest sample of a subscriber.
-fn newest<T: Copy + std::fmt::Debug + iceoryx2::prelude::ZeroCopySend>(
-    subscriber: &iceoryx2::port::subscriber::Subscriber<glide_runtime::Ipc, T, ()>,
-    keep: &mut Option<T>,
-) {
-    while let Ok(Some(sample)) = subscriber.receive() {
-        *keep = Some(*sample.payload());
-    }
 }
 
 /// Runs device-io with the simulated UR10 and wearable until SIGINT/SIGTERM.
@@ -80,9 +71,9 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
         if stage.poll_stop() == Flow::Stop {
             break;
         }
-        newest(&command_sub, &mut command);
-        newest(&override_sub, &mut override_);
-        newest(&wearable_cmd_sub, &mut wearable_cmd);
+        take_newest(&command_sub, &mut command);
+        take_newest(&override_sub, &mut override_);
+        take_newest(&wearable_cmd_sub, &mut wearable_cmd);
         let now = monotonic_now_ns();
         let action = guard::decide(command.as_ref(), override_.as_ref(), now, deadline_ns);
         let freedrive = matches!(action, RobotAction::Freedrive { .. });

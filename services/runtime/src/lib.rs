@@ -81,6 +81,9 @@ pub struct CommonArgs {
     /// Run under another instance name than the config's (service names are rooted at it).
     #[arg(long)]
     pub instance: Option<String>,
+    /// Append the stage's safety-relevant events to this JSON-lines journal.
+    #[arg(long)]
+    pub journal: Option<std::path::PathBuf>,
 }
 
 impl CommonArgs {
@@ -89,5 +92,10 @@ impl CommonArgs {
         let mut config = WorkcellConfig::load(&self.config)?;
         config.apply_overrides(self.instance.as_deref(), scenario)?;
         Ok(config)
+    }
+
+    /// Opens `--journal` for `stage` (a journal that records nothing without it).
+    pub fn open_journal(&self, stage: &'static str) -> Result<journal::Journal, Fatal> {
+        journal::Journal::open(self.journal.as_deref(), stage).map_err(Fatal::bad_input)
     }
 }

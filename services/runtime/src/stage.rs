@@ -252,6 +252,17 @@ impl Stage {
     }
 }
 
+/// Drains `subscriber` into `keep`, leaving the newest sample there; true when any arrived.
+/// Consumers act on the newest state, never on a backlog.
+pub fn take_newest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscriber: &Subscriber<Ipc, T, ()>, keep: &mut Option<T>) -> bool {
+    let mut got = false;
+    while let Ok(Some(sample)) = subscriber.receive() {
+        *keep = Some(*sample.payload());
+        got = true;
+    }
+    got
+}
+
 /// iceoryx2 warns on every start that no config file was loaded; our pipeline needs none.
 /// `IOX2_LOG_LEVEL` still turns its logs back on.
 pub fn quiet_iceoryx2_logs() {

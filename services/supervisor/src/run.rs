@@ -10,6 +10,7 @@ use iceoryx2::waitset::WaitSetRunResult;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
+use glide_runtime::stage::take_newest;
 use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
 use ipc_types::{
     HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
@@ -47,18 +48,6 @@ impl SupervisorSummary {
             self.d_ro_time_s += dt_s;
         }
     }
-}
-
-fn newest<T: Copy + std::fmt::Debug + ZeroCopySend>(
-    subscriber: &iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
-    keep: &mut Option<T>,
-) -> bool {
-    let mut got = false;
-    while let Ok(Some(sample)) = subscriber.receive() {
-        *keep = Some(*sample.payload());
-        got = true;
-    }
-    got
 }
 
 /// The mode machine's and orientation controller's parameters from the config.
@@ -150,10 +139,10 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         if stage.poll_stop() == Flow::Stop {
             break;
         }
-        let new_hand = newest(&hand_sub, &mut hand);
-        newest(&robot_sub, &mut robot);
-        newest(&override_sub, &mut override_);
-        newest(&wearable_sub, &mut wearable);
+        let new_hand = take_newest(&hand_sub, &mut hand);
+        take_newest(&robot_sub, &mut robot);
+        take_newest(&override_sub, &mut override_);
+        take_newest(&wearable_sub, &mut wearable);
 
         let now = monotonic_now_ns();
         let verdict = machine.update(&Inputs {
