@@ -87,9 +87,9 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSum
             Ok(s) => s,
             Err(e) => {
                 counters.dropped += 1;
+                // No heartbeat: a camera that publishes nothing is not healthy.
                 eprintln!("glide-camera: no free frame sample ({e:?}); frame {index} dropped");
                 index += 1;
-                stage.beat(counters);
                 continue;
             }
         };

@@ -75,7 +75,14 @@ fn hold_reason(safety: Option<&SafetyState>, now_ns: u64, max_age_ns: u64) -> Op
 }
 
 fn robot_state_ok(r: &RobotState, now_ns: u64, max_age_ns: u64) -> bool {
-    let finite = r.q_rad.iter().chain(r.qd_rad_s.iter()).chain(r.tcp_in_base_m.iter()).chain(r.tcp_velocity_base_m_s.iter()).all(|v| v.is_finite());
+    let finite = r
+        .q_rad
+        .iter()
+        .chain(r.qd_rad_s.iter())
+        .chain(r.tcp_in_base_m.iter())
+        .chain(r.tcp_rotation_base.iter())
+        .chain(r.tcp_velocity_base_m_s.iter())
+        .all(|v| v.is_finite());
     finite && r.stamp.publish_ns <= now_ns && now_ns - r.stamp.publish_ns <= max_age_ns
 }
 
@@ -167,7 +174,12 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
             hold_reason(safety.as_ref(), now, max_safety_age_ns)
         };
         let (kind, qd, reason) = match reason {
-            Some(reason) => (RobotCommandKind::Freedrive, [0.0; 6], reason),
+            Some(reason) => {
+                // In freedrive a person may turn the tool: hold the orientation it has when
+                // motion resumes, not the one from before.
+                hold_rotation = None;
+                (RobotCommandKind::Freedrive, [0.0; 6], reason)
+            }
             None => {
                 let s = safety.unwrap_or_default();
                 if task.update(tcp).is_some() {
@@ -177,6 +189,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
                 let out = apf_velocity(&params, tcp, Vector3::from(r.tcp_velocity_base_m_s), task.goal(), Vector3::zeros(), hand);
                 case = Some(out.case);
                 if out.case == ApfCase::Critical {
+                    hold_rotation = None;
                     (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::HAND_TOO_CLOSE)
                 } else {
                     let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
@@ -286,6 +299,9 @@ mod tests {
         assert!(robot_state_ok(&r, 110 * MS, 50 * MS));
         assert!(!robot_state_ok(&r, 151 * MS, 50 * MS));
         r.qd_rad_s[3] = f64::INFINITY;
+        assert!(!robot_state_ok(&r, 110 * MS, 50 * MS));
+        r.qd_rad_s[3] = 0.0;
+        r.tcp_rotation_base[1] = f64::NAN;
         assert!(!robot_state_ok(&r, 110 * MS, 50 * MS));
     }
 }

@@ -30,9 +30,23 @@ pub enum RobotAction {
 ///
 /// `command_deadline_ns` bounds a command's age by its publish time in addition to its own
 /// `valid_until_ns`, so a controller with a wrong clock cannot keep the robot moving.
-pub fn decide(command: Option<&RobotCommand>, override_: Option<&Override>, now_ns: u64, command_deadline_ns: u64) -> RobotAction {
+/// `override_deadline_ns`, when given, makes the watchdog's override mandatory: a missing one,
+/// or one older than that (a dead or hung watchdog), means freedrive as much as an active one.
+pub fn decide(
+    command: Option<&RobotCommand>,
+    override_: Option<&Override>,
+    now_ns: u64,
+    command_deadline_ns: u64,
+    override_deadline_ns: Option<u64>,
+) -> RobotAction {
     if override_.is_some_and(|o| o.force_fdcm != 0) {
         return RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE };
+    }
+    if let Some(deadline) = override_deadline_ns {
+        let fresh = override_.is_some_and(|o| o.stamp.publish_ns <= now_ns && now_ns - o.stamp.publish_ns <= deadline);
+        if !fresh {
+            return RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING };
+        }
     }
     let Some(c) = command else {
         return RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE | fdcm_reason::STARTING };
@@ -78,40 +92,48 @@ mod tests {
     fn a_fresh_command_is_followed() {
         let c = speed_command(1000 * MS, 20 * MS);
         assert_eq!(
-            decide(Some(&c), None, 1010 * MS, 50 * MS),
+            decide(Some(&c), None, 1010 * MS, 50 * MS, None),
             RobotAction::JointSpeed { qd_rad_s: c.joint_speed_rad_s, accel_rad_s2: 2.0 }
         );
     }
 
     #[test]
     fn missing_expired_or_future_commands_mean_freedrive() {
-        assert!(matches!(decide(None, None, 5, 50 * MS), RobotAction::Freedrive { reason } if reason & fdcm_reason::COMMAND_STALE != 0));
+        assert!(matches!(decide(None, None, 5, 50 * MS, None), RobotAction::Freedrive { reason } if reason & fdcm_reason::COMMAND_STALE != 0));
         let c = speed_command(1000 * MS, 20 * MS);
         // 21 ms later: past its own validity.
-        assert_eq!(decide(Some(&c), None, 1021 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(decide(Some(&c), None, 1021 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
         // A long validity cannot outlast the device-side deadline.
         let long = speed_command(1000 * MS, 10_000 * MS);
-        assert_eq!(decide(Some(&long), None, 1051 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(decide(Some(&long), None, 1051 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
         // Published "in the future": a clock that is not ours.
-        assert_eq!(decide(Some(&c), None, 999 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(decide(Some(&c), None, 999 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
     }
 
     #[test]
     fn override_and_bad_data_mean_freedrive() {
         let c = speed_command(1000 * MS, 20 * MS);
         let o = Override { force_fdcm: 1, ..Override::default() };
-        assert_eq!(decide(Some(&c), Some(&o), 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE });
+        assert_eq!(decide(Some(&c), Some(&o), 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE });
         let released = Override::default();
-        assert!(matches!(decide(Some(&c), Some(&released), 1001 * MS, 50 * MS), RobotAction::JointSpeed { .. }));
+        assert!(matches!(decide(Some(&c), Some(&released), 1001 * MS, 50 * MS, None), RobotAction::JointSpeed { .. }));
         let mut nan = c;
         nan.joint_speed_rad_s[2] = f64::NAN;
-        assert_eq!(decide(Some(&nan), None, 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        assert_eq!(decide(Some(&nan), None, 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
         let mut unknown = c;
         unknown.kind = 99;
-        assert_eq!(decide(Some(&unknown), None, 1001 * MS, 50 * MS), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        assert_eq!(decide(Some(&unknown), None, 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        // A mandatory override: missing or stale means freedrive; fresh and released lets the
+        // command through.
+        let watchdog = Some(100 * MS);
+        assert_eq!(decide(Some(&c), None, 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING });
+        let fresh = Override { stamp: Stamp { publish_ns: 950 * MS, ..Stamp::default() }, ..Override::default() };
+        assert!(matches!(decide(Some(&c), Some(&fresh), 1001 * MS, 50 * MS, watchdog), RobotAction::JointSpeed { .. }));
+        let old = Override { stamp: Stamp { publish_ns: 900 * MS, ..Stamp::default() }, ..Override::default() };
+        assert_eq!(decide(Some(&c), Some(&old), 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING });
         let mut stop = c;
         stop.kind = RobotCommandKind::Stop as u32;
         stop.reason = fdcm_reason::SAFETY_STALE;
-        assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
+        assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS, None), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
     }
 }

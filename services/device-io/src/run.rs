@@ -48,7 +48,11 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
         "glide-device-io: simulated {:?} at {} Hz, simulated wearable; commands older than {} s mean freedrive",
         robot_cfg.model, robot_cfg.rate_hz, robot_cfg.command_deadline_s
     );
-    journal.event("stage_started", &[]);
+    let override_deadline_ns = robot_cfg.require_watchdog_override.then_some((robot_cfg.override_deadline_s * 1e9) as u64);
+    if override_deadline_ns.is_none() {
+        eprintln!("glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)");
+    }
+    journal.event("stage_started", &[("watchdog_override_required", robot_cfg.require_watchdog_override.into())]);
 
     let period_s = robot.period_s();
     let period_ns = (period_s * 1e9) as u64;
@@ -75,7 +79,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
         take_newest(&override_sub, &mut override_);
         take_newest(&wearable_cmd_sub, &mut wearable_cmd);
         let now = monotonic_now_ns();
-        let action = guard::decide(command.as_ref(), override_.as_ref(), now, deadline_ns);
+        let action = guard::decide(command.as_ref(), override_.as_ref(), now, deadline_ns, override_deadline_ns);
         let freedrive = matches!(action, RobotAction::Freedrive { .. });
         let reason = match action {
             RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
@@ -109,7 +113,9 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
         }
         let _ = state_wakeup.notify();
 
-        let fresh_wearable = wearable_cmd.filter(|c| now.saturating_sub(c.stamp.publish_ns) < 500_000_000);
+        // A wearable command from the future, or older than the device's own link watchdog, is
+        // no command: the device then warns the wearer by itself.
+        let fresh_wearable = wearable_cmd.filter(|c| c.stamp.publish_ns <= now && (now - c.stamp.publish_ns) as f64 * 1e-9 < crate::sim_wearable::LINK_WATCHDOG_S / 2.0);
         let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
         wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
         if let Ok(s) = wearable_pub.loan_uninit() {

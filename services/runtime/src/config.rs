@@ -415,6 +415,11 @@ pub struct RobotConfig {
     pub initial_q_rad: [f64; 6],
     /// A robot command older than this means FDCM at device-io, seconds.
     pub command_deadline_s: f64,
+    /// Make the watchdog's override mandatory at device-io: a missing override, or one older
+    /// than `override_deadline_s`, means FDCM. Off only until the watchdog stage exists.
+    pub require_watchdog_override: bool,
+    /// Oldest override device-io accepts when it is mandatory, seconds.
+    pub override_deadline_s: f64,
 }
 
 /// `[safety]`: the paper's thresholds (§II-C, §IV).
@@ -570,6 +575,14 @@ impl WorkcellConfig {
         }
     }
 
+    fn check_range(&self, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ConfigError> {
+        if value.is_finite() && value >= min && value <= max {
+            Ok(())
+        } else {
+            Err(self.invalid(field, value, &format!("{min:.4} s ({min_meaning}) to {max} s")))
+        }
+    }
+
     fn check_finite(&self, field: &str, values: &[f64]) -> Result<(), ConfigError> {
         match values.iter().find(|v| !v.is_finite()) {
             None => Ok(()),
@@ -653,8 +666,8 @@ impl WorkcellConfig {
 
         let st = &self.stages;
         for (name, timing) in [("camera", st.camera), ("detector", st.detector), ("supervisor", st.supervisor), ("control", st.control), ("device_io", st.device_io)] {
-            self.check_positive(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s)?;
-            self.check_positive(&format!("stages.{name}.deadline_s"), timing.deadline_s)?;
+            self.check_range(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s, 0.0005, 5.0, "half a millisecond")?;
+            self.check_range(&format!("stages.{name}.deadline_s"), timing.deadline_s, 0.001, 10.0, "a millisecond")?;
             if timing.deadline_s <= timing.heartbeat_period_s {
                 return Err(self.invalid(&format!("stages.{name}.deadline_s"), timing.deadline_s, &format!("more than stages.{name}.heartbeat_period_s ({})", timing.heartbeat_period_s)));
             }
@@ -673,12 +686,18 @@ impl WorkcellConfig {
             return Err(self.invalid("robot.rate_hz", r.rate_hz, "10 to 1000 Hz (500 e-Series, 125 CB3)"));
         }
         self.check_finite("robot.initial_q_rad", &r.initial_q_rad)?;
-        self.check_positive("robot.command_deadline_s", r.command_deadline_s)?;
+        // Staleness limits must be long enough for the loops that feed them and short enough
+        // that a hung producer cannot keep the arm moving on old information.
+        let cycle = 1.0 / r.rate_hz;
+        self.check_range("robot.command_deadline_s", r.command_deadline_s, 2.0 * cycle, 0.1, "two controller cycles")?;
+        self.check_range("robot.override_deadline_s", r.override_deadline_s, 2.0 * cycle, 0.5, "two controller cycles")?;
 
         let s = &self.safety;
-        for (field, v) in [("safety.d_act_m", s.d_act_m), ("safety.d_at_m", s.d_at_m), ("safety.d_dct_m", s.d_dct_m), ("safety.max_hand_age_s", s.max_hand_age_s), ("safety.max_robot_state_age_s", s.max_robot_state_age_s)] {
+        for (field, v) in [("safety.d_act_m", s.d_act_m), ("safety.d_at_m", s.d_at_m), ("safety.d_dct_m", s.d_dct_m)] {
             self.check_positive(field, v)?;
         }
+        self.check_range("safety.max_hand_age_s", s.max_hand_age_s, 1.0 / self.camera.fps_hz, 0.5, "one camera frame")?;
+        self.check_range("safety.max_robot_state_age_s", s.max_robot_state_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
         if s.d_act_m >= s.d_at_m {
             return Err(self.invalid("safety.d_act_m", s.d_act_m, &format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m)));
         }
@@ -710,12 +729,12 @@ impl WorkcellConfig {
             ("control.k_rep1_binormal_m_s", c.k_rep1_binormal_m_s),
             ("control.k_rep2_m_s", c.k_rep2_m_s),
             ("control.orientation_gain_per_s", c.orientation_gain_per_s),
-            ("control.max_safety_age_s", c.max_safety_age_s),
             ("control.command_valid_s", c.command_valid_s),
             ("control.waypoint_tolerance_m", c.waypoint_tolerance_m),
         ] {
             self.check_positive(field, v)?;
         }
+        self.check_range("control.max_safety_age_s", c.max_safety_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
         if !(c.theta_obs_rad > 0.0 && c.theta_obs_rad < std::f64::consts::PI) {
             return Err(self.invalid("control.theta_obs_rad", c.theta_obs_rad, "between 0 and pi"));
         }
