@@ -8,7 +8,6 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use glide_runtime::config::{RobotModel, WorkcellConfig};
@@ -106,7 +105,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let command_pub = stage.publisher::<RobotCommand>(&names.robot_cmd())?;
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
     let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
+    let _robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
     let _tick = waitset
         .attach_interval(Duration::from_secs_f64(config.stages.control.heartbeat_period_s))
         .map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
@@ -134,20 +133,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let mut last_beat_ns = 0u64;
     let beat_ns = (config.stages.control.heartbeat_period_s * 1e9) as u64;
     loop {
-        let result = waitset.wait_and_process_once(|id| {
-            if id.has_event_from(&robot_guard) {
-                let _ = robot_listener.try_wait(|_| {});
-            }
-            CallbackProgression::Continue
-        });
-        if let Ok(WaitSetRunResult::TerminationRequest) = result {
-            stage.request_stop();
-            break;
-        }
-        if let Err(e) = result {
-            return Err(Fatal::runtime(format!("waitset: {e:?}")));
-        }
-        if stage.poll_stop() == Flow::Stop {
+        if stage.wait_for_events(&waitset, &[&robot_listener])? == Flow::Stop {
             break;
         }
         take_newest(&robot_sub, &mut robot);

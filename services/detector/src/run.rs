@@ -6,7 +6,6 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 use opencv::core::Mat;
 use opencv::imgproc;
 
@@ -60,10 +59,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     let waitset = WaitSetBuilder::new()
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let frame_guard = waitset
+    let _frame_guard = waitset
         .attach_notification(&frames_listener)
         .map_err(|e| Fatal::runtime(format!("attach frame listener: {e:?}")))?;
-    let tick_guard = waitset
+    let _tick_guard = waitset
         .attach_interval(Duration::from_secs_f64(config.stages.detector.heartbeat_period_s))
         .map_err(|e| Fatal::runtime(format!("attach heartbeat interval: {e:?}")))?;
 
@@ -83,26 +82,8 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     let mut seq: u64 = 0;
     let mut logged_rejections = 0u32;
     while max_frames.is_none_or(|m| summary.frames < m) {
-        let mut woken_by_frame = false;
-        let mut tick = false;
-        let result = waitset.wait_and_process_once(|id| {
-            woken_by_frame |= id.has_event_from(&frame_guard);
-            tick |= id.has_event_from(&tick_guard);
-            CallbackProgression::Continue
-        });
-        match result {
-            Ok(WaitSetRunResult::TerminationRequest) => {
-                stage.request_stop();
-                break;
-            }
-            Ok(_) => {}
-            Err(e) => return Err(Fatal::runtime(format!("waitset: {e:?}"))),
-        }
-        if stage.poll_stop() == Flow::Stop {
+        if stage.wait_for_events(&waitset, &[&frames_listener])? == Flow::Stop {
             break;
-        }
-        if woken_by_frame {
-            let _ = frames_listener.try_wait(|_| {});
         }
 
         // The newest frame; older ones queued behind it are skipped.
@@ -177,7 +158,8 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
             }
             counters.dropped = summary.dropped;
             stage.beat(counters);
-        } else if tick {
+        } else {
+            // Woken by the heartbeat interval (or with no frame waiting): still alive.
             stage.beat(counters);
         }
     }

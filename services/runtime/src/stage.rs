@@ -215,6 +215,24 @@ impl Stage {
         self.stop.load(Ordering::SeqCst)
     }
 
+    /// Blocks on `waitset` until one of its attachments fires (a wake-up event, an interval)
+    /// or a signal arrives, then drains every one of `listeners` so the next wait blocks
+    /// again. [`Flow::Stop`] once SIGINT or SIGTERM has arrived; other interruptions
+    /// (SIGSTOP/SIGCONT) just end the wait.
+    pub fn wait_for_events(&self, waitset: &WaitSet<Ipc>, listeners: &[&Listener<Ipc>]) -> Result<Flow, StageError> {
+        match waitset.wait_and_process_once(|_| CallbackProgression::Continue) {
+            Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest) => return Ok(self.request_stop()),
+            Ok(_) => {}
+            Err(e) => {
+                return Err(StageError::Ipc { what: format!("wait on the waitset of {}", self.id), detail: format!("{e:?}") });
+            }
+        }
+        for listener in listeners {
+            let _ = listener.try_wait(|_| {});
+        }
+        Ok(self.poll_stop())
+    }
+
     /// Opens (or creates) the publish–subscribe service `name` with the pipeline's QoS and
     /// creates a publisher on it.
     pub fn publisher<T: std::fmt::Debug + ZeroCopySend + 'static>(

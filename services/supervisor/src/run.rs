@@ -6,7 +6,6 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use iceoryx2::waitset::WaitSetRunResult;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
@@ -94,8 +93,8 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
 
     let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let hand_guard = waitset.attach_notification(&hand_listener).map_err(|e| Fatal::runtime(format!("attach hand listener: {e:?}")))?;
-    let robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
+    let _hand_guard = waitset.attach_notification(&hand_listener).map_err(|e| Fatal::runtime(format!("attach hand listener: {e:?}")))?;
+    let _robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
     let _tick = waitset
         .attach_interval(Duration::from_secs_f64(config.stages.supervisor.heartbeat_period_s))
         .map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
@@ -120,23 +119,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let mut last_beat_ns = 0u64;
     let beat_ns = (config.stages.supervisor.heartbeat_period_s * 1e9) as u64;
     loop {
-        let result = waitset.wait_and_process_once(|id| {
-            if id.has_event_from(&hand_guard) {
-                let _ = hand_listener.try_wait(|_| {});
-            }
-            if id.has_event_from(&robot_guard) {
-                let _ = robot_listener.try_wait(|_| {});
-            }
-            CallbackProgression::Continue
-        });
-        if let Ok(WaitSetRunResult::TerminationRequest) = result {
-            stage.request_stop();
-            break;
-        }
-        if let Err(e) = result {
-            return Err(Fatal::runtime(format!("waitset: {e:?}")));
-        }
-        if stage.poll_stop() == Flow::Stop {
+        if stage.wait_for_events(&waitset, &[&hand_listener, &robot_listener])? == Flow::Stop {
             break;
         }
         let new_hand = take_newest(&hand_sub, &mut hand);
