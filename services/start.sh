@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Starts the ArUcoGlide pipeline: camera -> detector -> supervisor -> control -> device-io
-# (simulated UR10 and wearable).
+# Starts the ArUcoGlide pipeline: the watchdog, which launches camera -> detector -> supervisor
+# -> control -> device-io (simulated UR10 and wearable), forces FDCM on any stage's fault and
+# restarts crashed or hung stages while the rest run on.
 #
 #   services/start.sh --sim                     the simulated workcell, until Ctrl-C
 #   services/start.sh --sim --duration 20       ... stops by itself after 20 s, exit 0
 #   services/start.sh --config FILE             another workcell file (e.g. a real webcam)
+#   services/start.sh --status                  the health of a running pipeline
 #
 # Options:
 #   --sim              run the simulated workcell (config/workcell.toml unless --config)
@@ -16,11 +18,16 @@
 #   --no-build         do not install packages or build; use the binaries in target/release
 #   --baseline DIR     the run folder of a no-person run: summary.json then gives the
 #                      avoidance path (the extra TCP path per task cycle)
+#   --status           print each stage's state, pid, restarts, heartbeat age and deadline
+#                      misses of the running pipeline (--instance / --config say which), exit
 #
-# Stage output goes to <run-dir>/<stage>.log; the run's records to <run-dir>/journal.jsonl (one
-# line per safety-relevant event, CLOCK_MONOTONIC ns) and <run-dir>/summary.json; the console
-# shows what runs and, at the end, a summary. Exit codes: 0 after --duration or Ctrl-C with every stage stopped cleanly; 1 when a
-# stage failed or stopped by itself; 2 for bad arguments.
+# Stage output goes to <run-dir>/<stage>.log; the console shows one line per watchdog event
+# (also in <run-dir>/watchdog.log); the run's records go to <run-dir>/journal.jsonl (one line
+# per safety-relevant event, CLOCK_MONOTONIC ns) and <run-dir>/summary.json. If the watchdog
+# itself dies, the stages run on (device-io holds the arm in FDCM) and it is restarted with
+# back-off; the new one adopts them. Ctrl-C or SIGTERM: FDCM first, then every stage stops,
+# device-io last. Exit codes: 0 after --duration or Ctrl-C with every stage stopped cleanly;
+# 1 when something failed; 2 for bad arguments or config.
 set -uo pipefail
 
 root="$(cd "$(dirname "$0")/.." && pwd)"
@@ -32,8 +39,9 @@ instance=""
 run_dir=""
 build=1
 baseline=""
+status_only=0
 
-die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--no-build]" >&2; exit 2; }
+die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--no-build] [--baseline DIR]" >&2; exit 2; }
 
 while (($#)); do
     case "$1" in
@@ -45,11 +53,20 @@ while (($#)); do
         --run-dir) [[ $# -ge 2 ]] || die_usage "--run-dir needs a folder"; run_dir="$2"; shift ;;
         --no-build) build=0 ;;
         --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
+        --status) status_only=1 ;;
         -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
         *) die_usage "unknown argument '$1'" ;;
     esac
     shift
 done
+
+bin_dir="${GLIDE_BIN_DIR:-$root/target/release}"
+if ((status_only)); then
+    [[ -x "$bin_dir/glide-watchdog" ]] || { echo "start.sh: $bin_dir/glide-watchdog is missing (build with cargo build --release)" >&2; exit 1; }
+    args=(--config "${config:-$root/config/workcell.toml}")
+    [[ -n "$instance" ]] && args+=(--instance "$instance")
+    exec "$bin_dir/glide-watchdog" "${args[@]}" status
+fi
 
 [[ $sim -eq 1 || -n "$config" ]] || die_usage "say --sim for the simulated workcell, or --config FILE"
 [[ -n "$config" ]] || config="$root/config/workcell.toml"
@@ -61,98 +78,99 @@ if [[ $sim -eq 1 ]] && ! grep -Eq '^[[:space:]]*source[[:space:]]*=[[:space:]]*"
     die_usage "--sim needs a config whose camera.source is \"sim\"; '$config' is not one"
 fi
 
-bin_dir="${GLIDE_BIN_DIR:-$root/target/release}"
 if [[ $build -eq 1 ]]; then
     "$root/tools/install-deps.sh" || exit 1
     echo "start.sh: building the pipeline (release) where anything changed"
     (cd "$root" && cargo build --release --bins -q) || { echo "start.sh: build failed" >&2; exit 1; }
 fi
-for b in glide-camera glide-detector glide-supervisor glide-control glide-device-io glide-report; do
-    [[ -x "$bin_dir/$b" ]] || { echo "start.sh: stage binary $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
+for b in glide-watchdog glide-report; do
+    [[ -x "$bin_dir/$b" ]] || { echo "start.sh: $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
 done
+
+bin_dir="$(cd "$bin_dir" && pwd -P)"
 
 [[ -n "$run_dir" ]] || run_dir="$root/runs/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" || { echo "start.sh: cannot create run folder $run_dir" >&2; exit 1; }
+run_dir="$(cd "$run_dir" && pwd)"
 
-common=(--config "$config")
-[[ -n "$instance" ]] && common+=(--instance "$instance")
-camera_args=("${common[@]}")
-[[ -n "$scenario" ]] && camera_args+=(--scenario "$scenario")
+watchdog_args=(--config "$config" --run-dir "$run_dir" --bin-dir "$bin_dir" --journal "$run_dir/watchdog.journal.jsonl" --exit-with-parent)
+[[ -n "$instance" ]] && watchdog_args+=(--instance "$instance")
+[[ -n "$scenario" ]] && watchdog_args+=(--scenario "$scenario")
 
-names=()
-pids=()
-start_stage() {
-    local name="$1"; shift
-    "$@" >"$run_dir/$name.log" 2>&1 &
-    pids+=($!)
-    names+=("$name")
-    echo "start.sh: started $name (pid $!), log $run_dir/$name.log"
-}
-
+wd_pid=""
 stopping=0
-trap 'stopping=1' INT TERM
+on_signal() {
+    stopping=1
+    [[ -n "$wd_pid" ]] && kill -TERM "$wd_pid" 2>/dev/null
+}
+trap on_signal INT TERM
 
-echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, scenario $scenario}"
-# Consumers first, so each is listening when its input starts; device-io holds the robot in
-# freedrive until fresh commands arrive.
-start_stage device-io "$bin_dir/glide-device-io" "${common[@]}" --journal "$run_dir/device-io.journal.jsonl"
-start_stage supervisor "$bin_dir/glide-supervisor" "${common[@]}" --journal "$run_dir/supervisor.journal.jsonl"
-start_stage control "$bin_dir/glide-control" "${common[@]}" --journal "$run_dir/control.journal.jsonl"
-start_stage detector "$bin_dir/glide-detector" "${common[@]}" --journal "$run_dir/detector.journal.jsonl"
-start_stage camera "$bin_dir/glide-camera" "${camera_args[@]}" --journal "$run_dir/camera.journal.jsonl"
+now_s() { date +%s.%N; }
+elapsed_since() { awk -v s="$1" -v n="$(now_s)" 'BEGIN { printf "%.3f", n - s }'; }
+watchdog_came_up() { grep -q '"event":"stage_started"' "$run_dir/watchdog.journal.jsonl" 2>/dev/null; }
 
-start_s=$(date +%s.%N)
-failed=""
-while true; do
-    sleep 0.2
-    if ((stopping)); then
-        echo "start.sh: stop requested"
-        break
-    fi
-    for i in "${!pids[@]}"; do
-        if ! kill -0 "${pids[$i]}" 2>/dev/null; then
-            failed="${names[$i]}"
-            break
-        fi
-    done
-    if [[ -n "$failed" ]]; then
-        echo "start.sh: stage $failed stopped by itself; stopping the pipeline" >&2
-        break
-    fi
-    if [[ -n "$duration" ]] && awk -v s="$start_s" -v d="$duration" -v n="$(date +%s.%N)" 'BEGIN { exit !(n - s >= d) }'; then
-        break
-    fi
-done
-
-# Stop the controller first (device-io then holds the arm in freedrive: its commands go stale),
-# then the camera, the detector, the supervisor, and device-io last, each with SIGTERM (clean
-# exit, shared memory released); anything still alive after 5 s is killed.
+echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, scenario $scenario}; run folder $run_dir"
+start_s=$(now_s)
 status=0
-for i in 2 4 3 1 0; do
-    pid="${pids[$i]}"
-    kill -TERM "$pid" 2>/dev/null
-    for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
-    if kill -0 "$pid" 2>/dev/null; then
-        echo "start.sh: ${names[$i]} did not stop within 5 s; killing it" >&2
-        kill -KILL "$pid" 2>/dev/null
-        status=1
-    fi
-    wait "$pid"
+backoff=0.25
+while true; do
+    ((stopping)) && break
+    "$bin_dir/glide-watchdog" "${watchdog_args[@]}" > >(tee -a "$run_dir/watchdog.log") 2>&1 &
+    wd_pid=$!
+    wd_start_s=$(now_s)
+    ((stopping)) && kill -TERM "$wd_pid" 2>/dev/null
+    while kill -0 "$wd_pid" 2>/dev/null; do
+        if ((!stopping)) && [[ -n "$duration" ]] && awk -v e="$(elapsed_since "$start_s")" -v d="$duration" 'BEGIN { exit !(e >= d) }'; then
+            stopping=1
+            kill -TERM "$wd_pid" 2>/dev/null
+        fi
+        sleep 0.2
+    done
+    wait "$wd_pid" 2>/dev/null
     rc=$?
-    if [[ $rc -ne 0 ]]; then
-        echo "start.sh: ${names[$i]} exited with code $rc; see $run_dir/${names[$i]}.log" >&2
-        tail -n 3 "$run_dir/${names[$i]}.log" | sed 's/^/    /' >&2
+    # A signal during `wait` returns early; the watchdog may still be stopping the stages.
+    while kill -0 "$wd_pid" 2>/dev/null; do sleep 0.1; done
+    if ((stopping)); then
+        [[ $rc -eq 0 ]] || { echo "start.sh: the watchdog exited with code $rc while stopping; see $run_dir/watchdog.log" >&2; status=1; }
+        break
+    fi
+    if ! watchdog_came_up; then
+        # Bad config, a missing stage binary, or another pipeline of this instance: nothing was
+        # started, so there is nothing to keep alive.
+        echo "start.sh: the watchdog could not start the pipeline (exit code $rc); see above" >&2
+        [[ $rc -eq 2 ]] && exit 2
+        exit 1
+    fi
+    if awk -v e="$(elapsed_since "$wd_start_s")" 'BEGIN { exit !(e > 10) }'; then backoff=0.25; fi
+    echo "start.sh: the watchdog exited (code $rc); the stages run on with the robot in FDCM (device-io sees no override); restarting it in ${backoff} s" >&2
+    sleep "$backoff" & wait $! 2>/dev/null
+    backoff=$(awk -v b="$backoff" 'BEGIN { b *= 2; if (b > 8) b = 8; print b }')
+done
+
+# Anything the watchdog left running (it died while stopping, or was killed): its pid file names it.
+for pid_file in "$run_dir"/pids/*.pid; do
+    [[ -f "$pid_file" ]] || continue
+    pid=$(cat "$pid_file" 2>/dev/null)
+    [[ "$pid" =~ ^[0-9]+$ ]] || continue
+    if kill -0 "$pid" 2>/dev/null && [[ "$(readlink "/proc/$pid/exe" 2>/dev/null)" == "$bin_dir"/* ]]; then
+        stage=$(basename "$pid_file" .pid)
+        echo "start.sh: $stage (pid $pid) still runs after the watchdog; stopping it" >&2
+        kill -CONT "$pid" 2>/dev/null; kill -TERM "$pid" 2>/dev/null
+        for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+        kill -0 "$pid" 2>/dev/null && kill -KILL "$pid" 2>/dev/null
         status=1
     fi
+    rm -f "$pid_file"
 done
-[[ -n "$failed" ]] && status=1
 
 # The run's records: journal.jsonl (every stage's events in time order) and summary.json.
 "$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} || status=1
 
-elapsed=$(awk -v s="$start_s" -v n="$(date +%s.%N)" 'BEGIN { printf "%.1f", n - s }')
+elapsed=$(awk -v e="$(elapsed_since "$start_s")" 'BEGIN { printf "%.1f", e }')
 cam=$(grep -h "summary" "$run_dir/camera.log" 2>/dev/null | tail -n 1)
 det=$(grep -h "summary" "$run_dir/detector.log" 2>/dev/null | tail -n 1)
+restarts=$(grep -c '"event":"stage_launched".*"restarts":[1-9]' "$run_dir/watchdog.journal.jsonl" 2>/dev/null)
+watchdog_starts=$(grep -c '"event":"stage_started"' "$run_dir/watchdog.journal.jsonl" 2>/dev/null)
 field() { sed -n "s/.*$1=\([0-9.]*\).*/\1/p" <<<"$2"; }
 frames=$(field frames "$cam"); rate=$(field rate_hz "$cam")
 observed=$(field frames "$det"); visible=$(field visible "$det"); dropped=$(field dropped "$det")
@@ -164,4 +182,5 @@ if [[ -n "$observed" && -n "$visible" && "$observed" -gt 0 ]]; then
 else
     echo "  detector: ${observed:-?} frames observed, marker found in ${visible:-?}"
 fi
+echo "  watchdog: ${restarts:-0} stage restarts, $((${watchdog_starts:-1} - 1)) watchdog restarts"
 exit $status

@@ -308,6 +308,9 @@ pub mod fdcm_reason {
     pub const COMMAND_STALE: u32 = 1 << 7;
     /// The stage is starting up and has not yet seen every input.
     pub const STARTING: u32 = 1 << 8;
+    /// The watchdog's override is missing or stale: the watchdog is dead or hung (seen by
+    /// device-io, which then holds the arm in FDCM by itself).
+    pub const WATCHDOG_STALE: u32 = 1 << 9;
 }
 
 /// The supervisor's verdict, published on every hand and robot-state update.
@@ -530,6 +533,88 @@ pub struct Heartbeat {
     pub allocations: u64,
 }
 
+/// A stage's state as the watchdog sees it.
+#[repr(u32)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StageState {
+    /// Launched (or about to be); no heartbeat yet.
+    Starting = 1,
+    /// Heartbeats within the deadline.
+    Healthy = 2,
+    /// Alive but its heartbeat is overdue (missed deadline): hung, stopped or slow.
+    Late = 3,
+    /// Exited or killed; waiting out its back-off before the next start.
+    BackingOff = 4,
+    /// Exited with success on its own (e.g. its source ended); not restarted.
+    Finished = 5,
+    /// Being stopped by the watchdog.
+    Stopping = 6,
+}
+
+impl StageState {
+    /// The state with this wire value, if any.
+    pub fn from_u32(value: u32) -> Option<Self> {
+        [Self::Starting, Self::Healthy, Self::Late, Self::BackingOff, Self::Finished, Self::Stopping]
+            .into_iter()
+            .find(|s| *s as u32 == value)
+    }
+
+    /// A short name for logs and the health view.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Starting => "starting",
+            Self::Healthy => "healthy",
+            Self::Late => "late",
+            Self::BackingOff => "backing-off",
+            Self::Finished => "finished",
+            Self::Stopping => "stopping",
+        }
+    }
+}
+
+/// One supervised stage in [`PipelineStatus`].
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("glide::StageStatus/v1")]
+pub struct StageStatus {
+    /// The [`crate::StageId`] wire value (0: unused slot).
+    pub stage: u32,
+    /// A [`StageState`] wire value.
+    pub state: u32,
+    /// The stage's process id (0 while not running).
+    pub pid: u32,
+    /// Restarts since the watchdog started.
+    pub restarts: u32,
+    /// Deadline misses since the watchdog started (one per overdue episode).
+    pub deadline_misses: u64,
+    /// Age of the newest heartbeat when the status was published, ns (`u64::MAX`: none yet).
+    pub last_heartbeat_age_ns: u64,
+    /// Back-off before the next start, ns (0 when none is pending).
+    pub backoff_ns: u64,
+    /// Heap allocations the stage reported in its newest heartbeat.
+    pub allocations: u64,
+}
+
+/// The number of supervised stages a [`PipelineStatus`] carries (every stage but the watchdog).
+pub const SUPERVISED_STAGES: usize = 5;
+
+/// The watchdog's view of the pipeline, published a few times a second for the health view.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("glide::PipelineStatus/v1")]
+pub struct PipelineStatus {
+    /// `publish_ns` is when the ages below were taken; no origin frame.
+    pub stamp: Stamp,
+    /// The watchdog's process id.
+    pub watchdog_pid: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// The override the watchdog publishes.
+    pub override_: Override,
+    /// The supervised stages, in pipeline order.
+    pub stages: [StageStatus; SUPERVISED_STAGES],
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -549,6 +634,8 @@ mod tests {
         assert_eq!(size_of::<WearableState>(), 48 + 16 + 16);
         assert_eq!(size_of::<Override>(), 48 + 24);
         assert_eq!(size_of::<Heartbeat>(), 48 + 40);
+        assert_eq!(size_of::<StageStatus>(), 48);
+        assert_eq!(size_of::<PipelineStatus>(), 48 + 8 + 72 + 5 * 48);
         assert_eq!(crate::CONTRACT_VERSION, 1);
     }
 

@@ -162,6 +162,10 @@ impl ServiceNames {
     pub fn heartbeat(&self, stage: StageId) -> String {
         self.join(&format!("heartbeat/{}", stage.as_str()))
     }
+    /// The watchdog's view of the pipeline, [`crate::PipelineStatus`].
+    pub fn status(&self) -> String {
+        self.join("status")
+    }
     /// The health report of `stage`, [`crate::Heartbeat`], published with every heartbeat.
     pub fn health(&self, stage: StageId) -> String {
         self.join(&format!("health/{}", stage.as_str()))

@@ -19,11 +19,17 @@ fn t(v: &serde_json::Value) -> u64 {
     v["t_ns"].as_u64().expect("t_ns")
 }
 
-/// From the pipeline being up (the start-up FDCM released) to the first stage stopping: where
-/// the scenario itself plays.
+/// From the pipeline being up (the watchdog's start-up override lifted, and with it the
+/// supervisor's start-up FDCM) to the shut-down beginning: where the scenario itself plays.
+/// Asserts the watchdog forced nothing in between (no stage missed a deadline or died).
 fn playing(run: &Run) -> (u64, u64) {
-    let up = run.events("supervisor", "fdcm_left").next().map(t).expect("the start-up FDCM was released");
-    let down = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t).min().expect("stages stopped");
+    let lifted = run.events("watchdog", "override_lifted").next().map(t).expect("the start-up override was lifted");
+    let up = run.events("supervisor", "fdcm_left").map(t).find(|&x| x >= lifted).expect("the supervisor's start-up FDCM was released");
+    let shutdown = run.events("watchdog", "override_raised").filter(|e| e["cause"] == "ShuttingDown").map(t).next();
+    let stopped = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t).min().expect("stages stopped");
+    let down = shutdown.map_or(stopped, |s| s.min(stopped));
+    let forced: Vec<_> = run.events("watchdog", "override_raised").filter(|e| (lifted..down).contains(&t(e))).collect();
+    assert!(forced.is_empty(), "the watchdog forced FDCM while the scenario played: {forced:?}");
     (up, down)
 }
 
@@ -38,8 +44,10 @@ fn no_person_the_task_runs_without_fdcm() {
     assert!(f(&run.summary["task_cycles"]) >= 1.0, "{}", run.summary);
     assert!(f(&run.summary["min_d_ro_m"]) > config().safety.d_at_m, "{}", run.summary);
     assert_eq!(f(&run.summary["mode_time_s"]["3_critical"]), 0.0);
+    // Start-up FDCM lasts the stages' start (well under 1 s here) plus the watchdog's hold time.
     let first = t(&run.journal[0]);
-    assert!(up - first < 2_000_000_000, "FDCM held {} ms at start-up", (up - first) / 1_000_000);
+    let hold_ns = (config().watchdog.hold_s * 1e9) as u64;
+    assert!(up - first < hold_ns + 2_000_000_000, "FDCM held {} ms at start-up", (up - first) / 1_000_000);
 }
 
 #[test]

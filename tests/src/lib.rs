@@ -5,13 +5,16 @@
 //! Tests that start processes take [`serial`] first: on a 2-core CI machine, pipelines run
 //! one at a time so their timing does not depend on each other.
 
+pub mod pipeline;
+
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::sync::atomic::{AtomicU32, Ordering};
 use std::sync::{Mutex, MutexGuard};
 use std::time::{Duration, Instant};
 
-use glide_runtime::stage::{Ipc, open_pubsub};
+pub use glide_runtime::stage::Ipc;
+use glide_runtime::stage::open_pubsub;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 

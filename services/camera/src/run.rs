@@ -27,7 +27,7 @@ pub struct CameraSummary {
 /// Runs the camera stage until SIGINT/SIGTERM, the end of a file, or `max_frames`.
 pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSummary, Fatal> {
     let mut source = Source::open(config).map_err(Fatal::bad_input)?;
-    let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera)?;
+    let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera.timing())?;
     let names = stage.names().clone();
     let format = config.camera.pixel_format.wire();
     let (width, height) = (config.camera.width_px, config.camera.height_px);

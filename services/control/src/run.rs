@@ -98,7 +98,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let damping = Damping::default();
     let dt_s = 1.0 / config.robot.rate_hz;
 
-    let mut stage = Stage::start(StageId::Control, &config.instance, config.stages.control)?;
+    let mut stage = Stage::start(StageId::Control, &config.instance, config.stages.control.timing())?;
     let names = stage.names().clone();
     let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
     let safety_sub = stage.subscriber::<SafetyState>(&names.safety())?;

@@ -44,7 +44,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     )
     .map_err(Fatal::runtime)?;
 
-    let mut stage = Stage::start(StageId::Detector, &config.instance, config.stages.detector)?;
+    let mut stage = Stage::start(StageId::Detector, &config.instance, config.stages.detector.timing())?;
     let names = stage.names().clone();
     let frames_service = open_frames_service(stage.node(), &names.frames())?;
     let subscriber = frames_service

@@ -45,7 +45,7 @@ pub fn decide(
     if let Some(deadline) = override_deadline_ns {
         let fresh = override_.is_some_and(|o| o.stamp.publish_ns <= now_ns && now_ns - o.stamp.publish_ns <= deadline);
         if !fresh {
-            return RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING };
+            return RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE };
         }
     }
     let Some(c) = command else {
@@ -126,11 +126,11 @@ mod tests {
         // A mandatory override: missing or stale means freedrive; fresh and released lets the
         // command through.
         let watchdog = Some(100 * MS);
-        assert_eq!(decide(Some(&c), None, 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING });
+        assert_eq!(decide(Some(&c), None, 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE });
         let fresh = Override { stamp: Stamp { publish_ns: 950 * MS, ..Stamp::default() }, ..Override::default() };
         assert!(matches!(decide(Some(&c), Some(&fresh), 1001 * MS, 50 * MS, watchdog), RobotAction::JointSpeed { .. }));
         let old = Override { stamp: Stamp { publish_ns: 900 * MS, ..Stamp::default() }, ..Override::default() };
-        assert_eq!(decide(Some(&c), Some(&old), 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE | fdcm_reason::STARTING });
+        assert_eq!(decide(Some(&c), Some(&old), 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE });
         let mut stop = c;
         stop.kind = RobotCommandKind::Stop as u32;
         stop.reason = fdcm_reason::SAFETY_STALE;

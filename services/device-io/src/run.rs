@@ -36,7 +36,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
     let mut robot = SimUr10::new(arm, robot_cfg.initial_q_rad, robot_cfg.rate_hz);
     let mut wearable = SimWearable::default();
 
-    let mut stage = Stage::start(StageId::DeviceIo, &config.instance, config.stages.device_io)?;
+    let mut stage = Stage::start(StageId::DeviceIo, &config.instance, config.stages.device_io.timing())?;
     let names = stage.names().clone();
     let command_sub = stage.subscriber::<RobotCommand>(&names.robot_cmd())?;
     let override_sub = stage.subscriber::<Override>(&names.override_())?;

@@ -377,20 +377,90 @@ pub struct StageTiming {
     pub deadline_s: f64,
 }
 
+/// `[stages.<name>]` of a stage the watchdog launches: its heartbeat timing and its binary.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageConfig {
+    /// The stage sends a heartbeat at least this often, seconds.
+    pub heartbeat_period_s: f64,
+    /// A stage silent for longer than this has missed its deadline, seconds.
+    pub deadline_s: f64,
+    /// The stage's program: a bare name is looked up in the watchdog's binary folder (its own
+    /// folder unless `--bin-dir`); a path with a `/` is used as given (relative to this file).
+    pub binary: PathBuf,
+    /// Extra arguments after the ones the watchdog always passes (`--config`, `--instance`,
+    /// `--journal`).
+    #[serde(default)]
+    pub args: Vec<String>,
+}
+
+impl StageConfig {
+    /// The heartbeat timing alone.
+    pub fn timing(&self) -> StageTiming {
+        StageTiming { heartbeat_period_s: self.heartbeat_period_s, deadline_s: self.deadline_s }
+    }
+}
+
 /// `[stages]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StagesConfig {
     /// The camera stage.
-    pub camera: StageTiming,
+    pub camera: StageConfig,
     /// The detector stage.
-    pub detector: StageTiming,
+    pub detector: StageConfig,
     /// The safety supervisor.
-    pub supervisor: StageTiming,
+    pub supervisor: StageConfig,
     /// The controller.
-    pub control: StageTiming,
+    pub control: StageConfig,
     /// Device I/O.
-    pub device_io: StageTiming,
+    pub device_io: StageConfig,
+    /// The watchdog's own heartbeat (device-io watches it through the override's freshness).
+    pub watchdog: StageTiming,
+}
+
+impl StagesConfig {
+    /// The stages the watchdog launches, in start order: consumers first, so each is
+    /// listening when its input starts (device-io first: it holds the arm in FDCM until the
+    /// watchdog releases it).
+    pub fn launch_order(&self) -> [(ipc_types::StageId, &StageConfig); 5] {
+        use ipc_types::StageId;
+        [
+            (StageId::DeviceIo, &self.device_io),
+            (StageId::Supervisor, &self.supervisor),
+            (StageId::Control, &self.control),
+            (StageId::Detector, &self.detector),
+            (StageId::Camera, &self.camera),
+        ]
+    }
+
+    /// The config of `stage` (`None` for the watchdog, which nobody launches).
+    pub fn get(&self, stage: ipc_types::StageId) -> Option<&StageConfig> {
+        self.launch_order().into_iter().find(|(id, _)| *id == stage).map(|(_, c)| c)
+    }
+}
+
+/// `[watchdog]`: how the watchdog judges, restarts and releases.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WatchdogConfig {
+    /// Every stage must have been healthy this long before the override is lifted, seconds.
+    pub hold_s: f64,
+    /// A stage alive but silent this long is killed and restarted, seconds (longer than every
+    /// stage's deadline: a short stall only forces FDCM).
+    pub restart_after_s: f64,
+    /// A launched stage must send its first heartbeat within this, seconds.
+    pub startup_timeout_s: f64,
+    /// The first restart waits this long; each further restart without a healthy hold time
+    /// in between waits twice as long, seconds.
+    pub backoff_initial_s: f64,
+    /// The longest back-off, seconds.
+    pub backoff_max_s: f64,
+    /// The override is published at least this often, seconds (well inside
+    /// `robot.override_deadline_s`).
+    pub override_period_s: f64,
+    /// A stage asked to stop gets this long before it is killed, seconds.
+    pub stop_timeout_s: f64,
 }
 
 /// Which UR10.
@@ -416,7 +486,8 @@ pub struct RobotConfig {
     /// A robot command older than this means FDCM at device-io, seconds.
     pub command_deadline_s: f64,
     /// Make the watchdog's override mandatory at device-io: a missing override, or one older
-    /// than `override_deadline_s`, means FDCM. Off only until the watchdog stage exists.
+    /// than `override_deadline_s` (a dead or hung watchdog), means FDCM. `false` only for
+    /// running stages by hand without a watchdog; device-io then warns at start.
     pub require_watchdog_override: bool,
     /// Oldest override device-io accepts when it is mandatory, seconds.
     pub override_deadline_s: f64,
@@ -505,6 +576,8 @@ pub struct WorkcellConfig {
     pub detector: DetectorConfig,
     /// `[stages]`.
     pub stages: StagesConfig,
+    /// `[watchdog]`.
+    pub watchdog: WatchdogConfig,
     /// `[robot]`.
     pub robot: RobotConfig,
     /// `[safety]`.
@@ -555,6 +628,11 @@ impl WorkcellConfig {
         }
         if let Some(sim) = self.camera.sim.as_mut() {
             fix(&mut sim.scenarios_dir);
+        }
+        for stage in [&mut self.stages.camera, &mut self.stages.detector, &mut self.stages.supervisor, &mut self.stages.control, &mut self.stages.device_io] {
+            if stage.binary.components().count() > 1 {
+                fix(&mut stage.binary);
+            }
         }
     }
 
@@ -665,18 +743,45 @@ impl WorkcellConfig {
         }
 
         let st = &self.stages;
-        for (name, timing) in [("camera", st.camera), ("detector", st.detector), ("supervisor", st.supervisor), ("control", st.control), ("device_io", st.device_io)] {
+        let named = [("camera", st.camera.timing()), ("detector", st.detector.timing()), ("supervisor", st.supervisor.timing()), ("control", st.control.timing()), ("device_io", st.device_io.timing()), ("watchdog", st.watchdog)];
+        for (name, timing) in named {
             self.check_range(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s, 0.0005, 5.0, "half a millisecond")?;
             self.check_range(&format!("stages.{name}.deadline_s"), timing.deadline_s, 0.001, 10.0, "a millisecond")?;
             if timing.deadline_s <= timing.heartbeat_period_s {
                 return Err(self.invalid(&format!("stages.{name}.deadline_s"), timing.deadline_s, &format!("more than stages.{name}.heartbeat_period_s ({})", timing.heartbeat_period_s)));
             }
         }
+        for (id, stage) in st.launch_order() {
+            let name = id.as_str().replace('-', "_");
+            if stage.binary.as_os_str().is_empty() {
+                return Err(self.invalid(&format!("stages.{name}.binary"), "\"\"", "the stage's program, e.g. \"glide-camera\""));
+            }
+        }
+        self.validate_watchdog()?;
         self.validate_robot_and_safety()?;
         let frame_period = 1.0 / cam.fps_hz;
         if self.stages.camera.deadline_s <= frame_period {
             return Err(self.invalid("stages.camera.deadline_s", self.stages.camera.deadline_s, &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)")));
         }
+        Ok(())
+    }
+
+    fn validate_watchdog(&self) -> Result<(), ConfigError> {
+        let w = &self.watchdog;
+        let longest_deadline = self.stages.launch_order().iter().map(|(_, s)| s.deadline_s).fold(0.0, f64::max);
+        self.check_range("watchdog.hold_s", w.hold_s, longest_deadline, 60.0, "the longest stage deadline")?;
+        if !(w.restart_after_s.is_finite() && w.restart_after_s > longest_deadline && w.restart_after_s <= 60.0) {
+            return Err(self.invalid("watchdog.restart_after_s", w.restart_after_s, &format!("more than the longest stage deadline ({longest_deadline} s), at most 60 s")));
+        }
+        self.check_range("watchdog.startup_timeout_s", w.startup_timeout_s, w.restart_after_s, 120.0, "watchdog.restart_after_s")?;
+        self.check_range("watchdog.backoff_initial_s", w.backoff_initial_s, 0.01, 10.0, "10 ms")?;
+        self.check_range("watchdog.backoff_max_s", w.backoff_max_s, w.backoff_initial_s, 300.0, "watchdog.backoff_initial_s")?;
+        let half = self.robot.override_deadline_s / 2.0;
+        if !(w.override_period_s.is_finite() && w.override_period_s >= 0.001 && w.override_period_s <= half) {
+            // One late override must not yet be a stale one.
+            return Err(self.invalid("watchdog.override_period_s", w.override_period_s, &format!("0.001 s to half of robot.override_deadline_s ({half} s)")));
+        }
+        self.check_range("watchdog.stop_timeout_s", w.stop_timeout_s, 0.1, 60.0, "0.1 s")?;
         Ok(())
     }
 

@@ -7,6 +7,7 @@
 //! Only a stage's `main.rs` and its thin run loop wire that logic to these services.
 
 pub mod config;
+pub mod fault;
 pub mod journal;
 pub mod stage;
 

@@ -13,6 +13,7 @@ use iceoryx2::prelude::*;
 use ipc_types::{FrameHeader, Heartbeat, ServiceNames, Stamp, StageId, monotonic_now_ns};
 
 use crate::config::StageTiming;
+use crate::fault::FaultPlan;
 
 /// The iceoryx2 service flavour every stage uses: inter-process, shared memory.
 pub type Ipc = ipc::Service;
@@ -40,6 +41,12 @@ pub enum StageError {
     /// The instance name cannot root service names.
     #[error("instance name: {0}")]
     Instance(#[from] ipc_types::InstanceNameError),
+    /// `GLIDE_FAULT_<STAGE>` is malformed.
+    #[error(transparent)]
+    FaultSpec(#[from] crate::fault::FaultSpecError),
+    /// An injected fault (`GLIDE_FAULT_<STAGE>` exit-while) made the stage exit at start.
+    #[error("injected fault: exiting at start while {0} exists")]
+    InjectedExit(std::path::PathBuf),
     /// iceoryx2 refused an operation; `what` says which.
     #[error("{what}: {detail}")]
     Ipc {
@@ -91,6 +98,7 @@ pub struct Stage {
     health: Publisher<Ipc, Heartbeat, ()>,
     heartbeat_seq: u64,
     stop: AtomicBool,
+    faults: FaultPlan,
     _heartbeat_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
     _health_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
 }
@@ -99,8 +107,15 @@ impl Stage {
     /// Creates the stage's node (named `<stage>@<instance>`), installs signal handling, and
     /// opens its heartbeat (an event service with `timing.deadline_s` as its deadline) and its
     /// health service.
+    ///
+    /// Faults injected through `GLIDE_FAULT_<STAGE>` (see [`crate::fault`]) act here and in
+    /// [`Stage::beat`].
     pub fn start(id: StageId, instance: &str, timing: StageTiming) -> Result<Self, StageError> {
         let names = ServiceNames::new(instance)?;
+        let faults = FaultPlan::from_env(id)?;
+        if faults.exit_now() {
+            return Err(StageError::InjectedExit(faults.exit_while.clone().unwrap_or_default()));
+        }
         quiet_iceoryx2_logs();
         let node_name = format!("{}@{}", id.as_str(), instance);
         let node_name = ipc!(NodeName::new(&node_name), "node name '{node_name}'")?;
@@ -136,6 +151,7 @@ impl Stage {
             health,
             heartbeat_seq: 0,
             stop,
+            faults,
             _heartbeat_service: heartbeat_service,
             _health_service: health_service,
         })
@@ -160,6 +176,10 @@ impl Stage {
     /// A late notification (`MissedDeadline`) is still delivered and is not an error here: the
     /// watchdog already knows.
     pub fn beat(&mut self, counters: HealthCounters) {
+        let stall = self.faults.stall_now();
+        if !stall.is_zero() {
+            std::thread::sleep(stall);
+        }
         self.heartbeat_seq += 1;
         if let Ok(sample) = self.health.loan_uninit() {
             let sample = sample.write_payload(Heartbeat {
@@ -371,7 +391,8 @@ pub fn open_heartbeat_service(
         node.service_builder(&service_name(&name)?)
             .event()
             .deadline(Duration::from_secs_f64(timing.deadline_s))
-            .max_notifiers(MAX_PUBLISHERS)
+            // One notifier: a stale duplicate must never keep a dead stage looking alive.
+            .max_notifiers(1)
             .max_listeners(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
             .open_or_create(),

@@ -80,7 +80,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let mut machine = ModeMachine::new(safety_params).map_err(Fatal::bad_input)?;
     let mut servos = ServoController::new(orientation_params).map_err(Fatal::bad_input)?;
 
-    let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor)?;
+    let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor.timing())?;
     let names = stage.names().clone();
     let hand_sub = stage.subscriber::<HandObservation>(&names.hand())?;
     let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;

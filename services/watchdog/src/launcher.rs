@@ -1,0 +1,246 @@
+//! Starting, watching and killing the stage processes. Each stage runs in a process group of
+//! its own (Ctrl-C on the terminal reaches only `start.sh` and the watchdog, which then stop the
+//! stages in order), writes its output to `<run-dir>/<stage>.log`, and leaves its pid in
+//! `<run-dir>/pids/<stage>.pid` so a restarted watchdog adopts the stages still running and
+//! `start.sh` can stop them if the watchdog itself is gone.
+
+use std::ffi::OsString;
+use std::fs::{File, OpenOptions};
+use std::os::unix::fs::PermissionsExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use glide_runtime::WorkcellConfig;
+use ipc_types::StageId;
+
+use crate::policy::ExitKind;
+
+/// A stage that cannot be launched.
+#[derive(Debug, thiserror::Error)]
+pub enum LaunchError {
+    /// The binary is not there.
+    #[error("stage {stage}: binary {path} does not exist (stages.{field}.binary; build with `cargo build --release`, or pass --bin-dir)")]
+    Missing { stage: StageId, field: String, path: PathBuf },
+    /// The binary is there but cannot be run.
+    #[error("stage {stage}: {path} is not an executable file (stages.{field}.binary)")]
+    NotExecutable { stage: StageId, field: String, path: PathBuf },
+    /// The OS refused to start it.
+    #[error("stage {stage}: cannot start {path}: {source}")]
+    Spawn { stage: StageId, path: PathBuf, source: std::io::Error },
+    /// The run folder cannot hold the logs and pid files.
+    #[error("run folder {path}: {source}")]
+    RunDir { path: PathBuf, source: std::io::Error },
+}
+
+/// A stage's program and its arguments.
+#[derive(Debug, Clone)]
+pub struct StageProgram {
+    /// Which stage.
+    pub id: StageId,
+    /// The binary, checked to exist and be executable.
+    pub path: PathBuf,
+    /// Every argument.
+    pub args: Vec<OsString>,
+}
+
+/// Resolves every stage's binary (bare names in `bin_dir`) and arguments, checking all of them
+/// before anything starts: a missing or non-executable binary is reported with its path and
+/// nothing is launched.
+pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, scenario: Option<&str>) -> Result<Vec<StageProgram>, LaunchError> {
+    let mut programs = Vec::new();
+    for (id, stage) in config.stages.launch_order() {
+        let field = id.as_str().replace('-', "_");
+        let path = if stage.binary.components().count() > 1 { stage.binary.clone() } else { bin_dir.join(&stage.binary) };
+        let meta = std::fs::metadata(&path).map_err(|_| LaunchError::Missing { stage: id, field: field.clone(), path: path.clone() })?;
+        if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
+            return Err(LaunchError::NotExecutable { stage: id, field, path });
+        }
+        let mut args: Vec<OsString> = vec!["--config".into(), config.source_path.clone().into(), "--instance".into(), config.instance.clone().into()];
+        args.push("--journal".into());
+        args.push(run_dir.join(format!("{id}.journal.jsonl")).into());
+        if let (StageId::Camera, Some(s)) = (id, scenario) {
+            args.push("--scenario".into());
+            args.push(s.into());
+        }
+        args.extend(stage.args.iter().map(OsString::from));
+        programs.push(StageProgram { id, path, args });
+    }
+    Ok(programs)
+}
+
+enum Process {
+    /// Started by this watchdog: it can reap it and read its exit status.
+    Child(Child),
+    /// Started by an earlier watchdog of this run: watched through /proc, never reaped.
+    Adopted(u32),
+}
+
+impl Process {
+    fn pid(&self) -> u32 {
+        match self {
+            Process::Child(c) => c.id(),
+            Process::Adopted(pid) => *pid,
+        }
+    }
+}
+
+/// The running stage processes of one run.
+pub struct Launcher {
+    run_dir: PathBuf,
+    processes: Vec<(StageId, Process)>,
+}
+
+fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
+    match (status.code(), status.signal()) {
+        (Some(0), _) => ExitKind::Success,
+        (Some(c), _) => ExitKind::Code(c),
+        (None, Some(s)) => ExitKind::Signal(s),
+        (None, None) => ExitKind::Unknown,
+    }
+}
+
+/// True while `pid` is a live (not zombie) process running `program`.
+fn runs_program(pid: u32, program: &Path) -> bool {
+    let Ok(exe) = std::fs::read_link(format!("/proc/{pid}/exe")) else { return false };
+    // A binary rebuilt while its process runs shows as "<path> (deleted)".
+    let exe = exe.to_string_lossy().trim_end_matches(" (deleted)").to_owned();
+    let wanted = std::fs::canonicalize(program).unwrap_or_else(|_| program.to_owned());
+    Path::new(&exe) == wanted && is_alive(pid)
+}
+
+/// True while `pid` exists and is not a zombie.
+fn is_alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // The state follows the parenthesised command name: "pid (comm) S ...".
+        Ok(stat) => stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Err(_) => false,
+    }
+}
+
+fn signal(pid: u32, sig: i32) {
+    let Ok(pid) = i32::try_from(pid) else { return };
+    if pid > 0 {
+        // SAFETY: kill(2) with a positive pid of a process we started; no memory is involved.
+        unsafe {
+            libc::kill(pid, sig);
+        }
+    }
+}
+
+impl Launcher {
+    /// A launcher writing logs and pid files into `run_dir` (created if needed).
+    pub fn new(run_dir: &Path) -> Result<Self, LaunchError> {
+        let pids = run_dir.join("pids");
+        std::fs::create_dir_all(&pids).map_err(|source| LaunchError::RunDir { path: pids.clone(), source })?;
+        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new() })
+    }
+
+    fn pid_file(&self, stage: StageId) -> PathBuf {
+        self.run_dir.join("pids").join(format!("{stage}.pid"))
+    }
+
+    fn take(&mut self, stage: StageId) -> Option<Process> {
+        let i = self.processes.iter().position(|(s, _)| *s == stage)?;
+        Some(self.processes.swap_remove(i).1)
+    }
+
+    /// The pid of `stage`'s process, if one runs.
+    pub fn pid(&self, stage: StageId) -> Option<u32> {
+        self.processes.iter().find(|(s, _)| *s == stage).map(|(_, p)| p.pid())
+    }
+
+    /// Adopts the process an earlier watchdog of this run started for `program`, when its pid
+    /// file names a live process of that binary.
+    pub fn adopt(&mut self, program: &StageProgram) -> Option<u32> {
+        let text = std::fs::read_to_string(self.pid_file(program.id)).ok()?;
+        let pid: u32 = text.trim().parse().ok()?;
+        if !runs_program(pid, &program.path) {
+            return None;
+        }
+        self.processes.push((program.id, Process::Adopted(pid)));
+        Some(pid)
+    }
+
+    /// Starts `program` with its output appended to `<run-dir>/<stage>.log`.
+    pub fn start(&mut self, program: &StageProgram) -> Result<u32, LaunchError> {
+        let log_path = self.run_dir.join(format!("{}.log", program.id));
+        let open_log = || -> Result<File, LaunchError> {
+            OpenOptions::new().create(true).append(true).open(&log_path).map_err(|source| LaunchError::RunDir { path: log_path.clone(), source })
+        };
+        let (out, err) = (open_log()?, open_log()?);
+        let child = Command::new(&program.path)
+            .args(&program.args)
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .process_group(0)
+            .spawn()
+            .map_err(|source| LaunchError::Spawn { stage: program.id, path: program.path.clone(), source })?;
+        let pid = child.id();
+        let pid_file = self.pid_file(program.id);
+        std::fs::write(&pid_file, format!("{pid}\n")).map_err(|source| LaunchError::RunDir { path: pid_file, source })?;
+        self.processes.push((program.id, Process::Child(child)));
+        Ok(pid)
+    }
+
+    /// How `stage`'s process ended, once it has (reaped and forgotten then).
+    pub fn poll_exit(&mut self, stage: StageId) -> Option<ExitKind> {
+        let (_, process) = self.processes.iter_mut().find(|(s, _)| *s == stage)?;
+        let ended = match process {
+            Process::Child(child) => match child.try_wait() {
+                Ok(Some(status)) => Some(exit_kind(status)),
+                Ok(None) => None,
+                Err(_) => Some(ExitKind::Unknown),
+            },
+            Process::Adopted(pid) => (!is_alive(*pid)).then_some(ExitKind::Unknown),
+        };
+        if ended.is_some() {
+            self.take(stage);
+            let _ = std::fs::remove_file(self.pid_file(stage));
+        }
+        ended
+    }
+
+    /// Asks `stage` to stop (SIGTERM).
+    pub fn terminate(&self, stage: StageId) {
+        if let Some(pid) = self.pid(stage) {
+            signal(pid, libc::SIGTERM);
+        }
+    }
+
+    /// Waits up to `timeout` for `stage` to end; `None` if it still runs.
+    pub fn wait_exit(&mut self, stage: StageId, timeout: Duration) -> Option<ExitKind> {
+        let until = Instant::now() + timeout;
+        loop {
+            if self.pid(stage).is_none() {
+                return Some(ExitKind::Unknown);
+            }
+            if let Some(how) = self.poll_exit(stage) {
+                return Some(how);
+            }
+            if Instant::now() >= until {
+                return None;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+
+    /// Kills `stage` (SIGKILL, which also ends a stopped process) and waits for it to be gone.
+    pub fn kill(&mut self, stage: StageId) -> Option<ExitKind> {
+        let pid = self.pid(stage)?;
+        signal(pid, libc::SIGKILL);
+        self.wait_exit(stage, Duration::from_secs(5))
+    }
+
+    /// Stops `stage`: SIGTERM, then SIGKILL after `timeout`. Returns how it ended and whether
+    /// it had to be killed.
+    pub fn stop(&mut self, stage: StageId, timeout: Duration) -> (Option<ExitKind>, bool) {
+        self.terminate(stage);
+        match self.wait_exit(stage, timeout) {
+            Some(how) => (Some(how), false),
+            None => (self.kill(stage), true),
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! `glide-watchdog`: the watchdog supervisor, and its health view (`glide-watchdog status`).
+//! See the crate docs of `glide_watchdog`.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+
+/// The watchdog supervisor of the ArUcoGlide pipeline: launches every stage, forces FDCM on a
+/// missed deadline, a dead or exited stage, and restarts stages with back-off.
+#[derive(Parser)]
+#[command(version, about)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Stage logs, journals and pid files go here (created if needed).
+    #[arg(long)]
+    run_dir: Option<PathBuf>,
+    /// Where bare stage binary names are looked up (default: this binary's folder).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+    /// Scenario of the simulated camera (a name in the scenarios folder, or a file).
+    #[arg(long)]
+    scenario: Option<String>,
+    /// Stop the pipeline (as on SIGTERM) when the parent process dies, so a killed
+    /// `start.sh` leaves no pipeline behind.
+    #[arg(long)]
+    exit_with_parent: bool,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print the health of a running pipeline: each stage's state, pid, restarts, heartbeat
+    /// age and deadline misses.
+    Status {
+        /// How long to wait for the watchdog's status, seconds.
+        #[arg(long, default_value_t = 2.0)]
+        wait_s: f64,
+    },
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    exit_on_error("glide-watchdog", run(args))
+}
+
+fn run(args: Args) -> Result<(), Fatal> {
+    if let Some(Command::Status { wait_s }) = args.command {
+        if !(wait_s.is_finite() && wait_s > 0.0 && wait_s <= 600.0) {
+            return Err(Fatal::bad_input(format!("--wait-s {wait_s}: expected 0 to 600 seconds")));
+        }
+        // The status needs only the instance name; a config is read when one is at hand.
+        let instance = match &args.common.instance {
+            Some(i) => i.clone(),
+            None => args.common.load(None)?.instance,
+        };
+        return glide_watchdog::status::print(&instance, Duration::from_secs_f64(wait_s));
+    }
+    if args.exit_with_parent {
+        exit_with_parent();
+    }
+    let config = args.common.load(None)?;
+    let run_dir = args.run_dir.ok_or_else(|| Fatal::bad_input("--run-dir is required: the folder for the stages' logs, journals and pid files"))?;
+    let bin_dir = match args.bin_dir {
+        Some(d) => d,
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|p| p.parent().map(PathBuf::from))
+            .ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
+    };
+    let mut journal = args.common.open_journal("watchdog")?;
+    let options = glide_watchdog::run::Options { run_dir, bin_dir, scenario: args.scenario };
+    let s = glide_watchdog::run::run(&config, &options, &mut journal)?;
+    println!("glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);
+    Ok(())
+}
+
+/// Asks the kernel for SIGTERM when the parent dies (handled like any SIGTERM: FDCM, then an
+/// orderly stop).
+fn exit_with_parent() {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid() touch no memory of ours.
+    unsafe {
+        let parent = libc::getppid();
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+        // The parent may have died before the call: then no signal would come.
+        if libc::getppid() != parent {
+            libc::raise(libc::SIGTERM);
+        }
+    }
+}

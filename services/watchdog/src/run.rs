@@ -1,0 +1,316 @@
+//! The watchdog loop: launch every stage, wait on all heartbeats in one WaitSet (a deadline per
+//! stage plus the override's interval), feed what arrives to the [`Policy`], carry out its
+//! decisions, publish the override and the status, and journal every step. On SIGINT/SIGTERM:
+//! FDCM first, then every stage stopped in order, device-io last.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use glide_runtime::config::WorkcellConfig;
+use glide_runtime::journal::Journal;
+use glide_runtime::stage::{open_heartbeat_service, take_newest};
+use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use iceoryx2::node::NodeView;
+use iceoryx2::prelude::*;
+use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
+use serde_json::Value;
+
+use crate::launcher::{Launcher, StageProgram, resolve_programs};
+use crate::policy::{Decision, Event, ExitKind, Limits, Policy};
+
+/// Where the watchdog finds binaries and writes the run's files.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Logs, journals and pid files go here.
+    pub run_dir: PathBuf,
+    /// Bare binary names are looked up here.
+    pub bin_dir: PathBuf,
+    /// A scenario for the simulated camera.
+    pub scenario: Option<String>,
+}
+
+/// What a finished watchdog run did.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct WatchdogSummary {
+    /// Stage restarts.
+    pub restarts: u32,
+    /// Stages that had to be killed at shut-down.
+    pub killed_at_stop: u32,
+}
+
+/// How often the health view's status is published.
+const STATUS_PERIOD_NS: u64 = 200_000_000;
+/// How long shut-down waits for device-io to report the arm in freedrive before stopping the
+/// other stages anyway.
+const FREEDRIVE_CONFIRM_TIMEOUT: Duration = Duration::from_millis(500);
+
+fn secs_ns(s: f64) -> u64 {
+    (s * 1e9) as u64
+}
+
+/// One console line and one journal entry per event.
+fn report(journal: &mut Journal, event: &Event) {
+    let ms = |ns: u64| Value::from((ns as f64 / 1e6 * 10.0).round() / 10.0);
+    let (name, fields, line): (&str, Vec<(&str, Value)>, String) = match *event {
+        Event::Healthy { stage, after_ns } => ("stage_healthy", vec![("subject", stage.as_str().into()), ("gap_ms", ms(after_ns))], format!("{stage} healthy")),
+        Event::MissedDeadline { stage, silent_ns } => ("missed_deadline", vec![("subject", stage.as_str().into()), ("silent_ms", ms(silent_ns))], format!("{stage} missed its deadline: silent {:.0} ms", silent_ns as f64 / 1e6)),
+        Event::Exited { stage, how } => {
+            let how_text = how.describe();
+            ("stage_exited", vec![("subject", stage.as_str().into()), ("how", how_text.clone().into())], format!("{stage} exited ({how_text})"))
+        }
+        Event::Kill { stage, reason, silent_ns } => ("stage_killed", vec![("subject", stage.as_str().into()), ("reason", reason.as_str().into()), ("silent_ms", ms(silent_ns))], format!("{stage} {}: killing it after {:.0} ms of silence", reason.as_str().replace('_', " "), silent_ns as f64 / 1e6)),
+        Event::BackingOff { stage, delay_ns } => ("backing_off", vec![("subject", stage.as_str().into()), ("delay_ms", ms(delay_ns))], format!("{stage} restarts in {:.0} ms", delay_ns as f64 / 1e6)),
+        Event::Finished { stage } => ("stage_finished", vec![("subject", stage.as_str().into())], format!("{stage} finished by itself (its input ended): not restarted; the robot stays in FDCM")),
+        Event::OverrideRaised { stage, cause } => (
+            "override_raised",
+            vec![("subject", stage.map_or("none", StageId::as_str).into()), ("cause", format!("{cause:?}").into())],
+            format!("FDCM forced: {} ({cause:?})", stage.map_or("pipeline", StageId::as_str)),
+        ),
+        Event::OverrideLifted { forced_ns } => ("override_lifted", vec![("forced_ms", ms(forced_ns))], format!("FDCM released after {:.2} s: every stage healthy for the hold time", forced_ns as f64 / 1e9)),
+        Event::WatchdogLate { gap_ns } => ("watchdog_late", vec![("gap_ms", ms(gap_ns))], format!("the watchdog itself ran {:.0} ms late", gap_ns as f64 / 1e6)),
+    };
+    println!("glide-watchdog: {line}");
+    journal.event(name, &fields);
+}
+
+/// Refuses to start beside a live pipeline of the same instance that this run did not start
+/// (two would fight over the same services).
+fn check_no_foreign_pipeline(instance: &str, launcher: &Launcher, programs: &[StageProgram]) -> Result<(), Fatal> {
+    let suffix = format!("@{instance}");
+    let mut foreign = Vec::new();
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(view) = state {
+            if let Some(details) = view.details() {
+                let name = details.name().to_string();
+                let pid = view.id().pid::<Ipc>().map(|p| p.value() as u32).unwrap_or(0);
+                let ours = programs.iter().any(|p| launcher.pid(p.id) == Some(pid));
+                if name.ends_with(&suffix) && !ours {
+                    foreign.push(format!("{name} (pid {pid})"));
+                }
+            }
+        }
+        CallbackProgression::Continue
+    });
+    if foreign.is_empty() {
+        Ok(())
+    } else {
+        Err(Fatal::runtime(format!(
+            "a pipeline of instance '{instance}' is already running: {}; stop it first (services/start.sh --status --instance {instance} shows it) or use another --instance",
+            foreign.join(", ")
+        )))
+    }
+}
+
+/// Runs the watchdog until SIGINT/SIGTERM.
+pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) -> Result<WatchdogSummary, Fatal> {
+    glide_runtime::stage::quiet_iceoryx2_logs();
+    // Every binary checked before anything starts: no half-started pipeline.
+    let programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref()).map_err(Fatal::bad_input)?;
+    let mut launcher = Launcher::new(&options.run_dir).map_err(Fatal::bad_input)?;
+    let mut adopted = Vec::new();
+    for program in &programs {
+        if let Some(pid) = launcher.adopt(program) {
+            adopted.push((program.id, pid));
+        }
+    }
+    check_no_foreign_pipeline(&config.instance, &launcher, &programs)?;
+
+    // Creating the node cleans up the nodes of processes that died (stale shared memory from a
+    // SIGKILLed run); the explicit call reports how many.
+    let mut stage = Stage::start(StageId::Watchdog, &config.instance, config.stages.watchdog)?;
+    let cleaned = stage.node().try_cleanup_dead_nodes();
+    let names = stage.names().clone();
+
+    let mut listeners = Vec::new();
+    let mut health = Vec::new();
+    let mut heartbeat_services = Vec::new();
+    for program in &programs {
+        let timing = config.stages.get(program.id).map(|s| s.timing()).ok_or_else(|| Fatal::runtime(format!("no timing for {}", program.id)))?;
+        let service = open_heartbeat_service(stage.node(), &names, program.id, timing)?;
+        let listener = service.listener_builder().create().map_err(|e| Fatal::runtime(format!("listen to {}: {e:?}", names.heartbeat(program.id))))?;
+        listeners.push((program.id, listener, Duration::from_secs_f64(timing.deadline_s)));
+        health.push((program.id, stage.subscriber::<Heartbeat>(&names.health(program.id))?));
+        heartbeat_services.push(service);
+    }
+    let override_pub = stage.publisher::<Override>(&names.override_())?;
+    let status_pub = stage.publisher::<PipelineStatus>(&names.status())?;
+    let robot_state_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
+
+    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
+    let mut guards = Vec::new();
+    for (id, listener, deadline) in &listeners {
+        guards.push(waitset.attach_deadline(listener, *deadline).map_err(|e| Fatal::runtime(format!("attach the heartbeat of {id}: {e:?}")))?);
+    }
+    let override_period = Duration::from_secs_f64(config.watchdog.override_period_s);
+    let _tick = waitset.attach_interval(override_period).map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
+    let listener_refs: Vec<_> = listeners.iter().map(|(_, l, _)| l).collect();
+
+    let w = &config.watchdog;
+    let limits = Limits {
+        hold_ns: secs_ns(w.hold_s),
+        restart_after_ns: secs_ns(w.restart_after_s),
+        startup_timeout_ns: secs_ns(w.startup_timeout_s),
+        backoff_initial_ns: secs_ns(w.backoff_initial_s),
+        backoff_max_ns: secs_ns(w.backoff_max_s),
+    };
+    let deadlines = config.stages.launch_order().map(|(id, s)| (id, secs_ns(s.deadline_s)));
+    let start_ns = monotonic_now_ns();
+    let mut policy = Policy::new(limits, deadlines, start_ns);
+    println!(
+        "glide-watchdog: instance {}, run folder {}; FDCM until every stage has been healthy for {} s",
+        config.instance,
+        options.run_dir.display(),
+        w.hold_s
+    );
+    journal.event("stage_started", &[("dead_nodes_cleaned", cleaned.cleanups.into()), ("adopted", adopted.len().into())]);
+    for (id, pid) in &adopted {
+        policy.on_started(*id, *pid, start_ns);
+        println!("glide-watchdog: adopted {id} (pid {pid}), still running from this run's previous watchdog");
+        journal.event("stage_adopted", &[("subject", id.as_str().into()), ("pid", (*pid).into())]);
+    }
+
+    let publish_override = |policy: &Policy, now: u64| {
+        if let Ok(sample) = override_pub.loan_uninit() {
+            let _ = sample.write_payload(policy.override_at(now)).send();
+        }
+    };
+    publish_override(&policy, start_ns);
+
+    let own_deadline_ns = secs_ns(config.stages.watchdog.deadline_s);
+    let own_beat_ns = secs_ns(config.stages.watchdog.heartbeat_period_s);
+    let override_period_ns = secs_ns(w.override_period_s);
+    let (mut decisions, mut events) = (Vec::new(), Vec::new());
+    let mut newest: Vec<Option<Heartbeat>> = vec![None; health.len()];
+    let mut last_round_ns = start_ns;
+    let mut last_override_ns = start_ns;
+    let mut last_forced = true;
+    let mut last_beat_ns = 0u64;
+    let mut last_status_ns = 0u64;
+    let mut counters = HealthCounters::default();
+    let mut summary = WatchdogSummary::default();
+    loop {
+        let now = monotonic_now_ns();
+        policy.on_own_gap(now.saturating_sub(last_round_ns), own_deadline_ns, now, &mut events);
+        last_round_ns = now;
+        for (i, (id, sub)) in health.iter().enumerate() {
+            if take_newest(sub, &mut newest[i]) {
+                if let Some(h) = newest[i] {
+                    policy.on_heartbeat(*id, h.pid, h.stamp.publish_ns, h.allocations, now, &mut events);
+                }
+            }
+        }
+        let mut any_exit = false;
+        for program in &programs {
+            if let Some(how) = launcher.poll_exit(program.id) {
+                policy.on_exited(program.id, how, now, &mut events);
+                any_exit = true;
+            }
+        }
+        policy.tick(now, &mut decisions, &mut events);
+        for decision in decisions.drain(..) {
+            match decision {
+                Decision::Kill(id) => {
+                    let how = launcher.kill(id).unwrap_or(ExitKind::Unknown);
+                    policy.on_exited(id, how, monotonic_now_ns(), &mut events);
+                    any_exit = true;
+                }
+                Decision::Start(id) => {
+                    let Some(program) = programs.iter().find(|p| p.id == id) else { continue };
+                    match launcher.start(program) {
+                        Ok(pid) => {
+                            policy.on_started(id, pid, monotonic_now_ns());
+                            let restarts = policy.restarts(id);
+                            summary.restarts += u32::from(restarts > 0);
+                            println!("glide-watchdog: started {id} (pid {pid}){}", if restarts > 0 { format!(", restart {restarts}") } else { String::new() });
+                            journal.event("stage_launched", &[("subject", id.as_str().into()), ("pid", pid.into()), ("restarts", policy.restarts(id).into())]);
+                        }
+                        Err(e) => {
+                            eprintln!("glide-watchdog: {e}");
+                            journal.event("launch_failed", &[("subject", id.as_str().into()), ("error", e.to_string().into())]);
+                            policy.on_start_failed(id, monotonic_now_ns(), &mut events);
+                        }
+                    }
+                }
+            }
+        }
+        if any_exit {
+            // The dead node's resources go now, before its successor opens the same services.
+            let _ = stage.node().try_cleanup_dead_nodes();
+        }
+        for event in events.drain(..) {
+            report(journal, &event);
+        }
+
+        let now = monotonic_now_ns();
+        let forced = policy.is_forced();
+        if forced != last_forced || now.saturating_sub(last_override_ns) >= override_period_ns * 9 / 10 {
+            publish_override(&policy, now);
+            last_override_ns = now;
+            last_forced = forced;
+        }
+        if now.saturating_sub(last_status_ns) >= STATUS_PERIOD_NS {
+            let status = PipelineStatus {
+                stamp: Stamp { publish_ns: now, ..Stamp::default() },
+                watchdog_pid: std::process::id(),
+                override_: policy.override_at(now),
+                stages: policy.status_at(now),
+                ..PipelineStatus::default()
+            };
+            if let Ok(sample) = status_pub.loan_uninit() {
+                let _ = sample.write_payload(status).send();
+            }
+            last_status_ns = now;
+        }
+        counters.processed += 1;
+        if now.saturating_sub(last_beat_ns) >= own_beat_ns {
+            stage.beat(counters);
+            last_beat_ns = now;
+        }
+        if stage.wait_for_events(&waitset, &listener_refs)? == Flow::Stop {
+            break;
+        }
+    }
+    drop(guards);
+
+    // Shut-down: FDCM first, confirmed by device-io where it can be, then the stages in order.
+    let now = monotonic_now_ns();
+    policy.begin_shutdown(now, &mut events);
+    for event in events.drain(..) {
+        report(journal, &event);
+    }
+    publish_override(&policy, now);
+    let until = now + FREEDRIVE_CONFIRM_TIMEOUT.as_nanos() as u64;
+    let mut state = None;
+    let confirmed = loop {
+        take_newest(&robot_state_sub, &mut state);
+        if state.is_some_and(|s: RobotState| s.stamp.publish_ns > now && RobotMode::from_u32(s.mode) == Some(RobotMode::Freedrive)) {
+            break true;
+        }
+        if monotonic_now_ns() > until || launcher.pid(StageId::DeviceIo).is_none() {
+            break false;
+        }
+        publish_override(&policy, monotonic_now_ns());
+        std::thread::sleep(Duration::from_millis(2));
+    };
+    println!("glide-watchdog: stopping: robot in FDCM {}", if confirmed { "(confirmed by device-io)" } else { "(not confirmed by device-io within 0.5 s)" });
+    journal.event("stopping", &[("freedrive_confirmed", confirmed.into())]);
+    let stop_timeout = Duration::from_secs_f64(w.stop_timeout_s);
+    for id in [StageId::Control, StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::DeviceIo] {
+        if launcher.pid(id).is_none() {
+            continue;
+        }
+        policy.on_stopping(id);
+        publish_override(&policy, monotonic_now_ns());
+        let (how, killed) = launcher.stop(id, stop_timeout);
+        summary.killed_at_stop += u32::from(killed);
+        let how_text = how.unwrap_or(ExitKind::Unknown).describe();
+        if killed {
+            eprintln!("glide-watchdog: {id} did not stop within {} s; killed", w.stop_timeout_s);
+        }
+        println!("glide-watchdog: stopped {id} ({how_text})");
+        journal.event("stage_stop", &[("subject", id.as_str().into()), ("how", how_text.into()), ("killed", killed.into())]);
+    }
+    journal.event("stage_stopped", &[("restarts", summary.restarts.into()), ("killed_at_stop", summary.killed_at_stop.into())]);
+    drop(heartbeat_services);
+    Ok(summary)
+}

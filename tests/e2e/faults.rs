@@ -1,0 +1,417 @@
+//! The fault-injection suite: faults in each of the six processes of a running simulated
+//! workcell (`services/start.sh --sim`, the watchdog launching every stage), each asserting that
+//! the robot goes to FDCM within a bound, the faulty stage is back when it crashed, no other
+//! stage restarted, FDCM is released only after the hold time, the task resumes, and the
+//! journal tells the story in order.
+//!
+//! Bounds are generous (a loaded 2-core machine); the real figures come from
+//! `tools/fault-bench`, reported in the README.
+
+use std::time::Duration;
+
+use glide_e2e::pipeline::{Finished, Pipeline, processes_of, send};
+use glide_e2e::{serial, shm_files, unique_instance};
+use ipc_types::{RobotMode, StageId, monotonic_now_ns};
+
+/// A fault must bring the arm to FDCM within this, ns (measured: well under 0.3 s).
+const FDCM_BOUND_NS: u64 = 1_500_000_000;
+/// The shipped config's watchdog.hold_s, ns.
+const HOLD_NS: u64 = 1_000_000_000;
+const LONG: Duration = Duration::from_secs(30);
+
+/// One injected fault, for the journal checks after the run.
+struct Phase {
+    name: &'static str,
+    stage: StageId,
+    fault_ns: u64,
+    restarted: bool,
+}
+
+fn fault_env(stage: StageId, dir: &std::path::Path) -> Vec<(String, String)> {
+    vec![(
+        glide_runtime::fault::FaultPlan::variable(stage),
+        format!("exit-while={},stall-while={},stall-s=0.4", dir.join("exit").display(), dir.join("stall").display()),
+    )]
+}
+
+fn pid_of(p: &Pipeline, stage: StageId) -> u32 {
+    let pid = if stage == StageId::Watchdog { p.watchdog_pid } else { p.pid(stage) };
+    pid.unwrap_or_else(|| panic!("no pid for {stage}"))
+}
+
+/// Asserts the arm was in freedrive within the bound after `fault_ns`, and stayed out of
+/// Running for at least the hold time.
+fn assert_fdcm_after(p: &mut Pipeline, what: &str, fault_ns: u64, bound_ns: u64) {
+    p.wait_until(&format!("freedrive after {what}"), LONG, |p| p.first_freedrive_after(fault_ns).is_some());
+    let first = p.first_freedrive_after(fault_ns).map_or(0, |s| s.publish_ns);
+    assert!(first - fault_ns <= bound_ns, "{what}: freedrive {:.3} s after the fault (bound {:.1} s)", (first - fault_ns) as f64 / 1e9, bound_ns as f64 / 1e9);
+}
+
+/// Waits for the release, checks it came no earlier than a hold time after the fault, and
+/// that no stage other than `restarted` changed its pid.
+fn assert_recovered(p: &mut Pipeline, what: &str, fault_ns: u64, pids_before: &[(StageId, Option<u32>)], restarted: Option<StageId>) {
+    p.wait_released_and_moving(LONG, what);
+    let first_running = p.robot.iter().find(|s| s.publish_ns > fault_ns + FDCM_BOUND_NS && s.mode == Some(RobotMode::Running)).map_or(u64::MAX, |s| s.publish_ns);
+    let last_freedrive = p.robot.iter().filter(|s| s.publish_ns > fault_ns && s.publish_ns < first_running && s.mode == Some(RobotMode::Freedrive)).map(|s| s.publish_ns).max();
+    assert!(last_freedrive.is_some(), "{what}: no freedrive before the release");
+    assert!(first_running - fault_ns >= HOLD_NS, "{what}: released {:.3} s after the fault, before a hold time", (first_running - fault_ns) as f64 / 1e9);
+    for (stage, before) in pids_before {
+        let now = p.pid(*stage);
+        if Some(*stage) == restarted {
+            assert_ne!(now, *before, "{what}: {stage} was not restarted");
+            assert!(now.is_some(), "{what}: {stage} is not running");
+        } else {
+            assert_eq!(now, *before, "{what}: {stage} restarted though it was healthy");
+        }
+    }
+}
+
+fn kill(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
+    let before = p.stage_pids();
+    let fault_ns = monotonic_now_ns();
+    send(pid_of(p, stage), libc::SIGKILL);
+    // Device-io is the robot's driver here (the simulated arm lives in its process): the
+    // restarted device-io must come up in freedrive.
+    let bound = if stage == StageId::DeviceIo { 5_000_000_000 } else { FDCM_BOUND_NS };
+    assert_fdcm_after(p, &format!("SIGKILL of {stage}"), fault_ns, bound);
+    let restarted = (stage != StageId::Watchdog).then_some(stage);
+    if stage == StageId::Watchdog {
+        let old = p.watchdog_pid;
+        p.wait_until("a new watchdog", LONG, |p| p.watchdog_pid.is_some() && p.watchdog_pid != old);
+    }
+    assert_recovered(p, &format!("SIGKILL of {stage}"), fault_ns, &before, restarted);
+    phases.push(Phase { name: "sigkill", stage, fault_ns, restarted: restarted.is_some() });
+}
+
+fn stop_cont(p: &mut Pipeline, stage: StageId, stopped: Duration, phases: &mut Vec<Phase>) {
+    let before = p.stage_pids();
+    let pid = pid_of(p, stage);
+    let fault_ns = monotonic_now_ns();
+    send(pid, libc::SIGSTOP);
+    p.watch_for(stopped);
+    send(pid, libc::SIGCONT);
+    let what = format!("SIGSTOP of {stage} for {stopped:?}");
+    let hung = stopped > Duration::from_millis(1500) && stage != StageId::Watchdog;
+    // A stopped device-io publishes nothing: its first state after SIGCONT must be freedrive.
+    let bound = if stage == StageId::DeviceIo { stopped.as_nanos() as u64 + FDCM_BOUND_NS } else { FDCM_BOUND_NS };
+    assert_fdcm_after(p, &what, fault_ns, bound);
+    assert_recovered(p, &what, fault_ns, &before, hung.then_some(stage));
+    if stage == StageId::Watchdog {
+        assert_eq!(p.watchdog_pid, Some(pid), "{what}: the watchdog was replaced");
+    }
+    phases.push(Phase { name: if hung { "hung" } else { "sigstop" }, stage, fault_ns, restarted: hung });
+}
+
+fn slow(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
+    let before = p.stage_pids();
+    let flag = p.path("faults/stall");
+    let fault_ns = monotonic_now_ns();
+    std::fs::write(&flag, b"").expect("stall flag");
+    p.watch_for(Duration::from_millis(2000));
+    let what = format!("{stage} stalling 0.4 s per heartbeat");
+    assert_fdcm_after(p, &what, fault_ns, FDCM_BOUND_NS);
+    std::fs::remove_file(&flag).expect("stall flag");
+    assert_recovered(p, &what, fault_ns, &before, None);
+    phases.push(Phase { name: "slow", stage, fault_ns, restarted: false });
+}
+
+fn crash_loop(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
+    let before = p.stage_pids();
+    let flag = p.path("faults/exit");
+    std::fs::write(&flag, b"").expect("exit flag");
+    let fault_ns = monotonic_now_ns();
+    send(pid_of(p, stage), libc::SIGKILL);
+    p.watch_for(Duration::from_millis(4500));
+    let what = format!("{stage} exiting at once on every start");
+    if stage != StageId::DeviceIo {
+        assert_fdcm_after(p, &what, fault_ns, FDCM_BOUND_NS);
+    }
+    // FDCM holds through the whole loop: nothing runs.
+    let now = monotonic_now_ns();
+    let running: Vec<_> = p.robot_between(fault_ns + FDCM_BOUND_NS, now).filter(|s| s.mode == Some(RobotMode::Running)).collect();
+    assert!(running.is_empty(), "{what}: the arm ran during the crash loop: {running:?}");
+    if stage == StageId::DeviceIo {
+        assert!(p.robot_between(fault_ns + FDCM_BOUND_NS, now).next().is_none(), "no device-io, no robot state");
+    }
+    std::fs::remove_file(&flag).expect("exit flag");
+    if stage == StageId::DeviceIo {
+        // The device-io that finally starts holds the arm in freedrive first.
+        p.wait_until("device-io back", LONG, |p| p.robot.iter().any(|s| s.publish_ns > now));
+        let first = p.robot.iter().find(|s| s.publish_ns > now).map(|s| s.mode);
+        assert_eq!(first, Some(Some(RobotMode::Freedrive)), "{what}: the restarted device-io did not start in freedrive");
+    }
+    if stage == StageId::Watchdog {
+        let old = p.watchdog_pid;
+        p.wait_until("the watchdog back after its crash loop", LONG, |p| p.watchdog_pid.is_some() && p.watchdog_pid != old);
+    }
+    assert_recovered(p, &what, fault_ns, &before, (stage != StageId::Watchdog).then_some(stage));
+    phases.push(Phase { name: "crash-loop", stage, fault_ns, restarted: stage != StageId::Watchdog });
+}
+
+/// The journal checks for every phase.
+fn assert_journal(run: &Finished, phases: &[Phase]) {
+    for (i, phase) in phases.iter().enumerate() {
+        let s = phase.stage.as_str();
+        let until = phases.get(i + 1).map_or(u64::MAX, |n| n.fault_ns);
+        let end = run.index_at(until);
+        let context = format!("{} of {s}", phase.name);
+        let story: Vec<(&str, &str, Option<&str>)> = match (phase.stage, phase.name) {
+            (StageId::Watchdog, "sigkill" | "crash-loop") => vec![("device-io", "robot_action", None), ("watchdog", "stage_started", None), ("watchdog", "stage_adopted", Some("device-io")), ("watchdog", "override_lifted", None)],
+            (StageId::Watchdog, _) => vec![("watchdog", "watchdog_late", None), ("watchdog", "override_raised", Some("watchdog")), ("watchdog", "override_lifted", None)],
+            (_, "sigkill" | "crash-loop") => vec![("watchdog", "stage_exited", Some(s)), ("watchdog", "override_raised", Some(s)), ("watchdog", "stage_launched", Some(s)), ("watchdog", "stage_healthy", Some(s)), ("watchdog", "override_lifted", None)],
+            (_, "hung") => vec![("watchdog", "missed_deadline", Some(s)), ("watchdog", "override_raised", Some(s)), ("watchdog", "stage_killed", Some(s)), ("watchdog", "stage_launched", Some(s)), ("watchdog", "stage_healthy", Some(s)), ("watchdog", "override_lifted", None)],
+            _ => vec![("watchdog", "missed_deadline", Some(s)), ("watchdog", "override_raised", Some(s)), ("watchdog", "stage_healthy", Some(s)), ("watchdog", "override_lifted", None)],
+        };
+        let steps = run.assert_story(phase.fault_ns, &story);
+        assert!(steps.iter().all(|&i| i < end), "{context}: the story spills into the next phase");
+        let lifted = steps[steps.len() - 1];
+        // Device-io put the arm in freedrive between the fault and the release, and moved it
+        // again only after.
+        let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action" && run.journal[i]["action"] == "freedrive");
+        let joint_speed_at = run.find(lifted, "device-io", "robot_action", None);
+        assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
+        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed" && j < end), "{context}: the arm did not move again after the release");
+        // Only the faulty stage was launched again.
+        let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == "stage_launched").map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
+        if phase.restarted {
+            assert!(!launched.is_empty() && launched.iter().all(|l| l == s), "{context}: launched {launched:?}");
+        } else {
+            assert!(launched.is_empty(), "{context}: launched {launched:?}");
+        }
+        if phase.name == "crash-loop" && phase.stage != StageId::Watchdog {
+            let delays: Vec<f64> = (run.index_at(phase.fault_ns)..end)
+                .filter(|&i| run.journal[i]["event"] == "backing_off" && run.journal[i]["subject"] == s)
+                .filter_map(|i| run.journal[i]["delay_ms"].as_f64())
+                .collect();
+            assert!(delays.len() >= 3 && delays.windows(2).all(|w| w[1] > w[0]), "{context}: back-off did not grow: {delays:?}");
+        }
+        if phase.stage == StageId::Watchdog && matches!(phase.name, "sigkill" | "crash-loop") {
+            let stale = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["reason"] == ipc_types::fdcm_reason::WATCHDOG_STALE);
+            assert!(stale, "{context}: device-io did not report the watchdog stale");
+        }
+    }
+}
+
+/// Every fault that applies to `stage`, one after the other on one pipeline.
+fn faults_of(stage: StageId) {
+    let _serial = serial();
+    let instance = unique_instance(&format!("fault-{}", stage.as_str()));
+    let dir = tempfile::tempdir().expect("run dir");
+    std::fs::create_dir_all(dir.path().join("faults")).expect("faults dir");
+    let env = fault_env(stage, &dir.path().join("faults"));
+    let mut p = Pipeline::start_in(dir, "no-person", &instance, None, &env);
+    let mut phases = Vec::new();
+    kill(&mut p, stage, &mut phases);
+    stop_cont(&mut p, stage, Duration::from_millis(600), &mut phases);
+    if stage != StageId::Watchdog {
+        stop_cont(&mut p, stage, Duration::from_millis(2500), &mut phases);
+    }
+    slow(&mut p, stage, &mut phases);
+    crash_loop(&mut p, stage, &mut phases);
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "start.sh exit code:\n{}", run.output);
+    assert_journal(&run, &phases);
+    assert!(processes_of(&instance).is_empty(), "left running: {:?}", processes_of(&instance));
+}
+
+#[test]
+fn camera_faults() {
+    faults_of(StageId::Camera);
+}
+
+#[test]
+fn detector_faults() {
+    faults_of(StageId::Detector);
+}
+
+#[test]
+fn supervisor_faults() {
+    faults_of(StageId::Supervisor);
+}
+
+#[test]
+fn control_faults() {
+    faults_of(StageId::Control);
+}
+
+#[test]
+fn device_io_faults() {
+    faults_of(StageId::DeviceIo);
+}
+
+#[test]
+fn watchdog_faults() {
+    faults_of(StageId::Watchdog);
+}
+
+#[test]
+fn everything_sigkilled_then_a_fresh_start_works_and_leaves_no_shared_memory() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    let instance = unique_instance("fault-all");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    let mut pids: Vec<u32> = p.stage_pids().into_iter().filter_map(|(_, pid)| pid).collect();
+    pids.push(pid_of(&p, StageId::Watchdog));
+    pids.push(p.start_sh_pid());
+    assert_eq!(pids.len(), 7);
+    for pid in &pids {
+        send(*pid, libc::SIGKILL);
+    }
+    let _ = p.stop_with(0); // reaps start.sh
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(processes_of(&instance).is_empty(), "still running: {:?}", processes_of(&instance));
+    assert!(shm_files().len() > shm_before.len(), "SIGKILL left no stale shared memory to clean up");
+    drop(p); // and the test's own node
+
+    let mut fresh = Pipeline::start("no-person", &instance, None, &[]);
+    fresh.watch_for(Duration::from_secs(2));
+    let run = fresh.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    let started = run.events("watchdog", "stage_started").next().expect("watchdog started");
+    assert!(started["dead_nodes_cleaned"].as_u64().unwrap_or(0) > 0 || started["adopted"] == 0, "{started}");
+    assert!(run.events("watchdog", "stage_launched").all(|e| e["restarts"] == 0));
+    assert!(processes_of(&instance).is_empty());
+    let left: Vec<_> = shm_files().into_iter().filter(|f| !shm_before.contains(f)).collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}
+
+#[test]
+fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let frames = dir.path().join("frames");
+    let video = dir.path().join("clip.avi");
+    std::fs::create_dir_all(&frames).expect("frames folder");
+    glide_e2e::write_marker_frames(&frames, &video, 90);
+    let frames_s = frames.display().to_string();
+    // config_with makes the shipped relative path absolute; that is what is replaced.
+    let shipped_path = format!("path = \"{}/../recordings/session.mp4\"", glide_e2e::repo_root().join("config").display());
+    let config = glide_e2e::config_with(
+        dir.path(),
+        &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{frames_s}\"")), ("loop_playback = false", "loop_playback = true")],
+    );
+    let instance = unique_instance("fault-source");
+    let run_dir = tempfile::tempdir().expect("run dir");
+    let mut p = start_file_pipeline(run_dir, &instance, &config);
+    let before = p.stage_pids();
+    // The "device" goes away: the folder of frames disappears under the running camera.
+    let gone = dir.path().join("frames-gone");
+    let fault_ns = monotonic_now_ns();
+    std::fs::rename(&frames, &gone).expect("hide frames");
+    p.wait_until("the camera failing", LONG, |p| p.pid(StageId::Camera) != before[0].1);
+    p.wait_until("freedrive after the source failed", LONG, |p| p.override_.is_some_and(|o| o.force_fdcm == 1 && o.stage == StageId::Camera as u32));
+    p.watch_for(Duration::from_secs(2));
+    std::fs::rename(&gone, &frames).expect("restore frames");
+    p.wait_until("the camera back", LONG, |p| p.pid(StageId::Camera).is_some());
+    p.watch_for(Duration::from_secs(2));
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    run.assert_story(fault_ns, &[("watchdog", "stage_exited", Some("camera")), ("watchdog", "override_raised", Some("camera")), ("watchdog", "backing_off", Some("camera")), ("watchdog", "stage_launched", Some("camera")), ("watchdog", "stage_healthy", Some("camera"))]);
+    let exits: Vec<_> = run.events("watchdog", "stage_exited").filter(|e| e["subject"] == "camera").collect();
+    assert!(exits.iter().all(|e| e["how"] != "exit code 0"), "{exits:?}");
+    for (stage, pid) in &before[1..] {
+        assert!(run.events("watchdog", "stage_launched").filter(|e| e["subject"] == stage.as_str()).count() == 1, "{stage} (pid {pid:?}) restarted");
+    }
+
+    // A file that ends (no loop): the camera finishes, is not restarted, FDCM stays.
+    let config = glide_e2e::config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{}\"", video.display()))]);
+    let instance = unique_instance("fault-file-end");
+    let mut p = start_file_pipeline(tempfile::tempdir().expect("run dir"), &instance, &config);
+    p.wait_until("the file ending", LONG, |p| p.override_.is_some_and(|o| o.force_fdcm == 1 && o.stage == StageId::Camera as u32));
+    let ended_ns = monotonic_now_ns();
+    p.watch_for(Duration::from_secs(2));
+    assert!(p.robot_between(ended_ns + FDCM_BOUND_NS, monotonic_now_ns()).all(|s| s.mode == Some(RobotMode::Freedrive)), "the arm ran after the camera finished");
+    assert_eq!(p.pid(StageId::Camera), None, "a finished camera is not restarted");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    run.assert_story(0, &[("watchdog", "stage_exited", Some("camera")), ("watchdog", "stage_finished", Some("camera")), ("watchdog", "override_raised", Some("camera"))]);
+    assert_eq!(run.events("watchdog", "stage_launched").count(), 5, "nothing restarted");
+}
+
+/// A file-source pipeline: the robot need not be released (the recorded hand may be close).
+fn start_file_pipeline(dir: tempfile::TempDir, instance: &str, config: &std::path::Path) -> Pipeline {
+    Pipeline::start_unreleased(dir, instance, config)
+}
+
+/// Runs start.sh to its end with `config`; returns (exit code, output, run folder).
+fn start_sh_to_end(config: &std::path::Path, instance: &str) -> (Option<i32>, String, tempfile::TempDir) {
+    let run_dir = tempfile::tempdir().expect("run dir");
+    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--sim", "--no-build", "--duration", "5", "--instance", instance, "--config"])
+        .arg(config)
+        .arg("--run-dir")
+        .arg(run_dir.path())
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.code(), text, run_dir)
+}
+
+#[test]
+fn a_missing_or_non_executable_stage_binary_is_named_and_nothing_starts() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let not_executable = dir.path().join("glide-detector");
+    std::fs::write(&not_executable, b"#!/bin/sh\n").expect("file");
+    for (binary, needle) in [("/nonexistent/glide-detector", "does not exist"), (not_executable.to_str().expect("utf-8"), "is not an executable file")] {
+        let config = glide_e2e::config_with(dir.path(), &[("binary = \"glide-detector\"", &format!("binary = \"{binary}\""))]);
+        let instance = unique_instance("bad-binary");
+        let (code, output, run_dir) = start_sh_to_end(&config, &instance);
+        assert_eq!(code, Some(2), "{output}");
+        assert!(output.contains(binary) && output.contains(needle) && output.contains("stages.detector.binary"), "{output}");
+        assert!(!output.contains("panicked"), "{output}");
+        // Not half-way: no stage was started.
+        for stage in ["device-io", "supervisor", "control", "detector", "camera"] {
+            assert!(!run_dir.path().join(format!("{stage}.log")).exists(), "{stage} was started: {output}");
+        }
+        assert!(processes_of(&instance).is_empty());
+    }
+}
+
+#[test]
+fn a_deadline_shorter_than_the_stage_period_is_refused() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let config = glide_e2e::config_with(dir.path(), &[("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.01\nbinary = \"glide-control\"")]);
+    let instance = unique_instance("bad-deadline");
+    let (code, output, _run_dir) = start_sh_to_end(&config, &instance);
+    assert_eq!(code, Some(2), "{output}");
+    assert!(output.contains("stages.control.deadline_s") && output.contains("more than stages.control.heartbeat_period_s"), "{output}");
+    assert!(processes_of(&instance).is_empty());
+}
+
+#[test]
+fn signals_twice_or_during_start_up_leave_no_orphans_and_no_shared_memory() {
+    let _serial = serial();
+    let shm_before = shm_files();
+    for (first_after, second_after) in [(Duration::from_millis(150), Duration::from_millis(30)), (Duration::from_millis(700), Duration::from_millis(5)), (Duration::from_millis(3000), Duration::from_millis(200))] {
+        let instance = unique_instance("signals");
+        let run_dir = tempfile::tempdir().expect("run dir");
+        let mut child = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+            .args(["--sim", "--no-build", "--instance", &instance, "--run-dir"])
+            .arg(run_dir.path())
+            .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("start.sh");
+        std::thread::sleep(first_after);
+        send(child.id(), libc::SIGINT);
+        std::thread::sleep(second_after);
+        send(child.id(), libc::SIGTERM);
+        let started = std::time::Instant::now();
+        let status = loop {
+            if let Ok(Some(s)) = child.try_wait() {
+                break s;
+            }
+            assert!(started.elapsed() < Duration::from_secs(60), "start.sh did not stop");
+            std::thread::sleep(Duration::from_millis(20));
+        };
+        assert!(status.code().is_some(), "start.sh died of a signal: {status:?}");
+        std::thread::sleep(Duration::from_millis(200));
+        assert!(processes_of(&instance).is_empty(), "orphans after signals at {first_after:?}+{second_after:?}: {:?}", processes_of(&instance));
+    }
+    let left: Vec<_> = shm_files().into_iter().filter(|f| !shm_before.contains(f)).collect();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+}

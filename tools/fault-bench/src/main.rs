@@ -1,0 +1,216 @@
+//! `fault-bench`: injects faults into a running simulated workcell (`services/start.sh --sim`,
+//! scenario no-person) many times and measures, per stage:
+//! - SIGKILL → the watchdog's override raised, and → the first robot state in freedrive that
+//!   device-io publishes (the FDCM command leaving device-io);
+//! - SIGSTOP → the same, and their time after the stage's missed deadline;
+//! - SIGKILL → the restarted stage's first output (its data service; for the camera, the first
+//!   hand observation of a frame captured after the kill);
+//! and the watchdog's (and every stage's) CPU use over a quiet period. Prints a table and
+//! writes the figures as JSON.
+//!
+//!   cargo build --release --workspace --bins
+//!   target/release/fault-bench --trials 20 --json bench-results/faults.json
+
+use std::time::Duration;
+
+use clap::Parser;
+use glide_e2e::pipeline::{Pipeline, send};
+use glide_e2e::{Probe, unique_instance};
+use hdrhistogram::Histogram;
+use ipc_types::{HandObservation, Override, RobotCommand, RobotState, SafetyState, ServiceNames, StageId, monotonic_now_ns};
+
+/// Fault-injection benchmark of the watchdog.
+#[derive(Parser)]
+#[command(about)]
+struct Args {
+    /// Trials per stage and fault.
+    #[arg(long, default_value_t = 20)]
+    trials: u32,
+    /// Seconds of quiet running over which CPU use is measured.
+    #[arg(long, default_value_t = 20.0)]
+    quiet_s: f64,
+    /// Write the figures here as JSON.
+    #[arg(long)]
+    json: Option<std::path::PathBuf>,
+}
+
+/// CPU time (user + system) of `pid`, seconds.
+fn cpu_s(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    let (_, rest) = stat.rsplit_once(')')?;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    // After the command: state is field 3, utime 14, stime 15 (1-based) → 11, 12 here.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf reads a constant.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some(ticks / hz)
+}
+
+struct Figures {
+    name: String,
+    hist: Histogram<u64>,
+}
+
+impl Figures {
+    fn new(name: String) -> Self {
+        Self { name, hist: Histogram::new_with_bounds(1, 60_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).expect("histogram")) }
+    }
+    fn record(&mut self, ns: u64) {
+        let _ = self.hist.record(ns.max(1));
+    }
+    fn row(&self) -> String {
+        let ms = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e6;
+        format!("{:<44} {:>6} {:>9.1} {:>9.1} {:>9.1}", self.name, self.hist.len(), ms(0.5), ms(0.99), self.hist.max() as f64 / 1e6)
+    }
+    fn json(&self) -> serde_json::Value {
+        let ms = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e6;
+        serde_json::json!({ "name": self.name, "trials": self.hist.len(), "p50_ms": ms(0.5), "p99_ms": ms(0.99), "max_ms": self.hist.max() as f64 / 1e6 })
+    }
+}
+
+fn main() {
+    let args = Args::parse();
+    let instance = unique_instance("fault-bench");
+    let names = ServiceNames::new(&instance).expect("instance");
+    println!("fault-bench: starting the simulated workcell (instance {instance})");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    let probe = Probe::new("fault-bench");
+    let hand_sub = probe.subscriber::<HandObservation>(&names.hand());
+    let safety_sub = probe.subscriber::<SafetyState>(&names.safety());
+    let cmd_sub = probe.subscriber::<RobotCommand>(&names.robot_cmd());
+    let override_sub = probe.subscriber::<Override>(&names.override_());
+    let state_sub = probe.subscriber::<RobotState>(&names.robot_state());
+    let config = glide_runtime::WorkcellConfig::load(&glide_e2e::workcell_config()).expect("config");
+
+    // CPU while all is well.
+    p.watch_for(Duration::from_secs(2));
+    let mut pids: Vec<(String, u32)> = p.stage_pids().into_iter().filter_map(|(s, pid)| pid.map(|pid| (s.as_str().to_owned(), pid))).collect();
+    pids.push(("watchdog".to_owned(), p.watchdog_pid.expect("watchdog pid")));
+    let before: Vec<Option<f64>> = pids.iter().map(|(_, pid)| cpu_s(*pid)).collect();
+    let t0 = monotonic_now_ns();
+    p.watch_for(Duration::from_secs_f64(args.quiet_s));
+    let wall = (monotonic_now_ns() - t0) as f64 / 1e9;
+    let mut cpu = Vec::new();
+    println!("\nCPU use over {wall:.1} s with every stage healthy (% of one core):");
+    for ((name, pid), b) in pids.iter().zip(before) {
+        let pct = match (b, cpu_s(*pid)) {
+            (Some(b), Some(a)) => 100.0 * (a - b) / wall,
+            _ => f64::NAN,
+        };
+        println!("  {name:<11} {pct:6.2} %");
+        cpu.push(serde_json::json!({ "stage": name, "cpu_percent": pct }));
+    }
+
+    let mut rows: Vec<Figures> = Vec::new();
+    for stage in [StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::Control, StageId::DeviceIo] {
+        let deadline_ns = (config.stages.get(stage).expect("stage").deadline_s * 1e9) as u64;
+        let mut kill_override = Figures::new(format!("{stage} SIGKILL -> override raised"));
+        let mut kill_fdcm = Figures::new(format!("{stage} SIGKILL -> FDCM leaves device-io"));
+        let mut kill_back = Figures::new(format!("{stage} SIGKILL -> restarted stage publishes"));
+        let mut stop_override = Figures::new(format!("{stage} missed deadline -> override raised"));
+        let mut stop_fdcm = Figures::new(format!("{stage} missed deadline -> FDCM leaves device-io"));
+        for trial in 0..args.trials {
+            for kind in ["kill", "stop"] {
+                let pid = p.pid(stage).expect("pid");
+                drain_all(&hand_sub, &safety_sub, &cmd_sub, &override_sub, &state_sub);
+                let fault_ns = monotonic_now_ns();
+                send(pid, if kind == "kill" { libc::SIGKILL } else { libc::SIGSTOP });
+                let (mut raised, mut fdcm, mut back) = (None, None, None);
+                let mut continued = kind == "kill";
+                // A stopped device-io sends nothing: its FDCM is measured only for kills.
+                let want_fdcm = !(kind == "stop" && stage == StageId::DeviceIo);
+                let until = fault_ns + 20_000_000_000;
+                while monotonic_now_ns() < until && (raised.is_none() || (want_fdcm && fdcm.is_none()) || (kind == "kill" && back.is_none())) {
+                    if !continued && raised.is_some() {
+                        send(pid, libc::SIGCONT);
+                        continued = true;
+                    }
+                    while let Ok(Some(o)) = override_sub.receive() {
+                        if raised.is_none() && o.payload().force_fdcm == 1 && o.payload().since_ns > fault_ns {
+                            raised = Some(o.payload().since_ns);
+                        }
+                    }
+                    while let Ok(Some(s)) = state_sub.receive() {
+                        let s = s.payload();
+                        if fdcm.is_none() && s.stamp.publish_ns > fault_ns && ipc_types::RobotMode::from_u32(s.mode) == Some(ipc_types::RobotMode::Freedrive) {
+                            fdcm = Some(s.stamp.publish_ns);
+                        }
+                        if stage == StageId::DeviceIo && back.is_none() && s.stamp.publish_ns > fault_ns {
+                            back = Some(s.stamp.publish_ns);
+                        }
+                    }
+                    let first_after = |t: u64| (t > fault_ns).then_some(t);
+                    while let Ok(Some(h)) = hand_sub.receive() {
+                        let h = h.payload();
+                        let t = if stage == StageId::Camera { first_after(h.stamp.origin_capture_ns).map(|_| h.stamp.publish_ns) } else { first_after(h.stamp.publish_ns) };
+                        if matches!(stage, StageId::Camera | StageId::Detector) && back.is_none() {
+                            back = t;
+                        }
+                    }
+                    while let Ok(Some(s)) = safety_sub.receive() {
+                        if stage == StageId::Supervisor && back.is_none() {
+                            back = first_after(s.payload().stamp.publish_ns);
+                        }
+                    }
+                    while let Ok(Some(c)) = cmd_sub.receive() {
+                        if stage == StageId::Control && back.is_none() {
+                            back = first_after(c.payload().stamp.publish_ns);
+                        }
+                    }
+                    p.poll();
+                    std::thread::sleep(Duration::from_micros(200));
+                }
+                if !continued {
+                    send(pid, libc::SIGCONT);
+                }
+                let miss_ns = fault_ns + deadline_ns;
+                match kind {
+                    "kill" => {
+                        raised.map(|t| kill_override.record(t - fault_ns));
+                        fdcm.map(|t| kill_fdcm.record(t - fault_ns));
+                        back.map(|t| kill_back.record(t - fault_ns));
+                    }
+                    _ => {
+                        raised.map(|t| stop_override.record(t.saturating_sub(miss_ns)));
+                        if want_fdcm {
+                            fdcm.map(|t| stop_fdcm.record(t.saturating_sub(miss_ns)));
+                        }
+                    }
+                }
+                if raised.is_none() || (want_fdcm && fdcm.is_none()) {
+                    eprintln!("fault-bench: {stage} {kind} trial {trial}: override {raised:?}, freedrive {fdcm:?}");
+                }
+                p.wait_released_and_moving(Duration::from_secs(60), "a fault trial");
+            }
+        }
+        rows.extend([kill_override, kill_fdcm, kill_back, stop_override, stop_fdcm]);
+        println!("fault-bench: {stage} done");
+    }
+    let run = p.stop();
+    println!("\n{:<44} {:>6} {:>9} {:>9} {:>9}", "measure", "trials", "p50 ms", "p99 ms", "max ms");
+    for r in &rows {
+        println!("{}", r.row());
+    }
+    println!("(missed deadline: measured from SIGSTOP + the stage's deadline; start.sh exit code {:?})", run.code);
+    if let Some(path) = args.json {
+        let json = serde_json::json!({ "cpu": cpu, "quiet_s": wall, "rows": rows.iter().map(Figures::json).collect::<Vec<_>>() });
+        if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default()) {
+            eprintln!("fault-bench: cannot write {}: {e}", path.display());
+            std::process::exit(1);
+        }
+    }
+}
+
+fn drain_all(
+    a: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, HandObservation, ()>,
+    b: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, SafetyState, ()>,
+    c: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotCommand, ()>,
+    d: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, Override, ()>,
+    e: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>,
+) {
+    while let Ok(Some(_)) = a.receive() {}
+    while let Ok(Some(_)) = b.receive() {}
+    while let Ok(Some(_)) = c.receive() {}
+    while let Ok(Some(_)) = d.receive() {}
+    while let Ok(Some(_)) = e.receive() {}
+}
