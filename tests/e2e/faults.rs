@@ -148,6 +148,29 @@ fn crash_loop(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
     phases.push(Phase { name: "crash-loop", stage, fault_ns, restarted: stage != StageId::Watchdog });
 }
 
+/// `start.sh --status` on the running pipeline: a row per stage with its state and its pid
+/// from the run folder, and at least `min_restarts` for the given stages (0 for the rest).
+fn assert_status_view(p: &Pipeline, min_restarts: &[(StageId, u32)]) {
+    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--status", "--instance", &p.instance])
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh --status");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{text}{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("override released"), "{text}");
+    for (stage, pid) in p.stage_pids() {
+        let row = text.lines().find(|l| l.starts_with(&format!("{stage} "))).unwrap_or_else(|| panic!("no row for {stage}: {text}"));
+        let cols: Vec<&str> = row.split_whitespace().collect();
+        assert_eq!(cols[1], "healthy", "{row}");
+        assert_eq!(cols[2].parse::<u32>().ok(), pid, "{row}");
+        let restarts: u32 = cols[3].parse().expect("restarts column");
+        let min = min_restarts.iter().find(|(s, _)| *s == stage).map_or(0, |(_, n)| *n);
+        assert!(if min == 0 { restarts == 0 } else { restarts >= min }, "{stage}: {restarts} restarts: {row}");
+        assert!(row.contains(" ms "), "a heartbeat age in ms: {row}");
+    }
+}
+
 /// The journal checks for every phase.
 fn assert_journal(run: &Finished, phases: &[Phase]) {
     for (i, phase) in phases.iter().enumerate() {
@@ -200,6 +223,7 @@ fn faults_of(stage: StageId) {
     std::fs::create_dir_all(dir.path().join("faults")).expect("faults dir");
     let env = fault_env(stage, &dir.path().join("faults"));
     let mut p = Pipeline::start_in(dir, "no-person", &instance, None, &env);
+    assert_status_view(&p, &[]);
     let mut phases = Vec::new();
     kill(&mut p, stage, &mut phases);
     stop_cont(&mut p, stage, Duration::from_millis(600), &mut phases);
@@ -208,6 +232,10 @@ fn faults_of(stage: StageId) {
     }
     slow(&mut p, stage, &mut phases);
     crash_loop(&mut p, stage, &mut phases);
+    // The health view counts the restarts: a kill, a hang and a crash loop of at least three.
+    if stage != StageId::Watchdog {
+        assert_status_view(&p, &[(stage, 5)]);
+    }
     let run = p.stop();
     assert_eq!(run.code, Some(0), "start.sh exit code:\n{}", run.output);
     assert_journal(&run, &phases);
@@ -367,6 +395,35 @@ fn a_missing_or_non_executable_stage_binary_is_named_and_nothing_starts() {
         }
         assert!(processes_of(&instance).is_empty());
     }
+}
+
+#[test]
+fn the_status_view_says_when_no_pipeline_runs() {
+    let instance = unique_instance("nobody");
+    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--status", "--instance", &instance])
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh --status");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&format!("no watchdog of instance '{instance}' is running")), "{stderr}");
+}
+
+#[test]
+fn a_second_pipeline_of_a_running_instance_is_refused() {
+    let _serial = serial();
+    let instance = unique_instance("twice");
+    let p = Pipeline::start("no-person", &instance, None, &[]);
+    let (code, output, run_dir) = start_sh_to_end(&glide_e2e::workcell_config(), &instance);
+    assert_eq!(code, Some(1), "{output}");
+    assert!(output.contains(&format!("a pipeline of instance '{instance}' is already running")), "{output}");
+    assert!(!run_dir.path().join("camera.log").exists(), "the second pipeline started stages");
+    let before: Vec<_> = p.stage_pids();
+    assert!(before.iter().all(|(_, pid)| pid.is_some()), "the first pipeline lost a stage");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    assert_eq!(run.events("watchdog", "stage_launched").count(), 5, "the first pipeline restarted a stage");
 }
 
 #[test]

@@ -30,14 +30,16 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
-/// The folder with the stage binaries: `GLIDE_BIN_DIR`, or the profile folder this test runs
-/// from (`target/<profile>/deps/..`).
+/// The folder with the stage binaries: `GLIDE_BIN_DIR`, or the profile folder this test (or
+/// tool) runs from.
 pub fn bin_dir() -> PathBuf {
     if let Some(dir) = std::env::var_os("GLIDE_BIN_DIR") {
         return PathBuf::from(dir);
     }
     let exe = std::env::current_exe().expect("test executable path");
-    exe.parent().and_then(Path::parent).expect("target/<profile>").to_owned()
+    let dir = exe.parent().expect("the executable's folder");
+    // Tests run from target/<profile>/deps; tools built on this harness from target/<profile>.
+    if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().expect("target/<profile>").to_owned() } else { dir.to_owned() }
 }
 
 /// A stage or tool binary; panics with a hint when it was not built.

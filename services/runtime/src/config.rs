@@ -928,6 +928,19 @@ mod tests {
     }
 
     #[test]
+    fn watchdog_limits_that_cannot_work_are_refused() {
+        // A stage killed before it can even be late, or released before a stall is over.
+        expect_invalid("restart_after_s = 1.0", "restart_after_s = 0.1", "watchdog.restart_after_s");
+        expect_invalid("hold_s = 1.0", "hold_s = 0.05", "watchdog.hold_s");
+        // One late override must not already be a stale one at device-io.
+        expect_invalid("override_period_s = 0.02", "override_period_s = 0.08", "watchdog.override_period_s");
+        expect_invalid("backoff_max_s = 8.0", "backoff_max_s = 0.1", "watchdog.backoff_max_s");
+        // A deadline within the stage's own period would fire on every beat.
+        expect_invalid("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.02\nbinary = \"glide-control\"", "stages.control.deadline_s");
+        expect_invalid("binary = \"glide-camera\"", "binary = \"\"", "stages.camera.binary");
+    }
+
+    #[test]
     fn unknown_keys_and_dictionaries_are_parse_errors() {
         let err = parse_with("fps_hz = 30.0", "fps_hz = 30.0\nfsp = 3").expect_err("typo refused");
         assert!(err.to_string().contains("fsp"), "{err}");

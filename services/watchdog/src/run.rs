@@ -175,10 +175,20 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         }
     };
     publish_override(&policy, start_ns);
+    let override_period_ns = secs_ns(w.override_period_s);
+    // Publishes on every change of the verdict, and at least every override period.
+    let publish_due = |policy: &Policy, last_forced: &mut bool, last_ns: &mut u64| {
+        let now = monotonic_now_ns();
+        let forced = policy.is_forced();
+        if forced != *last_forced || now.saturating_sub(*last_ns) >= override_period_ns * 9 / 10 {
+            publish_override(policy, now);
+            *last_ns = now;
+            *last_forced = forced;
+        }
+    };
 
     let own_deadline_ns = secs_ns(config.stages.watchdog.deadline_s);
     let own_beat_ns = secs_ns(config.stages.watchdog.heartbeat_period_s);
-    let override_period_ns = secs_ns(w.override_period_s);
     let (mut decisions, mut events) = (Vec::new(), Vec::new());
     let mut newest: Vec<Option<Heartbeat>> = vec![None; health.len()];
     let mut last_round_ns = start_ns;
@@ -207,6 +217,8 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             }
         }
         policy.tick(now, &mut decisions, &mut events);
+        // The override first: killing, reaping, cleaning up and journaling take milliseconds.
+        publish_due(&policy, &mut last_forced, &mut last_override_ns);
         for decision in decisions.drain(..) {
             match decision {
                 Decision::Kill(id) => {
@@ -241,13 +253,8 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             report(journal, &event);
         }
 
+        publish_due(&policy, &mut last_forced, &mut last_override_ns);
         let now = monotonic_now_ns();
-        let forced = policy.is_forced();
-        if forced != last_forced || now.saturating_sub(last_override_ns) >= override_period_ns * 9 / 10 {
-            publish_override(&policy, now);
-            last_override_ns = now;
-            last_forced = forced;
-        }
         if now.saturating_sub(last_status_ns) >= STATUS_PERIOD_NS {
             let status = PipelineStatus {
                 stamp: Stamp { publish_ns: now, ..Stamp::default() },

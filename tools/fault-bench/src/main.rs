@@ -2,7 +2,9 @@
 //! scenario no-person) many times and measures, per stage:
 //! - SIGKILL → the watchdog's override raised, and → the first robot state in freedrive that
 //!   device-io publishes (the FDCM command leaving device-io);
-//! - SIGSTOP → the same, and their time after the stage's missed deadline;
+//! - SIGSTOP → the override raised, after the stage's missed deadline (its last heartbeat
+//!   plus its deadline), and → the first robot state in freedrive (whichever consumer noticed
+//!   first: a stopped stage's outputs go stale downstream before its deadline passes);
 //! - SIGKILL → the restarted stage's first output (its data service; for the camera, the first
 //!   hand observation of a frame captured after the kill);
 //! and the watchdog's (and every stage's) CPU use over a quiet period. Prints a table and
@@ -108,13 +110,23 @@ fn main() {
         let mut kill_fdcm = Figures::new(format!("{stage} SIGKILL -> FDCM leaves device-io"));
         let mut kill_back = Figures::new(format!("{stage} SIGKILL -> restarted stage publishes"));
         let mut stop_override = Figures::new(format!("{stage} missed deadline -> override raised"));
-        let mut stop_fdcm = Figures::new(format!("{stage} missed deadline -> FDCM leaves device-io"));
+        let mut stop_fdcm = Figures::new(format!("{stage} SIGSTOP -> FDCM leaves device-io"));
+        let health_sub = probe.subscriber::<ipc_types::Heartbeat>(&names.health(stage));
         for trial in 0..args.trials {
             for kind in ["kill", "stop"] {
                 let pid = p.pid(stage).expect("pid");
                 drain_all(&hand_sub, &safety_sub, &cmd_sub, &override_sub, &state_sub);
+                while let Ok(Some(_)) = health_sub.receive() {}
+                p.watch_for(Duration::from_millis(100));
                 let fault_ns = monotonic_now_ns();
                 send(pid, if kind == "kill" { libc::SIGKILL } else { libc::SIGSTOP });
+                // The stage's last heartbeat before the fault: its deadline runs from there.
+                let mut last_beat_ns = 0;
+                while let Ok(Some(h)) = health_sub.receive() {
+                    if h.payload().stamp.publish_ns <= fault_ns {
+                        last_beat_ns = last_beat_ns.max(h.payload().stamp.publish_ns);
+                    }
+                }
                 let (mut raised, mut fdcm, mut back) = (None, None, None);
                 let mut continued = kind == "kill";
                 // A stopped device-io sends nothing: its FDCM is measured only for kills.
@@ -163,7 +175,7 @@ fn main() {
                 if !continued {
                     send(pid, libc::SIGCONT);
                 }
-                let miss_ns = fault_ns + deadline_ns;
+                let miss_ns = if last_beat_ns > 0 { last_beat_ns + deadline_ns } else { fault_ns + deadline_ns };
                 match kind {
                     "kill" => {
                         raised.map(|t| kill_override.record(t - fault_ns));
@@ -173,7 +185,7 @@ fn main() {
                     _ => {
                         raised.map(|t| stop_override.record(t.saturating_sub(miss_ns)));
                         if want_fdcm {
-                            fdcm.map(|t| stop_fdcm.record(t.saturating_sub(miss_ns)));
+                            fdcm.map(|t| stop_fdcm.record(t - fault_ns));
                         }
                     }
                 }
@@ -191,7 +203,7 @@ fn main() {
     for r in &rows {
         println!("{}", r.row());
     }
-    println!("(missed deadline: measured from SIGSTOP + the stage's deadline; start.sh exit code {:?})", run.code);
+    println!("(missed deadline: from the stage's last heartbeat before SIGSTOP plus its deadline; start.sh exit code {:?})", run.code);
     if let Some(path) = args.json {
         let json = serde_json::json!({ "cpu": cpu, "quiet_s": wall, "rows": rows.iter().map(Figures::json).collect::<Vec<_>>() });
         if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default()) {
