@@ -103,7 +103,8 @@ on_signal() {
     stopping=1
     [[ -n "$wd_pid" ]] && kill -TERM "$wd_pid" 2>/dev/null
 }
-trap on_signal INT TERM
+# SIGHUP too: a lost terminal must stop the pipeline in order, not orphan it.
+trap on_signal INT TERM HUP
 
 now_s() { date +%s.%N; }
 elapsed_since() { awk -v s="$1" -v n="$(now_s)" 'BEGIN { printf "%.3f", n - s }'; }
@@ -126,10 +127,15 @@ while true; do
         fi
         sleep 0.2
     done
-    wait "$wd_pid" 2>/dev/null
-    rc=$?
-    # A signal during `wait` returns early; the watchdog may still be stopping the stages.
-    while kill -0 "$wd_pid" 2>/dev/null; do sleep 0.1; done
+    # A trapped signal ends `wait` early (code > 128) while the watchdog may still be stopping
+    # the stages; once it is gone, `wait` gives its own exit code.
+    while true; do
+        wait "$wd_pid" 2>/dev/null
+        rc=$?
+        kill -0 "$wd_pid" 2>/dev/null || break
+        sleep 0.1
+    done
+    wd_pid=""
     if ((stopping)); then
         [[ $rc -eq 0 ]] || { echo "start.sh: the watchdog exited with code $rc while stopping; see $run_dir/watchdog.log" >&2; status=1; }
         break
@@ -148,12 +154,12 @@ while true; do
 done
 
 # Anything the watchdog left running (it died while stopping, or was killed): its pid file names it.
-for pid_file in "$run_dir"/pids/*.pid; do
+for stage in control camera detector supervisor device-io; do
+    pid_file="$run_dir/pids/$stage.pid"
     [[ -f "$pid_file" ]] || continue
     pid=$(cat "$pid_file" 2>/dev/null)
     [[ "$pid" =~ ^[0-9]+$ ]] || continue
     if kill -0 "$pid" 2>/dev/null && [[ "$(readlink "/proc/$pid/exe" 2>/dev/null)" == "$bin_dir"/* ]]; then
-        stage=$(basename "$pid_file" .pid)
         echo "start.sh: $stage (pid $pid) still runs after the watchdog; stopping it" >&2
         kill -CONT "$pid" 2>/dev/null; kill -TERM "$pid" 2>/dev/null
         for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done

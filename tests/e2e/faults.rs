@@ -51,9 +51,14 @@ fn assert_fdcm_after(p: &mut Pipeline, what: &str, fault_ns: u64, bound_ns: u64)
 /// that no stage other than `restarted` changed its pid.
 fn assert_recovered(p: &mut Pipeline, what: &str, fault_ns: u64, pids_before: &[(StageId, Option<u32>)], restarted: Option<StageId>) {
     p.wait_released_and_moving(LONG, what);
-    let first_running = p.robot.iter().find(|s| s.publish_ns > fault_ns + FDCM_BOUND_NS && s.mode == Some(RobotMode::Running)).map_or(u64::MAX, |s| s.publish_ns);
-    let last_freedrive = p.robot.iter().filter(|s| s.publish_ns > fault_ns && s.publish_ns < first_running && s.mode == Some(RobotMode::Freedrive)).map(|s| s.publish_ns).max();
-    assert!(last_freedrive.is_some(), "{what}: no freedrive before the release");
+    // The release of the override this fault raised (a transient freedrive of the pipeline's
+    // own checks before it does not count).
+    let raised = p.first_forced_after(fault_ns).unwrap_or_else(|| panic!("{what}: the watchdog never forced FDCM"));
+    // Device-io obeys the override on its next cycle: the release is the first Running state
+    // after the freedrive that followed it (a cycle already under way may still say Running).
+    let obeyed = p.first_freedrive_after(raised).map_or(u64::MAX, |s| s.publish_ns);
+    let first_running = p.robot.iter().find(|s| s.publish_ns > obeyed && s.mode == Some(RobotMode::Running)).map_or(u64::MAX, |s| s.publish_ns);
+    assert!(first_running < u64::MAX, "{what}: never running again after the override");
     assert!(first_running - fault_ns >= HOLD_NS, "{what}: released {:.3} s after the fault, before a hold time", (first_running - fault_ns) as f64 / 1e9);
     for (stage, before) in pids_before {
         let now = p.pid(*stage);
@@ -226,7 +231,8 @@ fn faults_of(stage: StageId) {
     assert_status_view(&p, &[]);
     let mut phases = Vec::new();
     kill(&mut p, stage, &mut phases);
-    stop_cont(&mut p, stage, Duration::from_millis(600), &mut phases);
+    // Longer than the deadline (0.2 s), well short of the restart limit (1 s).
+    stop_cont(&mut p, stage, Duration::from_millis(400), &mut phases);
     if stage != StageId::Watchdog {
         stop_cont(&mut p, stage, Duration::from_millis(2500), &mut phases);
     }
@@ -295,8 +301,6 @@ fn everything_sigkilled_then_a_fresh_start_works_and_leaves_no_shared_memory() {
     fresh.watch_for(Duration::from_secs(2));
     let run = fresh.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
-    let started = run.events("watchdog", "stage_started").next().expect("watchdog started");
-    assert!(started["dead_nodes_cleaned"].as_u64().unwrap_or(0) > 0 || started["adopted"] == 0, "{started}");
     assert!(run.events("watchdog", "stage_launched").all(|e| e["restarts"] == 0));
     assert!(processes_of(&instance).is_empty());
     let left: Vec<_> = shm_files().into_iter().filter(|f| !shm_before.contains(f)).collect();

@@ -38,6 +38,8 @@ pub struct Pipeline {
     pub robot: Vec<RobotSample>,
     /// The newest override seen.
     pub override_: Option<Override>,
+    /// Every override seen: (publish time, force_fdcm).
+    pub overrides: Vec<(u64, u8)>,
     /// The watchdog's pid from its newest heartbeat.
     pub watchdog_pid: Option<u32>,
 }
@@ -147,6 +149,7 @@ impl Pipeline {
             watchdog_health,
             robot: Vec::new(),
             override_: None,
+            overrides: Vec::new(),
             watchdog_pid: None,
         }
     }
@@ -159,6 +162,7 @@ impl Pipeline {
         }
         while let Ok(Some(o)) = self.override_sub.receive() {
             self.override_ = Some(*o.payload());
+            self.overrides.push((o.payload().stamp.publish_ns, o.payload().force_fdcm));
         }
         while let Ok(Some(h)) = self.watchdog_health.receive() {
             self.watchdog_pid = Some(h.payload().pid);
@@ -208,6 +212,11 @@ impl Pipeline {
             released && running.len() > 2 && distance(running[0].tcp_in_base_m, running[running.len() - 1].tcp_in_base_m) > 0.005
         });
         monotonic_now_ns()
+    }
+
+    /// When the first override forcing FDCM after `t_ns` was published.
+    pub fn first_forced_after(&self, t_ns: u64) -> Option<u64> {
+        self.overrides.iter().find(|(t, force)| *t > t_ns && *force == 1).map(|(t, _)| *t)
     }
 
     /// The first robot state published after `t_ns` in freedrive.

@@ -139,6 +139,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         take_newest(&robot_sub, &mut robot);
         take_newest(&safety_sub, &mut safety);
         let now = monotonic_now_ns();
+        stage.injected_delay();
         if now.saturating_sub(last_beat_ns) >= beat_ns / 2 {
             stage.beat(counters);
             last_beat_ns = now;

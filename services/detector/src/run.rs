@@ -104,6 +104,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
         }
         if let Some(sample) = newest {
             let received_ns = monotonic_now_ns();
+            stage.injected_delay();
             let header = *sample.user_header();
             let payload: &[u8] = sample.payload();
             let observation = match header.validate(payload.len()) {

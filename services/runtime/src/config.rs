@@ -776,6 +776,12 @@ impl WorkcellConfig {
         self.check_range("watchdog.startup_timeout_s", w.startup_timeout_s, w.restart_after_s, 120.0, "watchdog.restart_after_s")?;
         self.check_range("watchdog.backoff_initial_s", w.backoff_initial_s, 0.01, 10.0, "10 ms")?;
         self.check_range("watchdog.backoff_max_s", w.backoff_max_s, w.backoff_initial_s, 300.0, "watchdog.backoff_initial_s")?;
+        // A watchdog gap longer than device-io's override deadline has already stopped the arm:
+        // it must count as the watchdog's own fault, so the release waits a hold time.
+        let own = self.stages.watchdog.deadline_s;
+        if own > self.robot.override_deadline_s {
+            return Err(self.invalid("stages.watchdog.deadline_s", own, &format!("at most robot.override_deadline_s ({} s)", self.robot.override_deadline_s)));
+        }
         let half = self.robot.override_deadline_s / 2.0;
         if !(w.override_period_s.is_finite() && w.override_period_s >= 0.001 && w.override_period_s <= half) {
             // One late override must not yet be a stale one.
@@ -935,6 +941,7 @@ mod tests {
         // One late override must not already be a stale one at device-io.
         expect_invalid("override_period_s = 0.02", "override_period_s = 0.08", "watchdog.override_period_s");
         expect_invalid("backoff_max_s = 8.0", "backoff_max_s = 0.1", "watchdog.backoff_max_s");
+        expect_invalid("heartbeat_period_s = 0.02\ndeadline_s = 0.1\n", "heartbeat_period_s = 0.02\ndeadline_s = 0.15\n", "stages.watchdog.deadline_s");
         // A deadline within the stage's own period would fire on every beat.
         expect_invalid("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.02\nbinary = \"glide-control\"", "stages.control.deadline_s");
         expect_invalid("binary = \"glide-camera\"", "binary = \"\"", "stages.camera.binary");

@@ -5,7 +5,9 @@
 //! - `exit-while=PATH`: the stage exits with an error at start while `PATH` exists (a stage
 //!   that crashes at once on every start);
 //! - `stall-while=PATH` with `stall-s=S`: every heartbeat first sleeps `S` seconds while `PATH`
-//!   exists (a stage that is slow, its loop late by `S` each cycle).
+//!   exists (a stage that is slow, its loop late by `S` each cycle);
+//! - `delay-s=S`: every input the stage processes takes `S` seconds longer (a known delay
+//!   for the latency probe to find; detector, supervisor and control).
 //!
 //! Files rather than signals, so a test can switch a fault on and off from outside while the
 //! watchdog restarts the stage. Without the variable nothing changes.
@@ -17,7 +19,7 @@ use ipc_types::StageId;
 
 /// A malformed `GLIDE_FAULT_<STAGE>`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("environment variable {variable}='{value}': {problem}; expected a comma-separated list of exit-while=PATH, stall-while=PATH, stall-s=SECONDS")]
+#[error("environment variable {variable}='{value}': {problem}; expected a comma-separated list of exit-while=PATH, stall-while=PATH, stall-s=SECONDS, delay-s=SECONDS")]
 pub struct FaultSpecError {
     /// The variable's name.
     pub variable: String,
@@ -36,6 +38,8 @@ pub struct FaultPlan {
     pub stall_while: Option<PathBuf>,
     /// ... by this long.
     pub stall: Duration,
+    /// Added to the processing of every input.
+    pub delay: Duration,
 }
 
 impl FaultPlan {
@@ -63,6 +67,13 @@ impl FaultPlan {
             match key {
                 "exit-while" if !arg.is_empty() => plan.exit_while = Some(PathBuf::from(arg)),
                 "stall-while" if !arg.is_empty() => plan.stall_while = Some(PathBuf::from(arg)),
+                "delay-s" => {
+                    let s: f64 = arg.parse().map_err(|_| fail(format!("delay-s '{arg}' is not a number")))?;
+                    if !(s.is_finite() && s > 0.0 && s <= 10.0) {
+                        return Err(fail(format!("delay-s {arg} is outside 0 to 10 s")));
+                    }
+                    plan.delay = Duration::from_secs_f64(s);
+                }
                 "stall-s" => {
                     let s: f64 = arg.parse().map_err(|_| fail(format!("stall-s '{arg}' is not a number")))?;
                     if !(s.is_finite() && s > 0.0 && s <= 60.0) {
@@ -119,6 +130,7 @@ mod tests {
         assert_eq!(plan.stall_now(), Duration::from_millis(500));
         let _ = std::fs::remove_dir_all(&dir);
         assert_eq!(FaultPlan::parse("V", "").expect("empty"), FaultPlan::default());
+        assert_eq!(FaultPlan::parse("V", "delay-s=0.015").expect("delay").delay, Duration::from_millis(15));
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! A stage's logic never depends on this crate: it is plain Rust driven by its unit tests.
 //! Only a stage's `main.rs` and its thin run loop wire that logic to these services.
 
+pub mod alloc_count;
 pub mod config;
 pub mod fault;
 pub mod journal;

@@ -193,11 +193,19 @@ impl Stage {
                 processed: counters.processed,
                 dropped: counters.dropped,
                 succeeded: counters.succeeded,
-                allocations: 0,
+                allocations: crate::alloc_count::allocations(),
             });
             let _ = sample.send();
         }
         let _ = self.heartbeat.notify();
+    }
+
+    /// Sleeps for the injected processing delay (`GLIDE_FAULT_<STAGE>` delay-s), if any: a
+    /// stage calls this once per input it processes.
+    pub fn injected_delay(&self) {
+        if !self.faults.delay.is_zero() {
+            std::thread::sleep(self.faults.delay);
+        }
     }
 
     /// Sleeps for `cycle` (or until a signal). Returns [`Flow::Stop`] once SIGINT or SIGTERM

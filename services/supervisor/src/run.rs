@@ -128,6 +128,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         take_newest(&wearable_sub, &mut wearable);
 
         let now = monotonic_now_ns();
+        stage.injected_delay();
         let verdict = machine.update(&Inputs {
             now_ns: now,
             hand: hand.as_ref(),

@@ -29,6 +29,9 @@ pub enum LaunchError {
     /// The OS refused to start it.
     #[error("stage {stage}: cannot start {path}: {source}")]
     Spawn { stage: StageId, path: PathBuf, source: std::io::Error },
+    /// The previous process of the stage is still there (it did not die of SIGKILL in time).
+    #[error("stage {stage}: its previous process has not ended yet; not starting a second one")]
+    StillRunning { stage: StageId },
     /// The run folder cannot hold the logs and pid files.
     #[error("run folder {path}: {source}")]
     RunDir { path: PathBuf, source: std::io::Error },
@@ -101,13 +104,17 @@ fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
     }
 }
 
-/// True while `pid` is a live (not zombie) process running `program`.
-fn runs_program(pid: u32, program: &Path) -> bool {
+/// True while `pid` is a live (not zombie) process running `program` with exactly its
+/// arguments (instance, this run's journal): a reused pid of anything else is never adopted.
+fn runs_program(pid: u32, program: &StageProgram) -> bool {
     let Ok(exe) = std::fs::read_link(format!("/proc/{pid}/exe")) else { return false };
     // A binary rebuilt while its process runs shows as "<path> (deleted)".
     let exe = exe.to_string_lossy().trim_end_matches(" (deleted)").to_owned();
-    let wanted = std::fs::canonicalize(program).unwrap_or_else(|_| program.to_owned());
-    Path::new(&exe) == wanted && is_alive(pid)
+    let wanted = std::fs::canonicalize(&program.path).unwrap_or_else(|_| program.path.clone());
+    let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else { return false };
+    let args: Vec<&[u8]> = cmdline.strip_suffix(&[0]).unwrap_or(&cmdline).split(|b| *b == 0).skip(1).collect();
+    let same_args = args.len() == program.args.len() && args.iter().zip(&program.args).all(|(a, b)| *a == b.as_encoded_bytes());
+    Path::new(&exe) == wanted && same_args && is_alive(pid)
 }
 
 /// True while `pid` exists and is not a zombie.
@@ -156,15 +163,19 @@ impl Launcher {
     pub fn adopt(&mut self, program: &StageProgram) -> Option<u32> {
         let text = std::fs::read_to_string(self.pid_file(program.id)).ok()?;
         let pid: u32 = text.trim().parse().ok()?;
-        if !runs_program(pid, &program.path) {
+        if !runs_program(pid, program) {
             return None;
         }
         self.processes.push((program.id, Process::Adopted(pid)));
         Some(pid)
     }
 
-    /// Starts `program` with its output appended to `<run-dir>/<stage>.log`.
+    /// Starts `program` with its output appended to `<run-dir>/<stage>.log`. Refused while an
+    /// earlier process of the stage has not been reaped (one process per stage, always).
     pub fn start(&mut self, program: &StageProgram) -> Result<u32, LaunchError> {
+        if self.pid(program.id).is_some() && self.poll_exit(program.id).is_none() {
+            return Err(LaunchError::StillRunning { stage: program.id });
+        }
         let log_path = self.run_dir.join(format!("{}.log", program.id));
         let open_log = || -> Result<File, LaunchError> {
             OpenOptions::new().create(true).append(true).open(&log_path).map_err(|source| LaunchError::RunDir { path: log_path.clone(), source })
@@ -180,7 +191,13 @@ impl Launcher {
             .map_err(|source| LaunchError::Spawn { stage: program.id, path: program.path.clone(), source })?;
         let pid = child.id();
         let pid_file = self.pid_file(program.id);
-        std::fs::write(&pid_file, format!("{pid}\n")).map_err(|source| LaunchError::RunDir { path: pid_file, source })?;
+        if let Err(source) = std::fs::write(&pid_file, format!("{pid}\n")) {
+            // Untracked it must not run: start.sh could never stop it.
+            let mut child = child;
+            let _ = child.kill();
+            let _ = child.wait();
+            return Err(LaunchError::RunDir { path: pid_file, source });
+        }
         self.processes.push((program.id, Process::Child(child)));
         Ok(pid)
     }
@@ -203,10 +220,11 @@ impl Launcher {
         ended
     }
 
-    /// Asks `stage` to stop (SIGTERM).
+    /// Asks `stage` to stop (SIGTERM; SIGCONT too, so a stopped stage can act on it).
     pub fn terminate(&self, stage: StageId) {
         if let Some(pid) = self.pid(stage) {
             signal(pid, libc::SIGTERM);
+            signal(pid, libc::SIGCONT);
         }
     }
 
@@ -227,11 +245,13 @@ impl Launcher {
         }
     }
 
-    /// Kills `stage` (SIGKILL, which also ends a stopped process) and waits for it to be gone.
+    /// Kills `stage` (SIGKILL, which also ends a stopped process) and waits up to a second for
+    /// it to be gone; one that takes longer stays tracked (and is reaped later), so no second
+    /// process of the stage starts meanwhile.
     pub fn kill(&mut self, stage: StageId) -> Option<ExitKind> {
         let pid = self.pid(stage)?;
         signal(pid, libc::SIGKILL);
-        self.wait_exit(stage, Duration::from_secs(5))
+        self.wait_exit(stage, Duration::from_secs(1))
     }
 
     /// Stops `stage`: SIGTERM, then SIGKILL after `timeout`. Returns how it ended and whether

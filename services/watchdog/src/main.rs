@@ -75,15 +75,19 @@ fn run(args: Args) -> Result<(), Fatal> {
     let mut journal = args.common.open_journal("watchdog")?;
     let options = glide_watchdog::run::Options { run_dir, bin_dir, scenario: args.scenario };
     let s = glide_watchdog::run::run(&config, &options, &mut journal)?;
-    println!("glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);
     Ok(())
 }
 
 /// Asks the kernel for SIGTERM when the parent dies (handled like any SIGTERM: FDCM, then an
-/// orderly stop).
+/// orderly stop), and ignores SIGHUP: a lost terminal reaches start.sh, which stops the
+/// pipeline in order, instead of killing the watchdog outright and orphaning the stages.
 fn exit_with_parent() {
-    // SAFETY: prctl(PR_SET_PDEATHSIG) and getppid() touch no memory of ours.
+    // SAFETY: signal(SIGHUP, SIG_IGN), prctl(PR_SET_PDEATHSIG) and getppid() touch no memory
+    // of ours.
     unsafe {
+        libc::signal(libc::SIGHUP, libc::SIG_IGN);
         let parent = libc::getppid();
         libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
         // The parent may have died before the call: then no signal would come.

@@ -114,6 +114,7 @@ struct Tracked {
     misses: u64,
     started_ns: u64,
     last_beat_ns: Option<u64>,
+    last_seq: u64,
     healthy_since_ns: u64,
     next_start_ns: u64,
     backoff_ns: u64,
@@ -145,6 +146,7 @@ impl Policy {
             misses: 0,
             started_ns: now_ns,
             last_beat_ns: None,
+            last_seq: 0,
             healthy_since_ns: now_ns,
             next_start_ns: now_ns,
             backoff_ns: limits.backoff_initial_ns,
@@ -171,6 +173,7 @@ impl Policy {
             t.starts += 1;
             t.started_ns = now_ns;
             t.last_beat_ns = None;
+            t.last_seq = 0;
         }
     }
 
@@ -181,10 +184,11 @@ impl Policy {
         self.raise(Some(stage), OverrideCause::Exited, now_ns, events);
     }
 
-    /// A heartbeat from process `pid`, sent at `beat_ns`, reporting `allocations`.
-    /// Heartbeats from another process than the tracked one (a leftover sample of a dead one)
-    /// are ignored.
-    pub fn on_heartbeat(&mut self, stage: StageId, pid: u32, beat_ns: u64, allocations: u64, now_ns: u64, events: &mut Vec<Event>) {
+    /// Heartbeat number `seq` from process `pid`, sent at `beat_ns`, reporting `allocations`
+    /// (only the newest is seen when several arrived between two rounds). Heartbeats from
+    /// another process than the tracked one (a leftover sample of a dead one) are ignored.
+    #[allow(clippy::too_many_arguments)]
+    pub fn on_heartbeat(&mut self, stage: StageId, pid: u32, seq: u64, beat_ns: u64, allocations: u64, now_ns: u64, events: &mut Vec<Event>) {
         let Some(t) = self.tracked(stage) else { return };
         if pid != t.pid || !matches!(t.state, StageState::Starting | StageState::Healthy | StageState::Late) {
             return;
@@ -195,15 +199,26 @@ impl Policy {
             return;
         }
         let previous = t.last_beat_ns.unwrap_or(t.started_ns);
+        // Beats sent since the previous one seen: the gap is shared among them.
+        let beats = seq.saturating_sub(t.last_seq).max(1);
+        t.last_seq = seq;
         t.last_beat_ns = Some(beat_ns);
         t.allocations = allocations;
         if now_ns.saturating_sub(beat_ns) > t.deadline_ns {
             return; // Already overdue when it arrived: changes nothing.
         }
-        if t.state != StageState::Healthy {
+        let gap_ns = beat_ns.saturating_sub(previous);
+        if t.state == StageState::Healthy && gap_ns / beats > t.deadline_ns {
+            // Late and back before a round saw it late (the watchdog was off the CPU): still a
+            // missed deadline, and the hold starts again.
+            t.misses += 1;
+            t.healthy_since_ns = now_ns;
+            events.push(Event::MissedDeadline { stage, silent_ns: gap_ns });
+            self.raise(Some(stage), OverrideCause::MissedDeadline, now_ns, events);
+        } else if t.state != StageState::Healthy {
             t.state = StageState::Healthy;
             t.healthy_since_ns = now_ns;
-            events.push(Event::Healthy { stage, after_ns: beat_ns.saturating_sub(previous) });
+            events.push(Event::Healthy { stage, after_ns: gap_ns });
         }
     }
 
@@ -401,7 +416,7 @@ mod tests {
         while t <= to {
             for (i, s) in ORDER.iter().enumerate() {
                 if Some(*s) != skip {
-                    p.on_heartbeat(*s, 100 + i as u32, t, 0, t, &mut e);
+                    p.on_heartbeat(*s, 100 + i as u32, t / (20 * MS), t, 0, t, &mut e);
                 }
             }
             p.tick(t, &mut d, &mut e);
@@ -452,6 +467,26 @@ mod tests {
     }
 
     #[test]
+    fn a_late_heartbeat_seen_only_after_it_arrived_is_still_a_miss() {
+        let mut p = policy();
+        start_all(&mut p, 0);
+        beat_all(&mut p, 0, 2 * S, None);
+        assert!(!p.is_forced());
+        // The camera beat at 2.0 s, then not until 2.33 s; the watchdog's next round is at
+        // 2.34 s (it was off the CPU), when the newest beat is 10 ms old.
+        let mut e = Vec::new();
+        p.on_heartbeat(StageId::Camera, 104, 101, 2 * S + 330 * MS, 0, 2 * S + 340 * MS, &mut e);
+        assert!(e.contains(&Event::MissedDeadline { stage: StageId::Camera, silent_ns: 330 * MS }), "{e:?}");
+        assert!(p.is_forced());
+        assert_eq!(p.status_at(2 * S + 340 * MS)[4].deadline_misses, 1);
+        // Several beats seen as one after the watchdog's own stall: not the stage's fault.
+        beat_all(&mut p, 2 * S + 360 * MS, 4 * S, None);
+        let mut e = Vec::new();
+        p.on_heartbeat(StageId::Detector, 103, 4 * S / (20 * MS) + 20, 4 * S + 400 * MS, 0, 4 * S + 400 * MS, &mut e);
+        assert!(e.is_empty(), "{e:?}");
+    }
+
+    #[test]
     fn a_hung_stage_is_killed_and_restarted_after_its_back_off() {
         let mut p = policy();
         start_all(&mut p, 0);
@@ -470,9 +505,9 @@ mod tests {
         p.on_started(StageId::Control, 999, 3 * S + 280 * MS);
         assert_eq!(p.restarts(StageId::Control), 1);
         // A leftover heartbeat of the old process changes nothing.
-        p.on_heartbeat(StageId::Control, 102, 3 * S + 300 * MS, 0, 3 * S + 300 * MS, &mut e);
+        p.on_heartbeat(StageId::Control, 102, 1, 3 * S + 300 * MS, 0, 3 * S + 300 * MS, &mut e);
         assert_eq!(p.state(StageId::Control), Some(StageState::Starting));
-        p.on_heartbeat(StageId::Control, 999, 3 * S + 400 * MS, 0, 3 * S + 400 * MS, &mut e);
+        p.on_heartbeat(StageId::Control, 999, 1, 3 * S + 400 * MS, 0, 3 * S + 400 * MS, &mut e);
         assert_eq!(p.state(StageId::Control), Some(StageState::Healthy));
         assert!(p.is_forced());
     }

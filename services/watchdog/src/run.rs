@@ -48,6 +48,25 @@ fn secs_ns(s: f64) -> u64 {
     (s * 1e9) as u64
 }
 
+/// One console line; a closed console (start.sh's tee gone) must not stop the watchdog.
+fn console(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "glide-watchdog: {line}");
+}
+
+/// [`console`] with `format!` arguments.
+macro_rules! say {
+    ($($t:tt)*) => { console(&format!($($t)*)) };
+}
+
+/// A console line on stderr, as [`console`].
+macro_rules! say_err {
+    ($($t:tt)*) => {{
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "glide-watchdog: {}", format!($($t)*));
+    }};
+}
+
 /// One console line and one journal entry per event.
 fn report(journal: &mut Journal, event: &Event) {
     let ms = |ns: u64| Value::from((ns as f64 / 1e6 * 10.0).round() / 10.0);
@@ -69,7 +88,7 @@ fn report(journal: &mut Journal, event: &Event) {
         Event::OverrideLifted { forced_ns } => ("override_lifted", vec![("forced_ms", ms(forced_ns))], format!("FDCM released after {:.2} s: every stage healthy for the hold time", forced_ns as f64 / 1e9)),
         Event::WatchdogLate { gap_ns } => ("watchdog_late", vec![("gap_ms", ms(gap_ns))], format!("the watchdog itself ran {:.0} ms late", gap_ns as f64 / 1e6)),
     };
-    println!("glide-watchdog: {line}");
+    console(&line);
     journal.event(name, &fields);
 }
 
@@ -156,8 +175,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     let deadlines = config.stages.launch_order().map(|(id, s)| (id, secs_ns(s.deadline_s)));
     let start_ns = monotonic_now_ns();
     let mut policy = Policy::new(limits, deadlines, start_ns);
-    println!(
-        "glide-watchdog: instance {}, run folder {}; FDCM until every stage has been healthy for {} s",
+    say!("instance {}, run folder {}; FDCM until every stage has been healthy for {} s",
         config.instance,
         options.run_dir.display(),
         w.hold_s
@@ -165,7 +183,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     journal.event("stage_started", &[("dead_nodes_cleaned", cleaned.cleanups.into()), ("adopted", adopted.len().into())]);
     for (id, pid) in &adopted {
         policy.on_started(*id, *pid, start_ns);
-        println!("glide-watchdog: adopted {id} (pid {pid}), still running from this run's previous watchdog");
+        say!("adopted {id} (pid {pid}), still running from this run's previous watchdog");
         journal.event("stage_adopted", &[("subject", id.as_str().into()), ("pid", (*pid).into())]);
     }
 
@@ -205,7 +223,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         for (i, (id, sub)) in health.iter().enumerate() {
             if take_newest(sub, &mut newest[i]) {
                 if let Some(h) = newest[i] {
-                    policy.on_heartbeat(*id, h.pid, h.stamp.publish_ns, h.allocations, now, &mut events);
+                    policy.on_heartbeat(*id, h.pid, h.stamp.seq, h.stamp.publish_ns, h.allocations, now, &mut events);
                 }
             }
         }
@@ -217,8 +235,12 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             }
         }
         policy.tick(now, &mut decisions, &mut events);
-        // The override first: killing, reaping, cleaning up and journaling take milliseconds.
-        publish_due(&policy, &mut last_forced, &mut last_override_ns);
+        // A raised override leaves first: killing, reaping, cleaning up and journaling take
+        // milliseconds. A release leaves only after it is journaled, so the journal never shows
+        // the arm moving before the release.
+        if policy.is_forced() {
+            publish_due(&policy, &mut last_forced, &mut last_override_ns);
+        }
         for decision in decisions.drain(..) {
             match decision {
                 Decision::Kill(id) => {
@@ -233,11 +255,11 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
                             policy.on_started(id, pid, monotonic_now_ns());
                             let restarts = policy.restarts(id);
                             summary.restarts += u32::from(restarts > 0);
-                            println!("glide-watchdog: started {id} (pid {pid}){}", if restarts > 0 { format!(", restart {restarts}") } else { String::new() });
+                            say!("started {id} (pid {pid}){}", if restarts > 0 { format!(", restart {restarts}") } else { String::new() });
                             journal.event("stage_launched", &[("subject", id.as_str().into()), ("pid", pid.into()), ("restarts", policy.restarts(id).into())]);
                         }
                         Err(e) => {
-                            eprintln!("glide-watchdog: {e}");
+                            say_err!("{e}");
                             journal.event("launch_failed", &[("subject", id.as_str().into()), ("error", e.to_string().into())]);
                             policy.on_start_failed(id, monotonic_now_ns(), &mut events);
                         }
@@ -299,7 +321,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         publish_override(&policy, monotonic_now_ns());
         std::thread::sleep(Duration::from_millis(2));
     };
-    println!("glide-watchdog: stopping: robot in FDCM {}", if confirmed { "(confirmed by device-io)" } else { "(not confirmed by device-io within 0.5 s)" });
+    say!("stopping: robot in FDCM {}", if confirmed { "(confirmed by device-io)" } else { "(not confirmed by device-io within 0.5 s)" });
     journal.event("stopping", &[("freedrive_confirmed", confirmed.into())]);
     let stop_timeout = Duration::from_secs_f64(w.stop_timeout_s);
     for id in [StageId::Control, StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::DeviceIo] {
@@ -312,9 +334,9 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         summary.killed_at_stop += u32::from(killed);
         let how_text = how.unwrap_or(ExitKind::Unknown).describe();
         if killed {
-            eprintln!("glide-watchdog: {id} did not stop within {} s; killed", w.stop_timeout_s);
+            say_err!("{id} did not stop within {} s; killed", w.stop_timeout_s);
         }
-        println!("glide-watchdog: stopped {id} ({how_text})");
+        say!("stopped {id} ({how_text})");
         journal.event("stage_stop", &[("subject", id.as_str().into()), ("how", how_text.into()), ("killed", killed.into())]);
     }
     journal.event("stage_stopped", &[("restarts", summary.restarts.into()), ("killed_at_stop", summary.killed_at_stop.into())]);

@@ -28,7 +28,10 @@ pub fn fetch(instance: &str, wait: Duration) -> Result<PipelineStatus, Fatal> {
             }
             return Ok(newest);
         }
-        if Instant::now() >= until || node.wait(Duration::from_millis(10)).is_err() {
+        if let Err(iceoryx2::node::NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_millis(10)) {
+            return Err(Fatal::runtime("interrupted while waiting for the watchdog's status"));
+        }
+        if Instant::now() >= until {
             return Err(Fatal::runtime(format!(
                 "no watchdog of instance '{instance}' is running: nothing on {} within {:.1} s (start it with services/start.sh, or name the instance with --instance)",
                 names.status(),
@@ -78,8 +81,10 @@ pub fn render(instance: &str, status: &PipelineStatus, now_ns: u64) -> String {
 
 /// Prints the status of `instance` once.
 pub fn print(instance: &str, wait: Duration) -> Result<(), Fatal> {
+    use std::io::Write;
     let status = fetch(instance, wait)?;
-    print!("{}", render(instance, &status, monotonic_now_ns()));
+    // A closed pipe (`| head`) is not an error of ours.
+    let _ = write!(std::io::stdout(), "{}", render(instance, &status, monotonic_now_ns()));
     Ok(())
 }
 

@@ -199,6 +199,9 @@ fn main() {
         println!("fault-bench: {stage} done");
     }
     let run = p.stop();
+    if run.code != Some(0) {
+        eprintln!("fault-bench: start.sh exited with {:?}:\n{}", run.code, run.output);
+    }
     println!("\n{:<44} {:>6} {:>9} {:>9} {:>9}", "measure", "trials", "p50 ms", "p99 ms", "max ms");
     for r in &rows {
         println!("{}", r.row());

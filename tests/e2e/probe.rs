@@ -1,0 +1,77 @@
+//! latency-probe on a running pipeline: it attributes a known delay to the hop where it was
+//! injected, says clearly when there is no pipeline, and reads every stage's allocation count.
+
+use std::process::Command;
+use std::time::Duration;
+
+use glide_e2e::pipeline::Pipeline;
+use glide_e2e::{bin, serial, unique_instance};
+
+fn probe(instance: &str, seconds: &str) -> serde_json::Value {
+    let out = Command::new(bin("latency-probe")).args(["--instance", instance, "--duration", seconds, "--json"]).output().expect("latency-probe");
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("latency-probe --json: {e}: {}", String::from_utf8_lossy(&out.stdout)))
+}
+
+fn p50(v: &serde_json::Value) -> f64 {
+    v["p50_ms"].as_f64().unwrap_or(f64::NAN)
+}
+
+#[test]
+fn the_probe_attributes_a_known_delay_to_its_hop() {
+    let _serial = serial();
+    let instance = unique_instance("probe-delay");
+    // The supervisor takes 15 ms longer over every input.
+    let env = vec![("GLIDE_FAULT_SUPERVISOR".to_owned(), "delay-s=0.015".to_owned())];
+    let mut p = Pipeline::start("no-person", &instance, None, &env);
+    p.watch_for(Duration::from_secs(1));
+    let report = probe(&instance, "5");
+    let hops = report["hops"].as_array().expect("hops");
+    let names: Vec<&str> = hops.iter().map(|h| h["name"].as_str().unwrap_or("")).collect();
+    assert_eq!(names[1], "hop detector -> supervisor out");
+    let (detector, supervisor, control, device_io) = (p50(&hops[0]), p50(&hops[1]), p50(&hops[2]), p50(&hops[3]));
+    println!("hops p50: detector {detector:.2} ms, supervisor {supervisor:.2} ms, control {control:.2} ms, device-io {device_io:.2} ms");
+    assert!((15.0..60.0).contains(&supervisor), "the 15 ms delay is not in the supervisor's hop: {supervisor} ms");
+    assert!(control < 10.0 && device_io < 10.0, "the delay leaked into later hops: control {control} ms, device-io {device_io} ms");
+    assert!(detector < supervisor, "detector hop {detector} ms");
+    let end_to_end = &report["end_to_end"];
+    assert!(end_to_end["count"].as_u64().unwrap_or(0) > 60, "{end_to_end}");
+    assert!(p50(end_to_end) >= supervisor + control + device_io, "{end_to_end}");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+}
+
+#[test]
+fn the_probe_says_when_no_pipeline_runs() {
+    let instance = unique_instance("probe-none");
+    let out = Command::new(bin("latency-probe")).args(["--instance", &instance, "--wait-s", "0.5", "--duration", "1"]).output().expect("latency-probe");
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&format!("no pipeline of instance '{instance}' is running")), "{stderr}");
+    let out = Command::new(bin("latency-probe")).args(["--instance", "bad name"]).output().expect("latency-probe");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("'bad name'"));
+}
+
+#[test]
+#[ignore = "issue 5, open: every stage still allocates in steady state (measured 90 to 2200 allocations/s); this test is the target"]
+fn every_stage_allocates_nothing_once_warmed_up() {
+    let _serial = serial();
+    let instance = unique_instance("probe-alloc");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    p.watch_for(Duration::from_secs(3));
+    let report = probe(&instance, "6");
+    let rates = report["allocations_per_s"].as_array().expect("allocations_per_s");
+    let mut allocating = Vec::new();
+    for r in rates {
+        let stage = r["stage"].as_str().unwrap_or("?");
+        let per_s = r["per_s"].as_f64().unwrap_or_else(|| panic!("no allocation count from {stage}: {r}"));
+        println!("{stage}: {per_s:.1} allocations/s");
+        if per_s > 0.0 {
+            allocating.push(format!("{stage} {per_s:.1}/s"));
+        }
+    }
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    assert!(allocating.is_empty(), "allocating in steady state: {allocating:?}");
+}

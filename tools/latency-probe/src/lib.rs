@@ -1,0 +1,375 @@
+//! The latency probe's bookkeeping, plain logic without IPC: every frame is followed by its
+//! origin sequence number through the stamps the stages put on their outputs —
+//! the hand observation (detector), the safety state (supervisor), the robot command (control)
+//! and the robot state (device-io) — so each hop's time is the difference of the first
+//! publication carrying that origin at consecutive stages, and end to end is the robot state's
+//! publication minus the frame's capture.
+
+use std::collections::BTreeMap;
+
+use hdrhistogram::Histogram;
+use serde_json::{Value, json};
+
+/// The services the probe follows, in pipeline order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Tap {
+    /// `hand`: detector output.
+    Hand = 0,
+    /// `safety`: supervisor output.
+    Safety = 1,
+    /// `robot_cmd`: control output.
+    Command = 2,
+    /// `robot_state`: device-io output (the command has left for the robot).
+    State = 3,
+}
+
+impl Tap {
+    /// Every tap, in order.
+    pub const ALL: [Tap; 4] = [Tap::Hand, Tap::Safety, Tap::Command, Tap::State];
+
+    /// The producing stage.
+    pub fn stage(self) -> &'static str {
+        match self {
+            Tap::Hand => "detector",
+            Tap::Safety => "supervisor",
+            Tap::Command => "control",
+            Tap::State => "device-io",
+        }
+    }
+
+    /// The service leaf name.
+    pub fn service(self) -> &'static str {
+        match self {
+            Tap::Hand => "hand",
+            Tap::Safety => "safety",
+            Tap::Command => "robot_cmd",
+            Tap::State => "robot_state",
+        }
+    }
+}
+
+/// What the probe needs of a message's stamp, ns.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Seen {
+    /// The producer's own sequence number.
+    pub seq: u64,
+    /// The camera frame it derives from (0: none).
+    pub origin_seq: u64,
+    /// When that frame was captured.
+    pub origin_capture_ns: u64,
+    /// When the producer received its input.
+    pub input_received_ns: u64,
+    /// When the input was published.
+    pub input_publish_ns: u64,
+    /// When this message was published.
+    pub publish_ns: u64,
+}
+
+fn histogram() -> Histogram<u64> {
+    // 1 ns to 100 s at 3 significant digits; these bounds are valid, so `new` cannot fail.
+    Histogram::new_with_bounds(1, 100_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
+}
+
+/// Latency percentiles of one measure.
+#[derive(Debug, Clone)]
+pub struct Measure {
+    /// Its name.
+    pub name: String,
+    hist: Histogram<u64>,
+}
+
+impl Measure {
+    fn new(name: impl Into<String>) -> Self {
+        Self { name: name.into(), hist: histogram() }
+    }
+
+    /// Adds a value, ns.
+    pub fn record(&mut self, ns: u64) {
+        let _ = self.hist.record(ns.max(1));
+    }
+
+    /// Values recorded.
+    pub fn count(&self) -> u64 {
+        self.hist.len()
+    }
+
+    /// The `q` quantile, ms.
+    pub fn ms(&self, q: f64) -> f64 {
+        if self.hist.is_empty() { f64::NAN } else { self.hist.value_at_quantile(q) as f64 / 1e6 }
+    }
+
+    /// The largest value, ms.
+    pub fn max_ms(&self) -> f64 {
+        if self.hist.is_empty() { f64::NAN } else { self.hist.max() as f64 / 1e6 }
+    }
+
+    /// count, p50, p90, p99, p99.9, max as JSON (ms).
+    pub fn json(&self) -> Value {
+        let f = |v: f64| if v.is_finite() { json!((v * 1000.0).round() / 1000.0) } else { Value::Null };
+        json!({ "name": self.name, "count": self.count(), "p50_ms": f(self.ms(0.5)), "p90_ms": f(self.ms(0.9)), "p99_ms": f(self.ms(0.99)), "p999_ms": f(self.ms(0.999)), "max_ms": f(self.max_ms()) })
+    }
+
+    /// One table row.
+    pub fn row(&self) -> String {
+        format!("{:<40} {:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}", self.name, self.count(), self.ms(0.5), self.ms(0.9), self.ms(0.99), self.ms(0.999), self.max_ms())
+    }
+}
+
+/// A table header for [`Measure::row`].
+pub fn header() -> String {
+    format!("{:<40} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "measure (ms)", "count", "p50", "p90", "p99", "p99.9", "max")
+}
+
+/// Per-service counters.
+#[derive(Debug, Clone, Default)]
+pub struct Flow {
+    /// Messages received.
+    pub messages: u64,
+    /// Messages the probe missed (the producer's sequence skipped): overwritten in the
+    /// probe's queue or never sent.
+    pub gaps: u64,
+    /// Times the producer's sequence started again (the stage restarted).
+    pub restarts: u64,
+    last_seq: Option<u64>,
+    /// Camera frames the producer skipped (its origin sequence jumped).
+    pub origins_skipped: u64,
+    last_origin: Option<u64>,
+    /// When the newest message arrived, ns.
+    pub last_ns: u64,
+}
+
+/// Partial record of one origin frame as it goes down the pipeline: first publication per tap.
+#[derive(Debug, Clone, Copy, Default)]
+struct Trail {
+    capture_ns: u64,
+    first_publish_ns: [Option<u64>; 4],
+}
+
+/// Everything the probe measures.
+#[derive(Debug)]
+pub struct Probe {
+    /// capture → detector out, detector → supervisor out, supervisor → control out,
+    /// control → device-io out.
+    pub hops: [Measure; 4],
+    /// Capture → the robot state that carried the frame's command (the command left device-io).
+    pub end_to_end: Measure,
+    /// The camera → detector transport alone (frame published → detector received).
+    pub frame_transport: Measure,
+    /// Each stage's own processing: publish − input received.
+    pub processing: [Measure; 4],
+    /// Intervals between control commands minus their median... recorded raw here.
+    pub control_period: Measure,
+    /// Per tap.
+    pub flows: [Flow; 4],
+    trails: BTreeMap<u64, Trail>,
+    last_command_ns: Option<u64>,
+    first_ns: Option<u64>,
+    last_ns: u64,
+}
+
+impl Default for Probe {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// Origins kept waiting for later stages (older ones are dropped: the frame's command was
+/// never sent, e.g. during FDCM).
+const MAX_TRAILS: usize = 4096;
+
+impl Probe {
+    /// An empty probe.
+    pub fn new() -> Self {
+        Self {
+            hops: [Measure::new("hop capture -> detector out"), Measure::new("hop detector -> supervisor out"), Measure::new("hop supervisor -> control out"), Measure::new("hop control -> device-io out")],
+            end_to_end: Measure::new("end to end: capture -> command left"),
+            frame_transport: Measure::new("transport camera -> detector"),
+            processing: [Measure::new("processing detector"), Measure::new("processing supervisor"), Measure::new("processing control"), Measure::new("processing device-io")],
+            control_period: Measure::new("control period"),
+            flows: Default::default(),
+            trails: BTreeMap::new(),
+            last_command_ns: None,
+            first_ns: None,
+            last_ns: 0,
+        }
+    }
+
+    /// A message from `tap` arrived at `now_ns`.
+    pub fn on_message(&mut self, tap: Tap, m: Seen, now_ns: u64) {
+        self.first_ns.get_or_insert(now_ns);
+        self.last_ns = now_ns;
+        let flow = &mut self.flows[tap as usize];
+        flow.messages += 1;
+        flow.last_ns = now_ns;
+        match flow.last_seq {
+            Some(last) if m.seq <= last => flow.restarts += 1,
+            Some(last) => flow.gaps += m.seq - last - 1,
+            None => {}
+        }
+        flow.last_seq = Some(m.seq);
+        if m.origin_seq != 0 {
+            if let Some(last) = flow.last_origin {
+                if m.origin_seq > last + 1 && tap == Tap::Hand {
+                    flow.origins_skipped += m.origin_seq - last - 1;
+                }
+            }
+            flow.last_origin = Some(m.origin_seq);
+        }
+        if m.input_received_ns >= m.input_publish_ns && m.input_publish_ns > 0 && m.publish_ns >= m.input_received_ns {
+            self.processing[tap as usize].record(m.publish_ns - m.input_received_ns);
+            if tap == Tap::Hand {
+                self.frame_transport.record(m.input_received_ns - m.input_publish_ns);
+            }
+        }
+        if tap == Tap::Command {
+            if let Some(last) = self.last_command_ns {
+                if m.publish_ns > last {
+                    self.control_period.record(m.publish_ns - last);
+                }
+            }
+            self.last_command_ns = Some(m.publish_ns);
+        }
+        if m.origin_seq == 0 || m.origin_capture_ns == 0 {
+            return;
+        }
+        let trail = self.trails.entry(m.origin_seq).or_insert(Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4] });
+        if trail.capture_ns != m.origin_capture_ns {
+            // The camera restarted: the same origin number is another frame.
+            *trail = Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4] };
+        }
+        if trail.first_publish_ns[tap as usize].is_some() {
+            return;
+        }
+        trail.first_publish_ns[tap as usize] = Some(m.publish_ns);
+        let t = *trail;
+        if tap == Tap::State {
+            // Complete when every stage has seen it: each hop from the previous stage's first
+            // publication; a stage that published nothing for it (lost sample) leaves it out.
+            let mut previous = Some(t.capture_ns);
+            for (i, at) in t.first_publish_ns.iter().enumerate() {
+                if let (Some(p), Some(a)) = (previous, at) {
+                    if *a >= p {
+                        self.hops[i].record(a - p);
+                    }
+                }
+                previous = *at;
+            }
+            if m.publish_ns >= t.capture_ns {
+                self.end_to_end.record(m.publish_ns - t.capture_ns);
+            }
+            self.trails.remove(&m.origin_seq);
+        }
+        while self.trails.len() > MAX_TRAILS {
+            self.trails.pop_first();
+        }
+    }
+
+    /// Seconds between the first and the newest message.
+    pub fn elapsed_s(&self) -> f64 {
+        self.first_ns.map_or(0.0, |f| (self.last_ns.saturating_sub(f)) as f64 / 1e9)
+    }
+
+    /// Messages per second of `tap`.
+    pub fn rate_hz(&self, tap: Tap) -> f64 {
+        let e = self.elapsed_s();
+        if e > 0.0 { self.flows[tap as usize].messages as f64 / e } else { 0.0 }
+    }
+
+    /// The control period's jitter: how far intervals stray from their median, ms (p99, max).
+    pub fn control_jitter_ms(&self) -> (f64, f64) {
+        let median = self.control_period.ms(0.5);
+        (self.control_period.ms(0.99) - median, self.control_period.max_ms() - median)
+    }
+
+    /// Every figure as one JSON object (`allocations_per_s` is filled in by the caller).
+    pub fn json(&self) -> Value {
+        let (jitter_p99, jitter_max) = self.control_jitter_ms();
+        let flows: Vec<Value> = Tap::ALL
+            .iter()
+            .map(|t| {
+                let f = &self.flows[*t as usize];
+                json!({ "service": t.service(), "stage": t.stage(), "messages": f.messages, "rate_hz": (self.rate_hz(*t) * 10.0).round() / 10.0, "gaps": f.gaps, "restarts": f.restarts, "origin_frames_skipped": f.origins_skipped })
+            })
+            .collect();
+        json!({
+            "elapsed_s": self.elapsed_s(),
+            "end_to_end": self.end_to_end.json(),
+            "hops": self.hops.iter().map(Measure::json).collect::<Vec<_>>(),
+            "frame_transport": self.frame_transport.json(),
+            "processing": self.processing.iter().map(Measure::json).collect::<Vec<_>>(),
+            "control_period": self.control_period.json(),
+            "control_jitter_ms": { "p99": jitter_p99, "max": jitter_max },
+            "services": flows,
+        })
+    }
+
+    /// The figures as a table.
+    pub fn table(&self) -> String {
+        let mut out = format!("{}\n{}\n", header(), self.end_to_end.row());
+        for m in self.hops.iter().chain([&self.frame_transport]).chain(self.processing.iter()).chain([&self.control_period]) {
+            out.push_str(&m.row());
+            out.push('\n');
+        }
+        let (j99, jmax) = self.control_jitter_ms();
+        out.push_str(&format!("control period jitter (vs median): p99 {j99:.3} ms, max {jmax:.3} ms\n"));
+        out.push_str(&format!("{:<12} {:>10} {:>9} {:>7} {:>9} {:>15}\n", "service", "messages", "rate Hz", "gaps", "restarts", "frames skipped"));
+        for t in Tap::ALL {
+            let f = &self.flows[t as usize];
+            out.push_str(&format!("{:<12} {:>10} {:>9.1} {:>7} {:>9} {:>15}\n", t.service(), f.messages, self.rate_hz(t), f.gaps, f.restarts, f.origins_skipped));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    fn seen(seq: u64, origin: u64, capture: u64, input_pub: u64, received: u64, publish: u64) -> Seen {
+        Seen { seq, origin_seq: origin, origin_capture_ns: capture, input_publish_ns: input_pub, input_received_ns: received, publish_ns: publish }
+    }
+
+    #[test]
+    fn a_frame_is_followed_hop_by_hop_by_its_origin() {
+        let mut p = Probe::new();
+        // Frame 5 captured at 100 ms: detected by 108, judged by 109, commanded at 111, sent at 112.
+        p.on_message(Tap::Hand, seen(1, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
+        p.on_message(Tap::Safety, seen(1, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS), 109 * MS);
+        // A second verdict on the same frame does not count again.
+        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
+        p.on_message(Tap::Command, seen(1, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS), 111 * MS);
+        p.on_message(Tap::State, seen(1, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS), 112 * MS);
+        assert_eq!(p.end_to_end.count(), 1);
+        assert!((p.end_to_end.ms(0.5) - 12.0).abs() < 0.02);
+        let hops: Vec<f64> = p.hops.iter().map(|h| h.ms(0.5)).collect();
+        for (got, want) in hops.iter().zip([8.0, 1.0, 2.0, 1.0]) {
+            assert!((got - want).abs() < 0.01, "{hops:?}");
+        }
+        assert!((p.frame_transport.ms(0.5) - 1.0).abs() < 0.01);
+        assert!((p.processing[0].ms(0.5) - 7.0).abs() < 0.01);
+        assert_eq!(p.flows[Tap::Safety as usize].messages, 2);
+    }
+
+    #[test]
+    fn gaps_restarts_and_skipped_frames_are_counted() {
+        let mut p = Probe::new();
+        for (seq, origin) in [(1, 1), (2, 2), (5, 6), (6, 7), (1, 1)] {
+            p.on_message(Tap::Hand, seen(seq, origin, 0, 0, 0, 0), 0);
+        }
+        let f = &p.flows[Tap::Hand as usize];
+        assert_eq!((f.gaps, f.restarts, f.origins_skipped), (2, 1, 3));
+    }
+
+    #[test]
+    fn the_control_period_is_measured_between_commands() {
+        let mut p = Probe::new();
+        for (i, t) in [0u64, 2, 4, 7, 9].iter().enumerate() {
+            p.on_message(Tap::Command, seen(i as u64 + 1, 0, 0, 0, 0, t * MS), t * MS);
+        }
+        assert_eq!(p.control_period.count(), 4);
+        let (_, jitter_max) = p.control_jitter_ms();
+        assert!((jitter_max - 1.0).abs() < 0.01, "{jitter_max}");
+    }
+}
