@@ -143,6 +143,8 @@ pub struct Flow {
 struct Trail {
     capture_ns: u64,
     first_publish_ns: [Option<u64>; 4],
+    /// Its command has left device-io: measured; later messages carrying it are repeats.
+    done: bool,
 }
 
 /// Everything the probe measures.
@@ -232,12 +234,13 @@ impl Probe {
         if m.origin_seq == 0 || m.origin_capture_ns == 0 {
             return;
         }
-        let trail = self.trails.entry(m.origin_seq).or_insert(Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4] });
+        let fresh = Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4], done: false };
+        let trail = self.trails.entry(m.origin_seq).or_insert(fresh);
         if trail.capture_ns != m.origin_capture_ns {
             // The camera restarted: the same origin number is another frame.
-            *trail = Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4] };
+            *trail = fresh;
         }
-        if trail.first_publish_ns[tap as usize].is_some() {
+        if trail.done || trail.first_publish_ns[tap as usize].is_some() {
             return;
         }
         trail.first_publish_ns[tap as usize] = Some(m.publish_ns);
@@ -257,7 +260,9 @@ impl Probe {
             if m.publish_ns >= t.capture_ns {
                 self.end_to_end.record(m.publish_ns - t.capture_ns);
             }
-            self.trails.remove(&m.origin_seq);
+            if let Some(trail) = self.trails.get_mut(&m.origin_seq) {
+                trail.done = true;
+            }
         }
         while self.trails.len() > MAX_TRAILS {
             self.trails.pop_first();
@@ -341,8 +346,12 @@ mod tests {
         p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
         p.on_message(Tap::Command, seen(1, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS), 111 * MS);
         p.on_message(Tap::State, seen(1, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS), 112 * MS);
+        // Every later command and state still carries frame 5 until the next frame: repeats.
+        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 112 * MS, 112 * MS, 113 * MS), 113 * MS);
+        p.on_message(Tap::State, seen(2, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS), 114 * MS);
         assert_eq!(p.end_to_end.count(), 1);
         assert!((p.end_to_end.ms(0.5) - 12.0).abs() < 0.02);
+        assert!(p.hops.iter().all(|h| h.count() == 1));
         let hops: Vec<f64> = p.hops.iter().map(|h| h.ms(0.5)).collect();
         for (got, want) in hops.iter().zip([8.0, 1.0, 2.0, 1.0]) {
             assert!((got - want).abs() < 0.01, "{hops:?}");
