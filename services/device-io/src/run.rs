@@ -98,14 +98,14 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<DeviceIoSum
 
         let mut state = robot.cycle(&action).map_err(Fatal::runtime)?;
         seq += 1;
-        let received = monotonic_now_ns();
         state.stamp = Stamp {
             seq,
             origin_seq: command.map_or(0, |c| c.stamp.origin_seq),
             origin_capture_ns: command.map_or(0, |c| c.stamp.origin_capture_ns),
             input_publish_ns: command.map_or(0, |c| c.stamp.publish_ns),
-            input_received_ns: received,
-            publish_ns: received,
+            // Taken when this cycle read its inputs, before the guard and the driver.
+            input_received_ns: now,
+            publish_ns: monotonic_now_ns(),
         };
         debug_assert!(RobotMode::from_u32(state.mode).is_some());
         if let Ok(s) = state_pub.loan_uninit() {

@@ -141,10 +141,12 @@ pub struct Flow {
 /// Partial record of one origin frame as it goes down the pipeline: first publication per tap.
 #[derive(Debug, Clone, Copy, Default)]
 struct Trail {
-    capture_ns: u64,
     first_publish_ns: [Option<u64>; 4],
     /// Its command has left device-io: measured; later messages carrying it are repeats.
     done: bool,
+    /// The probe missed the message just before this frame's first one at some stage: the
+    /// true first publication may be the one missed, so the frame is not measured.
+    tainted: bool,
 }
 
 /// Everything the probe measures.
@@ -163,6 +165,9 @@ pub struct Probe {
     pub control_period: Measure,
     /// Per tap.
     pub flows: [Flow; 4],
+    /// Frames not measured because the probe missed a sample where the frame first appeared.
+    pub frames_tainted: u64,
+    /// Trails by the frame's capture time (unique and increasing, across camera restarts).
     trails: BTreeMap<u64, Trail>,
     last_command_ns: Option<u64>,
     first_ns: Option<u64>,
@@ -183,12 +188,13 @@ impl Probe {
     /// An empty probe.
     pub fn new() -> Self {
         Self {
-            hops: [Measure::new("hop capture -> detector out"), Measure::new("hop detector -> supervisor out"), Measure::new("hop supervisor -> control out"), Measure::new("hop control -> device-io out")],
-            end_to_end: Measure::new("end to end: capture -> command left"),
+            hops: [Measure::new("hop frame published -> detector out"), Measure::new("hop detector -> supervisor out"), Measure::new("hop supervisor -> control out"), Measure::new("hop control -> device-io out")],
+            end_to_end: Measure::new("end to end: frame published -> command left device-io"),
             frame_transport: Measure::new("transport camera -> detector"),
             processing: [Measure::new("processing detector"), Measure::new("processing supervisor"), Measure::new("processing control"), Measure::new("processing device-io")],
             control_period: Measure::new("control period"),
             flows: Default::default(),
+            frames_tainted: 0,
             trails: BTreeMap::new(),
             last_command_ns: None,
             first_ns: None,
@@ -203,15 +209,23 @@ impl Probe {
         let flow = &mut self.flows[tap as usize];
         flow.messages += 1;
         flow.last_ns = now_ns;
-        match flow.last_seq {
-            Some(last) if m.seq <= last => flow.restarts += 1,
-            Some(last) => flow.gaps += m.seq - last - 1,
-            None => {}
-        }
+        // Whether the message just before this one (from the same producer) was seen too.
+        let contiguous = match flow.last_seq {
+            Some(last) if m.seq <= last => {
+                flow.restarts += 1;
+                false
+            }
+            Some(last) => {
+                flow.gaps += m.seq - last - 1;
+                m.seq == last + 1
+            }
+            None => false,
+        };
         flow.last_seq = Some(m.seq);
+        let previous_origin = flow.last_origin;
         if m.origin_seq != 0 {
-            if let Some(last) = flow.last_origin {
-                if m.origin_seq > last + 1 && tap == Tap::Hand {
+            if let Some(last) = previous_origin {
+                if tap == Tap::Hand && m.origin_seq > last.saturating_add(1) {
                     flow.origins_skipped += m.origin_seq - last - 1;
                 }
             }
@@ -224,7 +238,8 @@ impl Probe {
             }
         }
         if tap == Tap::Command {
-            if let Some(last) = self.last_command_ns {
+            // Periods only between commands the probe saw back to back from one process.
+            if let (true, Some(last)) = (contiguous, self.last_command_ns) {
                 if m.publish_ns > last {
                     self.control_period.record(m.publish_ns - last);
                 }
@@ -234,36 +249,42 @@ impl Probe {
         if m.origin_seq == 0 || m.origin_capture_ns == 0 {
             return;
         }
-        let fresh = Trail { capture_ns: m.origin_capture_ns, first_publish_ns: [None; 4], done: false };
-        let trail = self.trails.entry(m.origin_seq).or_insert(fresh);
-        if trail.capture_ns != m.origin_capture_ns {
-            // The camera restarted: the same origin number is another frame.
-            *trail = fresh;
-        }
+        let trail = self.trails.entry(m.origin_capture_ns).or_insert(Trail { first_publish_ns: [None; 4], done: false, tainted: false });
         if trail.done || trail.first_publish_ns[tap as usize].is_some() {
             return;
+        }
+        // The first message of this frame seen here is its first publication only if the
+        // probe saw the one before it and that one carried another frame (the detector
+        // publishes exactly one observation per frame: its first is always its only one).
+        if tap != Tap::Hand && (!contiguous || previous_origin == Some(m.origin_seq)) {
+            trail.tainted = true;
         }
         trail.first_publish_ns[tap as usize] = Some(m.publish_ns);
         let t = *trail;
         if tap == Tap::State {
-            // Complete when every stage has seen it: each hop from the previous stage's first
-            // publication; a stage that published nothing for it (lost sample) leaves it out.
-            let mut previous = Some(t.capture_ns);
-            for (i, at) in t.first_publish_ns.iter().enumerate() {
-                if let (Some(p), Some(a)) = (previous, at) {
-                    if *a >= p {
-                        self.hops[i].record(a - p);
-                    }
-                }
-                previous = *at;
-            }
-            if m.publish_ns >= t.capture_ns {
-                self.end_to_end.record(m.publish_ns - t.capture_ns);
-            }
-            if let Some(trail) = self.trails.get_mut(&m.origin_seq) {
+            if let Some(trail) = self.trails.get_mut(&m.origin_capture_ns) {
                 trail.done = true;
             }
+            if t.tainted {
+                self.frames_tainted += 1;
+            } else {
+                // Each hop from the previous stage's first publication; a stage that published
+                // nothing for it (lost sample) leaves its hops out.
+                let mut previous = Some(m.origin_capture_ns);
+                for (i, at) in t.first_publish_ns.iter().enumerate() {
+                    if let (Some(p), Some(a)) = (previous, at) {
+                        if *a >= p {
+                            self.hops[i].record(a - p);
+                        }
+                    }
+                    previous = *at;
+                }
+                if m.publish_ns >= m.origin_capture_ns {
+                    self.end_to_end.record(m.publish_ns - m.origin_capture_ns);
+                }
+            }
         }
+        // The oldest frames go first.
         while self.trails.len() > MAX_TRAILS {
             self.trails.pop_first();
         }
@@ -304,6 +325,7 @@ impl Probe {
             "processing": self.processing.iter().map(Measure::json).collect::<Vec<_>>(),
             "control_period": self.control_period.json(),
             "control_jitter_ms": { "p99": jitter_p99, "max": jitter_max },
+            "frames_tainted": self.frames_tainted,
             "services": flows,
         })
     }
@@ -317,6 +339,7 @@ impl Probe {
         }
         let (j99, jmax) = self.control_jitter_ms();
         out.push_str(&format!("control period jitter (vs median): p99 {j99:.3} ms, max {jmax:.3} ms\n"));
+        out.push_str(&format!("frames not measured (the probe missed a sample where they first appeared): {}\n", self.frames_tainted));
         out.push_str(&format!("{:<12} {:>10} {:>9} {:>7} {:>9} {:>15}\n", "service", "messages", "rate Hz", "gaps", "restarts", "frames skipped"));
         for t in Tap::ALL {
             let f = &self.flows[t as usize];
@@ -339,26 +362,38 @@ mod tests {
     #[test]
     fn a_frame_is_followed_hop_by_hop_by_its_origin() {
         let mut p = Probe::new();
+        // Frame 4 before it, seen by every stage (the probe has seen each producer's previous
+        // message, so frame 5's first appearances are known to be first).
+        for tap in Tap::ALL {
+            p.on_message(tap, seen(1, 4, 60 * MS, 60 * MS, 61 * MS, 70 * MS), 70 * MS);
+        }
         // Frame 5 captured at 100 ms: detected by 108, judged by 109, commanded at 111, sent at 112.
-        p.on_message(Tap::Hand, seen(1, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
-        p.on_message(Tap::Safety, seen(1, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS), 109 * MS);
+        p.on_message(Tap::Hand, seen(2, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
+        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS), 109 * MS);
         // A second verdict on the same frame does not count again.
-        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
-        p.on_message(Tap::Command, seen(1, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS), 111 * MS);
-        p.on_message(Tap::State, seen(1, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS), 112 * MS);
+        p.on_message(Tap::Safety, seen(3, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
+        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS), 111 * MS);
+        p.on_message(Tap::State, seen(2, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS), 112 * MS);
         // Every later command and state still carries frame 5 until the next frame: repeats.
-        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 112 * MS, 112 * MS, 113 * MS), 113 * MS);
-        p.on_message(Tap::State, seen(2, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS), 114 * MS);
+        p.on_message(Tap::Command, seen(3, 5, 100 * MS, 112 * MS, 112 * MS, 113 * MS), 113 * MS);
+        p.on_message(Tap::State, seen(3, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS), 114 * MS);
         assert_eq!(p.end_to_end.count(), 1);
         assert!((p.end_to_end.ms(0.5) - 12.0).abs() < 0.02);
         assert!(p.hops.iter().all(|h| h.count() == 1));
+        // Frame 6's first robot state was missed by the probe (seq 5 seen after 3): not measured.
+        p.on_message(Tap::Hand, seen(3, 6, 133 * MS, 133 * MS, 134 * MS, 141 * MS), 141 * MS);
+        p.on_message(Tap::Safety, seen(4, 6, 133 * MS, 141 * MS, 141 * MS, 142 * MS), 142 * MS);
+        p.on_message(Tap::Command, seen(4, 6, 133 * MS, 142 * MS, 142 * MS, 143 * MS), 143 * MS);
+        p.on_message(Tap::State, seen(5, 6, 133 * MS, 145 * MS, 146 * MS, 146 * MS), 146 * MS);
+        // Frame 4 too: the probe had seen nothing before it at the later stages.
+        assert_eq!((p.end_to_end.count(), p.frames_tainted), (1, 2));
         let hops: Vec<f64> = p.hops.iter().map(|h| h.ms(0.5)).collect();
         for (got, want) in hops.iter().zip([8.0, 1.0, 2.0, 1.0]) {
             assert!((got - want).abs() < 0.01, "{hops:?}");
         }
         assert!((p.frame_transport.ms(0.5) - 1.0).abs() < 0.01);
         assert!((p.processing[0].ms(0.5) - 7.0).abs() < 0.01);
-        assert_eq!(p.flows[Tap::Safety as usize].messages, 2);
+        assert_eq!(p.flows[Tap::Safety as usize].messages, 4);
     }
 
     #[test]
@@ -377,6 +412,9 @@ mod tests {
         for (i, t) in [0u64, 2, 4, 7, 9].iter().enumerate() {
             p.on_message(Tap::Command, seen(i as u64 + 1, 0, 0, 0, 0, t * MS), t * MS);
         }
+        assert_eq!(p.control_period.count(), 4);
+        // A missed command (seq 7 after 5) gives no period.
+        p.on_message(Tap::Command, seen(7, 0, 0, 0, 0, 13 * MS), 13 * MS);
         assert_eq!(p.control_period.count(), 4);
         let (_, jitter_max) = p.control_jitter_ms();
         assert!((jitter_max - 1.0).abs() < 0.01, "{jitter_max}");

@@ -116,7 +116,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     let safety = subscriber::<SafetyState>(&node, &names.safety())?;
     let command = subscriber::<RobotCommand>(&node, &names.robot_cmd())?;
     let state = subscriber::<RobotState>(&node, &names.robot_state())?;
-    let mut allocations = Allocations { subs: Vec::new(), first: vec![None; 6], newest: vec![None; 6] };
+    let mut allocations = Allocations { subs: Vec::new(), first: vec![None; StageId::ALL.len()], newest: vec![None; StageId::ALL.len()] };
     for id in StageId::ALL {
         allocations.subs.push((id, subscriber::<Heartbeat>(&node, &names.health(id))?));
     }

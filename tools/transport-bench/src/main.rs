@@ -35,9 +35,12 @@ struct Args {
     /// Write the figures here as JSON.
     #[arg(long)]
     json: Option<std::path::PathBuf>,
-    /// Internal: run as the echo side of this run name and transport.
+    /// Internal: run as the echo side of this transport and mode (`iox:poll`, `uds:event`, ...).
     #[arg(long, hide = true)]
     echo: Option<String>,
+    /// Internal: the echo side's run name (iceoryx2) or socket path.
+    #[arg(long, hide = true)]
+    echo_target: Option<String>,
 }
 
 /// A failure, as text. Not `Debug` itself, so any `Debug` error converts into it with `?`.
@@ -54,7 +57,7 @@ type Result<T> = std::result::Result<T, BenchError>;
 fn main() -> ExitCode {
     let args = Args::parse();
     let result = match &args.echo {
-        Some(spec) => echo(spec),
+        Some(spec) => echo(spec, args.echo_target.as_deref().unwrap_or_default()),
         None => bench(&args),
     };
     match result {
@@ -89,11 +92,10 @@ fn event_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port
     Ok(node.service_builder(&ServiceName::new(name)?).event().open_or_create()?)
 }
 
-/// The echo side: `<run>:<iox|uds>:<poll|event>:<iterations per size...>` — it answers every
-/// message with an 8-byte acknowledgement until the other side goes away.
-fn echo(spec: &str) -> Result<()> {
-    let parts: Vec<&str> = spec.split(':').collect();
-    let (run, transport, mode) = (parts[0], parts[1], parts[2]);
+/// The echo side: `<iox|uds>:<poll|event>` on `run` (a run name, or the socket's path) — it
+/// answers every message with an 8-byte acknowledgement until the other side goes away.
+fn echo(spec: &str, run: &str) -> Result<()> {
+    let (transport, mode) = spec.split_once(':').ok_or_else(|| BenchError(format!("--echo {spec}: expected <iox|uds>:<poll|event>")))?;
     let event = mode == "event";
     if transport == "iox" {
         let node = node()?;
@@ -125,6 +127,7 @@ fn echo(spec: &str) -> Result<()> {
         }
     } else {
         let mut stream = UnixStream::connect(run)?;
+    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
         if !event {
             stream.set_nonblocking(true)?;
         }
@@ -176,9 +179,12 @@ fn iterations_for(size: usize, base: u32) -> u32 {
     if size > 65_536 { (base / 10).max(20) } else { base }
 }
 
-fn spawn_echo(spec: &str) -> Result<std::process::Child> {
-    Ok(Command::new(std::env::current_exe()?).args(["--echo", spec]).spawn()?)
+fn spawn_echo(spec: &str, target: &str) -> Result<std::process::Child> {
+    Ok(Command::new(std::env::current_exe()?).args(["--echo", spec, "--echo-target", target]).spawn()?)
 }
+
+/// How long one round trip may take before the echo side counts as gone.
+const ROUND_TRIP_LIMIT: Duration = Duration::from_secs(10);
 
 /// Round trips over iceoryx2, ns per size: with the payload's fill (writing the frame into
 /// the loaned sample), and without it (what the transport itself costs; a camera captures
@@ -190,7 +196,7 @@ fn bench_iox(run: &str, event: bool, base: u32) -> Result<(Vec<Histogram<u64>>, 
     let sub = slice_service(&node, &pong)?.subscriber_builder().buffer_size(2).create()?;
     let notifier = event_service(&node, &ping_ev)?.notifier_builder().create()?;
     let listener = event_service(&node, &pong_ev)?.listener_builder().create()?;
-    let mut child = spawn_echo(&format!("{run}:iox:{}", if event { "event" } else { "poll" }))?;
+    let mut child = spawn_echo(&format!("iox:{}", if event { "event" } else { "poll" }), run)?;
     // Until the echo side is connected, a sample reaches nobody.
     let until = Instant::now() + Duration::from_secs(10);
     while publisher.loan_slice_uninit(64)?.write_from_fn(|i| i as u8).send()? == 0 {
@@ -222,6 +228,10 @@ fn bench_iox(run: &str, event: bool, base: u32) -> Result<(Vec<Histogram<u64>>, 
                 if event {
                     listener.timed_wait(|_| {}, Duration::from_millis(100))?;
                 }
+                if t0.elapsed() > ROUND_TRIP_LIMIT {
+                    let _ = child.kill();
+                    return Err(BenchError(format!("no answer from the echo process within {ROUND_TRIP_LIMIT:?}")));
+                }
             }
             if i >= 10 {
                 let round_trip = t0.elapsed();
@@ -242,8 +252,22 @@ fn bench_uds(run: &str, event: bool, base: u32) -> Result<Vec<Histogram<u64>>> {
     let path = std::env::temp_dir().join(format!("{run}.sock"));
     let _ = std::fs::remove_file(&path);
     let listener = UnixListener::bind(&path)?;
-    let mut child = spawn_echo(&format!("{}:uds:{}", path.display(), if event { "event" } else { "poll" }))?;
-    let (mut stream, _) = listener.accept()?;
+    let mut child = spawn_echo(&format!("uds:{}", if event { "event" } else { "poll" }), &path.display().to_string())?;
+    listener.set_nonblocking(true)?;
+    let until = Instant::now() + ROUND_TRIP_LIMIT;
+    let mut stream = loop {
+        match listener.accept() {
+            Ok((stream, _)) => break stream,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && Instant::now() < until => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) => {
+                let _ = child.kill();
+                return Err(BenchError(format!("the echo process did not connect to {}: {e}", path.display())));
+            }
+        }
+    };
+    stream.set_nonblocking(false)?;
+    // A dead echo side ends a blocking read with EOF; a hung one with this timeout.
+    stream.set_read_timeout(Some(ROUND_TRIP_LIMIT))?;
     if !event {
         stream.set_nonblocking(true)?;
     }
