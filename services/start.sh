@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Starts the ArUcoGlide pipeline: the watchdog, which launches camera -> detector -> supervisor
-# -> control -> device-io (simulated UR10 and wearable), forces FDCM on any stage's fault and
-# restarts crashed or hung stages while the rest run on.
+# -> control -> device-io (UR10 over RTDE, wearable over serial), forces FDCM on any stage's
+# fault and restarts crashed or hung stages while the rest run on. With --sim, the UR controller
+# simulator (glide-ur-sim) and the wearable simulator (glide-wearable-sim, on a pty) stand in
+# for the hardware, driven through the same drivers.
 #
 #   services/start.sh --sim                     the simulated workcell, until Ctrl-C
 #   services/start.sh --sim --duration 20       ... stops by itself after 20 s, exit 0
@@ -106,6 +108,60 @@ on_signal() {
 # SIGHUP too: a lost terminal must stop the pipeline in order, not orphan it.
 trap on_signal INT TERM HUP
 
+# The simulated workcell's hardware: a UR controller simulator (RTDE, program upload) and the
+# wearable on a pseudo-terminal, each only when the config drives that device through its real
+# driver. They stand where the robot and the wearable stand: outside the pipeline, started
+# before it and stopped after it (the robot is in FDCM by then); they die with start.sh
+# (setpriv --pdeathsig), so a killed start.sh leaves none behind.
+sim_pids=()
+stop_sims() {
+    local pid
+    for pid in "${sim_pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
+    for pid in "${sim_pids[@]}"; do
+        for _ in $(seq 50); do kill -0 "$pid" 2>/dev/null || break; sleep 0.1; done
+        kill -KILL "$pid" 2>/dev/null
+        wait "$pid" 2>/dev/null
+    done
+    sim_pids=()
+    rm -f "$run_dir/pids/ur-sim.pid" "$run_dir/pids/wearable-sim.pid"
+}
+# Waits up to 10 s for $1 to exist while process $2 runs.
+wait_for_file() {
+    for _ in $(seq 100); do
+        [[ -e "$1" ]] && return 0
+        kill -0 "$2" 2>/dev/null || return 1
+        sleep 0.1
+    done
+    return 1
+}
+if [[ $sim -eq 1 ]]; then
+    sim_args_of() { "$bin_dir/glide-watchdog" --config "$config" ${instance:+--instance "$instance"} sim-args "$1"; }
+    ur_args=$(sim_args_of robot) || exit 2
+    if [[ -n "$ur_args" ]]; then
+        [[ -x "$bin_dir/glide-ur-sim" ]] || { echo "start.sh: $bin_dir/glide-ur-sim is missing (build with cargo build --release)" >&2; exit 1; }
+        mapfile -t ur_list <<<"$ur_args"
+        rm -f "$run_dir/ur-sim.ports"
+        setpriv --pdeathsig TERM -- "$bin_dir/glide-ur-sim" "${ur_list[@]}" --rtde-port 0 --script-port 0 --dashboard-port 0 --ports-file "$run_dir/ur-sim.ports" >"$run_dir/ur-sim.log" 2>&1 &
+        sim_pids+=($!)
+        mkdir -p "$run_dir/pids" && echo "$!" >"$run_dir/pids/ur-sim.pid"
+        wait_for_file "$run_dir/ur-sim.ports" "$!" || { echo "start.sh: the UR controller simulator did not come up; see $run_dir/ur-sim.log" >&2; stop_sims; exit 1; }
+        watchdog_args+=(--ur-ports-file "$run_dir/ur-sim.ports")
+        echo "start.sh: UR controller simulator on $(tr '\n' ' ' <"$run_dir/ur-sim.ports")(log $run_dir/ur-sim.log)"
+    fi
+    wear_args=$(sim_args_of wearable) || { stop_sims; exit 2; }
+    if [[ -n "$wear_args" ]]; then
+        [[ -x "$bin_dir/glide-wearable-sim" ]] || { echo "start.sh: $bin_dir/glide-wearable-sim is missing (build with cargo build --release)" >&2; stop_sims; exit 1; }
+        mapfile -t wear_list <<<"$wear_args"
+        setpriv --pdeathsig TERM -- "$bin_dir/glide-wearable-sim" "${wear_list[@]}" --link "$run_dir/wearable.tty" >"$run_dir/wearable-sim.log" 2>&1 &
+        sim_pids+=($!)
+        mkdir -p "$run_dir/pids" && echo "$!" >"$run_dir/pids/wearable-sim.pid"
+        wait_for_file "$run_dir/wearable.tty" "$!" || { echo "start.sh: the wearable simulator did not come up; see $run_dir/wearable-sim.log" >&2; stop_sims; exit 1; }
+        watchdog_args+=(--wearable-port "$run_dir/wearable.tty")
+        echo "start.sh: wearable simulator on $run_dir/wearable.tty (log $run_dir/wearable-sim.log)"
+    fi
+fi
+
+
 now_s() { date +%s.%N; }
 elapsed_since() { awk -v s="$1" -v n="$(now_s)" 'BEGIN { printf "%.3f", n - s }'; }
 watchdog_came_up() { grep -q '"event":"stage_started"' "$run_dir/watchdog.journal.jsonl" 2>/dev/null; }
@@ -144,6 +200,7 @@ while true; do
         # Bad config, a missing stage binary, or another pipeline of this instance: nothing was
         # started, so there is nothing to keep alive.
         echo "start.sh: the watchdog could not start the pipeline (exit code $rc); see above" >&2
+        stop_sims
         [[ $rc -eq 2 ]] && exit 2
         exit 1
     fi
@@ -168,6 +225,8 @@ for stage in control camera detector supervisor device-io; do
     fi
     rm -f "$pid_file"
 done
+
+stop_sims
 
 # The run's records: journal.jsonl (every stage's events in time order) and summary.json.
 "$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} || status=1

@@ -4,7 +4,7 @@
 # Called by services/start.sh and tests/run.sh; safe to run again.
 set -euo pipefail
 
-packages=(libopencv-dev clang pkg-config)
+packages=(libopencv-dev clang pkg-config python3-venv)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -22,3 +22,15 @@ if ((${#missing[@]})); then
 fi
 
 command -v cargo >/dev/null || { echo "install-deps: cargo not found; install a Rust toolchain (rustup) first" >&2; exit 1; }
+
+# Python peer for the simulator's interoperability test (tools/ur-sim/tests/python_ur_rtde.rs):
+# target/py-venv with the ur-rtde package, pinned to the version the test was written against.
+# Its wheel bundles what it links (no boost or other system libraries needed).
+ur_rtde_version="1.6.5"
+py_venv="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/py-venv"
+if ! "$py_venv/bin/python" -c "import importlib.metadata as m, sys; sys.exit(m.version('ur_rtde') != '$ur_rtde_version')" 2>/dev/null; then
+    echo "install-deps: creating $py_venv with ur-rtde==$ur_rtde_version"
+    rm -rf "$py_venv"
+    python3 -m venv "$py_venv"
+    "$py_venv/bin/pip" install -q --disable-pip-version-check "ur-rtde==$ur_rtde_version"
+fi

@@ -311,6 +311,9 @@ pub mod fdcm_reason {
     /// The watchdog's override is missing or stale: the watchdog is dead or hung (seen by
     /// device-io, which then holds the arm in FDCM by itself).
     pub const WATCHDOG_STALE: u32 = 1 << 9;
+    /// The link to the wearable is down and `wearable.on_link_loss` is `fdcm`: the wearer can
+    /// no longer be warned (seen by device-io).
+    pub const WEARABLE_LINK_LOST: u32 = 1 << 10;
 }
 
 /// The supervisor's verdict, published on every hand and robot-state update.

@@ -18,6 +18,10 @@ const FDCM_BOUND_NS: u64 = 1_500_000_000;
 /// The shipped config's watchdog.hold_s, ns.
 const HOLD_NS: u64 = 1_000_000_000;
 const LONG: Duration = Duration::from_secs(30);
+/// Config edits for a pipeline without `--sim` (a recorded camera): the arm and the wearable
+/// simulated inside device-io instead of by the hardware simulators.
+const IN_PROCESS_ROBOT: (&str, &str) = ("driver = \"rtde\"", "driver = \"in-process\"");
+const IN_PROCESS_WEARABLE: (&str, &str) = ("driver = \"serial\"", "driver = \"in-process\"");
 
 /// One injected fault, for the journal checks after the run.
 struct Phase {
@@ -75,8 +79,9 @@ fn kill(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
     let before = p.stage_pids();
     let fault_ns = monotonic_now_ns();
     send(pid_of(p, stage), libc::SIGKILL);
-    // Device-io is the robot's driver here (the simulated arm lives in its process): the
-    // restarted device-io must come up in freedrive.
+    // Device-io is the robot's driver: the program's own watchdog stops the arm, and the
+    // restarted device-io (which connects and re-arms the program first) must bring it to
+    // freedrive.
     let bound = if stage == StageId::DeviceIo { 5_000_000_000 } else { FDCM_BOUND_NS };
     assert_fdcm_after(p, &format!("SIGKILL of {stage}"), fault_ns, bound);
     let restarted = (stage != StageId::Watchdog).then_some(stage);
@@ -97,7 +102,8 @@ fn stop_cont(p: &mut Pipeline, stage: StageId, stopped: Duration, phases: &mut V
     send(pid, libc::SIGCONT);
     let what = format!("SIGSTOP of {stage} for {stopped:?}");
     let hung = stopped > Duration::from_millis(1500) && stage != StageId::Watchdog;
-    // A stopped device-io publishes nothing: its first state after SIGCONT must be freedrive.
+    // A stopped device-io publishes nothing, and the program's own watchdog stops the arm; after
+    // SIGCONT device-io re-arms the program and puts the arm in freedrive within the bound.
     let bound = if stage == StageId::DeviceIo { stopped.as_nanos() as u64 + FDCM_BOUND_NS } else { FDCM_BOUND_NS };
     assert_fdcm_after(p, &what, fault_ns, bound);
     assert_recovered(p, &what, fault_ns, &before, hung.then_some(stage));
@@ -140,10 +146,13 @@ fn crash_loop(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
     }
     std::fs::remove_file(&flag).expect("exit flag");
     if stage == StageId::DeviceIo {
-        // The device-io that finally starts holds the arm in freedrive first.
+        // The device-io that finally starts never moves the arm before the release: its first
+        // state is the program standing still (it starts stopped and is re-armed by the stop
+        // command), and freedrive follows within the bound.
         p.wait_until("device-io back", LONG, |p| p.robot.iter().any(|s| s.publish_ns > now));
-        let first = p.robot.iter().find(|s| s.publish_ns > now).map(|s| s.mode);
-        assert_eq!(first, Some(Some(RobotMode::Freedrive)), "{what}: the restarted device-io did not start in freedrive");
+        let first = *p.robot.iter().find(|s| s.publish_ns > now).expect("a state");
+        assert!(matches!(first.mode, Some(RobotMode::Freedrive | RobotMode::Stopped)), "{what}: the restarted device-io started in {:?}", first.mode);
+        assert_fdcm_after(p, &what, first.publish_ns, FDCM_BOUND_NS);
     }
     if stage == StageId::Watchdog {
         let old = p.watchdog_pid;
@@ -198,7 +207,8 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action" && run.journal[i]["action"] == "freedrive");
         let joint_speed_at = run.find(lifted, "device-io", "robot_action", None);
         assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
-        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed" && j < end), "{context}: the arm did not move again after the release");
+        let next_actions: Vec<String> = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io").take(6).map(|i| run.journal[i].to_string()).collect();
+        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed" && j < end), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
         // Only the faulty stage was launched again.
         let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == "stage_launched").map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
         if phase.restarted {
@@ -320,7 +330,9 @@ fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
     let shipped_path = format!("path = \"{}/../recordings/session.mp4\"", glide_e2e::repo_root().join("config").display());
     let config = glide_e2e::config_with(
         dir.path(),
-        &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{frames_s}\"")), ("loop_playback = false", "loop_playback = true")],
+        // A recorded camera on the desk: no hardware simulators run (no --sim), so the arm and the
+        // wearable are simulated inside device-io.
+        &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{frames_s}\"")), ("loop_playback = false", "loop_playback = true"), IN_PROCESS_ROBOT, IN_PROCESS_WEARABLE],
     );
     let instance = unique_instance("fault-source");
     let run_dir = tempfile::tempdir().expect("run dir");
@@ -346,7 +358,7 @@ fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
     }
 
     // A file that ends (no loop): the camera finishes, is not restarted, FDCM stays.
-    let config = glide_e2e::config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{}\"", video.display()))]);
+    let config = glide_e2e::config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{}\"", video.display())), IN_PROCESS_ROBOT, IN_PROCESS_WEARABLE]);
     let instance = unique_instance("fault-file-end");
     let mut p = start_file_pipeline(tempfile::tempdir().expect("run dir"), &instance, &config);
     p.wait_until("the file ending", LONG, |p| p.override_.is_some_and(|o| o.force_fdcm == 1 && o.stage == StageId::Camera as u32));

@@ -6,10 +6,12 @@
 //! - [`render`]: the OpenCV marker renderer with blur and noise;
 //! - [`sim`]: the simulated workcell (camera, reference marker, hand marker);
 //! - [`source`]: the three sources behind one interface;
-//! - [`run`]: the stage loop that wires a source to its services.
+//! - [`run`]: the stage loop that wires a source to its services;
+//! - [`v4l2`]: `glide-camera --list-devices`, the V4L2 devices and their modes.
 
 pub mod render;
 pub mod run;
 pub mod scenario;
 pub mod sim;
 pub mod source;
+pub mod v4l2;

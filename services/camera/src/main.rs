@@ -17,18 +17,28 @@ struct Args {
     /// Stop after this many frames.
     #[arg(long)]
     frames: Option<u64>,
+    /// List the V4L2 capture devices (/dev/video*) with their pixel formats, frame sizes and
+    /// frame rates, and exit (no config needed).
+    #[arg(long)]
+    list_devices: bool,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    if args.list_devices {
+        for line in glide_camera::v4l2::list_devices() {
+            println!("{line}");
+        }
+        return ExitCode::SUCCESS;
+    }
     exit_on_error("glide-camera", run(args))
 }
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
     let mut journal = args.common.open_journal("camera")?;
-    journal.event("stage_started", &[]);
-    let summary = glide_camera::run::run(&config, args.frames)?;
+    // `stage_started` is journaled by the run loop once the source is open (with what it is).
+    let summary = glide_camera::run::run(&config, args.frames, &mut journal)?;
     let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };
     println!(
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::AllocationStrategy;
 use glide_runtime::config::WorkcellConfig;
+use glide_runtime::journal::Journal;
 use glide_runtime::stage::open_frames_service;
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
@@ -24,9 +25,14 @@ pub struct CameraSummary {
     pub elapsed_s: f64,
 }
 
-/// Runs the camera stage until SIGINT/SIGTERM, the end of a file, or `max_frames`.
-pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSummary, Fatal> {
+/// Runs the camera stage until SIGINT/SIGTERM, the end of a file, or `max_frames`; journals
+/// `stage_started` (with the source and, for a webcam, the mode it really gives) once the
+/// source is open.
+pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journal) -> Result<CameraSummary, Fatal> {
     let mut source = Source::open(config).map_err(Fatal::bad_input)?;
+    if let Source::Device(d) = &source {
+        println!("glide-camera: {}", d.mode_line());
+    }
     let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera.timing())?;
     let names = stage.names().clone();
     let format = config.camera.pixel_format.wire();
@@ -57,6 +63,8 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<CameraSum
         format,
         config.camera.fps_hz
     );
+
+    journal.event("stage_started", &[("source", source.describe().into())]);
 
     let period = Duration::from_secs_f64(1.0 / config.camera.fps_hz);
     let start_ns = monotonic_now_ns();

@@ -52,6 +52,34 @@ pub enum SourceError {
         /// Configured height.
         want_h: u32,
     },
+    /// The webcam did not take a control the config locks (exposure, focus).
+    #[error("camera device '{device}': {property} was set to {asked} (field `camera.device.{field}`) but the camera reports {got}; the camera must hold it, since a drifting {what} changes the detector's image (check the range with `glide-camera --list-devices` and `v4l2-ctl -d {device} -l`)")]
+    DeviceControl {
+        /// The configured device.
+        device: String,
+        /// The OpenCV property, e.g. `CAP_PROP_AUTO_EXPOSURE`.
+        property: &'static str,
+        /// The config field behind it.
+        field: &'static str,
+        /// What it locks, for the message.
+        what: &'static str,
+        /// The value set.
+        asked: String,
+        /// What the camera reports back.
+        got: String,
+    },
+    /// The webcam runs slower than the configured rate.
+    #[error("camera device '{device}' runs at {got} but `camera.fps_hz` is {want_hz} Hz and the stage deadlines are derived from it (more than 10 % slower is refused); pick a mode `glide-camera --list-devices` lists for this size and format, or lower `camera.fps_hz`: {mode}")]
+    DeviceRate {
+        /// The configured device.
+        device: String,
+        /// The rate the camera reports, as text (it may report none).
+        got: String,
+        /// The configured rate.
+        want_hz: f64,
+        /// The mode line (what was asked, what it gives).
+        mode: String,
+    },
     /// The webcam stopped delivering.
     #[error("camera device '{0}' stopped delivering frames (unplugged or failed)")]
     DeviceLost(String),
@@ -226,11 +254,52 @@ fn bgr_into(bgr: &Mat, out: &mut (impl ToOutputArray + MatTraitConst), format: P
 pub struct DeviceSource {
     capture: videoio::VideoCapture,
     device: String,
+    mode: String,
     bgr: Mat,
 }
 
+/// A FourCC text as OpenCV's code (`None` unless four characters).
+fn fourcc_code(text: &str) -> Result<Option<i32>, SourceError> {
+    let c: Vec<char> = text.chars().collect();
+    match c.as_slice() {
+        &[a, b, c, d] => Ok(Some(videoio::VideoWriter::fourcc(a, b, c, d)?)),
+        _ => Ok(None),
+    }
+}
+
+/// `CAP_PROP_FOURCC` read back (a code in a double) as its four characters.
+fn fourcc_text(code: f64) -> String {
+    if code.is_finite() && code > 0.0 && code <= u32::MAX as f64 {
+        crate::v4l2::fourcc_to_string(code as u32)
+    } else {
+        "(no format reported)".into()
+    }
+}
+
+/// A control read back from OpenCV, for a message (`-1` is OpenCV's "cannot read it").
+fn control_text(v: f64) -> String {
+    if v == -1.0 { "-1, OpenCV's answer for a control it cannot read (is it supported?)".into() } else { format!("{v}") }
+}
+
+/// The camera's mode line: `/dev/video0 gives 1280x720 MJPG at 30.0 Hz (asked 1280x720 MJPG at
+/// 30 Hz)`.
+pub fn mode_line(device: &str, got: (u32, u32, &str, f64), asked: (u32, u32, Option<&str>, f64)) -> String {
+    let (gw, gh, gf, ghz) = got;
+    let (aw, ah, af, ahz) = asked;
+    let rate = if ghz.is_finite() && ghz > 0.0 { format!("{ghz:.1} Hz") } else { "an unreported rate".into() };
+    let af = af.unwrap_or("any format");
+    format!("{device} gives {gw}x{gh} {gf} at {rate} (asked {aw}x{ah} {af} at {ahz} Hz)")
+}
+
+/// True when a camera running at `got_hz` is fast enough for `want_hz` (at most 10 % slower).
+pub fn rate_ok(got_hz: f64, want_hz: f64) -> bool {
+    got_hz.is_finite() && got_hz >= 0.9 * want_hz
+}
+
 impl DeviceSource {
-    /// Opens and configures the webcam; refuses one that does not deliver the configured size.
+    /// Opens and configures the webcam; refuses one that does not deliver the configured size,
+    /// that runs more than 10 % below the configured rate, or that does not hold the exposure
+    /// and focus the config locks.
     pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
         let dev = config.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(config.source_path.clone()))?;
         let device = dev.device.clone();
@@ -244,8 +313,7 @@ impl DeviceSource {
             return Err(open_err("no such V4L2 device, or it is busy".into()));
         }
         if let Some(fourcc) = &dev.fourcc {
-            let c: Vec<char> = fourcc.chars().collect();
-            let code = videoio::VideoWriter::fourcc(c[0], c[1], c[2], c[3])?;
+            let code = fourcc_code(fourcc)?.ok_or_else(|| open_err(format!("`camera.device.fourcc` '{fourcc}' is not four characters")))?;
             capture.set(videoio::CAP_PROP_FOURCC, code as f64)?;
         }
         capture.set(videoio::CAP_PROP_FRAME_WIDTH, config.camera.width_px as f64)?;
@@ -256,8 +324,105 @@ impl DeviceSource {
         if (got_w, got_h) != (config.camera.width_px, config.camera.height_px) {
             return Err(SourceError::DeviceSize { device, got_w, got_h, want_w: config.camera.width_px, want_h: config.camera.height_px });
         }
-        Ok(Self { capture, device, bgr: Mat::default() })
+        // The controls after the format: OpenCV re-opens the device on a size or format change.
+        lock_controls(&mut capture, &device, dev.exposure, dev.focus)?;
+
+        let got_fourcc = fourcc_text(capture.get(videoio::CAP_PROP_FOURCC)?);
+        let got_hz = capture.get(videoio::CAP_PROP_FPS)?;
+        let mode = mode_line(
+            &device,
+            (got_w, got_h, &got_fourcc, got_hz),
+            (config.camera.width_px, config.camera.height_px, dev.fourcc.as_deref(), config.camera.fps_hz),
+        );
+        if !rate_ok(got_hz, config.camera.fps_hz) {
+            let got = if got_hz.is_finite() && got_hz > 0.0 { format!("{got_hz:.1} Hz") } else { "an unreported rate".into() };
+            return Err(SourceError::DeviceRate { device, got, want_hz: config.camera.fps_hz, mode });
+        }
+        if let Some(want) = &dev.fourcc
+            && !got_fourcc.eq_ignore_ascii_case(want)
+        {
+            eprintln!("glide-camera: WARNING: camera device '{device}' gives {got_fourcc}, not the {want} of `camera.device.fourcc`");
+        }
+        Ok(Self { capture, device, mode, bgr: Mat::default() })
     }
+
+    /// What the camera gives against what was asked (printed and journaled at start).
+    pub fn mode_line(&self) -> &str {
+        &self.mode
+    }
+}
+
+/// Turns auto exposure / autofocus off and sets the manual values the config gives, then reads
+/// everything back and refuses what the camera did not take.
+///
+/// What OpenCV 4.6's V4L2 backend does with these (`modules/videoio/src/cap_v4l.cpp`):
+/// `CAP_PROP_AUTO_EXPOSURE` maps to `V4L2_CID_EXPOSURE_AUTO` (the `auto_exposure` menu, named
+/// `exposure_auto` by kernels before 5.x:
+/// 0 auto, 1 manual, 2 shutter priority, 3 aperture priority; UVC webcams offer 1 and 3),
+/// `CAP_PROP_EXPOSURE` to `V4L2_CID_EXPOSURE_ABSOLUTE`, `CAP_PROP_AUTOFOCUS` to
+/// `V4L2_CID_FOCUS_AUTO`, `CAP_PROP_FOCUS` to `V4L2_CID_FOCUS_ABSOLUTE`. `set` rounds the value
+/// (`cvRound`) and passes it to `VIDIOC_S_CTRL` as it is, unless range normalisation is on
+/// (environment `OPENCV_VIDEOIO_V4L_RANGE_NORMALIZED`, default false, or `CAP_PROP_MODE` != 0);
+/// normalised, `AUTO_EXPOSURE` would be rescaled from `Range(0, 4)` (0.25 = manual) and the
+/// values from `[0, 1)`. So `CAP_PROP_MODE` is set to 0 first, which makes the raw values hold
+/// whatever the environment says. The backend ignores a driver's clamping (`set` still returns
+/// true) and `get` answers -1 for a control it cannot read: hence the read-back.
+fn lock_controls(capture: &mut videoio::VideoCapture, device: &str, exposure: Option<f64>, focus: Option<f64>) -> Result<(), SourceError> {
+    if exposure.is_none() && focus.is_none() {
+        return Ok(());
+    }
+    capture.set(videoio::CAP_PROP_MODE, 0.0)?;
+    struct Lock {
+        auto_prop: i32,
+        auto_name: &'static str,
+        manual: f64,
+        value_prop: i32,
+        value_name: &'static str,
+        field: &'static str,
+        what: &'static str,
+    }
+    const EXPOSURE: Lock = Lock {
+        auto_prop: videoio::CAP_PROP_AUTO_EXPOSURE,
+        auto_name: "CAP_PROP_AUTO_EXPOSURE (V4L2 auto_exposure, 1 = manual)",
+        manual: 1.0,
+        value_prop: videoio::CAP_PROP_EXPOSURE,
+        value_name: "CAP_PROP_EXPOSURE (V4L2 exposure_time_absolute)",
+        field: "exposure",
+        what: "exposure",
+    };
+    const FOCUS: Lock = Lock {
+        auto_prop: videoio::CAP_PROP_AUTOFOCUS,
+        auto_name: "CAP_PROP_AUTOFOCUS (V4L2 focus_automatic_continuous, 0 = off)",
+        manual: 0.0,
+        value_prop: videoio::CAP_PROP_FOCUS,
+        value_name: "CAP_PROP_FOCUS (V4L2 focus_absolute)",
+        field: "focus",
+        what: "focus",
+    };
+    let locks = [(EXPOSURE, exposure), (FOCUS, focus)].into_iter().filter_map(|(l, v)| Some((l, v?)));
+    for (l, value) in locks {
+        let value = value.round();
+        // Auto off first: UVC refuses a manual value while its auto mode is on.
+        let auto_set = capture.set(l.auto_prop, l.manual)?;
+        let value_set = capture.set(l.value_prop, value)?;
+        let err = |property: &'static str, asked: f64, got: f64, set: bool| SourceError::DeviceControl {
+            device: device.to_owned(),
+            property,
+            field: l.field,
+            what: l.what,
+            asked: format!("{asked}"),
+            got: format!("{}{}", control_text(got), if set { "" } else { " (and OpenCV said setting it failed)" }),
+        };
+        let got_auto = capture.get(l.auto_prop)?;
+        if got_auto != l.manual {
+            return Err(err(l.auto_name, l.manual, got_auto, auto_set));
+        }
+        let got_value = capture.get(l.value_prop)?;
+        if (got_value - value).abs() >= 0.5 {
+            return Err(err(l.value_name, value, got_value, value_set));
+        }
+    }
+    Ok(())
 }
 
 impl FrameSource for DeviceSource {
@@ -288,7 +453,7 @@ impl FrameSource for DeviceSource {
         true
     }
     fn describe(&self) -> String {
-        format!("V4L2 camera {}", self.device)
+        format!("V4L2 camera {}", self.mode)
     }
 }
 
@@ -351,5 +516,43 @@ impl FrameSource for FileSource {
     }
     fn describe(&self) -> String {
         format!("file {}", self.reader.path().display())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mode_line_says_what_the_camera_gives_and_what_was_asked() {
+        assert_eq!(
+            mode_line("/dev/video0", (1280, 720, "MJPG", 30.0), (1280, 720, Some("MJPG"), 30.0)),
+            "/dev/video0 gives 1280x720 MJPG at 30.0 Hz (asked 1280x720 MJPG at 30 Hz)"
+        );
+        assert_eq!(
+            mode_line("0", (640, 480, "YUYV", -1.0), (640, 480, None, 29.97)),
+            "0 gives 640x480 YUYV at an unreported rate (asked 640x480 any format at 29.97 Hz)"
+        );
+    }
+
+    #[test]
+    fn a_camera_more_than_ten_percent_slow_is_refused() {
+        assert!(rate_ok(30.0, 30.0));
+        assert!(rate_ok(27.0, 30.0));
+        assert!(!rate_ok(26.9, 30.0));
+        assert!(!rate_ok(15.0, 30.0));
+        assert!(!rate_ok(-1.0, 30.0));
+        assert!(!rate_ok(f64::NAN, 30.0));
+        assert!(!rate_ok(f64::INFINITY, 30.0));
+    }
+
+    #[test]
+    fn fourcc_codes_read_back_as_text() {
+        let mjpg = u32::from_le_bytes(*b"MJPG") as f64;
+        assert_eq!(fourcc_text(mjpg), "MJPG");
+        assert_eq!(fourcc_text(0.0), "(no format reported)");
+        assert_eq!(fourcc_text(-1.0), "(no format reported)");
+        assert!(matches!(fourcc_code("MJPG"), Ok(Some(c)) if c as u32 as f64 == mjpg));
+        assert!(matches!(fourcc_code("MJP"), Ok(None)));
     }
 }

@@ -4,6 +4,7 @@
 
 use ipc_types::{RobotState, WearableCommand, WearableState};
 
+
 use crate::guard::RobotAction;
 
 /// A driver failed.
@@ -31,11 +32,23 @@ pub trait RobotDriver {
     /// True when `cycle` itself waits for the controller's clock (a real RTDE link);
     /// otherwise the stage paces the loop.
     fn self_paced(&self) -> bool;
+
+    /// What the controller said and what the driver decided since the last call, for the
+    /// journal.
+    fn take_notices(&mut self) -> Vec<String> {
+        Vec::new()
+    }
 }
 
 /// The wearable.
 pub trait WearableDriver {
     /// Sends the newest command (`None`: nothing fresh to send) and advances `dt_s`; returns
-    /// the device's state (stamp left to the caller).
+    /// the device's state (stamp left to the caller; `link_up` 0 while the link is down).
     fn cycle(&mut self, command: Option<&WearableCommand>, dt_s: f64) -> Result<WearableState, DriverError>;
+
+    /// What the driver noticed since the last call (link lost or back, wrong firmware), for
+    /// the journal.
+    fn take_notices(&mut self) -> Vec<String> {
+        Vec::new()
+    }
 }

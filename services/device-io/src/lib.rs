@@ -3,11 +3,16 @@
 //! Every controller cycle it takes the newest robot command and the watchdog's override,
 //! decides what the robot may do ([`guard`]: a missing, expired, malformed or overridden
 //! command means FDCM), drives the robot and the wearable through their driver interfaces
-//! ([`driver`]), and publishes the measured robot and wearable state. The simulated UR10
-//! ([`sim_robot`]) and wearable ([`sim_wearable`]) stand behind those interfaces now.
+//! ([`driver`]), and publishes the measured robot and wearable state. The real drivers are the
+//! UR10 over RTDE with our URScript program ([`rtde_robot`]) and the wearable's framed serial
+//! link ([`serial_wearable`]); the simulated workcell runs them against `glide-ur-sim` and
+//! `glide-wearable-sim`. The in-process simulations ([`sim_robot`], [`sim_wearable`]) remain
+//! for desk runs without them.
 
 pub mod driver;
 pub mod guard;
+pub mod rtde_robot;
 pub mod run;
+pub mod serial_wearable;
 pub mod sim_robot;
 pub mod sim_wearable;

@@ -5,12 +5,19 @@ use std::process::ExitCode;
 use clap::Parser;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
-/// The device-I/O stage of the ArUcoGlide pipeline (simulated UR10 and wearable).
+/// The device-I/O stage of the ArUcoGlide pipeline: the UR10 (RTDE) and the wearable (serial).
 #[derive(Parser)]
 #[command(version, about)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
+    /// The controller's ports from a file written by `glide-ur-sim --ports-file` (replaces
+    /// robot.rtde.rtde_port and script_port).
+    #[arg(long)]
+    ur_ports_file: Option<std::path::PathBuf>,
+    /// The wearable's serial port (replaces wearable.port), e.g. the simulator's pty link.
+    #[arg(long)]
+    wearable_port: Option<String>,
 }
 
 fn main() -> ExitCode {
@@ -21,7 +28,8 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
     let mut journal = args.common.open_journal("device-io")?;
-    let s = glide_device_io::run::run(&config, &mut journal)?;
+    let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port };
+    let s = glide_device_io::run::run(&config, &endpoints, &mut journal)?;
     println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);
     Ok(())
 }

@@ -211,6 +211,18 @@ pub struct DeviceSourceConfig {
     /// FourCC to request, e.g. `"MJPG"` (the C930e needs MJPEG for 1080p at 30 fps).
     #[serde(default)]
     pub fourcc: Option<String>,
+    /// Manual exposure, in the V4L2 driver's units (`exposure_time_absolute`; UVC webcams: 100 µs
+    /// steps, so 150 = 15 ms; keep it below one frame period or the camera slows down). When
+    /// set, the camera stage turns auto exposure off, sets this and refuses to start unless
+    /// the camera reads both back. Absent: the camera's auto exposure is left as it is.
+    /// `v4l2-ctl -d /dev/video0 -l` lists the range.
+    #[serde(default)]
+    pub exposure: Option<f64>,
+    /// Manual focus, in the driver's units (`focus_absolute`, e.g. 0 to 250 on a C930e).
+    /// When set, autofocus is turned off and this is set and checked like `exposure`.
+    /// Absent: autofocus is left as it is.
+    #[serde(default)]
+    pub focus: Option<f64>,
 }
 
 /// `[camera.file]`.
@@ -491,6 +503,86 @@ pub struct RobotConfig {
     pub require_watchdog_override: bool,
     /// Oldest override device-io accepts when it is mandatory, seconds.
     pub override_deadline_s: f64,
+    /// How device-io reaches the arm.
+    pub driver: RobotDriverKind,
+    /// `[robot.rtde]`: the controller (or `glide-ur-sim`) when `driver = "rtde"`.
+    pub rtde: RtdeConfig,
+}
+
+/// `robot.driver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RobotDriverKind {
+    /// A UR controller over RTDE running our URScript program (a real arm, or `glide-ur-sim`).
+    Rtde,
+    /// The arm simulated inside device-io (desk runs without the controller simulator).
+    InProcess,
+}
+
+/// `[robot.rtde]`: where the controller is and what it must report.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RtdeConfig {
+    /// The controller's address (host name or IP).
+    pub host: String,
+    /// RTDE port (30004).
+    pub rtde_port: u16,
+    /// The port that takes a URScript program (30002, secondary interface).
+    pub script_port: u16,
+    /// Dashboard server (29999), for the operator's tools.
+    pub dashboard_port: u16,
+    /// TCP connect and handshake timeout, seconds.
+    pub connect_timeout_s: f64,
+    /// No state package for this long is a lost link, seconds.
+    pub receive_timeout_s: f64,
+    /// Wait between reconnect attempts, seconds.
+    pub reconnect_period_s: f64,
+    /// The payload the controller must report before freedrive, kg.
+    pub payload_kg: f64,
+    /// Tolerance on the payload, kg.
+    pub payload_tolerance_kg: f64,
+    /// The TCP offset the controller must report before freedrive (x, y, z m; rx, ry, rz rad).
+    pub tcp_offset: [f64; 6],
+    /// Tolerance on each TCP offset component (m, rad).
+    pub tcp_tolerance: f64,
+}
+
+/// `[wearable]`: how device-io reaches the ArUcoGlide device.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WearableConfig {
+    /// `serial` (the device, or `glide-wearable-sim` on a pty) or `in-process`.
+    pub driver: WearableDriverKind,
+    /// The serial port (Bluetooth SPP: `/dev/rfcommN`).
+    pub port: String,
+    /// Baud rate (ignored by RFCOMM, used by a wired USB serial link).
+    pub baud: u32,
+    /// No state from the device for this long means the link is down, seconds.
+    pub link_timeout_s: f64,
+    /// What a down link means for the robot.
+    pub on_link_loss: LinkLossPolicy,
+    /// The firmware version the device must report.
+    pub firmware_version: u32,
+}
+
+/// `wearable.driver`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WearableDriverKind {
+    /// The framed protocol over a serial port.
+    Serial,
+    /// The device simulated inside device-io.
+    InProcess,
+}
+
+/// `wearable.on_link_loss`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum LinkLossPolicy {
+    /// FDCM: the wearer can no longer be warned.
+    Fdcm,
+    /// Keep working; the loss is only reported.
+    Report,
 }
 
 /// `[safety]`: the paper's thresholds (§II-C, §IV).
@@ -580,6 +672,8 @@ pub struct WorkcellConfig {
     pub watchdog: WatchdogConfig,
     /// `[robot]`.
     pub robot: RobotConfig,
+    /// `[wearable]`.
+    pub wearable: WearableConfig,
     /// `[safety]`.
     pub safety: SafetyConfig,
     /// `[orientation]`.
@@ -709,6 +803,14 @@ impl WorkcellConfig {
                         return Err(self.invalid("camera.device.fourcc", format!("'{f}'"), "four ASCII characters, e.g. \"MJPG\""));
                     }
                 }
+                // V4L2 controls are 32-bit integers.
+                for (field, value, min) in [("camera.device.exposure", dev.exposure, 1.0), ("camera.device.focus", dev.focus, 0.0)] {
+                    if let Some(v) = value
+                        && !(v.is_finite() && v.fract() == 0.0 && v >= min && v <= i32::MAX as f64)
+                    {
+                        return Err(self.invalid(field, v, &format!("a whole number of the driver's units, at least {min} (see `v4l2-ctl -l`)")));
+                    }
+                }
             }
             SourceKind::File => {
                 if cam.file.is_none() {
@@ -802,6 +904,45 @@ impl WorkcellConfig {
         let cycle = 1.0 / r.rate_hz;
         self.check_range("robot.command_deadline_s", r.command_deadline_s, 2.0 * cycle, 0.1, "two controller cycles")?;
         self.check_range("robot.override_deadline_s", r.override_deadline_s, 2.0 * cycle, 0.5, "two controller cycles")?;
+        let rt = &r.rtde;
+        if r.driver == RobotDriverKind::Rtde {
+            if rt.host.trim().is_empty() {
+                return Err(self.invalid("robot.rtde.host", "''", "the controller's host name or IP address"));
+            }
+            for (field, port) in [("robot.rtde.rtde_port", rt.rtde_port), ("robot.rtde.script_port", rt.script_port), ("robot.rtde.dashboard_port", rt.dashboard_port)] {
+                if port == 0 {
+                    return Err(self.invalid(field, port, "a TCP port from 1 to 65535"));
+                }
+            }
+        }
+        self.check_range("robot.rtde.connect_timeout_s", rt.connect_timeout_s, 0.1, 30.0, "0.1 s")?;
+        // A lost package must not yet be a lost link. A longer gap is safe (no state from
+        // device-io means FDCM downstream, and the program's own 0.1 s watchdog stops the arm)
+        // but a controller silent for a second is gone.
+        self.check_range("robot.rtde.receive_timeout_s", rt.receive_timeout_s, 2.0 * cycle, 1.0, "two controller cycles")?;
+        self.check_range("robot.rtde.reconnect_period_s", rt.reconnect_period_s, 0.05, 10.0, "0.05 s")?;
+        if !(rt.payload_kg.is_finite() && (0.0..=12.5).contains(&rt.payload_kg)) {
+            return Err(self.invalid("robot.rtde.payload_kg", rt.payload_kg, "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)"));
+        }
+        self.check_positive("robot.rtde.payload_tolerance_kg", rt.payload_tolerance_kg)?;
+        self.check_finite("robot.rtde.tcp_offset", &rt.tcp_offset)?;
+        self.check_positive("robot.rtde.tcp_tolerance", rt.tcp_tolerance)?;
+        let expected_rate = match r.model {
+            RobotModel::Cb3 => 125.0,
+            RobotModel::ESeries => 500.0,
+        };
+        if r.driver == RobotDriverKind::Rtde && (r.rate_hz - expected_rate).abs() > 1e-6 {
+            return Err(self.invalid("robot.rate_hz", r.rate_hz, &format!("{expected_rate} Hz for robot.model {:?} (the controller's RTDE rate)", r.model)));
+        }
+        let w = &self.wearable;
+        if w.driver == WearableDriverKind::Serial && w.port.trim().is_empty() {
+            return Err(self.invalid("wearable.port", "''", "a serial port such as /dev/rfcomm0"));
+        }
+        if !(1200..=4_000_000).contains(&w.baud) {
+            return Err(self.invalid("wearable.baud", w.baud, "1200 to 4000000 baud"));
+        }
+        // The device sends its state every 20 ms and its hello every second.
+        self.check_range("wearable.link_timeout_s", w.link_timeout_s, 0.05, 2.0, "a few of the device's 20 ms state messages")?;
 
         let s = &self.safety;
         for (field, v) in [("safety.d_act_m", s.d_act_m), ("safety.d_at_m", s.d_at_m), ("safety.d_dct_m", s.d_dct_m)] {
@@ -971,5 +1112,26 @@ mod tests {
         assert_eq!(ArucoDictionary::DICT_6X6_1000.size(), 1000);
         assert_eq!(ArucoDictionary::DICT_6X6_1000.bits(), 6);
         assert_eq!(ArucoDictionary::DICT_ARUCO_ORIGINAL.size(), 1024);
+    }
+
+    /// `[camera.device]` exposure and focus: optional, whole driver units.
+    #[test]
+    fn device_exposure_and_focus_are_optional_whole_numbers() {
+        let device = |extra: &str| {
+            let text = shipped_text().replacen("source = \"sim\"", "source = \"device\"", 1).replacen("\nfourcc = \"MJPG\"\n", &format!("\nfourcc = \"MJPG\"\n{extra}\n"), 1);
+            WorkcellConfig::parse(&text, Path::new("/cfg/workcell.toml"))
+        };
+        let plain = device("").expect("a device config without exposure or focus parses");
+        let dev = plain.camera.device.expect("[camera.device]");
+        assert_eq!((dev.exposure, dev.focus), (None, None));
+        let locked = device("exposure = 150\nfocus = 0").expect("whole exposure and focus parse");
+        let dev = locked.camera.device.expect("[camera.device]");
+        assert_eq!((dev.exposure, dev.focus), (Some(150.0), Some(0.0)));
+        for (extra, field) in [("exposure = 0", "camera.device.exposure"), ("exposure = 15.5", "camera.device.exposure"), ("focus = -5", "camera.device.focus")] {
+            match device(extra) {
+                Err(ConfigError::Invalid { field: f, .. }) => assert_eq!(f, field, "{extra}"),
+                other => panic!("{extra}: expected an invalid {field}, got {other:?}"),
+            }
+        }
     }
 }

@@ -1,6 +1,7 @@
 //! What every stage repeats: its node, its heartbeat, signal handling, and the ports with the
 //! QoS the whole pipeline agrees on.
 
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
@@ -87,9 +88,11 @@ pub struct HealthCounters {
 /// A running stage: its node, its heartbeat and its health report.
 ///
 /// Signal handling is iceoryx2's own (SIGINT and SIGTERM end [`Stage::wait`] and any
-/// [`WaitSet`] of the stage's); `ctrlc` is not used, since iceoryx2 would silently replace its
-/// handler. The handler is installed in [`Stage::start`], so a signal during start-up is not
-/// lost and the stage still leaves through its normal path, releasing its shared memory.
+/// [`WaitSet`] of the stage's), with a flag of ours chained in front (`signal-hook`), since
+/// iceoryx2 keeps only the last signal and a later SIGCONT would hide a SIGTERM; `ctrlc` is not
+/// used, since iceoryx2 would silently replace its handler. Both are installed in
+/// [`Stage::start`], so a signal during start-up is not lost and the stage still leaves through
+/// its normal path, releasing its shared memory.
 pub struct Stage {
     id: StageId,
     names: ServiceNames,
@@ -98,6 +101,8 @@ pub struct Stage {
     health: Publisher<Ipc, Heartbeat, ()>,
     heartbeat_seq: u64,
     stop: AtomicBool,
+    /// Set by our own SIGINT/SIGTERM handler.
+    signalled: Arc<AtomicBool>,
     faults: FaultPlan,
     _heartbeat_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
     _health_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
@@ -131,6 +136,14 @@ impl Stage {
             node.wait(Duration::ZERO),
             Err(NodeWaitFailure::TerminationRequest)
         ));
+        // iceoryx2 remembers only the *last* signal it caught, so a SIGCONT (which the watchdog
+        // sends after SIGTERM, to wake a stopped stage) can overwrite a termination request
+        // before the stage looks. A flag of our own, set by a handler chained in front of
+        // iceoryx2's, keeps it.
+        let signalled = Arc::new(AtomicBool::new(false));
+        for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
+            signal_hook::flag::register(signal, Arc::clone(&signalled)).map_err(|e| StageError::Ipc { what: format!("install the handler for signal {signal} of {id}"), detail: e.to_string() })?;
+        }
 
         let heartbeat_service = open_heartbeat_service(&node, &names, id, timing)?;
         let heartbeat = ipc!(
@@ -151,6 +164,7 @@ impl Stage {
             health,
             heartbeat_seq: 0,
             stop,
+            signalled,
             faults,
             _heartbeat_service: heartbeat_service,
             _health_service: health_service,
@@ -240,7 +254,7 @@ impl Stage {
 
     /// True once SIGINT or SIGTERM has been seen.
     pub fn stop_requested(&self) -> bool {
-        self.stop.load(Ordering::SeqCst)
+        self.stop.load(Ordering::SeqCst) || self.signalled.load(Ordering::SeqCst)
     }
 
     /// Blocks on `waitset` until one of its attachments fires (a wake-up event, an interval)

@@ -51,7 +51,7 @@ pub struct StageProgram {
 /// Resolves every stage's binary (bare names in `bin_dir`) and arguments, checking all of them
 /// before anything starts: a missing or non-executable binary is reported with its path and
 /// nothing is launched.
-pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, scenario: Option<&str>) -> Result<Vec<StageProgram>, LaunchError> {
+pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, scenario: Option<&str>, device_io_args: &[OsString]) -> Result<Vec<StageProgram>, LaunchError> {
     let mut programs = Vec::new();
     for (id, stage) in config.stages.launch_order() {
         let field = id.as_str().replace('-', "_");
@@ -66,6 +66,9 @@ pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path,
         if let (StageId::Camera, Some(s)) = (id, scenario) {
             args.push("--scenario".into());
             args.push(s.into());
+        }
+        if id == StageId::DeviceIo {
+            args.extend(device_io_args.iter().cloned());
         }
         args.extend(stage.args.iter().map(OsString::from));
         programs.push(StageProgram { id, path, args });

@@ -24,6 +24,12 @@ struct Args {
     /// Scenario of the simulated camera (a name in the scenarios folder, or a file).
     #[arg(long)]
     scenario: Option<String>,
+    /// Passed on to device-io: the controller simulator's ports file (`start.sh --sim`).
+    #[arg(long)]
+    ur_ports_file: Option<PathBuf>,
+    /// Passed on to device-io: the wearable's serial port (the simulator's pty link).
+    #[arg(long)]
+    wearable_port: Option<String>,
     /// Stop the pipeline (as on SIGTERM) when the parent process dies, so a killed
     /// `start.sh` leaves no pipeline behind.
     #[arg(long)]
@@ -41,6 +47,48 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         wait_s: f64,
     },
+    /// Print, one per line, the arguments the simulated workcell's hardware simulator needs
+    /// for this config (`robot`: glide-ur-sim, `wearable`: glide-wearable-sim), or nothing when
+    /// the config drives that device in-process. start.sh --sim reads them.
+    SimArgs {
+        /// `robot` or `wearable`.
+        device: SimDevice,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum SimDevice {
+    Robot,
+    Wearable,
+}
+
+/// The simulator arguments for `device` under `config` (empty: driven in-process).
+fn sim_args(config: &glide_runtime::WorkcellConfig, device: SimDevice) -> Vec<String> {
+    use glide_runtime::config::{RobotDriverKind, RobotModel, WearableDriverKind};
+    let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    match device {
+        SimDevice::Robot if config.robot.driver == RobotDriverKind::Rtde => {
+            let r = &config.robot;
+            let model = match r.model {
+                RobotModel::Cb3 => "cb3",
+                RobotModel::ESeries => "e-series",
+            };
+            vec![
+                "--model".into(),
+                model.into(),
+                "--initial-q".into(),
+                list(&r.initial_q_rad),
+                "--payload-kg".into(),
+                r.rtde.payload_kg.to_string(),
+                "--tcp-offset".into(),
+                list(&r.rtde.tcp_offset),
+            ]
+        }
+        SimDevice::Wearable if config.wearable.driver == WearableDriverKind::Serial => {
+            vec!["--firmware-version".into(), config.wearable.firmware_version.to_string()]
+        }
+        _ => Vec::new(),
+    }
 }
 
 fn main() -> ExitCode {
@@ -60,6 +108,13 @@ fn run(args: Args) -> Result<(), Fatal> {
         };
         return glide_watchdog::status::print(&instance, Duration::from_secs_f64(wait_s));
     }
+    if let Some(Command::SimArgs { device }) = args.command {
+        let config = args.common.load(None)?;
+        for arg in sim_args(&config, device) {
+            println!("{arg}");
+        }
+        return Ok(());
+    }
     if args.exit_with_parent {
         exit_with_parent();
     }
@@ -73,7 +128,16 @@ fn run(args: Args) -> Result<(), Fatal> {
             .ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
     };
     let mut journal = args.common.open_journal("watchdog")?;
-    let options = glide_watchdog::run::Options { run_dir, bin_dir, scenario: args.scenario };
+    let mut device_io_args = Vec::new();
+    if let Some(f) = args.ur_ports_file {
+        device_io_args.push("--ur-ports-file".into());
+        device_io_args.push(f.into_os_string());
+    }
+    if let Some(p) = args.wearable_port {
+        device_io_args.push("--wearable-port".into());
+        device_io_args.push(p.into());
+    }
+    let options = glide_watchdog::run::Options { run_dir, bin_dir, scenario: args.scenario, device_io_args };
     let s = glide_watchdog::run::run(&config, &options, &mut journal)?;
     use std::io::Write;
     let _ = writeln!(std::io::stdout(), "glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);

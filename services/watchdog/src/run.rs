@@ -27,6 +27,8 @@ pub struct Options {
     pub bin_dir: PathBuf,
     /// A scenario for the simulated camera.
     pub scenario: Option<String>,
+    /// Extra arguments for device-io: where the simulated workcell's hardware is.
+    pub device_io_args: Vec<std::ffi::OsString>,
 }
 
 /// What a finished watchdog run did.
@@ -124,7 +126,7 @@ fn check_no_foreign_pipeline(instance: &str, launcher: &Launcher, programs: &[St
 pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) -> Result<WatchdogSummary, Fatal> {
     glide_runtime::stage::quiet_iceoryx2_logs();
     // Every binary checked before anything starts: no half-started pipeline.
-    let programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref()).map_err(Fatal::bad_input)?;
+    let programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref(), &options.device_io_args).map_err(Fatal::bad_input)?;
     let mut launcher = Launcher::new(&options.run_dir).map_err(Fatal::bad_input)?;
     let mut adopted = Vec::new();
     for program in &programs {

@@ -1,0 +1,9 @@
+//! Fuzz target: client → controller RTDE byte streams (`Decoder<ToServer>`), in input-chosen
+//! chunks, with re-encode round trips and recipe-driven data-package decoding. See
+//! `glide_fuzz::rtde` for the input layout and the properties checked.
+#![no_main]
+
+use glide_rtde::ToServer;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| glide_fuzz::rtde::run::<ToServer>(data));

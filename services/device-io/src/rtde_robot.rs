@@ -1,0 +1,305 @@
+//! The UR10 over RTDE: uploads our URScript program (`urscript/glide_control.script`, embedded
+//! at build time), owns the program's input registers, and each controller cycle reads the
+//! controller's state package and writes the command word, the watchdog counter and the joint
+//! speed targets. The controller's clock paces the loop (`self_paced`).
+//!
+//! A lost link ends device-io with the reason (the program's own watchdog has stopped the arm
+//! by then); the watchdog restarts device-io, which connects afresh, re-arms the program with
+//! the stop command and moves again only from the measured state.
+//!
+//! Freedrive is entered only when the controller's payload and TCP match the config (a wrong
+//! payload makes the arm sag), is kept alive by commanding it every cycle, is reported in the
+//! robot state, and falls back to a stop when the program does not hold it.
+
+use std::io::Write;
+use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
+use std::time::{Duration, Instant};
+
+use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
+use glide_rtde::program;
+use glide_rtde::protocol::Value;
+use glide_runtime::config::{RobotModel, RtdeConfig};
+use ipc_types::{RobotMode, RobotState};
+
+use crate::driver::{DriverError, RobotDriver};
+use crate::guard::RobotAction;
+
+/// Our program, as uploaded to the controller.
+pub const PROGRAM: &str = include_str!("../urscript/glide_control.script");
+
+/// How long the program may take to report that it runs after the upload, seconds.
+const PROGRAM_START_TIMEOUT_S: f64 = 3.0;
+/// How long a commanded freedrive may go unconfirmed by the program before the driver gives up
+/// on it and stops the arm instead, seconds.
+const FREEDRIVE_CONFIRM_S: f64 = 0.5;
+/// UR's robot mode RUNNING and safety mode NORMAL.
+const UR_ROBOT_MODE_RUNNING: i32 = 7;
+const UR_SAFETY_MODE_NORMAL: i32 = 1;
+
+/// Where and what the controller is, from the config (and `--ur-ports-file`).
+#[derive(Debug, Clone)]
+pub struct RtdeSettings {
+    /// RTDE, port 30004 on a real controller.
+    pub rtde: SocketAddr,
+    /// The primary/secondary interface that takes a URScript program, port 30002.
+    pub script: SocketAddr,
+    /// Connect and handshake timeout.
+    pub connect_timeout: Duration,
+    /// A controller cycle without a state package longer than this is a lost link.
+    pub receive_timeout: Duration,
+    /// The arm's model: the controller's major version must match (3 CB3, 5 e-Series).
+    pub model: RobotModel,
+    /// Output rate, Hz (125 CB3, 500 e-Series).
+    pub rate_hz: f64,
+    /// Payload the controller must report before freedrive, kg, and the tolerance.
+    pub payload_kg: f64,
+    /// Tolerance on the payload, kg.
+    pub payload_tolerance_kg: f64,
+    /// TCP offset the controller must report before freedrive (x, y, z m; rx, ry, rz rad).
+    pub tcp_offset: [f64; 6],
+    /// Tolerance on the TCP offset, m (and rad for the rotation).
+    pub tcp_tolerance: f64,
+}
+
+impl RtdeSettings {
+    /// From the config section; `ports` (rtde, script) replace the configured ports when given.
+    pub fn from_config(cfg: &RtdeConfig, model: RobotModel, rate_hz: f64, ports: Option<(u16, u16)>) -> Result<Self, DriverError> {
+        let (rtde_port, script_port) = ports.unwrap_or((cfg.rtde_port, cfg.script_port));
+        let resolve = |port: u16| -> Result<SocketAddr, DriverError> {
+            (cfg.host.as_str(), port)
+                .to_socket_addrs()
+                .ok()
+                .and_then(|mut a| a.next())
+                .ok_or_else(|| DriverError::LinkLost { device: "UR controller".into(), why: format!("robot.rtde.host '{}' does not resolve", cfg.host) })
+        };
+        Ok(Self {
+            rtde: resolve(rtde_port)?,
+            script: resolve(script_port)?,
+            connect_timeout: Duration::from_secs_f64(cfg.connect_timeout_s),
+            receive_timeout: Duration::from_secs_f64(cfg.receive_timeout_s),
+            model,
+            rate_hz,
+            payload_kg: cfg.payload_kg,
+            payload_tolerance_kg: cfg.payload_tolerance_kg,
+            tcp_offset: cfg.tcp_offset,
+            tcp_tolerance: cfg.tcp_tolerance,
+        })
+    }
+}
+
+/// The arm behind a live RTDE session running our program.
+pub struct RtdeUr10 {
+    settings: RtdeSettings,
+    session: Option<Session>,
+    notices: Vec<String>,
+}
+
+struct Session {
+    client: RtdeClient,
+    inputs: InputRecipe,
+    counter: i32,
+    /// When the current freedrive request began (None: not asking for freedrive).
+    freedrive_asked: Option<Instant>,
+    /// The driver gave up on freedrive in this request (or refused it): holding a stop.
+    freedrive_failed: bool,
+    /// Sending the stop command until the program, stopped by its own watchdog, re-arms.
+    rearming: bool,
+}
+
+fn lost(why: impl std::fmt::Display) -> DriverError {
+    DriverError::LinkLost { device: "UR controller".into(), why: why.to_string() }
+}
+
+impl RtdeUr10 {
+    /// Connects, checks the controller, uploads the program and waits until it runs.
+    pub fn connect(settings: RtdeSettings) -> Result<Self, DriverError> {
+        let mut robot = Self { settings, session: None, notices: Vec::new() };
+        let session = robot.open_session()?;
+        robot.session = Some(session);
+        Ok(robot)
+    }
+
+    /// Text the controller sent and what the driver decided, for the journal.
+    pub fn take_notices(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.notices)
+    }
+
+    fn open_session(&mut self) -> Result<Session, DriverError> {
+        let s = &self.settings;
+        let mut client = RtdeClient::connect(s.rtde, s.connect_timeout).map_err(lost)?;
+        let version = client.controller_version();
+        let expected_major = match s.model {
+            RobotModel::Cb3 => 3,
+            RobotModel::ESeries => 5,
+        };
+        if version.major != expected_major {
+            return Err(lost(format!(
+                "robot.model {:?} expects controller version {expected_major}.x, the controller at {} is {}.{}.{}",
+                s.model, s.rtde, version.major, version.minor, version.bugfix
+            )));
+        }
+        client.setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS).map_err(lost)?;
+        let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
+        upload(s.script, s.connect_timeout)?;
+        client.start().map_err(lost)?;
+        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false };
+        // Arm the program: the stop command with an advancing counter, until it reports stopped.
+        let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
+        loop {
+            let package = session.client.receive(s.receive_timeout).map_err(lost)?;
+            let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+            if state == program::STATE_STOPPED {
+                break;
+            }
+            if Instant::now() > deadline {
+                return Err(lost(format!("the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state})", s.script)));
+            }
+            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+        }
+        for m in session.client.take_messages() {
+            self.notices.push(format!("controller: {} ({})", m.text, m.source));
+        }
+        self.notices.push(format!("connected to UR controller {}.{}.{} at {}, program running", version.major, version.minor, version.bugfix, s.rtde));
+        Ok(session)
+    }
+
+    fn payload_and_tcp_match(&self, p: &DataPackage) -> Result<(), String> {
+        let s = &self.settings;
+        let payload = p.get_f64("payload").unwrap_or(f64::NAN);
+        if !((payload - s.payload_kg).abs() <= s.payload_tolerance_kg) {
+            return Err(format!("controller payload {payload} kg, robot.rtde.payload_kg expects {} ± {} kg", s.payload_kg, s.payload_tolerance_kg));
+        }
+        let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
+        if !tcp.iter().zip(&s.tcp_offset).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance) {
+            return Err(format!("controller TCP offset {tcp:?}, robot.rtde.tcp_offset expects {:?} ± {}", s.tcp_offset, s.tcp_tolerance));
+        }
+        Ok(())
+    }
+}
+
+impl Session {
+    fn send(&mut self, command: i32, qd_rad_s: &[f64; 6], accel_rad_s2: f64) -> Result<(), DriverError> {
+        self.counter = self.counter.wrapping_add(1);
+        let mut values = [Value::Int32(command), Value::Int32(self.counter), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(accel_rad_s2)];
+        for (slot, v) in values[2..8].iter_mut().zip(qd_rad_s) {
+            *slot = Value::Double(*v);
+        }
+        self.client.send(&self.inputs, &values).map_err(lost)
+    }
+}
+
+/// Sends the program to the controller's script port.
+fn upload(addr: SocketAddr, timeout: Duration) -> Result<(), DriverError> {
+    let mut stream = TcpStream::connect_timeout(&addr, timeout).map_err(|e| lost(format!("cannot reach the script port {addr}: {e}")))?;
+    stream.set_write_timeout(Some(timeout)).map_err(|e| lost(format!("script port {addr}: {e}")))?;
+    stream.write_all(PROGRAM.as_bytes()).map_err(|e| lost(format!("uploading the program to {addr}: {e}")))?;
+    let _ = stream.shutdown(std::net::Shutdown::Write);
+    Ok(())
+}
+
+/// The robot state in our terms from one state package.
+fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError> {
+    let missing = |name: &str| RtdeError::RecipeMismatch { expected: format!("output '{name}' in the state package"), found: "absent or of another type".into() };
+    let pose = p.get_vec6("actual_TCP_pose").ok_or_else(|| missing("actual_TCP_pose"))?;
+    let speed = p.get_vec6("actual_TCP_speed").ok_or_else(|| missing("actual_TCP_speed"))?;
+    let state = RobotState {
+        mode: mode as u32,
+        safety_mode: p.get_i32("safety_mode").ok_or_else(|| missing("safety_mode"))? as u32,
+        controller_time_s: p.get_f64("timestamp").ok_or_else(|| missing("timestamp"))?,
+        q_rad: p.get_vec6("actual_q").ok_or_else(|| missing("actual_q"))?,
+        qd_rad_s: p.get_vec6("actual_qd").ok_or_else(|| missing("actual_qd"))?,
+        tcp_in_base_m: [pose[0], pose[1], pose[2]],
+        tcp_rotation_base: [pose[3], pose[4], pose[5]],
+        tcp_velocity_base_m_s: [speed[0], speed[1], speed[2]],
+        ..RobotState::default()
+    };
+    let finite = state.q_rad.iter().chain(&state.qd_rad_s).chain(&state.tcp_in_base_m).chain(&state.tcp_rotation_base).all(|v| v.is_finite());
+    if !finite {
+        return Err(RtdeError::RecipeMismatch { expected: "finite joint and TCP values".into(), found: format!("{:?}", state.q_rad) });
+    }
+    Ok(state)
+}
+
+impl RobotDriver for RtdeUr10 {
+    fn cycle(&mut self, action: &RobotAction) -> Result<RobotState, DriverError> {
+        let Some(mut session) = self.session.take() else {
+            return Err(lost("not connected"));
+        };
+        // The newest state: after a stall (a stopped or starved device-io) the socket holds
+        // old packages, and acting on those would be acting on the past.
+        let package = session.client.receive_latest(self.settings.receive_timeout).map_err(lost)?;
+        for m in session.client.take_messages() {
+            self.notices.push(format!("controller: {} ({})", m.text, m.source));
+        }
+        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING) && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL);
+
+        // A program whose own watchdog stopped the arm (this process was stopped or starved)
+        // moves again only after the stop command with a live counter: re-arm first, whatever
+        // is asked, so every re-engagement starts from a standstill.
+        if program_state == program::STATE_WATCHDOG_STOP {
+            if !session.rearming {
+                self.notices.push("the program's watchdog stopped the arm (no fresh counter for 0.1 s); re-arming it with the stop command".into());
+                session.rearming = true;
+            }
+            session.freedrive_asked = None;
+            let state = robot_state(&package, if controller_ok { RobotMode::Stopped } else { RobotMode::Fault }).map_err(lost)?;
+            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+            self.session = Some(session);
+            return Ok(state);
+        }
+        session.rearming = false;
+        let (command, qd, accel) = match action {
+            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => {
+                session.freedrive_asked = None;
+                session.freedrive_failed = false;
+                (program::CMD_SPEEDJ, *qd_rad_s, *accel_rad_s2)
+            }
+            RobotAction::Freedrive { .. } => {
+                let since = *session.freedrive_asked.get_or_insert_with(Instant::now);
+                if !session.freedrive_failed {
+                    if let Err(why) = self.payload_and_tcp_match(&package) {
+                        session.freedrive_failed = true;
+                        self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
+                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > FREEDRIVE_CONFIRM_S {
+                        session.freedrive_failed = true;
+                        self.notices.push(format!("freedrive not held by the program within {FREEDRIVE_CONFIRM_S} s (program state {program_state}), holding a stop instead"));
+                    }
+                }
+                let command = if session.freedrive_failed { program::CMD_STOP } else { program::CMD_FREEDRIVE };
+                (command, [0.0; 6], 0.0)
+            }
+            RobotAction::Stop { .. } => {
+                session.freedrive_asked = None;
+                session.freedrive_failed = false;
+                (program::CMD_STOP, [0.0; 6], 0.0)
+            }
+        };
+        let mode = if !controller_ok || session.freedrive_failed {
+            RobotMode::Fault
+        } else {
+            match program_state {
+                program::STATE_SPEEDJ => RobotMode::Running,
+                program::STATE_FREEDRIVE => RobotMode::Freedrive,
+                program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
+                _ => RobotMode::Fault,
+            }
+        };
+        let state = robot_state(&package, mode).map_err(lost)?;
+        session.send(command, &qd, accel)?;
+        self.session = Some(session);
+        Ok(state)
+    }
+
+    fn period_s(&self) -> f64 {
+        1.0 / self.settings.rate_hz
+    }
+
+    fn self_paced(&self) -> bool {
+        true
+    }
+
+    fn take_notices(&mut self) -> Vec<String> {
+        RtdeUr10::take_notices(self)
+    }
+}

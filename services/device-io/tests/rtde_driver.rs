@@ -1,0 +1,131 @@
+//! device-io's RTDE driver against the real controller simulator (`glide-ur-sim`, built by the
+//! workspace next to this test): connect and program upload, joint speeds that move the arm,
+//! freedrive entered only with the right payload, and a wrong controller generation refused.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use glide_device_io::driver::RobotDriver;
+use glide_device_io::guard::RobotAction;
+use glide_device_io::rtde_robot::{RtdeSettings, RtdeUr10};
+use glide_runtime::config::RobotModel;
+use ipc_types::RobotMode;
+
+/// `target/<profile>/glide-ur-sim`, next to this test's `deps/` folder.
+fn ur_sim_binary() -> PathBuf {
+    let exe = std::env::current_exe().expect("test exe");
+    let profile_dir = exe.parent().and_then(|d| d.parent()).expect("target/<profile>");
+    let path = profile_dir.join("glide-ur-sim");
+    assert!(path.exists(), "{} is missing: build the workspace first (cargo build --release --workspace --bins)", path.display());
+    path
+}
+
+struct Sim {
+    child: Child,
+    rtde: u16,
+    script: u16,
+    _dir: tempfile::TempDir,
+}
+
+impl Drop for Sim {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn start_sim(model: &str, payload_kg: f64) -> Sim {
+    let dir = tempfile::tempdir().expect("dir");
+    let ports = dir.path().join("ports.toml");
+    let child = Command::new(ur_sim_binary())
+        .args(["--model", model, "--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--payload-kg", &payload_kg.to_string()])
+        .args(["--initial-q", "3.1416,-1.5708,1.5708,-1.5708,-1.5708,0"])
+        .arg("--ports-file")
+        .arg(&ports)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("glide-ur-sim");
+    let start = Instant::now();
+    let text = loop {
+        if let Ok(t) = std::fs::read_to_string(&ports) {
+            break t;
+        }
+        assert!(start.elapsed() < Duration::from_secs(20), "glide-ur-sim wrote no ports file");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let table: toml::Table = text.parse().expect("ports TOML");
+    let port = |k: &str| table.get(k).and_then(|v| v.as_integer()).expect("port") as u16;
+    Sim { rtde: port("rtde"), script: port("script"), child, _dir: dir }
+}
+
+fn settings(sim: &Sim, model: RobotModel, rate_hz: f64) -> RtdeSettings {
+    RtdeSettings {
+        rtde: ([127, 0, 0, 1], sim.rtde).into(),
+        script: ([127, 0, 0, 1], sim.script).into(),
+        connect_timeout: Duration::from_secs(5),
+        // Wide: a loaded 2-core machine may stall the simulator for tens of ms.
+        receive_timeout: Duration::from_millis(500),
+        model,
+        rate_hz,
+        payload_kg: 1.2,
+        payload_tolerance_kg: 0.1,
+        tcp_offset: [0.0; 6],
+        tcp_tolerance: 0.005,
+    }
+}
+
+#[test]
+fn joint_speeds_move_the_arm_and_freedrive_needs_the_right_payload() {
+    let sim = start_sim("e-series", 1.2);
+    let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).expect("connect");
+    let notices = robot.take_notices();
+    assert!(notices.iter().any(|n| n.starts_with("connected to UR controller 5.")), "{notices:?}");
+    let first = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
+    assert_eq!(RobotMode::from_u32(first.mode), Some(RobotMode::Stopped));
+    let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 2.0 };
+    let mut last = first;
+    for _ in 0..250 {
+        last = robot.cycle(&go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
+    assert!((last.qd_rad_s[0] - 0.2).abs() < 1e-6, "base joint at {} rad/s", last.qd_rad_s[0]);
+    assert!(last.q_rad[0] > first.q_rad[0] + 0.05, "the base joint turned: {} → {}", first.q_rad[0], last.q_rad[0]);
+    // Freedrive: the payload matches, so the program enters it and the state says so.
+    let free = RobotAction::Freedrive { reason: 1 };
+    let mut mode = None;
+    for _ in 0..500 {
+        mode = RobotMode::from_u32(robot.cycle(&free).expect("cycle").mode);
+        if mode == Some(RobotMode::Freedrive) {
+            break;
+        }
+    }
+    assert_eq!(mode, Some(RobotMode::Freedrive));
+
+    // A controller with another payload: freedrive is refused, a stop held, and it says why.
+    let wrong = start_sim("e-series", 0.0);
+    let mut robot = RtdeUr10::connect(settings(&wrong, RobotModel::ESeries, 500.0)).expect("connect");
+    let _ = robot.take_notices();
+    let mut state = robot.cycle(&free).expect("cycle");
+    for _ in 0..100 {
+        state = robot.cycle(&free).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(state.mode), Some(RobotMode::Fault), "freedrive with a wrong payload must not be entered");
+    let notices = robot.take_notices();
+    assert!(notices.iter().any(|n| n.contains("freedrive refused") && n.contains("payload")), "{notices:?}");
+}
+
+#[test]
+fn a_controller_of_another_generation_is_refused_by_name() {
+    let sim = start_sim("cb3", 1.2);
+    let err = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).err().expect("refused");
+    let text = err.to_string();
+    assert!(text.contains("expects controller version 5.x") && text.contains("3.15"), "{text}");
+    // The same controller with the right model connects at its own 125 Hz.
+    let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::Cb3, 125.0)).expect("connect at 125 Hz");
+    let a = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
+    let b = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
+    let dt = b.controller_time_s - a.controller_time_s;
+    assert!((dt - 0.008).abs() < 1e-6, "controller clock step {dt} s, expected 8 ms");
+}

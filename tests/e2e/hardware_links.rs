@@ -1,0 +1,110 @@
+//! The simulated workcell over the real drivers: device-io talks RTDE to `glide-ur-sim` (our
+//! URScript program's behaviour, with its own watchdog) and the framed serial protocol to
+//! `glide-wearable-sim` on a pseudo-terminal. These tests break those links and check what the
+//! robot does: the program stops the arm when device-io dies and the restart resumes from the
+//! measured state; a lost wearable means FDCM; an unreachable controller or a missing serial
+//! port is named and nothing moves.
+
+use std::time::Duration;
+
+use glide_e2e::pipeline::Pipeline;
+use glide_e2e::{bin, config_with, run_to_end, serial, unique_instance};
+use ipc_types::{RobotMode, StageId, monotonic_now_ns};
+
+const LONG: Duration = Duration::from_secs(60);
+
+fn send(pid: u32, signal: i32) {
+    // SAFETY: kill(2) on a pid of this test's own pipeline.
+    let rc = unsafe { libc::kill(pid as i32, signal) };
+    assert_eq!(rc, 0, "kill({pid}, {signal})");
+}
+
+fn sim_pid(p: &Pipeline, name: &str) -> u32 {
+    let text = std::fs::read_to_string(p.dir.path().join("pids").join(format!("{name}.pid"))).unwrap_or_else(|e| panic!("{name}.pid: {e}\n{}", p.console()));
+    text.trim().parse().unwrap_or_else(|e| panic!("{name}.pid holds '{text}': {e}"))
+}
+
+fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+#[test]
+fn a_killed_device_io_is_stopped_by_the_program_and_its_restart_resumes_without_a_jump() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-rtde-kill");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    p.watch_for(Duration::from_millis(500));
+    let last_before = *p.robot.last().expect("robot states");
+    assert_eq!(last_before.mode, Some(RobotMode::Running), "moving before the fault");
+    let device_io = p.pid(StageId::DeviceIo).expect("device-io pid");
+    let fault_ns = monotonic_now_ns();
+    send(device_io, libc::SIGKILL);
+
+    // Nobody feeds the program's counter now: the controller's own watchdog stops the arm.
+    let sim_log = p.dir.path().join("ur-sim.log");
+    p.wait_until("the program's watchdog stopping the arm", LONG, |_| std::fs::read_to_string(&sim_log).is_ok_and(|t| t.contains("Watchdog: counter unchanged")));
+
+    // The restarted device-io connects afresh, holds FDCM first, and moves again from where the
+    // arm stands: its first state is within the stopping distance of the last one before the
+    // kill (0.2 m/s at most for the 0.1 s watchdog plus a stop at 4 rad/s², with margin).
+    p.wait_until("device-io back", LONG, |p| p.robot.iter().any(|s| s.publish_ns > fault_ns));
+    let first_after = *p.robot.iter().find(|s| s.publish_ns > fault_ns).expect("a state after the restart");
+    assert_ne!(first_after.mode, Some(RobotMode::Running), "the restarted device-io must not start moving at once");
+    let jump = distance(first_after.tcp_in_base_m, last_before.tcp_in_base_m);
+    assert!(jump < 0.1, "the TCP is {jump:.3} m from where it was before the kill: a jump");
+    assert_ne!(p.pid(StageId::DeviceIo), Some(device_io), "device-io was restarted");
+    p.wait_released_and_moving(LONG, "device-io's restart over RTDE");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    // The new device-io re-armed the program and connected to the same controller.
+    assert!(run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.starts_with("connected to UR controller"))).count() >= 2, "two connections journaled");
+    assert!(run.events("device-io", "robot_link_lost").next().is_none(), "the killed device-io could not journal anything");
+}
+
+#[test]
+fn a_lost_wearable_link_means_fdcm_and_says_so() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-wearable-lost");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    let fault_ns = monotonic_now_ns();
+    send(sim_pid(&p, "wearable-sim"), libc::SIGKILL);
+    // The link times out after 0.3 s without state; the policy then holds the arm in freedrive.
+    p.wait_until("freedrive after the wearable went silent", LONG, |p| p.first_freedrive_after(fault_ns).is_some());
+    let freedrive = p.first_freedrive_after(fault_ns).expect("freedrive");
+    let after_s = (freedrive.publish_ns - fault_ns) as f64 / 1e9;
+    assert!(after_s < 3.0, "freedrive {after_s:.3} s after the wearable died (link timeout 0.3 s)");
+    // It stays there: nobody can warn the wearer.
+    p.watch_for(Duration::from_secs(1));
+    let later = monotonic_now_ns();
+    assert!(p.robot_between(freedrive.publish_ns, later).all(|s| s.mode != Some(RobotMode::Running)), "the arm ran again without the wearable");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    assert!(run.events("device-io", "wearable_link_lost").next().is_some(), "the loss is journaled");
+    let reason = ipc_types::fdcm_reason::WEARABLE_LINK_LOST;
+    assert!(run.events("device-io", "robot_action").any(|e| e["action"] == "freedrive" && e["reason"] == reason), "freedrive for the lost wearable is journaled with its reason");
+}
+
+#[test]
+fn an_unreachable_controller_and_a_missing_serial_port_are_named() {
+    let dir = tempfile::tempdir().expect("dir");
+    // A port nothing listens on: bind one, note it, close it.
+    let closed_port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
+    let ports = dir.path().join("ports.toml");
+    std::fs::write(&ports, format!("rtde = {closed_port}\nscript = {closed_port}\ndashboard = {closed_port}\n")).expect("ports file");
+    let config = config_with(dir.path(), &[]);
+    let config_s = config.display().to_string();
+    let ports_s = ports.display().to_string();
+    let out = run_to_end(&bin("glide-device-io"), &["--config", &config_s, "--instance", &unique_instance("e2e-unreachable"), "--ur-ports-file", &ports_s]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(&format!("127.0.0.1:{closed_port}")), "the address is named: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+
+    let in_process_robot = config_with(dir.path(), &[("driver = \"rtde\"", "driver = \"in-process\"")]);
+    let config_s = in_process_robot.display().to_string();
+    let out = run_to_end(&bin("glide-device-io"), &["--config", &config_s, "--instance", &unique_instance("e2e-noport"), "--wearable-port", "/dev/does-not-exist-rfcomm9"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("/dev/does-not-exist-rfcomm9"), "the port is named: {stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

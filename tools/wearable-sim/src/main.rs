@@ -1,0 +1,55 @@
+//! `glide-wearable-sim`: the simulated ArUcoGlide wearable on a pseudo-terminal. The PC side
+//! opens `--link PATH` as it would `/dev/rfcomm0`. Exits cleanly on SIGTERM or SIGINT, removing
+//! the symlink.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use clap::Parser;
+use glide_wearable_link::protocol::FIRMWARE_VERSION;
+use glide_wearable_sim::{SimOptions, run};
+
+static STOP: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_: libc::c_int) {
+    STOP.store(true, Ordering::Relaxed);
+}
+
+fn parse_u32(s: &str) -> Result<u32, String> {
+    let r = match s.strip_prefix("0x").or_else(|| s.strip_prefix("0X")) {
+        Some(h) => u32::from_str_radix(h, 16),
+        None => s.parse(),
+    };
+    r.map_err(|e| format!("{s}: {e}"))
+}
+
+/// The simulated ArUcoGlide wearable on a pseudo-terminal.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    /// Symlink to create to the pty slave (the PC opens this path).
+    #[arg(long)]
+    link: PathBuf,
+    /// Firmware version to report (decimal or 0x-hex).
+    #[arg(long, default_value_t = FIRMWARE_VERSION, value_parser = parse_u32)]
+    firmware_version: u32,
+    /// Inject a burst of random bytes into the output every this many seconds.
+    #[arg(long)]
+    garbage_every_s: Option<f64>,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
+    unsafe {
+        libc::signal(libc::SIGTERM, handler);
+        libc::signal(libc::SIGINT, handler);
+    }
+    let opts = SimOptions {
+        link: args.link,
+        firmware_version: args.firmware_version,
+        garbage_every_s: args.garbage_every_s,
+    };
+    run(&opts, &STOP)
+}
