@@ -20,11 +20,16 @@ pub enum DriverError {
     },
 }
 
-/// The robot, one controller cycle at a time.
+/// The robot, one controller cycle at a time: first the measured state, then this cycle's
+/// action, decided from commands as fresh as that state (the way a real controller takes
+/// them: it sends its state, then waits for the command of the cycle).
 pub trait RobotDriver {
-    /// Applies `action` for one cycle and returns the measured state (stamp left to the
-    /// caller).
-    fn cycle(&mut self, action: &RobotAction) -> Result<RobotState, DriverError>;
+    /// The controller's measured state of this cycle (stamp left to the caller); a self-paced
+    /// driver waits for it.
+    fn read_state(&mut self) -> Result<RobotState, DriverError>;
+
+    /// Sends this cycle's action.
+    fn command(&mut self, action: &RobotAction) -> Result<(), DriverError>;
 
     /// The controller's cycle, seconds (2 ms e-Series, 8 ms CB3).
     fn period_s(&self) -> f64;

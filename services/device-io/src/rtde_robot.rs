@@ -104,6 +104,8 @@ struct Session {
     freedrive_failed: bool,
     /// Sending the stop command until the program, stopped by its own watchdog, re-arms.
     rearming: bool,
+    /// This cycle's state package, read by `read_state` and acted on by `command`.
+    last: Option<DataPackage>,
 }
 
 fn lost(why: impl std::fmt::Display) -> DriverError {
@@ -142,7 +144,7 @@ impl RtdeUr10 {
         let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
         upload(s.script, s.connect_timeout)?;
         client.start().map_err(lost)?;
-        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false };
+        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, last: None };
         // Arm the program: the stop command with an advancing counter, until it reports stopped.
         let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
         loop {
@@ -221,19 +223,55 @@ fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError
 }
 
 impl RobotDriver for RtdeUr10 {
-    fn cycle(&mut self, action: &RobotAction) -> Result<RobotState, DriverError> {
-        let Some(mut session) = self.session.take() else {
+    fn read_state(&mut self) -> Result<RobotState, DriverError> {
+        let Some(session) = self.session.as_mut() else {
             return Err(lost("not connected"));
         };
         // The newest state: after a stall (a stopped or starved device-io) the socket holds
         // old packages, and acting on those would be acting on the past.
-        let package = session.client.receive_latest(self.settings.receive_timeout).map_err(lost)?;
+        let package = match session.client.receive_latest(self.settings.receive_timeout) {
+            Ok(p) => p,
+            Err(e) => {
+                self.session = None;
+                return Err(lost(e));
+            }
+        };
         for m in session.client.take_messages() {
             self.notices.push(format!("controller: {} ({})", m.text, m.source));
         }
         let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
         let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING) && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL);
+        let mode = if !controller_ok || (session.freedrive_failed && program_state != program::STATE_WATCHDOG_STOP) {
+            RobotMode::Fault
+        } else {
+            match program_state {
+                program::STATE_SPEEDJ => RobotMode::Running,
+                program::STATE_FREEDRIVE => RobotMode::Freedrive,
+                program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
+                _ => RobotMode::Fault,
+            }
+        };
+        let state = robot_state(&package, mode);
+        session.last = Some(package);
+        match state {
+            Ok(state) => Ok(state),
+            Err(e) => {
+                self.session = None;
+                Err(lost(e))
+            }
+        }
+    }
 
+    fn command(&mut self, action: &RobotAction) -> Result<(), DriverError> {
+        let Some(mut session) = self.session.take() else {
+            return Err(lost("not connected"));
+        };
+        let Some(package) = session.last.take() else {
+            // Nothing measured this cycle: say nothing new; the program's watchdog holds.
+            self.session = Some(session);
+            return Ok(());
+        };
+        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
         // A program whose own watchdog stopped the arm (this process was stopped or starved)
         // moves again only after the stop command with a live counter: re-arm first, whatever
         // is asked, so every re-engagement starts from a standstill.
@@ -243,10 +281,9 @@ impl RobotDriver for RtdeUr10 {
                 session.rearming = true;
             }
             session.freedrive_asked = None;
-            let state = robot_state(&package, if controller_ok { RobotMode::Stopped } else { RobotMode::Fault }).map_err(lost)?;
             session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
             self.session = Some(session);
-            return Ok(state);
+            return Ok(());
         }
         session.rearming = false;
         let (command, qd, accel) = match action {
@@ -275,20 +312,9 @@ impl RobotDriver for RtdeUr10 {
                 (program::CMD_STOP, [0.0; 6], 0.0)
             }
         };
-        let mode = if !controller_ok || session.freedrive_failed {
-            RobotMode::Fault
-        } else {
-            match program_state {
-                program::STATE_SPEEDJ => RobotMode::Running,
-                program::STATE_FREEDRIVE => RobotMode::Freedrive,
-                program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
-                _ => RobotMode::Fault,
-            }
-        };
-        let state = robot_state(&package, mode).map_err(lost)?;
         session.send(command, &qd, accel)?;
         self.session = Some(session);
-        Ok(state)
+        Ok(())
     }
 
     fn period_s(&self) -> f64 {

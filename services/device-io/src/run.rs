@@ -138,6 +138,22 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         if stage.poll_stop() == Flow::Stop {
             break;
         }
+        // The controller's state first (a real controller's clock: it waits here), then the
+        // newest inputs, so this cycle's action is decided from commands as fresh as can be.
+        let measured = robot.read_state();
+        for notice in robot.take_notices() {
+            println!("glide-device-io: robot: {notice}");
+            journal.event("robot_notice", &[("text", notice.into())]);
+        }
+        let mut state = match measured {
+            Ok(state) => state,
+            Err(e) => {
+                // The program's watchdog stops the arm; the watchdog restarts this stage, which
+                // connects afresh.
+                journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+                return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
+            }
+        };
         take_newest(&command_sub, &mut command);
         take_newest(&override_sub, &mut override_);
         take_newest(&wearable_cmd_sub, &mut wearable_cmd);
@@ -162,27 +178,18 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         }
         summary.freedrive_cycles += u64::from(freedrive);
 
-        let cycled = robot.cycle(&action);
-        for notice in robot.take_notices() {
-            println!("glide-device-io: robot: {notice}");
-            journal.event("robot_notice", &[("text", notice.into())]);
+        if let Err(e) = robot.command(&action) {
+            journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+            return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
         }
-        let mut state = match cycled {
-            Ok(state) => state,
-            Err(e) => {
-                // The program's watchdog stops the arm; the watchdog restarts this stage, which
-                // connects afresh.
-                journal.event("robot_link_lost", &[("why", e.to_string().into())]);
-                return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
-            }
-        };
         seq += 1;
         state.stamp = Stamp {
             seq,
             origin_seq: command.map_or(0, |c| c.stamp.origin_seq),
             origin_capture_ns: command.map_or(0, |c| c.stamp.origin_capture_ns),
             input_publish_ns: command.map_or(0, |c| c.stamp.publish_ns),
-            // Taken when this cycle read its inputs, before the guard and the driver.
+            // Taken when this cycle read its inputs, before the guard and the driver; published
+            // once the command has left for the controller.
             input_received_ns: now,
             publish_ns: monotonic_now_ns(),
         };

@@ -66,9 +66,12 @@ impl SimUr10 {
 }
 
 impl RobotDriver for SimUr10 {
-    fn cycle(&mut self, action: &RobotAction) -> Result<RobotState, DriverError> {
-        self.step(action, self.period_s);
+    fn read_state(&mut self) -> Result<RobotState, DriverError> {
         Ok(self.state())
+    }
+    fn command(&mut self, action: &RobotAction) -> Result<(), DriverError> {
+        self.step(action, self.period_s);
+        Ok(())
     }
     fn period_s(&self) -> f64 {
         self.period_s

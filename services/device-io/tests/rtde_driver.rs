@@ -76,18 +76,25 @@ fn settings(sim: &Sim, model: RobotModel, rate_hz: f64) -> RtdeSettings {
     }
 }
 
+/// One controller cycle as device-io runs it: the measured state, then the action.
+fn cycle(robot: &mut RtdeUr10, action: &RobotAction) -> Result<ipc_types::RobotState, glide_device_io::driver::DriverError> {
+    let state = robot.read_state()?;
+    robot.command(action)?;
+    Ok(state)
+}
+
 #[test]
 fn joint_speeds_move_the_arm_and_freedrive_needs_the_right_payload() {
     let sim = start_sim("e-series", 1.2);
     let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).expect("connect");
     let notices = robot.take_notices();
     assert!(notices.iter().any(|n| n.starts_with("connected to UR controller 5.")), "{notices:?}");
-    let first = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
+    let first = cycle(&mut robot, &RobotAction::Stop { reason: 0 }).expect("cycle");
     assert_eq!(RobotMode::from_u32(first.mode), Some(RobotMode::Stopped));
     let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 2.0 };
     let mut last = first;
     for _ in 0..250 {
-        last = robot.cycle(&go).expect("cycle");
+        last = cycle(&mut robot, &go).expect("cycle");
     }
     assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
     assert!((last.qd_rad_s[0] - 0.2).abs() < 1e-6, "base joint at {} rad/s", last.qd_rad_s[0]);
@@ -96,7 +103,7 @@ fn joint_speeds_move_the_arm_and_freedrive_needs_the_right_payload() {
     let free = RobotAction::Freedrive { reason: 1 };
     let mut mode = None;
     for _ in 0..500 {
-        mode = RobotMode::from_u32(robot.cycle(&free).expect("cycle").mode);
+        mode = RobotMode::from_u32(cycle(&mut robot, &free).expect("cycle").mode);
         if mode == Some(RobotMode::Freedrive) {
             break;
         }
@@ -107,9 +114,9 @@ fn joint_speeds_move_the_arm_and_freedrive_needs_the_right_payload() {
     let wrong = start_sim("e-series", 0.0);
     let mut robot = RtdeUr10::connect(settings(&wrong, RobotModel::ESeries, 500.0)).expect("connect");
     let _ = robot.take_notices();
-    let mut state = robot.cycle(&free).expect("cycle");
+    let mut state = cycle(&mut robot, &free).expect("cycle");
     for _ in 0..100 {
-        state = robot.cycle(&free).expect("cycle");
+        state = cycle(&mut robot, &free).expect("cycle");
     }
     assert_eq!(RobotMode::from_u32(state.mode), Some(RobotMode::Fault), "freedrive with a wrong payload must not be entered");
     let notices = robot.take_notices();
@@ -124,8 +131,8 @@ fn a_controller_of_another_generation_is_refused_by_name() {
     assert!(text.contains("expects controller version 5.x") && text.contains("3.15"), "{text}");
     // The same controller with the right model connects at its own 125 Hz.
     let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::Cb3, 125.0)).expect("connect at 125 Hz");
-    let a = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
-    let b = robot.cycle(&RobotAction::Stop { reason: 0 }).expect("cycle");
+    let a = cycle(&mut robot, &RobotAction::Stop { reason: 0 }).expect("cycle");
+    let b = cycle(&mut robot, &RobotAction::Stop { reason: 0 }).expect("cycle");
     let dt = b.controller_time_s - a.controller_time_s;
     assert!((dt - 0.008).abs() < 1e-6, "controller clock step {dt} s, expected 8 ms");
 }
