@@ -27,8 +27,6 @@ pub struct DeviceIoSummary {
     pub cycles: u64,
     /// Cycles in which the robot was held in freedrive.
     pub freedrive_cycles: u64,
-    /// Times the robot link was lost.
-    pub robot_link_losses: u64,
 }
 
 /// Where the hardware is when the command line says otherwise than the config (the simulated

@@ -535,8 +535,6 @@ pub struct RtdeConfig {
     pub connect_timeout_s: f64,
     /// No state package for this long is a lost link, seconds.
     pub receive_timeout_s: f64,
-    /// Wait between reconnect attempts, seconds.
-    pub reconnect_period_s: f64,
     /// The payload the controller must report before freedrive, kg.
     pub payload_kg: f64,
     /// Tolerance on the payload, kg.
@@ -920,7 +918,6 @@ impl WorkcellConfig {
         // device-io means FDCM downstream, and the program's own 0.1 s watchdog stops the arm)
         // but a controller silent for a second is gone.
         self.check_range("robot.rtde.receive_timeout_s", rt.receive_timeout_s, 2.0 * cycle, 1.0, "two controller cycles")?;
-        self.check_range("robot.rtde.reconnect_period_s", rt.reconnect_period_s, 0.05, 10.0, "0.05 s")?;
         if !(rt.payload_kg.is_finite() && (0.0..=12.5).contains(&rt.payload_kg)) {
             return Err(self.invalid("robot.rtde.payload_kg", rt.payload_kg, "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)"));
         }
