@@ -414,9 +414,10 @@ impl RobotMode {
 /// The measured robot state, at the controller's rate.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("glide::RobotState/v1")]
+#[type_name("glide::RobotState/v2")]
 pub struct RobotState {
-    /// No origin frame; `publish_ns` is when device-io received it from the controller.
+    /// Origin: the frame behind the newest command device-io acted on this cycle;
+    /// `input_received_ns` is when it took that command, `publish_ns` when this state went out.
     pub stamp: Stamp,
     /// A [`RobotMode`] wire value.
     pub mode: u32,
@@ -434,6 +435,10 @@ pub struct RobotState {
     pub tcp_rotation_base: [f64; 3],
     /// TCP linear velocity in the base frame, m/s.
     pub tcp_velocity_base_m_s: [f64; 3],
+    /// Monotonic time the first command derived from frame `stamp.origin_seq` left device-io
+    /// for the controller, ns (0: none has). Commands go out the moment they arrive, between
+    /// controller cycles, so this is earlier than `stamp.publish_ns`.
+    pub origin_command_sent_ns: u64,
 }
 
 /// The supervisor's command to the wearable.
@@ -518,7 +523,7 @@ pub struct Override {
 /// A stage's health report, published with each heartbeat notification.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
-#[type_name("glide::Heartbeat/v1")]
+#[type_name("glide::Heartbeat/v2")]
 pub struct Heartbeat {
     /// `seq` counts heartbeats; no origin frame.
     pub stamp: Stamp,
@@ -534,6 +539,9 @@ pub struct Heartbeat {
     pub succeeded: u64,
     /// Heap allocations since start (0 when the stage does not count them).
     pub allocations: u64,
+    /// Samples loaned from iceoryx2 since start; iceoryx2 0.10 allocates once per loan, so
+    /// `allocations - loans` is what the stage's own code allocated.
+    pub loans: u64,
 }
 
 /// A stage's state as the watchdog sees it.
@@ -632,11 +640,11 @@ mod tests {
         assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 17 * 8);
         assert_eq!(size_of::<SafetyState>(), 48 + 16 + 7 * 8);
         assert_eq!(size_of::<RobotCommand>(), 48 + 8 + 8 * 8);
-        assert_eq!(size_of::<RobotState>(), 48 + 16 + 21 * 8);
+        assert_eq!(size_of::<RobotState>(), 48 + 16 + 22 * 8);
         assert_eq!(size_of::<WearableCommand>(), 48 + 16 + 8);
         assert_eq!(size_of::<WearableState>(), 48 + 16 + 16);
         assert_eq!(size_of::<Override>(), 48 + 24);
-        assert_eq!(size_of::<Heartbeat>(), 48 + 40);
+        assert_eq!(size_of::<Heartbeat>(), 48 + 48);
         assert_eq!(size_of::<StageStatus>(), 48);
         assert_eq!(size_of::<PipelineStatus>(), 48 + 8 + 72 + 5 * 48);
         assert_eq!(crate::CONTRACT_VERSION, 1);

@@ -53,14 +53,49 @@ fn the_probe_says_when_no_pipeline_runs() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("'bad name'"));
 }
 
-#[test]
-#[ignore = "issue 5, open: every stage still allocates in steady state (measured 90 to 2200 allocations/s); this test is the target"]
-fn every_stage_allocates_nothing_once_warmed_up() {
-    let _serial = serial();
-    let instance = unique_instance("probe-alloc");
+/// The probe's report over 6 s of a warmed-up no-person pipeline, and the finished run.
+fn allocations_in_steady_state(name: &str) -> (serde_json::Value, glide_e2e::pipeline::Finished) {
+    let instance = unique_instance(name);
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     p.watch_for(Duration::from_secs(3));
     let report = probe(&instance, "6");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    (report, run)
+}
+
+/// Allocations a journal line may cost (building its fields and the JSON line): a journal
+/// event is a state change, not a message, and the only thing a stage's own code may allocate
+/// for once warmed up.
+const ALLOCATIONS_PER_JOURNAL_EVENT: u64 = 40;
+
+#[test]
+fn no_stage_allocates_per_message_once_warmed_up() {
+    let _serial = serial();
+    let (report, run) = allocations_in_steady_state("probe-alloc");
+    let rates = report["allocations_per_s"].as_array().expect("allocations_per_s");
+    assert_eq!(rates.len(), 6, "every stage and the watchdog: {rates:?}");
+    let mut allocating = Vec::new();
+    for r in rates {
+        let stage = r["stage"].as_str().unwrap_or("?");
+        let all = r["per_s"].as_f64().unwrap_or_else(|| panic!("no allocation count from {stage}: {r}"));
+        let own = r["own_count"].as_u64().unwrap_or_else(|| panic!("no own allocation count from {stage}: {r}"));
+        let (from, to) = (r["from_ns"].as_u64().unwrap_or(0), r["to_ns"].as_u64().unwrap_or(0));
+        assert!(to > from + 4_000_000_000, "{stage}: a window of at least 4 s expected: {r}");
+        let journaled = run.events_of(stage).filter(|e| e["t_ns"].as_u64().is_some_and(|t| t > from && t <= to)).count() as u64;
+        println!("{stage}: {all:.1} allocations/s, own {own} in {:.1} s, {journaled} journal events meanwhile", (to - from) as f64 / 1e9);
+        if own > journaled * ALLOCATIONS_PER_JOURNAL_EVENT {
+            allocating.push(format!("{stage}: {own} own allocations in {:.1} s with {journaled} journal events", (to - from) as f64 / 1e9));
+        }
+    }
+    assert!(allocating.is_empty(), "allocating in steady state beyond iceoryx2's one per loan and the journal: {allocating:?}");
+}
+
+#[test]
+#[ignore = "issue 5, open: iceoryx2 0.10 allocates once per loaned sample (eclipse-iceoryx/iceoryx2#101), so every publishing stage allocates per message; this test is the target"]
+fn every_stage_allocates_nothing_once_warmed_up() {
+    let _serial = serial();
+    let (report, _) = allocations_in_steady_state("probe-alloc-all");
     let rates = report["allocations_per_s"].as_array().expect("allocations_per_s");
     let mut allocating = Vec::new();
     for r in rates {
@@ -71,7 +106,5 @@ fn every_stage_allocates_nothing_once_warmed_up() {
             allocating.push(format!("{stage} {per_s:.1}/s"));
         }
     }
-    let run = p.stop();
-    assert_eq!(run.code, Some(0), "{}", run.output);
     assert!(allocating.is_empty(), "allocating in steady state: {allocating:?}");
 }

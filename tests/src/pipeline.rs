@@ -94,6 +94,11 @@ impl Finished {
     pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
         self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
     }
+
+    /// Every journal entry of `stage`.
+    pub fn events_of<'a>(&'a self, stage: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+        self.journal.iter().filter(move |e| e["stage"] == stage)
+    }
 }
 
 impl Pipeline {

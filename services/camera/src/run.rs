@@ -7,7 +7,7 @@ use std::time::Duration;
 use iceoryx2::prelude::AllocationStrategy;
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
-use glide_runtime::stage::open_frames_service;
+use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
 use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
@@ -92,7 +92,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
             }
         }
         let mut sample = match publisher.loan_slice_uninit(frame_bytes) {
-            Ok(s) => s,
+            Ok(s) => {
+                glide_runtime::alloc_count::note_loan();
+                s
+            }
             Err(e) => {
                 counters.dropped += 1;
                 // No heartbeat: a camera that publishes nothing is not healthy.
@@ -150,9 +153,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         }
         if let Some(mut truth) = truth {
             truth.stamp = Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: monotonic_now_ns(), ..Stamp::default() };
-            if let Ok(s) = truth_publisher.loan_uninit() {
-                let _ = s.write_payload(truth).send();
-            }
+            publish(&truth_publisher, truth);
         }
         let _ = wakeup.notify();
         stage.beat(counters);

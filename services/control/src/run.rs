@@ -1,4 +1,4 @@
-//! The control loop, woken by every robot state: judge the newest safety state, then either
+//! The control loop, woken by every robot state and by every new safety verdict: judge the newest safety state, then either
 //! freedrive (FDCM, with the supervisor's reasons, or because the safety state is missing,
 //! stale or malformed) or the APF velocity for the task's current goal, turned into joint
 //! speeds through the UR10's damped inverse Jacobian with the tool orientation held, and
@@ -7,13 +7,12 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use glide_runtime::config::{RobotModel, WorkcellConfig};
 use glide_runtime::journal::Journal;
-use glide_runtime::stage::take_newest;
-use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use glide_runtime::stage::{publish, take_newest};
+use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, Ur10, limit_joint_speeds};
 use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyMode, SafetyState, Stamp, StageId, fdcm_reason, monotonic_now_ns};
 
@@ -103,12 +102,10 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
     let safety_sub = stage.subscriber::<SafetyState>(&names.safety())?;
     let command_pub = stage.publisher::<RobotCommand>(&names.robot_cmd())?;
+    let command_wakeup = stage.wakeup_notifier(&names.robot_cmd())?;
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let _robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
-    let _tick = waitset
-        .attach_interval(Duration::from_secs_f64(config.stages.control.heartbeat_period_s))
-        .map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
+    let safety_listener = stage.wakeup_listener(&names.safety())?;
+    let beat_period = Duration::from_secs_f64(config.stages.control.heartbeat_period_s);
     println!(
         "glide-control: {} + {} -> {} ({} waypoints, TCP limit {} m/s)",
         names.robot_state(),
@@ -129,30 +126,42 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let mut summary = ControlSummary::default();
     let mut counters = HealthCounters::default();
     let mut last_robot_seq = 0u64;
+    let mut last_verdict: Option<(u64, u8, u32)> = None;
     let mut seq = 0u64;
     let mut last_beat_ns = 0u64;
     let beat_ns = (config.stages.control.heartbeat_period_s * 1e9) as u64;
     loop {
-        if stage.wait_for_events(&waitset, &[&robot_listener])? == Flow::Stop {
+        if stage.wait_for_events(&[&robot_listener, &safety_listener], beat_period)? == Flow::Stop {
             break;
         }
         take_newest(&robot_sub, &mut robot);
         take_newest(&safety_sub, &mut safety);
         let now = monotonic_now_ns();
-        stage.injected_delay();
         if now.saturating_sub(last_beat_ns) >= beat_ns / 2 {
             stage.beat(counters);
             last_beat_ns = now;
         }
-        // One command per new robot state: the robot's clock paces the controller.
-        let Some(r) = robot.filter(|r| r.stamp.seq != last_robot_seq) else { continue };
-        last_robot_seq = r.stamp.seq;
-
-        let tcp = Vector3::from(r.tcp_in_base_m);
-        if let Some(prev) = last_tcp {
-            summary.tcp_path_m += (tcp - prev).norm();
+        // A command per new robot state (the robot's clock paces the controller), and one as
+        // soon as the safety verdict changes (a new frame, FDCM raised or lifted), so a
+        // frame's consequence does not wait for the robot's next cycle. The supervisor also
+        // publishes on every robot state; those repeat the verdict and wake nothing here.
+        let verdict = safety.map(|s| (s.stamp.origin_seq, s.fdcm, s.fdcm_reason));
+        let new_robot = robot.is_some_and(|r| r.stamp.seq != last_robot_seq);
+        if !new_robot && verdict == last_verdict {
+            continue;
         }
-        last_tcp = Some(tcp);
+        let Some(r) = robot else { continue };
+        last_verdict = verdict;
+        stage.injected_delay();
+        if new_robot {
+            last_robot_seq = r.stamp.seq;
+            let tcp = Vector3::from(r.tcp_in_base_m);
+            if let Some(prev) = last_tcp {
+                summary.tcp_path_m += (tcp - prev).norm();
+            }
+            last_tcp = Some(tcp);
+        }
+        let tcp = Vector3::from(r.tcp_in_base_m);
 
         let mut case = None;
         let reason = if !robot_state_ok(&r, now, max_robot_age_ns) {
@@ -224,9 +233,8 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
             joint_accel_rad_s2: JOINT_ACCEL_RAD_S2,
             valid_until_ns: publish_ns + valid_ns,
         };
-        if let Ok(sample) = command_pub.loan_uninit() {
-            let _ = sample.write_payload(command).send();
-        }
+        publish(&command_pub, command);
+        let _ = command_wakeup.notify();
         summary.commands += 1;
         summary.freedrive += u64::from(kind == RobotCommandKind::Freedrive);
         summary.cycles = task.cycles_completed();

@@ -5,13 +5,12 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 use opencv::core::Mat;
 use opencv::imgproc;
 
 use glide_runtime::config::WorkcellConfig;
-use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_frames_service};
-use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_frames_service, publish};
+use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::{CameraIntrinsics, Extrinsics, mats};
 use ipc_types::{HandObservation, ObservationStatus, PixelFormat, Stamp, StageId, monotonic_now_ns};
 
@@ -56,15 +55,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     let hand_wakeup = stage.wakeup_notifier(&names.hand())?;
     let frames_listener = stage.wakeup_listener(&names.frames())?;
 
-    let waitset = WaitSetBuilder::new()
-        .create::<Ipc>()
-        .map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let _frame_guard = waitset
-        .attach_notification(&frames_listener)
-        .map_err(|e| Fatal::runtime(format!("attach frame listener: {e:?}")))?;
-    let _tick_guard = waitset
-        .attach_interval(Duration::from_secs_f64(config.stages.detector.heartbeat_period_s))
-        .map_err(|e| Fatal::runtime(format!("attach heartbeat interval: {e:?}")))?;
+    let beat_period = Duration::from_secs_f64(config.stages.detector.heartbeat_period_s);
 
     println!(
         "glide-detector: {} -> {} (marker {} of {}, {} m, corners {:?})",
@@ -82,7 +73,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     let mut seq: u64 = 0;
     let mut logged_rejections = 0u32;
     while max_frames.is_none_or(|m| summary.frames < m) {
-        if stage.wait_for_events(&waitset, &[&frames_listener])? == Flow::Stop {
+        if stage.wait_for_events(&[&frames_listener], beat_period)? == Flow::Stop {
             break;
         }
 
@@ -147,9 +138,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                 input_received_ns: received_ns,
                 publish_ns: monotonic_now_ns(),
             };
-            if let Ok(s) = hand_publisher.loan_uninit() {
-                let _ = s.write_payload(observation).send();
-            }
+            publish(&hand_publisher, observation);
             let _ = hand_wakeup.notify();
             summary.frames += 1;
             counters.processed += 1;
@@ -160,7 +149,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
             counters.dropped = summary.dropped;
             stage.beat(counters);
         } else {
-            // Woken by the heartbeat interval (or with no frame waiting): still alive.
+            // No frame within the heartbeat period (or none waiting): still alive.
             stage.beat(counters);
         }
     }

@@ -21,14 +21,15 @@ pub enum DriverError {
 }
 
 /// The robot, one controller cycle at a time: first the measured state, then this cycle's
-/// action, decided from commands as fresh as that state (the way a real controller takes
-/// them: it sends its state, then waits for the command of the cycle).
+/// action, decided from commands as fresh as that state; and a new command as soon as it
+/// comes, between cycles, so it makes the controller's next cycle.
 pub trait RobotDriver {
     /// The controller's measured state of this cycle (stamp left to the caller); a self-paced
     /// driver waits for it.
     fn read_state(&mut self) -> Result<RobotState, DriverError>;
 
-    /// Sends this cycle's action.
+    /// Sends an action: this cycle's, or a newer one between cycles (acting on the newest
+    /// measured state).
     fn command(&mut self, action: &RobotAction) -> Result<(), DriverError>;
 
     /// The controller's cycle, seconds (2 ms e-Series, 8 ms CB3).
@@ -37,6 +38,12 @@ pub trait RobotDriver {
     /// True when `cycle` itself waits for the controller's clock (a real RTDE link);
     /// otherwise the stage paces the loop.
     fn self_paced(&self) -> bool;
+
+    /// A descriptor that turns readable when the controller's next state arrives (a
+    /// self-paced driver's socket), so device-io can wait for it and for new commands at once.
+    fn ready_fd(&self) -> Option<std::os::fd::RawFd> {
+        None
+    }
 
     /// What the controller said and what the driver decided since the last call, for the
     /// journal.

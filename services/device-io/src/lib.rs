@@ -1,9 +1,11 @@
 //! The device-I/O stage: the only stage that touches hardware.
 //!
-//! Every controller cycle it takes the newest robot command and the watchdog's override,
-//! decides what the robot may do ([`guard`]: a missing, expired, malformed or overridden
+//! Every controller cycle it reads the controller's state, takes the newest robot command and
+//! the watchdog's override, decides what the robot may do ([`guard`]: a missing, expired, malformed or overridden
 //! command means FDCM), drives the robot and the wearable through their driver interfaces
-//! ([`driver`]), and publishes the measured robot and wearable state. The real drivers are the
+//! ([`driver`]), and publishes the measured robot and wearable state. Between cycles it waits on
+//! the controller's socket and on control's command event at once, and sends a new command the
+//! moment it comes, so it makes the controller's next cycle. The real drivers are the
 //! UR10 over RTDE with our URScript program ([`rtde_robot`]) and the wearable's framed serial
 //! link ([`serial_wearable`]); the simulated workcell runs them against `glide-ur-sim` and
 //! `glide-wearable-sim`. The in-process simulations ([`sim_robot`], [`sim_wearable`]) remain

@@ -13,6 +13,7 @@
 
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
+use std::os::fd::RawFd;
 use std::time::{Duration, Instant};
 
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
@@ -32,6 +33,9 @@ const PROGRAM_START_TIMEOUT_S: f64 = 3.0;
 /// How long a commanded freedrive may go unconfirmed by the program before the driver gives up
 /// on it and stops the arm instead, seconds.
 const FREEDRIVE_CONFIRM_S: f64 = 0.5;
+/// Controller cycles a state package stays fresh enough to act on: a command between cycles
+/// acts on the newest state, never on one the controller has moved on from for long.
+const STATE_FRESH_CYCLES: f64 = 2.5;
 /// UR's robot mode RUNNING and safety mode NORMAL.
 const UR_ROBOT_MODE_RUNNING: i32 = 7;
 const UR_SAFETY_MODE_NORMAL: i32 = 1;
@@ -104,8 +108,11 @@ struct Session {
     freedrive_failed: bool,
     /// Sending the stop command until the program, stopped by its own watchdog, re-arms.
     rearming: bool,
-    /// This cycle's state package, read by `read_state` and acted on by `command`.
-    last: Option<DataPackage>,
+    /// The newest state package, read by `read_state` into this kept buffer (no allocation
+    /// per cycle); `command` acts on it (every cycle, and for each new command in between).
+    latest: DataPackage,
+    /// When `latest` came (None: nothing since connecting).
+    latest_at: Option<Instant>,
 }
 
 fn lost(why: impl std::fmt::Display) -> DriverError {
@@ -144,7 +151,7 @@ impl RtdeUr10 {
         let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
         upload(s.script, s.connect_timeout)?;
         client.start().map_err(lost)?;
-        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, last: None };
+        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, latest: DataPackage { recipe_id: 0, names: Vec::new().into(), values: Vec::new() }, latest_at: None };
         // Arm the program: the stop command with an advancing counter, until it reports stopped.
         let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
         loop {
@@ -229,13 +236,12 @@ impl RobotDriver for RtdeUr10 {
         };
         // The newest state: after a stall (a stopped or starved device-io) the socket holds
         // old packages, and acting on those would be acting on the past.
-        let package = match session.client.receive_latest(self.settings.receive_timeout) {
-            Ok(p) => p,
-            Err(e) => {
-                self.session = None;
-                return Err(lost(e));
-            }
-        };
+        if let Err(e) = session.client.receive_latest_into(self.settings.receive_timeout, &mut session.latest) {
+            self.session = None;
+            return Err(lost(e));
+        }
+        session.latest_at = Some(Instant::now());
+        let package = &session.latest;
         for m in session.client.take_messages() {
             self.notices.push(format!("controller: {} ({})", m.text, m.source));
         }
@@ -251,8 +257,7 @@ impl RobotDriver for RtdeUr10 {
                 _ => RobotMode::Fault,
             }
         };
-        let state = robot_state(&package, mode);
-        session.last = Some(package);
+        let state = robot_state(package, mode);
         match state {
             Ok(state) => Ok(state),
             Err(e) => {
@@ -266,12 +271,16 @@ impl RobotDriver for RtdeUr10 {
         let Some(mut session) = self.session.take() else {
             return Err(lost("not connected"));
         };
-        let Some(package) = session.last.take() else {
-            // Nothing measured this cycle: say nothing new; the program's watchdog holds.
+        // Only while the controller is heard: without a fresh state say nothing new (the
+        // counter stops, so the program's own watchdog stops the arm).
+        let fresh = session.latest_at.is_some_and(|at| at.elapsed().as_secs_f64() <= STATE_FRESH_CYCLES / self.settings.rate_hz);
+        if !fresh {
             self.session = Some(session);
             return Ok(());
-        };
+        }
+        let package = &session.latest;
         let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_and_tcp_match(package));
         // A program whose own watchdog stopped the arm (this process was stopped or starved)
         // moves again only after the stop command with a live counter: re-arm first, whatever
         // is asked, so every re-engagement starts from a standstill.
@@ -294,8 +303,8 @@ impl RobotDriver for RtdeUr10 {
             }
             RobotAction::Freedrive { .. } => {
                 let since = *session.freedrive_asked.get_or_insert_with(Instant::now);
-                if !session.freedrive_failed {
-                    if let Err(why) = self.payload_and_tcp_match(&package) {
+                if let Some(check) = payload_check {
+                    if let Err(why) = check {
                         session.freedrive_failed = true;
                         self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
                     } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > FREEDRIVE_CONFIRM_S {
@@ -323,6 +332,10 @@ impl RobotDriver for RtdeUr10 {
 
     fn self_paced(&self) -> bool {
         true
+    }
+
+    fn ready_fd(&self) -> Option<RawFd> {
+        self.session.as_ref().map(|s| s.client.as_raw_fd())
     }
 
     fn take_notices(&mut self) -> Vec<String> {

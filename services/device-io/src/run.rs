@@ -1,12 +1,13 @@
-//! The device-I/O loop, at the robot controller's rate: newest command → guard → robot driver
-//! → robot state; newest wearable command → wearable driver → wearable state; heartbeat.
+//! The device-I/O loop, at the robot controller's rate: robot state → newest command → guard →
+//! robot driver; newest wearable command → wearable driver → wearable state; heartbeat. A new
+//! command between cycles goes to the robot at once.
 
 use std::path::PathBuf;
 use std::time::Duration;
 
 use glide_runtime::config::{LinkLossPolicy, RobotDriverKind, RobotModel, WearableDriverKind, WorkcellConfig};
 use glide_runtime::journal::Journal;
-use glide_runtime::stage::take_newest;
+use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_ur10::Ur10;
 use ipc_types::{
@@ -92,6 +93,60 @@ fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box
     }
 }
 
+/// Decides the robot's action from the newest command and override (the guard, then the
+/// wearable-link policy), sends it, and journals each change of action.
+struct Actuator {
+    deadline_ns: u64,
+    override_deadline_ns: Option<u64>,
+    /// `wearable.on_link_loss = "fdcm"`.
+    link_loss_fdcm: bool,
+    last_action_kind: Option<(bool, u32)>,
+    /// The frame behind the newest command sent, and when its first command left.
+    sent_origin: Option<(u64, u64)>,
+    /// The action sent between cycles since the controller's last state, if one was.
+    sent_since_state: Option<RobotAction>,
+}
+
+impl Actuator {
+    /// The action for the newest command and override: the guard, then the wearable-link
+    /// policy.
+    fn decide(&self, command: Option<&RobotCommand>, override_: Option<&Override>, wearable_link_up: bool, now_ns: u64) -> RobotAction {
+        let action = guard::decide(command, override_, now_ns, self.deadline_ns, self.override_deadline_ns);
+        if !wearable_link_up && self.link_loss_fdcm && !matches!(action, RobotAction::Freedrive { .. }) {
+            return RobotAction::Freedrive { reason: fdcm_reason::WEARABLE_LINK_LOST };
+        }
+        action
+    }
+
+    /// Sends `action` (decided from `command`), journalling each change of action.
+    fn send(&mut self, robot: &mut dyn RobotDriver, action: RobotAction, command: Option<&RobotCommand>, journal: &mut Journal, cycles: u64) -> Result<(), Fatal> {
+        let freedrive = matches!(action, RobotAction::Freedrive { .. });
+        let reason = match action {
+            RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
+            RobotAction::JointSpeed { .. } => 0,
+        };
+        if self.last_action_kind != Some((freedrive, reason)) {
+            let kind = match action {
+                RobotAction::JointSpeed { .. } => "joint_speed",
+                RobotAction::Freedrive { .. } => "freedrive",
+                RobotAction::Stop { .. } => "stop",
+            };
+            journal.event("robot_action", &[("action", kind.into()), ("reason", reason.into())]);
+            self.last_action_kind = Some((freedrive, reason));
+        }
+        if let Err(e) = robot.command(&action) {
+            journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+            return Err(Fatal::runtime(format!("robot link lost after {cycles} cycles: {e}")));
+        }
+        if let Some(origin) = command.map(|c| c.stamp.origin_seq).filter(|o| *o != 0) {
+            if self.sent_origin.is_none_or(|(sent, _)| sent != origin) {
+                self.sent_origin = Some((origin, monotonic_now_ns()));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Runs device-io with the drivers the config names until SIGINT/SIGTERM.
 pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal) -> Result<DeviceIoSummary, Fatal> {
     let robot_cfg = &config.robot;
@@ -103,6 +158,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     let command_sub = stage.subscriber::<RobotCommand>(&names.robot_cmd())?;
     let override_sub = stage.subscriber::<Override>(&names.override_())?;
     let wearable_cmd_sub = stage.subscriber::<WearableCommand>(&names.wearable_cmd())?;
+    let command_listener = stage.wakeup_listener(&names.robot_cmd())?;
     let state_pub = stage.publisher::<RobotState>(&names.robot_state())?;
     let state_wakeup = stage.wakeup_notifier(&names.robot_state())?;
     let wearable_pub = stage.publisher::<WearableState>(&names.wearable_state())?;
@@ -115,22 +171,49 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
 
     let period_s = robot.period_s();
     let period_ns = (period_s * 1e9) as u64;
-    let deadline_ns = (robot_cfg.command_deadline_s * 1e9) as u64;
+    let self_paced = robot.self_paced();
+    // Silence from a self-paced controller this long ends a wait; `read_state` then waits its
+    // own receive timeout and reports the link lost.
+    let silence = Duration::from_secs_f64(period_s * 4.0);
+    let mut actuator = Actuator {
+        deadline_ns: (robot_cfg.command_deadline_s * 1e9) as u64,
+        override_deadline_ns,
+        link_loss_fdcm: config.wearable.on_link_loss == LinkLossPolicy::Fdcm,
+        last_action_kind: None,
+        sent_origin: None,
+        sent_since_state: None,
+    };
     let (mut command, mut override_, mut wearable_cmd) = (None, None, None);
     let mut summary = DeviceIoSummary::default();
     let mut counters = HealthCounters::default();
-    let mut last_action_kind: Option<(bool, u32)> = None;
     let mut seq = 0u64;
     // Until the device has answered once, the wearer cannot be warned.
     let mut wearable_link_up = false;
     let start_ns = monotonic_now_ns();
     let heartbeat_every = ((config.stages.device_io.heartbeat_period_s / period_s).round() as u64).max(1);
-    loop {
-        if !robot.self_paced() {
-            let due = start_ns + summary.cycles * period_ns;
+    'cycles: loop {
+        // Between controller cycles: wait for the next one (its state arriving on the socket,
+        // or the simulated arm's clock), and send each new command the moment it comes, so it
+        // makes the controller's very next cycle.
+        loop {
             let now = monotonic_now_ns();
-            if due > now && stage.wait(Duration::from_nanos(due - now)) == Flow::Stop {
+            let due = start_ns + summary.cycles * period_ns;
+            if !self_paced && now >= due {
                 break;
+            }
+            let timeout = if self_paced { silence } else { Duration::from_nanos(due - now) };
+            let (flow, woken) = stage.wait_readable(&[&command_listener], robot.ready_fd(), timeout)?;
+            if flow == Flow::Stop {
+                break 'cycles;
+            }
+            if self_paced && (woken.device || !woken.by_listener(0)) {
+                break;
+            }
+            if take_newest(&command_sub, &mut command) {
+                take_newest(&override_sub, &mut override_);
+                let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, monotonic_now_ns());
+                actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
+                actuator.sent_since_state = Some(action);
             }
         }
         if stage.poll_stop() == Flow::Stop {
@@ -156,30 +239,15 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         take_newest(&override_sub, &mut override_);
         take_newest(&wearable_cmd_sub, &mut wearable_cmd);
         let now = monotonic_now_ns();
-        let mut action = guard::decide(command.as_ref(), override_.as_ref(), now, deadline_ns, override_deadline_ns);
-        if !wearable_link_up && config.wearable.on_link_loss == LinkLossPolicy::Fdcm && !matches!(action, RobotAction::Freedrive { .. }) {
-            action = RobotAction::Freedrive { reason: fdcm_reason::WEARABLE_LINK_LOST };
+        let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, now);
+        // The action already went out since the last state, unchanged: the controller has it
+        // (and its counter moved on), so this cycle need not say it again.
+        if actuator.sent_since_state != Some(action) {
+            actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
         }
+        actuator.sent_since_state = None;
         let freedrive = matches!(action, RobotAction::Freedrive { .. });
-        let reason = match action {
-            RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
-            RobotAction::JointSpeed { .. } => 0,
-        };
-        if last_action_kind != Some((freedrive, reason)) {
-            let kind = match action {
-                RobotAction::JointSpeed { .. } => "joint_speed",
-                RobotAction::Freedrive { .. } => "freedrive",
-                RobotAction::Stop { .. } => "stop",
-            };
-            journal.event("robot_action", &[("action", kind.into()), ("reason", reason.into())]);
-            last_action_kind = Some((freedrive, reason));
-        }
         summary.freedrive_cycles += u64::from(freedrive);
-
-        if let Err(e) = robot.command(&action) {
-            journal.event("robot_link_lost", &[("why", e.to_string().into())]);
-            return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
-        }
         seq += 1;
         state.stamp = Stamp {
             seq,
@@ -191,10 +259,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             input_received_ns: now,
             publish_ns: monotonic_now_ns(),
         };
+        state.origin_command_sent_ns = actuator.sent_origin.filter(|(origin, _)| command.is_some_and(|c| c.stamp.origin_seq == *origin)).map_or(0, |(_, at)| at);
         debug_assert!(RobotMode::from_u32(state.mode).is_some());
-        if let Ok(s) = state_pub.loan_uninit() {
-            let _ = s.write_payload(state).send();
-        }
+        publish(&state_pub, state);
         let _ = state_wakeup.notify();
 
         // A wearable command from the future, or older than the device's own link watchdog, is
@@ -210,9 +277,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             journal.event(if wearable_link_up { "wearable_link_up" } else { "wearable_link_lost" }, &[("policy", format!("{:?}", config.wearable.on_link_loss).into())]);
         }
         wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
-        if let Ok(s) = wearable_pub.loan_uninit() {
-            let _ = s.write_payload(wstate).send();
-        }
+        publish(&wearable_pub, wstate);
 
         summary.cycles += 1;
         counters.processed += 1;

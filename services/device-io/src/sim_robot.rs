@@ -21,12 +21,14 @@ pub struct SimUr10 {
     mode: RobotMode,
     time_s: f64,
     period_s: f64,
+    /// The action latched for the next cycle, as a controller latches its input registers.
+    latched: RobotAction,
 }
 
 impl SimUr10 {
     /// An arm at `q_rad`, at rest, cycling at `rate_hz`.
     pub fn new(arm: Ur10, q_rad: [f64; 6], rate_hz: f64) -> Self {
-        Self { arm, q_rad, qd_rad_s: [0.0; 6], mode: RobotMode::Stopped, time_s: 0.0, period_s: 1.0 / rate_hz }
+        Self { arm, q_rad, qd_rad_s: [0.0; 6], mode: RobotMode::Stopped, time_s: 0.0, period_s: 1.0 / rate_hz, latched: RobotAction::Stop { reason: 0 } }
     }
 
     /// Advances `dt_s` under `action`.
@@ -66,11 +68,15 @@ impl SimUr10 {
 }
 
 impl RobotDriver for SimUr10 {
+    /// One controller cycle under the latched action, then its state.
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
+        let action = self.latched;
+        self.step(&action, self.period_s);
         Ok(self.state())
     }
+    /// Latches the action for the next cycle (a newer one between cycles replaces it).
     fn command(&mut self, action: &RobotAction) -> Result<(), DriverError> {
-        self.step(action, self.period_s);
+        self.latched = *action;
         Ok(())
     }
     fn period_s(&self) -> f64 {

@@ -152,6 +152,14 @@ impl DataPackage {
     }
 }
 
+/// What [`RtdeClient::next_packet`] found.
+enum Next {
+    /// A data package, decoded into the caller's package.
+    Data,
+    /// Any other packet.
+    Packet(ToClient),
+}
+
 /// A connection to one controller's RTDE interface.
 pub struct RtdeClient {
     addr: SocketAddr,
@@ -226,6 +234,14 @@ impl RtdeClient {
         self.version
     }
 
+    /// The socket, for a caller that waits on it together with other events: it turns
+    /// readable when the next package arrives. Wait on it only after
+    /// [`RtdeClient::receive_latest`], which leaves no whole package buffered.
+    pub fn as_raw_fd(&self) -> std::os::fd::RawFd {
+        std::os::fd::AsRawFd::as_raw_fd(&self.stream)
+    }
+
+    /// The controller's address.
     pub fn peer(&self) -> SocketAddr {
         self.addr
     }
@@ -320,24 +336,46 @@ impl RtdeClient {
     /// Next output data package within `timeout` ([`RtdeError::Timeout`] otherwise); text
     /// messages that arrive meanwhile are queued.
     pub fn receive(&mut self, timeout: Duration) -> Result<DataPackage, RtdeError> {
+        let mut package = DataPackage { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() };
+        self.receive_into(timeout, &mut package)?;
+        Ok(package)
+    }
+
+    /// [`RtdeClient::receive`] into `package`, whose vector is reused: allocation-free once
+    /// it has held a package of the recipe.
+    pub fn receive_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
         if let Some(p) = self.pending_data.pop_front() {
-            return Ok(p);
+            *package = p;
+            return Ok(());
         }
         let deadline = Instant::now() + timeout;
-        match self.next_packet(deadline, "an output data package", timeout)? {
-            ToClient::DataPackage { recipe_id, payload } => self.decode_data(recipe_id, &payload),
-            other => Err(unexpected("an output data package", &other)),
+        match self.next_packet(deadline, "an output data package", timeout, package)? {
+            Next::Data => Ok(()),
+            Next::Packet(other) => Err(unexpected("an output data package", &other)),
         }
     }
 
     /// The latest of the data packages already received, without waiting: drains what the
     /// socket holds and returns the newest, or waits up to `timeout` if none is there.
     pub fn receive_latest(&mut self, timeout: Duration) -> Result<DataPackage, RtdeError> {
-        let mut latest = self.receive(timeout)?;
+        let mut package = self.receive(timeout)?;
+        self.drain_into(&mut package)?;
+        Ok(package)
+    }
+
+    /// [`RtdeClient::receive_latest`] into `package` (allocation-free, as
+    /// [`RtdeClient::receive_into`]).
+    pub fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
+        self.receive_into(timeout, package)?;
+        self.drain_into(package)
+    }
+
+    /// Replaces `package` by each newer package already there.
+    fn drain_into(&mut self, package: &mut DataPackage) -> Result<(), RtdeError> {
         loop {
-            match self.receive(Duration::ZERO) {
-                Ok(p) => latest = p,
-                Err(RtdeError::Timeout { .. }) => return Ok(latest),
+            match self.receive_into(Duration::ZERO, package) {
+                Ok(()) => {}
+                Err(RtdeError::Timeout { .. }) => return Ok(()),
                 Err(e) => return Err(e),
             }
         }
@@ -370,10 +408,10 @@ impl RtdeClient {
                 found: format!("[{found}] ({e})"),
             });
         }
-        self.write(
-            ToServer::data(recipe.id, values),
-            "to send an input data package",
-        )
+        // Framed straight into the kept buffer: no packet built, nothing allocated.
+        self.write_buf.clear();
+        protocol::encode_data_package(recipe.id, values, &mut self.write_buf)?;
+        self.flush_write_buf("to send an input data package")
     }
 
     /// Sends a text message to the controller's log.
@@ -384,6 +422,10 @@ impl RtdeClient {
     fn write(&mut self, packet: ToServer, doing: &'static str) -> Result<(), RtdeError> {
         self.write_buf.clear();
         protocol::encode(&packet.into(), &mut self.write_buf)?;
+        self.flush_write_buf(doing)
+    }
+
+    fn flush_write_buf(&mut self, doing: &'static str) -> Result<(), RtdeError> {
         let addr = self.addr;
         self.stream
             .write_all(&self.write_buf)
@@ -399,63 +441,69 @@ impl RtdeClient {
             })
     }
 
-    fn decode_data(&self, recipe_id: u8, payload: &[u8]) -> Result<DataPackage, RtdeError> {
-        let recipe = self
-            .outputs
-            .get(&recipe_id)
-            .ok_or_else(|| RtdeError::RecipeMismatch {
-                expected: format!(
-                    "a data package for one of our output recipes {:?}",
-                    self.outputs.keys().collect::<Vec<_>>()
-                ),
-                found: format!("recipe id {recipe_id}"),
-            })?;
-        let values = protocol::decode_values(recipe_id, &recipe.types, payload)?;
-        Ok(DataPackage {
-            recipe_id,
-            names: recipe.names.clone(),
-            values,
-        })
+    /// Decodes a data package frame (recipe id, values) into `package` with the recipe of its
+    /// id; allocation-free once `package` has held one.
+    fn decode_data_into(outputs: &HashMap<u8, OutputRecipe>, frame: &[u8], package: &mut DataPackage) -> Result<(), RtdeError> {
+        let Some((&recipe_id, payload)) = frame.split_first() else {
+            return Err(ProtocolError::PayloadTooShort { packet: "DATA_PACKAGE (U)", expected: 1, found: 0 }.into());
+        };
+        let recipe = outputs.get(&recipe_id).ok_or_else(|| RtdeError::RecipeMismatch {
+            expected: format!("a data package for one of our output recipes {:?}", outputs.keys().collect::<Vec<_>>()),
+            found: format!("recipe id {recipe_id}"),
+        })?;
+        protocol::decode_values_into(recipe_id, &recipe.types, payload, &mut package.values)?;
+        package.recipe_id = recipe_id;
+        if !Arc::ptr_eq(&package.names, &recipe.names) {
+            package.names = Arc::clone(&recipe.names);
+        }
+        Ok(())
     }
 
     /// Waits for the reply of the given type; data packages that come first are kept for
     /// `receive`.
     fn wait_reply(&mut self, expected: &'static str, type_byte: u8) -> Result<ToClient, RtdeError> {
         let deadline = Instant::now() + REPLY_TIMEOUT;
+        debug_assert_ne!(type_byte, protocol::packet_type::DATA_PACKAGE, "data packages come through receive");
         loop {
-            let p = self.next_packet(deadline, expected, REPLY_TIMEOUT)?;
-            match p {
-                ToClient::DataPackage { recipe_id, payload }
-                    if type_byte != protocol::packet_type::DATA_PACKAGE =>
-                {
-                    let data = self.decode_data(recipe_id, &payload)?;
+            let mut data = DataPackage { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() };
+            match self.next_packet(deadline, expected, REPLY_TIMEOUT, &mut data)? {
+                Next::Data => {
                     if self.pending_data.len() >= MAX_PENDING_DATA {
                         self.pending_data.pop_front();
                     }
                     self.pending_data.push_back(data);
                 }
-                other => return Ok(other),
+                Next::Packet(other) => return Ok(other),
             }
         }
     }
 
-    /// Next packet other than a text message (those are queued), by `deadline`.
+    /// Next packet other than a text message (those are queued), by `deadline`. A data
+    /// package is decoded into `data` without allocating; any other packet is returned.
     fn next_packet(
         &mut self,
         deadline: Instant,
         expected: &'static str,
         timeout: Duration,
-    ) -> Result<ToClient, RtdeError> {
+        data: &mut DataPackage,
+    ) -> Result<Next, RtdeError> {
         loop {
-            while let Some(p) = self.decoder.next_packet()? {
-                match p {
-                    ToClient::TextMessage(m) => {
+            while let Some((type_byte, frame)) = self.decoder.peek_frame()? {
+                if type_byte == protocol::packet_type::DATA_PACKAGE {
+                    let decoded = Self::decode_data_into(&self.outputs, frame, data);
+                    self.decoder.consume_frame();
+                    decoded?;
+                    return Ok(Next::Data);
+                }
+                match self.decoder.next_packet()? {
+                    Some(ToClient::TextMessage(m)) => {
                         if self.messages.len() >= MAX_MESSAGES {
                             self.messages.remove(0);
                         }
                         self.messages.push(m);
                     }
-                    other => return Ok(other),
+                    Some(other) => return Ok(Next::Packet(other)),
+                    None => break,
                 }
             }
             let now = Instant::now();

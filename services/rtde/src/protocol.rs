@@ -415,6 +415,23 @@ pub fn encode_values(values: &[Value]) -> Vec<u8> {
     out
 }
 
+/// Appends one framed data package (`U`: recipe id, then the values) to `out`, the same bytes
+/// as [`encode`] of [`ToServer::data`] or [`ToClient::data`] but without building the packet,
+/// so a buffer kept by the caller makes it allocation-free.
+pub fn encode_data_package(recipe_id: u8, values: &[Value], out: &mut Vec<u8>) -> Result<(), ProtocolError> {
+    let size = HEADER_SIZE + 1 + values.iter().map(|v| v.var_type().size_bytes()).sum::<usize>();
+    if size > MAX_PACKET_SIZE {
+        return Err(ProtocolError::Oversized { size, max: MAX_PACKET_SIZE });
+    }
+    out.extend_from_slice(&(size as u16).to_be_bytes());
+    out.push(packet_type::DATA_PACKAGE);
+    out.push(recipe_id);
+    for v in values {
+        v.put(out);
+    }
+    Ok(())
+}
+
 /// Checks that `values` have exactly the recipe's types.
 pub fn check_values(types: &[VarType], values: &[Value]) -> Result<(), ProtocolError> {
     if types.len() != values.len() {
@@ -447,6 +464,20 @@ pub fn decode_values(
     types: &[VarType],
     payload: &[u8],
 ) -> Result<Vec<Value>, ProtocolError> {
+    let mut values = Vec::with_capacity(types.len());
+    decode_values_into(recipe_id, types, payload, &mut values)?;
+    Ok(values)
+}
+
+/// [`decode_values`] into `values` (cleared first), so a vector kept by the caller makes it
+/// allocation-free. On an error `values` holds what was decoded before it.
+pub fn decode_values_into(
+    recipe_id: u8,
+    types: &[VarType],
+    payload: &[u8],
+    values: &mut Vec<Value>,
+) -> Result<(), ProtocolError> {
+    values.clear();
     let expected = recipe_size_bytes(types);
     if payload.len() != expected {
         return Err(ProtocolError::DataLength {
@@ -460,7 +491,6 @@ pub fn decode_values(
         pos: 0,
         packet: "DATA_PACKAGE (U)",
     };
-    let mut values = Vec::with_capacity(types.len());
     for t in types {
         values.push(match t {
             VarType::Bool => Value::Bool(r.u8()? != 0),
@@ -486,7 +516,7 @@ pub fn decode_values(
             }
         });
     }
-    Ok(values)
+    Ok(())
 }
 
 /// Appends one framed packet to `out`. Fails only when the packet would not fit the 16-bit
@@ -884,6 +914,18 @@ impl<P: Decode> Decoder<P> {
 
     /// The next complete packet, `Ok(None)` when more bytes are needed.
     pub fn next_packet(&mut self) -> Result<Option<P>, ProtocolError> {
+        let result = match self.peek_frame()? {
+            Some((type_byte, payload)) => P::decode_frame(type_byte, payload).map(Some),
+            None => return Ok(None),
+        };
+        self.consume_frame();
+        result
+    }
+
+    /// The next complete frame's type byte and payload (after the 3-byte header), borrowed
+    /// from the buffer and not decoded; `Ok(None)` when more bytes are needed. It stays next
+    /// until [`Decoder::consume_frame`]. Framing errors as [`Decoder::next_packet`].
+    pub fn peek_frame(&mut self) -> Result<Option<(u8, &[u8])>, ProtocolError> {
         if let Some(e) = &self.poisoned {
             return Err(ProtocolError::Poisoned(Box::new(e.clone())));
         }
@@ -908,15 +950,16 @@ impl<P: Decode> Decoder<P> {
             return Err(e);
         }
         let size = usize::from(size);
-        if self.buf.len() < size {
-            return Ok(None);
+        Ok(self.buf.get(HEADER_SIZE..size).map(|payload| (type_byte, payload)))
+    }
+
+    /// Drops the frame [`Decoder::peek_frame`] returned (nothing when none is complete).
+    pub fn consume_frame(&mut self) {
+        let Some(header) = self.buf.get(0..HEADER_SIZE) else { return };
+        let size = usize::from(u16::from_be_bytes([header[0], header[1]]));
+        if (HEADER_SIZE..=self.buf.len()).contains(&size) {
+            self.buf.drain(..size);
         }
-        let result = match self.buf.get(HEADER_SIZE..size) {
-            Some(payload) => P::decode_frame(type_byte, payload).map(Some),
-            None => Ok(None),
-        };
-        self.buf.drain(..size);
-        result
     }
 }
 

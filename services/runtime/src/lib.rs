@@ -11,6 +11,7 @@ pub mod config;
 pub mod fault;
 pub mod journal;
 pub mod stage;
+pub mod wait;
 
 pub use config::{ConfigError, WorkcellConfig};
 pub use stage::{Flow, HealthCounters, Ipc, Stage, StageError};

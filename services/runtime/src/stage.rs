@@ -104,6 +104,8 @@ pub struct Stage {
     /// Set by our own SIGINT/SIGTERM handler.
     signalled: Arc<AtomicBool>,
     faults: FaultPlan,
+    /// `GLIDE_ALLOC_TRACE`: backtraces of this many allocations after that many heartbeats.
+    alloc_trace: Option<(u64, u64)>,
     _heartbeat_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
     _health_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
 }
@@ -118,6 +120,7 @@ impl Stage {
     pub fn start(id: StageId, instance: &str, timing: StageTiming) -> Result<Self, StageError> {
         let names = ServiceNames::new(instance)?;
         let faults = FaultPlan::from_env(id)?;
+        let alloc_trace = crate::alloc_count::trace_request_from_env().map_err(|detail| StageError::Ipc { what: format!("{id}: environment variable GLIDE_ALLOC_TRACE"), detail })?;
         if faults.exit_now() {
             return Err(StageError::InjectedExit(faults.exit_while.clone().unwrap_or_default()));
         }
@@ -166,6 +169,7 @@ impl Stage {
             stop,
             signalled,
             faults,
+            alloc_trace,
             _heartbeat_service: heartbeat_service,
             _health_service: health_service,
         })
@@ -195,7 +199,12 @@ impl Stage {
             std::thread::sleep(stall);
         }
         self.heartbeat_seq += 1;
+        if let Some((n, after)) = self.alloc_trace.filter(|(_, after)| *after == self.heartbeat_seq) {
+            eprintln!("{}: GLIDE_ALLOC_TRACE: heartbeat {after}, the next {n} allocations' backtraces follow", self.id);
+            crate::alloc_count::trace_next(n);
+        }
         if let Ok(sample) = self.health.loan_uninit() {
+            crate::alloc_count::note_loan();
             let sample = sample.write_payload(Heartbeat {
                 stamp: Stamp {
                     seq: self.heartbeat_seq,
@@ -208,6 +217,7 @@ impl Stage {
                 dropped: counters.dropped,
                 succeeded: counters.succeeded,
                 allocations: crate::alloc_count::allocations(),
+                loans: crate::alloc_count::loans(),
             });
             let _ = sample.send();
         }
@@ -257,22 +267,25 @@ impl Stage {
         self.stop.load(Ordering::SeqCst) || self.signalled.load(Ordering::SeqCst)
     }
 
-    /// Blocks on `waitset` until one of its attachments fires (a wake-up event, an interval)
-    /// or a signal arrives, then drains every one of `listeners` so the next wait blocks
-    /// again. [`Flow::Stop`] once SIGINT or SIGTERM has arrived; other interruptions
-    /// (SIGSTOP/SIGCONT) just end the wait.
-    pub fn wait_for_events(&self, waitset: &WaitSet<Ipc>, listeners: &[&Listener<Ipc>]) -> Result<Flow, StageError> {
-        match waitset.wait_and_process_once(|_| CallbackProgression::Continue) {
-            Ok(iceoryx2::waitset::WaitSetRunResult::TerminationRequest) => return Ok(self.request_stop()),
-            Ok(_) => {}
-            Err(e) => {
-                return Err(StageError::Ipc { what: format!("wait on the waitset of {}", self.id), detail: format!("{e:?}") });
-            }
+    /// Blocks until one of `listeners` has a wake-up, `timeout` passes or a signal arrives,
+    /// and drains the listeners, so the next wait blocks again. Allocates nothing (see
+    /// [`crate::wait`]). [`Flow::Stop`] once SIGINT or SIGTERM has arrived; other
+    /// interruptions (SIGSTOP/SIGCONT) just end the wait.
+    pub fn wait_for_events(&self, listeners: &[&Listener<Ipc>], timeout: Duration) -> Result<Flow, StageError> {
+        self.wait_readable(listeners, None, timeout).map(|(flow, _)| flow)
+    }
+
+    /// As [`Stage::wait_for_events`], also waking when `device` (a driver's socket) turns
+    /// readable; says what woke it.
+    pub fn wait_readable(&self, listeners: &[&Listener<Ipc>], device: Option<std::os::fd::RawFd>, timeout: Duration) -> Result<(Flow, crate::wait::Woken), StageError> {
+        if self.stop_requested() {
+            return Ok((Flow::Stop, crate::wait::Woken::default()));
         }
-        for listener in listeners {
-            let _ = listener.try_wait(|_| {});
-        }
-        Ok(self.poll_stop())
+        let woken = crate::wait::wait(listeners, device, timeout).map_err(|e| match e {
+            StageError::Ipc { what, detail } => StageError::Ipc { what: format!("{what} of {}", self.id), detail },
+            other => other,
+        })?;
+        Ok((self.poll_stop(), woken))
     }
 
     /// Opens (or creates) the publish–subscribe service `name` with the pipeline's QoS and
@@ -304,11 +317,25 @@ impl Stage {
         ipc!(service.notifier_builder().create(), "create notifier on {name}")
     }
 
-    /// A listener on the wake-up event of `data_service`, to attach to a [`WaitSet`].
+    /// A listener on the wake-up event of `data_service`, to wait on with
+    /// [`Stage::wait_for_events`].
     pub fn wakeup_listener(&self, data_service: &str) -> Result<Listener<Ipc>, StageError> {
         let name = self.names.wakeup(data_service);
         let service = open_wakeup_service(&self.node, &name)?;
         ipc!(service.listener_builder().create(), "create listener on {name}")
+    }
+}
+
+/// Publishes `value` on `publisher`; false when no sample could be loaned (every subscriber's
+/// queue full of borrowed samples: the value is dropped, the newest one follows). Counts the
+/// loan, which iceoryx2 0.10 pays with one heap allocation ([`crate::alloc_count`]).
+pub fn publish<T: std::fmt::Debug + ZeroCopySend + 'static>(publisher: &Publisher<Ipc, T, ()>, value: T) -> bool {
+    match publisher.loan_uninit() {
+        Ok(sample) => {
+            crate::alloc_count::note_loan();
+            sample.write_payload(value).send().is_ok()
+        }
+        Err(_) => false,
     }
 }
 

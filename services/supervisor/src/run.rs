@@ -5,12 +5,11 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::*;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
-use glide_runtime::stage::take_newest;
-use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
+use glide_runtime::stage::{publish, take_newest};
+use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{
     HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
 };
@@ -92,12 +91,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let hand_listener = stage.wakeup_listener(&names.hand())?;
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
 
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let _hand_guard = waitset.attach_notification(&hand_listener).map_err(|e| Fatal::runtime(format!("attach hand listener: {e:?}")))?;
-    let _robot_guard = waitset.attach_notification(&robot_listener).map_err(|e| Fatal::runtime(format!("attach robot listener: {e:?}")))?;
-    let _tick = waitset
-        .attach_interval(Duration::from_secs_f64(config.stages.supervisor.heartbeat_period_s))
-        .map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
+    let beat_period = Duration::from_secs_f64(config.stages.supervisor.heartbeat_period_s);
     println!(
         "glide-supervisor: {} + {} -> {}, {} (d_ACT {} m, d_AT {} m, d_DCT {} m)",
         names.hand(),
@@ -117,9 +111,10 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let mut last: Option<Verdict> = None;
     let mut seq = 0u64;
     let mut last_beat_ns = 0u64;
+    let mut last_notified: Option<(u64, u8, u32)> = None;
     let beat_ns = (config.stages.supervisor.heartbeat_period_s * 1e9) as u64;
     loop {
-        if stage.wait_for_events(&waitset, &[&hand_listener, &robot_listener])? == Flow::Stop {
+        if stage.wait_for_events(&[&hand_listener, &robot_listener], beat_period)? == Flow::Stop {
             break;
         }
         let new_hand = take_newest(&hand_sub, &mut hand);
@@ -163,10 +158,15 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             tcp_in_base_m: verdict.tcp_in_base_m.unwrap_or_default(),
             ..SafetyState::default()
         };
-        if let Ok(s) = safety_pub.loan_uninit() {
-            let _ = s.write_payload(state).send();
+        publish(&safety_pub, state);
+        // Wake control only for a new verdict (a new frame judged, FDCM raised or lifted, its
+        // reasons changed); the states published on every robot state only refresh d_RO,
+        // which control reads on its own 500 Hz cycle.
+        let verdict_key = (state.stamp.origin_seq, state.fdcm, state.fdcm_reason);
+        if last_notified != Some(verdict_key) {
+            let _ = safety_wakeup.notify();
+            last_notified = Some(verdict_key);
         }
-        let _ = safety_wakeup.notify();
 
         // The servos follow the marker's measured inclination only when a new, usable
         // observation came in; otherwise they hold.
@@ -180,9 +180,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             mode: verdict.mode as u8,
             ..WearableCommand::default()
         };
-        if let Ok(s) = wearable_pub.loan_uninit() {
-            let _ = s.write_payload(command).send();
-        }
+        publish(&wearable_pub, command);
 
         summary.verdicts += 1;
         counters.processed += 1;

@@ -316,6 +316,41 @@ impl Policy {
         }
     }
 
+    /// The earliest time after `now_ns` at which [`Policy::tick`] could judge differently
+    /// with no new input: a heartbeat deadline or the restart limit running out, a start-up
+    /// timeout, a back-off ending, a hold completing. The watchdog sleeps until then at most.
+    pub fn next_due_ns(&self, now_ns: u64) -> Option<u64> {
+        if self.shutting_down {
+            return None;
+        }
+        let limits = self.limits;
+        let mut due: Option<u64> = None;
+        let mut at = |t_ns: u64| {
+            if t_ns > now_ns {
+                due = Some(due.map_or(t_ns, |d| d.min(t_ns)));
+            }
+        };
+        for t in &self.stages {
+            match t.state {
+                StageState::Starting => at(t.started_ns.saturating_add(limits.startup_timeout_ns).saturating_add(1)),
+                StageState::Healthy | StageState::Late => {
+                    let last = t.last_beat_ns.unwrap_or(t.started_ns);
+                    at(last.saturating_add(limits.restart_after_ns).saturating_add(1));
+                    if t.state == StageState::Healthy {
+                        at(last.saturating_add(t.deadline_ns).saturating_add(1));
+                        at(t.healthy_since_ns.saturating_add(limits.hold_ns));
+                    }
+                }
+                StageState::BackingOff => at(t.next_start_ns.max(now_ns.saturating_add(1))),
+                StageState::Finished | StageState::Stopping => {}
+            }
+        }
+        if self.forced.is_some() {
+            at(self.self_ok_since_ns.saturating_add(limits.hold_ns));
+        }
+        due
+    }
+
     /// The watchdog was asked to stop: FDCM from now on, exits expected.
     pub fn begin_shutdown(&mut self, now_ns: u64, events: &mut Vec<Event>) {
         if !self.shutting_down {
@@ -438,6 +473,23 @@ mod tests {
         assert!(events.contains(&Event::OverrideLifted { forced_ns: 1_100 * MS }));
         let o = p.override_at(1_200 * MS);
         assert_eq!((o.force_fdcm, o.cause, o.stage), (0, 0, 0));
+    }
+
+    #[test]
+    fn the_next_due_time_is_the_first_deadline_to_run_out() {
+        let mut p = policy();
+        start_all(&mut p, 0);
+        beat_all(&mut p, 0, 2 * S, None);
+        // Every stage beat at 2 s with a 200 ms deadline: due just after 2.2 s, and a tick
+        // then finds the silent detector late.
+        let due = p.next_due_ns(2 * S + 10 * MS).expect("something is due");
+        assert_eq!(due, 2 * S + 200 * MS + 1);
+        let (mut d, mut e) = (Vec::new(), Vec::new());
+        p.tick(due, &mut d, &mut e);
+        assert!(e.iter().any(|e| matches!(e, Event::MissedDeadline { .. })), "{e:?}");
+        // Late stages are next due at the restart limit.
+        let after = p.next_due_ns(due).expect("the restart limit");
+        assert!(after > due && after <= 2 * S + limits().restart_after_ns + 1, "{after}");
     }
 
     #[test]

@@ -1,5 +1,5 @@
-//! The watchdog loop: launch every stage, wait on all heartbeats in one WaitSet (a deadline per
-//! stage plus the override's interval), feed what arrives to the [`Policy`], carry out its
+//! The watchdog loop: launch every stage, wait on all heartbeats at once until the policy's
+//! next deadline or the override's period runs out, feed what arrives to the [`Policy`], carry out its
 //! decisions, publish the override and the status, and journal every step. On SIGINT/SIGTERM:
 //! FDCM first, then every stage stopped in order, device-io last.
 
@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
-use glide_runtime::stage::{open_heartbeat_service, take_newest};
+use glide_runtime::stage::{open_heartbeat_service, publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
@@ -149,7 +149,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         let timing = config.stages.get(program.id).map(|s| s.timing()).ok_or_else(|| Fatal::runtime(format!("no timing for {}", program.id)))?;
         let service = open_heartbeat_service(stage.node(), &names, program.id, timing)?;
         let listener = service.listener_builder().create().map_err(|e| Fatal::runtime(format!("listen to {}: {e:?}", names.heartbeat(program.id))))?;
-        listeners.push((program.id, listener, Duration::from_secs_f64(timing.deadline_s)));
+        listeners.push(listener);
         health.push((program.id, stage.subscriber::<Heartbeat>(&names.health(program.id))?));
         heartbeat_services.push(service);
     }
@@ -157,14 +157,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     let status_pub = stage.publisher::<PipelineStatus>(&names.status())?;
     let robot_state_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
 
-    let waitset = WaitSetBuilder::new().create::<Ipc>().map_err(|e| Fatal::runtime(format!("create waitset: {e:?}")))?;
-    let mut guards = Vec::new();
-    for (id, listener, deadline) in &listeners {
-        guards.push(waitset.attach_deadline(listener, *deadline).map_err(|e| Fatal::runtime(format!("attach the heartbeat of {id}: {e:?}")))?);
-    }
-    let override_period = Duration::from_secs_f64(config.watchdog.override_period_s);
-    let _tick = waitset.attach_interval(override_period).map_err(|e| Fatal::runtime(format!("attach interval: {e:?}")))?;
-    let listener_refs: Vec<_> = listeners.iter().map(|(_, l, _)| l).collect();
+    let listener_refs: Vec<_> = listeners.iter().collect();
 
     let w = &config.watchdog;
     let limits = Limits {
@@ -190,9 +183,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     }
 
     let publish_override = |policy: &Policy, now: u64| {
-        if let Ok(sample) = override_pub.loan_uninit() {
-            let _ = sample.write_payload(policy.override_at(now)).send();
-        }
+        publish(&override_pub, policy.override_at(now));
     };
     publish_override(&policy, start_ns);
     let override_period_ns = secs_ns(w.override_period_s);
@@ -287,9 +278,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
                 stages: policy.status_at(now),
                 ..PipelineStatus::default()
             };
-            if let Ok(sample) = status_pub.loan_uninit() {
-                let _ = sample.write_payload(status).send();
-            }
+            publish(&status_pub, status);
             last_status_ns = now;
         }
         counters.processed += 1;
@@ -297,11 +286,14 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             stage.beat(counters);
             last_beat_ns = now;
         }
-        if stage.wait_for_events(&waitset, &listener_refs)? == Flow::Stop {
+        // Sleep until a heartbeat comes, the policy's next deadline runs out, or the override
+        // is due again, whichever is first (the runtime's wait allocates nothing).
+        let now = monotonic_now_ns();
+        let until = policy.next_due_ns(now).unwrap_or(u64::MAX).min(last_override_ns.saturating_add(override_period_ns)).min(last_beat_ns.saturating_add(own_beat_ns));
+        if stage.wait_for_events(&listener_refs, Duration::from_nanos(until.saturating_sub(now))).map_err(Fatal::runtime)? == Flow::Stop {
             break;
         }
     }
-    drop(guards);
 
     // Shut-down: FDCM first, confirmed by device-io where it can be, then the stages in order.
     let now = monotonic_now_ns();

@@ -101,6 +101,51 @@ fn reason_index(e: &ProtocolError) -> usize {
     }
 }
 
+/// The serial port read and written straight through its descriptor, non-blocking.
+/// serialport's own `read` with a zero timeout reports "nothing yet" as a freshly allocated
+/// `io::Error` on every call; this reports it as `WouldBlock` from the OS error, allocating
+/// nothing, so the link's 500 Hz polling stays allocation-free.
+struct RawTty {
+    /// Kept for its settings, its exclusive lock and closing the descriptor on drop.
+    port: serialport::TTYPort,
+}
+
+impl RawTty {
+    fn new(port: serialport::TTYPort) -> std::io::Result<Self> {
+        let fd = std::os::fd::AsRawFd::as_raw_fd(&port);
+        // SAFETY: `fd` is the open descriptor `port` owns; F_GETFL/F_SETFL touch only its flags.
+        let flags = unsafe { libc::fcntl(fd, libc::F_GETFL) };
+        if flags < 0 || unsafe { libc::fcntl(fd, libc::F_SETFL, flags | libc::O_NONBLOCK) } < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(Self { port })
+    }
+
+    fn fd(&self) -> std::os::fd::RawFd {
+        std::os::fd::AsRawFd::as_raw_fd(&self.port)
+    }
+}
+
+impl Read for RawTty {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        // SAFETY: `buf` is valid for `buf.len()` bytes; the descriptor is open while `self` is.
+        let n = unsafe { libc::read(self.fd(), buf.as_mut_ptr().cast(), buf.len()) };
+        usize::try_from(n).map_err(|_| std::io::Error::last_os_error())
+    }
+}
+
+impl Write for RawTty {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        // SAFETY: `buf` is valid for `buf.len()` bytes; the descriptor is open while `self` is.
+        let n = unsafe { libc::write(self.fd(), buf.as_ptr().cast(), buf.len()) };
+        usize::try_from(n).map_err(|_| std::io::Error::last_os_error())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
 /// A byte stream the link can run over.
 pub trait Port: Read + Write + Send {}
 impl<T: Read + Write + Send + ?Sized> Port for T {}
@@ -137,6 +182,8 @@ pub struct WearableLink {
     decoder: Decoder,
     rx_buf: [u8; 256],
     tx_buf: Vec<u8>,
+    /// Scratch for a frame's bytes before COBS.
+    tx_raw: Vec<u8>,
     tx_seq: u8,
     tx_dirty: bool,
     last_tx: Option<Instant>,
@@ -176,10 +223,11 @@ impl WearableLink {
             .parity(serialport::Parity::None)
             .stop_bits(serialport::StopBits::One)
             .flow_control(serialport::FlowControl::None)
-            .open()
+            .open_native()
             .map_err(open_error)?;
         // Stale bytes from before we opened are of no use; a failure here is not fatal.
-        let _ = port.clear(serialport::ClearBuffer::Input);
+        let _ = serialport::SerialPort::clear(&port, serialport::ClearBuffer::Input);
+        let port = RawTty::new(port).map_err(|e| LinkError::Open { path: path.to_owned(), kind: Some(e.kind()), why: format!("set non-blocking: {e}") })?;
         Ok(Self::from_port(Box::new(port), config))
     }
 
@@ -192,6 +240,7 @@ impl WearableLink {
             decoder: Decoder::new(),
             rx_buf: [0; 256],
             tx_buf: Vec::with_capacity(2 * protocol::MAX_WIRE),
+            tx_raw: Vec::with_capacity(protocol::MAX_FRAME),
             tx_seq: 0,
             tx_dirty: false,
             last_tx: None,
@@ -316,7 +365,7 @@ impl WearableLink {
             // A frame was cut short earlier: a leading delimiter ends it at the device.
             self.tx_buf.push(0);
         }
-        protocol::encode_into(&Packet { seq: self.tx_seq, frame }, &mut self.tx_buf);
+        protocol::encode_with(&Packet { seq: self.tx_seq, frame }, &mut self.tx_raw, &mut self.tx_buf);
         self.tx_seq = self.tx_seq.wrapping_add(1);
         self.last_tx = Some(now);
         match self.port.write_all(&self.tx_buf) {

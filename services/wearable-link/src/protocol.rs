@@ -256,6 +256,13 @@ fn payload_len(frame_type: u8) -> Option<usize> {
 /// The decoded (un-COBSed) bytes of `packet`: version, type, seq, payload, CRC.
 pub fn raw_bytes(packet: &Packet) -> Vec<u8> {
     let mut raw = Vec::with_capacity(MAX_FRAME);
+    raw_bytes_into(packet, &mut raw);
+    raw
+}
+
+/// [`raw_bytes`] into `raw` (cleared first): allocation-free with a kept buffer.
+pub fn raw_bytes_into(packet: &Packet, raw: &mut Vec<u8>) {
+    raw.clear();
     raw.extend_from_slice(&[PROTOCOL_VERSION, packet.frame.type_byte(), packet.seq]);
     match packet.frame {
         Frame::Command(c) => {
@@ -276,14 +283,20 @@ pub fn raw_bytes(packet: &Packet) -> Vec<u8> {
             raw.push(h.protocol_version);
         }
     }
-    let crc = crc16(&raw);
+    let crc = crc16(raw);
     raw.extend_from_slice(&crc.to_le_bytes());
-    raw
 }
 
 /// Appends `packet`'s wire bytes (COBS, delimiter included) to `out`.
 pub fn encode_into(packet: &Packet, out: &mut Vec<u8>) {
-    cobs_encode(&raw_bytes(packet), out);
+    encode_with(packet, &mut Vec::with_capacity(MAX_FRAME), out);
+}
+
+/// [`encode_into`] with `raw` as the scratch for the un-COBSed bytes: allocation-free when
+/// both buffers are kept by the caller.
+pub fn encode_with(packet: &Packet, raw: &mut Vec<u8>, out: &mut Vec<u8>) {
+    raw_bytes_into(packet, raw);
+    cobs_encode(raw, out);
     out.push(0);
 }
 

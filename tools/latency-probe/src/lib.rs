@@ -2,8 +2,9 @@
 //! origin sequence number through the stamps the stages put on their outputs —
 //! the hand observation (detector), the safety state (supervisor), the robot command (control)
 //! and the robot state (device-io) — so each hop's time is the difference of the first
-//! publication carrying that origin at consecutive stages, and end to end is the robot state's
-//! publication minus the frame's capture.
+//! publication carrying that origin at consecutive stages, and end to end is the moment the
+//! frame's first command left device-io (reported in the next robot state) minus the frame's
+//! capture.
 
 use std::collections::BTreeMap;
 
@@ -63,6 +64,17 @@ pub struct Seen {
     pub input_publish_ns: u64,
     /// When this message was published.
     pub publish_ns: u64,
+    /// When what the message reports left its stage, if earlier than its publication (0:
+    /// at `publish_ns`): device-io sends a command the moment it comes and reports it with
+    /// the next robot state (`RobotState::origin_command_sent_ns`).
+    pub left_ns: u64,
+}
+
+impl Seen {
+    /// When the frame's consequence left this stage.
+    pub fn out_ns(&self) -> u64 {
+        if self.left_ns != 0 && self.left_ns <= self.publish_ns { self.left_ns } else { self.publish_ns }
+    }
 }
 
 fn histogram() -> Histogram<u64> {
@@ -142,6 +154,8 @@ pub struct Flow {
 #[derive(Debug, Clone, Copy, Default)]
 struct Trail {
     first_publish_ns: [Option<u64>; 4],
+    /// The detector's processing of this frame (received → observation published).
+    detection_ns: Option<u64>,
     /// Its command has left device-io: measured; later messages carrying it are repeats.
     done: bool,
     /// The probe missed the message just before this frame's first one at some stage: the
@@ -157,6 +171,9 @@ pub struct Probe {
     pub hops: [Measure; 4],
     /// Capture → the robot state that carried the frame's command (the command left device-io).
     pub end_to_end: Measure,
+    /// Per frame, end to end minus that frame's detection: what the pipeline adds to the
+    /// detector's own work (transport, waiting, the other stages).
+    pub overhead: Measure,
     /// The camera → detector transport alone (frame published → detector received).
     pub frame_transport: Measure,
     /// Each stage's own processing: publish − input received.
@@ -170,6 +187,8 @@ pub struct Probe {
     /// Trails by the frame's capture time (unique and increasing, across camera restarts).
     trails: BTreeMap<u64, Trail>,
     last_command_ns: Option<u64>,
+    /// The robot state the last command answered (its publication).
+    last_command_input_ns: Option<u64>,
     first_ns: Option<u64>,
     last_ns: u64,
 }
@@ -190,6 +209,7 @@ impl Probe {
         Self {
             hops: [Measure::new("hop frame published -> detector out"), Measure::new("hop detector -> supervisor out"), Measure::new("hop supervisor -> control out"), Measure::new("hop control -> device-io out")],
             end_to_end: Measure::new("end to end: frame published -> command left device-io"),
+            overhead: Measure::new("pipeline overhead: end to end - detection, per frame"),
             frame_transport: Measure::new("transport camera -> detector"),
             processing: [Measure::new("processing detector"), Measure::new("processing supervisor"), Measure::new("processing control"), Measure::new("processing device-io")],
             control_period: Measure::new("control period"),
@@ -197,6 +217,7 @@ impl Probe {
             frames_tainted: 0,
             trails: BTreeMap::new(),
             last_command_ns: None,
+            last_command_input_ns: None,
             first_ns: None,
             last_ns: 0,
         }
@@ -238,18 +259,26 @@ impl Probe {
             }
         }
         if tap == Tap::Command {
-            // Periods only between commands the probe saw back to back from one process.
-            if let (true, Some(last)) = (contiguous, self.last_command_ns) {
-                if m.publish_ns > last {
-                    self.control_period.record(m.publish_ns - last);
+            // The loop's period: between commands answering successive robot states, seen back
+            // to back from one process. A command on a new safety verdict answers the same
+            // robot state as the one before it, and is not a tick of the loop.
+            let answers_new_state = self.last_command_input_ns != Some(m.input_publish_ns);
+            if answers_new_state {
+                if let (true, Some(last)) = (contiguous, self.last_command_ns) {
+                    if m.publish_ns > last {
+                        self.control_period.record(m.publish_ns - last);
+                    }
                 }
+                self.last_command_ns = Some(m.publish_ns);
+            } else if !contiguous {
+                self.last_command_ns = None;
             }
-            self.last_command_ns = Some(m.publish_ns);
+            self.last_command_input_ns = Some(m.input_publish_ns);
         }
         if m.origin_seq == 0 || m.origin_capture_ns == 0 {
             return;
         }
-        let trail = self.trails.entry(m.origin_capture_ns).or_insert(Trail { first_publish_ns: [None; 4], done: false, tainted: false });
+        let trail = self.trails.entry(m.origin_capture_ns).or_insert(Trail { first_publish_ns: [None; 4], detection_ns: None, done: false, tainted: false });
         if trail.done || trail.first_publish_ns[tap as usize].is_some() {
             return;
         }
@@ -259,7 +288,10 @@ impl Probe {
         if tap != Tap::Hand && (!contiguous || previous_origin == Some(m.origin_seq)) {
             trail.tainted = true;
         }
-        trail.first_publish_ns[tap as usize] = Some(m.publish_ns);
+        trail.first_publish_ns[tap as usize] = Some(m.out_ns());
+        if tap == Tap::Hand && m.input_received_ns > 0 && m.publish_ns >= m.input_received_ns {
+            trail.detection_ns = Some(m.publish_ns - m.input_received_ns);
+        }
         let t = *trail;
         if tap == Tap::State {
             if let Some(trail) = self.trails.get_mut(&m.origin_capture_ns) {
@@ -279,8 +311,12 @@ impl Probe {
                     }
                     previous = *at;
                 }
-                if m.publish_ns >= m.origin_capture_ns {
-                    self.end_to_end.record(m.publish_ns - m.origin_capture_ns);
+                if m.out_ns() >= m.origin_capture_ns {
+                    let end_to_end = m.out_ns() - m.origin_capture_ns;
+                    self.end_to_end.record(end_to_end);
+                    if let Some(detection) = t.detection_ns.filter(|d| *d <= end_to_end) {
+                        self.overhead.record(end_to_end - detection);
+                    }
                 }
             }
         }
@@ -320,6 +356,7 @@ impl Probe {
         json!({
             "elapsed_s": self.elapsed_s(),
             "end_to_end": self.end_to_end.json(),
+            "overhead": self.overhead.json(),
             "hops": self.hops.iter().map(Measure::json).collect::<Vec<_>>(),
             "frame_transport": self.frame_transport.json(),
             "processing": self.processing.iter().map(Measure::json).collect::<Vec<_>>(),
@@ -332,7 +369,7 @@ impl Probe {
 
     /// The figures as a table.
     pub fn table(&self) -> String {
-        let mut out = format!("{}\n{}\n", header(), self.end_to_end.row());
+        let mut out = format!("{}\n{}\n{}\n", header(), self.end_to_end.row(), self.overhead.row());
         for m in self.hops.iter().chain([&self.frame_transport]).chain(self.processing.iter()).chain([&self.control_period]) {
             out.push_str(&m.row());
             out.push('\n');
@@ -356,19 +393,50 @@ mod tests {
     const MS: u64 = 1_000_000;
 
     fn seen(seq: u64, origin: u64, capture: u64, input_pub: u64, received: u64, publish: u64) -> Seen {
-        Seen { seq, origin_seq: origin, origin_capture_ns: capture, input_publish_ns: input_pub, input_received_ns: received, publish_ns: publish }
+        Seen { seq, origin_seq: origin, origin_capture_ns: capture, input_publish_ns: input_pub, input_received_ns: received, publish_ns: publish, left_ns: 0 }
+    }
+
+    /// A probe that has seen frame 4 at every stage (each producer's previous message, so
+    /// frame 5's first appearances are known to be first), then frame 5 captured at 100 ms,
+    /// detected by 108 ms (7 ms detection).
+    fn probe_with_frame_5_detected() -> Probe {
+        let mut p = Probe::new();
+        for tap in Tap::ALL {
+            p.on_message(tap, seen(1, 4, 60 * MS, 60 * MS, 61 * MS, 70 * MS), 70 * MS);
+        }
+        p.on_message(Tap::Hand, seen(2, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
+        p
+    }
+
+    #[test]
+    fn a_command_sent_between_cycles_counts_from_when_it_left() {
+        let mut p = probe_with_frame_5_detected();
+        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 108 * MS, 109 * MS), 109 * MS);
+        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 70 * MS, 109 * MS, 110 * MS), 110 * MS);
+        // Sent at 110.5 ms, reported with the controller's next state at 112 ms.
+        let state = Seen { left_ns: 110 * MS + MS / 2, ..seen(2, 5, 100 * MS, 110 * MS, 112 * MS, 112 * MS) };
+        p.on_message(Tap::State, state, 112 * MS);
+        assert!((p.end_to_end.ms(0.5) - 10.5).abs() < 0.01, "{}", p.end_to_end.ms(0.5));
+        assert!((p.hops[3].ms(0.5) - 0.5).abs() < 0.01, "{}", p.hops[3].ms(0.5));
+        assert!((p.overhead.ms(0.5) - 3.5).abs() < 0.01);
+    }
+
+    #[test]
+    fn the_control_period_counts_only_commands_on_new_robot_states() {
+        let mut p = Probe::new();
+        // Robot states published at 0, 2, 4 ms; a command on a new verdict at 3 ms answers
+        // the state of 2 ms again.
+        for (seq, input, publish) in [(1, 0, 1), (2, 2, 3), (3, 2, 3 + 1), (4, 4, 5)] {
+            p.on_message(Tap::Command, seen(seq, 0, 0, input * MS, publish * MS, publish * MS), publish * MS);
+        }
+        assert_eq!(p.control_period.count(), 2);
+        assert!((p.control_period.ms(0.5) - 2.0).abs() < 0.01);
     }
 
     #[test]
     fn a_frame_is_followed_hop_by_hop_by_its_origin() {
-        let mut p = Probe::new();
-        // Frame 4 before it, seen by every stage (the probe has seen each producer's previous
-        // message, so frame 5's first appearances are known to be first).
-        for tap in Tap::ALL {
-            p.on_message(tap, seen(1, 4, 60 * MS, 60 * MS, 61 * MS, 70 * MS), 70 * MS);
-        }
         // Frame 5 captured at 100 ms: detected by 108, judged by 109, commanded at 111, sent at 112.
-        p.on_message(Tap::Hand, seen(2, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
+        let mut p = probe_with_frame_5_detected();
         p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS), 109 * MS);
         // A second verdict on the same frame does not count again.
         p.on_message(Tap::Safety, seen(3, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
@@ -379,6 +447,8 @@ mod tests {
         p.on_message(Tap::State, seen(3, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS), 114 * MS);
         assert_eq!(p.end_to_end.count(), 1);
         assert!((p.end_to_end.ms(0.5) - 12.0).abs() < 0.02);
+        // 12 ms end to end, of which 7 ms detection.
+        assert!((p.overhead.ms(0.5) - 5.0).abs() < 0.01, "{}", p.overhead.ms(0.5));
         assert!(p.hops.iter().all(|h| h.count() == 1));
         // Frame 6's first robot state was missed by the probe (seq 5 seen after 3): not measured.
         p.on_message(Tap::Hand, seen(3, 6, 133 * MS, 133 * MS, 134 * MS, 141 * MS), 141 * MS);
@@ -410,11 +480,11 @@ mod tests {
     fn the_control_period_is_measured_between_commands() {
         let mut p = Probe::new();
         for (i, t) in [0u64, 2, 4, 7, 9].iter().enumerate() {
-            p.on_message(Tap::Command, seen(i as u64 + 1, 0, 0, 0, 0, t * MS), t * MS);
+            p.on_message(Tap::Command, seen(i as u64 + 1, 0, 0, t * MS, t * MS, t * MS), t * MS);
         }
         assert_eq!(p.control_period.count(), 4);
         // A missed command (seq 7 after 5) gives no period.
-        p.on_message(Tap::Command, seen(7, 0, 0, 0, 0, 13 * MS), 13 * MS);
+        p.on_message(Tap::Command, seen(7, 0, 0, 13 * MS, 13 * MS, 13 * MS), 13 * MS);
         assert_eq!(p.control_period.count(), 4);
         let (_, jitter_max) = p.control_jitter_ms();
         assert!((jitter_max - 1.0).abs() < 0.01, "{jitter_max}");

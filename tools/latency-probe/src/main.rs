@@ -44,7 +44,7 @@ fn main() -> ExitCode {
 }
 
 fn seen(s: &Stamp) -> Seen {
-    Seen { seq: s.seq, origin_seq: s.origin_seq, origin_capture_ns: s.origin_capture_ns, input_received_ns: s.input_received_ns, input_publish_ns: s.input_publish_ns, publish_ns: s.publish_ns }
+    Seen { seq: s.seq, origin_seq: s.origin_seq, origin_capture_ns: s.origin_capture_ns, input_received_ns: s.input_received_ns, input_publish_ns: s.input_publish_ns, publish_ns: s.publish_ns, left_ns: 0 }
 }
 
 fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ipc>, name: &str) -> Result<Subscriber<Ipc, T, ()>, Fatal> {
@@ -56,11 +56,40 @@ fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ip
         .map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))
 }
 
-/// Heap allocations per second of each stage, from the counts in their heartbeats.
+/// How long after the probe attaches its allocation window starts, ns.
+const PROBE_SETTLE_NS: u64 = 500_000_000;
+
+/// Heap allocations per second of each stage, from the counts in their heartbeats: all of
+/// them, and those of the stage's own code (allocations minus iceoryx2 loans, each of which
+/// iceoryx2 0.10 pays with one allocation).
 struct Allocations {
     subs: Vec<(StageId, Subscriber<Ipc, Heartbeat, ()>)>,
-    first: Vec<Option<(u64, u64, u32)>>,
-    newest: Vec<Option<(u64, u64, u32)>>,
+    /// Heartbeats before this are not counted from: each publisher allocates once to connect
+    /// to the probe's own new subscribers, which is the probe's doing, not the stage's.
+    settled_ns: u64,
+    first: Vec<Option<HeartbeatCounts>>,
+    newest: Vec<Option<HeartbeatCounts>>,
+}
+
+#[derive(Clone, Copy)]
+struct HeartbeatCounts {
+    publish_ns: u64,
+    allocations: u64,
+    loans: u64,
+    pid: u32,
+}
+
+/// One stage's allocations between two of its heartbeats.
+struct AllocationRate {
+    /// Per second, all of them.
+    all: f64,
+    /// Per second, the stage's own code's (without iceoryx2's one per loan).
+    own: f64,
+    /// The window: the two heartbeats' publication times, monotonic ns.
+    from_ns: u64,
+    to_ns: u64,
+    /// The own allocations in the window.
+    own_count: u64,
 }
 
 impl Allocations {
@@ -68,9 +97,12 @@ impl Allocations {
         for (i, (_, sub)) in self.subs.iter().enumerate() {
             while let Ok(Some(h)) = sub.receive() {
                 let h = h.payload();
-                let entry = (h.stamp.publish_ns, h.allocations, h.pid);
+                let entry = HeartbeatCounts { publish_ns: h.stamp.publish_ns, allocations: h.allocations, loans: h.loans, pid: h.pid };
+                if h.stamp.publish_ns < self.settled_ns {
+                    continue;
+                }
                 // A restarted stage counts from zero: measure from its first heartbeat.
-                if self.first[i].is_none_or(|(_, _, pid)| pid != h.pid) {
+                if self.first[i].is_none_or(|f| f.pid != h.pid) {
                     self.first[i] = Some(entry);
                 }
                 self.newest[i] = Some(entry);
@@ -78,13 +110,18 @@ impl Allocations {
         }
     }
 
-    fn per_second(&self) -> Vec<(StageId, Option<f64>)> {
+    fn per_second(&self) -> Vec<(StageId, Option<AllocationRate>)> {
         self.subs
             .iter()
             .enumerate()
             .map(|(i, (id, _))| {
                 let rate = match (self.first[i], self.newest[i]) {
-                    (Some((t0, a0, _)), Some((t1, a1, _))) if t1 > t0 => Some((a1.saturating_sub(a0)) as f64 / ((t1 - t0) as f64 / 1e9)),
+                    (Some(a), Some(b)) if b.publish_ns > a.publish_ns => {
+                        let s = (b.publish_ns - a.publish_ns) as f64 / 1e9;
+                        let all = b.allocations.saturating_sub(a.allocations);
+                        let own = all.saturating_sub(b.loans.saturating_sub(a.loans));
+                        Some(AllocationRate { all: all as f64 / s, own: own as f64 / s, from_ns: a.publish_ns, to_ns: b.publish_ns, own_count: own })
+                    }
                     _ => None,
                 };
                 (*id, rate)
@@ -116,7 +153,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     let safety = subscriber::<SafetyState>(&node, &names.safety())?;
     let command = subscriber::<RobotCommand>(&node, &names.robot_cmd())?;
     let state = subscriber::<RobotState>(&node, &names.robot_state())?;
-    let mut allocations = Allocations { subs: Vec::new(), first: vec![None; StageId::ALL.len()], newest: vec![None; StageId::ALL.len()] };
+    let mut allocations = Allocations { subs: Vec::new(), settled_ns: monotonic_now_ns() + PROBE_SETTLE_NS, first: vec![None; StageId::ALL.len()], newest: vec![None; StageId::ALL.len()] };
     for id in StageId::ALL {
         allocations.subs.push((id, subscriber::<Heartbeat>(&node, &names.health(id))?));
     }
@@ -134,7 +171,8 @@ fn run(args: Args) -> Result<(), Fatal> {
             probe.on_message(Tap::Command, seen(&m.payload().stamp), now);
         }
         while let Ok(Some(m)) = state.receive() {
-            probe.on_message(Tap::State, seen(&m.payload().stamp), now);
+            let s = m.payload();
+            probe.on_message(Tap::State, Seen { left_ns: s.origin_command_sent_ns, ..seen(&s.stamp) }, now);
         }
     };
 
@@ -174,7 +212,21 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.json {
         let mut json = probe.json();
         json["instance"] = instance.clone().into();
-        json["allocations_per_s"] = allocations.per_second().into_iter().map(|(id, r)| serde_json::json!({ "stage": id.as_str(), "per_s": r })).collect::<Vec<_>>().into();
+        json["allocations_per_s"] = allocations
+            .per_second()
+            .into_iter()
+            .map(|(id, r)| {
+                serde_json::json!({
+                    "stage": id.as_str(),
+                    "per_s": r.as_ref().map(|r| r.all),
+                    "own_per_s": r.as_ref().map(|r| r.own),
+                    "own_count": r.as_ref().map(|r| r.own_count),
+                    "from_ns": r.as_ref().map(|r| r.from_ns),
+                    "to_ns": r.as_ref().map(|r| r.to_ns),
+                })
+            })
+            .collect::<Vec<_>>()
+            .into();
         let _ = writeln!(out, "{json}");
     } else {
         let _ = write!(out, "{}", report(&instance, &probe, &allocations));
@@ -191,10 +243,10 @@ fn report(instance: &str, probe: &Probe, allocations: &Allocations) -> String {
             out.push_str(&format!("waiting for {} ({}): nothing for {:.1} s\n", t.service(), t.stage(), now.saturating_sub(f.last_ns) as f64 / 1e9));
         }
     }
-    out.push_str("allocations/s:");
+    out.push_str("allocations/s (all / own code's, without iceoryx2's one per loan):");
     for (id, rate) in allocations.per_second() {
         match rate {
-            Some(r) => out.push_str(&format!(" {id} {r:.1}")),
+            Some(r) => out.push_str(&format!(" {id} {:.1} / {:.1}", r.all, r.own)),
             None => out.push_str(&format!(" {id} -")),
         }
     }

@@ -1,9 +1,9 @@
 //! The figures pipeline-bench takes from `latency-probe --json` (the object built by
 //! `Probe::json` in `tools/latency-probe/src/lib.rs`): end to end, the camera → detector
 //! transport, detection (the detector's processing), each hop, and per service the message
-//! rate, the probe's own gaps and the camera frames the detector skipped. The probe keeps
-//! separate histograms, so "pipeline overhead" here is the difference of the end-to-end and
-//! detection percentiles (p50 − p50, p99 − p99), not a percentile of per-frame differences.
+//! rate, the probe's own gaps and the camera frames the detector skipped. "Pipeline overhead"
+//! is the probe's per-frame end to end minus that frame's detection; the difference of the
+//! two histograms' percentiles is kept beside it.
 
 use serde::Serialize;
 use serde_json::Value;
@@ -64,6 +64,8 @@ pub struct ProbeFigures {
     pub hop_control_device_io: Percentiles,
     /// Control's command period.
     pub control_period: Percentiles,
+    /// Per frame: end to end minus that frame's detection.
+    pub overhead: Percentiles,
     /// End-to-end p50 minus detection p50, ms (difference of medians).
     pub overhead_p50_diff_ms: Option<f64>,
     /// End-to-end p99 minus detection p99, ms (difference of p99s).
@@ -109,6 +111,7 @@ pub fn figures(v: &Value) -> ProbeFigures {
         overhead_p50_diff_ms: sub(end_to_end.p50_ms, detection.p50_ms),
         overhead_p99_diff_ms: sub(end_to_end.p99_ms, detection.p99_ms),
         end_to_end,
+        overhead: Percentiles::from(v.get("overhead")),
         transport_camera_detector: Percentiles::from(v.get("frame_transport")),
         detection,
         hop_frame_detector: hop(0),

@@ -59,6 +59,7 @@ fn breakdown(r: &RunResult) -> Vec<(&'static str, &Percentiles)> {
     let f = &r.figures;
     vec![
         ("end to end: frame published → command left device-io", &f.end_to_end),
+        ("pipeline overhead: end to end − detection, per frame", &f.overhead),
         ("transport camera → detector", &f.transport_camera_detector),
         ("detection (detector processing)", &f.detection),
         ("hop frame published → detector out", &f.hop_frame_detector),
@@ -118,7 +119,7 @@ pub fn human_run(r: &RunResult) -> String {
         out.push_str(&format!("{:<56} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8}\n", name, m.count, ms(m.p50_ms), ms(m.p90_ms), ms(m.p99_ms), ms(m.p999_ms), ms(m.max_ms)));
     }
     out.push_str(&format!(
-        "pipeline overhead = end to end − detection (difference of the p50s / of the p99s): {} / {} ms\n",
+        "end to end − detection as the difference of the two histograms' p50s / p99s: {} / {} ms\n",
         ms(r.figures.overhead_p50_diff_ms),
         ms(r.figures.overhead_p99_diff_ms)
     ));
@@ -148,7 +149,7 @@ pub fn human_compare(runs: &[RunResult], by_rate: bool) -> String {
         }
         out.push('\n');
     }
-    out.push_str(&format!("{:<56}", "overhead e2e − detection (diff. of p50s / of p99s)"));
+    out.push_str(&format!("{:<56}", "e2e − detection (diff. of the p50s / of the p99s)"));
     for r in runs {
         out.push_str(&format!(" {:>17}", format!("{} / {}", ms(r.figures.overhead_p50_diff_ms), ms(r.figures.overhead_p99_diff_ms))));
     }
@@ -241,11 +242,11 @@ pub fn markdown(report: &Report) -> String {
         }
         out.push('\n');
     }
-    out.push_str("| pipeline overhead: end to end − detection (difference of the p50s / of the p99s) |");
+    out.push_str("| end to end − detection as the difference of the two histograms' p50s / p99s |");
     for r in runs {
         out.push_str(&format!(" {} / {} |", ms(r.figures.overhead_p50_diff_ms), ms(r.figures.overhead_p99_diff_ms)));
     }
-    out.push_str("\n\nThe probe keeps one histogram per measure, so the overhead is the difference of the two medians and of the two p99s, not a percentile of per-frame differences.\n\n");
+    out.push_str("\n\nThe pipeline overhead is measured per frame (its end to end minus its own detection time); the difference of the two histograms' percentiles is shown beside it for comparison with earlier figures.\n\n");
 
     // CPU.
     let cols: Vec<String> = runs.iter().map(|r| column(r, "×", by_rate)).collect();
