@@ -404,6 +404,11 @@ pub struct StageConfig {
     /// `--journal`).
     #[serde(default)]
     pub args: Vec<String>,
+    /// Real-time priority (SCHED_FIFO, 1–99) the watchdog gives the stage at launch; 0 (the
+    /// default): the normal scheduler. Where the OS refuses it (no CAP_SYS_NICE or
+    /// RLIMIT_RTPRIO), the stage runs on the normal scheduler and the watchdog says so.
+    #[serde(default)]
+    pub realtime_priority: u8,
 }
 
 impl StageConfig {
@@ -473,6 +478,11 @@ pub struct WatchdogConfig {
     pub override_period_s: f64,
     /// A stage asked to stop gets this long before it is killed, seconds.
     pub stop_timeout_s: f64,
+    /// The watchdog's own real-time priority (SCHED_FIFO, 1–99; 0: the normal scheduler),
+    /// above every stage's, so no real-time stage gone wild can starve the one process that
+    /// would stop it. Its children start on the normal scheduler (SCHED_RESET_ON_FORK).
+    #[serde(default)]
+    pub realtime_priority: u8,
 }
 
 /// Which UR10.
@@ -856,6 +866,9 @@ impl WorkcellConfig {
             if stage.binary.as_os_str().is_empty() {
                 return Err(self.invalid(&format!("stages.{name}.binary"), "\"\"", "the stage's program, e.g. \"glide-camera\""));
             }
+            if stage.realtime_priority > 99 {
+                return Err(self.invalid(&format!("stages.{name}.realtime_priority"), stage.realtime_priority, "0 (normal scheduling) or a SCHED_FIFO priority from 1 to 99"));
+            }
         }
         self.validate_watchdog()?;
         self.validate_robot_and_safety()?;
@@ -888,6 +901,14 @@ impl WorkcellConfig {
             return Err(self.invalid("watchdog.override_period_s", w.override_period_s, &format!("0.001 s to half of robot.override_deadline_s ({half} s)")));
         }
         self.check_range("watchdog.stop_timeout_s", w.stop_timeout_s, 0.1, 60.0, "0.1 s")?;
+        let highest_stage = self.stages.launch_order().iter().map(|(_, s)| s.realtime_priority).max().unwrap_or(0);
+        if w.realtime_priority > 99 || (highest_stage > 0 && w.realtime_priority <= highest_stage) {
+            return Err(self.invalid(
+                "watchdog.realtime_priority",
+                w.realtime_priority,
+                &format!("a SCHED_FIFO priority up to 99 above every stage's (the highest stages.*.realtime_priority is {highest_stage}), so a real-time stage cannot starve the watchdog"),
+            ));
+        }
         Ok(())
     }
 
@@ -1083,6 +1104,10 @@ mod tests {
         // A deadline within the stage's own period would fire on every beat.
         expect_invalid("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.02\nbinary = \"glide-control\"", "stages.control.deadline_s");
         expect_invalid("binary = \"glide-camera\"", "binary = \"\"", "stages.camera.binary");
+        // No real-time stage may run at or above the watchdog that would stop it.
+        expect_invalid("realtime_priority = 30", "realtime_priority = 25", "watchdog.realtime_priority");
+        expect_invalid("realtime_priority = 30", "realtime_priority = 0", "watchdog.realtime_priority");
+        expect_invalid("binary = \"glide-control\"\nrealtime_priority = 20", "binary = \"glide-control\"\nrealtime_priority = 120", "stages.control.realtime_priority");
     }
 
     #[test]

@@ -46,6 +46,29 @@ pub struct StageProgram {
     pub path: PathBuf,
     /// Every argument.
     pub args: Vec<OsString>,
+    /// SCHED_FIFO priority to give it (0: the normal scheduler).
+    pub realtime_priority: u8,
+}
+
+/// Puts process `pid` on SCHED_FIFO at `priority`.
+fn set_realtime_priority(pid: u32, priority: u8) -> std::io::Result<()> {
+    let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+    set_fifo(pid, priority, 0)
+}
+
+/// Puts the watchdog itself on SCHED_FIFO at `priority`; the stages it launches start on the
+/// normal scheduler (SCHED_RESET_ON_FORK) and get their own priority from [`Launcher::start`].
+pub fn set_own_realtime_priority(priority: u8) -> std::io::Result<()> {
+    set_fifo(0, priority, libc::SCHED_RESET_ON_FORK)
+}
+
+fn set_fifo(pid: libc::pid_t, priority: u8, flags: libc::c_int) -> std::io::Result<()> {
+    let param = libc::sched_param { sched_priority: i32::from(priority) };
+    // SAFETY: `param` is a valid sched_param for the call; a wrong pid only fails (ESRCH).
+    if unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO | flags, &param) } != 0 {
+        return Err(std::io::Error::last_os_error());
+    }
+    Ok(())
 }
 
 /// Resolves every stage's binary (bare names in `bin_dir`) and arguments, checking all of them
@@ -71,7 +94,7 @@ pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path,
             args.extend(device_io_args.iter().cloned());
         }
         args.extend(stage.args.iter().map(OsString::from));
-        programs.push(StageProgram { id, path, args });
+        programs.push(StageProgram { id, path, args, realtime_priority: stage.realtime_priority });
     }
     Ok(programs)
 }
@@ -96,6 +119,7 @@ impl Process {
 pub struct Launcher {
     run_dir: PathBuf,
     processes: Vec<(StageId, Process)>,
+    notices: Vec<String>,
 }
 
 fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
@@ -144,7 +168,7 @@ impl Launcher {
     pub fn new(run_dir: &Path) -> Result<Self, LaunchError> {
         let pids = run_dir.join("pids");
         std::fs::create_dir_all(&pids).map_err(|source| LaunchError::RunDir { path: pids.clone(), source })?;
-        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new() })
+        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new(), notices: Vec::new() })
     }
 
     fn pid_file(&self, stage: StageId) -> PathBuf {
@@ -202,7 +226,20 @@ impl Launcher {
             return Err(LaunchError::RunDir { path: pid_file, source });
         }
         self.processes.push((program.id, Process::Child(child)));
+        if program.realtime_priority > 0 {
+            if let Err(e) = set_realtime_priority(pid, program.realtime_priority) {
+                self.notices.push(format!(
+                    "{}: real-time priority {} refused ({e}); it runs on the normal scheduler (needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority)",
+                    program.id, program.realtime_priority
+                ));
+            }
+        }
         Ok(pid)
+    }
+
+    /// What the launcher noticed since the last call (a refused real-time priority).
+    pub fn take_notices(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.notices)
     }
 
     /// How `stage`'s process ended, once it has (reaped and forgotten then).

@@ -15,7 +15,7 @@ use iceoryx2::prelude::*;
 use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
 use serde_json::Value;
 
-use crate::launcher::{Launcher, StageProgram, resolve_programs};
+use crate::launcher::{Launcher, StageProgram, resolve_programs, set_own_realtime_priority};
 use crate::policy::{Decision, Event, ExitKind, Limits, Policy};
 
 /// Where the watchdog finds binaries and writes the run's files.
@@ -126,7 +126,7 @@ fn check_no_foreign_pipeline(instance: &str, launcher: &Launcher, programs: &[St
 pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) -> Result<WatchdogSummary, Fatal> {
     glide_runtime::stage::quiet_iceoryx2_logs();
     // Every binary checked before anything starts: no half-started pipeline.
-    let programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref(), &options.device_io_args).map_err(Fatal::bad_input)?;
+    let mut programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref(), &options.device_io_args).map_err(Fatal::bad_input)?;
     let mut launcher = Launcher::new(&options.run_dir).map_err(Fatal::bad_input)?;
     let mut adopted = Vec::new();
     for program in &programs {
@@ -141,6 +141,15 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     let mut stage = Stage::start(StageId::Watchdog, &config.instance, config.stages.watchdog)?;
     let cleaned = stage.node().try_cleanup_dead_nodes();
     let names = stage.names().clone();
+    let own_priority = config.watchdog.realtime_priority;
+    let own_priority_refused = (own_priority > 0).then(|| set_own_realtime_priority(own_priority).err()).flatten();
+    if let Some(e) = &own_priority_refused {
+        // No stage may run above the watchdog that would stop it.
+        say_err!("real-time priority {own_priority} refused ({e}): the watchdog runs on the normal scheduler, and so does every stage");
+        for program in &mut programs {
+            program.realtime_priority = 0;
+        }
+    }
 
     let mut listeners = Vec::new();
     let mut health = Vec::new();
@@ -175,7 +184,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         options.run_dir.display(),
         w.hold_s
     );
-    journal.event("stage_started", &[("dead_nodes_cleaned", cleaned.cleanups.into()), ("adopted", adopted.len().into())]);
+    journal.event("stage_started", &[("dead_nodes_cleaned", cleaned.cleanups.into()), ("adopted", adopted.len().into()), ("realtime_priority", if own_priority_refused.is_some() { 0 } else { own_priority }.into())]);
     for (id, pid) in &adopted {
         policy.on_started(*id, *pid, start_ns);
         say!("adopted {id} (pid {pid}), still running from this run's previous watchdog");
@@ -250,6 +259,10 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
                             summary.restarts += u32::from(restarts > 0);
                             say!("started {id} (pid {pid}){}", if restarts > 0 { format!(", restart {restarts}") } else { String::new() });
                             journal.event("stage_launched", &[("subject", id.as_str().into()), ("pid", pid.into()), ("restarts", policy.restarts(id).into())]);
+                            for notice in launcher.take_notices() {
+                                say_err!("{notice}");
+                                journal.event("launch_notice", &[("subject", id.as_str().into()), ("text", notice.into())]);
+                            }
                         }
                         Err(e) => {
                             say_err!("{e}");
