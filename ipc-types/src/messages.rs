@@ -465,7 +465,8 @@ pub struct WearableCommand {
 pub struct WearableState {
     /// `publish_ns` is when device-io received it.
     pub stamp: Stamp,
-    /// Servo angles reached (lower, upper), radians.
+    /// Servo angles reached (lower, upper), radians; a measurement only while `link_up` is 1
+    /// (0 otherwise).
     pub servo_angle_rad: [f64; 2],
     /// Vibration motors (left, right) as the device drives them.
     pub motor_on: [u8; 2],

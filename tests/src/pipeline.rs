@@ -34,6 +34,16 @@ pub struct Pipeline {
     robot_sub: Subscriber<crate::Ipc, RobotState, ()>,
     override_sub: Subscriber<crate::Ipc, Override, ()>,
     watchdog_health: Subscriber<crate::Ipc, Heartbeat, ()>,
+    hand_sub: Subscriber<crate::Ipc, ipc_types::HandObservation, ()>,
+    safety_sub: Subscriber<crate::Ipc, ipc_types::SafetyState, ()>,
+    wearable_sub: Subscriber<crate::Ipc, ipc_types::WearableState, ()>,
+    wearable_cmd_sub: Subscriber<crate::Ipc, ipc_types::WearableCommand, ()>,
+    /// The newest wearable state and command.
+    pub wearable: (Option<ipc_types::WearableState>, Option<ipc_types::WearableCommand>),
+    /// Hand observations seen so far, and how many had the marker visible.
+    pub hands_seen: (u64, u64),
+    /// The newest safety state.
+    pub safety: Option<ipc_types::SafetyState>,
     /// Every robot state seen so far.
     pub robot: Vec<RobotSample>,
     /// The newest override seen.
@@ -136,6 +146,10 @@ impl Pipeline {
         let robot_sub = probe.subscriber::<RobotState>(&names.robot_state());
         let override_sub = probe.subscriber::<Override>(&names.override_());
         let watchdog_health = probe.subscriber::<Heartbeat>(&names.health(StageId::Watchdog));
+        let hand_sub = probe.subscriber::<ipc_types::HandObservation>(&names.hand());
+        let safety_sub = probe.subscriber::<ipc_types::SafetyState>(&names.safety());
+        let wearable_sub = probe.subscriber::<ipc_types::WearableState>(&names.wearable_state());
+        let wearable_cmd_sub = probe.subscriber::<ipc_types::WearableCommand>(&names.wearable_cmd());
         let mut command = Command::new(repo_root().join("services/start.sh"));
         command.args(args).args(["--no-build", "--instance", instance]).arg("--run-dir").arg(dir.path());
         for (k, v) in env {
@@ -152,6 +166,13 @@ impl Pipeline {
             robot_sub,
             override_sub,
             watchdog_health,
+            hand_sub,
+            safety_sub,
+            wearable_sub,
+            wearable_cmd_sub,
+            wearable: (None, None),
+            hands_seen: (0, 0),
+            safety: None,
             robot: Vec::new(),
             override_: None,
             overrides: Vec::new(),
@@ -172,6 +193,19 @@ impl Pipeline {
         while let Ok(Some(h)) = self.watchdog_health.receive() {
             self.watchdog_pid = Some(h.payload().pid);
         }
+        while let Ok(Some(h)) = self.hand_sub.receive() {
+            self.hands_seen.0 += 1;
+            self.hands_seen.1 += u64::from(h.payload().visible != 0);
+        }
+        while let Ok(Some(s)) = self.safety_sub.receive() {
+            self.safety = Some(*s.payload());
+        }
+        while let Ok(Some(w)) = self.wearable_sub.receive() {
+            self.wearable.0 = Some(*w.payload());
+        }
+        while let Ok(Some(w)) = self.wearable_cmd_sub.receive() {
+            self.wearable.1 = Some(*w.payload());
+        }
     }
 
     /// Polls until `done(self)` holds; panics naming `what` after `timeout`.
@@ -183,7 +217,17 @@ impl Pipeline {
                 return;
             }
             if start.elapsed() > timeout {
-                panic!("{what}: not within {timeout:?}\nstart.sh so far:\n{}", self.console());
+                let last_robot = self.robot.last().map(|r| format!("{:?} at {:?}", r.mode, r.tcp_in_base_m)).unwrap_or_else(|| "none".into());
+                let safety = self.safety.map(|s| format!("mode {} fdcm {} reason {:#x} origin {}", s.mode, s.fdcm, s.fdcm_reason, s.stamp.origin_seq)).unwrap_or_else(|| "none".into());
+                panic!(
+                    "{what}: not within {timeout:?}\nlast robot state: {last_robot} ({} received); hand observations {} ({} visible); last safety state: {safety}; last wearable state / command: {:?}\nstart.sh so far:\n{}\n{}",
+                    self.robot.len(),
+                    self.hands_seen.0,
+                    self.hands_seen.1,
+                    self.wearable.0.map(|w| (w.link_up, w.servo_angle_rad)).zip(self.wearable.1.map(|c| c.servo_angle_rad)),
+                    self.console(),
+                    self.stage_tails()
+                );
             }
             assert!(self.start_sh_running(), "start.sh ended while waiting for {what}:\n{}", self.console());
             std::thread::sleep(Duration::from_millis(2));
@@ -206,6 +250,24 @@ impl Pipeline {
     /// What start.sh printed so far.
     pub fn console(&self) -> String {
         std::fs::read_to_string(self.dir.path().join("start.out")).unwrap_or_default()
+    }
+
+    /// The last lines of every stage's and simulator's log and journal in the run folder, for
+    /// a failure message.
+    pub fn stage_tails(&self) -> String {
+        let mut out = String::new();
+        let mut files: Vec<_> = std::fs::read_dir(self.dir.path()).map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect()).unwrap_or_default();
+        files.sort();
+        for path in files.iter().filter(|p| p.extension().is_some_and(|e| e == "log" || e == "jsonl") && !p.ends_with("journal.jsonl")) {
+            let text = std::fs::read_to_string(path).unwrap_or_default();
+            let lines: Vec<&str> = text.lines().collect();
+            out.push_str(&format!("--- {} (last {} of {} lines)\n", path.display(), lines.len().min(8), lines.len()));
+            for line in &lines[lines.len().saturating_sub(8)..] {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+        out
     }
 
     /// Waits until the override is released and the arm runs and has moved 5 mm.

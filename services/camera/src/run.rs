@@ -88,7 +88,11 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
 
         if let Some(sub) = &wearable_sub {
             while let Ok(Some(w)) = sub.receive() {
-                source.set_wearable_servos(w.payload().servo_angle_rad);
+                // A down link's state measures nothing: the simulated servos stay where they
+                // were last seen.
+                if w.payload().link_up != 0 {
+                    source.set_wearable_servos(w.payload().servo_angle_rad);
+                }
             }
         }
         let mut sample = match publisher.loan_slice_uninit(frame_bytes) {

@@ -8,8 +8,9 @@
 //! moment it comes, so it makes the controller's next cycle. The real drivers are the
 //! UR10 over RTDE with our URScript program ([`rtde_robot`]) and the wearable's framed serial
 //! link ([`serial_wearable`]); the simulated workcell runs them against `glide-ur-sim` and
-//! `glide-wearable-sim`. The in-process simulations ([`sim_robot`], [`sim_wearable`]) remain
-//! for desk runs without them.
+//! `glide-wearable-sim`. For desk runs without them the arm can be simulated inside device-io
+//! ([`sim_robot`]), and the wearable's firmware twin run behind the real link over an
+//! in-memory stream ([`serial_wearable::SerialWearable::in_process`]).
 
 pub mod driver;
 pub mod guard;
@@ -17,4 +18,3 @@ pub mod rtde_robot;
 pub mod run;
 pub mod serial_wearable;
 pub mod sim_robot;
-pub mod sim_wearable;

@@ -18,8 +18,8 @@ use crate::driver::{RobotDriver, WearableDriver};
 use crate::guard::{self, RobotAction};
 use crate::rtde_robot::{RtdeSettings, RtdeUr10};
 use crate::serial_wearable::SerialWearable;
+use glide_wearable_link::device::LINK_WATCHDOG_MS;
 use crate::sim_robot::SimUr10;
-use crate::sim_wearable::SimWearable;
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -83,7 +83,7 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
 fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dyn WearableDriver>, Fatal> {
     let w = &config.wearable;
     match w.driver {
-        WearableDriverKind::InProcess => Ok(Box::new(SimWearable::default())),
+        WearableDriverKind::InProcess => Ok(Box::new(SerialWearable::in_process(w).map_err(Fatal::runtime)?)),
         WearableDriverKind::Serial => {
             let port = endpoints.wearable_port.clone().unwrap_or_else(|| w.port.clone());
             println!("glide-device-io: wearable on {port} ({} baud), firmware {} expected", w.baud, w.firmware_version);
@@ -202,11 +202,12 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 break;
             }
             let timeout = if self_paced { silence } else { Duration::from_nanos(due - now) };
-            let (flow, woken) = stage.wait_readable(&[&command_listener], robot.ready_fd(), timeout)?;
+            let controller = robot.ready_fd();
+            let (flow, woken) = stage.wait_readable(&[&command_listener], controller.as_slice(), timeout)?;
             if flow == Flow::Stop {
                 break 'cycles;
             }
-            if self_paced && (woken.device || !woken.by_listener(0)) {
+            if self_paced && (woken.by_fd(0) || !woken.by_listener(0)) {
                 break;
             }
             if take_newest(&command_sub, &mut command) {
@@ -266,7 +267,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
 
         // A wearable command from the future, or older than the device's own link watchdog, is
         // no command: the device then warns the wearer by itself.
-        let fresh_wearable = wearable_cmd.filter(|c| c.stamp.publish_ns <= now && (now - c.stamp.publish_ns) as f64 * 1e-9 < crate::sim_wearable::LINK_WATCHDOG_S / 2.0);
+        let fresh_wearable = wearable_cmd.filter(|c| c.stamp.publish_ns <= now && now - c.stamp.publish_ns < u64::from(LINK_WATCHDOG_MS) * 1_000_000 / 2);
         let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
         for notice in wearable.take_notices() {
             println!("glide-device-io: wearable: {notice}");

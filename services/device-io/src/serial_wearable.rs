@@ -1,12 +1,14 @@
 //! The wearable over its framed serial link (`glide_wearable_link`: COBS frames with a CRC,
 //! `firmware/PROTOCOL.md`): Bluetooth SPP on the workcell (`/dev/rfcommN`), the simulator's
-//! pseudo-terminal on the desk. A link that goes quiet is reported (`link_up = 0`) and the
-//! port is opened again; what a down link means for the robot is device-io's policy
-//! (`wearable.on_link_loss`).
+//! pseudo-terminal on the desk, or — `wearable.driver = "in-process"` — the firmware's Rust twin
+//! over an in-memory stream, so even then the real link and protocol run. A link that goes
+//! quiet is reported (`link_up = 0`) and the port is opened again; what a down link means for
+//! the robot is device-io's policy (`wearable.on_link_loss`).
 
 use std::time::{Duration, Instant};
 
 use glide_runtime::config::WearableConfig;
+use glide_wearable_link::device::LoopbackPort;
 use glide_wearable_link::link::{FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, WearableLink};
 use ipc_types::{WearableCommand, WearableState};
 
@@ -18,9 +20,9 @@ const REOPEN_PERIOD_S: f64 = 0.5;
 /// The device behind its serial port.
 pub struct SerialWearable {
     port: String,
-    baud: u32,
+    /// Opens the link (again).
+    opener: Box<dyn FnMut() -> Result<WearableLink, LinkError> + Send>,
     link_timeout: Duration,
-    link_config: LinkConfig,
     link: Option<WearableLink>,
     /// I/O errors of the open link when it was last seen up.
     io_errors_when_up: u64,
@@ -38,14 +40,28 @@ impl SerialWearable {
     /// Opens `port`; a port that does not exist or is busy is an error at start (the robot
     /// stays stopped: device-io does not start).
     pub fn open(port: &str, cfg: &WearableConfig) -> Result<Self, DriverError> {
-        let link_timeout = Duration::from_secs_f64(cfg.link_timeout_s);
-        let link_config = LinkConfig { link_timeout_s: cfg.link_timeout_s, expected_firmware_version: Some(cfg.firmware_version), ..LinkConfig::default() };
-        let link = WearableLink::open_with(port, cfg.baud, link_config.clone()).map_err(|e| link_error(port, e))?;
+        let (path, baud, link_config) = (port.to_owned(), cfg.baud, Self::link_config(cfg));
+        Self::with_opener(port, cfg, Box::new(move || WearableLink::open_with(&path, baud, link_config.clone())))
+    }
+
+    /// The firmware's twin inside device-io, behind the same link over an in-memory stream
+    /// (`wearable.driver = "in-process"`): it reports the firmware version the config expects.
+    pub fn in_process(cfg: &WearableConfig) -> Result<Self, DriverError> {
+        let (firmware_version, link_config) = (cfg.firmware_version, Self::link_config(cfg));
+        let opener = Box::new(move || Ok(WearableLink::from_port(Box::new(LoopbackPort::new(firmware_version)), link_config.clone())));
+        Self::with_opener("the in-process wearable", cfg, opener)
+    }
+
+    fn link_config(cfg: &WearableConfig) -> LinkConfig {
+        LinkConfig { link_timeout_s: cfg.link_timeout_s, expected_firmware_version: Some(cfg.firmware_version), ..LinkConfig::default() }
+    }
+
+    fn with_opener(port: &str, cfg: &WearableConfig, mut opener: Box<dyn FnMut() -> Result<WearableLink, LinkError> + Send>) -> Result<Self, DriverError> {
+        let link = opener().map_err(|e| link_error(port, e))?;
         Ok(Self {
             port: port.to_owned(),
-            baud: cfg.baud,
-            link_timeout,
-            link_config,
+            opener,
+            link_timeout: Duration::from_secs_f64(cfg.link_timeout_s),
             link: Some(link),
             io_errors_when_up: 0,
             last_open_attempt: Instant::now(),
@@ -64,7 +80,7 @@ impl WearableDriver for SerialWearable {
         let now = Instant::now();
         if self.link.is_none() && now.duration_since(self.last_open_attempt).as_secs_f64() >= REOPEN_PERIOD_S {
             self.last_open_attempt = now;
-            match WearableLink::open_with(&self.port, self.baud, self.link_config.clone()) {
+            match (self.opener)() {
                 Ok(link) => {
                     self.notices.push(format!("{} opened again", self.port));
                     self.io_errors_when_up = 0;
@@ -119,5 +135,38 @@ impl WearableDriver for SerialWearable {
 
     fn take_notices(&mut self) -> Vec<String> {
         std::mem::take(&mut self.notices)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glide_runtime::config::WorkcellConfig;
+
+    fn wearable_config() -> WearableConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        WorkcellConfig::load(&path).expect("the shipped config").wearable
+    }
+
+    #[test]
+    fn the_in_process_wearable_speaks_the_real_protocol() {
+        let cfg = wearable_config();
+        let mut w = SerialWearable::in_process(&cfg).expect("in-process wearable");
+        let command = WearableCommand { servo_angle_rad: [1.0, 2.0], motor_on: [1, 0], ..WearableCommand::default() };
+        let mut state = WearableState::default();
+        // Commands go out framed, the device twin answers with STATE frames: within a second
+        // (generous: the servos need 0.1 s per 60°) the link is up, the firmware is the one
+        // the config expects, the motors are as commanded and the servos at their targets.
+        let until = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < until {
+            state = w.cycle(Some(&command), 0.002).expect("cycle");
+            if state.link_up == 1 && state.motor_on == [1, 0] && (state.servo_angle_rad[0] - 1.0).abs() < 0.01 && (state.servo_angle_rad[1] - 2.0).abs() < 0.01 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        assert_eq!((state.link_up, state.motor_on, state.firmware_version), (1, [1, 0], cfg.firmware_version), "{state:?}");
+        assert!((state.servo_angle_rad[0] - 1.0).abs() < 0.01 && (state.servo_angle_rad[1] - 2.0).abs() < 0.01, "{state:?}");
+        assert!(w.take_notices().iter().any(|n| n.contains("link up")));
     }
 }

@@ -272,16 +272,16 @@ impl Stage {
     /// [`crate::wait`]). [`Flow::Stop`] once SIGINT or SIGTERM has arrived; other
     /// interruptions (SIGSTOP/SIGCONT) just end the wait.
     pub fn wait_for_events(&self, listeners: &[&Listener<Ipc>], timeout: Duration) -> Result<Flow, StageError> {
-        self.wait_readable(listeners, None, timeout).map(|(flow, _)| flow)
+        self.wait_readable(listeners, &[], timeout).map(|(flow, _)| flow)
     }
 
-    /// As [`Stage::wait_for_events`], also waking when `device` (a driver's socket) turns
-    /// readable; says what woke it.
-    pub fn wait_readable(&self, listeners: &[&Listener<Ipc>], device: Option<std::os::fd::RawFd>, timeout: Duration) -> Result<(Flow, crate::wait::Woken), StageError> {
+    /// As [`Stage::wait_for_events`], also waking when one of `fds` (a driver's socket, a
+    /// child's pidfd) turns readable; says what woke it.
+    pub fn wait_readable(&self, listeners: &[&Listener<Ipc>], fds: &[std::os::fd::RawFd], timeout: Duration) -> Result<(Flow, crate::wait::Woken), StageError> {
         if self.stop_requested() {
             return Ok((Flow::Stop, crate::wait::Woken::default()));
         }
-        let woken = crate::wait::wait(listeners, device, timeout).map_err(|e| match e {
+        let woken = crate::wait::wait(listeners, fds, timeout).map_err(|e| match e {
             StageError::Ipc { what, detail } => StageError::Ipc { what: format!("{what} of {}", self.id), detail },
             other => other,
         })?;

@@ -52,7 +52,7 @@ fn heap_allocations_per_hot_loop_operation() {
     });
     let ours = per_call(|| {
         notifier.notify().expect("notify");
-        let woken = glide_runtime::wait::wait(&[&listener], None, Duration::from_secs(1)).expect("wait");
+        let woken = glide_runtime::wait::wait(&[&listener], &[], Duration::from_secs(1)).expect("wait");
         assert!(woken.by_listener(0));
     }) - notify;
     let waitset = WaitSetBuilder::new().create::<Ipc>().expect("waitset");

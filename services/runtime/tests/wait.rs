@@ -22,7 +22,7 @@ fn wakes_on_notification_device_or_timeout() {
 
     // Nothing: the timeout, with nothing reported.
     let t0 = Instant::now();
-    let woken = wait(&[&listen_a, &listen_b], Some(device_rx.as_raw_fd()), Duration::from_millis(50)).expect("wait");
+    let woken = wait(&[&listen_a, &listen_b], &[device_rx.as_raw_fd()], Duration::from_millis(50)).expect("wait");
     assert_eq!(woken, Woken::default());
     assert!(t0.elapsed() >= Duration::from_millis(45), "returned after {:?}, before its timeout", t0.elapsed());
 
@@ -35,15 +35,15 @@ fn wakes_on_notification_device_or_timeout() {
         std::thread::sleep(Duration::from_millis(30));
         notify_b.notify().expect("notify");
     });
-    let woken = wait(&[&listen_a, &listen_b], Some(device_rx.as_raw_fd()), Duration::from_secs(20)).expect("wait");
-    assert!(woken.by_listener(1) && !woken.by_listener(0) && !woken.device, "{woken:?}");
+    let woken = wait(&[&listen_a, &listen_b], &[device_rx.as_raw_fd()], Duration::from_secs(20)).expect("wait");
+    assert!(woken.by_listener(1) && !woken.by_listener(0) && woken.fds == 0, "{woken:?}");
     notifier.join().expect("notifier thread");
     // Drained: the next wait blocks again.
-    let woken = wait(&[&listen_a, &listen_b], None, Duration::from_millis(10)).expect("wait");
+    let woken = wait(&[&listen_a, &listen_b], &[], Duration::from_millis(10)).expect("wait");
     assert_eq!(woken, Woken::default());
 
     // The device turning readable.
     device_tx.write_all(b"x").expect("write");
-    let woken = wait(&[&listen_a, &listen_b], Some(device_rx.as_raw_fd()), Duration::from_secs(20)).expect("wait");
-    assert!(woken.device && woken.listeners == 0, "{woken:?}");
+    let woken = wait(&[&listen_a, &listen_b], &[device_rx.as_raw_fd()], Duration::from_secs(20)).expect("wait");
+    assert!(woken.by_fd(0) && woken.listeners == 0, "{woken:?}");
 }

@@ -16,5 +16,5 @@ pub mod run;
 
 pub use modes::{Inputs, ModeMachine, SafetyParamError, SafetyParams, Verdict, motors_for_mode};
 pub use orientation::{
-    OrientationParamError, OrientationParams, SERVO_CENTRE_RAD, ServoController, model_inclinations,
+    OrientationParamError, OrientationParams, SERVO_CENTRE_RAD, ServoController, measured_servo_angles, model_inclinations,
 };

@@ -276,6 +276,13 @@ impl ServoController {
     }
 }
 
+/// The servo angles a wearable state measures, if it measures any: only while the link is up
+/// (a down link's state carries zeros, which are no measurement) and only finite ones. Holding
+/// the servos at a state's zeros would turn the marker away from the camera for good.
+pub fn measured_servo_angles(link_up: u8, servo_angle_rad: [f64; 2]) -> Option<[f64; 2]> {
+    (link_up != 0 && servo_angle_rad.iter().all(|a| a.is_finite())).then_some(servo_angle_rad)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -534,5 +541,12 @@ mod tests {
             msg.contains("settle_rad") && msg.contains("less than band_rad"),
             "{msg}"
         );
+    }
+
+    #[test]
+    fn only_an_up_link_measures_the_servos() {
+        assert_eq!(measured_servo_angles(1, [0.3, 1.2]), Some([0.3, 1.2]));
+        assert_eq!(measured_servo_angles(0, [0.0, 0.0]), None);
+        assert_eq!(measured_servo_angles(1, [f64::NAN, 1.2]), None);
     }
 }

@@ -105,6 +105,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     journal.event("stage_started", &[]);
 
     let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
+    let mut servo_measured = [crate::SERVO_CENTRE_RAD; 2];
     let mut summary = SupervisorSummary { min_d_ro_m: f64::INFINITY, ..SupervisorSummary::default() };
     let mut last_verdict_ns = 0u64;
     let mut counters = HealthCounters::default();
@@ -171,7 +172,11 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         // The servos follow the marker's measured inclination only when a new, usable
         // observation came in; otherwise they hold.
         let usable = hand.filter(|h| new_hand && h.is_usable() && verdict.hand_in_base_m.is_some());
-        let servo_now = wearable.map_or([crate::SERVO_CENTRE_RAD; 2], |w: WearableState| w.servo_angle_rad);
+        // Hold where the servos were last measured (see `measured_servo_angles`).
+        if let Some(angles) = wearable.and_then(|w: WearableState| crate::measured_servo_angles(w.link_up, w.servo_angle_rad)) {
+            servo_measured = angles;
+        }
+        let servo_now = servo_measured;
         let servo_cmd = servos.update(usable.map(|h| h.inclination_x_rad), usable.map(|h| h.inclination_y_rad), servo_now);
         let command = WearableCommand {
             stamp,

@@ -6,6 +6,7 @@
 
 use std::ffi::OsString;
 use std::fs::{File, OpenOptions};
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::os::unix::fs::PermissionsExt;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -119,7 +120,20 @@ impl Process {
 pub struct Launcher {
     run_dir: PathBuf,
     processes: Vec<(StageId, Process)>,
+    /// A pidfd per process where the kernel gives one (Linux 5.3 on): readable once the process
+    /// has ended, so the watchdog wakes on an exit at once.
+    exit_fds: Vec<(StageId, OwnedFd)>,
     notices: Vec<String>,
+}
+
+/// A pidfd for `pid` (`pidfd_open(2)`), `None` where the kernel has none.
+fn pidfd(pid: u32) -> Option<OwnedFd> {
+    let pid = libc::pid_t::try_from(pid).ok()?;
+    // SAFETY: pidfd_open takes a pid and flags and returns a new descriptor or -1.
+    let fd = unsafe { libc::syscall(libc::SYS_pidfd_open, pid, 0) };
+    let fd = i32::try_from(fd).ok().filter(|fd| *fd >= 0)?;
+    // SAFETY: `fd` was just returned by the kernel and is owned by nobody else.
+    Some(unsafe { OwnedFd::from_raw_fd(fd) })
 }
 
 fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
@@ -168,7 +182,7 @@ impl Launcher {
     pub fn new(run_dir: &Path) -> Result<Self, LaunchError> {
         let pids = run_dir.join("pids");
         std::fs::create_dir_all(&pids).map_err(|source| LaunchError::RunDir { path: pids.clone(), source })?;
-        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new(), notices: Vec::new() })
+        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new(), exit_fds: Vec::new(), notices: Vec::new() })
     }
 
     fn pid_file(&self, stage: StageId) -> PathBuf {
@@ -176,8 +190,23 @@ impl Launcher {
     }
 
     fn take(&mut self, stage: StageId) -> Option<Process> {
+        self.exit_fds.retain(|(s, _)| *s != stage);
         let i = self.processes.iter().position(|(s, _)| *s == stage)?;
         Some(self.processes.swap_remove(i).1)
+    }
+
+    fn track(&mut self, stage: StageId, process: Process) {
+        if let Some(fd) = pidfd(process.pid()) {
+            self.exit_fds.push((stage, fd));
+        }
+        self.processes.push((stage, process));
+    }
+
+    /// The pidfds of the running stages, into `out` (cleared first; no allocation once it has
+    /// the capacity): each turns readable when its process ends.
+    pub fn exit_fds_into(&self, out: &mut Vec<RawFd>) {
+        out.clear();
+        out.extend(self.exit_fds.iter().map(|(_, fd)| fd.as_raw_fd()));
     }
 
     /// The pid of `stage`'s process, if one runs.
@@ -193,7 +222,7 @@ impl Launcher {
         if !runs_program(pid, program) {
             return None;
         }
-        self.processes.push((program.id, Process::Adopted(pid)));
+        self.track(program.id, Process::Adopted(pid));
         Some(pid)
     }
 
@@ -225,7 +254,7 @@ impl Launcher {
             let _ = child.wait();
             return Err(LaunchError::RunDir { path: pid_file, source });
         }
-        self.processes.push((program.id, Process::Child(child)));
+        self.track(program.id, Process::Child(child));
         if program.realtime_priority > 0 {
             if let Err(e) = set_realtime_priority(pid, program.realtime_priority) {
                 self.notices.push(format!(

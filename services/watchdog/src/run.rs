@@ -167,6 +167,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     let robot_state_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
 
     let listener_refs: Vec<_> = listeners.iter().collect();
+    let mut exit_fds = Vec::with_capacity(programs.len());
 
     let w = &config.watchdog;
     let limits = Limits {
@@ -299,11 +300,14 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             stage.beat(counters);
             last_beat_ns = now;
         }
-        // Sleep until a heartbeat comes, the policy's next deadline runs out, or the override
-        // is due again, whichever is first (the runtime's wait allocates nothing).
+        // Sleep until a heartbeat comes, a stage's process ends (its pidfd), the policy's next
+        // deadline runs out, or the override is due again, whichever is first (the runtime's
+        // wait allocates nothing).
         let now = monotonic_now_ns();
         let until = policy.next_due_ns(now).unwrap_or(u64::MAX).min(last_override_ns.saturating_add(override_period_ns)).min(last_beat_ns.saturating_add(own_beat_ns));
-        if stage.wait_for_events(&listener_refs, Duration::from_nanos(until.saturating_sub(now))).map_err(Fatal::runtime)? == Flow::Stop {
+        launcher.exit_fds_into(&mut exit_fds);
+        let (flow, _) = stage.wait_readable(&listener_refs, &exit_fds, Duration::from_nanos(until.saturating_sub(now))).map_err(Fatal::runtime)?;
+        if flow == Flow::Stop {
             break;
         }
     }

@@ -1,7 +1,8 @@
-//! The PC side of the ArUcoGlide wearable's serial link (Bluetooth SPP, `/dev/rfcommN`): the
-//! framed protocol shared with the ESP32 firmware (`firmware/`) and a link that device-io can
-//! call once per robot cycle.
+//! The ArUcoGlide wearable's serial link (Bluetooth SPP, `/dev/rfcommN`): the framed protocol
+//! shared with the ESP32 firmware (`firmware/`), the PC side's link that device-io calls once
+//! per robot cycle, and the firmware's behaviour as a Rust twin (the simulated device).
 
+pub mod device;
 pub mod link;
 pub mod protocol;
 

@@ -434,8 +434,9 @@ impl WearableLink {
                 self.device_state = Some(s);
                 self.check_firmware(s.firmware_version);
             }
+            // A HELLO says the device is there, not where its servos are: the link is up only
+            // with a fresh STATE, so `link_up = 1` always comes with measured servo angles.
             Frame::Hello(h) => {
-                self.last_rx = Some(now);
                 self.hello = Some(h);
                 self.check_firmware(h.firmware_version);
             }
@@ -504,6 +505,21 @@ mod tests {
             faults: 0,
             firmware_version: fw,
         })
+    }
+
+    #[test]
+    fn a_hello_alone_is_no_link_up_only_a_state_is() {
+        let pipe = Pipe::default();
+        let mut link = WearableLink::from_port(Box::new(pipe.clone()), LinkConfig::default());
+        let t0 = Instant::now();
+        device_says(&pipe, Frame::Hello(protocol::Hello { firmware_version: 0x0001_0000, protocol_version: protocol::PROTOCOL_VERSION }));
+        let s = link.cycle(None, t0).expect("cycle");
+        // Up with zero servo angles would pass the zeros off as a measurement.
+        assert_eq!(s.link_up, 0, "{s:?}");
+        device_says(&pipe, state(0x0001_0000));
+        let s = link.cycle(None, t0 + Duration::from_millis(2)).expect("cycle");
+        assert_eq!(s.link_up, 1, "{s:?}");
+        assert!((s.servo_angle_rad[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-9, "{s:?}");
     }
 
     #[test]

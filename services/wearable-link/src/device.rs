@@ -1,9 +1,12 @@
 //! The Rust twin of `firmware/src/glide_device.c`: the wearable's behaviour, step by step in
 //! integer milliseconds and centidegrees exactly as the firmware does it (SG90 speed and range,
 //! motors, 500 ms link watchdog, HELLO at boot and every second, STATE every 20 ms). Checked
-//! against the shared scenario `firmware/vectors/behaviour.txt`.
+//! against the shared scenario `firmware/vectors/behaviour.txt`
+//! (`tools/wearable-sim/tests/behaviour.rs`). `glide-wearable-sim` runs it on a pty;
+//! device-io's in-process wearable runs it behind the real link over an in-memory stream
+//! ([`LoopbackPort`]).
 
-use glide_wearable_link::protocol::{self, Decoder, Frame, Packet};
+use crate::protocol::{self, Decoder, Frame, Packet};
 
 /// Servo range, centidegrees.
 pub const SERVO_RANGE_CENTIDEG: (i16, i16) = (0, 18000);
@@ -39,6 +42,8 @@ pub struct Device {
     frames_rejected: u32,
     states_sent: u32,
     hellos_sent: u32,
+    /// Scratch for a frame's bytes before COBS (kept: sending allocates nothing).
+    tx_raw: Vec<u8>,
 }
 
 impl Device {
@@ -61,6 +66,7 @@ impl Device {
             frames_rejected: 0,
             states_sent: 0,
             hellos_sent: 0,
+            tx_raw: Vec::with_capacity(protocol::MAX_FRAME),
         }
     }
 
@@ -137,7 +143,7 @@ impl Device {
     }
 
     fn send(&mut self, frame: Frame, out: &mut Vec<u8>) {
-        protocol::encode_into(&Packet { seq: self.tx_seq, frame }, out);
+        protocol::encode_with(&Packet { seq: self.tx_seq, frame }, &mut self.tx_raw, out);
         self.tx_seq = self.tx_seq.wrapping_add(1);
     }
 
@@ -181,5 +187,62 @@ impl Device {
     /// STATE and HELLO frames sent since boot.
     pub fn frames_sent(&self) -> (u32, u32) {
         (self.states_sent, self.hellos_sent)
+    }
+}
+
+/// The device at the far end of an in-memory byte stream, as a [`crate::Port`] for
+/// [`crate::WearableLink::from_port`]: what the link writes reaches [`Device::on_bytes`], and
+/// each read first steps the device to now (real time since the port was made) and returns the
+/// frames it sent. No serial port, same protocol and behaviour.
+pub struct LoopbackPort {
+    device: Device,
+    start: std::time::Instant,
+    /// Wire bytes from the device not yet read, from `read_at` on.
+    from_device: Vec<u8>,
+    read_at: usize,
+}
+
+impl LoopbackPort {
+    /// A device with `firmware_version`, booting now.
+    pub fn new(firmware_version: u32) -> Self {
+        Self { device: Device::new(firmware_version, 0), start: std::time::Instant::now(), from_device: Vec::with_capacity(4 * protocol::MAX_WIRE), read_at: 0 }
+    }
+
+    fn now_ms(&self) -> u32 {
+        // Wraps after 49 days, as the firmware's millisecond clock does.
+        self.start.elapsed().as_millis() as u32
+    }
+
+    /// The device, for tests.
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+}
+
+impl std::io::Write for LoopbackPort {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let now = self.now_ms();
+        self.device.on_bytes(buf, now);
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
+}
+
+impl std::io::Read for LoopbackPort {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        if self.read_at >= self.from_device.len() {
+            self.from_device.clear();
+            self.read_at = 0;
+            let now = self.now_ms();
+            self.device.step(now, &mut self.from_device);
+        }
+        let pending = self.from_device.get(self.read_at..).unwrap_or(&[]);
+        let n = pending.len().min(buf.len());
+        buf[..n].copy_from_slice(&pending[..n]);
+        self.read_at += n;
+        Ok(n)
     }
 }
