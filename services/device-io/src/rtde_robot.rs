@@ -151,7 +151,7 @@ impl RtdeUr10 {
         let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
         upload(s.script, s.connect_timeout)?;
         client.start().map_err(lost)?;
-        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, latest: DataPackage { recipe_id: 0, names: Vec::new().into(), values: Vec::new() }, latest_at: None };
+        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, latest: DataPackage::empty(), latest_at: None };
         // Arm the program: the stop command with an advancing counter, until it reports stopped.
         let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
         loop {

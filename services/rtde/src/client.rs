@@ -87,6 +87,11 @@ pub struct DataPackage {
 }
 
 impl DataPackage {
+    /// A package of no recipe yet, to receive into.
+    pub fn empty() -> Self {
+        Self { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() }
+    }
+
     pub fn index_of(&self, name: &str) -> Option<usize> {
         self.names.iter().position(|n| n == name)
     }
@@ -236,7 +241,7 @@ impl RtdeClient {
 
     /// The socket, for a caller that waits on it together with other events: it turns
     /// readable when the next package arrives. Wait on it only after
-    /// [`RtdeClient::receive_latest`], which leaves no whole package buffered.
+    /// [`RtdeClient::receive_latest_into`], which leaves no whole package buffered.
     pub fn as_raw_fd(&self) -> std::os::fd::RawFd {
         std::os::fd::AsRawFd::as_raw_fd(&self.stream)
     }
@@ -336,7 +341,7 @@ impl RtdeClient {
     /// Next output data package within `timeout` ([`RtdeError::Timeout`] otherwise); text
     /// messages that arrive meanwhile are queued.
     pub fn receive(&mut self, timeout: Duration) -> Result<DataPackage, RtdeError> {
-        let mut package = DataPackage { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() };
+        let mut package = DataPackage::empty();
         self.receive_into(timeout, &mut package)?;
         Ok(package)
     }
@@ -355,16 +360,9 @@ impl RtdeClient {
         }
     }
 
-    /// The latest of the data packages already received, without waiting: drains what the
-    /// socket holds and returns the newest, or waits up to `timeout` if none is there.
-    pub fn receive_latest(&mut self, timeout: Duration) -> Result<DataPackage, RtdeError> {
-        let mut package = self.receive(timeout)?;
-        self.drain_into(&mut package)?;
-        Ok(package)
-    }
-
-    /// [`RtdeClient::receive_latest`] into `package` (allocation-free, as
-    /// [`RtdeClient::receive_into`]).
+    /// The latest of the data packages already received, into `package`, without waiting:
+    /// drains what the socket holds and keeps the newest, or waits up to `timeout` if none is
+    /// there. Allocation-free, as [`RtdeClient::receive_into`].
     pub fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
         self.receive_into(timeout, package)?;
         self.drain_into(package)
@@ -465,7 +463,7 @@ impl RtdeClient {
         let deadline = Instant::now() + REPLY_TIMEOUT;
         debug_assert_ne!(type_byte, protocol::packet_type::DATA_PACKAGE, "data packages come through receive");
         loop {
-            let mut data = DataPackage { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() };
+            let mut data = DataPackage::empty();
             match self.next_packet(deadline, expected, REPLY_TIMEOUT, &mut data)? {
                 Next::Data => {
                     if self.pending_data.len() >= MAX_PENDING_DATA {
