@@ -1,64 +1,57 @@
 //! The seed inputs in `fuzz/seeds/<target>/`, built from real packets of the workcell's own
-//! exchanges (the device-io RTDE output recipe, the URScript input registers, the wearable
-//! frames of `firmware/vectors/frames.txt`). The tests below check the files are current and
+//! exchanges (device-io's RTDE recipes from `glide_rtde::program`, the wearable frames of
+//! `firmware/vectors/frames.txt`). The tests below check the files are current and
 //! that every seed passes its harness; `GLIDE_FUZZ_WRITE_SEEDS=1 cargo test` rewrites them.
 
+use glide_rtde::program::{DRIVER_INPUTS, DRIVER_OUTPUTS, REG_COUNTER_SEEN, REG_STATE, STATE_SPEEDJ};
 use glide_rtde::protocol::{
     ControllerVersion, RecipeField, TextMessage, ToClient, ToServer, Value, VarType, encode_to_vec,
 };
+use glide_rtde::variables::{input_type, output_type};
 use glide_wearable_link::protocol::{Command, Frame, Hello, Packet, State, encode};
 
-/// The output recipe device-io asks for (timestamp, actual_q, actual_qd, actual_TCP_pose,
-/// actual_TCP_speed, robot_mode, safety_mode, runtime_state).
-pub const OUTPUT_RECIPE: [VarType; 8] = [
-    VarType::Double,
-    VarType::Vector6d,
-    VarType::Vector6d,
-    VarType::Vector6d,
-    VarType::Vector6d,
-    VarType::Int32,
-    VarType::Int32,
-    VarType::Uint32,
-];
+/// The types of the output recipe device-io asks for (`glide_rtde::program::DRIVER_OUTPUTS`).
+pub fn output_recipe() -> Vec<VarType> {
+    DRIVER_OUTPUTS.iter().map(|n| output_type(n).expect("a known output")).collect()
+}
 
-/// The input recipe of our URScript program (command word, watchdog counter, seven doubles).
-pub const INPUT_RECIPE: [VarType; 9] = [
-    VarType::Int32,
-    VarType::Int32,
-    VarType::Double,
-    VarType::Double,
-    VarType::Double,
-    VarType::Double,
-    VarType::Double,
-    VarType::Double,
-    VarType::Double,
-];
+/// The types of our URScript program's input recipe (`DRIVER_INPUTS`).
+pub fn input_recipe() -> Vec<VarType> {
+    DRIVER_INPUTS.iter().map(|n| input_type(n).expect("a known input")).collect()
+}
 
 fn rtde(p: impl Into<glide_rtde::Packet>) -> Vec<u8> {
     encode_to_vec(&p.into()).expect("seed packet encodes")
 }
 
+/// A state package as the controller sends it mid-motion: plausible values by name, zeros of
+/// their type for the rest.
 fn output_data() -> ToClient {
     use std::f64::consts::{FRAC_PI_2, PI};
-    let q = [0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0];
-    ToClient::data(
-        1,
-        &[
-            Value::Double(1234.008),
-            Value::Vector6d(q),
-            Value::Vector6d([0.0, 0.01, -0.01, 0.0, 0.0, 0.0]),
-            Value::Vector6d([0.4, -0.2, 0.3, 0.0, PI, 0.0]),
-            Value::Vector6d([0.0; 6]),
-            Value::Int32(7),
-            Value::Int32(1),
-            Value::Uint32(2),
-        ],
-    )
+    let values: Vec<Value> = DRIVER_OUTPUTS
+        .iter()
+        .zip(output_recipe())
+        .map(|(name, t)| match *name {
+            "timestamp" => Value::Double(1234.008),
+            "actual_q" => Value::Vector6d([0.0, -FRAC_PI_2, FRAC_PI_2, -FRAC_PI_2, -FRAC_PI_2, 0.0]),
+            "actual_qd" => Value::Vector6d([0.0, 0.01, -0.01, 0.0, 0.0, 0.0]),
+            "actual_TCP_pose" => Value::Vector6d([0.4, -0.2, 0.3, 0.0, PI, 0.0]),
+            "robot_mode" => Value::Int32(7),
+            "safety_mode" => Value::Int32(1),
+            "runtime_state" => Value::Uint32(2),
+            "payload" => Value::Double(1.2),
+            n if n == REG_STATE => Value::Int32(STATE_SPEEDJ),
+            n if n == REG_COUNTER_SEEN => Value::Int32(41),
+            _ => Value::zero(t),
+        })
+        .collect();
+    ToClient::data(1, &values)
 }
 
 fn input_data() -> ToServer {
     let mut values = vec![Value::Int32(1), Value::Int32(42)];
     values.extend([0.1, -0.1, 0.0, 0.0, 0.2, 0.0, 1.2].map(Value::Double));
+    assert_eq!(values.iter().map(Value::var_type).collect::<Vec<_>>(), input_recipe(), "the input seed follows DRIVER_INPUTS");
     ToServer::data(1, &values)
 }
 
@@ -72,33 +65,10 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     let version = rtde(ToServer::RequestProtocolVersion { version: 2 });
     let setup_out = rtde(ToServer::SetupOutputs {
         frequency_hz: 500.0,
-        names: [
-            "timestamp",
-            "actual_q",
-            "actual_qd",
-            "actual_TCP_pose",
-            "actual_TCP_speed",
-            "robot_mode",
-            "safety_mode",
-            "runtime_state",
-        ]
-        .map(String::from)
-        .to_vec(),
+        names: DRIVER_OUTPUTS.map(String::from).to_vec(),
     });
     let setup_in = rtde(ToServer::SetupInputs {
-        names: [
-            "input_int_register_0",
-            "input_int_register_1",
-            "input_double_register_0",
-            "input_double_register_1",
-            "input_double_register_2",
-            "input_double_register_3",
-            "input_double_register_4",
-            "input_double_register_5",
-            "input_double_register_6",
-        ]
-        .map(String::from)
-        .to_vec(),
+        names: DRIVER_INPUTS.map(String::from).to_vec(),
     });
     let start = rtde(ToServer::Start);
     let data_in = rtde(input_data());
@@ -115,7 +85,7 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     v.push((
         "rtde_server_stream",
         "data_package",
-        make_input(whole, &INPUT_RECIPE, &data_in),
+        make_input(whole, &input_recipe(), &data_in),
     ));
     let session: Vec<u8> = [
         version,
@@ -130,7 +100,7 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     v.push((
         "rtde_server_stream",
         "session_chunked",
-        make_input([5, 7], &INPUT_RECIPE, &session),
+        make_input([5, 7], &input_recipe(), &session),
     ));
 
     // Controller → client.
@@ -143,7 +113,7 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     }));
     let setup_reply = rtde(ToClient::SetupOutputsReply {
         recipe_id: 1,
-        fields: OUTPUT_RECIPE.map(RecipeField::Type).to_vec(),
+        fields: output_recipe().into_iter().map(RecipeField::Type).collect(),
     });
     let inputs_reply = rtde(ToClient::SetupInputsReply {
         recipe_id: 1,
@@ -172,7 +142,7 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     v.push((
         "rtde_client_stream",
         "data_package",
-        make_input(whole, &OUTPUT_RECIPE, &data_out),
+        make_input(whole, &output_recipe(), &data_out),
     ));
     let session: Vec<u8> = [
         accepted,
@@ -188,7 +158,7 @@ pub fn all() -> Vec<(&'static str, &'static str, Vec<u8>)> {
     v.push((
         "rtde_client_stream",
         "session_chunked",
-        make_input([3, 64], &OUTPUT_RECIPE, &session),
+        make_input([3, 64], &output_recipe(), &session),
     ));
 
     // Wearable link.

@@ -96,13 +96,15 @@ fn offline_tracking_refuses_bad_arguments() {
 #[test]
 fn config_that_cannot_be_safe_is_refused_with_the_field_and_rule() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let cases: [(&str, &str, &[&str]); 6] = [
+    let cases: [(&str, &str, &[&str]); 7] = [
         ("d_act_m = 0.10", "d_act_m = 0.35", &["safety.d_act_m", "d_ACT < d_AT"]),
         ("d_dct_m = 0.15", "d_dct_m = 0.10", &["safety.d_dct_m", "d_DCT > d_ACT"]),
         ("tau_per_m = 5.0", "tau_per_m = 0.0", &["control.tau_per_m", "greater than 0"]),
         ("k_pc1_m_s = 0.2", "k_pc1_m_s = -0.2", &["control.k_pc1_m_s", "greater than 0"]),
         ("max_tcp_speed_m_s = 0.2", "max_tcp_speed_m_s = 3.5", &["control.max_tcp_speed_m_s", "3 m/s"]),
         ("[0.75, 0.45, 0.25],", "[1.40, 0.45, 0.25],", &["control.waypoints_base_m[0]", "1.3 m"]),
+        // A tool given in millimetres.
+        ("tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", &["robot.tcp_offset", "150", "within 0.6 m of the flange"]),
     ];
     for (from, to, needles) in cases {
         let config = config_with(dir.path(), &[(from, to)]);

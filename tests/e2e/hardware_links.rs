@@ -3,7 +3,7 @@
 //! `glide-wearable-sim` on a pseudo-terminal. These tests break those links and check what the
 //! robot does: the program stops the arm when device-io dies and the restart resumes from the
 //! measured state; a lost wearable means FDCM; an unreachable controller or a missing serial
-//! port is named and nothing moves.
+//! port is named and nothing moves; a tool on the flange is the TCP on every side.
 
 use std::time::Duration;
 
@@ -107,4 +107,32 @@ fn an_unreachable_controller_and_a_missing_serial_port_are_named() {
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("/dev/does-not-exist-rfcomm9"), "the port is named: {stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
+}
+
+#[test]
+fn a_tool_on_the_flange_is_the_tcp_for_the_controller_the_driver_and_control() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    // A gripper-like tool, 0.15 m along the flange's z (the tool points down at the start).
+    let tool = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
+    let config = config_with(dir.path(), &[("tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]")]);
+    let cfg = glide_runtime::WorkcellConfig::load(&config).expect("test config");
+    let instance = unique_instance("e2e-tool");
+    let mut p = Pipeline::start("no-person", &instance, Some(&config), &[]);
+    // The controller simulator got the tool from the config (glide-watchdog sim-args), so
+    // device-io's check lets the arm move: the reported TCP is the tool's, not the flange's.
+    let first = *p.robot.first().expect("robot states");
+    let arm = glide_ur10::Ur10::e_series();
+    let flange = arm.forward(&cfg.robot.initial_q_rad).translation.vector;
+    let tcp = arm.with_tcp_offset(&tool).forward(&cfg.robot.initial_q_rad).translation.vector;
+    assert!(distance(first.tcp_in_base_m, tcp.into()) < 0.002, "first TCP {:?}, the tool's is {tcp:?}", first.tcp_in_base_m);
+    assert!(distance(first.tcp_in_base_m, flange.into()) > 0.14, "the TCP reported is the flange");
+    p.wait_released_and_moving(LONG, "start with a tool");
+    // Control steers the tool's point to its waypoints (they are TCP positions).
+    p.watch_for(Duration::from_secs(8));
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    assert!(run.events("control", "waypoint_reached").next().is_some(), "no waypoint reached with a tool:\n{}", run.output);
+    let refused: Vec<_> = run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.contains("TCP offset"))).collect();
+    assert!(refused.is_empty(), "device-io saw another TCP: {refused:?}");
 }

@@ -90,10 +90,12 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let c = &config.control;
     let waypoints = c.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
     let mut task = Task::new(waypoints, c.waypoint_tolerance_m).map_err(|e| Fatal::bad_input(format!("config file {}: control.waypoints_base_m: {e}", config.source_path.display())))?;
+    // The TCP's kinematics: the point the robot reports and the hand is measured to.
     let arm = match config.robot.model {
         RobotModel::Cb3 => Ur10::cb3(),
         RobotModel::ESeries => Ur10::e_series(),
-    };
+    }
+    .with_tcp_offset(&config.robot.tcp_offset);
     let damping = Damping::default();
     let dt_s = 1.0 / config.robot.rate_hz;
 

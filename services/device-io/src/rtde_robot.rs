@@ -7,9 +7,11 @@
 //! by then); the watchdog restarts device-io, which connects afresh, re-arms the program with
 //! the stop command and moves again only from the measured state.
 //!
-//! Freedrive is entered only when the controller's payload and TCP match the config (a wrong
-//! payload makes the arm sag), is kept alive by commanding it every cycle, is reported in the
-//! robot state, and falls back to a stop when the program does not hold it.
+//! The arm moves only while the controller's TCP offset is `robot.tcp_offset` (control's
+//! kinematics steer that point, and the hand's distance is measured to the TCP the controller
+//! reports). Freedrive is entered only when the payload matches too (a wrong payload makes the
+//! arm sag), is kept alive by commanding it every cycle, is reported in the robot state, and
+//! falls back to a stop when the program does not hold it.
 
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
@@ -19,7 +21,7 @@ use std::time::{Duration, Instant};
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
 use glide_rtde::program;
 use glide_rtde::protocol::Value;
-use glide_runtime::config::{RobotModel, RtdeConfig};
+use glide_runtime::config::{RobotConfig, RobotModel};
 use ipc_types::{RobotMode, RobotState};
 
 use crate::driver::{DriverError, RobotDriver};
@@ -59,15 +61,16 @@ pub struct RtdeSettings {
     pub payload_kg: f64,
     /// Tolerance on the payload, kg.
     pub payload_tolerance_kg: f64,
-    /// TCP offset the controller must report before freedrive (x, y, z m; rx, ry, rz rad).
+    /// TCP offset the controller must report before any motion (x, y, z m; rx, ry, rz rad).
     pub tcp_offset: [f64; 6],
     /// Tolerance on the TCP offset, m (and rad for the rotation).
     pub tcp_tolerance: f64,
 }
 
 impl RtdeSettings {
-    /// From the config section; `ports` (rtde, script) replace the configured ports when given.
-    pub fn from_config(cfg: &RtdeConfig, model: RobotModel, rate_hz: f64, ports: Option<(u16, u16)>) -> Result<Self, DriverError> {
+    /// From the robot's config; `ports` (rtde, script) replace the configured ports when given.
+    pub fn from_config(robot: &RobotConfig, ports: Option<(u16, u16)>) -> Result<Self, DriverError> {
+        let cfg = &robot.rtde;
         let (rtde_port, script_port) = ports.unwrap_or((cfg.rtde_port, cfg.script_port));
         let resolve = |port: u16| -> Result<SocketAddr, DriverError> {
             (cfg.host.as_str(), port)
@@ -81,11 +84,11 @@ impl RtdeSettings {
             script: resolve(script_port)?,
             connect_timeout: Duration::from_secs_f64(cfg.connect_timeout_s),
             receive_timeout: Duration::from_secs_f64(cfg.receive_timeout_s),
-            model,
-            rate_hz,
+            model: robot.model,
+            rate_hz: robot.rate_hz,
             payload_kg: cfg.payload_kg,
             payload_tolerance_kg: cfg.payload_tolerance_kg,
-            tcp_offset: cfg.tcp_offset,
+            tcp_offset: robot.tcp_offset,
             tcp_tolerance: cfg.tcp_tolerance,
         })
     }
@@ -108,6 +111,8 @@ struct Session {
     freedrive_failed: bool,
     /// Sending the stop command until the program, stopped by its own watchdog, re-arms.
     rearming: bool,
+    /// The controller's TCP offset is not `robot.tcp_offset`: holding a stop until it is.
+    tcp_mismatch: bool,
     /// The newest state package, read by `read_state` into this kept buffer (no allocation
     /// per cycle); `command` acts on it (every cycle, and for each new command in between).
     latest: DataPackage,
@@ -151,7 +156,7 @@ impl RtdeUr10 {
         let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
         upload(s.script, s.connect_timeout)?;
         client.start().map_err(lost)?;
-        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, latest: DataPackage::empty(), latest_at: None };
+        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
         // Arm the program: the stop command with an advancing counter, until it reports stopped.
         let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
         loop {
@@ -172,17 +177,21 @@ impl RtdeUr10 {
         Ok(session)
     }
 
-    fn payload_and_tcp_match(&self, p: &DataPackage) -> Result<(), String> {
+    fn payload_matches(&self, p: &DataPackage) -> Result<(), String> {
         let s = &self.settings;
         let payload = p.get_f64("payload").unwrap_or(f64::NAN);
         if !((payload - s.payload_kg).abs() <= s.payload_tolerance_kg) {
             return Err(format!("controller payload {payload} kg, robot.rtde.payload_kg expects {} ± {} kg", s.payload_kg, s.payload_tolerance_kg));
         }
-        let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
-        if !tcp.iter().zip(&s.tcp_offset).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance) {
-            return Err(format!("controller TCP offset {tcp:?}, robot.rtde.tcp_offset expects {:?} ± {}", s.tcp_offset, s.tcp_tolerance));
-        }
         Ok(())
+    }
+
+    /// The controller's TCP offset, and whether it is the configured one (no allocation: this
+    /// runs every cycle).
+    fn tcp_offset_matches(&self, p: &DataPackage) -> ([f64; 6], bool) {
+        let s = &self.settings;
+        let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
+        (tcp, tcp.iter().zip(&s.tcp_offset).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance))
     }
 }
 
@@ -247,7 +256,8 @@ impl RobotDriver for RtdeUr10 {
         }
         let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
         let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING) && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL);
-        let mode = if !controller_ok || (session.freedrive_failed && program_state != program::STATE_WATCHDOG_STOP) {
+        let holding_stop = session.freedrive_failed || session.tcp_mismatch;
+        let mode = if !controller_ok || (holding_stop && program_state != program::STATE_WATCHDOG_STOP) {
             RobotMode::Fault
         } else {
             match program_state {
@@ -280,7 +290,8 @@ impl RobotDriver for RtdeUr10 {
         }
         let package = &session.latest;
         let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_and_tcp_match(package));
+        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_matches(package));
+        let (tcp, tcp_ok) = self.tcp_offset_matches(package);
         // A program whose own watchdog stopped the arm (this process was stopped or starved)
         // moves again only after the stop command with a live counter: re-arm first, whatever
         // is asked, so every re-engagement starts from a standstill.
@@ -295,6 +306,27 @@ impl RobotDriver for RtdeUr10 {
             return Ok(());
         }
         session.rearming = false;
+        // Control steers the TCP of robot.tcp_offset and the supervisor measures the hand to
+        // the TCP the controller reports: with another TCP on the controller both would be
+        // wrong, so nothing moves (and freedrive, which needs the right tool too, is not
+        // entered) until they agree.
+        if !tcp_ok {
+            if !session.tcp_mismatch {
+                self.notices.push(format!(
+                    "controller TCP offset {tcp:?} is not robot.tcp_offset {:?} (± {} per component): holding a stop until they agree",
+                    self.settings.tcp_offset, self.settings.tcp_tolerance
+                ));
+                session.tcp_mismatch = true;
+            }
+            session.freedrive_asked = None;
+            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+            self.session = Some(session);
+            return Ok(());
+        }
+        if session.tcp_mismatch {
+            self.notices.push("controller TCP offset now matches robot.tcp_offset".into());
+            session.tcp_mismatch = false;
+        }
         let (command, qd, accel) = match action {
             RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => {
                 session.freedrive_asked = None;

@@ -64,13 +64,14 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
             let arm = match r.model {
                 RobotModel::Cb3 => Ur10::cb3(),
                 RobotModel::ESeries => Ur10::e_series(),
-            };
-            println!("glide-device-io: simulated {:?} inside device-io at {} Hz", r.model, r.rate_hz);
+            }
+            .with_tcp_offset(&r.tcp_offset);
+            println!("glide-device-io: simulated {:?} inside device-io at {} Hz, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
             Ok(Box::new(SimUr10::new(arm, r.initial_q_rad, r.rate_hz)))
         }
         RobotDriverKind::Rtde => {
             let ports = endpoints.ur_ports_file.as_deref().map(read_ports).transpose()?;
-            let settings = RtdeSettings::from_config(&r.rtde, r.model, r.rate_hz, ports).map_err(Fatal::bad_input)?;
+            let settings = RtdeSettings::from_config(r, ports).map_err(Fatal::bad_input)?;
             println!("glide-device-io: UR {:?} over RTDE at {} (program upload {}), {} Hz", r.model, settings.rtde, settings.script, r.rate_hz);
             // The arm stays stopped (the program is not even running) until this succeeds.
             let robot = RtdeUr10::connect(settings).map_err(Fatal::runtime)?;

@@ -1,23 +1,19 @@
-//! A simulated UR10: integrates the commanded joint speeds with the arm's kinematics at the
-//! controller rate. Joint speeds change at most at the commanded (and the arm's) acceleration;
-//! freedrive and stop bring the arm to standstill at a fixed deceleration, and freedrive then
-//! holds still (nobody pushes the simulated arm).
+//! A simulated UR10 inside device-io: the arm's motion model (`glide_ur10::ArmMotion`, the one
+//! `glide-ur-sim` moves by too) stepped at the controller rate under the latched action. Joint
+//! speeds ramp at the commanded (and the arm's) acceleration; freedrive and stop bring the arm
+//! to standstill at our program's `stopj` deceleration, and freedrive then holds still (nobody
+//! pushes the simulated arm).
 
-use glide_ur10::{MAX_JOINT_ACCEL_RAD_S2, MAX_JOINT_SPEED_RAD_S, Ur10};
+use glide_rtde::program::STOP_DECEL_RAD_S2;
+use glide_ur10::{ArmMotion, Ur10};
 use ipc_types::{RobotMode, RobotState};
-use nalgebra::Vector6;
 
 use crate::driver::{DriverError, RobotDriver};
 use crate::guard::RobotAction;
 
-/// Deceleration of a stop or of entering freedrive, rad/s² (a controlled stop, like `stopj`).
-pub const STOP_DECEL_RAD_S2: f64 = 10.0;
-
 /// The simulated arm.
 pub struct SimUr10 {
-    arm: Ur10,
-    q_rad: [f64; 6],
-    qd_rad_s: [f64; 6],
+    motion: ArmMotion,
     mode: RobotMode,
     time_s: f64,
     period_s: f64,
@@ -26,41 +22,35 @@ pub struct SimUr10 {
 }
 
 impl SimUr10 {
-    /// An arm at `q_rad`, at rest, cycling at `rate_hz`.
+    /// An arm (with its tool) at `q_rad`, at rest, cycling at `rate_hz`.
     pub fn new(arm: Ur10, q_rad: [f64; 6], rate_hz: f64) -> Self {
-        Self { arm, q_rad, qd_rad_s: [0.0; 6], mode: RobotMode::Stopped, time_s: 0.0, period_s: 1.0 / rate_hz, latched: RobotAction::Stop { reason: 0 } }
+        Self { motion: ArmMotion::at_rest(arm, q_rad), mode: RobotMode::Stopped, time_s: 0.0, period_s: 1.0 / rate_hz, latched: RobotAction::Stop { reason: 0 } }
     }
 
     /// Advances `dt_s` under `action`.
     pub fn step(&mut self, action: &RobotAction, dt_s: f64) {
         let (target, accel, mode) = match action {
-            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => (*qd_rad_s, accel_rad_s2.min(MAX_JOINT_ACCEL_RAD_S2), RobotMode::Running),
+            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => (*qd_rad_s, *accel_rad_s2, RobotMode::Running),
             RobotAction::Freedrive { .. } => ([0.0; 6], STOP_DECEL_RAD_S2, RobotMode::Freedrive),
             RobotAction::Stop { .. } => ([0.0; 6], STOP_DECEL_RAD_S2, RobotMode::Stopped),
         };
-        let max_change = accel * dt_s;
-        for j in 0..6 {
-            let wanted = target[j].clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S);
-            let change = (wanted - self.qd_rad_s[j]).clamp(-max_change, max_change);
-            self.qd_rad_s[j] += change;
-            self.q_rad[j] += self.qd_rad_s[j] * dt_s;
-        }
+        self.motion.step(&target, accel, dt_s);
         self.mode = mode;
         self.time_s += dt_s;
     }
 
     /// The measured state (stamp left to the caller).
     pub fn state(&self) -> RobotState {
-        let tcp = self.arm.forward(&self.q_rad);
-        let twist = self.arm.jacobian(&self.q_rad) * Vector6::from(self.qd_rad_s);
+        let pose = self.motion.tcp_pose_vector();
+        let twist = self.motion.tcp_twist();
         RobotState {
             mode: self.mode as u32,
             safety_mode: 1, // UR's NORMAL
             controller_time_s: self.time_s,
-            q_rad: self.q_rad,
-            qd_rad_s: self.qd_rad_s,
-            tcp_in_base_m: tcp.translation.vector.into(),
-            tcp_rotation_base: tcp.rotation.scaled_axis().into(),
+            q_rad: self.motion.q_rad(),
+            qd_rad_s: self.motion.qd_rad_s(),
+            tcp_in_base_m: [pose[0], pose[1], pose[2]],
+            tcp_rotation_base: [pose[3], pose[4], pose[5]],
             tcp_velocity_base_m_s: [twist[0], twist[1], twist[2]],
             ..RobotState::default()
         }
@@ -90,23 +80,21 @@ impl RobotDriver for SimUr10 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Vector3;
 
     const DT: f64 = 0.002;
 
     #[test]
-    fn speeds_ramp_at_the_commanded_acceleration_and_positions_integrate() {
+    fn joint_speed_commands_move_the_arm_and_report_running() {
         let mut arm = SimUr10::new(Ur10::cb3(), [0.0; 6], 500.0);
         let action = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, -0.1], accel_rad_s2: 1.0 };
-        arm.step(&action, DT);
-        // 1 rad/s² for 2 ms: 0.002 rad/s.
-        assert!((arm.state().qd_rad_s[0] - 0.002).abs() < 1e-12);
-        for _ in 0..500 {
+        for _ in 0..501 {
             arm.step(&action, DT);
         }
         let s = arm.state();
         assert!((s.qd_rad_s[0] - 0.2).abs() < 1e-12 && (s.qd_rad_s[5] + 0.1).abs() < 1e-12);
-        // Ramp 0.2 s to 0.2 rad/s (0.02 rad), then 0.802 s at 0.2 rad/s: about 0.18 rad.
         assert!((s.q_rad[0] - 0.18).abs() < 0.002, "{}", s.q_rad[0]);
+        assert!((s.controller_time_s - 501.0 * DT).abs() < 1e-9);
         assert_eq!(RobotMode::from_u32(s.mode), Some(RobotMode::Running));
     }
 
@@ -118,8 +106,8 @@ mod tests {
             arm.step(&go, DT);
         }
         let free = RobotAction::Freedrive { reason: 1 };
-        // 1 rad/s at 10 rad/s²: still after 0.1 s.
-        for _ in 0..50 {
+        // 1 rad/s at the program's stopj deceleration (4 rad/s²): still after 0.25 s.
+        for _ in 0..125 {
             arm.step(&free, DT);
         }
         let s = arm.state();
@@ -135,18 +123,22 @@ mod tests {
     }
 
     #[test]
-    fn reports_tcp_pose_and_velocity_from_the_kinematics() {
-        let arm_model = Ur10::cb3();
+    fn reports_the_tool_not_the_flange() {
+        let tool = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
         let q = [0.1, -1.4, 1.5, -1.6, -1.57, 0.2];
-        let mut arm = SimUr10::new(Ur10::cb3(), q, 500.0);
+        let arm_model = Ur10::cb3().with_tcp_offset(&tool);
+        let arm = SimUr10::new(arm_model, q, 500.0);
         let s = arm.state();
-        let tcp = arm_model.forward(&q);
-        assert_eq!(s.tcp_in_base_m, <[f64; 3]>::from(tcp.translation.vector));
-        arm.step(&RobotAction::JointSpeed { qd_rad_s: [0.3, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 40.0 }, 0.01);
-        let s = arm.state();
-        // Turning the base joint moves the TCP tangentially: speed = 0.3 rad/s × radius in xy.
-        let r = s.tcp_in_base_m[0].hypot(s.tcp_in_base_m[1]);
-        let v = s.tcp_velocity_base_m_s[0].hypot(s.tcp_velocity_base_m_s[1]);
-        assert!((v - 0.3 * r).abs() < 1e-6, "v {v}, expected {}", 0.3 * r);
+        assert_eq!(s.tcp_in_base_m, <[f64; 3]>::from(arm_model.forward(&q).translation.vector));
+        let flange = Ur10::cb3().forward(&q).translation.vector;
+        assert!((Vector3::from(s.tcp_in_base_m) - flange).norm() > 0.149);
+    }
+
+    #[test]
+    fn latched_command_applies_from_the_next_cycle() {
+        let mut arm = SimUr10::new(Ur10::cb3(), [0.0; 6], 500.0);
+        arm.command(&RobotAction::JointSpeed { qd_rad_s: [0.5; 6], accel_rad_s2: 40.0 }).unwrap();
+        let s = arm.read_state().unwrap();
+        assert!((s.qd_rad_s[0] - 40.0 * DT).abs() < 1e-12, "{:?}", s.qd_rad_s);
     }
 }

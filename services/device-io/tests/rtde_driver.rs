@@ -1,6 +1,7 @@
 //! device-io's RTDE driver against the real controller simulator (`glide-ur-sim`, built by the
 //! workspace next to this test): connect and program upload, joint speeds that move the arm,
-//! freedrive entered only with the right payload, and a wrong controller generation refused.
+//! freedrive entered only with the right payload, no motion while the controller's TCP is not
+//! the configured one, and a wrong controller generation or RTDE protocol version refused.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -36,11 +37,16 @@ impl Drop for Sim {
 }
 
 fn start_sim(model: &str, payload_kg: f64) -> Sim {
+    start_sim_with(model, payload_kg, &[])
+}
+
+fn start_sim_with(model: &str, payload_kg: f64, extra_args: &[&str]) -> Sim {
     let dir = tempfile::tempdir().expect("dir");
     let ports = dir.path().join("ports.toml");
     let child = Command::new(ur_sim_binary())
         .args(["--model", model, "--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--payload-kg", &payload_kg.to_string()])
         .args(["--initial-q", "3.1416,-1.5708,1.5708,-1.5708,-1.5708,0"])
+        .args(extra_args)
         .arg("--ports-file")
         .arg(&ports)
         .stdout(Stdio::null())
@@ -124,6 +130,43 @@ fn joint_speeds_move_the_arm_and_freedrive_needs_the_right_payload() {
 }
 
 #[test]
+fn nothing_moves_while_the_controllers_tcp_is_not_the_configured_one() {
+    // The controller carries a 0.15 m tool; the config says there is none.
+    let sim = start_sim_with("e-series", 1.2, &["--tcp-offset", "0,0,0.15,0,0,0"]);
+    let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).expect("connect");
+    let _ = robot.take_notices();
+    let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 2.0 };
+    let first = cycle(&mut robot, &go).expect("cycle");
+    let mut last = first;
+    for _ in 0..250 {
+        last = cycle(&mut robot, &go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Fault), "a stop held for the wrong TCP is a fault");
+    assert_eq!(last.q_rad, first.q_rad, "the arm moved with the wrong TCP");
+    let free = RobotAction::Freedrive { reason: 1 };
+    for _ in 0..100 {
+        last = cycle(&mut robot, &free).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Fault), "freedrive entered with the wrong TCP");
+    let notices = robot.take_notices();
+    let named: Vec<_> = notices.iter().filter(|n| n.contains("TCP offset [0.0, 0.0, 0.15") && n.contains("robot.tcp_offset")).collect();
+    assert_eq!(named.len(), 1, "one notice naming both TCPs: {notices:?}");
+
+    // Configured with the controller's tool, such a controller moves (a fresh one: the first
+    // session's input registers stay owned until the simulator notices it closed).
+    let sim = start_sim_with("e-series", 1.2, &["--tcp-offset", "0,0,0.15,0,0,0"]);
+    let mut with_tool = settings(&sim, RobotModel::ESeries, 500.0);
+    with_tool.tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
+    let mut robot = RtdeUr10::connect(with_tool).expect("connect");
+    let first = cycle(&mut robot, &go).expect("cycle");
+    for _ in 0..250 {
+        last = cycle(&mut robot, &go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
+    assert!(last.q_rad[0] > first.q_rad[0] + 0.05, "the base joint turned: {} → {}", first.q_rad[0], last.q_rad[0]);
+}
+
+#[test]
 fn a_controller_of_another_generation_is_refused_by_name() {
     let sim = start_sim("cb3", 1.2);
     let err = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).err().expect("refused");
@@ -135,4 +178,10 @@ fn a_controller_of_another_generation_is_refused_by_name() {
     let b = cycle(&mut robot, &RobotAction::Stop { reason: 0 }).expect("cycle");
     let dt = b.controller_time_s - a.controller_time_s;
     assert!((dt - 0.008).abs() < 1e-6, "controller clock step {dt} s, expected 8 ms");
+
+    // A controller whose software speaks only RTDE version 1: refused before anything is set up.
+    let old = start_sim_with("cb3", 1.2, &["--rtde-protocol", "1"]);
+    let err = RtdeUr10::connect(settings(&old, RobotModel::Cb3, 125.0)).err().expect("refused");
+    let text = err.to_string();
+    assert!(text.contains("refused RTDE protocol version 2") && text.contains(&format!("127.0.0.1:{}", old.rtde)), "{text}");
 }

@@ -38,8 +38,8 @@ pub enum RtdeError {
         expected: &'static str,
         timeout: Duration,
     },
-    #[error("the controller refused RTDE protocol version {asked}; expected it to accept it")]
-    VersionRefused { asked: u16 },
+    #[error("the controller at {addr} refused RTDE protocol version {asked}; expected a controller that speaks it (one that speaks only version 1 runs older software: update it)")]
+    VersionRefused { addr: SocketAddr, asked: u16 },
     #[error("the controller has no variable {name:?} (NOT_FOUND); expected a known RTDE variable")]
     UnknownVariable { name: String },
     #[error("input {name:?} is IN_USE by another RTDE client; expected it to be free")]
@@ -216,6 +216,7 @@ impl RtdeClient {
             ToClient::ProtocolVersionReply { accepted: true } => {}
             ToClient::ProtocolVersionReply { accepted: false } => {
                 return Err(RtdeError::VersionRefused {
+                    addr,
                     asked: PROTOCOL_VERSION,
                 });
             }

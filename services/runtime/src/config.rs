@@ -322,6 +322,9 @@ pub const UR10_MAX_TCP_SPEED_M_S: f64 = 3.0;
 pub const UR10_SAFE_REACH_M: f64 = 1.15;
 /// Nearest a waypoint may be to the base axis region, metres (inside it the arm folds on itself).
 pub const UR10_MIN_REACH_M: f64 = 0.3;
+/// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
+/// a unit mistake (mm for m) rather than a tool.
+pub const MAX_TOOL_LENGTH_M: f64 = 0.6;
 
 fn default_refinement() -> CornerRefinement {
     CornerRefinement::EdgeLines
@@ -505,6 +508,10 @@ pub struct RobotConfig {
     pub rate_hz: f64,
     /// The simulated arm's starting joint positions, radians.
     pub initial_q_rad: [f64; 6],
+    /// The TCP (tool centre point) from the flange: x, y, z m, then rx, ry, rz rad (rotation
+    /// vector), as in the controller's installation. Control's kinematics steer this point,
+    /// the simulated arms report it, and the RTDE driver checks the controller agrees.
+    pub tcp_offset: [f64; 6],
     /// A robot command older than this means FDCM at device-io, seconds.
     pub command_deadline_s: f64,
     /// Make the watchdog's override mandatory at device-io: a missing override, or one older
@@ -549,9 +556,8 @@ pub struct RtdeConfig {
     pub payload_kg: f64,
     /// Tolerance on the payload, kg.
     pub payload_tolerance_kg: f64,
-    /// The TCP offset the controller must report before freedrive (x, y, z m; rx, ry, rz rad).
-    pub tcp_offset: [f64; 6],
-    /// Tolerance on each TCP offset component (m, rad).
+    /// Tolerance on each component of the controller's TCP offset against `robot.tcp_offset`
+    /// (m, rad).
     pub tcp_tolerance: f64,
 }
 
@@ -918,6 +924,11 @@ impl WorkcellConfig {
             return Err(self.invalid("robot.rate_hz", r.rate_hz, "10 to 1000 Hz (500 e-Series, 125 CB3)"));
         }
         self.check_finite("robot.initial_q_rad", &r.initial_q_rad)?;
+        self.check_finite("robot.tcp_offset", &r.tcp_offset)?;
+        let tool_length_m = r.tcp_offset[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if tool_length_m > MAX_TOOL_LENGTH_M {
+            return Err(self.invalid("robot.tcp_offset", format!("{:?} ({tool_length_m:.3} m from the flange)", r.tcp_offset), &format!("a TCP within {MAX_TOOL_LENGTH_M} m of the flange (x, y, z in m, then rx, ry, rz in rad)")));
+        }
         // Staleness limits must be long enough for the loops that feed them and short enough
         // that a hung producer cannot keep the arm moving on old information.
         let cycle = 1.0 / r.rate_hz;
@@ -943,7 +954,6 @@ impl WorkcellConfig {
             return Err(self.invalid("robot.rtde.payload_kg", rt.payload_kg, "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)"));
         }
         self.check_positive("robot.rtde.payload_tolerance_kg", rt.payload_tolerance_kg)?;
-        self.check_finite("robot.rtde.tcp_offset", &rt.tcp_offset)?;
         self.check_positive("robot.rtde.tcp_tolerance", rt.tcp_tolerance)?;
         let expected_rate = match r.model {
             RobotModel::Cb3 => 125.0,
@@ -1090,6 +1100,12 @@ mod tests {
         expect_invalid("fps_hz = 30.0", "fps_hz = -1.0", "camera.fps_hz");
         expect_invalid("instance = \"workcell\"", "instance = \"a b\"", "instance");
         expect_invalid("id = 7", "id = 500", "markers.hand.id");
+        // A tool in millimetres, or not a number: control would steer a point nowhere near it.
+        let no_tool = "tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]";
+        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", "robot.tcp_offset");
+        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, nan, 0.0, 0.0, 0.0]", "robot.tcp_offset");
+        let tool = parse_with(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]").expect("a gripper's TCP is valid");
+        assert_eq!(tool.robot.tcp_offset, [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]);
     }
 
     #[test]

@@ -73,15 +73,34 @@ pub struct JointSpeeds {
     pub lambda: f64,
 }
 
-/// A UR10 arm described by its DH table.
+/// A UR pose vector `[x, y, z, rx, ry, rz]` (m, rotation vector in rad), as the controller
+/// reports `actual_TCP_pose` and `tcp_offset`, as an isometry.
+pub fn ur_pose_to_isometry(pose: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(pose[0], pose[1], pose[2]),
+        UnitQuaternion::from_scaled_axis(Vector3::new(pose[3], pose[4], pose[5])),
+    )
+}
+
+/// A UR10 arm described by its DH table, with a tool on its flange.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ur10 {
     dh: DhParams,
+    /// The TCP in the flange frame (the controller's `tcp_offset`); identity: no tool.
+    tool_in_flange: Isometry3<f64>,
 }
 
 impl Ur10 {
     pub fn new(dh: DhParams) -> Self {
-        Self { dh }
+        Self { dh, tool_in_flange: Isometry3::identity() }
+    }
+
+    /// The same arm with its TCP at `tcp_offset` from the flange (UR pose vector, as set in
+    /// the controller's installation): [`forward`](Self::forward) and
+    /// [`jacobian`](Self::jacobian) are then the tool's, which is the point the controller
+    /// reports as `actual_TCP_pose` and the point the hand is measured against.
+    pub fn with_tcp_offset(self, tcp_offset: &[f64; 6]) -> Self {
+        Self { tool_in_flange: ur_pose_to_isometry(tcp_offset), ..self }
     }
 
     pub fn cb3() -> Self {
@@ -113,17 +132,22 @@ impl Ur10 {
         frames
     }
 
-    /// TCP (flange) pose in the base frame.
-    pub fn forward(&self, q_rad: &[f64; 6]) -> Isometry3<f64> {
+    /// Flange pose in the base frame.
+    pub fn flange(&self, q_rad: &[f64; 6]) -> Isometry3<f64> {
         self.frames(q_rad)[6]
     }
 
-    /// Geometric Jacobian in the base frame: rows 0..3 linear TCP velocity (m/s per rad/s),
-    /// rows 3..6 angular velocity. Column i is `[z_i × (p_6 − p_i); z_i]`, joint i+1 turning
-    /// about the z axis of frame i.
+    /// TCP pose in the base frame: the flange's, then the tool offset.
+    pub fn forward(&self, q_rad: &[f64; 6]) -> Isometry3<f64> {
+        self.frames(q_rad)[6] * self.tool_in_flange
+    }
+
+    /// Geometric Jacobian of the TCP in the base frame: rows 0..3 linear TCP velocity (m/s
+    /// per rad/s), rows 3..6 angular velocity. Column i is `[z_i × (p_tcp − p_i); z_i]`, joint
+    /// i+1 turning about the z axis of frame i.
     pub fn jacobian(&self, q_rad: &[f64; 6]) -> Matrix6<f64> {
         let frames = self.frames(q_rad);
-        let p_tcp = frames[6].translation.vector;
+        let p_tcp = (frames[6] * self.tool_in_flange).translation.vector;
         let mut j = Matrix6::zeros();
         for (i, frame) in frames.iter().take(6).enumerate() {
             let z = frame.rotation * Vector3::z();
@@ -268,6 +292,63 @@ mod tests {
                 assert_vec_close(j.fixed_view::<3, 1>(3, i).into(), angular, 1e-6);
             }
         }
+    }
+
+    /// A gripper-like tool: 0.15 m along the flange's z, turned a little.
+    const TOOL: [f64; 6] = [0.01, -0.02, 0.15, 0.0, 0.0, 0.3];
+
+    #[test]
+    fn tool_pose_is_the_flange_pose_then_the_offset() {
+        let robot = Ur10::cb3().with_tcp_offset(&TOOL);
+        let pose = robot.forward(&home_q());
+        // At home the flange's z points down (−z_base), x6 = y0, y6 = x0 (see above): the
+        // offset (0.01, −0.02, 0.15) in the flange is (−0.02, 0.01, −0.15) in the base.
+        let expected = Vector3::new(-0.688 - 0.02, -0.163941 + 0.01, 0.6471 - 0.15);
+        assert_vec_close(pose.translation.vector, expected, 1e-12);
+        assert_eq!(robot.flange(&home_q()), Ur10::cb3().forward(&home_q()));
+        let turn = pose.rotation * robot.flange(&home_q()).rotation.inverse();
+        assert!((turn.angle() - 0.3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn tool_jacobian_matches_finite_differences() {
+        let robot = Ur10::e_series().with_tcp_offset(&TOOL);
+        let mut rng = Lcg(11);
+        let h = 1e-6;
+        for _ in 0..20 {
+            let q = rng.q();
+            let j = robot.jacobian(&q);
+            for i in 0..6 {
+                let (mut qp, mut qm) = (q, q);
+                qp[i] += h;
+                qm[i] -= h;
+                let linear = (robot.forward(&qp).translation.vector - robot.forward(&qm).translation.vector) / (2.0 * h);
+                assert_vec_close(j.fixed_view::<3, 1>(0, i).into(), linear, 1e-6);
+            }
+            // The angular rows do not depend on the tool.
+            let bare = Ur10::e_series().jacobian(&q);
+            assert!((j.fixed_rows::<3>(3) - bare.fixed_rows::<3>(3)).norm() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_twist_commanded_for_the_tool_moves_the_tool() {
+        // Turning about the tool while holding it in place must move the flange: the flange
+        // Jacobian would move the tool tip instead (by ω × lever, 0.15 m × 0.5 rad/s here).
+        let robot = Ur10::cb3().with_tcp_offset(&TOOL);
+        let q = [0.1, -1.4, 1.5, -1.6, -1.57, 0.2];
+        let angular = Vector3::new(0.0, 0.5, 0.0);
+        let out = robot.joint_speeds_for(&q, Vector3::zeros(), angular, &Damping::default());
+        let dt = 1e-6;
+        let qd = out.qd_rad_s;
+        let q_next: [f64; 6] = std::array::from_fn(|i| q[i] + qd[i] * dt);
+        let tool_motion = (robot.forward(&q_next).translation.vector - robot.forward(&q).translation.vector) / dt;
+        assert!(tool_motion.norm() < 1e-4, "tool moved at {} m/s", tool_motion.norm());
+        // The flange swings round the tool: v_flange = ω × (p_flange − p_tcp).
+        let flange_motion = (robot.flange(&q_next).translation.vector - robot.flange(&q).translation.vector) / dt;
+        let lever_base = robot.flange(&q).rotation * Vector3::new(TOOL[0], TOOL[1], TOOL[2]);
+        assert_vec_close(flange_motion, angular.cross(&-lever_base), 1e-4);
+        assert!(flange_motion.norm() > 0.05);
     }
 
     #[test]

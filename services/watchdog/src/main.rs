@@ -81,7 +81,7 @@ fn sim_args(config: &glide_runtime::WorkcellConfig, device: SimDevice) -> Vec<St
                 "--payload-kg".into(),
                 r.rtde.payload_kg.to_string(),
                 "--tcp-offset".into(),
-                list(&r.rtde.tcp_offset),
+                list(&r.tcp_offset),
             ]
         }
         SimDevice::Wearable if config.wearable.driver == WearableDriverKind::Serial => {

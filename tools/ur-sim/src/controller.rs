@@ -1,5 +1,6 @@
-//! The simulated controller: the register file, the arm's joint state, our URScript program's
-//! behaviour (the register contract of `glide_rtde::program`), and the RTDE output values. One
+//! The simulated controller: the register file, the arm (`glide_ur10::ArmMotion`, the motion
+//! model device-io's in-process arm uses too), our URScript program's behaviour (the register
+//! contract of `glide_rtde::program`), and the RTDE output values. One
 //! [`Controller::step`] is one controller cycle; the tick thread calls it at the controller rate
 //! and it also hands the due output data packages to the connected RTDE sessions.
 
@@ -11,13 +12,11 @@ use std::sync::mpsc::Sender;
 use glide_rtde::program::{self, *};
 use glide_rtde::protocol::{self, ControllerVersion, TextMessage, ToClient, Value, VarType};
 use glide_rtde::variables::{self, Direction, Register};
-use glide_ur10::{MAX_JOINT_ACCEL_RAD_S2, MAX_JOINT_SPEED_RAD_S, Ur10};
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use glide_ur10::{ArmMotion, Ur10};
 
 use crate::Model;
 
-/// Joint position limit of the UR10, ±2π rad on every joint.
-pub const JOINT_LIMIT_RAD: f64 = 2.0 * std::f64::consts::PI;
+pub use glide_ur10::JOINT_LIMIT_RAD;
 /// robot_mode RUNNING.
 pub const ROBOT_MODE_RUNNING: i32 = 7;
 /// safety_mode NORMAL.
@@ -78,18 +77,16 @@ struct ProgramRun {
 
 pub struct Controller {
     pub model: Model,
-    ur10: Ur10,
     pub period_s: f64,
     pub tick: u64,
     pub time_s: f64,
-    q_rad: [f64; 6],
-    qd_rad_s: [f64; 6],
-    qdd_rad_s2: [f64; 6],
+    /// The arm with the tool of `tcp_offset`.
+    arm: ArmMotion,
+    /// `actual_TCP_pose` and `actual_TCP_speed` of this cycle.
     tcp_pose_base: [f64; 6],
     tcp_speed_base: [f64; 6],
     payload_kg: f64,
     tcp_offset: [f64; 6],
-    tcp_offset_iso: Isometry3<f64>,
     in_int: [i32; 48],
     in_double: [f64; 48],
     in_bits: u64,
@@ -99,17 +96,11 @@ pub struct Controller {
     named_inputs: HashMap<String, Value>,
     program: Option<ProgramRun>,
     pub sessions: HashMap<u64, SessionLink>,
+    /// The highest RTDE protocol version this controller speaks.
+    pub rtde_protocol_version: u16,
     /// Input variable → the session that owns it.
     pub input_owner: HashMap<String, u64>,
     next_session: u64,
-}
-
-/// A pose `[x, y, z, rx, ry, rz]` (rotation vector) as an isometry.
-pub fn pose_to_iso(p: &[f64; 6]) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(p[0], p[1], p[2]),
-        UnitQuaternion::from_scaled_axis(Vector3::new(p[3], p[4], p[5])),
-    )
 }
 
 impl Controller {
@@ -119,23 +110,21 @@ impl Controller {
         payload_kg: f64,
         tcp_offset: [f64; 6],
     ) -> Self {
+        let arm = match model {
+            Model::Cb3 => Ur10::cb3(),
+            Model::ESeries => Ur10::e_series(),
+        }
+        .with_tcp_offset(&tcp_offset);
         let mut c = Controller {
             model,
-            ur10: match model {
-                Model::Cb3 => Ur10::cb3(),
-                Model::ESeries => Ur10::e_series(),
-            },
             period_s: 1.0 / model.rate_hz(),
             tick: 0,
             time_s: 0.0,
-            q_rad: initial_q_rad,
-            qd_rad_s: [0.0; 6],
-            qdd_rad_s2: [0.0; 6],
+            arm: ArmMotion::at_rest(arm, initial_q_rad),
             tcp_pose_base: [0.0; 6],
             tcp_speed_base: [0.0; 6],
             payload_kg,
             tcp_offset,
-            tcp_offset_iso: pose_to_iso(&tcp_offset),
             in_int: [0; 48],
             in_double: [0.0; 48],
             in_bits: 0,
@@ -145,6 +134,7 @@ impl Controller {
             named_inputs: HashMap::new(),
             program: None,
             sessions: HashMap::new(),
+            rtde_protocol_version: protocol::PROTOCOL_VERSION,
             input_owner: HashMap::new(),
             next_session: 1,
         };
@@ -288,31 +278,19 @@ impl Controller {
         let dt = self.period_s;
         self.tick += 1;
         self.time_s = self.tick as f64 * dt;
-        let qd_before = self.qd_rad_s;
-        self.step_program(dt);
-        for (i, qd_was) in qd_before.iter().enumerate() {
-            let mut q = self.q_rad[i] + self.qd_rad_s[i] * dt;
-            if !q.is_finite() {
-                q = self.q_rad[i];
-                self.qd_rad_s[i] = 0.0;
-            }
-            if q.abs() > JOINT_LIMIT_RAD {
-                q = q.clamp(-JOINT_LIMIT_RAD, JOINT_LIMIT_RAD);
-                self.qd_rad_s[i] = 0.0;
-            }
-            self.q_rad[i] = q;
-            self.qdd_rad_s2[i] = (self.qd_rad_s[i] - qd_was) / dt;
-        }
+        let (target_rad_s, accel_rad_s2) = self.step_program();
+        self.arm.step(&target_rad_s, accel_rad_s2, dt);
         self.update_tcp();
         self.emit_data();
     }
 
-    /// Our program's cycle: watchdog, re-arm, then the command.
-    fn step_program(&mut self, dt: f64) {
+    /// Our program's cycle: watchdog, re-arm, then the command, as the joint speeds it asks
+    /// for (rad/s) and the acceleration to reach them at (rad/s²).
+    fn step_program(&mut self) -> ([f64; 6], f64) {
+        const STOP: ([f64; 6], f64) = ([0.0; 6], STOP_DECEL_RAD_S2);
         let Some(mut run) = self.program else {
             // Nothing runs: whatever motion is left stops.
-            self.ramp_toward([0.0; 6], STOP_DECEL_RAD_S2, dt);
-            return;
+            return STOP;
         };
         let counter = self.in_int[IDX_WATCHDOG_COUNTER];
         let command = self.in_int[IDX_COMMAND];
@@ -341,77 +319,44 @@ impl Controller {
                 ),
             );
         }
-        if run.state == STATE_WATCHDOG_STOP {
-            self.ramp_toward([0.0; 6], STOP_DECEL_RAD_S2, dt);
+        let motion = if run.state == STATE_WATCHDOG_STOP {
+            STOP
         } else {
             match command {
                 CMD_SPEEDJ => {
-                    let mut target = [0.0; 6];
-                    let mut valid = true;
-                    for (i, t) in target.iter_mut().enumerate() {
-                        let v = self.in_double[IDX_SPEED_TARGET_FIRST + i];
-                        valid &= v.is_finite();
-                        *t = v.clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S);
-                    }
+                    let target: [f64; 6] =
+                        std::array::from_fn(|i| self.in_double[IDX_SPEED_TARGET_FIRST + i]);
                     let accel = self.in_double[IDX_ACCEL];
-                    if valid && accel.is_finite() && accel > 0.0 {
+                    if target.iter().all(|v| v.is_finite()) && accel.is_finite() && accel > 0.0 {
+                        // speedj: the arm's model clamps to its speed and acceleration limits.
                         run.state = STATE_SPEEDJ;
-                        self.ramp_toward(target, accel.min(MAX_JOINT_ACCEL_RAD_S2), dt);
+                        (target, accel)
                     } else {
                         // The program refuses a malformed command by stopping.
                         run.state = STATE_STOPPED;
-                        self.ramp_toward([0.0; 6], STOP_DECEL_RAD_S2, dt);
+                        STOP
                     }
                 }
                 CMD_FREEDRIVE => {
                     // Nobody pushes the simulated arm: what motion is left decays, then it holds.
                     run.state = STATE_FREEDRIVE;
-                    self.ramp_toward([0.0; 6], STOP_DECEL_RAD_S2, dt);
+                    STOP
                 }
                 _ => {
                     run.state = STATE_STOPPED;
-                    self.ramp_toward([0.0; 6], STOP_DECEL_RAD_S2, dt);
+                    STOP
                 }
             }
-        }
+        };
         self.out_int[IDX_STATE] = run.state;
         self.out_int[IDX_COUNTER_SEEN] = run.last_counter;
         self.program = Some(run);
-    }
-
-    /// speedj/stopj ramp: the joint furthest from its target changes at `accel_rad_s2`, the
-    /// others in proportion, so all arrive together.
-    fn ramp_toward(&mut self, target_rad_s: [f64; 6], accel_rad_s2: f64, dt: f64) {
-        let mut dv = [0.0; 6];
-        let mut largest = 0.0f64;
-        for i in 0..6 {
-            dv[i] = target_rad_s[i] - self.qd_rad_s[i];
-            largest = largest.max(dv[i].abs());
-        }
-        let step = accel_rad_s2 * dt;
-        if largest <= step {
-            self.qd_rad_s = target_rad_s;
-        } else {
-            let scale = step / largest;
-            for (qd, d) in self.qd_rad_s.iter_mut().zip(dv) {
-                *qd += d * scale;
-            }
-        }
+        motion
     }
 
     fn update_tcp(&mut self) {
-        let flange = self.ur10.forward(&self.q_rad);
-        let tcp = flange * self.tcp_offset_iso;
-        let r = tcp.rotation.scaled_axis();
-        let t = tcp.translation.vector;
-        self.tcp_pose_base = [t.x, t.y, t.z, r.x, r.y, r.z];
-        let j = self.ur10.jacobian(&self.q_rad);
-        let twist = j * nalgebra::Vector6::from_column_slice(&self.qd_rad_s);
-        let v_flange = Vector3::new(twist[0], twist[1], twist[2]);
-        let w = Vector3::new(twist[3], twist[4], twist[5]);
-        let lever_base = flange.rotation * self.tcp_offset_iso.translation.vector;
-        let v_tcp = v_flange + w.cross(&lever_base);
-        self.tcp_speed_base = [v_tcp.x, v_tcp.y, v_tcp.z, w.x, w.y, w.z];
+        self.tcp_pose_base = self.arm.tcp_pose_vector();
+        self.tcp_speed_base = self.arm.tcp_twist().into();
     }
 
     fn emit_data(&self) {
@@ -440,9 +385,9 @@ impl Controller {
         let running = self.program.is_some();
         let v = match name {
             "timestamp" => Value::Double(self.time_s),
-            "actual_q" | "target_q" => Value::Vector6d(self.q_rad),
-            "actual_qd" | "target_qd" => Value::Vector6d(self.qd_rad_s),
-            "target_qdd" => Value::Vector6d(self.qdd_rad_s2),
+            "actual_q" | "target_q" => Value::Vector6d(self.arm.q_rad()),
+            "actual_qd" | "target_qd" => Value::Vector6d(self.arm.qd_rad_s()),
+            "target_qdd" => Value::Vector6d(self.arm.qdd_rad_s2()),
             "actual_TCP_pose" | "target_TCP_pose" => Value::Vector6d(self.tcp_pose_base),
             "actual_TCP_speed" | "target_TCP_speed" => Value::Vector6d(self.tcp_speed_base),
             "robot_mode" => Value::Int32(ROBOT_MODE_RUNNING),
@@ -504,6 +449,7 @@ impl Controller {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use glide_ur10::MAX_JOINT_SPEED_RAD_S;
 
     fn running(model: Model) -> Controller {
         let mut c = Controller::new(model, [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], 1.2, [0.0; 6]);
@@ -528,15 +474,15 @@ mod tests {
         }
         assert_eq!(c.out_int[IDX_STATE], STATE_SPEEDJ);
         assert!(
-            (c.qd_rad_s[0] - 5.0 * 0.002).abs() < 1e-9,
+            (c.arm.qd_rad_s()[0] - 5.0 * 0.002).abs() < 1e-9,
             "{:?}",
-            c.qd_rad_s
+            c.arm.qd_rad_s()
         );
         for k in 5..200 {
             command(&mut c, CMD_SPEEDJ, k, target, 1.0);
             c.step();
         }
-        assert_eq!(c.qd_rad_s, target);
+        assert_eq!(c.arm.qd_rad_s(), target);
     }
 
     #[test]
@@ -546,7 +492,7 @@ mod tests {
             command(&mut c, CMD_SPEEDJ, k, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0);
             c.step();
         }
-        assert_eq!(c.qd_rad_s[0], MAX_JOINT_SPEED_RAD_S);
+        assert_eq!(c.arm.qd_rad_s()[0], MAX_JOINT_SPEED_RAD_S);
     }
 
     #[test]
@@ -567,7 +513,7 @@ mod tests {
             c.step();
         }
         assert_eq!(c.out_int[IDX_STATE], STATE_WATCHDOG_STOP);
-        assert_eq!(c.qd_rad_s, [0.0; 6]);
+        assert_eq!(c.arm.qd_rad_s(), [0.0; 6]);
         command(&mut c, CMD_STOP, 400, [0.0; 6], 2.0);
         c.step();
         assert_eq!(c.out_int[IDX_STATE], STATE_STOPPED);
@@ -584,7 +530,7 @@ mod tests {
         command(&mut c, CMD_SPEEDJ, 1, [0.3; 6], 2.0);
         c.step();
         assert_eq!(c.out_int[IDX_STATE], STATE_NOT_RUNNING);
-        assert_eq!(c.qd_rad_s, [0.0; 6]);
+        assert_eq!(c.arm.qd_rad_s(), [0.0; 6]);
         assert_eq!(
             c.output_value("runtime_state", VarType::Uint32),
             Value::Uint32(RUNTIME_STOPPED)
@@ -592,7 +538,7 @@ mod tests {
     }
 
     #[test]
-    fn tcp_pose_includes_the_tool_offset() {
+    fn tcp_pose_and_speed_include_the_tool_offset() {
         let q = [0.1, -1.2, 1.3, -1.6, -1.57, 0.4];
         let bare = Controller::new(Model::Cb3, q, 0.0, [0.0; 6]);
         let tool = Controller::new(Model::Cb3, q, 0.0, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
@@ -601,5 +547,21 @@ mod tests {
             .sum::<f64>()
             .sqrt();
         assert!((d - 0.1).abs() < 1e-12, "{d}");
+        // Turning the wrist about an axis across the tool swings the tool tip: its speed is
+        // the flange's plus ω × lever, which the bare arm does not have.
+        let mut bare = running(Model::Cb3);
+        let mut tool = Controller::new(Model::Cb3, [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], 1.2, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
+        tool.load_script(&format!("{PROGRAM_HEADER}\ndef glide():\nend\n"));
+        for c in [&mut bare, &mut tool] {
+            for k in 0..100 {
+                command(c, CMD_SPEEDJ, k, [0.0, 0.0, 0.0, 0.0, 0.5, 0.0], 40.0);
+                c.step();
+            }
+        }
+        let speed = |c: &Controller| {
+            let v = c.tcp_speed_base;
+            (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+        };
+        assert!((speed(&tool) - speed(&bare)).abs() > 0.04, "{} vs {}", speed(&tool), speed(&bare));
     }
 }

@@ -65,6 +65,9 @@ pub struct Config {
     pub payload_kg: f64,
     /// Flange → TCP, `[x, y, z, rx, ry, rz]` (m, rotation vector in rad).
     pub tcp_offset: [f64; 6],
+    /// The highest RTDE protocol version the controller speaks: 2, or 1 for a controller
+    /// whose software predates version 2 (it refuses a client asking for 2).
+    pub rtde_protocol_version: u16,
     pub ports_file: Option<PathBuf>,
 }
 
@@ -126,6 +129,12 @@ pub fn validate(config: &Config) -> anyhow::Result<()> {
         config.payload_kg
     );
     anyhow::ensure!(
+        (1..=glide_rtde::protocol::PROTOCOL_VERSION).contains(&config.rtde_protocol_version),
+        "--rtde-protocol: expected 1 or {}, found {}",
+        glide_rtde::protocol::PROTOCOL_VERSION,
+        config.rtde_protocol_version
+    );
+    anyhow::ensure!(
         config.tcp_offset.iter().all(|v| v.is_finite()),
         "--tcp-offset: expected six finite numbers, found {:?}",
         config.tcp_offset
@@ -149,12 +158,13 @@ pub fn run(config: Config) -> anyhow::Result<()> {
         script: script.local_addr()?.port(),
         dashboard: dashboard.local_addr()?.port(),
     };
-    let controller = Controller::new(
+    let mut controller = Controller::new(
         config.model,
         config.initial_q_rad,
         config.payload_kg,
         config.tcp_offset,
     );
+    controller.rtde_protocol_version = config.rtde_protocol_version;
     let shared: server::Shared = Arc::new(Mutex::new(controller));
 
     let tick_shared = shared.clone();

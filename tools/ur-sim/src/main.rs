@@ -42,6 +42,10 @@ struct Args {
     /// TCP offset from the flange x,y,z,rx,ry,rz (m, rotation vector rad).
     #[arg(long, allow_hyphen_values = true, value_parser = parse_six, default_value = "0,0,0,0,0,0")]
     tcp_offset: Six,
+    /// Highest RTDE protocol version to speak: 2, or 1 to act as a controller whose software
+    /// predates version 2.
+    #[arg(long, default_value_t = 2)]
+    rtde_protocol: u16,
     /// Write the bound ports here as TOML once listening (atomically).
     #[arg(long)]
     ports_file: Option<PathBuf>,
@@ -85,6 +89,7 @@ fn main() {
         initial_q_rad: args.initial_q.0,
         payload_kg: args.payload_kg,
         tcp_offset: args.tcp_offset.0,
+        rtde_protocol_version: args.rtde_protocol,
         ports_file: args.ports_file,
     };
     if let Err(e) = glide_ur_sim::run(config) {

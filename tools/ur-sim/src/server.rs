@@ -138,6 +138,7 @@ fn handle(shared: &Shared, id: u64, packet: ToServer) {
     let mut c = lock(shared);
     let rate_hz = c.rate_hz();
     let version = c.version();
+    let max_protocol = c.rtde_protocol_version;
     // Split borrows: the session entry and the ownership map.
     let Controller {
         sessions,
@@ -149,10 +150,11 @@ fn handle(shared: &Shared, id: u64, packet: ToServer) {
     };
     match packet {
         ToServer::RequestProtocolVersion { version } => {
-            // Only the v2 layouts are implemented, so v1 is refused.
+            // Only the v2 layouts are implemented, so v1 is refused; a controller set to speak
+            // only v1 (older software) refuses v2 as well.
             session.push(
                 ToClient::ProtocolVersionReply {
-                    accepted: version == PROTOCOL_VERSION,
+                    accepted: version == PROTOCOL_VERSION && version <= max_protocol,
                 },
                 false,
             );

@@ -24,6 +24,17 @@ fn connect_reads_the_controller_version_of_each_model() {
 }
 
 #[test]
+fn a_controller_that_speaks_only_rtde_version_1_is_refused_by_name() {
+    let sim = Sim::start(&["--model", "cb3", "--rtde-protocol", "1"]);
+    let e = RtdeClient::connect(sim.rtde_addr(), Duration::from_secs(5))
+        .err()
+        .expect("refused");
+    assert!(matches!(e, RtdeError::VersionRefused { asked: 2, .. }), "{e:?}");
+    let text = e.to_string();
+    assert!(text.contains("protocol version 2") && text.contains(&sim.rtde_addr().to_string()), "{text}");
+}
+
+#[test]
 fn connect_to_a_closed_port_names_the_address() {
     let addr: SocketAddr = "127.0.0.1:1".parse().expect("address");
     let e = RtdeClient::connect(addr, Duration::from_secs(2))
