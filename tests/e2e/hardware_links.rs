@@ -2,7 +2,8 @@
 //! URScript program's behaviour, with its own watchdog) and the framed serial protocol to
 //! `glide-wearable-sim` on a pseudo-terminal. These tests break those links and check what the
 //! robot does: the program stops the arm when device-io dies and the restart resumes from the
-//! measured state; a lost wearable means FDCM; an unreachable controller or a missing serial
+//! measured state; a stalled controller is reconnected by device-io itself, the wearable link
+//! kept; a lost wearable means FDCM; an unreachable controller or a missing serial
 //! port is named and nothing moves; a tool on the flange is the TCP on every side.
 
 use std::time::Duration;
@@ -59,6 +60,42 @@ fn a_killed_device_io_is_stopped_by_the_program_and_its_restart_resumes_without_
     // The new device-io re-armed the program and connected to the same controller.
     assert!(run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.starts_with("connected to UR controller"))).count() >= 2, "two connections journaled");
     assert!(run.events("device-io", "robot_link_lost").next().is_none(), "the killed device-io could not journal anything");
+}
+
+#[test]
+fn a_stalled_controller_is_reconnected_in_place_and_the_arm_resumes_without_a_jump() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-rtde-stall");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    p.wait_released_and_moving(LONG, "start");
+    let last_before = *p.robot.last().expect("robot states");
+    let device_io = p.pid(StageId::DeviceIo).expect("device-io pid");
+    // The controller (simulator) stops answering for 1 s: longer than robot.rtde.receive_timeout_s.
+    let sim = sim_pid(&p, "ur-sim");
+    let fault_ns = monotonic_now_ns();
+    send(sim, libc::SIGSTOP);
+    p.watch_for(Duration::from_secs(1));
+    send(sim, libc::SIGCONT);
+    let resumed_ns = monotonic_now_ns();
+    p.wait_until("robot states again after the stall", LONG, |p| p.robot.iter().any(|s| s.publish_ns > resumed_ns));
+    let first_after = *p.robot.iter().find(|s| s.publish_ns > resumed_ns).expect("a state after the stall");
+    assert_ne!(first_after.mode, Some(RobotMode::Running), "moving at once after the reconnection");
+    let jump = distance(first_after.tcp_in_base_m, last_before.tcp_in_base_m);
+    assert!(jump < 0.1, "the TCP is {jump:.3} m from where it was before the stall: a jump");
+    p.wait_released_and_moving(LONG, "the reconnection");
+    assert_eq!(p.pid(StageId::DeviceIo), Some(device_io), "device-io reconnected by itself, it was not restarted");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    let lost = run.events("device-io", "robot_link_lost").map(t_ns).collect::<Vec<_>>();
+    let back = run.events("device-io", "robot_link_back").map(t_ns).collect::<Vec<_>>();
+    assert!(lost.len() == 1 && back.len() == 1 && lost[0] > fault_ns && back[0] > lost[0], "one loss then one return journaled: lost {lost:?}, back {back:?}");
+    assert!(run.events("device-io", "robot_notice").any(|e| e["text"].as_str().is_some_and(|t| t.starts_with("reconnected to the controller"))), "the reconnection is journaled");
+    // The wearer's link was not touched by the robot's.
+    assert!(run.events("device-io", "wearable_link_lost").filter(|e| t_ns(e) > fault_ns).next().is_none(), "the wearable link went down with the robot's");
+}
+
+fn t_ns(e: &serde_json::Value) -> u64 {
+    e["t_ns"].as_u64().expect("t_ns")
 }
 
 #[test]

@@ -18,6 +18,13 @@ pub enum DriverError {
         /// Why.
         why: String,
     },
+    /// The link is down and the driver is getting it back by itself: no state this cycle
+    /// (the driver's notices say why it went down and how the attempts go).
+    #[error("link to {device} down, reconnecting")]
+    Reconnecting {
+        /// Which device.
+        device: &'static str,
+    },
 }
 
 /// The robot, one controller cycle at a time: first the measured state, then this cycle's

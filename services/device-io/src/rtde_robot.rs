@@ -3,9 +3,14 @@
 //! controller's state package and writes the command word, the watchdog counter and the joint
 //! speed targets. The controller's clock paces the loop (`self_paced`).
 //!
-//! A lost link ends device-io with the reason (the program's own watchdog has stopped the arm
-//! by then); the watchdog restarts device-io, which connects afresh, re-arms the program with
-//! the stop command and moves again only from the measured state.
+//! A link lost after the first connection (no state package for `receive_timeout`, a malformed
+//! package, a closed socket) is reported and got back in the background: the program's own
+//! watchdog has stopped the arm by then, device-io publishes no robot state meanwhile (so
+//! everything downstream holds FDCM) and keeps the wearable link and its heartbeat going, and a
+//! thread connects afresh with a growing pause between attempts, uploads and re-arms the
+//! program with the stop command; motion resumes only from the state measured after that. The
+//! first connection is not retried: a controller unreachable at start ends device-io with the
+//! reason.
 //!
 //! The arm moves only while the controller's TCP offset is `robot.tcp_offset` (control's
 //! kinematics steer that point, and the hand's distance is measured to the TCP the controller
@@ -16,6 +21,7 @@
 use std::io::Write;
 use std::net::{SocketAddr, TcpStream, ToSocketAddrs};
 use std::os::fd::RawFd;
+use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
@@ -41,6 +47,11 @@ const STATE_FRESH_CYCLES: f64 = 2.5;
 /// UR's robot mode RUNNING and safety mode NORMAL.
 const UR_ROBOT_MODE_RUNNING: i32 = 7;
 const UR_SAFETY_MODE_NORMAL: i32 = 1;
+/// Pause after the first failed reconnection attempt, seconds; it doubles per failure up to
+/// [`RECONNECT_PAUSE_MAX_S`].
+const RECONNECT_PAUSE_S: f64 = 0.1;
+const RECONNECT_PAUSE_MAX_S: f64 = 2.0;
+const DEVICE: &str = "UR controller";
 
 /// Where and what the controller is, from the config (and `--ur-ports-file`).
 #[derive(Debug, Clone)]
@@ -97,8 +108,24 @@ impl RtdeSettings {
 /// The arm behind a live RTDE session running our program.
 pub struct RtdeUr10 {
     settings: RtdeSettings,
+    /// None while the link is down and `reconnect` gets it back.
     session: Option<Session>,
+    reconnect: Option<Reconnect>,
     notices: Vec<String>,
+}
+
+/// One reconnection attempt's outcome, and what the controller said meanwhile.
+type Attempt = (Result<Session, DriverError>, Vec<String>);
+
+/// Getting a lost link back.
+struct Reconnect {
+    /// Attempts made so far.
+    attempts: u32,
+    /// The attempt under way, if one is.
+    running: Option<JoinHandle<Attempt>>,
+    /// When the next attempt may start.
+    next_at: Instant,
+    since: Instant,
 }
 
 struct Session {
@@ -121,16 +148,15 @@ struct Session {
 }
 
 fn lost(why: impl std::fmt::Display) -> DriverError {
-    DriverError::LinkLost { device: "UR controller".into(), why: why.to_string() }
+    DriverError::LinkLost { device: DEVICE.into(), why: why.to_string() }
 }
 
 impl RtdeUr10 {
     /// Connects, checks the controller, uploads the program and waits until it runs.
     pub fn connect(settings: RtdeSettings) -> Result<Self, DriverError> {
-        let mut robot = Self { settings, session: None, notices: Vec::new() };
-        let session = robot.open_session()?;
-        robot.session = Some(session);
-        Ok(robot)
+        let mut notices = Vec::new();
+        let session = open_session(&settings, &mut notices)?;
+        Ok(Self { settings, session: Some(session), reconnect: None, notices })
     }
 
     /// Text the controller sent and what the driver decided, for the journal.
@@ -138,43 +164,133 @@ impl RtdeUr10 {
         std::mem::take(&mut self.notices)
     }
 
-    fn open_session(&mut self) -> Result<Session, DriverError> {
-        let s = &self.settings;
-        let mut client = RtdeClient::connect(s.rtde, s.connect_timeout).map_err(lost)?;
-        let version = client.controller_version();
-        let expected_major = match s.model {
-            RobotModel::Cb3 => 3,
-            RobotModel::ESeries => 5,
-        };
-        if version.major != expected_major {
-            return Err(lost(format!(
-                "robot.model {:?} expects controller version {expected_major}.x, the controller at {} is {}.{}.{}",
-                s.model, s.rtde, version.major, version.minor, version.bugfix
-            )));
+    /// The session ended: say why and start getting it back.
+    fn link_lost(&mut self, why: impl std::fmt::Display) -> DriverError {
+        self.session = None;
+        self.notices.push(format!("link to the controller at {} lost: {why}; reconnecting (the program's own watchdog stops the arm meanwhile)", self.settings.rtde));
+        let now = Instant::now();
+        self.reconnect = Some(Reconnect { attempts: 0, running: None, next_at: now, since: now });
+        self.poll_reconnect();
+        DriverError::Reconnecting { device: DEVICE }
+    }
+
+    /// Moves the reconnection on: collects a finished attempt, starts the next one when due.
+    fn poll_reconnect(&mut self) {
+        let Some(mut r) = self.reconnect.take() else { return };
+        if let Some(attempt) = r.running.take() {
+            if !attempt.is_finished() {
+                r.running = Some(attempt);
+                self.reconnect = Some(r);
+                return;
+            }
+            r.attempts += 1;
+            let failure = match attempt.join() {
+                Ok((Ok(session), notices)) => {
+                    self.notices.extend(notices);
+                    self.notices.push(format!("reconnected to the controller at {} after {:.1} s ({} attempt(s)); motion resumes from the measured state", self.settings.rtde, r.since.elapsed().as_secs_f64(), r.attempts));
+                    self.session = Some(session);
+                    return;
+                }
+                Ok((Err(e), notices)) => {
+                    self.notices.extend(notices);
+                    e.to_string()
+                }
+                Err(_) => "the connecting thread panicked".to_string(),
+            };
+            let pause = (RECONNECT_PAUSE_S * 2f64.powi(r.attempts.min(16) as i32 - 1)).min(RECONNECT_PAUSE_MAX_S);
+            self.notices.push(format!("reconnection attempt {} failed: {failure}; next in {pause:.1} s", r.attempts));
+            r.next_at = Instant::now() + Duration::from_secs_f64(pause);
         }
-        client.setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS).map_err(lost)?;
-        let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
-        upload(s.script, s.connect_timeout)?;
-        client.start().map_err(lost)?;
-        let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
-        // Arm the program: the stop command with an advancing counter, until it reports stopped.
-        let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
-        loop {
-            let package = session.client.receive(s.receive_timeout).map_err(lost)?;
-            let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-            if state == program::STATE_STOPPED {
-                break;
+        if Instant::now() >= r.next_at {
+            let settings = self.settings.clone();
+            let spawned = std::thread::Builder::new().name("rtde-reconnect".into()).spawn(move || {
+                let mut notices = Vec::new();
+                let session = open_session(&settings, &mut notices);
+                (session, notices)
+            });
+            match spawned {
+                Ok(handle) => r.running = Some(handle),
+                Err(e) => {
+                    self.notices.push(format!("cannot start a reconnection attempt: {e}"));
+                    r.next_at = Instant::now() + Duration::from_secs_f64(RECONNECT_PAUSE_MAX_S);
+                }
             }
-            if Instant::now() > deadline {
-                return Err(lost(format!("the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state})", s.script)));
+        }
+        self.reconnect = Some(r);
+    }
+
+    /// This cycle's action to a live session.
+    fn command_session(&mut self, session: &mut Session, action: &RobotAction) -> Result<(), DriverError> {
+        // Only while the controller is heard: without a fresh state say nothing new (the
+        // counter stops, so the program's own watchdog stops the arm).
+        let fresh = session.latest_at.is_some_and(|at| at.elapsed().as_secs_f64() <= STATE_FRESH_CYCLES / self.settings.rate_hz);
+        if !fresh {
+            return Ok(());
+        }
+        let package = &session.latest;
+        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_matches(package));
+        let (tcp, tcp_ok) = self.tcp_offset_matches(package);
+        // A program whose own watchdog stopped the arm (this process was stopped or starved)
+        // moves again only after the stop command with a live counter: re-arm first, whatever
+        // is asked, so every re-engagement starts from a standstill.
+        if program_state == program::STATE_WATCHDOG_STOP {
+            if !session.rearming {
+                self.notices.push("the program's watchdog stopped the arm (no fresh counter for 0.1 s); re-arming it with the stop command".into());
+                session.rearming = true;
             }
+            session.freedrive_asked = None;
             session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+            return Ok(());
         }
-        for m in session.client.take_messages() {
-            self.notices.push(format!("controller: {} ({})", m.text, m.source));
+        session.rearming = false;
+        // Control steers the TCP of robot.tcp_offset and the supervisor measures the hand to
+        // the TCP the controller reports: with another TCP on the controller both would be
+        // wrong, so nothing moves (and freedrive, which needs the right tool too, is not
+        // entered) until they agree.
+        if !tcp_ok {
+            if !session.tcp_mismatch {
+                self.notices.push(format!(
+                    "controller TCP offset {tcp:?} is not robot.tcp_offset {:?} (± {} per component): holding a stop until they agree",
+                    self.settings.tcp_offset, self.settings.tcp_tolerance
+                ));
+                session.tcp_mismatch = true;
+            }
+            session.freedrive_asked = None;
+            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+            return Ok(());
         }
-        self.notices.push(format!("connected to UR controller {}.{}.{} at {}, program running", version.major, version.minor, version.bugfix, s.rtde));
-        Ok(session)
+        if session.tcp_mismatch {
+            self.notices.push("controller TCP offset now matches robot.tcp_offset".into());
+            session.tcp_mismatch = false;
+        }
+        let (command, qd, accel) = match action {
+            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => {
+                session.freedrive_asked = None;
+                session.freedrive_failed = false;
+                (program::CMD_SPEEDJ, *qd_rad_s, *accel_rad_s2)
+            }
+            RobotAction::Freedrive { .. } => {
+                let since = *session.freedrive_asked.get_or_insert_with(Instant::now);
+                if let Some(check) = payload_check {
+                    if let Err(why) = check {
+                        session.freedrive_failed = true;
+                        self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
+                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > FREEDRIVE_CONFIRM_S {
+                        session.freedrive_failed = true;
+                        self.notices.push(format!("freedrive not held by the program within {FREEDRIVE_CONFIRM_S} s (program state {program_state}), holding a stop instead"));
+                    }
+                }
+                let command = if session.freedrive_failed { program::CMD_STOP } else { program::CMD_FREEDRIVE };
+                (command, [0.0; 6], 0.0)
+            }
+            RobotAction::Stop { .. } => {
+                session.freedrive_asked = None;
+                session.freedrive_failed = false;
+                (program::CMD_STOP, [0.0; 6], 0.0)
+            }
+        };
+        session.send(command, &qd, accel)
     }
 
     fn payload_matches(&self, p: &DataPackage) -> Result<(), String> {
@@ -193,6 +309,46 @@ impl RtdeUr10 {
         let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
         (tcp, tcp.iter().zip(&s.tcp_offset).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance))
     }
+}
+
+/// Connects, checks the controller, sets up the recipes, uploads the program and arms it with
+/// the stop command until it reports stopped; what the controller said goes to `notices`.
+fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, DriverError> {
+    let mut client = RtdeClient::connect(s.rtde, s.connect_timeout).map_err(lost)?;
+    let version = client.controller_version();
+    let expected_major = match s.model {
+        RobotModel::Cb3 => 3,
+        RobotModel::ESeries => 5,
+    };
+    if version.major != expected_major {
+        return Err(lost(format!(
+            "robot.model {:?} expects controller version {expected_major}.x, the controller at {} is {}.{}.{}",
+            s.model, s.rtde, version.major, version.minor, version.bugfix
+        )));
+    }
+    client.setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS).map_err(lost)?;
+    let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
+    upload(s.script, s.connect_timeout)?;
+    client.start().map_err(lost)?;
+    let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
+    // Arm the program: the stop command with an advancing counter, until it reports stopped.
+    let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
+    loop {
+        let package = session.client.receive(s.receive_timeout).map_err(lost)?;
+        let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        if state == program::STATE_STOPPED {
+            break;
+        }
+        if Instant::now() > deadline {
+            return Err(lost(format!("the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state})", s.script)));
+        }
+        session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+    }
+    for m in session.client.take_messages() {
+        notices.push(format!("controller: {} ({})", m.text, m.source));
+    }
+    notices.push(format!("connected to UR controller {}.{}.{} at {}, program running", version.major, version.minor, version.bugfix, s.rtde));
+    Ok(session)
 }
 
 impl Session {
@@ -240,14 +396,16 @@ fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError
 
 impl RobotDriver for RtdeUr10 {
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
+        if self.session.is_none() {
+            self.poll_reconnect();
+        }
         let Some(session) = self.session.as_mut() else {
-            return Err(lost("not connected"));
+            return Err(DriverError::Reconnecting { device: DEVICE });
         };
         // The newest state: after a stall (a stopped or starved device-io) the socket holds
         // old packages, and acting on those would be acting on the past.
         if let Err(e) = session.client.receive_latest_into(self.settings.receive_timeout, &mut session.latest) {
-            self.session = None;
-            return Err(lost(e));
+            return Err(self.link_lost(e));
         }
         session.latest_at = Some(Instant::now());
         let package = &session.latest;
@@ -267,94 +425,27 @@ impl RobotDriver for RtdeUr10 {
                 _ => RobotMode::Fault,
             }
         };
-        let state = robot_state(package, mode);
-        match state {
+        match robot_state(package, mode) {
             Ok(state) => Ok(state),
-            Err(e) => {
-                self.session = None;
-                Err(lost(e))
-            }
+            Err(e) => Err(self.link_lost(e)),
         }
     }
 
+    /// Sends the action to the program. While the link is down there is nothing to send to
+    /// (the program's watchdog holds the arm); a send that fails loses the link, which the
+    /// next `read_state` reports.
     fn command(&mut self, action: &RobotAction) -> Result<(), DriverError> {
         let Some(mut session) = self.session.take() else {
-            return Err(lost("not connected"));
+            self.poll_reconnect();
+            return Ok(());
         };
-        // Only while the controller is heard: without a fresh state say nothing new (the
-        // counter stops, so the program's own watchdog stops the arm).
-        let fresh = session.latest_at.is_some_and(|at| at.elapsed().as_secs_f64() <= STATE_FRESH_CYCLES / self.settings.rate_hz);
-        if !fresh {
-            self.session = Some(session);
-            return Ok(());
+        match self.command_session(&mut session, action) {
+            Ok(()) => self.session = Some(session),
+            Err(e) => {
+                drop(session);
+                self.link_lost(e);
+            }
         }
-        let package = &session.latest;
-        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_matches(package));
-        let (tcp, tcp_ok) = self.tcp_offset_matches(package);
-        // A program whose own watchdog stopped the arm (this process was stopped or starved)
-        // moves again only after the stop command with a live counter: re-arm first, whatever
-        // is asked, so every re-engagement starts from a standstill.
-        if program_state == program::STATE_WATCHDOG_STOP {
-            if !session.rearming {
-                self.notices.push("the program's watchdog stopped the arm (no fresh counter for 0.1 s); re-arming it with the stop command".into());
-                session.rearming = true;
-            }
-            session.freedrive_asked = None;
-            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
-            self.session = Some(session);
-            return Ok(());
-        }
-        session.rearming = false;
-        // Control steers the TCP of robot.tcp_offset and the supervisor measures the hand to
-        // the TCP the controller reports: with another TCP on the controller both would be
-        // wrong, so nothing moves (and freedrive, which needs the right tool too, is not
-        // entered) until they agree.
-        if !tcp_ok {
-            if !session.tcp_mismatch {
-                self.notices.push(format!(
-                    "controller TCP offset {tcp:?} is not robot.tcp_offset {:?} (± {} per component): holding a stop until they agree",
-                    self.settings.tcp_offset, self.settings.tcp_tolerance
-                ));
-                session.tcp_mismatch = true;
-            }
-            session.freedrive_asked = None;
-            session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
-            self.session = Some(session);
-            return Ok(());
-        }
-        if session.tcp_mismatch {
-            self.notices.push("controller TCP offset now matches robot.tcp_offset".into());
-            session.tcp_mismatch = false;
-        }
-        let (command, qd, accel) = match action {
-            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => {
-                session.freedrive_asked = None;
-                session.freedrive_failed = false;
-                (program::CMD_SPEEDJ, *qd_rad_s, *accel_rad_s2)
-            }
-            RobotAction::Freedrive { .. } => {
-                let since = *session.freedrive_asked.get_or_insert_with(Instant::now);
-                if let Some(check) = payload_check {
-                    if let Err(why) = check {
-                        session.freedrive_failed = true;
-                        self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
-                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > FREEDRIVE_CONFIRM_S {
-                        session.freedrive_failed = true;
-                        self.notices.push(format!("freedrive not held by the program within {FREEDRIVE_CONFIRM_S} s (program state {program_state}), holding a stop instead"));
-                    }
-                }
-                let command = if session.freedrive_failed { program::CMD_STOP } else { program::CMD_FREEDRIVE };
-                (command, [0.0; 6], 0.0)
-            }
-            RobotAction::Stop { .. } => {
-                session.freedrive_asked = None;
-                session.freedrive_failed = false;
-                (program::CMD_STOP, [0.0; 6], 0.0)
-            }
-        };
-        session.send(command, &qd, accel)?;
-        self.session = Some(session);
         Ok(())
     }
 

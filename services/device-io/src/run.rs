@@ -14,7 +14,7 @@ use ipc_types::{
     Override, RobotCommand, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
 };
 
-use crate::driver::{RobotDriver, WearableDriver};
+use crate::driver::{DriverError, RobotDriver, WearableDriver};
 use crate::guard::{self, RobotAction};
 use crate::rtde_robot::{RtdeSettings, RtdeUr10};
 use crate::serial_wearable::SerialWearable;
@@ -190,6 +190,8 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     let mut seq = 0u64;
     // Until the device has answered once, the wearer cannot be warned.
     let mut wearable_link_up = false;
+    // The robot's link is down and its driver reconnecting.
+    let mut robot_down = false;
     let start_ns = monotonic_now_ns();
     let heartbeat_every = ((config.stages.device_io.heartbeat_period_s / period_s).round() as u64).max(1);
     'cycles: loop {
@@ -202,8 +204,14 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             if !self_paced && now >= due {
                 break;
             }
-            let timeout = if self_paced { silence } else { Duration::from_nanos(due - now) };
             let controller = robot.ready_fd();
+            // A self-paced driver without its socket is reconnecting: cycle at its period
+            // meanwhile (the wearable link and the heartbeat go on).
+            let timeout = match (self_paced, controller) {
+                (true, Some(_)) => silence,
+                (true, None) => Duration::from_secs_f64(period_s),
+                (false, _) => Duration::from_nanos(due - now),
+            };
             let (flow, woken) = stage.wait_readable(&[&command_listener], controller.as_slice(), timeout)?;
             if flow == Flow::Stop {
                 break 'cycles;
@@ -228,11 +236,26 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             println!("glide-device-io: robot: {notice}");
             journal.event("robot_notice", &[("text", notice.into())]);
         }
-        let mut state = match measured {
-            Ok(state) => state,
+        let measured = match measured {
+            Ok(state) => {
+                if robot_down {
+                    robot_down = false;
+                    journal.event("robot_link_back", &[]);
+                }
+                Some(state)
+            }
+            Err(e @ DriverError::Reconnecting { .. }) => {
+                // No state, so none is published: the supervisor and control hold FDCM on its
+                // staleness, and the program's own watchdog has stopped the arm.
+                if !robot_down {
+                    robot_down = true;
+                    journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+                }
+                None
+            }
             Err(e) => {
-                // The program's watchdog stops the arm; the watchdog restarts this stage, which
-                // connects afresh.
+                // A link its driver does not get back by itself: the controller's own watchdog
+                // stops the arm, and the watchdog restarts this stage, which connects afresh.
                 journal.event("robot_link_lost", &[("why", e.to_string().into())]);
                 return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
             }
@@ -241,30 +264,34 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         take_newest(&override_sub, &mut override_);
         take_newest(&wearable_cmd_sub, &mut wearable_cmd);
         let now = monotonic_now_ns();
-        let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, now);
-        // The action already went out since the last state, unchanged: the controller has it
-        // (and its counter moved on), so this cycle need not say it again.
-        if actuator.sent_since_state != Some(action) {
-            actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
+        // Without the controller this cycle is no success.
+        let mut freedrive = true;
+        if let Some(mut state) = measured {
+            let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, now);
+            // The action already went out since the last state, unchanged: the controller has it
+            // (and its counter moved on), so this cycle need not say it again.
+            if actuator.sent_since_state != Some(action) {
+                actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
+            }
+            actuator.sent_since_state = None;
+            freedrive = matches!(action, RobotAction::Freedrive { .. });
+            summary.freedrive_cycles += u64::from(freedrive);
+            seq += 1;
+            state.stamp = Stamp {
+                seq,
+                origin_seq: command.map_or(0, |c| c.stamp.origin_seq),
+                origin_capture_ns: command.map_or(0, |c| c.stamp.origin_capture_ns),
+                input_publish_ns: command.map_or(0, |c| c.stamp.publish_ns),
+                // Taken when this cycle read its inputs, before the guard and the driver; published
+                // once the command has left for the controller.
+                input_received_ns: now,
+                publish_ns: monotonic_now_ns(),
+            };
+            state.origin_command_sent_ns = actuator.sent_origin.filter(|(origin, _)| command.is_some_and(|c| c.stamp.origin_seq == *origin)).map_or(0, |(_, at)| at);
+            debug_assert!(RobotMode::from_u32(state.mode).is_some());
+            publish(&state_pub, state);
+            let _ = state_wakeup.notify();
         }
-        actuator.sent_since_state = None;
-        let freedrive = matches!(action, RobotAction::Freedrive { .. });
-        summary.freedrive_cycles += u64::from(freedrive);
-        seq += 1;
-        state.stamp = Stamp {
-            seq,
-            origin_seq: command.map_or(0, |c| c.stamp.origin_seq),
-            origin_capture_ns: command.map_or(0, |c| c.stamp.origin_capture_ns),
-            input_publish_ns: command.map_or(0, |c| c.stamp.publish_ns),
-            // Taken when this cycle read its inputs, before the guard and the driver; published
-            // once the command has left for the controller.
-            input_received_ns: now,
-            publish_ns: monotonic_now_ns(),
-        };
-        state.origin_command_sent_ns = actuator.sent_origin.filter(|(origin, _)| command.is_some_and(|c| c.stamp.origin_seq == *origin)).map_or(0, |(_, at)| at);
-        debug_assert!(RobotMode::from_u32(state.mode).is_some());
-        publish(&state_pub, state);
-        let _ = state_wakeup.notify();
 
         // A wearable command from the future, or older than the device's own link watchdog, is
         // no command: the device then warns the wearer by itself.

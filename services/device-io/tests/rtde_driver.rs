@@ -1,13 +1,14 @@
 //! device-io's RTDE driver against the real controller simulator (`glide-ur-sim`, built by the
 //! workspace next to this test): connect and program upload, joint speeds that move the arm,
 //! freedrive entered only with the right payload, no motion while the controller's TCP is not
-//! the configured one, and a wrong controller generation or RTDE protocol version refused.
+//! the configured one, a lost link got back in the background with motion resuming from the
+//! measured state, and a wrong controller generation or RTDE protocol version refused.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use glide_device_io::driver::RobotDriver;
+use glide_device_io::driver::{DriverError, RobotDriver};
 use glide_device_io::guard::RobotAction;
 use glide_device_io::rtde_robot::{RtdeSettings, RtdeUr10};
 use glide_runtime::config::RobotModel;
@@ -164,6 +165,76 @@ fn nothing_moves_while_the_controllers_tcp_is_not_the_configured_one() {
     }
     assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
     assert!(last.q_rad[0] > first.q_rad[0] + 0.05, "the base joint turned: {} → {}", first.q_rad[0], last.q_rad[0]);
+}
+
+fn signal(sim: &Sim, signal: i32) {
+    // SAFETY: kill(2) on this test's own child process.
+    let rc = unsafe { libc::kill(sim.child.id() as i32, signal) };
+    assert_eq!(rc, 0, "kill({}, {signal})", sim.child.id());
+}
+
+#[test]
+fn a_lost_link_is_got_back_in_the_background_and_motion_resumes_from_the_measured_state() {
+    let sim = start_sim("e-series", 1.2);
+    let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).expect("connect");
+    let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 2.0 };
+    let mut before = cycle(&mut robot, &go).expect("cycle");
+    for _ in 0..200 {
+        before = cycle(&mut robot, &go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(before.mode), Some(RobotMode::Running));
+    let _ = robot.take_notices();
+
+    // The controller stalls for longer than the receive timeout (0.5 s here): the link is lost.
+    signal(&sim, libc::SIGSTOP);
+    let stalled = Instant::now();
+    let mut down = None;
+    while stalled.elapsed() < Duration::from_secs(10) {
+        match cycle(&mut robot, &go) {
+            Ok(_) => {}
+            Err(DriverError::Reconnecting { .. }) => {
+                down = Some(Instant::now());
+                break;
+            }
+            Err(e) => panic!("the driver gave up instead of reconnecting: {e}"),
+        }
+    }
+    assert!(down.is_some(), "no link loss reported while the controller was stopped");
+    // While it is down every cycle says so at once, and commands go nowhere without error.
+    for _ in 0..20 {
+        let t = Instant::now();
+        assert!(matches!(cycle(&mut robot, &go), Err(DriverError::Reconnecting { .. })));
+        assert!(t.elapsed() < Duration::from_millis(200), "a cycle while reconnecting blocked for {:?}", t.elapsed());
+    }
+    signal(&sim, libc::SIGCONT);
+
+    // Back within the reconnection attempts (the first may meet the old session's inputs
+    // still owned): the program re-armed, so the first state is not moving under the old command.
+    let resumed = Instant::now();
+    let first_after = loop {
+        assert!(resumed.elapsed() < Duration::from_secs(30), "not reconnected: {:?}", robot.take_notices());
+        match robot.read_state() {
+            Ok(state) => break state,
+            Err(DriverError::Reconnecting { .. }) => std::thread::sleep(Duration::from_millis(2)),
+            Err(e) => panic!("{e}"),
+        }
+    };
+    assert_ne!(RobotMode::from_u32(first_after.mode), Some(RobotMode::Running), "moving at once after the reconnection");
+    // From where the arm stands: it went on at most 0.2 rad/s for the stall's first 0.1 s (the
+    // program's watchdog) plus its stop (0.2²/(2·4) rad), with margin.
+    let jump = (first_after.q_rad[0] - before.q_rad[0]).abs();
+    assert!(jump < 0.06, "the base joint is {jump:.3} rad from where it was: a jump");
+    let notices = robot.take_notices();
+    assert!(notices.iter().any(|n| n.contains("lost") && n.contains("reconnecting")), "{notices:?}");
+    assert!(notices.iter().any(|n| n.starts_with("reconnected to the controller")), "{notices:?}");
+    // And it moves again on command, from the measured state.
+    robot.command(&go).expect("command");
+    let mut last = first_after;
+    for _ in 0..300 {
+        last = cycle(&mut robot, &go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
+    assert!(last.q_rad[0] > first_after.q_rad[0] + 0.05, "moving again: {} → {}", first_after.q_rad[0], last.q_rad[0]);
 }
 
 #[test]
