@@ -70,6 +70,13 @@ pub fn decide(
     }
 }
 
+/// Whether `command` is a speed command computed from a robot state published before
+/// `measured_since_ns` (the first state after the robot's link came back): acting on it would
+/// resume the motion of before the loss instead of starting from the arm as measured now.
+pub fn predates(command: &RobotCommand, measured_since_ns: u64) -> bool {
+    RobotCommandKind::from_u32(command.kind) == Some(RobotCommandKind::JointSpeed) && command.stamp.input_publish_ns < measured_since_ns
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,5 +142,16 @@ mod tests {
         stop.kind = RobotCommandKind::Stop as u32;
         stop.reason = fdcm_reason::SAFETY_STALE;
         assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS, None), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
+    }
+
+    #[test]
+    fn speed_commands_from_before_a_reconnection_predate_it() {
+        let mut c = speed_command(100 * MS, 20 * MS);
+        c.stamp.input_publish_ns = 90 * MS;
+        assert!(predates(&c, 95 * MS), "computed from a state before the link came back");
+        assert!(!predates(&c, 90 * MS) && !predates(&c, 0), "computed from a state since");
+        // Freedrive and stop commands are safe whatever they were computed from.
+        c.kind = RobotCommandKind::Freedrive as u32;
+        assert!(!predates(&c, 95 * MS));
     }
 }

@@ -28,6 +28,7 @@ use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
 use glide_rtde::program;
 use glide_rtde::protocol::Value;
 use glide_runtime::config::{RobotConfig, RobotModel};
+use nalgebra::{UnitQuaternion, Vector3};
 use ipc_types::{RobotMode, RobotState};
 
 use crate::driver::{DriverError, RobotDriver};
@@ -51,6 +52,12 @@ const UR_SAFETY_MODE_NORMAL: i32 = 1;
 /// [`RECONNECT_PAUSE_MAX_S`].
 const RECONNECT_PAUSE_S: f64 = 0.1;
 const RECONNECT_PAUSE_MAX_S: f64 = 2.0;
+/// A session lost sooner than this after it was opened is a quick loss: the next attempt
+/// waits (as after a failed one), and after [`MAX_QUICK_LOSSES`] in a row the driver gives up
+/// and device-io ends, so the watchdog's restart back-off and crash-loop hold take over from a
+/// controller that drops every link it accepts.
+const SESSION_SETTLED_S: f64 = 5.0;
+const MAX_QUICK_LOSSES: u32 = 5;
 const DEVICE: &str = "UR controller";
 
 /// Where and what the controller is, from the config (and `--ur-ports-file`).
@@ -111,6 +118,12 @@ pub struct RtdeUr10 {
     /// None while the link is down and `reconnect` gets it back.
     session: Option<Session>,
     reconnect: Option<Reconnect>,
+    /// When the current (or last) session was opened.
+    session_opened: Instant,
+    /// Sessions lost in a row within [`SESSION_SETTLED_S`] of being opened.
+    quick_losses: u32,
+    /// Why the driver stopped reconnecting, once it has.
+    gave_up: Option<String>,
     notices: Vec<String>,
 }
 
@@ -147,6 +160,11 @@ struct Session {
     latest_at: Option<Instant>,
 }
 
+/// The pause after the `n`th failure in a row (n ≥ 1), seconds.
+fn reconnect_pause_s(n: u32) -> f64 {
+    (RECONNECT_PAUSE_S * 2f64.powi(n.clamp(1, 16) as i32 - 1)).min(RECONNECT_PAUSE_MAX_S)
+}
+
 fn lost(why: impl std::fmt::Display) -> DriverError {
     DriverError::LinkLost { device: DEVICE.into(), why: why.to_string() }
 }
@@ -156,7 +174,7 @@ impl RtdeUr10 {
     pub fn connect(settings: RtdeSettings) -> Result<Self, DriverError> {
         let mut notices = Vec::new();
         let session = open_session(&settings, &mut notices)?;
-        Ok(Self { settings, session: Some(session), reconnect: None, notices })
+        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices })
     }
 
     /// Text the controller sent and what the driver decided, for the journal.
@@ -164,12 +182,27 @@ impl RtdeUr10 {
         std::mem::take(&mut self.notices)
     }
 
-    /// The session ended: say why and start getting it back.
+    /// The session ended: say why and start getting it back, or give up after too many
+    /// quick losses in a row.
     fn link_lost(&mut self, why: impl std::fmt::Display) -> DriverError {
         self.session = None;
-        self.notices.push(format!("link to the controller at {} lost: {why}; reconnecting (the program's own watchdog stops the arm meanwhile)", self.settings.rtde));
         let now = Instant::now();
-        self.reconnect = Some(Reconnect { attempts: 0, running: None, next_at: now, since: now });
+        if now.duration_since(self.session_opened).as_secs_f64() < SESSION_SETTLED_S {
+            self.quick_losses += 1;
+        } else {
+            self.quick_losses = 0;
+        }
+        if self.quick_losses >= MAX_QUICK_LOSSES {
+            let gave_up = format!("link to the controller at {} lost {MAX_QUICK_LOSSES} times in a row within {SESSION_SETTLED_S} s of connecting (last: {why}); no more reconnecting here", self.settings.rtde);
+            self.notices.push(gave_up.clone());
+            self.gave_up = Some(gave_up.clone());
+            self.reconnect = None;
+            return lost(gave_up);
+        }
+        // A session that lived is got back at once; after a quick loss, the next attempt waits.
+        let pause = if self.quick_losses == 0 { 0.0 } else { reconnect_pause_s(self.quick_losses) };
+        self.notices.push(format!("link to the controller at {} lost: {why}; reconnecting in {pause:.1} s (the program's own watchdog stops the arm meanwhile)", self.settings.rtde));
+        self.reconnect = Some(Reconnect { attempts: 0, running: None, next_at: now + Duration::from_secs_f64(pause), since: now });
         self.poll_reconnect();
         DriverError::Reconnecting { device: DEVICE }
     }
@@ -189,6 +222,7 @@ impl RtdeUr10 {
                     self.notices.extend(notices);
                     self.notices.push(format!("reconnected to the controller at {} after {:.1} s ({} attempt(s)); motion resumes from the measured state", self.settings.rtde, r.since.elapsed().as_secs_f64(), r.attempts));
                     self.session = Some(session);
+                    self.session_opened = Instant::now();
                     return;
                 }
                 Ok((Err(e), notices)) => {
@@ -197,7 +231,7 @@ impl RtdeUr10 {
                 }
                 Err(_) => "the connecting thread panicked".to_string(),
             };
-            let pause = (RECONNECT_PAUSE_S * 2f64.powi(r.attempts.min(16) as i32 - 1)).min(RECONNECT_PAUSE_MAX_S);
+            let pause = reconnect_pause_s(r.attempts);
             self.notices.push(format!("reconnection attempt {} failed: {failure}; next in {pause:.1} s", r.attempts));
             r.next_at = Instant::now() + Duration::from_secs_f64(pause);
         }
@@ -302,12 +336,18 @@ impl RtdeUr10 {
         Ok(())
     }
 
-    /// The controller's TCP offset, and whether it is the configured one (no allocation: this
-    /// runs every cycle).
+    /// The controller's TCP offset, and whether it is the configured one: each position
+    /// component within the tolerance (m), and the rotations within it (rad) as rotations, so
+    /// two rotation vectors of one rotation (near π, r and −r) agree. No allocation: this runs
+    /// every cycle.
     fn tcp_offset_matches(&self, p: &DataPackage) -> ([f64; 6], bool) {
         let s = &self.settings;
         let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
-        (tcp, tcp.iter().zip(&s.tcp_offset).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance))
+        let position_ok = tcp[..3].iter().zip(&s.tcp_offset[..3]).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance);
+        let rotation = |v: &[f64; 6]| UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]));
+        let finite = tcp.iter().all(|v| v.is_finite());
+        let rotation_ok = finite && rotation(&tcp).angle_to(&rotation(&s.tcp_offset)) <= s.tcp_tolerance;
+        (tcp, position_ok && rotation_ok)
     }
 }
 
@@ -396,6 +436,9 @@ fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError
 
 impl RobotDriver for RtdeUr10 {
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
+        if let Some(why) = &self.gave_up {
+            return Err(lost(why));
+        }
         if self.session.is_none() {
             self.poll_reconnect();
         }

@@ -106,12 +106,16 @@ struct Actuator {
     sent_origin: Option<(u64, u64)>,
     /// The action sent between cycles since the controller's last state, if one was.
     sent_since_state: Option<RobotAction>,
+    /// When the robot's link last came back (0: never lost): speed commands computed from a
+    /// state before it are not followed.
+    measured_since_ns: u64,
 }
 
 impl Actuator {
     /// The action for the newest command and override: the guard, then the wearable-link
     /// policy.
     fn decide(&self, command: Option<&RobotCommand>, override_: Option<&Override>, wearable_link_up: bool, now_ns: u64) -> RobotAction {
+        let command = command.filter(|c| !guard::predates(c, self.measured_since_ns));
         let action = guard::decide(command, override_, now_ns, self.deadline_ns, self.override_deadline_ns);
         if !wearable_link_up && self.link_loss_fdcm && !matches!(action, RobotAction::Freedrive { .. }) {
             return RobotAction::Freedrive { reason: fdcm_reason::WEARABLE_LINK_LOST };
@@ -183,6 +187,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         last_action_kind: None,
         sent_origin: None,
         sent_since_state: None,
+        measured_since_ns: 0,
     };
     let (mut command, mut override_, mut wearable_cmd) = (None, None, None);
     let mut summary = DeviceIoSummary::default();
@@ -239,7 +244,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         let measured = match measured {
             Ok(state) => {
                 if robot_down {
+                    // Motion resumes from this state: control's commands from before it are old.
                     robot_down = false;
+                    actuator.measured_since_ns = monotonic_now_ns();
                     journal.event("robot_link_back", &[]);
                 }
                 Some(state)
@@ -251,6 +258,8 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                     robot_down = true;
                     journal.event("robot_link_lost", &[("why", e.to_string().into())]);
                 }
+                // Whatever went out between cycles went nowhere.
+                actuator.sent_since_state = None;
                 None
             }
             Err(e) => {

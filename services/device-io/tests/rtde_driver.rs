@@ -203,7 +203,8 @@ fn a_lost_link_is_got_back_in_the_background_and_motion_resumes_from_the_measure
     // While it is down every cycle says so at once, and commands go nowhere without error.
     for _ in 0..20 {
         let t = Instant::now();
-        assert!(matches!(cycle(&mut robot, &go), Err(DriverError::Reconnecting { .. })));
+        assert!(matches!(robot.read_state(), Err(DriverError::Reconnecting { .. })));
+        robot.command(&go).expect("a command while reconnecting is no error");
         assert!(t.elapsed() < Duration::from_millis(200), "a cycle while reconnecting blocked for {:?}", t.elapsed());
     }
     signal(&sim, libc::SIGCONT);
@@ -235,6 +236,61 @@ fn a_lost_link_is_got_back_in_the_background_and_motion_resumes_from_the_measure
     }
     assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running));
     assert!(last.q_rad[0] > first_after.q_rad[0] + 0.05, "moving again: {} → {}", first_after.q_rad[0], last.q_rad[0]);
+}
+
+#[test]
+fn a_controller_that_drops_every_link_soon_after_connecting_is_given_up_on() {
+    let sim = start_sim("e-series", 1.2);
+    let mut robot = RtdeUr10::connect(settings(&sim, RobotModel::ESeries, 500.0)).expect("connect");
+    let stop = RobotAction::Stop { reason: 0 };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    let mut losses = 0;
+    let gave_up = 'stalls: loop {
+        // Each session dies within a second of opening: the controller stalls past the receive
+        // timeout, then comes back.
+        signal(&sim, libc::SIGSTOP);
+        loop {
+            assert!(Instant::now() < deadline, "still reconnecting after {losses} losses");
+            match cycle(&mut robot, &stop) {
+                Ok(_) => {}
+                Err(DriverError::Reconnecting { .. }) => break,
+                Err(DriverError::LinkLost { why, .. }) => break 'stalls why,
+            }
+        }
+        losses += 1;
+        signal(&sim, libc::SIGCONT);
+        loop {
+            assert!(Instant::now() < deadline, "not back after {losses} losses");
+            match robot.read_state() {
+                Ok(_) => break,
+                Err(DriverError::Reconnecting { .. }) => std::thread::sleep(Duration::from_millis(2)),
+                Err(DriverError::LinkLost { why, .. }) => break 'stalls why,
+            }
+        }
+    };
+    signal(&sim, libc::SIGCONT);
+    assert_eq!(losses, 4, "gave up at the fifth quick loss: {gave_up}");
+    assert!(gave_up.contains("lost 5 times in a row"), "{gave_up}");
+    // It stays given up: the watchdog's restart policy takes over from here.
+    assert!(matches!(robot.read_state(), Err(DriverError::LinkLost { .. })));
+    let notices = robot.take_notices();
+    assert!(notices.iter().any(|n| n.contains("reconnecting in 0.1 s")), "a quick loss waits before the next attempt: {notices:?}");
+}
+
+#[test]
+fn a_tcp_rotation_written_another_way_is_the_same_tcp() {
+    // A half turn about z: (0, 0, π) and (0, 0, −π) are one rotation.
+    use std::f64::consts::PI;
+    let sim = start_sim_with("e-series", 1.2, &["--tcp-offset", &format!("0,0,0.15,0,0,{PI}")]);
+    let mut s = settings(&sim, RobotModel::ESeries, 500.0);
+    s.tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, -PI];
+    let mut robot = RtdeUr10::connect(s).expect("connect");
+    let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 2.0 };
+    let mut last = cycle(&mut robot, &go).expect("cycle");
+    for _ in 0..250 {
+        last = cycle(&mut robot, &go).expect("cycle");
+    }
+    assert_eq!(RobotMode::from_u32(last.mode), Some(RobotMode::Running), "{:?}", robot.take_notices());
 }
 
 #[test]

@@ -929,6 +929,10 @@ impl WorkcellConfig {
         if tool_length_m > MAX_TOOL_LENGTH_M {
             return Err(self.invalid("robot.tcp_offset", format!("{:?} ({tool_length_m:.3} m from the flange)", r.tcp_offset), &format!("a TCP within {MAX_TOOL_LENGTH_M} m of the flange (x, y, z in m, then rx, ry, rz in rad)")));
         }
+        let tool_turn_rad = r.tcp_offset[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        if tool_turn_rad > std::f64::consts::TAU {
+            return Err(self.invalid("robot.tcp_offset", format!("{:?} (a rotation of {tool_turn_rad:.1})", r.tcp_offset), "a rotation vector rx, ry, rz in radians, at most 2π (degrees given?)"));
+        }
         // Staleness limits must be long enough for the loops that feed them and short enough
         // that a hung producer cannot keep the arm moving on old information.
         let cycle = 1.0 / r.rate_hz;
@@ -1104,6 +1108,7 @@ mod tests {
         let no_tool = "tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]";
         expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", "robot.tcp_offset");
         expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, nan, 0.0, 0.0, 0.0]", "robot.tcp_offset");
+        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 90.0]", "robot.tcp_offset");
         let tool = parse_with(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]").expect("a gripper's TCP is valid");
         assert_eq!(tool.robot.tcp_offset, [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]);
     }
