@@ -7,6 +7,9 @@
 //!   first: a stopped stage's outputs go stale downstream before its deadline passes);
 //! - SIGKILL → the restarted stage's first output (its data service; for the camera, the first
 //!   hand observation of a frame captured after the kill);
+//! - the controller (glide-ur-sim) stalled for 1 s (SIGSTOP, then SIGCONT) → device-io's first
+//!   robot state after it (the link got back in place, the program re-armed), and → the arm
+//!   running again;
 //! and the watchdog's (and every stage's) CPU use over a quiet period. Prints a table and
 //! writes the figures as JSON.
 //!
@@ -198,6 +201,7 @@ fn main() {
         rows.extend([kill_override, kill_fdcm, kill_back, stop_override, stop_fdcm]);
         println!("fault-bench: {stage} done");
     }
+    rows.extend(controller_stalls(&mut p, &state_sub, args.trials));
     let run = p.stop();
     if run.code != Some(0) {
         eprintln!("fault-bench: start.sh exited with {:?}:\n{}", run.code, run.output);
@@ -214,6 +218,49 @@ fn main() {
             std::process::exit(1);
         }
     }
+}
+
+/// The controller stalled for longer than `robot.rtde.receive_timeout_s`: device-io loses the
+/// link and gets it back by itself once the controller answers again.
+fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>, trials: u32) -> [Figures; 2] {
+    const STALL: Duration = Duration::from_secs(1);
+    let mut back = Figures::new("controller 1 s stall: SIGCONT -> robot state again".into());
+    let mut running = Figures::new("controller 1 s stall: SIGCONT -> arm running again".into());
+    let pid_file = p.dir.path().join("pids").join("ur-sim.pid");
+    let Some(sim) = std::fs::read_to_string(&pid_file).ok().and_then(|t| t.trim().parse::<u32>().ok()) else {
+        eprintln!("fault-bench: no controller simulator pid in {} (robot.driver is not rtde?): no stall trials", pid_file.display());
+        return [back, running];
+    };
+    for trial in 0..trials {
+        p.wait_released_and_moving(Duration::from_secs(60), "a stall trial");
+        send(sim, libc::SIGSTOP);
+        p.watch_for(STALL);
+        while let Ok(Some(_)) = state_sub.receive() {}
+        let resumed_ns = monotonic_now_ns();
+        send(sim, libc::SIGCONT);
+        let (mut first, mut moving) = (None, None);
+        let until = resumed_ns + 30_000_000_000;
+        while monotonic_now_ns() < until && moving.is_none() {
+            while let Ok(Some(s)) = state_sub.receive() {
+                let s = s.payload();
+                if s.stamp.publish_ns > resumed_ns {
+                    first.get_or_insert(s.stamp.publish_ns);
+                    if ipc_types::RobotMode::from_u32(s.mode) == Some(ipc_types::RobotMode::Running) {
+                        moving.get_or_insert(s.stamp.publish_ns);
+                    }
+                }
+            }
+            p.poll();
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        first.map(|t| back.record(t - resumed_ns));
+        moving.map(|t| running.record(t - resumed_ns));
+        if moving.is_none() {
+            eprintln!("fault-bench: controller stall trial {trial}: state again {first:?}, running {moving:?}");
+        }
+    }
+    println!("fault-bench: controller stalls done");
+    [back, running]
 }
 
 fn drain_all(
