@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use glide_e2e::pipeline::Pipeline;
-use glide_e2e::{bin, config_with, run_to_end, serial, unique_instance};
+use glide_e2e::{bin, config_with, run_to_end, serial, t_ns, unique_instance};
 use ipc_types::{RobotMode, StageId, monotonic_now_ns};
 
 const LONG: Duration = Duration::from_secs(60);
@@ -92,10 +92,6 @@ fn a_stalled_controller_is_reconnected_in_place_and_the_arm_resumes_without_a_ju
     assert!(run.events("device-io", "robot_notice").any(|e| e["text"].as_str().is_some_and(|t| t.starts_with("reconnected to the controller"))), "the reconnection is journaled");
     // The wearer's link was not touched by the robot's.
     assert!(run.events("device-io", "wearable_link_lost").filter(|e| t_ns(e) > fault_ns).next().is_none(), "the wearable link went down with the robot's");
-}
-
-fn t_ns(e: &serde_json::Value) -> u64 {
-    e["t_ns"].as_u64().expect("t_ns")
 }
 
 #[test]

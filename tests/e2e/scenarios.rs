@@ -3,7 +3,7 @@
 //! simulated UR10 and wearable behind device-io's driver interfaces), and the test asserts the
 //! behaviour from the run's journal and summary and from what it reads in shared memory.
 
-use glide_e2e::{Probe, Run, drain, run_scenario, serial, unique_instance};
+use glide_e2e::{Probe, Run, drain, run_scenario, serial, t_ns, unique_instance};
 use glide_runtime::config::WorkcellConfig;
 use ipc_types::{HandObservation, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};
 
@@ -15,20 +15,16 @@ fn f(v: &serde_json::Value) -> f64 {
     v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
 }
 
-fn t(v: &serde_json::Value) -> u64 {
-    v["t_ns"].as_u64().expect("t_ns")
-}
-
 /// From the pipeline being up (the watchdog's start-up override lifted, and with it the
 /// supervisor's start-up FDCM) to the shut-down beginning: where the scenario itself plays.
 /// Asserts the watchdog forced nothing in between (no stage missed a deadline or died).
 fn playing(run: &Run) -> (u64, u64) {
-    let lifted = run.events("watchdog", "override_lifted").next().map(t).expect("the start-up override was lifted");
-    let up = run.events("supervisor", "fdcm_left").map(t).find(|&x| x >= lifted).expect("the supervisor's start-up FDCM was released");
-    let shutdown = run.events("watchdog", "override_raised").filter(|e| e["cause"] == "ShuttingDown").map(t).next();
-    let stopped = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t).min().expect("stages stopped");
+    let lifted = run.events("watchdog", "override_lifted").next().map(t_ns).expect("the start-up override was lifted");
+    let up = run.events("supervisor", "fdcm_left").map(t_ns).find(|&x| x >= lifted).expect("the supervisor's start-up FDCM was released");
+    let shutdown = run.events("watchdog", "override_raised").filter(|e| e["cause"] == "ShuttingDown").map(t_ns).next();
+    let stopped = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t_ns).min().expect("stages stopped");
     let down = shutdown.map_or(stopped, |s| s.min(stopped));
-    let forced: Vec<_> = run.events("watchdog", "override_raised").filter(|e| (lifted..down).contains(&t(e))).collect();
+    let forced: Vec<_> = run.events("watchdog", "override_raised").filter(|e| (lifted..down).contains(&t_ns(e))).collect();
     assert!(forced.is_empty(), "the watchdog forced FDCM while the scenario played: {forced:?}");
     (up, down)
 }
@@ -39,13 +35,13 @@ fn no_person_the_task_runs_without_fdcm() {
     let instance = unique_instance("e2e-no-person");
     let run = run_scenario("no-person", 20, &instance, || {});
     let (up, down) = playing(&run);
-    let entries: Vec<_> = run.events("supervisor", "fdcm_entered").filter(|e| (up..down).contains(&t(e))).collect();
+    let entries: Vec<_> = run.events("supervisor", "fdcm_entered").filter(|e| (up..down).contains(&t_ns(e))).collect();
     assert!(entries.is_empty(), "FDCM while nobody was there: {entries:?}");
     assert!(f(&run.summary["task_cycles"]) >= 1.0, "{}", run.summary);
     assert!(f(&run.summary["min_d_ro_m"]) > config().safety.d_at_m, "{}", run.summary);
     assert_eq!(f(&run.summary["mode_time_s"]["3_critical"]), 0.0);
     // Start-up FDCM lasts the stages' start (well under 1 s here) plus the watchdog's hold time.
-    let first = t(&run.journal[0]);
+    let first = t_ns(&run.journal[0]);
     let hold_ns = (config().watchdog.hold_s * 1e9) as u64;
     assert!(up - first < hold_ns + 2_000_000_000, "FDCM held {} ms at start-up", (up - first) / 1_000_000);
 }
@@ -97,21 +93,21 @@ fn critical_zone_enters_fdcm_below_d_act_and_leaves_only_above_d_dct() {
     let (up, down) = playing(&run);
     let mut episodes = 0;
     let mut open: Option<u64> = None;
-    for e in run.journal.iter().filter(|e| t(e) > up && t(e) < down && e["stage"] == "supervisor") {
+    for e in run.journal.iter().filter(|e| t_ns(e) > up && t_ns(e) < down && e["stage"] == "supervisor") {
         match e["event"].as_str() {
             Some("fdcm_entered") => {
                 let reason = e["reason"].as_u64().expect("reason") as u32;
                 assert!(reason & fdcm_reason::HAND_TOO_CLOSE != 0, "FDCM for another reason: {e}");
                 assert!(f(&e["d_ro_m"]) <= cfg.safety.d_act_m + 1e-9, "entered at d_RO {}", e["d_ro_m"]);
-                open = Some(t(e));
+                open = Some(t_ns(e));
                 episodes += 1;
             }
             Some("fdcm_left") => {
                 assert!(f(&e["d_ro_m"]) > cfg.safety.d_dct_m, "left at d_RO {} (d_DCT {})", e["d_ro_m"], cfg.safety.d_dct_m);
                 let entered = open.take().expect("left an FDCM that was entered");
                 // device-io put the arm in freedrive during the episode.
-                let freedrive = run.events("device-io", "robot_action").any(|a| a["action"] == "freedrive" && (entered..t(e)).contains(&t(a)));
-                assert!(freedrive, "no freedrive at device-io between {entered} and {}", t(e));
+                let freedrive = run.events("device-io", "robot_action").any(|a| a["action"] == "freedrive" && (entered..t_ns(e)).contains(&t_ns(a)));
+                assert!(freedrive, "no freedrive at device-io between {entered} and {}", t_ns(e));
             }
             _ => {}
         }
@@ -137,17 +133,17 @@ fn occlusion_gives_mode_4_both_motors_and_freedrive_at_once() {
     let (up, down) = playing(&run);
     let lost: Vec<_> = run
         .events("supervisor", "fdcm_entered")
-        .filter(|e| (up..down).contains(&t(e)) && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::MARKER_LOST != 0))
+        .filter(|e| (up..down).contains(&t_ns(e)) && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::MARKER_LOST != 0))
         .collect();
     assert!(!lost.is_empty(), "the occlusion never gave Mode 4");
     for e in &lost {
         // The robot is in freedrive within a control period or two of the verdict (2 ms at
         // 500 Hz; the bound allows for a loaded 2-core machine).
-        let freedrive = run.events("device-io", "robot_action").find(|a| a["action"] == "freedrive" && t(a) >= t(e)).map(t).expect("freedrive after Mode 4");
-        let delay_ms = (freedrive - t(e)) as f64 / 1e6;
+        let freedrive = run.events("device-io", "robot_action").find(|a| a["action"] == "freedrive" && t_ns(a) >= t_ns(e)).map(t_ns).expect("freedrive after Mode 4");
+        let delay_ms = (freedrive - t_ns(e)) as f64 / 1e6;
         assert!(delay_ms < 50.0, "freedrive {delay_ms:.1} ms after Mode 4");
         println!("occlusion: freedrive {delay_ms:.2} ms after the supervisor's Mode 4");
-        let mode4 = run.events("supervisor", "mode").any(|m| m["mode"] == 4 && t(m) <= t(e) + 1_000_000);
+        let mode4 = run.events("supervisor", "mode").any(|m| m["mode"] == 4 && t_ns(m) <= t_ns(e) + 1_000_000);
         assert!(mode4, "FDCM for a lost marker without Mode 4");
     }
     // The vibration motors follow the mode table in every command, and the wearable turned both

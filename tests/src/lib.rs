@@ -188,6 +188,11 @@ pub fn quantile(values: &mut [f64], q: f64) -> f64 {
     values[i]
 }
 
+/// When a journal entry was written (its `t_ns`, monotonic ns).
+pub fn t_ns(entry: &serde_json::Value) -> u64 {
+    entry["t_ns"].as_u64().unwrap_or_else(|| panic!("journal entry without t_ns: {entry}"))
+}
+
 /// Writes a copy of the shipped workcell config with `replacements` (each `(from, to)` must
 /// occur) into `dir`, its relative paths made absolute so it works from anywhere.
 pub fn config_with(dir: &Path, replacements: &[(&str, &str)]) -> PathBuf {
