@@ -32,6 +32,31 @@ impl DhParams {
     }
 }
 
+/// Where the upper arm and the forearm tubes sit beside the DH chain, along the shoulder and
+/// elbow axes (which are parallel: z of DH frames 1, 2 and 3), metres. The DH table folds these
+/// side steps into `d4`; a body model needs them. From Universal Robots' published link
+/// geometry as carried in `ur_description` (`shoulder_offset`, `elbow_offset`); the wrist-1
+/// centre sits at `d4` along the same axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LinkOffsets {
+    /// The upper arm's centre line from the shoulder's DH origin along z1, metres.
+    pub upper_arm_m: f64,
+    /// The forearm's centre line along z2 (= z3), metres.
+    pub forearm_m: f64,
+}
+
+impl LinkOffsets {
+    /// UR10 CB3: shoulder offset 0.220941 m, elbow offset −0.1719 m (forearm at 0.049041 m).
+    pub fn ur10_cb3() -> Self {
+        Self { upper_arm_m: 0.220941, forearm_m: 0.220941 - 0.1719 }
+    }
+
+    /// UR10e: shoulder offset 0.176 m, elbow offset −0.137 m (forearm at 0.039 m).
+    pub fn ur10e() -> Self {
+        Self { upper_arm_m: 0.176, forearm_m: 0.176 - 0.137 }
+    }
+}
+
 /// A typical working configuration, `q = [0, −π/2, π/2, −π/2, −π/2, 0]`: upper arm vertical,
 /// forearm horizontal, tool pointing straight down (−z_base). On the CB3 its flange sits at
 /// `(a3 − d5, −d4, d1 − a2 − d6) = (−0.688, −0.163941, 0.6471)` m in the base frame, well away
@@ -113,6 +138,17 @@ impl Ur10 {
 
     pub fn dh(&self) -> &DhParams {
         &self.dh
+    }
+
+    /// The tool's pose in the flange frame (the controller's `tcp_offset`).
+    pub fn tool_in_flange(&self) -> &Isometry3<f64> {
+        &self.tool_in_flange
+    }
+
+    /// Poses of the DH frames 0..=6 in the base frame (frame 0 is the base, frame 6 the
+    /// flange); joint i+1 turns about the z axis of frame i.
+    pub fn joint_frames(&self, q_rad: &[f64; 6]) -> [Isometry3<f64>; 7] {
+        self.frames(q_rad)
     }
 
     /// Poses of frames 0..=6 in the base frame (frame 0 is the base, frame 6 the flange).
