@@ -232,7 +232,7 @@ impl HandObservation {
 /// control path.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("glide::GroundTruth/v1")]
+#[type_name("glide::GroundTruth/v2")]
 pub struct GroundTruth {
     /// Same `seq` / `origin_seq` / `origin_capture_ns` as the frame it describes.
     pub stamp: Stamp,
@@ -255,6 +255,13 @@ pub struct GroundTruth {
     pub camera_in_base_m: [f64; 3],
     /// Rotation camera → base, Rodrigues vector, radians.
     pub camera_rotation_base: [f64; 3],
+    /// The person's true elbow, base frame, metres (the forearm's axis from the true marker
+    /// pose with the servos centred, through the wearable's device model).
+    pub elbow_in_base_m: [f64; 3],
+    /// The true wrist, base frame, metres.
+    pub wrist_in_base_m: [f64; 3],
+    /// The true fingertips, base frame, metres.
+    pub fingertips_in_base_m: [f64; 3],
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -290,7 +297,8 @@ impl SafetyMode {
 
 /// Why the robot is (or must be) in Free Drive Control Mode. A bit set: several can hold.
 pub mod fdcm_reason {
-    /// The hand is inside `d_ACT` (or not yet out beyond `d_DCT`).
+    /// The person is inside the FDCM threshold `max(d_ACT, S_p)` of the arm, or not yet
+    /// released (beyond `d_DCT` and `S_p`'s band, the arm still, the dwell time passed).
     pub const HAND_TOO_CLOSE: u32 = 1 << 0;
     /// The marker is not visible.
     pub const MARKER_LOST: u32 = 1 << 1;
@@ -314,12 +322,29 @@ pub mod fdcm_reason {
     /// The link to the wearable is down and `wearable.on_link_loss` is `fdcm`: the wearer can
     /// no longer be warned (seen by device-io).
     pub const WEARABLE_LINK_LOST: u32 = 1 << 10;
+    /// The wearable's servo angles are missing, stale or malformed: the forearm cannot be
+    /// placed from the marker (seen by the supervisor).
+    pub const SERVO_ANGLES_UNKNOWN: u32 = 1 << 11;
+    /// The pipeline's measured reaction (a frame's capture to its command leaving device-io)
+    /// is longer than `separation.ssm.max_reaction_s`: the protective distance no longer
+    /// holds (seen by the supervisor).
+    pub const PIPELINE_LATE: u32 = 1 << 12;
+    /// Every cause of an FDCM episode has cleared, but its deliberate release has not yet
+    /// happened: the separation beyond `d_DCT` (and `S_p`'s band), the arm still, and the
+    /// dwell time (seen by the supervisor).
+    pub const RELEASE_PENDING: u32 = 1 << 13;
 }
 
 /// The supervisor's verdict, published on every hand and robot-state update.
+///
+/// `d_RO` is the paper's robot–obstacle distance made whole-body (issue 12): the smallest
+/// surface distance between the arm's link capsules (at the measured joints) and the person's
+/// forearm and hand capsules (placed from the marker and the wearable's servo angles, inflated
+/// by the observation's margin). The fields from `d_ro_m` on carry meaning only while
+/// `separation_known` is 1; otherwise they are 0.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("glide::SafetyState/v1")]
+#[type_name("glide::SafetyState/v2")]
 pub struct SafetyState {
     /// Origin: the frame of the hand observation used.
     pub stamp: Stamp,
@@ -327,18 +352,40 @@ pub struct SafetyState {
     pub mode: u8,
     /// 1 when the robot must be in FDCM.
     pub fdcm: u8,
-    /// Padding, always 0.
-    pub reserved: [u8; 2],
+    /// 1 when the separation and the closest points below are from a trusted hand, robot
+    /// state and wearable state.
+    pub separation_known: u8,
+    /// The arm's closest capsule (`glide_separation::ArmLink` wire value; 0: unknown).
+    pub arm_link: u8,
     /// The [`fdcm_reason`] bits that hold (0 when `fdcm` is 0).
     pub fdcm_reason: u32,
     /// When the current FDCM episode began, ns (0 when not in FDCM).
     pub fdcm_since_ns: u64,
-    /// `d_RO`: distance TCP → hand, metres (NaN-free; 0 when the hand is not known).
+    /// `d_RO`: the arm–person separation, surface to surface, metres (≤ 0: touching).
     pub d_ro_m: f64,
-    /// The hand point used, base frame, metres.
+    /// The tracked hand point used, base frame, metres.
     pub hand_in_base_m: [f64; 3],
     /// The TCP position used, base frame, metres.
     pub tcp_in_base_m: [f64; 3],
+    /// The arm's closest point, base frame, metres.
+    pub arm_point_base_m: [f64; 3],
+    /// The person's closest point, base frame, metres.
+    pub person_point_base_m: [f64; 3],
+    /// The person's closest capsule (`glide_separation::PersonPart` wire value; 0: unknown).
+    pub person_part: u8,
+    /// Padding, always 0.
+    pub reserved: [u8; 7],
+    /// ISO/TS 15066's protective separation distance `S_p` this cycle, metres.
+    pub protective_distance_m: f64,
+    /// The FDCM threshold in force, `max(d_ACT, S_p)`, metres.
+    pub fdcm_threshold_m: f64,
+    /// The arm's speed scale in [0, 1]: 0 at the threshold, 1 from
+    /// `separation.ssm.slow_band_m` above it (1 with no person known, where FDCM holds anyway).
+    pub speed_scale: f64,
+    /// The hand's filtered velocity, base frame, m/s.
+    pub hand_velocity_base_m_s: [f64; 3],
+    /// `T_r`, the reaction time behind `S_p`, seconds.
+    pub reaction_time_s: f64,
 }
 
 /// What device-io must make the robot do.
@@ -638,8 +685,8 @@ mod tests {
         assert_eq!(size_of::<Stamp>(), 48);
         assert_eq!(size_of::<FrameHeader>(), 72);
         assert_eq!(size_of::<HandObservation>(), 48 + 16 + 12 * 8 + 7 * 8);
-        assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 17 * 8);
-        assert_eq!(size_of::<SafetyState>(), 48 + 16 + 7 * 8);
+        assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 26 * 8);
+        assert_eq!(size_of::<SafetyState>(), 48 + 16 + 13 * 8 + 8 + 7 * 8);
         assert_eq!(size_of::<RobotCommand>(), 48 + 8 + 8 * 8);
         assert_eq!(size_of::<RobotState>(), 48 + 16 + 22 * 8);
         assert_eq!(size_of::<WearableCommand>(), 48 + 16 + 8);
@@ -648,7 +695,7 @@ mod tests {
         assert_eq!(size_of::<Heartbeat>(), 48 + 48);
         assert_eq!(size_of::<StageStatus>(), 48);
         assert_eq!(size_of::<PipelineStatus>(), 48 + 8 + 72 + 5 * 48);
-        assert_eq!(crate::CONTRACT_VERSION, 1);
+        assert_eq!(crate::CONTRACT_VERSION, 2);
     }
 
     fn gray_header(w: u32, h: u32, stride: u32, len: u64) -> FrameHeader {

@@ -498,6 +498,24 @@ pub enum RobotModel {
     ESeries,
 }
 
+impl RobotModel {
+    /// The arm's kinematics (without a tool).
+    pub fn kinematics(self) -> glide_ur10::Ur10 {
+        match self {
+            RobotModel::Cb3 => glide_ur10::Ur10::cb3(),
+            RobotModel::ESeries => glide_ur10::Ur10::e_series(),
+        }
+    }
+
+    /// The side steps of its upper arm and forearm beside the DH chain.
+    pub fn link_offsets(self) -> glide_ur10::LinkOffsets {
+        match self {
+            RobotModel::Cb3 => glide_ur10::LinkOffsets::ur10_cb3(),
+            RobotModel::ESeries => glide_ur10::LinkOffsets::ur10e(),
+        }
+    }
+}
+
 /// `[robot]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -694,6 +712,9 @@ pub struct WorkcellConfig {
     pub orientation: OrientationConfig,
     /// `[control]`.
     pub control: ControlConfig,
+    /// `[separation]`: the bodies and speed and separation monitoring (owned by
+    /// `glide-separation`).
+    pub separation: glide_separation::SeparationParams,
     /// The file this was read from (set by [`WorkcellConfig::load`]).
     #[serde(skip)]
     pub source_path: PathBuf,
@@ -1035,6 +1056,33 @@ impl WorkcellConfig {
             if reach > UR10_SAFE_REACH_M || reach < UR10_MIN_REACH_M || w[2] < 0.0 {
                 return Err(self.invalid(&field, format!("{w:?} ({reach:.3} m from the base)"), &format!("a point above the table (z >= 0) between {UR10_MIN_REACH_M} and {UR10_SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)")));
             }
+        }
+        self.validate_separation()
+    }
+
+    /// `[separation]` by its own rules, then what spans sections: `d_ACT` must cover the
+    /// protective distance of a still hand with the arm at `control.max_tcp_speed_m_s` and the
+    /// reaction at its bound, or the paper's threshold would promise what the stopping model
+    /// cannot keep.
+    fn validate_separation(&self) -> Result<(), ConfigError> {
+        self.separation.validate().map_err(|e| ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected })?;
+        let ssm = &self.separation.ssm;
+        let still = glide_separation::ssm::still_hand_protective_distance(
+            ssm,
+            glide_rtde::program::STOP_DECEL_RAD_S2,
+            1.0 / self.camera.fps_hz,
+            1.0 / self.robot.rate_hz,
+            self.control.max_tcp_speed_m_s,
+        );
+        if self.safety.d_act_m < still.s_p_m {
+            return Err(self.invalid(
+                "safety.d_act_m",
+                self.safety.d_act_m,
+                &format!(
+                    "at least {:.3} m: the protective separation distance of a still hand with the arm at control.max_tcp_speed_m_s = {} m/s, the reaction at separation.ssm.max_reaction_s = {} s plus a frame and a cycle (S_r {:.3} + S_s {:.3} + C {:.3} + Z_r {:.3} m)",
+                    still.s_p_m, self.control.max_tcp_speed_m_s, ssm.max_reaction_s, still.s_r_m, still.s_s_m, still.c_m, still.z_r_m
+                ),
+            ));
         }
         Ok(())
     }

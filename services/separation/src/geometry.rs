@@ -93,7 +93,7 @@ pub fn closest_points_segments(p1: Vector3<f64>, q1: Vector3<f64>, p2: Vector3<f
 pub struct CapsuleGap {
     /// Surface-to-surface distance, metres; `centre distance − r1 − r2`.
     pub separation_m: f64,
-    /// The closest point on the first capsule's surface (its centre line point when they
+    /// The closest point on the first capsule's surface (its centre line's point when they
     /// overlap), base frame.
     pub on_first: Vector3<f64>,
     /// The closest point on the second capsule's surface (likewise).
@@ -110,7 +110,7 @@ pub fn capsule_gap(first: &Capsule, second: &Capsule) -> CapsuleGap {
     let d = centre.norm();
     let normal = if d > 1e-12 { centre / d } else { Vector3::zeros() };
     let separation_m = d - first.radius_m - second.radius_m;
-    if separation_m <= 0.0 {
+    if separation_m < 0.0 {
         return CapsuleGap { separation_m, on_first: p.on_first, on_second: p.on_second, normal };
     }
     CapsuleGap {

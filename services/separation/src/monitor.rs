@@ -214,29 +214,6 @@ impl SeparationMonitor {
             latency_too_long: measured_latency.is_some_and(|l| l > m.ssm.max_reaction_s),
         })
     }
-
-    /// `S_p` for a still hand and the arm's closest point approaching at `tcp_speed_m_s` with
-    /// the reaction time at its bound (`max_reaction_s`) — what `d_ACT` must cover for the
-    /// paper's behaviour to hold for a still hand. The arm's joint speed is taken as
-    /// `tcp_speed_m_s / lever_m` on one joint (a point `lever_m` from its axis).
-    pub fn still_hand_protective_distance(model: &MonitorModel, tcp_speed_m_s: f64, lever_m: f64) -> SpTerms {
-        let mut jacobian = nalgebra::Matrix3x6::zeros();
-        jacobian[(0, 0)] = lever_m;
-        let ssm = SsmParams { hand_speed_floor_m_s: 0.0, hand_speed: crate::ssm::HandSpeedPolicy::Measured, ..model.ssm };
-        protective_distance(
-            &ssm,
-            model.stop_decel_rad_s2,
-            &SpInputs {
-                hand_speed_toward_m_s: 0.0,
-                arm_speed_toward_m_s: tcp_speed_m_s,
-                reaction_s: model.frame_period_s + model.ssm.max_reaction_s + model.cycle_s,
-                qd_rad_s: [tcp_speed_m_s / lever_m, 0.0, 0.0, 0.0, 0.0, 0.0],
-                point_jacobian: jacobian,
-                separation_m: 1.0,
-                margin_m: 0.0,
-            },
-        )
-    }
 }
 
 #[cfg(test)]
@@ -245,7 +222,6 @@ mod tests {
     use crate::arm::tests::params as arm_params;
     use crate::person::tests::params as person_params;
     use crate::ssm::tests::params as ssm_params;
-    use crate::wearable::marker_rotation_from_inclinations;
     use glide_ur10::{LinkOffsets, Ur10, home_q};
 
     fn model() -> MonitorModel {
@@ -347,9 +323,9 @@ mod tests {
     fn the_paper_s_d_act_covers_a_still_hand_at_the_paper_s_speed() {
         // 0.2 m/s, reaction at its 0.15 s bound plus a frame and a cycle, a point 0.3 m from
         // its joint's axis: 0.2·(1/30 + 0.152) + 0.2·(0.024 + 0.0833) + 0.01 ≈ 0.068 m.
-        let t = SeparationMonitor::still_hand_protective_distance(&model(), 0.2, 0.3);
+        let m = model();
+        let t = crate::ssm::still_hand_protective_distance(&m.ssm, m.stop_decel_rad_s2, m.frame_period_s, m.cycle_s, 0.2);
         assert!((t.s_p_m - (0.2 * (1.0 / 30.0 + 0.152) + 0.2 * (0.024 + (0.2 / 0.3) / 4.0 / 2.0) + 0.01)).abs() < 1e-9, "{t:?}");
         assert!(t.s_p_m < 0.10);
-        let _ = marker_rotation_from_inclinations(0.0, 0.0, 0.0);
     }
 }

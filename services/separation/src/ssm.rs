@@ -276,6 +276,34 @@ pub fn protective_distance(p: &SsmParams, stop_decel_rad_s2: f64, i: &SpInputs) 
     }
 }
 
+/// A point's distance from the axis of the joint that moves it, for
+/// [`still_hand_protective_distance`]: a point of the arm the person can reach 0.3 m from its
+/// joint's axis (the wrist and forearm at the paper's task) turns that joint at `v / 0.3`.
+pub const STILL_HAND_LEVER_M: f64 = 0.3;
+
+/// `S_p` for a still hand (`v_h` = 0) and the arm's closest point approaching at
+/// `arm_speed_m_s`, the reaction time at its bound (a frame + `max_reaction_s` + a cycle) and
+/// the joint's speed `arm_speed_m_s / STILL_HAND_LEVER_M`: what `d_ACT` must cover for the
+/// paper's threshold to hold for a still hand.
+pub fn still_hand_protective_distance(p: &SsmParams, stop_decel_rad_s2: f64, frame_period_s: f64, cycle_s: f64, arm_speed_m_s: f64) -> SpTerms {
+    let mut jacobian = Matrix3x6::zeros();
+    jacobian[(0, 0)] = STILL_HAND_LEVER_M;
+    let still = SsmParams { hand_speed_floor_m_s: 0.0, hand_speed: HandSpeedPolicy::Measured, ..*p };
+    protective_distance(
+        &still,
+        stop_decel_rad_s2,
+        &SpInputs {
+            hand_speed_toward_m_s: 0.0,
+            arm_speed_toward_m_s: arm_speed_m_s,
+            reaction_s: frame_period_s + p.max_reaction_s + cycle_s,
+            qd_rad_s: [arm_speed_m_s / STILL_HAND_LEVER_M, 0.0, 0.0, 0.0, 0.0, 0.0],
+            point_jacobian: jacobian,
+            separation_m: 1.0,
+            margin_m: 0.0,
+        },
+    )
+}
+
 /// The largest measured latency over a sliding window (a handful of entries: one per second
 /// bucket is enough to keep the maximum of the last window).
 #[derive(Debug, Clone, Copy, PartialEq)]

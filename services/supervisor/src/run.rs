@@ -14,6 +14,8 @@ use ipc_types::{
     HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
 };
 
+use glide_separation::{ArmBody, MonitorModel};
+
 use crate::{Inputs, ModeMachine, OrientationParams, SafetyParams, ServoController, Verdict};
 
 /// What a finished run did.
@@ -48,8 +50,25 @@ impl SupervisorSummary {
     }
 }
 
-/// The mode machine's and orientation controller's parameters from the config.
-pub fn params(config: &WorkcellConfig) -> Result<(SafetyParams, OrientationParams), Fatal> {
+/// The separation monitor's model of this workcell: the arm's body (kinematics with the
+/// tool, side offsets, radii), the person's, speed and separation monitoring, `d_ACT`, the
+/// camera's frame period, the controller's cycle and the robot program's stop deceleration.
+pub fn monitor_model(config: &WorkcellConfig) -> MonitorModel {
+    let arm = config.robot.model.kinematics().with_tcp_offset(&config.robot.tcp_offset);
+    MonitorModel {
+        arm: ArmBody::new(arm, config.robot.model.link_offsets(), config.separation.arm),
+        person: config.separation.person,
+        ssm: config.separation.ssm,
+        d_act_m: config.safety.d_act_m,
+        frame_period_s: 1.0 / config.camera.fps_hz,
+        cycle_s: 1.0 / config.robot.rate_hz,
+        stop_decel_rad_s2: glide_rtde::program::STOP_DECEL_RAD_S2,
+    }
+}
+
+/// The mode machine's, the separation monitor's and the orientation controller's parameters
+/// from the config.
+pub fn params(config: &WorkcellConfig) -> Result<(SafetyParams, MonitorModel, OrientationParams), Fatal> {
     let s = &config.safety;
     let safety = SafetyParams {
         d_act_m: s.d_act_m,
@@ -70,13 +89,13 @@ pub fn params(config: &WorkcellConfig) -> Result<(SafetyParams, OrientationParam
     let path = config.source_path.display();
     safety.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [safety]: {e}")))?;
     orientation.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [orientation]: {e}")))?;
-    Ok((safety, orientation))
+    Ok((safety, monitor_model(config), orientation))
 }
 
 /// Runs the supervisor until SIGINT/SIGTERM.
 pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorSummary, Fatal> {
-    let (safety_params, orientation_params) = params(config)?;
-    let mut machine = ModeMachine::new(safety_params).map_err(Fatal::bad_input)?;
+    let (safety_params, monitor_model, orientation_params) = params(config)?;
+    let mut machine = ModeMachine::new(safety_params, monitor_model, config.markers.hand.hand_offset_marker_m).map_err(Fatal::bad_input)?;
     let mut servos = ServoController::new(orientation_params).map_err(Fatal::bad_input)?;
 
     let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor.timing())?;
@@ -129,6 +148,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             now_ns: now,
             hand: hand.as_ref(),
             robot: robot.as_ref(),
+            wearable: wearable.as_ref(),
             override_active: override_.is_some_and(|o: Override| o.force_fdcm != 0),
         });
         record_changes(journal, last.as_ref(), &verdict, &mut summary);
@@ -148,17 +168,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             input_received_ns: now,
             publish_ns: monotonic_now_ns(),
         };
-        let state = SafetyState {
-            stamp,
-            mode: verdict.mode as u8,
-            fdcm: u8::from(verdict.fdcm),
-            fdcm_reason: verdict.fdcm_reason,
-            fdcm_since_ns: verdict.fdcm_since_ns,
-            d_ro_m: verdict.d_ro_m.unwrap_or(0.0),
-            hand_in_base_m: verdict.hand_in_base_m.unwrap_or_default(),
-            tcp_in_base_m: verdict.tcp_in_base_m.unwrap_or_default(),
-            ..SafetyState::default()
-        };
+        let state = safety_state(stamp, &verdict);
         publish(&safety_pub, state);
         // Wake control only for a new verdict (a new frame judged, FDCM raised or lifted, its
         // reasons changed); the states published on every robot state only refresh d_RO,
@@ -209,6 +219,35 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     Ok(summary)
 }
 
+/// The published safety state for a verdict (the separation's fields only while known).
+pub fn safety_state(stamp: Stamp, verdict: &Verdict) -> SafetyState {
+    let mut state = SafetyState {
+        stamp,
+        mode: verdict.mode as u8,
+        fdcm: u8::from(verdict.fdcm),
+        fdcm_reason: verdict.fdcm_reason,
+        fdcm_since_ns: verdict.fdcm_since_ns,
+        hand_in_base_m: verdict.hand_in_base_m.unwrap_or_default(),
+        tcp_in_base_m: verdict.tcp_in_base_m.unwrap_or_default(),
+        speed_scale: 1.0,
+        ..SafetyState::default()
+    };
+    if let Some(a) = verdict.assessment {
+        state.separation_known = 1;
+        state.d_ro_m = a.separation.separation_m;
+        state.arm_link = a.separation.arm_link as u8;
+        state.person_part = a.separation.person_part as u8;
+        state.arm_point_base_m = a.separation.arm_point_base_m.into();
+        state.person_point_base_m = a.separation.person_point_base_m.into();
+        state.protective_distance_m = a.terms.s_p_m;
+        state.fdcm_threshold_m = a.fdcm_threshold_m;
+        state.speed_scale = a.speed_scale;
+        state.hand_velocity_base_m_s = a.hand_velocity_base_m_s.into();
+        state.reaction_time_s = a.terms.t_r_s;
+    }
+    state
+}
+
 /// Journals mode changes (with `d_RO`) and FDCM entry and exit (with why).
 fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, summary: &mut SupervisorSummary) {
     let d_ro = now.d_ro_m.map_or(serde_json::Value::Null, serde_json::Value::from);
@@ -218,7 +257,8 @@ fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, 
     let was_fdcm = last.is_some_and(|l| l.fdcm);
     if now.fdcm && !was_fdcm {
         summary.fdcm_entries += 1;
-        journal.event("fdcm_entered", &[("reason", now.fdcm_reason.into()), ("d_ro_m", d_ro.clone())]);
+        let (threshold, link) = now.assessment.map_or((serde_json::Value::Null, serde_json::Value::Null), |a| (a.fdcm_threshold_m.into(), a.separation.arm_link.as_str().into()));
+        journal.event("fdcm_entered", &[("reason", now.fdcm_reason.into()), ("d_ro_m", d_ro.clone()), ("threshold_m", threshold), ("arm_link", link)]);
     } else if !now.fdcm && was_fdcm {
         journal.event("fdcm_left", &[("d_ro_m", d_ro)]);
     } else if now.fdcm && last.is_some_and(|l| l.fdcm_reason != now.fdcm_reason) {
