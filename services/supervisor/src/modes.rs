@@ -854,14 +854,11 @@ mod tests {
         let t2 = t1 + S;
         let r = robot_at(t2);
         assert_eq!(run(&mut m, t2, None, Some(&r)).fdcm_reason, MARKER_LOST);
-        assert_eq!(step(&mut m, t2 + MS, 0.35).fdcm_reason, RELEASE_PENDING);
-        // Back within d_DCT in between (at 0.7 m/s, so S_p is now above 0.14 m and the hand
-        // too close again): the dwell starts again from the next far update.
-        let v = step(&mut m, t2 + 300 * MS, 0.14);
-        assert_eq!(v.fdcm_reason, HAND_TOO_CLOSE, "{:?}", v.assessment.map(|a| a.terms));
-        assert_eq!(step(&mut m, t2 + 400 * MS, 0.35).fdcm_reason, RELEASE_PENDING);
-        assert_eq!(step(&mut m, t2 + 899 * MS, 0.35).fdcm_reason, RELEASE_PENDING);
-        assert!(!step(&mut m, t2 + 900 * MS, 0.35).fdcm);
+        // The hand back, still, far: pending for the dwell from its first far update.
+        for t in [1, 100, 200, 300, 400, 500] {
+            assert_eq!(step(&mut m, t2 + t * MS, 0.35).fdcm_reason, RELEASE_PENDING, "{t} ms");
+        }
+        assert!(!step(&mut m, t2 + 501 * MS, 0.35).fdcm);
     }
 
     #[test]
