@@ -5,6 +5,8 @@
 use nalgebra::{Point3, Translation3, Vector3};
 
 use glide_runtime::config::MarkersConfig;
+use glide_separation::wearable::model_inclinations;
+use glide_separation::{PersonParams, forearm_axis};
 use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
 use ipc_types::{GroundTruth, PixelFormat};
@@ -21,11 +23,11 @@ pub struct SimWorkcell {
     camera_in_base: Pose,
     reference_in_base: Pose,
     markers: MarkersConfig,
+    person: PersonParams,
     servo_rad: [f64; 2],
 }
 
-/// The servos' centre, radians: there the marker shows the scenario's forearm inclinations.
-pub const SERVO_CENTRE_RAD: f64 = std::f64::consts::FRAC_PI_2;
+pub use glide_separation::wearable::SERVO_CENTRE_RAD;
 
 impl SimWorkcell {
     /// A workcell seen by a camera with `intrinsics` at `camera_in_base`.
@@ -34,6 +36,7 @@ impl SimWorkcell {
         camera_in_base: Pose,
         markers: &MarkersConfig,
         scenario: Scenario,
+        person: PersonParams,
         seed: u64,
     ) -> Result<Self, RenderError> {
         let renderer = Renderer::new(
@@ -47,7 +50,7 @@ impl SimWorkcell {
             Translation3::from(Vector3::from(markers.reference.position_base_m)),
             pose::rotation_from_rpy(markers.reference.rpy_base_rad),
         );
-        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone(), servo_rad: [SERVO_CENTRE_RAD; 2] })
+        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone(), person, servo_rad: [SERVO_CENTRE_RAD; 2] })
     }
 
     /// The wearable's servo angles (lower, upper), radians, as the simulated device reports
@@ -70,8 +73,7 @@ impl SimWorkcell {
     pub fn hand_marker_at(&self, t_s: f64) -> (Pose, HandMarkerState) {
         let state = self.scenario.at(t_s);
         let position_cam = self.camera_in_base.inverse() * Point3::from(state.marker_in_base_m);
-        let inclination_x = state.inclination_x_rad + (self.servo_rad[1] - SERVO_CENTRE_RAD);
-        let inclination_y = state.inclination_y_rad + (self.servo_rad[0] - SERVO_CENTRE_RAD);
+        let (inclination_x, inclination_y) = model_inclinations(state.inclination_x_rad, state.inclination_y_rad, self.servo_rad);
         let rotation_cam = pose::marker_rotation_from_inclinations(inclination_x, inclination_y, state.roll_rad);
         (Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam), state)
     }
@@ -104,6 +106,10 @@ impl SimWorkcell {
         let hand_in_base = self.camera_in_base * hand_in_cam;
         let hand_point = hand_in_base * Point3::from(self.markers.hand.hand_offset_marker_m);
         let (ix, iy) = pose::inclinations(&hand_in_cam.rotation);
+        // The person's true forearm: the scenario's inclinations are the forearm's (the marker's
+        // with the servos centred), through the one device model the supervisor inverts.
+        let forearm_rotation_base = self.camera_in_base.rotation * pose::marker_rotation_from_inclinations(state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
+        let axis = forearm_axis(&self.person, Vector3::from(state.marker_in_base_m), &forearm_rotation_base);
         Ok(GroundTruth {
             hand_marker_visible: u8::from(visible & 0b10 != 0),
             hand_marker_in_cam_m: pose::position(&hand_in_cam),
@@ -113,6 +119,9 @@ impl SimWorkcell {
             inclination_y_rad: iy,
             camera_in_base_m: pose::position(&self.camera_in_base),
             camera_rotation_base: pose::rodrigues(&self.camera_in_base.rotation),
+            elbow_in_base_m: axis.elbow_base_m.into(),
+            wrist_in_base_m: axis.wrist_base_m.into(),
+            fingertips_in_base_m: axis.fingertips_base_m.into(),
             ..GroundTruth::default()
         })
     }

@@ -218,7 +218,7 @@ impl SimSource {
         let scenario_path = Scenario::resolve(&sim.scenario, &sim.scenarios_dir);
         let scenario = Scenario::load(&scenario_path)?;
         let camera_in_base = pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
-        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, &config.markers, scenario, sim.seed)?;
+        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, &config.markers, scenario, config.separation.person, sim.seed)?;
         Ok(Self { workcell, fps_hz: config.camera.fps_hz, scenario_path })
     }
 }

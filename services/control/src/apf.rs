@@ -174,15 +174,48 @@ pub enum ApfCase {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ApfOutput {
     pub case: ApfCase,
-    /// The commanded TCP velocity, already within `max_tcp_speed_m_s`.
+    /// The commanded velocity, already within `max_tcp_speed_m_s`: the task part plus the
+    /// repulsion (at the TCP when the TCP is the obstacle's closest point).
     pub velocity_base_m_s: Vector3<f64>,
-    /// `d_RO` when a hand was given and the inputs and parameters were valid.
+    /// The task part `v_PC (1 − e^{−τ d_RO})` of it, for the TCP (scaled with the whole).
+    pub task_velocity_base_m_s: Vector3<f64>,
+    /// The repulsive part `v_rep e^{−τ d_RO}` of it, for the arm's closest point (scaled with
+    /// the whole).
+    pub repulsion_velocity_base_m_s: Vector3<f64>,
+    /// `d_RO` when an obstacle was given and the inputs and parameters were valid.
     pub d_ro_m: Option<f64>,
-    /// `θ_C`, computed in case 2 only, and only when the TCP has a heading.
+    /// `θ_C`, computed in case 2 only, and only when the closest point has a heading.
     pub theta_c_rad: Option<f64>,
 }
 
-/// One control step of the APF controller; see the module docs.
+impl ApfOutput {
+    /// Case 3 (or bad input): zero velocity.
+    pub fn stop(d_ro_m: Option<f64>) -> Self {
+        Self {
+            case: ApfCase::Critical,
+            velocity_base_m_s: Vector3::zeros(),
+            task_velocity_base_m_s: Vector3::zeros(),
+            repulsion_velocity_base_m_s: Vector3::zeros(),
+            d_ro_m,
+            theta_c_rad: None,
+        }
+    }
+}
+
+/// The person as the APF sees it: the separation and its direction at the arm's closest
+/// point (issue 12), or the TCP–hand line of the paper.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    /// `d_RO`, metres.
+    pub distance_m: f64,
+    /// `n`, the unit vector from the person toward the arm's closest point.
+    pub normal_base: Vector3<f64>,
+    /// The arm's closest point's velocity, m/s (the TCP's when the TCP is closest).
+    pub point_velocity_base_m_s: Vector3<f64>,
+}
+
+/// One control step of the APF controller for a hand point (the paper's TCP–hand distance);
+/// see the module docs.
 pub fn apf_velocity(
     p: &ApfParams,
     tcp_base_m: Vector3<f64>,
@@ -191,44 +224,61 @@ pub fn apf_velocity(
     goal_velocity_base_m_s: Vector3<f64>,
     hand_base_m: Option<Vector3<f64>>,
 ) -> ApfOutput {
-    let stop = |d_ro_m| ApfOutput {
-        case: ApfCase::Critical,
-        velocity_base_m_s: Vector3::zeros(),
-        d_ro_m,
-        theta_c_rad: None,
-    };
-    let finite = [tcp_base_m, tcp_velocity_base_m_s, goal_base_m, goal_velocity_base_m_s]
-        .iter()
-        .chain(hand_base_m.iter())
-        .all(|v| v.iter().all(|x| x.is_finite()));
-    if !finite || p.validate().is_err() {
+    if !tcp_velocity_base_m_s.iter().all(|v| v.is_finite()) {
+        return ApfOutput::stop(None);
+    }
+    let obstacle = hand_base_m.map(|hand| {
+        let away = tcp_base_m - hand;
+        let d = away.norm();
+        Obstacle { distance_m: d, normal_base: if d > 0.0 { away / d } else { Vector3::zeros() }, point_velocity_base_m_s: tcp_velocity_base_m_s }
+    });
+    apf_velocity_from(p, tcp_base_m, goal_base_m, goal_velocity_base_m_s, obstacle)
+}
+
+/// One control step of the APF controller for an obstacle at the arm's closest point: the
+/// task part drives the TCP, the repulsion the closest point (eqs. (2)–(4) with `d_RO` and `n`
+/// of the whole-body separation). `θ_C` is taken between the closest point's velocity (or
+/// `v_PC` while it is nearly still) and the direction to the person.
+pub fn apf_velocity_from(
+    p: &ApfParams,
+    tcp_base_m: Vector3<f64>,
+    goal_base_m: Vector3<f64>,
+    goal_velocity_base_m_s: Vector3<f64>,
+    obstacle: Option<Obstacle>,
+) -> ApfOutput {
+    let stop = ApfOutput::stop;
+    let vectors_finite = [tcp_base_m, goal_base_m, goal_velocity_base_m_s].iter().all(|v| v.iter().all(|x| x.is_finite()));
+    let obstacle_finite = obstacle.is_none_or(|o| {
+        o.distance_m.is_finite() && o.normal_base.iter().chain(o.point_velocity_base_m_s.iter()).all(|x| x.is_finite())
+    });
+    if !(vectors_finite && obstacle_finite) || p.validate().is_err() {
         return stop(None);
     }
-    let limit = |case, v: Vector3<f64>, d_ro_m, theta_c_rad| ApfOutput {
-        case,
-        velocity_base_m_s: limit_speed(v, p.max_tcp_speed_m_s),
-        d_ro_m,
-        theta_c_rad,
+    let limit = |case, task: Vector3<f64>, rep: Vector3<f64>, d_ro_m, theta_c_rad| {
+        let total = task + rep;
+        let speed = total.norm();
+        let k = if speed > p.max_tcp_speed_m_s { p.max_tcp_speed_m_s / speed } else { 1.0 };
+        ApfOutput { case, velocity_base_m_s: total * k, task_velocity_base_m_s: task * k, repulsion_velocity_base_m_s: rep * k, d_ro_m, theta_c_rad }
     };
 
     // Eq. (2), in task space.
     let error = goal_base_m - tcp_base_m;
     let v_pc = goal_velocity_base_m_s + error.map(|e| p.k_pc1_m_s * (p.k_pc2_per_m * e).tanh());
 
-    let Some(hand) = hand_base_m else {
-        return limit(ApfCase::Position, v_pc, None, None);
+    let Some(o) = obstacle else {
+        return limit(ApfCase::Position, v_pc, Vector3::zeros(), None, None);
     };
-    let away = tcp_base_m - hand;
-    let d_ro = away.norm();
+    let d_ro = o.distance_m;
     if d_ro > p.d_at_m {
-        return limit(ApfCase::Position, v_pc, Some(d_ro), None);
+        return limit(ApfCase::Position, v_pc, Vector3::zeros(), Some(d_ro), None);
     }
-    if d_ro <= p.d_act_m {
+    // Within d_ACT, or no direction to push along (the centre lines meet): stop.
+    if d_ro <= p.d_act_m || o.normal_base.norm() < 0.5 {
         return stop(Some(d_ro));
     }
-    let n = away / d_ro; // d_RO > d_ACT > 0.
+    let n = o.normal_base.normalize();
 
-    let heading = if tcp_velocity_base_m_s.norm() >= STILL_SPEED_M_S { tcp_velocity_base_m_s } else { v_pc };
+    let heading = if o.point_velocity_base_m_s.norm() >= STILL_SPEED_M_S { o.point_velocity_base_m_s } else { v_pc };
     let theta_c = (heading.norm() >= STILL_SPEED_M_S)
         .then(|| (heading.dot(&-n) / heading.norm()).clamp(-1.0, 1.0).acos());
     let (case, v_rep) = match theta_c {
@@ -237,7 +287,7 @@ pub fn apf_velocity(
     };
     // Eqs. (3) and (4): the repulsion takes over as the hand gets closer.
     let w = (-p.tau_per_m * d_ro).exp();
-    limit(case, v_pc * (1.0 - w) + v_rep * w, Some(d_ro), theta_c)
+    limit(case, v_pc * (1.0 - w), v_rep * w, Some(d_ro), theta_c)
 }
 
 /// `v_rep1 = k_n n + k_t t + k_b (n × t)`, `t` along the part of `e = x_G − x_R` perpendicular
@@ -257,11 +307,6 @@ fn v_rep1(p: &ApfParams, n: Vector3<f64>, error: Vector3<f64>) -> Vector3<f64> {
 fn fallback_tangent(n: Vector3<f64>) -> Vector3<f64> {
     let horizontal = Vector3::z().cross(&n);
     if horizontal.norm() > VERTICAL_SIN { horizontal.normalize() } else { Vector3::x().cross(&n).normalize() }
-}
-
-fn limit_speed(v: Vector3<f64>, max_m_s: f64) -> Vector3<f64> {
-    let speed = v.norm();
-    if speed > max_m_s { v * (max_m_s / speed) } else { v }
 }
 
 #[cfg(test)]

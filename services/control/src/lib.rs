@@ -5,3 +5,4 @@
 pub mod apf;
 pub mod run;
 pub mod task;
+pub mod whole_arm;

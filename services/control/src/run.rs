@@ -9,14 +9,15 @@ use std::time::Duration;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use glide_runtime::config::{RobotModel, WorkcellConfig};
+use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, Ur10, limit_joint_speeds};
+use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, limit_joint_speeds};
 use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyMode, SafetyState, Stamp, StageId, fdcm_reason, monotonic_now_ns};
 
-use crate::apf::{ApfCase, ApfParams, apf_velocity};
+use crate::apf::{ApfCase, ApfParams};
+use crate::whole_arm::{arm_step, closest_point};
 use crate::task::Task;
 
 /// Joint acceleration the controller commands, rad/s²: a tenth of the UR10's limit, so speed
@@ -62,12 +63,22 @@ fn hold_reason(safety: Option<&SafetyState>, now_ns: u64, max_age_ns: u64) -> Op
     if s.stamp.publish_ns > now_ns || now_ns - s.stamp.publish_ns > max_age_ns {
         return Some(fdcm_reason::SAFETY_STALE);
     }
-    let finite = s.d_ro_m.is_finite() && s.hand_in_base_m.iter().all(|v| v.is_finite());
-    if SafetyMode::from_u8(s.mode).is_none() || !finite {
+    let finite = [s.d_ro_m, s.speed_scale, s.protective_distance_m, s.fdcm_threshold_m]
+        .iter()
+        .chain(s.hand_in_base_m.iter())
+        .chain(s.arm_point_base_m.iter())
+        .chain(s.person_point_base_m.iter())
+        .all(|v| v.is_finite());
+    if SafetyMode::from_u8(s.mode).is_none() || !finite || !(0.0..=1.0).contains(&s.speed_scale) {
         return Some(fdcm_reason::BAD_DATA);
     }
     if s.fdcm != 0 {
         return Some(if s.fdcm_reason == 0 { fdcm_reason::BAD_DATA } else { s.fdcm_reason });
+    }
+    // Motion without a known separation would ignore the person: the supervisor never
+    // releases so, and a state that says it did is malformed.
+    if s.separation_known == 0 {
+        return Some(fdcm_reason::BAD_DATA);
     }
     None
 }
@@ -90,12 +101,9 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let c = &config.control;
     let waypoints = c.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
     let mut task = Task::new(waypoints, c.waypoint_tolerance_m).map_err(|e| Fatal::bad_input(format!("config file {}: control.waypoints_base_m: {e}", config.source_path.display())))?;
-    // The TCP's kinematics: the point the robot reports and the hand is measured to.
-    let arm = match config.robot.model {
-        RobotModel::Cb3 => Ur10::cb3(),
-        RobotModel::ESeries => Ur10::e_series(),
-    }
-    .with_tcp_offset(&config.robot.tcp_offset);
+    // The arm's body: the TCP's kinematics (the point the robot reports) and the capsules
+    // whose closest point the repulsion pushes.
+    let body = config.arm_body();
     let damping = Damping::default();
     let dt_s = 1.0 / config.robot.rate_hz;
 
@@ -183,19 +191,24 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
                 if task.update(tcp).is_some() {
                     journal.event("waypoint_reached", &[("cycles", task.cycles_completed().into())]);
                 }
-                let hand = (s.d_ro_m > 0.0).then(|| Vector3::from(s.hand_in_base_m));
-                let out = apf_velocity(&params, tcp, Vector3::from(r.tcp_velocity_base_m_s), task.goal(), Vector3::zeros(), hand);
-                case = Some(out.case);
-                if out.case == ApfCase::Critical {
-                    hold_rotation = None;
-                    (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::HAND_TOO_CLOSE)
-                } else {
-                    let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
-                    let hold = *hold_rotation.get_or_insert(rotation);
-                    let angular = (hold * rotation.inverse()).scaled_axis() * c.orientation_gain_per_s;
-                    let target = arm.joint_speeds_for(&r.q_rad, out.velocity_base_m_s, angular, &damping);
-                    let qd = limit_joint_speeds(&target.qd_rad_s, &r.qd_rad_s, MAX_JOINT_SPEED_RAD_S, JOINT_ACCEL_RAD_S2, dt_s);
-                    (RobotCommandKind::JointSpeed, qd, 0)
+                match closest_point(&s, &body, &r) {
+                    Err(()) => {
+                        hold_rotation = None;
+                        (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::BAD_DATA)
+                    }
+                    Ok(closest) => {
+                        let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
+                        let hold = *hold_rotation.get_or_insert(rotation);
+                        let step = arm_step(&params, &body, &damping, c.orientation_gain_per_s, &r, closest.as_ref(), s.speed_scale, task.goal(), hold);
+                        case = Some(step.apf.case);
+                        if step.apf.case == ApfCase::Critical {
+                            hold_rotation = None;
+                            (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::HAND_TOO_CLOSE)
+                        } else {
+                            let qd = limit_joint_speeds(&step.qd_target_rad_s, &r.qd_rad_s, MAX_JOINT_SPEED_RAD_S, JOINT_ACCEL_RAD_S2, dt_s);
+                            (RobotCommandKind::JointSpeed, qd, 0)
+                        }
+                    }
                 }
             }
         };
@@ -268,6 +281,8 @@ mod tests {
             fdcm: u8::from(fdcm),
             fdcm_reason: reason,
             d_ro_m: 0.5,
+            separation_known: 1,
+            speed_scale: 1.0,
             ..SafetyState::default()
         }
     }
@@ -285,6 +300,12 @@ mod tests {
         let mut nan = safety(100 * MS, false, 0);
         nan.d_ro_m = f64::NAN;
         assert_eq!(hold_reason(Some(&nan), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        let mut unknown_separation = safety(100 * MS, false, 0);
+        unknown_separation.separation_known = 0;
+        assert_eq!(hold_reason(Some(&unknown_separation), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        let mut scale = safety(100 * MS, false, 0);
+        scale.speed_scale = 1.5;
+        assert_eq!(hold_reason(Some(&scale), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
         let mut unknown = safety(100 * MS, false, 0);
         unknown.mode = 9;
         assert_eq!(hold_reason(Some(&unknown), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));

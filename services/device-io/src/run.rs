@@ -305,6 +305,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         // A wearable command from the future, or older than the device's own link watchdog, is
         // no command: the device then warns the wearer by itself.
         let fresh_wearable = wearable_cmd.filter(|c| c.stamp.publish_ns <= now && now - c.stamp.publish_ns < u64::from(LINK_WATCHDOG_MS) * 1_000_000 / 2);
+        // Every FDCM drives both motors, whatever raised it (device-io's own guard too: a stale
+        // command, the override, a lost robot link), so the wearer always knows.
+        let fresh_wearable = fresh_wearable.map(|c| with_fdcm_motors(c, freedrive));
         let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
         for notice in wearable.take_notices() {
             println!("glide-device-io: wearable: {notice}");
@@ -326,4 +329,26 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     }
     journal.event("stage_stopped", &[("messages", summary.cycles.into()), ("freedrive_cycles", summary.freedrive_cycles.into())]);
     Ok(summary)
+}
+
+/// The wearable command as sent: both motors on while the arm is in freedrive.
+pub fn with_fdcm_motors(mut command: WearableCommand, freedrive: bool) -> WearableCommand {
+    if freedrive {
+        command.motor_on = [1, 1];
+    }
+    command
+}
+
+#[cfg(test)]
+mod fdcm_motor_tests {
+    use super::*;
+
+    #[test]
+    fn every_fdcm_drives_both_motors() {
+        let avoid = WearableCommand { motor_on: [1, 0], ..WearableCommand::default() };
+        assert_eq!(with_fdcm_motors(avoid, true).motor_on, [1, 1]);
+        assert_eq!(with_fdcm_motors(avoid, false).motor_on, [1, 0]);
+        let free = WearableCommand::default();
+        assert_eq!(with_fdcm_motors(free, true).motor_on, [1, 1]);
+    }
 }

@@ -1060,6 +1060,13 @@ impl WorkcellConfig {
         self.validate_separation()
     }
 
+    /// The arm's body model: the kinematics with the configured tool, the model's side
+    /// offsets and `[separation.arm]`'s radii.
+    pub fn arm_body(&self) -> glide_separation::ArmBody {
+        let arm = self.robot.model.kinematics().with_tcp_offset(&self.robot.tcp_offset);
+        glide_separation::ArmBody::new(arm, self.robot.model.link_offsets(), self.separation.arm)
+    }
+
     /// `[separation]` by its own rules, then what spans sections: `d_ACT` must cover the
     /// protective distance of a still hand with the arm at `control.max_tcp_speed_m_s` and the
     /// reaction at its bound, or the paper's threshold would promise what the stopping model

@@ -33,21 +33,8 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
-/// The servo angle at the centre of an SG90's range, where the model's offset is zero, radians.
-pub const SERVO_CENTRE_RAD: f64 = FRAC_PI_2;
-
-/// The marker inclinations `(about camera x, about camera y)` the wearable model gives for a
-/// forearm pose and the servo angles `[lower, upper]`, radians (see the module docs).
-pub fn model_inclinations(
-    forearm_x_rad: f64,
-    forearm_y_rad: f64,
-    servo_rad: [f64; 2],
-) -> (f64, f64) {
-    (
-        forearm_x_rad + (servo_rad[1] - SERVO_CENTRE_RAD),
-        forearm_y_rad + (servo_rad[0] - SERVO_CENTRE_RAD),
-    )
-}
+/// The wearable's device model lives with the person model (`glide_separation::wearable`).
+pub use glide_separation::wearable::{SERVO_CENTRE_RAD, model_inclinations};
 
 /// Targets and limits of the orientation controller.
 #[derive(Debug, Clone, Copy, PartialEq)]

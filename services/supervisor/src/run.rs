@@ -14,7 +14,7 @@ use ipc_types::{
     HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
 };
 
-use glide_separation::{ArmBody, MonitorModel};
+use glide_separation::MonitorModel;
 
 use crate::{Inputs, ModeMachine, OrientationParams, SafetyParams, ServoController, Verdict};
 
@@ -54,9 +54,8 @@ impl SupervisorSummary {
 /// tool, side offsets, radii), the person's, speed and separation monitoring, `d_ACT`, the
 /// camera's frame period, the controller's cycle and the robot program's stop deceleration.
 pub fn monitor_model(config: &WorkcellConfig) -> MonitorModel {
-    let arm = config.robot.model.kinematics().with_tcp_offset(&config.robot.tcp_offset);
     MonitorModel {
-        arm: ArmBody::new(arm, config.robot.model.link_offsets(), config.separation.arm),
+        arm: config.arm_body(),
         person: config.separation.person,
         ssm: config.separation.ssm,
         d_act_m: config.safety.d_act_m,

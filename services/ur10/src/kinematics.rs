@@ -107,6 +107,20 @@ pub fn ur_pose_to_isometry(pose: &[f64; 6]) -> Isometry3<f64> {
     )
 }
 
+/// Joint speeds that move a point of the arm at `velocity_base_m_s`, from the point's 3×6
+/// linear Jacobian, by damped least squares `q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ v`: near a singularity of
+/// the point (or for a point few joints move) the speeds stay bounded by `|v| / (2λ)`. Any
+/// non-finite input, or a system that cannot be solved, gives zero speeds.
+pub fn point_joint_speeds(jacobian: &nalgebra::Matrix3x6<f64>, velocity_base_m_s: &Vector3<f64>, lambda: f64) -> [f64; 6] {
+    if !(jacobian.iter().chain(velocity_base_m_s.iter()).all(|v| v.is_finite()) && lambda.is_finite()) {
+        return [0.0; 6];
+    }
+    let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix3::identity() * lambda * lambda;
+    let Some(chol) = jjt.cholesky() else { return [0.0; 6] };
+    let qd = jacobian.transpose() * chol.solve(velocity_base_m_s);
+    if qd.iter().all(|v| v.is_finite()) { qd.into() } else { [0.0; 6] }
+}
+
 /// A UR10 arm described by its DH table, with a tool on its flange.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Ur10 {

@@ -61,37 +61,9 @@ pub fn camera_looking_at(eye: [f64; 3], target: [f64; 3]) -> Pose {
     )
 }
 
-/// The rotation marker → camera of a marker whose face looks straight back along the camera's
-/// optical axis (its z = camera −z, its x = camera x, its y = camera −y).
-pub fn facing_camera() -> UnitQuaternion<f64> {
-    UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-}
-
-/// Inclinations of a marker's face about the camera x and y axes, radians.
-///
-/// With `n` the marker's z axis in the camera frame: `θx = asin(n_y)` and
-/// `θy = atan2(−n_x, −n_z)`, so that the rotation `R_y(θy) R_x(θx)` applied to a marker that
-/// faces the camera ([`facing_camera`]) gives this normal. The in-plane roll of the marker
-/// does not enter: it is what the wearable's two servos cannot and need not change.
-pub fn inclinations(marker_rotation_cam: &UnitQuaternion<f64>) -> (f64, f64) {
-    let n = marker_rotation_cam * Vector3::z();
-    let x = n.y.clamp(-1.0, 1.0).asin();
-    let y = (-n.x).atan2(-n.z);
-    (x, y)
-}
-
-/// The marker → camera rotation with the given inclinations (see [`inclinations`]) and roll
-/// about its own normal, radians.
-pub fn marker_rotation_from_inclinations(
-    inclination_x: f64,
-    inclination_y: f64,
-    roll: f64,
-) -> UnitQuaternion<f64> {
-    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), inclination_y)
-        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), inclination_x)
-        * facing_camera()
-        * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll)
-}
+/// The marker-inclination maths is the wearable's device model, which lives with the person
+/// model (`glide_separation::wearable`).
+pub use glide_separation::wearable::{facing_camera, inclinations, marker_rotation_from_inclinations};
 
 /// Angle between the face normals (z axes) of two rotations, radians.
 pub fn normal_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {

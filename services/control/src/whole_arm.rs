@@ -1,0 +1,185 @@
+//! From the APF's velocities to joint speeds for the whole arm (issue 12): the task part moves
+//! the TCP through its Jacobian (the tool's orientation held), scaled by the supervisor's
+//! speed scale so a slow approach slows the arm before anything stops; the repulsion moves the
+//! arm's closest point away from the person through that point's Jacobian, so a hand over the
+//! elbow bends the elbow away while the task goes on. When the TCP is the closest point the two
+//! add up to the paper's controller exactly (the same `J⁻¹` of their sum).
+
+use nalgebra::{UnitQuaternion, Vector3, Vector6};
+
+use glide_separation::{ArmBody, ArmLink};
+use glide_ur10::{Damping, point_joint_speeds};
+use ipc_types::{RobotState, SafetyState};
+
+use crate::apf::{ApfCase, ApfOutput, ApfParams, Obstacle, apf_velocity_from};
+
+/// Damping of the closest point's inverse, m: bounds the repulsion's joint speeds by
+/// `|v| / (2λ)` for a point near a joint's axis (0.05 m: 2 rad/s for a 0.2 m/s push).
+pub const POINT_DAMPING_M: f64 = 0.05;
+
+/// The arm's closest point to the person as the safety state carries it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClosestPoint {
+    /// The arm's capsule.
+    pub link: ArmLink,
+    /// The point, base frame, metres.
+    pub point_base_m: Vector3<f64>,
+    /// The APF's obstacle at that point.
+    pub obstacle: Obstacle,
+}
+
+/// The closest point from a safety state whose separation is known, with its velocity from
+/// the measured joints; `None` without a known separation; `Err` when the state's closest
+/// point is malformed (an unknown link, non-finite numbers).
+pub fn closest_point(s: &SafetyState, body: &ArmBody, r: &RobotState) -> Result<Option<ClosestPoint>, ()> {
+    if s.separation_known == 0 {
+        return Ok(None);
+    }
+    let link = ArmLink::from_u8(s.arm_link).ok_or(())?;
+    let point = Vector3::from(s.arm_point_base_m);
+    let person = Vector3::from(s.person_point_base_m);
+    if !(point.iter().chain(person.iter()).all(|v| v.is_finite()) && s.d_ro_m.is_finite()) {
+        return Err(());
+    }
+    let away = point - person;
+    let normal_base = if away.norm() > 1e-9 { away / away.norm() } else { Vector3::zeros() };
+    let velocity = body.point_jacobian(&r.q_rad, link, &point) * Vector6::from(r.qd_rad_s);
+    Ok(Some(ClosestPoint { link, point_base_m: point, obstacle: Obstacle { distance_m: s.d_ro_m, normal_base, point_velocity_base_m_s: velocity } }))
+}
+
+/// One step: the APF for the current goal and closest point, mapped to joint speed targets.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmStep {
+    /// The APF's output.
+    pub apf: ApfOutput,
+    /// Joint speed targets before the speed and acceleration limits, rad/s (zero in case 3).
+    pub qd_target_rad_s: [f64; 6],
+}
+
+/// The joint speeds for `goal_base_m` with the tool's orientation held at `hold`, from the
+/// measured robot state and the closest point (if a person is known).
+#[allow(clippy::too_many_arguments)]
+pub fn arm_step(
+    params: &ApfParams,
+    body: &ArmBody,
+    damping: &Damping,
+    orientation_gain_per_s: f64,
+    r: &RobotState,
+    closest: Option<&ClosestPoint>,
+    speed_scale: f64,
+    goal_base_m: Vector3<f64>,
+    hold: UnitQuaternion<f64>,
+) -> ArmStep {
+    let tcp = Vector3::from(r.tcp_in_base_m);
+    let apf = apf_velocity_from(params, tcp, goal_base_m, Vector3::zeros(), closest.map(|c| c.obstacle));
+    if apf.case == ApfCase::Critical {
+        return ArmStep { apf, qd_target_rad_s: [0.0; 6] };
+    }
+    let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
+    let angular = (hold * rotation.inverse()).scaled_axis() * orientation_gain_per_s;
+    let scale = if speed_scale.is_finite() { speed_scale.clamp(0.0, 1.0) } else { 0.0 };
+    let task = body.arm().joint_speeds_for(&r.q_rad, apf.task_velocity_base_m_s * scale, angular, damping).qd_rad_s;
+    let repulsion = match closest {
+        Some(c) => point_joint_speeds(&body.point_jacobian(&r.q_rad, c.link, &c.point_base_m), &apf.repulsion_velocity_base_m_s, POINT_DAMPING_M),
+        None => [0.0; 6],
+    };
+    ArmStep { apf, qd_target_rad_s: std::array::from_fn(|i| task[i] + repulsion[i]) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use glide_runtime::config::WorkcellConfig;
+
+    fn shipped() -> WorkcellConfig {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        match WorkcellConfig::load(&path) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        }
+    }
+
+    fn state(body: &ArmBody, q: [f64; 6]) -> RobotState {
+        let tcp = body.arm().forward(&q);
+        RobotState {
+            q_rad: q,
+            tcp_in_base_m: tcp.translation.vector.into(),
+            tcp_rotation_base: tcp.rotation.scaled_axis().into(),
+            ..RobotState::default()
+        }
+    }
+
+    #[test]
+    fn a_hand_over_the_forearm_bends_the_elbow_away_while_the_task_goes_on() {
+        let config = shipped();
+        let body = config.arm_body();
+        let params = crate::run::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
+        let q = config.robot.initial_q_rad;
+        let r = state(&body, q);
+        // The person 0.15 m above the middle of the arm's forearm (horizontal at these joints;
+        // the upper arm is vertical, so only the elbow's bend can lower it).
+        let forearm = body.capsules(&q).capsules[ArmLink::Forearm as usize - 1];
+        let arm_point = (forearm.a + forearm.b) / 2.0 + Vector3::new(0.0, 0.0, forearm.radius_m);
+        let person_point = arm_point + Vector3::new(0.0, 0.0, 0.15);
+        let s = SafetyState {
+            separation_known: 1,
+            arm_link: ArmLink::Forearm as u8,
+            d_ro_m: 0.15,
+            arm_point_base_m: arm_point.into(),
+            person_point_base_m: person_point.into(),
+            speed_scale: 1.0,
+            ..SafetyState::default()
+        };
+        let closest = closest_point(&s, &body, &r).unwrap_or_else(|()| panic!("malformed")).unwrap_or_else(|| panic!("none"));
+        let tcp = Vector3::from(r.tcp_in_base_m);
+        let goal = tcp + Vector3::new(0.0, -0.3, 0.0);
+        let hold = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
+        let step = arm_step(&params, &body, &glide_ur10::Damping::default(), 2.0, &r, Some(&closest), 1.0, goal, hold);
+        assert!(matches!(step.apf.case, ApfCase::AvoidType1 | ApfCase::AvoidType2), "{:?}", step.apf);
+        let qd = Vector6::from(step.qd_target_rad_s);
+        let elbow_velocity = body.point_jacobian(&q, ArmLink::Forearm, &arm_point) * qd;
+        let tcp_velocity = (body.arm().jacobian(&q) * qd).fixed_rows::<3>(0).into_owned();
+        // The forearm moves down, away from the hand above it (the elbow bends); the TCP
+        // still heads for its goal.
+        assert!(elbow_velocity.z < -0.01, "elbow {elbow_velocity:?}");
+        assert!(tcp_velocity.dot(&(goal - tcp)) > 0.0, "tcp {tcp_velocity:?}");
+        // Without the repulsion at the elbow (the person known only at the TCP, as in the
+        // paper) the elbow would not move away.
+        let paper = arm_step(&params, &body, &glide_ur10::Damping::default(), 2.0, &r, None, 1.0, goal, hold);
+        let elbow_paper = body.point_jacobian(&q, ArmLink::Forearm, &arm_point) * Vector6::from(paper.qd_target_rad_s);
+        assert!(elbow_paper.z > elbow_velocity.z + 0.01, "{elbow_paper:?} vs {elbow_velocity:?}");
+    }
+
+    #[test]
+    fn the_speed_scale_slows_the_task_not_the_repulsion() {
+        let config = shipped();
+        let body = config.arm_body();
+        let params = crate::run::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
+        let q = config.robot.initial_q_rad;
+        let r = state(&body, q);
+        let tcp = Vector3::from(r.tcp_in_base_m);
+        let hold = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
+        let goal = tcp + Vector3::new(0.0, -0.3, 0.0);
+        let full = arm_step(&params, &body, &glide_ur10::Damping::default(), 2.0, &r, None, 1.0, goal, hold);
+        let half = arm_step(&params, &body, &glide_ur10::Damping::default(), 2.0, &r, None, 0.5, goal, hold);
+        for i in 0..6 {
+            assert!((half.qd_target_rad_s[i] - 0.5 * full.qd_target_rad_s[i]).abs() < 1e-9, "{half:?} vs {full:?}");
+        }
+        let nan = arm_step(&params, &body, &glide_ur10::Damping::default(), 2.0, &r, None, f64::NAN, goal, hold);
+        assert!(nan.qd_target_rad_s.iter().all(|v| v.abs() < 1e-9), "a NaN scale stops the task");
+    }
+
+    #[test]
+    fn a_malformed_closest_point_is_refused() {
+        let config = shipped();
+        let body = config.arm_body();
+        let r = state(&body, config.robot.initial_q_rad);
+        let mut s = SafetyState { separation_known: 1, arm_link: 42, d_ro_m: 0.2, ..SafetyState::default() };
+        assert!(closest_point(&s, &body, &r).is_err());
+        s.arm_link = ArmLink::Tool as u8;
+        s.person_point_base_m[1] = f64::NAN;
+        assert!(closest_point(&s, &body, &r).is_err());
+        s.separation_known = 0;
+        assert_eq!(closest_point(&s, &body, &r), Ok(None));
+    }
+}
