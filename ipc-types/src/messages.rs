@@ -491,7 +491,7 @@ pub struct RobotState {
 /// The supervisor's command to the wearable.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("glide::WearableCommand/v1")]
+#[type_name("glide::WearableCommand/v2")]
 pub struct WearableCommand {
     /// Origin: the frame of the hand observation used.
     pub stamp: Stamp,
@@ -501,8 +501,10 @@ pub struct WearableCommand {
     pub motor_on: [u8; 2],
     /// The [`SafetyMode`] wire value the motors express.
     pub mode: u8,
+    /// 1 while the supervisor holds FDCM (both motors then run, whatever the mode).
+    pub fdcm: u8,
     /// Padding, always 0.
-    pub reserved: [u8; 5],
+    pub reserved: [u8; 4],
 }
 
 /// What the wearable reports back.

@@ -5,7 +5,9 @@
 
 use glide_e2e::{Probe, Run, drain, run_scenario, serial, t_ns, unique_instance};
 use glide_runtime::config::WorkcellConfig;
-use ipc_types::{HandObservation, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};
+use glide_separation::ForearmAxis;
+use glide_separation::truth::{TruthSample, axis_at, true_separation};
+use ipc_types::{GroundTruth, HandObservation, RobotMode, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};
 
 fn config() -> WorkcellConfig {
     WorkcellConfig::load(&glide_e2e::workcell_config()).expect("config/workcell.toml")
@@ -60,8 +62,9 @@ fn crossing_bends_the_tcp_path_away_and_stays_out_of_the_critical_zone() {
         drain(&robot_sub, &mut robot);
         drain(&safety_sub, &mut safety);
     });
-    // The hand sat 20 cm beside the path (x = 0.80 m against the path's 0.60 m) while the robot
-    // passed: the robot avoided (mode 2, the avoidance cases) ...
+    // The hand sat beside the path (its marker at x = 1.05 m, the fingertips about 17 cm from
+    // the tool's capsule) while the robot passed: the robot avoided (mode 2, the avoidance
+    // cases) ...
     assert!(f(&run.summary["mode_time_s"]["2_avoid"]) > 0.5, "{}", run.summary);
     assert!(run.events("control", "control_case").any(|e| e["case"].as_str().is_some_and(|c| c.starts_with("avoid"))), "no avoidance");
     // ... and d_RO never fell below d_ACT while the robot was free to move.
@@ -85,11 +88,19 @@ fn crossing_bends_the_tcp_path_away_and_stays_out_of_the_critical_zone() {
 }
 
 #[test]
-fn critical_zone_enters_fdcm_below_d_act_and_leaves_only_above_d_dct() {
+fn critical_zone_enters_fdcm_at_the_threshold_in_force_and_never_runs_the_arm_near_the_true_person() {
     let _serial = serial();
     let cfg = config();
     let instance = unique_instance("e2e-critical");
-    let run = run_scenario("critical-zone", 14, &instance, || {});
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = Probe::new("e2e-critical");
+    let robot_sub = probe.subscriber::<RobotState>(&names.robot_state());
+    let truth_sub = probe.subscriber::<GroundTruth>(&names.ground_truth());
+    let (mut robot, mut truth) = (Vec::new(), Vec::new());
+    let run = run_scenario("critical-zone", 14, &instance, || {
+        drain(&robot_sub, &mut robot);
+        drain(&truth_sub, &mut truth);
+    });
     let (up, down) = playing(&run);
     let mut episodes = 0;
     let mut open: Option<u64> = None;
@@ -98,7 +109,10 @@ fn critical_zone_enters_fdcm_below_d_act_and_leaves_only_above_d_dct() {
             Some("fdcm_entered") => {
                 let reason = e["reason"].as_u64().expect("reason") as u32;
                 assert!(reason & fdcm_reason::HAND_TOO_CLOSE != 0, "FDCM for another reason: {e}");
-                assert!(f(&e["d_ro_m"]) <= cfg.safety.d_act_m + 1e-9, "entered at d_RO {}", e["d_ro_m"]);
+                // At the threshold in force, max(d_ACT, S_p): at the hand's 1 m/s, S_p.
+                let threshold = f(&e["threshold_m"]);
+                assert!(threshold >= cfg.safety.d_act_m, "{e}");
+                assert!(f(&e["d_ro_m"]) <= threshold + 1e-9, "entered at d_RO {} above the threshold {threshold}", e["d_ro_m"]);
                 open = Some(t_ns(e));
                 episodes += 1;
             }
@@ -113,6 +127,36 @@ fn critical_zone_enters_fdcm_below_d_act_and_leaves_only_above_d_dct() {
         }
     }
     assert!(episodes >= 1, "the hand never entered the critical zone");
+
+    // Judged by the truth: while the arm ran (following speed commands, a joint moving), the
+    // true person (the renderer's forearm and hand, real radii, no margin) was never within
+    // d_ACT of any part of the arm.
+    let body = cfg.arm_body();
+    let samples: Vec<TruthSample> = truth
+        .iter()
+        .map(|g| TruthSample {
+            t_ns: g.stamp.origin_capture_ns,
+            axis: ForearmAxis {
+                elbow_base_m: g.elbow_in_base_m.into(),
+                wrist_base_m: g.wrist_in_base_m.into(),
+                fingertips_base_m: g.fingertips_in_base_m.into(),
+            },
+        })
+        .collect();
+    let mut judged = 0;
+    let mut min_running = f64::INFINITY;
+    for r in robot.iter().filter(|r| (up..down).contains(&r.stamp.publish_ns)) {
+        let running = r.mode == RobotMode::Running as u32 && r.qd_rad_s.iter().any(|v| v.abs() > cfg.separation.ssm.still_joint_speed_rad_s);
+        let Some(axis) = axis_at(&samples, r.stamp.publish_ns, 100_000_000) else { continue };
+        judged += 1;
+        if running {
+            let s = true_separation(&body, &cfg.separation.person, &r.q_rad, &axis);
+            min_running = min_running.min(s.separation_m);
+            assert!(s.separation_m > cfg.safety.d_act_m, "the arm ran {:.3} m from the true person ({:?}): {r:?}", s.separation_m, s.arm_link);
+        }
+    }
+    assert!(judged > 1000, "only {judged} robot states judged against the truth");
+    println!("critical-zone: {episodes} FDCM episodes; smallest true separation while running {min_running:.3} m over {judged} states");
 }
 
 #[test]
@@ -146,10 +190,11 @@ fn occlusion_gives_mode_4_both_motors_and_freedrive_at_once() {
         let mode4 = run.events("supervisor", "mode").any(|m| m["mode"] == 4 && t_ns(m) <= t_ns(e) + 1_000_000);
         assert!(mode4, "FDCM for a lost marker without Mode 4");
     }
-    // The vibration motors follow the mode table in every command, and the wearable turned both
-    // on during the occlusion.
+    // The vibration motors follow the mode table in every command (both in every FDCM), and
+    // the wearable turned both on during the occlusion.
     for c in &commands {
         let expected = match SafetyMode::from_u8(c.mode) {
+            _ if c.fdcm != 0 => [1, 1],
             Some(SafetyMode::Free) => [0, 0],
             Some(SafetyMode::Avoid) => [1, 0],
             Some(SafetyMode::Critical | SafetyMode::Lost) => [1, 1],

@@ -7,6 +7,7 @@
 //!   with a margin that grows with the observation's uncertainty;
 //! - [`ssm`]: the hand's velocity filter and ISO/TS 15066's protective separation distance;
 //! - [`monitor`]: one cycle of it all, as the supervisor and the safety campaign run it;
+//! - [`truth`]: the true separation from the simulated workcell's ground truth, for judging;
 //! - [`params`]: `[separation]` of the workcell config, owned here.
 //!
 //! Plain Rust, no IPC, no clock of its own; SI units, every vector in the robot base frame.
@@ -17,6 +18,7 @@ pub mod monitor;
 pub mod params;
 pub mod person;
 pub mod ssm;
+pub mod truth;
 pub mod wearable;
 
 pub use arm::{ArmBody, ArmBodyParams, ArmCapsules, ArmLink};

@@ -192,6 +192,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             servo_angle_rad: servo_cmd,
             motor_on: verdict.motors_on.map(u8::from),
             mode: verdict.mode as u8,
+            fdcm: u8::from(verdict.fdcm),
             ..WearableCommand::default()
         };
         publish(&wearable_pub, command);
