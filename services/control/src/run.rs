@@ -7,22 +7,16 @@
 
 use std::time::Duration;
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, limit_joint_speeds};
-use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyMode, SafetyState, Stamp, StageId, fdcm_reason, monotonic_now_ns};
+use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyState, Stamp, StageId, monotonic_now_ns};
 
-use crate::apf::{ApfCase, ApfParams};
-use crate::whole_arm::{arm_step, closest_point};
-use crate::task::Task;
-
-/// Joint acceleration the controller commands, rad/s²: a tenth of the UR10's limit, so speed
-/// changes (resuming after FDCM, avoidance) are smooth ramps, never jumps.
-pub const JOINT_ACCEL_RAD_S2: f64 = 4.0;
+use crate::apf::ApfCase;
+use crate::controller::{Controller, Decision, JOINT_ACCEL_RAD_S2};
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -37,75 +31,10 @@ pub struct ControlSummary {
     pub tcp_path_m: f64,
 }
 
-/// The APF parameters from the config.
-pub fn apf_params(config: &WorkcellConfig) -> Result<ApfParams, Fatal> {
-    let c = &config.control;
-    let p = ApfParams {
-        d_act_m: config.safety.d_act_m,
-        d_at_m: config.safety.d_at_m,
-        tau_per_m: c.tau_per_m,
-        k_pc1_m_s: c.k_pc1_m_s,
-        k_pc2_per_m: c.k_pc2_per_m,
-        theta_obs_rad: c.theta_obs_rad,
-        k_rep1_normal_m_s: c.k_rep1_normal_m_s,
-        k_rep1_tangent_m_s: c.k_rep1_tangent_m_s,
-        k_rep1_binormal_m_s: c.k_rep1_binormal_m_s,
-        k_rep2_m_s: c.k_rep2_m_s,
-        max_tcp_speed_m_s: c.max_tcp_speed_m_s,
-    };
-    p.validate().map_err(|e| Fatal::bad_input(format!("config file {}: [control]: {e}", config.source_path.display())))?;
-    Ok(p)
-}
-
-/// Why the arm may not follow the APF this cycle, if it may not.
-fn hold_reason(safety: Option<&SafetyState>, now_ns: u64, max_age_ns: u64) -> Option<u32> {
-    let Some(s) = safety else { return Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING) };
-    if s.stamp.publish_ns > now_ns || now_ns - s.stamp.publish_ns > max_age_ns {
-        return Some(fdcm_reason::SAFETY_STALE);
-    }
-    let finite = [s.d_ro_m, s.speed_scale, s.protective_distance_m, s.fdcm_threshold_m]
-        .iter()
-        .chain(s.hand_in_base_m.iter())
-        .chain(s.arm_point_base_m.iter())
-        .chain(s.person_point_base_m.iter())
-        .all(|v| v.is_finite());
-    if SafetyMode::from_u8(s.mode).is_none() || !finite || !(0.0..=1.0).contains(&s.speed_scale) {
-        return Some(fdcm_reason::BAD_DATA);
-    }
-    if s.fdcm != 0 {
-        return Some(if s.fdcm_reason == 0 { fdcm_reason::BAD_DATA } else { s.fdcm_reason });
-    }
-    // Motion without a known separation would ignore the person: the supervisor never
-    // releases so, and a state that says it did is malformed.
-    if s.separation_known == 0 {
-        return Some(fdcm_reason::BAD_DATA);
-    }
-    None
-}
-
-fn robot_state_ok(r: &RobotState, now_ns: u64, max_age_ns: u64) -> bool {
-    let finite = r
-        .q_rad
-        .iter()
-        .chain(r.qd_rad_s.iter())
-        .chain(r.tcp_in_base_m.iter())
-        .chain(r.tcp_rotation_base.iter())
-        .chain(r.tcp_velocity_base_m_s.iter())
-        .all(|v| v.is_finite());
-    finite && r.stamp.publish_ns <= now_ns && now_ns - r.stamp.publish_ns <= max_age_ns
-}
-
 /// Runs the controller until SIGINT/SIGTERM.
 pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSummary, Fatal> {
-    let params = apf_params(config)?;
     let c = &config.control;
-    let waypoints = c.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
-    let mut task = Task::new(waypoints, c.waypoint_tolerance_m).map_err(|e| Fatal::bad_input(format!("config file {}: control.waypoints_base_m: {e}", config.source_path.display())))?;
-    // The arm's body: the TCP's kinematics (the point the robot reports) and the capsules
-    // whose closest point the repulsion pushes.
-    let body = config.arm_body();
-    let damping = Damping::default();
-    let dt_s = 1.0 / config.robot.rate_hz;
+    let mut controller = Controller::from_config(config)?;
 
     let mut stage = Stage::start(StageId::Control, &config.instance, config.stages.control.timing())?;
     let names = stage.names().clone();
@@ -126,11 +55,8 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     );
     journal.event("stage_started", &[]);
 
-    let max_safety_age_ns = (c.max_safety_age_s * 1e9) as u64;
-    let max_robot_age_ns = (config.safety.max_robot_state_age_s * 1e9) as u64;
     let valid_ns = (c.command_valid_s * 1e9) as u64;
     let (mut robot, mut safety): (Option<RobotState>, Option<SafetyState>) = (None, None);
-    let mut hold_rotation: Option<UnitQuaternion<f64>> = None;
     let mut last_tcp: Option<Vector3<f64>> = None;
     let mut last_case: Option<(Option<ApfCase>, u32)> = None;
     let mut summary = ControlSummary::default();
@@ -171,47 +97,10 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
             }
             last_tcp = Some(tcp);
         }
-        let tcp = Vector3::from(r.tcp_in_base_m);
-
-        let mut case = None;
-        let reason = if !robot_state_ok(&r, now, max_robot_age_ns) {
-            Some(fdcm_reason::ROBOT_STATE_STALE)
-        } else {
-            hold_reason(safety.as_ref(), now, max_safety_age_ns)
-        };
-        let (kind, qd, reason) = match reason {
-            Some(reason) => {
-                // In freedrive a person may turn the tool: hold the orientation it has when
-                // motion resumes, not the one from before.
-                hold_rotation = None;
-                (RobotCommandKind::Freedrive, [0.0; 6], reason)
-            }
-            None => {
-                let s = safety.unwrap_or_default();
-                if task.update(tcp).is_some() {
-                    journal.event("waypoint_reached", &[("cycles", task.cycles_completed().into())]);
-                }
-                match closest_point(&s, &body, &r) {
-                    Err(()) => {
-                        hold_rotation = None;
-                        (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::BAD_DATA)
-                    }
-                    Ok(closest) => {
-                        let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
-                        let hold = *hold_rotation.get_or_insert(rotation);
-                        let step = arm_step(&params, &body, &damping, c.orientation_gain_per_s, &r, closest.as_ref(), s.speed_scale, task.goal(), hold);
-                        case = Some(step.apf.case);
-                        if step.apf.case == ApfCase::Critical {
-                            hold_rotation = None;
-                            (RobotCommandKind::Freedrive, [0.0; 6], fdcm_reason::HAND_TOO_CLOSE)
-                        } else {
-                            let qd = limit_joint_speeds(&step.qd_target_rad_s, &r.qd_rad_s, MAX_JOINT_SPEED_RAD_S, JOINT_ACCEL_RAD_S2, dt_s);
-                            (RobotCommandKind::JointSpeed, qd, 0)
-                        }
-                    }
-                }
-            }
-        };
+        let Decision { kind, qd_rad_s: qd, reason, case, waypoint_reached } = controller.decide(&r, safety.as_ref(), now);
+        if waypoint_reached {
+            journal.event("waypoint_reached", &[("cycles", controller.task().cycles_completed().into())]);
+        }
         if last_case != Some((case, reason)) {
             let label = match case {
                 None => "freedrive",
@@ -252,7 +141,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         let _ = command_wakeup.notify();
         summary.commands += 1;
         summary.freedrive += u64::from(kind == RobotCommandKind::Freedrive);
-        summary.cycles = task.cycles_completed();
+        summary.cycles = controller.task().cycles_completed();
         counters.processed += 1;
         counters.succeeded += u64::from(kind == RobotCommandKind::JointSpeed);
     }
@@ -268,58 +157,3 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     Ok(summary)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    const MS: u64 = 1_000_000;
-
-    fn safety(publish_ns: u64, fdcm: bool, reason: u32) -> SafetyState {
-        SafetyState {
-            stamp: Stamp { publish_ns, ..Stamp::default() },
-            mode: SafetyMode::Free as u8,
-            fdcm: u8::from(fdcm),
-            fdcm_reason: reason,
-            d_ro_m: 0.5,
-            separation_known: 1,
-            speed_scale: 1.0,
-            ..SafetyState::default()
-        }
-    }
-
-    #[test]
-    fn the_arm_moves_only_on_a_fresh_clean_safety_state() {
-        let max_age = 50 * MS;
-        assert_eq!(hold_reason(None, 100 * MS, max_age), Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 120 * MS, max_age), None);
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 151 * MS, max_age), Some(fdcm_reason::SAFETY_STALE));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 99 * MS, max_age), Some(fdcm_reason::SAFETY_STALE));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, true, fdcm_reason::MARKER_LOST)), 110 * MS, max_age), Some(fdcm_reason::MARKER_LOST));
-        // FDCM without a reason is malformed, and still FDCM.
-        assert_eq!(hold_reason(Some(&safety(100 * MS, true, 0)), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
-        let mut nan = safety(100 * MS, false, 0);
-        nan.d_ro_m = f64::NAN;
-        assert_eq!(hold_reason(Some(&nan), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
-        let mut unknown_separation = safety(100 * MS, false, 0);
-        unknown_separation.separation_known = 0;
-        assert_eq!(hold_reason(Some(&unknown_separation), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
-        let mut scale = safety(100 * MS, false, 0);
-        scale.speed_scale = 1.5;
-        assert_eq!(hold_reason(Some(&scale), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
-        let mut unknown = safety(100 * MS, false, 0);
-        unknown.mode = 9;
-        assert_eq!(hold_reason(Some(&unknown), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
-    }
-
-    #[test]
-    fn a_stale_or_malformed_robot_state_is_refused() {
-        let mut r = RobotState { stamp: Stamp { publish_ns: 100 * MS, ..Stamp::default() }, ..RobotState::default() };
-        assert!(robot_state_ok(&r, 110 * MS, 50 * MS));
-        assert!(!robot_state_ok(&r, 151 * MS, 50 * MS));
-        r.qd_rad_s[3] = f64::INFINITY;
-        assert!(!robot_state_ok(&r, 110 * MS, 50 * MS));
-        r.qd_rad_s[3] = 0.0;
-        r.tcp_rotation_base[1] = f64::NAN;
-        assert!(!robot_state_ok(&r, 110 * MS, 50 * MS));
-    }
-}

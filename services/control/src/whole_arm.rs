@@ -113,7 +113,7 @@ mod tests {
     fn a_hand_over_the_forearm_bends_the_elbow_away_while_the_task_goes_on() {
         let config = shipped();
         let body = config.arm_body();
-        let params = crate::run::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
+        let params = crate::controller::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
         let q = config.robot.initial_q_rad;
         let r = state(&body, q);
         // The person 0.15 m above the middle of the arm's forearm (horizontal at these joints;
@@ -154,7 +154,7 @@ mod tests {
     fn the_speed_scale_slows_the_task_not_the_repulsion() {
         let config = shipped();
         let body = config.arm_body();
-        let params = crate::run::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
+        let params = crate::controller::apf_params(&config).unwrap_or_else(|e| panic!("{e:?}"));
         let q = config.robot.initial_q_rad;
         let r = state(&body, q);
         let tcp = Vector3::from(r.tcp_in_base_m);
