@@ -1,0 +1,14 @@
+//! `glide-safety-campaign`: randomised, seeded hand paths judged against the truth (issue 12).
+//!
+//! - [`paths`]: the paths (approaches toward the tool, wrist, forearm and elbow at 0.2–1.6 m/s,
+//!   lingering, reaching over the arm, occlusions, orientation drift, image noise);
+//! - [`lockstep`]: the stages' own logic (the supervisor's mode machine and separation monitor,
+//!   control's controller, the arm's motion model as the robot program drives it) in lock-step
+//!   at the controller's rate with a measurement model of camera and detector;
+//! - [`judge`]: every cycle judged against the truth (the lock-step and the real runs alike);
+//! - [`report`]: the verdicts' table and JSON.
+
+pub mod judge;
+pub mod lockstep;
+pub mod paths;
+pub mod report;

@@ -1,0 +1,234 @@
+//! One path in lock-step at the controller's rate: the supervisor's mode machine and
+//! separation monitor, the controller, and the arm's motion model as the robot program drives
+//! it (speedj, or stopj at the program's deceleration then freedrive), fed by a measurement
+//! model of camera and detector; judged every cycle against the truth.
+
+use nalgebra::{UnitQuaternion, Vector3};
+use serde::Serialize;
+
+use glide_control::controller::{Controller, JOINT_ACCEL_RAD_S2};
+use glide_runtime::config::WorkcellConfig;
+use glide_separation::{ArmBody, ArmLink, PersonParams};
+use glide_supervisor::run::safety_state;
+use glide_supervisor::{Inputs, ModeMachine, SERVO_CENTRE_RAD};
+use glide_ur10::ArmMotion;
+use ipc_types::{HandObservation, ObservationStatus, RobotCommandKind, RobotMode, RobotState, Stamp, WearableState};
+
+use crate::judge::Judge;
+pub use crate::judge::PathVerdict;
+use crate::paths::{ArmTrajectory, PathSpec, Rng, marker_rotation_base, person_axis};
+
+/// The camera and detector as the lock-step campaign models them. Defaults from the measured
+/// pipeline at 720p (BENCHMARKS.md): detection 5-14 ms after capture, 3 mm per axis of
+/// position noise, 2 % of frames without the marker.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MeasurementModel {
+    /// Shortest capture → observation latency, s.
+    pub latency_min_s: f64,
+    /// Longest capture → observation latency, s.
+    pub latency_max_s: f64,
+    /// Position noise per axis, m (scaled by a path's image noise).
+    pub position_noise_m: f64,
+    /// Orientation noise, rad.
+    pub rotation_noise_rad: f64,
+    /// Frames without the marker, fraction (scaled by a path's image noise).
+    pub dropout: f64,
+    /// Device-io's and control's share after the supervisor, s (the command then waits for
+    /// the controller's next cycle).
+    pub downstream_s: f64,
+}
+
+impl Default for MeasurementModel {
+    fn default() -> Self {
+        Self { latency_min_s: 0.005, latency_max_s: 0.014, position_noise_m: 0.003, rotation_noise_rad: 0.01, dropout: 0.02, downstream_s: 0.0005 }
+    }
+}
+
+/// The campaign's fixed world: the config, the bodies, the camera.
+pub struct World {
+    /// The workcell config.
+    pub config: WorkcellConfig,
+    /// The arm's body.
+    pub body: ArmBody,
+    /// The person's body (real radii for the truth).
+    pub person: PersonParams,
+    /// The simulated camera's true rotation in the base frame.
+    pub camera_rotation_base: UnitQuaternion<f64>,
+    /// The controller's cycle, s.
+    pub dt_s: f64,
+    /// The arm's no-person joint trajectory at every cycle, for aiming the paths.
+    pub nominal_q: Vec<[f64; 6]>,
+}
+
+impl ArmTrajectory for World {
+    fn link_point(&self, t_s: f64, link: ArmLink, s: f64) -> (Vector3<f64>, Vector3<f64>) {
+        let k = ((t_s / self.dt_s) as usize).min(self.nominal_q.len().saturating_sub(1));
+        let q = self.nominal_q.get(k).copied().unwrap_or(self.config.robot.initial_q_rad);
+        let c = self.body.capsules(&q).capsules[link as usize - 1];
+        let dir = c.b - c.a;
+        (c.a + dir * s, if dir.norm() > 1e-9 { dir.normalize() } else { Vector3::z() })
+    }
+}
+
+const T0_NS: u64 = 10_000_000_000;
+
+/// Runs `path` (or the no-person trajectory with `path = None`, the hand parked out of reach)
+/// and judges it. Also returns the arm's joints at every cycle.
+pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel, seed: u64, duration_s: f64) -> (PathVerdict, Vec<[f64; 6]>) {
+    let cfg = &world.config;
+    let (safety, monitor, _) = match glide_supervisor::run::params(cfg) {
+        Ok(p) => p,
+        Err(e) => panic!("the config's own parameters were refused: {e:?}"),
+    };
+    let mut machine = match ModeMachine::new(safety, monitor, cfg.markers.hand.hand_offset_marker_m) {
+        Ok(m) => m,
+        Err(e) => panic!("{e}"),
+    };
+    let mut controller = match Controller::from_config(cfg) {
+        Ok(c) => c,
+        Err(e) => panic!("{e:?}"),
+    };
+    let ssm = cfg.separation.ssm;
+    let stop_decel = glide_rtde::program::STOP_DECEL_RAD_S2;
+    let dt = world.dt_s;
+    let dt_ns = (dt * 1e9).round() as u64;
+    let frame_ns = (1e9 / cfg.camera.fps_hz).round() as u64;
+    let mut rng = Rng::new(seed ^ 0x5EED, path.map_or(u64::MAX, |p| p.index));
+    let mut arm = ArmMotion::at_rest(*world.body.arm(), cfg.robot.initial_q_rad);
+    let parked = PathSpec {
+        index: u64::MAX,
+        kind: crate::paths::PathKind::Approach,
+        target: "none",
+        speed_m_s: 0.0,
+        arrival_s: 0.0,
+        duration_s,
+        keyframes: vec![(0.0, [1.3, 1.1, 0.2], 0.349, 0.698, 0.0)],
+        occlusions: Vec::new(),
+        noise_scale: 1.0,
+        orientation_drift: false,
+    };
+    let path = path.unwrap_or(&parked);
+    let cycles = (path.duration_s.min(duration_s) / dt) as u64;
+
+    let mut pending: Vec<(u64, HandObservation)> = Vec::new();
+    let mut hand: Option<HandObservation> = None;
+    let mut next_frame_ns = T0_NS + (rng.unit() * frame_ns as f64) as u64;
+    let mut frame_seq = 0u64;
+    // The command in force at device-io, with the frame behind it and when it left.
+    let mut command = (RobotCommandKind::Freedrive, [0.0; 6], 0u64);
+    let mut sent: Option<(u64, u64)> = None; // (frame capture, first command sent)
+    let mut trajectory = Vec::with_capacity(cycles as usize);
+    let mut judge = Judge::new(world, path, 1.0 / cfg.camera.fps_hz + model.latency_max_s + model.downstream_s + dt, cycles);
+    let mut fdcm_entries = 0u64;
+    let mut was_fdcm = true;
+    // Device-io's freedrive began then (the start-up FDCM from the first cycle).
+    let mut freedrive_since: Option<u64> = Some(T0_NS);
+
+    for k in 0..cycles {
+        let now = T0_NS + k * dt_ns;
+        let t_s = k as f64 * dt;
+        // device-io: the robot program follows the command in force for one controller step.
+        match command.0 {
+            RobotCommandKind::JointSpeed => arm.step(&command.1, JOINT_ACCEL_RAD_S2, dt),
+            _ => arm.step(&[0.0; 6], stop_decel, dt),
+        }
+        let q = arm.q_rad();
+        let qd = arm.qd_rad_s();
+        trajectory.push(q);
+        let tcp = arm.tcp_pose();
+        let twist = arm.tcp_twist();
+        let robot = RobotState {
+            stamp: Stamp { seq: k + 1, origin_capture_ns: sent.map_or(0, |s| s.0), publish_ns: now, ..Stamp::default() },
+            mode: if command.0 == RobotCommandKind::JointSpeed { RobotMode::Running } else { RobotMode::Freedrive } as u32,
+            q_rad: q,
+            qd_rad_s: qd,
+            tcp_in_base_m: tcp.translation.vector.into(),
+            tcp_rotation_base: tcp.rotation.scaled_axis().into(),
+            tcp_velocity_base_m_s: [twist[0], twist[1], twist[2]],
+            origin_command_sent_ns: sent.map_or(0, |s| s.1),
+            ..RobotState::default()
+        };
+
+        // The camera: a frame at its period; its observation arrives after the detector.
+        let truth = path.marker_at(t_s);
+        if now >= next_frame_ns {
+            frame_seq += 1;
+            let latency = rng.range(model.latency_min_s, model.latency_max_s);
+            let dropout = (model.dropout * path.noise_scale).min(0.5) + if path.orientation_drift { 0.05 } else { 0.0 };
+            let seen = !truth.occluded && !rng.chance(dropout);
+            let obs = observe(world, &truth, seen, now, frame_seq, model, path.noise_scale, &mut rng);
+            pending.push((now + (latency * 1e9) as u64, obs));
+            next_frame_ns += frame_ns;
+        }
+        while let Some(i) = pending.iter().position(|(at, _)| *at <= now) {
+            hand = Some(pending.remove(i).1);
+        }
+
+        // The supervisor, then control, on this cycle's inputs.
+        let wearable = WearableState { stamp: Stamp { publish_ns: now, ..Stamp::default() }, servo_angle_rad: [SERVO_CENTRE_RAD; 2], link_up: 1, ..WearableState::default() };
+        let verdict = machine.update(&Inputs { now_ns: now, hand: hand.as_ref(), robot: Some(&robot), wearable: Some(&wearable), override_active: false });
+        if verdict.fdcm && !was_fdcm {
+            fdcm_entries += 1;
+        }
+        was_fdcm = verdict.fdcm;
+        let origin = hand.map(|h| h.stamp).unwrap_or_default();
+        let state = safety_state(Stamp { origin_seq: origin.origin_seq, origin_capture_ns: origin.origin_capture_ns, publish_ns: now, ..Stamp::default() }, &verdict);
+        let decision = controller.decide(&robot, Some(&state), now);
+        let leaves_ns = now + (model.downstream_s * 1e9) as u64;
+        if origin.origin_capture_ns > 0 && sent.is_none_or(|s| s.0 != origin.origin_capture_ns) {
+            sent = Some((origin.origin_capture_ns, leaves_ns));
+        }
+
+        // The truth: the person where the path puts them, the arm where it is.
+        let axis = person_axis(&world.person, &world.camera_rotation_base, &truth);
+        let moving = command.0 == RobotCommandKind::JointSpeed || qd.iter().any(|x| x.abs() > ssm.still_joint_speed_rad_s);
+        judge.observe(now, &q, &qd, moving, freedrive_since, &axis);
+
+        // The command reaches the controller for its next step.
+        command = (decision.kind, decision.qd_rad_s, 0);
+        if command.0 == RobotCommandKind::JointSpeed {
+            freedrive_since = None;
+        } else if freedrive_since.is_none() {
+            freedrive_since = Some(now + dt_ns);
+            judge.freedrive_began(now + dt_ns);
+        }
+    }
+    let mut v = judge.finish(T0_NS + cycles * dt_ns);
+    v.fdcm_entries = fdcm_entries;
+    (v, trajectory)
+}
+
+/// The detector's observation of a frame: the true marker with noise, or not found.
+#[allow(clippy::too_many_arguments)]
+fn observe(world: &World, truth: &crate::paths::MarkerTruth, seen: bool, capture_ns: u64, seq: u64, model: &MeasurementModel, noise_scale: f64, rng: &mut Rng) -> HandObservation {
+    let stamp = Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() };
+    if !seen {
+        return HandObservation { stamp, status: ObservationStatus::NotDetected as u32, ..HandObservation::default() };
+    }
+    let sigma = model.position_noise_m * noise_scale;
+    let noise = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
+    let turn = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * model.rotation_noise_rad * noise_scale;
+    let rotation_base = UnitQuaternion::from_scaled_axis(turn) * marker_rotation_base(&world.camera_rotation_base, truth.inclinations);
+    let rotation_cam = world.camera_rotation_base.inverse() * rotation_base;
+    let (ix, iy) = glide_separation::wearable::inclinations(&rotation_cam);
+    let position = truth.position_base_m + noise;
+    let offset = rotation_base * Vector3::from(world.config.markers.hand.hand_offset_marker_m);
+    HandObservation {
+        stamp,
+        status: ObservationStatus::Visible as u32,
+        marker_id: world.config.markers.hand.id,
+        visible: 1,
+        marker_in_cam_m: [0.0, 0.0, 1.0],
+        marker_rotation_cam: rotation_cam.scaled_axis().into(),
+        hand_in_base_m: (position + offset).into(),
+        marker_rotation_base: rotation_base.scaled_axis().into(),
+        inclination_x_rad: ix,
+        inclination_y_rad: iy,
+        reprojection_error_px: 0.3 * noise_scale,
+        alternate_reprojection_error_px: 3.0,
+        ambiguity_ratio: 0.1,
+        marker_size_px: 40.0,
+        confidence: 0.9,
+        ..HandObservation::default()
+    }
+}

@@ -1,0 +1,122 @@
+//! `glide-safety-campaign --paths N`: N randomised, seeded hand paths through the stages' own
+//! logic in lock-step, judged against the truth; prints a table, writes `--json`, exits 1 if
+//! any path had a contact under motion (2 for bad arguments or config).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::Parser;
+
+use glide_runtime::config::WorkcellConfig;
+use glide_safety_campaign::lockstep::{MeasurementModel, PathVerdict, World, run_path};
+use glide_safety_campaign::paths::generate;
+use glide_safety_campaign::report::{format_table, table};
+
+#[derive(Parser, Debug)]
+#[command(name = "glide-safety-campaign", about = "Randomised hand paths judged against the truth")]
+struct Args {
+    /// The workcell config.
+    #[arg(long, default_value = "config/workcell.toml")]
+    config: PathBuf,
+    /// Paths to run in lock-step.
+    #[arg(long, default_value_t = 100)]
+    paths: u64,
+    /// The campaign's seed: the same seed gives the same paths and verdicts.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Worker threads.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Shortest capture → observation latency of the measurement model, s.
+    #[arg(long)]
+    latency_min_s: Option<f64>,
+    /// Longest capture → observation latency, s.
+    #[arg(long)]
+    latency_max_s: Option<f64>,
+    /// Position noise per axis, m.
+    #[arg(long)]
+    position_noise_m: Option<f64>,
+    /// Frames without the marker, fraction.
+    #[arg(long)]
+    dropout: Option<f64>,
+    /// Write every path's verdict and the table here.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(&args) {
+        Ok(true) => ExitCode::SUCCESS,
+        Ok(false) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("glide-safety-campaign: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn run(args: &Args) -> anyhow::Result<bool> {
+    let config = WorkcellConfig::load(&args.config)?;
+    let mut model = MeasurementModel::default();
+    for (value, field, name) in [
+        (args.latency_min_s, &mut model.latency_min_s, "--latency-min-s"),
+        (args.latency_max_s, &mut model.latency_max_s, "--latency-max-s"),
+        (args.position_noise_m, &mut model.position_noise_m, "--position-noise-m"),
+        (args.dropout, &mut model.dropout, "--dropout"),
+    ] {
+        if let Some(v) = value {
+            anyhow::ensure!(v.is_finite() && (0.0..=1.0).contains(&v), "{name} {v}: expected a number from 0 to 1");
+            *field = v;
+        }
+    }
+    anyhow::ensure!(model.latency_min_s <= model.latency_max_s, "--latency-min-s {} is above --latency-max-s {}", model.latency_min_s, model.latency_max_s);
+    anyhow::ensure!(args.threads >= 1, "--threads 0: expected at least one worker");
+    let Some(sim) = config.camera.sim.as_ref() else {
+        anyhow::bail!("config file {}: the campaign needs [camera.sim] (the simulated camera's pose)", config.source_path.display());
+    };
+    let camera = glide_vision::pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
+    let dt_s = 1.0 / config.robot.rate_hz;
+    let body = config.arm_body();
+    let person = config.separation.person;
+    let mut world = World { config: config.clone(), body, person, camera_rotation_base: camera.rotation, dt_s, nominal_q: Vec::new() };
+    // The arm's trajectory with nobody near: what the paths aim at.
+    let (_, nominal) = run_path(&world, None, &model, args.seed, 14.0);
+    world.nominal_q = nominal;
+
+    let started = Instant::now();
+    let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &world.camera_rotation_base, &world)).collect();
+    let mut verdicts: Vec<PathVerdict> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..args.threads)
+            .map(|w| {
+                let (world, specs, model) = (&world, &specs, &model);
+                scope.spawn(move || specs.iter().skip(w).step_by(args.threads).map(|p| run_path(world, Some(p), model, args.seed, 30.0).0).collect::<Vec<_>>())
+            })
+            .collect();
+        workers.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect()
+    });
+    verdicts.sort_by_key(|v| v.index);
+    anyhow::ensure!(verdicts.len() as u64 == args.paths, "a worker failed: {} of {} paths judged", verdicts.len(), args.paths);
+    let elapsed = started.elapsed().as_secs_f64();
+    let rows = table(&verdicts);
+    println!("glide-safety-campaign: {} paths in lock-step (seed {}), {elapsed:.1} s on {} threads", args.paths, args.seed, args.threads);
+    println!("{}", format_table(&rows));
+    let violations: Vec<&PathVerdict> = verdicts.iter().filter(|v| v.violated()).collect();
+    for v in &violations {
+        println!("VIOLATION: path {} ({} {} at {:.2} m/s): contact under motion for {} cycles, min true separation while moving {:.3} m at the {}", v.index, v.kind, v.target, v.speed_m_s, v.contact_cycles, v.min_separation_moving_m, v.min_link);
+    }
+    if let Some(path) = &args.json {
+        let doc = serde_json::json!({
+            "seed": args.seed,
+            "paths": args.paths,
+            "elapsed_s": elapsed,
+            "measurement_model": model,
+            "table": rows,
+            "verdicts": verdicts,
+            "specs": specs,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(violations.is_empty())
+}
