@@ -5,10 +5,12 @@
 //! - [`lockstep`]: the stages' own logic (the supervisor's mode machine and separation monitor,
 //!   control's controller, the arm's motion model as the robot program drives it) in lock-step
 //!   at the controller's rate with a measurement model of camera and detector;
+//! - [`real`]: the same paths through `services/start.sh --sim` on the real processes;
 //! - [`judge`]: every cycle judged against the truth (the lock-step and the real runs alike);
 //! - [`report`]: the verdicts' table and JSON.
 
 pub mod judge;
 pub mod lockstep;
 pub mod paths;
+pub mod real;
 pub mod report;

@@ -10,7 +10,7 @@ use clap::Parser;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_safety_campaign::lockstep::{MeasurementModel, PathVerdict, World, run_path};
-use glide_safety_campaign::paths::generate;
+use glide_safety_campaign::paths::{CameraView, generate};
 use glide_safety_campaign::report::{format_table, table};
 
 #[derive(Parser, Debug)]
@@ -22,6 +22,10 @@ struct Args {
     /// Paths to run in lock-step.
     #[arg(long, default_value_t = 100)]
     paths: u64,
+    /// Of those, run this many (spread over the kinds of path) through the real processes
+    /// (`services/start.sh --sim`, release binaries in target/release), one at a time.
+    #[arg(long, default_value_t = 0)]
+    real: u64,
     /// The campaign's seed: the same seed gives the same paths and verdicts.
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -86,7 +90,8 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     world.nominal_q = nominal;
 
     let started = Instant::now();
-    let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &world.camera_rotation_base, &world)).collect();
+    let view = CameraView { position_base_m: camera.translation.vector, rotation_base: camera.rotation };
+    let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &view, &world)).collect();
     let mut verdicts: Vec<PathVerdict> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.threads)
             .map(|w| {
@@ -106,6 +111,36 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     for v in &violations {
         println!("VIOLATION: path {} ({} {} at {:.2} m/s): contact under motion for {} cycles, min true separation while moving {:.3} m at the {}", v.index, v.kind, v.target, v.speed_m_s, v.contact_cycles, v.min_separation_moving_m, v.min_link);
     }
+    let mut real = Vec::new();
+    if args.real > 0 {
+        anyhow::ensure!(args.real <= args.paths, "--real {} is more than --paths {}", args.real, args.paths);
+        let scratch = tempfile::tempdir()?;
+        let reaction_s = 1.0 / config.camera.fps_hz + model.latency_max_s + model.downstream_s + dt_s;
+        // Every kind of path in turn: the first of each kind and target, then the next.
+        let mut order: Vec<&glide_safety_campaign::paths::PathSpec> = specs.iter().collect();
+        order.sort_by_key(|p| (specs.iter().filter(|q| q.index < p.index && (q.kind, q.target) == (p.kind, p.target)).count(), p.index));
+        for p in order.into_iter().take(args.real as usize) {
+            let started = Instant::now();
+            let v = glide_safety_campaign::real::run_real(&world, p, scratch.path(), reaction_s)?;
+            println!(
+                "real path {} ({} {} at {:.2} m/s): {} contact cycles, {} late, min true separation moving {} m, {:.0} s",
+                p.index,
+                v.kind,
+                v.target,
+                v.speed_m_s,
+                v.contact_cycles,
+                v.late_cycles,
+                v.min_moving().map_or("-".to_owned(), |m| format!("{m:.3}")),
+                started.elapsed().as_secs_f64()
+            );
+            real.push(v);
+        }
+        println!("\nthrough the real processes ({} paths):\n{}", real.len(), format_table(&table(&real)));
+        for v in real.iter().filter(|v| v.violated()) {
+            println!("VIOLATION (real): path {} ({} {} at {:.2} m/s): contact under motion for {} states", v.index, v.kind, v.target, v.speed_m_s, v.contact_cycles);
+        }
+    }
+    let violations = violations.len() + real.iter().filter(|v| v.violated()).count();
     if let Some(path) = &args.json {
         let doc = serde_json::json!({
             "seed": args.seed,
@@ -115,8 +150,10 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             "table": rows,
             "verdicts": verdicts,
             "specs": specs,
+            "real_table": table(&real),
+            "real_verdicts": real,
         });
         std::fs::write(path, serde_json::to_string_pretty(&doc)?).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
     }
-    Ok(violations.is_empty())
+    Ok(violations == 0)
 }

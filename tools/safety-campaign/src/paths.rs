@@ -150,8 +150,28 @@ pub trait ArmTrajectory {
     fn link_point(&self, t_s: f64, link: ArmLink, s: f64) -> (Vector3<f64>, Vector3<f64>);
 }
 
+/// The simulated camera: where it is and how it looks, and how much of the picture a path may
+/// use (the 720p camera's half angles less a margin for the marker's size).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CameraView {
+    /// Its centre, base frame, m.
+    pub position_base_m: Vector3<f64>,
+    /// Its rotation (camera → base).
+    pub rotation_base: UnitQuaternion<f64>,
+}
+
+impl CameraView {
+    /// Half angles used: 35° across, 20° up and down (the camera's are 41° and 26°), between
+    /// 0.4 and 2.5 m away.
+    pub fn sees(&self, p: &Vector3<f64>) -> bool {
+        let c = self.rotation_base.inverse() * (p - self.position_base_m);
+        c.z > 0.4 && c.norm() < 2.5 && (c.x / c.z).abs() < 35f64.to_radians().tan() && (c.y / c.z).abs() < 20f64.to_radians().tan()
+    }
+}
+
 /// Path `index` of campaign `seed`.
-pub fn generate(seed: u64, index: u64, person: &PersonParams, camera_rotation_base: &UnitQuaternion<f64>, arm: &impl ArmTrajectory) -> PathSpec {
+pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraView, arm: &impl ArmTrajectory) -> PathSpec {
+    let camera_rotation_base = &camera.rotation_base;
     let mut rng = Rng::new(seed, index);
     let kind = match rng.unit() {
         u if u < 0.5 => PathKind::Approach,
@@ -186,30 +206,45 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera_rotation_ba
             (above + across * half, above - across * half, 0.0)
         }
         PathKind::Approach | PathKind::Linger => {
-            // From the person's side of the cell (+x, above the table), 0.6 to 0.9 m away.
-            let dir = Vector3::new(rng.range(0.3, 1.0), rng.range(-0.8, 0.8), rng.range(-0.2, 0.8)).normalize();
+            // From the person's side of the cell (+x, above the table), 0.6 to 0.9 m away,
+            // the marker in the camera's view at the start (the first of 64 draws that is).
             let linger = if kind == PathKind::Linger { rng.range(0.5, 2.0) } else { 0.0 };
-            (target_point + dir * rng.range(0.6, 0.9), target_point, linger)
+            let mut start = target_point + Vector3::new(0.6, 0.0, 0.2);
+            for _ in 0..64 {
+                let dir = Vector3::new(rng.range(0.3, 1.0), rng.range(-0.8, 0.8), rng.range(-0.3, 0.6)).normalize();
+                let candidate = target_point + dir * rng.range(0.6, 0.9);
+                if camera.sees(&(candidate - hand_from_marker)) {
+                    start = candidate;
+                    break;
+                }
+            }
+            (start, target_point, linger)
         }
     };
     let travel_s = (end - start).norm() / speed_m_s;
     let marker = |hand_centre: Vector3<f64>| -> [f64; 3] { (hand_centre - hand_from_marker).into() };
     let drift = |t: f64| if orientation_drift { (0.4 * t / 12.0) * if index % 2 == 0 { 1.0 } else { -1.0 } } else { 0.0 };
     let key = |t: f64, p: Vector3<f64>| (t, marker(p), inclinations.0 + drift(t), inclinations.1 - drift(t), inclinations.2);
-    let mut keyframes = Vec::new();
+    let mut keyframes: Vec<(f64, [f64; 3], f64, f64, f64)> = Vec::new();
+    // Strictly later keyframes only (a scenario file needs them so); a repeat is dropped.
+    let mut push = |k: (f64, [f64; 3], f64, f64, f64)| {
+        if keyframes.last().is_none_or(|last| k.0 > last.0 + 1e-6) {
+            keyframes.push(k);
+        }
+    };
     let t0 = (arrival_s - travel_s).max(0.5);
-    keyframes.push(key(0.0, start));
-    keyframes.push(key(t0, start));
+    push(key(0.0, start));
+    push(key(t0, start));
     let (arrive, back) = match kind {
         PathKind::ReachOver => (t0 + travel_s, end),
         _ => (t0 + travel_s, start),
     };
-    keyframes.push(key(arrive, end));
-    keyframes.push(key(arrive + linger_s, end));
+    push(key(arrive, end));
+    push(key(arrive + linger_s, end));
     let leave = arrive + linger_s + (back - end).norm() / (speed_m_s / 2.0).max(0.2);
-    keyframes.push(key(leave, back));
+    push(key(leave, back));
     let duration_s = leave + 1.0;
-    keyframes.push(key(duration_s, back));
+    push(key(duration_s, back));
 
     let mut occlusions = Vec::new();
     if rng.chance(0.2) {

@@ -1,0 +1,91 @@
+//! `--real K`: paths through the real processes. Each path becomes a scenario file (its
+//! marker keyframes, occlusions and image noise) that `services/start.sh --sim` plays; the
+//! renderer's ground truth (the person's true forearm and hand) and device-io's robot states
+//! are read from shared memory while it runs, and every robot state is judged against the
+//! truth with the same judge as the lock-step runs.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use glide_e2e::{Probe, drain, run_scenario, unique_instance};
+use glide_separation::ForearmAxis;
+use glide_separation::truth::{TruthSample, axis_at};
+use ipc_types::{GroundTruth, RobotMode, RobotState, ServiceNames};
+
+use crate::judge::{Judge, PathVerdict};
+use crate::lockstep::World;
+use crate::paths::PathSpec;
+
+/// The real pipeline's start-up before the arm moves (stages starting, the watchdog's hold,
+/// the supervisor's release dwell), s: a path's keyframes are shifted by this, so the hand
+/// meets the arm about where the lock-step aimed it.
+pub const STARTUP_S: f64 = 3.0;
+
+/// The scenario file for `path`, its times shifted by `shift_s`.
+pub fn scenario_toml(path: &PathSpec, shift_s: f64) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "description = \"safety campaign path {} ({} {} at {:.2} m/s)\"", path.index, path.kind.as_str(), path.target, path.speed_m_s);
+    let _ = writeln!(s, "loop_path = false\n\n[image]\nbackground_gray = 150\nnoise_sigma = {:.2}\nblur_sigma_px = 0.6\n", 2.0 * path.noise_scale);
+    // The hand waits at its first keyframe while the pipeline starts.
+    let first = path.keyframes.first().map(|k| (0.0, k.1, k.2, k.3, k.4));
+    for (t, p, ix, iy, roll) in first.iter().chain(path.keyframes.iter().map(|k| (k.0 + shift_s, k.1, k.2, k.3, k.4)).collect::<Vec<_>>().iter()) {
+        let _ = writeln!(s, "[[keyframe]]\nt_s = {:.4}\nmarker_in_base_m = [{:.5}, {:.5}, {:.5}]\ninclination_x_rad = {ix:.5}\ninclination_y_rad = {iy:.5}\nroll_rad = {roll:.5}\n", t, p[0], p[1], p[2]);
+    }
+    for (a, b) in &path.occlusions {
+        let _ = writeln!(s, "[[occlusion]]\nstart_s = {:.4}\nend_s = {:.4}\n", a + shift_s, b + shift_s);
+    }
+    s
+}
+
+/// Runs `path` through `services/start.sh --sim` and judges it. `reaction_s` is the true
+/// `S_p`'s `T_r`.
+pub fn run_real(world: &World, path: &PathSpec, scratch: &Path, reaction_s: f64) -> anyhow::Result<PathVerdict> {
+    let file = scratch.join(format!("campaign-path-{}.toml", path.index));
+    std::fs::write(&file, scenario_toml(path, STARTUP_S)).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", file.display()))?;
+    let instance = unique_instance("campaign");
+    let names = ServiceNames::new(&instance)?;
+    let probe = Probe::new("safety-campaign");
+    let robot_sub = probe.subscriber::<RobotState>(&names.robot_state());
+    let truth_sub = probe.subscriber::<GroundTruth>(&names.ground_truth());
+    let (mut robot, mut truth) = (Vec::new(), Vec::new());
+    let seconds = (path.duration_s + STARTUP_S).ceil() as u64 + 1;
+    let file_arg = file.to_string_lossy().into_owned();
+    let run = run_scenario(&file_arg, seconds, &instance, || {
+        drain(&robot_sub, &mut robot);
+        drain(&truth_sub, &mut truth);
+    });
+    robot.sort_by_key(|r| r.stamp.publish_ns);
+    let samples: Vec<TruthSample> = {
+        let mut t: Vec<TruthSample> = truth
+            .iter()
+            .map(|g| TruthSample {
+                t_ns: g.stamp.origin_capture_ns,
+                axis: ForearmAxis { elbow_base_m: g.elbow_in_base_m.into(), wrist_base_m: g.wrist_in_base_m.into(), fingertips_base_m: g.fingertips_in_base_m.into() },
+            })
+            .collect();
+        t.sort_by_key(|s| s.t_ns);
+        t
+    };
+    anyhow::ensure!(samples.len() > 10 && robot.len() > 100, "path {}: only {} truths and {} robot states read", path.index, samples.len(), robot.len());
+    let still = world.config.separation.ssm.still_joint_speed_rad_s;
+    let mut judge = Judge::new(world, path, reaction_s, robot.len() as u64);
+    let mut freedrive_since: Option<u64> = Some(robot[0].stamp.publish_ns);
+    let mut last_ns = 0;
+    for r in &robot {
+        let now = r.stamp.publish_ns;
+        let running = r.mode == RobotMode::Running as u32;
+        if running {
+            freedrive_since = None;
+        } else if freedrive_since.is_none() {
+            freedrive_since = Some(now);
+            judge.freedrive_began(now);
+        }
+        let Some(axis) = axis_at(&samples, now, 100_000_000) else { continue };
+        let moving = running || r.qd_rad_s.iter().any(|v| v.abs() > still);
+        judge.observe(now, &r.q_rad, &r.qd_rad_s, moving, freedrive_since, &axis);
+        last_ns = now;
+    }
+    let mut v = judge.finish(last_ns);
+    v.fdcm_entries = run.events("supervisor", "fdcm_entered").count() as u64;
+    Ok(v)
+}
