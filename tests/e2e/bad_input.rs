@@ -114,3 +114,28 @@ fn config_that_cannot_be_safe_is_refused_with_the_field_and_rule() {
         }
     }
 }
+
+#[test]
+fn bodies_and_separation_monitoring_that_cannot_be_safe_are_refused_with_the_field_and_rule() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cases: [(&str, &str, &[&str]); 7] = [
+        ("forearm_radius_m = 0.06", "forearm_radius_m = -0.06", &["separation.arm.forearm_radius_m", "-0.06", "radius"]),
+        ("buffer_m = 0.02", "buffer_m = nan", &["separation.arm.buffer_m", "NaN"]),
+        // A forearm given in centimetres, or over a metre.
+        ("forearm_length_m = 0.30", "forearm_length_m = 1.2", &["separation.person.forearm_length_m", "1.2", "0.1 to 0.5"]),
+        ("tracking_margin_m = 0.02", "tracking_margin_m = -0.01", &["separation.person.tracking_margin_m", "-0.01"]),
+        ("hand_speed_floor_m_s = 0.2", "hand_speed_floor_m_s = 3.5", &["separation.ssm.hand_speed_floor_m_s", "3.5", "from 0 to 3"]),
+        ("forearm_axis_marker = [-1.0, 0.0, 0.0]", "forearm_axis_marker = [-1.0, 1.0, 0.0]", &["separation.person.forearm_axis_marker", "unit vector"]),
+        // A d_ACT the stopping model cannot keep for a still hand at the arm's top speed: with
+        // a 0.5 s reaction bound, 0.2 m/s already needs about 0.14 m.
+        ("max_reaction_s = 0.15", "max_reaction_s = 0.5", &["safety.d_act_m", "protective separation distance of a still hand", "max_reaction_s"]),
+    ];
+    for (from, to, needles) in cases {
+        let config = config_with(dir.path(), &[(from, to)]);
+        for stage in ["glide-supervisor", "glide-control", "glide-camera"] {
+            let out = run_to_end(&bin(stage), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-separation"]);
+            assert_refused(&out, 2, needles);
+        }
+    }
+}
+

@@ -170,3 +170,76 @@ impl<'a> Judge<'a> {
         self.verdict
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lockstep::MeasurementModel;
+    use crate::paths::{PathKind, PathSpec};
+    use glide_runtime::config::WorkcellConfig;
+
+    fn world() -> World {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        let config = WorkcellConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    fn spec() -> PathSpec {
+        PathSpec { index: 0, kind: PathKind::Approach, target: "tool", speed_m_s: 1.0, arrival_s: 0.0, duration_s: 1.0, keyframes: vec![], occlusions: vec![], noise_scale: 1.0, orientation_drift: false }
+    }
+
+    /// A horizontal forearm along base y whose capsule's top is `gap` below the tool's.
+    fn under_tool(w: &World, q: &[f64; 6], gap: f64) -> ForearmAxis {
+        let tool = w.body.capsules(q).capsules[8];
+        let z = tool.b.z - tool.radius_m - w.person.forearm_radius_m - gap;
+        let at = |dy: f64| Vector3::new(tool.b.x, tool.b.y + dy, z);
+        ForearmAxis { elbow_base_m: at(-0.2), wrist_base_m: at(0.1), fingertips_base_m: at(0.3) }
+    }
+
+    #[test]
+    fn the_judge_sees_a_contact_under_motion_and_not_at_rest() {
+        let w = world();
+        let q = w.config.robot.initial_q_rad;
+        let qd = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        let ms = 1_000_000u64;
+        // Moving into the person: contact counted, and the crossing before any freedrive is a
+        // positive latency until freedrive begins 30 ms later.
+        let mut j = Judge::new(&w, &spec(), 0.06, 3);
+        j.observe(10 * ms, &q, &qd, true, None, &under_tool(&w, &q, 0.3));
+        j.observe(20 * ms, &q, &qd, true, None, &under_tool(&w, &q, -0.01));
+        j.freedrive_began(50 * ms);
+        j.observe(60 * ms, &q, &qd, false, Some(50 * ms), &under_tool(&w, &q, -0.02));
+        let v = j.finish(60 * ms);
+        assert_eq!(v.contact_cycles, 1, "{v:?}");
+        assert!(v.violated());
+        assert!(v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] - 0.030).abs() < 1e-9, "{:?}", v.fdcm_latencies_s);
+        assert!((v.min_separation_m + 0.02).abs() < 1e-9 && (v.min_separation_moving_m + 0.01).abs() < 1e-9, "{v:?}");
+        // The same contact with the arm stopped in freedrive is no violation, and the crossing
+        // came after the freedrive: a negative latency.
+        let mut j = Judge::new(&w, &spec(), 0.06, 2);
+        j.observe(10 * ms, &q, &qd, false, Some(0), &under_tool(&w, &q, 0.3));
+        j.observe(20 * ms, &q, &qd, false, Some(0), &under_tool(&w, &q, -0.01));
+        let v = j.finish(20 * ms);
+        assert_eq!((v.contact_cycles, v.violated()), (0, false));
+        assert!(v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] + 0.020).abs() < 1e-9, "{:?}", v.fdcm_latencies_s);
+    }
+
+    #[test]
+    fn the_judge_sees_a_late_protection() {
+        // The arm moving at the person (joint 2 turning the tool down onto them) within S_p.
+        let w = world();
+        let q = w.config.robot.initial_q_rad;
+        let ms = 1_000_000u64;
+        let axis = under_tool(&w, &q, 0.05);
+        let (tool, link) = (w.body.capsules(&q).capsules[8].b, glide_separation::ArmLink::Tool);
+        // Find the joint speed that moves the tool down.
+        let j = w.body.point_jacobian(&q, link, &tool);
+        let qd: [f64; 6] = std::array::from_fn(|i| if j[(2, i)].abs() > 0.1 { -0.3 * j[(2, i)].signum() } else { 0.0 });
+        let mut judge = Judge::new(&w, &spec(), 0.06, 1);
+        judge.observe(10 * ms, &q, &qd, true, None, &axis);
+        let v = judge.finish(10 * ms);
+        assert_eq!(v.late_cycles, 1, "{v:?}");
+        assert!(!v.violated(), "late is counted, not a contact");
+    }
+}
+

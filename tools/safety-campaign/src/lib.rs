@@ -7,8 +7,10 @@
 //!   at the controller's rate with a measurement model of camera and detector;
 //! - [`real`]: the same paths through `services/start.sh --sim` on the real processes;
 //! - [`judge`]: every cycle judged against the truth (the lock-step and the real runs alike);
-//! - [`report`]: the verdicts' table and JSON.
+//! - [`report`]: the verdicts' table and JSON;
+//! - [`bench`]: the monitoring's cost per cycle (`--bench-monitor N`).
 
+pub mod bench;
 pub mod judge;
 pub mod lockstep;
 pub mod paths;

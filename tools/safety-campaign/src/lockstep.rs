@@ -16,7 +16,7 @@ use ipc_types::{HandObservation, ObservationStatus, RobotCommandKind, RobotMode,
 
 use crate::judge::Judge;
 pub use crate::judge::PathVerdict;
-use crate::paths::{ArmTrajectory, PathSpec, Rng, marker_rotation_base, person_axis};
+use crate::paths::{ArmTrajectory, CameraView, PathSpec, Rng, marker_rotation_base, person_axis};
 
 /// The camera and detector as the lock-step campaign models them. Defaults from the measured
 /// pipeline at 720p (BENCHMARKS.md): detection 5-14 ms after capture, 3 mm per axis of
@@ -54,10 +54,35 @@ pub struct World {
     pub person: PersonParams,
     /// The simulated camera's true rotation in the base frame.
     pub camera_rotation_base: UnitQuaternion<f64>,
+    /// The simulated camera's view.
+    pub camera: CameraView,
     /// The controller's cycle, s.
     pub dt_s: f64,
     /// The arm's no-person joint trajectory at every cycle, for aiming the paths.
     pub nominal_q: Vec<[f64; 6]>,
+}
+
+impl World {
+    /// The world of `config` (its simulated camera's true pose), with the arm's no-person
+    /// trajectory run once through the lock-step.
+    pub fn new(config: WorkcellConfig, model: &MeasurementModel, seed: u64) -> anyhow::Result<Self> {
+        let Some(sim) = config.camera.sim.as_ref() else {
+            anyhow::bail!("config file {}: the campaign needs [camera.sim] (the simulated camera's pose)", config.source_path.display());
+        };
+        let camera = glide_vision::pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
+        let mut world = World {
+            body: config.arm_body(),
+            person: config.separation.person,
+            camera_rotation_base: camera.rotation,
+            camera: CameraView { position_base_m: camera.translation.vector, rotation_base: camera.rotation },
+            dt_s: 1.0 / config.robot.rate_hz,
+            nominal_q: Vec::new(),
+            config,
+        };
+        // The arm's trajectory with nobody near: what the paths aim at.
+        world.nominal_q = run_path(&world, None, model, seed, 14.0).1;
+        Ok(world)
+    }
 }
 
 impl ArmTrajectory for World {

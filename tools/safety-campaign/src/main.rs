@@ -10,7 +10,7 @@ use clap::Parser;
 
 use glide_runtime::config::WorkcellConfig;
 use glide_safety_campaign::lockstep::{MeasurementModel, PathVerdict, World, run_path};
-use glide_safety_campaign::paths::{CameraView, generate};
+use glide_safety_campaign::paths::generate;
 use glide_safety_campaign::report::{format_table, table};
 
 #[derive(Parser, Debug)]
@@ -47,6 +47,14 @@ struct Args {
     /// Write every path's verdict and the table here.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Instead of a campaign: time the supervisor's update and the separation over N cycles
+    /// and print the percentiles.
+    #[arg(long)]
+    bench_monitor: Option<usize>,
+    /// Write every path as a scenario file into this folder (to play one by hand with
+    /// `services/start.sh --sim --scenario FILE`).
+    #[arg(long)]
+    write_scenarios: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -77,21 +85,25 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     }
     anyhow::ensure!(model.latency_min_s <= model.latency_max_s, "--latency-min-s {} is above --latency-max-s {}", model.latency_min_s, model.latency_max_s);
     anyhow::ensure!(args.threads >= 1, "--threads 0: expected at least one worker");
-    let Some(sim) = config.camera.sim.as_ref() else {
-        anyhow::bail!("config file {}: the campaign needs [camera.sim] (the simulated camera's pose)", config.source_path.display());
-    };
-    let camera = glide_vision::pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
-    let dt_s = 1.0 / config.robot.rate_hz;
-    let body = config.arm_body();
-    let person = config.separation.person;
-    let mut world = World { config: config.clone(), body, person, camera_rotation_base: camera.rotation, dt_s, nominal_q: Vec::new() };
-    // The arm's trajectory with nobody near: what the paths aim at.
-    let (_, nominal) = run_path(&world, None, &model, args.seed, 14.0);
-    world.nominal_q = nominal;
-
+    let world = World::new(config.clone(), &model, args.seed)?;
+    if let Some(cycles) = args.bench_monitor {
+        anyhow::ensure!(cycles >= 1000, "--bench-monitor {cycles}: expected at least 1000 cycles");
+        for t in glide_safety_campaign::bench::bench_monitor(&world, cycles)? {
+            println!("{}: {} calls, p50 {:.1} µs, p99 {:.1} µs, p99.9 {:.1} µs, max {:.1} µs", t.what, t.calls, t.p50_us, t.p99_us, t.p999_us, t.max_us);
+        }
+        return Ok(true);
+    }
+    let dt_s = world.dt_s;
+    let view = world.camera;
     let started = Instant::now();
-    let view = CameraView { position_base_m: camera.translation.vector, rotation_base: camera.rotation };
     let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &view, &world)).collect();
+    if let Some(dir) = &args.write_scenarios {
+        std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
+        for p in &specs {
+            let file = dir.join(format!("campaign-path-{}.toml", p.index));
+            std::fs::write(&file, glide_safety_campaign::real::scenario_toml(p, glide_safety_campaign::real::STARTUP_S)).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", file.display()))?;
+        }
+    }
     let mut verdicts: Vec<PathVerdict> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.threads)
             .map(|w| {

@@ -197,22 +197,36 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
     let (target_point, link_dir) = arm.link_point(arrival_s, link, rng.range(0.2, 0.8));
     let (start, end, linger_s) = match kind {
         PathKind::ReachOver => {
-            // Across the link, above it by 0.05 to 0.2 m (surface to the hand's axis), from the
-            // person's side (+x) or along base y.
-            let above = target_point + Vector3::new(0.0, 0.0, rng.range(0.12, 0.3));
+            // Across the link, above it by 0.12 to 0.3 m (centre line to the hand's centre),
+            // 0.4 to 0.8 m to each side, starting on a side the camera sees (the first of 256
+            // draws that is).
             let across = link_dir.cross(&Vector3::z());
             let across = if across.norm() > 1e-6 { across.normalize() } else { Vector3::y() };
-            let half = rng.range(0.5, 0.8);
-            (above + across * half, above - across * half, 0.0)
+            let seen = |p: &Vector3<f64>| camera.sees(&(p - hand_from_marker));
+            let mut chosen = None;
+            for _ in 0..256 {
+                let above = target_point + Vector3::new(0.0, 0.0, rng.range(0.12, 0.3));
+                let half = rng.range(0.4, 0.8);
+                let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
+                let (a, b) = (above + across * half * side, above - across * half * side);
+                chosen.get_or_insert((a, b));
+                if seen(&a) {
+                    chosen = Some((a, b));
+                    break;
+                }
+            }
+            let (start, end) = chosen.unwrap_or((target_point, target_point));
+            (start, end, 0.0)
         }
         PathKind::Approach | PathKind::Linger => {
-            // From the person's side of the cell (+x, above the table), 0.6 to 0.9 m away,
-            // the marker in the camera's view at the start (the first of 64 draws that is).
+            // From the person's side of the cell (+x, above the table), 0.5 to 0.9 m away (the
+            // hand's centre from the link's centre line: outside d_AT), the marker in the
+            // camera's view at the start (the first of 256 draws that is).
             let linger = if kind == PathKind::Linger { rng.range(0.5, 2.0) } else { 0.0 };
             let mut start = target_point + Vector3::new(0.6, 0.0, 0.2);
-            for _ in 0..64 {
-                let dir = Vector3::new(rng.range(0.3, 1.0), rng.range(-0.8, 0.8), rng.range(-0.3, 0.6)).normalize();
-                let candidate = target_point + dir * rng.range(0.6, 0.9);
+            for _ in 0..256 {
+                let dir = Vector3::new(rng.range(0.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.3, 0.6)).normalize();
+                let candidate = target_point + dir * rng.range(0.5, 0.9);
                 if camera.sees(&(candidate - hand_from_marker)) {
                     start = candidate;
                     break;
@@ -252,4 +266,36 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
         occlusions.push((s, s + rng.range(0.2, 0.6)));
     }
     PathSpec { index, kind, target, speed_m_s, arrival_s, duration_s, keyframes, occlusions, noise_scale, orientation_drift }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lockstep::{MeasurementModel, World};
+    use glide_runtime::config::WorkcellConfig;
+
+    #[test]
+    fn paths_start_where_the_camera_sees_the_marker() {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        let config = WorkcellConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let world = World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
+        // Approaches and lingers start in view. Reaches over the arm do when they can: the
+        // shipped camera (1 m up, looking down 43°) does not see above about 0.7 m over the
+        // arm, where the elbow and the upper forearm are; those start unseen, and the real
+        // runs then hold the arm in mode 4 until the hand comes into view.
+        let (mut unseen, mut reach_unseen, mut reach) = (Vec::new(), 0, 0);
+        for i in 0..200 {
+            let p = generate(1, i, &world.person, &world.camera, &world);
+            let m = p.marker_at(0.0);
+            let seen = world.camera.sees(&m.position_base_m);
+            if p.kind == PathKind::ReachOver {
+                reach += 1;
+                reach_unseen += usize::from(!seen);
+            } else if !seen {
+                unseen.push((i, p.kind, m.position_base_m));
+            }
+        }
+        assert!(unseen.is_empty(), "{} approaches start out of view: {unseen:?}", unseen.len());
+        assert!(reach_unseen < reach, "every reach over the arm starts out of view ({reach})");
+    }
 }
