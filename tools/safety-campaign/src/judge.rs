@@ -185,7 +185,7 @@ mod tests {
     }
 
     fn spec() -> PathSpec {
-        PathSpec { index: 0, kind: PathKind::Approach, target: "tool", speed_m_s: 1.0, arrival_s: 0.0, duration_s: 1.0, keyframes: vec![], occlusions: vec![], noise_scale: 1.0, orientation_drift: false }
+        PathSpec { index: 0, kind: PathKind::Approach, target: "tool", speed_m_s: 1.0, arrival_s: 0.0, duration_s: 1.0, keyframes: vec![], occlusions: vec![], noise_scale: 1.0, orientation_drift: false, start_in_view: true }
     }
 
     /// A horizontal forearm along base y whose capsule's top is `gap` below the tool's.

@@ -93,6 +93,19 @@ impl ArmTrajectory for World {
         let dir = c.b - c.a;
         (c.a + dir * s, if dir.norm() > 1e-9 { dir.normalize() } else { Vector3::z() })
     }
+
+    fn clearance(&self, t0_s: f64, t1_s: f64, axis: &glide_separation::ForearmAxis) -> f64 {
+        let person = glide_separation::person_capsules(&self.person, axis, 0.0);
+        let last = self.nominal_q.len().saturating_sub(1);
+        let (k0, k1) = (((t0_s / self.dt_s) as usize).min(last), ((t1_s / self.dt_s) as usize).min(last));
+        let step = ((0.05 / self.dt_s) as usize).max(1);
+        let qs = self.nominal_q.get(k0..=k1).unwrap_or(&[]);
+        let mut clearance = qs.iter().step_by(step).chain(qs.last()).map(|q| glide_separation::min_separation(&self.body.capsules(q), &person).separation_m).fold(f64::INFINITY, f64::min);
+        if qs.is_empty() {
+            clearance = glide_separation::min_separation(&self.body.capsules(&self.config.robot.initial_q_rad), &person).separation_m;
+        }
+        clearance
+    }
 }
 
 const T0_NS: u64 = 10_000_000_000;
@@ -131,6 +144,7 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         occlusions: Vec::new(),
         noise_scale: 1.0,
         orientation_drift: false,
+        start_in_view: true,
     };
     let path = path.unwrap_or(&parked);
     let cycles = (path.duration_s.min(duration_s) / dt) as u64;

@@ -128,9 +128,11 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         anyhow::ensure!(args.real <= args.paths, "--real {} is more than --paths {}", args.real, args.paths);
         let scratch = tempfile::tempdir()?;
         let reaction_s = 1.0 / config.camera.fps_hz + model.latency_max_s + model.downstream_s + dt_s;
-        // Every kind of path in turn: the first of each kind and target, then the next.
+        // Every kind of path in turn (the first of each kind and target, then the next), those
+        // that start in the camera's view first within each kind.
         let mut order: Vec<&glide_safety_campaign::paths::PathSpec> = specs.iter().collect();
-        order.sort_by_key(|p| (specs.iter().filter(|q| q.index < p.index && (q.kind, q.target) == (p.kind, p.target)).count(), p.index));
+        let rank = |p: &glide_safety_campaign::paths::PathSpec| specs.iter().filter(|q| (q.kind, q.target) == (p.kind, p.target) && (!q.start_in_view, q.index) < (!p.start_in_view, p.index)).count();
+        order.sort_by_key(|p| (rank(p), p.index));
         for p in order.into_iter().take(args.real as usize) {
             let started = Instant::now();
             let v = glide_safety_campaign::real::run_real(&world, p, scratch.path(), reaction_s)?;

@@ -93,6 +93,10 @@ pub struct PathSpec {
     pub noise_scale: f64,
     /// The marker's orientation drifts out of the servos' band.
     pub orientation_drift: bool,
+    /// The path starts with the marker in the simulated camera's view and the person clear of
+    /// the arm (false: no such start was found for its meeting point, e.g. near the elbow,
+    /// above the camera's view; the lock-step runs it all the same).
+    pub start_in_view: bool,
 }
 
 /// The marker's true pose at one instant.
@@ -148,7 +152,15 @@ pub trait ArmTrajectory {
     /// The point at parameter `s` (0..1) along the link's capsule at `t_s`, and the link's
     /// direction.
     fn link_point(&self, t_s: f64, link: ArmLink, s: f64) -> (Vector3<f64>, Vector3<f64>);
+
+    /// The smallest separation between the arm on its trajectory over `[t0_s, t1_s]` and a
+    /// person on `axis`, m.
+    fn clearance(&self, t0_s: f64, t1_s: f64, axis: &ForearmAxis) -> f64;
 }
+
+/// How far from the arm a path's start must be: beyond `d_AT` (0.3 m) with room to spare, so
+/// every approach begins with the arm free to move.
+pub const START_CLEARANCE_M: f64 = 0.35;
 
 /// The simulated camera: where it is and how it looks, and how much of the picture a path may
 /// use (the 720p camera's half angles less a margin for the marker's size).
@@ -183,7 +195,6 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
         _ => [(ArmLink::Tool, "tool"), (ArmLink::Wrist2, "wrist"), (ArmLink::Forearm, "forearm"), (ArmLink::Elbow, "elbow")][(rng.unit() * 4.0) as usize % 4],
     };
     let speed_m_s = rng.range(0.2, 1.6);
-    let arrival_s = rng.range(4.0, 9.0);
     let inclinations = (0.349 + rng.range(-0.1, 0.1), 0.698 + rng.range(-0.15, 0.15), rng.range(-0.2, 0.2));
     let orientation_drift = rng.chance(0.2);
     let noise_scale = if rng.chance(0.3) { rng.range(1.5, 3.0) } else { 1.0 };
@@ -194,47 +205,50 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
     let axis = person_axis(person, camera_rotation_base, &probe);
     let hand_from_marker = (axis.wrist_base_m + axis.fingertips_base_m) / 2.0;
 
-    let (target_point, link_dir) = arm.link_point(arrival_s, link, rng.range(0.2, 0.8));
-    let (start, end, linger_s) = match kind {
-        PathKind::ReachOver => {
-            // Across the link, above it by 0.12 to 0.3 m (centre line to the hand's centre),
-            // 0.4 to 0.8 m to each side, starting on a side the camera sees (the first of 256
-            // draws that is).
-            let across = link_dir.cross(&Vector3::z());
-            let across = if across.norm() > 1e-6 { across.normalize() } else { Vector3::y() };
-            let seen = |p: &Vector3<f64>| camera.sees(&(p - hand_from_marker));
-            let mut chosen = None;
-            for _ in 0..256 {
-                let above = target_point + Vector3::new(0.0, 0.0, rng.range(0.12, 0.3));
-                let half = rng.range(0.4, 0.8);
-                let side = if rng.chance(0.5) { 1.0 } else { -1.0 };
-                let (a, b) = (above + across * half * side, above - across * half * side);
-                chosen.get_or_insert((a, b));
-                if seen(&a) {
-                    chosen = Some((a, b));
-                    break;
-                }
-            }
-            let (start, end) = chosen.unwrap_or((target_point, target_point));
-            (start, end, 0.0)
-        }
-        PathKind::Approach | PathKind::Linger => {
-            // From the person's side of the cell (+x, above the table), 0.5 to 0.9 m away (the
-            // hand's centre from the link's centre line: outside d_AT), the marker in the
-            // camera's view at the start (the first of 256 draws that is).
-            let linger = if kind == PathKind::Linger { rng.range(0.5, 2.0) } else { 0.0 };
-            let mut start = target_point + Vector3::new(0.6, 0.0, 0.2);
-            for _ in 0..256 {
-                let dir = Vector3::new(rng.range(0.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.3, 0.6)).normalize();
-                let candidate = target_point + dir * rng.range(0.5, 0.9);
-                if camera.sees(&(candidate - hand_from_marker)) {
-                    start = candidate;
-                    break;
-                }
-            }
-            (start, target_point, linger)
-        }
+    // A start with the hand's centre at `p` keeps the person clear of the arm until the hand
+    // sets off at `until_s`.
+    let clear = |p: &Vector3<f64>, until_s: f64| {
+        let at = MarkerTruth { position_base_m: p - hand_from_marker, inclinations, occluded: false };
+        arm.clearance(0.0, until_s, &person_axis(person, camera_rotation_base, &at)) > START_CLEARANCE_M
     };
+    let seen = |p: &Vector3<f64>| camera.sees(&(p - hand_from_marker));
+    let linger_s = if kind == PathKind::Linger { rng.range(0.5, 2.0) } else { 0.0 };
+    // Up to 32 meeting points (a point on the link at a time on the arm's trajectory), each
+    // with up to 64 starts: the first start in the camera's view and clear of the arm is the
+    // path. None (rare: a meeting point the camera cannot reach) keeps the last tried.
+    let mut arrival_s = rng.range(4.0, 9.0);
+    let mut chosen = None;
+    let mut start_in_view = false;
+    'search: for _ in 0..32 {
+        arrival_s = rng.range(4.0, 9.0);
+        let (target_point, link_dir) = arm.link_point(arrival_s, link, rng.range(0.2, 0.8));
+        for _ in 0..64 {
+            let (start, end) = match kind {
+                PathKind::ReachOver => {
+                    // Across the link, the hand's centre 0.12 to 0.3 m above its centre line,
+                    // from 0.4 to 0.8 m to one side to as far to the other.
+                    let across = link_dir.cross(&Vector3::z());
+                    let across = if across.norm() > 1e-6 { across.normalize() } else { Vector3::y() };
+                    let above = target_point + Vector3::new(0.0, 0.0, rng.range(0.12, 0.3));
+                    let half = rng.range(0.4, 0.8) * if rng.chance(0.5) { 1.0 } else { -1.0 };
+                    (above + across * half, above - across * half)
+                }
+                PathKind::Approach | PathKind::Linger => {
+                    // From the person's side of the cell (+x, above the table), the hand's
+                    // centre 0.5 to 0.9 m from the link's centre line.
+                    let dir = Vector3::new(rng.range(0.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.3, 0.6)).normalize();
+                    (target_point + dir * rng.range(0.5, 0.9), target_point)
+                }
+            };
+            let sets_off = (arrival_s - (end - start).norm() / speed_m_s / if kind == PathKind::ReachOver { 2.0 } else { 1.0 }).max(0.5);
+            chosen = Some((start, end));
+            if seen(&start) && clear(&start, sets_off) {
+                start_in_view = true;
+                break 'search;
+            }
+        }
+    }
+    let (start, end) = chosen.unwrap_or((Vector3::new(1.0, 0.0, 0.4), Vector3::new(0.6, 0.0, 0.4)));
     let travel_s = (end - start).norm() / speed_m_s;
     let marker = |hand_centre: Vector3<f64>| -> [f64; 3] { (hand_centre - hand_from_marker).into() };
     let drift = |t: f64| if orientation_drift { (0.4 * t / 12.0) * if index % 2 == 0 { 1.0 } else { -1.0 } } else { 0.0 };
@@ -265,7 +279,7 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
         let s = rng.range(t0, arrive.max(t0 + 0.1));
         occlusions.push((s, s + rng.range(0.2, 0.6)));
     }
-    PathSpec { index, kind, target, speed_m_s, arrival_s, duration_s, keyframes, occlusions, noise_scale, orientation_drift }
+    PathSpec { index, kind, target, speed_m_s, arrival_s, duration_s, keyframes, occlusions, noise_scale, orientation_drift, start_in_view }
 }
 
 #[cfg(test)]
@@ -279,23 +293,33 @@ mod tests {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
         let config = WorkcellConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
         let world = World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
-        // Approaches and lingers start in view. Reaches over the arm do when they can: the
-        // shipped camera (1 m up, looking down 43°) does not see above about 0.7 m over the
-        // arm, where the elbow and the upper forearm are; those start unseen, and the real
-        // runs then hold the arm in mode 4 until the hand comes into view.
-        let (mut unseen, mut reach_unseen, mut reach) = (Vec::new(), 0, 0);
+        // Every path starts in view and clear of the arm where it can. The shipped camera (1 m
+        // up, looking down 43°) does not see above about 0.7 m over the arm, where the elbow
+        // is and where a hand reaching over the arm passes (in the shipped cell no reach over the
+        // arm starts in view): those paths may start unseen (the real runs then hold the arm in
+        // mode 4 until the hand comes into view; the lock-step has no field of view).
+        let (mut unseen, mut crowded, mut elbow, mut elbow_unseen) = (Vec::new(), Vec::new(), 0, 0);
         for i in 0..200 {
             let p = generate(1, i, &world.person, &world.camera, &world);
             let m = p.marker_at(0.0);
+            let axis = person_axis(&world.person, &world.camera_rotation_base, &m);
             let seen = world.camera.sees(&m.position_base_m);
+            let clear = world.clearance(0.0, p.keyframes[1].0, &axis) > START_CLEARANCE_M;
+            assert_eq!(p.start_in_view, seen && clear, "path {i}");
             if p.kind == PathKind::ReachOver {
-                reach += 1;
-                reach_unseen += usize::from(!seen);
+                continue;
+            }
+            if p.target == "elbow" {
+                elbow += 1;
+                elbow_unseen += usize::from(!p.start_in_view);
             } else if !seen {
-                unseen.push((i, p.kind, m.position_base_m));
+                unseen.push((i, p.kind, p.target, m.position_base_m));
+            } else if !clear {
+                crowded.push((i, p.kind, p.target));
             }
         }
-        assert!(unseen.is_empty(), "{} approaches start out of view: {unseen:?}", unseen.len());
-        assert!(reach_unseen < reach, "every reach over the arm starts out of view ({reach})");
+        assert!(elbow_unseen < elbow, "every path at the elbow starts out of view ({elbow})");
+        assert!(unseen.is_empty(), "{} paths start out of view: {unseen:?}", unseen.len());
+        assert!(crowded.is_empty(), "{} paths start near the arm: {crowded:?}", crowded.len());
     }
 }
