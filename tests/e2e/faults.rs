@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use glide_e2e::pipeline::{Finished, Pipeline, processes_of, send};
 use glide_e2e::{serial, shm_files, unique_instance};
-use ipc_types::{RobotMode, StageId, monotonic_now_ns};
+use ipc_types::{RobotMode, StageId, fdcm_reason, monotonic_now_ns};
 
 /// A fault must bring the arm to FDCM within this, ns (measured: well under 0.3 s).
 const FDCM_BOUND_NS: u64 = 1_500_000_000;
@@ -205,10 +205,16 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         // Device-io put the arm in freedrive between the fault and the release, and moved it
         // again only after.
         let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action" && run.journal[i]["action"] == "freedrive");
-        let joint_speed_at = run.find(lifted, "device-io", "robot_action", None);
+        // After the override, the supervisor's own checks may hold freedrive a little longer,
+        // for these reasons alone: its deliberate release (the arm still for its dwell) and,
+        // after a stall, the late reaction it measured until the next frame's is measured;
+        // then the arm moves.
+        let after_the_stall = u64::from(fdcm_reason::RELEASE_PENDING | fdcm_reason::PIPELINE_LATE);
+        let release_pending = |i: usize| run.journal[i]["action"] == "freedrive" && run.journal[i]["reason"].as_u64().is_some_and(|r| r != 0 && r & !after_the_stall == 0);
+        let joint_speed_at = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action").find(|&i| !release_pending(i));
         assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
         let next_actions: Vec<String> = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io").take(6).map(|i| run.journal[i].to_string()).collect();
-        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed" && j < end), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
+        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed"), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
         // Only the faulty stage was launched again.
         let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == "stage_launched").map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
         if phase.restarted {

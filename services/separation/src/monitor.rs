@@ -108,7 +108,8 @@ pub struct Assessment {
     pub arm_still: bool,
     /// The latency behind `T_r` was measured (false: `max_reaction_s` stands in).
     pub latency_measured: bool,
-    /// The measured latency exceeds `max_reaction_s`: the thresholds no longer hold.
+    /// The newest measured latency exceeds `max_reaction_s`: the thresholds no longer hold.
+    /// (An earlier long one still in the window widens `T_r` instead.)
     pub latency_too_long: bool,
 }
 
@@ -211,7 +212,7 @@ impl SeparationMonitor {
             hand_velocity_base_m_s: v_hand,
             arm_still: qd_rad_s.iter().all(|v| v.abs() <= m.ssm.still_joint_speed_rad_s),
             latency_measured: measured_latency.is_some(),
-            latency_too_long: measured_latency.is_some_and(|l| l > m.ssm.max_reaction_s),
+            latency_too_long: self.latency.latest_s().is_some_and(|l| l > m.ssm.max_reaction_s),
         })
     }
 }
@@ -293,9 +294,13 @@ mod tests {
         // The prediction: 22 ms ahead at 1 m/s, 2.2 cm closer than the last frame shows.
         let seen = min_separation(&mon.model().arm.capsules(&home_q()), &mon.person().unwrap_or_else(|| panic!("no person")));
         assert!((seen.separation_m - a.separation.separation_m - 0.022).abs() < 0.003, "{seen:?} vs {:?}", a.separation);
-        // Too long a measured latency is flagged.
+        // Too long a measured latency is flagged while it is the newest; after a short one it
+        // only widens T_r for the window.
         mon.observe_latency(now, 0.5);
         assert!(mon.assess(now, &home_q(), &[0.0; 6]).is_some_and(|a| a.latency_too_long));
+        mon.observe_latency(now + 1, 0.02);
+        let a = mon.assess(now + 1, &home_q(), &[0.0; 6]).unwrap_or_else(|| panic!("no assessment"));
+        assert!(!a.latency_too_long && (a.terms.t_r_s - (1.0 / 30.0 + 0.5 + 0.002)).abs() < 1e-9, "{:?}", a.terms);
     }
 
     #[test]

@@ -58,9 +58,10 @@ pub struct SsmParams {
     pub robot_uncertainty_m: f64,
     /// From the stop command reaching the controller to braking, seconds.
     pub brake_latency_s: f64,
-    /// The longest capture → command latency accepted; a longer one measured means FDCM
-    /// (the pipeline is too late for these thresholds). Also `T_r`'s latency until one is
-    /// measured. Seconds.
+    /// The longest capture → command latency accepted: while the newest one measured is
+    /// longer, FDCM (the pipeline is too late for these thresholds; a long one still in the
+    /// window after that only widens `T_r`). Also `T_r`'s latency until one is measured.
+    /// Seconds.
     pub max_reaction_s: f64,
     /// How long a measured latency counts toward `T_r`, seconds.
     pub latency_window_s: f64,
@@ -311,12 +312,14 @@ pub struct LatencyWindow {
     window_ns: u64,
     /// (bucket start ns, largest latency s) for the current and previous buckets.
     buckets: [(u64, f64); 2],
+    /// The newest latency recorded, s.
+    latest: Option<f64>,
 }
 
 impl LatencyWindow {
     /// A window of `window_s`.
     pub fn new(window_s: f64) -> Self {
-        Self { window_ns: (window_s * 1e9) as u64, buckets: [(0, f64::NAN); 2] }
+        Self { window_ns: (window_s * 1e9) as u64, buckets: [(0, f64::NAN); 2], latest: None }
     }
 
     /// Records a latency measured at `now_ns`. Non-finite or negative values are dropped.
@@ -332,6 +335,12 @@ impl LatencyWindow {
         }
         let b = &mut self.buckets[1];
         b.1 = if b.1.is_nan() { latency_s } else { b.1.max(latency_s) };
+        self.latest = Some(latency_s);
+    }
+
+    /// The newest latency recorded, s.
+    pub fn latest_s(&self) -> Option<f64> {
+        self.latest
     }
 
     /// The largest latency recorded in the window before `now_ns`, if any (between one and one
