@@ -92,8 +92,7 @@ mod tests {
     use glide_runtime::config::WorkcellConfig;
 
     fn shipped() -> WorkcellConfig {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        match WorkcellConfig::load(&path) {
+        match WorkcellConfig::load(&WorkcellConfig::shipped_path()) {
             Ok(c) => c,
             Err(e) => panic!("{e}"),
         }

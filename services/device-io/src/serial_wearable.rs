@@ -144,8 +144,7 @@ mod tests {
     use glide_runtime::config::WorkcellConfig;
 
     fn wearable_config() -> WearableConfig {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        WorkcellConfig::load(&path).expect("the shipped config").wearable
+        WorkcellConfig::load(&WorkcellConfig::shipped_path()).expect("the shipped config").wearable
     }
 
     #[test]

@@ -721,6 +721,12 @@ pub struct WorkcellConfig {
 }
 
 impl WorkcellConfig {
+    /// The shipped workcell file, `config/workcell.toml` of this source tree: what the unit
+    /// tests and the in-tree tools read ("tests read the shipped file").
+    pub fn shipped_path() -> PathBuf {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml")
+    }
+
     /// Reads, parses and validates `path`; relative paths inside become relative to its folder.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
@@ -1126,14 +1132,14 @@ mod tests {
     /// The shipped workcell file parses and validates.
     #[test]
     fn shipped_config_is_valid() {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        let path = WorkcellConfig::shipped_path();
         let config = WorkcellConfig::load(&path).expect("config/workcell.toml is valid");
         assert_eq!(config.camera.source, SourceKind::Sim);
         assert!(config.camera.intrinsics_file.is_absolute() || config.camera.intrinsics_file.starts_with(path.parent().unwrap_or(Path::new("."))));
     }
 
     fn shipped_text() -> String {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+        let path = WorkcellConfig::shipped_path();
         std::fs::read_to_string(path).expect("config/workcell.toml is readable")
     }
 

@@ -621,8 +621,7 @@ mod tests {
 
     /// The shipped config's parameters and models as they are.
     fn shipped_as_is() -> (SafetyParams, MonitorModel, [f64; 6]) {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        let config = match glide_runtime::config::WorkcellConfig::load(&path) {
+        let config = match glide_runtime::config::WorkcellConfig::load(&glide_runtime::config::WorkcellConfig::shipped_path()) {
             Ok(c) => c,
             Err(e) => panic!("{e}"),
         };

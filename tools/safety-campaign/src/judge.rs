@@ -179,8 +179,7 @@ mod tests {
     use glide_runtime::config::WorkcellConfig;
 
     fn world() -> World {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        let config = WorkcellConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
         World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"))
     }
 

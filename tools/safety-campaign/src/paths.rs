@@ -290,8 +290,7 @@ mod tests {
 
     #[test]
     fn paths_start_where_the_camera_sees_the_marker() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        let config = WorkcellConfig::load(&path).unwrap_or_else(|e| panic!("{e}"));
+        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
         let world = World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
         // Every path starts in view and clear of the arm where it can. The shipped camera (1 m
         // up, looking down 43°) does not see above about 0.7 m over the arm, where the elbow
