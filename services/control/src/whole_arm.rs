@@ -5,7 +5,7 @@
 //! elbow bends the elbow away while the task goes on. When the TCP is the closest point the two
 //! add up to the paper's controller exactly (the same `J⁻¹` of their sum).
 
-use nalgebra::{UnitQuaternion, Vector3, Vector6};
+use nalgebra::{Matrix3x6, UnitQuaternion, Vector3, Vector6};
 
 use glide_separation::{ArmBody, ArmLink};
 use glide_ur10::{Damping, point_joint_speeds};
@@ -24,6 +24,9 @@ pub struct ClosestPoint {
     pub link: ArmLink,
     /// The point, base frame, metres.
     pub point_base_m: Vector3<f64>,
+    /// The point's linear Jacobian at the measured joints (its velocity and the repulsion's
+    /// joint speeds both come from it).
+    pub jacobian: Matrix3x6<f64>,
     /// The APF's obstacle at that point.
     pub obstacle: Obstacle,
 }
@@ -43,8 +46,9 @@ pub fn closest_point(s: &SafetyState, body: &ArmBody, r: &RobotState) -> Result<
     }
     let away = point - person;
     let normal_base = if away.norm() > 1e-9 { away / away.norm() } else { Vector3::zeros() };
-    let velocity = body.point_jacobian(&r.q_rad, link, &point) * Vector6::from(r.qd_rad_s);
-    Ok(Some(ClosestPoint { link, point_base_m: point, obstacle: Obstacle { distance_m: s.d_ro_m, normal_base, point_velocity_base_m_s: velocity } }))
+    let jacobian = body.point_jacobian(&r.q_rad, link, &point);
+    let velocity = jacobian * Vector6::from(r.qd_rad_s);
+    Ok(Some(ClosestPoint { link, point_base_m: point, jacobian, obstacle: Obstacle { distance_m: s.d_ro_m, normal_base, point_velocity_base_m_s: velocity } }))
 }
 
 /// One step: the APF for the current goal and closest point, mapped to joint speed targets.
@@ -57,7 +61,8 @@ pub struct ArmStep {
 }
 
 /// The joint speeds for `goal_base_m` with the tool's orientation held at `hold`, from the
-/// measured robot state and the closest point (if a person is known).
+/// measured robot state and the closest point (if a person is known; from [`closest_point`]
+/// for the same robot state).
 #[allow(clippy::too_many_arguments)]
 pub fn arm_step(
     params: &ApfParams,
@@ -80,7 +85,7 @@ pub fn arm_step(
     let scale = if speed_scale.is_finite() { speed_scale.clamp(0.0, 1.0) } else { 0.0 };
     let task = body.arm().joint_speeds_for(&r.q_rad, apf.task_velocity_base_m_s * scale, angular, damping).qd_rad_s;
     let repulsion = match closest {
-        Some(c) => point_joint_speeds(&body.point_jacobian(&r.q_rad, c.link, &c.point_base_m), &apf.repulsion_velocity_base_m_s, POINT_DAMPING_M),
+        Some(c) => point_joint_speeds(&c.jacobian, &apf.repulsion_velocity_base_m_s, POINT_DAMPING_M),
         None => [0.0; 6],
     };
     ArmStep { apf, qd_target_rad_s: std::array::from_fn(|i| task[i] + repulsion[i]) }

@@ -47,8 +47,8 @@ pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>
     let dt_ns = (world.dt_s * 1e9) as u64;
     let (mut update_ns, mut separation_ns) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
     let inclinations = (0.349, 0.698, 0.0);
-    let rotation_base = marker_rotation_base(&world.camera_rotation_base, inclinations);
-    let rotation_cam = world.camera_rotation_base.inverse() * rotation_base;
+    let rotation_base = marker_rotation_base(&world.camera.rotation_base, inclinations);
+    let rotation_cam = world.camera.rotation_base.inverse() * rotation_base;
     for k in 0..cycles {
         let now = 10_000_000_000 + k as u64 * dt_ns;
         let t = k as f64 * world.dt_s;
@@ -82,7 +82,7 @@ pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>
         let verdict = machine.update(&Inputs { now_ns: now, hand: Some(&hand), robot: Some(&robot), wearable: Some(&wearable), override_active: false });
         update_ns.push(started.elapsed().as_nanos() as u64);
         std::hint::black_box(verdict);
-        let axis = person_axis(&world.person, &world.camera_rotation_base, &MarkerTruth { position_base_m: marker, inclinations, occluded: false });
+        let axis = person_axis(&world.person, &world.camera.rotation_base, &MarkerTruth { position_base_m: marker, inclinations, occluded: false });
         let started = Instant::now();
         let s = min_separation(&world.body.capsules(&q), &person_capsules(&world.person, &axis, 0.02));
         separation_ns.push(started.elapsed().as_nanos() as u64);

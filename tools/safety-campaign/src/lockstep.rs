@@ -38,6 +38,14 @@ pub struct MeasurementModel {
     pub downstream_s: f64,
 }
 
+impl MeasurementModel {
+    /// `T_r` of the true `S_p` the judge holds the pipeline to: a frame period, this model's
+    /// longest latency and downstream share, and a controller cycle.
+    pub fn reaction_s(&self, config: &WorkcellConfig) -> f64 {
+        1.0 / config.camera.fps_hz + self.latency_max_s + self.downstream_s + 1.0 / config.robot.rate_hz
+    }
+}
+
 impl Default for MeasurementModel {
     fn default() -> Self {
         Self { latency_min_s: 0.005, latency_max_s: 0.014, position_noise_m: 0.003, rotation_noise_rad: 0.01, dropout: 0.02, downstream_s: 0.0005 }
@@ -52,9 +60,7 @@ pub struct World {
     pub body: ArmBody,
     /// The person's body (real radii for the truth).
     pub person: PersonParams,
-    /// The simulated camera's true rotation in the base frame.
-    pub camera_rotation_base: UnitQuaternion<f64>,
-    /// The simulated camera's view.
+    /// The simulated camera's true pose and view.
     pub camera: CameraView,
     /// The controller's cycle, s.
     pub dt_s: f64,
@@ -73,7 +79,6 @@ impl World {
         let mut world = World {
             body: config.arm_body(),
             person: config.separation.person,
-            camera_rotation_base: camera.rotation,
             camera: CameraView { position_base_m: camera.translation.vector, rotation_base: camera.rotation },
             dt_s: 1.0 / config.robot.rate_hz,
             nominal_q: Vec::new(),
@@ -153,11 +158,11 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
     let mut hand: Option<HandObservation> = None;
     let mut next_frame_ns = T0_NS + (rng.unit() * frame_ns as f64) as u64;
     let mut frame_seq = 0u64;
-    // The command in force at device-io, with the frame behind it and when it left.
-    let mut command = (RobotCommandKind::Freedrive, [0.0; 6], 0u64);
+    // The command in force at device-io.
+    let mut command = (RobotCommandKind::Freedrive, [0.0; 6]);
     let mut sent: Option<(u64, u64)> = None; // (frame capture, first command sent)
     let mut trajectory = Vec::with_capacity(cycles as usize);
-    let mut judge = Judge::new(world, path, 1.0 / cfg.camera.fps_hz + model.latency_max_s + model.downstream_s + dt, cycles);
+    let mut judge = Judge::new(world, path, model.reaction_s(cfg), cycles);
     let mut fdcm_entries = 0u64;
     let mut was_fdcm = true;
     // Device-io's freedrive began then (the start-up FDCM from the first cycle).
@@ -219,12 +224,12 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         }
 
         // The truth: the person where the path puts them, the arm where it is.
-        let axis = person_axis(&world.person, &world.camera_rotation_base, &truth);
+        let axis = person_axis(&world.person, &world.camera.rotation_base, &truth);
         let moving = command.0 == RobotCommandKind::JointSpeed || qd.iter().any(|x| x.abs() > ssm.still_joint_speed_rad_s);
         judge.observe(now, &q, &qd, moving, freedrive_since, &axis);
 
         // The command reaches the controller for its next step.
-        command = (decision.kind, decision.qd_rad_s, 0);
+        command = (decision.kind, decision.qd_rad_s);
         if command.0 == RobotCommandKind::JointSpeed {
             freedrive_since = None;
         } else if freedrive_since.is_none() {
@@ -247,8 +252,8 @@ fn observe(world: &World, truth: &crate::paths::MarkerTruth, seen: bool, capture
     let sigma = model.position_noise_m * noise_scale;
     let noise = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
     let turn = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * model.rotation_noise_rad * noise_scale;
-    let rotation_base = UnitQuaternion::from_scaled_axis(turn) * marker_rotation_base(&world.camera_rotation_base, truth.inclinations);
-    let rotation_cam = world.camera_rotation_base.inverse() * rotation_base;
+    let rotation_base = UnitQuaternion::from_scaled_axis(turn) * marker_rotation_base(&world.camera.rotation_base, truth.inclinations);
+    let rotation_cam = world.camera.rotation_base.inverse() * rotation_base;
     let (ix, iy) = glide_separation::wearable::inclinations(&rotation_cam);
     let position = truth.position_base_m + noise;
     let offset = rotation_base * Vector3::from(world.config.markers.hand.hand_offset_marker_m);

@@ -93,10 +93,8 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         }
         return Ok(true);
     }
-    let dt_s = world.dt_s;
-    let view = world.camera;
     let started = Instant::now();
-    let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &view, &world)).collect();
+    let specs: Vec<_> = (0..args.paths).map(|i| generate(args.seed, i, &world.person, &world.camera, &world)).collect();
     if let Some(dir) = &args.write_scenarios {
         std::fs::create_dir_all(dir).map_err(|e| anyhow::anyhow!("cannot create {}: {e}", dir.display()))?;
         for p in &specs {
@@ -127,7 +125,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     if args.real > 0 {
         anyhow::ensure!(args.real <= args.paths, "--real {} is more than --paths {}", args.real, args.paths);
         let scratch = tempfile::tempdir()?;
-        let reaction_s = 1.0 / config.camera.fps_hz + model.latency_max_s + model.downstream_s + dt_s;
+        let reaction_s = model.reaction_s(&config);
         // Every kind of path in turn (the first of each kind and target, then the next), those
         // that start in the camera's view first within each kind.
         let mut order: Vec<&glide_safety_campaign::paths::PathSpec> = specs.iter().collect();

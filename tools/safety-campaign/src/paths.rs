@@ -301,7 +301,7 @@ mod tests {
         for i in 0..200 {
             let p = generate(1, i, &world.person, &world.camera, &world);
             let m = p.marker_at(0.0);
-            let axis = person_axis(&world.person, &world.camera_rotation_base, &m);
+            let axis = person_axis(&world.person, &world.camera.rotation_base, &m);
             let seen = world.camera.sees(&m.position_base_m);
             let clear = world.clearance(0.0, p.keyframes[1].0, &axis) > START_CLEARANCE_M;
             assert_eq!(p.start_in_view, seen && clear, "path {i}");
