@@ -6,7 +6,7 @@ use nalgebra::{Point3, Translation3, Vector3};
 
 use glide_runtime::config::MarkersConfig;
 use glide_separation::wearable::model_inclinations;
-use glide_separation::{PersonParams, forearm_axis};
+use glide_separation::{PersonParams, forearm_axis_from_inclinations};
 use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
 use ipc_types::{GroundTruth, PixelFormat};
@@ -108,8 +108,8 @@ impl SimWorkcell {
         let (ix, iy) = pose::inclinations(&hand_in_cam.rotation);
         // The person's true forearm: the scenario's inclinations are the forearm's (the marker's
         // with the servos centred), through the one device model the supervisor inverts.
-        let forearm_rotation_base = self.camera_in_base.rotation * pose::marker_rotation_from_inclinations(state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
-        let axis = forearm_axis(&self.person, Vector3::from(state.marker_in_base_m), &forearm_rotation_base);
+        let inclinations = (state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
+        let axis = forearm_axis_from_inclinations(&self.person, Vector3::from(state.marker_in_base_m), &self.camera_in_base.rotation, inclinations);
         Ok(GroundTruth {
             hand_marker_visible: u8::from(visible & 0b10 != 0),
             hand_marker_in_cam_m: pose::position(&hand_in_cam),

@@ -149,6 +149,14 @@ pub fn forearm_axis(p: &PersonParams, marker_base_m: Vector3<f64>, centred_rotat
     ForearmAxis { elbow_base_m: wrist - u * p.forearm_length_m, wrist_base_m: wrist, fingertips_base_m: wrist + u * p.hand_length_m }
 }
 
+/// The forearm's axis for a marker at `marker_base_m` held (with the servos centred) at the
+/// inclinations `(about camera x, about camera y, roll)` in front of a camera whose rotation in
+/// the base frame is `camera_rotation_base`: how the simulated workcell places the true person.
+pub fn forearm_axis_from_inclinations(p: &PersonParams, marker_base_m: Vector3<f64>, camera_rotation_base: &UnitQuaternion<f64>, inclinations: (f64, f64, f64)) -> ForearmAxis {
+    let (x, y, roll) = inclinations;
+    forearm_axis(p, marker_base_m, &(camera_rotation_base * crate::wearable::marker_rotation_from_inclinations(x, y, roll)))
+}
+
 /// The person's capsules for that axis, inflated by `margin_m`.
 pub fn person_capsules(p: &PersonParams, axis: &ForearmAxis, margin_m: f64) -> PersonCapsules {
     PersonCapsules {

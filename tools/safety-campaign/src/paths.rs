@@ -8,7 +8,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use glide_separation::wearable::marker_rotation_from_inclinations;
-use glide_separation::{ArmLink, ForearmAxis, PersonParams, forearm_axis};
+use glide_separation::{ArmLink, ForearmAxis, PersonParams, forearm_axis_from_inclinations};
 
 /// A small deterministic generator (SplitMix64): the same seed gives the same paths.
 #[derive(Debug, Clone)]
@@ -142,9 +142,9 @@ pub fn marker_rotation_base(camera_rotation_base: &UnitQuaternion<f64>, inclinat
     camera_rotation_base * marker_rotation_from_inclinations(inclinations.0, inclinations.1, inclinations.2)
 }
 
-/// The person's true axis for a marker truth.
+/// The person's true axis for a marker truth (as the simulated workcell places it).
 pub fn person_axis(person: &PersonParams, camera_rotation_base: &UnitQuaternion<f64>, m: &MarkerTruth) -> ForearmAxis {
-    forearm_axis(person, m.position_base_m, &marker_rotation_base(camera_rotation_base, m.inclinations))
+    forearm_axis_from_inclinations(person, m.position_base_m, camera_rotation_base, m.inclinations)
 }
 
 /// Where the arm's links are on its no-person trajectory: a point on `link` at time `t_s`.
