@@ -193,7 +193,13 @@ while true; do
     done
     wd_pid=""
     if ((stopping)); then
-        [[ $rc -eq 0 ]] || { echo "start.sh: the watchdog exited with code $rc while stopping; see $run_dir/watchdog.log" >&2; status=1; }
+        if [[ $rc -eq 2 ]]; then
+            echo "start.sh: a stage refused its configuration; the pipeline is down (see above)" >&2
+            status=2
+        elif [[ $rc -ne 0 ]]; then
+            echo "start.sh: the watchdog exited with code $rc while stopping; see $run_dir/watchdog.log" >&2
+            status=1
+        fi
         break
     fi
     if ! watchdog_came_up; then
@@ -203,6 +209,13 @@ while true; do
         stop_sims
         [[ $rc -eq 2 ]] && exit 2
         exit 1
+    fi
+    if [[ $rc -eq 2 ]]; then
+        # A stage refused its configuration while running (exit code 2): the watchdog did not
+        # restart it, brought the pipeline down with FDCM first and said why (above).
+        echo "start.sh: a stage refused its configuration; the pipeline is down (see above)" >&2
+        status=2
+        break
     fi
     if awk -v e="$(elapsed_since "$wd_start_s")" 'BEGIN { exit !(e > 10) }'; then backoff=0.25; fi
     echo "start.sh: the watchdog exited (code $rc); the stages run on with the robot in FDCM (device-io sees no override); restarting it in ${backoff} s" >&2

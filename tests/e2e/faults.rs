@@ -494,3 +494,118 @@ fn signals_twice_or_during_start_up_leave_no_orphans_and_no_shared_memory() {
     let left: Vec<_> = shm_files().into_iter().filter(|f| !shm_before.contains(f)).collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
 }
+
+/// Only the owner publishes: on a running pipeline, a second publisher on `robot_cmd` and on
+/// `override` is refused by iceoryx2's own limit, and a second control stage started by hand
+/// refuses to start, naming the process that owns its services; the pipeline runs on.
+#[test]
+fn a_second_publisher_of_a_safety_service_is_refused() {
+    use iceoryx2::port::publisher::PublisherCreateError;
+    use ipc_types::{Override, RobotCommand, ServiceNames};
+
+    let _serial = serial();
+    let instance = unique_instance("e2e-one-publisher");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    p.wait_released_and_moving(Duration::from_secs(60), "the start");
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = glide_e2e::Probe::new("e2e-intruder");
+    let commands = glide_runtime::stage::open_pubsub::<RobotCommand>(&probe.node, &names.robot_cmd()).expect("robot_cmd service");
+    assert!(
+        matches!(commands.publisher_builder().create(), Err(PublisherCreateError::ExceedsMaxSupportedPublishers)),
+        "a second publisher on {} was admitted",
+        names.robot_cmd()
+    );
+    let override_ = glide_runtime::stage::open_pubsub::<Override>(&probe.node, &names.override_()).expect("override service");
+    assert!(
+        matches!(override_.publisher_builder().create(), Err(PublisherCreateError::ExceedsMaxSupportedPublishers)),
+        "a second publisher on {} was admitted",
+        names.override_()
+    );
+
+    let control_pid = pid_of(&p, StageId::Control);
+    let config = glide_e2e::workcell_config();
+    let output = glide_e2e::run_to_end(&glide_e2e::bin("glide-control"), &["--config", config.to_str().expect("utf-8"), "--instance", &instance]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert_eq!(output.status.code(), Some(1), "a second control must refuse to start: {stderr}");
+    assert!(stderr.contains("already published by") && stderr.contains(&format!("pid {control_pid}")), "the refusal names the owner (pid {control_pid}): {stderr}");
+
+    // The running pipeline never noticed.
+    assert_eq!(p.pid(StageId::Control), Some(control_pid), "control was not restarted");
+    p.wait_released_and_moving(Duration::from_secs(30), "after the intruders");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+}
+
+/// Runs `start.sh --sim` with extra arguments to its end; returns (exit code, output, run
+/// folder, seconds it took).
+fn start_sh_with(args: &[&str], instance: &str) -> (Option<i32>, String, tempfile::TempDir, f64) {
+    let run_dir = tempfile::tempdir().expect("run dir");
+    let t0 = std::time::Instant::now();
+    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--sim", "--no-build", "--duration", "30", "--instance", instance])
+        .args(args)
+        .arg("--run-dir")
+        .arg(run_dir.path())
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh");
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    (out.status.code(), text, run_dir, t0.elapsed().as_secs_f64())
+}
+
+/// Configuration errors stop the start: an unknown scenario and a missing intrinsics file each
+/// end start.sh with exit code 2 within 10 s, the console naming the file, and no stage left
+/// running (none was started).
+#[test]
+fn an_unknown_scenario_or_a_missing_intrinsics_file_stops_the_start() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let no_intrinsics = glide_e2e::config_with(dir.path(), &[("camera-sim-720p.yaml\"", "nonexistent-camera.yaml\"")]);
+    let cases: [(Vec<&str>, &[&str]); 2] = [
+        (vec!["--scenario", "nosuch"], &["camera.sim.scenario", "nosuch.toml", "does not exist"]),
+        (vec!["--config", no_intrinsics.to_str().expect("utf-8")], &["camera.intrinsics_file", "nonexistent-camera.yaml"]),
+    ];
+    for (args, needles) in cases {
+        let instance = unique_instance("bad-file");
+        let (code, output, run_dir, took_s) = start_sh_with(&args, &instance);
+        assert_eq!(code, Some(2), "{args:?}: {output}");
+        for needle in needles {
+            assert!(output.contains(needle), "{args:?}: the console lacks {needle:?}: {output}");
+        }
+        assert!(took_s < 10.0, "{args:?}: start.sh took {took_s:.1} s to refuse");
+        assert!(!output.contains("panicked"), "{output}");
+        for stage in ["device-io", "supervisor", "control", "detector", "camera"] {
+            assert!(!run_dir.path().join(format!("{stage}.log")).exists(), "{stage} was started: {output}");
+        }
+        assert!(processes_of(&instance).is_empty(), "{:?}", processes_of(&instance));
+    }
+}
+
+/// A stage that refuses its configuration while the pipeline runs (its restart finds the
+/// scenario file gone: exit code 2) is not restarted again: the pipeline is brought down with
+/// FDCM first, its message is on the console, and start.sh exits 2.
+#[test]
+fn a_stage_refusing_its_config_at_a_restart_brings_the_pipeline_down_with_exit_code_2() {
+    let _serial = serial();
+    let dir = tempfile::tempdir().expect("dir");
+    let scenario = dir.path().join("vanishing.toml");
+    std::fs::copy(glide_e2e::repo_root().join("config/scenarios/no-person.toml"), &scenario).expect("scenario copy");
+    let instance = unique_instance("e2e-refuse");
+    let mut p = Pipeline::start(scenario.to_str().expect("utf-8"), &instance, None, &[]);
+    p.wait_released_and_moving(Duration::from_secs(60), "the start");
+    std::fs::remove_file(&scenario).expect("remove the scenario");
+    let camera = pid_of(&p, StageId::Camera);
+    let fault_ns = monotonic_now_ns();
+    send(camera, libc::SIGKILL);
+    let journal = p.path("watchdog.journal.jsonl");
+    p.wait_until("the watchdog to stop the pipeline", Duration::from_secs(60), |_| {
+        std::fs::read_to_string(&journal).is_ok_and(|t| t.contains("\"event\":\"config_refused\"") && t.contains("\"event\":\"stage_stopped\""))
+    });
+    assert!(p.first_forced_after(fault_ns).is_some(), "no FDCM after the kill");
+    let run = p.stop();
+    assert_eq!(run.code, Some(2), "{}", run.output);
+    assert!(run.output.contains("camera refused its configuration") && run.output.contains("vanishing.toml"), "{}", run.output);
+    assert_eq!(run.events("watchdog", "config_refused").count(), 1, "{}", run.output);
+    // Restarted once (the restart that refused), never again.
+    assert_eq!(run.events("watchdog", "stage_launched").filter(|e| e["subject"] == "camera").count(), 2, "{}", run.output);
+}

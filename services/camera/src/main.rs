@@ -36,6 +36,9 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
+    if args.common.check_config {
+        return args.common.check("glide-camera", &config, glide_camera::source::check);
+    }
     let mut journal = args.common.open_journal("camera")?;
     // `stage_started` is journaled by the run loop once the source is open (with what it is).
     let summary = glide_camera::run::run(&config, args.frames, &mut journal)?;

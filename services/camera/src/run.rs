@@ -41,13 +41,12 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
     let frame_bytes = config.max_frame_bytes();
 
     let frames_service = open_frames_service(stage.node(), &names.frames())?;
-    let publisher = frames_service
-        .publisher_builder()
-        .initial_max_slice_len(frame_bytes)
-        .allocation_strategy(AllocationStrategy::Static)
-        .max_loaned_samples(2)
-        .create()
-        .map_err(|e| Fatal::runtime(format!("create frame publisher on {}: {e:?}", names.frames())))?;
+    let publisher = glide_runtime::stage::create_sole_publisher(
+        stage.node(),
+        &names.frames(),
+        || glide_runtime::stage::publisher_nodes(&frames_service),
+        || frames_service.publisher_builder().initial_max_slice_len(frame_bytes).allocation_strategy(AllocationStrategy::Static).max_loaned_samples(2).create(),
+    )?;
     let truth_publisher = stage.publisher::<GroundTruth>(&names.ground_truth())?;
     // The simulated wearable's servos turn the simulated marker: the orientation control loop
     // closes through the rendered image.
@@ -110,12 +109,11 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         };
         let payload = sample.payload_mut();
         let data_ptr = payload.as_ptr().cast::<u8>();
-        // SAFETY: u8 has no invalid bit patterns and MaybeUninit<u8> has u8's layout; every
-        // byte of the frame is written by the source below (the frame has no row padding)
-        // before `assume_init`, and a sample whose grab failed is dropped unsent.
-        let bytes: &mut [u8] = unsafe { std::slice::from_raw_parts_mut(payload.as_mut_ptr().cast::<u8>(), payload.len()) };
+        // The loan stays `MaybeUninit` until `assume_init` below: the view writes through a
+        // raw pointer, and every byte of the frame is written by the source (the frame has no
+        // row padding); a sample whose grab failed is dropped unsent.
         let grab = {
-            let mut view = mats::view_mut(bytes, width, height, format, stride).map_err(Fatal::runtime)?;
+            let mut view = mats::view_uninit_mut(payload, width, height, format, stride).map_err(Fatal::runtime)?;
             let grab = source.grab(index, &mut view, format);
             if grab.is_ok() && !mats::still_views(&view, data_ptr, width, height, format) {
                 counters.dropped += 1;

@@ -160,17 +160,6 @@ pub struct HandMarkerState {
 }
 
 impl Scenario {
-    /// Finds a scenario by name in `dir` (`<dir>/<name>.toml`), or takes `name_or_path` as a
-    /// path when it names a file.
-    pub fn resolve(name_or_path: &str, dir: &Path) -> PathBuf {
-        let as_path = Path::new(name_or_path);
-        if as_path.extension().is_some_and(|e| e == "toml") || as_path.components().count() > 1 {
-            as_path.to_owned()
-        } else {
-            dir.join(format!("{name_or_path}.toml"))
-        }
-    }
-
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Read {
@@ -310,6 +299,5 @@ mod tests {
             }
         }
         assert!(count >= 1);
-        assert_eq!(Scenario::resolve("collaborative-task", &dir), dir.join("collaborative-task.toml"));
     }
 }

@@ -159,6 +159,18 @@ impl Source {
     }
 }
 
+/// What the camera loads before it starts, for `--check-config`: the simulated workcell
+/// (intrinsics and scenario) or the file source as it would be opened; for a webcam the
+/// intrinsics only (the device is not opened: the check must not take the camera).
+pub fn check(config: &WorkcellConfig) -> Result<(), glide_runtime::Fatal> {
+    use glide_runtime::Fatal;
+    match config.camera.source {
+        SourceKind::Sim => SimSource::open(config).map(drop).map_err(Fatal::bad_input),
+        SourceKind::File => FileSource::open(config).map(drop).map_err(Fatal::bad_input),
+        SourceKind::Device => CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px).map(drop).map_err(Fatal::bad_input),
+    }
+}
+
 impl Source {
     /// Tells the simulated workcell where the wearable's servos are (no effect on a camera
     /// or a file).
@@ -215,7 +227,7 @@ impl SimSource {
     pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
         let sim = config.camera.sim.as_ref().ok_or_else(|| SourceError::MissingSection(config.source_path.clone()))?;
         let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)?;
-        let scenario_path = Scenario::resolve(&sim.scenario, &sim.scenarios_dir);
+        let scenario_path = sim.scenario_path();
         let scenario = Scenario::load(&scenario_path)?;
         let camera_in_base = pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
         let workcell = SimWorkcell::new(&intrinsics, camera_in_base, &config.markers, scenario, config.separation.person, sim.seed)?;

@@ -37,7 +37,7 @@
 //!   fixed axis so the choice does not flicker with noise: `t = z_base × n` (horizontal), or
 //!   `x_base × n` when `n` is within about 6° of vertical.
 //!
-//! # Default gains
+//! # The shipped gains (`[control]` of `config/workcell.toml`)
 //!
 //! - `k_PC1 = 0.2 m/s`, `k_PC2 = 10 /m`: each axis saturates at the paper's 0.2 m/s limit from
 //!   about 0.2 m out (`tanh 2 = 0.96`) and near the goal the controller is linear with gain
@@ -57,7 +57,11 @@
 //! the velocity past `θ_OBS`, and type 2's pure normal term turns it back. That is the paper's
 //! classification as written; a real arm's lag damps it.
 
+use glide_separation::ParamError;
+use glide_supervisor::SafetyParams;
 use glide_ur10::MAX_TCP_SPEED_M_S;
+
+use crate::controller::ControlParams;
 use nalgebra::Vector3;
 
 /// Below this TCP speed the measured velocity's direction is noise, so `θ_C` uses `v_PC`; when
@@ -95,64 +99,54 @@ pub struct ApfParams {
     pub max_tcp_speed_m_s: f64,
 }
 
-impl Default for ApfParams {
-    /// The paper's thresholds and speed limit; gains as argued in the module docs.
-    fn default() -> Self {
+impl ApfParams {
+    /// The APF's parameters: the gains and the speed limit of `[control]`, the thresholds of
+    /// `[safety]`.
+    pub fn new(control: &ControlParams, safety: &SafetyParams) -> Self {
         Self {
-            d_act_m: 0.10,
-            d_at_m: 0.30,
-            tau_per_m: 5.0,
-            k_pc1_m_s: 0.2,
-            k_pc2_per_m: 10.0,
-            theta_obs_rad: 45f64.to_radians(),
-            k_rep1_normal_m_s: 0.4,
-            k_rep1_tangent_m_s: 0.4,
-            k_rep1_binormal_m_s: 0.1,
-            k_rep2_m_s: 0.3,
-            max_tcp_speed_m_s: 0.2,
+            d_act_m: safety.d_act_m,
+            d_at_m: safety.d_at_m,
+            tau_per_m: control.tau_per_m,
+            k_pc1_m_s: control.k_pc1_m_s,
+            k_pc2_per_m: control.k_pc2_per_m,
+            theta_obs_rad: control.theta_obs_rad,
+            k_rep1_normal_m_s: control.k_rep1_normal_m_s,
+            k_rep1_tangent_m_s: control.k_rep1_tangent_m_s,
+            k_rep1_binormal_m_s: control.k_rep1_binormal_m_s,
+            k_rep2_m_s: control.k_rep2_m_s,
+            max_tcp_speed_m_s: control.max_tcp_speed_m_s,
         }
     }
-}
 
-/// Why a parameter set is rejected; each names the field and the rule.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ApfParamError {
-    #[error("{field} must be finite and > 0, got {value}")]
-    NotPositive { field: &'static str, value: f64 },
-    #[error("d_act_m must be less than d_at_m, got d_act_m = {d_act_m}, d_at_m = {d_at_m}")]
-    ThresholdOrder { d_act_m: f64, d_at_m: f64 },
-    #[error("max_tcp_speed_m_s must be at most the robot's {MAX_TCP_SPEED_M_S} m/s, got {value}")]
-    SpeedAboveRobotLimit { value: f64 },
-    #[error("theta_obs_rad must be less than π, got {value}")]
-    ThetaObsNotBelowPi { value: f64 },
-}
-
-impl ApfParams {
-    pub fn validate(&self) -> Result<(), ApfParamError> {
-        let positive = [
-            ("d_act_m", self.d_act_m),
-            ("d_at_m", self.d_at_m),
-            ("tau_per_m", self.tau_per_m),
-            ("k_pc1_m_s", self.k_pc1_m_s),
-            ("k_pc2_per_m", self.k_pc2_per_m),
-            ("theta_obs_rad", self.theta_obs_rad),
-            ("k_rep1_normal_m_s", self.k_rep1_normal_m_s),
-            ("k_rep1_tangent_m_s", self.k_rep1_tangent_m_s),
-            ("k_rep1_binormal_m_s", self.k_rep1_binormal_m_s),
-            ("k_rep2_m_s", self.k_rep2_m_s),
-            ("max_tcp_speed_m_s", self.max_tcp_speed_m_s),
+    /// The rules (each field with its config section): every field finite and `> 0`,
+    /// `d_ACT < d_AT`, the TCP speed limit at most the robot's [`MAX_TCP_SPEED_M_S`],
+    /// `θ_OBS < π`. [`ControlParams::validate`] applies them to `[control]`; the APF checks
+    /// again on every call, so parameters built any other way cannot move the arm either.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        let fields = [
+            ("safety", "d_act_m", self.d_act_m),
+            ("safety", "d_at_m", self.d_at_m),
+            ("control", "tau_per_m", self.tau_per_m),
+            ("control", "k_pc1_m_s", self.k_pc1_m_s),
+            ("control", "k_pc2_per_m", self.k_pc2_per_m),
+            ("control", "theta_obs_rad", self.theta_obs_rad),
+            ("control", "k_rep1_normal_m_s", self.k_rep1_normal_m_s),
+            ("control", "k_rep1_tangent_m_s", self.k_rep1_tangent_m_s),
+            ("control", "k_rep1_binormal_m_s", self.k_rep1_binormal_m_s),
+            ("control", "k_rep2_m_s", self.k_rep2_m_s),
+            ("control", "max_tcp_speed_m_s", self.max_tcp_speed_m_s),
         ];
-        if let Some(&(field, value)) = positive.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(ApfParamError::NotPositive { field, value });
+        if let Some(&(section, field, value)) = fields.iter().find(|(_, _, v)| !(v.is_finite() && *v > 0.0)) {
+            return Err(ParamError::new(section, field, value, "a finite number greater than 0"));
         }
         if self.d_act_m >= self.d_at_m {
-            return Err(ApfParamError::ThresholdOrder { d_act_m: self.d_act_m, d_at_m: self.d_at_m });
+            return Err(ParamError::new("safety", "d_act_m", self.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", self.d_at_m)));
         }
         if self.max_tcp_speed_m_s > MAX_TCP_SPEED_M_S {
-            return Err(ApfParamError::SpeedAboveRobotLimit { value: self.max_tcp_speed_m_s });
+            return Err(ParamError::new("control", "max_tcp_speed_m_s", self.max_tcp_speed_m_s, format!("more than 0 and at most the UR10's {MAX_TCP_SPEED_M_S} m/s")));
         }
         if self.theta_obs_rad >= std::f64::consts::PI {
-            return Err(ApfParamError::ThetaObsNotBelowPi { value: self.theta_obs_rad });
+            return Err(ParamError::new("control", "theta_obs_rad", self.theta_obs_rad, "between 0 and pi"));
         }
         Ok(())
     }
@@ -315,13 +309,54 @@ mod tests {
 
     const TOL: f64 = 1e-7;
 
+    /// The paper's thresholds and speed limit and the gains argued in the module docs: the
+    /// hand-worked numbers below use these; `the_shipped_config_holds_these_values` checks the
+    /// shipped file has them.
+    fn paper() -> ApfParams {
+        ApfParams {
+            d_act_m: 0.10,
+            d_at_m: 0.30,
+            tau_per_m: 5.0,
+            k_pc1_m_s: 0.2,
+            k_pc2_per_m: 10.0,
+            theta_obs_rad: 45f64.to_radians(),
+            k_rep1_normal_m_s: 0.4,
+            k_rep1_tangent_m_s: 0.4,
+            k_rep1_binormal_m_s: 0.1,
+            k_rep2_m_s: 0.3,
+            max_tcp_speed_m_s: 0.2,
+        }
+    }
+
+    #[test]
+    fn the_shipped_config_holds_these_values() {
+        let text = match std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")) {
+            Ok(t) => t,
+            Err(e) => panic!("the shipped config: {e}"),
+        };
+        #[derive(serde::Deserialize)]
+        struct File {
+            safety: SafetyParams,
+            control: ControlParams,
+        }
+        let file = match toml::from_str::<File>(&text) {
+            Ok(f) => f,
+            Err(e) => panic!("the shipped [safety] and [control]: {e}"),
+        };
+        let shipped = ApfParams::new(&file.control, &file.safety);
+        // θ_OBS is written to 4 digits.
+        assert!((shipped.theta_obs_rad - paper().theta_obs_rad).abs() < 1e-4);
+        assert_eq!(ApfParams { theta_obs_rad: paper().theta_obs_rad, ..shipped }, paper());
+        assert_eq!(file.control.validate(&file.safety), Ok(()));
+    }
+
     fn close(a: Vector3<f64>, b: Vector3<f64>) -> bool {
         (a - b).norm() < TOL
     }
 
     /// TCP at the origin, hand and goal given, TCP velocity given.
     fn run(hand: Option<Vector3<f64>>, goal: Vector3<f64>, tcp_velocity: Vector3<f64>) -> ApfOutput {
-        apf_velocity(&ApfParams::default(), Vector3::zeros(), tcp_velocity, goal, Vector3::zeros(), hand)
+        apf_velocity(&paper(), Vector3::zeros(), tcp_velocity, goal, Vector3::zeros(), hand)
     }
 
     #[test]
@@ -329,7 +364,7 @@ mod tests {
         // e = (0.05, −0.1, 0): 0.2 tanh(10 · 0.05) = 0.2 · 0.46211716 = 0.09242343,
         // 0.2 tanh(−1) = −0.2 · 0.76159416 = −0.15231883; plus ẋ_G = (0, 0, 0.01).
         // |v| = 0.1784 < 0.2, so not limited.
-        let p = ApfParams::default();
+        let p = paper();
         let goal = Vector3::new(1.05, 0.9, 0.5);
         let tcp = Vector3::new(1.0, 1.0, 0.5);
         let goal_velocity = Vector3::new(0.0, 0.0, 0.01);
@@ -448,7 +483,7 @@ mod tests {
 
     #[test]
     fn non_finite_input_stops() {
-        let p = ApfParams::default();
+        let p = paper();
         let z = Vector3::zeros();
         let nan = Vector3::new(f64::NAN, 0.0, 0.0);
         let inf = Vector3::new(0.0, f64::INFINITY, 0.0);
@@ -469,17 +504,17 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let p = ApfParams::default();
+        let p = paper();
         assert_eq!(p.validate(), Ok(()));
         let cases = [
-            (ApfParams { tau_per_m: 0.0, ..p }, "tau_per_m"),
-            (ApfParams { k_pc1_m_s: f64::NAN, ..p }, "k_pc1_m_s"),
-            (ApfParams { k_rep1_binormal_m_s: -0.1, ..p }, "k_rep1_binormal_m_s"),
-            (ApfParams { d_act_m: 0.3, ..p }, "d_act_m must be less than d_at_m"),
-            (ApfParams { max_tcp_speed_m_s: 0.0, ..p }, "max_tcp_speed_m_s must be finite and > 0"),
-            (ApfParams { max_tcp_speed_m_s: 3.5, ..p }, "max_tcp_speed_m_s must be at most"),
-            (ApfParams { theta_obs_rad: 0.0, ..p }, "theta_obs_rad must be finite and > 0"),
-            (ApfParams { theta_obs_rad: 3.2, ..p }, "theta_obs_rad must be less than π"),
+            (ApfParams { tau_per_m: 0.0, ..p }, "control.tau_per_m = 0: expected a finite number greater than 0"),
+            (ApfParams { k_pc1_m_s: f64::NAN, ..p }, "control.k_pc1_m_s = NaN"),
+            (ApfParams { k_rep1_binormal_m_s: -0.1, ..p }, "control.k_rep1_binormal_m_s = -0.1"),
+            (ApfParams { d_act_m: 0.3, ..p }, "safety.d_act_m = 0.3: expected less than safety.d_at_m"),
+            (ApfParams { max_tcp_speed_m_s: 0.0, ..p }, "control.max_tcp_speed_m_s = 0: expected a finite number greater than 0"),
+            (ApfParams { max_tcp_speed_m_s: 3.5, ..p }, "control.max_tcp_speed_m_s = 3.5: expected more than 0 and at most"),
+            (ApfParams { theta_obs_rad: 0.0, ..p }, "control.theta_obs_rad = 0"),
+            (ApfParams { theta_obs_rad: 3.2, ..p }, "control.theta_obs_rad = 3.2: expected between 0 and pi"),
         ];
         for (params, wanted) in cases {
             let message = params.validate().expect_err(wanted).to_string();
@@ -491,7 +526,7 @@ mod tests {
     fn goes_around_a_still_hand() {
         // The TCP follows its command exactly at 125 Hz (the measured velocity is the last
         // command); the hand sits on, then 10 cm off, the straight line to the goal 0.8 m away.
-        let p = ApfParams::default();
+        let p = paper();
         let goal = Vector3::new(-0.7, 0.4, 0.4);
         for (hand, min_clearance_m) in
             [(Vector3::new(-0.7, 0.0, 0.4), 0.15), (Vector3::new(-0.8, 0.0, 0.4), 0.18)]

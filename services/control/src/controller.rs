@@ -3,14 +3,14 @@
 //! stale or malformed) or the APF for the task's current goal, with the repulsion at the arm's
 //! closest point (see [`crate::whole_arm`]), limited in speed and acceleration *from the
 //! measured joint speeds*, so motion after FDCM, a restart or a reconnect always ramps up from
-//! where the arm really is. [`crate::run`] wires it to its services; the safety campaign runs
-//! it in lock-step.
+//! where the arm really is. The control stage (`stage/`) wires it to its services; the safety
+//! campaign runs it in lock-step.
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use glide_runtime::Fatal;
-use glide_runtime::config::WorkcellConfig;
-use glide_separation::ArmBody;
+use glide_separation::{ArmBody, ParamError};
+use glide_supervisor::SafetyParams;
+use serde::Deserialize;
 use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, limit_joint_speeds};
 use ipc_types::{RobotCommandKind, RobotState, SafetyMode, SafetyState, fdcm_reason};
 
@@ -22,24 +22,85 @@ use crate::whole_arm::{arm_step, closest_point};
 /// changes (resuming after FDCM, avoidance) are smooth ramps, never jumps.
 pub const JOINT_ACCEL_RAD_S2: f64 = 4.0;
 
-/// The APF parameters from the config.
-pub fn apf_params(config: &WorkcellConfig) -> Result<ApfParams, Fatal> {
-    let c = &config.control;
-    let p = ApfParams {
-        d_act_m: config.safety.d_act_m,
-        d_at_m: config.safety.d_at_m,
-        tau_per_m: c.tau_per_m,
-        k_pc1_m_s: c.k_pc1_m_s,
-        k_pc2_per_m: c.k_pc2_per_m,
-        theta_obs_rad: c.theta_obs_rad,
-        k_rep1_normal_m_s: c.k_rep1_normal_m_s,
-        k_rep1_tangent_m_s: c.k_rep1_tangent_m_s,
-        k_rep1_binormal_m_s: c.k_rep1_binormal_m_s,
-        k_rep2_m_s: c.k_rep2_m_s,
-        max_tcp_speed_m_s: c.max_tcp_speed_m_s,
-    };
-    p.validate().map_err(|e| Fatal::bad_input(format!("config file {}: [control]: {e}", config.source_path.display())))?;
-    Ok(p)
+/// `[control]` of the workcell config: the APF controller (paper §II-C) and its task.
+/// Deserialised and validated here, the crate that uses them; the workcell config composes
+/// them and checks what spans sections (the ages against the controller's cycle, a command's
+/// validity against `robot.command_deadline_s`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControlParams {
+    /// TCP speed limit, m/s (the paper's 0.2).
+    pub max_tcp_speed_m_s: f64,
+    /// `τ`, the attenuation of the repulsion's blend weight `e^{−τ d_RO}`, 1/m.
+    pub tau_per_m: f64,
+    /// `k_PC1`, the position controller's per-axis saturation speed, eq. (2), m/s.
+    pub k_pc1_m_s: f64,
+    /// `k_PC2`, the position controller's error scale, eq. (2), 1/m.
+    pub k_pc2_per_m: f64,
+    /// `θ_OBS`: below this angle the person is an obstacle of type 1, radians.
+    pub theta_obs_rad: f64,
+    /// `v_rep1` normal gain, m/s.
+    pub k_rep1_normal_m_s: f64,
+    /// `v_rep1` tangential gain, m/s.
+    pub k_rep1_tangent_m_s: f64,
+    /// `v_rep1` binormal gain, m/s.
+    pub k_rep1_binormal_m_s: f64,
+    /// `v_rep2` normal gain, m/s.
+    pub k_rep2_m_s: f64,
+    /// Gain holding the tool orientation, 1/s.
+    pub orientation_gain_per_s: f64,
+    /// A safety state older than this means freedrive, seconds.
+    pub max_safety_age_s: f64,
+    /// A command is valid for this long after it is published, seconds.
+    pub command_valid_s: f64,
+    /// A waypoint counts as reached within this distance, metres.
+    pub waypoint_tolerance_m: f64,
+    /// The task: TCP waypoints in the base frame, metres, visited in order and looped.
+    pub waypoints_base_m: Vec<[f64; 3]>,
+}
+
+/// Waypoints farther from the base than this are refused: the UR10's 1.3 m reach less a
+/// margin for the tool and for the wrist to keep its orientation, metres.
+pub const SAFE_REACH_M: f64 = 1.15;
+/// Waypoints closer to the base's axis than this are refused (the arm would fold onto
+/// itself), metres.
+pub const MIN_REACH_M: f64 = 0.3;
+
+impl ControlParams {
+    /// The section's rules, with the `[safety]` it runs with: the APF's
+    /// ([`ApfParams::validate`]: every gain finite and `> 0`, the TCP speed within the UR10's,
+    /// `θ_OBS` in (0, π)); the other durations and the tolerance `> 0`; at least two
+    /// waypoints, each finite, above the table and within the arm's safe reach.
+    pub fn validate(&self, safety: &SafetyParams) -> Result<(), ParamError> {
+        const S: &str = "control";
+        ApfParams::new(self, safety).validate()?;
+        for (field, value) in [
+            ("orientation_gain_per_s", self.orientation_gain_per_s),
+            ("max_safety_age_s", self.max_safety_age_s),
+            ("command_valid_s", self.command_valid_s),
+            ("waypoint_tolerance_m", self.waypoint_tolerance_m),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::new(S, field, value, "a finite number greater than 0"));
+            }
+        }
+        if self.waypoints_base_m.len() < 2 {
+            return Err(ParamError::new(S, "waypoints_base_m", self.waypoints_base_m.len(), "at least two waypoints"));
+        }
+        for (i, w) in self.waypoints_base_m.iter().enumerate() {
+            let field = format!("waypoints_base_m[{i}]");
+            let reach = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+            if !reach.is_finite() || !(MIN_REACH_M..=SAFE_REACH_M).contains(&reach) || w[2] < 0.0 {
+                return Err(ParamError::new(
+                    S,
+                    &field,
+                    format!("{w:?} ({reach:.3} m from the base)"),
+                    format!("a point above the table (z >= 0) between {MIN_REACH_M} and {SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)"),
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 /// Why the arm may not follow the APF this cycle, if it may not.
@@ -110,25 +171,34 @@ pub struct Controller {
 }
 
 impl Controller {
-    /// The controller of this workcell's config, at the start of its task.
-    pub fn from_config(config: &WorkcellConfig) -> Result<Self, Fatal> {
-        let params = apf_params(config)?;
-        let c = &config.control;
-        let waypoints = c.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
-        let task = Task::new(waypoints, c.waypoint_tolerance_m).map_err(|e| Fatal::bad_input(format!("config file {}: control.waypoints_base_m: {e}", config.source_path.display())))?;
+    /// The controller of `[control]` and `[safety]`, steering `body` at the controller's
+    /// `rate_hz`, at the start of its task.
+    pub fn new(control: &ControlParams, safety: &SafetyParams, body: ArmBody, rate_hz: f64) -> Result<Self, ParamError> {
+        control.validate(safety)?;
+        let params = ApfParams::new(control, safety);
+        if !(rate_hz.is_finite() && rate_hz > 0.0) {
+            return Err(ParamError::new("robot", "rate_hz", rate_hz, "a finite rate greater than 0, Hz"));
+        }
+        let waypoints = control.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
+        let task = Task::new(waypoints, control.waypoint_tolerance_m).map_err(|e| ParamError::new("control", "waypoints_base_m", format!("{:?}", control.waypoints_base_m), e))?;
         Ok(Self {
             params,
             // The arm's body: the TCP's kinematics (the point the robot reports) and the
             // capsules whose closest point the repulsion pushes.
-            body: config.arm_body(),
+            body,
             damping: Damping::default(),
-            orientation_gain_per_s: c.orientation_gain_per_s,
-            dt_s: 1.0 / config.robot.rate_hz,
-            max_safety_age_ns: (c.max_safety_age_s * 1e9) as u64,
-            max_robot_age_ns: (config.safety.max_robot_state_age_s * 1e9) as u64,
+            orientation_gain_per_s: control.orientation_gain_per_s,
+            dt_s: 1.0 / rate_hz,
+            max_safety_age_ns: (control.max_safety_age_s * 1e9) as u64,
+            max_robot_age_ns: (safety.max_robot_state_age_s * 1e9) as u64,
             task,
             hold_rotation: None,
         })
+    }
+
+    /// The APF's parameters in force.
+    pub fn apf_params(&self) -> &ApfParams {
+        &self.params
     }
 
     /// The task and its progress.

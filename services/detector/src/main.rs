@@ -67,6 +67,9 @@ fn run(args: Args) -> Result<(), Fatal> {
     match args.command {
         None | Some(Command::Run) => {
             let config = args.common.load(None)?;
+            if args.common.check_config {
+                return args.common.check("glide-detector", &config, |c| glide_detector::run::observer(c).map(drop));
+            }
             let mut journal = args.common.open_journal("detector")?;
             journal.event("stage_started", &[]);
             let s = glide_detector::run::run(&config, args.frames)?;

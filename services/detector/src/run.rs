@@ -29,19 +29,18 @@ pub struct DetectorSummary {
     pub rejected: u64,
 }
 
-/// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
-pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorSummary, Fatal> {
+/// The hand observer of this config: the intrinsics and the extrinsics loaded, the detector
+/// built. What the stage loads before it starts (and what `--check-config` checks).
+pub fn observer(config: &WorkcellConfig) -> Result<HandObserver, Fatal> {
     let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)
         .map_err(Fatal::bad_input)?;
     let extrinsics = Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
-    let mut observer = HandObserver::new(
-        config.markers.dictionary,
-        &config.markers.hand,
-        &config.detector,
-        &intrinsics,
-        extrinsics.camera_in_base(),
-    )
-    .map_err(Fatal::runtime)?;
+    HandObserver::new(config.markers.dictionary, &config.markers.hand, &config.detector, &intrinsics, extrinsics.camera_in_base()).map_err(Fatal::runtime)
+}
+
+/// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
+pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorSummary, Fatal> {
+    let mut observer = observer(config)?;
 
     let mut stage = Stage::start(StageId::Detector, &config.instance, config.stages.detector.timing())?;
     let names = stage.names().clone();

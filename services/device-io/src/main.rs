@@ -26,7 +26,14 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), Fatal> {
-    let config = args.common.load(None)?;
+    let mut config = args.common.load(None)?;
+    if args.common.check_config {
+        // The port it would open: the simulator's link when given.
+        if let Some(port) = &args.wearable_port {
+            config.wearable.port = port.clone();
+        }
+        return args.common.check("glide-device-io", &config, |c| c.check_wearable_port().map_err(Fatal::from));
+    }
     let mut journal = args.common.open_journal("device-io")?;
     let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port };
     let s = glide_device_io::run::run(&config, &endpoints, &mut journal)?;

@@ -254,6 +254,19 @@ pub struct SimSourceConfig {
     pub seed: u64,
 }
 
+impl SimSourceConfig {
+    /// The scenario file: `<scenarios_dir>/<scenario>.toml` for a name, or `scenario` itself
+    /// when it is a path (ends in `.toml` or has a folder).
+    pub fn scenario_path(&self) -> PathBuf {
+        let as_path = Path::new(&self.scenario);
+        if as_path.extension().is_some_and(|e| e == "toml") || as_path.components().count() > 1 {
+            as_path.to_owned()
+        } else {
+            self.scenarios_dir.join(format!("{}.toml", self.scenario))
+        }
+    }
+}
+
 /// `[markers]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -315,13 +328,6 @@ pub enum CornerRefinement {
     None,
 }
 
-/// The UR10's tool speed limit, m/s (common drivers' figure).
-pub const UR10_MAX_TCP_SPEED_M_S: f64 = 3.0;
-/// Furthest a waypoint may be from the base, metres: the 1.3 m reach less a margin for the
-/// tool and for the wrist to keep its orientation.
-pub const UR10_SAFE_REACH_M: f64 = 1.15;
-/// Nearest a waypoint may be to the base axis region, metres (inside it the arm folds on itself).
-pub const UR10_MIN_REACH_M: f64 = 0.3;
 /// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
 /// a unit mistake (mm for m) rather than a tool.
 pub const MAX_TOOL_LENGTH_M: f64 = 0.6;
@@ -617,72 +623,6 @@ pub enum LinkLossPolicy {
     Report,
 }
 
-/// `[safety]`: the paper's thresholds (§II-C, §IV).
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SafetyConfig {
-    /// `d_ACT`: FDCM at or below this hand distance, metres.
-    pub d_act_m: f64,
-    /// `d_AT`: avoidance (and one motor) at or below this, metres.
-    pub d_at_m: f64,
-    /// `d_DCT`: FDCM entered for a close hand ends only above this, metres.
-    pub d_dct_m: f64,
-    /// A hand observation older than this (from its frame's capture) means Mode 4, seconds.
-    pub max_hand_age_s: f64,
-    /// A robot state older than this means FDCM, seconds.
-    pub max_robot_state_age_s: f64,
-    /// A hand observation less confident than this counts as not seen.
-    pub min_confidence: f64,
-}
-
-/// `[orientation]`: the wearable's marker-orientation controller.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct OrientationConfig {
-    /// Target inclination about the camera x axis, radians (20°).
-    pub target_x_rad: f64,
-    /// Target inclination about the camera y axis, radians (40°).
-    pub target_y_rad: f64,
-    /// Hysteresis band: no correction while within it, radians (±5°).
-    pub band_rad: f64,
-    /// A correction stops within this of the target, radians.
-    pub settle_rad: f64,
-}
-
-/// `[control]`: the APF controller (paper §II-C) and its task.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ControlConfig {
-    /// TCP speed limit, m/s (the paper's 0.2).
-    pub max_tcp_speed_m_s: f64,
-    /// `τ`, the space-null attenuation constant, 1/m.
-    pub tau_per_m: f64,
-    /// `k_PC1`, m/s.
-    pub k_pc1_m_s: f64,
-    /// `k_PC2`, 1/m.
-    pub k_pc2_per_m: f64,
-    /// `θ_OBS`: obstacle type 1 below this angle, radians.
-    pub theta_obs_rad: f64,
-    /// `v_rep1` normal gain, m/s.
-    pub k_rep1_normal_m_s: f64,
-    /// `v_rep1` tangential gain, m/s.
-    pub k_rep1_tangent_m_s: f64,
-    /// `v_rep1` binormal gain, m/s.
-    pub k_rep1_binormal_m_s: f64,
-    /// `v_rep2` normal gain, m/s.
-    pub k_rep2_m_s: f64,
-    /// Gain holding the tool orientation, 1/s.
-    pub orientation_gain_per_s: f64,
-    /// A safety state older than this means FDCM, seconds.
-    pub max_safety_age_s: f64,
-    /// A command is valid for this long after it is published, seconds.
-    pub command_valid_s: f64,
-    /// A waypoint counts as reached within this distance, metres.
-    pub waypoint_tolerance_m: f64,
-    /// The task: TCP waypoints in the base frame, metres, visited in order and looped.
-    pub waypoints_base_m: Vec<[f64; 3]>,
-}
-
 /// The whole workcell file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -706,12 +646,13 @@ pub struct WorkcellConfig {
     pub robot: RobotConfig,
     /// `[wearable]`.
     pub wearable: WearableConfig,
-    /// `[safety]`.
-    pub safety: SafetyConfig,
-    /// `[orientation]`.
-    pub orientation: OrientationConfig,
-    /// `[control]`.
-    pub control: ControlConfig,
+    /// `[safety]`: the paper's thresholds and the trust limits (owned by `glide-supervisor`).
+    pub safety: glide_supervisor::SafetyParams,
+    /// `[orientation]`: the wearable's marker-orientation controller (owned by
+    /// `glide-supervisor`).
+    pub orientation: glide_supervisor::OrientationParams,
+    /// `[control]`: the APF controller and its task (owned by `glide-control`).
+    pub control: glide_control::ControlParams,
     /// `[separation]`: the bodies and speed and separation monitoring (owned by
     /// `glide-separation`).
     pub separation: glide_separation::SeparationParams,
@@ -1003,65 +944,18 @@ impl WorkcellConfig {
         // The device sends its state every 20 ms and its hello every second.
         self.check_range("wearable.link_timeout_s", w.link_timeout_s, 0.05, 2.0, "a few of the device's 20 ms state messages")?;
 
+        // Each section by its owner's rules, then what spans sections.
+        let owned = |e: glide_separation::ParamError| ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected };
         let s = &self.safety;
-        for (field, v) in [("safety.d_act_m", s.d_act_m), ("safety.d_at_m", s.d_at_m), ("safety.d_dct_m", s.d_dct_m)] {
-            self.check_positive(field, v)?;
-        }
+        s.validate().map_err(owned)?;
         self.check_range("safety.max_hand_age_s", s.max_hand_age_s, 1.0 / self.camera.fps_hz, 0.5, "one camera frame")?;
         self.check_range("safety.max_robot_state_age_s", s.max_robot_state_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
-        if s.d_act_m >= s.d_at_m {
-            return Err(self.invalid("safety.d_act_m", s.d_act_m, &format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m)));
-        }
-        if s.d_dct_m <= s.d_act_m {
-            return Err(self.invalid("safety.d_dct_m", s.d_dct_m, &format!("more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis", s.d_act_m)));
-        }
-        if !(0.0..1.0).contains(&s.min_confidence) {
-            return Err(self.invalid("safety.min_confidence", s.min_confidence, "0 to below 1"));
-        }
-
-        let o = &self.orientation;
-        self.check_finite("orientation.target_x_rad", &[o.target_x_rad, o.target_y_rad])?;
-        self.check_positive("orientation.band_rad", o.band_rad)?;
-        self.check_positive("orientation.settle_rad", o.settle_rad)?;
-        if o.settle_rad >= o.band_rad {
-            return Err(self.invalid("orientation.settle_rad", o.settle_rad, &format!("less than orientation.band_rad ({})", o.band_rad)));
-        }
-
+        self.orientation.validate().map_err(owned)?;
         let c = &self.control;
-        if !(c.max_tcp_speed_m_s.is_finite() && c.max_tcp_speed_m_s > 0.0 && c.max_tcp_speed_m_s <= UR10_MAX_TCP_SPEED_M_S) {
-            return Err(self.invalid("control.max_tcp_speed_m_s", c.max_tcp_speed_m_s, &format!("more than 0 and at most the UR10's {UR10_MAX_TCP_SPEED_M_S} m/s")));
-        }
-        for (field, v) in [
-            ("control.tau_per_m", c.tau_per_m),
-            ("control.k_pc1_m_s", c.k_pc1_m_s),
-            ("control.k_pc2_per_m", c.k_pc2_per_m),
-            ("control.k_rep1_normal_m_s", c.k_rep1_normal_m_s),
-            ("control.k_rep1_tangent_m_s", c.k_rep1_tangent_m_s),
-            ("control.k_rep1_binormal_m_s", c.k_rep1_binormal_m_s),
-            ("control.k_rep2_m_s", c.k_rep2_m_s),
-            ("control.orientation_gain_per_s", c.orientation_gain_per_s),
-            ("control.command_valid_s", c.command_valid_s),
-            ("control.waypoint_tolerance_m", c.waypoint_tolerance_m),
-        ] {
-            self.check_positive(field, v)?;
-        }
+        c.validate(s).map_err(owned)?;
         self.check_range("control.max_safety_age_s", c.max_safety_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
-        if !(c.theta_obs_rad > 0.0 && c.theta_obs_rad < std::f64::consts::PI) {
-            return Err(self.invalid("control.theta_obs_rad", c.theta_obs_rad, "between 0 and pi"));
-        }
         if c.command_valid_s > r.command_deadline_s {
             return Err(self.invalid("control.command_valid_s", c.command_valid_s, &format!("at most robot.command_deadline_s ({})", r.command_deadline_s)));
-        }
-        if c.waypoints_base_m.len() < 2 {
-            return Err(self.invalid("control.waypoints_base_m", c.waypoints_base_m.len(), "at least two waypoints"));
-        }
-        for (i, w) in c.waypoints_base_m.iter().enumerate() {
-            let field = format!("control.waypoints_base_m[{i}]");
-            self.check_finite(&field, w)?;
-            let reach = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
-            if reach > UR10_SAFE_REACH_M || reach < UR10_MIN_REACH_M || w[2] < 0.0 {
-                return Err(self.invalid(&field, format!("{w:?} ({reach:.3} m from the base)"), &format!("a point above the table (z >= 0) between {UR10_MIN_REACH_M} and {UR10_SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)")));
-            }
         }
         self.validate_separation()
     }
@@ -1071,6 +965,21 @@ impl WorkcellConfig {
     pub fn arm_body(&self) -> glide_separation::ArmBody {
         let arm = self.robot.model.kinematics().with_tcp_offset(&self.robot.tcp_offset);
         glide_separation::ArmBody::new(arm, self.robot.model.link_offsets(), self.separation.arm)
+    }
+
+    /// The separation monitor's model of this workcell: the arm's body, the person's, speed
+    /// and separation monitoring, `d_ACT`, the camera's frame period, the controller's cycle
+    /// and the robot program's stop deceleration.
+    pub fn monitor_model(&self) -> glide_separation::MonitorModel {
+        glide_separation::MonitorModel {
+            arm: self.arm_body(),
+            person: self.separation.person,
+            ssm: self.separation.ssm,
+            d_act_m: self.safety.d_act_m,
+            frame_period_s: 1.0 / self.camera.fps_hz,
+            cycle_s: 1.0 / self.robot.rate_hz,
+            stop_decel_rad_s2: glide_rtde::program::STOP_DECEL_RAD_S2,
+        }
     }
 
     /// `[separation]` by its own rules, then what spans sections: `d_ACT` must cover the
@@ -1118,6 +1027,48 @@ impl WorkcellConfig {
     }
 
     /// The largest frame the camera may publish, bytes (sizes the shared-memory pool).
+    /// Every file the config names and the pipeline will open, checked before anything
+    /// starts: the intrinsics, the extrinsics, the scenario (`source = "sim"`), the video or
+    /// image folder (`source = "file"`); the wearable's port is
+    /// [`WorkcellConfig::check_wearable_port`]. Each missing one is named with its field.
+    pub fn check_files(&self) -> Result<(), ConfigError> {
+        let missing = |field: &str, path: &Path, what: &str| -> Result<(), ConfigError> {
+            if path.exists() { Ok(()) } else { Err(self.invalid(field, format!("'{}'", path.display()), &format!("{what} that exists (it does not)"))) }
+        };
+        missing("camera.intrinsics_file", &self.camera.intrinsics_file, "an intrinsics file")?;
+        missing("calibration.extrinsics_file", &self.calibration.extrinsics_file, "an extrinsics file")?;
+        match self.camera.source {
+            SourceKind::Sim => {
+                if let Some(sim) = &self.camera.sim {
+                    let path = sim.scenario_path();
+                    if !path.is_file() {
+                        return Err(self.invalid(
+                            "camera.sim.scenario",
+                            format!("'{}' ({})", sim.scenario, path.display()),
+                            &format!("a scenario name in {} or a scenario file (that file does not exist)", sim.scenarios_dir.display()),
+                        ));
+                    }
+                }
+            }
+            SourceKind::File => {
+                if let Some(file) = &self.camera.file {
+                    missing("camera.file.path", &file.path, "a video file or image folder")?;
+                }
+            }
+            SourceKind::Device => {}
+        }
+        Ok(())
+    }
+
+    /// The serial port of a real wearable (`wearable.driver = "serial"`), which only device-io
+    /// opens, checked before anything starts.
+    pub fn check_wearable_port(&self) -> Result<(), ConfigError> {
+        if self.wearable.driver == WearableDriverKind::Serial && !Path::new(&self.wearable.port).exists() {
+            return Err(self.invalid("wearable.port", format!("'{}'", self.wearable.port), "a serial port that exists (it does not: is the wearable paired and bound, e.g. rfcomm bind?)"));
+        }
+        Ok(())
+    }
+
     pub fn max_frame_bytes(&self) -> usize {
         self.camera.width_px as usize
             * self.camera.height_px as usize
@@ -1237,5 +1188,37 @@ mod tests {
                 other => panic!("{extra}: expected an invalid {field}, got {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn a_scenario_is_a_name_in_the_folder_or_a_path_and_every_named_file_must_exist() {
+        let mut sim = SimSourceConfig { scenario: "collaborative-task".into(), scenarios_dir: PathBuf::from("/x/scenarios"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
+        assert_eq!(sim.scenario_path(), PathBuf::from("/x/scenarios/collaborative-task.toml"));
+        sim.scenario = "mine.toml".into();
+        assert_eq!(sim.scenario_path(), PathBuf::from("mine.toml"));
+        sim.scenario = "/tmp/a/b".into();
+        assert_eq!(sim.scenario_path(), PathBuf::from("/tmp/a/b"));
+
+        let mut shipped = match WorkcellConfig::load(&WorkcellConfig::shipped_path()) {
+            Ok(c) => c,
+            Err(e) => panic!("{e}"),
+        };
+        assert!(shipped.check_files().is_ok(), "{:?}", shipped.check_files());
+        // The shipped file's Bluetooth port is on the workcell only; start.sh --sim replaces it
+        // with the simulator's pty, as this does with a path that exists.
+        let message = shipped.check_wearable_port().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(Path::new(&shipped.wearable.port).exists() || message.contains("wearable.port"), "{message}");
+        shipped.wearable.port = "/dev/null".into();
+        assert!(shipped.check_wearable_port().is_ok());
+        let mut nosuch = shipped.clone();
+        if let Err(e) = nosuch.apply_overrides(None, Some("nosuch")) {
+            panic!("{e}");
+        }
+        let message = nosuch.check_files().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(message.contains("camera.sim.scenario") && message.contains("nosuch.toml") && message.contains("does not exist"), "{message}");
+        let mut no_intrinsics = shipped;
+        no_intrinsics.camera.intrinsics_file = PathBuf::from("/nonexistent/intrinsics.yaml");
+        let message = no_intrinsics.check_files().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(message.contains("camera.intrinsics_file") && message.contains("/nonexistent/intrinsics.yaml"), "{message}");
     }
 }

@@ -87,6 +87,11 @@ pub struct CommonArgs {
     /// Append the stage's safety-relevant events to this JSON-lines journal.
     #[arg(long)]
     pub journal: Option<std::path::PathBuf>,
+    /// Check the config this stage would run with (the file, every file it names, and what
+    /// the stage loads before it starts), say so and exit: 0 when it would start, 2 when not.
+    /// Nothing is opened in shared memory and no hardware is touched.
+    #[arg(long)]
+    pub check_config: bool,
 }
 
 impl CommonArgs {
@@ -95,6 +100,15 @@ impl CommonArgs {
         let mut config = WorkcellConfig::load(&self.config)?;
         config.apply_overrides(self.instance.as_deref(), scenario)?;
         Ok(config)
+    }
+
+    /// For `--check-config`: every file `config` names, then `stage_check` (what the stage
+    /// loads before it starts, e.g. the camera's scenario); prints what passed.
+    pub fn check(&self, program: &str, config: &WorkcellConfig, stage_check: impl FnOnce(&WorkcellConfig) -> Result<(), Fatal>) -> Result<(), Fatal> {
+        config.check_files()?;
+        stage_check(config)?;
+        println!("{program}: config {} checked: it would start", config.source_path.display());
+        Ok(())
     }
 
     /// Opens `--journal` for `stage` (a journal that records nothing without it).

@@ -5,10 +5,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
-use iceoryx2::node::NodeWaitFailure;
+use iceoryx2::identifiers::UniqueNodeId;
+use iceoryx2::node::{NodeView, NodeWaitFailure};
 use iceoryx2::port::listener::Listener;
-use iceoryx2::port::notifier::Notifier;
-use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::notifier::{Notifier, NotifierCreateError};
+use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{FrameHeader, Heartbeat, ServiceNames, Stamp, StageId, monotonic_now_ns};
@@ -22,9 +23,11 @@ pub type Ipc = ipc::Service;
 /// Subscribers a data service admits: its consumer, the tools (latency-probe, calibration,
 /// tests) and room for a restarting consumer whose dead port is not yet cleaned up.
 pub const MAX_SUBSCRIBERS: usize = 8;
-/// Publishers a data service admits: its producer and a restarted producer overlapping the
-/// clean-up of the dead one.
-pub const MAX_PUBLISHERS: usize = 2;
+/// Publishers a data service admits: its one producer. No other process (of any user that can
+/// open the shared memory) can publish robot commands beside control or an override beside the
+/// watchdog; a restarted producer first cleans up its dead predecessor's port
+/// ([`create_sole_publisher`]).
+pub const MAX_PUBLISHERS: usize = 1;
 /// Nodes a service admits.
 pub const MAX_NODES: usize = 16;
 /// Samples a subscriber queues; older ones are overwritten, so a slow consumer always gets
@@ -48,6 +51,14 @@ pub enum StageError {
     /// An injected fault (`GLIDE_FAULT_<STAGE>` exit-while) made the stage exit at start.
     #[error("injected fault: exiting at start while {0} exists")]
     InjectedExit(std::path::PathBuf),
+    /// The service already has its one publisher, in another live process.
+    #[error("{service} is already published by {owners}: only its owner may publish it; stop that process first")]
+    AlreadyPublished {
+        /// The service.
+        service: String,
+        /// Who publishes it (pid and node name).
+        owners: String,
+    },
     /// iceoryx2 refused an operation; `what` says which.
     #[error("{what}: {detail}")]
     Ipc {
@@ -134,6 +145,8 @@ impl Stage {
                 .create::<Ipc>(),
             "create node for stage {id}"
         )?;
+        // A killed predecessor's ports would hold the single publisher and notifier slots.
+        let _ = node.try_cleanup_dead_nodes();
         // Installs iceoryx2's SIGINT/SIGTERM handler now instead of at the first wait.
         let stop = AtomicBool::new(matches!(
             node.wait(Duration::ZERO),
@@ -149,16 +162,23 @@ impl Stage {
         }
 
         let heartbeat_service = open_heartbeat_service(&node, &names, id, timing)?;
-        let heartbeat = ipc!(
-            heartbeat_service.notifier_builder().create(),
-            "create heartbeat notifier of {id}"
-        )?;
+        let heartbeat = match heartbeat_service.notifier_builder().create() {
+            Ok(n) => n,
+            Err(NotifierCreateError::ExceedsMaxSupportedNotifiers) => {
+                // Its one notifier belongs to a live stage of the same instance (a dead one's
+                // was cleaned up at start): name it.
+                let mut owners = Vec::new();
+                heartbeat_service.dynamic_config().list_notifiers(|details| {
+                    owners.push(details.node_id);
+                    CallbackProgression::Continue
+                });
+                return Err(StageError::AlreadyPublished { service: names.heartbeat(id), owners: describe_nodes(&owners) });
+            }
+            Err(e) => return Err(StageError::Ipc { what: format!("create heartbeat notifier of {id}"), detail: format!("{e:?}") }),
+        };
         let health_name = names.health(id);
         let health_service = open_pubsub::<Heartbeat>(&node, &health_name)?;
-        let health = ipc!(
-            health_service.publisher_builder().create(),
-            "create publisher on {health_name}"
-        )?;
+        let health = create_sole_publisher(&node, &health_name, || publisher_nodes(&health_service), || health_service.publisher_builder().create())?;
         Ok(Self {
             id,
             names,
@@ -295,7 +315,7 @@ impl Stage {
         name: &str,
     ) -> Result<Publisher<Ipc, T, ()>, StageError> {
         let service = open_pubsub::<T>(&self.node, name)?;
-        ipc!(service.publisher_builder().create(), "create publisher on {name}")
+        create_sole_publisher(&self.node, name, || publisher_nodes(&service), || service.publisher_builder().create())
     }
 
     /// Opens (or creates) the publish–subscribe service `name` and creates a subscriber on it.
@@ -354,6 +374,56 @@ pub fn take_newest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscribe
 /// `IOX2_LOG_LEVEL` still turns its logs back on.
 pub fn quiet_iceoryx2_logs() {
     set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// The nodes that hold a publisher of `service`.
+pub fn publisher_nodes<P: IceoryxSend + std::fmt::Debug + ?Sized, H: std::fmt::Debug + ZeroCopySend>(
+    service: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, P, H>,
+) -> Vec<UniqueNodeId> {
+    let mut nodes = Vec::new();
+    service.dynamic_config().list_publishers(|details| {
+        nodes.push(details.node_id);
+        CallbackProgression::Continue
+    });
+    nodes
+}
+
+/// Creates the one publisher a service admits ([`MAX_PUBLISHERS`]). When the slot is taken,
+/// dead nodes are cleaned up first (a restarted stage whose predecessor was killed) and the
+/// creation is tried again; a publisher of a live process is named in the error.
+pub fn create_sole_publisher<P>(
+    node: &Node<Ipc>,
+    name: &str,
+    owners: impl Fn() -> Vec<UniqueNodeId>,
+    create: impl Fn() -> Result<P, PublisherCreateError>,
+) -> Result<P, StageError> {
+    match create() {
+        Ok(p) => return Ok(p),
+        Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {}
+        Err(e) => return Err(StageError::Ipc { what: format!("create publisher on {name}"), detail: format!("{e:?}") }),
+    }
+    let _ = node.try_cleanup_dead_nodes();
+    match create() {
+        Ok(p) => Ok(p),
+        Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => Err(StageError::AlreadyPublished { service: name.to_owned(), owners: describe_nodes(&owners()) }),
+        Err(e) => Err(StageError::Ipc { what: format!("create publisher on {name}"), detail: format!("{e:?}") }),
+    }
+}
+
+/// "pid 123 (node glide-control@x)" for each node, from the node list.
+fn describe_nodes(ids: &[UniqueNodeId]) -> String {
+    let mut names = Vec::new();
+    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+        if let NodeState::Alive(view) = &state
+            && ids.iter().any(|id| id.value() == view.id().value())
+        {
+            let pid = view.id().pid::<Ipc>().map(|p| p.value().to_string()).unwrap_or_else(|_| "?".into());
+            let node_name = view.details().as_ref().map(|d| d.name().to_string()).unwrap_or_else(|| "unnamed".into());
+            names.push(format!("pid {pid} (node {node_name})"));
+        }
+        CallbackProgression::Continue
+    });
+    if names.is_empty() { "another process".to_owned() } else { names.join(", ") }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, StageError> {

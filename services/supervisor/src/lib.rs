@@ -1,20 +1,20 @@
-//! The safety supervisor stage. Its logic is plain Rust without IPC; [`run`] wires it to its
-//! services:
+//! The safety supervisor's logic: plain Rust, no IPC and no stage runtime (the stage that wires
+//! it to its services is `stage/`, the `glide-supervisor` binary):
 //!
-//! - [`modes`]: the paper's four safety modes from the TCP–hand distance `d_RO`, FDCM with the
-//!   `d_DCT` hysteresis and its reasons, the trust checks on every input (staleness, NaN,
-//!   unknown enum values, time going backwards), and the vibration motors per mode;
+//! - [`modes`]: the paper's four safety modes on the whole-body separation, FDCM with its
+//!   hysteresis and deliberate release and its reasons, the trust checks on every input
+//!   (staleness, NaN, unknown enum values, time going backwards), the vibration motors per
+//!   mode, and the published safety state of a verdict; `[safety]` of the workcell config
+//!   ([`SafetyParams`]);
 //! - [`orientation`]: the hysteresis controller that turns the wearable's two servos so the
-//!   marker stays near 40° about the camera y axis and 20° about its x axis.
+//!   marker stays near 40° about the camera y axis and 20° about its x axis; `[orientation]`
+//!   ([`OrientationParams`]).
 //!
 //! Units are SI (metres, radians, seconds; times are `CLOCK_MONOTONIC` nanoseconds passed in
 //! by the caller), and spatial names carry their frame (`_base`: the UR10's base frame).
 
 pub mod modes;
 pub mod orientation;
-pub mod run;
 
-pub use modes::{Inputs, ModeMachine, SafetyParamError, SafetyParams, Verdict, motors_for_mode};
-pub use orientation::{
-    OrientationParamError, OrientationParams, SERVO_CENTRE_RAD, ServoController, measured_servo_angles, model_inclinations,
-};
+pub use modes::{Inputs, ModeMachine, SafetyParams, Verdict, motors_for_mode};
+pub use orientation::{OrientationParams, SERVO_CENTRE_RAD, SERVO_RANGE_RAD, ServoController, measured_servo_angles, model_inclinations};

@@ -38,21 +38,26 @@
 //!   counts as stale.
 
 use glide_separation::wearable::centred_marker_rotation_cam;
-use glide_separation::{Assessment, HandSample, MonitorModel, SeparationMonitor};
+use glide_separation::{Assessment, HandSample, MonitorModel, ParamError, SeparationMonitor};
+use serde::Deserialize;
 use glide_ur10::JOINT_LIMIT_RAD;
-use ipc_types::{HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, WearableState, fdcm_reason};
+use ipc_types::{HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, SafetyState, Stamp, WearableState, fdcm_reason};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
-/// Thresholds and trust limits of the mode machine.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// `[safety]` of the workcell config: the thresholds and trust limits of the mode machine.
+/// Deserialised and validated here, the crate that uses them; the workcell config composes
+/// them and checks what spans sections (the ages against the camera's frame and the
+/// controller's cycle, `d_ACT` against the protective distance of a still hand).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct SafetyParams {
-    /// `d_ACT`: at or below this TCP–hand distance FDCM starts (paper: 0.10 m), metres.
+    /// `d_ACT`: at or below this separation FDCM starts (paper: 0.10 m), metres.
     pub d_act_m: f64,
-    /// `d_AT`: at or below this distance the avoidance controller and one motor run (paper:
+    /// `d_AT`: at or below this separation the avoidance controller and one motor run (paper:
     /// 0.30 m), metres.
     pub d_at_m: f64,
-    /// `d_DCT`: FDCM entered for a close hand ends only beyond this distance (design: 0.15 m),
-    /// metres.
+    /// `d_DCT`: FDCM entered for a close hand ends only beyond this separation (design:
+    /// 0.15 m), metres.
     pub d_dct_m: f64,
     /// Oldest hand observation to act on, measured from its frame's capture time, seconds.
     pub max_hand_age_s: f64,
@@ -62,107 +67,31 @@ pub struct SafetyParams {
     pub min_confidence: f64,
 }
 
-impl Default for SafetyParams {
-    /// The paper's collaborative-task thresholds and the design's hysteresis; ages for a 30 Hz
-    /// camera (a few frames) and a 125 Hz robot (a few cycles).
-    fn default() -> Self {
-        Self {
-            d_act_m: 0.10,
-            d_at_m: 0.30,
-            d_dct_m: 0.15,
-            max_hand_age_s: 0.2,
-            max_robot_state_age_s: 0.05,
-            min_confidence: 0.1,
-        }
-    }
-}
-
-/// A [`SafetyParams`] field that breaks its rule.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum SafetyParamError {
-    /// The field is NaN or infinite.
-    #[error("safety parameter {field} = {value} must be a finite number")]
-    NotFinite {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// The field must be strictly positive.
-    #[error("safety parameter {field} = {value} must be greater than 0")]
-    NotPositive {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// The field must be strictly greater than another one.
-    #[error("safety parameter {field} = {value} must be greater than {other} = {other_value}")]
-    NotGreaterThan {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-        /// The field it must exceed.
-        other: &'static str,
-        /// That field's value.
-        other_value: f64,
-    },
-    /// `min_confidence` outside [0, 1): 1 or more would reject every observation.
-    #[error("safety parameter min_confidence = {value} must be in [0, 1)")]
-    ConfidenceOutOfRange {
-        /// Its value.
-        value: f64,
-    },
-}
-
 impl SafetyParams {
-    /// Checks the rules: `0 < d_act_m < d_dct_m`, `d_act_m < d_at_m`, both ages finite and
-    /// `> 0`, `min_confidence` in [0, 1), every field finite.
-    pub fn validate(&self) -> Result<(), SafetyParamError> {
-        let fields = [
+    /// The section's own rules: every field finite; `d_ACT`, both ages `> 0`;
+    /// `d_ACT < d_AT`; `d_ACT < d_DCT` (the hysteresis band); `min_confidence` in [0, 1).
+    pub fn validate(&self) -> Result<(), ParamError> {
+        const S: &str = "safety";
+        for (field, value) in [
             ("d_act_m", self.d_act_m),
             ("d_at_m", self.d_at_m),
             ("d_dct_m", self.d_dct_m),
             ("max_hand_age_s", self.max_hand_age_s),
             ("max_robot_state_age_s", self.max_robot_state_age_s),
-            ("min_confidence", self.min_confidence),
-        ];
-        for (field, value) in fields {
-            if !value.is_finite() {
-                return Err(SafetyParamError::NotFinite { field, value });
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::new(S, field, value, "a finite number greater than 0"));
             }
         }
-        for (field, value) in [
-            ("d_act_m", self.d_act_m),
-            ("max_hand_age_s", self.max_hand_age_s),
-            ("max_robot_state_age_s", self.max_robot_state_age_s),
-        ] {
-            if value <= 0.0 {
-                return Err(SafetyParamError::NotPositive { field, value });
-            }
+        if self.d_act_m >= self.d_at_m {
+            return Err(ParamError::new(S, "d_act_m", self.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", self.d_at_m)));
         }
         // Without d_DCT > d_ACT there is no hysteresis band and FDCM would chatter at d_ACT.
         if self.d_dct_m <= self.d_act_m {
-            return Err(SafetyParamError::NotGreaterThan {
-                field: "d_dct_m",
-                value: self.d_dct_m,
-                other: "d_act_m",
-                other_value: self.d_act_m,
-            });
-        }
-        if self.d_at_m <= self.d_act_m {
-            return Err(SafetyParamError::NotGreaterThan {
-                field: "d_at_m",
-                value: self.d_at_m,
-                other: "d_act_m",
-                other_value: self.d_act_m,
-            });
+            return Err(ParamError::new(S, "d_dct_m", self.d_dct_m, format!("more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis", self.d_act_m)));
         }
         if !(0.0..1.0).contains(&self.min_confidence) {
-            return Err(SafetyParamError::ConfidenceOutOfRange {
-                value: self.min_confidence,
-            });
+            return Err(ParamError::new(S, "min_confidence", self.min_confidence, "0 to below 1 (1 would reject every observation)"));
         }
         Ok(())
     }
@@ -208,6 +137,38 @@ pub struct Verdict {
     pub release_pending: bool,
     /// Vibration motors (left, right): both while in FDCM, else [`motors_for_mode`].
     pub motors_on: [bool; 2],
+}
+
+impl Verdict {
+    /// The safety state published for this verdict (the separation's fields only while
+    /// known), stamped `stamp`.
+    pub fn safety_state(&self, stamp: Stamp) -> SafetyState {
+        let mut state = SafetyState {
+            stamp,
+            mode: self.mode as u8,
+            fdcm: u8::from(self.fdcm),
+            fdcm_reason: self.fdcm_reason,
+            fdcm_since_ns: self.fdcm_since_ns,
+            hand_in_base_m: self.hand_in_base_m.unwrap_or_default(),
+            tcp_in_base_m: self.tcp_in_base_m.unwrap_or_default(),
+            speed_scale: 1.0,
+            ..SafetyState::default()
+        };
+        if let Some(a) = self.assessment {
+            state.separation_known = 1;
+            state.d_ro_m = a.separation.separation_m;
+            state.arm_link = a.separation.arm_link as u8;
+            state.person_part = a.separation.person_part as u8;
+            state.arm_point_base_m = a.separation.arm_point_base_m.into();
+            state.person_point_base_m = a.separation.person_point_base_m.into();
+            state.protective_distance_m = a.terms.s_p_m;
+            state.fdcm_threshold_m = a.fdcm_threshold_m;
+            state.speed_scale = a.speed_scale;
+            state.hand_velocity_base_m_s = a.hand_velocity_base_m_s.into();
+            state.reaction_time_s = a.terms.t_r_s;
+        }
+        state
+    }
 }
 
 /// The vibration motors (left, right) each mode drives (paper §III): none when free, one (the
@@ -327,7 +288,7 @@ impl ModeMachine {
     /// A machine in its start state (no FDCM episode yet, hysteresis released), measuring the
     /// separation with `model`; `hand_offset_marker_m` is the tracked hand point in the marker
     /// frame. Its first update without inputs is FDCM like any other.
-    pub fn new(params: SafetyParams, model: MonitorModel, hand_offset_marker_m: [f64; 3]) -> Result<Self, SafetyParamError> {
+    pub fn new(params: SafetyParams, model: MonitorModel, hand_offset_marker_m: [f64; 3]) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Self {
             params,
@@ -599,751 +560,5 @@ impl ModeMachine {
             Some(angles) => (Some(angles), 0),
             None => unknown,
         }
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use ipc_types::Stamp;
-    use ipc_types::fdcm_reason::*;
-
-    const T0: u64 = 10_000_000_000; // 10 s of monotonic time
-    const MS: u64 = 1_000_000;
-
-    /// The shipped config's parameters and models, with the dwell of the deliberate release
-    /// set to 0 (the tests below step a few ms at a time; the dwell has its own test).
-    fn shipped() -> (SafetyParams, MonitorModel, [f64; 6]) {
-        let (safety, mut model, q) = shipped_as_is();
-        model.ssm.release_dwell_s = 0.0;
-        (safety, model, q)
-    }
-
-    /// The shipped config's parameters and models as they are.
-    fn shipped_as_is() -> (SafetyParams, MonitorModel, [f64; 6]) {
-        let config = match glide_runtime::config::WorkcellConfig::load(&glide_runtime::config::WorkcellConfig::shipped_path()) {
-            Ok(c) => c,
-            Err(e) => panic!("{e}"),
-        };
-        let (safety, model, _) = match crate::run::params(&config) {
-            Ok(p) => p,
-            Err(e) => panic!("{e:?}"),
-        };
-        (safety, model, config.robot.initial_q_rad)
-    }
-
-    fn machine() -> ModeMachine {
-        let (safety, model, _) = shipped();
-        match ModeMachine::new(safety, model, [0.0; 3]) {
-            Ok(m) => m,
-            Err(e) => panic!("shipped params rejected: {e}"),
-        }
-    }
-
-    /// The marker face up with the forearm along base +y (the marker's x along base −y).
-    fn face_up_rotation() -> [f64; 3] {
-        [0.0, 0.0, -std::f64::consts::FRAC_PI_2]
-    }
-
-    /// A visible, confident hand captured at `capture_ns`, its marker at `p` (base frame),
-    /// face up, the forearm along base y.
-    fn hand_at_point(p: [f64; 3], capture_ns: u64) -> HandObservation {
-        HandObservation {
-            stamp: Stamp { origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() },
-            status: ObservationStatus::Visible as u32,
-            visible: 1,
-            hand_in_base_m: p,
-            marker_rotation_base: face_up_rotation(),
-            // The camera's rotation is whatever these two imply; with the servos centred the
-            // person model uses marker_rotation_base alone.
-            marker_rotation_cam: [std::f64::consts::PI, 0.0, 0.0],
-            marker_in_cam_m: [0.0, 0.0, 1.0],
-            confidence: 0.9,
-            ..HandObservation::default()
-        }
-    }
-
-    /// A hand whose person model is `d` from the arm at the shipped initial joints: the
-    /// marker straight below the TCP, lowered until the forearm's capsule is `d` below the
-    /// tool's (valid to about 0.45 m, beyond which the base would be nearer).
-    fn hand_at(d: f64, capture_ns: u64) -> HandObservation {
-        let (_, model, q) = shipped();
-        let tcp = model.arm.arm().forward(&q).translation.vector;
-        let probe = |z: f64| {
-            let axis = glide_separation::forearm_axis(
-                &model.person,
-                Vector3::new(tcp.x, tcp.y, z),
-                &UnitQuaternion::from_scaled_axis(Vector3::from(face_up_rotation())),
-            );
-            let person = glide_separation::person_capsules(&model.person, &axis, model.person.margin_m(0.0, false));
-            glide_separation::min_separation(&model.arm.capsules(&q), &person)
-        };
-        let z0 = tcp.z - 0.3;
-        let z = z0 + (probe(z0).separation_m - d);
-        let placed = probe(z);
-        // Without a tool the tool's capsule is a sphere at the flange, where wrist 3 ends.
-        assert!(matches!(placed.arm_link, glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3), "d = {d}: {placed:?}");
-        assert!((placed.separation_m - d).abs() < 1e-12, "d = {d}: {placed:?}");
-        hand_at_point([tcp.x, tcp.y, z], capture_ns)
-    }
-
-    /// The arm at rest at the shipped initial joints.
-    fn robot_at(publish_ns: u64) -> RobotState {
-        let (_, model, q) = shipped();
-        RobotState {
-            stamp: Stamp { publish_ns, ..Stamp::default() },
-            mode: RobotMode::Running as u32,
-            q_rad: q,
-            tcp_in_base_m: model.arm.arm().forward(&q).translation.vector.into(),
-            ..RobotState::default()
-        }
-    }
-
-    /// The wearable's link up, both servos centred, received at `publish_ns`.
-    fn wearable_at(publish_ns: u64) -> WearableState {
-        WearableState {
-            stamp: Stamp { publish_ns, ..Stamp::default() },
-            servo_angle_rad: [crate::SERVO_CENTRE_RAD; 2],
-            link_up: 1,
-            ..WearableState::default()
-        }
-    }
-
-    fn step(m: &mut ModeMachine, now: u64, d: f64) -> Verdict {
-        let h = hand_at(d, now);
-        let r = robot_at(now);
-        let w = wearable_at(now);
-        m.update(&Inputs { now_ns: now, hand: Some(&h), robot: Some(&r), wearable: Some(&w), override_active: false })
-    }
-
-    fn run(m: &mut ModeMachine, now: u64, h: Option<&HandObservation>, r: Option<&RobotState>) -> Verdict {
-        let w = wearable_at(now);
-        m.update(&Inputs { now_ns: now, hand: h, robot: r, wearable: Some(&w), override_active: false })
-    }
-
-    #[test]
-    fn mode_boundaries() {
-        // With the arm at rest and the hand still, S_p is below d_ACT: the paper's thresholds.
-        let e = 1e-9;
-        let cases = [
-            (0.0, SafetyMode::Critical),
-            (0.05, SafetyMode::Critical),
-            (0.10 - e, SafetyMode::Critical),
-            (0.10 + e, SafetyMode::Avoid),
-            (0.20, SafetyMode::Avoid),
-            (0.30 - e, SafetyMode::Avoid),
-            (0.30 + e, SafetyMode::Free),
-            (0.45, SafetyMode::Free),
-        ];
-        for (d, want) in cases {
-            // A fresh machine each time, so no hysteresis from the previous case.
-            let v = step(&mut machine(), T0, d);
-            assert_eq!(v.mode, want, "d = {d}");
-            assert!(v.d_ro_m.is_some_and(|got| (got - d).abs() < 1e-11), "d = {d}: {:?}", v.d_ro_m);
-            let a = v.assessment.unwrap_or_else(|| panic!("no assessment at d = {d}"));
-            assert_eq!(a.fdcm_threshold_m, 0.10, "d = {d}: {:?}", a.terms);
-            assert!(matches!(a.separation.arm_link, glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3));
-            let critical = want == SafetyMode::Critical;
-            assert_eq!(v.fdcm, critical, "d = {d}");
-            assert_eq!(v.fdcm_reason, if critical { HAND_TOO_CLOSE } else { 0 }, "d = {d}");
-            assert_eq!(v.motors_on, motors_for_mode(want), "d = {d}");
-        }
-    }
-
-    #[test]
-    fn the_whole_arm_is_protected_not_the_tcp() {
-        // A forearm held 0.2 m above the middle of the arm's forearm, across it: 0.2 − 0.08
-        // (the arm's forearm with its buffer) − 0.065 (the person's, with the margin) = 0.055 m,
-        // inside d_ACT, while the TCP is more than d_AT away from the hand.
-        let (_, model, q) = shipped();
-        let c = model.arm.capsules(&q).capsules[glide_separation::ArmLink::Forearm as usize - 1];
-        let mid = (c.a + c.b) / 2.0;
-        let marker = mid + Vector3::new(0.0, 0.0, 0.2 + model.person.marker_above_axis_m);
-        let h = hand_at_point(marker.into(), T0);
-        let r = robot_at(T0);
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
-        assert_eq!(a.separation.arm_link, glide_separation::ArmLink::Forearm, "{a:?}");
-        assert!((a.separation.separation_m - 0.055).abs() < 1e-9, "{a:?}");
-        assert_eq!((v.mode, v.fdcm, v.fdcm_reason), (SafetyMode::Critical, true, HAND_TOO_CLOSE));
-        let tcp = Vector3::from(r.tcp_in_base_m);
-        assert!((tcp - marker).norm() > 0.30, "the TCP is {} m from the hand", (tcp - marker).norm());
-        // The closest points lie on the two centre lines' common perpendicular (vertical here).
-        let gap = Vector3::from(a.separation.arm_point_base_m) - Vector3::from(a.separation.person_point_base_m);
-        assert!((gap.norm() - 0.055).abs() < 1e-9 && gap.z < 0.0, "{a:?}");
-    }
-
-    #[test]
-    fn hysteresis_sequence() {
-        // Steps a second apart: the hand moves slowly between them (a jump of 0.16 m in 10 ms
-        // would be a 16 m/s hand, and the velocity filter would rightly widen S_p).
-        const S: u64 = 1000 * MS;
-        let mut m = machine();
-        let v = step(&mut m, T0, 0.25);
-        assert_eq!(
-            (v.mode, v.fdcm, v.fdcm_reason),
-            (SafetyMode::Avoid, false, 0)
-        );
-
-        let v = step(&mut m, T0 + S, 0.09);
-        assert_eq!(
-            (v.mode, v.fdcm, v.fdcm_reason),
-            (SafetyMode::Critical, true, HAND_TOO_CLOSE)
-        );
-        assert_eq!(v.fdcm_since_ns, T0 + S);
-
-        // Between d_ACT and d_DCT after being critical: still critical.
-        for (k, d) in [(2, 0.12), (3, 0.149), (4, 0.15)] {
-            let v = step(&mut m, T0 + k * S, d);
-            assert_eq!(
-                (v.mode, v.fdcm, v.fdcm_reason),
-                (SafetyMode::Critical, true, HAND_TOO_CLOSE),
-                "d = {d}"
-            );
-            assert_eq!(v.motors_on, [true, true]);
-            assert_eq!(v.fdcm_since_ns, T0 + S, "d = {d}");
-        }
-
-        let v = step(&mut m, T0 + 5 * S, 0.151);
-        assert_eq!(
-            (v.mode, v.fdcm, v.fdcm_reason),
-            (SafetyMode::Avoid, false, 0)
-        );
-        assert_eq!(v.fdcm_since_ns, 0);
-        assert_eq!(v.motors_on, [true, false]);
-
-        // Released: 0.12 is plain avoidance again, no FDCM.
-        let v = step(&mut m, T0 + 6 * S, 0.12);
-        assert_eq!((v.mode, v.fdcm), (SafetyMode::Avoid, false));
-    }
-
-    #[test]
-    fn release_is_deliberate_far_still_and_after_the_dwell() {
-        // The shipped dwell this time (0.5 s, the figures below).
-        let (safety, model, _) = shipped_as_is();
-        assert_eq!(model.ssm.release_dwell_s, 0.5);
-        let mut m = match ModeMachine::new(safety, model, [0.0; 3]) {
-            Ok(m) => m,
-            Err(e) => panic!("{e}"),
-        };
-        const S: u64 = 1000 * MS;
-        let v = step(&mut m, T0, 0.05);
-        assert_eq!((v.fdcm, v.fdcm_reason), (true, HAND_TOO_CLOSE));
-        // Far again, but the arm is being pushed in freedrive (0.1 rad/s on joint 1): no
-        // release, however long.
-        let mut pushed = robot_at(T0 + S);
-        pushed.qd_rad_s[0] = 0.1;
-        for k in 1..4 {
-            let now = T0 + k * S;
-            let h = hand_at(0.35, now);
-            let mut r = pushed;
-            r.stamp.publish_ns = now;
-            let v = run(&mut m, now, Some(&h), Some(&r));
-            assert_eq!((v.fdcm, v.fdcm_reason, v.release_pending), (true, RELEASE_PENDING, true), "{k}");
-            assert_eq!(v.mode, SafetyMode::Free, "the mode reflects the separation");
-            assert_eq!(v.motors_on, [true, true]);
-        }
-        // Still now: the dwell starts; just before it ends FDCM holds, at its end it is lifted.
-        let t1 = T0 + 4 * S;
-        assert!(step(&mut m, t1, 0.35).release_pending);
-        assert!(step(&mut m, t1 + 499 * MS, 0.35).fdcm);
-        let v = step(&mut m, t1 + 500 * MS, 0.35);
-        assert_eq!((v.fdcm, v.fdcm_reason, v.fdcm_since_ns, v.release_pending), (false, 0, 0, false));
-        // A lost marker is an episode like any other: released only after the dwell too.
-        let t2 = t1 + S;
-        let r = robot_at(t2);
-        assert_eq!(run(&mut m, t2, None, Some(&r)).fdcm_reason, MARKER_LOST);
-        // The hand back, still, far: pending for the dwell from its first far update.
-        for t in [1, 100, 200, 300, 400, 500] {
-            assert_eq!(step(&mut m, t2 + t * MS, 0.35).fdcm_reason, RELEASE_PENDING, "{t} ms");
-        }
-        assert!(!step(&mut m, t2 + 501 * MS, 0.35).fdcm);
-    }
-
-    #[test]
-    fn missing_or_untrusted_servo_angles_mean_fdcm_with_their_reason() {
-        let h = hand_at(0.30, T0);
-        let r = robot_at(T0);
-        let judge = |w: Option<&WearableState>| machine().update(&Inputs { now_ns: T0, hand: Some(&h), robot: Some(&r), wearable: w, override_active: false });
-        let v = judge(None);
-        assert_eq!((v.mode, v.fdcm_reason, v.d_ro_m), (SafetyMode::Critical, SERVO_ANGLES_UNKNOWN, None));
-        let mut w = wearable_at(T0);
-        w.link_up = 0;
-        assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN);
-        let mut w = wearable_at(T0);
-        w.servo_angle_rad[1] = f64::NAN;
-        assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN);
-        // Older than the hand's age limit (0.2 s): stale.
-        let w = wearable_at(T0 - 200 * MS - 1);
-        assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN);
-        // From the future: corrupt.
-        let w = wearable_at(T0 + 1);
-        assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN | BAD_DATA);
-        // Fresh: the separation is computed.
-        let w = wearable_at(T0);
-        assert_eq!(judge(Some(&w)).fdcm, false);
-    }
-
-    #[test]
-    fn joints_out_of_range_or_nan_are_bad_data_never_a_separation() {
-        let h = hand_at(0.30, T0);
-        let mut r = robot_at(T0);
-        r.q_rad[2] = 7.0; // beyond ±2π
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason, v.d_ro_m), (SafetyMode::Critical, BAD_DATA, None));
-        let mut r = robot_at(T0);
-        r.q_rad[0] = f64::NAN;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.fdcm_reason, v.d_ro_m), (BAD_DATA, None));
-    }
-
-    #[test]
-    fn a_fast_hand_stops_the_arm_before_d_act() {
-        // The hand comes down onto the tool at 1.2 m/s, seen at 30 Hz, the arm at rest. S_p
-        // grows with the speed: FDCM comes while d_RO is still above d_ACT.
-        let mut m = machine();
-        let frame = 33_333_333u64;
-        let mut entered = None;
-        for k in 0..12u64 {
-            let d = 0.40 - 1.2 * (k as f64 * frame as f64 * 1e-9);
-            let now = T0 + k * frame;
-            let v = step(&mut m, now, d);
-            if v.fdcm && entered.is_none() {
-                entered = Some((d, v));
-            }
-        }
-        let (d, v) = entered.unwrap_or_else(|| panic!("never FDCM"));
-        let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
-        assert!(d > 0.10 + 0.02, "FDCM only at {d} m");
-        assert!(a.terms.s_p_m > 0.12 && a.fdcm_threshold_m == a.terms.s_p_m, "{:?}", a.terms);
-        assert!(a.terms.v_h_m_s > 1.0, "{:?}", a.terms);
-        assert_eq!(v.fdcm_reason, HAND_TOO_CLOSE);
-    }
-
-    #[test]
-    fn a_measured_reaction_beyond_its_bound_is_fdcm() {
-        let mut m = machine();
-        let h = hand_at(0.30, T0);
-        let mut r = robot_at(T0);
-        r.stamp.origin_capture_ns = T0 - 400 * MS;
-        r.origin_command_sent_ns = T0 - 100 * MS; // 0.3 s from capture to command > 0.15 s
-        let v = run(&mut m, T0, Some(&h), Some(&r));
-        assert_eq!(v.fdcm_reason, PIPELINE_LATE);
-        // A measured 20 ms is taken as T_r's latency.
-        let mut m = machine();
-        let mut r = robot_at(T0);
-        r.stamp.origin_capture_ns = T0 - 40 * MS;
-        r.origin_command_sent_ns = T0 - 20 * MS;
-        let v = run(&mut m, T0, Some(&h), Some(&r));
-        let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
-        assert!(!v.fdcm && a.latency_measured && (a.terms.t_r_s - (1.0 / 30.0 + 0.020 + 0.002)).abs() < 1e-6, "{:?}", a.terms);
-    }
-
-    #[test]
-    fn hysteresis_survives_a_lost_marker() {
-        let mut m = machine();
-        step(&mut m, T0, 0.08);
-        let r = robot_at(T0 + 10 * MS);
-        let v = run(&mut m, T0 + 10 * MS, None, Some(&r));
-        assert_eq!(v.mode, SafetyMode::Lost);
-        assert_eq!(v.fdcm_reason, MARKER_LOST | HAND_TOO_CLOSE);
-        // Back at 0.12: never proven beyond d_DCT, so still critical.
-        let v = step(&mut m, T0 + 20 * MS, 0.12);
-        assert_eq!(
-            (v.mode, v.fdcm_reason),
-            (SafetyMode::Critical, HAND_TOO_CLOSE)
-        );
-        assert_eq!(
-            v.fdcm_since_ns, T0,
-            "one episode from the first critical update"
-        );
-    }
-
-    #[test]
-    fn stale_robot_state_does_not_release_hysteresis() {
-        let mut m = machine();
-        step(&mut m, T0, 0.05);
-        let now = T0 + 100 * MS;
-        let h = hand_at(0.5, now);
-        let r = robot_at(T0); // 100 ms old > 50 ms
-        let v = run(&mut m, now, Some(&h), Some(&r));
-        assert_eq!(v.mode, SafetyMode::Critical);
-        assert_eq!(v.fdcm_reason, ROBOT_STATE_STALE | HAND_TOO_CLOSE);
-        assert!(m.too_close_latched());
-        // A fresh robot state at the same far distance releases it.
-        let v = step(&mut m, now + MS, 0.5);
-        assert_eq!((v.mode, v.fdcm), (SafetyMode::Free, false));
-    }
-
-    #[test]
-    fn hand_age_limit() {
-        // max_hand_age_s = 0.2: an age of exactly 200 ms is fresh, 1 ns more is stale.
-        let now = T0 + 200 * MS;
-        let r = robot_at(now);
-
-        let mut m = machine();
-        let h = hand_at(0.5, T0);
-        let v = run(&mut m, now, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm), (SafetyMode::Free, false));
-
-        let mut m = machine();
-        let h = hand_at(0.5, T0 - 1);
-        let v = run(&mut m, now, Some(&h), Some(&r));
-        assert_eq!(v.mode, SafetyMode::Lost);
-        assert_eq!(v.fdcm_reason, HAND_STALE);
-        assert_eq!(v.motors_on, [true, true]);
-        assert_eq!(v.hand_in_base_m, None);
-        assert_eq!(v.d_ro_m, None);
-        assert_eq!(v.tcp_in_base_m, Some(robot_at(0).tcp_in_base_m));
-    }
-
-    #[test]
-    fn hand_age_is_from_capture_not_publish() {
-        let mut m = machine();
-        let now = T0 + 300 * MS;
-        let mut h = hand_at(0.5, T0); // captured 300 ms ago ...
-        h.stamp.publish_ns = now; // ... though just published
-        let r = robot_at(now);
-        let v = run(&mut m, now, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, HAND_STALE));
-    }
-
-    #[test]
-    fn robot_state_age_limit_and_absence() {
-        // max_robot_state_age_s = 0.05.
-        let now = T0 + 50 * MS;
-        let h = hand_at(0.5, now);
-
-        let r = robot_at(T0);
-        let v = run(&mut machine(), now, Some(&h), Some(&r));
-        assert_eq!(
-            (v.mode, v.fdcm),
-            (SafetyMode::Free, false),
-            "exactly 50 ms is fresh"
-        );
-
-        let r = robot_at(T0 - 1);
-        let v = run(&mut machine(), now, Some(&h), Some(&r));
-        assert_eq!(v.fdcm_reason, ROBOT_STATE_STALE);
-        // The hand is known but the distance is not: the worst case.
-        assert_eq!(v.mode, SafetyMode::Critical);
-        assert_eq!((v.d_ro_m, v.tcp_in_base_m), (None, None));
-        assert_eq!(v.hand_in_base_m, Some(h.hand_in_base_m));
-        assert_eq!(v.motors_on, [true, true]);
-
-        let v = run(&mut machine(), now, Some(&h), None);
-        assert_eq!(
-            (v.mode, v.fdcm_reason),
-            (SafetyMode::Critical, ROBOT_STATE_STALE)
-        );
-
-        // Neither input: Lost, with both reasons.
-        let v = run(&mut machine(), now, None, None);
-        assert_eq!((v.mode, v.fdcm), (SafetyMode::Lost, true));
-        assert_eq!(v.fdcm_reason, MARKER_LOST | ROBOT_STATE_STALE);
-        assert_eq!(v.fdcm_since_ns, now);
-    }
-
-    #[test]
-    fn nan_in_hand_is_bad_data() {
-        let r = robot_at(T0);
-        let mut h = hand_at(0.5, T0);
-        h.hand_in_base_m[2] = f64::NAN;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-        assert_eq!(v.hand_in_base_m, None);
-
-        // A field the distance does not use still condemns the message.
-        let mut h = hand_at(0.5, T0);
-        h.reprojection_error_px = f64::INFINITY;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-
-        let mut h = hand_at(0.5, T0);
-        h.confidence = f64::NAN;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-    }
-
-    #[test]
-    fn nan_in_robot_state_is_bad_data() {
-        let h = hand_at(0.5, T0);
-        let mut r = robot_at(T0);
-        r.tcp_in_base_m[0] = f64::NAN;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Critical, BAD_DATA));
-        assert_eq!(v.tcp_in_base_m, None);
-
-        let mut r = robot_at(T0);
-        r.qd_rad_s[4] = f64::NEG_INFINITY;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!(v.fdcm_reason, BAD_DATA);
-
-        let mut r = robot_at(T0);
-        r.mode = 0; // not a RobotMode
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!(v.fdcm_reason, BAD_DATA);
-    }
-
-    #[test]
-    fn overflowing_distance_is_bad_data() {
-        let h = hand_at_point([1e200, 1e200, 0.0], T0);
-        let r = robot_at(T0);
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!(v.d_ro_m, None);
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Critical, BAD_DATA));
-    }
-
-    #[test]
-    fn status_values() {
-        let r = robot_at(T0);
-
-        let mut h = hand_at(0.5, T0);
-        h.status = 42;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-
-        // Not detected, reported properly: a lost marker.
-        let h = HandObservation {
-            stamp: Stamp {
-                origin_capture_ns: T0,
-                ..Stamp::default()
-            },
-            status: ObservationStatus::NotDetected as u32,
-            ..HandObservation::default()
-        };
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, MARKER_LOST));
-        assert_eq!(v.motors_on, [true, true]);
-
-        let mut h2 = h;
-        h2.status = ObservationStatus::PoseRejected as u32;
-        let v = run(&mut machine(), T0, Some(&h2), Some(&r));
-        assert_eq!(v.fdcm_reason, MARKER_LOST);
-
-        // Flag and status disagree: corrupt.
-        let mut h = hand_at(0.5, T0);
-        h.visible = 0;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-        let mut h = hand_at(0.5, T0);
-        h.status = ObservationStatus::NotDetected as u32;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!(v.fdcm_reason, BAD_DATA);
-    }
-
-    #[test]
-    fn low_confidence_is_lost() {
-        let r = robot_at(T0);
-        let mut h = hand_at(0.5, T0);
-        h.confidence = 0.1; // exactly min_confidence: accepted
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm), (SafetyMode::Free, false));
-        h.confidence = 0.099;
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, MARKER_LOST));
-        h.confidence = 1.5; // outside the documented [0, 1]
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-    }
-
-    #[test]
-    fn no_hand_is_lost_with_both_motors() {
-        let r = robot_at(T0);
-        let v = run(&mut machine(), T0, None, Some(&r));
-        assert_eq!(
-            (v.mode, v.fdcm, v.fdcm_reason),
-            (SafetyMode::Lost, true, MARKER_LOST)
-        );
-        assert_eq!(v.motors_on, [true, true]);
-        assert_eq!(v.tcp_in_base_m, Some(robot_at(0).tcp_in_base_m));
-    }
-
-    #[test]
-    fn override_forces_fdcm_whatever_the_distance() {
-        let mut m = machine();
-        let h = hand_at(0.45, T0);
-        let r = robot_at(T0);
-        let w = wearable_at(T0);
-        let v = m.update(&Inputs { now_ns: T0, hand: Some(&h), robot: Some(&r), wearable: Some(&w), override_active: true });
-        assert_eq!(v.mode, SafetyMode::Free, "the mode still reflects the hand");
-        assert_eq!((v.fdcm, v.fdcm_reason), (true, OVERRIDE));
-        assert_eq!(v.motors_on, [true, true], "every FDCM drives both motors");
-        assert_eq!(v.fdcm_since_ns, T0);
-        assert!(v.d_ro_m.is_some_and(|d| (d - 0.45).abs() < 1e-11));
-
-        let v = step(&mut m, T0 + MS, 0.45);
-        assert_eq!((v.fdcm, v.fdcm_since_ns, v.motors_on), (false, 0, [false, false]), "released with the override");
-    }
-
-    #[test]
-    fn time_going_backwards_is_bad_data() {
-        let mut m = machine();
-        step(&mut m, T0, 0.5);
-        // The clock steps back 1 ms (messages stamped at that earlier time too).
-        let v = step(&mut m, T0 - MS, 0.5);
-        assert!(v.fdcm);
-        assert_ne!(v.fdcm_reason & BAD_DATA, 0);
-        // fdcm_since never goes below the highest clock seen.
-        assert_eq!(v.fdcm_since_ns, T0);
-
-        // A hand older than one already used, at a clock that is fine.
-        let mut m = machine();
-        step(&mut m, T0, 0.5);
-        let h = hand_at(0.5, T0 - MS);
-        let r = robot_at(T0 + MS);
-        let v = run(&mut m, T0 + MS, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, BAD_DATA));
-
-        // A robot state from the future.
-        let mut m = machine();
-        let h = hand_at(0.5, T0);
-        let r = robot_at(T0 + 1);
-        let v = run(&mut m, T0, Some(&h), Some(&r));
-        assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Critical, BAD_DATA));
-
-        // A clock of 0 ("not set").
-        let v = run(&mut machine(), 0, None, None);
-        assert_ne!(v.fdcm_reason & BAD_DATA, 0);
-        assert_eq!(v.fdcm_since_ns, 1, "0 would read as 'not in FDCM'");
-    }
-
-    #[test]
-    fn unset_stamps_are_stale() {
-        let h = hand_at(0.5, 0);
-        let r = robot_at(0);
-        let v = run(&mut machine(), T0, Some(&h), Some(&r));
-        assert_eq!(v.mode, SafetyMode::Lost);
-        assert_eq!(v.fdcm_reason, HAND_STALE | ROBOT_STATE_STALE);
-    }
-
-    #[test]
-    fn fdcm_since_constant_across_an_episode_and_reset_after() {
-        let mut m = machine();
-        assert_eq!(step(&mut m, T0, 0.5).fdcm_since_ns, 0);
-        // Episode 1: too close, then the marker is lost, then too close again — one episode,
-        // whatever the reasons in between.
-        assert_eq!(step(&mut m, T0 + MS, 0.05).fdcm_since_ns, T0 + MS);
-        let r = robot_at(T0 + 2 * MS);
-        let v = run(&mut m, T0 + 2 * MS, None, Some(&r));
-        assert_eq!(v.fdcm_since_ns, T0 + MS);
-        assert_eq!(step(&mut m, T0 + 3 * MS, 0.12).fdcm_since_ns, T0 + MS);
-        // Released.
-        let v = step(&mut m, T0 + 4 * MS, 0.2);
-        assert_eq!((v.fdcm, v.fdcm_reason, v.fdcm_since_ns), (false, 0, 0));
-        // Episode 2 starts afresh.
-        assert_eq!(step(&mut m, T0 + 5 * MS, 0.01).fdcm_since_ns, T0 + 5 * MS);
-        assert_eq!(step(&mut m, T0 + 6 * MS, 0.01).fdcm_since_ns, T0 + 5 * MS);
-    }
-
-    #[test]
-    fn motors_per_mode_table() {
-        assert_eq!(motors_for_mode(SafetyMode::Free), [false, false]);
-        assert_eq!(motors_for_mode(SafetyMode::Avoid), [true, false]);
-        assert_eq!(motors_for_mode(SafetyMode::Critical), [true, true]);
-        assert_eq!(motors_for_mode(SafetyMode::Lost), [true, true]);
-        // And the verdicts carry them.
-        assert_eq!(step(&mut machine(), T0, 0.5).motors_on, [false, false]);
-        assert_eq!(step(&mut machine(), T0, 0.2).motors_on, [true, false]);
-        assert_eq!(step(&mut machine(), T0, 0.05).motors_on, [true, true]);
-        assert_eq!(run(&mut machine(), T0, None, None).motors_on, [true, true]);
-    }
-
-    #[test]
-    fn every_fdcm_has_a_reason() {
-        let mut m = machine();
-        let h_lost = HandObservation::default();
-        for (k, d) in [0.5, 0.2, 0.05, 0.12, 0.2, f64::NAN, 0.3]
-            .into_iter()
-            .enumerate()
-        {
-            let now = T0 + k as u64 * MS;
-            let v = if d.is_nan() {
-                run(&mut m, now, Some(&h_lost), None)
-            } else {
-                step(&mut m, now, d)
-            };
-            assert_eq!(v.fdcm, v.fdcm_reason != 0, "step {k}");
-            assert_eq!(v.fdcm, v.fdcm_since_ns != 0, "step {k}");
-        }
-    }
-
-    #[test]
-    fn param_validation() {
-        let ok = SafetyParams::default();
-        assert_eq!(ok.validate(), Ok(()));
-        let bad = |f: fn(&mut SafetyParams)| {
-            let mut p = ok;
-            f(&mut p);
-            p.validate()
-        };
-        assert_eq!(
-            bad(|p| p.d_act_m = 0.0),
-            Err(SafetyParamError::NotPositive {
-                field: "d_act_m",
-                value: 0.0
-            })
-        );
-        assert_eq!(
-            bad(|p| p.d_dct_m = 0.10),
-            Err(SafetyParamError::NotGreaterThan {
-                field: "d_dct_m",
-                value: 0.10,
-                other: "d_act_m",
-                other_value: 0.10
-            })
-        );
-        assert_eq!(
-            bad(|p| p.d_at_m = 0.05),
-            Err(SafetyParamError::NotGreaterThan {
-                field: "d_at_m",
-                value: 0.05,
-                other: "d_act_m",
-                other_value: 0.10
-            })
-        );
-        assert!(matches!(
-            bad(|p| p.max_hand_age_s = f64::INFINITY),
-            Err(SafetyParamError::NotFinite {
-                field: "max_hand_age_s",
-                ..
-            })
-        ));
-        assert!(matches!(
-            bad(|p| p.d_at_m = f64::NAN),
-            Err(SafetyParamError::NotFinite {
-                field: "d_at_m",
-                ..
-            })
-        ));
-        assert_eq!(
-            bad(|p| p.max_robot_state_age_s = -0.01),
-            Err(SafetyParamError::NotPositive {
-                field: "max_robot_state_age_s",
-                value: -0.01
-            })
-        );
-        assert_eq!(
-            bad(|p| p.min_confidence = 1.0),
-            Err(SafetyParamError::ConfidenceOutOfRange { value: 1.0 })
-        );
-        assert_eq!(
-            bad(|p| p.min_confidence = -0.1),
-            Err(SafetyParamError::ConfidenceOutOfRange { value: -0.1 })
-        );
-        // d_DCT beyond d_AT is allowed (rules are only relative to d_ACT).
-        assert_eq!(bad(|p| p.d_dct_m = 0.35), Ok(()));
-        assert!(
-            ModeMachine::new(SafetyParams { d_act_m: -1.0, ..ok }, shipped().1, [0.0; 3]).is_err()
-        );
-        // The message names the field and the rule.
-        let msg = bad(|p| p.d_dct_m = 0.05)
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        assert!(
-            msg.contains("d_dct_m") && msg.contains("greater than d_act_m"),
-            "{msg}"
-        );
     }
 }

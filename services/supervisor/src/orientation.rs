@@ -35,9 +35,16 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 /// The wearable's device model lives with the person model (`glide_separation::wearable`).
 pub use glide_separation::wearable::{SERVO_CENTRE_RAD, model_inclinations};
+use glide_separation::ParamError;
+use serde::Deserialize;
 
-/// Targets and limits of the orientation controller.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The servos' range (SG90: 0 to π), radians: commands are clamped to it.
+pub const SERVO_RANGE_RAD: (f64, f64) = (0.0, PI);
+
+/// `[orientation]` of the workcell config: the targets and the hysteresis of the orientation
+/// controller. Deserialised and validated here, the crate that uses them.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct OrientationParams {
     /// Target inclination about the camera x axis (paper: 20°), radians, in [−π/2, π/2].
     pub target_x_rad: f64,
@@ -47,122 +54,29 @@ pub struct OrientationParams {
     pub band_rad: f64,
     /// A correcting axis stops once within this of its target, radians; `0 < settle < band`.
     pub settle_rad: f64,
-    /// Lowest servo angle (SG90: 0), radians.
-    pub servo_min_rad: f64,
-    /// Highest servo angle (SG90: π), radians.
-    pub servo_max_rad: f64,
-}
-
-impl Default for OrientationParams {
-    /// The paper's targets and band; a 1° settle (about an SG90's resolution); its 0..π range.
-    fn default() -> Self {
-        Self {
-            target_x_rad: 20f64.to_radians(),
-            target_y_rad: 40f64.to_radians(),
-            band_rad: 5f64.to_radians(),
-            settle_rad: 1f64.to_radians(),
-            servo_min_rad: 0.0,
-            servo_max_rad: PI,
-        }
-    }
-}
-
-/// An [`OrientationParams`] field that breaks its rule.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum OrientationParamError {
-    /// The field is NaN or infinite.
-    #[error("orientation parameter {field} = {value} must be a finite number")]
-    NotFinite {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// The field must be strictly positive.
-    #[error("orientation parameter {field} = {value} must be greater than 0")]
-    NotPositive {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-    },
-    /// A target outside the range its inclination can take.
-    #[error("orientation parameter {field} = {value} must be in [{min}, {max}]")]
-    OutOfRange {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-        /// Lowest allowed value.
-        min: f64,
-        /// Highest allowed value.
-        max: f64,
-    },
-    /// The field must be strictly less than another one.
-    #[error("orientation parameter {field} = {value} must be less than {other} = {other_value}")]
-    NotLessThan {
-        /// The field's name.
-        field: &'static str,
-        /// Its value.
-        value: f64,
-        /// The field it must stay below.
-        other: &'static str,
-        /// That field's value.
-        other_value: f64,
-    },
 }
 
 impl OrientationParams {
-    /// Checks the rules: every field finite; `target_x_rad` in [−π/2, π/2] (the range of
-    /// `asin`), `target_y_rad` in [−π, π] (of `atan2`); `band_rad > 0`; `0 < settle_rad <
-    /// band_rad`; `servo_min_rad < servo_max_rad`.
-    pub fn validate(&self) -> Result<(), OrientationParamError> {
-        for (field, value) in [
-            ("target_x_rad", self.target_x_rad),
-            ("target_y_rad", self.target_y_rad),
-            ("band_rad", self.band_rad),
-            ("settle_rad", self.settle_rad),
-            ("servo_min_rad", self.servo_min_rad),
-            ("servo_max_rad", self.servo_max_rad),
+    /// The section's rules: every field finite; `target_x_rad` in [−π/2, π/2] (the range of
+    /// `asin`), `target_y_rad` in [−π, π] (of `atan2`); `0 < settle_rad < band_rad`.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        const S: &str = "orientation";
+        for (field, value, limit, range) in [
+            ("target_x_rad", self.target_x_rad, FRAC_PI_2, "an inclination from -pi/2 to pi/2 rad"),
+            ("target_y_rad", self.target_y_rad, PI, "an inclination from -pi to pi rad"),
         ] {
-            if !value.is_finite() {
-                return Err(OrientationParamError::NotFinite { field, value });
-            }
-        }
-        for (field, value, limit) in [
-            ("target_x_rad", self.target_x_rad, FRAC_PI_2),
-            ("target_y_rad", self.target_y_rad, PI),
-        ] {
-            if !(-limit..=limit).contains(&value) {
-                return Err(OrientationParamError::OutOfRange {
-                    field,
-                    value,
-                    min: -limit,
-                    max: limit,
-                });
+            if !(value.is_finite() && (-limit..=limit).contains(&value)) {
+                return Err(ParamError::new(S, field, value, range));
             }
         }
         for (field, value) in [("band_rad", self.band_rad), ("settle_rad", self.settle_rad)] {
-            if value <= 0.0 {
-                return Err(OrientationParamError::NotPositive { field, value });
+            if !(value.is_finite() && value > 0.0) {
+                return Err(ParamError::new(S, field, value, "a finite angle greater than 0, radians"));
             }
         }
         // Settle inside the band is the hysteresis: stop well inside, restart only outside.
         if self.settle_rad >= self.band_rad {
-            return Err(OrientationParamError::NotLessThan {
-                field: "settle_rad",
-                value: self.settle_rad,
-                other: "band_rad",
-                other_value: self.band_rad,
-            });
-        }
-        if self.servo_min_rad >= self.servo_max_rad {
-            return Err(OrientationParamError::NotLessThan {
-                field: "servo_min_rad",
-                value: self.servo_min_rad,
-                other: "servo_max_rad",
-                other_value: self.servo_max_rad,
-            });
+            return Err(ParamError::new(S, "settle_rad", self.settle_rad, format!("less than orientation.band_rad ({})", self.band_rad)));
         }
         Ok(())
     }
@@ -187,7 +101,7 @@ fn wrap_pi(a: f64) -> f64 {
 
 impl ServoController {
     /// A controller holding, with no command yet.
-    pub fn new(params: OrientationParams) -> Result<Self, OrientationParamError> {
+    pub fn new(params: OrientationParams) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Self {
             params,
@@ -222,7 +136,7 @@ impl ServoController {
         measured_y_rad: Option<f64>,
         servo_now_rad: [f64; 2],
     ) -> [f64; 2] {
-        let (lo, hi) = (self.params.servo_min_rad, self.params.servo_max_rad);
+        let (lo, hi) = SERVO_RANGE_RAD;
         let clamp = |a: f64| a.clamp(lo, hi);
         let mut command = self.command_rad.unwrap_or_else(|| {
             servo_now_rad.map(|a| {
@@ -278,8 +192,15 @@ mod tests {
         d.to_radians()
     }
 
+    /// The paper's targets and band exactly, with a 1° settle (about an SG90's resolution):
+    /// the hand-worked numbers below use these; the shipped file rounds them to 3 digits
+    /// (checked in `shipped_values_are_the_papers`).
+    fn paper() -> OrientationParams {
+        OrientationParams { target_x_rad: deg(20.0), target_y_rad: deg(40.0), band_rad: deg(5.0), settle_rad: deg(1.0) }
+    }
+
     fn controller() -> ServoController {
-        match ServoController::new(OrientationParams::default()) {
+        match ServoController::new(paper()) {
             Ok(c) => c,
             Err(e) => panic!("default params rejected: {e}"),
         }
@@ -292,13 +213,26 @@ mod tests {
     const C: f64 = SERVO_CENTRE_RAD;
 
     #[test]
-    fn defaults_are_the_papers() {
-        let p = OrientationParams::default();
-        assert!((p.target_x_rad - 0.349_065_850_398_865_9).abs() < 1e-15);
-        assert!((p.target_y_rad - 0.698_131_700_797_731_8).abs() < 1e-15);
-        assert!((p.band_rad - 0.087_266_462_599_716_48).abs() < 1e-15);
-        assert_eq!((p.servo_min_rad, p.servo_max_rad), (0.0, PI));
+    fn shipped_values_are_the_papers() {
+        let text = match std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")) {
+            Ok(t) => t,
+            Err(e) => panic!("the shipped config: {e}"),
+        };
+        #[derive(Deserialize)]
+        struct File {
+            orientation: OrientationParams,
+        }
+        let p = match toml::from_str::<File>(&text) {
+            Ok(f) => f.orientation,
+            Err(e) => panic!("the shipped [orientation]: {e}"),
+        };
+        let paper = paper();
+        for (shipped, exact) in [(p.target_x_rad, paper.target_x_rad), (p.target_y_rad, paper.target_y_rad), (p.band_rad, paper.band_rad), (p.settle_rad, paper.settle_rad)] {
+            assert!((shipped - exact).abs() < 1e-3, "{shipped} against the paper's {exact}");
+        }
         assert_eq!(p.validate(), Ok(()));
+        assert_eq!(paper.validate(), Ok(()));
+        assert_eq!(SERVO_RANGE_RAD, (0.0, PI));
     }
 
     #[test]
@@ -448,86 +382,22 @@ mod tests {
 
     #[test]
     fn param_validation() {
-        let ok = OrientationParams::default();
+        let ok = paper();
         let bad = |f: fn(&mut OrientationParams)| {
             let mut p = ok;
             f(&mut p);
-            p.validate()
+            p.validate().err().map(|e| (e.field, e.found))
         };
-        assert_eq!(
-            bad(|p| p.band_rad = 0.0),
-            Err(OrientationParamError::NotPositive {
-                field: "band_rad",
-                value: 0.0
-            })
-        );
-        assert_eq!(
-            bad(|p| p.settle_rad = -0.01),
-            Err(OrientationParamError::NotPositive {
-                field: "settle_rad",
-                value: -0.01
-            })
-        );
-        assert!(matches!(
-            bad(|p| p.settle_rad = p.band_rad),
-            Err(OrientationParamError::NotLessThan {
-                field: "settle_rad",
-                other: "band_rad",
-                ..
-            })
-        ));
-        assert!(matches!(
-            bad(|p| p.target_y_rad = f64::NAN),
-            Err(OrientationParamError::NotFinite {
-                field: "target_y_rad",
-                ..
-            })
-        ));
-        assert!(matches!(
-            bad(|p| p.target_x_rad = 2.0),
-            Err(OrientationParamError::OutOfRange {
-                field: "target_x_rad",
-                ..
-            })
-        ));
-        assert!(matches!(
-            bad(|p| p.target_y_rad = -4.0),
-            Err(OrientationParamError::OutOfRange {
-                field: "target_y_rad",
-                ..
-            })
-        ));
-        assert_eq!(
-            bad(|p| p.servo_min_rad = PI),
-            Err(OrientationParamError::NotLessThan {
-                field: "servo_min_rad",
-                value: PI,
-                other: "servo_max_rad",
-                other_value: PI
-            })
-        );
-        assert!(matches!(
-            bad(|p| p.servo_max_rad = f64::INFINITY),
-            Err(OrientationParamError::NotFinite {
-                field: "servo_max_rad",
-                ..
-            })
-        ));
-        assert!(
-            ServoController::new(OrientationParams {
-                band_rad: -1.0,
-                ..ok
-            })
-            .is_err()
-        );
-        let msg = bad(|p| p.settle_rad = 1.0)
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        assert!(
-            msg.contains("settle_rad") && msg.contains("less than band_rad"),
-            "{msg}"
-        );
+        let named = |field: &str, found: &str| Some((format!("orientation.{field}"), found.to_string()));
+        assert_eq!(bad(|p| p.band_rad = 0.0), named("band_rad", "0"));
+        assert_eq!(bad(|p| p.settle_rad = -0.01), named("settle_rad", "-0.01"));
+        assert_eq!(bad(|p| p.settle_rad = p.band_rad), named("settle_rad", &ok.band_rad.to_string()));
+        assert_eq!(bad(|p| p.target_y_rad = f64::NAN), named("target_y_rad", "NaN"));
+        assert_eq!(bad(|p| p.target_x_rad = 2.0), named("target_x_rad", "2"));
+        assert_eq!(bad(|p| p.target_y_rad = -4.0), named("target_y_rad", "-4"));
+        assert!(ServoController::new(OrientationParams { band_rad: -1.0, ..ok }).is_err());
+        let msg = OrientationParams { settle_rad: 1.0, ..ok }.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        assert!(msg.contains("orientation.settle_rad = 1") && msg.contains("less than orientation.band_rad"), "{msg}");
     }
 
     #[test]

@@ -6,6 +6,8 @@
 //! size or type differs from its output; [`still_views`] is the check to make after every call
 //! that writes into a view.
 
+use std::mem::MaybeUninit;
+
 use opencv::boxed_ref::{BoxedRef, BoxedRefMut};
 use opencv::core::{CV_8UC1, CV_8UC3, Mat, MatTraitConst, Ptr};
 
@@ -88,15 +90,33 @@ pub fn view_mut<'a>(
     check(width, height, format, stride, bytes.len())?;
     // SAFETY: the geometry was checked against `bytes`, whose exclusive borrow the returned
     // view keeps for as long as it lives.
-    let mat = unsafe {
-        Mat::new_rows_cols_with_data_unsafe(
-            height as i32,
-            width as i32,
-            cv_type(format),
-            bytes.as_mut_ptr().cast(),
-            stride,
-        )
-    }?;
+    unsafe { view_over(bytes.as_mut_ptr(), width, height, format, stride) }
+}
+
+/// A writable `Mat` over memory not yet initialised (a shared-memory loan), formed without a
+/// Rust reference to uninitialised bytes. The caller may treat `bytes` as initialised only
+/// after every byte was written through the view.
+pub fn view_uninit_mut<'a>(
+    bytes: &'a mut [MaybeUninit<u8>],
+    width: u32,
+    height: u32,
+    format: PixelFormat,
+    stride: usize,
+) -> Result<BoxedRefMut<'a, Mat>, ViewError> {
+    check(width, height, format, stride, bytes.len())?;
+    // SAFETY: as in `view_mut`; MaybeUninit<u8> has u8's layout, and OpenCV only writes
+    // through the pointer before anyone reads.
+    unsafe { view_over(bytes.as_mut_ptr().cast::<u8>(), width, height, format, stride) }
+}
+
+/// A `Mat` over `data`.
+///
+/// # Safety
+/// `data` must be valid for writes of the checked geometry for `'a`, and not be accessed
+/// otherwise while the view lives.
+unsafe fn view_over<'a>(data: *mut u8, width: u32, height: u32, format: PixelFormat, stride: usize) -> Result<BoxedRefMut<'a, Mat>, ViewError> {
+    // SAFETY: by this function's contract.
+    let mat = unsafe { Mat::new_rows_cols_with_data_unsafe(height as i32, width as i32, cv_type(format), data.cast(), stride) }?;
     Ok(BoxedRefMut::from(mat))
 }
 

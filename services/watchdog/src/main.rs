@@ -118,8 +118,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.exit_with_parent {
         exit_with_parent();
     }
-    let config = args.common.load(None)?;
-    let run_dir = args.run_dir.ok_or_else(|| Fatal::bad_input("--run-dir is required: the folder for the stages' logs, journals and pid files"))?;
+    let mut config = args.common.load(args.scenario.as_deref())?;
+    if let Some(port) = &args.wearable_port {
+        // device-io opens this one (the simulator's link): the start checks it, not the file's.
+        config.wearable.port = port.clone();
+    }
     let bin_dir = match args.bin_dir {
         Some(d) => d,
         None => std::env::current_exe()
@@ -127,6 +130,15 @@ fn run(args: Args) -> Result<(), Fatal> {
             .and_then(|p| p.parent().map(PathBuf::from))
             .ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
     };
+    if args.common.check_config {
+        // The whole pipeline's check, as at every start: every file, every stage.
+        let device_io_args: Vec<std::ffi::OsString> = args.wearable_port.iter().flat_map(|p| ["--wearable-port".into(), p.into()]).collect();
+        let run_dir = args.run_dir.unwrap_or_else(std::env::temp_dir);
+        glide_watchdog::run::check_pipeline(&config, &bin_dir, &run_dir, args.scenario.as_deref(), &device_io_args)?;
+        println!("glide-watchdog: config {} checked: every stage would start", config.source_path.display());
+        return Ok(());
+    }
+    let run_dir = args.run_dir.ok_or_else(|| Fatal::bad_input("--run-dir is required: the folder for the stages' logs, journals and pid files"))?;
     let mut journal = args.common.open_journal("watchdog")?;
     let mut device_io_args = Vec::new();
     if let Some(f) = args.ur_ports_file {

@@ -87,6 +87,9 @@ pub enum Event {
     BackingOff { stage: StageId, delay_ns: u64 },
     /// The stage ended its work by itself and stays down.
     Finished { stage: StageId },
+    /// The stage exited with the configuration-error code ([`EXIT_BAD_CONFIG`]): restarting it
+    /// cannot help, so it stays down and the pipeline is brought down (FDCM first).
+    ConfigRefused { stage: StageId },
     /// FDCM forced, for this stage and cause.
     OverrideRaised { stage: Option<StageId>, cause: OverrideCause },
     /// FDCM released after every stage was healthy for the hold time.
@@ -94,6 +97,10 @@ pub enum Event {
     /// The watchdog's own loop ran late by `gap_ns` (it was stopped or starved).
     WatchdogLate { gap_ns: u64 },
 }
+
+/// The exit code of a stage that refuses its configuration (the README's promise for bad
+/// input).
+pub const EXIT_BAD_CONFIG: i32 = 2;
 
 /// What the launcher must do now.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -131,6 +138,8 @@ pub struct Policy {
     /// The watchdog itself has run on time since this.
     self_ok_since_ns: u64,
     shutting_down: bool,
+    /// The first stage that refused its configuration.
+    refused: Option<StageId>,
 }
 
 impl Policy {
@@ -152,7 +161,7 @@ impl Policy {
             backoff_ns: limits.backoff_initial_ns,
             allocations: 0,
         });
-        Self { limits, stages, forced: Some((None, OverrideCause::Starting, now_ns)), self_ok_since_ns: now_ns, shutting_down: false }
+        Self { limits, stages, forced: Some((None, OverrideCause::Starting, now_ns)), self_ok_since_ns: now_ns, shutting_down: false, refused: None }
     }
 
     fn tracked(&mut self, stage: StageId) -> Option<&mut Tracked> {
@@ -236,6 +245,11 @@ impl Policy {
             t.state = StageState::Finished;
             t.pid = 0;
             events.push(Event::Finished { stage });
+        } else if how == ExitKind::Code(EXIT_BAD_CONFIG) {
+            t.state = StageState::Finished;
+            t.pid = 0;
+            events.push(Event::ConfigRefused { stage });
+            self.refused.get_or_insert(stage);
         } else {
             self.back_off(stage, now_ns, events);
         }
@@ -352,6 +366,11 @@ impl Policy {
     }
 
     /// The watchdog was asked to stop: FDCM from now on, exits expected.
+    /// The first stage that refused its configuration, if one did: the pipeline must stop.
+    pub fn config_refused(&self) -> Option<StageId> {
+        self.refused
+    }
+
     pub fn begin_shutdown(&mut self, now_ns: u64, events: &mut Vec<Event>) {
         if !self.shutting_down {
             self.shutting_down = true;
@@ -473,6 +492,28 @@ mod tests {
         assert!(events.contains(&Event::OverrideLifted { forced_ns: 1_100 * MS }));
         let o = p.override_at(1_200 * MS);
         assert_eq!((o.force_fdcm, o.cause, o.stage), (0, 0, 0));
+    }
+
+    #[test]
+    fn a_stage_that_refuses_its_config_is_not_restarted_and_stops_the_pipeline() {
+        let mut p = policy();
+        start_all(&mut p, 0);
+        beat_all(&mut p, 100 * MS, 1_200 * MS, None);
+        let mut events = Vec::new();
+        p.on_exited(StageId::Camera, ExitKind::Code(EXIT_BAD_CONFIG), 1_300 * MS, &mut events);
+        assert!(events.contains(&Event::ConfigRefused { stage: StageId::Camera }), "{events:?}");
+        assert!(p.is_forced(), "FDCM first");
+        assert_eq!(p.config_refused(), Some(StageId::Camera));
+        // No restart, however long one waits; any other crash code still backs off.
+        let (mut d, mut e) = (Vec::new(), Vec::new());
+        p.tick(60 * S, &mut d, &mut e);
+        assert!(!d.contains(&Decision::Start(StageId::Camera)), "{d:?}");
+        let mut q = policy();
+        start_all(&mut q, 0);
+        let mut events = Vec::new();
+        q.on_exited(StageId::Camera, ExitKind::Code(1), 1_300 * MS, &mut events);
+        assert_eq!(q.config_refused(), None);
+        assert!(events.iter().any(|e| matches!(e, Event::BackingOff { stage: StageId::Camera, .. })), "{events:?}");
     }
 
     #[test]

@@ -88,10 +88,41 @@ fn report(journal: &mut Journal, event: &Event) {
             format!("FDCM forced: {} ({cause:?})", stage.map_or("pipeline", StageId::as_str)),
         ),
         Event::OverrideLifted { forced_ns } => ("override_lifted", vec![("forced_ms", ms(forced_ns))], format!("FDCM released after {:.2} s: every stage healthy for the hold time", forced_ns as f64 / 1e9)),
+        Event::ConfigRefused { stage } => ("config_refused", vec![("subject", stage.as_str().into())], format!("{stage} refused its configuration (exit code 2); not restarting it: stopping the pipeline, FDCM first")),
         Event::WatchdogLate { gap_ns } => ("watchdog_late", vec![("gap_ms", ms(gap_ns))], format!("the watchdog itself ran {:.0} ms late", gap_ns as f64 / 1e6)),
     };
     console(&line);
     journal.event(name, &fields);
+}
+
+/// Configuration errors stop the start, not the pipeline later: every file the config names,
+/// then every stage binary with `--check-config` and the arguments it will be launched with
+/// (each loads exactly what it loads at start). The first refusal is returned in the stage's
+/// own words (exit code 2).
+fn check_before_start(config: &WorkcellConfig, programs: &[StageProgram]) -> Result<(), Fatal> {
+    config.check_files()?;
+    config.check_wearable_port()?;
+    for program in programs {
+        let output = std::process::Command::new(&program.path)
+            .args(&program.args)
+            .arg("--check-config")
+            .stdin(std::process::Stdio::null())
+            .output()
+            .map_err(|e| Fatal::runtime(format!("checking {}'s config: cannot run {}: {e}", program.id, program.path.display())))?;
+        if !output.status.success() {
+            let stderr = String::from_utf8_lossy(&output.stderr);
+            let said = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("(no message)");
+            let message = format!("{} refuses the configuration: {said}", program.id);
+            return Err(if output.status.code() == Some(crate::policy::EXIT_BAD_CONFIG) { Fatal::bad_input(message) } else { Fatal::runtime(message) });
+        }
+    }
+    Ok(())
+}
+
+/// `glide-watchdog --check-config`: the check every start makes, on its own.
+pub fn check_pipeline(config: &WorkcellConfig, bin_dir: &std::path::Path, run_dir: &std::path::Path, scenario: Option<&str>, device_io_args: &[std::ffi::OsString]) -> Result<(), Fatal> {
+    let programs = resolve_programs(config, bin_dir, run_dir, scenario, device_io_args).map_err(Fatal::bad_input)?;
+    check_before_start(config, &programs)
 }
 
 /// Refuses to start beside a live pipeline of the same instance that this run did not start
@@ -127,6 +158,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     glide_runtime::stage::quiet_iceoryx2_logs();
     // Every binary checked before anything starts: no half-started pipeline.
     let mut programs = resolve_programs(config, &options.bin_dir, &options.run_dir, options.scenario.as_deref(), &options.device_io_args).map_err(Fatal::bad_input)?;
+    check_before_start(config, &programs)?;
     let mut launcher = Launcher::new(&options.run_dir).map_err(Fatal::bad_input)?;
     let mut adopted = Vec::new();
     for program in &programs {
@@ -306,6 +338,9 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         let now = monotonic_now_ns();
         let until = policy.next_due_ns(now).unwrap_or(u64::MAX).min(last_override_ns.saturating_add(override_period_ns)).min(last_beat_ns.saturating_add(own_beat_ns));
         launcher.exit_fds_into(&mut exit_fds);
+        if policy.config_refused().is_some() {
+            break;
+        }
         let (flow, _) = stage.wait_readable(&listener_refs, &exit_fds, Duration::from_nanos(until.saturating_sub(now))).map_err(Fatal::runtime)?;
         if flow == Flow::Stop {
             break;
@@ -352,5 +387,17 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     }
     journal.event("stage_stopped", &[("restarts", summary.restarts.into()), ("killed_at_stop", summary.killed_at_stop.into())]);
     drop(heartbeat_services);
+    if let Some(id) = policy.config_refused() {
+        let log = options.run_dir.join(format!("{id}.log"));
+        return Err(Fatal::bad_input(format!("{id} refused its configuration: {} (its log: {})", last_error_line(&log), log.display())));
+    }
     Ok(summary)
+}
+
+/// The stage's own words for its refusal: the last `error:` line of its log.
+fn last_error_line(log: &std::path::Path) -> String {
+    std::fs::read_to_string(log)
+        .ok()
+        .and_then(|text| text.lines().rev().find(|l| l.contains("error:")).map(str::to_owned))
+        .unwrap_or_else(|| "no error line in its log".to_owned())
 }

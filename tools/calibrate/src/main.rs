@@ -33,6 +33,11 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
+    if args.common.check_config {
+        // Calibration writes the extrinsics file, so it need not exist yet.
+        println!("glide-calibrate: config {} checked", config.source_path.display());
+        return Ok(());
+    }
     let output = args.output.unwrap_or_else(|| config.calibration.extrinsics_file.clone());
     let extrinsics = calibrate(&config, args.frames).map_err(|e| match e {
         CalibrateError::OpenCv(_) | CalibrateError::Detect(_) => Fatal::runtime(e),

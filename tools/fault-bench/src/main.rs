@@ -16,6 +16,7 @@
 //!   cargo build --release --workspace --bins
 //!   target/release/fault-bench --trials 20 --json bench-results/faults.json
 
+use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
@@ -73,10 +74,25 @@ impl Figures {
     }
 }
 
-fn main() {
+fn main() -> ExitCode {
     let args = Args::parse();
+    // Bad arguments or config: exit code 2 before anything starts, as the README promises.
+    if args.trials == 0 || !(args.quiet_s.is_finite() && args.quiet_s > 0.0 && args.quiet_s < 3600.0) {
+        eprintln!("fault-bench: --trials {} --quiet-s {}: expected at least one trial and 0 < quiet-s < 3600 seconds", args.trials, args.quiet_s);
+        return ExitCode::from(2);
+    }
+    let config = match glide_runtime::WorkcellConfig::load(&glide_e2e::workcell_config()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("fault-bench: {e}");
+            return ExitCode::from(2);
+        }
+    };
     let instance = unique_instance("fault-bench");
-    let names = ServiceNames::new(&instance).expect("instance");
+    let Ok(names) = ServiceNames::new(&instance) else {
+        eprintln!("fault-bench: instance name {instance:?} is not a valid service name");
+        return ExitCode::from(2);
+    };
     println!("fault-bench: starting the simulated workcell (instance {instance})");
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     let probe = Probe::new("fault-bench");
@@ -85,7 +101,6 @@ fn main() {
     let cmd_sub = probe.subscriber::<RobotCommand>(&names.robot_cmd());
     let override_sub = probe.subscriber::<Override>(&names.override_());
     let state_sub = probe.subscriber::<RobotState>(&names.robot_state());
-    let config = glide_runtime::WorkcellConfig::load(&glide_e2e::workcell_config()).expect("config");
 
     // CPU while all is well.
     p.watch_for(Duration::from_secs(2));
@@ -215,9 +230,10 @@ fn main() {
         let json = serde_json::json!({ "cpu": cpu, "quiet_s": wall, "rows": rows.iter().map(Figures::json).collect::<Vec<_>>() });
         if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default()) {
             eprintln!("fault-bench: cannot write {}: {e}", path.display());
-            std::process::exit(1);
+            return ExitCode::FAILURE;
         }
     }
+    if run.code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE }
 }
 
 /// The controller stalled for longer than `robot.rtde.receive_timeout_s`: device-io loses the

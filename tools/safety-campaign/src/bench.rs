@@ -40,8 +40,7 @@ fn timing(what: &'static str, mut ns: Vec<u64>) -> Timing {
 /// Times `cycles` supervisor updates and separations.
 pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>> {
     let cfg = &world.config;
-    let (safety, monitor, _) = glide_supervisor::run::params(cfg).map_err(|e| anyhow::anyhow!("{e:?}"))?;
-    let mut machine = ModeMachine::new(safety, monitor, cfg.markers.hand.hand_offset_marker_m)?;
+    let mut machine = ModeMachine::new(cfg.safety, cfg.monitor_model(), cfg.markers.hand.hand_offset_marker_m)?;
     let q0 = cfg.robot.initial_q_rad;
     let tcp = world.body.arm().forward(&q0).translation.vector;
     let dt_ns = (world.dt_s * 1e9) as u64;

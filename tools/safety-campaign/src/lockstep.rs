@@ -9,7 +9,6 @@ use serde::Serialize;
 use glide_control::controller::{Controller, JOINT_ACCEL_RAD_S2};
 use glide_runtime::config::WorkcellConfig;
 use glide_separation::{ArmBody, ArmLink, PersonParams};
-use glide_supervisor::run::safety_state;
 use glide_supervisor::{Inputs, ModeMachine, SERVO_CENTRE_RAD};
 use glide_ur10::ArmMotion;
 use ipc_types::{HandObservation, ObservationStatus, RobotCommandKind, RobotMode, RobotState, Stamp, WearableState};
@@ -119,15 +118,11 @@ const T0_NS: u64 = 10_000_000_000;
 /// and judges it. Also returns the arm's joints at every cycle.
 pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel, seed: u64, duration_s: f64) -> (PathVerdict, Vec<[f64; 6]>) {
     let cfg = &world.config;
-    let (safety, monitor, _) = match glide_supervisor::run::params(cfg) {
-        Ok(p) => p,
-        Err(e) => panic!("the config's own parameters were refused: {e:?}"),
-    };
-    let mut machine = match ModeMachine::new(safety, monitor, cfg.markers.hand.hand_offset_marker_m) {
+    let mut machine = match ModeMachine::new(cfg.safety, cfg.monitor_model(), cfg.markers.hand.hand_offset_marker_m) {
         Ok(m) => m,
         Err(e) => panic!("{e}"),
     };
-    let mut controller = match Controller::from_config(cfg) {
+    let mut controller = match Controller::new(&cfg.control, &cfg.safety, world.body.clone(), cfg.robot.rate_hz) {
         Ok(c) => c,
         Err(e) => panic!("{e:?}"),
     };
@@ -216,7 +211,7 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         }
         was_fdcm = verdict.fdcm;
         let origin = hand.map(|h| h.stamp).unwrap_or_default();
-        let state = safety_state(Stamp { origin_seq: origin.origin_seq, origin_capture_ns: origin.origin_capture_ns, publish_ns: now, ..Stamp::default() }, &verdict);
+        let state = verdict.safety_state(Stamp { origin_seq: origin.origin_seq, origin_capture_ns: origin.origin_capture_ns, publish_ns: now, ..Stamp::default() });
         let decision = controller.decide(&robot, Some(&state), now);
         let leaves_ns = now + (model.downstream_s * 1e9) as u64;
         if origin.origin_capture_ns > 0 && sent.is_none_or(|s| s.0 != origin.origin_capture_ns) {

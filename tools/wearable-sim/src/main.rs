@@ -3,6 +3,7 @@
 //! the symlink.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use clap::Parser;
@@ -38,8 +39,29 @@ struct Args {
     garbage_every_s: Option<f64>,
 }
 
-fn main() -> anyhow::Result<()> {
+/// Bad arguments, refused before anything starts (exit code 2, as the README promises).
+fn check_args(args: &Args) -> Result<(), String> {
+    if let Some(every) = args.garbage_every_s
+        && !(every.is_finite() && every > 0.0)
+    {
+        return Err(format!("--garbage-every-s {every}: expected a number of seconds greater than 0"));
+    }
+    let parent = args.link.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    if !parent.is_dir() {
+        return Err(format!("--link {}: the folder {} does not exist", args.link.display(), parent.display()));
+    }
+    if std::fs::symlink_metadata(&args.link).is_ok_and(|m| !m.file_type().is_symlink()) {
+        return Err(format!("--link {}: exists and is not a symlink; not replacing it", args.link.display()));
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
     let args = Args::parse();
+    if let Err(e) = check_args(&args) {
+        eprintln!("glide-wearable-sim: {e}");
+        return ExitCode::from(2);
+    }
     let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
     // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
     unsafe {
@@ -51,5 +73,11 @@ fn main() -> anyhow::Result<()> {
         firmware_version: args.firmware_version,
         garbage_every_s: args.garbage_every_s,
     };
-    run(&opts, &STOP)
+    match run(&opts, &STOP) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("glide-wearable-sim: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
 }

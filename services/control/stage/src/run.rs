@@ -15,8 +15,8 @@ use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyState, Stamp, StageId, monotonic_now_ns};
 
-use crate::apf::ApfCase;
-use crate::controller::{Controller, Decision, JOINT_ACCEL_RAD_S2};
+use glide_control::apf::ApfCase;
+use glide_control::{Controller, Decision, JOINT_ACCEL_RAD_S2};
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -31,10 +31,16 @@ pub struct ControlSummary {
     pub tcp_path_m: f64,
 }
 
+/// The controller of this config (what the stage builds before it starts, and what
+/// `--check-config` checks).
+pub fn controller(config: &WorkcellConfig) -> Result<Controller, Fatal> {
+    Controller::new(&config.control, &config.safety, config.arm_body(), config.robot.rate_hz).map_err(|e| Fatal::bad_input(format!("config file {}: {e}", config.source_path.display())))
+}
+
 /// Runs the controller until SIGINT/SIGTERM.
 pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSummary, Fatal> {
     let c = &config.control;
-    let mut controller = Controller::from_config(config)?;
+    let mut controller = controller(config)?;
 
     let mut stage = Stage::start(StageId::Control, &config.instance, config.stages.control.timing())?;
     let names = stage.names().clone();

@@ -1,4 +1,7 @@
-//! `glide-control`: the control stage. See the crate docs of `glide_control`.
+//! `glide-control`: the control stage. Its logic is the `glide_control` crate; [`run`] wires
+//! it to its services.
+
+mod run;
 
 use std::process::ExitCode;
 
@@ -20,8 +23,11 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
+    if args.common.check_config {
+        return args.common.check("glide-control", &config, |c| run::controller(c).map(drop));
+    }
     let mut journal = args.common.open_journal("control")?;
-    let s = glide_control::run::run(&config, &mut journal)?;
+    let s = run::run(&config, &mut journal)?;
     println!(
         "glide-control: summary commands={} freedrive={} cycles={} tcp_path_m={:.3}",
         s.commands, s.freedrive, s.cycles, s.tcp_path_m

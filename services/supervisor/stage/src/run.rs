@@ -5,18 +5,13 @@
 
 use std::time::Duration;
 
-
 use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use ipc_types::{
-    HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns,
-};
+use ipc_types::{HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns};
 
-use glide_separation::MonitorModel;
-
-use crate::{Inputs, ModeMachine, OrientationParams, SafetyParams, ServoController, Verdict};
+use glide_supervisor::{Inputs, ModeMachine, ServoController, Verdict, measured_servo_angles};
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -50,52 +45,19 @@ impl SupervisorSummary {
     }
 }
 
-/// The separation monitor's model of this workcell: the arm's body (kinematics with the
-/// tool, side offsets, radii), the person's, speed and separation monitoring, `d_ACT`, the
-/// camera's frame period, the controller's cycle and the robot program's stop deceleration.
-pub fn monitor_model(config: &WorkcellConfig) -> MonitorModel {
-    MonitorModel {
-        arm: config.arm_body(),
-        person: config.separation.person,
-        ssm: config.separation.ssm,
-        d_act_m: config.safety.d_act_m,
-        frame_period_s: 1.0 / config.camera.fps_hz,
-        cycle_s: 1.0 / config.robot.rate_hz,
-        stop_decel_rad_s2: glide_rtde::program::STOP_DECEL_RAD_S2,
-    }
-}
-
-/// The mode machine's, the separation monitor's and the orientation controller's parameters
-/// from the config.
-pub fn params(config: &WorkcellConfig) -> Result<(SafetyParams, MonitorModel, OrientationParams), Fatal> {
-    let s = &config.safety;
-    let safety = SafetyParams {
-        d_act_m: s.d_act_m,
-        d_at_m: s.d_at_m,
-        d_dct_m: s.d_dct_m,
-        max_hand_age_s: s.max_hand_age_s,
-        max_robot_state_age_s: s.max_robot_state_age_s,
-        min_confidence: s.min_confidence,
-    };
-    let o = &config.orientation;
-    let orientation = OrientationParams {
-        target_x_rad: o.target_x_rad,
-        target_y_rad: o.target_y_rad,
-        band_rad: o.band_rad,
-        settle_rad: o.settle_rad,
-        ..OrientationParams::default()
-    };
+/// The mode machine and the servo controller of this config (what the stage builds before it
+/// starts, and what `--check-config` checks). The config validated both sections when it was
+/// loaded; the constructors check again.
+pub fn machines(config: &WorkcellConfig) -> Result<(ModeMachine, ServoController), Fatal> {
     let path = config.source_path.display();
-    safety.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [safety]: {e}")))?;
-    orientation.validate().map_err(|e| Fatal::bad_input(format!("config file {path}: [orientation]: {e}")))?;
-    Ok((safety, monitor_model(config), orientation))
+    let machine = ModeMachine::new(config.safety, config.monitor_model(), config.markers.hand.hand_offset_marker_m).map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
+    let servos = ServoController::new(config.orientation).map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
+    Ok((machine, servos))
 }
 
 /// Runs the supervisor until SIGINT/SIGTERM.
 pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorSummary, Fatal> {
-    let (safety_params, monitor_model, orientation_params) = params(config)?;
-    let mut machine = ModeMachine::new(safety_params, monitor_model, config.markers.hand.hand_offset_marker_m).map_err(Fatal::bad_input)?;
-    let mut servos = ServoController::new(orientation_params).map_err(Fatal::bad_input)?;
+    let (mut machine, mut servos) = machines(config)?;
 
     let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor.timing())?;
     let names = stage.names().clone();
@@ -123,7 +85,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     journal.event("stage_started", &[]);
 
     let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
-    let mut servo_measured = [crate::SERVO_CENTRE_RAD; 2];
+    let mut servo_measured = [glide_supervisor::SERVO_CENTRE_RAD; 2];
     let mut summary = SupervisorSummary { min_d_ro_m: f64::INFINITY, ..SupervisorSummary::default() };
     let mut last_verdict_ns = 0u64;
     let mut counters = HealthCounters::default();
@@ -167,7 +129,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             input_received_ns: now,
             publish_ns: monotonic_now_ns(),
         };
-        let state = safety_state(stamp, &verdict);
+        let state = verdict.safety_state(stamp);
         publish(&safety_pub, state);
         // Wake control only for a new verdict (a new frame judged, FDCM raised or lifted, its
         // reasons changed); the states published on every robot state only refresh d_RO,
@@ -182,7 +144,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         // observation came in; otherwise they hold.
         let usable = hand.filter(|h| new_hand && h.is_usable() && verdict.hand_in_base_m.is_some());
         // Hold where the servos were last measured (see `measured_servo_angles`).
-        if let Some(angles) = wearable.and_then(|w: WearableState| crate::measured_servo_angles(w.link_up, w.servo_angle_rad)) {
+        if let Some(angles) = wearable.and_then(|w: WearableState| measured_servo_angles(w.link_up, w.servo_angle_rad)) {
             servo_measured = angles;
         }
         let servo_now = servo_measured;
@@ -217,35 +179,6 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         ],
     );
     Ok(summary)
-}
-
-/// The published safety state for a verdict (the separation's fields only while known).
-pub fn safety_state(stamp: Stamp, verdict: &Verdict) -> SafetyState {
-    let mut state = SafetyState {
-        stamp,
-        mode: verdict.mode as u8,
-        fdcm: u8::from(verdict.fdcm),
-        fdcm_reason: verdict.fdcm_reason,
-        fdcm_since_ns: verdict.fdcm_since_ns,
-        hand_in_base_m: verdict.hand_in_base_m.unwrap_or_default(),
-        tcp_in_base_m: verdict.tcp_in_base_m.unwrap_or_default(),
-        speed_scale: 1.0,
-        ..SafetyState::default()
-    };
-    if let Some(a) = verdict.assessment {
-        state.separation_known = 1;
-        state.d_ro_m = a.separation.separation_m;
-        state.arm_link = a.separation.arm_link as u8;
-        state.person_part = a.separation.person_part as u8;
-        state.arm_point_base_m = a.separation.arm_point_base_m.into();
-        state.person_point_base_m = a.separation.person_point_base_m.into();
-        state.protective_distance_m = a.terms.s_p_m;
-        state.fdcm_threshold_m = a.fdcm_threshold_m;
-        state.speed_scale = a.speed_scale;
-        state.hand_velocity_base_m_s = a.hand_velocity_base_m_s.into();
-        state.reaction_time_s = a.terms.t_r_s;
-    }
-    state
 }
 
 /// Journals mode changes (with `d_RO`) and FDCM entry and exit (with why).

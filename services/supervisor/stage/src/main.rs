@@ -1,4 +1,7 @@
-//! `glide-supervisor`: the safety supervisor stage. See the crate docs of `glide_supervisor`.
+//! `glide-supervisor`: the safety supervisor stage. Its logic is the `glide_supervisor` crate;
+//! [`run`] wires it to its services.
+
+mod run;
 
 use std::process::ExitCode;
 
@@ -20,8 +23,11 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
+    if args.common.check_config {
+        return args.common.check("glide-supervisor", &config, |c| run::machines(c).map(drop));
+    }
     let mut journal = args.common.open_journal("supervisor")?;
-    let s = glide_supervisor::run::run(&config, &mut journal)?;
+    let s = run::run(&config, &mut journal)?;
     println!("glide-supervisor: summary verdicts={} fdcm_entries={}", s.verdicts, s.fdcm_entries);
     Ok(())
 }
