@@ -275,7 +275,7 @@ impl RtdeUr10 {
         // is asked, so every re-engagement starts from a standstill.
         if program_state == program::STATE_WATCHDOG_STOP {
             if !session.rearming {
-                self.notices.push("the program's watchdog stopped the arm (no fresh counter for 0.1 s); re-arming it with the stop command".into());
+                self.notices.push(format!("the program is stopped and not armed (its watchdog saw no fresh counter for {} s, or it has just started); re-arming it with the stop command", program::WATCHDOG_S));
                 session.rearming = true;
             }
             session.freedrive_asked = None;

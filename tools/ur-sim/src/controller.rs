@@ -1,20 +1,23 @@
-//! The simulated controller: the register file, the arm (`glide_ur10::ArmMotion`, the motion
-//! model device-io's in-process arm uses too), our URScript program's behaviour (the register
-//! contract of `glide_rtde::program`), and the RTDE output values. One
-//! [`Controller::step`] is one controller cycle; the tick thread calls it at the controller rate
-//! and it also hands the due output data packages to the connected RTDE sessions.
+//! The simulated controller: the register file, the arm (`glide_ur10::ArmMotion`, which
+//! device-io's in-process arm runs too, through this same controller), the program uploaded on
+//! the script port run by the URScript interpreter ([`crate::urscript`]), and the RTDE output
+//! values. One [`Controller::step`] is one controller cycle: the program runs until it consumes
+//! the cycle, the arm moves one period as it asked, and the due output data packages go to the
+//! connected RTDE sessions. The program's `textmsg` lines, its refusal (syntax error, unknown
+//! function) and its runtime errors go to the log and, as RTDE text messages, to every
+//! session, as a controller reports them.
 
 use std::collections::HashMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc::Sender;
 
-use glide_rtde::program::{self, *};
 use glide_rtde::protocol::{self, ControllerVersion, TextMessage, ToClient, Value, VarType};
 use glide_rtde::variables::{self, Direction, Register};
-use glide_ur10::{ArmMotion, Ur10};
+use glide_ur10::{ArmMotion, MAX_JOINT_ACCEL_RAD_S2, Ur10};
 
 use crate::Model;
+use crate::urscript::{self, Io, Motion, Registers, Runner, ScriptError, Step};
 
 pub use glide_ur10::JOINT_LIMIT_RAD;
 /// robot_mode RUNNING.
@@ -28,6 +31,8 @@ pub const RUNTIME_PLAYING: u32 = 2;
 /// does not read).
 const MAX_QUEUED: usize = 2000;
 const MESSAGE_SOURCE: &str = "glide-ur-sim";
+/// Messages kept for [`Controller::take_messages`] beyond which the oldest are dropped.
+const MAX_KEPT_MESSAGES: usize = 256;
 
 /// One output recipe of one session.
 pub struct SimOutputRecipe {
@@ -67,14 +72,6 @@ impl SessionLink {
     }
 }
 
-/// Our program's run state.
-#[derive(Debug, Clone, Copy)]
-struct ProgramRun {
-    state: i32,
-    last_counter: i32,
-    last_change_s: f64,
-}
-
 pub struct Controller {
     pub model: Model,
     pub period_s: f64,
@@ -87,14 +84,17 @@ pub struct Controller {
     tcp_speed_base: [f64; 6],
     payload_kg: f64,
     tcp_offset: [f64; 6],
-    in_int: [i32; 48],
-    in_double: [f64; 48],
-    in_bits: u64,
-    out_int: [i32; 48],
-    out_double: [f64; 48],
-    out_bits: u64,
+    regs: Registers,
     named_inputs: HashMap<String, Value>,
-    program: Option<ProgramRun>,
+    /// The program running, if one is.
+    program: Option<Runner>,
+    /// `textmsg` lines of the current cycle (kept to reuse the buffer).
+    program_messages: Vec<String>,
+    /// Messages kept for [`Controller::take_messages`] (an in-process controller has no
+    /// RTDE session to send them to).
+    kept_messages: Option<Vec<TextMessage>>,
+    /// Messages also go to stderr (the simulator's log).
+    pub log_to_stderr: bool,
     pub sessions: HashMap<u64, SessionLink>,
     /// The highest RTDE protocol version this controller speaks.
     pub rtde_protocol_version: u16,
@@ -125,14 +125,12 @@ impl Controller {
             tcp_speed_base: [0.0; 6],
             payload_kg,
             tcp_offset,
-            in_int: [0; 48],
-            in_double: [0.0; 48],
-            in_bits: 0,
-            out_int: [0; 48],
-            out_double: [0.0; 48],
-            out_bits: 0,
+            regs: Registers::default(),
             named_inputs: HashMap::new(),
             program: None,
+            program_messages: Vec::new(),
+            kept_messages: None,
+            log_to_stderr: true,
             sessions: HashMap::new(),
             rtde_protocol_version: protocol::PROTOCOL_VERSION,
             input_owner: HashMap::new(),
@@ -174,68 +172,65 @@ impl Controller {
         self.input_owner.retain(|_, owner| *owner != id);
     }
 
-    /// Sends a text message to every connected session.
-    pub fn broadcast(&self, level: u8, text: &str) {
-        eprintln!("glide-ur-sim: message: {text}");
+    /// Sends a text message to every connected session (and keeps it, when asked to).
+    pub fn broadcast(&mut self, level: u8, text: &str) {
+        if self.log_to_stderr {
+            eprintln!("glide-ur-sim: message: {text}");
+        }
         let mut end = text.len().min(255);
         while !text.is_char_boundary(end) {
             end -= 1;
         }
-        let text = text.get(..end).unwrap_or("").to_string();
+        let message = TextMessage { level, source: MESSAGE_SOURCE.into(), text: text.get(..end).unwrap_or("").to_string() };
         for s in self.sessions.values() {
-            s.push(
-                ToClient::TextMessage(TextMessage {
-                    level,
-                    source: MESSAGE_SOURCE.into(),
-                    text: text.clone(),
-                }),
-                false,
-            );
+            s.push(ToClient::TextMessage(message.clone()), false);
+        }
+        if let Some(kept) = &mut self.kept_messages {
+            if kept.len() >= MAX_KEPT_MESSAGES {
+                kept.remove(0);
+            }
+            kept.push(message);
         }
     }
 
-    /// A script arrived on the script port.
-    pub fn load_script(&mut self, script: &str) {
-        let first_line = script
-            .lines()
-            .map(str::trim)
-            .find(|l| !l.is_empty())
-            .unwrap_or("");
-        if first_line == PROGRAM_HEADER {
-            self.program = Some(ProgramRun {
-                state: STATE_STOPPED,
-                last_counter: self.in_int[IDX_WATCHDOG_COUNTER],
-                last_change_s: self.time_s,
-            });
-            self.out_int[IDX_STATE] = STATE_STOPPED;
-            self.out_int[IDX_COUNTER_SEEN] = self.in_int[IDX_WATCHDOG_COUNTER];
-            self.broadcast(
-                TextMessage::INFO,
-                &format!(
-                    "Program uploaded ({} bytes): {PROGRAM_HEADER}",
-                    script.len()
-                ),
-            );
-            self.broadcast(TextMessage::INFO, "Program started");
-        } else {
-            let was_running = self.program.take().is_some();
-            self.out_int[IDX_STATE] = STATE_NOT_RUNNING;
-            let shown: String = first_line.chars().take(60).collect();
-            self.broadcast(
-                TextMessage::WARNING,
-                &format!(
-                    "Script is not our program (expected first line '{PROGRAM_HEADER}', found '{shown}'); nothing runs{}",
-                    if was_running { "; the running program was stopped" } else { "" }
-                ),
-            );
+    /// Keeps every message from now on for [`Controller::take_messages`].
+    pub fn keep_messages(&mut self) {
+        self.kept_messages.get_or_insert_with(Vec::new);
+    }
+
+    /// The messages kept since the last call.
+    pub fn take_messages(&mut self) -> Vec<TextMessage> {
+        self.kept_messages.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// A script arrived on the script port. A new upload replaces the running program, as on
+    /// a controller: the old one stops first; the new one is compiled, and refused with the
+    /// line and the reason if it does not compile (nothing runs then).
+    pub fn load_script(&mut self, script: &str) -> Result<(), ScriptError> {
+        if let Some(old) = self.program.take() {
+            let name = old.name().to_string();
+            self.broadcast(TextMessage::INFO, &format!("Program {name} stopped: a new program was uploaded"));
+        }
+        match urscript::load(script) {
+            Ok(code) => {
+                let runner = Runner::new(code);
+                let name = runner.name().to_string();
+                self.program = Some(runner);
+                self.broadcast(TextMessage::INFO, &format!("Program {name} started ({} bytes)", script.len()));
+                Ok(())
+            }
+            Err(e) => {
+                self.broadcast(TextMessage::ERROR, &format!("Program refused: {e}"));
+                Err(e)
+            }
         }
     }
 
-    /// Stops our program (dashboard `stop`).
+    /// Stops the program (dashboard `stop`).
     pub fn stop_program(&mut self) {
-        if self.program.take().is_some() {
-            self.out_int[IDX_STATE] = STATE_NOT_RUNNING;
-            self.broadcast(TextMessage::INFO, "Program stopped");
+        if let Some(p) = self.program.take() {
+            let name = p.name().to_string();
+            self.broadcast(TextMessage::INFO, &format!("Program {name} stopped"));
         }
     }
 
@@ -248,12 +243,12 @@ impl Controller {
         for ((name, _), value) in fields.iter().zip(values) {
             match (variables::parse_register(name), value) {
                 (Some((Direction::Input, Register::Int(i))), Value::Int32(v)) => {
-                    if let Some(r) = self.in_int.get_mut(i) {
+                    if let Some(r) = self.regs.in_int.get_mut(i) {
                         *r = *v;
                     }
                 }
                 (Some((Direction::Input, Register::Double(i))), Value::Double(v)) => {
-                    if let Some(r) = self.in_double.get_mut(i) {
+                    if let Some(r) = self.regs.in_double.get_mut(i) {
                         *r = *v;
                     }
                 }
@@ -261,9 +256,9 @@ impl Controller {
                     let bit =
                         1u64 << ((n as u32).saturating_sub(variables::BIT_REGISTER_FIRST) & 63);
                     if *b {
-                        self.in_bits |= bit;
+                        self.regs.in_bits |= bit;
                     } else {
-                        self.in_bits &= !bit;
+                        self.regs.in_bits &= !bit;
                     }
                 }
                 _ => {
@@ -278,80 +273,44 @@ impl Controller {
         let dt = self.period_s;
         self.tick += 1;
         self.time_s = self.tick as f64 * dt;
-        let (target_rad_s, accel_rad_s2) = self.step_program();
-        self.arm.step(&target_rad_s, accel_rad_s2, dt);
+        let motion = self.step_program();
+        // No program, or freedrive (nobody pushes the simulated arm): what motion is left
+        // stops at the joint acceleration limit, the controller's own stop.
+        let (target, accel) = match motion {
+            Some(Motion::Speed { qd_rad_s, accel_rad_s2 }) => (qd_rad_s, accel_rad_s2),
+            Some(Motion::Stop { accel_rad_s2 }) => ([0.0; 6], accel_rad_s2),
+            Some(Motion::Freedrive) | None => ([0.0; 6], MAX_JOINT_ACCEL_RAD_S2),
+        };
+        self.arm.step(&target, accel, dt);
         self.update_tcp();
         self.emit_data();
     }
 
-    /// Our program's cycle: watchdog, re-arm, then the command, as the joint speeds it asks
-    /// for (rad/s) and the acceleration to reach them at (rad/s²).
-    fn step_program(&mut self) -> ([f64; 6], f64) {
-        const STOP: ([f64; 6], f64) = ([0.0; 6], STOP_DECEL_RAD_S2);
-        let Some(mut run) = self.program else {
-            // Nothing runs: whatever motion is left stops.
-            return STOP;
-        };
-        let counter = self.in_int[IDX_WATCHDOG_COUNTER];
-        let command = self.in_int[IDX_COMMAND];
-        let advanced = counter != run.last_counter;
-        if advanced {
-            run.last_counter = counter;
-            run.last_change_s = self.time_s;
+    /// The program's share of the cycle: what it asks of the arm (None: nothing runs). Its
+    /// `textmsg` lines and its end or runtime error are reported.
+    fn step_program(&mut self) -> Option<Motion> {
+        let program = self.program.as_mut()?;
+        let mut io = Io { regs: &mut self.regs, q_rad: self.arm.q_rad(), qd_rad_s: self.arm.qd_rad_s(), steptime_s: self.period_s, messages: &mut self.program_messages };
+        let result = program.step(&mut io);
+        let name = program.name().to_string();
+        let mut messages = std::mem::take(&mut self.program_messages);
+        for m in messages.drain(..) {
+            self.broadcast(TextMessage::INFO, &m);
         }
-        let stale = self.time_s - run.last_change_s > WATCHDOG_S + 1e-9;
-        if run.state == STATE_WATCHDOG_STOP {
-            if advanced && command == CMD_STOP {
-                run.state = STATE_STOPPED;
-                self.broadcast(
-                    TextMessage::INFO,
-                    "Watchdog re-armed: counter advancing with CMD_STOP",
-                );
+        self.program_messages = messages;
+        match result {
+            Ok(Step::Motion(m)) => Some(m),
+            Ok(Step::Finished) => {
+                self.program = None;
+                self.broadcast(TextMessage::INFO, &format!("Program {name} finished"));
+                None
             }
-        } else if stale {
-            let was = run.state;
-            run.state = STATE_WATCHDOG_STOP;
-            self.broadcast(
-                TextMessage::WARNING,
-                &format!(
-                    "Watchdog: counter unchanged for more than {WATCHDOG_S} s (was {}); stopj({STOP_DECEL_RAD_S2}), freedrive ended",
-                    program::state_name(was)
-                ),
-            );
+            Err(e) => {
+                self.program = None;
+                self.broadcast(TextMessage::ERROR, &format!("Runtime error in program {name}: {e}; program stopped, arm stopping"));
+                None
+            }
         }
-        let motion = if run.state == STATE_WATCHDOG_STOP {
-            STOP
-        } else {
-            match command {
-                CMD_SPEEDJ => {
-                    let target: [f64; 6] =
-                        std::array::from_fn(|i| self.in_double[IDX_SPEED_TARGET_FIRST + i]);
-                    let accel = self.in_double[IDX_ACCEL];
-                    if target.iter().all(|v| v.is_finite()) && accel.is_finite() && accel > 0.0 {
-                        // speedj: the arm's model clamps to its speed and acceleration limits.
-                        run.state = STATE_SPEEDJ;
-                        (target, accel)
-                    } else {
-                        // The program refuses a malformed command by stopping.
-                        run.state = STATE_STOPPED;
-                        STOP
-                    }
-                }
-                CMD_FREEDRIVE => {
-                    // Nobody pushes the simulated arm: what motion is left decays, then it holds.
-                    run.state = STATE_FREEDRIVE;
-                    STOP
-                }
-                _ => {
-                    run.state = STATE_STOPPED;
-                    STOP
-                }
-            }
-        };
-        self.out_int[IDX_STATE] = run.state;
-        self.out_int[IDX_COUNTER_SEEN] = run.last_counter;
-        self.program = Some(run);
-        motion
     }
 
     fn update_tcp(&mut self) {
@@ -431,9 +390,10 @@ impl Controller {
     }
 
     fn register_value(&self, dir: Direction, reg: Register) -> Value {
+        let r = &self.regs;
         let (ints, doubles, bits) = match dir {
-            Direction::Input => (&self.in_int, &self.in_double, self.in_bits),
-            Direction::Output => (&self.out_int, &self.out_double, self.out_bits),
+            Direction::Input => (&r.in_int, &r.in_double, r.in_bits),
+            Direction::Output => (&r.out_int, &r.out_double, r.out_bits),
         };
         match reg {
             Register::Int(i) => Value::Int32(ints.get(i).copied().unwrap_or(0)),
@@ -448,93 +408,184 @@ impl Controller {
 
 #[cfg(test)]
 mod tests {
+    //! The real script (`glide_rtde::program::PROGRAM`, the file device-io uploads), driven
+    //! cycle by cycle: deterministic, no clock.
     use super::*;
+    use glide_rtde::program::*;
     use glide_ur10::MAX_JOINT_SPEED_RAD_S;
 
-    fn running(model: Model) -> Controller {
-        let mut c = Controller::new(model, [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], 1.2, [0.0; 6]);
-        c.load_script(&format!("{PROGRAM_HEADER}\ndef glide():\nend\n"));
+    const Q0: [f64; 6] = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0];
+
+    fn running(model: Model, script: &str) -> Controller {
+        let mut c = Controller::new(model, Q0, 1.2, [0.0; 6]);
+        c.log_to_stderr = false;
+        c.keep_messages();
+        c.load_script(script).expect("our program compiles");
         c
     }
 
     fn command(c: &mut Controller, cmd: i32, counter: i32, qd: [f64; 6], a: f64) {
-        c.in_int[IDX_COMMAND] = cmd;
-        c.in_int[IDX_WATCHDOG_COUNTER] = counter;
-        c.in_double[..6].copy_from_slice(&qd);
-        c.in_double[IDX_ACCEL] = a;
+        c.regs.in_int[IDX_COMMAND] = cmd;
+        c.regs.in_int[IDX_WATCHDOG_COUNTER] = counter;
+        c.regs.in_double[..6].copy_from_slice(&qd);
+        c.regs.in_double[IDX_ACCEL] = a;
+    }
+
+    /// Arms the program (the stop command with an advancing counter); returns the next counter.
+    fn arm(c: &mut Controller) -> i32 {
+        for k in 1..=3 {
+            command(c, CMD_STOP, k, [0.0; 6], 0.0);
+            c.step();
+        }
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_STOPPED);
+        4
     }
 
     #[test]
     fn speedj_ramps_at_the_asked_acceleration_and_holds_the_target() {
-        let mut c = running(Model::ESeries);
+        let mut c = running(Model::ESeries, PROGRAM);
+        let k0 = arm(&mut c);
         let target = [0.2, -0.1, 0.0, 0.0, 0.0, 0.1];
         for k in 0..5 {
-            command(&mut c, CMD_SPEEDJ, k, target, 1.0);
+            command(&mut c, CMD_SPEEDJ, k0 + k, target, 1.0);
             c.step();
         }
-        assert_eq!(c.out_int[IDX_STATE], STATE_SPEEDJ);
-        assert!(
-            (c.arm.qd_rad_s()[0] - 5.0 * 0.002).abs() < 1e-9,
-            "{:?}",
-            c.arm.qd_rad_s()
-        );
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
+        assert!((c.arm.qd_rad_s()[0] - 5.0 * 0.002).abs() < 1e-9, "{:?}", c.arm.qd_rad_s());
         for k in 5..200 {
-            command(&mut c, CMD_SPEEDJ, k, target, 1.0);
+            command(&mut c, CMD_SPEEDJ, k0 + k, target, 1.0);
             c.step();
         }
         assert_eq!(c.arm.qd_rad_s(), target);
+        assert_eq!(c.regs.out_int[IDX_COUNTER_SEEN], k0 + 198, "the counter of the cycle before");
     }
 
     #[test]
-    fn speeds_are_clamped_to_the_joint_limit() {
-        let mut c = running(Model::Cb3);
-        for k in 0..200 {
-            command(&mut c, CMD_SPEEDJ, k, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0);
+    fn the_script_clamps_speeds_and_stops_on_nan_infinite_or_huge_registers() {
+        assert_eq!(script_constant(PROGRAM, "MAX_JOINT_SPEED"), Some(MAX_JOINT_SPEED_RAD_S), "the script's limit is the arm model's");
+        let mut c = running(Model::Cb3, PROGRAM);
+        let mut k = arm(&mut c);
+        // 0.24 s: at the limit after 0.08 s, and short of the joints' position limits.
+        for _ in 0..30 {
+            command(&mut c, CMD_SPEEDJ, k, [10.0, -10.0, 0.5, 0.0, 0.0, 0.0], 40.0);
             c.step();
+            k += 1;
         }
-        assert_eq!(c.arm.qd_rad_s()[0], MAX_JOINT_SPEED_RAD_S);
+        assert_eq!(c.arm.qd_rad_s()[..3], [MAX_JOINT_SPEED_RAD_S, -MAX_JOINT_SPEED_RAD_S, 0.5]);
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
+        for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY, 2.0e6] {
+            let mut moving = running(Model::ESeries, PROGRAM);
+            let mut k = arm(&mut moving);
+            for _ in 0..100 {
+                command(&mut moving, CMD_SPEEDJ, k, [0.5; 6], 10.0);
+                moving.step();
+                k += 1;
+            }
+            let mut qd = [0.5; 6];
+            qd[3] = bad;
+            for _ in 0..100 {
+                command(&mut moving, CMD_SPEEDJ, k, qd, 10.0);
+                moving.step();
+                k += 1;
+            }
+            assert_eq!(moving.regs.out_int[IDX_STATE], STATE_STOPPED, "{bad}");
+            // 0.5 rad/s at STOP_DECEL: still within 0.125 s of the 0.2 s.
+            assert_eq!(moving.arm.qd_rad_s(), [0.0; 6], "{bad}");
+            assert!(moving.arm.q_rad().iter().all(|q| q.is_finite()));
+        }
+        // A NaN acceleration is a stop too.
+        let mut c = running(Model::ESeries, PROGRAM);
+        let k = arm(&mut c);
+        command(&mut c, CMD_SPEEDJ, k, [0.5; 6], f64::NAN);
+        c.step();
+        assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_STOPPED, [0.0; 6]));
     }
 
-    #[test]
-    fn watchdog_stops_and_needs_rearm_with_cmd_stop() {
-        let mut c = running(Model::ESeries);
-        for k in 0..100 {
+    /// Cycles from the last counter change to the watchdog stop of `script`.
+    fn watchdog_cycles(script: &str) -> u64 {
+        let mut c = running(Model::ESeries, script);
+        let mut k = arm(&mut c);
+        for _ in 0..100 {
             command(&mut c, CMD_SPEEDJ, k, [0.3; 6], 2.0);
             c.step();
+            k += 1;
         }
-        // Counter frozen for 0.1 s + one cycle.
-        for _ in 0..52 {
+        let frozen_at = c.tick;
+        while c.regs.out_int[IDX_STATE] != STATE_WATCHDOG_STOP {
+            assert!(c.tick - frozen_at < 10_000, "no watchdog stop");
             c.step();
         }
-        assert_eq!(c.out_int[IDX_STATE], STATE_WATCHDOG_STOP);
-        // Advancing with SPEEDJ does not re-arm.
-        for k in 200..400 {
+        let cycles = c.tick - frozen_at;
+        // It stops the arm and needs a re-arm: SPEEDJ with a live counter is not enough.
+        for _ in 0..300 {
             command(&mut c, CMD_SPEEDJ, k, [0.3; 6], 2.0);
             c.step();
+            k += 1;
         }
-        assert_eq!(c.out_int[IDX_STATE], STATE_WATCHDOG_STOP);
-        assert_eq!(c.arm.qd_rad_s(), [0.0; 6]);
-        command(&mut c, CMD_STOP, 400, [0.0; 6], 2.0);
+        assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_WATCHDOG_STOP, [0.0; 6]));
+        command(&mut c, CMD_STOP, k, [0.0; 6], 2.0);
         c.step();
-        assert_eq!(c.out_int[IDX_STATE], STATE_STOPPED);
-        command(&mut c, CMD_SPEEDJ, 401, [0.3; 6], 2.0);
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_STOPPED);
+        command(&mut c, CMD_SPEEDJ, k + 1, [0.3; 6], 2.0);
         c.step();
-        assert_eq!(c.out_int[IDX_STATE], STATE_SPEEDJ);
-        assert_eq!(c.out_int[IDX_COUNTER_SEEN], 401);
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
+        assert!(c.take_messages().iter().any(|m| m.text.contains("watchdog")));
+        cycles
     }
 
     #[test]
-    fn other_scripts_run_nothing() {
-        let mut c = Controller::new(Model::Cb3, [0.0; 6], 0.0, [0.0; 6]);
-        c.load_script("def foo():\n  speedj([1,0,0,0,0,0], 1, 1)\nend\n");
-        command(&mut c, CMD_SPEEDJ, 1, [0.3; 6], 2.0);
+    fn the_watchdog_time_is_the_scripts() {
+        let period = 1.0 / Model::ESeries.rate_hz();
+        let cycles = watchdog_cycles(PROGRAM) as f64;
+        // The first cycle that has seen the counter stale for more than WATCHDOG_S.
+        assert!((cycles * period - WATCHDOG_S).abs() <= 2.0 * period + 1e-9, "{cycles} cycles for {WATCHDOG_S} s");
+        let edited = PROGRAM.replace("WATCHDOG_S = 0.1\n", "WATCHDOG_S = 0.3\n");
+        assert_eq!(script_constant(&edited, "WATCHDOG_S"), Some(0.3));
+        let cycles = watchdog_cycles(&edited) as f64;
+        assert!((cycles * period - 0.3).abs() <= 2.0 * period + 1e-9, "{cycles} cycles for 0.3 s");
+    }
+
+    #[test]
+    fn a_new_upload_replaces_the_program_and_a_refused_one_runs_nothing() {
+        let mut c = running(Model::ESeries, PROGRAM);
+        let k = arm(&mut c);
+        for i in 0..50 {
+            command(&mut c, CMD_SPEEDJ, k + i, [0.5; 6], 10.0);
+            c.step();
+        }
+        let e = c.load_script("def broken():\n  x = [1, 2\nend\n").expect_err("refused");
+        assert_eq!(e.line(), Some(3));
+        assert!(!c.program_running());
+        assert_eq!(c.output_value("runtime_state", VarType::Uint32), Value::Uint32(RUNTIME_STOPPED));
+        for _ in 0..100 {
+            c.step();
+        }
+        assert_eq!(c.arm.qd_rad_s(), [0.0; 6], "nothing runs: the arm stopped");
+        let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
+        assert!(texts.iter().any(|t| t.contains("stopped: a new program")), "{texts:?}");
+        assert!(texts.iter().any(|t| t.starts_with("Program refused: line 3")), "{texts:?}");
+        c.load_script("def hello():\n  textmsg(\"hi \", 1 + 1)\nend\n").expect("compiles");
         c.step();
-        assert_eq!(c.out_int[IDX_STATE], STATE_NOT_RUNNING);
+        assert!(!c.program_running(), "finished");
+        let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
+        assert!(texts.contains(&"hi 2".to_string()) && texts.iter().any(|t| t.contains("hello finished")), "{texts:?}");
+    }
+
+    #[test]
+    fn a_runtime_error_stops_the_program_and_the_arm() {
+        let mut c = running(Model::ESeries, "def moving():\n  i = 0\n  while i < 100:\n    speedj([0.5, 0, 0, 0, 0, 0], 10.0, 0.002)\n    i = i + 1\n  end\n  x = [1][i]\nend\n");
+        for _ in 0..100 {
+            c.step();
+        }
+        assert!((c.arm.qd_rad_s()[0] - 0.5).abs() < 1e-12);
+        c.step();
+        assert!(!c.program_running());
+        let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
+        assert!(texts.iter().any(|t| t.contains("line 7: runtime error: [100]: index 100 out of range")), "{texts:?}");
+        for _ in 0..20 {
+            c.step();
+        }
         assert_eq!(c.arm.qd_rad_s(), [0.0; 6]);
-        assert_eq!(
-            c.output_value("runtime_state", VarType::Uint32),
-            Value::Uint32(RUNTIME_STOPPED)
-        );
     }
 
     #[test]
@@ -542,19 +593,18 @@ mod tests {
         let q = [0.1, -1.2, 1.3, -1.6, -1.57, 0.4];
         let bare = Controller::new(Model::Cb3, q, 0.0, [0.0; 6]);
         let tool = Controller::new(Model::Cb3, q, 0.0, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
-        let d: f64 = (0..3)
-            .map(|i| (bare.tcp_pose_base[i] - tool.tcp_pose_base[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
+        let d: f64 = (0..3).map(|i| (bare.tcp_pose_base[i] - tool.tcp_pose_base[i]).powi(2)).sum::<f64>().sqrt();
         assert!((d - 0.1).abs() < 1e-12, "{d}");
         // Turning the wrist about an axis across the tool swings the tool tip: its speed is
         // the flange's plus ω × lever, which the bare arm does not have.
-        let mut bare = running(Model::Cb3);
-        let mut tool = Controller::new(Model::Cb3, [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], 1.2, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
-        tool.load_script(&format!("{PROGRAM_HEADER}\ndef glide():\nend\n"));
+        let mut bare = running(Model::Cb3, PROGRAM);
+        let mut tool = Controller::new(Model::Cb3, Q0, 1.2, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
+        tool.log_to_stderr = false;
+        tool.load_script(PROGRAM).expect("compiles");
         for c in [&mut bare, &mut tool] {
-            for k in 0..100 {
-                command(c, CMD_SPEEDJ, k, [0.0, 0.0, 0.0, 0.0, 0.5, 0.0], 40.0);
+            let k = arm(c);
+            for i in 0..100 {
+                command(c, CMD_SPEEDJ, k + i, [0.0, 0.0, 0.0, 0.0, 0.5, 0.0], 40.0);
                 c.step();
             }
         }
@@ -563,5 +613,24 @@ mod tests {
             (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
         };
         assert!((speed(&tool) - speed(&bare)).abs() > 0.04, "{} vs {}", speed(&tool), speed(&bare));
+    }
+
+    /// The interpreter's cost per controller cycle on our program (run with `--ignored
+    /// --nocapture`; a measurement, not a pass/fail test).
+    #[test]
+    #[ignore]
+    fn cost_per_cycle_of_our_program() {
+        let mut c = running(Model::ESeries, PROGRAM);
+        let mut k = arm(&mut c);
+        let n = 200_000;
+        let t0 = std::time::Instant::now();
+        for _ in 0..n {
+            command(&mut c, CMD_SPEEDJ, k, [0.1, -0.1, 0.05, 0.0, 0.2, 0.0], 2.0);
+            c.step();
+            k += 1;
+        }
+        let per = t0.elapsed().as_secs_f64() / n as f64;
+        println!("controller step with our program (speedj): {:.2} µs", per * 1e6);
+        assert!(c.program_running());
     }
 }

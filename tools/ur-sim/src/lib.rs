@@ -5,6 +5,7 @@
 
 pub mod controller;
 pub mod server;
+pub mod urscript;
 
 use std::net::{IpAddr, SocketAddr, TcpListener};
 use std::path::{Path, PathBuf};

@@ -1,5 +1,13 @@
 //! The simulator's network side: the RTDE server (a reader and a writer thread per session),
-//! the script port (a URScript program as text), and a small dashboard server.
+//! the script port (a URScript program as text, run by the interpreter), and a small
+//! dashboard server.
+//!
+//! The script port's answer is simplified: after the upload (the peer closes its sending side,
+//! or stops sending for [`SCRIPT_IDLE`]) the simulator writes one line — nothing for a program
+//! that started, `Program refused: line N: …` for one that did not compile — and closes. A real
+//! controller's primary/secondary port instead streams binary packages (version, robot state
+//! at 10 Hz, and for a refused program a runtime-exception message with line and column) for as
+//! long as the connection stays open.
 
 use std::io::{BufRead, BufReader, ErrorKind, Read, Write};
 use std::net::{Shutdown, TcpListener, TcpStream};
@@ -292,7 +300,7 @@ fn script_session(mut stream: TcpStream, shared: Shared) {
                 script.extend_from_slice(buf.get(..n).unwrap_or(&[]));
                 last_byte = Instant::now();
                 if script.len() > MAX_SCRIPT_BYTES {
-                    lock(&shared).broadcast(TextMessage::ERROR, "Script too large; ignored");
+                    lock(&shared).broadcast(TextMessage::ERROR, &format!("Script larger than {MAX_SCRIPT_BYTES} bytes; ignored"));
                     return;
                 }
             }
@@ -316,7 +324,13 @@ fn script_session(mut stream: TcpStream, shared: Shared) {
         return;
     }
     let text = String::from_utf8_lossy(&script);
-    lock(&shared).load_script(&text);
+    let answer = match lock(&shared).load_script(&text) {
+        Ok(()) => String::new(),
+        Err(e) => format!("Program refused: {e}\n"),
+    };
+    let _ = stream.set_write_timeout(Some(Duration::from_secs(1)));
+    let _ = stream.write_all(answer.as_bytes());
+    let _ = stream.shutdown(Shutdown::Both);
 }
 
 pub fn serve_dashboard(listener: TcpListener, shared: Shared) {

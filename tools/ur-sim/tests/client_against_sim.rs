@@ -186,16 +186,25 @@ fn speedj_moves_the_arm_at_the_target_speed() {
     );
     let msgs: Vec<TextMessage> = d.client.take_messages();
     assert!(
-        msgs.iter().any(|m| m.text.contains("Program started")),
+        msgs.iter().any(|m| m.text.contains("Program glide_control started")),
         "{msgs:?}"
     );
-    // Targets above the joint limit are clamped.
+    // A target of 10 rad/s moves the joint at the limit, the script's clamp.
     let p = d
-        .until(CMD_SPEEDJ, [9.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0, 5.0, |p| {
+        .until(CMD_SPEEDJ, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0, 5.0, |p| {
             qd(p)[0] >= glide_ur10::MAX_JOINT_SPEED_RAD_S - 1e-9
         })
         .expect("reaches the limit");
-    assert!(qd(&p)[0] <= glide_ur10::MAX_JOINT_SPEED_RAD_S + 1e-9);
+    assert_eq!(qd(&p)[0], glide_ur10::MAX_JOINT_SPEED_RAD_S);
+    for _ in 0..10 {
+        let p = d.cycle(CMD_SPEEDJ, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0);
+        assert_eq!((state(&p), qd(&p)[0]), (STATE_SPEEDJ, glide_ur10::MAX_JOINT_SPEED_RAD_S));
+    }
+    // A NaN register is no command: the program stops the arm.
+    let p = d
+        .until(CMD_SPEEDJ, [0.2, 0.0, f64::NAN, 0.0, 0.0, 0.0], 40.0, 5.0, |p| qd(p) == [0.0; 6])
+        .expect("a NaN target stops the arm");
+    assert_eq!(state(&p), STATE_STOPPED);
     // CMD_STOP stops it.
     d.until(CMD_STOP, [0.0; 6], 1.0, 5.0, |p| {
         state(p) == STATE_STOPPED && qd(p) == [0.0; 6]
@@ -203,11 +212,12 @@ fn speedj_moves_the_arm_at_the_target_speed() {
     .expect("stops");
 }
 
-#[test]
-fn a_stalled_pc_side_trips_the_watchdog_and_needs_a_rearm() {
+/// Controller time from the last counter sent to the watchdog stop of `script`, which then
+/// needs a re-arm.
+fn watchdog_time_over_rtde(script: &str) -> f64 {
     let sim = Sim::start(&["--model", "e-series"]);
     let mut d = Driver::connect(&sim);
-    sim.upload_our_program();
+    assert_eq!(sim.upload(script), "");
     let target = [0.2, 0.0, 0.0, 0.0, 0.0, 0.0];
     let p = d
         .until(CMD_SPEEDJ, target, 4.0, 5.0, |p| {
@@ -221,20 +231,10 @@ fn a_stalled_pc_side_trips_the_watchdog_and_needs_a_rearm() {
     })
     .expect("watchdog stop");
     let t_stop = p.get_f64("timestamp").expect("timestamp");
-    assert!(
-        t_stop - t_last_send <= 0.5,
-        "watchdog took {} s of controller time",
-        t_stop - t_last_send
-    );
-    assert!(
-        t_stop - t_last_send >= WATCHDOG_S - 0.02,
-        "watchdog fired early: {} s",
-        t_stop - t_last_send
-    );
     let p = watch(&mut d.client, Duration::from_secs(5), |p| qd(p) == [0.0; 6]).expect("arm stops");
     assert_eq!(state(&p), STATE_WATCHDOG_STOP);
     let msgs = d.client.take_messages();
-    assert!(msgs.iter().any(|m| m.text.contains("Watchdog")), "{msgs:?}");
+    assert!(msgs.iter().any(|m| m.text.contains("glide_control: watchdog")), "{msgs:?}");
     // Advancing the counter with SPEEDJ does not re-arm: the arm stays still.
     for _ in 0..30 {
         let p = d.cycle(CMD_SPEEDJ, target, 4.0);
@@ -246,6 +246,20 @@ fn a_stalled_pc_side_trips_the_watchdog_and_needs_a_rearm() {
         .expect("re-armed");
     d.until(CMD_SPEEDJ, target, 4.0, 5.0, |p| state(p) == STATE_SPEEDJ)
         .expect("speedj after re-arm");
+    t_stop - t_last_send
+}
+
+#[test]
+fn a_stalled_pc_side_trips_the_scripts_own_watchdog_and_needs_a_rearm() {
+    // The last counter reaches the controller at or after `t_last_send`: the stop comes no
+    // sooner than WATCHDOG_S after it, and later only by the link's delay (wide bound).
+    let t = watchdog_time_over_rtde(PROGRAM);
+    assert!((WATCHDOG_S - 0.01..=WATCHDOG_S + 0.4).contains(&t), "watchdog after {t} s of controller time, WATCHDOG_S {WATCHDOG_S}");
+    // The same with the constant rewritten in a copy of the script: the test reads the script.
+    let edited = PROGRAM.replace("WATCHDOG_S = 0.1\n", "WATCHDOG_S = 0.6\n");
+    assert_eq!(script_constant(&edited, "WATCHDOG_S"), Some(0.6));
+    let t = watchdog_time_over_rtde(&edited);
+    assert!((0.59..=0.6 + 0.4).contains(&t), "watchdog after {t} s of controller time, the copy's WATCHDOG_S 0.6");
 }
 
 #[test]
@@ -261,9 +275,12 @@ fn a_dropped_connection_stops_the_arm_and_a_reconnect_sees_no_jump() {
         })
         .expect("moving");
     let q_last = q(&p);
+    let t_last = p.get_f64("timestamp").expect("timestamp");
     drop(d);
+    // The monitor's queue still holds the packages from before the motion (the program starts
+    // stopped and unarmed): look only after the last command.
     let p = watch(&mut monitor, Duration::from_secs(5), |p| {
-        state(p) == STATE_WATCHDOG_STOP && qd(p) == [0.0; 6]
+        p.get_f64("timestamp").expect("timestamp") > t_last && state(p) == STATE_WATCHDOG_STOP && qd(p) == [0.0; 6]
     })
     .expect("the arm stops after the link drops");
     let q_stopped = q(&p);
@@ -345,31 +362,49 @@ fn an_input_owned_by_one_client_is_in_use_for_another() {
     }
 }
 
-#[test]
-fn a_script_that_is_not_ours_runs_nothing() {
-    let sim = Sim::start(&["--model", "e-series"]);
-    let mut d = Driver::connect(&sim);
-    sim.upload("def something_else():\n  speedj([1,0,0,0,0,0], 1, 10)\nend\n");
-    let deadline = Instant::now() + Duration::from_secs(5);
+/// Cycles (with `d`) until a text message containing `needle` arrives; all messages so far.
+fn messages_until(d: &mut Driver, needle: &str) -> Vec<TextMessage> {
+    let deadline = Instant::now() + Duration::from_secs(10);
     let mut msgs = Vec::new();
-    while Instant::now() < deadline
-        && !msgs
-            .iter()
-            .any(|m: &TextMessage| m.text.contains("not our program"))
-    {
+    while Instant::now() < deadline && !msgs.iter().any(|m: &TextMessage| m.text.contains(needle)) {
         d.cycle(CMD_SPEEDJ, [0.5; 6], 2.0);
         msgs.extend(d.client.take_messages());
     }
-    assert!(
-        msgs.iter().any(|m| m.text.contains("not our program")),
-        "{msgs:?}"
-    );
-    for _ in 0..20 {
-        let p = d.cycle(CMD_SPEEDJ, [0.5; 6], 2.0);
-        assert_eq!(state(&p), STATE_NOT_RUNNING);
-        assert_eq!(qd(&p), [0.0; 6]);
-        assert_eq!(p.get_u32("runtime_state"), Some(1));
+    msgs
+}
+
+#[test]
+fn programs_with_a_syntax_error_or_an_unknown_function_are_refused_with_line_and_reason() {
+    let sim = Sim::start(&["--model", "e-series"]);
+    let mut d = Driver::connect(&sim);
+    for (script, reason) in [
+        ("def broken():\n  x = 1\n  if x == 1\n    sync()\n  end\nend\n", "line 3: syntax error: expected ':', found the end of the line"),
+        ("def unknown():\n  sync()\n  movej_to_the_moon(1)\nend\n", "line 3: unknown function 'movej_to_the_moon'"),
+    ] {
+        let answer = sim.upload(script);
+        assert_eq!(answer.trim_end(), format!("Program refused: {reason}"), "the script port's answer");
+        let msgs = messages_until(&mut d, reason);
+        assert!(msgs.iter().any(|m| m.text == format!("Program refused: {reason}") && m.level == TextMessage::ERROR), "{msgs:?}");
+        let log = std::fs::read_to_string(sim.log_path()).expect("log");
+        assert!(log.contains(reason), "{log}");
+        for _ in 0..20 {
+            let p = d.cycle(CMD_SPEEDJ, [0.5; 6], 2.0);
+            assert_eq!(qd(&p), [0.0; 6]);
+            assert_eq!(p.get_u32("runtime_state"), Some(1), "stopped");
+        }
     }
+}
+
+#[test]
+fn textmsg_of_any_program_reaches_the_log_and_the_rtde_sessions() {
+    let sim = Sim::start(&["--model", "cb3"]);
+    let mut d = Driver::connect(&sim);
+    // It waits for the driver's command word (1, CMD_SPEEDJ), so the register is really read.
+    assert_eq!(sim.upload("def greet():\n  while read_input_integer_register(0) != 1:\n    sync()\n  end\n  n = read_input_integer_register(0)\n  textmsg(\"hello from line \", 3 + n)\nend\n"), "");
+    let msgs = messages_until(&mut d, "Program greet finished");
+    assert!(msgs.iter().any(|m| m.text == "hello from line 4"), "{msgs:?}");
+    let log = std::fs::read_to_string(sim.log_path()).expect("log");
+    assert!(log.contains("hello from line 4"), "{log}");
 }
 
 #[test]

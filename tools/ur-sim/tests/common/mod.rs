@@ -1,9 +1,10 @@
 //! Test support: starts the real `glide-ur-sim` binary on free ports and kills it on drop, and a
-//! driver that plays the PC side of our program's register contract over RTDE.
+//! driver that plays the PC side of our program's register contract over RTDE (the program
+//! itself is the real script, `glide_rtde::program::PROGRAM`, run by the simulator).
 
 #![allow(dead_code)]
 
-use std::io::Write;
+use std::io::{Read, Write};
 use std::net::{IpAddr, Ipv4Addr, SocketAddr, TcpStream};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -101,20 +102,26 @@ impl Sim {
         RtdeClient::connect(self.rtde_addr(), CONNECT_TIMEOUT).expect("connects to the simulator")
     }
 
-    /// Sends a script to the script port and closes the connection.
-    pub fn upload(&self, script: &str) {
+    /// Sends a script to the script port, ends the sending side, and returns what the
+    /// controller answered before it closed (empty for a program that started).
+    pub fn upload(&self, script: &str) -> String {
         let mut s = TcpStream::connect_timeout(
             &SocketAddr::new(self.ip, self.ports.script),
             CONNECT_TIMEOUT,
         )
         .expect("connects to the script port");
         s.write_all(script.as_bytes()).expect("sends the script");
+        s.shutdown(std::net::Shutdown::Write).expect("ends the upload");
+        s.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+        let mut answer = String::new();
+        let _ = s.read_to_string(&mut answer);
+        answer
     }
 
+    /// Uploads the real program, the file device-io uploads.
     pub fn upload_our_program(&self) {
-        self.upload(&format!(
-            "{PROGRAM_HEADER}\ndef glide_main():\n  # the register loop\nend\nglide_main()\n"
-        ));
+        let answer = self.upload(PROGRAM);
+        assert_eq!(answer, "", "our program is refused");
     }
 }
 
