@@ -9,7 +9,8 @@
 //! UR10 over RTDE with our URScript program ([`rtde_robot`]) and the wearable's framed serial
 //! link ([`serial_wearable`]); the simulated workcell runs them against `glide-ur-sim` and
 //! `glide-wearable-sim`. For desk runs without them the arm can be simulated inside device-io
-//! ([`sim_robot`]), and the wearable's firmware twin run behind the real link over an
+//! ([`sim_robot`]: the simulator's controller running our real program, behind the same
+//! driver), and the wearable's firmware twin run behind the real link over an
 //! in-memory stream ([`serial_wearable::SerialWearable::in_process`]).
 
 pub mod driver;

@@ -33,9 +33,15 @@ use ipc_types::{RobotMode, RobotState};
 
 use crate::driver::{DriverError, RobotDriver};
 use crate::guard::RobotAction;
+use crate::sim_robot::InProcessController;
 
-/// Our program, as uploaded to the controller.
-pub const PROGRAM: &str = include_str!("../urscript/glide_control.script");
+/// Our program, as uploaded to the controller (`urscript/glide_control.script`, embedded by
+/// `glide_rtde::program`, which also reads its constants).
+pub const PROGRAM: &str = program::PROGRAM;
+/// How long the controller's answer to an upload is read, seconds.
+const UPLOAD_ANSWER_S: f64 = 0.5;
+/// UR's runtime_state PLAYING.
+const UR_RUNTIME_PLAYING: u32 = 2;
 
 /// How long the program may take to report that it runs after the upload, seconds.
 const PROGRAM_START_TIMEOUT_S: f64 = 3.0;
@@ -83,6 +89,8 @@ pub struct RtdeSettings {
     pub tcp_offset: [f64; 6],
     /// Tolerance on the TCP offset, m (and rad for the rotation).
     pub tcp_tolerance: f64,
+    /// The program to upload: [`PROGRAM`] (another text only for tests and debugging).
+    pub program: String,
 }
 
 impl RtdeSettings {
@@ -108,6 +116,7 @@ impl RtdeSettings {
             payload_tolerance_kg: cfg.payload_tolerance_kg,
             tcp_offset: robot.tcp_offset,
             tcp_tolerance: cfg.tcp_tolerance,
+            program: PROGRAM.to_string(),
         })
     }
 }
@@ -125,6 +134,9 @@ pub struct RtdeUr10 {
     /// Why the driver stopped reconnecting, once it has.
     gave_up: Option<String>,
     notices: Vec<String>,
+    /// The controller runs in this process ([`RtdeUr10::in_process`]): device-io paces the
+    /// cycles, and a lost link is not got back.
+    in_process: bool,
 }
 
 /// One reconnection attempt's outcome, and what the controller said meanwhile.
@@ -141,8 +153,51 @@ struct Reconnect {
     since: Instant,
 }
 
+/// Where a session's state packages come from and its inputs go.
+enum Link {
+    /// A controller over RTDE.
+    Rtde(RtdeClient),
+    /// The controller simulated in this process, stepped one cycle per package.
+    InProcess(Box<InProcessController>),
+}
+
+impl Link {
+    fn receive(&mut self, timeout: Duration) -> Result<DataPackage, RtdeError> {
+        let mut p = DataPackage::empty();
+        self.receive_latest_into(timeout, &mut p)?;
+        Ok(p)
+    }
+
+    fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
+        match self {
+            Link::Rtde(c) => c.receive_latest_into(timeout, package),
+            Link::InProcess(c) => {
+                c.cycle_into(package);
+                Ok(())
+            }
+        }
+    }
+
+    fn send(&mut self, inputs: &InputRecipe, values: &[Value]) -> Result<(), RtdeError> {
+        match self {
+            Link::Rtde(c) => c.send(inputs, values),
+            Link::InProcess(c) => {
+                c.write_inputs(values);
+                Ok(())
+            }
+        }
+    }
+
+    fn take_messages(&mut self) -> Vec<glide_rtde::TextMessage> {
+        match self {
+            Link::Rtde(c) => c.take_messages(),
+            Link::InProcess(c) => c.take_messages(),
+        }
+    }
+}
+
 struct Session {
-    client: RtdeClient,
+    client: Link,
     inputs: InputRecipe,
     counter: i32,
     /// When the current freedrive request began (None: not asking for freedrive).
@@ -174,7 +229,39 @@ impl RtdeUr10 {
     pub fn connect(settings: RtdeSettings) -> Result<Self, DriverError> {
         let mut notices = Vec::new();
         let session = open_session(&settings, &mut notices)?;
-        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices })
+        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices, in_process: false })
+    }
+
+    /// The arm of `robot` simulated in this process: `glide-ur-sim`'s controller running our
+    /// program ([`crate::sim_robot`]), driven exactly as over RTDE (same registers, same
+    /// re-arming, same checks of the payload and the TCP); one controller cycle per
+    /// `read_state`, paced by device-io.
+    pub fn in_process(robot: &RobotConfig) -> Result<Self, DriverError> {
+        let unused: SocketAddr = ([0, 0, 0, 0], 0).into();
+        let settings = RtdeSettings {
+            rtde: unused,
+            script: unused,
+            connect_timeout: Duration::from_secs_f64(robot.rtde.connect_timeout_s),
+            receive_timeout: Duration::from_secs_f64(robot.rtde.receive_timeout_s),
+            model: robot.model,
+            rate_hz: robot.rate_hz,
+            payload_kg: robot.rtde.payload_kg,
+            payload_tolerance_kg: robot.rtde.payload_tolerance_kg,
+            tcp_offset: robot.tcp_offset,
+            tcp_tolerance: robot.rtde.tcp_tolerance,
+            program: PROGRAM.to_string(),
+        };
+        let controller = InProcessController::new(robot, &settings.program)?;
+        let inputs = InputRecipe {
+            id: 1,
+            names: program::DRIVER_INPUTS.iter().map(|n| n.to_string()).collect(),
+            types: program::DRIVER_INPUTS.iter().filter_map(|n| glide_rtde::variables::input_type(n)).collect(),
+        };
+        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
+        arm_program(&mut session, &settings)?;
+        let mut notices: Vec<String> = session.client.take_messages().into_iter().map(|m| format!("controller: {} ({})", m.text, m.source)).collect();
+        notices.push(format!("simulated UR {:?} controller in process at {} Hz, program running", robot.model, robot.rate_hz));
+        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices, in_process: true })
     }
 
     /// Text the controller sent and what the driver decided, for the journal.
@@ -186,6 +273,12 @@ impl RtdeUr10 {
     /// quick losses in a row.
     fn link_lost(&mut self, why: impl std::fmt::Display) -> DriverError {
         self.session = None;
+        if self.in_process {
+            let gave_up = format!("the in-process controller failed: {why}");
+            self.notices.push(gave_up.clone());
+            self.gave_up = Some(gave_up.clone());
+            return lost(gave_up);
+        }
         let now = Instant::now();
         if now.duration_since(self.session_opened).as_secs_f64() < SESSION_SETTLED_S {
             self.quick_losses += 1;
@@ -373,27 +466,47 @@ fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, 
     }
     client.setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS).map_err(lost)?;
     let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
-    upload(s.script, s.connect_timeout)?;
-    client.start().map_err(lost)?;
-    let mut session = Session { client, inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
-    // Arm the program: the stop command with an advancing counter, until it reports stopped.
-    let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
-    loop {
-        let package = session.client.receive(s.receive_timeout).map_err(lost)?;
-        let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-        if state == program::STATE_STOPPED {
-            break;
-        }
-        if Instant::now() > deadline {
-            return Err(lost(format!("the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state})", s.script)));
-        }
-        session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+    let answer = upload(s.script, s.connect_timeout, &s.program)?;
+    if let Some(refusal) = answer {
+        return Err(lost(format!("the controller at {} refused the program: {refusal}", s.script)));
     }
+    client.start().map_err(lost)?;
+    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
+    // Arm the program: the stop command with an advancing counter, until it reports stopped
+    // (armed) while the controller says a program plays.
+    arm_program(&mut session, s)?;
     for m in session.client.take_messages() {
         notices.push(format!("controller: {} ({})", m.text, m.source));
     }
     notices.push(format!("connected to UR controller {}.{}.{} at {}, program running", version.major, version.minor, version.bugfix, s.rtde));
     Ok(session)
+}
+
+/// Arms the program just uploaded: the stop command with an advancing counter, until it
+/// reports stopped (armed) while the controller says a program plays.
+fn arm_program(session: &mut Session, s: &RtdeSettings) -> Result<(), DriverError> {
+    let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
+    loop {
+        let package = session.client.receive(s.receive_timeout).map_err(lost)?;
+        let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let playing = package.get_u32("runtime_state") == Some(UR_RUNTIME_PLAYING);
+        if state == program::STATE_STOPPED && playing {
+            break;
+        }
+        if Instant::now() > deadline {
+            // The refusal may have come as a text message over RTDE instead.
+            let said: Vec<String> = session.client.take_messages().into_iter().map(|m| m.text).collect();
+            let what = if said.is_empty() { "the controller said nothing".to_string() } else { format!("the controller said: {}", said.join(" | ")) };
+            return Err(lost(format!(
+                "the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state}, runtime_state {}); {what}. Likely causes: the robot is not in remote control, the program was rejected (see the controller's log), or {} is not the controller's secondary interface (port 30002)",
+                s.script,
+                package.get_u32("runtime_state").map_or("absent".into(), |r| r.to_string()),
+                s.script
+            )));
+        }
+        session.send(program::CMD_STOP, &[0.0; 6], 0.0)?;
+    }
+    Ok(())
 }
 
 impl Session {
@@ -407,13 +520,37 @@ impl Session {
     }
 }
 
-/// Sends the program to the controller's script port.
-fn upload(addr: SocketAddr, timeout: Duration) -> Result<(), DriverError> {
+/// Sends the program to the controller's script port, ends the sending side, and reads the
+/// answer for up to [`UPLOAD_ANSWER_S`]: Some(text) when the controller refused the program.
+///
+/// The simulator answers a refused program with one line of text and closes, and closes
+/// silently on a program that started. A real controller's secondary interface instead streams
+/// binary packages (robot state, and for a refused program a runtime-exception message with line
+/// and column) and keeps the connection open: those bytes are not decoded here — the read
+/// simply ends after [`UPLOAD_ANSWER_S`] — and a refusal is then seen as a program that does not
+/// start, reported with the likely causes and whatever the controller said over RTDE.
+fn upload(addr: SocketAddr, timeout: Duration, script: &str) -> Result<Option<String>, DriverError> {
+    use std::io::Read;
     let mut stream = TcpStream::connect_timeout(&addr, timeout).map_err(|e| lost(format!("cannot reach the script port {addr}: {e}")))?;
     stream.set_write_timeout(Some(timeout)).map_err(|e| lost(format!("script port {addr}: {e}")))?;
-    stream.write_all(PROGRAM.as_bytes()).map_err(|e| lost(format!("uploading the program to {addr}: {e}")))?;
+    stream.write_all(script.as_bytes()).map_err(|e| lost(format!("uploading the program to {addr}: {e}")))?;
     let _ = stream.shutdown(std::net::Shutdown::Write);
-    Ok(())
+    let until = Instant::now() + Duration::from_secs_f64(UPLOAD_ANSWER_S);
+    let mut answer = Vec::new();
+    let mut buf = [0u8; 4096];
+    while answer.len() < 64 * 1024 {
+        let left = until.saturating_duration_since(Instant::now());
+        if left.is_zero() || stream.set_read_timeout(Some(left)).is_err() {
+            break;
+        }
+        match stream.read(&mut buf) {
+            Ok(0) | Err(_) => break,
+            Ok(n) => answer.extend_from_slice(buf.get(..n).unwrap_or(&[])),
+        }
+    }
+    // Only text is an answer we can show; binary packages are a real controller talking.
+    let text = String::from_utf8(answer).ok().filter(|t| !t.trim().is_empty() && t.chars().all(|c| !c.is_control() || c.is_whitespace()));
+    Ok(text.map(|t| t.trim().to_string()))
 }
 
 /// The robot state in our terms from one state package.
@@ -461,7 +598,11 @@ impl RobotDriver for RtdeUr10 {
             self.notices.push(format!("controller: {} ({})", m.text, m.source));
         }
         let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-        let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING) && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL);
+        // A program that stopped (a runtime error, the dashboard's stop) leaves its last state
+        // in the output registers: only runtime_state PLAYING makes them the program's word.
+        let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING)
+            && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL)
+            && package.get_u32("runtime_state") == Some(UR_RUNTIME_PLAYING);
         let holding_stop = session.freedrive_failed || session.tcp_mismatch;
         let mode = if !controller_ok || (holding_stop && program_state != program::STATE_WATCHDOG_STOP) {
             RobotMode::Fault
@@ -502,11 +643,14 @@ impl RobotDriver for RtdeUr10 {
     }
 
     fn self_paced(&self) -> bool {
-        true
+        !self.in_process
     }
 
     fn ready_fd(&self) -> Option<RawFd> {
-        self.session.as_ref().map(|s| s.client.as_raw_fd())
+        match self.session.as_ref().map(|s| &s.client) {
+            Some(Link::Rtde(c)) => Some(c.as_raw_fd()),
+            _ => None,
+        }
     }
 
     fn take_notices(&mut self) -> Vec<String> {

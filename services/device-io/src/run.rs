@@ -5,11 +5,10 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_runtime::config::{LinkLossPolicy, RobotDriverKind, RobotModel, WearableDriverKind, WorkcellConfig};
+use glide_runtime::config::{LinkLossPolicy, RobotDriverKind, WearableDriverKind, WorkcellConfig};
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use glide_ur10::Ur10;
 use ipc_types::{
     Override, RobotCommand, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
 };
@@ -19,7 +18,6 @@ use crate::guard::{self, RobotAction};
 use crate::rtde_robot::{RtdeSettings, RtdeUr10};
 use crate::serial_wearable::SerialWearable;
 use glide_wearable_link::device::LINK_WATCHDOG_MS;
-use crate::sim_robot::SimUr10;
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -61,13 +59,8 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
     let r = &config.robot;
     match r.driver {
         RobotDriverKind::InProcess => {
-            let arm = match r.model {
-                RobotModel::Cb3 => Ur10::cb3(),
-                RobotModel::ESeries => Ur10::e_series(),
-            }
-            .with_tcp_offset(&r.tcp_offset);
-            println!("glide-device-io: simulated {:?} inside device-io at {} Hz, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
-            Ok(Box::new(SimUr10::new(arm, r.initial_q_rad, r.rate_hz)))
+            println!("glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
+            Ok(Box::new(RtdeUr10::in_process(r).map_err(Fatal::runtime)?))
         }
         RobotDriverKind::Rtde => {
             let ports = endpoints.ur_ports_file.as_deref().map(read_ports).transpose()?;

@@ -1,144 +1,147 @@
-//! A simulated UR10 inside device-io: the arm's motion model (`glide_ur10::ArmMotion`, the one
-//! `glide-ur-sim` moves by too) stepped at the controller rate under the latched action. Joint
-//! speeds ramp at the commanded (and the arm's) acceleration; freedrive and stop bring the arm
-//! to standstill at our program's `stopj` deceleration, and freedrive then holds still (nobody
-//! pushes the simulated arm).
+//! The UR10 simulated inside device-io, for desk runs without `glide-ur-sim`: the simulator's
+//! own controller (`glide_ur_sim::Controller`: the URScript interpreter running our real
+//! program, [`crate::rtde_robot::PROGRAM`], on the arm model `glide_ur10::ArmMotion`), stepped
+//! one cycle per `read_state` by device-io's loop. device-io drives it through the same driver
+//! as a real controller ([`crate::rtde_robot::RtdeUr10::in_process`]): the same input recipe
+//! written into the registers, the same output recipe read back, the same re-arming and
+//! checks — so the tree has one robot-side behaviour, not a model per simulator.
+//!
+//! Measured cost of one cycle (interpreter on our program plus the arm model and its
+//! kinematics, release build, 2-core VM): about 5 µs for the controller alone, about 6 µs with
+//! this driver around it, against a 2 ms period at 500 Hz.
 
-use glide_rtde::program::STOP_DECEL_RAD_S2;
-use glide_ur10::{ArmMotion, Ur10};
-use ipc_types::{RobotMode, RobotState};
+use std::sync::Arc;
 
-use crate::driver::{DriverError, RobotDriver};
-use crate::guard::RobotAction;
+use glide_rtde::client::DataPackage;
+use glide_rtde::program;
+use glide_rtde::protocol::{TextMessage, Value, VarType};
+use glide_rtde::variables;
+use glide_runtime::config::{RobotConfig, RobotModel};
+use glide_ur_sim::{Controller, Model};
 
-/// The simulated arm.
-pub struct SimUr10 {
-    motion: ArmMotion,
-    mode: RobotMode,
-    time_s: f64,
-    period_s: f64,
-    /// The action latched for the next cycle, as a controller latches its input registers.
-    latched: RobotAction,
+use crate::driver::DriverError;
+
+/// A controller in this process, running our program.
+pub struct InProcessController {
+    controller: Controller,
+    /// The driver's input recipe, as the controller applies it.
+    inputs: Vec<(String, VarType)>,
+    outputs: Arc<[String]>,
+    output_types: Vec<VarType>,
 }
 
-impl SimUr10 {
-    /// An arm (with its tool) at `q_rad`, at rest, cycling at `rate_hz`.
-    pub fn new(arm: Ur10, q_rad: [f64; 6], rate_hz: f64) -> Self {
-        Self { motion: ArmMotion::at_rest(arm, q_rad), mode: RobotMode::Stopped, time_s: 0.0, period_s: 1.0 / rate_hz, latched: RobotAction::Stop { reason: 0 } }
-    }
-
-    /// Advances `dt_s` under `action`.
-    pub fn step(&mut self, action: &RobotAction, dt_s: f64) {
-        let (target, accel, mode) = match action {
-            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => (*qd_rad_s, *accel_rad_s2, RobotMode::Running),
-            RobotAction::Freedrive { .. } => ([0.0; 6], STOP_DECEL_RAD_S2, RobotMode::Freedrive),
-            RobotAction::Stop { .. } => ([0.0; 6], STOP_DECEL_RAD_S2, RobotMode::Stopped),
+impl InProcessController {
+    /// The arm of `robot` (model, rate, initial joints, tool, payload), our program uploaded.
+    pub fn new(robot: &RobotConfig, script: &str) -> Result<Self, DriverError> {
+        let model = match robot.model {
+            RobotModel::Cb3 => Model::Cb3,
+            RobotModel::ESeries => Model::ESeries,
         };
-        self.motion.step(&target, accel, dt_s);
-        self.mode = mode;
-        self.time_s += dt_s;
+        let mut controller = Controller::new(model, robot.initial_q_rad, robot.rtde.payload_kg, robot.tcp_offset);
+        controller.period_s = 1.0 / robot.rate_hz;
+        controller.log_to_stderr = false;
+        controller.keep_messages();
+        controller
+            .load_script(script)
+            .map_err(|e| DriverError::LinkLost { device: "in-process UR controller".into(), why: format!("our program was refused: {e}") })?;
+        let typed = |names: &[&str], table: fn(&str) -> Option<VarType>| -> Vec<(String, VarType)> {
+            names.iter().filter_map(|n| table(n).map(|t| (n.to_string(), t))).collect()
+        };
+        let inputs = typed(&program::DRIVER_INPUTS, variables::input_type);
+        let outputs = typed(&program::DRIVER_OUTPUTS, variables::output_type);
+        Ok(Self {
+            controller,
+            inputs,
+            outputs: outputs.iter().map(|(n, _)| n.clone()).collect(),
+            output_types: outputs.iter().map(|(_, t)| *t).collect(),
+        })
     }
 
-    /// The measured state (stamp left to the caller).
-    pub fn state(&self) -> RobotState {
-        let pose = self.motion.tcp_pose_vector();
-        let twist = self.motion.tcp_twist();
-        RobotState {
-            mode: self.mode as u32,
-            safety_mode: 1, // UR's NORMAL
-            controller_time_s: self.time_s,
-            q_rad: self.motion.q_rad(),
-            qd_rad_s: self.motion.qd_rad_s(),
-            tcp_in_base_m: [pose[0], pose[1], pose[2]],
-            tcp_rotation_base: [pose[3], pose[4], pose[5]],
-            tcp_velocity_base_m_s: [twist[0], twist[1], twist[2]],
-            ..RobotState::default()
+    /// One controller cycle, then its state package in the driver's output recipe (the
+    /// package's buffers are reused: no allocation per cycle).
+    pub fn cycle_into(&mut self, package: &mut DataPackage) {
+        self.controller.step();
+        if !Arc::ptr_eq(&package.names, &self.outputs) {
+            package.names = self.outputs.clone();
+        }
+        package.values.clear();
+        for (name, t) in self.outputs.iter().zip(&self.output_types) {
+            package.values.push(self.controller.output_value(name, *t));
         }
     }
-}
 
-impl RobotDriver for SimUr10 {
-    /// One controller cycle under the latched action, then its state.
-    fn read_state(&mut self) -> Result<RobotState, DriverError> {
-        let action = self.latched;
-        self.step(&action, self.period_s);
-        Ok(self.state())
+    /// Writes the driver's input registers, as an RTDE input package does.
+    pub fn write_inputs(&mut self, values: &[Value]) {
+        self.controller.apply_inputs(&self.inputs, values);
     }
-    /// Latches the action for the next cycle (a newer one between cycles replaces it).
-    fn command(&mut self, action: &RobotAction) -> Result<(), DriverError> {
-        self.latched = *action;
-        Ok(())
-    }
-    fn period_s(&self) -> f64 {
-        self.period_s
-    }
-    fn self_paced(&self) -> bool {
-        false
+
+    pub fn take_messages(&mut self) -> Vec<TextMessage> {
+        self.controller.take_messages()
     }
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use nalgebra::Vector3;
+    use glide_runtime::config::WorkcellConfig;
+    use ipc_types::{RobotMode, RobotState};
 
-    const DT: f64 = 0.002;
+    use crate::driver::RobotDriver;
+    use crate::guard::RobotAction;
+    use crate::rtde_robot::RtdeUr10;
+
+    fn robot() -> RtdeUr10 {
+        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).expect("shipped config");
+        RtdeUr10::in_process(&config.robot).expect("in-process controller")
+    }
+
+    /// `n` cycles as device-io runs them: the state, then the action.
+    fn cycles(r: &mut RtdeUr10, action: &RobotAction, n: usize) -> RobotState {
+        let mut last = None;
+        for _ in 0..n {
+            last = Some(r.read_state().expect("state"));
+            r.command(action).expect("command");
+        }
+        last.expect("at least one cycle")
+    }
 
     #[test]
-    fn joint_speed_commands_move_the_arm_and_report_running() {
-        let mut arm = SimUr10::new(Ur10::cb3(), [0.0; 6], 500.0);
-        let action = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, -0.1], accel_rad_s2: 1.0 };
-        for _ in 0..501 {
-            arm.step(&action, DT);
-        }
-        let s = arm.state();
-        assert!((s.qd_rad_s[0] - 0.2).abs() < 1e-12 && (s.qd_rad_s[5] + 0.1).abs() < 1e-12);
-        assert!((s.q_rad[0] - 0.18).abs() < 0.002, "{}", s.q_rad[0]);
-        assert!((s.controller_time_s - 501.0 * DT).abs() < 1e-9);
+    fn the_real_program_moves_the_arm_and_enters_freedrive() {
+        let mut r = robot();
+        assert!(!r.self_paced() && r.ready_fd().is_none());
+        let notices = r.take_notices();
+        assert!(notices.iter().any(|n| n.contains("glide_control: started")), "{notices:?}");
+        let first = cycles(&mut r, &RobotAction::Stop { reason: 0 }, 1);
+        assert_eq!(RobotMode::from_u32(first.mode), Some(RobotMode::Stopped));
+        // 10 rad/s asked: the script clamps it to the joint limit.
+        let go = RobotAction::JointSpeed { qd_rad_s: [0.2, 0.0, 0.0, 0.0, 0.0, 10.0], accel_rad_s2: 40.0 };
+        let s = cycles(&mut r, &go, 100);
         assert_eq!(RobotMode::from_u32(s.mode), Some(RobotMode::Running));
-    }
-
-    #[test]
-    fn freedrive_and_stop_decelerate_to_standstill() {
-        let mut arm = SimUr10::new(Ur10::cb3(), [0.0; 6], 500.0);
-        let go = RobotAction::JointSpeed { qd_rad_s: [1.0; 6], accel_rad_s2: 40.0 };
-        for _ in 0..100 {
-            arm.step(&go, DT);
-        }
-        let free = RobotAction::Freedrive { reason: 1 };
-        // 1 rad/s at the program's stopj deceleration (4 rad/s²): still after 0.25 s.
-        for _ in 0..125 {
-            arm.step(&free, DT);
-        }
-        let s = arm.state();
-        assert!(s.qd_rad_s.iter().all(|v| v.abs() < 1e-9), "{:?}", s.qd_rad_s);
+        assert_eq!((s.qd_rad_s[0], s.qd_rad_s[5]), (0.2, glide_ur10::MAX_JOINT_SPEED_RAD_S));
+        assert!((s.controller_time_s - first.controller_time_s - 100.0 * 0.002).abs() < 1e-9);
+        let s = cycles(&mut r, &RobotAction::Freedrive { reason: 1 }, 500);
         assert_eq!(RobotMode::from_u32(s.mode), Some(RobotMode::Freedrive));
-        let q = s.q_rad;
-        for _ in 0..100 {
-            arm.step(&free, DT);
-        }
-        assert_eq!(arm.state().q_rad, q, "freedrive holds still");
-        arm.step(&RobotAction::Stop { reason: 0 }, DT);
-        assert_eq!(RobotMode::from_u32(arm.state().mode), Some(RobotMode::Stopped));
+        assert_eq!(s.qd_rad_s, [0.0; 6], "stopj before freedrive");
     }
 
     #[test]
-    fn reports_the_tool_not_the_flange() {
-        let tool = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
-        let q = [0.1, -1.4, 1.5, -1.6, -1.57, 0.2];
-        let arm_model = Ur10::cb3().with_tcp_offset(&tool);
-        let arm = SimUr10::new(arm_model, q, 500.0);
-        let s = arm.state();
-        assert_eq!(s.tcp_in_base_m, <[f64; 3]>::from(arm_model.forward(&q).translation.vector));
-        let flange = Ur10::cb3().forward(&q).translation.vector;
-        assert!((Vector3::from(s.tcp_in_base_m) - flange).norm() > 0.149);
+    fn a_nan_speed_stops_the_arm() {
+        let mut r = robot();
+        cycles(&mut r, &RobotAction::JointSpeed { qd_rad_s: [0.5; 6], accel_rad_s2: 10.0 }, 100);
+        let s = cycles(&mut r, &RobotAction::JointSpeed { qd_rad_s: [0.5, f64::NAN, 0.5, 0.5, 0.5, 0.5], accel_rad_s2: 10.0 }, 100);
+        assert_eq!(s.qd_rad_s, [0.0; 6]);
+        assert_eq!(RobotMode::from_u32(s.mode), Some(RobotMode::Stopped));
     }
 
+    /// The in-process stepping cost per cycle, for the figure in this file's header (run with
+    /// `--ignored --nocapture`).
     #[test]
-    fn latched_command_applies_from_the_next_cycle() {
-        let mut arm = SimUr10::new(Ur10::cb3(), [0.0; 6], 500.0);
-        arm.command(&RobotAction::JointSpeed { qd_rad_s: [0.5; 6], accel_rad_s2: 40.0 }).unwrap();
-        let s = arm.read_state().unwrap();
-        assert!((s.qd_rad_s[0] - 40.0 * DT).abs() < 1e-12, "{:?}", s.qd_rad_s);
+    #[ignore]
+    fn cost_per_cycle() {
+        let mut r = robot();
+        let go = RobotAction::JointSpeed { qd_rad_s: [0.1, -0.1, 0.05, 0.0, 0.2, 0.0], accel_rad_s2: 2.0 };
+        let n = 100_000;
+        let t0 = std::time::Instant::now();
+        cycles(&mut r, &go, n);
+        println!("in-process cycle (driver + controller + our program + arm): {:.2} µs", t0.elapsed().as_secs_f64() / n as f64 * 1e6);
     }
 }

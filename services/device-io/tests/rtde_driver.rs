@@ -2,7 +2,8 @@
 //! workspace next to this test): connect and program upload, joint speeds that move the arm,
 //! freedrive entered only with the right payload, no motion while the controller's TCP is not
 //! the configured one, a lost link got back in the background with motion resuming from the
-//! measured state, and a wrong controller generation or RTDE protocol version refused.
+//! measured state, a wrong controller generation or RTDE protocol version refused, and a program
+//! the controller refuses, or a script port that answers nothing, reported with the reason.
 
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
@@ -80,6 +81,7 @@ fn settings(sim: &Sim, model: RobotModel, rate_hz: f64) -> RtdeSettings {
         payload_tolerance_kg: 0.1,
         tcp_offset: [0.0; 6],
         tcp_tolerance: 0.005,
+        program: glide_device_io::rtde_robot::PROGRAM.to_string(),
     }
 }
 
@@ -311,4 +313,35 @@ fn a_controller_of_another_generation_is_refused_by_name() {
     let err = RtdeUr10::connect(settings(&old, RobotModel::Cb3, 125.0)).err().expect("refused");
     let text = err.to_string();
     assert!(text.contains("refused RTDE protocol version 2") && text.contains(&format!("127.0.0.1:{}", old.rtde)), "{text}");
+}
+
+#[test]
+fn a_refused_program_is_reported_with_the_controllers_line_and_reason() {
+    let sim = start_sim("e-series", 1.2);
+    let mut s = settings(&sim, RobotModel::ESeries, 500.0);
+    s.program = glide_device_io::rtde_robot::PROGRAM.replace("stopj(STOP_DECEL)\n      sync()", "stopj_now(STOP_DECEL)\n      sync()");
+    let line = s.program.lines().position(|l| l.contains("stopj_now")).expect("edited") + 1;
+    let e = RtdeUr10::connect(s).err().expect("refused");
+    let text = e.to_string();
+    assert!(text.contains("refused the program") && text.contains(&format!("line {line}: unknown function 'stopj_now'")), "{text}");
+}
+
+#[test]
+fn a_script_port_that_says_nothing_names_the_likely_causes() {
+    let sim = start_sim("e-series", 1.2);
+    // Not the controller's secondary interface: a port that takes the bytes and says nothing.
+    let silent = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
+    let mut s = settings(&sim, RobotModel::ESeries, 500.0);
+    s.script = silent.local_addr().expect("addr");
+    let holder = std::thread::spawn(move || {
+        let conn = silent.accept();
+        std::thread::sleep(Duration::from_secs(5));
+        drop(conn);
+    });
+    let started = Instant::now();
+    let e = RtdeUr10::connect(s).err().expect("the program never starts");
+    let text = e.to_string();
+    assert!(text.contains("did not start") && text.contains("remote control") && text.contains("rejected") && text.contains("secondary interface"), "{text}");
+    assert!(started.elapsed() < Duration::from_secs(30), "{:?}", started.elapsed());
+    let _ = holder.join();
 }

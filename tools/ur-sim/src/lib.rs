@@ -1,7 +1,8 @@
 //! A UR controller simulator for tests and development, faithful to the RTDE protocol: an RTDE
-//! server, a script port that "runs" our URScript program (the register contract of
-//! `glide_rtde::program`), a small dashboard server, and UR10 kinematics stepped at the
-//! controller rate (125 Hz CB3, 500 Hz e-Series) on a thread of its own.
+//! server, a script port whose uploads are run by a URScript interpreter ([`urscript`]; our
+//! program is `glide_rtde::program::PROGRAM`), a small dashboard server, and UR10 kinematics
+//! stepped at the controller rate (125 Hz CB3, 500 Hz e-Series) on a thread of its own. The
+//! [`Controller`] is usable without the servers: device-io's in-process arm steps one itself.
 
 pub mod controller;
 pub mod server;
@@ -148,9 +149,34 @@ fn bind(ip: IpAddr, port: u16, what: &str) -> anyhow::Result<TcpListener> {
         .with_context(|| format!("cannot listen for {what} on {ip}:{port}"))
 }
 
+/// Why the simulator could not run: the exit code tells a bad configuration (2) from a
+/// failure at run time (1), as the README promises.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// An argument or the configuration is wrong.
+    #[error("{0:#}")]
+    BadConfig(anyhow::Error),
+    /// Something failed while starting or running (a port in use, a thread that died).
+    #[error("{0:#}")]
+    Runtime(anyhow::Error),
+}
+
+impl RunError {
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            RunError::BadConfig(_) => 2,
+            RunError::Runtime(_) => 1,
+        }
+    }
+}
+
 /// Binds everything, writes the ports file, and runs until the process is ended.
-pub fn run(config: Config) -> anyhow::Result<()> {
-    validate(&config)?;
+pub fn run(config: Config) -> Result<(), RunError> {
+    validate(&config).map_err(RunError::BadConfig)?;
+    serve(config).map_err(RunError::Runtime)
+}
+
+fn serve(config: Config) -> anyhow::Result<()> {
     let rtde = bind(config.bind, config.rtde_port, "RTDE")?;
     let script = bind(config.bind, config.script_port, "scripts")?;
     let dashboard = bind(config.bind, config.dashboard_port, "the dashboard")?;

@@ -92,8 +92,10 @@ fn main() {
         rtde_protocol_version: args.rtde_protocol,
         ports_file: args.ports_file,
     };
+    // Bad arguments end in clap's exit code 2 above; a bad configuration is 2 as well, a
+    // failure at run time (a port in use) 1.
     if let Err(e) = glide_ur_sim::run(config) {
-        eprintln!("glide-ur-sim: error: {e:#}");
-        std::process::exit(2);
+        eprintln!("glide-ur-sim: error: {e}");
+        std::process::exit(e.exit_code());
     }
 }
