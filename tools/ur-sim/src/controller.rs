@@ -431,6 +431,15 @@ mod tests {
         c.regs.in_double[IDX_ACCEL] = a;
     }
 
+    /// `n` cycles of `cmd` with the counter `k` advancing.
+    fn drive(c: &mut Controller, k: &mut i32, cmd: i32, qd: [f64; 6], a: f64, n: usize) {
+        for _ in 0..n {
+            command(c, cmd, *k, qd, a);
+            c.step();
+            *k += 1;
+        }
+    }
+
     /// Arms the program (the stop command with an advancing counter); returns the next counter.
     fn arm(c: &mut Controller) -> i32 {
         for k in 1..=3 {
@@ -466,28 +475,16 @@ mod tests {
         let mut c = running(Model::Cb3, PROGRAM);
         let mut k = arm(&mut c);
         // 0.24 s: at the limit after 0.08 s, and short of the joints' position limits.
-        for _ in 0..30 {
-            command(&mut c, CMD_SPEEDJ, k, [10.0, -10.0, 0.5, 0.0, 0.0, 0.0], 40.0);
-            c.step();
-            k += 1;
-        }
+        drive(&mut c, &mut k, CMD_SPEEDJ, [10.0, -10.0, 0.5, 0.0, 0.0, 0.0], 40.0, 30);
         assert_eq!(c.arm.qd_rad_s()[..3], [MAX_JOINT_SPEED_RAD_S, -MAX_JOINT_SPEED_RAD_S, 0.5]);
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
         for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY, 2.0e6] {
             let mut moving = running(Model::ESeries, PROGRAM);
             let mut k = arm(&mut moving);
-            for _ in 0..100 {
-                command(&mut moving, CMD_SPEEDJ, k, [0.5; 6], 10.0);
-                moving.step();
-                k += 1;
-            }
+            drive(&mut moving, &mut k, CMD_SPEEDJ, [0.5; 6], 10.0, 100);
             let mut qd = [0.5; 6];
             qd[3] = bad;
-            for _ in 0..100 {
-                command(&mut moving, CMD_SPEEDJ, k, qd, 10.0);
-                moving.step();
-                k += 1;
-            }
+            drive(&mut moving, &mut k, CMD_SPEEDJ, qd, 10.0, 100);
             assert_eq!(moving.regs.out_int[IDX_STATE], STATE_STOPPED, "{bad}");
             // 0.5 rad/s at STOP_DECEL: still within 0.125 s of the 0.2 s.
             assert_eq!(moving.arm.qd_rad_s(), [0.0; 6], "{bad}");
@@ -505,11 +502,7 @@ mod tests {
     fn watchdog_cycles(script: &str) -> u64 {
         let mut c = running(Model::ESeries, script);
         let mut k = arm(&mut c);
-        for _ in 0..100 {
-            command(&mut c, CMD_SPEEDJ, k, [0.3; 6], 2.0);
-            c.step();
-            k += 1;
-        }
+        drive(&mut c, &mut k, CMD_SPEEDJ, [0.3; 6], 2.0, 100);
         let frozen_at = c.tick;
         while c.regs.out_int[IDX_STATE] != STATE_WATCHDOG_STOP {
             assert!(c.tick - frozen_at < 10_000, "no watchdog stop");
@@ -517,11 +510,7 @@ mod tests {
         }
         let cycles = c.tick - frozen_at;
         // It stops the arm and needs a re-arm: SPEEDJ with a live counter is not enough.
-        for _ in 0..300 {
-            command(&mut c, CMD_SPEEDJ, k, [0.3; 6], 2.0);
-            c.step();
-            k += 1;
-        }
+        drive(&mut c, &mut k, CMD_SPEEDJ, [0.3; 6], 2.0, 300);
         assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_WATCHDOG_STOP, [0.0; 6]));
         command(&mut c, CMD_STOP, k, [0.0; 6], 2.0);
         c.step();
