@@ -518,7 +518,7 @@ mod tests {
         command(&mut c, CMD_SPEEDJ, k + 1, [0.3; 6], 2.0);
         c.step();
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
-        assert!(c.take_messages().iter().any(|m| m.text.contains("watchdog")));
+        assert!(c.take_messages().iter().any(|m| m.text.contains("Watchdog: counter unchanged for more than")));
         cycles
     }
 

@@ -234,7 +234,7 @@ fn watchdog_time_over_rtde(script: &str) -> f64 {
     let p = watch(&mut d.client, Duration::from_secs(5), |p| qd(p) == [0.0; 6]).expect("arm stops");
     assert_eq!(state(&p), STATE_WATCHDOG_STOP);
     let msgs = d.client.take_messages();
-    assert!(msgs.iter().any(|m| m.text.contains("glide_control: watchdog")), "{msgs:?}");
+    assert!(msgs.iter().any(|m| m.text.contains("Watchdog: counter unchanged for more than")), "{msgs:?}");
     // Advancing the counter with SPEEDJ does not re-arm: the arm stays still.
     for _ in 0..30 {
         let p = d.cycle(CMD_SPEEDJ, target, 4.0);
