@@ -20,8 +20,9 @@
 #   --no-build         do not install packages or build; use the binaries in target/release
 #   --baseline DIR     the run folder of a no-person run: summary.json then gives the
 #                      avoidance path (the extra TCP path per task cycle)
-#   --status           print each stage's state, pid, restarts, heartbeat age and deadline
-#                      misses of the running pipeline (--instance / --config say which), exit
+#   --status           print the robot link, the wearable link, the safety mode and FDCM
+#                      reasons, and each stage's state, pid, restarts, heartbeat age and
+#                      deadline misses of the running pipeline (--instance / --config say which), exit
 #
 # Stage output goes to <run-dir>/<stage>.log; the console shows one line per watchdog event
 # (also in <run-dir>/watchdog.log); the run's records go to <run-dir>/journal.jsonl (one line
@@ -141,7 +142,10 @@ if [[ $sim -eq 1 ]]; then
         [[ -x "$bin_dir/glide-ur-sim" ]] || { echo "start.sh: $bin_dir/glide-ur-sim is missing (build with cargo build --release)" >&2; exit 1; }
         mapfile -t ur_list <<<"$ur_args"
         rm -f "$run_dir/ur-sim.ports"
-        setpriv --pdeathsig TERM -- "$bin_dir/glide-ur-sim" "${ur_list[@]}" --rtde-port 0 --script-port 0 --dashboard-port 0 --ports-file "$run_dir/ur-sim.ports" >"$run_dir/ur-sim.log" 2>&1 &
+        # GLIDE_UR_SIM_ARGS: extra simulator arguments for tests (e.g. --stream-divisor 10,
+        # a controller streaming at a tenth of its rate).
+        read -r -a ur_extra <<<"${GLIDE_UR_SIM_ARGS:-}"
+        setpriv --pdeathsig TERM -- "$bin_dir/glide-ur-sim" "${ur_list[@]}" "${ur_extra[@]}" --rtde-port 0 --script-port 0 --dashboard-port 0 --ports-file "$run_dir/ur-sim.ports" >"$run_dir/ur-sim.log" 2>&1 &
         sim_pids+=($!)
         mkdir -p "$run_dir/pids" && echo "$!" >"$run_dir/pids/ur-sim.pid"
         wait_for_file "$run_dir/ur-sim.ports" "$!" || { echo "start.sh: the UR controller simulator did not come up; see $run_dir/ur-sim.log" >&2; stop_sims; exit 1; }

@@ -331,8 +331,45 @@ pub mod fdcm_reason {
     pub const PIPELINE_LATE: u32 = 1 << 12;
     /// Every cause of an FDCM episode has cleared, but its deliberate release has not yet
     /// happened: the separation beyond `d_DCT` (and `S_p`'s band), the arm still, and the
-    /// dwell time (seen by the supervisor).
+    /// dwell time (seen by the supervisor); or device-io's own reasons cleared less than the
+    /// watchdog's hold time ago (seen by device-io, beside the reasons it holds).
     pub const RELEASE_PENDING: u32 = 1 << 13;
+    /// The controller streams its state more than 20 % below `robot.rate_hz`, or its clock
+    /// (the `timestamp` output) stands still or runs backwards (seen by device-io).
+    pub const ROBOT_LINK_SLOW: u32 = 1 << 14;
+
+    /// Every bit with its name, in bit order.
+    pub const NAMES: [(u32, &str); 15] = [
+        (HAND_TOO_CLOSE, "HAND_TOO_CLOSE"),
+        (MARKER_LOST, "MARKER_LOST"),
+        (HAND_STALE, "HAND_STALE"),
+        (ROBOT_STATE_STALE, "ROBOT_STATE_STALE"),
+        (BAD_DATA, "BAD_DATA"),
+        (OVERRIDE, "OVERRIDE"),
+        (SAFETY_STALE, "SAFETY_STALE"),
+        (COMMAND_STALE, "COMMAND_STALE"),
+        (STARTING, "STARTING"),
+        (WATCHDOG_STALE, "WATCHDOG_STALE"),
+        (WEARABLE_LINK_LOST, "WEARABLE_LINK_LOST"),
+        (SERVO_ANGLES_UNKNOWN, "SERVO_ANGLES_UNKNOWN"),
+        (PIPELINE_LATE, "PIPELINE_LATE"),
+        (RELEASE_PENDING, "RELEASE_PENDING"),
+        (ROBOT_LINK_SLOW, "ROBOT_LINK_SLOW"),
+    ];
+
+    /// The names of the bits set in `reason`, joined by `|` ("none" for 0; unknown bits as
+    /// hex).
+    pub fn describe(reason: u32) -> String {
+        if reason == 0 {
+            return "none".to_owned();
+        }
+        let mut names: Vec<String> = NAMES.iter().filter(|(bit, _)| reason & bit != 0).map(|(_, name)| (*name).to_owned()).collect();
+        let known = NAMES.iter().fold(0, |acc, (bit, _)| acc | bit);
+        if reason & !known != 0 {
+            names.push(format!("{:#x}", reason & !known));
+        }
+        names.join("|")
+    }
 }
 
 /// The supervisor's verdict, published on every hand and robot-state update.
@@ -505,6 +542,31 @@ pub struct WearableCommand {
     pub fdcm: u8,
     /// Padding, always 0.
     pub reserved: [u8; 4],
+}
+
+/// The robot link as device-io sees it, published every cycle and, while the link is down,
+/// every controller period: what the health view shows of the robot side. A new message type
+/// (no existing layout changed).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("glide::RobotLink/v1")]
+pub struct RobotLink {
+    /// `seq` counts publications; no origin frame.
+    pub stamp: Stamp,
+    /// 1 while the controller's states arrive, 0 while the link is down (reconnecting).
+    pub connected: u8,
+    /// Padding.
+    pub reserved: [u8; 3],
+    /// device-io's own [`fdcm_reason`] bits about the link: `ROBOT_LINK_SLOW` for a slow
+    /// stream or a wrong clock, `STARTING` while a new connection's stream is being watched.
+    pub link_fault: u32,
+    /// When `connected` last changed (or device-io started), `CLOCK_MONOTONIC` ns.
+    pub since_ns: u64,
+    /// The controller's software version (major, minor, bugfix, build); all 0 when not known
+    /// (not yet connected, or the arm simulated inside device-io).
+    pub controller_version: [u32; 4],
+    /// The controller's state rate measured over the last second, Hz.
+    pub state_rate_hz: f64,
 }
 
 /// What the wearable reports back.
@@ -693,6 +755,7 @@ mod tests {
         assert_eq!(size_of::<RobotState>(), 48 + 16 + 22 * 8);
         assert_eq!(size_of::<WearableCommand>(), 48 + 16 + 8);
         assert_eq!(size_of::<WearableState>(), 48 + 16 + 16);
+        assert_eq!(size_of::<RobotLink>(), 48 + 8 + 8 + 16 + 8);
         assert_eq!(size_of::<Override>(), 48 + 24);
         assert_eq!(size_of::<Heartbeat>(), 48 + 48);
         assert_eq!(size_of::<StageStatus>(), 48);

@@ -149,6 +149,10 @@ impl ServiceNames {
     pub fn robot_state(&self) -> String {
         self.join("robot_state")
     }
+    /// The robot link as device-io sees it, [`crate::RobotLink`].
+    pub fn robot_link(&self) -> String {
+        self.join("robot_link")
+    }
     /// The watchdog's override, [`crate::Override`].
     pub fn override_(&self) -> String {
         self.join("override")

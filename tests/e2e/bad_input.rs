@@ -59,8 +59,13 @@ fn missing_extrinsics_is_named() {
 fn camera_index_that_does_not_exist() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = config_with(dir.path(), &[("source = \"sim\"", "source = \"device\""), ("device = \"0\"", "device = \"57\"")]);
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-device"]);
+    // Asked whether the config is good (as start.sh does before anything starts): refused.
+    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-device", "--check-config"]);
     assert_refused(&out, 2, &["camera device '57'", "camera.device.device"]);
+    // Running, a webcam that cannot be opened has gone away: a failure (1), so the watchdog
+    // restarts the camera until it is back; the message is the same.
+    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-device"]);
+    assert_refused(&out, 1, &["camera device '57'", "camera.device.device"]);
 }
 
 #[test]
@@ -69,7 +74,7 @@ fn unreadable_video_for_the_file_source() {
     let video = dir.path().join("broken.mp4");
     std::fs::write(&video, b"not a video at all").expect("write");
     let config = config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), ("path = \"", &format!("path = \"{}\" #", video.display()))]);
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-video"]);
+    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-video", "--check-config"]);
     assert_refused(&out, 2, &["broken.mp4"]);
 }
 

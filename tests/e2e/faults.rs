@@ -205,12 +205,22 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         // Device-io put the arm in freedrive between the fault and the release, and moved it
         // again only after.
         let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action" && run.journal[i]["action"] == "freedrive");
-        // After the override, the supervisor's own checks may hold freedrive a little longer,
-        // for these reasons alone: its deliberate release (the arm still for its dwell) and,
-        // after a stall, the late reaction it measured until the next frame's is measured;
-        // then the arm moves.
-        let after_the_stall = u64::from(fdcm_reason::RELEASE_PENDING | fdcm_reason::PIPELINE_LATE);
-        let release_pending = |i: usize| run.journal[i]["action"] == "freedrive" && run.journal[i]["reason"].as_u64().is_some_and(|r| r != 0 && r & !after_the_stall == 0);
+        // After the override, the stages' own checks may hold freedrive a little longer, for
+        // these reasons alone, never one about the person: the supervisor's deliberate release
+        // (the arm still for its dwell) and, after a stall, the late reaction it measured until
+        // the next frame's is measured; the override and stale inputs still reported while the
+        // pipeline's newest messages catch up; and device-io's hold of its own reasons (a stale
+        // command or override, the wearable link, a new connection's stream not yet watched for
+        // a second) for the watchdog's hold time. Then the arm moves.
+        let recovering = fdcm_reason::RELEASE_PENDING
+            | fdcm_reason::PIPELINE_LATE
+            | fdcm_reason::STARTING
+            | fdcm_reason::OVERRIDE
+            | fdcm_reason::SAFETY_STALE
+            | fdcm_reason::ROBOT_STATE_STALE
+            | fdcm_reason::HAND_STALE
+            | glide_device_io::guard::OWN_REASONS;
+        let release_pending = |i: usize| run.journal[i]["action"] == "freedrive" && run.journal[i]["reason"].as_u64().is_some_and(|r| r != 0 && r & !u64::from(recovering) == 0);
         let joint_speed_at = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action").find(|&i| !release_pending(i));
         assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
         let next_actions: Vec<String> = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io").take(6).map(|i| run.journal[i].to_string()).collect();
@@ -385,17 +395,8 @@ fn start_file_pipeline(dir: tempfile::TempDir, instance: &str, config: &std::pat
 
 /// Runs start.sh to its end with `config`; returns (exit code, output, run folder).
 fn start_sh_to_end(config: &std::path::Path, instance: &str) -> (Option<i32>, String, tempfile::TempDir) {
-    let run_dir = tempfile::tempdir().expect("run dir");
-    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
-        .args(["--sim", "--no-build", "--duration", "5", "--instance", instance, "--config"])
-        .arg(config)
-        .arg("--run-dir")
-        .arg(run_dir.path())
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
-        .output()
-        .expect("start.sh");
-    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    (out.status.code(), text, run_dir)
+    let (code, text, run_dir, _) = start_sh_with(&["--duration", "5", "--config", config.to_str().expect("utf-8")], instance);
+    (code, text, run_dir)
 }
 
 #[test]
@@ -542,7 +543,7 @@ fn start_sh_with(args: &[&str], instance: &str) -> (Option<i32>, String, tempfil
     let run_dir = tempfile::tempdir().expect("run dir");
     let t0 = std::time::Instant::now();
     let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
-        .args(["--sim", "--no-build", "--duration", "30", "--instance", instance])
+        .args(["--sim", "--no-build", "--instance", instance])
         .args(args)
         .arg("--run-dir")
         .arg(run_dir.path())
@@ -562,8 +563,8 @@ fn an_unknown_scenario_or_a_missing_intrinsics_file_stops_the_start() {
     let dir = tempfile::tempdir().expect("dir");
     let no_intrinsics = glide_e2e::config_with(dir.path(), &[("camera-sim-720p.yaml\"", "nonexistent-camera.yaml\"")]);
     let cases: [(Vec<&str>, &[&str]); 2] = [
-        (vec!["--scenario", "nosuch"], &["camera.sim.scenario", "nosuch.toml", "does not exist"]),
-        (vec!["--config", no_intrinsics.to_str().expect("utf-8")], &["camera.intrinsics_file", "nonexistent-camera.yaml"]),
+        (vec!["--duration", "30", "--scenario", "nosuch"], &["camera.sim.scenario", "nosuch.toml", "does not exist"]),
+        (vec!["--duration", "30", "--config", no_intrinsics.to_str().expect("utf-8")], &["camera.intrinsics_file", "nonexistent-camera.yaml"]),
     ];
     for (args, needles) in cases {
         let instance = unique_instance("bad-file");

@@ -25,6 +25,16 @@ fn sim_pid(p: &Pipeline, name: &str) -> u32 {
     text.trim().parse().unwrap_or_else(|e| panic!("{name}.pid holds '{text}': {e}"))
 }
 
+/// `start.sh --status` of `instance`, its output.
+fn status_text(instance: &str) -> String {
+    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--status", "--instance", instance])
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh --status");
+    format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))
+}
+
 fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }
@@ -68,13 +78,20 @@ fn a_stalled_controller_is_reconnected_in_place_and_the_arm_resumes_without_a_ju
     let instance = unique_instance("e2e-rtde-stall");
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     p.wait_released_and_moving(LONG, "start");
+    let before = status_text(&instance);
+    assert!(before.contains("robot link:    up"), "before the stall: {before}");
+    p.watch_for(Duration::from_millis(100));
     let last_before = *p.robot.last().expect("robot states");
     let device_io = p.pid(StageId::DeviceIo).expect("device-io pid");
     // The controller (simulator) stops answering for 1 s: longer than robot.rtde.receive_timeout_s.
     let sim = sim_pid(&p, "ur-sim");
     let fault_ns = monotonic_now_ns();
     send(sim, libc::SIGSTOP);
-    p.watch_for(Duration::from_secs(1));
+    p.watch_for(Duration::from_millis(500));
+    // The health view tells the truth: the robot link is down, and the robot may not move.
+    let during = status_text(&instance);
+    assert!(during.contains("robot link:    DOWN") && !during.contains("robot may move"), "during the stall: {during}");
+    p.watch_for(Duration::from_millis(500));
     send(sim, libc::SIGCONT);
     let resumed_ns = monotonic_now_ns();
     p.wait_until("robot states again after the stall", LONG, |p| p.robot.iter().any(|s| s.publish_ns > resumed_ns));
@@ -168,4 +185,63 @@ fn a_tool_on_the_flange_is_the_tcp_for_the_controller_the_driver_and_control() {
     assert!(run.events("control", "waypoint_reached").next().is_some(), "no waypoint reached with a tool:\n{}", run.output);
     let refused: Vec<_> = run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.contains("TCP offset"))).collect();
     assert!(refused.is_empty(), "device-io saw another TCP: {refused:?}");
+}
+
+/// A controller that streams its state at a tenth of its rate (the simulator's
+/// `--stream-divisor 10`) is named by device-io with both rates, the arm never runs, and
+/// device-io is not killed as hung (restarted at most once).
+#[test]
+fn a_controller_streaming_at_a_tenth_of_its_rate_is_named_and_the_arm_stays_in_fdcm() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-rtde-slow");
+    let env = [("GLIDE_UR_SIM_ARGS".to_owned(), "--stream-divisor 10".to_owned())];
+    let args = ["--sim", "--scenario", "no-person"].map(str::to_owned);
+    let mut p = Pipeline::launch(tempfile::tempdir().expect("run dir"), &instance, &args, &env);
+    let journal = p.path("device-io.journal.jsonl");
+    p.wait_until("device-io naming the slow controller", LONG, |_| std::fs::read_to_string(&journal).is_ok_and(|t| t.contains("robot_link_slow")));
+    p.watch_for(Duration::from_secs(4));
+    assert!(p.robot.len() > 50, "robot states still come, slowly: {}", p.robot.len());
+    assert!(p.robot.iter().all(|s| s.mode != Some(RobotMode::Running)), "the arm ran on a controller streaming at a tenth of its rate");
+    let status = status_text(&instance);
+    assert!(!status.contains("robot may move"), "{status}");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    let why: Vec<String> = run.events("device-io", "robot_link_slow").filter_map(|e| e["why"].as_str().map(str::to_owned)).collect();
+    assert!(why.first().is_some_and(|w| w.contains("robot.rate_hz = 500 Hz") && w.contains(" Hz, more than 20 % below")), "{why:?}");
+    let launches = run.events("watchdog", "stage_launched").filter(|e| e["subject"] == "device-io").count();
+    assert!(launches <= 2, "device-io was restarted {} times", launches - 1);
+    assert!(run.events("watchdog", "stage_killed").filter(|e| e["subject"] == "device-io").next().is_none(), "device-io was killed as hung");
+}
+
+/// A wearable link that comes and goes (the simulator stopped for 0.35 s, then running for
+/// 0.05 s, ten times: its state arrives just slower than the 0.3 s link timeout) keeps the arm
+/// in freedrive for the whole episode, is journalled as flapping, and the arm is released once,
+/// a hold after the link stays up.
+#[test]
+fn a_flapping_wearable_link_keeps_the_arm_in_freedrive_and_releases_once() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-wearable-flap");
+    let mut p = Pipeline::start("no-person", &instance, None, &[]);
+    let sim = sim_pid(&p, "wearable-sim");
+    let fault_ns = monotonic_now_ns();
+    for _ in 0..10 {
+        send(sim, libc::SIGSTOP);
+        p.watch_for(Duration::from_millis(350));
+        send(sim, libc::SIGCONT);
+        p.watch_for(Duration::from_millis(50));
+    }
+    let episode_end_ns = monotonic_now_ns();
+    p.wait_released_and_moving(LONG, "the link staying up");
+    let run = p.stop();
+    assert_eq!(run.code, Some(0), "{}", run.output);
+    let lost: Vec<u64> = run.events("device-io", "wearable_link_lost").map(t_ns).filter(|t| *t > fault_ns).collect();
+    assert!(lost.len() >= 3, "the link went down and up several times: {lost:?}");
+    // From the first loss to the end of the episode, no joint-speed action at device-io, and
+    // after it one release only.
+    let actions: Vec<(u64, String)> =
+        run.events("device-io", "robot_action").filter(|e| t_ns(e) > lost[0]).map(|e| (t_ns(e), e["action"].as_str().unwrap_or("?").to_owned())).collect();
+    assert!(actions.iter().filter(|(t, _)| *t < episode_end_ns).all(|(_, a)| a != "joint_speed"), "the arm moved during the episode: {actions:?}");
+    let releases = actions.windows(2).filter(|w| w[0].1 != "joint_speed" && w[1].1 == "joint_speed").count();
+    assert_eq!(releases, 1, "released more than once: {actions:?}");
+    assert!(run.events("device-io", "link_flapping").next().is_some(), "the flapping is journalled");
 }

@@ -5,14 +5,14 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::AllocationStrategy;
-use glide_runtime::config::WorkcellConfig;
+use glide_runtime::config::{SourceKind, WorkcellConfig};
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
 use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
 
-use crate::source::{FrameSource, Grab, Source};
+use crate::source::{FrameSource, Grab, Source, SourceError};
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -29,7 +29,15 @@ pub struct CameraSummary {
 /// `stage_started` (with the source and, for a webcam, the mode it really gives) once the
 /// source is open.
 pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journal) -> Result<CameraSummary, Fatal> {
-    let mut source = Source::open(config).map_err(Fatal::bad_input)?;
+    // The start checked the config (`--check-config`, exit code 2 for all of this), so a webcam
+    // or a recording that cannot be opened now has gone away (unplugged, a folder moved): a
+    // run-time failure, restarted with back-off until it is back. Anything else (a scenario,
+    // the intrinsics, a webcam that opens but cannot hold the configured mode) is the config's
+    // fault, and a restart cannot help.
+    let mut source = Source::open(config).map_err(|e| match (&e, config.camera.source) {
+        (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
+        _ => Fatal::bad_input(e),
+    })?;
     if let Source::Device(d) = &source {
         println!("glide-camera: {}", d.mode_line());
     }

@@ -161,13 +161,24 @@ impl Source {
 
 /// What the camera loads before it starts, for `--check-config`: the simulated workcell
 /// (intrinsics and scenario) or the file source as it would be opened; for a webcam the
-/// intrinsics only (the device is not opened: the check must not take the camera).
+/// intrinsics and that the device exists (it is not opened: its mode, rate and controls are
+/// checked when the stage opens it, and a check must not change the camera's settings).
 pub fn check(config: &WorkcellConfig) -> Result<(), glide_runtime::Fatal> {
     use glide_runtime::Fatal;
     match config.camera.source {
         SourceKind::Sim => SimSource::open(config).map(drop).map_err(Fatal::bad_input),
         SourceKind::File => FileSource::open(config).map(drop).map_err(Fatal::bad_input),
-        SourceKind::Device => CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px).map(drop).map_err(Fatal::bad_input),
+        SourceKind::Device => {
+            CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px).map_err(Fatal::bad_input)?;
+            let dev = config.camera.device.as_ref().ok_or_else(|| Fatal::bad_input(SourceError::MissingSection(config.source_path.clone())))?;
+            // An index is the V4L2 node of that number, as VideoCapture opens it.
+            let path = dev.device.parse::<u32>().map_or_else(|_| PathBuf::from(&dev.device), |index| PathBuf::from(format!("/dev/video{index}")));
+            if path.exists() {
+                Ok(())
+            } else {
+                Err(Fatal::bad_input(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) }))
+            }
+        }
     }
 }
 

@@ -57,6 +57,11 @@ pub trait RobotDriver {
     fn take_notices(&mut self) -> Vec<String> {
         Vec::new()
     }
+
+    /// The connected controller's software version (major, minor, bugfix, build), when known.
+    fn controller_version(&self) -> Option<[u32; 4]> {
+        None
+    }
 }
 
 /// The wearable.

@@ -77,6 +77,180 @@ pub fn predates(command: &RobotCommand, measured_since_ns: u64) -> bool {
     RobotCommandKind::from_u32(command.kind) == Some(RobotCommandKind::JointSpeed) && command.stamp.input_publish_ns < measured_since_ns
 }
 
+/// The FDCM reasons device-io raises itself: the wearable link lost, the command or the
+/// watchdog's override stale, the controller's state slow or its clock wrong. (The override itself and the supervisor's reasons are released
+/// by the watchdog's and the supervisor's own rules.)
+pub const OWN_REASONS: u32 = fdcm_reason::WEARABLE_LINK_LOST | fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::ROBOT_LINK_SLOW;
+
+/// Holds device-io's own FDCM reasons until they have been clear for `hold_ns` (the watchdog's
+/// `hold_s`), so a link that comes and goes keeps the arm in freedrive instead of toggling it
+/// between freedrive and motion; a reason that comes back while the release is pending is a
+/// flapping link and counted.
+#[derive(Debug, Clone)]
+pub struct ReleaseHold {
+    hold_ns: u64,
+    /// The reasons of the current episode (0: none).
+    held: u32,
+    /// Since when every own reason has been clear, while the release is pending.
+    clear_since_ns: Option<u64>,
+    /// Reasons that came back while a release was pending.
+    flaps: u64,
+}
+
+impl ReleaseHold {
+    /// A hold of `hold_ns` with nothing held.
+    pub fn new(hold_ns: u64) -> Self {
+        Self { hold_ns, held: 0, clear_since_ns: None, flaps: 0 }
+    }
+
+    /// The own reasons in force at `now_ns` given those raised now (`own_reason`, masked to
+    /// [`OWN_REASONS`]): the raised ones, or the held ones with `RELEASE_PENDING` until the hold
+    /// has passed with all of them clear; 0 when nothing holds.
+    pub fn update(&mut self, own_reason: u32, now_ns: u64) -> u32 {
+        let raised = own_reason & OWN_REASONS;
+        if raised != 0 {
+            if self.clear_since_ns.take().is_some() {
+                self.flaps += 1;
+            }
+            self.held |= raised;
+            return raised;
+        }
+        if self.held == 0 {
+            return 0;
+        }
+        let since = *self.clear_since_ns.get_or_insert(now_ns);
+        if now_ns.saturating_sub(since) >= self.hold_ns {
+            self.held = 0;
+            self.clear_since_ns = None;
+            return 0;
+        }
+        self.held | fdcm_reason::RELEASE_PENDING
+    }
+
+    /// How many times a held reason came back while its release was pending.
+    pub fn flaps(&self) -> u64 {
+        self.flaps
+    }
+}
+
+/// Watches the controller's state stream: its rate over the last second against the
+/// configured `robot.rate_hz`, and its clock (the `timestamp` output), which must advance with
+/// every state. A rate more than 20 % low, or a clock that stands still or runs backwards, is
+/// [`fdcm_reason::ROBOT_LINK_SLOW`].
+#[derive(Debug, Clone)]
+pub struct StreamMonitor {
+    expected_hz: f64,
+    /// Receive times of the states of the last [`StreamMonitor::WINDOW_NS`], oldest first.
+    arrivals_ns: std::collections::VecDeque<u64>,
+    /// When the current window began (the first state since a reset).
+    since_ns: Option<u64>,
+    last_clock_s: Option<f64>,
+    /// States in a row whose clock did not advance.
+    clock_stalls: u32,
+}
+
+/// What the stream monitor found wrong.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StreamFault {
+    /// Fewer states than 80 % of the rate over the last second.
+    Slow {
+        /// Measured, Hz.
+        measured_hz: f64,
+        /// `robot.rate_hz`.
+        expected_hz: f64,
+    },
+    /// The controller's clock did not advance over several states.
+    ClockStill {
+        /// Its value, s.
+        clock_s: f64,
+    },
+    /// The controller's clock went back.
+    ClockBackwards {
+        /// Before, s.
+        from_s: f64,
+        /// Now, s.
+        to_s: f64,
+    },
+}
+
+impl std::fmt::Display for StreamFault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StreamFault::Slow { measured_hz, expected_hz } => write!(f, "the controller streams its state at {measured_hz:.1} Hz, more than 20 % below robot.rate_hz = {expected_hz} Hz"),
+            StreamFault::ClockStill { clock_s } => write!(f, "the controller's clock (its timestamp output) stands still at {clock_s:.3} s"),
+            StreamFault::ClockBackwards { from_s, to_s } => write!(f, "the controller's clock (its timestamp output) went back from {from_s:.3} s to {to_s:.3} s"),
+        }
+    }
+}
+
+impl StreamMonitor {
+    /// The window the rate is measured over, ns.
+    pub const WINDOW_NS: u64 = 1_000_000_000;
+    /// States in a row with a clock that does not advance before it counts as standing still.
+    pub const CLOCK_STALLS: u32 = 3;
+
+    /// A monitor for a controller that streams at `expected_hz`.
+    pub fn new(expected_hz: f64) -> Self {
+        Self { expected_hz, arrivals_ns: std::collections::VecDeque::with_capacity(1024), since_ns: None, last_clock_s: None, clock_stalls: 0 }
+    }
+
+    /// True once a whole window of the current connection has been watched: before that the
+    /// rate is not yet shown (and the arm is not released on it).
+    pub fn proven(&self, now_ns: u64) -> bool {
+        self.since_ns.is_some_and(|since| now_ns.saturating_sub(since) >= Self::WINDOW_NS)
+    }
+
+    /// The state rate over the last window, Hz (0 before any state).
+    pub fn rate_hz(&self) -> f64 {
+        self.arrivals_ns.len() as f64 / (Self::WINDOW_NS as f64 * 1e-9)
+    }
+
+    /// Forgets the stream (a new connection starts a new window).
+    pub fn reset(&mut self) {
+        self.arrivals_ns.clear();
+        self.since_ns = None;
+        self.last_clock_s = None;
+        self.clock_stalls = 0;
+    }
+
+    /// A state received at `now_ns` with the controller's clock at `clock_s`; the fault, if
+    /// the stream has one now.
+    pub fn observe(&mut self, now_ns: u64, clock_s: f64) -> Option<StreamFault> {
+        let since = *self.since_ns.get_or_insert(now_ns);
+        // Bounded whatever the clock does (a window holds at most rate_hz states).
+        if self.arrivals_ns.len() >= 4096 {
+            self.arrivals_ns.pop_front();
+        }
+        self.arrivals_ns.push_back(now_ns);
+        while self.arrivals_ns.front().is_some_and(|t| now_ns.saturating_sub(*t) > Self::WINDOW_NS) {
+            self.arrivals_ns.pop_front();
+        }
+        let mut fault = None;
+        if let Some(last) = self.last_clock_s {
+            if !clock_s.is_finite() || clock_s < last {
+                fault = Some(StreamFault::ClockBackwards { from_s: last, to_s: clock_s });
+                self.clock_stalls = 0;
+            } else if clock_s == last {
+                self.clock_stalls += 1;
+                if self.clock_stalls >= Self::CLOCK_STALLS {
+                    fault = Some(StreamFault::ClockStill { clock_s });
+                }
+            } else {
+                self.clock_stalls = 0;
+            }
+        }
+        self.last_clock_s = Some(clock_s);
+        // The rate only once a whole window has been watched.
+        if fault.is_none() && now_ns.saturating_sub(since) >= Self::WINDOW_NS {
+            let measured_hz = self.arrivals_ns.len() as f64 / (Self::WINDOW_NS as f64 * 1e-9);
+            if measured_hz < 0.8 * self.expected_hz {
+                fault = Some(StreamFault::Slow { measured_hz, expected_hz: self.expected_hz });
+            }
+        }
+        fault
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -142,6 +316,64 @@ mod tests {
         stop.kind = RobotCommandKind::Stop as u32;
         stop.reason = fdcm_reason::SAFETY_STALE;
         assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS, None), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
+    }
+
+    #[test]
+    fn a_link_that_comes_and_goes_is_held_until_it_stays_clear_for_the_hold() {
+        let hold = 1000 * MS;
+        let mut h = ReleaseHold::new(hold);
+        assert_eq!(h.update(0, 0), 0, "nothing raised, nothing held");
+        // The wearable's state every 0.4 s against a 0.3 s link timeout: lost for 0.1 s of
+        // every 0.4 s. The arm never moves during the episode.
+        let lost = fdcm_reason::WEARABLE_LINK_LOST;
+        for period in 0..20u64 {
+            let t = 1000 * MS + period * 400 * MS;
+            assert_eq!(h.update(lost, t), lost);
+            for dt in [100, 200, 300] {
+                assert_eq!(h.update(0, t + dt * MS), lost | fdcm_reason::RELEASE_PENDING, "released {dt} ms after a return in period {period}");
+            }
+        }
+        assert_eq!(h.flaps(), 19, "each return within the hold is a flap");
+        // The link then stays up: released once the hold has passed, not before.
+        let back = 1000 * MS + 19 * 400 * MS + 100 * MS;
+        assert_ne!(h.update(0, back + hold - MS), 0);
+        assert_eq!(h.update(0, back + hold), 0);
+        assert_eq!(h.update(0, back + hold + 5 * MS), 0);
+        // The supervisor's and the watchdog's reasons are not device-io's to hold.
+        assert_eq!(h.update(fdcm_reason::HAND_TOO_CLOSE | fdcm_reason::OVERRIDE, back + 2 * hold), 0);
+        // Several own reasons are all held, and all released together.
+        assert_eq!(h.update(fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE, 0), fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE);
+        assert_eq!(h.update(fdcm_reason::COMMAND_STALE, MS), fdcm_reason::COMMAND_STALE);
+        assert_eq!(h.update(0, 2 * MS), fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::RELEASE_PENDING);
+    }
+
+    #[test]
+    fn a_slow_stream_or_a_wrong_clock_is_named() {
+        let mut m = StreamMonitor::new(500.0);
+        // 500 Hz with a clock that advances: nothing, before and after a full window.
+        for i in 0..1500u64 {
+            assert_eq!(m.observe(i * 2 * MS, i as f64 * 0.002), None, "state {i}");
+        }
+        // The same controller at a tenth of its rate: named once a window shows it.
+        let mut slow = StreamMonitor::new(500.0);
+        let faults: Vec<_> = (0..80u64).filter_map(|i| slow.observe(i * 20 * MS, i as f64 * 0.02)).collect();
+        assert!(matches!(faults.first(), Some(StreamFault::Slow { measured_hz, expected_hz }) if (*measured_hz - 51.0).abs() < 1.5 && *expected_hz == 500.0), "{faults:?}");
+        assert!(faults[0].to_string().contains("more than 20 % below robot.rate_hz = 500 Hz"), "{}", faults[0]);
+        // 15 % low is within the tolerance.
+        let mut ok = StreamMonitor::new(500.0);
+        assert!((0..1000u64).all(|i| ok.observe(i * 2_350_000, i as f64 * 0.00235).is_none()));
+        // A clock that stands still for three states, or runs back.
+        let mut still = StreamMonitor::new(500.0);
+        assert_eq!(still.observe(0, 5.0), None);
+        assert_eq!(still.observe(2 * MS, 5.0), None);
+        assert_eq!(still.observe(4 * MS, 5.0), None);
+        assert_eq!(still.observe(6 * MS, 5.0), Some(StreamFault::ClockStill { clock_s: 5.0 }));
+        assert_eq!(still.observe(8 * MS, 5.002), None, "advancing again");
+        assert_eq!(still.observe(10 * MS, 4.0), Some(StreamFault::ClockBackwards { from_s: 5.002, to_s: 4.0 }));
+        // A reset (a new connection) forgets the old clock, and the rate is unproven again.
+        still.reset();
+        assert_eq!(still.observe(12 * MS, 1.0), None);
+        assert!(!still.proven(12 * MS) && !still.proven(1011 * MS) && still.proven(1012 * MS));
     }
 
     #[test]

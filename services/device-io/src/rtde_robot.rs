@@ -213,6 +213,8 @@ struct Session {
     latest: DataPackage,
     /// When `latest` came (None: nothing since connecting).
     latest_at: Option<Instant>,
+    /// The controller's version (major, minor, bugfix, build); zeros for the in-process arm.
+    version: [u32; 4],
 }
 
 /// The pause after the `n`th failure in a row (n ≥ 1), seconds.
@@ -257,7 +259,7 @@ impl RtdeUr10 {
             names: program::DRIVER_INPUTS.iter().map(|n| n.to_string()).collect(),
             types: program::DRIVER_INPUTS.iter().filter_map(|n| glide_rtde::variables::input_type(n)).collect(),
         };
-        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
+        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, version: [0; 4] };
         arm_program(&mut session, &settings)?;
         let mut notices: Vec<String> = session.client.take_messages().into_iter().map(|m| format!("controller: {} ({})", m.text, m.source)).collect();
         notices.push(format!("simulated UR {:?} controller in process at {} Hz, program running", robot.model, robot.rate_hz));
@@ -471,7 +473,7 @@ fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, 
         return Err(lost(format!("the controller at {} refused the program: {refusal}", s.script)));
     }
     client.start().map_err(lost)?;
-    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None };
+    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, version: [version.major, version.minor, version.bugfix, version.build] };
     // Arm the program: the stop command with an advancing counter, until it reports stopped
     // (armed) while the controller says a program plays.
     arm_program(&mut session, s)?;
@@ -577,6 +579,10 @@ fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError
 }
 
 impl RobotDriver for RtdeUr10 {
+    fn controller_version(&self) -> Option<[u32; 4]> {
+        self.session.as_ref().map(|s| s.version).filter(|v| v.iter().any(|x| *x != 0))
+    }
+
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
         if let Some(why) = &self.gave_up {
             return Err(lost(why));

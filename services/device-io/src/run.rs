@@ -10,7 +10,7 @@ use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{
-    Override, RobotCommand, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
+    Override, RobotCommand, RobotLink, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
 };
 
 use crate::driver::{DriverError, RobotDriver, WearableDriver};
@@ -102,18 +102,35 @@ struct Actuator {
     /// When the robot's link last came back (0: never lost): speed commands computed from a
     /// state before it are not followed.
     measured_since_ns: u64,
+    /// Device-io's own FDCM reasons, released only after the watchdog's hold time.
+    hold: guard::ReleaseHold,
+    /// Flaps already journalled.
+    flaps_journalled: u64,
 }
 
 impl Actuator {
     /// The action for the newest command and override: the guard, then the wearable-link
     /// policy.
-    fn decide(&self, command: Option<&RobotCommand>, override_: Option<&Override>, wearable_link_up: bool, now_ns: u64) -> RobotAction {
+    /// `link_fault` holds device-io's own findings about the robot link (a slow stream, a wrong
+    /// clock).
+    fn decide(&mut self, command: Option<&RobotCommand>, override_: Option<&Override>, wearable_link_up: bool, link_fault: u32, now_ns: u64) -> RobotAction {
         let command = command.filter(|c| !guard::predates(c, self.measured_since_ns));
         let action = guard::decide(command, override_, now_ns, self.deadline_ns, self.override_deadline_ns);
-        if !wearable_link_up && self.link_loss_fdcm && !matches!(action, RobotAction::Freedrive { .. }) {
-            return RobotAction::Freedrive { reason: fdcm_reason::WEARABLE_LINK_LOST };
+        let mut own = match action {
+            RobotAction::Freedrive { reason } => reason & guard::OWN_REASONS,
+            _ => 0,
+        };
+        if !wearable_link_up && self.link_loss_fdcm {
+            own |= fdcm_reason::WEARABLE_LINK_LOST;
         }
-        action
+        own |= link_fault;
+        // A reason of our own, or one that cleared less than the hold ago: freedrive.
+        let held = self.hold.update(own, now_ns);
+        match action {
+            RobotAction::Freedrive { reason } => RobotAction::Freedrive { reason: reason | held },
+            _ if held != 0 => RobotAction::Freedrive { reason: held },
+            _ => action,
+        }
     }
 
     /// Sends `action` (decided from `command`), journalling each change of action.
@@ -123,6 +140,11 @@ impl Actuator {
             RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
             RobotAction::JointSpeed { .. } => 0,
         };
+        if self.hold.flaps() > self.flaps_journalled {
+            // A held reason came back before its release: the link comes and goes.
+            self.flaps_journalled = self.hold.flaps();
+            journal.event("link_flapping", &[("reason", reason.into()), ("flaps", self.flaps_journalled.into())]);
+        }
         if self.last_action_kind != Some((freedrive, reason)) {
             let kind = match action {
                 RobotAction::JointSpeed { .. } => "joint_speed",
@@ -158,6 +180,8 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     let wearable_cmd_sub = stage.subscriber::<WearableCommand>(&names.wearable_cmd())?;
     let command_listener = stage.wakeup_listener(&names.robot_cmd())?;
     let state_pub = stage.publisher::<RobotState>(&names.robot_state())?;
+    // The link as the health view shows it: up or down since when, the controller, its rate.
+    let link_pub = stage.publisher::<RobotLink>(&names.robot_link())?;
     let state_wakeup = stage.wakeup_notifier(&names.robot_state())?;
     let wearable_pub = stage.publisher::<WearableState>(&names.wearable_state())?;
     println!("glide-device-io: commands older than {} s mean freedrive", robot_cfg.command_deadline_s);
@@ -181,6 +205,8 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         sent_origin: None,
         sent_since_state: None,
         measured_since_ns: 0,
+        hold: guard::ReleaseHold::new((config.watchdog.hold_s * 1e9) as u64),
+        flaps_journalled: 0,
     };
     let (mut command, mut override_, mut wearable_cmd) = (None, None, None);
     let mut summary = DeviceIoSummary::default();
@@ -190,8 +216,17 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     let mut wearable_link_up = false;
     // The robot's link is down and its driver reconnecting.
     let mut robot_down = false;
+    let mut link_since_ns = monotonic_now_ns();
+    // Not yet connected counts as down.
+    let mut link_was_down = true;
+    let mut link_seq = 0u64;
     let start_ns = monotonic_now_ns();
-    let heartbeat_every = ((config.stages.device_io.heartbeat_period_s / period_s).round() as u64).max(1);
+    let beat_ns = (config.stages.device_io.heartbeat_period_s * 1e9) as u64;
+    let mut last_beat_ns = 0u64;
+    let mut stream = guard::StreamMonitor::new(robot_cfg.rate_hz);
+    // ROBOT_LINK_SLOW while the stream monitor finds the controller's stream wrong.
+    let mut link_fault = 0u32;
+    let mut stream_fault_reported = false;
     'cycles: loop {
         // Between controller cycles: wait for the next one (its state arriving on the socket,
         // or the simulated arm's clock), and send each new command the moment it comes, so it
@@ -219,7 +254,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             }
             if take_newest(&command_sub, &mut command) {
                 take_newest(&override_sub, &mut override_);
-                let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, monotonic_now_ns());
+                let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, link_fault, monotonic_now_ns());
                 actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
                 actuator.sent_since_state = Some(action);
             }
@@ -240,8 +275,29 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                     // Motion resumes from this state: control's commands from before it are old.
                     robot_down = false;
                     actuator.measured_since_ns = monotonic_now_ns();
+                    stream.reset();
                     journal.event("robot_link_back", &[]);
                 }
+                // A controller that streams too slowly or whose clock is wrong cannot be
+                // steered at its rate: FDCM, said once per episode, device-io kept alive.
+                let fault = stream.observe(monotonic_now_ns(), state.controller_time_s);
+                match (fault, stream_fault_reported) {
+                    (Some(f), false) => {
+                        println!("glide-device-io: robot: {f}; holding the arm in FDCM");
+                        journal.event("robot_link_slow", &[("why", f.to_string().into())]);
+                        stream_fault_reported = true;
+                    }
+                    (None, true) => {
+                        println!("glide-device-io: robot: the controller's state stream is back to its rate and its clock runs");
+                        journal.event("robot_link_rate_ok", &[]);
+                        stream_fault_reported = false;
+                    }
+                    _ => {}
+                }
+                // Named once a whole window of this connection has shown it (see
+                // `StreamMonitor::proven`): the first second of a connection is judged by the
+                // watchdog's and the program's own checks, as before.
+                link_fault = if fault.is_some() { fdcm_reason::ROBOT_LINK_SLOW } else { 0 };
                 Some(state)
             }
             Err(e @ DriverError::Reconnecting { .. }) => {
@@ -262,6 +318,23 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
             }
         };
+        if (measured.is_none()) != link_was_down {
+            link_was_down = measured.is_none();
+            link_since_ns = monotonic_now_ns();
+        }
+        link_seq += 1;
+        publish(
+            &link_pub,
+            RobotLink {
+                stamp: Stamp { seq: link_seq, publish_ns: monotonic_now_ns(), ..Stamp::default() },
+                connected: u8::from(measured.is_some()),
+                link_fault: if measured.is_some() { link_fault } else { 0 },
+                since_ns: link_since_ns,
+                controller_version: robot.controller_version().unwrap_or_default(),
+                state_rate_hz: if measured.is_some() { stream.rate_hz() } else { 0.0 },
+                ..RobotLink::default()
+            },
+        );
         take_newest(&command_sub, &mut command);
         take_newest(&override_sub, &mut override_);
         take_newest(&wearable_cmd_sub, &mut wearable_cmd);
@@ -269,7 +342,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         // Without the controller this cycle is no success.
         let mut freedrive = true;
         if let Some(mut state) = measured {
-            let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, now);
+            let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, link_fault, now);
             // The action already went out since the last state, unchanged: the controller has it
             // (and its counter moved on), so this cycle need not say it again.
             if actuator.sent_since_state != Some(action) {
@@ -316,8 +389,13 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         summary.cycles += 1;
         counters.processed += 1;
         counters.succeeded += u64::from(!freedrive);
-        if summary.cycles % heartbeat_every == 0 {
+        // By time, not by cycles: a controller that streams slowly slows the cycles, and must
+        // not make device-io look hung (it says what is wrong instead).
+        // (The period counts from the end of the last beat, so a beat that itself took long
+        // leaves the cycles their time.)
+        if monotonic_now_ns().saturating_sub(last_beat_ns) >= beat_ns {
             stage.beat(counters);
+            last_beat_ns = monotonic_now_ns();
         }
     }
     journal.event("stage_stopped", &[("messages", summary.cycles.into()), ("freedrive_cycles", summary.freedrive_cycles.into())]);

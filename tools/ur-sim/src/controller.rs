@@ -98,6 +98,8 @@ pub struct Controller {
     pub sessions: HashMap<u64, SessionLink>,
     /// The highest RTDE protocol version this controller speaks.
     pub rtde_protocol_version: u16,
+    /// Output packages go out only every this many times they are due (`--stream-divisor`).
+    pub stream_divisor: u64,
     /// Input variable → the session that owns it.
     pub input_owner: HashMap<String, u64>,
     next_session: u64,
@@ -133,6 +135,7 @@ impl Controller {
             log_to_stderr: true,
             sessions: HashMap::new(),
             rtde_protocol_version: protocol::PROTOCOL_VERSION,
+            stream_divisor: 1,
             input_owner: HashMap::new(),
             next_session: 1,
         };
@@ -324,7 +327,7 @@ impl Controller {
                 continue;
             }
             for r in &s.outputs {
-                if !self.tick.is_multiple_of(r.divisor.max(1)) {
+                if !self.tick.is_multiple_of(r.divisor.max(1) * self.stream_divisor.max(1)) {
                     continue;
                 }
                 let values: Vec<Value> = r

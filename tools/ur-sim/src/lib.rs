@@ -71,6 +71,9 @@ pub struct Config {
     /// whose software predates version 2 (it refuses a client asking for 2).
     pub rtde_protocol_version: u16,
     pub ports_file: Option<PathBuf>,
+    /// Each RTDE output package goes out only every this many times it is due (1: as asked):
+    /// a controller that streams its state slower than its rate, for tests of the PC side.
+    pub stream_divisor: u64,
 }
 
 /// The ports actually bound.
@@ -118,6 +121,11 @@ pub fn write_ports_file(path: &Path, ports: &Ports) -> anyhow::Result<()> {
 
 /// Checks the configuration; the message says what was expected and what was found.
 pub fn validate(config: &Config) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (1..=1000).contains(&config.stream_divisor),
+        "--stream-divisor: expected 1 (every package) to 1000, found {}",
+        config.stream_divisor
+    );
     for (i, q) in config.initial_q_rad.iter().enumerate() {
         anyhow::ensure!(
             q.is_finite() && q.abs() <= controller::JOINT_LIMIT_RAD,
@@ -192,6 +200,7 @@ fn serve(config: Config) -> anyhow::Result<()> {
         config.tcp_offset,
     );
     controller.rtde_protocol_version = config.rtde_protocol_version;
+    controller.stream_divisor = config.stream_divisor;
     let shared: server::Shared = Arc::new(Mutex::new(controller));
 
     let tick_shared = shared.clone();

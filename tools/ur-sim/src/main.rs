@@ -49,6 +49,10 @@ struct Args {
     /// Write the bound ports here as TOML once listening (atomically).
     #[arg(long)]
     ports_file: Option<PathBuf>,
+    /// Send each RTDE output package only every N-th time it is due: a controller that
+    /// streams its state at 1/N of its rate (for tests of the PC side).
+    #[arg(long, default_value_t = 1)]
+    stream_divisor: u64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -91,6 +95,7 @@ fn main() {
         tcp_offset: args.tcp_offset.0,
         rtde_protocol_version: args.rtde_protocol,
         ports_file: args.ports_file,
+        stream_divisor: args.stream_divisor,
     };
     // Bad arguments end in clap's exit code 2 above; a bad configuration is 2 as well, a
     // failure at run time (a port in use) 1.
