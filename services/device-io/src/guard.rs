@@ -194,12 +194,6 @@ impl StreamMonitor {
         Self { expected_hz, arrivals_ns: std::collections::VecDeque::with_capacity(1024), since_ns: None, last_clock_s: None, clock_stalls: 0 }
     }
 
-    /// True once a whole window of the current connection has been watched: before that the
-    /// rate is not yet shown (and the arm is not released on it).
-    pub fn proven(&self, now_ns: u64) -> bool {
-        self.since_ns.is_some_and(|since| now_ns.saturating_sub(since) >= Self::WINDOW_NS)
-    }
-
     /// The state rate over the last window, Hz (0 before any state).
     pub fn rate_hz(&self) -> f64 {
         self.arrivals_ns.len() as f64 / (Self::WINDOW_NS as f64 * 1e-9)
@@ -370,10 +364,9 @@ mod tests {
         assert_eq!(still.observe(6 * MS, 5.0), Some(StreamFault::ClockStill { clock_s: 5.0 }));
         assert_eq!(still.observe(8 * MS, 5.002), None, "advancing again");
         assert_eq!(still.observe(10 * MS, 4.0), Some(StreamFault::ClockBackwards { from_s: 5.002, to_s: 4.0 }));
-        // A reset (a new connection) forgets the old clock, and the rate is unproven again.
+        // A reset (a new connection) forgets the old clock.
         still.reset();
         assert_eq!(still.observe(12 * MS, 1.0), None);
-        assert!(!still.proven(12 * MS) && !still.proven(1011 * MS) && still.proven(1012 * MS));
     }
 
     #[test]

@@ -294,9 +294,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                     }
                     _ => {}
                 }
-                // Named once a whole window of this connection has shown it (see
-                // `StreamMonitor::proven`): the first second of a connection is judged by the
-                // watchdog's and the program's own checks, as before.
+                // The rate is judged once a whole window of this connection has been watched;
+                // the first second of a connection is judged by the watchdog's and the
+                // program's own checks, as before.
                 link_fault = if fault.is_some() { fdcm_reason::ROBOT_LINK_SLOW } else { 0 };
                 Some(state)
             }
