@@ -115,6 +115,21 @@ trap on_signal INT TERM HUP
 # before it and stopped after it (the robot is in FDCM by then); they die with start.sh
 # (setpriv --pdeathsig), so a killed start.sh leaves none behind.
 sim_pids=()
+# Real hardware has its own processor: the controller steps at 500 Hz whatever the PC does. Its
+# simulators here share the PC's cores with the camera and the detector, so they get a SCHED_FIFO
+# priority (below device-io's and the watchdog's, above the normal scheduler) or a busy
+# detector would starve the simulated controller and the pipeline would see a late robot that a
+# real workcell never has. Refused (no root, CAP_SYS_NICE or RLIMIT_RTPRIO): the normal
+# scheduler, said once.
+SIM_REALTIME_PRIORITY=22
+sim_sched=()
+if [[ $sim -eq 1 ]]; then
+    if chrt -f "$SIM_REALTIME_PRIORITY" true 2>/dev/null; then
+        sim_sched=(chrt -f "$SIM_REALTIME_PRIORITY")
+    else
+        echo "start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)" >&2
+    fi
+fi
 stop_sims() {
     local pid
     for pid in "${sim_pids[@]}"; do kill -TERM "$pid" 2>/dev/null; done
@@ -145,7 +160,7 @@ if [[ $sim -eq 1 ]]; then
         # GLIDE_UR_SIM_ARGS: extra simulator arguments for tests (e.g. --stream-divisor 10,
         # a controller streaming at a tenth of its rate).
         read -r -a ur_extra <<<"${GLIDE_UR_SIM_ARGS:-}"
-        setpriv --pdeathsig TERM -- "$bin_dir/glide-ur-sim" "${ur_list[@]}" "${ur_extra[@]}" --rtde-port 0 --script-port 0 --dashboard-port 0 --ports-file "$run_dir/ur-sim.ports" >"$run_dir/ur-sim.log" 2>&1 &
+        "${sim_sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-ur-sim" "${ur_list[@]}" "${ur_extra[@]}" --rtde-port 0 --script-port 0 --dashboard-port 0 --ports-file "$run_dir/ur-sim.ports" >"$run_dir/ur-sim.log" 2>&1 &
         sim_pids+=($!)
         mkdir -p "$run_dir/pids" && echo "$!" >"$run_dir/pids/ur-sim.pid"
         wait_for_file "$run_dir/ur-sim.ports" "$!" || { echo "start.sh: the UR controller simulator did not come up; see $run_dir/ur-sim.log" >&2; stop_sims; exit 1; }
@@ -156,7 +171,7 @@ if [[ $sim -eq 1 ]]; then
     if [[ -n "$wear_args" ]]; then
         [[ -x "$bin_dir/glide-wearable-sim" ]] || { echo "start.sh: $bin_dir/glide-wearable-sim is missing (build with cargo build --release)" >&2; stop_sims; exit 1; }
         mapfile -t wear_list <<<"$wear_args"
-        setpriv --pdeathsig TERM -- "$bin_dir/glide-wearable-sim" "${wear_list[@]}" --link "$run_dir/wearable.tty" >"$run_dir/wearable-sim.log" 2>&1 &
+        "${sim_sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-wearable-sim" "${wear_list[@]}" --link "$run_dir/wearable.tty" >"$run_dir/wearable-sim.log" 2>&1 &
         sim_pids+=($!)
         mkdir -p "$run_dir/pids" && echo "$!" >"$run_dir/pids/wearable-sim.pid"
         wait_for_file "$run_dir/wearable.tty" "$!" || { echo "start.sh: the wearable simulator did not come up; see $run_dir/wearable-sim.log" >&2; stop_sims; exit 1; }

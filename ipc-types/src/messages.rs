@@ -476,10 +476,13 @@ pub enum RobotMode {
     Running = 1,
     /// In freedrive.
     Freedrive = 2,
-    /// Standing still under a stop.
+    /// Standing still under a stop, or braking to one.
     Stopped = 3,
     /// Protective stop or other fault: needs the operator.
     Fault = 4,
+    /// Braking on the way into freedrive: no longer following speed commands, not yet free
+    /// to be pushed (the joint speeds say how far the braking is).
+    Braking = 5,
 }
 
 impl RobotMode {
@@ -490,6 +493,7 @@ impl RobotMode {
             2 => Some(Self::Freedrive),
             3 => Some(Self::Stopped),
             4 => Some(Self::Fault),
+            5 => Some(Self::Braking),
             _ => None,
         }
     }

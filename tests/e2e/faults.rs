@@ -240,7 +240,7 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
             assert!(delays.len() >= 3 && delays.windows(2).all(|w| w[1] > w[0]), "{context}: back-off did not grow: {delays:?}");
         }
         if phase.stage == StageId::Watchdog && matches!(phase.name, "sigkill" | "crash-loop") {
-            let stale = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["reason"] == ipc_types::fdcm_reason::WATCHDOG_STALE);
+            let stale = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["reason"].as_u64().is_some_and(|r| r as u32 & ipc_types::fdcm_reason::WATCHDOG_STALE != 0));
             assert!(stale, "{context}: device-io did not report the watchdog stale");
         }
     }

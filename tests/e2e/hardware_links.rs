@@ -131,7 +131,9 @@ fn a_lost_wearable_link_means_fdcm_and_says_so() {
     assert_eq!(run.code, Some(0), "{}", run.output);
     assert!(run.events("device-io", "wearable_link_lost").next().is_some(), "the loss is journaled");
     let reason = ipc_types::fdcm_reason::WEARABLE_LINK_LOST;
-    assert!(run.events("device-io", "robot_action").any(|e| e["action"] == "freedrive" && e["reason"] == reason), "freedrive for the lost wearable is journaled with its reason");
+    // Among others that may hold at the same moment (a loaded machine's stale command).
+    let names_it = |e: &&serde_json::Value| e["action"] == "freedrive" && e["reason"].as_u64().is_some_and(|r| r as u32 & reason != 0);
+    assert!(run.events("device-io", "robot_action").any(|e| names_it(&e)), "freedrive for the lost wearable is journaled with its reason");
 }
 
 #[test]

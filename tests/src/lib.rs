@@ -284,6 +284,22 @@ impl Run {
     pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
         self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
     }
+
+    /// True when the supervisor's FDCM entry `entry` is the pipeline's answer to being late,
+    /// and the truth agrees: held for [`fdcm_reason::PIPELINE_LATE`] alone, and a robot state
+    /// the test read (`robot`) in the 0.2 s before it measured a capture → command latency above
+    /// `max_reaction_s`. On a machine whose cores are taken away now and then (a loaded CI
+    /// host, a hypervisor stealing a third of the CPU), the pipeline is sometimes late, and
+    /// FDCM is then the right answer, not a failure of the scenario; any other reason is.
+    pub fn fdcm_for_a_late_pipeline(&self, entry: &serde_json::Value, robot: &[ipc_types::RobotState], max_reaction_s: f64) -> bool {
+        let late_only = entry["reason"].as_u64() == Some(u64::from(ipc_types::fdcm_reason::PIPELINE_LATE));
+        let at = t_ns(entry);
+        let measured_late = robot.iter().any(|r| {
+            let (sent, captured) = (r.origin_command_sent_ns, r.stamp.origin_capture_ns);
+            (at.saturating_sub(200_000_000)..=at).contains(&r.stamp.publish_ns) && captured > 0 && sent >= captured && (sent - captured) as f64 * 1e-9 > max_reaction_s
+        });
+        late_only && measured_late
+    }
 }
 
 /// Runs `services/start.sh --sim --scenario <scenario> --duration <seconds>` under `instance`

@@ -62,6 +62,14 @@ pub trait RobotDriver {
     fn controller_version(&self) -> Option<[u32; 4]> {
         None
     }
+
+    /// How many states the controller delivered into the last `read_state`: more than one when
+    /// the driver kept the newest of several that had queued up (device-io was late to read),
+    /// so the controller's stream rate is judged by what it sent, not by how often device-io
+    /// read. One for a driver that hands over every state.
+    fn states_in_last_read(&self) -> u32 {
+        1
+    }
 }
 
 /// The wearable.

@@ -136,12 +136,16 @@ impl ReleaseHold {
 /// Watches the controller's state stream: its rate over the last second against the
 /// configured `robot.rate_hz`, and its clock (the `timestamp` output), which must advance with
 /// every state. A rate more than 20 % low, or a clock that stands still or runs backwards, is
-/// [`fdcm_reason::ROBOT_LINK_SLOW`].
+/// [`fdcm_reason::ROBOT_LINK_SLOW`]. The rate counts the states the controller sent, whether
+/// device-io read each one or kept the newest of several that queued up while it was late: a
+/// late reader is not a slow controller (the watchdog judges device-io's own cycle).
 #[derive(Debug, Clone)]
 pub struct StreamMonitor {
     expected_hz: f64,
-    /// Receive times of the states of the last [`StreamMonitor::WINDOW_NS`], oldest first.
-    arrivals_ns: std::collections::VecDeque<u64>,
+    /// (receive time, states it brought) over the last [`StreamMonitor::WINDOW_NS`], oldest first.
+    arrivals: std::collections::VecDeque<(u64, u32)>,
+    /// States in `arrivals`.
+    states_in_window: u64,
     /// When the current window began (the first state since a reset).
     since_ns: Option<u64>,
     last_clock_s: Option<f64>,
@@ -191,33 +195,49 @@ impl StreamMonitor {
 
     /// A monitor for a controller that streams at `expected_hz`.
     pub fn new(expected_hz: f64) -> Self {
-        Self { expected_hz, arrivals_ns: std::collections::VecDeque::with_capacity(1024), since_ns: None, last_clock_s: None, clock_stalls: 0 }
+        Self {
+            expected_hz,
+            arrivals: std::collections::VecDeque::with_capacity(1024),
+            states_in_window: 0,
+            since_ns: None,
+            last_clock_s: None,
+            clock_stalls: 0,
+        }
     }
 
     /// The state rate over the last window, Hz (0 before any state).
     pub fn rate_hz(&self) -> f64 {
-        self.arrivals_ns.len() as f64 / (Self::WINDOW_NS as f64 * 1e-9)
+        self.states_in_window as f64 / (Self::WINDOW_NS as f64 * 1e-9)
     }
 
     /// Forgets the stream (a new connection starts a new window).
     pub fn reset(&mut self) {
-        self.arrivals_ns.clear();
+        self.arrivals.clear();
+        self.states_in_window = 0;
         self.since_ns = None;
         self.last_clock_s = None;
         self.clock_stalls = 0;
     }
 
-    /// A state received at `now_ns` with the controller's clock at `clock_s`; the fault, if
-    /// the stream has one now.
-    pub fn observe(&mut self, now_ns: u64, clock_s: f64) -> Option<StreamFault> {
-        let since = *self.since_ns.get_or_insert(now_ns);
-        // Bounded whatever the clock does (a window holds at most rate_hz states).
-        if self.arrivals_ns.len() >= 4096 {
-            self.arrivals_ns.pop_front();
+    fn pop_oldest(&mut self) {
+        if let Some((_, n)) = self.arrivals.pop_front() {
+            self.states_in_window -= u64::from(n);
         }
-        self.arrivals_ns.push_back(now_ns);
-        while self.arrivals_ns.front().is_some_and(|t| now_ns.saturating_sub(*t) > Self::WINDOW_NS) {
-            self.arrivals_ns.pop_front();
+    }
+
+    /// A read at `now_ns` that took in `states` states (at least one), the newest with the
+    /// controller's clock at `clock_s`; the fault, if the stream has one now.
+    pub fn observe(&mut self, now_ns: u64, clock_s: f64, states: u32) -> Option<StreamFault> {
+        let since = *self.since_ns.get_or_insert(now_ns);
+        let states = states.max(1);
+        // Bounded whatever the clock does (a window holds at most rate_hz reads).
+        if self.arrivals.len() >= 4096 {
+            self.pop_oldest();
+        }
+        self.arrivals.push_back((now_ns, states));
+        self.states_in_window += u64::from(states);
+        while self.arrivals.front().is_some_and(|(t, _)| now_ns.saturating_sub(*t) > Self::WINDOW_NS) {
+            self.pop_oldest();
         }
         let mut fault = None;
         if let Some(last) = self.last_clock_s {
@@ -236,7 +256,7 @@ impl StreamMonitor {
         self.last_clock_s = Some(clock_s);
         // The rate only once a whole window has been watched.
         if fault.is_none() && now_ns.saturating_sub(since) >= Self::WINDOW_NS {
-            let measured_hz = self.arrivals_ns.len() as f64 / (Self::WINDOW_NS as f64 * 1e-9);
+            let measured_hz = self.rate_hz();
             if measured_hz < 0.8 * self.expected_hz {
                 fault = Some(StreamFault::Slow { measured_hz, expected_hz: self.expected_hz });
             }
@@ -346,27 +366,35 @@ mod tests {
         let mut m = StreamMonitor::new(500.0);
         // 500 Hz with a clock that advances: nothing, before and after a full window.
         for i in 0..1500u64 {
-            assert_eq!(m.observe(i * 2 * MS, i as f64 * 0.002), None, "state {i}");
+            assert_eq!(m.observe(i * 2 * MS, i as f64 * 0.002, 1), None, "state {i}");
         }
         // The same controller at a tenth of its rate: named once a window shows it.
         let mut slow = StreamMonitor::new(500.0);
-        let faults: Vec<_> = (0..80u64).filter_map(|i| slow.observe(i * 20 * MS, i as f64 * 0.02)).collect();
+        let faults: Vec<_> = (0..80u64).filter_map(|i| slow.observe(i * 20 * MS, i as f64 * 0.02, 1)).collect();
         assert!(matches!(faults.first(), Some(StreamFault::Slow { measured_hz, expected_hz }) if (*measured_hz - 51.0).abs() < 1.5 && *expected_hz == 500.0), "{faults:?}");
         assert!(faults[0].to_string().contains("more than 20 % below robot.rate_hz = 500 Hz"), "{}", faults[0]);
         // 15 % low is within the tolerance.
         let mut ok = StreamMonitor::new(500.0);
-        assert!((0..1000u64).all(|i| ok.observe(i * 2_350_000, i as f64 * 0.00235).is_none()));
+        assert!((0..1000u64).all(|i| ok.observe(i * 2_350_000, i as f64 * 0.00235, 1).is_none()));
         // A clock that stands still for three states, or runs back.
         let mut still = StreamMonitor::new(500.0);
-        assert_eq!(still.observe(0, 5.0), None);
-        assert_eq!(still.observe(2 * MS, 5.0), None);
-        assert_eq!(still.observe(4 * MS, 5.0), None);
-        assert_eq!(still.observe(6 * MS, 5.0), Some(StreamFault::ClockStill { clock_s: 5.0 }));
-        assert_eq!(still.observe(8 * MS, 5.002), None, "advancing again");
-        assert_eq!(still.observe(10 * MS, 4.0), Some(StreamFault::ClockBackwards { from_s: 5.002, to_s: 4.0 }));
+        assert_eq!(still.observe(0, 5.0, 1), None);
+        assert_eq!(still.observe(2 * MS, 5.0, 1), None);
+        assert_eq!(still.observe(4 * MS, 5.0, 1), None);
+        assert_eq!(still.observe(6 * MS, 5.0, 1), Some(StreamFault::ClockStill { clock_s: 5.0 }));
+        assert_eq!(still.observe(8 * MS, 5.002, 1), None, "advancing again");
+        assert_eq!(still.observe(10 * MS, 4.0, 1), Some(StreamFault::ClockBackwards { from_s: 5.002, to_s: 4.0 }));
         // A reset (a new connection) forgets the old clock.
         still.reset();
-        assert_eq!(still.observe(12 * MS, 1.0), None);
+        assert_eq!(still.observe(12 * MS, 1.0, 1), None);
+        // A late reader that keeps the newest of the states queued up (here every fifth, five
+        // at a time, at 100 Hz) is not a slow controller: it sent 500 a second.
+        let mut late = StreamMonitor::new(500.0);
+        assert!((0..300u64).all(|i| late.observe(i * 10 * MS, i as f64 * 0.01, 5).is_none()));
+        assert!((late.rate_hz() - 500.0).abs() < 6.0, "{}", late.rate_hz());
+        // ... while one that reads every state of a 100 Hz stream is.
+        let mut slow_reader = StreamMonitor::new(500.0);
+        assert!((0..300u64).any(|i| slow_reader.observe(i * 10 * MS, i as f64 * 0.01, 1).is_some()));
     }
 
     #[test]

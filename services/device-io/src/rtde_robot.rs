@@ -48,6 +48,11 @@ const PROGRAM_START_TIMEOUT_S: f64 = 3.0;
 /// How long a commanded freedrive may go unconfirmed by the program before the driver gives up
 /// on it and stops the arm instead, seconds.
 const FREEDRIVE_CONFIRM_S: f64 = 0.5;
+/// How long a freedrive request may go without the program in freedrive: the confirmation time,
+/// plus the longest braking while the program says it brakes on its way there.
+fn freedrive_deadline_s(program_state: i32) -> f64 {
+    if program_state == program::STATE_BRAKING { FREEDRIVE_CONFIRM_S + program::MAX_BRAKING_S } else { FREEDRIVE_CONFIRM_S }
+}
 /// Controller cycles a state package stays fresh enough to act on: a command between cycles
 /// acts on the newest state, never on one the controller has moved on from for long.
 const STATE_FRESH_CYCLES: f64 = 2.5;
@@ -168,12 +173,13 @@ impl Link {
         Ok(p)
     }
 
-    fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
+    /// The newest package, and how many the controller sent since the last read.
+    fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<u32, RtdeError> {
         match self {
             Link::Rtde(c) => c.receive_latest_into(timeout, package),
             Link::InProcess(c) => {
                 c.cycle_into(package);
-                Ok(())
+                Ok(1)
             }
         }
     }
@@ -213,6 +219,8 @@ struct Session {
     latest: DataPackage,
     /// When `latest` came (None: nothing since connecting).
     latest_at: Option<Instant>,
+    /// How many packages the read that brought `latest` took in (the others were older).
+    latest_packages: u32,
     /// The controller's version (major, minor, bugfix, build); zeros for the in-process arm.
     version: [u32; 4],
 }
@@ -259,7 +267,7 @@ impl RtdeUr10 {
             names: program::DRIVER_INPUTS.iter().map(|n| n.to_string()).collect(),
             types: program::DRIVER_INPUTS.iter().filter_map(|n| glide_rtde::variables::input_type(n)).collect(),
         };
-        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, version: [0; 4] };
+        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [0; 4] };
         arm_program(&mut session, &settings)?;
         let mut notices: Vec<String> = session.client.take_messages().into_iter().map(|m| format!("controller: {} ({})", m.text, m.source)).collect();
         notices.push(format!("simulated UR {:?} controller in process at {} Hz, program running", robot.model, robot.rate_hz));
@@ -410,7 +418,7 @@ impl RtdeUr10 {
                     if let Err(why) = check {
                         session.freedrive_failed = true;
                         self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
-                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > FREEDRIVE_CONFIRM_S {
+                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > freedrive_deadline_s(program_state) {
                         session.freedrive_failed = true;
                         self.notices.push(format!("freedrive not held by the program within {FREEDRIVE_CONFIRM_S} s (program state {program_state}), holding a stop instead"));
                     }
@@ -473,7 +481,7 @@ fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, 
         return Err(lost(format!("the controller at {} refused the program: {refusal}", s.script)));
     }
     client.start().map_err(lost)?;
-    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, version: [version.major, version.minor, version.bugfix, version.build] };
+    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [version.major, version.minor, version.bugfix, version.build] };
     // Arm the program: the stop command with an advancing counter, until it reports stopped
     // (armed) while the controller says a program plays.
     arm_program(&mut session, s)?;
@@ -583,6 +591,10 @@ impl RobotDriver for RtdeUr10 {
         self.session.as_ref().map(|s| s.version).filter(|v| v.iter().any(|x| *x != 0))
     }
 
+    fn states_in_last_read(&self) -> u32 {
+        self.session.as_ref().map_or(1, |s| s.latest_packages.max(1))
+    }
+
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
         if let Some(why) = &self.gave_up {
             return Err(lost(why));
@@ -595,8 +607,9 @@ impl RobotDriver for RtdeUr10 {
         };
         // The newest state: after a stall (a stopped or starved device-io) the socket holds
         // old packages, and acting on those would be acting on the past.
-        if let Err(e) = session.client.receive_latest_into(self.settings.receive_timeout, &mut session.latest) {
-            return Err(self.link_lost(e));
+        match session.client.receive_latest_into(self.settings.receive_timeout, &mut session.latest) {
+            Ok(packages) => session.latest_packages = packages,
+            Err(e) => return Err(self.link_lost(e)),
         }
         session.latest_at = Some(Instant::now());
         let package = &session.latest;
@@ -616,6 +629,7 @@ impl RobotDriver for RtdeUr10 {
             match program_state {
                 program::STATE_SPEEDJ => RobotMode::Running,
                 program::STATE_FREEDRIVE => RobotMode::Freedrive,
+                program::STATE_BRAKING => RobotMode::Braking,
                 program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
                 _ => RobotMode::Fault,
             }

@@ -280,7 +280,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 }
                 // A controller that streams too slowly or whose clock is wrong cannot be
                 // steered at its rate: FDCM, said once per episode, device-io kept alive.
-                let fault = stream.observe(monotonic_now_ns(), state.controller_time_s);
+                let fault = stream.observe(monotonic_now_ns(), state.controller_time_s, robot.states_in_last_read());
                 match (fault, stream_fault_reported) {
                     (Some(f), false) => {
                         println!("glide-device-io: robot: {f}; holding the arm in FDCM");

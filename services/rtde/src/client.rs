@@ -363,18 +363,21 @@ impl RtdeClient {
 
     /// The latest of the data packages already received, into `package`, without waiting:
     /// drains what the socket holds and keeps the newest, or waits up to `timeout` if none is
-    /// there. Allocation-free, as [`RtdeClient::receive_into`].
-    pub fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
+    /// there. Allocation-free, as [`RtdeClient::receive_into`]. Returns how many packages it
+    /// took in (the newest kept, the others dropped): the controller sent that many states, so
+    /// a caller measuring the controller's rate counts them all.
+    pub fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<u32, RtdeError> {
         self.receive_into(timeout, package)?;
-        self.drain_into(package)
+        self.drain_into(package).map(|drained| drained.saturating_add(1))
     }
 
-    /// Replaces `package` by each newer package already there.
-    fn drain_into(&mut self, package: &mut DataPackage) -> Result<(), RtdeError> {
+    /// Replaces `package` by each newer package already there; how many it replaced.
+    fn drain_into(&mut self, package: &mut DataPackage) -> Result<u32, RtdeError> {
+        let mut drained = 0u32;
         loop {
             match self.receive_into(Duration::ZERO, package) {
-                Ok(()) => {}
-                Err(RtdeError::Timeout { .. }) => return Ok(()),
+                Ok(()) => drained = drained.saturating_add(1),
+                Err(RtdeError::Timeout { .. }) => return Ok(drained),
                 Err(e) => return Err(e),
             }
         }

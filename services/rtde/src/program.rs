@@ -32,11 +32,17 @@ pub const STATE_SPEEDJ: i32 = script_int("STATE_SPEEDJ");
 pub const STATE_FREEDRIVE: i32 = script_int("STATE_FREEDRIVE");
 pub const STATE_STOPPED: i32 = script_int("STATE_STOPPED");
 pub const STATE_WATCHDOG_STOP: i32 = script_int("STATE_WATCHDOG_STOP");
+/// Braking (stopj) on the way into freedrive: no speed command followed, not yet pushable.
+pub const STATE_BRAKING: i32 = script_int("STATE_BRAKING");
 
 /// Longest the watchdog counter may stay unchanged, s (the script's `WATCHDOG_S`).
 pub const WATCHDOG_S: f64 = script_number("WATCHDOG_S");
 /// stopj's deceleration, rad/s² (the script's `STOP_DECEL`).
 pub const STOP_DECEL_RAD_S2: f64 = script_number("STOP_DECEL");
+/// The joint speed the program clamps every target to, rad/s (the script's `MAX_JOINT_SPEED`).
+pub const MAX_JOINT_SPEED_RAD_S: f64 = script_number("MAX_JOINT_SPEED");
+/// The longest the program brakes (from the clamped speed at `STOP_DECEL`), s.
+pub const MAX_BRAKING_S: f64 = MAX_JOINT_SPEED_RAD_S / STOP_DECEL_RAD_S2;
 
 /// [`script_constant`] of [`PROGRAM`], or a build error naming the constant.
 const fn script_number(name: &str) -> f64 {
@@ -173,6 +179,7 @@ pub fn state_name(state: i32) -> &'static str {
         STATE_FREEDRIVE => "FREEDRIVE",
         STATE_STOPPED => "STOPPED",
         STATE_WATCHDOG_STOP => "WATCHDOG_STOP",
+        STATE_BRAKING => "BRAKING",
         _ => "unknown",
     }
 }

@@ -111,6 +111,8 @@ pub struct Assessment {
     /// The newest measured latency exceeds `max_reaction_s`: the thresholds no longer hold.
     /// (An earlier long one still in the window widens `T_r` instead.)
     pub latency_too_long: bool,
+    /// The newest measured capture → command latency, s (None: none measured yet).
+    pub latest_latency_s: Option<f64>,
 }
 
 /// The separation monitor's state across cycles: the hand's filter and the latency window.
@@ -213,6 +215,7 @@ impl SeparationMonitor {
             arm_still: qd_rad_s.iter().all(|v| v.abs() <= m.ssm.still_joint_speed_rad_s),
             latency_measured: measured_latency.is_some(),
             latency_too_long: self.latency.latest_s().is_some_and(|l| l > m.ssm.max_reaction_s),
+            latest_latency_s: self.latency.latest_s(),
         })
     }
 }

@@ -501,6 +501,44 @@ mod tests {
         assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_STOPPED, [0.0; 6]));
     }
 
+    #[test]
+    fn freedrive_from_motion_says_braking_until_the_arm_is_still() {
+        let mut c = running(Model::ESeries, PROGRAM);
+        let mut k = arm(&mut c);
+        drive(&mut c, &mut k, CMD_SPEEDJ, [1.0, -1.0, 0.5, 0.0, 0.0, 0.0], 40.0, 50);
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
+        let (mut braking_cycles, mut braking_still) = (0, 0);
+        loop {
+            command(&mut c, CMD_FREEDRIVE, k, [0.0; 6], 0.0);
+            c.step();
+            k += 1;
+            let still = c.arm.qd_rad_s() == [0.0; 6];
+            match c.regs.out_int[IDX_STATE] {
+                STATE_BRAKING => {
+                    // stopj returns on the cycle after the arm came to rest.
+                    braking_still += u32::from(still);
+                    assert!(braking_still <= 1, "braking reported with the arm still for {braking_still} cycles");
+                    braking_cycles += 1;
+                    assert!(braking_cycles < 1000, "braking never ends");
+                }
+                STATE_FREEDRIVE => {
+                    assert!(still, "freedrive reported while the arm moves: {:?}", c.arm.qd_rad_s());
+                    break;
+                }
+                other => panic!("program state {other} on the way into freedrive"),
+            }
+        }
+        // 1 rad/s at STOP_DECEL (4 rad/s²): a quarter of a second, 125 cycles of 2 ms.
+        let expected = 1.0 / STOP_DECEL_RAD_S2 / 0.002;
+        assert!((braking_cycles as f64 - expected).abs() <= 3.0, "{braking_cycles} cycles braking, {expected} expected");
+        // From standstill, freedrive is at once.
+        let mut c = running(Model::ESeries, PROGRAM);
+        let k = arm(&mut c);
+        command(&mut c, CMD_FREEDRIVE, k, [0.0; 6], 0.0);
+        c.step();
+        assert_eq!(c.regs.out_int[IDX_STATE], STATE_FREEDRIVE);
+    }
+
     /// Cycles from the last counter change to the watchdog stop of `script`.
     fn watchdog_cycles(script: &str) -> u64 {
         let mut c = running(Model::ESeries, script);

@@ -9,7 +9,7 @@ use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::Journal;
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use ipc_types::{HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, monotonic_now_ns};
+use ipc_types::{HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns};
 
 use glide_supervisor::{Inputs, ModeMachine, ServoController, Verdict, measured_servo_angles};
 
@@ -196,5 +196,11 @@ fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, 
         journal.event("fdcm_left", &[("d_ro_m", d_ro)]);
     } else if now.fdcm && last.is_some_and(|l| l.fdcm_reason != now.fdcm_reason) {
         journal.event("fdcm_reason", &[("reason", now.fdcm_reason.into())]);
+    }
+    // Why the pipeline counts as late: the latency that broke the bound.
+    let late = |v: &Verdict| v.fdcm_reason & fdcm_reason::PIPELINE_LATE != 0;
+    if late(now) && !last.is_some_and(late) {
+        let latency = now.assessment.and_then(|a| a.latest_latency_s).map_or(serde_json::Value::Null, serde_json::Value::from);
+        journal.event("pipeline_late", &[("latency_s", latency)]);
     }
 }
