@@ -17,6 +17,8 @@
 #   --duration S       stop after S seconds and exit 0
 #   --instance NAME    instance name (service names are rooted at it; default: the config's)
 #   --run-dir DIR      where stage logs go (default: runs/<timestamp>/)
+#   --record           record every service and the journal into <run-dir>/run.mcap
+#                      (glide-record, read-only; play it back with glide-replay)
 #   --no-build         do not install packages or build; use the binaries in target/release
 #   --baseline DIR     the run folder of a no-person run: summary.json then gives the
 #                      avoidance path (the extra TCP path per task cycle)
@@ -43,8 +45,9 @@ run_dir=""
 build=1
 baseline=""
 status_only=0
+record=0
 
-die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--no-build] [--baseline DIR]" >&2; exit 2; }
+die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record] [--no-build] [--baseline DIR]" >&2; exit 2; }
 
 while (($#)); do
     case "$1" in
@@ -55,6 +58,7 @@ while (($#)); do
         --instance) [[ $# -ge 2 ]] || die_usage "--instance needs a name"; instance="$2"; shift ;;
         --run-dir) [[ $# -ge 2 ]] || die_usage "--run-dir needs a folder"; run_dir="$2"; shift ;;
         --no-build) build=0 ;;
+        --record) record=1 ;;
         --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
         --status) status_only=1 ;;
         -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
@@ -86,7 +90,9 @@ if [[ $build -eq 1 ]]; then
     echo "start.sh: building the pipeline (release) where anything changed"
     (cd "$root" && cargo build --release --bins -q) || { echo "start.sh: build failed" >&2; exit 1; }
 fi
-for b in glide-watchdog glide-report; do
+needed=(glide-watchdog glide-report)
+((record)) && needed+=(glide-record)
+for b in "${needed[@]}"; do
     [[ -x "$bin_dir/$b" ]] || { echo "start.sh: $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
 done
 
@@ -189,6 +195,20 @@ echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, sce
 start_s=$(now_s)
 status=0
 backoff=0.25
+rec_pid=""
+RECORD_REALTIME_PRIORITY=10
+# The recorder attaches once the watchdog is up (the instance is then ours) and ends after the
+# run's records are written, adding the journal.
+start_recorder() {
+    ((record)) && [[ -z "$rec_pid" ]] && watchdog_came_up || return 0
+    local sched=()
+    # Below every stage of the safety chain, above the camera and detector: the recorder's
+    # queues hold 0.128 s, and a recorder starved for longer would lose messages.
+    chrt -f "$RECORD_REALTIME_PRIORITY" true 2>/dev/null && sched=(chrt -f "$RECORD_REALTIME_PRIORITY")
+    "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} --out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl" --run-id "$(basename "$run_dir")" >"$run_dir/record.log" 2>&1 &
+    rec_pid=$!
+    echo "start.sh: recording into $run_dir/run.mcap (log $run_dir/record.log)"
+}
 while true; do
     ((stopping)) && break
     "$bin_dir/glide-watchdog" "${watchdog_args[@]}" > >(tee -a "$run_dir/watchdog.log") 2>&1 &
@@ -196,6 +216,7 @@ while true; do
     wd_start_s=$(now_s)
     ((stopping)) && kill -TERM "$wd_pid" 2>/dev/null
     while kill -0 "$wd_pid" 2>/dev/null; do
+        start_recorder
         if ((!stopping)) && [[ -n "$duration" ]] && awk -v e="$(elapsed_since "$start_s")" -v d="$duration" 'BEGIN { exit !(e >= d) }'; then
             stopping=1
             kill -TERM "$wd_pid" 2>/dev/null
@@ -262,6 +283,17 @@ stop_sims
 
 # The run's records: journal.jsonl (every stage's events in time order) and summary.json.
 "$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} || status=1
+if [[ -n "$rec_pid" ]]; then
+    kill -TERM "$rec_pid" 2>/dev/null
+    wait "$rec_pid" 2>/dev/null
+    rec_rc=$?
+    if [[ $rec_rc -eq 0 ]]; then
+        echo "start.sh: $(grep -h '^glide-record: .* messages' "$run_dir/record.log" | tail -n 1)"
+    else
+        echo "start.sh: the recorder failed (exit code $rec_rc); see $run_dir/record.log" >&2
+        status=1
+    fi
+fi
 
 elapsed=$(awk -v e="$(elapsed_since "$start_s")" 'BEGIN { printf "%.1f", e }')
 cam=$(grep -h "summary" "$run_dir/camera.log" 2>/dev/null | tail -n 1)

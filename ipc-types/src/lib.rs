@@ -5,7 +5,10 @@
 //! data, and has a fixed size. Booleans and enums travel as integers (`u8` / `u32`) because a
 //! corrupt or foreign writer must never be able to place an invalid `bool` or enum discriminant
 //! in our address space; each such field has a typed accessor that returns `None` for a value
-//! this version does not know, and consumers treat `None` as "no data" (FDCM).
+//! this version does not know, and consumers treat `None` as "no data" (FDCM). Each is also
+//! `bytemuck::Pod`, which the compiler checks: no padding, and any bytes of its size are a
+//! value, so a recording (`glide-record`) keeps a message as its bytes and reads them back
+//! exactly.
 //!
 //! Units are SI everywhere (metres, radians, seconds, nanoseconds of `CLOCK_MONOTONIC`), and
 //! every spatial field names its frame in its suffix:

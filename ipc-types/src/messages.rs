@@ -41,7 +41,7 @@ impl PixelFormat {
 /// The user header of a frame sample; the pixels follow as the sample's `[u8]` payload, row
 /// after row, each row `row_stride_bytes` long.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::FrameHeader/v1")]
 pub struct FrameHeader {
     /// `seq` is the frame number; `origin_seq` equals `seq` and `origin_capture_ns` is the
@@ -158,7 +158,7 @@ impl ObservationStatus {
 ///
 /// When `visible` is 0 every spatial and quality field is 0 and carries no meaning.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::HandObservation/v1")]
 pub struct HandObservation {
     /// `origin_*` name the frame this observation was made from.
@@ -231,7 +231,7 @@ impl HandObservation {
 /// Published on its own service, stamped with the frame it describes; never read by the
 /// control path.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::GroundTruth/v2")]
 pub struct GroundTruth {
     /// Same `seq` / `origin_seq` / `origin_capture_ns` as the frame it describes.
@@ -380,7 +380,7 @@ pub mod fdcm_reason {
 /// by the observation's margin). The fields from `d_ro_m` on carry meaning only while
 /// `separation_known` is 1; otherwise they are 0.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::SafetyState/v2")]
 pub struct SafetyState {
     /// Origin: the frame of the hand observation used.
@@ -451,7 +451,7 @@ impl RobotCommandKind {
 
 /// The controller's command, at the robot's rate.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::RobotCommand/v1")]
 pub struct RobotCommand {
     /// Origin: the frame behind the safety state used.
@@ -501,7 +501,7 @@ impl RobotMode {
 
 /// The measured robot state, at the controller's rate.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::RobotState/v2")]
 pub struct RobotState {
     /// Origin: the frame behind the newest command device-io acted on this cycle;
@@ -531,7 +531,7 @@ pub struct RobotState {
 
 /// The supervisor's command to the wearable.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::WearableCommand/v2")]
 pub struct WearableCommand {
     /// Origin: the frame of the hand observation used.
@@ -552,7 +552,7 @@ pub struct WearableCommand {
 /// every controller period: what the health view shows of the robot side. A new message type
 /// (no existing layout changed).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::RobotLink/v1")]
 pub struct RobotLink {
     /// `seq` counts publications; no origin frame.
@@ -575,7 +575,7 @@ pub struct RobotLink {
 
 /// What the wearable reports back.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::WearableState/v1")]
 pub struct WearableState {
     /// `publish_ns` is when device-io received it.
@@ -617,7 +617,7 @@ pub enum OverrideCause {
 
 /// The watchdog's override, published on every change and periodically.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::Override/v1")]
 pub struct Override {
     /// No origin frame.
@@ -638,7 +638,7 @@ pub struct Override {
 
 /// A stage's health report, published with each heartbeat notification.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::Heartbeat/v2")]
 pub struct Heartbeat {
     /// `seq` counts heartbeats; no origin frame.
@@ -701,7 +701,7 @@ impl StageState {
 
 /// One supervised stage in [`PipelineStatus`].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::StageStatus/v1")]
 pub struct StageStatus {
     /// The [`crate::StageId`] wire value (0: unused slot).
@@ -727,7 +727,7 @@ pub const SUPERVISED_STAGES: usize = 5;
 
 /// The watchdog's view of the pipeline, published a few times a second for the health view.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
 #[type_name("glide::PipelineStatus/v1")]
 pub struct PipelineStatus {
     /// `publish_ns` is when the ages below were taken; no origin frame.

@@ -305,12 +305,18 @@ impl Run {
 /// Runs `services/start.sh --sim --scenario <scenario> --duration <seconds>` under `instance`
 /// (from [`unique_instance`]), calling `poll()` every few milliseconds while it runs; asserts
 /// that it exits 0 and returns its records.
-pub fn run_scenario(scenario: &str, seconds: u64, instance: &str, mut poll: impl FnMut()) -> Run {
+pub fn run_scenario(scenario: &str, seconds: u64, instance: &str, poll: impl FnMut()) -> Run {
+    run_scenario_with(scenario, seconds, instance, &[], poll)
+}
+
+/// [`run_scenario`] with more start.sh arguments (e.g. `--record`).
+pub fn run_scenario_with(scenario: &str, seconds: u64, instance: &str, extra: &[&str], mut poll: impl FnMut()) -> Run {
     let instance = instance.to_owned();
     let dir = tempfile::tempdir().expect("run dir");
     let started = Instant::now();
     let mut child = Command::new(repo_root().join("services/start.sh"))
         .args(["--sim", "--scenario", scenario, "--duration", &seconds.to_string(), "--no-build", "--instance", instance.as_str()])
+        .args(extra)
         .arg("--run-dir")
         .arg(dir.path())
         .env("GLIDE_BIN_DIR", bin_dir())

@@ -33,6 +33,10 @@ pub const MAX_NODES: usize = 16;
 /// Samples a subscriber queues; older ones are overwritten, so a slow consumer always gets
 /// the newest data instead of a backlog.
 pub const SUBSCRIBER_BUFFER: usize = 2;
+/// Samples a recorder's subscriber queues (`glide-record`): 0.128 s at 500 Hz, so a recorder
+/// that is late by a few cycles loses nothing. The stages' own subscribers stay at
+/// [`SUBSCRIBER_BUFFER`]; this is only the services' upper bound.
+pub const RECORDER_BUFFER: usize = 64;
 /// Samples a subscriber may hold at once (a frame through detection, plus one).
 pub const SUBSCRIBER_BORROWED: usize = 2;
 
@@ -443,7 +447,7 @@ pub fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
             .max_publishers(MAX_PUBLISHERS)
             .max_subscribers(MAX_SUBSCRIBERS)
             .max_nodes(MAX_NODES)
-            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
+            .subscriber_max_buffer_size(RECORDER_BUFFER)
             .subscriber_max_borrowed_samples(SUBSCRIBER_BORROWED)
             .history_size(0)
             .enable_safe_overflow(true)

@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
 
-use glide_runtime::stage::{open_pubsub, quiet_iceoryx2_logs};
+use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_pubsub, quiet_iceoryx2_logs};
 use glide_runtime::{Fatal, Ipc};
 use iceoryx2::prelude::*;
 use ipc_types::{OverrideCause, PipelineStatus, RobotLink, RobotMode, RobotState, SafetyMode, SafetyState, ServiceNames, StageId, StageState, WearableState, fdcm_reason, monotonic_now_ns};
@@ -43,7 +43,7 @@ pub fn fetch(instance: &str, wait: Duration) -> Result<PipelineStatus, Fatal> {
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
     let service = open_pubsub::<PipelineStatus>(&node, &names.status())?;
-    let subscriber = service.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.status())))?;
+    let subscriber = service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.status())))?;
     let until = Instant::now() + wait;
     loop {
         if let Ok(Some(sample)) = subscriber.receive() {
@@ -74,13 +74,13 @@ pub fn fetch_links(instance: &str, window: Duration) -> Result<Links, Fatal> {
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
     let robot_service = open_pubsub::<RobotState>(&node, &names.robot_state())?;
-    let robot_sub = robot_service.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.robot_state())))?;
+    let robot_sub = robot_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.robot_state())))?;
     let wearable_service = open_pubsub::<WearableState>(&node, &names.wearable_state())?;
-    let wearable_sub = wearable_service.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.wearable_state())))?;
+    let wearable_sub = wearable_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.wearable_state())))?;
     let link_service = open_pubsub::<RobotLink>(&node, &names.robot_link())?;
-    let link_sub = link_service.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.robot_link())))?;
+    let link_sub = link_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.robot_link())))?;
     let safety_service = open_pubsub::<SafetyState>(&node, &names.safety())?;
-    let safety_sub = safety_service.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.safety())))?;
+    let safety_sub = safety_service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.safety())))?;
     let mut links = Links::default();
     let start = Instant::now();
     while start.elapsed() < window {

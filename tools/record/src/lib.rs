@@ -1,0 +1,19 @@
+//! `glide-record` and `glide-replay`: a pipeline's services in an MCAP file, and back.
+//!
+//! - [`format`]: the recording's one definition: a channel per service (its topic, its schema
+//!   named by the type's contract name), each message the service's fixed-layout value byte for
+//!   byte, the log time its publish time; the journal's events as log messages.
+//! - [`record`]: writes a recording from values read off the services.
+//! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
+//!   moves its times to a new clock, so the inputs can be published again.
+//!
+//! The binaries wire these to iceoryx2: `glide-record` attaches read-only like `latency-probe`
+//! (its subscribers queue [`glide_runtime::stage::RECORDER_BUFFER`] samples and every service
+//! overwrites the oldest, so a late recorder loses samples, counted, and never holds a
+//! publisher up); `glide-replay` publishes the recorded inputs into a fresh instance.
+
+pub mod format;
+pub mod record;
+pub mod replay;
+
+pub use format::{FormatError, Topic};
