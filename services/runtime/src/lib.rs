@@ -74,6 +74,36 @@ pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
     }
 }
 
+/// How a tool names the running pipeline it attaches to (`latency-probe`, `glide-record`), to
+/// `#[command(flatten)]` into its arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AttachArgs {
+    /// The pipeline's instance name (default: the instance of --config).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// The workcell file naming the instance.
+    #[arg(long, default_value = "config/workcell.toml")]
+    pub config: std::path::PathBuf,
+}
+
+impl AttachArgs {
+    /// `--instance` when given, else the one the workcell file names.
+    pub fn instance(&self) -> Result<String, Fatal> {
+        match &self.instance {
+            Some(i) => Ok(i.clone()),
+            None => Ok(WorkcellConfig::load(&self.config).map_err(|e| Fatal::bad_input(format!("{e} (or name the pipeline with --instance)")))?.instance),
+        }
+    }
+}
+
+/// A tool's `--duration`, when given: a positive, finite number of seconds.
+pub fn check_duration(duration_s: Option<f64>) -> Result<(), Fatal> {
+    match duration_s {
+        Some(d) if !(d.is_finite() && d > 0.0) => Err(Fatal::bad_input(format!("--duration {d}: expected a positive number of seconds"))),
+        _ => Ok(()),
+    }
+}
+
 /// The command-line arguments every stage and tool shares, to `#[command(flatten)]` into its
 /// own.
 #[derive(Debug, Clone, clap::Args)]

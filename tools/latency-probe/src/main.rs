@@ -22,12 +22,8 @@ use latency_probe::{Probe, Seen, Tap};
 #[derive(Parser)]
 #[command(version, about)]
 struct Args {
-    /// The pipeline's instance name (default: the instance of --config).
-    #[arg(long)]
-    instance: Option<String>,
-    /// The workcell file naming the instance.
-    #[arg(long, default_value = "config/workcell.toml")]
-    config: std::path::PathBuf,
+    #[command(flatten)]
+    pipeline: glide_runtime::AttachArgs,
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     duration: Option<f64>,
@@ -134,15 +130,8 @@ fn run(args: Args) -> Result<(), Fatal> {
     if !(args.wait_s.is_finite() && args.wait_s > 0.0 && args.wait_s <= 600.0) {
         return Err(Fatal::bad_input(format!("--wait-s {}: expected 0 to 600 seconds", args.wait_s)));
     }
-    if let Some(d) = args.duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(Fatal::bad_input(format!("--duration {d}: expected a positive number of seconds")));
-        }
-    }
-    let instance = match &args.instance {
-        Some(i) => i.clone(),
-        None => glide_runtime::WorkcellConfig::load(&args.config).map_err(|e| Fatal::bad_input(format!("{e} (or name the pipeline with --instance)")))?.instance,
-    };
+    glide_runtime::check_duration(args.duration)?;
+    let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
     quiet_iceoryx2_logs();
     let node = NodeBuilder::new()

@@ -25,12 +25,8 @@ use ipc_types::{GroundTruth, HandObservation, Heartbeat, Override, PipelineStatu
 #[derive(Parser)]
 #[command(version, about)]
 struct Args {
-    /// The pipeline's instance name (default: the instance of --config).
-    #[arg(long)]
-    instance: Option<String>,
-    /// The workcell file naming the instance.
-    #[arg(long, default_value = "config/workcell.toml")]
-    config: PathBuf,
+    #[command(flatten)]
+    pipeline: glide_runtime::AttachArgs,
     /// The recording to write (replaced if it exists).
     #[arg(long)]
     out: PathBuf,
@@ -97,15 +93,8 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.frames != "none" {
         return Err(Fatal::bad_input(format!("--frames {}: only \"none\" is supported so far", args.frames)));
     }
-    if let Some(d) = args.duration {
-        if !(d.is_finite() && d > 0.0) {
-            return Err(Fatal::bad_input(format!("--duration {d}: expected a positive number of seconds")));
-        }
-    }
-    let instance = match &args.instance {
-        Some(i) => i.clone(),
-        None => glide_runtime::WorkcellConfig::load(&args.config).map_err(|e| Fatal::bad_input(format!("{e} (or name the pipeline with --instance)")))?.instance,
-    };
+    glide_runtime::check_duration(args.duration)?;
+    let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
     let file = File::create(&args.out).map_err(|e| Fatal::bad_input(format!("{}: {e}", args.out.display())))?;
     let mut extra = vec![("started_unix_s", format!("{:.3}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())))];
