@@ -101,6 +101,8 @@ bin_dir="$(cd "$bin_dir" && pwd -P)"
 [[ -n "$run_dir" ]] || run_dir="$root/runs/$(date +%Y%m%d-%H%M%S)"
 mkdir -p "$run_dir" || { echo "start.sh: cannot create run folder $run_dir" >&2; exit 1; }
 run_dir="$(cd "$run_dir" && pwd)"
+# Every journal line of the run names it (the run folder's name), and so does a recording.
+export GLIDE_RUN_ID="$(basename "$run_dir")"
 
 watchdog_args=(--config "$config" --run-dir "$run_dir" --bin-dir "$bin_dir" --journal "$run_dir/watchdog.journal.jsonl" --exit-with-parent)
 [[ -n "$instance" ]] && watchdog_args+=(--instance "$instance")
@@ -205,7 +207,7 @@ start_recorder() {
     # Below every stage of the safety chain, above the camera and detector: the recorder's
     # queues hold 0.128 s, and a recorder starved for longer would lose messages.
     chrt -f "$RECORD_REALTIME_PRIORITY" true 2>/dev/null && sched=(chrt -f "$RECORD_REALTIME_PRIORITY")
-    "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} --out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl" --run-id "$(basename "$run_dir")" >"$run_dir/record.log" 2>&1 &
+    "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} --out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl" --run-id "$GLIDE_RUN_ID" >"$run_dir/record.log" 2>&1 &
     rec_pid=$!
     echo "start.sh: recording into $run_dir/run.mcap (log $run_dir/record.log)"
 }

@@ -43,6 +43,12 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     assert!(run.stdout.contains(", 0 lost;"), "the recorder lost messages: {}", run.stdout);
     assert_eq!(recording.journal.len(), run.journal.len(), "the journal in the recording");
     assert_eq!(recording.metadata.get("instance"), Some(&instance));
+    // Each journal line names its pipeline and its run (the run folder's name), as the recording does.
+    let run_id = recording.metadata.get("run_id").expect("the run id in the recording");
+    assert_eq!(Some(run_id.as_str()), run.dir.path().file_name().and_then(|n| n.to_str()));
+    for e in &run.journal {
+        assert!(e["instance"] == instance.as_str() && e["run_id"] == run_id.as_str() && e["unix_ns"].as_u64().is_some_and(|t| t > 1_600_000_000_000_000_000), "{e}");
+    }
 
     // Played back into supervisor and control alone.
     let replay_instance = unique_instance("e2e-replay");

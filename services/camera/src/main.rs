@@ -39,7 +39,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.common.check_config {
         return args.common.check("glide-camera", &config, glide_camera::source::check);
     }
-    let mut journal = args.common.open_journal("camera")?;
+    let mut journal = args.common.open_journal("camera", &config)?;
     // `stage_started` is journaled by the run loop once the source is open (with what it is).
     let summary = glide_camera::run::run(&config, args.frames, &mut journal)?;
     let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };

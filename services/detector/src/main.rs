@@ -70,7 +70,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             if args.common.check_config {
                 return args.common.check("glide-detector", &config, |c| glide_detector::run::observer(c).map(drop));
             }
-            let mut journal = args.common.open_journal("detector")?;
+            let mut journal = args.common.open_journal("detector", &config)?;
             journal.event("stage_started", &[]);
             let s = glide_detector::run::run(&config, args.frames)?;
             println!(

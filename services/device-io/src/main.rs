@@ -34,7 +34,7 @@ fn run(args: Args) -> Result<(), Fatal> {
         }
         return args.common.check("glide-device-io", &config, |c| c.check_wearable_port().map_err(Fatal::from));
     }
-    let mut journal = args.common.open_journal("device-io")?;
+    let mut journal = args.common.open_journal("device-io", &config)?;
     let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port };
     let s = glide_device_io::run::run(&config, &endpoints, &mut journal)?;
     println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);

@@ -141,8 +141,9 @@ impl CommonArgs {
         Ok(())
     }
 
-    /// Opens `--journal` for `stage` (a journal that records nothing without it).
-    pub fn open_journal(&self, stage: &'static str) -> Result<journal::Journal, Fatal> {
-        journal::Journal::open(self.journal.as_deref(), stage).map_err(Fatal::bad_input)
+    /// Opens `--journal` for `stage` of the pipeline `config` runs (a journal that records
+    /// nothing without it).
+    pub fn open_journal(&self, stage: &'static str, config: &WorkcellConfig) -> Result<journal::Journal, Fatal> {
+        journal::Journal::open(self.journal.as_deref(), stage, &config.instance).map_err(Fatal::bad_input)
     }
 }

@@ -139,7 +139,7 @@ fn run(args: Args) -> Result<(), Fatal> {
         return Ok(());
     }
     let run_dir = args.run_dir.ok_or_else(|| Fatal::bad_input("--run-dir is required: the folder for the stages' logs, journals and pid files"))?;
-    let mut journal = args.common.open_journal("watchdog")?;
+    let mut journal = args.common.open_journal("watchdog", &config)?;
     let mut device_io_args = Vec::new();
     if let Some(f) = args.ur_ports_file {
         device_io_args.push("--ur-ports-file".into());

@@ -26,7 +26,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.common.check_config {
         return args.common.check("glide-control", &config, |c| run::controller(c).map(drop));
     }
-    let mut journal = args.common.open_journal("control")?;
+    let mut journal = args.common.open_journal("control", &config)?;
     let s = run::run(&config, &mut journal)?;
     println!(
         "glide-control: summary commands={} freedrive={} cycles={} tcp_path_m={:.3}",

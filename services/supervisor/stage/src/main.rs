@@ -26,7 +26,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     if args.common.check_config {
         return args.common.check("glide-supervisor", &config, |c| run::machines(c).map(drop));
     }
-    let mut journal = args.common.open_journal("supervisor")?;
+    let mut journal = args.common.open_journal("supervisor", &config)?;
     let s = run::run(&config, &mut journal)?;
     println!("glide-supervisor: summary verdicts={} fdcm_entries={}", s.verdicts, s.fdcm_entries);
     Ok(())
