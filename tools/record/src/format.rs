@@ -128,39 +128,34 @@ impl Topic {
         }
     }
 
+    /// The contract name and the size of the topic's type.
+    fn layout(self) -> (&'static str, usize) {
+        fn of<T: ZeroCopySend>() -> (&'static str, usize) {
+            (contract_name::<T>(), core::mem::size_of::<T>())
+        }
+        match self {
+            Topic::GroundTruth => of::<GroundTruth>(),
+            Topic::Hand => of::<HandObservation>(),
+            Topic::Safety => of::<SafetyState>(),
+            Topic::RobotCommand => of::<RobotCommand>(),
+            Topic::RobotState => of::<RobotState>(),
+            Topic::RobotLink => of::<RobotLink>(),
+            Topic::WearableCommand => of::<WearableCommand>(),
+            Topic::WearableState => of::<WearableState>(),
+            Topic::Override => of::<Override>(),
+            Topic::Status => of::<PipelineStatus>(),
+            Topic::Health(_) => of::<Heartbeat>(),
+        }
+    }
+
     /// The contract name of the topic's type: the channel's schema name.
     pub fn schema_name(self) -> &'static str {
-        match self {
-            Topic::GroundTruth => contract_name::<GroundTruth>(),
-            Topic::Hand => contract_name::<HandObservation>(),
-            Topic::Safety => contract_name::<SafetyState>(),
-            Topic::RobotCommand => contract_name::<RobotCommand>(),
-            Topic::RobotState => contract_name::<RobotState>(),
-            Topic::RobotLink => contract_name::<RobotLink>(),
-            Topic::WearableCommand => contract_name::<WearableCommand>(),
-            Topic::WearableState => contract_name::<WearableState>(),
-            Topic::Override => contract_name::<Override>(),
-            Topic::Status => contract_name::<PipelineStatus>(),
-            Topic::Health(_) => contract_name::<Heartbeat>(),
-        }
+        self.layout().0
     }
 
     /// The size of the topic's type, bytes.
     pub fn size(self) -> usize {
-        use core::mem::size_of;
-        match self {
-            Topic::GroundTruth => size_of::<GroundTruth>(),
-            Topic::Hand => size_of::<HandObservation>(),
-            Topic::Safety => size_of::<SafetyState>(),
-            Topic::RobotCommand => size_of::<RobotCommand>(),
-            Topic::RobotState => size_of::<RobotState>(),
-            Topic::RobotLink => size_of::<RobotLink>(),
-            Topic::WearableCommand => size_of::<WearableCommand>(),
-            Topic::WearableState => size_of::<WearableState>(),
-            Topic::Override => size_of::<Override>(),
-            Topic::Status => size_of::<PipelineStatus>(),
-            Topic::Health(_) => size_of::<Heartbeat>(),
-        }
+        self.layout().1
     }
 
     /// The schema's data: what a reader needs to decode the bytes.
