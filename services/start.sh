@@ -19,6 +19,8 @@
 #   --run-dir DIR      where stage logs go (default: runs/<timestamp>/)
 #   --record           record every service and the journal into <run-dir>/run.mcap
 #                      (glide-record, read-only; play it back with glide-replay)
+#   --plots            with --record: draw the run's figures into <run-dir>/plots/ at the end
+#                      (glide-report --plots; with --baseline, its recorded TCP path beside)
 #   --no-build         do not install packages or build; use the binaries in target/release
 #   --baseline DIR     the run folder of a no-person run: summary.json then gives the
 #                      avoidance path (the extra TCP path per task cycle)
@@ -46,8 +48,9 @@ build=1
 baseline=""
 status_only=0
 record=0
+plots=0
 
-die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record] [--no-build] [--baseline DIR]" >&2; exit 2; }
+die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record [--plots]] [--no-build] [--baseline DIR]" >&2; exit 2; }
 
 while (($#)); do
     case "$1" in
@@ -59,6 +62,7 @@ while (($#)); do
         --run-dir) [[ $# -ge 2 ]] || die_usage "--run-dir needs a folder"; run_dir="$2"; shift ;;
         --no-build) build=0 ;;
         --record) record=1 ;;
+        --plots) plots=1 ;;
         --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
         --status) status_only=1 ;;
         -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
@@ -67,6 +71,7 @@ while (($#)); do
     shift
 done
 
+((plots && !record)) && die_usage "--plots draws from the run's recording: add --record"
 bin_dir="${GLIDE_BIN_DIR:-$root/target/release}"
 if ((status_only)); then
     [[ -x "$bin_dir/glide-watchdog" ]] || { echo "start.sh: $bin_dir/glide-watchdog is missing (build with cargo build --release)" >&2; exit 1; }
@@ -291,6 +296,9 @@ if [[ -n "$rec_pid" ]]; then
     rec_rc=$?
     if [[ $rec_rc -eq 0 ]]; then
         echo "start.sh: $(grep -h '^glide-record: .* messages' "$run_dir/record.log" | tail -n 1)"
+        if ((plots)); then
+            "$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} --plots || status=1
+        fi
     else
         echo "start.sh: the recorder failed (exit code $rec_rc); see $run_dir/record.log" >&2
         status=1

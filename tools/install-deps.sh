@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Installs the system packages the workspace builds against, if they are missing:
-# OpenCV 4 with its contrib modules (ArUco) and clang (the opencv crate's binding generator).
+# OpenCV 4 with its contrib modules (ArUco), clang (the opencv crate's binding generator) and
+# the DejaVu font (the text of glide-report's figures).
 # Called by services/start.sh and tests/run.sh; safe to run again.
 set -euo pipefail
 
-packages=(libopencv-dev clang pkg-config python3-venv)
+packages=(libopencv-dev clang pkg-config python3-venv fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -1,7 +1,7 @@
 //! Recording and replay on the real processes: a simulated run recorded by `start.sh --record`
 //! (`glide-record` attached read-only over iceoryx2), read back, and played by `glide-replay`
 //! into a fresh instance where only the supervisor and control run, which then go through the
-//! same modes as in the recorded run.
+//! same modes as in the recorded run; and the figures `glide-report --plots` draws from it.
 
 use std::process::{Command, Stdio};
 
@@ -25,7 +25,7 @@ fn modes(journal: &[serde_json::Value], window: std::ops::Range<u64>) -> Vec<u64
 fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let _serial = serial();
     let instance = unique_instance("e2e-record");
-    let run = run_scenario_with("occlusion", 12, &instance, &["--record"], || {});
+    let run = run_scenario_with("occlusion", 12, &instance, &["--record", "--plots"], || {});
     let file = run.dir.path().join("run.mcap");
     let bytes = std::fs::read(&file).expect("run.mcap written");
     let recording = Recording::read(&bytes).expect("a readable recording");
@@ -48,6 +48,32 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     assert_eq!(Some(run_id.as_str()), run.dir.path().file_name().and_then(|n| n.to_str()));
     for e in &run.journal {
         assert!(e["instance"] == instance.as_str() && e["run_id"] == run_id.as_str() && e["unix_ns"].as_u64().is_some_and(|t| t > 1_600_000_000_000_000_000), "{e}");
+    }
+
+    // The figures, drawn by start.sh --plots from the recording: each a PNG of its size with
+    // the data drawn (the data series are blue, the tracked hand green; the axes, grid and
+    // mode bands are not).
+    use opencv::prelude::*;
+    for (name, (width, height)) in glide_report::plots::FIGURES {
+        let path = run.dir.path().join("plots").join(name);
+        let image = opencv::imgcodecs::imread(&path.to_string_lossy().into_owned(), opencv::imgcodecs::IMREAD_COLOR).expect("imread");
+        assert_eq!((image.cols(), image.rows()), (width as i32, height as i32), "{} (from start.sh: {})", path.display(), run.stdout);
+        let count = |bgr: fn(u8, u8, u8) -> bool| {
+            let mut n = 0;
+            for row in 0..image.rows() {
+                for col in 0..image.cols() {
+                    let p = image.at_2d::<opencv::core::Vec3b>(row, col).expect("pixel");
+                    n += usize::from(bgr(p[0], p[1], p[2]));
+                }
+            }
+            n
+        };
+        let blue = count(|b, g, r| b > 200 && g < 130 && r < 130);
+        assert!(blue > 300, "{name}: {blue} pixels of data drawn");
+        if name == "path.png" {
+            let green = count(|b, g, r| g > 120 && b < 60 && r < 60);
+            assert!(green > 100, "{name}: {green} pixels of the hand's path");
+        }
     }
 
     // Played back into supervisor and control alone.
@@ -102,6 +128,10 @@ fn what_is_not_a_recording_is_refused_with_its_name() {
     let out = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
+    let report = Command::new(bin("glide-report")).args(["--run-dir".as_ref(), dir.path().as_os_str(), "--plots".as_ref(), "--recording".as_ref(), bad.as_os_str()]).output().expect("glide-report");
+    assert_eq!(report.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&report.stderr);
     assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
     let missing = Command::new(bin("glide-replay")).arg(dir.path().join("nosuch.mcap")).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
     assert_eq!(missing.status.code(), Some(2));

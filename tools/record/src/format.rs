@@ -26,6 +26,9 @@ pub const JOURNAL_TOPIC: &str = "/journal";
 pub const JOURNAL_SCHEMA: &str = "glide::JournalEvent";
 /// MCAP metadata record of the recording: instance, contract version, recorder version.
 pub const METADATA_NAME: &str = "glide-recording";
+/// The attachment holding the workcell file the pipeline ran with (its thresholds and bands,
+/// for whoever reads the recording later: `glide-report --plots`).
+pub const CONFIG_ATTACHMENT: &str = "workcell.toml";
 
 /// What is wrong with a file that should be a recording.
 #[derive(Debug, thiserror::Error)]

@@ -102,6 +102,10 @@ fn run(args: Args) -> Result<(), Fatal> {
         extra.push(("run_id", id.clone()));
     }
     let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra).map_err(|e| Fatal::runtime(format!("{}: {e}", args.out.display())))?;
+    match std::fs::read_to_string(&args.pipeline.config) {
+        Ok(text) => recorder.attach_config(&text, ipc_types::monotonic_now_ns()).map_err(|e| Fatal::runtime(format!("{}: {e}", args.out.display())))?,
+        Err(e) => eprintln!("glide-record: {}: {e}; recorded without the workcell file", args.pipeline.config.display()),
+    }
 
     quiet_iceoryx2_logs();
     let node = NodeBuilder::new()

@@ -7,7 +7,7 @@ use std::io::{Seek, Write};
 
 use mcap::records::MessageHeader;
 
-use crate::format::{JOURNAL_SCHEMA, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING, Stamped, Topic};
+use crate::format::{CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING, Stamped, Topic};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -77,6 +77,19 @@ impl<W: Write + Seek> Recorder<W> {
         Ok(Self { writer, channels, journal_channel, counts: BTreeMap::new(), sequence: 0 })
     }
 
+    /// Attaches the text of the workcell file the pipeline runs with, at `t_ns`.
+    pub fn attach_config(&mut self, toml_text: &str, t_ns: u64) -> Result<(), RecordError> {
+        let attachment = mcap::Attachment {
+            log_time: t_ns,
+            create_time: t_ns,
+            name: CONFIG_ATTACHMENT.to_owned(),
+            media_type: "application/toml".to_owned(),
+            data: std::borrow::Cow::Borrowed(toml_text.as_bytes()),
+        };
+        self.writer.attach(&attachment)?;
+        Ok(())
+    }
+
     /// Writes `value`, read off `topic`'s service, logged at its publish time.
     pub fn write<T: Stamped>(&mut self, topic: Topic, value: &T) -> Result<(), RecordError> {
         debug_assert_eq!(core::mem::size_of::<T>(), topic.size(), "{topic:?}");
@@ -141,6 +154,7 @@ mod tests {
         }
         r.write_journal_line(r#"{"t_ns":1500,"stage":"supervisor","event":"mode","mode":1}"#).expect("journal");
         r.write_journal_line("not json").expect("journal");
+        r.attach_config("[orientation]\nband_rad = 0.1\n", 1_600).expect("attach");
         let counts = r.finish().expect("finish");
         assert_eq!(counts["/robot_state"].messages, 3);
         assert_eq!((counts["/journal"].messages, counts["/journal"].lost), (1, 1));
@@ -149,6 +163,7 @@ mod tests {
         assert_eq!(rec.messages.len(), 3);
         assert_eq!(rec.journal.len(), 1);
         assert_eq!(rec.metadata.get("run_id").map(String::as_str), Some("r1"));
+        assert_eq!(rec.config.as_deref(), Some("[orientation]\nband_rad = 0.1\n"));
         let back: RobotState = crate::format::decode(Topic::RobotState, &rec.messages[2].bytes).expect("decode");
         assert_eq!(back.controller_time_s, 3.0);
     }

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use ipc_types::{HandObservation, Override, RobotState, Stamp, WearableState};
 
-use crate::format::{FormatError, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, Topic};
+use crate::format::{CONFIG_ATTACHMENT, FormatError, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, Topic};
 
 /// One recorded service message.
 #[derive(Debug, Clone)]
@@ -27,6 +27,8 @@ pub struct Recording {
     pub journal: Vec<serde_json::Value>,
     /// The recording's metadata (instance, contract version, run id, ...).
     pub metadata: BTreeMap<String, String>,
+    /// The workcell file the pipeline ran with, when the recorder had it.
+    pub config: Option<String>,
 }
 
 impl Recording {
@@ -48,6 +50,10 @@ impl Recording {
         let mut recording = Recording::default();
         for index in summary.metadata_indexes.iter().filter(|m| m.name == METADATA_NAME) {
             recording.metadata.extend(mcap::read::metadata(bytes, index).map_err(not_mcap)?.metadata);
+        }
+        for index in summary.attachment_indexes.iter().filter(|a| a.name == CONFIG_ATTACHMENT) {
+            let attachment = mcap::read::attachment(bytes, index).map_err(not_mcap)?;
+            recording.config = Some(String::from_utf8_lossy(&attachment.data).into_owned());
         }
         for message in mcap::MessageStream::new(bytes).map_err(not_mcap)? {
             let message = message.map_err(not_mcap)?;

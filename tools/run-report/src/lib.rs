@@ -4,6 +4,9 @@
 //! time in each safety mode, minimum and mean `d_RO`, FDCM entries, the TCP's path length,
 //! task cycles, and — given the run folder of a no-person run — the avoidance path (the path
 //! the TCP travelled per task cycle beyond the no-person run's, as the paper reports it).
+//! [`plots`] draws the paper's figures from a run's recording.
+
+pub mod plots;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -30,6 +33,22 @@ pub enum ReportError {
         line: usize,
         /// Why.
         why: String,
+    },
+    /// A file that is not a recording of this build's pipeline.
+    #[error("{path}: {source}")]
+    Recording {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: glide_record::FormatError,
+    },
+    /// A recording the figures cannot be drawn from, or a figure not written.
+    #[error("{path}: {source}")]
+    Plot {
+        /// The recording.
+        path: PathBuf,
+        /// Why.
+        source: plots::PlotError,
     },
     /// The folder has no stage journals.
     #[error("{0} has no <stage>.journal.jsonl files: is it a run folder of services/start.sh?")]
@@ -150,6 +169,21 @@ pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, Repo
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io { path: file.clone(), source: std::io::Error::other(e) })?;
     std::fs::write(&file, text + "\n").map_err(io(&file))?;
     Ok(summary)
+}
+
+/// The series of the recording `file`, for [`plots`].
+pub fn plot_data(file: &Path) -> Result<plots::PlotData, ReportError> {
+    let bytes = std::fs::read(file).map_err(io(file))?;
+    let recording = glide_record::replay::Recording::read(&bytes).map_err(|source| ReportError::Recording { path: file.to_owned(), source })?;
+    plots::PlotData::from_recording(&recording).map_err(|source| ReportError::Plot { path: file.to_owned(), source })
+}
+
+/// Draws the figures of the recording `file` into `out_dir` (see [`plots`]), with the TCP path
+/// of the recording `baseline` beside this run's; returns the files written.
+pub fn plot_recording(file: &Path, baseline: Option<&Path>, out_dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+    let data = plot_data(file)?;
+    let baseline = baseline.map(plot_data).transpose()?;
+    plots::write_plots(&data, baseline.as_ref(), out_dir).map_err(|source| ReportError::Plot { path: file.to_owned(), source })
 }
 
 #[cfg(test)]

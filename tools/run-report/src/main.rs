@@ -1,5 +1,7 @@
-//! `glide-report --run-dir DIR [--baseline DIR]`: writes DIR/journal.jsonl and DIR/summary.json
-//! from the stages' journals (services/start.sh calls it at the end of every run).
+//! `glide-report --run-dir DIR [--baseline DIR] [--plots [--recording FILE]]`: writes
+//! DIR/journal.jsonl and DIR/summary.json from the stages' journals (services/start.sh calls it
+//! at the end of every run), and with `--plots` the paper's figures into DIR/plots/ from the
+//! run's recording (DIR/run.mcap of `start.sh --record`, or `--recording FILE`).
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -7,19 +9,51 @@ use std::process::ExitCode;
 use clap::Parser;
 use glide_runtime::{Fatal, exit_on_error};
 
-/// Run records: the merged journal and the run's summary.
+/// Run records: the merged journal, the run's summary and its figures.
 #[derive(Parser)]
 #[command(version, about)]
 struct Args {
     /// The run folder (services/start.sh --run-dir).
     #[arg(long)]
     run_dir: PathBuf,
-    /// The run folder of a no-person run, for the avoidance path.
+    /// The run folder of a no-person run, for the avoidance path (and, with --plots, its TCP
+    /// path beside this run's when it has a run.mcap).
     #[arg(long)]
     baseline: Option<PathBuf>,
+    /// Draw the figures into RUN_DIR/plots/ from the run's recording.
+    #[arg(long)]
+    plots: bool,
+    /// The recording to draw from (default: RUN_DIR/run.mcap).
+    #[arg(long, requires = "plots")]
+    recording: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
-    let args = Args::parse();
-    exit_on_error("glide-report", glide_report::report(&args.run_dir, args.baseline.as_deref()).map(|_| ()).map_err(Fatal::bad_input))
+    exit_on_error("glide-report", run(Args::parse()))
+}
+
+fn run(args: Args) -> Result<(), Fatal> {
+    // A folder of a recording alone (e.g. copied off a workcell) has no journals to merge.
+    let has_journals = std::fs::read_dir(&args.run_dir).is_ok_and(|d| d.filter_map(Result::ok).any(|e| e.file_name().to_string_lossy().ends_with(".journal.jsonl")));
+    if has_journals || !args.plots {
+        glide_report::report(&args.run_dir, args.baseline.as_deref()).map_err(Fatal::bad_input)?;
+    }
+    if args.plots {
+        let recording = args.recording.clone().unwrap_or_else(|| args.run_dir.join("run.mcap"));
+        if !recording.exists() {
+            return Err(Fatal::bad_input(format!("{}: no recording to draw from (record the run with services/start.sh --record, or name one with --recording)", recording.display())));
+        }
+        let baseline = args.baseline.as_ref().map(|b| b.join("run.mcap")).filter(|b| {
+            let there = b.exists();
+            if !there {
+                eprintln!("glide-report: {}: no recording of the baseline; the path figure shows this run alone", b.display());
+            }
+            there
+        });
+        let files = glide_report::plot_recording(&recording, baseline.as_deref(), &args.run_dir.join("plots")).map_err(Fatal::bad_input)?;
+        for f in files {
+            println!("glide-report: wrote {}", f.display());
+        }
+    }
+    Ok(())
 }
