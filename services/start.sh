@@ -19,6 +19,10 @@
 #   --run-dir DIR      where stage logs go (default: runs/<timestamp>/)
 #   --record           record every service and the journal into <run-dir>/run.mcap
 #                      (glide-record, read-only; play it back with glide-replay)
+#   --live             serve the run live to Foxglove over its WebSocket protocol on
+#                      127.0.0.1:8765 (read-only: no client can publish or call anything);
+#                      the same channels as a recording (glide-record --live-port)
+#   --live-port PORT   ... on another port (refused before the pipeline starts if in use)
 #   --plots            with --record: draw the run's figures into <run-dir>/plots/ at the end
 #                      (glide-report --plots; with --baseline, its recorded TCP path beside)
 #   --no-build         do not install packages or build; use the binaries in target/release
@@ -49,8 +53,10 @@ baseline=""
 status_only=0
 record=0
 plots=0
+live=0
+live_port=8765
 
-die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record [--plots]] [--no-build] [--baseline DIR]" >&2; exit 2; }
+die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record [--plots]] [--live [--live-port PORT]] [--no-build] [--baseline DIR]" >&2; exit 2; }
 
 while (($#)); do
     case "$1" in
@@ -63,6 +69,8 @@ while (($#)); do
         --no-build) build=0 ;;
         --record) record=1 ;;
         --plots) plots=1 ;;
+        --live) live=1 ;;
+        --live-port) [[ $# -ge 2 ]] || die_usage "--live-port needs a port"; live_port="$2"; live=1; shift ;;
         --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
         --status) status_only=1 ;;
         -h|--help) awk 'NR > 1 && /^#/ { sub(/^# ?/, ""); print; next } NR > 1 { exit }' "$0"; exit 0 ;;
@@ -72,6 +80,14 @@ while (($#)); do
 done
 
 ((plots && !record)) && die_usage "--plots draws from the run's recording: add --record"
+if ((live)); then
+    [[ "$live_port" =~ ^[0-9]+$ ]] && ((live_port >= 1 && live_port <= 65535)) || die_usage "--live-port '$live_port': expected a TCP port, 1 to 65535"
+    # Said now, not after the pipeline is up: another live view (or anything) on the port.
+    if (exec 3<>"/dev/tcp/127.0.0.1/$live_port") 2>/dev/null; then
+        echo "start.sh: --live: port $live_port on 127.0.0.1 is in use (another live view?); choose one with --live-port" >&2
+        exit 2
+    fi
+fi
 bin_dir="${GLIDE_BIN_DIR:-$root/target/release}"
 if ((status_only)); then
     [[ -x "$bin_dir/glide-watchdog" ]] || { echo "start.sh: $bin_dir/glide-watchdog is missing (build with cargo build --release)" >&2; exit 1; }
@@ -96,7 +112,7 @@ if [[ $build -eq 1 ]]; then
     (cd "$root" && cargo build --release --bins -q) || { echo "start.sh: build failed" >&2; exit 1; }
 fi
 needed=(glide-watchdog glide-report)
-((record)) && needed+=(glide-record)
+((record || live)) && needed+=(glide-record)
 for b in "${needed[@]}"; do
     [[ -x "$bin_dir/$b" ]] || { echo "start.sh: $bin_dir/$b is missing or not executable (build with cargo build --release)" >&2; exit 1; }
 done
@@ -207,14 +223,18 @@ RECORD_REALTIME_PRIORITY=10
 # The recorder attaches once the watchdog is up (the instance is then ours) and ends after the
 # run's records are written, adding the journal.
 start_recorder() {
-    ((record)) && [[ -z "$rec_pid" ]] && watchdog_came_up || return 0
+    ((record || live)) && [[ -z "$rec_pid" ]] && watchdog_came_up || return 0
     local sched=()
     # Below every stage of the safety chain, above the camera and detector: the recorder's
     # queues hold 0.128 s, and a recorder starved for longer would lose messages.
     chrt -f "$RECORD_REALTIME_PRIORITY" true 2>/dev/null && sched=(chrt -f "$RECORD_REALTIME_PRIORITY")
-    "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} --out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl" --run-id "$GLIDE_RUN_ID" >"$run_dir/record.log" 2>&1 &
+    local outputs=()
+    ((record)) && outputs+=(--out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl")
+    ((live)) && outputs+=(--live-port "$live_port")
+    "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} "${outputs[@]}" --run-id "$GLIDE_RUN_ID" >"$run_dir/record.log" 2>&1 &
     rec_pid=$!
-    echo "start.sh: recording into $run_dir/run.mcap (log $run_dir/record.log)"
+    ((record)) && echo "start.sh: recording into $run_dir/run.mcap (log $run_dir/record.log)"
+    ((live)) && echo "start.sh: live view on ws://127.0.0.1:$live_port (open it in Foxglove; log $run_dir/record.log)"
 }
 while true; do
     ((stopping)) && break
@@ -295,12 +315,12 @@ if [[ -n "$rec_pid" ]]; then
     wait "$rec_pid" 2>/dev/null
     rec_rc=$?
     if [[ $rec_rc -eq 0 ]]; then
-        echo "start.sh: $(grep -h '^glide-record: .* messages' "$run_dir/record.log" | tail -n 1)"
+        echo "start.sh: $(grep -h '^glide-record: .* \(messages\|served\)' "$run_dir/record.log" | tail -n 1)"
         if ((plots)); then
             "$bin_dir/glide-report" --run-dir "$run_dir" ${baseline:+--baseline "$baseline"} --plots || status=1
         fi
     else
-        echo "start.sh: the recorder failed (exit code $rec_rc); see $run_dir/record.log" >&2
+        echo "start.sh: the recorder failed (exit code $rec_rc): $(grep -h '^glide-record' "$run_dir/record.log" | tail -n 1)" >&2
         status=1
     fi
 fi

@@ -24,14 +24,19 @@ fi
 
 command -v cargo >/dev/null || { echo "install-deps: cargo not found; install a Rust toolchain (rustup) first" >&2; exit 1; }
 
-# Python peer for the simulator's interoperability test (tools/ur-sim/tests/python_ur_rtde.rs):
-# target/py-venv with the ur-rtde package, pinned to the version the test was written against.
-# Its wheel bundles what it links (no boost or other system libraries needed).
-ur_rtde_version="1.6.5"
+# Python peers of two tests, pinned to the versions the tests were written against, in
+# target/py-venv: ur-rtde for the simulator's interoperability test
+# (tools/ur-sim/tests/python_ur_rtde.rs; its wheel bundles what it links), and the mcap reader
+# that checks a recording opens outside our code (tests/e2e/record_replay.rs).
+python_packages=("ur-rtde==1.6.5" "mcap==1.6.0")
 py_venv="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/py-venv"
-if ! "$py_venv/bin/python" -c "import importlib.metadata as m, sys; sys.exit(m.version('ur_rtde') != '$ur_rtde_version')" 2>/dev/null; then
-    echo "install-deps: creating $py_venv with ur-rtde==$ur_rtde_version"
+check='import importlib.metadata as m, sys
+for spec in sys.argv[1:]:
+    name, version = spec.split("==")
+    if m.version(name) != version: sys.exit(1)'
+if ! "$py_venv/bin/python" -c "$check" "${python_packages[@]}" 2>/dev/null; then
+    echo "install-deps: creating $py_venv with ${python_packages[*]}"
     rm -rf "$py_venv"
     python3 -m venv "$py_venv"
-    "$py_venv/bin/pip" install -q --disable-pip-version-check "ur-rtde==$ur_rtde_version"
+    "$py_venv/bin/pip" install -q --disable-pip-version-check "${python_packages[@]}"
 fi

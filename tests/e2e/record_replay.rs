@@ -9,6 +9,28 @@ use glide_e2e::{bin, run_scenario_with, serial, t_ns, unique_instance, workcell_
 use glide_record::Topic;
 use glide_record::replay::Recording;
 
+/// Every channel of the MCAP file `file` as Python's `mcap` package reads it: topic → schema
+/// name, message encoding, message count, first and last log time.
+fn python_mcap_channels(file: &std::path::Path) -> std::collections::BTreeMap<String, serde_json::Value> {
+    let python = glide_e2e::repo_root().join("target/py-venv/bin/python");
+    assert!(python.exists(), "{} is missing: run tools/install-deps.sh (it installs the mcap reader)", python.display());
+    let script = r#"
+import json, sys
+from mcap.reader import make_reader
+channels = {}
+with open(sys.argv[1], "rb") as f:
+    for schema, channel, message in make_reader(f).iter_messages():
+        c = channels.setdefault(channel.topic, {"schema": schema.name if schema else "", "encoding": channel.message_encoding, "count": 0, "first_ns": message.log_time, "last_ns": 0})
+        c["count"] += 1
+        c["first_ns"] = min(c["first_ns"], message.log_time)
+        c["last_ns"] = max(c["last_ns"], message.log_time)
+print(json.dumps(channels))
+"#;
+    let out = Command::new(&python).args(["-c", script]).arg(file).output().expect("python");
+    assert!(out.status.success(), "Python's mcap reader: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("the script's JSON")
+}
+
 /// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.
 fn modes(journal: &[serde_json::Value], window: std::ops::Range<u64>) -> Vec<u64> {
     let mut out: Vec<u64> = Vec::new();
@@ -48,6 +70,27 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     assert_eq!(Some(run_id.as_str()), run.dir.path().file_name().and_then(|n| n.to_str()));
     for e in &run.journal {
         assert!(e["instance"] == instance.as_str() && e["run_id"] == run_id.as_str() && e["unix_ns"].as_u64().is_some_and(|t| t > 1_600_000_000_000_000_000), "{e}");
+    }
+
+    // The same file read by Python's mcap reader (not our code): every channel with its schema,
+    // and the services at their configured rates within 2 %.
+    let channels = python_mcap_channels(&file);
+    let config = glide_runtime::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
+    for t in Topic::all() {
+        let c = channels.get(&t.name()).unwrap_or_else(|| panic!("{} not in the file as Python's mcap reads it: {channels:?}", t.name()));
+        assert_eq!(c["schema"], t.schema_name(), "{}", t.name());
+        assert_eq!(c["count"].as_u64(), Some(count(t) as u64), "{}: the count our reader found", t.name());
+    }
+    for (topic, hz) in [("/robot_state", config.robot.rate_hz), ("/hand", config.camera.fps_hz)] {
+        let c = &channels[topic];
+        let span_s = (c["last_ns"].as_u64().expect("last") - c["first_ns"].as_u64().expect("first")) as f64 * 1e-9;
+        let rate = (c["count"].as_u64().expect("count") - 1) as f64 / span_s;
+        assert!((rate / hz - 1.0).abs() < 0.02, "{topic}: {rate:.2} Hz recorded, {hz} Hz configured");
+    }
+    for (topic, schema) in [("/view/scene", "foxglove.SceneUpdate"), ("/view/tf", "foxglove.FrameTransforms"), ("/plot/safety", "glide.plot.safety"), ("/plot/hand", "glide.plot.hand"), ("/plot/latency", "glide.plot.latency"), ("/journal", "glide::JournalEvent")] {
+        let c = channels.get(topic).unwrap_or_else(|| panic!("no {topic}: {channels:?}"));
+        assert_eq!(c["schema"], schema, "{topic}");
+        assert!(c["count"].as_u64().is_some_and(|n| n > 10), "{topic}: {c}");
     }
 
     // The figures, drawn by start.sh --plots from the recording: each a PNG of its size with
@@ -135,4 +178,123 @@ fn what_is_not_a_recording_is_refused_with_its_name() {
     assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
     let missing = Command::new(bin("glide-replay")).arg(dir.path().join("nosuch.mcap")).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
     assert_eq!(missing.status.code(), Some(2));
+}
+
+/// What a plain WebSocket client saw of the live view.
+#[derive(Debug, Default)]
+struct LiveSeen {
+    capabilities: Vec<String>,
+    topics: Vec<String>,
+    messages: std::collections::BTreeMap<String, usize>,
+    publish_refused: Option<String>,
+}
+
+/// Connects to the live view on `port` (retrying while the pipeline comes up), subscribes to
+/// `wanted`, counts what arrives on each, then tries to publish and reads the answer.
+fn watch_live(port: u16, wanted: &[&str], deadline: std::time::Instant) -> Result<LiveSeen, String> {
+    use tungstenite::Message;
+    use tungstenite::client::IntoClientRequest;
+    let stream = loop {
+        match std::net::TcpStream::connect(("127.0.0.1", port)) {
+            Ok(s) => break s,
+            Err(_) if std::time::Instant::now() < deadline => std::thread::sleep(std::time::Duration::from_millis(100)),
+            Err(e) => return Err(format!("no live view on port {port}: {e}")),
+        }
+    };
+    stream.set_read_timeout(Some(std::time::Duration::from_millis(500))).map_err(|e| e.to_string())?;
+    let mut request = format!("ws://127.0.0.1:{port}/").into_client_request().map_err(|e| e.to_string())?;
+    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().map_err(|_| "header")?);
+    let (mut socket, _) = tungstenite::client(request, stream).map_err(|e| format!("handshake: {e}"))?;
+    let mut seen = LiveSeen::default();
+    let mut subscribed: std::collections::HashMap<u32, String> = std::collections::HashMap::new();
+    let mut tried_to_publish = false;
+    while std::time::Instant::now() < deadline {
+        let message = match socket.read() {
+            Ok(m) => m,
+            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
+            Err(e) => return Err(format!("read: {e} (so far {seen:?})")),
+        };
+        match message {
+            Message::Text(text) => {
+                let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
+                match v["op"].as_str() {
+                    Some("serverInfo") => seen.capabilities = v["capabilities"].as_array().into_iter().flatten().filter_map(|c| c.as_str().map(str::to_owned)).collect(),
+                    Some("advertise") => {
+                        let mut subscriptions = Vec::new();
+                        for c in v["channels"].as_array().into_iter().flatten() {
+                            let topic = c["topic"].as_str().unwrap_or_default().to_owned();
+                            if wanted.contains(&topic.as_str()) {
+                                let id = subscribed.len() as u32 + 1;
+                                subscriptions.push(serde_json::json!({ "id": id, "channelId": c["id"] }));
+                                subscribed.insert(id, topic.clone());
+                            }
+                            seen.topics.push(topic);
+                        }
+                        if !subscriptions.is_empty() {
+                            socket.send(Message::text(serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions }).to_string())).map_err(|e| e.to_string())?;
+                        }
+                    }
+                    Some("status") if tried_to_publish => {
+                        seen.publish_refused = Some(text.to_string());
+                        return Ok(seen);
+                    }
+                    _ => {}
+                }
+            }
+            Message::Close(frame) => return Err(format!("the server closed the connection: {frame:?} (so far {seen:?})")),
+            Message::Binary(bytes) if bytes.len() >= 13 && bytes[0] == 1 => {
+                let id = u32::from_le_bytes([bytes[1], bytes[2], bytes[3], bytes[4]]);
+                if let Some(topic) = subscribed.get(&id) {
+                    *seen.messages.entry(topic.clone()).or_default() += 1;
+                }
+                if !tried_to_publish && wanted.iter().all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3)) {
+                    // A client that wants to publish on the override: the server must refuse.
+                    let advertise = serde_json::json!({ "op": "advertise", "channels": [{ "id": 1, "topic": "/override", "encoding": "json", "schemaName": "glide::Override" }] });
+                    socket.send(Message::text(advertise.to_string())).map_err(|e| e.to_string())?;
+                    tried_to_publish = true;
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(seen)
+}
+
+#[test]
+fn the_live_view_serves_every_channel_to_foxglove_and_refuses_to_take_any() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-live");
+    // A free port: bound and released (the pipeline starts seconds later; nothing else of ours
+    // takes ports in that range meanwhile).
+    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
+    let wanted = ["/safety", "/robot_state", "/plot/safety", "/view/scene"];
+    let client = std::thread::spawn(move || watch_live(port, &wanted, std::time::Instant::now() + std::time::Duration::from_secs(25)));
+    let run = run_scenario_with("crossing", 10, &instance, &["--live-port", &port.to_string()], || {});
+    let seen = client.join().expect("client thread").expect("the live view");
+    assert!(run.stdout.contains(&format!("live view on ws://127.0.0.1:{port}")), "{}", run.stdout);
+    assert!(!seen.capabilities.iter().any(|c| c == "clientPublish" || c == "services" || c == "parameters"), "read-only: {:?}", seen.capabilities);
+    for topic in Topic::all().iter().map(|t| t.name()).chain(["/view/scene".into(), "/view/tf".into(), "/plot/safety".into(), "/plot/hand".into(), "/plot/latency".into()]) {
+        assert!(seen.topics.contains(&topic), "{topic} not advertised: {:?}", seen.topics);
+    }
+    for topic in wanted {
+        assert!(seen.messages.get(topic).is_some_and(|n| *n >= 3), "messages on {topic}: {:?}", seen.messages);
+    }
+    let refusal = seen.publish_refused.expect("an answer to the client's advertisement");
+    assert!(refusal.contains("\"level\":2") && refusal.contains("clientPublish"), "{refusal}");
+}
+
+#[test]
+fn a_live_port_in_use_is_refused_before_the_pipeline_starts() {
+    let _serial = serial();
+    let holder = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
+    let port = holder.local_addr().expect("addr").port();
+    let out = Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        .args(["--sim", "--no-build", "--duration", "5", "--instance", &unique_instance("e2e-live-busy"), "--live-port", &port.to_string()])
+        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .output()
+        .expect("start.sh");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains(&format!("port {port}")) && err.contains("in use"), "{err}");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("config "), "the pipeline was started: {}", String::from_utf8_lossy(&out.stdout));
 }

@@ -4,6 +4,9 @@
 //!   named by the type's contract name), each message the service's fixed-layout value byte for
 //!   byte, the log time its publish time; the journal's events as log messages.
 //! - [`record`]: writes a recording from values read off the services.
+//! - [`view`]: the scene (Foxglove's 3D panel) and plottable numbers made from the services'
+//!   values, in the recording and the live view alike.
+//! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only.
 //! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
 //!   moves its times to a new clock, so the inputs can be published again.
 //!
@@ -13,7 +16,9 @@
 //! publisher up); `glide-replay` publishes the recorded inputs into a fresh instance.
 
 pub mod format;
+pub mod live;
 pub mod record;
 pub mod replay;
+pub mod view;
 
 pub use format::{FormatError, Topic};

@@ -1,8 +1,11 @@
-//! `glide-record`: attaches read-only to a running pipeline and records every service into an
-//! MCAP file until SIGINT/SIGTERM or `--duration`; then adds the journal (`--journal`) and
-//! prints what it recorded, what it lost and what it cost. See the crate docs of `glide_record`.
+//! `glide-record`: attaches read-only to a running pipeline and records every service, with the
+//! view of it (scene, frames, plots), into an MCAP file (`--out`) and/or serves them live over
+//! Foxglove's WebSocket protocol (`--live-port`), until SIGINT/SIGTERM or `--duration`; then adds
+//! the journal (`--journal`) and prints what it recorded, what it lost and what it cost. See the
+//! crate docs of `glide_record`.
 //!
 //!   target/release/glide-record --instance cell-2 --out run.mcap --duration 20
+//!   target/release/glide-record --instance cell-2 --live-port 8765
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter};
@@ -14,6 +17,9 @@ use clap::Parser;
 use glide_record::format::Stamped;
 use glide_record::record::Recorder;
 use glide_record::Topic;
+use glide_record::live::Live;
+use glide_record::view::{View, Workcell};
+use glide_runtime::WorkcellConfig;
 use glide_runtime::stage::{RECORDER_BUFFER, open_pubsub, quiet_iceoryx2_logs};
 use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
@@ -28,8 +34,11 @@ struct Args {
     #[command(flatten)]
     pipeline: glide_runtime::AttachArgs,
     /// The recording to write (replaced if it exists).
+    #[arg(long, required_unless_present = "live_port")]
+    out: Option<PathBuf>,
+    /// Serve the channels live on 127.0.0.1:PORT (Foxglove WebSocket protocol, read-only).
     #[arg(long)]
-    out: PathBuf,
+    live_port: Option<u16>,
     /// Stop after this many seconds (default: until SIGINT or SIGTERM).
     #[arg(long)]
     duration: Option<f64>,
@@ -48,9 +57,52 @@ fn main() -> ExitCode {
     exit_on_error("glide-record", run(Args::parse()))
 }
 
-/// A subscriber on one service, draining into the recorder.
+/// Where what is read goes: the recording, the live view, and the view drawn for both.
+struct Outputs {
+    recorder: Option<Recorder<BufWriter<File>>>,
+    live: Option<Live>,
+    view: Option<View>,
+    /// Why the recording ended early (the disk full, the file gone): the recorder stops
+    /// writing, says so, and the live view (if any) goes on; the pipeline never notices.
+    record_failed: Option<String>,
+}
+
+impl Outputs {
+    fn record_failed(&mut self, e: glide_record::record::RecordError) {
+        if self.recorder.take().is_some() {
+            eprintln!("glide-record: {e}; the recording ends here (the pipeline runs on, unaffected)");
+            self.record_failed = Some(e.to_string());
+        }
+    }
+
+    fn write<T: Stamped>(&mut self, topic: Topic, value: &T) {
+        if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write(topic, value)) {
+            self.record_failed(e);
+        }
+        let t_ns = value.stamp().publish_ns;
+        let bytes = bytemuck::bytes_of(value);
+        if let Some(live) = &self.live {
+            live.service(topic, bytes, t_ns);
+        }
+        if let Some(live) = &self.live {
+            live.service(topic, bytes, t_ns);
+        }
+        let wanted = self.recorder.is_some() || self.live.as_ref().is_some_and(Live::wants_view);
+        let Some(view) = self.view.as_mut().filter(|_| wanted) else { return };
+        for message in view.observe(topic, bytes, t_ns) {
+            if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write_view(&message, t_ns)) {
+                self.record_failed(e);
+            }
+            if let Some(live) = &self.live {
+                live.view(&message, t_ns);
+            }
+        }
+    }
+}
+
+/// A subscriber on one service, draining into the outputs.
 trait Tap {
-    fn drain(&self, recorder: &mut Recorder<BufWriter<File>>) -> Result<(), Fatal>;
+    fn drain(&self, out: &mut Outputs);
 }
 
 struct Sub<T: Stamped + 'static> {
@@ -59,11 +111,10 @@ struct Sub<T: Stamped + 'static> {
 }
 
 impl<T: Stamped + 'static> Tap for Sub<T> {
-    fn drain(&self, recorder: &mut Recorder<BufWriter<File>>) -> Result<(), Fatal> {
+    fn drain(&self, out: &mut Outputs) {
         while let Ok(Some(sample)) = self.subscriber.receive() {
-            recorder.write(self.topic, sample.payload()).map_err(|e| Fatal::runtime(e.to_string()))?;
+            out.write(self.topic, sample.payload());
         }
-        Ok(())
     }
 }
 
@@ -76,6 +127,32 @@ fn tap<T: Stamped + 'static>(node: &Node<Ipc>, names: &ServiceNames, topic: Topi
         .create()
         .map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))?;
     Ok(Box::new(Sub { topic, subscriber }))
+}
+
+/// The workcell's fixed parts as the view draws them; what cannot be read is left out, said.
+fn workcell_view(config: &WorkcellConfig) -> Workcell {
+    let camera_in_base = glide_vision::Extrinsics::load(&config.calibration.extrinsics_file)
+        .map(|e| e.camera_in_base())
+        .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera"))
+        .ok();
+    let frustum_half_at_1m = glide_vision::CameraIntrinsics::load(&config.camera.intrinsics_file)
+        .map(|i| (i.width_px as f64 / 2.0 / i.fx, i.height_px as f64 / 2.0 / i.fy))
+        .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera frustum"))
+        .ok();
+    let reference = &config.markers.reference;
+    let [x, y, z] = reference.position_base_m;
+    let reference_pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), glide_vision::pose::rotation_from_rpy(reference.rpy_base_rad));
+    Workcell {
+        arm: config.arm_body(),
+        camera_in_base,
+        frustum_half_at_1m,
+        reference_marker: Some((reference_pose, reference.side_m)),
+        person_radii_m: (config.separation.person.forearm_radius_m, config.separation.person.hand_radius_m),
+        d_at_m: config.safety.d_at_m,
+        d_act_m: config.safety.d_act_m,
+        inclination_target_rad: (config.orientation.target_x_rad, config.orientation.target_y_rad),
+        inclination_band_rad: config.orientation.band_rad,
+    }
 }
 
 /// This process's CPU time so far, seconds.
@@ -96,15 +173,28 @@ fn run(args: Args) -> Result<(), Fatal> {
     glide_runtime::check_duration(args.duration)?;
     let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
-    let file = File::create(&args.out).map_err(|e| Fatal::bad_input(format!("{}: {e}", args.out.display())))?;
-    let mut extra = vec![("started_unix_s", format!("{:.3}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())))];
-    if let Some(id) = &args.run_id {
-        extra.push(("run_id", id.clone()));
+    let mut out = Outputs { recorder: None, live: None, view: None, record_failed: None };
+    match WorkcellConfig::load(&args.pipeline.config) {
+        Ok(config) => out.view = Some(View::new(workcell_view(&config))),
+        Err(e) => eprintln!("glide-record: {e}; recording without the scene and plots"),
     }
-    let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra).map_err(|e| Fatal::runtime(format!("{}: {e}", args.out.display())))?;
-    match std::fs::read_to_string(&args.pipeline.config) {
-        Ok(text) => recorder.attach_config(&text, ipc_types::monotonic_now_ns()).map_err(|e| Fatal::runtime(format!("{}: {e}", args.out.display())))?,
-        Err(e) => eprintln!("glide-record: {}: {e}; recorded without the workcell file", args.pipeline.config.display()),
+    if let Some(path) = &args.out {
+        let file = File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
+        let mut extra = vec![("started_unix_s", format!("{:.3}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())))];
+        if let Some(id) = &args.run_id {
+            extra.push(("run_id", id.clone()));
+        }
+        let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
+        match std::fs::read_to_string(&args.pipeline.config) {
+            Ok(text) => recorder.attach_config(&text, ipc_types::monotonic_now_ns()).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?,
+            Err(e) => eprintln!("glide-record: {}: {e}; recorded without the workcell file", args.pipeline.config.display()),
+        }
+        out.recorder = Some(recorder);
+    }
+    if let Some(port) = args.live_port {
+        let live = Live::start(port, &instance).map_err(|e| Fatal::bad_input(e.to_string()))?;
+        println!("glide-record: live view on ws://{}:{} (read-only; open it in Foxglove)", glide_record::live::HOST, live.port());
+        out.live = Some(live);
     }
 
     quiet_iceoryx2_logs();
@@ -128,45 +218,60 @@ fn run(args: Args) -> Result<(), Fatal> {
             Topic::Health(_) => tap::<Heartbeat>(&node, &names, topic)?,
         });
     }
-    println!("glide-record: recording instance {instance} into {}", args.out.display());
+    if let Some(path) = &args.out {
+        println!("glide-record: recording instance {instance} into {}", path.display());
+    }
     let started = Instant::now();
     let cpu_before = cpu_s();
     // Every 2 ms: a 500 Hz service puts one sample in a queue of RECORDER_BUFFER between two
     // drains, so only a recorder held up for a tenth of a second loses any.
     loop {
         for t in &taps {
-            t.drain(&mut recorder)?;
+            t.drain(&mut out);
         }
         if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             break;
+        }
+        if out.recorder.is_none() && out.live.is_none() {
+            break; // the recording failed and there is nothing else to do
         }
         if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_millis(2)) {
             break;
         }
     }
     for t in &taps {
-        t.drain(&mut recorder)?;
+        t.drain(&mut out);
     }
     let wall_s = started.elapsed().as_secs_f64();
     let cpu = cpu_s() - cpu_before;
-    if let Some(path) = &args.journal {
-        match File::open(path) {
+    if let Some(live) = out.live.take() {
+        live.stop();
+    }
+    let cost = format!("CPU {:.1} % of one core ({cpu:.2} s)", 100.0 * cpu / wall_s.max(1e-9));
+    let Some(mut recorder) = out.recorder.take() else {
+        return match out.record_failed {
+            Some(why) => Err(Fatal::runtime(format!("the recording ended early: {why}"))),
+            None => {
+                println!("glide-record: live view served for {wall_s:.1} s; {cost}");
+                Ok(())
+            }
+        };
+    };
+    let path = args.out.as_deref().unwrap_or(std::path::Path::new("?"));
+    if let Some(journal) = &args.journal {
+        match File::open(journal) {
             Ok(f) => {
                 for line in BufReader::new(f).lines() {
-                    let line = line.map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
-                    recorder.write_journal_line(&line).map_err(|e| Fatal::runtime(e.to_string()))?;
+                    let line = line.map_err(|e| Fatal::runtime(format!("{}: {e}", journal.display())))?;
+                    recorder.write_journal_line(&line).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
                 }
             }
-            Err(e) => eprintln!("glide-record: journal {}: {e}; recorded without it", path.display()),
+            Err(e) => eprintln!("glide-record: journal {}: {e}; recorded without it", journal.display()),
         }
     }
-    let counts = recorder.finish().map_err(|e| Fatal::runtime(format!("{}: {e}", args.out.display())))?;
+    let counts = recorder.finish().map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
     let (messages, lost): (u64, u64) = counts.values().fold((0, 0), |(m, l), c| (m + c.messages, l + c.lost));
-    println!(
-        "glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost; CPU {:.1} % of one core ({cpu:.2} s)",
-        counts.len(),
-        100.0 * cpu / wall_s.max(1e-9)
-    );
+    println!("glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost; {cost}", counts.len());
     for (topic, c) in &counts {
         println!("  {topic}: {} messages{}", c.messages, if c.lost > 0 { format!(", {} lost", c.lost) } else { String::new() });
     }

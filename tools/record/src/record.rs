@@ -45,6 +45,7 @@ pub struct Recorder<W: Write + Seek> {
     writer: mcap::Writer<W>,
     channels: HashMap<Topic, u16>,
     journal_channel: u16,
+    view_channels: HashMap<&'static str, u16>,
     counts: BTreeMap<String, ChannelCount>,
     sequence: u32,
 }
@@ -65,6 +66,11 @@ impl<W: Write + Seek> Recorder<W> {
         }
         let journal_schema = writer.add_schema(JOURNAL_SCHEMA, "jsonschema", br#"{"type":"object","properties":{"t_ns":{"type":"integer"},"stage":{"type":"string"},"event":{"type":"string"}}}"#)?;
         let journal_channel = writer.add_channel(journal_schema, JOURNAL_TOPIC, "json", &BTreeMap::new())?;
+        let mut view_channels = HashMap::new();
+        for c in crate::view::view_channels() {
+            let schema = writer.add_schema(&c.schema.name, &c.schema.encoding, &c.schema.data)?;
+            view_channels.insert(c.topic, writer.add_channel(schema, c.topic, c.message_encoding, &BTreeMap::new())?);
+        }
         let mut metadata = BTreeMap::from([
             ("instance".to_owned(), instance.to_owned()),
             ("contract_version".to_owned(), ipc_types::CONTRACT_VERSION.to_string()),
@@ -74,7 +80,7 @@ impl<W: Write + Seek> Recorder<W> {
             metadata.insert((*k).to_owned(), v.clone());
         }
         writer.write_metadata(&mcap::records::Metadata { name: METADATA_NAME.to_owned(), metadata })?;
-        Ok(Self { writer, channels, journal_channel, counts: BTreeMap::new(), sequence: 0 })
+        Ok(Self { writer, channels, journal_channel, view_channels, counts: BTreeMap::new(), sequence: 0 })
     }
 
     /// Attaches the text of the workcell file the pipeline runs with, at `t_ns`.
@@ -99,6 +105,16 @@ impl<W: Write + Seek> Recorder<W> {
         let header = MessageHeader { channel_id, sequence: self.sequence, log_time: stamp.publish_ns, publish_time: stamp.publish_ns };
         self.writer.write_to_known_channel(&header, bytemuck::bytes_of(value))?;
         self.counts.entry(topic.name()).or_default().count(stamp.seq);
+        Ok(())
+    }
+
+    /// Writes a message of the view (scene, frames, plots), logged at `t_ns`.
+    pub fn write_view(&mut self, message: &crate::view::ViewMessage, t_ns: u64) -> Result<(), RecordError> {
+        let Some(&channel_id) = self.view_channels.get(message.topic()) else { return Ok(()) };
+        self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader { channel_id, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
+        self.writer.write_to_known_channel(&header, &message.encode())?;
+        self.counts.entry(message.topic().to_owned()).or_default().messages += 1;
         Ok(())
     }
 

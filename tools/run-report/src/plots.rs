@@ -10,8 +10,8 @@
 //!   the no-person baseline's TCP path when given (the paper's path figure);
 //! - `orientation.png`: the marker's inclinations against their targets and the ±band (the
 //!   paper's orientation figure);
-//! - `latency.png`: a histogram per hop of the safety chain, from the messages' stamps: for the
-//!   stages that run at the robot's rate, the first message made from each new camera frame.
+//! - `latency.png`: a histogram per hop of the safety chain, from the messages' stamps
+//!   (`glide_record::view::Hops`, as the live view's latency plot).
 //!
 //! Thresholds and bands come from the workcell file the recording carries, read by the crate
 //! that owns each section (`glide_supervisor::SafetyParams`, `OrientationParams`).
@@ -22,6 +22,7 @@ use std::sync::OnceLock;
 use glide_record::format::decode;
 use glide_record::replay::Recording;
 use glide_record::Topic;
+use glide_record::view::{HOP_NAMES, Hops};
 use glide_supervisor::{OrientationParams, SafetyParams};
 use ipc_types::{HandObservation, RobotCommand, RobotState, SafetyMode, SafetyState};
 use plotters::coord::Shift;
@@ -69,7 +70,7 @@ pub struct SafetySample {
 /// One hop of the safety chain and its latencies.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Hop {
-    /// What the hop is.
+    /// What the hop is (a `glide_record::view::HOP_NAMES` entry).
     pub name: &'static str,
     /// Its latencies, milliseconds.
     pub latencies_ms: Vec<f64>,
@@ -99,11 +100,6 @@ fn section<T: serde::de::DeserializeOwned>(table: &toml::Table, name: &'static s
     value.clone().try_into().map(Some).map_err(|e: toml::de::Error| PlotError::Config { section: name, why: e.to_string() })
 }
 
-/// The latency of a hop from a message's stamp: its publish time after its input's.
-fn hop_ms(publish_ns: u64, input_ns: u64) -> Option<f64> {
-    (input_ns != 0 && publish_ns >= input_ns).then(|| (publish_ns - input_ns) as f64 * 1e-6)
-}
-
 impl PlotData {
     /// The series of `recording`.
     pub fn from_recording(recording: &Recording) -> Result<Self, PlotError> {
@@ -114,18 +110,11 @@ impl PlotData {
             tcp_xy_m: Vec::new(),
             hand_xy_m: Vec::new(),
             inclinations: Vec::new(),
-            hops: vec![
-                Hop { name: "frame -> hand (detector)", latencies_ms: Vec::new() },
-                Hop { name: "hand -> safety (supervisor)", latencies_ms: Vec::new() },
-                Hop { name: "safety -> command (control)", latencies_ms: Vec::new() },
-                Hop { name: "capture -> command (end to end)", latencies_ms: Vec::new() },
-            ],
+            hops: HOP_NAMES.iter().map(|&name| Hop { name, latencies_ms: Vec::new() }).collect(),
             safety_params: None,
             orientation_params: None,
         };
-        // The supervisor and control run at the robot's rate and reuse a frame's hand for many
-        // cycles; a hop's latency is that of the first message made from a new frame.
-        let (mut safety_frame, mut command_frame) = (0u64, 0u64);
+        let mut hops = Hops::default();
         if let Some(text) = &recording.config {
             let table: toml::Table = text.parse().map_err(|e: toml::de::Error| PlotError::Config { section: "(file)", why: e.to_string() })?;
             data.safety_params = section(&table, "safety")?;
@@ -140,9 +129,8 @@ impl PlotData {
                     let known = s.separation_known == 1;
                     let when = |v: f64| (known && v.is_finite()).then_some(v);
                     data.safety.push(SafetySample { t_s: t_s(m.log_time_ns), mode: s.mode, d_ro_m: when(s.d_ro_m), protective_m: when(s.protective_distance_m), threshold_m: when(s.fdcm_threshold_m) });
-                    if s.stamp.origin_seq != safety_frame {
-                        safety_frame = s.stamp.origin_seq;
-                        data.hops[1].latencies_ms.extend(hop_ms(s.stamp.publish_ns, s.stamp.input_publish_ns));
+                    for (i, ms) in hops.safety(&s) {
+                        data.hops[i].latencies_ms.push(ms);
                     }
                 }
                 Topic::RobotState => {
@@ -154,7 +142,9 @@ impl PlotData {
                 }
                 Topic::Hand => {
                     let Ok(h) = decode::<HandObservation>(m.topic, &m.bytes) else { continue };
-                    data.hops[0].latencies_ms.extend(hop_ms(h.stamp.publish_ns, h.stamp.input_publish_ns));
+                    for (i, ms) in hops.hand(&h) {
+                        data.hops[i].latencies_ms.push(ms);
+                    }
                     if h.visible == 1 {
                         let [x, y, _] = h.hand_in_base_m;
                         if x.is_finite() && y.is_finite() {
@@ -167,10 +157,8 @@ impl PlotData {
                 }
                 Topic::RobotCommand => {
                     let Ok(c) = decode::<RobotCommand>(m.topic, &m.bytes) else { continue };
-                    if c.stamp.origin_seq != command_frame {
-                        command_frame = c.stamp.origin_seq;
-                        data.hops[2].latencies_ms.extend(hop_ms(c.stamp.publish_ns, c.stamp.input_publish_ns));
-                        data.hops[3].latencies_ms.extend(hop_ms(c.stamp.publish_ns, c.stamp.origin_capture_ns));
+                    for (i, ms) in hops.command(&c) {
+                        data.hops[i].latencies_ms.push(ms);
                     }
                 }
                 _ => {}
@@ -415,13 +403,6 @@ mod tests {
         let runs = known_runs(&s, |s| s.d_ro_m);
         assert_eq!(runs, vec![vec![(0.0, 0.5), (0.1, 0.4)], vec![(0.3, 0.2)]]);
         assert!(known_runs(&[sample(0.0, 4, None)], |s| s.d_ro_m).is_empty());
-    }
-
-    #[test]
-    fn hops_need_an_input_before_the_publish() {
-        assert_eq!(hop_ms(3_000_000, 1_000_000), Some(2.0));
-        assert_eq!(hop_ms(3_000_000, 0), None);
-        assert_eq!(hop_ms(1, 2), None);
     }
 
     #[test]
