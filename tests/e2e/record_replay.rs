@@ -180,81 +180,38 @@ fn what_is_not_a_recording_is_refused_with_its_name() {
     assert_eq!(missing.status.code(), Some(2));
 }
 
-/// What a plain WebSocket client saw of the live view.
+/// What a plain client saw of the live view.
 #[derive(Debug, Default)]
 struct LiveSeen {
     capabilities: Vec<String>,
     topics: Vec<String>,
     messages: std::collections::BTreeMap<String, usize>,
-    publish_refused: Option<String>,
+    publish_refused: Option<(u64, String)>,
 }
 
 /// Connects to the live view on `port` (retrying while the pipeline comes up), subscribes to
 /// `wanted`, counts what arrives on each, then tries to publish and reads the answer.
-fn watch_live(port: u16, wanted: &[&str], deadline: std::time::Instant) -> Result<LiveSeen, String> {
-    use tungstenite::Message;
-    use tungstenite::client::IntoClientRequest;
-    let stream = loop {
-        match std::net::TcpStream::connect(("127.0.0.1", port)) {
-            Ok(s) => break s,
-            Err(_) if std::time::Instant::now() < deadline => std::thread::sleep(std::time::Duration::from_millis(100)),
-            Err(e) => return Err(format!("no live view on port {port}: {e}")),
-        }
-    };
-    stream.set_read_timeout(Some(std::time::Duration::from_millis(500))).map_err(|e| e.to_string())?;
-    let mut request = format!("ws://127.0.0.1:{port}/").into_client_request().map_err(|e| e.to_string())?;
-    request.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().map_err(|_| "header")?);
-    let (mut socket, _) = tungstenite::client(request, stream).map_err(|e| format!("handshake: {e}"))?;
+fn watch_live(port: u16, wanted: &'static [&'static str], deadline: std::time::Instant) -> Result<LiveSeen, String> {
+    use glide_record::live_client::{Event, LiveClient};
+    let mut client = LiveClient::connect(port, deadline, |t| wanted.contains(&t)).map_err(|e| e.to_string())?;
     let mut seen = LiveSeen::default();
-    let mut subscribed: std::collections::HashMap<u32, String> = std::collections::HashMap::new();
     let mut tried_to_publish = false;
     while std::time::Instant::now() < deadline {
-        let message = match socket.read() {
-            Ok(m) => m,
-            Err(tungstenite::Error::Io(e)) if matches!(e.kind(), std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut) => continue,
-            Err(e) => return Err(format!("read: {e} (so far {seen:?})")),
-        };
-        match message {
-            Message::Text(text) => {
-                let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| e.to_string())?;
-                match v["op"].as_str() {
-                    Some("serverInfo") => seen.capabilities = v["capabilities"].as_array().into_iter().flatten().filter_map(|c| c.as_str().map(str::to_owned)).collect(),
-                    Some("advertise") => {
-                        let mut subscriptions = Vec::new();
-                        for c in v["channels"].as_array().into_iter().flatten() {
-                            let topic = c["topic"].as_str().unwrap_or_default().to_owned();
-                            if wanted.contains(&topic.as_str()) {
-                                let id = subscribed.len() as u32 + 1;
-                                subscriptions.push(serde_json::json!({ "id": id, "channelId": c["id"] }));
-                                subscribed.insert(id, topic.clone());
-                            }
-                            seen.topics.push(topic);
-                        }
-                        if !subscriptions.is_empty() {
-                            socket.send(Message::text(serde_json::json!({ "op": "subscribe", "subscriptions": subscriptions }).to_string())).map_err(|e| e.to_string())?;
-                        }
-                    }
-                    Some("status") if tried_to_publish => {
-                        seen.publish_refused = Some(text.to_string());
-                        return Ok(seen);
-                    }
-                    _ => {}
-                }
+        match client.next().map_err(|e| format!("{e} (so far {seen:?})"))? {
+            Some(Event::ServerInfo { capabilities, .. }) => seen.capabilities = capabilities,
+            Some(Event::Advertised(topics)) => seen.topics.extend(topics),
+            Some(Event::Message { topic, .. }) => *seen.messages.entry(topic).or_default() += 1,
+            Some(Event::Status { level, message }) if tried_to_publish => {
+                seen.publish_refused = Some((level, message));
+                return Ok(seen);
             }
-            Message::Close(frame) => return Err(format!("the server closed the connection: {frame:?} (so far {seen:?})")),
-            Message::Binary(bytes) if bytes.len() >= 13 && bytes[0] == 1 => {
-                let id = u32::from_le_bytes([bytes[1], bytes[2], bytes[3], bytes[4]]);
-                if let Some(topic) = subscribed.get(&id) {
-                    *seen.messages.entry(topic.clone()).or_default() += 1;
-                }
-                if !tried_to_publish && wanted.iter().all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3)) {
-                    // A client that wants to publish on the override: the server must refuse.
-                    let advertise = serde_json::json!({ "op": "advertise", "channels": [{ "id": 1, "topic": "/override", "encoding": "json", "schemaName": "glide::Override" }] });
-                    socket.send(Message::text(advertise.to_string())).map_err(|e| e.to_string())?;
-                    tried_to_publish = true;
-                }
-            }
+            Some(Event::Closed) => return Err(format!("the server closed the connection (so far {seen:?})")),
             _ => {}
+        }
+        if !tried_to_publish && wanted.iter().all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3)) {
+            // A client that wants to command the pipeline (the override): it must be refused.
+            client.try_to_publish("/override").map_err(|e| e.to_string())?;
+            tried_to_publish = true;
         }
     }
     Ok(seen)
@@ -267,8 +224,8 @@ fn the_live_view_serves_every_channel_to_foxglove_and_refuses_to_take_any() {
     // A free port: bound and released (the pipeline starts seconds later; nothing else of ours
     // takes ports in that range meanwhile).
     let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
-    let wanted = ["/safety", "/robot_state", "/plot/safety", "/view/scene"];
-    let client = std::thread::spawn(move || watch_live(port, &wanted, std::time::Instant::now() + std::time::Duration::from_secs(25)));
+    const WANTED: &[&str] = &["/safety", "/robot_state", "/plot/safety", "/view/scene"];
+    let client = std::thread::spawn(move || watch_live(port, WANTED, std::time::Instant::now() + std::time::Duration::from_secs(25)));
     let run = run_scenario_with("crossing", 10, &instance, &["--live-port", &port.to_string()], || {});
     let seen = client.join().expect("client thread").expect("the live view");
     assert!(run.stdout.contains(&format!("live view on ws://127.0.0.1:{port}")), "{}", run.stdout);
@@ -276,11 +233,11 @@ fn the_live_view_serves_every_channel_to_foxglove_and_refuses_to_take_any() {
     for topic in Topic::all().iter().map(|t| t.name()).chain(["/view/scene".into(), "/view/tf".into(), "/plot/safety".into(), "/plot/hand".into(), "/plot/latency".into()]) {
         assert!(seen.topics.contains(&topic), "{topic} not advertised: {:?}", seen.topics);
     }
-    for topic in wanted {
-        assert!(seen.messages.get(topic).is_some_and(|n| *n >= 3), "messages on {topic}: {:?}", seen.messages);
+    for topic in WANTED {
+        assert!(seen.messages.get(*topic).is_some_and(|n| *n >= 3), "messages on {topic}: {:?}", seen.messages);
     }
-    let refusal = seen.publish_refused.expect("an answer to the client's advertisement");
-    assert!(refusal.contains("\"level\":2") && refusal.contains("clientPublish"), "{refusal}");
+    let (level, refusal) = seen.publish_refused.expect("an answer to the client's advertisement");
+    assert!(level == 2 && refusal.contains("clientPublish"), "{level}: {refusal}");
 }
 
 #[test]

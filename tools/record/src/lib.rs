@@ -6,7 +6,8 @@
 //! - [`record`]: writes a recording from values read off the services.
 //! - [`view`]: the scene (Foxglove's 3D panel) and plottable numbers made from the services'
 //!   values, in the recording and the live view alike.
-//! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only.
+//! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only;
+//!   [`live_client`] is a plain client of it.
 //! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
 //!   moves its times to a new clock, so the inputs can be published again.
 //!
@@ -17,6 +18,7 @@
 
 pub mod format;
 pub mod live;
+pub mod live_client;
 pub mod record;
 pub mod replay;
 pub mod view;

@@ -65,9 +65,24 @@ impl Live {
             .name(format!("ArUcoGlide {instance} (read-only)"))
             .bind(HOST, port)
             .capabilities([])
-            .message_backlog_size(CLIENT_BACKLOG)
-            .start_blocking()
-            .map_err(|e| LiveError::Bind { port, why: e.to_string() })?;
+            .message_backlog_size(CLIENT_BACKLOG);
+        // The server's threads (the foxglove crate's runtime, made when the first server starts)
+        // inherit the policy of the thread that starts it. The recorder runs at a real-time
+        // priority (start.sh) so it never loses messages; serving clients must not, or it would
+        // take the cores from the camera and the detector. So it is started from a thread on the
+        // normal scheduler.
+        let server = std::thread::scope(|scope| {
+            scope
+                .spawn(|| {
+                    let normal = libc::sched_param { sched_priority: 0 };
+                    // SAFETY: sets this thread's own policy; the struct outlives the call.
+                    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) };
+                    server.start_blocking()
+                })
+                .join()
+        })
+        .map_err(|_| LiveError::Bind { port, why: "the server's start panicked".into() })?
+        .map_err(|e| LiveError::Bind { port, why: e.to_string() })?;
         Ok(Self { _context: ctx, server: Some(server), services, view })
     }
 

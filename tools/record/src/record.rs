@@ -12,9 +12,22 @@ use crate::format::{CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_TOPIC, METADATA_N
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordError {
-    /// The MCAP writer failed (the disk full, the file gone).
+    /// The MCAP writer failed (the disk full, the file gone): what it said, with its cause.
     #[error("writing the recording: {0}")]
-    Write(#[from] mcap::McapError),
+    Write(String),
+}
+
+impl From<mcap::McapError> for RecordError {
+    fn from(e: mcap::McapError) -> Self {
+        // The writer's own words hide the OS's ("No space left on device"); say both.
+        let mut why = e.to_string();
+        let mut source = std::error::Error::source(&e);
+        while let Some(s) = source {
+            why.push_str(&format!(": {s}"));
+            source = s.source();
+        }
+        RecordError::Write(why)
+    }
 }
 
 /// What was recorded on one channel.
@@ -158,6 +171,52 @@ mod tests {
             c.count(seq);
         }
         assert_eq!((c.messages, c.lost), (7, 2));
+    }
+
+    /// A disk with `room` bytes left.
+    struct FillingDisk {
+        bytes: Vec<u8>,
+        room: usize,
+        at: u64,
+    }
+
+    impl std::io::Write for FillingDisk {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            if self.bytes.len() + buf.len() > self.room {
+                return Err(std::io::Error::from_raw_os_error(libc::ENOSPC));
+            }
+            self.bytes.extend_from_slice(buf);
+            self.at += buf.len() as u64;
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl std::io::Seek for FillingDisk {
+        fn seek(&mut self, pos: std::io::SeekFrom) -> std::io::Result<u64> {
+            if let std::io::SeekFrom::Start(p) = pos {
+                self.at = p;
+            }
+            Ok(self.at)
+        }
+    }
+
+    #[test]
+    fn a_full_disk_is_an_error_not_a_panic_or_a_wait() {
+        let mut r = Recorder::new(FillingDisk { bytes: Vec::new(), room: 64 * 1024, at: 0 }, "test", &[]).expect("room for the header");
+        let mut failed = None;
+        for seq in 1..=200_000u64 {
+            let s = RobotState { stamp: Stamp { seq, publish_ns: seq * 2_000_000, ..Stamp::default() }, q_rad: [seq as f64; 6], ..RobotState::default() };
+            if let Err(e) = r.write(Topic::RobotState, &s) {
+                failed = Some((seq, e.to_string()));
+                break;
+            }
+        }
+        let (seq, why) = failed.expect("the disk filled");
+        assert!(seq > 10, "failed only at {seq}");
+        assert!(why.contains("writing the recording") && why.contains("No space left"), "{why}");
     }
 
     #[test]
