@@ -154,7 +154,7 @@ impl Probe {
     pub fn new(name: &str) -> Self {
         glide_runtime::stage::quiet_iceoryx2_logs();
         let node_name = NodeName::new(name).expect("node name");
-        let node = NodeBuilder::new()
+        let node = glide_runtime::stage::node_builder()
             .name(&node_name)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()

@@ -143,7 +143,7 @@ impl Stage {
         let node_name = format!("{}@{}", id.as_str(), instance);
         let node_name = ipc!(NodeName::new(&node_name), "node name '{node_name}'")?;
         let node = ipc!(
-            NodeBuilder::new()
+            node_builder()
                 .name(&node_name)
                 .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
                 .create::<Ipc>(),
@@ -380,6 +380,22 @@ pub fn quiet_iceoryx2_logs() {
     set_log_level_from_env_or(LogLevel::Error);
 }
 
+/// The one iceoryx2 configuration of every process of the pipeline (stages, watchdog, tools,
+/// tests): iceoryx2's built-in defaults, given to each node explicitly. Without it each process
+/// would look for `config/iceoryx2.toml` under whatever folder it was started from (the
+/// repository's own `config/` among them), then the user's and the system's, and two processes
+/// started from different folders could disagree on where the shared memory lives. iceoryx2's
+/// CLI (`iox2`, same version) uses the same defaults, so it sees the pipeline.
+pub fn iceoryx2_config() -> &'static Config {
+    static CONFIG: std::sync::OnceLock<Config> = std::sync::OnceLock::new();
+    CONFIG.get_or_init(Config::default)
+}
+
+/// A node builder on [`iceoryx2_config`]: how every process makes its node.
+pub fn node_builder() -> NodeBuilder {
+    NodeBuilder::new().config(iceoryx2_config())
+}
+
 /// The nodes that hold a publisher of `service`.
 pub fn publisher_nodes<P: IceoryxSend + std::fmt::Debug + ?Sized, H: std::fmt::Debug + ZeroCopySend>(
     service: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, P, H>,
@@ -417,7 +433,7 @@ pub fn create_sole_publisher<P>(
 /// "pid 123 (node glide-control@x)" for each node, from the node list.
 fn describe_nodes(ids: &[UniqueNodeId]) -> String {
     let mut names = Vec::new();
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+    let _ = Node::<Ipc>::list(iceoryx2_config(), |state| {
         if let NodeState::Alive(view) = &state
             && ids.iter().any(|id| id.value() == view.id().value())
         {

@@ -30,7 +30,7 @@ fn per_call(mut f: impl FnMut()) -> f64 {
 fn heap_allocations_per_hot_loop_operation() {
     glide_runtime::stage::quiet_iceoryx2_logs();
     let name = format!("glide-alloc-test-{}", std::process::id());
-    let node = NodeBuilder::new().create::<Ipc>().expect("node");
+    let node = glide_runtime::stage::node_builder().create::<Ipc>().expect("node");
     let data = open_pubsub::<[u64; 8]>(&node, &format!("{name}/data")).expect("data service");
     let publisher = data.publisher_builder().create().expect("publisher");
     let subscriber = data.subscriber_builder().create().expect("subscriber");

@@ -14,7 +14,7 @@ use iceoryx2::prelude::*;
 fn wakes_on_notification_device_or_timeout() {
     glide_runtime::stage::quiet_iceoryx2_logs();
     let name = format!("glide-wait-test-{}", std::process::id());
-    let node = NodeBuilder::new().create::<Ipc>().expect("node");
+    let node = glide_runtime::stage::node_builder().create::<Ipc>().expect("node");
     let a = open_wakeup_service(&node, &format!("{name}/a")).expect("service a");
     let b = open_wakeup_service(&node, &format!("{name}/b")).expect("service b");
     let (listen_a, listen_b) = (a.listener_builder().create().expect("listener a"), b.listener_builder().create().expect("listener b"));
@@ -30,7 +30,7 @@ fn wakes_on_notification_device_or_timeout() {
     // process would have) while waiting.
     let b_name = format!("{name}/b");
     let notifier = std::thread::spawn(move || {
-        let node = NodeBuilder::new().create::<Ipc>().expect("node");
+        let node = glide_runtime::stage::node_builder().create::<Ipc>().expect("node");
         let notify_b = open_wakeup_service(&node, &b_name).expect("service b").notifier_builder().create().expect("notifier");
         std::thread::sleep(Duration::from_millis(30));
         notify_b.notify().expect("notify");

@@ -130,7 +130,7 @@ pub fn check_pipeline(config: &WorkcellConfig, bin_dir: &std::path::Path, run_di
 fn check_no_foreign_pipeline(instance: &str, launcher: &Launcher, programs: &[StageProgram]) -> Result<(), Fatal> {
     let suffix = format!("@{instance}");
     let mut foreign = Vec::new();
-    let _ = Node::<Ipc>::list(Config::global_config(), |state| {
+    let _ = Node::<Ipc>::list(glide_runtime::stage::iceoryx2_config(), |state| {
         if let NodeState::Alive(view) = state {
             if let Some(details) = view.details() {
                 let name = details.name().to_string();

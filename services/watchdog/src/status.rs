@@ -38,7 +38,7 @@ pub struct Links {
 pub fn fetch(instance: &str, wait: Duration) -> Result<PipelineStatus, Fatal> {
     quiet_iceoryx2_logs();
     let names = ServiceNames::new(instance).map_err(Fatal::bad_input)?;
-    let node = NodeBuilder::new()
+    let node = glide_runtime::stage::node_builder()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
@@ -69,7 +69,7 @@ pub fn fetch(instance: &str, wait: Duration) -> Result<PipelineStatus, Fatal> {
 /// Listens to the robot side of `instance` for `window`.
 pub fn fetch_links(instance: &str, window: Duration) -> Result<Links, Fatal> {
     let names = ServiceNames::new(instance).map_err(Fatal::bad_input)?;
-    let node = NodeBuilder::new()
+    let node = glide_runtime::stage::node_builder()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;

@@ -135,7 +135,7 @@ fn detect(frames: u32) -> Result<(), Fatal> {
 fn hop(instance: &str, duration: f64) -> Result<(), Fatal> {
     let names = ServiceNames::new(instance).map_err(Fatal::bad_input)?;
     quiet_iceoryx2_logs();
-    let node = NodeBuilder::new()
+    let node = glide_runtime::stage::node_builder()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;

@@ -198,7 +198,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
 
     quiet_iceoryx2_logs();
-    let node = NodeBuilder::new()
+    let node = glide_runtime::stage::node_builder()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;

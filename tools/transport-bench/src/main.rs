@@ -75,7 +75,7 @@ fn names(run: &str) -> [String; 4] {
 
 fn node() -> Result<Node<Ipc>> {
     glide_runtime::stage::quiet_iceoryx2_logs();
-    Ok(NodeBuilder::new().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>()?)
+    Ok(glide_runtime::stage::node_builder().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>()?)
 }
 
 fn slice_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], ()>> {

@@ -84,7 +84,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     let recording = Recording::read(&bytes).map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
     let names = ServiceNames::new(&args.instance).map_err(Fatal::bad_input)?;
     quiet_iceoryx2_logs();
-    let node = NodeBuilder::new()
+    let node = glide_runtime::stage::node_builder()
         .signal_handling_mode(SignalHandlingMode::HandleTerminationRequests)
         .create::<Ipc>()
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
