@@ -23,6 +23,8 @@
 #                      127.0.0.1:8765 (read-only: no client can publish or call anything);
 #                      the same channels as a recording (glide-record --live-port)
 #   --live-port PORT   ... on another port (refused before the pipeline starts if in use)
+#   --frames SPEC      with --record or --live: camera frames too, "all" or "every:N" (JPEG,
+#                      the detected marker drawn; default none)
 #   --plots            with --record: draw the run's figures into <run-dir>/plots/ at the end
 #                      (glide-report --plots; with --baseline, its recorded TCP path beside)
 #   --no-build         do not install packages or build; use the binaries in target/release
@@ -55,8 +57,9 @@ record=0
 plots=0
 live=0
 live_port=8765
+frames="none"
 
-die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record [--plots]] [--live [--live-port PORT]] [--no-build] [--baseline DIR]" >&2; exit 2; }
+die_usage() { echo "start.sh: $1" >&2; echo "usage: services/start.sh (--sim | --config FILE | --status) [--scenario NAME] [--duration S] [--instance NAME] [--run-dir DIR] [--record [--plots]] [--live [--live-port PORT]] [--frames SPEC] [--no-build] [--baseline DIR]" >&2; exit 2; }
 
 while (($#)); do
     case "$1" in
@@ -70,6 +73,7 @@ while (($#)); do
         --record) record=1 ;;
         --plots) plots=1 ;;
         --live) live=1 ;;
+        --frames) [[ $# -ge 2 ]] || die_usage "--frames needs none, all or every:N"; frames="$2"; shift ;;
         --live-port) [[ $# -ge 2 ]] || die_usage "--live-port needs a port"; live_port="$2"; live=1; shift ;;
         --baseline) [[ $# -ge 2 ]] || die_usage "--baseline needs a run folder"; baseline="$2"; shift ;;
         --status) status_only=1 ;;
@@ -80,6 +84,8 @@ while (($#)); do
 done
 
 ((plots && !record)) && die_usage "--plots draws from the run's recording: add --record"
+[[ "$frames" == none || "$frames" == all || "$frames" =~ ^every:[1-9][0-9]*$ ]] || die_usage "--frames '$frames': expected none, all or every:N"
+[[ "$frames" == none ]] || ((record || live)) || die_usage "--frames goes into a recording or the live view: add --record or --live"
 if ((live)); then
     [[ "$live_port" =~ ^[0-9]+$ ]] && ((live_port >= 1 && live_port <= 65535)) || die_usage "--live-port '$live_port': expected a TCP port, 1 to 65535"
     # Said now, not after the pipeline is up: another live view (or anything) on the port.
@@ -231,6 +237,7 @@ start_recorder() {
     local outputs=()
     ((record)) && outputs+=(--out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl")
     ((live)) && outputs+=(--live-port "$live_port")
+    outputs+=(--frames "$frames")
     "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} "${outputs[@]}" --run-id "$GLIDE_RUN_ID" >"$run_dir/record.log" 2>&1 &
     rec_pid=$!
     ((record)) && echo "start.sh: recording into $run_dir/run.mcap (log $run_dir/record.log)"

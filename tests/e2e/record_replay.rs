@@ -10,23 +10,48 @@ use glide_record::Topic;
 use glide_record::replay::Recording;
 
 /// Every channel of the MCAP file `file` as Python's `mcap` package reads it: topic → schema
-/// name, message encoding, message count, first and last log time.
-fn python_mcap_channels(file: &std::path::Path) -> std::collections::BTreeMap<String, serde_json::Value> {
+/// name, message encoding, message count, first and last log time;
+/// and every image on `/view/camera` written as `<n>.jpg` into `images`.
+fn python_mcap_channels(file: &std::path::Path, images: &std::path::Path) -> std::collections::BTreeMap<String, serde_json::Value> {
     let python = glide_e2e::repo_root().join("target/py-venv/bin/python");
     assert!(python.exists(), "{} is missing: run tools/install-deps.sh (it installs the mcap reader)", python.display());
     let script = r#"
-import json, sys
+import json, os, sys
 from mcap.reader import make_reader
+
+def varint(b, i):
+    n = shift = 0
+    while True:
+        n |= (b[i] & 0x7F) << shift
+        i += 1
+        if b[i - 1] < 0x80:
+            return n, i
+        shift += 7
+
+def jpeg(b):
+    # foxglove.CompressedImage: field 2 (length-delimited) is the data.
+    i = 0
+    while i < len(b):
+        key, i = varint(b, i)
+        length, i = varint(b, i)
+        if key == (2 << 3 | 2):
+            return b[i:i + length]
+        i += length
+    return b""
+
 channels = {}
 with open(sys.argv[1], "rb") as f:
     for schema, channel, message in make_reader(f).iter_messages():
+        if channel.topic == "/view/camera":
+            n = channels.get(channel.topic, {"count": 0})["count"]
+            open(os.path.join(sys.argv[2], "%04d.jpg" % n), "wb").write(jpeg(message.data))
         c = channels.setdefault(channel.topic, {"schema": schema.name if schema else "", "encoding": channel.message_encoding, "count": 0, "first_ns": message.log_time, "last_ns": 0})
         c["count"] += 1
         c["first_ns"] = min(c["first_ns"], message.log_time)
         c["last_ns"] = max(c["last_ns"], message.log_time)
 print(json.dumps(channels))
 "#;
-    let out = Command::new(&python).args(["-c", script]).arg(file).output().expect("python");
+    let out = Command::new(&python).args(["-c", script]).arg(file).arg(images).output().expect("python");
     assert!(out.status.success(), "Python's mcap reader: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("the script's JSON")
 }
@@ -47,7 +72,7 @@ fn modes(journal: &[serde_json::Value], window: std::ops::Range<u64>) -> Vec<u64
 fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let _serial = serial();
     let instance = unique_instance("e2e-record");
-    let run = run_scenario_with("occlusion", 12, &instance, &["--record", "--plots"], || {});
+    let run = run_scenario_with("occlusion", 12, &instance, &["--record", "--plots", "--frames", "every:5"], || {});
     let file = run.dir.path().join("run.mcap");
     let bytes = std::fs::read(&file).expect("run.mcap written");
     let recording = Recording::read(&bytes).expect("a readable recording");
@@ -74,20 +99,52 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
 
     // The same file read by Python's mcap reader (not our code): every channel with its schema,
     // and the services at their configured rates within 2 %.
-    let channels = python_mcap_channels(&file);
+    let images = tempfile::tempdir().expect("images dir");
+    let channels = python_mcap_channels(&file, images.path());
     let config = glide_runtime::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
     for t in Topic::all() {
         let c = channels.get(&t.name()).unwrap_or_else(|| panic!("{} not in the file as Python's mcap reads it: {channels:?}", t.name()));
         assert_eq!(c["schema"], t.schema_name(), "{}", t.name());
         assert_eq!(c["count"].as_u64(), Some(count(t) as u64), "{}: the count our reader found", t.name());
     }
-    for (topic, hz) in [("/robot_state", config.robot.rate_hz), ("/hand", config.camera.fps_hz)] {
+    // The rates: the simulated controller's (paced at a real-time priority) as configured, the
+    // camera's as the camera itself measured it (a loaded machine can slow it), and every hand
+    // observation the detector says it published is in the file.
+    let camera_hz = run.summary["stages"]["camera"]["rate_hz"].as_f64().expect("the camera's rate in summary.json");
+    for (topic, hz) in [("/robot_state", config.robot.rate_hz), ("/ground_truth", camera_hz)] {
         let c = &channels[topic];
         let span_s = (c["last_ns"].as_u64().expect("last") - c["first_ns"].as_u64().expect("first")) as f64 * 1e-9;
         let rate = (c["count"].as_u64().expect("count") - 1) as f64 / span_s;
-        assert!((rate / hz - 1.0).abs() < 0.02, "{topic}: {rate:.2} Hz recorded, {hz} Hz configured");
+        assert!((rate / hz - 1.0).abs() < 0.02, "{topic}: {rate:.2} Hz recorded, {hz:.2} Hz published");
     }
-    for (topic, schema) in [("/view/scene", "foxglove.SceneUpdate"), ("/view/tf", "foxglove.FrameTransforms"), ("/plot/safety", "glide.plot.safety"), ("/plot/hand", "glide.plot.hand"), ("/plot/latency", "glide.plot.latency"), ("/journal", "glide::JournalEvent")] {
+    assert!((camera_hz / config.camera.fps_hz - 1.0).abs() < 0.05, "the camera ran at {camera_hz:.2} Hz, {} configured", config.camera.fps_hz);
+    let detector_published = run.summary["stages"]["detector"]["messages"].as_u64().expect("the detector's count in summary.json");
+    assert_eq!(channels["/hand"]["count"].as_u64(), Some(detector_published), "hand observations recorded against published");
+    // Every fifth camera frame, as a JPEG with the detected marker outlined in green where the
+    // detector saw it (the occlusion scenario hides it part of the time).
+    let frames = channels.get("/view/camera").and_then(|c| c["count"].as_u64()).unwrap_or(0);
+    let hands = count(Topic::Hand) as u64;
+    assert!(frames >= hands / 5 * 9 / 10 && frames <= hands / 5 + 2, "{frames} frames recorded for {hands} hand observations");
+    let mut outlined = 0;
+    {
+        use opencv::prelude::*;
+        for entry in std::fs::read_dir(images.path()).expect("images") {
+            let path = entry.expect("entry").path();
+            let image = opencv::imgcodecs::imread(&path.to_string_lossy().into_owned(), opencv::imgcodecs::IMREAD_COLOR).expect("imread");
+            assert_eq!((image.cols(), image.rows()), (config.camera.width_px as i32, config.camera.height_px as i32), "{}", path.display());
+            let mut green = 0;
+            for row in (0..image.rows()).step_by(2) {
+                for col in (0..image.cols()).step_by(2) {
+                    let p = image.at_2d::<opencv::core::Vec3b>(row, col).expect("pixel");
+                    green += usize::from(p[1] > 180 && p[0] < 80 && p[2] < 80);
+                }
+            }
+            outlined += usize::from(green > 20);
+        }
+    }
+    assert!(outlined * 4 >= frames as usize, "the marker outlined in only {outlined} of {frames} frames");
+
+    for (topic, schema) in [("/view/camera", "foxglove.CompressedImage"), ("/view/scene", "foxglove.SceneUpdate"), ("/view/tf", "foxglove.FrameTransforms"), ("/plot/safety", "glide.plot.safety"), ("/plot/hand", "glide.plot.hand"), ("/plot/latency", "glide.plot.latency"), ("/journal", "glide::JournalEvent")] {
         let c = channels.get(topic).unwrap_or_else(|| panic!("no {topic}: {channels:?}"));
         assert_eq!(c["schema"], schema, "{topic}");
         assert!(c["count"].as_u64().is_some_and(|n| n > 10), "{topic}: {c}");
@@ -160,7 +217,10 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     assert!(clock.to_ns >= began, "the replay's clock starts before the replay");
     println!("record-replay: {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}", recording.messages.len());
     assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
-    assert_eq!(replayed_modes, recorded_modes, "the replay's modes");
+    let story = |journal: &[serde_json::Value]| -> Vec<String> {
+        journal.iter().filter(|e| e["stage"] == "supervisor" && ["mode", "fdcm_entered", "fdcm_left", "fdcm_reason", "pipeline_late"].contains(&e["event"].as_str().unwrap_or(""))).map(|e| e.to_string()).collect()
+    };
+    assert_eq!(replayed_modes, recorded_modes, "the replay's modes\nrecorded: {:#?}\nreplayed: {:#?}", story(&recording.journal), story(&replayed));
 }
 
 #[test]

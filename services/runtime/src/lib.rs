@@ -1,7 +1,8 @@
 //! The stage runtime shared by every ArUcoGlide stage and tool: the workcell configuration
 //! ([`config`]), the stage's node, heartbeat, signal handling and the ports with the QoS the
-//! whole pipeline agrees on ([`stage`]), and the way a binary reports a fatal error
-//! ([`exit_on_error`]).
+//! whole pipeline agrees on ([`stage`]), the way a binary reports a fatal error
+//! ([`exit_on_error`]), and the way a tool shows the progress of a long command on stderr
+//! ([`progress`]).
 //!
 //! A stage's logic never depends on this crate: it is plain Rust driven by its unit tests.
 //! Only a stage's `main.rs` and its thin run loop wire that logic to these services.
@@ -10,6 +11,7 @@ pub mod alloc_count;
 pub mod config;
 pub mod fault;
 pub mod journal;
+pub mod progress;
 pub mod stage;
 pub mod wait;
 

@@ -11,6 +11,7 @@ use glide_camera::source::{FrameSource, Grab, Source, SourceError};
 use glide_detector::ambiguity::OrientationTracker;
 use glide_detector::detect::{DetectError, MarkerDetector};
 use glide_runtime::config::WorkcellConfig;
+use glide_runtime::progress::Progress;
 use glide_vision::extrinsics::{CalibrationSpread, CameraInBase, Extrinsics};
 use glide_vision::pose::{self, Pose};
 use glide_vision::{CameraIntrinsics, IntrinsicsError};
@@ -58,6 +59,11 @@ struct Sample {
 /// Watches the configured camera source for `frames` frames and returns `T_B^C` with its
 /// spread.
 pub fn calibrate(config: &WorkcellConfig, frames: u32) -> Result<Extrinsics, CalibrateError> {
+    calibrate_with_progress(config, frames, &Progress::hidden())
+}
+
+/// As [`calibrate`], counting every frame watched into `progress` (its total: `frames`).
+pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &Progress) -> Result<Extrinsics, CalibrateError> {
     if frames == 0 {
         return Err(CalibrateError::NoFrames);
     }
@@ -79,6 +85,8 @@ pub fn calibrate(config: &WorkcellConfig, frames: u32) -> Result<Extrinsics, Cal
             break;
         }
         watched += 1;
+        progress.set_message(format!("reference marker used in {} so far", samples.len()));
+        progress.inc(1);
         detector.detect(&gray, |id| (id == reference.id).then_some(reference.side_m), &mut detections)?;
         let Some(d) = detections.iter().find(|d| d.id == reference.id) else { continue };
         let t_ns = index * (1e9 / config.camera.fps_hz) as u64;

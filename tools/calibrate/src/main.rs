@@ -9,7 +9,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_calibrate::{CalibrateError, calibrate};
+use glide_calibrate::{CalibrateError, calibrate_with_progress};
+use glide_runtime::progress::Progress;
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// Measures the camera's pose in the robot base frame from the reference marker.
@@ -39,10 +40,13 @@ fn run(args: Args) -> Result<(), Fatal> {
         return Ok(());
     }
     let output = args.output.unwrap_or_else(|| config.calibration.extrinsics_file.clone());
-    let extrinsics = calibrate(&config, args.frames).map_err(|e| match e {
+    // Progress on stderr, one unit per frame watched.
+    let progress = Progress::new("glide-calibrate", "frames", u64::from(args.frames));
+    let extrinsics = calibrate_with_progress(&config, args.frames, &progress).map_err(|e| match e {
         CalibrateError::OpenCv(_) | CalibrateError::Detect(_) => Fatal::runtime(e),
         other => Fatal::bad_input(other),
     })?;
+    progress.finish();
     let comment = format!(
         "T_B^C: the camera's pose in the UR10 base frame (paper eq. 1), measured by glide-calibrate\nfrom the reference marker (id {}) over {} frames of the source configured in {}.",
         config.markers.reference.id,

@@ -22,6 +22,7 @@ use std::time::Duration;
 use clap::Parser;
 use glide_e2e::pipeline::{Pipeline, send};
 use glide_e2e::{Probe, unique_instance};
+use glide_runtime::progress::Progress;
 use hdrhistogram::Histogram;
 use ipc_types::{HandObservation, Override, RobotCommand, RobotState, SafetyState, ServiceNames, StageId, monotonic_now_ns};
 
@@ -121,8 +122,14 @@ fn main() -> ExitCode {
         cpu.push(serde_json::json!({ "stage": name, "cpu_percent": pct }));
     }
 
+    let stages = [StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::Control, StageId::DeviceIo];
+    // Progress on stderr, one unit per trial: a kill and a stop per stage and trial, then the
+    // controller stalls.
+    let kinds = ["kill", "stop"];
+    let trials = u64::from(args.trials);
+    let progress = Progress::new("fault-bench", "trials", stages.len() as u64 * kinds.len() as u64 * trials + trials);
     let mut rows: Vec<Figures> = Vec::new();
-    for stage in [StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::Control, StageId::DeviceIo] {
+    for stage in stages {
         let deadline_ns = (config.stages.get(stage).expect("stage").deadline_s * 1e9) as u64;
         let mut kill_override = Figures::new(format!("{stage} SIGKILL -> override raised"));
         let mut kill_fdcm = Figures::new(format!("{stage} SIGKILL -> FDCM leaves device-io"));
@@ -131,7 +138,8 @@ fn main() -> ExitCode {
         let mut stop_fdcm = Figures::new(format!("{stage} SIGSTOP -> FDCM leaves device-io"));
         let health_sub = probe.subscriber::<ipc_types::Heartbeat>(&names.health(stage));
         for trial in 0..args.trials {
-            for kind in ["kill", "stop"] {
+            for kind in kinds {
+                progress.set_message(format!("{stage} {kind}, trial {} of {}", trial + 1, args.trials));
                 let pid = p.pid(stage).expect("pid");
                 drain_all(&hand_sub, &safety_sub, &cmd_sub, &override_sub, &state_sub);
                 while let Ok(Some(_)) = health_sub.receive() {}
@@ -208,15 +216,17 @@ fn main() -> ExitCode {
                     }
                 }
                 if raised.is_none() || (want_fdcm && fdcm.is_none()) {
-                    eprintln!("fault-bench: {stage} {kind} trial {trial}: override {raised:?}, freedrive {fdcm:?}");
+                    progress.println(format!("fault-bench: {stage} {kind} trial {trial}: override {raised:?}, freedrive {fdcm:?}"));
                 }
                 p.wait_released_and_moving(Duration::from_secs(60), "a fault trial");
+                progress.inc(1);
             }
         }
         rows.extend([kill_override, kill_fdcm, kill_back, stop_override, stop_fdcm]);
-        println!("fault-bench: {stage} done");
+        progress.suspend(|| println!("fault-bench: {stage} done"));
     }
-    rows.extend(controller_stalls(&mut p, &state_sub, args.trials));
+    rows.extend(controller_stalls(&mut p, &state_sub, args.trials, &progress));
+    progress.finish();
     let run = p.stop();
     if run.code != Some(0) {
         eprintln!("fault-bench: start.sh exited with {:?}:\n{}", run.code, run.output);
@@ -238,16 +248,17 @@ fn main() -> ExitCode {
 
 /// The controller stalled for longer than `robot.rtde.receive_timeout_s`: device-io loses the
 /// link and gets it back by itself once the controller answers again.
-fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>, trials: u32) -> [Figures; 2] {
+fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>, trials: u32, progress: &Progress) -> [Figures; 2] {
     const STALL: Duration = Duration::from_secs(1);
     let mut back = Figures::new("controller 1 s stall: SIGCONT -> robot state again".into());
     let mut running = Figures::new("controller 1 s stall: SIGCONT -> arm running again".into());
     let pid_file = p.dir.path().join("pids").join("ur-sim.pid");
     let Some(sim) = std::fs::read_to_string(&pid_file).ok().and_then(|t| t.trim().parse::<u32>().ok()) else {
-        eprintln!("fault-bench: no controller simulator pid in {} (robot.driver is not rtde?): no stall trials", pid_file.display());
+        progress.println(format!("fault-bench: no controller simulator pid in {} (robot.driver is not rtde?): no stall trials", pid_file.display()));
         return [back, running];
     };
     for trial in 0..trials {
+        progress.set_message(format!("controller stall, trial {} of {trials}", trial + 1));
         p.wait_released_and_moving(Duration::from_secs(60), "a stall trial");
         send(sim, libc::SIGSTOP);
         p.watch_for(STALL);
@@ -272,10 +283,11 @@ fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::S
         first.map(|t| back.record(t - resumed_ns));
         moving.map(|t| running.record(t - resumed_ns));
         if moving.is_none() {
-            eprintln!("fault-bench: controller stall trial {trial}: state again {first:?}, running {moving:?}");
+            progress.println(format!("fault-bench: controller stall trial {trial}: state again {first:?}, running {moving:?}"));
         }
+        progress.inc(1);
     }
-    println!("fault-bench: controller stalls done");
+    progress.suspend(|| println!("fault-bench: controller stalls done"));
     [back, running]
 }
 

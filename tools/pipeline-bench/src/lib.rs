@@ -29,8 +29,9 @@ use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use glide_runtime::progress::Progress;
 
-use crate::pipeline::{Env, RunSpec};
+use crate::pipeline::{Env, RunProgress, RunSpec};
 use crate::rate::RateStep;
 use crate::report::Report;
 
@@ -191,16 +192,25 @@ pub fn run(args: Args) -> Result<i32> {
             bail!("{} already holds a run; choose another --out-dir", s.dir.display());
         }
     }
-    let total: f64 = specs.iter().map(|s| s.warmup_s + s.measure_s + 7.0).sum();
+    let planned_s = |s: &RunSpec| s.warmup_s + s.measure_s + 7.0;
+    let total: f64 = specs.iter().map(planned_s).sum();
     eprintln!("pipeline-bench: {} run(s), about {:.0} s in all; results in {}", specs.len(), total, out_dir.display());
 
+    // Progress on stderr in seconds of that plan (a run is long and there are few, often one:
+    // counting runs would give no estimate until the first ended), moved on as each run goes.
+    let progress = Progress::new("pipeline-bench", "s of the plan", specs.iter().map(|s| planned_s(s).ceil() as u64).sum());
     let began = Instant::now();
     let mut runs = Vec::new();
-    for s in &specs {
-        let r = pipeline::run(&env, s).with_context(|| format!("run {}", s.label))?;
-        println!("{}", report::human_run(&r));
+    let mut first_s = 0;
+    for (index, s) in specs.iter().enumerate() {
+        let run_progress = RunProgress { progress: &progress, first_s, planned_s: planned_s(s).ceil() as u64, name: format!("run {} of {}, {}", index + 1, specs.len(), s.label) };
+        let r = pipeline::run_with_progress(&env, s, &run_progress).with_context(|| format!("run {}", s.label))?;
+        first_s += run_progress.planned_s;
+        progress.set_position(first_s);
+        progress.suspend(|| println!("{}", report::human_run(&r)));
         runs.push(r);
     }
+    progress.finish();
     let rate_steps: Vec<RateStep> = if args.max_rate {
         runs.iter()
             .map(|r| RateStep { asked_hz: r.spec.fps_hz, achieved_hz: r.figures.camera_rate_hz, detector_frames_skipped: r.figures.detector_frames_skipped, deadline_misses: r.journal_window.deadline_misses, clean_run: r.start_sh_exit_code == Some(0) })

@@ -14,6 +14,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
+use glide_runtime::progress::Progress;
 use serde::Serialize;
 
 use crate::derive::{self, Changes};
@@ -318,8 +319,39 @@ fn diagnostics(start: &StartSh, run_dir: &Path, counts: &JournalCounts) -> Strin
     out
 }
 
+/// Where a run reports how far it got: seconds of the benchmark's plan, of which this run's
+/// begin at `first_s` and last `planned_s` (its warm-up, window and stop).
+pub struct RunProgress<'a> {
+    /// The benchmark's reporter.
+    pub progress: &'a Progress,
+    /// The plan's seconds before this run.
+    pub first_s: u64,
+    /// This run's seconds in the plan.
+    pub planned_s: u64,
+    /// Shown beside the count: which run this is.
+    pub name: String,
+}
+
+impl RunProgress<'_> {
+    /// The run is in `phase`.
+    fn phase(&self, phase: &str) {
+        self.progress.set_message(format!("{}: {phase}", self.name));
+    }
+
+    /// `elapsed` into the run; a run that overruns its plan stays just short of its end.
+    fn at(&self, elapsed: Duration) {
+        let into_run = elapsed.as_secs().min(self.planned_s.saturating_sub(1));
+        self.progress.set_position(self.first_s + into_run);
+    }
+}
+
 /// Runs one measurement; an error leaves no pipeline running.
 pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
+    run_with_progress(env, spec, &RunProgress { progress: &Progress::hidden(), first_s: 0, planned_s: 0, name: String::new() })
+}
+
+/// As [`run`], reporting its progress to `progress`.
+pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> Result<RunResult> {
     std::fs::create_dir_all(&spec.dir).with_context(|| format!("create {}", spec.dir.display()))?;
     let intrinsics_file = intrinsics_for(env, &spec.dir, spec.width_px, spec.height_px)?;
     let changes = Changes { width_px: spec.width_px, height_px: spec.height_px, fps_hz: spec.fps_hz, intrinsics_file, instance: spec.instance.clone() };
@@ -329,12 +361,14 @@ pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
     let run_dir = spec.dir.join("run");
     let duration_s = spec.warmup_s + spec.measure_s + 2.0;
 
-    eprintln!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.warmup_s, spec.measure_s, spec.dir.display());
+    progress.progress.println(format!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.warmup_s, spec.measure_s, spec.dir.display()));
     let mut start = StartSh::spawn(env, spec, &config, &run_dir, duration_s)?;
     let started = Instant::now();
 
     // Warm-up; start.sh must still be running at its end.
+    progress.phase("warm-up");
     while started.elapsed().as_secs_f64() < spec.warmup_s {
+        progress.at(started.elapsed());
         if interrupted() {
             bail!("interrupted");
         }
@@ -382,8 +416,10 @@ pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
         }
     };
     sample(&mut sampler);
+    progress.phase("measuring");
     let deadline = Instant::now() + Duration::from_secs_f64(spec.measure_s + 30.0);
     let probe_status = loop {
+        progress.at(started.elapsed());
         if interrupted() || Instant::now() > deadline || start.try_exit().is_some() {
             signal(probe_pid, libc::SIGTERM);
             let _ = probe.wait();
@@ -415,6 +451,8 @@ pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
     }
 
     // start.sh stops by itself at its --duration.
+    progress.phase("stopping");
+    progress.at(started.elapsed());
     let left = (duration_s - started.elapsed().as_secs_f64()).max(0.0);
     let status = match start.wait(Duration::from_secs_f64(left + 60.0)) {
         Some(s) => s,
@@ -449,7 +487,7 @@ pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
     if !status.success() {
         let output = start.output();
         let tail: Vec<&str> = output.lines().rev().take(15).collect();
-        eprintln!("pipeline-bench: {}: start.sh exited with {status}; its last lines:\n{}", spec.label, tail.into_iter().rev().collect::<Vec<_>>().join("\n"));
+        progress.progress.println(format!("pipeline-bench: {}: start.sh exited with {status}; its last lines:\n{}", spec.label, tail.into_iter().rev().collect::<Vec<_>>().join("\n")));
     }
     Ok(result)
 }

@@ -6,6 +6,7 @@
 //! - [`record`]: writes a recording from values read off the services.
 //! - [`view`]: the scene (Foxglove's 3D panel) and plottable numbers made from the services'
 //!   values, in the recording and the live view alike.
+//! - [`frames`]: camera frames as JPEGs with the detected marker drawn (`--frames`).
 //! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only;
 //!   [`live_client`] is a plain client of it.
 //! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
@@ -17,6 +18,7 @@
 //! publisher up); `glide-replay` publishes the recorded inputs into a fresh instance.
 
 pub mod format;
+pub mod frames;
 pub mod live;
 pub mod live_client;
 pub mod record;

@@ -17,10 +17,11 @@ use clap::Parser;
 use glide_record::format::Stamped;
 use glide_record::record::Recorder;
 use glide_record::Topic;
+use glide_record::frames::{Annotator, FrameCopy, FrameSelection, FrameWorker};
 use glide_record::live::Live;
 use glide_record::view::{View, Workcell};
 use glide_runtime::WorkcellConfig;
-use glide_runtime::stage::{RECORDER_BUFFER, open_pubsub, quiet_iceoryx2_logs};
+use glide_runtime::stage::{RECORDER_BUFFER, SUBSCRIBER_BUFFER, open_frames_service, open_pubsub, quiet_iceoryx2_logs};
 use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::subscriber::Subscriber;
@@ -48,9 +49,9 @@ struct Args {
     /// A run id to keep in the recording's metadata.
     #[arg(long)]
     run_id: Option<String>,
-    /// Camera frames: only "none" so far (the services' values are recorded in any case).
+    /// Camera frames: none, all or every:N (JPEG, the detected marker drawn, on /view/camera).
     #[arg(long, default_value = "none")]
-    frames: String,
+    frames: FrameSelection,
 }
 
 fn main() -> ExitCode {
@@ -62,6 +63,11 @@ struct Outputs {
     recorder: Option<Recorder<BufWriter<File>>>,
     live: Option<Live>,
     view: Option<View>,
+    /// The frame encoder, when frames are recorded.
+    frames: Option<FrameWorker>,
+    /// Frames encoded, and frames that could not be.
+    frames_written: u64,
+    frame_errors: u64,
     /// Why the recording ended early (the disk full, the file gone): the recorder stops
     /// writing, says so, and the live view (if any) goes on; the pipeline never notices.
     record_failed: Option<String>,
@@ -81,6 +87,11 @@ impl Outputs {
         }
         let t_ns = value.stamp().publish_ns;
         let bytes = bytemuck::bytes_of(value);
+        if let (Topic::Hand, Some(worker)) = (topic, self.frames.as_mut()) {
+            if let Ok(hand) = glide_record::format::decode::<HandObservation>(topic, bytes) {
+                worker.hand(&hand);
+            }
+        }
         if let Some(live) = &self.live {
             live.service(topic, bytes, t_ns);
         }
@@ -95,6 +106,41 @@ impl Outputs {
             }
             if let Some(live) = &self.live {
                 live.view(&message, t_ns);
+            }
+        }
+    }
+}
+
+impl Outputs {
+    /// Writes the frames encoded so far (all of them when `last`).
+    fn write_frames(&mut self, last: bool) {
+        let encoded = match (self.frames.take(), last) {
+            (Some(worker), true) => worker.finish(),
+            (Some(worker), false) => {
+                let e = worker.encoded();
+                self.frames = Some(worker);
+                e
+            }
+            (None, _) => return,
+        };
+        for result in encoded {
+            match result {
+                Ok((t_ns, image)) => {
+                    let message = glide_record::view::ViewMessage::Image(image);
+                    if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write_view(&message, t_ns)) {
+                        self.record_failed(e);
+                    }
+                    if let Some(live) = &self.live {
+                        live.view(&message, t_ns);
+                    }
+                    self.frames_written += 1;
+                }
+                Err(e) => {
+                    if self.frame_errors == 0 {
+                        eprintln!("glide-record: {e} (further frame errors are only counted)");
+                    }
+                    self.frame_errors += 1;
+                }
             }
         }
     }
@@ -167,16 +213,20 @@ fn cpu_s() -> f64 {
 }
 
 fn run(args: Args) -> Result<(), Fatal> {
-    if args.frames != "none" {
-        return Err(Fatal::bad_input(format!("--frames {}: only \"none\" is supported so far", args.frames)));
-    }
     glide_runtime::check_duration(args.duration)?;
     let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
-    let mut out = Outputs { recorder: None, live: None, view: None, record_failed: None };
-    match WorkcellConfig::load(&args.pipeline.config) {
-        Ok(config) => out.view = Some(View::new(workcell_view(&config))),
+    let mut out = Outputs { recorder: None, live: None, view: None, frames: None, frames_written: 0, frame_errors: 0, record_failed: None };
+    let config = WorkcellConfig::load(&args.pipeline.config);
+    match &config {
+        Ok(config) => out.view = Some(View::new(workcell_view(config))),
         Err(e) => eprintln!("glide-record: {e}; recording without the scene and plots"),
+    }
+    if args.frames != FrameSelection::None {
+        let config = config.as_ref().map_err(|e| Fatal::bad_input(format!("--frames needs the workcell file (the camera's intrinsics, the marker's side): {e}")))?;
+        let intrinsics = glide_vision::CameraIntrinsics::load(&config.camera.intrinsics_file).map_err(|e| Fatal::bad_input(format!("--frames: {e}")))?;
+        let annotator = Annotator { intrinsics, marker_side_m: config.markers.hand.side_m };
+        out.frames = Some(FrameWorker::start(annotator).map_err(|e| Fatal::runtime(format!("start the frame encoder: {e}")))?);
     }
     if let Some(path) = &args.out {
         let file = File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
@@ -218,6 +268,23 @@ fn run(args: Args) -> Result<(), Fatal> {
             Topic::Health(_) => tap::<Heartbeat>(&node, &names, topic)?,
         });
     }
+    let frame_subscriber = match args.frames {
+        FrameSelection::None => None,
+        _ => {
+            let name = names.frames();
+            let service = open_frames_service(&node, &name)?;
+            Some(service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))?)
+        }
+    };
+    let take_frames = |out: &mut Outputs| {
+        let (Some(subscriber), Some(worker)) = (&frame_subscriber, out.frames.as_mut()) else { return };
+        while let Ok(Some(sample)) = subscriber.receive() {
+            let header = *sample.user_header();
+            if args.frames.takes(header.stamp.seq) {
+                worker.frame(FrameCopy { header, pixels: sample.payload().to_vec() });
+            }
+        }
+    };
     if let Some(path) = &args.out {
         println!("glide-record: recording instance {instance} into {}", path.display());
     }
@@ -226,9 +293,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     // Every 2 ms: a 500 Hz service puts one sample in a queue of RECORDER_BUFFER between two
     // drains, so only a recorder held up for a tenth of a second loses any.
     loop {
+        take_frames(&mut out);
         for t in &taps {
             t.drain(&mut out);
         }
+        out.write_frames(false);
         if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             break;
         }
@@ -241,6 +310,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     for t in &taps {
         t.drain(&mut out);
+    }
+    let frames_dropped = out.frames.as_ref().map_or(0, |w| w.dropped);
+    out.write_frames(true);
+    if args.frames != FrameSelection::None {
+        println!("glide-record: {} camera frames recorded, {frames_dropped} dropped (the encoder behind), {} not encodable", out.frames_written, out.frame_errors);
     }
     let wall_s = started.elapsed().as_secs_f64();
     let cpu = cpu_s() - cpu_before;

@@ -17,7 +17,7 @@ use std::collections::VecDeque;
 
 use foxglove::Encode;
 use foxglove::messages::{
-    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3 as FgVector3,
+    Color, CompressedImage, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3 as FgVector3,
 };
 use glide_separation::ArmBody;
 
@@ -119,6 +119,8 @@ pub enum ViewMessage {
     Transforms(FrameTransforms),
     /// On the plot channel named.
     Plot(&'static str, serde_json::Value),
+    /// A camera frame on [`crate::frames::CAMERA_TOPIC`].
+    Image(CompressedImage),
 }
 
 /// One of the view's channels: its topic, schema and encoding.
@@ -135,7 +137,14 @@ pub struct ViewChannel {
 /// Every channel of the view.
 pub fn view_channels() -> Vec<ViewChannel> {
     let protobuf = |topic, schema: Option<foxglove::Schema>| schema.map(|schema| ViewChannel { topic, schema, message_encoding: "protobuf" });
-    let mut all: Vec<ViewChannel> = [protobuf(SCENE_TOPIC, SceneUpdate::get_schema()), protobuf(TF_TOPIC, FrameTransforms::get_schema())].into_iter().flatten().collect();
+    let mut all: Vec<ViewChannel> = [
+        protobuf(SCENE_TOPIC, SceneUpdate::get_schema()),
+        protobuf(TF_TOPIC, FrameTransforms::get_schema()),
+        protobuf(crate::frames::CAMERA_TOPIC, CompressedImage::get_schema()),
+    ]
+    .into_iter()
+    .flatten()
+    .collect();
     for (topic, schema) in PLOT_TOPICS {
         all.push(ViewChannel { topic, schema: foxglove::Schema::new(format!("glide{}", topic.replace('/', ".")), "jsonschema", schema.as_bytes()), message_encoding: "json" });
     }
@@ -149,6 +158,7 @@ impl ViewMessage {
             ViewMessage::Scene(_) => SCENE_TOPIC,
             ViewMessage::Transforms(_) => TF_TOPIC,
             ViewMessage::Plot(topic, _) => topic,
+            ViewMessage::Image(_) => crate::frames::CAMERA_TOPIC,
         }
     }
 
@@ -159,6 +169,7 @@ impl ViewMessage {
         let _ = match self {
             ViewMessage::Scene(m) => m.encode(&mut buf),
             ViewMessage::Transforms(m) => m.encode(&mut buf),
+            ViewMessage::Image(m) => m.encode(&mut buf),
             ViewMessage::Plot(_, v) => {
                 buf = v.to_string().into_bytes();
                 Ok(())

@@ -9,6 +9,7 @@ use std::time::Instant;
 use clap::Parser;
 
 use glide_runtime::config::WorkcellConfig;
+use glide_runtime::progress::Progress;
 use glide_safety_campaign::lockstep::{MeasurementModel, PathVerdict, World, run_path};
 use glide_safety_campaign::paths::generate;
 use glide_safety_campaign::report::{format_table, table};
@@ -102,15 +103,29 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             std::fs::write(&file, glide_safety_campaign::real::scenario_toml(p, glide_safety_campaign::real::STARTUP_S)).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", file.display()))?;
         }
     }
+    // Progress on stderr: every worker counts the paths it has judged into the one reporter.
+    let progress = Progress::new("glide-safety-campaign", "paths", args.paths);
     let mut verdicts: Vec<PathVerdict> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.threads)
             .map(|w| {
-                let (world, specs, model) = (&world, &specs, &model);
-                scope.spawn(move || specs.iter().skip(w).step_by(args.threads).map(|p| run_path(world, Some(p), model, args.seed, 30.0).0).collect::<Vec<_>>())
+                let (world, specs, model, progress) = (&world, &specs, &model, &progress);
+                scope.spawn(move || {
+                    specs
+                        .iter()
+                        .skip(w)
+                        .step_by(args.threads)
+                        .map(|p| {
+                            let verdict = run_path(world, Some(p), model, args.seed, 30.0).0;
+                            progress.inc(1);
+                            verdict
+                        })
+                        .collect::<Vec<_>>()
+                })
             })
             .collect();
         workers.into_iter().flat_map(|h| h.join().unwrap_or_default()).collect()
     });
+    progress.finish();
     verdicts.sort_by_key(|v| v.index);
     anyhow::ensure!(verdicts.len() as u64 == args.paths, "a worker failed: {} of {} paths judged", verdicts.len(), args.paths);
     let elapsed = started.elapsed().as_secs_f64();
@@ -131,10 +146,12 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         let mut order: Vec<&glide_safety_campaign::paths::PathSpec> = specs.iter().collect();
         let rank = |p: &glide_safety_campaign::paths::PathSpec| specs.iter().filter(|q| (q.kind, q.target) == (p.kind, p.target) && (!q.start_in_view, q.index) < (!p.start_in_view, p.index)).count();
         order.sort_by_key(|p| (rank(p), p.index));
+        let progress = Progress::new("glide-safety-campaign", "real paths", args.real);
         for p in order.into_iter().take(args.real as usize) {
+            progress.set_message(format!("path {} ({} {})", p.index, p.kind.as_str(), p.target));
             let started = Instant::now();
             let v = glide_safety_campaign::real::run_real(&world, p, scratch.path(), reaction_s)?;
-            println!(
+            progress.suspend(|| println!(
                 "real path {} ({} {} at {:.2} m/s): {} contact cycles, {} late, min true separation moving {} m, {:.0} s",
                 p.index,
                 v.kind,
@@ -144,9 +161,11 @@ fn run(args: &Args) -> anyhow::Result<bool> {
                 v.late_cycles,
                 v.min_moving().map_or("-".to_owned(), |m| format!("{m:.3}")),
                 started.elapsed().as_secs_f64()
-            );
+            ));
+            progress.inc(1);
             real.push(v);
         }
+        progress.finish();
         println!("\nthrough the real processes ({} paths):\n{}", real.len(), format_table(&table(&real)));
         for v in real.iter().filter(|v| v.violated()) {
             println!("VIOLATION (real): path {} ({} {} at {:.2} m/s): contact under motion for {} states", v.index, v.kind, v.target, v.speed_m_s, v.contact_cycles);
