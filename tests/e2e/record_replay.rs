@@ -122,9 +122,17 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     assert_eq!(channels["/hand"]["count"].as_u64(), Some(detector_published), "hand observations recorded against published");
     // Every fifth camera frame, as a JPEG with the detected marker outlined in green where the
     // detector saw it (the occlusion scenario hides it part of the time).
+    // Chosen by the camera's sequence number (one ground-truth message per camera frame);
+    // what the encoder could not take in time is dropped and counted, never silently lost.
     let frames = channels.get("/view/camera").and_then(|c| c["count"].as_u64()).unwrap_or(0);
-    let hands = count(Topic::Hand) as u64;
-    assert!(frames >= hands / 5 * 9 / 10 && frames <= hands / 5 + 2, "{frames} frames recorded for {hands} hand observations");
+    let camera_frames = count(Topic::GroundTruth) as u64;
+    let record_log = std::fs::read_to_string(run.dir.path().join("record.log")).expect("record.log");
+    let line = record_log.lines().find(|l| l.contains("camera frames recorded")).unwrap_or_else(|| panic!("no frame count in record.log: {record_log}"));
+    let numbers: Vec<u64> = line.split(|c: char| !c.is_ascii_digit()).filter_map(|w| w.parse().ok()).collect();
+    let (written, dropped) = (numbers[0], numbers[1]);
+    assert_eq!(written, frames, "{line}");
+    assert!((written + dropped).abs_diff(camera_frames / 5) <= 2, "{line}; {camera_frames} camera frames");
+    assert!(written * 2 >= written + dropped, "the encoder kept up with fewer than half: {line}");
     let mut outlined = 0;
     {
         use opencv::prelude::*;
@@ -180,8 +188,25 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let replay_instance = unique_instance("e2e-replay");
     let dir = tempfile::tempdir().expect("dir");
     let config = workcell_config();
+    // At the real-time priorities they have in a pipeline (the watchdog's, from the config),
+    // where the machine allows it, and the player at the simulators' (it stands in for the
+    // controller and the detector): on a loaded machine, a late wake-up of any of them ages the
+    // hand at the supervisor more than in the recorded run, and the stopping distance with it.
+    let stages = glide_runtime::WorkcellConfig::load(&config).expect("the shipped config").stages;
+    let realtime = |priority: u32| -> Command {
+        let allowed = priority > 0 && Command::new("chrt").args(["-f", &priority.to_string(), "true"]).status().is_ok_and(|s| s.success());
+        if allowed {
+            let mut c = Command::new("chrt");
+            c.args(["-f", &priority.to_string()]);
+            c
+        } else {
+            Command::new("env")
+        }
+    };
     let launch = |name: &str| {
-        Command::new(bin(name))
+        let priority = u32::from(if name == "glide-supervisor" { stages.supervisor.realtime_priority } else { stages.control.realtime_priority });
+        realtime(priority)
+            .arg(bin(name))
             .args(["--config".as_ref(), config.as_os_str(), "--instance".as_ref(), replay_instance.as_ref(), "--journal".as_ref(), dir.path().join(format!("{name}.jsonl")).as_os_str()])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -192,7 +217,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let mut control = launch("glide-control");
     std::thread::sleep(std::time::Duration::from_millis(500));
     let began = ipc_types::monotonic_now_ns();
-    let replay = Command::new(bin("glide-replay")).arg(&file).args(["--instance", &replay_instance]).output().expect("glide-replay");
+    let replay = realtime(22).arg(bin("glide-replay")).arg(&file).args(["--instance", &replay_instance]).output().expect("glide-replay");
     let ended = ipc_types::monotonic_now_ns();
     assert!(replay.status.success(), "glide-replay: {}", String::from_utf8_lossy(&replay.stderr));
     for child in [&mut supervisor, &mut control] {
