@@ -236,7 +236,7 @@ start_recorder() {
     chrt -f "$RECORD_REALTIME_PRIORITY" true 2>/dev/null && sched=(chrt -f "$RECORD_REALTIME_PRIORITY")
     local outputs=()
     ((record)) && outputs+=(--out "$run_dir/run.mcap" --journal "$run_dir/journal.jsonl")
-    ((live)) && outputs+=(--live-port "$live_port")
+    ((live)) && outputs+=(--live-port "$live_port" --journal-dir "$run_dir")
     outputs+=(--frames "$frames")
     "${sched[@]}" setpriv --pdeathsig TERM -- "$bin_dir/glide-record" --config "$config" ${instance:+--instance "$instance"} "${outputs[@]}" --run-id "$GLIDE_RUN_ID" >"$run_dir/record.log" 2>&1 &
     rec_pid=$!

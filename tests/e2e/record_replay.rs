@@ -278,7 +278,7 @@ struct LiveSeen {
 /// `wanted`, counts what arrives on each, then tries to publish and reads the answer.
 fn watch_live(port: u16, wanted: &'static [&'static str], deadline: std::time::Instant) -> Result<LiveSeen, String> {
     use glide_record::live_client::{Event, LiveClient};
-    let mut client = LiveClient::connect(port, deadline, |t| wanted.contains(&t)).map_err(|e| e.to_string())?;
+    let mut client = LiveClient::connect(port, deadline, |t| wanted.contains(&t) || t == "/journal").map_err(|e| e.to_string())?;
     let mut seen = LiveSeen::default();
     let mut tried_to_publish = false;
     while std::time::Instant::now() < deadline {
@@ -286,12 +286,12 @@ fn watch_live(port: u16, wanted: &'static [&'static str], deadline: std::time::I
             Some(Event::ServerInfo { capabilities, .. }) => seen.capabilities = capabilities,
             Some(Event::Advertised(topics)) => seen.topics.extend(topics),
             Some(Event::Message { topic, .. }) => *seen.messages.entry(topic).or_default() += 1,
-            Some(Event::Status { level, message }) if tried_to_publish => {
-                seen.publish_refused = Some((level, message));
-                return Ok(seen);
-            }
+            Some(Event::Status { level, message }) if tried_to_publish => seen.publish_refused = Some((level, message)),
             Some(Event::Closed) => return Err(format!("the server closed the connection (so far {seen:?})")),
             _ => {}
+        }
+        if seen.publish_refused.is_some() && seen.messages.contains_key("/journal") {
+            return Ok(seen);
         }
         if !tried_to_publish && wanted.iter().all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3)) {
             // A client that wants to command the pipeline (the override): it must be refused.
@@ -315,9 +315,10 @@ fn the_live_view_serves_every_channel_to_foxglove_and_refuses_to_take_any() {
     let seen = client.join().expect("client thread").expect("the live view");
     assert!(run.stdout.contains(&format!("live view on ws://127.0.0.1:{port}")), "{}", run.stdout);
     assert!(!seen.capabilities.iter().any(|c| c == "clientPublish" || c == "services" || c == "parameters"), "read-only: {:?}", seen.capabilities);
-    for topic in Topic::all().iter().map(|t| t.name()).chain(["/view/scene".into(), "/view/tf".into(), "/plot/safety".into(), "/plot/hand".into(), "/plot/latency".into()]) {
+    for topic in Topic::all().iter().map(|t| t.name()).chain(["/view/scene", "/view/tf", "/view/camera", "/plot/safety", "/plot/hand", "/plot/latency", "/journal"].map(String::from)) {
         assert!(seen.topics.contains(&topic), "{topic} not advertised: {:?}", seen.topics);
     }
+    assert!(seen.messages.contains_key("/journal"), "no journal event came live: {:?}", seen.messages);
     for topic in WANTED {
         assert!(seen.messages.get(*topic).is_some_and(|n| *n >= 3), "messages on {topic}: {:?}", seen.messages);
     }

@@ -24,6 +24,8 @@ pub const SCHEMA_ENCODING: &str = "glide-repr-c";
 pub const JOURNAL_TOPIC: &str = "/journal";
 /// The journal's schema name; its messages are JSON objects.
 pub const JOURNAL_SCHEMA: &str = "glide::JournalEvent";
+/// The journal's JSON schema (the fields every event has).
+pub const JOURNAL_SCHEMA_DATA: &str = r#"{"type":"object","properties":{"t_ns":{"type":"integer"},"unix_ns":{"type":"integer"},"stage":{"type":"string"},"event":{"type":"string"},"instance":{"type":"string"},"run_id":{"type":"string"}}}"#;
 /// MCAP metadata record of the recording: instance, contract version, recorder version.
 pub const METADATA_NAME: &str = "glide-recording";
 /// The attachment holding the workcell file the pipeline ran with (its thresholds and bands,

@@ -7,6 +7,7 @@
 //! - [`view`]: the scene (Foxglove's 3D panel) and plottable numbers made from the services'
 //!   values, in the recording and the live view alike.
 //! - [`frames`]: camera frames as JPEGs with the detected marker drawn (`--frames`).
+//! - [`journal_tail`]: the stages' journals followed as they are written (for the live view).
 //! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only;
 //!   [`live_client`] is a plain client of it.
 //! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
@@ -19,6 +20,7 @@
 
 pub mod format;
 pub mod frames;
+pub mod journal_tail;
 pub mod live;
 pub mod live_client;
 pub mod record;

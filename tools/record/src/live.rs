@@ -1,5 +1,5 @@
-//! The live view: the recording's channels (every service's raw values, the scene, the frames
-//! and the plots) served over the Foxglove WebSocket protocol, so a person opens Foxglove at
+//! The live view: the recording's channels (every service's raw values, the scene, the frames,
+//! the plots and the journal) served over the Foxglove WebSocket protocol, so a person opens Foxglove at
 //! `ws://127.0.0.1:8765` and watches the workcell.
 //!
 //! Read-only by construction: the server offers no capability (no client publishing, no
@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 
-use crate::format::{RAW_ENCODING, SCHEMA_ENCODING, Topic};
+use crate::format::{JOURNAL_SCHEMA, JOURNAL_SCHEMA_DATA, JOURNAL_TOPIC, RAW_ENCODING, SCHEMA_ENCODING, Topic};
 use crate::view::{ViewMessage, view_channels};
 
 /// The live view's default port (Foxglove's own default).
@@ -40,6 +40,7 @@ pub struct Live {
     server: Option<WebSocketServerHandle>,
     services: HashMap<Topic, Arc<RawChannel>>,
     view: HashMap<&'static str, Arc<RawChannel>>,
+    journal: Arc<RawChannel>,
 }
 
 fn raw_channel(ctx: &Arc<Context>, topic: &str, encoding: &str, schema: Schema) -> Result<Arc<RawChannel>, LiveError> {
@@ -60,6 +61,7 @@ impl Live {
         for c in view_channels() {
             view.insert(c.topic, raw_channel(&ctx, c.topic, c.message_encoding, c.schema)?);
         }
+        let journal = raw_channel(&ctx, JOURNAL_TOPIC, "json", Schema::new(JOURNAL_SCHEMA, "jsonschema", JOURNAL_SCHEMA_DATA.as_bytes()))?;
         let server = WebSocketServer::new()
             .context(&ctx)
             .name(format!("ArUcoGlide {instance} (read-only)"))
@@ -83,7 +85,7 @@ impl Live {
         })
         .map_err(|_| LiveError::Bind { port, why: "the server's start panicked".into() })?
         .map_err(|e| LiveError::Bind { port, why: e.to_string() })?;
-        Ok(Self { _context: ctx, server: Some(server), services, view })
+        Ok(Self { _context: ctx, server: Some(server), services, view, journal })
     }
 
     /// The port it listens on.
@@ -108,6 +110,15 @@ impl Live {
         if let Some(channel) = self.view.get(message.topic()).filter(|c| c.has_sinks()) {
             channel.log_with_meta(&message.encode(), PartialMetadata { log_time: Some(t_ns) });
         }
+    }
+
+    /// A journal line (a JSON event with `t_ns`), to the clients subscribed to the journal.
+    pub fn journal_line(&self, line: &str) {
+        if !self.journal.has_sinks() {
+            return;
+        }
+        let t_ns = serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["t_ns"].as_u64());
+        self.journal.log_with_meta(line.as_bytes(), PartialMetadata { log_time: t_ns });
     }
 
     /// Closes every connection and stops the server.

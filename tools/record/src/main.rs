@@ -46,6 +46,9 @@ struct Args {
     /// The run's journal (journal.jsonl), added as log messages when the recording ends.
     #[arg(long)]
     journal: Option<PathBuf>,
+    /// The run folder whose stage journals the live view shows as they are written.
+    #[arg(long)]
+    journal_dir: Option<PathBuf>,
     /// A run id to keep in the recording's metadata.
     #[arg(long)]
     run_id: Option<String>,
@@ -288,6 +291,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     if let Some(path) = &args.out {
         println!("glide-record: recording instance {instance} into {}", path.display());
     }
+    let mut journal_tail = match (&args.journal_dir, &out.live) {
+        (Some(dir), Some(_)) => Some(glide_record::journal_tail::JournalTail::new(dir)),
+        _ => None,
+    };
+    let mut last_tail = Instant::now();
     let started = Instant::now();
     let cpu_before = cpu_s();
     // Every 2 ms: a 500 Hz service puts one sample in a queue of RECORDER_BUFFER between two
@@ -298,6 +306,14 @@ fn run(args: Args) -> Result<(), Fatal> {
             t.drain(&mut out);
         }
         out.write_frames(false);
+        if let (Some(tail), Some(live)) = (journal_tail.as_mut(), out.live.as_ref()) {
+            if last_tail.elapsed() >= Duration::from_millis(100) {
+                last_tail = Instant::now();
+                for line in tail.poll() {
+                    live.journal_line(&line);
+                }
+            }
+        }
         if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
             break;
         }
