@@ -343,9 +343,7 @@ impl RtdeUr10 {
             let spawned = std::thread::Builder::new().name("rtde-reconnect".into()).spawn(move || {
                 // The handshake and the upload need no real-time priority: leave device-io's
                 // SCHED_FIFO to its control loop, so this thread cannot delay the safety chain.
-                let normal = libc::sched_param { sched_priority: 0 };
-                // SAFETY: sched_setscheduler(2) on the calling thread (pid 0), a valid parameter.
-                let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) };
+                glide_runtime::stage::this_thread_on_normal_scheduler();
                 let mut notices = Vec::new();
                 let session = open_session(&settings, &mut notices);
                 (session, notices)

@@ -380,6 +380,16 @@ pub fn quiet_iceoryx2_logs() {
     set_log_level_from_env_or(LogLevel::Error);
 }
 
+/// Moves the calling thread to the normal scheduler (SCHED_OTHER), for work a real-time
+/// process does on the side (a reconnection, serving a live view, compressing images) that
+/// must not take the cores from the safety chain. A thread it spawns inherits the policy.
+pub fn this_thread_on_normal_scheduler() {
+    let normal = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler(2) on the calling thread (pid 0) with a valid parameter; a
+    // refusal leaves the thread as it was, which is all a caller could do about it.
+    let _ = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) };
+}
+
 /// The one iceoryx2 configuration of every process of the pipeline (stages, watchdog, tools,
 /// tests): iceoryx2's built-in defaults, given to each node explicitly. Without it each process
 /// would look for `config/iceoryx2.toml` under whatever folder it was started from (the

@@ -197,9 +197,7 @@ impl FrameWorker {
         let (input, worker_input) = sync_channel::<Input>(2 * PENDING_FRAMES);
         let (worker_output, output) = sync_channel(2 * PENDING_FRAMES);
         std::thread::Builder::new().name("frames".into()).spawn(move || {
-            let normal = libc::sched_param { sched_priority: 0 };
-            // SAFETY: sets this thread's own policy; the struct outlives the call.
-            unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) };
+            glide_runtime::stage::this_thread_on_normal_scheduler();
             let mut pairing = Pairing::default();
             while let Ok(input) = worker_input.recv() {
                 for (frame, hand) in pairing.take(input) {

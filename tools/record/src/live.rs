@@ -76,9 +76,7 @@ impl Live {
         let server = std::thread::scope(|scope| {
             scope
                 .spawn(|| {
-                    let normal = libc::sched_param { sched_priority: 0 };
-                    // SAFETY: sets this thread's own policy; the struct outlives the call.
-                    unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &normal) };
+                    glide_runtime::stage::this_thread_on_normal_scheduler();
                     server.start_blocking()
                 })
                 .join()
