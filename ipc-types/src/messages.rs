@@ -139,6 +139,9 @@ pub enum ObservationStatus {
     FrameRejected = 2,
     /// The marker was found but no pose passed the quality checks (reprojection error, size).
     PoseRejected = 3,
+    /// Two or more markers with the hand's id in the frame: which one is the hand is unknown
+    /// (a spare marker on the table, a printout, a reflection), so none is trusted.
+    Duplicated = 4,
 }
 
 impl ObservationStatus {
@@ -149,6 +152,7 @@ impl ObservationStatus {
             1 => Some(Self::NotDetected),
             2 => Some(Self::FrameRejected),
             3 => Some(Self::PoseRejected),
+            4 => Some(Self::Duplicated),
             _ => None,
         }
     }

@@ -53,9 +53,14 @@ impl HandObserver {
         let hand_id = self.hand.id;
         let side_m = self.hand.side_m;
         self.detector.detect(gray, |id| (id == hand_id).then_some(side_m), &mut self.detections)?;
-        let Some(detection) = self.detections.iter().find(|d| d.id == hand_id).copied() else {
+        let mut with_hand_id = self.detections.iter().filter(|d| d.id == hand_id);
+        let Some(detection) = with_hand_id.next().copied() else {
             return Ok(self.not_visible(ObservationStatus::NotDetected));
         };
+        if with_hand_id.next().is_some() {
+            // Taking the first would follow whichever OpenCV happened to list first.
+            return Ok(self.not_visible(ObservationStatus::Duplicated));
+        }
         if detection.size_px < self.config.min_marker_size_px || detection.candidate_count == 0 {
             return Ok(self.not_visible(ObservationStatus::PoseRejected));
         }

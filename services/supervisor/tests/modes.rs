@@ -520,6 +520,10 @@ fn status_values() {
     h2.status = ObservationStatus::PoseRejected as u32;
     let v = run(&mut machine(), T0, Some(&h2), Some(&r));
     assert_eq!(v.fdcm_reason, MARKER_LOST);
+    // Two markers with the hand's id: neither is the hand for sure.
+    h2.status = ObservationStatus::Duplicated as u32;
+    let v = run(&mut machine(), T0, Some(&h2), Some(&r));
+    assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, MARKER_LOST));
 
     // Flag and status disagree: corrupt.
     let mut h = hand_at(0.5, T0);
