@@ -98,23 +98,23 @@ impl Outputs {
         if let Some(live) = &self.live {
             live.service(topic, bytes, t_ns);
         }
-        if let Some(live) = &self.live {
-            live.service(topic, bytes, t_ns);
-        }
         let wanted = self.recorder.is_some() || self.live.as_ref().is_some_and(Live::wants_view);
         let Some(view) = self.view.as_mut().filter(|_| wanted) else { return };
         for message in view.observe(topic, bytes, t_ns) {
-            if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write_view(&message, t_ns)) {
-                self.record_failed(e);
-            }
-            if let Some(live) = &self.live {
-                live.view(&message, t_ns);
-            }
+            self.write_view(&message, t_ns);
         }
     }
-}
 
-impl Outputs {
+    /// A view message, to the recording and the live view.
+    fn write_view(&mut self, message: &glide_record::view::ViewMessage, t_ns: u64) {
+        if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write_view(message, t_ns)) {
+            self.record_failed(e);
+        }
+        if let Some(live) = &self.live {
+            live.view(message, t_ns);
+        }
+    }
+
     /// Writes the frames encoded so far (all of them when `last`).
     fn write_frames(&mut self, last: bool) {
         let encoded = match (self.frames.take(), last) {
@@ -129,13 +129,7 @@ impl Outputs {
         for result in encoded {
             match result {
                 Ok((t_ns, image)) => {
-                    let message = glide_record::view::ViewMessage::Image(image);
-                    if let Some(Err(e)) = self.recorder.as_mut().map(|r| r.write_view(&message, t_ns)) {
-                        self.record_failed(e);
-                    }
-                    if let Some(live) = &self.live {
-                        live.view(&message, t_ns);
-                    }
+                    self.write_view(&glide_record::view::ViewMessage::Image(image), t_ns);
                     self.frames_written += 1;
                 }
                 Err(e) => {
@@ -179,15 +173,12 @@ fn tap<T: Stamped + 'static>(node: &Node<Ipc>, names: &ServiceNames, topic: Topi
 }
 
 /// The workcell's fixed parts as the view draws them; what cannot be read is left out, said.
-fn workcell_view(config: &WorkcellConfig) -> Workcell {
+fn workcell_view(config: &WorkcellConfig, intrinsics: Option<&glide_vision::CameraIntrinsics>) -> Workcell {
     let camera_in_base = glide_vision::Extrinsics::load(&config.calibration.extrinsics_file)
         .map(|e| e.camera_in_base())
         .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera"))
         .ok();
-    let frustum_half_at_1m = glide_vision::CameraIntrinsics::load(&config.camera.intrinsics_file)
-        .map(|i| (i.width_px as f64 / 2.0 / i.fx, i.height_px as f64 / 2.0 / i.fy))
-        .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera frustum"))
-        .ok();
+    let frustum_half_at_1m = intrinsics.map(|i| (i.width_px as f64 / 2.0 / i.fx, i.height_px as f64 / 2.0 / i.fy));
     let reference = &config.markers.reference;
     let [x, y, z] = reference.position_base_m;
     let reference_pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), glide_vision::pose::rotation_from_rpy(reference.rpy_base_rad));
@@ -221,13 +212,18 @@ fn run(args: Args) -> Result<(), Fatal> {
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
     let mut out = Outputs { recorder: None, live: None, view: None, frames: None, frames_written: 0, frame_errors: 0, record_failed: None };
     let config = WorkcellConfig::load(&args.pipeline.config);
+    // Read once, for the scene's frustum and the frames' marker outline.
+    let intrinsics = config.as_ref().ok().map(|c| glide_vision::CameraIntrinsics::load(&c.camera.intrinsics_file).map_err(|e| e.to_string()));
     match &config {
-        Ok(config) => out.view = Some(View::new(workcell_view(config))),
+        Ok(config) => out.view = Some(View::new(workcell_view(config, intrinsics.as_ref().and_then(|i| i.as_ref().ok())))),
         Err(e) => eprintln!("glide-record: {e}; recording without the scene and plots"),
+    }
+    if let Some(Err(e)) = &intrinsics {
+        eprintln!("glide-record: {e}; the scene has no camera frustum");
     }
     if args.frames != FrameSelection::None {
         let config = config.as_ref().map_err(|e| Fatal::bad_input(format!("--frames needs the workcell file (the camera's intrinsics, the marker's side): {e}")))?;
-        let intrinsics = glide_vision::CameraIntrinsics::load(&config.camera.intrinsics_file).map_err(|e| Fatal::bad_input(format!("--frames: {e}")))?;
+        let intrinsics = intrinsics.unwrap_or_else(|| Err("no workcell file".into())).map_err(|e| Fatal::bad_input(format!("--frames: {e}")))?;
         let annotator = Annotator { intrinsics, marker_side_m: config.markers.hand.side_m };
         out.frames = Some(FrameWorker::start(annotator).map_err(|e| Fatal::runtime(format!("start the frame encoder: {e}")))?);
     }
