@@ -184,15 +184,57 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
         }
     }
 
-    // Played back into supervisor and control alone.
-    let replay_instance = unique_instance("e2e-replay");
-    let dir = tempfile::tempdir().expect("dir");
+    // Played back into supervisor and control alone, the robot states from the recording; then
+    // again with the controller simulator behind device-io instead (--robot sim), the replayed
+    // control's commands moving the simulated arm.
     let config = workcell_config();
+    let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "stage_stopped").map(t_ns).expect("the recorded supervisor stopped");
+    let recorded_modes = modes(&recording.journal, 0..stopped);
+    assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
+    let story = |journal: &[serde_json::Value]| -> Vec<String> {
+        journal.iter().filter(|e| e["stage"] == "supervisor" && ["mode", "fdcm_entered", "fdcm_left", "fdcm_reason", "pipeline_late"].contains(&e["event"].as_str().unwrap_or(""))).map(|e| e.to_string()).collect()
+    };
+    for robot_sim in [false, true] {
+        let dir = tempfile::tempdir().expect("dir");
+        let replayed = replay_into_supervisor_and_control(&file, &config, dir.path(), robot_sim);
+        let replayed_modes = modes(&replayed.supervisor_journal, 0..replayed.clock.map(stopped).min(replayed.ended_ns));
+        println!("record-replay (robot sim: {robot_sim}): {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}", recording.messages.len());
+        assert_eq!(replayed_modes, recorded_modes, "the replay's modes (robot sim: {robot_sim})\nrecorded: {:#?}\nreplayed: {:#?}", story(&recording.journal), story(&replayed.supervisor_journal));
+        if robot_sim {
+            // device-io drove the simulated arm for the replay, without a wearable of its own (the
+            // recorded one was played), and moved it on the replayed control's commands.
+            let journal = read_journal(&dir.path().join("sim/device-io.jsonl"));
+            let started = journal.iter().find(|e| e["event"] == "stage_started").expect("device-io started");
+            assert_eq!(started["wearable"], false, "{started}");
+            assert!(journal.iter().any(|e| e["event"] == "robot_action" && e["action"] == "joint_speed"), "the simulated arm was never driven: {journal:#?}");
+            assert!(journal.iter().any(|e| e["event"] == "stage_stopped"), "device-io did not stop cleanly");
+            assert!(replayed.stdout.contains("robot states from the controller simulator"), "{}", replayed.stdout);
+        }
+    }
+}
+
+/// What a replay into supervisor and control left.
+struct Replayed {
+    supervisor_journal: Vec<serde_json::Value>,
+    /// The replay's clock (recorded time → replay time), from its output.
+    clock: glide_record::replay::Clock,
+    ended_ns: u64,
+    stdout: String,
+}
+
+fn read_journal(path: &std::path::Path) -> Vec<serde_json::Value> {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).lines().map(|l| serde_json::from_str(l).expect("json")).collect()
+}
+
+/// Plays `file` into a fresh instance's supervisor and control (and, with `robot_sim`, the
+/// controller simulator behind device-io that glide-replay starts), logs into `dir`.
+fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path::Path, dir: &std::path::Path, robot_sim: bool) -> Replayed {
+    let replay_instance = unique_instance("e2e-replay");
     // At the real-time priorities they have in a pipeline (the watchdog's, from the config),
     // where the machine allows it, and the player at the simulators' (it stands in for the
     // controller and the detector): on a loaded machine, a late wake-up of any of them ages the
     // hand at the supervisor more than in the recorded run, and the stopping distance with it.
-    let stages = glide_runtime::WorkcellConfig::load(&config).expect("the shipped config").stages;
+    let stages = glide_runtime::WorkcellConfig::load(config).expect("the shipped config").stages;
     let realtime = |priority: u32| -> Command {
         let allowed = priority > 0 && Command::new("chrt").args(["-f", &priority.to_string(), "true"]).status().is_ok_and(|s| s.success());
         if allowed {
@@ -207,7 +249,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
         let priority = u32::from(if name == "glide-supervisor" { stages.supervisor.realtime_priority } else { stages.control.realtime_priority });
         realtime(priority)
             .arg(bin(name))
-            .args(["--config".as_ref(), config.as_os_str(), "--instance".as_ref(), replay_instance.as_ref(), "--journal".as_ref(), dir.path().join(format!("{name}.jsonl")).as_os_str()])
+            .args(["--config".as_ref(), config.as_os_str(), "--instance".as_ref(), replay_instance.as_ref(), "--journal".as_ref(), dir.join(format!("{name}.jsonl")).as_os_str()])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -217,35 +259,27 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let mut control = launch("glide-control");
     std::thread::sleep(std::time::Duration::from_millis(500));
     let began = ipc_types::monotonic_now_ns();
-    let replay = realtime(22).arg(bin("glide-replay")).arg(&file).args(["--instance", &replay_instance]).output().expect("glide-replay");
-    let ended = ipc_types::monotonic_now_ns();
-    assert!(replay.status.success(), "glide-replay: {}", String::from_utf8_lossy(&replay.stderr));
+    let mut player = realtime(u32::from(glide_record::robot_sim::SIMULATOR_REALTIME_PRIORITY));
+    player.arg(bin("glide-replay")).arg(file).args(["--instance", &replay_instance]);
+    if robot_sim {
+        player.args(["--robot", "sim"]).arg("--config").arg(config).arg("--log-dir").arg(dir.join("sim"));
+    }
+    let replay = player.output().expect("glide-replay");
+    let ended_ns = ipc_types::monotonic_now_ns();
+    assert!(replay.status.success(), "glide-replay: {}{}", String::from_utf8_lossy(&replay.stdout), String::from_utf8_lossy(&replay.stderr));
     for child in [&mut supervisor, &mut control] {
         // SAFETY: kill on our own child's pid.
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
         assert!(child.wait().expect("wait").success());
     }
-    let replayed: Vec<serde_json::Value> = std::fs::read_to_string(dir.path().join("glide-supervisor.jsonl"))
-        .expect("supervisor journal")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("json"))
-        .collect();
     // Compared while the recorded supervisor ran: the recording goes on a little after it
     // stopped (device-io stops last), and those inputs are news to the replayed one.
-    let stdout = String::from_utf8_lossy(&replay.stdout);
+    let stdout = String::from_utf8_lossy(&replay.stdout).into_owned();
     let clock_line = stdout.lines().find_map(|l| l.strip_prefix("glide-replay: clock: recorded ")).expect("the replay's clock line");
     let numbers: Vec<u64> = clock_line.split_whitespace().filter_map(|w| w.parse().ok()).collect();
     let clock = glide_record::replay::Clock { from_ns: numbers[0], to_ns: numbers[1], speed: 1.0 };
-    let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "stage_stopped").map(t_ns).expect("the recorded supervisor stopped");
-    let recorded_modes = modes(&recording.journal, 0..stopped);
-    let replayed_modes = modes(&replayed, 0..clock.map(stopped).min(ended));
     assert!(clock.to_ns >= began, "the replay's clock starts before the replay");
-    println!("record-replay: {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}", recording.messages.len());
-    assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
-    let story = |journal: &[serde_json::Value]| -> Vec<String> {
-        journal.iter().filter(|e| e["stage"] == "supervisor" && ["mode", "fdcm_entered", "fdcm_left", "fdcm_reason", "pipeline_late"].contains(&e["event"].as_str().unwrap_or(""))).map(|e| e.to_string()).collect()
-    };
-    assert_eq!(replayed_modes, recorded_modes, "the replay's modes\nrecorded: {:#?}\nreplayed: {:#?}", story(&recording.journal), story(&replayed));
+    Replayed { supervisor_journal: read_journal(&dir.join("glide-supervisor.jsonl")), clock, ended_ns, stdout }
 }
 
 #[test]
@@ -263,6 +297,12 @@ fn what_is_not_a_recording_is_refused_with_its_name() {
     assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
     let missing = Command::new(bin("glide-replay")).arg(dir.path().join("nosuch.mcap")).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
     assert_eq!(missing.status.code(), Some(2));
+    // The simulated arm needs the workcell file it runs with.
+    let no_config = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad", "--robot", "sim"]).output().expect("glide-replay");
+    assert_eq!(no_config.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&no_config.stderr).contains("--robot sim needs --config"), "{}", String::from_utf8_lossy(&no_config.stderr));
+    let unknown = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad", "--robot", "ur10"]).output().expect("glide-replay");
+    assert_eq!(unknown.status.code(), Some(2));
 }
 
 /// What a plain client saw of the live view.

@@ -18,6 +18,10 @@ struct Args {
     /// The wearable's serial port (replaces wearable.port), e.g. the simulator's pty link.
     #[arg(long)]
     wearable_port: Option<String>,
+    /// No wearable here: another process publishes its state (glide-replay --robot sim). The
+    /// wearable section is not used; the supervisor alone judges the wearable's state.
+    #[arg(long, conflicts_with = "wearable_port")]
+    no_wearable: bool,
 }
 
 fn main() -> ExitCode {
@@ -32,10 +36,11 @@ fn run(args: Args) -> Result<(), Fatal> {
         if let Some(port) = &args.wearable_port {
             config.wearable.port = port.clone();
         }
-        return args.common.check("glide-device-io", &config, |c| c.check_wearable_port().map_err(Fatal::from));
+        let no_wearable = args.no_wearable;
+        return args.common.check("glide-device-io", &config, |c| if no_wearable { Ok(()) } else { c.check_wearable_port().map_err(Fatal::from) });
     }
     let mut journal = args.common.open_journal("device-io", &config)?;
-    let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port };
+    let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port, no_wearable: args.no_wearable };
     let s = glide_device_io::run::run(&config, &endpoints, &mut journal)?;
     println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);
     Ok(())

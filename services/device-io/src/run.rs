@@ -37,6 +37,11 @@ pub struct Endpoints {
     pub ur_ports_file: Option<PathBuf>,
     /// Replaces `wearable.port`.
     pub wearable_port: Option<String>,
+    /// No wearable at this device-io: another process publishes the wearable's state (glide-replay
+    /// --robot sim plays a recorded wearable into a replay). Device-io then opens no wearable,
+    /// publishes no wearable state and leaves the link to the supervisor, which holds FDCM
+    /// without fresh servo angles from whoever publishes them.
+    pub no_wearable: bool,
 }
 
 /// Reads `rtde = N` and `script = N` from a ports file.
@@ -73,16 +78,20 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
     }
 }
 
-/// The wearable driver the config asks for.
-fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dyn WearableDriver>, Fatal> {
+/// The wearable driver the config asks for (none with `Endpoints::no_wearable`).
+fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Option<Box<dyn WearableDriver>>, Fatal> {
     let w = &config.wearable;
+    if endpoints.no_wearable {
+        eprintln!("glide-device-io: WARNING: no wearable here (--no-wearable): another process publishes its state; the supervisor alone judges it");
+        return Ok(None);
+    }
     match w.driver {
-        WearableDriverKind::InProcess => Ok(Box::new(SerialWearable::in_process(w).map_err(Fatal::runtime)?)),
+        WearableDriverKind::InProcess => Ok(Some(Box::new(SerialWearable::in_process(w).map_err(Fatal::runtime)?))),
         WearableDriverKind::Serial => {
             let port = endpoints.wearable_port.clone().unwrap_or_else(|| w.port.clone());
             println!("glide-device-io: wearable on {port} ({} baud), firmware {} expected", w.baud, w.firmware_version);
             let link = SerialWearable::open(&port, w).map_err(Fatal::runtime)?;
-            Ok(Box::new(link))
+            Ok(Some(Box::new(link)))
         }
     }
 }
@@ -183,13 +192,16 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     // The link as the health view shows it: up or down since when, the controller, its rate.
     let link_pub = stage.publisher::<RobotLink>(&names.robot_link())?;
     let state_wakeup = stage.wakeup_notifier(&names.robot_state())?;
-    let wearable_pub = stage.publisher::<WearableState>(&names.wearable_state())?;
+    let wearable_pub = match wearable {
+        Some(_) => Some(stage.publisher::<WearableState>(&names.wearable_state())?),
+        None => None,
+    };
     println!("glide-device-io: commands older than {} s mean freedrive", robot_cfg.command_deadline_s);
     let override_deadline_ns = robot_cfg.require_watchdog_override.then_some((robot_cfg.override_deadline_s * 1e9) as u64);
     if override_deadline_ns.is_none() {
         eprintln!("glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)");
     }
-    journal.event("stage_started", &[("watchdog_override_required", robot_cfg.require_watchdog_override.into())]);
+    journal.event("stage_started", &[("watchdog_override_required", robot_cfg.require_watchdog_override.into()), ("wearable", wearable.is_some().into())]);
 
     let period_s = robot.period_s();
     let period_ns = (period_s * 1e9) as u64;
@@ -212,8 +224,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     let mut summary = DeviceIoSummary::default();
     let mut counters = HealthCounters::default();
     let mut seq = 0u64;
-    // Until the device has answered once, the wearer cannot be warned.
-    let mut wearable_link_up = false;
+    // Until the device has answered once, the wearer cannot be warned. Without a wearable here,
+    // its link is not device-io's to judge.
+    let mut wearable_link_up = wearable.is_none();
     // The robot's link is down and its driver reconnecting.
     let mut robot_down = false;
     let mut link_since_ns = monotonic_now_ns();
@@ -374,17 +387,19 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         // Every FDCM drives both motors, whatever raised it (device-io's own guard too: a stale
         // command, the override, a lost robot link), so the wearer always knows.
         let fresh_wearable = fresh_wearable.map(|c| with_fdcm_motors(c, freedrive));
-        let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
-        for notice in wearable.take_notices() {
-            println!("glide-device-io: wearable: {notice}");
-            journal.event("wearable_notice", &[("text", notice.into())]);
+        if let (Some(wearable), Some(wearable_pub)) = (wearable.as_mut(), wearable_pub.as_ref()) {
+            let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
+            for notice in wearable.take_notices() {
+                println!("glide-device-io: wearable: {notice}");
+                journal.event("wearable_notice", &[("text", notice.into())]);
+            }
+            if (wstate.link_up != 0) != wearable_link_up {
+                wearable_link_up = wstate.link_up != 0;
+                journal.event(if wearable_link_up { "wearable_link_up" } else { "wearable_link_lost" }, &[("policy", format!("{:?}", config.wearable.on_link_loss).into())]);
+            }
+            wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
+            publish(wearable_pub, wstate);
         }
-        if (wstate.link_up != 0) != wearable_link_up {
-            wearable_link_up = wstate.link_up != 0;
-            journal.event(if wearable_link_up { "wearable_link_up" } else { "wearable_link_lost" }, &[("policy", format!("{:?}", config.wearable.on_link_loss).into())]);
-        }
-        wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
-        publish(&wearable_pub, wstate);
 
         summary.cycles += 1;
         counters.processed += 1;

@@ -11,7 +11,8 @@
 //! - [`live`]: serves the same channels over the Foxglove WebSocket protocol, read-only;
 //!   [`live_client`] is a plain client of it.
 //! - [`replay`]: reads one back (naming what is wrong with a file that is not one of ours) and
-//!   moves its times to a new clock, so the inputs can be published again.
+//!   moves its times to a new clock, so the inputs can be published again; [`robot_sim`] is
+//!   the replay's simulated arm (`--robot sim`: the controller simulator and device-io).
 //!
 //! The binaries wire these to iceoryx2: `glide-record` attaches read-only like `latency-probe`
 //! (its subscribers queue [`glide_runtime::stage::RECORDER_BUFFER`] samples and every service
@@ -25,6 +26,7 @@ pub mod live;
 pub mod live_client;
 pub mod record;
 pub mod replay;
+pub mod robot_sim;
 pub mod view;
 
 pub use format::{FormatError, Topic};

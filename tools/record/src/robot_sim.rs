@@ -1,0 +1,191 @@
+//! The robot of a replay with `--robot sim`: the UR controller simulator (`glide-ur-sim`, with
+//! the arguments `glide-watchdog sim-args robot` derives from the workcell file, as
+//! `start.sh --sim` starts it) and `glide-device-io --no-wearable` driving it over RTDE for the
+//! replay's instance. The replayed supervisor's and control's commands then move a simulated arm
+//! whose states they see, instead of the recorded arm's states (which answered other commands).
+//! The wearable's states still come from the recording, so device-io opens no wearable.
+//!
+//! Both are child processes that die with the player (`PR_SET_PDEATHSIG`) and are stopped by
+//! it in the pipeline's order (device-io first, the controller last). No IPC here.
+
+use std::ffi::OsString;
+use std::fs::File;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// The simulators' SCHED_FIFO priority: below device-io's and the watchdog's, above the normal
+/// scheduler, as `start.sh --sim` gives them (its SIM_REALTIME_PRIORITY), so a busy machine
+/// does not starve the simulated controller.
+pub const SIMULATOR_REALTIME_PRIORITY: u8 = 22;
+
+/// Why the simulated robot could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum RobotSimError {
+    /// A binary it needs is not beside glide-replay.
+    #[error("{0} is missing (build with cargo build --release)")]
+    Missing(PathBuf),
+    /// A file or process could not be made.
+    #[error("{what}: {source}")]
+    Io {
+        /// What was being done.
+        what: String,
+        /// The OS's words.
+        source: std::io::Error,
+    },
+    /// `glide-watchdog sim-args robot` refused the workcell file.
+    #[error("the workcell file: {0}")]
+    Config(String),
+    /// A child ended or did not come up in time.
+    #[error("{0}")]
+    NotUp(String),
+}
+
+/// One child process with its log.
+struct Proc {
+    name: &'static str,
+    child: Child,
+    log: PathBuf,
+    /// It has no SIGTERM handler of its own (the controller simulator): ending by it is clean.
+    ends_by_sigterm: bool,
+}
+
+impl Proc {
+    fn spawn(name: &'static str, program: &Path, args: &[OsString], log: PathBuf, realtime_priority: u8, ends_by_sigterm: bool) -> Result<Self, RobotSimError> {
+        if !program.is_file() {
+            return Err(RobotSimError::Missing(program.to_path_buf()));
+        }
+        let io = |what: String| move |source| RobotSimError::Io { what, source };
+        let out = File::create(&log).map_err(io(format!("create {}", log.display())))?;
+        let err = out.try_clone().map_err(io(format!("duplicate {}", log.display())))?;
+        let mut command = Command::new(program);
+        command.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
+        // SAFETY: prctl and sched_setscheduler in the forked child before exec, both
+        // async-signal-safe; a refused priority leaves the normal scheduler (said in the log of
+        // the player, below).
+        unsafe {
+            command.pre_exec(move || {
+                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+                if realtime_priority > 0 {
+                    let param = libc::sched_param { sched_priority: i32::from(realtime_priority) };
+                    libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
+                }
+                Ok(())
+            });
+        }
+        let child = command.spawn().map_err(io(format!("start {}", program.display())))?;
+        Ok(Self { name, child, log, ends_by_sigterm })
+    }
+
+    fn exited(&mut self) -> Option<ExitStatus> {
+        self.child.try_wait().ok().flatten()
+    }
+
+    fn log_tail(&self) -> String {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let lines: Vec<&str> = text.lines().collect();
+        lines[lines.len().saturating_sub(5)..].join("\n")
+    }
+
+    /// SIGTERM, then SIGKILL after `grace`; its exit status if it stopped by itself.
+    fn stop(&mut self, grace: Duration) -> Option<ExitStatus> {
+        if let Some(status) = self.exited() {
+            return Some(status);
+        }
+        // SAFETY: kill on our own child's pid, which has not been reaped.
+        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
+        let until = Instant::now() + grace;
+        while Instant::now() < until {
+            if let Some(status) = self.exited() {
+                return Some(status);
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        None
+    }
+}
+
+/// The running controller simulator and device-io of a replay.
+pub struct RobotSim {
+    /// device-io first, the controller second (the stopping order).
+    procs: Vec<Proc>,
+    /// Where their logs and device-io's journal are.
+    pub log_dir: PathBuf,
+}
+
+impl RobotSim {
+    /// Starts the controller simulator for `config` (unless the file drives the arm in-process,
+    /// inside device-io) and device-io for `instance` in front of it, logs and device-io's journal
+    /// into `log_dir`. `bin_dir` holds the binaries (glide-replay's own folder).
+    pub fn start(bin_dir: &Path, config: &Path, instance: &str, log_dir: &Path, device_io_priority: u8) -> Result<Self, RobotSimError> {
+        std::fs::create_dir_all(log_dir).map_err(|source| RobotSimError::Io { what: format!("create {}", log_dir.display()), source })?;
+        let watchdog = bin_dir.join("glide-watchdog");
+        if !watchdog.is_file() {
+            return Err(RobotSimError::Missing(watchdog));
+        }
+        let sim_args = Command::new(&watchdog)
+            .arg("--config")
+            .arg(config)
+            .args(["--instance", instance, "sim-args", "robot"])
+            .output()
+            .map_err(|source| RobotSimError::Io { what: format!("run {}", watchdog.display()), source })?;
+        if !sim_args.status.success() {
+            return Err(RobotSimError::Config(String::from_utf8_lossy(&sim_args.stderr).trim().to_string()));
+        }
+        let mut sim = Self { procs: Vec::new(), log_dir: log_dir.to_path_buf() };
+        let mut device_io_args: Vec<OsString> = vec!["--config".into(), config.into(), "--instance".into(), instance.into(), "--journal".into(), log_dir.join("device-io.jsonl").into(), "--no-wearable".into()];
+        let ur_args: Vec<OsString> = String::from_utf8_lossy(&sim_args.stdout).lines().map(OsString::from).collect();
+        if !ur_args.is_empty() {
+            let ports = log_dir.join("ur-sim.ports");
+            let _ = std::fs::remove_file(&ports);
+            let mut args = ur_args;
+            args.extend(["--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--ports-file"].map(OsString::from));
+            args.push(ports.clone().into());
+            let mut ur = Proc::spawn("glide-ur-sim", &bin_dir.join("glide-ur-sim"), &args, log_dir.join("ur-sim.log"), SIMULATOR_REALTIME_PRIORITY, true)?;
+            let until = Instant::now() + Duration::from_secs(10);
+            while !ports.exists() {
+                if ur.exited().is_some() || Instant::now() > until {
+                    let tail = ur.log_tail();
+                    ur.stop(Duration::from_secs(1));
+                    return Err(RobotSimError::NotUp(format!("the UR controller simulator did not come up: {tail}")));
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            device_io_args.extend(["--ur-ports-file".into(), ports.into()]);
+            sim.procs.push(ur);
+        }
+        let device_io = Proc::spawn("glide-device-io", &bin_dir.join("glide-device-io"), &device_io_args, log_dir.join("device-io.log"), device_io_priority, false)?;
+        sim.procs.insert(0, device_io);
+        Ok(sim)
+    }
+
+    /// The first child that has ended, with its status and the end of its log.
+    pub fn ended(&mut self) -> Option<String> {
+        self.procs.iter_mut().find_map(|p| p.exited().map(|status| format!("{} ended ({status}): {}", p.name, p.log_tail())))
+    }
+
+    /// Stops device-io, then the controller; names any that did not stop cleanly.
+    pub fn stop(mut self) -> Vec<String> {
+        let mut unclean = Vec::new();
+        for p in &mut self.procs {
+            match p.stop(Duration::from_secs(5)) {
+                Some(status) if status.success() || (p.ends_by_sigterm && status.signal() == Some(libc::SIGTERM)) => {}
+                Some(status) => unclean.push(format!("{} ended with {status}: {}", p.name, p.log_tail())),
+                None => unclean.push(format!("{} did not stop within 5 s (killed)", p.name)),
+            }
+        }
+        self.procs.clear();
+        unclean
+    }
+}
+
+impl Drop for RobotSim {
+    fn drop(&mut self) {
+        for p in &mut self.procs {
+            p.stop(Duration::from_secs(2));
+        }
+    }
+}
