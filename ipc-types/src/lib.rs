@@ -34,4 +34,4 @@ pub use stamp::{Stamp, monotonic_now_ns};
 /// Version of the message layouts. Bump it with any change to a message's fields; it is part of
 /// every iceoryx2 type name, so mismatched processes fail to open the service instead of
 /// reading garbage.
-pub const CONTRACT_VERSION: u32 = 2;
+pub const CONTRACT_VERSION: u32 = 3;

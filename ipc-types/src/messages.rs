@@ -142,6 +142,10 @@ pub enum ObservationStatus {
     /// Two or more markers with the hand's id in the frame: which one is the hand is unknown
     /// (a spare marker on the table, a printout, a reflection), so none is trusted.
     Duplicated = 4,
+    /// The reference marker is no longer where the calibration puts it: the camera has moved
+    /// (knocked, its mount loosened) and `T_B^C` no longer maps the hand into the base frame.
+    /// Held until the detector is restarted with a calibration that agrees.
+    CameraMoved = 5,
 }
 
 impl ObservationStatus {
@@ -153,9 +157,50 @@ impl ObservationStatus {
             2 => Some(Self::FrameRejected),
             3 => Some(Self::PoseRejected),
             4 => Some(Self::Duplicated),
+            5 => Some(Self::CameraMoved),
             _ => None,
         }
     }
+}
+
+/// How the detector searched a frame for the hand marker.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SearchKind {
+    /// The whole frame at full resolution (no track yet, or the marker lost).
+    WholeFrame = 0,
+    /// Only a region around the marker's predicted position.
+    Region = 1,
+    /// The region held no marker; the whole frame was searched next.
+    WholeAfterRegion = 2,
+    /// The region for the hand, and the whole frame at half resolution for any other marker
+    /// (the periodic sweep while tracking).
+    RegionAndSweep = 3,
+}
+
+impl SearchKind {
+    /// The kind with this wire value, if any.
+    pub fn from_u8(value: u8) -> Option<Self> {
+        match value {
+            0 => Some(Self::WholeFrame),
+            1 => Some(Self::Region),
+            2 => Some(Self::WholeAfterRegion),
+            3 => Some(Self::RegionAndSweep),
+            _ => None,
+        }
+    }
+}
+
+/// What the detector knows of the camera's pose from the reference marker.
+#[repr(u8)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CameraCheck {
+    /// The reference marker has not been seen since the detector started.
+    NotYetChecked = 0,
+    /// Last seen where the calibration puts it.
+    AsCalibrated = 1,
+    /// Seen elsewhere: the camera moved (status [`ObservationStatus::CameraMoved`]).
+    Moved = 2,
 }
 
 /// The wearable's marker as seen in one frame. Published for every frame, visible or not.
@@ -163,7 +208,7 @@ impl ObservationStatus {
 /// When `visible` is 0 every spatial and quality field is 0 and carries no meaning.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
-#[type_name("glide::HandObservation/v1")]
+#[type_name("glide::HandObservation/v2")]
 pub struct HandObservation {
     /// `origin_*` name the frame this observation was made from.
     pub stamp: Stamp,
@@ -180,8 +225,15 @@ pub struct HandObservation {
     /// 1 when the chosen orientation differs from the previous frame's by more than the
     /// configured rate allows (the pose solutions flipped and nothing could hold them).
     pub orientation_jump: u8,
+    /// 1 when the marker's position moved further since the previous frame than a hand at
+    /// the configured top speed can (a different marker, or a wrong pose); not visible then.
+    pub position_jump: u8,
+    /// A [`SearchKind`] wire value: how this frame was searched (in every observation).
+    pub search: u8,
+    /// A [`CameraCheck`] wire value (in every observation).
+    pub camera_check: u8,
     /// Padding, always 0.
-    pub reserved: [u8; 5],
+    pub reserved: [u8; 2],
     /// Origin of the marker (its centre) in the camera frame, metres.
     pub marker_in_cam_m: [f64; 3],
     /// Rotation marker → camera, Rodrigues vector, radians.
@@ -209,6 +261,13 @@ pub struct HandObservation {
     /// How much to believe this observation, in [0, 1] (reprojection error, size, ambiguity and
     /// orientation continuity combined; see the detector's docs).
     pub confidence: f64,
+    /// Standard deviation of `marker_in_cam_m` along the camera's x, y and z axes, metres:
+    /// the pose's covariance from the corners' reprojection residual (first order), the
+    /// uncertainty a safety margin can use. Depth (z) is usually the largest.
+    pub position_std_cam_m: [f64; 3],
+    /// How far the reference marker was, at its last check, from where the calibration puts
+    /// it in the camera frame, metres (0 before the first check; in every observation).
+    pub camera_shift_m: f64,
 }
 
 impl HandObservation {
@@ -341,9 +400,12 @@ pub mod fdcm_reason {
     /// The controller streams its state more than 20 % below `robot.rate_hz`, or its clock
     /// (the `timestamp` output) stands still or runs backwards (seen by device-io).
     pub const ROBOT_LINK_SLOW: u32 = 1 << 14;
+    /// The camera has moved since its calibration: the reference marker is not where `T_B^C`
+    /// puts it (seen by the detector, raised by the supervisor until recalibrated).
+    pub const CAMERA_MOVED: u32 = 1 << 15;
 
     /// Every bit with its name, in bit order.
-    pub const NAMES: [(u32, &str); 15] = [
+    pub const NAMES: [(u32, &str); 16] = [
         (HAND_TOO_CLOSE, "HAND_TOO_CLOSE"),
         (MARKER_LOST, "MARKER_LOST"),
         (HAND_STALE, "HAND_STALE"),
@@ -359,6 +421,7 @@ pub mod fdcm_reason {
         (PIPELINE_LATE, "PIPELINE_LATE"),
         (RELEASE_PENDING, "RELEASE_PENDING"),
         (ROBOT_LINK_SLOW, "ROBOT_LINK_SLOW"),
+        (CAMERA_MOVED, "CAMERA_MOVED"),
     ];
 
     /// The names of the bits set in `reason`, joined by `|` ("none" for 0; unknown bits as
@@ -756,7 +819,7 @@ mod tests {
     fn layouts_are_pinned() {
         assert_eq!(size_of::<Stamp>(), 48);
         assert_eq!(size_of::<FrameHeader>(), 72);
-        assert_eq!(size_of::<HandObservation>(), 48 + 16 + 12 * 8 + 7 * 8);
+        assert_eq!(size_of::<HandObservation>(), 48 + 16 + 12 * 8 + 7 * 8 + 4 * 8);
         assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 26 * 8);
         assert_eq!(size_of::<SafetyState>(), 48 + 16 + 13 * 8 + 8 + 7 * 8);
         assert_eq!(size_of::<RobotCommand>(), 48 + 8 + 8 * 8);
@@ -768,7 +831,7 @@ mod tests {
         assert_eq!(size_of::<Heartbeat>(), 48 + 48);
         assert_eq!(size_of::<StageStatus>(), 48);
         assert_eq!(size_of::<PipelineStatus>(), 48 + 8 + 72 + 5 * 48);
-        assert_eq!(crate::CONTRACT_VERSION, 2);
+        assert_eq!(crate::CONTRACT_VERSION, 3);
     }
 
     fn gray_header(w: u32, h: u32, stride: u32, len: u64) -> FrameHeader {

@@ -170,7 +170,8 @@ fn detector_drops_a_frame_whose_header_disagrees_with_its_payload() {
         let rejected: u64 = output
             .lines()
             .find_map(|l| l.split("rejected=").nth(1))
-            .and_then(|v| v.trim().parse().ok())
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse().ok())
             .unwrap_or_else(|| panic!("no summary:\n{output}"));
         assert!(rejected >= 1, "{output}");
     }

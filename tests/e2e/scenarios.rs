@@ -280,3 +280,52 @@ fn collaborative_task_keeps_the_marker_in_its_band_and_reports_the_papers_figure
     );
 }
 
+
+#[test]
+fn a_camera_knocked_out_of_place_holds_fdcm_with_camera_moved() {
+    let _serial = serial();
+    let instance = unique_instance("e2e-camera-bump");
+    let names = ServiceNames::new(&instance).expect("instance");
+    let probe = Probe::new("e2e-camera-bump");
+    let hand_sub = probe.subscriber::<HandObservation>(&names.hand());
+    let truth_sub = probe.subscriber::<GroundTruth>(&names.ground_truth());
+    let (mut hands, mut truths) = (Vec::new(), Vec::new());
+    let run = run_scenario("camera-bump", 10, &instance, || {
+        drain(&hand_sub, &mut hands);
+        drain(&truth_sub, &mut truths);
+    });
+    // When the camera truly moved: the first frame whose true camera pose is off the first's.
+    let first = truths.first().expect("ground truth read");
+    let bumped_ns = truths
+        .iter()
+        .find(|t| (0..3).map(|a| (t.camera_in_base_m[a] - first.camera_in_base_m[a]).powi(2)).sum::<f64>().sqrt() > 0.01)
+        .map(|t| t.stamp.origin_capture_ns)
+        .expect("the camera never moved in the ground truth");
+    let is_moved = |h: &HandObservation| h.status == ipc_types::ObservationStatus::CameraMoved as u32;
+    // Nothing said before the move; from the first frame that says it, every frame says it.
+    assert!(hands.iter().filter(|h| h.stamp.origin_capture_ns < bumped_ns).all(|h| !is_moved(h)), "the camera reported moved before it moved");
+    let said = hands.iter().position(is_moved).expect("the detector never said the camera moved");
+    assert!(hands[said..].iter().all(|h| is_moved(h) && !h.is_usable()), "a hand was trusted after the camera moved");
+    // Within the check period: three sweeps (detector.whole_frame_period frames apart) at the
+    // camera's rate, with room for frames a loaded machine makes the detector skip.
+    let c = config();
+    let bound_s = 3.0 * f64::from(c.detector.whole_frame_period) / c.camera.fps_hz + 0.5;
+    let delay_s = (hands[said].stamp.origin_capture_ns - bumped_ns) as f64 * 1e-9;
+    println!("camera bump: the detector said so {delay_s:.3} s after the move (bound {bound_s:.2} s), shift {:.4} m", hands[said].camera_shift_m);
+    assert!(delay_s <= bound_s, "said {delay_s:.3} s after the move");
+    assert!((hands[said].camera_shift_m - 0.02).abs() < 0.005, "{:?}", hands[said]);
+    // The supervisor entered or held FDCM with its own reason, and the arm went to freedrive.
+    let said_ns = hands[said].stamp.publish_ns;
+    let verdict = run
+        .events("supervisor", "fdcm_entered")
+        .chain(run.events("supervisor", "fdcm_reason"))
+        .filter(|e| t_ns(e) >= said_ns && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::CAMERA_MOVED != 0))
+        .map(t_ns)
+        .min()
+        .expect("no CAMERA_MOVED from the supervisor");
+    assert!((verdict - said_ns) as f64 * 1e-9 < 0.5, "the supervisor took {} ms", (verdict - said_ns) / 1_000_000);
+    let freedrive = run.events("device-io", "robot_action").filter(|a| t_ns(a) >= verdict - 50_000_000).any(|a| a["action"] == "freedrive");
+    assert!(freedrive, "the arm was not put in freedrive after the camera moved");
+    let resumed = run.events("device-io", "robot_action").filter(|a| t_ns(a) > verdict).any(|a| a["action"] != "freedrive");
+    assert!(!resumed, "the arm moved again while the camera was off its calibration");
+}

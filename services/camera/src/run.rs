@@ -142,10 +142,13 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
             }
             Grab::Frame(truth) => truth,
         };
-        let capture_ns = monotonic_now_ns();
+        // The sensor's own stamp where the source has one (a V4L2 buffer timestamp), so the
+        // frame's age includes the camera's latency; read time otherwise.
+        let read_ns = monotonic_now_ns();
+        let capture_ns = source.sensor_stamp_ns(read_ns).unwrap_or(read_ns);
         let seq = index + 1;
         *sample.user_header_mut() = FrameHeader {
-            stamp: Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() },
+            stamp: Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: read_ns, ..Stamp::default() },
             width_px: width,
             height_px: height,
             row_stride_bytes: stride as u32,

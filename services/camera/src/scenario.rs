@@ -22,6 +22,10 @@
 //! [[occlusion]]                  # marker hidden from start_s to end_s (scenario time)
 //! start_s = 4.0
 //! end_s = 5.5
+//!
+//! [camera_bump]                  # optional: the camera knocked out of place at at_s (run
+//! at_s = 4.0                     # time, not repeated with the path): its true pose moves by
+//! offset_base_m = [0.02, 0.0, 0.0]   # offset_base_m (base frame), the calibration is not told
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -124,6 +128,16 @@ pub struct Occlusion {
     pub end_s: f64,
 }
 
+/// `[camera_bump]`: from `at_s` on, the camera's true pose is moved by `offset_base_m`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraBump {
+    /// When, seconds since the camera started (not repeated with the path).
+    pub at_s: f64,
+    /// The camera's displacement, base frame, metres.
+    pub offset_base_m: [f64; 3],
+}
+
 /// A whole scenario.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -142,6 +156,9 @@ pub struct Scenario {
     /// When the marker is hidden.
     #[serde(default, rename = "occlusion")]
     pub occlusions: Vec<Occlusion>,
+    /// The camera knocked out of place, if at all.
+    #[serde(default)]
+    pub camera_bump: Option<CameraBump>,
 }
 
 /// The hand marker at one instant.
@@ -206,6 +223,14 @@ impl Scenario {
         for (i, o) in scenario.occlusions.iter().enumerate() {
             if !(o.start_s.is_finite() && o.end_s.is_finite() && o.start_s >= 0.0 && o.end_s > o.start_s) {
                 return Err(invalid(format!("occlusion[{i}]"), format!("[{}, {})", o.start_s, o.end_s), "0 <= start_s < end_s"));
+            }
+        }
+        if let Some(b) = scenario.camera_bump {
+            if !(b.at_s.is_finite() && b.at_s >= 0.0) {
+                return Err(invalid("camera_bump.at_s".into(), b.at_s.to_string(), "a time of at least 0 s"));
+            }
+            if !b.offset_base_m.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
+                return Err(invalid("camera_bump.offset_base_m".into(), format!("{:?}", b.offset_base_m), "three finite offsets of at most 1 m"));
             }
         }
         let fx = &scenario.image;

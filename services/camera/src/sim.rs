@@ -46,10 +46,7 @@ impl SimWorkcell {
             &scenario.image,
             seed,
         )?;
-        let reference_in_base = Pose::from_parts(
-            Translation3::from(Vector3::from(markers.reference.position_base_m)),
-            pose::rotation_from_rpy(markers.reference.rpy_base_rad),
-        );
+        let reference_in_base = pose::reference_marker_in_base(&markers.reference);
         Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone(), person, servo_rad: [SERVO_CENTRE_RAD; 2] })
     }
 
@@ -64,15 +61,24 @@ impl SimWorkcell {
         }
     }
 
-    /// The camera's true pose in the base frame.
+    /// The camera's true pose in the base frame at the start.
     pub fn camera_in_base(&self) -> Pose {
         self.camera_in_base
+    }
+
+    /// The camera's true pose in the base frame at `t_s`: moved by the scenario's camera bump
+    /// once it happened.
+    pub fn camera_at(&self, t_s: f64) -> Pose {
+        match self.scenario.camera_bump {
+            Some(b) if t_s >= b.at_s => Pose::from_parts(Translation3::from(self.camera_in_base.translation.vector + Vector3::from(b.offset_base_m)), self.camera_in_base.rotation),
+            _ => self.camera_in_base,
+        }
     }
 
     /// The hand marker's pose in the camera frame at scenario time `t_s`, with its state.
     pub fn hand_marker_at(&self, t_s: f64) -> (Pose, HandMarkerState) {
         let state = self.scenario.at(t_s);
-        let position_cam = self.camera_in_base.inverse() * Point3::from(state.marker_in_base_m);
+        let position_cam = self.camera_at(t_s).inverse() * Point3::from(state.marker_in_base_m);
         let (inclination_x, inclination_y) = model_inclinations(state.inclination_x_rad, state.inclination_y_rad, self.servo_rad);
         let rotation_cam = pose::marker_rotation_from_inclinations(inclination_x, inclination_y, state.roll_rad);
         (Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam), state)
@@ -87,7 +93,8 @@ impl SimWorkcell {
         format: PixelFormat,
     ) -> Result<GroundTruth, RenderError> {
         let (hand_in_cam, state) = self.hand_marker_at(t_s);
-        let reference_in_cam = self.camera_in_base.inverse() * self.reference_in_base;
+        let camera_in_base = self.camera_at(t_s);
+        let reference_in_cam = camera_in_base.inverse() * self.reference_in_base;
         let markers = [
             MarkerInView {
                 id: self.markers.reference.id,
@@ -103,13 +110,13 @@ impl SimWorkcell {
             },
         ];
         let visible = self.renderer.render(&markers, out, format)?;
-        let hand_in_base = self.camera_in_base * hand_in_cam;
+        let hand_in_base = camera_in_base * hand_in_cam;
         let hand_point = hand_in_base * Point3::from(self.markers.hand.hand_offset_marker_m);
         let (ix, iy) = pose::inclinations(&hand_in_cam.rotation);
         // The person's true forearm: the scenario's inclinations are the forearm's (the marker's
         // with the servos centred), through the one device model the supervisor inverts.
         let inclinations = (state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
-        let axis = forearm_axis_from_inclinations(&self.person, Vector3::from(state.marker_in_base_m), &self.camera_in_base.rotation, inclinations);
+        let axis = forearm_axis_from_inclinations(&self.person, Vector3::from(state.marker_in_base_m), &camera_in_base.rotation, inclinations);
         Ok(GroundTruth {
             hand_marker_visible: u8::from(visible & 0b10 != 0),
             hand_marker_in_cam_m: pose::position(&hand_in_cam),
@@ -117,8 +124,8 @@ impl SimWorkcell {
             hand_in_base_m: hand_point.coords.into(),
             inclination_x_rad: ix,
             inclination_y_rad: iy,
-            camera_in_base_m: pose::position(&self.camera_in_base),
-            camera_rotation_base: pose::rodrigues(&self.camera_in_base.rotation),
+            camera_in_base_m: pose::position(&camera_in_base),
+            camera_rotation_base: pose::rodrigues(&camera_in_base.rotation),
             elbow_in_base_m: axis.elbow_base_m.into(),
             wrist_in_base_m: axis.wrist_base_m.into(),
             fingertips_in_base_m: axis.fingertips_base_m.into(),

@@ -136,6 +136,34 @@ pub trait FrameSource {
 
     /// One line saying what this source is.
     fn describe(&self) -> String;
+
+    /// When the sensor delivered the frame just grabbed, `CLOCK_MONOTONIC` ns, if the source
+    /// knows (a V4L2 camera's buffer timestamp); `None`: the caller stamps it at read time.
+    /// `now_ns` is the read time, to judge the source's stamp by.
+    fn sensor_stamp_ns(&mut self, _now_ns: u64) -> Option<u64> {
+        None
+    }
+}
+
+/// Longest a driver's buffer timestamp may lie before the read, ns: an older one is not on
+/// `CLOCK_MONOTONIC` (or the frame sat in a queue, which the read time then bounds better).
+const MAX_SENSOR_AGE_NS: u64 = 1_000_000_000;
+
+/// The buffer timestamp OpenCV's V4L2 backend reports (`CAP_PROP_POS_MSEC`: the driver's
+/// `v4l2_buffer.timestamp` in ms, `CLOCK_MONOTONIC` for uvcvideo and most drivers) as ns,
+/// if it is plausible against the read time `now_ns`: positive, finite, not after the read and
+/// at most [`MAX_SENSOR_AGE_NS`] before it. Otherwise `None` (a driver stamping with another
+/// clock, or none).
+pub fn sensor_stamp_from_msec(pos_msec: f64, now_ns: u64) -> Option<u64> {
+    if !(pos_msec.is_finite() && pos_msec > 0.0) {
+        return None;
+    }
+    let ns = pos_msec * 1e6;
+    if ns >= u64::MAX as f64 {
+        return None;
+    }
+    let ns = ns.round() as u64;
+    (ns <= now_ns && now_ns - ns <= MAX_SENSOR_AGE_NS).then_some(ns)
 }
 
 /// The configured source.
@@ -224,6 +252,13 @@ impl FrameSource for Source {
             Source::File(s) => s.describe(),
         }
     }
+    fn sensor_stamp_ns(&mut self, now_ns: u64) -> Option<u64> {
+        match self {
+            Source::Sim(s) => s.sensor_stamp_ns(now_ns),
+            Source::Device(s) => s.sensor_stamp_ns(now_ns),
+            Source::File(s) => s.sensor_stamp_ns(now_ns),
+        }
+    }
 }
 
 /// The simulated workcell, at scenario time `index / fps`.
@@ -279,6 +314,8 @@ pub struct DeviceSource {
     device: String,
     mode: String,
     bgr: Mat,
+    /// Frames without a usable driver timestamp (stamped at read time instead).
+    unstamped_frames: u64,
 }
 
 /// A FourCC text as OpenCV's code (`None` unless four characters).
@@ -366,7 +403,7 @@ impl DeviceSource {
         {
             eprintln!("glide-camera: WARNING: camera device '{device}' gives {got_fourcc}, not the {want} of `camera.device.fourcc`");
         }
-        Ok(Self { capture, device, mode, bgr: Mat::default() })
+        Ok(Self { capture, device, mode, bgr: Mat::default(), unstamped_frames: 0 })
     }
 
     /// What the camera gives against what was asked (printed and journaled at start).
@@ -478,6 +515,16 @@ impl FrameSource for DeviceSource {
     fn describe(&self) -> String {
         format!("V4L2 camera {}", self.mode)
     }
+    fn sensor_stamp_ns(&mut self, now_ns: u64) -> Option<u64> {
+        let stamp = self.capture.get(videoio::CAP_PROP_POS_MSEC).ok().and_then(|ms| sensor_stamp_from_msec(ms, now_ns));
+        if stamp.is_none() {
+            self.unstamped_frames += 1;
+            if self.unstamped_frames == 1 {
+                eprintln!("glide-camera: {}: no usable buffer timestamp from the driver (not CLOCK_MONOTONIC?); frames are stamped when read, so their age leaves out the camera's own latency", self.device);
+            }
+        }
+        stamp
+    }
 }
 
 /// A video file or a folder of images.
@@ -545,6 +592,21 @@ impl FrameSource for FileSource {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_driver_timestamp_is_used_only_when_it_is_monotonic_and_recent() {
+        let now_ns = 5_000_000_000_000; // 5000 s after boot
+        // 40 ms before the read: the camera's own latency, kept.
+        assert_eq!(sensor_stamp_from_msec(4_999_960.0, now_ns), Some(4_999_960_000_000));
+        // After the read, or more than a second before it, or a wall-clock time (ms since
+        // 1970), or none: read time instead.
+        assert_eq!(sensor_stamp_from_msec(5_000_001.0, now_ns), None);
+        assert_eq!(sensor_stamp_from_msec(4_998_000.0, now_ns), None);
+        assert_eq!(sensor_stamp_from_msec(1.797e12, now_ns), None);
+        for bad in [0.0, -5.0, f64::NAN, f64::INFINITY, 1e300] {
+            assert_eq!(sensor_stamp_from_msec(bad, now_ns), None, "{bad}");
+        }
+    }
 
     #[test]
     fn the_mode_line_says_what_the_camera_gives_and_what_was_asked() {

@@ -40,6 +40,9 @@ pub struct PoseCandidate {
     pub translation: Vector3<f64>,
     /// RMS reprojection error, pixels.
     pub error_px: f64,
+    /// Standard deviation of `translation` along the camera's axes, metres (first-order
+    /// covariance from the corners; see `detect`).
+    pub position_std_m: [f64; 3],
 }
 
 /// Which candidate was chosen, and how far to believe it.
@@ -161,6 +164,7 @@ mod tests {
 
     fn candidate(ix: f64, iy: f64, error_px: f64) -> PoseCandidate {
         PoseCandidate {
+            position_std_m: [0.001; 3],
             rotation: marker_rotation_from_inclinations(ix, iy, 0.0),
             translation: Vector3::new(0.0, 0.0, 1.0),
             error_px,

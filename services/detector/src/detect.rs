@@ -1,9 +1,10 @@
 //! ArUco detection and IPPE pose estimation on one grey image: OpenCV finds the markers, the
 //! corners are refined (edge lines by default), and `solvePnPGeneric` with `IPPE_SQUARE`
-//! returns both pose solutions with their reprojection errors.
+//! returns both pose solutions with their reprojection errors, and each one's position
+//! uncertainty. The search can be limited to a region of the frame (`search`).
 
 use nalgebra::{UnitQuaternion, Vector3};
-use opencv::core::{self, Mat, Point2d, Point2f, Point3d, Ptr, Size, TermCriteria, Vector};
+use opencv::core::{self, Mat, Point2d, Point2f, Point3d, Ptr, Rect, Size, TermCriteria, Vector};
 use opencv::prelude::*;
 use opencv::{aruco, calib3d, imgproc};
 
@@ -12,6 +13,23 @@ use glide_vision::{CameraIntrinsics, mats};
 
 use crate::ambiguity::PoseCandidate;
 use crate::refine::{self, EdgePoints, EdgeRefineParams, GrayImage};
+use crate::search::Region;
+
+/// Where in the frame OpenCV looks for markers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Area {
+    /// The whole frame at full resolution.
+    Whole,
+    /// A region at full resolution.
+    Region(Region),
+    /// The whole frame at half resolution (a quarter of the pixels; markers under about 20 px
+    /// a side are missed); corners are refined on the full-resolution frame all the same.
+    WholeHalfResolution,
+}
+
+/// The corner noise assumed at least, pixels: a residual of four corners can be far below the
+/// corners' real scatter (two degrees of freedom), so the covariance never assumes better.
+const MIN_CORNER_SIGMA_PX: f64 = 0.1;
 
 /// Most markers handled in one frame (the rest are ignored).
 pub const MAX_MARKERS: usize = 16;
@@ -63,6 +81,9 @@ pub struct MarkerDetector {
     tvecs: Vector<Mat>,
     errors: Mat,
     subpix: Vector<Point2f>,
+    projected: Vector<Point2d>,
+    jacobian: Mat,
+    half: Mat,
 }
 
 /// OpenCV failed.
@@ -103,6 +124,9 @@ impl MarkerDetector {
             tvecs: Vector::new(),
             errors: Mat::default(),
             subpix: Vector::with_capacity(4),
+            projected: Vector::with_capacity(4),
+            jacobian: Mat::default(),
+            half: Mat::default(),
         })
     }
 
@@ -111,17 +135,41 @@ impl MarkerDetector {
         &self.intrinsics
     }
 
-    /// Finds markers in the grey image `gray` and estimates the pose of each whose side
-    /// `side_of(id)` knows (metres); others are skipped. Detections go into `out` (cleared
-    /// first; at most [`MAX_MARKERS`]).
+    /// Finds markers in `area` of the grey image `gray` (corners in the whole image's pixels
+    /// whatever the area) and estimates the pose of each whose side `side_of(id)` knows
+    /// (metres); others are skipped. Detections go into `out` (cleared first; at most
+    /// [`MAX_MARKERS`]). A region OpenCV refuses is an error; the caller then searches the
+    /// whole frame.
     pub fn detect(
         &mut self,
         gray: &(impl MatTraitConst + core::ToInputArray),
+        area: Area,
         side_of: impl Fn(u32) -> Option<f64>,
         out: &mut Vec<MarkerDetection>,
     ) -> Result<(), DetectError> {
         out.clear();
-        aruco::detect_markers(gray, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+        // Each area's pixels to the whole image's: x_whole = scale * x + offset.
+        let (scale, offset) = match area {
+            Area::Whole => {
+                aruco::detect_markers(gray, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                (1.0, (0.0, 0.0))
+            }
+            Area::Region(r) => {
+                let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?;
+                aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                (1.0, (r.x as f32, r.y as f32))
+            }
+            Area::WholeHalfResolution => {
+                imgproc::resize(gray, &mut self.half, Size::new(gray.cols() / 2, gray.rows() / 2), 0.0, 0.0, imgproc::INTER_AREA)?;
+                aruco::detect_markers(&self.half, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                // Half-resolution pixel i averages whole pixels 2i and 2i + 1: its centre is 2i + 0.5.
+                (2.0, (0.5, 0.5))
+            }
+        };
+        if area != Area::Whole {
+            let moved: Vector<Vector<Point2f>> = self.corners.iter().map(|c| c.iter().map(|p| Point2f::new(scale * p.x + offset.0, scale * p.y + offset.1)).collect()).collect();
+            self.corners = moved;
+        }
         let stride = gray.mat_step().get(0).copied().unwrap_or(0);
         let image = match gray.data_bytes() {
             Ok(data) if gray.typ() == core::CV_8UC1 => {
@@ -160,7 +208,7 @@ impl MarkerDetector {
                 corners_px: final_corners,
                 size_px,
                 refined,
-                candidates: [PoseCandidate { rotation: UnitQuaternion::identity(), translation: Vector3::zeros(), error_px: f64::INFINITY }; 2],
+                candidates: [PoseCandidate { rotation: UnitQuaternion::identity(), translation: Vector3::zeros(), error_px: f64::INFINITY, position_std_m: [f64::INFINITY; 3] }; 2],
                 candidate_count: 0,
             };
             let pose_corners = if refined && undistorted { refined_corners } else { final_corners };
@@ -256,15 +304,44 @@ impl MarkerDetector {
             if r.iter().chain(t.iter()).any(|v| !v.is_finite()) || !error_px.is_finite() || t[2] <= 0.0 {
                 continue;
             }
+            let Some(position_std_m) = self.position_std(&rvec, &tvec, error_px, undistorted)? else { continue };
             detection.candidates[count] = PoseCandidate {
                 rotation: UnitQuaternion::from_scaled_axis(Vector3::from(r)),
                 translation: Vector3::from(t),
                 error_px,
+                position_std_m,
             };
             count += 1;
         }
         detection.candidate_count = count;
         Ok(())
+    }
+}
+
+impl MarkerDetector {
+    /// The position's standard deviation along the camera axes for the pose (`rvec`, `tvec`)
+    /// of the current object points: `σ² (JᵀJ)⁻¹` with `J` the corners' projection Jacobian
+    /// with respect to rotation and translation, and `σ` the corners' noise estimated from the
+    /// residual (`error_px`, RMS over 8 coordinates with 6 parameters fitted), at least
+    /// [`MIN_CORNER_SIGMA_PX`]. `None` when the Jacobian is degenerate.
+    fn position_std(&mut self, rvec: &Mat, tvec: &Mat, error_px: f64, undistorted: bool) -> Result<Option<[f64; 3]>, DetectError> {
+        let distortion = if undistorted { &self.no_distortion } else { &self.distortion };
+        calib3d::project_points(&self.object_points, rvec, tvec, &self.camera_matrix, distortion, &mut self.projected, &mut self.jacobian, 0.0)?;
+        let rows = self.jacobian.rows();
+        if rows != 8 || self.jacobian.cols() < 6 {
+            return Ok(None);
+        }
+        let mut j = nalgebra::SMatrix::<f64, 8, 6>::zeros();
+        for row in 0..8 {
+            for col in 0..6 {
+                j[(row as usize, col as usize)] = *self.jacobian.at_2d::<f64>(row, col)?;
+            }
+        }
+        let sigma = (error_px * (8.0f64 / 2.0).sqrt()).max(MIN_CORNER_SIGMA_PX);
+        let Some(information_inverse) = (j.transpose() * j).try_inverse() else { return Ok(None) };
+        let covariance = information_inverse * (sigma * sigma);
+        let std = [covariance[(3, 3)].sqrt(), covariance[(4, 4)].sqrt(), covariance[(5, 5)].sqrt()];
+        Ok(std.iter().all(|v| v.is_finite()).then_some(std))
     }
 }
 

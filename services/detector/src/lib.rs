@@ -4,7 +4,9 @@
 //! - [`refine`]: edge-line corner refinement (pure Rust, unbiased under blur);
 //! - [`ambiguity`]: choosing between the two IPPE pose solutions, with continuity;
 //! - [`detect`]: OpenCV detection and `solvePnPGeneric` (IPPE_SQUARE);
-//! - [`observe`]: the hand observation in the camera and base frames;
+//! - [`search`]: where to look: a region around the predicted marker, the whole frame regularly;
+//! - [`observe`]: the hand observation in the camera and base frames, its motion checked, the
+//!   camera's pose watched through the reference marker;
 //! - [`track`]: offline tracking of recordings into JSON lines;
 //! - [`run`]: the stage loop wiring it to its services.
 
@@ -13,4 +15,5 @@ pub mod detect;
 pub mod observe;
 pub mod refine;
 pub mod run;
+pub mod search;
 pub mod track;

@@ -74,8 +74,8 @@ fn run(args: Args) -> Result<(), Fatal> {
             journal.event("stage_started", &[]);
             let s = glide_detector::run::run(&config, args.frames)?;
             println!(
-                "glide-detector: summary frames={} visible={} dropped={} rejected={}",
-                s.frames, s.visible, s.dropped, s.rejected
+                "glide-detector: summary frames={} visible={} dropped={} rejected={} searched_whole={} searched_region={} whole_after_region={} region_errors={}",
+                s.frames, s.visible, s.dropped, s.rejected, s.search.whole, s.search.region, s.search.whole_after_region, s.search.region_errors
             );
             journal.event("stage_stopped", &[("messages", s.frames.into()), ("visible", s.visible.into()), ("dropped", s.dropped.into()), ("rejected", s.rejected.into())]);
             Ok(())

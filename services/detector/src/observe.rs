@@ -1,26 +1,113 @@
-//! From a grey frame to a [`HandObservation`]: detect, pick the pose, check its quality, and
-//! map the hand into the robot base frame through `T_B^C`.
+//! From a grey frame to a [`HandObservation`]: search where the marker should be (`search`),
+//! detect, pick the pose, check its quality and its motion, watch the camera's own pose through
+//! the reference marker, and map the hand into the robot base frame through `T_B^C`.
 
-use nalgebra::{Isometry3, Point3, Translation3};
+use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use opencv::core::ToInputArray;
 use opencv::prelude::MatTraitConst;
 
-use glide_runtime::config::{DetectorConfig, HandMarkerConfig};
+use glide_runtime::config::{DetectorConfig, HandMarkerConfig, ReferenceMarkerConfig};
 use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
-use ipc_types::{HandObservation, ObservationStatus};
+use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
 
 use crate::ambiguity::OrientationTracker;
-use crate::detect::{DetectError, MarkerDetection, MarkerDetector, MAX_MARKERS};
+use crate::detect::{Area, DetectError, MarkerDetection, MarkerDetector, MAX_MARKERS};
+use crate::search::{self, Plan, RegionTracker, SearchParams};
+
+/// Checks in a row that must find the reference marker moved, and moved alike, before the
+/// camera counts as moved: a hand passing over the marker shifts its corners differently from
+/// check to check, a knocked camera shifts it the same way every time.
+const MOVED_AFTER_CHECKS: usize = 3;
+/// How far apart the shifts of those checks may be, metres.
+const CONSISTENT_SHIFT_M: f64 = 0.003;
+/// A previous pose older than this is no reference for a position jump, ns.
+const JUMP_WINDOW_NS: u64 = 500_000_000;
+/// Position change always allowed between two frames on top of the speed limit, metres (pose
+/// noise beyond what the standard deviations say).
+const JUMP_NOISE_M: f64 = 0.02;
+
+/// How the frames were searched since the observer started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SearchCounts {
+    /// Searched whole (no track, or the periodic search).
+    pub whole: u64,
+    /// Searched in the predicted region only.
+    pub region: u64,
+    /// The region missed; searched whole next.
+    pub whole_after_region: u64,
+    /// A region OpenCV refused (searched whole instead).
+    pub region_errors: u64,
+    /// Of the region frames, those that also swept the whole frame at half resolution.
+    pub sweeps: u64,
+}
+
+fn centre(corners: &[(f64, f64); 4]) -> (f64, f64) {
+    (corners.iter().map(|c| c.0).sum::<f64>() / 4.0, corners.iter().map(|c| c.1).sum::<f64>() / 4.0)
+}
+
+/// The camera's pose, watched through the reference marker.
+#[derive(Debug, Clone)]
+struct CameraWatch {
+    id: u32,
+    side_m: f64,
+    /// Where the calibration puts the reference marker's centre in the camera frame, metres.
+    expected_in_cam_m: Vector3<f64>,
+    max_shift_m: f64,
+    /// The shifts (seen - expected) of the latest checks in a row beyond `max_shift_m`.
+    beyond: Vec<Vector3<f64>>,
+    state: CameraCheck,
+    last_shift_m: f64,
+}
+
+impl CameraWatch {
+    fn check(&mut self, seen_in_cam_m: Vector3<f64>) {
+        let shift = seen_in_cam_m - self.expected_in_cam_m;
+        if !shift.iter().all(|v| v.is_finite()) {
+            return;
+        }
+        self.last_shift_m = shift.norm();
+        if self.state == CameraCheck::Moved {
+            // Held: the calibration no longer holds, whatever a later check sees.
+            return;
+        }
+        if self.last_shift_m <= self.max_shift_m {
+            self.beyond.clear();
+            self.state = CameraCheck::AsCalibrated;
+            return;
+        }
+        // Beyond: moved once the last checks agree on where the marker now is.
+        if self.beyond.first().is_some_and(|first| (shift - first).norm() > CONSISTENT_SHIFT_M) {
+            self.beyond.clear();
+        }
+        self.beyond.push(shift);
+        if self.beyond.len() >= MOVED_AFTER_CHECKS {
+            self.state = CameraCheck::Moved;
+        }
+    }
+}
+
+/// The last pose that passed the quality checks, for the position jump check.
+#[derive(Debug, Clone, Copy)]
+struct LastPosition {
+    t_ns: u64,
+    in_cam_m: Vector3<f64>,
+    std_m: [f64; 3],
+}
 
 /// Tracks the wearable's marker frame by frame.
 pub struct HandObserver {
     detector: MarkerDetector,
     tracker: OrientationTracker,
+    regions: RegionTracker,
     hand: HandMarkerConfig,
     config: DetectorConfig,
     camera_in_base: Pose,
+    camera: Option<CameraWatch>,
+    last_position: Option<LastPosition>,
+    counts: SearchCounts,
     detections: Vec<MarkerDetection>,
+    swept: Vec<MarkerDetection>,
 }
 
 impl HandObserver {
@@ -32,50 +119,185 @@ impl HandObserver {
         intrinsics: &CameraIntrinsics,
         camera_in_base: Pose,
     ) -> Result<Self, DetectError> {
+        let params = SearchParams { whole_frame_period: config.whole_frame_period, margin_sides: config.search_margin_sides, max_hand_speed_m_s: config.max_hand_speed_m_s };
         Ok(Self {
             detector: MarkerDetector::new(dictionary, config.corner_refinement, intrinsics)?,
             tracker: OrientationTracker::new(config),
+            regions: RegionTracker::new(params),
             hand: hand.clone(),
             config: config.clone(),
             camera_in_base,
+            camera: None,
+            last_position: None,
+            counts: SearchCounts::default(),
             detections: Vec::with_capacity(MAX_MARKERS),
+            swept: Vec::with_capacity(MAX_MARKERS),
         })
+    }
+
+    /// Also watch the camera's pose: on every whole-frame search or sweep that sees `reference`, its
+    /// centre is compared with where `T_B^C` puts it; `config.max_camera_shift_m` exceeded on
+    /// three checks in a row that agree within 3 mm makes every later observation
+    /// [`ObservationStatus::CameraMoved`]. A check while the hand's marker is next to or over
+    /// the reference marker in the image is skipped (it may hide part of it).
+    pub fn with_camera_check(mut self, reference: &ReferenceMarkerConfig) -> Self {
+        let expected = self.camera_in_base.inverse() * pose::reference_marker_in_base(reference);
+        self.camera = Some(CameraWatch {
+            id: reference.id,
+            side_m: reference.side_m,
+            expected_in_cam_m: expected.translation.vector,
+            max_shift_m: self.config.max_camera_shift_m,
+            beyond: Vec::with_capacity(MOVED_AFTER_CHECKS),
+            state: CameraCheck::NotYetChecked,
+            last_shift_m: 0.0,
+        });
+        self
+    }
+
+    /// How the frames were searched so far.
+    pub fn search_counts(&self) -> SearchCounts {
+        self.counts
     }
 
     /// An observation that says the marker is not usable, and why.
     pub fn not_visible(&self, status: ObservationStatus) -> HandObservation {
-        HandObservation { status: status as u32, marker_id: self.hand.id, ..HandObservation::default() }
+        let (camera_check, camera_shift_m) = self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m));
+        HandObservation { status: status as u32, marker_id: self.hand.id, camera_check: camera_check as u8, camera_shift_m, ..HandObservation::default() }
     }
 
-    /// Observes the hand marker in `gray`, captured at `t_ns` (for continuity). The stamp is
-    /// left for the caller.
+    /// Observes the hand marker in `gray`, captured at `t_ns` (for continuity and prediction).
+    /// The stamp is left for the caller.
     pub fn observe(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
+        let (width, height) = (gray.cols().max(0) as u32, gray.rows().max(0) as u32);
+        let plan = self.regions.plan(t_ns, width, height, self.detector.intrinsics().fx);
+        let (searched_whole, kind) = self.search(gray, plan)?;
+        if searched_whole {
+            self.check_camera();
+        }
+        let mut observation = self.assess(t_ns);
+        if self.camera.as_ref().is_some_and(|c| c.state == CameraCheck::Moved) {
+            // T_B^C is wrong: no hand position from it is trusted.
+            observation = HandObservation { position_jump: observation.position_jump, ..self.not_visible(ObservationStatus::CameraMoved) };
+        }
+        let (camera_check, camera_shift_m) = self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m));
+        observation.camera_check = camera_check as u8;
+        observation.camera_shift_m = camera_shift_m;
+        observation.search = kind as u8;
+        Ok(observation)
+    }
+
+    /// Detects by `plan`: the region (and with a sweep the whole frame at half resolution for
+    /// other markers), or the whole frame when there is no region, the region misses the hand's
+    /// marker or OpenCV refuses it. Whether the whole frame was looked at, and how.
+    fn search(&mut self, gray: &(impl MatTraitConst + ToInputArray), plan: Plan) -> Result<(bool, SearchKind), DetectError> {
         let hand_id = self.hand.id;
         let side_m = self.hand.side_m;
-        self.detector.detect(gray, |id| (id == hand_id).then_some(side_m), &mut self.detections)?;
+        let reference = self.camera.as_ref().map(|c| (c.id, c.side_m));
+        // The whole frame also holds the reference marker, when it is watched.
+        let side_of = |id: u32| if id == hand_id { Some(side_m) } else { reference.filter(|(r, _)| *r == id).map(|(_, s)| s) };
+        if let Plan::Region { region, sweep } = plan {
+            match self.detector.detect(gray, Area::Region(region), |id| (id == hand_id).then_some(side_m), &mut self.detections) {
+                Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => {
+                    self.counts.region += 1;
+                    if sweep {
+                        self.counts.sweeps += 1;
+                        self.detector.detect(gray, Area::WholeHalfResolution, side_of, &mut self.swept)?;
+                        // The tracked marker found again by the sweep is the same marker; any
+                        // other one joins this frame's detections (a second hand id, the
+                        // reference marker).
+                        // (No allocation: the region's detections are at most MAX_MARKERS.)
+                        let region_found = self.detections.len();
+                        for d in self.swept.drain(..) {
+                            let c = centre(&d.corners_px);
+                            let same = d.id == hand_id
+                                && self.detections[..region_found].iter().any(|t| {
+                                    let tc = centre(&t.corners_px);
+                                    t.id == hand_id && (c.0 - tc.0).hypot(c.1 - tc.1) < t.size_px / 2.0
+                                });
+                            if !same && self.detections.len() < MAX_MARKERS {
+                                self.detections.push(d);
+                            }
+                        }
+                    }
+                    return Ok((sweep, search::kind(plan, false)));
+                }
+                Ok(()) => self.counts.whole_after_region += 1,
+                Err(_) => {
+                    self.counts.region_errors += 1;
+                    self.counts.whole_after_region += 1;
+                }
+            }
+        } else {
+            self.counts.whole += 1;
+        }
+        self.detector.detect(gray, Area::Whole, side_of, &mut self.detections)?;
+        Ok((true, search::kind(plan, matches!(plan, Plan::Region { .. }))))
+    }
+
+    /// The reference marker's check, on this frame's detections (a whole-frame search or sweep).
+    fn check_camera(&mut self) {
+        let Some(camera) = self.camera.as_mut() else { return };
+        let mut with_id = self.detections.iter().filter(|d| d.id == camera.id);
+        let (Some(reference), None) = (with_id.next(), with_id.next()) else { return };
+        // The candidates' positions nearly agree (IPPE's two solutions mirror the orientation);
+        // a pose too poor to trust is no check.
+        let Some(best) = reference.candidates().iter().filter(|c| c.error_px <= self.config.max_reprojection_error_px).min_by(|a, b| a.error_px.total_cmp(&b.error_px)) else { return };
+        if reference.size_px < self.config.min_marker_size_px {
+            return;
+        }
+        // The hand over or beside the reference marker may cover part of it: no check.
+        let near = |d: &MarkerDetection| {
+            let (a, b) = (centre(&d.corners_px), centre(&reference.corners_px));
+            (a.0 - b.0).abs() < d.size_px + reference.size_px && (a.1 - b.1).abs() < d.size_px + reference.size_px
+        };
+        if self.detections.iter().any(|d| d.id == self.hand.id && near(d)) {
+            return;
+        }
+        camera.check(best.translation);
+    }
+
+    /// The hand's observation from this frame's detections; the search track follows it.
+    fn assess(&mut self, t_ns: u64) -> HandObservation {
+        let observation = self.hand_observation(t_ns);
+        if observation.visible != 0 {
+            let corners = self.detections.iter().find(|d| d.id == self.hand.id).map(|d| d.corners_px);
+            if let Some(corners) = corners {
+                self.regions.seen(t_ns, &corners, observation.marker_in_cam_m[2]);
+            }
+        } else {
+            self.regions.lost();
+        }
+        observation
+    }
+
+    fn hand_observation(&mut self, t_ns: u64) -> HandObservation {
+        let hand_id = self.hand.id;
         let mut with_hand_id = self.detections.iter().filter(|d| d.id == hand_id);
         let Some(detection) = with_hand_id.next().copied() else {
-            return Ok(self.not_visible(ObservationStatus::NotDetected));
+            return self.not_visible(ObservationStatus::NotDetected);
         };
         if with_hand_id.next().is_some() {
             // Taking the first would follow whichever OpenCV happened to list first.
-            return Ok(self.not_visible(ObservationStatus::Duplicated));
+            return self.not_visible(ObservationStatus::Duplicated);
         }
         if detection.size_px < self.config.min_marker_size_px || detection.candidate_count == 0 {
-            return Ok(self.not_visible(ObservationStatus::PoseRejected));
+            return self.not_visible(ObservationStatus::PoseRejected);
         }
         let Some(selection) = self.tracker.select(detection.candidates(), t_ns, detection.size_px) else {
-            return Ok(self.not_visible(ObservationStatus::PoseRejected));
+            return self.not_visible(ObservationStatus::PoseRejected);
         };
         if selection.error_px > self.config.max_reprojection_error_px {
-            return Ok(self.not_visible(ObservationStatus::PoseRejected));
+            return self.not_visible(ObservationStatus::PoseRejected);
         }
         let chosen = detection.candidates[selection.chosen];
+        if self.position_jumped(t_ns, &chosen.translation, chosen.position_std_m) {
+            return HandObservation { position_jump: 1, ..self.not_visible(ObservationStatus::PoseRejected) };
+        }
         let marker_in_cam = Isometry3::from_parts(Translation3::from(chosen.translation), chosen.rotation);
         let marker_in_base = self.camera_in_base * marker_in_cam;
         let hand_in_base = marker_in_base * Point3::from(self.hand.hand_offset_marker_m);
         let (inclination_x_rad, inclination_y_rad) = pose::inclinations(&chosen.rotation);
-        Ok(HandObservation {
+        HandObservation {
             status: ObservationStatus::Visible as u32,
             marker_id: hand_id,
             visible: 1,
@@ -92,7 +314,21 @@ impl HandObserver {
             ambiguity_ratio: selection.ratio,
             marker_size_px: detection.size_px,
             confidence: selection.confidence,
+            position_std_cam_m: chosen.position_std_m,
             ..HandObservation::default()
-        })
+        }
+    }
+
+    /// True when the marker is further from the previous frame's pose than a hand at
+    /// `max_hand_speed_m_s` gets in the time between, plus three standard deviations of both
+    /// poses and [`JUMP_NOISE_M`]. Either way this pose becomes the next reference, so a marker
+    /// that really is elsewhere now (after an occlusion, say) is trusted from the next frame.
+    fn position_jumped(&mut self, t_ns: u64, in_cam_m: &Vector3<f64>, std_m: [f64; 3]) -> bool {
+        let previous = self.last_position.replace(LastPosition { t_ns, in_cam_m: *in_cam_m, std_m });
+        let Some(p) = previous.filter(|p| t_ns >= p.t_ns && t_ns - p.t_ns <= JUMP_WINDOW_NS) else { return false };
+        let dt_s = (t_ns - p.t_ns) as f64 * 1e-9;
+        let spread = |s: [f64; 3]| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
+        let allowed = self.config.max_hand_speed_m_s * dt_s + 3.0 * (spread(std_m) + spread(p.std_m)) + JUMP_NOISE_M;
+        (in_cam_m - p.in_cam_m).norm() > allowed
     }
 }

@@ -15,6 +15,7 @@ use glide_vision::{CameraIntrinsics, Extrinsics, mats};
 use ipc_types::{HandObservation, ObservationStatus, PixelFormat, Stamp, StageId, monotonic_now_ns};
 
 use crate::observe::HandObserver;
+use ipc_types::CameraCheck;
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -27,6 +28,8 @@ pub struct DetectorSummary {
     pub dropped: u64,
     /// Frames whose header disagreed with their payload.
     pub rejected: u64,
+    /// How the frames were searched.
+    pub search: crate::observe::SearchCounts,
 }
 
 /// The hand observer of this config: the intrinsics and the extrinsics loaded, the detector
@@ -35,7 +38,7 @@ pub fn observer(config: &WorkcellConfig) -> Result<HandObserver, Fatal> {
     let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)
         .map_err(Fatal::bad_input)?;
     let extrinsics = Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
-    HandObserver::new(config.markers.dictionary, &config.markers.hand, &config.detector, &intrinsics, extrinsics.camera_in_base()).map_err(Fatal::runtime)
+    Ok(HandObserver::new(config.markers.dictionary, &config.markers.hand, &config.detector, &intrinsics, extrinsics.camera_in_base()).map_err(Fatal::runtime)?.with_camera_check(&config.markers.reference))
 }
 
 /// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
@@ -71,6 +74,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
     let mut gray = Mat::default();
     let mut seq: u64 = 0;
     let mut logged_rejections = 0u32;
+    let mut camera_check = CameraCheck::NotYetChecked as u8;
     while max_frames.is_none_or(|m| summary.frames < m) {
         if stage.wait_for_events(&[&frames_listener], beat_period)? == Flow::Stop {
             break;
@@ -137,6 +141,15 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                 input_received_ns: received_ns,
                 publish_ns: monotonic_now_ns(),
             };
+            if observation.camera_check != camera_check {
+                camera_check = observation.camera_check;
+                let shift_cm = observation.camera_shift_m * 100.0;
+                match camera_check {
+                    c if c == CameraCheck::Moved as u8 => eprintln!("glide-detector: THE CAMERA MOVED: the reference marker is {shift_cm:.1} cm from where the calibration puts it; no hand is trusted until the detector restarts with a calibration that agrees (glide-calibrate)"),
+                    c if c == CameraCheck::AsCalibrated as u8 => println!("glide-detector: camera as calibrated (reference marker {shift_cm:.1} cm from its calibrated place)"),
+                    _ => {}
+                }
+            }
             publish(&hand_publisher, observation);
             let _ = hand_wakeup.notify();
             summary.frames += 1;
@@ -152,5 +165,6 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
             stage.beat(counters);
         }
     }
+    summary.search = observer.search_counts();
     Ok(summary)
 }

@@ -147,7 +147,7 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
             });
         }
         imgproc::cvt_color(&frame, &mut gray, imgproc::COLOR_BGR2GRAY, 0)?;
-        detector.detect(&gray, |_| Some(options.marker_length_m), &mut detections)?;
+        detector.detect(&gray, crate::detect::Area::Whole, |_| Some(options.marker_length_m), &mut detections)?;
         let t_ns = index * FRAME_SPACING_NS;
         let mut line = FrameLine { frame: index, detections: Vec::new() };
         for d in &detections {

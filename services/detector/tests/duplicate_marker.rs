@@ -1,6 +1,8 @@
 //! Two markers with the hand's id in one frame (a spare marker on the table, a printout): the
 //! detector cannot tell which is the hand and trusts neither (`ObservationStatus::Duplicated`,
-//! not visible, so the supervisor holds FDCM as for a lost marker). Frames rendered by the
+//! not visible, so the supervisor holds FDCM as for a lost marker). While the hand is tracked
+//! only its region is searched, so a spare that appears elsewhere is seen on the next
+//! whole-frame search: within `detector.whole_frame_period` frames. Frames rendered by the
 //! simulated camera, observed by the real detector.
 
 use glide_camera::render::{MarkerInView, Renderer};
@@ -27,13 +29,25 @@ fn a_second_marker_with_the_hands_id_means_no_trusted_hand() {
     let one = observer.observe(&frame, 0).expect("observe");
     assert_eq!((one.status, one.visible), (ObservationStatus::Visible as u32, 1), "{one:?}");
 
+    // The spare appears: seen within the whole-frame period, and from then on neither marker
+    // is trusted while both are there.
+    let period = DetectorConfig::default().whole_frame_period as u64;
     renderer.render(&[at(-0.2), at(0.25)], &mut frame, PixelFormat::Gray8).expect("render");
-    let two = observer.observe(&frame, 33_333_333).expect("observe");
-    assert_eq!((two.status, two.visible), (ObservationStatus::Duplicated as u32, 0), "{two:?}");
-    assert!(!two.is_usable());
+    let mut statuses = Vec::new();
+    for k in 1..=period + 3 {
+        let o = observer.observe(&frame, k * 33_333_333).expect("observe");
+        if o.status == ObservationStatus::Duplicated as u32 {
+            assert_eq!(o.visible, 0, "{o:?}");
+            assert!(!o.is_usable());
+        }
+        statuses.push(o.status);
+    }
+    let first = statuses.iter().position(|s| *s == ObservationStatus::Duplicated as u32).unwrap_or_else(|| panic!("never duplicated: {statuses:?}"));
+    assert!(first < period as usize, "seen after {} frames: {statuses:?}", first + 1);
+    assert!(statuses[first..].iter().all(|s| *s == ObservationStatus::Duplicated as u32), "{statuses:?}");
 
     // The spare taken away: the hand is tracked again.
     renderer.render(&[at(-0.2)], &mut frame, PixelFormat::Gray8).expect("render");
-    let back = observer.observe(&frame, 66_666_666).expect("observe");
+    let back = observer.observe(&frame, (period + 4) * 33_333_333).expect("observe");
     assert_eq!(back.status, ObservationStatus::Visible as u32, "{back:?}");
 }

@@ -350,6 +350,18 @@ fn default_max_orientation_rate_rad_s() -> f64 {
 fn default_continuity_window_s() -> f64 {
     0.5
 }
+fn default_whole_frame_period() -> u32 {
+    10
+}
+fn default_search_margin_sides() -> f64 {
+    1.0
+}
+fn default_max_hand_speed_m_s() -> f64 {
+    2.0
+}
+fn default_max_camera_shift_m() -> f64 {
+    0.01
+}
 
 /// `[detector]`.
 #[derive(Debug, Clone, Deserialize)]
@@ -373,6 +385,22 @@ pub struct DetectorConfig {
     /// How long a previous pose is trusted to resolve an ambiguous one, seconds.
     #[serde(default = "default_continuity_window_s")]
     pub continuity_window_s: f64,
+    /// While tracking, every this many frames the whole frame is swept at half resolution
+    /// beside the region around the marker's predicted position (the only area searched
+    /// otherwise).
+    #[serde(default = "default_whole_frame_period")]
+    pub whole_frame_period: u32,
+    /// Room around the predicted marker on each side of the search region, marker sides.
+    #[serde(default = "default_search_margin_sides")]
+    pub search_margin_sides: f64,
+    /// The fastest a hand moves, m/s: the search region's growth with time, and the position
+    /// jump limit.
+    #[serde(default = "default_max_hand_speed_m_s")]
+    pub max_hand_speed_m_s: f64,
+    /// The reference marker further than this from where the calibration puts it (camera
+    /// frame) on three checks in a row that agree means the camera moved, metres.
+    #[serde(default = "default_max_camera_shift_m")]
+    pub max_camera_shift_m: f64,
 }
 
 impl Default for DetectorConfig {
@@ -384,6 +412,10 @@ impl Default for DetectorConfig {
             ambiguity_ratio: default_ambiguity_ratio(),
             max_orientation_rate_rad_s: default_max_orientation_rate_rad_s(),
             continuity_window_s: default_continuity_window_s(),
+            whole_frame_period: default_whole_frame_period(),
+            search_margin_sides: default_search_margin_sides(),
+            max_hand_speed_m_s: default_max_hand_speed_m_s(),
+            max_camera_shift_m: default_max_camera_shift_m(),
         }
     }
 }
@@ -822,6 +854,18 @@ impl WorkcellConfig {
         self.check_positive("detector.min_marker_size_px", d.min_marker_size_px)?;
         self.check_positive("detector.max_orientation_rate_rad_s", d.max_orientation_rate_rad_s)?;
         self.check_positive("detector.continuity_window_s", d.continuity_window_s)?;
+        if !(1..=1000).contains(&d.whole_frame_period) {
+            return Err(self.invalid("detector.whole_frame_period", d.whole_frame_period, "a whole number of frames from 1 (every frame searched whole) to 1000"));
+        }
+        if !(d.search_margin_sides.is_finite() && (0.0..=10.0).contains(&d.search_margin_sides)) {
+            return Err(self.invalid("detector.search_margin_sides", d.search_margin_sides, "marker sides from 0 to 10"));
+        }
+        if !(d.max_hand_speed_m_s.is_finite() && d.max_hand_speed_m_s >= 0.5 && d.max_hand_speed_m_s <= 10.0) {
+            return Err(self.invalid("detector.max_hand_speed_m_s", d.max_hand_speed_m_s, "a speed from 0.5 to 10 m/s (ISO 13855's hand: 2.0)"));
+        }
+        if !(d.max_camera_shift_m.is_finite() && d.max_camera_shift_m > 0.0 && d.max_camera_shift_m <= 0.2) {
+            return Err(self.invalid("detector.max_camera_shift_m", d.max_camera_shift_m, "a distance above 0 and at most 0.2 m"));
+        }
         if !(d.ambiguity_ratio > 0.0 && d.ambiguity_ratio < 1.0) {
             return Err(self.invalid("detector.ambiguity_ratio", d.ambiguity_ratio, "a number between 0 and 1"));
         }

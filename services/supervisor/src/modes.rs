@@ -495,6 +495,8 @@ impl ModeMachine {
             Some(ObservationStatus::Visible) if !visible => reason |= fdcm_reason::BAD_DATA,
             Some(ObservationStatus::Visible) => {}
             Some(_) if visible => reason |= fdcm_reason::BAD_DATA,
+            // The detector saw the reference marker off its calibrated place: T_B^C is wrong.
+            Some(ObservationStatus::CameraMoved) => reason |= fdcm_reason::CAMERA_MOVED,
             Some(_) => reason |= fdcm_reason::MARKER_LOST,
         }
         if visible && h.confidence.is_finite() {

@@ -524,6 +524,10 @@ fn status_values() {
     h2.status = ObservationStatus::Duplicated as u32;
     let v = run(&mut machine(), T0, Some(&h2), Some(&r));
     assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, MARKER_LOST));
+    // The camera moved since its calibration: its own reason.
+    h2.status = ObservationStatus::CameraMoved as u32;
+    let v = run(&mut machine(), T0, Some(&h2), Some(&r));
+    assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, ipc_types::fdcm_reason::CAMERA_MOVED));
 
     // Flag and status disagree: corrupt.
     let mut h = hand_at(0.5, T0);

@@ -33,6 +33,11 @@ pub fn rotation_from_rpy(rpy: [f64; 3]) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(rpy[0], rpy[1], rpy[2])
 }
 
+/// `T_B^M`: the reference marker's pose in the base frame, as the workcell file gives it.
+pub fn reference_marker_in_base(reference: &glide_runtime::config::ReferenceMarkerConfig) -> Pose {
+    Pose::from_parts(Translation3::from(Vector3::from(reference.position_base_m)), rotation_from_rpy(reference.rpy_base_rad))
+}
+
 /// The paper's eq. (1): `T_B^C = T_B^M (T_C^M)^-1` — the camera's pose in the base frame from
 /// the reference marker's known pose in the base frame and its measured pose in the camera
 /// frame.

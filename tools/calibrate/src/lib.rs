@@ -47,7 +47,25 @@ pub enum CalibrateError {
     /// `--frames` is zero.
     #[error("--frames is 0; expected at least 1 frame to watch")]
     NoFrames,
+    /// The frames disagree too much for the result to be trusted (a reference marker seen at a
+    /// grazing angle, too small, partly hidden, or a camera that moved while watched).
+    #[error("the reference marker's poses over {frames} frames spread {position_std_mm:.2} mm (position std, largest axis) and {rotation_rms_mrad:.2} mrad (rotation rms); at most {MAX_POSITION_STD_M_MM} mm and {MAX_ROTATION_RMS_MRAD} mrad are trusted. View the marker more squarely or from closer, keep it wholly in view, and the camera still")]
+    TooSpread {
+        /// Frames used.
+        frames: u32,
+        /// Largest position standard deviation, mm.
+        position_std_mm: f64,
+        /// Rotation RMS, mrad.
+        rotation_rms_mrad: f64,
+    },
 }
+
+/// The largest position spread (standard deviation along any base axis) a calibration may
+/// have, mm: beyond it the frames disagree by more than the hand tracking's own error.
+pub const MAX_POSITION_STD_M_MM: f64 = 2.0;
+/// The largest rotation spread (RMS over the frames), mrad: 2 mrad moves a hand 1.5 m from the
+/// camera by 3 mm.
+pub const MAX_ROTATION_RMS_MRAD: f64 = 2.0;
 
 /// One frame's estimate.
 #[derive(Debug, Clone, Copy)]
@@ -70,10 +88,7 @@ pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &
     let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)?;
     let mut source = Source::open(config)?;
     let reference = &config.markers.reference;
-    let reference_in_base = Isometry3::from_parts(
-        Translation3::from(Vector3::from(reference.position_base_m)),
-        pose::rotation_from_rpy(reference.rpy_base_rad),
-    );
+    let reference_in_base = pose::reference_marker_in_base(reference);
     let mut detector = MarkerDetector::new(config.markers.dictionary, config.detector.corner_refinement, &intrinsics)?;
     let mut tracker = OrientationTracker::new(&config.detector);
     let mut gray = Mat::new_rows_cols_with_default(config.camera.height_px as i32, config.camera.width_px as i32, CV_8UC1, Scalar::all(0.0))?;
@@ -87,7 +102,7 @@ pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &
         watched += 1;
         progress.set_message(format!("reference marker used in {} so far", samples.len()));
         progress.inc(1);
-        detector.detect(&gray, |id| (id == reference.id).then_some(reference.side_m), &mut detections)?;
+        detector.detect(&gray, glide_detector::detect::Area::Whole, |id| (id == reference.id).then_some(reference.side_m), &mut detections)?;
         let Some(d) = detections.iter().find(|d| d.id == reference.id) else { continue };
         let t_ns = index * (1e9 / config.camera.fps_hz) as u64;
         let Some(sel) = tracker.select(d.candidates(), t_ns, d.size_px) else { continue };
@@ -102,7 +117,15 @@ pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &
     if (samples.len() as u32) < needed {
         return Err(CalibrateError::TooFewFrames { id: reference.id, seen: samples.len() as u32, watched, needed });
     }
-    Ok(average(&samples, watched))
+    let extrinsics = average(&samples, watched);
+    if let Some(spread) = &extrinsics.spread {
+        let position_std_mm = spread.position_std_m.iter().fold(0.0f64, |a, v| a.max(*v)) * 1e3;
+        let rotation_rms_mrad = spread.rotation_rms_rad * 1e3;
+        if !(position_std_mm <= MAX_POSITION_STD_M_MM && rotation_rms_mrad <= MAX_ROTATION_RMS_MRAD) {
+            return Err(CalibrateError::TooSpread { frames: spread.frames_used, position_std_mm, rotation_rms_mrad });
+        }
+    }
+    Ok(extrinsics)
 }
 
 /// Mean pose (positions averaged, quaternions averaged with their signs aligned — exact

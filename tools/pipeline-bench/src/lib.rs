@@ -74,6 +74,10 @@ pub struct Args {
     /// Write BENCHMARKS.md-ready tables here.
     #[arg(long)]
     pub markdown: Option<PathBuf>,
+    /// Busy processes (shell loops on the normal scheduler) competing for the cores during
+    /// every run: a workcell PC that also runs something else.
+    #[arg(long, default_value_t = 0)]
+    pub load: u32,
     /// Folder of the runs (default: runs/pipeline-bench-<UTC time>/ in the workspace).
     #[arg(long)]
     pub out_dir: Option<PathBuf>,
@@ -140,6 +144,9 @@ pub fn run(args: Args) -> Result<i32> {
     if args.scenario.is_empty() {
         bail!("--scenario: expected a name");
     }
+    if args.load > 64 {
+        bail!("--load {}: expected at most 64 busy processes", args.load);
+    }
     let single = parse_resolution(&args.resolution)?;
     let resolutions = args.resolutions.iter().map(|r| parse_resolution(r)).collect::<Result<Vec<_>>>()?;
     let root = std::fs::canonicalize(find_root(args.root.as_deref())).context("find the workspace root")?;
@@ -160,16 +167,18 @@ pub fn run(args: Args) -> Result<i32> {
     pipeline::install_signal_handlers();
 
     let tag = std::process::id();
+    let loaded = |lbl: String| if args.load > 0 { format!("{lbl}-load{}", args.load) } else { lbl };
     let spec = |lbl: String, (w, h): (u32, u32), fps: f64, measure_s: f64| RunSpec {
-        instance: instance_name(tag, &lbl),
-        dir: out_dir.join(&lbl),
-        label: lbl,
+        instance: instance_name(tag, &loaded(lbl.clone())),
+        dir: out_dir.join(loaded(lbl.clone())),
+        label: loaded(lbl),
         width_px: w,
         height_px: h,
         fps_hz: fps,
         scenario: scenario.clone(),
         warmup_s: args.warmup_s,
         measure_s,
+        load: args.load,
     };
     let (mode, specs) = if args.max_rate {
         ("max-rate", args.rates.iter().map(|r| spec(format!("{}-{}hz", label(single.0, single.1), r), single, *r, args.measure_s)).collect::<Vec<_>>())

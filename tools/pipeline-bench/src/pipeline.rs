@@ -116,10 +116,44 @@ pub struct RunSpec {
     pub warmup_s: f64,
     /// The probe's window, seconds.
     pub measure_s: f64,
+    /// Busy processes competing for the cores for the whole run (0: none).
+    pub load: u32,
     /// The instance name (unique).
     pub instance: String,
     /// The folder of this run (derived config, start.sh output, the run folder `run/`).
     pub dir: PathBuf,
+}
+
+/// `n` busy shell loops on the normal scheduler, competing with the pipeline for the cores
+/// while this lives (what else a workcell PC may run); they die with this program.
+struct BusyLoad(Vec<std::process::Child>);
+
+impl BusyLoad {
+    fn start(n: u32) -> Result<Self> {
+        let mut children = Vec::new();
+        for _ in 0..n {
+            let mut cmd = Command::new("sh");
+            cmd.args(["-c", "while :; do :; done"]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+            // SAFETY: prctl in the forked child before exec, async-signal-safe.
+            unsafe {
+                cmd.pre_exec(|| {
+                    libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
+                    Ok(())
+                });
+            }
+            children.push(cmd.spawn().context("start a busy process (sh)")?);
+        }
+        Ok(Self(children))
+    }
+}
+
+impl Drop for BusyLoad {
+    fn drop(&mut self) {
+        for child in &mut self.0 {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+    }
 }
 
 /// Counts from a stage's `summary` line in its log (whole run).
@@ -361,7 +395,8 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
     let run_dir = spec.dir.join("run");
     let duration_s = spec.warmup_s + spec.measure_s + 2.0;
 
-    progress.progress.println(format!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.warmup_s, spec.measure_s, spec.dir.display()));
+    progress.progress.println(format!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {} busy processes, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.load, spec.warmup_s, spec.measure_s, spec.dir.display()));
+    let _load = BusyLoad::start(spec.load)?;
     let mut start = StartSh::spawn(env, spec, &config, &run_dir, duration_s)?;
     let started = Instant::now();
 

@@ -180,8 +180,7 @@ fn workcell_view(config: &WorkcellConfig, intrinsics: Option<&glide_vision::Came
         .ok();
     let frustum_half_at_1m = intrinsics.map(|i| (i.width_px as f64 / 2.0 / i.fx, i.height_px as f64 / 2.0 / i.fy));
     let reference = &config.markers.reference;
-    let [x, y, z] = reference.position_base_m;
-    let reference_pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(x, y, z), glide_vision::pose::rotation_from_rpy(reference.rpy_base_rad));
+    let reference_pose = glide_vision::pose::reference_marker_in_base(reference);
     Workcell {
         arm: config.arm_body(),
         camera_in_base,

@@ -1,0 +1,242 @@
+//! Where to look for the hand marker in the next frame: tracking, not searching.
+//!
+//! After a trusted detection the next frame is searched only in a region around the marker's
+//! predicted position (its last position moved on by its image velocity over the elapsed time),
+//! whose half-size is the marker's half-side plus `margin_sides` marker sides plus the farthest a
+//! hand at `max_hand_speed_m_s` can move the marker's image in that time at the marker's depth.
+//! The whole frame is searched at full resolution when there is no track (first frame, marker
+//! lost, a pose rejected: the arm is in FDCM then, so the cost matters least), when the region
+//! would be most of the frame anyway, and when time went backwards or too much has passed. While
+//! tracking, every `whole_frame_period`-th frame also *sweeps* the whole frame at half
+//! resolution ([`SearchKind::RegionAndSweep`]): a second marker with the hand's id, or the
+//! reference marker, is seen within that many frames if its side is at least about twice the
+//! detector's smallest (some 20 pixels) — a hand marker further than that is beyond the
+//! workspace. A region in which the marker is not found is followed by a whole-frame search of
+//! the same frame ([`SearchKind::WholeAfterRegion`]), so a track is never lost to a wrong
+//! prediction.
+//!
+//! Plain arithmetic, no OpenCV: a NaN pose, a region outside the frame or a frame smaller than
+//! the region all fall back to the whole frame.
+
+use ipc_types::SearchKind;
+
+/// The search's parameters (`[detector]` in the workcell file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchParams {
+    /// One whole-frame search at least every this many frames (1: every frame is searched
+    /// whole, no tracking).
+    pub whole_frame_period: u32,
+    /// Room around the marker on each side, in marker sides.
+    pub margin_sides: f64,
+    /// The fastest a hand moves, m/s: the prediction's uncertainty over the elapsed time.
+    pub max_hand_speed_m_s: f64,
+}
+
+/// A rectangle of the image, pixels (x, y of the top-left corner; width, height; inside the frame).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Region {
+    /// Left column.
+    pub x: i32,
+    /// Top row.
+    pub y: i32,
+    /// Width.
+    pub width: i32,
+    /// Height.
+    pub height: i32,
+}
+
+/// Where the next frame is searched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plan {
+    /// The whole frame.
+    Whole,
+    /// The hand in this region; with `sweep`, the whole frame at half resolution as well.
+    Region {
+        /// Where the hand is looked for.
+        region: Region,
+        /// Sweep the whole frame at half resolution too.
+        sweep: bool,
+    },
+}
+
+/// One trusted sighting of the marker.
+#[derive(Debug, Clone, Copy)]
+struct Sighting {
+    t_ns: u64,
+    centre_px: (f64, f64),
+    side_px: f64,
+    depth_m: f64,
+}
+
+/// Longest gap a prediction is made over, ns: beyond it the marker may be anywhere.
+const MAX_PREDICTION_NS: u64 = 200_000_000;
+/// A region covering more than this share of the frame is searched as the whole frame.
+const MAX_REGION_SHARE: f64 = 0.5;
+
+/// Plans each frame's search from the marker's last sightings.
+#[derive(Debug, Clone)]
+pub struct RegionTracker {
+    params: SearchParams,
+    last: Option<Sighting>,
+    previous: Option<Sighting>,
+    /// Frames since the last whole-frame search.
+    since_whole: u32,
+}
+
+impl RegionTracker {
+    /// A tracker without a track: its first frame is searched whole.
+    pub fn new(params: SearchParams) -> Self {
+        Self { params, last: None, previous: None, since_whole: 0 }
+    }
+
+    /// The search for a frame of `width` x `height` captured at `t_ns`, through a camera of
+    /// focal length `focal_px`.
+    pub fn plan(&mut self, t_ns: u64, width: u32, height: u32, focal_px: f64) -> Plan {
+        let sweep = self.since_whole + 1 >= self.params.whole_frame_period;
+        let plan = self.region(t_ns, width, height, focal_px).map_or(Plan::Whole, |region| Plan::Region { region, sweep });
+        match plan {
+            Plan::Whole | Plan::Region { sweep: true, .. } => self.since_whole = 0,
+            Plan::Region { sweep: false, .. } => self.since_whole += 1,
+        }
+        plan
+    }
+
+    fn region(&self, t_ns: u64, width: u32, height: u32, focal_px: f64) -> Option<Region> {
+        let last = self.last?;
+        if t_ns < last.t_ns || t_ns - last.t_ns > MAX_PREDICTION_NS {
+            return None;
+        }
+        let dt_s = (t_ns - last.t_ns) as f64 * 1e-9;
+        // The image velocity from the last two sightings, if they are close enough in time.
+        let velocity = self.previous.filter(|p| last.t_ns > p.t_ns && last.t_ns - p.t_ns <= MAX_PREDICTION_NS).map_or((0.0, 0.0), |p| {
+            let span_s = (last.t_ns - p.t_ns) as f64 * 1e-9;
+            ((last.centre_px.0 - p.centre_px.0) / span_s, (last.centre_px.1 - p.centre_px.1) / span_s)
+        });
+        let centre = (last.centre_px.0 + velocity.0 * dt_s, last.centre_px.1 + velocity.1 * dt_s);
+        let reach_px = focal_px * self.params.max_hand_speed_m_s * dt_s / last.depth_m;
+        let half = last.side_px * (0.5 + self.params.margin_sides) + reach_px;
+        if ![centre.0, centre.1, half].iter().all(|v| v.is_finite()) || half <= 0.0 {
+            return None;
+        }
+        let (w, h) = (f64::from(width), f64::from(height));
+        let x0 = (centre.0 - half).max(0.0);
+        let y0 = (centre.1 - half).max(0.0);
+        let x1 = (centre.0 + half).min(w);
+        let y1 = (centre.1 + half).min(h);
+        // Predicted out of the frame, or too thin to hold the marker: search everywhere.
+        if x1 - x0 < last.side_px || y1 - y0 < last.side_px || (x1 - x0) * (y1 - y0) > MAX_REGION_SHARE * w * h {
+            return None;
+        }
+        let region = Region { x: x0.floor() as i32, y: y0.floor() as i32, width: (x1.ceil() - x0.floor()) as i32, height: (y1.ceil() - y0.floor()) as i32 };
+        let inside = region.x >= 0 && region.y >= 0 && region.width > 0 && region.height > 0 && i64::from(region.x) + i64::from(region.width) <= i64::from(width) && i64::from(region.y) + i64::from(region.height) <= i64::from(height);
+        inside.then_some(region)
+    }
+
+    /// The marker was seen and trusted at `t_ns` with these corners (pixels) at `depth_m` from
+    /// the camera. Ignored (the track forgotten) when any number is not finite or not positive.
+    pub fn seen(&mut self, t_ns: u64, corners_px: &[(f64, f64); 4], depth_m: f64) {
+        let centre_px = (corners_px.iter().map(|c| c.0).sum::<f64>() / 4.0, corners_px.iter().map(|c| c.1).sum::<f64>() / 4.0);
+        let side_px = (0..4).map(|k| (corners_px[k].0 - corners_px[(k + 1) % 4].0).hypot(corners_px[k].1 - corners_px[(k + 1) % 4].1)).fold(0.0, f64::max);
+        if ![centre_px.0, centre_px.1, side_px, depth_m].iter().all(|v| v.is_finite()) || side_px <= 0.0 || depth_m <= 0.0 {
+            self.lost();
+            return;
+        }
+        self.previous = self.last;
+        self.last = Some(Sighting { t_ns, centre_px, side_px, depth_m });
+    }
+
+    /// No trusted marker in this frame: the next one is searched whole.
+    pub fn lost(&mut self) {
+        self.last = None;
+        self.previous = None;
+    }
+}
+
+/// How the frame was searched, for the observation.
+pub fn kind(plan: Plan, fell_back: bool) -> SearchKind {
+    match (plan, fell_back) {
+        (Plan::Whole, _) => SearchKind::WholeFrame,
+        (Plan::Region { .. }, true) => SearchKind::WholeAfterRegion,
+        (Plan::Region { sweep: false, .. }, false) => SearchKind::Region,
+        (Plan::Region { sweep: true, .. }, false) => SearchKind::RegionAndSweep,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PARAMS: SearchParams = SearchParams { whole_frame_period: 10, margin_sides: 1.0, max_hand_speed_m_s: 2.0 };
+    const FRAME_NS: u64 = 33_333_333;
+
+    fn square(cx: f64, cy: f64, side: f64) -> [(f64, f64); 4] {
+        let h = side / 2.0;
+        [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)]
+    }
+
+    #[test]
+    fn a_track_is_searched_in_a_region_ahead_of_the_marker_and_whole_every_period() {
+        let mut t = RegionTracker::new(PARAMS);
+        assert_eq!(t.plan(0, 1280, 720, 730.0), Plan::Whole);
+        // Moving right at 30 px a frame.
+        t.seen(0, &square(400.0, 300.0, 60.0), 1.0);
+        t.seen(FRAME_NS, &square(430.0, 300.0, 60.0), 1.0);
+        let Plan::Region { region: r, sweep: false } = t.plan(2 * FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
+        let centre = (f64::from(r.x) + f64::from(r.width) / 2.0, f64::from(r.y) + f64::from(r.height) / 2.0);
+        assert!((centre.0 - 460.0).abs() < 1.5 && (centre.1 - 300.0).abs() < 1.5, "{r:?}");
+        // Half-size: 60 * 1.5 + 730 * 2 m/s * 33 ms / 1 m = 90 + 48.7.
+        assert!((f64::from(r.width) / 2.0 - 138.7).abs() < 1.5, "{r:?}");
+        let mut plans = vec![];
+        for k in 3..25 {
+            t.seen((k - 1) * FRAME_NS, &square(460.0, 300.0, 60.0), 1.0);
+            plans.push(t.plan(k * FRAME_NS, 1280, 720, 730.0));
+        }
+        // The plan above was the first region after a whole search: nine regions, then one
+        // with a sweep, nine, a sweep...
+        assert!(plans.iter().all(|p| matches!(p, Plan::Region { .. })), "{plans:?}");
+        let sweeps: Vec<usize> = plans.iter().enumerate().filter(|(_, p)| matches!(p, Plan::Region { sweep: true, .. })).map(|(i, _)| i).collect();
+        assert_eq!(sweeps, vec![8, 18], "{plans:?}");
+    }
+
+    #[test]
+    fn no_track_a_gap_or_bad_numbers_mean_the_whole_frame() {
+        let mut t = RegionTracker::new(PARAMS);
+        t.seen(0, &square(400.0, 300.0, 60.0), 1.0);
+        assert!(matches!(t.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { .. }));
+        // Too long since the marker was seen, or time going backwards.
+        assert_eq!(t.plan(MAX_PREDICTION_NS + 1, 1280, 720, 730.0), Plan::Whole);
+        t.seen(10 * FRAME_NS, &square(400.0, 300.0, 60.0), 1.0);
+        assert_eq!(t.plan(FRAME_NS, 1280, 720, 730.0), Plan::Whole);
+        // A NaN pose forgets the track.
+        t.seen(11 * FRAME_NS, &square(f64::NAN, 300.0, 60.0), 1.0);
+        assert_eq!(t.plan(12 * FRAME_NS, 1280, 720, 730.0), Plan::Whole);
+        t.seen(12 * FRAME_NS, &square(400.0, 300.0, 60.0), f64::NAN);
+        assert_eq!(t.plan(13 * FRAME_NS, 1280, 720, 730.0), Plan::Whole);
+        // Lost.
+        t.seen(13 * FRAME_NS, &square(400.0, 300.0, 60.0), 1.0);
+        t.lost();
+        assert_eq!(t.plan(14 * FRAME_NS, 1280, 720, 730.0), Plan::Whole);
+    }
+
+    #[test]
+    fn regions_stay_inside_the_frame_or_become_the_whole_frame() {
+        let mut t = RegionTracker::new(PARAMS);
+        // At the corner: clipped to the frame.
+        t.seen(0, &square(20.0, 20.0, 30.0), 1.0);
+        let Plan::Region { region: r, .. } = t.plan(FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
+        assert!(r.x == 0 && r.y == 0 && r.width > 30 && r.height > 30, "{r:?}");
+        // Predicted outside the frame.
+        t.seen(0, &square(-500.0, 300.0, 30.0), 1.0);
+        assert_eq!(t.plan(FRAME_NS, 1280, 720, 730.0), Plan::Whole);
+        // A frame smaller than the region, or a marker filling most of it.
+        t.seen(0, &square(100.0, 100.0, 150.0), 0.3);
+        assert_eq!(t.plan(FRAME_NS, 320, 240, 180.0), Plan::Whole);
+        // Every frame swept when the period is 1.
+        let mut every = RegionTracker::new(SearchParams { whole_frame_period: 1, ..PARAMS });
+        every.seen(0, &square(400.0, 300.0, 60.0), 1.0);
+        assert!(matches!(every.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { sweep: true, .. }));
+        assert_eq!(kind(Plan::Whole, true), SearchKind::WholeFrame);
+        assert_eq!(kind(Plan::Region { region: r, sweep: true }, true), SearchKind::WholeAfterRegion);
+        assert_eq!(kind(Plan::Region { region: r, sweep: true }, false), SearchKind::RegionAndSweep);
+    }
+}
