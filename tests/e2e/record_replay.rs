@@ -118,8 +118,20 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
         assert!((rate / hz - 1.0).abs() < 0.02, "{topic}: {rate:.2} Hz recorded, {hz:.2} Hz published");
     }
     assert!((camera_hz / config.camera.fps_hz - 1.0).abs() < 0.05, "the camera ran at {camera_hz:.2} Hz, {} configured", config.camera.fps_hz);
+    // The recorder attaches once the watchdog is up, so the first observations of a run (the
+    // camera and detector start at once) may come before it subscribed: from its first one
+    // (within the first second) to the detector's last, every observation is in the file.
     let detector_published = run.summary["stages"]["detector"]["messages"].as_u64().expect("the detector's count in summary.json");
-    assert_eq!(channels["/hand"]["count"].as_u64(), Some(detector_published), "hand observations recorded against published");
+    let hand_seqs: Vec<u64> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == Topic::Hand)
+        .map(|m| glide_record::format::decode::<ipc_types::HandObservation>(Topic::Hand, &m.bytes).expect("a hand observation").stamp.seq)
+        .collect();
+    let first_seq = *hand_seqs.first().expect("hand observations recorded");
+    assert!(first_seq <= config.camera.fps_hz as u64, "the recorder's first hand observation is the detector's {first_seq}th");
+    assert_eq!(hand_seqs.last().copied(), Some(detector_published), "the detector's last observation recorded");
+    assert_eq!(channels["/hand"]["count"].as_u64(), Some(detector_published - first_seq + 1), "hand observations recorded against published from the first recorded");
     // Every fifth camera frame, as a JPEG with the detected marker outlined in green where the
     // detector saw it (the occlusion scenario hides it part of the time).
     // Chosen by the camera's sequence number (one ground-truth message per camera frame);
@@ -189,15 +201,24 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // control's commands moving the simulated arm.
     let config = workcell_config();
     let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "stage_stopped").map(t_ns).expect("the recorded supervisor stopped");
-    let recorded_modes = modes(&recording.journal, 0..stopped);
+    // From the pipeline being up (the supervisor's start-up FDCM released) to the recorded
+    // supervisor stopping: before that, which input reached the supervisor first depends on
+    // start-up timing and on what the recorder had subscribed to yet.
+    // (From the mode in force at that release, so the window starts with it.)
+    let up = |journal: &[serde_json::Value]| {
+        let released = journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "fdcm_left").map(t_ns).expect("the supervisor's start-up FDCM was released");
+        journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == "mode" && t_ns(e) <= released).map(t_ns).max().unwrap_or(released)
+    };
+    let recorded_modes = modes(&recording.journal, up(&recording.journal)..stopped);
     assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
+    assert!(recorded_modes.contains(&4), "the occlusion's Mode 4 is not among the modes compared: {recorded_modes:?}");
     let story = |journal: &[serde_json::Value]| -> Vec<String> {
         journal.iter().filter(|e| e["stage"] == "supervisor" && ["mode", "fdcm_entered", "fdcm_left", "fdcm_reason", "pipeline_late"].contains(&e["event"].as_str().unwrap_or(""))).map(|e| e.to_string()).collect()
     };
     for robot_sim in [false, true] {
         let dir = tempfile::tempdir().expect("dir");
         let replayed = replay_into_supervisor_and_control(&file, &config, dir.path(), robot_sim);
-        let replayed_modes = modes(&replayed.supervisor_journal, 0..replayed.clock.map(stopped).min(replayed.ended_ns));
+        let replayed_modes = modes(&replayed.supervisor_journal, up(&replayed.supervisor_journal)..replayed.clock.map(stopped).min(replayed.ended_ns));
         println!("record-replay (robot sim: {robot_sim}): {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}", recording.messages.len());
         assert_eq!(replayed_modes, recorded_modes, "the replay's modes (robot sim: {robot_sim})\nrecorded: {:#?}\nreplayed: {:#?}", story(&recording.journal), story(&replayed.supervisor_journal));
         if robot_sim {

@@ -13,7 +13,7 @@ use glide_vision::{CameraIntrinsics, mats};
 
 use crate::ambiguity::PoseCandidate;
 use crate::refine::{self, EdgePoints, EdgeRefineParams, GrayImage};
-use crate::search::Region;
+use crate::search::{Half, Region};
 
 /// Where in the frame OpenCV looks for markers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -22,9 +22,10 @@ pub enum Area {
     Whole,
     /// A region at full resolution.
     Region(Region),
-    /// The whole frame at half resolution (a quarter of the pixels; markers under about 20 px
-    /// a side are missed); corners are refined on the full-resolution frame all the same.
-    WholeHalfResolution,
+    /// A half of the frame (see [`Half::columns`]) at half resolution (a quarter of its
+    /// pixels; markers under about 20 px a side are missed); corners are refined on the
+    /// full-resolution frame all the same.
+    HalfResolution(Half),
 }
 
 /// The corner noise assumed at least, pixels: a residual of four corners can be far below the
@@ -159,11 +160,14 @@ impl MarkerDetector {
                 aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
                 (1.0, (r.x as f32, r.y as f32))
             }
-            Area::WholeHalfResolution => {
-                imgproc::resize(gray, &mut self.half, Size::new(gray.cols() / 2, gray.rows() / 2), 0.0, 0.0, imgproc::INTER_AREA)?;
+            Area::HalfResolution(half) => {
+                let (x0, x1) = half.columns(gray.cols().max(0) as u32, gray.rows().max(0) as u32);
+                let (x0, width) = (x0 as i32, (x1 - x0) as i32);
+                let part = Mat::roi(gray, Rect::new(x0, 0, width, gray.rows()))?;
+                imgproc::resize(&part, &mut self.half, Size::new(width / 2, gray.rows() / 2), 0.0, 0.0, imgproc::INTER_AREA)?;
                 aruco::detect_markers(&self.half, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
                 // Half-resolution pixel i averages whole pixels 2i and 2i + 1: its centre is 2i + 0.5.
-                (2.0, (0.5, 0.5))
+                (2.0, (x0 as f32 + 0.5, 0.5))
             }
         };
         if area != Area::Whole {

@@ -186,8 +186,8 @@ impl HandObserver {
         Ok(observation)
     }
 
-    /// Detects by `plan`: the region (and with a sweep the whole frame at half resolution for
-    /// other markers), or the whole frame when there is no region, the region misses the hand's
+    /// Detects by `plan`: the region (and with a sweep that half of the frame at half resolution
+    /// for other markers), or the whole frame when there is no region, the region misses the hand's
     /// marker or OpenCV refuses it. Whether the whole frame was looked at, and how.
     fn search(&mut self, gray: &(impl MatTraitConst + ToInputArray), plan: Plan) -> Result<(bool, SearchKind), DetectError> {
         let hand_id = self.hand.id;
@@ -199,9 +199,9 @@ impl HandObserver {
             match self.detector.detect(gray, Area::Region(region), |id| (id == hand_id).then_some(side_m), &mut self.detections) {
                 Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => {
                     self.counts.region += 1;
-                    if sweep {
+                    if let Some(half) = sweep {
                         self.counts.sweeps += 1;
-                        self.detector.detect(gray, Area::WholeHalfResolution, side_of, &mut self.swept)?;
+                        self.detector.detect(gray, Area::HalfResolution(half), side_of, &mut self.swept)?;
                         // The tracked marker found again by the sweep is the same marker; any
                         // other one joins this frame's detections (a second hand id, the
                         // reference marker).
@@ -219,7 +219,7 @@ impl HandObserver {
                             }
                         }
                     }
-                    return Ok((sweep, search::kind(plan, false)));
+                    return Ok((sweep.is_some(), search::kind(plan, false)));
                 }
                 Ok(()) => self.counts.whole_after_region += 1,
                 Err(_) => {

@@ -7,11 +7,13 @@
 //! The whole frame is searched at full resolution when there is no track (first frame, marker
 //! lost, a pose rejected: the arm is in FDCM then, so the cost matters least), when the region
 //! would be most of the frame anyway, and when time went backwards or too much has passed. While
-//! tracking, every `whole_frame_period`-th frame also *sweeps* the whole frame at half
-//! resolution ([`SearchKind::RegionAndSweep`]): a second marker with the hand's id, or the
-//! reference marker, is seen within that many frames if its side is at least about twice the
-//! detector's smallest (some 20 pixels) — a hand marker further than that is beyond the
-//! workspace. A region in which the marker is not found is followed by a whole-frame search of
+//! tracking, the whole frame is also *swept* at half resolution, one half of it (left or right,
+//! overlapping by a quarter of the frame's height) every `whole_frame_period / 2` frames
+//! ([`SearchKind::RegionAndSweep`]), so each part of the frame is swept within every
+//! `whole_frame_period` frames: a second marker with the hand's id, or the reference marker, is
+//! seen within that many frames if its side is at least about twice the detector's smallest
+//! (some 20 pixels; a hand marker further than that is beyond the workspace) and at most the
+//! overlap (a quarter of the frame's height; nearer than that the hand would hide it). A region in which the marker is not found is followed by a whole-frame search of
 //! the same frame ([`SearchKind::WholeAfterRegion`]), so a track is never lost to a wrong
 //! prediction.
 //!
@@ -45,17 +47,38 @@ pub struct Region {
     pub height: i32,
 }
 
+/// A half of the frame a sweep covers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Half {
+    /// The left half and the overlap.
+    Left,
+    /// The right half and the overlap.
+    Right,
+}
+
+impl Half {
+    /// The columns `[x0, x1)` of this half in a frame `width` x `height`: the half and a
+    /// quarter of the height beyond the middle (x0 even, so half-resolution pixels stay aligned).
+    pub fn columns(self, width: u32, height: u32) -> (u32, u32) {
+        let overlap = height / 4;
+        match self {
+            Half::Left => (0, (width / 2 + overlap).min(width)),
+            Half::Right => ((width / 2).saturating_sub(overlap) & !1, width),
+        }
+    }
+}
+
 /// Where the next frame is searched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Plan {
     /// The whole frame.
     Whole,
-    /// The hand in this region; with `sweep`, the whole frame at half resolution as well.
+    /// The hand in this region; with `sweep`, that half of the frame at half resolution too.
     Region {
         /// Where the hand is looked for.
         region: Region,
-        /// Sweep the whole frame at half resolution too.
-        sweep: bool,
+        /// The half of the frame swept at half resolution, if this frame sweeps.
+        sweep: Option<Half>,
     },
 }
 
@@ -79,24 +102,32 @@ pub struct RegionTracker {
     params: SearchParams,
     last: Option<Sighting>,
     previous: Option<Sighting>,
-    /// Frames since the last whole-frame search.
+    /// Frames since the last whole-frame search or sweep.
     since_whole: u32,
+    /// The half the next sweep covers.
+    next_half: Half,
 }
 
 impl RegionTracker {
     /// A tracker without a track: its first frame is searched whole.
     pub fn new(params: SearchParams) -> Self {
-        Self { params, last: None, previous: None, since_whole: 0 }
+        Self { params, last: None, previous: None, since_whole: 0, next_half: Half::Left }
     }
 
     /// The search for a frame of `width` x `height` captured at `t_ns`, through a camera of
     /// focal length `focal_px`.
     pub fn plan(&mut self, t_ns: u64, width: u32, height: u32, focal_px: f64) -> Plan {
-        let sweep = self.since_whole + 1 >= self.params.whole_frame_period;
+        // A half every period / 2 frames: each part of the frame within every period.
+        let sweep_every = (self.params.whole_frame_period / 2).max(1);
+        let sweep = (self.since_whole + 1 >= sweep_every).then_some(self.next_half);
         let plan = self.region(t_ns, width, height, focal_px).map_or(Plan::Whole, |region| Plan::Region { region, sweep });
         match plan {
-            Plan::Whole | Plan::Region { sweep: true, .. } => self.since_whole = 0,
-            Plan::Region { sweep: false, .. } => self.since_whole += 1,
+            Plan::Whole => self.since_whole = 0,
+            Plan::Region { sweep: Some(half), .. } => {
+                self.since_whole = 0;
+                self.next_half = if half == Half::Left { Half::Right } else { Half::Left };
+            }
+            Plan::Region { sweep: None, .. } => self.since_whole += 1,
         }
         plan
     }
@@ -157,8 +188,8 @@ pub fn kind(plan: Plan, fell_back: bool) -> SearchKind {
     match (plan, fell_back) {
         (Plan::Whole, _) => SearchKind::WholeFrame,
         (Plan::Region { .. }, true) => SearchKind::WholeAfterRegion,
-        (Plan::Region { sweep: false, .. }, false) => SearchKind::Region,
-        (Plan::Region { sweep: true, .. }, false) => SearchKind::RegionAndSweep,
+        (Plan::Region { sweep: None, .. }, false) => SearchKind::Region,
+        (Plan::Region { sweep: Some(_), .. }, false) => SearchKind::RegionAndSweep,
     }
 }
 
@@ -181,7 +212,7 @@ mod tests {
         // Moving right at 30 px a frame.
         t.seen(0, &square(400.0, 300.0, 60.0), 1.0);
         t.seen(FRAME_NS, &square(430.0, 300.0, 60.0), 1.0);
-        let Plan::Region { region: r, sweep: false } = t.plan(2 * FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
+        let Plan::Region { region: r, sweep: None } = t.plan(2 * FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
         let centre = (f64::from(r.x) + f64::from(r.width) / 2.0, f64::from(r.y) + f64::from(r.height) / 2.0);
         assert!((centre.0 - 460.0).abs() < 1.5 && (centre.1 - 300.0).abs() < 1.5, "{r:?}");
         // Half-size: 60 * 1.5 + 730 * 2 m/s * 33 ms / 1 m = 90 + 48.7.
@@ -191,11 +222,13 @@ mod tests {
             t.seen((k - 1) * FRAME_NS, &square(460.0, 300.0, 60.0), 1.0);
             plans.push(t.plan(k * FRAME_NS, 1280, 720, 730.0));
         }
-        // The plan above was the first region after a whole search: nine regions, then one
-        // with a sweep, nine, a sweep...
+        // The plan above was the first region after a whole search: four regions, then one
+        // sweeping the left half, four, the right half, ...
         assert!(plans.iter().all(|p| matches!(p, Plan::Region { .. })), "{plans:?}");
-        let sweeps: Vec<usize> = plans.iter().enumerate().filter(|(_, p)| matches!(p, Plan::Region { sweep: true, .. })).map(|(i, _)| i).collect();
-        assert_eq!(sweeps, vec![8, 18], "{plans:?}");
+        let sweeps: Vec<(usize, Half)> = plans.iter().enumerate().filter_map(|(i, p)| match p { Plan::Region { sweep: Some(h), .. } => Some((i, *h)), _ => None }).collect();
+        assert_eq!(sweeps, vec![(3, Half::Left), (8, Half::Right), (13, Half::Left), (18, Half::Right)], "{plans:?}");
+        // The halves overlap by a quarter of the height and cover the frame.
+        assert_eq!((Half::Left.columns(1280, 720), Half::Right.columns(1280, 720)), ((0, 820), (460, 1280)));
     }
 
     #[test]
@@ -234,9 +267,9 @@ mod tests {
         // Every frame swept when the period is 1.
         let mut every = RegionTracker::new(SearchParams { whole_frame_period: 1, ..PARAMS });
         every.seen(0, &square(400.0, 300.0, 60.0), 1.0);
-        assert!(matches!(every.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { sweep: true, .. }));
+        assert!(matches!(every.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { sweep: Some(Half::Left), .. }));
         assert_eq!(kind(Plan::Whole, true), SearchKind::WholeFrame);
-        assert_eq!(kind(Plan::Region { region: r, sweep: true }, true), SearchKind::WholeAfterRegion);
-        assert_eq!(kind(Plan::Region { region: r, sweep: true }, false), SearchKind::RegionAndSweep);
+        assert_eq!(kind(Plan::Region { region: r, sweep: Some(Half::Right) }, true), SearchKind::WholeAfterRegion);
+        assert_eq!(kind(Plan::Region { region: r, sweep: Some(Half::Right) }, false), SearchKind::RegionAndSweep);
     }
 }

@@ -64,11 +64,11 @@ fn a_moving_marker_is_tracked_in_its_region_and_searched_whole_at_the_period() {
         assert!(std.iter().all(|s| s.is_finite() && *s > 0.0) && std[2] > std[0] && std[2] > std[1], "frame {i}: {std:?}");
         kinds.push(SearchKind::from_u8(o.search).expect("a search kind"));
     }
-    // The whole frame once, to find the marker; then its region, every period-th frame with a
-    // half-resolution sweep of the whole frame as well.
+    // The whole frame once, to find the marker; then its region, every period / 2 frames with a
+    // half-resolution sweep of one half of the frame as well (the other half the next time).
     let at = |kind: SearchKind| -> Vec<usize> { kinds.iter().enumerate().filter(|(_, k)| **k == kind).map(|(i, _)| i).collect() };
     assert_eq!(at(SearchKind::WholeFrame), vec![0], "{kinds:?}");
-    let sweeps: Vec<usize> = (1..frames as usize).filter(|i| i % config.whole_frame_period as usize == 0).collect();
+    let sweeps: Vec<usize> = (1..frames as usize).filter(|i| i % (config.whole_frame_period as usize / 2) == 0).collect();
     assert_eq!(at(SearchKind::RegionAndSweep), sweeps, "{kinds:?}");
     assert_eq!(at(SearchKind::Region).len(), frames as usize - 1 - sweeps.len(), "the region missed: {kinds:?}");
     let counts = observer.search_counts();
