@@ -30,7 +30,7 @@ const JUMP_NOISE_M: f64 = 0.02;
 /// How the frames were searched since the observer started.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SearchCounts {
-    /// Searched whole (no track, or the periodic search).
+    /// Searched whole at full resolution (no track).
     pub whole: u64,
     /// Searched in the predicted region only.
     pub region: u64,
@@ -38,7 +38,7 @@ pub struct SearchCounts {
     pub whole_after_region: u64,
     /// A region OpenCV refused (searched whole instead).
     pub region_errors: u64,
-    /// Of the region frames, those that also swept the whole frame at half resolution.
+    /// Of the region frames, those that also swept a half of the frame at half resolution.
     pub sweeps: u64,
 }
 
@@ -161,8 +161,13 @@ impl HandObserver {
 
     /// An observation that says the marker is not usable, and why.
     pub fn not_visible(&self, status: ObservationStatus) -> HandObservation {
-        let (camera_check, camera_shift_m) = self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m));
+        let (camera_check, camera_shift_m) = self.camera_state();
         HandObservation { status: status as u32, marker_id: self.hand.id, camera_check: camera_check as u8, camera_shift_m, ..HandObservation::default() }
+    }
+
+    /// What the reference marker says of the camera, and its last measured shift, metres.
+    fn camera_state(&self) -> (CameraCheck, f64) {
+        self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m))
     }
 
     /// Observes the hand marker in `gray`, captured at `t_ns` (for continuity and prediction).
@@ -179,7 +184,7 @@ impl HandObserver {
             // T_B^C is wrong: no hand position from it is trusted.
             observation = HandObservation { position_jump: observation.position_jump, ..self.not_visible(ObservationStatus::CameraMoved) };
         }
-        let (camera_check, camera_shift_m) = self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m));
+        let (camera_check, camera_shift_m) = self.camera_state();
         observation.camera_check = camera_check as u8;
         observation.camera_shift_m = camera_shift_m;
         observation.search = kind as u8;
