@@ -13,7 +13,7 @@ use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
 
 use crate::ambiguity::OrientationTracker;
 use crate::detect::{Area, DetectError, MarkerDetection, MarkerDetector, MAX_MARKERS};
-use crate::search::{self, Plan, RegionTracker, SearchParams};
+use crate::search::{self, Plan, RegionTracker, SearchParams, centre};
 
 /// Checks in a row that must find the reference marker moved, and moved alike, before the
 /// camera counts as moved: a hand passing over the marker shifts its corners differently from
@@ -40,10 +40,6 @@ pub struct SearchCounts {
     pub region_errors: u64,
     /// Of the region frames, those that also swept a half of the frame at half resolution.
     pub sweeps: u64,
-}
-
-fn centre(corners: &[(f64, f64); 4]) -> (f64, f64) {
-    (corners.iter().map(|c| c.0).sum::<f64>() / 4.0, corners.iter().map(|c| c.1).sum::<f64>() / 4.0)
 }
 
 /// The camera's pose, watched through the reference marker.

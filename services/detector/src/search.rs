@@ -166,7 +166,7 @@ impl RegionTracker {
     /// The marker was seen and trusted at `t_ns` with these corners (pixels) at `depth_m` from
     /// the camera. Ignored (the track forgotten) when any number is not finite or not positive.
     pub fn seen(&mut self, t_ns: u64, corners_px: &[(f64, f64); 4], depth_m: f64) {
-        let centre_px = (corners_px.iter().map(|c| c.0).sum::<f64>() / 4.0, corners_px.iter().map(|c| c.1).sum::<f64>() / 4.0);
+        let centre_px = centre(corners_px);
         let side_px = (0..4).map(|k| (corners_px[k].0 - corners_px[(k + 1) % 4].0).hypot(corners_px[k].1 - corners_px[(k + 1) % 4].1)).fold(0.0, f64::max);
         if ![centre_px.0, centre_px.1, side_px, depth_m].iter().all(|v| v.is_finite()) || side_px <= 0.0 || depth_m <= 0.0 {
             self.lost();
@@ -181,6 +181,11 @@ impl RegionTracker {
         self.last = None;
         self.previous = None;
     }
+}
+
+/// The mean of a marker's four corners, pixels.
+pub fn centre(corners_px: &[(f64, f64); 4]) -> (f64, f64) {
+    (corners_px.iter().map(|c| c.0).sum::<f64>() / 4.0, corners_px.iter().map(|c| c.1).sum::<f64>() / 4.0)
 }
 
 /// How the frame was searched, for the observation.
