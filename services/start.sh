@@ -11,7 +11,9 @@
 #   services/start.sh --status                  the health of a running pipeline
 #
 # Options:
-#   --sim              run the simulated workcell (config/workcell.toml unless --config)
+#   --sim              run the simulated workcell (config/workcell.toml unless --config; its
+#                      camera.source "sim", or "file" for a video of it, e.g. one written by
+#                      glide-camera --render-frames)
 #   --config FILE      the workcell configuration
 #   --scenario NAME    scenario of the simulated workcell (a name in config/scenarios/ or a file)
 #   --duration S       stop after S seconds and exit 0
@@ -108,8 +110,10 @@ fi
 if [[ -n "$duration" ]] && ! [[ "$duration" =~ ^[0-9]+([.][0-9]+)?$ && "$duration" != "0" ]]; then
     die_usage "--duration '$duration' is not a positive number of seconds"
 fi
-if [[ $sim -eq 1 ]] && ! grep -Eq '^[[:space:]]*source[[:space:]]*=[[:space:]]*"sim"' "$config"; then
-    die_usage "--sim needs a config whose camera.source is \"sim\"; '$config' is not one"
+# The simulated hardware goes with the simulated workcell's frames: rendered live ("sim") or
+# played from a recording or a pre-rendered video of it ("file"); never with a real webcam.
+if [[ $sim -eq 1 ]] && ! grep -Eq '^[[:space:]]*source[[:space:]]*=[[:space:]]*"(sim|file)"' "$config"; then
+    die_usage "--sim needs a config whose camera.source is \"sim\" or \"file\" (a video of the simulated workcell); '$config' is not one"
 fi
 
 if [[ $build -eq 1 ]]; then

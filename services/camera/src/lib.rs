@@ -6,9 +6,11 @@
 //! - [`render`]: the OpenCV marker renderer with blur and noise;
 //! - [`sim`]: the simulated workcell (camera, reference marker, hand marker);
 //! - [`source`]: the three sources behind one interface;
+//! - [`prerender`]: `glide-camera --render-frames`, the simulated workcell written to images;
 //! - [`run`]: the stage loop that wires a source to its services;
 //! - [`v4l2`]: `glide-camera --list-devices`, the V4L2 devices and their modes.
 
+pub mod prerender;
 pub mod render;
 pub mod run;
 pub mod scenario;

@@ -21,6 +21,14 @@ struct Args {
     /// frame rates, and exit (no config needed).
     #[arg(long)]
     list_devices: bool,
+    /// Render the simulated workcell's first --frames frames into this folder as images (frame
+    /// i at i / camera.fps_hz, servos centred) for the `file` source, and exit (no IPC).
+    #[arg(long, value_name = "DIR", requires = "frames")]
+    render_frames: Option<std::path::PathBuf>,
+    /// With --render-frames: follow the frames with the same frames backwards (hard links), so
+    /// a looped playback has no jump.
+    #[arg(long, requires = "render_frames")]
+    there_and_back: bool,
 }
 
 fn main() -> ExitCode {
@@ -38,6 +46,12 @@ fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
     if args.common.check_config {
         return args.common.check("glide-camera", &config, glide_camera::source::check);
+    }
+    if let Some(dir) = &args.render_frames {
+        let frames = args.frames.unwrap_or(0);
+        let written = glide_camera::prerender::render_frames(&config, dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
+        println!("glide-camera: rendered {} frames to {}", written.len(), dir.display());
+        return Ok(());
     }
     let mut journal = args.common.open_journal("camera", &config)?;
     // `stage_started` is journaled by the run loop once the source is open (with what it is).

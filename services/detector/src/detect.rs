@@ -32,6 +32,10 @@ pub enum Area {
 /// corners' real scatter (two degrees of freedom), so the covariance never assumes better.
 const MIN_CORNER_SIGMA_PX: f64 = 0.1;
 
+/// In a region search, the marker's smallest cell (pixels) from which OpenCV's smallest
+/// thresholding window is left out.
+pub const MIN_CELL_FOR_WIDE_WINDOWS_PX: f64 = 3.0;
+
 /// Most markers handled in one frame (the rest are ignored).
 pub const MAX_MARKERS: usize = 16;
 
@@ -66,6 +70,8 @@ impl MarkerDetection {
 pub struct MarkerDetector {
     dictionary: Ptr<aruco::Dictionary>,
     parameters: Ptr<aruco::DetectorParameters>,
+    /// The same, for a region search (see `region_parameters`).
+    region_search: Ptr<aruco::DetectorParameters>,
     refinement: CornerRefinement,
     edge_params: EdgeRefineParams,
     intrinsics: CameraIntrinsics,
@@ -106,9 +112,12 @@ impl MarkerDetector {
         } else {
             Mat::from_slice(&intrinsics.distortion)?.try_clone()?
         };
+        let mut region_search = aruco::DetectorParameters::create()?;
+        region_search.set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
         Ok(Self {
             dictionary: mats::dictionary(dictionary)?,
             parameters,
+            region_search,
             refinement,
             edge_params: EdgeRefineParams::new(dictionary.bits()),
             intrinsics: intrinsics.clone(),
@@ -129,6 +138,25 @@ impl MarkerDetector {
             jacobian: Mat::default(),
             half: Mat::default(),
         })
+    }
+
+    /// OpenCV's parameters for a region search, where the marker's size is known: shapes whose
+    /// perimeter is under four of the region's smallest sides are not candidates, and when that
+    /// side gives cells of at least [`MIN_CELL_FOR_WIDE_WINDOWS_PX`] the 3-px thresholding window
+    /// (which only suits cells of a few pixels and turns noise and clutter into contours) is
+    /// skipped.
+    fn region_parameters(&mut self, r: Region) -> Result<(), DetectError> {
+        let longest = f64::from(r.width.max(r.height).max(1));
+        let min_perimeter_px = 4.0 * f64::from(r.min_side_px);
+        let defaults = &self.parameters;
+        let rate = (min_perimeter_px / longest).clamp(defaults.min_marker_perimeter_rate(), defaults.max_marker_perimeter_rate());
+        self.region_search.set_min_marker_perimeter_rate(rate);
+        let cell_px = f64::from(r.min_side_px) / (self.edge_params.bits as f64 + 2.0);
+        let window_min = defaults.adaptive_thresh_win_size_min();
+        let step = defaults.adaptive_thresh_win_size_step();
+        let wide_only = cell_px >= MIN_CELL_FOR_WIDE_WINDOWS_PX && window_min + step <= defaults.adaptive_thresh_win_size_max();
+        self.region_search.set_adaptive_thresh_win_size_min(if wide_only { window_min + step } else { window_min });
+        Ok(())
     }
 
     /// The camera this detector assumes.
@@ -157,7 +185,8 @@ impl MarkerDetector {
             }
             Area::Region(r) => {
                 let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?;
-                aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                self.region_parameters(r)?;
+                aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.region_search, &mut self.rejected)?;
                 (1.0, (r.x as f32, r.y as f32))
             }
             Area::HalfResolution(half) => {

@@ -45,6 +45,10 @@ pub struct Region {
     pub width: i32,
     /// Height.
     pub height: i32,
+    /// The smallest side, pixels, the tracked marker can have in it: its last side, shrunk by
+    /// the farthest a hand can move away in the elapsed time and by half again for a turn. The
+    /// detector ignores smaller shapes here (the clutter's small contours cost the most).
+    pub min_side_px: u32,
 }
 
 /// A half of the frame a sweep covers.
@@ -95,6 +99,9 @@ struct Sighting {
 const MAX_PREDICTION_NS: u64 = 200_000_000;
 /// A region covering more than this share of the frame is searched as the whole frame.
 const MAX_REGION_SHARE: f64 = 0.5;
+/// The share of its (depth-corrected) last side below which the tracked marker is not looked
+/// for in its region: room for a turn that foreshortens it.
+const MIN_SIDE_SHARE: f64 = 0.5;
 
 /// Plans each frame's search from the marker's last sightings.
 #[derive(Debug, Clone)]
@@ -158,7 +165,9 @@ impl RegionTracker {
         if x1 - x0 < last.side_px || y1 - y0 < last.side_px || (x1 - x0) * (y1 - y0) > MAX_REGION_SHARE * w * h {
             return None;
         }
-        let region = Region { x: x0.floor() as i32, y: y0.floor() as i32, width: (x1.ceil() - x0.floor()) as i32, height: (y1.ceil() - y0.floor()) as i32 };
+        let receding = last.depth_m / (last.depth_m + self.params.max_hand_speed_m_s * dt_s);
+        let min_side_px = (MIN_SIDE_SHARE * last.side_px * receding).floor() as u32;
+        let region = Region { x: x0.floor() as i32, y: y0.floor() as i32, width: (x1.ceil() - x0.floor()) as i32, height: (y1.ceil() - y0.floor()) as i32, min_side_px };
         let inside = region.x >= 0 && region.y >= 0 && region.width > 0 && region.height > 0 && i64::from(region.x) + i64::from(region.width) <= i64::from(width) && i64::from(region.y) + i64::from(region.height) <= i64::from(height);
         inside.then_some(region)
     }
@@ -222,6 +231,8 @@ mod tests {
         assert!((centre.0 - 460.0).abs() < 1.5 && (centre.1 - 300.0).abs() < 1.5, "{r:?}");
         // Half-size: 60 * 1.5 + 730 * 2 m/s * 33 ms / 1 m = 90 + 48.7.
         assert!((f64::from(r.width) / 2.0 - 138.7).abs() < 1.5, "{r:?}");
+        // Smallest side: 60 px * 0.5 * 1 m / (1 m + 2 m/s * 33 ms) = 28.1 px.
+        assert_eq!(r.min_side_px, 28, "{r:?}");
         let mut plans = vec![];
         for k in 3..25 {
             t.seen((k - 1) * FRAME_NS, &square(460.0, 300.0, 60.0), 1.0);

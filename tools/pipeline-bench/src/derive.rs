@@ -46,6 +46,9 @@ pub struct Changes {
     pub intrinsics_file: PathBuf,
     /// The instance name.
     pub instance: String,
+    /// A pre-rendered folder of frames to play (looped, at `fps_hz`) instead of the simulated
+    /// workcell's renderer.
+    pub video: Option<PathBuf>,
 }
 
 /// A TOML basic string holding `s`.
@@ -167,6 +170,12 @@ pub fn derive(base: &str, base_dir: &Path, c: &Changes) -> Result<String, Derive
     text = set_key(&text, "camera", "fps_hz", &format!("{:.3}", c.fps_hz))?;
     text = set_key(&text, "camera", "intrinsics_file", &toml_string(&c.intrinsics_file.to_string_lossy()))?;
     text = set_key(&text, "stages.camera", "heartbeat_period_s", &frame_period_text(c.fps_hz))?;
+    if let Some(video) = &c.video {
+        text = set_key(&text, "camera", "source", "\"file\"")?;
+        text = set_key(&text, "camera.file", "path", &toml_string(&video.to_string_lossy()))?;
+        text = set_key(&text, "camera.file", "pace", "\"native\"")?;
+        text = set_key(&text, "camera.file", "loop_playback", "true")?;
+    }
     check(&text, c)?;
     Ok(text)
 }
@@ -217,10 +226,10 @@ pub fn intrinsics_match(yaml: &str, width: u32, height: u32) -> bool {
 mod tests {
     use super::*;
 
-    const BASE: &str = "# top\ninstance = \"workcell\"\n\n[camera]\nsource = \"sim\"\nwidth_px = 1280\nheight_px = 720\nfps_hz = 30.0\nintrinsics_file = \"camera-sim-720p.yaml\"\n\n[camera.file]\npath = \"../recordings/session.mp4\"\n\n[camera.sim]\nscenarios_dir = \"scenarios\"\n\n[calibration]\nextrinsics_file = \"/abs/extrinsics.toml\"\n\n[stages.camera]\nheartbeat_period_s = 0.0333\ndeadline_s = 0.2\n\n[stages.detector]\nheartbeat_period_s = 0.05\ndeadline_s = 0.2\n\n[safety]\nmax_hand_age_s = 0.2\n";
+    const BASE: &str = "# top\ninstance = \"workcell\"\n\n[camera]\nsource = \"sim\"\nwidth_px = 1280\nheight_px = 720\nfps_hz = 30.0\nintrinsics_file = \"camera-sim-720p.yaml\"\n\n[camera.file]\npath = \"../recordings/session.mp4\"\npace = \"native\"\nloop_playback = false\n\n[camera.sim]\nscenarios_dir = \"scenarios\"\n\n[calibration]\nextrinsics_file = \"/abs/extrinsics.toml\"\n\n[stages.camera]\nheartbeat_period_s = 0.0333\ndeadline_s = 0.2\n\n[stages.detector]\nheartbeat_period_s = 0.05\ndeadline_s = 0.2\n\n[safety]\nmax_hand_age_s = 0.2\n";
 
     fn changes(fps: f64) -> Changes {
-        Changes { width_px: 1920, height_px: 1080, fps_hz: fps, intrinsics_file: PathBuf::from("/cfg/camera-sim-1080p.yaml"), instance: "pb-1".into() }
+        Changes { width_px: 1920, height_px: 1080, fps_hz: fps, intrinsics_file: PathBuf::from("/cfg/camera-sim-1080p.yaml"), instance: "pb-1".into(), video: None }
     }
 
     #[test]
@@ -236,6 +245,15 @@ mod tests {
         assert!(text.contains("[stages.camera]\nheartbeat_period_s = 0.0083\n"), "{text}");
         assert!(text.contains("[stages.detector]\nheartbeat_period_s = 0.05\n"), "{text}");
         assert!(text.starts_with("# top\n"), "comments kept");
+        assert_eq!(text.lines().count(), BASE.lines().count());
+    }
+
+    #[test]
+    fn a_pre_rendered_video_replaces_the_renderer() {
+        let c = Changes { video: Some(PathBuf::from("/runs/720p/video")), ..changes(60.0) };
+        let text = derive(BASE, Path::new("/cfg"), &c).expect("derived");
+        assert!(text.contains("[camera]\nsource = \"file\"\n"), "{text}");
+        assert!(text.contains("[camera.file]\npath = \"/runs/720p/video\"\npace = \"native\"\nloop_playback = true\n"), "{text}");
         assert_eq!(text.lines().count(), BASE.lines().count());
     }
 

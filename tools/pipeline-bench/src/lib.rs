@@ -78,6 +78,11 @@ pub struct Args {
     /// every run: a workcell PC that also runs something else.
     #[arg(long, default_value_t = 0)]
     pub load: u32,
+    /// Play a pre-rendered video of the scenario (this many seconds of it, there and back,
+    /// looped) through the camera's file source instead of rendering each frame live: the
+    /// renderer's CPU then does not compete with the detector, as on a real workcell.
+    #[arg(long, value_name = "SECONDS")]
+    pub video_s: Option<f64>,
     /// Folder of the runs (default: runs/pipeline-bench-<UTC time>/ in the workspace).
     #[arg(long)]
     pub out_dir: Option<PathBuf>,
@@ -144,6 +149,12 @@ pub fn run(args: Args) -> Result<i32> {
     if args.scenario.is_empty() {
         bail!("--scenario: expected a name");
     }
+    if let Some(s) = args.video_s {
+        check_seconds("--video-s", s, 0.5)?;
+        if s > 60.0 {
+            bail!("--video-s {s}: expected at most 60 s (the frames are uncompressed in the run folder)");
+        }
+    }
     if args.load > 64 {
         bail!("--load {}: expected at most 64 busy processes", args.load);
     }
@@ -167,7 +178,10 @@ pub fn run(args: Args) -> Result<i32> {
     pipeline::install_signal_handlers();
 
     let tag = std::process::id();
-    let loaded = |lbl: String| if args.load > 0 { format!("{lbl}-load{}", args.load) } else { lbl };
+    let loaded = |lbl: String| {
+        let lbl = if args.video_s.is_some() { format!("{lbl}-video") } else { lbl };
+        if args.load > 0 { format!("{lbl}-load{}", args.load) } else { lbl }
+    };
     let spec = |lbl: String, (w, h): (u32, u32), fps: f64, measure_s: f64| RunSpec {
         instance: instance_name(tag, &loaded(lbl.clone())),
         dir: out_dir.join(loaded(lbl.clone())),
@@ -179,6 +193,7 @@ pub fn run(args: Args) -> Result<i32> {
         warmup_s: args.warmup_s,
         measure_s,
         load: args.load,
+        video_s: args.video_s,
     };
     let (mode, specs) = if args.max_rate {
         ("max-rate", args.rates.iter().map(|r| spec(format!("{}-{}hz", label(single.0, single.1), r), single, *r, args.measure_s)).collect::<Vec<_>>())

@@ -118,6 +118,9 @@ pub struct RunSpec {
     pub measure_s: f64,
     /// Busy processes competing for the cores for the whole run (0: none).
     pub load: u32,
+    /// Play a pre-rendered video of the scenario instead of rendering live: this many seconds
+    /// of it, played there and back (so the loop has no jump), looped.
+    pub video_s: Option<f64>,
     /// The instance name (unique).
     pub instance: String,
     /// The folder of this run (derived config, start.sh output, the run folder `run/`).
@@ -221,9 +224,13 @@ impl StartSh {
         let out = File::create(&log).with_context(|| format!("create {}", log.display()))?;
         let err = out.try_clone().context("duplicate the log handle")?;
         let mut cmd = Command::new(env.root.join("services/start.sh"));
-        cmd.args(["--sim", "--no-build", "--config"])
-            .arg(config)
-            .args(["--scenario", &spec.scenario, "--instance", &spec.instance, "--run-dir"])
+        cmd.args(["--sim", "--no-build", "--config"]).arg(config);
+        // A pre-rendered video has its scenario in its frames.
+        if spec.video_s.is_none() {
+            cmd.args(["--scenario", &spec.scenario]);
+        }
+        cmd
+            .args(["--instance", &spec.instance, "--run-dir"])
             .arg(run_dir)
             .args(["--duration", &format!("{duration_s:.1}")])
             .current_dir(&env.root)
@@ -341,6 +348,26 @@ fn intrinsics_for(env: &Env, dir: &Path, w: u32, h: u32) -> Result<PathBuf> {
     Ok(own)
 }
 
+/// Renders `video_s` seconds of the scenario with the derived (simulated) `config` into the run
+/// folder's `video/`, followed by the same frames backwards (`--there-and-back`), so the looped
+/// playback has no jump the tracker would flag. Returns the folder.
+fn prerender(env: &Env, spec: &RunSpec, config: &Path, video_s: f64) -> Result<PathBuf> {
+    let frames = ((video_s * spec.fps_hz).round() as u64).max(2);
+    let dir = spec.dir.join("video");
+    let out = Command::new(env.bin_dir.join("glide-camera"))
+        .arg("--config")
+        .arg(config)
+        .args(["--scenario", &spec.scenario, "--frames", &frames.to_string(), "--there-and-back", "--render-frames"])
+        .arg(&dir)
+        .stdin(Stdio::null())
+        .output()
+        .context("start target/release/glide-camera --render-frames")?;
+    if !out.status.success() {
+        bail!("glide-camera --render-frames failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+    }
+    Ok(dir)
+}
+
 /// start.sh's output and the last lines of the log of every stage that was restarted.
 fn diagnostics(start: &StartSh, run_dir: &Path, counts: &JournalCounts) -> String {
     let mut out = format!("start.sh output:\n{}", start.output());
@@ -388,14 +415,22 @@ pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
 pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> Result<RunResult> {
     std::fs::create_dir_all(&spec.dir).with_context(|| format!("create {}", spec.dir.display()))?;
     let intrinsics_file = intrinsics_for(env, &spec.dir, spec.width_px, spec.height_px)?;
-    let changes = Changes { width_px: spec.width_px, height_px: spec.height_px, fps_hz: spec.fps_hz, intrinsics_file, instance: spec.instance.clone() };
-    let text = derive::derive(&env.base_config, &env.root.join("config"), &changes)?;
+    let mut changes = Changes { width_px: spec.width_px, height_px: spec.height_px, fps_hz: spec.fps_hz, intrinsics_file, instance: spec.instance.clone(), video: None };
     let config = spec.dir.join("workcell.toml");
-    std::fs::write(&config, text).with_context(|| format!("write {}", config.display()))?;
+    let write_config = |changes: &Changes| -> Result<()> {
+        let text = derive::derive(&env.base_config, &env.root.join("config"), changes)?;
+        std::fs::write(&config, text).with_context(|| format!("write {}", config.display()))
+    };
+    write_config(&changes)?;
+    if let Some(video_s) = spec.video_s {
+        progress.phase("rendering the video");
+        changes.video = Some(prerender(env, spec, &config, video_s)?);
+        write_config(&changes)?;
+    }
     let run_dir = spec.dir.join("run");
     let duration_s = spec.warmup_s + spec.measure_s + 2.0;
 
-    progress.progress.println(format!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {} busy processes, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.load, spec.warmup_s, spec.measure_s, spec.dir.display()));
+    progress.progress.println(format!("pipeline-bench: {}: {}x{} at {} Hz, scenario {}, {}{} busy processes, {:.0} s warm-up + {:.0} s measured (folder {})", spec.label, spec.width_px, spec.height_px, spec.fps_hz, spec.scenario, spec.video_s.map(|s| format!("pre-rendered ({s:.0} s there and back), ")).unwrap_or_default(), spec.load, spec.warmup_s, spec.measure_s, spec.dir.display()));
     let _load = BusyLoad::start(spec.load)?;
     let mut start = StartSh::spawn(env, spec, &config, &run_dir, duration_s)?;
     let started = Instant::now();
