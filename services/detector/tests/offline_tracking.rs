@@ -1,7 +1,10 @@
 //! Offline tracking on rendered images with known poses: 0.5–2 m, tilts up to 45°, the blur
 //! and pixel noise of a real webcam, at 1280×720 (f = 730 px, 8 cm marker) and at 640×480
-//! (f = 600 px) with a smaller (7 cm) marker: 29 and 21 pixels across at 2 m. The images are made by the simulated camera's renderer here, written as
-//! PNG files, and tracked by the real `glide-detector track` binary.
+//! (f = 600 px) with a smaller (7 cm) marker: 29 and 21 pixels across at 2 m; and the small and
+//! oblique case of issue 15: 640×480 (f = 487 px, the simulated camera's), a 5 cm marker at
+//! 0.4–1.2 m (20 px across at the far end), views up to 60° off-axis, noise σ 3. The images are
+//! made by the simulated camera's renderer here, written as PNG files, and tracked by the real
+//! `glide-detector track` binary.
 
 use std::path::Path;
 use std::process::Command;
@@ -32,25 +35,38 @@ struct Truth {
     position: Vector3<f64>,
 }
 
+/// What a set of renders spans.
+struct SetSpec {
+    /// Marker side, m.
+    side_m: f64,
+    /// Distance from the camera, m.
+    z_m: (f64, f64),
+    /// Largest angle between the marker's normal and the camera's axis, rad.
+    max_tilt_rad: f64,
+    /// Pixel noise, grey levels.
+    noise_sigma: f64,
+}
+
 /// Renders `count` frames into `dir` and returns the truth of each.
-fn render_set(dir: &Path, k: &CameraIntrinsics, side_m: f64, count: usize, seed: u64) -> Vec<Truth> {
+fn render_set(dir: &Path, k: &CameraIntrinsics, spec: &SetSpec, count: usize, seed: u64) -> Vec<Truth> {
+    let side_m = spec.side_m;
     let ids = [3u32, 7, 11, 23];
     let mut rng = Lcg(seed);
     let mut truths = Vec::new();
     let mut frame = Mat::new_rows_cols_with_default(k.height_px as i32, k.width_px as i32, CV_8UC1, Scalar::all(0.0)).expect("mat");
     for i in 0..count {
         let blur = rng.range(0.5, 1.0);
-        let effects = ImageEffects { background_gray: 140, noise_sigma: 2.0, blur_sigma_px: blur, clutter_rectangles: 0 };
+        let effects = ImageEffects { background_gray: 140, noise_sigma: spec.noise_sigma, blur_sigma_px: blur, clutter_rectangles: 0 };
         let mut renderer = Renderer::new(k, ArucoDictionary::DICT_4X4_50, &ids, &effects, seed + i as u64).expect("renderer");
         let id = ids[i % ids.len()];
-        // Distance 0.5–2 m, direction within the middle of the view, tilt up to 45°.
-        let z = rng.range(0.5, 2.0);
+        // Distance, direction within the middle of the view, tilt.
+        let z = rng.range(spec.z_m.0, spec.z_m.1);
         let margin = 2.2 * side_m;
         let half_w = (k.width_px as f64 / 2.0) * z / k.fx - margin;
         let half_h = (k.height_px as f64 / 2.0) * z / k.fy - margin;
         let x = rng.range(-0.8, 0.8) * half_w.max(0.0);
         let y = rng.range(-0.8, 0.8) * half_h.max(0.0);
-        let tilt = rng.range(0.0, 45f64.to_radians());
+        let tilt = rng.range(0.0, spec.max_tilt_rad);
         let heading = rng.range(0.0, std::f64::consts::TAU);
         let (ix, iy) = ((tilt * heading.sin()).clamp(-1.5, 1.5), (tilt * heading.cos()).clamp(-1.5, 1.5));
         let rotation = marker_rotation_from_inclinations(ix, iy, rng.range(-3.14, 3.14));
@@ -100,21 +116,35 @@ fn track(dir: &Path, k: &CameraIntrinsics, side_m: f64, truths: &[Truth]) -> (f6
     (found, at(0.95), at(0.5))
 }
 
-fn check(name: &str, k: CameraIntrinsics, side_m: f64, seed: u64) {
+/// The webcam-like sets: 0.5–2 m, tilts up to 45°, noise σ 2.
+fn webcam(side_m: f64) -> SetSpec {
+    SetSpec { side_m, z_m: (0.5, 2.0), max_tilt_rad: 45f64.to_radians(), noise_sigma: 2.0 }
+}
+
+/// Renders `count` frames of `spec`, tracks them, and checks the share found and the p95
+/// position error.
+fn check(name: &str, k: CameraIntrinsics, spec: SetSpec, count: usize, seed: u64, min_found: f64, max_p95_m: f64) {
     let dir = tempfile::tempdir().expect("tempdir");
-    let truths = render_set(dir.path(), &k, side_m, 160, seed);
-    let (found, p95, p50) = track(dir.path(), &k, side_m, &truths);
+    let truths = render_set(dir.path(), &k, &spec, count, seed);
+    let (found, p95, p50) = track(dir.path(), &k, spec.side_m, &truths);
     println!("{name}: found {:.1}%, error p50 {:.2} mm, p95 {:.2} mm", found * 100.0, p50 * 1e3, p95 * 1e3);
-    assert!(found >= 0.95, "{name}: marker found in {:.1}% of frames", found * 100.0);
-    assert!(p95 < 0.01, "{name}: position error p95 {:.2} cm", p95 * 100.0);
+    assert!(found >= min_found, "{name}: marker found in {:.1}% of frames (at least {:.0}% expected)", found * 100.0, min_found * 100.0);
+    assert!(p95 <= max_p95_m, "{name}: position error p95 {:.2} cm (at most {:.2} cm expected)", p95 * 100.0, max_p95_m * 100.0);
 }
 
 #[test]
 fn tracks_1280x720_within_a_centimetre() {
-    check("1280x720, 8 cm", CameraIntrinsics::pinhole(1280, 720, 730.0), 0.08, 11);
+    check("1280x720, 8 cm", CameraIntrinsics::pinhole(1280, 720, 730.0), webcam(0.08), 160, 11, 0.95, 0.01);
 }
 
 #[test]
 fn tracks_640x480_with_a_smaller_marker_within_a_centimetre() {
-    check("640x480, 7 cm", CameraIntrinsics::pinhole(640, 480, 600.0), 0.07, 23);
+    check("640x480, 7 cm", CameraIntrinsics::pinhole(640, 480, 600.0), webcam(0.07), 160, 23, 0.95, 0.01);
+}
+
+/// Issue 15's small and oblique target: p95 within 1.5 cm, found in at least 97 % of frames.
+#[test]
+fn tracks_a_small_oblique_marker_at_640x480_within_one_and_a_half_centimetres() {
+    let spec = SetSpec { side_m: 0.05, z_m: (0.4, 1.2), max_tilt_rad: 60f64.to_radians(), noise_sigma: 3.0 };
+    check("640x480, 5 cm, 60°", CameraIntrinsics::pinhole(640, 480, 730.0 * 480.0 / 720.0), spec, 300, 31, 0.97, 0.015);
 }
