@@ -20,8 +20,12 @@
 //! of the named child frame into the parent frame, e.g. `marker_rotation_cam` maps marker-frame
 //! vectors into the camera frame (OpenCV's `rvec`).
 //!
-//! [`CONTRACT_VERSION`] is part of every type name, so processes built from two different
-//! versions of this crate refuse to connect instead of misreading each other's bytes.
+//! Every message type's iceoryx2 type name carries its own layout version
+//! (`glide::HandObservation/v2`), so processes built with two different layouts of a type
+//! refuse to connect instead of misreading each other's bytes; [`CONTRACT_VERSION`] is the
+//! version of the whole set (recordings carry it). `tests/layouts.rs` keeps both honest: it
+//! fails when a struct's fields or size change without its name's version and the contract's
+//! being bumped (the layouts of the current version are in `tests/layouts.golden`).
 
 mod messages;
 mod names;
@@ -31,7 +35,6 @@ pub use messages::*;
 pub use names::{InstanceNameError, ServiceNames, StageId, validate_instance_name};
 pub use stamp::{Stamp, monotonic_now_ns};
 
-/// Version of the message layouts. Bump it with any change to a message's fields; it is part of
-/// every iceoryx2 type name, so mismatched processes fail to open the service instead of
-/// reading garbage.
+/// Version of the set of message layouts: bumped with any type's own version (the `/vN` of its
+/// type name) whenever a message's fields change; `tests/layouts.rs` fails otherwise.
 pub const CONTRACT_VERSION: u32 = 3;

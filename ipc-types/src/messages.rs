@@ -812,27 +812,6 @@ pub struct PipelineStatus {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use core::mem::size_of;
-
-    /// The layouts are the contract: a change here must bump `CONTRACT_VERSION`.
-    #[test]
-    fn layouts_are_pinned() {
-        assert_eq!(size_of::<Stamp>(), 48);
-        assert_eq!(size_of::<FrameHeader>(), 72);
-        assert_eq!(size_of::<HandObservation>(), 48 + 16 + 12 * 8 + 7 * 8 + 4 * 8);
-        assert_eq!(size_of::<GroundTruth>(), 48 + 8 + 26 * 8);
-        assert_eq!(size_of::<SafetyState>(), 48 + 16 + 13 * 8 + 8 + 7 * 8);
-        assert_eq!(size_of::<RobotCommand>(), 48 + 8 + 8 * 8);
-        assert_eq!(size_of::<RobotState>(), 48 + 16 + 22 * 8);
-        assert_eq!(size_of::<WearableCommand>(), 48 + 16 + 8);
-        assert_eq!(size_of::<WearableState>(), 48 + 16 + 16);
-        assert_eq!(size_of::<RobotLink>(), 48 + 8 + 8 + 16 + 8);
-        assert_eq!(size_of::<Override>(), 48 + 24);
-        assert_eq!(size_of::<Heartbeat>(), 48 + 48);
-        assert_eq!(size_of::<StageStatus>(), 48);
-        assert_eq!(size_of::<PipelineStatus>(), 48 + 8 + 72 + 5 * 48);
-        assert_eq!(crate::CONTRACT_VERSION, 3);
-    }
 
     fn gray_header(w: u32, h: u32, stride: u32, len: u64) -> FrameHeader {
         FrameHeader {
