@@ -88,9 +88,10 @@ fn run(args: Args) -> Result<(), Fatal> {
                 other => Fatal::bad_input(other),
             })?;
             println!(
-                "glide-detector: tracked {} frames, markers in {} -> {}",
+                "glide-detector: tracked {} frames, markers in {}, searched whole {} -> {}",
                 summary.frames,
                 summary.frames_with_markers,
+                summary.frames_searched_whole,
                 options.output.display()
             );
             Ok(())

@@ -7,8 +7,12 @@
 //! ```
 //!
 //! Positions and rotations are the marker's pose in the camera frame (OpenCV convention), by
-//! the same detector, refinement and ambiguity handling the pipeline uses. Frames are taken
-//! as 1/30 s apart for the orientation continuity check.
+//! the same detector, refinement and ambiguity handling the pipeline uses, and searched the
+//! way the pipeline searches (`search`): each marker seen in the previous frame is looked for
+//! in a region around its predicted position, and the whole frame is searched at full
+//! resolution every `whole_frame_period` frames (to find markers that appear), in the first
+//! frame, and in any frame where a tracked marker is missing from its region. Frames are
+//! taken as 1/30 s apart for the prediction and the orientation continuity check.
 
 use std::collections::HashMap;
 use std::io::Write;
@@ -25,7 +29,8 @@ use glide_vision::pose;
 use glide_vision::{CameraIntrinsics, IntrinsicsError};
 
 use crate::ambiguity::OrientationTracker;
-use crate::detect::{DetectError, MarkerDetector, MAX_MARKERS};
+use crate::detect::{Area, DetectError, MarkerDetector, MAX_MARKERS};
+use crate::search::{Plan, RegionTracker, SearchParams};
 
 /// Nominal frame spacing for the continuity check, ns.
 const FRAME_SPACING_NS: u64 = 33_333_333;
@@ -114,6 +119,8 @@ pub struct TrackSummary {
     pub frames: u64,
     /// Frames with at least one marker.
     pub frames_with_markers: u64,
+    /// Frames searched whole (the rest only in the tracked markers' regions).
+    pub frames_searched_whole: u64,
 }
 
 /// Tracks `options.input` into `options.output`.
@@ -130,6 +137,11 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
     let config = DetectorConfig { corner_refinement: options.corner_refinement, ..DetectorConfig::default() };
     let mut detector = MarkerDetector::new(options.dictionary, options.corner_refinement, &intrinsics)?;
     let mut trackers: HashMap<u32, OrientationTracker> = HashMap::new();
+    let params = SearchParams { whole_frame_period: config.whole_frame_period, margin_sides: config.search_margin_sides, max_hand_speed_m_s: config.max_hand_speed_m_s };
+    // The markers seen in the last frame, each with its search region's planner (in id order).
+    let mut regions: Vec<(u32, RegionTracker)> = Vec::new();
+    let mut since_whole: u32 = 0;
+    let mut found = Vec::with_capacity(MAX_MARKERS);
     let mut detections = Vec::with_capacity(MAX_MARKERS);
     let (mut frame, mut gray) = (Mat::default(), Mat::default());
     let mut summary = TrackSummary::default();
@@ -147,13 +159,47 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
             });
         }
         imgproc::cvt_color(&frame, &mut gray, imgproc::COLOR_BGR2GRAY, 0)?;
-        detector.detect(&gray, crate::detect::Area::Whole, |_| Some(options.marker_length_m), &mut detections)?;
         let t_ns = index * FRAME_SPACING_NS;
+        let side_of = |_| Some(options.marker_length_m);
+        // Each tracked marker in its region; the whole frame when one is missing there, when
+        // there is no track, and every `whole_frame_period` frames.
+        let mut whole = regions.is_empty() || since_whole + 1 >= config.whole_frame_period.max(1);
+        detections.clear();
+        for (id, planner) in regions.iter_mut() {
+            if whole {
+                break;
+            }
+            let Plan::Region { region, .. } = planner.plan(t_ns, intrinsics.width_px, intrinsics.height_px, intrinsics.fx) else {
+                whole = true;
+                break;
+            };
+            match detector.detect(&gray, Area::Region(region), side_of, &mut found) {
+                Ok(()) => match found.iter().find(|d| d.id == *id) {
+                    Some(d) => detections.push(*d),
+                    None => whole = true,
+                },
+                Err(_) => whole = true,
+            }
+        }
+        if whole {
+            detector.detect(&gray, Area::Whole, side_of, &mut detections)?;
+            summary.frames_searched_whole += 1;
+            since_whole = 0;
+        } else {
+            since_whole += 1;
+        }
+        // The markers seen (once each, first detection of an id) are tracked on.
+        let mut seen: Vec<(u32, RegionTracker)> = Vec::with_capacity(detections.len());
         let mut line = FrameLine { frame: index, detections: Vec::new() };
         for d in &detections {
             let tracker = trackers.entry(d.id).or_insert_with(|| OrientationTracker::new(&config));
             let Some(sel) = tracker.select(d.candidates(), t_ns, d.size_px) else { continue };
             let c = d.candidates[sel.chosen];
+            if !seen.iter().any(|(id, _)| *id == d.id) {
+                let mut planner = regions.iter().position(|(id, _)| *id == d.id).map_or_else(|| RegionTracker::new(params), |k| regions.swap_remove(k).1);
+                planner.seen(t_ns, &d.corners_px, c.translation.z);
+                seen.push((d.id, planner));
+            }
             line.detections.push(Detection {
                 id: d.id,
                 position_m: c.translation.into(),
@@ -161,6 +207,8 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
                 reprojection_error_px: sel.error_px,
             });
         }
+        seen.sort_by_key(|(id, _)| *id);
+        regions = seen;
         line.detections.sort_by_key(|d| d.id);
         if !line.detections.is_empty() {
             summary.frames_with_markers += 1;

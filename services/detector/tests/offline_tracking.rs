@@ -148,3 +148,48 @@ fn tracks_a_small_oblique_marker_at_640x480_within_one_and_a_half_centimetres() 
     let spec = SetSpec { side_m: 0.05, z_m: (0.4, 1.2), max_tilt_rad: 60f64.to_radians(), noise_sigma: 3.0 };
     check("640x480, 5 cm, 60°", CameraIntrinsics::pinhole(640, 480, 730.0 * 480.0 / 720.0), spec, 300, 31, 0.97, 0.015);
 }
+
+/// `track` tracks as the pipeline does: a marker moving smoothly is searched in its region
+/// and the whole frame only every `whole_frame_period` (10) frames, with poses as good as a
+/// whole-frame search gives.
+#[test]
+fn a_moving_marker_is_tracked_in_its_region_between_whole_frame_searches() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let k = CameraIntrinsics::pinhole(1280, 720, 730.0);
+    let side_m = 0.08;
+    let effects = ImageEffects { background_gray: 140, noise_sigma: 2.0, blur_sigma_px: 0.7, clutter_rectangles: 20 };
+    let mut renderer = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 5).expect("renderer");
+    let mut frame = Mat::new_rows_cols_with_default(720, 1280, CV_8UC1, Scalar::all(0.0)).expect("mat");
+    let frames = 60;
+    let mut truths = Vec::new();
+    for i in 0..frames {
+        // Across the view at 0.45 m/s (15 mm a frame at 30 Hz), turning slowly.
+        let t = i as f64 / 30.0;
+        let position = Vector3::new(-0.3 + 0.45 * t, 0.05 * (2.0 * t).sin(), 1.0 + 0.1 * t);
+        let rotation = marker_rotation_from_inclinations(0.3 * (1.5 * t).sin(), 0.2, 0.1 * t);
+        let pose = Pose::from_parts(Translation3::from(position), rotation);
+        renderer.render(&[MarkerInView { id: 7, side_m, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Gray8).expect("render");
+        opencv::imgcodecs::imwrite_def(&dir.path().join(format!("frame_{i:04}.png")), &frame).expect("write png");
+        truths.push(Truth { id: 7, position });
+    }
+    let calibration = dir.path().join("camera.yaml");
+    std::fs::write(&calibration, k.to_opencv_yaml()).expect("write calibration");
+    let output = dir.path().join("poses.jsonl");
+    let out = Command::new(env!("CARGO_BIN_EXE_glide-detector"))
+        .arg("track")
+        .arg("--input")
+        .arg(dir.path())
+        .arg("--calibration")
+        .arg(&calibration)
+        .args(["--dictionary", "DICT_4X4_50", "--marker-length", "0.08", "--output"])
+        .arg(&output)
+        .output()
+        .expect("run glide-detector track");
+    assert!(out.status.success(), "track failed: {}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let whole: u64 = stdout.split("searched whole ").nth(1).and_then(|r| r.split_whitespace().next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no whole-frame count in {stdout:?}"));
+    assert_eq!(whole, frames as u64 / 10, "whole-frame searches on frames 0, 10, 20, ... only: {stdout}");
+    let (found, p95, _) = track(dir.path(), &k, side_m, &truths);
+    assert_eq!(found, 1.0, "every frame");
+    assert!(p95 < 0.005, "position error p95 {:.2} mm", p95 * 1e3);
+}

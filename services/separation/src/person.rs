@@ -71,6 +71,9 @@ pub struct PersonParams {
     pub margin_per_reprojection_px_m: f64,
     /// Added when the marker's orientation is ambiguous or jumped, metres.
     pub ambiguity_margin_m: f64,
+    /// Standard deviations of the observation's position added (times the length of its
+    /// per-axis standard deviation, `HandObservation::position_std_cam_m`), a count.
+    pub margin_position_stds: f64,
 }
 
 impl PersonParams {
@@ -90,19 +93,27 @@ impl PersonParams {
         check_range(section, "tracking_margin_m", self.tracking_margin_m, 0.0, 0.2, "metres from 0 to 0.2")?;
         check_range(section, "margin_per_reprojection_px_m", self.margin_per_reprojection_px_m, 0.0, 0.2, "metres per pixel from 0 to 0.2")?;
         check_range(section, "ambiguity_margin_m", self.ambiguity_margin_m, 0.0, 0.2, "metres from 0 to 0.2")?;
+        check_range(section, "margin_position_stds", self.margin_position_stds, 0.0, 10.0, "a count of standard deviations from 0 to 10")?;
         Ok(())
     }
 
     /// The margin for one observation, metres: the tracking margin, plus the reprojection
-    /// term, plus the ambiguity term when the orientation is uncertain. A non-finite or negative
-    /// reprojection error gives the largest margin the rules allow (0.2 m per term).
-    pub fn margin_m(&self, reprojection_error_px: f64, orientation_uncertain: bool) -> f64 {
+    /// term, plus `margin_position_stds` times the length of the position's standard
+    /// deviation (`position_std_m`, per axis), plus the ambiguity term when the orientation is
+    /// uncertain. A non-finite or negative reprojection error or deviation gives that term the
+    /// largest value the rules allow (0.2 m).
+    pub fn margin_m(&self, reprojection_error_px: f64, position_std_m: [f64; 3], orientation_uncertain: bool) -> f64 {
         let reprojection = if reprojection_error_px.is_finite() && reprojection_error_px >= 0.0 {
             (self.margin_per_reprojection_px_m * reprojection_error_px).min(0.2)
         } else {
             0.2
         };
-        self.tracking_margin_m + reprojection + if orientation_uncertain { self.ambiguity_margin_m } else { 0.0 }
+        let position = if position_std_m.iter().all(|s| s.is_finite() && *s >= 0.0) {
+            (self.margin_position_stds * Vector3::from(position_std_m).norm()).min(0.2)
+        } else {
+            0.2
+        };
+        self.tracking_margin_m + reprojection + position + if orientation_uncertain { self.ambiguity_margin_m } else { 0.0 }
     }
 }
 
@@ -182,6 +193,7 @@ pub(crate) mod tests {
             tracking_margin_m: 0.02,
             margin_per_reprojection_px_m: 0.01,
             ambiguity_margin_m: 0.05,
+            margin_position_stds: 3.0,
         }
     }
 
@@ -223,10 +235,15 @@ pub(crate) mod tests {
     #[test]
     fn margin_grows_with_uncertainty() {
         let p = params();
-        assert!((p.margin_m(0.0, false) - 0.02).abs() < 1e-12);
-        assert!((p.margin_m(1.5, false) - 0.035).abs() < 1e-12);
-        assert!((p.margin_m(1.5, true) - 0.085).abs() < 1e-12);
-        assert!((p.margin_m(f64::NAN, false) - 0.22).abs() < 1e-12);
+        let none = [0.0; 3];
+        assert!((p.margin_m(0.0, none, false) - 0.02).abs() < 1e-12);
+        assert!((p.margin_m(1.5, none, false) - 0.035).abs() < 1e-12);
+        assert!((p.margin_m(1.5, none, true) - 0.085).abs() < 1e-12);
+        assert!((p.margin_m(f64::NAN, none, false) - 0.22).abs() < 1e-12);
+        // 3 standard deviations of a (2, 3, 6) mm deviation: 3 * 7 mm.
+        assert!((p.margin_m(0.0, [0.002, 0.003, 0.006], false) - 0.041).abs() < 1e-12);
+        assert!((p.margin_m(0.0, [0.0, f64::INFINITY, 0.0], false) - 0.22).abs() < 1e-12);
+        assert!((p.margin_m(0.0, [0.0, -0.001, 0.0], false) - 0.22).abs() < 1e-12);
     }
 
     #[test]

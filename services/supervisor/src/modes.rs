@@ -475,7 +475,7 @@ impl ModeMachine {
             capture_ns: h.stamp.origin_capture_ns,
             marker_base_m: marker_base_m.coords,
             centred_rotation_base,
-            margin_m: self.monitor.model().person.margin_m(h.reprojection_error_px, orientation_uncertain),
+            margin_m: self.monitor.model().person.margin_m(h.reprojection_error_px, h.position_std_cam_m, orientation_uncertain),
         })
     }
 

@@ -75,7 +75,7 @@ fn hand_at(d: f64, capture_ns: u64) -> HandObservation {
             Vector3::new(tcp.x, tcp.y, z),
             &UnitQuaternion::from_scaled_axis(Vector3::from(face_up_rotation())),
         );
-        let person = glide_separation::person_capsules(&model.person, &axis, model.person.margin_m(0.0, false));
+        let person = glide_separation::person_capsules(&model.person, &axis, model.person.margin_m(0.0, [0.0; 3], false));
         glide_separation::min_separation(&model.arm.capsules(&q), &person)
     };
     let z0 = tcp.z - 0.3;
