@@ -6,15 +6,16 @@ use std::time::Duration;
 
 use glide_e2e::pipeline::Pipeline;
 use glide_e2e::{bin, serial, unique_instance};
+use latency_probe::{MeasureReport, ProbeReport};
 
-fn probe(instance: &str, seconds: &str) -> serde_json::Value {
+fn probe(instance: &str, seconds: &str) -> ProbeReport {
     let out = Command::new(bin("latency-probe")).args(["--instance", instance, "--duration", seconds, "--json"]).output().expect("latency-probe");
     assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("latency-probe --json: {e}: {}", String::from_utf8_lossy(&out.stdout)))
 }
 
-fn p50(v: &serde_json::Value) -> f64 {
-    v["p50_ms"].as_f64().unwrap_or(f64::NAN)
+fn p50(m: &MeasureReport) -> f64 {
+    m.p50_ms.unwrap_or(f64::NAN)
 }
 
 #[test]
@@ -26,17 +27,18 @@ fn the_probe_attributes_a_known_delay_to_its_hop() {
     let mut p = Pipeline::start("no-person", &instance, None, &env);
     p.watch_for(Duration::from_secs(1));
     let report = probe(&instance, "5");
-    let hops = report["hops"].as_array().expect("hops");
-    let names: Vec<&str> = hops.iter().map(|h| h["name"].as_str().unwrap_or("")).collect();
+    let hops = &report.hops;
+    assert_eq!(hops.len(), 4, "{hops:?}");
+    let names: Vec<&str> = hops.iter().map(|h| h.name.as_str()).collect();
     assert_eq!(names[1], "hop detector -> supervisor out");
     let (detector, supervisor, control, device_io) = (p50(&hops[0]), p50(&hops[1]), p50(&hops[2]), p50(&hops[3]));
     println!("hops p50: detector {detector:.2} ms, supervisor {supervisor:.2} ms, control {control:.2} ms, device-io {device_io:.2} ms");
     assert!((15.0..60.0).contains(&supervisor), "the 15 ms delay is not in the supervisor's hop: {supervisor} ms");
     assert!(control < 10.0 && device_io < 10.0, "the delay leaked into later hops: control {control} ms, device-io {device_io} ms");
     assert!(detector < supervisor, "detector hop {detector} ms");
-    let end_to_end = &report["end_to_end"];
-    assert!(end_to_end["count"].as_u64().unwrap_or(0) > 60, "{end_to_end}");
-    assert!(p50(end_to_end) >= supervisor + control + device_io, "{end_to_end}");
+    let end_to_end = &report.end_to_end;
+    assert!(end_to_end.count > 60, "{end_to_end:?}");
+    assert!(p50(end_to_end) >= supervisor + control + device_io, "{end_to_end:?}");
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
 }
@@ -54,7 +56,7 @@ fn the_probe_says_when_no_pipeline_runs() {
 }
 
 /// The probe's report over 6 s of a warmed-up no-person pipeline, and the finished run.
-fn allocations_in_steady_state(name: &str) -> (serde_json::Value, glide_e2e::pipeline::Finished) {
+fn allocations_in_steady_state(name: &str) -> (ProbeReport, glide_e2e::pipeline::Finished) {
     let instance = unique_instance(name);
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     p.watch_for(Duration::from_secs(3));
@@ -73,15 +75,15 @@ const ALLOCATIONS_PER_JOURNAL_EVENT: u64 = 40;
 fn no_stage_allocates_per_message_once_warmed_up() {
     let _serial = serial();
     let (report, run) = allocations_in_steady_state("probe-alloc");
-    let rates = report["allocations_per_s"].as_array().expect("allocations_per_s");
+    let rates = &report.allocations_per_s;
     assert_eq!(rates.len(), 6, "every stage and the watchdog: {rates:?}");
     let mut allocating = Vec::new();
     for r in rates {
-        let stage = r["stage"].as_str().unwrap_or("?");
-        let all = r["per_s"].as_f64().unwrap_or_else(|| panic!("no allocation count from {stage}: {r}"));
-        let own = r["own_count"].as_u64().unwrap_or_else(|| panic!("no own allocation count from {stage}: {r}"));
-        let (from, to) = (r["from_ns"].as_u64().unwrap_or(0), r["to_ns"].as_u64().unwrap_or(0));
-        assert!(to > from + 4_000_000_000, "{stage}: a window of at least 4 s expected: {r}");
+        let stage = r.stage.as_str();
+        let all = r.per_s.unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
+        let own = r.own_count.unwrap_or_else(|| panic!("no own allocation count from {stage}: {r:?}"));
+        let (from, to) = (r.from_ns.unwrap_or(0), r.to_ns.unwrap_or(0));
+        assert!(to > from + 4_000_000_000, "{stage}: a window of at least 4 s expected: {r:?}");
         let journaled = run.events_of(stage).filter(|e| e["t_ns"].as_u64().is_some_and(|t| t > from && t <= to)).count() as u64;
         println!("{stage}: {all:.1} allocations/s, own {own} in {:.1} s, {journaled} journal events meanwhile", (to - from) as f64 / 1e9);
         if own > journaled * ALLOCATIONS_PER_JOURNAL_EVENT {
@@ -96,11 +98,10 @@ fn no_stage_allocates_per_message_once_warmed_up() {
 fn every_stage_allocates_nothing_once_warmed_up() {
     let _serial = serial();
     let (report, _) = allocations_in_steady_state("probe-alloc-all");
-    let rates = report["allocations_per_s"].as_array().expect("allocations_per_s");
     let mut allocating = Vec::new();
-    for r in rates {
-        let stage = r["stage"].as_str().unwrap_or("?");
-        let per_s = r["per_s"].as_f64().unwrap_or_else(|| panic!("no allocation count from {stage}: {r}"));
+    for r in &report.allocations_per_s {
+        let stage = r.stage.as_str();
+        let per_s = r.per_s.unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
         println!("{stage}: {per_s:.1} allocations/s");
         if per_s > 0.0 {
             allocating.push(format!("{stage} {per_s:.1}/s"));

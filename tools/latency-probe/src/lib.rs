@@ -9,7 +9,7 @@
 use std::collections::BTreeMap;
 
 use hdrhistogram::Histogram;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
 
 /// The services the probe follows, in pipeline order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
@@ -115,10 +115,11 @@ impl Measure {
         if self.hist.is_empty() { f64::NAN } else { self.hist.max() as f64 / 1e6 }
     }
 
-    /// count, p50, p90, p99, p99.9, max as JSON (ms).
-    pub fn json(&self) -> Value {
-        let f = |v: f64| if v.is_finite() { json!((v * 1000.0).round() / 1000.0) } else { Value::Null };
-        json!({ "name": self.name, "count": self.count(), "p50_ms": f(self.ms(0.5)), "p90_ms": f(self.ms(0.9)), "p99_ms": f(self.ms(0.99)), "p999_ms": f(self.ms(0.999)), "max_ms": f(self.max_ms()) })
+    /// count, p50, p90, p99, p99.9, max (ms, to the microsecond; `None` when nothing was
+    /// measured).
+    pub fn report(&self) -> MeasureReport {
+        let f = |v: f64| v.is_finite().then(|| (v * 1000.0).round() / 1000.0);
+        MeasureReport { name: self.name.clone(), count: self.count(), p50_ms: f(self.ms(0.5)), p90_ms: f(self.ms(0.9)), p99_ms: f(self.ms(0.99)), p999_ms: f(self.ms(0.999)), max_ms: f(self.max_ms()) }
     }
 
     /// One table row.
@@ -161,6 +162,110 @@ struct Trail {
     /// The probe missed the message just before this frame's first one at some stage: the
     /// true first publication may be the one missed, so the frame is not measured.
     tainted: bool,
+}
+
+/// One measure's figures, ms (`None`: nothing measured): what `latency-probe --json` prints
+/// per measure and the benchmarks read back.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeasureReport {
+    /// The measure's name.
+    pub name: String,
+    /// Values measured.
+    pub count: u64,
+    /// Median, ms.
+    pub p50_ms: Option<f64>,
+    /// 90th percentile, ms.
+    pub p90_ms: Option<f64>,
+    /// 99th percentile, ms.
+    pub p99_ms: Option<f64>,
+    /// 99.9th percentile, ms.
+    pub p999_ms: Option<f64>,
+    /// Largest, ms.
+    pub max_ms: Option<f64>,
+}
+
+/// How far the control period strays from its median, ms.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JitterReport {
+    /// At the 99th percentile.
+    pub p99: Option<f64>,
+    /// At most.
+    pub max: Option<f64>,
+}
+
+/// One followed service's message counts.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FlowReport {
+    /// The service leaf name (`hand`, `safety`, `robot_cmd`, `robot_state`).
+    pub service: String,
+    /// The producing stage.
+    pub stage: String,
+    /// Messages received.
+    pub messages: u64,
+    /// Messages per second over the probe's window.
+    pub rate_hz: f64,
+    /// Messages the probe missed (the producer's sequence skipped).
+    pub gaps: u64,
+    /// Times the producer's sequence started again.
+    pub restarts: u64,
+    /// Camera frames the producer's origin sequence jumped over.
+    pub origin_frames_skipped: u64,
+}
+
+/// One process's heap allocations over the window, from its heartbeats (`None`: too few
+/// heartbeats seen).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct AllocationReport {
+    /// The stage (or `watchdog`).
+    pub stage: String,
+    /// Allocations per second, all of them.
+    pub per_s: Option<f64>,
+    /// ... less iceoryx2's loans.
+    pub own_per_s: Option<f64>,
+    /// The stage's own allocations over the window.
+    pub own_count: Option<u64>,
+    /// The window's first heartbeat, ns.
+    pub from_ns: Option<u64>,
+    /// The window's last heartbeat, ns.
+    pub to_ns: Option<u64>,
+}
+
+/// What `latency-probe --json` prints: the one definition the benchmarks and tests read.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProbeReport {
+    /// The pipeline's instance name.
+    #[serde(default)]
+    pub instance: String,
+    /// Seconds between the first and the last message seen.
+    pub elapsed_s: f64,
+    /// Frame captured → its command left device-io.
+    pub end_to_end: MeasureReport,
+    /// Per frame, end to end minus that frame's detection.
+    pub overhead: MeasureReport,
+    /// The four hops, in pipeline order (see [`Probe::hops`]).
+    pub hops: Vec<MeasureReport>,
+    /// Frame published → taken by the detector.
+    pub frame_transport: MeasureReport,
+    /// Each stage's own processing, in pipeline order (detector first).
+    pub processing: Vec<MeasureReport>,
+    /// Intervals between control commands.
+    pub control_period: MeasureReport,
+    /// The control period's jitter.
+    pub control_jitter_ms: JitterReport,
+    /// Frames not measured (the probe missed a sample where they first appeared).
+    pub frames_tainted: u64,
+    /// Per followed service, in pipeline order.
+    pub services: Vec<FlowReport>,
+    /// Per process.
+    #[serde(default)]
+    pub allocations_per_s: Vec<AllocationReport>,
+}
+
+impl ProbeReport {
+    /// The counts of the service with this leaf name.
+    pub fn service(&self, name: &str) -> Option<&FlowReport> {
+        self.services.iter().find(|s| s.service == name)
+    }
 }
 
 /// Everything the probe measures.
@@ -343,28 +448,32 @@ impl Probe {
         (self.control_period.ms(0.99) - median, self.control_period.max_ms() - median)
     }
 
-    /// Every figure as one JSON object (`allocations_per_s` is filled in by the caller).
-    pub fn json(&self) -> Value {
+    /// Every figure as one report (`instance` and `allocations_per_s` are filled in by the
+    /// caller, which watches the heartbeats).
+    pub fn report(&self) -> ProbeReport {
         let (jitter_p99, jitter_max) = self.control_jitter_ms();
-        let flows: Vec<Value> = Tap::ALL
+        let finite = |v: f64| v.is_finite().then_some(v);
+        let services = Tap::ALL
             .iter()
             .map(|t| {
                 let f = &self.flows[*t as usize];
-                json!({ "service": t.service(), "stage": t.stage(), "messages": f.messages, "rate_hz": (self.rate_hz(*t) * 10.0).round() / 10.0, "gaps": f.gaps, "restarts": f.restarts, "origin_frames_skipped": f.origins_skipped })
+                FlowReport { service: t.service().to_owned(), stage: t.stage().to_owned(), messages: f.messages, rate_hz: (self.rate_hz(*t) * 10.0).round() / 10.0, gaps: f.gaps, restarts: f.restarts, origin_frames_skipped: f.origins_skipped }
             })
             .collect();
-        json!({
-            "elapsed_s": self.elapsed_s(),
-            "end_to_end": self.end_to_end.json(),
-            "overhead": self.overhead.json(),
-            "hops": self.hops.iter().map(Measure::json).collect::<Vec<_>>(),
-            "frame_transport": self.frame_transport.json(),
-            "processing": self.processing.iter().map(Measure::json).collect::<Vec<_>>(),
-            "control_period": self.control_period.json(),
-            "control_jitter_ms": { "p99": jitter_p99, "max": jitter_max },
-            "frames_tainted": self.frames_tainted,
-            "services": flows,
-        })
+        ProbeReport {
+            instance: String::new(),
+            elapsed_s: self.elapsed_s(),
+            end_to_end: self.end_to_end.report(),
+            overhead: self.overhead.report(),
+            hops: self.hops.iter().map(Measure::report).collect(),
+            frame_transport: self.frame_transport.report(),
+            processing: self.processing.iter().map(Measure::report).collect(),
+            control_period: self.control_period.report(),
+            control_jitter_ms: JitterReport { p99: finite(jitter_p99), max: finite(jitter_max) },
+            frames_tainted: self.frames_tainted,
+            services,
+            allocations_per_s: Vec::new(),
+        }
     }
 
     /// The figures as a table.
@@ -389,6 +498,19 @@ impl Probe {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_report_reads_back_as_it_was_written() {
+        let mut probe = Probe::new();
+        probe.end_to_end.record(12 * 1_000_000);
+        let report = probe.report();
+        assert!(report.end_to_end.p50_ms.is_some_and(|ms| (ms - 12.0).abs() < 0.01), "{:?}", report.end_to_end);
+        assert_eq!(report.overhead.p50_ms, None, "nothing measured is None, written as null");
+        let text = serde_json::to_string(&report).expect("serialises");
+        assert!(text.contains("\"p50_ms\":null"), "{text}");
+        assert_eq!(serde_json::from_str::<ProbeReport>(&text).expect("reads back"), report);
+        assert_eq!(report.service("hand").map(|h| h.stage.as_str()), Some("detector"));
+    }
 
     const MS: u64 = 1_000_000;
 

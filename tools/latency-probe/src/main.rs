@@ -16,7 +16,7 @@ use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{HandObservation, Heartbeat, RobotCommand, RobotState, SafetyState, ServiceNames, Stamp, StageId, monotonic_now_ns};
-use latency_probe::{Probe, Seen, Tap};
+use latency_probe::{AllocationReport, Probe, Seen, Tap};
 
 /// Where every microsecond of a running ArUcoGlide pipeline goes.
 #[derive(Parser)]
@@ -199,24 +199,26 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     let mut out = std::io::stdout();
     if args.json {
-        let mut json = probe.json();
-        json["instance"] = instance.clone().into();
-        json["allocations_per_s"] = allocations
+        let mut report = probe.report();
+        report.instance = instance.clone();
+        report.allocations_per_s = allocations
             .per_second()
             .into_iter()
-            .map(|(id, r)| {
-                serde_json::json!({
-                    "stage": id.as_str(),
-                    "per_s": r.as_ref().map(|r| r.all),
-                    "own_per_s": r.as_ref().map(|r| r.own),
-                    "own_count": r.as_ref().map(|r| r.own_count),
-                    "from_ns": r.as_ref().map(|r| r.from_ns),
-                    "to_ns": r.as_ref().map(|r| r.to_ns),
-                })
+            .map(|(id, r)| AllocationReport {
+                stage: id.as_str().to_owned(),
+                per_s: r.as_ref().map(|r| r.all),
+                own_per_s: r.as_ref().map(|r| r.own),
+                own_count: r.as_ref().map(|r| r.own_count),
+                from_ns: r.as_ref().map(|r| r.from_ns),
+                to_ns: r.as_ref().map(|r| r.to_ns),
             })
-            .collect::<Vec<_>>()
-            .into();
-        let _ = writeln!(out, "{json}");
+            .collect();
+        match serde_json::to_string(&report) {
+            Ok(json) => {
+                let _ = writeln!(out, "{json}");
+            }
+            Err(e) => return Err(Fatal::runtime(format!("the report does not serialise: {e}"))),
+        }
     } else {
         let _ = write!(out, "{}", report(&instance, &probe, &allocations));
     }

@@ -207,8 +207,8 @@ pub struct RunResult {
     pub detector_summary: StageSummary,
     /// Stages the watchdog had to kill at the stop (`killed_at_stop` of its summary line).
     pub stages_killed_at_stop: Option<u64>,
-    /// The probe's JSON as it printed it.
-    pub probe_raw: serde_json::Value,
+    /// The probe's report as it printed it.
+    pub probe: latency_probe::ProbeReport,
 }
 
 /// start.sh running; stopped (SIGTERM, wait) when dropped.
@@ -513,8 +513,8 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
     if !probe_status.success() {
         bail!("latency-probe failed ({probe_status}): {}\nstart.sh output so far:\n{}", err.trim(), start.output());
     }
-    let probe_raw: serde_json::Value = serde_json::from_str(out.trim()).with_context(|| format!("latency-probe printed no JSON object: {:?} (stderr: {})", out.trim(), err.trim()))?;
-    let figures = probe::figures(&probe_raw);
+    let probe_report: latency_probe::ProbeReport = serde_json::from_str(out.trim()).with_context(|| format!("latency-probe printed no JSON object: {:?} (stderr: {})", out.trim(), err.trim()))?;
+    let figures = probe::figures(&probe_report);
     if figures.hand_messages == 0 {
         let so_far = journal::count(&std::fs::read_to_string(&journal_path).unwrap_or_default(), None, None);
         bail!("no hand observation in the {:.0} s window: frames do not reach the detector's output.\n{}", spec.measure_s, diagnostics(&start, &run_dir, &so_far));
@@ -550,7 +550,7 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
         camera_summary: summary_of(&run_dir.join("camera.log")),
         detector_summary: summary_of(&run_dir.join("detector.log")),
         stages_killed_at_stop: start.output().lines().filter_map(|l| l.split_whitespace().find_map(|w| w.strip_prefix("killed_at_stop="))).next_back().and_then(|v| v.parse().ok()),
-        probe_raw,
+        probe: probe_report,
         run_dir,
         spec: spec.clone(),
     };

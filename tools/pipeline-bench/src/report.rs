@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::machine::Machine;
 use crate::pipeline::RunResult;
-use crate::probe::Percentiles;
+use latency_probe::MeasureReport;
 use crate::rate::RateStep;
 
 /// Everything one invocation measured.
@@ -55,7 +55,7 @@ fn column(r: &RunResult, times: &str, by_rate: bool) -> String {
 }
 
 /// The rows of the latency breakdown: name and measure.
-fn breakdown(r: &RunResult) -> Vec<(&'static str, &Percentiles)> {
+fn breakdown(r: &RunResult) -> Vec<(&'static str, &MeasureReport)> {
     let f = &r.figures;
     vec![
         ("end to end: frame published → command left device-io", &f.end_to_end),
@@ -278,9 +278,8 @@ pub fn markdown(report: &Report) -> String {
         ("stage restarts: window / whole run", |r| format!("{} / {}", r.journal_window.restarts, r.journal_run.restarts)),
         ("FDCM forced by the watchdog: window / whole run", |r| format!("{} / {}", r.journal_window.fdcm_forced, r.journal_run.fdcm_forced)),
         ("control jitter p99 / max, ms", |r| {
-            let j = r.probe_raw.get("control_jitter_ms");
-            let g = |k: &str| j.and_then(|j| j.get(k)).and_then(serde_json::Value::as_f64);
-            format!("{} / {}", ms(g("p99")), ms(g("max")))
+            let j = &r.probe.control_jitter_ms;
+            format!("{} / {}", ms(j.p99), ms(j.max))
         }),
         ("start.sh exit code", |r| r.start_sh_exit_code.map_or("signal".into(), |c| c.to_string())),
         ("stages killed at the stop (not stopped within watchdog.stop_timeout_s)", |r| r.stages_killed_at_stop.map_or("?".into(), |k| k.to_string())),
