@@ -13,7 +13,7 @@ use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
 
 use crate::ambiguity::OrientationTracker;
 use crate::detect::{Area, DetectError, MarkerDetection, MarkerDetector, MAX_MARKERS};
-use crate::search::{self, Plan, RegionTracker, SearchParams, centre};
+use crate::search::{self, Half, Plan, RegionTracker, SearchParams, centre};
 
 /// Checks in a row that must find the reference marker moved, and moved alike, before the
 /// camera counts as moved: a hand passing over the marker shifts its corners differently from
@@ -104,6 +104,12 @@ pub struct HandObserver {
     counts: SearchCounts,
     detections: Vec<MarkerDetection>,
     swept: Vec<MarkerDetection>,
+    /// The sweep the last observation planned, run by [`HandObserver::sweep_pending`] once
+    /// that observation is out.
+    pending_sweep: Option<Half>,
+    /// The last sweep saw another marker with the hand's id: the next observation is not
+    /// trusted.
+    spare_hand_seen: bool,
 }
 
 impl HandObserver {
@@ -128,6 +134,8 @@ impl HandObserver {
             counts: SearchCounts::default(),
             detections: Vec::with_capacity(MAX_MARKERS),
             swept: Vec::with_capacity(MAX_MARKERS),
+            pending_sweep: None,
+            spare_hand_seen: false,
         })
     }
 
@@ -167,15 +175,26 @@ impl HandObserver {
     }
 
     /// Observes the hand marker in `gray`, captured at `t_ns` (for continuity and prediction).
-    /// The stamp is left for the caller.
+    /// The stamp is left for the caller. A sweep this frame's plan holds is left for
+    /// [`HandObserver::sweep_pending`], to run once the observation is published: it looks for
+    /// other markers, so it need not delay this one; what it finds applies from the next
+    /// observation (one frame later).
     pub fn observe(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
         let (width, height) = (gray.cols().max(0) as u32, gray.rows().max(0) as u32);
         let plan = self.regions.plan(t_ns, width, height, self.detector.intrinsics().fx);
+        // A sweep planned and never run is dropped: the next one is due soon.
+        self.pending_sweep = None;
         let (searched_whole, kind) = self.search(gray, plan)?;
         if searched_whole {
             self.check_camera();
         }
         let mut observation = self.assess(t_ns);
+        if std::mem::take(&mut self.spare_hand_seen) && observation.visible != 0 {
+            // The last sweep saw a second marker with the hand's id: which one is the hand is
+            // not known. Searched whole next frame, where both are seen (Duplicated again).
+            self.regions.lost();
+            observation = self.not_visible(ObservationStatus::Duplicated);
+        }
         if self.camera.as_ref().is_some_and(|c| c.state == CameraCheck::Moved) {
             // T_B^C is wrong: no hand position from it is trusted.
             observation = HandObservation { position_jump: observation.position_jump, ..self.not_visible(ObservationStatus::CameraMoved) };
@@ -184,43 +203,70 @@ impl HandObserver {
         observation.camera_check = camera_check as u8;
         observation.camera_shift_m = camera_shift_m;
         observation.search = kind as u8;
+        if let Plan::Region { sweep: Some(half), .. } = plan
+            && kind == SearchKind::RegionAndSweep
+        {
+            self.pending_sweep = Some(half);
+        }
         Ok(observation)
     }
 
-    /// Detects by `plan`: the region (and with a sweep that half of the frame at half resolution
-    /// for other markers), or the whole frame when there is no region, the region misses the hand's
-    /// marker or OpenCV refuses it. Whether the whole frame was looked at, and how.
+    /// Runs the sweep the last [`HandObserver::observe`] planned on the same frame, if any: that
+    /// half of the frame at half resolution. Another marker with the hand's id makes the next
+    /// observation [`ObservationStatus::Duplicated`]; the reference marker is checked against the
+    /// calibration. A sweep OpenCV refuses is counted with the region errors.
+    pub fn sweep_pending(&mut self, gray: &(impl MatTraitConst + ToInputArray)) {
+        let Some(half) = self.pending_sweep.take() else { return };
+        let hand_id = self.hand.id;
+        let side_m = self.hand.side_m;
+        let reference = self.camera.as_ref().map(|c| (c.id, c.side_m));
+        let side_of = |id: u32| if id == hand_id { Some(side_m) } else { reference.filter(|(r, _)| *r == id).map(|(_, s)| s) };
+        self.counts.sweeps += 1;
+        if self.detector.detect(gray, Area::HalfResolution(half), side_of, &mut self.swept).is_err() {
+            self.counts.region_errors += 1;
+            return;
+        }
+        // The tracked marker found again by the sweep is the same marker; any other one joins
+        // the frame's detections (a second hand id, the reference marker). (No allocation: the
+        // region's detections are at most MAX_MARKERS.)
+        let region_found = self.detections.len();
+        for d in self.swept.drain(..) {
+            let c = centre(&d.corners_px);
+            let same = d.id == hand_id
+                && self.detections[..region_found].iter().any(|t| {
+                    let tc = centre(&t.corners_px);
+                    t.id == hand_id && (c.0 - tc.0).hypot(c.1 - tc.1) < t.size_px / 2.0
+                });
+            if !same && self.detections.len() < MAX_MARKERS {
+                self.spare_hand_seen |= d.id == hand_id;
+                self.detections.push(d);
+            }
+        }
+        self.check_camera();
+    }
+
+    /// [`HandObserver::observe`] and then [`HandObserver::sweep_pending`], for offline use where
+    /// no one waits for the observation.
+    pub fn observe_and_sweep(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
+        let observation = self.observe(gray, t_ns)?;
+        self.sweep_pending(gray);
+        Ok(observation)
+    }
+
+    /// Detects by `plan`: the region (its sweep is left for `sweep_pending`), or the whole frame
+    /// when there is no region, the region misses the hand's marker or OpenCV refuses it.
+    /// Whether the whole frame was looked at, and how.
     fn search(&mut self, gray: &(impl MatTraitConst + ToInputArray), plan: Plan) -> Result<(bool, SearchKind), DetectError> {
         let hand_id = self.hand.id;
         let side_m = self.hand.side_m;
         let reference = self.camera.as_ref().map(|c| (c.id, c.side_m));
         // The whole frame also holds the reference marker, when it is watched.
         let side_of = |id: u32| if id == hand_id { Some(side_m) } else { reference.filter(|(r, _)| *r == id).map(|(_, s)| s) };
-        if let Plan::Region { region, sweep } = plan {
+        if let Plan::Region { region, .. } = plan {
             match self.detector.detect(gray, Area::Region(region), |id| (id == hand_id).then_some(side_m), &mut self.detections) {
                 Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => {
                     self.counts.region += 1;
-                    if let Some(half) = sweep {
-                        self.counts.sweeps += 1;
-                        self.detector.detect(gray, Area::HalfResolution(half), side_of, &mut self.swept)?;
-                        // The tracked marker found again by the sweep is the same marker; any
-                        // other one joins this frame's detections (a second hand id, the
-                        // reference marker).
-                        // (No allocation: the region's detections are at most MAX_MARKERS.)
-                        let region_found = self.detections.len();
-                        for d in self.swept.drain(..) {
-                            let c = centre(&d.corners_px);
-                            let same = d.id == hand_id
-                                && self.detections[..region_found].iter().any(|t| {
-                                    let tc = centre(&t.corners_px);
-                                    t.id == hand_id && (c.0 - tc.0).hypot(c.1 - tc.1) < t.size_px / 2.0
-                                });
-                            if !same && self.detections.len() < MAX_MARKERS {
-                                self.detections.push(d);
-                            }
-                        }
-                    }
-                    return Ok((sweep.is_some(), search::kind(plan, false)));
+                    return Ok((false, search::kind(plan, false)));
                 }
                 Ok(()) => self.counts.whole_after_region += 1,
                 Err(_) => {

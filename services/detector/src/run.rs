@@ -1,7 +1,8 @@
 //! The detector stage's loop: woken by the camera's frame event (or its heartbeat interval),
-//! it takes the newest frame in place from shared memory, observes the hand, and publishes
-//! the observation. Older frames still queued are skipped (counted as dropped): the newest
-//! frame is the one that matters for safety.
+//! it takes the newest frame in place from shared memory, observes the hand, publishes the
+//! observation, and then runs the frame's sweep for other markers, if it has one. Older frames
+//! still queued are skipped (counted as dropped): the newest frame is the one that matters for
+//! safety.
 
 use std::time::Duration;
 
@@ -130,7 +131,6 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                     }
                 }
             };
-            drop(sample);
             seq += 1;
             let mut observation = observation;
             observation.stamp = Stamp {
@@ -152,6 +152,19 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
             }
             publish(&hand_publisher, observation);
             let _ = hand_wakeup.notify();
+            // The sweep for other markers, on the same frame, once the observation is out: it
+            // does not delay the hand (what it finds applies from the next frame).
+            if let Ok(format) = header.validate(payload.len()) {
+                match format {
+                    PixelFormat::Gray8 => {
+                        if let Ok(view) = mats::view(payload, header.width_px, header.height_px, format, header.row_stride_bytes as usize) {
+                            observer.sweep_pending(&view);
+                        }
+                    }
+                    PixelFormat::Bgr8 => observer.sweep_pending(&gray),
+                }
+            }
+            drop(sample);
             summary.frames += 1;
             counters.processed += 1;
             if observation.visible != 0 {

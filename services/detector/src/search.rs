@@ -9,9 +9,10 @@
 //! would be most of the frame anyway, and when time went backwards or too much has passed. While
 //! tracking, the whole frame is also *swept* at half resolution, one half of it (left or right,
 //! overlapping by a quarter of the frame's height) every `whole_frame_period / 2` frames
-//! ([`SearchKind::RegionAndSweep`]), so each part of the frame is swept within every
-//! `whole_frame_period` frames: a second marker with the hand's id, or the reference marker, is
-//! seen within that many frames if its side is at least about twice the detector's smallest
+//! ([`SearchKind::RegionAndSweep`]; the observer runs it after the frame's observation is out,
+//! and what it finds applies from the next frame), so each part of the frame is swept within
+//! every `whole_frame_period` frames: a second marker with the hand's id, or the reference
+//! marker, is seen within that many frames, and acted on one frame later, if its side is at least about twice the detector's smallest
 //! (some 20 pixels; a hand marker further than that is beyond the workspace) and at most the
 //! overlap (a quarter of the frame's height; nearer than that the hand would hide it). A region in which the marker is not found is followed by a whole-frame search of
 //! the same frame ([`SearchKind::WholeAfterRegion`]), so a track is never lost to a wrong

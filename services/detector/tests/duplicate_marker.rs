@@ -1,8 +1,9 @@
 //! Two markers with the hand's id in one frame (a spare marker on the table, a printout): the
 //! detector cannot tell which is the hand and trusts neither (`ObservationStatus::Duplicated`,
 //! not visible, so the supervisor holds FDCM as for a lost marker). While the hand is tracked
-//! only its region is searched, so a spare that appears elsewhere is seen on the next
-//! whole-frame search: within `detector.whole_frame_period` frames. Frames rendered by the
+//! only its region is searched, so a spare that appears elsewhere is seen by the sweep of its
+//! part of the frame and flagged from the next frame: within `detector.whole_frame_period` + 1
+//! frames. Frames rendered by the
 //! simulated camera, observed by the real detector.
 
 use glide_camera::render::{MarkerInView, Renderer};
@@ -26,16 +27,17 @@ fn a_second_marker_with_the_hands_id_means_no_trusted_hand() {
     let at = |x: f64| MarkerInView { id: 7, side_m: 0.08, marker_in_cam: Pose::from_parts(Translation3::new(x, 0.0, 1.0), marker_rotation_from_inclinations(0.1, 0.2, 0.0)), occluded: false };
 
     renderer.render(&[at(-0.2)], &mut frame, PixelFormat::Gray8).expect("render");
-    let one = observer.observe(&frame, 0).expect("observe");
+    let one = observer.observe_and_sweep(&frame, 0).expect("observe");
     assert_eq!((one.status, one.visible), (ObservationStatus::Visible as u32, 1), "{one:?}");
 
-    // The spare appears: seen within the whole-frame period, and from then on neither marker
-    // is trusted while both are there.
+    // The spare appears: seen by a sweep within the whole-frame period and flagged from the
+    // next frame (the sweep runs after its frame's observation), and from then on neither
+    // marker is trusted while both are there.
     let period = DetectorConfig::default().whole_frame_period as u64;
     renderer.render(&[at(-0.2), at(0.25)], &mut frame, PixelFormat::Gray8).expect("render");
     let mut statuses = Vec::new();
     for k in 1..=period + 3 {
-        let o = observer.observe(&frame, k * 33_333_333).expect("observe");
+        let o = observer.observe_and_sweep(&frame, k * 33_333_333).expect("observe");
         if o.status == ObservationStatus::Duplicated as u32 {
             assert_eq!(o.visible, 0, "{o:?}");
             assert!(!o.is_usable());
@@ -43,11 +45,11 @@ fn a_second_marker_with_the_hands_id_means_no_trusted_hand() {
         statuses.push(o.status);
     }
     let first = statuses.iter().position(|s| *s == ObservationStatus::Duplicated as u32).unwrap_or_else(|| panic!("never duplicated: {statuses:?}"));
-    assert!(first < period as usize, "seen after {} frames: {statuses:?}", first + 1);
+    assert!(first <= period as usize, "flagged after {} frames, more than the period + 1: {statuses:?}", first + 1);
     assert!(statuses[first..].iter().all(|s| *s == ObservationStatus::Duplicated as u32), "{statuses:?}");
 
     // The spare taken away: the hand is tracked again.
     renderer.render(&[at(-0.2)], &mut frame, PixelFormat::Gray8).expect("render");
-    let back = observer.observe(&frame, (period + 4) * 33_333_333).expect("observe");
+    let back = observer.observe_and_sweep(&frame, (period + 4) * 33_333_333).expect("observe");
     assert_eq!(back.status, ObservationStatus::Visible as u32, "{back:?}");
 }

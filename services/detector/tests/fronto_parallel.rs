@@ -45,7 +45,7 @@ fn sweep(s: &Sweep) -> Vec<(f64, f64, HandObservation)> {
             renderer
                 .render(&[MarkerInView { id: 7, side_m: s.side_m, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Gray8)
                 .expect("render");
-            let obs = observer.observe(&frame, i as u64 * FRAME_NS).expect("observe");
+            let obs = observer.observe_and_sweep(&frame, i as u64 * FRAME_NS).expect("observe");
             assert!(obs.is_usable(), "frame {i}: marker not usable: {obs:?}");
             (truth_x, truth_y, obs)
         })

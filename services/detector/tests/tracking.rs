@@ -39,7 +39,7 @@ impl Camera {
 
     fn observe(&mut self, observer: &mut HandObserver, markers: &[MarkerInView], t_ns: u64) -> HandObservation {
         self.renderer.render(markers, &mut self.frame, PixelFormat::Gray8).expect("render");
-        observer.observe(&self.frame, t_ns).expect("observe")
+        observer.observe_and_sweep(&self.frame, t_ns).expect("observe")
     }
 }
 
@@ -124,7 +124,8 @@ fn the_reference_marker_off_its_calibrated_place_means_the_camera_moved() {
     assert_eq!((first.status, CameraCheck::AsCalibrated as u8), (ObservationStatus::Visible as u32, first.camera_check), "{first:?}");
     assert!(first.camera_shift_m < 0.005, "{first:?}");
     // The camera knocked 2 cm sideways: the reference marker seen 2 cm off. Within three
-    // sweep periods every observation says the camera moved, and stays so after the
+    // sweep periods (and the frame after the third check: a sweep runs after its frame's
+    // observation) every observation says the camera moved, and stays so after the
     // marker is back in place (only a new calibration ends it).
     let mut moved_at = None;
     for i in 1..=4 * period {
@@ -138,7 +139,7 @@ fn the_reference_marker_off_its_calibrated_place_means_the_camera_moved() {
         }
     }
     let moved_at = moved_at.expect("the camera's move was never seen");
-    assert!(moved_at <= 3 * period, "seen after {moved_at} frames");
+    assert!(moved_at <= 3 * period + 1, "seen after {moved_at} frames");
     for i in 4 * period + 1..=5 * period + 1 {
         let o = camera.observe(&mut observer, &[hand_at(-0.2, 0.0, 1.0), reference_at(0.0)], i * FRAME_NS);
         assert_eq!(o.status, ObservationStatus::CameraMoved as u32, "{o:?}");

@@ -127,7 +127,7 @@ fn detect(frames: u32) -> Result<(), Fatal> {
                 let mut found = 0;
                 for i in 0..frames as usize {
                     let start = Instant::now();
-                    let obs = observer.observe(&images[i % images.len()], i as u64 * 33_333_333).map_err(Fatal::runtime)?;
+                    let obs = observer.observe_and_sweep(&images[i % images.len()], i as u64 * 33_333_333).map_err(Fatal::runtime)?;
                     let _ = hist.record(start.elapsed().as_nanos() as u64);
                     found += usize::from(obs.visible != 0);
                 }
@@ -169,10 +169,10 @@ fn track(frames: u32) -> Result<(), Fatal> {
          ours: the pipeline's observer (edge lines, a whole-frame search every {} frames); plain: OpenCV detectMarkers + solvePnP IPPE_SQUARE",
         config.whole_frame_period
     );
-    println!("region: frames searched in the predicted region only; +sweep: with the half-resolution sweep of the whole frame; whole: at full resolution (the first frame)");
+    println!("region: frames searched in the predicted region only; +sweep: frames that also sweep half of the frame at half resolution, the observation's time; sweep after: that sweep, which the detector runs once the observation is published; whole: at full resolution (the first frame); ours s: everything, sweeps included");
     println!(
-        "{:<10} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>7} {:>8} {:>9} {:>7} {:>7} {:>8} {:>8}",
-        "resolution", "region", "p50 ms", "p99 ms", "+sweep", "p50 ms", "p99 ms", "whole", "max ms", "ours s", "plain s", "plain/our", "found", "plain", "p95 cm", "plain cm"
+        "{:<10} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>7} {:>7} {:>8} {:>9} {:>7} {:>7} {:>8} {:>8}",
+        "resolution", "region", "p50 ms", "p99 ms", "+sweep", "p50 ms", "p99 ms", "after50", "after99", "whole", "max ms", "ours s", "plain s", "plain/our", "found", "plain", "p95 cm", "plain cm"
     );
     let hand = HandMarkerConfig { id: 7, side_m: 0.08, hand_offset_marker_m: [0.0; 3] };
     for (w, h, f) in [(640u32, 480u32, 365.0), (1280, 720, 730.0), (1920, 1080, 1095.0)] {
@@ -193,16 +193,20 @@ fn track(frames: u32) -> Result<(), Fatal> {
         };
         // Ours, as the pipeline runs it.
         let mut observer = HandObserver::new(ArucoDictionary::DICT_4X4_50, &hand, &config, &k, Pose::identity()).map_err(Fatal::runtime)?;
-        let (mut region, mut sweep, mut whole) = (histogram()?, histogram()?, histogram()?);
+        let (mut region, mut sweep, mut swept_after, mut whole) = (histogram()?, histogram()?, histogram()?, histogram()?);
         let (mut ours_ns, mut found, mut errors) = (0u64, 0u32, Vec::new());
         for (i, image) in images.iter().enumerate() {
+            // The observation's time (what the pipeline waits for), then the frame's sweep for
+            // other markers, which the detector runs after publishing.
             let start = Instant::now();
             let obs = observer.observe(image, i as u64 * 33_333_333).map_err(Fatal::runtime)?;
             let took = start.elapsed().as_nanos() as u64;
-            ours_ns += took;
+            observer.sweep_pending(image);
+            let with_sweep = start.elapsed().as_nanos() as u64;
+            ours_ns += with_sweep;
             let _ = match ipc_types::SearchKind::from_u8(obs.search) {
                 Some(ipc_types::SearchKind::Region) => region.record(took.max(1)),
-                Some(ipc_types::SearchKind::RegionAndSweep) => sweep.record(took.max(1)),
+                Some(ipc_types::SearchKind::RegionAndSweep) => sweep.record(took.max(1)).and_then(|()| swept_after.record((with_sweep - took).max(1))),
                 _ => whole.record(took.max(1)),
             };
             if obs.visible != 0 {
@@ -246,7 +250,7 @@ fn track(frames: u32) -> Result<(), Fatal> {
             v.get(((v.len() as f64 * 0.95) as usize).min(v.len().saturating_sub(1))).copied().unwrap_or(f64::NAN)
         };
         println!(
-            "{:<10} {:>7} {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>6} {:>7.2} {:>7.2} {:>8.2} {:>9.2} {:>6.1}% {:>6.1}% {:>8.2} {:>8.2}",
+            "{:<10} {:>7} {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>7.2} {:>7.2} {:>8.2} {:>9.2} {:>6.1}% {:>6.1}% {:>8.2} {:>8.2}",
             format!("{w}x{h}"),
             region.len(),
             ms(&region, 0.5),
@@ -254,6 +258,8 @@ fn track(frames: u32) -> Result<(), Fatal> {
             sweep.len(),
             ms(&sweep, 0.5),
             ms(&sweep, 0.99),
+            ms(&swept_after, 0.5),
+            ms(&swept_after, 0.99),
             whole.len(),
             whole.max() as f64 / 1e6,
             ours_ns as f64 * 1e-9,
