@@ -154,15 +154,11 @@ trap on_signal INT TERM HUP
 # before it and stopped after it (the robot is in FDCM by then); they die with start.sh
 # (setpriv --pdeathsig), so a killed start.sh leaves none behind.
 sim_pids=()
-# Real hardware has its own processor: the controller steps at 500 Hz whatever the PC does. Its
-# simulators here share the PC's cores with the camera and the detector, so they get a SCHED_FIFO
-# priority (below device-io's and the watchdog's, above the normal scheduler) or a busy
-# detector would starve the simulated controller and the pipeline would see a late robot that a
-# real workcell never has. Refused (no root, CAP_SYS_NICE or RLIMIT_RTPRIO): the normal
-# scheduler, said once.
-SIM_REALTIME_PRIORITY=22
+# They run at a SCHED_FIFO priority (glide_watchdog::SIMULATOR_REALTIME_PRIORITY says why and
+# which). Refused (no root, CAP_SYS_NICE or RLIMIT_RTPRIO): the normal scheduler, said once.
 sim_sched=()
 if [[ $sim -eq 1 ]]; then
+    SIM_REALTIME_PRIORITY=$("$bin_dir/glide-watchdog" sim-priority) || exit 1
     if chrt -f "$SIM_REALTIME_PRIORITY" true 2>/dev/null; then
         sim_sched=(chrt -f "$SIM_REALTIME_PRIORITY")
     else

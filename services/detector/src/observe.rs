@@ -91,6 +91,20 @@ struct LastPosition {
     std_m: [f64; 3],
 }
 
+/// The ids and sides (metres) of the markers posed outside the hand's region.
+#[derive(Debug, Clone, Copy)]
+struct MarkerSides {
+    hand: (u32, f64),
+    reference: Option<(u32, f64)>,
+}
+
+impl MarkerSides {
+    /// The side of marker `id`, if it is one of these.
+    fn of(self, id: u32) -> Option<f64> {
+        [Some(self.hand), self.reference].into_iter().flatten().find(|(i, _)| *i == id).map(|(_, s)| s)
+    }
+}
+
 /// Tracks the wearable's marker frame by frame.
 pub struct HandObserver {
     detector: MarkerDetector,
@@ -218,11 +232,9 @@ impl HandObserver {
     pub fn sweep_pending(&mut self, gray: &(impl MatTraitConst + ToInputArray)) {
         let Some(half) = self.pending_sweep.take() else { return };
         let hand_id = self.hand.id;
-        let side_m = self.hand.side_m;
-        let reference = self.camera.as_ref().map(|c| (c.id, c.side_m));
-        let side_of = |id: u32| if id == hand_id { Some(side_m) } else { reference.filter(|(r, _)| *r == id).map(|(_, s)| s) };
+        let sides = self.sides();
         self.counts.sweeps += 1;
-        if self.detector.detect(gray, Area::HalfResolution(half), side_of, &mut self.swept).is_err() {
+        if self.detector.detect(gray, Area::HalfResolution(half), |id| sides.of(id), &mut self.swept).is_err() {
             self.counts.region_errors += 1;
             return;
         }
@@ -245,6 +257,12 @@ impl HandObserver {
         self.check_camera();
     }
 
+    /// The markers a whole-frame search or a sweep poses: the hand's, and the reference marker
+    /// when it is watched.
+    fn sides(&self) -> MarkerSides {
+        MarkerSides { hand: (self.hand.id, self.hand.side_m), reference: self.camera.as_ref().map(|c| (c.id, c.side_m)) }
+    }
+
     /// [`HandObserver::observe`] and then [`HandObserver::sweep_pending`], for offline use where
     /// no one waits for the observation.
     pub fn observe_and_sweep(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
@@ -257,11 +275,8 @@ impl HandObserver {
     /// when there is no region, the region misses the hand's marker or OpenCV refuses it.
     /// Whether the whole frame was looked at, and how.
     fn search(&mut self, gray: &(impl MatTraitConst + ToInputArray), plan: Plan) -> Result<(bool, SearchKind), DetectError> {
-        let hand_id = self.hand.id;
-        let side_m = self.hand.side_m;
-        let reference = self.camera.as_ref().map(|c| (c.id, c.side_m));
-        // The whole frame also holds the reference marker, when it is watched.
-        let side_of = |id: u32| if id == hand_id { Some(side_m) } else { reference.filter(|(r, _)| *r == id).map(|(_, s)| s) };
+        let (hand_id, side_m) = (self.hand.id, self.hand.side_m);
+        let sides = self.sides();
         if let Plan::Region { region, .. } = plan {
             match self.detector.detect(gray, Area::Region(region), |id| (id == hand_id).then_some(side_m), &mut self.detections) {
                 Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => {
@@ -277,7 +292,7 @@ impl HandObserver {
         } else {
             self.counts.whole += 1;
         }
-        self.detector.detect(gray, Area::Whole, side_of, &mut self.detections)?;
+        self.detector.detect(gray, Area::Whole, |id| sides.of(id), &mut self.detections)?;
         Ok((true, search::kind(plan, matches!(plan, Plan::Region { .. }))))
     }
 

@@ -13,3 +13,12 @@ pub mod launcher;
 pub mod policy;
 pub mod run;
 pub mod status;
+
+/// The SCHED_FIFO priority of the simulated workcell's hardware simulators (the UR controller,
+/// the wearable). Real hardware has its own processor: the controller steps at 500 Hz whatever
+/// the PC does. Its simulators share the PC's cores with the camera and the detector, so they
+/// run below device-io's and the watchdog's priority and above the normal scheduler, or a busy
+/// detector would starve the simulated controller and the pipeline would see a late robot that
+/// a real workcell never has. `start.sh --sim` reads it (`glide-watchdog sim-priority`), and so
+/// does `glide-replay --robot sim`.
+pub const SIMULATOR_REALTIME_PRIORITY: u8 = 22;

@@ -54,6 +54,8 @@ enum Command {
         /// `robot` or `wearable`.
         device: SimDevice,
     },
+    /// Print the SCHED_FIFO priority the hardware simulators run at (start.sh --sim reads it).
+    SimPriority,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -107,6 +109,10 @@ fn run(args: Args) -> Result<(), Fatal> {
             None => args.common.load(None)?.instance,
         };
         return glide_watchdog::status::print(&instance, Duration::from_secs_f64(wait_s));
+    }
+    if let Some(Command::SimPriority) = args.command {
+        println!("{}", glide_watchdog::SIMULATOR_REALTIME_PRIORITY);
+        return Ok(());
     }
     if let Some(Command::SimArgs { device }) = args.command {
         let config = args.common.load(None)?;

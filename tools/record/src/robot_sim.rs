@@ -15,10 +15,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
-/// The simulators' SCHED_FIFO priority: below device-io's and the watchdog's, above the normal
-/// scheduler, as `start.sh --sim` gives them (its SIM_REALTIME_PRIORITY), so a busy machine
-/// does not starve the simulated controller.
-pub const SIMULATOR_REALTIME_PRIORITY: u8 = 22;
+/// The simulators' SCHED_FIFO priority, as `start.sh --sim` gives them (the watchdog's).
+pub use glide_watchdog::SIMULATOR_REALTIME_PRIORITY;
 
 /// Why the simulated robot could not be started.
 #[derive(Debug, thiserror::Error)]
