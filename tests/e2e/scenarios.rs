@@ -53,7 +53,16 @@ fn no_person_the_task_runs_without_fdcm() {
     let reached = run.events("control", "waypoint_reached").filter(|e| (up..down).contains(&t_ns(e))).count();
     assert!(reached >= 3, "{reached} waypoints reached: {}", run.summary);
     assert!(f(&run.summary["min_d_ro_m"]) > cfg.safety.d_at_m, "{}", run.summary);
-    assert_eq!(f(&run.summary["mode_time_s"]["3_critical"]), 0.0);
+    // Never Critical while the scenario played. (Before the start-up release the supervisor
+    // may see the parked hand before device-io's first robot state: Critical by design, "a
+    // usable hand with an unknown distance is the worst case", with the arm held in FDCM by
+    // the watchdog's start-up override anyway; which input comes first depends on start-up
+    // timing, so the whole run's mode time is no test of it.)
+    let modes: Vec<(u64, u64)> = run.events("supervisor", "mode").map(|e| (t_ns(e), e["mode"].as_u64().unwrap_or(0))).collect();
+    let at_release = modes.iter().filter(|(t, _)| *t <= up).next_back().map(|m| m.1);
+    assert_ne!(at_release, Some(SafetyMode::Critical as u64), "Critical at the release: {modes:?}");
+    let critical: Vec<_> = modes.iter().filter(|(t, m)| (up..down).contains(t) && *m == SafetyMode::Critical as u64).collect();
+    assert!(critical.is_empty(), "Critical while nobody was there: {critical:?} ({})", run.summary);
     // Start-up FDCM lasts the stages' start (well under 1 s here) plus the watchdog's hold time.
     let first = t_ns(&run.journal[0]);
     let hold_ns = (cfg.watchdog.hold_s * 1e9) as u64;
