@@ -141,11 +141,11 @@ impl MarkerDetector {
     }
 
     /// OpenCV's parameters for a region search, where the marker's size is known: shapes whose
-    /// perimeter is under four of the region's smallest sides are not candidates, and when that
-    /// side gives cells of at least [`MIN_CELL_FOR_WIDE_WINDOWS_PX`] the 3-px thresholding window
-    /// (which only suits cells of a few pixels and turns noise and clutter into contours) is
-    /// skipped.
-    fn region_parameters(&mut self, r: Region) -> Result<(), DetectError> {
+    /// perimeter is under four times the smallest side the tracked marker can have there
+    /// (`Region::min_side_px`) are not candidates, and when that side gives cells of at least
+    /// [`MIN_CELL_FOR_WIDE_WINDOWS_PX`] the 3-px thresholding window (which only suits cells of
+    /// a few pixels and turns noise and clutter into contours) is skipped.
+    fn region_parameters(&mut self, r: Region) {
         let longest = f64::from(r.width.max(r.height).max(1));
         let min_perimeter_px = 4.0 * f64::from(r.min_side_px);
         let defaults = &self.parameters;
@@ -156,7 +156,6 @@ impl MarkerDetector {
         let step = defaults.adaptive_thresh_win_size_step();
         let wide_only = cell_px >= MIN_CELL_FOR_WIDE_WINDOWS_PX && window_min + step <= defaults.adaptive_thresh_win_size_max();
         self.region_search.set_adaptive_thresh_win_size_min(if wide_only { window_min + step } else { window_min });
-        Ok(())
     }
 
     /// The camera this detector assumes.
@@ -185,7 +184,7 @@ impl MarkerDetector {
             }
             Area::Region(r) => {
                 let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?;
-                self.region_parameters(r)?;
+                self.region_parameters(r);
                 aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.region_search, &mut self.rejected)?;
                 (1.0, (r.x as f32, r.y as f32))
             }
