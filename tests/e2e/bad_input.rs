@@ -1,7 +1,7 @@
 //! Bad input stops a command with a message naming the file, field or value and what was
 //! expected, a non-zero exit code, and no panic.
 
-use glide_e2e::{bin, config_with, repo_root, run_to_end};
+use glide_harness::{bin, config_with, repo_root, run_to_end};
 
 fn assert_refused(output: &std::process::Output, code: i32, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&output.stderr);

@@ -9,8 +9,8 @@
 
 use std::time::Duration;
 
-use glide_e2e::pipeline::{Finished, Pipeline, processes_of, send};
-use glide_e2e::{serial, shm_files, unique_instance};
+use glide_harness::pipeline::{Finished, Pipeline, processes_of, send};
+use glide_harness::{known_event, serial, shm_files, unique_instance};
 use ipc_types::{RobotMode, StageId, fdcm_reason, monotonic_now_ns};
 
 /// A fault must bring the arm to FDCM within this, ns (measured: well under 0.3 s).
@@ -165,9 +165,9 @@ fn crash_loop(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
 /// `start.sh --status` on the running pipeline: a row per stage with its state and its pid
 /// from the run folder, and at least `min_restarts` for the given stages (0 for the rest).
 fn assert_status_view(p: &Pipeline, min_restarts: &[(StageId, u32)]) {
-    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
         .args(["--status", "--instance", &p.instance])
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh --status");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -204,7 +204,7 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         let lifted = steps[steps.len() - 1];
         // Device-io put the arm in freedrive between the fault and the release, and moved it
         // again only after.
-        let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action" && run.journal[i]["action"] == "freedrive");
+        let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == known_event("robot_action") && run.journal[i]["action"] == "freedrive");
         // After the override, the stages' own checks may hold freedrive a little longer, for
         // these reasons alone, never one about the person: the supervisor's deliberate release
         // (the arm still for its dwell) and, after a stall, the late reaction it measured until
@@ -221,12 +221,12 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
             | fdcm_reason::HAND_STALE
             | glide_device_io::guard::OWN_REASONS;
         let release_pending = |i: usize| run.journal[i]["action"] == "freedrive" && run.journal[i]["reason"].as_u64().is_some_and(|r| r != 0 && r & !u64::from(recovering) == 0);
-        let joint_speed_at = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == "robot_action").find(|&i| !release_pending(i));
+        let joint_speed_at = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == known_event("robot_action")).find(|&i| !release_pending(i));
         assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
         let next_actions: Vec<String> = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io").take(6).map(|i| run.journal[i].to_string()).collect();
         assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed"), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
         // Only the faulty stage was launched again.
-        let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == "stage_launched").map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
+        let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == known_event("stage_launched")).map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
         if phase.restarted {
             assert!(!launched.is_empty() && launched.iter().all(|l| l == s), "{context}: launched {launched:?}");
         } else {
@@ -234,7 +234,7 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         }
         if phase.name == "crash-loop" && phase.stage != StageId::Watchdog {
             let delays: Vec<f64> = (run.index_at(phase.fault_ns)..end)
-                .filter(|&i| run.journal[i]["event"] == "backing_off" && run.journal[i]["subject"] == s)
+                .filter(|&i| run.journal[i]["event"] == known_event("backing_off") && run.journal[i]["subject"] == s)
                 .filter_map(|i| run.journal[i]["delay_ms"].as_f64())
                 .collect();
             assert!(delays.len() >= 3 && delays.windows(2).all(|w| w[1] > w[0]), "{context}: back-off did not grow: {delays:?}");
@@ -340,11 +340,11 @@ fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
     let frames = dir.path().join("frames");
     let video = dir.path().join("clip.avi");
     std::fs::create_dir_all(&frames).expect("frames folder");
-    glide_e2e::write_marker_frames(&frames, &video, 90);
+    glide_harness::write_marker_frames(&frames, &video, 90);
     let frames_s = frames.display().to_string();
     // config_with makes the shipped relative path absolute; that is what is replaced.
-    let shipped_path = format!("path = \"{}/../recordings/session.mp4\"", glide_e2e::repo_root().join("config").display());
-    let config = glide_e2e::config_with(
+    let shipped_path = format!("path = \"{}/../recordings/session.mp4\"", glide_harness::repo_root().join("config").display());
+    let config = glide_harness::config_with(
         dir.path(),
         // A recorded camera on the desk: no hardware simulators run (no --sim), so the arm and the
         // wearable are simulated inside device-io.
@@ -374,7 +374,7 @@ fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
     }
 
     // A file that ends (no loop): the camera finishes, is not restarted, FDCM stays.
-    let config = glide_e2e::config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{}\"", video.display())), IN_PROCESS_ROBOT, IN_PROCESS_WEARABLE]);
+    let config = glide_harness::config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), (shipped_path.as_str(), &format!("path = \"{}\"", video.display())), IN_PROCESS_ROBOT, IN_PROCESS_WEARABLE]);
     let instance = unique_instance("fault-file-end");
     let mut p = start_file_pipeline(tempfile::tempdir().expect("run dir"), &instance, &config);
     p.wait_until("the file ending", LONG, |p| p.override_.is_some_and(|o| o.force_fdcm == 1 && o.stage == StageId::Camera as u32));
@@ -406,7 +406,7 @@ fn a_missing_or_non_executable_stage_binary_is_named_and_nothing_starts() {
     let not_executable = dir.path().join("glide-detector");
     std::fs::write(&not_executable, b"#!/bin/sh\n").expect("file");
     for (binary, needle) in [("/nonexistent/glide-detector", "does not exist"), (not_executable.to_str().expect("utf-8"), "is not an executable file")] {
-        let config = glide_e2e::config_with(dir.path(), &[("binary = \"glide-detector\"", &format!("binary = \"{binary}\""))]);
+        let config = glide_harness::config_with(dir.path(), &[("binary = \"glide-detector\"", &format!("binary = \"{binary}\""))]);
         let instance = unique_instance("bad-binary");
         let (code, output, run_dir) = start_sh_to_end(&config, &instance);
         assert_eq!(code, Some(2), "{output}");
@@ -423,9 +423,9 @@ fn a_missing_or_non_executable_stage_binary_is_named_and_nothing_starts() {
 #[test]
 fn the_status_view_says_when_no_pipeline_runs() {
     let instance = unique_instance("nobody");
-    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
         .args(["--status", "--instance", &instance])
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh --status");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -438,7 +438,7 @@ fn a_second_pipeline_of_a_running_instance_is_refused() {
     let _serial = serial();
     let instance = unique_instance("twice");
     let p = Pipeline::start("no-person", &instance, None, &[]);
-    let (code, output, run_dir) = start_sh_to_end(&glide_e2e::workcell_config(), &instance);
+    let (code, output, run_dir) = start_sh_to_end(&glide_harness::workcell_config(), &instance);
     assert_eq!(code, Some(1), "{output}");
     assert!(output.contains(&format!("a pipeline of instance '{instance}' is already running")), "{output}");
     assert!(!run_dir.path().join("camera.log").exists(), "the second pipeline started stages");
@@ -453,7 +453,7 @@ fn a_second_pipeline_of_a_running_instance_is_refused() {
 fn a_deadline_shorter_than_the_stage_period_is_refused() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("dir");
-    let config = glide_e2e::config_with(dir.path(), &[("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.01\nbinary = \"glide-control\"")]);
+    let config = glide_harness::config_with(dir.path(), &[("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.01\nbinary = \"glide-control\"")]);
     let instance = unique_instance("bad-deadline");
     let (code, output, _run_dir) = start_sh_to_end(&config, &instance);
     assert_eq!(code, Some(2), "{output}");
@@ -468,10 +468,10 @@ fn signals_twice_or_during_start_up_leave_no_orphans_and_no_shared_memory() {
     for (first_after, second_after) in [(Duration::from_millis(150), Duration::from_millis(30)), (Duration::from_millis(700), Duration::from_millis(5)), (Duration::from_millis(3000), Duration::from_millis(200))] {
         let instance = unique_instance("signals");
         let run_dir = tempfile::tempdir().expect("run dir");
-        let mut child = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+        let mut child = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
             .args(["--sim", "--no-build", "--instance", &instance, "--run-dir"])
             .arg(run_dir.path())
-            .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+            .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
@@ -509,7 +509,7 @@ fn a_second_publisher_of_a_safety_service_is_refused() {
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     p.wait_released_and_moving(Duration::from_secs(60), "the start");
     let names = ServiceNames::new(&instance).expect("instance");
-    let probe = glide_e2e::Probe::new("e2e-intruder");
+    let probe = glide_harness::Probe::new("e2e-intruder");
     let commands = glide_runtime::stage::open_pubsub::<RobotCommand>(&probe.node, &names.robot_cmd()).expect("robot_cmd service");
     assert!(
         matches!(commands.publisher_builder().create(), Err(PublisherCreateError::ExceedsMaxSupportedPublishers)),
@@ -524,8 +524,8 @@ fn a_second_publisher_of_a_safety_service_is_refused() {
     );
 
     let control_pid = pid_of(&p, StageId::Control);
-    let config = glide_e2e::workcell_config();
-    let output = glide_e2e::run_to_end(&glide_e2e::bin("glide-control"), &["--config", config.to_str().expect("utf-8"), "--instance", &instance]);
+    let config = glide_harness::workcell_config();
+    let output = glide_harness::run_to_end(&glide_harness::bin("glide-control"), &["--config", config.to_str().expect("utf-8"), "--instance", &instance]);
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert_eq!(output.status.code(), Some(1), "a second control must refuse to start: {stderr}");
     assert!(stderr.contains("already published by") && stderr.contains(&format!("pid {control_pid}")), "the refusal names the owner (pid {control_pid}): {stderr}");
@@ -542,12 +542,12 @@ fn a_second_publisher_of_a_safety_service_is_refused() {
 fn start_sh_with(args: &[&str], instance: &str) -> (Option<i32>, String, tempfile::TempDir, f64) {
     let run_dir = tempfile::tempdir().expect("run dir");
     let t0 = std::time::Instant::now();
-    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
         .args(["--sim", "--no-build", "--instance", instance])
         .args(args)
         .arg("--run-dir")
         .arg(run_dir.path())
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh");
     let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
@@ -561,7 +561,7 @@ fn start_sh_with(args: &[&str], instance: &str) -> (Option<i32>, String, tempfil
 fn an_unknown_scenario_or_a_missing_intrinsics_file_stops_the_start() {
     let _serial = serial();
     let dir = tempfile::tempdir().expect("dir");
-    let no_intrinsics = glide_e2e::config_with(dir.path(), &[("camera-sim-720p.yaml\"", "nonexistent-camera.yaml\"")]);
+    let no_intrinsics = glide_harness::config_with(dir.path(), &[("camera-sim-720p.yaml\"", "nonexistent-camera.yaml\"")]);
     let cases: [(Vec<&str>, &[&str]); 2] = [
         (vec!["--duration", "30", "--scenario", "nosuch"], &["camera.sim.scenario", "nosuch.toml", "does not exist"]),
         (vec!["--duration", "30", "--config", no_intrinsics.to_str().expect("utf-8")], &["camera.intrinsics_file", "nonexistent-camera.yaml"]),
@@ -590,7 +590,7 @@ fn a_stage_refusing_its_config_at_a_restart_brings_the_pipeline_down_with_exit_c
     let _serial = serial();
     let dir = tempfile::tempdir().expect("dir");
     let scenario = dir.path().join("vanishing.toml");
-    std::fs::copy(glide_e2e::repo_root().join("config/scenarios/no-person.toml"), &scenario).expect("scenario copy");
+    std::fs::copy(glide_harness::repo_root().join("config/scenarios/no-person.toml"), &scenario).expect("scenario copy");
     let instance = unique_instance("e2e-refuse");
     let mut p = Pipeline::start(scenario.to_str().expect("utf-8"), &instance, None, &[]);
     p.wait_released_and_moving(Duration::from_secs(60), "the start");

@@ -8,8 +8,8 @@
 
 use std::time::Duration;
 
-use glide_e2e::pipeline::Pipeline;
-use glide_e2e::{bin, config_with, run_to_end, serial, t_ns, unique_instance};
+use glide_harness::pipeline::Pipeline;
+use glide_harness::{bin, config_with, run_to_end, serial, t_ns, unique_instance};
 use ipc_types::{RobotMode, StageId, monotonic_now_ns};
 
 const LONG: Duration = Duration::from_secs(60);
@@ -27,9 +27,9 @@ fn sim_pid(p: &Pipeline, name: &str) -> u32 {
 
 /// `start.sh --status` of `instance`, its output.
 fn status_text(instance: &str) -> String {
-    let out = std::process::Command::new(glide_e2e::repo_root().join("services/start.sh"))
+    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
         .args(["--status", "--instance", instance])
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh --status");
     format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))

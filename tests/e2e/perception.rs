@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use glide_e2e::{Probe, Stage, bin, bin_dir, drain, quantile, repo_root, serial, shm_files, unique_instance, workcell_config};
+use glide_harness::{Probe, Stage, bin, bin_dir, drain, quantile, repo_root, serial, shm_files, unique_instance, workcell_config};
 use glide_runtime::stage::open_frames_service;
 use iceoryx2::prelude::AllocationStrategy;
 use ipc_types::{FrameHeader, GroundTruth, HandObservation, ObservationStatus, PixelFormat, ServiceNames, Stamp};
@@ -190,12 +190,12 @@ fn file_source_plays_an_image_folder_and_a_video_to_the_end() {
     let video = dir.path().join("clip.avi");
     let frames = 45;
     // The hand marker moving across a plain background, drawn with OpenCV.
-    glide_e2e::write_marker_frames(&images, &video, frames);
+    glide_harness::write_marker_frames(&images, &video, frames);
 
     for (what, path) in [("image folder", images.clone()), ("video", video.clone())] {
         let instance = unique_instance("e2e-file");
         let names = ServiceNames::new(&instance).expect("instance");
-        let config = glide_e2e::config_with(
+        let config = glide_harness::config_with(
             dir.path(),
             &[("source = \"sim\"", "source = \"file\""), ("path = \"", &format!("path = \"{}\" #", path.display())), ("pace = \"native\"", "pace = \"fast\"")],
         );

@@ -4,8 +4,8 @@
 use std::process::Command;
 use std::time::Duration;
 
-use glide_e2e::pipeline::Pipeline;
-use glide_e2e::{bin, serial, unique_instance};
+use glide_harness::pipeline::Pipeline;
+use glide_harness::{bin, serial, unique_instance};
 use latency_probe::{MeasureReport, ProbeReport};
 
 fn probe(instance: &str, seconds: &str) -> ProbeReport {
@@ -56,7 +56,7 @@ fn the_probe_says_when_no_pipeline_runs() {
 }
 
 /// The probe's report over 6 s of a warmed-up no-person pipeline, and the finished run.
-fn allocations_in_steady_state(name: &str) -> (ProbeReport, glide_e2e::pipeline::Finished) {
+fn allocations_in_steady_state(name: &str) -> (ProbeReport, glide_harness::pipeline::Finished) {
     let instance = unique_instance(name);
     let mut p = Pipeline::start("no-person", &instance, None, &[]);
     p.watch_for(Duration::from_secs(3));

@@ -5,7 +5,7 @@
 
 use std::process::{Command, Stdio};
 
-use glide_e2e::{bin, run_scenario_with, serial, t_ns, unique_instance, workcell_config};
+use glide_harness::{bin, known_event, run_scenario_with, serial, t_ns, unique_instance, workcell_config};
 use glide_record::Topic;
 use glide_record::replay::Recording;
 
@@ -13,7 +13,7 @@ use glide_record::replay::Recording;
 /// name, message encoding, message count, first and last log time;
 /// and every image on `/view/camera` written as `<n>.jpg` into `images`.
 fn python_mcap_channels(file: &std::path::Path, images: &std::path::Path) -> std::collections::BTreeMap<String, serde_json::Value> {
-    let python = glide_e2e::repo_root().join("target/py-venv/bin/python");
+    let python = glide_harness::repo_root().join("target/py-venv/bin/python");
     assert!(python.exists(), "{} is missing: run tools/install-deps.sh (it installs the mcap reader)", python.display());
     let script = r#"
 import json, os, sys
@@ -59,7 +59,7 @@ print(json.dumps(channels))
 /// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.
 fn modes(journal: &[serde_json::Value], window: std::ops::Range<u64>) -> Vec<u64> {
     let mut out: Vec<u64> = Vec::new();
-    for e in journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == "mode" && window.contains(&t_ns(e))) {
+    for e in journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == known_event("mode") && window.contains(&t_ns(e))) {
         let m = e["mode"].as_u64().expect("mode");
         if out.last() != Some(&m) {
             out.push(m);
@@ -200,14 +200,14 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // again with the controller simulator behind device-io instead (--robot sim), the replayed
     // control's commands moving the simulated arm.
     let config = workcell_config();
-    let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "stage_stopped").map(t_ns).expect("the recorded supervisor stopped");
+    let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == known_event("stage_stopped")).map(t_ns).expect("the recorded supervisor stopped");
     // From the pipeline being up (the supervisor's start-up FDCM released) to the recorded
     // supervisor stopping: before that, which input reached the supervisor first depends on
     // start-up timing and on what the recorder had subscribed to yet.
     // (From the mode in force at that release, so the window starts with it.)
     let up = |journal: &[serde_json::Value]| {
-        let released = journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == "fdcm_left").map(t_ns).expect("the supervisor's start-up FDCM was released");
-        journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == "mode" && t_ns(e) <= released).map(t_ns).max().unwrap_or(released)
+        let released = journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == known_event("fdcm_left")).map(t_ns).expect("the supervisor's start-up FDCM was released");
+        journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == known_event("mode") && t_ns(e) <= released).map(t_ns).max().unwrap_or(released)
     };
     let recorded_modes = modes(&recording.journal, up(&recording.journal)..stopped);
     assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
@@ -225,10 +225,10 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
             // device-io drove the simulated arm for the replay, without a wearable of its own (the
             // recorded one was played), and moved it on the replayed control's commands.
             let journal = read_journal(&dir.path().join("sim/device-io.jsonl"));
-            let started = journal.iter().find(|e| e["event"] == "stage_started").expect("device-io started");
+            let started = journal.iter().find(|e| e["event"] == known_event("stage_started")).expect("device-io started");
             assert_eq!(started["wearable"], false, "{started}");
-            assert!(journal.iter().any(|e| e["event"] == "robot_action" && e["action"] == "joint_speed"), "the simulated arm was never driven: {journal:#?}");
-            assert!(journal.iter().any(|e| e["event"] == "stage_stopped"), "device-io did not stop cleanly");
+            assert!(journal.iter().any(|e| e["event"] == known_event("robot_action") && e["action"] == "joint_speed"), "the simulated arm was never driven: {journal:#?}");
+            assert!(journal.iter().any(|e| e["event"] == known_event("stage_stopped")), "device-io did not stop cleanly");
             assert!(replayed.stdout.contains("robot states from the controller simulator"), "{}", replayed.stdout);
         }
     }
@@ -392,9 +392,9 @@ fn a_live_port_in_use_is_refused_before_the_pipeline_starts() {
     let _serial = serial();
     let holder = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let port = holder.local_addr().expect("addr").port();
-    let out = Command::new(glide_e2e::repo_root().join("services/start.sh"))
+    let out = Command::new(glide_harness::repo_root().join("services/start.sh"))
         .args(["--sim", "--no-build", "--duration", "5", "--instance", &unique_instance("e2e-live-busy"), "--live-port", &port.to_string()])
-        .env("GLIDE_BIN_DIR", glide_e2e::bin_dir())
+        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh");
     assert_eq!(out.status.code(), Some(2));

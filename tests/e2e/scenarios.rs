@@ -3,14 +3,14 @@
 //! simulated UR10 and wearable behind device-io's driver interfaces), and the test asserts the
 //! behaviour from the run's journal and summary and from what it reads in shared memory.
 
-use glide_e2e::{Probe, Run, drain, run_scenario, serial, t_ns, unique_instance};
+use glide_harness::{Probe, Run, drain, known_event, run_scenario, serial, t_ns, unique_instance};
 use glide_runtime::config::WorkcellConfig;
 use glide_separation::ForearmAxis;
 use glide_separation::truth::{TruthSample, axis_at, true_separation};
 use ipc_types::{GroundTruth, HandObservation, RobotMode, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};
 
 fn config() -> WorkcellConfig {
-    WorkcellConfig::load(&glide_e2e::workcell_config()).expect("config/workcell.toml")
+    WorkcellConfig::load(&glide_harness::workcell_config()).expect("config/workcell.toml")
 }
 
 fn f(v: &serde_json::Value) -> f64 {
@@ -24,7 +24,7 @@ fn playing(run: &Run) -> (u64, u64) {
     let lifted = run.events("watchdog", "override_lifted").next().map(t_ns).expect("the start-up override was lifted");
     let up = run.events("supervisor", "fdcm_left").map(t_ns).find(|&x| x >= lifted).expect("the supervisor's start-up FDCM was released");
     let shutdown = run.events("watchdog", "override_raised").filter(|e| e["cause"] == "ShuttingDown").map(t_ns).next();
-    let stopped = run.journal.iter().filter(|e| e["event"] == "stage_stopped").map(t_ns).min().expect("stages stopped");
+    let stopped = run.journal.iter().filter(|e| e["event"] == known_event("stage_stopped")).map(t_ns).min().expect("stages stopped");
     let down = shutdown.map_or(stopped, |s| s.min(stopped));
     let forced: Vec<_> = run.events("watchdog", "override_raised").filter(|e| (lifted..down).contains(&t_ns(e))).collect();
     assert!(forced.is_empty(), "the watchdog forced FDCM while the scenario played: {forced:?}");

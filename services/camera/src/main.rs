@@ -3,6 +3,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
+use glide_runtime::journal::{Event, StageSummary};
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 
 /// The camera stage of the ArUcoGlide pipeline.
@@ -61,6 +62,6 @@ fn run(args: Args) -> Result<(), Fatal> {
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",
         summary.frames, summary.dropped
     );
-    journal.event("stage_stopped", &[("messages", summary.frames.into()), ("dropped", summary.dropped.into()), ("rate_hz", rate.into())]);
+    journal.event(&Event::StageStopped(StageSummary::Camera { messages: summary.frames, dropped: summary.dropped, rate_hz: rate }));
     Ok(())
 }

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::AllocationStrategy;
 use glide_runtime::config::{SourceKind, WorkcellConfig};
-use glide_runtime::journal::Journal;
+use glide_runtime::journal::{Event, Journal, StartDetails};
 use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
@@ -71,7 +71,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         config.camera.fps_hz
     );
 
-    journal.event("stage_started", &[("source", source.describe().into())]);
+    journal.event(&Event::StageStarted(StartDetails::Camera { source: source.describe() }));
 
     let period = Duration::from_secs_f64(1.0 / config.camera.fps_hz);
     let start_ns = monotonic_now_ns();

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_runtime::journal::{Event, StageSummary, StartDetails};
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 use glide_detector::track::{self, TrackError, TrackOptions};
 
@@ -71,13 +72,13 @@ fn run(args: Args) -> Result<(), Fatal> {
                 return args.common.check("glide-detector", &config, |c| glide_detector::run::observer(c).map(drop));
             }
             let mut journal = args.common.open_journal("detector", &config)?;
-            journal.event("stage_started", &[]);
+            journal.event(&Event::StageStarted(StartDetails::Plain {}));
             let s = glide_detector::run::run(&config, args.frames)?;
             println!(
                 "glide-detector: summary frames={} visible={} dropped={} rejected={} searched_whole={} searched_region={} whole_after_region={} region_errors={}",
                 s.frames, s.visible, s.dropped, s.rejected, s.search.whole, s.search.region, s.search.whole_after_region, s.search.region_errors
             );
-            journal.event("stage_stopped", &[("messages", s.frames.into()), ("visible", s.visible.into()), ("dropped", s.dropped.into()), ("rejected", s.rejected.into())]);
+            journal.event(&Event::StageStopped(StageSummary::Detector { messages: s.frames, visible: s.visible, dropped: s.dropped, rejected: s.rejected }));
             Ok(())
         }
         Some(Command::Track { input, calibration, dictionary, marker_length, output, corner_refinement }) => {

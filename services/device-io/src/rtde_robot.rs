@@ -27,7 +27,8 @@ use std::time::{Duration, Instant};
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
 use glide_rtde::program;
 use glide_rtde::protocol::Value;
-use glide_runtime::config::{RobotConfig, RobotModel};
+use glide_runtime::config::RobotConfig;
+use glide_ur10::Model as RobotModel;
 use nalgebra::{UnitQuaternion, Vector3};
 use ipc_types::{RobotMode, RobotState};
 
@@ -462,10 +463,7 @@ impl RtdeUr10 {
 fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, DriverError> {
     let mut client = RtdeClient::connect(s.rtde, s.connect_timeout).map_err(lost)?;
     let version = client.controller_version();
-    let expected_major = match s.model {
-        RobotModel::Cb3 => 3,
-        RobotModel::ESeries => 5,
-    };
+    let expected_major = s.model.controller_version().0;
     if version.major != expected_major {
         return Err(lost(format!(
             "robot.model {:?} expects controller version {expected_major}.x, the controller at {} is {}.{}.{}",

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use glide_runtime::config::{LinkLossPolicy, RobotDriverKind, WearableDriverKind, WorkcellConfig};
-use glide_runtime::journal::Journal;
+use glide_runtime::journal::{ActionKind, Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{
@@ -152,19 +152,19 @@ impl Actuator {
         if self.hold.flaps() > self.flaps_journalled {
             // A held reason came back before its release: the link comes and goes.
             self.flaps_journalled = self.hold.flaps();
-            journal.event("link_flapping", &[("reason", reason.into()), ("flaps", self.flaps_journalled.into())]);
+            journal.event(&Event::LinkFlapping { reason, flaps: self.flaps_journalled });
         }
         if self.last_action_kind != Some((freedrive, reason)) {
             let kind = match action {
-                RobotAction::JointSpeed { .. } => "joint_speed",
-                RobotAction::Freedrive { .. } => "freedrive",
-                RobotAction::Stop { .. } => "stop",
+                RobotAction::JointSpeed { .. } => ActionKind::JointSpeed,
+                RobotAction::Freedrive { .. } => ActionKind::Freedrive,
+                RobotAction::Stop { .. } => ActionKind::Stop,
             };
-            journal.event("robot_action", &[("action", kind.into()), ("reason", reason.into())]);
+            journal.event(&Event::RobotAction { action: kind, reason });
             self.last_action_kind = Some((freedrive, reason));
         }
         if let Err(e) = robot.command(&action) {
-            journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+            journal.event(&Event::RobotLinkLost { why: e.to_string() });
             return Err(Fatal::runtime(format!("robot link lost after {cycles} cycles: {e}")));
         }
         if let Some(origin) = command.map(|c| c.stamp.origin_seq).filter(|o| *o != 0) {
@@ -201,7 +201,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
     if override_deadline_ns.is_none() {
         eprintln!("glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)");
     }
-    journal.event("stage_started", &[("watchdog_override_required", robot_cfg.require_watchdog_override.into()), ("wearable", wearable.is_some().into())]);
+    journal.event(&Event::StageStarted(StartDetails::DeviceIo { watchdog_override_required: robot_cfg.require_watchdog_override, wearable: wearable.is_some() }));
 
     let period_s = robot.period_s();
     let period_ns = (period_s * 1e9) as u64;
@@ -280,7 +280,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         let measured = robot.read_state();
         for notice in robot.take_notices() {
             println!("glide-device-io: robot: {notice}");
-            journal.event("robot_notice", &[("text", notice.into())]);
+            journal.event(&Event::RobotNotice { text: notice });
         }
         let measured = match measured {
             Ok(state) => {
@@ -289,7 +289,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                     robot_down = false;
                     actuator.measured_since_ns = monotonic_now_ns();
                     stream.reset();
-                    journal.event("robot_link_back", &[]);
+                    journal.event(&Event::RobotLinkBack);
                 }
                 // A controller that streams too slowly or whose clock is wrong cannot be
                 // steered at its rate: FDCM, said once per episode, device-io kept alive.
@@ -297,12 +297,12 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 match (fault, stream_fault_reported) {
                     (Some(f), false) => {
                         println!("glide-device-io: robot: {f}; holding the arm in FDCM");
-                        journal.event("robot_link_slow", &[("why", f.to_string().into())]);
+                        journal.event(&Event::RobotLinkSlow { why: f.to_string() });
                         stream_fault_reported = true;
                     }
                     (None, true) => {
                         println!("glide-device-io: robot: the controller's state stream is back to its rate and its clock runs");
-                        journal.event("robot_link_rate_ok", &[]);
+                        journal.event(&Event::RobotLinkRateOk);
                         stream_fault_reported = false;
                     }
                     _ => {}
@@ -318,7 +318,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 // staleness, and the program's own watchdog has stopped the arm.
                 if !robot_down {
                     robot_down = true;
-                    journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+                    journal.event(&Event::RobotLinkLost { why: e.to_string() });
                 }
                 // Whatever went out between cycles went nowhere.
                 actuator.sent_since_state = None;
@@ -327,7 +327,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             Err(e) => {
                 // A link its driver does not get back by itself: the controller's own watchdog
                 // stops the arm, and the watchdog restarts this stage, which connects afresh.
-                journal.event("robot_link_lost", &[("why", e.to_string().into())]);
+                journal.event(&Event::RobotLinkLost { why: e.to_string() });
                 return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
             }
         };
@@ -391,11 +391,12 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
             for notice in wearable.take_notices() {
                 println!("glide-device-io: wearable: {notice}");
-                journal.event("wearable_notice", &[("text", notice.into())]);
+                journal.event(&Event::WearableNotice { text: notice });
             }
             if (wstate.link_up != 0) != wearable_link_up {
                 wearable_link_up = wstate.link_up != 0;
-                journal.event(if wearable_link_up { "wearable_link_up" } else { "wearable_link_lost" }, &[("policy", format!("{:?}", config.wearable.on_link_loss).into())]);
+                let policy = format!("{:?}", config.wearable.on_link_loss);
+                journal.event(&if wearable_link_up { Event::WearableLinkUp { policy } } else { Event::WearableLinkLost { policy } });
             }
             wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
             publish(wearable_pub, wstate);
@@ -413,7 +414,7 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             last_beat_ns = monotonic_now_ns();
         }
     }
-    journal.event("stage_stopped", &[("messages", summary.cycles.into()), ("freedrive_cycles", summary.freedrive_cycles.into())]);
+    journal.event(&Event::StageStopped(StageSummary::DeviceIo { messages: summary.cycles, freedrive_cycles: summary.freedrive_cycles }));
     Ok(summary)
 }
 

@@ -16,8 +16,8 @@ use glide_rtde::client::DataPackage;
 use glide_rtde::program;
 use glide_rtde::protocol::{TextMessage, Value, VarType};
 use glide_rtde::variables;
-use glide_runtime::config::{RobotConfig, RobotModel};
-use glide_ur_sim::{Controller, Model};
+use glide_runtime::config::RobotConfig;
+use glide_ur_sim::Controller;
 
 use crate::driver::DriverError;
 
@@ -33,11 +33,7 @@ pub struct InProcessController {
 impl InProcessController {
     /// The arm of `robot` (model, rate, initial joints, tool, payload), our program uploaded.
     pub fn new(robot: &RobotConfig, script: &str) -> Result<Self, DriverError> {
-        let model = match robot.model {
-            RobotModel::Cb3 => Model::Cb3,
-            RobotModel::ESeries => Model::ESeries,
-        };
-        let mut controller = Controller::new(model, robot.initial_q_rad, robot.rtde.payload_kg, robot.tcp_offset);
+        let mut controller = Controller::new(robot.model, robot.initial_q_rad, robot.rtde.payload_kg, robot.tcp_offset);
         controller.period_s = 1.0 / robot.rate_hz;
         controller.log_to_stderr = false;
         controller.keep_messages();

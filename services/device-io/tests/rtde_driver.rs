@@ -12,7 +12,7 @@ use std::time::{Duration, Instant};
 use glide_device_io::driver::{DriverError, RobotDriver};
 use glide_device_io::guard::RobotAction;
 use glide_device_io::rtde_robot::{RtdeSettings, RtdeUr10};
-use glide_runtime::config::RobotModel;
+use glide_ur10::Model as RobotModel;
 use ipc_types::RobotMode;
 
 /// `target/<profile>/glide-ur-sim`, next to this test's `deps/` folder.

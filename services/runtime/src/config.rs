@@ -526,40 +526,12 @@ pub struct WatchdogConfig {
     pub realtime_priority: u8,
 }
 
-/// Which UR10.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum RobotModel {
-    /// CB3 controller (125 Hz RTDE).
-    Cb3,
-    /// e-Series (500 Hz RTDE).
-    ESeries,
-}
-
-impl RobotModel {
-    /// The arm's kinematics (without a tool).
-    pub fn kinematics(self) -> glide_ur10::Ur10 {
-        match self {
-            RobotModel::Cb3 => glide_ur10::Ur10::cb3(),
-            RobotModel::ESeries => glide_ur10::Ur10::e_series(),
-        }
-    }
-
-    /// The side steps of its upper arm and forearm beside the DH chain.
-    pub fn link_offsets(self) -> glide_ur10::LinkOffsets {
-        match self {
-            RobotModel::Cb3 => glide_ur10::LinkOffsets::ur10_cb3(),
-            RobotModel::ESeries => glide_ur10::LinkOffsets::ur10e(),
-        }
-    }
-}
-
 /// `[robot]`.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RobotConfig {
     /// `cb3` or `e-series` (kinematics).
-    pub model: RobotModel,
+    pub model: glide_ur10::Model,
     /// Controller rate, Hz (500 e-Series, 125 CB3).
     pub rate_hz: f64,
     /// The simulated arm's starting joint positions, radians.
@@ -971,10 +943,7 @@ impl WorkcellConfig {
         }
         self.check_positive("robot.rtde.payload_tolerance_kg", rt.payload_tolerance_kg)?;
         self.check_positive("robot.rtde.tcp_tolerance", rt.tcp_tolerance)?;
-        let expected_rate = match r.model {
-            RobotModel::Cb3 => 125.0,
-            RobotModel::ESeries => 500.0,
-        };
+        let expected_rate = r.model.rtde_rate_hz();
         if r.driver == RobotDriverKind::Rtde && (r.rate_hz - expected_rate).abs() > 1e-6 {
             return Err(self.invalid("robot.rate_hz", r.rate_hz, &format!("{expected_rate} Hz for robot.model {:?} (the controller's RTDE rate)", r.model)));
         }

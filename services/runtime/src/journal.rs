@@ -5,12 +5,17 @@
 //! [`RUN_ID_ENV`], which `services/start.sh` sets to the run folder's name; absent without it).
 //! Each stage appends to a file of its own; `services/start.sh` merges them in time order into
 //! the run's `journal.jsonl`.
+//!
+//! [`Event`] is the one definition of what a journal holds: the stages write it, and
+//! `glide-report`, `pipeline-bench` and the end-to-end tests read it back as [`Entry`]. A line's
+//! `event` field is the variant's name in snake case ([`Event::name`]); the variant's fields
+//! follow it in the same object.
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use serde_json::{Map, Value};
+use serde::{Deserialize, Serialize};
 
 /// The journal cannot be opened.
 #[derive(Debug, thiserror::Error)]
@@ -52,23 +57,541 @@ impl Journal {
         Ok(Self { out, stage, instance: instance.to_owned(), run_id })
     }
 
-    /// Records `event` with `fields`, flushed at once (a crash must not lose it).
-    pub fn event(&mut self, event: &str, fields: &[(&str, Value)]) {
+    /// Records `event`, flushed at once (a crash must not lose it).
+    pub fn event(&mut self, event: &Event) {
         let Some(out) = self.out.as_mut() else { return };
-        let mut line = Map::new();
-        line.insert("t_ns".into(), Value::from(ipc_types::monotonic_now_ns()));
-        line.insert("stage".into(), Value::from(self.stage));
-        line.insert("event".into(), Value::from(event));
         let unix_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-        line.insert("unix_ns".into(), Value::from(unix_ns));
-        line.insert("instance".into(), Value::from(self.instance.as_str()));
-        if let Some(id) = &self.run_id {
-            line.insert("run_id".into(), Value::from(id.as_str()));
-        }
-        for (k, v) in fields {
-            line.insert((*k).to_owned(), v.clone());
-        }
+        let entry = EntryRef { t_ns: ipc_types::monotonic_now_ns(), stage: self.stage, event, unix_ns, instance: &self.instance, run_id: self.run_id.as_deref() };
         // A journal that cannot be written must not stop a safety stage.
-        let _ = writeln!(out, "{}", Value::Object(line)).and_then(|()| out.flush());
+        let _ = serde_json::to_writer(&mut *out, &entry).map_err(std::io::Error::from).and_then(|()| writeln!(out)).and_then(|()| out.flush());
+    }
+}
+
+/// One safety-relevant event, as a stage journals it (`event` is the variant's name in snake
+/// case). Times are in milliseconds where the field says `_ms`, distances in metres (`_m`), in
+/// the robot's base frame; `reason` fields are `ipc_types::fdcm_reason` bits; `subject` names the
+/// stage a watchdog event is about (`StageId::as_str`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::IntoStaticStr, strum::VariantNames)]
+#[serde(tag = "event", rename_all = "snake_case")]
+#[strum(serialize_all = "snake_case")]
+pub enum Event {
+    /// A stage is up (written by every stage, with what it started with).
+    StageStarted(StartDetails),
+    /// A stage stopped cleanly (written by every stage, with its counts).
+    StageStopped(StageSummary),
+
+    // The safety supervisor.
+    /// The safety mode changed (1 free … 4 lost, `ipc_types::SafetyMode`).
+    Mode {
+        /// The new mode.
+        mode: u8,
+        /// The closest hand–arm separation then, m (none without a hand).
+        d_ro_m: Option<f64>,
+    },
+    /// The supervisor asked for FDCM.
+    FdcmEntered {
+        /// Why (`fdcm_reason` bits).
+        reason: u32,
+        /// The separation then, m.
+        d_ro_m: Option<f64>,
+        /// The separation below which FDCM is required, m (the speed-and-separation bound).
+        threshold_m: Option<f64>,
+        /// The arm's link closest to the person.
+        arm_link: Option<String>,
+    },
+    /// The supervisor released FDCM.
+    FdcmLeft {
+        /// The separation then, m.
+        d_ro_m: Option<f64>,
+    },
+    /// FDCM holds for another reason.
+    FdcmReason {
+        /// The reasons now (`fdcm_reason` bits).
+        reason: u32,
+    },
+    /// The pipeline's latency broke its bound.
+    PipelineLate {
+        /// The latency that broke it, s.
+        latency_s: Option<f64>,
+    },
+
+    // APF control.
+    /// The task's waypoint was reached.
+    WaypointReached {
+        /// Task cycles completed so far.
+        cycles: u32,
+    },
+    /// The controller's case changed (avoidance types 1 and 2 alternating is not journalled).
+    ControlCase {
+        /// The case now.
+        case: ControlCaseName,
+        /// Why the controller holds FDCM (`fdcm_reason` bits; 0 while it drives).
+        reason: u32,
+    },
+
+    // Device I/O.
+    /// What device-io sent the robot changed.
+    RobotAction {
+        /// The command kind.
+        action: ActionKind,
+        /// Why FDCM or stop (`fdcm_reason` bits; 0 for joint speeds).
+        reason: u32,
+    },
+    /// A held FDCM reason came back before its release: the link comes and goes.
+    LinkFlapping {
+        /// The reason held.
+        reason: u32,
+        /// Flaps so far.
+        flaps: u64,
+    },
+    /// The robot link failed.
+    RobotLinkLost {
+        /// The driver's error.
+        why: String,
+    },
+    /// The robot link is back.
+    RobotLinkBack,
+    /// The robot's state arrives slower than the configured rate.
+    RobotLinkSlow {
+        /// The driver's complaint.
+        why: String,
+    },
+    /// The robot's state rate is back within bounds.
+    RobotLinkRateOk,
+    /// Something the robot driver reported (connection, program upload, refusals).
+    RobotNotice {
+        /// The driver's words.
+        text: String,
+    },
+    /// Something the wearable driver reported.
+    WearableNotice {
+        /// The driver's words.
+        text: String,
+    },
+    /// The wearable's link came up.
+    WearableLinkUp {
+        /// What a loss of the link does (`wearable.on_link_loss`).
+        policy: String,
+    },
+    /// The wearable's link was lost.
+    WearableLinkLost {
+        /// What the loss does (`wearable.on_link_loss`).
+        policy: String,
+    },
+
+    // The watchdog.
+    /// A stage left running by this run's previous watchdog was taken over.
+    StageAdopted {
+        /// The stage.
+        subject: String,
+        /// Its process.
+        pid: u32,
+    },
+    /// A stage was started.
+    StageLaunched {
+        /// The stage.
+        subject: String,
+        /// Its process.
+        pid: u32,
+        /// How often it was restarted before (0 for the first start).
+        restarts: u32,
+    },
+    /// Something the launcher reported about a start (e.g. a priority refused).
+    LaunchNotice {
+        /// The stage.
+        subject: String,
+        /// The launcher's words.
+        text: String,
+    },
+    /// A stage could not be started.
+    LaunchFailed {
+        /// The stage.
+        subject: String,
+        /// Why.
+        error: String,
+    },
+    /// The watchdog is stopping the pipeline.
+    Stopping {
+        /// Whether device-io confirmed FDCM before the stages were stopped.
+        freedrive_confirmed: bool,
+    },
+    /// A stage was stopped at the pipeline's stop.
+    StageStop {
+        /// The stage.
+        subject: String,
+        /// How it ended.
+        how: String,
+        /// Whether it had to be killed.
+        killed: bool,
+    },
+    /// A stage became healthy.
+    StageHealthy {
+        /// The stage.
+        subject: String,
+        /// Its time since start or since it went unhealthy, ms.
+        gap_ms: f64,
+    },
+    /// A stage missed its heartbeat deadline.
+    MissedDeadline {
+        /// The stage.
+        subject: String,
+        /// How long it had been silent, ms.
+        silent_ms: f64,
+    },
+    /// A stage's process ended.
+    StageExited {
+        /// The stage.
+        subject: String,
+        /// How it ended.
+        how: String,
+    },
+    /// A stage was killed.
+    StageKilled {
+        /// The stage.
+        subject: String,
+        /// Why (`hung`, `never_started`, …).
+        reason: String,
+        /// How long it had been silent, ms.
+        silent_ms: f64,
+    },
+    /// A stage restarts after a back-off.
+    BackingOff {
+        /// The stage.
+        subject: String,
+        /// The back-off, ms.
+        delay_ms: f64,
+    },
+    /// A stage ended by itself (its input ended): not restarted.
+    StageFinished {
+        /// The stage.
+        subject: String,
+    },
+    /// The watchdog forced FDCM.
+    OverrideRaised {
+        /// The stage that caused it (`none` for the pipeline as a whole).
+        subject: String,
+        /// Why (`Late`, `Dead`, `Starting`, `ShuttingDown`, …).
+        cause: String,
+    },
+    /// The watchdog released FDCM.
+    OverrideLifted {
+        /// How long it was forced, ms.
+        forced_ms: f64,
+    },
+    /// A stage refused its configuration: the pipeline stops.
+    ConfigRefused {
+        /// The stage.
+        subject: String,
+    },
+    /// The watchdog itself ran late.
+    WatchdogLate {
+        /// Its gap, ms.
+        gap_ms: f64,
+    },
+}
+
+impl Event {
+    /// The `event` field's value for this event.
+    pub fn name(&self) -> &'static str {
+        self.into()
+    }
+
+    /// Whether `name` is the name of an event (the tests check the names they look for).
+    pub fn is_name(name: &str) -> bool {
+        <Self as strum::VariantNames>::VARIANTS.contains(&name)
+    }
+}
+
+/// What a stage says when it starts (the fields of `stage_started`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum StartDetails {
+    /// The camera: its source.
+    Camera {
+        /// `FrameSource::describe`.
+        source: String,
+    },
+    /// Device I/O: how it runs.
+    DeviceIo {
+        /// Whether the robot program requires the watchdog's override to move.
+        watchdog_override_required: bool,
+        /// Whether a wearable is connected.
+        wearable: bool,
+    },
+    /// The watchdog: what it found.
+    Watchdog {
+        /// Dead iceoryx2 nodes it cleaned up.
+        dead_nodes_cleaned: u64,
+        /// Stages it adopted from this run's previous watchdog.
+        adopted: u64,
+        /// Its own SCHED_FIFO priority (0: refused).
+        realtime_priority: u8,
+    },
+    /// The detector, the supervisor and control say nothing more (last: it matches any line).
+    Plain {},
+}
+
+/// A stage's counts when it stops (the fields of `stage_stopped`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum StageSummary {
+    /// The safety supervisor.
+    Supervisor {
+        /// Verdicts published.
+        messages: u64,
+        /// Times FDCM was entered.
+        fdcm_entries: u64,
+        /// Time in modes 1–4, s.
+        mode_time_s: [f64; 4],
+        /// The smallest separation seen, m (none if no hand was seen).
+        min_d_ro_m: Option<f64>,
+        /// The mean separation, m.
+        mean_d_ro_m: Option<f64>,
+    },
+    /// APF control.
+    Control {
+        /// Commands published.
+        messages: u64,
+        /// ... of them FDCM.
+        freedrive_commands: u64,
+        /// Task cycles completed.
+        task_cycles: u32,
+        /// The TCP's path length, m.
+        tcp_path_m: f64,
+    },
+    /// Marker detection.
+    Detector {
+        /// Frames observed.
+        messages: u64,
+        /// ... with the hand's marker visible.
+        visible: u64,
+        /// Frames skipped (a newer one waiting).
+        dropped: u64,
+        /// Frames refused (a malformed header).
+        rejected: u64,
+    },
+    /// Camera capture.
+    Camera {
+        /// Frames published.
+        messages: u64,
+        /// Frames dropped.
+        dropped: u64,
+        /// The rate achieved, Hz.
+        rate_hz: f64,
+    },
+    /// Device I/O.
+    DeviceIo {
+        /// Robot cycles.
+        messages: u64,
+        /// ... of them in FDCM.
+        freedrive_cycles: u64,
+    },
+    /// The watchdog.
+    Watchdog {
+        /// Stage restarts.
+        restarts: u32,
+        /// Stages killed at the stop.
+        killed_at_stop: u32,
+    },
+}
+
+/// The control case named in `control_case`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlCaseName {
+    /// FDCM (no case).
+    Freedrive,
+    /// Going to the waypoint (eq. 1).
+    Position,
+    /// Avoiding, type 1 (eq. 4).
+    AvoidType1,
+    /// Avoiding, type 2 (eq. 5).
+    AvoidType2,
+    /// Critical: stopped at the hand.
+    Critical,
+}
+
+/// The robot command kind named in `robot_action`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ActionKind {
+    /// Joint speeds.
+    JointSpeed,
+    /// Free Drive Control Mode.
+    Freedrive,
+    /// A protective stop.
+    Stop,
+}
+
+/// One line of a journal: when, which stage, of which run, and the event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Entry {
+    /// `CLOCK_MONOTONIC`, ns.
+    pub t_ns: u64,
+    /// The stage that wrote it.
+    pub stage: String,
+    /// What happened.
+    #[serde(flatten)]
+    pub event: Event,
+    /// The wall clock, ns since the Unix epoch.
+    #[serde(default)]
+    pub unix_ns: u64,
+    /// The pipeline's instance.
+    #[serde(default)]
+    pub instance: String,
+    /// The run (the run folder's name), when started by `services/start.sh`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub run_id: Option<String>,
+}
+
+impl Entry {
+    /// Parses one journal line.
+    pub fn parse(line: &str) -> Result<Self, serde_json::Error> {
+        serde_json::from_str(line)
+    }
+
+    /// The line as written.
+    pub fn to_line(&self) -> String {
+        // An entry is plain data (strings, numbers, options): it always serialises.
+        serde_json::to_string(self).unwrap_or_default()
+    }
+}
+
+/// The borrowed form of [`Entry`] the writer serialises (same fields, same order).
+#[derive(Serialize)]
+struct EntryRef<'a> {
+    t_ns: u64,
+    stage: &'a str,
+    #[serde(flatten)]
+    event: &'a Event,
+    unix_ns: u64,
+    instance: &'a str,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    run_id: Option<&'a str>,
+}
+
+/// A journal file that cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    /// The file cannot be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// A line is not a journal entry of this build.
+    #[error("{path}, line {line}: not a journal entry ({source})")]
+    BadLine {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line number.
+        line: usize,
+        /// What serde said (the unknown event or the missing field).
+        source: serde_json::Error,
+    },
+}
+
+/// Every entry of the journal file `path`, in file order (blank lines skipped).
+pub fn read_file(path: &Path) -> Result<Vec<Entry>, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io { path: path.to_owned(), source })?;
+    parse_lines(&text).map_err(|(line, source)| ReadError::BadLine { path: path.to_owned(), line, source })
+}
+
+/// Every entry of `text`, or the first bad line (1-based) and why.
+pub fn parse_lines(text: &str) -> Result<Vec<Entry>, (usize, serde_json::Error)> {
+    text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| Entry::parse(l).map_err(|e| (i + 1, e))).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One of every event (and of every start and stop shape).
+    fn every_event() -> Vec<Event> {
+        let s = || "camera".to_owned();
+        vec![
+            Event::StageStarted(StartDetails::Camera { source: "simulated workcell".into() }),
+            Event::StageStarted(StartDetails::DeviceIo { watchdog_override_required: true, wearable: false }),
+            Event::StageStarted(StartDetails::Watchdog { dead_nodes_cleaned: 1, adopted: 0, realtime_priority: 40 }),
+            Event::StageStarted(StartDetails::Plain {}),
+            Event::StageStopped(StageSummary::Supervisor { messages: 9, fdcm_entries: 2, mode_time_s: [1.0, 2.0, 0.5, 0.25], min_d_ro_m: None, mean_d_ro_m: Some(0.4) }),
+            Event::StageStopped(StageSummary::Control { messages: 9, freedrive_commands: 1, task_cycles: 2, tcp_path_m: 3.5 }),
+            Event::StageStopped(StageSummary::Detector { messages: 9, visible: 8, dropped: 1, rejected: 0 }),
+            Event::StageStopped(StageSummary::Camera { messages: 9, dropped: 0, rate_hz: 30.0 }),
+            Event::StageStopped(StageSummary::DeviceIo { messages: 9, freedrive_cycles: 3 }),
+            Event::StageStopped(StageSummary::Watchdog { restarts: 1, killed_at_stop: 0 }),
+            Event::Mode { mode: 2, d_ro_m: Some(0.3) },
+            Event::FdcmEntered { reason: 4, d_ro_m: None, threshold_m: Some(0.1), arm_link: Some("forearm".into()) },
+            Event::FdcmLeft { d_ro_m: Some(0.5) },
+            Event::FdcmReason { reason: 8 },
+            Event::PipelineLate { latency_s: Some(0.2) },
+            Event::WaypointReached { cycles: 3 },
+            Event::ControlCase { case: ControlCaseName::AvoidType1, reason: 0 },
+            Event::RobotAction { action: ActionKind::Freedrive, reason: 1 },
+            Event::LinkFlapping { reason: 1, flaps: 2 },
+            Event::RobotLinkLost { why: "eof".into() },
+            Event::RobotLinkBack,
+            Event::RobotLinkSlow { why: "slow".into() },
+            Event::RobotLinkRateOk,
+            Event::RobotNotice { text: "connected".into() },
+            Event::WearableNotice { text: "paired".into() },
+            Event::WearableLinkUp { policy: "Warn".into() },
+            Event::WearableLinkLost { policy: "Freedrive".into() },
+            Event::StageAdopted { subject: s(), pid: 7 },
+            Event::StageLaunched { subject: s(), pid: 7, restarts: 1 },
+            Event::LaunchNotice { subject: s(), text: "no priority".into() },
+            Event::LaunchFailed { subject: s(), error: "no binary".into() },
+            Event::Stopping { freedrive_confirmed: true },
+            Event::StageStop { subject: s(), how: "exit 0".into(), killed: false },
+            Event::StageHealthy { subject: s(), gap_ms: 1.5 },
+            Event::MissedDeadline { subject: s(), silent_ms: 210.0 },
+            Event::StageExited { subject: s(), how: "signal 9".into() },
+            Event::StageKilled { subject: s(), reason: "hung".into(), silent_ms: 300.0 },
+            Event::BackingOff { subject: s(), delay_ms: 500.0 },
+            Event::StageFinished { subject: s() },
+            Event::OverrideRaised { subject: s(), cause: "Late".into() },
+            Event::OverrideLifted { forced_ms: 1200.0 },
+            Event::ConfigRefused { subject: s() },
+            Event::WatchdogLate { gap_ms: 60.0 },
+        ]
+    }
+
+    #[test]
+    fn every_event_is_written_with_its_name_and_read_back_the_same() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("camera.journal.jsonl");
+        let mut journal = Journal::open(Some(&path), "camera", "test").expect("open");
+        let events = every_event();
+        for e in &events {
+            journal.event(e);
+        }
+        let text = std::fs::read_to_string(&path).expect("read");
+        let entries = read_file(&path).expect("every line is an entry");
+        assert_eq!(entries.len(), events.len());
+        for ((entry, event), line) in entries.iter().zip(&events).zip(text.lines()) {
+            assert_eq!(&entry.event, event, "{line}");
+            assert_eq!((entry.stage.as_str(), entry.instance.as_str()), ("camera", "test"));
+            let value: serde_json::Value = serde_json::from_str(line).expect("json");
+            assert_eq!(value["event"], event.name(), "{line}");
+            assert!(line.starts_with("{\"t_ns\":"), "{line}");
+            assert_eq!(entry.to_line(), line);
+        }
+        // Every name the enum has is covered above.
+        let written: std::collections::BTreeSet<&str> = events.iter().map(Event::name).collect();
+        let all: std::collections::BTreeSet<&str> = <Event as strum::VariantNames>::VARIANTS.iter().copied().collect();
+        assert_eq!(written, all);
+        assert!(Event::is_name("fdcm_entered") && !Event::is_name("fdcm_enterd"));
+    }
+
+    #[test]
+    fn a_line_that_is_no_event_is_refused_with_its_line_number() {
+        let text = "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\n\n{\"t_ns\":2,\"stage\":\"x\",\"event\":\"no_such_event\"}\n";
+        let (line, why) = parse_lines(text).expect_err("unknown event");
+        assert_eq!(line, 3);
+        assert!(why.to_string().contains("no_such_event"), "{why}");
+        let missing = "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"mode\"}";
+        assert!(parse_lines(missing).is_err(), "a mode without its mode");
     }
 }

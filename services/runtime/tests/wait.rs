@@ -8,7 +8,6 @@ use std::time::{Duration, Instant};
 use glide_runtime::Ipc;
 use glide_runtime::stage::open_wakeup_service;
 use glide_runtime::wait::{Woken, wait};
-use iceoryx2::prelude::*;
 
 #[test]
 fn wakes_on_notification_device_or_timeout() {

@@ -66,18 +66,14 @@ enum SimDevice {
 
 /// The simulator arguments for `device` under `config` (empty: driven in-process).
 fn sim_args(config: &glide_runtime::WorkcellConfig, device: SimDevice) -> Vec<String> {
-    use glide_runtime::config::{RobotDriverKind, RobotModel, WearableDriverKind};
+    use glide_runtime::config::{RobotDriverKind, WearableDriverKind};
     let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
     match device {
         SimDevice::Robot if config.robot.driver == RobotDriverKind::Rtde => {
             let r = &config.robot;
-            let model = match r.model {
-                RobotModel::Cb3 => "cb3",
-                RobotModel::ESeries => "e-series",
-            };
             vec![
                 "--model".into(),
-                model.into(),
+                r.model.as_str().into(),
                 "--initial-q".into(),
                 list(&r.initial_q_rad),
                 "--payload-kg".into(),

@@ -7,13 +7,12 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use glide_runtime::config::WorkcellConfig;
-use glide_runtime::journal::Journal;
+use glide_runtime::journal::{Event as Journalled, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{open_heartbeat_service, publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};
 use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
-use serde_json::Value;
 
 use crate::launcher::{Launcher, StageProgram, resolve_programs, set_own_realtime_priority};
 use crate::policy::{Decision, Event, ExitKind, Limits, Policy};
@@ -71,28 +70,32 @@ macro_rules! say_err {
 
 /// One console line and one journal entry per event.
 fn report(journal: &mut Journal, event: &Event) {
-    let ms = |ns: u64| Value::from((ns as f64 / 1e6 * 10.0).round() / 10.0);
-    let (name, fields, line): (&str, Vec<(&str, Value)>, String) = match *event {
-        Event::Healthy { stage, after_ns } => ("stage_healthy", vec![("subject", stage.as_str().into()), ("gap_ms", ms(after_ns))], format!("{stage} healthy")),
-        Event::MissedDeadline { stage, silent_ns } => ("missed_deadline", vec![("subject", stage.as_str().into()), ("silent_ms", ms(silent_ns))], format!("{stage} missed its deadline: silent {:.0} ms", silent_ns as f64 / 1e6)),
+    let ms = |ns: u64| (ns as f64 / 1e6 * 10.0).round() / 10.0;
+    let subject = |stage: StageId| stage.as_str().to_owned();
+    let (entry, line) = match *event {
+        Event::Healthy { stage, after_ns } => (Journalled::StageHealthy { subject: subject(stage), gap_ms: ms(after_ns) }, format!("{stage} healthy")),
+        Event::MissedDeadline { stage, silent_ns } => (Journalled::MissedDeadline { subject: subject(stage), silent_ms: ms(silent_ns) }, format!("{stage} missed its deadline: silent {:.0} ms", silent_ns as f64 / 1e6)),
         Event::Exited { stage, how } => {
             let how_text = how.describe();
-            ("stage_exited", vec![("subject", stage.as_str().into()), ("how", how_text.clone().into())], format!("{stage} exited ({how_text})"))
+            let line = format!("{stage} exited ({how_text})");
+            (Journalled::StageExited { subject: subject(stage), how: how_text }, line)
         }
-        Event::Kill { stage, reason, silent_ns } => ("stage_killed", vec![("subject", stage.as_str().into()), ("reason", reason.as_str().into()), ("silent_ms", ms(silent_ns))], format!("{stage} {}: killing it after {:.0} ms of silence", reason.as_str().replace('_', " "), silent_ns as f64 / 1e6)),
-        Event::BackingOff { stage, delay_ns } => ("backing_off", vec![("subject", stage.as_str().into()), ("delay_ms", ms(delay_ns))], format!("{stage} restarts in {:.0} ms", delay_ns as f64 / 1e6)),
-        Event::Finished { stage } => ("stage_finished", vec![("subject", stage.as_str().into())], format!("{stage} finished by itself (its input ended): not restarted; the robot stays in FDCM")),
+        Event::Kill { stage, reason, silent_ns } => (
+            Journalled::StageKilled { subject: subject(stage), reason: reason.as_str().to_owned(), silent_ms: ms(silent_ns) },
+            format!("{stage} {}: killing it after {:.0} ms of silence", reason.as_str().replace('_', " "), silent_ns as f64 / 1e6),
+        ),
+        Event::BackingOff { stage, delay_ns } => (Journalled::BackingOff { subject: subject(stage), delay_ms: ms(delay_ns) }, format!("{stage} restarts in {:.0} ms", delay_ns as f64 / 1e6)),
+        Event::Finished { stage } => (Journalled::StageFinished { subject: subject(stage) }, format!("{stage} finished by itself (its input ended): not restarted; the robot stays in FDCM")),
         Event::OverrideRaised { stage, cause } => (
-            "override_raised",
-            vec![("subject", stage.map_or("none", StageId::as_str).into()), ("cause", format!("{cause:?}").into())],
+            Journalled::OverrideRaised { subject: stage.map_or("none", StageId::as_str).to_owned(), cause: format!("{cause:?}") },
             format!("FDCM forced: {} ({cause:?})", stage.map_or("pipeline", StageId::as_str)),
         ),
-        Event::OverrideLifted { forced_ns } => ("override_lifted", vec![("forced_ms", ms(forced_ns))], format!("FDCM released after {:.2} s: every stage healthy for the hold time", forced_ns as f64 / 1e9)),
-        Event::ConfigRefused { stage } => ("config_refused", vec![("subject", stage.as_str().into())], format!("{stage} refused its configuration (exit code 2); not restarting it: stopping the pipeline, FDCM first")),
-        Event::WatchdogLate { gap_ns } => ("watchdog_late", vec![("gap_ms", ms(gap_ns))], format!("the watchdog itself ran {:.0} ms late", gap_ns as f64 / 1e6)),
+        Event::OverrideLifted { forced_ns } => (Journalled::OverrideLifted { forced_ms: ms(forced_ns) }, format!("FDCM released after {:.2} s: every stage healthy for the hold time", forced_ns as f64 / 1e9)),
+        Event::ConfigRefused { stage } => (Journalled::ConfigRefused { subject: subject(stage) }, format!("{stage} refused its configuration (exit code 2); not restarting it: stopping the pipeline, FDCM first")),
+        Event::WatchdogLate { gap_ns } => (Journalled::WatchdogLate { gap_ms: ms(gap_ns) }, format!("the watchdog itself ran {:.0} ms late", gap_ns as f64 / 1e6)),
     };
     console(&line);
-    journal.event(name, &fields);
+    journal.event(&entry);
 }
 
 /// Configuration errors stop the start, not the pipeline later: every file the config names,
@@ -217,11 +220,15 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         options.run_dir.display(),
         w.hold_s
     );
-    journal.event("stage_started", &[("dead_nodes_cleaned", cleaned.cleanups.into()), ("adopted", adopted.len().into()), ("realtime_priority", if own_priority_refused.is_some() { 0 } else { own_priority }.into())]);
+    journal.event(&Journalled::StageStarted(StartDetails::Watchdog {
+        dead_nodes_cleaned: cleaned.cleanups as u64,
+        adopted: adopted.len() as u64,
+        realtime_priority: if own_priority_refused.is_some() { 0 } else { own_priority },
+    }));
     for (id, pid) in &adopted {
         policy.on_started(*id, *pid, start_ns);
         say!("adopted {id} (pid {pid}), still running from this run's previous watchdog");
-        journal.event("stage_adopted", &[("subject", id.as_str().into()), ("pid", (*pid).into())]);
+        journal.event(&Journalled::StageAdopted { subject: id.as_str().to_owned(), pid: *pid });
     }
 
     let publish_override = |policy: &Policy, now: u64| {
@@ -291,15 +298,15 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
                             let restarts = policy.restarts(id);
                             summary.restarts += u32::from(restarts > 0);
                             say!("started {id} (pid {pid}){}", if restarts > 0 { format!(", restart {restarts}") } else { String::new() });
-                            journal.event("stage_launched", &[("subject", id.as_str().into()), ("pid", pid.into()), ("restarts", policy.restarts(id).into())]);
+                            journal.event(&Journalled::StageLaunched { subject: id.as_str().to_owned(), pid, restarts });
                             for notice in launcher.take_notices() {
                                 say_err!("{notice}");
-                                journal.event("launch_notice", &[("subject", id.as_str().into()), ("text", notice.into())]);
+                                journal.event(&Journalled::LaunchNotice { subject: id.as_str().to_owned(), text: notice });
                             }
                         }
                         Err(e) => {
                             say_err!("{e}");
-                            journal.event("launch_failed", &[("subject", id.as_str().into()), ("error", e.to_string().into())]);
+                            journal.event(&Journalled::LaunchFailed { subject: id.as_str().to_owned(), error: e.to_string() });
                             policy.on_start_failed(id, monotonic_now_ns(), &mut events);
                         }
                     }
@@ -368,7 +375,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
         std::thread::sleep(Duration::from_millis(2));
     };
     say!("stopping: robot in FDCM {}", if confirmed { "(confirmed by device-io)" } else { "(not confirmed by device-io within 0.5 s)" });
-    journal.event("stopping", &[("freedrive_confirmed", confirmed.into())]);
+    journal.event(&Journalled::Stopping { freedrive_confirmed: confirmed });
     let stop_timeout = Duration::from_secs_f64(w.stop_timeout_s);
     for id in [StageId::Control, StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::DeviceIo] {
         if launcher.pid(id).is_none() {
@@ -383,9 +390,9 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
             say_err!("{id} did not stop within {} s; killed", w.stop_timeout_s);
         }
         say!("stopped {id} ({how_text})");
-        journal.event("stage_stop", &[("subject", id.as_str().into()), ("how", how_text.into()), ("killed", killed.into())]);
+        journal.event(&Journalled::StageStop { subject: id.as_str().to_owned(), how: how_text, killed });
     }
-    journal.event("stage_stopped", &[("restarts", summary.restarts.into()), ("killed_at_stop", summary.killed_at_stop.into())]);
+    journal.event(&Journalled::StageStopped(StageSummary::Watchdog { restarts: summary.restarts, killed_at_stop: summary.killed_at_stop }));
     drop(heartbeat_services);
     if let Some(id) = policy.config_refused() {
         let log = options.run_dir.join(format!("{id}.log"));

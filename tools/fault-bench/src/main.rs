@@ -20,8 +20,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::Parser;
-use glide_e2e::pipeline::{Pipeline, send};
-use glide_e2e::{Probe, unique_instance};
+use glide_harness::pipeline::{Pipeline, send};
+use glide_harness::{Probe, unique_instance};
 use glide_runtime::progress::Progress;
 use hdrhistogram::Histogram;
 use ipc_types::{HandObservation, Override, RobotCommand, RobotState, SafetyState, ServiceNames, StageId, monotonic_now_ns};
@@ -82,7 +82,7 @@ fn main() -> ExitCode {
         eprintln!("fault-bench: --trials {} --quiet-s {}: expected at least one trial and 0 < quiet-s < 3600 seconds", args.trials, args.quiet_s);
         return ExitCode::from(2);
     }
-    let config = match glide_runtime::WorkcellConfig::load(&glide_e2e::workcell_config()) {
+    let config = match glide_runtime::WorkcellConfig::load(&glide_harness::workcell_config()) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("fault-bench: {e}");
@@ -248,7 +248,7 @@ fn main() -> ExitCode {
 
 /// The controller stalled for longer than `robot.rtde.receive_timeout_s`: device-io loses the
 /// link and gets it back by itself once the controller answers again.
-fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>, trials: u32, progress: &Progress) -> [Figures; 2] {
+fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, RobotState, ()>, trials: u32, progress: &Progress) -> [Figures; 2] {
     const STALL: Duration = Duration::from_secs(1);
     let mut back = Figures::new("controller 1 s stall: SIGCONT -> robot state again".into());
     let mut running = Figures::new("controller 1 s stall: SIGCONT -> arm running again".into());
@@ -292,11 +292,11 @@ fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::S
 }
 
 fn drain_all(
-    a: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, HandObservation, ()>,
-    b: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, SafetyState, ()>,
-    c: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotCommand, ()>,
-    d: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, Override, ()>,
-    e: &iceoryx2::port::subscriber::Subscriber<glide_e2e::Ipc, RobotState, ()>,
+    a: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, HandObservation, ()>,
+    b: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, SafetyState, ()>,
+    c: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, RobotCommand, ()>,
+    d: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, Override, ()>,
+    e: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, RobotState, ()>,
 ) {
     while let Ok(Some(_)) = a.receive() {}
     while let Ok(Some(_)) = b.receive() {}

@@ -1,10 +1,12 @@
 //! Counts in the watchdog's journal (`<run-dir>/watchdog.journal.jsonl`, one JSON object per
 //! line, `t_ns` on CLOCK_MONOTONIC): missed deadlines (`missed_deadline`), stage restarts
 //! (`stage_launched` with `restarts` ≥ 1), exits and kills, FDCM forced and released, and the
-//! watchdog's own lateness — over a window or the whole run. The event names are the ones
-//! `services/watchdog/src/run.rs` writes.
+//! watchdog's own lateness — over a window or the whole run, read as the typed
+//! [`glide_runtime::journal::Event`]s the watchdog writes.
 
 use std::collections::BTreeMap;
+
+use glide_runtime::journal::{Entry, Event};
 
 use serde::Serialize;
 
@@ -27,7 +29,7 @@ pub struct JournalCounts {
     pub watchdog_late: u64,
     /// When the override was first lifted (the pipeline released), ns; the whole journal.
     pub first_release_ns: Option<u64>,
-    /// Lines that were not a JSON object with `t_ns` and `event`.
+    /// Lines that were not a journal entry.
     pub unreadable_lines: u64,
 }
 
@@ -35,33 +37,29 @@ pub struct JournalCounts {
 pub fn count(text: &str, from_ns: Option<u64>, to_ns: Option<u64>) -> JournalCounts {
     let mut c = JournalCounts::default();
     for line in text.lines().filter(|l| !l.trim().is_empty()) {
-        let Ok(v) = serde_json::from_str::<serde_json::Value>(line) else {
+        let Ok(entry) = Entry::parse(line) else {
             c.unreadable_lines += 1;
             continue;
         };
-        let (Some(t), Some(event)) = (v.get("t_ns").and_then(|t| t.as_u64()), v.get("event").and_then(|e| e.as_str())) else {
-            c.unreadable_lines += 1;
-            continue;
-        };
-        if event == "override_lifted" && c.first_release_ns.is_none() {
+        let t = entry.t_ns;
+        if matches!(entry.event, Event::OverrideLifted { .. }) && c.first_release_ns.is_none() {
             c.first_release_ns = Some(t);
         }
         if from_ns.is_some_and(|f| t < f) || to_ns.is_some_and(|e| t >= e) {
             continue;
         }
-        let subject = v.get("subject").and_then(|s| s.as_str()).unwrap_or("?").to_owned();
-        match event {
-            "missed_deadline" => {
+        match entry.event {
+            Event::MissedDeadline { subject, .. } => {
                 c.deadline_misses += 1;
                 *c.deadline_misses_by_stage.entry(subject).or_default() += 1;
             }
-            "stage_launched" if v.get("restarts").and_then(|r| r.as_u64()).is_some_and(|r| r >= 1) => {
+            Event::StageLaunched { subject, restarts, .. } if restarts >= 1 => {
                 c.restarts += 1;
                 *c.restarts_by_stage.entry(subject).or_default() += 1;
             }
-            "stage_exited" | "stage_killed" => c.exits_and_kills += 1,
-            "override_raised" => c.fdcm_forced += 1,
-            "watchdog_late" => c.watchdog_late += 1,
+            Event::StageExited { .. } | Event::StageKilled { .. } => c.exits_and_kills += 1,
+            Event::OverrideRaised { .. } => c.fdcm_forced += 1,
+            Event::WatchdogLate { .. } => c.watchdog_late += 1,
             _ => {}
         }
     }

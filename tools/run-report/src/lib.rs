@@ -7,11 +7,13 @@
 //! [`plots`] draws the paper's figures from a run's recording.
 
 pub mod plots;
+pub mod stats;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use serde_json::{Map, Value, json};
+use glide_runtime::journal::{self, Entry, Event};
+use serde_json::{Value, json};
 
 /// A run folder that cannot be read or written.
 #[derive(Debug, thiserror::Error)]
@@ -24,8 +26,11 @@ pub enum ReportError {
         /// What the OS said.
         source: std::io::Error,
     },
-    /// A journal line is not JSON with a `t_ns`.
-    #[error("{path}, line {line}: not a journal entry ({why})")]
+    /// A stage journal that cannot be read, or a line of it that is not an entry.
+    #[error(transparent)]
+    Journal(#[from] journal::ReadError),
+    /// The baseline's summary is not JSON.
+    #[error("{path}, line {line}: not a summary ({why})")]
     BadLine {
         /// The file.
         path: PathBuf,
@@ -60,7 +65,7 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
 }
 
 /// Every entry of every stage journal in `run_dir`, in time order.
-pub fn read_journals(run_dir: &Path) -> Result<Vec<Map<String, Value>>, ReportError> {
+pub fn read_journals(run_dir: &Path) -> Result<Vec<Entry>, ReportError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir)
         .map_err(io(run_dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -72,45 +77,30 @@ pub fn read_journals(run_dir: &Path) -> Result<Vec<Map<String, Value>>, ReportEr
     }
     let mut entries = Vec::new();
     for file in &files {
-        let text = std::fs::read_to_string(file).map_err(io(file))?;
-        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            let bad = |why: String| ReportError::BadLine { path: file.clone(), line: i + 1, why };
-            let value: Value = serde_json::from_str(line).map_err(|e| bad(e.to_string()))?;
-            let Value::Object(map) = value else { return Err(bad("not an object".into())) };
-            if map.get("t_ns").and_then(Value::as_u64).is_none() {
-                return Err(bad("no t_ns".into()));
-            }
-            entries.push(map);
-        }
+        entries.extend(journal::read_file(file)?);
     }
-    entries.sort_by_key(|m| m.get("t_ns").and_then(Value::as_u64).unwrap_or(0));
+    entries.sort_by_key(|e| e.t_ns);
     Ok(entries)
 }
 
-fn number(m: &Map<String, Value>, key: &str) -> Option<f64> {
-    m.get(key).and_then(Value::as_f64)
-}
-
 /// The summary of a run from its time-ordered journal entries.
-pub fn summarize(entries: &[Map<String, Value>], baseline: Option<&Value>) -> Value {
-    let t = |m: &Map<String, Value>| m.get("t_ns").and_then(Value::as_u64).unwrap_or(0);
-    let (first, last) = (entries.first().map_or(0, t), entries.last().map_or(0, t));
+pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
+    let (first, last) = (entries.first().map_or(0, |e| e.t_ns), entries.last().map_or(0, |e| e.t_ns));
     let mut stages = BTreeMap::new();
     let mut started = BTreeMap::new();
     for e in entries {
-        let Some(stage) = e.get("stage").and_then(Value::as_str) else { continue };
-        match e.get("event").and_then(Value::as_str) {
-            Some("stage_started") => {
-                started.insert(stage.to_owned(), t(e));
+        match &e.event {
+            Event::StageStarted(_) => {
+                started.insert(e.stage.clone(), e.t_ns);
             }
-            Some("stage_stopped") => {
-                let mut fields: Map<String, Value> = e.iter().filter(|(k, _)| !matches!(k.as_str(), "t_ns" | "stage" | "event")).map(|(k, v)| (k.clone(), v.clone())).collect();
-                let ran_s = started.get(stage).map_or(0.0, |s| t(e).saturating_sub(*s) as f64 * 1e-9);
-                if let (Some(n), true) = (number(&fields, "messages"), ran_s > 0.0) {
+            Event::StageStopped(counts) => {
+                let Ok(Value::Object(mut fields)) = serde_json::to_value(counts) else { continue };
+                let ran_s = started.get(&e.stage).map_or(0.0, |s| e.t_ns.saturating_sub(*s) as f64 * 1e-9);
+                if let (Some(n), true) = (fields.get("messages").and_then(Value::as_f64), ran_s > 0.0) {
                     fields.insert("messages_per_s".into(), json!(n / ran_s));
                 }
                 fields.insert("ran_s".into(), json!(ran_s));
-                stages.insert(stage.to_owned(), Value::Object(fields));
+                stages.insert(e.stage.clone(), Value::Object(fields));
             }
             _ => {}
         }
@@ -153,7 +143,7 @@ pub fn summarize(entries: &[Map<String, Value>], baseline: Option<&Value>) -> Va
 /// the summary.
 pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, ReportError> {
     let entries = read_journals(run_dir)?;
-    let merged: String = entries.iter().map(|e| format!("{}\n", Value::Object(e.clone()))).collect();
+    let merged: String = entries.iter().map(|e| e.to_line() + "\n").collect();
     let journal = run_dir.join("journal.jsonl");
     std::fs::write(&journal, merged).map_err(io(&journal))?;
     let baseline = match baseline_dir {
@@ -200,7 +190,7 @@ mod tests {
         .expect("write");
         std::fs::write(
             dir.path().join("control.journal.jsonl"),
-            "{\"t_ns\":1500000000,\"stage\":\"control\",\"event\":\"stage_started\"}\n{\"t_ns\":10500000000,\"stage\":\"control\",\"event\":\"stage_stopped\",\"messages\":4500,\"task_cycles\":2,\"tcp_path_m\":3.0}\n",
+            "{\"t_ns\":1500000000,\"stage\":\"control\",\"event\":\"stage_started\"}\n{\"t_ns\":10500000000,\"stage\":\"control\",\"event\":\"stage_stopped\",\"messages\":4500,\"freedrive_commands\":10,\"task_cycles\":2,\"tcp_path_m\":3.0}\n",
         )
         .expect("write");
         let summary = report(dir.path(), None).expect("report");
@@ -225,7 +215,7 @@ mod tests {
     fn bad_folders_and_lines_are_named() {
         let dir = tempfile::tempdir().expect("tempdir");
         assert!(matches!(report(dir.path(), None), Err(ReportError::NoJournals(_))));
-        std::fs::write(dir.path().join("x.journal.jsonl"), "{\"t_ns\":1}\nnot json\n").expect("write");
+        std::fs::write(dir.path().join("x.journal.jsonl"), "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\nnot json\n").expect("write");
         let err = report(dir.path(), None).expect_err("bad line");
         assert!(err.to_string().contains("x.journal.jsonl, line 2"), "{err}");
     }

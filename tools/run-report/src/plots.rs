@@ -329,10 +329,7 @@ fn draw_orientation(area: &Area, data: &PlotData) -> Result<(), String> {
 }
 
 fn percentile(sorted: &[f64], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+    crate::stats::nearest_rank(sorted, q).unwrap_or(f64::NAN)
 }
 
 fn draw_latency(area: &Area, data: &PlotData) -> Result<(), String> {

@@ -33,7 +33,7 @@ pub struct Timing {
 
 fn timing(what: &'static str, mut ns: Vec<u64>) -> Timing {
     ns.sort_unstable();
-    let q = |p: f64| ns[((ns.len() - 1) as f64 * p).round() as usize] as f64 / 1e3;
+    let q = |p: f64| glide_report::stats::nearest_rank(&ns, p).map_or(f64::NAN, |v| v as f64 / 1e3);
     Timing { what, calls: ns.len(), p50_us: q(0.5), p99_us: q(0.99), p999_us: q(0.999), max_us: q(1.0) }
 }
 

@@ -7,7 +7,7 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use glide_e2e::{Probe, drain, run_scenario, unique_instance};
+use glide_harness::{Probe, drain, run_scenario, unique_instance};
 use glide_separation::ForearmAxis;
 use glide_separation::truth::{TruthSample, axis_at};
 use ipc_types::{GroundTruth, RobotMode, RobotState, ServiceNames};

@@ -38,8 +38,8 @@ fn band(speed: f64) -> &'static str {
 }
 
 /// The `q`-quantile of sorted `v`.
-fn quantile(v: &[f64], q: f64) -> f64 {
-    v[((v.len() - 1) as f64 * q).round() as usize]
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    glide_report::stats::nearest_rank(sorted, q).unwrap_or(f64::NAN)
 }
 
 fn row(group: String, speeds: &'static str, verdicts: &[&PathVerdict]) -> Row {

@@ -14,7 +14,7 @@ use std::sync::mpsc::Sender;
 
 use glide_rtde::protocol::{self, ControllerVersion, TextMessage, ToClient, Value, VarType};
 use glide_rtde::variables::{self, Direction, Register};
-use glide_ur10::{ArmMotion, MAX_JOINT_ACCEL_RAD_S2, Ur10};
+use glide_ur10::{ArmMotion, MAX_JOINT_ACCEL_RAD_S2};
 
 use crate::Model;
 use crate::urscript::{self, Io, Motion, Registers, Runner, ScriptError, Step};
@@ -112,14 +112,10 @@ impl Controller {
         payload_kg: f64,
         tcp_offset: [f64; 6],
     ) -> Self {
-        let arm = match model {
-            Model::Cb3 => Ur10::cb3(),
-            Model::ESeries => Ur10::e_series(),
-        }
-        .with_tcp_offset(&tcp_offset);
+        let arm = model.kinematics().with_tcp_offset(&tcp_offset);
         let mut c = Controller {
             model,
-            period_s: 1.0 / model.rate_hz(),
+            period_s: 1.0 / model.rtde_rate_hz(),
             tick: 0,
             time_s: 0.0,
             arm: ArmMotion::at_rest(arm, initial_q_rad),
@@ -144,11 +140,11 @@ impl Controller {
     }
 
     pub fn version(&self) -> ControllerVersion {
-        self.model.version()
+        crate::version_of(self.model)
     }
 
     pub fn rate_hz(&self) -> f64 {
-        self.model.rate_hz()
+        self.model.rtde_rate_hz()
     }
 
     pub fn add_session(&mut self, tx: Sender<Vec<u8>>, queued: Arc<AtomicUsize>) -> u64 {
@@ -565,7 +561,7 @@ mod tests {
 
     #[test]
     fn the_watchdog_time_is_the_scripts() {
-        let period = 1.0 / Model::ESeries.rate_hz();
+        let period = 1.0 / Model::ESeries.rtde_rate_hz();
         let cycles = watchdog_cycles(PROGRAM) as f64;
         // The first cycle that has seen the counter stale for more than WATCHDOG_S.
         assert!((cycles * period - WATCHDOG_S).abs() <= 2.0 * period + 1e-9, "{cycles} cycles for {WATCHDOG_S} s");

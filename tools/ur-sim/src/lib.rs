@@ -19,39 +19,14 @@ use glide_rtde::ControllerVersion;
 
 pub use controller::Controller;
 
-/// Which controller generation to simulate.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Model {
-    /// CB3: 125 Hz, controller version 3.15.
-    Cb3,
-    /// e-Series: 500 Hz, controller version 5.11.
-    ESeries,
-}
+/// Which controller generation to simulate (rate, version and kinematics from the one model
+/// definition, `glide_ur10::Model`).
+pub use glide_ur10::Model;
 
-impl Model {
-    pub fn rate_hz(self) -> f64 {
-        match self {
-            Model::Cb3 => 125.0,
-            Model::ESeries => 500.0,
-        }
-    }
-
-    pub fn version(self) -> ControllerVersion {
-        match self {
-            Model::Cb3 => ControllerVersion {
-                major: 3,
-                minor: 15,
-                bugfix: 0,
-                build: 0,
-            },
-            Model::ESeries => ControllerVersion {
-                major: 5,
-                minor: 11,
-                bugfix: 0,
-                build: 0,
-            },
-        }
-    }
+/// The software version the simulated controller of `model` reports: the one its model says.
+pub fn version_of(model: Model) -> ControllerVersion {
+    let (major, minor) = model.controller_version();
+    ControllerVersion { major, minor, bugfix: 0, build: 0 }
 }
 
 /// Everything the simulator is started with.
@@ -204,7 +179,7 @@ fn serve(config: Config) -> anyhow::Result<()> {
     let shared: server::Shared = Arc::new(Mutex::new(controller));
 
     let tick_shared = shared.clone();
-    let rate_hz = config.model.rate_hz();
+    let rate_hz = config.model.rtde_rate_hz();
     let ticker = thread::Builder::new()
         .name("controller".into())
         .spawn(move || tick_loop(tick_shared, rate_hz))?;

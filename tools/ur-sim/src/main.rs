@@ -3,16 +3,8 @@
 use std::net::IpAddr;
 use std::path::PathBuf;
 
-use clap::{Parser, ValueEnum};
+use clap::Parser;
 use glide_ur_sim::{Config, Model};
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum ModelArg {
-    /// CB3: 125 Hz, version 3.15.
-    Cb3,
-    /// e-Series: 500 Hz, version 5.11.
-    ESeries,
-}
 
 /// A UR controller simulator speaking RTDE on loopback.
 #[derive(Debug, Parser)]
@@ -30,9 +22,9 @@ struct Args {
     /// Dashboard port (0 = any free port).
     #[arg(long, default_value_t = 29999)]
     dashboard_port: u16,
-    /// Controller generation: cb3 (125 Hz) or e-series (500 Hz).
-    #[arg(long, value_enum, default_value = "e-series")]
-    model: ModelArg,
+    /// Controller generation: cb3 (125 Hz, version 3.15) or e-series (500 Hz, version 5.11).
+    #[arg(long, default_value = "e-series")]
+    model: Model,
     /// Initial joint positions q1,..,q6 in radians.
     #[arg(long, allow_hyphen_values = true, value_parser = parse_six, default_value = "0,-1.5708,1.5708,-1.5708,-1.5708,0")]
     initial_q: Six,
@@ -86,10 +78,7 @@ fn main() {
         rtde_port: args.rtde_port,
         script_port: args.script_port,
         dashboard_port: args.dashboard_port,
-        model: match args.model {
-            ModelArg::Cb3 => Model::Cb3,
-            ModelArg::ESeries => Model::ESeries,
-        },
+        model: args.model,
         initial_q_rad: args.initial_q.0,
         payload_kg: args.payload_kg,
         tcp_offset: args.tcp_offset.0,

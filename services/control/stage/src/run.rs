@@ -10,7 +10,7 @@ use std::time::Duration;
 use nalgebra::Vector3;
 
 use glide_runtime::config::WorkcellConfig;
-use glide_runtime::journal::Journal;
+use glide_runtime::journal::{ControlCaseName, Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyState, Stamp, StageId, monotonic_now_ns};
@@ -59,7 +59,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         c.waypoints_base_m.len(),
         c.max_tcp_speed_m_s
     );
-    journal.event("stage_started", &[]);
+    journal.event(&Event::StageStarted(StartDetails::Plain {}));
 
     let valid_ns = (c.command_valid_s * 1e9) as u64;
     let (mut robot, mut safety): (Option<RobotState>, Option<SafetyState>) = (None, None);
@@ -105,22 +105,22 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         }
         let Decision { kind, qd_rad_s: qd, reason, case, waypoint_reached } = controller.decide(&r, safety.as_ref(), now);
         if waypoint_reached {
-            journal.event("waypoint_reached", &[("cycles", controller.task().cycles_completed().into())]);
+            journal.event(&Event::WaypointReached { cycles: controller.task().cycles_completed() });
         }
         if last_case != Some((case, reason)) {
             let label = match case {
-                None => "freedrive",
-                Some(ApfCase::Position) => "position",
-                Some(ApfCase::AvoidType1) => "avoid_type1",
-                Some(ApfCase::AvoidType2) => "avoid_type2",
-                Some(ApfCase::Critical) => "critical",
+                None => ControlCaseName::Freedrive,
+                Some(ApfCase::Position) => ControlCaseName::Position,
+                Some(ApfCase::AvoidType1) => ControlCaseName::AvoidType1,
+                Some(ApfCase::AvoidType2) => ControlCaseName::AvoidType2,
+                Some(ApfCase::Critical) => ControlCaseName::Critical,
             };
             // Type 1 and 2 alternate cycle by cycle while going round a hand; journal only the
             // transitions that matter for safety.
             let avoiding = matches!(case, Some(ApfCase::AvoidType1 | ApfCase::AvoidType2));
             let was_avoiding = matches!(last_case, Some((Some(ApfCase::AvoidType1 | ApfCase::AvoidType2), _)));
             if !(avoiding && was_avoiding) {
-                journal.event("control_case", &[("case", label.into()), ("reason", reason.into())]);
+                journal.event(&Event::ControlCase { case: label, reason });
             }
             last_case = Some((case, reason));
         }
@@ -151,15 +151,12 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
         counters.processed += 1;
         counters.succeeded += u64::from(kind == RobotCommandKind::JointSpeed);
     }
-    journal.event(
-        "stage_stopped",
-        &[
-            ("messages", summary.commands.into()),
-            ("freedrive_commands", summary.freedrive.into()),
-            ("task_cycles", summary.cycles.into()),
-            ("tcp_path_m", summary.tcp_path_m.into()),
-        ],
-    );
+    journal.event(&Event::StageStopped(StageSummary::Control {
+        messages: summary.commands,
+        freedrive_commands: summary.freedrive,
+        task_cycles: summary.cycles,
+        tcp_path_m: summary.tcp_path_m,
+    }));
     Ok(summary)
 }
 

@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use glide_runtime::config::WorkcellConfig;
-use glide_runtime::journal::Journal;
+use glide_runtime::journal::{Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use ipc_types::{HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns};
@@ -82,7 +82,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         config.safety.d_at_m,
         config.safety.d_dct_m
     );
-    journal.event("stage_started", &[]);
+    journal.event(&Event::StageStarted(StartDetails::Plain {}));
 
     let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
     let mut servo_measured = [glide_supervisor::SERVO_CENTRE_RAD; 2];
@@ -167,40 +167,36 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
             last_beat_ns = now;
         }
     }
-    let finite = |v: f64| if v.is_finite() { serde_json::Value::from(v) } else { serde_json::Value::Null };
-    journal.event(
-        "stage_stopped",
-        &[
-            ("messages", summary.verdicts.into()),
-            ("fdcm_entries", summary.fdcm_entries.into()),
-            ("mode_time_s", serde_json::Value::from(summary.mode_time_s.to_vec())),
-            ("min_d_ro_m", finite(summary.min_d_ro_m)),
-            ("mean_d_ro_m", summary.mean_d_ro_m().map_or(serde_json::Value::Null, serde_json::Value::from)),
-        ],
-    );
+    journal.event(&Event::StageStopped(StageSummary::Supervisor {
+        messages: summary.verdicts,
+        fdcm_entries: summary.fdcm_entries,
+        mode_time_s: summary.mode_time_s,
+        min_d_ro_m: Some(summary.min_d_ro_m).filter(|d| d.is_finite()),
+        mean_d_ro_m: summary.mean_d_ro_m(),
+    }));
     Ok(summary)
 }
 
 /// Journals mode changes (with `d_RO`) and FDCM entry and exit (with why).
 fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, summary: &mut SupervisorSummary) {
-    let d_ro = now.d_ro_m.map_or(serde_json::Value::Null, serde_json::Value::from);
+    let d_ro_m = now.d_ro_m;
     if last.is_none_or(|l| l.mode != now.mode) {
-        journal.event("mode", &[("mode", (now.mode as u8).into()), ("d_ro_m", d_ro.clone())]);
+        journal.event(&Event::Mode { mode: now.mode as u8, d_ro_m });
     }
     let was_fdcm = last.is_some_and(|l| l.fdcm);
     if now.fdcm && !was_fdcm {
         summary.fdcm_entries += 1;
-        let (threshold, link) = now.assessment.map_or((serde_json::Value::Null, serde_json::Value::Null), |a| (a.fdcm_threshold_m.into(), a.separation.arm_link.as_str().into()));
-        journal.event("fdcm_entered", &[("reason", now.fdcm_reason.into()), ("d_ro_m", d_ro.clone()), ("threshold_m", threshold), ("arm_link", link)]);
+        let threshold_m = now.assessment.map(|a| a.fdcm_threshold_m);
+        let arm_link = now.assessment.map(|a| a.separation.arm_link.as_str().to_owned());
+        journal.event(&Event::FdcmEntered { reason: now.fdcm_reason, d_ro_m, threshold_m, arm_link });
     } else if !now.fdcm && was_fdcm {
-        journal.event("fdcm_left", &[("d_ro_m", d_ro)]);
+        journal.event(&Event::FdcmLeft { d_ro_m });
     } else if now.fdcm && last.is_some_and(|l| l.fdcm_reason != now.fdcm_reason) {
-        journal.event("fdcm_reason", &[("reason", now.fdcm_reason.into())]);
+        journal.event(&Event::FdcmReason { reason: now.fdcm_reason });
     }
     // Why the pipeline counts as late: the latency that broke the bound.
     let late = |v: &Verdict| v.fdcm_reason & fdcm_reason::PIPELINE_LATE != 0;
     if late(now) && !last.is_some_and(late) {
-        let latency = now.assessment.and_then(|a| a.latest_latency_s).map_or(serde_json::Value::Null, serde_json::Value::from);
-        journal.event("pipeline_late", &[("latency_s", latency)]);
+        journal.event(&Event::PipelineLate { latency_s: now.assessment.and_then(|a| a.latest_latency_s) });
     }
 }

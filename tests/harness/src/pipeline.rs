@@ -68,6 +68,7 @@ impl Finished {
     /// The index of the first journal entry at or after `from` (index) with this stage and
     /// event whose `subject` (when given) matches.
     pub fn find(&self, from: usize, stage: &str, event: &str, subject: Option<&str>) -> Option<usize> {
+        let event = crate::known_event(event);
         (from..self.journal.len()).find(|&i| {
             let e = &self.journal[i];
             e["stage"] == stage && e["event"] == event && subject.is_none_or(|s| e["subject"] == s)
@@ -102,6 +103,7 @@ impl Finished {
 
     /// Journal entries with `stage` and `event`.
     pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+        let event = crate::known_event(event);
         self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
     }
 
@@ -336,11 +338,7 @@ impl Pipeline {
             }
             std::thread::sleep(Duration::from_millis(20));
         };
-        let journal = std::fs::read_to_string(self.dir.path().join("journal.jsonl"))
-            .unwrap_or_default()
-            .lines()
-            .filter_map(|l| serde_json::from_str(l).ok())
-            .collect();
+        let journal = crate::parse_journal(&std::fs::read_to_string(self.dir.path().join("journal.jsonl")).unwrap_or_default());
         Finished { code, output: self.console(), journal }
     }
 }

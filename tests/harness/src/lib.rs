@@ -27,7 +27,7 @@ pub fn serial() -> MutexGuard<'static, ()> {
 
 /// The repository's root folder.
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
 /// The folder with the stage binaries: `GLIDE_BIN_DIR`, or the profile folder this test (or
@@ -182,10 +182,30 @@ pub fn drain<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscriber: &Su
 
 /// The `q`-quantile (0..1) of `values` (sorted in place).
 pub fn quantile(values: &mut [f64], q: f64) -> f64 {
-    assert!(!values.is_empty(), "no values");
     values.sort_by(f64::total_cmp);
-    let i = ((values.len() - 1) as f64 * q).round() as usize;
-    values[i]
+    glide_report::stats::nearest_rank(values, q).expect("no values")
+}
+
+/// The lines of a run's `journal.jsonl`, each checked to be a typed journal entry
+/// ([`glide_runtime::journal::Entry`]: a known event with its fields), as JSON for the tests to
+/// read fields from.
+pub fn parse_journal(text: &str) -> Vec<serde_json::Value> {
+    text.lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            if let Err(e) = glide_runtime::journal::Entry::parse(l) {
+                panic!("a journal line that is no journal entry ({e}): {l}");
+            }
+            serde_json::from_str(l).unwrap_or_else(|e| panic!("a journal line that is not JSON ({e}): {l}"))
+        })
+        .collect()
+}
+
+/// Asserts `event` is the name of a journal event (a test looking for a misspelt or renamed
+/// event would otherwise find nothing and could pass).
+pub fn known_event(event: &str) -> &str {
+    assert!(glide_runtime::journal::Event::is_name(event), "`{event}` is not a journal event (glide_runtime::journal::Event)");
+    event
 }
 
 /// When a journal entry was written (its `t_ns`, monotonic ns).
@@ -282,6 +302,7 @@ pub struct Run {
 impl Run {
     /// Journal entries of `stage` with `event`.
     pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+        let event = known_event(event);
         self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
     }
 
@@ -335,6 +356,6 @@ pub fn run_scenario_with(scenario: &str, seconds: u64, instance: &str, extra: &[
     assert_eq!(output.status.code(), Some(0), "start.sh exit code\nstdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&output.stderr));
     let read = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
     let summary = serde_json::from_str(&read("summary.json")).expect("summary.json is JSON");
-    let journal = read("journal.jsonl").lines().map(|l| serde_json::from_str(l).expect("a journal line is JSON")).collect();
+    let journal = parse_journal(&read("journal.jsonl"));
     Run { instance, dir, stdout, summary, journal }
 }
