@@ -12,7 +12,7 @@ use opencv::core::{self, CV_8UC1, CV_16SC1, Mat, Point, Rect, Scalar, Size, Vect
 use opencv::prelude::*;
 use opencv::{aruco, imgproc};
 
-use glide_runtime::config::ArucoDictionary;
+use glide_vision::markers::ArucoDictionary;
 use glide_vision::mats;
 use glide_vision::pose::homography;
 use glide_vision::{CameraIntrinsics, Pose};

@@ -4,7 +4,7 @@
 
 use nalgebra::{Point3, Translation3, Vector3};
 
-use glide_runtime::config::MarkersConfig;
+use glide_vision::markers::MarkersConfig;
 use glide_separation::wearable::model_inclinations;
 use glide_separation::{PersonParams, forearm_axis_from_inclinations};
 use glide_vision::pose::{self, Pose};

@@ -22,7 +22,7 @@
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use glide_runtime::config::DetectorConfig;
+use crate::params::DetectorConfig;
 use glide_vision::pose::normal_angle;
 
 /// Normal change allowed on top of the rate limit, for pose noise, radians.

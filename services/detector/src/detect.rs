@@ -8,7 +8,9 @@ use opencv::core::{self, Mat, Point2d, Point2f, Point3d, Ptr, Rect, Size, TermCr
 use opencv::prelude::*;
 use opencv::{aruco, calib3d, imgproc};
 
-use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_vision::markers::ArucoDictionary;
+
+use crate::params::CornerRefinement;
 use glide_vision::{CameraIntrinsics, mats};
 
 use crate::ambiguity::PoseCandidate;

@@ -1,4 +1,4 @@
-//! The detector stage: finds the wearable's ArUco marker in each frame, estimates its pose,
+//! The detector stage's logic: finds the wearable's ArUco marker in each frame, estimates its pose,
 //! and publishes a [`ipc_types::HandObservation`] for every frame, visible or not.
 //!
 //! - [`refine`]: edge-line corner refinement (pure Rust, unbiased under blur);
@@ -8,12 +8,17 @@
 //! - [`observe`]: the hand observation in the camera and base frames, its motion checked, the
 //!   camera's pose watched through the reference marker;
 //! - [`track`]: offline tracking of recordings into JSON lines;
-//! - [`run`]: the stage loop wiring it to its services.
+//! - [`params`]: `[detector]`, owned and validated here.
+//!
+//! Logic only: no IPC, no stage runtime (the stage, `glide-detector-stage`, wires it to its
+//! services).
 
 pub mod ambiguity;
 pub mod detect;
 pub mod observe;
+pub mod params;
 pub mod refine;
-pub mod run;
 pub mod search;
 pub mod track;
+
+pub use params::{CornerRefinement, DetectorConfig};

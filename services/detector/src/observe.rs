@@ -6,7 +6,9 @@ use nalgebra::{Isometry3, Point3, Translation3, Vector3};
 use opencv::core::ToInputArray;
 use opencv::prelude::MatTraitConst;
 
-use glide_runtime::config::{DetectorConfig, HandMarkerConfig, ReferenceMarkerConfig};
+use glide_vision::markers::{ArucoDictionary, HandMarkerConfig, ReferenceMarkerConfig};
+
+use crate::params::DetectorConfig;
 use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
 use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
@@ -129,7 +131,7 @@ pub struct HandObserver {
 impl HandObserver {
     /// An observer of `hand` through a camera with `intrinsics` at `camera_in_base` (`T_B^C`).
     pub fn new(
-        dictionary: glide_runtime::config::ArucoDictionary,
+        dictionary: ArucoDictionary,
         hand: &HandMarkerConfig,
         config: &DetectorConfig,
         intrinsics: &CameraIntrinsics,

@@ -23,7 +23,9 @@ use opencv::imgproc;
 use opencv::prelude::*;
 use serde::Serialize;
 
-use glide_runtime::config::{ArucoDictionary, CornerRefinement, DetectorConfig};
+use glide_vision::markers::ArucoDictionary;
+
+use crate::params::{CornerRefinement, DetectorConfig};
 use glide_vision::frames::{FrameReadError, FrameReader};
 use glide_vision::pose;
 use glide_vision::{CameraIntrinsics, IntrinsicsError};

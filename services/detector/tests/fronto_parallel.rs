@@ -12,7 +12,8 @@
 use glide_camera::render::{MarkerInView, Renderer};
 use glide_camera::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
-use glide_runtime::config::{ArucoDictionary, DetectorConfig, HandMarkerConfig};
+use glide_detector::DetectorConfig;
+use glide_vision::markers::{ArucoDictionary, HandMarkerConfig};
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
 use glide_vision::CameraIntrinsics;
 use ipc_types::{HandObservation, PixelFormat};

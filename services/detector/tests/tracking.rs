@@ -8,7 +8,8 @@
 use glide_camera::render::{MarkerInView, Renderer};
 use glide_camera::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
-use glide_runtime::config::{ArucoDictionary, DetectorConfig, HandMarkerConfig, ReferenceMarkerConfig};
+use glide_detector::DetectorConfig;
+use glide_vision::markers::{ArucoDictionary, HandMarkerConfig, ReferenceMarkerConfig};
 use glide_vision::CameraIntrinsics;
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
 use ipc_types::{CameraCheck, HandObservation, ObservationStatus, PixelFormat, SearchKind};

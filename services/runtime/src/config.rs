@@ -7,6 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
+use glide_detector::DetectorConfig;
+use glide_vision::markers::{CalibrationConfig, MarkersConfig};
 use serde::Deserialize;
 
 /// A configuration that cannot be used.
@@ -82,97 +84,6 @@ pub enum Pace {
     Native,
     /// As fast as the consumer takes them.
     Fast,
-}
-
-/// The predefined ArUco dictionaries (OpenCV's names).
-#[allow(non_camel_case_types, missing_docs)]
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-pub enum ArucoDictionary {
-    DICT_4X4_50,
-    DICT_4X4_100,
-    DICT_4X4_250,
-    DICT_4X4_1000,
-    DICT_5X5_50,
-    DICT_5X5_100,
-    DICT_5X5_250,
-    DICT_5X5_1000,
-    DICT_6X6_50,
-    DICT_6X6_100,
-    DICT_6X6_250,
-    DICT_6X6_1000,
-    DICT_7X7_50,
-    DICT_7X7_100,
-    DICT_7X7_250,
-    DICT_7X7_1000,
-    DICT_ARUCO_ORIGINAL,
-}
-
-impl ArucoDictionary {
-    /// Every dictionary, in OpenCV's enum order (`PREDEFINED_DICTIONARY_NAME`).
-    pub const ALL: [ArucoDictionary; 17] = [
-        Self::DICT_4X4_50,
-        Self::DICT_4X4_100,
-        Self::DICT_4X4_250,
-        Self::DICT_4X4_1000,
-        Self::DICT_5X5_50,
-        Self::DICT_5X5_100,
-        Self::DICT_5X5_250,
-        Self::DICT_5X5_1000,
-        Self::DICT_6X6_50,
-        Self::DICT_6X6_100,
-        Self::DICT_6X6_250,
-        Self::DICT_6X6_1000,
-        Self::DICT_7X7_50,
-        Self::DICT_7X7_100,
-        Self::DICT_7X7_250,
-        Self::DICT_7X7_1000,
-        Self::DICT_ARUCO_ORIGINAL,
-    ];
-
-    /// Parses OpenCV's name, e.g. `DICT_4X4_50`.
-    pub fn from_name(name: &str) -> Option<Self> {
-        Self::ALL.into_iter().find(|d| d.name() == name)
-    }
-
-    /// OpenCV's name.
-    pub fn name(self) -> &'static str {
-        const NAMES: [&str; 17] = [
-            "DICT_4X4_50",
-            "DICT_4X4_100",
-            "DICT_4X4_250",
-            "DICT_4X4_1000",
-            "DICT_5X5_50",
-            "DICT_5X5_100",
-            "DICT_5X5_250",
-            "DICT_5X5_1000",
-            "DICT_6X6_50",
-            "DICT_6X6_100",
-            "DICT_6X6_250",
-            "DICT_6X6_1000",
-            "DICT_7X7_50",
-            "DICT_7X7_100",
-            "DICT_7X7_250",
-            "DICT_7X7_1000",
-            "DICT_ARUCO_ORIGINAL",
-        ];
-        NAMES[self as usize]
-    }
-
-    /// How many markers the dictionary holds.
-    pub fn size(self) -> u32 {
-        match self {
-            Self::DICT_ARUCO_ORIGINAL => 1024,
-            other => [50, 100, 250, 1000][other as usize % 4],
-        }
-    }
-
-    /// Bits per marker side (without the border).
-    pub fn bits(self) -> u32 {
-        match self {
-            Self::DICT_ARUCO_ORIGINAL => 5,
-            other => 4 + other as u32 / 4,
-        }
-    }
 }
 
 /// `[camera]`: the camera stage and its source.
@@ -267,158 +178,9 @@ impl SimSourceConfig {
     }
 }
 
-/// `[markers]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MarkersConfig {
-    /// The predefined dictionary both markers come from.
-    pub dictionary: ArucoDictionary,
-    /// `[markers.hand]`: the wearable's marker.
-    pub hand: HandMarkerConfig,
-    /// `[markers.reference]`: the calibration marker on the table.
-    pub reference: ReferenceMarkerConfig,
-}
-
-/// `[markers.hand]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct HandMarkerConfig {
-    /// Marker id.
-    pub id: u32,
-    /// Side of the black square, metres.
-    pub side_m: f64,
-    /// The tracked hand point in the marker's frame, metres.
-    #[serde(default)]
-    pub hand_offset_marker_m: [f64; 3],
-}
-
-/// `[markers.reference]`: `T_B^M` of the paper's eq. (1).
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ReferenceMarkerConfig {
-    /// Marker id.
-    pub id: u32,
-    /// Side of the black square, metres.
-    pub side_m: f64,
-    /// Marker origin in the base frame, metres.
-    pub position_base_m: [f64; 3],
-    /// Marker orientation in the base frame as roll, pitch, yaw (radians; `R = Rz(yaw)
-    /// Ry(pitch) Rx(roll)`). All zeros: the marker lies flat, its x along base x, face up.
-    pub rpy_base_rad: [f64; 3],
-}
-
-/// `[calibration]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CalibrationConfig {
-    /// The extrinsic calibration `T_B^C` written by `glide-calibrate`.
-    pub extrinsics_file: PathBuf,
-}
-
-/// How the detector refines the marker corners.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum CornerRefinement {
-    /// Fit a line to each edge of the marker's black square (from many sub-pixel edge
-    /// crossings) and intersect them: unbiased under blur, on the marker region only.
-    EdgeLines,
-    /// OpenCV's `cornerSubPix` (biased inward under blur: the marker looks smaller and further).
-    Subpix,
-    /// The contour corners as detected.
-    None,
-}
-
 /// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
 /// a unit mistake (mm for m) rather than a tool.
 pub const MAX_TOOL_LENGTH_M: f64 = 0.6;
-
-fn default_refinement() -> CornerRefinement {
-    CornerRefinement::EdgeLines
-}
-fn default_max_reprojection_error_px() -> f64 {
-    2.0
-}
-fn default_min_marker_size_px() -> f64 {
-    12.0
-}
-fn default_ambiguity_ratio() -> f64 {
-    0.6
-}
-fn default_max_orientation_rate_rad_s() -> f64 {
-    6.0
-}
-fn default_continuity_window_s() -> f64 {
-    0.5
-}
-fn default_whole_frame_period() -> u32 {
-    10
-}
-fn default_search_margin_sides() -> f64 {
-    1.0
-}
-fn default_max_hand_speed_m_s() -> f64 {
-    2.0
-}
-fn default_max_camera_shift_m() -> f64 {
-    0.01
-}
-
-/// `[detector]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DetectorConfig {
-    /// `edge-lines` (default), `subpix` or `none`.
-    #[serde(default = "default_refinement")]
-    pub corner_refinement: CornerRefinement,
-    /// A pose whose RMS reprojection error exceeds this is rejected, pixels.
-    #[serde(default = "default_max_reprojection_error_px")]
-    pub max_reprojection_error_px: f64,
-    /// A marker smaller than this (mean side) is rejected, pixels.
-    #[serde(default = "default_min_marker_size_px")]
-    pub min_marker_size_px: f64,
-    /// Error ratio (best / other IPPE solution) above which the pose is ambiguous.
-    #[serde(default = "default_ambiguity_ratio")]
-    pub ambiguity_ratio: f64,
-    /// Fastest plausible turn of the marker, rad/s; a faster change is an orientation jump.
-    #[serde(default = "default_max_orientation_rate_rad_s")]
-    pub max_orientation_rate_rad_s: f64,
-    /// How long a previous pose is trusted to resolve an ambiguous one, seconds.
-    #[serde(default = "default_continuity_window_s")]
-    pub continuity_window_s: f64,
-    /// While tracking, every this many frames the whole frame is swept at half resolution
-    /// beside the region around the marker's predicted position (the only area searched
-    /// otherwise).
-    #[serde(default = "default_whole_frame_period")]
-    pub whole_frame_period: u32,
-    /// Room around the predicted marker on each side of the search region, marker sides.
-    #[serde(default = "default_search_margin_sides")]
-    pub search_margin_sides: f64,
-    /// The fastest a hand moves, m/s: the search region's growth with time, and the position
-    /// jump limit.
-    #[serde(default = "default_max_hand_speed_m_s")]
-    pub max_hand_speed_m_s: f64,
-    /// The reference marker further than this from where the calibration puts it (camera
-    /// frame) on three checks in a row that agree means the camera moved, metres.
-    #[serde(default = "default_max_camera_shift_m")]
-    pub max_camera_shift_m: f64,
-}
-
-impl Default for DetectorConfig {
-    fn default() -> Self {
-        Self {
-            corner_refinement: default_refinement(),
-            max_reprojection_error_px: default_max_reprojection_error_px(),
-            min_marker_size_px: default_min_marker_size_px(),
-            ambiguity_ratio: default_ambiguity_ratio(),
-            max_orientation_rate_rad_s: default_max_orientation_rate_rad_s(),
-            continuity_window_s: default_continuity_window_s(),
-            whole_frame_period: default_whole_frame_period(),
-            search_margin_sides: default_search_margin_sides(),
-            max_hand_speed_m_s: default_max_hand_speed_m_s(),
-            max_camera_shift_m: default_max_camera_shift_m(),
-        }
-    }
-}
 
 /// `[stages.<name>]`: a stage's heartbeat timing.
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -725,6 +487,11 @@ impl WorkcellConfig {
         }
     }
 
+    /// A section owner's refusal, with this file's path.
+    fn owned(&self, e: glide_separation::ParamError) -> ConfigError {
+        ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected }
+    }
+
     fn check_positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
         if value.is_finite() && value > 0.0 {
             Ok(())
@@ -804,43 +571,10 @@ impl WorkcellConfig {
                 }
             }
         }
-        let m = &self.markers;
-        let size = m.dictionary.size();
-        if m.hand.id >= size {
-            return Err(self.invalid("markers.hand.id", m.hand.id, &format!("an id below {size}, the size of {}", m.dictionary.name())));
-        }
-        if m.reference.id >= size {
-            return Err(self.invalid("markers.reference.id", m.reference.id, &format!("an id below {size}, the size of {}", m.dictionary.name())));
-        }
-        if m.hand.id == m.reference.id {
-            return Err(self.invalid("markers.hand.id", m.hand.id, "an id other than markers.reference.id"));
-        }
-        self.check_positive("markers.hand.side_m", m.hand.side_m)?;
-        self.check_positive("markers.reference.side_m", m.reference.side_m)?;
-        self.check_finite("markers.hand.hand_offset_marker_m", &m.hand.hand_offset_marker_m)?;
-        self.check_finite("markers.reference.position_base_m", &m.reference.position_base_m)?;
-        self.check_finite("markers.reference.rpy_base_rad", &m.reference.rpy_base_rad)?;
-
-        let d = &self.detector;
-        self.check_positive("detector.max_reprojection_error_px", d.max_reprojection_error_px)?;
-        self.check_positive("detector.min_marker_size_px", d.min_marker_size_px)?;
-        self.check_positive("detector.max_orientation_rate_rad_s", d.max_orientation_rate_rad_s)?;
-        self.check_positive("detector.continuity_window_s", d.continuity_window_s)?;
-        if !(1..=1000).contains(&d.whole_frame_period) {
-            return Err(self.invalid("detector.whole_frame_period", d.whole_frame_period, "a whole number of frames from 1 (every frame searched whole) to 1000"));
-        }
-        if !(d.search_margin_sides.is_finite() && (0.0..=10.0).contains(&d.search_margin_sides)) {
-            return Err(self.invalid("detector.search_margin_sides", d.search_margin_sides, "marker sides from 0 to 10"));
-        }
-        if !(d.max_hand_speed_m_s.is_finite() && d.max_hand_speed_m_s >= 0.5 && d.max_hand_speed_m_s <= 10.0) {
-            return Err(self.invalid("detector.max_hand_speed_m_s", d.max_hand_speed_m_s, "a speed from 0.5 to 10 m/s (ISO 13855's hand: 2.0)"));
-        }
-        if !(d.max_camera_shift_m.is_finite() && d.max_camera_shift_m > 0.0 && d.max_camera_shift_m <= 0.2) {
-            return Err(self.invalid("detector.max_camera_shift_m", d.max_camera_shift_m, "a distance above 0 and at most 0.2 m"));
-        }
-        if !(d.ambiguity_ratio > 0.0 && d.ambiguity_ratio < 1.0) {
-            return Err(self.invalid("detector.ambiguity_ratio", d.ambiguity_ratio, "a number between 0 and 1"));
-        }
+        // Each section by its owner's rules (the field, value and rule come from there).
+        let owned = |e| self.owned(e);
+        self.markers.validate().map_err(owned)?;
+        self.detector.validate().map_err(owned)?;
 
         let st = &self.stages;
         let named = [("camera", st.camera.timing()), ("detector", st.detector.timing()), ("supervisor", st.supervisor.timing()), ("control", st.control.timing()), ("device_io", st.device_io.timing()), ("watchdog", st.watchdog)];
@@ -958,7 +692,7 @@ impl WorkcellConfig {
         self.check_range("wearable.link_timeout_s", w.link_timeout_s, 0.05, 2.0, "a few of the device's 20 ms state messages")?;
 
         // Each section by its owner's rules, then what spans sections.
-        let owned = |e: glide_separation::ParamError| ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected };
+        let owned = |e| self.owned(e);
         let s = &self.safety;
         s.validate().map_err(owned)?;
         self.check_range("safety.max_hand_age_s", s.max_hand_age_s, 1.0 / self.camera.fps_hz, 0.5, "one camera frame")?;
@@ -1169,17 +903,6 @@ mod tests {
     fn missing_file_names_the_path() {
         let err = WorkcellConfig::load(Path::new("/nonexistent/workcell.toml")).expect_err("no file");
         assert!(err.to_string().contains("/nonexistent/workcell.toml"), "{err}");
-    }
-
-    #[test]
-    fn dictionary_table() {
-        for d in ArucoDictionary::ALL {
-            assert_eq!(ArucoDictionary::from_name(d.name()), Some(d));
-        }
-        assert_eq!(ArucoDictionary::DICT_4X4_50.size(), 50);
-        assert_eq!(ArucoDictionary::DICT_6X6_1000.size(), 1000);
-        assert_eq!(ArucoDictionary::DICT_6X6_1000.bits(), 6);
-        assert_eq!(ArucoDictionary::DICT_ARUCO_ORIGINAL.size(), 1024);
     }
 
     /// `[camera.device]` exposure and focus: optional, whole driver units.

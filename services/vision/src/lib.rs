@@ -5,11 +5,14 @@
 //!   inclinations;
 //! - [`extrinsics`]: the `T_B^C` file `glide-calibrate` writes and the detector reads;
 //! - [`frames`]: reading a video file or a folder of images frame by frame;
+//! - [`markers`]: `[markers]` and `[calibration]`: the ArUco dictionary, the hand and reference
+//!   markers, where the extrinsics are kept (owned and validated here);
 //! - [`mats`]: OpenCV `Mat` views over shared-memory pixels, and the ArUco dictionaries.
 
 pub mod extrinsics;
 pub mod frames;
 pub mod intrinsics;
+pub mod markers;
 pub mod mats;
 pub mod pose;
 

@@ -11,7 +11,7 @@ use std::mem::MaybeUninit;
 use opencv::boxed_ref::{BoxedRef, BoxedRefMut};
 use opencv::core::{CV_8UC1, CV_8UC3, Mat, MatTraitConst, Ptr};
 
-use glide_runtime::config::ArucoDictionary;
+use crate::markers::ArucoDictionary;
 use ipc_types::PixelFormat;
 
 /// A view cannot be made over these bytes.

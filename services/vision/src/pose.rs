@@ -34,7 +34,7 @@ pub fn rotation_from_rpy(rpy: [f64; 3]) -> UnitQuaternion<f64> {
 }
 
 /// `T_B^M`: the reference marker's pose in the base frame, as the workcell file gives it.
-pub fn reference_marker_in_base(reference: &glide_runtime::config::ReferenceMarkerConfig) -> Pose {
+pub fn reference_marker_in_base(reference: &crate::markers::ReferenceMarkerConfig) -> Pose {
     Pose::from_parts(Translation3::from(Vector3::from(reference.position_base_m)), rotation_from_rpy(reference.rpy_base_rad))
 }
 

@@ -254,7 +254,7 @@ pub fn shm_files() -> Vec<String> {
 pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
     use glide_camera::render::{MarkerInView, Renderer};
     use glide_camera::scenario::ImageEffects;
-    use glide_runtime::config::ArucoDictionary;
+    use glide_vision::markers::ArucoDictionary;
     use glide_vision::CameraIntrinsics;
     use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
     use ipc_types::PixelFormat;

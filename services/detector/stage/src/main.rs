@@ -1,11 +1,14 @@
 //! `glide-detector`: the detector stage (`run`, the default) and offline tracking (`track`).
-//! See the crate docs of `glide_detector`.
+//! Its logic is the `glide_detector` crate; [`run`] wires it to its services.
+
+mod run;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use glide_runtime::config::{ArucoDictionary, CornerRefinement};
+use glide_detector::CornerRefinement;
+use glide_vision::markers::ArucoDictionary;
 use glide_runtime::journal::{Event, StageSummary, StartDetails};
 use glide_runtime::{CommonArgs, Fatal, exit_on_error};
 use glide_detector::track::{self, TrackError, TrackOptions};
@@ -45,19 +48,11 @@ enum Command {
         #[arg(long)]
         output: PathBuf,
         /// Corner refinement: edge-lines, subpix or none.
-        #[arg(long, default_value = "edge-lines", value_parser = parse_refinement)]
+        #[arg(long, default_value = "edge-lines", value_parser = CornerRefinement::from_name)]
         corner_refinement: CornerRefinement,
     },
 }
 
-fn parse_refinement(name: &str) -> Result<CornerRefinement, String> {
-    match name {
-        "edge-lines" => Ok(CornerRefinement::EdgeLines),
-        "subpix" => Ok(CornerRefinement::Subpix),
-        "none" => Ok(CornerRefinement::None),
-        other => Err(format!("unknown corner refinement '{other}'; expected edge-lines, subpix or none")),
-    }
-}
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -69,11 +64,11 @@ fn run(args: Args) -> Result<(), Fatal> {
         None | Some(Command::Run) => {
             let config = args.common.load(None)?;
             if args.common.check_config {
-                return args.common.check("glide-detector", &config, |c| glide_detector::run::observer(c).map(drop));
+                return args.common.check("glide-detector", &config, |c| run::observer(c).map(drop));
             }
             let mut journal = args.common.open_journal("detector", &config)?;
             journal.event(&Event::StageStarted(StartDetails::Plain {}));
-            let s = glide_detector::run::run(&config, args.frames)?;
+            let s = run::run(&config, args.frames)?;
             println!(
                 "glide-detector: summary frames={} visible={} dropped={} rejected={} searched_whole={} searched_region={} whole_after_region={} region_errors={}",
                 s.frames, s.visible, s.dropped, s.rejected, s.search.whole, s.search.region, s.search.whole_after_region, s.search.region_errors

@@ -11,7 +11,7 @@ use std::process::Command;
 
 use glide_camera::render::{MarkerInView, Renderer};
 use glide_camera::scenario::ImageEffects;
-use glide_runtime::config::ArucoDictionary;
+use glide_vision::markers::ArucoDictionary;
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
 use glide_vision::CameraIntrinsics;
 use ipc_types::PixelFormat;

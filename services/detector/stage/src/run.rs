@@ -15,7 +15,7 @@ use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::{CameraIntrinsics, Extrinsics, mats};
 use ipc_types::{HandObservation, ObservationStatus, PixelFormat, Stamp, StageId, monotonic_now_ns};
 
-use crate::observe::HandObserver;
+use glide_detector::observe::HandObserver;
 use ipc_types::CameraCheck;
 
 /// What a finished run did.
@@ -30,7 +30,7 @@ pub struct DetectorSummary {
     /// Frames whose header disagreed with their payload.
     pub rejected: u64,
     /// How the frames were searched.
-    pub search: crate::observe::SearchCounts,
+    pub search: glide_detector::observe::SearchCounts,
 }
 
 /// The hand observer of this config: the intrinsics and the extrinsics loaded, the detector
@@ -119,7 +119,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                     let observed = match format {
                         PixelFormat::Gray8 => observer.observe(&view, t_ns),
                         PixelFormat::Bgr8 => imgproc::cvt_color(&view, &mut gray, imgproc::COLOR_BGR2GRAY, 0)
-                            .map_err(crate::detect::DetectError::from)
+                            .map_err(glide_detector::detect::DetectError::from)
                             .and_then(|()| observer.observe(&gray, t_ns)),
                     };
                     match observed {
