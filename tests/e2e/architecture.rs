@@ -55,7 +55,7 @@ fn closure(deps: &BTreeMap<String, BTreeSet<String>>, name: &str) -> BTreeSet<St
 
 /// The crates that hold logic or a library below the stages: plain Rust on their parameters
 /// and `ipc-types`.
-const LOGIC: [&str; 8] = ["glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
+const LOGIC: [&str; 9] = ["glide-camera", "glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
 
 #[test]
 fn logic_crates_never_reach_the_stage_runtime_or_iceoryx2() {

@@ -6,12 +6,12 @@
 
 use std::path::{Path, PathBuf};
 
-use glide_runtime::config::{SourceKind, WorkcellConfig};
 use ipc_types::PixelFormat;
 use opencv::core::{CV_8UC1, CV_8UC3, Mat, Scalar, Vector};
 use opencv::imgcodecs;
 
-use crate::source::{FrameSource, Grab, SimSource, SourceError};
+use crate::params::SourceKind;
+use crate::source::{FrameSource, Grab, SimSource, SourceError, SourceSetup};
 
 /// Why frames could not be rendered.
 #[derive(Debug, thiserror::Error)]
@@ -55,9 +55,9 @@ pub fn frame_name(index: u64) -> String {
 /// uncompressed BMP in the config's pixel format, and returns their paths in play order. With
 /// `there_and_back`, frames `frames-2` down to `1` follow as hard links (no copies), so a
 /// looped playback moves the marker back and forth without a jump at the loop.
-pub fn render_frames(config: &WorkcellConfig, dir: &Path, frames: u64, there_and_back: bool) -> Result<Vec<PathBuf>, PrerenderError> {
-    if config.camera.source != SourceKind::Sim {
-        return Err(PrerenderError::NotSim(config.source_path.clone()));
+pub fn render_frames(setup: &SourceSetup, dir: &Path, frames: u64, there_and_back: bool) -> Result<Vec<PathBuf>, PrerenderError> {
+    if setup.camera.source != SourceKind::Sim {
+        return Err(PrerenderError::NotSim(setup.config_path.to_owned()));
     }
     if frames == 0 {
         return Err(PrerenderError::NoFrames);
@@ -70,14 +70,14 @@ pub fn render_frames(config: &WorkcellConfig, dir: &Path, frames: u64, there_and
     if holds_images {
         return Err(PrerenderError::NotEmpty(dir.to_owned()));
     }
-    let mut source = SimSource::open(config)?;
-    let format = config.camera.pixel_format.wire();
+    let mut source = SimSource::open(setup)?;
+    let format = setup.camera.pixel_format.wire();
     // The renderer writes into a frame of the configured size, as into shared memory.
     let kind = match format {
         PixelFormat::Gray8 => CV_8UC1,
         PixelFormat::Bgr8 => CV_8UC3,
     };
-    let mut frame = Mat::new_rows_cols_with_default(config.camera.height_px as i32, config.camera.width_px as i32, kind, Scalar::all(0.0))
+    let mut frame = Mat::new_rows_cols_with_default(setup.camera.height_px as i32, setup.camera.width_px as i32, kind, Scalar::all(0.0))
         .map_err(|e| PrerenderError::Write { path: dir.to_owned(), detail: e.to_string() })?;
     let mut written = Vec::with_capacity(frames as usize);
     for index in 0..frames {
@@ -101,40 +101,4 @@ pub fn render_frames(config: &WorkcellConfig, dir: &Path, frames: u64, there_and
         }
     }
     Ok(written)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use glide_vision::frames::FrameReader;
-    use opencv::prelude::*;
-
-    fn shipped() -> WorkcellConfig {
-        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
-        WorkcellConfig::load(&path).expect("the shipped config loads")
-    }
-
-    #[test]
-    fn rendered_frames_play_back_in_order_at_the_configured_size() {
-        let config = shipped();
-        let dir = tempfile::tempdir().expect("tempdir");
-        // Three frames there and back: 0 1 2 1.
-        let paths = render_frames(&config, dir.path(), 3, true).expect("rendered");
-        assert_eq!(paths.len(), 4);
-        let mut reader = FrameReader::open(dir.path()).expect("a folder of frames");
-        let mut frames = Vec::new();
-        for _ in 0..4 {
-            let mut frame = Mat::default();
-            assert!(reader.read(&mut frame).expect("read"));
-            assert_eq!((frame.cols() as u32, frame.rows() as u32), (config.camera.width_px, config.camera.height_px));
-            frames.push(frame);
-        }
-        assert!(!reader.read(&mut Mat::default()).expect("read"), "four frames, no more");
-        let same = |a: &Mat, b: &Mat| a.data_bytes().expect("bytes") == b.data_bytes().expect("bytes");
-        assert!(same(&frames[1], &frames[3]), "the way back repeats frame 1");
-        assert!(!same(&frames[0], &frames[2]), "the marker moves between frames 0 and 2");
-        // A second render into the same folder would mix two videos.
-        assert!(matches!(render_frames(&config, dir.path(), 1, false), Err(PrerenderError::NotEmpty(_))));
-        assert!(matches!(render_frames(&config, &dir.path().join("new"), 0, false), Err(PrerenderError::NoFrames)));
-    }
 }

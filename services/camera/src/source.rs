@@ -2,13 +2,16 @@
 //! video file or image folder. Each writes a frame into the Mat it is given — a view over the
 //! loaned shared-memory sample — in place wherever OpenCV allows it.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use opencv::core::{Mat, ToOutputArray};
 use opencv::prelude::*;
 use opencv::{imgproc, videoio};
 
-use glide_runtime::config::{Pace, SourceKind, WorkcellConfig};
+use glide_separation::PersonParams;
+use glide_vision::markers::MarkersConfig;
+
+use crate::params::{CameraConfig, Pace, SourceKind};
 use glide_vision::frames::{FrameReadError, FrameReader};
 use glide_vision::{CameraIntrinsics, IntrinsicsError, pose};
 use ipc_types::{GroundTruth, PixelFormat};
@@ -16,6 +19,19 @@ use ipc_types::{GroundTruth, PixelFormat};
 use crate::render::RenderError;
 use crate::scenario::{Scenario, ScenarioError};
 use crate::sim::SimWorkcell;
+
+/// What a source is opened from: the parts of the workcell config it reads.
+#[derive(Debug, Clone, Copy)]
+pub struct SourceSetup<'a> {
+    /// `[camera]`.
+    pub camera: &'a CameraConfig,
+    /// `[markers]`: what the simulated workcell draws.
+    pub markers: &'a MarkersConfig,
+    /// `[separation.person]`: the body the simulated workcell's ground truth carries.
+    pub person: PersonParams,
+    /// The workcell file (named in errors).
+    pub config_path: &'a Path,
+}
 
 /// A source that cannot open or deliver.
 #[derive(Debug, thiserror::Error)]
@@ -178,11 +194,11 @@ pub enum Source {
 
 impl Source {
     /// Opens the source `config.camera` names.
-    pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
-        Ok(match config.camera.source {
-            SourceKind::Sim => Source::Sim(SimSource::open(config)?),
-            SourceKind::Device => Source::Device(DeviceSource::open(config)?),
-            SourceKind::File => Source::File(FileSource::open(config)?),
+    pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
+        Ok(match setup.camera.source {
+            SourceKind::Sim => Source::Sim(SimSource::open(setup)?),
+            SourceKind::Device => Source::Device(DeviceSource::open(setup)?),
+            SourceKind::File => Source::File(FileSource::open(setup)?),
         })
     }
 }
@@ -191,20 +207,19 @@ impl Source {
 /// (intrinsics and scenario) or the file source as it would be opened; for a webcam the
 /// intrinsics and that the device exists (it is not opened: its mode, rate and controls are
 /// checked when the stage opens it, and a check must not change the camera's settings).
-pub fn check(config: &WorkcellConfig) -> Result<(), glide_runtime::Fatal> {
-    use glide_runtime::Fatal;
-    match config.camera.source {
-        SourceKind::Sim => SimSource::open(config).map(drop).map_err(Fatal::bad_input),
-        SourceKind::File => FileSource::open(config).map(drop).map_err(Fatal::bad_input),
+pub fn check(setup: &SourceSetup) -> Result<(), SourceError> {
+    match setup.camera.source {
+        SourceKind::Sim => SimSource::open(setup).map(drop),
+        SourceKind::File => FileSource::open(setup).map(drop),
         SourceKind::Device => {
-            CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px).map_err(Fatal::bad_input)?;
-            let dev = config.camera.device.as_ref().ok_or_else(|| Fatal::bad_input(SourceError::MissingSection(config.source_path.clone())))?;
+            CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
+            let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
             // An index is the V4L2 node of that number, as VideoCapture opens it.
             let path = dev.device.parse::<u32>().map_or_else(|_| PathBuf::from(&dev.device), |index| PathBuf::from(format!("/dev/video{index}")));
             if path.exists() {
                 Ok(())
             } else {
-                Err(Fatal::bad_input(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) }))
+                Err(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) })
             }
         }
     }
@@ -270,14 +285,14 @@ pub struct SimSource {
 
 impl SimSource {
     /// Opens the scenario and builds the renderer from the config.
-    pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
-        let sim = config.camera.sim.as_ref().ok_or_else(|| SourceError::MissingSection(config.source_path.clone()))?;
-        let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)?;
+    pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
+        let sim = setup.camera.sim.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+        let intrinsics = CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
         let scenario_path = sim.scenario_path();
         let scenario = Scenario::load(&scenario_path)?;
         let camera_in_base = pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
-        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, &config.markers, scenario, config.separation.person, sim.seed)?;
-        Ok(Self { workcell, fps_hz: config.camera.fps_hz, scenario_path })
+        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, setup.markers, scenario, setup.person, sim.seed)?;
+        Ok(Self { workcell, fps_hz: setup.camera.fps_hz, scenario_path })
     }
 }
 
@@ -360,8 +375,8 @@ impl DeviceSource {
     /// Opens and configures the webcam; refuses one that does not deliver the configured size,
     /// that runs more than 10 % below the configured rate, or that does not hold the exposure
     /// and focus the config locks.
-    pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
-        let dev = config.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(config.source_path.clone()))?;
+    pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
+        let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
         let device = dev.device.clone();
         let open_err = |why: String| SourceError::DeviceOpen { device: device.clone(), why };
         let mut capture = match device.parse::<i32>() {
@@ -376,13 +391,13 @@ impl DeviceSource {
             let code = fourcc_code(fourcc)?.ok_or_else(|| open_err(format!("`camera.device.fourcc` '{fourcc}' is not four characters")))?;
             capture.set(videoio::CAP_PROP_FOURCC, code as f64)?;
         }
-        capture.set(videoio::CAP_PROP_FRAME_WIDTH, config.camera.width_px as f64)?;
-        capture.set(videoio::CAP_PROP_FRAME_HEIGHT, config.camera.height_px as f64)?;
-        capture.set(videoio::CAP_PROP_FPS, config.camera.fps_hz)?;
+        capture.set(videoio::CAP_PROP_FRAME_WIDTH, setup.camera.width_px as f64)?;
+        capture.set(videoio::CAP_PROP_FRAME_HEIGHT, setup.camera.height_px as f64)?;
+        capture.set(videoio::CAP_PROP_FPS, setup.camera.fps_hz)?;
         let got_w = capture.get(videoio::CAP_PROP_FRAME_WIDTH)? as u32;
         let got_h = capture.get(videoio::CAP_PROP_FRAME_HEIGHT)? as u32;
-        if (got_w, got_h) != (config.camera.width_px, config.camera.height_px) {
-            return Err(SourceError::DeviceSize { device, got_w, got_h, want_w: config.camera.width_px, want_h: config.camera.height_px });
+        if (got_w, got_h) != (setup.camera.width_px, setup.camera.height_px) {
+            return Err(SourceError::DeviceSize { device, got_w, got_h, want_w: setup.camera.width_px, want_h: setup.camera.height_px });
         }
         // The controls after the format: OpenCV re-opens the device on a size or format change.
         lock_controls(&mut capture, &device, dev.exposure, dev.focus)?;
@@ -392,11 +407,11 @@ impl DeviceSource {
         let mode = mode_line(
             &device,
             (got_w, got_h, &got_fourcc, got_hz),
-            (config.camera.width_px, config.camera.height_px, dev.fourcc.as_deref(), config.camera.fps_hz),
+            (setup.camera.width_px, setup.camera.height_px, dev.fourcc.as_deref(), setup.camera.fps_hz),
         );
-        if !rate_ok(got_hz, config.camera.fps_hz) {
+        if !rate_ok(got_hz, setup.camera.fps_hz) {
             let got = if got_hz.is_finite() && got_hz > 0.0 { format!("{got_hz:.1} Hz") } else { "an unreported rate".into() };
-            return Err(SourceError::DeviceRate { device, got, want_hz: config.camera.fps_hz, mode });
+            return Err(SourceError::DeviceRate { device, got, want_hz: setup.camera.fps_hz, mode });
         }
         if let Some(want) = &dev.fourcc
             && !got_fourcc.eq_ignore_ascii_case(want)
@@ -539,14 +554,14 @@ pub struct FileSource {
 
 impl FileSource {
     /// Opens the file or folder.
-    pub fn open(config: &WorkcellConfig) -> Result<Self, SourceError> {
-        let file = config.camera.file.as_ref().ok_or_else(|| SourceError::MissingSection(config.source_path.clone()))?;
+    pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
+        let file = setup.camera.file.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
         Ok(Self {
             reader: FrameReader::open(&file.path)?,
             pace: file.pace,
             loop_playback: file.loop_playback,
-            width_px: config.camera.width_px,
-            height_px: config.camera.height_px,
+            width_px: setup.camera.width_px,
+            height_px: setup.camera.height_px,
             bgr: Mat::default(),
         })
     }

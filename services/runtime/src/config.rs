@@ -7,6 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
+use glide_camera::params::{CameraConfig, SourceKind};
+use glide_camera::source::SourceSetup;
 use glide_detector::DetectorConfig;
 use glide_vision::markers::{CalibrationConfig, MarkersConfig};
 use serde::Deserialize;
@@ -42,140 +44,6 @@ pub enum ConfigError {
         /// What the field must be.
         expected: String,
     },
-}
-
-/// Where the camera stage gets its frames.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum SourceKind {
-    /// The simulated workcell, rendered with OpenCV.
-    Sim,
-    /// A V4L2 webcam through OpenCV's `VideoCapture`.
-    Device,
-    /// A video file or a folder of images.
-    File,
-}
-
-/// Pixel layout the camera publishes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum PixelFormatName {
-    /// 8-bit gray: what detection needs, a third of the bytes.
-    Gray8,
-    /// 8-bit BGR, as webcams deliver it.
-    Bgr8,
-}
-
-impl PixelFormatName {
-    /// The wire format.
-    pub fn wire(self) -> ipc_types::PixelFormat {
-        match self {
-            PixelFormatName::Gray8 => ipc_types::PixelFormat::Gray8,
-            PixelFormatName::Bgr8 => ipc_types::PixelFormat::Bgr8,
-        }
-    }
-}
-
-/// How a file source is paced.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Pace {
-    /// At `camera.fps_hz` (the file's own rate is not trusted: many files report 0 or 1000).
-    Native,
-    /// As fast as the consumer takes them.
-    Fast,
-}
-
-/// `[camera]`: the camera stage and its source.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CameraConfig {
-    /// `sim`, `device` or `file`.
-    pub source: SourceKind,
-    /// Image width, pixels.
-    pub width_px: u32,
-    /// Image height, pixels.
-    pub height_px: u32,
-    /// Frame rate, Hz.
-    pub fps_hz: f64,
-    /// `gray8` or `bgr8`.
-    pub pixel_format: PixelFormatName,
-    /// Camera intrinsics: an OpenCV calibration YAML or a ROS `camera_info` YAML.
-    pub intrinsics_file: PathBuf,
-    /// `[camera.device]`, for `source = "device"`.
-    #[serde(default)]
-    pub device: Option<DeviceSourceConfig>,
-    /// `[camera.file]`, for `source = "file"`.
-    #[serde(default)]
-    pub file: Option<FileSourceConfig>,
-    /// `[camera.sim]`, for `source = "sim"`.
-    #[serde(default)]
-    pub sim: Option<SimSourceConfig>,
-}
-
-/// `[camera.device]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct DeviceSourceConfig {
-    /// A V4L2 index (`"0"`) or device path (`"/dev/video0"`).
-    pub device: String,
-    /// FourCC to request, e.g. `"MJPG"` (the C930e needs MJPEG for 1080p at 30 fps).
-    #[serde(default)]
-    pub fourcc: Option<String>,
-    /// Manual exposure, in the V4L2 driver's units (`exposure_time_absolute`; UVC webcams: 100 µs
-    /// steps, so 150 = 15 ms; keep it below one frame period or the camera slows down). When
-    /// set, the camera stage turns auto exposure off, sets this and refuses to start unless
-    /// the camera reads both back. Absent: the camera's auto exposure is left as it is.
-    /// `v4l2-ctl -d /dev/video0 -l` lists the range.
-    #[serde(default)]
-    pub exposure: Option<f64>,
-    /// Manual focus, in the driver's units (`focus_absolute`, e.g. 0 to 250 on a C930e).
-    /// When set, autofocus is turned off and this is set and checked like `exposure`.
-    /// Absent: autofocus is left as it is.
-    #[serde(default)]
-    pub focus: Option<f64>,
-}
-
-/// `[camera.file]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FileSourceConfig {
-    /// A video file, or a folder of images taken in name order.
-    pub path: PathBuf,
-    /// `native` (at `fps_hz`) or `fast`.
-    pub pace: Pace,
-    /// Start again at the end instead of stopping.
-    #[serde(default)]
-    pub loop_playback: bool,
-}
-
-/// `[camera.sim]`: the simulated workcell.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimSourceConfig {
-    /// Scenario name (a file `<name>.toml` in `scenarios_dir`) or a path to a scenario file.
-    pub scenario: String,
-    /// Where scenario files live.
-    pub scenarios_dir: PathBuf,
-    /// The simulated camera's true position, base frame, metres.
-    pub camera_position_base_m: [f64; 3],
-    /// The point the simulated camera looks at, base frame, metres (its up is base +z).
-    pub camera_look_at_base_m: [f64; 3],
-    /// Seed of the pixel noise.
-    pub seed: u64,
-}
-
-impl SimSourceConfig {
-    /// The scenario file: `<scenarios_dir>/<scenario>.toml` for a name, or `scenario` itself
-    /// when it is a path (ends in `.toml` or has a folder).
-    pub fn scenario_path(&self) -> PathBuf {
-        let as_path = Path::new(&self.scenario);
-        if as_path.extension().is_some_and(|e| e == "toml") || as_path.components().count() > 1 {
-            as_path.to_owned()
-        } else {
-            self.scenarios_dir.join(format!("{}.toml", self.scenario))
-        }
-    }
 }
 
 /// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
@@ -434,6 +302,11 @@ impl WorkcellConfig {
         Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml")
     }
 
+    /// What the camera's source is opened from (`glide_camera::source::Source::open`).
+    pub fn camera_source_setup(&self) -> SourceSetup<'_> {
+        SourceSetup { camera: &self.camera, markers: &self.markers, person: self.separation.person, config_path: &self.source_path }
+    }
+
     /// Reads, parses and validates `path`; relative paths inside become relative to its folder.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
@@ -463,14 +336,8 @@ impl WorkcellConfig {
                 *p = dir.join(&*p);
             }
         };
-        fix(&mut self.camera.intrinsics_file);
+        self.camera.resolve_paths(dir);
         fix(&mut self.calibration.extrinsics_file);
-        if let Some(file) = self.camera.file.as_mut() {
-            fix(&mut file.path);
-        }
-        if let Some(sim) = self.camera.sim.as_mut() {
-            fix(&mut sim.scenarios_dir);
-        }
         for stage in [&mut self.stages.camera, &mut self.stages.detector, &mut self.stages.supervisor, &mut self.stages.control, &mut self.stages.device_io] {
             if stage.binary.components().count() > 1 {
                 fix(&mut stage.binary);
@@ -519,60 +386,9 @@ impl WorkcellConfig {
         if let Err(e) = ipc_types::validate_instance_name(&self.instance) {
             return Err(self.invalid("instance", format!("'{}'", self.instance), &e.to_string()));
         }
-        let cam = &self.camera;
-        for (field, value) in [("camera.width_px", cam.width_px), ("camera.height_px", cam.height_px)]
-        {
-            if !(16..=8192).contains(&value) {
-                return Err(self.invalid(field, value, "16 to 8192 pixels"));
-            }
-        }
-        if !(cam.fps_hz.is_finite() && cam.fps_hz > 0.0 && cam.fps_hz <= 240.0) {
-            return Err(self.invalid("camera.fps_hz", cam.fps_hz, "more than 0 and at most 240 Hz"));
-        }
-        match cam.source {
-            SourceKind::Sim => {
-                let Some(sim) = &cam.sim else {
-                    return Err(self.invalid("camera.sim", "missing", "a [camera.sim] section for source = \"sim\""));
-                };
-                self.check_finite("camera.sim.camera_position_base_m", &sim.camera_position_base_m)?;
-                self.check_finite("camera.sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
-                let d: f64 = (0..3)
-                    .map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                if d < 0.05 {
-                    return Err(self.invalid("camera.sim.camera_look_at_base_m", format!("{d:.3} m from the camera"), "a point at least 0.05 m from camera_position_base_m"));
-                }
-                if sim.scenario.is_empty() {
-                    return Err(self.invalid("camera.sim.scenario", "''", "a scenario name or file"));
-                }
-            }
-            SourceKind::Device => {
-                let Some(dev) = &cam.device else {
-                    return Err(self.invalid("camera.device", "missing", "a [camera.device] section for source = \"device\""));
-                };
-                if let Some(f) = &dev.fourcc {
-                    if f.len() != 4 || !f.is_ascii() {
-                        return Err(self.invalid("camera.device.fourcc", format!("'{f}'"), "four ASCII characters, e.g. \"MJPG\""));
-                    }
-                }
-                // V4L2 controls are 32-bit integers.
-                for (field, value, min) in [("camera.device.exposure", dev.exposure, 1.0), ("camera.device.focus", dev.focus, 0.0)] {
-                    if let Some(v) = value
-                        && !(v.is_finite() && v.fract() == 0.0 && v >= min && v <= i32::MAX as f64)
-                    {
-                        return Err(self.invalid(field, v, &format!("a whole number of the driver's units, at least {min} (see `v4l2-ctl -l`)")));
-                    }
-                }
-            }
-            SourceKind::File => {
-                if cam.file.is_none() {
-                    return Err(self.invalid("camera.file", "missing", "a [camera.file] section for source = \"file\""));
-                }
-            }
-        }
         // Each section by its owner's rules (the field, value and rule come from there).
         let owned = |e| self.owned(e);
+        self.camera.validate().map_err(owned)?;
         self.markers.validate().map_err(owned)?;
         self.detector.validate().map_err(owned)?;
 
@@ -596,7 +412,7 @@ impl WorkcellConfig {
         }
         self.validate_watchdog()?;
         self.validate_robot_and_safety()?;
-        let frame_period = 1.0 / cam.fps_hz;
+        let frame_period = 1.0 / self.camera.fps_hz;
         if self.stages.camera.deadline_s <= frame_period {
             return Err(self.invalid("stages.camera.deadline_s", self.stages.camera.deadline_s, &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)")));
         }
@@ -773,7 +589,6 @@ impl WorkcellConfig {
         self.validate()
     }
 
-    /// The largest frame the camera may publish, bytes (sizes the shared-memory pool).
     /// Every file the config names and the pipeline will open, checked before anything
     /// starts: the intrinsics, the extrinsics, the scenario (`source = "sim"`), the video or
     /// image folder (`source = "file"`); the wearable's port is
@@ -927,14 +742,7 @@ mod tests {
     }
 
     #[test]
-    fn a_scenario_is_a_name_in_the_folder_or_a_path_and_every_named_file_must_exist() {
-        let mut sim = SimSourceConfig { scenario: "collaborative-task".into(), scenarios_dir: PathBuf::from("/x/scenarios"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
-        assert_eq!(sim.scenario_path(), PathBuf::from("/x/scenarios/collaborative-task.toml"));
-        sim.scenario = "mine.toml".into();
-        assert_eq!(sim.scenario_path(), PathBuf::from("mine.toml"));
-        sim.scenario = "/tmp/a/b".into();
-        assert_eq!(sim.scenario_path(), PathBuf::from("/tmp/a/b"));
-
+    fn every_file_the_config_names_must_exist() {
         let mut shipped = match WorkcellConfig::load(&WorkcellConfig::shipped_path()) {
             Ok(c) => c,
             Err(e) => panic!("{e}"),

@@ -86,7 +86,7 @@ pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &
         return Err(CalibrateError::NoFrames);
     }
     let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)?;
-    let mut source = Source::open(config)?;
+    let mut source = Source::open(&config.camera_source_setup())?;
     let reference = &config.markers.reference;
     let reference_in_base = pose::reference_marker_in_base(reference);
     let mut detector = MarkerDetector::new(config.markers.dictionary, config.detector.corner_refinement, &intrinsics)?;

@@ -1,4 +1,7 @@
-//! `glide-camera`: the camera stage. See the crate docs of `glide_camera`.
+//! `glide-camera`: the camera stage. Its logic (the sources) is the `glide_camera` crate;
+//! [`run`] wires it to shared memory and its services.
+
+mod run;
 
 use std::process::ExitCode;
 
@@ -46,17 +49,17 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
     if args.common.check_config {
-        return args.common.check("glide-camera", &config, glide_camera::source::check);
+        return args.common.check("glide-camera", &config, |c| glide_camera::source::check(&c.camera_source_setup()).map_err(Fatal::bad_input));
     }
     if let Some(dir) = &args.render_frames {
         let frames = args.frames.unwrap_or(0);
-        let written = glide_camera::prerender::render_frames(&config, dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
+        let written = glide_camera::prerender::render_frames(&config.camera_source_setup(), dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
         println!("glide-camera: rendered {} frames to {}", written.len(), dir.display());
         return Ok(());
     }
     let mut journal = args.common.open_journal("camera", &config)?;
     // `stage_started` is journaled by the run loop once the source is open (with what it is).
-    let summary = glide_camera::run::run(&config, args.frames, &mut journal)?;
+    let summary = run::run(&config, args.frames, &mut journal)?;
     let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };
     println!(
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",

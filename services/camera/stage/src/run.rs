@@ -5,14 +5,15 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::AllocationStrategy;
-use glide_runtime::config::{SourceKind, WorkcellConfig};
+use glide_camera::params::SourceKind;
+use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::{Event, Journal, StartDetails};
 use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
 use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
 
-use crate::source::{FrameSource, Grab, Source, SourceError};
+use glide_camera::source::{FrameSource, Grab, Source, SourceError};
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -34,7 +35,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
     // run-time failure, restarted with back-off until it is back. Anything else (a scenario,
     // the intrinsics, a webcam that opens but cannot hold the configured mode) is the config's
     // fault, and a restart cannot help.
-    let mut source = Source::open(config).map_err(|e| match (&e, config.camera.source) {
+    let mut source = Source::open(&config.camera_source_setup()).map_err(|e| match (&e, config.camera.source) {
         (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
         _ => Fatal::bad_input(e),
     })?;

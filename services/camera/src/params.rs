@@ -1,0 +1,253 @@
+//! `[camera]`: the camera stage and its source (a webcam, a video file or folder, or the
+//! simulated workcell). Owned here, validated here; the workcell config composes it and checks
+//! only what spans sections (a frame period against the stage's deadline, the hand's age).
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use glide_separation::ParamError;
+
+/// Where the camera stage gets its frames.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SourceKind {
+    /// The simulated workcell, rendered with OpenCV.
+    Sim,
+    /// A V4L2 webcam through OpenCV's `VideoCapture`.
+    Device,
+    /// A video file or a folder of images.
+    File,
+}
+
+/// Pixel layout the camera publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PixelFormatName {
+    /// 8-bit gray: what detection needs, a third of the bytes.
+    Gray8,
+    /// 8-bit BGR, as webcams deliver it.
+    Bgr8,
+}
+
+impl PixelFormatName {
+    /// The wire format.
+    pub fn wire(self) -> ipc_types::PixelFormat {
+        match self {
+            PixelFormatName::Gray8 => ipc_types::PixelFormat::Gray8,
+            PixelFormatName::Bgr8 => ipc_types::PixelFormat::Bgr8,
+        }
+    }
+}
+
+/// How a file source is paced.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Pace {
+    /// At `camera.fps_hz` (the file's own rate is not trusted: many files report 0 or 1000).
+    Native,
+    /// As fast as the consumer takes them.
+    Fast,
+}
+
+/// `[camera]`: the camera stage and its source.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// `sim`, `device` or `file`.
+    pub source: SourceKind,
+    /// Image width, pixels.
+    pub width_px: u32,
+    /// Image height, pixels.
+    pub height_px: u32,
+    /// Frame rate, Hz.
+    pub fps_hz: f64,
+    /// `gray8` or `bgr8`.
+    pub pixel_format: PixelFormatName,
+    /// Camera intrinsics: an OpenCV calibration YAML or a ROS `camera_info` YAML.
+    pub intrinsics_file: PathBuf,
+    /// `[camera.device]`, for `source = "device"`.
+    #[serde(default)]
+    pub device: Option<DeviceSourceConfig>,
+    /// `[camera.file]`, for `source = "file"`.
+    #[serde(default)]
+    pub file: Option<FileSourceConfig>,
+    /// `[camera.sim]`, for `source = "sim"`.
+    #[serde(default)]
+    pub sim: Option<SimSourceConfig>,
+}
+
+/// `[camera.device]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DeviceSourceConfig {
+    /// A V4L2 index (`"0"`) or device path (`"/dev/video0"`).
+    pub device: String,
+    /// FourCC to request, e.g. `"MJPG"` (the C930e needs MJPEG for 1080p at 30 fps).
+    #[serde(default)]
+    pub fourcc: Option<String>,
+    /// Manual exposure, in the V4L2 driver's units (`exposure_time_absolute`; UVC webcams: 100 µs
+    /// steps, so 150 = 15 ms; keep it below one frame period or the camera slows down). When
+    /// set, the camera stage turns auto exposure off, sets this and refuses to start unless
+    /// the camera reads both back. Absent: the camera's auto exposure is left as it is.
+    /// `v4l2-ctl -d /dev/video0 -l` lists the range.
+    #[serde(default)]
+    pub exposure: Option<f64>,
+    /// Manual focus, in the driver's units (`focus_absolute`, e.g. 0 to 250 on a C930e).
+    /// When set, autofocus is turned off and this is set and checked like `exposure`.
+    /// Absent: autofocus is left as it is.
+    #[serde(default)]
+    pub focus: Option<f64>,
+}
+
+/// `[camera.file]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FileSourceConfig {
+    /// A video file, or a folder of images taken in name order.
+    pub path: PathBuf,
+    /// `native` (at `fps_hz`) or `fast`.
+    pub pace: Pace,
+    /// Start again at the end instead of stopping.
+    #[serde(default)]
+    pub loop_playback: bool,
+}
+
+/// `[camera.sim]`: the simulated workcell.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimSourceConfig {
+    /// Scenario name (a file `<name>.toml` in `scenarios_dir`) or a path to a scenario file.
+    pub scenario: String,
+    /// Where scenario files live.
+    pub scenarios_dir: PathBuf,
+    /// The simulated camera's true position, base frame, metres.
+    pub camera_position_base_m: [f64; 3],
+    /// The point the simulated camera looks at, base frame, metres (its up is base +z).
+    pub camera_look_at_base_m: [f64; 3],
+    /// Seed of the pixel noise.
+    pub seed: u64,
+}
+
+impl SimSourceConfig {
+    /// The scenario file: `<scenarios_dir>/<scenario>.toml` for a name, or `scenario` itself
+    /// when it is a path (ends in `.toml` or has a folder).
+    pub fn scenario_path(&self) -> PathBuf {
+        let as_path = Path::new(&self.scenario);
+        if as_path.extension().is_some_and(|e| e == "toml") || as_path.components().count() > 1 {
+            as_path.to_owned()
+        } else {
+            self.scenarios_dir.join(format!("{}.toml", self.scenario))
+        }
+    }
+}
+
+const S: &str = "camera";
+
+impl CameraConfig {
+    /// The section's own rules: a frame size and rate a camera can have, and the section of the
+    /// source chosen, present and sound.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        for (field, value) in [("width_px", self.width_px), ("height_px", self.height_px)] {
+            if !(16..=8192).contains(&value) {
+                return Err(ParamError::new(S, field, value, "16 to 8192 pixels"));
+            }
+        }
+        if !(self.fps_hz.is_finite() && self.fps_hz > 0.0 && self.fps_hz <= 240.0) {
+            return Err(ParamError::new(S, "fps_hz", self.fps_hz, "more than 0 and at most 240 Hz"));
+        }
+        let finite = |field: &str, values: &[f64]| match values.iter().find(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(v) => Err(ParamError::new(S, field, v, "finite numbers")),
+        };
+        match self.source {
+            SourceKind::Sim => {
+                let Some(sim) = &self.sim else {
+                    return Err(ParamError::new(S, "sim", "missing", "a [camera.sim] section for source = \"sim\""));
+                };
+                finite("sim.camera_position_base_m", &sim.camera_position_base_m)?;
+                finite("sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
+                let d: f64 = (0..3).map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2)).sum::<f64>().sqrt();
+                if d < 0.05 {
+                    return Err(ParamError::new(S, "sim.camera_look_at_base_m", format!("{d:.3} m from the camera"), "a point at least 0.05 m from camera_position_base_m"));
+                }
+                if sim.scenario.is_empty() {
+                    return Err(ParamError::new(S, "sim.scenario", "''", "a scenario name or file"));
+                }
+            }
+            SourceKind::Device => {
+                let Some(dev) = &self.device else {
+                    return Err(ParamError::new(S, "device", "missing", "a [camera.device] section for source = \"device\""));
+                };
+                if let Some(f) = &dev.fourcc
+                    && (f.len() != 4 || !f.is_ascii())
+                {
+                    return Err(ParamError::new(S, "device.fourcc", format!("'{f}'"), "four ASCII characters, e.g. \"MJPG\""));
+                }
+                // V4L2 controls are 32-bit integers.
+                for (field, value, min) in [("device.exposure", dev.exposure, 1.0), ("device.focus", dev.focus, 0.0)] {
+                    if let Some(v) = value
+                        && !(v.is_finite() && v.fract() == 0.0 && v >= min && v <= i32::MAX as f64)
+                    {
+                        return Err(ParamError::new(S, field, v, format!("a whole number of the driver's units, at least {min} (see `v4l2-ctl -l`)")));
+                    }
+                }
+            }
+            SourceKind::File => {
+                if self.file.is_none() {
+                    return Err(ParamError::new(S, "file", "missing", "a [camera.file] section for source = \"file\""));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Makes the section's relative paths relative to `dir` (the workcell file's folder).
+    pub fn resolve_paths(&mut self, dir: &Path) {
+        let fix = |p: &mut PathBuf| {
+            if p.is_relative() {
+                *p = dir.join(&*p);
+            }
+        };
+        fix(&mut self.intrinsics_file);
+        if let Some(file) = self.file.as_mut() {
+            fix(&mut file.path);
+        }
+        if let Some(sim) = self.sim.as_mut() {
+            fix(&mut sim.scenarios_dir);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_scenario_is_a_name_in_the_folder_or_a_path() {
+        let mut sim = SimSourceConfig { scenario: "collaborative-task".into(), scenarios_dir: PathBuf::from("/x/scenarios"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
+        assert_eq!(sim.scenario_path(), PathBuf::from("/x/scenarios/collaborative-task.toml"));
+        sim.scenario = "mine.toml".into();
+        assert_eq!(sim.scenario_path(), PathBuf::from("mine.toml"));
+        sim.scenario = "/tmp/a/b".into();
+        assert_eq!(sim.scenario_path(), PathBuf::from("/tmp/a/b"));
+    }
+
+    #[test]
+    fn each_rule_names_its_field() {
+        let sim = SimSourceConfig { scenario: "s".into(), scenarios_dir: PathBuf::from("/x"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
+        let good = CameraConfig { source: SourceKind::Sim, width_px: 640, height_px: 480, fps_hz: 30.0, pixel_format: PixelFormatName::Gray8, intrinsics_file: PathBuf::from("k.yaml"), device: None, file: None, sim: Some(sim.clone()) };
+        good.validate().expect("valid");
+        let field = |c: CameraConfig| c.validate().expect_err("refused").field;
+        assert_eq!(field(CameraConfig { width_px: 8, ..good.clone() }), "camera.width_px");
+        assert_eq!(field(CameraConfig { fps_hz: f64::NAN, ..good.clone() }), "camera.fps_hz");
+        assert_eq!(field(CameraConfig { sim: None, ..good.clone() }), "camera.sim");
+        let near = SimSourceConfig { camera_look_at_base_m: [0.01, 0.0, 0.0], ..sim };
+        assert_eq!(field(CameraConfig { sim: Some(near), ..good.clone() }), "camera.sim.camera_look_at_base_m");
+        let webcam = DeviceSourceConfig { device: "0".into(), fourcc: Some("MJPEG".into()), exposure: None, focus: None };
+        assert_eq!(field(CameraConfig { source: SourceKind::Device, device: Some(webcam), ..good.clone() }), "camera.device.fourcc");
+        let webcam = DeviceSourceConfig { device: "0".into(), fourcc: None, exposure: Some(2.5), focus: None };
+        assert_eq!(field(CameraConfig { source: SourceKind::Device, device: Some(webcam), ..good.clone() }), "camera.device.exposure");
+        assert_eq!(field(CameraConfig { source: SourceKind::File, ..good }), "camera.file");
+    }
+}
