@@ -1,4 +1,4 @@
-//! The device-I/O stage: the only stage that touches hardware.
+//! The device-I/O stage's logic: the only stage that touches hardware.
 //!
 //! Every controller cycle it reads the controller's state, takes the newest robot command and
 //! the watchdog's override, decides what the robot may do ([`guard`]: a missing, expired, malformed or overridden
@@ -12,10 +12,15 @@
 //! ([`sim_robot`]: the simulator's controller running our real program, behind the same
 //! driver), and the wearable's firmware twin run behind the real link over an
 //! in-memory stream ([`serial_wearable::SerialWearable::in_process`]).
+//!
+//! This crate is the logic: the guard, the drivers and `[robot]`/`[wearable]` ([`params`]), with
+//! no IPC and no stage runtime; the loop is the stage's (`services/device-io/stage`, binary
+//! `glide-device-io`). It still carries the in-process arm ([`sim_robot`], which runs
+//! `glide-ur-sim`'s controller): issue 16 moves it beside the simulators.
 
 pub mod driver;
 pub mod guard;
+pub mod params;
 pub mod rtde_robot;
-pub mod run;
 pub mod serial_wearable;
 pub mod sim_robot;

@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
 use glide_rtde::program;
 use glide_rtde::protocol::Value;
-use glide_runtime::config::RobotConfig;
+use crate::params::RobotConfig;
 use glide_ur10::Model as RobotModel;
 use nalgebra::{UnitQuaternion, Vector3};
 use ipc_types::{RobotMode, RobotState};
@@ -97,11 +97,15 @@ pub struct RtdeSettings {
     pub tcp_tolerance: f64,
     /// The program to upload: [`PROGRAM`] (another text only for tests and debugging).
     pub program: String,
+    /// Run first by the threads the driver starts beside the control loop (reconnection): the
+    /// stage gives `glide_runtime::stage::this_thread_on_normal_scheduler`, so they cannot take
+    /// device-io's real-time priority from the safety chain.
+    pub on_side_thread: fn(),
 }
 
 impl RtdeSettings {
     /// From the robot's config; `ports` (rtde, script) replace the configured ports when given.
-    pub fn from_config(robot: &RobotConfig, ports: Option<(u16, u16)>) -> Result<Self, DriverError> {
+    pub fn from_config(robot: &RobotConfig, ports: Option<(u16, u16)>, on_side_thread: fn()) -> Result<Self, DriverError> {
         let cfg = &robot.rtde;
         let (rtde_port, script_port) = ports.unwrap_or((cfg.rtde_port, cfg.script_port));
         let resolve = |port: u16| -> Result<SocketAddr, DriverError> {
@@ -123,6 +127,7 @@ impl RtdeSettings {
             tcp_offset: robot.tcp_offset,
             tcp_tolerance: cfg.tcp_tolerance,
             program: PROGRAM.to_string(),
+            on_side_thread,
         })
     }
 }
@@ -261,6 +266,8 @@ impl RtdeUr10 {
             tcp_offset: robot.tcp_offset,
             tcp_tolerance: robot.rtde.tcp_tolerance,
             program: PROGRAM.to_string(),
+            // No side threads: an in-process session is never reconnected.
+            on_side_thread: || {},
         };
         let controller = InProcessController::new(robot, &settings.program)?;
         let inputs = InputRecipe {
@@ -344,7 +351,7 @@ impl RtdeUr10 {
             let spawned = std::thread::Builder::new().name("rtde-reconnect".into()).spawn(move || {
                 // The handshake and the upload need no real-time priority: leave device-io's
                 // SCHED_FIFO to its control loop, so this thread cannot delay the safety chain.
-                glide_runtime::stage::this_thread_on_normal_scheduler();
+                (settings.on_side_thread)();
                 let mut notices = Vec::new();
                 let session = open_session(&settings, &mut notices);
                 (session, notices)

@@ -7,7 +7,7 @@
 
 use std::time::{Duration, Instant};
 
-use glide_runtime::config::WearableConfig;
+use crate::params::WearableConfig;
 use glide_wearable_link::device::LoopbackPort;
 use glide_wearable_link::link::{FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, WearableLink};
 use ipc_types::{WearableCommand, WearableState};
@@ -141,10 +141,8 @@ impl WearableDriver for SerialWearable {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use glide_runtime::config::WorkcellConfig;
-
     fn wearable_config() -> WearableConfig {
-        WorkcellConfig::load(&WorkcellConfig::shipped_path()).expect("the shipped config").wearable
+        crate::params::shipped_section("wearable")
     }
 
     #[test]

@@ -16,7 +16,7 @@ use glide_rtde::client::DataPackage;
 use glide_rtde::program;
 use glide_rtde::protocol::{TextMessage, Value, VarType};
 use glide_rtde::variables;
-use glide_runtime::config::RobotConfig;
+use crate::params::RobotConfig;
 use glide_ur_sim::Controller;
 
 use crate::driver::DriverError;
@@ -78,7 +78,6 @@ impl InProcessController {
 
 #[cfg(test)]
 mod tests {
-    use glide_runtime::config::WorkcellConfig;
     use ipc_types::{RobotMode, RobotState};
 
     use crate::driver::RobotDriver;
@@ -86,8 +85,7 @@ mod tests {
     use crate::rtde_robot::RtdeUr10;
 
     fn robot() -> RtdeUr10 {
-        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).expect("shipped config");
-        RtdeUr10::in_process(&config.robot).expect("in-process controller")
+        RtdeUr10::in_process(&crate::params::shipped_section("robot")).expect("in-process controller")
     }
 
     /// `n` cycles as device-io runs them: the state, then the action.

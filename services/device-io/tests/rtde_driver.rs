@@ -82,6 +82,8 @@ fn settings(sim: &Sim, model: RobotModel, rate_hz: f64) -> RtdeSettings {
         tcp_offset: [0.0; 6],
         tcp_tolerance: 0.005,
         program: glide_device_io::rtde_robot::PROGRAM.to_string(),
+        // As the stage runs it.
+        on_side_thread: glide_runtime::stage::this_thread_on_normal_scheduler,
     }
 }
 

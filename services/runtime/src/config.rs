@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use glide_camera::params::{CameraConfig, SourceKind};
 use glide_camera::source::SourceSetup;
 use glide_detector::DetectorConfig;
+use glide_device_io::params::{RobotConfig, WearableConfig, WearableDriverKind};
 use glide_vision::markers::{CalibrationConfig, MarkersConfig};
 use serde::Deserialize;
 
@@ -45,10 +46,6 @@ pub enum ConfigError {
         expected: String,
     },
 }
-
-/// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
-/// a unit mistake (mm for m) rather than a tool.
-pub const MAX_TOOL_LENGTH_M: f64 = 0.6;
 
 /// `[stages.<name>]`: a stage's heartbeat timing.
 #[derive(Debug, Clone, Copy, Deserialize)]
@@ -156,107 +153,6 @@ pub struct WatchdogConfig {
     pub realtime_priority: u8,
 }
 
-/// `[robot]`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RobotConfig {
-    /// `cb3` or `e-series` (kinematics).
-    pub model: glide_ur10::Model,
-    /// Controller rate, Hz (500 e-Series, 125 CB3).
-    pub rate_hz: f64,
-    /// The simulated arm's starting joint positions, radians.
-    pub initial_q_rad: [f64; 6],
-    /// The TCP (tool centre point) from the flange: x, y, z m, then rx, ry, rz rad (rotation
-    /// vector), as in the controller's installation. Control's kinematics steer this point,
-    /// the simulated arms report it, and the RTDE driver checks the controller agrees.
-    pub tcp_offset: [f64; 6],
-    /// A robot command older than this means FDCM at device-io, seconds.
-    pub command_deadline_s: f64,
-    /// Make the watchdog's override mandatory at device-io: a missing override, or one older
-    /// than `override_deadline_s` (a dead or hung watchdog), means FDCM. `false` only for
-    /// running stages by hand without a watchdog; device-io then warns at start.
-    pub require_watchdog_override: bool,
-    /// Oldest override device-io accepts when it is mandatory, seconds.
-    pub override_deadline_s: f64,
-    /// How device-io reaches the arm.
-    pub driver: RobotDriverKind,
-    /// `[robot.rtde]`: the controller (or `glide-ur-sim`) when `driver = "rtde"`.
-    pub rtde: RtdeConfig,
-}
-
-/// `robot.driver`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum RobotDriverKind {
-    /// A UR controller over RTDE running our URScript program (a real arm, or `glide-ur-sim`).
-    Rtde,
-    /// The arm simulated inside device-io (desk runs without the controller simulator).
-    InProcess,
-}
-
-/// `[robot.rtde]`: where the controller is and what it must report.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RtdeConfig {
-    /// The controller's address (host name or IP).
-    pub host: String,
-    /// RTDE port (30004).
-    pub rtde_port: u16,
-    /// The port that takes a URScript program (30002, secondary interface).
-    pub script_port: u16,
-    /// Dashboard server (29999), for the operator's tools.
-    pub dashboard_port: u16,
-    /// TCP connect and handshake timeout, seconds.
-    pub connect_timeout_s: f64,
-    /// No state package for this long is a lost link, seconds.
-    pub receive_timeout_s: f64,
-    /// The payload the controller must report before freedrive, kg.
-    pub payload_kg: f64,
-    /// Tolerance on the payload, kg.
-    pub payload_tolerance_kg: f64,
-    /// Tolerance on each component of the controller's TCP offset against `robot.tcp_offset`
-    /// (m, rad).
-    pub tcp_tolerance: f64,
-}
-
-/// `[wearable]`: how device-io reaches the ArUcoGlide device.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WearableConfig {
-    /// `serial` (the device, or `glide-wearable-sim` on a pty) or `in-process`.
-    pub driver: WearableDriverKind,
-    /// The serial port (Bluetooth SPP: `/dev/rfcommN`).
-    pub port: String,
-    /// Baud rate (ignored by RFCOMM, used by a wired USB serial link).
-    pub baud: u32,
-    /// No state from the device for this long means the link is down, seconds.
-    pub link_timeout_s: f64,
-    /// What a down link means for the robot.
-    pub on_link_loss: LinkLossPolicy,
-    /// The firmware version the device must report.
-    pub firmware_version: u32,
-}
-
-/// `wearable.driver`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum WearableDriverKind {
-    /// The framed protocol over a serial port.
-    Serial,
-    /// The device simulated inside device-io.
-    InProcess,
-}
-
-/// `wearable.on_link_loss`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LinkLossPolicy {
-    /// FDCM: the wearer can no longer be warned.
-    Fdcm,
-    /// Keep working; the loss is only reported.
-    Report,
-}
-
 /// The whole workcell file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -359,26 +255,11 @@ impl WorkcellConfig {
         ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected }
     }
 
-    fn check_positive(&self, field: &str, value: f64) -> Result<(), ConfigError> {
-        if value.is_finite() && value > 0.0 {
-            Ok(())
-        } else {
-            Err(self.invalid(field, value, "a finite number greater than 0"))
-        }
-    }
-
     fn check_range(&self, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ConfigError> {
         if value.is_finite() && value >= min && value <= max {
             Ok(())
         } else {
             Err(self.invalid(field, value, &format!("{min:.4} s ({min_meaning}) to {max} s")))
-        }
-    }
-
-    fn check_finite(&self, field: &str, values: &[f64]) -> Result<(), ConfigError> {
-        match values.iter().find(|v| !v.is_finite()) {
-            None => Ok(()),
-            Some(v) => Err(self.invalid(field, v, "finite numbers")),
         }
     }
 
@@ -454,61 +335,11 @@ impl WorkcellConfig {
 
     fn validate_robot_and_safety(&self) -> Result<(), ConfigError> {
         let r = &self.robot;
-        if !(r.rate_hz.is_finite() && r.rate_hz >= 10.0 && r.rate_hz <= 1000.0) {
-            return Err(self.invalid("robot.rate_hz", r.rate_hz, "10 to 1000 Hz (500 e-Series, 125 CB3)"));
-        }
-        self.check_finite("robot.initial_q_rad", &r.initial_q_rad)?;
-        self.check_finite("robot.tcp_offset", &r.tcp_offset)?;
-        let tool_length_m = r.tcp_offset[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if tool_length_m > MAX_TOOL_LENGTH_M {
-            return Err(self.invalid("robot.tcp_offset", format!("{:?} ({tool_length_m:.3} m from the flange)", r.tcp_offset), &format!("a TCP within {MAX_TOOL_LENGTH_M} m of the flange (x, y, z in m, then rx, ry, rz in rad)")));
-        }
-        let tool_turn_rad = r.tcp_offset[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
-        if tool_turn_rad > std::f64::consts::TAU {
-            return Err(self.invalid("robot.tcp_offset", format!("{:?} (a rotation of {tool_turn_rad:.1})", r.tcp_offset), "a rotation vector rx, ry, rz in radians, at most 2π (degrees given?)"));
-        }
-        // Staleness limits must be long enough for the loops that feed them and short enough
-        // that a hung producer cannot keep the arm moving on old information.
-        let cycle = 1.0 / r.rate_hz;
-        self.check_range("robot.command_deadline_s", r.command_deadline_s, 2.0 * cycle, 0.1, "two controller cycles")?;
-        self.check_range("robot.override_deadline_s", r.override_deadline_s, 2.0 * cycle, 0.5, "two controller cycles")?;
-        let rt = &r.rtde;
-        if r.driver == RobotDriverKind::Rtde {
-            if rt.host.trim().is_empty() {
-                return Err(self.invalid("robot.rtde.host", "''", "the controller's host name or IP address"));
-            }
-            for (field, port) in [("robot.rtde.rtde_port", rt.rtde_port), ("robot.rtde.script_port", rt.script_port), ("robot.rtde.dashboard_port", rt.dashboard_port)] {
-                if port == 0 {
-                    return Err(self.invalid(field, port, "a TCP port from 1 to 65535"));
-                }
-            }
-        }
-        self.check_range("robot.rtde.connect_timeout_s", rt.connect_timeout_s, 0.1, 30.0, "0.1 s")?;
-        // A lost package must not yet be a lost link. A longer gap is safe (no state from
-        // device-io means FDCM downstream, and the program's own 0.1 s watchdog stops the arm)
-        // but a controller silent for a second is gone.
-        self.check_range("robot.rtde.receive_timeout_s", rt.receive_timeout_s, 2.0 * cycle, 1.0, "two controller cycles")?;
-        if !(rt.payload_kg.is_finite() && (0.0..=12.5).contains(&rt.payload_kg)) {
-            return Err(self.invalid("robot.rtde.payload_kg", rt.payload_kg, "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)"));
-        }
-        self.check_positive("robot.rtde.payload_tolerance_kg", rt.payload_tolerance_kg)?;
-        self.check_positive("robot.rtde.tcp_tolerance", rt.tcp_tolerance)?;
-        let expected_rate = r.model.rtde_rate_hz();
-        if r.driver == RobotDriverKind::Rtde && (r.rate_hz - expected_rate).abs() > 1e-6 {
-            return Err(self.invalid("robot.rate_hz", r.rate_hz, &format!("{expected_rate} Hz for robot.model {:?} (the controller's RTDE rate)", r.model)));
-        }
-        let w = &self.wearable;
-        if w.driver == WearableDriverKind::Serial && w.port.trim().is_empty() {
-            return Err(self.invalid("wearable.port", "''", "a serial port such as /dev/rfcomm0"));
-        }
-        if !(1200..=4_000_000).contains(&w.baud) {
-            return Err(self.invalid("wearable.baud", w.baud, "1200 to 4000000 baud"));
-        }
-        // The device sends its state every 20 ms and its hello every second.
-        self.check_range("wearable.link_timeout_s", w.link_timeout_s, 0.05, 2.0, "a few of the device's 20 ms state messages")?;
-
+        let cycle = r.cycle_s();
         // Each section by its owner's rules, then what spans sections.
         let owned = |e| self.owned(e);
+        r.validate().map_err(owned)?;
+        self.wearable.validate().map_err(owned)?;
         let s = &self.safety;
         s.validate().map_err(owned)?;
         self.check_range("safety.max_hand_age_s", s.max_hand_age_s, 1.0 / self.camera.fps_hz, 0.5, "one camera frame")?;

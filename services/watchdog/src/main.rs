@@ -66,7 +66,7 @@ enum SimDevice {
 
 /// The simulator arguments for `device` under `config` (empty: driven in-process).
 fn sim_args(config: &glide_runtime::WorkcellConfig, device: SimDevice) -> Vec<String> {
-    use glide_runtime::config::{RobotDriverKind, WearableDriverKind};
+    use glide_device_io::params::{RobotDriverKind, WearableDriverKind};
     let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
     match device {
         SimDevice::Robot if config.robot.driver == RobotDriverKind::Rtde => {

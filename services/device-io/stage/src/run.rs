@@ -5,7 +5,8 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_runtime::config::{LinkLossPolicy, RobotDriverKind, WearableDriverKind, WorkcellConfig};
+use glide_device_io::params::{LinkLossPolicy, RobotDriverKind, WearableDriverKind};
+use glide_runtime::config::WorkcellConfig;
 use glide_runtime::journal::{ActionKind, Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
@@ -13,10 +14,10 @@ use ipc_types::{
     Override, RobotCommand, RobotLink, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
 };
 
-use crate::driver::{DriverError, RobotDriver, WearableDriver};
-use crate::guard::{self, RobotAction};
-use crate::rtde_robot::{RtdeSettings, RtdeUr10};
-use crate::serial_wearable::SerialWearable;
+use glide_device_io::driver::{DriverError, RobotDriver, WearableDriver};
+use glide_device_io::guard::{self, RobotAction};
+use glide_device_io::rtde_robot::{RtdeSettings, RtdeUr10};
+use glide_device_io::serial_wearable::SerialWearable;
 use glide_wearable_link::device::LINK_WATCHDOG_MS;
 
 /// What a finished run did.
@@ -69,7 +70,7 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
         }
         RobotDriverKind::Rtde => {
             let ports = endpoints.ur_ports_file.as_deref().map(read_ports).transpose()?;
-            let settings = RtdeSettings::from_config(r, ports).map_err(Fatal::bad_input)?;
+            let settings = RtdeSettings::from_config(r, ports, glide_runtime::stage::this_thread_on_normal_scheduler).map_err(Fatal::bad_input)?;
             println!("glide-device-io: UR {:?} over RTDE at {} (program upload {}), {} Hz", r.model, settings.rtde, settings.script, r.rate_hz);
             // The arm stays stopped (the program is not even running) until this succeeds.
             let robot = RtdeUr10::connect(settings).map_err(Fatal::runtime)?;

@@ -1,4 +1,7 @@
-//! `glide-device-io`: the device-I/O stage. See the crate docs of `glide_device_io`.
+//! `glide-device-io`: the device-I/O stage. Its logic (the guard, the drivers) is the
+//! `glide_device_io` crate; [`run`] wires it to its services.
+
+mod run;
 
 use std::process::ExitCode;
 
@@ -40,8 +43,8 @@ fn run(args: Args) -> Result<(), Fatal> {
         return args.common.check("glide-device-io", &config, |c| if no_wearable { Ok(()) } else { c.check_wearable_port().map_err(Fatal::from) });
     }
     let mut journal = args.common.open_journal("device-io", &config)?;
-    let endpoints = glide_device_io::run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port, no_wearable: args.no_wearable };
-    let s = glide_device_io::run::run(&config, &endpoints, &mut journal)?;
+    let endpoints = run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port, no_wearable: args.no_wearable };
+    let s = run::run(&config, &endpoints, &mut journal)?;
     println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);
     Ok(())
 }
