@@ -192,7 +192,16 @@ mod tests {
         for (config, field) in bad.iter().zip(fields) {
             assert_eq!(config.validate().expect_err(field).field, field);
         }
-        assert_eq!(CornerRefinement::from_name("subpix"), Ok(CornerRefinement::Subpix));
         assert!(CornerRefinement::from_name("edges").is_err());
+        // The names `track --corner-refinement` takes are the file's.
+        #[derive(Deserialize)]
+        struct One {
+            r: CornerRefinement,
+        }
+        for (name, refinement) in CornerRefinement::NAMES {
+            assert_eq!(CornerRefinement::from_name(name), Ok(refinement));
+            let parsed: One = toml::from_str(&format!("r = \"{name}\"")).expect("the file's spelling");
+            assert_eq!(parsed.r, refinement);
+        }
     }
 }
