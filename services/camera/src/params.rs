@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use glide_separation::ParamError;
+use glide_separation::{ParamError, check_finite};
 
 /// Where the camera stage gets its frames.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -156,17 +156,13 @@ impl CameraConfig {
         if !(self.fps_hz.is_finite() && self.fps_hz > 0.0 && self.fps_hz <= 240.0) {
             return Err(ParamError::new(S, "fps_hz", self.fps_hz, "more than 0 and at most 240 Hz"));
         }
-        let finite = |field: &str, values: &[f64]| match values.iter().find(|v| !v.is_finite()) {
-            None => Ok(()),
-            Some(v) => Err(ParamError::new(S, field, v, "finite numbers")),
-        };
         match self.source {
             SourceKind::Sim => {
                 let Some(sim) = &self.sim else {
                     return Err(ParamError::new(S, "sim", "missing", "a [camera.sim] section for source = \"sim\""));
                 };
-                finite("sim.camera_position_base_m", &sim.camera_position_base_m)?;
-                finite("sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
+                check_finite(S, "sim.camera_position_base_m", &sim.camera_position_base_m)?;
+                check_finite(S, "sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
                 let d: f64 = (0..3).map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2)).sum::<f64>().sqrt();
                 if d < 0.05 {
                     return Err(ParamError::new(S, "sim.camera_look_at_base_m", format!("{d:.3} m from the camera"), "a point at least 0.05 m from camera_position_base_m"));

@@ -5,7 +5,7 @@
 
 use serde::Deserialize;
 
-use glide_separation::ParamError;
+use glide_separation::{ParamError, check_positive};
 
 /// How the detector refines the marker corners.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -130,9 +130,7 @@ impl DetectorConfig {
             ("max_orientation_rate_rad_s", self.max_orientation_rate_rad_s),
             ("continuity_window_s", self.continuity_window_s),
         ] {
-            if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError::new(S, field, value, "a finite number greater than 0"));
-            }
+            check_positive(S, field, value)?;
         }
         if !(1..=1000).contains(&self.whole_frame_period) {
             return Err(ParamError::new(S, "whole_frame_period", self.whole_frame_period, "a whole number of frames from 1 (every frame searched whole) to 1000"));

@@ -5,7 +5,7 @@
 
 use serde::Deserialize;
 
-use glide_separation::ParamError;
+use glide_separation::{ParamError, check_finite as finite, check_positive as positive, check_seconds as seconds};
 
 /// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
 /// a unit mistake (mm for m) rather than a tool.
@@ -110,23 +110,6 @@ pub enum LinkLossPolicy {
     Fdcm,
     /// Keep working; the loss is only reported.
     Report,
-}
-
-/// `value` finite within `[min, max]`, seconds, else the refusal naming `min`'s meaning (the
-/// workcell config's wording for a time range).
-fn seconds(section: &str, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ParamError> {
-    if value.is_finite() && value >= min && value <= max { Ok(()) } else { Err(ParamError::new(section, field, value, format!("{min:.4} s ({min_meaning}) to {max} s"))) }
-}
-
-fn finite(section: &str, field: &str, values: &[f64]) -> Result<(), ParamError> {
-    match values.iter().find(|v| !v.is_finite()) {
-        None => Ok(()),
-        Some(v) => Err(ParamError::new(section, field, v, "finite numbers")),
-    }
-}
-
-fn positive(section: &str, field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() && value > 0.0 { Ok(()) } else { Err(ParamError::new(section, field, value, "a finite number greater than 0")) }
 }
 
 impl RobotConfig {

@@ -255,12 +255,11 @@ impl WorkcellConfig {
         ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected }
     }
 
+    /// A time checked by the sections' own rule (`glide_separation::check_seconds`), for the
+    /// rules that span sections; `field` is `section.name`.
     fn check_range(&self, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ConfigError> {
-        if value.is_finite() && value >= min && value <= max {
-            Ok(())
-        } else {
-            Err(self.invalid(field, value, &format!("{min:.4} s ({min_meaning}) to {max} s")))
-        }
+        let (section, name) = field.split_once('.').unwrap_or(("", field));
+        glide_separation::check_seconds(section, name, value, min, max, min_meaning).map_err(|e| self.owned(e))
     }
 
     fn validate(&self) -> Result<(), ConfigError> {

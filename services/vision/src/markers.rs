@@ -7,7 +7,7 @@ use std::path::PathBuf;
 
 use serde::Deserialize;
 
-use glide_separation::ParamError;
+use glide_separation::{ParamError, check_finite, check_positive};
 
 /// The predefined ArUco dictionaries (OpenCV's names).
 #[allow(non_camel_case_types, missing_docs)]
@@ -163,21 +163,11 @@ impl MarkersConfig {
         if self.hand.id == self.reference.id {
             return Err(ParamError::new(S, "hand.id", self.hand.id, "an id other than markers.reference.id"));
         }
-        for (field, side) in [("hand.side_m", self.hand.side_m), ("reference.side_m", self.reference.side_m)] {
-            if !(side.is_finite() && side > 0.0) {
-                return Err(ParamError::new(S, field, side, "a finite number greater than 0"));
-            }
-        }
-        for (field, values) in [
-            ("hand.hand_offset_marker_m", &self.hand.hand_offset_marker_m),
-            ("reference.position_base_m", &self.reference.position_base_m),
-            ("reference.rpy_base_rad", &self.reference.rpy_base_rad),
-        ] {
-            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-                return Err(ParamError::new(S, field, v, "finite numbers"));
-            }
-        }
-        Ok(())
+        check_positive(S, "hand.side_m", self.hand.side_m)?;
+        check_positive(S, "reference.side_m", self.reference.side_m)?;
+        check_finite(S, "hand.hand_offset_marker_m", &self.hand.hand_offset_marker_m)?;
+        check_finite(S, "reference.position_base_m", &self.reference.position_base_m)?;
+        check_finite(S, "reference.rpy_base_rad", &self.reference.rpy_base_rad)
     }
 }
 
