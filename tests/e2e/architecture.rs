@@ -1,7 +1,7 @@
 //! The layering ARCHITECTURE.md states, checked on the workspace's real dependency graph
 //! (`cargo metadata`): a stage's logic crate and the libraries below it never depend on the
 //! stage runtime (`glide-runtime`) or on iceoryx2 directly, and nothing below the tools
-//! depends on a simulator.
+//! depends on a simulator; the stage runtime reaches no logic crate and no workcell file.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
@@ -76,4 +76,14 @@ fn logic_crates_never_reach_the_stage_runtime_or_iceoryx2() {
             assert!(!all.contains(sim), "{krate} depends on the simulator {sim}");
         }
     }
+}
+
+#[test]
+fn the_runtime_is_only_the_runtime_and_the_config_only_the_config() {
+    let (deps, _) = graph();
+    let runtime = closure(&deps, "glide-runtime");
+    for krate in LOGIC.iter().copied().chain(["glide-config"]) {
+        assert!(!runtime.contains(krate), "glide-runtime depends on {krate}: the stage runtime knows no stage's logic and no workcell file (glide-config composes those)");
+    }
+    assert!(!deps["glide-config"].contains("iceoryx2"), "glide-config uses iceoryx2: the config is only the config");
 }

@@ -168,7 +168,7 @@ fn a_tool_on_the_flange_is_the_tcp_for_the_controller_the_driver_and_control() {
     // A gripper-like tool, 0.15 m along the flange's z (the tool points down at the start).
     let tool = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
     let config = config_with(dir.path(), &[("tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]")]);
-    let cfg = glide_runtime::WorkcellConfig::load(&config).expect("test config");
+    let cfg = glide_config::WorkcellConfig::load(&config).expect("test config");
     let instance = unique_instance("e2e-tool");
     let mut p = Pipeline::start("no-person", &instance, Some(&config), &[]);
     // The controller simulator got the tool from the config (glide-watchdog sim-args), so

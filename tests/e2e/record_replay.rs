@@ -101,7 +101,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // and the services at their configured rates within 2 %.
     let images = tempfile::tempdir().expect("images dir");
     let channels = python_mcap_channels(&file, images.path());
-    let config = glide_runtime::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
+    let config = glide_config::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
     for t in Topic::all() {
         let c = channels.get(&t.name()).unwrap_or_else(|| panic!("{} not in the file as Python's mcap reads it: {channels:?}", t.name()));
         assert_eq!(c["schema"], t.schema_name(), "{}", t.name());
@@ -255,7 +255,7 @@ fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path
     // where the machine allows it, and the player at the simulators' (it stands in for the
     // controller and the detector): on a loaded machine, a late wake-up of any of them ages the
     // hand at the supervisor more than in the recorded run, and the stopping distance with it.
-    let stages = glide_runtime::WorkcellConfig::load(config).expect("the shipped config").stages;
+    let stages = glide_config::WorkcellConfig::load(config).expect("the shipped config").stages;
     let realtime = |priority: u32| -> Command {
         let allowed = priority > 0 && Command::new("chrt").args(["-f", &priority.to_string(), "true"]).status().is_ok_and(|s| s.success());
         if allowed {

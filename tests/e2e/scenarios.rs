@@ -4,7 +4,7 @@
 //! behaviour from the run's journal and summary and from what it reads in shared memory.
 
 use glide_harness::{Probe, Run, drain, known_event, run_scenario, serial, t_ns, unique_instance};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_separation::ForearmAxis;
 use glide_separation::truth::{TruthSample, axis_at, true_separation};
 use ipc_types::{GroundTruth, HandObservation, RobotMode, RobotState, SafetyMode, SafetyState, ServiceNames, WearableCommand, WearableState, fdcm_reason};

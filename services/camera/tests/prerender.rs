@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use glide_camera::prerender::{PrerenderError, render_frames};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_vision::frames::FrameReader;
 use opencv::core::Mat;
 use opencv::prelude::*;

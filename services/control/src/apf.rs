@@ -72,50 +72,24 @@ pub const HEAD_ON_SIN: f64 = 0.05;
 /// `|n × z_base|` below which `n` counts as vertical for the fallback tangent (≈ 6°).
 const VERTICAL_SIN: f64 = 0.1;
 
-/// The controller's thresholds and gains. Distances in m, speeds in m/s, angles in rad.
+/// The APF's parameters: the gains and the TCP speed limit of `[control]` and the thresholds of
+/// `[safety]`, read from their sections' one definition ([`ControlParams`], [`SafetyParams`]).
+/// Distances in m, speeds in m/s, angles in rad.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ApfParams {
-    /// `d_ACT`, critical distance: at or below it the robot stops (case 3).
-    pub d_act_m: f64,
-    /// `d_AT`, avoidance threshold: above it the position controller runs alone (case 1).
-    pub d_at_m: f64,
-    /// `τ`, attenuation of the blend weight `e^{−τ d_RO}` in eqs. (3), (4).
-    pub tau_per_m: f64,
-    /// `k_PC1`, the position controller's per-axis saturation speed, eq. (2).
-    pub k_pc1_m_s: f64,
-    /// `k_PC2`, the position controller's error scale, eq. (2).
-    pub k_pc2_per_m: f64,
-    /// `θ_OBS`: below it the obstacle is type 1.
-    pub theta_obs_rad: f64,
-    /// `k_n` of `v_rep1`, along `n`.
-    pub k_rep1_normal_m_s: f64,
-    /// `k_t` of `v_rep1`, along `t`.
-    pub k_rep1_tangent_m_s: f64,
-    /// `k_b` of `v_rep1`, along `n × t`.
-    pub k_rep1_binormal_m_s: f64,
-    /// `k_rep2`, `v_rep2 = k_rep2 n`.
-    pub k_rep2_m_s: f64,
-    /// The TCP speed limit, at most the robot's [`MAX_TCP_SPEED_M_S`].
-    pub max_tcp_speed_m_s: f64,
+pub struct ApfParams<'a> {
+    /// `[control]`: `τ`, `k_PC1`, `k_PC2`, `θ_OBS`, the `v_rep1` and `v_rep2` gains and
+    /// `max_tcp_speed_m_s`.
+    pub control: &'a ControlParams,
+    /// `[safety]`: `d_ACT` (at or below it the robot stops, case 3) and `d_AT` (above it the
+    /// position controller runs alone, case 1).
+    pub safety: &'a SafetyParams,
 }
 
-impl ApfParams {
+impl<'a> ApfParams<'a> {
     /// The APF's parameters: the gains and the speed limit of `[control]`, the thresholds of
     /// `[safety]`.
-    pub fn new(control: &ControlParams, safety: &SafetyParams) -> Self {
-        Self {
-            d_act_m: safety.d_act_m,
-            d_at_m: safety.d_at_m,
-            tau_per_m: control.tau_per_m,
-            k_pc1_m_s: control.k_pc1_m_s,
-            k_pc2_per_m: control.k_pc2_per_m,
-            theta_obs_rad: control.theta_obs_rad,
-            k_rep1_normal_m_s: control.k_rep1_normal_m_s,
-            k_rep1_tangent_m_s: control.k_rep1_tangent_m_s,
-            k_rep1_binormal_m_s: control.k_rep1_binormal_m_s,
-            k_rep2_m_s: control.k_rep2_m_s,
-            max_tcp_speed_m_s: control.max_tcp_speed_m_s,
-        }
+    pub fn new(control: &'a ControlParams, safety: &'a SafetyParams) -> Self {
+        Self { control, safety }
     }
 
     /// The rules (each field with its config section): every field finite and `> 0`,
@@ -123,30 +97,31 @@ impl ApfParams {
     /// `θ_OBS < π`. [`ControlParams::validate`] applies them to `[control]`; the APF checks
     /// again on every call, so parameters built any other way cannot move the arm either.
     pub fn validate(&self) -> Result<(), ParamError> {
+        let (c, s) = (self.control, self.safety);
         let fields = [
-            ("safety", "d_act_m", self.d_act_m),
-            ("safety", "d_at_m", self.d_at_m),
-            ("control", "tau_per_m", self.tau_per_m),
-            ("control", "k_pc1_m_s", self.k_pc1_m_s),
-            ("control", "k_pc2_per_m", self.k_pc2_per_m),
-            ("control", "theta_obs_rad", self.theta_obs_rad),
-            ("control", "k_rep1_normal_m_s", self.k_rep1_normal_m_s),
-            ("control", "k_rep1_tangent_m_s", self.k_rep1_tangent_m_s),
-            ("control", "k_rep1_binormal_m_s", self.k_rep1_binormal_m_s),
-            ("control", "k_rep2_m_s", self.k_rep2_m_s),
-            ("control", "max_tcp_speed_m_s", self.max_tcp_speed_m_s),
+            ("safety", "d_act_m", s.d_act_m),
+            ("safety", "d_at_m", s.d_at_m),
+            ("control", "tau_per_m", c.tau_per_m),
+            ("control", "k_pc1_m_s", c.k_pc1_m_s),
+            ("control", "k_pc2_per_m", c.k_pc2_per_m),
+            ("control", "theta_obs_rad", c.theta_obs_rad),
+            ("control", "k_rep1_normal_m_s", c.k_rep1_normal_m_s),
+            ("control", "k_rep1_tangent_m_s", c.k_rep1_tangent_m_s),
+            ("control", "k_rep1_binormal_m_s", c.k_rep1_binormal_m_s),
+            ("control", "k_rep2_m_s", c.k_rep2_m_s),
+            ("control", "max_tcp_speed_m_s", c.max_tcp_speed_m_s),
         ];
         if let Some(&(section, field, value)) = fields.iter().find(|(_, _, v)| !(v.is_finite() && *v > 0.0)) {
             return Err(ParamError::new(section, field, value, "a finite number greater than 0"));
         }
-        if self.d_act_m >= self.d_at_m {
-            return Err(ParamError::new("safety", "d_act_m", self.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", self.d_at_m)));
+        if s.d_act_m >= s.d_at_m {
+            return Err(ParamError::new("safety", "d_act_m", s.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m)));
         }
-        if self.max_tcp_speed_m_s > MAX_TCP_SPEED_M_S {
-            return Err(ParamError::new("control", "max_tcp_speed_m_s", self.max_tcp_speed_m_s, format!("more than 0 and at most the UR10's {MAX_TCP_SPEED_M_S} m/s")));
+        if c.max_tcp_speed_m_s > MAX_TCP_SPEED_M_S {
+            return Err(ParamError::new("control", "max_tcp_speed_m_s", c.max_tcp_speed_m_s, format!("more than 0 and at most the UR10's {MAX_TCP_SPEED_M_S} m/s")));
         }
-        if self.theta_obs_rad >= std::f64::consts::PI {
-            return Err(ParamError::new("control", "theta_obs_rad", self.theta_obs_rad, "between 0 and pi"));
+        if c.theta_obs_rad >= std::f64::consts::PI {
+            return Err(ParamError::new("control", "theta_obs_rad", c.theta_obs_rad, "between 0 and pi"));
         }
         Ok(())
     }
@@ -248,26 +223,27 @@ pub fn apf_velocity_from(
     if !(vectors_finite && obstacle_finite) || p.validate().is_err() {
         return stop(None);
     }
+    let (c, s) = (p.control, p.safety);
     let limit = |case, task: Vector3<f64>, rep: Vector3<f64>, d_ro_m, theta_c_rad| {
         let total = task + rep;
         let speed = total.norm();
-        let k = if speed > p.max_tcp_speed_m_s { p.max_tcp_speed_m_s / speed } else { 1.0 };
+        let k = if speed > c.max_tcp_speed_m_s { c.max_tcp_speed_m_s / speed } else { 1.0 };
         ApfOutput { case, velocity_base_m_s: total * k, task_velocity_base_m_s: task * k, repulsion_velocity_base_m_s: rep * k, d_ro_m, theta_c_rad }
     };
 
     // Eq. (2), in task space.
     let error = goal_base_m - tcp_base_m;
-    let v_pc = goal_velocity_base_m_s + error.map(|e| p.k_pc1_m_s * (p.k_pc2_per_m * e).tanh());
+    let v_pc = goal_velocity_base_m_s + error.map(|e| c.k_pc1_m_s * (c.k_pc2_per_m * e).tanh());
 
     let Some(o) = obstacle else {
         return limit(ApfCase::Position, v_pc, Vector3::zeros(), None, None);
     };
     let d_ro = o.distance_m;
-    if d_ro > p.d_at_m {
+    if d_ro > s.d_at_m {
         return limit(ApfCase::Position, v_pc, Vector3::zeros(), Some(d_ro), None);
     }
     // Within d_ACT, or no direction to push along (the centre lines meet): stop.
-    if d_ro <= p.d_act_m || o.normal_base.norm() < 0.5 {
+    if d_ro <= s.d_act_m || o.normal_base.norm() < 0.5 {
         return stop(Some(d_ro));
     }
     let n = o.normal_base.normalize();
@@ -276,24 +252,25 @@ pub fn apf_velocity_from(
     let theta_c = (heading.norm() >= STILL_SPEED_M_S)
         .then(|| (heading.dot(&-n) / heading.norm()).clamp(-1.0, 1.0).acos());
     let (case, v_rep) = match theta_c {
-        Some(theta) if theta < p.theta_obs_rad => (ApfCase::AvoidType1, v_rep1(p, n, error)),
-        _ => (ApfCase::AvoidType2, p.k_rep2_m_s * n),
+        Some(theta) if theta < c.theta_obs_rad => (ApfCase::AvoidType1, v_rep1(p, n, error)),
+        _ => (ApfCase::AvoidType2, c.k_rep2_m_s * n),
     };
     // Eqs. (3) and (4): the repulsion takes over as the hand gets closer.
-    let w = (-p.tau_per_m * d_ro).exp();
+    let w = (-c.tau_per_m * d_ro).exp();
     limit(case, v_pc * (1.0 - w), v_rep * w, Some(d_ro), theta_c)
 }
 
 /// `v_rep1 = k_n n + k_t t + k_b (n × t)`, `t` along the part of `e = x_G − x_R` perpendicular
 /// to `n`.
 fn v_rep1(p: &ApfParams, n: Vector3<f64>, error: Vector3<f64>) -> Vector3<f64> {
+    let c = p.control;
     let perpendicular = error - n * error.dot(&n);
     let t = if perpendicular.norm() > HEAD_ON_SIN * error.norm() {
         perpendicular.normalize()
     } else {
         fallback_tangent(n)
     };
-    p.k_rep1_normal_m_s * n + p.k_rep1_tangent_m_s * t + p.k_rep1_binormal_m_s * n.cross(&t)
+    c.k_rep1_normal_m_s * n + c.k_rep1_tangent_m_s * t + c.k_rep1_binormal_m_s * n.cross(&t)
 }
 
 /// A fixed unit tangent for a head-on approach: horizontal `z × n`, so `n × t` points up; for a
@@ -309,27 +286,11 @@ mod tests {
 
     const TOL: f64 = 1e-7;
 
-    /// The paper's thresholds and speed limit and the gains argued in the module docs: the
-    /// hand-worked numbers below use these; `the_shipped_config_holds_these_values` checks the
-    /// shipped file has them.
-    fn paper() -> ApfParams {
-        ApfParams {
-            d_act_m: 0.10,
-            d_at_m: 0.30,
-            tau_per_m: 5.0,
-            k_pc1_m_s: 0.2,
-            k_pc2_per_m: 10.0,
-            theta_obs_rad: 45f64.to_radians(),
-            k_rep1_normal_m_s: 0.4,
-            k_rep1_tangent_m_s: 0.4,
-            k_rep1_binormal_m_s: 0.1,
-            k_rep2_m_s: 0.3,
-            max_tcp_speed_m_s: 0.2,
-        }
-    }
-
-    #[test]
-    fn the_shipped_config_holds_these_values() {
+    /// The shipped `[control]` and `[safety]`, with `θ_OBS` at exactly 45° (the file writes it
+    /// to 4 digits): the hand-worked numbers below use these, and
+    /// `the_shipped_config_holds_the_paper_values` checks the file has the paper's thresholds
+    /// and speed limit and the gains argued in the module docs.
+    static PAPER: std::sync::LazyLock<(ControlParams, SafetyParams)> = std::sync::LazyLock::new(|| {
         let text = match std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")) {
             Ok(t) => t,
             Err(e) => panic!("the shipped config: {e}"),
@@ -343,11 +304,28 @@ mod tests {
             Ok(f) => f,
             Err(e) => panic!("the shipped [safety] and [control]: {e}"),
         };
-        let shipped = ApfParams::new(&file.control, &file.safety);
-        // θ_OBS is written to 4 digits.
-        assert!((shipped.theta_obs_rad - paper().theta_obs_rad).abs() < 1e-4);
-        assert_eq!(ApfParams { theta_obs_rad: paper().theta_obs_rad, ..shipped }, paper());
-        assert_eq!(file.control.validate(&file.safety), Ok(()));
+        assert!((file.control.theta_obs_rad - 45f64.to_radians()).abs() < 1e-4, "θ_OBS = {}", file.control.theta_obs_rad);
+        (ControlParams { theta_obs_rad: 45f64.to_radians(), ..file.control }, file.safety)
+    });
+
+    fn paper() -> ApfParams<'static> {
+        ApfParams::new(&PAPER.0, &PAPER.1)
+    }
+
+    /// `[control]` of [`PAPER`] with one change.
+    fn control_with(change: impl FnOnce(&mut ControlParams)) -> ControlParams {
+        let mut c = PAPER.0.clone();
+        change(&mut c);
+        c
+    }
+
+    #[test]
+    fn the_shipped_config_holds_the_paper_values() {
+        let (c, s) = (&PAPER.0, &PAPER.1);
+        assert_eq!((s.d_act_m, s.d_at_m, c.max_tcp_speed_m_s), (0.10, 0.30, 0.2));
+        assert_eq!((c.tau_per_m, c.k_pc1_m_s, c.k_pc2_per_m), (5.0, 0.2, 10.0));
+        assert_eq!((c.k_rep1_normal_m_s, c.k_rep1_tangent_m_s, c.k_rep1_binormal_m_s, c.k_rep2_m_s), (0.4, 0.4, 0.1, 0.3));
+        assert_eq!(c.validate(s), Ok(()));
     }
 
     fn close(a: Vector3<f64>, b: Vector3<f64>) -> bool {
@@ -498,24 +476,26 @@ mod tests {
             assert_eq!(out.case, ApfCase::Critical);
             assert_eq!(out.velocity_base_m_s, z);
         }
-        let bad = ApfParams { tau_per_m: f64::NAN, ..p };
-        assert_eq!(apf_velocity(&bad, z, z, goal, z, None).case, ApfCase::Critical);
+        let nan_tau = control_with(|c| c.tau_per_m = f64::NAN);
+        assert_eq!(apf_velocity(&ApfParams { control: &nan_tau, ..p }, z, z, goal, z, None).case, ApfCase::Critical);
     }
 
     #[test]
     fn validation_names_the_field() {
         let p = paper();
         assert_eq!(p.validate(), Ok(()));
-        let cases = [
-            (ApfParams { tau_per_m: 0.0, ..p }, "control.tau_per_m = 0: expected a finite number greater than 0"),
-            (ApfParams { k_pc1_m_s: f64::NAN, ..p }, "control.k_pc1_m_s = NaN"),
-            (ApfParams { k_rep1_binormal_m_s: -0.1, ..p }, "control.k_rep1_binormal_m_s = -0.1"),
-            (ApfParams { d_act_m: 0.3, ..p }, "safety.d_act_m = 0.3: expected less than safety.d_at_m"),
-            (ApfParams { max_tcp_speed_m_s: 0.0, ..p }, "control.max_tcp_speed_m_s = 0: expected a finite number greater than 0"),
-            (ApfParams { max_tcp_speed_m_s: 3.5, ..p }, "control.max_tcp_speed_m_s = 3.5: expected more than 0 and at most"),
-            (ApfParams { theta_obs_rad: 0.0, ..p }, "control.theta_obs_rad = 0"),
-            (ApfParams { theta_obs_rad: 3.2, ..p }, "control.theta_obs_rad = 3.2: expected between 0 and pi"),
+        let control_cases = [
+            (control_with(|c| c.tau_per_m = 0.0), "control.tau_per_m = 0: expected a finite number greater than 0"),
+            (control_with(|c| c.k_pc1_m_s = f64::NAN), "control.k_pc1_m_s = NaN"),
+            (control_with(|c| c.k_rep1_binormal_m_s = -0.1), "control.k_rep1_binormal_m_s = -0.1"),
+            (control_with(|c| c.max_tcp_speed_m_s = 0.0), "control.max_tcp_speed_m_s = 0: expected a finite number greater than 0"),
+            (control_with(|c| c.max_tcp_speed_m_s = 3.5), "control.max_tcp_speed_m_s = 3.5: expected more than 0 and at most"),
+            (control_with(|c| c.theta_obs_rad = 0.0), "control.theta_obs_rad = 0"),
+            (control_with(|c| c.theta_obs_rad = 3.2), "control.theta_obs_rad = 3.2: expected between 0 and pi"),
         ];
+        let close_at = SafetyParams { d_act_m: 0.3, ..PAPER.1 };
+        let mut cases: Vec<(ApfParams, &str)> = control_cases.iter().map(|(c, wanted)| (ApfParams { control: c, ..p }, *wanted)).collect();
+        cases.push((ApfParams { safety: &close_at, ..p }, "safety.d_act_m = 0.3: expected less than safety.d_at_m"));
         for (params, wanted) in cases {
             let message = params.validate().expect_err(wanted).to_string();
             assert!(message.contains(wanted), "{message:?} lacks {wanted:?}");

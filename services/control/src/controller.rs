@@ -159,7 +159,9 @@ pub struct Decision {
 /// The controller's state across cycles: the task's progress and the tool orientation held.
 #[derive(Debug, Clone)]
 pub struct Controller {
-    params: ApfParams,
+    /// `[control]` and `[safety]` as validated: the APF reads its gains and thresholds here.
+    control: ControlParams,
+    safety: SafetyParams,
     body: ArmBody,
     damping: Damping,
     orientation_gain_per_s: f64,
@@ -175,14 +177,14 @@ impl Controller {
     /// `rate_hz`, at the start of its task.
     pub fn new(control: &ControlParams, safety: &SafetyParams, body: ArmBody, rate_hz: f64) -> Result<Self, ParamError> {
         control.validate(safety)?;
-        let params = ApfParams::new(control, safety);
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
             return Err(ParamError::new("robot", "rate_hz", rate_hz, "a finite rate greater than 0, Hz"));
         }
         let waypoints = control.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
         let task = Task::new(waypoints, control.waypoint_tolerance_m).map_err(|e| ParamError::new("control", "waypoints_base_m", format!("{:?}", control.waypoints_base_m), e))?;
         Ok(Self {
-            params,
+            control: control.clone(),
+            safety: *safety,
             // The arm's body: the TCP's kinematics (the point the robot reports) and the
             // capsules whose closest point the repulsion pushes.
             body,
@@ -197,8 +199,8 @@ impl Controller {
     }
 
     /// The APF's parameters in force.
-    pub fn apf_params(&self) -> &ApfParams {
-        &self.params
+    pub fn apf_params(&self) -> ApfParams<'_> {
+        ApfParams::new(&self.control, &self.safety)
     }
 
     /// The task and its progress.
@@ -228,7 +230,7 @@ impl Controller {
         };
         let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
         let hold = *self.hold_rotation.get_or_insert(rotation);
-        let step = arm_step(&self.params, &self.body, &self.damping, self.orientation_gain_per_s, r, closest.as_ref(), s.speed_scale, self.task.goal(), hold);
+        let step = arm_step(&ApfParams::new(&self.control, &self.safety), &self.body, &self.damping, self.orientation_gain_per_s, r, closest.as_ref(), s.speed_scale, self.task.goal(), hold);
         if step.apf.case == ApfCase::Critical {
             self.hold_rotation = None;
             return Decision { waypoint_reached, ..freedrive(fdcm_reason::HAND_TOO_CLOSE, Some(ApfCase::Critical)) };

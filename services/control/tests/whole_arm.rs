@@ -7,7 +7,7 @@ use glide_control::whole_arm::{arm_step, closest_point};
 use glide_separation::{ArmBody, ArmLink};
 use ipc_types::{RobotState, SafetyState};
 use nalgebra::{UnitQuaternion, Vector3, Vector6};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 
 fn shipped() -> WorkcellConfig {
     match WorkcellConfig::load(&WorkcellConfig::shipped_path()) {

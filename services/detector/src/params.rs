@@ -1,5 +1,5 @@
 //! `[detector]`: how the detector finds, refines and trusts the markers. Owned here, validated
-//! here; the workcell config only composes it (`glide_runtime::config::WorkcellConfig`). The
+//! here; the workcell config only composes it (`glide_config::WorkcellConfig`). The
 //! defaults are the shipped file's values (a unit test holds them equal), so a workcell file
 //! without a `[detector]` section behaves like the shipped one.
 

@@ -14,8 +14,18 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use ipc_types::{FrameHeader, Heartbeat, ServiceNames, Stamp, StageId, monotonic_now_ns};
 
-use crate::config::StageTiming;
 use crate::fault::FaultPlan;
+
+/// `[stages.<name>]`'s heartbeat timing: what a stage's heartbeat and the watchdog's deadline
+/// run at (the workcell config, `glide-config`, reads and checks it).
+#[derive(Debug, Clone, Copy, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StageTiming {
+    /// The stage sends a heartbeat at least this often, seconds.
+    pub heartbeat_period_s: f64,
+    /// A stage silent for longer than this has missed its deadline, seconds.
+    pub deadline_s: f64,
+}
 
 /// The iceoryx2 service flavour every stage uses: inter-process, shared memory.
 pub type Ipc = ipc::Service;

@@ -3,7 +3,7 @@
 //! release, and the trust checks on every input. Integration tests because the shipped config
 //! is composed by `glide-runtime`, which sits above this logic crate.
 
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_separation::MonitorModel;
 use glide_supervisor::modes::*;
 use glide_supervisor::SERVO_CENTRE_RAD;

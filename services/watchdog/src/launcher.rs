@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use glide_runtime::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use ipc_types::StageId;
 
 use crate::policy::ExitKind;

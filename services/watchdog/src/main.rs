@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
-use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_config::CommonArgs;
+use glide_runtime::{Fatal, exit_on_error};
 
 /// The watchdog supervisor of the ArUcoGlide pipeline: launches every stage, forces FDCM on a
 /// missed deadline, a dead or exited stage, and restarts stages with back-off.
@@ -65,7 +66,7 @@ enum SimDevice {
 }
 
 /// The simulator arguments for `device` under `config` (empty: driven in-process).
-fn sim_args(config: &glide_runtime::WorkcellConfig, device: SimDevice) -> Vec<String> {
+fn sim_args(config: &glide_config::WorkcellConfig, device: SimDevice) -> Vec<String> {
     use glide_device_io::params::{RobotDriverKind, WearableDriverKind};
     let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
     match device {

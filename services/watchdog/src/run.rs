@@ -6,7 +6,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Event as Journalled, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{open_heartbeat_service, publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Ipc, Stage};

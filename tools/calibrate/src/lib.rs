@@ -10,7 +10,7 @@ use opencv::core::{CV_8UC1, Mat, Scalar};
 use glide_camera::source::{FrameSource, Grab, Source, SourceError};
 use glide_detector::ambiguity::OrientationTracker;
 use glide_detector::detect::{DetectError, MarkerDetector};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::progress::Progress;
 use glide_vision::extrinsics::{CalibrationSpread, CameraInBase, Extrinsics};
 use glide_vision::pose::{self, Pose};

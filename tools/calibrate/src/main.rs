@@ -11,7 +11,8 @@ use std::process::ExitCode;
 use clap::Parser;
 use glide_calibrate::{CalibrateError, calibrate_with_progress};
 use glide_runtime::progress::Progress;
-use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_config::CommonArgs;
+use glide_runtime::{Fatal, exit_on_error};
 
 /// Measures the camera's pose in the robot base frame from the reference marker.
 #[derive(Parser)]

@@ -3,7 +3,7 @@
 //! real detector on real OpenCV renders; no IPC.
 
 use glide_calibrate::{CalibrateError, calibrate};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_vision::pose;
 
 fn shipped() -> WorkcellConfig {

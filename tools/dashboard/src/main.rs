@@ -21,7 +21,7 @@ use glide_dashboard::{
     Confirmation, DashboardClient, UNLOCK_WARNING, UNLOCK_WORD, UnlockDecision, decide_unlock,
     needs_confirmation, socket_addr,
 };
-use glide_runtime::WorkcellConfig;
+use glide_config::WorkcellConfig;
 
 const PROGRAM: &str = "glide-dashboard";
 const DEFAULT_CONFIG: &str = "config/workcell.toml";

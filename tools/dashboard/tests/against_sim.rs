@@ -226,7 +226,7 @@ fn bad_arguments_and_config_exit_2() {
 #[test]
 fn host_and_port_default_from_the_config() {
     let sim = Sim::start();
-    let config = glide_runtime::config::WorkcellConfig::shipped_path();
+    let config = glide_config::WorkcellConfig::shipped_path();
     let config = config.to_string_lossy().into_owned();
     // The config's host (127.0.0.1) with the simulator's port.
     let port = sim.dashboard.to_string();

@@ -82,7 +82,7 @@ fn main() -> ExitCode {
         eprintln!("fault-bench: --trials {} --quiet-s {}: expected at least one trial and 0 < quiet-s < 3600 seconds", args.trials, args.quiet_s);
         return ExitCode::from(2);
     }
-    let config = match glide_runtime::WorkcellConfig::load(&glide_harness::workcell_config()) {
+    let config = match glide_config::WorkcellConfig::load(&glide_harness::workcell_config()) {
         Ok(c) => c,
         Err(e) => {
             eprintln!("fault-bench: {e}");

@@ -23,7 +23,7 @@ use latency_probe::{AllocationReport, Probe, Seen, Tap};
 #[command(version, about)]
 struct Args {
     #[command(flatten)]
-    pipeline: glide_runtime::AttachArgs,
+    pipeline: glide_config::AttachArgs,
     /// Stop after this many seconds (default: until Ctrl-C).
     #[arg(long)]
     duration: Option<f64>,

@@ -2,7 +2,7 @@
 //! text (its comments and layout kept), with every relative path made absolute (the derived
 //! file lives in the run folder, far from `config/`), the camera's size, rate and intrinsics,
 //! the camera's heartbeat period (its frame period) and the instance name set; then parsed back
-//! and checked against the rules of `services/runtime/src/config.rs` that depend on what was
+//! and checked against the rules of `services/config/src/lib.rs` that depend on what was
 //! changed, so a bad step fails here with the field named rather than at start-up.
 
 use std::path::{Path, PathBuf};

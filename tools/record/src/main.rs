@@ -20,7 +20,7 @@ use glide_record::Topic;
 use glide_record::frames::{Annotator, FrameCopy, FrameSelection, FrameWorker};
 use glide_record::live::Live;
 use glide_record::view::{View, Workcell};
-use glide_runtime::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::stage::{RECORDER_BUFFER, SUBSCRIBER_BUFFER, open_frames_service, open_pubsub, quiet_iceoryx2_logs};
 use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
@@ -33,7 +33,7 @@ use ipc_types::{GroundTruth, HandObservation, Heartbeat, Override, PipelineStatu
 #[command(version, about)]
 struct Args {
     #[command(flatten)]
-    pipeline: glide_runtime::AttachArgs,
+    pipeline: glide_config::AttachArgs,
     /// The recording to write (replaced if it exists).
     #[arg(long, required_unless_present = "live_port")]
     out: Option<PathBuf>,

@@ -176,7 +176,7 @@ mod tests {
     use super::*;
     use crate::lockstep::MeasurementModel;
     use crate::paths::{PathKind, PathSpec};
-    use glide_runtime::config::WorkcellConfig;
+    use glide_config::WorkcellConfig;
 
     fn world() -> World {
         let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));

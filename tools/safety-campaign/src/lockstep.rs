@@ -7,7 +7,7 @@ use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
 use glide_control::controller::{Controller, JOINT_ACCEL_RAD_S2};
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_separation::{ArmBody, ArmLink, PersonParams};
 use glide_supervisor::{Inputs, ModeMachine, SERVO_CENTRE_RAD};
 use glide_ur10::ArmMotion;

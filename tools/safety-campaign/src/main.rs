@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use clap::Parser;
 
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::progress::Progress;
 use glide_safety_campaign::lockstep::{MeasurementModel, PathVerdict, World, run_path};
 use glide_safety_campaign::paths::generate;

@@ -286,7 +286,7 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
 mod tests {
     use super::*;
     use crate::lockstep::{MeasurementModel, World};
-    use glide_runtime::config::WorkcellConfig;
+    use glide_config::WorkcellConfig;
 
     #[test]
     fn paths_start_where_the_camera_sees_the_marker() {

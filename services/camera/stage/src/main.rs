@@ -7,7 +7,8 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use glide_runtime::journal::{Event, StageSummary};
-use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_config::CommonArgs;
+use glide_runtime::{Fatal, exit_on_error};
 
 /// The camera stage of the ArUcoGlide pipeline.
 #[derive(Parser)]

@@ -6,7 +6,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::AllocationStrategy;
 use glide_camera::params::SourceKind;
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Event, Journal, StartDetails};
 use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};

@@ -6,7 +6,8 @@ mod run;
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_config::CommonArgs;
+use glide_runtime::{Fatal, exit_on_error};
 
 /// The APF controller of the ArUcoGlide pipeline.
 #[derive(Parser)]

@@ -10,7 +10,8 @@ use clap::{Parser, Subcommand};
 use glide_detector::CornerRefinement;
 use glide_vision::markers::ArucoDictionary;
 use glide_runtime::journal::{Event, StageSummary, StartDetails};
-use glide_runtime::{CommonArgs, Fatal, exit_on_error};
+use glide_config::CommonArgs;
+use glide_runtime::{Fatal, exit_on_error};
 use glide_detector::track::{self, TrackError, TrackOptions};
 
 /// The detector stage of the ArUcoGlide pipeline, and offline marker tracking.

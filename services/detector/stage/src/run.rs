@@ -9,7 +9,7 @@ use std::time::Duration;
 use opencv::core::Mat;
 use opencv::imgproc;
 
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::{CameraIntrinsics, Extrinsics, mats};

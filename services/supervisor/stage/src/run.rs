@@ -5,7 +5,7 @@
 
 use std::time::Duration;
 
-use glide_runtime::config::WorkcellConfig;
+use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};

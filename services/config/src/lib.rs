@@ -4,6 +4,12 @@
 //! names the file, the field and what was expected.
 //!
 //! Relative paths in the file are relative to the folder the file is in.
+//!
+//! This crate is only the config: each section is owned, deserialised and validated by the
+//! crate whose code uses it (`[camera]` by `glide-camera`, `[safety]` by `glide-supervisor`,
+//! a stage's heartbeat timing by `glide-runtime`, ...); [`WorkcellConfig`] composes them and
+//! checks only what spans sections. [`CommonArgs`] and [`AttachArgs`] are how a binary finds
+//! the file.
 
 use std::path::{Path, PathBuf};
 
@@ -11,7 +17,10 @@ use glide_camera::params::{CameraConfig, SourceKind};
 use glide_camera::source::SourceSetup;
 use glide_detector::DetectorConfig;
 use glide_device_io::params::{RobotConfig, WearableConfig, WearableDriverKind};
+use glide_runtime::{Fatal, journal};
 use glide_vision::markers::{CalibrationConfig, MarkersConfig};
+
+pub use glide_runtime::stage::StageTiming;
 use serde::Deserialize;
 
 /// A configuration that cannot be used.
@@ -45,16 +54,6 @@ pub enum ConfigError {
         /// What the field must be.
         expected: String,
     },
-}
-
-/// `[stages.<name>]`: a stage's heartbeat timing.
-#[derive(Debug, Clone, Copy, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StageTiming {
-    /// The stage sends a heartbeat at least this often, seconds.
-    pub heartbeat_period_s: f64,
-    /// A stage silent for longer than this has missed its deadline, seconds.
-    pub deadline_s: f64,
 }
 
 /// `[stages.<name>]` of a stage the watchdog launches: its heartbeat timing and its binary.
@@ -465,6 +464,78 @@ impl WorkcellConfig {
         self.camera.width_px as usize
             * self.camera.height_px as usize
             * self.camera.pixel_format.wire().bytes_per_pixel()
+    }
+}
+
+impl From<ConfigError> for Fatal {
+    fn from(e: ConfigError) -> Self {
+        Fatal::bad_input(e)
+    }
+}
+
+/// How a tool names the running pipeline it attaches to (`latency-probe`, `glide-record`), to
+/// `#[command(flatten)]` into its arguments.
+#[derive(Debug, Clone, clap::Args)]
+pub struct AttachArgs {
+    /// The pipeline's instance name (default: the instance of --config).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// The workcell file naming the instance.
+    #[arg(long, default_value = "config/workcell.toml")]
+    pub config: std::path::PathBuf,
+}
+
+impl AttachArgs {
+    /// `--instance` when given, else the one the workcell file names.
+    pub fn instance(&self) -> Result<String, Fatal> {
+        match &self.instance {
+            Some(i) => Ok(i.clone()),
+            None => Ok(WorkcellConfig::load(&self.config).map_err(|e| Fatal::bad_input(format!("{e} (or name the pipeline with --instance)")))?.instance),
+        }
+    }
+}
+
+/// The command-line arguments every stage and tool shares, to `#[command(flatten)]` into its
+/// own.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// The workcell configuration file.
+    #[arg(long, default_value = "config/workcell.toml")]
+    pub config: std::path::PathBuf,
+    /// Run under another instance name than the config's (service names are rooted at it).
+    #[arg(long)]
+    pub instance: Option<String>,
+    /// Append the stage's safety-relevant events to this JSON-lines journal.
+    #[arg(long)]
+    pub journal: Option<std::path::PathBuf>,
+    /// Check the config this stage would run with (the file, every file it names, and what
+    /// the stage loads before it starts), say so and exit: 0 when it would start, 2 when not.
+    /// Nothing is opened in shared memory and no hardware is touched.
+    #[arg(long)]
+    pub check_config: bool,
+}
+
+impl CommonArgs {
+    /// Loads the config and applies `--instance`, plus a scenario override when given.
+    pub fn load(&self, scenario: Option<&str>) -> Result<WorkcellConfig, ConfigError> {
+        let mut config = WorkcellConfig::load(&self.config)?;
+        config.apply_overrides(self.instance.as_deref(), scenario)?;
+        Ok(config)
+    }
+
+    /// For `--check-config`: every file `config` names, then `stage_check` (what the stage
+    /// loads before it starts, e.g. the camera's scenario); prints what passed.
+    pub fn check(&self, program: &str, config: &WorkcellConfig, stage_check: impl FnOnce(&WorkcellConfig) -> Result<(), Fatal>) -> Result<(), Fatal> {
+        config.check_files()?;
+        stage_check(config)?;
+        println!("{program}: config {} checked: it would start", config.source_path.display());
+        Ok(())
+    }
+
+    /// Opens `--journal` for `stage` of the pipeline `config` runs (a journal that records
+    /// nothing without it).
+    pub fn open_journal(&self, stage: &'static str, config: &WorkcellConfig) -> Result<journal::Journal, Fatal> {
+        journal::Journal::open(self.journal.as_deref(), stage, &config.instance).map_err(Fatal::bad_input)
     }
 }
 
