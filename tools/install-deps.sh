@@ -26,7 +26,7 @@ command -v cargo >/dev/null || { echo "install-deps: cargo not found; install a 
 
 # Python peers of two tests, pinned to the versions the tests were written against, in
 # target/py-venv: ur-rtde for the simulator's interoperability test
-# (tools/ur-sim/tests/python_ur_rtde.rs; its wheel bundles what it links), and the mcap reader
+# (tools/sim/ur-controller/tests/python_ur_rtde.rs; its wheel bundles what it links), and the mcap reader
 # that checks a recording opens outside our code (tests/e2e/record_replay.rs).
 python_packages=("ur-rtde==1.6.5" "mcap==1.6.0")
 py_venv="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/target/py-venv"

@@ -57,9 +57,8 @@ fn closure(deps: &BTreeMap<String, BTreeSet<String>>, name: &str) -> BTreeSet<St
 /// and `ipc-types`.
 const LOGIC: [&str; 10] = ["glide-camera", "glide-device-io", "glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
 
-/// Logic crates that still carry a simulated device of their own (device-io's in-process arm,
-/// `sim_robot`, runs `glide-ur-sim`'s controller): the exception issue 16 is to remove.
-const STILL_CARRY_A_SIMULATOR: [&str; 1] = ["glide-device-io"];
+/// Everything that stands in for the world (`tools/sim/`).
+const SIMULATORS: [&str; 3] = ["glide-sim-workcell", "glide-ur-sim", "glide-wearable-sim"];
 
 #[test]
 fn logic_crates_never_reach_the_stage_runtime_or_iceoryx2() {
@@ -69,10 +68,7 @@ fn logic_crates_never_reach_the_stage_runtime_or_iceoryx2() {
         let all = closure(&deps, krate);
         assert!(!all.contains("glide-runtime"), "{krate} depends on glide-runtime: logic takes its parameters and ipc-types, never the stage runtime");
         assert!(!deps[krate].contains("iceoryx2"), "{krate} uses iceoryx2 directly: only the stage runtime and the stages' loops do");
-        if STILL_CARRY_A_SIMULATOR.contains(&krate) {
-            continue;
-        }
-        for sim in ["glide-ur-sim", "glide-wearable-sim"] {
+        for sim in SIMULATORS {
             assert!(!all.contains(sim), "{krate} depends on the simulator {sim}");
         }
     }

@@ -1,6 +1,8 @@
-//! The camera's three sources behind one interface: the simulated workcell, a V4L2 webcam, a
-//! video file or image folder. Each writes a frame into the Mat it is given — a view over the
-//! loaned shared-memory sample — in place wherever OpenCV allows it.
+//! The camera's sources behind one interface ([`FrameSource`]): a V4L2 webcam, a video file or
+//! image folder. Each writes a frame into the Mat it is given — a view over the loaned
+//! shared-memory sample — in place wherever OpenCV allows it. The simulated workcell is a
+//! `FrameSource` too, in `glide-sim-workcell` (`tools/sim/workcell`), apart from what runs on
+//! a real workcell; the camera stage opens it when `camera.source = "sim"`.
 
 use std::path::{Path, PathBuf};
 
@@ -13,12 +15,9 @@ use glide_vision::markers::MarkersConfig;
 
 use crate::params::{CameraConfig, Pace, SourceKind};
 use glide_vision::frames::{FrameReadError, FrameReader};
-use glide_vision::{CameraIntrinsics, IntrinsicsError, pose};
+use glide_vision::{CameraIntrinsics, IntrinsicsError};
 use ipc_types::{GroundTruth, PixelFormat};
 
-use crate::render::RenderError;
-use crate::scenario::{Scenario, ScenarioError};
-use crate::sim::SimWorkcell;
 
 /// What a source is opened from: the parts of the workcell config it reads.
 #[derive(Debug, Clone, Copy)]
@@ -39,9 +38,10 @@ pub enum SourceError {
     /// The camera intrinsics cannot be used.
     #[error(transparent)]
     Intrinsics(#[from] IntrinsicsError),
-    /// The scenario cannot be used.
+    /// The simulated workcell cannot load its scenario or render (its own error, from
+    /// `glide-sim-workcell`).
     #[error(transparent)]
-    Scenario(#[from] ScenarioError),
+    Simulated(Box<dyn std::error::Error + Send + Sync>),
     /// The config lacks the section the chosen source needs (already refused by validation;
     /// kept so no path can panic).
     #[error("config file {0}: missing the section of the chosen camera source")]
@@ -118,9 +118,6 @@ pub enum SourceError {
         /// Configured height.
         want_h: u32,
     },
-    /// Rendering failed.
-    #[error(transparent)]
-    Render(#[from] RenderError),
     /// OpenCV failed.
     #[error("OpenCV: {0}")]
     OpenCv(#[from] opencv::Error),
@@ -182,10 +179,12 @@ pub fn sensor_stamp_from_msec(pos_msec: f64, now_ns: u64) -> Option<u64> {
     (ns <= now_ns && now_ns - ns <= MAX_SENSOR_AGE_NS).then_some(ns)
 }
 
-/// The configured source.
+fn not_here() -> SourceError {
+    SourceError::Simulated("camera.source = \"sim\" is the simulated workcell, opened by glide_sim_workcell::WorkcellSource, not by glide_camera::source::Source".into())
+}
+
+/// The configured source of a real workcell.
 pub enum Source {
-    /// The simulated workcell.
-    Sim(SimSource),
     /// A webcam.
     Device(DeviceSource),
     /// A file or folder.
@@ -193,23 +192,24 @@ pub enum Source {
 }
 
 impl Source {
-    /// Opens the source `config.camera` names.
+    /// Opens the webcam or file `config.camera` names (`camera.source = "sim"` is
+    /// `glide-sim-workcell`'s to open, and refused here).
     pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
         Ok(match setup.camera.source {
-            SourceKind::Sim => Source::Sim(SimSource::open(setup)?),
             SourceKind::Device => Source::Device(DeviceSource::open(setup)?),
             SourceKind::File => Source::File(FileSource::open(setup)?),
+            SourceKind::Sim => return Err(not_here()),
         })
     }
 }
 
-/// What the camera loads before it starts, for `--check-config`: the simulated workcell
-/// (intrinsics and scenario) or the file source as it would be opened; for a webcam the
-/// intrinsics and that the device exists (it is not opened: its mode, rate and controls are
-/// checked when the stage opens it, and a check must not change the camera's settings).
+/// What the camera loads before it starts, for `--check-config`: the file source as it would
+/// be opened; for a webcam the intrinsics and that the device exists (it is not opened: its
+/// mode, rate and controls are checked when the stage opens it, and a check must not change
+/// the camera's settings). The simulated workcell is checked by `glide-sim-workcell`.
 pub fn check(setup: &SourceSetup) -> Result<(), SourceError> {
     match setup.camera.source {
-        SourceKind::Sim => SimSource::open(setup).map(drop),
+        SourceKind::Sim => Err(not_here()),
         SourceKind::File => FileSource::open(setup).map(drop),
         SourceKind::Device => {
             CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
@@ -225,21 +225,6 @@ pub fn check(setup: &SourceSetup) -> Result<(), SourceError> {
     }
 }
 
-impl Source {
-    /// Tells the simulated workcell where the wearable's servos are (no effect on a camera
-    /// or a file).
-    pub fn set_wearable_servos(&mut self, servo_rad: [f64; 2]) {
-        if let Source::Sim(s) = self {
-            s.workcell.set_servo_angles(servo_rad);
-        }
-    }
-
-    /// True for the simulated workcell.
-    pub fn is_sim(&self) -> bool {
-        matches!(self, Source::Sim(_))
-    }
-}
-
 impl FrameSource for Source {
     fn grab(
         &mut self,
@@ -248,69 +233,27 @@ impl FrameSource for Source {
         format: PixelFormat,
     ) -> Result<Grab, SourceError> {
         match self {
-            Source::Sim(s) => s.grab(index, out, format),
             Source::Device(s) => s.grab(index, out, format),
             Source::File(s) => s.grab(index, out, format),
         }
     }
     fn self_paced(&self) -> bool {
         match self {
-            Source::Sim(s) => s.self_paced(),
             Source::Device(s) => s.self_paced(),
             Source::File(s) => s.self_paced(),
         }
     }
     fn describe(&self) -> String {
         match self {
-            Source::Sim(s) => s.describe(),
             Source::Device(s) => s.describe(),
             Source::File(s) => s.describe(),
         }
     }
     fn sensor_stamp_ns(&mut self, now_ns: u64) -> Option<u64> {
         match self {
-            Source::Sim(s) => s.sensor_stamp_ns(now_ns),
             Source::Device(s) => s.sensor_stamp_ns(now_ns),
             Source::File(s) => s.sensor_stamp_ns(now_ns),
         }
-    }
-}
-
-/// The simulated workcell, at scenario time `index / fps`.
-pub struct SimSource {
-    workcell: SimWorkcell,
-    fps_hz: f64,
-    scenario_path: PathBuf,
-}
-
-impl SimSource {
-    /// Opens the scenario and builds the renderer from the config.
-    pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
-        let sim = setup.camera.sim.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
-        let intrinsics = CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
-        let scenario_path = sim.scenario_path();
-        let scenario = Scenario::load(&scenario_path)?;
-        let camera_in_base = pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
-        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, setup.markers, scenario, setup.person, sim.seed)?;
-        Ok(Self { workcell, fps_hz: setup.camera.fps_hz, scenario_path })
-    }
-}
-
-impl FrameSource for SimSource {
-    fn grab(
-        &mut self,
-        index: u64,
-        out: &mut (impl ToOutputArray + MatTraitConst),
-        format: PixelFormat,
-    ) -> Result<Grab, SourceError> {
-        let t_s = index as f64 / self.fps_hz;
-        Ok(Grab::Frame(Some(self.workcell.render_at(t_s, out, format)?)))
-    }
-    fn self_paced(&self) -> bool {
-        false
-    }
-    fn describe(&self) -> String {
-        format!("simulated workcell, scenario {}", self.scenario_path.display())
     }
 }
 

@@ -6,8 +6,8 @@
 //! frames. Frames rendered by the
 //! simulated camera, observed by the real detector.
 
-use glide_camera::render::{MarkerInView, Renderer};
-use glide_camera::scenario::ImageEffects;
+use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_sim_workcell::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
 use glide_detector::DetectorConfig;
 use glide_vision::markers::{ArucoDictionary, HandMarkerConfig};

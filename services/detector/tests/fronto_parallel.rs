@@ -9,8 +9,8 @@
 //!   to a few degrees near that view and the solutions can trade places; then every switch
 //!   between them must be flagged (no silent flip), and the estimate still stays near the truth.
 
-use glide_camera::render::{MarkerInView, Renderer};
-use glide_camera::scenario::ImageEffects;
+use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_sim_workcell::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
 use glide_detector::DetectorConfig;
 use glide_vision::markers::{ArucoDictionary, HandMarkerConfig};

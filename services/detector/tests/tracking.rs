@@ -5,8 +5,8 @@
 //! pose carries its position's standard deviation, and the reference marker off its calibrated
 //! place means the camera moved.
 
-use glide_camera::render::{MarkerInView, Renderer};
-use glide_camera::scenario::ImageEffects;
+use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_sim_workcell::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
 use glide_detector::DetectorConfig;
 use glide_vision::markers::{ArucoDictionary, HandMarkerConfig, ReferenceMarkerConfig};

@@ -8,19 +8,20 @@
 //! moment it comes, so it makes the controller's next cycle. The real drivers are the
 //! UR10 over RTDE with our URScript program ([`rtde_robot`]) and the wearable's framed serial
 //! link ([`serial_wearable`]); the simulated workcell runs them against `glide-ur-sim` and
-//! `glide-wearable-sim`. For desk runs without them the arm can be simulated inside device-io
-//! ([`sim_robot`]: the simulator's controller running our real program, behind the same
-//! driver), and the wearable's firmware twin run behind the real link over an
-//! in-memory stream ([`serial_wearable::SerialWearable::in_process`]).
+//! `glide-wearable-sim`. For desk runs without them the arm can be stepped inside device-io
+//! ([`rtde_robot::RtdeUr10::in_process`]: the driver over `glide_rtde::link::InProcessController`,
+//! which the stage gives it as the simulator's controller running our real program), and the
+//! wearable's firmware twin run behind the real link over an in-memory stream
+//! ([`serial_wearable::SerialWearable::in_process`]).
 //!
 //! This crate is the logic: the guard, the drivers and `[robot]`/`[wearable]` ([`params`]), with
 //! no IPC and no stage runtime; the loop is the stage's (`services/device-io/stage`, binary
-//! `glide-device-io`). It still carries the in-process arm ([`sim_robot`], which runs
-//! `glide-ur-sim`'s controller): issue 16 moves it beside the simulators.
+//! `glide-device-io`) and no simulator.
 
 pub mod driver;
 pub mod guard;
 pub mod params;
 pub mod rtde_robot;
 pub mod serial_wearable;
-pub mod sim_robot;
+#[cfg(test)]
+mod in_process_arm_tests;

@@ -34,7 +34,7 @@ use ipc_types::{RobotMode, RobotState};
 
 use crate::driver::{DriverError, RobotDriver};
 use crate::guard::RobotAction;
-use crate::sim_robot::InProcessController;
+use glide_rtde::link::InProcessController;
 
 /// Our program, as uploaded to the controller (`urscript/glide_control.script`, embedded by
 /// `glide_rtde::program`, which also reads its constants).
@@ -169,7 +169,7 @@ enum Link {
     /// A controller over RTDE.
     Rtde(RtdeClient),
     /// The controller simulated in this process, stepped one cycle per package.
-    InProcess(Box<InProcessController>),
+    InProcess(Box<dyn InProcessController>),
 }
 
 impl Link {
@@ -248,11 +248,12 @@ impl RtdeUr10 {
         Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices, in_process: false })
     }
 
-    /// The arm of `robot` simulated in this process: `glide-ur-sim`'s controller running our
-    /// program ([`crate::sim_robot`]), driven exactly as over RTDE (same registers, same
-    /// re-arming, same checks of the payload and the TCP); one controller cycle per
-    /// `read_state`, paced by device-io.
-    pub fn in_process(robot: &RobotConfig) -> Result<Self, DriverError> {
+    /// The arm of `robot` simulated in this process: the controller `open` makes with our
+    /// program (`glide_ur_sim::in_process::InProcessArm` on a desk), driven exactly as over
+    /// RTDE (same registers, same re-arming, same checks of the payload and the TCP); one
+    /// controller cycle per `read_state`, paced by device-io. `open` gets the program to run
+    /// and says why it could not start it.
+    pub fn in_process(robot: &RobotConfig, open: impl FnOnce(&str) -> Result<Box<dyn InProcessController>, String>) -> Result<Self, DriverError> {
         let unused: SocketAddr = ([0, 0, 0, 0], 0).into();
         let settings = RtdeSettings {
             rtde: unused,
@@ -269,13 +270,13 @@ impl RtdeUr10 {
             // No side threads: an in-process session is never reconnected.
             on_side_thread: || {},
         };
-        let controller = InProcessController::new(robot, &settings.program)?;
+        let controller = open(&settings.program).map_err(|why| DriverError::LinkLost { device: "in-process UR controller".into(), why: format!("our program was refused: {why}") })?;
         let inputs = InputRecipe {
             id: 1,
             names: program::DRIVER_INPUTS.iter().map(|n| n.to_string()).collect(),
             types: program::DRIVER_INPUTS.iter().filter_map(|n| glide_rtde::variables::input_type(n)).collect(),
         };
-        let mut session = Session { client: Link::InProcess(Box::new(controller)), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [0; 4] };
+        let mut session = Session { client: Link::InProcess(controller), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [0; 4] };
         arm_program(&mut session, &settings)?;
         let mut notices: Vec<String> = session.client.take_messages().into_iter().map(|m| format!("controller: {} ({})", m.text, m.source)).collect();
         notices.push(format!("simulated UR {:?} controller in process at {} Hz, program running", robot.model, robot.rate_hz));

@@ -1,8 +1,10 @@
 //! Universal Robots RTDE (Real-Time Data Exchange, TCP port 30004), client side: the wire
 //! codec (also used by the simulator), the controller's variable table, a blocking client,
-//! and the register contract with our URScript program.
+//! the register contract with our URScript program, and the interface of a controller stepped
+//! in the driver's own process ([`link`]).
 
 pub mod client;
+pub mod link;
 pub mod program;
 pub mod protocol;
 pub mod variables;

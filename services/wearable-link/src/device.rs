@@ -2,7 +2,7 @@
 //! integer milliseconds and centidegrees exactly as the firmware does it (SG90 speed and range,
 //! motors, 500 ms link watchdog, HELLO at boot and every second, STATE every 20 ms). Checked
 //! against the shared scenario `firmware/vectors/behaviour.txt`
-//! (`tools/wearable-sim/tests/behaviour.rs`). `glide-wearable-sim` runs it on a pty;
+//! (`tools/sim/wearable/tests/behaviour.rs`). `glide-wearable-sim` runs it on a pty;
 //! device-io's in-process wearable runs it behind the real link over an in-memory stream
 //! ([`LoopbackPort`]).
 

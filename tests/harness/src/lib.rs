@@ -252,8 +252,8 @@ pub fn shm_files() -> Vec<String> {
 /// simulated camera with webcam blur and noise, as PNG files into `folder` and as an MJPEG
 /// video (`.avi`, OpenCV's FFMPEG writer) at `video`.
 pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
-    use glide_camera::render::{MarkerInView, Renderer};
-    use glide_camera::scenario::ImageEffects;
+    use glide_sim_workcell::render::{MarkerInView, Renderer};
+    use glide_sim_workcell::scenario::ImageEffects;
     use glide_vision::markers::ArucoDictionary;
     use glide_vision::CameraIntrinsics;
     use glide_vision::pose::{Pose, marker_rotation_from_inclinations};

@@ -7,7 +7,8 @@
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use opencv::core::{CV_8UC1, Mat, Scalar};
 
-use glide_camera::source::{FrameSource, Grab, Source, SourceError};
+use glide_camera::source::{FrameSource, Grab, SourceError};
+use glide_sim_workcell::WorkcellSource;
 use glide_detector::ambiguity::OrientationTracker;
 use glide_detector::detect::{DetectError, MarkerDetector};
 use glide_config::WorkcellConfig;
@@ -86,7 +87,7 @@ pub fn calibrate_with_progress(config: &WorkcellConfig, frames: u32, progress: &
         return Err(CalibrateError::NoFrames);
     }
     let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)?;
-    let mut source = Source::open(&config.camera_source_setup())?;
+    let mut source = WorkcellSource::open(&config.camera_source_setup())?;
     let reference = &config.markers.reference;
     let reference_in_base = pose::reference_marker_in_base(reference);
     let mut detector = MarkerDetector::new(config.markers.dictionary, config.detector.corner_refinement, &intrinsics)?;

@@ -30,8 +30,8 @@ use iceoryx2::prelude::*;
 use nalgebra::Translation3;
 use opencv::core::{CV_8UC1, Mat, Scalar};
 
-use glide_camera::render::{MarkerInView, Renderer};
-use glide_camera::scenario::ImageEffects;
+use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_sim_workcell::scenario::ImageEffects;
 use glide_detector::observe::HandObserver;
 use glide_detector::{CornerRefinement, DetectorConfig};
 use glide_vision::markers::{ArucoDictionary, HandMarkerConfig};

@@ -1,4 +1,5 @@
-//! `glide-camera`: the camera stage. Its logic (the sources) is the `glide_camera` crate;
+//! `glide-camera`: the camera stage. Its logic (the sources) is the `glide_camera` crate, the
+//! simulated workcell `glide_sim_workcell`;
 //! [`run`] wires it to shared memory and its services.
 
 mod run;
@@ -50,11 +51,11 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
     if args.common.check_config {
-        return args.common.check("glide-camera", &config, |c| glide_camera::source::check(&c.camera_source_setup()).map_err(Fatal::bad_input));
+        return args.common.check("glide-camera", &config, |c| glide_sim_workcell::WorkcellSource::check(&c.camera_source_setup()).map_err(Fatal::bad_input));
     }
     if let Some(dir) = &args.render_frames {
         let frames = args.frames.unwrap_or(0);
-        let written = glide_camera::prerender::render_frames(&config.camera_source_setup(), dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
+        let written = glide_sim_workcell::prerender::render_frames(&config.camera_source_setup(), dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
         println!("glide-camera: rendered {} frames to {}", written.len(), dir.display());
         return Ok(());
     }

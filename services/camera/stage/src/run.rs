@@ -14,6 +14,7 @@ use glide_vision::mats;
 use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
 
 use glide_camera::source::{FrameSource, Grab, Source, SourceError};
+use glide_sim_workcell::WorkcellSource;
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -35,11 +36,11 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
     // run-time failure, restarted with back-off until it is back. Anything else (a scenario,
     // the intrinsics, a webcam that opens but cannot hold the configured mode) is the config's
     // fault, and a restart cannot help.
-    let mut source = Source::open(&config.camera_source_setup()).map_err(|e| match (&e, config.camera.source) {
+    let mut source = WorkcellSource::open(&config.camera_source_setup()).map_err(|e| match (&e, config.camera.source) {
         (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
         _ => Fatal::bad_input(e),
     })?;
-    if let Source::Device(d) = &source {
+    if let WorkcellSource::Camera(Source::Device(d)) = &source {
         println!("glide-camera: {}", d.mode_line());
     }
     let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera.timing())?;

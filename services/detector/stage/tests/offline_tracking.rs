@@ -9,8 +9,8 @@
 use std::path::Path;
 use std::process::Command;
 
-use glide_camera::render::{MarkerInView, Renderer};
-use glide_camera::scenario::ImageEffects;
+use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_sim_workcell::scenario::ImageEffects;
 use glide_vision::markers::ArucoDictionary;
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
 use glide_vision::CameraIntrinsics;

@@ -3,14 +3,14 @@
 
 use std::path::Path;
 
-use glide_camera::prerender::{PrerenderError, render_frames};
+use glide_sim_workcell::prerender::{PrerenderError, render_frames};
 use glide_config::WorkcellConfig;
 use glide_vision::frames::FrameReader;
 use opencv::core::Mat;
 use opencv::prelude::*;
 
 fn shipped() -> WorkcellConfig {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml");
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../config/workcell.toml");
     WorkcellConfig::load(&path).expect("the shipped config loads")
 }
 

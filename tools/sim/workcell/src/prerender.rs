@@ -10,8 +10,10 @@ use ipc_types::PixelFormat;
 use opencv::core::{CV_8UC1, CV_8UC3, Mat, Scalar, Vector};
 use opencv::imgcodecs;
 
-use crate::params::SourceKind;
-use crate::source::{FrameSource, Grab, SimSource, SourceError, SourceSetup};
+use glide_camera::params::SourceKind;
+use glide_camera::source::{FrameSource, Grab, SourceError, SourceSetup};
+
+use crate::source::SimSource;
 
 /// Why frames could not be rendered.
 #[derive(Debug, thiserror::Error)]

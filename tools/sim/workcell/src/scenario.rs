@@ -314,7 +314,7 @@ mod tests {
 
     #[test]
     fn shipped_scenarios_are_valid() {
-        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/scenarios");
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../../config/scenarios");
         let mut count = 0;
         for entry in std::fs::read_dir(&dir).expect("scenarios folder") {
             let path = entry.expect("entry").path();

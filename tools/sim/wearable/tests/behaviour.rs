@@ -12,7 +12,7 @@ fn hex(s: &str) -> Vec<u8> {
 
 #[test]
 fn shared_behaviour_scenario() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../firmware/vectors/behaviour.txt");
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../firmware/vectors/behaviour.txt");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut dev = Device::new(protocol::FIRMWARE_VERSION, 0);
     let mut out = Vec::new();

@@ -33,7 +33,7 @@ r.disconnect()
 "#;
 
 fn python() -> PathBuf {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../..");
     let py = root.join("target/py-venv/bin/python");
     assert!(
         py.exists(),

@@ -2,9 +2,11 @@
 //! server, a script port whose uploads are run by a URScript interpreter ([`urscript`]; our
 //! program is `glide_rtde::program::PROGRAM`), a small dashboard server, and UR10 kinematics
 //! stepped at the controller rate (125 Hz CB3, 500 Hz e-Series) on a thread of its own. The
-//! [`Controller`] is usable without the servers: device-io's in-process arm steps one itself.
+//! [`Controller`] is usable without the servers: [`in_process::InProcessArm`] is the one
+//! device-io steps itself for desk runs.
 
 pub mod controller;
+pub mod in_process;
 pub mod server;
 pub mod urscript;
 
