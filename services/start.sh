@@ -223,7 +223,13 @@ watchdog_came_up() { grep -q '"event":"stage_started"' "$run_dir/watchdog.journa
 echo "start.sh: config $config${instance:+, instance $instance}${scenario:+, scenario $scenario}; run folder $run_dir"
 start_s=$(now_s)
 status=0
-backoff=0.25
+# A dead watchdog is restarted with the back-off it restarts the stages with (the config's
+# watchdog.backoff_initial_s, doubling up to watchdog.backoff_max_s), back to the initial one
+# after a run of WATCHDOG_HEALTHY_S. A config that does not load leaves them empty: the
+# watchdog then refuses it at its start, and nothing is restarted.
+WATCHDOG_HEALTHY_S=10
+read -r backoff_initial backoff_max <<<"$("$bin_dir/glide-watchdog" --config "$config" backoff 2>/dev/null)"
+backoff=$backoff_initial
 rec_pid=""
 RECORD_REALTIME_PRIORITY=10
 # The recorder attaches once the watchdog is up (the instance is then ours) and ends after the
@@ -291,10 +297,15 @@ while true; do
         status=2
         break
     fi
-    if awk -v e="$(elapsed_since "$wd_start_s")" 'BEGIN { exit !(e > 10) }'; then backoff=0.25; fi
+    if [[ -z "$backoff_initial" || -z "$backoff_max" ]]; then
+        echo "start.sh: the watchdog exited (code $rc) and $config gives no restart back-off now (glide-watchdog --config $config backoff): not restarting it; stopping what it left running" >&2
+        status=1
+        break
+    fi
+    if awk -v e="$(elapsed_since "$wd_start_s")" -v h="$WATCHDOG_HEALTHY_S" 'BEGIN { exit !(e > h) }'; then backoff=$backoff_initial; fi
     echo "start.sh: the watchdog exited (code $rc); the stages run on with the robot in FDCM (device-io sees no override); restarting it in ${backoff} s" >&2
     sleep "$backoff" & wait $! 2>/dev/null
-    backoff=$(awk -v b="$backoff" 'BEGIN { b *= 2; if (b > 8) b = 8; print b }')
+    backoff=$(awk -v b="$backoff" -v m="$backoff_max" 'BEGIN { b *= 2; if (b > m) b = m; print b }')
 done
 
 # Anything the watchdog left running (it died while stopping, or was killed): its pid file names it.

@@ -144,3 +144,18 @@ fn bodies_and_separation_monitoring_that_cannot_be_safe_are_refused_with_the_fie
     }
 }
 
+
+/// start.sh restarts a dead watchdog with the back-off the config gives the watchdog
+/// (`glide-watchdog backoff`), not a copy of its own; a config that cannot be used gives none.
+#[test]
+fn the_watchdogs_backoff_is_the_configs() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let config = config_with(dir.path(), &[("backoff_initial_s = 0.25", "backoff_initial_s = 0.5"), ("backoff_max_s = 8.0", "backoff_max_s = 4.0")]);
+    let out = run_to_end(&bin("glide-watchdog"), &["--config", config.to_str().expect("utf-8"), "backoff"]);
+    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0.5 4");
+    let config = config_with(dir.path(), &[("backoff_max_s = 8.0", "backoff_max_s = 0.1")]);
+    let out = run_to_end(&bin("glide-watchdog"), &["--config", config.to_str().expect("utf-8"), "backoff"]);
+    assert_refused(&out, 2, &["watchdog.backoff_max_s"]);
+    assert!(out.stdout.is_empty());
+}

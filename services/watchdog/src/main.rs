@@ -57,6 +57,10 @@ enum Command {
     },
     /// Print the SCHED_FIFO priority the hardware simulators run at (start.sh --sim reads it).
     SimPriority,
+    /// Print the config's restart back-off, `watchdog.backoff_initial_s` and
+    /// `watchdog.backoff_max_s` (seconds, on one line): start.sh restarts a dead watchdog with
+    /// the back-off the watchdog restarts its stages with.
+    Backoff,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -109,6 +113,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     if let Some(Command::SimPriority) = args.command {
         println!("{}", glide_watchdog::SIMULATOR_REALTIME_PRIORITY);
+        return Ok(());
+    }
+    if let Some(Command::Backoff) = args.command {
+        let config = args.common.load(None)?;
+        println!("{} {}", config.watchdog.backoff_initial_s, config.watchdog.backoff_max_s);
         return Ok(());
     }
     if let Some(Command::SimArgs { device }) = args.command {
