@@ -55,7 +55,7 @@ fn closure(deps: &BTreeMap<String, BTreeSet<String>>, name: &str) -> BTreeSet<St
 
 /// The crates that hold logic or a library below the stages: plain Rust on their parameters
 /// and `ipc-types`.
-const LOGIC: [&str; 10] = ["glide-camera", "glide-device-io", "glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
+const LOGIC: [&str; 11] = ["glide-camera", "glide-device-io", "glide-watchdog", "glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
 
 /// Everything that stands in for the world (`tools/sim/`).
 const SIMULATORS: [&str; 3] = ["glide-sim-workcell", "glide-ur-sim", "glide-wearable-sim"];

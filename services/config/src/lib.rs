@@ -124,34 +124,6 @@ impl StagesConfig {
     }
 }
 
-/// `[watchdog]`: how the watchdog judges, restarts and releases.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct WatchdogConfig {
-    /// Every stage must have been healthy this long before the override is lifted, seconds.
-    pub hold_s: f64,
-    /// A stage alive but silent this long is killed and restarted, seconds (longer than every
-    /// stage's deadline: a short stall only forces FDCM).
-    pub restart_after_s: f64,
-    /// A launched stage must send its first heartbeat within this, seconds.
-    pub startup_timeout_s: f64,
-    /// The first restart waits this long; each further restart without a healthy hold time
-    /// in between waits twice as long, seconds.
-    pub backoff_initial_s: f64,
-    /// The longest back-off, seconds.
-    pub backoff_max_s: f64,
-    /// The override is published at least this often, seconds (well inside
-    /// `robot.override_deadline_s`).
-    pub override_period_s: f64,
-    /// A stage asked to stop gets this long before it is killed, seconds.
-    pub stop_timeout_s: f64,
-    /// The watchdog's own real-time priority (SCHED_FIFO, 1–99; 0: the normal scheduler),
-    /// above every stage's, so no real-time stage gone wild can starve the one process that
-    /// would stop it. Its children start on the normal scheduler (SCHED_RESET_ON_FORK).
-    #[serde(default)]
-    pub realtime_priority: u8,
-}
-
 /// The whole workcell file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -169,8 +141,8 @@ pub struct WorkcellConfig {
     pub detector: DetectorConfig,
     /// `[stages]`.
     pub stages: StagesConfig,
-    /// `[watchdog]`.
-    pub watchdog: WatchdogConfig,
+    /// `[watchdog]` (owned by `glide-watchdog`).
+    pub watchdog: glide_watchdog::params::WatchdogConfig,
     /// `[robot]`.
     pub robot: RobotConfig,
     /// `[wearable]`.
@@ -305,9 +277,8 @@ impl WorkcellConfig {
         if !(w.restart_after_s.is_finite() && w.restart_after_s > longest_deadline && w.restart_after_s <= 60.0) {
             return Err(self.invalid("watchdog.restart_after_s", w.restart_after_s, &format!("more than the longest stage deadline ({longest_deadline} s), at most 60 s")));
         }
-        self.check_range("watchdog.startup_timeout_s", w.startup_timeout_s, w.restart_after_s, 120.0, "watchdog.restart_after_s")?;
-        self.check_range("watchdog.backoff_initial_s", w.backoff_initial_s, 0.01, 10.0, "10 ms")?;
-        self.check_range("watchdog.backoff_max_s", w.backoff_max_s, w.backoff_initial_s, 300.0, "watchdog.backoff_initial_s")?;
+        // The section's own rules (start-up, back-off, stop), then what spans sections.
+        w.validate().map_err(|e| self.owned(e))?;
         // A watchdog gap longer than device-io's override deadline has already stopped the arm:
         // it must count as the watchdog's own fault, so the release waits a hold time.
         let own = self.stages.watchdog.deadline_s;
@@ -319,7 +290,6 @@ impl WorkcellConfig {
             // One late override must not yet be a stale one.
             return Err(self.invalid("watchdog.override_period_s", w.override_period_s, &format!("0.001 s to half of robot.override_deadline_s ({half} s)")));
         }
-        self.check_range("watchdog.stop_timeout_s", w.stop_timeout_s, 0.1, 60.0, "0.1 s")?;
         let highest_stage = self.stages.launch_order().iter().map(|(_, s)| s.realtime_priority).max().unwrap_or(0);
         if w.realtime_priority > 99 || (highest_stage > 0 && w.realtime_priority <= highest_stage) {
             return Err(self.invalid(

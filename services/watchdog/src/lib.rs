@@ -4,15 +4,18 @@
 //! the rest run on, and lifts the override only after every stage has been healthy for a hold
 //! time. Device-io watches the watchdog in turn: a missing or stale override means FDCM.
 //!
+//! This crate is the watchdog's logic, with no processes and no IPC:
+//!
 //! - [`policy`]: the decisions, plain logic driven by unit tests;
-//! - [`launcher`]: the processes (start, adopt, reap, kill, pid files, logs);
-//! - [`run`]: the loop wiring both to iceoryx2;
-//! - [`status`]: the health view of a running pipeline (`start.sh --status`).
+//! - [`params`]: `[watchdog]`, owned and validated here (the workcell config checks what spans
+//!   sections: the hold and restart times against the stages' deadlines, the override period
+//!   against device-io's, the priorities).
+//!
+//! The binary, `glide-watchdog` (`services/watchdog/stage`), holds the launcher, the loop and
+//! the health view.
 
-pub mod launcher;
+pub mod params;
 pub mod policy;
-pub mod run;
-pub mod status;
 
 /// The SCHED_FIFO priority of the simulated workcell's hardware simulators (the UR controller,
 /// the wearable). Real hardware has its own processor: the controller steps at 500 Hz whatever

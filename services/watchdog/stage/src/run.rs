@@ -15,7 +15,7 @@ use iceoryx2::prelude::*;
 use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
 
 use crate::launcher::{Launcher, StageProgram, resolve_programs, set_own_realtime_priority};
-use crate::policy::{Decision, Event, ExitKind, Limits, Policy};
+use glide_watchdog::policy::{Decision, Event, ExitKind, Policy};
 
 /// Where the watchdog finds binaries and writes the run's files.
 #[derive(Debug, Clone)]
@@ -116,7 +116,7 @@ fn check_before_start(config: &WorkcellConfig, programs: &[StageProgram]) -> Res
             let stderr = String::from_utf8_lossy(&output.stderr);
             let said = stderr.lines().rev().find(|l| !l.trim().is_empty()).unwrap_or("(no message)");
             let message = format!("{} refuses the configuration: {said}", program.id);
-            return Err(if output.status.code() == Some(crate::policy::EXIT_BAD_CONFIG) { Fatal::bad_input(message) } else { Fatal::runtime(message) });
+            return Err(if output.status.code() == Some(glide_watchdog::policy::EXIT_BAD_CONFIG) { Fatal::bad_input(message) } else { Fatal::runtime(message) });
         }
     }
     Ok(())
@@ -205,13 +205,7 @@ pub fn run(config: &WorkcellConfig, options: &Options, journal: &mut Journal) ->
     let mut exit_fds = Vec::with_capacity(programs.len());
 
     let w = &config.watchdog;
-    let limits = Limits {
-        hold_ns: secs_ns(w.hold_s),
-        restart_after_ns: secs_ns(w.restart_after_s),
-        startup_timeout_ns: secs_ns(w.startup_timeout_s),
-        backoff_initial_ns: secs_ns(w.backoff_initial_s),
-        backoff_max_ns: secs_ns(w.backoff_max_s),
-    };
+    let limits = w.limits();
     let deadlines = config.stages.launch_order().map(|(id, s)| (id, secs_ns(s.deadline_s)));
     let start_ns = monotonic_now_ns();
     let mut policy = Policy::new(limits, deadlines, start_ns);

@@ -1,5 +1,14 @@
 //! `glide-watchdog`: the watchdog supervisor, and its health view (`glide-watchdog status`).
-//! See the crate docs of `glide_watchdog`.
+//! Its decisions are the `glide_watchdog` crate's ([`glide_watchdog::policy`]); here are the
+//! processes and the loop that wire them to iceoryx2:
+//!
+//! - [`launcher`]: the processes (start, adopt, reap, kill, pid files, logs);
+//! - [`run`]: the loop wiring the policy and the launcher to iceoryx2;
+//! - [`status`]: the health view of a running pipeline (`start.sh --status`).
+
+mod launcher;
+mod run;
+mod status;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -109,7 +118,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             Some(i) => i.clone(),
             None => args.common.load(None)?.instance,
         };
-        return glide_watchdog::status::print(&instance, Duration::from_secs_f64(wait_s));
+        return status::print(&instance, Duration::from_secs_f64(wait_s));
     }
     if let Some(Command::SimPriority) = args.command {
         println!("{}", glide_watchdog::SIMULATOR_REALTIME_PRIORITY);
@@ -146,7 +155,7 @@ fn run(args: Args) -> Result<(), Fatal> {
         // The whole pipeline's check, as at every start: every file, every stage.
         let device_io_args: Vec<std::ffi::OsString> = args.wearable_port.iter().flat_map(|p| ["--wearable-port".into(), p.into()]).collect();
         let run_dir = args.run_dir.unwrap_or_else(std::env::temp_dir);
-        glide_watchdog::run::check_pipeline(&config, &bin_dir, &run_dir, args.scenario.as_deref(), &device_io_args)?;
+        run::check_pipeline(&config, &bin_dir, &run_dir, args.scenario.as_deref(), &device_io_args)?;
         println!("glide-watchdog: config {} checked: every stage would start", config.source_path.display());
         return Ok(());
     }
@@ -161,8 +170,8 @@ fn run(args: Args) -> Result<(), Fatal> {
         device_io_args.push("--wearable-port".into());
         device_io_args.push(p.into());
     }
-    let options = glide_watchdog::run::Options { run_dir, bin_dir, scenario: args.scenario, device_io_args };
-    let s = glide_watchdog::run::run(&config, &options, &mut journal)?;
+    let options = run::Options { run_dir, bin_dir, scenario: args.scenario, device_io_args };
+    let s = run::run(&config, &options, &mut journal)?;
     use std::io::Write;
     let _ = writeln!(std::io::stdout(), "glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);
     Ok(())

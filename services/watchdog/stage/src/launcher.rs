@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use glide_config::WorkcellConfig;
 use ipc_types::StageId;
 
-use crate::policy::ExitKind;
+use glide_watchdog::policy::ExitKind;
 
 /// A stage that cannot be launched.
 #[derive(Debug, thiserror::Error)]
