@@ -344,20 +344,7 @@ if [[ -n "$rec_pid" ]]; then
 fi
 
 elapsed=$(awk -v e="$(elapsed_since "$start_s")" 'BEGIN { printf "%.1f", e }')
-cam=$(grep -h "summary" "$run_dir/camera.log" 2>/dev/null | tail -n 1)
-det=$(grep -h "summary" "$run_dir/detector.log" 2>/dev/null | tail -n 1)
-restarts=$(grep -c '"event":"stage_launched".*"restarts":[1-9]' "$run_dir/watchdog.journal.jsonl" 2>/dev/null)
-watchdog_starts=$(grep -c '"event":"stage_started"' "$run_dir/watchdog.journal.jsonl" 2>/dev/null)
-field() { sed -n "s/.*$1=\([0-9.]*\).*/\1/p" <<<"$2"; }
-frames=$(field frames "$cam"); rate=$(field rate_hz "$cam")
-observed=$(field frames "$det"); visible=$(field visible "$det"); dropped=$(field dropped "$det")
 echo "start.sh: summary after ${elapsed} s (logs, journal.jsonl and summary.json in $run_dir)"
-echo "  camera:   ${frames:-?} frames captured at ${rate:-?} Hz"
-if [[ -n "$observed" && -n "$visible" && "$observed" -gt 0 ]]; then
-    pct=$(awk -v v="$visible" -v o="$observed" 'BEGIN { printf "%.1f", 100 * v / o }')
-    echo "  detector: ${observed} frames observed, marker found in ${visible} (${pct}%), ${dropped:-0} skipped or rejected"
-else
-    echo "  detector: ${observed:-?} frames observed, marker found in ${visible:-?}"
-fi
-echo "  watchdog: ${restarts:-0} stage restarts, $((${watchdog_starts:-1} - 1)) watchdog restarts"
+# The camera's and the detector's last summaries and the restarts, from the journals' typed events.
+"$bin_dir/glide-report" --run-dir "$run_dir" --print-summary || status=1
 exit $status

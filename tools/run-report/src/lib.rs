@@ -12,7 +12,7 @@ pub mod stats;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use glide_runtime::journal::{self, Entry, Event};
+use glide_runtime::journal::{self, Entry, Event, StageSummary};
 use serde_json::{Value, json};
 
 /// A run folder that cannot be read or written.
@@ -139,6 +139,57 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
     })
 }
 
+/// What `services/start.sh` says at the end of a run, read from the journal's typed events:
+/// the camera's and the detector's last summaries (a restarted stage's last run) and the
+/// restarts.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunCounts {
+    /// Frames the camera published, and its rate, Hz.
+    pub camera: Option<(u64, f64)>,
+    /// Frames the detector observed, with the hand's marker visible, skipped or rejected.
+    pub detector: Option<(u64, u64, u64)>,
+    /// Stage restarts (launches after the first).
+    pub stage_restarts: u64,
+    /// Watchdog restarts (its starts after the first).
+    pub watchdog_restarts: u64,
+}
+
+impl RunCounts {
+    /// The counts of the time-ordered `entries`.
+    pub fn of(entries: &[Entry]) -> Self {
+        let mut counts = RunCounts::default();
+        let mut watchdog_starts = 0u64;
+        for e in entries {
+            match &e.event {
+                Event::StageStopped(StageSummary::Camera { messages, rate_hz, .. }) => counts.camera = Some((*messages, *rate_hz)),
+                Event::StageStopped(StageSummary::Detector { messages, visible, dropped, rejected }) => counts.detector = Some((*messages, *visible, dropped + rejected)),
+                Event::StageLaunched { restarts, .. } if *restarts > 0 => counts.stage_restarts += 1,
+                Event::StageStarted(_) if e.stage == "watchdog" => watchdog_starts += 1,
+                _ => {}
+            }
+        }
+        counts.watchdog_restarts = watchdog_starts.saturating_sub(1);
+        counts
+    }
+
+    /// The console lines (`?` where a stage left no summary: killed, or never stopped).
+    pub fn console_lines(&self) -> Vec<String> {
+        let camera = match self.camera {
+            Some((frames, rate_hz)) => format!("  camera:   {frames} frames captured at {rate_hz:.1} Hz"),
+            None => "  camera:   ? frames captured at ? Hz".to_owned(),
+        };
+        let detector = match self.detector {
+            Some((observed, visible, skipped)) if observed > 0 => {
+                format!("  detector: {observed} frames observed, marker found in {visible} ({:.1}%), {skipped} skipped or rejected", 100.0 * visible as f64 / observed as f64)
+            }
+            Some((observed, visible, _)) => format!("  detector: {observed} frames observed, marker found in {visible}"),
+            None => "  detector: ? frames observed, marker found in ?".to_owned(),
+        };
+        let watchdog = format!("  watchdog: {} stage restarts, {} watchdog restarts", self.stage_restarts, self.watchdog_restarts);
+        vec![camera, detector, watchdog]
+    }
+}
+
 /// Merges the journals of `run_dir` into `journal.jsonl` and writes `summary.json`; returns
 /// the summary.
 pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, ReportError> {
@@ -179,6 +230,33 @@ pub fn plot_recording(file: &Path, baseline: Option<&Path>, out_dir: &Path) -> R
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_console_summary_counts_the_last_runs_and_the_restarts() {
+        let lines = [
+            r#"{"t_ns":1,"stage":"watchdog","event":"stage_started","dead_nodes_cleaned":0,"adopted":0,"realtime_priority":0}"#,
+            r#"{"t_ns":2,"stage":"watchdog","event":"stage_launched","subject":"camera","pid":10,"restarts":0}"#,
+            r#"{"t_ns":3,"stage":"camera","event":"stage_stopped","messages":10,"dropped":0,"rate_hz":29.96}"#,
+            r#"{"t_ns":4,"stage":"watchdog","event":"stage_launched","subject":"camera","pid":11,"restarts":1}"#,
+            r#"{"t_ns":5,"stage":"watchdog","event":"stage_started","dead_nodes_cleaned":1,"adopted":4,"realtime_priority":0}"#,
+            r#"{"t_ns":6,"stage":"camera","event":"stage_stopped","messages":300,"dropped":1,"rate_hz":30.0}"#,
+            r#"{"t_ns":7,"stage":"detector","event":"stage_stopped","messages":200,"visible":150,"dropped":3,"rejected":1}"#,
+        ];
+        let entries: Vec<Entry> = lines.iter().map(|l| Entry::parse(l).expect("an entry")).collect();
+        let counts = RunCounts::of(&entries);
+        assert_eq!(counts, RunCounts { camera: Some((300, 30.0)), detector: Some((200, 150, 4)), stage_restarts: 1, watchdog_restarts: 1 });
+        assert_eq!(
+            counts.console_lines(),
+            [
+                "  camera:   300 frames captured at 30.0 Hz",
+                "  detector: 200 frames observed, marker found in 150 (75.0%), 4 skipped or rejected",
+                "  watchdog: 1 stage restarts, 1 watchdog restarts",
+            ]
+        );
+        let none = RunCounts::of(&[]).console_lines();
+        assert_eq!(none[0], "  camera:   ? frames captured at ? Hz");
+        assert_eq!(none[2], "  watchdog: 0 stage restarts, 0 watchdog restarts");
+    }
 
     #[test]
     fn merges_in_time_order_and_summarizes() {

@@ -2,6 +2,7 @@
 //! DIR/journal.jsonl and DIR/summary.json from the stages' journals (services/start.sh calls it
 //! at the end of every run), and with `--plots` the paper's figures into DIR/plots/ from the
 //! run's recording (DIR/run.mcap of `start.sh --record`, or `--recording FILE`).
+//! `glide-report --run-dir DIR --print-summary` prints the end of start.sh's summary.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -26,6 +27,10 @@ struct Args {
     /// The recording to draw from (default: RUN_DIR/run.mcap).
     #[arg(long, requires = "plots")]
     recording: Option<PathBuf>,
+    /// Print what the run's journals say of the camera, the detector and the restarts, and
+    /// nothing else (the end of services/start.sh's summary); writes nothing.
+    #[arg(long, conflicts_with_all = ["plots", "baseline"])]
+    print_summary: bool,
 }
 
 fn main() -> ExitCode {
@@ -33,6 +38,13 @@ fn main() -> ExitCode {
 }
 
 fn run(args: Args) -> Result<(), Fatal> {
+    if args.print_summary {
+        let entries = glide_report::read_journals(&args.run_dir).map_err(Fatal::bad_input)?;
+        for line in glide_report::RunCounts::of(&entries).console_lines() {
+            println!("{line}");
+        }
+        return Ok(());
+    }
     // A folder of a recording alone (e.g. copied off a workcell) has no journals to merge.
     let has_journals = std::fs::read_dir(&args.run_dir).is_ok_and(|d| d.filter_map(Result::ok).any(|e| e.file_name().to_string_lossy().ends_with(".journal.jsonl")));
     if has_journals || !args.plots {
