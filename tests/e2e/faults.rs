@@ -165,9 +165,7 @@ fn crash_loop(p: &mut Pipeline, stage: StageId, phases: &mut Vec<Phase>) {
 /// `start.sh --status` on the running pipeline: a row per stage with its state and its pid
 /// from the run folder, and at least `min_restarts` for the given stages (0 for the rest).
 fn assert_status_view(p: &Pipeline, min_restarts: &[(StageId, u32)]) {
-    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
-        .args(["--status", "--instance", &p.instance])
-        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
+    let out = glide_harness::start_sh_status(&p.instance)
         .output()
         .expect("start.sh --status");
     let text = String::from_utf8_lossy(&out.stdout);
@@ -423,9 +421,7 @@ fn a_missing_or_non_executable_stage_binary_is_named_and_nothing_starts() {
 #[test]
 fn the_status_view_says_when_no_pipeline_runs() {
     let instance = unique_instance("nobody");
-    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
-        .args(["--status", "--instance", &instance])
-        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
+    let out = glide_harness::start_sh_status(&instance)
         .output()
         .expect("start.sh --status");
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -468,10 +464,8 @@ fn signals_twice_or_during_start_up_leave_no_orphans_and_no_shared_memory() {
     for (first_after, second_after) in [(Duration::from_millis(150), Duration::from_millis(30)), (Duration::from_millis(700), Duration::from_millis(5)), (Duration::from_millis(3000), Duration::from_millis(200))] {
         let instance = unique_instance("signals");
         let run_dir = tempfile::tempdir().expect("run dir");
-        let mut child = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
-            .args(["--sim", "--no-build", "--instance", &instance, "--run-dir"])
-            .arg(run_dir.path())
-            .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
+        let mut child = glide_harness::start_sh(&instance, run_dir.path())
+            .arg("--sim")
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()
@@ -542,12 +536,9 @@ fn a_second_publisher_of_a_safety_service_is_refused() {
 fn start_sh_with(args: &[&str], instance: &str) -> (Option<i32>, String, tempfile::TempDir, f64) {
     let run_dir = tempfile::tempdir().expect("run dir");
     let t0 = std::time::Instant::now();
-    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
-        .args(["--sim", "--no-build", "--instance", instance])
+    let out = glide_harness::start_sh(instance, run_dir.path())
+        .arg("--sim")
         .args(args)
-        .arg("--run-dir")
-        .arg(run_dir.path())
-        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
         .output()
         .expect("start.sh");
     let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));

@@ -27,9 +27,7 @@ fn sim_pid(p: &Pipeline, name: &str) -> u32 {
 
 /// `start.sh --status` of `instance`, its output.
 fn status_text(instance: &str) -> String {
-    let out = std::process::Command::new(glide_harness::repo_root().join("services/start.sh"))
-        .args(["--status", "--instance", instance])
-        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
+    let out = glide_harness::start_sh_status(instance)
         .output()
         .expect("start.sh --status");
     format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr))

@@ -3,10 +3,9 @@
 //! hand observations and the simulated workcell's ground truth from shared memory.
 
 use std::collections::HashMap;
-use std::process::Command;
 use std::time::{Duration, Instant};
 
-use glide_harness::{Probe, Stage, bin, bin_dir, drain, quantile, repo_root, serial, shm_files, unique_instance, workcell_config};
+use glide_harness::{Probe, Stage, bin, drain, quantile, serial, shm_files, unique_instance, workcell_config};
 use glide_runtime::stage::open_frames_service;
 use iceoryx2::prelude::AllocationStrategy;
 use ipc_types::{FrameHeader, GroundTruth, HandObservation, ObservationStatus, PixelFormat, ServiceNames, Stamp};
@@ -25,11 +24,8 @@ fn start_sh_sim_tracks_the_hand_in_the_base_frame_within_a_centimetre() {
     let truth_sub = probe.subscriber::<GroundTruth>(&names.ground_truth());
 
     let started = Instant::now();
-    let mut child = Command::new(repo_root().join("services/start.sh"))
-        .args(["--sim", "--duration", &RUN_S.to_string(), "--no-build", "--instance", &instance])
-        .arg("--run-dir")
-        .arg(run_dir.path())
-        .env("GLIDE_BIN_DIR", bin_dir())
+    let mut child = glide_harness::start_sh(&instance, run_dir.path())
+        .args(["--sim", "--duration", &RUN_S.to_string()])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()

@@ -392,9 +392,9 @@ fn a_live_port_in_use_is_refused_before_the_pipeline_starts() {
     let _serial = serial();
     let holder = std::net::TcpListener::bind("127.0.0.1:0").expect("bind");
     let port = holder.local_addr().expect("addr").port();
-    let out = Command::new(glide_harness::repo_root().join("services/start.sh"))
-        .args(["--sim", "--no-build", "--duration", "5", "--instance", &unique_instance("e2e-live-busy"), "--live-port", &port.to_string()])
-        .env("GLIDE_BIN_DIR", glide_harness::bin_dir())
+    let run_dir = tempfile::tempdir().expect("run dir");
+    let out = glide_harness::start_sh(&unique_instance("e2e-live-busy"), run_dir.path())
+        .args(["--sim", "--duration", "5", "--live-port", &port.to_string()])
         .output()
         .expect("start.sh");
     assert_eq!(out.status.code(), Some(2));

@@ -323,6 +323,28 @@ impl Run {
     }
 }
 
+/// The one way the tests and the benchmarks run a pipeline: `services/start.sh` of the tree at
+/// `root` with the binaries of `bin_dir` (never rebuilt: `--no-build`), under `instance`, its
+/// records in `run_dir`, no standard input. The caller adds the run's own arguments (`--sim`,
+/// `--scenario`, `--duration`, ...), its output and how it waits.
+pub fn start_sh_of(root: &Path, bin_dir: &Path, instance: &str, run_dir: &Path) -> Command {
+    let mut command = Command::new(root.join("services/start.sh"));
+    command.args(["--no-build", "--instance", instance]).arg("--run-dir").arg(run_dir).env("GLIDE_BIN_DIR", bin_dir).stdin(Stdio::null());
+    command
+}
+
+/// [`start_sh_of`] this tree and its binaries ([`repo_root`], [`bin_dir`]).
+pub fn start_sh(instance: &str, run_dir: &Path) -> Command {
+    start_sh_of(&repo_root(), &bin_dir(), instance, run_dir)
+}
+
+/// `services/start.sh --status` of `instance` (this tree's binaries).
+pub fn start_sh_status(instance: &str) -> Command {
+    let mut command = Command::new(repo_root().join("services/start.sh"));
+    command.args(["--status", "--instance", instance]).env("GLIDE_BIN_DIR", bin_dir()).stdin(Stdio::null());
+    command
+}
+
 /// Runs `services/start.sh --sim --scenario <scenario> --duration <seconds>` under `instance`
 /// (from [`unique_instance`]), calling `poll()` every few milliseconds while it runs; asserts
 /// that it exits 0 and returns its records.
@@ -335,12 +357,9 @@ pub fn run_scenario_with(scenario: &str, seconds: u64, instance: &str, extra: &[
     let instance = instance.to_owned();
     let dir = tempfile::tempdir().expect("run dir");
     let started = Instant::now();
-    let mut child = Command::new(repo_root().join("services/start.sh"))
-        .args(["--sim", "--scenario", scenario, "--duration", &seconds.to_string(), "--no-build", "--instance", instance.as_str()])
+    let mut child = start_sh(&instance, dir.path())
+        .args(["--sim", "--scenario", scenario, "--duration", &seconds.to_string()])
         .args(extra)
-        .arg("--run-dir")
-        .arg(dir.path())
-        .env("GLIDE_BIN_DIR", bin_dir())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()

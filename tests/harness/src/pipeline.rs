@@ -4,13 +4,13 @@
 //! at the end the run's journal.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Child;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::subscriber::Subscriber;
 use ipc_types::{Heartbeat, Override, RobotMode, RobotState, ServiceNames, StageId, monotonic_now_ns};
 
-use crate::{Probe, bin_dir, repo_root};
+use crate::Probe;
 
 /// A robot state, as much as the fault tests need.
 #[derive(Debug, Clone, Copy)]
@@ -152,14 +152,14 @@ impl Pipeline {
         let safety_sub = probe.subscriber::<ipc_types::SafetyState>(&names.safety());
         let wearable_sub = probe.subscriber::<ipc_types::WearableState>(&names.wearable_state());
         let wearable_cmd_sub = probe.subscriber::<ipc_types::WearableCommand>(&names.wearable_cmd());
-        let mut command = Command::new(repo_root().join("services/start.sh"));
-        command.args(args).args(["--no-build", "--instance", instance]).arg("--run-dir").arg(dir.path());
+        let mut command = crate::start_sh(instance, dir.path());
+        command.args(args);
         for (k, v) in env {
             command.env(k, v);
         }
         let out = std::fs::File::create(dir.path().join("start.out")).expect("start.out");
         let err = out.try_clone().expect("start.out");
-        let child = command.env("GLIDE_BIN_DIR", bin_dir()).stdout(out).stderr(err).stdin(Stdio::null()).spawn().expect("start.sh");
+        let child = command.stdout(out).stderr(err).spawn().expect("start.sh");
         Self {
             instance: instance.to_owned(),
             dir,

@@ -223,18 +223,16 @@ impl StartSh {
         let log = spec.dir.join("start.sh.log");
         let out = File::create(&log).with_context(|| format!("create {}", log.display()))?;
         let err = out.try_clone().context("duplicate the log handle")?;
-        let mut cmd = Command::new(env.root.join("services/start.sh"));
-        cmd.args(["--sim", "--no-build", "--config"]).arg(config);
+        // The launch every test and benchmark shares (glide_harness::start_sh_of).
+        let mut cmd = glide_harness::start_sh_of(&env.root, &env.bin_dir, &spec.instance, run_dir);
+        cmd.arg("--sim").arg("--config").arg(config);
         // A pre-rendered video has its scenario in its frames.
         if spec.video_s.is_none() {
             cmd.args(["--scenario", &spec.scenario]);
         }
         cmd
-            .args(["--instance", &spec.instance, "--run-dir"])
-            .arg(run_dir)
             .args(["--duration", &format!("{duration_s:.1}")])
             .current_dir(&env.root)
-            .stdin(Stdio::null())
             .stdout(out)
             .stderr(err)
             .process_group(0);
