@@ -112,7 +112,7 @@ fn track(dir: &Path, k: &CameraIntrinsics, side_m: f64, truths: &[Truth]) -> (f6
     }
     let found = errors.len() as f64 / truths.len() as f64;
     errors.sort_by(f64::total_cmp);
-    let at = |q: f64| errors[((errors.len() - 1) as f64 * q).round() as usize];
+    let at = |q: f64| glide_report::stats::nearest_rank(&errors, q).expect("at least one detection");
     (found, at(0.95), at(0.5))
 }
 
