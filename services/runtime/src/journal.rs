@@ -298,7 +298,12 @@ impl Event {
 
     /// Whether `name` is the name of an event (the tests check the names they look for).
     pub fn is_name(name: &str) -> bool {
-        <Self as strum::VariantNames>::VARIANTS.contains(&name)
+        Self::names().contains(&name)
+    }
+
+    /// Every event's name, as the `event` field spells it.
+    pub fn names() -> &'static [&'static str] {
+        <Self as strum::VariantNames>::VARIANTS
     }
 }
 

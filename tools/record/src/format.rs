@@ -24,8 +24,23 @@ pub const SCHEMA_ENCODING: &str = "glide-repr-c";
 pub const JOURNAL_TOPIC: &str = "/journal";
 /// The journal's schema name; its messages are JSON objects.
 pub const JOURNAL_SCHEMA: &str = "glide::JournalEvent";
-/// The journal's JSON schema (the fields every event has).
-pub const JOURNAL_SCHEMA_DATA: &str = r#"{"type":"object","properties":{"t_ns":{"type":"integer"},"unix_ns":{"type":"integer"},"stage":{"type":"string"},"event":{"type":"string"},"instance":{"type":"string"},"run_id":{"type":"string"}}}"#;
+/// The journal's JSON schema: the fields every entry has (`glide_runtime::journal::Entry`) and
+/// the event names (`glide_runtime::journal::Event`, read from the enum, not written again).
+pub fn journal_schema_data() -> String {
+    serde_json::json!({
+        "type": "object",
+        "properties": {
+            "t_ns": {"type": "integer"},
+            "unix_ns": {"type": "integer"},
+            "stage": {"type": "string"},
+            "event": {"type": "string", "enum": glide_runtime::journal::Event::names()},
+            "instance": {"type": "string"},
+            "run_id": {"type": "string"},
+        },
+        "required": ["t_ns", "stage", "event"],
+    })
+    .to_string()
+}
 /// MCAP metadata record of the recording: instance, contract version, recorder version.
 pub const METADATA_NAME: &str = "glide-recording";
 /// The attachment holding the workcell file the pipeline ran with (its thresholds and bands,
@@ -198,6 +213,16 @@ pub fn decode<T: Stamped>(topic: Topic, bytes: &[u8]) -> Result<T, FormatError> 
 
 #[cfg(test)]
 mod tests {
+
+    /// The journal channel's schema names every event of the enum.
+    #[test]
+    fn the_journal_schema_is_the_enums() {
+        let schema: serde_json::Value = serde_json::from_str(&journal_schema_data()).expect("JSON");
+        let names: Vec<&str> = schema["properties"]["event"]["enum"].as_array().expect("enum").iter().map(|v| v.as_str().expect("name")).collect();
+        assert_eq!(names, glide_runtime::journal::Event::names());
+        assert_eq!(schema["required"], serde_json::json!(["t_ns", "stage", "event"]));
+    }
+
     use super::*;
 
     #[test]

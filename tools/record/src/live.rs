@@ -12,7 +12,7 @@ use std::sync::Arc;
 
 use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
 
-use crate::format::{JOURNAL_SCHEMA, JOURNAL_SCHEMA_DATA, JOURNAL_TOPIC, RAW_ENCODING, SCHEMA_ENCODING, Topic};
+use crate::format::{JOURNAL_SCHEMA, JOURNAL_TOPIC, journal_schema_data, RAW_ENCODING, SCHEMA_ENCODING, Topic};
 use crate::view::{ViewMessage, view_channels};
 
 /// The live view's default port (Foxglove's own default).
@@ -61,7 +61,7 @@ impl Live {
         for c in view_channels() {
             view.insert(c.topic, raw_channel(&ctx, c.topic, c.message_encoding, c.schema)?);
         }
-        let journal = raw_channel(&ctx, JOURNAL_TOPIC, "json", Schema::new(JOURNAL_SCHEMA, "jsonschema", JOURNAL_SCHEMA_DATA.as_bytes()))?;
+        let journal = raw_channel(&ctx, JOURNAL_TOPIC, "json", Schema::new(JOURNAL_SCHEMA, "jsonschema", journal_schema_data().into_bytes()))?;
         let server = WebSocketServer::new()
             .context(&ctx)
             .name(format!("ArUcoGlide {instance} (read-only)"))

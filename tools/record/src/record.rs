@@ -7,7 +7,7 @@ use std::io::{Seek, Write};
 
 use mcap::records::MessageHeader;
 
-use crate::format::{CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_SCHEMA_DATA, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING, Stamped, Topic};
+use crate::format::{CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_TOPIC, journal_schema_data, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING, Stamped, Topic};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -77,7 +77,7 @@ impl<W: Write + Seek> Recorder<W> {
             let channel = writer.add_channel(schema, &topic.name(), RAW_ENCODING, &BTreeMap::new())?;
             channels.insert(topic, channel);
         }
-        let journal_schema = writer.add_schema(JOURNAL_SCHEMA, "jsonschema", JOURNAL_SCHEMA_DATA.as_bytes())?;
+        let journal_schema = writer.add_schema(JOURNAL_SCHEMA, "jsonschema", journal_schema_data().as_bytes())?;
         let journal_channel = writer.add_channel(journal_schema, JOURNAL_TOPIC, "json", &BTreeMap::new())?;
         let mut view_channels = HashMap::new();
         for c in crate::view::view_channels() {
