@@ -12,11 +12,7 @@ use glide_ur_sim::in_process::{ArmSetup, InProcessArm};
 fn robot() -> RtdeUr10 {
     let robot: crate::params::RobotConfig = crate::params::shipped_section("robot");
     let setup = ArmSetup { model: robot.model, rate_hz: robot.rate_hz, initial_q_rad: robot.initial_q_rad, payload_kg: robot.rtde.payload_kg, tcp_offset: robot.tcp_offset };
-    RtdeUr10::in_process(&robot, |program| match InProcessArm::new(setup, program) {
-        Ok(arm) => Ok(Box::new(arm) as Box<dyn glide_rtde::link::InProcessController>),
-        Err(e) => Err(e.to_string()),
-    })
-    .expect("in-process controller")
+    RtdeUr10::in_process(&robot, |program| InProcessArm::open(setup, program)).expect("in-process controller")
 }
 
 /// `n` cycles as device-io runs them: the state, then the action.

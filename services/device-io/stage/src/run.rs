@@ -5,7 +5,6 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_rtde::link::InProcessController;
 use glide_ur_sim::in_process::{ArmSetup, InProcessArm};
 use glide_device_io::params::{LinkLossPolicy, RobotDriverKind, WearableDriverKind};
 use glide_config::WorkcellConfig;
@@ -70,11 +69,7 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
             println!("glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
             // The controller simulator's own controller, stepped here (tools/sim/ur-controller).
             let setup = ArmSetup { model: r.model, rate_hz: r.rate_hz, initial_q_rad: r.initial_q_rad, payload_kg: r.rtde.payload_kg, tcp_offset: r.tcp_offset };
-            let open = |program: &str| match InProcessArm::new(setup, program) {
-                Ok(arm) => Ok(Box::new(arm) as Box<dyn InProcessController>),
-                Err(e) => Err(e.to_string()),
-            };
-            Ok(Box::new(RtdeUr10::in_process(r, open).map_err(Fatal::runtime)?))
+            Ok(Box::new(RtdeUr10::in_process(r, |program| InProcessArm::open(setup, program)).map_err(Fatal::runtime)?))
         }
         RobotDriverKind::Rtde => {
             let ports = endpoints.ur_ports_file.as_deref().map(read_ports).transpose()?;

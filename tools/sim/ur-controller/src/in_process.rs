@@ -69,6 +69,14 @@ impl InProcessArm {
     }
 }
 
+impl InProcessArm {
+    /// [`InProcessArm::new`] as the RTDE driver's `in_process` asks for it: the controller
+    /// behind its interface, or why our program was refused.
+    pub fn open(setup: ArmSetup, script: &str) -> Result<Box<dyn InProcessController>, String> {
+        Self::new(setup, script).map(|arm| Box::new(arm) as Box<dyn InProcessController>).map_err(|e| e.to_string())
+    }
+}
+
 impl InProcessController for InProcessArm {
     fn cycle_into(&mut self, package: &mut DataPackage) {
         self.controller.step();
