@@ -2,7 +2,8 @@
 //! image folder. Each writes a frame into the Mat it is given — a view over the loaned
 //! shared-memory sample — in place wherever OpenCV allows it. The simulated workcell is a
 //! `FrameSource` too, in `glide-sim-workcell` (`tools/sim/workcell`), apart from what runs on
-//! a real workcell; the camera stage opens it when `camera.source = "sim"`.
+//! a real workcell, plugged in as the [`Simulator`] of [`Source`] (the camera stage opens it
+//! when `camera.source = "sim"`).
 
 use std::path::{Path, PathBuf};
 
@@ -179,53 +180,73 @@ pub fn sensor_stamp_from_msec(pos_msec: f64, now_ns: u64) -> Option<u64> {
     (ns <= now_ns && now_ns - ns <= MAX_SENSOR_AGE_NS).then_some(ns)
 }
 
-fn not_here() -> SourceError {
-    SourceError::Simulated("camera.source = \"sim\" is the simulated workcell, opened by glide_sim_workcell::WorkcellSource, not by glide_camera::source::Source".into())
+/// A source the camera opens for `camera.source = "sim"` without knowing what it is: the
+/// simulated workcell (`glide_sim_workcell::SimSource`), kept apart from what runs on a real
+/// workcell.
+pub trait Simulator: FrameSource + Sized {
+    /// Opens it from the config's parts.
+    fn open(setup: &SourceSetup) -> Result<Self, SourceError>;
 }
 
-/// The configured source of a real workcell.
-pub enum Source {
+/// The configured source: a webcam, a file or folder, or the simulator `S`.
+pub enum Source<S> {
     /// A webcam.
     Device(DeviceSource),
     /// A file or folder.
     File(FileSource),
+    /// The simulated workcell.
+    Simulated(S),
 }
 
-impl Source {
-    /// Opens the webcam or file `config.camera` names (`camera.source = "sim"` is
-    /// `glide-sim-workcell`'s to open, and refused here).
+impl<S: Simulator> Source<S> {
+    /// Opens the source `config.camera` names.
     pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
         Ok(match setup.camera.source {
             SourceKind::Device => Source::Device(DeviceSource::open(setup)?),
             SourceKind::File => Source::File(FileSource::open(setup)?),
-            SourceKind::Sim => return Err(not_here()),
+            SourceKind::Sim => Source::Simulated(S::open(setup)?),
         })
     }
-}
 
-/// What the camera loads before it starts, for `--check-config`: the file source as it would
-/// be opened; for a webcam the intrinsics and that the device exists (it is not opened: its
-/// mode, rate and controls are checked when the stage opens it, and a check must not change
-/// the camera's settings). The simulated workcell is checked by `glide-sim-workcell`.
-pub fn check(setup: &SourceSetup) -> Result<(), SourceError> {
-    match setup.camera.source {
-        SourceKind::Sim => Err(not_here()),
-        SourceKind::File => FileSource::open(setup).map(drop),
-        SourceKind::Device => {
-            CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
-            let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
-            // An index is the V4L2 node of that number, as VideoCapture opens it.
-            let path = dev.device.parse::<u32>().map_or_else(|_| PathBuf::from(&dev.device), |index| PathBuf::from(format!("/dev/video{index}")));
-            if path.exists() {
-                Ok(())
-            } else {
-                Err(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) })
+    /// What the camera loads before it starts, for `--check-config`: the simulated workcell or
+    /// the file source as it would be opened; for a webcam the intrinsics and that the device
+    /// exists (it is not opened: its mode, rate and controls are checked when the stage opens
+    /// it, and a check must not change the camera's settings).
+    pub fn check(setup: &SourceSetup) -> Result<(), SourceError> {
+        match setup.camera.source {
+            SourceKind::Sim => S::open(setup).map(drop),
+            SourceKind::File => FileSource::open(setup).map(drop),
+            SourceKind::Device => {
+                CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
+                let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+                // An index is the V4L2 node of that number, as VideoCapture opens it.
+                let path = dev.device.parse::<u32>().map_or_else(|_| PathBuf::from(&dev.device), |index| PathBuf::from(format!("/dev/video{index}")));
+                if path.exists() {
+                    Ok(())
+                } else {
+                    Err(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) })
+                }
             }
         }
     }
 }
 
-impl FrameSource for Source {
+impl<S> Source<S> {
+    /// The simulated workcell, when that is the source.
+    pub fn simulated_mut(&mut self) -> Option<&mut S> {
+        match self {
+            Source::Simulated(s) => Some(s),
+            _ => None,
+        }
+    }
+
+    /// True for the simulated workcell.
+    pub fn is_sim(&self) -> bool {
+        matches!(self, Source::Simulated(_))
+    }
+}
+
+impl<S: FrameSource> FrameSource for Source<S> {
     fn grab(
         &mut self,
         index: u64,
@@ -235,24 +256,28 @@ impl FrameSource for Source {
         match self {
             Source::Device(s) => s.grab(index, out, format),
             Source::File(s) => s.grab(index, out, format),
+            Source::Simulated(s) => s.grab(index, out, format),
         }
     }
     fn self_paced(&self) -> bool {
         match self {
             Source::Device(s) => s.self_paced(),
             Source::File(s) => s.self_paced(),
+            Source::Simulated(s) => s.self_paced(),
         }
     }
     fn describe(&self) -> String {
         match self {
             Source::Device(s) => s.describe(),
             Source::File(s) => s.describe(),
+            Source::Simulated(s) => s.describe(),
         }
     }
     fn sensor_stamp_ns(&mut self, now_ns: u64) -> Option<u64> {
         match self {
             Source::Device(s) => s.sensor_stamp_ns(now_ns),
             Source::File(s) => s.sensor_stamp_ns(now_ns),
+            Source::Simulated(s) => s.sensor_stamp_ns(now_ns),
         }
     }
 }

@@ -40,7 +40,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
         _ => Fatal::bad_input(e),
     })?;
-    if let WorkcellSource::Camera(Source::Device(d)) = &source {
+    if let Source::Device(d) = &source {
         println!("glide-camera: {}", d.mode_line());
     }
     let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera.timing())?;
@@ -99,8 +99,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
             while let Ok(Some(w)) = sub.receive() {
                 // A down link's state measures nothing: the simulated servos stay where they
                 // were last seen.
-                if w.payload().link_up != 0 {
-                    source.set_wearable_servos(w.payload().servo_angle_rad);
+                if w.payload().link_up != 0
+                    && let Some(sim) = source.simulated_mut()
+                {
+                    sim.set_wearable_servos(w.payload().servo_angle_rad);
                 }
             }
         }

@@ -11,7 +11,7 @@ use opencv::core::{CV_8UC1, CV_8UC3, Mat, Scalar, Vector};
 use opencv::imgcodecs;
 
 use glide_camera::params::SourceKind;
-use glide_camera::source::{FrameSource, Grab, SourceError, SourceSetup};
+use glide_camera::source::{FrameSource, Grab, Simulator, SourceError, SourceSetup};
 
 use crate::source::SimSource;
 
