@@ -6,7 +6,7 @@
 use glide_separation::{ParamError, check_seconds};
 use serde::Deserialize;
 
-use crate::policy::Limits;
+use crate::policy::{Limits, secs_ns};
 
 /// `[watchdog]`: how the watchdog judges, restarts and releases.
 #[derive(Debug, Clone, Deserialize)]
@@ -50,13 +50,12 @@ impl WatchdogConfig {
 
     /// The policy's limits, ns.
     pub fn limits(&self) -> Limits {
-        let ns = |s: f64| (s * 1e9) as u64;
         Limits {
-            hold_ns: ns(self.hold_s),
-            restart_after_ns: ns(self.restart_after_s),
-            startup_timeout_ns: ns(self.startup_timeout_s),
-            backoff_initial_ns: ns(self.backoff_initial_s),
-            backoff_max_ns: ns(self.backoff_max_s),
+            hold_ns: secs_ns(self.hold_s),
+            restart_after_ns: secs_ns(self.restart_after_s),
+            startup_timeout_ns: secs_ns(self.startup_timeout_s),
+            backoff_initial_ns: secs_ns(self.backoff_initial_s),
+            backoff_max_ns: secs_ns(self.backoff_max_s),
         }
     }
 }

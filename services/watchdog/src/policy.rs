@@ -13,6 +13,11 @@
 
 use ipc_types::{Override, OverrideCause, Stamp, StageId, StageState, StageStatus, SUPERVISED_STAGES};
 
+/// Seconds of the config as the policy's nanoseconds (truncated).
+pub fn secs_ns(s: f64) -> u64 {
+    (s * 1e9) as u64
+}
+
 /// The policy's limits, ns.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Limits {

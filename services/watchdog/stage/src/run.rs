@@ -15,7 +15,7 @@ use iceoryx2::prelude::*;
 use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
 
 use crate::launcher::{Launcher, StageProgram, resolve_programs, set_own_realtime_priority};
-use glide_watchdog::policy::{Decision, Event, ExitKind, Policy};
+use glide_watchdog::policy::{Decision, Event, ExitKind, Policy, secs_ns};
 
 /// Where the watchdog finds binaries and writes the run's files.
 #[derive(Debug, Clone)]
@@ -44,10 +44,6 @@ const STATUS_PERIOD_NS: u64 = 200_000_000;
 /// How long shut-down waits for device-io to report the arm in freedrive before stopping the
 /// other stages anyway.
 const FREEDRIVE_CONFIRM_TIMEOUT: Duration = Duration::from_millis(500);
-
-fn secs_ns(s: f64) -> u64 {
-    (s * 1e9) as u64
-}
 
 /// One console line; a closed console (start.sh's tee gone) must not stop the watchdog.
 fn console(line: &str) {
