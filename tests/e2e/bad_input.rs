@@ -145,17 +145,24 @@ fn bodies_and_separation_monitoring_that_cannot_be_safe_are_refused_with_the_fie
 }
 
 
-/// start.sh restarts a dead watchdog with the back-off the config gives the watchdog
-/// (`glide-watchdog backoff`), not a copy of its own; a config that cannot be used gives none.
+/// start.sh refuses a config before it starts anything, naming the field (here the watchdog's
+/// back-off, which it also restarts a dead watchdog with), and a bad option names the option;
+/// exit code 2 for both, no simulator or stage started.
 #[test]
-fn the_watchdogs_backoff_is_the_configs() {
+fn start_sh_refuses_a_bad_config_or_option_before_anything_starts() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let config = config_with(dir.path(), &[("backoff_initial_s = 0.25", "backoff_initial_s = 0.5"), ("backoff_max_s = 8.0", "backoff_max_s = 4.0")]);
-    let out = run_to_end(&bin("glide-watchdog"), &["--config", config.to_str().expect("utf-8"), "backoff"]);
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "0.5 4");
     let config = config_with(dir.path(), &[("backoff_max_s = 8.0", "backoff_max_s = 0.1")]);
-    let out = run_to_end(&bin("glide-watchdog"), &["--config", config.to_str().expect("utf-8"), "backoff"]);
-    assert_refused(&out, 2, &["watchdog.backoff_max_s"]);
-    assert!(out.stdout.is_empty());
+    let config = config.to_str().expect("utf-8");
+    let cases: [(&[&str], &[&str]); 4] = [
+        (&["--sim", "--config", config], &["watchdog.backoff_max_s", "0.1"]),
+        (&["--sim", "--duration", "soon"], &["--duration 'soon'", "positive number of seconds"]),
+        (&["--sim", "--frames", "every:0", "--record"], &["--frames 'every:0'", "every:N"]),
+        (&["--sim", "--record", "--frames", "all", "--live-port", "99999"], &["--live-port '99999'", "1 to 65535"]),
+    ];
+    for (i, (args, needles)) in cases.into_iter().enumerate() {
+        let run_dir = dir.path().join(format!("run-{i}"));
+        let out = glide_harness::start_sh(&glide_harness::unique_instance("bad-start"), &run_dir).args(args).output().expect("start.sh");
+        assert_refused(&out, 2, needles);
+        assert!(!run_dir.join("ur-sim.log").exists() && !run_dir.join("camera.log").exists(), "{args:?} started something");
+    }
 }

@@ -268,6 +268,11 @@ fn faults_of(stage: StageId) {
     }
     let run = p.stop();
     assert_eq!(run.code, Some(0), "start.sh exit code:\n{}", run.output);
+    if stage == StageId::Watchdog {
+        // The first restart of a dead watchdog waits the config's initial back-off.
+        let initial_s = glide_config::WorkcellConfig::load(&glide_harness::workcell_config()).expect("shipped config").watchdog.backoff_initial_s;
+        assert!(run.output.contains(&format!("restarting it in {initial_s} s")), "{}", run.output);
+    }
     assert_journal(&run, &phases);
     assert!(processes_of(&instance).is_empty(), "left running: {:?}", processes_of(&instance));
 }

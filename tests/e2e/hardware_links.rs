@@ -169,7 +169,7 @@ fn a_tool_on_the_flange_is_the_tcp_for_the_controller_the_driver_and_control() {
     let cfg = glide_config::WorkcellConfig::load(&config).expect("test config");
     let instance = unique_instance("e2e-tool");
     let mut p = Pipeline::start("no-person", &instance, Some(&config), &[]);
-    // The controller simulator got the tool from the config (glide-watchdog sim-args), so
+    // The controller simulator got the tool from the config (glide-launch: the arm as installed, `[robot]`), so
     // device-io's check lets the arm move: the reported TCP is the tool's, not the flange's.
     let first = *p.robot.first().expect("robot states");
     let arm = glide_ur10::Ur10::e_series();

@@ -7,11 +7,11 @@ use ipc_types::{RobotMode, RobotState};
 use crate::driver::RobotDriver;
 use crate::guard::RobotAction;
 use crate::rtde_robot::RtdeUr10;
-use glide_ur_sim::in_process::{ArmSetup, InProcessArm};
+use glide_ur_sim::in_process::InProcessArm;
 
 fn robot() -> RtdeUr10 {
     let robot: crate::params::RobotConfig = crate::params::shipped_section("robot");
-    let setup = ArmSetup { model: robot.model, rate_hz: robot.rate_hz, initial_q_rad: robot.initial_q_rad, payload_kg: robot.rtde.payload_kg, tcp_offset: robot.tcp_offset };
+    let setup = robot.arm_setup();
     RtdeUr10::in_process(&robot, |program| InProcessArm::open(setup, program)).expect("in-process controller")
 }
 

@@ -49,6 +49,14 @@ pub enum RobotDriverKind {
     InProcess,
 }
 
+impl RobotConfig {
+    /// The arm as installed (`[robot]`): what the in-process arm and the controller simulator
+    /// start as.
+    pub fn arm_setup(&self) -> glide_ur10::ArmSetup {
+        glide_ur10::ArmSetup { model: self.model, rate_hz: self.rate_hz, initial_q_rad: self.initial_q_rad, payload_kg: self.rtde.payload_kg, tcp_offset: self.tcp_offset }
+    }
+}
+
 /// `[robot.rtde]`: where the controller is and what it must report.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1,7 +1,8 @@
 //! The stage runtime shared by every ArUcoGlide stage and tool: the stage's node, heartbeat,
 //! signal handling and the ports with the QoS the whole pipeline agrees on ([`stage`]), the
 //! journal ([`journal`]), fault injection ([`fault`]), the allocation count ([`alloc_count`]),
-//! the way a binary reports a fatal error ([`exit_on_error`]), and the way a tool shows the
+//! the way a binary reports a fatal error ([`exit_on_error`]), the process operations the
+//! supervisors share ([`process`]), and the way a tool shows the
 //! progress of a long command on stderr ([`progress`]). The workcell file is `glide-config`'s.
 //!
 //! A stage's logic never depends on this crate: it is plain Rust driven by its unit tests.
@@ -10,6 +11,7 @@
 pub mod alloc_count;
 pub mod fault;
 pub mod journal;
+pub mod process;
 pub mod progress;
 pub mod stage;
 pub mod wait;

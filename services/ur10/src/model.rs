@@ -106,3 +106,20 @@ mod tests {
         assert_eq!(Model::ESeries.controller_version().0, 5);
     }
 }
+
+/// The arm as installed, what a simulated one starts as: its model, the controller's cycle rate,
+/// its joints at start, the payload and the tool (TCP offset) its controller reports. Built
+/// from `[robot]` by `glide_device_io::params::RobotConfig::arm_setup`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArmSetup {
+    /// Controller generation (kinematics, default rate).
+    pub model: Model,
+    /// The controller's cycle rate, Hz.
+    pub rate_hz: f64,
+    /// Joint angles at start, rad.
+    pub initial_q_rad: [f64; 6],
+    /// The payload the controller reports, kg.
+    pub payload_kg: f64,
+    /// The TCP offset the controller reports (x, y, z m; rx, ry, rz rad).
+    pub tcp_offset: [f64; 6],
+}

@@ -22,6 +22,6 @@ pub mod policy;
 /// the PC does. Its simulators share the PC's cores with the camera and the detector, so they
 /// run below device-io's and the watchdog's priority and above the normal scheduler, or a busy
 /// detector would starve the simulated controller and the pipeline would see a late robot that
-/// a real workcell never has. `start.sh --sim` reads it (`glide-watchdog sim-priority`), and so
-/// does `glide-replay --robot sim`.
+/// a real workcell never has. `glide-launch` (`start.sh --sim`) gives it them, and so does
+/// `glide-replay --robot sim`.
 pub const SIMULATOR_REALTIME_PRIORITY: u8 = 22;

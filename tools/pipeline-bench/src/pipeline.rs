@@ -74,7 +74,7 @@ pub struct Env {
 }
 
 /// The binaries a run needs.
-pub const BINARIES: [&str; 10] = ["glide-watchdog", "glide-report", "glide-camera", "glide-detector", "glide-supervisor", "glide-control", "glide-device-io", "glide-ur-sim", "glide-wearable-sim", "latency-probe"];
+pub const BINARIES: [&str; 11] = ["glide-launch", "glide-watchdog", "glide-report", "glide-camera", "glide-detector", "glide-supervisor", "glide-control", "glide-device-io", "glide-ur-sim", "glide-wearable-sim", "latency-probe"];
 
 impl Env {
     /// Checks the repository layout and the release binaries.
@@ -480,7 +480,7 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
                 stage => pid_from_file(&pids.join(format!("{stage}.pid"))),
             };
             // start.sh's own polling (awk, sleep) is in its children's time.
-            sampler.sample(i, name, pid, t, *name == "start.sh");
+            sampler.sample(i, name, pid, t);
         }
     };
     sample(&mut sampler);

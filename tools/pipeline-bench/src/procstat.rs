@@ -16,8 +16,6 @@ pub struct Stat {
     pub ticks: u64,
     /// Start time since boot, clock ticks (tells a reused pid apart).
     pub start_time: u64,
-    /// cutime + cstime: the children it has waited for, clock ticks.
-    pub children_ticks: u64,
 }
 
 /// Parses the text of `/proc/<pid>/stat`; returns the command name too.
@@ -30,7 +28,7 @@ pub fn parse_stat(text: &str) -> Option<(String, Stat)> {
     // rest[0] is field 3 (state): field n is rest[n - 3].
     let field = |n: usize| rest.get(n - 3).and_then(|v| v.parse::<u64>().ok());
     let ppid = u32::try_from(field(4)?).ok()?;
-    Some((comm, Stat { ppid, ticks: field(14)? + field(15)?, start_time: field(22)?, children_ticks: field(16)? + field(17)? }))
+    Some((comm, Stat { ppid, ticks: field(14)? + field(15)?, start_time: field(22)? }))
 }
 
 /// Reads `/proc/<pid>/stat`.
@@ -96,14 +94,11 @@ pub struct CpuSampler {
 
 impl CpuSampler {
     /// Records one reading of `name` (its pid now, if any) at `t_s` seconds; `order` keeps the
-    /// report in the caller's order; `with_children` counts the children it waited for too.
-    pub fn sample(&mut self, order: usize, name: &str, pid: Option<u32>, t_s: f64, with_children: bool) {
+    /// report in the caller's order.
+    pub fn sample(&mut self, order: usize, name: &str, pid: Option<u32>, t_s: f64) {
         self.tracks.entry(order).or_insert_with(|| (name.to_owned(), Track::default()));
         let Some(pid) = pid else { return };
-        let Some((_, mut stat)) = read_stat(pid) else { return };
-        if with_children {
-            stat.ticks += stat.children_ticks;
-        }
+        let Some((_, stat)) = read_stat(pid) else { return };
         self.add(order, pid, stat, t_s);
     }
 
@@ -148,7 +143,7 @@ mod tests {
     fn cpu_from_two_proc_stat_samples() {
         let (comm, a) = parse_stat(&stat_text(42, "glide-detector", 1000, 200, 5555)).expect("parsed");
         assert_eq!(comm, "glide-detector");
-        assert_eq!(a, Stat { ppid: 77, ticks: 1200, start_time: 5555, children_ticks: 10 });
+        assert_eq!(a, Stat { ppid: 77, ticks: 1200, start_time: 5555 });
         let (_, b) = parse_stat(&stat_text(42, "glide-detector", 1900, 300, 5555)).expect("parsed");
         // 1000 ticks at 100 per second over 20 s: 0.5 core.
         let p = cpu_percent(&a, &b, 20.0, 100).expect("same process");
@@ -170,11 +165,11 @@ mod tests {
     fn a_restarted_process_is_measured_over_the_time_it_was_seen() {
         let mut s = CpuSampler::default();
         s.tracks.insert(0, ("camera".into(), Track::default()));
-        s.add(0, 10, Stat { ppid: 1, ticks: 100, start_time: 1, children_ticks: 0 }, 0.0);
-        s.add(0, 10, Stat { ppid: 1, ticks: 150, start_time: 1, children_ticks: 0 }, 1.0);
+        s.add(0, 10, Stat { ppid: 1, ticks: 100, start_time: 1 }, 0.0);
+        s.add(0, 10, Stat { ppid: 1, ticks: 150, start_time: 1 }, 1.0);
         // Restarted: new pid, new baseline; the second second is lost, the third counts.
-        s.add(0, 11, Stat { ppid: 1, ticks: 5, start_time: 9, children_ticks: 0 }, 2.0);
-        s.add(0, 11, Stat { ppid: 1, ticks: 35, start_time: 9, children_ticks: 0 }, 3.0);
+        s.add(0, 11, Stat { ppid: 1, ticks: 5, start_time: 9 }, 2.0);
+        s.add(0, 11, Stat { ppid: 1, ticks: 35, start_time: 9 }, 3.0);
         let r = s.report(100);
         assert_eq!(r[0].pids, vec![10, 11]);
         assert_eq!(r[0].measured_s, 2.0);

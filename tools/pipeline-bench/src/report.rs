@@ -252,7 +252,7 @@ pub fn markdown(report: &Report) -> String {
     let cols: Vec<String> = runs.iter().map(|r| column(r, "×", by_rate)).collect();
     out.push_str(&md_header(&cols, "CPU, % of one core (utime + stime over the window)"));
     for (i, c) in first.cpu.iter().enumerate() {
-        out.push_str(&format!("| {} |", if c.process == "start.sh" { "start.sh (with its awk/sleep children)" } else { &c.process }));
+        out.push_str(&format!("| {} |", if c.process == "start.sh" { "start.sh (glide-launch)" } else { &c.process }));
         for r in runs {
             let v = r.cpu.get(i);
             let restarted = v.is_some_and(|v| v.pids.len() > 1);

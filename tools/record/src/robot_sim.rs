@@ -1,6 +1,6 @@
-//! The robot of a replay with `--robot sim`: the UR controller simulator (`glide-ur-sim`, with
-//! the arguments `glide-watchdog sim-args robot` derives from the workcell file, as
-//! `start.sh --sim` starts it) and `glide-device-io --no-wearable` driving it over RTDE for the
+//! The robot of a replay with `--robot sim`: the UR controller simulator (`glide-ur-sim`, started
+//! as the workcell file's arm, `glide_ur_sim::in_process::command_line`, as `start.sh --sim`
+//! starts it) and `glide-device-io --no-wearable` driving it over RTDE for the
 //! replay's instance. The replayed supervisor's and control's commands then move a simulated arm
 //! whose states they see, instead of the recorded arm's states (which answered other commands).
 //! The wearable's states still come from the recording, so device-io opens no wearable.
@@ -32,7 +32,7 @@ pub enum RobotSimError {
         /// The OS's words.
         source: std::io::Error,
     },
-    /// `glide-watchdog sim-args robot` refused the workcell file.
+    /// The workcell file cannot be used.
     #[error("the workcell file: {0}")]
     Config(String),
     /// A child ended or did not come up in time.
@@ -120,22 +120,16 @@ impl RobotSim {
     /// into `log_dir`. `bin_dir` holds the binaries (glide-replay's own folder).
     pub fn start(bin_dir: &Path, config: &Path, instance: &str, log_dir: &Path, device_io_priority: u8) -> Result<Self, RobotSimError> {
         std::fs::create_dir_all(log_dir).map_err(|source| RobotSimError::Io { what: format!("create {}", log_dir.display()), source })?;
-        let watchdog = bin_dir.join("glide-watchdog");
-        if !watchdog.is_file() {
-            return Err(RobotSimError::Missing(watchdog));
-        }
-        let sim_args = Command::new(&watchdog)
-            .arg("--config")
-            .arg(config)
-            .args(["--instance", instance, "sim-args", "robot"])
-            .output()
-            .map_err(|source| RobotSimError::Io { what: format!("run {}", watchdog.display()), source })?;
-        if !sim_args.status.success() {
-            return Err(RobotSimError::Config(String::from_utf8_lossy(&sim_args.stderr).trim().to_string()));
-        }
+        let mut workcell = glide_config::WorkcellConfig::load(config).map_err(|e| RobotSimError::Config(e.to_string()))?;
+        workcell.apply_overrides(Some(instance), None).map_err(|e| RobotSimError::Config(e.to_string()))?;
+        // The controller simulator only when the file drives the arm over RTDE (otherwise
+        // device-io steps the arm in-process), started as the file's arm.
+        let ur_args: Vec<OsString> = match workcell.robot.driver {
+            glide_device_io::params::RobotDriverKind::Rtde => glide_ur_sim::in_process::command_line(&workcell.robot.arm_setup()).into_iter().map(OsString::from).collect(),
+            glide_device_io::params::RobotDriverKind::InProcess => Vec::new(),
+        };
         let mut sim = Self { procs: Vec::new(), log_dir: log_dir.to_path_buf() };
         let mut device_io_args: Vec<OsString> = vec!["--config".into(), config.into(), "--instance".into(), instance.into(), "--journal".into(), log_dir.join("device-io.jsonl").into(), "--no-wearable".into()];
-        let ur_args: Vec<OsString> = String::from_utf8_lossy(&sim_args.stdout).lines().map(OsString::from).collect();
         if !ur_args.is_empty() {
             let ports = log_dir.join("ur-sim.ports");
             let _ = std::fs::remove_file(&ports);

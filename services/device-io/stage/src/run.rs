@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_ur_sim::in_process::{ArmSetup, InProcessArm};
+use glide_ur_sim::in_process::InProcessArm;
 use glide_device_io::params::{LinkLossPolicy, RobotDriverKind, WearableDriverKind};
 use glide_config::WorkcellConfig;
 use glide_runtime::journal::{ActionKind, Event, Journal, StageSummary, StartDetails};
@@ -68,7 +68,7 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
         RobotDriverKind::InProcess => {
             println!("glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
             // The controller simulator's own controller, stepped here (tools/sim/ur-controller).
-            let setup = ArmSetup { model: r.model, rate_hz: r.rate_hz, initial_q_rad: r.initial_q_rad, payload_kg: r.rtde.payload_kg, tcp_offset: r.tcp_offset };
+            let setup = r.arm_setup();
             Ok(Box::new(RtdeUr10::in_process(r, |program| InProcessArm::open(setup, program)).map_err(Fatal::runtime)?))
         }
         RobotDriverKind::Rtde => {

@@ -14,6 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use glide_config::WorkcellConfig;
+use glide_runtime::process::{exe_of, is_alive, set_realtime_priority, signal};
 use ipc_types::StageId;
 
 use glide_watchdog::policy::ExitKind;
@@ -49,27 +50,6 @@ pub struct StageProgram {
     pub args: Vec<OsString>,
     /// SCHED_FIFO priority to give it (0: the normal scheduler).
     pub realtime_priority: u8,
-}
-
-/// Puts process `pid` on SCHED_FIFO at `priority`.
-fn set_realtime_priority(pid: u32, priority: u8) -> std::io::Result<()> {
-    let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
-    set_fifo(pid, priority, 0)
-}
-
-/// Puts the watchdog itself on SCHED_FIFO at `priority`; the stages it launches start on the
-/// normal scheduler (SCHED_RESET_ON_FORK) and get their own priority from [`Launcher::start`].
-pub fn set_own_realtime_priority(priority: u8) -> std::io::Result<()> {
-    set_fifo(0, priority, libc::SCHED_RESET_ON_FORK)
-}
-
-fn set_fifo(pid: libc::pid_t, priority: u8, flags: libc::c_int) -> std::io::Result<()> {
-    let param = libc::sched_param { sched_priority: i32::from(priority) };
-    // SAFETY: `param` is a valid sched_param for the call; a wrong pid only fails (ESRCH).
-    if unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO | flags, &param) } != 0 {
-        return Err(std::io::Error::last_os_error());
-    }
-    Ok(())
 }
 
 /// Resolves every stage's binary (bare names in `bin_dir`) and arguments, checking all of them
@@ -148,33 +128,12 @@ fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
 /// True while `pid` is a live (not zombie) process running `program` with exactly its
 /// arguments (instance, this run's journal): a reused pid of anything else is never adopted.
 fn runs_program(pid: u32, program: &StageProgram) -> bool {
-    let Ok(exe) = std::fs::read_link(format!("/proc/{pid}/exe")) else { return false };
-    // A binary rebuilt while its process runs shows as "<path> (deleted)".
-    let exe = exe.to_string_lossy().trim_end_matches(" (deleted)").to_owned();
+    let Some(exe) = exe_of(pid) else { return false };
     let wanted = std::fs::canonicalize(&program.path).unwrap_or_else(|_| program.path.clone());
     let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else { return false };
     let args: Vec<&[u8]> = cmdline.strip_suffix(&[0]).unwrap_or(&cmdline).split(|b| *b == 0).skip(1).collect();
     let same_args = args.len() == program.args.len() && args.iter().zip(&program.args).all(|(a, b)| *a == b.as_encoded_bytes());
-    Path::new(&exe) == wanted && same_args && is_alive(pid)
-}
-
-/// True while `pid` exists and is not a zombie.
-fn is_alive(pid: u32) -> bool {
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state follows the parenthesised command name: "pid (comm) S ...".
-        Ok(stat) => stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
-        Err(_) => false,
-    }
-}
-
-fn signal(pid: u32, sig: i32) {
-    let Ok(pid) = i32::try_from(pid) else { return };
-    if pid > 0 {
-        // SAFETY: kill(2) with a positive pid of a process we started; no memory is involved.
-        unsafe {
-            libc::kill(pid, sig);
-        }
-    }
+    exe == wanted && same_args && is_alive(pid)
 }
 
 impl Launcher {

@@ -57,50 +57,6 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         wait_s: f64,
     },
-    /// Print, one per line, the arguments the simulated workcell's hardware simulator needs
-    /// for this config (`robot`: glide-ur-sim, `wearable`: glide-wearable-sim), or nothing when
-    /// the config drives that device in-process. start.sh --sim reads them.
-    SimArgs {
-        /// `robot` or `wearable`.
-        device: SimDevice,
-    },
-    /// Print the SCHED_FIFO priority the hardware simulators run at (start.sh --sim reads it).
-    SimPriority,
-    /// Print the config's restart back-off, `watchdog.backoff_initial_s` and
-    /// `watchdog.backoff_max_s` (seconds, on one line): start.sh restarts a dead watchdog with
-    /// the back-off the watchdog restarts its stages with.
-    Backoff,
-}
-
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum SimDevice {
-    Robot,
-    Wearable,
-}
-
-/// The simulator arguments for `device` under `config` (empty: driven in-process).
-fn sim_args(config: &glide_config::WorkcellConfig, device: SimDevice) -> Vec<String> {
-    use glide_device_io::params::{RobotDriverKind, WearableDriverKind};
-    let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
-    match device {
-        SimDevice::Robot if config.robot.driver == RobotDriverKind::Rtde => {
-            let r = &config.robot;
-            vec![
-                "--model".into(),
-                r.model.as_str().into(),
-                "--initial-q".into(),
-                list(&r.initial_q_rad),
-                "--payload-kg".into(),
-                r.rtde.payload_kg.to_string(),
-                "--tcp-offset".into(),
-                list(&r.tcp_offset),
-            ]
-        }
-        SimDevice::Wearable if config.wearable.driver == WearableDriverKind::Serial => {
-            vec!["--firmware-version".into(), config.wearable.firmware_version.to_string()]
-        }
-        _ => Vec::new(),
-    }
 }
 
 fn main() -> ExitCode {
@@ -119,22 +75,6 @@ fn run(args: Args) -> Result<(), Fatal> {
             None => args.common.load(None)?.instance,
         };
         return status::print(&instance, Duration::from_secs_f64(wait_s));
-    }
-    if let Some(Command::SimPriority) = args.command {
-        println!("{}", glide_watchdog::SIMULATOR_REALTIME_PRIORITY);
-        return Ok(());
-    }
-    if let Some(Command::Backoff) = args.command {
-        let config = args.common.load(None)?;
-        println!("{} {}", config.watchdog.backoff_initial_s, config.watchdog.backoff_max_s);
-        return Ok(());
-    }
-    if let Some(Command::SimArgs { device }) = args.command {
-        let config = args.common.load(None)?;
-        for arg in sim_args(&config, device) {
-            println!("{arg}");
-        }
-        return Ok(());
     }
     if args.exit_with_parent {
         exit_with_parent();

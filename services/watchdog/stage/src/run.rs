@@ -14,7 +14,8 @@ use iceoryx2::node::NodeView;
 use iceoryx2::prelude::*;
 use ipc_types::{Heartbeat, Override, PipelineStatus, RobotMode, RobotState, StageId, Stamp, monotonic_now_ns};
 
-use crate::launcher::{Launcher, StageProgram, resolve_programs, set_own_realtime_priority};
+use crate::launcher::{Launcher, StageProgram, resolve_programs};
+use glide_runtime::process::set_own_realtime_priority;
 use glide_watchdog::policy::{Decision, Event, ExitKind, Policy, secs_ns};
 
 /// Where the watchdog finds binaries and writes the run's files.

@@ -18,23 +18,27 @@ use glide_rtde::program;
 use glide_rtde::protocol::{TextMessage, Value, VarType};
 use glide_rtde::variables;
 
-use crate::Model;
 use crate::controller::Controller;
 use crate::urscript::ScriptError;
 
-/// What the simulated arm starts as.
-#[derive(Debug, Clone, Copy)]
-pub struct ArmSetup {
-    /// Controller generation (kinematics, default rate).
-    pub model: Model,
-    /// The controller's cycle rate, Hz.
-    pub rate_hz: f64,
-    /// Joint angles at start, rad.
-    pub initial_q_rad: [f64; 6],
-    /// The payload the controller reports, kg.
-    pub payload_kg: f64,
-    /// The TCP offset the controller reports (x, y, z m; rx, ry, rz rad).
-    pub tcp_offset: [f64; 6],
+/// What the simulated arm starts as (the arm as installed, `[robot]`).
+pub use glide_ur10::ArmSetup;
+
+/// The `glide-ur-sim` arguments that start the controller simulator as `setup` (the
+/// simulator's rate is its model's): `glide-launch` and `glide-replay --robot sim` start it
+/// with them, so the simulator's flags are spelled here, beside the simulator.
+pub fn command_line(setup: &ArmSetup) -> Vec<String> {
+    let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    vec![
+        "--model".into(),
+        setup.model.as_str().into(),
+        "--initial-q".into(),
+        list(&setup.initial_q_rad),
+        "--payload-kg".into(),
+        setup.payload_kg.to_string(),
+        "--tcp-offset".into(),
+        list(&setup.tcp_offset),
+    ]
 }
 
 /// A controller in this process, running the uploaded program.
@@ -95,5 +99,24 @@ impl InProcessController for InProcessArm {
 
     fn take_messages(&mut self) -> Vec<TextMessage> {
         self.controller.take_messages()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Model;
+
+    #[test]
+    fn the_command_line_gives_back_every_value_of_the_setup() {
+        let setup = ArmSetup { model: Model::Cb3, rate_hz: 125.0, initial_q_rad: [0.1, -1.5707963267948966, 1.2, -0.3, 1e-9, 3.0], payload_kg: 2.25, tcp_offset: [0.0, 0.0, 0.15, 0.0, 0.0, -0.5] };
+        let args = command_line(&setup);
+        let value = |flag: &str| args.iter().position(|a| a == flag).map(|i| args[i + 1].clone()).unwrap_or_else(|| panic!("{flag} missing from {args:?}"));
+        let six = |text: String| -> Vec<f64> { text.split(',').map(|x| x.parse().expect("number")).collect() };
+        assert_eq!(value("--model"), "cb3");
+        assert_eq!(six(value("--initial-q")), setup.initial_q_rad.to_vec());
+        assert_eq!(value("--payload-kg").parse::<f64>().ok(), Some(2.25));
+        assert_eq!(six(value("--tcp-offset")), setup.tcp_offset.to_vec());
+        assert_eq!(args.len(), 8);
     }
 }
