@@ -10,7 +10,7 @@
 use std::time::Duration;
 
 use glide_harness::pipeline::{Finished, Pipeline, processes_of, send};
-use glide_harness::{known_event, serial, shm_files, unique_instance};
+use glide_harness::{ActionKind, Event, is_action, serial, shm_files, unique_instance};
 use ipc_types::{RobotMode, StageId, fdcm_reason, monotonic_now_ns};
 
 /// A fault must bring the arm to FDCM within this, ns (measured: well under 0.3 s).
@@ -202,7 +202,8 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
         let lifted = steps[steps.len() - 1];
         // Device-io put the arm in freedrive between the fault and the release, and moved it
         // again only after.
-        let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == known_event("robot_action") && run.journal[i]["action"] == "freedrive");
+        let journal = &run.journal;
+        let freedrive = (run.index_at(phase.fault_ns)..lifted).any(|i| journal[i].stage == "device-io" && is_action(&journal[i], ActionKind::Freedrive));
         // After the override, the stages' own checks may hold freedrive a little longer, for
         // these reasons alone, never one about the person: the supervisor's deliberate release
         // (the arm still for its dwell) and, after a stall, the late reaction it measured until
@@ -218,27 +219,33 @@ fn assert_journal(run: &Finished, phases: &[Phase]) {
             | fdcm_reason::ROBOT_STATE_STALE
             | fdcm_reason::HAND_STALE
             | glide_device_io::guard::OWN_REASONS;
-        let release_pending = |i: usize| run.journal[i]["action"] == "freedrive" && run.journal[i]["reason"].as_u64().is_some_and(|r| r != 0 && r & !u64::from(recovering) == 0);
-        let joint_speed_at = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io" && run.journal[i]["event"] == known_event("robot_action")).find(|&i| !release_pending(i));
+        let release_pending = |i: usize| matches!(journal[i].event, Event::RobotAction { action: ActionKind::Freedrive, reason } if reason != 0 && reason & !recovering == 0);
+        let joint_speed_at = (lifted..end).filter(|&i| journal[i].stage == "device-io" && matches!(journal[i].event, Event::RobotAction { .. })).find(|&i| !release_pending(i));
         assert!(freedrive || phase.stage == StageId::DeviceIo, "{context}: no freedrive at device-io before the release");
-        let next_actions: Vec<String> = (lifted..end).filter(|&i| run.journal[i]["stage"] == "device-io").take(6).map(|i| run.journal[i].to_string()).collect();
-        assert!(joint_speed_at.is_some_and(|j| run.journal[j]["action"] == "joint_speed"), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
+        let next_actions: Vec<String> = (lifted..end).filter(|&i| journal[i].stage == "device-io").take(6).map(|i| journal[i].to_line()).collect();
+        assert!(joint_speed_at.is_some_and(|j| is_action(&journal[j], ActionKind::JointSpeed)), "{context}: the arm did not move again after the release; device-io then: {next_actions:?}");
         // Only the faulty stage was launched again.
-        let launched: Vec<_> = (run.index_at(phase.fault_ns)..end).filter(|&i| run.journal[i]["event"] == known_event("stage_launched")).map(|i| run.journal[i]["subject"].as_str().unwrap_or("?").to_owned()).collect();
+        let launched: Vec<&str> = journal[run.index_at(phase.fault_ns)..end].iter().filter_map(|e| match &e.event {
+            Event::StageLaunched { subject, .. } => Some(subject.as_str()),
+            _ => None,
+        }).collect();
         if phase.restarted {
-            assert!(!launched.is_empty() && launched.iter().all(|l| l == s), "{context}: launched {launched:?}");
+            assert!(!launched.is_empty() && launched.iter().all(|l| *l == s), "{context}: launched {launched:?}");
         } else {
             assert!(launched.is_empty(), "{context}: launched {launched:?}");
         }
         if phase.name == "crash-loop" && phase.stage != StageId::Watchdog {
-            let delays: Vec<f64> = (run.index_at(phase.fault_ns)..end)
-                .filter(|&i| run.journal[i]["event"] == known_event("backing_off") && run.journal[i]["subject"] == s)
-                .filter_map(|i| run.journal[i]["delay_ms"].as_f64())
+            let delays: Vec<f64> = journal[run.index_at(phase.fault_ns)..end]
+                .iter()
+                .filter_map(|e| match &e.event {
+                    Event::BackingOff { subject, delay_ms } if subject == s => Some(*delay_ms),
+                    _ => None,
+                })
                 .collect();
             assert!(delays.len() >= 3 && delays.windows(2).all(|w| w[1] > w[0]), "{context}: back-off did not grow: {delays:?}");
         }
         if phase.stage == StageId::Watchdog && matches!(phase.name, "sigkill" | "crash-loop") {
-            let stale = (run.index_at(phase.fault_ns)..lifted).any(|i| run.journal[i]["stage"] == "device-io" && run.journal[i]["reason"].as_u64().is_some_and(|r| r as u32 & ipc_types::fdcm_reason::WATCHDOG_STALE != 0));
+            let stale = journal[run.index_at(phase.fault_ns)..lifted].iter().any(|e| e.stage == "device-io" && e.event.fdcm_reason().is_some_and(|r| r & fdcm_reason::WATCHDOG_STALE != 0));
             assert!(stale, "{context}: device-io did not report the watchdog stale");
         }
     }
@@ -330,7 +337,7 @@ fn everything_sigkilled_then_a_fresh_start_works_and_leaves_no_shared_memory() {
     fresh.watch_for(Duration::from_secs(2));
     let run = fresh.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
-    assert!(run.events("watchdog", "stage_launched").all(|e| e["restarts"] == 0));
+    assert!(run.events("watchdog", "stage_launched").all(|e| matches!(e.event, Event::StageLaunched { restarts: 0, .. })));
     assert!(processes_of(&instance).is_empty());
     let left: Vec<_> = shm_files().into_iter().filter(|f| !shm_before.contains(f)).collect();
     assert!(left.is_empty(), "shared memory left behind: {left:?}");
@@ -370,10 +377,10 @@ fn the_camera_source_failing_forces_fdcm_and_a_returning_source_is_picked_up() {
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
     run.assert_story(fault_ns, &[("watchdog", "stage_exited", Some("camera")), ("watchdog", "override_raised", Some("camera")), ("watchdog", "backing_off", Some("camera")), ("watchdog", "stage_launched", Some("camera")), ("watchdog", "stage_healthy", Some("camera"))]);
-    let exits: Vec<_> = run.events("watchdog", "stage_exited").filter(|e| e["subject"] == "camera").collect();
-    assert!(exits.iter().all(|e| e["how"] != "exit code 0"), "{exits:?}");
+    let exits: Vec<_> = run.events("watchdog", "stage_exited").filter(|e| e.event.subject() == Some("camera")).collect();
+    assert!(exits.iter().all(|e| !matches!(&e.event, Event::StageExited { how, .. } if how == "exit code 0")), "{exits:?}");
     for (stage, pid) in &before[1..] {
-        assert!(run.events("watchdog", "stage_launched").filter(|e| e["subject"] == stage.as_str()).count() == 1, "{stage} (pid {pid:?}) restarted");
+        assert!(run.events("watchdog", "stage_launched").filter(|e| e.event.subject() == Some(stage.as_str())).count() == 1, "{stage} (pid {pid:?}) restarted");
     }
 
     // A file that ends (no loop): the camera finishes, is not restarted, FDCM stays.
@@ -596,7 +603,9 @@ fn a_stage_refusing_its_config_at_a_restart_brings_the_pipeline_down_with_exit_c
     send(camera, libc::SIGKILL);
     let journal = p.path("watchdog.journal.jsonl");
     p.wait_until("the watchdog to stop the pipeline", Duration::from_secs(60), |_| {
-        std::fs::read_to_string(&journal).is_ok_and(|t| t.contains("\"event\":\"config_refused\"") && t.contains("\"event\":\"stage_stopped\""))
+        // The file is being written: a line cut short is not read yet.
+        let events: Vec<Event> = std::fs::read_to_string(&journal).unwrap_or_default().lines().filter_map(|l| glide_harness::Entry::parse(l).ok()).map(|e| e.event).collect();
+        events.iter().any(|e| matches!(e, Event::ConfigRefused { .. })) && events.iter().any(|e| matches!(e, Event::StageStopped(_)))
     });
     assert!(p.first_forced_after(fault_ns).is_some(), "no FDCM after the kill");
     let run = p.stop();
@@ -604,5 +613,5 @@ fn a_stage_refusing_its_config_at_a_restart_brings_the_pipeline_down_with_exit_c
     assert!(run.output.contains("camera refused its configuration") && run.output.contains("vanishing.toml"), "{}", run.output);
     assert_eq!(run.events("watchdog", "config_refused").count(), 1, "{}", run.output);
     // Restarted once (the restart that refused), never again.
-    assert_eq!(run.events("watchdog", "stage_launched").filter(|e| e["subject"] == "camera").count(), 2, "{}", run.output);
+    assert_eq!(run.events("watchdog", "stage_launched").filter(|e| e.event.subject() == Some("camera")).count(), 2, "{}", run.output);
 }

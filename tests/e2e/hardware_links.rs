@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use glide_harness::pipeline::Pipeline;
-use glide_harness::{bin, config_with, run_to_end, serial, t_ns, unique_instance};
+use glide_harness::{ActionKind, Event, bin, config_with, run_to_end, serial, t_ns, unique_instance};
 use ipc_types::{RobotMode, StageId, monotonic_now_ns};
 
 const LONG: Duration = Duration::from_secs(60);
@@ -66,7 +66,7 @@ fn a_killed_device_io_is_stopped_by_the_program_and_its_restart_resumes_without_
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
     // The new device-io re-armed the program and connected to the same controller.
-    assert!(run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.starts_with("connected to UR controller"))).count() >= 2, "two connections journaled");
+    assert!(run.events("device-io", "robot_notice").filter(|e| matches!(&e.event, Event::RobotNotice { text } if text.starts_with("connected to UR controller"))).count() >= 2, "two connections journaled");
     assert!(run.events("device-io", "robot_link_lost").next().is_none(), "the killed device-io could not journal anything");
 }
 
@@ -104,7 +104,7 @@ fn a_stalled_controller_is_reconnected_in_place_and_the_arm_resumes_without_a_ju
     let lost = run.events("device-io", "robot_link_lost").map(t_ns).collect::<Vec<_>>();
     let back = run.events("device-io", "robot_link_back").map(t_ns).collect::<Vec<_>>();
     assert!(lost.len() == 1 && back.len() == 1 && lost[0] > fault_ns && back[0] > lost[0], "one loss then one return journaled: lost {lost:?}, back {back:?}");
-    assert!(run.events("device-io", "robot_notice").any(|e| e["text"].as_str().is_some_and(|t| t.starts_with("reconnected to the controller"))), "the reconnection is journaled");
+    assert!(run.events("device-io", "robot_notice").any(|e| matches!(&e.event, Event::RobotNotice { text } if text.starts_with("reconnected to the controller"))), "the reconnection is journaled");
     // The wearer's link was not touched by the robot's.
     assert!(run.events("device-io", "wearable_link_lost").filter(|e| t_ns(e) > fault_ns).next().is_none(), "the wearable link went down with the robot's");
 }
@@ -130,8 +130,8 @@ fn a_lost_wearable_link_means_fdcm_and_says_so() {
     assert!(run.events("device-io", "wearable_link_lost").next().is_some(), "the loss is journaled");
     let reason = ipc_types::fdcm_reason::WEARABLE_LINK_LOST;
     // Among others that may hold at the same moment (a loaded machine's stale command).
-    let names_it = |e: &&serde_json::Value| e["action"] == "freedrive" && e["reason"].as_u64().is_some_and(|r| r as u32 & reason != 0);
-    assert!(run.events("device-io", "robot_action").any(|e| names_it(&e)), "freedrive for the lost wearable is journaled with its reason");
+    let names_it = |e: &Event| matches!(e, Event::RobotAction { action: ActionKind::Freedrive, reason: r } if r & reason != 0);
+    assert!(run.events("device-io", "robot_action").any(|e| names_it(&e.event)), "freedrive for the lost wearable is journaled with its reason");
 }
 
 #[test]
@@ -183,7 +183,7 @@ fn a_tool_on_the_flange_is_the_tcp_for_the_controller_the_driver_and_control() {
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
     assert!(run.events("control", "waypoint_reached").next().is_some(), "no waypoint reached with a tool:\n{}", run.output);
-    let refused: Vec<_> = run.events("device-io", "robot_notice").filter(|e| e["text"].as_str().is_some_and(|t| t.contains("TCP offset"))).collect();
+    let refused: Vec<_> = run.events("device-io", "robot_notice").filter(|e| matches!(&e.event, Event::RobotNotice { text } if text.contains("TCP offset"))).collect();
     assert!(refused.is_empty(), "device-io saw another TCP: {refused:?}");
 }
 
@@ -198,7 +198,10 @@ fn a_controller_streaming_at_a_tenth_of_its_rate_is_named_and_the_arm_stays_in_f
     let args = ["--sim", "--scenario", "no-person"].map(str::to_owned);
     let mut p = Pipeline::launch(tempfile::tempdir().expect("run dir"), &instance, &args, &env);
     let journal = p.path("device-io.journal.jsonl");
-    p.wait_until("device-io naming the slow controller", LONG, |_| std::fs::read_to_string(&journal).is_ok_and(|t| t.contains("robot_link_slow")));
+    p.wait_until("device-io naming the slow controller", LONG, |_| {
+        // The file is being written: a line cut short is not read yet.
+        std::fs::read_to_string(&journal).unwrap_or_default().lines().filter_map(|l| glide_harness::Entry::parse(l).ok()).any(|e| matches!(e.event, Event::RobotLinkSlow { .. }))
+    });
     p.watch_for(Duration::from_secs(4));
     assert!(p.robot.len() > 50, "robot states still come, slowly: {}", p.robot.len());
     assert!(p.robot.iter().all(|s| s.mode != Some(RobotMode::Running)), "the arm ran on a controller streaming at a tenth of its rate");
@@ -206,11 +209,14 @@ fn a_controller_streaming_at_a_tenth_of_its_rate_is_named_and_the_arm_stays_in_f
     assert!(!status.contains("robot may move"), "{status}");
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
-    let why: Vec<String> = run.events("device-io", "robot_link_slow").filter_map(|e| e["why"].as_str().map(str::to_owned)).collect();
+    let why: Vec<&str> = run.events("device-io", "robot_link_slow").filter_map(|e| match &e.event {
+        Event::RobotLinkSlow { why } => Some(why.as_str()),
+        _ => None,
+    }).collect();
     assert!(why.first().is_some_and(|w| w.contains("robot.rate_hz = 500 Hz") && w.contains(" Hz, more than 20 % below")), "{why:?}");
-    let launches = run.events("watchdog", "stage_launched").filter(|e| e["subject"] == "device-io").count();
+    let launches = run.events("watchdog", "stage_launched").filter(|e| e.event.subject() == Some("device-io")).count();
     assert!(launches <= 2, "device-io was restarted {} times", launches - 1);
-    assert!(run.events("watchdog", "stage_killed").filter(|e| e["subject"] == "device-io").next().is_none(), "device-io was killed as hung");
+    assert!(run.events("watchdog", "stage_killed").filter(|e| e.event.subject() == Some("device-io")).next().is_none(), "device-io was killed as hung");
 }
 
 /// A wearable link that comes and goes (the simulator stopped for 0.35 s, then running for
@@ -238,10 +244,16 @@ fn a_flapping_wearable_link_keeps_the_arm_in_freedrive_and_releases_once() {
     assert!(lost.len() >= 3, "the link went down and up several times: {lost:?}");
     // From the first loss to the end of the episode, no joint-speed action at device-io, and
     // after it one release only.
-    let actions: Vec<(u64, String)> =
-        run.events("device-io", "robot_action").filter(|e| t_ns(e) > lost[0]).map(|e| (t_ns(e), e["action"].as_str().unwrap_or("?").to_owned())).collect();
-    assert!(actions.iter().filter(|(t, _)| *t < episode_end_ns).all(|(_, a)| a != "joint_speed"), "the arm moved during the episode: {actions:?}");
-    let releases = actions.windows(2).filter(|w| w[0].1 != "joint_speed" && w[1].1 == "joint_speed").count();
+    let actions: Vec<(u64, ActionKind)> = run
+        .events("device-io", "robot_action")
+        .filter(|e| t_ns(e) > lost[0])
+        .filter_map(|e| match e.event {
+            Event::RobotAction { action, .. } => Some((t_ns(e), action)),
+            _ => None,
+        })
+        .collect();
+    assert!(actions.iter().filter(|(t, _)| *t < episode_end_ns).all(|(_, a)| *a != ActionKind::JointSpeed), "the arm moved during the episode: {actions:?}");
+    let releases = actions.windows(2).filter(|w| w[0].1 != ActionKind::JointSpeed && w[1].1 == ActionKind::JointSpeed).count();
     assert_eq!(releases, 1, "released more than once: {actions:?}");
     assert!(run.events("device-io", "link_flapping").next().is_some(), "the flapping is journalled");
 }

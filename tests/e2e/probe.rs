@@ -84,7 +84,7 @@ fn no_stage_allocates_per_message_once_warmed_up() {
         let own = r.own_count.unwrap_or_else(|| panic!("no own allocation count from {stage}: {r:?}"));
         let (from, to) = (r.from_ns.unwrap_or(0), r.to_ns.unwrap_or(0));
         assert!(to > from + 4_000_000_000, "{stage}: a window of at least 4 s expected: {r:?}");
-        let journaled = run.events_of(stage).filter(|e| e["t_ns"].as_u64().is_some_and(|t| t > from && t <= to)).count() as u64;
+        let journaled = run.events_of(stage).filter(|e| e.t_ns > from && e.t_ns <= to).count() as u64;
         println!("{stage}: {all:.1} allocations/s, own {own} in {:.1} s, {journaled} journal events meanwhile", (to - from) as f64 / 1e9);
         if own > journaled * ALLOCATIONS_PER_JOURNAL_EVENT {
             allocating.push(format!("{stage}: {own} own allocations in {:.1} s with {journaled} journal events", (to - from) as f64 / 1e9));

@@ -5,7 +5,7 @@
 
 use std::process::{Command, Stdio};
 
-use glide_harness::{bin, known_event, run_scenario_with, serial, t_ns, unique_instance, workcell_config};
+use glide_harness::{ActionKind, Entry, Event, StartDetails, bin, is_action, parse_journal, run_scenario_with, serial, t_ns, unique_instance, workcell_config};
 use glide_record::Topic;
 use glide_record::replay::Recording;
 
@@ -57,12 +57,13 @@ print(json.dumps(channels))
 }
 
 /// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.
-fn modes(journal: &[serde_json::Value], window: std::ops::Range<u64>) -> Vec<u64> {
-    let mut out: Vec<u64> = Vec::new();
-    for e in journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == known_event("mode") && window.contains(&t_ns(e))) {
-        let m = e["mode"].as_u64().expect("mode");
-        if out.last() != Some(&m) {
-            out.push(m);
+fn modes(journal: &[Entry], window: std::ops::Range<u64>) -> Vec<u8> {
+    let mut out: Vec<u8> = Vec::new();
+    for e in journal.iter().filter(|e| e.stage == "supervisor" && window.contains(&e.t_ns)) {
+        if let Event::Mode { mode, .. } = e.event {
+            if out.last() != Some(&mode) {
+                out.push(mode);
+            }
         }
     }
     out
@@ -94,7 +95,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let run_id = recording.metadata.get("run_id").expect("the run id in the recording");
     assert_eq!(Some(run_id.as_str()), run.dir.path().file_name().and_then(|n| n.to_str()));
     for e in &run.journal {
-        assert!(e["instance"] == instance.as_str() && e["run_id"] == run_id.as_str() && e["unix_ns"].as_u64().is_some_and(|t| t > 1_600_000_000_000_000_000), "{e}");
+        assert!(e.instance == instance && e.run_id.as_ref() == Some(run_id) && e.unix_ns > 1_600_000_000_000_000_000, "{e:?}");
     }
 
     // The same file read by Python's mcap reader (not our code): every channel with its schema,
@@ -200,20 +201,24 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // again with the controller simulator behind device-io instead (--robot sim), the replayed
     // control's commands moving the simulated arm.
     let config = workcell_config();
-    let stopped = recording.journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == known_event("stage_stopped")).map(t_ns).expect("the recorded supervisor stopped");
+    let stopped = recording.journal.iter().find(|e| e.stage == "supervisor" && matches!(e.event, Event::StageStopped(_))).map(t_ns).expect("the recorded supervisor stopped");
     // From the pipeline being up (the supervisor's start-up FDCM released) to the recorded
     // supervisor stopping: before that, which input reached the supervisor first depends on
     // start-up timing and on what the recorder had subscribed to yet.
     // (From the mode in force at that release, so the window starts with it.)
-    let up = |journal: &[serde_json::Value]| {
-        let released = journal.iter().find(|e| e["stage"] == "supervisor" && e["event"] == known_event("fdcm_left")).map(t_ns).expect("the supervisor's start-up FDCM was released");
-        journal.iter().filter(|e| e["stage"] == "supervisor" && e["event"] == known_event("mode") && t_ns(e) <= released).map(t_ns).max().unwrap_or(released)
+    let up = |journal: &[Entry]| {
+        let released = journal.iter().find(|e| e.stage == "supervisor" && matches!(e.event, Event::FdcmLeft { .. })).map(t_ns).expect("the supervisor's start-up FDCM was released");
+        journal.iter().filter(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. }) && e.t_ns <= released).map(t_ns).max().unwrap_or(released)
     };
     let recorded_modes = modes(&recording.journal, up(&recording.journal)..stopped);
     assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
     assert!(recorded_modes.contains(&4), "the occlusion's Mode 4 is not among the modes compared: {recorded_modes:?}");
-    let story = |journal: &[serde_json::Value]| -> Vec<String> {
-        journal.iter().filter(|e| e["stage"] == "supervisor" && ["mode", "fdcm_entered", "fdcm_left", "fdcm_reason", "pipeline_late"].contains(&e["event"].as_str().unwrap_or(""))).map(|e| e.to_string()).collect()
+    let story = |journal: &[Entry]| -> Vec<String> {
+        journal
+            .iter()
+            .filter(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. } | Event::FdcmEntered { .. } | Event::FdcmLeft { .. } | Event::FdcmReason { .. } | Event::PipelineLate { .. }))
+            .map(Entry::to_line)
+            .collect()
     };
     for robot_sim in [false, true] {
         let dir = tempfile::tempdir().expect("dir");
@@ -225,10 +230,10 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
             // device-io drove the simulated arm for the replay, without a wearable of its own (the
             // recorded one was played), and moved it on the replayed control's commands.
             let journal = read_journal(&dir.path().join("sim/device-io.jsonl"));
-            let started = journal.iter().find(|e| e["event"] == known_event("stage_started")).expect("device-io started");
-            assert_eq!(started["wearable"], false, "{started}");
-            assert!(journal.iter().any(|e| e["event"] == known_event("robot_action") && e["action"] == "joint_speed"), "the simulated arm was never driven: {journal:#?}");
-            assert!(journal.iter().any(|e| e["event"] == known_event("stage_stopped")), "device-io did not stop cleanly");
+            let started = journal.iter().find(|e| matches!(e.event, Event::StageStarted(_))).expect("device-io started");
+            assert!(matches!(started.event, Event::StageStarted(StartDetails::DeviceIo { wearable: false, .. })), "{started:?}");
+            assert!(journal.iter().any(|e| is_action(e, ActionKind::JointSpeed)), "the simulated arm was never driven: {journal:#?}");
+            assert!(journal.iter().any(|e| matches!(e.event, Event::StageStopped(_))), "device-io did not stop cleanly");
             assert!(replayed.stdout.contains("robot states from the controller simulator"), "{}", replayed.stdout);
         }
     }
@@ -236,15 +241,15 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
 
 /// What a replay into supervisor and control left.
 struct Replayed {
-    supervisor_journal: Vec<serde_json::Value>,
+    supervisor_journal: Vec<Entry>,
     /// The replay's clock (recorded time → replay time), from its output.
     clock: glide_record::replay::Clock,
     ended_ns: u64,
     stdout: String,
 }
 
-fn read_journal(path: &std::path::Path) -> Vec<serde_json::Value> {
-    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())).lines().map(|l| serde_json::from_str(l).expect("json")).collect()
+fn read_journal(path: &std::path::Path) -> Vec<Entry> {
+    parse_journal(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
 }
 
 /// Plays `file` into a fresh instance's supervisor and control (and, with `robot_sim`, the

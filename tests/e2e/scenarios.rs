@@ -3,7 +3,7 @@
 //! simulated UR10 and wearable behind device-io's driver interfaces), and the test asserts the
 //! behaviour from the run's journal and summary and from what it reads in shared memory.
 
-use glide_harness::{Probe, Run, drain, known_event, run_scenario, serial, t_ns, unique_instance};
+use glide_harness::{ActionKind, ControlCaseName, Event, Probe, Run, drain, is_action, run_scenario, serial, t_ns, unique_instance};
 use glide_config::WorkcellConfig;
 use glide_separation::ForearmAxis;
 use glide_separation::truth::{TruthSample, axis_at, true_separation};
@@ -23,8 +23,8 @@ fn f(v: &serde_json::Value) -> f64 {
 fn playing(run: &Run) -> (u64, u64) {
     let lifted = run.events("watchdog", "override_lifted").next().map(t_ns).expect("the start-up override was lifted");
     let up = run.events("supervisor", "fdcm_left").map(t_ns).find(|&x| x >= lifted).expect("the supervisor's start-up FDCM was released");
-    let shutdown = run.events("watchdog", "override_raised").filter(|e| e["cause"] == "ShuttingDown").map(t_ns).next();
-    let stopped = run.journal.iter().filter(|e| e["event"] == known_event("stage_stopped")).map(t_ns).min().expect("stages stopped");
+    let shutdown = run.events("watchdog", "override_raised").filter(|e| matches!(&e.event, Event::OverrideRaised { cause, .. } if cause == "ShuttingDown")).map(t_ns).next();
+    let stopped = run.journal.iter().filter(|e| matches!(e.event, Event::StageStopped(_))).map(t_ns).min().expect("stages stopped");
     let down = shutdown.map_or(stopped, |s| s.min(stopped));
     let forced: Vec<_> = run.events("watchdog", "override_raised").filter(|e| (lifted..down).contains(&t_ns(e))).collect();
     assert!(forced.is_empty(), "the watchdog forced FDCM while the scenario played: {forced:?}");
@@ -58,7 +58,13 @@ fn no_person_the_task_runs_without_fdcm() {
     // usable hand with an unknown distance is the worst case", with the arm held in FDCM by
     // the watchdog's start-up override anyway; which input comes first depends on start-up
     // timing, so the whole run's mode time is no test of it.)
-    let modes: Vec<(u64, u64)> = run.events("supervisor", "mode").map(|e| (t_ns(e), e["mode"].as_u64().unwrap_or(0))).collect();
+    let modes: Vec<(u64, u64)> = run
+        .events("supervisor", "mode")
+        .filter_map(|e| match e.event {
+            Event::Mode { mode, .. } => Some((t_ns(e), u64::from(mode))),
+            _ => None,
+        })
+        .collect();
     let at_release = modes.iter().filter(|(t, _)| *t <= up).next_back().map(|m| m.1);
     assert_ne!(at_release, Some(SafetyMode::Critical as u64), "Critical at the release: {modes:?}");
     let critical: Vec<_> = modes.iter().filter(|(t, m)| (up..down).contains(t) && *m == SafetyMode::Critical as u64).collect();
@@ -87,7 +93,7 @@ fn crossing_bends_the_tcp_path_away_and_stays_out_of_the_critical_zone() {
     // the tool's capsule) while the robot passed: the robot avoided (mode 2, the avoidance
     // cases) ...
     assert!(f(&run.summary["mode_time_s"]["2_avoid"]) > 0.5, "{}", run.summary);
-    assert!(run.events("control", "control_case").any(|e| e["case"].as_str().is_some_and(|c| c.starts_with("avoid"))), "no avoidance");
+    assert!(run.events("control", "control_case").any(|e| matches!(e.event, Event::ControlCase { case: ControlCaseName::AvoidType1 | ControlCaseName::AvoidType2, .. })), "no avoidance");
     // ... and d_RO never fell below d_ACT while the robot was free to move.
     for s in safety.iter().filter(|s| s.fdcm == 0 && s.mode != 0) {
         assert!(s.d_ro_m > cfg.safety.d_act_m, "d_RO {:.3} m without FDCM: {s:?}", s.d_ro_m);
@@ -125,27 +131,28 @@ fn critical_zone_enters_fdcm_at_the_threshold_in_force_and_never_runs_the_arm_ne
     let (up, down) = playing(&run);
     let mut episodes = 0;
     let mut open: Option<u64> = None;
-    for e in run.journal.iter().filter(|e| t_ns(e) > up && t_ns(e) < down && e["stage"] == "supervisor") {
-        match e["event"].as_str() {
-            Some("fdcm_entered") if run.fdcm_for_a_late_pipeline(e, &robot, cfg.separation.ssm.max_reaction_s) => {
+    for e in run.journal.iter().filter(|e| t_ns(e) > up && t_ns(e) < down && e.stage == "supervisor") {
+        match &e.event {
+            Event::FdcmEntered { .. } if run.fdcm_for_a_late_pipeline(e, &robot, cfg.separation.ssm.max_reaction_s) => {
                 // Not the hand: the machine was slow (see fdcm_for_a_late_pipeline).
                 open = Some(t_ns(e));
             }
-            Some("fdcm_entered") => {
-                let reason = e["reason"].as_u64().expect("reason") as u32;
-                assert!(reason & fdcm_reason::HAND_TOO_CLOSE != 0, "FDCM for another reason: {e}");
+            Event::FdcmEntered { reason, d_ro_m, threshold_m, .. } => {
+                assert!(reason & fdcm_reason::HAND_TOO_CLOSE != 0, "FDCM for another reason: {e:?}");
                 // At the threshold in force, max(d_ACT, S_p): at the hand's 1 m/s, S_p.
-                let threshold = f(&e["threshold_m"]);
-                assert!(threshold >= cfg.safety.d_act_m, "{e}");
-                assert!(f(&e["d_ro_m"]) <= threshold + 1e-9, "entered at d_RO {} above the threshold {threshold}", e["d_ro_m"]);
+                let threshold = threshold_m.unwrap_or_else(|| panic!("no threshold: {e:?}"));
+                let d_ro = d_ro_m.unwrap_or_else(|| panic!("no d_RO: {e:?}"));
+                assert!(threshold >= cfg.safety.d_act_m, "{e:?}");
+                assert!(d_ro <= threshold + 1e-9, "entered at d_RO {d_ro} above the threshold {threshold}");
                 open = Some(t_ns(e));
                 episodes += 1;
             }
-            Some("fdcm_left") => {
-                assert!(f(&e["d_ro_m"]) > cfg.safety.d_dct_m, "left at d_RO {} (d_DCT {})", e["d_ro_m"], cfg.safety.d_dct_m);
+            Event::FdcmLeft { d_ro_m } => {
+                let d_ro = d_ro_m.unwrap_or_else(|| panic!("no d_RO: {e:?}"));
+                assert!(d_ro > cfg.safety.d_dct_m, "left at d_RO {d_ro} (d_DCT {})", cfg.safety.d_dct_m);
                 let entered = open.take().expect("left an FDCM that was entered");
                 // device-io put the arm in freedrive during the episode.
-                let freedrive = run.events("device-io", "robot_action").any(|a| a["action"] == "freedrive" && (entered..t_ns(e)).contains(&t_ns(a)));
+                let freedrive = run.events("device-io", "robot_action").any(|a| is_action(a, ActionKind::Freedrive) && (entered..t_ns(e)).contains(&t_ns(a)));
                 assert!(freedrive, "no freedrive at device-io between {entered} and {}", t_ns(e));
             }
             _ => {}
@@ -191,7 +198,7 @@ fn critical_zone_enters_fdcm_at_the_threshold_in_force_and_never_runs_the_arm_ne
     if let Some((r, s)) = violations.first() {
         // What the pipeline had decided by then, for the diagnosis.
         let t = r.stamp.publish_ns;
-        let last = |stage: &str, event: &str| run.events(stage, event).filter(|e| t_ns(e) <= t).last().map(|e| format!("{:.1} ms before: {e}", (t - t_ns(e)) as f64 / 1e6));
+        let last = |stage: &str, event: &str| run.events(stage, event).filter(|e| t_ns(e) <= t).last().map(|e| format!("{:.1} ms before: {}", (t - t_ns(e)) as f64 / 1e6, e.to_line()));
         panic!(
             "the arm moved {:.3} m from the true person ({:?}, mode {}) in {} robot states; the first: {r:?}\nlast FDCM entered {:?}\nlast FDCM left {:?}\nlast robot action {:?}\nlast control case {:?}",
             s.separation_m,
@@ -226,17 +233,17 @@ fn occlusion_gives_mode_4_both_motors_and_freedrive_at_once() {
     let (up, down) = playing(&run);
     let lost: Vec<_> = run
         .events("supervisor", "fdcm_entered")
-        .filter(|e| (up..down).contains(&t_ns(e)) && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::MARKER_LOST != 0))
+        .filter(|e| (up..down).contains(&t_ns(e)) && e.event.fdcm_reason().is_some_and(|r| r & fdcm_reason::MARKER_LOST != 0))
         .collect();
     assert!(!lost.is_empty(), "the occlusion never gave Mode 4");
     for e in &lost {
         // The robot is in freedrive within a control period or two of the verdict (2 ms at
         // 500 Hz; the bound allows for a loaded 2-core machine).
-        let freedrive = run.events("device-io", "robot_action").find(|a| a["action"] == "freedrive" && t_ns(a) >= t_ns(e)).map(t_ns).expect("freedrive after Mode 4");
+        let freedrive = run.events("device-io", "robot_action").find(|a| is_action(a, ActionKind::Freedrive) && t_ns(a) >= t_ns(e)).map(t_ns).expect("freedrive after Mode 4");
         let delay_ms = (freedrive - t_ns(e)) as f64 / 1e6;
         assert!(delay_ms < 50.0, "freedrive {delay_ms:.1} ms after Mode 4");
         println!("occlusion: freedrive {delay_ms:.2} ms after the supervisor's Mode 4");
-        let mode4 = run.events("supervisor", "mode").any(|m| m["mode"] == 4 && t_ns(m) <= t_ns(e) + 1_000_000);
+        let mode4 = run.events("supervisor", "mode").any(|m| matches!(m.event, Event::Mode { mode: 4, .. }) && t_ns(m) <= t_ns(e) + 1_000_000);
         assert!(mode4, "FDCM for a lost marker without Mode 4");
     }
     // The vibration motors follow the mode table in every command (both in every FDCM), and
@@ -328,13 +335,13 @@ fn a_camera_knocked_out_of_place_holds_fdcm_with_camera_moved() {
     let verdict = run
         .events("supervisor", "fdcm_entered")
         .chain(run.events("supervisor", "fdcm_reason"))
-        .filter(|e| t_ns(e) >= said_ns && e["reason"].as_u64().is_some_and(|r| r as u32 & fdcm_reason::CAMERA_MOVED != 0))
+        .filter(|e| t_ns(e) >= said_ns && e.event.fdcm_reason().is_some_and(|r| r & fdcm_reason::CAMERA_MOVED != 0))
         .map(t_ns)
         .min()
         .expect("no CAMERA_MOVED from the supervisor");
     assert!((verdict - said_ns) as f64 * 1e-9 < 0.5, "the supervisor took {} ms", (verdict - said_ns) / 1_000_000);
-    let freedrive = run.events("device-io", "robot_action").filter(|a| t_ns(a) >= verdict - 50_000_000).any(|a| a["action"] == "freedrive");
+    let freedrive = run.events("device-io", "robot_action").filter(|a| t_ns(a) >= verdict - 50_000_000).any(|a| is_action(a, ActionKind::Freedrive));
     assert!(freedrive, "the arm was not put in freedrive after the camera moved");
-    let resumed = run.events("device-io", "robot_action").filter(|a| t_ns(a) > verdict).any(|a| a["action"] != "freedrive");
+    let resumed = run.events("device-io", "robot_action").filter(|a| t_ns(a) > verdict).any(|a| !is_action(a, ActionKind::Freedrive));
     assert!(!resumed, "the arm moved again while the camera was off its calibration");
 }

@@ -305,6 +305,35 @@ impl Event {
     pub fn names() -> &'static [&'static str] {
         <Self as strum::VariantNames>::VARIANTS
     }
+
+    /// The stage a watchdog event is about (its `subject`), for the events that name one.
+    pub fn subject(&self) -> Option<&str> {
+        match self {
+            Event::StageAdopted { subject, .. }
+            | Event::StageLaunched { subject, .. }
+            | Event::LaunchNotice { subject, .. }
+            | Event::LaunchFailed { subject, .. }
+            | Event::StageStop { subject, .. }
+            | Event::StageHealthy { subject, .. }
+            | Event::MissedDeadline { subject, .. }
+            | Event::StageExited { subject, .. }
+            | Event::StageKilled { subject, .. }
+            | Event::BackingOff { subject, .. }
+            | Event::StageFinished { subject }
+            | Event::OverrideRaised { subject, .. }
+            | Event::ConfigRefused { subject } => Some(subject),
+            _ => None,
+        }
+    }
+
+    /// The FDCM reasons (`ipc_types::fdcm_reason` bits) an event carries, for the events that
+    /// carry them (0 where the event says "none": a joint-speed action, a driving case).
+    pub fn fdcm_reason(&self) -> Option<u32> {
+        match self {
+            Event::FdcmEntered { reason, .. } | Event::FdcmReason { reason } | Event::ControlCase { reason, .. } | Event::RobotAction { reason, .. } | Event::LinkFlapping { reason, .. } => Some(*reason),
+            _ => None,
+        }
+    }
 }
 
 /// What a stage says when it starts (the fields of `stage_started`).
@@ -588,6 +617,17 @@ mod tests {
         let all: std::collections::BTreeSet<&str> = <Event as strum::VariantNames>::VARIANTS.iter().copied().collect();
         assert_eq!(written, all);
         assert!(Event::is_name("fdcm_entered") && !Event::is_name("fdcm_enterd"));
+    }
+
+    #[test]
+    fn the_subject_and_the_reasons_are_read_from_the_events_that_have_them() {
+        let value = |e: &Event| serde_json::to_value(e).expect("an event serialises");
+        let subjects: Vec<&str> = every_event().iter().filter_map(|e| e.subject().map(|_| e.name())).collect();
+        let with_subject: Vec<&str> = every_event().iter().filter(|e| value(e).get("subject").is_some()).map(Event::name).collect();
+        assert_eq!(subjects, with_subject, "subject() misses an event that has one, or invents one");
+        let reasons: Vec<&str> = every_event().iter().filter_map(|e| e.fdcm_reason().map(|_| e.name())).collect();
+        let with_reason: Vec<&str> = every_event().iter().filter(|e| value(e).get("reason").is_some_and(serde_json::Value::is_u64)).map(Event::name).collect();
+        assert_eq!(reasons, with_reason, "fdcm_reason() misses an event that has reason bits, or invents them");
     }
 
     #[test]

@@ -186,20 +186,17 @@ pub fn quantile(values: &mut [f64], q: f64) -> f64 {
     glide_report::stats::nearest_rank(values, q).expect("no values")
 }
 
-/// The lines of a run's `journal.jsonl`, each checked to be a typed journal entry
-/// ([`glide_runtime::journal::Entry`]: a known event with its fields), as JSON for the tests to
-/// read fields from.
-pub fn parse_journal(text: &str) -> Vec<serde_json::Value> {
+/// The lines of a run's `journal.jsonl` as typed entries ([`Entry`]: a known event with its
+/// fields); a line that is none fails the test.
+pub fn parse_journal(text: &str) -> Vec<Entry> {
     text.lines()
         .filter(|l| !l.trim().is_empty())
-        .map(|l| {
-            if let Err(e) = glide_runtime::journal::Entry::parse(l) {
-                panic!("a journal line that is no journal entry ({e}): {l}");
-            }
-            serde_json::from_str(l).unwrap_or_else(|e| panic!("a journal line that is not JSON ({e}): {l}"))
-        })
+        .map(|l| Entry::parse(l).unwrap_or_else(|e| panic!("a journal line that is no journal entry ({e}): {l}")))
         .collect()
 }
+
+/// A journal entry's event, matched on its variant by the tests.
+pub use glide_runtime::journal::{ActionKind, ControlCaseName, Entry, Event, StageSummary, StartDetails};
 
 /// Asserts `event` is the name of a journal event (a test looking for a misspelt or renamed
 /// event would otherwise find nothing and could pass).
@@ -209,8 +206,13 @@ pub fn known_event(event: &str) -> &str {
 }
 
 /// When a journal entry was written (its `t_ns`, monotonic ns).
-pub fn t_ns(entry: &serde_json::Value) -> u64 {
-    entry["t_ns"].as_u64().unwrap_or_else(|| panic!("journal entry without t_ns: {entry}"))
+pub fn t_ns(entry: &Entry) -> u64 {
+    entry.t_ns
+}
+
+/// Whether `entry` is device-io's robot action `action`.
+pub fn is_action(entry: &Entry, action: ActionKind) -> bool {
+    matches!(entry.event, Event::RobotAction { action: a, .. } if a == action)
 }
 
 /// Writes a copy of the shipped workcell config with `replacements` (each `(from, to)` must
@@ -296,14 +298,14 @@ pub struct Run {
     /// `summary.json`.
     pub summary: serde_json::Value,
     /// `journal.jsonl`, in time order.
-    pub journal: Vec<serde_json::Value>,
+    pub journal: Vec<Entry>,
 }
 
 impl Run {
     /// Journal entries of `stage` with `event`.
-    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a Entry> + 'a {
         let event = known_event(event);
-        self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
+        self.journal.iter().filter(move |e| e.stage == stage && e.event.name() == event)
     }
 
     /// True when the supervisor's FDCM entry `entry` is the pipeline's answer to being late,
@@ -312,8 +314,8 @@ impl Run {
     /// `max_reaction_s`. On a machine whose cores are taken away now and then (a loaded CI
     /// host, a hypervisor stealing a third of the CPU), the pipeline is sometimes late, and
     /// FDCM is then the right answer, not a failure of the scenario; any other reason is.
-    pub fn fdcm_for_a_late_pipeline(&self, entry: &serde_json::Value, robot: &[ipc_types::RobotState], max_reaction_s: f64) -> bool {
-        let late_only = entry["reason"].as_u64() == Some(u64::from(ipc_types::fdcm_reason::PIPELINE_LATE));
+    pub fn fdcm_for_a_late_pipeline(&self, entry: &Entry, robot: &[ipc_types::RobotState], max_reaction_s: f64) -> bool {
+        let late_only = entry.event.fdcm_reason() == Some(ipc_types::fdcm_reason::PIPELINE_LATE);
         let at = t_ns(entry);
         let measured_late = robot.iter().any(|r| {
             let (sent, captured) = (r.origin_command_sent_ns, r.stamp.origin_capture_ns);

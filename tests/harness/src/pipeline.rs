@@ -61,7 +61,7 @@ pub struct Finished {
     /// Its stdout and stderr.
     pub output: String,
     /// `journal.jsonl`, in time order.
-    pub journal: Vec<serde_json::Value>,
+    pub journal: Vec<crate::Entry>,
 }
 
 impl Finished {
@@ -71,13 +71,13 @@ impl Finished {
         let event = crate::known_event(event);
         (from..self.journal.len()).find(|&i| {
             let e = &self.journal[i];
-            e["stage"] == stage && e["event"] == event && subject.is_none_or(|s| e["subject"] == s)
+            e.stage == *stage && e.event.name() == event && subject.is_none_or(|s| e.event.subject() == Some(s))
         })
     }
 
     /// The index of the first entry stamped at or after `t_ns`.
     pub fn index_at(&self, t_ns: u64) -> usize {
-        self.journal.iter().position(|e| e["t_ns"].as_u64().unwrap_or(0) >= t_ns).unwrap_or(self.journal.len())
+        self.journal.iter().position(|e| e.t_ns >= t_ns).unwrap_or(self.journal.len())
     }
 
     /// Asserts that the journal, from `t_ns` on, tells `story` in this order (each step
@@ -102,14 +102,14 @@ impl Finished {
     }
 
     /// Journal entries with `stage` and `event`.
-    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
+    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a crate::Entry> + 'a {
         let event = crate::known_event(event);
-        self.journal.iter().filter(move |e| e["stage"] == stage && e["event"] == event)
+        self.journal.iter().filter(move |e| e.stage == stage && e.event.name() == event)
     }
 
     /// Every journal entry of `stage`.
-    pub fn events_of<'a>(&'a self, stage: &'a str) -> impl Iterator<Item = &'a serde_json::Value> + 'a {
-        self.journal.iter().filter(move |e| e["stage"] == stage)
+    pub fn events_of<'a>(&'a self, stage: &'a str) -> impl Iterator<Item = &'a crate::Entry> + 'a {
+        self.journal.iter().filter(move |e| e.stage == stage)
     }
 }
 

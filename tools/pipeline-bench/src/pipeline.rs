@@ -137,13 +137,7 @@ impl BusyLoad {
         for _ in 0..n {
             let mut cmd = Command::new("sh");
             cmd.args(["-c", "while :; do :; done"]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
-            // SAFETY: prctl in the forked child before exec, async-signal-safe.
-            unsafe {
-                cmd.pre_exec(|| {
-                    libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL as libc::c_ulong, 0, 0, 0);
-                    Ok(())
-                });
-            }
+            glide_runtime::process::die_with_parent(&mut cmd, libc::SIGKILL);
             children.push(cmd.spawn().context("start a busy process (sh)")?);
         }
         Ok(Self(children))
@@ -236,14 +230,8 @@ impl StartSh {
             .stdout(out)
             .stderr(err)
             .process_group(0);
-        // SAFETY: prctl in the forked child before exec, async-signal-safe; start.sh then gets
-        // SIGTERM (its orderly stop) should this program die.
-        unsafe {
-            cmd.pre_exec(|| {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
-                Ok(())
-            });
-        }
+        // start.sh then gets SIGTERM (its orderly stop) should this program die.
+        glide_runtime::process::die_with_parent(&mut cmd, libc::SIGTERM);
         let child = cmd.spawn().context("start services/start.sh")?;
         Ok(Self { child, log, status: None })
     }

@@ -23,8 +23,8 @@ pub struct Recorded {
 pub struct Recording {
     /// The service messages in log-time order.
     pub messages: Vec<Recorded>,
-    /// The journal's events in time order.
-    pub journal: Vec<serde_json::Value>,
+    /// The journal's entries in time order (a line that is no entry is left out).
+    pub journal: Vec<glide_runtime::journal::Entry>,
     /// The recording's metadata (instance, contract version, run id, ...).
     pub metadata: BTreeMap<String, String>,
     /// The workcell file the pipeline ran with, when the recorder had it.
@@ -58,8 +58,8 @@ impl Recording {
         for message in mcap::MessageStream::new(bytes).map_err(not_mcap)? {
             let message = message.map_err(not_mcap)?;
             if message.channel.topic == JOURNAL_TOPIC {
-                if let Ok(event) = serde_json::from_slice(&message.data) {
-                    recording.journal.push(event);
+                if let Some(entry) = std::str::from_utf8(&message.data).ok().and_then(|line| glide_runtime::journal::Entry::parse(line).ok()) {
+                    recording.journal.push(entry);
                 }
                 continue;
             }
@@ -73,7 +73,7 @@ impl Recording {
             return Err(FormatError::Empty);
         }
         recording.messages.sort_by_key(|m| m.log_time_ns);
-        recording.journal.sort_by_key(|e| e["t_ns"].as_u64().unwrap_or(0));
+        recording.journal.sort_by_key(|e| e.t_ns);
         Ok(recording)
     }
 

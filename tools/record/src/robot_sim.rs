@@ -10,7 +10,7 @@
 
 use std::ffi::OsString;
 use std::fs::File;
-use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
@@ -59,20 +59,12 @@ impl Proc {
         let err = out.try_clone().map_err(io(format!("duplicate {}", log.display())))?;
         let mut command = Command::new(program);
         command.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
-        // SAFETY: prctl and sched_setscheduler in the forked child before exec, both
-        // async-signal-safe; a refused priority leaves the normal scheduler (said in the log of
-        // the player, below).
-        unsafe {
-            command.pre_exec(move || {
-                libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
-                if realtime_priority > 0 {
-                    let param = libc::sched_param { sched_priority: i32::from(realtime_priority) };
-                    libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
-                }
-                Ok(())
-            });
-        }
+        glide_runtime::process::die_with_parent(&mut command, libc::SIGTERM);
         let child = command.spawn().map_err(io(format!("start {}", program.display())))?;
+        if realtime_priority > 0 {
+            // Refused: the normal scheduler (the replay's timing is then the machine's).
+            let _ = glide_runtime::process::set_realtime_priority(child.id(), realtime_priority);
+        }
         Ok(Self { name, child, log, ends_by_sigterm })
     }
 
