@@ -5,7 +5,7 @@
  *        COMMAND or HEARTBEAT → both motors on, servos held, flagged in STATE until the next
  *        COMMAND), HELLO at boot and every 1 s, STATE every 20 ms. Hardware is reached only
  *        through glide_hal_t so the host tests drive it; the Rust twin is
- *        services/wearable-link/src/device.rs.
+ *        tools/sim/wearable/src/device.rs.
  */
 #ifndef GLIDE_DEVICE_H
 #define GLIDE_DEVICE_H

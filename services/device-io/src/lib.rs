@@ -11,8 +11,8 @@
 //! `glide-wearable-sim`. For desk runs without them the arm can be stepped inside device-io
 //! ([`rtde_robot::RtdeUr10::in_process`]: the driver over `glide_rtde::link::InProcessController`,
 //! which the stage gives it as the simulator's controller running our real program), and the
-//! wearable's firmware twin run behind the real link over an in-memory stream
-//! ([`serial_wearable::SerialWearable::in_process`]).
+//! wearable driven behind the real link over a byte stream the stage gives it, the wearable
+//! simulator's firmware twin ([`serial_wearable::SerialWearable::in_process`]).
 //!
 //! This crate is the logic: the guard, the drivers and `[robot]`/`[wearable]` ([`params`]), with
 //! no IPC and no stage runtime; the loop is the stage's (`services/device-io/stage`, binary

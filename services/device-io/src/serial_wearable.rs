@@ -1,15 +1,15 @@
 //! The wearable over its framed serial link (`glide_wearable_link`: COBS frames with a CRC,
 //! `firmware/PROTOCOL.md`): Bluetooth SPP on the workcell (`/dev/rfcommN`), the simulator's
-//! pseudo-terminal on the desk, or — `wearable.driver = "in-process"` — the firmware's Rust twin
-//! over an in-memory stream, so even then the real link and protocol run. A link that goes
+//! pseudo-terminal on the desk, or — `wearable.driver = "in-process"` — any byte stream the stage
+//! hands it (the wearable simulator's firmware twin), so even then the real link and protocol
+//! run. A link that goes
 //! quiet is reported (`link_up = 0`) and the port is opened again; what a down link means for
 //! the robot is device-io's policy (`wearable.on_link_loss`).
 
 use std::time::{Duration, Instant};
 
 use crate::params::WearableConfig;
-use glide_wearable_link::device::LoopbackPort;
-use glide_wearable_link::link::{FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, WearableLink};
+use glide_wearable_link::link::{FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, Port, WearableLink};
 use ipc_types::{WearableCommand, WearableState};
 
 use crate::driver::{DriverError, WearableDriver};
@@ -44,11 +44,12 @@ impl SerialWearable {
         Self::with_opener(port, cfg, Box::new(move || WearableLink::open_with(&path, baud, link_config.clone())))
     }
 
-    /// The firmware's twin inside device-io, behind the same link over an in-memory stream
-    /// (`wearable.driver = "in-process"`): it reports the firmware version the config expects.
-    pub fn in_process(cfg: &WearableConfig) -> Result<Self, DriverError> {
-        let (firmware_version, link_config) = (cfg.firmware_version, Self::link_config(cfg));
-        let opener = Box::new(move || Ok(WearableLink::from_port(Box::new(LoopbackPort::new(firmware_version)), link_config.clone())));
+    /// A device inside device-io, behind the same link over the byte stream `open_port` makes
+    /// (again after a loss; `wearable.driver = "in-process"`: the stage hands it the wearable
+    /// simulator's firmware twin, `glide_wearable_sim::device::LoopbackPort`).
+    pub fn in_process(cfg: &WearableConfig, mut open_port: impl FnMut() -> Box<dyn Port> + Send + 'static) -> Result<Self, DriverError> {
+        let link_config = Self::link_config(cfg);
+        let opener = Box::new(move || Ok(WearableLink::from_port(open_port(), link_config.clone())));
         Self::with_opener("the in-process wearable", cfg, opener)
     }
 
@@ -148,7 +149,8 @@ mod tests {
     #[test]
     fn the_in_process_wearable_speaks_the_real_protocol() {
         let cfg = wearable_config();
-        let mut w = SerialWearable::in_process(&cfg).expect("in-process wearable");
+        let firmware_version = cfg.firmware_version;
+        let mut w = SerialWearable::in_process(&cfg, move || Box::new(glide_wearable_sim::device::LoopbackPort::new(firmware_version))).expect("in-process wearable");
         let command = WearableCommand { servo_angle_rad: [1.0, 2.0], motor_on: [1, 0], ..WearableCommand::default() };
         let mut state = WearableState::default();
         // Commands go out framed, the device twin answers with STATE frames: within a second

@@ -1,8 +1,8 @@
 //! The ArUcoGlide wearable's serial link (Bluetooth SPP, `/dev/rfcommN`): the framed protocol
 //! shared with the ESP32 firmware (`firmware/`), the PC side's link that device-io calls once
-//! per robot cycle, and the firmware's behaviour as a Rust twin (the simulated device).
+//! per robot cycle. The firmware's behaviour as a Rust twin (the simulated device) is the wearable
+//! simulator's (`tools/sim/wearable`).
 
-pub mod device;
 pub mod link;
 pub mod protocol;
 

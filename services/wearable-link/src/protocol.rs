@@ -3,6 +3,11 @@
 //! resynchronises at the next delimiter. Layout in `firmware/PROTOCOL.md`; both sides are
 //! checked against `firmware/vectors/frames.txt`. Nothing here panics on any input.
 
+/// Silence after which the device warns the wearer by itself (both motors on, servos held),
+/// milliseconds: the firmware's link watchdog (`firmware/src/glide_device.c`), which the PC side
+/// relies on (device-io sends no command older than this).
+pub const LINK_WATCHDOG_MS: u32 = 500;
+
 /// Protocol version carried in every frame's first byte.
 pub const PROTOCOL_VERSION: u8 = 1;
 /// The current firmware version, `major << 16 | minor << 8 | patch` (1.0.0).

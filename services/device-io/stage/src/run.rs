@@ -19,7 +19,7 @@ use glide_device_io::driver::{DriverError, RobotDriver, WearableDriver};
 use glide_device_io::guard::{self, RobotAction};
 use glide_device_io::rtde_robot::{RtdeSettings, RtdeUr10};
 use glide_device_io::serial_wearable::SerialWearable;
-use glide_wearable_link::device::LINK_WATCHDOG_MS;
+use glide_wearable_link::protocol::LINK_WATCHDOG_MS;
 
 /// What a finished run did.
 #[derive(Debug, Clone, Copy, Default)]
@@ -90,7 +90,12 @@ fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Opt
         return Ok(None);
     }
     match w.driver {
-        WearableDriverKind::InProcess => Ok(Some(Box::new(SerialWearable::in_process(w).map_err(Fatal::runtime)?))),
+        WearableDriverKind::InProcess => {
+            // The wearable simulator's firmware twin, reporting the version the config expects.
+            let firmware_version = w.firmware_version;
+            let open = move || -> Box<dyn glide_wearable_link::Port> { Box::new(glide_wearable_sim::device::LoopbackPort::new(firmware_version)) };
+            Ok(Some(Box::new(SerialWearable::in_process(w, open).map_err(Fatal::runtime)?)))
+        }
         WearableDriverKind::Serial => {
             let port = endpoints.wearable_port.clone().unwrap_or_else(|| w.port.clone());
             println!("glide-device-io: wearable on {port} ({} baud), firmware {} expected", w.baud, w.firmware_version);

@@ -2,8 +2,7 @@
 //! twin of `firmware/src/glide_device.c`) on the master side of a pseudo-terminal, reachable
 //! through a symlink the PC side opens like `/dev/rfcomm0`.
 
-/// The firmware's Rust twin, which lives with the protocol in `glide-wearable-link`.
-pub use glide_wearable_link::device;
+pub mod device;
 pub mod pty;
 
 use std::io::{ErrorKind, Read, Write};

@@ -3,10 +3,10 @@
 //! motors, 500 ms link watchdog, HELLO at boot and every second, STATE every 20 ms). Checked
 //! against the shared scenario `firmware/vectors/behaviour.txt`
 //! (`tools/sim/wearable/tests/behaviour.rs`). `glide-wearable-sim` runs it on a pty;
-//! device-io's in-process wearable runs it behind the real link over an in-memory stream
-//! ([`LoopbackPort`]).
+//! device-io's stage hands its wearable driver one behind an in-memory stream ([`LoopbackPort`],
+//! `wearable.driver = "in-process"`), so the real link and protocol run there too.
 
-use crate::protocol::{self, Decoder, Frame, Packet};
+use glide_wearable_link::protocol::{self, Decoder, Frame, LINK_WATCHDOG_MS, Packet};
 
 /// Servo range, centidegrees.
 pub const SERVO_RANGE_CENTIDEG: (i16, i16) = (0, 18000);
@@ -14,8 +14,6 @@ pub const SERVO_RANGE_CENTIDEG: (i16, i16) = (0, 18000);
 pub const SERVO_CENTRE_CENTIDEG: i16 = 9000;
 /// SG90 rated speed, 60° per 0.1 s, in centidegrees per millisecond.
 pub const SERVO_CENTIDEG_PER_MS: i32 = 60;
-/// Silence after which the device warns the wearer, milliseconds.
-pub const LINK_WATCHDOG_MS: u32 = 500;
 /// STATE period, milliseconds.
 pub const STATE_PERIOD_MS: u32 = 20;
 /// HELLO period, milliseconds.
@@ -190,8 +188,8 @@ impl Device {
     }
 }
 
-/// The device at the far end of an in-memory byte stream, as a [`crate::Port`] for
-/// [`crate::WearableLink::from_port`]: what the link writes reaches [`Device::on_bytes`], and
+/// The device at the far end of an in-memory byte stream, as a [`glide_wearable_link::Port`] for
+/// [`glide_wearable_link::WearableLink::from_port`]: what the link writes reaches [`Device::on_bytes`], and
 /// each read first steps the device to now (real time since the port was made) and returns the
 /// frames it sent. No serial port, same protocol and behaviour.
 pub struct LoopbackPort {
