@@ -248,7 +248,7 @@ fn track(frames: u32) -> Result<(), Fatal> {
         }
         let p95 = |v: &mut Vec<f64>| {
             v.sort_by(f64::total_cmp);
-            v.get(((v.len() as f64 * 0.95) as usize).min(v.len().saturating_sub(1))).copied().unwrap_or(f64::NAN)
+            glide_report::stats::nearest_rank(v, 0.95).unwrap_or(f64::NAN)
         };
         println!(
             "{:<10} {:>7} {:>7.2} {:>7.2} {:>7} {:>7.2} {:>7.2} {:>7.2} {:>7.2} {:>6} {:>7.2} {:>7.2} {:>8.2} {:>9.2} {:>6.1}% {:>6.1}% {:>8.2} {:>8.2}",
