@@ -615,3 +615,40 @@ fn a_stage_refusing_its_config_at_a_restart_brings_the_pipeline_down_with_exit_c
     // Restarted once (the restart that refused), never again.
     assert_eq!(run.events("watchdog", "stage_launched").filter(|e| e.event.subject() == Some("camera")).count(), 2, "{}", run.output);
 }
+
+/// Ctrl-C on the terminal (SIGINT to start.sh's whole process group) reaches start.sh alone:
+/// the simulated controller is still there when device-io stops (its log shows device-io's
+/// disconnection), the watchdog stops the pipeline FDCM first, and start.sh exits 0 with
+/// nothing left running.
+#[test]
+fn ctrl_c_on_the_terminal_stops_the_pipeline_in_order() {
+    use std::os::unix::process::CommandExt;
+    let _serial = serial();
+    let instance = unique_instance("e2e-ctrl-c");
+    let run_dir = tempfile::tempdir().expect("run dir");
+    let child = glide_harness::start_sh(&instance, run_dir.path())
+        .args(["--sim", "--scenario", "no-person"])
+        .process_group(0)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start.sh");
+    let journal = run_dir.path().join("watchdog.journal.jsonl");
+    let started = std::time::Instant::now();
+    // Up: the start-up override lifted (every stage healthy for the hold time).
+    while !std::fs::read_to_string(&journal).unwrap_or_default().lines().filter_map(|l| glide_harness::Entry::parse(l).ok()).any(|e| matches!(e.event, Event::OverrideLifted { .. })) {
+        assert!(started.elapsed() < Duration::from_secs(60), "the pipeline did not come up");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let group = i32::try_from(child.id()).expect("pid");
+    // SAFETY: kill(2) on the process group start.sh leads (it was started as its leader).
+    unsafe { libc::kill(-group, libc::SIGINT) };
+    let out = child.wait_with_output().expect("start.sh output");
+    let output = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert_eq!(out.status.code(), Some(0), "{output}");
+    assert!(output.contains("stopping: robot in FDCM (confirmed by device-io)"), "{output}");
+    let ur_log = std::fs::read_to_string(run_dir.path().join("ur-sim.log")).expect("ur-sim.log");
+    assert!(ur_log.contains("disconnected"), "the controller simulator was gone before device-io stopped:\n{ur_log}");
+    std::thread::sleep(Duration::from_millis(200));
+    assert!(processes_of(&instance).is_empty(), "left running: {:?}", processes_of(&instance));
+}

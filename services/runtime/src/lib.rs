@@ -64,7 +64,9 @@ pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(fatal) => {
-            eprintln!("{program}: error: {}", fatal.message);
+            // A terminal that has gone must not turn the error into a panic.
+            use std::io::Write as _;
+            let _ = writeln!(std::io::stderr(), "{program}: error: {}", fatal.message);
             ExitCode::from(fatal.code)
         }
     }

@@ -6,12 +6,31 @@
 //!   the pipeline and stopped after it;
 //! - [`run`]: the watchdog (restarted with the config's own back-off when it dies), the recorder,
 //!   the stop on a signal or after `--duration`, and the run's records;
-//! - [`child`]: the processes it starts, each dying with it.
 //!
+//! Every process it starts is a `glide_runtime::process::Supervised` child: it dies with the
+//! launcher and is stopped with a grace period.
 //! The watchdog supervises the stages; this supervises the watchdog. Neither shares memory
 //! with the pipeline: everything here is processes, files and the journal.
 
+/// Prints a line on the console (standard output). A terminal that has gone (SIGHUP, a closed
+/// pipe) loses the line, never the run: the stop in order and the records still happen.
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// [`say!`] on standard error.
+#[macro_export]
+macro_rules! say_err {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 pub mod args;
-pub mod child;
 pub mod run;
 pub mod simulators;

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
+
 use std::time::{Duration, Instant};
 
 use glide_config::WorkcellConfig;
@@ -19,7 +20,7 @@ use glide_watchdog::params::WatchdogConfig;
 use ipc_types::StageId;
 
 use crate::args::Launch;
-use crate::child::{Output, Proc, last_line_of};
+use glide_runtime::process::{Output, Supervised, last_line_of};
 use crate::simulators::Simulators;
 
 /// A watchdog that ran this long is healthy: its next restart waits the initial back-off.
@@ -61,11 +62,16 @@ impl Backoff {
     }
 }
 
-/// True once the watchdog's journal `text` says it started (the instance is then this run's:
-/// no other pipeline of it runs).
-pub fn watchdog_started(text: &str) -> bool {
-    text.lines().filter_map(|l| Entry::parse(l).ok()).any(|e| matches!(e.event, Event::StageStarted(StartDetails::Watchdog { .. })))
+/// How many watchdogs of the run say, in its journal `text`, that they started (the first: the
+/// instance is then this run's, no other pipeline of it runs; a restarted one: it has adopted
+/// the stages and handles its signals).
+pub fn watchdog_starts(text: &str) -> usize {
+    text.lines().filter_map(|l| Entry::parse(l).ok()).filter(|e| matches!(e.event, Event::StageStarted(StartDetails::Watchdog { .. }))).count()
 }
+
+/// How long a restarted watchdog may take to say it started before `--duration`'s stop is
+/// sent to it anyway.
+const RESTART_UP_WITHIN: Duration = Duration::from_secs(10);
 
 /// The run's local start time as a run folder name, `YYYYmmdd-HHMMSS`.
 fn timestamp() -> String {
@@ -138,7 +144,7 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
 
     let run_dir = launch.run_dir.clone().unwrap_or_else(|| root.join("runs").join(timestamp()));
     std::fs::create_dir_all(&run_dir).map_err(|e| Fatal::runtime(format!("cannot create run folder {}: {e}", run_dir.display())))?;
-    let run_dir = std::fs::canonicalize(&run_dir).map_err(|e| Fatal::runtime(format!("run folder {}: {e}", run_dir.display())))?;
+    let run_dir = std::path::absolute(&run_dir).map_err(|e| Fatal::runtime(format!("run folder {}: {e}", run_dir.display())))?;
     // Every journal line of the run names it (the run folder's name), and so does a recording.
     let run_id = run_dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
 
@@ -150,11 +156,11 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
         sims = match Simulators::start(&config, &bins.dir, &run_dir, &extra, &stopping) {
             Ok(s) => s,
             Err(_) if stopping() => {
-                eprintln!("start.sh: stopped by a signal before the pipeline started");
+                say_err!("start.sh: stopped by a signal before the pipeline started");
                 return Ok(EXIT_RUNTIME);
             }
             Err(e) => {
-                eprintln!("start.sh: {e}");
+                say_err!("start.sh: {e}");
                 return Ok(EXIT_RUNTIME);
             }
         };
@@ -172,61 +178,81 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
 
     let instance_note = launch.instance.as_ref().map(|i| format!(", instance {i}")).unwrap_or_default();
     let scenario_note = launch.scenario.as_ref().map(|s| format!(", scenario {s}")).unwrap_or_default();
-    println!("start.sh: config {}{instance_note}{scenario_note}; run folder {}", launch.config.display(), run_dir.display());
+    say!("start.sh: config {}{instance_note}{scenario_note}; run folder {}", launch.config.display(), run_dir.display());
     let started = Instant::now();
     let mut status = 0u8;
     let mut backoff = Backoff::of(&config.watchdog);
-    let mut came_up = false;
-    let mut recording: Option<Proc> = None;
+    // Watchdogs that said they started (the journal is appended to by each).
+    let mut starts = 0;
+    let mut recording: Option<Supervised> = None;
+    let mut recorder_tried = false;
     let env = [("GLIDE_RUN_ID", run_id.as_str())];
     let mut watchdog_started_once = false;
+    // `--duration` is over: the watchdog is asked to stop (and one that died meanwhile is
+    // started again first, so it adopts the stages and stops them in order, FDCM first).
+    let timed_out = || launch.duration.is_some_and(|d| started.elapsed() >= d);
     loop {
         if stopping() && !watchdog_started_once {
             // A signal while the simulators came up: no pipeline, no records to write.
             sims.stop();
-            eprintln!("start.sh: stopped by a signal before the pipeline started");
+            say_err!("start.sh: stopped by a signal before the pipeline started");
             return Ok(EXIT_RUNTIME);
         }
         if stopping() {
+            // A signal while the watchdog was dead: the stages it left are stopped below.
             break;
         }
         watchdog_started_once = true;
-        let mut wd = match Proc::start(&watchdog, &watchdog_args, Output::Console(&run_dir.join("watchdog.log")), &env) {
+        let mut wd = match Supervised::start(&watchdog, &watchdog_args, Output::Console(&run_dir.join("watchdog.log")), &env, 0) {
             Ok(p) => p,
             Err(e) => {
-                eprintln!("start.sh: {e}");
+                say_err!("start.sh: {e}");
                 status = EXIT_RUNTIME;
                 break;
             }
         };
         let wd_started = Instant::now();
         let mut asked_to_stop = false;
-        while wd.exited().is_none() {
-            if !came_up {
-                came_up = std::fs::read_to_string(&journal).is_ok_and(|t| watchdog_started(&t));
+        let starts_before = starts;
+        let mut this_up = false;
+        let look = |starts: &mut usize, this_up: &mut bool| {
+            if !*this_up {
+                *starts = std::fs::read_to_string(&journal).map_or(*starts, |t| watchdog_starts(&t));
+                *this_up = *starts > starts_before;
             }
-            if came_up && recording.is_none() && !asked_to_stop {
+        };
+        while wd.exited().is_none() {
+            look(&mut starts, &mut this_up);
+            let came_up = starts > 0;
+            if came_up && !recorder_tried && !asked_to_stop {
                 if let Some(recorder) = &recorder {
+                    recorder_tried = true;
                     recording = start_recorder(recorder, launch, &run_dir, &run_id);
+                    if recording.is_none() {
+                        status = EXIT_RUNTIME;
+                    }
                 }
             }
-            if !stopping() && launch.duration.is_some_and(|d| started.elapsed() >= d) {
-                stop.store(true, Ordering::SeqCst);
-            }
-            if stopping() && !asked_to_stop {
+            // After `--duration`, a watchdog just restarted is let come up first (it then adopts the
+            // stages and stops them in order; stopped before, the stages would be left to us).
+            let may_stop_now = this_up || starts_before == 0 || wd_started.elapsed() > RESTART_UP_WITHIN;
+            if (stopping() || (timed_out() && may_stop_now)) && !asked_to_stop {
                 wd.signal(libc::SIGTERM);
                 asked_to_stop = true;
             }
             std::thread::sleep(TICK);
         }
         let exit = wd.wait();
+        // It may have come up within the last tick.
+        look(&mut starts, &mut this_up);
+        let came_up = starts > 0;
         let code = exit.and_then(|s| s.code());
-        if stopping() {
+        if asked_to_stop || stopping() {
             if code == Some(i32::from(EXIT_BAD_INPUT)) {
-                eprintln!("start.sh: a stage refused its configuration; the pipeline is down (see above)");
+                say_err!("start.sh: a stage refused its configuration; the pipeline is down (see above)");
                 status = EXIT_BAD_INPUT;
             } else if code != Some(0) {
-                eprintln!("start.sh: the watchdog exited with {} while stopping; see {}", describe(exit), run_dir.join("watchdog.log").display());
+                say_err!("start.sh: the watchdog exited with {} while stopping; see {}", describe(exit), run_dir.join("watchdog.log").display());
                 status = EXIT_RUNTIME;
             }
             break;
@@ -234,7 +260,7 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
         if !came_up {
             // Bad config, a missing stage binary, or another pipeline of this instance: nothing
             // was started, so there is nothing to keep alive.
-            eprintln!("start.sh: the watchdog could not start the pipeline (exit {}); see above", describe(exit));
+            say_err!("start.sh: the watchdog could not start the pipeline (exit {}); see above", describe(exit));
             // One that died while launching may have left a stage behind.
             stop_leftover_stages(&run_dir, &bins.dir);
             sims.stop();
@@ -243,22 +269,19 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
         if code == Some(i32::from(EXIT_BAD_INPUT)) {
             // A stage refused its configuration while running: the watchdog did not restart it,
             // brought the pipeline down with FDCM first and said why (above).
-            eprintln!("start.sh: a stage refused its configuration; the pipeline is down (see above)");
+            say_err!("start.sh: a stage refused its configuration; the pipeline is down (see above)");
             status = EXIT_BAD_INPUT;
             break;
         }
         let wait = backoff.after(wd_started.elapsed());
-        eprintln!(
+        say_err!(
             "start.sh: the watchdog exited ({}); the stages run on with the robot in FDCM (device-io sees no override); restarting it in {} s",
             describe(exit),
             wait.as_secs_f64()
         );
         let until = Instant::now() + wait;
-        while Instant::now() < until && !stopping() && !launch.duration.is_some_and(|d| started.elapsed() >= d) {
+        while Instant::now() < until && !stopping() && !timed_out() {
             std::thread::sleep(TICK);
-        }
-        if launch.duration.is_some_and(|d| started.elapsed() >= d) {
-            stop.store(true, Ordering::SeqCst);
         }
     }
 
@@ -284,16 +307,16 @@ pub fn run(launch: &Launch, root: &Path, bins: &Binaries, stop: Arc<AtomicBool>)
         let ended = rec.wait();
         let log = run_dir.join("record.log");
         if ended.is_some_and(|s| s.success()) {
-            println!("start.sh: {}", last_line_of(&log, |l| l.starts_with("glide-record: ") && (l.contains(" messages") || l.contains(" served"))));
+            say!("start.sh: {}", last_line_of(&log, |l| l.starts_with("glide-record: ") && (l.contains(" messages") || l.contains(" served"))));
             if launch.plots && !run_tool(&report, &report_args(&["--plots"])) {
                 status = EXIT_RUNTIME;
             }
         } else {
-            eprintln!("start.sh: the recorder failed ({}): {}", describe(ended), last_line_of(&log, |l| l.starts_with("glide-record")));
+            say_err!("start.sh: the recorder failed ({}): {}", describe(ended), last_line_of(&log, |l| l.starts_with("glide-record")));
             status = EXIT_RUNTIME;
         }
     }
-    println!("start.sh: summary after {:.1} s (logs, journal.jsonl and summary.json in {})", started.elapsed().as_secs_f64(), run_dir.display());
+    say!("start.sh: summary after {:.1} s (logs, journal.jsonl and summary.json in {})", started.elapsed().as_secs_f64(), run_dir.display());
     // The camera's and the detector's last summaries and the restarts, from the journals' typed
     // events.
     if !run_tool(&report, &["--run-dir".into(), run_dir.clone().into(), "--print-summary".into()]) {
@@ -308,7 +331,7 @@ fn run_tool(program: &Path, args: &[OsString]) -> bool {
 }
 
 /// The recorder, attached to the running instance (`None`, said, when it cannot start).
-fn start_recorder(recorder: &Path, launch: &Launch, run_dir: &Path, run_id: &str) -> Option<Proc> {
+fn start_recorder(recorder: &Path, launch: &Launch, run_dir: &Path, run_id: &str) -> Option<Supervised> {
     let mut args: Vec<OsString> = vec!["--config".into(), launch.config.clone().into()];
     if let Some(i) = &launch.instance {
         args.extend(["--instance".into(), i.into()]);
@@ -321,20 +344,19 @@ fn start_recorder(recorder: &Path, launch: &Launch, run_dir: &Path, run_id: &str
     }
     args.extend(["--frames".into(), launch.frames.clone().into(), "--run-id".into(), run_id.into()]);
     let log = run_dir.join("record.log");
-    match Proc::start(recorder, &args, Output::Log(&log), &[]) {
+    // Refused SCHED_FIFO: the normal scheduler (the recorder says what it lost, if anything).
+    match Supervised::start(recorder, &args, Output::Log(&log), &[], RECORDER_REALTIME_PRIORITY) {
         Ok(p) => {
-            // Refused: the normal scheduler (the recorder says what it lost, if anything).
-            let _ = p.set_realtime_priority(RECORDER_REALTIME_PRIORITY);
             if launch.record {
-                println!("start.sh: recording into {} (log {})", run_dir.join("run.mcap").display(), log.display());
+                say!("start.sh: recording into {} (log {})", run_dir.join("run.mcap").display(), log.display());
             }
             if let Some(port) = launch.live_port {
-                println!("start.sh: live view on ws://127.0.0.1:{port} (open it in Foxglove; log {})", log.display());
+                say!("start.sh: live view on ws://127.0.0.1:{port} (open it in Foxglove; log {})", log.display());
             }
             Some(p)
         }
         Err(e) => {
-            eprintln!("start.sh: the recorder: {e}");
+            say_err!("start.sh: the recorder: {e}");
             None
         }
     }
@@ -344,12 +366,13 @@ fn start_recorder(recorder: &Path, launch: &Launch, run_dir: &Path, run_id: &str
 /// the run's binaries); true when there was one.
 fn stop_leftover_stages(run_dir: &Path, bin_dir: &Path) -> bool {
     let mut found = false;
-    for stage in StageId::ALL.into_iter().filter(|s| *s != StageId::Watchdog) {
+    // Control first (no more commands), device-io last (it holds the arm in FDCM to the end).
+    for stage in [StageId::Control, StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::DeviceIo] {
         let pid_file = run_dir.join("pids").join(format!("{stage}.pid"));
         let Ok(text) = std::fs::read_to_string(&pid_file) else { continue };
         if let Ok(pid) = text.trim().parse::<u32>() {
             if is_alive(pid) && exe_of(pid).is_some_and(|exe| exe.starts_with(bin_dir)) {
-                eprintln!("start.sh: {stage} (pid {pid}) still runs after the watchdog; stopping it");
+                say_err!("start.sh: {stage} (pid {pid}) still runs after the watchdog; stopping it");
                 signal(pid, libc::SIGCONT);
                 signal(pid, libc::SIGTERM);
                 let until = Instant::now() + Duration::from_secs(5);
@@ -384,13 +407,14 @@ mod tests {
     }
 
     #[test]
-    fn the_watchdog_is_up_once_its_journal_says_it_started() {
+    fn each_watchdog_that_says_it_started_is_counted() {
         let line = |event: Event| Entry { t_ns: 1, stage: "watchdog".into(), event, unix_ns: 0, instance: "i".into(), run_id: None }.to_line();
         let started = line(Event::StageStarted(StartDetails::Watchdog { dead_nodes_cleaned: 0, adopted: 0, realtime_priority: 40 }));
         let camera = Entry { stage: "camera".into(), ..Entry::parse(&line(Event::StageStarted(StartDetails::Camera { source: "sim".into() }))).expect("entry") }.to_line();
-        assert!(!watchdog_started(""));
-        assert!(!watchdog_started(&format!("{camera}\n{{\"t_ns\":")));
-        assert!(watchdog_started(&format!("{camera}\n{started}\n{{\"t_ns\":")));
+        assert_eq!(watchdog_starts(""), 0);
+        assert_eq!(watchdog_starts(&format!("{camera}\n{{\"t_ns\":")), 0);
+        assert_eq!(watchdog_starts(&format!("{camera}\n{started}\n{{\"t_ns\":")), 1);
+        assert_eq!(watchdog_starts(&format!("{started}\n{camera}\n{started}\n")), 2);
     }
 
     #[test]

@@ -15,7 +15,8 @@ use glide_device_io::params::{RobotDriverKind, WearableDriverKind};
 use glide_ur_sim::in_process::command_line;
 use glide_watchdog::SIMULATOR_REALTIME_PRIORITY;
 
-use crate::child::{ChildError, Output, Proc};
+use glide_runtime::process::{ChildError, Output, Supervised};
+
 
 /// How long a simulator has to come up (its ports file or its pty link).
 const COME_UP: Duration = Duration::from_secs(10);
@@ -49,7 +50,7 @@ pub fn wearable_sim_args(config: &WorkcellConfig, link: &Path) -> Option<Vec<OsS
 
 /// The running simulators.
 pub struct Simulators {
-    procs: Vec<(&'static str, Proc)>,
+    procs: Vec<(&'static str, Supervised)>,
     pid_dir: PathBuf,
     /// What the watchdog passes on to device-io to reach them.
     pub watchdog_args: Vec<OsString>,
@@ -84,14 +85,14 @@ impl Simulators {
             self.spawn("ur-sim", "UR controller simulator", &bin_dir.join("glide-ur-sim"), &args, &log, &ports, stopping)?;
             self.watchdog_args.extend(["--ur-ports-file".into(), ports.clone().into()]);
             let listed = std::fs::read_to_string(&ports).unwrap_or_default().split_whitespace().collect::<Vec<_>>().join(" ");
-            println!("start.sh: UR controller simulator on {listed} (log {})", log.display());
+            say!("start.sh: UR controller simulator on {listed} (log {})", log.display());
         }
         let link = run_dir.join("wearable.tty");
         if let Some(args) = wearable_sim_args(config, &link) {
             let log = run_dir.join("wearable-sim.log");
             self.spawn("wearable-sim", "wearable simulator", &bin_dir.join("glide-wearable-sim"), &args, &log, &link, stopping)?;
             self.watchdog_args.extend(["--wearable-port".into(), link.clone().into()]);
-            println!("start.sh: wearable simulator on {} (log {})", link.display(), log.display());
+            say!("start.sh: wearable simulator on {} (log {})", link.display(), log.display());
         }
         Ok(())
     }
@@ -102,9 +103,9 @@ impl Simulators {
         if !program.is_file() {
             return Err(SimError::Missing(program.to_owned()));
         }
-        let proc = Proc::start(program, args, Output::Log(log), &[])?;
-        if proc.set_realtime_priority(SIMULATOR_REALTIME_PRIORITY).is_err() && self.procs.is_empty() {
-            eprintln!("start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)");
+        let proc = Supervised::start(program, args, Output::Log(log), &[], SIMULATOR_REALTIME_PRIORITY)?;
+        if !proc.realtime() && self.procs.is_empty() {
+            say_err!("start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)");
         }
         let _ = std::fs::create_dir_all(&self.pid_dir);
         let _ = std::fs::write(self.pid_dir.join(format!("{name}.pid")), format!("{}\n", proc.pid()));

@@ -467,7 +467,6 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
                 "start.sh" => Some(start_pid),
                 stage => pid_from_file(&pids.join(format!("{stage}.pid"))),
             };
-            // start.sh's own polling (awk, sleep) is in its children's time.
             sampler.sample(i, name, pid, t);
         }
     };

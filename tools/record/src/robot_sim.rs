@@ -9,11 +9,12 @@
 //! it in the pipeline's order (device-io first, the controller last). No IPC here.
 
 use std::ffi::OsString;
-use std::fs::File;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::ExitStatus;
 use std::time::{Duration, Instant};
+
+use glide_runtime::process::{Output, Supervised};
 
 /// The simulators' SCHED_FIFO priority, as `start.sh --sim` gives them (the watchdog's).
 pub use glide_watchdog::SIMULATOR_REALTIME_PRIORITY;
@@ -32,6 +33,9 @@ pub enum RobotSimError {
         /// The OS's words.
         source: std::io::Error,
     },
+    /// A child could not be started.
+    #[error(transparent)]
+    Start(#[from] glide_runtime::process::ChildError),
     /// The workcell file cannot be used.
     #[error("the workcell file: {0}")]
     Config(String),
@@ -43,7 +47,7 @@ pub enum RobotSimError {
 /// One child process with its log.
 struct Proc {
     name: &'static str,
-    child: Child,
+    child: Supervised,
     log: PathBuf,
     /// It has no SIGTERM handler of its own (the controller simulator): ending by it is clean.
     ends_by_sigterm: bool,
@@ -54,47 +58,25 @@ impl Proc {
         if !program.is_file() {
             return Err(RobotSimError::Missing(program.to_path_buf()));
         }
-        let io = |what: String| move |source| RobotSimError::Io { what, source };
-        let out = File::create(&log).map_err(io(format!("create {}", log.display())))?;
-        let err = out.try_clone().map_err(io(format!("duplicate {}", log.display())))?;
-        let mut command = Command::new(program);
-        command.args(args).stdin(Stdio::null()).stdout(out).stderr(err);
-        glide_runtime::process::die_with_parent(&mut command, libc::SIGTERM);
-        let child = command.spawn().map_err(io(format!("start {}", program.display())))?;
-        if realtime_priority > 0 {
-            // Refused: the normal scheduler (the replay's timing is then the machine's).
-            let _ = glide_runtime::process::set_realtime_priority(child.id(), realtime_priority);
-        }
+        // A refused priority: the normal scheduler (the replay's timing is then the machine's).
+        let child = Supervised::start(program, args, Output::Log(&log), &[], realtime_priority)?;
         Ok(Self { name, child, log, ends_by_sigterm })
     }
 
     fn exited(&mut self) -> Option<ExitStatus> {
-        self.child.try_wait().ok().flatten()
+        self.child.exited()
     }
 
     fn log_tail(&self) -> String {
-        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
-        let lines: Vec<&str> = text.lines().collect();
-        lines[lines.len().saturating_sub(5)..].join("\n")
+        Supervised::tail_of(&self.log, 5)
     }
 
     /// SIGTERM, then SIGKILL after `grace`; its exit status if it stopped by itself.
     fn stop(&mut self, grace: Duration) -> Option<ExitStatus> {
-        if let Some(status) = self.exited() {
-            return Some(status);
+        match self.child.stop(grace) {
+            (status, false) => status,
+            (_, true) => None,
         }
-        // SAFETY: kill on our own child's pid, which has not been reaped.
-        unsafe { libc::kill(self.child.id() as libc::pid_t, libc::SIGTERM) };
-        let until = Instant::now() + grace;
-        while Instant::now() < until {
-            if let Some(status) = self.exited() {
-                return Some(status);
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-        None
     }
 }
 
