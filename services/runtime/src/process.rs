@@ -77,6 +77,17 @@ pub fn is_alive(pid: u32) -> bool {
     }
 }
 
+/// Whether `path` is a file we may execute.
+pub fn is_executable(path: &Path) -> bool {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::metadata(path).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+}
+
+/// The folder of the running binary (where the pipeline's other binaries are by default).
+pub fn own_folder() -> Option<PathBuf> {
+    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf))
+}
+
 /// The binary `pid` runs (a binary rebuilt while it runs still counts as itself).
 pub fn exe_of(pid: u32) -> Option<std::path::PathBuf> {
     let exe = std::fs::read_link(format!("/proc/{pid}/exe")).ok()?;
@@ -183,6 +194,19 @@ impl Supervised {
         let Ok(pid) = libc::pid_t::try_from(self.pid()) else { return false };
         // SAFETY: sched_getscheduler takes a pid and touches no memory.
         unsafe { libc::sched_getscheduler(pid) == libc::SCHED_FIFO }
+    }
+
+    /// Waits up to `timeout` for it to make `path` (a ports file, a pty link): false when it
+    /// ended first, the time ran out, or `give_up()` turned true.
+    pub fn wait_for_file(&mut self, path: &Path, timeout: Duration, give_up: &dyn Fn() -> bool) -> bool {
+        let until = Instant::now() + timeout;
+        while !path.exists() {
+            if self.exited().is_some() || give_up() || Instant::now() > until {
+                return false;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        true
     }
 
     /// The last `n` lines of `log` (its log), for a message about it.

@@ -65,6 +65,18 @@ pub enum ExitKind {
     Unknown,
 }
 
+impl From<std::process::ExitStatus> for ExitKind {
+    fn from(status: std::process::ExitStatus) -> Self {
+        use std::os::unix::process::ExitStatusExt;
+        match (status.code(), status.signal()) {
+            (Some(0), _) => ExitKind::Success,
+            (Some(c), _) => ExitKind::Code(c),
+            (None, Some(s)) => ExitKind::Signal(s),
+            (None, None) => ExitKind::Unknown,
+        }
+    }
+}
+
 impl ExitKind {
     /// How it ended, in words for the journal and the console.
     pub fn describe(self) -> String {

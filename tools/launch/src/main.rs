@@ -2,7 +2,6 @@
 //! then shows the health view (`--status`) or runs a pipeline to its end ([`glide_launch::run`]).
 
 use std::os::unix::process::CommandExt;
-use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::AtomicBool;
@@ -27,7 +26,7 @@ fn launch(args: Args) -> Result<u8, Fatal> {
     };
     let bin_dir = match &args.bin_dir {
         Some(d) => d.clone(),
-        None => std::env::current_exe().ok().and_then(|p| p.parent().map(PathBuf::from)).ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
+        None => glide_runtime::process::own_folder().ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
     };
     let bin_dir = std::fs::canonicalize(&bin_dir).map_err(|e| Fatal::runtime(format!("the binaries' folder {}: {e}", bin_dir.display())))?;
     let bins = Binaries { dir: bin_dir };

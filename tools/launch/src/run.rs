@@ -14,9 +14,10 @@ use std::time::{Duration, Instant};
 
 use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Entry, Event, StartDetails};
-use glide_runtime::process::{exe_of, is_alive, signal};
+use glide_runtime::process::{exe_of, is_alive, is_executable, signal};
 use glide_runtime::{EXIT_BAD_INPUT, EXIT_RUNTIME, Fatal};
 use glide_watchdog::params::WatchdogConfig;
+use glide_watchdog::policy::ExitKind;
 use ipc_types::StageId;
 
 use crate::args::Launch;
@@ -85,16 +86,9 @@ fn timestamp() -> String {
     format!("{:04}{:02}{:02}-{:02}{:02}{:02}", tm.tm_year + 1900, tm.tm_mon + 1, tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec)
 }
 
+/// How a child ended, in the watchdog's words for its stages' ends.
 fn describe(status: Option<ExitStatus>) -> String {
-    use std::os::unix::process::ExitStatusExt;
-    match status {
-        Some(s) => match (s.code(), s.signal()) {
-            (Some(c), _) => format!("code {c}"),
-            (None, Some(sig)) => format!("signal {sig}"),
-            _ => "an unknown status".into(),
-        },
-        None => "an unknown status".into(),
-    }
+    status.map_or_else(|| "an unknown status".into(), |s| ExitKind::from(s).describe())
 }
 
 /// Where the run's binaries are and which of them it needs.
@@ -106,12 +100,8 @@ pub struct Binaries {
 impl Binaries {
     /// `name` in the folder, checked to be an executable file.
     pub fn get(&self, name: &str) -> Result<PathBuf, Fatal> {
-        use std::os::unix::fs::PermissionsExt;
         let path = self.dir.join(name);
-        match std::fs::metadata(&path) {
-            Ok(m) if m.is_file() && m.permissions().mode() & 0o111 != 0 => Ok(path),
-            _ => Err(Fatal::runtime(format!("{} is missing or not executable (build with cargo build --release)", path.display()))),
-        }
+        if is_executable(&path) { Ok(path) } else { Err(Fatal::runtime(format!("{} is missing or not executable (build with cargo build --release)", path.display()))) }
     }
 }
 

@@ -8,7 +8,7 @@
 
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use glide_config::WorkcellConfig;
 use glide_device_io::params::{RobotDriverKind, WearableDriverKind};
@@ -103,22 +103,15 @@ impl Simulators {
         if !program.is_file() {
             return Err(SimError::Missing(program.to_owned()));
         }
-        let proc = Supervised::start(program, args, Output::Log(log), &[], SIMULATOR_REALTIME_PRIORITY)?;
+        let mut proc = Supervised::start(program, args, Output::Log(log), &[], SIMULATOR_REALTIME_PRIORITY)?;
         if !proc.realtime() && self.procs.is_empty() {
             say_err!("start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)");
         }
         let _ = std::fs::create_dir_all(&self.pid_dir);
         let _ = std::fs::write(self.pid_dir.join(format!("{name}.pid")), format!("{}\n", proc.pid()));
+        let up = proc.wait_for_file(up_file, COME_UP, stopping);
         self.procs.push((name, proc));
-        let until = Instant::now() + COME_UP;
-        while !up_file.exists() {
-            let ended = self.procs.last_mut().is_some_and(|(_, p)| p.exited().is_some());
-            if ended || stopping() || Instant::now() > until {
-                return Err(SimError::NotUp { what, log: log.to_owned() });
-            }
-            std::thread::sleep(Duration::from_millis(20));
-        }
-        Ok(())
+        if up { Ok(()) } else { Err(SimError::NotUp { what, log: log.to_owned() }) }
     }
 
     /// Stops every simulator (SIGTERM, SIGKILL after 5 s) and removes their pid files.

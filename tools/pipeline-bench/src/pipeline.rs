@@ -86,7 +86,7 @@ impl Env {
         let config = root.join("config/workcell.toml");
         let base_config = std::fs::read_to_string(&config).with_context(|| format!("read {}", config.display()))?;
         let bin_dir = root.join("target/release");
-        let missing: Vec<String> = BINARIES.iter().filter(|b| !is_executable(&bin_dir.join(b))).map(|b| format!("target/release/{b}")).collect();
+        let missing: Vec<String> = BINARIES.iter().filter(|b| !glide_runtime::process::is_executable(&bin_dir.join(b))).map(|b| format!("target/release/{b}")).collect();
         if !missing.is_empty() {
             bail!("missing: {}; build them with `cargo build --release --workspace --bins` (in {})", missing.join(", "), root.display());
         }
@@ -94,10 +94,6 @@ impl Env {
     }
 }
 
-fn is_executable(p: &Path) -> bool {
-    use std::os::unix::fs::PermissionsExt;
-    std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-}
 
 /// What one run does.
 #[derive(Debug, Clone, Serialize)]

@@ -12,7 +12,7 @@ use std::ffi::OsString;
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use glide_runtime::process::{Output, Supervised};
 
@@ -111,14 +111,10 @@ impl RobotSim {
             args.extend(["--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--ports-file"].map(OsString::from));
             args.push(ports.clone().into());
             let mut ur = Proc::spawn("glide-ur-sim", &bin_dir.join("glide-ur-sim"), &args, log_dir.join("ur-sim.log"), SIMULATOR_REALTIME_PRIORITY, true)?;
-            let until = Instant::now() + Duration::from_secs(10);
-            while !ports.exists() {
-                if ur.exited().is_some() || Instant::now() > until {
-                    let tail = ur.log_tail();
-                    ur.stop(Duration::from_secs(1));
-                    return Err(RobotSimError::NotUp(format!("the UR controller simulator did not come up: {tail}")));
-                }
-                std::thread::sleep(Duration::from_millis(20));
+            if !ur.child.wait_for_file(&ports, Duration::from_secs(10), &|| false) {
+                let tail = ur.log_tail();
+                ur.stop(Duration::from_secs(1));
+                return Err(RobotSimError::NotUp(format!("the UR controller simulator did not come up: {tail}")));
             }
             device_io_args.extend(["--ur-ports-file".into(), ports.into()]);
             sim.procs.push(ur);

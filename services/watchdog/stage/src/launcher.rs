@@ -7,14 +7,13 @@
 use std::ffi::OsString;
 use std::fs::{File, OpenOptions};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
-use std::os::unix::fs::PermissionsExt;
-use std::os::unix::process::{CommandExt, ExitStatusExt};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use glide_config::WorkcellConfig;
-use glide_runtime::process::{exe_of, is_alive, set_realtime_priority, signal};
+use glide_runtime::process::{exe_of, is_alive, is_executable, set_realtime_priority, signal};
 use ipc_types::StageId;
 
 use glide_watchdog::policy::ExitKind;
@@ -60,8 +59,10 @@ pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path,
     for (id, stage) in config.stages.launch_order() {
         let field = id.as_str().replace('-', "_");
         let path = if stage.binary.components().count() > 1 { stage.binary.clone() } else { bin_dir.join(&stage.binary) };
-        let meta = std::fs::metadata(&path).map_err(|_| LaunchError::Missing { stage: id, field: field.clone(), path: path.clone() })?;
-        if !meta.is_file() || meta.permissions().mode() & 0o111 == 0 {
+        if !path.exists() {
+            return Err(LaunchError::Missing { stage: id, field, path });
+        }
+        if !is_executable(&path) {
             return Err(LaunchError::NotExecutable { stage: id, field, path });
         }
         let mut args: Vec<OsString> = vec!["--config".into(), config.source_path.clone().into(), "--instance".into(), config.instance.clone().into()];
@@ -114,15 +115,6 @@ fn pidfd(pid: u32) -> Option<OwnedFd> {
     let fd = i32::try_from(fd).ok().filter(|fd| *fd >= 0)?;
     // SAFETY: `fd` was just returned by the kernel and is owned by nobody else.
     Some(unsafe { OwnedFd::from_raw_fd(fd) })
-}
-
-fn exit_kind(status: std::process::ExitStatus) -> ExitKind {
-    match (status.code(), status.signal()) {
-        (Some(0), _) => ExitKind::Success,
-        (Some(c), _) => ExitKind::Code(c),
-        (None, Some(s)) => ExitKind::Signal(s),
-        (None, None) => ExitKind::Unknown,
-    }
 }
 
 /// True while `pid` is a live (not zombie) process running `program` with exactly its
@@ -235,7 +227,7 @@ impl Launcher {
         let (_, process) = self.processes.iter_mut().find(|(s, _)| *s == stage)?;
         let ended = match process {
             Process::Child(child) => match child.try_wait() {
-                Ok(Some(status)) => Some(exit_kind(status)),
+                Ok(Some(status)) => Some(ExitKind::from(status)),
                 Ok(None) => None,
                 Err(_) => Some(ExitKind::Unknown),
             },

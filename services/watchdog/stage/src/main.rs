@@ -86,10 +86,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     let bin_dir = match args.bin_dir {
         Some(d) => d,
-        None => std::env::current_exe()
-            .ok()
-            .and_then(|p| p.parent().map(PathBuf::from))
-            .ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
+        None => glide_runtime::process::own_folder().ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
     };
     if args.common.check_config {
         // The whole pipeline's check, as at every start: every file, every stage.

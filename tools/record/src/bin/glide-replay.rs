@@ -178,7 +178,7 @@ fn run(args: Args) -> Result<(), Fatal> {
 /// device-io's first robot state (the replayed consumers then have a robot from the start).
 fn start_robot_sim(args: &Args, config: &std::path::Path, node: &Node<Ipc>, names: &ServiceNames) -> Result<RobotSim, Fatal> {
     let workcell = glide_config::WorkcellConfig::load(config).map_err(|e| Fatal::bad_input(e.to_string()))?;
-    let bin_dir = std::env::current_exe().ok().and_then(|p| p.parent().map(std::path::Path::to_path_buf)).ok_or_else(|| Fatal::runtime("cannot find glide-replay's own folder"))?;
+    let bin_dir = glide_runtime::process::own_folder().ok_or_else(|| Fatal::runtime("cannot find glide-replay's own folder"))?;
     let log_dir = args.log_dir.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("glide-replay-{}", args.instance)));
     let mut sim = RobotSim::start(&bin_dir, config, &args.instance, &log_dir, workcell.stages.device_io.realtime_priority).map_err(|e| match e {
         RobotSimError::Config(_) => Fatal::bad_input(e.to_string()),
