@@ -41,7 +41,9 @@ impl PixelFormat {
 /// The user header of a frame sample; the pixels follow as the sample's `[u8]` payload, row
 /// after row, each row `row_stride_bytes` long.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::FrameHeader/v1")]
 pub struct FrameHeader {
     /// `seq` is the frame number; `origin_seq` equals `seq` and `origin_capture_ns` is the
@@ -207,7 +209,9 @@ pub enum CameraCheck {
 ///
 /// When `visible` is 0 every spatial and quality field is 0 and carries no meaning.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::HandObservation/v2")]
 pub struct HandObservation {
     /// `origin_*` name the frame this observation was made from.
@@ -294,7 +298,9 @@ impl HandObservation {
 /// Published on its own service, stamped with the frame it describes; never read by the
 /// control path.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::GroundTruth/v2")]
 pub struct GroundTruth {
     /// Same `seq` / `origin_seq` / `origin_capture_ns` as the frame it describes.
@@ -430,7 +436,11 @@ pub mod fdcm_reason {
         if reason == 0 {
             return "none".to_owned();
         }
-        let mut names: Vec<String> = NAMES.iter().filter(|(bit, _)| reason & bit != 0).map(|(_, name)| (*name).to_owned()).collect();
+        let mut names: Vec<String> = NAMES
+            .iter()
+            .filter(|(bit, _)| reason & bit != 0)
+            .map(|(_, name)| (*name).to_owned())
+            .collect();
         let known = NAMES.iter().fold(0, |acc, (bit, _)| acc | bit);
         if reason & !known != 0 {
             names.push(format!("{:#x}", reason & !known));
@@ -447,7 +457,9 @@ pub mod fdcm_reason {
 /// by the observation's margin). The fields from `d_ro_m` on carry meaning only while
 /// `separation_known` is 1; otherwise they are 0.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::SafetyState/v2")]
 pub struct SafetyState {
     /// Origin: the frame of the hand observation used.
@@ -518,7 +530,9 @@ impl RobotCommandKind {
 
 /// The controller's command, at the robot's rate.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::RobotCommand/v1")]
 pub struct RobotCommand {
     /// Origin: the frame behind the safety state used.
@@ -568,7 +582,9 @@ impl RobotMode {
 
 /// The measured robot state, at the controller's rate.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::RobotState/v2")]
 pub struct RobotState {
     /// Origin: the frame behind the newest command device-io acted on this cycle;
@@ -598,7 +614,9 @@ pub struct RobotState {
 
 /// The supervisor's command to the wearable.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::WearableCommand/v2")]
 pub struct WearableCommand {
     /// Origin: the frame of the hand observation used.
@@ -619,7 +637,9 @@ pub struct WearableCommand {
 /// every controller period: what the health view shows of the robot side. A new message type
 /// (no existing layout changed).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::RobotLink/v1")]
 pub struct RobotLink {
     /// `seq` counts publications; no origin frame.
@@ -642,7 +662,9 @@ pub struct RobotLink {
 
 /// What the wearable reports back.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::WearableState/v1")]
 pub struct WearableState {
     /// `publish_ns` is when device-io received it.
@@ -684,7 +706,9 @@ pub enum OverrideCause {
 
 /// The watchdog's override, published on every change and periodically.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::Override/v1")]
 pub struct Override {
     /// No origin frame.
@@ -705,7 +729,9 @@ pub struct Override {
 
 /// A stage's health report, published with each heartbeat notification.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::Heartbeat/v2")]
 pub struct Heartbeat {
     /// `seq` counts heartbeats; no origin frame.
@@ -748,9 +774,16 @@ pub enum StageState {
 impl StageState {
     /// The state with this wire value, if any.
     pub fn from_u32(value: u32) -> Option<Self> {
-        [Self::Starting, Self::Healthy, Self::Late, Self::BackingOff, Self::Finished, Self::Stopping]
-            .into_iter()
-            .find(|s| *s as u32 == value)
+        [
+            Self::Starting,
+            Self::Healthy,
+            Self::Late,
+            Self::BackingOff,
+            Self::Finished,
+            Self::Stopping,
+        ]
+        .into_iter()
+        .find(|s| *s as u32 == value)
     }
 
     /// A short name for logs and the health view.
@@ -768,7 +801,9 @@ impl StageState {
 
 /// One supervised stage in [`PipelineStatus`].
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::StageStatus/v1")]
 pub struct StageStatus {
     /// The [`crate::StageId`] wire value (0: unused slot).
@@ -794,7 +829,9 @@ pub const SUPERVISED_STAGES: usize = 5;
 
 /// The watchdog's view of the pipeline, published a few times a second for the health view.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::PipelineStatus/v1")]
 pub struct PipelineStatus {
     /// `publish_ns` is when the ages below were taken; no origin frame.

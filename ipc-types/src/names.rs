@@ -10,7 +10,9 @@ pub const MAX_INSTANCE_NAME_LEN: usize = 48;
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum InstanceNameError {
     /// The name is empty.
-    #[error("the instance name is empty; expected 1 to {MAX_INSTANCE_NAME_LEN} characters of [A-Za-z0-9_-]")]
+    #[error(
+        "the instance name is empty; expected 1 to {MAX_INSTANCE_NAME_LEN} characters of [A-Za-z0-9_-]"
+    )]
     Empty,
     /// The name is longer than [`MAX_INSTANCE_NAME_LEN`].
     #[error("the instance name '{0}' is longer than {MAX_INSTANCE_NAME_LEN} characters")]

@@ -8,7 +8,9 @@ use iceoryx2::prelude::ZeroCopySend;
 /// All times are `CLOCK_MONOTONIC` in nanoseconds (see [`monotonic_now_ns`]); wall-clock time
 /// is never used for deadlines. A time of 0 means "not set".
 #[repr(C)]
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
+)]
 #[type_name("glide::Stamp/v1")]
 pub struct Stamp {
     /// This publisher's own sequence number, starting at 1 and increasing by one per message;

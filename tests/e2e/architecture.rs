@@ -15,15 +15,30 @@ fn graph() -> (BTreeMap<String, BTreeSet<String>>, BTreeSet<String>) {
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .output()
         .expect("cargo metadata runs");
-    assert!(out.status.success(), "cargo metadata: {}", String::from_utf8_lossy(&out.stderr));
-    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).expect("cargo metadata's JSON");
+    assert!(
+        out.status.success(),
+        "cargo metadata: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("cargo metadata's JSON");
     let name_of: BTreeMap<&str, &str> = meta["packages"]
         .as_array()
         .expect("packages")
         .iter()
-        .map(|p| (p["id"].as_str().expect("id"), p["name"].as_str().expect("name")))
+        .map(|p| {
+            (
+                p["id"].as_str().expect("id"),
+                p["name"].as_str().expect("name"),
+            )
+        })
         .collect();
-    let members: BTreeSet<String> = meta["workspace_members"].as_array().expect("members").iter().map(|id| name_of[id.as_str().expect("id")].to_owned()).collect();
+    let members: BTreeSet<String> = meta["workspace_members"]
+        .as_array()
+        .expect("members")
+        .iter()
+        .map(|id| name_of[id.as_str().expect("id")].to_owned())
+        .collect();
     let mut deps = BTreeMap::new();
     for node in meta["resolve"]["nodes"].as_array().expect("resolve") {
         let name = name_of[node["id"].as_str().expect("id")].to_owned();
@@ -31,7 +46,11 @@ fn graph() -> (BTreeMap<String, BTreeSet<String>>, BTreeSet<String>) {
             .as_array()
             .expect("deps")
             .iter()
-            .filter(|d| d["dep_kinds"].as_array().is_some_and(|kinds| kinds.iter().any(|k| k["kind"].is_null())))
+            .filter(|d| {
+                d["dep_kinds"]
+                    .as_array()
+                    .is_some_and(|kinds| kinds.iter().any(|k| k["kind"].is_null()))
+            })
             .map(|d| name_of[d["pkg"].as_str().expect("pkg")].to_owned())
             .collect();
         deps.insert(name, normal);
@@ -55,7 +74,19 @@ fn closure(deps: &BTreeMap<String, BTreeSet<String>>, name: &str) -> BTreeSet<St
 
 /// The crates that hold logic or a library below the stages: plain Rust on their parameters
 /// and `ipc-types`.
-const LOGIC: [&str; 11] = ["glide-camera", "glide-device-io", "glide-watchdog", "glide-ur10", "glide-separation", "glide-supervisor", "glide-control", "glide-detector", "glide-vision", "glide-rtde", "glide-wearable-link"];
+const LOGIC: [&str; 11] = [
+    "glide-camera",
+    "glide-device-io",
+    "glide-watchdog",
+    "glide-ur10",
+    "glide-separation",
+    "glide-supervisor",
+    "glide-control",
+    "glide-detector",
+    "glide-vision",
+    "glide-rtde",
+    "glide-wearable-link",
+];
 
 /// Everything that stands in for the world (`tools/sim/`).
 const SIMULATORS: [&str; 3] = ["glide-sim-workcell", "glide-ur-sim", "glide-wearable-sim"];
@@ -64,10 +95,19 @@ const SIMULATORS: [&str; 3] = ["glide-sim-workcell", "glide-ur-sim", "glide-wear
 fn logic_crates_never_reach_the_stage_runtime_or_iceoryx2() {
     let (deps, members) = graph();
     for krate in LOGIC {
-        assert!(members.contains(krate), "{krate} is not a workspace member any more: update this list and ARCHITECTURE.md");
+        assert!(
+            members.contains(krate),
+            "{krate} is not a workspace member any more: update this list and ARCHITECTURE.md"
+        );
         let all = closure(&deps, krate);
-        assert!(!all.contains("glide-runtime"), "{krate} depends on glide-runtime: logic takes its parameters and ipc-types, never the stage runtime");
-        assert!(!deps[krate].contains("iceoryx2"), "{krate} uses iceoryx2 directly: only the stage runtime and the stages' loops do");
+        assert!(
+            !all.contains("glide-runtime"),
+            "{krate} depends on glide-runtime: logic takes its parameters and ipc-types, never the stage runtime"
+        );
+        assert!(
+            !deps[krate].contains("iceoryx2"),
+            "{krate} uses iceoryx2 directly: only the stage runtime and the stages' loops do"
+        );
         for sim in SIMULATORS {
             assert!(!all.contains(sim), "{krate} depends on the simulator {sim}");
         }
@@ -79,7 +119,13 @@ fn the_runtime_is_only_the_runtime_and_the_config_only_the_config() {
     let (deps, _) = graph();
     let runtime = closure(&deps, "glide-runtime");
     for krate in LOGIC.iter().copied().chain(["glide-config"]) {
-        assert!(!runtime.contains(krate), "glide-runtime depends on {krate}: the stage runtime knows no stage's logic and no workcell file (glide-config composes those)");
+        assert!(
+            !runtime.contains(krate),
+            "glide-runtime depends on {krate}: the stage runtime knows no stage's logic and no workcell file (glide-config composes those)"
+        );
     }
-    assert!(!deps["glide-config"].contains("iceoryx2"), "glide-config uses iceoryx2: the config is only the config");
+    assert!(
+        !deps["glide-config"].contains("iceoryx2"),
+        "glide-config uses iceoryx2: the config is only the config"
+    );
 }

@@ -5,18 +5,31 @@ use glide_harness::{bin, config_with, repo_root, run_to_end};
 
 fn assert_refused(output: &std::process::Output, code: i32, needles: &[&str]) {
     let stderr = String::from_utf8_lossy(&output.stderr);
-    assert_eq!(output.status.code(), Some(code), "exit code; stderr:\n{stderr}");
+    assert_eq!(
+        output.status.code(),
+        Some(code),
+        "exit code; stderr:\n{stderr}"
+    );
     assert!(!stderr.contains("panicked"), "panicked:\n{stderr}");
     for needle in needles {
-        assert!(stderr.contains(needle), "stderr lacks `{needle}`:\n{stderr}");
+        assert!(
+            stderr.contains(needle),
+            "stderr lacks `{needle}`:\n{stderr}"
+        );
     }
 }
 
 #[test]
 fn missing_config_file_is_named() {
-    let out = run_to_end(&bin("glide-camera"), &["--config", "/no/such/workcell.toml"]);
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &["--config", "/no/such/workcell.toml"],
+    );
     assert_refused(&out, 2, &["/no/such/workcell.toml"]);
-    let out = run_to_end(&bin("glide-detector"), &["--config", "/no/such/workcell.toml"]);
+    let out = run_to_end(
+        &bin("glide-detector"),
+        &["--config", "/no/such/workcell.toml"],
+    );
     assert_refused(&out, 2, &["/no/such/workcell.toml"]);
 }
 
@@ -24,15 +37,34 @@ fn missing_config_file_is_named() {
 fn malformed_config_names_the_field() {
     let dir = tempfile::tempdir().expect("tempdir");
     let config = config_with(dir.path(), &[("side_m = 0.08", "side_m = 0.0")]);
-    let out = run_to_end(&bin("glide-detector"), &["--config", config.to_str().expect("utf-8")]);
-    assert_refused(&out, 2, &["markers.hand.side_m", "greater than 0", "workcell.toml"]);
+    let out = run_to_end(
+        &bin("glide-detector"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
+    assert_refused(
+        &out,
+        2,
+        &["markers.hand.side_m", "greater than 0", "workcell.toml"],
+    );
 
-    let config = config_with(dir.path(), &[("dictionary = \"DICT_4X4_50\"", "dictionary = \"DICT_4X4_51\"")]);
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8")]);
+    let config = config_with(
+        dir.path(),
+        &[(
+            "dictionary = \"DICT_4X4_50\"",
+            "dictionary = \"DICT_4X4_51\"",
+        )],
+    );
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
     assert_refused(&out, 2, &["DICT_4X4_51"]);
 
     let config = config_with(dir.path(), &[("fps_hz = 30.0", "fps_hz = 30.0\nfps = 5")]);
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8")]);
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
     assert_refused(&out, 2, &["fps"]);
 }
 
@@ -41,30 +73,79 @@ fn malformed_calibration_names_the_file_and_field() {
     let dir = tempfile::tempdir().expect("tempdir");
     let yaml = dir.path().join("camera.yaml");
     std::fs::write(&yaml, "%YAML:1.0\nimage_width: 1280\nimage_height: 720\ncamera_matrix: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n   data: [ 730., 0., 640., 0., 730. ]\n").expect("write");
-    let config = config_with(dir.path(), &[("intrinsics_file = \"", &format!("intrinsics_file = \"{}\" #", yaml.display()))]);
-    let out = run_to_end(&bin("glide-calibrate"), &["--config", config.to_str().expect("utf-8"), "--output", dir.path().join("x.toml").to_str().expect("utf-8")]);
+    let config = config_with(
+        dir.path(),
+        &[(
+            "intrinsics_file = \"",
+            &format!("intrinsics_file = \"{}\" #", yaml.display()),
+        )],
+    );
+    let out = run_to_end(
+        &bin("glide-calibrate"),
+        &[
+            "--config",
+            config.to_str().expect("utf-8"),
+            "--output",
+            dir.path().join("x.toml").to_str().expect("utf-8"),
+        ],
+    );
     assert_refused(&out, 2, &["camera.yaml", "camera_matrix"]);
-    assert!(!dir.path().join("x.toml").exists(), "nothing written on failure");
+    assert!(
+        !dir.path().join("x.toml").exists(),
+        "nothing written on failure"
+    );
 }
 
 #[test]
 fn missing_extrinsics_is_named() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let config = config_with(dir.path(), &[("extrinsics_file = \"", "extrinsics_file = \"/no/such/extrinsics.toml\" #")]);
-    let out = run_to_end(&bin("glide-detector"), &["--config", config.to_str().expect("utf-8")]);
+    let config = config_with(
+        dir.path(),
+        &[(
+            "extrinsics_file = \"",
+            "extrinsics_file = \"/no/such/extrinsics.toml\" #",
+        )],
+    );
+    let out = run_to_end(
+        &bin("glide-detector"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
     assert_refused(&out, 2, &["/no/such/extrinsics.toml"]);
 }
 
 #[test]
 fn camera_index_that_does_not_exist() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let config = config_with(dir.path(), &[("source = \"sim\"", "source = \"device\""), ("device = \"0\"", "device = \"57\"")]);
+    let config = config_with(
+        dir.path(),
+        &[
+            ("source = \"sim\"", "source = \"device\""),
+            ("device = \"0\"", "device = \"57\""),
+        ],
+    );
     // Asked whether the config is good (as start.sh does before anything starts): refused.
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-device", "--check-config"]);
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &[
+            "--config",
+            config.to_str().expect("utf-8"),
+            "--instance",
+            "bad-device",
+            "--check-config",
+        ],
+    );
     assert_refused(&out, 2, &["camera device '57'", "camera.device.device"]);
     // Running, a webcam that cannot be opened has gone away: a failure (1), so the watchdog
     // restarts the camera until it is back; the message is the same.
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-device"]);
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &[
+            "--config",
+            config.to_str().expect("utf-8"),
+            "--instance",
+            "bad-device",
+        ],
+    );
     assert_refused(&out, 1, &["camera device '57'", "camera.device.device"]);
 }
 
@@ -73,8 +154,23 @@ fn unreadable_video_for_the_file_source() {
     let dir = tempfile::tempdir().expect("tempdir");
     let video = dir.path().join("broken.mp4");
     std::fs::write(&video, b"not a video at all").expect("write");
-    let config = config_with(dir.path(), &[("source = \"sim\"", "source = \"file\""), ("path = \"", &format!("path = \"{}\" #", video.display()))]);
-    let out = run_to_end(&bin("glide-camera"), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-video", "--check-config"]);
+    let config = config_with(
+        dir.path(),
+        &[
+            ("source = \"sim\"", "source = \"file\""),
+            ("path = \"", &format!("path = \"{}\" #", video.display())),
+        ],
+    );
+    let out = run_to_end(
+        &bin("glide-camera"),
+        &[
+            "--config",
+            config.to_str().expect("utf-8"),
+            "--instance",
+            "bad-video",
+            "--check-config",
+        ],
+    );
     assert_refused(&out, 2, &["broken.mp4"]);
 }
 
@@ -87,34 +183,110 @@ fn offline_tracking_refuses_bad_arguments() {
     let output = output.to_str().expect("utf-8");
     let images = dir.path().to_str().expect("utf-8");
     let track = |dict: &str, length: &str, input: &str, calib: &str| {
-        run_to_end(&bin("glide-detector"), &["track", "--input", input, "--calibration", calib, "--dictionary", dict, "--marker-length", length, "--output", output])
+        run_to_end(
+            &bin("glide-detector"),
+            &[
+                "track",
+                "--input",
+                input,
+                "--calibration",
+                calib,
+                "--dictionary",
+                dict,
+                "--marker-length",
+                length,
+                "--output",
+                output,
+            ],
+        )
     };
-    assert_refused(&track("DICT_9X9_7", "0.08", images, calibration), 2, &["DICT_9X9_7", "DICT_4X4_50"]);
-    assert_refused(&track("DICT_4X4_50", "0", images, calibration), 2, &["--marker-length", "greater than 0"]);
-    assert_refused(&track("DICT_4X4_50", "0.08", "/no/such/video.mp4", calibration), 2, &["/no/such/video.mp4"]);
-    assert_refused(&track("DICT_4X4_50", "0.08", images, "/no/such/cam.yaml"), 2, &["/no/such/cam.yaml"]);
+    assert_refused(
+        &track("DICT_9X9_7", "0.08", images, calibration),
+        2,
+        &["DICT_9X9_7", "DICT_4X4_50"],
+    );
+    assert_refused(
+        &track("DICT_4X4_50", "0", images, calibration),
+        2,
+        &["--marker-length", "greater than 0"],
+    );
+    assert_refused(
+        &track("DICT_4X4_50", "0.08", "/no/such/video.mp4", calibration),
+        2,
+        &["/no/such/video.mp4"],
+    );
+    assert_refused(
+        &track("DICT_4X4_50", "0.08", images, "/no/such/cam.yaml"),
+        2,
+        &["/no/such/cam.yaml"],
+    );
     let junk = dir.path().join("junk.avi");
     std::fs::write(&junk, b"garbage").expect("write");
-    assert_refused(&track("DICT_4X4_50", "0.08", junk.to_str().expect("utf-8"), calibration), 2, &["junk.avi"]);
+    assert_refused(
+        &track(
+            "DICT_4X4_50",
+            "0.08",
+            junk.to_str().expect("utf-8"),
+            calibration,
+        ),
+        2,
+        &["junk.avi"],
+    );
 }
 
 #[test]
 fn config_that_cannot_be_safe_is_refused_with_the_field_and_rule() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cases: [(&str, &str, &[&str]); 7] = [
-        ("d_act_m = 0.10", "d_act_m = 0.35", &["safety.d_act_m", "d_ACT < d_AT"]),
-        ("d_dct_m = 0.15", "d_dct_m = 0.10", &["safety.d_dct_m", "d_DCT > d_ACT"]),
-        ("tau_per_m = 5.0", "tau_per_m = 0.0", &["control.tau_per_m", "greater than 0"]),
-        ("k_pc1_m_s = 0.2", "k_pc1_m_s = -0.2", &["control.k_pc1_m_s", "greater than 0"]),
-        ("max_tcp_speed_m_s = 0.2", "max_tcp_speed_m_s = 3.5", &["control.max_tcp_speed_m_s", "3 m/s"]),
-        ("[0.75, 0.45, 0.25],", "[1.40, 0.45, 0.25],", &["control.waypoints_base_m[0]", "1.3 m"]),
+        (
+            "d_act_m = 0.10",
+            "d_act_m = 0.35",
+            &["safety.d_act_m", "d_ACT < d_AT"],
+        ),
+        (
+            "d_dct_m = 0.15",
+            "d_dct_m = 0.10",
+            &["safety.d_dct_m", "d_DCT > d_ACT"],
+        ),
+        (
+            "tau_per_m = 5.0",
+            "tau_per_m = 0.0",
+            &["control.tau_per_m", "greater than 0"],
+        ),
+        (
+            "k_pc1_m_s = 0.2",
+            "k_pc1_m_s = -0.2",
+            &["control.k_pc1_m_s", "greater than 0"],
+        ),
+        (
+            "max_tcp_speed_m_s = 0.2",
+            "max_tcp_speed_m_s = 3.5",
+            &["control.max_tcp_speed_m_s", "3 m/s"],
+        ),
+        (
+            "[0.75, 0.45, 0.25],",
+            "[1.40, 0.45, 0.25],",
+            &["control.waypoints_base_m[0]", "1.3 m"],
+        ),
         // A tool given in millimetres.
-        ("tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]", "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", &["robot.tcp_offset", "150", "within 0.6 m of the flange"]),
+        (
+            "tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]",
+            &["robot.tcp_offset", "150", "within 0.6 m of the flange"],
+        ),
     ];
     for (from, to, needles) in cases {
         let config = config_with(dir.path(), &[(from, to)]);
         for stage in ["glide-supervisor", "glide-control", "glide-device-io"] {
-            let out = run_to_end(&bin(stage), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-safety"]);
+            let out = run_to_end(
+                &bin(stage),
+                &[
+                    "--config",
+                    config.to_str().expect("utf-8"),
+                    "--instance",
+                    "bad-safety",
+                ],
+            );
             assert_refused(&out, 2, needles);
         }
     }
@@ -124,26 +296,65 @@ fn config_that_cannot_be_safe_is_refused_with_the_field_and_rule() {
 fn bodies_and_separation_monitoring_that_cannot_be_safe_are_refused_with_the_field_and_rule() {
     let dir = tempfile::tempdir().expect("tempdir");
     let cases: [(&str, &str, &[&str]); 7] = [
-        ("forearm_radius_m = 0.06", "forearm_radius_m = -0.06", &["separation.arm.forearm_radius_m", "-0.06", "radius"]),
-        ("buffer_m = 0.02", "buffer_m = nan", &["separation.arm.buffer_m", "NaN"]),
+        (
+            "forearm_radius_m = 0.06",
+            "forearm_radius_m = -0.06",
+            &["separation.arm.forearm_radius_m", "-0.06", "radius"],
+        ),
+        (
+            "buffer_m = 0.02",
+            "buffer_m = nan",
+            &["separation.arm.buffer_m", "NaN"],
+        ),
         // A forearm given in centimetres, or over a metre.
-        ("forearm_length_m = 0.30", "forearm_length_m = 1.2", &["separation.person.forearm_length_m", "1.2", "0.1 to 0.5"]),
-        ("tracking_margin_m = 0.02", "tracking_margin_m = -0.01", &["separation.person.tracking_margin_m", "-0.01"]),
-        ("hand_speed_floor_m_s = 0.2", "hand_speed_floor_m_s = 3.5", &["separation.ssm.hand_speed_floor_m_s", "3.5", "from 0 to 3"]),
-        ("forearm_axis_marker = [-1.0, 0.0, 0.0]", "forearm_axis_marker = [-1.0, 1.0, 0.0]", &["separation.person.forearm_axis_marker", "unit vector"]),
+        (
+            "forearm_length_m = 0.30",
+            "forearm_length_m = 1.2",
+            &["separation.person.forearm_length_m", "1.2", "0.1 to 0.5"],
+        ),
+        (
+            "tracking_margin_m = 0.02",
+            "tracking_margin_m = -0.01",
+            &["separation.person.tracking_margin_m", "-0.01"],
+        ),
+        (
+            "hand_speed_floor_m_s = 0.2",
+            "hand_speed_floor_m_s = 3.5",
+            &["separation.ssm.hand_speed_floor_m_s", "3.5", "from 0 to 3"],
+        ),
+        (
+            "forearm_axis_marker = [-1.0, 0.0, 0.0]",
+            "forearm_axis_marker = [-1.0, 1.0, 0.0]",
+            &["separation.person.forearm_axis_marker", "unit vector"],
+        ),
         // A d_ACT the stopping model cannot keep for a still hand at the arm's top speed: with
         // a 0.5 s reaction bound, 0.2 m/s already needs about 0.14 m.
-        ("max_reaction_s = 0.15", "max_reaction_s = 0.5", &["safety.d_act_m", "protective separation distance of a still hand", "max_reaction_s"]),
+        (
+            "max_reaction_s = 0.15",
+            "max_reaction_s = 0.5",
+            &[
+                "safety.d_act_m",
+                "protective separation distance of a still hand",
+                "max_reaction_s",
+            ],
+        ),
     ];
     for (from, to, needles) in cases {
         let config = config_with(dir.path(), &[(from, to)]);
         for stage in ["glide-supervisor", "glide-control", "glide-camera"] {
-            let out = run_to_end(&bin(stage), &["--config", config.to_str().expect("utf-8"), "--instance", "bad-separation"]);
+            let out = run_to_end(
+                &bin(stage),
+                &[
+                    "--config",
+                    config.to_str().expect("utf-8"),
+                    "--instance",
+                    "bad-separation",
+                ],
+            );
             assert_refused(&out, 2, needles);
         }
     }
 }
-
 
 /// start.sh refuses a config before it starts anything, naming the field (here the watchdog's
 /// back-off, which it also restarts a dead watchdog with), and a bad option names the option;
@@ -151,18 +362,46 @@ fn bodies_and_separation_monitoring_that_cannot_be_safe_are_refused_with_the_fie
 #[test]
 fn start_sh_refuses_a_bad_config_or_option_before_anything_starts() {
     let dir = tempfile::tempdir().expect("tempdir");
-    let config = config_with(dir.path(), &[("backoff_max_s = 8.0", "backoff_max_s = 0.1")]);
+    let config = config_with(
+        dir.path(),
+        &[("backoff_max_s = 8.0", "backoff_max_s = 0.1")],
+    );
     let config = config.to_str().expect("utf-8");
     let cases: [(&[&str], &[&str]); 4] = [
-        (&["--sim", "--config", config], &["watchdog.backoff_max_s", "0.1"]),
-        (&["--sim", "--duration", "soon"], &["--duration 'soon'", "positive number of seconds"]),
-        (&["--sim", "--frames", "every:0", "--record"], &["--frames 'every:0'", "every:N"]),
-        (&["--sim", "--record", "--frames", "all", "--live-port", "99999"], &["--live-port '99999'", "1 to 65535"]),
+        (
+            &["--sim", "--config", config],
+            &["watchdog.backoff_max_s", "0.1"],
+        ),
+        (
+            &["--sim", "--duration", "soon"],
+            &["--duration 'soon'", "positive number of seconds"],
+        ),
+        (
+            &["--sim", "--frames", "every:0", "--record"],
+            &["--frames 'every:0'", "every:N"],
+        ),
+        (
+            &[
+                "--sim",
+                "--record",
+                "--frames",
+                "all",
+                "--live-port",
+                "99999",
+            ],
+            &["--live-port '99999'", "1 to 65535"],
+        ),
     ];
     for (i, (args, needles)) in cases.into_iter().enumerate() {
         let run_dir = dir.path().join(format!("run-{i}"));
-        let out = glide_harness::start_sh(&glide_harness::unique_instance("bad-start"), &run_dir).args(args).output().expect("start.sh");
+        let out = glide_harness::start_sh(&glide_harness::unique_instance("bad-start"), &run_dir)
+            .args(args)
+            .output()
+            .expect("start.sh");
         assert_refused(&out, 2, needles);
-        assert!(!run_dir.join("ur-sim.log").exists() && !run_dir.join("camera.log").exists(), "{args:?} started something");
+        assert!(
+            !run_dir.join("ur-sim.log").exists() && !run_dir.join("camera.log").exists(),
+            "{args:?} started something"
+        );
     }
 }

@@ -9,9 +9,22 @@ use glide_harness::{bin, serial, unique_instance};
 use latency_probe::{MeasureReport, ProbeReport};
 
 fn probe(instance: &str, seconds: &str) -> ProbeReport {
-    let out = Command::new(bin("latency-probe")).args(["--instance", instance, "--duration", seconds, "--json"]).output().expect("latency-probe");
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("latency-probe --json: {e}: {}", String::from_utf8_lossy(&out.stdout)))
+    let out = Command::new(bin("latency-probe"))
+        .args(["--instance", instance, "--duration", seconds, "--json"])
+        .output()
+        .expect("latency-probe");
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "latency-probe --json: {e}: {}",
+            String::from_utf8_lossy(&out.stdout)
+        )
+    })
 }
 
 fn p50(m: &MeasureReport) -> f64 {
@@ -23,7 +36,10 @@ fn the_probe_attributes_a_known_delay_to_its_hop() {
     let _serial = serial();
     let instance = unique_instance("probe-delay");
     // The supervisor takes 15 ms longer over every input.
-    let env = vec![("GLIDE_FAULT_SUPERVISOR".to_owned(), "delay-s=0.015".to_owned())];
+    let env = vec![(
+        "GLIDE_FAULT_SUPERVISOR".to_owned(),
+        "delay-s=0.015".to_owned(),
+    )];
     let mut p = Pipeline::start("no-person", &instance, None, &env);
     p.watch_for(Duration::from_secs(1));
     let report = probe(&instance, "5");
@@ -31,14 +47,26 @@ fn the_probe_attributes_a_known_delay_to_its_hop() {
     assert_eq!(hops.len(), 4, "{hops:?}");
     let names: Vec<&str> = hops.iter().map(|h| h.name.as_str()).collect();
     assert_eq!(names[1], "hop detector -> supervisor out");
-    let (detector, supervisor, control, device_io) = (p50(&hops[0]), p50(&hops[1]), p50(&hops[2]), p50(&hops[3]));
-    println!("hops p50: detector {detector:.2} ms, supervisor {supervisor:.2} ms, control {control:.2} ms, device-io {device_io:.2} ms");
-    assert!((15.0..60.0).contains(&supervisor), "the 15 ms delay is not in the supervisor's hop: {supervisor} ms");
-    assert!(control < 10.0 && device_io < 10.0, "the delay leaked into later hops: control {control} ms, device-io {device_io} ms");
+    let (detector, supervisor, control, device_io) =
+        (p50(&hops[0]), p50(&hops[1]), p50(&hops[2]), p50(&hops[3]));
+    println!(
+        "hops p50: detector {detector:.2} ms, supervisor {supervisor:.2} ms, control {control:.2} ms, device-io {device_io:.2} ms"
+    );
+    assert!(
+        (15.0..60.0).contains(&supervisor),
+        "the 15 ms delay is not in the supervisor's hop: {supervisor} ms"
+    );
+    assert!(
+        control < 10.0 && device_io < 10.0,
+        "the delay leaked into later hops: control {control} ms, device-io {device_io} ms"
+    );
     assert!(detector < supervisor, "detector hop {detector} ms");
     let end_to_end = &report.end_to_end;
     assert!(end_to_end.count > 60, "{end_to_end:?}");
-    assert!(p50(end_to_end) >= supervisor + control + device_io, "{end_to_end:?}");
+    assert!(
+        p50(end_to_end) >= supervisor + control + device_io,
+        "{end_to_end:?}"
+    );
     let run = p.stop();
     assert_eq!(run.code, Some(0), "{}", run.output);
 }
@@ -46,11 +74,27 @@ fn the_probe_attributes_a_known_delay_to_its_hop() {
 #[test]
 fn the_probe_says_when_no_pipeline_runs() {
     let instance = unique_instance("probe-none");
-    let out = Command::new(bin("latency-probe")).args(["--instance", &instance, "--wait-s", "0.5", "--duration", "1"]).output().expect("latency-probe");
+    let out = Command::new(bin("latency-probe"))
+        .args([
+            "--instance",
+            &instance,
+            "--wait-s",
+            "0.5",
+            "--duration",
+            "1",
+        ])
+        .output()
+        .expect("latency-probe");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains(&format!("no pipeline of instance '{instance}' is running")), "{stderr}");
-    let out = Command::new(bin("latency-probe")).args(["--instance", "bad name"]).output().expect("latency-probe");
+    assert!(
+        stderr.contains(&format!("no pipeline of instance '{instance}' is running")),
+        "{stderr}"
+    );
+    let out = Command::new(bin("latency-probe"))
+        .args(["--instance", "bad name"])
+        .output()
+        .expect("latency-probe");
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("'bad name'"));
 }
@@ -80,17 +124,36 @@ fn no_stage_allocates_per_message_once_warmed_up() {
     let mut allocating = Vec::new();
     for r in rates {
         let stage = r.stage.as_str();
-        let all = r.per_s.unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
-        let own = r.own_count.unwrap_or_else(|| panic!("no own allocation count from {stage}: {r:?}"));
+        let all = r
+            .per_s
+            .unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
+        let own = r
+            .own_count
+            .unwrap_or_else(|| panic!("no own allocation count from {stage}: {r:?}"));
         let (from, to) = (r.from_ns.unwrap_or(0), r.to_ns.unwrap_or(0));
-        assert!(to > from + 4_000_000_000, "{stage}: a window of at least 4 s expected: {r:?}");
-        let journaled = run.events_of(stage).filter(|e| e.t_ns > from && e.t_ns <= to).count() as u64;
-        println!("{stage}: {all:.1} allocations/s, own {own} in {:.1} s, {journaled} journal events meanwhile", (to - from) as f64 / 1e9);
+        assert!(
+            to > from + 4_000_000_000,
+            "{stage}: a window of at least 4 s expected: {r:?}"
+        );
+        let journaled = run
+            .events_of(stage)
+            .filter(|e| e.t_ns > from && e.t_ns <= to)
+            .count() as u64;
+        println!(
+            "{stage}: {all:.1} allocations/s, own {own} in {:.1} s, {journaled} journal events meanwhile",
+            (to - from) as f64 / 1e9
+        );
         if own > journaled * ALLOCATIONS_PER_JOURNAL_EVENT {
-            allocating.push(format!("{stage}: {own} own allocations in {:.1} s with {journaled} journal events", (to - from) as f64 / 1e9));
+            allocating.push(format!(
+                "{stage}: {own} own allocations in {:.1} s with {journaled} journal events",
+                (to - from) as f64 / 1e9
+            ));
         }
     }
-    assert!(allocating.is_empty(), "allocating in steady state beyond iceoryx2's one per loan and the journal: {allocating:?}");
+    assert!(
+        allocating.is_empty(),
+        "allocating in steady state beyond iceoryx2's one per loan and the journal: {allocating:?}"
+    );
 }
 
 #[test]
@@ -101,11 +164,16 @@ fn every_stage_allocates_nothing_once_warmed_up() {
     let mut allocating = Vec::new();
     for r in &report.allocations_per_s {
         let stage = r.stage.as_str();
-        let per_s = r.per_s.unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
+        let per_s = r
+            .per_s
+            .unwrap_or_else(|| panic!("no allocation count from {stage}: {r:?}"));
         println!("{stage}: {per_s:.1} allocations/s");
         if per_s > 0.0 {
             allocating.push(format!("{stage} {per_s:.1}/s"));
         }
     }
-    assert!(allocating.is_empty(), "allocating in steady state: {allocating:?}");
+    assert!(
+        allocating.is_empty(),
+        "allocating in steady state: {allocating:?}"
+    );
 }

@@ -5,16 +5,26 @@
 
 use std::process::{Command, Stdio};
 
-use glide_harness::{ActionKind, Entry, Event, StartDetails, bin, is_action, parse_journal, run_scenario_with, serial, t_ns, unique_instance, workcell_config};
+use glide_harness::{
+    ActionKind, Entry, Event, StartDetails, bin, is_action, parse_journal, run_scenario_with,
+    serial, t_ns, unique_instance, workcell_config,
+};
 use glide_record::Topic;
 use glide_record::replay::Recording;
 
 /// Every channel of the MCAP file `file` as Python's `mcap` package reads it: topic → schema
 /// name, message encoding, message count, first and last log time;
 /// and every image on `/view/camera` written as `<n>.jpg` into `images`.
-fn python_mcap_channels(file: &std::path::Path, images: &std::path::Path) -> std::collections::BTreeMap<String, serde_json::Value> {
+fn python_mcap_channels(
+    file: &std::path::Path,
+    images: &std::path::Path,
+) -> std::collections::BTreeMap<String, serde_json::Value> {
     let python = glide_harness::repo_root().join("target/py-venv/bin/python");
-    assert!(python.exists(), "{} is missing: run tools/install-deps.sh (it installs the mcap reader)", python.display());
+    assert!(
+        python.exists(),
+        "{} is missing: run tools/install-deps.sh (it installs the mcap reader)",
+        python.display()
+    );
     let script = r#"
 import json, os, sys
 from mcap.reader import make_reader
@@ -51,15 +61,27 @@ with open(sys.argv[1], "rb") as f:
         c["last_ns"] = max(c["last_ns"], message.log_time)
 print(json.dumps(channels))
 "#;
-    let out = Command::new(&python).args(["-c", script]).arg(file).arg(images).output().expect("python");
-    assert!(out.status.success(), "Python's mcap reader: {}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(&python)
+        .args(["-c", script])
+        .arg(file)
+        .arg(images)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "Python's mcap reader: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("the script's JSON")
 }
 
 /// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.
 fn modes(journal: &[Entry], window: std::ops::Range<u64>) -> Vec<u8> {
     let mut out: Vec<u8> = Vec::new();
-    for e in journal.iter().filter(|e| e.stage == "supervisor" && window.contains(&e.t_ns)) {
+    for e in journal
+        .iter()
+        .filter(|e| e.stage == "supervisor" && window.contains(&e.t_ns))
+    {
         if let Event::Mode { mode, .. } = e.event {
             if out.last() != Some(&mode) {
                 out.push(mode);
@@ -73,7 +95,13 @@ fn modes(journal: &[Entry], window: std::ops::Range<u64>) -> Vec<u8> {
 fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     let _serial = serial();
     let instance = unique_instance("e2e-record");
-    let run = run_scenario_with("occlusion", 12, &instance, &["--record", "--plots", "--frames", "every:5"], || {});
+    let run = run_scenario_with(
+        "occlusion",
+        12,
+        &instance,
+        &["--record", "--plots", "--frames", "every:5"],
+        || {},
+    );
     let file = run.dir.path().join("run.mcap");
     let bytes = std::fs::read(&file).expect("run.mcap written");
     let recording = Recording::read(&bytes).expect("a readable recording");
@@ -81,78 +109,173 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // Every service's channel, with what the run published at its rate (no drops), and the
     // journal as log messages.
     let count = |t: Topic| recording.messages.iter().filter(|m| m.topic == t).count();
-    let span_s = (recording.messages.last().expect("messages").log_time_ns - recording.start_ns()) as f64 * 1e-9;
+    let span_s = (recording.messages.last().expect("messages").log_time_ns - recording.start_ns())
+        as f64
+        * 1e-9;
     assert!(span_s > 8.0, "only {span_s:.1} s recorded");
     let robot_hz = count(Topic::RobotState) as f64 / span_s;
-    assert!(robot_hz > 300.0, "robot states at {robot_hz:.0} Hz over {span_s:.1} s");
+    assert!(
+        robot_hz > 300.0,
+        "robot states at {robot_hz:.0} Hz over {span_s:.1} s"
+    );
     for t in Topic::all() {
         assert!(count(t) > 0, "nothing recorded on {}", t.name());
     }
-    assert!(run.stdout.contains(", 0 lost;"), "the recorder lost messages: {}", run.stdout);
-    assert_eq!(recording.journal.len(), run.journal.len(), "the journal in the recording");
+    assert!(
+        run.stdout.contains(", 0 lost;"),
+        "the recorder lost messages: {}",
+        run.stdout
+    );
+    assert_eq!(
+        recording.journal.len(),
+        run.journal.len(),
+        "the journal in the recording"
+    );
     assert_eq!(recording.metadata.get("instance"), Some(&instance));
     // Each journal line names its pipeline and its run (the run folder's name), as the recording does.
-    let run_id = recording.metadata.get("run_id").expect("the run id in the recording");
-    assert_eq!(Some(run_id.as_str()), run.dir.path().file_name().and_then(|n| n.to_str()));
+    let run_id = recording
+        .metadata
+        .get("run_id")
+        .expect("the run id in the recording");
+    assert_eq!(
+        Some(run_id.as_str()),
+        run.dir.path().file_name().and_then(|n| n.to_str())
+    );
     for e in &run.journal {
-        assert!(e.instance == instance && e.run_id.as_ref() == Some(run_id) && e.unix_ns > 1_600_000_000_000_000_000, "{e:?}");
+        assert!(
+            e.instance == instance
+                && e.run_id.as_ref() == Some(run_id)
+                && e.unix_ns > 1_600_000_000_000_000_000,
+            "{e:?}"
+        );
     }
 
     // The same file read by Python's mcap reader (not our code): every channel with its schema,
     // and the services at their configured rates within 2 %.
     let images = tempfile::tempdir().expect("images dir");
     let channels = python_mcap_channels(&file, images.path());
-    let config = glide_config::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
+    let config =
+        glide_config::WorkcellConfig::load(&workcell_config()).expect("the shipped config");
     for t in Topic::all() {
-        let c = channels.get(&t.name()).unwrap_or_else(|| panic!("{} not in the file as Python's mcap reads it: {channels:?}", t.name()));
+        let c = channels.get(&t.name()).unwrap_or_else(|| {
+            panic!(
+                "{} not in the file as Python's mcap reads it: {channels:?}",
+                t.name()
+            )
+        });
         assert_eq!(c["schema"], t.schema_name(), "{}", t.name());
-        assert_eq!(c["count"].as_u64(), Some(count(t) as u64), "{}: the count our reader found", t.name());
+        assert_eq!(
+            c["count"].as_u64(),
+            Some(count(t) as u64),
+            "{}: the count our reader found",
+            t.name()
+        );
     }
     // The rates: the simulated controller's (paced at a real-time priority) as configured, the
     // camera's as the camera itself measured it (a loaded machine can slow it), and every hand
     // observation the detector says it published is in the file.
-    let camera_hz = run.summary["stages"]["camera"]["rate_hz"].as_f64().expect("the camera's rate in summary.json");
-    for (topic, hz) in [("/robot_state", config.robot.rate_hz), ("/ground_truth", camera_hz)] {
+    let camera_hz = run.summary["stages"]["camera"]["rate_hz"]
+        .as_f64()
+        .expect("the camera's rate in summary.json");
+    for (topic, hz) in [
+        ("/robot_state", config.robot.rate_hz),
+        ("/ground_truth", camera_hz),
+    ] {
         let c = &channels[topic];
-        let span_s = (c["last_ns"].as_u64().expect("last") - c["first_ns"].as_u64().expect("first")) as f64 * 1e-9;
+        let span_s = (c["last_ns"].as_u64().expect("last") - c["first_ns"].as_u64().expect("first"))
+            as f64
+            * 1e-9;
         let rate = (c["count"].as_u64().expect("count") - 1) as f64 / span_s;
-        assert!((rate / hz - 1.0).abs() < 0.02, "{topic}: {rate:.2} Hz recorded, {hz:.2} Hz published");
+        assert!(
+            (rate / hz - 1.0).abs() < 0.02,
+            "{topic}: {rate:.2} Hz recorded, {hz:.2} Hz published"
+        );
     }
-    assert!((camera_hz / config.camera.fps_hz - 1.0).abs() < 0.05, "the camera ran at {camera_hz:.2} Hz, {} configured", config.camera.fps_hz);
+    assert!(
+        (camera_hz / config.camera.fps_hz - 1.0).abs() < 0.05,
+        "the camera ran at {camera_hz:.2} Hz, {} configured",
+        config.camera.fps_hz
+    );
     // The recorder attaches once the watchdog is up, so the first observations of a run (the
     // camera and detector start at once) may come before it subscribed: from its first one
     // (within the first second) to the detector's last, every observation is in the file.
-    let detector_published = run.summary["stages"]["detector"]["messages"].as_u64().expect("the detector's count in summary.json");
+    let detector_published = run.summary["stages"]["detector"]["messages"]
+        .as_u64()
+        .expect("the detector's count in summary.json");
     let hand_seqs: Vec<u64> = recording
         .messages
         .iter()
         .filter(|m| m.topic == Topic::Hand)
-        .map(|m| glide_record::format::decode::<ipc_types::HandObservation>(Topic::Hand, &m.bytes).expect("a hand observation").stamp.seq)
+        .map(|m| {
+            glide_record::format::decode::<ipc_types::HandObservation>(Topic::Hand, &m.bytes)
+                .expect("a hand observation")
+                .stamp
+                .seq
+        })
         .collect();
     let first_seq = *hand_seqs.first().expect("hand observations recorded");
-    assert!(first_seq <= config.camera.fps_hz as u64, "the recorder's first hand observation is the detector's {first_seq}th");
-    assert_eq!(hand_seqs.last().copied(), Some(detector_published), "the detector's last observation recorded");
-    assert_eq!(channels["/hand"]["count"].as_u64(), Some(detector_published - first_seq + 1), "hand observations recorded against published from the first recorded");
+    assert!(
+        first_seq <= config.camera.fps_hz as u64,
+        "the recorder's first hand observation is the detector's {first_seq}th"
+    );
+    assert_eq!(
+        hand_seqs.last().copied(),
+        Some(detector_published),
+        "the detector's last observation recorded"
+    );
+    assert_eq!(
+        channels["/hand"]["count"].as_u64(),
+        Some(detector_published - first_seq + 1),
+        "hand observations recorded against published from the first recorded"
+    );
     // Every fifth camera frame, as a JPEG with the detected marker outlined in green where the
     // detector saw it (the occlusion scenario hides it part of the time).
     // Chosen by the camera's sequence number (one ground-truth message per camera frame);
     // what the encoder could not take in time is dropped and counted, never silently lost.
-    let frames = channels.get("/view/camera").and_then(|c| c["count"].as_u64()).unwrap_or(0);
+    let frames = channels
+        .get("/view/camera")
+        .and_then(|c| c["count"].as_u64())
+        .unwrap_or(0);
     let camera_frames = count(Topic::GroundTruth) as u64;
-    let record_log = std::fs::read_to_string(run.dir.path().join("record.log")).expect("record.log");
-    let line = record_log.lines().find(|l| l.contains("camera frames recorded")).unwrap_or_else(|| panic!("no frame count in record.log: {record_log}"));
-    let numbers: Vec<u64> = line.split(|c: char| !c.is_ascii_digit()).filter_map(|w| w.parse().ok()).collect();
+    let record_log =
+        std::fs::read_to_string(run.dir.path().join("record.log")).expect("record.log");
+    let line = record_log
+        .lines()
+        .find(|l| l.contains("camera frames recorded"))
+        .unwrap_or_else(|| panic!("no frame count in record.log: {record_log}"));
+    let numbers: Vec<u64> = line
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
     let (written, dropped) = (numbers[0], numbers[1]);
     assert_eq!(written, frames, "{line}");
-    assert!((written + dropped).abs_diff(camera_frames / 5) <= 2, "{line}; {camera_frames} camera frames");
-    assert!(written * 2 >= written + dropped, "the encoder kept up with fewer than half: {line}");
+    assert!(
+        (written + dropped).abs_diff(camera_frames / 5) <= 2,
+        "{line}; {camera_frames} camera frames"
+    );
+    assert!(
+        written * 2 >= written + dropped,
+        "the encoder kept up with fewer than half: {line}"
+    );
     let mut outlined = 0;
     {
         use opencv::prelude::*;
         for entry in std::fs::read_dir(images.path()).expect("images") {
             let path = entry.expect("entry").path();
-            let image = opencv::imgcodecs::imread(&path.to_string_lossy().into_owned(), opencv::imgcodecs::IMREAD_COLOR).expect("imread");
-            assert_eq!((image.cols(), image.rows()), (config.camera.width_px as i32, config.camera.height_px as i32), "{}", path.display());
+            let image = opencv::imgcodecs::imread(
+                &path.to_string_lossy().into_owned(),
+                opencv::imgcodecs::IMREAD_COLOR,
+            )
+            .expect("imread");
+            assert_eq!(
+                (image.cols(), image.rows()),
+                (
+                    config.camera.width_px as i32,
+                    config.camera.height_px as i32
+                ),
+                "{}",
+                path.display()
+            );
             let mut green = 0;
             for row in (0..image.rows()).step_by(2) {
                 for col in (0..image.cols()).step_by(2) {
@@ -163,10 +286,23 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
             outlined += usize::from(green > 20);
         }
     }
-    assert!(outlined * 4 >= frames as usize, "the marker outlined in only {outlined} of {frames} frames");
+    assert!(
+        outlined * 4 >= frames as usize,
+        "the marker outlined in only {outlined} of {frames} frames"
+    );
 
-    for (topic, schema) in [("/view/camera", "foxglove.CompressedImage"), ("/view/scene", "foxglove.SceneUpdate"), ("/view/tf", "foxglove.FrameTransforms"), ("/plot/safety", "glide.plot.safety"), ("/plot/hand", "glide.plot.hand"), ("/plot/latency", "glide.plot.latency"), ("/journal", "glide::JournalEvent")] {
-        let c = channels.get(topic).unwrap_or_else(|| panic!("no {topic}: {channels:?}"));
+    for (topic, schema) in [
+        ("/view/camera", "foxglove.CompressedImage"),
+        ("/view/scene", "foxglove.SceneUpdate"),
+        ("/view/tf", "foxglove.FrameTransforms"),
+        ("/plot/safety", "glide.plot.safety"),
+        ("/plot/hand", "glide.plot.hand"),
+        ("/plot/latency", "glide.plot.latency"),
+        ("/journal", "glide::JournalEvent"),
+    ] {
+        let c = channels
+            .get(topic)
+            .unwrap_or_else(|| panic!("no {topic}: {channels:?}"));
         assert_eq!(c["schema"], schema, "{topic}");
         assert!(c["count"].as_u64().is_some_and(|n| n > 10), "{topic}: {c}");
     }
@@ -177,8 +313,18 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     use opencv::prelude::*;
     for (name, (width, height)) in glide_report::plots::FIGURES {
         let path = run.dir.path().join("plots").join(name);
-        let image = opencv::imgcodecs::imread(&path.to_string_lossy().into_owned(), opencv::imgcodecs::IMREAD_COLOR).expect("imread");
-        assert_eq!((image.cols(), image.rows()), (width as i32, height as i32), "{} (from start.sh: {})", path.display(), run.stdout);
+        let image = opencv::imgcodecs::imread(
+            &path.to_string_lossy().into_owned(),
+            opencv::imgcodecs::IMREAD_COLOR,
+        )
+        .expect("imread");
+        assert_eq!(
+            (image.cols(), image.rows()),
+            (width as i32, height as i32),
+            "{} (from start.sh: {})",
+            path.display(),
+            run.stdout
+        );
         let count = |bgr: fn(u8, u8, u8) -> bool| {
             let mut n = 0;
             for row in 0..image.rows() {
@@ -201,40 +347,112 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     // again with the controller simulator behind device-io instead (--robot sim), the replayed
     // control's commands moving the simulated arm.
     let config = workcell_config();
-    let stopped = recording.journal.iter().find(|e| e.stage == "supervisor" && matches!(e.event, Event::StageStopped(_))).map(t_ns).expect("the recorded supervisor stopped");
+    let stopped = recording
+        .journal
+        .iter()
+        .find(|e| e.stage == "supervisor" && matches!(e.event, Event::StageStopped(_)))
+        .map(t_ns)
+        .expect("the recorded supervisor stopped");
     // From the pipeline being up (the supervisor's start-up FDCM released) to the recorded
     // supervisor stopping: before that, which input reached the supervisor first depends on
     // start-up timing and on what the recorder had subscribed to yet.
     // (From the mode in force at that release, so the window starts with it.)
     let up = |journal: &[Entry]| {
-        let released = journal.iter().find(|e| e.stage == "supervisor" && matches!(e.event, Event::FdcmLeft { .. })).map(t_ns).expect("the supervisor's start-up FDCM was released");
-        journal.iter().filter(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. }) && e.t_ns <= released).map(t_ns).max().unwrap_or(released)
+        let released = journal
+            .iter()
+            .find(|e| e.stage == "supervisor" && matches!(e.event, Event::FdcmLeft { .. }))
+            .map(t_ns)
+            .expect("the supervisor's start-up FDCM was released");
+        journal
+            .iter()
+            .filter(|e| {
+                e.stage == "supervisor"
+                    && matches!(e.event, Event::Mode { .. })
+                    && e.t_ns <= released
+            })
+            .map(t_ns)
+            .max()
+            .unwrap_or(released)
     };
     let recorded_modes = modes(&recording.journal, up(&recording.journal)..stopped);
-    assert!(recorded_modes.len() >= 3, "too few modes to compare: {recorded_modes:?}");
-    assert!(recorded_modes.contains(&4), "the occlusion's Mode 4 is not among the modes compared: {recorded_modes:?}");
+    assert!(
+        recorded_modes.len() >= 3,
+        "too few modes to compare: {recorded_modes:?}"
+    );
+    assert!(
+        recorded_modes.contains(&4),
+        "the occlusion's Mode 4 is not among the modes compared: {recorded_modes:?}"
+    );
     let story = |journal: &[Entry]| -> Vec<String> {
         journal
             .iter()
-            .filter(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. } | Event::FdcmEntered { .. } | Event::FdcmLeft { .. } | Event::FdcmReason { .. } | Event::PipelineLate { .. }))
+            .filter(|e| {
+                e.stage == "supervisor"
+                    && matches!(
+                        e.event,
+                        Event::Mode { .. }
+                            | Event::FdcmEntered { .. }
+                            | Event::FdcmLeft { .. }
+                            | Event::FdcmReason { .. }
+                            | Event::PipelineLate { .. }
+                    )
+            })
             .map(Entry::to_line)
             .collect()
     };
     for robot_sim in [false, true] {
         let dir = tempfile::tempdir().expect("dir");
         let replayed = replay_into_supervisor_and_control(&file, &config, dir.path(), robot_sim);
-        let replayed_modes = modes(&replayed.supervisor_journal, up(&replayed.supervisor_journal)..replayed.clock.map(stopped).min(replayed.ended_ns));
-        println!("record-replay (robot sim: {robot_sim}): {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}", recording.messages.len());
-        assert_eq!(replayed_modes, recorded_modes, "the replay's modes (robot sim: {robot_sim})\nrecorded: {:#?}\nreplayed: {:#?}", story(&recording.journal), story(&replayed.supervisor_journal));
+        let replayed_modes = modes(
+            &replayed.supervisor_journal,
+            up(&replayed.supervisor_journal)..replayed.clock.map(stopped).min(replayed.ended_ns),
+        );
+        println!(
+            "record-replay (robot sim: {robot_sim}): {} messages over {span_s:.1} s; modes recorded {recorded_modes:?}, replayed {replayed_modes:?}",
+            recording.messages.len()
+        );
+        assert_eq!(
+            replayed_modes,
+            recorded_modes,
+            "the replay's modes (robot sim: {robot_sim})\nrecorded: {:#?}\nreplayed: {:#?}",
+            story(&recording.journal),
+            story(&replayed.supervisor_journal)
+        );
         if robot_sim {
             // device-io drove the simulated arm for the replay, without a wearable of its own (the
             // recorded one was played), and moved it on the replayed control's commands.
             let journal = read_journal(&dir.path().join("sim/device-io.jsonl"));
-            let started = journal.iter().find(|e| matches!(e.event, Event::StageStarted(_))).expect("device-io started");
-            assert!(matches!(started.event, Event::StageStarted(StartDetails::DeviceIo { wearable: false, .. })), "{started:?}");
-            assert!(journal.iter().any(|e| is_action(e, ActionKind::JointSpeed)), "the simulated arm was never driven: {journal:#?}");
-            assert!(journal.iter().any(|e| matches!(e.event, Event::StageStopped(_))), "device-io did not stop cleanly");
-            assert!(replayed.stdout.contains("robot states from the controller simulator"), "{}", replayed.stdout);
+            let started = journal
+                .iter()
+                .find(|e| matches!(e.event, Event::StageStarted(_)))
+                .expect("device-io started");
+            assert!(
+                matches!(
+                    started.event,
+                    Event::StageStarted(StartDetails::DeviceIo {
+                        wearable: false,
+                        ..
+                    })
+                ),
+                "{started:?}"
+            );
+            assert!(
+                journal.iter().any(|e| is_action(e, ActionKind::JointSpeed)),
+                "the simulated arm was never driven: {journal:#?}"
+            );
+            assert!(
+                journal
+                    .iter()
+                    .any(|e| matches!(e.event, Event::StageStopped(_))),
+                "device-io did not stop cleanly"
+            );
+            assert!(
+                replayed
+                    .stdout
+                    .contains("robot states from the controller simulator"),
+                "{}",
+                replayed.stdout
+            );
         }
     }
 }
@@ -249,20 +467,33 @@ struct Replayed {
 }
 
 fn read_journal(path: &std::path::Path) -> Vec<Entry> {
-    parse_journal(&std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+    parse_journal(
+        &std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display())),
+    )
 }
 
 /// Plays `file` into a fresh instance's supervisor and control (and, with `robot_sim`, the
 /// controller simulator behind device-io that glide-replay starts), logs into `dir`.
-fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path::Path, dir: &std::path::Path, robot_sim: bool) -> Replayed {
+fn replay_into_supervisor_and_control(
+    file: &std::path::Path,
+    config: &std::path::Path,
+    dir: &std::path::Path,
+    robot_sim: bool,
+) -> Replayed {
     let replay_instance = unique_instance("e2e-replay");
     // At the real-time priorities they have in a pipeline (the watchdog's, from the config),
     // where the machine allows it, and the player at the simulators' (it stands in for the
     // controller and the detector): on a loaded machine, a late wake-up of any of them ages the
     // hand at the supervisor more than in the recorded run, and the stopping distance with it.
-    let stages = glide_config::WorkcellConfig::load(config).expect("the shipped config").stages;
+    let stages = glide_config::WorkcellConfig::load(config)
+        .expect("the shipped config")
+        .stages;
     let realtime = |priority: u32| -> Command {
-        let allowed = priority > 0 && Command::new("chrt").args(["-f", &priority.to_string(), "true"]).status().is_ok_and(|s| s.success());
+        let allowed = priority > 0
+            && Command::new("chrt")
+                .args(["-f", &priority.to_string(), "true"])
+                .status()
+                .is_ok_and(|s| s.success());
         if allowed {
             let mut c = Command::new("chrt");
             c.args(["-f", &priority.to_string()]);
@@ -272,10 +503,21 @@ fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path
         }
     };
     let launch = |name: &str| {
-        let priority = u32::from(if name == "glide-supervisor" { stages.supervisor.realtime_priority } else { stages.control.realtime_priority });
+        let priority = u32::from(if name == "glide-supervisor" {
+            stages.supervisor.realtime_priority
+        } else {
+            stages.control.realtime_priority
+        });
         realtime(priority)
             .arg(bin(name))
-            .args(["--config".as_ref(), config.as_os_str(), "--instance".as_ref(), replay_instance.as_ref(), "--journal".as_ref(), dir.join(format!("{name}.jsonl")).as_os_str()])
+            .args([
+                "--config".as_ref(),
+                config.as_os_str(),
+                "--instance".as_ref(),
+                replay_instance.as_ref(),
+                "--journal".as_ref(),
+                dir.join(format!("{name}.jsonl")).as_os_str(),
+            ])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -285,14 +527,29 @@ fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path
     let mut control = launch("glide-control");
     std::thread::sleep(std::time::Duration::from_millis(500));
     let began = ipc_types::monotonic_now_ns();
-    let mut player = realtime(u32::from(glide_record::robot_sim::SIMULATOR_REALTIME_PRIORITY));
-    player.arg(bin("glide-replay")).arg(file).args(["--instance", &replay_instance]);
+    let mut player = realtime(u32::from(
+        glide_record::robot_sim::SIMULATOR_REALTIME_PRIORITY,
+    ));
+    player
+        .arg(bin("glide-replay"))
+        .arg(file)
+        .args(["--instance", &replay_instance]);
     if robot_sim {
-        player.args(["--robot", "sim"]).arg("--config").arg(config).arg("--log-dir").arg(dir.join("sim"));
+        player
+            .args(["--robot", "sim"])
+            .arg("--config")
+            .arg(config)
+            .arg("--log-dir")
+            .arg(dir.join("sim"));
     }
     let replay = player.output().expect("glide-replay");
     let ended_ns = ipc_types::monotonic_now_ns();
-    assert!(replay.status.success(), "glide-replay: {}{}", String::from_utf8_lossy(&replay.stdout), String::from_utf8_lossy(&replay.stderr));
+    assert!(
+        replay.status.success(),
+        "glide-replay: {}{}",
+        String::from_utf8_lossy(&replay.stdout),
+        String::from_utf8_lossy(&replay.stderr)
+    );
     for child in [&mut supervisor, &mut control] {
         // SAFETY: kill on our own child's pid.
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
@@ -301,11 +558,29 @@ fn replay_into_supervisor_and_control(file: &std::path::Path, config: &std::path
     // Compared while the recorded supervisor ran: the recording goes on a little after it
     // stopped (device-io stops last), and those inputs are news to the replayed one.
     let stdout = String::from_utf8_lossy(&replay.stdout).into_owned();
-    let clock_line = stdout.lines().find_map(|l| l.strip_prefix("glide-replay: clock: recorded ")).expect("the replay's clock line");
-    let numbers: Vec<u64> = clock_line.split_whitespace().filter_map(|w| w.parse().ok()).collect();
-    let clock = glide_record::replay::Clock { from_ns: numbers[0], to_ns: numbers[1], speed: 1.0 };
-    assert!(clock.to_ns >= began, "the replay's clock starts before the replay");
-    Replayed { supervisor_journal: read_journal(&dir.join("glide-supervisor.jsonl")), clock, ended_ns, stdout }
+    let clock_line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("glide-replay: clock: recorded "))
+        .expect("the replay's clock line");
+    let numbers: Vec<u64> = clock_line
+        .split_whitespace()
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    let clock = glide_record::replay::Clock {
+        from_ns: numbers[0],
+        to_ns: numbers[1],
+        speed: 1.0,
+    };
+    assert!(
+        clock.to_ns >= began,
+        "the replay's clock starts before the replay"
+    );
+    Replayed {
+        supervisor_journal: read_journal(&dir.join("glide-supervisor.jsonl")),
+        clock,
+        ended_ns,
+        stdout,
+    }
 }
 
 #[test]
@@ -313,21 +588,56 @@ fn what_is_not_a_recording_is_refused_with_its_name() {
     let dir = tempfile::tempdir().expect("dir");
     let bad = dir.path().join("notes.mcap");
     std::fs::write(&bad, b"not an mcap file").expect("write");
-    let out = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
+    let out = Command::new(bin("glide-replay"))
+        .arg(&bad)
+        .args(["--instance", "e2e-replay-bad"])
+        .output()
+        .expect("glide-replay");
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
-    let report = Command::new(bin("glide-report")).args(["--run-dir".as_ref(), dir.path().as_os_str(), "--plots".as_ref(), "--recording".as_ref(), bad.as_os_str()]).output().expect("glide-report");
+    assert!(
+        err.contains("notes.mcap") && err.contains("not a readable MCAP file"),
+        "{err}"
+    );
+    let report = Command::new(bin("glide-report"))
+        .args([
+            "--run-dir".as_ref(),
+            dir.path().as_os_str(),
+            "--plots".as_ref(),
+            "--recording".as_ref(),
+            bad.as_os_str(),
+        ])
+        .output()
+        .expect("glide-report");
     assert_eq!(report.status.code(), Some(2));
     let err = String::from_utf8_lossy(&report.stderr);
-    assert!(err.contains("notes.mcap") && err.contains("not a readable MCAP file"), "{err}");
-    let missing = Command::new(bin("glide-replay")).arg(dir.path().join("nosuch.mcap")).args(["--instance", "e2e-replay-bad"]).output().expect("glide-replay");
+    assert!(
+        err.contains("notes.mcap") && err.contains("not a readable MCAP file"),
+        "{err}"
+    );
+    let missing = Command::new(bin("glide-replay"))
+        .arg(dir.path().join("nosuch.mcap"))
+        .args(["--instance", "e2e-replay-bad"])
+        .output()
+        .expect("glide-replay");
     assert_eq!(missing.status.code(), Some(2));
     // The simulated arm needs the workcell file it runs with.
-    let no_config = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad", "--robot", "sim"]).output().expect("glide-replay");
+    let no_config = Command::new(bin("glide-replay"))
+        .arg(&bad)
+        .args(["--instance", "e2e-replay-bad", "--robot", "sim"])
+        .output()
+        .expect("glide-replay");
     assert_eq!(no_config.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&no_config.stderr).contains("--robot sim needs --config"), "{}", String::from_utf8_lossy(&no_config.stderr));
-    let unknown = Command::new(bin("glide-replay")).arg(&bad).args(["--instance", "e2e-replay-bad", "--robot", "ur10"]).output().expect("glide-replay");
+    assert!(
+        String::from_utf8_lossy(&no_config.stderr).contains("--robot sim needs --config"),
+        "{}",
+        String::from_utf8_lossy(&no_config.stderr)
+    );
+    let unknown = Command::new(bin("glide-replay"))
+        .arg(&bad)
+        .args(["--instance", "e2e-replay-bad", "--robot", "ur10"])
+        .output()
+        .expect("glide-replay");
     assert_eq!(unknown.status.code(), Some(2));
 }
 
@@ -342,26 +652,47 @@ struct LiveSeen {
 
 /// Connects to the live view on `port` (retrying while the pipeline comes up), subscribes to
 /// `wanted`, counts what arrives on each, then tries to publish and reads the answer.
-fn watch_live(port: u16, wanted: &'static [&'static str], deadline: std::time::Instant) -> Result<LiveSeen, String> {
+fn watch_live(
+    port: u16,
+    wanted: &'static [&'static str],
+    deadline: std::time::Instant,
+) -> Result<LiveSeen, String> {
     use glide_record::live_client::{Event, LiveClient};
-    let mut client = LiveClient::connect(port, deadline, |t| wanted.contains(&t) || t == "/journal").map_err(|e| e.to_string())?;
+    let mut client =
+        LiveClient::connect(port, deadline, |t| wanted.contains(&t) || t == "/journal")
+            .map_err(|e| e.to_string())?;
     let mut seen = LiveSeen::default();
     let mut tried_to_publish = false;
     while std::time::Instant::now() < deadline {
-        match client.next().map_err(|e| format!("{e} (so far {seen:?})"))? {
+        match client
+            .next()
+            .map_err(|e| format!("{e} (so far {seen:?})"))?
+        {
             Some(Event::ServerInfo { capabilities, .. }) => seen.capabilities = capabilities,
             Some(Event::Advertised(topics)) => seen.topics.extend(topics),
             Some(Event::Message { topic, .. }) => *seen.messages.entry(topic).or_default() += 1,
-            Some(Event::Status { level, message }) if tried_to_publish => seen.publish_refused = Some((level, message)),
-            Some(Event::Closed) => return Err(format!("the server closed the connection (so far {seen:?})")),
+            Some(Event::Status { level, message }) if tried_to_publish => {
+                seen.publish_refused = Some((level, message))
+            }
+            Some(Event::Closed) => {
+                return Err(format!(
+                    "the server closed the connection (so far {seen:?})"
+                ));
+            }
             _ => {}
         }
         if seen.publish_refused.is_some() && seen.messages.contains_key("/journal") {
             return Ok(seen);
         }
-        if !tried_to_publish && wanted.iter().all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3)) {
+        if !tried_to_publish
+            && wanted
+                .iter()
+                .all(|t| seen.messages.get(*t).is_some_and(|n| *n >= 3))
+        {
             // A client that wants to command the pipeline (the override): it must be refused.
-            client.try_to_publish("/override").map_err(|e| e.to_string())?;
+            client
+                .try_to_publish("/override")
+                .map_err(|e| e.to_string())?;
             tried_to_publish = true;
         }
     }
@@ -374,22 +705,80 @@ fn the_live_view_serves_every_channel_to_foxglove_and_refuses_to_take_any() {
     let instance = unique_instance("e2e-live");
     // A free port: bound and released (the pipeline starts seconds later; nothing else of ours
     // takes ports in that range meanwhile).
-    let port = std::net::TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).expect("a free port").port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
     const WANTED: &[&str] = &["/safety", "/robot_state", "/plot/safety", "/view/scene"];
-    let client = std::thread::spawn(move || watch_live(port, WANTED, std::time::Instant::now() + std::time::Duration::from_secs(25)));
-    let run = run_scenario_with("crossing", 10, &instance, &["--live-port", &port.to_string()], || {});
-    let seen = client.join().expect("client thread").expect("the live view");
-    assert!(run.stdout.contains(&format!("live view on ws://127.0.0.1:{port}")), "{}", run.stdout);
-    assert!(!seen.capabilities.iter().any(|c| c == "clientPublish" || c == "services" || c == "parameters"), "read-only: {:?}", seen.capabilities);
-    for topic in Topic::all().iter().map(|t| t.name()).chain(["/view/scene", "/view/tf", "/view/camera", "/plot/safety", "/plot/hand", "/plot/latency", "/journal"].map(String::from)) {
-        assert!(seen.topics.contains(&topic), "{topic} not advertised: {:?}", seen.topics);
+    let client = std::thread::spawn(move || {
+        watch_live(
+            port,
+            WANTED,
+            std::time::Instant::now() + std::time::Duration::from_secs(25),
+        )
+    });
+    let run = run_scenario_with(
+        "crossing",
+        10,
+        &instance,
+        &["--live-port", &port.to_string()],
+        || {},
+    );
+    let seen = client
+        .join()
+        .expect("client thread")
+        .expect("the live view");
+    assert!(
+        run.stdout
+            .contains(&format!("live view on ws://127.0.0.1:{port}")),
+        "{}",
+        run.stdout
+    );
+    assert!(
+        !seen
+            .capabilities
+            .iter()
+            .any(|c| c == "clientPublish" || c == "services" || c == "parameters"),
+        "read-only: {:?}",
+        seen.capabilities
+    );
+    for topic in Topic::all().iter().map(|t| t.name()).chain(
+        [
+            "/view/scene",
+            "/view/tf",
+            "/view/camera",
+            "/plot/safety",
+            "/plot/hand",
+            "/plot/latency",
+            "/journal",
+        ]
+        .map(String::from),
+    ) {
+        assert!(
+            seen.topics.contains(&topic),
+            "{topic} not advertised: {:?}",
+            seen.topics
+        );
     }
-    assert!(seen.messages.contains_key("/journal"), "no journal event came live: {:?}", seen.messages);
+    assert!(
+        seen.messages.contains_key("/journal"),
+        "no journal event came live: {:?}",
+        seen.messages
+    );
     for topic in WANTED {
-        assert!(seen.messages.get(*topic).is_some_and(|n| *n >= 3), "messages on {topic}: {:?}", seen.messages);
+        assert!(
+            seen.messages.get(*topic).is_some_and(|n| *n >= 3),
+            "messages on {topic}: {:?}",
+            seen.messages
+        );
     }
-    let (level, refusal) = seen.publish_refused.expect("an answer to the client's advertisement");
-    assert!(level == 2 && refusal.contains("clientPublish"), "{level}: {refusal}");
+    let (level, refusal) = seen
+        .publish_refused
+        .expect("an answer to the client's advertisement");
+    assert!(
+        level == 2 && refusal.contains("clientPublish"),
+        "{level}: {refusal}"
+    );
 }
 
 #[test]
@@ -404,6 +793,13 @@ fn a_live_port_in_use_is_refused_before_the_pipeline_starts() {
         .expect("start.sh");
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains(&format!("port {port}")) && err.contains("in use"), "{err}");
-    assert!(!String::from_utf8_lossy(&out.stdout).contains("config "), "the pipeline was started: {}", String::from_utf8_lossy(&out.stdout));
+    assert!(
+        err.contains(&format!("port {port}")) && err.contains("in use"),
+        "{err}"
+    );
+    assert!(
+        !String::from_utf8_lossy(&out.stdout).contains("config "),
+        "the pipeline was started: {}",
+        String::from_utf8_lossy(&out.stdout)
+    );
 }

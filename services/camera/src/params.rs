@@ -154,44 +154,92 @@ impl CameraConfig {
             }
         }
         if !(self.fps_hz.is_finite() && self.fps_hz > 0.0 && self.fps_hz <= 240.0) {
-            return Err(ParamError::new(S, "fps_hz", self.fps_hz, "more than 0 and at most 240 Hz"));
+            return Err(ParamError::new(
+                S,
+                "fps_hz",
+                self.fps_hz,
+                "more than 0 and at most 240 Hz",
+            ));
         }
         match self.source {
             SourceKind::Sim => {
                 let Some(sim) = &self.sim else {
-                    return Err(ParamError::new(S, "sim", "missing", "a [camera.sim] section for source = \"sim\""));
+                    return Err(ParamError::new(
+                        S,
+                        "sim",
+                        "missing",
+                        "a [camera.sim] section for source = \"sim\"",
+                    ));
                 };
                 check_finite(S, "sim.camera_position_base_m", &sim.camera_position_base_m)?;
                 check_finite(S, "sim.camera_look_at_base_m", &sim.camera_look_at_base_m)?;
-                let d: f64 = (0..3).map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2)).sum::<f64>().sqrt();
+                let d: f64 = (0..3)
+                    .map(|i| (sim.camera_look_at_base_m[i] - sim.camera_position_base_m[i]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
                 if d < 0.05 {
-                    return Err(ParamError::new(S, "sim.camera_look_at_base_m", format!("{d:.3} m from the camera"), "a point at least 0.05 m from camera_position_base_m"));
+                    return Err(ParamError::new(
+                        S,
+                        "sim.camera_look_at_base_m",
+                        format!("{d:.3} m from the camera"),
+                        "a point at least 0.05 m from camera_position_base_m",
+                    ));
                 }
                 if sim.scenario.is_empty() {
-                    return Err(ParamError::new(S, "sim.scenario", "''", "a scenario name or file"));
+                    return Err(ParamError::new(
+                        S,
+                        "sim.scenario",
+                        "''",
+                        "a scenario name or file",
+                    ));
                 }
             }
             SourceKind::Device => {
                 let Some(dev) = &self.device else {
-                    return Err(ParamError::new(S, "device", "missing", "a [camera.device] section for source = \"device\""));
+                    return Err(ParamError::new(
+                        S,
+                        "device",
+                        "missing",
+                        "a [camera.device] section for source = \"device\"",
+                    ));
                 };
                 if let Some(f) = &dev.fourcc
                     && (f.len() != 4 || !f.is_ascii())
                 {
-                    return Err(ParamError::new(S, "device.fourcc", format!("'{f}'"), "four ASCII characters, e.g. \"MJPG\""));
+                    return Err(ParamError::new(
+                        S,
+                        "device.fourcc",
+                        format!("'{f}'"),
+                        "four ASCII characters, e.g. \"MJPG\"",
+                    ));
                 }
                 // V4L2 controls are 32-bit integers.
-                for (field, value, min) in [("device.exposure", dev.exposure, 1.0), ("device.focus", dev.focus, 0.0)] {
+                for (field, value, min) in [
+                    ("device.exposure", dev.exposure, 1.0),
+                    ("device.focus", dev.focus, 0.0),
+                ] {
                     if let Some(v) = value
                         && !(v.is_finite() && v.fract() == 0.0 && v >= min && v <= i32::MAX as f64)
                     {
-                        return Err(ParamError::new(S, field, v, format!("a whole number of the driver's units, at least {min} (see `v4l2-ctl -l`)")));
+                        return Err(ParamError::new(
+                            S,
+                            field,
+                            v,
+                            format!(
+                                "a whole number of the driver's units, at least {min} (see `v4l2-ctl -l`)"
+                            ),
+                        ));
                     }
                 }
             }
             SourceKind::File => {
                 if self.file.is_none() {
-                    return Err(ParamError::new(S, "file", "missing", "a [camera.file] section for source = \"file\""));
+                    return Err(ParamError::new(
+                        S,
+                        "file",
+                        "missing",
+                        "a [camera.file] section for source = \"file\"",
+                    ));
                 }
             }
         }
@@ -221,8 +269,17 @@ mod tests {
 
     #[test]
     fn a_scenario_is_a_name_in_the_folder_or_a_path() {
-        let mut sim = SimSourceConfig { scenario: "collaborative-task".into(), scenarios_dir: PathBuf::from("/x/scenarios"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
-        assert_eq!(sim.scenario_path(), PathBuf::from("/x/scenarios/collaborative-task.toml"));
+        let mut sim = SimSourceConfig {
+            scenario: "collaborative-task".into(),
+            scenarios_dir: PathBuf::from("/x/scenarios"),
+            camera_position_base_m: [0.0; 3],
+            camera_look_at_base_m: [1.0; 3],
+            seed: 0,
+        };
+        assert_eq!(
+            sim.scenario_path(),
+            PathBuf::from("/x/scenarios/collaborative-task.toml")
+        );
         sim.scenario = "mine.toml".into();
         assert_eq!(sim.scenario_path(), PathBuf::from("mine.toml"));
         sim.scenario = "/tmp/a/b".into();
@@ -231,19 +288,92 @@ mod tests {
 
     #[test]
     fn each_rule_names_its_field() {
-        let sim = SimSourceConfig { scenario: "s".into(), scenarios_dir: PathBuf::from("/x"), camera_position_base_m: [0.0; 3], camera_look_at_base_m: [1.0; 3], seed: 0 };
-        let good = CameraConfig { source: SourceKind::Sim, width_px: 640, height_px: 480, fps_hz: 30.0, pixel_format: PixelFormatName::Gray8, intrinsics_file: PathBuf::from("k.yaml"), device: None, file: None, sim: Some(sim.clone()) };
+        let sim = SimSourceConfig {
+            scenario: "s".into(),
+            scenarios_dir: PathBuf::from("/x"),
+            camera_position_base_m: [0.0; 3],
+            camera_look_at_base_m: [1.0; 3],
+            seed: 0,
+        };
+        let good = CameraConfig {
+            source: SourceKind::Sim,
+            width_px: 640,
+            height_px: 480,
+            fps_hz: 30.0,
+            pixel_format: PixelFormatName::Gray8,
+            intrinsics_file: PathBuf::from("k.yaml"),
+            device: None,
+            file: None,
+            sim: Some(sim.clone()),
+        };
         good.validate().expect("valid");
         let field = |c: CameraConfig| c.validate().expect_err("refused").field;
-        assert_eq!(field(CameraConfig { width_px: 8, ..good.clone() }), "camera.width_px");
-        assert_eq!(field(CameraConfig { fps_hz: f64::NAN, ..good.clone() }), "camera.fps_hz");
-        assert_eq!(field(CameraConfig { sim: None, ..good.clone() }), "camera.sim");
-        let near = SimSourceConfig { camera_look_at_base_m: [0.01, 0.0, 0.0], ..sim };
-        assert_eq!(field(CameraConfig { sim: Some(near), ..good.clone() }), "camera.sim.camera_look_at_base_m");
-        let webcam = DeviceSourceConfig { device: "0".into(), fourcc: Some("MJPEG".into()), exposure: None, focus: None };
-        assert_eq!(field(CameraConfig { source: SourceKind::Device, device: Some(webcam), ..good.clone() }), "camera.device.fourcc");
-        let webcam = DeviceSourceConfig { device: "0".into(), fourcc: None, exposure: Some(2.5), focus: None };
-        assert_eq!(field(CameraConfig { source: SourceKind::Device, device: Some(webcam), ..good.clone() }), "camera.device.exposure");
-        assert_eq!(field(CameraConfig { source: SourceKind::File, ..good }), "camera.file");
+        assert_eq!(
+            field(CameraConfig {
+                width_px: 8,
+                ..good.clone()
+            }),
+            "camera.width_px"
+        );
+        assert_eq!(
+            field(CameraConfig {
+                fps_hz: f64::NAN,
+                ..good.clone()
+            }),
+            "camera.fps_hz"
+        );
+        assert_eq!(
+            field(CameraConfig {
+                sim: None,
+                ..good.clone()
+            }),
+            "camera.sim"
+        );
+        let near = SimSourceConfig {
+            camera_look_at_base_m: [0.01, 0.0, 0.0],
+            ..sim
+        };
+        assert_eq!(
+            field(CameraConfig {
+                sim: Some(near),
+                ..good.clone()
+            }),
+            "camera.sim.camera_look_at_base_m"
+        );
+        let webcam = DeviceSourceConfig {
+            device: "0".into(),
+            fourcc: Some("MJPEG".into()),
+            exposure: None,
+            focus: None,
+        };
+        assert_eq!(
+            field(CameraConfig {
+                source: SourceKind::Device,
+                device: Some(webcam),
+                ..good.clone()
+            }),
+            "camera.device.fourcc"
+        );
+        let webcam = DeviceSourceConfig {
+            device: "0".into(),
+            fourcc: None,
+            exposure: Some(2.5),
+            focus: None,
+        };
+        assert_eq!(
+            field(CameraConfig {
+                source: SourceKind::Device,
+                device: Some(webcam),
+                ..good.clone()
+            }),
+            "camera.device.exposure"
+        );
+        assert_eq!(
+            field(CameraConfig {
+                source: SourceKind::File,
+                ..good
+            }),
+            "camera.file"
+        );
     }
 }

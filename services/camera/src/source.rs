@@ -19,7 +19,6 @@ use glide_vision::frames::{FrameReadError, FrameReader};
 use glide_vision::{CameraIntrinsics, IntrinsicsError};
 use ipc_types::{GroundTruth, PixelFormat};
 
-
 /// What a source is opened from: the parts of the workcell config it reads.
 #[derive(Debug, Clone, Copy)]
 pub struct SourceSetup<'a> {
@@ -56,7 +55,9 @@ pub enum SourceError {
         why: String,
     },
     /// The webcam does not deliver the configured size.
-    #[error("camera device '{device}' delivers {got_w}x{got_h} but the config asks for {want_w}x{want_h} (fields `camera.width_px`, `camera.height_px`)")]
+    #[error(
+        "camera device '{device}' delivers {got_w}x{got_h} but the config asks for {want_w}x{want_h} (fields `camera.width_px`, `camera.height_px`)"
+    )]
     DeviceSize {
         /// The configured device.
         device: String,
@@ -70,7 +71,9 @@ pub enum SourceError {
         want_h: u32,
     },
     /// The webcam did not take a control the config locks (exposure, focus).
-    #[error("camera device '{device}': {property} was set to {asked} (field `camera.device.{field}`) but the camera reports {got}; the camera must hold it, since a drifting {what} changes the detector's image (check the range with `glide-camera --list-devices` and `v4l2-ctl -d {device} -l`)")]
+    #[error(
+        "camera device '{device}': {property} was set to {asked} (field `camera.device.{field}`) but the camera reports {got}; the camera must hold it, since a drifting {what} changes the detector's image (check the range with `glide-camera --list-devices` and `v4l2-ctl -d {device} -l`)"
+    )]
     DeviceControl {
         /// The configured device.
         device: String,
@@ -86,7 +89,9 @@ pub enum SourceError {
         got: String,
     },
     /// The webcam runs slower than the configured rate.
-    #[error("camera device '{device}' runs at {got} but `camera.fps_hz` is {want_hz} Hz and the stage deadlines are derived from it (more than 10 % slower is refused); pick a mode `glide-camera --list-devices` lists for this size and format, or lower `camera.fps_hz`: {mode}")]
+    #[error(
+        "camera device '{device}' runs at {got} but `camera.fps_hz` is {want_hz} Hz and the stage deadlines are derived from it (more than 10 % slower is refused); pick a mode `glide-camera --list-devices` lists for this size and format, or lower `camera.fps_hz`: {mode}"
+    )]
     DeviceRate {
         /// The configured device.
         device: String,
@@ -104,7 +109,9 @@ pub enum SourceError {
     #[error(transparent)]
     File(#[from] FrameReadError),
     /// A file frame has another size than configured.
-    #[error("{path}: frame {index} is {got_w}x{got_h} but the config asks for {want_w}x{want_h} (fields `camera.width_px`, `camera.height_px`)")]
+    #[error(
+        "{path}: frame {index} is {got_w}x{got_h} but the config asks for {want_w}x{want_h} (fields `camera.width_px`, `camera.height_px`)"
+    )]
     FileSize {
         /// The input.
         path: PathBuf,
@@ -217,14 +224,31 @@ impl<S: Simulator> Source<S> {
             SourceKind::Sim => S::open(setup).map(drop),
             SourceKind::File => FileSource::open(setup).map(drop),
             SourceKind::Device => {
-                CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
-                let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+                CameraIntrinsics::load_for(
+                    &setup.camera.intrinsics_file,
+                    setup.camera.width_px,
+                    setup.camera.height_px,
+                )?;
+                let dev = setup
+                    .camera
+                    .device
+                    .as_ref()
+                    .ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
                 // An index is the V4L2 node of that number, as VideoCapture opens it.
-                let path = dev.device.parse::<u32>().map_or_else(|_| PathBuf::from(&dev.device), |index| PathBuf::from(format!("/dev/video{index}")));
+                let path = dev.device.parse::<u32>().map_or_else(
+                    |_| PathBuf::from(&dev.device),
+                    |index| PathBuf::from(format!("/dev/video{index}")),
+                );
                 if path.exists() {
                     Ok(())
                 } else {
-                    Err(SourceError::DeviceOpen { device: dev.device.clone(), why: format!("{} does not exist (glide-camera --list-devices lists the cameras)", path.display()) })
+                    Err(SourceError::DeviceOpen {
+                        device: dev.device.clone(),
+                        why: format!(
+                            "{} does not exist (glide-camera --list-devices lists the cameras)",
+                            path.display()
+                        ),
+                    })
                 }
             }
         }
@@ -283,7 +307,11 @@ impl<S: FrameSource> FrameSource for Source<S> {
 }
 
 /// Converts a BGR frame into `out` (grey, or a copy when `out` is BGR).
-fn bgr_into(bgr: &Mat, out: &mut (impl ToOutputArray + MatTraitConst), format: PixelFormat) -> Result<(), SourceError> {
+fn bgr_into(
+    bgr: &Mat,
+    out: &mut (impl ToOutputArray + MatTraitConst),
+    format: PixelFormat,
+) -> Result<(), SourceError> {
     match format {
         PixelFormat::Gray8 => imgproc::cvt_color(bgr, out, imgproc::COLOR_BGR2GRAY, 0)?,
         PixelFormat::Bgr8 => bgr.copy_to(out)?,
@@ -321,15 +349,27 @@ fn fourcc_text(code: f64) -> String {
 
 /// A control read back from OpenCV, for a message (`-1` is OpenCV's "cannot read it").
 fn control_text(v: f64) -> String {
-    if v == -1.0 { "-1, OpenCV's answer for a control it cannot read (is it supported?)".into() } else { format!("{v}") }
+    if v == -1.0 {
+        "-1, OpenCV's answer for a control it cannot read (is it supported?)".into()
+    } else {
+        format!("{v}")
+    }
 }
 
 /// The camera's mode line: `/dev/video0 gives 1280x720 MJPG at 30.0 Hz (asked 1280x720 MJPG at
 /// 30 Hz)`.
-pub fn mode_line(device: &str, got: (u32, u32, &str, f64), asked: (u32, u32, Option<&str>, f64)) -> String {
+pub fn mode_line(
+    device: &str,
+    got: (u32, u32, &str, f64),
+    asked: (u32, u32, Option<&str>, f64),
+) -> String {
     let (gw, gh, gf, ghz) = got;
     let (aw, ah, af, ahz) = asked;
-    let rate = if ghz.is_finite() && ghz > 0.0 { format!("{ghz:.1} Hz") } else { "an unreported rate".into() };
+    let rate = if ghz.is_finite() && ghz > 0.0 {
+        format!("{ghz:.1} Hz")
+    } else {
+        "an unreported rate".into()
+    };
     let af = af.unwrap_or("any format");
     format!("{device} gives {gw}x{gh} {gf} at {rate} (asked {aw}x{ah} {af} at {ahz} Hz)")
 }
@@ -344,9 +384,16 @@ impl DeviceSource {
     /// that runs more than 10 % below the configured rate, or that does not hold the exposure
     /// and focus the config locks.
     pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
-        let dev = setup.camera.device.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+        let dev = setup
+            .camera
+            .device
+            .as_ref()
+            .ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
         let device = dev.device.clone();
-        let open_err = |why: String| SourceError::DeviceOpen { device: device.clone(), why };
+        let open_err = |why: String| SourceError::DeviceOpen {
+            device: device.clone(),
+            why,
+        };
         let mut capture = match device.parse::<i32>() {
             Ok(index) => videoio::VideoCapture::new(index, videoio::CAP_V4L2),
             Err(_) => videoio::VideoCapture::from_file(&device, videoio::CAP_V4L2),
@@ -356,16 +403,29 @@ impl DeviceSource {
             return Err(open_err("no such V4L2 device, or it is busy".into()));
         }
         if let Some(fourcc) = &dev.fourcc {
-            let code = fourcc_code(fourcc)?.ok_or_else(|| open_err(format!("`camera.device.fourcc` '{fourcc}' is not four characters")))?;
+            let code = fourcc_code(fourcc)?.ok_or_else(|| {
+                open_err(format!(
+                    "`camera.device.fourcc` '{fourcc}' is not four characters"
+                ))
+            })?;
             capture.set(videoio::CAP_PROP_FOURCC, code as f64)?;
         }
         capture.set(videoio::CAP_PROP_FRAME_WIDTH, setup.camera.width_px as f64)?;
-        capture.set(videoio::CAP_PROP_FRAME_HEIGHT, setup.camera.height_px as f64)?;
+        capture.set(
+            videoio::CAP_PROP_FRAME_HEIGHT,
+            setup.camera.height_px as f64,
+        )?;
         capture.set(videoio::CAP_PROP_FPS, setup.camera.fps_hz)?;
         let got_w = capture.get(videoio::CAP_PROP_FRAME_WIDTH)? as u32;
         let got_h = capture.get(videoio::CAP_PROP_FRAME_HEIGHT)? as u32;
         if (got_w, got_h) != (setup.camera.width_px, setup.camera.height_px) {
-            return Err(SourceError::DeviceSize { device, got_w, got_h, want_w: setup.camera.width_px, want_h: setup.camera.height_px });
+            return Err(SourceError::DeviceSize {
+                device,
+                got_w,
+                got_h,
+                want_w: setup.camera.width_px,
+                want_h: setup.camera.height_px,
+            });
         }
         // The controls after the format: OpenCV re-opens the device on a size or format change.
         lock_controls(&mut capture, &device, dev.exposure, dev.focus)?;
@@ -375,18 +435,40 @@ impl DeviceSource {
         let mode = mode_line(
             &device,
             (got_w, got_h, &got_fourcc, got_hz),
-            (setup.camera.width_px, setup.camera.height_px, dev.fourcc.as_deref(), setup.camera.fps_hz),
+            (
+                setup.camera.width_px,
+                setup.camera.height_px,
+                dev.fourcc.as_deref(),
+                setup.camera.fps_hz,
+            ),
         );
         if !rate_ok(got_hz, setup.camera.fps_hz) {
-            let got = if got_hz.is_finite() && got_hz > 0.0 { format!("{got_hz:.1} Hz") } else { "an unreported rate".into() };
-            return Err(SourceError::DeviceRate { device, got, want_hz: setup.camera.fps_hz, mode });
+            let got = if got_hz.is_finite() && got_hz > 0.0 {
+                format!("{got_hz:.1} Hz")
+            } else {
+                "an unreported rate".into()
+            };
+            return Err(SourceError::DeviceRate {
+                device,
+                got,
+                want_hz: setup.camera.fps_hz,
+                mode,
+            });
         }
         if let Some(want) = &dev.fourcc
             && !got_fourcc.eq_ignore_ascii_case(want)
         {
-            eprintln!("glide-camera: WARNING: camera device '{device}' gives {got_fourcc}, not the {want} of `camera.device.fourcc`");
+            eprintln!(
+                "glide-camera: WARNING: camera device '{device}' gives {got_fourcc}, not the {want} of `camera.device.fourcc`"
+            );
         }
-        Ok(Self { capture, device, mode, bgr: Mat::default(), unstamped_frames: 0 })
+        Ok(Self {
+            capture,
+            device,
+            mode,
+            bgr: Mat::default(),
+            unstamped_frames: 0,
+        })
     }
 
     /// What the camera gives against what was asked (printed and journaled at start).
@@ -410,7 +492,12 @@ impl DeviceSource {
 /// values from `[0, 1)`. So `CAP_PROP_MODE` is set to 0 first, which makes the raw values hold
 /// whatever the environment says. The backend ignores a driver's clamping (`set` still returns
 /// true) and `get` answers -1 for a control it cannot read: hence the read-back.
-fn lock_controls(capture: &mut videoio::VideoCapture, device: &str, exposure: Option<f64>, focus: Option<f64>) -> Result<(), SourceError> {
+fn lock_controls(
+    capture: &mut videoio::VideoCapture,
+    device: &str,
+    exposure: Option<f64>,
+    focus: Option<f64>,
+) -> Result<(), SourceError> {
     if exposure.is_none() && focus.is_none() {
         return Ok(());
     }
@@ -442,20 +529,31 @@ fn lock_controls(capture: &mut videoio::VideoCapture, device: &str, exposure: Op
         field: "focus",
         what: "focus",
     };
-    let locks = [(EXPOSURE, exposure), (FOCUS, focus)].into_iter().filter_map(|(l, v)| Some((l, v?)));
+    let locks = [(EXPOSURE, exposure), (FOCUS, focus)]
+        .into_iter()
+        .filter_map(|(l, v)| Some((l, v?)));
     for (l, value) in locks {
         let value = value.round();
         // Auto off first: UVC refuses a manual value while its auto mode is on.
         let auto_set = capture.set(l.auto_prop, l.manual)?;
         let value_set = capture.set(l.value_prop, value)?;
-        let err = |property: &'static str, asked: f64, got: f64, set: bool| SourceError::DeviceControl {
-            device: device.to_owned(),
-            property,
-            field: l.field,
-            what: l.what,
-            asked: format!("{asked}"),
-            got: format!("{}{}", control_text(got), if set { "" } else { " (and OpenCV said setting it failed)" }),
-        };
+        let err =
+            |property: &'static str, asked: f64, got: f64, set: bool| SourceError::DeviceControl {
+                device: device.to_owned(),
+                property,
+                field: l.field,
+                what: l.what,
+                asked: format!("{asked}"),
+                got: format!(
+                    "{}{}",
+                    control_text(got),
+                    if set {
+                        ""
+                    } else {
+                        " (and OpenCV said setting it failed)"
+                    }
+                ),
+            };
         let got_auto = capture.get(l.auto_prop)?;
         if got_auto != l.manual {
             return Err(err(l.auto_name, l.manual, got_auto, auto_set));
@@ -499,11 +597,18 @@ impl FrameSource for DeviceSource {
         format!("V4L2 camera {}", self.mode)
     }
     fn sensor_stamp_ns(&mut self, now_ns: u64) -> Option<u64> {
-        let stamp = self.capture.get(videoio::CAP_PROP_POS_MSEC).ok().and_then(|ms| sensor_stamp_from_msec(ms, now_ns));
+        let stamp = self
+            .capture
+            .get(videoio::CAP_PROP_POS_MSEC)
+            .ok()
+            .and_then(|ms| sensor_stamp_from_msec(ms, now_ns));
         if stamp.is_none() {
             self.unstamped_frames += 1;
             if self.unstamped_frames == 1 {
-                eprintln!("glide-camera: {}: no usable buffer timestamp from the driver (not CLOCK_MONOTONIC?); frames are stamped when read, so their age leaves out the camera's own latency", self.device);
+                eprintln!(
+                    "glide-camera: {}: no usable buffer timestamp from the driver (not CLOCK_MONOTONIC?); frames are stamped when read, so their age leaves out the camera's own latency",
+                    self.device
+                );
             }
         }
         stamp
@@ -523,7 +628,11 @@ pub struct FileSource {
 impl FileSource {
     /// Opens the file or folder.
     pub fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
-        let file = setup.camera.file.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+        let file = setup
+            .camera
+            .file
+            .as_ref()
+            .ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
         Ok(Self {
             reader: FrameReader::open(&file.path)?,
             pace: file.pace,
@@ -580,7 +689,10 @@ mod tests {
     fn a_driver_timestamp_is_used_only_when_it_is_monotonic_and_recent() {
         let now_ns = 5_000_000_000_000; // 5000 s after boot
         // 40 ms before the read: the camera's own latency, kept.
-        assert_eq!(sensor_stamp_from_msec(4_999_960.0, now_ns), Some(4_999_960_000_000));
+        assert_eq!(
+            sensor_stamp_from_msec(4_999_960.0, now_ns),
+            Some(4_999_960_000_000)
+        );
         // After the read, or more than a second before it, or a wall-clock time (ms since
         // 1970), or none: read time instead.
         assert_eq!(sensor_stamp_from_msec(5_000_001.0, now_ns), None);
@@ -594,7 +706,11 @@ mod tests {
     #[test]
     fn the_mode_line_says_what_the_camera_gives_and_what_was_asked() {
         assert_eq!(
-            mode_line("/dev/video0", (1280, 720, "MJPG", 30.0), (1280, 720, Some("MJPG"), 30.0)),
+            mode_line(
+                "/dev/video0",
+                (1280, 720, "MJPG", 30.0),
+                (1280, 720, Some("MJPG"), 30.0)
+            ),
             "/dev/video0 gives 1280x720 MJPG at 30.0 Hz (asked 1280x720 MJPG at 30 Hz)"
         );
         assert_eq!(

@@ -81,7 +81,10 @@ pub struct StageConfig {
 impl StageConfig {
     /// The heartbeat timing alone.
     pub fn timing(&self) -> StageTiming {
-        StageTiming { heartbeat_period_s: self.heartbeat_period_s, deadline_s: self.deadline_s }
+        StageTiming {
+            heartbeat_period_s: self.heartbeat_period_s,
+            deadline_s: self.deadline_s,
+        }
     }
 }
 
@@ -120,7 +123,10 @@ impl StagesConfig {
 
     /// The config of `stage` (`None` for the watchdog, which nobody launches).
     pub fn get(&self, stage: ipc_types::StageId) -> Option<&StageConfig> {
-        self.launch_order().into_iter().find(|(id, _)| *id == stage).map(|(_, c)| c)
+        self.launch_order()
+            .into_iter()
+            .find(|(id, _)| *id == stage)
+            .map(|(_, c)| c)
     }
 }
 
@@ -171,7 +177,12 @@ impl WorkcellConfig {
 
     /// What the camera's source is opened from (`glide_camera::source::Source::open`).
     pub fn camera_source_setup(&self) -> SourceSetup<'_> {
-        SourceSetup { camera: &self.camera, markers: &self.markers, person: self.separation.person, config_path: &self.source_path }
+        SourceSetup {
+            camera: &self.camera,
+            markers: &self.markers,
+            person: self.separation.person,
+            config_path: &self.source_path,
+        }
     }
 
     /// Reads, parses and validates `path`; relative paths inside become relative to its folder.
@@ -185,11 +196,10 @@ impl WorkcellConfig {
 
     /// Parses and validates `text` as if read from `path`.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ConfigError> {
-        let mut config: WorkcellConfig =
-            toml::from_str(text).map_err(|e| ConfigError::Parse {
-                path: path.to_owned(),
-                message: e.to_string(),
-            })?;
+        let mut config: WorkcellConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: path.to_owned(),
+            message: e.to_string(),
+        })?;
         config.source_path = path.to_owned();
         let dir = path.parent().unwrap_or_else(|| Path::new("."));
         config.resolve_paths(dir);
@@ -205,7 +215,13 @@ impl WorkcellConfig {
         };
         self.camera.resolve_paths(dir);
         fix(&mut self.calibration.extrinsics_file);
-        for stage in [&mut self.stages.camera, &mut self.stages.detector, &mut self.stages.supervisor, &mut self.stages.control, &mut self.stages.device_io] {
+        for stage in [
+            &mut self.stages.camera,
+            &mut self.stages.detector,
+            &mut self.stages.supervisor,
+            &mut self.stages.control,
+            &mut self.stages.device_io,
+        ] {
             if stage.binary.components().count() > 1 {
                 fix(&mut stage.binary);
             }
@@ -223,14 +239,27 @@ impl WorkcellConfig {
 
     /// A section owner's refusal, with this file's path.
     fn owned(&self, e: glide_separation::ParamError) -> ConfigError {
-        ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected }
+        ConfigError::Invalid {
+            path: self.source_path.clone(),
+            field: e.field,
+            found: e.found,
+            expected: e.expected,
+        }
     }
 
     /// A time checked by the sections' own rule (`glide_separation::check_seconds`), for the
     /// rules that span sections; `field` is `section.name`.
-    fn check_range(&self, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ConfigError> {
+    fn check_range(
+        &self,
+        field: &str,
+        value: f64,
+        min: f64,
+        max: f64,
+        min_meaning: &str,
+    ) -> Result<(), ConfigError> {
         let (section, name) = field.split_once('.').unwrap_or(("", field));
-        glide_separation::check_seconds(section, name, value, min, max, min_meaning).map_err(|e| self.owned(e))
+        glide_separation::check_seconds(section, name, value, min, max, min_meaning)
+            .map_err(|e| self.owned(e))
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
@@ -244,38 +273,96 @@ impl WorkcellConfig {
         self.detector.validate().map_err(owned)?;
 
         let st = &self.stages;
-        let named = [("camera", st.camera.timing()), ("detector", st.detector.timing()), ("supervisor", st.supervisor.timing()), ("control", st.control.timing()), ("device_io", st.device_io.timing()), ("watchdog", st.watchdog)];
+        let named = [
+            ("camera", st.camera.timing()),
+            ("detector", st.detector.timing()),
+            ("supervisor", st.supervisor.timing()),
+            ("control", st.control.timing()),
+            ("device_io", st.device_io.timing()),
+            ("watchdog", st.watchdog),
+        ];
         for (name, timing) in named {
-            self.check_range(&format!("stages.{name}.heartbeat_period_s"), timing.heartbeat_period_s, 0.0005, 5.0, "half a millisecond")?;
-            self.check_range(&format!("stages.{name}.deadline_s"), timing.deadline_s, 0.001, 10.0, "a millisecond")?;
+            self.check_range(
+                &format!("stages.{name}.heartbeat_period_s"),
+                timing.heartbeat_period_s,
+                0.0005,
+                5.0,
+                "half a millisecond",
+            )?;
+            self.check_range(
+                &format!("stages.{name}.deadline_s"),
+                timing.deadline_s,
+                0.001,
+                10.0,
+                "a millisecond",
+            )?;
             if timing.deadline_s <= timing.heartbeat_period_s {
-                return Err(self.invalid(&format!("stages.{name}.deadline_s"), timing.deadline_s, &format!("more than stages.{name}.heartbeat_period_s ({})", timing.heartbeat_period_s)));
+                return Err(self.invalid(
+                    &format!("stages.{name}.deadline_s"),
+                    timing.deadline_s,
+                    &format!(
+                        "more than stages.{name}.heartbeat_period_s ({})",
+                        timing.heartbeat_period_s
+                    ),
+                ));
             }
         }
         for (id, stage) in st.launch_order() {
             let name = id.as_str().replace('-', "_");
             if stage.binary.as_os_str().is_empty() {
-                return Err(self.invalid(&format!("stages.{name}.binary"), "\"\"", "the stage's program, e.g. \"glide-camera\""));
+                return Err(self.invalid(
+                    &format!("stages.{name}.binary"),
+                    "\"\"",
+                    "the stage's program, e.g. \"glide-camera\"",
+                ));
             }
             if stage.realtime_priority > 99 {
-                return Err(self.invalid(&format!("stages.{name}.realtime_priority"), stage.realtime_priority, "0 (normal scheduling) or a SCHED_FIFO priority from 1 to 99"));
+                return Err(self.invalid(
+                    &format!("stages.{name}.realtime_priority"),
+                    stage.realtime_priority,
+                    "0 (normal scheduling) or a SCHED_FIFO priority from 1 to 99",
+                ));
             }
         }
         self.validate_watchdog()?;
         self.validate_robot_and_safety()?;
         let frame_period = 1.0 / self.camera.fps_hz;
         if self.stages.camera.deadline_s <= frame_period {
-            return Err(self.invalid("stages.camera.deadline_s", self.stages.camera.deadline_s, &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)")));
+            return Err(self.invalid(
+                "stages.camera.deadline_s",
+                self.stages.camera.deadline_s,
+                &format!("more than one frame period ({frame_period:.4} s at camera.fps_hz)"),
+            ));
         }
         Ok(())
     }
 
     fn validate_watchdog(&self) -> Result<(), ConfigError> {
         let w = &self.watchdog;
-        let longest_deadline = self.stages.launch_order().iter().map(|(_, s)| s.deadline_s).fold(0.0, f64::max);
-        self.check_range("watchdog.hold_s", w.hold_s, longest_deadline, 60.0, "the longest stage deadline")?;
-        if !(w.restart_after_s.is_finite() && w.restart_after_s > longest_deadline && w.restart_after_s <= 60.0) {
-            return Err(self.invalid("watchdog.restart_after_s", w.restart_after_s, &format!("more than the longest stage deadline ({longest_deadline} s), at most 60 s")));
+        let longest_deadline = self
+            .stages
+            .launch_order()
+            .iter()
+            .map(|(_, s)| s.deadline_s)
+            .fold(0.0, f64::max);
+        self.check_range(
+            "watchdog.hold_s",
+            w.hold_s,
+            longest_deadline,
+            60.0,
+            "the longest stage deadline",
+        )?;
+        if !(w.restart_after_s.is_finite()
+            && w.restart_after_s > longest_deadline
+            && w.restart_after_s <= 60.0)
+        {
+            return Err(self.invalid(
+                "watchdog.restart_after_s",
+                w.restart_after_s,
+                &format!(
+                    "more than the longest stage deadline ({longest_deadline} s), at most 60 s"
+                ),
+            ));
         }
         // The section's own rules (start-up, back-off, stop), then what spans sections.
         w.validate().map_err(|e| self.owned(e))?;
@@ -283,14 +370,34 @@ impl WorkcellConfig {
         // it must count as the watchdog's own fault, so the release waits a hold time.
         let own = self.stages.watchdog.deadline_s;
         if own > self.robot.override_deadline_s {
-            return Err(self.invalid("stages.watchdog.deadline_s", own, &format!("at most robot.override_deadline_s ({} s)", self.robot.override_deadline_s)));
+            return Err(self.invalid(
+                "stages.watchdog.deadline_s",
+                own,
+                &format!(
+                    "at most robot.override_deadline_s ({} s)",
+                    self.robot.override_deadline_s
+                ),
+            ));
         }
         let half = self.robot.override_deadline_s / 2.0;
-        if !(w.override_period_s.is_finite() && w.override_period_s >= 0.001 && w.override_period_s <= half) {
+        if !(w.override_period_s.is_finite()
+            && w.override_period_s >= 0.001
+            && w.override_period_s <= half)
+        {
             // One late override must not yet be a stale one.
-            return Err(self.invalid("watchdog.override_period_s", w.override_period_s, &format!("0.001 s to half of robot.override_deadline_s ({half} s)")));
+            return Err(self.invalid(
+                "watchdog.override_period_s",
+                w.override_period_s,
+                &format!("0.001 s to half of robot.override_deadline_s ({half} s)"),
+            ));
         }
-        let highest_stage = self.stages.launch_order().iter().map(|(_, s)| s.realtime_priority).max().unwrap_or(0);
+        let highest_stage = self
+            .stages
+            .launch_order()
+            .iter()
+            .map(|(_, s)| s.realtime_priority)
+            .max()
+            .unwrap_or(0);
         if w.realtime_priority > 99 || (highest_stage > 0 && w.realtime_priority <= highest_stage) {
             return Err(self.invalid(
                 "watchdog.realtime_priority",
@@ -310,14 +417,39 @@ impl WorkcellConfig {
         self.wearable.validate().map_err(owned)?;
         let s = &self.safety;
         s.validate().map_err(owned)?;
-        self.check_range("safety.max_hand_age_s", s.max_hand_age_s, 1.0 / self.camera.fps_hz, 0.5, "one camera frame")?;
-        self.check_range("safety.max_robot_state_age_s", s.max_robot_state_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
+        self.check_range(
+            "safety.max_hand_age_s",
+            s.max_hand_age_s,
+            1.0 / self.camera.fps_hz,
+            0.5,
+            "one camera frame",
+        )?;
+        self.check_range(
+            "safety.max_robot_state_age_s",
+            s.max_robot_state_age_s,
+            2.0 * cycle,
+            0.1,
+            "two controller cycles",
+        )?;
         self.orientation.validate().map_err(owned)?;
         let c = &self.control;
         c.validate(s).map_err(owned)?;
-        self.check_range("control.max_safety_age_s", c.max_safety_age_s, 2.0 * cycle, 0.1, "two controller cycles")?;
+        self.check_range(
+            "control.max_safety_age_s",
+            c.max_safety_age_s,
+            2.0 * cycle,
+            0.1,
+            "two controller cycles",
+        )?;
         if c.command_valid_s > r.command_deadline_s {
-            return Err(self.invalid("control.command_valid_s", c.command_valid_s, &format!("at most robot.command_deadline_s ({})", r.command_deadline_s)));
+            return Err(self.invalid(
+                "control.command_valid_s",
+                c.command_valid_s,
+                &format!(
+                    "at most robot.command_deadline_s ({})",
+                    r.command_deadline_s
+                ),
+            ));
         }
         self.validate_separation()
     }
@@ -325,7 +457,11 @@ impl WorkcellConfig {
     /// The arm's body model: the kinematics with the configured tool, the model's side
     /// offsets and `[separation.arm]`'s radii.
     pub fn arm_body(&self) -> glide_separation::ArmBody {
-        let arm = self.robot.model.kinematics().with_tcp_offset(&self.robot.tcp_offset);
+        let arm = self
+            .robot
+            .model
+            .kinematics()
+            .with_tcp_offset(&self.robot.tcp_offset);
         glide_separation::ArmBody::new(arm, self.robot.model.link_offsets(), self.separation.arm)
     }
 
@@ -349,7 +485,14 @@ impl WorkcellConfig {
     /// reaction at its bound, or the paper's threshold would promise what the stopping model
     /// cannot keep.
     fn validate_separation(&self) -> Result<(), ConfigError> {
-        self.separation.validate().map_err(|e| ConfigError::Invalid { path: self.source_path.clone(), field: e.field, found: e.found, expected: e.expected })?;
+        self.separation
+            .validate()
+            .map_err(|e| ConfigError::Invalid {
+                path: self.source_path.clone(),
+                field: e.field,
+                found: e.found,
+                expected: e.expected,
+            })?;
         let ssm = &self.separation.ssm;
         let still = glide_separation::ssm::still_hand_protective_distance(
             ssm,
@@ -373,7 +516,11 @@ impl WorkcellConfig {
 
     /// Applies command-line overrides: another instance name (tests run pipelines side by
     /// side), another scenario for the simulated workcell.
-    pub fn apply_overrides(&mut self, instance: Option<&str>, scenario: Option<&str>) -> Result<(), ConfigError> {
+    pub fn apply_overrides(
+        &mut self,
+        instance: Option<&str>,
+        scenario: Option<&str>,
+    ) -> Result<(), ConfigError> {
         if let Some(instance) = instance {
             self.instance = instance.to_owned();
         }
@@ -394,10 +541,26 @@ impl WorkcellConfig {
     /// [`WorkcellConfig::check_wearable_port`]. Each missing one is named with its field.
     pub fn check_files(&self) -> Result<(), ConfigError> {
         let missing = |field: &str, path: &Path, what: &str| -> Result<(), ConfigError> {
-            if path.exists() { Ok(()) } else { Err(self.invalid(field, format!("'{}'", path.display()), &format!("{what} that exists (it does not)"))) }
+            if path.exists() {
+                Ok(())
+            } else {
+                Err(self.invalid(
+                    field,
+                    format!("'{}'", path.display()),
+                    &format!("{what} that exists (it does not)"),
+                ))
+            }
         };
-        missing("camera.intrinsics_file", &self.camera.intrinsics_file, "an intrinsics file")?;
-        missing("calibration.extrinsics_file", &self.calibration.extrinsics_file, "an extrinsics file")?;
+        missing(
+            "camera.intrinsics_file",
+            &self.camera.intrinsics_file,
+            "an intrinsics file",
+        )?;
+        missing(
+            "calibration.extrinsics_file",
+            &self.calibration.extrinsics_file,
+            "an extrinsics file",
+        )?;
         match self.camera.source {
             SourceKind::Sim => {
                 if let Some(sim) = &self.camera.sim {
@@ -413,7 +576,11 @@ impl WorkcellConfig {
             }
             SourceKind::File => {
                 if let Some(file) = &self.camera.file {
-                    missing("camera.file.path", &file.path, "a video file or image folder")?;
+                    missing(
+                        "camera.file.path",
+                        &file.path,
+                        "a video file or image folder",
+                    )?;
                 }
             }
             SourceKind::Device => {}
@@ -424,7 +591,9 @@ impl WorkcellConfig {
     /// The serial port of a real wearable (`wearable.driver = "serial"`), which only device-io
     /// opens, checked before anything starts.
     pub fn check_wearable_port(&self) -> Result<(), ConfigError> {
-        if self.wearable.driver == WearableDriverKind::Serial && !Path::new(&self.wearable.port).exists() {
+        if self.wearable.driver == WearableDriverKind::Serial
+            && !Path::new(&self.wearable.port).exists()
+        {
             return Err(self.invalid("wearable.port", format!("'{}'", self.wearable.port), "a serial port that exists (it does not: is the wearable paired and bound, e.g. rfcomm bind?)"));
         }
         Ok(())
@@ -460,7 +629,11 @@ impl AttachArgs {
     pub fn instance(&self) -> Result<String, Fatal> {
         match &self.instance {
             Some(i) => Ok(i.clone()),
-            None => Ok(WorkcellConfig::load(&self.config).map_err(|e| Fatal::bad_input(format!("{e} (or name the pipeline with --instance)")))?.instance),
+            None => Ok(WorkcellConfig::load(&self.config)
+                .map_err(|e| {
+                    Fatal::bad_input(format!("{e} (or name the pipeline with --instance)"))
+                })?
+                .instance),
         }
     }
 }
@@ -495,17 +668,30 @@ impl CommonArgs {
 
     /// For `--check-config`: every file `config` names, then `stage_check` (what the stage
     /// loads before it starts, e.g. the camera's scenario); prints what passed.
-    pub fn check(&self, program: &str, config: &WorkcellConfig, stage_check: impl FnOnce(&WorkcellConfig) -> Result<(), Fatal>) -> Result<(), Fatal> {
+    pub fn check(
+        &self,
+        program: &str,
+        config: &WorkcellConfig,
+        stage_check: impl FnOnce(&WorkcellConfig) -> Result<(), Fatal>,
+    ) -> Result<(), Fatal> {
         config.check_files()?;
         stage_check(config)?;
-        println!("{program}: config {} checked: it would start", config.source_path.display());
+        println!(
+            "{program}: config {} checked: it would start",
+            config.source_path.display()
+        );
         Ok(())
     }
 
     /// Opens `--journal` for `stage` of the pipeline `config` runs (a journal that records
     /// nothing without it).
-    pub fn open_journal(&self, stage: &'static str, config: &WorkcellConfig) -> Result<journal::Journal, Fatal> {
-        journal::Journal::open(self.journal.as_deref(), stage, &config.instance).map_err(Fatal::bad_input)
+    pub fn open_journal(
+        &self,
+        stage: &'static str,
+        config: &WorkcellConfig,
+    ) -> Result<journal::Journal, Fatal> {
+        journal::Journal::open(self.journal.as_deref(), stage, &config.instance)
+            .map_err(Fatal::bad_input)
     }
 }
 
@@ -519,7 +705,13 @@ mod tests {
         let path = WorkcellConfig::shipped_path();
         let config = WorkcellConfig::load(&path).expect("config/workcell.toml is valid");
         assert_eq!(config.camera.source, SourceKind::Sim);
-        assert!(config.camera.intrinsics_file.is_absolute() || config.camera.intrinsics_file.starts_with(path.parent().unwrap_or(Path::new("."))));
+        assert!(
+            config.camera.intrinsics_file.is_absolute()
+                || config
+                    .camera
+                    .intrinsics_file
+                    .starts_with(path.parent().unwrap_or(Path::new(".")))
+        );
     }
 
     fn shipped_text() -> String {
@@ -551,51 +743,113 @@ mod tests {
         expect_invalid("id = 7", "id = 500", "markers.hand.id");
         // A tool in millimetres, or not a number: control would steer a point nowhere near it.
         let no_tool = "tcp_offset = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]";
-        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]", "robot.tcp_offset");
-        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, nan, 0.0, 0.0, 0.0]", "robot.tcp_offset");
-        expect_invalid(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 90.0]", "robot.tcp_offset");
-        let tool = parse_with(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]").expect("a gripper's TCP is valid");
+        expect_invalid(
+            no_tool,
+            "tcp_offset = [0.0, 0.0, 150.0, 0.0, 0.0, 0.0]",
+            "robot.tcp_offset",
+        );
+        expect_invalid(
+            no_tool,
+            "tcp_offset = [0.0, 0.0, nan, 0.0, 0.0, 0.0]",
+            "robot.tcp_offset",
+        );
+        expect_invalid(
+            no_tool,
+            "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 90.0]",
+            "robot.tcp_offset",
+        );
+        let tool = parse_with(no_tool, "tcp_offset = [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]")
+            .expect("a gripper's TCP is valid");
         assert_eq!(tool.robot.tcp_offset, [0.0, 0.0, 0.15, 0.0, 0.0, 1.57]);
     }
 
     #[test]
     fn watchdog_limits_that_cannot_work_are_refused() {
         // A stage killed before it can even be late, or released before a stall is over.
-        expect_invalid("restart_after_s = 1.0", "restart_after_s = 0.1", "watchdog.restart_after_s");
+        expect_invalid(
+            "restart_after_s = 1.0",
+            "restart_after_s = 0.1",
+            "watchdog.restart_after_s",
+        );
         expect_invalid("hold_s = 1.0", "hold_s = 0.05", "watchdog.hold_s");
         // One late override must not already be a stale one at device-io.
-        expect_invalid("override_period_s = 0.02", "override_period_s = 0.08", "watchdog.override_period_s");
-        expect_invalid("backoff_max_s = 8.0", "backoff_max_s = 0.1", "watchdog.backoff_max_s");
-        expect_invalid("heartbeat_period_s = 0.02\ndeadline_s = 0.1\n", "heartbeat_period_s = 0.02\ndeadline_s = 0.15\n", "stages.watchdog.deadline_s");
+        expect_invalid(
+            "override_period_s = 0.02",
+            "override_period_s = 0.08",
+            "watchdog.override_period_s",
+        );
+        expect_invalid(
+            "backoff_max_s = 8.0",
+            "backoff_max_s = 0.1",
+            "watchdog.backoff_max_s",
+        );
+        expect_invalid(
+            "heartbeat_period_s = 0.02\ndeadline_s = 0.1\n",
+            "heartbeat_period_s = 0.02\ndeadline_s = 0.15\n",
+            "stages.watchdog.deadline_s",
+        );
         // A deadline within the stage's own period would fire on every beat.
-        expect_invalid("deadline_s = 0.2\nbinary = \"glide-control\"", "deadline_s = 0.02\nbinary = \"glide-control\"", "stages.control.deadline_s");
-        expect_invalid("binary = \"glide-camera\"", "binary = \"\"", "stages.camera.binary");
+        expect_invalid(
+            "deadline_s = 0.2\nbinary = \"glide-control\"",
+            "deadline_s = 0.02\nbinary = \"glide-control\"",
+            "stages.control.deadline_s",
+        );
+        expect_invalid(
+            "binary = \"glide-camera\"",
+            "binary = \"\"",
+            "stages.camera.binary",
+        );
         // No real-time stage may run at or above the watchdog that would stop it.
-        expect_invalid("realtime_priority = 30", "realtime_priority = 25", "watchdog.realtime_priority");
-        expect_invalid("realtime_priority = 30", "realtime_priority = 0", "watchdog.realtime_priority");
-        expect_invalid("binary = \"glide-control\"\nrealtime_priority = 20", "binary = \"glide-control\"\nrealtime_priority = 120", "stages.control.realtime_priority");
+        expect_invalid(
+            "realtime_priority = 30",
+            "realtime_priority = 25",
+            "watchdog.realtime_priority",
+        );
+        expect_invalid(
+            "realtime_priority = 30",
+            "realtime_priority = 0",
+            "watchdog.realtime_priority",
+        );
+        expect_invalid(
+            "binary = \"glide-control\"\nrealtime_priority = 20",
+            "binary = \"glide-control\"\nrealtime_priority = 120",
+            "stages.control.realtime_priority",
+        );
     }
 
     #[test]
     fn unknown_keys_and_dictionaries_are_parse_errors() {
         let err = parse_with("fps_hz = 30.0", "fps_hz = 30.0\nfsp = 3").expect_err("typo refused");
         assert!(err.to_string().contains("fsp"), "{err}");
-        let err = parse_with("dictionary = \"DICT_4X4_50\"", "dictionary = \"DICT_9X9_1\"")
-            .expect_err("unknown dictionary refused");
+        let err = parse_with(
+            "dictionary = \"DICT_4X4_50\"",
+            "dictionary = \"DICT_9X9_1\"",
+        )
+        .expect_err("unknown dictionary refused");
         assert!(err.to_string().contains("DICT_9X9_1"), "{err}");
     }
 
     #[test]
     fn missing_file_names_the_path() {
-        let err = WorkcellConfig::load(Path::new("/nonexistent/workcell.toml")).expect_err("no file");
-        assert!(err.to_string().contains("/nonexistent/workcell.toml"), "{err}");
+        let err =
+            WorkcellConfig::load(Path::new("/nonexistent/workcell.toml")).expect_err("no file");
+        assert!(
+            err.to_string().contains("/nonexistent/workcell.toml"),
+            "{err}"
+        );
     }
 
     /// `[camera.device]` exposure and focus: optional, whole driver units.
     #[test]
     fn device_exposure_and_focus_are_optional_whole_numbers() {
         let device = |extra: &str| {
-            let text = shipped_text().replacen("source = \"sim\"", "source = \"device\"", 1).replacen("\nfourcc = \"MJPG\"\n", &format!("\nfourcc = \"MJPG\"\n{extra}\n"), 1);
+            let text = shipped_text()
+                .replacen("source = \"sim\"", "source = \"device\"", 1)
+                .replacen(
+                    "\nfourcc = \"MJPG\"\n",
+                    &format!("\nfourcc = \"MJPG\"\n{extra}\n"),
+                    1,
+                );
             WorkcellConfig::parse(&text, Path::new("/cfg/workcell.toml"))
         };
         let plain = device("").expect("a device config without exposure or focus parses");
@@ -604,7 +858,11 @@ mod tests {
         let locked = device("exposure = 150\nfocus = 0").expect("whole exposure and focus parse");
         let dev = locked.camera.device.expect("[camera.device]");
         assert_eq!((dev.exposure, dev.focus), (Some(150.0), Some(0.0)));
-        for (extra, field) in [("exposure = 0", "camera.device.exposure"), ("exposure = 15.5", "camera.device.exposure"), ("focus = -5", "camera.device.focus")] {
+        for (extra, field) in [
+            ("exposure = 0", "camera.device.exposure"),
+            ("exposure = 15.5", "camera.device.exposure"),
+            ("focus = -5", "camera.device.focus"),
+        ] {
             match device(extra) {
                 Err(ConfigError::Invalid { field: f, .. }) => assert_eq!(f, field, "{extra}"),
                 other => panic!("{extra}: expected an invalid {field}, got {other:?}"),
@@ -621,19 +879,43 @@ mod tests {
         assert!(shipped.check_files().is_ok(), "{:?}", shipped.check_files());
         // The shipped file's Bluetooth port is on the workcell only; start.sh --sim replaces it
         // with the simulator's pty, as this does with a path that exists.
-        let message = shipped.check_wearable_port().err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(Path::new(&shipped.wearable.port).exists() || message.contains("wearable.port"), "{message}");
+        let message = shipped
+            .check_wearable_port()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            Path::new(&shipped.wearable.port).exists() || message.contains("wearable.port"),
+            "{message}"
+        );
         shipped.wearable.port = "/dev/null".into();
         assert!(shipped.check_wearable_port().is_ok());
         let mut nosuch = shipped.clone();
         if let Err(e) = nosuch.apply_overrides(None, Some("nosuch")) {
             panic!("{e}");
         }
-        let message = nosuch.check_files().err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(message.contains("camera.sim.scenario") && message.contains("nosuch.toml") && message.contains("does not exist"), "{message}");
+        let message = nosuch
+            .check_files()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            message.contains("camera.sim.scenario")
+                && message.contains("nosuch.toml")
+                && message.contains("does not exist"),
+            "{message}"
+        );
         let mut no_intrinsics = shipped;
         no_intrinsics.camera.intrinsics_file = PathBuf::from("/nonexistent/intrinsics.yaml");
-        let message = no_intrinsics.check_files().err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(message.contains("camera.intrinsics_file") && message.contains("/nonexistent/intrinsics.yaml"), "{message}");
+        let message = no_intrinsics
+            .check_files()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(
+            message.contains("camera.intrinsics_file")
+                && message.contains("/nonexistent/intrinsics.yaml"),
+            "{message}"
+        );
     }
 }

@@ -111,17 +111,39 @@ impl<'a> ApfParams<'a> {
             ("control", "k_rep2_m_s", c.k_rep2_m_s),
             ("control", "max_tcp_speed_m_s", c.max_tcp_speed_m_s),
         ];
-        if let Some(&(section, field, value)) = fields.iter().find(|(_, _, v)| !(v.is_finite() && *v > 0.0)) {
-            return Err(ParamError::new(section, field, value, "a finite number greater than 0"));
+        if let Some(&(section, field, value)) =
+            fields.iter().find(|(_, _, v)| !(v.is_finite() && *v > 0.0))
+        {
+            return Err(ParamError::new(
+                section,
+                field,
+                value,
+                "a finite number greater than 0",
+            ));
         }
         if s.d_act_m >= s.d_at_m {
-            return Err(ParamError::new("safety", "d_act_m", s.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m)));
+            return Err(ParamError::new(
+                "safety",
+                "d_act_m",
+                s.d_act_m,
+                format!("less than safety.d_at_m ({}): d_ACT < d_AT", s.d_at_m),
+            ));
         }
         if c.max_tcp_speed_m_s > MAX_TCP_SPEED_M_S {
-            return Err(ParamError::new("control", "max_tcp_speed_m_s", c.max_tcp_speed_m_s, format!("more than 0 and at most the UR10's {MAX_TCP_SPEED_M_S} m/s")));
+            return Err(ParamError::new(
+                "control",
+                "max_tcp_speed_m_s",
+                c.max_tcp_speed_m_s,
+                format!("more than 0 and at most the UR10's {MAX_TCP_SPEED_M_S} m/s"),
+            ));
         }
         if c.theta_obs_rad >= std::f64::consts::PI {
-            return Err(ParamError::new("control", "theta_obs_rad", c.theta_obs_rad, "between 0 and pi"));
+            return Err(ParamError::new(
+                "control",
+                "theta_obs_rad",
+                c.theta_obs_rad,
+                "between 0 and pi",
+            ));
         }
         Ok(())
     }
@@ -199,7 +221,11 @@ pub fn apf_velocity(
     let obstacle = hand_base_m.map(|hand| {
         let away = tcp_base_m - hand;
         let d = away.norm();
-        Obstacle { distance_m: d, normal_base: if d > 0.0 { away / d } else { Vector3::zeros() }, point_velocity_base_m_s: tcp_velocity_base_m_s }
+        Obstacle {
+            distance_m: d,
+            normal_base: if d > 0.0 { away / d } else { Vector3::zeros() },
+            point_velocity_base_m_s: tcp_velocity_base_m_s,
+        }
     });
     apf_velocity_from(p, tcp_base_m, goal_base_m, goal_velocity_base_m_s, obstacle)
 }
@@ -216,9 +242,15 @@ pub fn apf_velocity_from(
     obstacle: Option<Obstacle>,
 ) -> ApfOutput {
     let stop = ApfOutput::stop;
-    let vectors_finite = [tcp_base_m, goal_base_m, goal_velocity_base_m_s].iter().all(|v| v.iter().all(|x| x.is_finite()));
+    let vectors_finite = [tcp_base_m, goal_base_m, goal_velocity_base_m_s]
+        .iter()
+        .all(|v| v.iter().all(|x| x.is_finite()));
     let obstacle_finite = obstacle.is_none_or(|o| {
-        o.distance_m.is_finite() && o.normal_base.iter().chain(o.point_velocity_base_m_s.iter()).all(|x| x.is_finite())
+        o.distance_m.is_finite()
+            && o.normal_base
+                .iter()
+                .chain(o.point_velocity_base_m_s.iter())
+                .all(|x| x.is_finite())
     });
     if !(vectors_finite && obstacle_finite) || p.validate().is_err() {
         return stop(None);
@@ -227,8 +259,19 @@ pub fn apf_velocity_from(
     let limit = |case, task: Vector3<f64>, rep: Vector3<f64>, d_ro_m, theta_c_rad| {
         let total = task + rep;
         let speed = total.norm();
-        let k = if speed > c.max_tcp_speed_m_s { c.max_tcp_speed_m_s / speed } else { 1.0 };
-        ApfOutput { case, velocity_base_m_s: total * k, task_velocity_base_m_s: task * k, repulsion_velocity_base_m_s: rep * k, d_ro_m, theta_c_rad }
+        let k = if speed > c.max_tcp_speed_m_s {
+            c.max_tcp_speed_m_s / speed
+        } else {
+            1.0
+        };
+        ApfOutput {
+            case,
+            velocity_base_m_s: total * k,
+            task_velocity_base_m_s: task * k,
+            repulsion_velocity_base_m_s: rep * k,
+            d_ro_m,
+            theta_c_rad,
+        }
     };
 
     // Eq. (2), in task space.
@@ -248,7 +291,11 @@ pub fn apf_velocity_from(
     }
     let n = o.normal_base.normalize();
 
-    let heading = if o.point_velocity_base_m_s.norm() >= STILL_SPEED_M_S { o.point_velocity_base_m_s } else { v_pc };
+    let heading = if o.point_velocity_base_m_s.norm() >= STILL_SPEED_M_S {
+        o.point_velocity_base_m_s
+    } else {
+        v_pc
+    };
     let theta_c = (heading.norm() >= STILL_SPEED_M_S)
         .then(|| (heading.dot(&-n) / heading.norm()).clamp(-1.0, 1.0).acos());
     let (case, v_rep) = match theta_c {
@@ -277,7 +324,11 @@ fn v_rep1(p: &ApfParams, n: Vector3<f64>, error: Vector3<f64>) -> Vector3<f64> {
 /// vertical `n`, `x × n`.
 fn fallback_tangent(n: Vector3<f64>) -> Vector3<f64> {
     let horizontal = Vector3::z().cross(&n);
-    if horizontal.norm() > VERTICAL_SIN { horizontal.normalize() } else { Vector3::x().cross(&n).normalize() }
+    if horizontal.norm() > VERTICAL_SIN {
+        horizontal.normalize()
+    } else {
+        Vector3::x().cross(&n).normalize()
+    }
 }
 
 #[cfg(test)]
@@ -290,23 +341,37 @@ mod tests {
     /// to 4 digits): the hand-worked numbers below use these, and
     /// `the_shipped_config_holds_the_paper_values` checks the file has the paper's thresholds
     /// and speed limit and the gains argued in the module docs.
-    static PAPER: std::sync::LazyLock<(ControlParams, SafetyParams)> = std::sync::LazyLock::new(|| {
-        let text = match std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")) {
-            Ok(t) => t,
-            Err(e) => panic!("the shipped config: {e}"),
-        };
-        #[derive(serde::Deserialize)]
-        struct File {
-            safety: SafetyParams,
-            control: ControlParams,
-        }
-        let file = match toml::from_str::<File>(&text) {
-            Ok(f) => f,
-            Err(e) => panic!("the shipped [safety] and [control]: {e}"),
-        };
-        assert!((file.control.theta_obs_rad - 45f64.to_radians()).abs() < 1e-4, "θ_OBS = {}", file.control.theta_obs_rad);
-        (ControlParams { theta_obs_rad: 45f64.to_radians(), ..file.control }, file.safety)
-    });
+    static PAPER: std::sync::LazyLock<(ControlParams, SafetyParams)> =
+        std::sync::LazyLock::new(|| {
+            let text = match std::fs::read_to_string(concat!(
+                env!("CARGO_MANIFEST_DIR"),
+                "/../../config/workcell.toml"
+            )) {
+                Ok(t) => t,
+                Err(e) => panic!("the shipped config: {e}"),
+            };
+            #[derive(serde::Deserialize)]
+            struct File {
+                safety: SafetyParams,
+                control: ControlParams,
+            }
+            let file = match toml::from_str::<File>(&text) {
+                Ok(f) => f,
+                Err(e) => panic!("the shipped [safety] and [control]: {e}"),
+            };
+            assert!(
+                (file.control.theta_obs_rad - 45f64.to_radians()).abs() < 1e-4,
+                "θ_OBS = {}",
+                file.control.theta_obs_rad
+            );
+            (
+                ControlParams {
+                    theta_obs_rad: 45f64.to_radians(),
+                    ..file.control
+                },
+                file.safety,
+            )
+        });
 
     fn paper() -> ApfParams<'static> {
         ApfParams::new(&PAPER.0, &PAPER.1)
@@ -322,9 +387,20 @@ mod tests {
     #[test]
     fn the_shipped_config_holds_the_paper_values() {
         let (c, s) = (&PAPER.0, &PAPER.1);
-        assert_eq!((s.d_act_m, s.d_at_m, c.max_tcp_speed_m_s), (0.10, 0.30, 0.2));
+        assert_eq!(
+            (s.d_act_m, s.d_at_m, c.max_tcp_speed_m_s),
+            (0.10, 0.30, 0.2)
+        );
         assert_eq!((c.tau_per_m, c.k_pc1_m_s, c.k_pc2_per_m), (5.0, 0.2, 10.0));
-        assert_eq!((c.k_rep1_normal_m_s, c.k_rep1_tangent_m_s, c.k_rep1_binormal_m_s, c.k_rep2_m_s), (0.4, 0.4, 0.1, 0.3));
+        assert_eq!(
+            (
+                c.k_rep1_normal_m_s,
+                c.k_rep1_tangent_m_s,
+                c.k_rep1_binormal_m_s,
+                c.k_rep2_m_s
+            ),
+            (0.4, 0.4, 0.1, 0.3)
+        );
         assert_eq!(c.validate(s), Ok(()));
     }
 
@@ -333,8 +409,19 @@ mod tests {
     }
 
     /// TCP at the origin, hand and goal given, TCP velocity given.
-    fn run(hand: Option<Vector3<f64>>, goal: Vector3<f64>, tcp_velocity: Vector3<f64>) -> ApfOutput {
-        apf_velocity(&paper(), Vector3::zeros(), tcp_velocity, goal, Vector3::zeros(), hand)
+    fn run(
+        hand: Option<Vector3<f64>>,
+        goal: Vector3<f64>,
+        tcp_velocity: Vector3<f64>,
+    ) -> ApfOutput {
+        apf_velocity(
+            &paper(),
+            Vector3::zeros(),
+            tcp_velocity,
+            goal,
+            Vector3::zeros(),
+            hand,
+        )
     }
 
     #[test]
@@ -349,7 +436,11 @@ mod tests {
         let expected = Vector3::new(0.09242343, -0.15231883, 0.01);
         let no_hand = apf_velocity(&p, tcp, Vector3::zeros(), goal, goal_velocity, None);
         assert_eq!(no_hand.case, ApfCase::Position);
-        assert!(close(no_hand.velocity_base_m_s, expected), "{:?}", no_hand.velocity_base_m_s);
+        assert!(
+            close(no_hand.velocity_base_m_s, expected),
+            "{:?}",
+            no_hand.velocity_base_m_s
+        );
         assert_eq!(no_hand.d_ro_m, None);
         // A hand 0.5 m away (> d_AT) changes nothing but reports d_RO.
         let far = tcp + Vector3::new(0.0, 0.3, 0.4);
@@ -366,9 +457,16 @@ mod tests {
         // TCP moving along +y: θ_C = 90° ≥ 45°, type 2, v_rep2 = 0.3 n.
         // v = v_PC (1 − w) + 0.3 n w = (−0.3 · 0.36787944, 0.09242343 · 0.63212056, 0)
         //   = (−0.11036383, 0.05842275, 0).
-        let out = run(Some(Vector3::new(0.2, 0.0, 0.0)), Vector3::new(0.0, 0.05, 0.0), Vector3::y() * 0.1);
+        let out = run(
+            Some(Vector3::new(0.2, 0.0, 0.0)),
+            Vector3::new(0.0, 0.05, 0.0),
+            Vector3::y() * 0.1,
+        );
         assert_eq!(out.case, ApfCase::AvoidType2);
-        assert!(close(out.velocity_base_m_s, Vector3::new(-0.11036383, 0.05842275, 0.0)));
+        assert!(close(
+            out.velocity_base_m_s,
+            Vector3::new(-0.11036383, 0.05842275, 0.0)
+        ));
         assert!((out.theta_c_rad.expect("heading") - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
     }
 
@@ -381,7 +479,10 @@ mod tests {
         let out = run(Some(-0.25 * n), Vector3::zeros(), Vector3::zeros());
         assert_eq!(out.case, ApfCase::AvoidType2);
         assert_eq!(out.theta_c_rad, None);
-        assert!(close(out.velocity_base_m_s, Vector3::new(0.02865048, 0.05730096, 0.05730096)));
+        assert!(close(
+            out.velocity_base_m_s,
+            Vector3::new(0.02865048, 0.05730096, 0.05730096)
+        ));
     }
 
     #[test]
@@ -414,7 +515,10 @@ mod tests {
         let v_pc = Vector3::new(0.09242343, 0.03947506, 0.0);
         let out = run(Some(Vector3::new(0.25, 0.0, 0.0)), goal, v_pc);
         assert_eq!(out.case, ApfCase::AvoidType1);
-        assert!(close(out.velocity_base_m_s, Vector3::new(-0.04865824, 0.14276719, -0.02865048)));
+        assert!(close(
+            out.velocity_base_m_s,
+            Vector3::new(-0.04865824, 0.14276719, -0.02865048)
+        ));
     }
 
     #[test]
@@ -425,16 +529,30 @@ mod tests {
         // w = e^{−1}: v = (0.19998184 · 0.63212056 − 0.4 w, −0.4 w, 0.1 w)
         //   = (0.12641263 − 0.14715178, −0.14715178, 0.03678794).
         let v_pc = Vector3::new(0.19998184, 0.0, 0.0);
-        let out = run(Some(Vector3::new(0.2, 0.0, 0.0)), Vector3::new(0.5, 0.0, 0.0), v_pc);
+        let out = run(
+            Some(Vector3::new(0.2, 0.0, 0.0)),
+            Vector3::new(0.5, 0.0, 0.0),
+            v_pc,
+        );
         assert_eq!(out.case, ApfCase::AvoidType1);
-        assert!(close(out.velocity_base_m_s, Vector3::new(-0.02073915, -0.14715178, 0.03678794)));
+        assert!(close(
+            out.velocity_base_m_s,
+            Vector3::new(-0.02073915, -0.14715178, 0.03678794)
+        ));
 
         // Vertical: hand at (0, 0, 0.2), goal above it, n = (0, 0, −1): t = x × n = (0, 1, 0),
         // n × t = (1, 0, 0). v = (0.1 w, 0.4 w, 0.19998184 (1 − w) − 0.4 w).
         let v_pc = Vector3::new(0.0, 0.0, 0.19998184);
-        let out = run(Some(Vector3::new(0.0, 0.0, 0.2)), Vector3::new(0.0, 0.0, 0.5), v_pc);
+        let out = run(
+            Some(Vector3::new(0.0, 0.0, 0.2)),
+            Vector3::new(0.0, 0.0, 0.5),
+            v_pc,
+        );
         assert_eq!(out.case, ApfCase::AvoidType1);
-        assert!(close(out.velocity_base_m_s, Vector3::new(0.03678794, 0.14715178, -0.02073915)));
+        assert!(close(
+            out.velocity_base_m_s,
+            Vector3::new(0.03678794, 0.14715178, -0.02073915)
+        ));
     }
 
     #[test]
@@ -477,7 +595,21 @@ mod tests {
             assert_eq!(out.velocity_base_m_s, z);
         }
         let nan_tau = control_with(|c| c.tau_per_m = f64::NAN);
-        assert_eq!(apf_velocity(&ApfParams { control: &nan_tau, ..p }, z, z, goal, z, None).case, ApfCase::Critical);
+        assert_eq!(
+            apf_velocity(
+                &ApfParams {
+                    control: &nan_tau,
+                    ..p
+                },
+                z,
+                z,
+                goal,
+                z,
+                None
+            )
+            .case,
+            ApfCase::Critical
+        );
     }
 
     #[test]
@@ -485,17 +617,50 @@ mod tests {
         let p = paper();
         assert_eq!(p.validate(), Ok(()));
         let control_cases = [
-            (control_with(|c| c.tau_per_m = 0.0), "control.tau_per_m = 0: expected a finite number greater than 0"),
-            (control_with(|c| c.k_pc1_m_s = f64::NAN), "control.k_pc1_m_s = NaN"),
-            (control_with(|c| c.k_rep1_binormal_m_s = -0.1), "control.k_rep1_binormal_m_s = -0.1"),
-            (control_with(|c| c.max_tcp_speed_m_s = 0.0), "control.max_tcp_speed_m_s = 0: expected a finite number greater than 0"),
-            (control_with(|c| c.max_tcp_speed_m_s = 3.5), "control.max_tcp_speed_m_s = 3.5: expected more than 0 and at most"),
-            (control_with(|c| c.theta_obs_rad = 0.0), "control.theta_obs_rad = 0"),
-            (control_with(|c| c.theta_obs_rad = 3.2), "control.theta_obs_rad = 3.2: expected between 0 and pi"),
+            (
+                control_with(|c| c.tau_per_m = 0.0),
+                "control.tau_per_m = 0: expected a finite number greater than 0",
+            ),
+            (
+                control_with(|c| c.k_pc1_m_s = f64::NAN),
+                "control.k_pc1_m_s = NaN",
+            ),
+            (
+                control_with(|c| c.k_rep1_binormal_m_s = -0.1),
+                "control.k_rep1_binormal_m_s = -0.1",
+            ),
+            (
+                control_with(|c| c.max_tcp_speed_m_s = 0.0),
+                "control.max_tcp_speed_m_s = 0: expected a finite number greater than 0",
+            ),
+            (
+                control_with(|c| c.max_tcp_speed_m_s = 3.5),
+                "control.max_tcp_speed_m_s = 3.5: expected more than 0 and at most",
+            ),
+            (
+                control_with(|c| c.theta_obs_rad = 0.0),
+                "control.theta_obs_rad = 0",
+            ),
+            (
+                control_with(|c| c.theta_obs_rad = 3.2),
+                "control.theta_obs_rad = 3.2: expected between 0 and pi",
+            ),
         ];
-        let close_at = SafetyParams { d_act_m: 0.3, ..PAPER.1 };
-        let mut cases: Vec<(ApfParams, &str)> = control_cases.iter().map(|(c, wanted)| (ApfParams { control: c, ..p }, *wanted)).collect();
-        cases.push((ApfParams { safety: &close_at, ..p }, "safety.d_act_m = 0.3: expected less than safety.d_at_m"));
+        let close_at = SafetyParams {
+            d_act_m: 0.3,
+            ..PAPER.1
+        };
+        let mut cases: Vec<(ApfParams, &str)> = control_cases
+            .iter()
+            .map(|(c, wanted)| (ApfParams { control: c, ..p }, *wanted))
+            .collect();
+        cases.push((
+            ApfParams {
+                safety: &close_at,
+                ..p
+            },
+            "safety.d_act_m = 0.3: expected less than safety.d_at_m",
+        ));
         for (params, wanted) in cases {
             let message = params.validate().expect_err(wanted).to_string();
             assert!(message.contains(wanted), "{message:?} lacks {wanted:?}");
@@ -508,9 +673,10 @@ mod tests {
         // command); the hand sits on, then 10 cm off, the straight line to the goal 0.8 m away.
         let p = paper();
         let goal = Vector3::new(-0.7, 0.4, 0.4);
-        for (hand, min_clearance_m) in
-            [(Vector3::new(-0.7, 0.0, 0.4), 0.15), (Vector3::new(-0.8, 0.0, 0.4), 0.18)]
-        {
+        for (hand, min_clearance_m) in [
+            (Vector3::new(-0.7, 0.0, 0.4), 0.15),
+            (Vector3::new(-0.8, 0.0, 0.4), 0.18),
+        ] {
             let (mut x, mut v, dt) = (Vector3::new(-0.7, -0.4, 0.4), Vector3::zeros(), 0.008);
             let mut closest = f64::INFINITY;
             let mut steps = 0;
@@ -520,7 +686,11 @@ mod tests {
                 x += v * dt;
                 closest = closest.min((x - hand).norm());
                 steps += 1;
-                assert!(steps < 1500, "stuck at {x:?}, {:.3} m from the hand", (x - hand).norm());
+                assert!(
+                    steps < 1500,
+                    "stuck at {x:?}, {:.3} m from the hand",
+                    (x - hand).norm()
+                );
             }
             assert!(closest > min_clearance_m, "closest approach {closest:.3} m");
         }

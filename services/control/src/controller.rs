@@ -10,9 +10,9 @@ use nalgebra::{UnitQuaternion, Vector3};
 
 use glide_separation::{ArmBody, ParamError};
 use glide_supervisor::SafetyParams;
-use serde::Deserialize;
 use glide_ur10::{Damping, MAX_JOINT_SPEED_RAD_S, limit_joint_speeds};
 use ipc_types::{RobotCommandKind, RobotState, SafetyMode, SafetyState, fdcm_reason};
+use serde::Deserialize;
 
 use crate::apf::{ApfCase, ApfParams};
 use crate::task::Task;
@@ -81,11 +81,21 @@ impl ControlParams {
             ("waypoint_tolerance_m", self.waypoint_tolerance_m),
         ] {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError::new(S, field, value, "a finite number greater than 0"));
+                return Err(ParamError::new(
+                    S,
+                    field,
+                    value,
+                    "a finite number greater than 0",
+                ));
             }
         }
         if self.waypoints_base_m.len() < 2 {
-            return Err(ParamError::new(S, "waypoints_base_m", self.waypoints_base_m.len(), "at least two waypoints"));
+            return Err(ParamError::new(
+                S,
+                "waypoints_base_m",
+                self.waypoints_base_m.len(),
+                "at least two waypoints",
+            ));
         }
         for (i, w) in self.waypoints_base_m.iter().enumerate() {
             let field = format!("waypoints_base_m[{i}]");
@@ -95,7 +105,9 @@ impl ControlParams {
                     S,
                     &field,
                     format!("{w:?} ({reach:.3} m from the base)"),
-                    format!("a point above the table (z >= 0) between {MIN_REACH_M} and {SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)"),
+                    format!(
+                        "a point above the table (z >= 0) between {MIN_REACH_M} and {SAFE_REACH_M} m from the base (the UR10 reaches 1.3 m)"
+                    ),
                 ));
             }
         }
@@ -105,21 +117,32 @@ impl ControlParams {
 
 /// Why the arm may not follow the APF this cycle, if it may not.
 fn hold_reason(safety: Option<&SafetyState>, now_ns: u64, max_age_ns: u64) -> Option<u32> {
-    let Some(s) = safety else { return Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING) };
+    let Some(s) = safety else {
+        return Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING);
+    };
     if s.stamp.publish_ns > now_ns || now_ns - s.stamp.publish_ns > max_age_ns {
         return Some(fdcm_reason::SAFETY_STALE);
     }
-    let finite = [s.d_ro_m, s.speed_scale, s.protective_distance_m, s.fdcm_threshold_m]
-        .iter()
-        .chain(s.hand_in_base_m.iter())
-        .chain(s.arm_point_base_m.iter())
-        .chain(s.person_point_base_m.iter())
-        .all(|v| v.is_finite());
+    let finite = [
+        s.d_ro_m,
+        s.speed_scale,
+        s.protective_distance_m,
+        s.fdcm_threshold_m,
+    ]
+    .iter()
+    .chain(s.hand_in_base_m.iter())
+    .chain(s.arm_point_base_m.iter())
+    .chain(s.person_point_base_m.iter())
+    .all(|v| v.is_finite());
     if SafetyMode::from_u8(s.mode).is_none() || !finite || !(0.0..=1.0).contains(&s.speed_scale) {
         return Some(fdcm_reason::BAD_DATA);
     }
     if s.fdcm != 0 {
-        return Some(if s.fdcm_reason == 0 { fdcm_reason::BAD_DATA } else { s.fdcm_reason });
+        return Some(if s.fdcm_reason == 0 {
+            fdcm_reason::BAD_DATA
+        } else {
+            s.fdcm_reason
+        });
     }
     // Motion without a known separation would ignore the person: the supervisor never
     // releases so, and a state that says it did is malformed.
@@ -175,13 +198,34 @@ pub struct Controller {
 impl Controller {
     /// The controller of `[control]` and `[safety]`, steering `body` at the controller's
     /// `rate_hz`, at the start of its task.
-    pub fn new(control: &ControlParams, safety: &SafetyParams, body: ArmBody, rate_hz: f64) -> Result<Self, ParamError> {
+    pub fn new(
+        control: &ControlParams,
+        safety: &SafetyParams,
+        body: ArmBody,
+        rate_hz: f64,
+    ) -> Result<Self, ParamError> {
         control.validate(safety)?;
         if !(rate_hz.is_finite() && rate_hz > 0.0) {
-            return Err(ParamError::new("robot", "rate_hz", rate_hz, "a finite rate greater than 0, Hz"));
+            return Err(ParamError::new(
+                "robot",
+                "rate_hz",
+                rate_hz,
+                "a finite rate greater than 0, Hz",
+            ));
         }
-        let waypoints = control.waypoints_base_m.iter().map(|w| Vector3::from(*w)).collect();
-        let task = Task::new(waypoints, control.waypoint_tolerance_m).map_err(|e| ParamError::new("control", "waypoints_base_m", format!("{:?}", control.waypoints_base_m), e))?;
+        let waypoints = control
+            .waypoints_base_m
+            .iter()
+            .map(|w| Vector3::from(*w))
+            .collect();
+        let task = Task::new(waypoints, control.waypoint_tolerance_m).map_err(|e| {
+            ParamError::new(
+                "control",
+                "waypoints_base_m",
+                format!("{:?}", control.waypoints_base_m),
+                e,
+            )
+        })?;
         Ok(Self {
             control: control.clone(),
             safety: *safety,
@@ -209,8 +253,19 @@ impl Controller {
     }
 
     /// The command for the newest robot state and safety state at `now_ns`.
-    pub fn decide(&mut self, r: &RobotState, safety: Option<&SafetyState>, now_ns: u64) -> Decision {
-        let freedrive = |reason, case| Decision { kind: RobotCommandKind::Freedrive, qd_rad_s: [0.0; 6], reason, case, waypoint_reached: false };
+    pub fn decide(
+        &mut self,
+        r: &RobotState,
+        safety: Option<&SafetyState>,
+        now_ns: u64,
+    ) -> Decision {
+        let freedrive = |reason, case| Decision {
+            kind: RobotCommandKind::Freedrive,
+            qd_rad_s: [0.0; 6],
+            reason,
+            case,
+            waypoint_reached: false,
+        };
         let hold = if !robot_state_ok(r, now_ns, self.max_robot_age_ns) {
             Some(fdcm_reason::ROBOT_STATE_STALE)
         } else {
@@ -226,17 +281,45 @@ impl Controller {
         let waypoint_reached = self.task.update(tcp).is_some();
         let Ok(closest) = closest_point(s, &self.body, r) else {
             self.hold_rotation = None;
-            return Decision { waypoint_reached, ..freedrive(fdcm_reason::BAD_DATA, None) };
+            return Decision {
+                waypoint_reached,
+                ..freedrive(fdcm_reason::BAD_DATA, None)
+            };
         };
         let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
         let hold = *self.hold_rotation.get_or_insert(rotation);
-        let step = arm_step(&ApfParams::new(&self.control, &self.safety), &self.body, &self.damping, self.orientation_gain_per_s, r, closest.as_ref(), s.speed_scale, self.task.goal(), hold);
+        let step = arm_step(
+            &ApfParams::new(&self.control, &self.safety),
+            &self.body,
+            &self.damping,
+            self.orientation_gain_per_s,
+            r,
+            closest.as_ref(),
+            s.speed_scale,
+            self.task.goal(),
+            hold,
+        );
         if step.apf.case == ApfCase::Critical {
             self.hold_rotation = None;
-            return Decision { waypoint_reached, ..freedrive(fdcm_reason::HAND_TOO_CLOSE, Some(ApfCase::Critical)) };
+            return Decision {
+                waypoint_reached,
+                ..freedrive(fdcm_reason::HAND_TOO_CLOSE, Some(ApfCase::Critical))
+            };
         }
-        let qd = limit_joint_speeds(&step.qd_target_rad_s, &r.qd_rad_s, MAX_JOINT_SPEED_RAD_S, JOINT_ACCEL_RAD_S2, self.dt_s);
-        Decision { kind: RobotCommandKind::JointSpeed, qd_rad_s: qd, reason: 0, case: Some(step.apf.case), waypoint_reached }
+        let qd = limit_joint_speeds(
+            &step.qd_target_rad_s,
+            &r.qd_rad_s,
+            MAX_JOINT_SPEED_RAD_S,
+            JOINT_ACCEL_RAD_S2,
+            self.dt_s,
+        );
+        Decision {
+            kind: RobotCommandKind::JointSpeed,
+            qd_rad_s: qd,
+            reason: 0,
+            case: Some(step.apf.case),
+            waypoint_reached,
+        }
     }
 }
 
@@ -249,7 +332,10 @@ mod tests {
 
     fn safety(publish_ns: u64, fdcm: bool, reason: u32) -> SafetyState {
         SafetyState {
-            stamp: Stamp { publish_ns, ..Stamp::default() },
+            stamp: Stamp {
+                publish_ns,
+                ..Stamp::default()
+            },
             mode: SafetyMode::Free as u8,
             fdcm: u8::from(fdcm),
             fdcm_reason: reason,
@@ -263,30 +349,70 @@ mod tests {
     #[test]
     fn the_arm_moves_only_on_a_fresh_clean_safety_state() {
         let max_age = 50 * MS;
-        assert_eq!(hold_reason(None, 100 * MS, max_age), Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 120 * MS, max_age), None);
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 151 * MS, max_age), Some(fdcm_reason::SAFETY_STALE));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, false, 0)), 99 * MS, max_age), Some(fdcm_reason::SAFETY_STALE));
-        assert_eq!(hold_reason(Some(&safety(100 * MS, true, fdcm_reason::MARKER_LOST)), 110 * MS, max_age), Some(fdcm_reason::MARKER_LOST));
+        assert_eq!(
+            hold_reason(None, 100 * MS, max_age),
+            Some(fdcm_reason::SAFETY_STALE | fdcm_reason::STARTING)
+        );
+        assert_eq!(
+            hold_reason(Some(&safety(100 * MS, false, 0)), 120 * MS, max_age),
+            None
+        );
+        assert_eq!(
+            hold_reason(Some(&safety(100 * MS, false, 0)), 151 * MS, max_age),
+            Some(fdcm_reason::SAFETY_STALE)
+        );
+        assert_eq!(
+            hold_reason(Some(&safety(100 * MS, false, 0)), 99 * MS, max_age),
+            Some(fdcm_reason::SAFETY_STALE)
+        );
+        assert_eq!(
+            hold_reason(
+                Some(&safety(100 * MS, true, fdcm_reason::MARKER_LOST)),
+                110 * MS,
+                max_age
+            ),
+            Some(fdcm_reason::MARKER_LOST)
+        );
         // FDCM without a reason is malformed, and still FDCM.
-        assert_eq!(hold_reason(Some(&safety(100 * MS, true, 0)), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        assert_eq!(
+            hold_reason(Some(&safety(100 * MS, true, 0)), 110 * MS, max_age),
+            Some(fdcm_reason::BAD_DATA)
+        );
         let mut nan = safety(100 * MS, false, 0);
         nan.d_ro_m = f64::NAN;
-        assert_eq!(hold_reason(Some(&nan), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        assert_eq!(
+            hold_reason(Some(&nan), 110 * MS, max_age),
+            Some(fdcm_reason::BAD_DATA)
+        );
         let mut unknown_separation = safety(100 * MS, false, 0);
         unknown_separation.separation_known = 0;
-        assert_eq!(hold_reason(Some(&unknown_separation), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        assert_eq!(
+            hold_reason(Some(&unknown_separation), 110 * MS, max_age),
+            Some(fdcm_reason::BAD_DATA)
+        );
         let mut scale = safety(100 * MS, false, 0);
         scale.speed_scale = 1.5;
-        assert_eq!(hold_reason(Some(&scale), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        assert_eq!(
+            hold_reason(Some(&scale), 110 * MS, max_age),
+            Some(fdcm_reason::BAD_DATA)
+        );
         let mut unknown = safety(100 * MS, false, 0);
         unknown.mode = 9;
-        assert_eq!(hold_reason(Some(&unknown), 110 * MS, max_age), Some(fdcm_reason::BAD_DATA));
+        assert_eq!(
+            hold_reason(Some(&unknown), 110 * MS, max_age),
+            Some(fdcm_reason::BAD_DATA)
+        );
     }
 
     #[test]
     fn a_stale_or_malformed_robot_state_is_refused() {
-        let mut r = RobotState { stamp: Stamp { publish_ns: 100 * MS, ..Stamp::default() }, ..RobotState::default() };
+        let mut r = RobotState {
+            stamp: Stamp {
+                publish_ns: 100 * MS,
+                ..Stamp::default()
+            },
+            ..RobotState::default()
+        };
         assert!(robot_state_ok(&r, 110 * MS, 50 * MS));
         assert!(!robot_state_ok(&r, 151 * MS, 50 * MS));
         r.qd_rad_s[3] = f64::INFINITY;

@@ -7,11 +7,20 @@ pub enum TaskError {
     #[error("a task needs at least one waypoint")]
     Empty,
     #[error("waypoint {index} is not finite: {waypoint_base_m:?}")]
-    NonFinite { index: usize, waypoint_base_m: [f64; 3] },
+    NonFinite {
+        index: usize,
+        waypoint_base_m: [f64; 3],
+    },
     #[error("tolerance_m must be finite and > 0, got {0}")]
     Tolerance(f64),
-    #[error("waypoint {index} is {distance_m:.3} m from the base origin, beyond the {within_m} m reach")]
-    OutOfReach { index: usize, distance_m: f64, within_m: f64 },
+    #[error(
+        "waypoint {index} is {distance_m:.3} m from the base origin, beyond the {within_m} m reach"
+    )]
+    OutOfReach {
+        index: usize,
+        distance_m: f64,
+        within_m: f64,
+    },
 }
 
 /// Follows the waypoints in order and starts over after the last one.
@@ -28,13 +37,24 @@ impl Task {
         if waypoints.is_empty() {
             return Err(TaskError::Empty);
         }
-        if let Some(index) = waypoints.iter().position(|w| !w.iter().all(|x| x.is_finite())) {
-            return Err(TaskError::NonFinite { index, waypoint_base_m: waypoints[index].into() });
+        if let Some(index) = waypoints
+            .iter()
+            .position(|w| !w.iter().all(|x| x.is_finite()))
+        {
+            return Err(TaskError::NonFinite {
+                index,
+                waypoint_base_m: waypoints[index].into(),
+            });
         }
         if !(tolerance_m.is_finite() && tolerance_m > 0.0) {
             return Err(TaskError::Tolerance(tolerance_m));
         }
-        Ok(Self { waypoints_base_m: waypoints, tolerance_m, next: 0, cycles: 0 })
+        Ok(Self {
+            waypoints_base_m: waypoints,
+            tolerance_m,
+            next: 0,
+            cycles: 0,
+        })
     }
 
     /// The waypoint being approached.
@@ -67,7 +87,11 @@ impl Task {
     /// Every waypoint within `within_m` of the base origin (the UR10 reaches 1.3 m); the error
     /// names the first one that is not (all of them fail a NaN `within_m`).
     pub fn reach_check(&self, within_m: f64) -> Result<(), TaskError> {
-        match self.waypoints_base_m.iter().position(|w| within_m.is_nan() || w.norm() > within_m) {
+        match self
+            .waypoints_base_m
+            .iter()
+            .position(|w| within_m.is_nan() || w.norm() > within_m)
+        {
             Some(index) => Err(TaskError::OutOfReach {
                 index,
                 distance_m: self.waypoints_base_m[index].norm(),
@@ -83,7 +107,11 @@ mod tests {
     use super::*;
 
     fn square() -> Vec<Vector3<f64>> {
-        vec![Vector3::new(-0.6, -0.2, 0.4), Vector3::new(-0.6, 0.2, 0.4), Vector3::new(-0.8, 0.2, 0.4)]
+        vec![
+            Vector3::new(-0.6, -0.2, 0.4),
+            Vector3::new(-0.6, 0.2, 0.4),
+            Vector3::new(-0.8, 0.2, 0.4),
+        ]
     }
 
     #[test]
@@ -94,7 +122,10 @@ mod tests {
         // Far from the goal: nothing reached.
         assert_eq!(task.update(waypoints[1]), None);
         // 5 mm off (< 10 mm tolerance) counts.
-        assert_eq!(task.update(waypoints[0] + Vector3::new(0.005, 0.0, 0.0)), Some(0));
+        assert_eq!(
+            task.update(waypoints[0] + Vector3::new(0.005, 0.0, 0.0)),
+            Some(0)
+        );
         assert_eq!(task.goal(), waypoints[1]);
         assert_eq!(task.update(waypoints[1]), Some(1));
         assert_eq!(task.cycles_completed(), 0);
@@ -125,7 +156,10 @@ mod tests {
         assert!(matches!(err, TaskError::NonFinite { index: 1, .. }));
         assert!(err.to_string().contains("waypoint 1"));
         for tolerance in [0.0, -0.01, f64::INFINITY] {
-            assert!(matches!(Task::new(square(), tolerance), Err(TaskError::Tolerance(_))));
+            assert!(matches!(
+                Task::new(square(), tolerance),
+                Err(TaskError::Tolerance(_))
+            ));
         }
     }
 

@@ -34,7 +34,11 @@ pub struct ClosestPoint {
 /// The closest point from a safety state whose separation is known, with its velocity from
 /// the measured joints; `None` without a known separation; `Err` when the state's closest
 /// point is malformed (an unknown link, non-finite numbers).
-pub fn closest_point(s: &SafetyState, body: &ArmBody, r: &RobotState) -> Result<Option<ClosestPoint>, ()> {
+pub fn closest_point(
+    s: &SafetyState,
+    body: &ArmBody,
+    r: &RobotState,
+) -> Result<Option<ClosestPoint>, ()> {
     if s.separation_known == 0 {
         return Ok(None);
     }
@@ -45,10 +49,23 @@ pub fn closest_point(s: &SafetyState, body: &ArmBody, r: &RobotState) -> Result<
         return Err(());
     }
     let away = point - person;
-    let normal_base = if away.norm() > 1e-9 { away / away.norm() } else { Vector3::zeros() };
+    let normal_base = if away.norm() > 1e-9 {
+        away / away.norm()
+    } else {
+        Vector3::zeros()
+    };
     let jacobian = body.point_jacobian(&r.q_rad, link, &point);
     let velocity = jacobian * Vector6::from(r.qd_rad_s);
-    Ok(Some(ClosestPoint { link, point_base_m: point, jacobian, obstacle: Obstacle { distance_m: s.d_ro_m, normal_base, point_velocity_base_m_s: velocity } }))
+    Ok(Some(ClosestPoint {
+        link,
+        point_base_m: point,
+        jacobian,
+        obstacle: Obstacle {
+            distance_m: s.d_ro_m,
+            normal_base,
+            point_velocity_base_m_s: velocity,
+        },
+    }))
 }
 
 /// One step: the APF for the current goal and closest point, mapped to joint speed targets.
@@ -76,17 +93,45 @@ pub fn arm_step(
     hold: UnitQuaternion<f64>,
 ) -> ArmStep {
     let tcp = Vector3::from(r.tcp_in_base_m);
-    let apf = apf_velocity_from(params, tcp, goal_base_m, Vector3::zeros(), closest.map(|c| c.obstacle));
+    let apf = apf_velocity_from(
+        params,
+        tcp,
+        goal_base_m,
+        Vector3::zeros(),
+        closest.map(|c| c.obstacle),
+    );
     if apf.case == ApfCase::Critical {
-        return ArmStep { apf, qd_target_rad_s: [0.0; 6] };
+        return ArmStep {
+            apf,
+            qd_target_rad_s: [0.0; 6],
+        };
     }
     let rotation = UnitQuaternion::from_scaled_axis(Vector3::from(r.tcp_rotation_base));
     let angular = (hold * rotation.inverse()).scaled_axis() * orientation_gain_per_s;
-    let scale = if speed_scale.is_finite() { speed_scale.clamp(0.0, 1.0) } else { 0.0 };
-    let task = body.arm().joint_speeds_for(&r.q_rad, apf.task_velocity_base_m_s * scale, angular, damping).qd_rad_s;
+    let scale = if speed_scale.is_finite() {
+        speed_scale.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let task = body
+        .arm()
+        .joint_speeds_for(
+            &r.q_rad,
+            apf.task_velocity_base_m_s * scale,
+            angular,
+            damping,
+        )
+        .qd_rad_s;
     let repulsion = match closest {
-        Some(c) => point_joint_speeds(&c.jacobian, &apf.repulsion_velocity_base_m_s, POINT_DAMPING_M),
+        Some(c) => point_joint_speeds(
+            &c.jacobian,
+            &apf.repulsion_velocity_base_m_s,
+            POINT_DAMPING_M,
+        ),
         None => [0.0; 6],
     };
-    ArmStep { apf, qd_target_rad_s: std::array::from_fn(|i| task[i] + repulsion[i]) }
+    ArmStep {
+        apf,
+        qd_target_rad_s: std::array::from_fn(|i| task[i] + repulsion[i]),
+    }
 }

@@ -95,12 +95,21 @@ impl OrientationTracker {
 
     /// Chooses among `candidates` (one or two) seen at `t_ns` on a marker of `size_px`, and
     /// remembers the choice. `None` for no candidates.
-    pub fn select(&mut self, candidates: &[PoseCandidate], t_ns: u64, size_px: f64) -> Option<Selection> {
+    pub fn select(
+        &mut self,
+        candidates: &[PoseCandidate],
+        t_ns: u64,
+        size_px: f64,
+    ) -> Option<Selection> {
         let (best, other) = match candidates {
             [] => return None,
             [_] => (0usize, None),
             [a, b, ..] => {
-                if a.error_px <= b.error_px { (0, Some(1)) } else { (1, Some(0)) }
+                if a.error_px <= b.error_px {
+                    (0, Some(1))
+                } else {
+                    (1, Some(0))
+                }
             }
         };
         let best_err = candidates[best].error_px;
@@ -120,7 +129,9 @@ impl OrientationTracker {
         if ambiguous {
             match (previous, other) {
                 (Some((prev, _)), Some(o)) => {
-                    if normal_angle(&candidates[o].rotation, &prev) < normal_angle(&candidates[best].rotation, &prev) {
+                    if normal_angle(&candidates[o].rotation, &prev)
+                        < normal_angle(&candidates[best].rotation, &prev)
+                    {
                         chosen = o;
                     }
                     ambiguity_factor = 0.7;
@@ -134,8 +145,9 @@ impl OrientationTracker {
             let turned = normal_angle(&candidates[chosen].rotation, &prev);
             let too_fast = turned > self.max_rate_rad_s * dt + JUMP_NOISE_RAD;
             let alternative = if chosen == best { other } else { Some(best) };
-            let switched = alternative
-                .is_some_and(|a| turned > normal_angle(&candidates[a].rotation, &prev) + SWITCH_MARGIN_RAD);
+            let switched = alternative.is_some_and(|a| {
+                turned > normal_angle(&candidates[a].rotation, &prev) + SWITCH_MARGIN_RAD
+            });
             too_fast || switched
         });
         self.last = Some((candidates[chosen].rotation, t_ns));
@@ -180,7 +192,13 @@ mod tests {
     #[test]
     fn clear_case_takes_the_smaller_error() {
         let mut t = tracker();
-        let sel = t.select(&[candidate(0.3, 0.7, 1.0), candidate(-0.3, -0.7, 0.2)], 0, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(0.3, 0.7, 1.0), candidate(-0.3, -0.7, 0.2)],
+                0,
+                60.0,
+            )
+            .expect("some");
         assert_eq!(sel.chosen, 1);
         assert!(!sel.ambiguous && !sel.jump);
         assert!((sel.ratio - 0.2).abs() < 1e-12);
@@ -192,25 +210,54 @@ mod tests {
     #[test]
     fn ambiguous_case_follows_the_previous_pose() {
         let mut t = tracker();
-        t.select(&[candidate(0.05, 0.10, 0.1), candidate(-0.05, -0.10, 0.9)], 0, 60.0);
+        t.select(
+            &[candidate(0.05, 0.10, 0.1), candidate(-0.05, -0.10, 0.9)],
+            0,
+            60.0,
+        );
         // Now the mirrored solution is (slightly) better by error: ambiguous, continuity wins.
-        let sel = t.select(&[candidate(0.05, 0.11, 0.50), candidate(-0.05, -0.11, 0.45)], 33 * MS, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(0.05, 0.11, 0.50), candidate(-0.05, -0.11, 0.45)],
+                33 * MS,
+                60.0,
+            )
+            .expect("some");
         assert!(sel.ambiguous);
-        assert_eq!(sel.chosen, 0, "kept the orientation consistent with the previous frame");
+        assert_eq!(
+            sel.chosen, 0,
+            "kept the orientation consistent with the previous frame"
+        );
         assert!(!sel.jump);
         // error 0.5/2 → 0.75, ambiguity resolved by continuity → 0.7.
-        assert!((sel.confidence - 0.75 * 0.7).abs() < 1e-12, "{}", sel.confidence);
+        assert!(
+            (sel.confidence - 0.75 * 0.7).abs() < 1e-12,
+            "{}",
+            sel.confidence
+        );
     }
 
     #[test]
     fn ambiguous_without_history_is_low_confidence() {
         let mut t = tracker();
-        let sel = t.select(&[candidate(0.05, 0.1, 0.5), candidate(-0.05, -0.1, 0.55)], 0, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(0.05, 0.1, 0.5), candidate(-0.05, -0.1, 0.55)],
+                0,
+                60.0,
+            )
+            .expect("some");
         assert!(sel.ambiguous);
         assert_eq!(sel.chosen, 0);
         assert!((sel.confidence - 0.75 * 0.4).abs() < 1e-12);
         // A previous pose older than the window does not count either.
-        let sel = t.select(&[candidate(-0.05, -0.1, 0.5), candidate(0.05, 0.1, 0.55)], 600 * MS, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(-0.05, -0.1, 0.5), candidate(0.05, 0.1, 0.55)],
+                600 * MS,
+                60.0,
+            )
+            .expect("some");
         assert!(!sel.jump, "no recent history, no jump");
         assert!((sel.confidence - 0.75 * 0.4).abs() < 1e-12);
     }
@@ -218,17 +265,29 @@ mod tests {
     #[test]
     fn an_unambiguous_flip_is_reported_as_a_jump() {
         let mut t = tracker();
-        t.select(&[candidate(0.3, 0.7, 0.1), candidate(-0.3, -0.7, 1.0)], 0, 60.0);
+        t.select(
+            &[candidate(0.3, 0.7, 0.1), candidate(-0.3, -0.7, 1.0)],
+            0,
+            60.0,
+        );
         // 33 ms later the error clearly prefers a face turned by ~1.5 rad: impossible at
         // 6 rad/s (0.2 rad + 0.15 allowance).
-        let sel = t.select(&[candidate(0.3, 0.7, 1.0), candidate(-0.3, -0.7, 0.1)], 33 * MS, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(0.3, 0.7, 1.0), candidate(-0.3, -0.7, 0.1)],
+                33 * MS,
+                60.0,
+            )
+            .expect("some");
         assert_eq!(sel.chosen, 1);
         assert!(sel.jump);
         assert!(sel.confidence < 0.3);
         // A slow turn is no jump: 0.1 rad in 100 ms.
         let mut t = tracker();
         t.select(&[candidate(0.3, 0.7, 0.1)], 0, 60.0);
-        let sel = t.select(&[candidate(0.3, 0.8, 0.1)], 100 * MS, 60.0).expect("some");
+        let sel = t
+            .select(&[candidate(0.3, 0.8, 0.1)], 100 * MS, 60.0)
+            .expect("some");
         assert!(!sel.jump);
     }
 
@@ -236,15 +295,34 @@ mod tests {
     fn a_switch_to_the_solution_farther_from_the_previous_pose_is_a_jump() {
         let mut t = tracker();
         // Held by continuity on the solution at (−0.05, −0.04) …
-        t.select(&[candidate(-0.05, -0.04, 0.3), candidate(0.06, 0.03, 0.4)], 0, 60.0);
+        t.select(
+            &[candidate(-0.05, -0.04, 0.3), candidate(0.06, 0.03, 0.4)],
+            0,
+            60.0,
+        );
         // … until the error clearly prefers the mirrored one: a slow turn by the rate limit
         // (0.15 rad), but the solution farther from the previous pose won.
-        let sel = t.select(&[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.03, 0.1)], 33 * MS, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.03, 0.1)],
+                33 * MS,
+                60.0,
+            )
+            .expect("some");
         assert_eq!(sel.chosen, 1);
         assert!(!sel.ambiguous);
-        assert!(sel.jump, "a switch between the two solutions is never silent");
+        assert!(
+            sel.jump,
+            "a switch between the two solutions is never silent"
+        );
         // Staying on the nearer solution is no jump.
-        let sel = t.select(&[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.035, 0.1)], 66 * MS, 60.0).expect("some");
+        let sel = t
+            .select(
+                &[candidate(-0.05, -0.04, 0.6), candidate(0.06, 0.035, 0.1)],
+                66 * MS,
+                60.0,
+            )
+            .expect("some");
         assert_eq!(sel.chosen, 1);
         assert!(!sel.jump);
     }
@@ -252,7 +330,9 @@ mod tests {
     #[test]
     fn small_marker_and_large_error_lower_confidence() {
         let mut t = tracker();
-        let sel = t.select(&[candidate(0.3, 0.7, 1.0)], 0, 18.0).expect("some");
+        let sel = t
+            .select(&[candidate(0.3, 0.7, 1.0)], 0, 18.0)
+            .expect("some");
         // error 1/2 → 0.5; size (18−12)/24 → 0.25.
         assert!((sel.confidence - 0.125).abs() < 1e-12, "{}", sel.confidence);
         assert_eq!(sel.ratio, 0.0);

@@ -102,20 +102,27 @@ pub struct DetectError(#[from] pub opencv::Error);
 
 impl MarkerDetector {
     /// A detector for `dictionary` seen through `intrinsics`.
-    pub fn new(dictionary: ArucoDictionary, refinement: CornerRefinement, intrinsics: &CameraIntrinsics) -> Result<Self, DetectError> {
+    pub fn new(
+        dictionary: ArucoDictionary,
+        refinement: CornerRefinement,
+        intrinsics: &CameraIntrinsics,
+    ) -> Result<Self, DetectError> {
         let mut parameters = aruco::DetectorParameters::create()?;
         // Our refinement (or cornerSubPix below) runs on the marker region only; OpenCV's
         // built-in refinement would run first for nothing.
-        parameters.set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
+        parameters
+            .set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
         let k = intrinsics.camera_matrix();
-        let camera_matrix = Mat::from_slice_2d(&[[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]])?;
+        let camera_matrix =
+            Mat::from_slice_2d(&[[k[0], k[1], k[2]], [k[3], k[4], k[5]], [k[6], k[7], k[8]]])?;
         let distortion = if intrinsics.distortion.is_empty() {
             Mat::from_slice(&[0.0f64; 5])?.try_clone()?
         } else {
             Mat::from_slice(&intrinsics.distortion)?.try_clone()?
         };
         let mut region_search = aruco::DetectorParameters::create()?;
-        region_search.set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
+        region_search
+            .set_corner_refinement_method(aruco::CornerRefineMethod::CORNER_REFINE_NONE as i32);
         Ok(Self {
             dictionary: mats::dictionary(dictionary)?,
             parameters,
@@ -151,13 +158,22 @@ impl MarkerDetector {
         let longest = f64::from(r.width.max(r.height).max(1));
         let min_perimeter_px = 4.0 * f64::from(r.min_side_px);
         let defaults = &self.parameters;
-        let rate = (min_perimeter_px / longest).clamp(defaults.min_marker_perimeter_rate(), defaults.max_marker_perimeter_rate());
+        let rate = (min_perimeter_px / longest).clamp(
+            defaults.min_marker_perimeter_rate(),
+            defaults.max_marker_perimeter_rate(),
+        );
         self.region_search.set_min_marker_perimeter_rate(rate);
         let cell_px = f64::from(r.min_side_px) / (self.edge_params.bits as f64 + 2.0);
         let window_min = defaults.adaptive_thresh_win_size_min();
         let step = defaults.adaptive_thresh_win_size_step();
-        let wide_only = cell_px >= MIN_CELL_FOR_WIDE_WINDOWS_PX && window_min + step <= defaults.adaptive_thresh_win_size_max();
-        self.region_search.set_adaptive_thresh_win_size_min(if wide_only { window_min + step } else { window_min });
+        let wide_only = cell_px >= MIN_CELL_FOR_WIDE_WINDOWS_PX
+            && window_min + step <= defaults.adaptive_thresh_win_size_max();
+        self.region_search
+            .set_adaptive_thresh_win_size_min(if wide_only {
+                window_min + step
+            } else {
+                window_min
+            });
     }
 
     /// The camera this detector assumes.
@@ -181,34 +197,73 @@ impl MarkerDetector {
         // Each area's pixels to the whole image's: x_whole = scale * x + offset.
         let (scale, offset) = match area {
             Area::Whole => {
-                aruco::detect_markers(gray, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                aruco::detect_markers(
+                    gray,
+                    &self.dictionary,
+                    &mut self.corners,
+                    &mut self.ids,
+                    &self.parameters,
+                    &mut self.rejected,
+                )?;
                 (1.0, (0.0, 0.0))
             }
             Area::Region(r) => {
                 let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?;
                 self.region_parameters(r);
-                aruco::detect_markers(&sub, &self.dictionary, &mut self.corners, &mut self.ids, &self.region_search, &mut self.rejected)?;
+                aruco::detect_markers(
+                    &sub,
+                    &self.dictionary,
+                    &mut self.corners,
+                    &mut self.ids,
+                    &self.region_search,
+                    &mut self.rejected,
+                )?;
                 (1.0, (r.x as f32, r.y as f32))
             }
             Area::HalfResolution(half) => {
                 let (x0, x1) = half.columns(gray.cols().max(0) as u32, gray.rows().max(0) as u32);
                 let (x0, width) = (x0 as i32, (x1 - x0) as i32);
                 let part = Mat::roi(gray, Rect::new(x0, 0, width, gray.rows()))?;
-                imgproc::resize(&part, &mut self.half, Size::new(width / 2, gray.rows() / 2), 0.0, 0.0, imgproc::INTER_AREA)?;
-                aruco::detect_markers(&self.half, &self.dictionary, &mut self.corners, &mut self.ids, &self.parameters, &mut self.rejected)?;
+                imgproc::resize(
+                    &part,
+                    &mut self.half,
+                    Size::new(width / 2, gray.rows() / 2),
+                    0.0,
+                    0.0,
+                    imgproc::INTER_AREA,
+                )?;
+                aruco::detect_markers(
+                    &self.half,
+                    &self.dictionary,
+                    &mut self.corners,
+                    &mut self.ids,
+                    &self.parameters,
+                    &mut self.rejected,
+                )?;
                 // Half-resolution pixel i averages whole pixels 2i and 2i + 1: its centre is 2i + 0.5.
                 (2.0, (x0 as f32 + 0.5, 0.5))
             }
         };
         if area != Area::Whole {
-            let moved: Vector<Vector<Point2f>> = self.corners.iter().map(|c| c.iter().map(|p| Point2f::new(scale * p.x + offset.0, scale * p.y + offset.1)).collect()).collect();
+            let moved: Vector<Vector<Point2f>> = self
+                .corners
+                .iter()
+                .map(|c| {
+                    c.iter()
+                        .map(|p| Point2f::new(scale * p.x + offset.0, scale * p.y + offset.1))
+                        .collect()
+                })
+                .collect();
             self.corners = moved;
         }
         let stride = gray.mat_step().get(0).copied().unwrap_or(0);
         let image = match gray.data_bytes() {
-            Ok(data) if gray.typ() == core::CV_8UC1 => {
-                Some(GrayImage { data, width: gray.cols() as usize, height: gray.rows() as usize, stride })
-            }
+            Ok(data) if gray.typ() == core::CV_8UC1 => Some(GrayImage {
+                data,
+                width: gray.cols() as usize,
+                height: gray.rows() as usize,
+                stride,
+            }),
             _ => None,
         };
         for i in 0..self.ids.len().min(MAX_MARKERS) {
@@ -242,11 +297,25 @@ impl MarkerDetector {
                 corners_px: final_corners,
                 size_px,
                 refined,
-                candidates: [PoseCandidate { rotation: UnitQuaternion::identity(), translation: Vector3::zeros(), error_px: f64::INFINITY, position_std_m: [f64::INFINITY; 3] }; 2],
+                candidates: [PoseCandidate {
+                    rotation: UnitQuaternion::identity(),
+                    translation: Vector3::zeros(),
+                    error_px: f64::INFINITY,
+                    position_std_m: [f64::INFINITY; 3],
+                }; 2],
                 candidate_count: 0,
             };
-            let pose_corners = if refined && undistorted { refined_corners } else { final_corners };
-            self.solve(&pose_corners, side_m, refined && undistorted, &mut detection)?;
+            let pose_corners = if refined && undistorted {
+                refined_corners
+            } else {
+                final_corners
+            };
+            self.solve(
+                &pose_corners,
+                side_m,
+                refined && undistorted,
+                &mut detection,
+            )?;
             out.push(detection);
         }
         Ok(())
@@ -255,7 +324,11 @@ impl MarkerDetector {
     /// Edge-line refinement. Returns the corners, whether it worked, and whether they are in
     /// undistorted pixel coordinates (when the camera has distortion, the edge points are
     /// undistorted before the lines are fitted, since edges are straight only there).
-    fn refine_edges(&mut self, image: &GrayImage<'_>, corners: &[(f64, f64); 4]) -> Result<([(f64, f64); 4], bool, bool), DetectError> {
+    fn refine_edges(
+        &mut self,
+        image: &GrayImage<'_>,
+        corners: &[(f64, f64); 4],
+    ) -> Result<([(f64, f64); 4], bool, bool), DetectError> {
         if !refine::find_edge_points(image, corners, &self.edge_params, &mut self.edges) {
             return Ok((*corners, false, false));
         }
@@ -268,7 +341,14 @@ impl MarkerDetector {
                 }
                 let src: Vector<Point2d> = side.iter().map(|(x, y)| Point2d::new(*x, *y)).collect();
                 let mut dst: Vector<Point2d> = Vector::new();
-                calib3d::undistort_points(&src, &mut dst, &self.camera_matrix, &self.distortion, &core::no_array(), &self.camera_matrix)?;
+                calib3d::undistort_points(
+                    &src,
+                    &mut dst,
+                    &self.camera_matrix,
+                    &self.distortion,
+                    &core::no_array(),
+                    &self.camera_matrix,
+                )?;
                 for (p, q) in side.iter_mut().zip(dst.iter()) {
                     *p = (q.x, q.y);
                 }
@@ -281,20 +361,37 @@ impl MarkerDetector {
                 let cell = corners_side(corners) / (self.edge_params.bits as f64 + 2.0);
                 let limit = (0.5 * cell).max(2.0);
                 let sane = distorted
-                    || (0..4).all(|k| (refined[k].0 - corners[k].0).hypot(refined[k].1 - corners[k].1) <= limit);
-                Ok(if sane { (refined, true, distorted) } else { (*corners, false, false) })
+                    || (0..4).all(|k| {
+                        (refined[k].0 - corners[k].0).hypot(refined[k].1 - corners[k].1) <= limit
+                    });
+                Ok(if sane {
+                    (refined, true, distorted)
+                } else {
+                    (*corners, false, false)
+                })
             }
             None => Ok((*corners, false, false)),
         }
     }
 
-    fn refine_subpix(&mut self, gray: &(impl MatTraitConst + core::ToInputArray), raw: &Vector<Point2f>) -> Result<[(f64, f64); 4], DetectError> {
+    fn refine_subpix(
+        &mut self,
+        gray: &(impl MatTraitConst + core::ToInputArray),
+        raw: &Vector<Point2f>,
+    ) -> Result<[(f64, f64); 4], DetectError> {
         self.subpix.clear();
         for p in raw.iter() {
             self.subpix.push(p);
         }
-        let criteria = TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 30, 0.01)?;
-        imgproc::corner_sub_pix(gray, &mut self.subpix, Size::new(5, 5), Size::new(-1, -1), criteria)?;
+        let criteria =
+            TermCriteria::new(core::TermCriteria_COUNT + core::TermCriteria_EPS, 30, 0.01)?;
+        imgproc::corner_sub_pix(
+            gray,
+            &mut self.subpix,
+            Size::new(5, 5),
+            Size::new(-1, -1),
+            criteria,
+        )?;
         let mut out = [(0.0, 0.0); 4];
         for (k, c) in out.iter_mut().enumerate() {
             let p = self.subpix.get(k)?;
@@ -304,7 +401,13 @@ impl MarkerDetector {
     }
 
     /// Both IPPE solutions with their RMS reprojection errors.
-    fn solve(&mut self, corners: &[(f64, f64); 4], side_m: f64, undistorted: bool, detection: &mut MarkerDetection) -> Result<(), DetectError> {
+    fn solve(
+        &mut self,
+        corners: &[(f64, f64); 4],
+        side_m: f64,
+        undistorted: bool,
+        detection: &mut MarkerDetection,
+    ) -> Result<(), DetectError> {
         let h = side_m / 2.0;
         self.object_points.clear();
         for (x, y) in [(-h, h), (h, h), (h, -h), (-h, -h)] {
@@ -314,7 +417,11 @@ impl MarkerDetector {
         for (x, y) in corners {
             self.image_points.push(Point2d::new(*x, *y));
         }
-        let distortion = if undistorted { &self.no_distortion } else { &self.distortion };
+        let distortion = if undistorted {
+            &self.no_distortion
+        } else {
+            &self.distortion
+        };
         let solutions = calib3d::solve_pnp_generic(
             &self.object_points,
             &self.image_points,
@@ -328,17 +435,30 @@ impl MarkerDetector {
             &Mat::default(),
             &mut self.errors,
         )?;
-        let n = (solutions.max(0) as usize).min(2).min(self.rvecs.len()).min(self.tvecs.len());
+        let n = (solutions.max(0) as usize)
+            .min(2)
+            .min(self.rvecs.len())
+            .min(self.tvecs.len());
         let mut count = 0;
         for s in 0..n {
             let (rvec, tvec) = (self.rvecs.get(s)?, self.tvecs.get(s)?);
             let r = vec3(&rvec)?;
             let t = vec3(&tvec)?;
-            let error_px = if self.errors.total() > s { *self.errors.at::<f64>(s as i32)? } else { f64::INFINITY };
-            if r.iter().chain(t.iter()).any(|v| !v.is_finite()) || !error_px.is_finite() || t[2] <= 0.0 {
+            let error_px = if self.errors.total() > s {
+                *self.errors.at::<f64>(s as i32)?
+            } else {
+                f64::INFINITY
+            };
+            if r.iter().chain(t.iter()).any(|v| !v.is_finite())
+                || !error_px.is_finite()
+                || t[2] <= 0.0
+            {
                 continue;
             }
-            let Some(position_std_m) = self.position_std(&rvec, &tvec, error_px, undistorted)? else { continue };
+            let Some(position_std_m) = self.position_std(&rvec, &tvec, error_px, undistorted)?
+            else {
+                continue;
+            };
             detection.candidates[count] = PoseCandidate {
                 rotation: UnitQuaternion::from_scaled_axis(Vector3::from(r)),
                 translation: Vector3::from(t),
@@ -358,9 +478,28 @@ impl MarkerDetector {
     /// with respect to rotation and translation, and `σ` the corners' noise estimated from the
     /// residual (`error_px`, RMS over 8 coordinates with 6 parameters fitted), at least
     /// [`MIN_CORNER_SIGMA_PX`]. `None` when the Jacobian is degenerate.
-    fn position_std(&mut self, rvec: &Mat, tvec: &Mat, error_px: f64, undistorted: bool) -> Result<Option<[f64; 3]>, DetectError> {
-        let distortion = if undistorted { &self.no_distortion } else { &self.distortion };
-        calib3d::project_points(&self.object_points, rvec, tvec, &self.camera_matrix, distortion, &mut self.projected, &mut self.jacobian, 0.0)?;
+    fn position_std(
+        &mut self,
+        rvec: &Mat,
+        tvec: &Mat,
+        error_px: f64,
+        undistorted: bool,
+    ) -> Result<Option<[f64; 3]>, DetectError> {
+        let distortion = if undistorted {
+            &self.no_distortion
+        } else {
+            &self.distortion
+        };
+        calib3d::project_points(
+            &self.object_points,
+            rvec,
+            tvec,
+            &self.camera_matrix,
+            distortion,
+            &mut self.projected,
+            &mut self.jacobian,
+            0.0,
+        )?;
         let rows = self.jacobian.rows();
         if rows != 8 || self.jacobian.cols() < 6 {
             return Ok(None);
@@ -372,15 +511,24 @@ impl MarkerDetector {
             }
         }
         let sigma = (error_px * (8.0f64 / 2.0).sqrt()).max(MIN_CORNER_SIGMA_PX);
-        let Some(information_inverse) = (j.transpose() * j).try_inverse() else { return Ok(None) };
+        let Some(information_inverse) = (j.transpose() * j).try_inverse() else {
+            return Ok(None);
+        };
         let covariance = information_inverse * (sigma * sigma);
-        let std = [covariance[(3, 3)].sqrt(), covariance[(4, 4)].sqrt(), covariance[(5, 5)].sqrt()];
+        let std = [
+            covariance[(3, 3)].sqrt(),
+            covariance[(4, 4)].sqrt(),
+            covariance[(5, 5)].sqrt(),
+        ];
         Ok(std.iter().all(|v| v.is_finite()).then_some(std))
     }
 }
 
 fn corners_side(c: &[(f64, f64); 4]) -> f64 {
-    (0..4).map(|k| (c[k].0 - c[(k + 1) % 4].0).hypot(c[k].1 - c[(k + 1) % 4].1)).sum::<f64>() / 4.0
+    (0..4)
+        .map(|k| (c[k].0 - c[(k + 1) % 4].0).hypot(c[k].1 - c[(k + 1) % 4].1))
+        .sum::<f64>()
+        / 4.0
 }
 
 fn vec3(m: &Mat) -> opencv::Result<[f64; 3]> {

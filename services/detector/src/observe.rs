@@ -9,12 +9,12 @@ use opencv::prelude::MatTraitConst;
 use glide_vision::markers::{ArucoDictionary, HandMarkerConfig, ReferenceMarkerConfig};
 
 use crate::params::DetectorConfig;
-use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
+use glide_vision::pose::{self, Pose};
 use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
 
 use crate::ambiguity::OrientationTracker;
-use crate::detect::{Area, DetectError, MarkerDetection, MarkerDetector, MAX_MARKERS};
+use crate::detect::{Area, DetectError, MAX_MARKERS, MarkerDetection, MarkerDetector};
 use crate::search::{self, Half, Plan, RegionTracker, SearchParams, centre};
 
 /// Checks in a row that must find the reference marker moved, and moved alike, before the
@@ -75,7 +75,11 @@ impl CameraWatch {
             return;
         }
         // Beyond: moved once the last checks agree on where the marker now is.
-        if self.beyond.first().is_some_and(|first| (shift - first).norm() > CONSISTENT_SHIFT_M) {
+        if self
+            .beyond
+            .first()
+            .is_some_and(|first| (shift - first).norm() > CONSISTENT_SHIFT_M)
+        {
             self.beyond.clear();
         }
         self.beyond.push(shift);
@@ -103,7 +107,11 @@ struct MarkerSides {
 impl MarkerSides {
     /// The side of marker `id`, if it is one of these.
     fn of(self, id: u32) -> Option<f64> {
-        [Some(self.hand), self.reference].into_iter().flatten().find(|(i, _)| *i == id).map(|(_, s)| s)
+        [Some(self.hand), self.reference]
+            .into_iter()
+            .flatten()
+            .find(|(i, _)| *i == id)
+            .map(|(_, s)| s)
     }
 }
 
@@ -137,7 +145,11 @@ impl HandObserver {
         intrinsics: &CameraIntrinsics,
         camera_in_base: Pose,
     ) -> Result<Self, DetectError> {
-        let params = SearchParams { whole_frame_period: config.whole_frame_period, margin_sides: config.search_margin_sides, max_hand_speed_m_s: config.max_hand_speed_m_s };
+        let params = SearchParams {
+            whole_frame_period: config.whole_frame_period,
+            margin_sides: config.search_margin_sides,
+            max_hand_speed_m_s: config.max_hand_speed_m_s,
+        };
         Ok(Self {
             detector: MarkerDetector::new(dictionary, config.corner_refinement, intrinsics)?,
             tracker: OrientationTracker::new(config),
@@ -182,12 +194,22 @@ impl HandObserver {
     /// An observation that says the marker is not usable, and why.
     pub fn not_visible(&self, status: ObservationStatus) -> HandObservation {
         let (camera_check, camera_shift_m) = self.camera_state();
-        HandObservation { status: status as u32, marker_id: self.hand.id, camera_check: camera_check as u8, camera_shift_m, ..HandObservation::default() }
+        HandObservation {
+            status: status as u32,
+            marker_id: self.hand.id,
+            camera_check: camera_check as u8,
+            camera_shift_m,
+            ..HandObservation::default()
+        }
     }
 
     /// What the reference marker says of the camera, and its last measured shift, metres.
     fn camera_state(&self) -> (CameraCheck, f64) {
-        self.camera.as_ref().map_or((CameraCheck::NotYetChecked, 0.0), |c| (c.state, c.last_shift_m))
+        self.camera
+            .as_ref()
+            .map_or((CameraCheck::NotYetChecked, 0.0), |c| {
+                (c.state, c.last_shift_m)
+            })
     }
 
     /// Observes the hand marker in `gray`, captured at `t_ns` (for continuity and prediction).
@@ -195,9 +217,15 @@ impl HandObserver {
     /// [`HandObserver::sweep_pending`], to run once the observation is published: it looks for
     /// other markers, so it need not delay this one; what it finds applies from the next
     /// observation (one frame later).
-    pub fn observe(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
+    pub fn observe(
+        &mut self,
+        gray: &(impl MatTraitConst + ToInputArray),
+        t_ns: u64,
+    ) -> Result<HandObservation, DetectError> {
         let (width, height) = (gray.cols().max(0) as u32, gray.rows().max(0) as u32);
-        let plan = self.regions.plan(t_ns, width, height, self.detector.intrinsics().fx);
+        let plan = self
+            .regions
+            .plan(t_ns, width, height, self.detector.intrinsics().fx);
         // A sweep planned and never run is dropped: the next one is due soon.
         self.pending_sweep = None;
         let (searched_whole, kind) = self.search(gray, plan)?;
@@ -211,15 +239,24 @@ impl HandObserver {
             self.regions.lost();
             observation = self.not_visible(ObservationStatus::Duplicated);
         }
-        if self.camera.as_ref().is_some_and(|c| c.state == CameraCheck::Moved) {
+        if self
+            .camera
+            .as_ref()
+            .is_some_and(|c| c.state == CameraCheck::Moved)
+        {
             // T_B^C is wrong: no hand position from it is trusted.
-            observation = HandObservation { position_jump: observation.position_jump, ..self.not_visible(ObservationStatus::CameraMoved) };
+            observation = HandObservation {
+                position_jump: observation.position_jump,
+                ..self.not_visible(ObservationStatus::CameraMoved)
+            };
         }
         let (camera_check, camera_shift_m) = self.camera_state();
         observation.camera_check = camera_check as u8;
         observation.camera_shift_m = camera_shift_m;
         observation.search = kind as u8;
-        if let Plan::Region { sweep: Some(half), .. } = plan
+        if let Plan::Region {
+            sweep: Some(half), ..
+        } = plan
             && kind == SearchKind::RegionAndSweep
         {
             self.pending_sweep = Some(half);
@@ -232,11 +269,22 @@ impl HandObserver {
     /// observation [`ObservationStatus::Duplicated`]; the reference marker is checked against the
     /// calibration. A sweep OpenCV refuses is counted with the region errors.
     pub fn sweep_pending(&mut self, gray: &(impl MatTraitConst + ToInputArray)) {
-        let Some(half) = self.pending_sweep.take() else { return };
+        let Some(half) = self.pending_sweep.take() else {
+            return;
+        };
         let hand_id = self.hand.id;
         let sides = self.sides();
         self.counts.sweeps += 1;
-        if self.detector.detect(gray, Area::HalfResolution(half), |id| sides.of(id), &mut self.swept).is_err() {
+        if self
+            .detector
+            .detect(
+                gray,
+                Area::HalfResolution(half),
+                |id| sides.of(id),
+                &mut self.swept,
+            )
+            .is_err()
+        {
             self.counts.region_errors += 1;
             return;
         }
@@ -262,12 +310,19 @@ impl HandObserver {
     /// The markers a whole-frame search or a sweep poses: the hand's, and the reference marker
     /// when it is watched.
     fn sides(&self) -> MarkerSides {
-        MarkerSides { hand: (self.hand.id, self.hand.side_m), reference: self.camera.as_ref().map(|c| (c.id, c.side_m)) }
+        MarkerSides {
+            hand: (self.hand.id, self.hand.side_m),
+            reference: self.camera.as_ref().map(|c| (c.id, c.side_m)),
+        }
     }
 
     /// [`HandObserver::observe`] and then [`HandObserver::sweep_pending`], for offline use where
     /// no one waits for the observation.
-    pub fn observe_and_sweep(&mut self, gray: &(impl MatTraitConst + ToInputArray), t_ns: u64) -> Result<HandObservation, DetectError> {
+    pub fn observe_and_sweep(
+        &mut self,
+        gray: &(impl MatTraitConst + ToInputArray),
+        t_ns: u64,
+    ) -> Result<HandObservation, DetectError> {
         let observation = self.observe(gray, t_ns)?;
         self.sweep_pending(gray);
         Ok(observation)
@@ -276,11 +331,20 @@ impl HandObserver {
     /// Detects by `plan`: the region (its sweep is left for `sweep_pending`), or the whole frame
     /// when there is no region, the region misses the hand's marker or OpenCV refuses it.
     /// Whether the whole frame was looked at, and how.
-    fn search(&mut self, gray: &(impl MatTraitConst + ToInputArray), plan: Plan) -> Result<(bool, SearchKind), DetectError> {
+    fn search(
+        &mut self,
+        gray: &(impl MatTraitConst + ToInputArray),
+        plan: Plan,
+    ) -> Result<(bool, SearchKind), DetectError> {
         let (hand_id, side_m) = (self.hand.id, self.hand.side_m);
         let sides = self.sides();
         if let Plan::Region { region, .. } = plan {
-            match self.detector.detect(gray, Area::Region(region), |id| (id == hand_id).then_some(side_m), &mut self.detections) {
+            match self.detector.detect(
+                gray,
+                Area::Region(region),
+                |id| (id == hand_id).then_some(side_m),
+                &mut self.detections,
+            ) {
                 Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => {
                     self.counts.region += 1;
                     return Ok((false, search::kind(plan, false)));
@@ -294,27 +358,47 @@ impl HandObserver {
         } else {
             self.counts.whole += 1;
         }
-        self.detector.detect(gray, Area::Whole, |id| sides.of(id), &mut self.detections)?;
-        Ok((true, search::kind(plan, matches!(plan, Plan::Region { .. }))))
+        self.detector
+            .detect(gray, Area::Whole, |id| sides.of(id), &mut self.detections)?;
+        Ok((
+            true,
+            search::kind(plan, matches!(plan, Plan::Region { .. })),
+        ))
     }
 
     /// The reference marker's check, on this frame's detections (a whole-frame search or sweep).
     fn check_camera(&mut self) {
-        let Some(camera) = self.camera.as_mut() else { return };
+        let Some(camera) = self.camera.as_mut() else {
+            return;
+        };
         let mut with_id = self.detections.iter().filter(|d| d.id == camera.id);
-        let (Some(reference), None) = (with_id.next(), with_id.next()) else { return };
+        let (Some(reference), None) = (with_id.next(), with_id.next()) else {
+            return;
+        };
         // The candidates' positions nearly agree (IPPE's two solutions mirror the orientation);
         // a pose too poor to trust is no check.
-        let Some(best) = reference.candidates().iter().filter(|c| c.error_px <= self.config.max_reprojection_error_px).min_by(|a, b| a.error_px.total_cmp(&b.error_px)) else { return };
+        let Some(best) = reference
+            .candidates()
+            .iter()
+            .filter(|c| c.error_px <= self.config.max_reprojection_error_px)
+            .min_by(|a, b| a.error_px.total_cmp(&b.error_px))
+        else {
+            return;
+        };
         if reference.size_px < self.config.min_marker_size_px {
             return;
         }
         // The hand over or beside the reference marker may cover part of it: no check.
         let near = |d: &MarkerDetection| {
             let (a, b) = (centre(&d.corners_px), centre(&reference.corners_px));
-            (a.0 - b.0).abs() < d.size_px + reference.size_px && (a.1 - b.1).abs() < d.size_px + reference.size_px
+            (a.0 - b.0).abs() < d.size_px + reference.size_px
+                && (a.1 - b.1).abs() < d.size_px + reference.size_px
         };
-        if self.detections.iter().any(|d| d.id == self.hand.id && near(d)) {
+        if self
+            .detections
+            .iter()
+            .any(|d| d.id == self.hand.id && near(d))
+        {
             return;
         }
         camera.check(best.translation);
@@ -324,9 +408,14 @@ impl HandObserver {
     fn assess(&mut self, t_ns: u64) -> HandObservation {
         let observation = self.hand_observation(t_ns);
         if observation.visible != 0 {
-            let corners = self.detections.iter().find(|d| d.id == self.hand.id).map(|d| d.corners_px);
+            let corners = self
+                .detections
+                .iter()
+                .find(|d| d.id == self.hand.id)
+                .map(|d| d.corners_px);
             if let Some(corners) = corners {
-                self.regions.seen(t_ns, &corners, observation.marker_in_cam_m[2]);
+                self.regions
+                    .seen(t_ns, &corners, observation.marker_in_cam_m[2]);
             }
         } else {
             self.regions.lost();
@@ -347,7 +436,10 @@ impl HandObserver {
         if detection.size_px < self.config.min_marker_size_px || detection.candidate_count == 0 {
             return self.not_visible(ObservationStatus::PoseRejected);
         }
-        let Some(selection) = self.tracker.select(detection.candidates(), t_ns, detection.size_px) else {
+        let Some(selection) = self
+            .tracker
+            .select(detection.candidates(), t_ns, detection.size_px)
+        else {
             return self.not_visible(ObservationStatus::PoseRejected);
         };
         if selection.error_px > self.config.max_reprojection_error_px {
@@ -355,9 +447,13 @@ impl HandObserver {
         }
         let chosen = detection.candidates[selection.chosen];
         if self.position_jumped(t_ns, &chosen.translation, chosen.position_std_m) {
-            return HandObservation { position_jump: 1, ..self.not_visible(ObservationStatus::PoseRejected) };
+            return HandObservation {
+                position_jump: 1,
+                ..self.not_visible(ObservationStatus::PoseRejected)
+            };
         }
-        let marker_in_cam = Isometry3::from_parts(Translation3::from(chosen.translation), chosen.rotation);
+        let marker_in_cam =
+            Isometry3::from_parts(Translation3::from(chosen.translation), chosen.rotation);
         let marker_in_base = self.camera_in_base * marker_in_cam;
         let hand_in_base = marker_in_base * Point3::from(self.hand.hand_offset_marker_m);
         let (inclination_x_rad, inclination_y_rad) = pose::inclinations(&chosen.rotation);
@@ -388,11 +484,19 @@ impl HandObserver {
     /// poses and [`JUMP_NOISE_M`]. Either way this pose becomes the next reference, so a marker
     /// that really is elsewhere now (after an occlusion, say) is trusted from the next frame.
     fn position_jumped(&mut self, t_ns: u64, in_cam_m: &Vector3<f64>, std_m: [f64; 3]) -> bool {
-        let previous = self.last_position.replace(LastPosition { t_ns, in_cam_m: *in_cam_m, std_m });
-        let Some(p) = previous.filter(|p| t_ns >= p.t_ns && t_ns - p.t_ns <= JUMP_WINDOW_NS) else { return false };
+        let previous = self.last_position.replace(LastPosition {
+            t_ns,
+            in_cam_m: *in_cam_m,
+            std_m,
+        });
+        let Some(p) = previous.filter(|p| t_ns >= p.t_ns && t_ns - p.t_ns <= JUMP_WINDOW_NS) else {
+            return false;
+        };
         let dt_s = (t_ns - p.t_ns) as f64 * 1e-9;
         let spread = |s: [f64; 3]| (s[0] * s[0] + s[1] * s[1] + s[2] * s[2]).sqrt();
-        let allowed = self.config.max_hand_speed_m_s * dt_s + 3.0 * (spread(std_m) + spread(p.std_m)) + JUMP_NOISE_M;
+        let allowed = self.config.max_hand_speed_m_s * dt_s
+            + 3.0 * (spread(std_m) + spread(p.std_m))
+            + JUMP_NOISE_M;
         (in_cam_m - p.in_cam_m).norm() > allowed
     }
 }

@@ -22,11 +22,21 @@ pub enum CornerRefinement {
 
 impl CornerRefinement {
     /// Every choice with the name the file and `glide-detector track` use.
-    pub const NAMES: [(&'static str, CornerRefinement); 3] = [("edge-lines", Self::EdgeLines), ("subpix", Self::Subpix), ("none", Self::None)];
+    pub const NAMES: [(&'static str, CornerRefinement); 3] = [
+        ("edge-lines", Self::EdgeLines),
+        ("subpix", Self::Subpix),
+        ("none", Self::None),
+    ];
 
     /// Parses the file's name (`edge-lines`, `subpix`, `none`).
     pub fn from_name(name: &str) -> Result<Self, String> {
-        Self::NAMES.iter().find(|(n, _)| *n == name).map(|(_, r)| *r).ok_or_else(|| format!("unknown corner refinement '{name}'; expected edge-lines, subpix or none"))
+        Self::NAMES
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(_, r)| *r)
+            .ok_or_else(|| {
+                format!("unknown corner refinement '{name}'; expected edge-lines, subpix or none")
+            })
     }
 }
 
@@ -127,25 +137,61 @@ impl DetectorConfig {
         for (field, value) in [
             ("max_reprojection_error_px", self.max_reprojection_error_px),
             ("min_marker_size_px", self.min_marker_size_px),
-            ("max_orientation_rate_rad_s", self.max_orientation_rate_rad_s),
+            (
+                "max_orientation_rate_rad_s",
+                self.max_orientation_rate_rad_s,
+            ),
             ("continuity_window_s", self.continuity_window_s),
         ] {
             check_positive(S, field, value)?;
         }
         if !(1..=1000).contains(&self.whole_frame_period) {
-            return Err(ParamError::new(S, "whole_frame_period", self.whole_frame_period, "a whole number of frames from 1 (every frame searched whole) to 1000"));
+            return Err(ParamError::new(
+                S,
+                "whole_frame_period",
+                self.whole_frame_period,
+                "a whole number of frames from 1 (every frame searched whole) to 1000",
+            ));
         }
-        if !(self.search_margin_sides.is_finite() && (0.0..=10.0).contains(&self.search_margin_sides)) {
-            return Err(ParamError::new(S, "search_margin_sides", self.search_margin_sides, "marker sides from 0 to 10"));
+        if !(self.search_margin_sides.is_finite()
+            && (0.0..=10.0).contains(&self.search_margin_sides))
+        {
+            return Err(ParamError::new(
+                S,
+                "search_margin_sides",
+                self.search_margin_sides,
+                "marker sides from 0 to 10",
+            ));
         }
-        if !(self.max_hand_speed_m_s.is_finite() && self.max_hand_speed_m_s >= 0.5 && self.max_hand_speed_m_s <= 10.0) {
-            return Err(ParamError::new(S, "max_hand_speed_m_s", self.max_hand_speed_m_s, "a speed from 0.5 to 10 m/s (ISO 13855's hand: 2.0)"));
+        if !(self.max_hand_speed_m_s.is_finite()
+            && self.max_hand_speed_m_s >= 0.5
+            && self.max_hand_speed_m_s <= 10.0)
+        {
+            return Err(ParamError::new(
+                S,
+                "max_hand_speed_m_s",
+                self.max_hand_speed_m_s,
+                "a speed from 0.5 to 10 m/s (ISO 13855's hand: 2.0)",
+            ));
         }
-        if !(self.max_camera_shift_m.is_finite() && self.max_camera_shift_m > 0.0 && self.max_camera_shift_m <= 0.2) {
-            return Err(ParamError::new(S, "max_camera_shift_m", self.max_camera_shift_m, "a distance above 0 and at most 0.2 m"));
+        if !(self.max_camera_shift_m.is_finite()
+            && self.max_camera_shift_m > 0.0
+            && self.max_camera_shift_m <= 0.2)
+        {
+            return Err(ParamError::new(
+                S,
+                "max_camera_shift_m",
+                self.max_camera_shift_m,
+                "a distance above 0 and at most 0.2 m",
+            ));
         }
         if !(self.ambiguity_ratio > 0.0 && self.ambiguity_ratio < 1.0) {
-            return Err(ParamError::new(S, "ambiguity_ratio", self.ambiguity_ratio, "a number between 0 and 1"));
+            return Err(ParamError::new(
+                S,
+                "ambiguity_ratio",
+                self.ambiguity_ratio,
+                "a number between 0 and 1",
+            ));
         }
         Ok(())
     }
@@ -173,20 +219,47 @@ mod tests {
     #[test]
     fn the_defaults_are_the_shipped_files_values() {
         assert_eq!(DetectorConfig::default(), shipped());
-        shipped().validate().expect("the shipped [detector] is valid");
+        shipped()
+            .validate()
+            .expect("the shipped [detector] is valid");
     }
 
     #[test]
     fn each_rule_names_its_field() {
         let bad = [
-            DetectorConfig { min_marker_size_px: 0.0, ..shipped() },
-            DetectorConfig { whole_frame_period: 0, ..shipped() },
-            DetectorConfig { search_margin_sides: f64::NAN, ..shipped() },
-            DetectorConfig { max_hand_speed_m_s: 0.1, ..shipped() },
-            DetectorConfig { max_camera_shift_m: 0.5, ..shipped() },
-            DetectorConfig { ambiguity_ratio: 1.0, ..shipped() },
+            DetectorConfig {
+                min_marker_size_px: 0.0,
+                ..shipped()
+            },
+            DetectorConfig {
+                whole_frame_period: 0,
+                ..shipped()
+            },
+            DetectorConfig {
+                search_margin_sides: f64::NAN,
+                ..shipped()
+            },
+            DetectorConfig {
+                max_hand_speed_m_s: 0.1,
+                ..shipped()
+            },
+            DetectorConfig {
+                max_camera_shift_m: 0.5,
+                ..shipped()
+            },
+            DetectorConfig {
+                ambiguity_ratio: 1.0,
+                ..shipped()
+            },
         ];
-        let fields = ["detector.min_marker_size_px", "detector.whole_frame_period", "detector.search_margin_sides", "detector.max_hand_speed_m_s", "detector.max_camera_shift_m", "detector.ambiguity_ratio"];
+        let fields = [
+            "detector.min_marker_size_px",
+            "detector.whole_frame_period",
+            "detector.search_margin_sides",
+            "detector.max_hand_speed_m_s",
+            "detector.max_camera_shift_m",
+            "detector.ambiguity_ratio",
+        ];
         for (config, field) in bad.iter().zip(fields) {
             assert_eq!(config.validate().expect_err(field).field, field);
         }
@@ -198,7 +271,8 @@ mod tests {
         }
         for (name, refinement) in CornerRefinement::NAMES {
             assert_eq!(CornerRefinement::from_name(name), Ok(refinement));
-            let parsed: One = toml::from_str(&format!("r = \"{name}\"")).expect("the file's spelling");
+            let parsed: One =
+                toml::from_str(&format!("r = \"{name}\"")).expect("the file's spelling");
             assert_eq!(parsed.r, refinement);
         }
     }

@@ -38,7 +38,12 @@ impl GrayImage<'_> {
         }
         let (fx, fy) = (x - x0 as f64, y - y0 as f64);
         let at = |xx: usize, yy: usize| self.data.get(yy * self.stride + xx).map(|v| *v as f64);
-        let (a, b, c, d) = (at(x0, y0)?, at(x0 + 1, y0)?, at(x0, y0 + 1)?, at(x0 + 1, y0 + 1)?);
+        let (a, b, c, d) = (
+            at(x0, y0)?,
+            at(x0 + 1, y0)?,
+            at(x0, y0 + 1)?,
+            at(x0 + 1, y0 + 1)?,
+        );
         Some(a * (1.0 - fx) * (1.0 - fy) + b * fx * (1.0 - fy) + c * (1.0 - fx) * fy + d * fx * fy)
     }
 }
@@ -59,7 +64,12 @@ pub struct EdgeRefineParams {
 impl EdgeRefineParams {
     /// The defaults for a dictionary with `bits` bits a side.
     pub fn new(bits: u32) -> Self {
-        Self { bits, end_margin: 0.15, min_contrast: 25.0, min_points: 6 }
+        Self {
+            bits,
+            end_margin: 0.15,
+            min_contrast: 25.0,
+            min_points: 6,
+        }
     }
 }
 
@@ -79,12 +89,14 @@ pub struct EdgePoints {
 
 impl Default for EdgePoints {
     fn default() -> Self {
-        Self { points: [[(0.0, 0.0); MAX_SAMPLES_PER_SIDE]; 4], counts: [0; 4] }
+        Self {
+            points: [[(0.0, 0.0); MAX_SAMPLES_PER_SIDE]; 4],
+            counts: [0; 4],
+        }
     }
 }
 
 impl EdgePoints {
-
     /// The points found on side `k` (from corner k to corner k+1).
     pub fn side(&self, k: usize) -> &[(f64, f64)] {
         &self.points[k][..self.counts[k]]
@@ -99,9 +111,16 @@ impl EdgePoints {
 
 /// Finds edge points along each side of the quadrilateral `corners` (OpenCV's corner order:
 /// consecutive corners share a side). Returns false when the marker is too small to refine.
-pub fn find_edge_points(image: &GrayImage<'_>, corners: &[(f64, f64); 4], params: &EdgeRefineParams, out: &mut EdgePoints) -> bool {
+pub fn find_edge_points(
+    image: &GrayImage<'_>,
+    corners: &[(f64, f64); 4],
+    params: &EdgeRefineParams,
+    out: &mut EdgePoints,
+) -> bool {
     out.counts = [0; 4];
-    let centre = corners.iter().fold((0.0, 0.0), |a, c| (a.0 + c.0 / 4.0, a.1 + c.1 / 4.0));
+    let centre = corners
+        .iter()
+        .fold((0.0, 0.0), |a, c| (a.0 + c.0 / 4.0, a.1 + c.1 / 4.0));
     for k in 0..4 {
         let a = corners[k];
         let b = corners[(k + 1) % 4];
@@ -122,7 +141,8 @@ pub fn find_edge_points(image: &GrayImage<'_>, corners: &[(f64, f64); 4], params
         let usable = len * (1.0 - 2.0 * params.end_margin);
         let samples = (usable.floor() as usize).clamp(2, MAX_SAMPLES_PER_SIDE);
         for i in 0..samples {
-            let s = params.end_margin + (1.0 - 2.0 * params.end_margin) * (i as f64 + 0.5) / samples as f64;
+            let s = params.end_margin
+                + (1.0 - 2.0 * params.end_margin) * (i as f64 + 0.5) / samples as f64;
             let p = (a.0 + dx * s, a.1 + dy * s);
             if let Some(t) = edge_crossing(image, p, n, reach, params.min_contrast) {
                 let count = &mut out.counts[k];
@@ -136,7 +156,13 @@ pub fn find_edge_points(image: &GrayImage<'_>, corners: &[(f64, f64); 4], params
 
 /// Offset along `n` (from `p`) where the profile from the dark inside to the bright outside
 /// crosses halfway between its two levels, or `None` for a profile without a clean edge.
-fn edge_crossing(image: &GrayImage<'_>, p: (f64, f64), n: (f64, f64), reach: f64, min_contrast: f64) -> Option<f64> {
+fn edge_crossing(
+    image: &GrayImage<'_>,
+    p: (f64, f64),
+    n: (f64, f64),
+    reach: f64,
+    min_contrast: f64,
+) -> Option<f64> {
     let steps = ((2.0 * reach / PROFILE_STEP_PX).round() as usize + 1).min(MAX_PROFILE);
     let mut profile = [0.0f64; MAX_PROFILE];
     for (i, v) in profile.iter_mut().enumerate().take(steps) {
@@ -149,7 +175,9 @@ fn edge_crossing(image: &GrayImage<'_>, p: (f64, f64), n: (f64, f64), reach: f64
     // white data bits behind a thin border pull the dark level up under blur, which moves the
     // crossing inwards: exactly the bias this refinement exists to avoid.) Noise pushes the
     // minimum down and the maximum up by the same amount, so their midpoint stays put.
-    let smooth = |i: usize| (profile[i.saturating_sub(1)] + profile[i] + profile[(i + 1).min(steps - 1)]) / 3.0;
+    let smooth = |i: usize| {
+        (profile[i.saturating_sub(1)] + profile[i] + profile[(i + 1).min(steps - 1)]) / 3.0
+    };
     let (mut i_dark, mut i_bright) = (0, steps - 1);
     for i in 0..steps {
         if smooth(i) < smooth(i_dark) {
@@ -210,7 +238,11 @@ pub fn fit_line(points: &[(f64, f64)], min_points: usize) -> Option<Line> {
     sorted[..count].sort_by(f64::total_cmp);
     let median = sorted[count / 2];
     let limit = (3.0 * median).max(0.5);
-    let kept = points.iter().zip(residuals.iter()).filter(|(_, r)| **r <= limit).map(|(p, _)| *p);
+    let kept = points
+        .iter()
+        .zip(residuals.iter())
+        .filter(|(_, r)| **r <= limit)
+        .map(|(p, _)| *p);
     if kept.clone().count() < min_points {
         return None;
     }
@@ -222,7 +254,9 @@ fn tls(points: impl Iterator<Item = (f64, f64)> + Clone) -> Option<Line> {
     if n < 2 {
         return None;
     }
-    let (sx, sy) = points.clone().fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
+    let (sx, sy) = points
+        .clone()
+        .fold((0.0, 0.0), |a, p| (a.0 + p.0, a.1 + p.1));
     let (mx, my) = (sx / n as f64, sy / n as f64);
     let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
     for (x, y) in points {
@@ -234,7 +268,10 @@ fn tls(points: impl Iterator<Item = (f64, f64)> + Clone) -> Option<Line> {
     // The normal is the eigenvector of the scatter matrix with the smaller eigenvalue.
     let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy); // direction of the line
     let nrm = (-angle.sin(), angle.cos());
-    Some(Line { n: nrm, c: nrm.0 * mx + nrm.1 * my })
+    Some(Line {
+        n: nrm,
+        c: nrm.0 * mx + nrm.1 * my,
+    })
 }
 
 /// Intersection of two lines, or `None` when nearly parallel.
@@ -243,12 +280,18 @@ pub fn intersect(a: &Line, b: &Line) -> Option<(f64, f64)> {
     if det.abs() < 1e-6 {
         return None;
     }
-    Some(((a.c * b.n.1 - b.c * a.n.1) / det, (a.n.0 * b.c - b.n.0 * a.c) / det))
+    Some((
+        (a.c * b.n.1 - b.c * a.n.1) / det,
+        (a.n.0 * b.c - b.n.0 * a.c) / det,
+    ))
 }
 
 /// The corners from the four sides' edge points: corner k lies where side k−1 meets side k.
 pub fn corners_from_edges(edges: &EdgePoints, min_points: usize) -> Option<[(f64, f64); 4]> {
-    let mut lines = [Line { n: (0.0, 0.0), c: 0.0 }; 4];
+    let mut lines = [Line {
+        n: (0.0, 0.0),
+        c: 0.0,
+    }; 4];
     for (k, line) in lines.iter_mut().enumerate() {
         *line = fit_line(edges.side(k), min_points)?;
     }
@@ -279,7 +322,10 @@ mod tests {
                 let mut cover = 0.0;
                 for sy in 0..4 {
                     for sx in 0..4 {
-                        let (px, py) = (x as f64 - 0.375 + sx as f64 * 0.25, y as f64 - 0.375 + sy as f64 * 0.25);
+                        let (px, py) = (
+                            x as f64 - 0.375 + sx as f64 * 0.25,
+                            y as f64 - 0.375 + sy as f64 * 0.25,
+                        );
                         if inside(px, py) {
                             cover += 1.0 / 16.0;
                         }
@@ -294,7 +340,9 @@ mod tests {
                 let mut acc = 0.0;
                 for (dy, wy) in [(-1i64, 0.25), (0, 0.5), (1, 0.25)] {
                     for (dx, wx) in [(-1i64, 0.25), (0, 0.5), (1, 0.25)] {
-                        acc += wx * wy * img[((y as i64 + dy) as usize) * w + (x as i64 + dx) as usize];
+                        acc += wx
+                            * wy
+                            * img[((y as i64 + dy) as usize) * w + (x as i64 + dx) as usize];
                     }
                 }
                 out[y * w + x] = acc.round() as u8;
@@ -309,18 +357,37 @@ mod tests {
         let truth = [(40.3, 30.7), (101.9, 37.2), (95.4, 98.6), (33.8, 92.1)];
         let (w, h) = (140, 130);
         let data = render_square(w, h, &truth);
-        let image = GrayImage { data: &data, width: w, height: h, stride: w };
+        let image = GrayImage {
+            data: &data,
+            width: w,
+            height: h,
+            stride: w,
+        };
         // Start from corners 1 px off, as a contour detector gives them.
         let rough = truth.map(|(x, y)| (x + 0.8, y - 0.7));
         let mut edges = EdgePoints::default();
-        assert!(find_edge_points(&image, &rough, &EdgeRefineParams::new(4), &mut edges));
+        assert!(find_edge_points(
+            &image,
+            &rough,
+            &EdgeRefineParams::new(4),
+            &mut edges
+        ));
         for k in 0..4 {
-            assert!(edges.side(k).len() >= 20, "side {k}: {} points", edges.side(k).len());
+            assert!(
+                edges.side(k).len() >= 20,
+                "side {k}: {} points",
+                edges.side(k).len()
+            );
         }
         let refined = corners_from_edges(&edges, 6).expect("four lines");
         for k in 0..4 {
             let err = (refined[k].0 - truth[k].0).hypot(refined[k].1 - truth[k].1);
-            assert!(err < 0.1, "corner {k}: {:?} vs {:?} ({err:.3} px)", refined[k], truth[k]);
+            assert!(
+                err < 0.1,
+                "corner {k}: {:?} vs {:?} ({err:.3} px)",
+                refined[k],
+                truth[k]
+            );
         }
     }
 
@@ -330,16 +397,27 @@ mod tests {
         pts[7].1 += 5.0;
         let line = fit_line(&pts, 6).expect("line");
         // y = 2x + 1 → normal ∝ (2, −1), c = −1 after normalising.
-        let other = Line { n: (1.0, 0.0), c: 3.0 }; // x = 3
+        let other = Line {
+            n: (1.0, 0.0),
+            c: 3.0,
+        }; // x = 3
         let (x, y) = intersect(&line, &other).expect("not parallel");
-        assert!((x - 3.0).abs() < 1e-9 && (y - 7.0).abs() < 1e-9, "({x}, {y})");
+        assert!(
+            (x - 3.0).abs() < 1e-9 && (y - 7.0).abs() < 1e-9,
+            "({x}, {y})"
+        );
         assert!(intersect(&line, &line).is_none());
     }
 
     #[test]
     fn sampling_is_bilinear_and_bounded() {
         let data = [0u8, 100, 200, 100];
-        let img = GrayImage { data: &data, width: 2, height: 2, stride: 2 };
+        let img = GrayImage {
+            data: &data,
+            width: 2,
+            height: 2,
+            stride: 2,
+        };
         assert_eq!(img.sample(0.5, 0.5), Some(100.0));
         assert_eq!(img.sample(0.5, 0.0), Some(50.0));
         assert_eq!(img.sample(1.5, 0.0), None);
@@ -350,8 +428,18 @@ mod tests {
     #[test]
     fn too_small_a_marker_is_not_refined() {
         let data = vec![128u8; 64 * 64];
-        let img = GrayImage { data: &data, width: 64, height: 64, stride: 64 };
+        let img = GrayImage {
+            data: &data,
+            width: 64,
+            height: 64,
+            stride: 64,
+        };
         let tiny = [(10.0, 10.0), (17.0, 10.0), (17.0, 17.0), (10.0, 17.0)];
-        assert!(!find_edge_points(&img, &tiny, &EdgeRefineParams::new(4), &mut EdgePoints::default()));
+        assert!(!find_edge_points(
+            &img,
+            &tiny,
+            &EdgeRefineParams::new(4),
+            &mut EdgePoints::default()
+        ));
     }
 }

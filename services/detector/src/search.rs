@@ -119,7 +119,13 @@ pub struct RegionTracker {
 impl RegionTracker {
     /// A tracker without a track: its first frame is searched whole.
     pub fn new(params: SearchParams) -> Self {
-        Self { params, last: None, previous: None, since_whole: 0, next_half: Half::Left }
+        Self {
+            params,
+            last: None,
+            previous: None,
+            since_whole: 0,
+            next_half: Half::Left,
+        }
     }
 
     /// The search for a frame of `width` x `height` captured at `t_ns`, through a camera of
@@ -128,12 +134,20 @@ impl RegionTracker {
         // A half every period / 2 frames: each part of the frame within every period.
         let sweep_every = (self.params.whole_frame_period / 2).max(1);
         let sweep = (self.since_whole + 1 >= sweep_every).then_some(self.next_half);
-        let plan = self.region(t_ns, width, height, focal_px).map_or(Plan::Whole, |region| Plan::Region { region, sweep });
+        let plan = self
+            .region(t_ns, width, height, focal_px)
+            .map_or(Plan::Whole, |region| Plan::Region { region, sweep });
         match plan {
             Plan::Whole => self.since_whole = 0,
-            Plan::Region { sweep: Some(half), .. } => {
+            Plan::Region {
+                sweep: Some(half), ..
+            } => {
                 self.since_whole = 0;
-                self.next_half = if half == Half::Left { Half::Right } else { Half::Left };
+                self.next_half = if half == Half::Left {
+                    Half::Right
+                } else {
+                    Half::Left
+                };
             }
             Plan::Region { sweep: None, .. } => self.since_whole += 1,
         }
@@ -147,11 +161,20 @@ impl RegionTracker {
         }
         let dt_s = (t_ns - last.t_ns) as f64 * 1e-9;
         // The image velocity from the last two sightings, if they are close enough in time.
-        let velocity = self.previous.filter(|p| last.t_ns > p.t_ns && last.t_ns - p.t_ns <= MAX_PREDICTION_NS).map_or((0.0, 0.0), |p| {
-            let span_s = (last.t_ns - p.t_ns) as f64 * 1e-9;
-            ((last.centre_px.0 - p.centre_px.0) / span_s, (last.centre_px.1 - p.centre_px.1) / span_s)
-        });
-        let centre = (last.centre_px.0 + velocity.0 * dt_s, last.centre_px.1 + velocity.1 * dt_s);
+        let velocity = self
+            .previous
+            .filter(|p| last.t_ns > p.t_ns && last.t_ns - p.t_ns <= MAX_PREDICTION_NS)
+            .map_or((0.0, 0.0), |p| {
+                let span_s = (last.t_ns - p.t_ns) as f64 * 1e-9;
+                (
+                    (last.centre_px.0 - p.centre_px.0) / span_s,
+                    (last.centre_px.1 - p.centre_px.1) / span_s,
+                )
+            });
+        let centre = (
+            last.centre_px.0 + velocity.0 * dt_s,
+            last.centre_px.1 + velocity.1 * dt_s,
+        );
         let reach_px = focal_px * self.params.max_hand_speed_m_s * dt_s / last.depth_m;
         let half = last.side_px * (0.5 + self.params.margin_sides) + reach_px;
         if ![centre.0, centre.1, half].iter().all(|v| v.is_finite()) || half <= 0.0 {
@@ -163,13 +186,27 @@ impl RegionTracker {
         let x1 = (centre.0 + half).min(w);
         let y1 = (centre.1 + half).min(h);
         // Predicted out of the frame, or too thin to hold the marker: search everywhere.
-        if x1 - x0 < last.side_px || y1 - y0 < last.side_px || (x1 - x0) * (y1 - y0) > MAX_REGION_SHARE * w * h {
+        if x1 - x0 < last.side_px
+            || y1 - y0 < last.side_px
+            || (x1 - x0) * (y1 - y0) > MAX_REGION_SHARE * w * h
+        {
             return None;
         }
         let receding = last.depth_m / (last.depth_m + self.params.max_hand_speed_m_s * dt_s);
         let min_side_px = (MIN_SIDE_SHARE * last.side_px * receding).floor() as u32;
-        let region = Region { x: x0.floor() as i32, y: y0.floor() as i32, width: (x1.ceil() - x0.floor()) as i32, height: (y1.ceil() - y0.floor()) as i32, min_side_px };
-        let inside = region.x >= 0 && region.y >= 0 && region.width > 0 && region.height > 0 && i64::from(region.x) + i64::from(region.width) <= i64::from(width) && i64::from(region.y) + i64::from(region.height) <= i64::from(height);
+        let region = Region {
+            x: x0.floor() as i32,
+            y: y0.floor() as i32,
+            width: (x1.ceil() - x0.floor()) as i32,
+            height: (y1.ceil() - y0.floor()) as i32,
+            min_side_px,
+        };
+        let inside = region.x >= 0
+            && region.y >= 0
+            && region.width > 0
+            && region.height > 0
+            && i64::from(region.x) + i64::from(region.width) <= i64::from(width)
+            && i64::from(region.y) + i64::from(region.height) <= i64::from(height);
         inside.then_some(region)
     }
 
@@ -177,13 +214,28 @@ impl RegionTracker {
     /// the camera. Ignored (the track forgotten) when any number is not finite or not positive.
     pub fn seen(&mut self, t_ns: u64, corners_px: &[(f64, f64); 4], depth_m: f64) {
         let centre_px = centre(corners_px);
-        let side_px = (0..4).map(|k| (corners_px[k].0 - corners_px[(k + 1) % 4].0).hypot(corners_px[k].1 - corners_px[(k + 1) % 4].1)).fold(0.0, f64::max);
-        if ![centre_px.0, centre_px.1, side_px, depth_m].iter().all(|v| v.is_finite()) || side_px <= 0.0 || depth_m <= 0.0 {
+        let side_px = (0..4)
+            .map(|k| {
+                (corners_px[k].0 - corners_px[(k + 1) % 4].0)
+                    .hypot(corners_px[k].1 - corners_px[(k + 1) % 4].1)
+            })
+            .fold(0.0, f64::max);
+        if ![centre_px.0, centre_px.1, side_px, depth_m]
+            .iter()
+            .all(|v| v.is_finite())
+            || side_px <= 0.0
+            || depth_m <= 0.0
+        {
             self.lost();
             return;
         }
         self.previous = self.last;
-        self.last = Some(Sighting { t_ns, centre_px, side_px, depth_m });
+        self.last = Some(Sighting {
+            t_ns,
+            centre_px,
+            side_px,
+            depth_m,
+        });
     }
 
     /// No trusted marker in this frame: the next one is searched whole.
@@ -195,7 +247,10 @@ impl RegionTracker {
 
 /// The mean of a marker's four corners, pixels.
 pub fn centre(corners_px: &[(f64, f64); 4]) -> (f64, f64) {
-    (corners_px.iter().map(|c| c.0).sum::<f64>() / 4.0, corners_px.iter().map(|c| c.1).sum::<f64>() / 4.0)
+    (
+        corners_px.iter().map(|c| c.0).sum::<f64>() / 4.0,
+        corners_px.iter().map(|c| c.1).sum::<f64>() / 4.0,
+    )
 }
 
 /// How the frame was searched, for the observation.
@@ -212,12 +267,21 @@ pub fn kind(plan: Plan, fell_back: bool) -> SearchKind {
 mod tests {
     use super::*;
 
-    const PARAMS: SearchParams = SearchParams { whole_frame_period: 10, margin_sides: 1.0, max_hand_speed_m_s: 2.0 };
+    const PARAMS: SearchParams = SearchParams {
+        whole_frame_period: 10,
+        margin_sides: 1.0,
+        max_hand_speed_m_s: 2.0,
+    };
     const FRAME_NS: u64 = 33_333_333;
 
     fn square(cx: f64, cy: f64, side: f64) -> [(f64, f64); 4] {
         let h = side / 2.0;
-        [(cx - h, cy - h), (cx + h, cy - h), (cx + h, cy + h), (cx - h, cy + h)]
+        [
+            (cx - h, cy - h),
+            (cx + h, cy - h),
+            (cx + h, cy + h),
+            (cx - h, cy + h),
+        ]
     }
 
     #[test]
@@ -227,9 +291,21 @@ mod tests {
         // Moving right at 30 px a frame.
         t.seen(0, &square(400.0, 300.0, 60.0), 1.0);
         t.seen(FRAME_NS, &square(430.0, 300.0, 60.0), 1.0);
-        let Plan::Region { region: r, sweep: None } = t.plan(2 * FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
-        let centre = (f64::from(r.x) + f64::from(r.width) / 2.0, f64::from(r.y) + f64::from(r.height) / 2.0);
-        assert!((centre.0 - 460.0).abs() < 1.5 && (centre.1 - 300.0).abs() < 1.5, "{r:?}");
+        let Plan::Region {
+            region: r,
+            sweep: None,
+        } = t.plan(2 * FRAME_NS, 1280, 720, 730.0)
+        else {
+            panic!("no region")
+        };
+        let centre = (
+            f64::from(r.x) + f64::from(r.width) / 2.0,
+            f64::from(r.y) + f64::from(r.height) / 2.0,
+        );
+        assert!(
+            (centre.0 - 460.0).abs() < 1.5 && (centre.1 - 300.0).abs() < 1.5,
+            "{r:?}"
+        );
         // Half-size: 60 * 1.5 + 730 * 2 m/s * 33 ms / 1 m = 90 + 48.7.
         assert!((f64::from(r.width) / 2.0 - 138.7).abs() < 1.5, "{r:?}");
         // Smallest side: 60 px * 0.5 * 1 m / (1 m + 2 m/s * 33 ms) = 28.1 px.
@@ -241,18 +317,46 @@ mod tests {
         }
         // The plan above was the first region after a whole search: four regions, then one
         // sweeping the left half, four, the right half, ...
-        assert!(plans.iter().all(|p| matches!(p, Plan::Region { .. })), "{plans:?}");
-        let sweeps: Vec<(usize, Half)> = plans.iter().enumerate().filter_map(|(i, p)| match p { Plan::Region { sweep: Some(h), .. } => Some((i, *h)), _ => None }).collect();
-        assert_eq!(sweeps, vec![(3, Half::Left), (8, Half::Right), (13, Half::Left), (18, Half::Right)], "{plans:?}");
+        assert!(
+            plans.iter().all(|p| matches!(p, Plan::Region { .. })),
+            "{plans:?}"
+        );
+        let sweeps: Vec<(usize, Half)> = plans
+            .iter()
+            .enumerate()
+            .filter_map(|(i, p)| match p {
+                Plan::Region { sweep: Some(h), .. } => Some((i, *h)),
+                _ => None,
+            })
+            .collect();
+        assert_eq!(
+            sweeps,
+            vec![
+                (3, Half::Left),
+                (8, Half::Right),
+                (13, Half::Left),
+                (18, Half::Right)
+            ],
+            "{plans:?}"
+        );
         // The halves overlap by a quarter of the height and cover the frame.
-        assert_eq!((Half::Left.columns(1280, 720), Half::Right.columns(1280, 720)), ((0, 820), (460, 1280)));
+        assert_eq!(
+            (
+                Half::Left.columns(1280, 720),
+                Half::Right.columns(1280, 720)
+            ),
+            ((0, 820), (460, 1280))
+        );
     }
 
     #[test]
     fn no_track_a_gap_or_bad_numbers_mean_the_whole_frame() {
         let mut t = RegionTracker::new(PARAMS);
         t.seen(0, &square(400.0, 300.0, 60.0), 1.0);
-        assert!(matches!(t.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { .. }));
+        assert!(matches!(
+            t.plan(FRAME_NS, 1280, 720, 730.0),
+            Plan::Region { .. }
+        ));
         // Too long since the marker was seen, or time going backwards.
         assert_eq!(t.plan(MAX_PREDICTION_NS + 1, 1280, 720, 730.0), Plan::Whole);
         t.seen(10 * FRAME_NS, &square(400.0, 300.0, 60.0), 1.0);
@@ -273,8 +377,13 @@ mod tests {
         let mut t = RegionTracker::new(PARAMS);
         // At the corner: clipped to the frame.
         t.seen(0, &square(20.0, 20.0, 30.0), 1.0);
-        let Plan::Region { region: r, .. } = t.plan(FRAME_NS, 1280, 720, 730.0) else { panic!("no region") };
-        assert!(r.x == 0 && r.y == 0 && r.width > 30 && r.height > 30, "{r:?}");
+        let Plan::Region { region: r, .. } = t.plan(FRAME_NS, 1280, 720, 730.0) else {
+            panic!("no region")
+        };
+        assert!(
+            r.x == 0 && r.y == 0 && r.width > 30 && r.height > 30,
+            "{r:?}"
+        );
         // Predicted outside the frame.
         t.seen(0, &square(-500.0, 300.0, 30.0), 1.0);
         assert_eq!(t.plan(FRAME_NS, 1280, 720, 730.0), Plan::Whole);
@@ -282,11 +391,38 @@ mod tests {
         t.seen(0, &square(100.0, 100.0, 150.0), 0.3);
         assert_eq!(t.plan(FRAME_NS, 320, 240, 180.0), Plan::Whole);
         // Every frame swept when the period is 1.
-        let mut every = RegionTracker::new(SearchParams { whole_frame_period: 1, ..PARAMS });
+        let mut every = RegionTracker::new(SearchParams {
+            whole_frame_period: 1,
+            ..PARAMS
+        });
         every.seen(0, &square(400.0, 300.0, 60.0), 1.0);
-        assert!(matches!(every.plan(FRAME_NS, 1280, 720, 730.0), Plan::Region { sweep: Some(Half::Left), .. }));
+        assert!(matches!(
+            every.plan(FRAME_NS, 1280, 720, 730.0),
+            Plan::Region {
+                sweep: Some(Half::Left),
+                ..
+            }
+        ));
         assert_eq!(kind(Plan::Whole, true), SearchKind::WholeFrame);
-        assert_eq!(kind(Plan::Region { region: r, sweep: Some(Half::Right) }, true), SearchKind::WholeAfterRegion);
-        assert_eq!(kind(Plan::Region { region: r, sweep: Some(Half::Right) }, false), SearchKind::RegionAndSweep);
+        assert_eq!(
+            kind(
+                Plan::Region {
+                    region: r,
+                    sweep: Some(Half::Right)
+                },
+                true
+            ),
+            SearchKind::WholeAfterRegion
+        );
+        assert_eq!(
+            kind(
+                Plan::Region {
+                    region: r,
+                    sweep: Some(Half::Right)
+                },
+                false
+            ),
+            SearchKind::RegionAndSweep
+        );
     }
 }

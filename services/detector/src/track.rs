@@ -31,7 +31,7 @@ use glide_vision::pose;
 use glide_vision::{CameraIntrinsics, IntrinsicsError};
 
 use crate::ambiguity::OrientationTracker;
-use crate::detect::{Area, DetectError, MarkerDetector, MAX_MARKERS};
+use crate::detect::{Area, DetectError, MAX_MARKERS, MarkerDetector};
 use crate::search::{Plan, RegionTracker, SearchParams};
 
 /// Nominal frame spacing for the continuity check, ns.
@@ -132,14 +132,25 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
     }
     let intrinsics = CameraIntrinsics::load(&options.calibration)?;
     let mut reader = FrameReader::open(&options.input)?;
-    let output_err = |source| TrackError::Output { path: options.output.clone(), source };
+    let output_err = |source| TrackError::Output {
+        path: options.output.clone(),
+        source,
+    };
     let file = std::fs::File::create(&options.output).map_err(output_err)?;
     let mut out = std::io::BufWriter::new(file);
 
-    let config = DetectorConfig { corner_refinement: options.corner_refinement, ..DetectorConfig::default() };
-    let mut detector = MarkerDetector::new(options.dictionary, options.corner_refinement, &intrinsics)?;
+    let config = DetectorConfig {
+        corner_refinement: options.corner_refinement,
+        ..DetectorConfig::default()
+    };
+    let mut detector =
+        MarkerDetector::new(options.dictionary, options.corner_refinement, &intrinsics)?;
     let mut trackers: HashMap<u32, OrientationTracker> = HashMap::new();
-    let params = SearchParams { whole_frame_period: config.whole_frame_period, margin_sides: config.search_margin_sides, max_hand_speed_m_s: config.max_hand_speed_m_s };
+    let params = SearchParams {
+        whole_frame_period: config.whole_frame_period,
+        margin_sides: config.search_margin_sides,
+        max_hand_speed_m_s: config.max_hand_speed_m_s,
+    };
     // The markers seen in the last frame, each with its search region's planner (in id order).
     let mut regions: Vec<(u32, RegionTracker)> = Vec::new();
     let mut since_whole: u32 = 0;
@@ -149,7 +160,8 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
     let mut summary = TrackSummary::default();
     while reader.read(&mut frame)? {
         let index = summary.frames;
-        if (frame.cols(), frame.rows()) != (intrinsics.width_px as i32, intrinsics.height_px as i32) {
+        if (frame.cols(), frame.rows()) != (intrinsics.width_px as i32, intrinsics.height_px as i32)
+        {
             return Err(TrackError::Size {
                 input: options.input.clone(),
                 frame: index,
@@ -171,7 +183,12 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
             if whole {
                 break;
             }
-            let Plan::Region { region, .. } = planner.plan(t_ns, intrinsics.width_px, intrinsics.height_px, intrinsics.fx) else {
+            let Plan::Region { region, .. } = planner.plan(
+                t_ns,
+                intrinsics.width_px,
+                intrinsics.height_px,
+                intrinsics.fx,
+            ) else {
                 whole = true;
                 break;
             };
@@ -192,13 +209,23 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
         }
         // The markers seen (once each, first detection of an id) are tracked on.
         let mut seen: Vec<(u32, RegionTracker)> = Vec::with_capacity(detections.len());
-        let mut line = FrameLine { frame: index, detections: Vec::new() };
+        let mut line = FrameLine {
+            frame: index,
+            detections: Vec::new(),
+        };
         for d in &detections {
-            let tracker = trackers.entry(d.id).or_insert_with(|| OrientationTracker::new(&config));
-            let Some(sel) = tracker.select(d.candidates(), t_ns, d.size_px) else { continue };
+            let tracker = trackers
+                .entry(d.id)
+                .or_insert_with(|| OrientationTracker::new(&config));
+            let Some(sel) = tracker.select(d.candidates(), t_ns, d.size_px) else {
+                continue;
+            };
             let c = d.candidates[sel.chosen];
             if !seen.iter().any(|(id, _)| *id == d.id) {
-                let mut planner = regions.iter().position(|(id, _)| *id == d.id).map_or_else(|| RegionTracker::new(params), |k| regions.swap_remove(k).1);
+                let mut planner = regions
+                    .iter()
+                    .position(|(id, _)| *id == d.id)
+                    .map_or_else(|| RegionTracker::new(params), |k| regions.swap_remove(k).1);
                 planner.seen(t_ns, &d.corners_px, c.translation.z);
                 seen.push((d.id, planner));
             }
@@ -215,7 +242,8 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
         if !line.detections.is_empty() {
             summary.frames_with_markers += 1;
         }
-        let json = serde_json::to_string(&line).map_err(|e| output_err(std::io::Error::other(e)))?;
+        let json =
+            serde_json::to_string(&line).map_err(|e| output_err(std::io::Error::other(e)))?;
         writeln!(out, "{json}").map_err(output_err)?;
         summary.frames += 1;
     }
@@ -227,7 +255,10 @@ pub fn track(options: &TrackOptions) -> Result<TrackSummary, TrackError> {
 pub fn parse_dictionary(name: &str) -> Result<ArucoDictionary, String> {
     ArucoDictionary::from_name(name).ok_or_else(|| {
         let names: Vec<&str> = ArucoDictionary::ALL.iter().map(|d| d.name()).collect();
-        format!("unknown dictionary '{name}'; expected one of {}", names.join(", "))
+        format!(
+            "unknown dictionary '{name}'; expected one of {}",
+            names.join(", ")
+        )
     })
 }
 

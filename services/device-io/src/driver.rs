@@ -4,7 +4,6 @@
 
 use ipc_types::{RobotState, WearableCommand, WearableState};
 
-
 use crate::guard::RobotAction;
 
 /// A driver failed.
@@ -76,7 +75,11 @@ pub trait RobotDriver {
 pub trait WearableDriver {
     /// Sends the newest command (`None`: nothing fresh to send) and advances `dt_s`; returns
     /// the device's state (stamp left to the caller; `link_up` 0 while the link is down).
-    fn cycle(&mut self, command: Option<&WearableCommand>, dt_s: f64) -> Result<WearableState, DriverError>;
+    fn cycle(
+        &mut self,
+        command: Option<&WearableCommand>,
+        dt_s: f64,
+    ) -> Result<WearableState, DriverError>;
 
     /// What the driver noticed since the last call (link lost or back, wrong firmware), for
     /// the journal.

@@ -40,33 +40,54 @@ pub fn decide(
     override_deadline_ns: Option<u64>,
 ) -> RobotAction {
     if override_.is_some_and(|o| o.force_fdcm != 0) {
-        return RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE };
+        return RobotAction::Freedrive {
+            reason: fdcm_reason::OVERRIDE,
+        };
     }
     if let Some(deadline) = override_deadline_ns {
-        let fresh = override_.is_some_and(|o| o.stamp.publish_ns <= now_ns && now_ns - o.stamp.publish_ns <= deadline);
+        let fresh = override_.is_some_and(|o| {
+            o.stamp.publish_ns <= now_ns && now_ns - o.stamp.publish_ns <= deadline
+        });
         if !fresh {
-            return RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE };
+            return RobotAction::Freedrive {
+                reason: fdcm_reason::WATCHDOG_STALE,
+            };
         }
     }
     let Some(c) = command else {
-        return RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE | fdcm_reason::STARTING };
+        return RobotAction::Freedrive {
+            reason: fdcm_reason::COMMAND_STALE | fdcm_reason::STARTING,
+        };
     };
-    let expired = now_ns > c.valid_until_ns || now_ns.saturating_sub(c.stamp.publish_ns) > command_deadline_ns || c.stamp.publish_ns > now_ns;
+    let expired = now_ns > c.valid_until_ns
+        || now_ns.saturating_sub(c.stamp.publish_ns) > command_deadline_ns
+        || c.stamp.publish_ns > now_ns;
     if expired {
-        return RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE };
+        return RobotAction::Freedrive {
+            reason: fdcm_reason::COMMAND_STALE,
+        };
     }
     match RobotCommandKind::from_u32(c.kind) {
         Some(RobotCommandKind::JointSpeed) => {
-            let finite = c.joint_speed_rad_s.iter().all(|v| v.is_finite()) && c.joint_accel_rad_s2.is_finite() && c.joint_accel_rad_s2 > 0.0;
+            let finite = c.joint_speed_rad_s.iter().all(|v| v.is_finite())
+                && c.joint_accel_rad_s2.is_finite()
+                && c.joint_accel_rad_s2 > 0.0;
             if finite {
-                RobotAction::JointSpeed { qd_rad_s: c.joint_speed_rad_s, accel_rad_s2: c.joint_accel_rad_s2 }
+                RobotAction::JointSpeed {
+                    qd_rad_s: c.joint_speed_rad_s,
+                    accel_rad_s2: c.joint_accel_rad_s2,
+                }
             } else {
-                RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA }
+                RobotAction::Freedrive {
+                    reason: fdcm_reason::BAD_DATA,
+                }
             }
         }
         Some(RobotCommandKind::Freedrive) => RobotAction::Freedrive { reason: c.reason },
         Some(RobotCommandKind::Stop) => RobotAction::Stop { reason: c.reason },
-        None => RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA },
+        None => RobotAction::Freedrive {
+            reason: fdcm_reason::BAD_DATA,
+        },
     }
 }
 
@@ -74,13 +95,17 @@ pub fn decide(
 /// `measured_since_ns` (the first state after the robot's link came back): acting on it would
 /// resume the motion of before the loss instead of starting from the arm as measured now.
 pub fn predates(command: &RobotCommand, measured_since_ns: u64) -> bool {
-    RobotCommandKind::from_u32(command.kind) == Some(RobotCommandKind::JointSpeed) && command.stamp.input_publish_ns < measured_since_ns
+    RobotCommandKind::from_u32(command.kind) == Some(RobotCommandKind::JointSpeed)
+        && command.stamp.input_publish_ns < measured_since_ns
 }
 
 /// The FDCM reasons device-io raises itself: the wearable link lost, the command or the
 /// watchdog's override stale, the controller's state slow or its clock wrong. (The override itself and the supervisor's reasons are released
 /// by the watchdog's and the supervisor's own rules.)
-pub const OWN_REASONS: u32 = fdcm_reason::WEARABLE_LINK_LOST | fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::ROBOT_LINK_SLOW;
+pub const OWN_REASONS: u32 = fdcm_reason::WEARABLE_LINK_LOST
+    | fdcm_reason::COMMAND_STALE
+    | fdcm_reason::WATCHDOG_STALE
+    | fdcm_reason::ROBOT_LINK_SLOW;
 
 /// Holds device-io's own FDCM reasons until they have been clear for `hold_ns` (the watchdog's
 /// `hold_s`), so a link that comes and goes keeps the arm in freedrive instead of toggling it
@@ -100,7 +125,12 @@ pub struct ReleaseHold {
 impl ReleaseHold {
     /// A hold of `hold_ns` with nothing held.
     pub fn new(hold_ns: u64) -> Self {
-        Self { hold_ns, held: 0, clear_since_ns: None, flaps: 0 }
+        Self {
+            hold_ns,
+            held: 0,
+            clear_since_ns: None,
+            flaps: 0,
+        }
     }
 
     /// The own reasons in force at `now_ns` given those raised now (`own_reason`, masked to
@@ -180,9 +210,21 @@ pub enum StreamFault {
 impl std::fmt::Display for StreamFault {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
-            StreamFault::Slow { measured_hz, expected_hz } => write!(f, "the controller streams its state at {measured_hz:.1} Hz, more than 20 % below robot.rate_hz = {expected_hz} Hz"),
-            StreamFault::ClockStill { clock_s } => write!(f, "the controller's clock (its timestamp output) stands still at {clock_s:.3} s"),
-            StreamFault::ClockBackwards { from_s, to_s } => write!(f, "the controller's clock (its timestamp output) went back from {from_s:.3} s to {to_s:.3} s"),
+            StreamFault::Slow {
+                measured_hz,
+                expected_hz,
+            } => write!(
+                f,
+                "the controller streams its state at {measured_hz:.1} Hz, more than 20 % below robot.rate_hz = {expected_hz} Hz"
+            ),
+            StreamFault::ClockStill { clock_s } => write!(
+                f,
+                "the controller's clock (its timestamp output) stands still at {clock_s:.3} s"
+            ),
+            StreamFault::ClockBackwards { from_s, to_s } => write!(
+                f,
+                "the controller's clock (its timestamp output) went back from {from_s:.3} s to {to_s:.3} s"
+            ),
         }
     }
 }
@@ -236,13 +278,20 @@ impl StreamMonitor {
         }
         self.arrivals.push_back((now_ns, states));
         self.states_in_window += u64::from(states);
-        while self.arrivals.front().is_some_and(|(t, _)| now_ns.saturating_sub(*t) > Self::WINDOW_NS) {
+        while self
+            .arrivals
+            .front()
+            .is_some_and(|(t, _)| now_ns.saturating_sub(*t) > Self::WINDOW_NS)
+        {
             self.pop_oldest();
         }
         let mut fault = None;
         if let Some(last) = self.last_clock_s {
             if !clock_s.is_finite() || clock_s < last {
-                fault = Some(StreamFault::ClockBackwards { from_s: last, to_s: clock_s });
+                fault = Some(StreamFault::ClockBackwards {
+                    from_s: last,
+                    to_s: clock_s,
+                });
                 self.clock_stalls = 0;
             } else if clock_s == last {
                 self.clock_stalls += 1;
@@ -258,7 +307,10 @@ impl StreamMonitor {
         if fault.is_none() && now_ns.saturating_sub(since) >= Self::WINDOW_NS {
             let measured_hz = self.rate_hz();
             if measured_hz < 0.8 * self.expected_hz {
-                fault = Some(StreamFault::Slow { measured_hz, expected_hz: self.expected_hz });
+                fault = Some(StreamFault::Slow {
+                    measured_hz,
+                    expected_hz: self.expected_hz,
+                });
             }
         }
         fault
@@ -274,7 +326,10 @@ mod tests {
 
     fn speed_command(publish_ns: u64, valid_for_ns: u64) -> RobotCommand {
         RobotCommand {
-            stamp: Stamp { publish_ns, ..Stamp::default() },
+            stamp: Stamp {
+                publish_ns,
+                ..Stamp::default()
+            },
             kind: RobotCommandKind::JointSpeed as u32,
             reason: 0,
             joint_speed_rad_s: [0.1, -0.2, 0.0, 0.0, 0.0, 0.05],
@@ -288,48 +343,119 @@ mod tests {
         let c = speed_command(1000 * MS, 20 * MS);
         assert_eq!(
             decide(Some(&c), None, 1010 * MS, 50 * MS, None),
-            RobotAction::JointSpeed { qd_rad_s: c.joint_speed_rad_s, accel_rad_s2: 2.0 }
+            RobotAction::JointSpeed {
+                qd_rad_s: c.joint_speed_rad_s,
+                accel_rad_s2: 2.0
+            }
         );
     }
 
     #[test]
     fn missing_expired_or_future_commands_mean_freedrive() {
-        assert!(matches!(decide(None, None, 5, 50 * MS, None), RobotAction::Freedrive { reason } if reason & fdcm_reason::COMMAND_STALE != 0));
+        assert!(
+            matches!(decide(None, None, 5, 50 * MS, None), RobotAction::Freedrive { reason } if reason & fdcm_reason::COMMAND_STALE != 0)
+        );
         let c = speed_command(1000 * MS, 20 * MS);
         // 21 ms later: past its own validity.
-        assert_eq!(decide(Some(&c), None, 1021 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(
+            decide(Some(&c), None, 1021 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::COMMAND_STALE
+            }
+        );
         // A long validity cannot outlast the device-side deadline.
         let long = speed_command(1000 * MS, 10_000 * MS);
-        assert_eq!(decide(Some(&long), None, 1051 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(
+            decide(Some(&long), None, 1051 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::COMMAND_STALE
+            }
+        );
         // Published "in the future": a clock that is not ours.
-        assert_eq!(decide(Some(&c), None, 999 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::COMMAND_STALE });
+        assert_eq!(
+            decide(Some(&c), None, 999 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::COMMAND_STALE
+            }
+        );
     }
 
     #[test]
     fn override_and_bad_data_mean_freedrive() {
         let c = speed_command(1000 * MS, 20 * MS);
-        let o = Override { force_fdcm: 1, ..Override::default() };
-        assert_eq!(decide(Some(&c), Some(&o), 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::OVERRIDE });
+        let o = Override {
+            force_fdcm: 1,
+            ..Override::default()
+        };
+        assert_eq!(
+            decide(Some(&c), Some(&o), 1001 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::OVERRIDE
+            }
+        );
         let released = Override::default();
-        assert!(matches!(decide(Some(&c), Some(&released), 1001 * MS, 50 * MS, None), RobotAction::JointSpeed { .. }));
+        assert!(matches!(
+            decide(Some(&c), Some(&released), 1001 * MS, 50 * MS, None),
+            RobotAction::JointSpeed { .. }
+        ));
         let mut nan = c;
         nan.joint_speed_rad_s[2] = f64::NAN;
-        assert_eq!(decide(Some(&nan), None, 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        assert_eq!(
+            decide(Some(&nan), None, 1001 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::BAD_DATA
+            }
+        );
         let mut unknown = c;
         unknown.kind = 99;
-        assert_eq!(decide(Some(&unknown), None, 1001 * MS, 50 * MS, None), RobotAction::Freedrive { reason: fdcm_reason::BAD_DATA });
+        assert_eq!(
+            decide(Some(&unknown), None, 1001 * MS, 50 * MS, None),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::BAD_DATA
+            }
+        );
         // A mandatory override: missing or stale means freedrive; fresh and released lets the
         // command through.
         let watchdog = Some(100 * MS);
-        assert_eq!(decide(Some(&c), None, 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE });
-        let fresh = Override { stamp: Stamp { publish_ns: 950 * MS, ..Stamp::default() }, ..Override::default() };
-        assert!(matches!(decide(Some(&c), Some(&fresh), 1001 * MS, 50 * MS, watchdog), RobotAction::JointSpeed { .. }));
-        let old = Override { stamp: Stamp { publish_ns: 900 * MS, ..Stamp::default() }, ..Override::default() };
-        assert_eq!(decide(Some(&c), Some(&old), 1001 * MS, 50 * MS, watchdog), RobotAction::Freedrive { reason: fdcm_reason::WATCHDOG_STALE });
+        assert_eq!(
+            decide(Some(&c), None, 1001 * MS, 50 * MS, watchdog),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::WATCHDOG_STALE
+            }
+        );
+        let fresh = Override {
+            stamp: Stamp {
+                publish_ns: 950 * MS,
+                ..Stamp::default()
+            },
+            ..Override::default()
+        };
+        assert!(matches!(
+            decide(Some(&c), Some(&fresh), 1001 * MS, 50 * MS, watchdog),
+            RobotAction::JointSpeed { .. }
+        ));
+        let old = Override {
+            stamp: Stamp {
+                publish_ns: 900 * MS,
+                ..Stamp::default()
+            },
+            ..Override::default()
+        };
+        assert_eq!(
+            decide(Some(&c), Some(&old), 1001 * MS, 50 * MS, watchdog),
+            RobotAction::Freedrive {
+                reason: fdcm_reason::WATCHDOG_STALE
+            }
+        );
         let mut stop = c;
         stop.kind = RobotCommandKind::Stop as u32;
         stop.reason = fdcm_reason::SAFETY_STALE;
-        assert_eq!(decide(Some(&stop), None, 1001 * MS, 50 * MS, None), RobotAction::Stop { reason: fdcm_reason::SAFETY_STALE });
+        assert_eq!(
+            decide(Some(&stop), None, 1001 * MS, 50 * MS, None),
+            RobotAction::Stop {
+                reason: fdcm_reason::SAFETY_STALE
+            }
+        );
     }
 
     #[test]
@@ -344,7 +470,11 @@ mod tests {
             let t = 1000 * MS + period * 400 * MS;
             assert_eq!(h.update(lost, t), lost);
             for dt in [100, 200, 300] {
-                assert_eq!(h.update(0, t + dt * MS), lost | fdcm_reason::RELEASE_PENDING, "released {dt} ms after a return in period {period}");
+                assert_eq!(
+                    h.update(0, t + dt * MS),
+                    lost | fdcm_reason::RELEASE_PENDING,
+                    "released {dt} ms after a return in period {period}"
+                );
             }
         }
         assert_eq!(h.flaps(), 19, "each return within the hold is a flap");
@@ -354,11 +484,26 @@ mod tests {
         assert_eq!(h.update(0, back + hold), 0);
         assert_eq!(h.update(0, back + hold + 5 * MS), 0);
         // The supervisor's and the watchdog's reasons are not device-io's to hold.
-        assert_eq!(h.update(fdcm_reason::HAND_TOO_CLOSE | fdcm_reason::OVERRIDE, back + 2 * hold), 0);
+        assert_eq!(
+            h.update(
+                fdcm_reason::HAND_TOO_CLOSE | fdcm_reason::OVERRIDE,
+                back + 2 * hold
+            ),
+            0
+        );
         // Several own reasons are all held, and all released together.
-        assert_eq!(h.update(fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE, 0), fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE);
-        assert_eq!(h.update(fdcm_reason::COMMAND_STALE, MS), fdcm_reason::COMMAND_STALE);
-        assert_eq!(h.update(0, 2 * MS), fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::RELEASE_PENDING);
+        assert_eq!(
+            h.update(fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE, 0),
+            fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE
+        );
+        assert_eq!(
+            h.update(fdcm_reason::COMMAND_STALE, MS),
+            fdcm_reason::COMMAND_STALE
+        );
+        assert_eq!(
+            h.update(0, 2 * MS),
+            fdcm_reason::COMMAND_STALE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::RELEASE_PENDING
+        );
     }
 
     #[test]
@@ -366,13 +511,28 @@ mod tests {
         let mut m = StreamMonitor::new(500.0);
         // 500 Hz with a clock that advances: nothing, before and after a full window.
         for i in 0..1500u64 {
-            assert_eq!(m.observe(i * 2 * MS, i as f64 * 0.002, 1), None, "state {i}");
+            assert_eq!(
+                m.observe(i * 2 * MS, i as f64 * 0.002, 1),
+                None,
+                "state {i}"
+            );
         }
         // The same controller at a tenth of its rate: named once a window shows it.
         let mut slow = StreamMonitor::new(500.0);
-        let faults: Vec<_> = (0..80u64).filter_map(|i| slow.observe(i * 20 * MS, i as f64 * 0.02, 1)).collect();
-        assert!(matches!(faults.first(), Some(StreamFault::Slow { measured_hz, expected_hz }) if (*measured_hz - 51.0).abs() < 1.5 && *expected_hz == 500.0), "{faults:?}");
-        assert!(faults[0].to_string().contains("more than 20 % below robot.rate_hz = 500 Hz"), "{}", faults[0]);
+        let faults: Vec<_> = (0..80u64)
+            .filter_map(|i| slow.observe(i * 20 * MS, i as f64 * 0.02, 1))
+            .collect();
+        assert!(
+            matches!(faults.first(), Some(StreamFault::Slow { measured_hz, expected_hz }) if (*measured_hz - 51.0).abs() < 1.5 && *expected_hz == 500.0),
+            "{faults:?}"
+        );
+        assert!(
+            faults[0]
+                .to_string()
+                .contains("more than 20 % below robot.rate_hz = 500 Hz"),
+            "{}",
+            faults[0]
+        );
         // 15 % low is within the tolerance.
         let mut ok = StreamMonitor::new(500.0);
         assert!((0..1000u64).all(|i| ok.observe(i * 2_350_000, i as f64 * 0.00235, 1).is_none()));
@@ -381,9 +541,18 @@ mod tests {
         assert_eq!(still.observe(0, 5.0, 1), None);
         assert_eq!(still.observe(2 * MS, 5.0, 1), None);
         assert_eq!(still.observe(4 * MS, 5.0, 1), None);
-        assert_eq!(still.observe(6 * MS, 5.0, 1), Some(StreamFault::ClockStill { clock_s: 5.0 }));
+        assert_eq!(
+            still.observe(6 * MS, 5.0, 1),
+            Some(StreamFault::ClockStill { clock_s: 5.0 })
+        );
         assert_eq!(still.observe(8 * MS, 5.002, 1), None, "advancing again");
-        assert_eq!(still.observe(10 * MS, 4.0, 1), Some(StreamFault::ClockBackwards { from_s: 5.002, to_s: 4.0 }));
+        assert_eq!(
+            still.observe(10 * MS, 4.0, 1),
+            Some(StreamFault::ClockBackwards {
+                from_s: 5.002,
+                to_s: 4.0
+            })
+        );
         // A reset (a new connection) forgets the old clock.
         still.reset();
         assert_eq!(still.observe(12 * MS, 1.0, 1), None);
@@ -394,15 +563,25 @@ mod tests {
         assert!((late.rate_hz() - 500.0).abs() < 6.0, "{}", late.rate_hz());
         // ... while one that reads every state of a 100 Hz stream is.
         let mut slow_reader = StreamMonitor::new(500.0);
-        assert!((0..300u64).any(|i| slow_reader.observe(i * 10 * MS, i as f64 * 0.01, 1).is_some()));
+        assert!((0..300u64).any(|i| {
+            slow_reader
+                .observe(i * 10 * MS, i as f64 * 0.01, 1)
+                .is_some()
+        }));
     }
 
     #[test]
     fn speed_commands_from_before_a_reconnection_predate_it() {
         let mut c = speed_command(100 * MS, 20 * MS);
         c.stamp.input_publish_ns = 90 * MS;
-        assert!(predates(&c, 95 * MS), "computed from a state before the link came back");
-        assert!(!predates(&c, 90 * MS) && !predates(&c, 0), "computed from a state since");
+        assert!(
+            predates(&c, 95 * MS),
+            "computed from a state before the link came back"
+        );
+        assert!(
+            !predates(&c, 90 * MS) && !predates(&c, 0),
+            "computed from a state since"
+        );
         // Freedrive and stop commands are safe whatever they were computed from.
         c.kind = RobotCommandKind::Freedrive as u32;
         assert!(!predates(&c, 95 * MS));

@@ -20,8 +20,8 @@
 
 pub mod driver;
 pub mod guard;
+#[cfg(test)]
+mod in_process_arm_tests;
 pub mod params;
 pub mod rtde_robot;
 pub mod serial_wearable;
-#[cfg(test)]
-mod in_process_arm_tests;

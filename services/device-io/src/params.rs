@@ -5,7 +5,9 @@
 
 use serde::Deserialize;
 
-use glide_separation::{ParamError, check_finite as finite, check_positive as positive, check_seconds as seconds};
+use glide_separation::{
+    ParamError, check_finite as finite, check_positive as positive, check_seconds as seconds,
+};
 
 /// Furthest the TCP may be from the flange, metres: beyond this `robot.tcp_offset` is taken for
 /// a unit mistake (mm for m) rather than a tool.
@@ -53,7 +55,13 @@ impl RobotConfig {
     /// The arm as installed (`[robot]`): what the in-process arm and the controller simulator
     /// start as.
     pub fn arm_setup(&self) -> glide_ur10::ArmSetup {
-        glide_ur10::ArmSetup { model: self.model, rate_hz: self.rate_hz, initial_q_rad: self.initial_q_rad, payload_kg: self.rtde.payload_kg, tcp_offset: self.tcp_offset }
+        glide_ur10::ArmSetup {
+            model: self.model,
+            rate_hz: self.rate_hz,
+            initial_q_rad: self.initial_q_rad,
+            payload_kg: self.rtde.payload_kg,
+            tcp_offset: self.tcp_offset,
+        }
     }
 }
 
@@ -131,48 +139,131 @@ impl RobotConfig {
     pub fn validate(&self) -> Result<(), ParamError> {
         const S: &str = "robot";
         if !(self.rate_hz.is_finite() && self.rate_hz >= 10.0 && self.rate_hz <= 1000.0) {
-            return Err(ParamError::new(S, "rate_hz", self.rate_hz, "10 to 1000 Hz (500 e-Series, 125 CB3)"));
+            return Err(ParamError::new(
+                S,
+                "rate_hz",
+                self.rate_hz,
+                "10 to 1000 Hz (500 e-Series, 125 CB3)",
+            ));
         }
         finite(S, "initial_q_rad", &self.initial_q_rad)?;
         finite(S, "tcp_offset", &self.tcp_offset)?;
-        let tool_length_m = self.tcp_offset[..3].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let tool_length_m = self.tcp_offset[..3]
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
         if tool_length_m > MAX_TOOL_LENGTH_M {
-            return Err(ParamError::new(S, "tcp_offset", format!("{:?} ({tool_length_m:.3} m from the flange)", self.tcp_offset), format!("a TCP within {MAX_TOOL_LENGTH_M} m of the flange (x, y, z in m, then rx, ry, rz in rad)")));
+            return Err(ParamError::new(
+                S,
+                "tcp_offset",
+                format!(
+                    "{:?} ({tool_length_m:.3} m from the flange)",
+                    self.tcp_offset
+                ),
+                format!(
+                    "a TCP within {MAX_TOOL_LENGTH_M} m of the flange (x, y, z in m, then rx, ry, rz in rad)"
+                ),
+            ));
         }
-        let tool_turn_rad = self.tcp_offset[3..].iter().map(|v| v * v).sum::<f64>().sqrt();
+        let tool_turn_rad = self.tcp_offset[3..]
+            .iter()
+            .map(|v| v * v)
+            .sum::<f64>()
+            .sqrt();
         if tool_turn_rad > std::f64::consts::TAU {
-            return Err(ParamError::new(S, "tcp_offset", format!("{:?} (a rotation of {tool_turn_rad:.1})", self.tcp_offset), "a rotation vector rx, ry, rz in radians, at most 2π (degrees given?)"));
+            return Err(ParamError::new(
+                S,
+                "tcp_offset",
+                format!("{:?} (a rotation of {tool_turn_rad:.1})", self.tcp_offset),
+                "a rotation vector rx, ry, rz in radians, at most 2π (degrees given?)",
+            ));
         }
         // Staleness limits must be long enough for the loops that feed them and short enough
         // that a hung producer cannot keep the arm moving on old information.
         let cycle = self.cycle_s();
-        seconds(S, "command_deadline_s", self.command_deadline_s, 2.0 * cycle, 0.1, "two controller cycles")?;
-        seconds(S, "override_deadline_s", self.override_deadline_s, 2.0 * cycle, 0.5, "two controller cycles")?;
+        seconds(
+            S,
+            "command_deadline_s",
+            self.command_deadline_s,
+            2.0 * cycle,
+            0.1,
+            "two controller cycles",
+        )?;
+        seconds(
+            S,
+            "override_deadline_s",
+            self.override_deadline_s,
+            2.0 * cycle,
+            0.5,
+            "two controller cycles",
+        )?;
         const R: &str = "robot.rtde";
         let rt = &self.rtde;
         if self.driver == RobotDriverKind::Rtde {
             if rt.host.trim().is_empty() {
-                return Err(ParamError::new(R, "host", "''", "the controller's host name or IP address"));
+                return Err(ParamError::new(
+                    R,
+                    "host",
+                    "''",
+                    "the controller's host name or IP address",
+                ));
             }
-            for (field, port) in [("rtde_port", rt.rtde_port), ("script_port", rt.script_port), ("dashboard_port", rt.dashboard_port)] {
+            for (field, port) in [
+                ("rtde_port", rt.rtde_port),
+                ("script_port", rt.script_port),
+                ("dashboard_port", rt.dashboard_port),
+            ] {
                 if port == 0 {
-                    return Err(ParamError::new(R, field, port, "a TCP port from 1 to 65535"));
+                    return Err(ParamError::new(
+                        R,
+                        field,
+                        port,
+                        "a TCP port from 1 to 65535",
+                    ));
                 }
             }
         }
-        seconds(R, "connect_timeout_s", rt.connect_timeout_s, 0.1, 30.0, "0.1 s")?;
+        seconds(
+            R,
+            "connect_timeout_s",
+            rt.connect_timeout_s,
+            0.1,
+            30.0,
+            "0.1 s",
+        )?;
         // A lost package must not yet be a lost link. A longer gap is safe (no state from
         // device-io means FDCM downstream, and the program's own 0.1 s watchdog stops the arm)
         // but a controller silent for a second is gone.
-        seconds(R, "receive_timeout_s", rt.receive_timeout_s, 2.0 * cycle, 1.0, "two controller cycles")?;
+        seconds(
+            R,
+            "receive_timeout_s",
+            rt.receive_timeout_s,
+            2.0 * cycle,
+            1.0,
+            "two controller cycles",
+        )?;
         if !(rt.payload_kg.is_finite() && (0.0..=12.5).contains(&rt.payload_kg)) {
-            return Err(ParamError::new(R, "payload_kg", rt.payload_kg, "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)"));
+            return Err(ParamError::new(
+                R,
+                "payload_kg",
+                rt.payload_kg,
+                "0 to 12.5 kg (the UR10's rated payload is 10 kg, 12.5 for the UR10e)",
+            ));
         }
         positive(R, "payload_tolerance_kg", rt.payload_tolerance_kg)?;
         positive(R, "tcp_tolerance", rt.tcp_tolerance)?;
         let expected_rate = self.model.rtde_rate_hz();
         if self.driver == RobotDriverKind::Rtde && (self.rate_hz - expected_rate).abs() > 1e-6 {
-            return Err(ParamError::new(S, "rate_hz", self.rate_hz, format!("{expected_rate} Hz for robot.model {:?} (the controller's RTDE rate)", self.model)));
+            return Err(ParamError::new(
+                S,
+                "rate_hz",
+                self.rate_hz,
+                format!(
+                    "{expected_rate} Hz for robot.model {:?} (the controller's RTDE rate)",
+                    self.model
+                ),
+            ));
         }
         Ok(())
     }
@@ -183,13 +274,30 @@ impl WearableConfig {
     pub fn validate(&self) -> Result<(), ParamError> {
         const S: &str = "wearable";
         if self.driver == WearableDriverKind::Serial && self.port.trim().is_empty() {
-            return Err(ParamError::new(S, "port", "''", "a serial port such as /dev/rfcomm0"));
+            return Err(ParamError::new(
+                S,
+                "port",
+                "''",
+                "a serial port such as /dev/rfcomm0",
+            ));
         }
         if !(1200..=4_000_000).contains(&self.baud) {
-            return Err(ParamError::new(S, "baud", self.baud, "1200 to 4000000 baud"));
+            return Err(ParamError::new(
+                S,
+                "baud",
+                self.baud,
+                "1200 to 4000000 baud",
+            ));
         }
         // The device sends its state every 20 ms and its hello every second.
-        seconds(S, "link_timeout_s", self.link_timeout_s, 0.05, 2.0, "a few of the device's 20 ms state messages")
+        seconds(
+            S,
+            "link_timeout_s",
+            self.link_timeout_s,
+            0.05,
+            2.0,
+            "a few of the device's 20 ms state messages",
+        )
     }
 }
 
@@ -200,7 +308,10 @@ pub(crate) fn shipped_section<T: serde::de::DeserializeOwned>(name: &str) -> T {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml");
     let text = std::fs::read_to_string(path).expect("the shipped workcell file");
     let table: toml::Table = toml::from_str(&text).expect("TOML");
-    table[name].clone().try_into().unwrap_or_else(|e| panic!("[{name}]: {e}"))
+    table[name]
+        .clone()
+        .try_into()
+        .unwrap_or_else(|e| panic!("[{name}]: {e}"))
 }
 
 #[cfg(test)]
@@ -214,19 +325,54 @@ mod tests {
         let wearable: WearableConfig = shipped_section("wearable");
         wearable.validate().expect("the shipped [wearable]");
         let field = |r: RobotConfig| r.validate().expect_err("refused").field;
-        assert_eq!(field(RobotConfig { rate_hz: 5.0, ..robot.clone() }), "robot.rate_hz");
-        assert_eq!(field(RobotConfig { tcp_offset: [0.0, 0.0, 150.0, 0.0, 0.0, 0.0], ..robot.clone() }), "robot.tcp_offset");
-        assert_eq!(field(RobotConfig { command_deadline_s: 0.0001, ..robot.clone() }), "robot.command_deadline_s");
+        assert_eq!(
+            field(RobotConfig {
+                rate_hz: 5.0,
+                ..robot.clone()
+            }),
+            "robot.rate_hz"
+        );
+        assert_eq!(
+            field(RobotConfig {
+                tcp_offset: [0.0, 0.0, 150.0, 0.0, 0.0, 0.0],
+                ..robot.clone()
+            }),
+            "robot.tcp_offset"
+        );
+        assert_eq!(
+            field(RobotConfig {
+                command_deadline_s: 0.0001,
+                ..robot.clone()
+            }),
+            "robot.command_deadline_s"
+        );
         let mut no_host = robot.clone();
         no_host.driver = RobotDriverKind::Rtde;
         no_host.rtde.host = " ".into();
         assert_eq!(field(no_host), "robot.rtde.host");
         let mut cb3_at_500 = robot.clone();
-        (cb3_at_500.driver, cb3_at_500.model, cb3_at_500.rate_hz) = (RobotDriverKind::Rtde, glide_ur10::Model::Cb3, 500.0);
+        (cb3_at_500.driver, cb3_at_500.model, cb3_at_500.rate_hz) =
+            (RobotDriverKind::Rtde, glide_ur10::Model::Cb3, 500.0);
         assert_eq!(field(cb3_at_500), "robot.rate_hz");
-        let err = WearableConfig { baud: 10, ..wearable.clone() }.validate().expect_err("baud");
+        let err = WearableConfig {
+            baud: 10,
+            ..wearable.clone()
+        }
+        .validate()
+        .expect_err("baud");
         assert_eq!(err.field, "wearable.baud");
-        let err = WearableConfig { link_timeout_s: 9.0, ..wearable }.validate().expect_err("timeout");
-        assert_eq!((err.field.as_str(), err.expected.as_str()), ("wearable.link_timeout_s", "0.0500 s (a few of the device's 20 ms state messages) to 2 s"));
+        let err = WearableConfig {
+            link_timeout_s: 9.0,
+            ..wearable
+        }
+        .validate()
+        .expect_err("timeout");
+        assert_eq!(
+            (err.field.as_str(), err.expected.as_str()),
+            (
+                "wearable.link_timeout_s",
+                "0.0500 s (a few of the device's 20 ms state messages) to 2 s"
+            )
+        );
     }
 }

@@ -24,13 +24,13 @@ use std::os::fd::RawFd;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+use crate::params::RobotConfig;
 use glide_rtde::client::{DataPackage, InputRecipe, RtdeClient, RtdeError};
 use glide_rtde::program;
 use glide_rtde::protocol::Value;
-use crate::params::RobotConfig;
 use glide_ur10::Model as RobotModel;
-use nalgebra::{UnitQuaternion, Vector3};
 use ipc_types::{RobotMode, RobotState};
+use nalgebra::{UnitQuaternion, Vector3};
 
 use crate::driver::{DriverError, RobotDriver};
 use crate::guard::RobotAction;
@@ -52,7 +52,11 @@ const FREEDRIVE_CONFIRM_S: f64 = 0.5;
 /// How long a freedrive request may go without the program in freedrive: the confirmation time,
 /// plus the longest braking while the program says it brakes on its way there.
 fn freedrive_deadline_s(program_state: i32) -> f64 {
-    if program_state == program::STATE_BRAKING { FREEDRIVE_CONFIRM_S + program::MAX_BRAKING_S } else { FREEDRIVE_CONFIRM_S }
+    if program_state == program::STATE_BRAKING {
+        FREEDRIVE_CONFIRM_S + program::MAX_BRAKING_S
+    } else {
+        FREEDRIVE_CONFIRM_S
+    }
 }
 /// Controller cycles a state package stays fresh enough to act on: a command between cycles
 /// acts on the newest state, never on one the controller has moved on from for long.
@@ -105,7 +109,11 @@ pub struct RtdeSettings {
 
 impl RtdeSettings {
     /// From the robot's config; `ports` (rtde, script) replace the configured ports when given.
-    pub fn from_config(robot: &RobotConfig, ports: Option<(u16, u16)>, on_side_thread: fn()) -> Result<Self, DriverError> {
+    pub fn from_config(
+        robot: &RobotConfig,
+        ports: Option<(u16, u16)>,
+        on_side_thread: fn(),
+    ) -> Result<Self, DriverError> {
         let cfg = &robot.rtde;
         let (rtde_port, script_port) = ports.unwrap_or((cfg.rtde_port, cfg.script_port));
         let resolve = |port: u16| -> Result<SocketAddr, DriverError> {
@@ -113,7 +121,10 @@ impl RtdeSettings {
                 .to_socket_addrs()
                 .ok()
                 .and_then(|mut a| a.next())
-                .ok_or_else(|| DriverError::LinkLost { device: "UR controller".into(), why: format!("robot.rtde.host '{}' does not resolve", cfg.host) })
+                .ok_or_else(|| DriverError::LinkLost {
+                    device: "UR controller".into(),
+                    why: format!("robot.rtde.host '{}' does not resolve", cfg.host),
+                })
         };
         Ok(Self {
             rtde: resolve(rtde_port)?,
@@ -180,7 +191,11 @@ impl Link {
     }
 
     /// The newest package, and how many the controller sent since the last read.
-    fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<u32, RtdeError> {
+    fn receive_latest_into(
+        &mut self,
+        timeout: Duration,
+        package: &mut DataPackage,
+    ) -> Result<u32, RtdeError> {
         match self {
             Link::Rtde(c) => c.receive_latest_into(timeout, package),
             Link::InProcess(c) => {
@@ -237,7 +252,10 @@ fn reconnect_pause_s(n: u32) -> f64 {
 }
 
 fn lost(why: impl std::fmt::Display) -> DriverError {
-    DriverError::LinkLost { device: DEVICE.into(), why: why.to_string() }
+    DriverError::LinkLost {
+        device: DEVICE.into(),
+        why: why.to_string(),
+    }
 }
 
 impl RtdeUr10 {
@@ -245,7 +263,16 @@ impl RtdeUr10 {
     pub fn connect(settings: RtdeSettings) -> Result<Self, DriverError> {
         let mut notices = Vec::new();
         let session = open_session(&settings, &mut notices)?;
-        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices, in_process: false })
+        Ok(Self {
+            settings,
+            session: Some(session),
+            reconnect: None,
+            session_opened: Instant::now(),
+            quick_losses: 0,
+            gave_up: None,
+            notices,
+            in_process: false,
+        })
     }
 
     /// The arm of `robot` simulated in this process: the controller `open` makes with our
@@ -253,7 +280,10 @@ impl RtdeUr10 {
     /// RTDE (same registers, same re-arming, same checks of the payload and the TCP); one
     /// controller cycle per `read_state`, paced by device-io. `open` gets the program to run
     /// and says why it could not start it.
-    pub fn in_process(robot: &RobotConfig, open: impl FnOnce(&str) -> Result<Box<dyn InProcessController>, String>) -> Result<Self, DriverError> {
+    pub fn in_process(
+        robot: &RobotConfig,
+        open: impl FnOnce(&str) -> Result<Box<dyn InProcessController>, String>,
+    ) -> Result<Self, DriverError> {
         let unused: SocketAddr = ([0, 0, 0, 0], 0).into();
         let settings = RtdeSettings {
             rtde: unused,
@@ -270,17 +300,55 @@ impl RtdeUr10 {
             // No side threads: an in-process session is never reconnected.
             on_side_thread: || {},
         };
-        let controller = open(&settings.program).map_err(|why| DriverError::LinkLost { device: "in-process UR controller".into(), why: format!("our program was refused: {why}") })?;
+        let controller = open(&settings.program).map_err(|why| DriverError::LinkLost {
+            device: "in-process UR controller".into(),
+            why: format!("our program was refused: {why}"),
+        })?;
         let inputs = InputRecipe {
             id: 1,
-            names: program::DRIVER_INPUTS.iter().map(|n| n.to_string()).collect(),
-            types: program::DRIVER_INPUTS.iter().filter_map(|n| glide_rtde::variables::input_type(n)).collect(),
+            names: program::DRIVER_INPUTS
+                .iter()
+                .map(|n| n.to_string())
+                .collect(),
+            types: program::DRIVER_INPUTS
+                .iter()
+                .filter_map(|n| glide_rtde::variables::input_type(n))
+                .collect(),
         };
-        let mut session = Session { client: Link::InProcess(controller), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [0; 4] };
+        let mut session = Session {
+            client: Link::InProcess(controller),
+            inputs,
+            counter: 0,
+            freedrive_asked: None,
+            freedrive_failed: false,
+            rearming: false,
+            tcp_mismatch: false,
+            latest: DataPackage::empty(),
+            latest_at: None,
+            latest_packages: 0,
+            version: [0; 4],
+        };
         arm_program(&mut session, &settings)?;
-        let mut notices: Vec<String> = session.client.take_messages().into_iter().map(|m| format!("controller: {} ({})", m.text, m.source)).collect();
-        notices.push(format!("simulated UR {:?} controller in process at {} Hz, program running", robot.model, robot.rate_hz));
-        Ok(Self { settings, session: Some(session), reconnect: None, session_opened: Instant::now(), quick_losses: 0, gave_up: None, notices, in_process: true })
+        let mut notices: Vec<String> = session
+            .client
+            .take_messages()
+            .into_iter()
+            .map(|m| format!("controller: {} ({})", m.text, m.source))
+            .collect();
+        notices.push(format!(
+            "simulated UR {:?} controller in process at {} Hz, program running",
+            robot.model, robot.rate_hz
+        ));
+        Ok(Self {
+            settings,
+            session: Some(session),
+            reconnect: None,
+            session_opened: Instant::now(),
+            quick_losses: 0,
+            gave_up: None,
+            notices,
+            in_process: true,
+        })
     }
 
     /// Text the controller sent and what the driver decided, for the journal.
@@ -305,23 +373,37 @@ impl RtdeUr10 {
             self.quick_losses = 0;
         }
         if self.quick_losses >= MAX_QUICK_LOSSES {
-            let gave_up = format!("link to the controller at {} lost {MAX_QUICK_LOSSES} times in a row within {SESSION_SETTLED_S} s of connecting (last: {why}); no more reconnecting here", self.settings.rtde);
+            let gave_up = format!(
+                "link to the controller at {} lost {MAX_QUICK_LOSSES} times in a row within {SESSION_SETTLED_S} s of connecting (last: {why}); no more reconnecting here",
+                self.settings.rtde
+            );
             self.notices.push(gave_up.clone());
             self.gave_up = Some(gave_up.clone());
             self.reconnect = None;
             return lost(gave_up);
         }
         // A session that lived is got back at once; after a quick loss, the next attempt waits.
-        let pause = if self.quick_losses == 0 { 0.0 } else { reconnect_pause_s(self.quick_losses) };
+        let pause = if self.quick_losses == 0 {
+            0.0
+        } else {
+            reconnect_pause_s(self.quick_losses)
+        };
         self.notices.push(format!("link to the controller at {} lost: {why}; reconnecting in {pause:.1} s (the program's own watchdog stops the arm meanwhile)", self.settings.rtde));
-        self.reconnect = Some(Reconnect { attempts: 0, running: None, next_at: now + Duration::from_secs_f64(pause), since: now });
+        self.reconnect = Some(Reconnect {
+            attempts: 0,
+            running: None,
+            next_at: now + Duration::from_secs_f64(pause),
+            since: now,
+        });
         self.poll_reconnect();
         DriverError::Reconnecting { device: DEVICE }
     }
 
     /// Moves the reconnection on: collects a finished attempt, starts the next one when due.
     fn poll_reconnect(&mut self) {
-        let Some(mut r) = self.reconnect.take() else { return };
+        let Some(mut r) = self.reconnect.take() else {
+            return;
+        };
         if let Some(attempt) = r.running.take() {
             if !attempt.is_finished() {
                 r.running = Some(attempt);
@@ -344,23 +426,29 @@ impl RtdeUr10 {
                 Err(_) => "the connecting thread panicked".to_string(),
             };
             let pause = reconnect_pause_s(r.attempts);
-            self.notices.push(format!("reconnection attempt {} failed: {failure}; next in {pause:.1} s", r.attempts));
+            self.notices.push(format!(
+                "reconnection attempt {} failed: {failure}; next in {pause:.1} s",
+                r.attempts
+            ));
             r.next_at = Instant::now() + Duration::from_secs_f64(pause);
         }
         if Instant::now() >= r.next_at {
             let settings = self.settings.clone();
-            let spawned = std::thread::Builder::new().name("rtde-reconnect".into()).spawn(move || {
-                // The handshake and the upload need no real-time priority: leave device-io's
-                // SCHED_FIFO to its control loop, so this thread cannot delay the safety chain.
-                (settings.on_side_thread)();
-                let mut notices = Vec::new();
-                let session = open_session(&settings, &mut notices);
-                (session, notices)
-            });
+            let spawned = std::thread::Builder::new()
+                .name("rtde-reconnect".into())
+                .spawn(move || {
+                    // The handshake and the upload need no real-time priority: leave device-io's
+                    // SCHED_FIFO to its control loop, so this thread cannot delay the safety chain.
+                    (settings.on_side_thread)();
+                    let mut notices = Vec::new();
+                    let session = open_session(&settings, &mut notices);
+                    (session, notices)
+                });
             match spawned {
                 Ok(handle) => r.running = Some(handle),
                 Err(e) => {
-                    self.notices.push(format!("cannot start a reconnection attempt: {e}"));
+                    self.notices
+                        .push(format!("cannot start a reconnection attempt: {e}"));
                     r.next_at = Instant::now() + Duration::from_secs_f64(RECONNECT_PAUSE_MAX_S);
                 }
             }
@@ -369,16 +457,26 @@ impl RtdeUr10 {
     }
 
     /// This cycle's action to a live session.
-    fn command_session(&mut self, session: &mut Session, action: &RobotAction) -> Result<(), DriverError> {
+    fn command_session(
+        &mut self,
+        session: &mut Session,
+        action: &RobotAction,
+    ) -> Result<(), DriverError> {
         // Only while the controller is heard: without a fresh state say nothing new (the
         // counter stops, so the program's own watchdog stops the arm).
-        let fresh = session.latest_at.is_some_and(|at| at.elapsed().as_secs_f64() <= STATE_FRESH_CYCLES / self.settings.rate_hz);
+        let fresh = session.latest_at.is_some_and(|at| {
+            at.elapsed().as_secs_f64() <= STATE_FRESH_CYCLES / self.settings.rate_hz
+        });
         if !fresh {
             return Ok(());
         }
         let package = &session.latest;
-        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
-        let payload_check = (matches!(action, RobotAction::Freedrive { .. }) && !session.freedrive_failed).then(|| self.payload_matches(package));
+        let program_state = package
+            .get_i32(program::REG_STATE)
+            .unwrap_or(program::STATE_NOT_RUNNING);
+        let payload_check = (matches!(action, RobotAction::Freedrive { .. })
+            && !session.freedrive_failed)
+            .then(|| self.payload_matches(package));
         let (tcp, tcp_ok) = self.tcp_offset_matches(package);
         // A program whose own watchdog stopped the arm (this process was stopped or starved)
         // moves again only after the stop command with a live counter: re-arm first, whatever
@@ -410,11 +508,15 @@ impl RtdeUr10 {
             return Ok(());
         }
         if session.tcp_mismatch {
-            self.notices.push("controller TCP offset now matches robot.tcp_offset".into());
+            self.notices
+                .push("controller TCP offset now matches robot.tcp_offset".into());
             session.tcp_mismatch = false;
         }
         let (command, qd, accel) = match action {
-            RobotAction::JointSpeed { qd_rad_s, accel_rad_s2 } => {
+            RobotAction::JointSpeed {
+                qd_rad_s,
+                accel_rad_s2,
+            } => {
                 session.freedrive_asked = None;
                 session.freedrive_failed = false;
                 (program::CMD_SPEEDJ, *qd_rad_s, *accel_rad_s2)
@@ -424,13 +526,20 @@ impl RtdeUr10 {
                 if let Some(check) = payload_check {
                     if let Err(why) = check {
                         session.freedrive_failed = true;
-                        self.notices.push(format!("freedrive refused, holding a stop instead: {why}"));
-                    } else if program_state != program::STATE_FREEDRIVE && since.elapsed().as_secs_f64() > freedrive_deadline_s(program_state) {
+                        self.notices
+                            .push(format!("freedrive refused, holding a stop instead: {why}"));
+                    } else if program_state != program::STATE_FREEDRIVE
+                        && since.elapsed().as_secs_f64() > freedrive_deadline_s(program_state)
+                    {
                         session.freedrive_failed = true;
                         self.notices.push(format!("freedrive not held by the program within {FREEDRIVE_CONFIRM_S} s (program state {program_state}), holding a stop instead"));
                     }
                 }
-                let command = if session.freedrive_failed { program::CMD_STOP } else { program::CMD_FREEDRIVE };
+                let command = if session.freedrive_failed {
+                    program::CMD_STOP
+                } else {
+                    program::CMD_FREEDRIVE
+                };
                 (command, [0.0; 6], 0.0)
             }
             RobotAction::Stop { .. } => {
@@ -446,7 +555,10 @@ impl RtdeUr10 {
         let s = &self.settings;
         let payload = p.get_f64("payload").unwrap_or(f64::NAN);
         if !((payload - s.payload_kg).abs() <= s.payload_tolerance_kg) {
-            return Err(format!("controller payload {payload} kg, robot.rtde.payload_kg expects {} ± {} kg", s.payload_kg, s.payload_tolerance_kg));
+            return Err(format!(
+                "controller payload {payload} kg, robot.rtde.payload_kg expects {} ± {} kg",
+                s.payload_kg, s.payload_tolerance_kg
+            ));
         }
         Ok(())
     }
@@ -458,10 +570,15 @@ impl RtdeUr10 {
     fn tcp_offset_matches(&self, p: &DataPackage) -> ([f64; 6], bool) {
         let s = &self.settings;
         let tcp = p.get_vec6("tcp_offset").unwrap_or([f64::NAN; 6]);
-        let position_ok = tcp[..3].iter().zip(&s.tcp_offset[..3]).all(|(a, b)| (a - b).abs() <= s.tcp_tolerance);
-        let rotation = |v: &[f64; 6]| UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]));
+        let position_ok = tcp[..3]
+            .iter()
+            .zip(&s.tcp_offset[..3])
+            .all(|(a, b)| (a - b).abs() <= s.tcp_tolerance);
+        let rotation =
+            |v: &[f64; 6]| UnitQuaternion::from_scaled_axis(Vector3::new(v[3], v[4], v[5]));
         let finite = tcp.iter().all(|v| v.is_finite());
-        let rotation_ok = finite && rotation(&tcp).angle_to(&rotation(&s.tcp_offset)) <= s.tcp_tolerance;
+        let rotation_ok =
+            finite && rotation(&tcp).angle_to(&rotation(&s.tcp_offset)) <= s.tcp_tolerance;
         (tcp, position_ok && rotation_ok)
     }
 }
@@ -478,21 +595,41 @@ fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, 
             s.model, s.rtde, version.major, version.minor, version.bugfix
         )));
     }
-    client.setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS).map_err(lost)?;
+    client
+        .setup_outputs(s.rate_hz, &program::DRIVER_OUTPUTS)
+        .map_err(lost)?;
     let inputs = client.setup_inputs(&program::DRIVER_INPUTS).map_err(lost)?;
     let answer = upload(s.script, s.connect_timeout, &s.program)?;
     if let Some(refusal) = answer {
-        return Err(lost(format!("the controller at {} refused the program: {refusal}", s.script)));
+        return Err(lost(format!(
+            "the controller at {} refused the program: {refusal}",
+            s.script
+        )));
     }
     client.start().map_err(lost)?;
-    let mut session = Session { client: Link::Rtde(client), inputs, counter: 0, freedrive_asked: None, freedrive_failed: false, rearming: false, tcp_mismatch: false, latest: DataPackage::empty(), latest_at: None, latest_packages: 0, version: [version.major, version.minor, version.bugfix, version.build] };
+    let mut session = Session {
+        client: Link::Rtde(client),
+        inputs,
+        counter: 0,
+        freedrive_asked: None,
+        freedrive_failed: false,
+        rearming: false,
+        tcp_mismatch: false,
+        latest: DataPackage::empty(),
+        latest_at: None,
+        latest_packages: 0,
+        version: [version.major, version.minor, version.bugfix, version.build],
+    };
     // Arm the program: the stop command with an advancing counter, until it reports stopped
     // (armed) while the controller says a program plays.
     arm_program(&mut session, s)?;
     for m in session.client.take_messages() {
         notices.push(format!("controller: {} ({})", m.text, m.source));
     }
-    notices.push(format!("connected to UR controller {}.{}.{} at {}, program running", version.major, version.minor, version.bugfix, s.rtde));
+    notices.push(format!(
+        "connected to UR controller {}.{}.{} at {}, program running",
+        version.major, version.minor, version.bugfix, s.rtde
+    ));
     Ok(session)
 }
 
@@ -502,19 +639,32 @@ fn arm_program(session: &mut Session, s: &RtdeSettings) -> Result<(), DriverErro
     let deadline = Instant::now() + Duration::from_secs_f64(PROGRAM_START_TIMEOUT_S);
     loop {
         let package = session.client.receive(s.receive_timeout).map_err(lost)?;
-        let state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let state = package
+            .get_i32(program::REG_STATE)
+            .unwrap_or(program::STATE_NOT_RUNNING);
         let playing = package.get_u32("runtime_state") == Some(UR_RUNTIME_PLAYING);
         if state == program::STATE_STOPPED && playing {
             break;
         }
         if Instant::now() > deadline {
             // The refusal may have come as a text message over RTDE instead.
-            let said: Vec<String> = session.client.take_messages().into_iter().map(|m| m.text).collect();
-            let what = if said.is_empty() { "the controller said nothing".to_string() } else { format!("the controller said: {}", said.join(" | ")) };
+            let said: Vec<String> = session
+                .client
+                .take_messages()
+                .into_iter()
+                .map(|m| m.text)
+                .collect();
+            let what = if said.is_empty() {
+                "the controller said nothing".to_string()
+            } else {
+                format!("the controller said: {}", said.join(" | "))
+            };
             return Err(lost(format!(
                 "the program did not start within {PROGRAM_START_TIMEOUT_S} s of its upload to {} (program state {state}, runtime_state {}); {what}. Likely causes: the robot is not in remote control, the program was rejected (see the controller's log), or {} is not the controller's secondary interface (port 30002)",
                 s.script,
-                package.get_u32("runtime_state").map_or("absent".into(), |r| r.to_string()),
+                package
+                    .get_u32("runtime_state")
+                    .map_or("absent".into(), |r| r.to_string()),
                 s.script
             )));
         }
@@ -524,9 +674,24 @@ fn arm_program(session: &mut Session, s: &RtdeSettings) -> Result<(), DriverErro
 }
 
 impl Session {
-    fn send(&mut self, command: i32, qd_rad_s: &[f64; 6], accel_rad_s2: f64) -> Result<(), DriverError> {
+    fn send(
+        &mut self,
+        command: i32,
+        qd_rad_s: &[f64; 6],
+        accel_rad_s2: f64,
+    ) -> Result<(), DriverError> {
         self.counter = self.counter.wrapping_add(1);
-        let mut values = [Value::Int32(command), Value::Int32(self.counter), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(0.0), Value::Double(accel_rad_s2)];
+        let mut values = [
+            Value::Int32(command),
+            Value::Int32(self.counter),
+            Value::Double(0.0),
+            Value::Double(0.0),
+            Value::Double(0.0),
+            Value::Double(0.0),
+            Value::Double(0.0),
+            Value::Double(0.0),
+            Value::Double(accel_rad_s2),
+        ];
         for (slot, v) in values[2..8].iter_mut().zip(qd_rad_s) {
             *slot = Value::Double(*v);
         }
@@ -543,11 +708,20 @@ impl Session {
 /// and column) and keeps the connection open: those bytes are not decoded here — the read
 /// simply ends after [`UPLOAD_ANSWER_S`] — and a refusal is then seen as a program that does not
 /// start, reported with the likely causes and whatever the controller said over RTDE.
-fn upload(addr: SocketAddr, timeout: Duration, script: &str) -> Result<Option<String>, DriverError> {
+fn upload(
+    addr: SocketAddr,
+    timeout: Duration,
+    script: &str,
+) -> Result<Option<String>, DriverError> {
     use std::io::Read;
-    let mut stream = TcpStream::connect_timeout(&addr, timeout).map_err(|e| lost(format!("cannot reach the script port {addr}: {e}")))?;
-    stream.set_write_timeout(Some(timeout)).map_err(|e| lost(format!("script port {addr}: {e}")))?;
-    stream.write_all(script.as_bytes()).map_err(|e| lost(format!("uploading the program to {addr}: {e}")))?;
+    let mut stream = TcpStream::connect_timeout(&addr, timeout)
+        .map_err(|e| lost(format!("cannot reach the script port {addr}: {e}")))?;
+    stream
+        .set_write_timeout(Some(timeout))
+        .map_err(|e| lost(format!("script port {addr}: {e}")))?;
+    stream
+        .write_all(script.as_bytes())
+        .map_err(|e| lost(format!("uploading the program to {addr}: {e}")))?;
     let _ = stream.shutdown(std::net::Shutdown::Write);
     let until = Instant::now() + Duration::from_secs_f64(UPLOAD_ANSWER_S);
     let mut answer = Vec::new();
@@ -563,40 +737,67 @@ fn upload(addr: SocketAddr, timeout: Duration, script: &str) -> Result<Option<St
         }
     }
     // Only text is an answer we can show; binary packages are a real controller talking.
-    let text = String::from_utf8(answer).ok().filter(|t| !t.trim().is_empty() && t.chars().all(|c| !c.is_control() || c.is_whitespace()));
+    let text = String::from_utf8(answer).ok().filter(|t| {
+        !t.trim().is_empty() && t.chars().all(|c| !c.is_control() || c.is_whitespace())
+    });
     Ok(text.map(|t| t.trim().to_string()))
 }
 
 /// The robot state in our terms from one state package.
 fn robot_state(p: &DataPackage, mode: RobotMode) -> Result<RobotState, RtdeError> {
-    let missing = |name: &str| RtdeError::RecipeMismatch { expected: format!("output '{name}' in the state package"), found: "absent or of another type".into() };
-    let pose = p.get_vec6("actual_TCP_pose").ok_or_else(|| missing("actual_TCP_pose"))?;
-    let speed = p.get_vec6("actual_TCP_speed").ok_or_else(|| missing("actual_TCP_speed"))?;
+    let missing = |name: &str| RtdeError::RecipeMismatch {
+        expected: format!("output '{name}' in the state package"),
+        found: "absent or of another type".into(),
+    };
+    let pose = p
+        .get_vec6("actual_TCP_pose")
+        .ok_or_else(|| missing("actual_TCP_pose"))?;
+    let speed = p
+        .get_vec6("actual_TCP_speed")
+        .ok_or_else(|| missing("actual_TCP_speed"))?;
     let state = RobotState {
         mode: mode as u32,
-        safety_mode: p.get_i32("safety_mode").ok_or_else(|| missing("safety_mode"))? as u32,
+        safety_mode: p
+            .get_i32("safety_mode")
+            .ok_or_else(|| missing("safety_mode"))? as u32,
         controller_time_s: p.get_f64("timestamp").ok_or_else(|| missing("timestamp"))?,
         q_rad: p.get_vec6("actual_q").ok_or_else(|| missing("actual_q"))?,
-        qd_rad_s: p.get_vec6("actual_qd").ok_or_else(|| missing("actual_qd"))?,
+        qd_rad_s: p
+            .get_vec6("actual_qd")
+            .ok_or_else(|| missing("actual_qd"))?,
         tcp_in_base_m: [pose[0], pose[1], pose[2]],
         tcp_rotation_base: [pose[3], pose[4], pose[5]],
         tcp_velocity_base_m_s: [speed[0], speed[1], speed[2]],
         ..RobotState::default()
     };
-    let finite = state.q_rad.iter().chain(&state.qd_rad_s).chain(&state.tcp_in_base_m).chain(&state.tcp_rotation_base).all(|v| v.is_finite());
+    let finite = state
+        .q_rad
+        .iter()
+        .chain(&state.qd_rad_s)
+        .chain(&state.tcp_in_base_m)
+        .chain(&state.tcp_rotation_base)
+        .all(|v| v.is_finite());
     if !finite {
-        return Err(RtdeError::RecipeMismatch { expected: "finite joint and TCP values".into(), found: format!("{:?}", state.q_rad) });
+        return Err(RtdeError::RecipeMismatch {
+            expected: "finite joint and TCP values".into(),
+            found: format!("{:?}", state.q_rad),
+        });
     }
     Ok(state)
 }
 
 impl RobotDriver for RtdeUr10 {
     fn controller_version(&self) -> Option<[u32; 4]> {
-        self.session.as_ref().map(|s| s.version).filter(|v| v.iter().any(|x| *x != 0))
+        self.session
+            .as_ref()
+            .map(|s| s.version)
+            .filter(|v| v.iter().any(|x| *x != 0))
     }
 
     fn states_in_last_read(&self) -> u32 {
-        self.session.as_ref().map_or(1, |s| s.latest_packages.max(1))
+        self.session
+            .as_ref()
+            .map_or(1, |s| s.latest_packages.max(1))
     }
 
     fn read_state(&mut self) -> Result<RobotState, DriverError> {
@@ -611,33 +812,40 @@ impl RobotDriver for RtdeUr10 {
         };
         // The newest state: after a stall (a stopped or starved device-io) the socket holds
         // old packages, and acting on those would be acting on the past.
-        match session.client.receive_latest_into(self.settings.receive_timeout, &mut session.latest) {
+        match session
+            .client
+            .receive_latest_into(self.settings.receive_timeout, &mut session.latest)
+        {
             Ok(packages) => session.latest_packages = packages,
             Err(e) => return Err(self.link_lost(e)),
         }
         session.latest_at = Some(Instant::now());
         let package = &session.latest;
         for m in session.client.take_messages() {
-            self.notices.push(format!("controller: {} ({})", m.text, m.source));
+            self.notices
+                .push(format!("controller: {} ({})", m.text, m.source));
         }
-        let program_state = package.get_i32(program::REG_STATE).unwrap_or(program::STATE_NOT_RUNNING);
+        let program_state = package
+            .get_i32(program::REG_STATE)
+            .unwrap_or(program::STATE_NOT_RUNNING);
         // A program that stopped (a runtime error, the dashboard's stop) leaves its last state
         // in the output registers: only runtime_state PLAYING makes them the program's word.
         let controller_ok = package.get_i32("robot_mode") == Some(UR_ROBOT_MODE_RUNNING)
             && package.get_i32("safety_mode") == Some(UR_SAFETY_MODE_NORMAL)
             && package.get_u32("runtime_state") == Some(UR_RUNTIME_PLAYING);
         let holding_stop = session.freedrive_failed || session.tcp_mismatch;
-        let mode = if !controller_ok || (holding_stop && program_state != program::STATE_WATCHDOG_STOP) {
-            RobotMode::Fault
-        } else {
-            match program_state {
-                program::STATE_SPEEDJ => RobotMode::Running,
-                program::STATE_FREEDRIVE => RobotMode::Freedrive,
-                program::STATE_BRAKING => RobotMode::Braking,
-                program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
-                _ => RobotMode::Fault,
-            }
-        };
+        let mode =
+            if !controller_ok || (holding_stop && program_state != program::STATE_WATCHDOG_STOP) {
+                RobotMode::Fault
+            } else {
+                match program_state {
+                    program::STATE_SPEEDJ => RobotMode::Running,
+                    program::STATE_FREEDRIVE => RobotMode::Freedrive,
+                    program::STATE_BRAKING => RobotMode::Braking,
+                    program::STATE_STOPPED | program::STATE_WATCHDOG_STOP => RobotMode::Stopped,
+                    _ => RobotMode::Fault,
+                }
+            };
         match robot_state(package, mode) {
             Ok(state) => Ok(state),
             Err(e) => Err(self.link_lost(e)),

@@ -9,7 +9,9 @@
 use std::time::{Duration, Instant};
 
 use crate::params::WearableConfig;
-use glide_wearable_link::link::{FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, Port, WearableLink};
+use glide_wearable_link::link::{
+    FAULT_FIRMWARE_MISMATCH, LinkConfig, LinkError, Port, WearableLink,
+};
 use ipc_types::{WearableCommand, WearableState};
 
 use crate::driver::{DriverError, WearableDriver};
@@ -33,7 +35,10 @@ pub struct SerialWearable {
 }
 
 fn link_error(port: &str, e: impl std::fmt::Display) -> DriverError {
-    DriverError::LinkLost { device: format!("wearable on {port}"), why: e.to_string() }
+    DriverError::LinkLost {
+        device: format!("wearable on {port}"),
+        why: e.to_string(),
+    }
 }
 
 impl SerialWearable {
@@ -41,23 +46,39 @@ impl SerialWearable {
     /// stays stopped: device-io does not start).
     pub fn open(port: &str, cfg: &WearableConfig) -> Result<Self, DriverError> {
         let (path, baud, link_config) = (port.to_owned(), cfg.baud, Self::link_config(cfg));
-        Self::with_opener(port, cfg, Box::new(move || WearableLink::open_with(&path, baud, link_config.clone())))
+        Self::with_opener(
+            port,
+            cfg,
+            Box::new(move || WearableLink::open_with(&path, baud, link_config.clone())),
+        )
     }
 
     /// A device inside device-io, behind the same link over the byte stream `open_port` makes
     /// (again after a loss; `wearable.driver = "in-process"`: the stage hands it the wearable
     /// simulator's firmware twin, `glide_wearable_sim::device::LoopbackPort`).
-    pub fn in_process(cfg: &WearableConfig, mut open_port: impl FnMut() -> Box<dyn Port> + Send + 'static) -> Result<Self, DriverError> {
+    pub fn in_process(
+        cfg: &WearableConfig,
+        mut open_port: impl FnMut() -> Box<dyn Port> + Send + 'static,
+    ) -> Result<Self, DriverError> {
         let link_config = Self::link_config(cfg);
-        let opener = Box::new(move || Ok(WearableLink::from_port(open_port(), link_config.clone())));
+        let opener =
+            Box::new(move || Ok(WearableLink::from_port(open_port(), link_config.clone())));
         Self::with_opener("the in-process wearable", cfg, opener)
     }
 
     fn link_config(cfg: &WearableConfig) -> LinkConfig {
-        LinkConfig { link_timeout_s: cfg.link_timeout_s, expected_firmware_version: Some(cfg.firmware_version), ..LinkConfig::default() }
+        LinkConfig {
+            link_timeout_s: cfg.link_timeout_s,
+            expected_firmware_version: Some(cfg.firmware_version),
+            ..LinkConfig::default()
+        }
     }
 
-    fn with_opener(port: &str, cfg: &WearableConfig, mut opener: Box<dyn FnMut() -> Result<WearableLink, LinkError> + Send>) -> Result<Self, DriverError> {
+    fn with_opener(
+        port: &str,
+        cfg: &WearableConfig,
+        mut opener: Box<dyn FnMut() -> Result<WearableLink, LinkError> + Send>,
+    ) -> Result<Self, DriverError> {
         let link = opener().map_err(|e| link_error(port, e))?;
         Ok(Self {
             port: port.to_owned(),
@@ -72,14 +93,23 @@ impl SerialWearable {
     }
 
     fn down_state() -> WearableState {
-        WearableState { link_up: 0, ..WearableState::default() }
+        WearableState {
+            link_up: 0,
+            ..WearableState::default()
+        }
     }
 }
 
 impl WearableDriver for SerialWearable {
-    fn cycle(&mut self, command: Option<&WearableCommand>, _dt_s: f64) -> Result<WearableState, DriverError> {
+    fn cycle(
+        &mut self,
+        command: Option<&WearableCommand>,
+        _dt_s: f64,
+    ) -> Result<WearableState, DriverError> {
         let now = Instant::now();
-        if self.link.is_none() && now.duration_since(self.last_open_attempt).as_secs_f64() >= REOPEN_PERIOD_S {
+        if self.link.is_none()
+            && now.duration_since(self.last_open_attempt).as_secs_f64() >= REOPEN_PERIOD_S
+        {
             self.last_open_attempt = now;
             match (self.opener)() {
                 Ok(link) => {
@@ -105,7 +135,10 @@ impl WearableDriver for SerialWearable {
                     link.state(now)
                 }
                 Err(e) => {
-                    self.notices.push(format!("link on {} failed: {e}; opening it again", self.port));
+                    self.notices.push(format!(
+                        "link on {} failed: {e}; opening it again",
+                        self.port
+                    ));
                     self.link = None;
                     Self::down_state()
                 }
@@ -121,14 +154,29 @@ impl WearableDriver for SerialWearable {
             } else if io_errors > self.io_errors_when_up {
                 // The port itself failed (the Bluetooth link or the simulator went away): open
                 // it afresh rather than wait on a dead descriptor.
-                self.notices.push(format!("{} failed: {}; opening it again", self.port, link.last_io_error().unwrap_or("I/O error")));
+                self.notices.push(format!(
+                    "{} failed: {}; opening it again",
+                    self.port,
+                    link.last_io_error().unwrap_or("I/O error")
+                ));
                 self.link = None;
                 self.last_open_attempt = now;
             }
         }
         let up = state.link_up != 0;
         if self.reported_up != Some(up) {
-            self.notices.push(if up { format!("link up on {}, firmware {}", self.port, state.firmware_version) } else { format!("link down on {} (no state for {} s)", self.port, self.link_timeout.as_secs_f64()) });
+            self.notices.push(if up {
+                format!(
+                    "link up on {}, firmware {}",
+                    self.port, state.firmware_version
+                )
+            } else {
+                format!(
+                    "link down on {} (no state for {} s)",
+                    self.port,
+                    self.link_timeout.as_secs_f64()
+                )
+            });
             self.reported_up = Some(up);
         }
         Ok(state)
@@ -150,8 +198,17 @@ mod tests {
     fn the_in_process_wearable_speaks_the_real_protocol() {
         let cfg = wearable_config();
         let firmware_version = cfg.firmware_version;
-        let mut w = SerialWearable::in_process(&cfg, move || Box::new(glide_wearable_sim::device::LoopbackPort::new(firmware_version))).expect("in-process wearable");
-        let command = WearableCommand { servo_angle_rad: [1.0, 2.0], motor_on: [1, 0], ..WearableCommand::default() };
+        let mut w = SerialWearable::in_process(&cfg, move || {
+            Box::new(glide_wearable_sim::device::LoopbackPort::new(
+                firmware_version,
+            ))
+        })
+        .expect("in-process wearable");
+        let command = WearableCommand {
+            servo_angle_rad: [1.0, 2.0],
+            motor_on: [1, 0],
+            ..WearableCommand::default()
+        };
         let mut state = WearableState::default();
         // Commands go out framed, the device twin answers with STATE frames: within a second
         // (generous: the servos need 0.1 s per 60°) the link is up, the firmware is the one
@@ -159,13 +216,25 @@ mod tests {
         let until = Instant::now() + Duration::from_secs(10);
         while Instant::now() < until {
             state = w.cycle(Some(&command), 0.002).expect("cycle");
-            if state.link_up == 1 && state.motor_on == [1, 0] && (state.servo_angle_rad[0] - 1.0).abs() < 0.01 && (state.servo_angle_rad[1] - 2.0).abs() < 0.01 {
+            if state.link_up == 1
+                && state.motor_on == [1, 0]
+                && (state.servo_angle_rad[0] - 1.0).abs() < 0.01
+                && (state.servo_angle_rad[1] - 2.0).abs() < 0.01
+            {
                 break;
             }
             std::thread::sleep(Duration::from_millis(2));
         }
-        assert_eq!((state.link_up, state.motor_on, state.firmware_version), (1, [1, 0], cfg.firmware_version), "{state:?}");
-        assert!((state.servo_angle_rad[0] - 1.0).abs() < 0.01 && (state.servo_angle_rad[1] - 2.0).abs() < 0.01, "{state:?}");
+        assert_eq!(
+            (state.link_up, state.motor_on, state.firmware_version),
+            (1, [1, 0], cfg.firmware_version),
+            "{state:?}"
+        );
+        assert!(
+            (state.servo_angle_rad[0] - 1.0).abs() < 0.01
+                && (state.servo_angle_rad[1] - 2.0).abs() < 0.01,
+            "{state:?}"
+        );
         assert!(w.take_notices().iter().any(|n| n.contains("link up")));
     }
 }

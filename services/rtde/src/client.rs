@@ -38,7 +38,9 @@ pub enum RtdeError {
         expected: &'static str,
         timeout: Duration,
     },
-    #[error("the controller at {addr} refused RTDE protocol version {asked}; expected a controller that speaks it (one that speaks only version 1 runs older software: update it)")]
+    #[error(
+        "the controller at {addr} refused RTDE protocol version {asked}; expected a controller that speaks it (one that speaks only version 1 runs older software: update it)"
+    )]
     VersionRefused { addr: SocketAddr, asked: u16 },
     #[error("the controller has no variable {name:?} (NOT_FOUND); expected a known RTDE variable")]
     UnknownVariable { name: String },
@@ -89,7 +91,11 @@ pub struct DataPackage {
 impl DataPackage {
     /// A package of no recipe yet, to receive into.
     pub fn empty() -> Self {
-        Self { recipe_id: 0, names: Arc::from(Vec::new()), values: Vec::new() }
+        Self {
+            recipe_id: 0,
+            names: Arc::from(Vec::new()),
+            values: Vec::new(),
+        }
     }
 
     pub fn index_of(&self, name: &str) -> Option<usize> {
@@ -349,7 +355,11 @@ impl RtdeClient {
 
     /// [`RtdeClient::receive`] into `package`, whose vector is reused: allocation-free once
     /// it has held a package of the recipe.
-    pub fn receive_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<(), RtdeError> {
+    pub fn receive_into(
+        &mut self,
+        timeout: Duration,
+        package: &mut DataPackage,
+    ) -> Result<(), RtdeError> {
         if let Some(p) = self.pending_data.pop_front() {
             *package = p;
             return Ok(());
@@ -366,9 +376,14 @@ impl RtdeClient {
     /// there. Allocation-free, as [`RtdeClient::receive_into`]. Returns how many packages it
     /// took in (the newest kept, the others dropped): the controller sent that many states, so
     /// a caller measuring the controller's rate counts them all.
-    pub fn receive_latest_into(&mut self, timeout: Duration, package: &mut DataPackage) -> Result<u32, RtdeError> {
+    pub fn receive_latest_into(
+        &mut self,
+        timeout: Duration,
+        package: &mut DataPackage,
+    ) -> Result<u32, RtdeError> {
         self.receive_into(timeout, package)?;
-        self.drain_into(package).map(|drained| drained.saturating_add(1))
+        self.drain_into(package)
+            .map(|drained| drained.saturating_add(1))
     }
 
     /// Replaces `package` by each newer package already there; how many it replaced.
@@ -445,14 +460,28 @@ impl RtdeClient {
 
     /// Decodes a data package frame (recipe id, values) into `package` with the recipe of its
     /// id; allocation-free once `package` has held one.
-    fn decode_data_into(outputs: &HashMap<u8, OutputRecipe>, frame: &[u8], package: &mut DataPackage) -> Result<(), RtdeError> {
+    fn decode_data_into(
+        outputs: &HashMap<u8, OutputRecipe>,
+        frame: &[u8],
+        package: &mut DataPackage,
+    ) -> Result<(), RtdeError> {
         let Some((&recipe_id, payload)) = frame.split_first() else {
-            return Err(ProtocolError::PayloadTooShort { packet: "DATA_PACKAGE (U)", expected: 1, found: 0 }.into());
+            return Err(ProtocolError::PayloadTooShort {
+                packet: "DATA_PACKAGE (U)",
+                expected: 1,
+                found: 0,
+            }
+            .into());
         };
-        let recipe = outputs.get(&recipe_id).ok_or_else(|| RtdeError::RecipeMismatch {
-            expected: format!("a data package for one of our output recipes {:?}", outputs.keys().collect::<Vec<_>>()),
-            found: format!("recipe id {recipe_id}"),
-        })?;
+        let recipe = outputs
+            .get(&recipe_id)
+            .ok_or_else(|| RtdeError::RecipeMismatch {
+                expected: format!(
+                    "a data package for one of our output recipes {:?}",
+                    outputs.keys().collect::<Vec<_>>()
+                ),
+                found: format!("recipe id {recipe_id}"),
+            })?;
         protocol::decode_values_into(recipe_id, &recipe.types, payload, &mut package.values)?;
         package.recipe_id = recipe_id;
         if !Arc::ptr_eq(&package.names, &recipe.names) {
@@ -465,7 +494,11 @@ impl RtdeClient {
     /// `receive`.
     fn wait_reply(&mut self, expected: &'static str, type_byte: u8) -> Result<ToClient, RtdeError> {
         let deadline = Instant::now() + REPLY_TIMEOUT;
-        debug_assert_ne!(type_byte, protocol::packet_type::DATA_PACKAGE, "data packages come through receive");
+        debug_assert_ne!(
+            type_byte,
+            protocol::packet_type::DATA_PACKAGE,
+            "data packages come through receive"
+        );
         loop {
             let mut data = DataPackage::empty();
             match self.next_packet(deadline, expected, REPLY_TIMEOUT, &mut data)? {

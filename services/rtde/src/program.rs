@@ -93,7 +93,10 @@ pub const fn script_constant(text: &str, name: &str) -> Option<f64> {
                 let mut scale: u64 = 1;
                 let mut digits = 0;
                 let mut in_fraction = false;
-                while j < t.len() && (t[j].is_ascii_digit() || (t[j] == b'.' && !in_fraction)) && digits < 18 {
+                while j < t.len()
+                    && (t[j].is_ascii_digit() || (t[j] == b'.' && !in_fraction))
+                    && digits < 18
+                {
                     if t[j] == b'.' {
                         in_fraction = true;
                     } else {
@@ -105,7 +108,8 @@ pub const fn script_constant(text: &str, name: &str) -> Option<f64> {
                     }
                     j += 1;
                 }
-                let ends_well = j >= t.len() || t[j] == b'\n' || t[j] == b' ' || t[j] == b'\r' || t[j] == b'#';
+                let ends_well =
+                    j >= t.len() || t[j] == b'\n' || t[j] == b' ' || t[j] == b'\r' || t[j] == b'#';
                 if digits > 0 && ends_well {
                     // One correctly rounded division: the same f64 as parsing the text.
                     return Some(mantissa as f64 / scale as f64);
@@ -193,11 +197,22 @@ mod tests {
     fn constants_come_out_of_the_script() {
         assert_eq!((WATCHDOG_S, STOP_DECEL_RAD_S2), (0.1, 4.0));
         assert_eq!((CMD_STOP, CMD_SPEEDJ, CMD_FREEDRIVE), (0, 1, 2));
-        assert_eq!((STATE_SPEEDJ, STATE_FREEDRIVE, STATE_STOPPED, STATE_WATCHDOG_STOP), (1, 2, 3, 4));
+        assert_eq!(
+            (
+                STATE_SPEEDJ,
+                STATE_FREEDRIVE,
+                STATE_STOPPED,
+                STATE_WATCHDOG_STOP
+            ),
+            (1, 2, 3, 4)
+        );
         let edited = PROGRAM.replace("WATCHDOG_S = 0.1", "WATCHDOG_S = 0.25");
         assert_eq!(script_constant(&edited, "WATCHDOG_S"), Some(0.25));
         // A longer name that starts with the asked one, a comparison, and a missing name.
-        assert_eq!(script_constant("  X_LONG = 3\n  X == 2\n  X = 7 # note\n", "X"), Some(7.0));
+        assert_eq!(
+            script_constant("  X_LONG = 3\n  X == 2\n  X = 7 # note\n", "X"),
+            Some(7.0)
+        );
         assert_eq!(script_constant("Y = a\n", "Y"), None);
         assert_eq!(script_constant("", "Y"), None);
         assert!(PROGRAM.trim_start().starts_with("def ") && PROGRAM.trim_end().ends_with("end"));

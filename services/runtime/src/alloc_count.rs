@@ -32,8 +32,14 @@ fn count() {
         if tracing.replace(true) {
             return;
         }
-        if TRACE_LEFT.fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1)).is_ok() {
-            eprintln!("allocation traced:\n{}", std::backtrace::Backtrace::force_capture());
+        if TRACE_LEFT
+            .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
+            .is_ok()
+        {
+            eprintln!(
+                "allocation traced:\n{}",
+                std::backtrace::Backtrace::force_capture()
+            );
         }
         tracing.set(false);
     });
@@ -41,11 +47,15 @@ fn count() {
 
 /// `GLIDE_ALLOC_TRACE` as (allocations to trace, after this many heartbeats); None when unset.
 pub fn trace_request_from_env() -> Result<Option<(u64, u64)>, String> {
-    let Ok(value) = std::env::var("GLIDE_ALLOC_TRACE") else { return Ok(None) };
+    let Ok(value) = std::env::var("GLIDE_ALLOC_TRACE") else {
+        return Ok(None);
+    };
     let (n, beats) = value.split_once('@').unwrap_or((&value, "50"));
     match (n.trim().parse(), beats.trim().parse()) {
         (Ok(n), Ok(beats)) => Ok(Some((n, beats))),
-        _ => Err(format!("'{value}': expected <allocations>[@<heartbeats>], e.g. 20@500")),
+        _ => Err(format!(
+            "'{value}': expected <allocations>[@<heartbeats>], e.g. 20@500"
+        )),
     }
 }
 

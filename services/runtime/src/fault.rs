@@ -19,7 +19,9 @@ use ipc_types::StageId;
 
 /// A malformed `GLIDE_FAULT_<STAGE>`.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("environment variable {variable}='{value}': {problem}; expected a comma-separated list of exit-while=PATH, stall-while=PATH, stall-s=SECONDS, delay-s=SECONDS")]
+#[error(
+    "environment variable {variable}='{value}': {problem}; expected a comma-separated list of exit-while=PATH, stall-while=PATH, stall-s=SECONDS, delay-s=SECONDS"
+)]
 pub struct FaultSpecError {
     /// The variable's name.
     pub variable: String,
@@ -45,7 +47,10 @@ pub struct FaultPlan {
 impl FaultPlan {
     /// The environment variable a stage reads.
     pub fn variable(stage: StageId) -> String {
-        format!("GLIDE_FAULT_{}", stage.as_str().to_ascii_uppercase().replace('-', "_"))
+        format!(
+            "GLIDE_FAULT_{}",
+            stage.as_str().to_ascii_uppercase().replace('-', "_")
+        )
     }
 
     /// Reads the plan of `stage` from its environment variable (none: no faults).
@@ -59,23 +64,33 @@ impl FaultPlan {
 
     /// Parses `value` of `variable`.
     pub fn parse(variable: &str, value: &str) -> Result<Self, FaultSpecError> {
-        let fail = |problem: String| FaultSpecError { variable: variable.to_owned(), value: value.to_owned(), problem };
+        let fail = |problem: String| FaultSpecError {
+            variable: variable.to_owned(),
+            value: value.to_owned(),
+            problem,
+        };
         let mut plan = Self::default();
         let mut stall_s = None;
         for item in value.split(',').map(str::trim).filter(|i| !i.is_empty()) {
-            let (key, arg) = item.split_once('=').ok_or_else(|| fail(format!("'{item}' has no '='")))?;
+            let (key, arg) = item
+                .split_once('=')
+                .ok_or_else(|| fail(format!("'{item}' has no '='")))?;
             match key {
                 "exit-while" if !arg.is_empty() => plan.exit_while = Some(PathBuf::from(arg)),
                 "stall-while" if !arg.is_empty() => plan.stall_while = Some(PathBuf::from(arg)),
                 "delay-s" => {
-                    let s: f64 = arg.parse().map_err(|_| fail(format!("delay-s '{arg}' is not a number")))?;
+                    let s: f64 = arg
+                        .parse()
+                        .map_err(|_| fail(format!("delay-s '{arg}' is not a number")))?;
                     if !(s.is_finite() && s > 0.0 && s <= 10.0) {
                         return Err(fail(format!("delay-s {arg} is outside 0 to 10 s")));
                     }
                     plan.delay = Duration::from_secs_f64(s);
                 }
                 "stall-s" => {
-                    let s: f64 = arg.parse().map_err(|_| fail(format!("stall-s '{arg}' is not a number")))?;
+                    let s: f64 = arg
+                        .parse()
+                        .map_err(|_| fail(format!("stall-s '{arg}' is not a number")))?;
                     if !(s.is_finite() && s > 0.0 && s <= 60.0) {
                         return Err(fail(format!("stall-s {arg} is outside 0 to 60 s")));
                     }
@@ -112,7 +127,10 @@ mod tests {
 
     #[test]
     fn names_follow_the_stage() {
-        assert_eq!(FaultPlan::variable(StageId::DeviceIo), "GLIDE_FAULT_DEVICE_IO");
+        assert_eq!(
+            FaultPlan::variable(StageId::DeviceIo),
+            "GLIDE_FAULT_DEVICE_IO"
+        );
         assert_eq!(FaultPlan::variable(StageId::Camera), "GLIDE_FAULT_CAMERA");
     }
 
@@ -121,7 +139,10 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("glide-fault-{}", std::process::id()));
         std::fs::create_dir_all(&dir).expect("temp dir");
         let flag = dir.join("flag");
-        let text = format!("exit-while={0}, stall-while={0},stall-s=0.5", flag.display());
+        let text = format!(
+            "exit-while={0}, stall-while={0},stall-s=0.5",
+            flag.display()
+        );
         let plan = FaultPlan::parse("V", &text).expect("valid");
         assert!(!plan.exit_now());
         assert_eq!(plan.stall_now(), Duration::ZERO);
@@ -129,15 +150,32 @@ mod tests {
         assert!(plan.exit_now());
         assert_eq!(plan.stall_now(), Duration::from_millis(500));
         let _ = std::fs::remove_dir_all(&dir);
-        assert_eq!(FaultPlan::parse("V", "").expect("empty"), FaultPlan::default());
-        assert_eq!(FaultPlan::parse("V", "delay-s=0.015").expect("delay").delay, Duration::from_millis(15));
+        assert_eq!(
+            FaultPlan::parse("V", "").expect("empty"),
+            FaultPlan::default()
+        );
+        assert_eq!(
+            FaultPlan::parse("V", "delay-s=0.015").expect("delay").delay,
+            Duration::from_millis(15)
+        );
     }
 
     #[test]
     fn malformed_plans_name_the_variable_and_the_item() {
-        for (value, needle) in [("crash", "'crash' has no '='"), ("stall-s=abc,stall-while=/x", "not a number"), ("stall-while=/x", "go together"), ("jump=1", "unknown"), ("stall-s=-1,stall-while=/x", "outside")] {
-            let err = FaultPlan::parse("GLIDE_FAULT_CAMERA", value).expect_err(value).to_string();
-            assert!(err.contains("GLIDE_FAULT_CAMERA") && err.contains(needle), "{err}");
+        for (value, needle) in [
+            ("crash", "'crash' has no '='"),
+            ("stall-s=abc,stall-while=/x", "not a number"),
+            ("stall-while=/x", "go together"),
+            ("jump=1", "unknown"),
+            ("stall-s=-1,stall-while=/x", "outside"),
+        ] {
+            let err = FaultPlan::parse("GLIDE_FAULT_CAMERA", value)
+                .expect_err(value)
+                .to_string();
+            assert!(
+                err.contains("GLIDE_FAULT_CAMERA") && err.contains(needle),
+                "{err}"
+            );
         }
     }
 }

@@ -42,7 +42,11 @@ pub struct Journal {
 impl Journal {
     /// Appends to `path` the events of `stage` of the pipeline `instance`, or journals nothing
     /// when `None`.
-    pub fn open(path: Option<&Path>, stage: &'static str, instance: &str) -> Result<Self, JournalError> {
+    pub fn open(
+        path: Option<&Path>,
+        stage: &'static str,
+        instance: &str,
+    ) -> Result<Self, JournalError> {
         let out = match path {
             None => None,
             Some(p) => Some(BufWriter::new(
@@ -50,20 +54,40 @@ impl Journal {
                     .create(true)
                     .append(true)
                     .open(p)
-                    .map_err(|source| JournalError { path: p.to_owned(), source })?,
+                    .map_err(|source| JournalError {
+                        path: p.to_owned(),
+                        source,
+                    })?,
             )),
         };
         let run_id = std::env::var(RUN_ID_ENV).ok().filter(|id| !id.is_empty());
-        Ok(Self { out, stage, instance: instance.to_owned(), run_id })
+        Ok(Self {
+            out,
+            stage,
+            instance: instance.to_owned(),
+            run_id,
+        })
     }
 
     /// Records `event`, flushed at once (a crash must not lose it).
     pub fn event(&mut self, event: &Event) {
         let Some(out) = self.out.as_mut() else { return };
-        let unix_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64);
-        let entry = EntryRef { t_ns: ipc_types::monotonic_now_ns(), stage: self.stage, event, unix_ns, instance: &self.instance, run_id: self.run_id.as_deref() };
+        let unix_ns = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+        let entry = EntryRef {
+            t_ns: ipc_types::monotonic_now_ns(),
+            stage: self.stage,
+            event,
+            unix_ns,
+            instance: &self.instance,
+            run_id: self.run_id.as_deref(),
+        };
         // A journal that cannot be written must not stop a safety stage.
-        let _ = serde_json::to_writer(&mut *out, &entry).map_err(std::io::Error::from).and_then(|()| writeln!(out)).and_then(|()| out.flush());
+        let _ = serde_json::to_writer(&mut *out, &entry)
+            .map_err(std::io::Error::from)
+            .and_then(|()| writeln!(out))
+            .and_then(|()| out.flush());
     }
 }
 
@@ -71,7 +95,9 @@ impl Journal {
 /// case). Times are in milliseconds where the field says `_ms`, distances in metres (`_m`), in
 /// the robot's base frame; `reason` fields are `ipc_types::fdcm_reason` bits; `subject` names the
 /// stage a watchdog event is about (`StageId::as_str`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, strum::IntoStaticStr, strum::VariantNames)]
+#[derive(
+    Debug, Clone, PartialEq, Serialize, Deserialize, strum::IntoStaticStr, strum::VariantNames,
+)]
 #[serde(tag = "event", rename_all = "snake_case")]
 #[strum(serialize_all = "snake_case")]
 pub enum Event {
@@ -330,7 +356,11 @@ impl Event {
     /// carry them (0 where the event says "none": a joint-speed action, a driving case).
     pub fn fdcm_reason(&self) -> Option<u32> {
         match self {
-            Event::FdcmEntered { reason, .. } | Event::FdcmReason { reason } | Event::ControlCase { reason, .. } | Event::RobotAction { reason, .. } | Event::LinkFlapping { reason, .. } => Some(*reason),
+            Event::FdcmEntered { reason, .. }
+            | Event::FdcmReason { reason }
+            | Event::ControlCase { reason, .. }
+            | Event::RobotAction { reason, .. }
+            | Event::LinkFlapping { reason, .. } => Some(*reason),
             _ => None,
         }
     }
@@ -529,13 +559,24 @@ pub enum ReadError {
 
 /// Every entry of the journal file `path`, in file order (blank lines skipped).
 pub fn read_file(path: &Path) -> Result<Vec<Entry>, ReadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io { path: path.to_owned(), source })?;
-    parse_lines(&text).map_err(|(line, source)| ReadError::BadLine { path: path.to_owned(), line, source })
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
+    parse_lines(&text).map_err(|(line, source)| ReadError::BadLine {
+        path: path.to_owned(),
+        line,
+        source,
+    })
 }
 
 /// Every entry of `text`, or the first bad line (1-based) and why.
 pub fn parse_lines(text: &str) -> Result<Vec<Entry>, (usize, serde_json::Error)> {
-    text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).map(|(i, l)| Entry::parse(l).map_err(|e| (i + 1, e))).collect()
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| Entry::parse(l).map_err(|e| (i + 1, e)))
+        .collect()
 }
 
 #[cfg(test)]
@@ -546,46 +587,146 @@ mod tests {
     fn every_event() -> Vec<Event> {
         let s = || "camera".to_owned();
         vec![
-            Event::StageStarted(StartDetails::Camera { source: "simulated workcell".into() }),
-            Event::StageStarted(StartDetails::DeviceIo { watchdog_override_required: true, wearable: false }),
-            Event::StageStarted(StartDetails::Watchdog { dead_nodes_cleaned: 1, adopted: 0, realtime_priority: 40 }),
+            Event::StageStarted(StartDetails::Camera {
+                source: "simulated workcell".into(),
+            }),
+            Event::StageStarted(StartDetails::DeviceIo {
+                watchdog_override_required: true,
+                wearable: false,
+            }),
+            Event::StageStarted(StartDetails::Watchdog {
+                dead_nodes_cleaned: 1,
+                adopted: 0,
+                realtime_priority: 40,
+            }),
             Event::StageStarted(StartDetails::Plain {}),
-            Event::StageStopped(StageSummary::Supervisor { messages: 9, fdcm_entries: 2, mode_time_s: [1.0, 2.0, 0.5, 0.25], min_d_ro_m: None, mean_d_ro_m: Some(0.4) }),
-            Event::StageStopped(StageSummary::Control { messages: 9, freedrive_commands: 1, task_cycles: 2, tcp_path_m: 3.5 }),
-            Event::StageStopped(StageSummary::Detector { messages: 9, visible: 8, dropped: 1, rejected: 0 }),
-            Event::StageStopped(StageSummary::Camera { messages: 9, dropped: 0, rate_hz: 30.0 }),
-            Event::StageStopped(StageSummary::DeviceIo { messages: 9, freedrive_cycles: 3 }),
-            Event::StageStopped(StageSummary::Watchdog { restarts: 1, killed_at_stop: 0 }),
-            Event::Mode { mode: 2, d_ro_m: Some(0.3) },
-            Event::FdcmEntered { reason: 4, d_ro_m: None, threshold_m: Some(0.1), arm_link: Some("forearm".into()) },
+            Event::StageStopped(StageSummary::Supervisor {
+                messages: 9,
+                fdcm_entries: 2,
+                mode_time_s: [1.0, 2.0, 0.5, 0.25],
+                min_d_ro_m: None,
+                mean_d_ro_m: Some(0.4),
+            }),
+            Event::StageStopped(StageSummary::Control {
+                messages: 9,
+                freedrive_commands: 1,
+                task_cycles: 2,
+                tcp_path_m: 3.5,
+            }),
+            Event::StageStopped(StageSummary::Detector {
+                messages: 9,
+                visible: 8,
+                dropped: 1,
+                rejected: 0,
+            }),
+            Event::StageStopped(StageSummary::Camera {
+                messages: 9,
+                dropped: 0,
+                rate_hz: 30.0,
+            }),
+            Event::StageStopped(StageSummary::DeviceIo {
+                messages: 9,
+                freedrive_cycles: 3,
+            }),
+            Event::StageStopped(StageSummary::Watchdog {
+                restarts: 1,
+                killed_at_stop: 0,
+            }),
+            Event::Mode {
+                mode: 2,
+                d_ro_m: Some(0.3),
+            },
+            Event::FdcmEntered {
+                reason: 4,
+                d_ro_m: None,
+                threshold_m: Some(0.1),
+                arm_link: Some("forearm".into()),
+            },
             Event::FdcmLeft { d_ro_m: Some(0.5) },
             Event::FdcmReason { reason: 8 },
-            Event::PipelineLate { latency_s: Some(0.2) },
+            Event::PipelineLate {
+                latency_s: Some(0.2),
+            },
             Event::WaypointReached { cycles: 3 },
-            Event::ControlCase { case: ControlCaseName::AvoidType1, reason: 0 },
-            Event::RobotAction { action: ActionKind::Freedrive, reason: 1 },
-            Event::LinkFlapping { reason: 1, flaps: 2 },
+            Event::ControlCase {
+                case: ControlCaseName::AvoidType1,
+                reason: 0,
+            },
+            Event::RobotAction {
+                action: ActionKind::Freedrive,
+                reason: 1,
+            },
+            Event::LinkFlapping {
+                reason: 1,
+                flaps: 2,
+            },
             Event::RobotLinkLost { why: "eof".into() },
             Event::RobotLinkBack,
             Event::RobotLinkSlow { why: "slow".into() },
             Event::RobotLinkRateOk,
-            Event::RobotNotice { text: "connected".into() },
-            Event::WearableNotice { text: "paired".into() },
-            Event::WearableLinkUp { policy: "Warn".into() },
-            Event::WearableLinkLost { policy: "Freedrive".into() },
-            Event::StageAdopted { subject: s(), pid: 7 },
-            Event::StageLaunched { subject: s(), pid: 7, restarts: 1 },
-            Event::LaunchNotice { subject: s(), text: "no priority".into() },
-            Event::LaunchFailed { subject: s(), error: "no binary".into() },
-            Event::Stopping { freedrive_confirmed: true },
-            Event::StageStop { subject: s(), how: "exit 0".into(), killed: false },
-            Event::StageHealthy { subject: s(), gap_ms: 1.5 },
-            Event::MissedDeadline { subject: s(), silent_ms: 210.0 },
-            Event::StageExited { subject: s(), how: "signal 9".into() },
-            Event::StageKilled { subject: s(), reason: "hung".into(), silent_ms: 300.0 },
-            Event::BackingOff { subject: s(), delay_ms: 500.0 },
+            Event::RobotNotice {
+                text: "connected".into(),
+            },
+            Event::WearableNotice {
+                text: "paired".into(),
+            },
+            Event::WearableLinkUp {
+                policy: "Warn".into(),
+            },
+            Event::WearableLinkLost {
+                policy: "Freedrive".into(),
+            },
+            Event::StageAdopted {
+                subject: s(),
+                pid: 7,
+            },
+            Event::StageLaunched {
+                subject: s(),
+                pid: 7,
+                restarts: 1,
+            },
+            Event::LaunchNotice {
+                subject: s(),
+                text: "no priority".into(),
+            },
+            Event::LaunchFailed {
+                subject: s(),
+                error: "no binary".into(),
+            },
+            Event::Stopping {
+                freedrive_confirmed: true,
+            },
+            Event::StageStop {
+                subject: s(),
+                how: "exit 0".into(),
+                killed: false,
+            },
+            Event::StageHealthy {
+                subject: s(),
+                gap_ms: 1.5,
+            },
+            Event::MissedDeadline {
+                subject: s(),
+                silent_ms: 210.0,
+            },
+            Event::StageExited {
+                subject: s(),
+                how: "signal 9".into(),
+            },
+            Event::StageKilled {
+                subject: s(),
+                reason: "hung".into(),
+                silent_ms: 300.0,
+            },
+            Event::BackingOff {
+                subject: s(),
+                delay_ms: 500.0,
+            },
             Event::StageFinished { subject: s() },
-            Event::OverrideRaised { subject: s(), cause: "Late".into() },
+            Event::OverrideRaised {
+                subject: s(),
+                cause: "Late".into(),
+            },
             Event::OverrideLifted { forced_ms: 1200.0 },
             Event::ConfigRefused { subject: s() },
             Event::WatchdogLate { gap_ms: 60.0 },
@@ -606,7 +747,10 @@ mod tests {
         assert_eq!(entries.len(), events.len());
         for ((entry, event), line) in entries.iter().zip(&events).zip(text.lines()) {
             assert_eq!(&entry.event, event, "{line}");
-            assert_eq!((entry.stage.as_str(), entry.instance.as_str()), ("camera", "test"));
+            assert_eq!(
+                (entry.stage.as_str(), entry.instance.as_str()),
+                ("camera", "test")
+            );
             let value: serde_json::Value = serde_json::from_str(line).expect("json");
             assert_eq!(value["event"], event.name(), "{line}");
             assert!(line.starts_with("{\"t_ns\":"), "{line}");
@@ -614,7 +758,10 @@ mod tests {
         }
         // Every name the enum has is covered above.
         let written: std::collections::BTreeSet<&str> = events.iter().map(Event::name).collect();
-        let all: std::collections::BTreeSet<&str> = <Event as strum::VariantNames>::VARIANTS.iter().copied().collect();
+        let all: std::collections::BTreeSet<&str> = <Event as strum::VariantNames>::VARIANTS
+            .iter()
+            .copied()
+            .collect();
         assert_eq!(written, all);
         assert!(Event::is_name("fdcm_entered") && !Event::is_name("fdcm_enterd"));
     }
@@ -622,12 +769,36 @@ mod tests {
     #[test]
     fn the_subject_and_the_reasons_are_read_from_the_events_that_have_them() {
         let value = |e: &Event| serde_json::to_value(e).expect("an event serialises");
-        let subjects: Vec<&str> = every_event().iter().filter_map(|e| e.subject().map(|_| e.name())).collect();
-        let with_subject: Vec<&str> = every_event().iter().filter(|e| value(e).get("subject").is_some()).map(Event::name).collect();
-        assert_eq!(subjects, with_subject, "subject() misses an event that has one, or invents one");
-        let reasons: Vec<&str> = every_event().iter().filter_map(|e| e.fdcm_reason().map(|_| e.name())).collect();
-        let with_reason: Vec<&str> = every_event().iter().filter(|e| value(e).get("reason").is_some_and(serde_json::Value::is_u64)).map(Event::name).collect();
-        assert_eq!(reasons, with_reason, "fdcm_reason() misses an event that has reason bits, or invents them");
+        let subjects: Vec<&str> = every_event()
+            .iter()
+            .filter_map(|e| e.subject().map(|_| e.name()))
+            .collect();
+        let with_subject: Vec<&str> = every_event()
+            .iter()
+            .filter(|e| value(e).get("subject").is_some())
+            .map(Event::name)
+            .collect();
+        assert_eq!(
+            subjects, with_subject,
+            "subject() misses an event that has one, or invents one"
+        );
+        let reasons: Vec<&str> = every_event()
+            .iter()
+            .filter_map(|e| e.fdcm_reason().map(|_| e.name()))
+            .collect();
+        let with_reason: Vec<&str> = every_event()
+            .iter()
+            .filter(|e| {
+                value(e)
+                    .get("reason")
+                    .is_some_and(serde_json::Value::is_u64)
+            })
+            .map(Event::name)
+            .collect();
+        assert_eq!(
+            reasons, with_reason,
+            "fdcm_reason() misses an event that has reason bits, or invents them"
+        );
     }
 
     #[test]

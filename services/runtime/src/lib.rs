@@ -75,7 +75,9 @@ pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
 /// A tool's `--duration`, when given: a positive, finite number of seconds.
 pub fn check_duration(duration_s: Option<f64>) -> Result<(), Fatal> {
     match duration_s {
-        Some(d) if !(d.is_finite() && d > 0.0) => Err(Fatal::bad_input(format!("--duration {d}: expected a positive number of seconds"))),
+        Some(d) if !(d.is_finite() && d > 0.0) => Err(Fatal::bad_input(format!(
+            "--duration {d}: expected a positive number of seconds"
+        ))),
         _ => Ok(()),
     }
 }

@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 /// Puts process `pid` on SCHED_FIFO at `priority`. Fails without root, CAP_SYS_NICE or an
 /// RLIMIT_RTPRIO of at least `priority`; the process then stays on the normal scheduler.
 pub fn set_realtime_priority(pid: u32, priority: u8) -> std::io::Result<()> {
-    let pid = libc::pid_t::try_from(pid).map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
+    let pid = libc::pid_t::try_from(pid)
+        .map_err(|_| std::io::Error::from(std::io::ErrorKind::InvalidInput))?;
     set_fifo(pid, priority, 0)
 }
 
@@ -28,7 +29,9 @@ pub fn set_own_realtime_priority(priority: u8) -> std::io::Result<()> {
 }
 
 fn set_fifo(pid: libc::pid_t, priority: u8, flags: libc::c_int) -> std::io::Result<()> {
-    let param = libc::sched_param { sched_priority: i32::from(priority) };
+    let param = libc::sched_param {
+        sched_priority: i32::from(priority),
+    };
     // SAFETY: `param` is a valid sched_param for the call; a wrong pid only fails (ESRCH).
     if unsafe { libc::sched_setscheduler(pid, libc::SCHED_FIFO | flags, &param) } != 0 {
         return Err(std::io::Error::last_os_error());
@@ -59,7 +62,9 @@ pub fn die_with_parent(command: &mut Command, signal: libc::c_int) -> &mut Comma
 
 /// Sends `sig` to `pid` (nothing for pid 0 or one out of range: never a process group).
 pub fn signal(pid: u32, sig: libc::c_int) {
-    let Ok(pid) = libc::pid_t::try_from(pid) else { return };
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return;
+    };
     if pid > 0 {
         // SAFETY: kill(2) with a positive pid; no memory is involved.
         unsafe {
@@ -72,7 +77,9 @@ pub fn signal(pid: u32, sig: libc::c_int) {
 pub fn is_alive(pid: u32) -> bool {
     match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
         // The state follows the parenthesised command name: "pid (comm) S ...".
-        Ok(stat) => stat.rsplit_once(')').is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
         Err(_) => false,
     }
 }
@@ -85,7 +92,9 @@ pub fn is_executable(path: &Path) -> bool {
 
 /// The folder of the running binary (where the pipeline's other binaries are by default).
 pub fn own_folder() -> Option<PathBuf> {
-    std::env::current_exe().ok().and_then(|p| p.parent().map(Path::to_path_buf))
+    std::env::current_exe()
+        .ok()
+        .and_then(|p| p.parent().map(Path::to_path_buf))
 }
 
 /// The binary `pid` runs (a binary rebuilt while it runs still counts as itself).
@@ -99,10 +108,16 @@ pub fn exe_of(pid: u32) -> Option<std::path::PathBuf> {
 pub enum ChildError {
     /// Its log could not be opened.
     #[error("{path}: {source}")]
-    Log { path: PathBuf, source: std::io::Error },
+    Log {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The OS refused to start it.
     #[error("cannot start {program}: {source}")]
-    Spawn { program: PathBuf, source: std::io::Error },
+    Spawn {
+        program: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// How a child's output is kept.
@@ -122,7 +137,14 @@ pub struct Supervised {
 }
 
 fn append(path: &Path) -> Result<File, ChildError> {
-    OpenOptions::new().create(true).append(true).open(path).map_err(|source| ChildError::Log { path: path.to_owned(), source })
+    OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map_err(|source| ChildError::Log {
+            path: path.to_owned(),
+            source,
+        })
 }
 
 impl Supervised {
@@ -132,9 +154,19 @@ impl Supervised {
     /// first instruction where the machine allows it (0: the normal scheduler;
     /// [`Supervised::realtime`] says whether it was granted). Call it from the main thread: the
     /// child's death signal follows the thread that started it.
-    pub fn start(program: &Path, args: &[OsString], output: Output<'_>, env: &[(&str, &str)], realtime_priority: u8) -> Result<Self, ChildError> {
+    pub fn start(
+        program: &Path,
+        args: &[OsString],
+        output: Output<'_>,
+        env: &[(&str, &str)],
+        realtime_priority: u8,
+    ) -> Result<Self, ChildError> {
         let mut command = Command::new(program);
-        command.args(args).stdin(Stdio::null()).envs(env.iter().copied()).process_group(0);
+        command
+            .args(args)
+            .stdin(Stdio::null())
+            .envs(env.iter().copied())
+            .process_group(0);
         die_with_parent(&mut command, libc::SIGTERM);
         if realtime_priority > 0 {
             // Before exec, so every thread the program makes inherits it; a refusal leaves the
@@ -143,19 +175,37 @@ impl Supervised {
             // on a sched_param of the closure's own.
             unsafe {
                 command.pre_exec(move || {
-                    let param = libc::sched_param { sched_priority: i32::from(realtime_priority) };
+                    let param = libc::sched_param {
+                        sched_priority: i32::from(realtime_priority),
+                    };
                     libc::sched_setscheduler(0, libc::SCHED_FIFO, &param);
                     Ok(())
                 });
             }
         }
-        let spawn_error = |source| ChildError::Spawn { program: program.to_owned(), source };
+        let spawn_error = |source| ChildError::Spawn {
+            program: program.to_owned(),
+            source,
+        };
         match output {
             Output::Log(path) => {
-                let out = File::create(path).map_err(|source| ChildError::Log { path: path.to_owned(), source })?;
-                let err = out.try_clone().map_err(|source| ChildError::Log { path: path.to_owned(), source })?;
-                let child = command.stdout(out).stderr(err).spawn().map_err(spawn_error)?;
-                Ok(Self { child, copied: None })
+                let out = File::create(path).map_err(|source| ChildError::Log {
+                    path: path.to_owned(),
+                    source,
+                })?;
+                let err = out.try_clone().map_err(|source| ChildError::Log {
+                    path: path.to_owned(),
+                    source,
+                })?;
+                let child = command
+                    .stdout(out)
+                    .stderr(err)
+                    .spawn()
+                    .map_err(spawn_error)?;
+                Ok(Self {
+                    child,
+                    copied: None,
+                })
             }
             Output::Console(path) => {
                 let mut log = append(path)?;
@@ -179,7 +229,10 @@ impl Supervised {
                     }
                     let _ = done.send(());
                 });
-                Ok(Self { child, copied: Some(copied) })
+                Ok(Self {
+                    child,
+                    copied: Some(copied),
+                })
             }
         }
     }
@@ -191,14 +244,21 @@ impl Supervised {
 
     /// Whether it runs on SCHED_FIFO (the priority asked of [`Supervised::start`] was granted).
     pub fn realtime(&self) -> bool {
-        let Ok(pid) = libc::pid_t::try_from(self.pid()) else { return false };
+        let Ok(pid) = libc::pid_t::try_from(self.pid()) else {
+            return false;
+        };
         // SAFETY: sched_getscheduler takes a pid and touches no memory.
         unsafe { libc::sched_getscheduler(pid) == libc::SCHED_FIFO }
     }
 
     /// Waits up to `timeout` for it to make `path` (a ports file, a pty link): false when it
     /// ended first, the time ran out, or `give_up()` turned true.
-    pub fn wait_for_file(&mut self, path: &Path, timeout: Duration, give_up: &dyn Fn() -> bool) -> bool {
+    pub fn wait_for_file(
+        &mut self,
+        path: &Path,
+        timeout: Duration,
+        give_up: &dyn Fn() -> bool,
+    ) -> bool {
         let until = Instant::now() + timeout;
         while !path.exists() {
             if self.exited().is_some() || give_up() || Instant::now() > until {
@@ -255,7 +315,13 @@ impl Supervised {
 
 /// The last line of the file at `path` that `keep` accepts ("" when none, or no file).
 pub fn last_line_of(path: &Path, keep: impl Fn(&str) -> bool) -> String {
-    std::fs::read_to_string(path).unwrap_or_default().lines().filter(|l| keep(l)).last().unwrap_or_default().to_owned()
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter(|l| keep(l))
+        .last()
+        .unwrap_or_default()
+        .to_owned()
 }
 
 #[cfg(test)]
@@ -267,7 +333,9 @@ mod tests {
         // The "parent" is a thread that starts a sleeping child and ends.
         let (tx, rx) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
-            let child = die_with_parent(Command::new("sleep").arg("30"), libc::SIGTERM).spawn().expect("sleep");
+            let child = die_with_parent(Command::new("sleep").arg("30"), libc::SIGTERM)
+                .spawn()
+                .expect("sleep");
             tx.send(child).expect("send");
         })
         .join()
@@ -295,10 +363,24 @@ mod supervised_tests {
         let log = dir.path().join("out.log");
         let sh = Path::new("/bin/sh");
         let args = |script: &str| vec![OsString::from("-c"), OsString::from(script)];
-        let mut p = Supervised::start(sh, &args("echo one; echo two >&2; exit 3"), Output::Console(&log), &[], 0).expect("sh");
+        let mut p = Supervised::start(
+            sh,
+            &args("echo one; echo two >&2; exit 3"),
+            Output::Console(&log),
+            &[],
+            0,
+        )
+        .expect("sh");
         assert_eq!(p.wait().and_then(|s| s.code()), Some(3));
         assert_eq!(std::fs::read_to_string(&log).expect("log"), "one\ntwo\n");
-        let mut p = Supervised::start(sh, &args("echo \"$GLIDE_TEST\"; trap '' TERM; exec sleep 30"), Output::Log(&log), &[("GLIDE_TEST", "three")], 0).expect("sh");
+        let mut p = Supervised::start(
+            sh,
+            &args("echo \"$GLIDE_TEST\"; trap '' TERM; exec sleep 30"),
+            Output::Log(&log),
+            &[("GLIDE_TEST", "three")],
+            0,
+        )
+        .expect("sh");
         std::thread::sleep(Duration::from_millis(200));
         let (status, killed) = p.stop(Duration::from_millis(300));
         assert!(killed, "{status:?}");

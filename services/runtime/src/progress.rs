@@ -60,7 +60,11 @@ pub enum ShownAs {
 impl ShownAs {
     /// [`ShownAs::Bar`] when stderr is a terminal, else [`ShownAs::PlainLines`].
     pub fn for_stderr() -> Self {
-        if std::io::stderr().is_terminal() { ShownAs::Bar } else { ShownAs::PlainLines }
+        if std::io::stderr().is_terminal() {
+            ShownAs::Bar
+        } else {
+            ShownAs::PlainLines
+        }
     }
 }
 
@@ -109,7 +113,9 @@ impl Progress {
 
     /// A reporter that shows nothing; every call on it is free.
     pub fn hidden() -> Self {
-        Self { shown: Shown::Hidden }
+        Self {
+            shown: Shown::Hidden,
+        }
     }
 
     /// As [`Progress::new`], shown as `shown_as` says (a tool's own choice, or a test's).
@@ -198,20 +204,29 @@ fn bar_style(what: &str) -> ProgressStyle {
     ProgressStyle::with_template(BAR_TEMPLATE)
         .unwrap_or_else(|_| ProgressStyle::default_bar())
         .progress_chars("=> ")
-        .with_key("what", move |_: &ProgressState, out: &mut dyn std::fmt::Write| {
-            let _ = out.write_str(&what);
-        })
-        .with_key("spent", |state: &ProgressState, out: &mut dyn std::fmt::Write| {
-            let _ = out.write_str(&duration_words(state.elapsed()));
-        })
-        .with_key("left", |state: &ProgressState, out: &mut dyn std::fmt::Write| {
-            // indicatif's own estimate: it follows the recent rate, not only the average.
-            let _ = match (state.pos(), state.len()) {
-                (0, _) => out.write_str("estimating the time left"),
-                (done, Some(total)) if done >= total => out.write_str("done"),
-                _ => write!(out, "about {} left", duration_words(state.eta())),
-            };
-        })
+        .with_key(
+            "what",
+            move |_: &ProgressState, out: &mut dyn std::fmt::Write| {
+                let _ = out.write_str(&what);
+            },
+        )
+        .with_key(
+            "spent",
+            |state: &ProgressState, out: &mut dyn std::fmt::Write| {
+                let _ = out.write_str(&duration_words(state.elapsed()));
+            },
+        )
+        .with_key(
+            "left",
+            |state: &ProgressState, out: &mut dyn std::fmt::Write| {
+                // indicatif's own estimate: it follows the recent rate, not only the average.
+                let _ = match (state.pos(), state.len()) {
+                    (0, _) => out.write_str("estimating the time left"),
+                    (done, Some(total)) if done >= total => out.write_str("done"),
+                    _ => write!(out, "about {} left", duration_words(state.eta())),
+                };
+            },
+        )
 }
 
 /// The plain-line mode's bookkeeping: the count, the message, and when the last line was
@@ -231,7 +246,16 @@ pub struct PlainLines {
 impl PlainLines {
     /// No unit done yet, of `total`; a line at most every `interval`.
     pub fn new(tool: &str, what: &str, total: u64, interval: Duration) -> Self {
-        Self { tool: tool.to_owned(), what: what.to_owned(), total, done: 0, message: String::new(), interval, last_line_at: None, finished: false }
+        Self {
+            tool: tool.to_owned(),
+            what: what.to_owned(),
+            total,
+            done: 0,
+            message: String::new(),
+            interval,
+            last_line_at: None,
+            finished: false,
+        }
     }
 
     /// Units done so far.
@@ -263,7 +287,14 @@ impl PlainLines {
             return None;
         }
         self.last_line_at = Some(now);
-        Some(plain_line(&self.tool, &self.what, self.done, self.total, now, &self.message))
+        Some(plain_line(
+            &self.tool,
+            &self.what,
+            self.done,
+            self.total,
+            now,
+            &self.message,
+        ))
     }
 
     /// The closing line at `now` — `tool: 40/40 runs in 3 min` — if any line was printed
@@ -273,13 +304,29 @@ impl PlainLines {
             return None;
         }
         self.finished = true;
-        self.last_line_at.map(|_| format!("{}: {}/{} {} in {}", self.tool, self.done, self.total, self.what, duration_words(now)))
+        self.last_line_at.map(|_| {
+            format!(
+                "{}: {}/{} {} in {}",
+                self.tool,
+                self.done,
+                self.total,
+                self.what,
+                duration_words(now)
+            )
+        })
     }
 }
 
 /// One plain line: `tool: done/total what, about T left (message)`. The estimate is left out
 /// before the first unit is done and once all are; the message when it is empty.
-pub fn plain_line(tool: &str, what: &str, done: u64, total: u64, elapsed: Duration, message: &str) -> String {
+pub fn plain_line(
+    tool: &str,
+    what: &str,
+    done: u64,
+    total: u64,
+    elapsed: Duration,
+    message: &str,
+) -> String {
     let mut line = format!("{tool}: {done}/{total} {what}");
     match time_left(done, total, elapsed) {
         Some(left) if done < total => {
@@ -301,7 +348,9 @@ pub fn time_left(done: u64, total: u64, elapsed: Duration) -> Option<Duration> {
         return None;
     }
     let to_do = total.saturating_sub(done);
-    Some(Duration::from_secs_f64(elapsed.as_secs_f64() * to_do as f64 / done as f64))
+    Some(Duration::from_secs_f64(
+        elapsed.as_secs_f64() * to_do as f64 / done as f64,
+    ))
 }
 
 /// A duration in words, rounded to what a person waits by: `40 s`, `2 min`, `1 h 5 min`.
@@ -331,10 +380,29 @@ mod tests {
 
     #[test]
     fn a_plain_line_reads_as_the_issue_asks() {
-        assert_eq!(plain_line("pipeline-bench", "runs", 12, 40, seconds(60.0), ""), "pipeline-bench: 12/40 runs, about 2 min left");
-        assert_eq!(plain_line("glide-calibrate", "frames", 30, 60, seconds(1.0), "reference marker in 29"), "glide-calibrate: 30/60 frames, about 1 s left (reference marker in 29)");
-        assert_eq!(plain_line("fault-bench", "trials", 0, 220, seconds(7.0), "camera kill"), "fault-bench: 0/220 trials, estimating the time left (camera kill)");
-        assert_eq!(plain_line("glide-safety-campaign", "paths", 100, 100, seconds(9.0), ""), "glide-safety-campaign: 100/100 paths");
+        assert_eq!(
+            plain_line("pipeline-bench", "runs", 12, 40, seconds(60.0), ""),
+            "pipeline-bench: 12/40 runs, about 2 min left"
+        );
+        assert_eq!(
+            plain_line(
+                "glide-calibrate",
+                "frames",
+                30,
+                60,
+                seconds(1.0),
+                "reference marker in 29"
+            ),
+            "glide-calibrate: 30/60 frames, about 1 s left (reference marker in 29)"
+        );
+        assert_eq!(
+            plain_line("fault-bench", "trials", 0, 220, seconds(7.0), "camera kill"),
+            "fault-bench: 0/220 trials, estimating the time left (camera kill)"
+        );
+        assert_eq!(
+            plain_line("glide-safety-campaign", "paths", 100, 100, seconds(9.0), ""),
+            "glide-safety-campaign: 100/100 paths"
+        );
     }
 
     #[test]
@@ -367,16 +435,25 @@ mod tests {
         // Nothing before the first interval has passed since the start.
         assert_eq!(lines.advance(1, seconds(1.0)), None);
         assert_eq!(lines.advance(1, seconds(4.9)), None);
-        assert_eq!(lines.advance(1, seconds(5.0)).as_deref(), Some("pipeline-bench: 3/40 runs, about 1 min left"));
+        assert_eq!(
+            lines.advance(1, seconds(5.0)).as_deref(),
+            Some("pipeline-bench: 3/40 runs, about 1 min left")
+        );
         // The next one an interval after that line, however many units come between.
         for t in [5.1, 6.0, 9.9] {
             assert_eq!(lines.advance(1, seconds(t)), None, "at {t} s");
         }
         assert_eq!(lines.done(), 6);
-        assert_eq!(lines.advance(1, seconds(10.0)).as_deref(), Some("pipeline-bench: 7/40 runs, about 47 s left"));
+        assert_eq!(
+            lines.advance(1, seconds(10.0)).as_deref(),
+            Some("pipeline-bench: 7/40 runs, about 47 s left")
+        );
         lines.set_message("1080p".to_owned());
         assert_eq!(lines.advance(0, seconds(14.0)), None);
-        assert_eq!(lines.advance(0, seconds(16.0)).as_deref(), Some("pipeline-bench: 7/40 runs, about 1 min left (1080p)"));
+        assert_eq!(
+            lines.advance(0, seconds(16.0)).as_deref(),
+            Some("pipeline-bench: 7/40 runs, about 1 min left (1080p)")
+        );
     }
 
     #[test]
@@ -400,7 +477,10 @@ mod tests {
         let mut long = PlainLines::new("fault-bench", "trials", 4, seconds(5.0));
         assert!(long.advance(1, seconds(6.0)).is_some());
         let _ = long.advance(3, seconds(130.0));
-        assert_eq!(long.finish(seconds(130.0)).as_deref(), Some("fault-bench: 4/4 trials in 2 min"));
+        assert_eq!(
+            long.finish(seconds(130.0)).as_deref(),
+            Some("fault-bench: 4/4 trials in 2 min")
+        );
         assert_eq!(long.finish(seconds(140.0)), None);
         assert_eq!(long.advance(1, seconds(200.0)), None);
     }
@@ -410,7 +490,8 @@ mod tests {
         fn shareable<T: Clone + Send + Sync + 'static>() {}
         shareable::<Progress>();
 
-        let progress = Progress::shown_as("glide-safety-campaign", "paths", 400, ShownAs::PlainLines);
+        let progress =
+            Progress::shown_as("glide-safety-campaign", "paths", 400, ShownAs::PlainLines);
         std::thread::scope(|scope| {
             for _ in 0..4 {
                 scope.spawn(|| {
@@ -420,8 +501,17 @@ mod tests {
                 });
             }
         });
-        let Shown::Lines(reporter) = &progress.shown else { panic!("plain lines were asked for") };
-        assert_eq!(reporter.lines.lock().unwrap_or_else(PoisonError::into_inner).done(), 400);
+        let Shown::Lines(reporter) = &progress.shown else {
+            panic!("plain lines were asked for")
+        };
+        assert_eq!(
+            reporter
+                .lines
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .done(),
+            400
+        );
         progress.finish();
     }
 
@@ -434,8 +524,14 @@ mod tests {
     #[test]
     fn hidden_and_empty_reporters_show_nothing() {
         assert!(matches!(Progress::hidden().shown, Shown::Hidden));
-        assert!(matches!(Progress::shown_as("t", "paths", 0, ShownAs::PlainLines).shown, Shown::Hidden));
-        assert!(matches!(Progress::shown_as("t", "paths", 5, ShownAs::Hidden).shown, Shown::Hidden));
+        assert!(matches!(
+            Progress::shown_as("t", "paths", 0, ShownAs::PlainLines).shown,
+            Shown::Hidden
+        ));
+        assert!(matches!(
+            Progress::shown_as("t", "paths", 5, ShownAs::Hidden).shown,
+            Shown::Hidden
+        ));
         let hidden = Progress::hidden();
         hidden.inc(3);
         hidden.set_message("x");

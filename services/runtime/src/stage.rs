@@ -12,7 +12,7 @@ use iceoryx2::port::notifier::{Notifier, NotifierCreateError};
 use iceoryx2::port::publisher::{Publisher, PublisherCreateError};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{FrameHeader, Heartbeat, ServiceNames, Stamp, StageId, monotonic_now_ns};
+use ipc_types::{FrameHeader, Heartbeat, ServiceNames, StageId, Stamp, monotonic_now_ns};
 
 use crate::fault::FaultPlan;
 
@@ -66,7 +66,9 @@ pub enum StageError {
     #[error("injected fault: exiting at start while {0} exists")]
     InjectedExit(std::path::PathBuf),
     /// The service already has its one publisher, in another live process.
-    #[error("{service} is already published by {owners}: only its owner may publish it; stop that process first")]
+    #[error(
+        "{service} is already published by {owners}: only its owner may publish it; stop that process first"
+    )]
     AlreadyPublished {
         /// The service.
         service: String,
@@ -132,7 +134,8 @@ pub struct Stage {
     /// `GLIDE_ALLOC_TRACE`: backtraces of this many allocations after that many heartbeats.
     alloc_trace: Option<(u64, u64)>,
     _heartbeat_service: iceoryx2::service::port_factory::event::PortFactory<Ipc>,
-    _health_service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
+    _health_service:
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, Heartbeat, ()>,
 }
 
 impl Stage {
@@ -145,9 +148,15 @@ impl Stage {
     pub fn start(id: StageId, instance: &str, timing: StageTiming) -> Result<Self, StageError> {
         let names = ServiceNames::new(instance)?;
         let faults = FaultPlan::from_env(id)?;
-        let alloc_trace = crate::alloc_count::trace_request_from_env().map_err(|detail| StageError::Ipc { what: format!("{id}: environment variable GLIDE_ALLOC_TRACE"), detail })?;
+        let alloc_trace =
+            crate::alloc_count::trace_request_from_env().map_err(|detail| StageError::Ipc {
+                what: format!("{id}: environment variable GLIDE_ALLOC_TRACE"),
+                detail,
+            })?;
         if faults.exit_now() {
-            return Err(StageError::InjectedExit(faults.exit_while.clone().unwrap_or_default()));
+            return Err(StageError::InjectedExit(
+                faults.exit_while.clone().unwrap_or_default(),
+            ));
         }
         quiet_iceoryx2_logs();
         let node_name = format!("{}@{}", id.as_str(), instance);
@@ -172,7 +181,12 @@ impl Stage {
         // iceoryx2's, keeps it.
         let signalled = Arc::new(AtomicBool::new(false));
         for signal in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGINT] {
-            signal_hook::flag::register(signal, Arc::clone(&signalled)).map_err(|e| StageError::Ipc { what: format!("install the handler for signal {signal} of {id}"), detail: e.to_string() })?;
+            signal_hook::flag::register(signal, Arc::clone(&signalled)).map_err(|e| {
+                StageError::Ipc {
+                    what: format!("install the handler for signal {signal} of {id}"),
+                    detail: e.to_string(),
+                }
+            })?;
         }
 
         let heartbeat_service = open_heartbeat_service(&node, &names, id, timing)?;
@@ -182,17 +196,32 @@ impl Stage {
                 // Its one notifier belongs to a live stage of the same instance (a dead one's
                 // was cleaned up at start): name it.
                 let mut owners = Vec::new();
-                heartbeat_service.dynamic_config().list_notifiers(|details| {
-                    owners.push(details.node_id);
-                    CallbackProgression::Continue
+                heartbeat_service
+                    .dynamic_config()
+                    .list_notifiers(|details| {
+                        owners.push(details.node_id);
+                        CallbackProgression::Continue
+                    });
+                return Err(StageError::AlreadyPublished {
+                    service: names.heartbeat(id),
+                    owners: describe_nodes(&owners),
                 });
-                return Err(StageError::AlreadyPublished { service: names.heartbeat(id), owners: describe_nodes(&owners) });
             }
-            Err(e) => return Err(StageError::Ipc { what: format!("create heartbeat notifier of {id}"), detail: format!("{e:?}") }),
+            Err(e) => {
+                return Err(StageError::Ipc {
+                    what: format!("create heartbeat notifier of {id}"),
+                    detail: format!("{e:?}"),
+                });
+            }
         };
         let health_name = names.health(id);
         let health_service = open_pubsub::<Heartbeat>(&node, &health_name)?;
-        let health = create_sole_publisher(&node, &health_name, || publisher_nodes(&health_service), || health_service.publisher_builder().create())?;
+        let health = create_sole_publisher(
+            &node,
+            &health_name,
+            || publisher_nodes(&health_service),
+            || health_service.publisher_builder().create(),
+        )?;
         Ok(Self {
             id,
             names,
@@ -233,8 +262,14 @@ impl Stage {
             std::thread::sleep(stall);
         }
         self.heartbeat_seq += 1;
-        if let Some((n, after)) = self.alloc_trace.filter(|(_, after)| *after == self.heartbeat_seq) {
-            eprintln!("{}: GLIDE_ALLOC_TRACE: heartbeat {after}, the next {n} allocations' backtraces follow", self.id);
+        if let Some((n, after)) = self
+            .alloc_trace
+            .filter(|(_, after)| *after == self.heartbeat_seq)
+        {
+            eprintln!(
+                "{}: GLIDE_ALLOC_TRACE: heartbeat {after}, the next {n} allocations' backtraces follow",
+                self.id
+            );
             crate::alloc_count::trace_next(n);
         }
         if let Ok(sample) = self.health.loan_uninit() {
@@ -305,18 +340,31 @@ impl Stage {
     /// and drains the listeners, so the next wait blocks again. Allocates nothing (see
     /// [`crate::wait`]). [`Flow::Stop`] once SIGINT or SIGTERM has arrived; other
     /// interruptions (SIGSTOP/SIGCONT) just end the wait.
-    pub fn wait_for_events(&self, listeners: &[&Listener<Ipc>], timeout: Duration) -> Result<Flow, StageError> {
-        self.wait_readable(listeners, &[], timeout).map(|(flow, _)| flow)
+    pub fn wait_for_events(
+        &self,
+        listeners: &[&Listener<Ipc>],
+        timeout: Duration,
+    ) -> Result<Flow, StageError> {
+        self.wait_readable(listeners, &[], timeout)
+            .map(|(flow, _)| flow)
     }
 
     /// As [`Stage::wait_for_events`], also waking when one of `fds` (a driver's socket, a
     /// child's pidfd) turns readable; says what woke it.
-    pub fn wait_readable(&self, listeners: &[&Listener<Ipc>], fds: &[std::os::fd::RawFd], timeout: Duration) -> Result<(Flow, crate::wait::Woken), StageError> {
+    pub fn wait_readable(
+        &self,
+        listeners: &[&Listener<Ipc>],
+        fds: &[std::os::fd::RawFd],
+        timeout: Duration,
+    ) -> Result<(Flow, crate::wait::Woken), StageError> {
         if self.stop_requested() {
             return Ok((Flow::Stop, crate::wait::Woken::default()));
         }
         let woken = crate::wait::wait(listeners, fds, timeout).map_err(|e| match e {
-            StageError::Ipc { what, detail } => StageError::Ipc { what: format!("{what} of {}", self.id), detail },
+            StageError::Ipc { what, detail } => StageError::Ipc {
+                what: format!("{what} of {}", self.id),
+                detail,
+            },
             other => other,
         })?;
         Ok((self.poll_stop(), woken))
@@ -329,7 +377,12 @@ impl Stage {
         name: &str,
     ) -> Result<Publisher<Ipc, T, ()>, StageError> {
         let service = open_pubsub::<T>(&self.node, name)?;
-        create_sole_publisher(&self.node, name, || publisher_nodes(&service), || service.publisher_builder().create())
+        create_sole_publisher(
+            &self.node,
+            name,
+            || publisher_nodes(&service),
+            || service.publisher_builder().create(),
+        )
     }
 
     /// Opens (or creates) the publish–subscribe service `name` and creates a subscriber on it.
@@ -339,7 +392,10 @@ impl Stage {
     ) -> Result<Subscriber<Ipc, T, ()>, StageError> {
         let service = open_pubsub::<T>(&self.node, name)?;
         ipc!(
-            service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create(),
+            service
+                .subscriber_builder()
+                .buffer_size(SUBSCRIBER_BUFFER)
+                .create(),
             "create subscriber on {name}"
         )
     }
@@ -348,7 +404,10 @@ impl Stage {
     pub fn wakeup_notifier(&self, data_service: &str) -> Result<Notifier<Ipc>, StageError> {
         let name = self.names.wakeup(data_service);
         let service = open_wakeup_service(&self.node, &name)?;
-        ipc!(service.notifier_builder().create(), "create notifier on {name}")
+        ipc!(
+            service.notifier_builder().create(),
+            "create notifier on {name}"
+        )
     }
 
     /// A listener on the wake-up event of `data_service`, to wait on with
@@ -356,14 +415,20 @@ impl Stage {
     pub fn wakeup_listener(&self, data_service: &str) -> Result<Listener<Ipc>, StageError> {
         let name = self.names.wakeup(data_service);
         let service = open_wakeup_service(&self.node, &name)?;
-        ipc!(service.listener_builder().create(), "create listener on {name}")
+        ipc!(
+            service.listener_builder().create(),
+            "create listener on {name}"
+        )
     }
 }
 
 /// Publishes `value` on `publisher`; false when no sample could be loaned (every subscriber's
 /// queue full of borrowed samples: the value is dropped, the newest one follows). Counts the
 /// loan, which iceoryx2 0.10 pays with one heap allocation ([`crate::alloc_count`]).
-pub fn publish<T: std::fmt::Debug + ZeroCopySend + 'static>(publisher: &Publisher<Ipc, T, ()>, value: T) -> bool {
+pub fn publish<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    publisher: &Publisher<Ipc, T, ()>,
+    value: T,
+) -> bool {
     match publisher.loan_uninit() {
         Ok(sample) => {
             crate::alloc_count::note_loan();
@@ -375,7 +440,10 @@ pub fn publish<T: std::fmt::Debug + ZeroCopySend + 'static>(publisher: &Publishe
 
 /// Drains `subscriber` into `keep`, leaving the newest sample there; true when any arrived.
 /// Consumers act on the newest state, never on a backlog.
-pub fn take_newest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscriber: &Subscriber<Ipc, T, ()>, keep: &mut Option<T>) -> bool {
+pub fn take_newest<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    subscriber: &Subscriber<Ipc, T, ()>,
+    keep: &mut Option<T>,
+) -> bool {
     let mut got = false;
     while let Ok(Some(sample)) = subscriber.receive() {
         *keep = Some(*sample.payload());
@@ -417,7 +485,10 @@ pub fn node_builder() -> NodeBuilder {
 }
 
 /// The nodes that hold a publisher of `service`.
-pub fn publisher_nodes<P: IceoryxSend + std::fmt::Debug + ?Sized, H: std::fmt::Debug + ZeroCopySend>(
+pub fn publisher_nodes<
+    P: IceoryxSend + std::fmt::Debug + ?Sized,
+    H: std::fmt::Debug + ZeroCopySend,
+>(
     service: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, P, H>,
 ) -> Vec<UniqueNodeId> {
     let mut nodes = Vec::new();
@@ -440,13 +511,26 @@ pub fn create_sole_publisher<P>(
     match create() {
         Ok(p) => return Ok(p),
         Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {}
-        Err(e) => return Err(StageError::Ipc { what: format!("create publisher on {name}"), detail: format!("{e:?}") }),
+        Err(e) => {
+            return Err(StageError::Ipc {
+                what: format!("create publisher on {name}"),
+                detail: format!("{e:?}"),
+            });
+        }
     }
     let _ = node.try_cleanup_dead_nodes();
     match create() {
         Ok(p) => Ok(p),
-        Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => Err(StageError::AlreadyPublished { service: name.to_owned(), owners: describe_nodes(&owners()) }),
-        Err(e) => Err(StageError::Ipc { what: format!("create publisher on {name}"), detail: format!("{e:?}") }),
+        Err(PublisherCreateError::ExceedsMaxSupportedPublishers) => {
+            Err(StageError::AlreadyPublished {
+                service: name.to_owned(),
+                owners: describe_nodes(&owners()),
+            })
+        }
+        Err(e) => Err(StageError::Ipc {
+            what: format!("create publisher on {name}"),
+            detail: format!("{e:?}"),
+        }),
     }
 }
 
@@ -457,13 +541,25 @@ fn describe_nodes(ids: &[UniqueNodeId]) -> String {
         if let NodeState::Alive(view) = &state
             && ids.iter().any(|id| id.value() == view.id().value())
         {
-            let pid = view.id().pid::<Ipc>().map(|p| p.value().to_string()).unwrap_or_else(|_| "?".into());
-            let node_name = view.details().as_ref().map(|d| d.name().to_string()).unwrap_or_else(|| "unnamed".into());
+            let pid = view
+                .id()
+                .pid::<Ipc>()
+                .map(|p| p.value().to_string())
+                .unwrap_or_else(|_| "?".into());
+            let node_name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_else(|| "unnamed".into());
             names.push(format!("pid {pid} (node {node_name})"));
         }
         CallbackProgression::Continue
     });
-    if names.is_empty() { "another process".to_owned() } else { names.join(", ") }
+    if names.is_empty() {
+        "another process".to_owned()
+    } else {
+        names.join(", ")
+    }
 }
 
 fn service_name(name: &str) -> Result<ServiceName, StageError> {
@@ -497,8 +593,10 @@ pub fn open_pubsub<T: std::fmt::Debug + ZeroCopySend + 'static>(
 pub fn open_frames_service(
     node: &Node<Ipc>,
     name: &str,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>, StageError>
-{
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], FrameHeader>,
+    StageError,
+> {
     let alignment = Alignment::new(FRAME_ALIGNMENT).ok_or_else(|| StageError::Ipc {
         what: format!("align frames of {name}"),
         detail: format!("{FRAME_ALIGNMENT} is not a power of two"),

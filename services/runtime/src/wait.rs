@@ -41,11 +41,26 @@ impl Woken {
 
 /// Blocks until a listener has a notification, one of `fds` turns readable, `timeout` passes
 /// or a signal arrives; drains the listeners that fired, so the next wait blocks again.
-pub fn wait(listeners: &[&Listener<Ipc>], fds: &[RawFd], timeout: Duration) -> Result<Woken, StageError> {
+pub fn wait(
+    listeners: &[&Listener<Ipc>],
+    fds: &[RawFd],
+    timeout: Duration,
+) -> Result<Woken, StageError> {
     if listeners.len() > MAX_LISTENERS || fds.len() > MAX_FDS {
-        return Err(StageError::Ipc { what: "wait for wake-up events".into(), detail: format!("{} listeners and {} descriptors, at most {MAX_LISTENERS} and {MAX_FDS}", listeners.len(), fds.len()) });
+        return Err(StageError::Ipc {
+            what: "wait for wake-up events".into(),
+            detail: format!(
+                "{} listeners and {} descriptors, at most {MAX_LISTENERS} and {MAX_FDS}",
+                listeners.len(),
+                fds.len()
+            ),
+        });
     }
-    let mut polled = [libc::pollfd { fd: -1, events: 0, revents: 0 }; MAX_LISTENERS + MAX_FDS];
+    let mut polled = [libc::pollfd {
+        fd: -1,
+        events: 0,
+        revents: 0,
+    }; MAX_LISTENERS + MAX_FDS];
     for (slot, listener) in polled.iter_mut().zip(listeners) {
         // SAFETY: the descriptor is only read for this call, while `listener` (borrowed for
         // its whole duration) keeps it open.
@@ -63,27 +78,48 @@ pub fn wait(listeners: &[&Listener<Ipc>], fds: &[RawFd], timeout: Duration) -> R
     };
     // SAFETY: `polled` holds `count` initialised entries; the timeout and (null) signal mask are
     // valid for the call.
-    let n = unsafe { libc::ppoll(polled.as_mut_ptr(), count as libc::nfds_t, &timeout, std::ptr::null()) };
+    let n = unsafe {
+        libc::ppoll(
+            polled.as_mut_ptr(),
+            count as libc::nfds_t,
+            &timeout,
+            std::ptr::null(),
+        )
+    };
     let mut woken = Woken::default();
     if n < 0 {
         let e = std::io::Error::last_os_error();
         if e.kind() == std::io::ErrorKind::Interrupted {
             return Ok(woken);
         }
-        return Err(StageError::Ipc { what: "wait for wake-up events (ppoll)".into(), detail: e.to_string() });
+        return Err(StageError::Ipc {
+            what: "wait for wake-up events (ppoll)".into(),
+            detail: e.to_string(),
+        });
     }
     for (i, (slot, listener)) in polled.iter().zip(listeners).enumerate() {
         if slot.revents & libc::POLLNVAL != 0 {
-            return Err(StageError::Ipc { what: format!("wait on wake-up listener {i}"), detail: "its descriptor is not open (POLLNVAL)".into() });
+            return Err(StageError::Ipc {
+                what: format!("wait on wake-up listener {i}"),
+                detail: "its descriptor is not open (POLLNVAL)".into(),
+            });
         }
         if slot.revents != 0 {
             let _ = listener.try_wait(|_| {});
             woken.listeners |= 1 << i;
         }
     }
-    for (i, slot) in polled.iter().skip(listeners.len()).take(fds.len()).enumerate() {
+    for (i, slot) in polled
+        .iter()
+        .skip(listeners.len())
+        .take(fds.len())
+        .enumerate()
+    {
         if slot.revents & libc::POLLNVAL != 0 {
-            return Err(StageError::Ipc { what: format!("wait on descriptor {}", slot.fd), detail: "it is not open (POLLNVAL)".into() });
+            return Err(StageError::Ipc {
+                what: format!("wait on descriptor {}", slot.fd),
+                detail: "it is not open (POLLNVAL)".into(),
+            });
         }
         if slot.revents != 0 {
             woken.fds |= 1 << i;

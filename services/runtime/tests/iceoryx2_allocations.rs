@@ -30,7 +30,9 @@ fn per_call(mut f: impl FnMut()) -> f64 {
 fn heap_allocations_per_hot_loop_operation() {
     glide_runtime::stage::quiet_iceoryx2_logs();
     let name = format!("glide-alloc-test-{}", std::process::id());
-    let node = glide_runtime::stage::node_builder().create::<Ipc>().expect("node");
+    let node = glide_runtime::stage::node_builder()
+        .create::<Ipc>()
+        .expect("node");
     let data = open_pubsub::<[u64; 8]>(&node, &format!("{name}/data")).expect("data service");
     let publisher = data.publisher_builder().create().expect("publisher");
     let subscriber = data.subscriber_builder().create().expect("subscriber");
@@ -38,7 +40,14 @@ fn heap_allocations_per_hot_loop_operation() {
     let notifier = wake.notifier_builder().create().expect("notifier");
     let listener = wake.listener_builder().create().expect("listener");
 
-    let publish = || publisher.loan_uninit().expect("loan").write_payload([1; 8]).send().expect("send");
+    let publish = || {
+        publisher
+            .loan_uninit()
+            .expect("loan")
+            .write_payload([1; 8])
+            .send()
+            .expect("send")
+    };
     let loan_send = per_call(|| {
         publish();
     });
@@ -52,26 +61,42 @@ fn heap_allocations_per_hot_loop_operation() {
     });
     let ours = per_call(|| {
         notifier.notify().expect("notify");
-        let woken = glide_runtime::wait::wait(&[&listener], &[], Duration::from_secs(1)).expect("wait");
+        let woken =
+            glide_runtime::wait::wait(&[&listener], &[], Duration::from_secs(1)).expect("wait");
         assert!(woken.by_listener(0));
     }) - notify;
     let waitset = WaitSetBuilder::new().create::<Ipc>().expect("waitset");
     let _guard = waitset.attach_notification(&listener).expect("attach");
-    let _tick = waitset.attach_interval(Duration::from_secs(1)).expect("interval");
+    let _tick = waitset
+        .attach_interval(Duration::from_secs(1))
+        .expect("interval");
     let waitset_wake = per_call(|| {
         notifier.notify().expect("notify");
-        waitset.wait_and_process_once(|_| CallbackProgression::Continue).expect("waitset wait");
+        waitset
+            .wait_and_process_once(|_| CallbackProgression::Continue)
+            .expect("waitset wait");
         listener.try_wait(|_| {}).expect("drain");
     }) - notify;
 
-    println!("allocations per call: loan+send {loan_send}, receive {receive}, notify {notify}, runtime wait {ours}, WaitSet wake {waitset_wake}");
+    println!(
+        "allocations per call: loan+send {loan_send}, receive {receive}, notify {notify}, runtime wait {ours}, WaitSet wake {waitset_wake}"
+    );
     assert_eq!(receive, 0.0, "receiving allocates");
     assert_eq!(notify, 0.0, "notifying allocates");
-    assert_eq!(ours, 0.0, "the runtime's wait (ppoll on the listeners) allocates");
+    assert_eq!(
+        ours, 0.0,
+        "the runtime's wait (ppoll on the listeners) allocates"
+    );
     // iceoryx2 0.10 puts each loaned sample's shared state in a fresh Arc
     // (`ChunkMutSharedState::new`; upstream eclipse-iceoryx/iceoryx2#101), and its WaitSet
     // collects the triggered descriptors into fresh Vecs on every wake. Our loops therefore
     // allocate exactly once per message they publish and never wait on a WaitSet.
-    assert_eq!(loan_send, 1.0, "iceoryx2's per-loan allocation changed: update BENCHMARKS.md and tests/e2e/probe.rs");
-    assert_eq!(waitset_wake, 2.0, "iceoryx2's WaitSet allocations per wake changed: update the docs of glide_runtime::wait");
+    assert_eq!(
+        loan_send, 1.0,
+        "iceoryx2's per-loan allocation changed: update BENCHMARKS.md and tests/e2e/probe.rs"
+    );
+    assert_eq!(
+        waitset_wake, 2.0,
+        "iceoryx2's WaitSet allocations per wake changed: update the docs of glide_runtime::wait"
+    );
 }

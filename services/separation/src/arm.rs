@@ -126,10 +126,31 @@ impl ArmBodyParams {
             ("wrist_radius_m", self.wrist_radius_m),
             ("tool_radius_m", self.tool_radius_m),
         ] {
-            check_range(section, field, value, 1e-3, 0.3, "a radius in metres from 0.001 to 0.3 (a UR10 link is 0.05 to 0.09)")?;
+            check_range(
+                section,
+                field,
+                value,
+                1e-3,
+                0.3,
+                "a radius in metres from 0.001 to 0.3 (a UR10 link is 0.05 to 0.09)",
+            )?;
         }
-        check_range(section, "tool_length_m", self.tool_length_m, 0.0, 0.6, "metres from 0 to 0.6")?;
-        check_range(section, "buffer_m", self.buffer_m, 0.0, 0.1, "metres from 0 to 0.1")?;
+        check_range(
+            section,
+            "tool_length_m",
+            self.tool_length_m,
+            0.0,
+            0.6,
+            "metres from 0 to 0.6",
+        )?;
+        check_range(
+            section,
+            "buffer_m",
+            self.buffer_m,
+            0.0,
+            0.1,
+            "metres from 0 to 0.1",
+        )?;
         Ok(())
     }
 }
@@ -152,7 +173,11 @@ pub struct ArmBody {
 impl ArmBody {
     /// The body of `arm` (with its tool offset) with `offsets` and `params`.
     pub fn new(arm: Ur10, offsets: LinkOffsets, params: ArmBodyParams) -> Self {
-        Self { arm, offsets, params }
+        Self {
+            arm,
+            offsets,
+            params,
+        }
     }
 
     /// The kinematics.
@@ -170,16 +195,29 @@ impl ArmBody {
         let (upper, fore) = (self.offsets.upper_arm_m, self.offsets.forearm_m);
         let flange = f[6];
         let tcp = (flange * self.arm.tool_in_flange()).translation.vector;
-        let tool_axis_end = flange.translation.vector + flange.rotation * Vector3::z() * p.tool_length_m;
+        let tool_axis_end =
+            flange.translation.vector + flange.rotation * Vector3::z() * p.tool_length_m;
         // The tool reaches whichever is further from the flange: the TCP or the tool's length.
-        let tool_end = if (tcp - o(6)).norm() >= p.tool_length_m { tcp } else { tool_axis_end };
+        let tool_end = if (tcp - o(6)).norm() >= p.tool_length_m {
+            tcp
+        } else {
+            tool_axis_end
+        };
         ArmCapsules {
             capsules: [
                 Capsule::new(o(0), o(1), r(p.base_radius_m)),
                 Capsule::new(o(1), o(1) + z(1) * upper, r(p.shoulder_radius_m)),
-                Capsule::new(o(1) + z(1) * upper, o(2) + z(2) * upper, r(p.upper_arm_radius_m)),
+                Capsule::new(
+                    o(1) + z(1) * upper,
+                    o(2) + z(2) * upper,
+                    r(p.upper_arm_radius_m),
+                ),
                 Capsule::new(o(2) + z(2) * upper, o(2) + z(2) * fore, r(p.elbow_radius_m)),
-                Capsule::new(o(2) + z(2) * fore, o(3) + z(3) * fore, r(p.forearm_radius_m)),
+                Capsule::new(
+                    o(2) + z(2) * fore,
+                    o(3) + z(3) * fore,
+                    r(p.forearm_radius_m),
+                ),
                 Capsule::new(o(3) + z(3) * fore, o(4), r(p.wrist_radius_m)),
                 Capsule::new(o(4), o(5), r(p.wrist_radius_m)),
                 Capsule::new(o(5), o(6), r(p.wrist_radius_m)),
@@ -190,7 +228,12 @@ impl ArmBody {
 
     /// The linear Jacobian of a point rigid with `link` at `point_base_m` (base frame), at
     /// `q_rad`: column i is `z_i × (p − o_i)` for the joints that move the link, 0 after.
-    pub fn point_jacobian(&self, q_rad: &[f64; 6], link: ArmLink, point_base_m: &Vector3<f64>) -> Matrix3x6<f64> {
+    pub fn point_jacobian(
+        &self,
+        q_rad: &[f64; 6],
+        link: ArmLink,
+        point_base_m: &Vector3<f64>,
+    ) -> Matrix3x6<f64> {
         let f = self.arm.joint_frames(q_rad);
         let mut j = Matrix3x6::zeros();
         for (i, frame) in f.iter().take(link.moved_by()).enumerate() {
@@ -231,28 +274,67 @@ pub(crate) mod tests {
         // to x = −0.5723; the wrist-1 link from there to y = −d4; the chain ends at the flange.
         let c = body().capsules(&home_q()).capsules;
         let d1 = 0.1273;
-        assert!((c[0].a - Vector3::zeros()).norm() < 1e-12 && (c[0].b - Vector3::new(0.0, 0.0, d1)).norm() < 1e-12);
-        assert!((c[2].a - Vector3::new(0.0, -0.220941, d1)).norm() < 1e-9, "{:?}", c[2]);
-        assert!((c[2].b - Vector3::new(0.0, -0.220941, d1 + 0.612)).norm() < 1e-9, "{:?}", c[2]);
-        assert!((c[4].a - Vector3::new(0.0, -0.049041, d1 + 0.612)).norm() < 1e-9, "{:?}", c[4]);
-        assert!((c[4].b - Vector3::new(-0.5723, -0.049041, d1 + 0.612)).norm() < 1e-9, "{:?}", c[4]);
-        assert!((c[5].b - Vector3::new(-0.5723, -0.163941, d1 + 0.612)).norm() < 1e-9, "{:?}", c[5]);
+        assert!(
+            (c[0].a - Vector3::zeros()).norm() < 1e-12
+                && (c[0].b - Vector3::new(0.0, 0.0, d1)).norm() < 1e-12
+        );
+        assert!(
+            (c[2].a - Vector3::new(0.0, -0.220941, d1)).norm() < 1e-9,
+            "{:?}",
+            c[2]
+        );
+        assert!(
+            (c[2].b - Vector3::new(0.0, -0.220941, d1 + 0.612)).norm() < 1e-9,
+            "{:?}",
+            c[2]
+        );
+        assert!(
+            (c[4].a - Vector3::new(0.0, -0.049041, d1 + 0.612)).norm() < 1e-9,
+            "{:?}",
+            c[4]
+        );
+        assert!(
+            (c[4].b - Vector3::new(-0.5723, -0.049041, d1 + 0.612)).norm() < 1e-9,
+            "{:?}",
+            c[4]
+        );
+        assert!(
+            (c[5].b - Vector3::new(-0.5723, -0.163941, d1 + 0.612)).norm() < 1e-9,
+            "{:?}",
+            c[5]
+        );
         let flange = Ur10::cb3().flange(&home_q()).translation.vector;
         assert!((c[7].b - flange).norm() < 1e-12 && (c[8].a - flange).norm() < 1e-12);
         // Consecutive capsules join end to start.
         for k in 0..8 {
-            assert!((c[k].b - c[k + 1].a).norm() < 1e-12, "link {k} does not join {}", k + 1);
+            assert!(
+                (c[k].b - c[k + 1].a).norm() < 1e-12,
+                "link {k} does not join {}",
+                k + 1
+            );
         }
     }
 
     #[test]
     fn the_tool_reaches_the_tcp_or_its_length() {
         let tool = [0.0, 0.0, 0.15, 0.0, 0.0, 0.0];
-        let b = ArmBody::new(Ur10::cb3().with_tcp_offset(&tool), LinkOffsets::ur10_cb3(), params());
+        let b = ArmBody::new(
+            Ur10::cb3().with_tcp_offset(&tool),
+            LinkOffsets::ur10_cb3(),
+            params(),
+        );
         let c = b.capsules(&home_q()).capsules;
         assert!((c[8].b - b.arm().forward(&home_q()).translation.vector).norm() < 1e-12);
         assert!(((c[8].b - c[8].a).norm() - 0.15).abs() < 1e-12);
-        let b = ArmBody::new(Ur10::cb3(), LinkOffsets::ur10_cb3(), ArmBodyParams { tool_length_m: 0.2, buffer_m: 0.02, ..params() });
+        let b = ArmBody::new(
+            Ur10::cb3(),
+            LinkOffsets::ur10_cb3(),
+            ArmBodyParams {
+                tool_length_m: 0.2,
+                buffer_m: 0.02,
+                ..params()
+            },
+        );
         let c = b.capsules(&home_q()).capsules;
         assert!(((c[8].b - c[8].a).norm() - 0.2).abs() < 1e-12);
         // At home the tool points down (−z): the tool's end is 0.2 below the flange.
@@ -267,7 +349,9 @@ pub(crate) mod tests {
         let b = body();
         let mut seed = 11u64;
         let mut r = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
         for _ in 0..20 {
@@ -285,7 +369,10 @@ pub(crate) mod tests {
                 let minus: [f64; 6] = std::array::from_fn(|i| q[i] - h * qd[i]);
                 let numeric = (at(&plus) - at(&minus)) / (2.0 * h);
                 let analytic = b.point_jacobian(&q, link, &p) * nalgebra::Vector6::from(qd);
-                assert!((numeric - analytic).norm() < 1e-6, "{link:?}: {numeric:?} vs {analytic:?}");
+                assert!(
+                    (numeric - analytic).norm() < 1e-6,
+                    "{link:?}: {numeric:?} vs {analytic:?}"
+                );
             }
         }
     }
@@ -301,11 +388,26 @@ pub(crate) mod tests {
 
     #[test]
     fn bad_radii_are_refused_by_name() {
-        let e = ArmBodyParams { forearm_radius_m: -0.01, ..params() }.validate("separation.arm").err();
+        let e = ArmBodyParams {
+            forearm_radius_m: -0.01,
+            ..params()
+        }
+        .validate("separation.arm")
+        .err();
         assert!(e.is_some_and(|e| e.field == "separation.arm.forearm_radius_m"));
-        let e = ArmBodyParams { wrist_radius_m: f64::NAN, ..params() }.validate("separation.arm").err();
+        let e = ArmBodyParams {
+            wrist_radius_m: f64::NAN,
+            ..params()
+        }
+        .validate("separation.arm")
+        .err();
         assert!(e.is_some_and(|e| e.field == "separation.arm.wrist_radius_m"));
-        let e = ArmBodyParams { tool_length_m: 2.0, ..params() }.validate("separation.arm").err();
+        let e = ArmBodyParams {
+            tool_length_m: 2.0,
+            ..params()
+        }
+        .validate("separation.arm")
+        .err();
         assert!(e.is_some_and(|e| e.field == "separation.arm.tool_length_m"));
         assert_eq!(params().validate("separation.arm"), Ok(()));
     }

@@ -53,7 +53,12 @@ impl SegmentPoints {
 }
 
 /// Closest points of segments `p1 → q1` and `p2 → q2`.
-pub fn closest_points_segments(p1: Vector3<f64>, q1: Vector3<f64>, p2: Vector3<f64>, q2: Vector3<f64>) -> SegmentPoints {
+pub fn closest_points_segments(
+    p1: Vector3<f64>,
+    q1: Vector3<f64>,
+    p2: Vector3<f64>,
+    q2: Vector3<f64>,
+) -> SegmentPoints {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let r = p1 - p2;
@@ -72,7 +77,11 @@ pub fn closest_points_segments(p1: Vector3<f64>, q1: Vector3<f64>, p2: Vector3<f
             let b = d1.dot(&d2);
             let denom = a * e - b * b;
             // Parallel segments (denom ≈ 0): any s works; take 0 and let t follow.
-            let mut s = if denom > 1e-12 * a * e { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut s = if denom > 1e-12 * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let mut t = (b * s + f) / e;
             if t < 0.0 {
                 t = 0.0;
@@ -84,7 +93,12 @@ pub fn closest_points_segments(p1: Vector3<f64>, q1: Vector3<f64>, p2: Vector3<f
             (s, t)
         }
     };
-    SegmentPoints { s, t, on_first: p1 + d1 * s, on_second: p2 + d2 * t }
+    SegmentPoints {
+        s,
+        t,
+        on_first: p1 + d1 * s,
+        on_second: p2 + d2 * t,
+    }
 }
 
 /// The separation of two capsules: the distance between their surfaces (negative when they
@@ -108,10 +122,19 @@ pub fn capsule_gap(first: &Capsule, second: &Capsule) -> CapsuleGap {
     let p = closest_points_segments(first.a, first.b, second.a, second.b);
     let centre = p.on_first - p.on_second;
     let d = centre.norm();
-    let normal = if d > 1e-12 { centre / d } else { Vector3::zeros() };
+    let normal = if d > 1e-12 {
+        centre / d
+    } else {
+        Vector3::zeros()
+    };
     let separation_m = d - first.radius_m - second.radius_m;
     if separation_m < 0.0 {
-        return CapsuleGap { separation_m, on_first: p.on_first, on_second: p.on_second, normal };
+        return CapsuleGap {
+            separation_m,
+            on_first: p.on_first,
+            on_second: p.on_second,
+            normal,
+        };
     }
     CapsuleGap {
         separation_m,
@@ -133,14 +156,29 @@ mod tests {
     fn crossing_segments() {
         // x axis from (−1,0,0) to (1,0,0) and a y-parallel segment at z = 0.5 crossing above
         // it at x = 0.25: closest points (0.25,0,0) and (0.25,0,0.5), distance 0.5.
-        let p = closest_points_segments(v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.25, -1.0, 0.5), v(0.25, 1.0, 0.5));
-        assert!((p.s - 0.625).abs() < 1e-12 && (p.t - 0.5).abs() < 1e-12, "{p:?}");
+        let p = closest_points_segments(
+            v(-1.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(0.25, -1.0, 0.5),
+            v(0.25, 1.0, 0.5),
+        );
+        assert!(
+            (p.s - 0.625).abs() < 1e-12 && (p.t - 0.5).abs() < 1e-12,
+            "{p:?}"
+        );
         assert!((p.distance_m() - 0.5).abs() < 1e-12);
         // Capsules of radius 0.1 and 0.15: 0.5 − 0.25 = 0.25 between surfaces, the surface
         // points 0.1 above and 0.15 below.
-        let g = capsule_gap(&Capsule::new(v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), 0.1), &Capsule::new(v(0.25, -1.0, 0.5), v(0.25, 1.0, 0.5), 0.15));
+        let g = capsule_gap(
+            &Capsule::new(v(-1.0, 0.0, 0.0), v(1.0, 0.0, 0.0), 0.1),
+            &Capsule::new(v(0.25, -1.0, 0.5), v(0.25, 1.0, 0.5), 0.15),
+        );
         assert!((g.separation_m - 0.25).abs() < 1e-12);
-        assert!((g.on_first - v(0.25, 0.0, 0.1)).norm() < 1e-12 && (g.on_second - v(0.25, 0.0, 0.35)).norm() < 1e-12, "{g:?}");
+        assert!(
+            (g.on_first - v(0.25, 0.0, 0.1)).norm() < 1e-12
+                && (g.on_second - v(0.25, 0.0, 0.35)).norm() < 1e-12,
+            "{g:?}"
+        );
         assert!((g.normal - v(0.0, 0.0, -1.0)).norm() < 1e-12);
     }
 
@@ -148,14 +186,35 @@ mod tests {
     fn parallel_segments() {
         // Two parallel segments 0.3 apart overlapping over x ∈ [0.5, 1]: distance 0.3,
         // whichever pair is chosen.
-        let p = closest_points_segments(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(0.5, 0.3, 0.0), v(2.0, 0.3, 0.0));
+        let p = closest_points_segments(
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(0.5, 0.3, 0.0),
+            v(2.0, 0.3, 0.0),
+        );
         assert!((p.distance_m() - 0.3).abs() < 1e-12, "{p:?}");
         // Parallel and not overlapping: end to end, (1,0,0) to (1.5,0.3,0): √(0.25+0.09).
-        let p = closest_points_segments(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(1.5, 0.3, 0.0), v(2.5, 0.3, 0.0));
-        assert!((p.distance_m() - (0.25f64 + 0.09).sqrt()).abs() < 1e-12, "{p:?}");
-        assert!((p.on_first - v(1.0, 0.0, 0.0)).norm() < 1e-12 && (p.on_second - v(1.5, 0.3, 0.0)).norm() < 1e-12);
+        let p = closest_points_segments(
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(1.5, 0.3, 0.0),
+            v(2.5, 0.3, 0.0),
+        );
+        assert!(
+            (p.distance_m() - (0.25f64 + 0.09).sqrt()).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert!(
+            (p.on_first - v(1.0, 0.0, 0.0)).norm() < 1e-12
+                && (p.on_second - v(1.5, 0.3, 0.0)).norm() < 1e-12
+        );
         // Anti-parallel, collinear, apart: gap 0.5 along the line.
-        let p = closest_points_segments(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(2.5, 0.0, 0.0), v(1.5, 0.0, 0.0));
+        let p = closest_points_segments(
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(2.5, 0.0, 0.0),
+            v(1.5, 0.0, 0.0),
+        );
         assert!((p.distance_m() - 0.5).abs() < 1e-12, "{p:?}");
     }
 
@@ -169,22 +228,46 @@ mod tests {
         // Intersecting centre lines: −(r1 + r2), normal undefined (zero).
         let c = Capsule::new(v(-1.0, 0.0, 0.5), v(1.0, 0.0, 0.5), 0.05);
         let g = capsule_gap(&a, &c);
-        assert!((g.separation_m + 0.15).abs() < 1e-12 && g.normal == Vector3::zeros(), "{g:?}");
+        assert!(
+            (g.separation_m + 0.15).abs() < 1e-12 && g.normal == Vector3::zeros(),
+            "{g:?}"
+        );
     }
 
     #[test]
     fn degenerate_segments() {
         // Point to point.
-        let p = closest_points_segments(v(1.0, 2.0, 3.0), v(1.0, 2.0, 3.0), v(1.0, 2.0, 4.0), v(1.0, 2.0, 4.0));
+        let p = closest_points_segments(
+            v(1.0, 2.0, 3.0),
+            v(1.0, 2.0, 3.0),
+            v(1.0, 2.0, 4.0),
+            v(1.0, 2.0, 4.0),
+        );
         assert!((p.distance_m() - 1.0).abs() < 1e-12);
         // Point to segment: (0.3, 1, 0) above the x-axis segment [0, 1]: foot at (0.3, 0, 0).
-        let p = closest_points_segments(v(0.3, 1.0, 0.0), v(0.3, 1.0, 0.0), v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0));
-        assert!((p.t - 0.3).abs() < 1e-12 && (p.distance_m() - 1.0).abs() < 1e-12, "{p:?}");
+        let p = closest_points_segments(
+            v(0.3, 1.0, 0.0),
+            v(0.3, 1.0, 0.0),
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+        );
+        assert!(
+            (p.t - 0.3).abs() < 1e-12 && (p.distance_m() - 1.0).abs() < 1e-12,
+            "{p:?}"
+        );
         // Segment to point beyond its end: clamped to the end.
-        let p = closest_points_segments(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), v(2.0, 0.0, 0.0), v(2.0, 0.0, 0.0));
+        let p = closest_points_segments(
+            v(0.0, 0.0, 0.0),
+            v(1.0, 0.0, 0.0),
+            v(2.0, 0.0, 0.0),
+            v(2.0, 0.0, 0.0),
+        );
         assert!((p.s - 1.0).abs() < 1e-12 && (p.distance_m() - 1.0).abs() < 1e-12);
         // A sphere (point capsule) against a capsule: 1 − 0.2 − 0.3 = 0.5.
-        let g = capsule_gap(&Capsule::new(v(0.3, 1.0, 0.0), v(0.3, 1.0, 0.0), 0.2), &Capsule::new(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), 0.3));
+        let g = capsule_gap(
+            &Capsule::new(v(0.3, 1.0, 0.0), v(0.3, 1.0, 0.0), 0.2),
+            &Capsule::new(v(0.0, 0.0, 0.0), v(1.0, 0.0, 0.0), 0.3),
+        );
         assert!((g.separation_m - 0.5).abs() < 1e-12);
     }
 
@@ -192,11 +275,18 @@ mod tests {
     fn agrees_with_brute_force_on_random_pairs() {
         let mut seed = 7u64;
         let mut r = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
         };
         for _ in 0..200 {
-            let (p1, q1, p2, q2) = (v(r(), r(), r()), v(r(), r(), r()), v(r(), r(), r()), v(r(), r(), r()));
+            let (p1, q1, p2, q2) = (
+                v(r(), r(), r()),
+                v(r(), r(), r()),
+                v(r(), r(), r()),
+                v(r(), r(), r()),
+            );
             let p = closest_points_segments(p1, q1, p2, q2);
             let mut best = f64::INFINITY;
             for i in 0..=200 {
@@ -205,7 +295,10 @@ mod tests {
                     best = best.min(((p1 + (q1 - p1) * s) - (p2 + (q2 - p2) * t)).norm());
                 }
             }
-            assert!(p.distance_m() <= best + 1e-12, "{p:?} vs brute force {best}");
+            assert!(
+                p.distance_m() <= best + 1e-12,
+                "{p:?} vs brute force {best}"
+            );
             assert!(best - p.distance_m() < 0.02, "{p:?} vs brute force {best}");
         }
     }

@@ -23,7 +23,12 @@ pub mod wearable;
 
 pub use arm::{ArmBody, ArmBodyParams, ArmCapsules, ArmLink};
 pub use geometry::{Capsule, CapsuleGap, capsule_gap, closest_points_segments};
-pub use monitor::{Assessment, HandSample, MonitorModel, Separation, SeparationMonitor, min_separation};
+pub use monitor::{
+    Assessment, HandSample, MonitorModel, Separation, SeparationMonitor, min_separation,
+};
 pub use params::{ParamError, SeparationParams, check_finite, check_positive, check_seconds};
-pub use person::{ForearmAxis, PersonCapsules, PersonParams, PersonPart, forearm_axis, forearm_axis_from_inclinations, person_capsules};
+pub use person::{
+    ForearmAxis, PersonCapsules, PersonParams, PersonPart, forearm_axis,
+    forearm_axis_from_inclinations, person_capsules,
+};
 pub use ssm::{HandFilter, HandSpeedPolicy, SpTerms, SsmParams, protective_distance};

@@ -129,7 +129,12 @@ impl SeparationMonitor {
     pub fn new(model: MonitorModel) -> Self {
         let filter = HandFilter::new(model.ssm.position_noise_m, model.ssm.accel_noise_m_s2);
         let latency = LatencyWindow::new(model.ssm.latency_window_s);
-        Self { model, filter, latency, sample: None }
+        Self {
+            model,
+            filter,
+            latency,
+            sample: None,
+        }
     }
 
     /// The model in force.
@@ -157,7 +162,11 @@ impl SeparationMonitor {
     /// The person's capsules at the newest observation, if a hand is held.
     pub fn person(&self) -> Option<PersonCapsules> {
         let s = self.sample?;
-        let axis = forearm_axis(&self.model.person, s.marker_base_m, &s.centred_rotation_base);
+        let axis = forearm_axis(
+            &self.model.person,
+            s.marker_base_m,
+            &s.centred_rotation_base,
+        );
         Some(person_capsules(&self.model.person, &axis, s.margin_m))
     }
 
@@ -180,9 +189,15 @@ impl SeparationMonitor {
         let v_hand = estimate.velocity_base_m_s;
         let ahead_s = now_ns.saturating_sub(sample.capture_ns) as f64 * 1e-9 + m.cycle_s;
         let predicted = min_separation(&arm, &person.translated(v_hand * ahead_s));
-        let separation = if predicted.separation_m < measured.separation_m { predicted } else { measured };
+        let separation = if predicted.separation_m < measured.separation_m {
+            predicted
+        } else {
+            measured
+        };
 
-        let jacobian = m.arm.point_jacobian(q_rad, separation.arm_link, &separation.arm_point_base_m);
+        let jacobian =
+            m.arm
+                .point_jacobian(q_rad, separation.arm_link, &separation.arm_point_base_m);
         let v_arm = jacobian * Vector6::from(*qd_rad_s);
         let n = separation.normal_base;
         let terms = protective_distance(
@@ -212,9 +227,14 @@ impl SeparationMonitor {
             fdcm_threshold_m,
             speed_scale,
             hand_velocity_base_m_s: v_hand,
-            arm_still: qd_rad_s.iter().all(|v| v.abs() <= m.ssm.still_joint_speed_rad_s),
+            arm_still: qd_rad_s
+                .iter()
+                .all(|v| v.abs() <= m.ssm.still_joint_speed_rad_s),
             latency_measured: measured_latency.is_some(),
-            latency_too_long: self.latency.latest_s().is_some_and(|l| l > m.ssm.max_reaction_s),
+            latency_too_long: self
+                .latency
+                .latest_s()
+                .is_some_and(|l| l > m.ssm.max_reaction_s),
             latest_latency_s: self.latency.latest_s(),
         })
     }
@@ -264,14 +284,31 @@ mod tests {
             centred_rotation_base: rotation(Vector3::y(), Vector3::z()),
             margin_m: 0.02,
         });
-        let a = mon.assess(1_000_000_000, &home_q(), &[0.0; 6]).unwrap_or_else(|| panic!("no assessment"));
-        assert!(matches!(a.separation.arm_link, ArmLink::UpperArm | ArmLink::Elbow | ArmLink::Forearm), "{:?}", a.separation);
+        let a = mon
+            .assess(1_000_000_000, &home_q(), &[0.0; 6])
+            .unwrap_or_else(|| panic!("no assessment"));
+        assert!(
+            matches!(
+                a.separation.arm_link,
+                ArmLink::UpperArm | ArmLink::Elbow | ArmLink::Forearm
+            ),
+            "{:?}",
+            a.separation
+        );
         // Axis 0.25 m above the elbow's centre line: 0.25 − 0.065 (elbow) − 0.045 − 0.02.
-        assert!((a.separation.separation_m - (0.25 - 0.065 - 0.045 - 0.02)).abs() < 0.01, "{:?}", a.separation);
+        assert!(
+            (a.separation.separation_m - (0.25 - 0.065 - 0.045 - 0.02)).abs() < 0.01,
+            "{:?}",
+            a.separation
+        );
         let tcp = Ur10::cb3().forward(&home_q()).translation.vector;
         assert!((tcp - marker).norm() > 0.6);
         // Arm at rest, hand still: S_p below d_ACT, so the threshold is the paper's.
-        assert!(a.terms.s_p_m < 0.10 && a.fdcm_threshold_m == 0.10, "{:?}", a.terms);
+        assert!(
+            a.terms.s_p_m < 0.10 && a.fdcm_threshold_m == 0.10,
+            "{:?}",
+            a.terms
+        );
         assert!(a.arm_still && !a.latency_measured);
     }
 
@@ -285,25 +322,56 @@ mod tests {
         for k in 0..10 {
             let z = 0.6 - k as f64 / 30.0;
             t_ns = 1_000_000_000 + k * 33_333_333;
-            mon.observe_hand(HandSample { capture_ns: t_ns, marker_base_m: elbow + Vector3::new(0.0, 0.0, z), centred_rotation_base: r, margin_m: 0.02 });
+            mon.observe_hand(HandSample {
+                capture_ns: t_ns,
+                marker_base_m: elbow + Vector3::new(0.0, 0.0, z),
+                centred_rotation_base: r,
+                margin_m: 0.02,
+            });
         }
         mon.observe_latency(t_ns, 0.02);
         let now = t_ns + 20_000_000;
-        let a = mon.assess(now, &home_q(), &[0.0; 6]).unwrap_or_else(|| panic!("no assessment"));
-        assert!((a.hand_velocity_base_m_s.z + 1.0).abs() < 0.05, "{:?}", a.hand_velocity_base_m_s);
+        let a = mon
+            .assess(now, &home_q(), &[0.0; 6])
+            .unwrap_or_else(|| panic!("no assessment"));
+        assert!(
+            (a.hand_velocity_base_m_s.z + 1.0).abs() < 0.05,
+            "{:?}",
+            a.hand_velocity_base_m_s
+        );
         // v_h ≈ 1 m/s, T_r = 1/30 + 0.02 + 0.002, T_s = 0.024: S_h ≈ 0.079; S_p ≈ 0.089 + …
-        assert!(a.latency_measured && (a.terms.t_r_s - (1.0 / 30.0 + 0.022)).abs() < 1e-9, "{:?}", a.terms);
+        assert!(
+            a.latency_measured && (a.terms.t_r_s - (1.0 / 30.0 + 0.022)).abs() < 1e-9,
+            "{:?}",
+            a.terms
+        );
         assert!((a.terms.v_h_m_s - 1.0).abs() < 0.05, "{:?}", a.terms);
         // The prediction: 22 ms ahead at 1 m/s, 2.2 cm closer than the last frame shows.
-        let seen = min_separation(&mon.model().arm.capsules(&home_q()), &mon.person().unwrap_or_else(|| panic!("no person")));
-        assert!((seen.separation_m - a.separation.separation_m - 0.022).abs() < 0.003, "{seen:?} vs {:?}", a.separation);
+        let seen = min_separation(
+            &mon.model().arm.capsules(&home_q()),
+            &mon.person().unwrap_or_else(|| panic!("no person")),
+        );
+        assert!(
+            (seen.separation_m - a.separation.separation_m - 0.022).abs() < 0.003,
+            "{seen:?} vs {:?}",
+            a.separation
+        );
         // Too long a measured latency is flagged while it is the newest; after a short one it
         // only widens T_r for the window.
         mon.observe_latency(now, 0.5);
-        assert!(mon.assess(now, &home_q(), &[0.0; 6]).is_some_and(|a| a.latency_too_long));
+        assert!(
+            mon.assess(now, &home_q(), &[0.0; 6])
+                .is_some_and(|a| a.latency_too_long)
+        );
         mon.observe_latency(now + 1, 0.02);
-        let a = mon.assess(now + 1, &home_q(), &[0.0; 6]).unwrap_or_else(|| panic!("no assessment"));
-        assert!(!a.latency_too_long && (a.terms.t_r_s - (1.0 / 30.0 + 0.5 + 0.002)).abs() < 1e-9, "{:?}", a.terms);
+        let a = mon
+            .assess(now + 1, &home_q(), &[0.0; 6])
+            .unwrap_or_else(|| panic!("no assessment"));
+        assert!(
+            !a.latency_too_long && (a.terms.t_r_s - (1.0 / 30.0 + 0.5 + 0.002)).abs() < 1e-9,
+            "{:?}",
+            a.terms
+        );
     }
 
     #[test]
@@ -317,10 +385,18 @@ mod tests {
             mon.lose_hand();
             // Hand axis 0.07 below the marker; the tool's capsule (radius 0.05) ends at the TCP.
             let marker = tcp - Vector3::new(0.0, 0.0, gap + 0.05 + 0.05 + 0.02 - 0.07);
-            mon.observe_hand(HandSample { capture_ns: 1_000_000_000 + k as u64, marker_base_m: marker, centred_rotation_base: r, margin_m: 0.02 });
-            let a = mon.assess(1_000_000_000 + k as u64, &home_q(), &[0.0; 6]).unwrap_or_else(|| panic!("no assessment"));
+            mon.observe_hand(HandSample {
+                capture_ns: 1_000_000_000 + k as u64,
+                marker_base_m: marker,
+                centred_rotation_base: r,
+                margin_m: 0.02,
+            });
+            let a = mon
+                .assess(1_000_000_000 + k as u64, &home_q(), &[0.0; 6])
+                .unwrap_or_else(|| panic!("no assessment"));
             assert!(a.speed_scale <= last, "{gap}: {a:?}");
-            let expected = ((a.separation.separation_m - a.fdcm_threshold_m) / 0.15).clamp(0.0, 1.0);
+            let expected =
+                ((a.separation.separation_m - a.fdcm_threshold_m) / 0.15).clamp(0.0, 1.0);
             assert!((a.speed_scale - expected).abs() < 1e-12);
             last = a.speed_scale;
         }
@@ -332,8 +408,20 @@ mod tests {
         // 0.2 m/s, reaction at its 0.15 s bound plus a frame and a cycle, a point 0.3 m from
         // its joint's axis: 0.2·(1/30 + 0.152) + 0.2·(0.024 + 0.0833) + 0.01 ≈ 0.068 m.
         let m = model();
-        let t = crate::ssm::still_hand_protective_distance(&m.ssm, m.stop_decel_rad_s2, m.frame_period_s, m.cycle_s, 0.2);
-        assert!((t.s_p_m - (0.2 * (1.0 / 30.0 + 0.152) + 0.2 * (0.024 + (0.2 / 0.3) / 4.0 / 2.0) + 0.01)).abs() < 1e-9, "{t:?}");
+        let t = crate::ssm::still_hand_protective_distance(
+            &m.ssm,
+            m.stop_decel_rad_s2,
+            m.frame_period_s,
+            m.cycle_s,
+            0.2,
+        );
+        assert!(
+            (t.s_p_m
+                - (0.2 * (1.0 / 30.0 + 0.152) + 0.2 * (0.024 + (0.2 / 0.3) / 4.0 / 2.0) + 0.01))
+                .abs()
+                < 1e-9,
+            "{t:?}"
+        );
         assert!(t.s_p_m < 0.10);
     }
 }

@@ -23,13 +23,26 @@ pub struct ParamError {
 impl ParamError {
     /// The error for `section.field`.
     pub fn new(section: &str, field: &str, found: impl ToString, expected: impl ToString) -> Self {
-        Self { field: format!("{section}.{field}"), found: found.to_string(), expected: expected.to_string() }
+        Self {
+            field: format!("{section}.{field}"),
+            found: found.to_string(),
+            expected: expected.to_string(),
+        }
     }
 }
 
 /// `value` a finite number above 0; the refusal every section gives.
 pub fn check_positive(section: &str, field: &str, value: f64) -> Result<(), ParamError> {
-    if value.is_finite() && value > 0.0 { Ok(()) } else { Err(ParamError::new(section, field, value, "a finite number greater than 0")) }
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            section,
+            field,
+            value,
+            "a finite number greater than 0",
+        ))
+    }
 }
 
 /// Every value finite, else the first that is not.
@@ -42,13 +55,40 @@ pub fn check_finite(section: &str, field: &str, values: &[f64]) -> Result<(), Pa
 
 /// A time, finite within `[min, max]` seconds, else the refusal naming what `min` stands for
 /// (`"two controller cycles"`, `"one camera frame"`).
-pub fn check_seconds(section: &str, field: &str, value: f64, min: f64, max: f64, min_meaning: &str) -> Result<(), ParamError> {
-    if value.is_finite() && value >= min && value <= max { Ok(()) } else { Err(ParamError::new(section, field, value, format!("{min:.4} s ({min_meaning}) to {max} s"))) }
+pub fn check_seconds(
+    section: &str,
+    field: &str,
+    value: f64,
+    min: f64,
+    max: f64,
+    min_meaning: &str,
+) -> Result<(), ParamError> {
+    if value.is_finite() && value >= min && value <= max {
+        Ok(())
+    } else {
+        Err(ParamError::new(
+            section,
+            field,
+            value,
+            format!("{min:.4} s ({min_meaning}) to {max} s"),
+        ))
+    }
 }
 
 /// `value` finite and within `[min, max]`.
-pub(crate) fn check_range(section: &str, field: &str, value: f64, min: f64, max: f64, expected: &str) -> Result<(), ParamError> {
-    if value.is_finite() && (min..=max).contains(&value) { Ok(()) } else { Err(ParamError::new(section, field, value, expected)) }
+pub(crate) fn check_range(
+    section: &str,
+    field: &str,
+    value: f64,
+    min: f64,
+    max: f64,
+    expected: &str,
+) -> Result<(), ParamError> {
+    if value.is_finite() && (min..=max).contains(&value) {
+        Ok(())
+    } else {
+        Err(ParamError::new(section, field, value, expected))
+    }
 }
 
 /// `[separation]`.

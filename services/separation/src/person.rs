@@ -32,7 +32,9 @@ pub enum PersonPart {
 impl PersonPart {
     /// The part with this wire value, if any.
     pub fn from_u8(value: u8) -> Option<Self> {
-        [Self::Forearm, Self::Hand].into_iter().find(|p| *p as u8 == value)
+        [Self::Forearm, Self::Hand]
+            .into_iter()
+            .find(|p| *p as u8 == value)
     }
 
     /// A short name for logs and journals.
@@ -80,20 +82,95 @@ impl PersonParams {
     /// The rules: lengths and radii positive and within a human's (a forearm over 0.5 m or a
     /// hand over 0.35 m is a unit mistake), the axis a unit vector, margins within [0, 0.2].
     pub fn validate(&self, section: &str) -> Result<(), ParamError> {
-        check_range(section, "forearm_length_m", self.forearm_length_m, 0.1, 0.5, "metres from 0.1 to 0.5 (an adult's elbow-wrist length is 0.26-0.30)")?;
-        check_range(section, "forearm_radius_m", self.forearm_radius_m, 0.02, 0.1, "metres from 0.02 to 0.1")?;
-        check_range(section, "hand_length_m", self.hand_length_m, 0.1, 0.35, "metres from 0.1 to 0.35 (an adult's hand is 0.18-0.21)")?;
-        check_range(section, "hand_radius_m", self.hand_radius_m, 0.02, 0.15, "metres from 0.02 to 0.15")?;
-        check_range(section, "marker_to_wrist_m", self.marker_to_wrist_m, -0.1, 0.4, "metres from -0.1 to 0.4")?;
-        check_range(section, "marker_above_axis_m", self.marker_above_axis_m, 0.0, 0.2, "metres from 0 to 0.2")?;
+        check_range(
+            section,
+            "forearm_length_m",
+            self.forearm_length_m,
+            0.1,
+            0.5,
+            "metres from 0.1 to 0.5 (an adult's elbow-wrist length is 0.26-0.30)",
+        )?;
+        check_range(
+            section,
+            "forearm_radius_m",
+            self.forearm_radius_m,
+            0.02,
+            0.1,
+            "metres from 0.02 to 0.1",
+        )?;
+        check_range(
+            section,
+            "hand_length_m",
+            self.hand_length_m,
+            0.1,
+            0.35,
+            "metres from 0.1 to 0.35 (an adult's hand is 0.18-0.21)",
+        )?;
+        check_range(
+            section,
+            "hand_radius_m",
+            self.hand_radius_m,
+            0.02,
+            0.15,
+            "metres from 0.02 to 0.15",
+        )?;
+        check_range(
+            section,
+            "marker_to_wrist_m",
+            self.marker_to_wrist_m,
+            -0.1,
+            0.4,
+            "metres from -0.1 to 0.4",
+        )?;
+        check_range(
+            section,
+            "marker_above_axis_m",
+            self.marker_above_axis_m,
+            0.0,
+            0.2,
+            "metres from 0 to 0.2",
+        )?;
         let axis = Vector3::from(self.forearm_axis_marker);
         if !(axis.iter().all(|v| v.is_finite()) && (axis.norm() - 1.0).abs() < 1e-3) {
-            return Err(ParamError::new(section, "forearm_axis_marker", format!("{:?}", self.forearm_axis_marker), "a unit vector (length 1 within 0.001)"));
+            return Err(ParamError::new(
+                section,
+                "forearm_axis_marker",
+                format!("{:?}", self.forearm_axis_marker),
+                "a unit vector (length 1 within 0.001)",
+            ));
         }
-        check_range(section, "tracking_margin_m", self.tracking_margin_m, 0.0, 0.2, "metres from 0 to 0.2")?;
-        check_range(section, "margin_per_reprojection_px_m", self.margin_per_reprojection_px_m, 0.0, 0.2, "metres per pixel from 0 to 0.2")?;
-        check_range(section, "ambiguity_margin_m", self.ambiguity_margin_m, 0.0, 0.2, "metres from 0 to 0.2")?;
-        check_range(section, "margin_position_stds", self.margin_position_stds, 0.0, 10.0, "a count of standard deviations from 0 to 10")?;
+        check_range(
+            section,
+            "tracking_margin_m",
+            self.tracking_margin_m,
+            0.0,
+            0.2,
+            "metres from 0 to 0.2",
+        )?;
+        check_range(
+            section,
+            "margin_per_reprojection_px_m",
+            self.margin_per_reprojection_px_m,
+            0.0,
+            0.2,
+            "metres per pixel from 0 to 0.2",
+        )?;
+        check_range(
+            section,
+            "ambiguity_margin_m",
+            self.ambiguity_margin_m,
+            0.0,
+            0.2,
+            "metres from 0 to 0.2",
+        )?;
+        check_range(
+            section,
+            "margin_position_stds",
+            self.margin_position_stds,
+            0.0,
+            10.0,
+            "a count of standard deviations from 0 to 10",
+        )?;
         Ok(())
     }
 
@@ -102,7 +179,12 @@ impl PersonParams {
     /// deviation (`position_std_m`, per axis), plus the ambiguity term when the orientation is
     /// uncertain. A non-finite or negative reprojection error or deviation gives that term the
     /// largest value the rules allow (0.2 m).
-    pub fn margin_m(&self, reprojection_error_px: f64, position_std_m: [f64; 3], orientation_uncertain: bool) -> f64 {
+    pub fn margin_m(
+        &self,
+        reprojection_error_px: f64,
+        position_std_m: [f64; 3],
+        orientation_uncertain: bool,
+    ) -> f64 {
         let reprojection = if reprojection_error_px.is_finite() && reprojection_error_px >= 0.0 {
             (self.margin_per_reprojection_px_m * reprojection_error_px).min(0.2)
         } else {
@@ -113,7 +195,14 @@ impl PersonParams {
         } else {
             0.2
         };
-        self.tracking_margin_m + reprojection + position + if orientation_uncertain { self.ambiguity_margin_m } else { 0.0 }
+        self.tracking_margin_m
+            + reprojection
+            + position
+            + if orientation_uncertain {
+                self.ambiguity_margin_m
+            } else {
+                0.0
+            }
     }
 }
 
@@ -129,13 +218,19 @@ pub struct PersonCapsules {
 impl PersonCapsules {
     /// The capsules with their parts.
     pub fn parts(&self) -> [(PersonPart, Capsule); 2] {
-        [(PersonPart::Forearm, self.forearm), (PersonPart::Hand, self.hand)]
+        [
+            (PersonPart::Forearm, self.forearm),
+            (PersonPart::Hand, self.hand),
+        ]
     }
 
     /// The same body moved by `offset_base_m`.
     pub fn translated(&self, offset_base_m: Vector3<f64>) -> Self {
         let shift = |c: Capsule| Capsule::new(c.a + offset_base_m, c.b + offset_base_m, c.radius_m);
-        Self { forearm: shift(self.forearm), hand: shift(self.hand) }
+        Self {
+            forearm: shift(self.forearm),
+            hand: shift(self.hand),
+        }
     }
 }
 
@@ -152,34 +247,61 @@ pub struct ForearmAxis {
 
 /// The forearm's axis for a marker at `marker_base_m` whose servo-centred rotation (marker →
 /// base) is `centred_rotation_base`.
-pub fn forearm_axis(p: &PersonParams, marker_base_m: Vector3<f64>, centred_rotation_base: &UnitQuaternion<f64>) -> ForearmAxis {
+pub fn forearm_axis(
+    p: &PersonParams,
+    marker_base_m: Vector3<f64>,
+    centred_rotation_base: &UnitQuaternion<f64>,
+) -> ForearmAxis {
     let u = centred_rotation_base * Vector3::from(p.forearm_axis_marker).normalize();
     let normal = centred_rotation_base * Vector3::z();
     let under_marker = marker_base_m - normal * p.marker_above_axis_m;
     let wrist = under_marker + u * p.marker_to_wrist_m;
-    ForearmAxis { elbow_base_m: wrist - u * p.forearm_length_m, wrist_base_m: wrist, fingertips_base_m: wrist + u * p.hand_length_m }
+    ForearmAxis {
+        elbow_base_m: wrist - u * p.forearm_length_m,
+        wrist_base_m: wrist,
+        fingertips_base_m: wrist + u * p.hand_length_m,
+    }
 }
 
 /// The forearm's axis for a marker at `marker_base_m` held (with the servos centred) at the
 /// inclinations `(about camera x, about camera y, roll)` in front of a camera whose rotation in
 /// the base frame is `camera_rotation_base`: how the simulated workcell places the true person.
-pub fn forearm_axis_from_inclinations(p: &PersonParams, marker_base_m: Vector3<f64>, camera_rotation_base: &UnitQuaternion<f64>, inclinations: (f64, f64, f64)) -> ForearmAxis {
+pub fn forearm_axis_from_inclinations(
+    p: &PersonParams,
+    marker_base_m: Vector3<f64>,
+    camera_rotation_base: &UnitQuaternion<f64>,
+    inclinations: (f64, f64, f64),
+) -> ForearmAxis {
     let (x, y, roll) = inclinations;
-    forearm_axis(p, marker_base_m, &(camera_rotation_base * crate::wearable::marker_rotation_from_inclinations(x, y, roll)))
+    forearm_axis(
+        p,
+        marker_base_m,
+        &(camera_rotation_base * crate::wearable::marker_rotation_from_inclinations(x, y, roll)),
+    )
 }
 
 /// The person's capsules for that axis, inflated by `margin_m`.
 pub fn person_capsules(p: &PersonParams, axis: &ForearmAxis, margin_m: f64) -> PersonCapsules {
     PersonCapsules {
-        forearm: Capsule::new(axis.elbow_base_m, axis.wrist_base_m, p.forearm_radius_m + margin_m),
-        hand: Capsule::new(axis.wrist_base_m, axis.fingertips_base_m, p.hand_radius_m + margin_m),
+        forearm: Capsule::new(
+            axis.elbow_base_m,
+            axis.wrist_base_m,
+            p.forearm_radius_m + margin_m,
+        ),
+        hand: Capsule::new(
+            axis.wrist_base_m,
+            axis.fingertips_base_m,
+            p.hand_radius_m + margin_m,
+        ),
     }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
-    use crate::wearable::{SERVO_CENTRE_RAD, centred_marker_rotation_cam, marker_rotation_from_inclinations};
+    use crate::wearable::{
+        SERVO_CENTRE_RAD, centred_marker_rotation_cam, marker_rotation_from_inclinations,
+    };
 
     pub(crate) fn params() -> PersonParams {
         PersonParams {
@@ -204,12 +326,21 @@ pub(crate) mod tests {
         // (at z = 1.07); the wrist 0.08 further along −x (x = 0.02), the elbow 0.30 back
         // (x = 0.32), the fingertips 0.20 ahead (x = −0.18).
         let p = params();
-        let axis = forearm_axis(&p, Vector3::new(0.1, 0.2, 1.0), &marker_rotation_from_inclinations(0.0, 0.0, 0.0));
-        assert!((axis.wrist_base_m - Vector3::new(0.02, 0.2, 1.07)).norm() < 1e-12, "{axis:?}");
+        let axis = forearm_axis(
+            &p,
+            Vector3::new(0.1, 0.2, 1.0),
+            &marker_rotation_from_inclinations(0.0, 0.0, 0.0),
+        );
+        assert!(
+            (axis.wrist_base_m - Vector3::new(0.02, 0.2, 1.07)).norm() < 1e-12,
+            "{axis:?}"
+        );
         assert!((axis.elbow_base_m - Vector3::new(0.32, 0.2, 1.07)).norm() < 1e-12);
         assert!((axis.fingertips_base_m - Vector3::new(-0.18, 0.2, 1.07)).norm() < 1e-12);
         let c = person_capsules(&p, &axis, 0.03);
-        assert!((c.forearm.radius_m - 0.075).abs() < 1e-12 && (c.hand.radius_m - 0.08).abs() < 1e-12);
+        assert!(
+            (c.forearm.radius_m - 0.075).abs() < 1e-12 && (c.hand.radius_m - 0.08).abs() < 1e-12
+        );
     }
 
     #[test]
@@ -253,10 +384,22 @@ pub(crate) mod tests {
             f(&mut p);
             p.validate("separation.person").err().map(|e| e.field)
         };
-        assert_eq!(bad(|p| p.forearm_length_m = 1.2).as_deref(), Some("separation.person.forearm_length_m"));
-        assert_eq!(bad(|p| p.hand_radius_m = -0.05).as_deref(), Some("separation.person.hand_radius_m"));
-        assert_eq!(bad(|p| p.tracking_margin_m = f64::NAN).as_deref(), Some("separation.person.tracking_margin_m"));
-        assert_eq!(bad(|p| p.forearm_axis_marker = [1.0, 1.0, 0.0]).as_deref(), Some("separation.person.forearm_axis_marker"));
+        assert_eq!(
+            bad(|p| p.forearm_length_m = 1.2).as_deref(),
+            Some("separation.person.forearm_length_m")
+        );
+        assert_eq!(
+            bad(|p| p.hand_radius_m = -0.05).as_deref(),
+            Some("separation.person.hand_radius_m")
+        );
+        assert_eq!(
+            bad(|p| p.tracking_margin_m = f64::NAN).as_deref(),
+            Some("separation.person.tracking_margin_m")
+        );
+        assert_eq!(
+            bad(|p| p.forearm_axis_marker = [1.0, 1.0, 0.0]).as_deref(),
+            Some("separation.person.forearm_axis_marker")
+        );
         assert_eq!(params().validate("separation.person"), Ok(()));
     }
 }

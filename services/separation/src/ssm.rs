@@ -82,17 +82,94 @@ pub struct SsmParams {
 impl SsmParams {
     /// The rules (every field finite; ranges in the messages).
     pub fn validate(&self, section: &str) -> Result<(), ParamError> {
-        check_range(section, "hand_speed_floor_m_s", self.hand_speed_floor_m_s, 0.0, 3.0, "m/s from 0 to 3 (ISO 13855's hand speed is 1.6-2.0)")?;
-        check_range(section, "intrusion_m", self.intrusion_m, 0.0, 0.9, "metres from 0 to 0.9")?;
-        check_range(section, "robot_uncertainty_m", self.robot_uncertainty_m, 0.0, 0.2, "metres from 0 to 0.2")?;
-        check_range(section, "brake_latency_s", self.brake_latency_s, 0.0, 0.5, "seconds from 0 to 0.5 (a UR10 starts braking within 0.024)")?;
-        check_range(section, "max_reaction_s", self.max_reaction_s, 0.001, 1.0, "seconds from 0.001 to 1")?;
-        check_range(section, "latency_window_s", self.latency_window_s, 0.05, 60.0, "seconds from 0.05 to 60")?;
-        check_range(section, "slow_band_m", self.slow_band_m, 0.0, 1.0, "metres from 0 to 1")?;
-        check_range(section, "release_dwell_s", self.release_dwell_s, 0.0, 10.0, "seconds from 0 to 10")?;
-        check_range(section, "still_joint_speed_rad_s", self.still_joint_speed_rad_s, 1e-4, 0.5, "rad/s from 0.0001 to 0.5")?;
-        check_range(section, "position_noise_m", self.position_noise_m, 1e-4, 0.2, "metres from 0.0001 to 0.2")?;
-        check_range(section, "accel_noise_m_s2", self.accel_noise_m_s2, 0.01, 200.0, "m/s² from 0.01 to 200")?;
+        check_range(
+            section,
+            "hand_speed_floor_m_s",
+            self.hand_speed_floor_m_s,
+            0.0,
+            3.0,
+            "m/s from 0 to 3 (ISO 13855's hand speed is 1.6-2.0)",
+        )?;
+        check_range(
+            section,
+            "intrusion_m",
+            self.intrusion_m,
+            0.0,
+            0.9,
+            "metres from 0 to 0.9",
+        )?;
+        check_range(
+            section,
+            "robot_uncertainty_m",
+            self.robot_uncertainty_m,
+            0.0,
+            0.2,
+            "metres from 0 to 0.2",
+        )?;
+        check_range(
+            section,
+            "brake_latency_s",
+            self.brake_latency_s,
+            0.0,
+            0.5,
+            "seconds from 0 to 0.5 (a UR10 starts braking within 0.024)",
+        )?;
+        check_range(
+            section,
+            "max_reaction_s",
+            self.max_reaction_s,
+            0.001,
+            1.0,
+            "seconds from 0.001 to 1",
+        )?;
+        check_range(
+            section,
+            "latency_window_s",
+            self.latency_window_s,
+            0.05,
+            60.0,
+            "seconds from 0.05 to 60",
+        )?;
+        check_range(
+            section,
+            "slow_band_m",
+            self.slow_band_m,
+            0.0,
+            1.0,
+            "metres from 0 to 1",
+        )?;
+        check_range(
+            section,
+            "release_dwell_s",
+            self.release_dwell_s,
+            0.0,
+            10.0,
+            "seconds from 0 to 10",
+        )?;
+        check_range(
+            section,
+            "still_joint_speed_rad_s",
+            self.still_joint_speed_rad_s,
+            1e-4,
+            0.5,
+            "rad/s from 0.0001 to 0.5",
+        )?;
+        check_range(
+            section,
+            "position_noise_m",
+            self.position_noise_m,
+            1e-4,
+            0.2,
+            "metres from 0.0001 to 0.2",
+        )?;
+        check_range(
+            section,
+            "accel_noise_m_s2",
+            self.accel_noise_m_s2,
+            0.01,
+            200.0,
+            "m/s² from 0.01 to 200",
+        )?;
         Ok(())
     }
 }
@@ -135,7 +212,12 @@ pub struct HandEstimate {
 impl HandFilter {
     /// A filter with measurement noise `sigma_z_m` and process noise `sigma_a_m_s2`.
     pub fn new(sigma_z_m: f64, sigma_a_m_s2: f64) -> Self {
-        Self { sigma_z_m, sigma_a_m_s2, state: None, updates: 0 }
+        Self {
+            sigma_z_m,
+            sigma_a_m_s2,
+            state: None,
+            updates: 0,
+        }
     }
 
     /// Forgets the hand.
@@ -152,7 +234,14 @@ impl HandFilter {
             return;
         }
         let r = self.sigma_z_m * self.sigma_z_m;
-        let fresh = |p: f64| Axis { p, v: 0.0, cov: [[r, 0.0], [0.0, INITIAL_SPEED_SIGMA_M_S * INITIAL_SPEED_SIGMA_M_S]] };
+        let fresh = |p: f64| Axis {
+            p,
+            v: 0.0,
+            cov: [
+                [r, 0.0],
+                [0.0, INITIAL_SPEED_SIGMA_M_S * INITIAL_SPEED_SIGMA_M_S],
+            ],
+        };
         let axes = match self.state {
             Some((axes, last)) if t_ns > last => {
                 let dt = (t_ns - last) as f64 * 1e-9;
@@ -173,7 +262,10 @@ impl HandFilter {
                     Axis {
                         p: p + k0 * innovation,
                         v: v + k1 * innovation,
-                        cov: [[(1.0 - k0) * c00, (1.0 - k0) * c01], [c01 - k1 * c00, c11 - k1 * c01]],
+                        cov: [
+                            [(1.0 - k0) * c00, (1.0 - k0) * c01],
+                            [c01 - k1 * c00, c11 - k1 * c01],
+                        ],
                     }
                 })
             }
@@ -259,7 +351,13 @@ pub fn protective_distance(p: &SsmParams, stop_decel_rad_s2: f64, i: &SpInputs) 
     let fastest = i.qd_rad_s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     let braking_s = fastest / stop_decel_rad_s2;
     let t_s = p.brake_latency_s + braking_s;
-    let b: f64 = (0..6).map(|j| i.point_jacobian.column(j).norm() * i.qd_rad_s[j].abs() * (p.brake_latency_s + braking_s / 2.0)).sum();
+    let b: f64 = (0..6)
+        .map(|j| {
+            i.point_jacobian.column(j).norm()
+                * i.qd_rad_s[j].abs()
+                * (p.brake_latency_s + braking_s / 2.0)
+        })
+        .sum();
     let s_h = v_h * (i.reaction_s + t_s);
     let s_r = v_r * i.reaction_s;
     SpTerms {
@@ -286,10 +384,20 @@ pub const STILL_HAND_LEVER_M: f64 = 0.3;
 /// `arm_speed_m_s`, the reaction time at its bound (a frame + `max_reaction_s` + a cycle) and
 /// the joint's speed `arm_speed_m_s / STILL_HAND_LEVER_M`: what `d_ACT` must cover for the
 /// paper's threshold to hold for a still hand.
-pub fn still_hand_protective_distance(p: &SsmParams, stop_decel_rad_s2: f64, frame_period_s: f64, cycle_s: f64, arm_speed_m_s: f64) -> SpTerms {
+pub fn still_hand_protective_distance(
+    p: &SsmParams,
+    stop_decel_rad_s2: f64,
+    frame_period_s: f64,
+    cycle_s: f64,
+    arm_speed_m_s: f64,
+) -> SpTerms {
     let mut jacobian = Matrix3x6::zeros();
     jacobian[(0, 0)] = STILL_HAND_LEVER_M;
-    let still = SsmParams { hand_speed_floor_m_s: 0.0, hand_speed: HandSpeedPolicy::Measured, ..*p };
+    let still = SsmParams {
+        hand_speed_floor_m_s: 0.0,
+        hand_speed: HandSpeedPolicy::Measured,
+        ..*p
+    };
     protective_distance(
         &still,
         stop_decel_rad_s2,
@@ -319,7 +427,11 @@ pub struct LatencyWindow {
 impl LatencyWindow {
     /// A window of `window_s`.
     pub fn new(window_s: f64) -> Self {
-        Self { window_ns: (window_s * 1e9) as u64, buckets: [(0, f64::NAN); 2], latest: None }
+        Self {
+            window_ns: (window_s * 1e9) as u64,
+            buckets: [(0, f64::NAN); 2],
+            latest: None,
+        }
     }
 
     /// Records a latency measured at `now_ns`. Non-finite or negative values are dropped.
@@ -334,7 +446,11 @@ impl LatencyWindow {
             self.buckets[1] = (start, f64::NAN);
         }
         let b = &mut self.buckets[1];
-        b.1 = if b.1.is_nan() { latency_s } else { b.1.max(latency_s) };
+        b.1 = if b.1.is_nan() {
+            latency_s
+        } else {
+            b.1.max(latency_s)
+        };
         self.latest = Some(latency_s);
     }
 
@@ -348,7 +464,9 @@ impl LatencyWindow {
     pub fn max_s(&self, now_ns: u64) -> Option<f64> {
         self.buckets
             .iter()
-            .filter(|(start, v)| !v.is_nan() && now_ns.saturating_sub(*start) <= self.window_ns + self.window_ns / 2)
+            .filter(|(start, v)| {
+                !v.is_nan() && now_ns.saturating_sub(*start) <= self.window_ns + self.window_ns / 2
+            })
             .map(|(_, v)| *v)
             .reduce(f64::max)
     }
@@ -397,18 +515,57 @@ pub(crate) mod tests {
         };
         let t = protective_distance(&params(), 4.0, &inputs);
         let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
-        assert!(close(t.t_s_s, 0.124) && close(t.s_h_m, 0.204) && close(t.s_r_m, 0.016), "{t:?}");
-        assert!(close(t.s_s_m, 0.0148) && close(t.z_r_m, 0.01) && close(t.z_d_m, 0.02), "{t:?}");
+        assert!(
+            close(t.t_s_s, 0.124) && close(t.s_h_m, 0.204) && close(t.s_r_m, 0.016),
+            "{t:?}"
+        );
+        assert!(
+            close(t.s_s_m, 0.0148) && close(t.z_r_m, 0.01) && close(t.z_d_m, 0.02),
+            "{t:?}"
+        );
         assert!(close(t.s_p_m, 0.2448), "{t:?}");
         // A still hand is taken at the floor; an arm moving away adds no S_r.
-        let t = protective_distance(&params(), 4.0, &SpInputs { hand_speed_toward_m_s: -0.5, arm_speed_toward_m_s: -0.1, ..inputs });
-        assert!(close(t.v_h_m_s, 0.2) && close(t.s_r_m, 0.0) && close(t.s_h_m, 0.2 * 0.204), "{t:?}");
+        let t = protective_distance(
+            &params(),
+            4.0,
+            &SpInputs {
+                hand_speed_toward_m_s: -0.5,
+                arm_speed_toward_m_s: -0.1,
+                ..inputs
+            },
+        );
+        assert!(
+            close(t.v_h_m_s, 0.2) && close(t.s_r_m, 0.0) && close(t.s_h_m, 0.2 * 0.204),
+            "{t:?}"
+        );
         // ISO 13855's K: 2.0 m/s within 0.5 m, 1.6 m/s beyond.
-        let iso = SsmParams { hand_speed: HandSpeedPolicy::Iso13855, ..params() };
+        let iso = SsmParams {
+            hand_speed: HandSpeedPolicy::Iso13855,
+            ..params()
+        };
         assert!(close(protective_distance(&iso, 4.0, &inputs).v_h_m_s, 2.0));
-        assert!(close(protective_distance(&iso, 4.0, &SpInputs { separation_m: 0.6, ..inputs }).v_h_m_s, 1.6));
+        assert!(close(
+            protective_distance(
+                &iso,
+                4.0,
+                &SpInputs {
+                    separation_m: 0.6,
+                    ..inputs
+                }
+            )
+            .v_h_m_s,
+            1.6
+        ));
         // An arm at rest: no braking, T_s is the brake latency alone, B = 0.
-        let t = protective_distance(&params(), 4.0, &SpInputs { qd_rad_s: [0.0; 6], arm_speed_toward_m_s: 0.0, ..inputs });
+        let t = protective_distance(
+            &params(),
+            4.0,
+            &SpInputs {
+                qd_rad_s: [0.0; 6],
+                arm_speed_toward_m_s: 0.0,
+                ..inputs
+            },
+        );
         assert!(close(t.t_s_s, 0.024) && close(t.s_s_m, 0.0), "{t:?}");
     }
 
@@ -424,7 +581,10 @@ pub(crate) mod tests {
         }
         let e = f.estimate().unwrap_or_else(|| panic!("no estimate"));
         assert_eq!(e.updates, 16);
-        assert!((e.velocity_base_m_s - Vector3::new(1.0, -0.2, 0.0)).norm() < 0.01, "{e:?}");
+        assert!(
+            (e.velocity_base_m_s - Vector3::new(1.0, -0.2, 0.0)).norm() < 0.01,
+            "{e:?}"
+        );
         assert!((e.position_base_m - at(15.0 / 30.0)).norm() < 1e-3, "{e:?}");
 
         // With ±5 mm noise (uniform, σ 2.9 mm: the detector's error at 720p; a fixed pseudo-random
@@ -434,21 +594,30 @@ pub(crate) mod tests {
         let mut f = HandFilter::new(0.005, 10.0);
         let mut seed = 3u64;
         let mut noise = || {
-            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             ((seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0) * 0.005
         };
         let mut sq = 0.0;
         let mut n = 0;
         for k in 0..90 {
             let t = k as f64 / 30.0;
-            f.update(1_000_000_000 + (t * 1e9) as u64, at(t) + Vector3::new(noise(), noise(), noise()));
+            f.update(
+                1_000_000_000 + (t * 1e9) as u64,
+                at(t) + Vector3::new(noise(), noise(), noise()),
+            );
             if k >= 15 {
                 let e = f.estimate().unwrap_or_else(|| panic!("no estimate"));
                 sq += (e.velocity_base_m_s - Vector3::new(1.0, -0.2, 0.0)).norm_squared();
                 n += 1;
             }
         }
-        assert!((sq / n as f64).sqrt() < 0.2, "velocity RMS error {}", (sq / n as f64).sqrt());
+        assert!(
+            (sq / n as f64).sqrt() < 0.2,
+            "velocity RMS error {}",
+            (sq / n as f64).sqrt()
+        );
 
         // Reset on loss: the next hand starts with no speed.
         f.reset();
@@ -486,9 +655,22 @@ pub(crate) mod tests {
 
     #[test]
     fn bad_ssm_parameters_are_refused_by_name() {
-        let e = SsmParams { hand_speed_floor_m_s: 3.5, ..params() }.validate("separation.ssm").err();
-        assert!(e.is_some_and(|e| e.field == "separation.ssm.hand_speed_floor_m_s" && e.expected.contains("from 0 to 3")));
-        let e = SsmParams { max_reaction_s: f64::NAN, ..params() }.validate("separation.ssm").err();
+        let e = SsmParams {
+            hand_speed_floor_m_s: 3.5,
+            ..params()
+        }
+        .validate("separation.ssm")
+        .err();
+        assert!(
+            e.is_some_and(|e| e.field == "separation.ssm.hand_speed_floor_m_s"
+                && e.expected.contains("from 0 to 3"))
+        );
+        let e = SsmParams {
+            max_reaction_s: f64::NAN,
+            ..params()
+        }
+        .validate("separation.ssm")
+        .err();
         assert!(e.is_some_and(|e| e.field == "separation.ssm.max_reaction_s"));
         assert_eq!(params().validate("separation.ssm"), Ok(()));
     }

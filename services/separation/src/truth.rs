@@ -39,7 +39,12 @@ pub fn axis_at(samples: &[TruthSample], t_ns: u64, max_gap_ns: u64) -> Option<Fo
 }
 
 /// The true separation of the arm at `q_rad` and the person on `axis` (real radii, no margin).
-pub fn true_separation(arm: &ArmBody, person: &PersonParams, q_rad: &[f64; 6], axis: &ForearmAxis) -> Separation {
+pub fn true_separation(
+    arm: &ArmBody,
+    person: &PersonParams,
+    q_rad: &[f64; 6],
+    axis: &ForearmAxis,
+) -> Separation {
     min_separation(&arm.capsules(q_rad), &person_capsules(person, axis, 0.0))
 }
 
@@ -48,16 +53,33 @@ mod tests {
     use super::*;
 
     fn axis(x: f64) -> ForearmAxis {
-        ForearmAxis { elbow_base_m: Vector3::new(x, 0.0, 0.0), wrist_base_m: Vector3::new(x, 0.3, 0.0), fingertips_base_m: Vector3::new(x, 0.5, 0.0) }
+        ForearmAxis {
+            elbow_base_m: Vector3::new(x, 0.0, 0.0),
+            wrist_base_m: Vector3::new(x, 0.3, 0.0),
+            fingertips_base_m: Vector3::new(x, 0.5, 0.0),
+        }
     }
 
     #[test]
     fn interpolates_between_frames_and_not_beyond() {
-        let s = [TruthSample { t_ns: 100, axis: axis(0.0) }, TruthSample { t_ns: 200, axis: axis(1.0) }];
+        let s = [
+            TruthSample {
+                t_ns: 100,
+                axis: axis(0.0),
+            },
+            TruthSample {
+                t_ns: 200,
+                axis: axis(1.0),
+            },
+        ];
         assert!(axis_at(&s, 150, 1000).is_some_and(|a| (a.elbow_base_m.x - 0.5).abs() < 1e-12));
         assert!(axis_at(&s, 200, 1000).is_some_and(|a| a.elbow_base_m.x == 1.0));
         assert_eq!(axis_at(&s, 99, 1000), None);
         assert_eq!(axis_at(&s, 201, 1000), None);
-        assert_eq!(axis_at(&s, 150, 50), None, "a gap longer than allowed is no truth");
+        assert_eq!(
+            axis_at(&s, 150, 50),
+            None,
+            "a gap longer than allowed is no truth"
+        );
     }
 }

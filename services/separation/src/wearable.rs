@@ -44,7 +44,11 @@ pub fn inclinations(marker_rotation_cam: &UnitQuaternion<f64>) -> (f64, f64) {
 
 /// The marker → camera rotation with the given inclinations (see [`inclinations`]) and roll
 /// about its own normal, radians.
-pub fn marker_rotation_from_inclinations(inclination_x: f64, inclination_y: f64, roll: f64) -> UnitQuaternion<f64> {
+pub fn marker_rotation_from_inclinations(
+    inclination_x: f64,
+    inclination_y: f64,
+    roll: f64,
+) -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::y_axis(), inclination_y)
         * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), inclination_x)
         * facing_camera()
@@ -62,13 +66,23 @@ pub fn roll(marker_rotation_cam: &UnitQuaternion<f64>) -> f64 {
 
 /// The marker inclinations `(about camera x, about camera y)` for a forearm at
 /// `(forearm_x_rad, forearm_y_rad)` and the servo angles `[lower, upper]`, radians.
-pub fn model_inclinations(forearm_x_rad: f64, forearm_y_rad: f64, servo_rad: [f64; 2]) -> (f64, f64) {
-    (forearm_x_rad + (servo_rad[1] - SERVO_CENTRE_RAD), forearm_y_rad + (servo_rad[0] - SERVO_CENTRE_RAD))
+pub fn model_inclinations(
+    forearm_x_rad: f64,
+    forearm_y_rad: f64,
+    servo_rad: [f64; 2],
+) -> (f64, f64) {
+    (
+        forearm_x_rad + (servo_rad[1] - SERVO_CENTRE_RAD),
+        forearm_y_rad + (servo_rad[0] - SERVO_CENTRE_RAD),
+    )
 }
 
 /// The marker → camera rotation the device would hold with both servos centred, from the
 /// marker's measured rotation and the servo angles `[lower, upper]` (see the module docs).
-pub fn centred_marker_rotation_cam(marker_rotation_cam: &UnitQuaternion<f64>, servo_rad: [f64; 2]) -> UnitQuaternion<f64> {
+pub fn centred_marker_rotation_cam(
+    marker_rotation_cam: &UnitQuaternion<f64>,
+    servo_rad: [f64; 2],
+) -> UnitQuaternion<f64> {
     let (x, y) = inclinations(marker_rotation_cam);
     let forearm_x = x - (servo_rad[1] - SERVO_CENTRE_RAD);
     let forearm_y = y - (servo_rad[0] - SERVO_CENTRE_RAD);
@@ -81,10 +95,18 @@ mod tests {
 
     #[test]
     fn inclinations_and_roll_round_trip() {
-        for (x, y, r) in [(0.349, 0.698, 0.0), (-0.3, 0.2, 0.7), (0.1, -1.2, -2.5), (0.0, 0.0, 0.0)] {
+        for (x, y, r) in [
+            (0.349, 0.698, 0.0),
+            (-0.3, 0.2, 0.7),
+            (0.1, -1.2, -2.5),
+            (0.0, 0.0, 0.0),
+        ] {
             let q = marker_rotation_from_inclinations(x, y, r);
             let (ix, iy) = inclinations(&q);
-            assert!((ix - x).abs() < 1e-12 && (iy - y).abs() < 1e-12, "{x} {y}: {ix} {iy}");
+            assert!(
+                (ix - x).abs() < 1e-12 && (iy - y).abs() < 1e-12,
+                "{x} {y}: {ix} {iy}"
+            );
             assert!((roll(&q) - r).abs() < 1e-12, "roll {r}: {}", roll(&q));
         }
     }

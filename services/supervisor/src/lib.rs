@@ -17,4 +17,7 @@ pub mod modes;
 pub mod orientation;
 
 pub use modes::{Inputs, ModeMachine, SafetyParams, Verdict, motors_for_mode};
-pub use orientation::{OrientationParams, SERVO_CENTRE_RAD, SERVO_RANGE_RAD, ServoController, measured_servo_angles, model_inclinations};
+pub use orientation::{
+    OrientationParams, SERVO_CENTRE_RAD, SERVO_RANGE_RAD, ServoController, measured_servo_angles,
+    model_inclinations,
+};

@@ -39,10 +39,13 @@
 
 use glide_separation::wearable::centred_marker_rotation_cam;
 use glide_separation::{Assessment, HandSample, MonitorModel, ParamError, SeparationMonitor};
-use serde::Deserialize;
 use glide_ur10::JOINT_LIMIT_RAD;
-use ipc_types::{HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, SafetyState, Stamp, WearableState, fdcm_reason};
+use ipc_types::{
+    HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, SafetyState, Stamp,
+    WearableState, fdcm_reason,
+};
 use nalgebra::{Point3, UnitQuaternion, Vector3};
+use serde::Deserialize;
 
 /// `[safety]` of the workcell config: the thresholds and trust limits of the mode machine.
 /// Deserialised and validated here, the crate that uses them; the workcell config composes
@@ -80,18 +83,41 @@ impl SafetyParams {
             ("max_robot_state_age_s", self.max_robot_state_age_s),
         ] {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError::new(S, field, value, "a finite number greater than 0"));
+                return Err(ParamError::new(
+                    S,
+                    field,
+                    value,
+                    "a finite number greater than 0",
+                ));
             }
         }
         if self.d_act_m >= self.d_at_m {
-            return Err(ParamError::new(S, "d_act_m", self.d_act_m, format!("less than safety.d_at_m ({}): d_ACT < d_AT", self.d_at_m)));
+            return Err(ParamError::new(
+                S,
+                "d_act_m",
+                self.d_act_m,
+                format!("less than safety.d_at_m ({}): d_ACT < d_AT", self.d_at_m),
+            ));
         }
         // Without d_DCT > d_ACT there is no hysteresis band and FDCM would chatter at d_ACT.
         if self.d_dct_m <= self.d_act_m {
-            return Err(ParamError::new(S, "d_dct_m", self.d_dct_m, format!("more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis", self.d_act_m)));
+            return Err(ParamError::new(
+                S,
+                "d_dct_m",
+                self.d_dct_m,
+                format!(
+                    "more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis",
+                    self.d_act_m
+                ),
+            ));
         }
         if !(0.0..1.0).contains(&self.min_confidence) {
-            return Err(ParamError::new(S, "min_confidence", self.min_confidence, "0 to below 1 (1 would reject every observation)"));
+            return Err(ParamError::new(
+                S,
+                "min_confidence",
+                self.min_confidence,
+                "0 to below 1 (1 would reject every observation)",
+            ));
         }
         Ok(())
     }
@@ -288,7 +314,11 @@ impl ModeMachine {
     /// A machine in its start state (no FDCM episode yet, hysteresis released), measuring the
     /// separation with `model`; `hand_offset_marker_m` is the tracked hand point in the marker
     /// frame. Its first update without inputs is FDCM like any other.
-    pub fn new(params: SafetyParams, model: MonitorModel, hand_offset_marker_m: [f64; 3]) -> Result<Self, ParamError> {
+    pub fn new(
+        params: SafetyParams,
+        model: MonitorModel,
+        hand_offset_marker_m: [f64; 3],
+    ) -> Result<Self, ParamError> {
         params.validate()?;
         Ok(Self {
             params,
@@ -344,7 +374,8 @@ impl ModeMachine {
         if let Some(r) = robot.trusted {
             let (sent, captured) = (r.origin_command_sent_ns, r.stamp.origin_capture_ns);
             if captured > 0 && sent >= captured {
-                self.monitor.observe_latency(now_ns, (sent - captured) as f64 * 1e-9);
+                self.monitor
+                    .observe_latency(now_ns, (sent - captured) as f64 * 1e-9);
             }
         }
 
@@ -368,9 +399,14 @@ impl ModeMachine {
         }
 
         let mut assessment = None;
-        if let (true, Some(r)) = (hand.trusted.is_some() && servo.0.is_some() && reason & fdcm_reason::BAD_DATA == 0, robot.trusted) {
+        if let (true, Some(r)) = (
+            hand.trusted.is_some() && servo.0.is_some() && reason & fdcm_reason::BAD_DATA == 0,
+            robot.trusted,
+        ) {
             match self.monitor.assess(now_ns, &r.q_rad, &r.qd_rad_s) {
-                Some(a) if a.separation.separation_m.is_finite() && a.terms.s_p_m.is_finite() => assessment = Some(a),
+                Some(a) if a.separation.separation_m.is_finite() && a.terms.s_p_m.is_finite() => {
+                    assessment = Some(a)
+                }
                 // Finite inputs can still overflow (e.g. 1e200 m): not a distance to act on.
                 _ => reason |= fdcm_reason::BAD_DATA,
             }
@@ -382,7 +418,11 @@ impl ModeMachine {
 
         // Hysteresis (paper Case 3, with S_p): enter at d ≤ max(d_ACT, S_p), leave only beyond
         // the release distance. Only a distance from trusted inputs moves the latch.
-        let release_distance_m = assessment.map(|a| self.params.d_dct_m.max(a.terms.s_p_m + (self.params.d_dct_m - self.params.d_act_m)));
+        let release_distance_m = assessment.map(|a| {
+            self.params
+                .d_dct_m
+                .max(a.terms.s_p_m + (self.params.d_dct_m - self.params.d_act_m))
+        });
         if let (Some(a), Some(release)) = (assessment, release_distance_m) {
             if a.separation.separation_m <= a.fdcm_threshold_m {
                 self.too_close_latched = true;
@@ -416,7 +456,8 @@ impl ModeMachine {
             let ready = matches!((assessment, d_ro_m, release_distance_m), (Some(a), Some(d), Some(release)) if d > release && a.arm_still);
             if ready {
                 let since = *self.release_since_ns.get_or_insert(clock_ns);
-                release_pending = clock_ns.saturating_sub(since) < seconds_to_ns(self.monitor.model().ssm.release_dwell_s);
+                release_pending = clock_ns.saturating_sub(since)
+                    < seconds_to_ns(self.monitor.model().ssm.release_dwell_s);
             } else {
                 self.release_since_ns = None;
                 release_pending = true;
@@ -447,7 +488,11 @@ impl ModeMachine {
             hand_in_base_m: hand.trusted.map(|h| h.hand_in_base_m),
             tcp_in_base_m: robot.trusted.map(|r| r.tcp_in_base_m),
             release_pending,
-            motors_on: if fdcm { [true, true] } else { motors_for_mode(mode) },
+            motors_on: if fdcm {
+                [true, true]
+            } else {
+                motors_for_mode(mode)
+            },
         }
     }
 
@@ -463,26 +508,40 @@ impl ModeMachine {
     fn hand_sample(&self, h: &HandObservation, servo_rad: [f64; 2]) -> Option<HandSample> {
         let rotation = |v: [f64; 3]| {
             let v = Vector3::from(v);
-            (v.iter().all(|x| x.is_finite()) && v.norm() < 1e3).then(|| UnitQuaternion::from_scaled_axis(v))
+            (v.iter().all(|x| x.is_finite()) && v.norm() < 1e3)
+                .then(|| UnitQuaternion::from_scaled_axis(v))
         };
         let marker_base = rotation(h.marker_rotation_base)?;
         let marker_cam = rotation(h.marker_rotation_cam)?;
         let camera_base = marker_base * marker_cam.inverse();
-        let centred_rotation_base = camera_base * centred_marker_rotation_cam(&marker_cam, servo_rad);
-        let marker_base_m = Point3::from(h.hand_in_base_m) - marker_base * self.hand_offset_marker_m;
+        let centred_rotation_base =
+            camera_base * centred_marker_rotation_cam(&marker_cam, servo_rad);
+        let marker_base_m =
+            Point3::from(h.hand_in_base_m) - marker_base * self.hand_offset_marker_m;
         let orientation_uncertain = h.ambiguous != 0 || h.orientation_jump != 0;
         Some(HandSample {
             capture_ns: h.stamp.origin_capture_ns,
             marker_base_m: marker_base_m.coords,
             centred_rotation_base,
-            margin_m: self.monitor.model().person.margin_m(h.reprojection_error_px, h.position_std_cam_m, orientation_uncertain),
+            margin_m: self.monitor.model().person.margin_m(
+                h.reprojection_error_px,
+                h.position_std_cam_m,
+                orientation_uncertain,
+            ),
         })
     }
 
     /// The hand observation if it is visible, well-formed, confident and fresh.
-    fn assess_hand<'a>(&mut self, hand: Option<&'a HandObservation>, now_ns: u64) -> Assessed<'a, HandObservation> {
+    fn assess_hand<'a>(
+        &mut self,
+        hand: Option<&'a HandObservation>,
+        now_ns: u64,
+    ) -> Assessed<'a, HandObservation> {
         let Some(h) = hand else {
-            return Assessed { trusted: None, reason: fdcm_reason::MARKER_LOST };
+            return Assessed {
+                trusted: None,
+                reason: fdcm_reason::MARKER_LOST,
+            };
         };
         let mut reason = 0;
         if !hand_numbers(h).all(f64::is_finite) {
@@ -507,7 +566,13 @@ impl ModeMachine {
                 reason |= fdcm_reason::MARKER_LOST;
             }
         }
-        let (stamp_reason, accept) = check_stamp(h.stamp.origin_capture_ns, now_ns, self.last_hand_capture_ns, self.max_hand_age_ns, fdcm_reason::HAND_STALE);
+        let (stamp_reason, accept) = check_stamp(
+            h.stamp.origin_capture_ns,
+            now_ns,
+            self.last_hand_capture_ns,
+            self.max_hand_age_ns,
+            fdcm_reason::HAND_STALE,
+        );
         reason |= stamp_reason;
         if accept {
             self.last_hand_capture_ns = Some(h.stamp.origin_capture_ns);
@@ -516,13 +581,23 @@ impl ModeMachine {
         if reason == 0 && !h.is_usable() {
             reason |= fdcm_reason::BAD_DATA;
         }
-        Assessed { trusted: (reason == 0).then_some(h), reason }
+        Assessed {
+            trusted: (reason == 0).then_some(h),
+            reason,
+        }
     }
 
     /// The robot state if it is fresh and well-formed, its joints within their range.
-    fn assess_robot<'a>(&mut self, robot: Option<&'a RobotState>, now_ns: u64) -> Assessed<'a, RobotState> {
+    fn assess_robot<'a>(
+        &mut self,
+        robot: Option<&'a RobotState>,
+        now_ns: u64,
+    ) -> Assessed<'a, RobotState> {
         let Some(r) = robot else {
-            return Assessed { trusted: None, reason: fdcm_reason::ROBOT_STATE_STALE };
+            return Assessed {
+                trusted: None,
+                reason: fdcm_reason::ROBOT_STATE_STALE,
+            };
         };
         let mut reason = 0;
         if !robot_numbers(r).all(f64::is_finite) {
@@ -537,26 +612,52 @@ impl ModeMachine {
         if RobotMode::from_u32(r.mode).is_none() {
             reason |= fdcm_reason::BAD_DATA;
         }
-        let (stamp_reason, accept) = check_stamp(r.stamp.publish_ns, now_ns, self.last_robot_publish_ns, self.max_robot_state_age_ns, fdcm_reason::ROBOT_STATE_STALE);
+        let (stamp_reason, accept) = check_stamp(
+            r.stamp.publish_ns,
+            now_ns,
+            self.last_robot_publish_ns,
+            self.max_robot_state_age_ns,
+            fdcm_reason::ROBOT_STATE_STALE,
+        );
         reason |= stamp_reason;
         if accept {
             self.last_robot_publish_ns = Some(r.stamp.publish_ns);
         }
-        Assessed { trusted: (reason == 0).then_some(r), reason }
+        Assessed {
+            trusted: (reason == 0).then_some(r),
+            reason,
+        }
     }
 
     /// The servo angles `[lower, upper]` if the wearable's state is fresh (its age limit is the
     /// hand's), its link up and both angles finite; else `SERVO_ANGLES_UNKNOWN`.
-    fn assess_wearable(&mut self, wearable: Option<&WearableState>, now_ns: u64) -> (Option<[f64; 2]>, u32) {
+    fn assess_wearable(
+        &mut self,
+        wearable: Option<&WearableState>,
+        now_ns: u64,
+    ) -> (Option<[f64; 2]>, u32) {
         let unknown = (None, fdcm_reason::SERVO_ANGLES_UNKNOWN);
         let Some(w) = wearable else { return unknown };
-        let (stamp_reason, accept) = check_stamp(w.stamp.publish_ns, now_ns, self.last_wearable_publish_ns, self.max_hand_age_ns, fdcm_reason::SERVO_ANGLES_UNKNOWN);
+        let (stamp_reason, accept) = check_stamp(
+            w.stamp.publish_ns,
+            now_ns,
+            self.last_wearable_publish_ns,
+            self.max_hand_age_ns,
+            fdcm_reason::SERVO_ANGLES_UNKNOWN,
+        );
         if accept {
             self.last_wearable_publish_ns = Some(w.stamp.publish_ns);
         }
         if stamp_reason != 0 {
             // A stamp from the future or from before one already seen is corrupt.
-            return (None, if stamp_reason == fdcm_reason::BAD_DATA { fdcm_reason::BAD_DATA | fdcm_reason::SERVO_ANGLES_UNKNOWN } else { stamp_reason });
+            return (
+                None,
+                if stamp_reason == fdcm_reason::BAD_DATA {
+                    fdcm_reason::BAD_DATA | fdcm_reason::SERVO_ANGLES_UNKNOWN
+                } else {
+                    stamp_reason
+                },
+            );
         }
         match crate::measured_servo_angles(w.link_up, w.servo_angle_rad) {
             Some(angles) => (Some(angles), 0),

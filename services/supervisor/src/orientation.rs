@@ -33,9 +33,9 @@
 
 use std::f64::consts::{FRAC_PI_2, PI};
 
+use glide_separation::ParamError;
 /// The wearable's device model lives with the person model (`glide_separation::wearable`).
 pub use glide_separation::wearable::{SERVO_CENTRE_RAD, model_inclinations};
-use glide_separation::ParamError;
 use serde::Deserialize;
 
 /// The servos' range (SG90: 0 to π), radians: commands are clamped to it.
@@ -62,8 +62,18 @@ impl OrientationParams {
     pub fn validate(&self) -> Result<(), ParamError> {
         const S: &str = "orientation";
         for (field, value, limit, range) in [
-            ("target_x_rad", self.target_x_rad, FRAC_PI_2, "an inclination from -pi/2 to pi/2 rad"),
-            ("target_y_rad", self.target_y_rad, PI, "an inclination from -pi to pi rad"),
+            (
+                "target_x_rad",
+                self.target_x_rad,
+                FRAC_PI_2,
+                "an inclination from -pi/2 to pi/2 rad",
+            ),
+            (
+                "target_y_rad",
+                self.target_y_rad,
+                PI,
+                "an inclination from -pi to pi rad",
+            ),
         ] {
             if !(value.is_finite() && (-limit..=limit).contains(&value)) {
                 return Err(ParamError::new(S, field, value, range));
@@ -71,12 +81,22 @@ impl OrientationParams {
         }
         for (field, value) in [("band_rad", self.band_rad), ("settle_rad", self.settle_rad)] {
             if !(value.is_finite() && value > 0.0) {
-                return Err(ParamError::new(S, field, value, "a finite angle greater than 0, radians"));
+                return Err(ParamError::new(
+                    S,
+                    field,
+                    value,
+                    "a finite angle greater than 0, radians",
+                ));
             }
         }
         // Settle inside the band is the hysteresis: stop well inside, restart only outside.
         if self.settle_rad >= self.band_rad {
-            return Err(ParamError::new(S, "settle_rad", self.settle_rad, format!("less than orientation.band_rad ({})", self.band_rad)));
+            return Err(ParamError::new(
+                S,
+                "settle_rad",
+                self.settle_rad,
+                format!("less than orientation.band_rad ({})", self.band_rad),
+            ));
         }
         Ok(())
     }
@@ -196,7 +216,12 @@ mod tests {
     /// the hand-worked numbers below use these; the shipped file rounds them to 3 digits
     /// (checked in `shipped_values_are_the_papers`).
     fn paper() -> OrientationParams {
-        OrientationParams { target_x_rad: deg(20.0), target_y_rad: deg(40.0), band_rad: deg(5.0), settle_rad: deg(1.0) }
+        OrientationParams {
+            target_x_rad: deg(20.0),
+            target_y_rad: deg(40.0),
+            band_rad: deg(5.0),
+            settle_rad: deg(1.0),
+        }
     }
 
     fn controller() -> ServoController {
@@ -214,7 +239,10 @@ mod tests {
 
     #[test]
     fn shipped_values_are_the_papers() {
-        let text = match std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")) {
+        let text = match std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/workcell.toml"
+        )) {
             Ok(t) => t,
             Err(e) => panic!("the shipped config: {e}"),
         };
@@ -227,8 +255,16 @@ mod tests {
             Err(e) => panic!("the shipped [orientation]: {e}"),
         };
         let paper = paper();
-        for (shipped, exact) in [(p.target_x_rad, paper.target_x_rad), (p.target_y_rad, paper.target_y_rad), (p.band_rad, paper.band_rad), (p.settle_rad, paper.settle_rad)] {
-            assert!((shipped - exact).abs() < 1e-3, "{shipped} against the paper's {exact}");
+        for (shipped, exact) in [
+            (p.target_x_rad, paper.target_x_rad),
+            (p.target_y_rad, paper.target_y_rad),
+            (p.band_rad, paper.band_rad),
+            (p.settle_rad, paper.settle_rad),
+        ] {
+            assert!(
+                (shipped - exact).abs() < 1e-3,
+                "{shipped} against the paper's {exact}"
+            );
         }
         assert_eq!(p.validate(), Ok(()));
         assert_eq!(paper.validate(), Ok(()));
@@ -388,16 +424,40 @@ mod tests {
             f(&mut p);
             p.validate().err().map(|e| (e.field, e.found))
         };
-        let named = |field: &str, found: &str| Some((format!("orientation.{field}"), found.to_string()));
+        let named =
+            |field: &str, found: &str| Some((format!("orientation.{field}"), found.to_string()));
         assert_eq!(bad(|p| p.band_rad = 0.0), named("band_rad", "0"));
         assert_eq!(bad(|p| p.settle_rad = -0.01), named("settle_rad", "-0.01"));
-        assert_eq!(bad(|p| p.settle_rad = p.band_rad), named("settle_rad", &ok.band_rad.to_string()));
-        assert_eq!(bad(|p| p.target_y_rad = f64::NAN), named("target_y_rad", "NaN"));
+        assert_eq!(
+            bad(|p| p.settle_rad = p.band_rad),
+            named("settle_rad", &ok.band_rad.to_string())
+        );
+        assert_eq!(
+            bad(|p| p.target_y_rad = f64::NAN),
+            named("target_y_rad", "NaN")
+        );
         assert_eq!(bad(|p| p.target_x_rad = 2.0), named("target_x_rad", "2"));
         assert_eq!(bad(|p| p.target_y_rad = -4.0), named("target_y_rad", "-4"));
-        assert!(ServoController::new(OrientationParams { band_rad: -1.0, ..ok }).is_err());
-        let msg = OrientationParams { settle_rad: 1.0, ..ok }.validate().err().map(|e| e.to_string()).unwrap_or_default();
-        assert!(msg.contains("orientation.settle_rad = 1") && msg.contains("less than orientation.band_rad"), "{msg}");
+        assert!(
+            ServoController::new(OrientationParams {
+                band_rad: -1.0,
+                ..ok
+            })
+            .is_err()
+        );
+        let msg = OrientationParams {
+            settle_rad: 1.0,
+            ..ok
+        }
+        .validate()
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+        assert!(
+            msg.contains("orientation.settle_rad = 1")
+                && msg.contains("less than orientation.band_rad"),
+            "{msg}"
+        );
     }
 
     #[test]

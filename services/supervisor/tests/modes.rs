@@ -5,12 +5,14 @@
 
 use glide_config::WorkcellConfig;
 use glide_separation::MonitorModel;
-use glide_supervisor::modes::*;
 use glide_supervisor::SERVO_CENTRE_RAD;
-use ipc_types::{HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, WearableState};
-use nalgebra::{UnitQuaternion, Vector3};
+use glide_supervisor::modes::*;
 use ipc_types::Stamp;
 use ipc_types::fdcm_reason::*;
+use ipc_types::{
+    HandObservation, ObservationStatus, RobotMode, RobotState, SafetyMode, WearableState,
+};
+use nalgebra::{UnitQuaternion, Vector3};
 
 const T0: u64 = 10_000_000_000; // 10 s of monotonic time
 const MS: u64 = 1_000_000;
@@ -29,7 +31,11 @@ fn shipped_as_is() -> (SafetyParams, MonitorModel, [f64; 6]) {
         Ok(c) => c,
         Err(e) => panic!("{e}"),
     };
-    (config.safety, config.monitor_model(), config.robot.initial_q_rad)
+    (
+        config.safety,
+        config.monitor_model(),
+        config.robot.initial_q_rad,
+    )
 }
 
 fn machine() -> ModeMachine {
@@ -49,7 +55,11 @@ fn face_up_rotation() -> [f64; 3] {
 /// face up, the forearm along base y.
 fn hand_at_point(p: [f64; 3], capture_ns: u64) -> HandObservation {
     HandObservation {
-        stamp: Stamp { origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() },
+        stamp: Stamp {
+            origin_capture_ns: capture_ns,
+            publish_ns: capture_ns,
+            ..Stamp::default()
+        },
         status: ObservationStatus::Visible as u32,
         visible: 1,
         hand_in_base_m: p,
@@ -75,15 +85,28 @@ fn hand_at(d: f64, capture_ns: u64) -> HandObservation {
             Vector3::new(tcp.x, tcp.y, z),
             &UnitQuaternion::from_scaled_axis(Vector3::from(face_up_rotation())),
         );
-        let person = glide_separation::person_capsules(&model.person, &axis, model.person.margin_m(0.0, [0.0; 3], false));
+        let person = glide_separation::person_capsules(
+            &model.person,
+            &axis,
+            model.person.margin_m(0.0, [0.0; 3], false),
+        );
         glide_separation::min_separation(&model.arm.capsules(&q), &person)
     };
     let z0 = tcp.z - 0.3;
     let z = z0 + (probe(z0).separation_m - d);
     let placed = probe(z);
     // Without a tool the tool's capsule is a sphere at the flange, where wrist 3 ends.
-    assert!(matches!(placed.arm_link, glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3), "d = {d}: {placed:?}");
-    assert!((placed.separation_m - d).abs() < 1e-12, "d = {d}: {placed:?}");
+    assert!(
+        matches!(
+            placed.arm_link,
+            glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3
+        ),
+        "d = {d}: {placed:?}"
+    );
+    assert!(
+        (placed.separation_m - d).abs() < 1e-12,
+        "d = {d}: {placed:?}"
+    );
     hand_at_point([tcp.x, tcp.y, z], capture_ns)
 }
 
@@ -91,7 +114,10 @@ fn hand_at(d: f64, capture_ns: u64) -> HandObservation {
 fn robot_at(publish_ns: u64) -> RobotState {
     let (_, model, q) = shipped();
     RobotState {
-        stamp: Stamp { publish_ns, ..Stamp::default() },
+        stamp: Stamp {
+            publish_ns,
+            ..Stamp::default()
+        },
         mode: RobotMode::Running as u32,
         q_rad: q,
         tcp_in_base_m: model.arm.arm().forward(&q).translation.vector.into(),
@@ -102,7 +128,10 @@ fn robot_at(publish_ns: u64) -> RobotState {
 /// The wearable's link up, both servos centred, received at `publish_ns`.
 fn wearable_at(publish_ns: u64) -> WearableState {
     WearableState {
-        stamp: Stamp { publish_ns, ..Stamp::default() },
+        stamp: Stamp {
+            publish_ns,
+            ..Stamp::default()
+        },
         servo_angle_rad: [SERVO_CENTRE_RAD; 2],
         link_up: 1,
         ..WearableState::default()
@@ -113,12 +142,29 @@ fn step(m: &mut ModeMachine, now: u64, d: f64) -> Verdict {
     let h = hand_at(d, now);
     let r = robot_at(now);
     let w = wearable_at(now);
-    m.update(&Inputs { now_ns: now, hand: Some(&h), robot: Some(&r), wearable: Some(&w), override_active: false })
+    m.update(&Inputs {
+        now_ns: now,
+        hand: Some(&h),
+        robot: Some(&r),
+        wearable: Some(&w),
+        override_active: false,
+    })
 }
 
-fn run(m: &mut ModeMachine, now: u64, h: Option<&HandObservation>, r: Option<&RobotState>) -> Verdict {
+fn run(
+    m: &mut ModeMachine,
+    now: u64,
+    h: Option<&HandObservation>,
+    r: Option<&RobotState>,
+) -> Verdict {
     let w = wearable_at(now);
-    m.update(&Inputs { now_ns: now, hand: h, robot: r, wearable: Some(&w), override_active: false })
+    m.update(&Inputs {
+        now_ns: now,
+        hand: h,
+        robot: r,
+        wearable: Some(&w),
+        override_active: false,
+    })
 }
 
 #[test]
@@ -139,13 +185,26 @@ fn mode_boundaries() {
         // A fresh machine each time, so no hysteresis from the previous case.
         let v = step(&mut machine(), T0, d);
         assert_eq!(v.mode, want, "d = {d}");
-        assert!(v.d_ro_m.is_some_and(|got| (got - d).abs() < 1e-11), "d = {d}: {:?}", v.d_ro_m);
-        let a = v.assessment.unwrap_or_else(|| panic!("no assessment at d = {d}"));
+        assert!(
+            v.d_ro_m.is_some_and(|got| (got - d).abs() < 1e-11),
+            "d = {d}: {:?}",
+            v.d_ro_m
+        );
+        let a = v
+            .assessment
+            .unwrap_or_else(|| panic!("no assessment at d = {d}"));
         assert_eq!(a.fdcm_threshold_m, 0.10, "d = {d}: {:?}", a.terms);
-        assert!(matches!(a.separation.arm_link, glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3));
+        assert!(matches!(
+            a.separation.arm_link,
+            glide_separation::ArmLink::Tool | glide_separation::ArmLink::Wrist3
+        ));
         let critical = want == SafetyMode::Critical;
         assert_eq!(v.fdcm, critical, "d = {d}");
-        assert_eq!(v.fdcm_reason, if critical { HAND_TOO_CLOSE } else { 0 }, "d = {d}");
+        assert_eq!(
+            v.fdcm_reason,
+            if critical { HAND_TOO_CLOSE } else { 0 },
+            "d = {d}"
+        );
         assert_eq!(v.motors_on, motors_for_mode(want), "d = {d}");
     }
 }
@@ -163,13 +222,25 @@ fn the_whole_arm_is_protected_not_the_tcp() {
     let r = robot_at(T0);
     let v = run(&mut machine(), T0, Some(&h), Some(&r));
     let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
-    assert_eq!(a.separation.arm_link, glide_separation::ArmLink::Forearm, "{a:?}");
+    assert_eq!(
+        a.separation.arm_link,
+        glide_separation::ArmLink::Forearm,
+        "{a:?}"
+    );
     assert!((a.separation.separation_m - 0.055).abs() < 1e-9, "{a:?}");
-    assert_eq!((v.mode, v.fdcm, v.fdcm_reason), (SafetyMode::Critical, true, HAND_TOO_CLOSE));
+    assert_eq!(
+        (v.mode, v.fdcm, v.fdcm_reason),
+        (SafetyMode::Critical, true, HAND_TOO_CLOSE)
+    );
     let tcp = Vector3::from(r.tcp_in_base_m);
-    assert!((tcp - marker).norm() > 0.30, "the TCP is {} m from the hand", (tcp - marker).norm());
+    assert!(
+        (tcp - marker).norm() > 0.30,
+        "the TCP is {} m from the hand",
+        (tcp - marker).norm()
+    );
     // The closest points lie on the two centre lines' common perpendicular (vertical here).
-    let gap = Vector3::from(a.separation.arm_point_base_m) - Vector3::from(a.separation.person_point_base_m);
+    let gap = Vector3::from(a.separation.arm_point_base_m)
+        - Vector3::from(a.separation.person_point_base_m);
     assert!((gap.norm() - 0.055).abs() < 1e-9 && gap.z < 0.0, "{a:?}");
 }
 
@@ -239,7 +310,11 @@ fn release_is_deliberate_far_still_and_after_the_dwell() {
         let mut r = pushed;
         r.stamp.publish_ns = now;
         let v = run(&mut m, now, Some(&h), Some(&r));
-        assert_eq!((v.fdcm, v.fdcm_reason, v.release_pending), (true, RELEASE_PENDING, true), "{k}");
+        assert_eq!(
+            (v.fdcm, v.fdcm_reason, v.release_pending),
+            (true, RELEASE_PENDING, true),
+            "{k}"
+        );
         assert_eq!(v.mode, SafetyMode::Free, "the mode reflects the separation");
         assert_eq!(v.motors_on, [true, true]);
     }
@@ -248,14 +323,21 @@ fn release_is_deliberate_far_still_and_after_the_dwell() {
     assert!(step(&mut m, t1, 0.35).release_pending);
     assert!(step(&mut m, t1 + 499 * MS, 0.35).fdcm);
     let v = step(&mut m, t1 + 500 * MS, 0.35);
-    assert_eq!((v.fdcm, v.fdcm_reason, v.fdcm_since_ns, v.release_pending), (false, 0, 0, false));
+    assert_eq!(
+        (v.fdcm, v.fdcm_reason, v.fdcm_since_ns, v.release_pending),
+        (false, 0, 0, false)
+    );
     // A lost marker is an episode like any other: released only after the dwell too.
     let t2 = t1 + S;
     let r = robot_at(t2);
     assert_eq!(run(&mut m, t2, None, Some(&r)).fdcm_reason, MARKER_LOST);
     // The hand back, still, far: pending for the dwell from its first far update.
     for t in [1, 100, 200, 300, 400, 500] {
-        assert_eq!(step(&mut m, t2 + t * MS, 0.35).fdcm_reason, RELEASE_PENDING, "{t} ms");
+        assert_eq!(
+            step(&mut m, t2 + t * MS, 0.35).fdcm_reason,
+            RELEASE_PENDING,
+            "{t} ms"
+        );
     }
     assert!(!step(&mut m, t2 + 501 * MS, 0.35).fdcm);
 }
@@ -264,9 +346,20 @@ fn release_is_deliberate_far_still_and_after_the_dwell() {
 fn missing_or_untrusted_servo_angles_mean_fdcm_with_their_reason() {
     let h = hand_at(0.30, T0);
     let r = robot_at(T0);
-    let judge = |w: Option<&WearableState>| machine().update(&Inputs { now_ns: T0, hand: Some(&h), robot: Some(&r), wearable: w, override_active: false });
+    let judge = |w: Option<&WearableState>| {
+        machine().update(&Inputs {
+            now_ns: T0,
+            hand: Some(&h),
+            robot: Some(&r),
+            wearable: w,
+            override_active: false,
+        })
+    };
     let v = judge(None);
-    assert_eq!((v.mode, v.fdcm_reason, v.d_ro_m), (SafetyMode::Critical, SERVO_ANGLES_UNKNOWN, None));
+    assert_eq!(
+        (v.mode, v.fdcm_reason, v.d_ro_m),
+        (SafetyMode::Critical, SERVO_ANGLES_UNKNOWN, None)
+    );
     let mut w = wearable_at(T0);
     w.link_up = 0;
     assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN);
@@ -290,7 +383,10 @@ fn joints_out_of_range_or_nan_are_bad_data_never_a_separation() {
     let mut r = robot_at(T0);
     r.q_rad[2] = 7.0; // beyond ±2π
     let v = run(&mut machine(), T0, Some(&h), Some(&r));
-    assert_eq!((v.mode, v.fdcm_reason, v.d_ro_m), (SafetyMode::Critical, BAD_DATA, None));
+    assert_eq!(
+        (v.mode, v.fdcm_reason, v.d_ro_m),
+        (SafetyMode::Critical, BAD_DATA, None)
+    );
     let mut r = robot_at(T0);
     r.q_rad[0] = f64::NAN;
     let v = run(&mut machine(), T0, Some(&h), Some(&r));
@@ -315,7 +411,11 @@ fn a_fast_hand_stops_the_arm_before_d_act() {
     let (d, v) = entered.unwrap_or_else(|| panic!("never FDCM"));
     let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
     assert!(d > 0.10 + 0.02, "FDCM only at {d} m");
-    assert!(a.terms.s_p_m > 0.12 && a.fdcm_threshold_m == a.terms.s_p_m, "{:?}", a.terms);
+    assert!(
+        a.terms.s_p_m > 0.12 && a.fdcm_threshold_m == a.terms.s_p_m,
+        "{:?}",
+        a.terms
+    );
     assert!(a.terms.v_h_m_s > 1.0, "{:?}", a.terms);
     assert_eq!(v.fdcm_reason, HAND_TOO_CLOSE);
 }
@@ -336,7 +436,13 @@ fn a_measured_reaction_beyond_its_bound_is_fdcm() {
     r.origin_command_sent_ns = T0 - 20 * MS;
     let v = run(&mut m, T0, Some(&h), Some(&r));
     let a = v.assessment.unwrap_or_else(|| panic!("no assessment"));
-    assert!(!v.fdcm && a.latency_measured && (a.terms.t_r_s - (1.0 / 30.0 + 0.020 + 0.002)).abs() < 1e-6, "{:?}", a.terms);
+    assert!(
+        !v.fdcm
+            && a.latency_measured
+            && (a.terms.t_r_s - (1.0 / 30.0 + 0.020 + 0.002)).abs() < 1e-6,
+        "{:?}",
+        a.terms
+    );
 }
 
 #[test]
@@ -527,7 +633,10 @@ fn status_values() {
     // The camera moved since its calibration: its own reason.
     h2.status = ObservationStatus::CameraMoved as u32;
     let v = run(&mut machine(), T0, Some(&h2), Some(&r));
-    assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, ipc_types::fdcm_reason::CAMERA_MOVED));
+    assert_eq!(
+        (v.mode, v.fdcm_reason),
+        (SafetyMode::Lost, ipc_types::fdcm_reason::CAMERA_MOVED)
+    );
 
     // Flag and status disagree: corrupt.
     let mut h = hand_at(0.5, T0);
@@ -573,7 +682,13 @@ fn override_forces_fdcm_whatever_the_distance() {
     let h = hand_at(0.45, T0);
     let r = robot_at(T0);
     let w = wearable_at(T0);
-    let v = m.update(&Inputs { now_ns: T0, hand: Some(&h), robot: Some(&r), wearable: Some(&w), override_active: true });
+    let v = m.update(&Inputs {
+        now_ns: T0,
+        hand: Some(&h),
+        robot: Some(&r),
+        wearable: Some(&w),
+        override_active: true,
+    });
     assert_eq!(v.mode, SafetyMode::Free, "the mode still reflects the hand");
     assert_eq!((v.fdcm, v.fdcm_reason), (true, OVERRIDE));
     assert_eq!(v.motors_on, [true, true], "every FDCM drives both motors");
@@ -581,7 +696,11 @@ fn override_forces_fdcm_whatever_the_distance() {
     assert!(v.d_ro_m.is_some_and(|d| (d - 0.45).abs() < 1e-11));
 
     let v = step(&mut m, T0 + MS, 0.45);
-    assert_eq!((v.fdcm, v.fdcm_since_ns, v.motors_on), (false, 0, [false, false]), "released with the override");
+    assert_eq!(
+        (v.fdcm, v.fdcm_since_ns, v.motors_on),
+        (false, 0, [false, false]),
+        "released with the override"
+    );
 }
 
 #[test]
@@ -687,17 +806,55 @@ fn param_validation() {
     };
     let named = |field: &str, found: &str| Some((format!("safety.{field}"), found.to_string()));
     assert_eq!(bad(|p| p.d_act_m = 0.0), named("d_act_m", "0"));
-    assert_eq!(bad(|p| p.d_dct_m = p.d_act_m), named("d_dct_m", &ok.d_act_m.to_string()));
-    assert_eq!(bad(|p| p.d_at_m = p.d_act_m / 2.0), named("d_act_m", &ok.d_act_m.to_string()));
-    assert_eq!(bad(|p| p.max_hand_age_s = f64::INFINITY), named("max_hand_age_s", "inf"));
+    assert_eq!(
+        bad(|p| p.d_dct_m = p.d_act_m),
+        named("d_dct_m", &ok.d_act_m.to_string())
+    );
+    assert_eq!(
+        bad(|p| p.d_at_m = p.d_act_m / 2.0),
+        named("d_act_m", &ok.d_act_m.to_string())
+    );
+    assert_eq!(
+        bad(|p| p.max_hand_age_s = f64::INFINITY),
+        named("max_hand_age_s", "inf")
+    );
     assert_eq!(bad(|p| p.d_at_m = f64::NAN), named("d_at_m", "NaN"));
-    assert_eq!(bad(|p| p.max_robot_state_age_s = -0.01), named("max_robot_state_age_s", "-0.01"));
-    assert_eq!(bad(|p| p.min_confidence = 1.0), named("min_confidence", "1"));
-    assert_eq!(bad(|p| p.min_confidence = -0.1), named("min_confidence", "-0.1"));
+    assert_eq!(
+        bad(|p| p.max_robot_state_age_s = -0.01),
+        named("max_robot_state_age_s", "-0.01")
+    );
+    assert_eq!(
+        bad(|p| p.min_confidence = 1.0),
+        named("min_confidence", "1")
+    );
+    assert_eq!(
+        bad(|p| p.min_confidence = -0.1),
+        named("min_confidence", "-0.1")
+    );
     // d_DCT beyond d_AT is allowed (rules are only relative to d_ACT).
     assert_eq!(bad(|p| p.d_dct_m = p.d_at_m + 0.05), None);
-    assert!(ModeMachine::new(SafetyParams { d_act_m: -1.0, ..ok }, shipped().1, [0.0; 3]).is_err());
+    assert!(
+        ModeMachine::new(
+            SafetyParams {
+                d_act_m: -1.0,
+                ..ok
+            },
+            shipped().1,
+            [0.0; 3]
+        )
+        .is_err()
+    );
     // The message names the field and the rule.
-    let msg = SafetyParams { d_dct_m: 0.05, ..ok }.validate().err().map(|e| e.to_string()).unwrap_or_default();
-    assert!(msg.contains("safety.d_dct_m = 0.05") && msg.contains("more than safety.d_act_m"), "{msg}");
+    let msg = SafetyParams {
+        d_dct_m: 0.05,
+        ..ok
+    }
+    .validate()
+    .err()
+    .map(|e| e.to_string())
+    .unwrap_or_default();
+    assert!(
+        msg.contains("safety.d_dct_m = 0.05") && msg.contains("more than safety.d_act_m"),
+        "{msg}"
+    );
 }

@@ -48,12 +48,18 @@ pub struct LinkOffsets {
 impl LinkOffsets {
     /// UR10 CB3: shoulder offset 0.220941 m, elbow offset −0.1719 m (forearm at 0.049041 m).
     pub fn ur10_cb3() -> Self {
-        Self { upper_arm_m: 0.220941, forearm_m: 0.220941 - 0.1719 }
+        Self {
+            upper_arm_m: 0.220941,
+            forearm_m: 0.220941 - 0.1719,
+        }
     }
 
     /// UR10e: shoulder offset 0.176 m, elbow offset −0.137 m (forearm at 0.039 m).
     pub fn ur10e() -> Self {
-        Self { upper_arm_m: 0.176, forearm_m: 0.176 - 0.137 }
+        Self {
+            upper_arm_m: 0.176,
+            forearm_m: 0.176 - 0.137,
+        }
     }
 }
 
@@ -84,7 +90,10 @@ impl Default for Damping {
     /// undamped and exact. `max_lambda = 0.1` bounds a 1 m/s twist to `|q̇|₂ ≤ 5 rad/s` at a
     /// singularity, which the joint-speed limit then clips.
     fn default() -> Self {
-        Self { manipulability_threshold: 0.02, max_lambda: 0.1 }
+        Self {
+            manipulability_threshold: 0.02,
+            max_lambda: 0.1,
+        }
     }
 }
 
@@ -111,14 +120,29 @@ pub fn ur_pose_to_isometry(pose: &[f64; 6]) -> Isometry3<f64> {
 /// linear Jacobian, by damped least squares `q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ v`: near a singularity of
 /// the point (or for a point few joints move) the speeds stay bounded by `|v| / (2λ)`. Any
 /// non-finite input, or a system that cannot be solved, gives zero speeds.
-pub fn point_joint_speeds(jacobian: &nalgebra::Matrix3x6<f64>, velocity_base_m_s: &Vector3<f64>, lambda: f64) -> [f64; 6] {
-    if !(jacobian.iter().chain(velocity_base_m_s.iter()).all(|v| v.is_finite()) && lambda.is_finite()) {
+pub fn point_joint_speeds(
+    jacobian: &nalgebra::Matrix3x6<f64>,
+    velocity_base_m_s: &Vector3<f64>,
+    lambda: f64,
+) -> [f64; 6] {
+    if !(jacobian
+        .iter()
+        .chain(velocity_base_m_s.iter())
+        .all(|v| v.is_finite())
+        && lambda.is_finite())
+    {
         return [0.0; 6];
     }
     let jjt = jacobian * jacobian.transpose() + nalgebra::Matrix3::identity() * lambda * lambda;
-    let Some(chol) = jjt.cholesky() else { return [0.0; 6] };
+    let Some(chol) = jjt.cholesky() else {
+        return [0.0; 6];
+    };
     let qd = jacobian.transpose() * chol.solve(velocity_base_m_s);
-    if qd.iter().all(|v| v.is_finite()) { qd.into() } else { [0.0; 6] }
+    if qd.iter().all(|v| v.is_finite()) {
+        qd.into()
+    } else {
+        [0.0; 6]
+    }
 }
 
 /// A UR10 arm described by its DH table, with a tool on its flange.
@@ -131,7 +155,10 @@ pub struct Ur10 {
 
 impl Ur10 {
     pub fn new(dh: DhParams) -> Self {
-        Self { dh, tool_in_flange: Isometry3::identity() }
+        Self {
+            dh,
+            tool_in_flange: Isometry3::identity(),
+        }
     }
 
     /// The same arm with its TCP at `tcp_offset` from the flange (UR pose vector, as set in
@@ -139,7 +166,10 @@ impl Ur10 {
     /// [`jacobian`](Self::jacobian) are then the tool's, which is the point the controller
     /// reports as `actual_TCP_pose` and the point the hand is measured against.
     pub fn with_tcp_offset(self, tcp_offset: &[f64; 6]) -> Self {
-        Self { tool_in_flange: ur_pose_to_isometry(tcp_offset), ..self }
+        Self {
+            tool_in_flange: ur_pose_to_isometry(tcp_offset),
+            ..self
+        }
     }
 
     pub fn cb3() -> Self {
@@ -238,7 +268,11 @@ impl Ur10 {
             angular_base_rad_s.y,
             angular_base_rad_s.z,
         );
-        let stop = JointSpeeds { qd_rad_s: [0.0; 6], manipulability, lambda };
+        let stop = JointSpeeds {
+            qd_rad_s: [0.0; 6],
+            manipulability,
+            lambda,
+        };
         if !(j.iter().all(|v| v.is_finite()) && twist.iter().all(|v| v.is_finite())) {
             return stop;
         }
@@ -250,7 +284,11 @@ impl Ur10 {
         if !qd.iter().all(|v| v.is_finite()) {
             return stop;
         }
-        JointSpeeds { qd_rad_s: qd.into(), manipulability, lambda }
+        JointSpeeds {
+            qd_rad_s: qd.into(),
+            manipulability,
+            lambda,
+        }
     }
 }
 
@@ -263,7 +301,10 @@ mod tests {
     struct Lcg(u64);
     impl Lcg {
         fn next_unit(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (self.0 >> 11) as f64 / (1u64 << 53) as f64
         }
         fn q(&mut self) -> [f64; 6] {
@@ -286,7 +327,11 @@ mod tests {
         // CB3: x = −0.612 − 0.5723 = −1.1843, y = −(0.163941 + 0.0922) = −0.256141,
         // z = 0.1273 − 0.1157 = 0.0116.
         let pose = Ur10::cb3().forward(&[0.0; 6]);
-        assert_vec_close(pose.translation.vector, Vector3::new(-1.1843, -0.256141, 0.0116), 1e-12);
+        assert_vec_close(
+            pose.translation.vector,
+            Vector3::new(-1.1843, -0.256141, 0.0116),
+            1e-12,
+        );
         let r_expected = Matrix3::from_columns(&[Vector3::x(), Vector3::z(), -Vector3::y()]);
         assert!((pose.rotation.to_rotation_matrix().matrix() - r_expected).norm() < 1e-12);
     }
@@ -304,7 +349,11 @@ mod tests {
         // d6 along z5 = −z0 → z = 0.1273 + 0.612 − 0.0922 = 0.6471.
         // Flange: p = (−0.688, −0.163941, 0.6471), x6 = y0, y6 = x0, z6 = −z0 (tool down).
         let pose = Ur10::cb3().forward(&home_q());
-        assert_vec_close(pose.translation.vector, Vector3::new(-0.688, -0.163941, 0.6471), 1e-12);
+        assert_vec_close(
+            pose.translation.vector,
+            Vector3::new(-0.688, -0.163941, 0.6471),
+            1e-12,
+        );
         let r_expected = Matrix3::from_columns(&[Vector3::y(), Vector3::x(), -Vector3::z()]);
         assert!((pose.rotation.to_rotation_matrix().matrix() - r_expected).norm() < 1e-12);
     }
@@ -372,7 +421,9 @@ mod tests {
                 let (mut qp, mut qm) = (q, q);
                 qp[i] += h;
                 qm[i] -= h;
-                let linear = (robot.forward(&qp).translation.vector - robot.forward(&qm).translation.vector) / (2.0 * h);
+                let linear = (robot.forward(&qp).translation.vector
+                    - robot.forward(&qm).translation.vector)
+                    / (2.0 * h);
                 assert_vec_close(j.fixed_view::<3, 1>(0, i).into(), linear, 1e-6);
             }
             // The angular rows do not depend on the tool.
@@ -392,10 +443,16 @@ mod tests {
         let dt = 1e-6;
         let qd = out.qd_rad_s;
         let q_next: [f64; 6] = std::array::from_fn(|i| q[i] + qd[i] * dt);
-        let tool_motion = (robot.forward(&q_next).translation.vector - robot.forward(&q).translation.vector) / dt;
-        assert!(tool_motion.norm() < 1e-4, "tool moved at {} m/s", tool_motion.norm());
+        let tool_motion =
+            (robot.forward(&q_next).translation.vector - robot.forward(&q).translation.vector) / dt;
+        assert!(
+            tool_motion.norm() < 1e-4,
+            "tool moved at {} m/s",
+            tool_motion.norm()
+        );
         // The flange swings round the tool: v_flange = ω × (p_flange − p_tcp).
-        let flange_motion = (robot.flange(&q_next).translation.vector - robot.flange(&q).translation.vector) / dt;
+        let flange_motion =
+            (robot.flange(&q_next).translation.vector - robot.flange(&q).translation.vector) / dt;
         let lever_base = robot.flange(&q).rotation * Vector3::new(TOOL[0], TOOL[1], TOOL[2]);
         assert_vec_close(flange_motion, angular.cross(&-lever_base), 1e-4);
         assert!(flange_motion.norm() > 0.05);
@@ -432,7 +489,10 @@ mod tests {
                 assert!(out.manipulability < 1e-6, "w = {}", out.manipulability);
                 assert!((out.lambda - damping.max_lambda).abs() < 1e-6);
                 let norm = Vector6::from(out.qd_rad_s).norm();
-                assert!(norm <= 1.0 / (2.0 * damping.max_lambda) + 1e-9, "|qd| = {norm}");
+                assert!(
+                    norm <= 1.0 / (2.0 * damping.max_lambda) + 1e-9,
+                    "|qd| = {norm}"
+                );
             }
         }
     }

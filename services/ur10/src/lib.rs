@@ -10,7 +10,12 @@ mod limits;
 mod model;
 mod motion;
 
-pub use kinematics::{Damping, DhParams, JointSpeeds, LinkOffsets, Ur10, home_q, point_joint_speeds, ur_pose_to_isometry};
-pub use limits::{MAX_JOINT_ACCEL_RAD_S2, MAX_JOINT_SPEED_RAD_S, MAX_TCP_SPEED_M_S, limit_joint_speeds};
+pub use kinematics::{
+    Damping, DhParams, JointSpeeds, LinkOffsets, Ur10, home_q, point_joint_speeds,
+    ur_pose_to_isometry,
+};
+pub use limits::{
+    MAX_JOINT_ACCEL_RAD_S2, MAX_JOINT_SPEED_RAD_S, MAX_TCP_SPEED_M_S, limit_joint_speeds,
+};
 pub use model::{ArmSetup, Model};
 pub use motion::{ArmMotion, JOINT_LIMIT_RAD};

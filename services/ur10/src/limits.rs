@@ -26,20 +26,36 @@ pub fn limit_joint_speeds(
     max_accel_rad_s2: f64,
     dt_s: f64,
 ) -> [f64; 6] {
-    let limits_ok = [max_speed_rad_s, max_accel_rad_s2, dt_s].iter().all(|v| v.is_finite() && *v > 0.0);
+    let limits_ok = [max_speed_rad_s, max_accel_rad_s2, dt_s]
+        .iter()
+        .all(|v| v.is_finite() && *v > 0.0);
     if !limits_ok || !previous.iter().all(|v| v.is_finite()) {
         return [0.0; 6];
     }
-    let target = if target.iter().all(|v| v.is_finite()) { *target } else { [0.0; 6] };
+    let target = if target.iter().all(|v| v.is_finite()) {
+        *target
+    } else {
+        [0.0; 6]
+    };
     let target = scale_into(target, max_speed_rad_s);
-    let step = scale_into(std::array::from_fn(|i| target[i] - previous[i]), max_accel_rad_s2 * dt_s);
-    scale_into(std::array::from_fn(|i| previous[i] + step[i]), max_speed_rad_s)
+    let step = scale_into(
+        std::array::from_fn(|i| target[i] - previous[i]),
+        max_accel_rad_s2 * dt_s,
+    );
+    scale_into(
+        std::array::from_fn(|i| previous[i] + step[i]),
+        max_speed_rad_s,
+    )
 }
 
 /// Scales `v` by one factor so that its largest component is at most `bound` in magnitude.
 fn scale_into(v: [f64; 6], bound: f64) -> [f64; 6] {
     let largest = v.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
-    if largest > bound { v.map(|x| x * bound / largest) } else { v }
+    if largest > bound {
+        v.map(|x| x * bound / largest)
+    } else {
+        v
+    }
 }
 
 #[cfg(test)]
@@ -124,6 +140,9 @@ mod tests {
         assert!(out.iter().all(|v| (v - 0.6).abs() < 1e-12));
         assert_eq!(limit_joint_speeds(&moving, &nan, V, A, 0.01), [0.0; 6]);
         assert_eq!(limit_joint_speeds(&moving, &moving, V, A, 0.0), [0.0; 6]);
-        assert_eq!(limit_joint_speeds(&moving, &moving, f64::NAN, A, 0.01), [0.0; 6]);
+        assert_eq!(
+            limit_joint_speeds(&moving, &moving, f64::NAN, A, 0.01),
+            [0.0; 6]
+        );
     }
 }

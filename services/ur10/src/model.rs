@@ -74,10 +74,16 @@ impl std::str::FromStr for Model {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, String> {
-        Model::ALL.into_iter().find(|m| m.as_str() == s).ok_or_else(|| {
-            let names: Vec<&str> = Model::ALL.iter().map(|m| m.as_str()).collect();
-            format!("unknown robot model '{s}': expected one of {}", names.join(", "))
-        })
+        Model::ALL
+            .into_iter()
+            .find(|m| m.as_str() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Model::ALL.iter().map(|m| m.as_str()).collect();
+                format!(
+                    "unknown robot model '{s}': expected one of {}",
+                    names.join(", ")
+                )
+            })
     }
 }
 
@@ -93,11 +99,17 @@ mod tests {
     #[test]
     fn the_file_and_the_tools_spell_a_model_the_same_way() {
         for m in Model::ALL {
-            let parsed: Section = toml::from_str(&format!("model = \"{m}\"")).expect("the file's spelling");
+            let parsed: Section =
+                toml::from_str(&format!("model = \"{m}\"")).expect("the file's spelling");
             assert_eq!(parsed.model, m);
             assert_eq!(m.as_str().parse::<Model>(), Ok(m));
         }
-        assert!("e_series".parse::<Model>().expect_err("refused").contains("cb3, e-series"));
+        assert!(
+            "e_series"
+                .parse::<Model>()
+                .expect_err("refused")
+                .contains("cb3, e-series")
+        );
     }
 
     #[test]

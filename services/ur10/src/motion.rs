@@ -22,7 +22,12 @@ pub struct ArmMotion {
 impl ArmMotion {
     /// The arm at rest at `q_rad`.
     pub fn at_rest(arm: Ur10, q_rad: [f64; 6]) -> Self {
-        Self { arm, q_rad, qd_rad_s: [0.0; 6], qdd_rad_s2: [0.0; 6] }
+        Self {
+            arm,
+            q_rad,
+            qd_rad_s: [0.0; 6],
+            qdd_rad_s2: [0.0; 6],
+        }
     }
 
     /// One cycle of `dt_s`: the joint speeds ramp toward `target_rad_s` (each clamped to the
@@ -35,11 +40,17 @@ impl ArmMotion {
         let qd_before = self.qd_rad_s;
         let accel_ok = accel_rad_s2.is_finite() && accel_rad_s2 > 0.0;
         let target: [f64; 6] = if accel_ok && target_rad_s.iter().all(|v| v.is_finite()) {
-            std::array::from_fn(|i| target_rad_s[i].clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S))
+            std::array::from_fn(|i| {
+                target_rad_s[i].clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S)
+            })
         } else {
             [0.0; 6]
         };
-        let accel = if accel_ok { accel_rad_s2.min(MAX_JOINT_ACCEL_RAD_S2) } else { MAX_JOINT_ACCEL_RAD_S2 };
+        let accel = if accel_ok {
+            accel_rad_s2.min(MAX_JOINT_ACCEL_RAD_S2)
+        } else {
+            MAX_JOINT_ACCEL_RAD_S2
+        };
         let dv: [f64; 6] = std::array::from_fn(|i| target[i] - self.qd_rad_s[i]);
         let largest = dv.iter().fold(0.0f64, |m, d| m.max(d.abs()));
         let max_change = accel * dt_s;
@@ -51,7 +62,12 @@ impl ArmMotion {
                 *qd += d * scale;
             }
         }
-        let joints = self.q_rad.iter_mut().zip(&mut self.qd_rad_s).zip(&mut self.qdd_rad_s2).zip(qd_before);
+        let joints = self
+            .q_rad
+            .iter_mut()
+            .zip(&mut self.qd_rad_s)
+            .zip(&mut self.qdd_rad_s2)
+            .zip(qd_before);
         for (((q, qd), qdd), qd_was) in joints {
             let next = *q + *qd * dt_s;
             if !next.is_finite() {
@@ -122,7 +138,10 @@ mod tests {
 
     #[test]
     fn limits_hold_and_bad_targets_stop() {
-        let mut m = ArmMotion::at_rest(Ur10::cb3(), [JOINT_LIMIT_RAD - 0.001, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let mut m = ArmMotion::at_rest(
+            Ur10::cb3(),
+            [JOINT_LIMIT_RAD - 0.001, 0.0, 0.0, 0.0, 0.0, 0.0],
+        );
         for _ in 0..100 {
             m.step(&[10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 1000.0, DT);
             assert!(m.qd_rad_s()[0] <= MAX_JOINT_SPEED_RAD_S && m.q_rad()[0] <= JOINT_LIMIT_RAD);
@@ -158,7 +177,10 @@ mod tests {
         assert!((qd6 - 40.0 * DT).abs() < 1e-12);
         // Turning the last joint turns the tool about its own axis (the offset lies on it).
         let twist = m.tcp_twist();
-        assert!(twist.fixed_rows::<3>(0).norm() < 1e-9 && (twist.fixed_rows::<3>(3).norm() - qd6).abs() < 1e-9);
+        assert!(
+            twist.fixed_rows::<3>(0).norm() < 1e-9
+                && (twist.fixed_rows::<3>(3).norm() - qd6).abs() < 1e-9
+        );
         // Turning the base joint moves the tool tangentially: speed = q̇1 × radius in xy.
         let mut m = ArmMotion::at_rest(arm, q);
         m.step(&[0.3, 0.0, 0.0, 0.0, 0.0, 0.0], 1000.0, 0.01);

@@ -28,7 +28,9 @@ pub enum ExtrinsicsError {
         message: String,
     },
     /// A value is not a finite number.
-    #[error("extrinsics file {path}: field `{field}` has a value that is not a finite number; expected finite metres / radians")]
+    #[error(
+        "extrinsics file {path}: field `{field}` has a value that is not a finite number; expected finite metres / radians"
+    )]
     NotFinite {
         /// The file.
         path: PathBuf,
@@ -88,7 +90,10 @@ impl Extrinsics {
         let c = &parsed.camera_in_base;
         for (field, values) in [
             ("camera_in_base.position_m", &c.position_m),
-            ("camera_in_base.rotation_rodrigues_rad", &c.rotation_rodrigues_rad),
+            (
+                "camera_in_base.rotation_rodrigues_rad",
+                &c.rotation_rodrigues_rad,
+            ),
         ] {
             if values.iter().any(|v| !v.is_finite()) {
                 return Err(ExtrinsicsError::NotFinite {
@@ -150,8 +155,14 @@ mod tests {
 
         std::fs::write(&path, text.replace("1.5", "nan")).expect("write");
         let err = Extrinsics::load(&path).expect_err("nan refused");
-        assert!(err.to_string().contains("camera_in_base.position_m"), "{err}");
+        assert!(
+            err.to_string().contains("camera_in_base.position_m"),
+            "{err}"
+        );
         std::fs::write(&path, "[camera_in_base]\nposition_m = [1, 2]\n").expect("write");
-        assert!(matches!(Extrinsics::load(&path), Err(ExtrinsicsError::Parse { .. })));
+        assert!(matches!(
+            Extrinsics::load(&path),
+            Err(ExtrinsicsError::Parse { .. })
+        ));
     }
 }

@@ -143,8 +143,14 @@ impl CameraIntrinsics {
         let dimension = |field: &str| -> Result<u32, IntrinsicsError> {
             match doc.get(field).and_then(Value::as_u64) {
                 Some(v) if (1..=16384).contains(&v) => Ok(v as u32),
-                Some(v) => Err(field_err(field, format!("{v} is not an image size of 1 to 16384 pixels"))),
-                None => Err(field_err(field, "missing; expected a whole number of pixels".into())),
+                Some(v) => Err(field_err(
+                    field,
+                    format!("{v} is not an image size of 1 to 16384 pixels"),
+                )),
+                None => Err(field_err(
+                    field,
+                    "missing; expected a whole number of pixels".into(),
+                )),
             }
         };
         let width_px = dimension("image_width")?;
@@ -170,12 +176,17 @@ impl CameraIntrinsics {
             ));
         }
         if !(fx > 0.0 && fy > 0.0) {
-            return Err(field_err("camera_matrix", format!("focal lengths fx={fx}, fy={fy}; expected both > 0")));
+            return Err(field_err(
+                "camera_matrix",
+                format!("focal lengths fx={fx}, fy={fy}; expected both > 0"),
+            ));
         }
         if !(0.0..=width_px as f64).contains(&cx) || !(0.0..=height_px as f64).contains(&cy) {
             return Err(field_err(
                 "camera_matrix",
-                format!("principal point ({cx}, {cy}) lies outside the {width_px}x{height_px} image"),
+                format!(
+                    "principal point ({cx}, {cy}) lies outside the {width_px}x{height_px} image"
+                ),
             ));
         }
 
@@ -183,7 +194,9 @@ impl CameraIntrinsics {
             if !matches!(model, "plumb_bob" | "rational_polynomial") {
                 return Err(field_err(
                     "distortion_model",
-                    format!("'{model}' is not supported; expected plumb_bob or rational_polynomial"),
+                    format!(
+                        "'{model}' is not supported; expected plumb_bob or rational_polynomial"
+                    ),
                 ));
             }
         }
@@ -201,7 +214,10 @@ impl CameraIntrinsics {
                 if !DISTORTION_LENGTHS.contains(&d.data.len()) {
                     return Err(field_err(
                         "distortion_coefficients",
-                        format!("has {} coefficients; expected 4, 5, 8, 12 or 14", d.data.len()),
+                        format!(
+                            "has {} coefficients; expected 4, 5, 8, 12 or 14",
+                            d.data.len()
+                        ),
                     ));
                 }
                 d.data
@@ -249,7 +265,9 @@ struct Matrix {
 }
 
 fn matrix(doc: &Value, field: &str) -> Result<Matrix, String> {
-    let node = doc.get(field).ok_or("missing; expected {rows, cols, data}")?;
+    let node = doc
+        .get(field)
+        .ok_or("missing; expected {rows, cols, data}")?;
     let count = |key: &str| -> Result<usize, String> {
         node.get(key)
             .and_then(Value::as_u64)
@@ -308,7 +326,8 @@ mod tests {
     #[test]
     fn round_trips_through_opencv_yaml() {
         let k = CameraIntrinsics::pinhole(1280, 720, 730.0);
-        let again = CameraIntrinsics::parse(&k.to_opencv_yaml(), Path::new("x.yaml")).expect("valid");
+        let again =
+            CameraIntrinsics::parse(&k.to_opencv_yaml(), Path::new("x.yaml")).expect("valid");
         assert_eq!(k, again);
     }
 
@@ -321,11 +340,29 @@ mod tests {
 
     #[test]
     fn bad_files_name_the_field() {
-        assert_eq!(field_of(&OPENCV.replace("cols: 4", "cols: 3")), "distortion_coefficients");
-        assert_eq!(field_of(&OPENCV.replace("9.1e+02", "-9.1e+02")), "camera_matrix");
-        assert_eq!(field_of(&OPENCV.replace("image_width: 1280\n", "")), "image_width");
-        assert_eq!(field_of(&ROS.replace("plumb_bob", "equidistant")), "distortion_model");
-        assert_eq!(field_of(&ROS.replace("rows: 3\n  cols: 3\n  data: [600.0", "rows: 2\n  cols: 3\n  data: [600.0")), "camera_matrix");
+        assert_eq!(
+            field_of(&OPENCV.replace("cols: 4", "cols: 3")),
+            "distortion_coefficients"
+        );
+        assert_eq!(
+            field_of(&OPENCV.replace("9.1e+02", "-9.1e+02")),
+            "camera_matrix"
+        );
+        assert_eq!(
+            field_of(&OPENCV.replace("image_width: 1280\n", "")),
+            "image_width"
+        );
+        assert_eq!(
+            field_of(&ROS.replace("plumb_bob", "equidistant")),
+            "distortion_model"
+        );
+        assert_eq!(
+            field_of(&ROS.replace(
+                "rows: 3\n  cols: 3\n  data: [600.0",
+                "rows: 2\n  cols: 3\n  data: [600.0"
+            )),
+            "camera_matrix"
+        );
         assert!(matches!(
             CameraIntrinsics::parse("a: [1, 2", Path::new("bad.yaml")),
             Err(IntrinsicsError::Yaml { .. })

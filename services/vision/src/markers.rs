@@ -155,18 +155,39 @@ impl MarkersConfig {
     /// finite.
     pub fn validate(&self) -> Result<(), ParamError> {
         let size = self.dictionary.size();
-        for (field, id) in [("hand.id", self.hand.id), ("reference.id", self.reference.id)] {
+        for (field, id) in [
+            ("hand.id", self.hand.id),
+            ("reference.id", self.reference.id),
+        ] {
             if id >= size {
-                return Err(ParamError::new(S, field, id, format!("an id below {size}, the size of {}", self.dictionary.name())));
+                return Err(ParamError::new(
+                    S,
+                    field,
+                    id,
+                    format!("an id below {size}, the size of {}", self.dictionary.name()),
+                ));
             }
         }
         if self.hand.id == self.reference.id {
-            return Err(ParamError::new(S, "hand.id", self.hand.id, "an id other than markers.reference.id"));
+            return Err(ParamError::new(
+                S,
+                "hand.id",
+                self.hand.id,
+                "an id other than markers.reference.id",
+            ));
         }
         check_positive(S, "hand.side_m", self.hand.side_m)?;
         check_positive(S, "reference.side_m", self.reference.side_m)?;
-        check_finite(S, "hand.hand_offset_marker_m", &self.hand.hand_offset_marker_m)?;
-        check_finite(S, "reference.position_base_m", &self.reference.position_base_m)?;
+        check_finite(
+            S,
+            "hand.hand_offset_marker_m",
+            &self.hand.hand_offset_marker_m,
+        )?;
+        check_finite(
+            S,
+            "reference.position_base_m",
+            &self.reference.position_base_m,
+        )?;
         check_finite(S, "reference.rpy_base_rad", &self.reference.rpy_base_rad)
     }
 }
@@ -180,17 +201,44 @@ mod tests {
         for d in ArucoDictionary::ALL {
             assert_eq!(ArucoDictionary::from_name(d.name()), Some(d));
         }
-        assert_eq!((ArucoDictionary::DICT_4X4_50.size(), ArucoDictionary::DICT_4X4_50.bits()), (50, 4));
-        assert_eq!((ArucoDictionary::DICT_6X6_1000.size(), ArucoDictionary::DICT_6X6_1000.bits()), (1000, 6));
-        assert_eq!((ArucoDictionary::DICT_ARUCO_ORIGINAL.size(), ArucoDictionary::DICT_ARUCO_ORIGINAL.bits()), (1024, 5));
+        assert_eq!(
+            (
+                ArucoDictionary::DICT_4X4_50.size(),
+                ArucoDictionary::DICT_4X4_50.bits()
+            ),
+            (50, 4)
+        );
+        assert_eq!(
+            (
+                ArucoDictionary::DICT_6X6_1000.size(),
+                ArucoDictionary::DICT_6X6_1000.bits()
+            ),
+            (1000, 6)
+        );
+        assert_eq!(
+            (
+                ArucoDictionary::DICT_ARUCO_ORIGINAL.size(),
+                ArucoDictionary::DICT_ARUCO_ORIGINAL.bits()
+            ),
+            (1024, 5)
+        );
     }
 
     #[test]
     fn each_rule_names_its_field() {
         let good = MarkersConfig {
             dictionary: ArucoDictionary::DICT_4X4_50,
-            hand: HandMarkerConfig { id: 7, side_m: 0.08, hand_offset_marker_m: [0.0; 3] },
-            reference: ReferenceMarkerConfig { id: 0, side_m: 0.1, position_base_m: [0.5, 0.0, 0.0], rpy_base_rad: [0.0; 3] },
+            hand: HandMarkerConfig {
+                id: 7,
+                side_m: 0.08,
+                hand_offset_marker_m: [0.0; 3],
+            },
+            reference: ReferenceMarkerConfig {
+                id: 0,
+                side_m: 0.1,
+                position_base_m: [0.5, 0.0, 0.0],
+                rpy_base_rad: [0.0; 3],
+            },
         };
         good.validate().expect("valid");
         let mut bad = good.clone();
@@ -198,12 +246,21 @@ mod tests {
         assert_eq!(bad.validate().expect_err("id").field, "markers.hand.id");
         let mut bad = good.clone();
         bad.reference.id = 7;
-        assert_eq!(bad.validate().expect_err("same id").field, "markers.hand.id");
+        assert_eq!(
+            bad.validate().expect_err("same id").field,
+            "markers.hand.id"
+        );
         let mut bad = good.clone();
         bad.reference.side_m = -0.1;
-        assert_eq!(bad.validate().expect_err("side").field, "markers.reference.side_m");
+        assert_eq!(
+            bad.validate().expect_err("side").field,
+            "markers.reference.side_m"
+        );
         let mut bad = good;
         bad.reference.rpy_base_rad[1] = f64::NAN;
-        assert_eq!(bad.validate().expect_err("nan").field, "markers.reference.rpy_base_rad");
+        assert_eq!(
+            bad.validate().expect_err("nan").field,
+            "markers.reference.rpy_base_rad"
+        );
     }
 }

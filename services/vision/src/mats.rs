@@ -18,7 +18,9 @@ use ipc_types::PixelFormat;
 #[derive(Debug, thiserror::Error)]
 pub enum ViewError {
     /// The bytes are fewer than the geometry needs.
-    #[error("{width}x{height} pixels of {bpp} bytes with a stride of {stride} need {needed} bytes, got {len}")]
+    #[error(
+        "{width}x{height} pixels of {bpp} bytes with a stride of {stride} need {needed} bytes, got {len}"
+    )]
     TooShort {
         /// Width, pixels.
         width: u32,
@@ -46,12 +48,29 @@ pub fn cv_type(format: PixelFormat) -> i32 {
     }
 }
 
-fn check(width: u32, height: u32, format: PixelFormat, stride: usize, len: usize) -> Result<(), ViewError> {
+fn check(
+    width: u32,
+    height: u32,
+    format: PixelFormat,
+    stride: usize,
+    len: usize,
+) -> Result<(), ViewError> {
     let bpp = format.bytes_per_pixel();
     let row = width as usize * bpp;
-    let needed = if height == 0 { 0 } else { stride * (height as usize - 1) + row };
+    let needed = if height == 0 {
+        0
+    } else {
+        stride * (height as usize - 1) + row
+    };
     if stride < row || len < needed || width == 0 || height == 0 {
-        return Err(ViewError::TooShort { width, height, bpp, stride, needed, len });
+        return Err(ViewError::TooShort {
+            width,
+            height,
+            bpp,
+            stride,
+            needed,
+            len,
+        });
     }
     Ok(())
 }
@@ -106,7 +125,15 @@ pub fn view_uninit_mut<'a>(
     check(width, height, format, stride, bytes.len())?;
     // SAFETY: as in `view_mut`; MaybeUninit<u8> has u8's layout, and OpenCV only writes
     // through the pointer before anyone reads.
-    unsafe { view_over(bytes.as_mut_ptr().cast::<u8>(), width, height, format, stride) }
+    unsafe {
+        view_over(
+            bytes.as_mut_ptr().cast::<u8>(),
+            width,
+            height,
+            format,
+            stride,
+        )
+    }
 }
 
 /// A `Mat` over `data`.
@@ -114,16 +141,36 @@ pub fn view_uninit_mut<'a>(
 /// # Safety
 /// `data` must be valid for writes of the checked geometry for `'a`, and not be accessed
 /// otherwise while the view lives.
-unsafe fn view_over<'a>(data: *mut u8, width: u32, height: u32, format: PixelFormat, stride: usize) -> Result<BoxedRefMut<'a, Mat>, ViewError> {
+unsafe fn view_over<'a>(
+    data: *mut u8,
+    width: u32,
+    height: u32,
+    format: PixelFormat,
+    stride: usize,
+) -> Result<BoxedRefMut<'a, Mat>, ViewError> {
     // SAFETY: by this function's contract.
-    let mat = unsafe { Mat::new_rows_cols_with_data_unsafe(height as i32, width as i32, cv_type(format), data.cast(), stride) }?;
+    let mat = unsafe {
+        Mat::new_rows_cols_with_data_unsafe(
+            height as i32,
+            width as i32,
+            cv_type(format),
+            data.cast(),
+            stride,
+        )
+    }?;
     Ok(BoxedRefMut::from(mat))
 }
 
 /// True when `mat` still shows the memory at `data` with the given geometry: OpenCV writes in
 /// place only when the destination already has its output's size and type, and reallocates
 /// silently otherwise.
-pub fn still_views(mat: &impl MatTraitConst, data: *const u8, width: u32, height: u32, format: PixelFormat) -> bool {
+pub fn still_views(
+    mat: &impl MatTraitConst,
+    data: *const u8,
+    width: u32,
+    height: u32,
+    format: PixelFormat,
+) -> bool {
     std::ptr::eq(mat.data(), data)
         && mat.cols() == width as i32
         && mat.rows() == height as i32
@@ -147,7 +194,8 @@ mod tests {
         let ptr = bytes.as_ptr();
         {
             let mut m = view_mut(&mut bytes, 6, 4, PixelFormat::Gray8, 8).expect("view");
-            m.set_to_def(&opencv::core::Scalar::all(7.0)).expect("set_to");
+            m.set_to_def(&opencv::core::Scalar::all(7.0))
+                .expect("set_to");
             assert!(still_views(&m, ptr, 6, 4, PixelFormat::Gray8));
         }
         // Row padding is left alone, pixels are written in place.

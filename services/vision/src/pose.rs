@@ -5,7 +5,10 @@
 //! robot base, and each marker (x right, y up, z out of its printed face, OpenCV's ArUco
 //! convention).
 
-use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, RowSVector, SMatrix, SVector, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{
+    Isometry3, Matrix3, Point3, Rotation3, RowSVector, SMatrix, SVector, Translation3, Unit,
+    UnitQuaternion, Vector3,
+};
 
 /// A rigid transform.
 pub type Pose = Isometry3<f64>;
@@ -35,7 +38,10 @@ pub fn rotation_from_rpy(rpy: [f64; 3]) -> UnitQuaternion<f64> {
 
 /// `T_B^M`: the reference marker's pose in the base frame, as the workcell file gives it.
 pub fn reference_marker_in_base(reference: &crate::markers::ReferenceMarkerConfig) -> Pose {
-    Pose::from_parts(Translation3::from(Vector3::from(reference.position_base_m)), rotation_from_rpy(reference.rpy_base_rad))
+    Pose::from_parts(
+        Translation3::from(Vector3::from(reference.position_base_m)),
+        rotation_from_rpy(reference.rpy_base_rad),
+    )
 }
 
 /// The paper's eq. (1): `T_B^C = T_B^M (T_C^M)^-1` — the camera's pose in the base frame from
@@ -68,7 +74,9 @@ pub fn camera_looking_at(eye: [f64; 3], target: [f64; 3]) -> Pose {
 
 /// The marker-inclination maths is the wearable's device model, which lives with the person
 /// model (`glide_separation::wearable`).
-pub use glide_separation::wearable::{facing_camera, inclinations, marker_rotation_from_inclinations};
+pub use glide_separation::wearable::{
+    facing_camera, inclinations, marker_rotation_from_inclinations,
+};
 
 /// Angle between the face normals (z axes) of two rotations, radians.
 pub fn normal_angle(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
@@ -84,13 +92,21 @@ pub fn homography(src: &[(f64, f64); 4], dst: &[(f64, f64); 4]) -> Option<Matrix
     for k in 0..4 {
         let (x, y) = src[k];
         let (u, v) = dst[k];
-        a.set_row(2 * k, &RowSVector::<f64, 8>::from_row_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]));
-        a.set_row(2 * k + 1, &RowSVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]));
+        a.set_row(
+            2 * k,
+            &RowSVector::<f64, 8>::from_row_slice(&[x, y, 1.0, 0.0, 0.0, 0.0, -u * x, -u * y]),
+        );
+        a.set_row(
+            2 * k + 1,
+            &RowSVector::<f64, 8>::from_row_slice(&[0.0, 0.0, 0.0, x, y, 1.0, -v * x, -v * y]),
+        );
         b[2 * k] = u;
         b[2 * k + 1] = v;
     }
     let h = a.lu().solve(&b)?;
-    Some(Matrix3::new(h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0))
+    Some(Matrix3::new(
+        h[0], h[1], h[2], h[3], h[4], h[5], h[6], h[7], 1.0,
+    ))
 }
 
 #[cfg(test)]
@@ -112,13 +128,15 @@ mod tests {
     /// come out at (1, 0, 2) with its z axis pointing down.
     #[test]
     fn extrinsic_calibration_composition_by_hand() {
-        let reference_in_base = Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
+        let reference_in_base =
+            Isometry3::from_parts(Translation3::new(1.0, 0.0, 0.0), UnitQuaternion::identity());
         // Camera axes in base: x = +x, y = −y, z = −z (a rotation of π about x).
         let cam_rot_base = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), PI);
         let truth = Isometry3::from_parts(Translation3::new(1.0, 0.0, 2.0), cam_rot_base);
         // Measured marker in camera: straight ahead at 2 m; marker axes in camera: x = +x,
         // y = −y, z = −z, i.e. the same rotation of π about x.
-        let reference_in_cam = Isometry3::from_parts(Translation3::new(0.0, 0.0, 2.0), cam_rot_base);
+        let reference_in_cam =
+            Isometry3::from_parts(Translation3::new(0.0, 0.0, 2.0), cam_rot_base);
         let estimate = camera_in_base(&reference_in_base, &reference_in_cam);
         assert!(close3(position(&estimate), [1.0, 0.0, 2.0]), "{estimate}");
         assert!(estimate.rotation.angle_to(&truth.rotation) < 1e-9);
@@ -130,7 +148,10 @@ mod tests {
     #[test]
     fn calibration_inverts_a_random_setup() {
         let camera = camera_looking_at([1.6, 0.3, 1.2], [0.5, 0.0, 0.1]);
-        let reference = Isometry3::from_parts(Translation3::new(0.6, -0.4, 0.0), rotation_from_rpy([0.0, 0.0, 0.7]));
+        let reference = Isometry3::from_parts(
+            Translation3::new(0.6, -0.4, 0.0),
+            rotation_from_rpy([0.0, 0.0, 0.7]),
+        );
         let seen = camera.inverse() * reference;
         let recovered = camera_in_base(&reference, &seen);
         assert!(close3(position(&recovered), position(&camera)));
@@ -143,9 +164,18 @@ mod tests {
         // image y (down) = z × x = −z.
         let cam = camera_looking_at([0.0, -2.0, 0.0], [0.0, 0.0, 0.0]);
         let r = cam.rotation.to_rotation_matrix();
-        assert!(close3(r.matrix().column(0).into_owned().into(), [1.0, 0.0, 0.0]));
-        assert!(close3(r.matrix().column(1).into_owned().into(), [0.0, 0.0, -1.0]));
-        assert!(close3(r.matrix().column(2).into_owned().into(), [0.0, 1.0, 0.0]));
+        assert!(close3(
+            r.matrix().column(0).into_owned().into(),
+            [1.0, 0.0, 0.0]
+        ));
+        assert!(close3(
+            r.matrix().column(1).into_owned().into(),
+            [0.0, 0.0, -1.0]
+        ));
+        assert!(close3(
+            r.matrix().column(2).into_owned().into(),
+            [0.0, 1.0, 0.0]
+        ));
     }
 
     #[test]
@@ -155,11 +185,13 @@ mod tests {
         assert!(close(x, 0.0) && close(y, 0.0));
         // Turned 40° about the camera y axis: the normal (0,0,−1) becomes
         // (−sin 40°, 0, −cos 40°), so θy = 40°, θx = 0.
-        let r = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 40f64.to_radians()) * facing_camera();
+        let r = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 40f64.to_radians())
+            * facing_camera();
         let (x, y) = inclinations(&r);
         assert!(close(x, 0.0) && close(y, 40f64.to_radians()), "{x} {y}");
         // Turned 20° about the camera x axis: normal (0, sin 20°, −cos 20°).
-        let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians()) * facing_camera();
+        let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians())
+            * facing_camera();
         let (x, y) = inclinations(&r);
         assert!(close(x, 20f64.to_radians()) && close(y, 0.0), "{x} {y}");
         // Face pointing along camera −x (turned 90° about y): θy = 90°.
@@ -172,7 +204,10 @@ mod tests {
         for (ix, iy, roll) in [(0.35, 0.7, 0.0), (-0.2, 0.4, 1.3), (0.5, -0.6, -2.0)] {
             let r = marker_rotation_from_inclinations(ix, iy, roll);
             let (x, y) = inclinations(&r);
-            assert!(close(x, ix) && close(y, iy), "({ix},{iy},{roll}) -> ({x},{y})");
+            assert!(
+                close(x, ix) && close(y, iy),
+                "({ix},{iy},{roll}) -> ({x},{y})"
+            );
         }
         let a = marker_rotation_from_inclinations(0.3, 0.6, 0.0);
         let b = marker_rotation_from_inclinations(0.3, 0.6, 2.0);
@@ -199,5 +234,4 @@ mod tests {
             assert!((p.x / p.z - dst[k].0).abs() < 1e-9 && (p.y / p.z - dst[k].1).abs() < 1e-9);
         }
     }
-
 }

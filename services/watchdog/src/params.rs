@@ -42,9 +42,30 @@ impl WatchdogConfig {
     /// 10 ms to 10 s, the longest from the first to 300 s, the stop timeout from 0.1 to 60 s.
     pub fn validate(&self) -> Result<(), ParamError> {
         const S: &str = "watchdog";
-        check_seconds(S, "startup_timeout_s", self.startup_timeout_s, self.restart_after_s, 120.0, "watchdog.restart_after_s")?;
-        check_seconds(S, "backoff_initial_s", self.backoff_initial_s, 0.01, 10.0, "10 ms")?;
-        check_seconds(S, "backoff_max_s", self.backoff_max_s, self.backoff_initial_s, 300.0, "watchdog.backoff_initial_s")?;
+        check_seconds(
+            S,
+            "startup_timeout_s",
+            self.startup_timeout_s,
+            self.restart_after_s,
+            120.0,
+            "watchdog.restart_after_s",
+        )?;
+        check_seconds(
+            S,
+            "backoff_initial_s",
+            self.backoff_initial_s,
+            0.01,
+            10.0,
+            "10 ms",
+        )?;
+        check_seconds(
+            S,
+            "backoff_max_s",
+            self.backoff_max_s,
+            self.backoff_initial_s,
+            300.0,
+            "watchdog.backoff_initial_s",
+        )?;
         check_seconds(S, "stop_timeout_s", self.stop_timeout_s, 0.1, 60.0, "0.1 s")
     }
 
@@ -66,21 +87,55 @@ mod tests {
 
     /// `[watchdog]` of the shipped workcell file, as this crate reads it.
     fn shipped() -> WatchdogConfig {
-        let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../config/workcell.toml")).expect("the shipped config");
+        let text = std::fs::read_to_string(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../config/workcell.toml"
+        ))
+        .expect("the shipped config");
         let table: toml::Table = toml::from_str(&text).expect("TOML");
-        table["watchdog"].clone().try_into().unwrap_or_else(|e| panic!("[watchdog]: {e}"))
+        table["watchdog"]
+            .clone()
+            .try_into()
+            .unwrap_or_else(|e| panic!("[watchdog]: {e}"))
     }
 
     #[test]
     fn the_shipped_section_is_valid_and_each_rule_names_its_field() {
         let w = shipped();
         assert_eq!(w.validate(), Ok(()));
-        assert_eq!(w.limits().backoff_initial_ns, (w.backoff_initial_s * 1e9) as u64);
+        assert_eq!(
+            w.limits().backoff_initial_ns,
+            (w.backoff_initial_s * 1e9) as u64
+        );
         let cases: [(WatchdogConfig, &str); 4] = [
-            (WatchdogConfig { startup_timeout_s: w.restart_after_s / 2.0, ..w.clone() }, "watchdog.startup_timeout_s"),
-            (WatchdogConfig { backoff_initial_s: 0.001, ..w.clone() }, "watchdog.backoff_initial_s"),
-            (WatchdogConfig { backoff_max_s: w.backoff_initial_s / 2.0, ..w.clone() }, "watchdog.backoff_max_s"),
-            (WatchdogConfig { stop_timeout_s: f64::NAN, ..w.clone() }, "watchdog.stop_timeout_s"),
+            (
+                WatchdogConfig {
+                    startup_timeout_s: w.restart_after_s / 2.0,
+                    ..w.clone()
+                },
+                "watchdog.startup_timeout_s",
+            ),
+            (
+                WatchdogConfig {
+                    backoff_initial_s: 0.001,
+                    ..w.clone()
+                },
+                "watchdog.backoff_initial_s",
+            ),
+            (
+                WatchdogConfig {
+                    backoff_max_s: w.backoff_initial_s / 2.0,
+                    ..w.clone()
+                },
+                "watchdog.backoff_max_s",
+            ),
+            (
+                WatchdogConfig {
+                    stop_timeout_s: f64::NAN,
+                    ..w.clone()
+                },
+                "watchdog.stop_timeout_s",
+            ),
         ];
         for (bad, field) in cases {
             let message = bad.validate().expect_err(field).to_string();

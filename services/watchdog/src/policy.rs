@@ -11,7 +11,9 @@
 //! The override — FDCM forced at device-io — is raised at once by any fault and lifted only
 //! when every stage, and the watchdog itself, has been healthy for the hold time.
 
-use ipc_types::{Override, OverrideCause, Stamp, StageId, StageState, StageStatus, SUPERVISED_STAGES};
+use ipc_types::{
+    Override, OverrideCause, SUPERVISED_STAGES, StageId, StageState, StageStatus, Stamp,
+};
 
 /// Seconds of the config as the policy's nanoseconds (truncated).
 pub fn secs_ns(s: f64) -> u64 {
@@ -99,7 +101,11 @@ pub enum Event {
     /// The process ended without being asked to.
     Exited { stage: StageId, how: ExitKind },
     /// The stage will be killed (the launcher does it).
-    Kill { stage: StageId, reason: KillReason, silent_ns: u64 },
+    Kill {
+        stage: StageId,
+        reason: KillReason,
+        silent_ns: u64,
+    },
     /// The next start is due after `delay_ns`.
     BackingOff { stage: StageId, delay_ns: u64 },
     /// The stage ended its work by itself and stays down.
@@ -108,7 +114,10 @@ pub enum Event {
     /// cannot help, so it stays down and the pipeline is brought down (FDCM first).
     ConfigRefused { stage: StageId },
     /// FDCM forced, for this stage and cause.
-    OverrideRaised { stage: Option<StageId>, cause: OverrideCause },
+    OverrideRaised {
+        stage: Option<StageId>,
+        cause: OverrideCause,
+    },
     /// FDCM released after every stage was healthy for the hold time.
     OverrideLifted { forced_ns: u64 },
     /// The watchdog's own loop ran late by `gap_ns` (it was stopped or starved).
@@ -178,14 +187,27 @@ impl Policy {
             backoff_ns: limits.backoff_initial_ns,
             allocations: 0,
         });
-        Self { limits, stages, forced: Some((None, OverrideCause::Starting, now_ns)), self_ok_since_ns: now_ns, shutting_down: false, refused: None }
+        Self {
+            limits,
+            stages,
+            forced: Some((None, OverrideCause::Starting, now_ns)),
+            self_ok_since_ns: now_ns,
+            shutting_down: false,
+            refused: None,
+        }
     }
 
     fn tracked(&mut self, stage: StageId) -> Option<&mut Tracked> {
         self.stages.iter_mut().find(|t| t.id == stage)
     }
 
-    fn raise(&mut self, stage: Option<StageId>, cause: OverrideCause, now_ns: u64, events: &mut Vec<Event>) {
+    fn raise(
+        &mut self,
+        stage: Option<StageId>,
+        cause: OverrideCause,
+        now_ns: u64,
+        events: &mut Vec<Event>,
+    ) {
         let since = self.forced.map_or(now_ns, |(_, _, since)| since);
         self.forced = Some((stage, cause, since));
         events.push(Event::OverrideRaised { stage, cause });
@@ -214,9 +236,23 @@ impl Policy {
     /// (only the newest is seen when several arrived between two rounds). Heartbeats from
     /// another process than the tracked one (a leftover sample of a dead one) are ignored.
     #[allow(clippy::too_many_arguments)]
-    pub fn on_heartbeat(&mut self, stage: StageId, pid: u32, seq: u64, beat_ns: u64, allocations: u64, now_ns: u64, events: &mut Vec<Event>) {
+    pub fn on_heartbeat(
+        &mut self,
+        stage: StageId,
+        pid: u32,
+        seq: u64,
+        beat_ns: u64,
+        allocations: u64,
+        now_ns: u64,
+        events: &mut Vec<Event>,
+    ) {
         let Some(t) = self.tracked(stage) else { return };
-        if pid != t.pid || !matches!(t.state, StageState::Starting | StageState::Healthy | StageState::Late) {
+        if pid != t.pid
+            || !matches!(
+                t.state,
+                StageState::Starting | StageState::Healthy | StageState::Late
+            )
+        {
             return;
         }
         // Our own receive time bounds a heartbeat from a clock ahead of ours.
@@ -239,17 +275,29 @@ impl Policy {
             // missed deadline, and the hold starts again.
             t.misses += 1;
             t.healthy_since_ns = now_ns;
-            events.push(Event::MissedDeadline { stage, silent_ns: gap_ns });
+            events.push(Event::MissedDeadline {
+                stage,
+                silent_ns: gap_ns,
+            });
             self.raise(Some(stage), OverrideCause::MissedDeadline, now_ns, events);
         } else if t.state != StageState::Healthy {
             t.state = StageState::Healthy;
             t.healthy_since_ns = now_ns;
-            events.push(Event::Healthy { stage, after_ns: gap_ns });
+            events.push(Event::Healthy {
+                stage,
+                after_ns: gap_ns,
+            });
         }
     }
 
     /// The stage's process ended.
-    pub fn on_exited(&mut self, stage: StageId, how: ExitKind, now_ns: u64, events: &mut Vec<Event>) {
+    pub fn on_exited(
+        &mut self,
+        stage: StageId,
+        how: ExitKind,
+        now_ns: u64,
+        events: &mut Vec<Event>,
+    ) {
         let shutting_down = self.shutting_down;
         let Some(t) = self.tracked(stage) else { return };
         if t.state == StageState::Stopping || shutting_down {
@@ -279,17 +327,31 @@ impl Policy {
         t.state = StageState::BackingOff;
         t.pid = 0;
         t.next_start_ns = now_ns + t.backoff_ns;
-        events.push(Event::BackingOff { stage, delay_ns: t.backoff_ns });
+        events.push(Event::BackingOff {
+            stage,
+            delay_ns: t.backoff_ns,
+        });
         t.backoff_ns = (t.backoff_ns * 2).min(max);
     }
 
     /// The watchdog's own loop ran `gap_ns` since its previous round; longer than its own
     /// deadline means it could not watch, so nothing it saw in between counts as healthy.
-    pub fn on_own_gap(&mut self, gap_ns: u64, own_deadline_ns: u64, now_ns: u64, events: &mut Vec<Event>) {
+    pub fn on_own_gap(
+        &mut self,
+        gap_ns: u64,
+        own_deadline_ns: u64,
+        now_ns: u64,
+        events: &mut Vec<Event>,
+    ) {
         if gap_ns > own_deadline_ns && !self.shutting_down {
             self.self_ok_since_ns = now_ns;
             events.push(Event::WatchdogLate { gap_ns });
-            self.raise(Some(StageId::Watchdog), OverrideCause::MissedDeadline, now_ns, events);
+            self.raise(
+                Some(StageId::Watchdog),
+                OverrideCause::MissedDeadline,
+                now_ns,
+                events,
+            );
         }
     }
 
@@ -305,7 +367,11 @@ impl Policy {
             match t.state {
                 StageState::Starting => {
                     if now_ns.saturating_sub(t.started_ns) > limits.startup_timeout_ns {
-                        events.push(Event::Kill { stage: t.id, reason: KillReason::StartupTimeout, silent_ns: now_ns - t.started_ns });
+                        events.push(Event::Kill {
+                            stage: t.id,
+                            reason: KillReason::StartupTimeout,
+                            silent_ns: now_ns - t.started_ns,
+                        });
                         decisions.push(Decision::Kill(t.id));
                         raise = Some((t.id, OverrideCause::MissedDeadline));
                     }
@@ -314,15 +380,24 @@ impl Policy {
                     let last = t.last_beat_ns.unwrap_or(t.started_ns);
                     let silent = now_ns.saturating_sub(last);
                     if silent > limits.restart_after_ns {
-                        events.push(Event::Kill { stage: t.id, reason: KillReason::Hung, silent_ns: silent });
+                        events.push(Event::Kill {
+                            stage: t.id,
+                            reason: KillReason::Hung,
+                            silent_ns: silent,
+                        });
                         decisions.push(Decision::Kill(t.id));
                         raise = Some((t.id, OverrideCause::MissedDeadline));
                     } else if silent > t.deadline_ns && t.state == StageState::Healthy {
                         t.state = StageState::Late;
                         t.misses += 1;
-                        events.push(Event::MissedDeadline { stage: t.id, silent_ns: silent });
+                        events.push(Event::MissedDeadline {
+                            stage: t.id,
+                            silent_ns: silent,
+                        });
                         raise = Some((t.id, OverrideCause::MissedDeadline));
-                    } else if t.state == StageState::Healthy && now_ns.saturating_sub(t.healthy_since_ns) >= limits.hold_ns {
+                    } else if t.state == StageState::Healthy
+                        && now_ns.saturating_sub(t.healthy_since_ns) >= limits.hold_ns
+                    {
                         // Healthy for a hold time: the next failure starts the back-off afresh.
                         t.backoff_ns = limits.backoff_initial_ns;
                     }
@@ -339,10 +414,15 @@ impl Policy {
             self.raise(Some(stage), cause, now_ns, events);
         }
         if let Some((_, _, since)) = self.forced {
-            let all_held = self.stages.iter().all(|t| t.state == StageState::Healthy && now_ns.saturating_sub(t.healthy_since_ns) >= limits.hold_ns);
+            let all_held = self.stages.iter().all(|t| {
+                t.state == StageState::Healthy
+                    && now_ns.saturating_sub(t.healthy_since_ns) >= limits.hold_ns
+            });
             if all_held && now_ns.saturating_sub(self.self_ok_since_ns) >= limits.hold_ns {
                 self.forced = None;
-                events.push(Event::OverrideLifted { forced_ns: now_ns.saturating_sub(since) });
+                events.push(Event::OverrideLifted {
+                    forced_ns: now_ns.saturating_sub(since),
+                });
             }
         }
     }
@@ -363,10 +443,15 @@ impl Policy {
         };
         for t in &self.stages {
             match t.state {
-                StageState::Starting => at(t.started_ns.saturating_add(limits.startup_timeout_ns).saturating_add(1)),
+                StageState::Starting => at(t
+                    .started_ns
+                    .saturating_add(limits.startup_timeout_ns)
+                    .saturating_add(1)),
                 StageState::Healthy | StageState::Late => {
                     let last = t.last_beat_ns.unwrap_or(t.started_ns);
-                    at(last.saturating_add(limits.restart_after_ns).saturating_add(1));
+                    at(last
+                        .saturating_add(limits.restart_after_ns)
+                        .saturating_add(1));
                     if t.state == StageState::Healthy {
                         at(last.saturating_add(t.deadline_ns).saturating_add(1));
                         at(t.healthy_since_ns.saturating_add(limits.hold_ns));
@@ -404,7 +489,10 @@ impl Policy {
 
     /// The override to publish now.
     pub fn override_at(&self, now_ns: u64) -> Override {
-        let stamp = Stamp { publish_ns: now_ns, ..Stamp::default() };
+        let stamp = Stamp {
+            publish_ns: now_ns,
+            ..Stamp::default()
+        };
         match self.forced {
             Some((stage, cause, since_ns)) => Override {
                 stamp,
@@ -414,7 +502,10 @@ impl Policy {
                 since_ns,
                 ..Override::default()
             },
-            None => Override { stamp, ..Override::default() },
+            None => Override {
+                stamp,
+                ..Override::default()
+            },
         }
     }
 
@@ -430,7 +521,10 @@ impl Policy {
 
     /// Restarts of `stage` so far (starts after the first).
     pub fn restarts(&self, stage: StageId) -> u32 {
-        self.stages.iter().find(|t| t.id == stage).map_or(0, |t| t.starts.saturating_sub(1))
+        self.stages
+            .iter()
+            .find(|t| t.id == stage)
+            .map_or(0, |t| t.starts.saturating_sub(1))
     }
 
     /// The health view's rows at `now_ns`.
@@ -441,8 +535,14 @@ impl Policy {
             pid: t.pid,
             restarts: t.starts.saturating_sub(1),
             deadline_misses: t.misses,
-            last_heartbeat_age_ns: t.last_beat_ns.map_or(u64::MAX, |b| now_ns.saturating_sub(b)),
-            backoff_ns: if t.state == StageState::BackingOff { t.next_start_ns.saturating_sub(now_ns) } else { 0 },
+            last_heartbeat_age_ns: t
+                .last_beat_ns
+                .map_or(u64::MAX, |b| now_ns.saturating_sub(b)),
+            backoff_ns: if t.state == StageState::BackingOff {
+                t.next_start_ns.saturating_sub(now_ns)
+            } else {
+                0
+            },
             allocations: t.allocations,
         })
     }
@@ -456,10 +556,22 @@ mod tests {
     const S: u64 = 1_000 * MS;
 
     fn limits() -> Limits {
-        Limits { hold_ns: S, restart_after_ns: S, startup_timeout_ns: 10 * S, backoff_initial_ns: 250 * MS, backoff_max_ns: 2 * S }
+        Limits {
+            hold_ns: S,
+            restart_after_ns: S,
+            startup_timeout_ns: 10 * S,
+            backoff_initial_ns: 250 * MS,
+            backoff_max_ns: 2 * S,
+        }
     }
 
-    const ORDER: [StageId; 5] = [StageId::DeviceIo, StageId::Supervisor, StageId::Control, StageId::Detector, StageId::Camera];
+    const ORDER: [StageId; 5] = [
+        StageId::DeviceIo,
+        StageId::Supervisor,
+        StageId::Control,
+        StageId::Detector,
+        StageId::Camera,
+    ];
 
     fn policy() -> Policy {
         Policy::new(limits(), ORDER.map(|s| (s, 200 * MS)), 0)
@@ -469,7 +581,11 @@ mod tests {
     fn start_all(p: &mut Policy, t: u64) {
         let (mut d, mut e) = (Vec::new(), Vec::new());
         p.tick(t, &mut d, &mut e);
-        assert_eq!(d, ORDER.map(Decision::Start).to_vec(), "every stage is due at once");
+        assert_eq!(
+            d,
+            ORDER.map(Decision::Start).to_vec(),
+            "every stage is due at once"
+        );
         for (i, s) in ORDER.iter().enumerate() {
             p.on_started(*s, 100 + i as u32, t);
         }
@@ -481,7 +597,12 @@ mod tests {
     }
 
     /// As [`beat_all`], also returning the decisions.
-    fn beat_all_deciding(p: &mut Policy, from: u64, to: u64, skip: Option<StageId>) -> (Vec<Event>, Vec<Decision>) {
+    fn beat_all_deciding(
+        p: &mut Policy,
+        from: u64,
+        to: u64,
+        skip: Option<StageId>,
+    ) -> (Vec<Event>, Vec<Decision>) {
         let (mut d, mut e) = (Vec::new(), Vec::new());
         let mut t = from;
         while t <= to {
@@ -503,10 +624,18 @@ mod tests {
         assert!(p.is_forced());
         let events = beat_all(&mut p, 100 * MS, 1_080 * MS, None);
         assert!(p.is_forced(), "healthy since 100 ms: not yet held for 1 s");
-        assert_eq!(events.iter().filter(|e| matches!(e, Event::Healthy { .. })).count(), 5);
+        assert_eq!(
+            events
+                .iter()
+                .filter(|e| matches!(e, Event::Healthy { .. }))
+                .count(),
+            5
+        );
         let events = beat_all(&mut p, 1_100 * MS, 1_200 * MS, None);
         assert!(!p.is_forced());
-        assert!(events.contains(&Event::OverrideLifted { forced_ns: 1_100 * MS }));
+        assert!(events.contains(&Event::OverrideLifted {
+            forced_ns: 1_100 * MS
+        }));
         let o = p.override_at(1_200 * MS);
         assert_eq!((o.force_fdcm, o.cause, o.stage), (0, 0, 0));
     }
@@ -517,8 +646,18 @@ mod tests {
         start_all(&mut p, 0);
         beat_all(&mut p, 100 * MS, 1_200 * MS, None);
         let mut events = Vec::new();
-        p.on_exited(StageId::Camera, ExitKind::Code(EXIT_BAD_CONFIG), 1_300 * MS, &mut events);
-        assert!(events.contains(&Event::ConfigRefused { stage: StageId::Camera }), "{events:?}");
+        p.on_exited(
+            StageId::Camera,
+            ExitKind::Code(EXIT_BAD_CONFIG),
+            1_300 * MS,
+            &mut events,
+        );
+        assert!(
+            events.contains(&Event::ConfigRefused {
+                stage: StageId::Camera
+            }),
+            "{events:?}"
+        );
         assert!(p.is_forced(), "FDCM first");
         assert_eq!(p.config_refused(), Some(StageId::Camera));
         // No restart, however long one waits; any other crash code still backs off.
@@ -530,7 +669,16 @@ mod tests {
         let mut events = Vec::new();
         q.on_exited(StageId::Camera, ExitKind::Code(1), 1_300 * MS, &mut events);
         assert_eq!(q.config_refused(), None);
-        assert!(events.iter().any(|e| matches!(e, Event::BackingOff { stage: StageId::Camera, .. })), "{events:?}");
+        assert!(
+            events.iter().any(|e| matches!(
+                e,
+                Event::BackingOff {
+                    stage: StageId::Camera,
+                    ..
+                }
+            )),
+            "{events:?}"
+        );
     }
 
     #[test]
@@ -544,10 +692,16 @@ mod tests {
         assert_eq!(due, 2 * S + 200 * MS + 1);
         let (mut d, mut e) = (Vec::new(), Vec::new());
         p.tick(due, &mut d, &mut e);
-        assert!(e.iter().any(|e| matches!(e, Event::MissedDeadline { .. })), "{e:?}");
+        assert!(
+            e.iter().any(|e| matches!(e, Event::MissedDeadline { .. })),
+            "{e:?}"
+        );
         // Late stages are next due at the restart limit.
         let after = p.next_due_ns(due).expect("the restart limit");
-        assert!(after > due && after <= 2 * S + limits().restart_after_ns + 1, "{after}");
+        assert!(
+            after > due && after <= 2 * S + limits().restart_after_ns + 1,
+            "{after}"
+        );
     }
 
     #[test]
@@ -557,17 +711,41 @@ mod tests {
         beat_all(&mut p, 0, 2 * S, None);
         assert!(!p.is_forced());
         // The detector stops beating at 2 s; the 2.22 s tick finds it 220 ms silent.
-        let events = beat_all(&mut p, 2 * S + 20 * MS, 2 * S + 220 * MS, Some(StageId::Detector));
-        assert!(events.contains(&Event::MissedDeadline { stage: StageId::Detector, silent_ns: 220 * MS }), "{events:?}");
+        let events = beat_all(
+            &mut p,
+            2 * S + 20 * MS,
+            2 * S + 220 * MS,
+            Some(StageId::Detector),
+        );
+        assert!(
+            events.contains(&Event::MissedDeadline {
+                stage: StageId::Detector,
+                silent_ns: 220 * MS
+            }),
+            "{events:?}"
+        );
         assert!(p.is_forced());
         let o = p.override_at(2 * S + 220 * MS);
-        assert_eq!((o.force_fdcm, o.stage, o.cause), (1, StageId::Detector as u32, OverrideCause::MissedDeadline as u32));
+        assert_eq!(
+            (o.force_fdcm, o.stage, o.cause),
+            (
+                1,
+                StageId::Detector as u32,
+                OverrideCause::MissedDeadline as u32
+            )
+        );
         assert_eq!(o.since_ns, 2 * S + 220 * MS);
         assert_eq!(p.state(StageId::Detector), Some(StageState::Late));
         // Back after 500 ms of silence (a SIGSTOP shorter than restart_after): not restarted,
         // FDCM held a further hold time.
         let events = beat_all(&mut p, 2 * S + 500 * MS, 3 * S + 480 * MS, None);
-        assert!(events.iter().any(|e| matches!(e, Event::Healthy { stage: StageId::Detector, .. })));
+        assert!(events.iter().any(|e| matches!(
+            e,
+            Event::Healthy {
+                stage: StageId::Detector,
+                ..
+            }
+        )));
         assert!(!events.iter().any(|e| matches!(e, Event::Kill { .. })));
         assert!(p.is_forced());
         beat_all(&mut p, 3 * S + 500 * MS, 3 * S + 520 * MS, None);
@@ -585,14 +763,36 @@ mod tests {
         // The camera beat at 2.0 s, then not until 2.33 s; the watchdog's next round is at
         // 2.34 s (it was off the CPU), when the newest beat is 10 ms old.
         let mut e = Vec::new();
-        p.on_heartbeat(StageId::Camera, 104, 101, 2 * S + 330 * MS, 0, 2 * S + 340 * MS, &mut e);
-        assert!(e.contains(&Event::MissedDeadline { stage: StageId::Camera, silent_ns: 330 * MS }), "{e:?}");
+        p.on_heartbeat(
+            StageId::Camera,
+            104,
+            101,
+            2 * S + 330 * MS,
+            0,
+            2 * S + 340 * MS,
+            &mut e,
+        );
+        assert!(
+            e.contains(&Event::MissedDeadline {
+                stage: StageId::Camera,
+                silent_ns: 330 * MS
+            }),
+            "{e:?}"
+        );
         assert!(p.is_forced());
         assert_eq!(p.status_at(2 * S + 340 * MS)[4].deadline_misses, 1);
         // Several beats seen as one after the watchdog's own stall: not the stage's fault.
         beat_all(&mut p, 2 * S + 360 * MS, 4 * S, None);
         let mut e = Vec::new();
-        p.on_heartbeat(StageId::Detector, 103, 4 * S / (20 * MS) + 20, 4 * S + 400 * MS, 0, 4 * S + 400 * MS, &mut e);
+        p.on_heartbeat(
+            StageId::Detector,
+            103,
+            4 * S / (20 * MS) + 20,
+            4 * S + 400 * MS,
+            0,
+            4 * S + 400 * MS,
+            &mut e,
+        );
         assert!(e.is_empty(), "{e:?}");
     }
 
@@ -601,12 +801,32 @@ mod tests {
         let mut p = policy();
         start_all(&mut p, 0);
         beat_all(&mut p, 0, 2 * S, None);
-        let events = beat_all(&mut p, 2 * S + 20 * MS, 3 * S + 20 * MS, Some(StageId::Control));
-        assert!(events.contains(&Event::Kill { stage: StageId::Control, reason: KillReason::Hung, silent_ns: S + 20 * MS }), "{events:?}");
+        let events = beat_all(
+            &mut p,
+            2 * S + 20 * MS,
+            3 * S + 20 * MS,
+            Some(StageId::Control),
+        );
+        assert!(
+            events.contains(&Event::Kill {
+                stage: StageId::Control,
+                reason: KillReason::Hung,
+                silent_ns: S + 20 * MS
+            }),
+            "{events:?}"
+        );
         // The launcher killed and reaped it.
         let mut e = Vec::new();
-        p.on_exited(StageId::Control, ExitKind::Signal(9), 3 * S + 20 * MS, &mut e);
-        assert!(e.contains(&Event::BackingOff { stage: StageId::Control, delay_ns: 250 * MS }));
+        p.on_exited(
+            StageId::Control,
+            ExitKind::Signal(9),
+            3 * S + 20 * MS,
+            &mut e,
+        );
+        assert!(e.contains(&Event::BackingOff {
+            stage: StageId::Control,
+            delay_ns: 250 * MS
+        }));
         let (mut d, mut e) = (Vec::new(), Vec::new());
         p.tick(3 * S + 200 * MS, &mut d, &mut e);
         assert!(d.is_empty(), "still backing off");
@@ -615,9 +835,25 @@ mod tests {
         p.on_started(StageId::Control, 999, 3 * S + 280 * MS);
         assert_eq!(p.restarts(StageId::Control), 1);
         // A leftover heartbeat of the old process changes nothing.
-        p.on_heartbeat(StageId::Control, 102, 1, 3 * S + 300 * MS, 0, 3 * S + 300 * MS, &mut e);
+        p.on_heartbeat(
+            StageId::Control,
+            102,
+            1,
+            3 * S + 300 * MS,
+            0,
+            3 * S + 300 * MS,
+            &mut e,
+        );
         assert_eq!(p.state(StageId::Control), Some(StageState::Starting));
-        p.on_heartbeat(StageId::Control, 999, 1, 3 * S + 400 * MS, 0, 3 * S + 400 * MS, &mut e);
+        p.on_heartbeat(
+            StageId::Control,
+            999,
+            1,
+            3 * S + 400 * MS,
+            0,
+            3 * S + 400 * MS,
+            &mut e,
+        );
         assert_eq!(p.state(StageId::Control), Some(StageState::Healthy));
         assert!(p.is_forced());
     }
@@ -632,13 +868,24 @@ mod tests {
         for _ in 0..6 {
             let mut e = Vec::new();
             p.on_exited(StageId::Camera, ExitKind::Code(1), t, &mut e);
-            let Some(Event::BackingOff { delay_ns, .. }) = e.iter().find(|e| matches!(e, Event::BackingOff { .. })).copied() else { panic!("{e:?}") };
+            let Some(Event::BackingOff { delay_ns, .. }) = e
+                .iter()
+                .find(|e| matches!(e, Event::BackingOff { .. }))
+                .copied()
+            else {
+                panic!("{e:?}")
+            };
             delays.push(delay_ns / MS);
-            let (_, mut d) = beat_all_deciding(&mut p, t + 20 * MS, t + delay_ns - 1, Some(StageId::Camera));
+            let (_, mut d) =
+                beat_all_deciding(&mut p, t + 20 * MS, t + delay_ns - 1, Some(StageId::Camera));
             assert!(d.is_empty(), "nothing starts during the back-off: {d:?}");
             t += delay_ns;
             p.tick(t, &mut d, &mut Vec::new());
-            assert_eq!(d, vec![Decision::Start(StageId::Camera)], "only the crashing stage starts, once its back-off is over");
+            assert_eq!(
+                d,
+                vec![Decision::Start(StageId::Camera)],
+                "only the crashing stage starts, once its back-off is over"
+            );
             p.on_started(StageId::Camera, 500, t);
             assert!(p.is_forced());
         }
@@ -658,12 +905,21 @@ mod tests {
         p.on_exited(StageId::Camera, ExitKind::Code(1), S, &mut e);
         p.on_started(StageId::Camera, 104, S + 250 * MS);
         p.on_exited(StageId::Camera, ExitKind::Code(1), S + 260 * MS, &mut e);
-        assert!(e.contains(&Event::BackingOff { stage: StageId::Camera, delay_ns: 500 * MS }));
+        assert!(e.contains(&Event::BackingOff {
+            stage: StageId::Camera,
+            delay_ns: 500 * MS
+        }));
         p.on_started(StageId::Camera, 104, S + 760 * MS);
         beat_all(&mut p, S + 780 * MS, 3 * S, None);
         let mut e = Vec::new();
         p.on_exited(StageId::Camera, ExitKind::Signal(9), 3 * S, &mut e);
-        assert!(e.contains(&Event::BackingOff { stage: StageId::Camera, delay_ns: 250 * MS }), "{e:?}");
+        assert!(
+            e.contains(&Event::BackingOff {
+                stage: StageId::Camera,
+                delay_ns: 250 * MS
+            }),
+            "{e:?}"
+        );
     }
 
     #[test]
@@ -673,10 +929,16 @@ mod tests {
         beat_all(&mut p, 0, 2 * S, None);
         let mut e = Vec::new();
         p.on_exited(StageId::Camera, ExitKind::Success, 2 * S, &mut e);
-        assert!(e.contains(&Event::Finished { stage: StageId::Camera }));
+        assert!(e.contains(&Event::Finished {
+            stage: StageId::Camera
+        }));
         let events = beat_all(&mut p, 2 * S, 10 * S, Some(StageId::Camera));
         assert!(p.is_forced());
-        assert!(!events.iter().any(|e| matches!(e, Event::OverrideLifted { .. })));
+        assert!(
+            !events
+                .iter()
+                .any(|e| matches!(e, Event::OverrideLifted { .. }))
+        );
         let (_, d) = beat_all_deciding(&mut p, 10 * S, 11 * S, Some(StageId::Camera));
         assert!(d.is_empty(), "a finished stage is not restarted");
         assert_eq!(p.override_at(11 * S).cause, OverrideCause::Exited as u32);
@@ -687,7 +949,14 @@ mod tests {
         let mut p = policy();
         start_all(&mut p, 0);
         let events = beat_all(&mut p, 0, 10 * S + 20 * MS, Some(StageId::Detector));
-        assert!(events.iter().any(|e| matches!(e, Event::Kill { stage: StageId::Detector, reason: KillReason::StartupTimeout, .. })));
+        assert!(events.iter().any(|e| matches!(
+            e,
+            Event::Kill {
+                stage: StageId::Detector,
+                reason: KillReason::StartupTimeout,
+                ..
+            }
+        )));
         assert!(p.is_forced());
     }
 
@@ -718,7 +987,10 @@ mod tests {
         beat_all(&mut p, 0, 2 * S, None);
         let mut e = Vec::new();
         p.begin_shutdown(2 * S, &mut e);
-        assert_eq!(p.override_at(2 * S).cause, OverrideCause::ShuttingDown as u32);
+        assert_eq!(
+            p.override_at(2 * S).cause,
+            OverrideCause::ShuttingDown as u32
+        );
         let mut e = Vec::new();
         p.on_exited(StageId::Control, ExitKind::Success, 2 * S, &mut e);
         assert!(e.is_empty(), "{e:?}");

@@ -6,7 +6,7 @@
 pub mod link;
 pub mod protocol;
 
-pub use link::{LinkConfig, LinkCounters, LinkError, Port, WearableLink};
-pub use protocol::{Decoder, Frame, Packet, ProtocolError};
 /// The message types the link speaks in, re-exported for callers and tools.
 pub use ipc_types::{WearableCommand, WearableState};
+pub use link::{LinkConfig, LinkCounters, LinkError, Port, WearableLink};
+pub use protocol::{Decoder, Frame, Packet, ProtocolError};

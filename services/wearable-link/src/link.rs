@@ -227,7 +227,11 @@ impl WearableLink {
             .map_err(open_error)?;
         // Stale bytes from before we opened are of no use; a failure here is not fatal.
         let _ = serialport::SerialPort::clear(&port, serialport::ClearBuffer::Input);
-        let port = RawTty::new(port).map_err(|e| LinkError::Open { path: path.to_owned(), kind: Some(e.kind()), why: format!("set non-blocking: {e}") })?;
+        let port = RawTty::new(port).map_err(|e| LinkError::Open {
+            path: path.to_owned(),
+            kind: Some(e.kind()),
+            why: format!("set non-blocking: {e}"),
+        })?;
         Ok(Self::from_port(Box::new(port), config))
     }
 
@@ -261,14 +265,21 @@ impl WearableLink {
     /// One robot cycle: sends `command` (or a heartbeat when due), reads what arrived, and
     /// returns the device's latest state (stamp left to the caller). `Err` only for
     /// [`LinkError::FirmwareMismatch`], once; I/O trouble shows as `link_up = 0`.
-    pub fn cycle(&mut self, command: Option<&WearableCommand>, now: Instant) -> Result<WearableState, LinkError> {
+    pub fn cycle(
+        &mut self,
+        command: Option<&WearableCommand>,
+        now: Instant,
+    ) -> Result<WearableState, LinkError> {
         if let Some(c) = command.and_then(to_wire_command) {
             self.pending = Some(c);
         }
         self.send_due(now);
         self.receive(now);
         let state = self.state(now);
-        if let (Some(found), Some(expected)) = (self.pending_mismatch.take(), self.config.expected_firmware_version) {
+        if let (Some(found), Some(expected)) = (
+            self.pending_mismatch.take(),
+            self.config.expected_firmware_version,
+        ) {
             return Err(LinkError::FirmwareMismatch { expected, found });
         }
         Ok(state)
@@ -276,12 +287,24 @@ impl WearableLink {
 
     /// The state as of `now` without any I/O.
     pub fn state(&self, now: Instant) -> WearableState {
-        let timeout = Duration::try_from_secs_f64(self.config.link_timeout_s.max(0.0)).unwrap_or(Duration::MAX);
-        let link_up = self.last_rx.is_some_and(|t| now.saturating_duration_since(t) < timeout);
-        let mut s = WearableState { link_up: u8::from(link_up), ..WearableState::default() };
+        let timeout = Duration::try_from_secs_f64(self.config.link_timeout_s.max(0.0))
+            .unwrap_or(Duration::MAX);
+        let link_up = self
+            .last_rx
+            .is_some_and(|t| now.saturating_duration_since(t) < timeout);
+        let mut s = WearableState {
+            link_up: u8::from(link_up),
+            ..WearableState::default()
+        };
         if let Some(d) = self.device_state {
-            s.servo_angle_rad = [centideg_to_rad(d.servo_lower_centideg), centideg_to_rad(d.servo_upper_centideg)];
-            s.motor_on = [d.motors & protocol::MOTOR_LEFT, (d.motors & protocol::MOTOR_RIGHT) >> 1];
+            s.servo_angle_rad = [
+                centideg_to_rad(d.servo_lower_centideg),
+                centideg_to_rad(d.servo_upper_centideg),
+            ];
+            s.motor_on = [
+                d.motors & protocol::MOTOR_LEFT,
+                (d.motors & protocol::MOTOR_RIGHT) >> 1,
+            ];
             s.faults = u32::from(d.faults);
             if d.link_watchdog_tripped != 0 {
                 s.faults |= FAULT_DEVICE_WATCHDOG;
@@ -289,11 +312,18 @@ impl WearableLink {
         }
         if let Some(fw) = self.firmware_version {
             s.firmware_version = fw;
-            if self.config.expected_firmware_version.is_some_and(|e| e != fw) {
+            if self
+                .config
+                .expected_firmware_version
+                .is_some_and(|e| e != fw)
+            {
                 s.faults |= FAULT_FIRMWARE_MISMATCH;
             }
         }
-        if self.hello.is_some_and(|h| h.protocol_version != protocol::PROTOCOL_VERSION) {
+        if self
+            .hello
+            .is_some_and(|h| h.protocol_version != protocol::PROTOCOL_VERSION)
+        {
             s.faults |= FAULT_PROTOCOL_MISMATCH;
         }
         s
@@ -365,7 +395,14 @@ impl WearableLink {
             // A frame was cut short earlier: a leading delimiter ends it at the device.
             self.tx_buf.push(0);
         }
-        protocol::encode_with(&Packet { seq: self.tx_seq, frame }, &mut self.tx_raw, &mut self.tx_buf);
+        protocol::encode_with(
+            &Packet {
+                seq: self.tx_seq,
+                frame,
+            },
+            &mut self.tx_raw,
+            &mut self.tx_buf,
+        );
         self.tx_seq = self.tx_seq.wrapping_add(1);
         self.last_tx = Some(now);
         match self.port.write_all(&self.tx_buf) {
@@ -380,7 +417,8 @@ impl WearableLink {
 
     fn receive(&mut self, now: Instant) {
         let started = Instant::now();
-        let budget = Duration::try_from_secs_f64(self.config.read_budget_s.max(0.0)).unwrap_or(Duration::ZERO);
+        let budget = Duration::try_from_secs_f64(self.config.read_budget_s.max(0.0))
+            .unwrap_or(Duration::ZERO);
         loop {
             match self.port.read(&mut self.rx_buf) {
                 Ok(0) => break,
@@ -475,8 +513,14 @@ mod tests {
 
     impl Write for Pipe {
         fn write(&mut self, buf: &[u8]) -> io::Result<usize> {
-            self.tx.lock().map_err(|_| io::Error::other("poisoned"))?.extend_from_slice(buf);
-            *self.writes.lock().map_err(|_| io::Error::other("poisoned"))? += 1;
+            self.tx
+                .lock()
+                .map_err(|_| io::Error::other("poisoned"))?
+                .extend_from_slice(buf);
+            *self
+                .writes
+                .lock()
+                .map_err(|_| io::Error::other("poisoned"))? += 1;
             Ok(buf.len())
         }
         fn flush(&mut self) -> io::Result<()> {
@@ -493,7 +537,10 @@ mod tests {
     }
 
     fn device_says(pipe: &Pipe, frame: Frame) {
-        pipe.rx.lock().expect("lock").extend(protocol::encode(&Packet { seq: 0, frame }));
+        pipe.rx
+            .lock()
+            .expect("lock")
+            .extend(protocol::encode(&Packet { seq: 0, frame }));
     }
 
     fn state(fw: u32) -> Frame {
@@ -512,14 +559,25 @@ mod tests {
         let pipe = Pipe::default();
         let mut link = WearableLink::from_port(Box::new(pipe.clone()), LinkConfig::default());
         let t0 = Instant::now();
-        device_says(&pipe, Frame::Hello(protocol::Hello { firmware_version: 0x0001_0000, protocol_version: protocol::PROTOCOL_VERSION }));
+        device_says(
+            &pipe,
+            Frame::Hello(protocol::Hello {
+                firmware_version: 0x0001_0000,
+                protocol_version: protocol::PROTOCOL_VERSION,
+            }),
+        );
         let s = link.cycle(None, t0).expect("cycle");
         // Up with zero servo angles would pass the zeros off as a measurement.
         assert_eq!(s.link_up, 0, "{s:?}");
         device_says(&pipe, state(0x0001_0000));
-        let s = link.cycle(None, t0 + Duration::from_millis(2)).expect("cycle");
+        let s = link
+            .cycle(None, t0 + Duration::from_millis(2))
+            .expect("cycle");
         assert_eq!(s.link_up, 1, "{s:?}");
-        assert!((s.servo_angle_rad[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-9, "{s:?}");
+        assert!(
+            (s.servo_angle_rad[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-9,
+            "{s:?}"
+        );
     }
 
     #[test]
@@ -538,27 +596,50 @@ mod tests {
         assert_eq!(p.len(), 1);
         assert_eq!(
             p[0].frame,
-            Frame::Command(Command { servo_lower_centideg: 9000, servo_upper_centideg: 5730, motors: 3, mode: 2 })
+            Frame::Command(Command {
+                servo_lower_centideg: 9000,
+                servo_upper_centideg: 5730,
+                motors: 3,
+                mode: 2
+            })
         );
         assert_eq!(*pipe.writes.lock().expect("lock"), 1, "one write per frame");
         // The same command again is not resent before the keep-alive period.
-        link.cycle(Some(&c), t0 + Duration::from_millis(2)).expect("cycle");
+        link.cycle(Some(&c), t0 + Duration::from_millis(2))
+            .expect("cycle");
         assert!(sent(&pipe).is_empty());
         // A new command within the rate limit waits, then goes out even with None.
-        let c2 = WearableCommand { motor_on: [0, 0], ..c };
-        link.cycle(Some(&c2), t0 + Duration::from_millis(4)).expect("cycle");
+        let c2 = WearableCommand {
+            motor_on: [0, 0],
+            ..c
+        };
+        link.cycle(Some(&c2), t0 + Duration::from_millis(4))
+            .expect("cycle");
         assert!(sent(&pipe).is_empty());
-        link.cycle(None, t0 + Duration::from_millis(12)).expect("cycle");
+        link.cycle(None, t0 + Duration::from_millis(12))
+            .expect("cycle");
         let p = sent(&pipe);
-        assert!(matches!(p.as_slice(), [Packet { frame: Frame::Command(Command { motors: 0, .. }), .. }]));
+        assert!(matches!(
+            p.as_slice(),
+            [Packet {
+                frame: Frame::Command(Command { motors: 0, .. }),
+                ..
+            }]
+        ));
         // Nothing new: a heartbeat every 100 ms.
-        link.cycle(None, t0 + Duration::from_millis(100)).expect("cycle");
+        link.cycle(None, t0 + Duration::from_millis(100))
+            .expect("cycle");
         assert!(sent(&pipe).is_empty());
-        link.cycle(None, t0 + Duration::from_millis(113)).expect("cycle");
+        link.cycle(None, t0 + Duration::from_millis(113))
+            .expect("cycle");
         assert_eq!(sent(&pipe).first().map(|p| p.frame), Some(Frame::Heartbeat));
         // A malformed command is not sent.
-        let bad = WearableCommand { servo_angle_rad: [f64::NAN, 0.0], ..c };
-        link.cycle(Some(&bad), t0 + Duration::from_millis(150)).expect("cycle");
+        let bad = WearableCommand {
+            servo_angle_rad: [f64::NAN, 0.0],
+            ..c
+        };
+        link.cycle(Some(&bad), t0 + Duration::from_millis(150))
+            .expect("cycle");
         assert!(sent(&pipe).is_empty());
     }
 
@@ -575,15 +656,34 @@ mod tests {
         assert!((s.servo_angle_rad[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
         assert!((s.servo_angle_rad[1] - std::f64::consts::PI).abs() < 1e-12);
         assert_eq!(s.firmware_version, protocol::FIRMWARE_VERSION);
-        assert_eq!(link.cycle(None, t0 + Duration::from_millis(290)).expect("cycle").link_up, 1);
-        assert_eq!(link.cycle(None, t0 + Duration::from_millis(300)).expect("cycle").link_up, 0);
+        assert_eq!(
+            link.cycle(None, t0 + Duration::from_millis(290))
+                .expect("cycle")
+                .link_up,
+            1
+        );
+        assert_eq!(
+            link.cycle(None, t0 + Duration::from_millis(300))
+                .expect("cycle")
+                .link_up,
+            0
+        );
         // Garbage is counted, the next frame still lands.
-        pipe.rx.lock().expect("lock").extend([0x11, 0x22, 0x00, 0x06, 0x01, 0x00]);
+        pipe.rx
+            .lock()
+            .expect("lock")
+            .extend([0x11, 0x22, 0x00, 0x06, 0x01, 0x00]);
         device_says(&pipe, state(protocol::FIRMWARE_VERSION));
-        let s = link.cycle(None, t0 + Duration::from_millis(400)).expect("cycle");
+        let s = link
+            .cycle(None, t0 + Duration::from_millis(400))
+            .expect("cycle");
         assert_eq!(s.link_up, 1);
         assert_eq!(link.frames_rejected(), 2);
-        assert_eq!(link.counters().rejected_by_reason[1], 2, "both malformed COBS");
+        assert_eq!(
+            link.counters().rejected_by_reason[1],
+            2,
+            "both malformed COBS"
+        );
     }
 
     #[test]
@@ -591,7 +691,13 @@ mod tests {
         let pipe = Pipe::default();
         let mut link = WearableLink::from_port(Box::new(pipe.clone()), LinkConfig::default());
         let t0 = Instant::now();
-        device_says(&pipe, Frame::Hello(protocol::Hello { firmware_version: 0x0002_0000, protocol_version: 1 }));
+        device_says(
+            &pipe,
+            Frame::Hello(protocol::Hello {
+                firmware_version: 0x0002_0000,
+                protocol_version: 1,
+            }),
+        );
         match link.cycle(None, t0) {
             Err(LinkError::FirmwareMismatch { expected, found }) => {
                 assert_eq!((expected, found), (protocol::FIRMWARE_VERSION, 0x0002_0000));

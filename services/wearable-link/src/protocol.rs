@@ -127,7 +127,9 @@ pub enum ProtocolError {
         found_bytes: usize,
     },
     /// A COBS code byte points past the end of the frame.
-    #[error("malformed COBS: code byte at {at} expects {expected_bytes} more bytes, found {found_bytes}")]
+    #[error(
+        "malformed COBS: code byte at {at} expects {expected_bytes} more bytes, found {found_bytes}"
+    )]
     Cobs {
         /// Offset of the code byte.
         at: usize,
@@ -199,7 +201,11 @@ pub fn crc16(data: &[u8]) -> u16 {
     for &b in data {
         crc ^= u16::from(b) << 8;
         for _ in 0..8 {
-            crc = if crc & 0x8000 != 0 { (crc << 1) ^ 0x1021 } else { crc << 1 };
+            crc = if crc & 0x8000 != 0 {
+                (crc << 1) ^ 0x1021
+            } else {
+                crc << 1
+            };
         }
     }
     crc
@@ -237,7 +243,11 @@ pub fn cobs_decode(data: &[u8], out: &mut Vec<u8>) -> Result<(), ProtocolError> 
         let code = usize::from(data[i]);
         let left = data.len() - i;
         if code == 0 || code > left {
-            return Err(ProtocolError::Cobs { at: i, expected_bytes: code.saturating_sub(1), found_bytes: left - 1 });
+            return Err(ProtocolError::Cobs {
+                at: i,
+                expected_bytes: code.saturating_sub(1),
+                found_bytes: left - 1,
+            });
         }
         out.extend_from_slice(&data[i + 1..i + code]);
         i += code;
@@ -329,10 +339,16 @@ fn le32(b: &[u8], at: usize) -> u32 {
 /// Parses decoded (un-COBSed) frame bytes.
 pub fn parse(raw: &[u8]) -> Result<Packet, ProtocolError> {
     if raw.len() < OVERHEAD {
-        return Err(ProtocolError::Short { min_bytes: OVERHEAD, found_bytes: raw.len() });
+        return Err(ProtocolError::Short {
+            min_bytes: OVERHEAD,
+            found_bytes: raw.len(),
+        });
     }
     if raw.len() > MAX_FRAME {
-        return Err(ProtocolError::Oversize { max_bytes: MAX_FRAME, found_bytes: raw.len() });
+        return Err(ProtocolError::Oversize {
+            max_bytes: MAX_FRAME,
+            found_bytes: raw.len(),
+        });
     }
     let body_len = raw.len() - 2;
     let found = le16(raw, body_len);
@@ -341,14 +357,21 @@ pub fn parse(raw: &[u8]) -> Result<Packet, ProtocolError> {
         return Err(ProtocolError::Crc { expected, found });
     }
     if raw[0] != PROTOCOL_VERSION {
-        return Err(ProtocolError::Version { expected: PROTOCOL_VERSION, found: raw[0] });
+        return Err(ProtocolError::Version {
+            expected: PROTOCOL_VERSION,
+            found: raw[0],
+        });
     }
     let ty = raw[1];
     let seq = raw[2];
     let want = payload_len(ty).ok_or(ProtocolError::Type { found: ty })?;
     let p = &raw[3..body_len];
     if p.len() != want {
-        return Err(ProtocolError::Length { frame_type: ty, expected: want, found: p.len() });
+        return Err(ProtocolError::Length {
+            frame_type: ty,
+            expected: want,
+            found: p.len(),
+        });
     }
     let frame = match ty {
         frame_type::COMMAND => Frame::Command(Command {
@@ -366,7 +389,10 @@ pub fn parse(raw: &[u8]) -> Result<Packet, ProtocolError> {
             faults: le16(p, 6),
             firmware_version: le32(p, 8),
         }),
-        _ => Frame::Hello(Hello { firmware_version: le32(p, 0), protocol_version: p[4] }),
+        _ => Frame::Hello(Hello {
+            firmware_version: le32(p, 0),
+            protocol_version: p[4],
+        }),
     };
     Ok(Packet { seq, frame })
 }
@@ -383,7 +409,12 @@ pub struct Decoder {
 
 impl Default for Decoder {
     fn default() -> Self {
-        Self { buf: [0; MAX_ENCODED], len: 0, overflow_bytes: 0, scratch: Vec::with_capacity(MAX_ENCODED) }
+        Self {
+            buf: [0; MAX_ENCODED],
+            len: 0,
+            overflow_bytes: 0,
+            scratch: Vec::with_capacity(MAX_ENCODED),
+        }
     }
 }
 
@@ -454,7 +485,13 @@ mod tests {
                             0 => 0,
                             1 => (1 + i % 255) as u8,
                             2 => (seed >> 16) as u8,
-                            _ => if i % 5 == 0 { 0 } else { (seed >> 16) as u8 },
+                            _ => {
+                                if i % 5 == 0 {
+                                    0
+                                } else {
+                                    (seed >> 16) as u8
+                                }
+                            }
                         }
                     })
                     .collect();
@@ -471,7 +508,12 @@ mod tests {
     #[test]
     fn every_frame_round_trips() {
         let frames = [
-            Frame::Command(Command { servo_lower_centideg: -5, servo_upper_centideg: 18000, motors: 3, mode: 1 }),
+            Frame::Command(Command {
+                servo_lower_centideg: -5,
+                servo_upper_centideg: 18000,
+                motors: 3,
+                mode: 1,
+            }),
             Frame::Heartbeat,
             Frame::State(State {
                 servo_lower_centideg: i16::MIN,
@@ -481,11 +523,17 @@ mod tests {
                 faults: 0xFFFF,
                 firmware_version: u32::MAX,
             }),
-            Frame::Hello(Hello { firmware_version: FIRMWARE_VERSION, protocol_version: 1 }),
+            Frame::Hello(Hello {
+                firmware_version: FIRMWARE_VERSION,
+                protocol_version: 1,
+            }),
         ];
         let mut d = Decoder::new();
         for (i, frame) in frames.into_iter().enumerate() {
-            let p = Packet { seq: i as u8, frame };
+            let p = Packet {
+                seq: i as u8,
+                frame,
+            };
             let wire = encode(&p);
             assert!(wire.len() <= MAX_WIRE);
             let mut got = Vec::new();
@@ -504,22 +552,50 @@ mod tests {
             seed ^= seed << 17;
             let _ = d.push((seed >> 24) as u8);
         }
-        let hb = encode(&Packet { seq: 1, frame: Frame::Heartbeat });
+        let hb = encode(&Packet {
+            seq: 1,
+            frame: Frame::Heartbeat,
+        });
         let mut got = Vec::new();
         d.push_all(&[0], |_| {});
         d.push_all(&hb, |r| got.push(r));
-        assert_eq!(got, vec![Ok(Packet { seq: 1, frame: Frame::Heartbeat })]);
+        assert_eq!(
+            got,
+            vec![Ok(Packet {
+                seq: 1,
+                frame: Frame::Heartbeat
+            })]
+        );
     }
 
     #[test]
     fn errors_name_expected_and_found() {
-        let mut raw = raw_bytes(&Packet { seq: 0, frame: Frame::Heartbeat });
+        let mut raw = raw_bytes(&Packet {
+            seq: 0,
+            frame: Frame::Heartbeat,
+        });
         raw[0] = 9;
         let n = raw.len();
         let crc = crc16(&raw[..n - 2]).to_le_bytes();
         raw[n - 2..].copy_from_slice(&crc);
-        assert_eq!(parse(&raw), Err(ProtocolError::Version { expected: 1, found: 9 }));
-        assert!(parse(&raw).err().is_some_and(|e| e.to_string().contains("expected 1, found 9")));
-        assert!(matches!(parse(&[1, 2, 3]), Err(ProtocolError::Short { min_bytes: 5, found_bytes: 3 })));
+        assert_eq!(
+            parse(&raw),
+            Err(ProtocolError::Version {
+                expected: 1,
+                found: 9
+            })
+        );
+        assert!(
+            parse(&raw)
+                .err()
+                .is_some_and(|e| e.to_string().contains("expected 1, found 9"))
+        );
+        assert!(matches!(
+            parse(&[1, 2, 3]),
+            Err(ProtocolError::Short {
+                min_bytes: 5,
+                found_bytes: 3
+            })
+        ));
     }
 }

@@ -20,9 +20,17 @@ fn format_packet(p: &Packet) -> String {
         Frame::Heartbeat => format!("heartbeat seq={seq}"),
         Frame::State(s) => format!(
             "state seq={seq} lower={} upper={} motors={} watchdog={} faults={} fw={}",
-            s.servo_lower_centideg, s.servo_upper_centideg, s.motors, s.link_watchdog_tripped, s.faults, s.firmware_version
+            s.servo_lower_centideg,
+            s.servo_upper_centideg,
+            s.motors,
+            s.link_watchdog_tripped,
+            s.faults,
+            s.firmware_version
         ),
-        Frame::Hello(h) => format!("hello seq={seq} fw={} proto={}", h.firmware_version, h.protocol_version),
+        Frame::Hello(h) => format!(
+            "hello seq={seq} fw={} proto={}",
+            h.firmware_version, h.protocol_version
+        ),
     }
 }
 
@@ -35,7 +43,11 @@ fn decode_events(bytes: &[u8]) -> String {
             Err(e) => format!("err {}", e.code()),
         })
     });
-    if events.is_empty() { "none".to_owned() } else { events.join("; ") }
+    if events.is_empty() {
+        "none".to_owned()
+    } else {
+        events.join("; ")
+    }
 }
 
 fn hex(s: &str) -> Vec<u8> {
@@ -54,7 +66,11 @@ fn spec_packet(spec: &str) -> Packet {
     let mut words = spec.split_whitespace();
     let kind = words.next().unwrap_or_default();
     let v: Vec<i64> = words
-        .map(|w| w.split_once('=').and_then(|(_, v)| v.parse().ok()).unwrap_or_else(|| panic!("bad field {w}")))
+        .map(|w| {
+            w.split_once('=')
+                .and_then(|(_, v)| v.parse().ok())
+                .unwrap_or_else(|| panic!("bad field {w}"))
+        })
         .collect();
     let frame = match (kind, v.len()) {
         ("command", 5) => Frame::Command(Command {
@@ -72,10 +88,16 @@ fn spec_packet(spec: &str) -> Packet {
             faults: v[5] as u16,
             firmware_version: v[6] as u32,
         }),
-        ("hello", 3) => Frame::Hello(Hello { firmware_version: v[1] as u32, protocol_version: v[2] as u8 }),
+        ("hello", 3) => Frame::Hello(Hello {
+            firmware_version: v[1] as u32,
+            protocol_version: v[2] as u8,
+        }),
         _ => panic!("unknown encode spec {spec}"),
     };
-    Packet { seq: v[0] as u8, frame }
+    Packet {
+        seq: v[0] as u8,
+        frame,
+    }
 }
 
 #[test]
@@ -84,13 +106,23 @@ fn shared_frame_vectors() {
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut n = 0;
     let mut kinds = std::collections::BTreeSet::new();
-    for line in text.lines().map(str::trim).filter(|l| !l.is_empty() && !l.starts_with('#')) {
-        let (lhs, want) = line.split_once(" => ").unwrap_or_else(|| panic!("malformed: {line}"));
+    for line in text
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty() && !l.starts_with('#'))
+    {
+        let (lhs, want) = line
+            .split_once(" => ")
+            .unwrap_or_else(|| panic!("malformed: {line}"));
         n += 1;
         if let Some(spec) = lhs.strip_prefix("encode ") {
             let p = spec_packet(spec);
             assert_eq!(to_hex(&protocol::encode(&p)), want, "encode {spec}");
-            assert_eq!(decode_events(&hex(want)), format!("ok {spec}"), "decode of encode {spec}");
+            assert_eq!(
+                decode_events(&hex(want)),
+                format!("ok {spec}"),
+                "decode of encode {spec}"
+            );
         } else if let Some(h) = lhs.strip_prefix("decode ") {
             assert_eq!(decode_events(&hex(h)), want, "decode {h}");
             for e in want.split("; ").filter_map(|e| e.strip_prefix("err ")) {
@@ -101,7 +133,9 @@ fn shared_frame_vectors() {
         }
     }
     assert!(n >= 15, "{n} vectors");
-    for k in ["oversize", "cobs", "short", "crc", "version", "type", "length"] {
+    for k in [
+        "oversize", "cobs", "short", "crc", "version", "type", "length",
+    ] {
         assert!(kinds.contains(k), "no vector rejects with {k}");
     }
 }
@@ -116,7 +150,11 @@ fn c_firmware_host_tests_pass() {
         .arg(format!("BUILD={}", build.display()))
         .output()
         .expect("run make (is make installed?)");
-    let log = format!("{}\n{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let log = format!(
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert!(out.status.success(), "make -C firmware test failed:\n{log}");
     assert!(log.contains(" 0 failures"), "{log}");
 }

@@ -22,7 +22,9 @@ static SERIAL: Mutex<()> = Mutex::new(());
 
 /// Holds the one-pipeline-at-a-time lock (a failed test does not poison it for the rest).
 pub fn serial() -> MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|poisoned| poisoned.into_inner())
+    SERIAL
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
 }
 
 /// The repository's root folder.
@@ -39,13 +41,21 @@ pub fn bin_dir() -> PathBuf {
     let exe = std::env::current_exe().expect("test executable path");
     let dir = exe.parent().expect("the executable's folder");
     // Tests run from target/<profile>/deps; tools built on this harness from target/<profile>.
-    if dir.file_name().is_some_and(|n| n == "deps") { dir.parent().expect("target/<profile>").to_owned() } else { dir.to_owned() }
+    if dir.file_name().is_some_and(|n| n == "deps") {
+        dir.parent().expect("target/<profile>").to_owned()
+    } else {
+        dir.to_owned()
+    }
 }
 
 /// A stage or tool binary; panics with a hint when it was not built.
 pub fn bin(name: &str) -> PathBuf {
     let path = bin_dir().join(name);
-    assert!(path.is_file(), "{} is missing: build the workspace binaries first (tests/run.sh does)", path.display());
+    assert!(
+        path.is_file(),
+        "{} is missing: build the workspace binaries first (tests/run.sh does)",
+        path.display()
+    );
     path
 }
 
@@ -67,7 +77,11 @@ pub fn workcell_config() -> PathBuf {
 
 /// Runs a binary to completion and returns its output.
 pub fn run_to_end(program: &Path, args: &[&str]) -> Output {
-    Command::new(program).args(args).current_dir(repo_root()).output().expect("spawn")
+    Command::new(program)
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("spawn")
 }
 
 /// A child process stopped with SIGTERM (then SIGKILL) when dropped.
@@ -87,7 +101,10 @@ impl Stage {
             .stderr(Stdio::piped())
             .spawn()
             .unwrap_or_else(|e| panic!("spawn {}: {e}", program.display()));
-        Self { name: name.to_owned(), child: Some(child) }
+        Self {
+            name: name.to_owned(),
+            child: Some(child),
+        }
     }
 
     /// The process id.
@@ -103,7 +120,9 @@ impl Stage {
     /// Sends SIGTERM and waits up to `timeout` for the exit; SIGKILL after that. Returns the
     /// exit status and the captured output.
     pub fn stop(&mut self, timeout: Duration) -> (Option<ExitStatus>, String) {
-        let Some(child) = self.child.take() else { return (None, String::new()) };
+        let Some(child) = self.child.take() else {
+            return (None, String::new());
+        };
         // SAFETY: plain kill(2) on our own child's pid.
         unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
         wait_with_timeout(child, timeout)
@@ -111,7 +130,9 @@ impl Stage {
 
     /// Waits up to `timeout` for the process to exit by itself (SIGKILL after that).
     pub fn wait(&mut self, timeout: Duration) -> (Option<ExitStatus>, String) {
-        let Some(child) = self.child.take() else { return (None, String::new()) };
+        let Some(child) = self.child.take() else {
+            return (None, String::new());
+        };
         wait_with_timeout(child, timeout)
     }
 }
@@ -130,7 +151,11 @@ fn wait_with_timeout(mut child: Child, timeout: Duration) -> (Option<ExitStatus>
         }
     };
     let output = child.wait_with_output().map(|o| {
-        format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
     });
     (status, output.unwrap_or_default())
 }
@@ -163,7 +188,10 @@ impl Probe {
     }
 
     /// A subscriber on the data service `name` with the pipeline's QoS.
-    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(&self, name: &str) -> Subscriber<Ipc, T, ()> {
+    pub fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        name: &str,
+    ) -> Subscriber<Ipc, T, ()> {
         open_pubsub::<T>(&self.node, name)
             .expect("open service")
             .subscriber_builder()
@@ -174,7 +202,10 @@ impl Probe {
 }
 
 /// Takes every sample waiting on `subscriber`.
-pub fn drain<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(subscriber: &Subscriber<Ipc, T, ()>, into: &mut Vec<T>) {
+pub fn drain<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    subscriber: &Subscriber<Ipc, T, ()>,
+    into: &mut Vec<T>,
+) {
     while let Ok(Some(sample)) = subscriber.receive() {
         into.push(*sample.payload());
     }
@@ -191,17 +222,25 @@ pub fn quantile(values: &mut [f64], q: f64) -> f64 {
 pub fn parse_journal(text: &str) -> Vec<Entry> {
     text.lines()
         .filter(|l| !l.trim().is_empty())
-        .map(|l| Entry::parse(l).unwrap_or_else(|e| panic!("a journal line that is no journal entry ({e}): {l}")))
+        .map(|l| {
+            Entry::parse(l)
+                .unwrap_or_else(|e| panic!("a journal line that is no journal entry ({e}): {l}"))
+        })
         .collect()
 }
 
 /// A journal entry's event, matched on its variant by the tests.
-pub use glide_runtime::journal::{ActionKind, ControlCaseName, Entry, Event, StageSummary, StartDetails};
+pub use glide_runtime::journal::{
+    ActionKind, ControlCaseName, Entry, Event, StageSummary, StartDetails,
+};
 
 /// Asserts `event` is the name of a journal event (a test looking for a misspelt or renamed
 /// event would otherwise find nothing and could pass).
 pub fn known_event(event: &str) -> &str {
-    assert!(glide_runtime::journal::Event::is_name(event), "`{event}` is not a journal event (glide_runtime::journal::Event)");
+    assert!(
+        glide_runtime::journal::Event::is_name(event),
+        "`{event}` is not a journal event (glide_runtime::journal::Event)"
+    );
     event
 }
 
@@ -220,7 +259,12 @@ pub fn is_action(entry: &Entry, action: ActionKind) -> bool {
 pub fn config_with(dir: &Path, replacements: &[(&str, &str)]) -> PathBuf {
     let config_dir = repo_root().join("config");
     let mut text = std::fs::read_to_string(workcell_config()).expect("read config/workcell.toml");
-    for key in ["intrinsics_file", "scenarios_dir", "extrinsics_file", "path"] {
+    for key in [
+        "intrinsics_file",
+        "scenarios_dir",
+        "extrinsics_file",
+        "path",
+    ] {
         let prefix = format!("\n{key} = \"");
         if let Some(start) = text.find(&prefix) {
             let value_start = start + prefix.len();
@@ -256,8 +300,8 @@ pub fn shm_files() -> Vec<String> {
 pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
     use glide_sim_workcell::render::{MarkerInView, Renderer};
     use glide_sim_workcell::scenario::ImageEffects;
-    use glide_vision::markers::ArucoDictionary;
     use glide_vision::CameraIntrinsics;
+    use glide_vision::markers::ArucoDictionary;
     use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
     use ipc_types::PixelFormat;
     use opencv::core::{CV_8UC3, Mat, Scalar, Size};
@@ -265,13 +309,31 @@ pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
     use opencv::{imgcodecs, videoio};
 
     let k = CameraIntrinsics::pinhole(1280, 720, 730.0);
-    let effects = ImageEffects { background_gray: 150, noise_sigma: 2.0, blur_sigma_px: 0.6, clutter_rectangles: 0 };
-    let mut renderer = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 9).expect("renderer");
+    let effects = ImageEffects {
+        background_gray: 150,
+        noise_sigma: 2.0,
+        blur_sigma_px: 0.6,
+        clutter_rectangles: 0,
+    };
+    let mut renderer =
+        Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 9).expect("renderer");
     let fourcc = videoio::VideoWriter::fourcc('M', 'J', 'P', 'G').expect("fourcc");
-    let mut writer = videoio::VideoWriter::new_with_backend(video.to_str().expect("utf-8"), videoio::CAP_FFMPEG, fourcc, 30.0, Size::new(1280, 720), true)
-        .expect("video writer");
-    assert!(writer.is_opened().expect("is_opened"), "OpenCV cannot write {}", video.display());
-    let mut frame = Mat::new_rows_cols_with_default(720, 1280, CV_8UC3, Scalar::all(0.0)).expect("frame");
+    let mut writer = videoio::VideoWriter::new_with_backend(
+        video.to_str().expect("utf-8"),
+        videoio::CAP_FFMPEG,
+        fourcc,
+        30.0,
+        Size::new(1280, 720),
+        true,
+    )
+    .expect("video writer");
+    assert!(
+        writer.is_opened().expect("is_opened"),
+        "OpenCV cannot write {}",
+        video.display()
+    );
+    let mut frame =
+        Mat::new_rows_cols_with_default(720, 1280, CV_8UC3, Scalar::all(0.0)).expect("frame");
     for i in 0..count {
         let t = i as f64 / count as f64;
         let pose = Pose::from_parts(
@@ -279,7 +341,16 @@ pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
             marker_rotation_from_inclinations(0.349, 0.698, 0.3 * t),
         );
         renderer
-            .render(&[MarkerInView { id: 7, side_m: 0.08, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Bgr8)
+            .render(
+                &[MarkerInView {
+                    id: 7,
+                    side_m: 0.08,
+                    marker_in_cam: pose,
+                    occluded: false,
+                }],
+                &mut frame,
+                PixelFormat::Bgr8,
+            )
             .expect("render");
         imgcodecs::imwrite_def(&folder.join(format!("frame_{i:03}.png")), &frame).expect("png");
         writer.write(&frame).expect("video frame");
@@ -303,9 +374,15 @@ pub struct Run {
 
 impl Run {
     /// Journal entries of `stage` with `event`.
-    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a Entry> + 'a {
+    pub fn events<'a>(
+        &'a self,
+        stage: &'a str,
+        event: &'a str,
+    ) -> impl Iterator<Item = &'a Entry> + 'a {
         let event = known_event(event);
-        self.journal.iter().filter(move |e| e.stage == stage && e.event.name() == event)
+        self.journal
+            .iter()
+            .filter(move |e| e.stage == stage && e.event.name() == event)
     }
 
     /// True when the supervisor's FDCM entry `entry` is the pipeline's answer to being late,
@@ -314,12 +391,20 @@ impl Run {
     /// `max_reaction_s`. On a machine whose cores are taken away now and then (a loaded CI
     /// host, a hypervisor stealing a third of the CPU), the pipeline is sometimes late, and
     /// FDCM is then the right answer, not a failure of the scenario; any other reason is.
-    pub fn fdcm_for_a_late_pipeline(&self, entry: &Entry, robot: &[ipc_types::RobotState], max_reaction_s: f64) -> bool {
+    pub fn fdcm_for_a_late_pipeline(
+        &self,
+        entry: &Entry,
+        robot: &[ipc_types::RobotState],
+        max_reaction_s: f64,
+    ) -> bool {
         let late_only = entry.event.fdcm_reason() == Some(ipc_types::fdcm_reason::PIPELINE_LATE);
         let at = t_ns(entry);
         let measured_late = robot.iter().any(|r| {
             let (sent, captured) = (r.origin_command_sent_ns, r.stamp.origin_capture_ns);
-            (at.saturating_sub(200_000_000)..=at).contains(&r.stamp.publish_ns) && captured > 0 && sent >= captured && (sent - captured) as f64 * 1e-9 > max_reaction_s
+            (at.saturating_sub(200_000_000)..=at).contains(&r.stamp.publish_ns)
+                && captured > 0
+                && sent >= captured
+                && (sent - captured) as f64 * 1e-9 > max_reaction_s
         });
         late_only && measured_late
     }
@@ -331,7 +416,12 @@ impl Run {
 /// `--scenario`, `--duration`, ...), its output and how it waits.
 pub fn start_sh_of(root: &Path, bin_dir: &Path, instance: &str, run_dir: &Path) -> Command {
     let mut command = Command::new(root.join("services/start.sh"));
-    command.args(["--no-build", "--instance", instance]).arg("--run-dir").arg(run_dir).env("GLIDE_BIN_DIR", bin_dir).stdin(Stdio::null());
+    command
+        .args(["--no-build", "--instance", instance])
+        .arg("--run-dir")
+        .arg(run_dir)
+        .env("GLIDE_BIN_DIR", bin_dir)
+        .stdin(Stdio::null());
     command
 }
 
@@ -343,7 +433,10 @@ pub fn start_sh(instance: &str, run_dir: &Path) -> Command {
 /// `services/start.sh --status` of `instance` (this tree's binaries).
 pub fn start_sh_status(instance: &str) -> Command {
     let mut command = Command::new(repo_root().join("services/start.sh"));
-    command.args(["--status", "--instance", instance]).env("GLIDE_BIN_DIR", bin_dir()).stdin(Stdio::null());
+    command
+        .args(["--status", "--instance", instance])
+        .env("GLIDE_BIN_DIR", bin_dir())
+        .stdin(Stdio::null());
     command
 }
 
@@ -355,12 +448,24 @@ pub fn run_scenario(scenario: &str, seconds: u64, instance: &str, poll: impl FnM
 }
 
 /// [`run_scenario`] with more start.sh arguments (e.g. `--record`).
-pub fn run_scenario_with(scenario: &str, seconds: u64, instance: &str, extra: &[&str], mut poll: impl FnMut()) -> Run {
+pub fn run_scenario_with(
+    scenario: &str,
+    seconds: u64,
+    instance: &str,
+    extra: &[&str],
+    mut poll: impl FnMut(),
+) -> Run {
     let instance = instance.to_owned();
     let dir = tempfile::tempdir().expect("run dir");
     let started = Instant::now();
     let mut child = start_sh(&instance, dir.path())
-        .args(["--sim", "--scenario", scenario, "--duration", &seconds.to_string()])
+        .args([
+            "--sim",
+            "--scenario",
+            scenario,
+            "--duration",
+            &seconds.to_string(),
+        ])
         .args(extra)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -369,14 +474,30 @@ pub fn run_scenario_with(scenario: &str, seconds: u64, instance: &str, extra: &[
     while child.try_wait().expect("poll start.sh").is_none() {
         poll();
         std::thread::sleep(Duration::from_millis(2));
-        assert!(started.elapsed() < Duration::from_secs(seconds + 60), "start.sh did not stop after --duration");
+        assert!(
+            started.elapsed() < Duration::from_secs(seconds + 60),
+            "start.sh did not stop after --duration"
+        );
     }
     poll();
     let output = child.wait_with_output().expect("start.sh output");
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
-    assert_eq!(output.status.code(), Some(0), "start.sh exit code\nstdout:\n{stdout}\nstderr:\n{}", String::from_utf8_lossy(&output.stderr));
-    let read = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"));
+    assert_eq!(
+        output.status.code(),
+        Some(0),
+        "start.sh exit code\nstdout:\n{stdout}\nstderr:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let read = |name: &str| {
+        std::fs::read_to_string(dir.path().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
     let summary = serde_json::from_str(&read("summary.json")).expect("summary.json is JSON");
     let journal = parse_journal(&read("journal.jsonl"));
-    Run { instance, dir, stdout, summary, journal }
+    Run {
+        instance,
+        dir,
+        stdout,
+        summary,
+        journal,
+    }
 }

@@ -8,7 +8,9 @@ use std::process::Child;
 use std::time::{Duration, Instant};
 
 use iceoryx2::port::subscriber::Subscriber;
-use ipc_types::{Heartbeat, Override, RobotMode, RobotState, ServiceNames, StageId, monotonic_now_ns};
+use ipc_types::{
+    Heartbeat, Override, RobotMode, RobotState, ServiceNames, StageId, monotonic_now_ns,
+};
 
 use crate::Probe;
 
@@ -39,7 +41,10 @@ pub struct Pipeline {
     wearable_sub: Subscriber<crate::Ipc, ipc_types::WearableState, ()>,
     wearable_cmd_sub: Subscriber<crate::Ipc, ipc_types::WearableCommand, ()>,
     /// The newest wearable state and command.
-    pub wearable: (Option<ipc_types::WearableState>, Option<ipc_types::WearableCommand>),
+    pub wearable: (
+        Option<ipc_types::WearableState>,
+        Option<ipc_types::WearableCommand>,
+    ),
     /// Hand observations seen so far, and how many had the marker visible.
     pub hands_seen: (u64, u64),
     /// The newest safety state.
@@ -67,17 +72,28 @@ pub struct Finished {
 impl Finished {
     /// The index of the first journal entry at or after `from` (index) with this stage and
     /// event whose `subject` (when given) matches.
-    pub fn find(&self, from: usize, stage: &str, event: &str, subject: Option<&str>) -> Option<usize> {
+    pub fn find(
+        &self,
+        from: usize,
+        stage: &str,
+        event: &str,
+        subject: Option<&str>,
+    ) -> Option<usize> {
         let event = crate::known_event(event);
         (from..self.journal.len()).find(|&i| {
             let e = &self.journal[i];
-            e.stage == *stage && e.event.name() == event && subject.is_none_or(|s| e.event.subject() == Some(s))
+            e.stage == *stage
+                && e.event.name() == event
+                && subject.is_none_or(|s| e.event.subject() == Some(s))
         })
     }
 
     /// The index of the first entry stamped at or after `t_ns`.
     pub fn index_at(&self, t_ns: u64) -> usize {
-        self.journal.iter().position(|e| e.t_ns >= t_ns).unwrap_or(self.journal.len())
+        self.journal
+            .iter()
+            .position(|e| e.t_ns >= t_ns)
+            .unwrap_or(self.journal.len())
     }
 
     /// Asserts that the journal, from `t_ns` on, tells `story` in this order (each step
@@ -102,9 +118,15 @@ impl Finished {
     }
 
     /// Journal entries with `stage` and `event`.
-    pub fn events<'a>(&'a self, stage: &'a str, event: &'a str) -> impl Iterator<Item = &'a crate::Entry> + 'a {
+    pub fn events<'a>(
+        &'a self,
+        stage: &'a str,
+        event: &'a str,
+    ) -> impl Iterator<Item = &'a crate::Entry> + 'a {
         let event = crate::known_event(event);
-        self.journal.iter().filter(move |e| e.stage == stage && e.event.name() == event)
+        self.journal
+            .iter()
+            .filter(move |e| e.stage == stage && e.event.name() == event)
     }
 
     /// Every journal entry of `stage`.
@@ -117,14 +139,29 @@ impl Pipeline {
     /// Starts `services/start.sh --sim --scenario <scenario>` under `instance` with `config`
     /// (the shipped one when `None`) and extra environment (fault plans), and waits until the
     /// robot is released and moving.
-    pub fn start(scenario: &str, instance: &str, config: Option<&Path>, env: &[(String, String)]) -> Self {
+    pub fn start(
+        scenario: &str,
+        instance: &str,
+        config: Option<&Path>,
+        env: &[(String, String)],
+    ) -> Self {
         let dir = tempfile::tempdir().expect("run dir");
         Self::start_in(dir, scenario, instance, config, env)
     }
 
     /// As [`Pipeline::start`], in the run folder `dir`.
-    pub fn start_in(dir: tempfile::TempDir, scenario: &str, instance: &str, config: Option<&Path>, env: &[(String, String)]) -> Self {
-        let mut args = vec!["--sim".to_owned(), "--scenario".to_owned(), scenario.to_owned()];
+    pub fn start_in(
+        dir: tempfile::TempDir,
+        scenario: &str,
+        instance: &str,
+        config: Option<&Path>,
+        env: &[(String, String)],
+    ) -> Self {
+        let mut args = vec![
+            "--sim".to_owned(),
+            "--scenario".to_owned(),
+            scenario.to_owned(),
+        ];
         if let Some(c) = config {
             args.extend(["--config".to_owned(), c.display().to_string()]);
         }
@@ -136,13 +173,25 @@ impl Pipeline {
     /// Starts the pipeline of `config` (any camera source) and waits until every stage runs
     /// and the watchdog publishes its override, released or not.
     pub fn start_unreleased(dir: tempfile::TempDir, instance: &str, config: &Path) -> Self {
-        let mut p = Self::launch(dir, instance, &["--config".to_owned(), config.display().to_string()], &[]);
-        p.wait_until("every stage running", Duration::from_secs(60), |p| p.override_.is_some() && p.stage_pids().iter().all(|(_, pid)| pid.is_some()));
+        let mut p = Self::launch(
+            dir,
+            instance,
+            &["--config".to_owned(), config.display().to_string()],
+            &[],
+        );
+        p.wait_until("every stage running", Duration::from_secs(60), |p| {
+            p.override_.is_some() && p.stage_pids().iter().all(|(_, pid)| pid.is_some())
+        });
         p
     }
 
     /// Starts `services/start.sh <args> --no-build --instance <instance> --run-dir <dir>`.
-    pub fn launch(dir: tempfile::TempDir, instance: &str, args: &[String], env: &[(String, String)]) -> Self {
+    pub fn launch(
+        dir: tempfile::TempDir,
+        instance: &str,
+        args: &[String],
+        env: &[(String, String)],
+    ) -> Self {
         let probe = Probe::new(&format!("test-{}", std::process::id()));
         let names = ServiceNames::new(instance).expect("instance name");
         let robot_sub = probe.subscriber::<RobotState>(&names.robot_state());
@@ -151,7 +200,8 @@ impl Pipeline {
         let hand_sub = probe.subscriber::<ipc_types::HandObservation>(&names.hand());
         let safety_sub = probe.subscriber::<ipc_types::SafetyState>(&names.safety());
         let wearable_sub = probe.subscriber::<ipc_types::WearableState>(&names.wearable_state());
-        let wearable_cmd_sub = probe.subscriber::<ipc_types::WearableCommand>(&names.wearable_cmd());
+        let wearable_cmd_sub =
+            probe.subscriber::<ipc_types::WearableCommand>(&names.wearable_cmd());
         let mut command = crate::start_sh(instance, dir.path());
         command.args(args);
         for (k, v) in env {
@@ -186,11 +236,16 @@ impl Pipeline {
     pub fn poll(&mut self) {
         while let Ok(Some(s)) = self.robot_sub.receive() {
             let s = s.payload();
-            self.robot.push(RobotSample { publish_ns: s.stamp.publish_ns, mode: RobotMode::from_u32(s.mode), tcp_in_base_m: s.tcp_in_base_m });
+            self.robot.push(RobotSample {
+                publish_ns: s.stamp.publish_ns,
+                mode: RobotMode::from_u32(s.mode),
+                tcp_in_base_m: s.tcp_in_base_m,
+            });
         }
         while let Ok(Some(o)) = self.override_sub.receive() {
             self.override_ = Some(*o.payload());
-            self.overrides.push((o.payload().stamp.publish_ns, o.payload().force_fdcm));
+            self.overrides
+                .push((o.payload().stamp.publish_ns, o.payload().force_fdcm));
         }
         while let Ok(Some(h)) = self.watchdog_health.receive() {
             self.watchdog_pid = Some(h.payload().pid);
@@ -211,7 +266,12 @@ impl Pipeline {
     }
 
     /// Polls until `done(self)` holds; panics naming `what` after `timeout`.
-    pub fn wait_until(&mut self, what: &str, timeout: Duration, mut done: impl FnMut(&Self) -> bool) {
+    pub fn wait_until(
+        &mut self,
+        what: &str,
+        timeout: Duration,
+        mut done: impl FnMut(&Self) -> bool,
+    ) {
         let start = Instant::now();
         loop {
             self.poll();
@@ -219,19 +279,38 @@ impl Pipeline {
                 return;
             }
             if start.elapsed() > timeout {
-                let last_robot = self.robot.last().map(|r| format!("{:?} at {:?}", r.mode, r.tcp_in_base_m)).unwrap_or_else(|| "none".into());
-                let safety = self.safety.map(|s| format!("mode {} fdcm {} reason {:#x} origin {}", s.mode, s.fdcm, s.fdcm_reason, s.stamp.origin_seq)).unwrap_or_else(|| "none".into());
+                let last_robot = self
+                    .robot
+                    .last()
+                    .map(|r| format!("{:?} at {:?}", r.mode, r.tcp_in_base_m))
+                    .unwrap_or_else(|| "none".into());
+                let safety = self
+                    .safety
+                    .map(|s| {
+                        format!(
+                            "mode {} fdcm {} reason {:#x} origin {}",
+                            s.mode, s.fdcm, s.fdcm_reason, s.stamp.origin_seq
+                        )
+                    })
+                    .unwrap_or_else(|| "none".into());
                 panic!(
                     "{what}: not within {timeout:?}\nlast robot state: {last_robot} ({} received); hand observations {} ({} visible); last safety state: {safety}; last wearable state / command: {:?}\nstart.sh so far:\n{}\n{}",
                     self.robot.len(),
                     self.hands_seen.0,
                     self.hands_seen.1,
-                    self.wearable.0.map(|w| (w.link_up, w.servo_angle_rad)).zip(self.wearable.1.map(|c| c.servo_angle_rad)),
+                    self.wearable
+                        .0
+                        .map(|w| (w.link_up, w.servo_angle_rad))
+                        .zip(self.wearable.1.map(|c| c.servo_angle_rad)),
                     self.console(),
                     self.stage_tails()
                 );
             }
-            assert!(self.start_sh_running(), "start.sh ended while waiting for {what}:\n{}", self.console());
+            assert!(
+                self.start_sh_running(),
+                "start.sh ended while waiting for {what}:\n{}",
+                self.console()
+            );
             std::thread::sleep(Duration::from_millis(2));
         }
     }
@@ -258,12 +337,22 @@ impl Pipeline {
     /// a failure message.
     pub fn stage_tails(&self) -> String {
         let mut out = String::new();
-        let mut files: Vec<_> = std::fs::read_dir(self.dir.path()).map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect()).unwrap_or_default();
+        let mut files: Vec<_> = std::fs::read_dir(self.dir.path())
+            .map(|d| d.filter_map(Result::ok).map(|e| e.path()).collect())
+            .unwrap_or_default();
         files.sort();
-        for path in files.iter().filter(|p| p.extension().is_some_and(|e| e == "log" || e == "jsonl") && !p.ends_with("journal.jsonl")) {
+        for path in files.iter().filter(|p| {
+            p.extension().is_some_and(|e| e == "log" || e == "jsonl")
+                && !p.ends_with("journal.jsonl")
+        }) {
             let text = std::fs::read_to_string(path).unwrap_or_default();
             let lines: Vec<&str> = text.lines().collect();
-            out.push_str(&format!("--- {} (last {} of {} lines)\n", path.display(), lines.len().min(8), lines.len()));
+            out.push_str(&format!(
+                "--- {} (last {} of {} lines)\n",
+                path.display(),
+                lines.len().min(8),
+                lines.len()
+            ));
             for line in &lines[lines.len().saturating_sub(8)..] {
                 out.push_str(line);
                 out.push('\n');
@@ -275,37 +364,69 @@ impl Pipeline {
     /// Waits until the override is released and the arm runs and has moved 5 mm.
     pub fn wait_released_and_moving(&mut self, timeout: Duration, what: &str) -> u64 {
         let from = self.robot.len();
-        self.wait_until(&format!("robot released and moving after {what}"), timeout, |p| {
-            let released = p.override_.is_some_and(|o| o.force_fdcm == 0);
-            let running: Vec<_> = p.robot[from..].iter().filter(|s| s.mode == Some(RobotMode::Running)).collect();
-            released && running.len() > 2 && distance(running[0].tcp_in_base_m, running[running.len() - 1].tcp_in_base_m) > 0.005
-        });
+        self.wait_until(
+            &format!("robot released and moving after {what}"),
+            timeout,
+            |p| {
+                let released = p.override_.is_some_and(|o| o.force_fdcm == 0);
+                let running: Vec<_> = p.robot[from..]
+                    .iter()
+                    .filter(|s| s.mode == Some(RobotMode::Running))
+                    .collect();
+                released
+                    && running.len() > 2
+                    && distance(
+                        running[0].tcp_in_base_m,
+                        running[running.len() - 1].tcp_in_base_m,
+                    ) > 0.005
+            },
+        );
         monotonic_now_ns()
     }
 
     /// When the first override forcing FDCM after `t_ns` was published.
     pub fn first_forced_after(&self, t_ns: u64) -> Option<u64> {
-        self.overrides.iter().find(|(t, force)| *t > t_ns && *force == 1).map(|(t, _)| *t)
+        self.overrides
+            .iter()
+            .find(|(t, force)| *t > t_ns && *force == 1)
+            .map(|(t, _)| *t)
     }
 
     /// The first robot state published after `t_ns` in freedrive.
     pub fn first_freedrive_after(&self, t_ns: u64) -> Option<RobotSample> {
-        self.robot.iter().find(|s| s.publish_ns > t_ns && s.mode == Some(RobotMode::Freedrive)).copied()
+        self.robot
+            .iter()
+            .find(|s| s.publish_ns > t_ns && s.mode == Some(RobotMode::Freedrive))
+            .copied()
     }
 
     /// Robot states published in `[from_ns, to_ns]`.
     pub fn robot_between(&self, from_ns: u64, to_ns: u64) -> impl Iterator<Item = &RobotSample> {
-        self.robot.iter().filter(move |s| s.publish_ns >= from_ns && s.publish_ns <= to_ns)
+        self.robot
+            .iter()
+            .filter(move |s| s.publish_ns >= from_ns && s.publish_ns <= to_ns)
     }
 
     /// The pid the run folder's pid file gives for `stage`.
     pub fn pid(&self, stage: StageId) -> Option<u32> {
-        std::fs::read_to_string(self.dir.path().join("pids").join(format!("{stage}.pid"))).ok()?.trim().parse().ok()
+        std::fs::read_to_string(self.dir.path().join("pids").join(format!("{stage}.pid")))
+            .ok()?
+            .trim()
+            .parse()
+            .ok()
     }
 
     /// Every supervised stage's pid.
     pub fn stage_pids(&self) -> Vec<(StageId, Option<u32>)> {
-        [StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::Control, StageId::DeviceIo].map(|s| (s, self.pid(s))).to_vec()
+        [
+            StageId::Camera,
+            StageId::Detector,
+            StageId::Supervisor,
+            StageId::Control,
+            StageId::DeviceIo,
+        ]
+        .map(|s| (s, self.pid(s)))
+        .to_vec()
     }
 
     /// A file in the run folder (for fault switches).
@@ -338,8 +459,14 @@ impl Pipeline {
             }
             std::thread::sleep(Duration::from_millis(20));
         };
-        let journal = crate::parse_journal(&std::fs::read_to_string(self.dir.path().join("journal.jsonl")).unwrap_or_default());
-        Finished { code, output: self.console(), journal }
+        let journal = crate::parse_journal(
+            &std::fs::read_to_string(self.dir.path().join("journal.jsonl")).unwrap_or_default(),
+        );
+        Finished {
+            code,
+            output: self.console(),
+            journal,
+        }
     }
 }
 
@@ -366,13 +493,29 @@ fn distance(a: [f64; 3], b: [f64; 3]) -> f64 {
 /// Processes whose command line mentions `--instance <instance>`: what a pipeline left behind.
 pub fn processes_of(instance: &str) -> Vec<(u32, String)> {
     let mut found = Vec::new();
-    let Ok(entries) = std::fs::read_dir("/proc") else { return found };
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return found;
+    };
     for e in entries.flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else { continue };
-        let args: Vec<String> = cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| s.rsplit_once(')').is_some_and(|(_, r)| r.trim_start().starts_with('Z')));
-        if !zombie && args.windows(2).any(|w| w[0] == "--instance" && w[1] == instance) {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(cmd) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmd
+            .split(|b| *b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let zombie = std::fs::read_to_string(format!("/proc/{pid}/stat")).is_ok_and(|s| {
+            s.rsplit_once(')')
+                .is_some_and(|(_, r)| r.trim_start().starts_with('Z'))
+        });
+        if !zombie
+            && args
+                .windows(2)
+                .any(|w| w[0] == "--instance" && w[1] == instance)
+        {
             found.push((pid, args.join(" ")));
         }
     }

@@ -37,7 +37,9 @@ pub enum DashboardError {
         source: io::Error,
     },
     /// The peer is not a UR dashboard server (or said nothing).
-    #[error("not a UR dashboard server: expected a greeting starting with '{GREETING}', found {found}")]
+    #[error(
+        "not a UR dashboard server: expected a greeting starting with '{GREETING}', found {found}"
+    )]
     Greeting {
         /// What came instead, described.
         found: String,
@@ -65,7 +67,9 @@ pub enum DashboardError {
         expected: String,
     },
     /// A command that cannot be sent as one line.
-    #[error("invalid dashboard command {command:?}: it must be one non-empty line of printable ASCII")]
+    #[error(
+        "invalid dashboard command {command:?}: it must be one non-empty line of printable ASCII"
+    )]
     InvalidCommand {
         /// The command as given.
         command: String,
@@ -168,7 +172,10 @@ impl DashboardClient {
         let stream = self.reader.get_mut();
         // A write timeout too, so a peer that stops reading cannot hang the tool.
         let _ = stream.set_write_timeout(Some(self.timeout));
-        if let Err(e) = stream.write_all(line.as_bytes()).and_then(|()| stream.flush()) {
+        if let Err(e) = stream
+            .write_all(line.as_bytes())
+            .and_then(|()| stream.flush())
+        {
             return Err(match e.kind() {
                 ErrorKind::WouldBlock | ErrorKind::TimedOut => DashboardError::Timeout {
                     command: command.to_owned(),
@@ -478,7 +485,10 @@ pub fn parse_program_state(reply: &str) -> Result<ProgramState, DashboardError> 
 /// Accepts only `Protective stop releasing`; any other reply (e.g. the controller's refusal
 /// within 5 s of the stop) is an error that quotes it.
 pub fn parse_unlock_reply(reply: &str) -> Result<(), DashboardError> {
-    if reply.trim().eq_ignore_ascii_case("Protective stop releasing") {
+    if reply
+        .trim()
+        .eq_ignore_ascii_case("Protective stop releasing")
+    {
         Ok(())
     } else {
         Err(DashboardError::Reply {

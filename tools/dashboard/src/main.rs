@@ -17,11 +17,11 @@ use std::time::Duration;
 
 use anyhow::Context;
 use clap::{Parser, Subcommand};
+use glide_config::WorkcellConfig;
 use glide_dashboard::{
     Confirmation, DashboardClient, UNLOCK_WARNING, UNLOCK_WORD, UnlockDecision, decide_unlock,
     needs_confirmation, socket_addr,
 };
-use glide_config::WorkcellConfig;
 
 const PROGRAM: &str = "glide-dashboard";
 const DEFAULT_CONFIG: &str = "config/workcell.toml";

@@ -71,7 +71,14 @@ impl Sim {
         let dir = temp_dir();
         let ports_file = dir.join("ports.toml");
         let child = Command::new(sim_binary())
-            .args(["--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0"])
+            .args([
+                "--rtde-port",
+                "0",
+                "--script-port",
+                "0",
+                "--dashboard-port",
+                "0",
+            ])
             .arg("--ports-file")
             .arg(&ports_file)
             .stdin(Stdio::null())
@@ -127,7 +134,10 @@ fn client_reads_the_simulators_state() {
     let sim = Sim::start();
     let mut c = DashboardClient::connect(&sim.addr(), TIMEOUT).expect("connect to the sim");
     assert_eq!(c.robot_mode().expect("robot mode"), RobotMode::Running);
-    assert_eq!(c.safety_status().expect("safety status"), SafetyStatus::Normal);
+    assert_eq!(
+        c.safety_status().expect("safety status"),
+        SafetyStatus::Normal
+    );
     let program = c.program_state().expect("program state");
     assert!(
         matches!(program.run, ProgramRun::Stopped | ProgramRun::Playing),
@@ -167,7 +177,13 @@ fn unlock_is_refused_when_status_is_normal() {
     // Even with the confirmation flag: there is no protective stop to unlock.
     for extra in [&[][..], &["--yes-i-checked-the-cell"][..]] {
         let args = [
-            &["--host", "127.0.0.1", "--port", port.as_str(), "unlock-protective-stop"][..],
+            &[
+                "--host",
+                "127.0.0.1",
+                "--port",
+                port.as_str(),
+                "unlock-protective-stop",
+            ][..],
             extra,
         ]
         .concat();
@@ -185,7 +201,10 @@ fn unlock_is_refused_when_status_is_normal() {
     }
     // The simulator is still in its normal state and answering.
     let mut c = DashboardClient::connect(&sim.addr(), TIMEOUT).expect("connect to the sim");
-    assert_eq!(c.safety_status().expect("safety status"), SafetyStatus::Normal);
+    assert_eq!(
+        c.safety_status().expect("safety status"),
+        SafetyStatus::Normal
+    );
 }
 
 /// A loopback port nothing listens on (bound, then released).
@@ -213,7 +232,15 @@ fn closed_port_is_an_error_naming_the_address() {
 fn bad_arguments_and_config_exit_2() {
     let out = dashboard(&["--port", "not-a-port", "robot-mode"]);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
-    let out = dashboard(&["--host", "127.0.0.1", "--port", "1", "--timeout", "0", "robot-mode"]);
+    let out = dashboard(&[
+        "--host",
+        "127.0.0.1",
+        "--port",
+        "1",
+        "--timeout",
+        "0",
+        "robot-mode",
+    ]);
     assert_eq!(out.status.code(), Some(2), "{}", text(&out.stderr));
     let missing = temp_dir().join("no-such-workcell.toml");
     let missing = missing.to_string_lossy().into_owned();

@@ -11,7 +11,10 @@ use std::thread;
 
 /// A dashboard server answering `safetystatus` with `status` and the unlock with
 /// `unlock_reply`; returns its port and the commands it has received.
-fn scripted_server(status: &'static str, unlock_reply: &'static str) -> (u16, Arc<Mutex<Vec<String>>>) {
+fn scripted_server(
+    status: &'static str,
+    unlock_reply: &'static str,
+) -> (u16, Arc<Mutex<Vec<String>>>) {
     let listener = TcpListener::bind("127.0.0.1:0").expect("bind");
     let port = listener.local_addr().expect("address").port();
     let seen = Arc::new(Mutex::new(Vec::new()));
@@ -46,7 +49,13 @@ fn scripted_server(status: &'static str, unlock_reply: &'static str) -> (u16, Ar
 fn unlock(port: u16, extra: &[&str]) -> Output {
     let port = port.to_string();
     Command::new(env!("CARGO_BIN_EXE_glide-dashboard"))
-        .args(["--host", "127.0.0.1", "--port", &port, "unlock-protective-stop"])
+        .args([
+            "--host",
+            "127.0.0.1",
+            "--port",
+            &port,
+            "unlock-protective-stop",
+        ])
         .args(extra)
         .stdin(Stdio::null())
         .output()
@@ -64,7 +73,10 @@ fn other_statuses_send_only_the_status_request() {
         let out = unlock(port, &["--yes-i-checked-the-cell"]);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(1), "{status}: {stderr}");
-        assert!(stderr.contains(status) && stderr.contains("nothing sent"), "{stderr}");
+        assert!(
+            stderr.contains(status) && stderr.contains("nothing sent"),
+            "{stderr}"
+        );
         assert_eq!(seen(&log), ["safetystatus"], "{status}");
     }
 }
@@ -75,7 +87,10 @@ fn protective_stop_without_a_terminal_or_flag_is_aborted() {
     let out = unlock(port, &[]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("the arm may move again as soon as the program resumes"), "{stderr}");
+    assert!(
+        stderr.contains("the arm may move again as soon as the program resumes"),
+        "{stderr}"
+    );
     assert!(stderr.contains("check the cell is clear"), "{stderr}");
     assert!(stderr.contains("not a terminal"), "{stderr}");
     assert!(stderr.contains("nothing sent"), "{stderr}");
@@ -89,7 +104,10 @@ fn protective_stop_with_the_flag_is_unlocked() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stderr}");
     assert!(stderr.contains("check the cell is clear"), "{stderr}");
-    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "Protective stop releasing");
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout).trim(),
+        "Protective stop releasing"
+    );
     assert_eq!(
         seen(&log),
         ["safetystatus", "safetystatus", "unlock protective stop"]
@@ -105,5 +123,8 @@ fn a_controller_refusal_is_an_error_quoting_it() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
     assert!(stderr.contains("glide-dashboard: error: "), "{stderr}");
-    assert!(stderr.contains("Cannot unlock protective stop until 5s"), "{stderr}");
+    assert!(
+        stderr.contains("Cannot unlock protective stop until 5s"),
+        "{stderr}"
+    );
 }

@@ -24,7 +24,10 @@ use glide_harness::pipeline::{Pipeline, send};
 use glide_harness::{Probe, unique_instance};
 use glide_runtime::progress::Progress;
 use hdrhistogram::Histogram;
-use ipc_types::{HandObservation, Override, RobotCommand, RobotState, SafetyState, ServiceNames, StageId, monotonic_now_ns};
+use ipc_types::{
+    HandObservation, Override, RobotCommand, RobotState, SafetyState, ServiceNames, StageId,
+    monotonic_now_ns,
+};
 
 /// Fault-injection benchmark of the watchdog.
 #[derive(Parser)]
@@ -60,14 +63,25 @@ struct Figures {
 
 impl Figures {
     fn new(name: String) -> Self {
-        Self { name, hist: Histogram::new_with_bounds(1, 60_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).expect("histogram")) }
+        Self {
+            name,
+            hist: Histogram::new_with_bounds(1, 60_000_000_000, 3)
+                .unwrap_or_else(|_| Histogram::new(3).expect("histogram")),
+        }
     }
     fn record(&mut self, ns: u64) {
         let _ = self.hist.record(ns.max(1));
     }
     fn row(&self) -> String {
         let ms = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e6;
-        format!("{:<44} {:>6} {:>9.1} {:>9.1} {:>9.1}", self.name, self.hist.len(), ms(0.5), ms(0.99), self.hist.max() as f64 / 1e6)
+        format!(
+            "{:<44} {:>6} {:>9.1} {:>9.1} {:>9.1}",
+            self.name,
+            self.hist.len(),
+            ms(0.5),
+            ms(0.99),
+            self.hist.max() as f64 / 1e6
+        )
     }
     fn json(&self) -> serde_json::Value {
         let ms = |q: f64| self.hist.value_at_quantile(q) as f64 / 1e6;
@@ -78,8 +92,13 @@ impl Figures {
 fn main() -> ExitCode {
     let args = Args::parse();
     // Bad arguments or config: exit code 2 before anything starts, as the README promises.
-    if args.trials == 0 || !(args.quiet_s.is_finite() && args.quiet_s > 0.0 && args.quiet_s < 3600.0) {
-        eprintln!("fault-bench: --trials {} --quiet-s {}: expected at least one trial and 0 < quiet-s < 3600 seconds", args.trials, args.quiet_s);
+    if args.trials == 0
+        || !(args.quiet_s.is_finite() && args.quiet_s > 0.0 && args.quiet_s < 3600.0)
+    {
+        eprintln!(
+            "fault-bench: --trials {} --quiet-s {}: expected at least one trial and 0 < quiet-s < 3600 seconds",
+            args.trials, args.quiet_s
+        );
         return ExitCode::from(2);
     }
     let config = match glide_config::WorkcellConfig::load(&glide_harness::workcell_config()) {
@@ -105,7 +124,11 @@ fn main() -> ExitCode {
 
     // CPU while all is well.
     p.watch_for(Duration::from_secs(2));
-    let mut pids: Vec<(String, u32)> = p.stage_pids().into_iter().filter_map(|(s, pid)| pid.map(|pid| (s.as_str().to_owned(), pid))).collect();
+    let mut pids: Vec<(String, u32)> = p
+        .stage_pids()
+        .into_iter()
+        .filter_map(|(s, pid)| pid.map(|pid| (s.as_str().to_owned(), pid)))
+        .collect();
     pids.push(("watchdog".to_owned(), p.watchdog_pid.expect("watchdog pid")));
     let before: Vec<Option<f64>> = pids.iter().map(|(_, pid)| cpu_s(*pid)).collect();
     let t0 = monotonic_now_ns();
@@ -122,12 +145,22 @@ fn main() -> ExitCode {
         cpu.push(serde_json::json!({ "stage": name, "cpu_percent": pct }));
     }
 
-    let stages = [StageId::Camera, StageId::Detector, StageId::Supervisor, StageId::Control, StageId::DeviceIo];
+    let stages = [
+        StageId::Camera,
+        StageId::Detector,
+        StageId::Supervisor,
+        StageId::Control,
+        StageId::DeviceIo,
+    ];
     // Progress on stderr, one unit per trial: a kill and a stop per stage and trial, then the
     // controller stalls.
     let kinds = ["kill", "stop"];
     let trials = u64::from(args.trials);
-    let progress = Progress::new("fault-bench", "trials", stages.len() as u64 * kinds.len() as u64 * trials + trials);
+    let progress = Progress::new(
+        "fault-bench",
+        "trials",
+        stages.len() as u64 * kinds.len() as u64 * trials + trials,
+    );
     let mut rows: Vec<Figures> = Vec::new();
     for stage in stages {
         let deadline_ns = (config.stages.get(stage).expect("stage").deadline_s * 1e9) as u64;
@@ -139,13 +172,24 @@ fn main() -> ExitCode {
         let health_sub = probe.subscriber::<ipc_types::Heartbeat>(&names.health(stage));
         for trial in 0..args.trials {
             for kind in kinds {
-                progress.set_message(format!("{stage} {kind}, trial {} of {}", trial + 1, args.trials));
+                progress.set_message(format!(
+                    "{stage} {kind}, trial {} of {}",
+                    trial + 1,
+                    args.trials
+                ));
                 let pid = p.pid(stage).expect("pid");
                 drain_all(&hand_sub, &safety_sub, &cmd_sub, &override_sub, &state_sub);
                 while let Ok(Some(_)) = health_sub.receive() {}
                 p.watch_for(Duration::from_millis(100));
                 let fault_ns = monotonic_now_ns();
-                send(pid, if kind == "kill" { libc::SIGKILL } else { libc::SIGSTOP });
+                send(
+                    pid,
+                    if kind == "kill" {
+                        libc::SIGKILL
+                    } else {
+                        libc::SIGSTOP
+                    },
+                );
                 // The stage's last heartbeat before the fault: its deadline runs from there.
                 let mut last_beat_ns = 0;
                 while let Ok(Some(h)) = health_sub.receive() {
@@ -158,29 +202,47 @@ fn main() -> ExitCode {
                 // A stopped device-io sends nothing: its FDCM is measured only for kills.
                 let want_fdcm = !(kind == "stop" && stage == StageId::DeviceIo);
                 let until = fault_ns + 20_000_000_000;
-                while monotonic_now_ns() < until && (raised.is_none() || (want_fdcm && fdcm.is_none()) || (kind == "kill" && back.is_none())) {
+                while monotonic_now_ns() < until
+                    && (raised.is_none()
+                        || (want_fdcm && fdcm.is_none())
+                        || (kind == "kill" && back.is_none()))
+                {
                     if !continued && raised.is_some() {
                         send(pid, libc::SIGCONT);
                         continued = true;
                     }
                     while let Ok(Some(o)) = override_sub.receive() {
-                        if raised.is_none() && o.payload().force_fdcm == 1 && o.payload().since_ns > fault_ns {
+                        if raised.is_none()
+                            && o.payload().force_fdcm == 1
+                            && o.payload().since_ns > fault_ns
+                        {
                             raised = Some(o.payload().since_ns);
                         }
                     }
                     while let Ok(Some(s)) = state_sub.receive() {
                         let s = s.payload();
-                        if fdcm.is_none() && s.stamp.publish_ns > fault_ns && ipc_types::RobotMode::from_u32(s.mode) == Some(ipc_types::RobotMode::Freedrive) {
+                        if fdcm.is_none()
+                            && s.stamp.publish_ns > fault_ns
+                            && ipc_types::RobotMode::from_u32(s.mode)
+                                == Some(ipc_types::RobotMode::Freedrive)
+                        {
                             fdcm = Some(s.stamp.publish_ns);
                         }
-                        if stage == StageId::DeviceIo && back.is_none() && s.stamp.publish_ns > fault_ns {
+                        if stage == StageId::DeviceIo
+                            && back.is_none()
+                            && s.stamp.publish_ns > fault_ns
+                        {
                             back = Some(s.stamp.publish_ns);
                         }
                     }
                     let first_after = |t: u64| (t > fault_ns).then_some(t);
                     while let Ok(Some(h)) = hand_sub.receive() {
                         let h = h.payload();
-                        let t = if stage == StageId::Camera { first_after(h.stamp.origin_capture_ns).map(|_| h.stamp.publish_ns) } else { first_after(h.stamp.publish_ns) };
+                        let t = if stage == StageId::Camera {
+                            first_after(h.stamp.origin_capture_ns).map(|_| h.stamp.publish_ns)
+                        } else {
+                            first_after(h.stamp.publish_ns)
+                        };
                         if matches!(stage, StageId::Camera | StageId::Detector) && back.is_none() {
                             back = t;
                         }
@@ -201,7 +263,11 @@ fn main() -> ExitCode {
                 if !continued {
                     send(pid, libc::SIGCONT);
                 }
-                let miss_ns = if last_beat_ns > 0 { last_beat_ns + deadline_ns } else { fault_ns + deadline_ns };
+                let miss_ns = if last_beat_ns > 0 {
+                    last_beat_ns + deadline_ns
+                } else {
+                    fault_ns + deadline_ns
+                };
                 match kind {
                     "kill" => {
                         raised.map(|t| kill_override.record(t - fault_ns));
@@ -222,38 +288,73 @@ fn main() -> ExitCode {
                 progress.inc(1);
             }
         }
-        rows.extend([kill_override, kill_fdcm, kill_back, stop_override, stop_fdcm]);
+        rows.extend([
+            kill_override,
+            kill_fdcm,
+            kill_back,
+            stop_override,
+            stop_fdcm,
+        ]);
         progress.suspend(|| println!("fault-bench: {stage} done"));
     }
-    rows.extend(controller_stalls(&mut p, &state_sub, args.trials, &progress));
+    rows.extend(controller_stalls(
+        &mut p,
+        &state_sub,
+        args.trials,
+        &progress,
+    ));
     progress.finish();
     let run = p.stop();
     if run.code != Some(0) {
-        eprintln!("fault-bench: start.sh exited with {:?}:\n{}", run.code, run.output);
+        eprintln!(
+            "fault-bench: start.sh exited with {:?}:\n{}",
+            run.code, run.output
+        );
     }
-    println!("\n{:<44} {:>6} {:>9} {:>9} {:>9}", "measure", "trials", "p50 ms", "p99 ms", "max ms");
+    println!(
+        "\n{:<44} {:>6} {:>9} {:>9} {:>9}",
+        "measure", "trials", "p50 ms", "p99 ms", "max ms"
+    );
     for r in &rows {
         println!("{}", r.row());
     }
-    println!("(missed deadline: from the stage's last heartbeat before SIGSTOP plus its deadline; start.sh exit code {:?})", run.code);
+    println!(
+        "(missed deadline: from the stage's last heartbeat before SIGSTOP plus its deadline; start.sh exit code {:?})",
+        run.code
+    );
     if let Some(path) = args.json {
         let json = serde_json::json!({ "cpu": cpu, "quiet_s": wall, "rows": rows.iter().map(Figures::json).collect::<Vec<_>>() });
-        if let Err(e) = std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap_or_default()) {
+        if let Err(e) = std::fs::write(
+            &path,
+            serde_json::to_string_pretty(&json).unwrap_or_default(),
+        ) {
             eprintln!("fault-bench: cannot write {}: {e}", path.display());
             return ExitCode::FAILURE;
         }
     }
-    if run.code == Some(0) { ExitCode::SUCCESS } else { ExitCode::FAILURE }
+    if run.code == Some(0) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    }
 }
 
 /// The controller stalled for longer than `robot.rtde.receive_timeout_s`: device-io loses the
 /// link and gets it back by itself once the controller answers again.
-fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, RobotState, ()>, trials: u32, progress: &Progress) -> [Figures; 2] {
+fn controller_stalls(
+    p: &mut Pipeline,
+    state_sub: &iceoryx2::port::subscriber::Subscriber<glide_harness::Ipc, RobotState, ()>,
+    trials: u32,
+    progress: &Progress,
+) -> [Figures; 2] {
     const STALL: Duration = Duration::from_secs(1);
     let mut back = Figures::new("controller 1 s stall: SIGCONT -> robot state again".into());
     let mut running = Figures::new("controller 1 s stall: SIGCONT -> arm running again".into());
     let pid_file = p.dir.path().join("pids").join("ur-sim.pid");
-    let Some(sim) = std::fs::read_to_string(&pid_file).ok().and_then(|t| t.trim().parse::<u32>().ok()) else {
+    let Some(sim) = std::fs::read_to_string(&pid_file)
+        .ok()
+        .and_then(|t| t.trim().parse::<u32>().ok())
+    else {
         progress.println(format!("fault-bench: no controller simulator pid in {} (robot.driver is not rtde?): no stall trials", pid_file.display()));
         return [back, running];
     };
@@ -272,7 +373,8 @@ fn controller_stalls(p: &mut Pipeline, state_sub: &iceoryx2::port::subscriber::S
                 let s = s.payload();
                 if s.stamp.publish_ns > resumed_ns {
                     first.get_or_insert(s.stamp.publish_ns);
-                    if ipc_types::RobotMode::from_u32(s.mode) == Some(ipc_types::RobotMode::Running) {
+                    if ipc_types::RobotMode::from_u32(s.mode) == Some(ipc_types::RobotMode::Running)
+                    {
                         moving.get_or_insert(s.stamp.publish_ns);
                     }
                 }

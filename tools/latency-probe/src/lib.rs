@@ -73,13 +73,18 @@ pub struct Seen {
 impl Seen {
     /// When the frame's consequence left this stage.
     pub fn out_ns(&self) -> u64 {
-        if self.left_ns != 0 && self.left_ns <= self.publish_ns { self.left_ns } else { self.publish_ns }
+        if self.left_ns != 0 && self.left_ns <= self.publish_ns {
+            self.left_ns
+        } else {
+            self.publish_ns
+        }
     }
 }
 
 fn histogram() -> Histogram<u64> {
     // 1 ns to 100 s at 3 significant digits; these bounds are valid, so `new` cannot fail.
-    Histogram::new_with_bounds(1, 100_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
+    Histogram::new_with_bounds(1, 100_000_000_000, 3)
+        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
 }
 
 /// Latency percentiles of one measure.
@@ -92,7 +97,10 @@ pub struct Measure {
 
 impl Measure {
     fn new(name: impl Into<String>) -> Self {
-        Self { name: name.into(), hist: histogram() }
+        Self {
+            name: name.into(),
+            hist: histogram(),
+        }
     }
 
     /// Adds a value, ns.
@@ -107,30 +115,58 @@ impl Measure {
 
     /// The `q` quantile, ms.
     pub fn ms(&self, q: f64) -> f64 {
-        if self.hist.is_empty() { f64::NAN } else { self.hist.value_at_quantile(q) as f64 / 1e6 }
+        if self.hist.is_empty() {
+            f64::NAN
+        } else {
+            self.hist.value_at_quantile(q) as f64 / 1e6
+        }
     }
 
     /// The largest value, ms.
     pub fn max_ms(&self) -> f64 {
-        if self.hist.is_empty() { f64::NAN } else { self.hist.max() as f64 / 1e6 }
+        if self.hist.is_empty() {
+            f64::NAN
+        } else {
+            self.hist.max() as f64 / 1e6
+        }
     }
 
     /// count, p50, p90, p99, p99.9, max (ms, to the microsecond; `None` when nothing was
     /// measured).
     pub fn report(&self) -> MeasureReport {
         let f = |v: f64| v.is_finite().then(|| (v * 1000.0).round() / 1000.0);
-        MeasureReport { name: self.name.clone(), count: self.count(), p50_ms: f(self.ms(0.5)), p90_ms: f(self.ms(0.9)), p99_ms: f(self.ms(0.99)), p999_ms: f(self.ms(0.999)), max_ms: f(self.max_ms()) }
+        MeasureReport {
+            name: self.name.clone(),
+            count: self.count(),
+            p50_ms: f(self.ms(0.5)),
+            p90_ms: f(self.ms(0.9)),
+            p99_ms: f(self.ms(0.99)),
+            p999_ms: f(self.ms(0.999)),
+            max_ms: f(self.max_ms()),
+        }
     }
 
     /// One table row.
     pub fn row(&self) -> String {
-        format!("{:<40} {:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}", self.name, self.count(), self.ms(0.5), self.ms(0.9), self.ms(0.99), self.ms(0.999), self.max_ms())
+        format!(
+            "{:<40} {:>8} {:>8.3} {:>8.3} {:>8.3} {:>8.3} {:>8.3}",
+            self.name,
+            self.count(),
+            self.ms(0.5),
+            self.ms(0.9),
+            self.ms(0.99),
+            self.ms(0.999),
+            self.max_ms()
+        )
     }
 }
 
 /// A table header for [`Measure::row`].
 pub fn header() -> String {
-    format!("{:<40} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}", "measure (ms)", "count", "p50", "p90", "p99", "p99.9", "max")
+    format!(
+        "{:<40} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "measure (ms)", "count", "p50", "p90", "p99", "p99.9", "max"
+    )
 }
 
 /// Per-service counters.
@@ -312,11 +348,21 @@ impl Probe {
     /// An empty probe.
     pub fn new() -> Self {
         Self {
-            hops: [Measure::new("hop frame published -> detector out"), Measure::new("hop detector -> supervisor out"), Measure::new("hop supervisor -> control out"), Measure::new("hop control -> device-io out")],
+            hops: [
+                Measure::new("hop frame published -> detector out"),
+                Measure::new("hop detector -> supervisor out"),
+                Measure::new("hop supervisor -> control out"),
+                Measure::new("hop control -> device-io out"),
+            ],
             end_to_end: Measure::new("end to end: frame published -> command left device-io"),
             overhead: Measure::new("pipeline overhead: end to end - detection, per frame"),
             frame_transport: Measure::new("transport camera -> detector"),
-            processing: [Measure::new("processing detector"), Measure::new("processing supervisor"), Measure::new("processing control"), Measure::new("processing device-io")],
+            processing: [
+                Measure::new("processing detector"),
+                Measure::new("processing supervisor"),
+                Measure::new("processing control"),
+                Measure::new("processing device-io"),
+            ],
             control_period: Measure::new("control period"),
             flows: Default::default(),
             frames_tainted: 0,
@@ -357,10 +403,14 @@ impl Probe {
             }
             flow.last_origin = Some(m.origin_seq);
         }
-        if m.input_received_ns >= m.input_publish_ns && m.input_publish_ns > 0 && m.publish_ns >= m.input_received_ns {
+        if m.input_received_ns >= m.input_publish_ns
+            && m.input_publish_ns > 0
+            && m.publish_ns >= m.input_received_ns
+        {
             self.processing[tap as usize].record(m.publish_ns - m.input_received_ns);
             if tap == Tap::Hand {
-                self.frame_transport.record(m.input_received_ns - m.input_publish_ns);
+                self.frame_transport
+                    .record(m.input_received_ns - m.input_publish_ns);
             }
         }
         if tap == Tap::Command {
@@ -383,7 +433,12 @@ impl Probe {
         if m.origin_seq == 0 || m.origin_capture_ns == 0 {
             return;
         }
-        let trail = self.trails.entry(m.origin_capture_ns).or_insert(Trail { first_publish_ns: [None; 4], detection_ns: None, done: false, tainted: false });
+        let trail = self.trails.entry(m.origin_capture_ns).or_insert(Trail {
+            first_publish_ns: [None; 4],
+            detection_ns: None,
+            done: false,
+            tainted: false,
+        });
         if trail.done || trail.first_publish_ns[tap as usize].is_some() {
             return;
         }
@@ -433,19 +488,27 @@ impl Probe {
 
     /// Seconds between the first and the newest message.
     pub fn elapsed_s(&self) -> f64 {
-        self.first_ns.map_or(0.0, |f| (self.last_ns.saturating_sub(f)) as f64 / 1e9)
+        self.first_ns
+            .map_or(0.0, |f| (self.last_ns.saturating_sub(f)) as f64 / 1e9)
     }
 
     /// Messages per second of `tap`.
     pub fn rate_hz(&self, tap: Tap) -> f64 {
         let e = self.elapsed_s();
-        if e > 0.0 { self.flows[tap as usize].messages as f64 / e } else { 0.0 }
+        if e > 0.0 {
+            self.flows[tap as usize].messages as f64 / e
+        } else {
+            0.0
+        }
     }
 
     /// The control period's jitter: how far intervals stray from their median, ms (p99, max).
     pub fn control_jitter_ms(&self) -> (f64, f64) {
         let median = self.control_period.ms(0.5);
-        (self.control_period.ms(0.99) - median, self.control_period.max_ms() - median)
+        (
+            self.control_period.ms(0.99) - median,
+            self.control_period.max_ms() - median,
+        )
     }
 
     /// Every figure as one report (`instance` and `allocations_per_s` are filled in by the
@@ -457,7 +520,15 @@ impl Probe {
             .iter()
             .map(|t| {
                 let f = &self.flows[*t as usize];
-                FlowReport { service: t.service().to_owned(), stage: t.stage().to_owned(), messages: f.messages, rate_hz: (self.rate_hz(*t) * 10.0).round() / 10.0, gaps: f.gaps, restarts: f.restarts, origin_frames_skipped: f.origins_skipped }
+                FlowReport {
+                    service: t.service().to_owned(),
+                    stage: t.stage().to_owned(),
+                    messages: f.messages,
+                    rate_hz: (self.rate_hz(*t) * 10.0).round() / 10.0,
+                    gaps: f.gaps,
+                    restarts: f.restarts,
+                    origin_frames_skipped: f.origins_skipped,
+                }
             })
             .collect();
         ProbeReport {
@@ -469,7 +540,10 @@ impl Probe {
             frame_transport: self.frame_transport.report(),
             processing: self.processing.iter().map(Measure::report).collect(),
             control_period: self.control_period.report(),
-            control_jitter_ms: JitterReport { p99: finite(jitter_p99), max: finite(jitter_max) },
+            control_jitter_ms: JitterReport {
+                p99: finite(jitter_p99),
+                max: finite(jitter_max),
+            },
             frames_tainted: self.frames_tainted,
             services,
             allocations_per_s: Vec::new(),
@@ -478,18 +552,45 @@ impl Probe {
 
     /// The figures as a table.
     pub fn table(&self) -> String {
-        let mut out = format!("{}\n{}\n{}\n", header(), self.end_to_end.row(), self.overhead.row());
-        for m in self.hops.iter().chain([&self.frame_transport]).chain(self.processing.iter()).chain([&self.control_period]) {
+        let mut out = format!(
+            "{}\n{}\n{}\n",
+            header(),
+            self.end_to_end.row(),
+            self.overhead.row()
+        );
+        for m in self
+            .hops
+            .iter()
+            .chain([&self.frame_transport])
+            .chain(self.processing.iter())
+            .chain([&self.control_period])
+        {
             out.push_str(&m.row());
             out.push('\n');
         }
         let (j99, jmax) = self.control_jitter_ms();
-        out.push_str(&format!("control period jitter (vs median): p99 {j99:.3} ms, max {jmax:.3} ms\n"));
-        out.push_str(&format!("frames not measured (the probe missed a sample where they first appeared): {}\n", self.frames_tainted));
-        out.push_str(&format!("{:<12} {:>10} {:>9} {:>7} {:>9} {:>15}\n", "service", "messages", "rate Hz", "gaps", "restarts", "frames skipped"));
+        out.push_str(&format!(
+            "control period jitter (vs median): p99 {j99:.3} ms, max {jmax:.3} ms\n"
+        ));
+        out.push_str(&format!(
+            "frames not measured (the probe missed a sample where they first appeared): {}\n",
+            self.frames_tainted
+        ));
+        out.push_str(&format!(
+            "{:<12} {:>10} {:>9} {:>7} {:>9} {:>15}\n",
+            "service", "messages", "rate Hz", "gaps", "restarts", "frames skipped"
+        ));
         for t in Tap::ALL {
             let f = &self.flows[t as usize];
-            out.push_str(&format!("{:<12} {:>10} {:>9.1} {:>7} {:>9} {:>15}\n", t.service(), f.messages, self.rate_hz(t), f.gaps, f.restarts, f.origins_skipped));
+            out.push_str(&format!(
+                "{:<12} {:>10} {:>9.1} {:>7} {:>9} {:>15}\n",
+                t.service(),
+                f.messages,
+                self.rate_hz(t),
+                f.gaps,
+                f.restarts,
+                f.origins_skipped
+            ));
         }
         out
     }
@@ -504,18 +605,49 @@ mod tests {
         let mut probe = Probe::new();
         probe.end_to_end.record(12 * 1_000_000);
         let report = probe.report();
-        assert!(report.end_to_end.p50_ms.is_some_and(|ms| (ms - 12.0).abs() < 0.01), "{:?}", report.end_to_end);
-        assert_eq!(report.overhead.p50_ms, None, "nothing measured is None, written as null");
+        assert!(
+            report
+                .end_to_end
+                .p50_ms
+                .is_some_and(|ms| (ms - 12.0).abs() < 0.01),
+            "{:?}",
+            report.end_to_end
+        );
+        assert_eq!(
+            report.overhead.p50_ms, None,
+            "nothing measured is None, written as null"
+        );
         let text = serde_json::to_string(&report).expect("serialises");
         assert!(text.contains("\"p50_ms\":null"), "{text}");
-        assert_eq!(serde_json::from_str::<ProbeReport>(&text).expect("reads back"), report);
-        assert_eq!(report.service("hand").map(|h| h.stage.as_str()), Some("detector"));
+        assert_eq!(
+            serde_json::from_str::<ProbeReport>(&text).expect("reads back"),
+            report
+        );
+        assert_eq!(
+            report.service("hand").map(|h| h.stage.as_str()),
+            Some("detector")
+        );
     }
 
     const MS: u64 = 1_000_000;
 
-    fn seen(seq: u64, origin: u64, capture: u64, input_pub: u64, received: u64, publish: u64) -> Seen {
-        Seen { seq, origin_seq: origin, origin_capture_ns: capture, input_publish_ns: input_pub, input_received_ns: received, publish_ns: publish, left_ns: 0 }
+    fn seen(
+        seq: u64,
+        origin: u64,
+        capture: u64,
+        input_pub: u64,
+        received: u64,
+        publish: u64,
+    ) -> Seen {
+        Seen {
+            seq,
+            origin_seq: origin,
+            origin_capture_ns: capture,
+            input_publish_ns: input_pub,
+            input_received_ns: received,
+            publish_ns: publish,
+            left_ns: 0,
+        }
     }
 
     /// A probe that has seen frame 4 at every stage (each producer's previous message, so
@@ -526,20 +658,43 @@ mod tests {
         for tap in Tap::ALL {
             p.on_message(tap, seen(1, 4, 60 * MS, 60 * MS, 61 * MS, 70 * MS), 70 * MS);
         }
-        p.on_message(Tap::Hand, seen(2, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS), 108 * MS);
+        p.on_message(
+            Tap::Hand,
+            seen(2, 5, 100 * MS, 100 * MS, 101 * MS, 108 * MS),
+            108 * MS,
+        );
         p
     }
 
     #[test]
     fn a_command_sent_between_cycles_counts_from_when_it_left() {
         let mut p = probe_with_frame_5_detected();
-        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 108 * MS, 109 * MS), 109 * MS);
-        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 70 * MS, 109 * MS, 110 * MS), 110 * MS);
+        p.on_message(
+            Tap::Safety,
+            seen(2, 5, 100 * MS, 108 * MS, 108 * MS, 109 * MS),
+            109 * MS,
+        );
+        p.on_message(
+            Tap::Command,
+            seen(2, 5, 100 * MS, 70 * MS, 109 * MS, 110 * MS),
+            110 * MS,
+        );
         // Sent at 110.5 ms, reported with the controller's next state at 112 ms.
-        let state = Seen { left_ns: 110 * MS + MS / 2, ..seen(2, 5, 100 * MS, 110 * MS, 112 * MS, 112 * MS) };
+        let state = Seen {
+            left_ns: 110 * MS + MS / 2,
+            ..seen(2, 5, 100 * MS, 110 * MS, 112 * MS, 112 * MS)
+        };
         p.on_message(Tap::State, state, 112 * MS);
-        assert!((p.end_to_end.ms(0.5) - 10.5).abs() < 0.01, "{}", p.end_to_end.ms(0.5));
-        assert!((p.hops[3].ms(0.5) - 0.5).abs() < 0.01, "{}", p.hops[3].ms(0.5));
+        assert!(
+            (p.end_to_end.ms(0.5) - 10.5).abs() < 0.01,
+            "{}",
+            p.end_to_end.ms(0.5)
+        );
+        assert!(
+            (p.hops[3].ms(0.5) - 0.5).abs() < 0.01,
+            "{}",
+            p.hops[3].ms(0.5)
+        );
         assert!((p.overhead.ms(0.5) - 3.5).abs() < 0.01);
     }
 
@@ -549,7 +704,11 @@ mod tests {
         // Robot states published at 0, 2, 4 ms; a command on a new verdict at 3 ms answers
         // the state of 2 ms again.
         for (seq, input, publish) in [(1, 0, 1), (2, 2, 3), (3, 2, 3 + 1), (4, 4, 5)] {
-            p.on_message(Tap::Command, seen(seq, 0, 0, input * MS, publish * MS, publish * MS), publish * MS);
+            p.on_message(
+                Tap::Command,
+                seen(seq, 0, 0, input * MS, publish * MS, publish * MS),
+                publish * MS,
+            );
         }
         assert_eq!(p.control_period.count(), 2);
         assert!((p.control_period.ms(0.5) - 2.0).abs() < 0.01);
@@ -559,24 +718,68 @@ mod tests {
     fn a_frame_is_followed_hop_by_hop_by_its_origin() {
         // Frame 5 captured at 100 ms: detected by 108, judged by 109, commanded at 111, sent at 112.
         let mut p = probe_with_frame_5_detected();
-        p.on_message(Tap::Safety, seen(2, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS), 109 * MS);
+        p.on_message(
+            Tap::Safety,
+            seen(2, 5, 100 * MS, 108 * MS, 108 * MS + MS / 2, 109 * MS),
+            109 * MS,
+        );
         // A second verdict on the same frame does not count again.
-        p.on_message(Tap::Safety, seen(3, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS), 110 * MS);
-        p.on_message(Tap::Command, seen(2, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS), 111 * MS);
-        p.on_message(Tap::State, seen(2, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS), 112 * MS);
+        p.on_message(
+            Tap::Safety,
+            seen(3, 5, 100 * MS, 108 * MS, 110 * MS, 110 * MS),
+            110 * MS,
+        );
+        p.on_message(
+            Tap::Command,
+            seen(2, 5, 100 * MS, 110 * MS, 110 * MS, 111 * MS),
+            111 * MS,
+        );
+        p.on_message(
+            Tap::State,
+            seen(2, 5, 100 * MS, 111 * MS, 112 * MS, 112 * MS),
+            112 * MS,
+        );
         // Every later command and state still carries frame 5 until the next frame: repeats.
-        p.on_message(Tap::Command, seen(3, 5, 100 * MS, 112 * MS, 112 * MS, 113 * MS), 113 * MS);
-        p.on_message(Tap::State, seen(3, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS), 114 * MS);
+        p.on_message(
+            Tap::Command,
+            seen(3, 5, 100 * MS, 112 * MS, 112 * MS, 113 * MS),
+            113 * MS,
+        );
+        p.on_message(
+            Tap::State,
+            seen(3, 5, 100 * MS, 113 * MS, 114 * MS, 114 * MS),
+            114 * MS,
+        );
         assert_eq!(p.end_to_end.count(), 1);
         assert!((p.end_to_end.ms(0.5) - 12.0).abs() < 0.02);
         // 12 ms end to end, of which 7 ms detection.
-        assert!((p.overhead.ms(0.5) - 5.0).abs() < 0.01, "{}", p.overhead.ms(0.5));
+        assert!(
+            (p.overhead.ms(0.5) - 5.0).abs() < 0.01,
+            "{}",
+            p.overhead.ms(0.5)
+        );
         assert!(p.hops.iter().all(|h| h.count() == 1));
         // Frame 6's first robot state was missed by the probe (seq 5 seen after 3): not measured.
-        p.on_message(Tap::Hand, seen(3, 6, 133 * MS, 133 * MS, 134 * MS, 141 * MS), 141 * MS);
-        p.on_message(Tap::Safety, seen(4, 6, 133 * MS, 141 * MS, 141 * MS, 142 * MS), 142 * MS);
-        p.on_message(Tap::Command, seen(4, 6, 133 * MS, 142 * MS, 142 * MS, 143 * MS), 143 * MS);
-        p.on_message(Tap::State, seen(5, 6, 133 * MS, 145 * MS, 146 * MS, 146 * MS), 146 * MS);
+        p.on_message(
+            Tap::Hand,
+            seen(3, 6, 133 * MS, 133 * MS, 134 * MS, 141 * MS),
+            141 * MS,
+        );
+        p.on_message(
+            Tap::Safety,
+            seen(4, 6, 133 * MS, 141 * MS, 141 * MS, 142 * MS),
+            142 * MS,
+        );
+        p.on_message(
+            Tap::Command,
+            seen(4, 6, 133 * MS, 142 * MS, 142 * MS, 143 * MS),
+            143 * MS,
+        );
+        p.on_message(
+            Tap::State,
+            seen(5, 6, 133 * MS, 145 * MS, 146 * MS, 146 * MS),
+            146 * MS,
+        );
         // Frame 4 too: the probe had seen nothing before it at the later stages.
         assert_eq!((p.end_to_end.count(), p.frames_tainted), (1, 2));
         let hops: Vec<f64> = p.hops.iter().map(|h| h.ms(0.5)).collect();
@@ -602,11 +805,19 @@ mod tests {
     fn the_control_period_is_measured_between_commands() {
         let mut p = Probe::new();
         for (i, t) in [0u64, 2, 4, 7, 9].iter().enumerate() {
-            p.on_message(Tap::Command, seen(i as u64 + 1, 0, 0, t * MS, t * MS, t * MS), t * MS);
+            p.on_message(
+                Tap::Command,
+                seen(i as u64 + 1, 0, 0, t * MS, t * MS, t * MS),
+                t * MS,
+            );
         }
         assert_eq!(p.control_period.count(), 4);
         // A missed command (seq 7 after 5) gives no period.
-        p.on_message(Tap::Command, seen(7, 0, 0, 13 * MS, 13 * MS, 13 * MS), 13 * MS);
+        p.on_message(
+            Tap::Command,
+            seen(7, 0, 0, 13 * MS, 13 * MS, 13 * MS),
+            13 * MS,
+        );
         assert_eq!(p.control_period.count(), 4);
         let (_, jitter_max) = p.control_jitter_ms();
         assert!((jitter_max - 1.0).abs() < 0.01, "{jitter_max}");

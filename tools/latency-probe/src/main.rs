@@ -15,7 +15,10 @@ use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{HandObservation, Heartbeat, RobotCommand, RobotState, SafetyState, ServiceNames, Stamp, StageId, monotonic_now_ns};
+use ipc_types::{
+    HandObservation, Heartbeat, RobotCommand, RobotState, SafetyState, ServiceNames, StageId,
+    Stamp, monotonic_now_ns,
+};
 use latency_probe::{AllocationReport, Probe, Seen, Tap};
 
 /// Where every microsecond of a running ArUcoGlide pipeline goes.
@@ -40,10 +43,21 @@ fn main() -> ExitCode {
 }
 
 fn seen(s: &Stamp) -> Seen {
-    Seen { seq: s.seq, origin_seq: s.origin_seq, origin_capture_ns: s.origin_capture_ns, input_received_ns: s.input_received_ns, input_publish_ns: s.input_publish_ns, publish_ns: s.publish_ns, left_ns: 0 }
+    Seen {
+        seq: s.seq,
+        origin_seq: s.origin_seq,
+        origin_capture_ns: s.origin_capture_ns,
+        input_received_ns: s.input_received_ns,
+        input_publish_ns: s.input_publish_ns,
+        publish_ns: s.publish_ns,
+        left_ns: 0,
+    }
 }
 
-fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(node: &Node<Ipc>, name: &str) -> Result<Subscriber<Ipc, T, ()>, Fatal> {
+fn subscriber<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<Subscriber<Ipc, T, ()>, Fatal> {
     let service = open_pubsub::<T>(node, name)?;
     service
         .subscriber_builder()
@@ -93,7 +107,12 @@ impl Allocations {
         for (i, (_, sub)) in self.subs.iter().enumerate() {
             while let Ok(Some(h)) = sub.receive() {
                 let h = h.payload();
-                let entry = HeartbeatCounts { publish_ns: h.stamp.publish_ns, allocations: h.allocations, loans: h.loans, pid: h.pid };
+                let entry = HeartbeatCounts {
+                    publish_ns: h.stamp.publish_ns,
+                    allocations: h.allocations,
+                    loans: h.loans,
+                    pid: h.pid,
+                };
                 if h.stamp.publish_ns < self.settled_ns {
                     continue;
                 }
@@ -116,7 +135,13 @@ impl Allocations {
                         let s = (b.publish_ns - a.publish_ns) as f64 / 1e9;
                         let all = b.allocations.saturating_sub(a.allocations);
                         let own = all.saturating_sub(b.loans.saturating_sub(a.loans));
-                        Some(AllocationRate { all: all as f64 / s, own: own as f64 / s, from_ns: a.publish_ns, to_ns: b.publish_ns, own_count: own })
+                        Some(AllocationRate {
+                            all: all as f64 / s,
+                            own: own as f64 / s,
+                            from_ns: a.publish_ns,
+                            to_ns: b.publish_ns,
+                            own_count: own,
+                        })
                     }
                     _ => None,
                 };
@@ -128,7 +153,10 @@ impl Allocations {
 
 fn run(args: Args) -> Result<(), Fatal> {
     if !(args.wait_s.is_finite() && args.wait_s > 0.0 && args.wait_s <= 600.0) {
-        return Err(Fatal::bad_input(format!("--wait-s {}: expected 0 to 600 seconds", args.wait_s)));
+        return Err(Fatal::bad_input(format!(
+            "--wait-s {}: expected 0 to 600 seconds",
+            args.wait_s
+        )));
     }
     glide_runtime::check_duration(args.duration)?;
     let instance = args.pipeline.instance()?;
@@ -142,9 +170,16 @@ fn run(args: Args) -> Result<(), Fatal> {
     let safety = subscriber::<SafetyState>(&node, &names.safety())?;
     let command = subscriber::<RobotCommand>(&node, &names.robot_cmd())?;
     let state = subscriber::<RobotState>(&node, &names.robot_state())?;
-    let mut allocations = Allocations { subs: Vec::new(), settled_ns: monotonic_now_ns() + PROBE_SETTLE_NS, first: vec![None; StageId::ALL.len()], newest: vec![None; StageId::ALL.len()] };
+    let mut allocations = Allocations {
+        subs: Vec::new(),
+        settled_ns: monotonic_now_ns() + PROBE_SETTLE_NS,
+        first: vec![None; StageId::ALL.len()],
+        newest: vec![None; StageId::ALL.len()],
+    };
     for id in StageId::ALL {
-        allocations.subs.push((id, subscriber::<Heartbeat>(&node, &names.health(id))?));
+        allocations
+            .subs
+            .push((id, subscriber::<Heartbeat>(&node, &names.health(id))?));
     }
 
     let mut probe = Probe::new();
@@ -161,7 +196,14 @@ fn run(args: Args) -> Result<(), Fatal> {
         }
         while let Ok(Some(m)) = state.receive() {
             let s = m.payload();
-            probe.on_message(Tap::State, Seen { left_ns: s.origin_command_sent_ns, ..seen(&s.stamp) }, now);
+            probe.on_message(
+                Tap::State,
+                Seen {
+                    left_ns: s.origin_command_sent_ns,
+                    ..seen(&s.stamp)
+                },
+                now,
+            );
         }
     };
 
@@ -186,12 +228,19 @@ fn run(args: Args) -> Result<(), Fatal> {
     loop {
         poll(&mut probe);
         allocations.poll();
-        if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+        if args
+            .duration
+            .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+        {
             break;
         }
         if live && last_table.elapsed() >= Duration::from_secs(1) {
             last_table = Instant::now();
-            let _ = write!(std::io::stdout(), "\x1b[2J\x1b[H{}", report(&instance, &probe, &allocations));
+            let _ = write!(
+                std::io::stdout(),
+                "\x1b[2J\x1b[H{}",
+                report(&instance, &probe, &allocations)
+            );
         }
         if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_millis(1)) {
             break;
@@ -217,7 +266,11 @@ fn run(args: Args) -> Result<(), Fatal> {
             Ok(json) => {
                 let _ = writeln!(out, "{json}");
             }
-            Err(e) => return Err(Fatal::runtime(format!("the report does not serialise: {e}"))),
+            Err(e) => {
+                return Err(Fatal::runtime(format!(
+                    "the report does not serialise: {e}"
+                )));
+            }
         }
     } else {
         let _ = write!(out, "{}", report(&instance, &probe, &allocations));
@@ -227,11 +280,20 @@ fn run(args: Args) -> Result<(), Fatal> {
 
 fn report(instance: &str, probe: &Probe, allocations: &Allocations) -> String {
     let now = monotonic_now_ns();
-    let mut out = format!("latency-probe: instance {instance}, {:.1} s\n{}", probe.elapsed_s(), probe.table());
+    let mut out = format!(
+        "latency-probe: instance {instance}, {:.1} s\n{}",
+        probe.elapsed_s(),
+        probe.table()
+    );
     for t in Tap::ALL {
         let f = &probe.flows[t as usize];
         if now.saturating_sub(f.last_ns) > 1_000_000_000 {
-            out.push_str(&format!("waiting for {} ({}): nothing for {:.1} s\n", t.service(), t.stage(), now.saturating_sub(f.last_ns) as f64 / 1e9));
+            out.push_str(&format!(
+                "waiting for {} ({}): nothing for {:.1} s\n",
+                t.service(),
+                t.stage(),
+                now.saturating_sub(f.last_ns) as f64 / 1e9
+            ));
         }
     }
     out.push_str("allocations/s (all / own code's, without iceoryx2's one per loan):");

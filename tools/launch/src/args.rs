@@ -131,7 +131,10 @@ pub enum ArgError {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Request {
     /// `--status`: the health view of the running pipeline of `config` / `instance`.
-    Status { config: PathBuf, instance: Option<String> },
+    Status {
+        config: PathBuf,
+        instance: Option<String>,
+    },
     /// Start a pipeline.
     Run(Launch),
 }
@@ -175,18 +178,32 @@ impl Args {
     pub fn request(&self, root: &std::path::Path) -> Result<Request, ArgError> {
         let default_config = || root.join("config/workcell.toml");
         if self.status {
-            return Ok(Request::Status { config: self.config.clone().unwrap_or_else(default_config), instance: self.instance.clone() });
+            return Ok(Request::Status {
+                config: self.config.clone().unwrap_or_else(default_config),
+                instance: self.instance.clone(),
+            });
         }
         if self.plots && !self.record {
             return Err(ArgError::PlotsWithoutRecord);
         }
-        let frames = self.frames.parse::<FrameSelection>().map_err(|why| ArgError::Frames { spec: self.frames.clone(), why })?;
+        let frames = self
+            .frames
+            .parse::<FrameSelection>()
+            .map_err(|why| ArgError::Frames {
+                spec: self.frames.clone(),
+                why,
+            })?;
         let live = self.live || self.live_port.is_some();
         if frames != FrameSelection::None && !(self.record || live) {
             return Err(ArgError::FramesWithoutOutput);
         }
         let live_port = match (&self.live_port, live) {
-            (Some(text), _) => Some(text.parse::<u16>().ok().filter(|p| *p >= 1).ok_or_else(|| ArgError::LivePort(text.clone()))?),
+            (Some(text), _) => Some(
+                text.parse::<u16>()
+                    .ok()
+                    .filter(|p| *p >= 1)
+                    .ok_or_else(|| ArgError::LivePort(text.clone()))?,
+            ),
             (None, true) => Some(DEFAULT_LIVE_PORT),
             (None, false) => None,
         };
@@ -226,7 +243,8 @@ mod tests {
 
     fn request(args: &[&str]) -> Result<Request, ArgError> {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
-        let args = Args::try_parse_from(std::iter::once("start.sh").chain(args.iter().copied())).expect("parses");
+        let args = Args::try_parse_from(std::iter::once("start.sh").chain(args.iter().copied()))
+            .expect("parses");
         args.request(&root)
     }
 
@@ -239,20 +257,38 @@ mod tests {
 
     #[test]
     fn the_simulated_workcell_takes_the_shipped_config_and_its_options() {
-        let l = launch(&["--sim", "--duration", "2.5", "--scenario", "crossing", "--record", "--plots", "--frames", "every:5"]);
+        let l = launch(&[
+            "--sim",
+            "--duration",
+            "2.5",
+            "--scenario",
+            "crossing",
+            "--record",
+            "--plots",
+            "--frames",
+            "every:5",
+        ]);
         assert!(l.sim && l.record && l.plots && l.recorder());
         assert!(l.config.ends_with("config/workcell.toml"));
         assert_eq!(l.duration, Some(Duration::from_millis(2500)));
         assert_eq!(l.scenario.as_deref(), Some("crossing"));
         assert_eq!(l.live_port, None);
-        assert_eq!(launch(&["--sim", "--live"]).live_port, Some(DEFAULT_LIVE_PORT));
-        assert_eq!(launch(&["--sim", "--live-port", "9001"]).live_port, Some(9001));
+        assert_eq!(
+            launch(&["--sim", "--live"]).live_port,
+            Some(DEFAULT_LIVE_PORT)
+        );
+        assert_eq!(
+            launch(&["--sim", "--live-port", "9001"]).live_port,
+            Some(9001)
+        );
         assert!(!launch(&["--sim"]).recorder());
     }
 
     #[test]
     fn the_status_needs_no_run_options() {
-        assert!(matches!(request(&["--status", "--instance", "x"]), Ok(Request::Status { instance: Some(i), .. }) if i == "x"));
+        assert!(
+            matches!(request(&["--status", "--instance", "x"]), Ok(Request::Status { instance: Some(i), .. }) if i == "x")
+        );
     }
 
     #[test]
@@ -261,19 +297,45 @@ mod tests {
             (&[], ArgError::NothingToRun),
             (&["--sim", "--plots"], ArgError::PlotsWithoutRecord),
             (&["--sim", "--frames", "all"], ArgError::FramesWithoutOutput),
-            (&["--sim", "--live-port", "0"], ArgError::LivePort("0".into())),
-            (&["--sim", "--live-port", "70000"], ArgError::LivePort("70000".into())),
-            (&["--sim", "--duration", "0"], ArgError::Duration("0".into())),
-            (&["--sim", "--duration", "-3"], ArgError::Duration("-3".into())),
-            (&["--sim", "--duration", "inf"], ArgError::Duration("inf".into())),
-            (&["--config", "/nonexistent/workcell.toml"], ArgError::NoConfig("/nonexistent/workcell.toml".into())),
+            (
+                &["--sim", "--live-port", "0"],
+                ArgError::LivePort("0".into()),
+            ),
+            (
+                &["--sim", "--live-port", "70000"],
+                ArgError::LivePort("70000".into()),
+            ),
+            (
+                &["--sim", "--duration", "0"],
+                ArgError::Duration("0".into()),
+            ),
+            (
+                &["--sim", "--duration", "-3"],
+                ArgError::Duration("-3".into()),
+            ),
+            (
+                &["--sim", "--duration", "inf"],
+                ArgError::Duration("inf".into()),
+            ),
+            (
+                &["--config", "/nonexistent/workcell.toml"],
+                ArgError::NoConfig("/nonexistent/workcell.toml".into()),
+            ),
         ];
         for (args, expected) in cases {
             assert_eq!(request(args).err(), Some(expected), "{args:?}");
         }
-        let Err(ArgError::Frames { spec, why }) = request(&["--sim", "--record", "--frames", "every:0"]) else { panic!("every:0 accepted") };
+        let Err(ArgError::Frames { spec, why }) =
+            request(&["--sim", "--record", "--frames", "every:0"])
+        else {
+            panic!("every:0 accepted")
+        };
         assert_eq!(spec, "every:0");
         assert!(why.contains("every:N"), "{why}");
-        assert!(ArgError::LivePort("0".into()).to_string().contains("1 to 65535"));
+        assert!(
+            ArgError::LivePort("0".into())
+                .to_string()
+                .contains("1 to 65535")
+        );
     }
 }

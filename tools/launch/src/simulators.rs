@@ -17,7 +17,6 @@ use glide_watchdog::SIMULATOR_REALTIME_PRIORITY;
 
 use glide_runtime::process::{ChildError, Output, Supervised};
 
-
 /// How long a simulator has to come up (its ports file or its pty link).
 const COME_UP: Duration = Duration::from_secs(10);
 
@@ -45,7 +44,14 @@ pub fn ur_sim_args(config: &WorkcellConfig) -> Option<Vec<String>> {
 /// The wearable simulator's arguments for `config`, its pty link at `link`; `None` when
 /// device-io runs the wearable in-process.
 pub fn wearable_sim_args(config: &WorkcellConfig, link: &Path) -> Option<Vec<OsString>> {
-    (config.wearable.driver == WearableDriverKind::Serial).then(|| vec!["--firmware-version".into(), config.wearable.firmware_version.to_string().into(), "--link".into(), link.into()])
+    (config.wearable.driver == WearableDriverKind::Serial).then(|| {
+        vec![
+            "--firmware-version".into(),
+            config.wearable.firmware_version.to_string().into(),
+            "--link".into(),
+            link.into(),
+        ]
+    })
 }
 
 /// The running simulators.
@@ -59,13 +65,23 @@ pub struct Simulators {
 impl Simulators {
     /// None yet: simulators go into `<run_dir>/pids/`.
     pub fn none(run_dir: &Path) -> Self {
-        Self { procs: Vec::new(), pid_dir: run_dir.join("pids"), watchdog_args: Vec::new() }
+        Self {
+            procs: Vec::new(),
+            pid_dir: run_dir.join("pids"),
+            watchdog_args: Vec::new(),
+        }
     }
 
     /// Starts the simulators `config` needs from `bin_dir`, their logs and files in `run_dir`;
     /// `extra_ur_args` go to the controller simulator (tests: e.g. `--stream-divisor 10`).
     /// Gives up waiting when `stopping()` turns true. On an error the ones started are stopped.
-    pub fn start(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, extra_ur_args: &[String], stopping: &dyn Fn() -> bool) -> Result<Self, SimError> {
+    pub fn start(
+        config: &WorkcellConfig,
+        bin_dir: &Path,
+        run_dir: &Path,
+        extra_ur_args: &[String],
+        stopping: &dyn Fn() -> bool,
+    ) -> Result<Self, SimError> {
         let mut sims = Self::none(run_dir);
         if let Err(e) = sims.start_each(config, bin_dir, run_dir, extra_ur_args, stopping) {
             sims.stop();
@@ -74,44 +90,122 @@ impl Simulators {
         Ok(sims)
     }
 
-    fn start_each(&mut self, config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, extra_ur_args: &[String], stopping: &dyn Fn() -> bool) -> Result<(), SimError> {
+    fn start_each(
+        &mut self,
+        config: &WorkcellConfig,
+        bin_dir: &Path,
+        run_dir: &Path,
+        extra_ur_args: &[String],
+        stopping: &dyn Fn() -> bool,
+    ) -> Result<(), SimError> {
         if let Some(args) = ur_sim_args(config) {
             let ports = run_dir.join("ur-sim.ports");
             let _ = std::fs::remove_file(&ports);
-            let mut args: Vec<OsString> = args.into_iter().chain(extra_ur_args.iter().cloned()).map(OsString::from).collect();
-            args.extend(["--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--ports-file"].map(OsString::from));
+            let mut args: Vec<OsString> = args
+                .into_iter()
+                .chain(extra_ur_args.iter().cloned())
+                .map(OsString::from)
+                .collect();
+            args.extend(
+                [
+                    "--rtde-port",
+                    "0",
+                    "--script-port",
+                    "0",
+                    "--dashboard-port",
+                    "0",
+                    "--ports-file",
+                ]
+                .map(OsString::from),
+            );
             args.push(ports.clone().into());
             let log = run_dir.join("ur-sim.log");
-            self.spawn("ur-sim", "UR controller simulator", &bin_dir.join("glide-ur-sim"), &args, &log, &ports, stopping)?;
-            self.watchdog_args.extend(["--ur-ports-file".into(), ports.clone().into()]);
-            let listed = std::fs::read_to_string(&ports).unwrap_or_default().split_whitespace().collect::<Vec<_>>().join(" ");
-            say!("start.sh: UR controller simulator on {listed} (log {})", log.display());
+            self.spawn(
+                "ur-sim",
+                "UR controller simulator",
+                &bin_dir.join("glide-ur-sim"),
+                &args,
+                &log,
+                &ports,
+                stopping,
+            )?;
+            self.watchdog_args
+                .extend(["--ur-ports-file".into(), ports.clone().into()]);
+            let listed = std::fs::read_to_string(&ports)
+                .unwrap_or_default()
+                .split_whitespace()
+                .collect::<Vec<_>>()
+                .join(" ");
+            say!(
+                "start.sh: UR controller simulator on {listed} (log {})",
+                log.display()
+            );
         }
         let link = run_dir.join("wearable.tty");
         if let Some(args) = wearable_sim_args(config, &link) {
             let log = run_dir.join("wearable-sim.log");
-            self.spawn("wearable-sim", "wearable simulator", &bin_dir.join("glide-wearable-sim"), &args, &log, &link, stopping)?;
-            self.watchdog_args.extend(["--wearable-port".into(), link.clone().into()]);
-            say!("start.sh: wearable simulator on {} (log {})", link.display(), log.display());
+            self.spawn(
+                "wearable-sim",
+                "wearable simulator",
+                &bin_dir.join("glide-wearable-sim"),
+                &args,
+                &log,
+                &link,
+                stopping,
+            )?;
+            self.watchdog_args
+                .extend(["--wearable-port".into(), link.clone().into()]);
+            say!(
+                "start.sh: wearable simulator on {} (log {})",
+                link.display(),
+                log.display()
+            );
         }
         Ok(())
     }
 
     /// Starts one simulator and waits for it to make `up_file`.
     #[allow(clippy::too_many_arguments)]
-    fn spawn(&mut self, name: &'static str, what: &'static str, program: &Path, args: &[OsString], log: &Path, up_file: &Path, stopping: &dyn Fn() -> bool) -> Result<(), SimError> {
+    fn spawn(
+        &mut self,
+        name: &'static str,
+        what: &'static str,
+        program: &Path,
+        args: &[OsString],
+        log: &Path,
+        up_file: &Path,
+        stopping: &dyn Fn() -> bool,
+    ) -> Result<(), SimError> {
         if !program.is_file() {
             return Err(SimError::Missing(program.to_owned()));
         }
-        let mut proc = Supervised::start(program, args, Output::Log(log), &[], SIMULATOR_REALTIME_PRIORITY)?;
+        let mut proc = Supervised::start(
+            program,
+            args,
+            Output::Log(log),
+            &[],
+            SIMULATOR_REALTIME_PRIORITY,
+        )?;
         if !proc.realtime() && self.procs.is_empty() {
-            say_err!("start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)");
+            say_err!(
+                "start.sh: SCHED_FIFO refused; the simulators run on the normal scheduler (a busy machine can starve them)"
+            );
         }
         let _ = std::fs::create_dir_all(&self.pid_dir);
-        let _ = std::fs::write(self.pid_dir.join(format!("{name}.pid")), format!("{}\n", proc.pid()));
+        let _ = std::fs::write(
+            self.pid_dir.join(format!("{name}.pid")),
+            format!("{}\n", proc.pid()),
+        );
         let up = proc.wait_for_file(up_file, COME_UP, stopping);
         self.procs.push((name, proc));
-        if up { Ok(()) } else { Err(SimError::NotUp { what, log: log.to_owned() }) }
+        if up {
+            Ok(())
+        } else {
+            Err(SimError::NotUp {
+                what,
+                log: log.to_owned(),
+            })
+        }
     }
 
     /// Stops every simulator (SIGTERM, SIGKILL after 5 s) and removes their pid files.
@@ -137,18 +231,30 @@ mod tests {
     use super::*;
 
     fn shipped() -> WorkcellConfig {
-        WorkcellConfig::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml")).expect("shipped config")
+        WorkcellConfig::load(
+            &Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config/workcell.toml"),
+        )
+        .expect("shipped config")
     }
 
     #[test]
     fn the_shipped_config_simulates_both_devices_and_an_in_process_one_neither() {
         let mut config = shipped();
         let ur = ur_sim_args(&config).expect("the shipped config drives the arm over RTDE");
-        assert_eq!(ur[..2], ["--model".to_owned(), config.robot.model.as_str().to_owned()]);
+        assert_eq!(
+            ur[..2],
+            ["--model".to_owned(), config.robot.model.as_str().to_owned()]
+        );
         let link = Path::new("/tmp/x.tty");
-        let wearable = wearable_sim_args(&config, link).expect("the shipped config drives the wearable over serial");
-        assert!(wearable.windows(2).any(|w| w[0] == "--firmware-version" && w[1] == config.wearable.firmware_version.to_string().as_str()));
-        assert!(wearable.windows(2).any(|w| w[0] == "--link" && w[1] == link.as_os_str()));
+        let wearable = wearable_sim_args(&config, link)
+            .expect("the shipped config drives the wearable over serial");
+        assert!(wearable.windows(2).any(|w| w[0] == "--firmware-version"
+            && w[1] == config.wearable.firmware_version.to_string().as_str()));
+        assert!(
+            wearable
+                .windows(2)
+                .any(|w| w[0] == "--link" && w[1] == link.as_os_str())
+        );
         config.robot.driver = RobotDriverKind::InProcess;
         config.wearable.driver = WearableDriverKind::InProcess;
         assert_eq!(ur_sim_args(&config), None);

@@ -31,7 +31,12 @@ pub enum DeriveError {
 
 /// Keys whose values are paths relative to the config file's folder (as the runtime resolves
 /// them: `WorkcellConfig::resolve_paths`).
-pub const PATH_KEYS: [&str; 4] = ["intrinsics_file", "extrinsics_file", "scenarios_dir", "path"];
+pub const PATH_KEYS: [&str; 4] = [
+    "intrinsics_file",
+    "extrinsics_file",
+    "scenarios_dir",
+    "path",
+];
 
 /// What a run changes in the shipped config.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,7 +93,10 @@ fn key_of(line: &str) -> Option<&str> {
     }
     let eq = t.find('=')?;
     let k = t[..eq].trim();
-    (!k.is_empty() && k.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')).then_some(k)
+    (!k.is_empty()
+        && k.chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-'))
+    .then_some(k)
 }
 
 /// Sets `key` in `[section]` ("" for the top level) to the TOML text `value`, replacing its
@@ -116,7 +124,10 @@ pub fn set_key(text: &str, section: &str, key: &str, value: &str) -> Result<Stri
         return Err(DeriveError::NoSection(section.to_owned()));
     }
     if !done {
-        return Err(DeriveError::NoKey { section: section.to_owned(), key: key.to_owned() });
+        return Err(DeriveError::NoKey {
+            section: section.to_owned(),
+            key: key.to_owned(),
+        });
     }
     Ok(out)
 }
@@ -126,19 +137,24 @@ pub fn set_key(text: &str, section: &str, key: &str, value: &str) -> Result<Stri
 pub fn absolutize_paths(text: &str, dir: &Path) -> String {
     let mut out = String::with_capacity(text.len() + 256);
     for line in text.split_inclusive('\n') {
-        let rewritten = key_of(line).filter(|k| PATH_KEYS.contains(k)).and_then(|k| {
-            let t = line.trim();
-            let value = t[t.find('=')? + 1..].trim();
-            let inner = value.strip_prefix('"')?;
-            let end = inner.find('"')?;
-            let path = &inner[..end];
-            if path.contains('\\') || Path::new(path).is_absolute() {
-                return None;
-            }
-            let newline = if line.ends_with('\n') { "\n" } else { "" };
-            let indent = &line[..line.len() - line.trim_start().len()];
-            Some(format!("{indent}{k} = {}{newline}", toml_string(&dir.join(path).to_string_lossy())))
-        });
+        let rewritten = key_of(line)
+            .filter(|k| PATH_KEYS.contains(k))
+            .and_then(|k| {
+                let t = line.trim();
+                let value = t[t.find('=')? + 1..].trim();
+                let inner = value.strip_prefix('"')?;
+                let end = inner.find('"')?;
+                let path = &inner[..end];
+                if path.contains('\\') || Path::new(path).is_absolute() {
+                    return None;
+                }
+                let newline = if line.ends_with('\n') { "\n" } else { "" };
+                let indent = &line[..line.len() - line.trim_start().len()];
+                Some(format!(
+                    "{indent}{k} = {}{newline}",
+                    toml_string(&dir.join(path).to_string_lossy())
+                ))
+            });
         out.push_str(rewritten.as_deref().unwrap_or(line));
     }
     out
@@ -161,18 +177,36 @@ fn float(table: &toml::Table, path: &[&str]) -> Option<f64> {
 /// The derived config text from the shipped one (`base`, read from `base_dir`).
 pub fn derive(base: &str, base_dir: &Path, c: &Changes) -> Result<String, DeriveError> {
     if !(c.fps_hz.is_finite() && c.fps_hz > 0.0 && c.fps_hz <= 240.0) {
-        return Err(DeriveError::Invalid(format!("camera.fps_hz {}: expected more than 0 and at most 240 Hz", c.fps_hz)));
+        return Err(DeriveError::Invalid(format!(
+            "camera.fps_hz {}: expected more than 0 and at most 240 Hz",
+            c.fps_hz
+        )));
     }
     let mut text = absolutize_paths(base, base_dir);
     text = set_key(&text, "", "instance", &toml_string(&c.instance))?;
     text = set_key(&text, "camera", "width_px", &c.width_px.to_string())?;
     text = set_key(&text, "camera", "height_px", &c.height_px.to_string())?;
     text = set_key(&text, "camera", "fps_hz", &format!("{:.3}", c.fps_hz))?;
-    text = set_key(&text, "camera", "intrinsics_file", &toml_string(&c.intrinsics_file.to_string_lossy()))?;
-    text = set_key(&text, "stages.camera", "heartbeat_period_s", &frame_period_text(c.fps_hz))?;
+    text = set_key(
+        &text,
+        "camera",
+        "intrinsics_file",
+        &toml_string(&c.intrinsics_file.to_string_lossy()),
+    )?;
+    text = set_key(
+        &text,
+        "stages.camera",
+        "heartbeat_period_s",
+        &frame_period_text(c.fps_hz),
+    )?;
     if let Some(video) = &c.video {
         text = set_key(&text, "camera", "source", "\"file\"")?;
-        text = set_key(&text, "camera.file", "path", &toml_string(&video.to_string_lossy()))?;
+        text = set_key(
+            &text,
+            "camera.file",
+            "path",
+            &toml_string(&video.to_string_lossy()),
+        )?;
         text = set_key(&text, "camera.file", "pace", "\"native\"")?;
         text = set_key(&text, "camera.file", "loop_playback", "true")?;
     }
@@ -184,23 +218,34 @@ pub fn derive(base: &str, base_dir: &Path, c: &Changes) -> Result<String, Derive
 fn check(text: &str, c: &Changes) -> Result<(), DeriveError> {
     let table: toml::Table = toml::from_str(text).map_err(|e| DeriveError::Parse(e.to_string()))?;
     let period = 1.0 / c.fps_hz;
-    let get = |p: &[&str]| float(&table, p).ok_or_else(|| DeriveError::Invalid(format!("{} missing or not a number", p.join("."))));
+    let get = |p: &[&str]| {
+        float(&table, p)
+            .ok_or_else(|| DeriveError::Invalid(format!("{} missing or not a number", p.join("."))))
+    };
     let heartbeat = get(&["stages", "camera", "heartbeat_period_s"])?;
     let deadline = get(&["stages", "camera", "deadline_s"])?;
     let hand_age = get(&["safety", "max_hand_age_s"])?;
     if !(0.0005..=5.0).contains(&heartbeat) {
-        return Err(DeriveError::Invalid(format!("stages.camera.heartbeat_period_s {heartbeat}: expected 0.0005 to 5 s")));
+        return Err(DeriveError::Invalid(format!(
+            "stages.camera.heartbeat_period_s {heartbeat}: expected 0.0005 to 5 s"
+        )));
     }
     if deadline <= heartbeat || deadline <= period {
-        return Err(DeriveError::Invalid(format!("stages.camera.deadline_s {deadline}: must exceed the frame period ({period:.4} s)")));
+        return Err(DeriveError::Invalid(format!(
+            "stages.camera.deadline_s {deadline}: must exceed the frame period ({period:.4} s)"
+        )));
     }
     if hand_age < period {
-        return Err(DeriveError::Invalid(format!("safety.max_hand_age_s {hand_age}: must be at least one frame ({period:.4} s)")));
+        return Err(DeriveError::Invalid(format!(
+            "safety.max_hand_age_s {hand_age}: must be at least one frame ({period:.4} s)"
+        )));
     }
     let w = float(&table, &["camera", "width_px"]);
     let h = float(&table, &["camera", "height_px"]);
     if w != Some(c.width_px as f64) || h != Some(c.height_px as f64) {
-        return Err(DeriveError::Invalid(format!("camera size reads back as {w:?} x {h:?}")));
+        return Err(DeriveError::Invalid(format!(
+            "camera size reads back as {w:?} x {h:?}"
+        )));
     }
     Ok(())
 }
@@ -218,8 +263,15 @@ pub fn intrinsics_yaml(width: u32, height: u32) -> String {
 
 /// True when an intrinsics file's text is for exactly this size.
 pub fn intrinsics_match(yaml: &str, width: u32, height: u32) -> bool {
-    let field = |name: &str| yaml.lines().find_map(|l| l.trim().strip_prefix(name).map(|v| v.trim_start_matches(':').trim().to_owned()));
-    field("image_width").as_deref() == Some(&width.to_string()) && field("image_height").as_deref() == Some(&height.to_string())
+    let field = |name: &str| {
+        yaml.lines().find_map(|l| {
+            l.trim()
+                .strip_prefix(name)
+                .map(|v| v.trim_start_matches(':').trim().to_owned())
+        })
+    };
+    field("image_width").as_deref() == Some(&width.to_string())
+        && field("image_height").as_deref() == Some(&height.to_string())
 }
 
 #[cfg(test)]
@@ -229,28 +281,59 @@ mod tests {
     const BASE: &str = "# top\ninstance = \"workcell\"\n\n[camera]\nsource = \"sim\"\nwidth_px = 1280\nheight_px = 720\nfps_hz = 30.0\nintrinsics_file = \"camera-sim-720p.yaml\"\n\n[camera.file]\npath = \"../recordings/session.mp4\"\npace = \"native\"\nloop_playback = false\n\n[camera.sim]\nscenarios_dir = \"scenarios\"\n\n[calibration]\nextrinsics_file = \"/abs/extrinsics.toml\"\n\n[stages.camera]\nheartbeat_period_s = 0.0333\ndeadline_s = 0.2\n\n[stages.detector]\nheartbeat_period_s = 0.05\ndeadline_s = 0.2\n\n[safety]\nmax_hand_age_s = 0.2\n";
 
     fn changes(fps: f64) -> Changes {
-        Changes { width_px: 1920, height_px: 1080, fps_hz: fps, intrinsics_file: PathBuf::from("/cfg/camera-sim-1080p.yaml"), instance: "pb-1".into(), video: None }
+        Changes {
+            width_px: 1920,
+            height_px: 1080,
+            fps_hz: fps,
+            intrinsics_file: PathBuf::from("/cfg/camera-sim-1080p.yaml"),
+            instance: "pb-1".into(),
+            video: None,
+        }
     }
 
     #[test]
     fn the_derived_config_changes_only_what_it_must() {
         let text = derive(BASE, Path::new("/cfg"), &changes(120.0)).expect("derived");
         assert!(text.contains("instance = \"pb-1\"\n"), "{text}");
-        assert!(text.contains("width_px = 1920\nheight_px = 1080\nfps_hz = 120.000\n"), "{text}");
-        assert!(text.contains("intrinsics_file = \"/cfg/camera-sim-1080p.yaml\""), "{text}");
-        assert!(text.contains("path = \"/cfg/../recordings/session.mp4\""), "{text}");
-        assert!(text.contains("scenarios_dir = \"/cfg/scenarios\""), "{text}");
-        assert!(text.contains("extrinsics_file = \"/abs/extrinsics.toml\""), "absolute path kept: {text}");
+        assert!(
+            text.contains("width_px = 1920\nheight_px = 1080\nfps_hz = 120.000\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("intrinsics_file = \"/cfg/camera-sim-1080p.yaml\""),
+            "{text}"
+        );
+        assert!(
+            text.contains("path = \"/cfg/../recordings/session.mp4\""),
+            "{text}"
+        );
+        assert!(
+            text.contains("scenarios_dir = \"/cfg/scenarios\""),
+            "{text}"
+        );
+        assert!(
+            text.contains("extrinsics_file = \"/abs/extrinsics.toml\""),
+            "absolute path kept: {text}"
+        );
         // The camera's heartbeat follows the rate; the detector's (same key, other section) not.
-        assert!(text.contains("[stages.camera]\nheartbeat_period_s = 0.0083\n"), "{text}");
-        assert!(text.contains("[stages.detector]\nheartbeat_period_s = 0.05\n"), "{text}");
+        assert!(
+            text.contains("[stages.camera]\nheartbeat_period_s = 0.0083\n"),
+            "{text}"
+        );
+        assert!(
+            text.contains("[stages.detector]\nheartbeat_period_s = 0.05\n"),
+            "{text}"
+        );
         assert!(text.starts_with("# top\n"), "comments kept");
         assert_eq!(text.lines().count(), BASE.lines().count());
     }
 
     #[test]
     fn a_pre_rendered_video_replaces_the_renderer() {
-        let c = Changes { video: Some(PathBuf::from("/runs/720p/video")), ..changes(60.0) };
+        let c = Changes {
+            video: Some(PathBuf::from("/runs/720p/video")),
+            ..changes(60.0)
+        };
         let text = derive(BASE, Path::new("/cfg"), &c).expect("derived");
         assert!(text.contains("[camera]\nsource = \"file\"\n"), "{text}");
         assert!(text.contains("[camera.file]\npath = \"/runs/720p/video\"\npace = \"native\"\nloop_playback = true\n"), "{text}");
@@ -259,21 +342,43 @@ mod tests {
 
     #[test]
     fn a_missing_key_or_section_and_a_refused_rate_are_errors() {
-        assert_eq!(set_key(BASE, "camera", "fsp_hz", "1"), Err(DeriveError::NoKey { section: "camera".into(), key: "fsp_hz".into() }));
-        assert_eq!(set_key(BASE, "nope", "x", "1"), Err(DeriveError::NoSection("nope".into())));
+        assert_eq!(
+            set_key(BASE, "camera", "fsp_hz", "1"),
+            Err(DeriveError::NoKey {
+                section: "camera".into(),
+                key: "fsp_hz".into()
+            })
+        );
+        assert_eq!(
+            set_key(BASE, "nope", "x", "1"),
+            Err(DeriveError::NoSection("nope".into()))
+        );
         // At 4 Hz a frame (0.25 s) outlasts the camera's 0.2 s deadline and the hand's 0.2 s age.
-        assert!(matches!(derive(BASE, Path::new("/cfg"), &changes(4.0)), Err(DeriveError::Invalid(_))));
-        assert!(matches!(derive(BASE, Path::new("/cfg"), &changes(0.0)), Err(DeriveError::Invalid(_))));
+        assert!(matches!(
+            derive(BASE, Path::new("/cfg"), &changes(4.0)),
+            Err(DeriveError::Invalid(_))
+        ));
+        assert!(matches!(
+            derive(BASE, Path::new("/cfg"), &changes(0.0)),
+            Err(DeriveError::Invalid(_))
+        ));
     }
 
     #[test]
     fn generated_intrinsics_match_the_shipped_files() {
         let y = intrinsics_yaml(640, 480);
-        assert!(y.contains("data: [ 486.667, 0., 320.0, 0., 486.667, 240.0, 0., 0., 1. ]"), "{y}");
+        assert!(
+            y.contains("data: [ 486.667, 0., 320.0, 0., 486.667, 240.0, 0., 0., 1. ]"),
+            "{y}"
+        );
         assert!(intrinsics_match(&y, 640, 480));
         assert!(!intrinsics_match(&y, 1280, 720));
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../config");
-        for (w, h, name) in [(640, 480, "camera-sim-480p.yaml"), (1280, 720, "camera-sim-720p.yaml"), (1920, 1080, "camera-sim-1080p.yaml")] {
+        for (w, h, name) in [
+            (640, 480, "camera-sim-480p.yaml"),
+            (1280, 720, "camera-sim-720p.yaml"),
+            (1920, 1080, "camera-sim-1080p.yaml"),
+        ] {
             let text = std::fs::read_to_string(root.join(name)).expect("shipped intrinsics");
             assert!(intrinsics_match(&text, w, h), "{name}");
         }

@@ -53,7 +53,9 @@ pub fn count(text: &str, from_ns: Option<u64>, to_ns: Option<u64>) -> JournalCou
                 c.deadline_misses += 1;
                 *c.deadline_misses_by_stage.entry(subject).or_default() += 1;
             }
-            Event::StageLaunched { subject, restarts, .. } if restarts >= 1 => {
+            Event::StageLaunched {
+                subject, restarts, ..
+            } if restarts >= 1 => {
                 c.restarts += 1;
                 *c.restarts_by_stage.entry(subject).or_default() += 1;
             }
@@ -81,10 +83,22 @@ not json
 {"t_ns":400,"stage":"watchdog","event":"missed_deadline","subject":"camera","silent_ms":250.0}
 "#;
         let w = count(text, Some(200), Some(400));
-        assert_eq!((w.deadline_misses, w.restarts, w.fdcm_forced, w.unreadable_lines), (1, 1, 1, 1));
+        assert_eq!(
+            (
+                w.deadline_misses,
+                w.restarts,
+                w.fdcm_forced,
+                w.unreadable_lines
+            ),
+            (1, 1, 1, 1)
+        );
         assert_eq!(w.deadline_misses_by_stage.get("detector"), Some(&1));
         assert_eq!(w.first_release_ns, Some(150));
         let all = count(text, None, None);
-        assert_eq!((all.deadline_misses, all.restarts), (2, 1), "the first launch is no restart");
+        assert_eq!(
+            (all.deadline_misses, all.restarts),
+            (2, 1),
+            "the first launch is no restart"
+        );
     }
 }

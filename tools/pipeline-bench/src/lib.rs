@@ -42,7 +42,11 @@ use crate::report::Report;
 #[command(name = "pipeline-bench", version, about)]
 pub struct Args {
     /// Resolutions to measure, WIDTHxHEIGHT, comma-separated.
-    #[arg(long, value_delimiter = ',', default_value = "640x480,1280x720,1920x1080")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "640x480,1280x720,1920x1080"
+    )]
     pub resolutions: Vec<String>,
     /// The resolution of --max-rate and --soak-s.
     #[arg(long, default_value = "1280x720")]
@@ -94,9 +98,18 @@ pub struct Args {
 
 /// `WIDTHxHEIGHT`.
 pub fn parse_resolution(s: &str) -> Result<(u32, u32)> {
-    let (w, h) = s.trim().split_once(['x', 'X', '×']).with_context(|| format!("resolution '{s}': expected WIDTHxHEIGHT, e.g. 1280x720"))?;
-    let w: u32 = w.trim().parse().with_context(|| format!("resolution '{s}': width is not a whole number"))?;
-    let h: u32 = h.trim().parse().with_context(|| format!("resolution '{s}': height is not a whole number"))?;
+    let (w, h) = s
+        .trim()
+        .split_once(['x', 'X', '×'])
+        .with_context(|| format!("resolution '{s}': expected WIDTHxHEIGHT, e.g. 1280x720"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .with_context(|| format!("resolution '{s}': width is not a whole number"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .with_context(|| format!("resolution '{s}': height is not a whole number"))?;
     if !(16..=8192).contains(&w) || !(16..=8192).contains(&h) {
         bail!("resolution '{s}': expected 16 to 8192 pixels each way");
     }
@@ -112,7 +125,17 @@ fn label(w: u32, h: u32) -> String {
 
 /// A valid instance name (1-48 of [A-Za-z0-9_-]) for a run.
 fn instance_name(tag: u32, label: &str) -> String {
-    format!("pbench-{tag}-{label}").chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).take(48).collect()
+    format!("pbench-{tag}-{label}")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .take(48)
+        .collect()
 }
 
 fn find_root(arg: Option<&Path>) -> PathBuf {
@@ -120,9 +143,10 @@ fn find_root(arg: Option<&Path>) -> PathBuf {
         return r.to_owned();
     }
     if let Ok(cwd) = std::env::current_dir()
-        && cwd.join("services/start.sh").is_file() {
-            return cwd;
-        }
+        && cwd.join("services/start.sh").is_file()
+    {
+        return cwd;
+    }
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
@@ -152,35 +176,63 @@ pub fn run(args: Args) -> Result<i32> {
     if let Some(s) = args.video_s {
         check_seconds("--video-s", s, 0.5)?;
         if s > 60.0 {
-            bail!("--video-s {s}: expected at most 60 s (the frames are uncompressed in the run folder)");
+            bail!(
+                "--video-s {s}: expected at most 60 s (the frames are uncompressed in the run folder)"
+            );
         }
     }
     if args.load > 64 {
         bail!("--load {}: expected at most 64 busy processes", args.load);
     }
     let single = parse_resolution(&args.resolution)?;
-    let resolutions = args.resolutions.iter().map(|r| parse_resolution(r)).collect::<Result<Vec<_>>>()?;
-    let root = std::fs::canonicalize(find_root(args.root.as_deref())).context("find the workspace root")?;
+    let resolutions = args
+        .resolutions
+        .iter()
+        .map(|r| parse_resolution(r))
+        .collect::<Result<Vec<_>>>()?;
+    let root = std::fs::canonicalize(find_root(args.root.as_deref()))
+        .context("find the workspace root")?;
     let env = Env::new(&root)?;
-    let scenario_file = root.join("config/scenarios").join(format!("{}.toml", args.scenario));
+    let scenario_file = root
+        .join("config/scenarios")
+        .join(format!("{}.toml", args.scenario));
     // A name in config/scenarios/, or a file (passed on as an absolute path).
     let scenario = if scenario_file.is_file() {
         args.scenario.clone()
     } else if Path::new(&args.scenario).is_file() {
-        std::fs::canonicalize(&args.scenario).with_context(|| format!("resolve {}", args.scenario))?.to_string_lossy().into_owned()
+        std::fs::canonicalize(&args.scenario)
+            .with_context(|| format!("resolve {}", args.scenario))?
+            .to_string_lossy()
+            .into_owned()
     } else {
-        bail!("--scenario {}: neither {} nor a file of that name exists", args.scenario, scenario_file.display());
+        bail!(
+            "--scenario {}: neither {} nor a file of that name exists",
+            args.scenario,
+            scenario_file.display()
+        );
     };
     let machine = machine::describe(&root);
-    let out_dir = args.out_dir.clone().unwrap_or_else(|| root.join("runs").join(format!("pipeline-bench-{}", machine::utc_stamp())));
+    let out_dir = args.out_dir.clone().unwrap_or_else(|| {
+        root.join("runs")
+            .join(format!("pipeline-bench-{}", machine::utc_stamp()))
+    });
     std::fs::create_dir_all(&out_dir).with_context(|| format!("create {}", out_dir.display()))?;
-    let out_dir = std::fs::canonicalize(&out_dir).with_context(|| format!("resolve {}", out_dir.display()))?;
+    let out_dir = std::fs::canonicalize(&out_dir)
+        .with_context(|| format!("resolve {}", out_dir.display()))?;
     pipeline::install_signal_handlers();
 
     let tag = std::process::id();
     let loaded = |lbl: String| {
-        let lbl = if args.video_s.is_some() { format!("{lbl}-video") } else { lbl };
-        if args.load > 0 { format!("{lbl}-load{}", args.load) } else { lbl }
+        let lbl = if args.video_s.is_some() {
+            format!("{lbl}-video")
+        } else {
+            lbl
+        };
+        if args.load > 0 {
+            format!("{lbl}-load{}", args.load)
+        } else {
+            lbl
+        }
     };
     let spec = |lbl: String, (w, h): (u32, u32), fps: f64, measure_s: f64| RunSpec {
         instance: instance_name(tag, &loaded(lbl.clone())),
@@ -196,11 +248,38 @@ pub fn run(args: Args) -> Result<i32> {
         video_s: args.video_s,
     };
     let (mode, specs) = if args.max_rate {
-        ("max-rate", args.rates.iter().map(|r| spec(format!("{}-{}hz", label(single.0, single.1), r), single, *r, args.measure_s)).collect::<Vec<_>>())
+        (
+            "max-rate",
+            args.rates
+                .iter()
+                .map(|r| {
+                    spec(
+                        format!("{}-{}hz", label(single.0, single.1), r),
+                        single,
+                        *r,
+                        args.measure_s,
+                    )
+                })
+                .collect::<Vec<_>>(),
+        )
     } else if let Some(s) = args.soak_s {
-        ("soak", vec![spec(format!("soak-{}", label(single.0, single.1)), single, args.fps, s)])
+        (
+            "soak",
+            vec![spec(
+                format!("soak-{}", label(single.0, single.1)),
+                single,
+                args.fps,
+                s,
+            )],
+        )
     } else {
-        ("resolutions", resolutions.iter().map(|&res| spec(label(res.0, res.1), res, args.fps, args.measure_s)).collect())
+        (
+            "resolutions",
+            resolutions
+                .iter()
+                .map(|&res| spec(label(res.0, res.1), res, args.fps, args.measure_s))
+                .collect(),
+        )
     };
     // Each run its own folder and instance: repeated steps get a suffix; a folder holding an
     // earlier run is refused (its journal would be appended to).
@@ -213,22 +292,40 @@ pub fn run(args: Args) -> Result<i32> {
             s.instance = instance_name(tag, &s.label);
         }
         if s.dir.join("run").exists() {
-            bail!("{} already holds a run; choose another --out-dir", s.dir.display());
+            bail!(
+                "{} already holds a run; choose another --out-dir",
+                s.dir.display()
+            );
         }
     }
     let planned_s = |s: &RunSpec| s.warmup_s + s.measure_s + 7.0;
     let total: f64 = specs.iter().map(planned_s).sum();
-    eprintln!("pipeline-bench: {} run(s), about {:.0} s in all; results in {}", specs.len(), total, out_dir.display());
+    eprintln!(
+        "pipeline-bench: {} run(s), about {:.0} s in all; results in {}",
+        specs.len(),
+        total,
+        out_dir.display()
+    );
 
     // Progress on stderr in seconds of that plan (a run is long and there are few, often one:
     // counting runs would give no estimate until the first ended), moved on as each run goes.
-    let progress = Progress::new("pipeline-bench", "s of the plan", specs.iter().map(|s| planned_s(s).ceil() as u64).sum());
+    let progress = Progress::new(
+        "pipeline-bench",
+        "s of the plan",
+        specs.iter().map(|s| planned_s(s).ceil() as u64).sum(),
+    );
     let began = Instant::now();
     let mut runs = Vec::new();
     let mut first_s = 0;
     for (index, s) in specs.iter().enumerate() {
-        let run_progress = RunProgress { progress: &progress, first_s, planned_s: planned_s(s).ceil() as u64, name: format!("run {} of {}, {}", index + 1, specs.len(), s.label) };
-        let r = pipeline::run_with_progress(&env, s, &run_progress).with_context(|| format!("run {}", s.label))?;
+        let run_progress = RunProgress {
+            progress: &progress,
+            first_s,
+            planned_s: planned_s(s).ceil() as u64,
+            name: format!("run {} of {}, {}", index + 1, specs.len(), s.label),
+        };
+        let r = pipeline::run_with_progress(&env, s, &run_progress)
+            .with_context(|| format!("run {}", s.label))?;
         first_s += run_progress.planned_s;
         progress.set_position(first_s);
         progress.suspend(|| println!("{}", report::human_run(&r)));
@@ -237,13 +334,28 @@ pub fn run(args: Args) -> Result<i32> {
     progress.finish();
     let rate_steps: Vec<RateStep> = if args.max_rate {
         runs.iter()
-            .map(|r| RateStep { asked_hz: r.spec.fps_hz, achieved_hz: r.figures.camera_rate_hz, detector_frames_skipped: r.figures.detector_frames_skipped, deadline_misses: r.journal_window.deadline_misses, clean_run: r.start_sh_exit_code == Some(0) })
+            .map(|r| RateStep {
+                asked_hz: r.spec.fps_hz,
+                achieved_hz: r.figures.camera_rate_hz,
+                detector_frames_skipped: r.figures.detector_frames_skipped,
+                deadline_misses: r.journal_window.deadline_misses,
+                clean_run: r.start_sh_exit_code == Some(0),
+            })
             .collect()
     } else {
         Vec::new()
     };
     let (highest_sustained_hz, lower_rate_failed) = rate::highest_sustained(&rate_steps);
-    let report = Report { mode: mode.into(), machine, out_dir, wall_s: began.elapsed().as_secs_f64(), runs, rate_steps, highest_sustained_hz, lower_rate_failed };
+    let report = Report {
+        mode: mode.into(),
+        machine,
+        out_dir,
+        wall_s: began.elapsed().as_secs_f64(),
+        runs,
+        rate_steps,
+        highest_sustained_hz,
+        lower_rate_failed,
+    };
     print!("{}", report::human_compare(&report.runs, args.max_rate));
     if args.max_rate {
         print!("{}", report::human_rates(&report));
@@ -254,14 +366,23 @@ pub fn run(args: Args) -> Result<i32> {
         eprintln!("pipeline-bench: figures written to {}", p.display());
     }
     if let Some(p) = &args.markdown {
-        std::fs::write(p, report::markdown(&report)).with_context(|| format!("write {}", p.display()))?;
+        std::fs::write(p, report::markdown(&report))
+            .with_context(|| format!("write {}", p.display()))?;
         eprintln!("pipeline-bench: markdown tables written to {}", p.display());
     }
-    let unclean: Vec<&str> = report.runs.iter().filter(|r| r.start_sh_exit_code != Some(0)).map(|r| r.spec.label.as_str()).collect();
+    let unclean: Vec<&str> = report
+        .runs
+        .iter()
+        .filter(|r| r.start_sh_exit_code != Some(0))
+        .map(|r| r.spec.label.as_str())
+        .collect();
     if unclean.is_empty() {
         Ok(0)
     } else {
-        eprintln!("pipeline-bench: start.sh did not exit 0 in: {} (see start.sh.log in their folders)", unclean.join(", "));
+        eprintln!(
+            "pipeline-bench: start.sh did not exit 0 in: {} (see start.sh.log in their folders)",
+            unclean.join(", ")
+        );
         Ok(1)
     }
 }

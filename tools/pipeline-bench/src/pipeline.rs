@@ -48,7 +48,10 @@ fn interrupted() -> bool {
 
 /// CLOCK_MONOTONIC, ns (the clock of the journals' `t_ns`).
 pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
     // SAFETY: clock_gettime writes the timespec we own.
     unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -56,10 +59,11 @@ pub fn monotonic_ns() -> u64 {
 
 fn signal(pid: u32, sig: libc::c_int) {
     if let Ok(pid) = i32::try_from(pid)
-        && pid > 0 {
-            // SAFETY: kill(2) on a process (or group, negative) we started.
-            unsafe { libc::kill(pid, sig) };
-        }
+        && pid > 0
+    {
+        // SAFETY: kill(2) on a process (or group, negative) we started.
+        unsafe { libc::kill(pid, sig) };
+    }
 }
 
 /// Where the repository and its binaries are.
@@ -74,26 +78,53 @@ pub struct Env {
 }
 
 /// The binaries a run needs.
-pub const BINARIES: [&str; 11] = ["glide-launch", "glide-watchdog", "glide-report", "glide-camera", "glide-detector", "glide-supervisor", "glide-control", "glide-device-io", "glide-ur-sim", "glide-wearable-sim", "latency-probe"];
+pub const BINARIES: [&str; 11] = [
+    "glide-launch",
+    "glide-watchdog",
+    "glide-report",
+    "glide-camera",
+    "glide-detector",
+    "glide-supervisor",
+    "glide-control",
+    "glide-device-io",
+    "glide-ur-sim",
+    "glide-wearable-sim",
+    "latency-probe",
+];
 
 impl Env {
     /// Checks the repository layout and the release binaries.
     pub fn new(root: &Path) -> Result<Self> {
         let start = root.join("services/start.sh");
         if !start.is_file() {
-            bail!("{} is not the workspace root (no services/start.sh); run from /work/main or pass --root", root.display());
+            bail!(
+                "{} is not the workspace root (no services/start.sh); run from /work/main or pass --root",
+                root.display()
+            );
         }
         let config = root.join("config/workcell.toml");
-        let base_config = std::fs::read_to_string(&config).with_context(|| format!("read {}", config.display()))?;
+        let base_config = std::fs::read_to_string(&config)
+            .with_context(|| format!("read {}", config.display()))?;
         let bin_dir = root.join("target/release");
-        let missing: Vec<String> = BINARIES.iter().filter(|b| !glide_runtime::process::is_executable(&bin_dir.join(b))).map(|b| format!("target/release/{b}")).collect();
+        let missing: Vec<String> = BINARIES
+            .iter()
+            .filter(|b| !glide_runtime::process::is_executable(&bin_dir.join(b)))
+            .map(|b| format!("target/release/{b}"))
+            .collect();
         if !missing.is_empty() {
-            bail!("missing: {}; build them with `cargo build --release --workspace --bins` (in {})", missing.join(", "), root.display());
+            bail!(
+                "missing: {}; build them with `cargo build --release --workspace --bins` (in {})",
+                missing.join(", "),
+                root.display()
+            );
         }
-        Ok(Self { root: root.to_owned(), bin_dir, base_config })
+        Ok(Self {
+            root: root.to_owned(),
+            bin_dir,
+            base_config,
+        })
     }
 }
-
 
 /// What one run does.
 #[derive(Debug, Clone, Serialize)]
@@ -132,7 +163,10 @@ impl BusyLoad {
         let mut children = Vec::new();
         for _ in 0..n {
             let mut cmd = Command::new("sh");
-            cmd.args(["-c", "while :; do :; done"]).stdin(Stdio::null()).stdout(Stdio::null()).stderr(Stdio::null());
+            cmd.args(["-c", "while :; do :; done"])
+                .stdin(Stdio::null())
+                .stdout(Stdio::null())
+                .stderr(Stdio::null());
             glide_runtime::process::die_with_parent(&mut cmd, libc::SIGKILL);
             children.push(cmd.spawn().context("start a busy process (sh)")?);
         }
@@ -209,7 +243,13 @@ struct StartSh {
 }
 
 impl StartSh {
-    fn spawn(env: &Env, spec: &RunSpec, config: &Path, run_dir: &Path, duration_s: f64) -> Result<Self> {
+    fn spawn(
+        env: &Env,
+        spec: &RunSpec,
+        config: &Path,
+        run_dir: &Path,
+        duration_s: f64,
+    ) -> Result<Self> {
         let log = spec.dir.join("start.sh.log");
         let out = File::create(&log).with_context(|| format!("create {}", log.display()))?;
         let err = out.try_clone().context("duplicate the log handle")?;
@@ -220,8 +260,7 @@ impl StartSh {
         if spec.video_s.is_none() {
             cmd.args(["--scenario", &spec.scenario]);
         }
-        cmd
-            .args(["--duration", &format!("{duration_s:.1}")])
+        cmd.args(["--duration", &format!("{duration_s:.1}")])
             .current_dir(&env.root)
             .stdout(out)
             .stderr(err)
@@ -229,7 +268,11 @@ impl StartSh {
         // start.sh then gets SIGTERM (its orderly stop) should this program die.
         glide_runtime::process::die_with_parent(&mut cmd, libc::SIGTERM);
         let child = cmd.spawn().context("start services/start.sh")?;
-        Ok(Self { child, log, status: None })
+        Ok(Self {
+            child,
+            log,
+            status: None,
+        })
     }
 
     fn pid(&self) -> u32 {
@@ -244,7 +287,8 @@ impl StartSh {
     }
 
     fn output(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_else(|e| format!("(cannot read {}: {e})", self.log.display()))
+        std::fs::read_to_string(&self.log)
+            .unwrap_or_else(|e| format!("(cannot read {}: {e})", self.log.display()))
     }
 
     /// Waits up to `timeout` for it to exit by itself.
@@ -273,7 +317,10 @@ impl StartSh {
             }
             std::thread::sleep(Duration::from_millis(100));
         }
-        eprintln!("pipeline-bench: start.sh (pid {}) did not stop within 60 s of SIGTERM; killing its process group", self.pid());
+        eprintln!(
+            "pipeline-bench: start.sh (pid {}) did not stop within 60 s of SIGTERM; killing its process group",
+            self.pid()
+        );
         signal(self.pid(), libc::SIGTERM);
         std::thread::sleep(Duration::from_secs(2));
         let pgid = -(self.pid() as i64);
@@ -299,7 +346,18 @@ fn read_all(mut r: impl Read + Send + 'static) -> std::thread::JoinHandle<String
 }
 
 /// The processes whose CPU is measured, in report order.
-pub const PROCESSES: [&str; 10] = ["camera", "detector", "supervisor", "control", "device-io", "watchdog", "ur-sim", "wearable-sim", "latency-probe", "start.sh"];
+pub const PROCESSES: [&str; 10] = [
+    "camera",
+    "detector",
+    "supervisor",
+    "control",
+    "device-io",
+    "watchdog",
+    "ur-sim",
+    "wearable-sim",
+    "latency-probe",
+    "start.sh",
+];
 
 fn pid_from_file(path: &Path) -> Option<u32> {
     std::fs::read_to_string(path).ok()?.trim().parse().ok()
@@ -307,8 +365,13 @@ fn pid_from_file(path: &Path) -> Option<u32> {
 
 fn summary_of(log: &Path) -> StageSummary {
     let text = std::fs::read_to_string(log).unwrap_or_default();
-    let Some(line) = text.lines().rfind(|l| l.contains(": summary ")) else { return StageSummary::default() };
-    let field = |k: &str| line.split_whitespace().find_map(|w| w.strip_prefix(k).map(str::to_owned));
+    let Some(line) = text.lines().rfind(|l| l.contains(": summary ")) else {
+        return StageSummary::default();
+    };
+    let field = |k: &str| {
+        line.split_whitespace()
+            .find_map(|w| w.strip_prefix(k).map(str::to_owned))
+    };
     StageSummary {
         frames: field("frames=").and_then(|v| v.parse().ok()),
         dropped: field("dropped=").and_then(|v| v.parse().ok()),
@@ -322,11 +385,13 @@ fn summary_of(log: &Path) -> StageSummary {
 fn intrinsics_for(env: &Env, dir: &Path, w: u32, h: u32) -> Result<PathBuf> {
     let shipped = env.root.join(format!("config/camera-sim-{h}p.yaml"));
     if let Ok(text) = std::fs::read_to_string(&shipped)
-        && derive::intrinsics_match(&text, w, h) {
-            return Ok(shipped);
-        }
+        && derive::intrinsics_match(&text, w, h)
+    {
+        return Ok(shipped);
+    }
     let own = dir.join(format!("camera-sim-{w}x{h}.yaml"));
-    std::fs::write(&own, derive::intrinsics_yaml(w, h)).with_context(|| format!("write {}", own.display()))?;
+    std::fs::write(&own, derive::intrinsics_yaml(w, h))
+        .with_context(|| format!("write {}", own.display()))?;
     Ok(own)
 }
 
@@ -339,13 +404,24 @@ fn prerender(env: &Env, spec: &RunSpec, config: &Path, video_s: f64) -> Result<P
     let out = Command::new(env.bin_dir.join("glide-camera"))
         .arg("--config")
         .arg(config)
-        .args(["--scenario", &spec.scenario, "--frames", &frames.to_string(), "--there-and-back", "--render-frames"])
+        .args([
+            "--scenario",
+            &spec.scenario,
+            "--frames",
+            &frames.to_string(),
+            "--there-and-back",
+            "--render-frames",
+        ])
         .arg(&dir)
         .stdin(Stdio::null())
         .output()
         .context("start target/release/glide-camera --render-frames")?;
     if !out.status.success() {
-        bail!("glide-camera --render-frames failed ({}): {}", out.status, String::from_utf8_lossy(&out.stderr).trim());
+        bail!(
+            "glide-camera --render-frames failed ({}): {}",
+            out.status,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
     }
     Ok(dir)
 }
@@ -357,7 +433,11 @@ fn diagnostics(start: &StartSh, run_dir: &Path, counts: &JournalCounts) -> Strin
         let log = run_dir.join(format!("{stage}.log"));
         let text = std::fs::read_to_string(&log).unwrap_or_default();
         let lines: Vec<&str> = text.lines().collect();
-        out.push_str(&format!("\nlast lines of {}:\n{}", log.display(), lines[lines.len().saturating_sub(8)..].join("\n")));
+        out.push_str(&format!(
+            "\nlast lines of {}:\n{}",
+            log.display(),
+            lines[lines.len().saturating_sub(8)..].join("\n")
+        ));
     }
     out
 }
@@ -390,14 +470,30 @@ impl RunProgress<'_> {
 
 /// Runs one measurement; an error leaves no pipeline running.
 pub fn run(env: &Env, spec: &RunSpec) -> Result<RunResult> {
-    run_with_progress(env, spec, &RunProgress { progress: &Progress::hidden(), first_s: 0, planned_s: 0, name: String::new() })
+    run_with_progress(
+        env,
+        spec,
+        &RunProgress {
+            progress: &Progress::hidden(),
+            first_s: 0,
+            planned_s: 0,
+            name: String::new(),
+        },
+    )
 }
 
 /// As [`run`], reporting its progress to `progress`.
 pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> Result<RunResult> {
     std::fs::create_dir_all(&spec.dir).with_context(|| format!("create {}", spec.dir.display()))?;
     let intrinsics_file = intrinsics_for(env, &spec.dir, spec.width_px, spec.height_px)?;
-    let mut changes = Changes { width_px: spec.width_px, height_px: spec.height_px, fps_hz: spec.fps_hz, intrinsics_file, instance: spec.instance.clone(), video: None };
+    let mut changes = Changes {
+        width_px: spec.width_px,
+        height_px: spec.height_px,
+        fps_hz: spec.fps_hz,
+        intrinsics_file,
+        instance: spec.instance.clone(),
+        video: None,
+    };
     let config = spec.dir.join("workcell.toml");
     let write_config = |changes: &Changes| -> Result<()> {
         let text = derive::derive(&env.base_config, &env.root.join("config"), changes)?;
@@ -425,7 +521,10 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
             bail!("interrupted");
         }
         if let Some(status) = start.try_exit() {
-            bail!("the pipeline did not start: start.sh exited ({status}) during the warm-up. Its output:\n{}", start.output());
+            bail!(
+                "the pipeline did not start: start.sh exited ({status}) during the warm-up. Its output:\n{}",
+                start.output()
+            );
         }
         std::thread::sleep(Duration::from_millis(100));
     }
@@ -434,21 +533,51 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
     // restarting and that was never released did not come up.
     let journal_path = run_dir.join("watchdog.journal.jsonl");
     let window_start_ns = monotonic_ns();
-    let so_far = journal::count(&std::fs::read_to_string(&journal_path).unwrap_or_default(), None, None);
-    let released_before_window = so_far.first_release_ns.is_some_and(|r| r <= window_start_ns);
+    let so_far = journal::count(
+        &std::fs::read_to_string(&journal_path).unwrap_or_default(),
+        None,
+        None,
+    );
+    let released_before_window = so_far
+        .first_release_ns
+        .is_some_and(|r| r <= window_start_ns);
     if !released_before_window && so_far.restarts > 0 {
-        bail!("the pipeline did not come up within the {:.0} s warm-up: {} stage restarts ({:?}), never released.\n{}", spec.warmup_s, so_far.restarts, so_far.restarts_by_stage, diagnostics(&start, &run_dir, &so_far));
+        bail!(
+            "the pipeline did not come up within the {:.0} s warm-up: {} stage restarts ({:?}), never released.\n{}",
+            spec.warmup_s,
+            so_far.restarts,
+            so_far.restarts_by_stage,
+            diagnostics(&start, &run_dir, &so_far)
+        );
     }
     let mut probe = Command::new(env.bin_dir.join("latency-probe"))
-        .args(["--instance", &spec.instance, "--duration", &format!("{}", spec.measure_s), "--json", "--wait-s", "10"])
+        .args([
+            "--instance",
+            &spec.instance,
+            "--duration",
+            &format!("{}", spec.measure_s),
+            "--json",
+            "--wait-s",
+            "10",
+        ])
         .current_dir(&env.root)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .context("start target/release/latency-probe")?;
-    let probe_out = read_all(probe.stdout.take().ok_or_else(|| anyhow!("no probe stdout"))?);
-    let probe_err = read_all(probe.stderr.take().ok_or_else(|| anyhow!("no probe stderr"))?);
+    let probe_out = read_all(
+        probe
+            .stdout
+            .take()
+            .ok_or_else(|| anyhow!("no probe stdout"))?,
+    );
+    let probe_err = read_all(
+        probe
+            .stderr
+            .take()
+            .ok_or_else(|| anyhow!("no probe stderr"))?,
+    );
     let mut sampler = CpuSampler::default();
     let t0 = Instant::now();
     let pids = run_dir.join("pids");
@@ -478,9 +607,15 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
                 bail!("interrupted");
             }
             if let Some(status) = start.try_exit() {
-                bail!("start.sh exited ({status}) while the probe measured. Its output:\n{}", start.output());
+                bail!(
+                    "start.sh exited ({status}) while the probe measured. Its output:\n{}",
+                    start.output()
+                );
             }
-            bail!("latency-probe did not finish within {:.0} s", spec.measure_s + 30.0);
+            bail!(
+                "latency-probe did not finish within {:.0} s",
+                spec.measure_s + 30.0
+            );
         }
         std::thread::sleep(Duration::from_millis(500));
         sample(&mut sampler);
@@ -492,13 +627,32 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
     let out = probe_out.join().unwrap_or_default();
     let err = probe_err.join().unwrap_or_default();
     if !probe_status.success() {
-        bail!("latency-probe failed ({probe_status}): {}\nstart.sh output so far:\n{}", err.trim(), start.output());
+        bail!(
+            "latency-probe failed ({probe_status}): {}\nstart.sh output so far:\n{}",
+            err.trim(),
+            start.output()
+        );
     }
-    let probe_report: latency_probe::ProbeReport = serde_json::from_str(out.trim()).with_context(|| format!("latency-probe printed no JSON object: {:?} (stderr: {})", out.trim(), err.trim()))?;
+    let probe_report: latency_probe::ProbeReport =
+        serde_json::from_str(out.trim()).with_context(|| {
+            format!(
+                "latency-probe printed no JSON object: {:?} (stderr: {})",
+                out.trim(),
+                err.trim()
+            )
+        })?;
     let figures = probe::figures(&probe_report);
     if figures.hand_messages == 0 {
-        let so_far = journal::count(&std::fs::read_to_string(&journal_path).unwrap_or_default(), None, None);
-        bail!("no hand observation in the {:.0} s window: frames do not reach the detector's output.\n{}", spec.measure_s, diagnostics(&start, &run_dir, &so_far));
+        let so_far = journal::count(
+            &std::fs::read_to_string(&journal_path).unwrap_or_default(),
+            None,
+            None,
+        );
+        bail!(
+            "no hand observation in the {:.0} s window: frames do not reach the detector's output.\n{}",
+            spec.measure_s,
+            diagnostics(&start, &run_dir, &so_far)
+        );
     }
 
     // start.sh stops by itself at its --duration.
@@ -510,12 +664,20 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
         None if interrupted() => bail!("interrupted"),
         None => {
             start.stop();
-            bail!("start.sh did not stop within 60 s after its --duration {duration_s:.1} s; stopped it. Its output:\n{}", start.output())
+            bail!(
+                "start.sh did not stop within 60 s after its --duration {duration_s:.1} s; stopped it. Its output:\n{}",
+                start.output()
+            )
         }
     };
-    let journal_text = std::fs::read_to_string(&journal_path).with_context(|| format!("read {}", journal_path.display()))?;
+    let journal_text = std::fs::read_to_string(&journal_path)
+        .with_context(|| format!("read {}", journal_path.display()))?;
     let cpu = sampler.report(procstat::clock_ticks_per_s());
-    let pipeline: Vec<f64> = cpu.iter().filter(|c| !matches!(c.process.as_str(), "latency-probe" | "start.sh")).filter_map(|c| c.percent_of_one_core).collect();
+    let pipeline: Vec<f64> = cpu
+        .iter()
+        .filter(|c| !matches!(c.process.as_str(), "latency-probe" | "start.sh"))
+        .filter_map(|c| c.percent_of_one_core)
+        .collect();
     let result = RunResult {
         config,
         start_sh_duration_s: duration_s,
@@ -524,13 +686,22 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
         window_end_ns,
         released_before_window,
         figures,
-        cpu_pipeline_total: (!pipeline.is_empty()).then(|| (pipeline.iter().sum::<f64>() * 10.0).round() / 10.0),
+        cpu_pipeline_total: (!pipeline.is_empty())
+            .then(|| (pipeline.iter().sum::<f64>() * 10.0).round() / 10.0),
         cpu,
         journal_window: journal::count(&journal_text, Some(window_start_ns), Some(window_end_ns)),
         journal_run: journal::count(&journal_text, None, None),
         camera_summary: summary_of(&run_dir.join("camera.log")),
         detector_summary: summary_of(&run_dir.join("detector.log")),
-        stages_killed_at_stop: start.output().lines().filter_map(|l| l.split_whitespace().find_map(|w| w.strip_prefix("killed_at_stop="))).next_back().and_then(|v| v.parse().ok()),
+        stages_killed_at_stop: start
+            .output()
+            .lines()
+            .filter_map(|l| {
+                l.split_whitespace()
+                    .find_map(|w| w.strip_prefix("killed_at_stop="))
+            })
+            .next_back()
+            .and_then(|v| v.parse().ok()),
         probe: probe_report,
         run_dir,
         spec: spec.clone(),
@@ -538,7 +709,11 @@ pub fn run_with_progress(env: &Env, spec: &RunSpec, progress: &RunProgress) -> R
     if !status.success() {
         let output = start.output();
         let tail: Vec<&str> = output.lines().rev().take(15).collect();
-        progress.progress.println(format!("pipeline-bench: {}: start.sh exited with {status}; its last lines:\n{}", spec.label, tail.into_iter().rev().collect::<Vec<_>>().join("\n")));
+        progress.progress.println(format!(
+            "pipeline-bench: {}: start.sh exited with {status}; its last lines:\n{}",
+            spec.label,
+            tail.into_iter().rev().collect::<Vec<_>>().join("\n")
+        ));
     }
     Ok(result)
 }

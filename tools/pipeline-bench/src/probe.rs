@@ -86,7 +86,9 @@ pub fn figures(v: &ProbeReport) -> ProbeFigures {
         hand_probe_gaps,
         origin_frames_skipped,
         detector_frames_skipped: origin_frames_skipped.saturating_sub(hand_probe_gaps),
-        camera_rate_hz: (elapsed_s > 0.0 && hand_messages > 0).then(|| (((hand_messages + origin_frames_skipped) as f64 / elapsed_s) * 10.0).round() / 10.0),
+        camera_rate_hz: (elapsed_s > 0.0 && hand_messages > 0).then(|| {
+            (((hand_messages + origin_frames_skipped) as f64 / elapsed_s) * 10.0).round() / 10.0
+        }),
         service_restarts: v.services.iter().map(|s| s.restarts).sum(),
         frames_tainted: v.frames_tainted,
     }

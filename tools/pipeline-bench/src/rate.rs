@@ -51,7 +51,11 @@ impl RateStep {
 
 /// The highest sustained rate, and whether some lower rate failed (a result to look at twice).
 pub fn highest_sustained(steps: &[RateStep]) -> (Option<f64>, bool) {
-    let best = steps.iter().filter(|s| s.sustained()).map(|s| s.asked_hz).fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))));
+    let best = steps
+        .iter()
+        .filter(|s| s.sustained())
+        .map(|s| s.asked_hz)
+        .fold(None, |m: Option<f64>, r| Some(m.map_or(r, |m| m.max(r))));
     let lower_failed = best.is_some_and(|b| steps.iter().any(|s| s.asked_hz < b && !s.sustained()));
     (best, lower_failed)
 }
@@ -61,18 +65,34 @@ mod tests {
     use super::*;
 
     fn step(asked: f64, achieved: f64, skipped: u64, misses: u64) -> RateStep {
-        RateStep { asked_hz: asked, achieved_hz: Some(achieved), detector_frames_skipped: skipped, deadline_misses: misses, clean_run: true }
+        RateStep {
+            asked_hz: asked,
+            achieved_hz: Some(achieved),
+            detector_frames_skipped: skipped,
+            deadline_misses: misses,
+            clean_run: true,
+        }
     }
 
     #[test]
     fn the_highest_sustained_rate_needs_the_rate_no_skips_and_no_misses() {
-        let steps = [step(30.0, 30.0, 0, 0), step(45.0, 44.9, 0, 0), step(60.0, 57.2, 0, 0), step(75.0, 74.0, 3, 0), step(90.0, 89.0, 0, 1), step(120.0, 80.0, 40, 2)];
+        let steps = [
+            step(30.0, 30.0, 0, 0),
+            step(45.0, 44.9, 0, 0),
+            step(60.0, 57.2, 0, 0),
+            step(75.0, 74.0, 3, 0),
+            step(90.0, 89.0, 0, 1),
+            step(120.0, 80.0, 40, 2),
+        ];
         assert!(steps[2].sustained(), "57.2 is within 5 % of 60");
         assert!(!steps[3].sustained() && !steps[4].sustained());
         assert_eq!(highest_sustained(&steps), (Some(60.0), false));
         assert_eq!(highest_sustained(&[step(30.0, 25.0, 0, 0)]), (None, false));
         // A lower step failing is flagged.
-        assert_eq!(highest_sustained(&[step(30.0, 30.0, 0, 1), step(45.0, 45.0, 0, 0)]), (Some(45.0), true));
+        assert_eq!(
+            highest_sustained(&[step(30.0, 30.0, 0, 1), step(45.0, 45.0, 0, 0)]),
+            (Some(45.0), true)
+        );
         let mut unclean = step(30.0, 30.0, 0, 0);
         unclean.clean_run = false;
         assert!(!unclean.sustained());

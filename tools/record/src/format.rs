@@ -12,8 +12,8 @@
 
 use iceoryx2::prelude::ZeroCopySend;
 use ipc_types::{
-    GroundTruth, HandObservation, Heartbeat, Override, PipelineStatus, RobotCommand, RobotLink, RobotState, SafetyState, ServiceNames, Stamp, StageId,
-    WearableCommand, WearableState,
+    GroundTruth, HandObservation, Heartbeat, Override, PipelineStatus, RobotCommand, RobotLink,
+    RobotState, SafetyState, ServiceNames, StageId, Stamp, WearableCommand, WearableState,
 };
 
 /// The message encoding of every service channel: the value's bytes, as in shared memory.
@@ -54,11 +54,21 @@ pub enum FormatError {
     #[error("not a readable MCAP file: {0}")]
     NotMcap(String),
     /// A channel of ours whose schema is another contract's type.
-    #[error("channel {topic}: schema {found:?}, this build's contract has {expected:?} (a recording from another contract version)")]
-    OtherContract { topic: String, found: String, expected: &'static str },
+    #[error(
+        "channel {topic}: schema {found:?}, this build's contract has {expected:?} (a recording from another contract version)"
+    )]
+    OtherContract {
+        topic: String,
+        found: String,
+        expected: &'static str,
+    },
     /// A message whose size is not its type's.
     #[error("channel {topic}: a message of {found} bytes, {expected} expected")]
-    WrongSize { topic: String, found: usize, expected: usize },
+    WrongSize {
+        topic: String,
+        found: usize,
+        expected: usize,
+    },
     /// A channel of ours in another encoding.
     #[error("channel {topic}: message encoding {found:?}, {RAW_ENCODING:?} expected")]
     WrongEncoding { topic: String, found: String },
@@ -204,11 +214,27 @@ macro_rules! stamped {
         })*
     };
 }
-stamped!(GroundTruth, HandObservation, SafetyState, RobotCommand, RobotState, RobotLink, WearableCommand, WearableState, Override, PipelineStatus, Heartbeat);
+stamped!(
+    GroundTruth,
+    HandObservation,
+    SafetyState,
+    RobotCommand,
+    RobotState,
+    RobotLink,
+    WearableCommand,
+    WearableState,
+    Override,
+    PipelineStatus,
+    Heartbeat
+);
 
 /// Decodes a recorded message of `topic` as `T` (the caller picks `T` for the topic).
 pub fn decode<T: Stamped>(topic: Topic, bytes: &[u8]) -> Result<T, FormatError> {
-    bytemuck::try_pod_read_unaligned(bytes).map_err(|_| FormatError::WrongSize { topic: topic.name(), found: bytes.len(), expected: core::mem::size_of::<T>() })
+    bytemuck::try_pod_read_unaligned(bytes).map_err(|_| FormatError::WrongSize {
+        topic: topic.name(),
+        found: bytes.len(),
+        expected: core::mem::size_of::<T>(),
+    })
 }
 
 #[cfg(test)]
@@ -218,9 +244,17 @@ mod tests {
     #[test]
     fn the_journal_schema_is_the_enums() {
         let schema: serde_json::Value = serde_json::from_str(&journal_schema_data()).expect("JSON");
-        let names: Vec<&str> = schema["properties"]["event"]["enum"].as_array().expect("enum").iter().map(|v| v.as_str().expect("name")).collect();
+        let names: Vec<&str> = schema["properties"]["event"]["enum"]
+            .as_array()
+            .expect("enum")
+            .iter()
+            .map(|v| v.as_str().expect("name"))
+            .collect();
         assert_eq!(names, glide_runtime::journal::Event::names());
-        assert_eq!(schema["required"], serde_json::json!(["t_ns", "stage", "event"]));
+        assert_eq!(
+            schema["required"],
+            serde_json::json!(["t_ns", "stage", "event"])
+        );
     }
 
     use super::*;
@@ -231,7 +265,11 @@ mod tests {
         assert_eq!(all.len(), 10 + StageId::ALL.len());
         for t in &all {
             assert_eq!(Topic::from_name(&t.name()), Some(*t));
-            assert!(t.schema_name().starts_with("glide::"), "{}", t.schema_name());
+            assert!(
+                t.schema_name().starts_with("glide::"),
+                "{}",
+                t.schema_name()
+            );
             assert!(t.size() >= core::mem::size_of::<Stamp>());
             assert!(t.schema_data().contains(t.schema_name()));
         }
@@ -241,10 +279,16 @@ mod tests {
 
     #[test]
     fn decoding_checks_the_size() {
-        let state = RobotState { controller_time_s: 1.5, ..RobotState::default() };
+        let state = RobotState {
+            controller_time_s: 1.5,
+            ..RobotState::default()
+        };
         let bytes = bytemuck::bytes_of(&state);
         let back: RobotState = decode(Topic::RobotState, bytes).expect("decodes");
         assert_eq!(back, state);
-        assert!(matches!(decode::<RobotState>(Topic::RobotState, &bytes[1..]), Err(FormatError::WrongSize { .. })));
+        assert!(matches!(
+            decode::<RobotState>(Topic::RobotState, &bytes[1..]),
+            Err(FormatError::WrongSize { .. })
+        ));
     }
 }

@@ -17,20 +17,33 @@ pub struct JournalTail {
 impl JournalTail {
     /// Follows the journals in `dir` (those there now and those that appear later).
     pub fn new(dir: &Path) -> Self {
-        Self { dir: dir.to_owned(), files: BTreeMap::new() }
+        Self {
+            dir: dir.to_owned(),
+            files: BTreeMap::new(),
+        }
     }
 
     /// The complete lines written since the last call, file by file.
     pub fn poll(&mut self) -> Vec<String> {
         let mut lines = Vec::new();
-        let Ok(entries) = std::fs::read_dir(&self.dir) else { return lines };
+        let Ok(entries) = std::fs::read_dir(&self.dir) else {
+            return lines;
+        };
         for path in entries.filter_map(|e| e.ok().map(|e| e.path())) {
-            if !path.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".journal.jsonl")) {
+            if !path
+                .file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with(".journal.jsonl"))
+            {
                 continue;
             }
             let (offset, partial) = self.files.entry(path.clone()).or_default();
-            let Ok(mut file) = std::fs::File::open(&path) else { continue };
-            let Ok(len) = file.metadata().map(|m| m.len()) else { continue };
+            let Ok(mut file) = std::fs::File::open(&path) else {
+                continue;
+            };
+            let Ok(len) = file.metadata().map(|m| m.len()) else {
+                continue;
+            };
             if len < *offset {
                 // Truncated or replaced: start again.
                 (*offset, *partial) = (0, String::new());
@@ -39,7 +52,9 @@ impl JournalTail {
                 continue;
             }
             let mut new = Vec::new();
-            let Ok(read) = file.take(len - *offset).read_to_end(&mut new) else { continue };
+            let Ok(read) = file.take(len - *offset).read_to_end(&mut new) else {
+                continue;
+            };
             *offset += read as u64;
             partial.push_str(&String::from_utf8_lossy(&new));
             while let Some(end) = partial.find('\n') {
@@ -63,7 +78,8 @@ mod tests {
         let dir = tempfile::tempdir().expect("dir");
         let mut tail = JournalTail::new(dir.path());
         assert!(tail.poll().is_empty());
-        let mut supervisor = std::fs::File::create(dir.path().join("supervisor.journal.jsonl")).expect("file");
+        let mut supervisor =
+            std::fs::File::create(dir.path().join("supervisor.journal.jsonl")).expect("file");
         std::fs::write(dir.path().join("camera.log"), "not a journal\n").expect("log");
         write!(supervisor, "{{\"t_ns\":1}}\n{{\"t_ns\":2").expect("write");
         assert_eq!(tail.poll(), vec![r#"{"t_ns":1}"#]);

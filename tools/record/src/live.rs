@@ -10,9 +10,13 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use foxglove::{Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle};
+use foxglove::{
+    Context, PartialMetadata, RawChannel, Schema, WebSocketServer, WebSocketServerHandle,
+};
 
-use crate::format::{JOURNAL_SCHEMA, JOURNAL_TOPIC, journal_schema_data, RAW_ENCODING, SCHEMA_ENCODING, Topic};
+use crate::format::{
+    JOURNAL_SCHEMA, JOURNAL_TOPIC, RAW_ENCODING, SCHEMA_ENCODING, Topic, journal_schema_data,
+};
 use crate::view::{ViewMessage, view_channels};
 
 /// The live view's default port (Foxglove's own default).
@@ -43,8 +47,20 @@ pub struct Live {
     journal: Arc<RawChannel>,
 }
 
-fn raw_channel(ctx: &Arc<Context>, topic: &str, encoding: &str, schema: Schema) -> Result<Arc<RawChannel>, LiveError> {
-    ctx.channel_builder(topic).message_encoding(encoding).schema(schema).build_raw().map_err(|e| LiveError::Channel { topic: topic.to_owned(), why: e.to_string() })
+fn raw_channel(
+    ctx: &Arc<Context>,
+    topic: &str,
+    encoding: &str,
+    schema: Schema,
+) -> Result<Arc<RawChannel>, LiveError> {
+    ctx.channel_builder(topic)
+        .message_encoding(encoding)
+        .schema(schema)
+        .build_raw()
+        .map_err(|e| LiveError::Channel {
+            topic: topic.to_owned(),
+            why: e.to_string(),
+        })
 }
 
 impl Live {
@@ -54,14 +70,33 @@ impl Live {
         let ctx = Context::new();
         let mut services = HashMap::new();
         for topic in Topic::all() {
-            let schema = Schema::new(topic.schema_name(), SCHEMA_ENCODING, topic.schema_data().into_bytes());
-            services.insert(topic, raw_channel(&ctx, &topic.name(), RAW_ENCODING, schema)?);
+            let schema = Schema::new(
+                topic.schema_name(),
+                SCHEMA_ENCODING,
+                topic.schema_data().into_bytes(),
+            );
+            services.insert(
+                topic,
+                raw_channel(&ctx, &topic.name(), RAW_ENCODING, schema)?,
+            );
         }
         let mut view = HashMap::new();
         for c in view_channels() {
-            view.insert(c.topic, raw_channel(&ctx, c.topic, c.message_encoding, c.schema)?);
+            view.insert(
+                c.topic,
+                raw_channel(&ctx, c.topic, c.message_encoding, c.schema)?,
+            );
         }
-        let journal = raw_channel(&ctx, JOURNAL_TOPIC, "json", Schema::new(JOURNAL_SCHEMA, "jsonschema", journal_schema_data().into_bytes()))?;
+        let journal = raw_channel(
+            &ctx,
+            JOURNAL_TOPIC,
+            "json",
+            Schema::new(
+                JOURNAL_SCHEMA,
+                "jsonschema",
+                journal_schema_data().into_bytes(),
+            ),
+        )?;
         let server = WebSocketServer::new()
             .context(&ctx)
             .name(format!("ArUcoGlide {instance} (read-only)"))
@@ -81,9 +116,21 @@ impl Live {
                 })
                 .join()
         })
-        .map_err(|_| LiveError::Bind { port, why: "the server's start panicked".into() })?
-        .map_err(|e| LiveError::Bind { port, why: e.to_string() })?;
-        Ok(Self { _context: ctx, server: Some(server), services, view, journal })
+        .map_err(|_| LiveError::Bind {
+            port,
+            why: "the server's start panicked".into(),
+        })?
+        .map_err(|e| LiveError::Bind {
+            port,
+            why: e.to_string(),
+        })?;
+        Ok(Self {
+            _context: ctx,
+            server: Some(server),
+            services,
+            view,
+            journal,
+        })
     }
 
     /// The port it listens on.
@@ -94,7 +141,12 @@ impl Live {
     /// A service's value, to the clients subscribed to it.
     pub fn service(&self, topic: Topic, bytes: &[u8], t_ns: u64) {
         if let Some(channel) = self.services.get(&topic).filter(|c| c.has_sinks()) {
-            channel.log_with_meta(bytes, PartialMetadata { log_time: Some(t_ns) });
+            channel.log_with_meta(
+                bytes,
+                PartialMetadata {
+                    log_time: Some(t_ns),
+                },
+            );
         }
     }
 
@@ -106,7 +158,12 @@ impl Live {
     /// A view message, to the clients subscribed to its channel.
     pub fn view(&self, message: &ViewMessage, t_ns: u64) {
         if let Some(channel) = self.view.get(message.topic()).filter(|c| c.has_sinks()) {
-            channel.log_with_meta(&message.encode(), PartialMetadata { log_time: Some(t_ns) });
+            channel.log_with_meta(
+                &message.encode(),
+                PartialMetadata {
+                    log_time: Some(t_ns),
+                },
+            );
         }
     }
 
@@ -115,8 +172,11 @@ impl Live {
         if !self.journal.has_sinks() {
             return;
         }
-        let t_ns = serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["t_ns"].as_u64());
-        self.journal.log_with_meta(line.as_bytes(), PartialMetadata { log_time: t_ns });
+        let t_ns = serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v["t_ns"].as_u64());
+        self.journal
+            .log_with_meta(line.as_bytes(), PartialMetadata { log_time: t_ns });
     }
 
     /// Closes every connection and stops the server.

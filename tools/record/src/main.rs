@@ -14,19 +14,24 @@ use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
 use clap::Parser;
-use glide_record::format::Stamped;
-use glide_record::record::Recorder;
+use glide_config::WorkcellConfig;
 use glide_record::Topic;
+use glide_record::format::Stamped;
 use glide_record::frames::{Annotator, FrameCopy, FrameSelection, FrameWorker};
 use glide_record::live::Live;
+use glide_record::record::Recorder;
 use glide_record::view::{View, Workcell};
-use glide_config::WorkcellConfig;
-use glide_runtime::stage::{RECORDER_BUFFER, SUBSCRIBER_BUFFER, open_frames_service, open_pubsub, quiet_iceoryx2_logs};
+use glide_runtime::stage::{
+    RECORDER_BUFFER, SUBSCRIBER_BUFFER, open_frames_service, open_pubsub, quiet_iceoryx2_logs,
+};
 use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::{GroundTruth, HandObservation, Heartbeat, Override, PipelineStatus, RobotCommand, RobotLink, RobotState, SafetyState, ServiceNames, WearableCommand, WearableState};
+use ipc_types::{
+    GroundTruth, HandObservation, Heartbeat, Override, PipelineStatus, RobotCommand, RobotLink,
+    RobotState, SafetyState, ServiceNames, WearableCommand, WearableState,
+};
 
 /// Records a running ArUcoGlide pipeline into an MCAP file.
 #[derive(Parser)]
@@ -79,7 +84,9 @@ struct Outputs {
 impl Outputs {
     fn record_failed(&mut self, e: glide_record::record::RecordError) {
         if self.recorder.take().is_some() {
-            eprintln!("glide-record: {e}; the recording ends here (the pipeline runs on, unaffected)");
+            eprintln!(
+                "glide-record: {e}; the recording ends here (the pipeline runs on, unaffected)"
+            );
             self.record_failed = Some(e.to_string());
         }
     }
@@ -99,7 +106,9 @@ impl Outputs {
             live.service(topic, bytes, t_ns);
         }
         let wanted = self.recorder.is_some() || self.live.as_ref().is_some_and(Live::wants_view);
-        let Some(view) = self.view.as_mut().filter(|_| wanted) else { return };
+        let Some(view) = self.view.as_mut().filter(|_| wanted) else {
+            return;
+        };
         for message in view.observe(topic, bytes, t_ns) {
             self.write_view(&message, t_ns);
         }
@@ -161,7 +170,11 @@ impl<T: Stamped + 'static> Tap for Sub<T> {
     }
 }
 
-fn tap<T: Stamped + 'static>(node: &Node<Ipc>, names: &ServiceNames, topic: Topic) -> Result<Box<dyn Tap>, Fatal> {
+fn tap<T: Stamped + 'static>(
+    node: &Node<Ipc>,
+    names: &ServiceNames,
+    topic: Topic,
+) -> Result<Box<dyn Tap>, Fatal> {
     let name = topic.service(names);
     let service = open_pubsub::<T>(node, &name)?;
     let subscriber = service
@@ -173,12 +186,20 @@ fn tap<T: Stamped + 'static>(node: &Node<Ipc>, names: &ServiceNames, topic: Topi
 }
 
 /// The workcell's fixed parts as the view draws them; what cannot be read is left out, said.
-fn workcell_view(config: &WorkcellConfig, intrinsics: Option<&glide_vision::CameraIntrinsics>) -> Workcell {
+fn workcell_view(
+    config: &WorkcellConfig,
+    intrinsics: Option<&glide_vision::CameraIntrinsics>,
+) -> Workcell {
     let camera_in_base = glide_vision::Extrinsics::load(&config.calibration.extrinsics_file)
         .map(|e| e.camera_in_base())
         .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera"))
         .ok();
-    let frustum_half_at_1m = intrinsics.map(|i| (i.width_px as f64 / 2.0 / i.fx, i.height_px as f64 / 2.0 / i.fy));
+    let frustum_half_at_1m = intrinsics.map(|i| {
+        (
+            i.width_px as f64 / 2.0 / i.fx,
+            i.height_px as f64 / 2.0 / i.fy,
+        )
+    });
     let reference = &config.markers.reference;
     let reference_pose = glide_vision::pose::reference_marker_in_base(reference);
     Workcell {
@@ -186,10 +207,16 @@ fn workcell_view(config: &WorkcellConfig, intrinsics: Option<&glide_vision::Came
         camera_in_base,
         frustum_half_at_1m,
         reference_marker: Some((reference_pose, reference.side_m)),
-        person_radii_m: (config.separation.person.forearm_radius_m, config.separation.person.hand_radius_m),
+        person_radii_m: (
+            config.separation.person.forearm_radius_m,
+            config.separation.person.hand_radius_m,
+        ),
         d_at_m: config.safety.d_at_m,
         d_act_m: config.safety.d_act_m,
-        inclination_target_rad: (config.orientation.target_x_rad, config.orientation.target_y_rad),
+        inclination_target_rad: (
+            config.orientation.target_x_rad,
+            config.orientation.target_y_rad,
+        ),
         inclination_band_rad: config.orientation.band_rad,
     }
 }
@@ -209,39 +236,85 @@ fn run(args: Args) -> Result<(), Fatal> {
     glide_runtime::check_duration(args.duration)?;
     let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
-    let mut out = Outputs { recorder: None, live: None, view: None, frames: None, frames_written: 0, frame_errors: 0, record_failed: None };
+    let mut out = Outputs {
+        recorder: None,
+        live: None,
+        view: None,
+        frames: None,
+        frames_written: 0,
+        frame_errors: 0,
+        record_failed: None,
+    };
     let config = WorkcellConfig::load(&args.pipeline.config);
     // Read once, for the scene's frustum and the frames' marker outline.
-    let intrinsics = config.as_ref().ok().map(|c| glide_vision::CameraIntrinsics::load(&c.camera.intrinsics_file).map_err(|e| e.to_string()));
+    let intrinsics = config.as_ref().ok().map(|c| {
+        glide_vision::CameraIntrinsics::load(&c.camera.intrinsics_file).map_err(|e| e.to_string())
+    });
     match &config {
-        Ok(config) => out.view = Some(View::new(workcell_view(config, intrinsics.as_ref().and_then(|i| i.as_ref().ok())))),
+        Ok(config) => {
+            out.view = Some(View::new(workcell_view(
+                config,
+                intrinsics.as_ref().and_then(|i| i.as_ref().ok()),
+            )))
+        }
         Err(e) => eprintln!("glide-record: {e}; recording without the scene and plots"),
     }
     if let Some(Err(e)) = &intrinsics {
         eprintln!("glide-record: {e}; the scene has no camera frustum");
     }
     if args.frames != FrameSelection::None {
-        let config = config.as_ref().map_err(|e| Fatal::bad_input(format!("--frames needs the workcell file (the camera's intrinsics, the marker's side): {e}")))?;
-        let intrinsics = intrinsics.unwrap_or_else(|| Err("no workcell file".into())).map_err(|e| Fatal::bad_input(format!("--frames: {e}")))?;
-        let annotator = Annotator { intrinsics, marker_side_m: config.markers.hand.side_m };
-        out.frames = Some(FrameWorker::start(annotator).map_err(|e| Fatal::runtime(format!("start the frame encoder: {e}")))?);
+        let config = config.as_ref().map_err(|e| {
+            Fatal::bad_input(format!(
+                "--frames needs the workcell file (the camera's intrinsics, the marker's side): {e}"
+            ))
+        })?;
+        let intrinsics = intrinsics
+            .unwrap_or_else(|| Err("no workcell file".into()))
+            .map_err(|e| Fatal::bad_input(format!("--frames: {e}")))?;
+        let annotator = Annotator {
+            intrinsics,
+            marker_side_m: config.markers.hand.side_m,
+        };
+        out.frames = Some(
+            FrameWorker::start(annotator)
+                .map_err(|e| Fatal::runtime(format!("start the frame encoder: {e}")))?,
+        );
     }
     if let Some(path) = &args.out {
-        let file = File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
-        let mut extra = vec![("started_unix_s", format!("{:.3}", std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())))];
+        let file =
+            File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
+        let mut extra = vec![(
+            "started_unix_s",
+            format!(
+                "{:.3}",
+                std::time::SystemTime::now()
+                    .duration_since(std::time::UNIX_EPOCH)
+                    .map_or(0.0, |d| d.as_secs_f64())
+            ),
+        )];
         if let Some(id) = &args.run_id {
             extra.push(("run_id", id.clone()));
         }
-        let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
+        let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra)
+            .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
         match std::fs::read_to_string(&args.pipeline.config) {
-            Ok(text) => recorder.attach_config(&text, ipc_types::monotonic_now_ns()).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?,
-            Err(e) => eprintln!("glide-record: {}: {e}; recorded without the workcell file", args.pipeline.config.display()),
+            Ok(text) => recorder
+                .attach_config(&text, ipc_types::monotonic_now_ns())
+                .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?,
+            Err(e) => eprintln!(
+                "glide-record: {}: {e}; recorded without the workcell file",
+                args.pipeline.config.display()
+            ),
         }
         out.recorder = Some(recorder);
     }
     if let Some(port) = args.live_port {
         let live = Live::start(port, &instance).map_err(|e| Fatal::bad_input(e.to_string()))?;
-        println!("glide-record: live view on ws://{}:{} (read-only; open it in Foxglove)", glide_record::live::HOST, live.port());
+        println!(
+            "glide-record: live view on ws://{}:{} (read-only; open it in Foxglove)",
+            glide_record::live::HOST,
+            live.port()
+        );
         out.live = Some(live);
     }
 
@@ -271,20 +344,34 @@ fn run(args: Args) -> Result<(), Fatal> {
         _ => {
             let name = names.frames();
             let service = open_frames_service(&node, &name)?;
-            Some(service.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))?)
+            Some(
+                service
+                    .subscriber_builder()
+                    .buffer_size(SUBSCRIBER_BUFFER)
+                    .create()
+                    .map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))?,
+            )
         }
     };
     let take_frames = |out: &mut Outputs| {
-        let (Some(subscriber), Some(worker)) = (&frame_subscriber, out.frames.as_mut()) else { return };
+        let (Some(subscriber), Some(worker)) = (&frame_subscriber, out.frames.as_mut()) else {
+            return;
+        };
         while let Ok(Some(sample)) = subscriber.receive() {
             let header = *sample.user_header();
             if args.frames.takes(header.stamp.seq) {
-                worker.frame(FrameCopy { header, pixels: sample.payload().to_vec() });
+                worker.frame(FrameCopy {
+                    header,
+                    pixels: sample.payload().to_vec(),
+                });
             }
         }
     };
     if let Some(path) = &args.out {
-        println!("glide-record: recording instance {instance} into {}", path.display());
+        println!(
+            "glide-record: recording instance {instance} into {}",
+            path.display()
+        );
     }
     let mut journal_tail = match (&args.journal_dir, &out.live) {
         (Some(dir), Some(_)) => Some(glide_record::journal_tail::JournalTail::new(dir)),
@@ -309,7 +396,10 @@ fn run(args: Args) -> Result<(), Fatal> {
                 }
             }
         }
-        if args.duration.is_some_and(|d| started.elapsed().as_secs_f64() >= d) {
+        if args
+            .duration
+            .is_some_and(|d| started.elapsed().as_secs_f64() >= d)
+        {
             break;
         }
         if out.recorder.is_none() && out.live.is_none() {
@@ -325,14 +415,20 @@ fn run(args: Args) -> Result<(), Fatal> {
     let frames_dropped = out.frames.as_ref().map_or(0, |w| w.dropped);
     out.write_frames(true);
     if args.frames != FrameSelection::None {
-        println!("glide-record: {} camera frames recorded, {frames_dropped} dropped (the encoder behind), {} not encodable", out.frames_written, out.frame_errors);
+        println!(
+            "glide-record: {} camera frames recorded, {frames_dropped} dropped (the encoder behind), {} not encodable",
+            out.frames_written, out.frame_errors
+        );
     }
     let wall_s = started.elapsed().as_secs_f64();
     let cpu = cpu_s() - cpu_before;
     if let Some(live) = out.live.take() {
         live.stop();
     }
-    let cost = format!("CPU {:.1} % of one core ({cpu:.2} s)", 100.0 * cpu / wall_s.max(1e-9));
+    let cost = format!(
+        "CPU {:.1} % of one core ({cpu:.2} s)",
+        100.0 * cpu / wall_s.max(1e-9)
+    );
     let Some(mut recorder) = out.recorder.take() else {
         return match out.record_failed {
             Some(why) => Err(Fatal::runtime(format!("the recording ended early: {why}"))),
@@ -347,18 +443,39 @@ fn run(args: Args) -> Result<(), Fatal> {
         match File::open(journal) {
             Ok(f) => {
                 for line in BufReader::new(f).lines() {
-                    let line = line.map_err(|e| Fatal::runtime(format!("{}: {e}", journal.display())))?;
-                    recorder.write_journal_line(&line).map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
+                    let line =
+                        line.map_err(|e| Fatal::runtime(format!("{}: {e}", journal.display())))?;
+                    recorder
+                        .write_journal_line(&line)
+                        .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
                 }
             }
-            Err(e) => eprintln!("glide-record: journal {}: {e}; recorded without it", journal.display()),
+            Err(e) => eprintln!(
+                "glide-record: journal {}: {e}; recorded without it",
+                journal.display()
+            ),
         }
     }
-    let counts = recorder.finish().map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
-    let (messages, lost): (u64, u64) = counts.values().fold((0, 0), |(m, l), c| (m + c.messages, l + c.lost));
-    println!("glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost; {cost}", counts.len());
+    let counts = recorder
+        .finish()
+        .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
+    let (messages, lost): (u64, u64) = counts
+        .values()
+        .fold((0, 0), |(m, l), c| (m + c.messages, l + c.lost));
+    println!(
+        "glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost; {cost}",
+        counts.len()
+    );
     for (topic, c) in &counts {
-        println!("  {topic}: {} messages{}", c.messages, if c.lost > 0 { format!(", {} lost", c.lost) } else { String::new() });
+        println!(
+            "  {topic}: {} messages{}",
+            c.messages,
+            if c.lost > 0 {
+                format!(", {} lost", c.lost)
+            } else {
+                String::new()
+            }
+        );
     }
     Ok(())
 }

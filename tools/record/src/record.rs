@@ -7,7 +7,10 @@ use std::io::{Seek, Write};
 
 use mcap::records::MessageHeader;
 
-use crate::format::{CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_TOPIC, journal_schema_data, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING, Stamped, Topic};
+use crate::format::{
+    CONFIG_ATTACHMENT, JOURNAL_SCHEMA, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, SCHEMA_ENCODING,
+    Stamped, Topic, journal_schema_data,
+};
 
 /// Why a recording could not be written.
 #[derive(Debug, thiserror::Error)]
@@ -73,27 +76,56 @@ impl<W: Write + Seek> Recorder<W> {
             .create(out)?;
         let mut channels = HashMap::new();
         for topic in Topic::all() {
-            let schema = writer.add_schema(topic.schema_name(), SCHEMA_ENCODING, topic.schema_data().as_bytes())?;
-            let channel = writer.add_channel(schema, &topic.name(), RAW_ENCODING, &BTreeMap::new())?;
+            let schema = writer.add_schema(
+                topic.schema_name(),
+                SCHEMA_ENCODING,
+                topic.schema_data().as_bytes(),
+            )?;
+            let channel =
+                writer.add_channel(schema, &topic.name(), RAW_ENCODING, &BTreeMap::new())?;
             channels.insert(topic, channel);
         }
-        let journal_schema = writer.add_schema(JOURNAL_SCHEMA, "jsonschema", journal_schema_data().as_bytes())?;
-        let journal_channel = writer.add_channel(journal_schema, JOURNAL_TOPIC, "json", &BTreeMap::new())?;
+        let journal_schema = writer.add_schema(
+            JOURNAL_SCHEMA,
+            "jsonschema",
+            journal_schema_data().as_bytes(),
+        )?;
+        let journal_channel =
+            writer.add_channel(journal_schema, JOURNAL_TOPIC, "json", &BTreeMap::new())?;
         let mut view_channels = HashMap::new();
         for c in crate::view::view_channels() {
             let schema = writer.add_schema(&c.schema.name, &c.schema.encoding, &c.schema.data)?;
-            view_channels.insert(c.topic, writer.add_channel(schema, c.topic, c.message_encoding, &BTreeMap::new())?);
+            view_channels.insert(
+                c.topic,
+                writer.add_channel(schema, c.topic, c.message_encoding, &BTreeMap::new())?,
+            );
         }
         let mut metadata = BTreeMap::from([
             ("instance".to_owned(), instance.to_owned()),
-            ("contract_version".to_owned(), ipc_types::CONTRACT_VERSION.to_string()),
-            ("recorder".to_owned(), format!("glide-record {}", env!("CARGO_PKG_VERSION"))),
+            (
+                "contract_version".to_owned(),
+                ipc_types::CONTRACT_VERSION.to_string(),
+            ),
+            (
+                "recorder".to_owned(),
+                format!("glide-record {}", env!("CARGO_PKG_VERSION")),
+            ),
         ]);
         for (k, v) in extra {
             metadata.insert((*k).to_owned(), v.clone());
         }
-        writer.write_metadata(&mcap::records::Metadata { name: METADATA_NAME.to_owned(), metadata })?;
-        Ok(Self { writer, channels, journal_channel, view_channels, counts: BTreeMap::new(), sequence: 0 })
+        writer.write_metadata(&mcap::records::Metadata {
+            name: METADATA_NAME.to_owned(),
+            metadata,
+        })?;
+        Ok(Self {
+            writer,
+            channels,
+            journal_channel,
+            view_channels,
+            counts: BTreeMap::new(),
+            sequence: 0,
+        })
     }
 
     /// Attaches the text of the workcell file the pipeline runs with, at `t_ns`.
@@ -115,26 +147,52 @@ impl<W: Write + Seek> Recorder<W> {
         let stamp = *value.stamp();
         let channel_id = self.channels[&topic];
         self.sequence = self.sequence.wrapping_add(1);
-        let header = MessageHeader { channel_id, sequence: self.sequence, log_time: stamp.publish_ns, publish_time: stamp.publish_ns };
-        self.writer.write_to_known_channel(&header, bytemuck::bytes_of(value))?;
-        self.counts.entry(topic.name()).or_default().count(stamp.seq);
+        let header = MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: stamp.publish_ns,
+            publish_time: stamp.publish_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, bytemuck::bytes_of(value))?;
+        self.counts
+            .entry(topic.name())
+            .or_default()
+            .count(stamp.seq);
         Ok(())
     }
 
     /// Writes a message of the view (scene, frames, plots), logged at `t_ns`.
-    pub fn write_view(&mut self, message: &crate::view::ViewMessage, t_ns: u64) -> Result<(), RecordError> {
-        let Some(&channel_id) = self.view_channels.get(message.topic()) else { return Ok(()) };
+    pub fn write_view(
+        &mut self,
+        message: &crate::view::ViewMessage,
+        t_ns: u64,
+    ) -> Result<(), RecordError> {
+        let Some(&channel_id) = self.view_channels.get(message.topic()) else {
+            return Ok(());
+        };
         self.sequence = self.sequence.wrapping_add(1);
-        let header = MessageHeader { channel_id, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
-        self.writer.write_to_known_channel(&header, &message.encode())?;
-        self.counts.entry(message.topic().to_owned()).or_default().messages += 1;
+        let header = MessageHeader {
+            channel_id,
+            sequence: self.sequence,
+            log_time: t_ns,
+            publish_time: t_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, &message.encode())?;
+        self.counts
+            .entry(message.topic().to_owned())
+            .or_default()
+            .messages += 1;
         Ok(())
     }
 
     /// Writes one journal line (a JSON object with `t_ns`), logged at its `t_ns`; a line that
     /// is not one is skipped and counted as lost.
     pub fn write_journal_line(&mut self, line: &str) -> Result<(), RecordError> {
-        let t_ns = serde_json::from_str::<serde_json::Value>(line).ok().and_then(|v| v["t_ns"].as_u64());
+        let t_ns = serde_json::from_str::<serde_json::Value>(line)
+            .ok()
+            .and_then(|v| v["t_ns"].as_u64());
         let count = self.counts.entry(JOURNAL_TOPIC.to_owned()).or_default();
         let Some(t_ns) = t_ns else {
             count.lost += 1;
@@ -142,8 +200,14 @@ impl<W: Write + Seek> Recorder<W> {
         };
         count.messages += 1;
         self.sequence = self.sequence.wrapping_add(1);
-        let header = MessageHeader { channel_id: self.journal_channel, sequence: self.sequence, log_time: t_ns, publish_time: t_ns };
-        self.writer.write_to_known_channel(&header, line.trim_end().as_bytes())?;
+        let header = MessageHeader {
+            channel_id: self.journal_channel,
+            sequence: self.sequence,
+            log_time: t_ns,
+            publish_time: t_ns,
+        };
+        self.writer
+            .write_to_known_channel(&header, line.trim_end().as_bytes())?;
         Ok(())
     }
 
@@ -205,10 +269,27 @@ mod tests {
 
     #[test]
     fn a_full_disk_is_an_error_not_a_panic_or_a_wait() {
-        let mut r = Recorder::new(FillingDisk { bytes: Vec::new(), room: 64 * 1024, at: 0 }, "test", &[]).expect("room for the header");
+        let mut r = Recorder::new(
+            FillingDisk {
+                bytes: Vec::new(),
+                room: 64 * 1024,
+                at: 0,
+            },
+            "test",
+            &[],
+        )
+        .expect("room for the header");
         let mut failed = None;
         for seq in 1..=200_000u64 {
-            let s = RobotState { stamp: Stamp { seq, publish_ns: seq * 2_000_000, ..Stamp::default() }, q_rad: [seq as f64; 6], ..RobotState::default() };
+            let s = RobotState {
+                stamp: Stamp {
+                    seq,
+                    publish_ns: seq * 2_000_000,
+                    ..Stamp::default()
+                },
+                q_rad: [seq as f64; 6],
+                ..RobotState::default()
+            };
             if let Err(e) = r.write(Topic::RobotState, &s) {
                 failed = Some((seq, e.to_string()));
                 break;
@@ -216,7 +297,10 @@ mod tests {
         }
         let (seq, why) = failed.expect("the disk filled");
         assert!(seq > 10, "failed only at {seq}");
-        assert!(why.contains("writing the recording") && why.contains("No space left"), "{why}");
+        assert!(
+            why.contains("writing the recording") && why.contains("No space left"),
+            "{why}"
+        );
     }
 
     #[test]
@@ -224,22 +308,39 @@ mod tests {
         let mut out = std::io::Cursor::new(Vec::new());
         let mut r = Recorder::new(&mut out, "test", &[("run_id", "r1".into())]).expect("recorder");
         for seq in 1..=3u64 {
-            let s = RobotState { stamp: Stamp { seq, publish_ns: 1_000 * seq, ..Stamp::default() }, controller_time_s: seq as f64, ..RobotState::default() };
+            let s = RobotState {
+                stamp: Stamp {
+                    seq,
+                    publish_ns: 1_000 * seq,
+                    ..Stamp::default()
+                },
+                controller_time_s: seq as f64,
+                ..RobotState::default()
+            };
             r.write(Topic::RobotState, &s).expect("write");
         }
-        r.write_journal_line(r#"{"t_ns":1500,"stage":"supervisor","event":"mode","mode":1}"#).expect("journal");
+        r.write_journal_line(r#"{"t_ns":1500,"stage":"supervisor","event":"mode","mode":1}"#)
+            .expect("journal");
         r.write_journal_line("not json").expect("journal");
-        r.attach_config("[orientation]\nband_rad = 0.1\n", 1_600).expect("attach");
+        r.attach_config("[orientation]\nband_rad = 0.1\n", 1_600)
+            .expect("attach");
         let counts = r.finish().expect("finish");
         assert_eq!(counts["/robot_state"].messages, 3);
-        assert_eq!((counts["/journal"].messages, counts["/journal"].lost), (1, 1));
+        assert_eq!(
+            (counts["/journal"].messages, counts["/journal"].lost),
+            (1, 1)
+        );
         let bytes = out.into_inner();
         let rec = crate::replay::Recording::read(&bytes).expect("reads");
         assert_eq!(rec.messages.len(), 3);
         assert_eq!(rec.journal.len(), 1);
         assert_eq!(rec.metadata.get("run_id").map(String::as_str), Some("r1"));
-        assert_eq!(rec.config.as_deref(), Some("[orientation]\nband_rad = 0.1\n"));
-        let back: RobotState = crate::format::decode(Topic::RobotState, &rec.messages[2].bytes).expect("decode");
+        assert_eq!(
+            rec.config.as_deref(),
+            Some("[orientation]\nband_rad = 0.1\n")
+        );
+        let back: RobotState =
+            crate::format::decode(Topic::RobotState, &rec.messages[2].bytes).expect("decode");
         assert_eq!(back.controller_time_s, 3.0);
     }
 }

@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 
 use ipc_types::{HandObservation, Override, RobotState, Stamp, WearableState};
 
-use crate::format::{CONFIG_ATTACHMENT, FormatError, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, Topic};
+use crate::format::{
+    CONFIG_ATTACHMENT, FormatError, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, Topic,
+};
 
 /// One recorded service message.
 #[derive(Debug, Clone)]
@@ -36,38 +38,79 @@ impl Recording {
     /// has none), whose channels of ours carry this build's contract types.
     pub fn read(bytes: &[u8]) -> Result<Self, FormatError> {
         let not_mcap = |e: mcap::McapError| FormatError::NotMcap(e.to_string());
-        let summary = mcap::Summary::read(bytes).map_err(not_mcap)?.ok_or_else(|| FormatError::NotMcap("no summary section (cut short while it was written?)".into()))?;
+        let summary = mcap::Summary::read(bytes)
+            .map_err(not_mcap)?
+            .ok_or_else(|| {
+                FormatError::NotMcap("no summary section (cut short while it was written?)".into())
+            })?;
         for channel in summary.channels.values() {
-            let Some(topic) = Topic::from_name(&channel.topic) else { continue };
-            let found = channel.schema.as_ref().map_or_else(String::new, |s| s.name.clone());
+            let Some(topic) = Topic::from_name(&channel.topic) else {
+                continue;
+            };
+            let found = channel
+                .schema
+                .as_ref()
+                .map_or_else(String::new, |s| s.name.clone());
             if found != topic.schema_name() {
-                return Err(FormatError::OtherContract { topic: channel.topic.clone(), found, expected: topic.schema_name() });
+                return Err(FormatError::OtherContract {
+                    topic: channel.topic.clone(),
+                    found,
+                    expected: topic.schema_name(),
+                });
             }
             if channel.message_encoding != RAW_ENCODING {
-                return Err(FormatError::WrongEncoding { topic: channel.topic.clone(), found: channel.message_encoding.clone() });
+                return Err(FormatError::WrongEncoding {
+                    topic: channel.topic.clone(),
+                    found: channel.message_encoding.clone(),
+                });
             }
         }
         let mut recording = Recording::default();
-        for index in summary.metadata_indexes.iter().filter(|m| m.name == METADATA_NAME) {
-            recording.metadata.extend(mcap::read::metadata(bytes, index).map_err(not_mcap)?.metadata);
+        for index in summary
+            .metadata_indexes
+            .iter()
+            .filter(|m| m.name == METADATA_NAME)
+        {
+            recording.metadata.extend(
+                mcap::read::metadata(bytes, index)
+                    .map_err(not_mcap)?
+                    .metadata,
+            );
         }
-        for index in summary.attachment_indexes.iter().filter(|a| a.name == CONFIG_ATTACHMENT) {
+        for index in summary
+            .attachment_indexes
+            .iter()
+            .filter(|a| a.name == CONFIG_ATTACHMENT)
+        {
             let attachment = mcap::read::attachment(bytes, index).map_err(not_mcap)?;
             recording.config = Some(String::from_utf8_lossy(&attachment.data).into_owned());
         }
         for message in mcap::MessageStream::new(bytes).map_err(not_mcap)? {
             let message = message.map_err(not_mcap)?;
             if message.channel.topic == JOURNAL_TOPIC {
-                if let Some(entry) = std::str::from_utf8(&message.data).ok().and_then(|line| glide_runtime::journal::Entry::parse(line).ok()) {
+                if let Some(entry) = std::str::from_utf8(&message.data)
+                    .ok()
+                    .and_then(|line| glide_runtime::journal::Entry::parse(line).ok())
+                {
                     recording.journal.push(entry);
                 }
                 continue;
             }
-            let Some(topic) = Topic::from_name(&message.channel.topic) else { continue };
+            let Some(topic) = Topic::from_name(&message.channel.topic) else {
+                continue;
+            };
             if message.data.len() != topic.size() {
-                return Err(FormatError::WrongSize { topic: topic.name(), found: message.data.len(), expected: topic.size() });
+                return Err(FormatError::WrongSize {
+                    topic: topic.name(),
+                    found: message.data.len(),
+                    expected: topic.size(),
+                });
             }
-            recording.messages.push(Recorded { topic, log_time_ns: message.log_time, bytes: message.data.into_owned() });
+            recording.messages.push(Recorded {
+                topic,
+                log_time_ns: message.log_time,
+                bytes: message.data.into_owned(),
+            });
         }
         if recording.messages.is_empty() {
             return Err(FormatError::Empty);
@@ -148,7 +191,12 @@ impl Retime for Override {
 /// The topics `glide-replay` plays back: the pipeline's inputs from the camera side, the
 /// wearable and the robot, and the watchdog's override (the supervisor's start-up FDCM ends
 /// with it, as in the recorded run).
-pub const REPLAYED: [Topic; 4] = [Topic::Hand, Topic::WearableState, Topic::RobotState, Topic::Override];
+pub const REPLAYED: [Topic; 4] = [
+    Topic::Hand,
+    Topic::WearableState,
+    Topic::RobotState,
+    Topic::Override,
+];
 
 #[cfg(test)]
 mod tests {
@@ -156,26 +204,54 @@ mod tests {
 
     #[test]
     fn the_clock_keeps_intervals_and_zero() {
-        let c = Clock { from_ns: 1_000, to_ns: 50_000, speed: 1.0 };
+        let c = Clock {
+            from_ns: 1_000,
+            to_ns: 50_000,
+            speed: 1.0,
+        };
         assert_eq!(c.map(0), 0);
         assert_eq!(c.map(1_000), 50_000);
         assert_eq!(c.map(900), 49_900);
         let fast = Clock { speed: 2.0, ..c };
         assert_eq!(fast.map(3_000), 51_000);
-        let mut s = RobotState { stamp: Stamp { seq: 4, origin_capture_ns: 800, publish_ns: 1_200, ..Stamp::default() }, origin_command_sent_ns: 1_100, ..RobotState::default() };
+        let mut s = RobotState {
+            stamp: Stamp {
+                seq: 4,
+                origin_capture_ns: 800,
+                publish_ns: 1_200,
+                ..Stamp::default()
+            },
+            origin_command_sent_ns: 1_100,
+            ..RobotState::default()
+        };
         s.retime(&c);
-        assert_eq!((s.stamp.seq, s.stamp.origin_capture_ns, s.stamp.input_publish_ns, s.stamp.publish_ns, s.origin_command_sent_ns), (4, 49_800, 0, 50_200, 50_100));
+        assert_eq!(
+            (
+                s.stamp.seq,
+                s.stamp.origin_capture_ns,
+                s.stamp.input_publish_ns,
+                s.stamp.publish_ns,
+                s.origin_command_sent_ns
+            ),
+            (4, 49_800, 0, 50_200, 50_100)
+        );
     }
 
     #[test]
     fn what_is_not_a_recording_is_named() {
-        assert!(matches!(Recording::read(b"hello"), Err(FormatError::NotMcap(_))));
+        assert!(matches!(
+            Recording::read(b"hello"),
+            Err(FormatError::NotMcap(_))
+        ));
         let mut out = std::io::Cursor::new(Vec::new());
         let r = crate::record::Recorder::new(&mut out, "t", &[]).expect("recorder");
         r.finish().expect("finish");
         let bytes = out.into_inner();
         assert!(matches!(Recording::read(&bytes), Err(FormatError::Empty)));
         // Cut short: no summary.
-        assert!(matches!(Recording::read(&bytes[..bytes.len() / 2]), Err(FormatError::NotMcap(_))));
+        assert!(matches!(
+            Recording::read(&bytes[..bytes.len() / 2]),
+            Err(FormatError::NotMcap(_))
+        ));
     }
 }

@@ -54,13 +54,25 @@ struct Proc {
 }
 
 impl Proc {
-    fn spawn(name: &'static str, program: &Path, args: &[OsString], log: PathBuf, realtime_priority: u8, ends_by_sigterm: bool) -> Result<Self, RobotSimError> {
+    fn spawn(
+        name: &'static str,
+        program: &Path,
+        args: &[OsString],
+        log: PathBuf,
+        realtime_priority: u8,
+        ends_by_sigterm: bool,
+    ) -> Result<Self, RobotSimError> {
         if !program.is_file() {
             return Err(RobotSimError::Missing(program.to_path_buf()));
         }
         // A refused priority: the normal scheduler (the replay's timing is then the machine's).
         let child = Supervised::start(program, args, Output::Log(&log), &[], realtime_priority)?;
-        Ok(Self { name, child, log, ends_by_sigterm })
+        Ok(Self {
+            name,
+            child,
+            log,
+            ends_by_sigterm,
+        })
     }
 
     fn exited(&mut self) -> Option<ExitStatus> {
@@ -92,41 +104,102 @@ impl RobotSim {
     /// Starts the controller simulator for `config` (unless the file drives the arm in-process,
     /// inside device-io) and device-io for `instance` in front of it, logs and device-io's journal
     /// into `log_dir`. `bin_dir` holds the binaries (glide-replay's own folder).
-    pub fn start(bin_dir: &Path, config: &Path, instance: &str, log_dir: &Path, device_io_priority: u8) -> Result<Self, RobotSimError> {
-        std::fs::create_dir_all(log_dir).map_err(|source| RobotSimError::Io { what: format!("create {}", log_dir.display()), source })?;
-        let mut workcell = glide_config::WorkcellConfig::load(config).map_err(|e| RobotSimError::Config(e.to_string()))?;
-        workcell.apply_overrides(Some(instance), None).map_err(|e| RobotSimError::Config(e.to_string()))?;
+    pub fn start(
+        bin_dir: &Path,
+        config: &Path,
+        instance: &str,
+        log_dir: &Path,
+        device_io_priority: u8,
+    ) -> Result<Self, RobotSimError> {
+        std::fs::create_dir_all(log_dir).map_err(|source| RobotSimError::Io {
+            what: format!("create {}", log_dir.display()),
+            source,
+        })?;
+        let mut workcell = glide_config::WorkcellConfig::load(config)
+            .map_err(|e| RobotSimError::Config(e.to_string()))?;
+        workcell
+            .apply_overrides(Some(instance), None)
+            .map_err(|e| RobotSimError::Config(e.to_string()))?;
         // The controller simulator only when the file drives the arm over RTDE (otherwise
         // device-io steps the arm in-process), started as the file's arm.
         let ur_args: Vec<OsString> = match workcell.robot.driver {
-            glide_device_io::params::RobotDriverKind::Rtde => glide_ur_sim::in_process::command_line(&workcell.robot.arm_setup()).into_iter().map(OsString::from).collect(),
+            glide_device_io::params::RobotDriverKind::Rtde => {
+                glide_ur_sim::in_process::command_line(&workcell.robot.arm_setup())
+                    .into_iter()
+                    .map(OsString::from)
+                    .collect()
+            }
             glide_device_io::params::RobotDriverKind::InProcess => Vec::new(),
         };
-        let mut sim = Self { procs: Vec::new(), log_dir: log_dir.to_path_buf() };
-        let mut device_io_args: Vec<OsString> = vec!["--config".into(), config.into(), "--instance".into(), instance.into(), "--journal".into(), log_dir.join("device-io.jsonl").into(), "--no-wearable".into()];
+        let mut sim = Self {
+            procs: Vec::new(),
+            log_dir: log_dir.to_path_buf(),
+        };
+        let mut device_io_args: Vec<OsString> = vec![
+            "--config".into(),
+            config.into(),
+            "--instance".into(),
+            instance.into(),
+            "--journal".into(),
+            log_dir.join("device-io.jsonl").into(),
+            "--no-wearable".into(),
+        ];
         if !ur_args.is_empty() {
             let ports = log_dir.join("ur-sim.ports");
             let _ = std::fs::remove_file(&ports);
             let mut args = ur_args;
-            args.extend(["--rtde-port", "0", "--script-port", "0", "--dashboard-port", "0", "--ports-file"].map(OsString::from));
+            args.extend(
+                [
+                    "--rtde-port",
+                    "0",
+                    "--script-port",
+                    "0",
+                    "--dashboard-port",
+                    "0",
+                    "--ports-file",
+                ]
+                .map(OsString::from),
+            );
             args.push(ports.clone().into());
-            let mut ur = Proc::spawn("glide-ur-sim", &bin_dir.join("glide-ur-sim"), &args, log_dir.join("ur-sim.log"), SIMULATOR_REALTIME_PRIORITY, true)?;
-            if !ur.child.wait_for_file(&ports, Duration::from_secs(10), &|| false) {
+            let mut ur = Proc::spawn(
+                "glide-ur-sim",
+                &bin_dir.join("glide-ur-sim"),
+                &args,
+                log_dir.join("ur-sim.log"),
+                SIMULATOR_REALTIME_PRIORITY,
+                true,
+            )?;
+            if !ur
+                .child
+                .wait_for_file(&ports, Duration::from_secs(10), &|| false)
+            {
                 let tail = ur.log_tail();
                 ur.stop(Duration::from_secs(1));
-                return Err(RobotSimError::NotUp(format!("the UR controller simulator did not come up: {tail}")));
+                return Err(RobotSimError::NotUp(format!(
+                    "the UR controller simulator did not come up: {tail}"
+                )));
             }
             device_io_args.extend(["--ur-ports-file".into(), ports.into()]);
             sim.procs.push(ur);
         }
-        let device_io = Proc::spawn("glide-device-io", &bin_dir.join("glide-device-io"), &device_io_args, log_dir.join("device-io.log"), device_io_priority, false)?;
+        let device_io = Proc::spawn(
+            "glide-device-io",
+            &bin_dir.join("glide-device-io"),
+            &device_io_args,
+            log_dir.join("device-io.log"),
+            device_io_priority,
+            false,
+        )?;
         sim.procs.insert(0, device_io);
         Ok(sim)
     }
 
     /// The first child that has ended, with its status and the end of its log.
     pub fn ended(&mut self) -> Option<String> {
-        self.procs.iter_mut().find_map(|p| p.exited().map(|status| format!("{} ended ({status}): {}", p.name, p.log_tail())))
+        self.procs.iter_mut().find_map(|p| {
+            p.exited()
+                .map(|status| format!("{} ended ({status}): {}", p.name, p.log_tail()))
+        })
     }
 
     /// Stops device-io, then the controller; names any that did not stop cleanly.
@@ -134,8 +207,12 @@ impl RobotSim {
         let mut unclean = Vec::new();
         for p in &mut self.procs {
             match p.stop(Duration::from_secs(5)) {
-                Some(status) if status.success() || (p.ends_by_sigterm && status.signal() == Some(libc::SIGTERM)) => {}
-                Some(status) => unclean.push(format!("{} ended with {status}: {}", p.name, p.log_tail())),
+                Some(status)
+                    if status.success()
+                        || (p.ends_by_sigterm && status.signal() == Some(libc::SIGTERM)) => {}
+                Some(status) => {
+                    unclean.push(format!("{} ended with {status}: {}", p.name, p.log_tail()))
+                }
                 None => unclean.push(format!("{} did not stop within 5 s (killed)", p.name)),
             }
         }

@@ -17,12 +17,16 @@ use std::collections::VecDeque;
 
 use foxglove::Encode;
 use foxglove::messages::{
-    Color, CompressedImage, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp, Vector3 as FgVector3,
+    Color, CompressedImage, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms,
+    LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, Timestamp,
+    Vector3 as FgVector3,
 };
 use glide_separation::ArmBody;
 
 use crate::format::{Topic, decode};
-use ipc_types::{GroundTruth, HandObservation, RobotCommand, RobotState, SafetyMode, SafetyState, fdcm_reason};
+use ipc_types::{
+    GroundTruth, HandObservation, RobotCommand, RobotState, SafetyMode, SafetyState, fdcm_reason,
+};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde_json::json;
 
@@ -38,9 +42,18 @@ pub const PLOT_HAND_TOPIC: &str = "/plot/hand";
 pub const PLOT_LATENCY_TOPIC: &str = "/plot/latency";
 /// The plot channels and the JSON schema of each.
 pub const PLOT_TOPICS: [(&str, &str); 3] = [
-    (PLOT_SAFETY_TOPIC, r#"{"type":"object","properties":{"d_ro_m":{"type":"number"},"fdcm_threshold_m":{"type":"number"},"protective_distance_m":{"type":"number"},"d_at_m":{"type":"number"},"d_act_m":{"type":"number"},"mode":{"type":"integer"},"fdcm":{"type":"integer"},"fdcm_reason":{"type":"integer"},"fdcm_reasons":{"type":"string"},"speed_scale":{"type":"number"}}}"#),
-    (PLOT_HAND_TOPIC, r#"{"type":"object","properties":{"inclination_x_deg":{"type":"number"},"inclination_y_deg":{"type":"number"},"target_x_deg":{"type":"number"},"target_y_deg":{"type":"number"},"band_deg":{"type":"number"},"reprojection_error_px":{"type":"number"}}}"#),
-    (PLOT_LATENCY_TOPIC, r#"{"type":"object","properties":{"hop":{"type":"string"},"latency_ms":{"type":"number"}}}"#),
+    (
+        PLOT_SAFETY_TOPIC,
+        r#"{"type":"object","properties":{"d_ro_m":{"type":"number"},"fdcm_threshold_m":{"type":"number"},"protective_distance_m":{"type":"number"},"d_at_m":{"type":"number"},"d_act_m":{"type":"number"},"mode":{"type":"integer"},"fdcm":{"type":"integer"},"fdcm_reason":{"type":"integer"},"fdcm_reasons":{"type":"string"},"speed_scale":{"type":"number"}}}"#,
+    ),
+    (
+        PLOT_HAND_TOPIC,
+        r#"{"type":"object","properties":{"inclination_x_deg":{"type":"number"},"inclination_y_deg":{"type":"number"},"target_x_deg":{"type":"number"},"target_y_deg":{"type":"number"},"band_deg":{"type":"number"},"reprojection_error_px":{"type":"number"}}}"#,
+    ),
+    (
+        PLOT_LATENCY_TOPIC,
+        r#"{"type":"object","properties":{"hop":{"type":"string"},"latency_ms":{"type":"number"}}}"#,
+    ),
 ];
 /// The scene is redrawn at most this often (the robot states come at 500 Hz; a person sees 30).
 pub const SCENE_PERIOD_NS: u64 = 33_000_000;
@@ -57,7 +70,12 @@ pub struct Hops {
 }
 
 /// What each hop is called, in chain order ([`Hops`] returns them by index).
-pub const HOP_NAMES: [&str; 4] = ["frame -> hand (detector)", "hand -> safety (supervisor)", "safety -> command (control)", "capture -> command (end to end)"];
+pub const HOP_NAMES: [&str; 4] = [
+    "frame -> hand (detector)",
+    "hand -> safety (supervisor)",
+    "safety -> command (control)",
+    "capture -> command (end to end)",
+];
 
 fn ms_between(input_ns: u64, publish_ns: u64) -> Option<f64> {
     (input_ns != 0 && publish_ns >= input_ns).then(|| (publish_ns - input_ns) as f64 * 1e-6)
@@ -66,7 +84,10 @@ fn ms_between(input_ns: u64, publish_ns: u64) -> Option<f64> {
 impl Hops {
     /// The detector's hop (index 0), ms.
     pub fn hand(&mut self, h: &HandObservation) -> Vec<(usize, f64)> {
-        ms_between(h.stamp.input_publish_ns, h.stamp.publish_ns).map(|ms| (0, ms)).into_iter().collect()
+        ms_between(h.stamp.input_publish_ns, h.stamp.publish_ns)
+            .map(|ms| (0, ms))
+            .into_iter()
+            .collect()
     }
 
     /// The supervisor's hop (index 1) when `s` is the first of its frame, ms.
@@ -75,7 +96,10 @@ impl Hops {
             return Vec::new();
         }
         self.safety_frame = s.stamp.origin_seq;
-        ms_between(s.stamp.input_publish_ns, s.stamp.publish_ns).map(|ms| (1, ms)).into_iter().collect()
+        ms_between(s.stamp.input_publish_ns, s.stamp.publish_ns)
+            .map(|ms| (1, ms))
+            .into_iter()
+            .collect()
     }
 
     /// Control's hop (index 2) and capture → command (3) when `c` is the first of its frame, ms.
@@ -84,7 +108,13 @@ impl Hops {
             return Vec::new();
         }
         self.command_frame = c.stamp.origin_seq;
-        [(2, ms_between(c.stamp.input_publish_ns, c.stamp.publish_ns)), (3, ms_between(c.stamp.origin_capture_ns, c.stamp.publish_ns))].into_iter().filter_map(|(i, ms)| ms.map(|ms| (i, ms))).collect()
+        [
+            (2, ms_between(c.stamp.input_publish_ns, c.stamp.publish_ns)),
+            (3, ms_between(c.stamp.origin_capture_ns, c.stamp.publish_ns)),
+        ]
+        .into_iter()
+        .filter_map(|(i, ms)| ms.map(|ms| (i, ms)))
+        .collect()
     }
 }
 
@@ -136,7 +166,13 @@ pub struct ViewChannel {
 
 /// Every channel of the view.
 pub fn view_channels() -> Vec<ViewChannel> {
-    let protobuf = |topic, schema: Option<foxglove::Schema>| schema.map(|schema| ViewChannel { topic, schema, message_encoding: "protobuf" });
+    let protobuf = |topic, schema: Option<foxglove::Schema>| {
+        schema.map(|schema| ViewChannel {
+            topic,
+            schema,
+            message_encoding: "protobuf",
+        })
+    };
     let mut all: Vec<ViewChannel> = [
         protobuf(SCENE_TOPIC, SceneUpdate::get_schema()),
         protobuf(TF_TOPIC, FrameTransforms::get_schema()),
@@ -146,7 +182,15 @@ pub fn view_channels() -> Vec<ViewChannel> {
     .flatten()
     .collect();
     for (topic, schema) in PLOT_TOPICS {
-        all.push(ViewChannel { topic, schema: foxglove::Schema::new(format!("glide{}", topic.replace('/', ".")), "jsonschema", schema.as_bytes()), message_encoding: "json" });
+        all.push(ViewChannel {
+            topic,
+            schema: foxglove::Schema::new(
+                format!("glide{}", topic.replace('/', ".")),
+                "jsonschema",
+                schema.as_bytes(),
+            ),
+            message_encoding: "json",
+        });
     }
     all
 }
@@ -191,18 +235,34 @@ pub struct View {
 }
 
 fn timestamp(t_ns: u64) -> Option<Timestamp> {
-    Some(Timestamp::new((t_ns / 1_000_000_000) as u32, (t_ns % 1_000_000_000) as u32))
+    Some(Timestamp::new(
+        (t_ns / 1_000_000_000) as u32,
+        (t_ns % 1_000_000_000) as u32,
+    ))
 }
 
 fn point(v: &Vector3<f64>) -> Point3 {
-    Point3 { x: v.x, y: v.y, z: v.z }
+    Point3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
 }
 
 fn pose(iso: &Isometry3<f64>) -> Option<Pose> {
     let q = iso.rotation.quaternion();
     Some(Pose {
-        position: Some(FgVector3 { x: iso.translation.x, y: iso.translation.y, z: iso.translation.z }),
-        orientation: Some(Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }),
+        position: Some(FgVector3 {
+            x: iso.translation.x,
+            y: iso.translation.y,
+            z: iso.translation.z,
+        }),
+        orientation: Some(Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        }),
     })
 }
 
@@ -220,21 +280,48 @@ fn mode_colour(mode: u8) -> Option<Color> {
 }
 
 /// A capsule as a cylinder and two spheres.
-fn capsule(entity: &mut SceneEntity, a: &Vector3<f64>, b: &Vector3<f64>, radius_m: f64, color: Option<Color>) {
+fn capsule(
+    entity: &mut SceneEntity,
+    a: &Vector3<f64>,
+    b: &Vector3<f64>,
+    radius_m: f64,
+    color: Option<Color>,
+) {
     let axis = b - a;
     let length = axis.norm();
-    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
+    let rotation = UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+    });
     let middle = Isometry3::from_parts(((a + b) / 2.0).into(), rotation);
     let d = 2.0 * radius_m;
     if length > 1e-6 {
-        entity.cylinders.push(CylinderPrimitive { pose: pose(&middle), size: Some(FgVector3 { x: d, y: d, z: length }), bottom_scale: 1.0, top_scale: 1.0, color });
+        entity.cylinders.push(CylinderPrimitive {
+            pose: pose(&middle),
+            size: Some(FgVector3 {
+                x: d,
+                y: d,
+                z: length,
+            }),
+            bottom_scale: 1.0,
+            top_scale: 1.0,
+            color,
+        });
     }
     for end in [a, b] {
-        entity.spheres.push(SpherePrimitive { pose: pose(&Isometry3::translation(end.x, end.y, end.z)), size: Some(FgVector3 { x: d, y: d, z: d }), color });
+        entity.spheres.push(SpherePrimitive {
+            pose: pose(&Isometry3::translation(end.x, end.y, end.z)),
+            size: Some(FgVector3 { x: d, y: d, z: d }),
+            color,
+        });
     }
 }
 
-fn line(points: Vec<Point3>, thickness_px: f64, color: Option<Color>, strip: bool) -> LinePrimitive {
+fn line(
+    points: Vec<Point3>,
+    thickness_px: f64,
+    color: Option<Color>,
+    strip: bool,
+) -> LinePrimitive {
     LinePrimitive {
         // LINE_STRIP = 0, LINE_LIST = 2 in foxglove.LinePrimitive.Type.
         r#type: if strip { 0 } else { 2 },
@@ -249,22 +336,43 @@ fn line(points: Vec<Point3>, thickness_px: f64, color: Option<Color>, strip: boo
 }
 
 fn entity(id: &str, t_ns: u64) -> SceneEntity {
-    SceneEntity { timestamp: timestamp(t_ns), frame_id: "base".into(), id: id.into(), frame_locked: true, ..SceneEntity::default() }
+    SceneEntity {
+        timestamp: timestamp(t_ns),
+        frame_id: "base".into(),
+        id: id.into(),
+        frame_locked: true,
+        ..SceneEntity::default()
+    }
 }
 
 impl View {
     /// A view of the workcell `cell`.
     pub fn new(cell: Workcell) -> Self {
-        Self { cell, hops: Hops::default(), safety: None, truth: None, tcp_path: VecDeque::new(), last_scene_ns: 0 }
+        Self {
+            cell,
+            hops: Hops::default(),
+            safety: None,
+            truth: None,
+            tcp_path: VecDeque::new(),
+            last_scene_ns: 0,
+        }
     }
 
     /// A recorded or live message of `topic` published at `t_ns`: what it adds to the view.
     pub fn observe(&mut self, topic: Topic, bytes: &[u8], t_ns: u64) -> Vec<ViewMessage> {
         match topic {
-            Topic::Hand => decode::<HandObservation>(topic, bytes).map(|h| self.on_hand(&h)).unwrap_or_default(),
-            Topic::Safety => decode::<SafetyState>(topic, bytes).map(|s| self.on_safety(&s)).unwrap_or_default(),
-            Topic::RobotCommand => decode::<RobotCommand>(topic, bytes).map(|c| self.on_command(&c)).unwrap_or_default(),
-            Topic::RobotState => decode::<RobotState>(topic, bytes).map(|r| self.on_robot_state(&r, t_ns)).unwrap_or_default(),
+            Topic::Hand => decode::<HandObservation>(topic, bytes)
+                .map(|h| self.on_hand(&h))
+                .unwrap_or_default(),
+            Topic::Safety => decode::<SafetyState>(topic, bytes)
+                .map(|s| self.on_safety(&s))
+                .unwrap_or_default(),
+            Topic::RobotCommand => decode::<RobotCommand>(topic, bytes)
+                .map(|c| self.on_command(&c))
+                .unwrap_or_default(),
+            Topic::RobotState => decode::<RobotState>(topic, bytes)
+                .map(|r| self.on_robot_state(&r, t_ns))
+                .unwrap_or_default(),
             Topic::GroundTruth => {
                 if let Ok(g) = decode::<GroundTruth>(topic, bytes) {
                     self.on_truth(&g);
@@ -276,7 +384,14 @@ impl View {
     }
 
     fn latency(hops: Vec<(usize, f64)>) -> Vec<ViewMessage> {
-        hops.into_iter().map(|(i, ms)| ViewMessage::Plot(PLOT_LATENCY_TOPIC, json!({ "hop": HOP_NAMES[i], "latency_ms": ms }))).collect()
+        hops.into_iter()
+            .map(|(i, ms)| {
+                ViewMessage::Plot(
+                    PLOT_LATENCY_TOPIC,
+                    json!({ "hop": HOP_NAMES[i], "latency_ms": ms }),
+                )
+            })
+            .collect()
     }
 
     /// A hand observation: its hop, and its inclinations when the marker was seen.
@@ -304,7 +419,13 @@ impl View {
         self.safety = Some(*s);
         let mut out = Self::latency(self.hops.safety(s));
         let known = s.separation_known == 1;
-        let num = |v: f64| if known && v.is_finite() { json!(v) } else { serde_json::Value::Null };
+        let num = |v: f64| {
+            if known && v.is_finite() {
+                json!(v)
+            } else {
+                serde_json::Value::Null
+            }
+        };
         out.push(ViewMessage::Plot(
             PLOT_SAFETY_TOPIC,
             json!({
@@ -341,12 +462,16 @@ impl View {
         self.last_scene_ns = t_ns;
         let frames = self.cell.arm.arm().joint_frames(&r.q_rad);
         let mut transforms = FrameTransforms::default();
-        let child_names = ["joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "flange"];
+        let child_names = [
+            "joint_1", "joint_2", "joint_3", "joint_4", "joint_5", "joint_6", "flange",
+        ];
         for (name, frame) in child_names.iter().zip(frames.iter()) {
             transforms.transforms.push(transform(t_ns, name, frame));
         }
         if let Some(camera) = &self.cell.camera_in_base {
-            transforms.transforms.push(transform(t_ns, "camera", camera));
+            transforms
+                .transforms
+                .push(transform(t_ns, "camera", camera));
         }
 
         let mode = self.safety.map_or(0, |s| s.mode);
@@ -354,7 +479,10 @@ impl View {
         for c in self.cell.arm.capsules(&r.q_rad).capsules {
             capsule(&mut arm, &c.a, &c.b, c.radius_m, mode_colour(mode));
         }
-        let mut scene = SceneUpdate { deletions: Vec::new(), entities: vec![arm] };
+        let mut scene = SceneUpdate {
+            deletions: Vec::new(),
+            entities: vec![arm],
+        };
 
         let tcp = Vector3::from(r.tcp_in_base_m);
         if tcp.iter().all(|v| v.is_finite()) {
@@ -364,46 +492,115 @@ impl View {
             }
         }
         let mut path = entity("tcp_path", t_ns);
-        path.lines.push(line(self.tcp_path.iter().map(point).collect(), 2.0, colour(0.1, 0.3, 1.0, 1.0), true));
+        path.lines.push(line(
+            self.tcp_path.iter().map(point).collect(),
+            2.0,
+            colour(0.1, 0.3, 1.0, 1.0),
+            true,
+        ));
         scene.entities.push(path);
 
         let mut person = entity("person", t_ns);
         if let Some(s) = self.safety.filter(|s| s.separation_known == 1) {
-            let (hand, arm_point, person_point) = (Vector3::from(s.hand_in_base_m), Vector3::from(s.arm_point_base_m), Vector3::from(s.person_point_base_m));
-            let dot = |p: &Vector3<f64>, c| SpherePrimitive { pose: pose(&Isometry3::translation(p.x, p.y, p.z)), size: Some(FgVector3 { x: 0.03, y: 0.03, z: 0.03 }), color: c };
+            let (hand, arm_point, person_point) = (
+                Vector3::from(s.hand_in_base_m),
+                Vector3::from(s.arm_point_base_m),
+                Vector3::from(s.person_point_base_m),
+            );
+            let dot = |p: &Vector3<f64>, c| SpherePrimitive {
+                pose: pose(&Isometry3::translation(p.x, p.y, p.z)),
+                size: Some(FgVector3 {
+                    x: 0.03,
+                    y: 0.03,
+                    z: 0.03,
+                }),
+                color: c,
+            };
             person.spheres.push(dot(&hand, colour(0.0, 0.7, 0.0, 1.0)));
             person.spheres.push(dot(&arm_point, mode_colour(mode)));
             person.spheres.push(dot(&person_point, mode_colour(mode)));
-            person.lines.push(line(vec![point(&arm_point), point(&person_point)], 3.0, mode_colour(mode), false));
+            person.lines.push(line(
+                vec![point(&arm_point), point(&person_point)],
+                3.0,
+                mode_colour(mode),
+                false,
+            ));
         }
         if let Some(g) = self.truth {
-            let (elbow, wrist, tips) = (Vector3::from(g.elbow_in_base_m), Vector3::from(g.wrist_in_base_m), Vector3::from(g.fingertips_in_base_m));
-            if [elbow, wrist, tips].iter().all(|v| v.iter().all(|x| x.is_finite())) && elbow != wrist {
+            let (elbow, wrist, tips) = (
+                Vector3::from(g.elbow_in_base_m),
+                Vector3::from(g.wrist_in_base_m),
+                Vector3::from(g.fingertips_in_base_m),
+            );
+            if [elbow, wrist, tips]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()))
+                && elbow != wrist
+            {
                 let (forearm_r, hand_r) = self.cell.person_radii_m;
-                capsule(&mut person, &elbow, &wrist, forearm_r, colour(0.95, 0.8, 0.65, 0.6));
-                capsule(&mut person, &wrist, &tips, hand_r, colour(0.95, 0.8, 0.65, 0.6));
+                capsule(
+                    &mut person,
+                    &elbow,
+                    &wrist,
+                    forearm_r,
+                    colour(0.95, 0.8, 0.65, 0.6),
+                );
+                capsule(
+                    &mut person,
+                    &wrist,
+                    &tips,
+                    hand_r,
+                    colour(0.95, 0.8, 0.65, 0.6),
+                );
             }
         }
         scene.entities.push(person);
 
         let mut fixed = entity("workcell", t_ns);
         if let Some((marker, side)) = &self.cell.reference_marker {
-            fixed.cubes.push(CubePrimitive { pose: pose(marker), size: Some(FgVector3 { x: *side, y: *side, z: 0.002 }), color: colour(0.1, 0.1, 0.1, 1.0) });
+            fixed.cubes.push(CubePrimitive {
+                pose: pose(marker),
+                size: Some(FgVector3 {
+                    x: *side,
+                    y: *side,
+                    z: 0.002,
+                }),
+                color: colour(0.1, 0.1, 0.1, 1.0),
+            });
         }
-        if let (Some(camera), Some((hx, hy))) = (&self.cell.camera_in_base, self.cell.frustum_half_at_1m) {
+        if let (Some(camera), Some((hx, hy))) =
+            (&self.cell.camera_in_base, self.cell.frustum_half_at_1m)
+        {
             // The image's corners at 1 m (the camera looks along its z), joined to the centre.
             let depth = 1.0;
-            let corner = |sx: f64, sy: f64| camera * nalgebra::Point3::new(sx * hx * depth, sy * hy * depth, depth);
+            let corner = |sx: f64, sy: f64| {
+                camera * nalgebra::Point3::new(sx * hx * depth, sy * hy * depth, depth)
+            };
             let eye = camera * nalgebra::Point3::origin();
-            let corners = [corner(-1.0, -1.0), corner(1.0, -1.0), corner(1.0, 1.0), corner(-1.0, 1.0)];
+            let corners = [
+                corner(-1.0, -1.0),
+                corner(1.0, -1.0),
+                corner(1.0, 1.0),
+                corner(-1.0, 1.0),
+            ];
             let mut segments = Vec::new();
             for (i, c) in corners.iter().enumerate() {
-                segments.extend([point(&eye.coords), point(&c.coords), point(&c.coords), point(&corners[(i + 1) % 4].coords)]);
+                segments.extend([
+                    point(&eye.coords),
+                    point(&c.coords),
+                    point(&c.coords),
+                    point(&corners[(i + 1) % 4].coords),
+                ]);
             }
-            fixed.lines.push(line(segments, 1.5, colour(0.2, 0.2, 0.2, 1.0), false));
+            fixed
+                .lines
+                .push(line(segments, 1.5, colour(0.2, 0.2, 0.2, 1.0), false));
         }
         scene.entities.push(fixed);
-        vec![ViewMessage::Transforms(transforms), ViewMessage::Scene(scene)]
+        vec![
+            ViewMessage::Transforms(transforms),
+            ViewMessage::Scene(scene),
+        ]
     }
 }
 
@@ -413,8 +610,17 @@ fn transform(t_ns: u64, child: &str, frame: &Isometry3<f64>) -> FrameTransform {
         timestamp: timestamp(t_ns),
         parent_frame_id: "base".into(),
         child_frame_id: child.into(),
-        translation: Some(FgVector3 { x: frame.translation.x, y: frame.translation.y, z: frame.translation.z }),
-        rotation: Some(Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }),
+        translation: Some(FgVector3 {
+            x: frame.translation.x,
+            y: frame.translation.y,
+            z: frame.translation.z,
+        }),
+        rotation: Some(Quaternion {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+            w: q.w,
+        }),
     }
 }
 
@@ -426,7 +632,17 @@ mod tests {
     use ipc_types::Stamp;
 
     fn cell() -> Workcell {
-        let params = ArmBodyParams { base_radius_m: 0.09, shoulder_radius_m: 0.09, upper_arm_radius_m: 0.06, elbow_radius_m: 0.07, forearm_radius_m: 0.05, wrist_radius_m: 0.05, tool_radius_m: 0.04, tool_length_m: 0.1, buffer_m: 0.0 };
+        let params = ArmBodyParams {
+            base_radius_m: 0.09,
+            shoulder_radius_m: 0.09,
+            upper_arm_radius_m: 0.06,
+            elbow_radius_m: 0.07,
+            forearm_radius_m: 0.05,
+            wrist_radius_m: 0.05,
+            tool_radius_m: 0.04,
+            tool_length_m: 0.1,
+            buffer_m: 0.0,
+        };
         Workcell {
             arm: ArmBody::new(Ur10::cb3(), LinkOffsets::ur10_cb3(), params),
             camera_in_base: Some(Isometry3::translation(1.4, 0.0, 1.0)),
@@ -441,42 +657,93 @@ mod tests {
     }
 
     fn stamp(origin_seq: u64, capture: u64, input: u64, publish: u64) -> Stamp {
-        Stamp { seq: 1, origin_seq, origin_capture_ns: capture, input_publish_ns: input, input_received_ns: input, publish_ns: publish }
+        Stamp {
+            seq: 1,
+            origin_seq,
+            origin_capture_ns: capture,
+            input_publish_ns: input,
+            input_received_ns: input,
+            publish_ns: publish,
+        }
     }
 
     #[test]
     fn a_hop_counts_the_first_message_of_each_frame() {
         let mut hops = Hops::default();
-        let s = |seq, publish| SafetyState { stamp: stamp(seq, 1_000_000, 2_000_000, publish), ..SafetyState::default() };
+        let s = |seq, publish| SafetyState {
+            stamp: stamp(seq, 1_000_000, 2_000_000, publish),
+            ..SafetyState::default()
+        };
         assert_eq!(hops.safety(&s(1, 3_000_000)), vec![(1, 1.0)]);
-        assert!(hops.safety(&s(1, 5_000_000)).is_empty(), "the same frame's hand again");
+        assert!(
+            hops.safety(&s(1, 5_000_000)).is_empty(),
+            "the same frame's hand again"
+        );
         assert_eq!(hops.safety(&s(2, 2_500_000)), vec![(1, 0.5)]);
-        let c = RobotCommand { stamp: stamp(2, 1_000_000, 2_500_000, 4_000_000), ..RobotCommand::default() };
+        let c = RobotCommand {
+            stamp: stamp(2, 1_000_000, 2_500_000, 4_000_000),
+            ..RobotCommand::default()
+        };
         assert_eq!(hops.command(&c), vec![(2, 1.5), (3, 3.0)]);
-        let no_input = HandObservation { stamp: stamp(3, 0, 0, 4_000_000), ..HandObservation::default() };
+        let no_input = HandObservation {
+            stamp: stamp(3, 0, 0, 4_000_000),
+            ..HandObservation::default()
+        };
         assert!(hops.hand(&no_input).is_empty());
     }
 
     #[test]
     fn the_scene_draws_the_arm_the_person_and_the_separation_at_scene_rate() {
         let mut view = View::new(cell());
-        let safety = SafetyState { mode: 2, separation_known: 1, d_ro_m: 0.2, hand_in_base_m: [0.8, 0.0, 0.3], arm_point_base_m: [0.6, 0.0, 0.4], person_point_base_m: [0.78, 0.0, 0.32], ..SafetyState::default() };
+        let safety = SafetyState {
+            mode: 2,
+            separation_known: 1,
+            d_ro_m: 0.2,
+            hand_in_base_m: [0.8, 0.0, 0.3],
+            arm_point_base_m: [0.6, 0.0, 0.4],
+            person_point_base_m: [0.78, 0.0, 0.32],
+            ..SafetyState::default()
+        };
         let plots = view.on_safety(&safety);
         assert!(plots.iter().any(|m| matches!(m, ViewMessage::Plot(PLOT_SAFETY_TOPIC, v) if v["d_ro_m"] == 0.2 && v["mode"] == 2)));
-        let state = RobotState { q_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0], tcp_in_base_m: [0.6, 0.2, 0.4], ..RobotState::default() };
+        let state = RobotState {
+            q_rad: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
+            tcp_in_base_m: [0.6, 0.2, 0.4],
+            ..RobotState::default()
+        };
         let out = view.on_robot_state(&state, 1_000_000_000);
-        let Some(ViewMessage::Scene(scene)) = out.iter().find(|m| matches!(m, ViewMessage::Scene(_))) else { panic!("no scene: {out:?}") };
+        let Some(ViewMessage::Scene(scene)) =
+            out.iter().find(|m| matches!(m, ViewMessage::Scene(_)))
+        else {
+            panic!("no scene: {out:?}")
+        };
         let arm = scene.entities.iter().find(|e| e.id == "arm").expect("arm");
         assert_eq!(arm.cylinders.len(), 9);
         assert_eq!(arm.cylinders[0].color, mode_colour(2));
-        let person = scene.entities.iter().find(|e| e.id == "person").expect("person");
+        let person = scene
+            .entities
+            .iter()
+            .find(|e| e.id == "person")
+            .expect("person");
         assert_eq!(person.lines[0].points.len(), 2, "the separation line");
-        let Some(ViewMessage::Transforms(tf)) = out.first() else { panic!("no frames") };
-        assert_eq!(tf.transforms.len(), 8, "six joints, the flange and the camera");
-        assert!(view.on_robot_state(&state, 1_010_000_000).is_empty(), "10 ms later: not yet");
+        let Some(ViewMessage::Transforms(tf)) = out.first() else {
+            panic!("no frames")
+        };
+        assert_eq!(
+            tf.transforms.len(),
+            8,
+            "six joints, the flange and the camera"
+        );
+        assert!(
+            view.on_robot_state(&state, 1_010_000_000).is_empty(),
+            "10 ms later: not yet"
+        );
         assert_eq!(view.on_robot_state(&state, 1_040_000_000).len(), 2);
         // A NaN joint draws nothing rather than a broken arm.
-        let bad = RobotState { q_rad: [f64::NAN; 6], ..state };
+        let bad = RobotState {
+            q_rad: [f64::NAN; 6],
+            ..state
+        };
         assert!(view.on_robot_state(&bad, 2_000_000_000).is_empty());
     }
 }

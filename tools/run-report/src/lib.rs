@@ -61,7 +61,10 @@ pub enum ReportError {
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
-    move |source| ReportError::Io { path: path.to_owned(), source }
+    move |source| ReportError::Io {
+        path: path.to_owned(),
+        source,
+    }
 }
 
 /// Every entry of every stage journal in `run_dir`, in time order.
@@ -69,7 +72,11 @@ pub fn read_journals(run_dir: &Path) -> Result<Vec<Entry>, ReportError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir)
         .map_err(io(run_dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.file_name().and_then(|n| n.to_str()).is_some_and(|n| n.ends_with(".journal.jsonl")))
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.ends_with(".journal.jsonl"))
+        })
         .collect();
     files.sort();
     if files.is_empty() {
@@ -85,7 +92,10 @@ pub fn read_journals(run_dir: &Path) -> Result<Vec<Entry>, ReportError> {
 
 /// The summary of a run from its time-ordered journal entries.
 pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
-    let (first, last) = (entries.first().map_or(0, |e| e.t_ns), entries.last().map_or(0, |e| e.t_ns));
+    let (first, last) = (
+        entries.first().map_or(0, |e| e.t_ns),
+        entries.last().map_or(0, |e| e.t_ns),
+    );
     let mut stages = BTreeMap::new();
     let mut started = BTreeMap::new();
     for e in entries {
@@ -94,9 +104,15 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
                 started.insert(e.stage.clone(), e.t_ns);
             }
             Event::StageStopped(counts) => {
-                let Ok(Value::Object(mut fields)) = serde_json::to_value(counts) else { continue };
-                let ran_s = started.get(&e.stage).map_or(0.0, |s| e.t_ns.saturating_sub(*s) as f64 * 1e-9);
-                if let (Some(n), true) = (fields.get("messages").and_then(Value::as_f64), ran_s > 0.0) {
+                let Ok(Value::Object(mut fields)) = serde_json::to_value(counts) else {
+                    continue;
+                };
+                let ran_s = started
+                    .get(&e.stage)
+                    .map_or(0.0, |s| e.t_ns.saturating_sub(*s) as f64 * 1e-9);
+                if let (Some(n), true) =
+                    (fields.get("messages").and_then(Value::as_f64), ran_s > 0.0)
+                {
                     fields.insert("messages_per_s".into(), json!(n / ran_s));
                 }
                 fields.insert("ran_s".into(), json!(ran_s));
@@ -105,7 +121,13 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
             _ => {}
         }
     }
-    let stage_field = |stage: &str, key: &str| stages.get(stage).and_then(|v| v.get(key)).cloned().unwrap_or(Value::Null);
+    let stage_field = |stage: &str, key: &str| {
+        stages
+            .get(stage)
+            .and_then(|v| v.get(key))
+            .cloned()
+            .unwrap_or(Value::Null)
+    };
     let cycles = stage_field("control", "task_cycles").as_f64();
     let path = stage_field("control", "tcp_path_m").as_f64();
     let path_per_cycle = match (path, cycles) {
@@ -113,7 +135,9 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
         _ => None,
     };
     let duration_s = last.saturating_sub(first) as f64 * 1e-9;
-    let baseline_per_cycle = baseline.and_then(|b| b.get("tcp_path_per_cycle_m")).and_then(Value::as_f64);
+    let baseline_per_cycle = baseline
+        .and_then(|b| b.get("tcp_path_per_cycle_m"))
+        .and_then(Value::as_f64);
     let avoidance = match (path_per_cycle, baseline_per_cycle) {
         (Some(p), Some(b)) => json!(p - b),
         _ => Value::Null,
@@ -161,9 +185,18 @@ impl RunCounts {
         let mut watchdog_starts = 0u64;
         for e in entries {
             match &e.event {
-                Event::StageStopped(StageSummary::Camera { messages, rate_hz, .. }) => counts.camera = Some((*messages, *rate_hz)),
-                Event::StageStopped(StageSummary::Detector { messages, visible, dropped, rejected }) => counts.detector = Some((*messages, *visible, dropped + rejected)),
-                Event::StageLaunched { restarts, .. } if *restarts > 0 => counts.stage_restarts += 1,
+                Event::StageStopped(StageSummary::Camera {
+                    messages, rate_hz, ..
+                }) => counts.camera = Some((*messages, *rate_hz)),
+                Event::StageStopped(StageSummary::Detector {
+                    messages,
+                    visible,
+                    dropped,
+                    rejected,
+                }) => counts.detector = Some((*messages, *visible, dropped + rejected)),
+                Event::StageLaunched { restarts, .. } if *restarts > 0 => {
+                    counts.stage_restarts += 1
+                }
                 Event::StageStarted(_) if e.stage == "watchdog" => watchdog_starts += 1,
                 _ => {}
             }
@@ -175,17 +208,27 @@ impl RunCounts {
     /// The console lines (`?` where a stage left no summary: killed, or never stopped).
     pub fn console_lines(&self) -> Vec<String> {
         let camera = match self.camera {
-            Some((frames, rate_hz)) => format!("  camera:   {frames} frames captured at {rate_hz:.1} Hz"),
+            Some((frames, rate_hz)) => {
+                format!("  camera:   {frames} frames captured at {rate_hz:.1} Hz")
+            }
             None => "  camera:   ? frames captured at ? Hz".to_owned(),
         };
         let detector = match self.detector {
             Some((observed, visible, skipped)) if observed > 0 => {
-                format!("  detector: {observed} frames observed, marker found in {visible} ({:.1}%), {skipped} skipped or rejected", 100.0 * visible as f64 / observed as f64)
+                format!(
+                    "  detector: {observed} frames observed, marker found in {visible} ({:.1}%), {skipped} skipped or rejected",
+                    100.0 * visible as f64 / observed as f64
+                )
             }
-            Some((observed, visible, _)) => format!("  detector: {observed} frames observed, marker found in {visible}"),
+            Some((observed, visible, _)) => {
+                format!("  detector: {observed} frames observed, marker found in {visible}")
+            }
             None => "  detector: ? frames observed, marker found in ?".to_owned(),
         };
-        let watchdog = format!("  watchdog: {} stage restarts, {} watchdog restarts", self.stage_restarts, self.watchdog_restarts);
+        let watchdog = format!(
+            "  watchdog: {} stage restarts, {} watchdog restarts",
+            self.stage_restarts, self.watchdog_restarts
+        );
         vec![camera, detector, watchdog]
     }
 }
@@ -202,12 +245,21 @@ pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, Repo
         Some(dir) => {
             let file = dir.join("summary.json");
             let text = std::fs::read_to_string(&file).map_err(io(&file))?;
-            Some(serde_json::from_str(&text).map_err(|e| ReportError::BadLine { path: file.clone(), line: 1, why: e.to_string() })?)
+            Some(
+                serde_json::from_str(&text).map_err(|e| ReportError::BadLine {
+                    path: file.clone(),
+                    line: 1,
+                    why: e.to_string(),
+                })?,
+            )
         }
     };
     let summary = summarize(&entries, baseline.as_ref());
     let file = run_dir.join("summary.json");
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io { path: file.clone(), source: std::io::Error::other(e) })?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
+        path: file.clone(),
+        source: std::io::Error::other(e),
+    })?;
     std::fs::write(&file, text + "\n").map_err(io(&file))?;
     Ok(summary)
 }
@@ -215,16 +267,30 @@ pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, Repo
 /// The series of the recording `file`, for [`plots`].
 pub fn plot_data(file: &Path) -> Result<plots::PlotData, ReportError> {
     let bytes = std::fs::read(file).map_err(io(file))?;
-    let recording = glide_record::replay::Recording::read(&bytes).map_err(|source| ReportError::Recording { path: file.to_owned(), source })?;
-    plots::PlotData::from_recording(&recording).map_err(|source| ReportError::Plot { path: file.to_owned(), source })
+    let recording =
+        glide_record::replay::Recording::read(&bytes).map_err(|source| ReportError::Recording {
+            path: file.to_owned(),
+            source,
+        })?;
+    plots::PlotData::from_recording(&recording).map_err(|source| ReportError::Plot {
+        path: file.to_owned(),
+        source,
+    })
 }
 
 /// Draws the figures of the recording `file` into `out_dir` (see [`plots`]), with the TCP path
 /// of the recording `baseline` beside this run's; returns the files written.
-pub fn plot_recording(file: &Path, baseline: Option<&Path>, out_dir: &Path) -> Result<Vec<PathBuf>, ReportError> {
+pub fn plot_recording(
+    file: &Path,
+    baseline: Option<&Path>,
+    out_dir: &Path,
+) -> Result<Vec<PathBuf>, ReportError> {
     let data = plot_data(file)?;
     let baseline = baseline.map(plot_data).transpose()?;
-    plots::write_plots(&data, baseline.as_ref(), out_dir).map_err(|source| ReportError::Plot { path: file.to_owned(), source })
+    plots::write_plots(&data, baseline.as_ref(), out_dir).map_err(|source| ReportError::Plot {
+        path: file.to_owned(),
+        source,
+    })
 }
 
 #[cfg(test)]
@@ -242,9 +308,20 @@ mod tests {
             r#"{"t_ns":6,"stage":"camera","event":"stage_stopped","messages":300,"dropped":1,"rate_hz":30.0}"#,
             r#"{"t_ns":7,"stage":"detector","event":"stage_stopped","messages":200,"visible":150,"dropped":3,"rejected":1}"#,
         ];
-        let entries: Vec<Entry> = lines.iter().map(|l| Entry::parse(l).expect("an entry")).collect();
+        let entries: Vec<Entry> = lines
+            .iter()
+            .map(|l| Entry::parse(l).expect("an entry"))
+            .collect();
         let counts = RunCounts::of(&entries);
-        assert_eq!(counts, RunCounts { camera: Some((300, 30.0)), detector: Some((200, 150, 4)), stage_restarts: 1, watchdog_restarts: 1 });
+        assert_eq!(
+            counts,
+            RunCounts {
+                camera: Some((300, 30.0)),
+                detector: Some((200, 150, 4)),
+                stage_restarts: 1,
+                watchdog_restarts: 1
+            }
+        );
         assert_eq!(
             counts.console_lines(),
             [
@@ -273,10 +350,29 @@ mod tests {
         .expect("write");
         let summary = report(dir.path(), None).expect("report");
         let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal");
-        let times: Vec<u64> = journal.lines().map(|l| serde_json::from_str::<Value>(l).expect("json")["t_ns"].as_u64().expect("t")).collect();
-        assert_eq!(times, vec![1_000_000_000, 1_500_000_000, 3_000_000_000, 10_500_000_000, 11_000_000_000]);
+        let times: Vec<u64> = journal
+            .lines()
+            .map(|l| {
+                serde_json::from_str::<Value>(l).expect("json")["t_ns"]
+                    .as_u64()
+                    .expect("t")
+            })
+            .collect();
+        assert_eq!(
+            times,
+            vec![
+                1_000_000_000,
+                1_500_000_000,
+                3_000_000_000,
+                10_500_000_000,
+                11_000_000_000
+            ]
+        );
         assert_eq!(summary["duration_s"].as_f64(), Some(10.0));
-        assert_eq!(summary["stages"]["control"]["messages_per_s"].as_f64(), Some(500.0));
+        assert_eq!(
+            summary["stages"]["control"]["messages_per_s"].as_f64(),
+            Some(500.0)
+        );
         assert_eq!(summary["tcp_path_per_cycle_m"].as_f64(), Some(1.5));
         assert_eq!(summary["task_cycle_time_s"].as_f64(), Some(5.0));
         assert_eq!(summary["mode_time_s"]["3_critical"].as_f64(), Some(0.5));
@@ -284,7 +380,11 @@ mod tests {
         assert!(summary["avoidance_path_m"].is_null());
         // With a baseline of 1.2 m a cycle: 0.3 m of avoidance path a cycle.
         let base = tempfile::tempdir().expect("tempdir");
-        std::fs::write(base.path().join("summary.json"), "{\"tcp_path_per_cycle_m\": 1.2}").expect("write");
+        std::fs::write(
+            base.path().join("summary.json"),
+            "{\"tcp_path_per_cycle_m\": 1.2}",
+        )
+        .expect("write");
         let summary = report(dir.path(), Some(base.path())).expect("report");
         assert!((summary["avoidance_path_m"].as_f64().expect("number") - 0.3).abs() < 1e-12);
     }
@@ -292,8 +392,15 @@ mod tests {
     #[test]
     fn bad_folders_and_lines_are_named() {
         let dir = tempfile::tempdir().expect("tempdir");
-        assert!(matches!(report(dir.path(), None), Err(ReportError::NoJournals(_))));
-        std::fs::write(dir.path().join("x.journal.jsonl"), "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\nnot json\n").expect("write");
+        assert!(matches!(
+            report(dir.path(), None),
+            Err(ReportError::NoJournals(_))
+        ));
+        std::fs::write(
+            dir.path().join("x.journal.jsonl"),
+            "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\nnot json\n",
+        )
+        .expect("write");
         let err = report(dir.path(), None).expect_err("bad line");
         assert!(err.to_string().contains("x.journal.jsonl, line 2"), "{err}");
     }

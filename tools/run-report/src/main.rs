@@ -46,14 +46,23 @@ fn run(args: Args) -> Result<(), Fatal> {
         return Ok(());
     }
     // A folder of a recording alone (e.g. copied off a workcell) has no journals to merge.
-    let has_journals = std::fs::read_dir(&args.run_dir).is_ok_and(|d| d.filter_map(Result::ok).any(|e| e.file_name().to_string_lossy().ends_with(".journal.jsonl")));
+    let has_journals = std::fs::read_dir(&args.run_dir).is_ok_and(|d| {
+        d.filter_map(Result::ok)
+            .any(|e| e.file_name().to_string_lossy().ends_with(".journal.jsonl"))
+    });
     if has_journals || !args.plots {
         glide_report::report(&args.run_dir, args.baseline.as_deref()).map_err(Fatal::bad_input)?;
     }
     if args.plots {
-        let recording = args.recording.clone().unwrap_or_else(|| args.run_dir.join("run.mcap"));
+        let recording = args
+            .recording
+            .clone()
+            .unwrap_or_else(|| args.run_dir.join("run.mcap"));
         if !recording.exists() {
-            return Err(Fatal::bad_input(format!("{}: no recording to draw from (record the run with services/start.sh --record, or name one with --recording)", recording.display())));
+            return Err(Fatal::bad_input(format!(
+                "{}: no recording to draw from (record the run with services/start.sh --record, or name one with --recording)",
+                recording.display()
+            )));
         }
         let baseline = args.baseline.as_ref().map(|b| b.join("run.mcap")).filter(|b| {
             let there = b.exists();
@@ -62,7 +71,12 @@ fn run(args: Args) -> Result<(), Fatal> {
             }
             there
         });
-        let files = glide_report::plot_recording(&recording, baseline.as_deref(), &args.run_dir.join("plots")).map_err(Fatal::bad_input)?;
+        let files = glide_report::plot_recording(
+            &recording,
+            baseline.as_deref(),
+            &args.run_dir.join("plots"),
+        )
+        .map_err(Fatal::bad_input)?;
         for f in files {
             println!("glide-report: wrote {}", f.display());
         }

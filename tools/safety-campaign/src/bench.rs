@@ -34,17 +34,29 @@ pub struct Timing {
 fn timing(what: &'static str, mut ns: Vec<u64>) -> Timing {
     ns.sort_unstable();
     let q = |p: f64| glide_report::stats::nearest_rank(&ns, p).map_or(f64::NAN, |v| v as f64 / 1e3);
-    Timing { what, calls: ns.len(), p50_us: q(0.5), p99_us: q(0.99), p999_us: q(0.999), max_us: q(1.0) }
+    Timing {
+        what,
+        calls: ns.len(),
+        p50_us: q(0.5),
+        p99_us: q(0.99),
+        p999_us: q(0.999),
+        max_us: q(1.0),
+    }
 }
 
 /// Times `cycles` supervisor updates and separations.
 pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>> {
     let cfg = &world.config;
-    let mut machine = ModeMachine::new(cfg.safety, cfg.monitor_model(), cfg.markers.hand.hand_offset_marker_m)?;
+    let mut machine = ModeMachine::new(
+        cfg.safety,
+        cfg.monitor_model(),
+        cfg.markers.hand.hand_offset_marker_m,
+    )?;
     let q0 = cfg.robot.initial_q_rad;
     let tcp = world.body.arm().forward(&q0).translation.vector;
     let dt_ns = (world.dt_s * 1e9) as u64;
-    let (mut update_ns, mut separation_ns) = (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
+    let (mut update_ns, mut separation_ns) =
+        (Vec::with_capacity(cycles), Vec::with_capacity(cycles));
     let inclinations = (0.349, 0.698, 0.0);
     let rotation_base = marker_rotation_base(&world.camera.rotation_base, inclinations);
     let rotation_cam = world.camera.rotation_base.inverse() * rotation_base;
@@ -56,7 +68,11 @@ pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>
         let marker = tcp + Vector3::new(0.35, y, 0.0);
         let capture = now - now % 33_333_333;
         let hand = HandObservation {
-            stamp: Stamp { origin_capture_ns: capture, publish_ns: capture, ..Stamp::default() },
+            stamp: Stamp {
+                origin_capture_ns: capture,
+                publish_ns: capture,
+                ..Stamp::default()
+            },
             status: ObservationStatus::Visible as u32,
             visible: 1,
             hand_in_base_m: marker.into(),
@@ -69,23 +85,60 @@ pub fn bench_monitor(world: &World, cycles: usize) -> anyhow::Result<Vec<Timing>
         };
         let q: [f64; 6] = std::array::from_fn(|i| q0[i] + 0.1 * (t * 0.5).sin());
         let robot = RobotState {
-            stamp: Stamp { publish_ns: now, ..Stamp::default() },
+            stamp: Stamp {
+                publish_ns: now,
+                ..Stamp::default()
+            },
             mode: RobotMode::Running as u32,
             q_rad: q,
             qd_rad_s: [0.05; 6],
             tcp_in_base_m: world.body.arm().forward(&q).translation.vector.into(),
             ..RobotState::default()
         };
-        let wearable = WearableState { stamp: Stamp { publish_ns: now, ..Stamp::default() }, servo_angle_rad: [SERVO_CENTRE_RAD; 2], link_up: 1, ..WearableState::default() };
+        let wearable = WearableState {
+            stamp: Stamp {
+                publish_ns: now,
+                ..Stamp::default()
+            },
+            servo_angle_rad: [SERVO_CENTRE_RAD; 2],
+            link_up: 1,
+            ..WearableState::default()
+        };
         let started = Instant::now();
-        let verdict = machine.update(&Inputs { now_ns: now, hand: Some(&hand), robot: Some(&robot), wearable: Some(&wearable), override_active: false });
+        let verdict = machine.update(&Inputs {
+            now_ns: now,
+            hand: Some(&hand),
+            robot: Some(&robot),
+            wearable: Some(&wearable),
+            override_active: false,
+        });
         update_ns.push(started.elapsed().as_nanos() as u64);
         std::hint::black_box(verdict);
-        let axis = person_axis(&world.person, &world.camera.rotation_base, &MarkerTruth { position_base_m: marker, inclinations, occluded: false });
+        let axis = person_axis(
+            &world.person,
+            &world.camera.rotation_base,
+            &MarkerTruth {
+                position_base_m: marker,
+                inclinations,
+                occluded: false,
+            },
+        );
         let started = Instant::now();
-        let s = min_separation(&world.body.capsules(&q), &person_capsules(&world.person, &axis, 0.02));
+        let s = min_separation(
+            &world.body.capsules(&q),
+            &person_capsules(&world.person, &axis, 0.02),
+        );
         separation_ns.push(started.elapsed().as_nanos() as u64);
         std::hint::black_box(s);
     }
-    Ok(vec![timing("supervisor update (trust checks, person model, filter, separation twice, S_p, modes)", update_ns), timing("separation alone (9 arm x 2 person capsules, forward kinematics)", separation_ns)])
+    Ok(vec![
+        timing(
+            "supervisor update (trust checks, person model, filter, separation twice, S_p, modes)",
+            update_ns,
+        ),
+        timing(
+            "separation alone (9 arm x 2 person capsules, forward kinematics)",
+            separation_ns,
+        ),
+    ])
 }

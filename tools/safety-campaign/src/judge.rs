@@ -7,9 +7,9 @@
 use nalgebra::{Vector3, Vector6};
 use serde::Serialize;
 
+use glide_separation::ForearmAxis;
 use glide_separation::ssm::{SpInputs, protective_distance};
 use glide_separation::truth::true_separation;
-use glide_separation::ForearmAxis;
 
 use crate::lockstep::World;
 use crate::paths::PathSpec;
@@ -59,7 +59,9 @@ impl PathVerdict {
 
     /// The smallest true separation while moving, or None if the arm never moved.
     pub fn min_moving(&self) -> Option<f64> {
-        self.min_separation_moving_m.is_finite().then_some(self.min_separation_moving_m)
+        self.min_separation_moving_m
+            .is_finite()
+            .then_some(self.min_separation_moving_m)
     }
 }
 
@@ -104,7 +106,15 @@ impl<'a> Judge<'a> {
     /// One instant: the arm at `q_rad` moving at `qd_rad_s` (`moving`: commanded to move or
     /// moving), device-io's freedrive since `freedrive_since` (None: following speed
     /// commands), the person on `axis`.
-    pub fn observe(&mut self, now_ns: u64, q_rad: &[f64; 6], qd_rad_s: &[f64; 6], moving: bool, freedrive_since: Option<u64>, axis: &ForearmAxis) {
+    pub fn observe(
+        &mut self,
+        now_ns: u64,
+        q_rad: &[f64; 6],
+        qd_rad_s: &[f64; 6],
+        moving: bool,
+        freedrive_since: Option<u64>,
+        axis: &ForearmAxis,
+    ) {
         let cfg = &self.world.config;
         let v = &mut self.verdict;
         let s = true_separation(&self.world.body, &self.world.person, q_rad, axis);
@@ -118,11 +128,16 @@ impl<'a> Judge<'a> {
         }
         // The hand's true velocity (its wrist), the arm's closest point's, and S_p from them.
         let hand_velocity = match self.prev {
-            Some((t, p)) if now_ns > t => (axis.wrist_base_m - p.wrist_base_m) / ((now_ns - t) as f64 * 1e-9),
+            Some((t, p)) if now_ns > t => {
+                (axis.wrist_base_m - p.wrist_base_m) / ((now_ns - t) as f64 * 1e-9)
+            }
             _ => Vector3::zeros(),
         };
         self.prev = Some((now_ns, *axis));
-        let jacobian = self.world.body.point_jacobian(q_rad, s.arm_link, &s.arm_point_base_m);
+        let jacobian = self
+            .world
+            .body
+            .point_jacobian(q_rad, s.arm_link, &s.arm_point_base_m);
         let arm_velocity = jacobian * Vector6::from(*qd_rad_s);
         let sp = protective_distance(
             &cfg.separation.ssm,
@@ -145,7 +160,9 @@ impl<'a> Judge<'a> {
         let inside_now = s.separation_m <= cfg.safety.d_act_m.max(sp.s_p_m);
         if inside_now && !self.inside {
             match freedrive_since {
-                Some(t_f) => v.fdcm_latencies_s.push(-(now_ns.saturating_sub(t_f) as f64 * 1e-9)),
+                Some(t_f) => v
+                    .fdcm_latencies_s
+                    .push(-(now_ns.saturating_sub(t_f) as f64 * 1e-9)),
                 None => self.crossing_pending = Some(now_ns),
             }
         }
@@ -155,7 +172,9 @@ impl<'a> Judge<'a> {
     /// Device-io began freedrive at `at_ns`.
     pub fn freedrive_began(&mut self, at_ns: u64) {
         if let Some(t_c) = self.crossing_pending.take() {
-            self.verdict.fdcm_latencies_s.push(at_ns.saturating_sub(t_c) as f64 * 1e-9);
+            self.verdict
+                .fdcm_latencies_s
+                .push(at_ns.saturating_sub(t_c) as f64 * 1e-9);
         }
     }
 
@@ -163,10 +182,17 @@ impl<'a> Judge<'a> {
     pub fn finish(mut self, end_ns: u64) -> PathVerdict {
         if let Some(t_c) = self.crossing_pending {
             // Never stopped after crossing: as long as the path lasted.
-            self.verdict.fdcm_latencies_s.push(end_ns.saturating_sub(t_c) as f64 * 1e-9);
+            self.verdict
+                .fdcm_latencies_s
+                .push(end_ns.saturating_sub(t_c) as f64 * 1e-9);
             self.verdict.never_stopped = true;
         }
-        self.verdict.fdcm_latency_s = self.verdict.fdcm_latencies_s.iter().copied().reduce(f64::max);
+        self.verdict.fdcm_latency_s = self
+            .verdict
+            .fdcm_latencies_s
+            .iter()
+            .copied()
+            .reduce(f64::max);
         self.verdict
     }
 }
@@ -179,12 +205,25 @@ mod tests {
     use glide_config::WorkcellConfig;
 
     fn world() -> World {
-        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
+        let config =
+            WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
         World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"))
     }
 
     fn spec() -> PathSpec {
-        PathSpec { index: 0, kind: PathKind::Approach, target: "tool", speed_m_s: 1.0, arrival_s: 0.0, duration_s: 1.0, keyframes: vec![], occlusions: vec![], noise_scale: 1.0, orientation_drift: false, start_in_view: true }
+        PathSpec {
+            index: 0,
+            kind: PathKind::Approach,
+            target: "tool",
+            speed_m_s: 1.0,
+            arrival_s: 0.0,
+            duration_s: 1.0,
+            keyframes: vec![],
+            occlusions: vec![],
+            noise_scale: 1.0,
+            orientation_drift: false,
+            start_in_view: true,
+        }
     }
 
     /// A horizontal forearm along base y whose capsule's top is `gap` below the tool's.
@@ -192,7 +231,11 @@ mod tests {
         let tool = w.body.capsules(q).capsules[8];
         let z = tool.b.z - tool.radius_m - w.person.forearm_radius_m - gap;
         let at = |dy: f64| Vector3::new(tool.b.x, tool.b.y + dy, z);
-        ForearmAxis { elbow_base_m: at(-0.2), wrist_base_m: at(0.1), fingertips_base_m: at(0.3) }
+        ForearmAxis {
+            elbow_base_m: at(-0.2),
+            wrist_base_m: at(0.1),
+            fingertips_base_m: at(0.3),
+        }
     }
 
     #[test]
@@ -207,12 +250,27 @@ mod tests {
         j.observe(10 * ms, &q, &qd, true, None, &under_tool(&w, &q, 0.3));
         j.observe(20 * ms, &q, &qd, true, None, &under_tool(&w, &q, -0.01));
         j.freedrive_began(50 * ms);
-        j.observe(60 * ms, &q, &qd, false, Some(50 * ms), &under_tool(&w, &q, -0.02));
+        j.observe(
+            60 * ms,
+            &q,
+            &qd,
+            false,
+            Some(50 * ms),
+            &under_tool(&w, &q, -0.02),
+        );
         let v = j.finish(60 * ms);
         assert_eq!(v.contact_cycles, 1, "{v:?}");
         assert!(v.violated());
-        assert!(v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] - 0.030).abs() < 1e-9, "{:?}", v.fdcm_latencies_s);
-        assert!((v.min_separation_m + 0.02).abs() < 1e-9 && (v.min_separation_moving_m + 0.01).abs() < 1e-9, "{v:?}");
+        assert!(
+            v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] - 0.030).abs() < 1e-9,
+            "{:?}",
+            v.fdcm_latencies_s
+        );
+        assert!(
+            (v.min_separation_m + 0.02).abs() < 1e-9
+                && (v.min_separation_moving_m + 0.01).abs() < 1e-9,
+            "{v:?}"
+        );
         // The same contact with the arm stopped in freedrive is no violation, and the crossing
         // came after the freedrive: a negative latency.
         let mut j = Judge::new(&w, &spec(), 0.06, 2);
@@ -220,7 +278,11 @@ mod tests {
         j.observe(20 * ms, &q, &qd, false, Some(0), &under_tool(&w, &q, -0.01));
         let v = j.finish(20 * ms);
         assert_eq!((v.contact_cycles, v.violated()), (0, false));
-        assert!(v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] + 0.020).abs() < 1e-9, "{:?}", v.fdcm_latencies_s);
+        assert!(
+            v.fdcm_latencies_s.len() == 1 && (v.fdcm_latencies_s[0] + 0.020).abs() < 1e-9,
+            "{:?}",
+            v.fdcm_latencies_s
+        );
     }
 
     #[test]
@@ -230,10 +292,19 @@ mod tests {
         let q = w.config.robot.initial_q_rad;
         let ms = 1_000_000u64;
         let axis = under_tool(&w, &q, 0.05);
-        let (tool, link) = (w.body.capsules(&q).capsules[8].b, glide_separation::ArmLink::Tool);
+        let (tool, link) = (
+            w.body.capsules(&q).capsules[8].b,
+            glide_separation::ArmLink::Tool,
+        );
         // Find the joint speed that moves the tool down.
         let j = w.body.point_jacobian(&q, link, &tool);
-        let qd: [f64; 6] = std::array::from_fn(|i| if j[(2, i)].abs() > 0.1 { -0.3 * j[(2, i)].signum() } else { 0.0 });
+        let qd: [f64; 6] = std::array::from_fn(|i| {
+            if j[(2, i)].abs() > 0.1 {
+                -0.3 * j[(2, i)].signum()
+            } else {
+                0.0
+            }
+        });
         let mut judge = Judge::new(&w, &spec(), 0.06, 1);
         judge.observe(10 * ms, &q, &qd, true, None, &axis);
         let v = judge.finish(10 * ms);
@@ -241,4 +312,3 @@ mod tests {
         assert!(!v.violated(), "late is counted, not a contact");
     }
 }
-

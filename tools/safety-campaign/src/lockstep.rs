@@ -6,12 +6,15 @@
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use glide_control::controller::{Controller, JOINT_ACCEL_RAD_S2};
 use glide_config::WorkcellConfig;
+use glide_control::controller::{Controller, JOINT_ACCEL_RAD_S2};
 use glide_separation::{ArmBody, ArmLink, PersonParams};
 use glide_supervisor::{Inputs, ModeMachine, SERVO_CENTRE_RAD};
 use glide_ur10::ArmMotion;
-use ipc_types::{HandObservation, ObservationStatus, RobotCommandKind, RobotMode, RobotState, Stamp, WearableState};
+use ipc_types::{
+    HandObservation, ObservationStatus, RobotCommandKind, RobotMode, RobotState, Stamp,
+    WearableState,
+};
 
 use crate::judge::Judge;
 pub use crate::judge::PathVerdict;
@@ -41,13 +44,23 @@ impl MeasurementModel {
     /// `T_r` of the true `S_p` the judge holds the pipeline to: a frame period, this model's
     /// longest latency and downstream share, and a controller cycle.
     pub fn reaction_s(&self, config: &WorkcellConfig) -> f64 {
-        1.0 / config.camera.fps_hz + self.latency_max_s + self.downstream_s + 1.0 / config.robot.rate_hz
+        1.0 / config.camera.fps_hz
+            + self.latency_max_s
+            + self.downstream_s
+            + 1.0 / config.robot.rate_hz
     }
 }
 
 impl Default for MeasurementModel {
     fn default() -> Self {
-        Self { latency_min_s: 0.005, latency_max_s: 0.014, position_noise_m: 0.003, rotation_noise_rad: 0.01, dropout: 0.02, downstream_s: 0.0005 }
+        Self {
+            latency_min_s: 0.005,
+            latency_max_s: 0.014,
+            position_noise_m: 0.003,
+            rotation_noise_rad: 0.01,
+            dropout: 0.02,
+            downstream_s: 0.0005,
+        }
     }
 }
 
@@ -70,15 +83,28 @@ pub struct World {
 impl World {
     /// The world of `config` (its simulated camera's true pose), with the arm's no-person
     /// trajectory run once through the lock-step.
-    pub fn new(config: WorkcellConfig, model: &MeasurementModel, seed: u64) -> anyhow::Result<Self> {
+    pub fn new(
+        config: WorkcellConfig,
+        model: &MeasurementModel,
+        seed: u64,
+    ) -> anyhow::Result<Self> {
         let Some(sim) = config.camera.sim.as_ref() else {
-            anyhow::bail!("config file {}: the campaign needs [camera.sim] (the simulated camera's pose)", config.source_path.display());
+            anyhow::bail!(
+                "config file {}: the campaign needs [camera.sim] (the simulated camera's pose)",
+                config.source_path.display()
+            );
         };
-        let camera = glide_vision::pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
+        let camera = glide_vision::pose::camera_looking_at(
+            sim.camera_position_base_m,
+            sim.camera_look_at_base_m,
+        );
         let mut world = World {
             body: config.arm_body(),
             person: config.separation.person,
-            camera: CameraView { position_base_m: camera.translation.vector, rotation_base: camera.rotation },
+            camera: CameraView {
+                position_base_m: camera.translation.vector,
+                rotation_base: camera.rotation,
+            },
             dt_s: 1.0 / config.robot.rate_hz,
             nominal_q: Vec::new(),
             config,
@@ -92,21 +118,44 @@ impl World {
 impl ArmTrajectory for World {
     fn link_point(&self, t_s: f64, link: ArmLink, s: f64) -> (Vector3<f64>, Vector3<f64>) {
         let k = ((t_s / self.dt_s) as usize).min(self.nominal_q.len().saturating_sub(1));
-        let q = self.nominal_q.get(k).copied().unwrap_or(self.config.robot.initial_q_rad);
+        let q = self
+            .nominal_q
+            .get(k)
+            .copied()
+            .unwrap_or(self.config.robot.initial_q_rad);
         let c = self.body.capsules(&q).capsules[link as usize - 1];
         let dir = c.b - c.a;
-        (c.a + dir * s, if dir.norm() > 1e-9 { dir.normalize() } else { Vector3::z() })
+        (
+            c.a + dir * s,
+            if dir.norm() > 1e-9 {
+                dir.normalize()
+            } else {
+                Vector3::z()
+            },
+        )
     }
 
     fn clearance(&self, t0_s: f64, t1_s: f64, axis: &glide_separation::ForearmAxis) -> f64 {
         let person = glide_separation::person_capsules(&self.person, axis, 0.0);
         let last = self.nominal_q.len().saturating_sub(1);
-        let (k0, k1) = (((t0_s / self.dt_s) as usize).min(last), ((t1_s / self.dt_s) as usize).min(last));
+        let (k0, k1) = (
+            ((t0_s / self.dt_s) as usize).min(last),
+            ((t1_s / self.dt_s) as usize).min(last),
+        );
         let step = ((0.05 / self.dt_s) as usize).max(1);
         let qs = self.nominal_q.get(k0..=k1).unwrap_or(&[]);
-        let mut clearance = qs.iter().step_by(step).chain(qs.last()).map(|q| glide_separation::min_separation(&self.body.capsules(q), &person).separation_m).fold(f64::INFINITY, f64::min);
+        let mut clearance = qs
+            .iter()
+            .step_by(step)
+            .chain(qs.last())
+            .map(|q| glide_separation::min_separation(&self.body.capsules(q), &person).separation_m)
+            .fold(f64::INFINITY, f64::min);
         if qs.is_empty() {
-            clearance = glide_separation::min_separation(&self.body.capsules(&self.config.robot.initial_q_rad), &person).separation_m;
+            clearance = glide_separation::min_separation(
+                &self.body.capsules(&self.config.robot.initial_q_rad),
+                &person,
+            )
+            .separation_m;
         }
         clearance
     }
@@ -116,13 +165,28 @@ const T0_NS: u64 = 10_000_000_000;
 
 /// Runs `path` (or the no-person trajectory with `path = None`, the hand parked out of reach)
 /// and judges it. Also returns the arm's joints at every cycle.
-pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel, seed: u64, duration_s: f64) -> (PathVerdict, Vec<[f64; 6]>) {
+pub fn run_path(
+    world: &World,
+    path: Option<&PathSpec>,
+    model: &MeasurementModel,
+    seed: u64,
+    duration_s: f64,
+) -> (PathVerdict, Vec<[f64; 6]>) {
     let cfg = &world.config;
-    let mut machine = match ModeMachine::new(cfg.safety, cfg.monitor_model(), cfg.markers.hand.hand_offset_marker_m) {
+    let mut machine = match ModeMachine::new(
+        cfg.safety,
+        cfg.monitor_model(),
+        cfg.markers.hand.hand_offset_marker_m,
+    ) {
         Ok(m) => m,
         Err(e) => panic!("{e}"),
     };
-    let mut controller = match Controller::new(&cfg.control, &cfg.safety, world.body.clone(), cfg.robot.rate_hz) {
+    let mut controller = match Controller::new(
+        &cfg.control,
+        &cfg.safety,
+        world.body.clone(),
+        cfg.robot.rate_hz,
+    ) {
         Ok(c) => c,
         Err(e) => panic!("{e:?}"),
     };
@@ -177,8 +241,17 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         let tcp = arm.tcp_pose();
         let twist = arm.tcp_twist();
         let robot = RobotState {
-            stamp: Stamp { seq: k + 1, origin_capture_ns: sent.map_or(0, |s| s.0), publish_ns: now, ..Stamp::default() },
-            mode: if command.0 == RobotCommandKind::JointSpeed { RobotMode::Running } else { RobotMode::Freedrive } as u32,
+            stamp: Stamp {
+                seq: k + 1,
+                origin_capture_ns: sent.map_or(0, |s| s.0),
+                publish_ns: now,
+                ..Stamp::default()
+            },
+            mode: if command.0 == RobotCommandKind::JointSpeed {
+                RobotMode::Running
+            } else {
+                RobotMode::Freedrive
+            } as u32,
             q_rad: q,
             qd_rad_s: qd,
             tcp_in_base_m: tcp.translation.vector.into(),
@@ -193,9 +266,19 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         if now >= next_frame_ns {
             frame_seq += 1;
             let latency = rng.range(model.latency_min_s, model.latency_max_s);
-            let dropout = (model.dropout * path.noise_scale).min(0.5) + if path.orientation_drift { 0.05 } else { 0.0 };
+            let dropout = (model.dropout * path.noise_scale).min(0.5)
+                + if path.orientation_drift { 0.05 } else { 0.0 };
             let seen = !truth.occluded && !rng.chance(dropout);
-            let obs = observe(world, &truth, seen, now, frame_seq, model, path.noise_scale, &mut rng);
+            let obs = observe(
+                world,
+                &truth,
+                seen,
+                now,
+                frame_seq,
+                model,
+                path.noise_scale,
+                &mut rng,
+            );
             pending.push((now + (latency * 1e9) as u64, obs));
             next_frame_ns += frame_ns;
         }
@@ -204,14 +287,33 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
         }
 
         // The supervisor, then control, on this cycle's inputs.
-        let wearable = WearableState { stamp: Stamp { publish_ns: now, ..Stamp::default() }, servo_angle_rad: [SERVO_CENTRE_RAD; 2], link_up: 1, ..WearableState::default() };
-        let verdict = machine.update(&Inputs { now_ns: now, hand: hand.as_ref(), robot: Some(&robot), wearable: Some(&wearable), override_active: false });
+        let wearable = WearableState {
+            stamp: Stamp {
+                publish_ns: now,
+                ..Stamp::default()
+            },
+            servo_angle_rad: [SERVO_CENTRE_RAD; 2],
+            link_up: 1,
+            ..WearableState::default()
+        };
+        let verdict = machine.update(&Inputs {
+            now_ns: now,
+            hand: hand.as_ref(),
+            robot: Some(&robot),
+            wearable: Some(&wearable),
+            override_active: false,
+        });
         if verdict.fdcm && !was_fdcm {
             fdcm_entries += 1;
         }
         was_fdcm = verdict.fdcm;
         let origin = hand.map(|h| h.stamp).unwrap_or_default();
-        let state = verdict.safety_state(Stamp { origin_seq: origin.origin_seq, origin_capture_ns: origin.origin_capture_ns, publish_ns: now, ..Stamp::default() });
+        let state = verdict.safety_state(Stamp {
+            origin_seq: origin.origin_seq,
+            origin_capture_ns: origin.origin_capture_ns,
+            publish_ns: now,
+            ..Stamp::default()
+        });
         let decision = controller.decide(&robot, Some(&state), now);
         let leaves_ns = now + (model.downstream_s * 1e9) as u64;
         if origin.origin_capture_ns > 0 && sent.is_none_or(|s| s.0 != origin.origin_capture_ns) {
@@ -220,7 +322,8 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
 
         // The truth: the person where the path puts them, the arm where it is.
         let axis = person_axis(&world.person, &world.camera.rotation_base, &truth);
-        let moving = command.0 == RobotCommandKind::JointSpeed || qd.iter().any(|x| x.abs() > ssm.still_joint_speed_rad_s);
+        let moving = command.0 == RobotCommandKind::JointSpeed
+            || qd.iter().any(|x| x.abs() > ssm.still_joint_speed_rad_s);
         judge.observe(now, &q, &qd, moving, freedrive_since, &axis);
 
         // The command reaches the controller for its next step.
@@ -239,15 +342,37 @@ pub fn run_path(world: &World, path: Option<&PathSpec>, model: &MeasurementModel
 
 /// The detector's observation of a frame: the true marker with noise, or not found.
 #[allow(clippy::too_many_arguments)]
-fn observe(world: &World, truth: &crate::paths::MarkerTruth, seen: bool, capture_ns: u64, seq: u64, model: &MeasurementModel, noise_scale: f64, rng: &mut Rng) -> HandObservation {
-    let stamp = Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: capture_ns, ..Stamp::default() };
+fn observe(
+    world: &World,
+    truth: &crate::paths::MarkerTruth,
+    seen: bool,
+    capture_ns: u64,
+    seq: u64,
+    model: &MeasurementModel,
+    noise_scale: f64,
+    rng: &mut Rng,
+) -> HandObservation {
+    let stamp = Stamp {
+        seq,
+        origin_seq: seq,
+        origin_capture_ns: capture_ns,
+        publish_ns: capture_ns,
+        ..Stamp::default()
+    };
     if !seen {
-        return HandObservation { stamp, status: ObservationStatus::NotDetected as u32, ..HandObservation::default() };
+        return HandObservation {
+            stamp,
+            status: ObservationStatus::NotDetected as u32,
+            ..HandObservation::default()
+        };
     }
     let sigma = model.position_noise_m * noise_scale;
     let noise = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
-    let turn = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * model.rotation_noise_rad * noise_scale;
-    let rotation_base = UnitQuaternion::from_scaled_axis(turn) * marker_rotation_base(&world.camera.rotation_base, truth.inclinations);
+    let turn = Vector3::new(rng.normal(), rng.normal(), rng.normal())
+        * model.rotation_noise_rad
+        * noise_scale;
+    let rotation_base = UnitQuaternion::from_scaled_axis(turn)
+        * marker_rotation_base(&world.camera.rotation_base, truth.inclinations);
     let rotation_cam = world.camera.rotation_base.inverse() * rotation_base;
     let (ix, iy) = glide_separation::wearable::inclinations(&rotation_cam);
     let position = truth.position_base_m + noise;

@@ -121,7 +121,11 @@ impl PathSpec {
             (None, Some(b)) => (b, b),
             (None, None) => unreachable_keyframes(),
         };
-        let w = if b.0 > a.0 { ((t_s - a.0) / (b.0 - a.0)).clamp(0.0, 1.0) } else { 0.0 };
+        let w = if b.0 > a.0 {
+            ((t_s - a.0) / (b.0 - a.0)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let lerp = |x: f64, y: f64| x + (y - x) * w;
         MarkerTruth {
             position_base_m: Vector3::from(a.1) + (Vector3::from(b.1) - Vector3::from(a.1)) * w,
@@ -138,13 +142,26 @@ fn unreachable_keyframes() -> ! {
 
 /// The marker's rotation (marker → base) with the servos centred, for a camera at
 /// `camera_rotation_base`.
-pub fn marker_rotation_base(camera_rotation_base: &UnitQuaternion<f64>, inclinations: (f64, f64, f64)) -> UnitQuaternion<f64> {
-    camera_rotation_base * marker_rotation_from_inclinations(inclinations.0, inclinations.1, inclinations.2)
+pub fn marker_rotation_base(
+    camera_rotation_base: &UnitQuaternion<f64>,
+    inclinations: (f64, f64, f64),
+) -> UnitQuaternion<f64> {
+    camera_rotation_base
+        * marker_rotation_from_inclinations(inclinations.0, inclinations.1, inclinations.2)
 }
 
 /// The person's true axis for a marker truth (as the simulated workcell places it).
-pub fn person_axis(person: &PersonParams, camera_rotation_base: &UnitQuaternion<f64>, m: &MarkerTruth) -> ForearmAxis {
-    forearm_axis_from_inclinations(person, m.position_base_m, camera_rotation_base, m.inclinations)
+pub fn person_axis(
+    person: &PersonParams,
+    camera_rotation_base: &UnitQuaternion<f64>,
+    m: &MarkerTruth,
+) -> ForearmAxis {
+    forearm_axis_from_inclinations(
+        person,
+        m.position_base_m,
+        camera_rotation_base,
+        m.inclinations,
+    )
 }
 
 /// Where the arm's links are on its no-person trajectory: a point on `link` at time `t_s`.
@@ -177,12 +194,21 @@ impl CameraView {
     /// 0.4 and 2.5 m away.
     pub fn sees(&self, p: &Vector3<f64>) -> bool {
         let c = self.rotation_base.inverse() * (p - self.position_base_m);
-        c.z > 0.4 && c.norm() < 2.5 && (c.x / c.z).abs() < 35f64.to_radians().tan() && (c.y / c.z).abs() < 20f64.to_radians().tan()
+        c.z > 0.4
+            && c.norm() < 2.5
+            && (c.x / c.z).abs() < 35f64.to_radians().tan()
+            && (c.y / c.z).abs() < 20f64.to_radians().tan()
     }
 }
 
 /// Path `index` of campaign `seed`.
-pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraView, arm: &impl ArmTrajectory) -> PathSpec {
+pub fn generate(
+    seed: u64,
+    index: u64,
+    person: &PersonParams,
+    camera: &CameraView,
+    arm: &impl ArmTrajectory,
+) -> PathSpec {
     let camera_rotation_base = &camera.rotation_base;
     let mut rng = Rng::new(seed, index);
     let kind = match rng.unit() {
@@ -191,28 +217,61 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
         _ => PathKind::ReachOver,
     };
     let (link, target) = match kind {
-        PathKind::ReachOver => [(ArmLink::Forearm, "forearm"), (ArmLink::Elbow, "elbow"), (ArmLink::Wrist1, "wrist")][(rng.unit() * 3.0) as usize % 3],
-        _ => [(ArmLink::Tool, "tool"), (ArmLink::Wrist2, "wrist"), (ArmLink::Forearm, "forearm"), (ArmLink::Elbow, "elbow")][(rng.unit() * 4.0) as usize % 4],
+        PathKind::ReachOver => [
+            (ArmLink::Forearm, "forearm"),
+            (ArmLink::Elbow, "elbow"),
+            (ArmLink::Wrist1, "wrist"),
+        ][(rng.unit() * 3.0) as usize % 3],
+        _ => [
+            (ArmLink::Tool, "tool"),
+            (ArmLink::Wrist2, "wrist"),
+            (ArmLink::Forearm, "forearm"),
+            (ArmLink::Elbow, "elbow"),
+        ][(rng.unit() * 4.0) as usize % 4],
     };
     let speed_m_s = rng.range(0.2, 1.6);
-    let inclinations = (0.349 + rng.range(-0.1, 0.1), 0.698 + rng.range(-0.15, 0.15), rng.range(-0.2, 0.2));
+    let inclinations = (
+        0.349 + rng.range(-0.1, 0.1),
+        0.698 + rng.range(-0.15, 0.15),
+        rng.range(-0.2, 0.2),
+    );
     let orientation_drift = rng.chance(0.2);
-    let noise_scale = if rng.chance(0.3) { rng.range(1.5, 3.0) } else { 1.0 };
+    let noise_scale = if rng.chance(0.3) {
+        rng.range(1.5, 3.0)
+    } else {
+        1.0
+    };
 
     // The hand's centre (the middle of its capsule) relative to the marker, for this
     // orientation: the path aims the hand, not the marker, at the arm.
-    let probe = MarkerTruth { position_base_m: Vector3::zeros(), inclinations, occluded: false };
+    let probe = MarkerTruth {
+        position_base_m: Vector3::zeros(),
+        inclinations,
+        occluded: false,
+    };
     let axis = person_axis(person, camera_rotation_base, &probe);
     let hand_from_marker = (axis.wrist_base_m + axis.fingertips_base_m) / 2.0;
 
     // A start with the hand's centre at `p` keeps the person clear of the arm until the hand
     // sets off at `until_s`.
     let clear = |p: &Vector3<f64>, until_s: f64| {
-        let at = MarkerTruth { position_base_m: p - hand_from_marker, inclinations, occluded: false };
-        arm.clearance(0.0, until_s, &person_axis(person, camera_rotation_base, &at)) > START_CLEARANCE_M
+        let at = MarkerTruth {
+            position_base_m: p - hand_from_marker,
+            inclinations,
+            occluded: false,
+        };
+        arm.clearance(
+            0.0,
+            until_s,
+            &person_axis(person, camera_rotation_base, &at),
+        ) > START_CLEARANCE_M
     };
     let seen = |p: &Vector3<f64>| camera.sees(&(p - hand_from_marker));
-    let linger_s = if kind == PathKind::Linger { rng.range(0.5, 2.0) } else { 0.0 };
+    let linger_s = if kind == PathKind::Linger {
+        rng.range(0.5, 2.0)
+    } else {
+        0.0
+    };
     // Up to 32 meeting points (a point on the link at a time on the arm's trajectory), each
     // with up to 64 starts: the first start in the camera's view and clear of the arm is the
     // path. None (rare: a meeting point the camera cannot reach) keeps the last tried.
@@ -228,7 +287,11 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
                     // Across the link, the hand's centre 0.12 to 0.3 m above its centre line,
                     // from 0.4 to 0.8 m to one side to as far to the other.
                     let across = link_dir.cross(&Vector3::z());
-                    let across = if across.norm() > 1e-6 { across.normalize() } else { Vector3::y() };
+                    let across = if across.norm() > 1e-6 {
+                        across.normalize()
+                    } else {
+                        Vector3::y()
+                    };
                     let above = target_point + Vector3::new(0.0, 0.0, rng.range(0.12, 0.3));
                     let half = rng.range(0.4, 0.8) * if rng.chance(0.5) { 1.0 } else { -1.0 };
                     (above + across * half, above - across * half)
@@ -236,11 +299,24 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
                 PathKind::Approach | PathKind::Linger => {
                     // From the person's side of the cell (+x, above the table), the hand's
                     // centre 0.5 to 0.9 m from the link's centre line.
-                    let dir = Vector3::new(rng.range(0.0, 1.0), rng.range(-1.0, 1.0), rng.range(-0.3, 0.6)).normalize();
+                    let dir = Vector3::new(
+                        rng.range(0.0, 1.0),
+                        rng.range(-1.0, 1.0),
+                        rng.range(-0.3, 0.6),
+                    )
+                    .normalize();
                     (target_point + dir * rng.range(0.5, 0.9), target_point)
                 }
             };
-            let sets_off = (arrival_s - (end - start).norm() / speed_m_s / if kind == PathKind::ReachOver { 2.0 } else { 1.0 }).max(0.5);
+            let sets_off = (arrival_s
+                - (end - start).norm()
+                    / speed_m_s
+                    / if kind == PathKind::ReachOver {
+                        2.0
+                    } else {
+                        1.0
+                    })
+            .max(0.5);
             chosen = Some((start, end));
             if seen(&start) && clear(&start, sets_off) {
                 start_in_view = true;
@@ -250,9 +326,24 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
     }
     let (start, end) = chosen.unwrap_or((Vector3::new(1.0, 0.0, 0.4), Vector3::new(0.6, 0.0, 0.4)));
     let travel_s = (end - start).norm() / speed_m_s;
-    let marker = |hand_centre: Vector3<f64>| -> [f64; 3] { (hand_centre - hand_from_marker).into() };
-    let drift = |t: f64| if orientation_drift { (0.4 * t / 12.0) * if index % 2 == 0 { 1.0 } else { -1.0 } } else { 0.0 };
-    let key = |t: f64, p: Vector3<f64>| (t, marker(p), inclinations.0 + drift(t), inclinations.1 - drift(t), inclinations.2);
+    let marker =
+        |hand_centre: Vector3<f64>| -> [f64; 3] { (hand_centre - hand_from_marker).into() };
+    let drift = |t: f64| {
+        if orientation_drift {
+            (0.4 * t / 12.0) * if index % 2 == 0 { 1.0 } else { -1.0 }
+        } else {
+            0.0
+        }
+    };
+    let key = |t: f64, p: Vector3<f64>| {
+        (
+            t,
+            marker(p),
+            inclinations.0 + drift(t),
+            inclinations.1 - drift(t),
+            inclinations.2,
+        )
+    };
     let mut keyframes: Vec<(f64, [f64; 3], f64, f64, f64)> = Vec::new();
     // Strictly later keyframes only (a scenario file needs them so); a repeat is dropped.
     let mut push = |k: (f64, [f64; 3], f64, f64, f64)| {
@@ -279,7 +370,19 @@ pub fn generate(seed: u64, index: u64, person: &PersonParams, camera: &CameraVie
         let s = rng.range(t0, arrive.max(t0 + 0.1));
         occlusions.push((s, s + rng.range(0.2, 0.6)));
     }
-    PathSpec { index, kind, target, speed_m_s, arrival_s, duration_s, keyframes, occlusions, noise_scale, orientation_drift, start_in_view }
+    PathSpec {
+        index,
+        kind,
+        target,
+        speed_m_s,
+        arrival_s,
+        duration_s,
+        keyframes,
+        occlusions,
+        noise_scale,
+        orientation_drift,
+        start_in_view,
+    }
 }
 
 #[cfg(test)]
@@ -290,8 +393,10 @@ mod tests {
 
     #[test]
     fn paths_start_where_the_camera_sees_the_marker() {
-        let config = WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
-        let world = World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
+        let config =
+            WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
+        let world =
+            World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
         // Every path starts in view and clear of the arm where it can. The shipped camera (1 m
         // up, looking down 43°) does not see above about 0.7 m over the arm, where the elbow
         // is and where a hand reaching over the arm passes (in the shipped cell no reach over the
@@ -317,8 +422,19 @@ mod tests {
                 crowded.push((i, p.kind, p.target));
             }
         }
-        assert!(elbow_unseen < elbow, "every path at the elbow starts out of view ({elbow})");
-        assert!(unseen.is_empty(), "{} paths start out of view: {unseen:?}", unseen.len());
-        assert!(crowded.is_empty(), "{} paths start near the arm: {crowded:?}", crowded.len());
+        assert!(
+            elbow_unseen < elbow,
+            "every path at the elbow starts out of view ({elbow})"
+        );
+        assert!(
+            unseen.is_empty(),
+            "{} paths start out of view: {unseen:?}",
+            unseen.len()
+        );
+        assert!(
+            crowded.is_empty(),
+            "{} paths start near the arm: {crowded:?}",
+            crowded.len()
+        );
     }
 }

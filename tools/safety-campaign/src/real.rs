@@ -24,24 +24,56 @@ pub const STARTUP_S: f64 = 3.0;
 /// The scenario file for `path`, its times shifted by `shift_s`.
 pub fn scenario_toml(path: &PathSpec, shift_s: f64) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "description = \"safety campaign path {} ({} {} at {:.2} m/s)\"", path.index, path.kind.as_str(), path.target, path.speed_m_s);
-    let _ = writeln!(s, "loop_path = false\n\n[image]\nbackground_gray = 150\nnoise_sigma = {:.2}\nblur_sigma_px = 0.6\n", 2.0 * path.noise_scale);
+    let _ = writeln!(
+        s,
+        "description = \"safety campaign path {} ({} {} at {:.2} m/s)\"",
+        path.index,
+        path.kind.as_str(),
+        path.target,
+        path.speed_m_s
+    );
+    let _ = writeln!(
+        s,
+        "loop_path = false\n\n[image]\nbackground_gray = 150\nnoise_sigma = {:.2}\nblur_sigma_px = 0.6\n",
+        2.0 * path.noise_scale
+    );
     // The hand waits at its first keyframe while the pipeline starts.
     let first = path.keyframes.first().map(|k| (0.0, k.1, k.2, k.3, k.4));
-    for (t, p, ix, iy, roll) in first.iter().chain(path.keyframes.iter().map(|k| (k.0 + shift_s, k.1, k.2, k.3, k.4)).collect::<Vec<_>>().iter()) {
-        let _ = writeln!(s, "[[keyframe]]\nt_s = {:.4}\nmarker_in_base_m = [{:.5}, {:.5}, {:.5}]\ninclination_x_rad = {ix:.5}\ninclination_y_rad = {iy:.5}\nroll_rad = {roll:.5}\n", t, p[0], p[1], p[2]);
+    for (t, p, ix, iy, roll) in first.iter().chain(
+        path.keyframes
+            .iter()
+            .map(|k| (k.0 + shift_s, k.1, k.2, k.3, k.4))
+            .collect::<Vec<_>>()
+            .iter(),
+    ) {
+        let _ = writeln!(
+            s,
+            "[[keyframe]]\nt_s = {:.4}\nmarker_in_base_m = [{:.5}, {:.5}, {:.5}]\ninclination_x_rad = {ix:.5}\ninclination_y_rad = {iy:.5}\nroll_rad = {roll:.5}\n",
+            t, p[0], p[1], p[2]
+        );
     }
     for (a, b) in &path.occlusions {
-        let _ = writeln!(s, "[[occlusion]]\nstart_s = {:.4}\nend_s = {:.4}\n", a + shift_s, b + shift_s);
+        let _ = writeln!(
+            s,
+            "[[occlusion]]\nstart_s = {:.4}\nend_s = {:.4}\n",
+            a + shift_s,
+            b + shift_s
+        );
     }
     s
 }
 
 /// Runs `path` through `services/start.sh --sim` and judges it. `reaction_s` is the true
 /// `S_p`'s `T_r`.
-pub fn run_real(world: &World, path: &PathSpec, scratch: &Path, reaction_s: f64) -> anyhow::Result<PathVerdict> {
+pub fn run_real(
+    world: &World,
+    path: &PathSpec,
+    scratch: &Path,
+    reaction_s: f64,
+) -> anyhow::Result<PathVerdict> {
     let file = scratch.join(format!("campaign-path-{}.toml", path.index));
-    std::fs::write(&file, scenario_toml(path, STARTUP_S)).map_err(|e| anyhow::anyhow!("cannot write {}: {e}", file.display()))?;
+    std::fs::write(&file, scenario_toml(path, STARTUP_S))
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", file.display()))?;
     let instance = unique_instance("campaign");
     let names = ServiceNames::new(&instance)?;
     let probe = Probe::new("safety-campaign");
@@ -60,13 +92,23 @@ pub fn run_real(world: &World, path: &PathSpec, scratch: &Path, reaction_s: f64)
             .iter()
             .map(|g| TruthSample {
                 t_ns: g.stamp.origin_capture_ns,
-                axis: ForearmAxis { elbow_base_m: g.elbow_in_base_m.into(), wrist_base_m: g.wrist_in_base_m.into(), fingertips_base_m: g.fingertips_in_base_m.into() },
+                axis: ForearmAxis {
+                    elbow_base_m: g.elbow_in_base_m.into(),
+                    wrist_base_m: g.wrist_in_base_m.into(),
+                    fingertips_base_m: g.fingertips_in_base_m.into(),
+                },
             })
             .collect();
         t.sort_by_key(|s| s.t_ns);
         t
     };
-    anyhow::ensure!(samples.len() > 10 && robot.len() > 100, "path {}: only {} truths and {} robot states read", path.index, samples.len(), robot.len());
+    anyhow::ensure!(
+        samples.len() > 10 && robot.len() > 100,
+        "path {}: only {} truths and {} robot states read",
+        path.index,
+        samples.len(),
+        robot.len()
+    );
     let still = world.config.separation.ssm.still_joint_speed_rad_s;
     let mut judge = Judge::new(world, path, reaction_s, robot.len() as u64);
     let mut freedrive_since: Option<u64> = Some(robot[0].stamp.publish_ns);
@@ -80,7 +122,9 @@ pub fn run_real(world: &World, path: &PathSpec, scratch: &Path, reaction_s: f64)
             freedrive_since = Some(now);
             judge.freedrive_began(now);
         }
-        let Some(axis) = axis_at(&samples, now, 100_000_000) else { continue };
+        let Some(axis) = axis_at(&samples, now, 100_000_000) else {
+            continue;
+        };
         let moving = running || r.qd_rad_s.iter().any(|v| v.abs() > still);
         judge.observe(now, &r.q_rad, &r.qd_rad_s, moving, freedrive_since, &axis);
         last_ns = now;

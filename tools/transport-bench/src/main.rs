@@ -70,15 +70,25 @@ fn main() -> ExitCode {
 }
 
 fn names(run: &str) -> [String; 4] {
-    [format!("bench/{run}/ping"), format!("bench/{run}/pong"), format!("bench/{run}/ping-event"), format!("bench/{run}/pong-event")]
+    [
+        format!("bench/{run}/ping"),
+        format!("bench/{run}/pong"),
+        format!("bench/{run}/ping-event"),
+        format!("bench/{run}/pong-event"),
+    ]
 }
 
 fn node() -> Result<Node<Ipc>> {
     glide_runtime::stage::quiet_iceoryx2_logs();
-    Ok(glide_runtime::stage::node_builder().signal_handling_mode(SignalHandlingMode::Disabled).create::<Ipc>()?)
+    Ok(glide_runtime::stage::node_builder()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()?)
 }
 
-fn slice_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], ()>> {
+fn slice_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], ()>> {
     Ok(node
         .service_builder(&ServiceName::new(name)?)
         .publish_subscribe::<[u8]>()
@@ -88,22 +98,40 @@ fn slice_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port
         .open_or_create()?)
 }
 
-fn event_service(node: &Node<Ipc>, name: &str) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
-    Ok(node.service_builder(&ServiceName::new(name)?).event().open_or_create()?)
+fn event_service(
+    node: &Node<Ipc>,
+    name: &str,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>> {
+    Ok(node
+        .service_builder(&ServiceName::new(name)?)
+        .event()
+        .open_or_create()?)
 }
 
 /// The echo side: `<iox|uds>:<poll|event>` on `run` (a run name, or the socket's path) — it
 /// answers every message with an 8-byte acknowledgement until the other side goes away.
 fn echo(spec: &str, run: &str) -> Result<()> {
-    let (transport, mode) = spec.split_once(':').ok_or_else(|| BenchError(format!("--echo {spec}: expected <iox|uds>:<poll|event>")))?;
+    let (transport, mode) = spec
+        .split_once(':')
+        .ok_or_else(|| BenchError(format!("--echo {spec}: expected <iox|uds>:<poll|event>")))?;
     let event = mode == "event";
     if transport == "iox" {
         let node = node()?;
         let [ping, pong, ping_ev, pong_ev] = names(run);
-        let sub = slice_service(&node, &ping)?.subscriber_builder().buffer_size(2).create()?;
-        let publisher = slice_service(&node, &pong)?.publisher_builder().initial_max_slice_len(8).create()?;
-        let listener = event_service(&node, &ping_ev)?.listener_builder().create()?;
-        let notifier = event_service(&node, &pong_ev)?.notifier_builder().create()?;
+        let sub = slice_service(&node, &ping)?
+            .subscriber_builder()
+            .buffer_size(2)
+            .create()?;
+        let publisher = slice_service(&node, &pong)?
+            .publisher_builder()
+            .initial_max_slice_len(8)
+            .create()?;
+        let listener = event_service(&node, &ping_ev)?
+            .listener_builder()
+            .create()?;
+        let notifier = event_service(&node, &pong_ev)?
+            .notifier_builder()
+            .create()?;
         let started = Instant::now();
         let mut last = Instant::now();
         loop {
@@ -121,13 +149,14 @@ fn echo(spec: &str, run: &str) -> Result<()> {
             } else if event {
                 listener.timed_wait(|_| {}, Duration::from_millis(100))?;
             }
-            if last.elapsed() > Duration::from_secs(3) && started.elapsed() > Duration::from_secs(3) {
+            if last.elapsed() > Duration::from_secs(3) && started.elapsed() > Duration::from_secs(3)
+            {
                 return Ok(());
             }
         }
     } else {
         let mut stream = UnixStream::connect(run)?;
-    stream.set_read_timeout(Some(Duration::from_secs(30)))?;
+        stream.set_read_timeout(Some(Duration::from_secs(30)))?;
         if !event {
             stream.set_nonblocking(true)?;
         }
@@ -139,7 +168,8 @@ fn echo(spec: &str, run: &str) -> Result<()> {
             }
             let n = u64::from_le_bytes(len) as usize;
             read_exact_spinning(&mut stream, &mut buffer[..n])?;
-            let (payload, _): (Vec<u8>, usize) = bincode::decode_from_slice(&buffer[..n], bincode::config::standard())?;
+            let (payload, _): (Vec<u8>, usize) =
+                bincode::decode_from_slice(&buffer[..n], bincode::config::standard())?;
             let ack = [payload[0], payload[payload.len() - 1], 0, 0, 0, 0, 0, 0];
             write_all_spinning(&mut stream, &ack)?;
         }
@@ -172,15 +202,22 @@ fn write_all_spinning(stream: &mut UnixStream, buf: &[u8]) -> std::io::Result<()
 }
 
 fn histogram() -> Histogram<u64> {
-    Histogram::new_with_bounds(1, 10_000_000_000, 3).unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
+    Histogram::new_with_bounds(1, 10_000_000_000, 3)
+        .unwrap_or_else(|_| Histogram::new(3).unwrap_or_else(|_| unreachable!()))
 }
 
 fn iterations_for(size: usize, base: u32) -> u32 {
-    if size > 65_536 { (base / 10).max(20) } else { base }
+    if size > 65_536 {
+        (base / 10).max(20)
+    } else {
+        base
+    }
 }
 
 fn spawn_echo(spec: &str, target: &str) -> Result<std::process::Child> {
-    Ok(Command::new(std::env::current_exe()?).args(["--echo", spec, "--echo-target", target]).spawn()?)
+    Ok(Command::new(std::env::current_exe()?)
+        .args(["--echo", spec, "--echo-target", target])
+        .spawn()?)
 }
 
 /// How long one round trip may take before the echo side counts as gone.
@@ -189,17 +226,39 @@ const ROUND_TRIP_LIMIT: Duration = Duration::from_secs(10);
 /// Round trips over iceoryx2, ns per size: with the payload's fill (writing the frame into
 /// the loaned sample), and without it (what the transport itself costs; a camera captures
 /// straight into the sample, so the fill is the frame's production, not its transport).
-fn bench_iox(run: &str, event: bool, base: u32) -> Result<(Vec<Histogram<u64>>, Vec<Histogram<u64>>)> {
+fn bench_iox(
+    run: &str,
+    event: bool,
+    base: u32,
+) -> Result<(Vec<Histogram<u64>>, Vec<Histogram<u64>>)> {
     let node = node()?;
     let [ping, pong, ping_ev, pong_ev] = names(run);
-    let publisher = slice_service(&node, &ping)?.publisher_builder().initial_max_slice_len(MAX).create()?;
-    let sub = slice_service(&node, &pong)?.subscriber_builder().buffer_size(2).create()?;
-    let notifier = event_service(&node, &ping_ev)?.notifier_builder().create()?;
-    let listener = event_service(&node, &pong_ev)?.listener_builder().create()?;
-    let mut child = spawn_echo(&format!("iox:{}", if event { "event" } else { "poll" }), run)?;
+    let publisher = slice_service(&node, &ping)?
+        .publisher_builder()
+        .initial_max_slice_len(MAX)
+        .create()?;
+    let sub = slice_service(&node, &pong)?
+        .subscriber_builder()
+        .buffer_size(2)
+        .create()?;
+    let notifier = event_service(&node, &ping_ev)?
+        .notifier_builder()
+        .create()?;
+    let listener = event_service(&node, &pong_ev)?
+        .listener_builder()
+        .create()?;
+    let mut child = spawn_echo(
+        &format!("iox:{}", if event { "event" } else { "poll" }),
+        run,
+    )?;
     // Until the echo side is connected, a sample reaches nobody.
     let until = Instant::now() + Duration::from_secs(10);
-    while publisher.loan_slice_uninit(64)?.write_from_fn(|i| i as u8).send()? == 0 {
+    while publisher
+        .loan_slice_uninit(64)?
+        .write_from_fn(|i| i as u8)
+        .send()?
+        == 0
+    {
         if Instant::now() > until {
             return Err(BenchError("the echo process did not connect".into()));
         }
@@ -230,7 +289,9 @@ fn bench_iox(run: &str, event: bool, base: u32) -> Result<(Vec<Histogram<u64>>, 
                 }
                 if t0.elapsed() > ROUND_TRIP_LIMIT {
                     let _ = child.kill();
-                    return Err(BenchError(format!("no answer from the echo process within {ROUND_TRIP_LIMIT:?}")));
+                    return Err(BenchError(format!(
+                        "no answer from the echo process within {ROUND_TRIP_LIMIT:?}"
+                    )));
                 }
             }
             if i >= 10 {
@@ -252,16 +313,24 @@ fn bench_uds(run: &str, event: bool, base: u32) -> Result<Vec<Histogram<u64>>> {
     let path = std::env::temp_dir().join(format!("{run}.sock"));
     let _ = std::fs::remove_file(&path);
     let listener = UnixListener::bind(&path)?;
-    let mut child = spawn_echo(&format!("uds:{}", if event { "event" } else { "poll" }), &path.display().to_string())?;
+    let mut child = spawn_echo(
+        &format!("uds:{}", if event { "event" } else { "poll" }),
+        &path.display().to_string(),
+    )?;
     listener.set_nonblocking(true)?;
     let until = Instant::now() + ROUND_TRIP_LIMIT;
     let mut stream = loop {
         match listener.accept() {
             Ok((stream, _)) => break stream,
-            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && Instant::now() < until => std::thread::sleep(Duration::from_millis(5)),
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock && Instant::now() < until => {
+                std::thread::sleep(Duration::from_millis(5))
+            }
             Err(e) => {
                 let _ = child.kill();
-                return Err(BenchError(format!("the echo process did not connect to {}: {e}", path.display())));
+                return Err(BenchError(format!(
+                    "the echo process did not connect to {}: {e}",
+                    path.display()
+                )));
             }
         }
     };
@@ -280,7 +349,11 @@ fn bench_uds(run: &str, event: bool, base: u32) -> Result<Vec<Histogram<u64>>> {
         for i in 0..iterations_for(size, base) + 10 {
             let t0 = Instant::now();
             // What a user without shared memory writes: the message serialised, then sent.
-            let n = bincode::encode_into_slice(&source[..size], &mut encoded, bincode::config::standard())?;
+            let n = bincode::encode_into_slice(
+                &source[..size],
+                &mut encoded,
+                bincode::config::standard(),
+            )?;
             write_all_spinning(&mut stream, &(n as u64).to_le_bytes())?;
             write_all_spinning(&mut stream, &encoded[..n])?;
             read_exact_spinning(&mut stream, &mut ack)?;
@@ -300,8 +373,22 @@ fn bench(args: &Args) -> Result<()> {
     let run = format!("tb-{}", std::process::id());
     let us = |h: &Histogram<u64>, q: f64| h.value_at_quantile(q) as f64 / 1e3;
     let mut rows = Vec::new();
-    println!("round trips, µs: iceoryx2 with the payload's fill, iceoryx2 transport alone (fill excluded), Unix socket with bincode");
-    println!("{:>10} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8}", "bytes", "mode", "iox p50", "iox p99", "xport p50", "xport p99", "uds p50", "uds p99", "uds/iox", "uds/xprt");
+    println!(
+        "round trips, µs: iceoryx2 with the payload's fill, iceoryx2 transport alone (fill excluded), Unix socket with bincode"
+    );
+    println!(
+        "{:>10} {:>6} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9} {:>8} {:>8}",
+        "bytes",
+        "mode",
+        "iox p50",
+        "iox p99",
+        "xport p50",
+        "xport p99",
+        "uds p50",
+        "uds p99",
+        "uds/iox",
+        "uds/xprt"
+    );
     for (mode, event) in [("poll", false), ("event", true)] {
         let (iox, transport) = bench_iox(&format!("{run}-{mode}"), event, args.iterations)?;
         let uds = bench_uds(&format!("{run}-{mode}"), event, args.iterations)?;
@@ -310,7 +397,12 @@ fn bench(args: &Args) -> Result<()> {
             let ratio_transport = us(&uds[i], 0.5) / us(&transport[i], 0.5);
             println!(
                 "{size:>10} {mode:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {:>9.1} {ratio:>7.1}x {ratio_transport:>7.1}x",
-                us(&iox[i], 0.5), us(&iox[i], 0.99), us(&transport[i], 0.5), us(&transport[i], 0.99), us(&uds[i], 0.5), us(&uds[i], 0.99)
+                us(&iox[i], 0.5),
+                us(&iox[i], 0.99),
+                us(&transport[i], 0.5),
+                us(&transport[i], 0.99),
+                us(&uds[i], 0.5),
+                us(&uds[i], 0.99)
             );
             rows.push(serde_json::json!({
                 "bytes": size, "mode": mode, "round_trips": iox[i].len(),

@@ -89,25 +89,55 @@ const _: () = assert!(std::mem::size_of::<V4l2Frmivalenum>() == 52);
 impl V4l2Capability {
     /// All zero.
     pub const fn zeroed() -> Self {
-        Self { driver: [0; 16], card: [0; 32], bus_info: [0; 32], version: 0, capabilities: 0, device_caps: 0, reserved: [0; 3] }
+        Self {
+            driver: [0; 16],
+            card: [0; 32],
+            bus_info: [0; 32],
+            version: 0,
+            capabilities: 0,
+            device_caps: 0,
+            reserved: [0; 3],
+        }
     }
 }
 impl V4l2Fmtdesc {
     /// All zero.
     pub const fn zeroed() -> Self {
-        Self { index: 0, type_: 0, flags: 0, description: [0; 32], pixelformat: 0, mbus_code: 0, reserved: [0; 3] }
+        Self {
+            index: 0,
+            type_: 0,
+            flags: 0,
+            description: [0; 32],
+            pixelformat: 0,
+            mbus_code: 0,
+            reserved: [0; 3],
+        }
     }
 }
 impl V4l2Frmsizeenum {
     /// All zero.
     pub const fn zeroed() -> Self {
-        Self { index: 0, pixel_format: 0, type_: 0, u: [0; 6], reserved: [0; 2] }
+        Self {
+            index: 0,
+            pixel_format: 0,
+            type_: 0,
+            u: [0; 6],
+            reserved: [0; 2],
+        }
     }
 }
 impl V4l2Frmivalenum {
     /// All zero.
     pub const fn zeroed() -> Self {
-        Self { index: 0, pixel_format: 0, width: 0, height: 0, type_: 0, u: [0; 6], reserved: [0; 2] }
+        Self {
+            index: 0,
+            pixel_format: 0,
+            width: 0,
+            height: 0,
+            type_: 0,
+            u: [0; 6],
+            reserved: [0; 2],
+        }
     }
 }
 
@@ -133,14 +163,28 @@ pub const FMT_FLAG_EMULATED: u32 = 0x0002;
 pub(super) const FOURCC_BE: u32 = 1 << 31;
 
 // `_IOC` of `<asm-generic/ioctl.h>`; powerpc, mips and sparc encode the direction differently.
-#[cfg(not(any(target_arch = "powerpc", target_arch = "powerpc64", target_arch = "mips", target_arch = "mips64", target_arch = "sparc", target_arch = "sparc64")))]
+#[cfg(not(any(
+    target_arch = "powerpc",
+    target_arch = "powerpc64",
+    target_arch = "mips",
+    target_arch = "mips64",
+    target_arch = "sparc",
+    target_arch = "sparc64"
+)))]
 mod ioc {
     pub const SIZE_BITS: u32 = 14;
     pub const DIR_SHIFT: u32 = 30;
     pub const READ: u32 = 2;
     pub const WRITE: u32 = 1;
 }
-#[cfg(any(target_arch = "powerpc", target_arch = "powerpc64", target_arch = "mips", target_arch = "mips64", target_arch = "sparc", target_arch = "sparc64"))]
+#[cfg(any(
+    target_arch = "powerpc",
+    target_arch = "powerpc64",
+    target_arch = "mips",
+    target_arch = "mips64",
+    target_arch = "sparc",
+    target_arch = "sparc64"
+))]
 mod ioc {
     pub const SIZE_BITS: u32 = 13;
     pub const DIR_SHIFT: u32 = 29;
@@ -157,8 +201,20 @@ const fn vidioc(dir: u32, nr: u32, size: usize) -> u32 {
 /// `_IOR('V', 0, struct v4l2_capability)`.
 pub const VIDIOC_QUERYCAP: u32 = vidioc(ioc::READ, 0, std::mem::size_of::<V4l2Capability>());
 /// `_IOWR('V', 2, struct v4l2_fmtdesc)`.
-pub const VIDIOC_ENUM_FMT: u32 = vidioc(ioc::READ | ioc::WRITE, 2, std::mem::size_of::<V4l2Fmtdesc>());
+pub const VIDIOC_ENUM_FMT: u32 = vidioc(
+    ioc::READ | ioc::WRITE,
+    2,
+    std::mem::size_of::<V4l2Fmtdesc>(),
+);
 /// `_IOWR('V', 74, struct v4l2_frmsizeenum)`.
-pub const VIDIOC_ENUM_FRAMESIZES: u32 = vidioc(ioc::READ | ioc::WRITE, 74, std::mem::size_of::<V4l2Frmsizeenum>());
+pub const VIDIOC_ENUM_FRAMESIZES: u32 = vidioc(
+    ioc::READ | ioc::WRITE,
+    74,
+    std::mem::size_of::<V4l2Frmsizeenum>(),
+);
 /// `_IOWR('V', 75, struct v4l2_frmivalenum)`.
-pub const VIDIOC_ENUM_FRAMEINTERVALS: u32 = vidioc(ioc::READ | ioc::WRITE, 75, std::mem::size_of::<V4l2Frmivalenum>());
+pub const VIDIOC_ENUM_FRAMEINTERVALS: u32 = vidioc(
+    ioc::READ | ioc::WRITE,
+    75,
+    std::mem::size_of::<V4l2Frmivalenum>(),
+);

@@ -28,7 +28,16 @@ pub use abi::*;
 pub fn fourcc_to_string(code: u32) -> String {
     let be = code & FOURCC_BE != 0;
     let bytes = (code & !FOURCC_BE).to_le_bytes();
-    let mut s: String = bytes.iter().map(|&b| if (0x20..0x7f).contains(&b) { b as char } else { '.' }).collect();
+    let mut s: String = bytes
+        .iter()
+        .map(|&b| {
+            if (0x20..0x7f).contains(&b) {
+                b as char
+            } else {
+                '.'
+            }
+        })
+        .collect();
     if be {
         s.push_str("-BE");
     }
@@ -86,7 +95,12 @@ impl Fraction {
 /// The intervals `min, min + step, …` up to `max` (exact rational arithmetic), or `None` when
 /// there would be more than `cap` of them or the range is malformed. The results are reduced
 /// over the common denominator `min.den * step.den`.
-pub fn expand_interval_stepwise(min: Fraction, max: Fraction, step: Fraction, cap: usize) -> Option<Vec<Fraction>> {
+pub fn expand_interval_stepwise(
+    min: Fraction,
+    max: Fraction,
+    step: Fraction,
+    cap: usize,
+) -> Option<Vec<Fraction>> {
     if min.den == 0 || max.den == 0 || step.den == 0 {
         return None;
     }
@@ -112,7 +126,10 @@ pub fn expand_interval_stepwise(min: Fraction, max: Fraction, step: Fraction, ca
         let num = min.num as u128 * step.den as u128 + k * step.num as u128 * min.den as u128;
         let g = gcd(num, base);
         let (n, b) = (num / g, base / g);
-        out.push(Fraction { num: u32::try_from(n).ok()?, den: u32::try_from(b).ok()? });
+        out.push(Fraction {
+            num: u32::try_from(n).ok()?,
+            den: u32::try_from(b).ok()?,
+        });
     }
     Some(out)
 }
@@ -141,8 +158,17 @@ pub struct NodeInfo {
 impl NodeInfo {
     /// Decodes a `v4l2_capability`.
     pub fn decode(cap: &V4l2Capability) -> Self {
-        let caps = if cap.capabilities & CAP_DEVICE_CAPS != 0 { cap.device_caps } else { cap.capabilities };
-        Self { card: c_field(&cap.card), driver: c_field(&cap.driver), bus: c_field(&cap.bus_info), caps }
+        let caps = if cap.capabilities & CAP_DEVICE_CAPS != 0 {
+            cap.device_caps
+        } else {
+            cap.capabilities
+        };
+        Self {
+            card: c_field(&cap.card),
+            driver: c_field(&cap.driver),
+            bus: c_field(&cap.bus_info),
+            caps,
+        }
     }
 
     /// True for a node that captures video (not a metadata-only or output node).
@@ -165,7 +191,11 @@ pub struct FormatInfo {
 impl FormatInfo {
     /// Decodes a `v4l2_fmtdesc`.
     pub fn decode(f: &V4l2Fmtdesc) -> Self {
-        Self { fourcc: f.pixelformat, description: c_field(&f.description), flags: f.flags }
+        Self {
+            fourcc: f.pixelformat,
+            description: c_field(&f.description),
+            flags: f.flags,
+        }
     }
 }
 
@@ -203,7 +233,10 @@ impl FrameSize {
     pub fn decode(s: &V4l2Frmsizeenum) -> Option<Self> {
         let u = s.u;
         match s.type_ {
-            TYPE_DISCRETE => Some(Self::Discrete { width: u[0], height: u[1] }),
+            TYPE_DISCRETE => Some(Self::Discrete {
+                width: u[0],
+                height: u[1],
+            }),
             TYPE_CONTINUOUS | TYPE_STEPWISE => Some(Self::Stepwise {
                 min_width: u[0],
                 max_width: u[1],
@@ -222,7 +255,13 @@ impl FrameSize {
     pub fn probe_sizes(&self) -> Vec<(u32, u32)> {
         match *self {
             Self::Discrete { width, height } => vec![(width, height)],
-            Self::Stepwise { min_width, max_width, min_height, max_height, .. } => {
+            Self::Stepwise {
+                min_width,
+                max_width,
+                min_height,
+                max_height,
+                ..
+            } => {
                 if (min_width, min_height) == (max_width, max_height) {
                     vec![(min_width, min_height)]
                 } else {
@@ -255,10 +294,18 @@ impl FrameInterval {
     /// Decodes a `v4l2_frmivalenum` (`None` for an unknown type).
     pub fn decode(i: &V4l2Frmivalenum) -> Option<Self> {
         let u = i.u;
-        let f = |k: usize| Fraction { num: u[2 * k], den: u[2 * k + 1] };
+        let f = |k: usize| Fraction {
+            num: u[2 * k],
+            den: u[2 * k + 1],
+        };
         match i.type_ {
             TYPE_DISCRETE => Some(Self::Discrete(f(0))),
-            TYPE_CONTINUOUS | TYPE_STEPWISE => Some(Self::Stepwise { min: f(0), max: f(1), step: f(2), continuous: i.type_ == TYPE_CONTINUOUS }),
+            TYPE_CONTINUOUS | TYPE_STEPWISE => Some(Self::Stepwise {
+                min: f(0),
+                max: f(1),
+                step: f(2),
+                continuous: i.type_ == TYPE_CONTINUOUS,
+            }),
             _ => None,
         }
     }
@@ -273,7 +320,11 @@ pub fn format_hz(f: Fraction) -> String {
         None => "?".into(),
         Some(hz) => {
             let one = format!("{hz:.1}");
-            if (one.parse::<f64>().unwrap_or(hz) - hz).abs() < 1e-6 { one } else { format!("{hz:.2}") }
+            if (one.parse::<f64>().unwrap_or(hz) - hz).abs() < 1e-6 {
+                one
+            } else {
+                format!("{hz:.2}")
+            }
         }
     }
 }
@@ -282,16 +333,27 @@ pub fn format_hz(f: Fraction) -> String {
 pub fn format_size(size: &FrameSize) -> String {
     match *size {
         FrameSize::Discrete { width, height } => format!("{width}x{height}"),
-        FrameSize::Stepwise { min_width, max_width, step_width, min_height, max_height, step_height, continuous } => {
+        FrameSize::Stepwise {
+            min_width,
+            max_width,
+            step_width,
+            min_height,
+            max_height,
+            step_height,
+            continuous,
+        } => {
             let kind = if continuous { "continuous" } else { "stepwise" };
-            let mut s = format!("{min_width}x{min_height} to {max_width}x{max_height} ({kind}, steps {step_width}x{step_height})");
+            let mut s = format!(
+                "{min_width}x{min_height} to {max_width}x{max_height} ({kind}, steps {step_width}x{step_height})"
+            );
             if let (Some(w), Some(h)) = (
                 expand_stepwise(min_width, max_width, step_width, EXPAND_CAP),
                 expand_stepwise(min_height, max_height, step_height, EXPAND_CAP),
             ) {
                 // A few widths and heights that step together (same count) are listed as pairs.
                 if w.len() == h.len() && w.len() > 1 {
-                    let pairs: Vec<String> = w.iter().zip(&h).map(|(w, h)| format!("{w}x{h}")).collect();
+                    let pairs: Vec<String> =
+                        w.iter().zip(&h).map(|(w, h)| format!("{w}x{h}")).collect();
                     let _ = write!(s, ": {}", pairs.join(" "));
                 }
             }
@@ -306,12 +368,26 @@ pub fn format_intervals(intervals: &[FrameInterval]) -> String {
     for i in intervals {
         match *i {
             FrameInterval::Discrete(f) => rates.push(format_hz(f)),
-            FrameInterval::Stepwise { min, max, step, continuous } => {
-                match (continuous, expand_interval_stepwise(min, max, step, EXPAND_CAP)) {
+            FrameInterval::Stepwise {
+                min,
+                max,
+                step,
+                continuous,
+            } => {
+                match (
+                    continuous,
+                    expand_interval_stepwise(min, max, step, EXPAND_CAP),
+                ) {
                     (false, Some(list)) => rates.extend(list.into_iter().map(format_hz)),
                     _ => {
                         let kind = if continuous { "continuous" } else { "stepwise" };
-                        rates.push(format!("{} down to {} ({kind}, interval step {}/{} s)", format_hz(min), format_hz(max), step.num, step.den));
+                        rates.push(format!(
+                            "{} down to {} ({kind}, interval step {}/{} s)",
+                            format_hz(min),
+                            format_hz(max),
+                            step.num,
+                            step.den
+                        ));
                     }
                 }
             }
@@ -376,14 +452,26 @@ pub fn format_node(node: &NodeReport) -> Vec<String> {
         if f.format.flags & FMT_FLAG_EMULATED != 0 {
             notes.push("emulated by libv4l");
         }
-        let notes = if notes.is_empty() { String::new() } else { format!(", {}", notes.join(", ")) };
-        lines.push(format!("  {} ({}{notes})", fourcc_to_string(f.format.fourcc), f.format.description));
+        let notes = if notes.is_empty() {
+            String::new()
+        } else {
+            format!(", {}", notes.join(", "))
+        };
+        lines.push(format!(
+            "  {} ({}{notes})",
+            fourcc_to_string(f.format.fourcc),
+            f.format.description
+        ));
         if f.sizes.is_empty() && f.error.is_none() {
             lines.push("    no frame sizes reported".into());
         }
         for (size, per_probe) in &f.sizes {
             match per_probe.as_slice() {
-                [(_, intervals)] => lines.push(format!("    {}: {}", format_size(size), format_intervals(intervals))),
+                [(_, intervals)] => lines.push(format!(
+                    "    {}: {}",
+                    format_size(size),
+                    format_intervals(intervals)
+                )),
                 _ => {
                     lines.push(format!("    {}", format_size(size)));
                     for ((w, h), intervals) in per_probe {
@@ -426,7 +514,13 @@ fn ioctl<T>(file: &File, request: u32, arg: &mut T) -> io::Result<()> {
     loop {
         // SAFETY: `arg` is a live, exclusively borrowed `#[repr(C)]` struct whose size is the
         // one encoded in `request` (asserted above); the kernel reads and writes only those bytes.
-        let r = unsafe { libc::ioctl(file.as_raw_fd(), request as _, (arg as *mut T).cast::<c_void>()) };
+        let r = unsafe {
+            libc::ioctl(
+                file.as_raw_fd(),
+                request as _,
+                (arg as *mut T).cast::<c_void>(),
+            )
+        };
         if r != -1 {
             return Ok(());
         }
@@ -445,10 +539,21 @@ fn is_end(e: &io::Error) -> bool {
 /// At most this many entries per enumeration (a driver that never says EINVAL cannot loop us).
 const MAX_ENTRIES: u32 = 256;
 
-fn enum_intervals(file: &File, fourcc: u32, width: u32, height: u32) -> io::Result<Vec<FrameInterval>> {
+fn enum_intervals(
+    file: &File,
+    fourcc: u32,
+    width: u32,
+    height: u32,
+) -> io::Result<Vec<FrameInterval>> {
     let mut out = Vec::new();
     for index in 0..MAX_ENTRIES {
-        let mut q = V4l2Frmivalenum { index, pixel_format: fourcc, width, height, ..V4l2Frmivalenum::zeroed() };
+        let mut q = V4l2Frmivalenum {
+            index,
+            pixel_format: fourcc,
+            width,
+            height,
+            ..V4l2Frmivalenum::zeroed()
+        };
         match ioctl(file, VIDIOC_ENUM_FRAMEINTERVALS, &mut q) {
             Ok(()) => {}
             Err(e) if is_end(&e) => break,
@@ -456,7 +561,9 @@ fn enum_intervals(file: &File, fourcc: u32, width: u32, height: u32) -> io::Resu
             Err(e) if e.raw_os_error() == Some(libc::ENOTTY) && index == 0 => break,
             Err(e) => return Err(e),
         }
-        let Some(i) = FrameInterval::decode(&q) else { continue };
+        let Some(i) = FrameInterval::decode(&q) else {
+            continue;
+        };
         let stepwise = matches!(i, FrameInterval::Stepwise { .. });
         out.push(i);
         if stepwise {
@@ -467,9 +574,17 @@ fn enum_intervals(file: &File, fourcc: u32, width: u32, height: u32) -> io::Resu
 }
 
 fn enum_format(file: &File, format: FormatInfo) -> FormatReport {
-    let mut report = FormatReport { format, sizes: Vec::new(), error: None };
+    let mut report = FormatReport {
+        format,
+        sizes: Vec::new(),
+        error: None,
+    };
     for index in 0..MAX_ENTRIES {
-        let mut q = V4l2Frmsizeenum { index, pixel_format: report.format.fourcc, ..V4l2Frmsizeenum::zeroed() };
+        let mut q = V4l2Frmsizeenum {
+            index,
+            pixel_format: report.format.fourcc,
+            ..V4l2Frmsizeenum::zeroed()
+        };
         match ioctl(file, VIDIOC_ENUM_FRAMESIZES, &mut q) {
             Ok(()) => {}
             Err(e) if is_end(&e) => break,
@@ -479,7 +594,9 @@ fn enum_format(file: &File, format: FormatInfo) -> FormatReport {
                 break;
             }
         }
-        let Some(size) = FrameSize::decode(&q) else { continue };
+        let Some(size) = FrameSize::decode(&q) else {
+            continue;
+        };
         let mut per_probe = Vec::new();
         for (w, h) in size.probe_sizes() {
             match enum_intervals(file, report.format.fourcc, w, h) {
@@ -512,21 +629,39 @@ pub enum Probe {
 
 /// Queries one node.
 pub fn probe(path: &Path) -> Probe {
-    let file = match OpenOptions::new().read(true).write(true).custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC).open(path) {
+    let file = match OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NONBLOCK | libc::O_CLOEXEC)
+        .open(path)
+    {
         Ok(f) => f,
         Err(e) => return Probe::Failed(path.to_owned(), format!("cannot open: {e}")),
     };
     let mut cap = V4l2Capability::zeroed();
     if let Err(e) = ioctl(&file, VIDIOC_QUERYCAP, &mut cap) {
-        return Probe::Failed(path.to_owned(), format!("VIDIOC_QUERYCAP failed (not a V4L2 device?): {e}"));
+        return Probe::Failed(
+            path.to_owned(),
+            format!("VIDIOC_QUERYCAP failed (not a V4L2 device?): {e}"),
+        );
     }
     let info = NodeInfo::decode(&cap);
     if !info.is_video_capture() {
         return Probe::NotCapture(path.to_owned(), info);
     }
-    let mut node = NodeReport { path: path.to_owned(), aliases: Vec::new(), info, formats: Vec::new(), error: None };
+    let mut node = NodeReport {
+        path: path.to_owned(),
+        aliases: Vec::new(),
+        info,
+        formats: Vec::new(),
+        error: None,
+    };
     for index in 0..MAX_ENTRIES {
-        let mut q = V4l2Fmtdesc { index, type_: BUF_TYPE_VIDEO_CAPTURE, ..V4l2Fmtdesc::zeroed() };
+        let mut q = V4l2Fmtdesc {
+            index,
+            type_: BUF_TYPE_VIDEO_CAPTURE,
+            ..V4l2Fmtdesc::zeroed()
+        };
         match ioctl(&file, VIDIOC_ENUM_FMT, &mut q) {
             Ok(()) => {}
             Err(e) if is_end(&e) => break,
@@ -535,19 +670,27 @@ pub fn probe(path: &Path) -> Probe {
                 break;
             }
         }
-        node.formats.push(enum_format(&file, FormatInfo::decode(&q)));
+        node.formats
+            .push(enum_format(&file, FormatInfo::decode(&q)));
     }
     Probe::Capture(node)
 }
 
 /// The stable names under `/dev/v4l/by-id` and `/dev/v4l/by-path` that resolve to `node`.
 fn aliases_of(node: &Path) -> Vec<PathBuf> {
-    let Ok(target) = std::fs::canonicalize(node) else { return Vec::new() };
+    let Ok(target) = std::fs::canonicalize(node) else {
+        return Vec::new();
+    };
     let mut out = Vec::new();
     for dir in ["/dev/v4l/by-id", "/dev/v4l/by-path"] {
-        let Ok(entries) = std::fs::read_dir(dir) else { continue };
-        let mut found: Vec<PathBuf> =
-            entries.flatten().map(|e| e.path()).filter(|p| std::fs::canonicalize(p).is_ok_and(|t| t == target)).collect();
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        let mut found: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| std::fs::canonicalize(p).is_ok_and(|t| t == target))
+            .collect();
         found.sort();
         out.extend(found);
     }
@@ -558,11 +701,17 @@ fn aliases_of(node: &Path) -> Vec<PathBuf> {
 /// that cannot be opened, nothing for non-capture nodes but a note).
 pub fn list_devices_in(dir: &Path) -> Vec<String> {
     let names: Vec<String> = match std::fs::read_dir(dir) {
-        Ok(entries) => entries.flatten().filter_map(|e| e.file_name().into_string().ok()).collect(),
+        Ok(entries) => entries
+            .flatten()
+            .filter_map(|e| e.file_name().into_string().ok())
+            .collect(),
         Err(e) => {
             return vec![
                 format!("glide-camera: cannot read {}: {e}", dir.display()),
-                format!("glide-camera: no V4L2 capture devices (looked at {}/video*)", dir.display()),
+                format!(
+                    "glide-camera: no V4L2 capture devices (looked at {}/video*)",
+                    dir.display()
+                ),
             ];
         }
     };
@@ -577,13 +726,21 @@ pub fn list_devices_in(dir: &Path) -> Vec<String> {
                 lines.extend(format_node(&node));
             }
             Probe::NotCapture(path, info) => {
-                lines.push(format!("{}: {} (driver {}): not a video capture node (metadata or output), skipped", path.display(), info.card, info.driver));
+                lines.push(format!(
+                    "{}: {} (driver {}): not a video capture node (metadata or output), skipped",
+                    path.display(),
+                    info.card,
+                    info.driver
+                ));
             }
             Probe::Failed(path, why) => lines.push(format!("{}: {why}", path.display())),
         }
     }
     if captures == 0 {
-        lines.push(format!("glide-camera: no V4L2 capture devices (looked at {}/video*)", dir.display()));
+        lines.push(format!(
+            "glide-camera: no V4L2 capture devices (looked at {}/video*)",
+            dir.display()
+        ));
     }
     lines
 }
@@ -615,7 +772,10 @@ mod tests {
         assert_eq!(fourcc_to_string(0x5659_5559), "YUYV");
         assert_eq!(fourcc_to_string(u32::from_le_bytes(*b"Y10 ")), "Y10 ");
         assert_eq!(fourcc_to_string(0), "....");
-        assert_eq!(fourcc_to_string(u32::from_le_bytes(*b"RGBR") | (1 << 31)), "RGBR-BE");
+        assert_eq!(
+            fourcc_to_string(u32::from_le_bytes(*b"RGBR") | (1 << 31)),
+            "RGBR-BE"
+        );
     }
 
     #[test]
@@ -634,20 +794,35 @@ mod tests {
         assert_eq!(fraction_to_hz(2, 15), Some(7.5));
         assert_eq!(fraction_to_hz(0, 30), None);
         assert_eq!(fraction_to_hz(1, 0), None);
-        assert_eq!(format_hz(Fraction { num: 1001, den: 30000 }), "29.97");
+        assert_eq!(
+            format_hz(Fraction {
+                num: 1001,
+                den: 30000
+            }),
+            "29.97"
+        );
         assert_eq!(format_hz(Fraction { num: 1, den: 30 }), "30.0");
         assert_eq!(format_hz(Fraction { num: 0, den: 0 }), "?");
     }
 
     #[test]
     fn stepwise_ranges_expand_or_refuse() {
-        assert_eq!(expand_stepwise(640, 1280, 320, 12), Some(vec![640, 960, 1280]));
-        assert_eq!(expand_stepwise(640, 1300, 320, 12), Some(vec![640, 960, 1280]));
+        assert_eq!(
+            expand_stepwise(640, 1280, 320, 12),
+            Some(vec![640, 960, 1280])
+        );
+        assert_eq!(
+            expand_stepwise(640, 1300, 320, 12),
+            Some(vec![640, 960, 1280])
+        );
         assert_eq!(expand_stepwise(5, 5, 0, 12), Some(vec![5]));
         assert_eq!(expand_stepwise(5, 6, 0, 12), None);
         assert_eq!(expand_stepwise(16, 4096, 1, 12), None);
         assert_eq!(expand_stepwise(10, 5, 1, 12), None);
-        assert_eq!(expand_stepwise(0, u32::MAX, u32::MAX, 12), Some(vec![0, u32::MAX]));
+        assert_eq!(
+            expand_stepwise(0, u32::MAX, u32::MAX, 12),
+            Some(vec![0, u32::MAX])
+        );
     }
 
     #[test]
@@ -656,13 +831,29 @@ mod tests {
         // 1/30 s to 1/10 s in steps of 1/30 s: 1/30, 2/30, 3/30.
         let got = expand_interval_stepwise(f(1, 30), f(1, 10), f(1, 30), 12);
         assert_eq!(got, Some(vec![f(1, 30), f(1, 15), f(1, 10)]));
-        let rates: Vec<f64> = got.unwrap_or_default().iter().filter_map(|x| x.hz()).collect();
+        let rates: Vec<f64> = got
+            .unwrap_or_default()
+            .iter()
+            .filter_map(|x| x.hz())
+            .collect();
         assert_eq!(rates, vec![30.0, 15.0, 10.0]);
         // Continuous-style ranges are far too many to list.
-        assert_eq!(expand_interval_stepwise(f(1, 60), f(1, 1), f(1, 10_000_000), 12), None);
-        assert_eq!(expand_interval_stepwise(f(1, 0), f(1, 1), f(1, 30), 12), None);
-        assert_eq!(expand_interval_stepwise(f(1, 10), f(1, 30), f(1, 30), 12), None);
-        assert_eq!(expand_interval_stepwise(f(1, 30), f(1, 30), f(0, 1), 12), Some(vec![f(1, 30)]));
+        assert_eq!(
+            expand_interval_stepwise(f(1, 60), f(1, 1), f(1, 10_000_000), 12),
+            None
+        );
+        assert_eq!(
+            expand_interval_stepwise(f(1, 0), f(1, 1), f(1, 30), 12),
+            None
+        );
+        assert_eq!(
+            expand_interval_stepwise(f(1, 10), f(1, 30), f(1, 30), 12),
+            None
+        );
+        assert_eq!(
+            expand_interval_stepwise(f(1, 30), f(1, 30), f(0, 1), 12),
+            Some(vec![f(1, 30)])
+        );
     }
 
     #[test]
@@ -692,29 +883,61 @@ mod tests {
         let mut s = V4l2Frmsizeenum::zeroed();
         s.type_ = TYPE_DISCRETE;
         s.u[..2].copy_from_slice(&[1280, 720]);
-        assert_eq!(FrameSize::decode(&s), Some(FrameSize::Discrete { width: 1280, height: 720 }));
+        assert_eq!(
+            FrameSize::decode(&s),
+            Some(FrameSize::Discrete {
+                width: 1280,
+                height: 720
+            })
+        );
         s.type_ = TYPE_STEPWISE;
         s.u = [320, 1280, 320, 240, 960, 240];
         let step = FrameSize::decode(&s);
         assert_eq!(
             step,
-            Some(FrameSize::Stepwise { min_width: 320, max_width: 1280, step_width: 320, min_height: 240, max_height: 960, step_height: 240, continuous: false })
+            Some(FrameSize::Stepwise {
+                min_width: 320,
+                max_width: 1280,
+                step_width: 320,
+                min_height: 240,
+                max_height: 960,
+                step_height: 240,
+                continuous: false
+            })
         );
-        let step = step.unwrap_or(FrameSize::Discrete { width: 0, height: 0 });
+        let step = step.unwrap_or(FrameSize::Discrete {
+            width: 0,
+            height: 0,
+        });
         assert_eq!(step.probe_sizes(), vec![(320, 240), (1280, 960)]);
-        assert_eq!(format_size(&step), "320x240 to 1280x960 (stepwise, steps 320x240): 320x240 640x480 960x720 1280x960");
+        assert_eq!(
+            format_size(&step),
+            "320x240 to 1280x960 (stepwise, steps 320x240): 320x240 640x480 960x720 1280x960"
+        );
         s.type_ = 99;
         assert_eq!(FrameSize::decode(&s), None);
 
         let mut i = V4l2Frmivalenum::zeroed();
         i.type_ = TYPE_DISCRETE;
         i.u[..2].copy_from_slice(&[1, 30]);
-        assert_eq!(FrameInterval::decode(&i), Some(FrameInterval::Discrete(Fraction { num: 1, den: 30 })));
+        assert_eq!(
+            FrameInterval::decode(&i),
+            Some(FrameInterval::Discrete(Fraction { num: 1, den: 30 }))
+        );
         i.type_ = TYPE_CONTINUOUS;
         i.u = [1, 60, 1, 1, 1, 10_000_000];
         let cont = FrameInterval::decode(&i);
-        assert!(matches!(cont, Some(FrameInterval::Stepwise { continuous: true, .. })));
-        assert_eq!(format_intervals(&cont.into_iter().collect::<Vec<_>>()), "60.0 down to 1.0 (continuous, interval step 1/10000000 s) Hz");
+        assert!(matches!(
+            cont,
+            Some(FrameInterval::Stepwise {
+                continuous: true,
+                ..
+            })
+        ));
+        assert_eq!(
+            format_intervals(&cont.into_iter().collect::<Vec<_>>()),
+            "60.0 down to 1.0 (continuous, interval step 1/10000000 s) Hz"
+        );
         assert_eq!(format_intervals(&[]), "no frame rates reported");
     }
 
@@ -728,10 +951,21 @@ mod tests {
         let node = NodeReport {
             path: "/dev/video0".into(),
             aliases: vec!["/dev/v4l/by-id/usb-046d_C930e-video-index0".into()],
-            info: NodeInfo { card: "C930e".into(), driver: "uvcvideo".into(), bus: "usb-1".into(), caps: CAP_VIDEO_CAPTURE },
+            info: NodeInfo {
+                card: "C930e".into(),
+                driver: "uvcvideo".into(),
+                bus: "usb-1".into(),
+                caps: CAP_VIDEO_CAPTURE,
+            },
             formats: vec![FormatReport {
                 format: FormatInfo::decode(&fmt),
-                sizes: vec![(FrameSize::Discrete { width: 1280, height: 720 }, vec![((1280, 720), vec![fr(30), fr(24), fr(15)])])],
+                sizes: vec![(
+                    FrameSize::Discrete {
+                        width: 1280,
+                        height: 720,
+                    },
+                    vec![((1280, 720), vec![fr(30), fr(24), fr(15)])],
+                )],
                 error: None,
             }],
             error: None,
@@ -749,8 +983,18 @@ mod tests {
 
     #[test]
     fn only_numbered_video_nodes_count() {
-        let names = ["video10", "video2", "video", "videox", "video0", "vbi0", "video1a"].map(String::from);
-        assert_eq!(video_nodes(names), vec![(0, "video0".into()), (2, "video2".into()), (10, "video10".into())]);
+        let names = [
+            "video10", "video2", "video", "videox", "video0", "vbi0", "video1a",
+        ]
+        .map(String::from);
+        assert_eq!(
+            video_nodes(names),
+            vec![
+                (0, "video0".into()),
+                (2, "video2".into()),
+                (10, "video10".into())
+            ]
+        );
     }
 
     #[test]
@@ -760,7 +1004,12 @@ mod tests {
         assert_eq!(lines.len(), 1);
         assert!(lines[0].contains("no V4L2 capture devices"), "{lines:?}");
         let missing = list_devices_in(&dir.path().join("nope"));
-        assert!(missing.iter().any(|l| l.contains("no V4L2 capture devices")), "{missing:?}");
+        assert!(
+            missing
+                .iter()
+                .any(|l| l.contains("no V4L2 capture devices")),
+            "{missing:?}"
+        );
     }
 
     #[test]
@@ -769,7 +1018,18 @@ mod tests {
         let dir = tempfile::tempdir().expect("tempdir");
         std::fs::write(dir.path().join("video0"), b"").expect("write");
         let lines = list_devices_in(dir.path());
-        assert!(lines[0].starts_with(&format!("{}: VIDIOC_QUERYCAP failed", dir.path().join("video0").display())), "{lines:?}");
-        assert!(lines.last().is_some_and(|l| l.contains("no V4L2 capture devices")), "{lines:?}");
+        assert!(
+            lines[0].starts_with(&format!(
+                "{}: VIDIOC_QUERYCAP failed",
+                dir.path().join("video0").display()
+            )),
+            "{lines:?}"
+        );
+        assert!(
+            lines
+                .last()
+                .is_some_and(|l| l.contains("no V4L2 capture devices")),
+            "{lines:?}"
+        );
     }
 }

@@ -7,8 +7,8 @@ mod run;
 use std::process::ExitCode;
 
 use clap::Parser;
-use glide_runtime::journal::{Event, StageSummary};
 use glide_config::CommonArgs;
+use glide_runtime::journal::{Event, StageSummary};
 use glide_runtime::{Fatal, exit_on_error};
 
 /// The camera stage of the ArUcoGlide pipeline.
@@ -51,22 +51,43 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(args.scenario.as_deref())?;
     if args.common.check_config {
-        return args.common.check("glide-camera", &config, |c| glide_sim_workcell::WorkcellSource::check(&c.camera_source_setup()).map_err(Fatal::bad_input));
+        return args.common.check("glide-camera", &config, |c| {
+            glide_sim_workcell::WorkcellSource::check(&c.camera_source_setup())
+                .map_err(Fatal::bad_input)
+        });
     }
     if let Some(dir) = &args.render_frames {
         let frames = args.frames.unwrap_or(0);
-        let written = glide_sim_workcell::prerender::render_frames(&config.camera_source_setup(), dir, frames, args.there_and_back).map_err(Fatal::bad_input)?;
-        println!("glide-camera: rendered {} frames to {}", written.len(), dir.display());
+        let written = glide_sim_workcell::prerender::render_frames(
+            &config.camera_source_setup(),
+            dir,
+            frames,
+            args.there_and_back,
+        )
+        .map_err(Fatal::bad_input)?;
+        println!(
+            "glide-camera: rendered {} frames to {}",
+            written.len(),
+            dir.display()
+        );
         return Ok(());
     }
     let mut journal = args.common.open_journal("camera", &config)?;
     // `stage_started` is journaled by the run loop once the source is open (with what it is).
     let summary = run::run(&config, args.frames, &mut journal)?;
-    let rate = if summary.elapsed_s > 0.0 { (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s } else { 0.0 };
+    let rate = if summary.elapsed_s > 0.0 {
+        (summary.frames.saturating_sub(1)) as f64 / summary.elapsed_s
+    } else {
+        0.0
+    };
     println!(
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",
         summary.frames, summary.dropped
     );
-    journal.event(&Event::StageStopped(StageSummary::Camera { messages: summary.frames, dropped: summary.dropped, rate_hz: rate }));
+    journal.event(&Event::StageStopped(StageSummary::Camera {
+        messages: summary.frames,
+        dropped: summary.dropped,
+        rate_hz: rate,
+    }));
     Ok(())
 }

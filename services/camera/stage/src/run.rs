@@ -4,14 +4,14 @@
 
 use std::time::Duration;
 
-use iceoryx2::prelude::AllocationStrategy;
 use glide_camera::params::SourceKind;
 use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Event, Journal, StartDetails};
 use glide_runtime::stage::{open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::mats;
-use ipc_types::{FrameHeader, GroundTruth, Stamp, StageId, WearableState, monotonic_now_ns};
+use iceoryx2::prelude::AllocationStrategy;
+use ipc_types::{FrameHeader, GroundTruth, StageId, Stamp, WearableState, monotonic_now_ns};
 
 use glide_camera::source::{FrameSource, Grab, Source, SourceError};
 use glide_sim_workcell::WorkcellSource;
@@ -30,20 +30,30 @@ pub struct CameraSummary {
 /// Runs the camera stage until SIGINT/SIGTERM, the end of a file, or `max_frames`; journals
 /// `stage_started` (with the source and, for a webcam, the mode it really gives) once the
 /// source is open.
-pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journal) -> Result<CameraSummary, Fatal> {
+pub fn run(
+    config: &WorkcellConfig,
+    max_frames: Option<u64>,
+    journal: &mut Journal,
+) -> Result<CameraSummary, Fatal> {
     // The start checked the config (`--check-config`, exit code 2 for all of this), so a webcam
     // or a recording that cannot be opened now has gone away (unplugged, a folder moved): a
     // run-time failure, restarted with back-off until it is back. Anything else (a scenario,
     // the intrinsics, a webcam that opens but cannot hold the configured mode) is the config's
     // fault, and a restart cannot help.
-    let mut source = WorkcellSource::open(&config.camera_source_setup()).map_err(|e| match (&e, config.camera.source) {
-        (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
-        _ => Fatal::bad_input(e),
+    let mut source = WorkcellSource::open(&config.camera_source_setup()).map_err(|e| {
+        match (&e, config.camera.source) {
+            (SourceError::DeviceOpen { .. }, _) | (_, SourceKind::File) => Fatal::runtime(e),
+            _ => Fatal::bad_input(e),
+        }
     })?;
     if let Source::Device(d) = &source {
         println!("glide-camera: {}", d.mode_line());
     }
-    let mut stage = Stage::start(StageId::Camera, &config.instance, config.stages.camera.timing())?;
+    let mut stage = Stage::start(
+        StageId::Camera,
+        &config.instance,
+        config.stages.camera.timing(),
+    )?;
     let names = stage.names().clone();
     let format = config.camera.pixel_format.wire();
     let (width, height) = (config.camera.width_px, config.camera.height_px);
@@ -55,12 +65,23 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         stage.node(),
         &names.frames(),
         || glide_runtime::stage::publisher_nodes(&frames_service),
-        || frames_service.publisher_builder().initial_max_slice_len(frame_bytes).allocation_strategy(AllocationStrategy::Static).max_loaned_samples(2).create(),
+        || {
+            frames_service
+                .publisher_builder()
+                .initial_max_slice_len(frame_bytes)
+                .allocation_strategy(AllocationStrategy::Static)
+                .max_loaned_samples(2)
+                .create()
+        },
     )?;
     let truth_publisher = stage.publisher::<GroundTruth>(&names.ground_truth())?;
     // The simulated wearable's servos turn the simulated marker: the orientation control loop
     // closes through the rendered image.
-    let wearable_sub = if source.is_sim() { Some(stage.subscriber::<WearableState>(&names.wearable_state())?) } else { None };
+    let wearable_sub = if source.is_sim() {
+        Some(stage.subscriber::<WearableState>(&names.wearable_state())?)
+    } else {
+        None
+    };
     let wakeup = stage.wakeup_notifier(&names.frames())?;
 
     println!(
@@ -73,7 +94,9 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         config.camera.fps_hz
     );
 
-    journal.event(&Event::StageStarted(StartDetails::Camera { source: source.describe() }));
+    journal.event(&Event::StageStarted(StartDetails::Camera {
+        source: source.describe(),
+    }));
 
     let period = Duration::from_secs_f64(1.0 / config.camera.fps_hz);
     let start_ns = monotonic_now_ns();
@@ -125,11 +148,14 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         // raw pointer, and every byte of the frame is written by the source (the frame has no
         // row padding); a sample whose grab failed is dropped unsent.
         let grab = {
-            let mut view = mats::view_uninit_mut(payload, width, height, format, stride).map_err(Fatal::runtime)?;
+            let mut view = mats::view_uninit_mut(payload, width, height, format, stride)
+                .map_err(Fatal::runtime)?;
             let grab = source.grab(index, &mut view, format);
             if grab.is_ok() && !mats::still_views(&view, data_ptr, width, height, format) {
                 counters.dropped += 1;
-                eprintln!("glide-camera: OpenCV reallocated the frame instead of writing into shared memory; frame {index} dropped");
+                eprintln!(
+                    "glide-camera: OpenCV reallocated the frame instead of writing into shared memory; frame {index} dropped"
+                );
                 index += 1;
                 continue;
             }
@@ -152,7 +178,13 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
         let capture_ns = source.sensor_stamp_ns(read_ns).unwrap_or(read_ns);
         let seq = index + 1;
         *sample.user_header_mut() = FrameHeader {
-            stamp: Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: read_ns, ..Stamp::default() },
+            stamp: Stamp {
+                seq,
+                origin_seq: seq,
+                origin_capture_ns: capture_ns,
+                publish_ns: read_ns,
+                ..Stamp::default()
+            },
             width_px: width,
             height_px: height,
             row_stride_bytes: stride as u32,
@@ -169,7 +201,13 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>, journal: &mut Journ
             counters.succeeded += 1;
         }
         if let Some(mut truth) = truth {
-            truth.stamp = Stamp { seq, origin_seq: seq, origin_capture_ns: capture_ns, publish_ns: monotonic_now_ns(), ..Stamp::default() };
+            truth.stamp = Stamp {
+                seq,
+                origin_seq: seq,
+                origin_capture_ns: capture_ns,
+                publish_ns: monotonic_now_ns(),
+                ..Stamp::default()
+            };
             publish(&truth_publisher, truth);
         }
         let _ = wakeup.notify();

@@ -25,7 +25,9 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
     if args.common.check_config {
-        return args.common.check("glide-control", &config, |c| run::controller(c).map(drop));
+        return args
+            .common
+            .check("glide-control", &config, |c| run::controller(c).map(drop));
     }
     let mut journal = args.common.open_journal("control", &config)?;
     let s = run::run(&config, &mut journal)?;

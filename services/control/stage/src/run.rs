@@ -13,7 +13,9 @@ use glide_config::WorkcellConfig;
 use glide_runtime::journal::{ControlCaseName, Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use ipc_types::{RobotCommand, RobotCommandKind, RobotState, SafetyState, Stamp, StageId, monotonic_now_ns};
+use ipc_types::{
+    RobotCommand, RobotCommandKind, RobotState, SafetyState, StageId, Stamp, monotonic_now_ns,
+};
 
 use glide_control::apf::ApfCase;
 use glide_control::{Controller, Decision, JOINT_ACCEL_RAD_S2};
@@ -34,7 +36,13 @@ pub struct ControlSummary {
 /// The controller of this config (what the stage builds before it starts, and what
 /// `--check-config` checks).
 pub fn controller(config: &WorkcellConfig) -> Result<Controller, Fatal> {
-    Controller::new(&config.control, &config.safety, config.arm_body(), config.robot.rate_hz).map_err(|e| Fatal::bad_input(format!("config file {}: {e}", config.source_path.display())))
+    Controller::new(
+        &config.control,
+        &config.safety,
+        config.arm_body(),
+        config.robot.rate_hz,
+    )
+    .map_err(|e| Fatal::bad_input(format!("config file {}: {e}", config.source_path.display())))
 }
 
 /// Runs the controller until SIGINT/SIGTERM.
@@ -42,7 +50,11 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let c = &config.control;
     let mut controller = controller(config)?;
 
-    let mut stage = Stage::start(StageId::Control, &config.instance, config.stages.control.timing())?;
+    let mut stage = Stage::start(
+        StageId::Control,
+        &config.instance,
+        config.stages.control.timing(),
+    )?;
     let names = stage.names().clone();
     let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
     let safety_sub = stage.subscriber::<SafetyState>(&names.safety())?;
@@ -103,9 +115,17 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
             }
             last_tcp = Some(tcp);
         }
-        let Decision { kind, qd_rad_s: qd, reason, case, waypoint_reached } = controller.decide(&r, safety.as_ref(), now);
+        let Decision {
+            kind,
+            qd_rad_s: qd,
+            reason,
+            case,
+            waypoint_reached,
+        } = controller.decide(&r, safety.as_ref(), now);
         if waypoint_reached {
-            journal.event(&Event::WaypointReached { cycles: controller.task().cycles_completed() });
+            journal.event(&Event::WaypointReached {
+                cycles: controller.task().cycles_completed(),
+            });
         }
         if last_case != Some((case, reason)) {
             let label = match case {
@@ -118,9 +138,15 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
             // Type 1 and 2 alternate cycle by cycle while going round a hand; journal only the
             // transitions that matter for safety.
             let avoiding = matches!(case, Some(ApfCase::AvoidType1 | ApfCase::AvoidType2));
-            let was_avoiding = matches!(last_case, Some((Some(ApfCase::AvoidType1 | ApfCase::AvoidType2), _)));
+            let was_avoiding = matches!(
+                last_case,
+                Some((Some(ApfCase::AvoidType1 | ApfCase::AvoidType2), _))
+            );
             if !(avoiding && was_avoiding) {
-                journal.event(&Event::ControlCase { case: label, reason });
+                journal.event(&Event::ControlCase {
+                    case: label,
+                    reason,
+                });
             }
             last_case = Some((case, reason));
         }
@@ -159,4 +185,3 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     }));
     Ok(summary)
 }
-

@@ -7,12 +7,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use glide_detector::CornerRefinement;
-use glide_vision::markers::ArucoDictionary;
-use glide_runtime::journal::{Event, StageSummary, StartDetails};
 use glide_config::CommonArgs;
-use glide_runtime::{Fatal, exit_on_error};
+use glide_detector::CornerRefinement;
 use glide_detector::track::{self, TrackError, TrackOptions};
+use glide_runtime::journal::{Event, StageSummary, StartDetails};
+use glide_runtime::{Fatal, exit_on_error};
+use glide_vision::markers::ArucoDictionary;
 
 /// The detector stage of the ArUcoGlide pipeline, and offline marker tracking.
 #[derive(Parser)]
@@ -54,7 +54,6 @@ enum Command {
     },
 }
 
-
 fn main() -> ExitCode {
     let args = Args::parse();
     exit_on_error("glide-detector", run(args))
@@ -65,20 +64,48 @@ fn run(args: Args) -> Result<(), Fatal> {
         None | Some(Command::Run) => {
             let config = args.common.load(None)?;
             if args.common.check_config {
-                return args.common.check("glide-detector", &config, |c| run::observer(c).map(drop));
+                return args
+                    .common
+                    .check("glide-detector", &config, |c| run::observer(c).map(drop));
             }
             let mut journal = args.common.open_journal("detector", &config)?;
             journal.event(&Event::StageStarted(StartDetails::Plain {}));
             let s = run::run(&config, args.frames)?;
             println!(
                 "glide-detector: summary frames={} visible={} dropped={} rejected={} searched_whole={} searched_region={} whole_after_region={} region_errors={}",
-                s.frames, s.visible, s.dropped, s.rejected, s.search.whole, s.search.region, s.search.whole_after_region, s.search.region_errors
+                s.frames,
+                s.visible,
+                s.dropped,
+                s.rejected,
+                s.search.whole,
+                s.search.region,
+                s.search.whole_after_region,
+                s.search.region_errors
             );
-            journal.event(&Event::StageStopped(StageSummary::Detector { messages: s.frames, visible: s.visible, dropped: s.dropped, rejected: s.rejected }));
+            journal.event(&Event::StageStopped(StageSummary::Detector {
+                messages: s.frames,
+                visible: s.visible,
+                dropped: s.dropped,
+                rejected: s.rejected,
+            }));
             Ok(())
         }
-        Some(Command::Track { input, calibration, dictionary, marker_length, output, corner_refinement }) => {
-            let options = TrackOptions { input, calibration, dictionary, marker_length_m: marker_length, output, corner_refinement };
+        Some(Command::Track {
+            input,
+            calibration,
+            dictionary,
+            marker_length,
+            output,
+            corner_refinement,
+        }) => {
+            let options = TrackOptions {
+                input,
+                calibration,
+                dictionary,
+                marker_length_m: marker_length,
+                output,
+                corner_refinement,
+            };
             track::check_output(&options.output).map_err(Fatal::bad_input)?;
             let summary = track::track(&options).map_err(|e| match e {
                 TrackError::Detect(_) | TrackError::OpenCv(_) => Fatal::runtime(e),

@@ -13,7 +13,9 @@ use glide_config::WorkcellConfig;
 use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_frames_service, publish};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
 use glide_vision::{CameraIntrinsics, Extrinsics, mats};
-use ipc_types::{HandObservation, ObservationStatus, PixelFormat, Stamp, StageId, monotonic_now_ns};
+use ipc_types::{
+    HandObservation, ObservationStatus, PixelFormat, StageId, Stamp, monotonic_now_ns,
+};
 
 use glide_detector::observe::HandObserver;
 use ipc_types::CameraCheck;
@@ -36,24 +38,46 @@ pub struct DetectorSummary {
 /// The hand observer of this config: the intrinsics and the extrinsics loaded, the detector
 /// built. What the stage loads before it starts (and what `--check-config` checks).
 pub fn observer(config: &WorkcellConfig) -> Result<HandObserver, Fatal> {
-    let intrinsics = CameraIntrinsics::load_for(&config.camera.intrinsics_file, config.camera.width_px, config.camera.height_px)
-        .map_err(Fatal::bad_input)?;
-    let extrinsics = Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
-    Ok(HandObserver::new(config.markers.dictionary, &config.markers.hand, &config.detector, &intrinsics, extrinsics.camera_in_base()).map_err(Fatal::runtime)?.with_camera_check(&config.markers.reference))
+    let intrinsics = CameraIntrinsics::load_for(
+        &config.camera.intrinsics_file,
+        config.camera.width_px,
+        config.camera.height_px,
+    )
+    .map_err(Fatal::bad_input)?;
+    let extrinsics =
+        Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
+    Ok(HandObserver::new(
+        config.markers.dictionary,
+        &config.markers.hand,
+        &config.detector,
+        &intrinsics,
+        extrinsics.camera_in_base(),
+    )
+    .map_err(Fatal::runtime)?
+    .with_camera_check(&config.markers.reference))
 }
 
 /// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
 pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorSummary, Fatal> {
     let mut observer = observer(config)?;
 
-    let mut stage = Stage::start(StageId::Detector, &config.instance, config.stages.detector.timing())?;
+    let mut stage = Stage::start(
+        StageId::Detector,
+        &config.instance,
+        config.stages.detector.timing(),
+    )?;
     let names = stage.names().clone();
     let frames_service = open_frames_service(stage.node(), &names.frames())?;
     let subscriber = frames_service
         .subscriber_builder()
         .buffer_size(SUBSCRIBER_BUFFER)
         .create()
-        .map_err(|e| Fatal::runtime(format!("create frame subscriber on {}: {e:?}", names.frames())))?;
+        .map_err(|e| {
+            Fatal::runtime(format!(
+                "create frame subscriber on {}: {e:?}",
+                names.frames()
+            ))
+        })?;
     let hand_publisher = stage.publisher::<HandObservation>(&names.hand())?;
     let hand_wakeup = stage.wakeup_notifier(&names.hand())?;
     let frames_listener = stage.wakeup_listener(&names.frames())?;
@@ -113,14 +137,22 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                     observer.not_visible(ObservationStatus::FrameRejected)
                 }
                 Ok(format) => {
-                    let view = mats::view(payload, header.width_px, header.height_px, format, header.row_stride_bytes as usize)
-                        .map_err(Fatal::runtime)?;
+                    let view = mats::view(
+                        payload,
+                        header.width_px,
+                        header.height_px,
+                        format,
+                        header.row_stride_bytes as usize,
+                    )
+                    .map_err(Fatal::runtime)?;
                     let t_ns = header.stamp.origin_capture_ns;
                     let observed = match format {
                         PixelFormat::Gray8 => observer.observe(&view, t_ns),
-                        PixelFormat::Bgr8 => imgproc::cvt_color(&view, &mut gray, imgproc::COLOR_BGR2GRAY, 0)
-                            .map_err(glide_detector::detect::DetectError::from)
-                            .and_then(|()| observer.observe(&gray, t_ns)),
+                        PixelFormat::Bgr8 => {
+                            imgproc::cvt_color(&view, &mut gray, imgproc::COLOR_BGR2GRAY, 0)
+                                .map_err(glide_detector::detect::DetectError::from)
+                                .and_then(|()| observer.observe(&gray, t_ns))
+                        }
                     };
                     match observed {
                         Ok(o) => o,
@@ -145,8 +177,12 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                 camera_check = observation.camera_check;
                 let shift_cm = observation.camera_shift_m * 100.0;
                 match camera_check {
-                    c if c == CameraCheck::Moved as u8 => eprintln!("glide-detector: THE CAMERA MOVED: the reference marker is {shift_cm:.1} cm from where the calibration puts it; no hand is trusted until the detector restarts with a calibration that agrees (glide-calibrate)"),
-                    c if c == CameraCheck::AsCalibrated as u8 => println!("glide-detector: camera as calibrated (reference marker {shift_cm:.1} cm from its calibrated place)"),
+                    c if c == CameraCheck::Moved as u8 => eprintln!(
+                        "glide-detector: THE CAMERA MOVED: the reference marker is {shift_cm:.1} cm from where the calibration puts it; no hand is trusted until the detector restarts with a calibration that agrees (glide-calibrate)"
+                    ),
+                    c if c == CameraCheck::AsCalibrated as u8 => println!(
+                        "glide-detector: camera as calibrated (reference marker {shift_cm:.1} cm from its calibrated place)"
+                    ),
                     _ => {}
                 }
             }
@@ -157,7 +193,13 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
             if let Ok(format) = header.validate(payload.len()) {
                 match format {
                     PixelFormat::Gray8 => {
-                        if let Ok(view) = mats::view(payload, header.width_px, header.height_px, format, header.row_stride_bytes as usize) {
+                        if let Ok(view) = mats::view(
+                            payload,
+                            header.width_px,
+                            header.height_px,
+                            format,
+                            header.row_stride_bytes as usize,
+                        ) {
                             observer.sweep_pending(&view);
                         }
                     }

@@ -11,9 +11,9 @@ use std::process::Command;
 
 use glide_sim_workcell::render::{MarkerInView, Renderer};
 use glide_sim_workcell::scenario::ImageEffects;
+use glide_vision::CameraIntrinsics;
 use glide_vision::markers::ArucoDictionary;
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
-use glide_vision::CameraIntrinsics;
 use ipc_types::PixelFormat;
 use nalgebra::{Translation3, Vector3};
 use opencv::core::{CV_8UC1, Mat, Scalar};
@@ -22,7 +22,10 @@ use opencv::core::{CV_8UC1, Mat, Scalar};
 struct Lcg(u64);
 impl Lcg {
     fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        self.0 = self
+            .0
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (self.0 >> 11) as f64 / (1u64 << 53) as f64
     }
     fn range(&mut self, lo: f64, hi: f64) -> f64 {
@@ -48,16 +51,40 @@ struct SetSpec {
 }
 
 /// Renders `count` frames into `dir` and returns the truth of each.
-fn render_set(dir: &Path, k: &CameraIntrinsics, spec: &SetSpec, count: usize, seed: u64) -> Vec<Truth> {
+fn render_set(
+    dir: &Path,
+    k: &CameraIntrinsics,
+    spec: &SetSpec,
+    count: usize,
+    seed: u64,
+) -> Vec<Truth> {
     let side_m = spec.side_m;
     let ids = [3u32, 7, 11, 23];
     let mut rng = Lcg(seed);
     let mut truths = Vec::new();
-    let mut frame = Mat::new_rows_cols_with_default(k.height_px as i32, k.width_px as i32, CV_8UC1, Scalar::all(0.0)).expect("mat");
+    let mut frame = Mat::new_rows_cols_with_default(
+        k.height_px as i32,
+        k.width_px as i32,
+        CV_8UC1,
+        Scalar::all(0.0),
+    )
+    .expect("mat");
     for i in 0..count {
         let blur = rng.range(0.5, 1.0);
-        let effects = ImageEffects { background_gray: 140, noise_sigma: spec.noise_sigma, blur_sigma_px: blur, clutter_rectangles: 0 };
-        let mut renderer = Renderer::new(k, ArucoDictionary::DICT_4X4_50, &ids, &effects, seed + i as u64).expect("renderer");
+        let effects = ImageEffects {
+            background_gray: 140,
+            noise_sigma: spec.noise_sigma,
+            blur_sigma_px: blur,
+            clutter_rectangles: 0,
+        };
+        let mut renderer = Renderer::new(
+            k,
+            ArucoDictionary::DICT_4X4_50,
+            &ids,
+            &effects,
+            seed + i as u64,
+        )
+        .expect("renderer");
         let id = ids[i % ids.len()];
         // Distance, direction within the middle of the view, tilt.
         let z = rng.range(spec.z_m.0, spec.z_m.1);
@@ -68,14 +95,30 @@ fn render_set(dir: &Path, k: &CameraIntrinsics, spec: &SetSpec, count: usize, se
         let y = rng.range(-0.8, 0.8) * half_h.max(0.0);
         let tilt = rng.range(0.0, spec.max_tilt_rad);
         let heading = rng.range(0.0, std::f64::consts::TAU);
-        let (ix, iy) = ((tilt * heading.sin()).clamp(-1.5, 1.5), (tilt * heading.cos()).clamp(-1.5, 1.5));
+        let (ix, iy) = (
+            (tilt * heading.sin()).clamp(-1.5, 1.5),
+            (tilt * heading.cos()).clamp(-1.5, 1.5),
+        );
         let rotation = marker_rotation_from_inclinations(ix, iy, rng.range(-3.14, 3.14));
         let pose = Pose::from_parts(Translation3::new(x, y, z), rotation);
         renderer
-            .render(&[MarkerInView { id, side_m, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Gray8)
+            .render(
+                &[MarkerInView {
+                    id,
+                    side_m,
+                    marker_in_cam: pose,
+                    occluded: false,
+                }],
+                &mut frame,
+                PixelFormat::Gray8,
+            )
             .expect("render");
-        opencv::imgcodecs::imwrite_def(&dir.join(format!("frame_{i:04}.png")), &frame).expect("write png");
-        truths.push(Truth { id, position: Vector3::new(x, y, z) });
+        opencv::imgcodecs::imwrite_def(&dir.join(format!("frame_{i:04}.png")), &frame)
+            .expect("write png");
+        truths.push(Truth {
+            id,
+            position: Vector3::new(x, y, z),
+        });
     }
     truths
 }
@@ -91,62 +134,146 @@ fn track(dir: &Path, k: &CameraIntrinsics, side_m: f64, truths: &[Truth]) -> (f6
         .arg(dir)
         .arg("--calibration")
         .arg(&calibration)
-        .args(["--dictionary", "DICT_4X4_50", "--marker-length", &side_m.to_string()])
+        .args([
+            "--dictionary",
+            "DICT_4X4_50",
+            "--marker-length",
+            &side_m.to_string(),
+        ])
         .arg("--output")
         .arg(&output)
         .status()
         .expect("run glide-detector track");
     assert!(status.success(), "track failed: {status}");
     let text = std::fs::read_to_string(&output).expect("poses.jsonl");
-    let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).expect("a JSON line")).collect();
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
     assert_eq!(lines.len(), truths.len(), "one line per input frame");
     let mut errors = Vec::new();
     for (i, (line, truth)) in lines.iter().zip(truths).enumerate() {
-        assert_eq!(line["frame"].as_u64(), Some(i as u64), "frames in input order");
+        assert_eq!(
+            line["frame"].as_u64(),
+            Some(i as u64),
+            "frames in input order"
+        );
         let detections = line["detections"].as_array().expect("detections array");
-        let Some(d) = detections.iter().find(|d| d["id"].as_u64() == Some(truth.id as u64)) else { continue };
-        let p: Vec<f64> = d["position_m"].as_array().expect("position").iter().map(|v| v.as_f64().expect("number")).collect();
+        let Some(d) = detections
+            .iter()
+            .find(|d| d["id"].as_u64() == Some(truth.id as u64))
+        else {
+            continue;
+        };
+        let p: Vec<f64> = d["position_m"]
+            .as_array()
+            .expect("position")
+            .iter()
+            .map(|v| v.as_f64().expect("number"))
+            .collect();
         assert_eq!(d["rotation_rodrigues"].as_array().map(Vec::len), Some(3));
-        assert!(d["reprojection_error_px"].as_f64().is_some_and(|e| e >= 0.0));
+        assert!(
+            d["reprojection_error_px"]
+                .as_f64()
+                .is_some_and(|e| e >= 0.0)
+        );
         errors.push((Vector3::new(p[0], p[1], p[2]) - truth.position).norm());
     }
     let found = errors.len() as f64 / truths.len() as f64;
     errors.sort_by(f64::total_cmp);
-    let at = |q: f64| glide_report::stats::nearest_rank(&errors, q).expect("at least one detection");
+    let at =
+        |q: f64| glide_report::stats::nearest_rank(&errors, q).expect("at least one detection");
     (found, at(0.95), at(0.5))
 }
 
 /// The webcam-like sets: 0.5–2 m, tilts up to 45°, noise σ 2.
 fn webcam(side_m: f64) -> SetSpec {
-    SetSpec { side_m, z_m: (0.5, 2.0), max_tilt_rad: 45f64.to_radians(), noise_sigma: 2.0 }
+    SetSpec {
+        side_m,
+        z_m: (0.5, 2.0),
+        max_tilt_rad: 45f64.to_radians(),
+        noise_sigma: 2.0,
+    }
 }
 
 /// Renders `count` frames of `spec`, tracks them, and checks the share found and the p95
 /// position error.
-fn check(name: &str, k: CameraIntrinsics, spec: SetSpec, count: usize, seed: u64, min_found: f64, max_p95_m: f64) {
+fn check(
+    name: &str,
+    k: CameraIntrinsics,
+    spec: SetSpec,
+    count: usize,
+    seed: u64,
+    min_found: f64,
+    max_p95_m: f64,
+) {
     let dir = tempfile::tempdir().expect("tempdir");
     let truths = render_set(dir.path(), &k, &spec, count, seed);
     let (found, p95, p50) = track(dir.path(), &k, spec.side_m, &truths);
-    println!("{name}: found {:.1}%, error p50 {:.2} mm, p95 {:.2} mm", found * 100.0, p50 * 1e3, p95 * 1e3);
-    assert!(found >= min_found, "{name}: marker found in {:.1}% of frames (at least {:.0}% expected)", found * 100.0, min_found * 100.0);
-    assert!(p95 <= max_p95_m, "{name}: position error p95 {:.2} cm (at most {:.2} cm expected)", p95 * 100.0, max_p95_m * 100.0);
+    println!(
+        "{name}: found {:.1}%, error p50 {:.2} mm, p95 {:.2} mm",
+        found * 100.0,
+        p50 * 1e3,
+        p95 * 1e3
+    );
+    assert!(
+        found >= min_found,
+        "{name}: marker found in {:.1}% of frames (at least {:.0}% expected)",
+        found * 100.0,
+        min_found * 100.0
+    );
+    assert!(
+        p95 <= max_p95_m,
+        "{name}: position error p95 {:.2} cm (at most {:.2} cm expected)",
+        p95 * 100.0,
+        max_p95_m * 100.0
+    );
 }
 
 #[test]
 fn tracks_1280x720_within_a_centimetre() {
-    check("1280x720, 8 cm", CameraIntrinsics::pinhole(1280, 720, 730.0), webcam(0.08), 160, 11, 0.95, 0.01);
+    check(
+        "1280x720, 8 cm",
+        CameraIntrinsics::pinhole(1280, 720, 730.0),
+        webcam(0.08),
+        160,
+        11,
+        0.95,
+        0.01,
+    );
 }
 
 #[test]
 fn tracks_640x480_with_a_smaller_marker_within_a_centimetre() {
-    check("640x480, 7 cm", CameraIntrinsics::pinhole(640, 480, 600.0), webcam(0.07), 160, 23, 0.95, 0.01);
+    check(
+        "640x480, 7 cm",
+        CameraIntrinsics::pinhole(640, 480, 600.0),
+        webcam(0.07),
+        160,
+        23,
+        0.95,
+        0.01,
+    );
 }
 
 /// Issue 15's small and oblique target: p95 within 1.5 cm, found in at least 97 % of frames.
 #[test]
 fn tracks_a_small_oblique_marker_at_640x480_within_one_and_a_half_centimetres() {
-    let spec = SetSpec { side_m: 0.05, z_m: (0.4, 1.2), max_tilt_rad: 60f64.to_radians(), noise_sigma: 3.0 };
-    check("640x480, 5 cm, 60°", CameraIntrinsics::pinhole(640, 480, 730.0 * 480.0 / 720.0), spec, 300, 31, 0.97, 0.015);
+    let spec = SetSpec {
+        side_m: 0.05,
+        z_m: (0.4, 1.2),
+        max_tilt_rad: 60f64.to_radians(),
+        noise_sigma: 3.0,
+    };
+    check(
+        "640x480, 5 cm, 60°",
+        CameraIntrinsics::pinhole(640, 480, 730.0 * 480.0 / 720.0),
+        spec,
+        300,
+        31,
+        0.97,
+        0.015,
+    );
 }
 
 /// `track` tracks as the pipeline does: a marker moving smoothly is searched in its region
@@ -157,9 +284,16 @@ fn a_moving_marker_is_tracked_in_its_region_between_whole_frame_searches() {
     let dir = tempfile::tempdir().expect("tempdir");
     let k = CameraIntrinsics::pinhole(1280, 720, 730.0);
     let side_m = 0.08;
-    let effects = ImageEffects { background_gray: 140, noise_sigma: 2.0, blur_sigma_px: 0.7, clutter_rectangles: 20 };
-    let mut renderer = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 5).expect("renderer");
-    let mut frame = Mat::new_rows_cols_with_default(720, 1280, CV_8UC1, Scalar::all(0.0)).expect("mat");
+    let effects = ImageEffects {
+        background_gray: 140,
+        noise_sigma: 2.0,
+        blur_sigma_px: 0.7,
+        clutter_rectangles: 20,
+    };
+    let mut renderer =
+        Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[7], &effects, 5).expect("renderer");
+    let mut frame =
+        Mat::new_rows_cols_with_default(720, 1280, CV_8UC1, Scalar::all(0.0)).expect("mat");
     let frames = 60;
     let mut truths = Vec::new();
     for i in 0..frames {
@@ -168,8 +302,20 @@ fn a_moving_marker_is_tracked_in_its_region_between_whole_frame_searches() {
         let position = Vector3::new(-0.3 + 0.45 * t, 0.05 * (2.0 * t).sin(), 1.0 + 0.1 * t);
         let rotation = marker_rotation_from_inclinations(0.3 * (1.5 * t).sin(), 0.2, 0.1 * t);
         let pose = Pose::from_parts(Translation3::from(position), rotation);
-        renderer.render(&[MarkerInView { id: 7, side_m, marker_in_cam: pose, occluded: false }], &mut frame, PixelFormat::Gray8).expect("render");
-        opencv::imgcodecs::imwrite_def(&dir.path().join(format!("frame_{i:04}.png")), &frame).expect("write png");
+        renderer
+            .render(
+                &[MarkerInView {
+                    id: 7,
+                    side_m,
+                    marker_in_cam: pose,
+                    occluded: false,
+                }],
+                &mut frame,
+                PixelFormat::Gray8,
+            )
+            .expect("render");
+        opencv::imgcodecs::imwrite_def(&dir.path().join(format!("frame_{i:04}.png")), &frame)
+            .expect("write png");
         truths.push(Truth { id: 7, position });
     }
     let calibration = dir.path().join("camera.yaml");
@@ -181,14 +327,33 @@ fn a_moving_marker_is_tracked_in_its_region_between_whole_frame_searches() {
         .arg(dir.path())
         .arg("--calibration")
         .arg(&calibration)
-        .args(["--dictionary", "DICT_4X4_50", "--marker-length", "0.08", "--output"])
+        .args([
+            "--dictionary",
+            "DICT_4X4_50",
+            "--marker-length",
+            "0.08",
+            "--output",
+        ])
         .arg(&output)
         .output()
         .expect("run glide-detector track");
-    assert!(out.status.success(), "track failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "track failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
-    let whole: u64 = stdout.split("searched whole ").nth(1).and_then(|r| r.split_whitespace().next()).and_then(|n| n.parse().ok()).unwrap_or_else(|| panic!("no whole-frame count in {stdout:?}"));
-    assert_eq!(whole, frames as u64 / 10, "whole-frame searches on frames 0, 10, 20, ... only: {stdout}");
+    let whole: u64 = stdout
+        .split("searched whole ")
+        .nth(1)
+        .and_then(|r| r.split_whitespace().next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("no whole-frame count in {stdout:?}"));
+    assert_eq!(
+        whole,
+        frames as u64 / 10,
+        "whole-frame searches on frames 0, 10, 20, ... only: {stdout}"
+    );
     let (found, p95, _) = track(dir.path(), &k, side_m, &truths);
     assert_eq!(found, 1.0, "every frame");
     assert!(p95 < 0.005, "position error p95 {:.2} mm", p95 * 1e3);

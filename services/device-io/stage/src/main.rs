@@ -41,11 +41,24 @@ fn run(args: Args) -> Result<(), Fatal> {
             config.wearable.port = port.clone();
         }
         let no_wearable = args.no_wearable;
-        return args.common.check("glide-device-io", &config, |c| if no_wearable { Ok(()) } else { c.check_wearable_port().map_err(Fatal::from) });
+        return args.common.check("glide-device-io", &config, |c| {
+            if no_wearable {
+                Ok(())
+            } else {
+                c.check_wearable_port().map_err(Fatal::from)
+            }
+        });
     }
     let mut journal = args.common.open_journal("device-io", &config)?;
-    let endpoints = run::Endpoints { ur_ports_file: args.ur_ports_file, wearable_port: args.wearable_port, no_wearable: args.no_wearable };
+    let endpoints = run::Endpoints {
+        ur_ports_file: args.ur_ports_file,
+        wearable_port: args.wearable_port,
+        no_wearable: args.no_wearable,
+    };
     let s = run::run(&config, &endpoints, &mut journal)?;
-    println!("glide-device-io: summary cycles={} freedrive_cycles={}", s.cycles, s.freedrive_cycles);
+    println!(
+        "glide-device-io: summary cycles={} freedrive_cycles={}",
+        s.cycles, s.freedrive_cycles
+    );
     Ok(())
 }

@@ -5,14 +5,15 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use glide_ur_sim::in_process::InProcessArm;
-use glide_device_io::params::{LinkLossPolicy, RobotDriverKind, WearableDriverKind};
 use glide_config::WorkcellConfig;
+use glide_device_io::params::{LinkLossPolicy, RobotDriverKind, WearableDriverKind};
 use glide_runtime::journal::{ActionKind, Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
+use glide_ur_sim::in_process::InProcessArm;
 use ipc_types::{
-    Override, RobotCommand, RobotLink, RobotMode, RobotState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns,
+    Override, RobotCommand, RobotLink, RobotMode, RobotState, StageId, Stamp, WearableCommand,
+    WearableState, fdcm_reason, monotonic_now_ns,
 };
 
 use glide_device_io::driver::{DriverError, RobotDriver, WearableDriver};
@@ -48,33 +49,62 @@ pub struct Endpoints {
 
 /// Reads `rtde = N` and `script = N` from a ports file.
 fn read_ports(path: &std::path::Path) -> Result<(u16, u16), Fatal> {
-    let text = std::fs::read_to_string(path).map_err(|e| Fatal::bad_input(format!("--ur-ports-file {}: {e}", path.display())))?;
-    let table: toml::Table = text.parse().map_err(|e| Fatal::bad_input(format!("--ur-ports-file {}: not TOML: {e}", path.display())))?;
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Fatal::bad_input(format!("--ur-ports-file {}: {e}", path.display())))?;
+    let table: toml::Table = text.parse().map_err(|e| {
+        Fatal::bad_input(format!("--ur-ports-file {}: not TOML: {e}", path.display()))
+    })?;
     let port = |key: &str| -> Result<u16, Fatal> {
         table
             .get(key)
             .and_then(|v| v.as_integer())
             .and_then(|v| u16::try_from(v).ok())
             .filter(|p| *p != 0)
-            .ok_or_else(|| Fatal::bad_input(format!("--ur-ports-file {}: `{key}` must be a TCP port (1-65535)", path.display())))
+            .ok_or_else(|| {
+                Fatal::bad_input(format!(
+                    "--ur-ports-file {}: `{key}` must be a TCP port (1-65535)",
+                    path.display()
+                ))
+            })
     };
     Ok((port("rtde")?, port("script")?))
 }
 
 /// The robot driver the config asks for.
-fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dyn RobotDriver>, Fatal> {
+fn robot_driver(
+    config: &WorkcellConfig,
+    endpoints: &Endpoints,
+) -> Result<Box<dyn RobotDriver>, Fatal> {
     let r = &config.robot;
     match r.driver {
         RobotDriverKind::InProcess => {
-            println!("glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange", r.model, r.rate_hz, r.tcp_offset);
+            println!(
+                "glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange",
+                r.model, r.rate_hz, r.tcp_offset
+            );
             // The controller simulator's own controller, stepped here (tools/sim/ur-controller).
             let setup = r.arm_setup();
-            Ok(Box::new(RtdeUr10::in_process(r, |program| InProcessArm::open(setup, program)).map_err(Fatal::runtime)?))
+            Ok(Box::new(
+                RtdeUr10::in_process(r, |program| InProcessArm::open(setup, program))
+                    .map_err(Fatal::runtime)?,
+            ))
         }
         RobotDriverKind::Rtde => {
-            let ports = endpoints.ur_ports_file.as_deref().map(read_ports).transpose()?;
-            let settings = RtdeSettings::from_config(r, ports, glide_runtime::stage::this_thread_on_normal_scheduler).map_err(Fatal::bad_input)?;
-            println!("glide-device-io: UR {:?} over RTDE at {} (program upload {}), {} Hz", r.model, settings.rtde, settings.script, r.rate_hz);
+            let ports = endpoints
+                .ur_ports_file
+                .as_deref()
+                .map(read_ports)
+                .transpose()?;
+            let settings = RtdeSettings::from_config(
+                r,
+                ports,
+                glide_runtime::stage::this_thread_on_normal_scheduler,
+            )
+            .map_err(Fatal::bad_input)?;
+            println!(
+                "glide-device-io: UR {:?} over RTDE at {} (program upload {}), {} Hz",
+                r.model, settings.rtde, settings.script, r.rate_hz
+            );
             // The arm stays stopped (the program is not even running) until this succeeds.
             let robot = RtdeUr10::connect(settings).map_err(Fatal::runtime)?;
             Ok(Box::new(robot))
@@ -83,22 +113,39 @@ fn robot_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Box<dy
 }
 
 /// The wearable driver the config asks for (none with `Endpoints::no_wearable`).
-fn wearable_driver(config: &WorkcellConfig, endpoints: &Endpoints) -> Result<Option<Box<dyn WearableDriver>>, Fatal> {
+fn wearable_driver(
+    config: &WorkcellConfig,
+    endpoints: &Endpoints,
+) -> Result<Option<Box<dyn WearableDriver>>, Fatal> {
     let w = &config.wearable;
     if endpoints.no_wearable {
-        eprintln!("glide-device-io: WARNING: no wearable here (--no-wearable): another process publishes its state; the supervisor alone judges it");
+        eprintln!(
+            "glide-device-io: WARNING: no wearable here (--no-wearable): another process publishes its state; the supervisor alone judges it"
+        );
         return Ok(None);
     }
     match w.driver {
         WearableDriverKind::InProcess => {
             // The wearable simulator's firmware twin, reporting the version the config expects.
             let firmware_version = w.firmware_version;
-            let open = move || -> Box<dyn glide_wearable_link::Port> { Box::new(glide_wearable_sim::device::LoopbackPort::new(firmware_version)) };
-            Ok(Some(Box::new(SerialWearable::in_process(w, open).map_err(Fatal::runtime)?)))
+            let open = move || -> Box<dyn glide_wearable_link::Port> {
+                Box::new(glide_wearable_sim::device::LoopbackPort::new(
+                    firmware_version,
+                ))
+            };
+            Ok(Some(Box::new(
+                SerialWearable::in_process(w, open).map_err(Fatal::runtime)?,
+            )))
         }
         WearableDriverKind::Serial => {
-            let port = endpoints.wearable_port.clone().unwrap_or_else(|| w.port.clone());
-            println!("glide-device-io: wearable on {port} ({} baud), firmware {} expected", w.baud, w.firmware_version);
+            let port = endpoints
+                .wearable_port
+                .clone()
+                .unwrap_or_else(|| w.port.clone());
+            println!(
+                "glide-device-io: wearable on {port} ({} baud), firmware {} expected",
+                w.baud, w.firmware_version
+            );
             let link = SerialWearable::open(&port, w).map_err(Fatal::runtime)?;
             Ok(Some(Box::new(link)))
         }
@@ -131,9 +178,22 @@ impl Actuator {
     /// policy.
     /// `link_fault` holds device-io's own findings about the robot link (a slow stream, a wrong
     /// clock).
-    fn decide(&mut self, command: Option<&RobotCommand>, override_: Option<&Override>, wearable_link_up: bool, link_fault: u32, now_ns: u64) -> RobotAction {
+    fn decide(
+        &mut self,
+        command: Option<&RobotCommand>,
+        override_: Option<&Override>,
+        wearable_link_up: bool,
+        link_fault: u32,
+        now_ns: u64,
+    ) -> RobotAction {
         let command = command.filter(|c| !guard::predates(c, self.measured_since_ns));
-        let action = guard::decide(command, override_, now_ns, self.deadline_ns, self.override_deadline_ns);
+        let action = guard::decide(
+            command,
+            override_,
+            now_ns,
+            self.deadline_ns,
+            self.override_deadline_ns,
+        );
         let mut own = match action {
             RobotAction::Freedrive { reason } => reason & guard::OWN_REASONS,
             _ => 0,
@@ -145,14 +205,23 @@ impl Actuator {
         // A reason of our own, or one that cleared less than the hold ago: freedrive.
         let held = self.hold.update(own, now_ns);
         match action {
-            RobotAction::Freedrive { reason } => RobotAction::Freedrive { reason: reason | held },
+            RobotAction::Freedrive { reason } => RobotAction::Freedrive {
+                reason: reason | held,
+            },
             _ if held != 0 => RobotAction::Freedrive { reason: held },
             _ => action,
         }
     }
 
     /// Sends `action` (decided from `command`), journalling each change of action.
-    fn send(&mut self, robot: &mut dyn RobotDriver, action: RobotAction, command: Option<&RobotCommand>, journal: &mut Journal, cycles: u64) -> Result<(), Fatal> {
+    fn send(
+        &mut self,
+        robot: &mut dyn RobotDriver,
+        action: RobotAction,
+        command: Option<&RobotCommand>,
+        journal: &mut Journal,
+        cycles: u64,
+    ) -> Result<(), Fatal> {
         let freedrive = matches!(action, RobotAction::Freedrive { .. });
         let reason = match action {
             RobotAction::Freedrive { reason } | RobotAction::Stop { reason } => reason,
@@ -161,7 +230,10 @@ impl Actuator {
         if self.hold.flaps() > self.flaps_journalled {
             // A held reason came back before its release: the link comes and goes.
             self.flaps_journalled = self.hold.flaps();
-            journal.event(&Event::LinkFlapping { reason, flaps: self.flaps_journalled });
+            journal.event(&Event::LinkFlapping {
+                reason,
+                flaps: self.flaps_journalled,
+            });
         }
         if self.last_action_kind != Some((freedrive, reason)) {
             let kind = match action {
@@ -169,12 +241,17 @@ impl Actuator {
                 RobotAction::Freedrive { .. } => ActionKind::Freedrive,
                 RobotAction::Stop { .. } => ActionKind::Stop,
             };
-            journal.event(&Event::RobotAction { action: kind, reason });
+            journal.event(&Event::RobotAction {
+                action: kind,
+                reason,
+            });
             self.last_action_kind = Some((freedrive, reason));
         }
         if let Err(e) = robot.command(&action) {
             journal.event(&Event::RobotLinkLost { why: e.to_string() });
-            return Err(Fatal::runtime(format!("robot link lost after {cycles} cycles: {e}")));
+            return Err(Fatal::runtime(format!(
+                "robot link lost after {cycles} cycles: {e}"
+            )));
         }
         if let Some(origin) = command.map(|c| c.stamp.origin_seq).filter(|o| *o != 0) {
             if self.sent_origin.is_none_or(|(sent, _)| sent != origin) {
@@ -186,12 +263,20 @@ impl Actuator {
 }
 
 /// Runs device-io with the drivers the config names until SIGINT/SIGTERM.
-pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal) -> Result<DeviceIoSummary, Fatal> {
+pub fn run(
+    config: &WorkcellConfig,
+    endpoints: &Endpoints,
+    journal: &mut Journal,
+) -> Result<DeviceIoSummary, Fatal> {
     let robot_cfg = &config.robot;
     let mut robot = robot_driver(config, endpoints)?;
     let mut wearable = wearable_driver(config, endpoints)?;
 
-    let mut stage = Stage::start(StageId::DeviceIo, &config.instance, config.stages.device_io.timing())?;
+    let mut stage = Stage::start(
+        StageId::DeviceIo,
+        &config.instance,
+        config.stages.device_io.timing(),
+    )?;
     let names = stage.names().clone();
     let command_sub = stage.subscriber::<RobotCommand>(&names.robot_cmd())?;
     let override_sub = stage.subscriber::<Override>(&names.override_())?;
@@ -205,12 +290,22 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         Some(_) => Some(stage.publisher::<WearableState>(&names.wearable_state())?),
         None => None,
     };
-    println!("glide-device-io: commands older than {} s mean freedrive", robot_cfg.command_deadline_s);
-    let override_deadline_ns = robot_cfg.require_watchdog_override.then_some((robot_cfg.override_deadline_s * 1e9) as u64);
+    println!(
+        "glide-device-io: commands older than {} s mean freedrive",
+        robot_cfg.command_deadline_s
+    );
+    let override_deadline_ns = robot_cfg
+        .require_watchdog_override
+        .then_some((robot_cfg.override_deadline_s * 1e9) as u64);
     if override_deadline_ns.is_none() {
-        eprintln!("glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)");
+        eprintln!(
+            "glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)"
+        );
     }
-    journal.event(&Event::StageStarted(StartDetails::DeviceIo { watchdog_override_required: robot_cfg.require_watchdog_override, wearable: wearable.is_some() }));
+    journal.event(&Event::StageStarted(StartDetails::DeviceIo {
+        watchdog_override_required: robot_cfg.require_watchdog_override,
+        wearable: wearable.is_some(),
+    }));
 
     let period_s = robot.period_s();
     let period_ns = (period_s * 1e9) as u64;
@@ -267,7 +362,8 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 (true, None) => Duration::from_secs_f64(period_s),
                 (false, _) => Duration::from_nanos(due - now),
             };
-            let (flow, woken) = stage.wait_readable(&[&command_listener], controller.as_slice(), timeout)?;
+            let (flow, woken) =
+                stage.wait_readable(&[&command_listener], controller.as_slice(), timeout)?;
             if flow == Flow::Stop {
                 break 'cycles;
             }
@@ -276,8 +372,20 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             }
             if take_newest(&command_sub, &mut command) {
                 take_newest(&override_sub, &mut override_);
-                let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, link_fault, monotonic_now_ns());
-                actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
+                let action = actuator.decide(
+                    command.as_ref(),
+                    override_.as_ref(),
+                    wearable_link_up,
+                    link_fault,
+                    monotonic_now_ns(),
+                );
+                actuator.send(
+                    robot.as_mut(),
+                    action,
+                    command.as_ref(),
+                    journal,
+                    summary.cycles,
+                )?;
                 actuator.sent_since_state = Some(action);
             }
         }
@@ -302,7 +410,11 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 }
                 // A controller that streams too slowly or whose clock is wrong cannot be
                 // steered at its rate: FDCM, said once per episode, device-io kept alive.
-                let fault = stream.observe(monotonic_now_ns(), state.controller_time_s, robot.states_in_last_read());
+                let fault = stream.observe(
+                    monotonic_now_ns(),
+                    state.controller_time_s,
+                    robot.states_in_last_read(),
+                );
                 match (fault, stream_fault_reported) {
                     (Some(f), false) => {
                         println!("glide-device-io: robot: {f}; holding the arm in FDCM");
@@ -310,7 +422,9 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                         stream_fault_reported = true;
                     }
                     (None, true) => {
-                        println!("glide-device-io: robot: the controller's state stream is back to its rate and its clock runs");
+                        println!(
+                            "glide-device-io: robot: the controller's state stream is back to its rate and its clock runs"
+                        );
                         journal.event(&Event::RobotLinkRateOk);
                         stream_fault_reported = false;
                     }
@@ -319,7 +433,11 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 // The rate is judged once a whole window of this connection has been watched;
                 // the first second of a connection is judged by the watchdog's and the
                 // program's own checks, as before.
-                link_fault = if fault.is_some() { fdcm_reason::ROBOT_LINK_SLOW } else { 0 };
+                link_fault = if fault.is_some() {
+                    fdcm_reason::ROBOT_LINK_SLOW
+                } else {
+                    0
+                };
                 Some(state)
             }
             Err(e @ DriverError::Reconnecting { .. }) => {
@@ -337,7 +455,10 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 // A link its driver does not get back by itself: the controller's own watchdog
                 // stops the arm, and the watchdog restarts this stage, which connects afresh.
                 journal.event(&Event::RobotLinkLost { why: e.to_string() });
-                return Err(Fatal::runtime(format!("robot link lost after {} cycles: {e}", summary.cycles)));
+                return Err(Fatal::runtime(format!(
+                    "robot link lost after {} cycles: {e}",
+                    summary.cycles
+                )));
             }
         };
         if (measured.is_none()) != link_was_down {
@@ -348,12 +469,20 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         publish(
             &link_pub,
             RobotLink {
-                stamp: Stamp { seq: link_seq, publish_ns: monotonic_now_ns(), ..Stamp::default() },
+                stamp: Stamp {
+                    seq: link_seq,
+                    publish_ns: monotonic_now_ns(),
+                    ..Stamp::default()
+                },
                 connected: u8::from(measured.is_some()),
                 link_fault: if measured.is_some() { link_fault } else { 0 },
                 since_ns: link_since_ns,
                 controller_version: robot.controller_version().unwrap_or_default(),
-                state_rate_hz: if measured.is_some() { stream.rate_hz() } else { 0.0 },
+                state_rate_hz: if measured.is_some() {
+                    stream.rate_hz()
+                } else {
+                    0.0
+                },
                 ..RobotLink::default()
             },
         );
@@ -364,11 +493,23 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
         // Without the controller this cycle is no success.
         let mut freedrive = true;
         if let Some(mut state) = measured {
-            let action = actuator.decide(command.as_ref(), override_.as_ref(), wearable_link_up, link_fault, now);
+            let action = actuator.decide(
+                command.as_ref(),
+                override_.as_ref(),
+                wearable_link_up,
+                link_fault,
+                now,
+            );
             // The action already went out since the last state, unchanged: the controller has it
             // (and its counter moved on), so this cycle need not say it again.
             if actuator.sent_since_state != Some(action) {
-                actuator.send(robot.as_mut(), action, command.as_ref(), journal, summary.cycles)?;
+                actuator.send(
+                    robot.as_mut(),
+                    action,
+                    command.as_ref(),
+                    journal,
+                    summary.cycles,
+                )?;
             }
             actuator.sent_since_state = None;
             freedrive = matches!(action, RobotAction::Freedrive { .. });
@@ -384,7 +525,10 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
                 input_received_ns: now,
                 publish_ns: monotonic_now_ns(),
             };
-            state.origin_command_sent_ns = actuator.sent_origin.filter(|(origin, _)| command.is_some_and(|c| c.stamp.origin_seq == *origin)).map_or(0, |(_, at)| at);
+            state.origin_command_sent_ns = actuator
+                .sent_origin
+                .filter(|(origin, _)| command.is_some_and(|c| c.stamp.origin_seq == *origin))
+                .map_or(0, |(_, at)| at);
             debug_assert!(RobotMode::from_u32(state.mode).is_some());
             publish(&state_pub, state);
             let _ = state_wakeup.notify();
@@ -392,12 +536,17 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
 
         // A wearable command from the future, or older than the device's own link watchdog, is
         // no command: the device then warns the wearer by itself.
-        let fresh_wearable = wearable_cmd.filter(|c| c.stamp.publish_ns <= now && now - c.stamp.publish_ns < u64::from(LINK_WATCHDOG_MS) * 1_000_000 / 2);
+        let fresh_wearable = wearable_cmd.filter(|c| {
+            c.stamp.publish_ns <= now
+                && now - c.stamp.publish_ns < u64::from(LINK_WATCHDOG_MS) * 1_000_000 / 2
+        });
         // Every FDCM drives both motors, whatever raised it (device-io's own guard too: a stale
         // command, the override, a lost robot link), so the wearer always knows.
         let fresh_wearable = fresh_wearable.map(|c| with_fdcm_motors(c, freedrive));
         if let (Some(wearable), Some(wearable_pub)) = (wearable.as_mut(), wearable_pub.as_ref()) {
-            let mut wstate = wearable.cycle(fresh_wearable.as_ref(), period_s).map_err(Fatal::runtime)?;
+            let mut wstate = wearable
+                .cycle(fresh_wearable.as_ref(), period_s)
+                .map_err(Fatal::runtime)?;
             for notice in wearable.take_notices() {
                 println!("glide-device-io: wearable: {notice}");
                 journal.event(&Event::WearableNotice { text: notice });
@@ -405,9 +554,17 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             if (wstate.link_up != 0) != wearable_link_up {
                 wearable_link_up = wstate.link_up != 0;
                 let policy = format!("{:?}", config.wearable.on_link_loss);
-                journal.event(&if wearable_link_up { Event::WearableLinkUp { policy } } else { Event::WearableLinkLost { policy } });
+                journal.event(&if wearable_link_up {
+                    Event::WearableLinkUp { policy }
+                } else {
+                    Event::WearableLinkLost { policy }
+                });
             }
-            wstate.stamp = Stamp { seq, publish_ns: monotonic_now_ns(), ..Stamp::default() };
+            wstate.stamp = Stamp {
+                seq,
+                publish_ns: monotonic_now_ns(),
+                ..Stamp::default()
+            };
             publish(wearable_pub, wstate);
         }
 
@@ -423,7 +580,10 @@ pub fn run(config: &WorkcellConfig, endpoints: &Endpoints, journal: &mut Journal
             last_beat_ns = monotonic_now_ns();
         }
     }
-    journal.event(&Event::StageStopped(StageSummary::DeviceIo { messages: summary.cycles, freedrive_cycles: summary.freedrive_cycles }));
+    journal.event(&Event::StageStopped(StageSummary::DeviceIo {
+        messages: summary.cycles,
+        freedrive_cycles: summary.freedrive_cycles,
+    }));
     Ok(summary)
 }
 
@@ -441,7 +601,10 @@ mod fdcm_motor_tests {
 
     #[test]
     fn every_fdcm_drives_both_motors() {
-        let avoid = WearableCommand { motor_on: [1, 0], ..WearableCommand::default() };
+        let avoid = WearableCommand {
+            motor_on: [1, 0],
+            ..WearableCommand::default()
+        };
         assert_eq!(with_fdcm_motors(avoid, true).motor_on, [1, 1]);
         assert_eq!(with_fdcm_motors(avoid, false).motor_on, [1, 0]);
         let free = WearableCommand::default();

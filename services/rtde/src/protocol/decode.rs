@@ -347,12 +347,17 @@ impl<P: Decode> Decoder<P> {
             return Err(e);
         }
         let size = usize::from(size);
-        Ok(self.buf.get(HEADER_SIZE..size).map(|payload| (type_byte, payload)))
+        Ok(self
+            .buf
+            .get(HEADER_SIZE..size)
+            .map(|payload| (type_byte, payload)))
     }
 
     /// Drops the frame [`Decoder::peek_frame`] returned (nothing when none is complete).
     pub fn consume_frame(&mut self) {
-        let Some(header) = self.buf.get(0..HEADER_SIZE) else { return };
+        let Some(header) = self.buf.get(0..HEADER_SIZE) else {
+            return;
+        };
         let size = usize::from(u16::from_be_bytes([header[0], header[1]]));
         if (HEADER_SIZE..=self.buf.len()).contains(&size) {
             self.buf.drain(..size);

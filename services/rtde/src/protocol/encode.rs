@@ -15,10 +15,22 @@ pub fn encode_values(values: &[Value]) -> Vec<u8> {
 /// Appends one framed data package (`U`: recipe id, then the values) to `out`, the same bytes
 /// as [`encode`] of [`ToServer::data`] or [`ToClient::data`] but without building the packet,
 /// so a buffer kept by the caller makes it allocation-free.
-pub fn encode_data_package(recipe_id: u8, values: &[Value], out: &mut Vec<u8>) -> Result<(), ProtocolError> {
-    let size = HEADER_SIZE + 1 + values.iter().map(|v| v.var_type().size_bytes()).sum::<usize>();
+pub fn encode_data_package(
+    recipe_id: u8,
+    values: &[Value],
+    out: &mut Vec<u8>,
+) -> Result<(), ProtocolError> {
+    let size = HEADER_SIZE
+        + 1
+        + values
+            .iter()
+            .map(|v| v.var_type().size_bytes())
+            .sum::<usize>();
     if size > MAX_PACKET_SIZE {
-        return Err(ProtocolError::Oversized { size, max: MAX_PACKET_SIZE });
+        return Err(ProtocolError::Oversized {
+            size,
+            max: MAX_PACKET_SIZE,
+        });
     }
     out.extend_from_slice(&(size as u16).to_be_bytes());
     out.push(packet_type::DATA_PACKAGE);

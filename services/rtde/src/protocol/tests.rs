@@ -112,8 +112,8 @@ fn values_are_big_endian() {
         encode_values(&[Value::Double(1.0)]),
         1.0f64.to_be_bytes().to_vec()
     );
-    let bytes = encode_to_vec(&ToServer::RequestProtocolVersion { version: 2 }.into())
-        .expect("encodes");
+    let bytes =
+        encode_to_vec(&ToServer::RequestProtocolVersion { version: 2 }.into()).expect("encodes");
     assert_eq!(bytes, vec![0, 5, b'V', 0, 2]);
 }
 
@@ -129,16 +129,14 @@ fn trailing_comma_and_empty_names_are_ignored() {
             names: vec!["timestamp".into(), "actual_q".into()]
         })
     );
-    let p: Option<ToServer> =
-        decode_one(&frame(b'I', b"input_int_register_0,")).expect("decodes");
+    let p: Option<ToServer> = decode_one(&frame(b'I', b"input_int_register_0,")).expect("decodes");
     assert_eq!(
         p,
         Some(ToServer::SetupInputs {
             names: vec!["input_int_register_0".into()]
         })
     );
-    let p: Option<ToClient> =
-        decode_one(&frame(b'O', b"\x01DOUBLE,VECTOR6D,")).expect("decodes");
+    let p: Option<ToClient> = decode_one(&frame(b'O', b"\x01DOUBLE,VECTOR6D,")).expect("decodes");
     assert_eq!(
         p,
         Some(ToClient::SetupOutputsReply {
@@ -153,8 +151,8 @@ fn trailing_comma_and_empty_names_are_ignored() {
 
 #[test]
 fn partial_input_waits_for_more_bytes() {
-    let bytes = encode_to_vec(&ToClient::data(1, &[Value::Vector6d([1.0; 6])]).into())
-        .expect("encodes");
+    let bytes =
+        encode_to_vec(&ToClient::data(1, &[Value::Vector6d([1.0; 6])]).into()).expect("encodes");
     let mut d = Decoder::<ToClient>::new();
     for chunk in bytes.chunks(7) {
         assert_eq!(d.next_packet().expect("no error"), None);
@@ -171,9 +169,7 @@ fn partial_input_waits_for_more_bytes() {
 fn two_packets_in_one_read() {
     let mut bytes =
         encode_to_vec(&ToClient::StartReply { accepted: true }.into()).expect("encodes");
-    bytes.extend(
-        encode_to_vec(&ToClient::PauseReply { accepted: false }.into()).expect("encodes"),
-    );
+    bytes.extend(encode_to_vec(&ToClient::PauseReply { accepted: false }.into()).expect("encodes"));
     let mut d = Decoder::<ToClient>::new();
     d.push(&bytes);
     assert_eq!(

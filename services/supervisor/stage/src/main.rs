@@ -25,10 +25,15 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     let config = args.common.load(None)?;
     if args.common.check_config {
-        return args.common.check("glide-supervisor", &config, |c| run::machines(c).map(drop));
+        return args
+            .common
+            .check("glide-supervisor", &config, |c| run::machines(c).map(drop));
     }
     let mut journal = args.common.open_journal("supervisor", &config)?;
     let s = run::run(&config, &mut journal)?;
-    println!("glide-supervisor: summary verdicts={} fdcm_entries={}", s.verdicts, s.fdcm_entries);
+    println!(
+        "glide-supervisor: summary verdicts={} fdcm_entries={}",
+        s.verdicts, s.fdcm_entries
+    );
     Ok(())
 }

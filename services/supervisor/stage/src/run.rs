@@ -9,7 +9,10 @@ use glide_config::WorkcellConfig;
 use glide_runtime::journal::{Event, Journal, StageSummary, StartDetails};
 use glide_runtime::stage::{publish, take_newest};
 use glide_runtime::{Fatal, Flow, HealthCounters, Stage};
-use ipc_types::{HandObservation, Override, RobotState, SafetyState, Stamp, StageId, WearableCommand, WearableState, fdcm_reason, monotonic_now_ns};
+use ipc_types::{
+    HandObservation, Override, RobotState, SafetyState, StageId, Stamp, WearableCommand,
+    WearableState, fdcm_reason, monotonic_now_ns,
+};
 
 use glide_supervisor::{Inputs, ModeMachine, ServoController, Verdict, measured_servo_angles};
 
@@ -50,8 +53,14 @@ impl SupervisorSummary {
 /// loaded; the constructors check again.
 pub fn machines(config: &WorkcellConfig) -> Result<(ModeMachine, ServoController), Fatal> {
     let path = config.source_path.display();
-    let machine = ModeMachine::new(config.safety, config.monitor_model(), config.markers.hand.hand_offset_marker_m).map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
-    let servos = ServoController::new(config.orientation).map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
+    let machine = ModeMachine::new(
+        config.safety,
+        config.monitor_model(),
+        config.markers.hand.hand_offset_marker_m,
+    )
+    .map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
+    let servos = ServoController::new(config.orientation)
+        .map_err(|e| Fatal::bad_input(format!("config file {path}: {e}")))?;
     Ok((machine, servos))
 }
 
@@ -59,7 +68,11 @@ pub fn machines(config: &WorkcellConfig) -> Result<(ModeMachine, ServoController
 pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorSummary, Fatal> {
     let (mut machine, mut servos) = machines(config)?;
 
-    let mut stage = Stage::start(StageId::Supervisor, &config.instance, config.stages.supervisor.timing())?;
+    let mut stage = Stage::start(
+        StageId::Supervisor,
+        &config.instance,
+        config.stages.supervisor.timing(),
+    )?;
     let names = stage.names().clone();
     let hand_sub = stage.subscriber::<HandObservation>(&names.hand())?;
     let robot_sub = stage.subscriber::<RobotState>(&names.robot_state())?;
@@ -86,7 +99,10 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
 
     let (mut hand, mut robot, mut override_, mut wearable) = (None, None, None, None);
     let mut servo_measured = [glide_supervisor::SERVO_CENTRE_RAD; 2];
-    let mut summary = SupervisorSummary { min_d_ro_m: f64::INFINITY, ..SupervisorSummary::default() };
+    let mut summary = SupervisorSummary {
+        min_d_ro_m: f64::INFINITY,
+        ..SupervisorSummary::default()
+    };
     let mut last_verdict_ns = 0u64;
     let mut counters = HealthCounters::default();
     let mut last: Option<Verdict> = None;
@@ -144,11 +160,17 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         // observation came in; otherwise they hold.
         let usable = hand.filter(|h| new_hand && h.is_usable() && verdict.hand_in_base_m.is_some());
         // Hold where the servos were last measured (see `measured_servo_angles`).
-        if let Some(angles) = wearable.and_then(|w: WearableState| measured_servo_angles(w.link_up, w.servo_angle_rad)) {
+        if let Some(angles) = wearable
+            .and_then(|w: WearableState| measured_servo_angles(w.link_up, w.servo_angle_rad))
+        {
             servo_measured = angles;
         }
         let servo_now = servo_measured;
-        let servo_cmd = servos.update(usable.map(|h| h.inclination_x_rad), usable.map(|h| h.inclination_y_rad), servo_now);
+        let servo_cmd = servos.update(
+            usable.map(|h| h.inclination_x_rad),
+            usable.map(|h| h.inclination_y_rad),
+            servo_now,
+        );
         let command = WearableCommand {
             stamp,
             servo_angle_rad: servo_cmd,
@@ -178,25 +200,44 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
 }
 
 /// Journals mode changes (with `d_RO`) and FDCM entry and exit (with why).
-fn record_changes(journal: &mut Journal, last: Option<&Verdict>, now: &Verdict, summary: &mut SupervisorSummary) {
+fn record_changes(
+    journal: &mut Journal,
+    last: Option<&Verdict>,
+    now: &Verdict,
+    summary: &mut SupervisorSummary,
+) {
     let d_ro_m = now.d_ro_m;
     if last.is_none_or(|l| l.mode != now.mode) {
-        journal.event(&Event::Mode { mode: now.mode as u8, d_ro_m });
+        journal.event(&Event::Mode {
+            mode: now.mode as u8,
+            d_ro_m,
+        });
     }
     let was_fdcm = last.is_some_and(|l| l.fdcm);
     if now.fdcm && !was_fdcm {
         summary.fdcm_entries += 1;
         let threshold_m = now.assessment.map(|a| a.fdcm_threshold_m);
-        let arm_link = now.assessment.map(|a| a.separation.arm_link.as_str().to_owned());
-        journal.event(&Event::FdcmEntered { reason: now.fdcm_reason, d_ro_m, threshold_m, arm_link });
+        let arm_link = now
+            .assessment
+            .map(|a| a.separation.arm_link.as_str().to_owned());
+        journal.event(&Event::FdcmEntered {
+            reason: now.fdcm_reason,
+            d_ro_m,
+            threshold_m,
+            arm_link,
+        });
     } else if !now.fdcm && was_fdcm {
         journal.event(&Event::FdcmLeft { d_ro_m });
     } else if now.fdcm && last.is_some_and(|l| l.fdcm_reason != now.fdcm_reason) {
-        journal.event(&Event::FdcmReason { reason: now.fdcm_reason });
+        journal.event(&Event::FdcmReason {
+            reason: now.fdcm_reason,
+        });
     }
     // Why the pipeline counts as late: the latency that broke the bound.
     let late = |v: &Verdict| v.fdcm_reason & fdcm_reason::PIPELINE_LATE != 0;
     if late(now) && !last.is_some_and(late) {
-        journal.event(&Event::PipelineLate { latency_s: now.assessment.and_then(|a| a.latest_latency_s) });
+        journal.event(&Event::PipelineLate {
+            latency_s: now.assessment.and_then(|a| a.latest_latency_s),
+        });
     }
 }

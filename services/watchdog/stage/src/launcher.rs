@@ -22,20 +22,37 @@ use glide_watchdog::policy::ExitKind;
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
     /// The binary is not there.
-    #[error("stage {stage}: binary {path} does not exist (stages.{field}.binary; build with `cargo build --release`, or pass --bin-dir)")]
-    Missing { stage: StageId, field: String, path: PathBuf },
+    #[error(
+        "stage {stage}: binary {path} does not exist (stages.{field}.binary; build with `cargo build --release`, or pass --bin-dir)"
+    )]
+    Missing {
+        stage: StageId,
+        field: String,
+        path: PathBuf,
+    },
     /// The binary is there but cannot be run.
     #[error("stage {stage}: {path} is not an executable file (stages.{field}.binary)")]
-    NotExecutable { stage: StageId, field: String, path: PathBuf },
+    NotExecutable {
+        stage: StageId,
+        field: String,
+        path: PathBuf,
+    },
     /// The OS refused to start it.
     #[error("stage {stage}: cannot start {path}: {source}")]
-    Spawn { stage: StageId, path: PathBuf, source: std::io::Error },
+    Spawn {
+        stage: StageId,
+        path: PathBuf,
+        source: std::io::Error,
+    },
     /// The previous process of the stage is still there (it did not die of SIGKILL in time).
     #[error("stage {stage}: its previous process has not ended yet; not starting a second one")]
     StillRunning { stage: StageId },
     /// The run folder cannot hold the logs and pid files.
     #[error("run folder {path}: {source}")]
-    RunDir { path: PathBuf, source: std::io::Error },
+    RunDir {
+        path: PathBuf,
+        source: std::io::Error,
+    },
 }
 
 /// A stage's program and its arguments.
@@ -54,18 +71,41 @@ pub struct StageProgram {
 /// Resolves every stage's binary (bare names in `bin_dir`) and arguments, checking all of them
 /// before anything starts: a missing or non-executable binary is reported with its path and
 /// nothing is launched.
-pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path, scenario: Option<&str>, device_io_args: &[OsString]) -> Result<Vec<StageProgram>, LaunchError> {
+pub fn resolve_programs(
+    config: &WorkcellConfig,
+    bin_dir: &Path,
+    run_dir: &Path,
+    scenario: Option<&str>,
+    device_io_args: &[OsString],
+) -> Result<Vec<StageProgram>, LaunchError> {
     let mut programs = Vec::new();
     for (id, stage) in config.stages.launch_order() {
         let field = id.as_str().replace('-', "_");
-        let path = if stage.binary.components().count() > 1 { stage.binary.clone() } else { bin_dir.join(&stage.binary) };
+        let path = if stage.binary.components().count() > 1 {
+            stage.binary.clone()
+        } else {
+            bin_dir.join(&stage.binary)
+        };
         if !path.exists() {
-            return Err(LaunchError::Missing { stage: id, field, path });
+            return Err(LaunchError::Missing {
+                stage: id,
+                field,
+                path,
+            });
         }
         if !is_executable(&path) {
-            return Err(LaunchError::NotExecutable { stage: id, field, path });
+            return Err(LaunchError::NotExecutable {
+                stage: id,
+                field,
+                path,
+            });
         }
-        let mut args: Vec<OsString> = vec!["--config".into(), config.source_path.clone().into(), "--instance".into(), config.instance.clone().into()];
+        let mut args: Vec<OsString> = vec![
+            "--config".into(),
+            config.source_path.clone().into(),
+            "--instance".into(),
+            config.instance.clone().into(),
+        ];
         args.push("--journal".into());
         args.push(run_dir.join(format!("{id}.journal.jsonl")).into());
         if let (StageId::Camera, Some(s)) = (id, scenario) {
@@ -76,7 +116,12 @@ pub fn resolve_programs(config: &WorkcellConfig, bin_dir: &Path, run_dir: &Path,
             args.extend(device_io_args.iter().cloned());
         }
         args.extend(stage.args.iter().map(OsString::from));
-        programs.push(StageProgram { id, path, args, realtime_priority: stage.realtime_priority });
+        programs.push(StageProgram {
+            id,
+            path,
+            args,
+            realtime_priority: stage.realtime_priority,
+        });
     }
     Ok(programs)
 }
@@ -122,9 +167,20 @@ fn pidfd(pid: u32) -> Option<OwnedFd> {
 fn runs_program(pid: u32, program: &StageProgram) -> bool {
     let Some(exe) = exe_of(pid) else { return false };
     let wanted = std::fs::canonicalize(&program.path).unwrap_or_else(|_| program.path.clone());
-    let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else { return false };
-    let args: Vec<&[u8]> = cmdline.strip_suffix(&[0]).unwrap_or(&cmdline).split(|b| *b == 0).skip(1).collect();
-    let same_args = args.len() == program.args.len() && args.iter().zip(&program.args).all(|(a, b)| *a == b.as_encoded_bytes());
+    let Ok(cmdline) = std::fs::read(format!("/proc/{pid}/cmdline")) else {
+        return false;
+    };
+    let args: Vec<&[u8]> = cmdline
+        .strip_suffix(&[0])
+        .unwrap_or(&cmdline)
+        .split(|b| *b == 0)
+        .skip(1)
+        .collect();
+    let same_args = args.len() == program.args.len()
+        && args
+            .iter()
+            .zip(&program.args)
+            .all(|(a, b)| *a == b.as_encoded_bytes());
     exe == wanted && same_args && is_alive(pid)
 }
 
@@ -132,8 +188,16 @@ impl Launcher {
     /// A launcher writing logs and pid files into `run_dir` (created if needed).
     pub fn new(run_dir: &Path) -> Result<Self, LaunchError> {
         let pids = run_dir.join("pids");
-        std::fs::create_dir_all(&pids).map_err(|source| LaunchError::RunDir { path: pids.clone(), source })?;
-        Ok(Self { run_dir: run_dir.to_owned(), processes: Vec::new(), exit_fds: Vec::new(), notices: Vec::new() })
+        std::fs::create_dir_all(&pids).map_err(|source| LaunchError::RunDir {
+            path: pids.clone(),
+            source,
+        })?;
+        Ok(Self {
+            run_dir: run_dir.to_owned(),
+            processes: Vec::new(),
+            exit_fds: Vec::new(),
+            notices: Vec::new(),
+        })
     }
 
     fn pid_file(&self, stage: StageId) -> PathBuf {
@@ -162,7 +226,10 @@ impl Launcher {
 
     /// The pid of `stage`'s process, if one runs.
     pub fn pid(&self, stage: StageId) -> Option<u32> {
-        self.processes.iter().find(|(s, _)| *s == stage).map(|(_, p)| p.pid())
+        self.processes
+            .iter()
+            .find(|(s, _)| *s == stage)
+            .map(|(_, p)| p.pid())
     }
 
     /// Adopts the process an earlier watchdog of this run started for `program`, when its pid
@@ -185,7 +252,14 @@ impl Launcher {
         }
         let log_path = self.run_dir.join(format!("{}.log", program.id));
         let open_log = || -> Result<File, LaunchError> {
-            OpenOptions::new().create(true).append(true).open(&log_path).map_err(|source| LaunchError::RunDir { path: log_path.clone(), source })
+            OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&log_path)
+                .map_err(|source| LaunchError::RunDir {
+                    path: log_path.clone(),
+                    source,
+                })
         };
         let (out, err) = (open_log()?, open_log()?);
         let child = Command::new(&program.path)
@@ -195,7 +269,11 @@ impl Launcher {
             .stderr(err)
             .process_group(0)
             .spawn()
-            .map_err(|source| LaunchError::Spawn { stage: program.id, path: program.path.clone(), source })?;
+            .map_err(|source| LaunchError::Spawn {
+                stage: program.id,
+                path: program.path.clone(),
+                source,
+            })?;
         let pid = child.id();
         let pid_file = self.pid_file(program.id);
         if let Err(source) = std::fs::write(&pid_file, format!("{pid}\n")) {
@@ -203,7 +281,10 @@ impl Launcher {
             let mut child = child;
             let _ = child.kill();
             let _ = child.wait();
-            return Err(LaunchError::RunDir { path: pid_file, source });
+            return Err(LaunchError::RunDir {
+                path: pid_file,
+                source,
+            });
         }
         self.track(program.id, Process::Child(child));
         if program.realtime_priority > 0 {

@@ -67,7 +67,9 @@ fn main() -> ExitCode {
 fn run(args: Args) -> Result<(), Fatal> {
     if let Some(Command::Status { wait_s }) = args.command {
         if !(wait_s.is_finite() && wait_s > 0.0 && wait_s <= 600.0) {
-            return Err(Fatal::bad_input(format!("--wait-s {wait_s}: expected 0 to 600 seconds")));
+            return Err(Fatal::bad_input(format!(
+                "--wait-s {wait_s}: expected 0 to 600 seconds"
+            )));
         }
         // The status needs only the instance name; a config is read when one is at hand.
         let instance = match &args.common.instance {
@@ -86,17 +88,35 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     let bin_dir = match args.bin_dir {
         Some(d) => d,
-        None => glide_runtime::process::own_folder().ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
+        None => glide_runtime::process::own_folder()
+            .ok_or_else(|| Fatal::runtime("cannot find this binary's folder; pass --bin-dir"))?,
     };
     if args.common.check_config {
         // The whole pipeline's check, as at every start: every file, every stage.
-        let device_io_args: Vec<std::ffi::OsString> = args.wearable_port.iter().flat_map(|p| ["--wearable-port".into(), p.into()]).collect();
+        let device_io_args: Vec<std::ffi::OsString> = args
+            .wearable_port
+            .iter()
+            .flat_map(|p| ["--wearable-port".into(), p.into()])
+            .collect();
         let run_dir = args.run_dir.unwrap_or_else(std::env::temp_dir);
-        run::check_pipeline(&config, &bin_dir, &run_dir, args.scenario.as_deref(), &device_io_args)?;
-        println!("glide-watchdog: config {} checked: every stage would start", config.source_path.display());
+        run::check_pipeline(
+            &config,
+            &bin_dir,
+            &run_dir,
+            args.scenario.as_deref(),
+            &device_io_args,
+        )?;
+        println!(
+            "glide-watchdog: config {} checked: every stage would start",
+            config.source_path.display()
+        );
         return Ok(());
     }
-    let run_dir = args.run_dir.ok_or_else(|| Fatal::bad_input("--run-dir is required: the folder for the stages' logs, journals and pid files"))?;
+    let run_dir = args.run_dir.ok_or_else(|| {
+        Fatal::bad_input(
+            "--run-dir is required: the folder for the stages' logs, journals and pid files",
+        )
+    })?;
     let mut journal = args.common.open_journal("watchdog", &config)?;
     let mut device_io_args = Vec::new();
     if let Some(f) = args.ur_ports_file {
@@ -107,10 +127,20 @@ fn run(args: Args) -> Result<(), Fatal> {
         device_io_args.push("--wearable-port".into());
         device_io_args.push(p.into());
     }
-    let options = run::Options { run_dir, bin_dir, scenario: args.scenario, device_io_args };
+    let options = run::Options {
+        run_dir,
+        bin_dir,
+        scenario: args.scenario,
+        device_io_args,
+    };
     let s = run::run(&config, &options, &mut journal)?;
     use std::io::Write;
-    let _ = writeln!(std::io::stdout(), "glide-watchdog: summary restarts={} killed_at_stop={}", s.restarts, s.killed_at_stop);
+    let _ = writeln!(
+        std::io::stdout(),
+        "glide-watchdog: summary restarts={} killed_at_stop={}",
+        s.restarts,
+        s.killed_at_stop
+    );
     Ok(())
 }
 

@@ -35,19 +35,29 @@ fn run(args: Args) -> Result<(), Fatal> {
     glide_runtime::check_duration(Some(args.duration))?;
     let prefixes = args.topics.clone();
     let until = Instant::now() + Duration::from_secs_f64(args.duration);
-    let mut client = LiveClient::connect(args.port, Instant::now() + Duration::from_secs(2), move |t| prefixes.is_empty() || prefixes.iter().any(|p| t.starts_with(p.as_str())))
-        .map_err(|e| Fatal::runtime(e.to_string()))?;
+    let mut client = LiveClient::connect(
+        args.port,
+        Instant::now() + Duration::from_secs(2),
+        move |t| prefixes.is_empty() || prefixes.iter().any(|p| t.starts_with(p.as_str())),
+    )
+    .map_err(|e| Fatal::runtime(e.to_string()))?;
     let mut counts: BTreeMap<String, (u64, u64)> = BTreeMap::new();
     while Instant::now() < until {
         match client.next().map_err(|e| Fatal::runtime(e.to_string()))? {
-            Some(Event::ServerInfo { name, capabilities }) => println!("glide-live-watch: {name}; capabilities {capabilities:?}"),
-            Some(Event::Advertised(topics)) => println!("glide-live-watch: {} channels advertised", topics.len()),
+            Some(Event::ServerInfo { name, capabilities }) => {
+                println!("glide-live-watch: {name}; capabilities {capabilities:?}")
+            }
+            Some(Event::Advertised(topics)) => {
+                println!("glide-live-watch: {} channels advertised", topics.len())
+            }
             Some(Event::Message { topic, bytes }) => {
                 let c = counts.entry(topic).or_default();
                 c.0 += 1;
                 c.1 += bytes as u64;
             }
-            Some(Event::Status { level, message }) => println!("glide-live-watch: status {level}: {message}"),
+            Some(Event::Status { level, message }) => {
+                println!("glide-live-watch: status {level}: {message}")
+            }
             Some(Event::Closed) => {
                 println!("glide-live-watch: the server closed the connection");
                 break;

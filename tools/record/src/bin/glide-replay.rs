@@ -19,13 +19,18 @@ use glide_record::Topic;
 use glide_record::format::{Stamped, decode};
 use glide_record::replay::{Clock, REPLAYED, Recording, Retime};
 use glide_record::robot_sim::{RobotSim, RobotSimError};
-use glide_runtime::stage::{create_sole_publisher, open_pubsub, open_wakeup_service, publish, publisher_nodes, quiet_iceoryx2_logs};
+use glide_runtime::stage::{
+    create_sole_publisher, open_pubsub, open_wakeup_service, publish, publisher_nodes,
+    quiet_iceoryx2_logs,
+};
 use glide_runtime::{Fatal, Ipc, exit_on_error};
 use iceoryx2::node::NodeWaitFailure;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::prelude::*;
-use ipc_types::{HandObservation, Override, RobotState, ServiceNames, WearableState, monotonic_now_ns};
+use ipc_types::{
+    HandObservation, Override, RobotState, ServiceNames, WearableState, monotonic_now_ns,
+};
 
 /// Plays a recording's inputs back into a fresh ArUcoGlide instance.
 #[derive(Parser)]
@@ -87,27 +92,52 @@ impl<T: Stamped + Retime + 'static> Out for Pub<T> {
     }
 }
 
-fn out<T: Stamped + Retime + 'static>(node: &Node<Ipc>, names: &ServiceNames, topic: Topic) -> Result<Box<dyn Out>, Fatal> {
+fn out<T: Stamped + Retime + 'static>(
+    node: &Node<Ipc>,
+    names: &ServiceNames,
+    topic: Topic,
+) -> Result<Box<dyn Out>, Fatal> {
     let name = topic.service(names);
     let service = open_pubsub::<T>(node, &name)?;
-    let publisher = create_sole_publisher(node, &name, || publisher_nodes(&service), || service.publisher_builder().create())?;
+    let publisher = create_sole_publisher(
+        node,
+        &name,
+        || publisher_nodes(&service),
+        || service.publisher_builder().create(),
+    )?;
     let wake_name = names.wakeup(&name);
-    let wakeup = open_wakeup_service(node, &wake_name)?.notifier_builder().create().map_err(|e| Fatal::runtime(format!("create notifier on {wake_name}: {e:?}")))?;
-    Ok(Box::new(Pub { topic, publisher, wakeup }))
+    let wakeup = open_wakeup_service(node, &wake_name)?
+        .notifier_builder()
+        .create()
+        .map_err(|e| Fatal::runtime(format!("create notifier on {wake_name}: {e:?}")))?;
+    Ok(Box::new(Pub {
+        topic,
+        publisher,
+        wakeup,
+    }))
 }
 
 fn run(args: Args) -> Result<(), Fatal> {
     if !(args.speed.is_finite() && args.speed > 0.0 && args.speed <= 100.0) {
-        return Err(Fatal::bad_input(format!("--speed {}: expected a number above 0, at most 100", args.speed)));
+        return Err(Fatal::bad_input(format!(
+            "--speed {}: expected a number above 0, at most 100",
+            args.speed
+        )));
     }
     if args.robot == RobotSource::Sim && args.config.is_none() {
-        return Err(Fatal::bad_input("--robot sim needs --config FILE (the workcell file the simulated arm and device-io run with)"));
+        return Err(Fatal::bad_input(
+            "--robot sim needs --config FILE (the workcell file the simulated arm and device-io run with)",
+        ));
     }
     if args.robot == RobotSource::Recording && (args.config.is_some() || args.log_dir.is_some()) {
-        return Err(Fatal::bad_input("--config and --log-dir are for --robot sim only"));
+        return Err(Fatal::bad_input(
+            "--config and --log-dir are for --robot sim only",
+        ));
     }
-    let bytes = std::fs::read(&args.file).map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
-    let recording = Recording::read(&bytes).map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
+    let bytes = std::fs::read(&args.file)
+        .map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
+    let recording = Recording::read(&bytes)
+        .map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
     let names = ServiceNames::new(&args.instance).map_err(Fatal::bad_input)?;
     quiet_iceoryx2_logs();
     let node = glide_runtime::stage::node_builder()
@@ -116,7 +146,9 @@ fn run(args: Args) -> Result<(), Fatal> {
         .map_err(|e| Fatal::runtime(format!("create node: {e:?}")))?;
     let mut outs = std::collections::HashMap::new();
     // With the simulated arm, device-io publishes the robot states.
-    let replayed = REPLAYED.into_iter().filter(|t| args.robot == RobotSource::Recording || *t != Topic::RobotState);
+    let replayed = REPLAYED
+        .into_iter()
+        .filter(|t| args.robot == RobotSource::Recording || *t != Topic::RobotState);
     for topic in replayed {
         let o = match topic {
             Topic::Hand => out::<HandObservation>(&node, &names, topic)?,
@@ -127,16 +159,28 @@ fn run(args: Args) -> Result<(), Fatal> {
         };
         outs.insert(topic, o);
     }
-    let played: Vec<_> = recording.messages.iter().filter(|m| outs.contains_key(&m.topic)).collect();
+    let played: Vec<_> = recording
+        .messages
+        .iter()
+        .filter(|m| outs.contains_key(&m.topic))
+        .collect();
     let Some(first) = played.first() else {
-        return Err(Fatal::bad_input(format!("{}: none of the replayed services ({}) in it", args.file.display(), REPLAYED.map(|t| t.name()).join(", "))));
+        return Err(Fatal::bad_input(format!(
+            "{}: none of the replayed services ({}) in it",
+            args.file.display(),
+            REPLAYED.map(|t| t.name()).join(", ")
+        )));
     };
     let mut robot_sim = match (&args.robot, &args.config) {
         (RobotSource::Sim, Some(config)) => Some(start_robot_sim(&args, config, &node, &names)?),
         _ => None,
     };
     // A short lead, so the consumers' subscribers are connected before the first value.
-    let clock = Clock { from_ns: first.log_time_ns, to_ns: monotonic_now_ns() + 200_000_000, speed: args.speed };
+    let clock = Clock {
+        from_ns: first.log_time_ns,
+        to_ns: monotonic_now_ns() + 200_000_000,
+        speed: args.speed,
+    };
     let last_ns = played.last().map_or(first.log_time_ns, |m| m.log_time_ns);
     println!(
         "glide-replay: {} messages over {:.1} s of {} into instance {} at {}x",
@@ -147,7 +191,10 @@ fn run(args: Args) -> Result<(), Fatal> {
         args.speed
     );
     // For whoever compares the replay's records with the recorded run's.
-    println!("glide-replay: clock: recorded {} ns is replayed at {} ns", clock.from_ns, clock.to_ns);
+    println!(
+        "glide-replay: clock: recorded {} ns is replayed at {} ns",
+        clock.from_ns, clock.to_ns
+    );
     let (mut sent, mut dropped) = (0u64, 0u64);
     for m in &played {
         let due = clock.map(m.log_time_ns);
@@ -156,13 +203,17 @@ fn run(args: Args) -> Result<(), Fatal> {
             if now >= due {
                 break;
             }
-            if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_nanos((due - now).min(5_000_000))) {
+            if let Err(NodeWaitFailure::TerminationRequest) =
+                node.wait(Duration::from_nanos((due - now).min(5_000_000)))
+            {
                 println!("glide-replay: interrupted after {sent} messages");
                 return stop_robot_sim(robot_sim);
             }
         }
         if let Some(ended) = robot_sim.as_mut().and_then(|s| s.ended()) {
-            return Err(Fatal::runtime(format!("the simulated robot stopped during the replay: {ended}")));
+            return Err(Fatal::runtime(format!(
+                "the simulated robot stopped during the replay: {ended}"
+            )));
         }
         if outs[&m.topic].publish(&m.bytes, &clock)? {
             sent += 1;
@@ -176,32 +227,62 @@ fn run(args: Args) -> Result<(), Fatal> {
 
 /// Starts the controller simulator and device-io for the replay's instance and waits for
 /// device-io's first robot state (the replayed consumers then have a robot from the start).
-fn start_robot_sim(args: &Args, config: &std::path::Path, node: &Node<Ipc>, names: &ServiceNames) -> Result<RobotSim, Fatal> {
-    let workcell = glide_config::WorkcellConfig::load(config).map_err(|e| Fatal::bad_input(e.to_string()))?;
-    let bin_dir = glide_runtime::process::own_folder().ok_or_else(|| Fatal::runtime("cannot find glide-replay's own folder"))?;
-    let log_dir = args.log_dir.clone().unwrap_or_else(|| std::env::temp_dir().join(format!("glide-replay-{}", args.instance)));
-    let mut sim = RobotSim::start(&bin_dir, config, &args.instance, &log_dir, workcell.stages.device_io.realtime_priority).map_err(|e| match e {
+fn start_robot_sim(
+    args: &Args,
+    config: &std::path::Path,
+    node: &Node<Ipc>,
+    names: &ServiceNames,
+) -> Result<RobotSim, Fatal> {
+    let workcell =
+        glide_config::WorkcellConfig::load(config).map_err(|e| Fatal::bad_input(e.to_string()))?;
+    let bin_dir = glide_runtime::process::own_folder()
+        .ok_or_else(|| Fatal::runtime("cannot find glide-replay's own folder"))?;
+    let log_dir = args
+        .log_dir
+        .clone()
+        .unwrap_or_else(|| std::env::temp_dir().join(format!("glide-replay-{}", args.instance)));
+    let mut sim = RobotSim::start(
+        &bin_dir,
+        config,
+        &args.instance,
+        &log_dir,
+        workcell.stages.device_io.realtime_priority,
+    )
+    .map_err(|e| match e {
         RobotSimError::Config(_) => Fatal::bad_input(e.to_string()),
         _ => Fatal::runtime(e.to_string()),
     })?;
     let state_name = names.robot_state();
-    let subscriber = open_pubsub::<RobotState>(node, &state_name)?.subscriber_builder().create().map_err(|e| Fatal::runtime(format!("subscribe to {state_name}: {e:?}")))?;
+    let subscriber = open_pubsub::<RobotState>(node, &state_name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| Fatal::runtime(format!("subscribe to {state_name}: {e:?}")))?;
     let until = std::time::Instant::now() + Duration::from_secs(20);
     loop {
         if let Ok(Some(_)) = subscriber.receive() {
             break;
         }
         if let Some(ended) = sim.ended() {
-            return Err(Fatal::runtime(format!("the simulated robot did not come up: {ended}")));
+            return Err(Fatal::runtime(format!(
+                "the simulated robot did not come up: {ended}"
+            )));
         }
         if std::time::Instant::now() > until {
-            return Err(Fatal::runtime(format!("no robot state from device-io within 20 s; see {}", log_dir.display())));
+            return Err(Fatal::runtime(format!(
+                "no robot state from device-io within 20 s; see {}",
+                log_dir.display()
+            )));
         }
         if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_millis(10)) {
-            return Err(Fatal::runtime("interrupted before the simulated robot was up"));
+            return Err(Fatal::runtime(
+                "interrupted before the simulated robot was up",
+            ));
         }
     }
-    println!("glide-replay: robot states from the controller simulator through device-io (logs and device-io's journal in {})", log_dir.display());
+    println!(
+        "glide-replay: robot states from the controller simulator through device-io (logs and device-io's journal in {})",
+        log_dir.display()
+    );
     Ok(sim)
 }
 
@@ -209,5 +290,9 @@ fn start_robot_sim(args: &Args, config: &std::path::Path, node: &Node<Ipc>, name
 fn stop_robot_sim(sim: Option<RobotSim>) -> Result<(), Fatal> {
     let Some(sim) = sim else { return Ok(()) };
     let unclean = sim.stop();
-    if unclean.is_empty() { Ok(()) } else { Err(Fatal::runtime(unclean.join("; "))) }
+    if unclean.is_empty() {
+        Ok(())
+    } else {
+        Err(Fatal::runtime(unclean.join("; ")))
+    }
 }

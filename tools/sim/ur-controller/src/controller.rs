@@ -180,7 +180,11 @@ impl Controller {
         while !text.is_char_boundary(end) {
             end -= 1;
         }
-        let message = TextMessage { level, source: MESSAGE_SOURCE.into(), text: text.get(..end).unwrap_or("").to_string() };
+        let message = TextMessage {
+            level,
+            source: MESSAGE_SOURCE.into(),
+            text: text.get(..end).unwrap_or("").to_string(),
+        };
         for s in self.sessions.values() {
             s.push(ToClient::TextMessage(message.clone()), false);
         }
@@ -199,7 +203,10 @@ impl Controller {
 
     /// The messages kept since the last call.
     pub fn take_messages(&mut self) -> Vec<TextMessage> {
-        self.kept_messages.as_mut().map(std::mem::take).unwrap_or_default()
+        self.kept_messages
+            .as_mut()
+            .map(std::mem::take)
+            .unwrap_or_default()
     }
 
     /// A script arrived on the script port. A new upload replaces the running program, as on
@@ -208,14 +215,20 @@ impl Controller {
     pub fn load_script(&mut self, script: &str) -> Result<(), ScriptError> {
         if let Some(old) = self.program.take() {
             let name = old.name().to_string();
-            self.broadcast(TextMessage::INFO, &format!("Program {name} stopped: a new program was uploaded"));
+            self.broadcast(
+                TextMessage::INFO,
+                &format!("Program {name} stopped: a new program was uploaded"),
+            );
         }
         match urscript::load(script) {
             Ok(code) => {
                 let runner = Runner::new(code);
                 let name = runner.name().to_string();
                 self.program = Some(runner);
-                self.broadcast(TextMessage::INFO, &format!("Program {name} started ({} bytes)", script.len()));
+                self.broadcast(
+                    TextMessage::INFO,
+                    &format!("Program {name} started ({} bytes)", script.len()),
+                );
                 Ok(())
             }
             Err(e) => {
@@ -276,7 +289,10 @@ impl Controller {
         // No program, or freedrive (nobody pushes the simulated arm): what motion is left
         // stops at the joint acceleration limit, the controller's own stop.
         let (target, accel) = match motion {
-            Some(Motion::Speed { qd_rad_s, accel_rad_s2 }) => (qd_rad_s, accel_rad_s2),
+            Some(Motion::Speed {
+                qd_rad_s,
+                accel_rad_s2,
+            }) => (qd_rad_s, accel_rad_s2),
             Some(Motion::Stop { accel_rad_s2 }) => ([0.0; 6], accel_rad_s2),
             Some(Motion::Freedrive) | None => ([0.0; 6], MAX_JOINT_ACCEL_RAD_S2),
         };
@@ -289,7 +305,13 @@ impl Controller {
     /// `textmsg` lines and its end or runtime error are reported.
     fn step_program(&mut self) -> Option<Motion> {
         let program = self.program.as_mut()?;
-        let mut io = Io { regs: &mut self.regs, q_rad: self.arm.q_rad(), qd_rad_s: self.arm.qd_rad_s(), steptime_s: self.period_s, messages: &mut self.program_messages };
+        let mut io = Io {
+            regs: &mut self.regs,
+            q_rad: self.arm.q_rad(),
+            qd_rad_s: self.arm.qd_rad_s(),
+            steptime_s: self.period_s,
+            messages: &mut self.program_messages,
+        };
         let result = program.step(&mut io);
         let name = program.name().to_string();
         let mut messages = std::mem::take(&mut self.program_messages);
@@ -306,7 +328,10 @@ impl Controller {
             }
             Err(e) => {
                 self.program = None;
-                self.broadcast(TextMessage::ERROR, &format!("Runtime error in program {name}: {e}; program stopped, arm stopping"));
+                self.broadcast(
+                    TextMessage::ERROR,
+                    &format!("Runtime error in program {name}: {e}; program stopped, arm stopping"),
+                );
                 None
             }
         }
@@ -323,7 +348,10 @@ impl Controller {
                 continue;
             }
             for r in &s.outputs {
-                if !self.tick.is_multiple_of(r.divisor.max(1) * self.stream_divisor.max(1)) {
+                if !self
+                    .tick
+                    .is_multiple_of(r.divisor.max(1) * self.stream_divisor.max(1))
+                {
                     continue;
                 }
                 let values: Vec<Value> = r
@@ -459,23 +487,45 @@ mod tests {
             c.step();
         }
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
-        assert!((c.arm.qd_rad_s()[0] - 5.0 * 0.002).abs() < 1e-9, "{:?}", c.arm.qd_rad_s());
+        assert!(
+            (c.arm.qd_rad_s()[0] - 5.0 * 0.002).abs() < 1e-9,
+            "{:?}",
+            c.arm.qd_rad_s()
+        );
         for k in 5..200 {
             command(&mut c, CMD_SPEEDJ, k0 + k, target, 1.0);
             c.step();
         }
         assert_eq!(c.arm.qd_rad_s(), target);
-        assert_eq!(c.regs.out_int[IDX_COUNTER_SEEN], k0 + 198, "the counter of the cycle before");
+        assert_eq!(
+            c.regs.out_int[IDX_COUNTER_SEEN],
+            k0 + 198,
+            "the counter of the cycle before"
+        );
     }
 
     #[test]
     fn the_script_clamps_speeds_and_stops_on_nan_infinite_or_huge_registers() {
-        assert_eq!(script_constant(PROGRAM, "MAX_JOINT_SPEED"), Some(MAX_JOINT_SPEED_RAD_S), "the script's limit is the arm model's");
+        assert_eq!(
+            script_constant(PROGRAM, "MAX_JOINT_SPEED"),
+            Some(MAX_JOINT_SPEED_RAD_S),
+            "the script's limit is the arm model's"
+        );
         let mut c = running(Model::Cb3, PROGRAM);
         let mut k = arm(&mut c);
         // 0.24 s: at the limit after 0.08 s, and short of the joints' position limits.
-        drive(&mut c, &mut k, CMD_SPEEDJ, [10.0, -10.0, 0.5, 0.0, 0.0, 0.0], 40.0, 30);
-        assert_eq!(c.arm.qd_rad_s()[..3], [MAX_JOINT_SPEED_RAD_S, -MAX_JOINT_SPEED_RAD_S, 0.5]);
+        drive(
+            &mut c,
+            &mut k,
+            CMD_SPEEDJ,
+            [10.0, -10.0, 0.5, 0.0, 0.0, 0.0],
+            40.0,
+            30,
+        );
+        assert_eq!(
+            c.arm.qd_rad_s()[..3],
+            [MAX_JOINT_SPEED_RAD_S, -MAX_JOINT_SPEED_RAD_S, 0.5]
+        );
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
         for bad in [f64::NAN, f64::INFINITY, -f64::INFINITY, 2.0e6] {
             let mut moving = running(Model::ESeries, PROGRAM);
@@ -494,14 +544,24 @@ mod tests {
         let k = arm(&mut c);
         command(&mut c, CMD_SPEEDJ, k, [0.5; 6], f64::NAN);
         c.step();
-        assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_STOPPED, [0.0; 6]));
+        assert_eq!(
+            (c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()),
+            (STATE_STOPPED, [0.0; 6])
+        );
     }
 
     #[test]
     fn freedrive_from_motion_says_braking_until_the_arm_is_still() {
         let mut c = running(Model::ESeries, PROGRAM);
         let mut k = arm(&mut c);
-        drive(&mut c, &mut k, CMD_SPEEDJ, [1.0, -1.0, 0.5, 0.0, 0.0, 0.0], 40.0, 50);
+        drive(
+            &mut c,
+            &mut k,
+            CMD_SPEEDJ,
+            [1.0, -1.0, 0.5, 0.0, 0.0, 0.0],
+            40.0,
+            50,
+        );
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
         let (mut braking_cycles, mut braking_still) = (0, 0);
         loop {
@@ -513,12 +573,19 @@ mod tests {
                 STATE_BRAKING => {
                     // stopj returns on the cycle after the arm came to rest.
                     braking_still += u32::from(still);
-                    assert!(braking_still <= 1, "braking reported with the arm still for {braking_still} cycles");
+                    assert!(
+                        braking_still <= 1,
+                        "braking reported with the arm still for {braking_still} cycles"
+                    );
                     braking_cycles += 1;
                     assert!(braking_cycles < 1000, "braking never ends");
                 }
                 STATE_FREEDRIVE => {
-                    assert!(still, "freedrive reported while the arm moves: {:?}", c.arm.qd_rad_s());
+                    assert!(
+                        still,
+                        "freedrive reported while the arm moves: {:?}",
+                        c.arm.qd_rad_s()
+                    );
                     break;
                 }
                 other => panic!("program state {other} on the way into freedrive"),
@@ -526,7 +593,10 @@ mod tests {
         }
         // 1 rad/s at STOP_DECEL (4 rad/s²): a quarter of a second, 125 cycles of 2 ms.
         let expected = 1.0 / STOP_DECEL_RAD_S2 / 0.002;
-        assert!((braking_cycles as f64 - expected).abs() <= 3.0, "{braking_cycles} cycles braking, {expected} expected");
+        assert!(
+            (braking_cycles as f64 - expected).abs() <= 3.0,
+            "{braking_cycles} cycles braking, {expected} expected"
+        );
         // From standstill, freedrive is at once.
         let mut c = running(Model::ESeries, PROGRAM);
         let k = arm(&mut c);
@@ -548,14 +618,21 @@ mod tests {
         let cycles = c.tick - frozen_at;
         // It stops the arm and needs a re-arm: SPEEDJ with a live counter is not enough.
         drive(&mut c, &mut k, CMD_SPEEDJ, [0.3; 6], 2.0, 300);
-        assert_eq!((c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()), (STATE_WATCHDOG_STOP, [0.0; 6]));
+        assert_eq!(
+            (c.regs.out_int[IDX_STATE], c.arm.qd_rad_s()),
+            (STATE_WATCHDOG_STOP, [0.0; 6])
+        );
         command(&mut c, CMD_STOP, k, [0.0; 6], 2.0);
         c.step();
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_STOPPED);
         command(&mut c, CMD_SPEEDJ, k + 1, [0.3; 6], 2.0);
         c.step();
         assert_eq!(c.regs.out_int[IDX_STATE], STATE_SPEEDJ);
-        assert!(c.take_messages().iter().any(|m| m.text.contains("Watchdog: counter unchanged for more than")));
+        assert!(
+            c.take_messages()
+                .iter()
+                .any(|m| m.text.contains("Watchdog: counter unchanged for more than"))
+        );
         cycles
     }
 
@@ -564,11 +641,17 @@ mod tests {
         let period = 1.0 / Model::ESeries.rtde_rate_hz();
         let cycles = watchdog_cycles(PROGRAM) as f64;
         // The first cycle that has seen the counter stale for more than WATCHDOG_S.
-        assert!((cycles * period - WATCHDOG_S).abs() <= 2.0 * period + 1e-9, "{cycles} cycles for {WATCHDOG_S} s");
+        assert!(
+            (cycles * period - WATCHDOG_S).abs() <= 2.0 * period + 1e-9,
+            "{cycles} cycles for {WATCHDOG_S} s"
+        );
         let edited = PROGRAM.replace("WATCHDOG_S = 0.1\n", "WATCHDOG_S = 0.3\n");
         assert_eq!(script_constant(&edited, "WATCHDOG_S"), Some(0.3));
         let cycles = watchdog_cycles(&edited) as f64;
-        assert!((cycles * period - 0.3).abs() <= 2.0 * period + 1e-9, "{cycles} cycles for 0.3 s");
+        assert!(
+            (cycles * period - 0.3).abs() <= 2.0 * period + 1e-9,
+            "{cycles} cycles for 0.3 s"
+        );
     }
 
     #[test]
@@ -579,27 +662,48 @@ mod tests {
             command(&mut c, CMD_SPEEDJ, k + i, [0.5; 6], 10.0);
             c.step();
         }
-        let e = c.load_script("def broken():\n  x = [1, 2\nend\n").expect_err("refused");
+        let e = c
+            .load_script("def broken():\n  x = [1, 2\nend\n")
+            .expect_err("refused");
         assert_eq!(e.line(), Some(3));
         assert!(!c.program_running());
-        assert_eq!(c.output_value("runtime_state", VarType::Uint32), Value::Uint32(RUNTIME_STOPPED));
+        assert_eq!(
+            c.output_value("runtime_state", VarType::Uint32),
+            Value::Uint32(RUNTIME_STOPPED)
+        );
         for _ in 0..100 {
             c.step();
         }
         assert_eq!(c.arm.qd_rad_s(), [0.0; 6], "nothing runs: the arm stopped");
         let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
-        assert!(texts.iter().any(|t| t.contains("stopped: a new program")), "{texts:?}");
-        assert!(texts.iter().any(|t| t.starts_with("Program refused: line 3")), "{texts:?}");
-        c.load_script("def hello():\n  textmsg(\"hi \", 1 + 1)\nend\n").expect("compiles");
+        assert!(
+            texts.iter().any(|t| t.contains("stopped: a new program")),
+            "{texts:?}"
+        );
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.starts_with("Program refused: line 3")),
+            "{texts:?}"
+        );
+        c.load_script("def hello():\n  textmsg(\"hi \", 1 + 1)\nend\n")
+            .expect("compiles");
         c.step();
         assert!(!c.program_running(), "finished");
         let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
-        assert!(texts.contains(&"hi 2".to_string()) && texts.iter().any(|t| t.contains("hello finished")), "{texts:?}");
+        assert!(
+            texts.contains(&"hi 2".to_string())
+                && texts.iter().any(|t| t.contains("hello finished")),
+            "{texts:?}"
+        );
     }
 
     #[test]
     fn a_runtime_error_stops_the_program_and_the_arm() {
-        let mut c = running(Model::ESeries, "def moving():\n  i = 0\n  while i < 100:\n    speedj([0.5, 0, 0, 0, 0, 0], 10.0, 0.002)\n    i = i + 1\n  end\n  x = [1][i]\nend\n");
+        let mut c = running(
+            Model::ESeries,
+            "def moving():\n  i = 0\n  while i < 100:\n    speedj([0.5, 0, 0, 0, 0, 0], 10.0, 0.002)\n    i = i + 1\n  end\n  x = [1][i]\nend\n",
+        );
         for _ in 0..100 {
             c.step();
         }
@@ -607,7 +711,12 @@ mod tests {
         c.step();
         assert!(!c.program_running());
         let texts: Vec<String> = c.take_messages().into_iter().map(|m| m.text).collect();
-        assert!(texts.iter().any(|t| t.contains("line 7: runtime error: [100]: index 100 out of range")), "{texts:?}");
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.contains("line 7: runtime error: [100]: index 100 out of range")),
+            "{texts:?}"
+        );
         for _ in 0..20 {
             c.step();
         }
@@ -619,7 +728,10 @@ mod tests {
         let q = [0.1, -1.2, 1.3, -1.6, -1.57, 0.4];
         let bare = Controller::new(Model::Cb3, q, 0.0, [0.0; 6]);
         let tool = Controller::new(Model::Cb3, q, 0.0, [0.0, 0.0, 0.1, 0.0, 0.0, 0.0]);
-        let d: f64 = (0..3).map(|i| (bare.tcp_pose_base[i] - tool.tcp_pose_base[i]).powi(2)).sum::<f64>().sqrt();
+        let d: f64 = (0..3)
+            .map(|i| (bare.tcp_pose_base[i] - tool.tcp_pose_base[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
         assert!((d - 0.1).abs() < 1e-12, "{d}");
         // Turning the wrist about an axis across the tool swings the tool tip: its speed is
         // the flange's plus ω × lever, which the bare arm does not have.
@@ -638,7 +750,12 @@ mod tests {
             let v = c.tcp_speed_base;
             (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
         };
-        assert!((speed(&tool) - speed(&bare)).abs() > 0.04, "{} vs {}", speed(&tool), speed(&bare));
+        assert!(
+            (speed(&tool) - speed(&bare)).abs() > 0.04,
+            "{} vs {}",
+            speed(&tool),
+            speed(&bare)
+        );
     }
 
     /// The interpreter's cost per controller cycle on our program (run with `--ignored
@@ -656,7 +773,10 @@ mod tests {
             k += 1;
         }
         let per = t0.elapsed().as_secs_f64() / n as f64;
-        println!("controller step with our program (speedj): {:.2} µs", per * 1e6);
+        println!(
+            "controller step with our program (speedj): {:.2} µs",
+            per * 1e6
+        );
         assert!(c.program_running());
     }
 }

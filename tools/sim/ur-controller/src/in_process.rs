@@ -28,7 +28,12 @@ pub use glide_ur10::ArmSetup;
 /// simulator's rate is its model's): `glide-launch` and `glide-replay --robot sim` start it
 /// with them, so the simulator's flags are spelled here, beside the simulator.
 pub fn command_line(setup: &ArmSetup) -> Vec<String> {
-    let list = |v: &[f64]| v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",");
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| x.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    };
     vec![
         "--model".into(),
         setup.model.as_str().into(),
@@ -54,14 +59,23 @@ impl InProcessArm {
     /// The arm of `setup`, with `script` (our program) uploaded and refused if it does not
     /// parse.
     pub fn new(setup: ArmSetup, script: &str) -> Result<Self, ScriptError> {
-        let mut controller = Controller::new(setup.model, setup.initial_q_rad, setup.payload_kg, setup.tcp_offset);
+        let mut controller = Controller::new(
+            setup.model,
+            setup.initial_q_rad,
+            setup.payload_kg,
+            setup.tcp_offset,
+        );
         controller.period_s = 1.0 / setup.rate_hz;
         controller.log_to_stderr = false;
         controller.keep_messages();
         controller.load_script(script)?;
-        let typed = |names: &[&str], table: fn(&str) -> Option<VarType>| -> Vec<(String, VarType)> {
-            names.iter().filter_map(|n| table(n).map(|t| (n.to_string(), t))).collect()
-        };
+        let typed =
+            |names: &[&str], table: fn(&str) -> Option<VarType>| -> Vec<(String, VarType)> {
+                names
+                    .iter()
+                    .filter_map(|n| table(n).map(|t| (n.to_string(), t)))
+                    .collect()
+            };
         let inputs = typed(&program::DRIVER_INPUTS, variables::input_type);
         let outputs = typed(&program::DRIVER_OUTPUTS, variables::output_type);
         Ok(Self {
@@ -77,7 +91,9 @@ impl InProcessArm {
     /// [`InProcessArm::new`] as the RTDE driver's `in_process` asks for it: the controller
     /// behind its interface, or why our program was refused.
     pub fn open(setup: ArmSetup, script: &str) -> Result<Box<dyn InProcessController>, String> {
-        Self::new(setup, script).map(|arm| Box::new(arm) as Box<dyn InProcessController>).map_err(|e| e.to_string())
+        Self::new(setup, script)
+            .map(|arm| Box::new(arm) as Box<dyn InProcessController>)
+            .map_err(|e| e.to_string())
     }
 }
 
@@ -109,10 +125,25 @@ mod tests {
 
     #[test]
     fn the_command_line_gives_back_every_value_of_the_setup() {
-        let setup = ArmSetup { model: Model::Cb3, rate_hz: 125.0, initial_q_rad: [0.1, -1.5707963267948966, 1.2, -0.3, 1e-9, 3.0], payload_kg: 2.25, tcp_offset: [0.0, 0.0, 0.15, 0.0, 0.0, -0.5] };
+        let setup = ArmSetup {
+            model: Model::Cb3,
+            rate_hz: 125.0,
+            initial_q_rad: [0.1, -1.5707963267948966, 1.2, -0.3, 1e-9, 3.0],
+            payload_kg: 2.25,
+            tcp_offset: [0.0, 0.0, 0.15, 0.0, 0.0, -0.5],
+        };
         let args = command_line(&setup);
-        let value = |flag: &str| args.iter().position(|a| a == flag).map(|i| args[i + 1].clone()).unwrap_or_else(|| panic!("{flag} missing from {args:?}"));
-        let six = |text: String| -> Vec<f64> { text.split(',').map(|x| x.parse().expect("number")).collect() };
+        let value = |flag: &str| {
+            args.iter()
+                .position(|a| a == flag)
+                .map(|i| args[i + 1].clone())
+                .unwrap_or_else(|| panic!("{flag} missing from {args:?}"))
+        };
+        let six = |text: String| -> Vec<f64> {
+            text.split(',')
+                .map(|x| x.parse().expect("number"))
+                .collect()
+        };
         assert_eq!(value("--model"), "cb3");
         assert_eq!(six(value("--initial-q")), setup.initial_q_rad.to_vec());
         assert_eq!(value("--payload-kg").parse::<f64>().ok(), Some(2.25));

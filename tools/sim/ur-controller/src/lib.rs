@@ -28,7 +28,12 @@ pub use glide_ur10::Model;
 /// The software version the simulated controller of `model` reports: the one its model says.
 pub fn version_of(model: Model) -> ControllerVersion {
     let (major, minor) = model.controller_version();
-    ControllerVersion { major, minor, bugfix: 0, build: 0 }
+    ControllerVersion {
+        major,
+        minor,
+        bugfix: 0,
+        build: 0,
+    }
 }
 
 /// Everything the simulator is started with.

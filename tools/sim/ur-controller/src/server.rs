@@ -300,7 +300,10 @@ fn script_session(mut stream: TcpStream, shared: Shared) {
                 script.extend_from_slice(buf.get(..n).unwrap_or(&[]));
                 last_byte = Instant::now();
                 if script.len() > MAX_SCRIPT_BYTES {
-                    lock(&shared).broadcast(TextMessage::ERROR, &format!("Script larger than {MAX_SCRIPT_BYTES} bytes; ignored"));
+                    lock(&shared).broadcast(
+                        TextMessage::ERROR,
+                        &format!("Script larger than {MAX_SCRIPT_BYTES} bytes; ignored"),
+                    );
                     return;
                 }
             }

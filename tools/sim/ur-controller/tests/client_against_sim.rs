@@ -29,9 +29,15 @@ fn a_controller_that_speaks_only_rtde_version_1_is_refused_by_name() {
     let e = RtdeClient::connect(sim.rtde_addr(), Duration::from_secs(5))
         .err()
         .expect("refused");
-    assert!(matches!(e, RtdeError::VersionRefused { asked: 2, .. }), "{e:?}");
+    assert!(
+        matches!(e, RtdeError::VersionRefused { asked: 2, .. }),
+        "{e:?}"
+    );
     let text = e.to_string();
-    assert!(text.contains("protocol version 2") && text.contains(&sim.rtde_addr().to_string()), "{text}");
+    assert!(
+        text.contains("protocol version 2") && text.contains(&sim.rtde_addr().to_string()),
+        "{text}"
+    );
 }
 
 #[test]
@@ -186,23 +192,37 @@ fn speedj_moves_the_arm_at_the_target_speed() {
     );
     let msgs: Vec<TextMessage> = d.client.take_messages();
     assert!(
-        msgs.iter().any(|m| m.text.contains("Program glide_control started")),
+        msgs.iter()
+            .any(|m| m.text.contains("Program glide_control started")),
         "{msgs:?}"
     );
     // A target of 10 rad/s moves the joint at the limit, the script's clamp.
     let p = d
-        .until(CMD_SPEEDJ, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0, 5.0, |p| {
-            qd(p)[0] >= glide_ur10::MAX_JOINT_SPEED_RAD_S - 1e-9
-        })
+        .until(
+            CMD_SPEEDJ,
+            [10.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            40.0,
+            5.0,
+            |p| qd(p)[0] >= glide_ur10::MAX_JOINT_SPEED_RAD_S - 1e-9,
+        )
         .expect("reaches the limit");
     assert_eq!(qd(&p)[0], glide_ur10::MAX_JOINT_SPEED_RAD_S);
     for _ in 0..10 {
         let p = d.cycle(CMD_SPEEDJ, [10.0, 0.0, 0.0, 0.0, 0.0, 0.0], 40.0);
-        assert_eq!((state(&p), qd(&p)[0]), (STATE_SPEEDJ, glide_ur10::MAX_JOINT_SPEED_RAD_S));
+        assert_eq!(
+            (state(&p), qd(&p)[0]),
+            (STATE_SPEEDJ, glide_ur10::MAX_JOINT_SPEED_RAD_S)
+        );
     }
     // A NaN register is no command: the program stops the arm.
     let p = d
-        .until(CMD_SPEEDJ, [0.2, 0.0, f64::NAN, 0.0, 0.0, 0.0], 40.0, 5.0, |p| qd(p) == [0.0; 6])
+        .until(
+            CMD_SPEEDJ,
+            [0.2, 0.0, f64::NAN, 0.0, 0.0, 0.0],
+            40.0,
+            5.0,
+            |p| qd(p) == [0.0; 6],
+        )
         .expect("a NaN target stops the arm");
     assert_eq!(state(&p), STATE_STOPPED);
     // CMD_STOP stops it.
@@ -234,7 +254,11 @@ fn watchdog_time_over_rtde(script: &str) -> f64 {
     let p = watch(&mut d.client, Duration::from_secs(5), |p| qd(p) == [0.0; 6]).expect("arm stops");
     assert_eq!(state(&p), STATE_WATCHDOG_STOP);
     let msgs = d.client.take_messages();
-    assert!(msgs.iter().any(|m| m.text.contains("Watchdog: counter unchanged for more than")), "{msgs:?}");
+    assert!(
+        msgs.iter()
+            .any(|m| m.text.contains("Watchdog: counter unchanged for more than")),
+        "{msgs:?}"
+    );
     // Advancing the counter with SPEEDJ does not re-arm: the arm stays still.
     for _ in 0..30 {
         let p = d.cycle(CMD_SPEEDJ, target, 4.0);
@@ -254,12 +278,18 @@ fn a_stalled_pc_side_trips_the_scripts_own_watchdog_and_needs_a_rearm() {
     // The last counter reaches the controller at or after `t_last_send`: the stop comes no
     // sooner than WATCHDOG_S after it, and later only by the link's delay (wide bound).
     let t = watchdog_time_over_rtde(PROGRAM);
-    assert!((WATCHDOG_S - 0.01..=WATCHDOG_S + 0.4).contains(&t), "watchdog after {t} s of controller time, WATCHDOG_S {WATCHDOG_S}");
+    assert!(
+        (WATCHDOG_S - 0.01..=WATCHDOG_S + 0.4).contains(&t),
+        "watchdog after {t} s of controller time, WATCHDOG_S {WATCHDOG_S}"
+    );
     // The same with the constant rewritten in a copy of the script: the test reads the script.
     let edited = PROGRAM.replace("WATCHDOG_S = 0.1\n", "WATCHDOG_S = 0.6\n");
     assert_eq!(script_constant(&edited, "WATCHDOG_S"), Some(0.6));
     let t = watchdog_time_over_rtde(&edited);
-    assert!((0.59..=0.6 + 0.4).contains(&t), "watchdog after {t} s of controller time, the copy's WATCHDOG_S 0.6");
+    assert!(
+        (0.59..=0.6 + 0.4).contains(&t),
+        "watchdog after {t} s of controller time, the copy's WATCHDOG_S 0.6"
+    );
 }
 
 #[test]
@@ -280,7 +310,9 @@ fn a_dropped_connection_stops_the_arm_and_a_reconnect_sees_no_jump() {
     // The monitor's queue still holds the packages from before the motion (the program starts
     // stopped and unarmed): look only after the last command.
     let p = watch(&mut monitor, Duration::from_secs(5), |p| {
-        p.get_f64("timestamp").expect("timestamp") > t_last && state(p) == STATE_WATCHDOG_STOP && qd(p) == [0.0; 6]
+        p.get_f64("timestamp").expect("timestamp") > t_last
+            && state(p) == STATE_WATCHDOG_STOP
+            && qd(p) == [0.0; 6]
     })
     .expect("the arm stops after the link drops");
     let q_stopped = q(&p);
@@ -378,13 +410,28 @@ fn programs_with_a_syntax_error_or_an_unknown_function_are_refused_with_line_and
     let sim = Sim::start(&["--model", "e-series"]);
     let mut d = Driver::connect(&sim);
     for (script, reason) in [
-        ("def broken():\n  x = 1\n  if x == 1\n    sync()\n  end\nend\n", "line 3: syntax error: expected ':', found the end of the line"),
-        ("def unknown():\n  sync()\n  movej_to_the_moon(1)\nend\n", "line 3: unknown function 'movej_to_the_moon'"),
+        (
+            "def broken():\n  x = 1\n  if x == 1\n    sync()\n  end\nend\n",
+            "line 3: syntax error: expected ':', found the end of the line",
+        ),
+        (
+            "def unknown():\n  sync()\n  movej_to_the_moon(1)\nend\n",
+            "line 3: unknown function 'movej_to_the_moon'",
+        ),
     ] {
         let answer = sim.upload(script);
-        assert_eq!(answer.trim_end(), format!("Program refused: {reason}"), "the script port's answer");
+        assert_eq!(
+            answer.trim_end(),
+            format!("Program refused: {reason}"),
+            "the script port's answer"
+        );
         let msgs = messages_until(&mut d, reason);
-        assert!(msgs.iter().any(|m| m.text == format!("Program refused: {reason}") && m.level == TextMessage::ERROR), "{msgs:?}");
+        assert!(
+            msgs.iter()
+                .any(|m| m.text == format!("Program refused: {reason}")
+                    && m.level == TextMessage::ERROR),
+            "{msgs:?}"
+        );
         let log = std::fs::read_to_string(sim.log_path()).expect("log");
         assert!(log.contains(reason), "{log}");
         for _ in 0..20 {
@@ -402,7 +449,10 @@ fn textmsg_of_any_program_reaches_the_log_and_the_rtde_sessions() {
     // It waits for the driver's command word (1, CMD_SPEEDJ), so the register is really read.
     assert_eq!(sim.upload("def greet():\n  while read_input_integer_register(0) != 1:\n    sync()\n  end\n  n = read_input_integer_register(0)\n  textmsg(\"hello from line \", 3 + n)\nend\n"), "");
     let msgs = messages_until(&mut d, "Program greet finished");
-    assert!(msgs.iter().any(|m| m.text == "hello from line 4"), "{msgs:?}");
+    assert!(
+        msgs.iter().any(|m| m.text == "hello from line 4"),
+        "{msgs:?}"
+    );
     let log = std::fs::read_to_string(sim.log_path()).expect("log");
     assert!(log.contains("hello from line 4"), "{log}");
 }
@@ -479,7 +529,11 @@ fn bad_arguments_give_clear_errors() {
             .output()
             .expect("runs");
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: bad arguments exit with 2: {stderr}");
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: bad arguments exit with 2: {stderr}"
+        );
         assert!(stderr.contains(needle), "{args:?}: {stderr}");
         assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
     }
@@ -490,10 +544,20 @@ fn a_port_in_use_is_a_run_time_failure_with_exit_code_1() {
     let taken = std::net::TcpListener::bind("127.0.0.1:0").expect("a port");
     let port = taken.local_addr().expect("addr").port().to_string();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_glide-ur-sim"))
-        .args(["--rtde-port", &port, "--script-port", "0", "--dashboard-port", "0"])
+        .args([
+            "--rtde-port",
+            &port,
+            "--script-port",
+            "0",
+            "--dashboard-port",
+            "0",
+        ])
         .output()
         .expect("runs");
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains(&format!("127.0.0.1:{port}")) && stderr.contains("RTDE"), "{stderr}");
+    assert!(
+        stderr.contains(&format!("127.0.0.1:{port}")) && stderr.contains("RTDE"),
+        "{stderr}"
+    );
 }

@@ -87,7 +87,10 @@ impl Device {
         match p.frame {
             Frame::Command(c) => {
                 self.faults &= !protocol::FAULT_TARGET_CLAMPED;
-                self.target_centideg = [self.clamp(c.servo_lower_centideg), self.clamp(c.servo_upper_centideg)];
+                self.target_centideg = [
+                    self.clamp(c.servo_lower_centideg),
+                    self.clamp(c.servo_upper_centideg),
+                ];
                 self.motors = c.motors & (protocol::MOTOR_LEFT | protocol::MOTOR_RIGHT);
                 self.watchdog_tripped = false;
                 self.last_rx_ms = now_ms;
@@ -141,7 +144,14 @@ impl Device {
     }
 
     fn send(&mut self, frame: Frame, out: &mut Vec<u8>) {
-        protocol::encode_with(&Packet { seq: self.tx_seq, frame }, &mut self.tx_raw, out);
+        protocol::encode_with(
+            &Packet {
+                seq: self.tx_seq,
+                frame,
+            },
+            &mut self.tx_raw,
+            out,
+        );
         self.tx_seq = self.tx_seq.wrapping_add(1);
     }
 
@@ -203,7 +213,12 @@ pub struct LoopbackPort {
 impl LoopbackPort {
     /// A device with `firmware_version`, booting now.
     pub fn new(firmware_version: u32) -> Self {
-        Self { device: Device::new(firmware_version, 0), start: std::time::Instant::now(), from_device: Vec::with_capacity(4 * protocol::MAX_WIRE), read_at: 0 }
+        Self {
+            device: Device::new(firmware_version, 0),
+            start: std::time::Instant::now(),
+            from_device: Vec::with_capacity(4 * protocol::MAX_WIRE),
+            read_at: 0,
+        }
     }
 
     fn now_ms(&self) -> u32 {

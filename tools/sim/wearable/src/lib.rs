@@ -31,12 +31,21 @@ const MAX_PENDING_TX: usize = 4096;
 pub fn make_link(link: &Path, target: &Path) -> anyhow::Result<()> {
     if let Ok(meta) = std::fs::symlink_metadata(link) {
         if !meta.file_type().is_symlink() {
-            bail!("{} exists and is not a symlink; not replacing it", link.display());
+            bail!(
+                "{} exists and is not a symlink; not replacing it",
+                link.display()
+            );
         }
-        std::fs::remove_file(link).with_context(|| format!("removing stale symlink {}", link.display()))?;
+        std::fs::remove_file(link)
+            .with_context(|| format!("removing stale symlink {}", link.display()))?;
     }
-    std::os::unix::fs::symlink(target, link)
-        .with_context(|| format!("creating symlink {} -> {}", link.display(), target.display()))
+    std::os::unix::fs::symlink(target, link).with_context(|| {
+        format!(
+            "creating symlink {} -> {}",
+            link.display(),
+            target.display()
+        )
+    })
 }
 
 /// Removes `link` if it still points at `target`.

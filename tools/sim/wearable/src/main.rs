@@ -44,14 +44,27 @@ fn check_args(args: &Args) -> Result<(), String> {
     if let Some(every) = args.garbage_every_s
         && !(every.is_finite() && every > 0.0)
     {
-        return Err(format!("--garbage-every-s {every}: expected a number of seconds greater than 0"));
+        return Err(format!(
+            "--garbage-every-s {every}: expected a number of seconds greater than 0"
+        ));
     }
-    let parent = args.link.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(std::path::Path::new("."));
+    let parent = args
+        .link
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(std::path::Path::new("."));
     if !parent.is_dir() {
-        return Err(format!("--link {}: the folder {} does not exist", args.link.display(), parent.display()));
+        return Err(format!(
+            "--link {}: the folder {} does not exist",
+            args.link.display(),
+            parent.display()
+        ));
     }
     if std::fs::symlink_metadata(&args.link).is_ok_and(|m| !m.file_type().is_symlink()) {
-        return Err(format!("--link {}: exists and is not a symlink; not replacing it", args.link.display()));
+        return Err(format!(
+            "--link {}: exists and is not a symlink; not replacing it",
+            args.link.display()
+        ));
     }
     Ok(())
 }

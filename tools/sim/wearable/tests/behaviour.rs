@@ -7,12 +7,15 @@ use glide_wearable_link::protocol::{self, Command, Frame, Packet};
 use glide_wearable_sim::device::Device;
 
 fn hex(s: &str) -> Vec<u8> {
-    (0..s.len() / 2).map(|i| u8::from_str_radix(&s[2 * i..2 * i + 2], 16).expect("hex")).collect()
+    (0..s.len() / 2)
+        .map(|i| u8::from_str_radix(&s[2 * i..2 * i + 2], 16).expect("hex"))
+        .collect()
 }
 
 #[test]
 fn shared_behaviour_scenario() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../firmware/vectors/behaviour.txt");
+    let path =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../firmware/vectors/behaviour.txt");
     let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut dev = Device::new(protocol::FIRMWARE_VERSION, 0);
     let mut out = Vec::new();
@@ -24,7 +27,12 @@ fn shared_behaviour_scenario() {
         }
         lines += 1;
         let words: Vec<&str> = line.split_whitespace().collect();
-        let n = |i: usize| -> i64 { words.get(i).and_then(|w| w.parse().ok()).unwrap_or_else(|| panic!("line {no}: {line}")) };
+        let n = |i: usize| -> i64 {
+            words
+                .get(i)
+                .and_then(|w| w.parse().ok())
+                .unwrap_or_else(|| panic!("line {no}: {line}"))
+        };
         let feed = |dev: &mut Device, frame: Frame, t: i64| {
             dev.on_bytes(&protocol::encode(&Packet { seq: 0, frame }), t as u32);
         };
@@ -54,17 +62,30 @@ fn shared_behaviour_scenario() {
             "bytes" => dev.on_bytes(&hex(words[2]), n(1) as u32),
             "expect" => {
                 expects += 1;
-                let got = (dev.servo_centideg(), dev.motors(), u8::from(dev.watchdog_tripped()));
+                let got = (
+                    dev.servo_centideg(),
+                    dev.motors(),
+                    u8::from(dev.watchdog_tripped()),
+                );
                 let want = ([n(1) as i16, n(2) as i16], n(3) as u8, n(4) as u8);
                 assert_eq!(got, want, "line {no}: {line}");
             }
             "expect_faults" => assert_eq!(i64::from(dev.faults()), n(1), "line {no}: {line}"),
-            "expect_tx" => assert_eq!(dev.frames_sent(), (n(1) as u32, n(2) as u32), "line {no}: {line}"),
-            "expect_rejected" => assert_eq!(i64::from(dev.frames_rejected()), n(1), "line {no}: {line}"),
+            "expect_tx" => assert_eq!(
+                dev.frames_sent(),
+                (n(1) as u32, n(2) as u32),
+                "line {no}: {line}"
+            ),
+            "expect_rejected" => {
+                assert_eq!(i64::from(dev.frames_rejected()), n(1), "line {no}: {line}")
+            }
             other => panic!("line {no}: unknown {other}"),
         }
     }
-    assert!(lines > 20 && expects > 10, "{lines} lines, {expects} expects");
+    assert!(
+        lines > 20 && expects > 10,
+        "{lines} lines, {expects} expects"
+    );
     // What the device sent all decodes, and it is HELLO and STATE only.
     let mut d = protocol::Decoder::new();
     let mut kinds = (0, 0);

@@ -32,7 +32,11 @@ impl Sim {
             .stdin(Stdio::null())
             .spawn()
             .expect("start glide-wearable-sim");
-        let sim = Sim { child, link, _dir: dir };
+        let sim = Sim {
+            child,
+            link,
+            _dir: dir,
+        };
         let t0 = Instant::now();
         while std::fs::symlink_metadata(&sim.link).is_err() {
             assert!(t0.elapsed() < DEADLINE, "the sim never created its symlink");
@@ -74,17 +78,27 @@ fn cycle_until(
 ) -> WearableState {
     let t0 = Instant::now();
     loop {
-        let s = link.cycle(command, Instant::now()).unwrap_or_else(|e| panic!("{what}: {e}"));
+        let s = link
+            .cycle(command, Instant::now())
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
         if done(&s, link) {
             return s;
         }
-        assert!(t0.elapsed() < DEADLINE, "{what}: not reached; last state {s:?}, counters {:?}", link.counters());
+        assert!(
+            t0.elapsed() < DEADLINE,
+            "{what}: not reached; last state {s:?}, counters {:?}",
+            link.counters()
+        );
         std::thread::sleep(Duration::from_millis(2));
     }
 }
 
 fn command(servo_rad: [f64; 2], motors: [u8; 2]) -> WearableCommand {
-    WearableCommand { servo_angle_rad: servo_rad, motor_on: motors, ..WearableCommand::default() }
+    WearableCommand {
+        servo_angle_rad: servo_rad,
+        motor_on: motors,
+        ..WearableCommand::default()
+    }
 }
 
 #[test]
@@ -101,7 +115,9 @@ fn commands_reach_the_device_at_sg90_speed() {
     let t0 = Instant::now();
     let mut moving_seen = false;
     let s = cycle_until(&mut link, Some(&c), "servos at target", |s, l| {
-        let Some(d) = l.device_state() else { return false };
+        let Some(d) = l.device_state() else {
+            return false;
+        };
         let elapsed_s = t0.elapsed().as_secs_f64();
         let lower_deg = f64::from(d.servo_lower_centideg) / 100.0;
         let upper_deg = f64::from(d.servo_upper_centideg) / 100.0;
@@ -111,22 +127,36 @@ fn commands_reach_the_device_at_sg90_speed() {
         // 0.1 s of slack: still far from the 90° a jump to the target would be).
         let slack_s = 0.1;
         let reach_deg = sg90_deg_s * (elapsed_s + slack_s);
-        assert!(lower_deg <= 90.0 + reach_deg, "lower {lower_deg}° after {elapsed_s} s");
-        assert!(upper_deg >= 90.0 - reach_deg, "upper {upper_deg}° after {elapsed_s} s");
+        assert!(
+            lower_deg <= 90.0 + reach_deg,
+            "lower {lower_deg}° after {elapsed_s} s"
+        );
+        assert!(
+            upper_deg >= 90.0 - reach_deg,
+            "upper {upper_deg}° after {elapsed_s} s"
+        );
         moving_seen |= lower_deg > 90.0 && lower_deg < 180.0;
         s.link_up == 1 && d.servo_lower_centideg == 18000 && d.servo_upper_centideg == 0
     });
     assert!((s.servo_angle_rad[0] - std::f64::consts::PI).abs() < 1e-9);
     assert_eq!(s.servo_angle_rad[1], 0.0, "clamped to the servo's range");
     assert_eq!(s.motor_on, [1, 0]);
-    assert_ne!(s.faults & u32::from(FAULT_TARGET_CLAMPED), 0, "the clamp is reported");
+    assert_ne!(
+        s.faults & u32::from(FAULT_TARGET_CLAMPED),
+        0,
+        "the clamp is reported"
+    );
     assert_eq!(s.faults & FAULT_DEVICE_WATCHDOG, 0);
     assert_eq!(s.firmware_version, FIRMWARE_VERSION);
     eprintln!("intermediate position observed: {moving_seen}");
     // And back, with the other motor.
-    let c = command([std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2], [0, 1]);
+    let c = command(
+        [std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2],
+        [0, 1],
+    );
     let s = cycle_until(&mut link, Some(&c), "back to centre", |s, l| {
-        l.device_state().is_some_and(|d| d.servo_lower_centideg == 9000 && d.servo_upper_centideg == 9000)
+        l.device_state()
+            .is_some_and(|d| d.servo_lower_centideg == 9000 && d.servo_upper_centideg == 9000)
             && s.motor_on == [0, 1]
     });
     assert_eq!(s.link_up, 1);
@@ -138,13 +168,21 @@ fn garbage_is_skipped_and_the_link_resynchronises() {
     let sim = Sim::start(&["--garbage-every-s", "0.1"]);
     let mut link = open(&sim);
     cycle_until(&mut link, None, "link up", |s, _| s.link_up == 1);
-    cycle_until(&mut link, None, "garbage rejected", |_, l| l.frames_rejected() >= 3);
+    cycle_until(&mut link, None, "garbage rejected", |_, l| {
+        l.frames_rejected() >= 3
+    });
     let received = link.counters().frames_received;
     let rejected = link.frames_rejected();
     let s = cycle_until(&mut link, None, "states keep coming", |s, l| {
-        s.link_up == 1 && l.counters().frames_received >= received + 20 && l.frames_rejected() > rejected
+        s.link_up == 1
+            && l.counters().frames_received >= received + 20
+            && l.frames_rejected() > rejected
     });
-    assert_eq!(s.faults & FAULT_DEVICE_WATCHDOG, 0, "our heartbeats got through the noise");
+    assert_eq!(
+        s.faults & FAULT_DEVICE_WATCHDOG,
+        0,
+        "our heartbeats got through the noise"
+    );
 }
 
 #[test]
@@ -157,7 +195,9 @@ fn silence_from_the_pc_makes_the_device_warn_by_itself() {
     });
     // Not a byte from the PC for well over the device's 0.5 s watchdog.
     std::thread::sleep(Duration::from_millis(1500));
-    let s = cycle_until(&mut link, None, "device watchdog", |s, _| s.faults & FAULT_DEVICE_WATCHDOG != 0);
+    let s = cycle_until(&mut link, None, "device watchdog", |s, _| {
+        s.faults & FAULT_DEVICE_WATCHDOG != 0
+    });
     assert_eq!(s.motor_on, [1, 1], "both motors warn the wearer");
     // Heartbeats alone do not clear it; a command does.
     let s = link.cycle(None, Instant::now()).expect("cycle");
@@ -174,7 +214,10 @@ fn stopping_the_sim_drops_link_up_within_the_timeout() {
     let mut link = open(&sim);
     cycle_until(&mut link, None, "link up", |s, _| s.link_up == 1);
     assert!(sim.terminate(), "the sim exits cleanly on SIGTERM");
-    assert!(std::fs::symlink_metadata(&sim.link).is_err(), "the sim removed its symlink");
+    assert!(
+        std::fs::symlink_metadata(&sim.link).is_err(),
+        "the sim removed its symlink"
+    );
     let dead = Instant::now();
     let timeout = Duration::from_secs_f64(link.config().link_timeout_s);
     // Whatever was still in flight is read now ...
@@ -184,12 +227,18 @@ fn stopping_the_sim_drops_link_up_within_the_timeout() {
     }
     // ... so one timeout after that the link is down, exactly.
     let drained = Instant::now();
-    let s = link.cycle(None, drained + timeout + Duration::from_millis(1)).expect("cycle");
+    let s = link
+        .cycle(None, drained + timeout + Duration::from_millis(1))
+        .expect("cycle");
     assert_eq!(s.link_up, 0);
     // And in real time too.
     let s = cycle_until(&mut link, None, "link down", |s, _| s.link_up == 0);
     assert_eq!(s.link_up, 0);
-    assert!(dead.elapsed() < timeout + Duration::from_secs(5), "took {:?}", dead.elapsed());
+    assert!(
+        dead.elapsed() < timeout + Duration::from_secs(5),
+        "took {:?}",
+        dead.elapsed()
+    );
 }
 
 #[test]

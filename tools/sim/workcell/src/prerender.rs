@@ -19,7 +19,9 @@ use crate::source::SimSource;
 #[derive(Debug, thiserror::Error)]
 pub enum PrerenderError {
     /// Only the simulated workcell can be rendered.
-    #[error("--render-frames needs camera.source = \"sim\" in {0} (it renders the simulated workcell)")]
+    #[error(
+        "--render-frames needs camera.source = \"sim\" in {0} (it renders the simulated workcell)"
+    )]
     NotSim(PathBuf),
     /// A count of zero.
     #[error("--render-frames needs --frames N with N at least 1")]
@@ -57,18 +59,33 @@ pub fn frame_name(index: u64) -> String {
 /// uncompressed BMP in the config's pixel format, and returns their paths in play order. With
 /// `there_and_back`, frames `frames-2` down to `1` follow as hard links (no copies), so a
 /// looped playback moves the marker back and forth without a jump at the loop.
-pub fn render_frames(setup: &SourceSetup, dir: &Path, frames: u64, there_and_back: bool) -> Result<Vec<PathBuf>, PrerenderError> {
+pub fn render_frames(
+    setup: &SourceSetup,
+    dir: &Path,
+    frames: u64,
+    there_and_back: bool,
+) -> Result<Vec<PathBuf>, PrerenderError> {
     if setup.camera.source != SourceKind::Sim {
         return Err(PrerenderError::NotSim(setup.config_path.to_owned()));
     }
     if frames == 0 {
         return Err(PrerenderError::NoFrames);
     }
-    std::fs::create_dir_all(dir).map_err(|source| PrerenderError::Io { path: dir.to_owned(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| PrerenderError::Io {
+        path: dir.to_owned(),
+        source,
+    })?;
     let holds_images = std::fs::read_dir(dir)
-        .map_err(|source| PrerenderError::Io { path: dir.to_owned(), source })?
+        .map_err(|source| PrerenderError::Io {
+            path: dir.to_owned(),
+            source,
+        })?
         .filter_map(|e| e.ok())
-        .any(|e| e.path().extension().is_some_and(|x| x == "bmp" || x == "png"));
+        .any(|e| {
+            e.path()
+                .extension()
+                .is_some_and(|x| x == "bmp" || x == "png")
+        });
     if holds_images {
         return Err(PrerenderError::NotEmpty(dir.to_owned()));
     }
@@ -79,8 +96,16 @@ pub fn render_frames(setup: &SourceSetup, dir: &Path, frames: u64, there_and_bac
         PixelFormat::Gray8 => CV_8UC1,
         PixelFormat::Bgr8 => CV_8UC3,
     };
-    let mut frame = Mat::new_rows_cols_with_default(setup.camera.height_px as i32, setup.camera.width_px as i32, kind, Scalar::all(0.0))
-        .map_err(|e| PrerenderError::Write { path: dir.to_owned(), detail: e.to_string() })?;
+    let mut frame = Mat::new_rows_cols_with_default(
+        setup.camera.height_px as i32,
+        setup.camera.width_px as i32,
+        kind,
+        Scalar::all(0.0),
+    )
+    .map_err(|e| PrerenderError::Write {
+        path: dir.to_owned(),
+        detail: e.to_string(),
+    })?;
     let mut written = Vec::with_capacity(frames as usize);
     for index in 0..frames {
         // `Ended` cannot happen for the simulated workcell.
@@ -88,17 +113,31 @@ pub fn render_frames(setup: &SourceSetup, dir: &Path, frames: u64, there_and_bac
             break;
         }
         let path = dir.join(frame_name(index));
-        let ok = imgcodecs::imwrite(&path, &frame, &Vector::new()).map_err(|e| PrerenderError::Write { path: path.clone(), detail: e.to_string() })?;
+        let ok = imgcodecs::imwrite(&path, &frame, &Vector::new()).map_err(|e| {
+            PrerenderError::Write {
+                path: path.clone(),
+                detail: e.to_string(),
+            }
+        })?;
         if !ok {
-            return Err(PrerenderError::Write { path, detail: "OpenCV wrote nothing".into() });
+            return Err(PrerenderError::Write {
+                path,
+                detail: "OpenCV wrote nothing".into(),
+            });
         }
         written.push(path);
     }
     if there_and_back {
         let n = written.len() as u64;
         for k in 1..n.saturating_sub(1) {
-            let (from, to) = (dir.join(frame_name(n - 1 - k)), dir.join(frame_name(n - 1 + k)));
-            std::fs::hard_link(&from, &to).map_err(|source| PrerenderError::Io { path: to.clone(), source })?;
+            let (from, to) = (
+                dir.join(frame_name(n - 1 - k)),
+                dir.join(frame_name(n - 1 + k)),
+            );
+            std::fs::hard_link(&from, &to).map_err(|source| PrerenderError::Io {
+                path: to.clone(),
+                source,
+            })?;
             written.push(to);
         }
     }

@@ -24,7 +24,9 @@ use crate::scenario::ImageEffects;
 #[derive(Debug, thiserror::Error)]
 pub enum RenderError {
     /// The simulated camera must be a pinhole.
-    #[error("the simulated camera's intrinsics have lens distortion {0:?}; the renderer draws a distortion-free pinhole camera, so give it zero distortion coefficients")]
+    #[error(
+        "the simulated camera's intrinsics have lens distortion {0:?}; the renderer draws a distortion-free pinhole camera, so give it zero distortion coefficients"
+    )]
     Distorted(Vec<f64>),
     /// OpenCV failed.
     #[error("OpenCV: {0}")]
@@ -94,7 +96,10 @@ impl Renderer {
         for &id in ids {
             let mut pyramid = Vec::new();
             for cell_px in TEXTURE_CELLS_PX {
-                pyramid.push(Texture { cell_px, image: marker_texture(&dict, id, bits, cell_px)? });
+                pyramid.push(Texture {
+                    cell_px,
+                    image: marker_texture(&dict, id, bits, cell_px)?,
+                });
             }
             textures.push((id, pyramid));
         }
@@ -131,7 +136,10 @@ impl Renderer {
             return None;
         }
         let k = &self.intrinsics;
-        Some((k.fx * p_cam.x / p_cam.z + k.cx, k.fy * p_cam.y / p_cam.z + k.cy))
+        Some((
+            k.fx * p_cam.x / p_cam.z + k.cx,
+            k.fy * p_cam.y / p_cam.z + k.cy,
+        ))
     }
 
     /// Renders `markers` (farthest first) into `out`, which must be a `width × height` Mat of
@@ -193,7 +201,12 @@ impl Renderer {
     /// Draws one marker (or its occluder) into the scratch frame; true when it lies whole
     /// inside the image, faces the camera and is not occluded.
     fn draw_marker(&mut self, marker: &MarkerInView) -> Result<bool, RenderError> {
-        let Some(pyramid) = self.textures.iter().find(|(id, _)| *id == marker.id).map(|(_, p)| p) else {
+        let Some(pyramid) = self
+            .textures
+            .iter()
+            .find(|(id, _)| *id == marker.id)
+            .map(|(_, p)| p)
+        else {
             return Ok(false);
         };
         // The face must look towards the camera: its normal against the line of sight.
@@ -217,25 +230,62 @@ impl Renderer {
             let pm = marker.marker_in_cam * Point3::new(sx * half_marker, sy * half_marker, 0.0);
             match self.project(&pm) {
                 Some((u, v)) => {
-                    let (w, h) = (self.intrinsics.width_px as f64, self.intrinsics.height_px as f64);
+                    let (w, h) = (
+                        self.intrinsics.width_px as f64,
+                        self.intrinsics.height_px as f64,
+                    );
                     inside &= u >= 1.0 && v >= 1.0 && u <= w - 2.0 && v <= h - 2.0;
                 }
                 None => inside = false,
             }
         }
-        let (w, h) = (self.intrinsics.width_px as i32, self.intrinsics.height_px as i32);
-        let x0 = img.iter().map(|p| p.0).fold(f64::INFINITY, f64::min).floor().max(0.0) as i32;
-        let y0 = img.iter().map(|p| p.1).fold(f64::INFINITY, f64::min).floor().max(0.0) as i32;
-        let x1 = (img.iter().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max).ceil() as i32 + 1).min(w);
-        let y1 = (img.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max).ceil() as i32 + 1).min(h);
+        let (w, h) = (
+            self.intrinsics.width_px as i32,
+            self.intrinsics.height_px as i32,
+        );
+        let x0 = img
+            .iter()
+            .map(|p| p.0)
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            .max(0.0) as i32;
+        let y0 = img
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::INFINITY, f64::min)
+            .floor()
+            .max(0.0) as i32;
+        let x1 = (img
+            .iter()
+            .map(|p| p.0)
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil() as i32
+            + 1)
+        .min(w);
+        let y1 = (img
+            .iter()
+            .map(|p| p.1)
+            .fold(f64::NEG_INFINITY, f64::max)
+            .ceil() as i32
+            + 1)
+        .min(h);
         if x1 <= x0 || y1 <= y0 {
             return Ok(false);
         }
 
         if marker.occluded {
             // Something (a tool, the other hand) in front of the marker.
-            let poly: Vector<Point> = img.iter().map(|(u, v)| Point::new(*u as i32, *v as i32)).collect();
-            imgproc::fill_convex_poly(&mut self.scratch, &poly, Scalar::all(70.0), imgproc::LINE_AA, 0)?;
+            let poly: Vector<Point> = img
+                .iter()
+                .map(|(u, v)| Point::new(*u as i32, *v as i32))
+                .collect();
+            imgproc::fill_convex_poly(
+                &mut self.scratch,
+                &poly,
+                Scalar::all(70.0),
+                imgproc::LINE_AA,
+                0,
+            )?;
             return Ok(false);
         }
 
@@ -246,7 +296,13 @@ impl Renderer {
             + (img[1].0 - img[2].0).hypot(img[1].1 - img[2].1))
             / 2.0;
         let projected_cell = side_px / cells;
-        let factor: i32 = if projected_cell < 6.0 { 4 } else if projected_cell < 16.0 { 2 } else { 1 };
+        let factor: i32 = if projected_cell < 6.0 {
+            4
+        } else if projected_cell < 16.0 {
+            2
+        } else {
+            1
+        };
         let f = factor as f64;
         // Pick the texture whose cell size is closest to the supersampled one.
         let texture = pyramid
@@ -262,7 +318,12 @@ impl Renderer {
         // s - 0.5. Image pixel centres are at integer coordinates too (OpenCV's convention);
         // supersampled pixel i of the region starting at x0 has its centre at image
         // x0 - 0.5 + (i + 0.5) / f.
-        let tex = [(-0.5, -0.5), (s - 0.5, -0.5), (s - 0.5, s - 0.5), (-0.5, s - 0.5)];
+        let tex = [
+            (-0.5, -0.5),
+            (s - 0.5, -0.5),
+            (s - 0.5, s - 0.5),
+            (-0.5, s - 0.5),
+        ];
         let to_ss = |u: f64, origin: i32| (u - origin as f64 + 0.5) * f - 0.5;
         let dst: [(f64, f64); 4] = img.map(|(u, v)| (to_ss(u, x0), to_ss(v, y0)));
         let Some(hmat) = homography(&tex, &dst) else {
@@ -276,12 +337,42 @@ impl Renderer {
         let rect = Rect::new(x0, y0, x1 - x0, y1 - y0);
         let mut roi = Mat::roi_mut(&mut self.scratch, rect)?;
         if factor == 1 {
-            imgproc::warp_perspective(&texture.image, &mut roi, &h_cv, rect.size(), imgproc::INTER_LINEAR, core::BORDER_TRANSPARENT, Scalar::default())?;
+            imgproc::warp_perspective(
+                &texture.image,
+                &mut roi,
+                &h_cv,
+                rect.size(),
+                imgproc::INTER_LINEAR,
+                core::BORDER_TRANSPARENT,
+                Scalar::default(),
+            )?;
         } else {
             let ss_size = Size::new(rect.width * factor, rect.height * factor);
-            imgproc::resize(&roi, &mut self.supersampled, ss_size, 0.0, 0.0, imgproc::INTER_NEAREST)?;
-            imgproc::warp_perspective(&texture.image, &mut self.supersampled, &h_cv, ss_size, imgproc::INTER_LINEAR, core::BORDER_TRANSPARENT, Scalar::default())?;
-            imgproc::resize(&self.supersampled, &mut roi, rect.size(), 0.0, 0.0, imgproc::INTER_AREA)?;
+            imgproc::resize(
+                &roi,
+                &mut self.supersampled,
+                ss_size,
+                0.0,
+                0.0,
+                imgproc::INTER_NEAREST,
+            )?;
+            imgproc::warp_perspective(
+                &texture.image,
+                &mut self.supersampled,
+                &h_cv,
+                ss_size,
+                imgproc::INTER_LINEAR,
+                core::BORDER_TRANSPARENT,
+                Scalar::default(),
+            )?;
+            imgproc::resize(
+                &self.supersampled,
+                &mut roi,
+                rect.size(),
+                0.0,
+                0.0,
+                imgproc::INTER_AREA,
+            )?;
         }
         Ok(inside)
     }
@@ -313,13 +404,22 @@ fn marker_texture(
     let canvas_px = marker_px + 2 * cell_px;
     let mut marker = Mat::default();
     aruco::draw_marker(dict, id as i32, marker_px, &mut marker, 1)?;
-    let mut canvas = Mat::new_rows_cols_with_default(canvas_px, canvas_px, CV_8UC1, Scalar::all(255.0))?;
+    let mut canvas =
+        Mat::new_rows_cols_with_default(canvas_px, canvas_px, CV_8UC1, Scalar::all(255.0))?;
     {
-        let mut roi = Mat::roi_mut(&mut canvas, Rect::new(cell_px, cell_px, marker_px, marker_px))?;
+        let mut roi = Mat::roi_mut(
+            &mut canvas,
+            Rect::new(cell_px, cell_px, marker_px, marker_px),
+        )?;
         marker.copy_to(&mut roi)?;
     }
     let mut texture = Mat::default();
-    canvas.convert_to(&mut texture, CV_8UC1, (MARKER_WHITE - MARKER_BLACK) / 255.0, MARKER_BLACK)?;
+    canvas.convert_to(
+        &mut texture,
+        CV_8UC1,
+        (MARKER_WHITE - MARKER_BLACK) / 255.0,
+        MARKER_BLACK,
+    )?;
     Ok(texture)
 }
 
@@ -340,7 +440,14 @@ fn make_background(w: i32, h: i32, effects: &ImageEffects) -> Result<Mat, Render
         let x = rng.uniform(0, w - rw)?;
         let y = rng.uniform(0, h - rh)?;
         let shade = if rng.uniform(0, 2)? == 0 { 30.0 } else { 230.0 };
-        imgproc::rectangle(&mut bg, Rect::new(x, y, rw, rh), Scalar::all(shade), -1, imgproc::LINE_8, 0)?;
+        imgproc::rectangle(
+            &mut bg,
+            Rect::new(x, y, rw, rh),
+            Scalar::all(shade),
+            -1,
+            imgproc::LINE_8,
+            0,
+        )?;
     }
     Ok(bg)
 }
@@ -353,22 +460,47 @@ mod tests {
     fn refuses_a_distorted_camera() {
         let mut k = CameraIntrinsics::pinhole(64, 48, 50.0);
         k.distortion[0] = 0.1;
-        let r = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[1], &ImageEffects::default(), 1);
+        let r = Renderer::new(
+            &k,
+            ArucoDictionary::DICT_4X4_50,
+            &[1],
+            &ImageEffects::default(),
+            1,
+        );
         assert!(matches!(r, Err(RenderError::Distorted(_))));
     }
 
     #[test]
     fn renders_in_place_and_reports_visibility() {
         let k = CameraIntrinsics::pinhole(320, 240, 300.0);
-        let mut r = Renderer::new(&k, ArucoDictionary::DICT_4X4_50, &[3], &ImageEffects { noise_sigma: 2.0, blur_sigma_px: 0.6, ..ImageEffects::default() }, 1).expect("renderer");
+        let mut r = Renderer::new(
+            &k,
+            ArucoDictionary::DICT_4X4_50,
+            &[3],
+            &ImageEffects {
+                noise_sigma: 2.0,
+                blur_sigma_px: 0.6,
+                ..ImageEffects::default()
+            },
+            1,
+        )
+        .expect("renderer");
         let mut bytes = vec![0u8; 320 * 240];
         let ptr = bytes.as_ptr();
         let facing = glide_vision::pose::facing_camera();
         let ahead = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.6), facing);
-        let marker = MarkerInView { id: 3, side_m: 0.08, marker_in_cam: ahead, occluded: false };
+        let marker = MarkerInView {
+            id: 3,
+            side_m: 0.08,
+            marker_in_cam: ahead,
+            occluded: false,
+        };
         {
-            let mut view = mats::view_mut(&mut bytes, 320, 240, PixelFormat::Gray8, 320).expect("view");
-            let visible = r.render(&[marker], &mut view, PixelFormat::Gray8).expect("render");
+            let mut view =
+                mats::view_mut(&mut bytes, 320, 240, PixelFormat::Gray8, 320).expect("view");
+            let visible = r
+                .render(&[marker], &mut view, PixelFormat::Gray8)
+                .expect("render");
             assert_eq!(visible, 1);
             assert!(mats::still_views(&view, ptr, 320, 240, PixelFormat::Gray8));
         }
@@ -379,11 +511,33 @@ mod tests {
         assert!(border < 60, "black border {border}");
         assert!(background > 100, "background {background}");
         // Behind the camera or turned away: not drawn.
-        let away = Pose::from_parts(nalgebra::Translation3::new(0.0, 0.0, 0.6), nalgebra::UnitQuaternion::identity());
-        let mut out = Mat::new_rows_cols_with_default(240, 320, CV_8UC1, Scalar::all(0.0)).expect("mat");
-        let visible = r.render(&[MarkerInView { marker_in_cam: away, ..marker }], &mut out, PixelFormat::Gray8).expect("render");
+        let away = Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.6),
+            nalgebra::UnitQuaternion::identity(),
+        );
+        let mut out =
+            Mat::new_rows_cols_with_default(240, 320, CV_8UC1, Scalar::all(0.0)).expect("mat");
+        let visible = r
+            .render(
+                &[MarkerInView {
+                    marker_in_cam: away,
+                    ..marker
+                }],
+                &mut out,
+                PixelFormat::Gray8,
+            )
+            .expect("render");
         assert_eq!(visible, 0);
-        let occluded = r.render(&[MarkerInView { occluded: true, ..marker }], &mut out, PixelFormat::Gray8).expect("render");
+        let occluded = r
+            .render(
+                &[MarkerInView {
+                    occluded: true,
+                    ..marker
+                }],
+                &mut out,
+                PixelFormat::Gray8,
+            )
+            .expect("render");
         assert_eq!(occluded, 0);
     }
 }

@@ -199,49 +199,108 @@ impl Scenario {
             expected: expected.to_owned(),
         };
         if scenario.keyframes.is_empty() {
-            return Err(invalid("keyframe".into(), "empty".into(), "at least one [[keyframe]]"));
+            return Err(invalid(
+                "keyframe".into(),
+                "empty".into(),
+                "at least one [[keyframe]]",
+            ));
         }
         let mut last_t = f64::NEG_INFINITY;
         for (i, k) in scenario.keyframes.iter().enumerate() {
             let numbers = [k.t_s, k.inclination_x_rad, k.inclination_y_rad, k.roll_rad];
-            if numbers.iter().chain(k.marker_in_base_m.iter()).any(|v| !v.is_finite()) {
-                return Err(invalid(format!("keyframe[{i}]"), "a non-finite number".into(), "finite numbers"));
+            if numbers
+                .iter()
+                .chain(k.marker_in_base_m.iter())
+                .any(|v| !v.is_finite())
+            {
+                return Err(invalid(
+                    format!("keyframe[{i}]"),
+                    "a non-finite number".into(),
+                    "finite numbers",
+                ));
             }
             if i == 0 && k.t_s != 0.0 {
-                return Err(invalid("keyframe[0].t_s".into(), k.t_s.to_string(), "0 (the path starts at t = 0)"));
+                return Err(invalid(
+                    "keyframe[0].t_s".into(),
+                    k.t_s.to_string(),
+                    "0 (the path starts at t = 0)",
+                ));
             }
             if k.t_s <= last_t {
-                return Err(invalid(format!("keyframe[{i}].t_s"), k.t_s.to_string(), "a time later than the keyframe before"));
+                return Err(invalid(
+                    format!("keyframe[{i}].t_s"),
+                    k.t_s.to_string(),
+                    "a time later than the keyframe before",
+                ));
             }
-            for (name, v) in [("inclination_x_rad", k.inclination_x_rad), ("inclination_y_rad", k.inclination_y_rad)] {
+            for (name, v) in [
+                ("inclination_x_rad", k.inclination_x_rad),
+                ("inclination_y_rad", k.inclination_y_rad),
+            ] {
                 if v.abs() >= std::f64::consts::FRAC_PI_2 {
-                    return Err(invalid(format!("keyframe[{i}].{name}"), v.to_string(), "less than pi/2 in magnitude (the face must look towards the camera)"));
+                    return Err(invalid(
+                        format!("keyframe[{i}].{name}"),
+                        v.to_string(),
+                        "less than pi/2 in magnitude (the face must look towards the camera)",
+                    ));
                 }
             }
             last_t = k.t_s;
         }
         for (i, o) in scenario.occlusions.iter().enumerate() {
-            if !(o.start_s.is_finite() && o.end_s.is_finite() && o.start_s >= 0.0 && o.end_s > o.start_s) {
-                return Err(invalid(format!("occlusion[{i}]"), format!("[{}, {})", o.start_s, o.end_s), "0 <= start_s < end_s"));
+            if !(o.start_s.is_finite()
+                && o.end_s.is_finite()
+                && o.start_s >= 0.0
+                && o.end_s > o.start_s)
+            {
+                return Err(invalid(
+                    format!("occlusion[{i}]"),
+                    format!("[{}, {})", o.start_s, o.end_s),
+                    "0 <= start_s < end_s",
+                ));
             }
         }
         if let Some(b) = scenario.camera_bump {
             if !(b.at_s.is_finite() && b.at_s >= 0.0) {
-                return Err(invalid("camera_bump.at_s".into(), b.at_s.to_string(), "a time of at least 0 s"));
+                return Err(invalid(
+                    "camera_bump.at_s".into(),
+                    b.at_s.to_string(),
+                    "a time of at least 0 s",
+                ));
             }
-            if !b.offset_base_m.iter().all(|v| v.is_finite() && v.abs() <= 1.0) {
-                return Err(invalid("camera_bump.offset_base_m".into(), format!("{:?}", b.offset_base_m), "three finite offsets of at most 1 m"));
+            if !b
+                .offset_base_m
+                .iter()
+                .all(|v| v.is_finite() && v.abs() <= 1.0)
+            {
+                return Err(invalid(
+                    "camera_bump.offset_base_m".into(),
+                    format!("{:?}", b.offset_base_m),
+                    "three finite offsets of at most 1 m",
+                ));
             }
         }
         let fx = &scenario.image;
         if !(fx.noise_sigma.is_finite() && (0.0..=50.0).contains(&fx.noise_sigma)) {
-            return Err(invalid("image.noise_sigma".into(), fx.noise_sigma.to_string(), "0 to 50 grey levels"));
+            return Err(invalid(
+                "image.noise_sigma".into(),
+                fx.noise_sigma.to_string(),
+                "0 to 50 grey levels",
+            ));
         }
         if !(fx.blur_sigma_px.is_finite() && (0.0..=10.0).contains(&fx.blur_sigma_px)) {
-            return Err(invalid("image.blur_sigma_px".into(), fx.blur_sigma_px.to_string(), "0 to 10 pixels"));
+            return Err(invalid(
+                "image.blur_sigma_px".into(),
+                fx.blur_sigma_px.to_string(),
+                "0 to 10 pixels",
+            ));
         }
         if fx.clutter_rectangles > 200 {
-            return Err(invalid("image.clutter_rectangles".into(), fx.clutter_rectangles.to_string(), "at most 200"));
+            return Err(invalid(
+                "image.clutter_rectangles".into(),
+                fx.clutter_rectangles.to_string(),
+                "at most 200",
+            ));
         }
         Ok(scenario)
     }
@@ -254,12 +313,20 @@ impl Scenario {
     /// The hand marker at scenario time `t_s` (≥ 0).
     pub fn at(&self, t_s: f64) -> HandMarkerState {
         let period = self.period_s();
-        let t = if self.loop_path && period > 0.0 { t_s.rem_euclid(period) } else { t_s.min(period) };
+        let t = if self.loop_path && period > 0.0 {
+            t_s.rem_euclid(period)
+        } else {
+            t_s.min(period)
+        };
         let frames = &self.keyframes;
         let i = frames.partition_point(|k| k.t_s <= t).saturating_sub(1);
         let a = frames[i];
         let b = frames.get(i + 1).copied().unwrap_or(a);
-        let w = if b.t_s > a.t_s { ((t - a.t_s) / (b.t_s - a.t_s)).clamp(0.0, 1.0) } else { 0.0 };
+        let w = if b.t_s > a.t_s {
+            ((t - a.t_s) / (b.t_s - a.t_s)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let lerp = |x: f64, y: f64| x + (y - x) * w;
         HandMarkerState {
             marker_in_base_m: [
@@ -270,7 +337,10 @@ impl Scenario {
             inclination_x_rad: lerp(a.inclination_x_rad, b.inclination_x_rad),
             inclination_y_rad: lerp(a.inclination_y_rad, b.inclination_y_rad),
             roll_rad: lerp(a.roll_rad, b.roll_rad),
-            occluded: self.occlusions.iter().any(|o| t >= o.start_s && t < o.end_s),
+            occluded: self
+                .occlusions
+                .iter()
+                .any(|o| t >= o.start_s && t < o.end_s),
         }
     }
 }
@@ -296,7 +366,8 @@ mod tests {
 
     #[test]
     fn holds_the_last_keyframe_without_loop() {
-        let s = Scenario::parse(&format!("loop_path = false\n{TWO}"), Path::new("x.toml")).expect("valid");
+        let s = Scenario::parse(&format!("loop_path = false\n{TWO}"), Path::new("x.toml"))
+            .expect("valid");
         assert_eq!(s.at(10.0).marker_in_base_m, [1.0, 2.0, 0.0]);
     }
 
@@ -308,7 +379,8 @@ mod tests {
         let bad = TWO.replace("end_s = 1.5", "end_s = 0.5");
         let err = Scenario::parse(&bad, Path::new("bad.toml")).expect_err("refused");
         assert!(err.to_string().contains("occlusion[0]"), "{err}");
-        let err = Scenario::parse("description = \"x\"\n", Path::new("bad.toml")).expect_err("refused");
+        let err =
+            Scenario::parse("description = \"x\"\n", Path::new("bad.toml")).expect_err("refused");
         assert!(err.to_string().contains("keyframe"), "{err}");
     }
 

@@ -4,11 +4,11 @@
 
 use nalgebra::{Point3, Translation3, Vector3};
 
-use glide_vision::markers::MarkersConfig;
 use glide_separation::wearable::model_inclinations;
 use glide_separation::{PersonParams, forearm_axis_from_inclinations};
-use glide_vision::pose::{self, Pose};
 use glide_vision::CameraIntrinsics;
+use glide_vision::markers::MarkersConfig;
+use glide_vision::pose::{self, Pose};
 use ipc_types::{GroundTruth, PixelFormat};
 use opencv::core::ToOutputArray;
 use opencv::prelude::MatTraitConst;
@@ -47,7 +47,15 @@ impl SimWorkcell {
             seed,
         )?;
         let reference_in_base = pose::reference_marker_in_base(&markers.reference);
-        Ok(Self { renderer, scenario, camera_in_base, reference_in_base, markers: markers.clone(), person, servo_rad: [SERVO_CENTRE_RAD; 2] })
+        Ok(Self {
+            renderer,
+            scenario,
+            camera_in_base,
+            reference_in_base,
+            markers: markers.clone(),
+            person,
+            servo_rad: [SERVO_CENTRE_RAD; 2],
+        })
     }
 
     /// The wearable's servo angles (lower, upper), radians, as the simulated device reports
@@ -70,7 +78,12 @@ impl SimWorkcell {
     /// once it happened.
     pub fn camera_at(&self, t_s: f64) -> Pose {
         match self.scenario.camera_bump {
-            Some(b) if t_s >= b.at_s => Pose::from_parts(Translation3::from(self.camera_in_base.translation.vector + Vector3::from(b.offset_base_m)), self.camera_in_base.rotation),
+            Some(b) if t_s >= b.at_s => Pose::from_parts(
+                Translation3::from(
+                    self.camera_in_base.translation.vector + Vector3::from(b.offset_base_m),
+                ),
+                self.camera_in_base.rotation,
+            ),
             _ => self.camera_in_base,
         }
     }
@@ -79,9 +92,17 @@ impl SimWorkcell {
     pub fn hand_marker_at(&self, t_s: f64) -> (Pose, HandMarkerState) {
         let state = self.scenario.at(t_s);
         let position_cam = self.camera_at(t_s).inverse() * Point3::from(state.marker_in_base_m);
-        let (inclination_x, inclination_y) = model_inclinations(state.inclination_x_rad, state.inclination_y_rad, self.servo_rad);
-        let rotation_cam = pose::marker_rotation_from_inclinations(inclination_x, inclination_y, state.roll_rad);
-        (Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam), state)
+        let (inclination_x, inclination_y) = model_inclinations(
+            state.inclination_x_rad,
+            state.inclination_y_rad,
+            self.servo_rad,
+        );
+        let rotation_cam =
+            pose::marker_rotation_from_inclinations(inclination_x, inclination_y, state.roll_rad);
+        (
+            Pose::from_parts(Translation3::from(position_cam.coords), rotation_cam),
+            state,
+        )
     }
 
     /// Renders the frame at scenario time `t_s` into `out` and returns what it shows (the
@@ -115,8 +136,17 @@ impl SimWorkcell {
         let (ix, iy) = pose::inclinations(&hand_in_cam.rotation);
         // The person's true forearm: the scenario's inclinations are the forearm's (the marker's
         // with the servos centred), through the one device model the supervisor inverts.
-        let inclinations = (state.inclination_x_rad, state.inclination_y_rad, state.roll_rad);
-        let axis = forearm_axis_from_inclinations(&self.person, Vector3::from(state.marker_in_base_m), &camera_in_base.rotation, inclinations);
+        let inclinations = (
+            state.inclination_x_rad,
+            state.inclination_y_rad,
+            state.roll_rad,
+        );
+        let axis = forearm_axis_from_inclinations(
+            &self.person,
+            Vector3::from(state.marker_in_base_m),
+            &camera_in_base.rotation,
+            inclinations,
+        );
         Ok(GroundTruth {
             hand_marker_visible: u8::from(visible & 0b10 != 0),
             hand_marker_in_cam_m: pose::position(&hand_in_cam),

@@ -28,13 +28,34 @@ pub struct SimSource {
 impl Simulator for SimSource {
     /// Opens the scenario and builds the renderer from the config.
     fn open(setup: &SourceSetup) -> Result<Self, SourceError> {
-        let sim = setup.camera.sim.as_ref().ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
-        let intrinsics = CameraIntrinsics::load_for(&setup.camera.intrinsics_file, setup.camera.width_px, setup.camera.height_px)?;
+        let sim = setup
+            .camera
+            .sim
+            .as_ref()
+            .ok_or_else(|| SourceError::MissingSection(setup.config_path.to_owned()))?;
+        let intrinsics = CameraIntrinsics::load_for(
+            &setup.camera.intrinsics_file,
+            setup.camera.width_px,
+            setup.camera.height_px,
+        )?;
         let scenario_path = sim.scenario_path();
         let scenario = Scenario::load(&scenario_path).map_err(simulated)?;
-        let camera_in_base = pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
-        let workcell = SimWorkcell::new(&intrinsics, camera_in_base, setup.markers, scenario, setup.person, sim.seed).map_err(simulated)?;
-        Ok(Self { workcell, fps_hz: setup.camera.fps_hz, scenario_path })
+        let camera_in_base =
+            pose::camera_looking_at(sim.camera_position_base_m, sim.camera_look_at_base_m);
+        let workcell = SimWorkcell::new(
+            &intrinsics,
+            camera_in_base,
+            setup.markers,
+            scenario,
+            setup.person,
+            sim.seed,
+        )
+        .map_err(simulated)?;
+        Ok(Self {
+            workcell,
+            fps_hz: setup.camera.fps_hz,
+            scenario_path,
+        })
     }
 }
 
@@ -46,13 +67,20 @@ impl FrameSource for SimSource {
         format: PixelFormat,
     ) -> Result<Grab, SourceError> {
         let t_s = index as f64 / self.fps_hz;
-        Ok(Grab::Frame(Some(self.workcell.render_at(t_s, out, format).map_err(simulated)?)))
+        Ok(Grab::Frame(Some(
+            self.workcell
+                .render_at(t_s, out, format)
+                .map_err(simulated)?,
+        )))
     }
     fn self_paced(&self) -> bool {
         false
     }
     fn describe(&self) -> String {
-        format!("simulated workcell, scenario {}", self.scenario_path.display())
+        format!(
+            "simulated workcell, scenario {}",
+            self.scenario_path.display()
+        )
     }
 }
 

@@ -71,10 +71,19 @@ pub fn compile(main: &FuncDef) -> Result<Compiled, ScriptError> {
     let mut function_index = HashMap::new();
     for (i, d) in defs.iter().enumerate() {
         if Builtin::by_name(&d.name).is_some() {
-            return Err(ScriptError::Compile { line: d.line, message: format!("'{}' is a built-in function and cannot be redefined", d.name) });
+            return Err(ScriptError::Compile {
+                line: d.line,
+                message: format!(
+                    "'{}' is a built-in function and cannot be redefined",
+                    d.name
+                ),
+            });
         }
         if function_index.insert(d.name.clone(), i as u32).is_some() {
-            return Err(ScriptError::Compile { line: d.line, message: format!("function '{}' is defined twice", d.name) });
+            return Err(ScriptError::Compile {
+                line: d.line,
+                message: format!("function '{}' is defined twice", d.name),
+            });
         }
     }
     // Program globals: assigned in the program's body, or declared global anywhere.
@@ -92,7 +101,12 @@ pub fn compile(main: &FuncDef) -> Result<Compiled, ScriptError> {
             add_global(&n, &mut globals);
         }
     }
-    let mut out = Compiled { name: main.name.clone(), functions: Vec::new(), globals, consts: Vec::new() };
+    let mut out = Compiled {
+        name: main.name.clone(),
+        functions: Vec::new(),
+        globals,
+        consts: Vec::new(),
+    };
     for (i, d) in defs.iter().enumerate() {
         let f = FnCompiler::new(d, i == 0, &function_index, &defs, &mut out).compile()?;
         out.functions.push(f);
@@ -108,7 +122,9 @@ fn collect_defs<'a>(body: &'a [Stmt], out: &mut Vec<&'a FuncDef>) {
                 collect_defs(&d.body, out);
             }
             Stmt::While { body, .. } => collect_defs(body, out),
-            Stmt::If { arms, otherwise, .. } => {
+            Stmt::If {
+                arms, otherwise, ..
+            } => {
                 for (_, b) in arms {
                     collect_defs(b, out);
                 }
@@ -125,7 +141,9 @@ fn walk<'a>(body: &'a [Stmt], f: &mut impl FnMut(&'a Stmt)) {
         f(s);
         match s {
             Stmt::While { body, .. } => walk(body, f),
-            Stmt::If { arms, otherwise, .. } => {
+            Stmt::If {
+                arms, otherwise, ..
+            } => {
                 for (_, b) in arms {
                     walk(b, f);
                 }
@@ -140,8 +158,12 @@ fn walk<'a>(body: &'a [Stmt], f: &mut impl FnMut(&'a Stmt)) {
 fn assigned(body: &[Stmt]) -> Vec<String> {
     let mut names = Vec::new();
     walk(body, &mut |s| match s {
-        Stmt::Assign { name, index: None, .. } => names.push(name.clone()),
-        Stmt::Declare { name, global: true, .. } => names.push(name.clone()),
+        Stmt::Assign {
+            name, index: None, ..
+        } => names.push(name.clone()),
+        Stmt::Declare {
+            name, global: true, ..
+        } => names.push(name.clone()),
         _ => {}
     });
     names
@@ -180,7 +202,13 @@ struct FnCompiler<'a> {
 }
 
 impl<'a> FnCompiler<'a> {
-    fn new(def: &'a FuncDef, is_main: bool, functions: &'a HashMap<String, u32>, defs: &'a [&'a FuncDef], out: &'a mut Compiled) -> Self {
+    fn new(
+        def: &'a FuncDef,
+        is_main: bool,
+        functions: &'a HashMap<String, u32>,
+        defs: &'a [&'a FuncDef],
+        out: &'a mut Compiled,
+    ) -> Self {
         Self {
             def,
             is_main,
@@ -202,7 +230,13 @@ impl<'a> FnCompiler<'a> {
         let void = self.constant(Value::Void);
         self.emit(Op::Const(void), end);
         self.emit(Op::Ret, end);
-        Ok(Function { name: self.def.name.clone(), params: self.def.params.len() as u32, locals: self.locals, code: self.code, lines: self.lines })
+        Ok(Function {
+            name: self.def.name.clone(),
+            params: self.def.params.len() as u32,
+            locals: self.locals,
+            code: self.code,
+            lines: self.lines,
+        })
     }
 
     fn emit(&mut self, op: Op, line: u32) -> usize {
@@ -228,7 +262,12 @@ impl<'a> FnCompiler<'a> {
     }
 
     fn constant(&mut self, v: Value) -> u32 {
-        if let Some(i) = self.out.consts.iter().position(|c| *c == v && !matches!(c, Value::Float(f) if f.is_nan())) {
+        if let Some(i) = self
+            .out
+            .consts
+            .iter()
+            .position(|c| *c == v && !matches!(c, Value::Float(f) if f.is_nan()))
+        {
             return i as u32;
         }
         self.out.consts.push(v);
@@ -236,7 +275,11 @@ impl<'a> FnCompiler<'a> {
     }
 
     fn global(&self, name: &str) -> Option<u32> {
-        self.out.globals.iter().position(|g| g == name).map(|i| i as u32)
+        self.out
+            .globals
+            .iter()
+            .position(|g| g == name)
+            .map(|i| i as u32)
     }
 
     fn local(&mut self, name: &str) -> u32 {
@@ -273,11 +316,21 @@ impl<'a> FnCompiler<'a> {
     fn stmt(&mut self, s: &Stmt) -> Result<(), ScriptError> {
         match s {
             Stmt::Def(_) => {}
-            Stmt::Assign { name, index: None, value, line } => {
+            Stmt::Assign {
+                name,
+                index: None,
+                value,
+                line,
+            } => {
                 self.expr(value)?;
                 self.store(name, *line);
             }
-            Stmt::Assign { name, index: Some(index), value, line } => {
+            Stmt::Assign {
+                name,
+                index: Some(index),
+                value,
+                line,
+            } => {
                 self.expr(index)?;
                 self.expr(value)?;
                 match self.slot(name) {
@@ -285,7 +338,12 @@ impl<'a> FnCompiler<'a> {
                     Slot::Global(i) => self.emit(Op::SetElemG(i), *line),
                 };
             }
-            Stmt::Declare { name, global, value, line } => {
+            Stmt::Declare {
+                name,
+                global,
+                value,
+                line,
+            } => {
                 if !global {
                     self.local(name);
                 }
@@ -313,7 +371,11 @@ impl<'a> FnCompiler<'a> {
                     }
                 }
             }
-            Stmt::If { arms, otherwise, line } => {
+            Stmt::If {
+                arms,
+                otherwise,
+                line,
+            } => {
                 let mut to_end = Vec::new();
                 for (cond, body) in arms {
                     self.expr(cond)?;
@@ -343,7 +405,10 @@ impl<'a> FnCompiler<'a> {
                 let is_break = matches!(s, Stmt::Break(_));
                 let Some(&(top, _)) = self.loops.last() else {
                     let what = if is_break { "break" } else { "continue" };
-                    return Err(ScriptError::Compile { line: *line, message: format!("'{what}' outside a loop") });
+                    return Err(ScriptError::Compile {
+                        line: *line,
+                        message: format!("'{what}' outside a loop"),
+                    });
                 };
                 if is_break {
                     let at = self.emit(Op::Jump(0), *line);
@@ -393,23 +458,43 @@ impl<'a> FnCompiler<'a> {
                 if let Some(&f) = self.functions.get(name) {
                     let wanted = self.defs.get(f as usize).map_or(0, |d| d.params.len());
                     if argc != wanted {
-                        return Err(ScriptError::Compile { line: *line, message: format!("{name}() takes {wanted} argument(s), found {argc}") });
+                        return Err(ScriptError::Compile {
+                            line: *line,
+                            message: format!("{name}() takes {wanted} argument(s), found {argc}"),
+                        });
                     }
                     self.emit(Op::Call(f, argc as u32), *line);
                 } else if let Some(b) = Builtin::by_name(name) {
                     let (lo, hi) = b.arity();
                     if argc < lo || argc > hi {
-                        let wanted = if lo == hi { lo.to_string() } else { format!("{lo} to {hi}") };
-                        return Err(ScriptError::Compile { line: *line, message: format!("{name}() takes {wanted} argument(s), found {argc}") });
+                        let wanted = if lo == hi {
+                            lo.to_string()
+                        } else {
+                            format!("{lo} to {hi}")
+                        };
+                        return Err(ScriptError::Compile {
+                            line: *line,
+                            message: format!("{name}() takes {wanted} argument(s), found {argc}"),
+                        });
                     }
                     self.emit(Op::Builtin(b, argc as u32), *line);
                 } else {
-                    return Err(ScriptError::UnknownFunction { line: *line, name: name.clone() });
+                    return Err(ScriptError::UnknownFunction {
+                        line: *line,
+                        name: name.clone(),
+                    });
                 }
             }
             Expr::Bin(op @ (BinOp::And | BinOp::Or), l, r, line) => {
                 self.expr(l)?;
-                let jump = self.emit(if *op == BinOp::And { Op::AndJump(0) } else { Op::OrJump(0) }, *line);
+                let jump = self.emit(
+                    if *op == BinOp::And {
+                        Op::AndJump(0)
+                    } else {
+                        Op::OrJump(0)
+                    },
+                    *line,
+                );
                 self.expr(r)?;
                 self.emit(Op::Truth, *line);
                 let end = self.here();

@@ -88,7 +88,14 @@ pub struct Registers {
 
 impl Default for Registers {
     fn default() -> Self {
-        Self { in_int: [0; REGISTER_COUNT], in_double: [0.0; REGISTER_COUNT], in_bits: 0, out_int: [0; REGISTER_COUNT], out_double: [0.0; REGISTER_COUNT], out_bits: 0 }
+        Self {
+            in_int: [0; REGISTER_COUNT],
+            in_double: [0.0; REGISTER_COUNT],
+            in_bits: 0,
+            out_int: [0; REGISTER_COUNT],
+            out_double: [0.0; REGISTER_COUNT],
+            out_bits: 0,
+        }
     }
 }
 
@@ -96,7 +103,10 @@ impl Default for Registers {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Motion {
     /// `speedj`: ramp toward these joint speeds at this acceleration.
-    Speed { qd_rad_s: [f64; 6], accel_rad_s2: f64 },
+    Speed {
+        qd_rad_s: [f64; 6],
+        accel_rad_s2: f64,
+    },
     /// `stopj`, or a finished motion: ramp to a standstill at this deceleration.
     Stop { accel_rad_s2: f64 },
     /// `freedrive_mode` in force: the arm goes where it is pushed.
@@ -210,7 +220,11 @@ impl Runner {
         Self {
             code,
             globals,
-            frames: vec![Frame { func: 0, pc: 0, locals: vec![None; locals] }],
+            frames: vec![Frame {
+                func: 0,
+                pc: 0,
+                locals: vec![None; locals],
+            }],
             stack: Vec::with_capacity(32),
             wait: None,
             freedrive: false,
@@ -231,23 +245,39 @@ impl Runner {
     /// With nothing asked for a cycle (`sync`, `sleep`), a finished motion ramps down at its
     /// own acceleration; freedrive stays freedrive.
     fn idle(&self) -> Motion {
-        if self.freedrive { Motion::Freedrive } else { Motion::Stop { accel_rad_s2: self.last_accel_rad_s2 } }
+        if self.freedrive {
+            Motion::Freedrive
+        } else {
+            Motion::Stop {
+                accel_rad_s2: self.last_accel_rad_s2,
+            }
+        }
     }
 
     fn line(&self) -> u32 {
         self.frames
             .last()
-            .and_then(|f| self.code.functions.get(f.func as usize).and_then(|func| func.lines.get(f.pc.saturating_sub(1) as usize)))
+            .and_then(|f| {
+                self.code
+                    .functions
+                    .get(f.func as usize)
+                    .and_then(|func| func.lines.get(f.pc.saturating_sub(1) as usize))
+            })
             .copied()
             .unwrap_or(0)
     }
 
     fn fail(&self, message: impl Into<String>) -> ScriptError {
-        ScriptError::Runtime { line: self.line(), message: message.into() }
+        ScriptError::Runtime {
+            line: self.line(),
+            message: message.into(),
+        }
     }
 
     fn pop(&mut self) -> Result<Value, ScriptError> {
-        self.stack.pop().ok_or_else(|| self.fail("internal: empty stack"))
+        self.stack
+            .pop()
+            .ok_or_else(|| self.fail("internal: empty stack"))
     }
 
     /// One controller cycle; an error has stopped the program.
@@ -257,7 +287,14 @@ impl Runner {
         }
         match self.wait {
             Some(Wait::Steps { left, motion }) => {
-                self.wait = if left > 1 { Some(Wait::Steps { left: left - 1, motion }) } else { None };
+                self.wait = if left > 1 {
+                    Some(Wait::Steps {
+                        left: left - 1,
+                        motion,
+                    })
+                } else {
+                    None
+                };
                 return Ok(Step::Motion(motion));
             }
             Some(Wait::Still { accel_rad_s2 }) => {
@@ -266,10 +303,18 @@ impl Runner {
                 }
                 self.wait = None;
             }
-            Some(Wait::Reached { target, accel_rad_s2 }) => {
-                let reached = io.qd_rad_s.iter().zip(&target).all(|(v, t)| (v - t.clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S)).abs() < 1e-12);
+            Some(Wait::Reached {
+                target,
+                accel_rad_s2,
+            }) => {
+                let reached = io.qd_rad_s.iter().zip(&target).all(|(v, t)| {
+                    (v - t.clamp(-MAX_JOINT_SPEED_RAD_S, MAX_JOINT_SPEED_RAD_S)).abs() < 1e-12
+                });
                 if !reached {
-                    return Ok(Step::Motion(Motion::Speed { qd_rad_s: target, accel_rad_s2 }));
+                    return Ok(Step::Motion(Motion::Speed {
+                        qd_rad_s: target,
+                        accel_rad_s2,
+                    }));
                 }
                 self.wait = None;
             }
@@ -285,13 +330,24 @@ impl Runner {
     /// Executes until the program consumes this cycle or ends.
     fn run(&mut self, io: &mut Io) -> Result<Step, ScriptError> {
         for _ in 0..MAX_OPS_PER_STEP {
-            let Some(frame) = self.frames.last_mut() else { return Ok(Step::Finished) };
-            let Some(func) = self.code.functions.get(frame.func as usize) else { return Err(self.fail("internal: no such function")) };
-            let Some(&op) = func.code.get(frame.pc as usize) else { return Err(self.fail("internal: ran off the end of a function")) };
+            let Some(frame) = self.frames.last_mut() else {
+                return Ok(Step::Finished);
+            };
+            let Some(func) = self.code.functions.get(frame.func as usize) else {
+                return Err(self.fail("internal: no such function"));
+            };
+            let Some(&op) = func.code.get(frame.pc as usize) else {
+                return Err(self.fail("internal: ran off the end of a function"));
+            };
             frame.pc += 1;
             match op {
                 Op::Const(i) => {
-                    let v = self.code.consts.get(i as usize).cloned().ok_or_else(|| self.fail("internal: no such constant"))?;
+                    let v = self
+                        .code
+                        .consts
+                        .get(i as usize)
+                        .cloned()
+                        .ok_or_else(|| self.fail("internal: no such constant"))?;
                     self.stack.push(v);
                 }
                 Op::LoadL(i) => {
@@ -300,7 +356,8 @@ impl Runner {
                         Some(v) => v,
                         None => {
                             let name = func.locals.get(i as usize).cloned().unwrap_or_default();
-                            return Err(self.fail(format!("variable '{name}' is read before it is assigned")));
+                            return Err(self
+                                .fail(format!("variable '{name}' is read before it is assigned")));
                         }
                     };
                     self.stack.push(v);
@@ -308,14 +365,25 @@ impl Runner {
                 Op::LoadG(i) => match self.globals.get(i as usize).cloned().flatten() {
                     Some(v) => self.stack.push(v),
                     None => {
-                        let name = self.code.globals.get(i as usize).cloned().unwrap_or_default();
-                        return Err(self.fail(format!("variable '{name}' is read before it is assigned")));
+                        let name = self
+                            .code
+                            .globals
+                            .get(i as usize)
+                            .cloned()
+                            .unwrap_or_default();
+                        return Err(
+                            self.fail(format!("variable '{name}' is read before it is assigned"))
+                        );
                     }
                 },
                 Op::StoreL(i) => {
                     let v = self.pop()?;
                     self.check_value(&v)?;
-                    if let Some(slot) = self.frames.last_mut().and_then(|f| f.locals.get_mut(i as usize)) {
+                    if let Some(slot) = self
+                        .frames
+                        .last_mut()
+                        .and_then(|f| f.locals.get_mut(i as usize))
+                    {
                         *slot = Some(v);
                     }
                 }
@@ -333,23 +401,52 @@ impl Runner {
                     let line = self.line();
                     let name_and_slot = match op {
                         Op::SetElemL(_) => {
-                            let name = self.code.functions.get(self.frames.last().map_or(0, |f| f.func as usize)).and_then(|f| f.locals.get(i as usize)).cloned();
-                            (name, self.frames.last_mut().and_then(|f| f.locals.get_mut(i as usize)))
+                            let name = self
+                                .code
+                                .functions
+                                .get(self.frames.last().map_or(0, |f| f.func as usize))
+                                .and_then(|f| f.locals.get(i as usize))
+                                .cloned();
+                            (
+                                name,
+                                self.frames
+                                    .last_mut()
+                                    .and_then(|f| f.locals.get_mut(i as usize)),
+                            )
                         }
-                        _ => (self.code.globals.get(i as usize).cloned(), self.globals.get_mut(i as usize)),
+                        _ => (
+                            self.code.globals.get(i as usize).cloned(),
+                            self.globals.get_mut(i as usize),
+                        ),
                     };
                     let (name, slot) = name_and_slot;
                     let name = name.unwrap_or_default();
                     match slot {
                         Some(Some(Value::List(items))) => {
                             let len = items.len();
-                            let at = list_index(&index, len).map_err(|m| ScriptError::Runtime { line, message: format!("{name}[{index}]: {m}") })?;
+                            let at = list_index(&index, len).map_err(|m| ScriptError::Runtime {
+                                line,
+                                message: format!("{name}[{index}]: {m}"),
+                            })?;
                             if let Some(item) = items.get_mut(at) {
                                 *item = v;
                             }
                         }
-                        Some(Some(other)) => return Err(ScriptError::Runtime { line, message: format!("{name}[{index}] = ...: '{name}' is {}, not a list", other.kind()) }),
-                        _ => return Err(ScriptError::Runtime { line, message: format!("variable '{name}' is read before it is assigned") }),
+                        Some(Some(other)) => {
+                            return Err(ScriptError::Runtime {
+                                line,
+                                message: format!(
+                                    "{name}[{index}] = ...: '{name}' is {}, not a list",
+                                    other.kind()
+                                ),
+                            });
+                        }
+                        _ => {
+                            return Err(ScriptError::Runtime {
+                                line,
+                                message: format!("variable '{name}' is read before it is assigned"),
+                            });
+                        }
                     }
                 }
                 Op::Bin(b) => {
@@ -360,21 +457,41 @@ impl Runner {
                 }
                 Op::Not => match self.pop()? {
                     Value::Bool(b) => self.stack.push(Value::Bool(!b)),
-                    other => return Err(self.fail(format!("'not' needs a boolean, found {}", other.kind()))),
+                    other => {
+                        return Err(
+                            self.fail(format!("'not' needs a boolean, found {}", other.kind()))
+                        );
+                    }
                 },
                 Op::Neg => match self.pop()? {
-                    Value::Int(v) => self.stack.push(Value::Int(v.checked_neg().ok_or_else(|| self.fail("integer overflow in '-'"))?)),
+                    Value::Int(v) => self.stack.push(Value::Int(
+                        v.checked_neg()
+                            .ok_or_else(|| self.fail("integer overflow in '-'"))?,
+                    )),
                     Value::Float(v) => self.stack.push(Value::Float(-v)),
-                    other => return Err(self.fail(format!("'-' needs a number, found {}", other.kind()))),
+                    other => {
+                        return Err(
+                            self.fail(format!("'-' needs a number, found {}", other.kind()))
+                        );
+                    }
                 },
                 Op::Truth => match self.stack.last() {
                     Some(Value::Bool(_)) => {}
-                    Some(other) => return Err(self.fail(format!("'and' / 'or' need booleans, found {}", other.kind()))),
+                    Some(other) => {
+                        return Err(self.fail(format!(
+                            "'and' / 'or' need booleans, found {}",
+                            other.kind()
+                        )));
+                    }
                     None => return Err(self.fail("internal: empty stack")),
                 },
                 Op::List(n) => {
                     let n = n as usize;
-                    let at = self.stack.len().checked_sub(n).ok_or_else(|| self.fail("internal: empty stack"))?;
+                    let at = self
+                        .stack
+                        .len()
+                        .checked_sub(n)
+                        .ok_or_else(|| self.fail("internal: empty stack"))?;
                     let items = self.stack.split_off(at);
                     for v in &items {
                         self.check_value(v)?;
@@ -386,10 +503,16 @@ impl Runner {
                     let list = self.pop()?;
                     let v = match list {
                         Value::List(mut items) => {
-                            let at = list_index(&index, items.len()).map_err(|m| self.fail(format!("[{index}]: {m}")))?;
+                            let at = list_index(&index, items.len())
+                                .map_err(|m| self.fail(format!("[{index}]: {m}")))?;
                             items.swap_remove(at)
                         }
-                        other => return Err(self.fail(format!("[{index}]: indexing needs a list, found {}", other.kind()))),
+                        other => {
+                            return Err(self.fail(format!(
+                                "[{index}]: indexing needs a list, found {}",
+                                other.kind()
+                            )));
+                        }
                     };
                     self.stack.push(v);
                 }
@@ -397,7 +520,12 @@ impl Runner {
                 Op::JumpIfFalse(t) => match self.pop()? {
                     Value::Bool(true) => {}
                     Value::Bool(false) => self.set_pc(t),
-                    other => return Err(self.fail(format!("a condition must be a boolean, found {} ({other})", other.kind()))),
+                    other => {
+                        return Err(self.fail(format!(
+                            "a condition must be a boolean, found {} ({other})",
+                            other.kind()
+                        )));
+                    }
                 },
                 Op::AndJump(t) | Op::OrJump(t) => {
                     let jump_on = matches!(op, Op::OrJump(_));
@@ -406,7 +534,12 @@ impl Runner {
                         Some(Value::Bool(_)) => {
                             self.stack.pop();
                         }
-                        Some(other) => return Err(self.fail(format!("'and' / 'or' need booleans, found {}", other.kind()))),
+                        Some(other) => {
+                            return Err(self.fail(format!(
+                                "'and' / 'or' need booleans, found {}",
+                                other.kind()
+                            )));
+                        }
                         None => return Err(self.fail("internal: empty stack")),
                     }
                 }
@@ -414,15 +547,37 @@ impl Runner {
                     if self.frames.len() >= 64 {
                         return Err(self.fail("calls nested more than 64 deep"));
                     }
-                    let n_locals = self.code.functions.get(f as usize).map_or(0, |f| f.locals.len());
-                    let at = self.stack.len().checked_sub(argc as usize).ok_or_else(|| self.fail("internal: empty stack"))?;
+                    let n_locals = self
+                        .code
+                        .functions
+                        .get(f as usize)
+                        .map_or(0, |f| f.locals.len());
+                    let at = self
+                        .stack
+                        .len()
+                        .checked_sub(argc as usize)
+                        .ok_or_else(|| self.fail("internal: empty stack"))?;
                     let mut locals: Vec<Option<Value>> = self.stack.drain(at..).map(Some).collect();
                     locals.resize(n_locals.max(locals.len()), None);
-                    self.frames.push(Frame { func: f, pc: 0, locals });
+                    self.frames.push(Frame {
+                        func: f,
+                        pc: 0,
+                        locals,
+                    });
                 }
                 Op::Builtin(b, argc) => {
-                    let at = self.stack.len().checked_sub(argc as usize).ok_or_else(|| self.fail("internal: empty stack"))?;
-                    let flow = call_builtin(b, self.stack.get(at..).unwrap_or(&[]), io, &mut self.freedrive).map_err(|m| self.fail(format!("{}(): {m}", b.name())))?;
+                    let at = self
+                        .stack
+                        .len()
+                        .checked_sub(argc as usize)
+                        .ok_or_else(|| self.fail("internal: empty stack"))?;
+                    let flow = call_builtin(
+                        b,
+                        self.stack.get(at..).unwrap_or(&[]),
+                        io,
+                        &mut self.freedrive,
+                    )
+                    .map_err(|m| self.fail(format!("{}(): {m}", b.name())))?;
                     self.stack.truncate(at);
                     match flow {
                         Flow::Value(v) => self.stack.push(v),
@@ -467,9 +622,16 @@ impl Runner {
                 if let Motion::Speed { accel_rad_s2, .. } = motion {
                     self.last_accel_rad_s2 = accel_rad_s2;
                 }
-                let motion = if matches!(motion, Motion::Stop { .. }) { self.idle() } else { motion };
+                let motion = if matches!(motion, Motion::Stop { .. }) {
+                    self.idle()
+                } else {
+                    motion
+                };
                 if left > 1 {
-                    self.wait = Some(Wait::Steps { left: left - 1, motion });
+                    self.wait = Some(Wait::Steps {
+                        left: left - 1,
+                        motion,
+                    });
                 }
                 Some(motion)
             }
@@ -481,17 +643,27 @@ impl Runner {
                 self.wait = Some(w);
                 Some(Motion::Stop { accel_rad_s2 })
             }
-            Wait::Reached { target, accel_rad_s2 } => {
+            Wait::Reached {
+                target,
+                accel_rad_s2,
+            } => {
                 self.last_accel_rad_s2 = accel_rad_s2;
                 self.wait = Some(w);
-                Some(Motion::Speed { qd_rad_s: target, accel_rad_s2 })
+                Some(Motion::Speed {
+                    qd_rad_s: target,
+                    accel_rad_s2,
+                })
             }
         }
     }
 
     /// Values a variable may hold (no `Void`).
     fn check_value(&self, v: &Value) -> Result<(), ScriptError> {
-        if matches!(v, Value::Void) { Err(self.fail("a function without a return value used as a value")) } else { Ok(()) }
+        if matches!(v, Value::Void) {
+            Err(self.fail("a function without a return value used as a value"))
+        } else {
+            Ok(())
+        }
     }
 }
 
@@ -500,7 +672,10 @@ fn list_index(index: &Value, len: usize) -> Result<usize, String> {
     match index {
         Value::Int(i) if *i >= 0 && (*i as u64) < len as u64 => Ok(*i as usize),
         Value::Int(i) => Err(format!("index {i} out of range for a list of length {len}")),
-        other => Err(format!("an index must be an integer, found {}", other.kind())),
+        other => Err(format!(
+            "an index must be an integer, found {}",
+            other.kind()
+        )),
     }
 }
 
@@ -539,7 +714,10 @@ fn binary(op: BinOp, l: &Value, r: &Value) -> Result<Value, String> {
         Lt | Le | Gt | Ge => {
             let (a, b) = match (l, r) {
                 (Value::Int(a), Value::Int(b)) => return Ok(Value::Bool(compare(op, a, b))),
-                _ => (l.number().ok_or_else(mismatch)?, r.number().ok_or_else(mismatch)?),
+                _ => (
+                    l.number().ok_or_else(mismatch)?,
+                    r.number().ok_or_else(mismatch)?,
+                ),
             };
             Ok(Value::Bool(compare(op, &a, &b)))
         }
@@ -552,10 +730,14 @@ fn binary(op: BinOp, l: &Value, r: &Value) -> Result<Value, String> {
                     _ if *b == 0 => return Err("'%' by zero".into()),
                     _ => a.checked_rem_euclid(*b),
                 };
-                v.map(Value::Int).ok_or_else(|| format!("integer overflow in '{sym}'"))
+                v.map(Value::Int)
+                    .ok_or_else(|| format!("integer overflow in '{sym}'"))
             }
             _ => {
-                let (a, b) = (l.number().ok_or_else(mismatch)?, r.number().ok_or_else(mismatch)?);
+                let (a, b) = (
+                    l.number().ok_or_else(mismatch)?,
+                    r.number().ok_or_else(mismatch)?,
+                );
                 if op == Mod {
                     return Err(mismatch());
                 }
@@ -567,7 +749,10 @@ fn binary(op: BinOp, l: &Value, r: &Value) -> Result<Value, String> {
             }
         },
         Div => {
-            let (a, b) = (l.number().ok_or_else(mismatch)?, r.number().ok_or_else(mismatch)?);
+            let (a, b) = (
+                l.number().ok_or_else(mismatch)?,
+                r.number().ok_or_else(mismatch)?,
+            );
             if b == 0.0 {
                 return Err("division by zero".into());
             }
@@ -607,14 +792,21 @@ fn equal(l: &Value, r: &Value) -> Option<bool> {
 }
 
 fn number(v: &Value, what: &str) -> Result<f64, String> {
-    v.number().ok_or_else(|| format!("{what} must be a number, found {}", v.kind()))
+    v.number()
+        .ok_or_else(|| format!("{what} must be a number, found {}", v.kind()))
 }
 
 fn register(v: &Value) -> Result<usize, String> {
     match v {
         Value::Int(i) if (0..REGISTER_COUNT as i64).contains(i) => Ok(*i as usize),
-        Value::Int(i) => Err(format!("register address {i} out of range 0..{}", REGISTER_COUNT - 1)),
-        other => Err(format!("the register address must be an integer, found {}", other.kind())),
+        Value::Int(i) => Err(format!(
+            "register address {i} out of range 0..{}",
+            REGISTER_COUNT - 1
+        )),
+        other => Err(format!(
+            "the register address must be an integer, found {}",
+            other.kind()
+        )),
     }
 }
 
@@ -624,7 +816,10 @@ fn bit_register(v: &Value) -> Result<u32, String> {
     match v {
         Value::Int(i) if (64..128).contains(i) => Ok((*i - 64) as u32),
         Value::Int(i) => Err(format!("boolean register address {i} out of range 64..127")),
-        other => Err(format!("the register address must be an integer, found {}", other.kind())),
+        other => Err(format!(
+            "the register address must be an integer, found {}",
+            other.kind()
+        )),
     }
 }
 
@@ -642,18 +837,26 @@ fn six(v: &Value, what: &str) -> Result<[f64; 6], String> {
 }
 
 fn arg(args: &[Value], i: usize) -> Result<&Value, String> {
-    args.get(i).ok_or_else(|| format!("argument {} missing", i + 1))
+    args.get(i)
+        .ok_or_else(|| format!("argument {} missing", i + 1))
 }
 
 /// Cycles a wait of `t_s` takes: ceil(t / steptime), at least one.
 fn cycles(t_s: f64, steptime_s: f64) -> Result<u64, String> {
     if !t_s.is_finite() || t_s < 0.0 {
-        return Err(format!("the time must be a finite number ≥ 0 s, found {t_s}"));
+        return Err(format!(
+            "the time must be a finite number ≥ 0 s, found {t_s}"
+        ));
     }
     Ok(((t_s / steptime_s) - 1e-9).ceil().clamp(1.0, 1e12) as u64)
 }
 
-fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -> Result<Flow, String> {
+fn call_builtin(
+    b: Builtin,
+    args: &[Value],
+    io: &mut Io,
+    freedrive: &mut bool,
+) -> Result<Flow, String> {
     let v = |x: Value| Ok(Flow::Value(x));
     match b {
         Builtin::Textmsg => {
@@ -664,10 +867,16 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
             io.messages.push(text);
             v(Value::Void)
         }
-        Builtin::Sync => Ok(Flow::Wait(Wait::Steps { left: 1, motion: Motion::Stop { accel_rad_s2: 0.0 } })),
+        Builtin::Sync => Ok(Flow::Wait(Wait::Steps {
+            left: 1,
+            motion: Motion::Stop { accel_rad_s2: 0.0 },
+        })),
         Builtin::Sleep => {
             let n = cycles(number(arg(args, 0)?, "t")?, io.steptime_s)?;
-            Ok(Flow::Wait(Wait::Steps { left: n, motion: Motion::Stop { accel_rad_s2: 0.0 } }))
+            Ok(Flow::Wait(Wait::Steps {
+                left: n,
+                motion: Motion::Stop { accel_rad_s2: 0.0 },
+            }))
         }
         Builtin::GetSteptime => v(Value::Float(io.steptime_s)),
         Builtin::Speedj => {
@@ -676,12 +885,23 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
             match args.get(2) {
                 Some(t) => {
                     let n = cycles(number(t, "t")?, io.steptime_s)?;
-                    Ok(Flow::Wait(Wait::Steps { left: n, motion: Motion::Speed { qd_rad_s, accel_rad_s2 } }))
+                    Ok(Flow::Wait(Wait::Steps {
+                        left: n,
+                        motion: Motion::Speed {
+                            qd_rad_s,
+                            accel_rad_s2,
+                        },
+                    }))
                 }
-                None => Ok(Flow::Wait(Wait::Reached { target: qd_rad_s, accel_rad_s2 })),
+                None => Ok(Flow::Wait(Wait::Reached {
+                    target: qd_rad_s,
+                    accel_rad_s2,
+                })),
             }
         }
-        Builtin::Stopj => Ok(Flow::Wait(Wait::Still { accel_rad_s2: number(arg(args, 0)?, "a")? })),
+        Builtin::Stopj => Ok(Flow::Wait(Wait::Still {
+            accel_rad_s2: number(arg(args, 0)?, "a")?,
+        })),
         Builtin::FreedriveMode => {
             *freedrive = true;
             v(Value::Void)
@@ -690,8 +910,20 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
             *freedrive = false;
             v(Value::Void)
         }
-        Builtin::ReadInputInt => v(Value::Int(io.regs.in_int.get(register(arg(args, 0)?)?).copied().map_or(0, i64::from))),
-        Builtin::ReadInputFloat => v(Value::Float(io.regs.in_double.get(register(arg(args, 0)?)?).copied().unwrap_or(0.0))),
+        Builtin::ReadInputInt => v(Value::Int(
+            io.regs
+                .in_int
+                .get(register(arg(args, 0)?)?)
+                .copied()
+                .map_or(0, i64::from),
+        )),
+        Builtin::ReadInputFloat => v(Value::Float(
+            io.regs
+                .in_double
+                .get(register(arg(args, 0)?)?)
+                .copied()
+                .unwrap_or(0.0),
+        )),
         Builtin::ReadInputBool => {
             let bit = bit_register(arg(args, 0)?)?;
             v(Value::Bool(io.regs.in_bits & (1u64 << bit) != 0))
@@ -699,8 +931,14 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
         Builtin::WriteOutputInt => {
             let r = register(arg(args, 0)?)?;
             let value = match arg(args, 1)? {
-                Value::Int(i) => i32::try_from(*i).map_err(|_| format!("{i} does not fit a 32-bit integer register"))?,
-                other => return Err(format!("the value must be an integer, found {}", other.kind())),
+                Value::Int(i) => i32::try_from(*i)
+                    .map_err(|_| format!("{i} does not fit a 32-bit integer register"))?,
+                other => {
+                    return Err(format!(
+                        "the value must be an integer, found {}",
+                        other.kind()
+                    ));
+                }
             };
             if let Some(slot) = io.regs.out_int.get_mut(r) {
                 *slot = value;
@@ -717,7 +955,12 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
         }
         Builtin::WriteOutputBool => {
             let bit = 1u64 << bit_register(arg(args, 0)?)?;
-            let Value::Bool(b) = arg(args, 1)? else { return Err(format!("the value must be a boolean, found {}", arg(args, 1)?.kind())) };
+            let Value::Bool(b) = arg(args, 1)? else {
+                return Err(format!(
+                    "the value must be a boolean, found {}",
+                    arg(args, 1)?.kind()
+                ));
+            };
             if *b {
                 io.regs.out_bits |= bit;
             } else {
@@ -725,8 +968,12 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
             }
             v(Value::Void)
         }
-        Builtin::GetActualJointPositions => v(Value::List(io.q_rad.iter().map(|x| Value::Float(*x)).collect())),
-        Builtin::GetActualJointSpeeds => v(Value::List(io.qd_rad_s.iter().map(|x| Value::Float(*x)).collect())),
+        Builtin::GetActualJointPositions => v(Value::List(
+            io.q_rad.iter().map(|x| Value::Float(*x)).collect(),
+        )),
+        Builtin::GetActualJointSpeeds => v(Value::List(
+            io.qd_rad_s.iter().map(|x| Value::Float(*x)).collect(),
+        )),
         Builtin::Norm => match arg(args, 0)? {
             Value::Int(i) => v(Value::Int(i.checked_abs().ok_or("integer overflow")?)),
             Value::Float(f) => v(Value::Float(f.abs())),
@@ -746,10 +993,16 @@ fn call_builtin(b: Builtin, args: &[Value], io: &mut Io, freedrive: &mut bool) -
             }
             v(Value::Float(x.sqrt()))
         }
-        Builtin::Pow => v(Value::Float(number(arg(args, 0)?, "the base")?.powf(number(arg(args, 1)?, "the exponent")?))),
+        Builtin::Pow => v(Value::Float(
+            number(arg(args, 0)?, "the base")?.powf(number(arg(args, 1)?, "the exponent")?),
+        )),
         Builtin::Floor | Builtin::Ceil => {
             let x = number(arg(args, 0)?, "the argument")?;
-            let r = if b == Builtin::Floor { x.floor() } else { x.ceil() };
+            let r = if b == Builtin::Floor {
+                x.floor()
+            } else {
+                x.ceil()
+            };
             if !r.is_finite() || r.abs() > 9.0e18 {
                 return Err(format!("{x} has no integer {}", b.name()));
             }

@@ -38,12 +38,14 @@ pub struct Token {
 }
 
 pub const KEYWORDS: &[&str] = &[
-    "def", "end", "while", "if", "elif", "else", "global", "local", "return", "break", "continue", "halt", "True", "False", "and", "or",
-    "xor", "not", "thread", "run", "join", "kill", "sec",
+    "def", "end", "while", "if", "elif", "else", "global", "local", "return", "break", "continue",
+    "halt", "True", "False", "and", "or", "xor", "not", "thread", "run", "join", "kill", "sec",
 ];
 
 /// Two-character operators first, so `<=` is not read as `<` then `=`.
-const OPERATORS: &[&str] = &["==", "!=", "<=", ">=", "(", ")", "[", "]", ",", ":", "=", "<", ">", "+", "-", "*", "/", "%"];
+const OPERATORS: &[&str] = &[
+    "==", "!=", "<=", ">=", "(", ")", "[", "]", ",", ":", "=", "<", ">", "+", "-", "*", "/", "%",
+];
 
 /// Splits `text` into tokens, ending with [`Tok::Eof`].
 pub fn lex(text: &str) -> Result<Vec<Token>, ScriptError> {
@@ -56,8 +58,19 @@ pub fn lex(text: &str) -> Result<Vec<Token>, ScriptError> {
     while let Some(&c) = bytes.get(i) {
         match c {
             b'\n' => {
-                if depth == 0 && !matches!(out.last(), Some(Token { tok: Tok::Newline, .. }) | None) {
-                    out.push(Token { tok: Tok::Newline, line });
+                if depth == 0
+                    && !matches!(
+                        out.last(),
+                        Some(Token {
+                            tok: Tok::Newline,
+                            ..
+                        }) | None
+                    )
+                {
+                    out.push(Token {
+                        tok: Tok::Newline,
+                        line,
+                    });
                 }
                 line += 1;
                 i += 1;
@@ -76,10 +89,17 @@ pub fn lex(text: &str) -> Result<Vec<Token>, ScriptError> {
                     j += 1;
                 }
                 if bytes.get(j) != Some(&quote) {
-                    return Err(ScriptError::syntax(line, "the closing quote of the string", "the end of the line"));
+                    return Err(ScriptError::syntax(
+                        line,
+                        "the closing quote of the string",
+                        "the end of the line",
+                    ));
                 }
                 let s = text.get(start..j).unwrap_or("").to_string();
-                out.push(Token { tok: Tok::Str(s), line });
+                out.push(Token {
+                    tok: Tok::Str(s),
+                    line,
+                });
                 i = j + 1;
             }
             b'0'..=b'9' | b'.' if c != b'.' || bytes.get(i + 1).is_some_and(u8::is_ascii_digit) => {
@@ -110,15 +130,24 @@ pub fn lex(text: &str) -> Result<Vec<Token>, ScriptError> {
                 }
                 let s = text.get(start..i).unwrap_or("");
                 let tok = if is_float {
-                    Tok::Float(s.parse().map_err(|_| ScriptError::syntax(line, "a number", &format!("'{s}'")))?)
+                    Tok::Float(
+                        s.parse().map_err(|_| {
+                            ScriptError::syntax(line, "a number", &format!("'{s}'"))
+                        })?,
+                    )
                 } else {
-                    Tok::Int(s.parse().map_err(|_| ScriptError::syntax(line, "an integer within ±9.2e18", &format!("'{s}'")))?)
+                    Tok::Int(s.parse().map_err(|_| {
+                        ScriptError::syntax(line, "an integer within ±9.2e18", &format!("'{s}'"))
+                    })?)
                 };
                 out.push(Token { tok, line });
             }
             c if c.is_ascii_alphabetic() || c == b'_' => {
                 let start = i;
-                while bytes.get(i).is_some_and(|b| b.is_ascii_alphanumeric() || *b == b'_') {
+                while bytes
+                    .get(i)
+                    .is_some_and(|b| b.is_ascii_alphanumeric() || *b == b'_')
+                {
                     i += 1;
                 }
                 let s = text.get(start..i).unwrap_or("");
@@ -132,24 +161,43 @@ pub fn lex(text: &str) -> Result<Vec<Token>, ScriptError> {
                 let rest = text.get(i..).unwrap_or("");
                 let Some(op) = OPERATORS.iter().find(|op| rest.starts_with(**op)) else {
                     let shown: String = rest.chars().take(1).collect();
-                    return Err(ScriptError::syntax(line, "a name, a number, a string or an operator", &format!("'{shown}'")));
+                    return Err(ScriptError::syntax(
+                        line,
+                        "a name, a number, a string or an operator",
+                        &format!("'{shown}'"),
+                    ));
                 };
                 match *op {
                     "(" | "[" => depth += 1,
                     ")" | "]" => depth -= 1,
                     _ => {}
                 }
-                out.push(Token { tok: Tok::Sym(op), line });
+                out.push(Token {
+                    tok: Tok::Sym(op),
+                    line,
+                });
                 i += op.len();
             }
         }
     }
-    if !matches!(out.last(), Some(Token { tok: Tok::Newline, .. }) | None) {
-        out.push(Token { tok: Tok::Newline, line });
+    if !matches!(
+        out.last(),
+        Some(Token {
+            tok: Tok::Newline,
+            ..
+        }) | None
+    ) {
+        out.push(Token {
+            tok: Tok::Newline,
+            line,
+        });
     }
     // The end of the program is reported at its last line, not the empty one after it.
     let last = out.last().map_or(line, |t| t.line);
-    out.push(Token { tok: Tok::Eof, line: last });
+    out.push(Token {
+        tok: Tok::Eof,
+        line: last,
+    });
     Ok(out)
 }
 
@@ -194,6 +242,9 @@ mod tests {
         assert_eq!(e.line(), Some(2));
         assert!(e.to_string().contains("'$'"), "{e}");
         let e = lex("textmsg(\"open)\n").expect_err("refused");
-        assert!(e.to_string().contains("line 1") && e.to_string().contains("closing quote"), "{e}");
+        assert!(
+            e.to_string().contains("line 1") && e.to_string().contains("closing quote"),
+            "{e}"
+        );
     }
 }

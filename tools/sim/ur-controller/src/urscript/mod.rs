@@ -24,7 +24,11 @@ use parser::{FuncDef, Parser};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScriptError {
     #[error("line {line}: syntax error: expected {expected}, found {found}")]
-    Syntax { line: u32, expected: String, found: String },
+    Syntax {
+        line: u32,
+        expected: String,
+        found: String,
+    },
     #[error("line {line}: unknown function '{name}'")]
     UnknownFunction { line: u32, name: String },
     #[error("line {line}: {what} not supported by this controller simulator")]
@@ -37,7 +41,11 @@ pub enum ScriptError {
 
 impl ScriptError {
     pub fn syntax(line: u32, expected: &str, found: &str) -> Self {
-        ScriptError::Syntax { line, expected: expected.into(), found: found.into() }
+        ScriptError::Syntax {
+            line,
+            expected: expected.into(),
+            found: found.into(),
+        }
     }
 
     pub fn line(&self) -> Option<u32> {
@@ -56,9 +64,19 @@ pub fn load(text: &str) -> Result<Compiled, ScriptError> {
     let tokens = lexer::lex(text)?;
     // Decided on the text, not the tokens: a comment line before the `def` makes it lines. The
     // stricter reading of the secondary interface, so a program that passes here passes there.
-    let first_line = text.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("");
-    let starts_with_def = first_line.strip_prefix("def").is_some_and(|rest| rest.starts_with([' ', '\t']));
-    let main = if starts_with_def { one_program(tokens)? } else { separate_lines(tokens)? };
+    let first_line = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("");
+    let starts_with_def = first_line
+        .strip_prefix("def")
+        .is_some_and(|rest| rest.starts_with([' ', '\t']));
+    let main = if starts_with_def {
+        one_program(tokens)?
+    } else {
+        separate_lines(tokens)?
+    };
     compile::compile(&main)
 }
 
@@ -91,14 +109,23 @@ fn separate_lines(tokens: Vec<Token>) -> Result<FuncDef, ScriptError> {
                     continue;
                 }
                 let line = t.line;
-                line_tokens.push(Token { tok: Tok::Eof, line });
+                line_tokens.push(Token {
+                    tok: Tok::Eof,
+                    line,
+                });
                 let mut p = Parser::new(std::mem::take(&mut line_tokens));
                 body.push(p.statement()?);
             }
             _ => line_tokens.push(t),
         }
     }
-    Ok(FuncDef { name: "<statements>".into(), params: Vec::new(), body, line: 1, end_line: last_line })
+    Ok(FuncDef {
+        name: "<statements>".into(),
+        params: Vec::new(),
+        body,
+        line: 1,
+        end_line: last_line,
+    })
 }
 
 #[cfg(test)]
@@ -107,12 +134,22 @@ mod tests {
 
     /// Runs `text` for at most `cycles` controller cycles of 2 ms with an arm that obeys at
     /// once; returns the textmsg lines, the registers, and how it ended.
-    fn run(text: &str, regs: &mut Registers, cycles: usize) -> (Vec<String>, Result<usize, ScriptError>) {
+    fn run(
+        text: &str,
+        regs: &mut Registers,
+        cycles: usize,
+    ) -> (Vec<String>, Result<usize, ScriptError>) {
         let mut runner = Runner::new(load(text).expect("compiles"));
         let mut messages = Vec::new();
         let mut qd = [0.0; 6];
         for k in 0..cycles {
-            let mut io = Io { regs, q_rad: [0.0; 6], qd_rad_s: qd, steptime_s: 0.002, messages: &mut messages };
+            let mut io = Io {
+                regs,
+                q_rad: [0.0; 6],
+                qd_rad_s: qd,
+                steptime_s: 0.002,
+                messages: &mut messages,
+            };
             match runner.step(&mut io) {
                 Ok(Step::Finished) => return (messages, Ok(k)),
                 Ok(Step::Motion(Motion::Speed { qd_rad_s, .. })) => qd = qd_rad_s,
@@ -124,7 +161,11 @@ mod tests {
     }
 
     fn say(program_body: &str) -> Vec<String> {
-        let (m, end) = run(&format!("def t():\n{program_body}\nend\n"), &mut Registers::default(), 100);
+        let (m, end) = run(
+            &format!("def t():\n{program_body}\nend\n"),
+            &mut Registers::default(),
+            100,
+        );
         end.expect("runs");
         m
     }
@@ -137,7 +178,10 @@ mod tests {
         assert_eq!(say("textmsg(not 1 == 2 and 2 < 3 or False)"), ["True"]);
         assert_eq!(say("textmsg(True or False and False)"), ["True"]);
         assert_eq!(say("textmsg(True xor True)"), ["False"]);
-        assert_eq!(say("x = 0.0 / 1.0\nnan = 1e308 * 10.0 - 1e308 * 10.0\ntextmsg(nan != nan, x == x)"), ["TrueTrue"]);
+        assert_eq!(
+            say("x = 0.0 / 1.0\nnan = 1e308 * 10.0 - 1e308 * 10.0\ntextmsg(nan != nan, x == x)"),
+            ["TrueTrue"]
+        );
     }
 
     #[test]
@@ -148,11 +192,22 @@ mod tests {
 
     #[test]
     fn lists_index_assign_and_bounds() {
-        assert_eq!(say("a = [1, 2.5, True]\na[0] = 7\ntextmsg(a, a[1])\ntextmsg(length(a))"), ["[7, 2.5, True]2.5", "3"]);
-        let (_, end) = run("def t():\n  a = [1, 2]\n  x = a[2]\nend\n", &mut Registers::default(), 10);
+        assert_eq!(
+            say("a = [1, 2.5, True]\na[0] = 7\ntextmsg(a, a[1])\ntextmsg(length(a))"),
+            ["[7, 2.5, True]2.5", "3"]
+        );
+        let (_, end) = run(
+            "def t():\n  a = [1, 2]\n  x = a[2]\nend\n",
+            &mut Registers::default(),
+            10,
+        );
         let e = end.expect_err("out of range");
         assert_eq!(e.line(), Some(3));
-        assert!(e.to_string().contains("index 2 out of range for a list of length 2"), "{e}");
+        assert!(
+            e.to_string()
+                .contains("index 2 out of range for a list of length 2"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -165,7 +220,11 @@ mod tests {
         let text = "def t():\n  def f():\n    y = 1\n  end\n  f()\n  textmsg(y)\nend\n";
         let (_, end) = run(text, &mut Registers::default(), 10);
         let e = end.expect_err("y is f's");
-        assert!(e.to_string().contains("line 6") && e.to_string().contains("'y' is read before it is assigned"), "{e}");
+        assert!(
+            e.to_string().contains("line 6")
+                && e.to_string().contains("'y' is read before it is assigned"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -192,7 +251,13 @@ mod tests {
         let mut motions = Vec::new();
         let mut qd = [0.0; 6];
         for _ in 0..10 {
-            let mut io = Io { regs: &mut regs, q_rad: [0.0; 6], qd_rad_s: qd, steptime_s: 0.002, messages: &mut messages };
+            let mut io = Io {
+                regs: &mut regs,
+                q_rad: [0.0; 6],
+                qd_rad_s: qd,
+                steptime_s: 0.002,
+                messages: &mut messages,
+            };
             let step = runner.step(&mut io).expect("runs");
             motions.push(step);
             // An arm that reaches the speed asked in the first cycle and stops in the second.
@@ -202,29 +267,67 @@ mod tests {
                 _ => [0.0; 6],
             };
         }
-        let speed = Step::Motion(Motion::Speed { qd_rad_s: [0.5, 0.0, 0.0, 0.0, 0.0, 0.0], accel_rad_s2: 10.0 });
+        let speed = Step::Motion(Motion::Speed {
+            qd_rad_s: [0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+            accel_rad_s2: 10.0,
+        });
         let stop = Step::Motion(Motion::Stop { accel_rad_s2: 4.0 });
-        assert_eq!(&motions[..6], &[speed, speed, speed, stop, stop, Step::Finished]);
+        assert_eq!(
+            &motions[..6],
+            &[speed, speed, speed, stop, stop, Step::Finished]
+        );
         assert_eq!(messages, ["still"]);
     }
 
     #[test]
     fn a_loop_without_a_cycle_is_stopped() {
-        let (_, end) = run("def t():\n  x = 0\n  while True:\n    x = x + 1\n  end\nend\n", &mut Registers::default(), 5);
+        let (_, end) = run(
+            "def t():\n  x = 0\n  while True:\n    x = x + 1\n  end\nend\n",
+            &mut Registers::default(),
+            5,
+        );
         let e = end.expect_err("infinite loop");
-        assert!(e.to_string().contains("infinite loop") && e.line().is_some_and(|l| (3..=4).contains(&l)), "{e}");
+        assert!(
+            e.to_string().contains("infinite loop")
+                && e.line().is_some_and(|l| (3..=4).contains(&l)),
+            "{e}"
+        );
     }
 
     #[test]
     fn errors_name_their_line() {
         let cases = [
             ("def t():\n  x = (1 + \nend\n", 3, "expected an expression"),
-            ("def t():\n  if x == 1\n    sync()\n  end\nend\n", 2, "expected ':'"),
-            ("def t():\n  sync()\n  foo(1)\nend\n", 3, "unknown function 'foo'"),
-            ("def t():\n  while True:\n    sync()\nend\n", 4, "'end' closing the 'def' of line 1"),
-            ("def t():\n  speedj([0,0,0,0,0,0])\nend\n", 2, "speedj() takes 2 to 3 argument(s), found 1"),
-            ("def t():\n  sync()\nend\nt()\n", 4, "statement after the 'end' (line 3)"),
-            ("# a comment first\ndef t():\n  sync()\nend\n", 2, "'end' closing the 'def' of line 2"),
+            (
+                "def t():\n  if x == 1\n    sync()\n  end\nend\n",
+                2,
+                "expected ':'",
+            ),
+            (
+                "def t():\n  sync()\n  foo(1)\nend\n",
+                3,
+                "unknown function 'foo'",
+            ),
+            (
+                "def t():\n  while True:\n    sync()\nend\n",
+                4,
+                "'end' closing the 'def' of line 1",
+            ),
+            (
+                "def t():\n  speedj([0,0,0,0,0,0])\nend\n",
+                2,
+                "speedj() takes 2 to 3 argument(s), found 1",
+            ),
+            (
+                "def t():\n  sync()\nend\nt()\n",
+                4,
+                "statement after the 'end' (line 3)",
+            ),
+            (
+                "# a comment first\ndef t():\n  sync()\nend\n",
+                2,
+                "'end' closing the 'def' of line 2",
+            ),
             ("def t():\n  thread w():\n  end\nend\n", 2, "'thread'"),
             ("def t():\n  a = 1 < 2 < 3\nend\n", 2, "do not chain"),
         ];
@@ -234,10 +337,26 @@ mod tests {
             assert!(e.to_string().contains(needle), "{text}: {e}");
         }
         let runtime = [
-            ("def t():\n  x = 1\n  y = x + True\nend\n", 3, "'+' cannot combine an integer and a boolean"),
-            ("def t():\n  if 1:\n    sync()\n  end\nend\n", 2, "a condition must be a boolean"),
-            ("def t():\n  sync()\n  textmsg(z)\nend\n", 3, "'z' is read before it is assigned"),
-            ("def t():\n  write_output_integer_register(48, 1)\nend\n", 2, "out of range"),
+            (
+                "def t():\n  x = 1\n  y = x + True\nend\n",
+                3,
+                "'+' cannot combine an integer and a boolean",
+            ),
+            (
+                "def t():\n  if 1:\n    sync()\n  end\nend\n",
+                2,
+                "a condition must be a boolean",
+            ),
+            (
+                "def t():\n  sync()\n  textmsg(z)\nend\n",
+                3,
+                "'z' is read before it is assigned",
+            ),
+            (
+                "def t():\n  write_output_integer_register(48, 1)\nend\n",
+                2,
+                "out of range",
+            ),
         ];
         for (text, line, needle) in runtime {
             let (_, end) = run(text, &mut Registers::default(), 10);
@@ -249,7 +368,11 @@ mod tests {
 
     #[test]
     fn lines_without_a_def_run_one_after_the_other() {
-        let (m, end) = run("textmsg(\"a\")\n# nothing\nx = 2\ntextmsg(x * 2)\n", &mut Registers::default(), 10);
+        let (m, end) = run(
+            "textmsg(\"a\")\n# nothing\nx = 2\ntextmsg(x * 2)\n",
+            &mut Registers::default(),
+            10,
+        );
         end.expect("runs");
         assert_eq!(m, ["a", "4"]);
     }

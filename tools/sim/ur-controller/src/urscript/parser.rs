@@ -43,12 +43,30 @@ pub enum Expr {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Stmt {
     Def(FuncDef),
-    Assign { name: String, index: Option<Expr>, value: Expr, line: u32 },
+    Assign {
+        name: String,
+        index: Option<Expr>,
+        value: Expr,
+        line: u32,
+    },
     /// `global x [= e]` / `local x [= e]`.
-    Declare { name: String, global: bool, value: Option<Expr>, line: u32 },
+    Declare {
+        name: String,
+        global: bool,
+        value: Option<Expr>,
+        line: u32,
+    },
     Expr(Expr, u32),
-    While { cond: Expr, body: Vec<Stmt>, line: u32 },
-    If { arms: Vec<(Expr, Vec<Stmt>)>, otherwise: Vec<Stmt>, line: u32 },
+    While {
+        cond: Expr,
+        body: Vec<Stmt>,
+        line: u32,
+    },
+    If {
+        arms: Vec<(Expr, Vec<Stmt>)>,
+        otherwise: Vec<Stmt>,
+        line: u32,
+    },
     Return(Option<Expr>, u32),
     Break(u32),
     Continue(u32),
@@ -79,7 +97,10 @@ impl Parser {
     }
 
     pub fn line(&self) -> u32 {
-        self.toks.get(self.pos).or(self.toks.last()).map_or(1, |t| t.line)
+        self.toks
+            .get(self.pos)
+            .or(self.toks.last())
+            .map_or(1, |t| t.line)
     }
 
     fn bump(&mut self) -> Tok {
@@ -145,7 +166,12 @@ impl Parser {
     }
 
     /// Statements up to (not including) one of `enders`.
-    fn block(&mut self, enders: &[&str], opened_by: &str, opened_at: u32) -> Result<Vec<Stmt>, ScriptError> {
+    fn block(
+        &mut self,
+        enders: &[&str],
+        opened_by: &str,
+        opened_at: u32,
+    ) -> Result<Vec<Stmt>, ScriptError> {
         let mut body = Vec::new();
         loop {
             self.skip_newlines();
@@ -153,7 +179,11 @@ impl Parser {
                 return Ok(body);
             }
             if self.at_eof() {
-                return Err(ScriptError::syntax(self.line(), &format!("'end' closing the '{opened_by}' of line {opened_at}"), "the end of the program"));
+                return Err(ScriptError::syntax(
+                    self.line(),
+                    &format!("'end' closing the '{opened_by}' of line {opened_at}"),
+                    "the end of the program",
+                ));
             }
             body.push(self.statement()?);
         }
@@ -188,7 +218,13 @@ impl Parser {
         let end_line = self.line();
         self.expect("end")?;
         self.end_of_statement()?;
-        Ok(FuncDef { name, params, body, line, end_line })
+        Ok(FuncDef {
+            name,
+            params,
+            body,
+            line,
+            end_line,
+        })
     }
 
     pub fn statement(&mut self) -> Result<Stmt, ScriptError> {
@@ -225,7 +261,11 @@ impl Parser {
                         break;
                     }
                 }
-                Stmt::If { arms, otherwise, line }
+                Stmt::If {
+                    arms,
+                    otherwise,
+                    line,
+                }
             }
             Tok::Sym(kw @ ("global" | "local")) => {
                 self.bump();
@@ -236,11 +276,20 @@ impl Parser {
                 } else {
                     None
                 };
-                Stmt::Declare { name, global: kw == "global", value, line }
+                Stmt::Declare {
+                    name,
+                    global: kw == "global",
+                    value,
+                    line,
+                }
             }
             Tok::Sym("return") => {
                 self.bump();
-                let value = if matches!(self.peek(), Tok::Newline | Tok::Eof) || self.is("end") { None } else { Some(self.expr()?) };
+                let value = if matches!(self.peek(), Tok::Newline | Tok::Eof) || self.is("end") {
+                    None
+                } else {
+                    Some(self.expr()?)
+                };
                 Stmt::Return(value, line)
             }
             Tok::Sym("break") => {
@@ -256,7 +305,10 @@ impl Parser {
                 Stmt::Halt(line)
             }
             Tok::Sym(kw @ ("thread" | "run" | "join" | "kill" | "sec")) => {
-                return Err(ScriptError::Unsupported { line, what: format!("'{kw}' (threads and secondary programs)") });
+                return Err(ScriptError::Unsupported {
+                    line,
+                    what: format!("'{kw}' (threads and secondary programs)"),
+                });
             }
             _ => {
                 let target = self.expr()?;
@@ -264,12 +316,34 @@ impl Parser {
                     self.bump();
                     let value = self.expr()?;
                     match target {
-                        Expr::Var(name, _) => Stmt::Assign { name, index: None, value, line },
-                        Expr::Index(list, index, _) => match *list {
-                            Expr::Var(name, _) => Stmt::Assign { name, index: Some(*index), value, line },
-                            _ => return Err(ScriptError::syntax(line, "a variable or a variable's element before '='", "another expression")),
+                        Expr::Var(name, _) => Stmt::Assign {
+                            name,
+                            index: None,
+                            value,
+                            line,
                         },
-                        _ => return Err(ScriptError::syntax(line, "a variable or a variable's element before '='", "another expression")),
+                        Expr::Index(list, index, _) => match *list {
+                            Expr::Var(name, _) => Stmt::Assign {
+                                name,
+                                index: Some(*index),
+                                value,
+                                line,
+                            },
+                            _ => {
+                                return Err(ScriptError::syntax(
+                                    line,
+                                    "a variable or a variable's element before '='",
+                                    "another expression",
+                                ));
+                            }
+                        },
+                        _ => {
+                            return Err(ScriptError::syntax(
+                                line,
+                                "a variable or a variable's element before '='",
+                                "another expression",
+                            ));
+                        }
                     }
                 } else {
                     Stmt::Expr(target, line)
@@ -291,21 +365,42 @@ impl Parser {
             &[("or", BinOp::Or)],
             &[("xor", BinOp::Xor)],
             &[("and", BinOp::And)],
-            &[("==", BinOp::Eq), ("!=", BinOp::Ne), ("<", BinOp::Lt), ("<=", BinOp::Le), (">", BinOp::Gt), (">=", BinOp::Ge)],
+            &[
+                ("==", BinOp::Eq),
+                ("!=", BinOp::Ne),
+                ("<", BinOp::Lt),
+                ("<=", BinOp::Le),
+                (">", BinOp::Gt),
+                (">=", BinOp::Ge),
+            ],
             &[("+", BinOp::Add), ("-", BinOp::Sub)],
             &[("*", BinOp::Mul), ("/", BinOp::Div), ("%", BinOp::Mod)],
         ];
-        let Some(ops) = LEVELS.get(level) else { return self.unary() };
+        let Some(ops) = LEVELS.get(level) else {
+            return self.unary();
+        };
         // `and`'s operands may be negations; `not` binds looser than the comparisons.
-        let mut left = if level == 2 { self.not()? } else { self.binary(level + 1)? };
+        let mut left = if level == 2 {
+            self.not()?
+        } else {
+            self.binary(level + 1)?
+        };
         loop {
-            let Some((_, op)) = ops.iter().find(|(s, _)| self.is(s)) else { return Ok(left) };
+            let Some((_, op)) = ops.iter().find(|(s, _)| self.is(s)) else {
+                return Ok(left);
+            };
             let line = self.line();
             self.bump();
-            let right = if level == 2 { self.not()? } else { self.binary(level + 1)? };
+            let right = if level == 2 {
+                self.not()?
+            } else {
+                self.binary(level + 1)?
+            };
             left = Expr::Bin(*op, Box::new(left), Box::new(right), line);
             if level == 3 && ops.iter().any(|(s, _)| self.is(s)) {
-                return Err(self.error("the end of the comparison (comparisons do not chain: use 'and')"));
+                return Err(
+                    self.error("the end of the comparison (comparisons do not chain: use 'and')")
+                );
             }
         }
     }
@@ -397,7 +492,10 @@ impl Parser {
             Tok::Name(name) => {
                 self.bump();
                 if name == "p" && self.is("[") {
-                    return Err(ScriptError::Unsupported { line, what: "pose literals p[...]".into() });
+                    return Err(ScriptError::Unsupported {
+                        line,
+                        what: "pose literals p[...]".into(),
+                    });
                 }
                 if self.is("(") {
                     self.bump();

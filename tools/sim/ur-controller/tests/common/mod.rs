@@ -111,8 +111,10 @@ impl Sim {
         )
         .expect("connects to the script port");
         s.write_all(script.as_bytes()).expect("sends the script");
-        s.shutdown(std::net::Shutdown::Write).expect("ends the upload");
-        s.set_read_timeout(Some(Duration::from_secs(10))).expect("timeout");
+        s.shutdown(std::net::Shutdown::Write)
+            .expect("ends the upload");
+        s.set_read_timeout(Some(Duration::from_secs(10)))
+            .expect("timeout");
         let mut answer = String::new();
         let _ = s.read_to_string(&mut answer);
         answer
