@@ -5,7 +5,7 @@
 //! journal tells the story in order.
 //!
 //! Bounds are generous (a loaded 2-core machine); the real figures come from
-//! `tools/fault-bench`, reported in the README.
+//! `tools/fault-bench`, reported in BENCHMARKS.md.
 
 use std::time::Duration;
 

@@ -175,8 +175,7 @@ fn a_stalled_controller_is_reconnected_in_place_and_the_arm_resumes_without_a_ju
     // The wearer's link was not touched by the robot's.
     assert!(
         run.events("device-io", "wearable_link_lost")
-            .filter(|e| t_ns(e) > fault_ns)
-            .next()
+            .find(|e| t_ns(e) > fault_ns)
             .is_none(),
         "the wearable link went down with the robot's"
     );
@@ -403,8 +402,7 @@ fn a_controller_streaming_at_a_tenth_of_its_rate_is_named_and_the_arm_stays_in_f
     );
     assert!(
         run.events("watchdog", "stage_killed")
-            .filter(|e| e.event.subject() == Some("device-io"))
-            .next()
+            .find(|e| e.event.subject() == Some("device-io"))
             .is_none(),
         "device-io was killed as hung"
     );

@@ -110,11 +110,7 @@ fn no_person_the_task_runs_without_fdcm() {
             _ => None,
         })
         .collect();
-    let at_release = modes
-        .iter()
-        .filter(|(t, _)| *t <= up)
-        .next_back()
-        .map(|m| m.1);
+    let at_release = modes.iter().rfind(|(t, _)| *t <= up).map(|m| m.1);
     assert_ne!(
         at_release,
         Some(SafetyMode::Critical as u64),

@@ -132,6 +132,9 @@ pub enum SourceError {
 }
 
 /// What a grab gave.
+// Returned once per frame on the camera's hot loop: boxing the ground truth would allocate
+// per frame, so the variants keep their sizes.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Grab {
     /// A frame, with its ground truth when the source knows it.

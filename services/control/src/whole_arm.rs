@@ -31,22 +31,34 @@ pub struct ClosestPoint {
     pub obstacle: Obstacle,
 }
 
+/// A safety state whose closest point control cannot use: control holds FDCM (`BAD_DATA`).
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum MalformedClosestPoint {
+    /// `arm_link` names no link of the arm.
+    #[error("arm_link {0} names no link of the arm")]
+    UnknownLink(u8),
+    /// The closest points or the separation are NaN or infinite.
+    #[error("the closest points or d_RO are not finite")]
+    NotFinite,
+}
+
 /// The closest point from a safety state whose separation is known, with its velocity from
-/// the measured joints; `None` without a known separation; `Err` when the state's closest
+/// the measured joints; `None` without a known separation; an error when the state's closest
 /// point is malformed (an unknown link, non-finite numbers).
 pub fn closest_point(
     s: &SafetyState,
     body: &ArmBody,
     r: &RobotState,
-) -> Result<Option<ClosestPoint>, ()> {
+) -> Result<Option<ClosestPoint>, MalformedClosestPoint> {
     if s.separation_known == 0 {
         return Ok(None);
     }
-    let link = ArmLink::from_u8(s.arm_link).ok_or(())?;
+    let link =
+        ArmLink::from_u8(s.arm_link).ok_or(MalformedClosestPoint::UnknownLink(s.arm_link))?;
     let point = Vector3::from(s.arm_point_base_m);
     let person = Vector3::from(s.person_point_base_m);
     if !(point.iter().chain(person.iter()).all(|v| v.is_finite()) && s.d_ro_m.is_finite()) {
-        return Err(());
+        return Err(MalformedClosestPoint::NotFinite);
     }
     let away = point - person;
     let normal_base = if away.norm() > 1e-9 {

@@ -48,7 +48,7 @@ fn a_hand_over_the_forearm_bends_the_elbow_away_while_the_task_goes_on() {
         ..SafetyState::default()
     };
     let closest = closest_point(&s, &body, &r)
-        .unwrap_or_else(|()| panic!("malformed"))
+        .unwrap_or_else(|e| panic!("malformed: {e}"))
         .unwrap_or_else(|| panic!("none"));
     let tcp = Vector3::from(r.tcp_in_base_m);
     let goal = tcp + Vector3::new(0.0, -0.3, 0.0);

@@ -100,6 +100,10 @@ pub struct MarkerDetector {
 #[error("OpenCV: {0}")]
 pub struct DetectError(#[from] pub opencv::Error);
 
+/// Edge-line refinement's result: the corners, whether the refinement worked, and whether
+/// the corners are in undistorted pixel coordinates.
+type RefinedCorners = ([(f64, f64); 4], bool, bool);
+
 impl MarkerDetector {
     /// A detector for `dictionary` seen through `intrinsics`.
     pub fn new(
@@ -256,7 +260,7 @@ impl MarkerDetector {
                 .collect();
             self.corners = moved;
         }
-        let stride = gray.mat_step().get(0).copied().unwrap_or(0);
+        let stride = gray.mat_step().first().copied().unwrap_or(0);
         let image = match gray.data_bytes() {
             Ok(data) if gray.typ() == core::CV_8UC1 => Some(GrayImage {
                 data,
@@ -328,7 +332,7 @@ impl MarkerDetector {
         &mut self,
         image: &GrayImage<'_>,
         corners: &[(f64, f64); 4],
-    ) -> Result<([(f64, f64); 4], bool, bool), DetectError> {
+    ) -> Result<RefinedCorners, DetectError> {
         if !refine::find_edge_points(image, corners, &self.edge_params, &mut self.edges) {
             return Ok((*corners, false, false));
         }

@@ -207,10 +207,10 @@ fn edge_crossing(
     let middle = steps / 2;
     let mut best: Option<(usize, f64)> = None;
     for i in i_dark..i_bright {
-        if let Some(t) = crossing_at(i, level(0.5)) {
-            if best.is_none_or(|(j, _)| i.abs_diff(middle) < j.abs_diff(middle)) {
-                best = Some((i, t));
-            }
+        if let Some(t) = crossing_at(i, level(0.5))
+            && best.is_none_or(|(j, _)| i.abs_diff(middle) < j.abs_diff(middle))
+        {
+            best = Some((i, t));
         }
     }
     best.map(|(_, t)| t)

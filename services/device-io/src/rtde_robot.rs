@@ -177,8 +177,8 @@ struct Reconnect {
 
 /// Where a session's state packages come from and its inputs go.
 enum Link {
-    /// A controller over RTDE.
-    Rtde(RtdeClient),
+    /// A controller over RTDE (boxed: the client's buffers dwarf the other variant).
+    Rtde(Box<RtdeClient>),
     /// The controller simulated in this process, stepped one cycle per package.
     InProcess(Box<dyn InProcessController>),
 }
@@ -554,6 +554,8 @@ impl RtdeUr10 {
     fn payload_matches(&self, p: &DataPackage) -> Result<(), String> {
         let s = &self.settings;
         let payload = p.get_f64("payload").unwrap_or(f64::NAN);
+        // Written negated so that a NaN payload (not reported) fails the check.
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !((payload - s.payload_kg).abs() <= s.payload_tolerance_kg) {
             return Err(format!(
                 "controller payload {payload} kg, robot.rtde.payload_kg expects {} ± {} kg",
@@ -608,7 +610,7 @@ fn open_session(s: &RtdeSettings, notices: &mut Vec<String>) -> Result<Session, 
     }
     client.start().map_err(lost)?;
     let mut session = Session {
-        client: Link::Rtde(client),
+        client: Link::Rtde(Box::new(client)),
         inputs,
         counter: 0,
         freedrive_asked: None,

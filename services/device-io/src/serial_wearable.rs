@@ -49,7 +49,7 @@ impl SerialWearable {
         Self::with_opener(
             port,
             cfg,
-            Box::new(move || WearableLink::open_with(&path, baud, link_config.clone())),
+            Box::new(move || WearableLink::open_with(&path, baud, link_config)),
         )
     }
 
@@ -61,8 +61,7 @@ impl SerialWearable {
         mut open_port: impl FnMut() -> Box<dyn Port> + Send + 'static,
     ) -> Result<Self, DriverError> {
         let link_config = Self::link_config(cfg);
-        let opener =
-            Box::new(move || Ok(WearableLink::from_port(open_port(), link_config.clone())));
+        let opener = Box::new(move || Ok(WearableLink::from_port(open_port(), link_config)));
         Self::with_opener("the in-process wearable", cfg, opener)
     }
 

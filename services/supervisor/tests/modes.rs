@@ -374,7 +374,7 @@ fn missing_or_untrusted_servo_angles_mean_fdcm_with_their_reason() {
     assert_eq!(judge(Some(&w)).fdcm_reason, SERVO_ANGLES_UNKNOWN | BAD_DATA);
     // Fresh: the separation is computed.
     let w = wearable_at(T0);
-    assert_eq!(judge(Some(&w)).fdcm, false);
+    assert!(!judge(Some(&w)).fdcm);
 }
 
 #[test]

@@ -175,7 +175,7 @@ mod tests {
         for (name, value) in [("b.png", 20.0), ("a.png", 10.0), ("c.png", 30.0)] {
             let img =
                 Mat::new_rows_cols_with_default(8, 8, CV_8UC3, Scalar::all(value)).expect("mat");
-            imgcodecs::imwrite_def(&dir.path().join(name), &img).expect("write");
+            imgcodecs::imwrite_def(dir.path().join(name), &img).expect("write");
         }
         std::fs::write(dir.path().join("notes.txt"), "not an image").expect("write");
         let mut reader = FrameReader::open(dir.path()).expect("open");

@@ -190,15 +190,13 @@ impl CameraIntrinsics {
             ));
         }
 
-        if let Some(model) = doc.get("distortion_model").and_then(Value::as_str) {
-            if !matches!(model, "plumb_bob" | "rational_polynomial") {
-                return Err(field_err(
-                    "distortion_model",
-                    format!(
-                        "'{model}' is not supported; expected plumb_bob or rational_polynomial"
-                    ),
-                ));
-            }
+        if let Some(model) = doc.get("distortion_model").and_then(Value::as_str)
+            && !matches!(model, "plumb_bob" | "rational_polynomial")
+        {
+            return Err(field_err(
+                "distortion_model",
+                format!("'{model}' is not supported; expected plumb_bob or rational_polynomial"),
+            ));
         }
         let distortion = match doc.get("distortion_coefficients") {
             None => Vec::new(),
@@ -276,10 +274,10 @@ fn matrix(doc: &Value, field: &str) -> Result<Matrix, String> {
     };
     let rows = count("rows")?;
     let cols = count("cols")?;
-    if let Some(dt) = node.get("dt").and_then(Value::as_str) {
-        if !matches!(dt, "d" | "f") {
-            return Err(format!("element type `dt: {dt}`; expected d or f"));
-        }
+    if let Some(dt) = node.get("dt").and_then(Value::as_str)
+        && !matches!(dt, "d" | "f")
+    {
+        return Err(format!("element type `dt: {dt}`; expected d or f"));
     }
     let data = node
         .get("data")

@@ -124,8 +124,8 @@ pub enum Event {
     WatchdogLate { gap_ns: u64 },
 }
 
-/// The exit code of a stage that refuses its configuration (the README's promise for bad
-/// input).
+/// The exit code of a stage that refuses its configuration (bad input, as docs/running.md
+/// documents for every binary).
 pub const EXIT_BAD_CONFIG: i32 = 2;
 
 /// What the launcher must do now.

@@ -352,7 +352,7 @@ pub fn write_marker_frames(folder: &Path, video: &Path, count: usize) {
                 PixelFormat::Bgr8,
             )
             .expect("render");
-        imgcodecs::imwrite_def(&folder.join(format!("frame_{i:03}.png")), &frame).expect("png");
+        imgcodecs::imwrite_def(folder.join(format!("frame_{i:03}.png")), &frame).expect("png");
         writer.write(&frame).expect("video frame");
     }
     writer.release().expect("close video");

@@ -30,7 +30,7 @@ fn the_measured_camera_pose_matches_the_true_one() {
     // from above the table's far side, as the workcell's camera has. (Closer, more oblique views
     // are off by more than these bounds — 2.1 mm / 1.8 mrad from (1.5, -0.3, 0.9), 4.6 mm /
     // 2.8 mrad from (1.5, -0.3, 1.4) — with a spread ten times smaller: a bias of the corners on
-    // those renders, not noise; open, see README.)
+    // those renders, not noise; open, see BENCHMARKS.md.)
     for (eye, target) in [
         ([1.3, 0.25, 1.1], [0.6, -0.2, 0.1]),
         ([1.6, 0.2, 1.2], [0.6, -0.1, 0.1]),

@@ -10,6 +10,7 @@
 //! - the controller (glide-ur-sim) stalled for 1 s (SIGSTOP, then SIGCONT) → device-io's first
 //!   robot state after it (the link got back in place, the program re-armed), and → the arm
 //!   running again;
+//!
 //! and the watchdog's (and every stage's) CPU use over a quiet period. Prints a table and
 //! writes the figures as JSON.
 //!
@@ -91,7 +92,7 @@ impl Figures {
 
 fn main() -> ExitCode {
     let args = Args::parse();
-    // Bad arguments or config: exit code 2 before anything starts, as the README promises.
+    // Bad arguments or config: exit code 2 before anything starts, as docs/running.md documents.
     if args.trials == 0
         || !(args.quiet_s.is_finite() && args.quiet_s > 0.0 && args.quiet_s < 3600.0)
     {
@@ -270,14 +271,22 @@ fn main() -> ExitCode {
                 };
                 match kind {
                     "kill" => {
-                        raised.map(|t| kill_override.record(t - fault_ns));
-                        fdcm.map(|t| kill_fdcm.record(t - fault_ns));
-                        back.map(|t| kill_back.record(t - fault_ns));
+                        if let Some(t) = raised {
+                            kill_override.record(t - fault_ns)
+                        }
+                        if let Some(t) = fdcm {
+                            kill_fdcm.record(t - fault_ns)
+                        }
+                        if let Some(t) = back {
+                            kill_back.record(t - fault_ns)
+                        }
                     }
                     _ => {
-                        raised.map(|t| stop_override.record(t.saturating_sub(miss_ns)));
-                        if want_fdcm {
-                            fdcm.map(|t| stop_fdcm.record(t - fault_ns));
+                        if let Some(t) = raised {
+                            stop_override.record(t.saturating_sub(miss_ns))
+                        }
+                        if want_fdcm && let Some(t) = fdcm {
+                            stop_fdcm.record(t - fault_ns)
                         }
                     }
                 }
@@ -382,8 +391,12 @@ fn controller_stalls(
             p.poll();
             std::thread::sleep(Duration::from_micros(200));
         }
-        first.map(|t| back.record(t - resumed_ns));
-        moving.map(|t| running.record(t - resumed_ns));
+        if let Some(t) = first {
+            back.record(t - resumed_ns)
+        }
+        if let Some(t) = moving {
+            running.record(t - resumed_ns)
+        }
         if moving.is_none() {
             progress.println(format!("fault-bench: controller stall trial {trial}: state again {first:?}, running {moving:?}"));
         }

@@ -396,10 +396,11 @@ impl Probe {
         flow.last_seq = Some(m.seq);
         let previous_origin = flow.last_origin;
         if m.origin_seq != 0 {
-            if let Some(last) = previous_origin {
-                if tap == Tap::Hand && m.origin_seq > last.saturating_add(1) {
-                    flow.origins_skipped += m.origin_seq - last - 1;
-                }
+            if let Some(last) = previous_origin
+                && tap == Tap::Hand
+                && m.origin_seq > last.saturating_add(1)
+            {
+                flow.origins_skipped += m.origin_seq - last - 1;
             }
             flow.last_origin = Some(m.origin_seq);
         }
@@ -419,10 +420,10 @@ impl Probe {
             // robot state as the one before it, and is not a tick of the loop.
             let answers_new_state = self.last_command_input_ns != Some(m.input_publish_ns);
             if answers_new_state {
-                if let (true, Some(last)) = (contiguous, self.last_command_ns) {
-                    if m.publish_ns > last {
-                        self.control_period.record(m.publish_ns - last);
-                    }
+                if let (true, Some(last)) = (contiguous, self.last_command_ns)
+                    && m.publish_ns > last
+                {
+                    self.control_period.record(m.publish_ns - last);
                 }
                 self.last_command_ns = Some(m.publish_ns);
             } else if !contiguous {
@@ -464,10 +465,10 @@ impl Probe {
                 // nothing for it (lost sample) leaves its hops out.
                 let mut previous = Some(m.origin_capture_ns);
                 for (i, at) in t.first_publish_ns.iter().enumerate() {
-                    if let (Some(p), Some(a)) = (previous, at) {
-                        if *a >= p {
-                            self.hops[i].record(a - p);
-                        }
+                    if let (Some(p), Some(a)) = (previous, at)
+                        && *a >= p
+                    {
+                        self.hops[i].record(a - p);
                     }
                     previous = *at;
                 }

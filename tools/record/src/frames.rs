@@ -55,7 +55,7 @@ impl std::str::FromStr for FrameSelection {
 impl FrameSelection {
     /// Whether the frame with sequence number `seq` is recorded.
     pub fn takes(self, seq: u64) -> bool {
-        matches!(self, FrameSelection::Every(n) if seq % n == 0)
+        matches!(self, FrameSelection::Every(n) if seq.is_multiple_of(n))
     }
 }
 
@@ -292,10 +292,9 @@ impl Pairing {
                     .pending
                     .front()
                     .is_some_and(|f| f.header.stamp.seq == hand.stamp.origin_seq)
+                    && let Some(frame) = self.pending.pop_front()
                 {
-                    if let Some(frame) = self.pending.pop_front() {
-                        ready.push((frame, Some(hand)));
-                    }
+                    ready.push((frame, Some(hand)));
                 }
             }
         }

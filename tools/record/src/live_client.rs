@@ -95,7 +95,7 @@ impl LiveClient {
     }
 
     /// The next event, or `None` when nothing came for 0.2 s.
-    pub fn next(&mut self) -> Result<Option<Event>, ClientError> {
+    pub fn next_event(&mut self) -> Result<Option<Event>, ClientError> {
         let message = match self.socket.read() {
             Ok(m) => m,
             Err(tungstenite::Error::Io(e))

@@ -97,10 +97,10 @@ impl Outputs {
         }
         let t_ns = value.stamp().publish_ns;
         let bytes = bytemuck::bytes_of(value);
-        if let (Topic::Hand, Some(worker)) = (topic, self.frames.as_mut()) {
-            if let Ok(hand) = glide_record::format::decode::<HandObservation>(topic, bytes) {
-                worker.hand(&hand);
-            }
+        if let (Topic::Hand, Some(worker)) = (topic, self.frames.as_mut())
+            && let Ok(hand) = glide_record::format::decode::<HandObservation>(topic, bytes)
+        {
+            worker.hand(&hand);
         }
         if let Some(live) = &self.live {
             live.service(topic, bytes, t_ns);
@@ -388,12 +388,12 @@ fn run(args: Args) -> Result<(), Fatal> {
             t.drain(&mut out);
         }
         out.write_frames(false);
-        if let (Some(tail), Some(live)) = (journal_tail.as_mut(), out.live.as_ref()) {
-            if last_tail.elapsed() >= Duration::from_millis(100) {
-                last_tail = Instant::now();
-                for line in tail.poll() {
-                    live.journal_line(&line);
-                }
+        if let (Some(tail), Some(live)) = (journal_tail.as_mut(), out.live.as_ref())
+            && last_tail.elapsed() >= Duration::from_millis(100)
+        {
+            last_tail = Instant::now();
+            for line in tail.poll() {
+                live.journal_line(&line);
             }
         }
         if args

@@ -47,10 +47,10 @@ pub struct ChannelCount {
 impl ChannelCount {
     fn count(&mut self, seq: u64) {
         self.messages += 1;
-        if let Some(last) = self.last_seq {
-            if seq > last + 1 {
-                self.lost += seq - last - 1;
-            }
+        if let Some(last) = self.last_seq
+            && seq > last + 1
+        {
+            self.lost += seq - last - 1;
         }
         self.last_seq = Some(seq);
     }

@@ -294,7 +294,12 @@ fn draw_distance(area: &Area, data: &PlotData) -> Result<(), String> {
         )
     });
     chart.draw_series(bands).map_err(e)?;
-    let lines: [(&str, RGBColor, Box<dyn Fn(&SafetySample) -> Option<f64>>); 3] = [
+    type Series<'a> = (
+        &'a str,
+        RGBColor,
+        Box<dyn Fn(&SafetySample) -> Option<f64> + 'a>,
+    );
+    let lines: [Series; 3] = [
         ("d_RO", BLUE, Box::new(|s| s.d_ro_m.map(|d| d.min(d_max)))),
         (
             "FDCM threshold max(d_ACT, S_p)",
@@ -411,7 +416,9 @@ fn draw_orientation(area: &Area, data: &PlotData) -> Result<(), String> {
     let deg = f64::to_degrees;
     let panels = area.split_evenly((2, 1));
     let t_end = data.safety.last().map_or(1.0, |s| s.t_s).max(1e-3);
-    let axes: [(&str, fn(&(f64, f64, f64)) -> f64, Option<f64>); 2] = [
+    // A panel's title, the inclination it reads from a sample, and its target.
+    type Axis<'a> = (&'a str, fn(&(f64, f64, f64)) -> f64, Option<f64>);
+    let axes: [Axis; 2] = [
         (
             "about the camera x axis",
             |i| i.1,

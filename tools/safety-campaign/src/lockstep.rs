@@ -181,15 +181,11 @@ pub fn run_path(
         Ok(m) => m,
         Err(e) => panic!("{e}"),
     };
-    let mut controller = match Controller::new(
-        &cfg.control,
-        &cfg.safety,
-        world.body.clone(),
-        cfg.robot.rate_hz,
-    ) {
-        Ok(c) => c,
-        Err(e) => panic!("{e:?}"),
-    };
+    let mut controller =
+        match Controller::new(&cfg.control, &cfg.safety, world.body, cfg.robot.rate_hz) {
+            Ok(c) => c,
+            Err(e) => panic!("{e:?}"),
+        };
     let ssm = cfg.separation.ssm;
     let stop_decel = glide_rtde::program::STOP_DECEL_RAD_S2;
     let dt = world.dt_s;

@@ -330,7 +330,7 @@ pub fn generate(
         |hand_centre: Vector3<f64>| -> [f64; 3] { (hand_centre - hand_from_marker).into() };
     let drift = |t: f64| {
         if orientation_drift {
-            (0.4 * t / 12.0) * if index % 2 == 0 { 1.0 } else { -1.0 }
+            (0.4 * t / 12.0) * if index.is_multiple_of(2) { 1.0 } else { -1.0 }
         } else {
             0.0
         }

@@ -5,6 +5,7 @@
 //!   writes a frame), sent zero-copy; the echo side reads it in place;
 //! - Unix-domain stream socket: the same payload serialised with bincode (a copy), written,
 //!   read and deserialised on the other side (a copy);
+//!
 //! each polling (busy receive) and event-woken (iceoryx2 event / blocking read). Round trips,
 //! µs, as p50 and p99 and the ratio socket / iceoryx2.
 //!
@@ -223,14 +224,13 @@ fn spawn_echo(spec: &str, target: &str) -> Result<std::process::Child> {
 /// How long one round trip may take before the echo side counts as gone.
 const ROUND_TRIP_LIMIT: Duration = Duration::from_secs(10);
 
+/// Round-trip histograms per payload size, ns: with the fill, and without it.
+type WithAndWithoutFill = (Vec<Histogram<u64>>, Vec<Histogram<u64>>);
+
 /// Round trips over iceoryx2, ns per size: with the payload's fill (writing the frame into
 /// the loaned sample), and without it (what the transport itself costs; a camera captures
 /// straight into the sample, so the fill is the frame's production, not its transport).
-fn bench_iox(
-    run: &str,
-    event: bool,
-    base: u32,
-) -> Result<(Vec<Histogram<u64>>, Vec<Histogram<u64>>)> {
+fn bench_iox(run: &str, event: bool, base: u32) -> Result<WithAndWithoutFill> {
     let node = node()?;
     let [ping, pong, ping_ev, pong_ev] = names(run);
     let publisher = slice_service(&node, &ping)?

@@ -99,6 +99,8 @@ fn render_set(
             (tilt * heading.sin()).clamp(-1.5, 1.5),
             (tilt * heading.cos()).clamp(-1.5, 1.5),
         );
+        // ±3.14 rad, not π: the seeded poses the accuracy figures were measured on.
+        #[allow(clippy::approx_constant)]
         let rotation = marker_rotation_from_inclinations(ix, iy, rng.range(-3.14, 3.14));
         let pose = Pose::from_parts(Translation3::new(x, y, z), rotation);
         renderer
@@ -113,7 +115,7 @@ fn render_set(
                 PixelFormat::Gray8,
             )
             .expect("render");
-        opencv::imgcodecs::imwrite_def(&dir.join(format!("frame_{i:04}.png")), &frame)
+        opencv::imgcodecs::imwrite_def(dir.join(format!("frame_{i:04}.png")), &frame)
             .expect("write png");
         truths.push(Truth {
             id,
@@ -314,7 +316,7 @@ fn a_moving_marker_is_tracked_in_its_region_between_whole_frame_searches() {
                 PixelFormat::Gray8,
             )
             .expect("render");
-        opencv::imgcodecs::imwrite_def(&dir.path().join(format!("frame_{i:04}.png")), &frame)
+        opencv::imgcodecs::imwrite_def(dir.path().join(format!("frame_{i:04}.png")), &frame)
             .expect("write png");
         truths.push(Truth { id: 7, position });
     }

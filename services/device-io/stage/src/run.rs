@@ -253,10 +253,10 @@ impl Actuator {
                 "robot link lost after {cycles} cycles: {e}"
             )));
         }
-        if let Some(origin) = command.map(|c| c.stamp.origin_seq).filter(|o| *o != 0) {
-            if self.sent_origin.is_none_or(|(sent, _)| sent != origin) {
-                self.sent_origin = Some((origin, monotonic_now_ns()));
-            }
+        if let Some(origin) = command.map(|c| c.stamp.origin_seq).filter(|o| *o != 0)
+            && self.sent_origin.is_none_or(|(sent, _)| sent != origin)
+        {
+            self.sent_origin = Some((origin, monotonic_now_ns()));
         }
         Ok(())
     }

@@ -287,13 +287,13 @@ impl Launcher {
             });
         }
         self.track(program.id, Process::Child(child));
-        if program.realtime_priority > 0 {
-            if let Err(e) = set_realtime_priority(pid, program.realtime_priority) {
-                self.notices.push(format!(
+        if program.realtime_priority > 0
+            && let Err(e) = set_realtime_priority(pid, program.realtime_priority)
+        {
+            self.notices.push(format!(
                     "{}: real-time priority {} refused ({e}); it runs on the normal scheduler (needs root, CAP_SYS_NICE or an RLIMIT_RTPRIO of at least the priority)",
                     program.id, program.realtime_priority
                 ));
-            }
         }
         Ok(pid)
     }

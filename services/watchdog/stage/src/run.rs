@@ -230,18 +230,18 @@ fn check_no_foreign_pipeline(
     let suffix = format!("@{instance}");
     let mut foreign = Vec::new();
     let _ = Node::<Ipc>::list(glide_runtime::stage::iceoryx2_config(), |state| {
-        if let NodeState::Alive(view) = state {
-            if let Some(details) = view.details() {
-                let name = details.name().to_string();
-                let pid = view
-                    .id()
-                    .pid::<Ipc>()
-                    .map(|p| p.value() as u32)
-                    .unwrap_or(0);
-                let ours = programs.iter().any(|p| launcher.pid(p.id) == Some(pid));
-                if name.ends_with(&suffix) && !ours {
-                    foreign.push(format!("{name} (pid {pid})"));
-                }
+        if let NodeState::Alive(view) = state
+            && let Some(details) = view.details()
+        {
+            let name = details.name().to_string();
+            let pid = view
+                .id()
+                .pid::<Ipc>()
+                .map(|p| p.value() as u32)
+                .unwrap_or(0);
+            let ours = programs.iter().any(|p| launcher.pid(p.id) == Some(pid));
+            if name.ends_with(&suffix) && !ours {
+                foreign.push(format!("{name} (pid {pid})"));
             }
         }
         CallbackProgression::Continue
@@ -343,7 +343,7 @@ pub fn run(
         w.hold_s
     );
     journal.event(&Journalled::StageStarted(StartDetails::Watchdog {
-        dead_nodes_cleaned: cleaned.cleanups as u64,
+        dead_nodes_cleaned: cleaned.cleanups,
         adopted: adopted.len() as u64,
         realtime_priority: if own_priority_refused.is_some() {
             0
@@ -397,18 +397,18 @@ pub fn run(
         );
         last_round_ns = now;
         for (i, (id, sub)) in health.iter().enumerate() {
-            if take_newest(sub, &mut newest[i]) {
-                if let Some(h) = newest[i] {
-                    policy.on_heartbeat(
-                        *id,
-                        h.pid,
-                        h.stamp.seq,
-                        h.stamp.publish_ns,
-                        h.allocations,
-                        now,
-                        &mut events,
-                    );
-                }
+            if take_newest(sub, &mut newest[i])
+                && let Some(h) = newest[i]
+            {
+                policy.on_heartbeat(
+                    *id,
+                    h.pid,
+                    h.stamp.seq,
+                    h.stamp.publish_ns,
+                    h.allocations,
+                    now,
+                    &mut events,
+                );
             }
         }
         let mut any_exit = false;

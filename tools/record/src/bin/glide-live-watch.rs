@@ -43,7 +43,10 @@ fn run(args: Args) -> Result<(), Fatal> {
     .map_err(|e| Fatal::runtime(e.to_string()))?;
     let mut counts: BTreeMap<String, (u64, u64)> = BTreeMap::new();
     while Instant::now() < until {
-        match client.next().map_err(|e| Fatal::runtime(e.to_string()))? {
+        match client
+            .next_event()
+            .map_err(|e| Fatal::runtime(e.to_string()))?
+        {
             Some(Event::ServerInfo { name, capabilities }) => {
                 println!("glide-live-watch: {name}; capabilities {capabilities:?}")
             }

@@ -764,13 +764,12 @@ mod tests {
     #[ignore]
     fn cost_per_cycle_of_our_program() {
         let mut c = running(Model::ESeries, PROGRAM);
-        let mut k = arm(&mut c);
+        let first = arm(&mut c);
         let n = 200_000;
         let t0 = std::time::Instant::now();
-        for _ in 0..n {
+        for k in first..first + n {
             command(&mut c, CMD_SPEEDJ, k, [0.1, -0.1, 0.05, 0.0, 0.2, 0.0], 2.0);
             c.step();
-            k += 1;
         }
         let per = t0.elapsed().as_secs_f64() / n as f64;
         println!(

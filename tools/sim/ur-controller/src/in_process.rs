@@ -128,7 +128,7 @@ mod tests {
         let setup = ArmSetup {
             model: Model::Cb3,
             rate_hz: 125.0,
-            initial_q_rad: [0.1, -1.5707963267948966, 1.2, -0.3, 1e-9, 3.0],
+            initial_q_rad: [0.1, -std::f64::consts::FRAC_PI_2, 1.2, -0.3, 1e-9, 3.0],
             payload_kg: 2.25,
             tcp_offset: [0.0, 0.0, 0.15, 0.0, 0.0, -0.5],
         };

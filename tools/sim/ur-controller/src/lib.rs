@@ -140,7 +140,7 @@ fn bind(ip: IpAddr, port: u16, what: &str) -> anyhow::Result<TcpListener> {
 }
 
 /// Why the simulator could not run: the exit code tells a bad configuration (2) from a
-/// failure at run time (1), as the README promises.
+/// failure at run time (1), as docs/running.md documents.
 #[derive(Debug, thiserror::Error)]
 pub enum RunError {
     /// An argument or the configuration is wrong.

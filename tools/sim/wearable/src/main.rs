@@ -39,7 +39,7 @@ struct Args {
     garbage_every_s: Option<f64>,
 }
 
-/// Bad arguments, refused before anything starts (exit code 2, as the README promises).
+/// Bad arguments, refused before anything starts (exit code 2, as docs/running.md documents).
 fn check_args(args: &Args) -> Result<(), String> {
     if let Some(every) = args.garbage_every_s
         && !(every.is_finite() && every > 0.0)
