@@ -5,7 +5,11 @@
 # Called by services/start.sh and tests/run.sh; safe to run again.
 set -euo pipefail
 
-packages=(libopencv-dev clang pkg-config python3-venv fonts-dejavu-core)
+rustup_hint="install a Rust toolchain with rustup (https://rustup.rs), then open a new shell"
+command -v cargo >/dev/null || { echo "install-deps: cargo not found; $rustup_hint" >&2; exit 1; }
+command -v rustc >/dev/null || { echo "install-deps: rustc not found; $rustup_hint" >&2; exit 1; }
+
+packages=(libopencv-dev clang pkg-config make python3-venv fonts-dejavu-core)
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
@@ -22,7 +26,10 @@ if ((${#missing[@]})); then
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-command -v cargo >/dev/null || { echo "install-deps: cargo not found; install a Rust toolchain (rustup) first" >&2; exit 1; }
+command -v python3 >/dev/null || {
+    echo "install-deps: python3 not found (the Python test peers need it); install it with 'apt-get install python3 python3-venv'" >&2
+    exit 1
+}
 
 # Python peers of two tests, pinned to the versions the tests were written against, in
 # target/py-venv: ur-rtde for the simulator's interoperability test
@@ -37,6 +44,13 @@ for spec in sys.argv[1:]:
 if ! "$py_venv/bin/python" -c "$check" "${python_packages[@]}" 2>/dev/null; then
     echo "install-deps: creating $py_venv with ${python_packages[*]}"
     rm -rf "$py_venv"
-    python3 -m venv "$py_venv"
-    "$py_venv/bin/pip" install -q --disable-pip-version-check "${python_packages[@]}"
+    python3 -m venv "$py_venv" || {
+        echo "install-deps: 'python3 -m venv' failed; install the venv module with 'apt-get install python3-venv'" >&2
+        exit 1
+    }
+    "$py_venv/bin/pip" install -q --disable-pip-version-check "${python_packages[@]}" || {
+        echo "install-deps: pip could not install ${python_packages[*]}: they come from the Python package index, so this step needs the network" >&2
+        rm -rf "$py_venv"
+        exit 1
+    }
 fi

@@ -6,12 +6,37 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::process::Command;
 
+/// The host's target triple (`rustc -vV`'s `host:` line), the platform this test runs on.
+fn host_triple() -> String {
+    let rustc = std::env::var("RUSTC").unwrap_or_else(|_| "rustc".into());
+    let out = Command::new(&rustc)
+        .arg("-vV")
+        .output()
+        .unwrap_or_else(|e| panic!("{rustc} -vV: {e}"));
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .find_map(|l| l.strip_prefix("host: "))
+        .unwrap_or_else(|| panic!("no `host:` line in {rustc} -vV"))
+        .trim()
+        .to_owned()
+}
+
 /// Package name → the names of its normal (not dev, not build) dependencies in the workspace
 /// graph, and the names of the workspace's own packages.
 fn graph() -> (BTreeMap<String, BTreeSet<String>>, BTreeSet<String>) {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    // The host platform's graph only: the whole lock file's would need the manifest of every
+    // package for every platform, which a machine whose cache holds only what its own build
+    // fetched does not have (and the layering is the same on every platform).
     let out = Command::new(cargo)
-        .args(["metadata", "--format-version", "1", "--offline"])
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--offline",
+            "--filter-platform",
+        ])
+        .arg(host_triple())
         .current_dir(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
         .output()
         .expect("cargo metadata runs");

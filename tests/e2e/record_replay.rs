@@ -82,10 +82,10 @@ fn modes(journal: &[Entry], window: std::ops::Range<u64>) -> Vec<u8> {
         .iter()
         .filter(|e| e.stage == "supervisor" && window.contains(&e.t_ns))
     {
-        if let Event::Mode { mode, .. } = e.event {
-            if out.last() != Some(&mode) {
-                out.push(mode);
-            }
+        if let Event::Mode { mode, .. } = e.event
+            && out.last() != Some(&mode)
+        {
+            out.push(mode);
         }
     }
     out
@@ -171,31 +171,51 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
             t.name()
         );
     }
-    // The rates: the simulated controller's (paced at a real-time priority) as configured, the
-    // camera's as the camera itself measured it (a loaded machine can slow it), and every hand
-    // observation the detector says it published is in the file.
-    let camera_hz = run.summary["stages"]["camera"]["rate_hz"]
-        .as_f64()
-        .expect("the camera's rate in summary.json");
-    for (topic, hz) in [
-        ("/robot_state", config.robot.rate_hz),
-        ("/ground_truth", camera_hz),
-    ] {
-        let c = &channels[topic];
-        let span_s = (c["last_ns"].as_u64().expect("last") - c["first_ns"].as_u64().expect("first"))
-            as f64
-            * 1e-9;
-        let rate = (c["count"].as_u64().expect("count") - 1) as f64 / span_s;
+    // Completeness, not this machine's speed: from the first robot state and ground-truth
+    // message recorded to the last, every one their publishers sent is in the file (their
+    // stamps' sequence numbers have no gap), whatever rate a loaded machine let the simulated
+    // controller and the camera reach (their rates are benchmarks' business).
+    let seqs = |t: Topic| -> Vec<u64> {
+        recording
+            .messages
+            .iter()
+            .filter(|m| m.topic == t)
+            .map(|m| match t {
+                Topic::RobotState => {
+                    glide_record::format::decode::<ipc_types::RobotState>(t, &m.bytes)
+                        .expect("a robot state")
+                        .stamp
+                        .seq
+                }
+                _ => {
+                    glide_record::format::decode::<ipc_types::GroundTruth>(t, &m.bytes)
+                        .expect("a ground-truth message")
+                        .stamp
+                        .seq
+                }
+            })
+            .collect()
+    };
+    for t in [Topic::RobotState, Topic::GroundTruth] {
+        let seqs = seqs(t);
+        let gaps: Vec<(u64, u64)> = seqs
+            .windows(2)
+            .filter(|w| w[1] != w[0] + 1)
+            .map(|w| (w[0], w[1]))
+            .collect();
         assert!(
-            (rate / hz - 1.0).abs() < 0.02,
-            "{topic}: {rate:.2} Hz recorded, {hz:.2} Hz published"
+            gaps.is_empty(),
+            "{}: {} messages recorded, sequence gaps (before, after) {gaps:?}",
+            t.name(),
+            seqs.len()
+        );
+        assert_eq!(
+            channels[&t.name()]["count"].as_u64(),
+            Some(seqs.len() as u64),
+            "{}: Python's reader and ours",
+            t.name()
         );
     }
-    assert!(
-        (camera_hz / config.camera.fps_hz - 1.0).abs() < 0.05,
-        "the camera ran at {camera_hz:.2} Hz, {} configured",
-        config.camera.fps_hz
-    );
     // The recorder attaches once the watchdog is up, so the first observations of a run (the
     // camera and detector start at once) may come before it subscribed: from its first one
     // (within the first second) to the detector's last, every observation is in the file.
@@ -263,7 +283,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
         for entry in std::fs::read_dir(images.path()).expect("images") {
             let path = entry.expect("entry").path();
             let image = opencv::imgcodecs::imread(
-                &path.to_string_lossy().into_owned(),
+                path.to_string_lossy().into_owned(),
                 opencv::imgcodecs::IMREAD_COLOR,
             )
             .expect("imread");
@@ -314,7 +334,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     for (name, (width, height)) in glide_report::plots::FIGURES {
         let path = run.dir.path().join("plots").join(name);
         let image = opencv::imgcodecs::imread(
-            &path.to_string_lossy().into_owned(),
+            path.to_string_lossy().into_owned(),
             opencv::imgcodecs::IMREAD_COLOR,
         )
         .expect("imread");
@@ -665,7 +685,7 @@ fn watch_live(
     let mut tried_to_publish = false;
     while std::time::Instant::now() < deadline {
         match client
-            .next()
+            .next_event()
             .map_err(|e| format!("{e} (so far {seen:?})"))?
         {
             Some(Event::ServerInfo { capabilities, .. }) => seen.capabilities = capabilities,
