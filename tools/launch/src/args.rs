@@ -29,7 +29,9 @@ Examples:
   services/start.sh --status                  the health of a running pipeline
 
 Stage output goes to <run-dir>/<stage>.log; the console shows one line per watchdog event (also
-in <run-dir>/watchdog.log); the run's records go to <run-dir>/journal.jsonl (one line per
+in <run-dir>/watchdog.log) and the pipeline's status (safety mode, separation and FDCM threshold,
+FDCM and why, task cycles and waypoints, frames and the marker found): on a terminal one line
+redrawn each second, otherwise a plain line every 5 s; the run's records go to <run-dir>/journal.jsonl (one line per
 safety-relevant event, CLOCK_MONOTONIC ns) and <run-dir>/summary.json. If the watchdog itself
 dies, the stages run on (device-io holds the arm in FDCM) and it is restarted with the config's
 back-off (watchdog.backoff_initial_s, doubling up to watchdog.backoff_max_s); the new one adopts

@@ -21,6 +21,7 @@ use glide_watchdog::policy::ExitKind;
 use ipc_types::StageId;
 
 use crate::args::Launch;
+use crate::console::{Console, intro};
 use crate::simulators::Simulators;
 use glide_runtime::process::{Output, Supervised, last_line_of};
 
@@ -243,7 +244,12 @@ pub fn run(
         launch.config.display(),
         run_dir.display()
     );
+    for line in intro(&run_dir, &config.instance, launch.live_port) {
+        say!("{line}");
+    }
     let started = Instant::now();
+    // The status line, from now until the pipeline is down.
+    let mut console = Console::start(&config.instance, &run_dir, started);
     let mut status = 0u8;
     let mut backoff = Backoff::of(&config.watchdog);
     // Watchdogs that said they started (the journal is appended to by each).
@@ -295,13 +301,16 @@ pub fn run(
         while wd.exited().is_none() {
             look(&mut starts, &mut this_up);
             let came_up = starts > 0;
-            if came_up && !recorder_tried && !asked_to_stop {
-                if let Some(recorder) = &recorder {
-                    recorder_tried = true;
-                    recording = start_recorder(recorder, launch, &run_dir, &run_id);
-                    if recording.is_none() {
-                        status = EXIT_RUNTIME;
-                    }
+            console.tick(came_up);
+            if came_up
+                && !recorder_tried
+                && !asked_to_stop
+                && let Some(recorder) = &recorder
+            {
+                recorder_tried = true;
+                recording = start_recorder(recorder, launch, &run_dir, &run_id);
+                if recording.is_none() {
+                    status = EXIT_RUNTIME;
                 }
             }
             // After `--duration`, a watchdog just restarted is let come up first (it then adopts the
@@ -368,9 +377,11 @@ pub fn run(
         );
         let until = Instant::now() + wait;
         while Instant::now() < until && !stopping() && !timed_out() {
+            console.tick(true);
             std::thread::sleep(TICK);
         }
     }
+    console.finish();
 
     if stop_leftover_stages(&run_dir, &bins.dir) {
         status = EXIT_RUNTIME;
@@ -521,22 +532,21 @@ fn stop_leftover_stages(run_dir: &Path, bin_dir: &Path) -> bool {
         let Ok(text) = std::fs::read_to_string(&pid_file) else {
             continue;
         };
-        if let Ok(pid) = text.trim().parse::<u32>() {
-            if is_alive(pid) && exe_of(pid).is_some_and(|exe| exe.starts_with(bin_dir)) {
-                say_err!(
-                    "start.sh: {stage} (pid {pid}) still runs after the watchdog; stopping it"
-                );
-                signal(pid, libc::SIGCONT);
-                signal(pid, libc::SIGTERM);
-                let until = Instant::now() + Duration::from_secs(5);
-                while is_alive(pid) && Instant::now() < until {
-                    std::thread::sleep(Duration::from_millis(100));
-                }
-                if is_alive(pid) {
-                    signal(pid, libc::SIGKILL);
-                }
-                found = true;
+        if let Ok(pid) = text.trim().parse::<u32>()
+            && is_alive(pid)
+            && exe_of(pid).is_some_and(|exe| exe.starts_with(bin_dir))
+        {
+            say_err!("start.sh: {stage} (pid {pid}) still runs after the watchdog; stopping it");
+            signal(pid, libc::SIGCONT);
+            signal(pid, libc::SIGTERM);
+            let until = Instant::now() + Duration::from_secs(5);
+            while is_alive(pid) && Instant::now() < until {
+                std::thread::sleep(Duration::from_millis(100));
             }
+            if is_alive(pid) {
+                signal(pid, libc::SIGKILL);
+            }
+            found = true;
         }
         let _ = std::fs::remove_file(&pid_file);
     }
