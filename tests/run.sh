@@ -49,7 +49,11 @@ cargo test --release --locked --workspace --no-fail-fast 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
 
-# cargo prints one `test result:` line per test binary (doc tests included).
+if [ "$status" -ne 0 ]; then
+    say "FAILED (cargo test exit code $status): the failing test binaries are listed above" >&2
+fi
+# cargo prints one `test result:` line per test binary (doc tests included); the count is the
+# last line.
 awk '
     /^test result: / {
         binaries++
@@ -64,7 +68,4 @@ awk '
         printf "tests: %d passed, %d failed, %d skipped\n", passed, failed, ignored
     }
 ' "$log"
-if [ "$status" -ne 0 ]; then
-    say "FAILED (cargo test exit code $status): the failing test binaries are listed above" >&2
-fi
 exit "$status"
