@@ -151,7 +151,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     }
 
     // The same file read by Python's mcap reader (not our code): every channel with its schema,
-    // and the services at their configured rates within 2 %.
+    // and the count our reader found on each.
     let images = tempfile::tempdir().expect("images dir");
     let channels = python_mcap_channels(&file, images.path());
     let config =
