@@ -143,6 +143,7 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
         _ => Value::Null,
     };
     let mode_times = stage_field("supervisor", "mode_time_s");
+    let stale = StaleCommandFreedrives::of(entries);
     json!({
         "duration_s": duration_s,
         "stages": stages,
@@ -160,7 +161,52 @@ pub fn summarize(entries: &[Entry], baseline: Option<&Value>) -> Value {
         "task_cycle_time_s": cycles.filter(|c| *c > 0.0).map(|c| duration_s / c),
         "tcp_path_per_cycle_m": path_per_cycle,
         "avoidance_path_m": avoidance,
+        "stale_command_freedrives": stale.entries,
+        "stale_command_freedrive_s": stale.seconds,
     })
+}
+
+/// The arm's freedrives that a stale command began (device-io's `robot_action` events): how
+/// many times the arm went from following speed commands into freedrive for
+/// `COMMAND_STALE`, and the time from each such entry to its next speed command (the way back
+/// included: the brake, the release hold, the restart), s.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StaleCommandFreedrives {
+    /// Entries into freedrive from motion for a stale command.
+    pub entries: u64,
+    /// Their time until the arm followed a speed command again, s.
+    pub seconds: f64,
+}
+
+impl StaleCommandFreedrives {
+    /// Counted over time-ordered `entries`.
+    pub fn of(entries: &[Entry]) -> Self {
+        use glide_runtime::journal::ActionKind;
+        let mut out = Self::default();
+        let mut moving = false;
+        let mut since_ns: Option<u64> = None;
+        for e in entries.iter().filter(|e| e.stage == "device-io") {
+            let Event::RobotAction { action, reason } = &e.event else {
+                continue;
+            };
+            match action {
+                ActionKind::JointSpeed => {
+                    if let Some(since) = since_ns.take() {
+                        out.seconds += e.t_ns.saturating_sub(since) as f64 * 1e-9;
+                    }
+                    moving = true;
+                }
+                _ => {
+                    if moving && reason & ipc_types::fdcm_reason::COMMAND_STALE != 0 {
+                        out.entries += 1;
+                        since_ns = Some(e.t_ns);
+                    }
+                    moving = false;
+                }
+            }
+        }
+        out
+    }
 }
 
 /// What `services/start.sh` says at the end of a run, read from the journal's typed events:
@@ -296,6 +342,37 @@ pub fn plot_recording(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stale_command_freedrives_are_counted_from_motion_to_the_next_speed_command() {
+        use glide_runtime::journal::ActionKind;
+        use ipc_types::fdcm_reason::{COMMAND_STALE, HAND_TOO_CLOSE, RELEASE_PENDING, STARTING};
+        let action = |t_ms: u64, action: ActionKind, reason: u32| Entry {
+            t_ns: t_ms * 1_000_000,
+            stage: "device-io".into(),
+            event: Event::RobotAction { action, reason },
+            unix_ns: 0,
+            instance: "test".into(),
+            run_id: None,
+        };
+        let entries = [
+            // Starting: freedrive for no command yet, not from motion.
+            action(0, ActionKind::Freedrive, COMMAND_STALE | STARTING),
+            action(1000, ActionKind::JointSpeed, 0),
+            // A stale command, its release pending, motion again 120 ms after the entry.
+            action(2000, ActionKind::Freedrive, COMMAND_STALE),
+            action(2020, ActionKind::Freedrive, COMMAND_STALE | RELEASE_PENDING),
+            action(2120, ActionKind::JointSpeed, 0),
+            // A freedrive for another reason is not counted.
+            action(3000, ActionKind::Freedrive, HAND_TOO_CLOSE),
+            action(4000, ActionKind::JointSpeed, 0),
+            action(5000, ActionKind::Freedrive, COMMAND_STALE),
+            action(6000, ActionKind::JointSpeed, 0),
+        ];
+        let stale = StaleCommandFreedrives::of(&entries);
+        assert_eq!(stale.entries, 2);
+        assert!((stale.seconds - 1.12).abs() < 1e-9, "{stale:?}");
+    }
 
     #[test]
     fn the_console_summary_counts_the_last_runs_and_the_restarts() {
