@@ -8,7 +8,8 @@
 //! - [`Sources`]: reads them without ever waiting: the supervisor's safety states and the
 //!   camera's and the detector's heartbeats (their `processed`/`succeeded` counters) through
 //!   iceoryx2 subscribers of a node of ours that handles no signal (the launcher's own handlers
-//!   stay in charge), and control's journal, only the bytes written since the last look;
+//!   stay in charge), and control's and device-io's journals (the task's progress; what the arm
+//!   was last told, the truth of FDCM), only the bytes written since the last look;
 //! - [`Console`]: shows it. On a terminal it is redrawn in place about once a second (`\r`, then
 //!   clear to the end of the line, no newline), and the launcher's standard output and error
 //!   pass through it meanwhile, so that every other line (the watchdog's events it relays, its
@@ -27,7 +28,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use glide_runtime::Ipc;
-use glide_runtime::journal::{Entry, Event};
+use glide_runtime::journal::{ActionKind, Entry, Event};
 use glide_runtime::stage::{SUBSCRIBER_BUFFER, node_builder, open_pubsub, quiet_iceoryx2_logs};
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -93,6 +94,17 @@ pub struct Task {
     pub cycles: u32,
 }
 
+/// What device-io last told the arm (its `robot_action` events): the truth of FDCM at the arm,
+/// whatever the supervisor believes (device-io holds FDCM on its own when the watchdog or the
+/// commands go stale).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArmAction {
+    /// Follow speeds, freedrive, or stop.
+    pub action: ActionKind,
+    /// The [`fdcm_reason`] bits (0 while following speeds).
+    pub reason: u32,
+}
+
 /// What the sources said, as the status line shows it.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Reading {
@@ -106,6 +118,8 @@ pub struct Reading {
     pub safety: Option<Seen<SafetyState>>,
     /// Control's progress (`None`: control has journalled nothing yet).
     pub task: Option<Task>,
+    /// What device-io last told the arm (`None`: nothing journalled yet).
+    pub arm: Option<ArmAction>,
     /// The camera's newest heartbeat (`processed`: frames sent).
     pub camera: Option<Seen<Heartbeat>>,
     /// The detector's newest heartbeat (`processed`: frames looked at; `succeeded`: those with
@@ -132,8 +146,14 @@ fn fit(line: String, width: usize) -> String {
     cut
 }
 
-/// The safety part: mode, separation and threshold, FDCM with the first `shown` of `reasons`.
-fn safety_part(s: &Seen<SafetyState>, reasons: &[&str], shown: usize) -> String {
+/// The safety part: mode, separation and threshold, FDCM (`in_fdcm`; `stopped`: a protective
+/// stop instead) with the first `shown` of `reasons`.
+fn safety_part(
+    s: &Seen<SafetyState>,
+    (in_fdcm, stopped): (bool, bool),
+    reasons: &[&str],
+    shown: usize,
+) -> String {
     let v = &s.value;
     let mode = SafetyMode::from_u8(v.mode).map_or_else(|| "?".to_owned(), |m| format!("{m:?}"));
     let separation = if v.separation_known != 0 {
@@ -144,12 +164,13 @@ fn safety_part(s: &Seen<SafetyState>, reasons: &[&str], shown: usize) -> String 
     } else {
         "d_RO ? (FDCM at ?)".to_owned()
     };
-    let fdcm = if v.fdcm == 0 {
+    let yes = if stopped { "stopped" } else { "FDCM yes" };
+    let fdcm = if !in_fdcm {
         "FDCM no".to_owned()
     } else if reasons.is_empty() {
-        "FDCM yes".to_owned()
+        yes.to_owned()
     } else if shown == 0 {
-        format!("FDCM yes ({} reasons)", reasons.len())
+        format!("{yes} ({} reasons)", reasons.len())
     } else {
         let more = reasons.len() - shown;
         let more = if more > 0 {
@@ -157,7 +178,7 @@ fn safety_part(s: &Seen<SafetyState>, reasons: &[&str], shown: usize) -> String 
         } else {
             String::new()
         };
-        format!("FDCM yes: {}{more}", reasons[..shown].join("|"))
+        format!("{yes}: {}{more}", reasons[..shown].join("|"))
     };
     format!(
         "mode {} {mode}{} | {separation} | {fdcm}",
@@ -205,16 +226,28 @@ pub fn render(r: &Reading, width: usize) -> String {
             width,
         );
     }
-    let names = r
-        .safety
-        .filter(|s| s.value.fdcm != 0 && s.value.fdcm_reason != 0)
-        .map(|s| fdcm_reason::describe(s.value.fdcm_reason))
-        .unwrap_or_default();
+    // FDCM as the arm is told it (device-io), else as the supervisor decided it.
+    let (fdcm, reason) = match (r.arm, r.safety) {
+        (Some(a), _) => (
+            (
+                a.action != ActionKind::JointSpeed,
+                a.action == ActionKind::Stop,
+            ),
+            a.reason,
+        ),
+        (None, Some(s)) => ((s.value.fdcm != 0, false), s.value.fdcm_reason),
+        (None, None) => ((false, false), 0),
+    };
+    let names = if fdcm.0 && reason != 0 {
+        fdcm_reason::describe(reason)
+    } else {
+        String::new()
+    };
     let reasons: Vec<&str> = names.split('|').filter(|n| !n.is_empty()).collect();
     let line = |shown: usize| {
         let safety = r.safety.as_ref().map_or_else(
             || "waiting for the supervisor".to_owned(),
-            |s| safety_part(s, &reasons, shown),
+            |s| safety_part(s, fdcm, &reasons, shown),
         );
         format!("{head} | {safety} | {task} | {}", frames_part(r))
     };
@@ -227,66 +260,82 @@ pub fn render(r: &Reading, width: usize) -> String {
     fit(line(0), width)
 }
 
-/// Control's journal, read as it grows: only the bytes written since the last look, a line not
-/// yet complete (torn by a write under way) kept for the next.
+/// A stage's journal, read as it grows: only the bytes written since the last look, a line not
+/// yet complete (torn by a write under way) kept for the next; each event folded into a state
+/// `S` (control's: the task's progress; device-io's: the arm's last action).
 #[derive(Debug)]
-pub struct JournalFollower {
+pub struct JournalFollower<S> {
     path: PathBuf,
     offset: u64,
     partial: Vec<u8>,
-    task: Option<Task>,
+    state: Option<S>,
+    fold: fn(&mut S, &Event),
 }
 
-impl JournalFollower {
-    /// Follows the journal at `path` (it may not exist yet).
-    pub fn new(path: PathBuf) -> Self {
+/// Control's progress from its `waypoint_reached` events.
+pub fn fold_task(task: &mut Task, event: &Event) {
+    if let Event::WaypointReached { cycles } = event {
+        task.waypoints += 1;
+        task.cycles = *cycles;
+    }
+}
+
+/// The arm's last action from device-io's `robot_action` events.
+pub fn fold_arm(arm: &mut Option<ArmAction>, event: &Event) {
+    if let Event::RobotAction { action, reason } = event {
+        *arm = Some(ArmAction {
+            action: *action,
+            reason: *reason,
+        });
+    }
+}
+
+impl<S: Default + Clone> JournalFollower<S> {
+    /// Follows the journal at `path` (it may not exist yet), folding its events with `fold`.
+    pub fn new(path: PathBuf, fold: fn(&mut S, &Event)) -> Self {
         Self {
             path,
             offset: 0,
             partial: Vec::new(),
-            task: None,
+            state: None,
+            fold,
         }
     }
 
-    /// The task's progress as of what is written now (`None` while there is no journal).
-    pub fn poll(&mut self) -> Option<Task> {
+    /// The state as of what is written now (`None` while there is no journal).
+    pub fn poll(&mut self) -> Option<S> {
         let Ok(mut file) = File::open(&self.path) else {
-            return self.task;
+            return self.state.clone();
         };
         let len = file.metadata().map_or(self.offset, |m| m.len());
         if len < self.offset {
             // Replaced or truncated: start again.
-            (self.offset, self.task) = (0, None);
+            (self.offset, self.state) = (0, None);
             self.partial.clear();
         }
-        let task = self.task.get_or_insert_with(Task::default);
+        let state = self.state.get_or_insert_with(S::default);
         if len == self.offset || file.seek(SeekFrom::Start(self.offset)).is_err() {
-            return self.task;
+            return self.state.clone();
         }
         let mut new = Vec::new();
         let Ok(read) = file
             .take((len - self.offset).min(JOURNAL_CHUNK))
             .read_to_end(&mut new)
         else {
-            return self.task;
+            return self.state.clone();
         };
         self.offset += read as u64;
         self.partial.extend_from_slice(&new);
         let Some(end) = self.partial.iter().rposition(|b| *b == b'\n') else {
-            return self.task;
+            return self.state.clone();
         };
         let complete: Vec<u8> = self.partial.drain(..=end).collect();
         for line in String::from_utf8_lossy(&complete).lines() {
-            if let Ok(Entry {
-                event: Event::WaypointReached { cycles },
-                ..
-            }) = Entry::parse(line)
-            {
-                task.waypoints += 1;
-                task.cycles = cycles;
+            if let Ok(entry) = Entry::parse(line) {
+                (self.fold)(state, &entry.event);
             }
         }
-        self.task
+        self.state.clone()
     }
 }
 
@@ -360,7 +409,8 @@ impl Subscriptions {
 /// Where the status line's figures come from, read without waiting.
 pub struct Sources {
     instance: String,
-    journal: JournalFollower,
+    journal: JournalFollower<Task>,
+    arm: JournalFollower<Option<ArmAction>>,
     subscriptions: Option<Subscriptions>,
     unavailable: Option<String>,
     next_open: Option<Instant>,
@@ -377,6 +427,11 @@ impl Sources {
             instance: instance.to_owned(),
             journal: JournalFollower::new(
                 run_dir.join(format!("{}.journal.jsonl", StageId::Control)),
+                fold_task,
+            ),
+            arm: JournalFollower::new(
+                run_dir.join(format!("{}.journal.jsonl", StageId::DeviceIo)),
+                fold_arm,
             ),
             subscriptions: None,
             unavailable: None,
@@ -418,6 +473,7 @@ impl Sources {
             unavailable: self.unavailable.clone(),
             safety: seen(self.safety, now),
             task: self.journal.poll(),
+            arm: self.arm.poll().flatten(),
             camera: seen(self.camera, now),
             detector: seen(self.detector, now),
         }
@@ -769,6 +825,7 @@ mod tests {
                 waypoints: 5,
                 cycles: 1,
             }),
+            arm: None,
             camera: fresh(beat(361, 361)),
             detector: fresh(beat(360, 359)),
         }
@@ -920,10 +977,59 @@ mod tests {
     }
 
     #[test]
+    fn fdcm_is_what_device_io_tells_the_arm_once_it_has_said() {
+        // The supervisor sees no reason, but device-io holds the arm for a stale override (the
+        // watchdog gone): the line says what the arm does.
+        let mut r = everything();
+        r.arm = Some(ArmAction {
+            action: ActionKind::Freedrive,
+            reason: fdcm_reason::WATCHDOG_STALE,
+        });
+        let line = render(&r, MAX_WIDTH);
+        assert!(line.contains("| FDCM yes: WATCHDOG_STALE |"), "{line}");
+        r.arm = Some(ArmAction {
+            action: ActionKind::Stop,
+            reason: fdcm_reason::SAFETY_STALE,
+        });
+        let line = render(&r, MAX_WIDTH);
+        assert!(line.contains("| stopped: SAFETY_STALE |"), "{line}");
+        r.arm = Some(ArmAction {
+            action: ActionKind::JointSpeed,
+            reason: 0,
+        });
+        let line = render(&r, MAX_WIDTH);
+        assert!(line.contains("| FDCM no |"), "{line}");
+        // The arm's last action from device-io's journal.
+        let mut arm = None;
+        fold_arm(
+            &mut arm,
+            &Event::Mode {
+                mode: 1,
+                d_ro_m: None,
+            },
+        );
+        assert_eq!(arm, None);
+        fold_arm(
+            &mut arm,
+            &Event::RobotAction {
+                action: ActionKind::Freedrive,
+                reason: fdcm_reason::COMMAND_STALE,
+            },
+        );
+        assert_eq!(
+            arm,
+            Some(ArmAction {
+                action: ActionKind::Freedrive,
+                reason: fdcm_reason::COMMAND_STALE
+            })
+        );
+    }
+
+    #[test]
     fn control_journal_is_read_as_it_grows_torn_lines_kept_for_later() {
         let dir = tempfile::tempdir().expect("dir");
         let path = dir.path().join("control.journal.jsonl");
-        let mut follower = JournalFollower::new(path.clone());
+        let mut follower = JournalFollower::new(path.clone(), fold_task);
         assert_eq!(follower.poll(), None, "no journal yet");
         let line = |event: Event| {
             Entry {
