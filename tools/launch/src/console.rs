@@ -21,12 +21,13 @@
 //! `--status` and the latency probe; a failure to subscribe is shown on the line, never fatal.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, Read, Seek, SeekFrom, Write};
+use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use glide_record::journal_tail::FileTail;
 use glide_runtime::Ipc;
 use glide_runtime::journal::{ActionKind, Entry, Event};
 use glide_runtime::stage::{SUBSCRIBER_BUFFER, node_builder, open_pubsub, quiet_iceoryx2_logs};
@@ -260,14 +261,14 @@ pub fn render(r: &Reading, width: usize) -> String {
     fit(line(0), width)
 }
 
-/// A stage's journal, read as it grows: only the bytes written since the last look, a line not
-/// yet complete (torn by a write under way) kept for the next; each event folded into a state
-/// `S` (control's: the task's progress; device-io's: the arm's last action).
+/// A stage's journal, read as it grows ([`FileTail`]: a line torn by a write under way is kept
+/// for the next look), each event folded into a state `S` (control's: the task's progress;
+/// device-io's: the arm's last action); a journal replaced by a shorter one is folded again from
+/// its start.
 #[derive(Debug)]
 pub struct JournalFollower<S> {
     path: PathBuf,
-    offset: u64,
-    partial: Vec<u8>,
+    tail: FileTail,
     state: Option<S>,
     fold: fn(&mut S, &Event),
 }
@@ -295,8 +296,7 @@ impl<S: Default + Clone> JournalFollower<S> {
     pub fn new(path: PathBuf, fold: fn(&mut S, &Event)) -> Self {
         Self {
             path,
-            offset: 0,
-            partial: Vec::new(),
+            tail: FileTail::default(),
             state: None,
             fold,
         }
@@ -304,33 +304,14 @@ impl<S: Default + Clone> JournalFollower<S> {
 
     /// The state as of what is written now (`None` while there is no journal).
     pub fn poll(&mut self) -> Option<S> {
-        let Ok(mut file) = File::open(&self.path) else {
+        let Some(tailed) = self.tail.poll(&self.path, JOURNAL_CHUNK) else {
             return self.state.clone();
         };
-        let len = file.metadata().map_or(self.offset, |m| m.len());
-        if len < self.offset {
-            // Replaced or truncated: start again.
-            (self.offset, self.state) = (0, None);
-            self.partial.clear();
+        if tailed.restarted {
+            self.state = None;
         }
         let state = self.state.get_or_insert_with(S::default);
-        if len == self.offset || file.seek(SeekFrom::Start(self.offset)).is_err() {
-            return self.state.clone();
-        }
-        let mut new = Vec::new();
-        let Ok(read) = file
-            .take((len - self.offset).min(JOURNAL_CHUNK))
-            .read_to_end(&mut new)
-        else {
-            return self.state.clone();
-        };
-        self.offset += read as u64;
-        self.partial.extend_from_slice(&new);
-        let Some(end) = self.partial.iter().rposition(|b| *b == b'\n') else {
-            return self.state.clone();
-        };
-        let complete: Vec<u8> = self.partial.drain(..=end).collect();
-        for line in String::from_utf8_lossy(&complete).lines() {
+        for line in &tailed.lines {
             if let Ok(entry) = Entry::parse(line) {
                 (self.fold)(state, &entry.event);
             }
@@ -485,12 +466,6 @@ impl Sources {
     }
 }
 
-/// Whether `fd` is a terminal.
-fn is_terminal(fd: RawFd) -> bool {
-    // SAFETY: isatty(3) takes any integer and touches no memory of ours.
-    unsafe { libc::isatty(fd) == 1 }
-}
-
 /// The columns of the terminal on `fd` (`None`: unknown).
 fn columns(fd: RawFd) -> Option<usize> {
     // SAFETY: TIOCGWINSZ writes a winsize into the zeroed one of ours.
@@ -640,7 +615,7 @@ impl Terminal {
     /// The terminal on our standard output, our standard error relayed too when it is one.
     fn start() -> std::io::Result<Self> {
         let out = duplicate(libc::STDOUT_FILENO)?;
-        let err = if is_terminal(libc::STDERR_FILENO) {
+        let err = if std::io::stderr().is_terminal() {
             Some(File::from(duplicate(libc::STDERR_FILENO)?))
         } else {
             None
@@ -717,7 +692,7 @@ impl Console {
     pub fn start(instance: &str, run_dir: &Path, started: Instant) -> Self {
         let ci = std::env::var_os("CI").is_some_and(|v| !v.is_empty());
         let plain = || Shown::Plain(started + PLAIN_PERIOD);
-        let shown = if !ci && is_terminal(libc::STDOUT_FILENO) {
+        let shown = if !ci && std::io::stdout().is_terminal() {
             match Terminal::start() {
                 Ok(t) => Shown::Terminal(t),
                 Err(e) => {

@@ -6,12 +6,65 @@ use std::collections::BTreeMap;
 use std::io::{Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
+/// One file followed as it grows: only the bytes written since the last look are read, and a
+/// line not yet complete (a write under way) is kept for the next look.
+#[derive(Debug, Default)]
+pub struct FileTail {
+    offset: u64,
+    partial: String,
+}
+
+/// What one look at a followed file found.
+#[derive(Debug, Default, PartialEq)]
+pub struct Tailed {
+    /// The file is shorter than what was read of it (truncated or replaced): it was read again
+    /// from its start, and `lines` are its lines from there.
+    pub restarted: bool,
+    /// The complete lines written since the last look, without their newlines.
+    pub lines: Vec<String>,
+}
+
+impl FileTail {
+    /// The complete lines `path` got since the last look, at most `max_bytes` of it read this
+    /// time (the rest at the next look); `None` when it cannot be opened (not there yet).
+    pub fn poll(&mut self, path: &Path, max_bytes: u64) -> Option<Tailed> {
+        let mut file = std::fs::File::open(path).ok()?;
+        let mut out = Tailed::default();
+        let Ok(len) = file.metadata().map(|m| m.len()) else {
+            return Some(out);
+        };
+        if len < self.offset {
+            (self.offset, self.partial) = (0, String::new());
+            out.restarted = true;
+        }
+        if len == self.offset || file.seek(SeekFrom::Start(self.offset)).is_err() {
+            return Some(out);
+        }
+        let mut new = Vec::new();
+        let Ok(read) = file
+            .take((len - self.offset).min(max_bytes))
+            .read_to_end(&mut new)
+        else {
+            return Some(out);
+        };
+        self.offset += read as u64;
+        self.partial.push_str(&String::from_utf8_lossy(&new));
+        while let Some(end) = self.partial.find('\n') {
+            let line: String = self.partial.drain(..=end).collect();
+            if !line.trim().is_empty() {
+                out.lines.push(line.trim_end().to_owned());
+            }
+        }
+        Some(out)
+    }
+}
+
 /// Follows every `*.journal.jsonl` file of a folder.
 #[derive(Debug)]
 pub struct JournalTail {
     dir: PathBuf,
     /// Per file: how far it was read, and a line not yet complete.
-    files: BTreeMap<PathBuf, (u64, String)>,
+    files: BTreeMap<PathBuf, FileTail>,
 }
 
 impl JournalTail {
@@ -37,31 +90,9 @@ impl JournalTail {
             {
                 continue;
             }
-            let (offset, partial) = self.files.entry(path.clone()).or_default();
-            let Ok(mut file) = std::fs::File::open(&path) else {
-                continue;
-            };
-            let Ok(len) = file.metadata().map(|m| m.len()) else {
-                continue;
-            };
-            if len < *offset {
-                // Truncated or replaced: start again.
-                (*offset, *partial) = (0, String::new());
-            }
-            if len == *offset || file.seek(SeekFrom::Start(*offset)).is_err() {
-                continue;
-            }
-            let mut new = Vec::new();
-            let Ok(read) = file.take(len - *offset).read_to_end(&mut new) else {
-                continue;
-            };
-            *offset += read as u64;
-            partial.push_str(&String::from_utf8_lossy(&new));
-            while let Some(end) = partial.find('\n') {
-                let line: String = partial.drain(..=end).collect();
-                if !line.trim().is_empty() {
-                    lines.push(line.trim_end().to_owned());
-                }
+            let tail = self.files.entry(path.clone()).or_default();
+            if let Some(tailed) = tail.poll(&path, u64::MAX) {
+                lines.extend(tailed.lines);
             }
         }
         lines
