@@ -59,8 +59,18 @@ fn a_killed_device_io_is_stopped_by_the_program_and_its_restart_resumes_without_
         "moving before the fault"
     );
     let device_io = p.pid(StageId::DeviceIo).expect("device-io pid");
-    let fault_ns = monotonic_now_ns();
     send(device_io, libc::SIGKILL);
+    // The states after the fault are those published once the killed device-io is gone: one
+    // it sent between the signal and its death is still its own.
+    let gone_by = std::time::Instant::now() + LONG;
+    while glide_runtime::process::is_alive(device_io) {
+        assert!(
+            std::time::Instant::now() < gone_by,
+            "device-io outlived SIGKILL"
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let fault_ns = monotonic_now_ns();
 
     // Nobody feeds the program's counter now: the controller's own watchdog stops the arm.
     let sim_log = p.dir.path().join("ur-sim.log");
