@@ -178,6 +178,9 @@ pub enum SearchKind {
     /// The region for the hand, and the whole frame at half resolution for any other marker
     /// (the periodic sweep while tracking).
     RegionAndSweep = 3,
+    /// The region restored from the motion blur the track predicts (a fast hand), searched
+    /// before the blurred one (and the sweep as in `RegionAndSweep` when one was due).
+    RestoredRegion = 4,
 }
 
 impl SearchKind {
@@ -188,6 +191,7 @@ impl SearchKind {
             1 => Some(Self::Region),
             2 => Some(Self::WholeAfterRegion),
             3 => Some(Self::RegionAndSweep),
+            4 => Some(Self::RestoredRegion),
             _ => None,
         }
     }

@@ -282,7 +282,29 @@ impl SimSourceConfig {
 
 const S: &str = "camera";
 
+/// One step of the V4L2 `exposure_time_absolute` control, seconds (100 µs).
+pub const V4L2_EXPOSURE_UNIT_S: f64 = 100e-6;
+
 impl CameraConfig {
+    /// How long each frame's rows are exposed, seconds, when the config says: the simulated
+    /// webcam's `exposure_s`, or a device's manual `exposure` (in V4L2's 100 µs steps). `None`
+    /// for the ideal simulated camera (an instant), a file and a device left on auto exposure.
+    pub fn exposure_s(&self) -> Option<f64> {
+        match self.source {
+            SourceKind::Sim => self
+                .sim
+                .as_ref()
+                .and_then(|s| s.webcam.as_ref())
+                .map(|w| w.exposure_s),
+            SourceKind::Device => self
+                .device
+                .as_ref()
+                .and_then(|d| d.exposure)
+                .map(|e| e * V4L2_EXPOSURE_UNIT_S),
+            SourceKind::File => None,
+        }
+    }
+
     /// The section's own rules: a frame size and rate a camera can have, and the section of the
     /// source chosen, present and sound.
     pub fn validate(&self) -> Result<(), ParamError> {

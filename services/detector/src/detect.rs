@@ -14,11 +14,12 @@ use crate::params::CornerRefinement;
 use glide_vision::{CameraIntrinsics, mats};
 
 use crate::ambiguity::PoseCandidate;
+use crate::deblur;
 use crate::refine::{self, EdgePoints, EdgeRefineParams, GrayImage};
 use crate::search::{Half, Region};
 
 /// Where in the frame OpenCV looks for markers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Area {
     /// The whole frame at full resolution.
     Whole,
@@ -28,11 +29,30 @@ pub enum Area {
     /// pixels; markers under about 20 px a side are missed); corners are refined on the
     /// full-resolution frame all the same.
     HalfResolution(Half),
+    /// A region restored from a motion blur along `smear_px` (the image displacement over the
+    /// exposure, pixels; see [`crate::deblur`]) with noise-to-signal ratio `nsr`; corners are
+    /// found and refined on the restored region, and their noise is taken as at least
+    /// [`RESTORED_SIGMA_PER_SMEAR`] of the smear.
+    Restored {
+        /// The region.
+        region: Region,
+        /// The smear, pixels.
+        smear_px: (f64, f64),
+        /// Wiener's noise-to-signal ratio.
+        nsr: f64,
+    },
 }
 
 /// The corner noise assumed at least, pixels: a residual of four corners can be far below the
 /// corners' real scatter (two degrees of freedom), so the covariance never assumes better.
 const MIN_CORNER_SIGMA_PX: f64 = 0.1;
+
+/// On a region restored from motion blur, the corners' noise assumed at least, as a share of
+/// the smear's length: the smear is predicted from the track, and a smear 10 % off leaves
+/// (and a restoration rings with) a residual blur of that share of it; half of that is taken
+/// as the corners' spread, so a pose from a 20 px smear is trusted to 1 px a corner, ten times
+/// less than a sharp one.
+pub const RESTORED_SIGMA_PER_SMEAR: f64 = 0.05;
 
 /// In a region search, the marker's smallest cell (pixels) from which OpenCV's smallest
 /// thresholding window is left out.
@@ -93,6 +113,12 @@ pub struct MarkerDetector {
     projected: Vector<Point2d>,
     jacobian: Mat,
     half: Mat,
+    /// The corners' noise assumed at least this frame, pixels (see
+    /// [`MarkerDetector::assume_smear`]).
+    corner_sigma_floor_px: f64,
+    /// The restored region and the restoration's scratch (see `Area::Restored`).
+    restored: Mat,
+    restore_work: [Mat; 3],
 }
 
 /// OpenCV failed.
@@ -150,6 +176,9 @@ impl MarkerDetector {
             projected: Vector::with_capacity(4),
             jacobian: Mat::default(),
             half: Mat::default(),
+            corner_sigma_floor_px: MIN_CORNER_SIGMA_PX,
+            restored: Mat::default(),
+            restore_work: [Mat::default(), Mat::default(), Mat::default()],
         })
     }
 
@@ -178,6 +207,19 @@ impl MarkerDetector {
             } else {
                 window_min
             });
+    }
+
+    /// The marker is expected to be smeared over `length_px` pixels in the frames detected from
+    /// now on (0: sharp): corners found on the frame as it is can then lie anywhere along the
+    /// smear, so their noise is taken as at least that of a uniform spread over it,
+    /// `length / √12`. Not finite or negative: sharp.
+    pub fn assume_smear(&mut self, length_px: f64) {
+        let spread = if length_px.is_finite() && length_px > 0.0 {
+            length_px / 12f64.sqrt()
+        } else {
+            0.0
+        };
+        self.corner_sigma_floor_px = spread.max(MIN_CORNER_SIGMA_PX);
     }
 
     /// The camera this detector assumes.
@@ -247,8 +289,45 @@ impl MarkerDetector {
                 // Half-resolution pixel i averages whole pixels 2i and 2i + 1: its centre is 2i + 0.5.
                 (2.0, (x0 as f32 + 0.5, 0.5))
             }
+            Area::Restored {
+                region: r,
+                smear_px,
+                nsr,
+            } => {
+                let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?.try_clone()?;
+                let [work, spectrum, kernel] = &mut self.restore_work;
+                deblur::wiener_deblur(
+                    &sub,
+                    smear_px,
+                    nsr,
+                    work,
+                    spectrum,
+                    kernel,
+                    &mut self.restored,
+                )?;
+                self.region_parameters(r);
+                aruco::detect_markers(
+                    &self.restored,
+                    &self.dictionary,
+                    &mut self.corners,
+                    &mut self.ids,
+                    &self.region_search,
+                    &mut self.rejected,
+                )?;
+                // Corners stay in the region's pixels until refined on the restored region.
+                (1.0, (0.0, 0.0))
+            }
         };
-        if area != Area::Whole {
+        let (offset_px, min_sigma_px) = match area {
+            Area::Restored {
+                region, smear_px, ..
+            } => (
+                (f64::from(region.x), f64::from(region.y)),
+                (RESTORED_SIGMA_PER_SMEAR * smear_px.0.hypot(smear_px.1)).max(MIN_CORNER_SIGMA_PX),
+            ),
+            _ => ((0.0, 0.0), self.corner_sigma_floor_px),
+        };
+        if !matches!(area, Area::Whole | Area::Restored { .. }) {
             let moved: Vector<Vector<Point2f>> = self
                 .corners
                 .iter()
@@ -260,16 +339,31 @@ impl MarkerDetector {
                 .collect();
             self.corners = moved;
         }
-        let stride = gray.mat_step().first().copied().unwrap_or(0);
-        let image = match gray.data_bytes() {
-            Ok(data) if gray.typ() == core::CV_8UC1 => Some(GrayImage {
-                data,
-                width: gray.cols() as usize,
-                height: gray.rows() as usize,
-                stride,
-            }),
-            _ => None,
-        };
+        // Corners are refined on the image they were found in: the restored region (then moved
+        // to the frame's pixels), or the frame.
+        if matches!(area, Area::Restored { .. }) {
+            let restored = std::mem::take(&mut self.restored);
+            let posed = self.pose_found(&restored, offset_px, min_sigma_px, &side_of, out);
+            self.restored = restored;
+            posed
+        } else {
+            self.pose_found(gray, offset_px, min_sigma_px, &side_of, out)
+        }
+    }
+
+    /// Refines the corners OpenCV found in `image` (whose pixel (0, 0) is the frame's
+    /// `offset_px`) and poses each marker `side_of` knows, corners noisy by at least
+    /// `min_sigma_px`, into `out`.
+    fn pose_found(
+        &mut self,
+        image: &(impl MatTraitConst + core::ToInputArray),
+        offset_px: (f64, f64),
+        min_sigma_px: f64,
+        side_of: &impl Fn(u32) -> Option<f64>,
+        out: &mut Vec<MarkerDetection>,
+    ) -> Result<(), DetectError> {
+        let gray = gray_image(image);
+        let moved = |c: [(f64, f64); 4]| c.map(|(x, y)| (x + offset_px.0, y + offset_px.1));
         for i in 0..self.ids.len().min(MAX_MARKERS) {
             let id = self.ids.get(i)?;
             let Ok(id) = u32::try_from(id) else { continue };
@@ -283,11 +377,16 @@ impl MarkerDetector {
                 let p = raw.get(k)?;
                 *c = (p.x as f64, p.y as f64);
             }
-            let (refined_corners, refined, undistorted) = match (self.refinement, image) {
-                (CornerRefinement::EdgeLines, Some(img)) => self.refine_edges(&img, &corners)?,
-                (CornerRefinement::Subpix, _) => (self.refine_subpix(gray, &raw)?, true, false),
-                _ => (corners, false, false),
+            let (refined_corners, refined, undistorted) = match (self.refinement, gray) {
+                (CornerRefinement::EdgeLines, Some(img)) => {
+                    self.refine_edges(&img, &corners, offset_px)?
+                }
+                (CornerRefinement::Subpix, _) => {
+                    (moved(self.refine_subpix(image, &raw)?), true, false)
+                }
+                _ => (moved(corners), false, false),
             };
+            let corners = moved(corners);
             let final_corners = if refined { refined_corners } else { corners };
             let size_px = (0..4)
                 .map(|k| {
@@ -309,15 +408,11 @@ impl MarkerDetector {
                 }; 2],
                 candidate_count: 0,
             };
-            let pose_corners = if refined && undistorted {
-                refined_corners
-            } else {
-                final_corners
-            };
             self.solve(
-                &pose_corners,
+                &final_corners,
                 side_m,
                 refined && undistorted,
+                min_sigma_px,
                 &mut detection,
             )?;
             out.push(detection);
@@ -328,13 +423,24 @@ impl MarkerDetector {
     /// Edge-line refinement. Returns the corners, whether it worked, and whether they are in
     /// undistorted pixel coordinates (when the camera has distortion, the edge points are
     /// undistorted before the lines are fitted, since edges are straight only there).
+    /// `corners` and the edge points are in `image`'s pixels, whose (0, 0) is the frame's
+    /// `offset_px`; the corners returned are the frame's.
     fn refine_edges(
         &mut self,
         image: &GrayImage<'_>,
-        corners: &[(f64, f64); 4],
+        corners_in_image: &[(f64, f64); 4],
+        offset_px: (f64, f64),
     ) -> Result<RefinedCorners, DetectError> {
-        if !refine::find_edge_points(image, corners, &self.edge_params, &mut self.edges) {
+        let corners = &corners_in_image.map(|(x, y)| (x + offset_px.0, y + offset_px.1));
+        if !refine::find_edge_points(image, corners_in_image, &self.edge_params, &mut self.edges) {
             return Ok((*corners, false, false));
+        }
+        if offset_px != (0.0, 0.0) {
+            for k in 0..4 {
+                for p in self.edges.side_mut(k) {
+                    *p = (p.0 + offset_px.0, p.1 + offset_px.1);
+                }
+            }
         }
         let distorted = self.intrinsics.distortion.iter().any(|d| *d != 0.0);
         if distorted {
@@ -410,6 +516,7 @@ impl MarkerDetector {
         corners: &[(f64, f64); 4],
         side_m: f64,
         undistorted: bool,
+        min_sigma_px: f64,
         detection: &mut MarkerDetection,
     ) -> Result<(), DetectError> {
         let h = side_m / 2.0;
@@ -459,7 +566,8 @@ impl MarkerDetector {
             {
                 continue;
             }
-            let Some(position_std_m) = self.position_std(&rvec, &tvec, error_px, undistorted)?
+            let Some(position_std_m) =
+                self.position_std(&rvec, &tvec, error_px, undistorted, min_sigma_px)?
             else {
                 continue;
             };
@@ -481,13 +589,14 @@ impl MarkerDetector {
     /// of the current object points: `σ² (JᵀJ)⁻¹` with `J` the corners' projection Jacobian
     /// with respect to rotation and translation, and `σ` the corners' noise estimated from the
     /// residual (`error_px`, RMS over 8 coordinates with 6 parameters fitted), at least
-    /// [`MIN_CORNER_SIGMA_PX`]. `None` when the Jacobian is degenerate.
+    /// `min_sigma_px` ([`MIN_CORNER_SIGMA_PX`], or more on a restored region). `None` when the Jacobian is degenerate.
     fn position_std(
         &mut self,
         rvec: &Mat,
         tvec: &Mat,
         error_px: f64,
         undistorted: bool,
+        min_sigma_px: f64,
     ) -> Result<Option<[f64; 3]>, DetectError> {
         let distortion = if undistorted {
             &self.no_distortion
@@ -514,7 +623,7 @@ impl MarkerDetector {
                 j[(row as usize, col as usize)] = *self.jacobian.at_2d::<f64>(row, col)?;
             }
         }
-        let sigma = (error_px * (8.0f64 / 2.0).sqrt()).max(MIN_CORNER_SIGMA_PX);
+        let sigma = (error_px * (8.0f64 / 2.0).sqrt()).max(min_sigma_px);
         let Some(information_inverse) = (j.transpose() * j).try_inverse() else {
             return Ok(None);
         };
@@ -525,6 +634,20 @@ impl MarkerDetector {
             covariance[(5, 5)].sqrt(),
         ];
         Ok(std.iter().all(|v| v.is_finite()).then_some(std))
+    }
+}
+
+/// An 8-bit one-channel image's pixels for the edge refinement (`None` for another type).
+fn gray_image(image: &impl MatTraitConst) -> Option<GrayImage<'_>> {
+    let stride = image.mat_step().first().copied().unwrap_or(0);
+    match image.data_bytes() {
+        Ok(data) if image.typ() == core::CV_8UC1 => Some(GrayImage {
+            data,
+            width: image.cols() as usize,
+            height: image.rows() as usize,
+            stride,
+        }),
+        _ => None,
     }
 }
 

@@ -14,6 +14,7 @@
 //! services).
 
 pub mod ambiguity;
+pub mod deblur;
 pub mod detect;
 pub mod observe;
 pub mod params;

@@ -15,7 +15,7 @@ use ipc_types::{CameraCheck, HandObservation, ObservationStatus, SearchKind};
 
 use crate::ambiguity::OrientationTracker;
 use crate::detect::{Area, DetectError, MAX_MARKERS, MarkerDetection, MarkerDetector};
-use crate::search::{self, Half, Plan, RegionTracker, SearchParams, centre};
+use crate::search::{self, Half, Plan, Region, RegionTracker, SearchParams, centre};
 
 /// Checks in a row that must find the reference marker moved, and moved alike, before the
 /// camera counts as moved: a hand passing over the marker shifts its corners differently from
@@ -42,6 +42,8 @@ pub struct SearchCounts {
     pub region_errors: u64,
     /// Of the region frames, those that also swept a half of the frame at half resolution.
     pub sweeps: u64,
+    /// Found in the region restored from the predicted motion blur.
+    pub restored: u64,
 }
 
 /// The camera's pose, watched through the reference marker.
@@ -115,6 +117,16 @@ impl MarkerSides {
     }
 }
 
+/// The smears a restored region is tried with, as shares of the predicted one, in order: the
+/// track's velocity is a frame old, and a hand's speed changes by a fifth within a frame of a
+/// fast reach.
+const RESTORE_SMEAR_SCALES: [f64; 3] = [1.0, 0.8, 1.25];
+
+/// The oldest last sighting a smear is predicted from, ns (two frame periods at 30 Hz): a
+/// velocity older than that may be far from the hand's now, and a restoration with the wrong
+/// smear puts the marker centimetres off.
+const MAX_SMEAR_PREDICTION_NS: u64 = 70_000_000;
+
 /// Tracks the wearable's marker frame by frame.
 pub struct HandObserver {
     detector: MarkerDetector,
@@ -134,6 +146,11 @@ pub struct HandObserver {
     /// The last sweep saw another marker with the hand's id: the next observation is not
     /// trusted.
     spare_hand_seen: bool,
+    /// The camera's exposure, seconds, when known: a fast marker's smear is predicted from it.
+    exposure_s: Option<f64>,
+    /// The smear predicted for this frame when its restoration found nothing (0: none
+    /// predicted, or restored), pixels: a marker found anyway was found blurred.
+    unrestored_smear_px: f64,
 }
 
 impl HandObserver {
@@ -164,6 +181,8 @@ impl HandObserver {
             swept: Vec::with_capacity(MAX_MARKERS),
             pending_sweep: None,
             spare_hand_seen: false,
+            exposure_s: None,
+            unrestored_smear_px: 0.0,
         })
     }
 
@@ -183,6 +202,15 @@ impl HandObserver {
             state: CameraCheck::NotYetChecked,
             last_shift_m: 0.0,
         });
+        self
+    }
+
+    /// The camera exposes each frame (each row) for `exposure_s` seconds: a tracked marker whose
+    /// image moves further than `[detector] deblur_min_smear_px` in that time is looked for
+    /// first in its region restored from that motion blur ([`crate::deblur`]). Ignored unless
+    /// finite and positive.
+    pub fn with_exposure(mut self, exposure_s: f64) -> Self {
+        self.exposure_s = (exposure_s.is_finite() && exposure_s > 0.0).then_some(exposure_s);
         self
     }
 
@@ -228,7 +256,7 @@ impl HandObserver {
             .plan(t_ns, width, height, self.detector.intrinsics().fx);
         // A sweep planned and never run is dropped: the next one is due soon.
         self.pending_sweep = None;
-        let (searched_whole, kind) = self.search(gray, plan)?;
+        let (searched_whole, kind) = self.search(gray, plan, t_ns)?;
         if searched_whole {
             self.check_camera();
         }
@@ -257,7 +285,7 @@ impl HandObserver {
         if let Plan::Region {
             sweep: Some(half), ..
         } = plan
-            && kind == SearchKind::RegionAndSweep
+            && !searched_whole
         {
             self.pending_sweep = Some(half);
         }
@@ -275,6 +303,8 @@ impl HandObserver {
         let hand_id = self.hand.id;
         let sides = self.sides();
         self.counts.sweeps += 1;
+        // The other markers the sweep looks for are not the moving hand's.
+        self.detector.assume_smear(0.0);
         if self
             .detector
             .detect(
@@ -335,10 +365,23 @@ impl HandObserver {
         &mut self,
         gray: &(impl MatTraitConst + ToInputArray),
         plan: Plan,
+        t_ns: u64,
     ) -> Result<(bool, SearchKind), DetectError> {
         let (hand_id, side_m) = (self.hand.id, self.hand.side_m);
         let sides = self.sides();
+        // A smeared marker found as it is (its restoration failed) has corners anywhere along
+        // the smear: the detector widens their noise, and the observation's confidence falls.
+        let smear_px = self
+            .predicted_smear_px(t_ns)
+            .map_or(0.0, |s| s.0.hypot(s.1));
+        self.detector.assume_smear(smear_px);
+        self.unrestored_smear_px = smear_px;
         if let Plan::Region { region, .. } = plan {
+            if self.found_restored(gray, region, t_ns)? {
+                self.counts.restored += 1;
+                self.unrestored_smear_px = 0.0;
+                return Ok((false, SearchKind::RestoredRegion));
+            }
             match self.detector.detect(
                 gray,
                 Area::Region(region),
@@ -364,6 +407,61 @@ impl HandObserver {
             true,
             search::kind(plan, matches!(plan, Plan::Region { .. })),
         ))
+    }
+
+    /// The smear (pixels over the exposure) the track predicts for a frame captured at `t_ns`:
+    /// its image velocity half way through the exposure × the exposure, when the exposure is known, the last sighting at most
+    /// [`MAX_SMEAR_PREDICTION_NS`] old, and the smear at least `deblur_min_smear_px`.
+    fn predicted_smear_px(&self, t_ns: u64) -> Option<(f64, f64)> {
+        let exposure_s = self.exposure_s?;
+        let last_ns = self.regions.last_seen_ns()?;
+        if t_ns < last_ns || t_ns - last_ns > MAX_SMEAR_PREDICTION_NS {
+            return None;
+        }
+        // The velocity when the frame's rows are half exposed (the first row starts at t_ns).
+        let mid_exposure_ns = t_ns + (exposure_s * 0.5e9) as u64;
+        let velocity = self.regions.image_velocity_at_px_s(mid_exposure_ns)?;
+        let smear_px = (velocity.0 * exposure_s, velocity.1 * exposure_s);
+        let length = smear_px.0.hypot(smear_px.1);
+        (length.is_finite() && length >= self.config.deblur_min_smear_px).then_some(smear_px)
+    }
+
+    /// Looks for the hand's marker in `region` restored from the motion blur its track predicts
+    /// (its image velocity × the exposure), when that smear is at least
+    /// `deblur_min_smear_px`: the predicted smear, then shorter and longer ones
+    /// ([`RESTORE_SMEAR_SCALES`]: the hand may be braking or speeding up), until one finds it.
+    /// False (nothing tried) without an exposure or a velocity; an OpenCV failure counts as
+    /// not found.
+    fn found_restored(
+        &mut self,
+        gray: &(impl MatTraitConst + ToInputArray),
+        region: Region,
+        t_ns: u64,
+    ) -> Result<bool, DetectError> {
+        let Some(smear_px) = self.predicted_smear_px(t_ns) else {
+            return Ok(false);
+        };
+        let (hand_id, side_m) = (self.hand.id, self.hand.side_m);
+        for scale in RESTORE_SMEAR_SCALES {
+            let area = Area::Restored {
+                region,
+                smear_px: (scale * smear_px.0, scale * smear_px.1),
+                nsr: self.config.deblur_noise_to_signal,
+            };
+            let found = self.detector.detect(
+                gray,
+                area,
+                |id| (id == hand_id).then_some(side_m),
+                &mut self.detections,
+            );
+            match found {
+                Ok(()) if self.detections.iter().any(|d| d.id == hand_id) => return Ok(true),
+                Ok(()) => {}
+                Err(_) => self.counts.region_errors += 1,
+            }
+        }
+        self.detections.clear();
+        Ok(false)
     }
 
     /// The reference marker's check, on this frame's detections (a whole-frame search or sweep).
@@ -417,6 +515,12 @@ impl HandObserver {
                 self.regions
                     .seen(t_ns, &corners, observation.marker_in_cam_m[2]);
             }
+        } else if observation.status == ObservationStatus::NotDetected as u32 {
+            // Not found (a blur too strong, a hand passing behind something): the track coasts
+            // on its last sightings, so the next frame is still searched (and restored) where
+            // the marker should be, within the tracker's prediction limit, and whole when that
+            // misses.
+            self.regions.coast();
         } else {
             self.regions.lost();
         }
@@ -473,9 +577,24 @@ impl HandObserver {
             alternate_reprojection_error_px: selection.alternate_error_px,
             ambiguity_ratio: selection.ratio,
             marker_size_px: detection.size_px,
-            confidence: selection.confidence,
+            confidence: selection.confidence * self.blur_trust(),
             position_std_cam_m: chosen.position_std_m,
             ..HandObservation::default()
+        }
+    }
+
+    /// How far a marker found blurred is trusted, from 0 to 1: 1 unless a smear of at least
+    /// `deblur_min_smear_px` was predicted and its restoration failed; then
+    /// `(deblur_min_smear_px / smear)²` (a quarter at twice the least smear, under the
+    /// supervisor's default `min_confidence` of 0.1 beyond about three times it), since OpenCV's
+    /// contour of a smeared marker has its corners anywhere along the smear.
+    fn blur_trust(&self) -> f64 {
+        if self.unrestored_smear_px > 0.0 {
+            (self.config.deblur_min_smear_px / self.unrestored_smear_px)
+                .min(1.0)
+                .powi(2)
+        } else {
+            1.0
         }
     }
 

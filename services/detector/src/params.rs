@@ -70,6 +70,12 @@ fn default_max_hand_speed_m_s() -> f64 {
 fn default_max_camera_shift_m() -> f64 {
     0.01
 }
+fn default_deblur_min_smear_px() -> f64 {
+    6.0
+}
+fn default_deblur_noise_to_signal() -> f64 {
+    0.03
+}
 
 /// `[detector]`.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -109,6 +115,15 @@ pub struct DetectorConfig {
     /// frame) on three checks in a row that agree means the camera moved, metres.
     #[serde(default = "default_max_camera_shift_m")]
     pub max_camera_shift_m: f64,
+    /// A tracked marker whose image moves at least this far during the camera's exposure is
+    /// looked for first in its region restored from that motion blur, pixels (about half a cell
+    /// of an 8 cm marker at 1 m: below it OpenCV finds the blurred marker as it is).
+    #[serde(default = "default_deblur_min_smear_px")]
+    pub deblur_min_smear_px: f64,
+    /// The restoration's noise-to-signal ratio (Wiener's K): larger keeps noise down and leaves
+    /// more blur.
+    #[serde(default = "default_deblur_noise_to_signal")]
+    pub deblur_noise_to_signal: f64,
 }
 
 impl Default for DetectorConfig {
@@ -125,6 +140,8 @@ impl Default for DetectorConfig {
             search_margin_sides: default_search_margin_sides(),
             max_hand_speed_m_s: default_max_hand_speed_m_s(),
             max_camera_shift_m: default_max_camera_shift_m(),
+            deblur_min_smear_px: default_deblur_min_smear_px(),
+            deblur_noise_to_signal: default_deblur_noise_to_signal(),
         }
     }
 }
@@ -183,6 +200,27 @@ impl DetectorConfig {
                 "max_camera_shift_m",
                 self.max_camera_shift_m,
                 "a distance above 0 and at most 0.2 m",
+            ));
+        }
+        if !(self.deblur_min_smear_px.is_finite()
+            && (1.0..=200.0).contains(&self.deblur_min_smear_px))
+        {
+            return Err(ParamError::new(
+                S,
+                "deblur_min_smear_px",
+                self.deblur_min_smear_px,
+                "pixels from 1 to 200",
+            ));
+        }
+        if !(self.deblur_noise_to_signal.is_finite()
+            && self.deblur_noise_to_signal > 0.0
+            && self.deblur_noise_to_signal <= 1.0)
+        {
+            return Err(ParamError::new(
+                S,
+                "deblur_noise_to_signal",
+                self.deblur_noise_to_signal,
+                "a ratio above 0 and at most 1",
             ));
         }
         if !(self.ambiguity_ratio > 0.0 && self.ambiguity_ratio < 1.0) {

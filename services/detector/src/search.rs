@@ -110,6 +110,8 @@ pub struct RegionTracker {
     params: SearchParams,
     last: Option<Sighting>,
     previous: Option<Sighting>,
+    /// The one before `previous` (for the acceleration).
+    before: Option<Sighting>,
     /// Frames since the last whole-frame search or sweep.
     since_whole: u32,
     /// The half the next sweep covers.
@@ -123,6 +125,7 @@ impl RegionTracker {
             params,
             last: None,
             previous: None,
+            before: None,
             since_whole: 0,
             next_half: Half::Left,
         }
@@ -160,17 +163,7 @@ impl RegionTracker {
             return None;
         }
         let dt_s = (t_ns - last.t_ns) as f64 * 1e-9;
-        // The image velocity from the last two sightings, if they are close enough in time.
-        let velocity = self
-            .previous
-            .filter(|p| last.t_ns > p.t_ns && last.t_ns - p.t_ns <= MAX_PREDICTION_NS)
-            .map_or((0.0, 0.0), |p| {
-                let span_s = (last.t_ns - p.t_ns) as f64 * 1e-9;
-                (
-                    (last.centre_px.0 - p.centre_px.0) / span_s,
-                    (last.centre_px.1 - p.centre_px.1) / span_s,
-                )
-            });
+        let velocity = self.image_velocity_px_s().unwrap_or((0.0, 0.0));
         let centre = (
             last.centre_px.0 + velocity.0 * dt_s,
             last.centre_px.1 + velocity.1 * dt_s,
@@ -210,6 +203,65 @@ impl RegionTracker {
         inside.then_some(region)
     }
 
+    /// When the marker was last seen, ns (`None` without a track).
+    pub fn last_seen_ns(&self) -> Option<u64> {
+        self.last.map(|l| l.t_ns)
+    }
+
+    /// The marker's image velocity from its last two sightings, pixels per second (`None`
+    /// without two sightings close enough in time).
+    pub fn image_velocity_px_s(&self) -> Option<(f64, f64)> {
+        let last = self.last?;
+        let p = self
+            .previous
+            .filter(|p| last.t_ns > p.t_ns && last.t_ns - p.t_ns <= MAX_PREDICTION_NS)?;
+        let span_s = (last.t_ns - p.t_ns) as f64 * 1e-9;
+        Some((
+            (last.centre_px.0 - p.centre_px.0) / span_s,
+            (last.centre_px.1 - p.centre_px.1) / span_s,
+        ))
+    }
+
+    /// The marker's image velocity at `t_ns`, pixels per second: the last two sightings' velocity
+    /// moved on by the acceleration the last three give (a fast reach speeds up by a fifth
+    /// within a frame), the change at most that velocity again; without three sightings close
+    /// enough in time, the last two's velocity.
+    pub fn image_velocity_at_px_s(&self, t_ns: u64) -> Option<(f64, f64)> {
+        let v1 = self.image_velocity_px_s()?;
+        let (Some(last), Some(p), Some(b)) = (self.last, self.previous, self.before) else {
+            return Some(v1);
+        };
+        if !(p.t_ns > b.t_ns && p.t_ns - b.t_ns <= MAX_PREDICTION_NS && t_ns >= last.t_ns) {
+            return Some(v1);
+        }
+        let span0_s = (p.t_ns - b.t_ns) as f64 * 1e-9;
+        let v0 = (
+            (p.centre_px.0 - b.centre_px.0) / span0_s,
+            (p.centre_px.1 - b.centre_px.1) / span0_s,
+        );
+        // Each velocity holds at the middle of its span.
+        let m1_ns = (last.t_ns / 2 + p.t_ns / 2) as f64;
+        let m0_ns = (p.t_ns / 2 + b.t_ns / 2) as f64;
+        let dm_s = (m1_ns - m0_ns) * 1e-9;
+        let ahead_s = (t_ns as f64 - m1_ns) * 1e-9;
+        if dm_s <= 0.0 {
+            return Some(v1);
+        }
+        let change = (
+            (v1.0 - v0.0) / dm_s * ahead_s,
+            (v1.1 - v0.1) / dm_s * ahead_s,
+        );
+        let limit = v1.0.hypot(v1.1);
+        let size = change.0.hypot(change.1);
+        let k = if size > limit && size > 0.0 {
+            limit / size
+        } else {
+            1.0
+        };
+        let v = (v1.0 + k * change.0, v1.1 + k * change.1);
+        (v.0.is_finite() && v.1.is_finite()).then_some(v)
+    }
+
     /// The marker was seen and trusted at `t_ns` with these corners (pixels) at `depth_m` from
     /// the camera. Ignored (the track forgotten) when any number is not finite or not positive.
     pub fn seen(&mut self, t_ns: u64, corners_px: &[(f64, f64); 4], depth_m: f64) {
@@ -229,6 +281,7 @@ impl RegionTracker {
             self.lost();
             return;
         }
+        self.before = self.previous;
         self.previous = self.last;
         self.last = Some(Sighting {
             t_ns,
@@ -238,10 +291,16 @@ impl RegionTracker {
         });
     }
 
+    /// The marker was not found in this frame, but nothing says the track is wrong: the next
+    /// frame is planned from the last sightings (a region, if they are recent enough; the
+    /// velocity stays what they give). Nothing changes; the call says that this was meant.
+    pub fn coast(&mut self) {}
+
     /// No trusted marker in this frame: the next one is searched whole.
     pub fn lost(&mut self) {
         self.last = None;
         self.previous = None;
+        self.before = None;
     }
 }
 

@@ -410,7 +410,14 @@ struct Camera {
 }
 
 impl Camera {
-    fn new(name: &'static str, k: &CameraIntrinsics, renderer: Renderer) -> Result<Self, Fatal> {
+    /// `exposure_s`: what the observer is told of the camera's exposure (0: an instant, so
+    /// nothing to restore).
+    fn new(
+        name: &'static str,
+        k: &CameraIntrinsics,
+        renderer: Renderer,
+        exposure_s: f64,
+    ) -> Result<Self, Fatal> {
         let hand = HandMarkerConfig {
             id: HAND_ID,
             side_m: SIDE_M,
@@ -426,7 +433,8 @@ impl Camera {
                 k,
                 Pose::identity(),
             )
-            .map_err(Fatal::runtime)?,
+            .map_err(Fatal::runtime)?
+            .with_exposure(exposure_s),
             plain: PlainLoop::new(k, SIDE_M)?,
             stats: Default::default(),
             render: Duration::ZERO,
@@ -532,12 +540,12 @@ pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> 
         MAX_HOLD_S
     );
     println!(
-        "ours: HandObserver (DetectorConfig::default(): edge lines, a whole-frame search every {} frames) given each camera's intrinsics (the webcam's distorted ones, so its undistortion runs); plain: OpenCV detectMarkers + solvePnP IPPE_SQUARE with the same intrinsics and distortion",
+        "ours: HandObserver (DetectorConfig::default(): edge lines, a whole-frame search every {} frames) given each camera's intrinsics (the webcam's distorted ones, so its undistortion runs) and exposure (the webcam's, so a fast marker's region is restored from its predicted motion blur); plain: OpenCV detectMarkers + solvePnP IPPE_SQUARE with the same intrinsics and distortion",
         DetectorConfig::default().whole_frame_period
     );
     let mut cameras = [
-        Camera::new("webcam", &k, webcam_renderer)?,
-        Camera::new("sharp", &sharp_k, sharp_renderer)?,
+        Camera::new("webcam", &k, webcam_renderer, config.exposure_s)?,
+        Camera::new("sharp", &sharp_k, sharp_renderer, 0.0)?,
     ];
     let blank = || Mat::new_rows_cols_with_default(720, 1280, CV_8UC1, Scalar::all(0.0));
     let mut image = blank().map_err(cv)?;

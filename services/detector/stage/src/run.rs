@@ -46,7 +46,7 @@ pub fn observer(config: &WorkcellConfig) -> Result<HandObserver, Fatal> {
     .map_err(Fatal::bad_input)?;
     let extrinsics =
         Extrinsics::load(&config.calibration.extrinsics_file).map_err(Fatal::bad_input)?;
-    Ok(HandObserver::new(
+    let observer = HandObserver::new(
         config.markers.dictionary,
         &config.markers.hand,
         &config.detector,
@@ -54,7 +54,12 @@ pub fn observer(config: &WorkcellConfig) -> Result<HandObserver, Fatal> {
         extrinsics.camera_in_base(),
     )
     .map_err(Fatal::runtime)?
-    .with_camera_check(&config.markers.reference))
+    .with_camera_check(&config.markers.reference);
+    // A fast hand's motion blur is restored when the camera's exposure is known.
+    Ok(match config.camera.exposure_s() {
+        Some(exposure_s) => observer.with_exposure(exposure_s),
+        None => observer,
+    })
 }
 
 /// Runs the detector stage until SIGINT/SIGTERM or `max_frames`.
