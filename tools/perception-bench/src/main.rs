@@ -81,6 +81,11 @@ enum Command {
         /// The realistic camera's intrinsics (1280x720, with distortion).
         #[arg(long, default_value_os_t = webcam::default_intrinsics())]
         intrinsics: PathBuf,
+        /// Also fit the safety campaign's sensor model to our tracker's frames (found, error
+        /// and reported deviation by the hand's speed; glide_safety_campaign::sensor) and write
+        /// it here (JSON, for `glide-safety-campaign --sensor-model`).
+        #[arg(long)]
+        sensor_model: Option<PathBuf>,
     },
     /// Frame hop camera -> detector and detection time on a running pipeline.
     Hop {
@@ -105,7 +110,8 @@ fn run(args: Args) -> Result<(), Fatal> {
             frames,
             seed,
             intrinsics,
-        } => webcam::run(frames, seed, &intrinsics),
+            sensor_model,
+        } => webcam::run(frames, seed, &intrinsics, sensor_model.as_deref()),
         Command::Hop { instance, duration } => hop(&instance, duration),
     }
 }

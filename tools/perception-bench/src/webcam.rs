@@ -26,6 +26,7 @@ use glide_camera::params::WebcamConfig;
 use glide_detector::DetectorConfig;
 use glide_detector::observe::HandObserver;
 use glide_runtime::Fatal;
+use glide_safety_campaign::sensor;
 use glide_sim_workcell::render::{MarkerInView, MarkerTrack, Renderer};
 use glide_sim_workcell::scenario::ImageEffects;
 use glide_sim_workcell::webcam::{PoseTrack, WebcamModel};
@@ -451,7 +452,7 @@ impl Camera {
         t_ns: u64,
         truth: &Pose,
         band: Option<usize>,
-    ) -> Result<(), Fatal> {
+    ) -> Result<HandObservation, Fatal> {
         let error_cm = |p: [f64; 3]| {
             let t = truth.translation.vector;
             100.0 * ((p[0] - t[0]).powi(2) + (p[1] - t[1]).powi(2) + (p[2] - t[2]).powi(2)).sqrt()
@@ -468,7 +469,7 @@ impl Camera {
             self.stats[0][b].record(ours_error, Some(&obs));
             self.stats[1][b].record(plain.map(error_cm), None);
         }
-        Ok(())
+        Ok(obs)
     }
 }
 
@@ -485,7 +486,12 @@ pub fn default_intrinsics() -> PathBuf {
 }
 
 /// `perception-bench webcam`.
-pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> {
+pub fn run(
+    frames: u32,
+    seed: u64,
+    intrinsics_file: &Path,
+    sensor_model: Option<&Path>,
+) -> Result<(), Fatal> {
     // One core, as the brief's run time is measured on (and the trackers' times comparable).
     opencv::core::set_num_threads(1).map_err(cv)?;
     let k = CameraIntrinsics::load_for(intrinsics_file, 1280, 720).map_err(Fatal::bad_input)?;
@@ -550,6 +556,7 @@ pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> 
     let blank = || Mat::new_rows_cols_with_default(720, 1280, CV_8UC1, Scalar::all(0.0));
     let mut image = blank().map_err(cv)?;
     let mut not_whole = 0u32;
+    let mut samples = Vec::with_capacity(frames as usize);
     let mut subsamples_max = 0u32;
     for i in 0..frames {
         let t0_s = f64::from(i) * period_s;
@@ -577,7 +584,27 @@ pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> 
         let band = band_of(motion.speed(drawn.truth_s));
         let whole = drawn.visible;
         not_whole += u32::from(!whole);
-        cameras[0].track(&image, (t0_s * 1e9) as u64, &truth, band.filter(|_| whole))?;
+        let obs = cameras[0].track(&image, (t0_s * 1e9) as u64, &truth, band.filter(|_| whole))?;
+        if whole {
+            let t = truth.translation.vector;
+            let trusted = obs.visible != 0 && obs.confidence >= sensor::TRUSTED_CONFIDENCE;
+            samples.push(sensor::FrameSample {
+                speed_m_s: motion.speed(drawn.truth_s),
+                depth_m: t[2],
+                truth_after_capture_s: drawn.truth_s - t0_s,
+                trusted,
+                error_cam_m: if trusted {
+                    std::array::from_fn(|k| obs.marker_in_cam_m[k] - t[k])
+                } else {
+                    [0.0; 3]
+                },
+                reported_std_cam_m: if trusted {
+                    obs.position_std_cam_m
+                } else {
+                    [0.0; 3]
+                },
+            });
+        }
         // The sharp camera sees the same truth pose at one instant (its stamp).
         let start = Instant::now();
         let visible = cameras[1]
@@ -594,7 +621,7 @@ pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> 
             )
             .map_err(Fatal::runtime)?;
         cameras[1].render += start.elapsed();
-        cameras[1].track(
+        let _ = cameras[1].track(
             &image,
             (drawn.truth_s * 1e9) as u64,
             &truth,
@@ -644,6 +671,81 @@ pub fn run(frames: u32, seed: u64, intrinsics_file: &Path) -> Result<(), Fatal> 
             per_frame(camera.ours_time),
             camera.plain_time.as_secs_f64(),
             per_frame(camera.plain_time)
+        );
+    }
+    if let Some(file) = sensor_model {
+        write_sensor_model(file, &samples, &config, intrinsics_file, frames, seed)?;
+    }
+    Ok(())
+}
+
+/// Fits the campaign's sensor model to our tracker's webcam `samples` and writes it to `file`,
+/// with a summary on the console.
+fn write_sensor_model(
+    file: &Path,
+    samples: &[sensor::FrameSample],
+    config: &WebcamConfig,
+    intrinsics_file: &Path,
+    frames: u32,
+    seed: u64,
+) -> Result<(), Fatal> {
+    let model = sensor::fit(
+        samples,
+        config.exposure_s,
+        config.readout_s,
+        config.latency_s,
+    )
+    .map_err(|e| Fatal::runtime(format!("sensor model: {e} (run more --frames)")))?;
+    // Relative to the model's folder when it is in or under it (a file kept in the repository
+    // opens from any clone), absolute otherwise.
+    let intrinsics = std::fs::canonicalize(intrinsics_file).map_err(|e| {
+        Fatal::bad_input(format!("--intrinsics {}: {e}", intrinsics_file.display()))
+    })?;
+    let folder = file
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let intrinsics = std::fs::canonicalize(folder)
+        .ok()
+        .and_then(|f| intrinsics.strip_prefix(f).ok().map(Path::to_path_buf))
+        .unwrap_or(intrinsics);
+    let doc = sensor::SensorModelFile {
+        measured_by: format!(
+            "perception-bench webcam --frames {frames} --seed {seed} (our tracker, {} frames drawn whole)",
+            samples.len()
+        ),
+        intrinsics_file: intrinsics,
+        model,
+    };
+    let text = serde_json::to_string_pretty(&doc).map_err(|e| Fatal::runtime(e.to_string()))?;
+    std::fs::write(file, text + "\n")
+        .map_err(|e| Fatal::runtime(format!("cannot write {}: {e}", file.display())))?;
+    println!(
+        "sensor model ({}): depth reference {:.2} m, truth {:.1}-{:.1} ms after the stamp",
+        file.display(),
+        model.depth_ref_m,
+        1e3 * model.truth_after_capture_s.0,
+        1e3 * model.truth_after_capture_s.1
+    );
+    let cm = |v: [f64; 3]| {
+        format!(
+            "{:.2} {:.2} {:.2}",
+            100.0 * v[0],
+            100.0 * v[1],
+            100.0 * v[2]
+        )
+    };
+    for b in &model.bands {
+        println!(
+            "  from {:.1} m/s: {} frames, found {:.3}, loss {:.3}, stay lost {:.3}; bias {} cm, sigma {} cm, reported std {} cm (x y z, camera)",
+            b.lo_m_s,
+            b.frames,
+            b.found,
+            b.loss,
+            b.stay_lost,
+            cm(b.bias_cam_m),
+            cm(b.sigma_cam_m),
+            cm(b.reported_std_cam_m)
         );
     }
     Ok(())

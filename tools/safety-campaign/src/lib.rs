@@ -6,6 +6,8 @@
 //! - [`lockstep`]: the stages' own logic (the supervisor's mode machine and separation monitor,
 //!   control's controller, the arm's motion model as the robot program drives it) in lock-step
 //!   at the controller's rate with a measurement model of camera and detector;
+//! - [`sensor`]: the camera and detector as the simulated webcam makes them, fitted from the
+//!   pipeline's tracker on it (`--sensor-model FILE`);
 //! - [`real`]: the same paths through `services/start.sh --sim` on the real processes;
 //! - [`scenario_run`]: a scenario of the simulated workcell (its reacting wearer, or keyframes)
 //!   in lock-step over several seeds (`--scenario FILE`);
@@ -21,4 +23,5 @@ pub mod paths;
 pub mod real;
 pub mod report;
 pub mod scenario_run;
+pub mod sensor;
 pub mod task_progress;

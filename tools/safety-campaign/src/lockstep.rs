@@ -23,6 +23,7 @@ pub use crate::judge::PathVerdict;
 use crate::paths::{
     ArmTrajectory, CameraView, MarkerTruth, PathSpec, Rng, marker_rotation_base, person_axis,
 };
+use crate::sensor::{self, SensorBand, WebcamSensor};
 use crate::task_progress::{ProgressSample, Timeline};
 
 /// The longest a path runs in the lock-step campaign, s.
@@ -55,6 +56,12 @@ pub struct MeasurementModel {
     /// Device-io's and control's share after the supervisor, s (the command then waits for
     /// the controller's next cycle).
     pub downstream_s: f64,
+    /// The camera as the simulated webcam makes it (`--sensor-model`): its stamps, latency,
+    /// losses and errors by the hand's speed and distance, in place of `position_noise_m`;
+    /// `dropout` still loses frames for other reasons on top of the blur's, and the detector's
+    /// latency (`latency_min_s`..`latency_max_s`) comes on top of the camera's. `None`: the
+    /// ideal camera.
+    pub webcam: Option<WebcamSensor>,
 }
 
 impl MeasurementModel {
@@ -62,6 +69,7 @@ impl MeasurementModel {
     /// longest latency and downstream share, and a controller cycle.
     pub fn reaction_s(&self, config: &WorkcellConfig) -> f64 {
         1.0 / config.camera.fps_hz
+            + self.webcam.map_or(0.0, |w| w.camera_latency_s)
             + self.latency_max_s
             + self.downstream_s
             + 1.0 / config.robot.rate_hz
@@ -77,6 +85,7 @@ impl Default for MeasurementModel {
             rotation_noise_rad: 0.01,
             dropout: 0.02,
             downstream_s: 0.0005,
+            webcam: None,
         }
     }
 }
@@ -285,6 +294,10 @@ pub fn run_motion(
     let mut hand: Option<HandObservation> = None;
     let mut next_frame_ns = T0_NS + (rng.unit() * frame_ns as f64) as u64;
     let mut frame_seq = 0u64;
+    // The webcam's chain of losses: the last frame had no trusted marker.
+    let mut webcam_lost = false;
+    // The marker's last truth, for its speed.
+    let mut last_marker: Option<Vector3<f64>> = None;
     // The command in force at device-io.
     let mut command = (RobotCommandKind::Freedrive, [0.0; 6]);
     let mut sent: Option<(u64, u64)> = None; // (frame capture, first command sent)
@@ -332,23 +345,66 @@ pub fn run_motion(
 
         // The camera: a frame at its period; its observation arrives after the detector.
         let truth = motion.marker_at(t_s, motors_on, &q);
+        let speed_m_s = last_marker.map_or(0.0, |p| (truth.position_base_m - p).norm() / dt);
+        last_marker = Some(truth.position_base_m);
         if now >= next_frame_ns {
             frame_seq += 1;
-            let latency = rng.range(model.latency_min_s, model.latency_max_s);
-            let dropout = (model.dropout * path.noise_scale).min(0.5)
-                + if path.orientation_drift { 0.05 } else { 0.0 };
-            let seen = !truth.occluded && !rng.chance(dropout);
-            let obs = observe(
-                world,
-                &truth,
-                seen,
-                now,
-                frame_seq,
-                model,
-                path.noise_scale,
-                &mut rng,
-            );
-            pending.push((now + (latency * 1e9) as u64, obs));
+            let drift_dropout = if path.orientation_drift { 0.05 } else { 0.0 };
+            match model.webcam {
+                None => {
+                    let latency = rng.range(model.latency_min_s, model.latency_max_s);
+                    let dropout = (model.dropout * path.noise_scale).min(0.5) + drift_dropout;
+                    let seen = !truth.occluded && !rng.chance(dropout);
+                    let obs = observe(
+                        world,
+                        &truth,
+                        seen,
+                        now,
+                        frame_seq,
+                        model,
+                        FrameNoise::Sharp(path.noise_scale),
+                        &mut rng,
+                    );
+                    pending.push((now + (latency * 1e9) as u64, obs));
+                }
+                Some(w) => {
+                    // The frame shows the hand now; its stamp is `after` earlier (its first
+                    // row's start of exposure) and it arrives the camera's latency after that,
+                    // then the detector's.
+                    let band = w.band(speed_m_s);
+                    let chance = if webcam_lost {
+                        band.stay_lost
+                    } else {
+                        band.loss
+                    };
+                    // The blur's losses run in a chain; the ideal camera's share of frames
+                    // lost for other reasons (`dropout`, scaled by the path's image noise)
+                    // and the drifting orientation's come on top, as in the ideal model.
+                    let blurred = rng.chance(chance);
+                    webcam_lost = blurred;
+                    let other = (model.dropout * path.noise_scale).min(0.5) + drift_dropout;
+                    let lost = blurred || rng.chance(other);
+                    let after_s = rng.range(w.truth_after_capture_s.0, w.truth_after_capture_s.1);
+                    let detect_s = rng.range(model.latency_min_s, model.latency_max_s);
+                    let capture_ns = now.saturating_sub((after_s * 1e9) as u64);
+                    let obs = observe(
+                        world,
+                        &truth,
+                        !truth.occluded && !lost,
+                        capture_ns,
+                        frame_seq,
+                        model,
+                        FrameNoise::Webcam {
+                            band,
+                            depth_ref_m: w.depth_ref_m,
+                            noise_scale: path.noise_scale,
+                        },
+                        &mut rng,
+                    );
+                    let arrival_s = (w.camera_latency_s - after_s).max(0.0) + detect_s;
+                    pending.push((now + (arrival_s * 1e9) as u64, obs));
+                }
+            }
             next_frame_ns += frame_ns;
         }
         while let Some(i) = pending.iter().position(|(at, _)| *at <= now) {
@@ -451,6 +507,25 @@ pub fn no_person_progress(
 
 /// The detector's observation of a frame: the true marker with noise, or not found.
 #[allow(clippy::too_many_arguments)]
+/// How a frame's position error is drawn.
+#[derive(Clone, Copy)]
+enum FrameNoise<'a> {
+    /// The ideal camera: `position_noise_m` per base axis, times the path's image noise.
+    Sharp(f64),
+    /// The webcam's band: its bias and spread per camera axis at `depth_ref_m`, scaled to the
+    /// marker's depth, spread times the path's image noise beyond the fitted frames' (the bench
+    /// renders noise σ 4, a path's `noise_scale` 2); the detector's reported deviation with it.
+    Webcam {
+        band: &'a SensorBand,
+        depth_ref_m: f64,
+        noise_scale: f64,
+    },
+}
+
+/// The image noise of the frames the webcam model was fitted on, as a path's `noise_scale`.
+const FITTED_NOISE_SCALE: f64 = 2.0;
+
+#[allow(clippy::too_many_arguments)]
 fn observe(
     world: &World,
     truth: &crate::paths::MarkerTruth,
@@ -458,7 +533,7 @@ fn observe(
     capture_ns: u64,
     seq: u64,
     model: &MeasurementModel,
-    noise_scale: f64,
+    frame_noise: FrameNoise<'_>,
     rng: &mut Rng,
 ) -> HandObservation {
     let stamp = Stamp {
@@ -475,8 +550,31 @@ fn observe(
             ..HandObservation::default()
         };
     }
-    let sigma = model.position_noise_m * noise_scale;
-    let noise = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * sigma;
+    let normal = Vector3::new(rng.normal(), rng.normal(), rng.normal());
+    let (noise, std_cam_m, noise_scale) = match frame_noise {
+        FrameNoise::Sharp(noise_scale) => (
+            normal * (model.position_noise_m * noise_scale),
+            [0.0; 3],
+            noise_scale,
+        ),
+        FrameNoise::Webcam {
+            band,
+            depth_ref_m,
+            noise_scale,
+        } => {
+            let cam = &world.camera;
+            let depth_m =
+                (cam.rotation_base.inverse() * (truth.position_base_m - cam.position_base_m)).z;
+            let depth_m = depth_m.max(0.1);
+            let spread = (noise_scale / FITTED_NOISE_SCALE).max(1.0);
+            let error_at_ref: [f64; 3] = std::array::from_fn(|k| {
+                band.bias_cam_m[k] + spread * band.sigma_cam_m[k] * normal[k]
+            });
+            let error_cam = sensor::scale_to_depth(error_at_ref, depth_m, depth_ref_m, false);
+            let std = sensor::scale_to_depth(band.reported_std_cam_m, depth_m, depth_ref_m, false);
+            (cam.rotation_base * Vector3::from(error_cam), std, 1.0)
+        }
+    };
     let turn = Vector3::new(rng.normal(), rng.normal(), rng.normal())
         * model.rotation_noise_rad
         * noise_scale;
@@ -502,6 +600,7 @@ fn observe(
         ambiguity_ratio: 0.1,
         marker_size_px: 40.0,
         confidence: 0.9,
+        position_std_cam_m: std_cam_m,
         ..HandObservation::default()
     }
 }

@@ -93,6 +93,13 @@ struct Args {
     /// Frames without the marker, fraction.
     #[arg(long)]
     dropout: Option<f64>,
+    /// The camera as the simulated webcam makes it: the model `perception-bench webcam
+    /// --sensor-model FILE` fitted (stamps at the start of exposure, the camera's latency,
+    /// losses and errors by the hand's speed and distance) in place of `--position-noise-m`
+    /// and `--dropout`; the real paths then run with that webcam (`[camera.sim.webcam]` of its
+    /// timing, the intrinsics with its lens).
+    #[arg(long)]
+    sensor_model: Option<PathBuf>,
     /// Write every path's verdict and the table here.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -158,6 +165,21 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             *field = v;
         }
     }
+    let sensor = match &args.sensor_model {
+        Some(file) => {
+            let sensor = glide_safety_campaign::sensor::SensorModelFile::load(file)
+                .map_err(|e| anyhow::anyhow!(e))?;
+            println!(
+                "sensor model {}: the simulated webcam ({}), fitted from {}",
+                file.display(),
+                sensor.intrinsics_file.display(),
+                sensor.measured_by
+            );
+            model.webcam = Some(sensor.model);
+            Some(sensor)
+        }
+        None => None,
+    };
     anyhow::ensure!(
         model.latency_min_s <= model.latency_max_s,
         "--latency-min-s {} is above --latency-max-s {}",
@@ -222,6 +244,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     let runs = args.baseline_runs;
     let perfect = MeasurementModel {
         dropout: 0.0,
+        webcam: model.webcam.map(|w| w.without_losses()),
         ..model
     };
     let mut jobs: Vec<Job> = (0..runs).map(Job::Baseline).collect();
@@ -372,6 +395,16 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         );
         let scratch = tempfile::tempdir()?;
         let reaction_s = model.reaction_s(&config);
+        // With the webcam's model the real pipeline renders that webcam.
+        let webcam_config = match &sensor {
+            Some(s) => Some(glide_safety_campaign::real::webcam_config(
+                &args.config,
+                &s.intrinsics_file,
+                &s.model,
+            )?),
+            None => None,
+        };
+        let real_config = webcam_config.as_ref().map(|c| c.path.as_path());
         // Every kind of path in turn (the first of each kind and target, then the next), those
         // that start in the camera's view first within each kind.
         let mut order: Vec<&glide_safety_campaign::paths::PathSpec> = specs.iter().collect();
@@ -398,6 +431,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             &glide_safety_campaign::real::no_person_real(baseline_s),
             scratch.path(),
             reaction_s,
+            real_config,
         )?;
         let base_end = base.progress.last();
         progress.suspend(|| println!(
@@ -423,7 +457,13 @@ fn run(args: &Args) -> anyhow::Result<bool> {
                 p.target
             ));
             let started = Instant::now();
-            let run = glide_safety_campaign::real::run_real(&world, p, scratch.path(), reaction_s)?;
+            let run = glide_safety_campaign::real::run_real(
+                &world,
+                p,
+                scratch.path(),
+                reaction_s,
+                real_config,
+            )?;
             let mut v = run.verdict;
             apply_baseline(&mut v, &base_progress);
             progress.suspend(|| println!(

@@ -16,7 +16,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use glide_control::task::Task;
-use glide_harness::{Probe, drain, run_scenario, unique_instance};
+use glide_harness::{Probe, drain, run_scenario_with, unique_instance};
 use glide_separation::truth::axis_at;
 use ipc_types::{GroundTruth, RobotMode, RobotState, ServiceNames};
 use nalgebra::Vector3;
@@ -142,13 +142,74 @@ pub fn replay_task(world: &World, robot: &[RobotState]) -> anyhow::Result<Timeli
     Ok(timeline)
 }
 
-/// Runs `path` through `services/start.sh --sim` and judges it. `reaction_s` is the true
-/// `S_p`'s `T_r`.
+/// A workcell file written beside another, removed when dropped: relative paths in it resolve
+/// as in the one it was made from.
+pub struct DerivedConfig {
+    /// Where it is.
+    pub path: std::path::PathBuf,
+}
+
+impl Drop for DerivedConfig {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.path);
+    }
+}
+
+/// The workcell file `config` with its simulated camera made the webcam `sensor` was measured
+/// on: `[camera] intrinsics_file` the bench's lens (`intrinsics_file`, absolute), and
+/// `[camera.sim.webcam]` with the model's exposure, readout and latency.
+pub fn webcam_config(
+    config: &Path,
+    intrinsics_file: &Path,
+    sensor: &crate::sensor::WebcamSensor,
+) -> anyhow::Result<DerivedConfig> {
+    let text = std::fs::read_to_string(config)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", config.display()))?;
+    let mut doc: toml::Table = text
+        .parse()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", config.display()))?;
+    let intrinsics = std::fs::canonicalize(intrinsics_file).map_err(|e| {
+        anyhow::anyhow!(
+            "the sensor model's intrinsics {}: {e}",
+            intrinsics_file.display()
+        )
+    })?;
+    let camera = doc
+        .get_mut("camera")
+        .and_then(toml::Value::as_table_mut)
+        .ok_or_else(|| anyhow::anyhow!("{}: no [camera]", config.display()))?;
+    camera.insert(
+        "intrinsics_file".into(),
+        toml::Value::String(intrinsics.to_string_lossy().into_owned()),
+    );
+    let sim = camera
+        .get_mut("sim")
+        .and_then(toml::Value::as_table_mut)
+        .ok_or_else(|| anyhow::anyhow!("{}: no [camera.sim]", config.display()))?;
+    let mut webcam = toml::Table::new();
+    for (key, value) in [
+        ("exposure_s", sensor.exposure_s),
+        ("readout_s", sensor.readout_s),
+        ("latency_s", sensor.camera_latency_s),
+    ] {
+        webcam.insert(key.into(), toml::Value::Float(value));
+    }
+    sim.insert("webcam".into(), toml::Value::Table(webcam));
+    let dir = config.parent().unwrap_or(Path::new("."));
+    let path = dir.join(format!(".campaign-webcam-{}.toml", std::process::id()));
+    std::fs::write(&path, toml::to_string(&doc)?)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(DerivedConfig { path })
+}
+
+/// Runs `path` through `services/start.sh --sim` (with the workcell file `config`, or the
+/// shipped one) and judges it. `reaction_s` is the true `S_p`'s `T_r`.
 pub fn run_real(
     world: &World,
     path: &PathSpec,
     scratch: &Path,
     reaction_s: f64,
+    config: Option<&Path>,
 ) -> anyhow::Result<RealRun> {
     let file = scratch.join(format!("campaign-path-{}.toml", path.index));
     std::fs::write(&file, scenario_toml(path, STARTUP_S))
@@ -161,7 +222,11 @@ pub fn run_real(
     let (mut robot, mut truth) = (Vec::new(), Vec::new());
     let seconds = (path.duration_s + STARTUP_S).ceil() as u64 + 1;
     let file_arg = file.to_string_lossy().into_owned();
-    let run = run_scenario(&file_arg, seconds, &instance, || {
+    let config_arg = config.map(|c| c.to_string_lossy().into_owned());
+    let extra: Vec<&str> = config_arg
+        .as_deref()
+        .map_or(Vec::new(), |c| vec!["--config", c]);
+    let run = run_scenario_with(&file_arg, seconds, &instance, &extra, || {
         drain(&robot_sub, &mut robot);
         drain(&truth_sub, &mut truth);
     });

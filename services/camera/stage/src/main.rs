@@ -28,7 +28,9 @@ struct Args {
     #[arg(long)]
     list_devices: bool,
     /// Render the simulated workcell's first --frames frames into this folder as images (frame
-    /// i at i / camera.fps_hz, servos centred) for the `file` source, and exit (no IPC).
+    /// i at i / camera.fps_hz, servos centred; the simulated webcam's with
+    /// [camera.sim.webcam]) for the `file` source, each frame's truth in truth.jsonl beside
+    /// them, and exit (no IPC).
     #[arg(long, value_name = "DIR", requires = "frames")]
     render_frames: Option<std::path::PathBuf>,
     /// With --render-frames: follow the frames with the same frames backwards (hard links), so

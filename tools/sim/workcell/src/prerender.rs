@@ -2,7 +2,24 @@
 //! images, to be played back by the `file` source. A benchmark then measures the pipeline on
 //! the same frames without the renderer's own CPU (the cost a real webcam does not have), and a
 //! video can be looked at frame by frame. Frame `i` is the scenario at `i / camera.fps_hz`, with
-//! the wearable's servos centred (a video cannot close the orientation loop); no IPC.
+//! the wearable's servos centred (a video cannot close the orientation loop); no IPC. With
+//! `[camera.sim.webcam]` the frames are the simulated webcam's (motion blur, rolling shutter,
+//! the lens).
+//!
+//! Beside the frames, [`TRUTH_FILE`] holds each frame's truth, one JSON line per frame in play
+//! order (the way back's frames repeat theirs), the hand marker's pose in the camera frame
+//! (OpenCV's convention, as `glide-detector track` writes its detections) at the instant the
+//! truth holds:
+//!
+//! ```json
+//! {"frame": 0, "file": "frame_000000.bmp", "capture_s": 0.0, "truth_after_capture_s": 0.021,
+//!  "hand_marker_visible": true, "position_m": [x, y, z], "rotation_rodrigues": [rx, ry, rz],
+//!  "hand_in_base_m": [x, y, z]}
+//! ```
+//!
+//! `capture_s` is the frame's capture stamp (for the webcam its first row's start of exposure),
+//! `truth_after_capture_s` how long after it the pose holds (0 for the ideal camera; for the
+//! webcam the middle of the exposure of the marker's centre row).
 
 use std::path::{Path, PathBuf};
 
@@ -48,6 +65,30 @@ pub enum PrerenderError {
         /// OpenCV's error, or that it wrote nothing.
         detail: String,
     },
+}
+
+/// The truth file written beside the frames.
+pub const TRUTH_FILE: &str = "truth.jsonl";
+
+/// One line of [`TRUTH_FILE`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct FrameTruth {
+    /// Its place in play order, from 0.
+    pub frame: u64,
+    /// Its image's file name.
+    pub file: String,
+    /// Its capture stamp from the first frame's, seconds.
+    pub capture_s: f64,
+    /// The truth holds this long after the capture stamp, seconds.
+    pub truth_after_capture_s: f64,
+    /// The hand marker was drawn whole, in view, facing the camera and not occluded.
+    pub hand_marker_visible: bool,
+    /// The hand marker's origin in the camera frame, metres.
+    pub position_m: [f64; 3],
+    /// Rotation marker → camera, Rodrigues vector, radians.
+    pub rotation_rodrigues: [f64; 3],
+    /// The hand point in the robot base frame, metres.
+    pub hand_in_base_m: [f64; 3],
 }
 
 /// The file name of frame `index` (name order is play order).
@@ -107,11 +148,23 @@ pub fn render_frames(
         detail: e.to_string(),
     })?;
     let mut written = Vec::with_capacity(frames as usize);
+    let mut truths: Vec<FrameTruth> = Vec::with_capacity(frames as usize);
     for index in 0..frames {
-        // `Ended` cannot happen for the simulated workcell.
-        if let Grab::Ended = source.grab(index, &mut frame, format)? {
-            break;
-        }
+        // `Ended` cannot happen for the simulated workcell, nor a frame without its truth.
+        let truth = match source.grab(index, &mut frame, format)? {
+            Grab::Ended => break,
+            Grab::Frame(truth) => truth.unwrap_or_default(),
+        };
+        truths.push(FrameTruth {
+            frame: index,
+            file: frame_name(index),
+            capture_s: index as f64 / setup.camera.fps_hz,
+            truth_after_capture_s: truth.truth_after_capture_ns as f64 * 1e-9,
+            hand_marker_visible: truth.hand_marker_visible != 0,
+            position_m: truth.hand_marker_in_cam_m,
+            rotation_rodrigues: truth.hand_marker_rotation_cam,
+            hand_in_base_m: truth.hand_in_base_m,
+        });
         let path = dir.join(frame_name(index));
         let ok = imgcodecs::imwrite(&path, &frame, &Vector::new()).map_err(|e| {
             PrerenderError::Write {
@@ -138,8 +191,26 @@ pub fn render_frames(
                 path: to.clone(),
                 source,
             })?;
+            // The frame repeats its truth, at its own place and time in play order.
+            let index = n - 1 + k;
+            let mut truth = truths[(n - 1 - k) as usize].clone();
+            truth.frame = index;
+            truth.file = frame_name(index);
+            truth.capture_s = index as f64 / setup.camera.fps_hz;
+            truths.push(truth);
             written.push(to);
         }
     }
+    let truth_path = dir.join(TRUTH_FILE);
+    let mut text = String::new();
+    for t in &truths {
+        // A struct of numbers, strings and booleans always serializes.
+        text.push_str(&serde_json::to_string(t).unwrap_or_default());
+        text.push('\n');
+    }
+    std::fs::write(&truth_path, text).map_err(|source| PrerenderError::Io {
+        path: truth_path,
+        source,
+    })?;
     Ok(written)
 }
