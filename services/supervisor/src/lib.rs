@@ -18,6 +18,6 @@ pub mod orientation;
 
 pub use modes::{Inputs, ModeMachine, SafetyParams, Verdict, motors_for_mode};
 pub use orientation::{
-    OrientationParams, SERVO_CENTRE_RAD, SERVO_RANGE_RAD, ServoController, measured_servo_angles,
-    model_inclinations,
+    OrientationParams, SERVO_CENTRE_RAD, SERVO_HISTORY_LEN, SERVO_RANGE_RAD, ServoController,
+    ServoHistory, measured_servo_angles, model_inclinations,
 };

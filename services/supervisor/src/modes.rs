@@ -37,6 +37,7 @@
 //!   Each is `BAD_DATA` for that update. A stamp of 0 ("not set") cannot prove freshness and
 //!   counts as stale.
 
+use crate::orientation::ServoHistory;
 use glide_separation::wearable::centred_marker_rotation_cam;
 use glide_separation::{Assessment, HandSample, MonitorModel, ParamError, SeparationMonitor};
 use glide_ur10::JOINT_LIMIT_RAD;
@@ -224,6 +225,9 @@ pub struct ModeMachine {
     last_robot_publish_ns: Option<u64>,
     /// Highest wearable-state publish time accepted.
     last_wearable_publish_ns: Option<u64>,
+    /// The servos' measured angles over the last moments: a frame is seen with the angles
+    /// they had when it was captured.
+    servo_history: ServoHistory,
     /// The capture time of the observation last folded into the monitor.
     monitored_capture_ns: Option<u64>,
     /// The person came within the threshold and has not yet been seen beyond the release
@@ -328,6 +332,7 @@ impl ModeMachine {
             last_hand_capture_ns: None,
             last_robot_publish_ns: None,
             last_wearable_publish_ns: None,
+            servo_history: ServoHistory::default(),
             monitored_capture_ns: None,
             too_close_latched: false,
             fdcm_since_ns: None,
@@ -379,10 +384,14 @@ impl ModeMachine {
             }
         }
 
-        // The person model: a trusted observation and the servo angles it was seen with.
+        // The person model: a trusted observation and the servo angles it was seen with (when
+        // its frame was captured; the angles now if the history does not reach back so far).
         match (hand.trusted, servo.0) {
-            (Some(h), Some(servo_rad)) => {
+            (Some(h), Some(servo_now_rad)) => {
                 if self.monitored_capture_ns != Some(h.stamp.origin_capture_ns) {
+                    let servo_rad = self
+                        .servo_angles_at(h.stamp.origin_capture_ns)
+                        .unwrap_or(servo_now_rad);
                     match self.hand_sample(h, servo_rad) {
                         Some(sample) => {
                             self.monitor.observe_hand(sample);
@@ -660,8 +669,17 @@ impl ModeMachine {
             );
         }
         match crate::measured_servo_angles(w.link_up, w.servo_angle_rad) {
-            Some(angles) => (Some(angles), 0),
+            Some(angles) => {
+                self.servo_history.record(w.stamp.publish_ns, angles);
+                (Some(angles), 0)
+            }
             None => unknown,
         }
+    }
+
+    /// The servos' measured angles `[lower, upper]` at `t_ns` (a frame's capture time), from
+    /// the fresh wearable states this machine has seen; `None` before the oldest it keeps.
+    pub fn servo_angles_at(&self, t_ns: u64) -> Option<[f64; 2]> {
+        self.servo_history.at(t_ns)
     }
 }

@@ -16,7 +16,12 @@
 //!
 //! with `forearm_*` the inclination the marker would have with both servos centred (π/2), set
 //! by how the person holds their arm. So the servo angle that reaches a target inclination is
-//! `servo_now + (target − measured)`, without knowing the forearm's pose. If the real device's
+//! `servo + (target − measured)`, without knowing the forearm's pose, where `servo` is the
+//! angle the servo had **when the frame was captured** ([`ServoHistory`]): a webcam's frame is
+//! 60–90 ms old by the time its inclination is measured, and a servo still turning from the
+//! last correction has moved since; adding the old frame's error to where the servo is now
+//! corrects twice, and the loop overshoots and swings (the simulated webcam showed swings of
+//! ±40° that ended with the marker turned out of the detector's reach). If the real device's
 //! servos turn the other way, this sign is what changes.
 //!
 //! # The hysteresis, per axis
@@ -24,8 +29,8 @@
 //! - **Holding**: the command does not change while `|target − measured| ≤ band`, so a hand
 //!   that shakes a little does not make the servos chatter.
 //! - **Correcting**: once the error leaves the band, every update commands
-//!   `servo_now + error` (clamped to the servo range) until `|error| ≤ settle`; then the axis
-//!   holds again at its last command.
+//!   `servo_at_capture + error` (clamped to the servo range) until `|error| ≤ settle`; then the
+//!   axis holds again at its last command.
 //!
 //! Measurements that are missing (`None`: no usable observation) or not finite, and servo
 //! angles that are not finite, leave that axis's command and state unchanged (design.md
@@ -146,7 +151,9 @@ impl ServoController {
     }
 
     /// From the measured inclinations (only when the observation is usable; None → hold the
-    /// last command) and the servos' current angles, the servo targets [lower, upper].
+    /// last command) and the servos' angles when that frame was captured
+    /// ([`ServoHistory::at`] its capture stamp; the angles now only when the history does not
+    /// reach back that far), the servo targets [lower, upper].
     ///
     /// Before the first command, holding means staying where the servos are (clamped to the
     /// range), or the range's middle for a servo whose angle is not finite.
@@ -189,11 +196,75 @@ impl ServoController {
             } else {
                 continue;
             }
-            // The model is additive, so the angle that cancels the error is now + error.
+            // The model is additive, so the angle that cancels the error is the servo's angle
+            // when the frame was captured + the error.
             command[servo] = clamp(now + error);
         }
         self.command_rad = Some(command);
         command
+    }
+}
+
+/// Most wearable states a [`ServoHistory`] keeps: 0.64 s at device-io's 100 Hz, longer than
+/// any frame the supervisor trusts is old.
+pub const SERVO_HISTORY_LEN: usize = 64;
+
+/// The servos' measured angles over the last moments, to know where they were when a frame
+/// was captured. A fixed ring, no allocation after construction.
+#[derive(Debug, Clone)]
+pub struct ServoHistory {
+    /// `(t_ns, [lower, upper])`, oldest first from `start`.
+    samples: [(u64, [f64; 2]); SERVO_HISTORY_LEN],
+    start: usize,
+    len: usize,
+}
+
+impl Default for ServoHistory {
+    fn default() -> Self {
+        Self {
+            samples: [(0, [SERVO_CENTRE_RAD; 2]); SERVO_HISTORY_LEN],
+            start: 0,
+            len: 0,
+        }
+    }
+}
+
+impl ServoHistory {
+    fn get(&self, k: usize) -> (u64, [f64; 2]) {
+        self.samples[(self.start + k) % SERVO_HISTORY_LEN]
+    }
+
+    /// The servos measured `angles` at `t_ns`. Ignored unless later than the newest sample and
+    /// finite (a state seen again, or one from before, adds nothing).
+    pub fn record(&mut self, t_ns: u64, angles: [f64; 2]) {
+        if !angles.iter().all(|a| a.is_finite())
+            || (self.len > 0 && t_ns <= self.get(self.len - 1).0)
+        {
+            return;
+        }
+        if self.len == SERVO_HISTORY_LEN {
+            self.start = (self.start + 1) % SERVO_HISTORY_LEN;
+            self.len -= 1;
+        }
+        self.samples[(self.start + self.len) % SERVO_HISTORY_LEN] = (t_ns, angles);
+        self.len += 1;
+    }
+
+    /// The angles at `t_ns`: linear between the samples around it, the newest at or after the
+    /// newest sample; `None` before the oldest one (or with no sample).
+    pub fn at(&self, t_ns: u64) -> Option<[f64; 2]> {
+        if self.len == 0 || t_ns < self.get(0).0 {
+            return None;
+        }
+        let newest = self.get(self.len - 1);
+        if t_ns >= newest.0 {
+            return Some(newest.1);
+        }
+        // The first sample after t (there is one: t is before the newest).
+        let after = (1..self.len).find(|&k| self.get(k).0 > t_ns)?;
+        let (a, b) = (self.get(after - 1), self.get(after));
+        let f = (t_ns - a.0) as f64 / (b.0 - a.0) as f64;
+        Some([0, 1].map(|i| a.1[i] + f * (b.1[i] - a.1[i])))
     }
 }
 
@@ -406,6 +477,70 @@ mod tests {
         // One correction per tilt: no chatter.
         assert_eq!(moves, 2);
         assert_eq!(c.correcting(), [false, false]);
+    }
+
+    /// A wearable whose marker is measured 78 ms after its frame's capture (a webcam's
+    /// latency) and whose servos slew as an SG90's: the controller given the servo angles at
+    /// each frame's capture settles; given the angles now it swings. Returns how often the
+    /// command changed and the last error, radians.
+    fn delayed_loop(at_capture: bool) -> (usize, f64) {
+        let mut c = controller();
+        let forearm = (deg(-10.0), deg(5.0)); // needs +30° and +35°
+        // 2 ms steps; an SG90 turns 60° in 0.1 s: 1.2° a step.
+        let slew = deg(1.2);
+        let mut servo_log: Vec<[f64; 2]> = vec![[C, C]];
+        let mut command = [C, C];
+        let mut commands_changed = 0;
+        for step in 1..600 {
+            let prev = *servo_log.last().unwrap_or(&[C, C]);
+            let servo = [0, 1].map(|i| prev[i] + (command[i] - prev[i]).clamp(-slew, slew));
+            servo_log.push(servo);
+            // A frame every 15 steps (30 Hz), its inclination measured 39 steps (78 ms: the
+            // webcam's 60 ms and the detector's) after its capture.
+            if step % 15 == 0 && step >= 39 {
+                let captured = step - 39;
+                let then = servo_log[captured];
+                let (mx, my) = model_inclinations(forearm.0, forearm.1, then);
+                let new = c.update(Some(mx), Some(my), if at_capture { then } else { servo });
+                commands_changed += usize::from(new != command);
+                command = new;
+            }
+        }
+        let last = *servo_log.last().unwrap_or(&[C, C]);
+        let (mx, my) = model_inclinations(forearm.0, forearm.1, last);
+        let error = (mx - deg(20.0)).abs().max((my - deg(40.0)).abs());
+        (commands_changed, error)
+    }
+
+    #[test]
+    fn a_late_frame_is_corrected_from_where_the_servo_was_when_it_was_captured() {
+        let (changes, error) = delayed_loop(true);
+        assert!(error <= deg(1.0), "settled {:.1}° off", error.to_degrees());
+        assert!(changes <= 4, "{changes} commands for one tilt");
+        // The same loop from the servo's angle now overshoots and keeps correcting.
+        let (changes_now, _) = delayed_loop(false);
+        assert!(changes_now > 2 * changes, "{changes_now} against {changes}");
+    }
+
+    #[test]
+    fn the_history_interpolates_between_samples_and_knows_its_reach() {
+        let mut h = ServoHistory::default();
+        assert_eq!(h.at(5), None);
+        h.record(100, [1.0, 2.0]);
+        h.record(200, [2.0, 4.0]);
+        h.record(200, [9.0, 9.0]); // seen again: ignored
+        h.record(150, [9.0, 9.0]); // from before: ignored
+        h.record(300, [f64::NAN, 1.0]); // not finite: ignored
+        assert_eq!(h.at(99), None);
+        assert_eq!(h.at(100), Some([1.0, 2.0]));
+        assert_eq!(h.at(150), Some([1.5, 3.0]));
+        assert_eq!(h.at(1_000), Some([2.0, 4.0]));
+        // A full ring forgets its oldest.
+        for k in 0..SERVO_HISTORY_LEN as u64 {
+            h.record(1_000 + k, [0.5, 0.5]);
+        }
+        assert_eq!(h.at(150), None);
+        assert_eq!(h.at(1_000), Some([0.5, 0.5]));
     }
 
     #[test]

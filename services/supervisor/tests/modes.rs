@@ -858,3 +858,50 @@ fn param_validation() {
         "{msg}"
     );
 }
+
+#[test]
+fn a_late_frame_places_the_forearm_with_the_servo_angles_of_its_capture() {
+    // Frames are 80 ms old when judged (a webcam's latency); meanwhile both servos turned
+    // 0.5 rad. The person model must take the angles the frame was seen with, so the person
+    // comes out where they would be had the servos not moved since; the angles now would
+    // turn the forearm 0.5 rad.
+    let judge = |turned: bool| {
+        let mut m = machine();
+        let capture = T0 - 80 * MS;
+        let mut v = None;
+        for k in 0..=10u64 {
+            let now = T0 - 100 * MS + k * 10 * MS;
+            let mut w = wearable_at(now);
+            if turned && now > capture {
+                let turn = 0.5 * (now - capture) as f64 / (80 * MS) as f64;
+                w.servo_angle_rad = [SERVO_CENTRE_RAD + turn, SERVO_CENTRE_RAD - turn];
+            }
+            // The frame arrives only now, 80 ms after its capture.
+            let h = hand_at(0.30, capture);
+            let r = robot_at(now);
+            v = Some(m.update(&Inputs {
+                now_ns: now,
+                hand: (k == 10).then_some(&h),
+                robot: Some(&r),
+                wearable: Some(&w),
+                override_active: false,
+            }));
+        }
+        let at_capture = m.servo_angles_at(capture);
+        let person = v
+            .and_then(|v| v.assessment)
+            .map(|a| (a.separation.separation_m, a.separation.person_point_base_m));
+        (person, at_capture)
+    };
+    let (still, still_angles) = judge(false);
+    let (turned, turned_angles) = judge(true);
+    assert_eq!(still_angles, Some([SERVO_CENTRE_RAD; 2]));
+    assert_eq!(turned_angles, Some([SERVO_CENTRE_RAD; 2]));
+    let (Some(still), Some(turned)) = (still, turned) else {
+        panic!("no separation: {still:?} {turned:?}");
+    };
+    assert!(
+        (still.0 - turned.0).abs() < 1e-9 && (still.1 - turned.1).norm() < 1e-9,
+        "d_RO and the person's closest point {still:?} with the servos still, {turned:?} with them turned since the capture"
+    );
+}

@@ -165,11 +165,15 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         {
             servo_measured = angles;
         }
-        let servo_now = servo_measured;
+        // The inclination is the frame's: corrected from where the servos were when it was
+        // captured (a webcam's frame is 60-90 ms old by now; see glide_supervisor::orientation).
+        let servo_then = usable
+            .and_then(|h| machine.servo_angles_at(h.stamp.origin_capture_ns))
+            .unwrap_or(servo_measured);
         let servo_cmd = servos.update(
             usable.map(|h| h.inclination_x_rad),
             usable.map(|h| h.inclination_y_rad),
-            servo_now,
+            servo_then,
         );
         let command = WearableCommand {
             stamp,
