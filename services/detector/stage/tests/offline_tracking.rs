@@ -2,15 +2,18 @@
 //! and pixel noise of a real webcam, at 1280×720 (f = 730 px, 8 cm marker) and at 640×480
 //! (f = 600 px) with a smaller (7 cm) marker: 29 and 21 pixels across at 2 m; and the small and
 //! oblique case of issue 15: 640×480 (f = 487 px, the simulated camera's), a 5 cm marker at
-//! 0.4–1.2 m (20 px across at the far end), views up to 60° off-axis, noise σ 3. The images are
+//! 0.4–1.2 m (20 px across at the far end), views up to 60° off-axis, noise σ 3, also through
+//! the simulated webcam's lens (issue 27: rendered distorted, undistorted by the detector). The images are
 //! made by the simulated camera's renderer here, written as PNG files, and tracked by the real
 //! `glide-detector track` binary.
 
 use std::path::Path;
 use std::process::Command;
 
-use glide_sim_workcell::render::{MarkerInView, Renderer};
+use glide_camera::params::WebcamConfig;
+use glide_sim_workcell::render::{MarkerInView, MarkerTrack, Renderer};
 use glide_sim_workcell::scenario::ImageEffects;
+use glide_sim_workcell::webcam::{PoseTrack, WebcamModel};
 use glide_vision::CameraIntrinsics;
 use glide_vision::markers::ArucoDictionary;
 use glide_vision::pose::{Pose, marker_rotation_from_inclinations};
@@ -48,6 +51,9 @@ struct SetSpec {
     max_tilt_rad: f64,
     /// Pixel noise, grey levels.
     noise_sigma: f64,
+    /// Rendered through the simulated webcam and this lens (an intrinsics file with
+    /// distortion; the marker still, so no motion blur) instead of the ideal pinhole.
+    webcam_lens: Option<&'static str>,
 }
 
 /// Renders `count` frames into `dir` and returns the truth of each.
@@ -77,13 +83,24 @@ fn render_set(
             blur_sigma_px: blur,
             clutter_rectangles: 0,
         };
-        let mut renderer = Renderer::new(
-            k,
-            ArucoDictionary::DICT_4X4_50,
-            &ids,
-            &effects,
-            seed + i as u64,
-        )
+        let mut renderer = match spec.webcam_lens {
+            None => Renderer::new(
+                k,
+                ArucoDictionary::DICT_4X4_50,
+                &ids,
+                &effects,
+                seed + i as u64,
+            ),
+            Some(lens) => Renderer::with_webcam(
+                k,
+                ArucoDictionary::DICT_4X4_50,
+                &ids,
+                &effects,
+                seed + i as u64,
+                WebcamModel::new(WebcamConfig::default(), k, &config_file(lens))
+                    .expect("webcam model"),
+            ),
+        }
         .expect("renderer");
         let id = ids[i % ids.len()];
         // Distance, direction within the middle of the view, tilt.
@@ -103,18 +120,30 @@ fn render_set(
         #[allow(clippy::approx_constant)]
         let rotation = marker_rotation_from_inclinations(ix, iy, rng.range(-3.14, 3.14));
         let pose = Pose::from_parts(Translation3::new(x, y, z), rotation);
-        renderer
-            .render(
-                &[MarkerInView {
-                    id,
-                    side_m,
-                    marker_in_cam: pose,
-                    occluded: false,
-                }],
-                &mut frame,
-                PixelFormat::Gray8,
-            )
-            .expect("render");
+        if spec.webcam_lens.is_some() {
+            let marker = MarkerTrack {
+                id,
+                side_m,
+                track: PoseTrack::still(pose),
+                occluded: false,
+            };
+            renderer
+                .render_webcam(&[marker], 0.0, &mut frame, PixelFormat::Gray8)
+                .expect("render");
+        } else {
+            renderer
+                .render(
+                    &[MarkerInView {
+                        id,
+                        side_m,
+                        marker_in_cam: pose,
+                        occluded: false,
+                    }],
+                    &mut frame,
+                    PixelFormat::Gray8,
+                )
+                .expect("render");
+        }
         opencv::imgcodecs::imwrite_def(dir.join(format!("frame_{i:04}.png")), &frame)
             .expect("write png");
         truths.push(Truth {
@@ -195,7 +224,15 @@ fn webcam(side_m: f64) -> SetSpec {
         z_m: (0.5, 2.0),
         max_tilt_rad: 45f64.to_radians(),
         noise_sigma: 2.0,
+        webcam_lens: None,
     }
+}
+
+/// A file of the repository's `config/`.
+fn config_file(name: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../config")
+        .join(name)
 }
 
 /// Renders `count` frames of `spec`, tracks them, and checks the share found and the p95
@@ -266,10 +303,37 @@ fn tracks_a_small_oblique_marker_at_640x480_within_one_and_a_half_centimetres() 
         z_m: (0.4, 1.2),
         max_tilt_rad: 60f64.to_radians(),
         noise_sigma: 3.0,
+        webcam_lens: None,
     };
     check(
         "640x480, 5 cm, 60°",
         CameraIntrinsics::pinhole(640, 480, 730.0 * 480.0 / 720.0),
+        spec,
+        300,
+        31,
+        0.97,
+        0.015,
+    );
+}
+
+/// Issue 27's small and oblique case through the simulated webcam's lens (k1 0.1, k2 −0.1 at
+/// 640×480): the frames rendered distorted, with the webcam's gain noise, and undistorted by
+/// the detector.
+#[test]
+fn tracks_a_small_oblique_marker_through_the_webcams_lens() {
+    let lens = "camera-sim-480p-c930e.yaml";
+    let k = CameraIntrinsics::load_for(&config_file(lens), 640, 480).expect("intrinsics");
+    assert!(k.distortion.iter().any(|d| *d != 0.0), "{lens} has a lens");
+    let spec = SetSpec {
+        side_m: 0.05,
+        z_m: (0.4, 1.2),
+        max_tilt_rad: 60f64.to_radians(),
+        noise_sigma: 3.0,
+        webcam_lens: Some(lens),
+    };
+    check(
+        "640x480 webcam lens, 5 cm, 60°",
+        k,
         spec,
         300,
         31,
