@@ -13,25 +13,42 @@
 use opencv::core::{self, Mat, Scalar, Vec2f};
 use opencv::prelude::*;
 
+/// The restoration's buffers, kept by the caller so that a region of a size seen before
+/// allocates nothing new.
+#[derive(Default)]
+pub struct DeblurScratch {
+    work: Mat,
+    spectrum: Mat,
+    kernel: Mat,
+    kernel_spectrum: Mat,
+}
+
 /// Restores `gray` (8-bit, one channel; any region of a frame) blurred along `smear_px`
 /// (the image displacement over the exposure, pixels) into `out` (8-bit, same size), with
-/// noise-to-signal ratio `nsr`. `work` and `spectrum` are scratch (kept by the caller so a
-/// frame allocates nothing new once sizes repeat).
+/// noise-to-signal ratio `nsr`.
 pub fn wiener_deblur(
-    gray: &Mat,
+    gray: &impl MatTraitConst,
     smear_px: (f64, f64),
     nsr: f64,
-    work: &mut Mat,
-    spectrum: &mut Mat,
-    kernel_spectrum: &mut Mat,
+    scratch: &mut DeblurScratch,
     out: &mut Mat,
 ) -> opencv::Result<()> {
     let (w, h) = (gray.cols(), gray.rows());
+    let DeblurScratch {
+        work,
+        spectrum,
+        kernel,
+        kernel_spectrum,
+    } = scratch;
     gray.convert_to(work, core::CV_32F, 1.0, 0.0)?;
     taper(work, smear_px)?;
     // The line kernel, centred on pixel (0, 0) with wrap-around, splatted bilinearly from
     // points about a quarter pixel apart.
-    let mut kernel = Mat::new_rows_cols_with_default(h, w, core::CV_32F, Scalar::all(0.0))?;
+    if kernel.rows() == h && kernel.cols() == w && kernel.typ() == core::CV_32F {
+        kernel.set_to(&Scalar::all(0.0), &core::no_array())?;
+    } else {
+        *kernel = Mat::new_rows_cols_with_default(h, w, core::CV_32F, Scalar::all(0.0))?;
+    }
     let length = smear_px.0.hypot(smear_px.1);
     let n = ((4.0 * length).ceil() as usize).max(1);
     let weight = 1.0 / n as f32;
@@ -56,7 +73,7 @@ pub fn wiener_deblur(
         }
     }
     core::dft(work, spectrum, core::DFT_COMPLEX_OUTPUT, 0)?;
-    core::dft(&kernel, kernel_spectrum, core::DFT_COMPLEX_OUTPUT, 0)?;
+    core::dft(kernel, kernel_spectrum, core::DFT_COMPLEX_OUTPUT, 0)?;
     let k = nsr as f32;
     {
         let hs = kernel_spectrum.data_typed::<Vec2f>()?;
@@ -187,19 +204,12 @@ mod tests {
     }
 
     fn restore(image: &Mat, smear_px: (f64, f64)) -> Mat {
-        let (mut work, mut spectrum, mut kernel, mut out) = (
-            Mat::default(),
-            Mat::default(),
-            Mat::default(),
-            Mat::default(),
-        );
+        let mut out = Mat::default();
         wiener_deblur(
             image,
             smear_px,
             0.02,
-            &mut work,
-            &mut spectrum,
-            &mut kernel,
+            &mut DeblurScratch::default(),
             &mut out,
         )
         .expect("restore");

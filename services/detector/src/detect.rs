@@ -118,7 +118,7 @@ pub struct MarkerDetector {
     corner_sigma_floor_px: f64,
     /// The restored region and the restoration's scratch (see `Area::Restored`).
     restored: Mat,
-    restore_work: [Mat; 3],
+    restore_scratch: deblur::DeblurScratch,
 }
 
 /// OpenCV failed.
@@ -178,7 +178,7 @@ impl MarkerDetector {
             half: Mat::default(),
             corner_sigma_floor_px: MIN_CORNER_SIGMA_PX,
             restored: Mat::default(),
-            restore_work: [Mat::default(), Mat::default(), Mat::default()],
+            restore_scratch: deblur::DeblurScratch::default(),
         })
     }
 
@@ -294,15 +294,12 @@ impl MarkerDetector {
                 smear_px,
                 nsr,
             } => {
-                let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?.try_clone()?;
-                let [work, spectrum, kernel] = &mut self.restore_work;
+                let sub = Mat::roi(gray, Rect::new(r.x, r.y, r.width, r.height))?;
                 deblur::wiener_deblur(
                     &sub,
                     smear_px,
                     nsr,
-                    work,
-                    spectrum,
-                    kernel,
+                    &mut self.restore_scratch,
                     &mut self.restored,
                 )?;
                 self.region_parameters(r);

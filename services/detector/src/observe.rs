@@ -371,13 +371,14 @@ impl HandObserver {
         let sides = self.sides();
         // A smeared marker found as it is (its restoration failed) has corners anywhere along
         // the smear: the detector widens their noise, and the observation's confidence falls.
-        let smear_px = self
-            .predicted_smear_px(t_ns)
-            .map_or(0.0, |s| s.0.hypot(s.1));
-        self.detector.assume_smear(smear_px);
-        self.unrestored_smear_px = smear_px;
+        let smear_px = self.predicted_smear_px(t_ns);
+        let smear_length_px = smear_px.map_or(0.0, |s| s.0.hypot(s.1));
+        self.detector.assume_smear(smear_length_px);
+        self.unrestored_smear_px = smear_length_px;
         if let Plan::Region { region, .. } = plan {
-            if self.found_restored(gray, region, t_ns)? {
+            if let Some(smear_px) = smear_px
+                && self.found_restored(gray, region, smear_px)?
+            {
                 self.counts.restored += 1;
                 self.unrestored_smear_px = 0.0;
                 return Ok((false, SearchKind::RestoredRegion));
@@ -410,8 +411,9 @@ impl HandObserver {
     }
 
     /// The smear (pixels over the exposure) the track predicts for a frame captured at `t_ns`:
-    /// its image velocity half way through the exposure × the exposure, when the exposure is known, the last sighting at most
-    /// [`MAX_SMEAR_PREDICTION_NS`] old, and the smear at least `deblur_min_smear_px`.
+    /// its image velocity half way through the exposure × the exposure, when the exposure is
+    /// known, the last sighting at most [`MAX_SMEAR_PREDICTION_NS`] old, and the smear at
+    /// least `deblur_min_smear_px`.
     fn predicted_smear_px(&self, t_ns: u64) -> Option<(f64, f64)> {
         let exposure_s = self.exposure_s?;
         let last_ns = self.regions.last_seen_ns()?;
@@ -427,20 +429,15 @@ impl HandObserver {
     }
 
     /// Looks for the hand's marker in `region` restored from the motion blur its track predicts
-    /// (its image velocity × the exposure), when that smear is at least
-    /// `deblur_min_smear_px`: the predicted smear, then shorter and longer ones
-    /// ([`RESTORE_SMEAR_SCALES`]: the hand may be braking or speeding up), until one finds it.
-    /// False (nothing tried) without an exposure or a velocity; an OpenCV failure counts as
-    /// not found.
+    /// (`smear_px`, from [`HandObserver::predicted_smear_px`]): that smear, then shorter and
+    /// longer ones ([`RESTORE_SMEAR_SCALES`]: the hand may be braking or speeding up), until
+    /// one finds it. An OpenCV failure counts as not found.
     fn found_restored(
         &mut self,
         gray: &(impl MatTraitConst + ToInputArray),
         region: Region,
-        t_ns: u64,
+        smear_px: (f64, f64),
     ) -> Result<bool, DetectError> {
-        let Some(smear_px) = self.predicted_smear_px(t_ns) else {
-            return Ok(false);
-        };
         let (hand_id, side_m) = (self.hand.id, self.hand.side_m);
         for scale in RESTORE_SMEAR_SCALES {
             let area = Area::Restored {
@@ -515,15 +512,14 @@ impl HandObserver {
                 self.regions
                     .seen(t_ns, &corners, observation.marker_in_cam_m[2]);
             }
-        } else if observation.status == ObservationStatus::NotDetected as u32 {
-            // Not found (a blur too strong, a hand passing behind something): the track coasts
-            // on its last sightings, so the next frame is still searched (and restored) where
-            // the marker should be, within the tracker's prediction limit, and whole when that
-            // misses.
-            self.regions.coast();
-        } else {
+        } else if observation.status != ObservationStatus::NotDetected as u32 {
+            // A pose rejected, a duplicate, a moved camera: the track is not trusted.
             self.regions.lost();
         }
+        // Merely not found (a blur too strong, a hand passing behind something), the track
+        // coasts on its last sightings: the next frame is still searched (and restored) where
+        // the marker should be, within the tracker's prediction limit, and whole when that
+        // misses.
         observation
     }
 

@@ -291,11 +291,6 @@ impl RegionTracker {
         });
     }
 
-    /// The marker was not found in this frame, but nothing says the track is wrong: the next
-    /// frame is planned from the last sightings (a region, if they are recent enough; the
-    /// velocity stays what they give). Nothing changes; the call says that this was meant.
-    pub fn coast(&mut self) {}
-
     /// No trusted marker in this frame: the next one is searched whole.
     pub fn lost(&mut self) {
         self.last = None;
