@@ -349,11 +349,13 @@ pub fn run_motion(
         last_marker = Some(truth.position_base_m);
         if now >= next_frame_ns {
             frame_seq += 1;
-            let drift_dropout = if path.orientation_drift { 0.05 } else { 0.0 };
+            // Frames lost for reasons other than the webcam's blur: the share `dropout` (scaled
+            // by the path's image noise) and a drifting orientation's.
+            let dropout = (model.dropout * path.noise_scale).min(0.5)
+                + if path.orientation_drift { 0.05 } else { 0.0 };
             match model.webcam {
                 None => {
                     let latency = rng.range(model.latency_min_s, model.latency_max_s);
-                    let dropout = (model.dropout * path.noise_scale).min(0.5) + drift_dropout;
                     let seen = !truth.occluded && !rng.chance(dropout);
                     let obs = observe(
                         world,
@@ -377,13 +379,11 @@ pub fn run_motion(
                     } else {
                         band.loss
                     };
-                    // The blur's losses run in a chain; the ideal camera's share of frames
-                    // lost for other reasons (`dropout`, scaled by the path's image noise)
-                    // and the drifting orientation's come on top, as in the ideal model.
+                    // The blur's losses run in a chain; the others come on top, as in the
+                    // ideal model.
                     let blurred = rng.chance(chance);
                     webcam_lost = blurred;
-                    let other = (model.dropout * path.noise_scale).min(0.5) + drift_dropout;
-                    let lost = blurred || rng.chance(other);
+                    let lost = blurred || rng.chance(dropout);
                     let after_s = rng.range(w.truth_after_capture_s.0, w.truth_after_capture_s.1);
                     let detect_s = rng.range(model.latency_min_s, model.latency_max_s);
                     let capture_ns = now.saturating_sub((after_s * 1e9) as u64);
