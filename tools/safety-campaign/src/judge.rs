@@ -68,6 +68,10 @@ pub struct PathVerdict {
     /// `progress_m / baseline_progress_m`: 1 when the person cost the task nothing (None: the
     /// baseline made no progress in the window, or did not cover it).
     pub progress_ratio: Option<f64>,
+    /// What an ideal stop-and-go arm kept of the task beside the same person
+    /// ([`crate::ideal_stop`]), against the reference without the person (None: not computed,
+    /// or the reference made no progress).
+    pub ideal_stop_ratio: Option<f64>,
 }
 
 impl PathVerdict {
@@ -95,6 +99,7 @@ impl PathVerdict {
             baseline_progress_m: 0.0,
             baseline_waypoints_reached: 0.0,
             progress_ratio: None,
+            ideal_stop_ratio: None,
         }
     }
 
@@ -241,15 +246,9 @@ impl<'a> Judge<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lockstep::MeasurementModel;
     use crate::paths::{PathKind, PathSpec};
-    use glide_config::WorkcellConfig;
 
-    fn world() -> World {
-        let config =
-            WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
-        World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"))
-    }
+    use crate::lockstep::shipped_world as world;
 
     fn spec() -> PathSpec {
         PathSpec {

@@ -13,10 +13,13 @@
 //!   in lock-step over several seeds (`--scenario FILE`);
 //! - [`judge`]: every cycle judged against the truth (the lock-step and the real runs alike);
 //! - [`task_progress`]: the task's progress on a path against the no-person baseline;
+//! - [`ideal_stop`]: beside it, what the person leaves of the task to an ideal stop-and-go arm
+//!   (the truth known, stopped only where the onset limit must);
 //! - [`report`]: the verdicts' table, the progress summary, and the JSON;
 //! - [`bench`]: the monitoring's cost per cycle (`--bench-monitor N`).
 
 pub mod bench;
+pub mod ideal_stop;
 pub mod judge;
 pub mod lockstep;
 pub mod paths;

@@ -65,6 +65,16 @@ pub struct MeasurementModel {
 }
 
 impl MeasurementModel {
+    /// The same model with no frame lost (no dropout, the webcam's blur losing nothing): the
+    /// reference run without lost frames.
+    pub fn without_losses(&self) -> Self {
+        Self {
+            dropout: 0.0,
+            webcam: self.webcam.map(|w| w.without_losses()),
+            ..*self
+        }
+    }
+
     /// `T_r` of the true `S_p` the judge holds the pipeline to: a frame period, this model's
     /// longest latency and downstream share, and a controller cycle.
     pub fn reaction_s(&self, config: &WorkcellConfig) -> f64 {
@@ -188,6 +198,15 @@ impl ArmTrajectory for World {
 }
 
 const T0_NS: u64 = 10_000_000_000;
+
+/// The shipped workcell's world with the default measurement model and seed 1, for the crate's
+/// unit tests.
+#[cfg(test)]
+pub(crate) fn shipped_world() -> World {
+    let config =
+        WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
+    World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"))
+}
 
 /// Nobody near the arm for `duration_s`: the hand parked out of reach (1.3 m out along x, 1.1 m
 /// along y) and in the band of orientations, so the supervisor sees it and lets the arm run.

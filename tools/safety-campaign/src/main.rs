@@ -11,6 +11,7 @@ use clap::Parser;
 
 use glide_config::WorkcellConfig;
 use glide_runtime::progress::Progress;
+use glide_safety_campaign::ideal_stop::ideal_stop;
 use glide_safety_campaign::lockstep::{
     MAX_PATH_S, MeasurementModel, NO_PERSON_CHECK_INDEX, NO_PERSON_INDEX, PathVerdict, World,
     no_person, no_person_progress, run_path,
@@ -27,8 +28,6 @@ enum Job<'a> {
     Path(&'a PathSpec),
     /// The no-person baseline's run `i`.
     Baseline(u64),
-    /// The baseline's run 0 without lost frames: what they cost.
-    NoFrameLost,
     /// The baseline's check `j`: a no-person run of its own noise, this long, s.
     Check(u64, f64),
 }
@@ -37,7 +36,6 @@ enum Job<'a> {
 enum Done {
     Path(PathVerdict),
     Baseline(Timeline),
-    NoFrameLost(Timeline),
     Check(PathVerdict),
 }
 
@@ -236,19 +234,22 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     // mean at the path's own length (a no-person run is the same cycle by cycle whatever its
     // length). Lost frames stop the arm with nobody near, so one run alone would be a noisy
     // yardstick. As many runs again, each as long as one of the paths, check it: their
-    // ratios must come out about 1. One run without lost frames shows what those cost.
+    // ratios must come out about 1. One run without lost frames shows what those cost, and is
+    // the path the ideal stop-and-go arm follows beside each path's person.
     let longest_s = specs
         .iter()
         .map(|p| p.duration_s.min(MAX_PATH_S))
         .fold(0.0, f64::max);
     let runs = args.baseline_runs;
-    let perfect = MeasurementModel {
-        dropout: 0.0,
-        webcam: model.webcam.map(|w| w.without_losses()),
-        ..model
-    };
+    let reference = run_path(
+        &world,
+        Some(&no_person(longest_s, NO_PERSON_INDEX)),
+        &model.without_losses(),
+        args.seed,
+        longest_s,
+    );
+    let reaction_s = model.reaction_s(&config);
     let mut jobs: Vec<Job> = (0..runs).map(Job::Baseline).collect();
-    jobs.push(Job::NoFrameLost);
     if !specs.is_empty() {
         jobs.extend((0..runs).map(|j| {
             let duration_s = specs[(j % specs.len() as u64) as usize].duration_s;
@@ -265,29 +266,33 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     let done: Vec<Done> = std::thread::scope(|scope| {
         let workers: Vec<_> = (0..args.threads)
             .map(|w| {
-                let (world, jobs, model, perfect, progress) =
-                    (&world, &jobs, &model, &perfect, &progress);
+                let (world, jobs, model, progress, reference) =
+                    (&world, &jobs, &model, &progress, &reference);
                 scope.spawn(move || {
                     jobs.iter()
                         .skip(w)
                         .step_by(args.threads)
                         .map(|job| {
                             let done = match *job {
-                                Job::Path(p) => Done::Path(
-                                    run_path(world, Some(p), model, args.seed, MAX_PATH_S).verdict,
-                                ),
+                                Job::Path(p) => {
+                                    let run =
+                                        run_path(world, Some(p), model, args.seed, MAX_PATH_S);
+                                    let mut verdict = run.verdict;
+                                    verdict.ideal_stop_ratio = ideal_stop(
+                                        world,
+                                        reference,
+                                        run.q_rad.len(),
+                                        reaction_s,
+                                        |t_s| p.marker_at(t_s),
+                                    )
+                                    .and_then(|i| i.ratio());
+                                    Done::Path(verdict)
+                                }
                                 Job::Baseline(i) => Done::Baseline(no_person_progress(
                                     world,
                                     model,
                                     args.seed,
                                     NO_PERSON_INDEX - i,
-                                    longest_s,
-                                )),
-                                Job::NoFrameLost => Done::NoFrameLost(no_person_progress(
-                                    world,
-                                    perfect,
-                                    args.seed,
-                                    NO_PERSON_INDEX,
                                     longest_s,
                                 )),
                                 Job::Check(j, duration_s) => Done::Check(
@@ -320,14 +325,12 @@ fn run(args: &Args) -> anyhow::Result<bool> {
         done.len(),
         jobs.len()
     );
-    let (mut verdicts, mut checks, mut baseline_runs, mut no_frame_lost) =
-        (Vec::new(), Vec::new(), Vec::new(), None);
+    let (mut verdicts, mut checks, mut baseline_runs) = (Vec::new(), Vec::new(), Vec::new());
     for d in done {
         match d {
             Done::Path(v) => verdicts.push(v),
             Done::Check(v) => checks.push(v),
             Done::Baseline(t) => baseline_runs.push(t),
-            Done::NoFrameLost(t) => no_frame_lost = Some(t),
         }
     }
     verdicts.sort_by_key(|v| v.index);
@@ -346,7 +349,7 @@ fn run(args: &Args) -> anyhow::Result<bool> {
     );
     println!("{}", format_table(&rows));
     let baseline_end = no_person_baseline.last();
-    let no_frame_lost_end = no_frame_lost.as_ref().and_then(|t| t.last());
+    let no_frame_lost_end = reference.progress.last();
     let lost_frames_cost = match (baseline_end, no_frame_lost_end) {
         (Some(b), Some(p)) if p.progress_m > 0.0 => Some(1.0 - b.progress_m / p.progress_m),
         _ => None,
@@ -394,7 +397,6 @@ fn run(args: &Args) -> anyhow::Result<bool> {
             args.paths
         );
         let scratch = tempfile::tempdir()?;
-        let reaction_s = model.reaction_s(&config);
         // With the webcam's model the real pipeline renders that webcam.
         let webcam_config = match &sensor {
             Some(s) => Some(glide_safety_campaign::real::webcam_config(
@@ -571,15 +573,15 @@ fn run_scenario_file(
         args.baseline_runs
     );
     println!(
-        "| seed | waypoints (no person) | task-time penalty | avoidance path a cycle | min / mean separation | min moving | FDCM entries | mode 1/2/3/4 s | reactions | contacts |"
+        "| seed | waypoints (no person) | task-time penalty | avoidance path a cycle | min / mean separation | min moving | FDCM entries | mode 1/2/3/4 s | reactions | contacts | ideal stop-and-go arm: waypoints (no person, no frame lost) |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|");
     let percent = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:+.1} %", 100.0 * v));
     let cm = |v: Option<f64>| v.map_or("-".to_owned(), |v| format!("{:.1} cm", 100.0 * v));
     for r in &runs {
         let v = &r.verdict;
         println!(
-            "| {} | {} ({:.1}) | {} | {} | {:.3} / {:.3} m | {:.3} m | {} | {:.1}/{:.1}/{:.1}/{:.1} | {} | {} |",
+            "| {} | {} ({:.1}) | {} | {} | {:.3} / {:.3} m | {:.3} m | {} | {:.1}/{:.1}/{:.1}/{:.1} | {} | {} | {} |",
             r.seed,
             v.waypoints_reached,
             v.baseline_waypoints_reached,
@@ -594,7 +596,11 @@ fn run_scenario_file(
             r.mode_time_s[2],
             r.mode_time_s[3],
             r.reactions,
-            v.contact_cycles
+            v.contact_cycles,
+            r.ideal_stop.map_or("-".to_owned(), |i| format!(
+                "{} ({})",
+                i.waypoints_reached, i.reference_waypoints_reached
+            ))
         );
     }
     let median = |mut v: Vec<f64>| {

@@ -277,9 +277,12 @@ pub fn generate(
     };
     // Up to 32 meeting points (a point on the link at a time on the arm's trajectory), each
     // with up to 64 starts: the first start in the camera's view and clear of the arm is the
-    // path. None (rare: a meeting point the camera cannot reach) keeps the last tried.
+    // path. None (a meeting point the camera cannot see a clear start for: reaches over the arm,
+    // some at the elbow) takes the first start clear of the arm out of view, so the person
+    // never starts in the arm's way; failing that too, the last tried.
     let mut arrival_s = rng.range(4.0, 9.0);
     let mut chosen = None;
+    let mut clear_unseen: Option<(Vector3<f64>, Vector3<f64>, f64)> = None;
     let mut start_in_view = false;
     'search: for _ in 0..32 {
         arrival_s = rng.range(4.0, 9.0);
@@ -322,11 +325,21 @@ pub fn generate(
                     })
             .max(0.5);
             chosen = Some((start, end));
-            if seen(&start) && clear(&start, sets_off) {
-                start_in_view = true;
-                break 'search;
+            // (The clearance is the costly test: once a clear start out of view is kept, it
+            // is asked only of starts in view.)
+            let in_view = seen(&start);
+            if (in_view || clear_unseen.is_none()) && clear(&start, sets_off) {
+                if in_view {
+                    start_in_view = true;
+                    break 'search;
+                }
+                clear_unseen = Some((start, end, arrival_s));
             }
         }
+    }
+    if let (false, Some((start, end, at_s))) = (start_in_view, clear_unseen) {
+        chosen = Some((start, end));
+        arrival_s = at_s;
     }
     let (start, end) = chosen.unwrap_or((Vector3::new(1.0, 0.0, 0.4), Vector3::new(0.6, 0.0, 0.4)));
     let travel_s = (end - start).norm() / speed_m_s;
@@ -392,16 +405,12 @@ pub fn generate(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::lockstep::{MeasurementModel, World};
-    use glide_config::WorkcellConfig;
+    use crate::lockstep::shipped_world;
 
     #[test]
     fn paths_start_where_the_camera_sees_the_marker() {
-        let config =
-            WorkcellConfig::load(&WorkcellConfig::shipped_path()).unwrap_or_else(|e| panic!("{e}"));
-        let world =
-            World::new(config, &MeasurementModel::default(), 1).unwrap_or_else(|e| panic!("{e}"));
-        // Every path starts in view and clear of the arm where it can. The shipped camera (1 m
+        let world = shipped_world();
+        // Every path starts clear of the arm, and in view where it can. The shipped camera (1 m
         // up, looking down 43°) does not see above about 0.7 m over the arm, where the elbow
         // is and where a hand reaching over the arm passes (in the shipped cell no reach over the
         // arm starts in view): those paths may start unseen (the real runs then hold the arm in
@@ -414,6 +423,10 @@ mod tests {
             let seen = world.camera.sees(&m.position_base_m);
             let clear = world.clearance(0.0, p.keyframes[1].0, &axis) > START_CLEARANCE_M;
             assert_eq!(p.start_in_view, seen && clear, "path {i}");
+            // Out of view or not, no path starts in the arm's way.
+            if !clear {
+                crowded.push((i, p.kind, p.target));
+            }
             if p.kind == PathKind::ReachOver {
                 continue;
             }
@@ -422,8 +435,6 @@ mod tests {
                 elbow_unseen += usize::from(!p.start_in_view);
             } else if !seen {
                 unseen.push((i, p.kind, p.target, m.position_base_m));
-            } else if !clear {
-                crowded.push((i, p.kind, p.target));
             }
         }
         assert!(

@@ -52,7 +52,15 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// The p50 and p10 of the progress ratios of `verdicts`, and how many had none.
 fn progress_ratios(verdicts: &[&PathVerdict]) -> (Option<[f64; 2]>, usize) {
-    let mut ratios: Vec<f64> = verdicts.iter().filter_map(|v| v.progress_ratio).collect();
+    ratio_quantiles(verdicts, |v| v.progress_ratio)
+}
+
+/// The p50 and p10 of `ratio` over `verdicts`, and how many had none.
+fn ratio_quantiles(
+    verdicts: &[&PathVerdict],
+    ratio: impl Fn(&PathVerdict) -> Option<f64>,
+) -> (Option<[f64; 2]>, usize) {
+    let mut ratios: Vec<f64> = verdicts.iter().filter_map(|v| ratio(v)).collect();
     ratios.sort_by(f64::total_cmp);
     let quantiles = (!ratios.is_empty()).then(|| [quantile(&ratios, 0.5), quantile(&ratios, 0.1)]);
     (quantiles, verdicts.len() - ratios.len())
@@ -160,6 +168,9 @@ pub struct ProgressGroup {
     pub progress_ratio: Option<[f64; 2]>,
     /// Those without a ratio.
     pub no_progress_ratio: usize,
+    /// The ideal stop-and-go arm's ratio (`PathVerdict::ideal_stop_ratio`), p50 and p10 over
+    /// those with one (None: none has, e.g. the real runs).
+    pub ideal_stop_ratio: Option<[f64; 2]>,
 }
 
 /// The progress summary: the kinds in which the person leaves the arm's way again (approach,
@@ -189,18 +200,23 @@ pub fn progress_summary(verdicts: &[PathVerdict]) -> Vec<ProgressGroup> {
                 paths: of.len(),
                 progress_ratio,
                 no_progress_ratio,
+                ideal_stop_ratio: ratio_quantiles(&of, |v| v.ideal_stop_ratio).0,
             }
         })
         .collect()
 }
 
-/// The progress summary as text, one line a group.
+/// The progress summary as text, one line a group; the ideal stop-and-go arm's ratio beside
+/// where there is one.
 pub fn format_progress_summary(groups: &[ProgressGroup]) -> String {
     let mut out =
         String::from("task progress with the person against without it, ratio p50 / p10:\n");
     for g in groups {
+        let ideal = g.ideal_stop_ratio.map_or(String::new(), |r| {
+            format!(" (an ideal stop-and-go arm: {:.2} / {:.2})", r[0], r[1])
+        });
         out.push_str(&format!(
-            "  {} ({}): {} over {} paths\n",
+            "  {} ({}): {} over {} paths{ideal}\n",
             g.name,
             g.kinds.join(", "),
             format_ratios(g.progress_ratio, g.no_progress_ratio),

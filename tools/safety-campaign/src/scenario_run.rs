@@ -13,6 +13,7 @@ use glide_separation::{ArmBody, PersonParams};
 use glide_sim_workcell::scenario::Scenario;
 use glide_sim_workcell::wearer::Wearer;
 
+use crate::ideal_stop::{IdealStop, ideal_stop};
 use crate::judge::PathVerdict;
 use crate::lockstep::{
     HandMotion, MeasurementModel, NO_PERSON_INDEX, PathRun, World, no_person, run_motion, run_path,
@@ -100,6 +101,9 @@ pub struct ScenarioRun {
     pub mode_time_s: [f64; 4],
     /// Motor changes the wearer noticed.
     pub reactions: usize,
+    /// What an ideal stop-and-go arm did beside the same hand ([`crate::ideal_stop`]; None for
+    /// a wearer, who reacts to the arm it sees).
+    pub ideal_stop: Option<IdealStop>,
 }
 
 /// The TCP's path length over a run's joints, m.
@@ -148,6 +152,15 @@ pub fn run_scenario(
         .sum::<f64>()
         / no_person_runs.len() as f64;
     let base_cycles = baseline.last().map_or(0.0, |b| b.progress_m / loop_m);
+    // The ideal stop-and-go arm follows a no-person run without lost frames; keyframes do not
+    // depend on the arm, so it meets the same hand as the run.
+    let reference = run_path(
+        world,
+        Some(&no_person(duration_s, NO_PERSON_INDEX)),
+        &model.without_losses(),
+        campaign_seed,
+        duration_s,
+    );
     (0..seeds)
         .map(|seed| {
             let mut motion = ScenarioMotion::new(world, scenario, seed);
@@ -159,6 +172,17 @@ pub fn run_scenario(
                 campaign_seed,
                 duration_s,
             );
+            let ideal_stop = scenario.wearer.is_none().then(|| {
+                let mut keyframes = ScenarioMotion::new(world, scenario, seed);
+                let q0 = world.config.robot.initial_q_rad;
+                ideal_stop(
+                    world,
+                    &reference,
+                    run.q_rad.len(),
+                    model.reaction_s(&world.config),
+                    |t_s| keyframes.marker_at(t_s, [false; 2], &q0),
+                )
+            });
             let mut verdict = run.verdict;
             apply_baseline(&mut verdict, &baseline);
             let cycles = verdict.progress_m / loop_m;
@@ -175,6 +199,7 @@ pub fn run_scenario(
                 mean_separation_m: verdict.mean_separation_m,
                 mode_time_s: run.mode_time_s,
                 reactions: motion.reactions(),
+                ideal_stop: ideal_stop.flatten(),
                 verdict,
             }
         })

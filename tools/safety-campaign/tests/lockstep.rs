@@ -78,6 +78,17 @@ fn a_lockstep_campaign_has_no_contact_under_motion() {
         .as_array()
         .expect("progress summary");
     assert_eq!(groups.len(), 4, "{groups:?}");
+    // Beside every ratio, what an ideal stop-and-go arm kept beside the same person: at most the
+    // whole task (it follows the reference's own path), and less where the person lingers.
+    assert!(
+        verdicts.iter().all(|v| v["ideal_stop_ratio"]
+            .as_f64()
+            .is_some_and(|r| (0.0..=1.0 + 1e-9).contains(&r))),
+        "a path without its ideal stop-and-go ratio"
+    );
+    let lingers = groups[1]["ideal_stop_ratio"][0].as_f64();
+    assert!(lingers.is_some_and(|r| r > 0.0 && r < 1.0), "{}", groups[1]);
+    assert!(stdout.contains("(an ideal stop-and-go arm: "), "{stdout}");
     // Lost frames stop the arm with nobody near, so one no-person run's ratio to the baseline
     // (the mean of 32) spreads by about ±25 %; their mean must still be about 1 (seed 7 gives
     // 1.04), and the baseline must show that lost frames cost the task something.
