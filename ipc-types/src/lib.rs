@@ -37,4 +37,4 @@ pub use stamp::{Stamp, monotonic_now_ns};
 
 /// Version of the set of message layouts: bumped with any type's own version (the `/vN` of its
 /// type name) whenever a message's fields change; `tests/layouts.rs` fails otherwise.
-pub const CONTRACT_VERSION: u32 = 4;
+pub const CONTRACT_VERSION: u32 = 5;

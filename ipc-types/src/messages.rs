@@ -741,7 +741,7 @@ pub struct Override {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, bytemuck::Pod, bytemuck::Zeroable,
 )]
-#[type_name("glide::Heartbeat/v2")]
+#[type_name("glide::Heartbeat/v3")]
 pub struct Heartbeat {
     /// `seq` counts heartbeats; no origin frame.
     pub stamp: Stamp,
@@ -760,6 +760,13 @@ pub struct Heartbeat {
     /// Samples loaned from iceoryx2 since start; iceoryx2 0.10 allocates once per loan, so
     /// `allocations - loans` is what the stage's own code allocated.
     pub loans: u64,
+    /// Journal writes that failed since start (a full disk): the stage's record of what it did
+    /// is at risk, said here because the log beside the journal may not take it either.
+    pub journal_failed_writes: u64,
+    /// Journal lines held in memory now, not yet written.
+    pub journal_pending: u32,
+    /// Journal lines lost for want of room in memory since the journal last wrote.
+    pub journal_lost: u32,
 }
 
 /// A stage's state as the watchdog sees it.

@@ -407,6 +407,60 @@ fn start_sh_refuses_a_bad_config_or_option_before_anything_starts() {
 }
 
 #[test]
+fn a_recording_floor_or_run_folder_that_cannot_work_is_refused_before_anything_starts() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let bad = |floor: &str| {
+        let sub = dir.path().join(format!("config-{floor}"));
+        std::fs::create_dir_all(&sub).expect("config dir");
+        config_with(
+            &sub,
+            &[("min_free_mb = 64", &format!("min_free_mb = {floor}"))],
+        )
+    };
+    // start.sh --sim --record with the floor `floor`, its run folder `run-<floor>`.
+    let record_with = |floor: &str| {
+        glide_harness::start_sh(
+            &glide_harness::unique_instance("bad-floor"),
+            &dir.path().join(format!("run-{floor}")),
+        )
+        .args(["--sim", "--record", "--config"])
+        .arg(bad(floor))
+        .output()
+        .expect("start.sh")
+    };
+    // A negative or zero floor: refused by the config's own check, recording or not.
+    for floor in ["-5", "0"] {
+        assert_refused(
+            &record_with(floor),
+            2,
+            &["record.min_free_mb", floor, "MB of free disk space"],
+        );
+    }
+    // A floor larger than the run folder's disk: no recording could ever start.
+    assert_refused(
+        &record_with("9000000"),
+        2,
+        &[
+            "[record] min_free_mb = 9000000",
+            "more than the whole file system",
+        ],
+    );
+    let run_dir = dir.path().join("run-9000000");
+    assert!(!run_dir.join("ur-sim.log").exists(), "it started something");
+    // A run folder that cannot be created (a file stands where its parent would be).
+    let file = dir.path().join("a-file");
+    std::fs::write(&file, "").expect("write");
+    let out = glide_harness::start_sh(
+        &glide_harness::unique_instance("bad-dir"),
+        &file.join("run"),
+    )
+    .args(["--sim"])
+    .output()
+    .expect("start.sh");
+    assert_refused(&out, 2, &["cannot create run folder", "a-file/run"]);
+}
+
+#[test]
 fn a_wearer_parameter_out_of_its_range_is_refused_with_its_field() {
     // The shipped experiment-3 wearer with one parameter made absurd: refused before the
     // camera opens anything, naming the scenario file, the field, the value and the rule.

@@ -19,12 +19,7 @@ fn python_mcap_channels(
     file: &std::path::Path,
     images: &std::path::Path,
 ) -> std::collections::BTreeMap<String, serde_json::Value> {
-    let python = glide_harness::repo_root().join("target/py-venv/bin/python");
-    assert!(
-        python.exists(),
-        "{} is missing: run tools/install-deps.sh (it installs the mcap reader)",
-        python.display()
-    );
+    let python = glide_harness::python();
     let script = r#"
 import json, os, sys
 from mcap.reader import make_reader

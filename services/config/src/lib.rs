@@ -130,6 +130,41 @@ impl StagesConfig {
     }
 }
 
+/// `[record]`: what `glide-record` keeps free on its recording's file system.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecordConfig {
+    /// The recording stops, its file finished and complete, before the free space of its file
+    /// system falls under this, MB (10^6 bytes); the room left is for the run's safety record
+    /// (the stages' journals, `journal.jsonl`, `summary.json`, the logs).
+    #[serde(default = "RecordConfig::default_min_free_mb")]
+    pub min_free_mb: f64,
+}
+
+impl RecordConfig {
+    /// 64 MB: a run's journals grow by about 1 KB a second across the stages (about 4 MB an
+    /// hour, twice that with the merged `journal.jsonl`), the logs by less, and the recording
+    /// writes a chunk of up to 1 MB at a time between two checks of the free space
+    /// (`glide-record` checks every half second; at 13 MB a minute, 0.1 MB a check): room for
+    /// hours of the record after the recording stops, on any disk a workcell PC has.
+    fn default_min_free_mb() -> f64 {
+        64.0
+    }
+
+    /// The bytes to keep free.
+    pub fn min_free_bytes(&self) -> u64 {
+        (self.min_free_mb * 1e6) as u64
+    }
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        Self {
+            min_free_mb: Self::default_min_free_mb(),
+        }
+    }
+}
+
 /// The whole workcell file.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -163,6 +198,9 @@ pub struct WorkcellConfig {
     /// `[separation]`: the bodies and speed and separation monitoring (owned by
     /// `glide-separation`).
     pub separation: glide_separation::SeparationParams,
+    /// `[record]`: the recorder's floor of free disk space.
+    #[serde(default)]
+    pub record: RecordConfig,
     /// The file this was read from (set by [`WorkcellConfig::load`]).
     #[serde(skip)]
     pub source_path: PathBuf,
@@ -272,6 +310,16 @@ impl WorkcellConfig {
         self.camera.validate().map_err(owned)?;
         self.markers.validate().map_err(owned)?;
         self.detector.validate().map_err(owned)?;
+        // At least a megabyte for the record, at most 10 TB (a disk smaller than the floor is
+        // refused by the launcher, which knows the run folder).
+        let floor = self.record.min_free_mb;
+        if !(floor.is_finite() && (1.0..=1e7).contains(&floor)) {
+            return Err(self.invalid(
+                "record.min_free_mb",
+                floor,
+                "MB of free disk space from 1 to 10,000,000 (0 would let the recording take the room the safety record needs)",
+            ));
+        }
 
         let st = &self.stages;
         let named = [

@@ -10,10 +10,25 @@
 //! `glide-report`, `pipeline-bench` and the end-to-end tests read it back as [`Entry`]. A line's
 //! `event` field is the variant's name in snake case ([`Event::name`]); the variant's fields
 //! follow it in the same object.
+//!
+//! **A journal survives a full disk.** Each line is written whole from memory (one `write` of
+//! the serialised line, the rest of a short write resumed where it stopped), so a failed write
+//! leaves no line torn unless the process dies in it. A line that cannot be written is kept, with
+//! every later one, in memory ([`PENDING_LINES`] at most; beyond that the oldest are dropped and
+//! counted) and written again at the next event and at every heartbeat ([`retry_pending`]). The
+//! first failure is said on stderr at once; the counts travel in the stage's heartbeat
+//! ([`health`], `ipc_types::Heartbeat`'s journal fields), so the console says it even when the
+//! log beside the journal cannot be written either; and once the journal writes again, a
+//! [`Event::JournalResumed`] line says how many events came late and how many were lost.
+//! Readers ([`parse_lines`]) skip a torn last line (a killed writer) and a malformed line, and
+//! say which.
 
+use std::collections::VecDeque;
 use std::fs::File;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, Weak};
+use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 
@@ -31,12 +46,163 @@ pub struct JournalError {
 /// inherits it from `services/start.sh`).
 pub const RUN_ID_ENV: &str = "GLIDE_RUN_ID";
 
+/// The most lines a journal holds in memory while its file cannot be written (about 200 bytes
+/// each): minutes of a stage's events, not hours.
+pub const PENDING_LINES: usize = 4096;
+
+/// How often the heartbeat retries a journal's held lines at most.
+const RETRY_EVERY: Duration = Duration::from_millis(200);
+
 /// A stage's journal (or none).
 pub struct Journal {
-    out: Option<BufWriter<File>>,
+    out: Option<Arc<Mutex<Writer>>>,
+}
+
+/// The file of a journal and the lines it could not take yet.
+struct Writer {
+    file: File,
+    path: PathBuf,
     stage: &'static str,
     instance: String,
     run_id: Option<String>,
+    /// Lines not yet wholly written, oldest first; the front's first `written` bytes are on disk.
+    pending: VecDeque<Vec<u8>>,
+    written: usize,
+    /// Writes that failed since the journal was opened.
+    failed_writes: u64,
+    /// Lines dropped because `pending` was full, since it last wrote again.
+    lost: u64,
+    /// Lines held in memory in the failure now in progress (None: none in progress).
+    held: Option<u64>,
+    last_retry: Option<Instant>,
+}
+
+/// What the journals of this process could not write: the heartbeat's journal fields.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct JournalHealth {
+    /// Writes that failed since the journals were opened.
+    pub failed_writes: u64,
+    /// Lines held in memory now, not yet written.
+    pub pending: u64,
+    /// Lines dropped for want of room in memory.
+    pub lost: u64,
+}
+
+/// The open journals of this process (the heartbeat retries them and reports their health).
+static OPEN: Mutex<Vec<Weak<Mutex<Writer>>>> = Mutex::new(Vec::new());
+
+fn open_writers() -> Vec<Arc<Mutex<Writer>>> {
+    let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
+    open.retain(|w| w.strong_count() > 0);
+    open.iter().filter_map(Weak::upgrade).collect()
+}
+
+/// The journals' counts, summed over this process's open journals.
+pub fn health() -> JournalHealth {
+    open_writers()
+        .iter()
+        .fold(JournalHealth::default(), |h, w| {
+            let w = w.lock().unwrap_or_else(|e| e.into_inner());
+            JournalHealth {
+                failed_writes: h.failed_writes + w.failed_writes,
+                pending: h.pending + w.pending.len() as u64,
+                lost: h.lost + w.lost,
+            }
+        })
+}
+
+/// Writes the lines this process's journals hold in memory, if any, at most every
+/// [`RETRY_EVERY`] (the stage runtime calls it with every heartbeat).
+pub fn retry_pending() {
+    for w in open_writers() {
+        let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
+        if w.pending.is_empty() || w.last_retry.is_some_and(|t| t.elapsed() < RETRY_EVERY) {
+            continue;
+        }
+        w.last_retry = Some(Instant::now());
+        w.flush();
+    }
+}
+
+impl Writer {
+    /// Queues `event`, stamped now, and writes what it can.
+    fn record(&mut self, event: &Event) {
+        let entry = EntryRef {
+            t_ns: ipc_types::monotonic_now_ns(),
+            stage: self.stage,
+            event,
+            unix_ns: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_nanos() as u64),
+            instance: &self.instance,
+            run_id: self.run_id.as_deref(),
+        };
+        // An entry is plain data (strings, numbers, options): it always serialises.
+        let Ok(mut line) = serde_json::to_vec(&entry) else {
+            return;
+        };
+        line.push(b'\n');
+        self.pending.push_back(line);
+        if self.pending.len() > PENDING_LINES {
+            // The oldest line not partly written goes: its event is lost, and counted.
+            let oldest = usize::from(self.written > 0);
+            self.pending.remove(oldest);
+            self.lost += 1;
+        }
+        self.flush();
+    }
+
+    /// Writes the held lines, oldest first, until one fails.
+    fn flush(&mut self) {
+        while let Some(front) = self.pending.front() {
+            match self.file.write(&front[self.written..]) {
+                Ok(0) => {
+                    self.failed(std::io::Error::from(std::io::ErrorKind::WriteZero));
+                    return;
+                }
+                Ok(n) => {
+                    self.written += n;
+                    if self.written == front.len() {
+                        self.pending.pop_front();
+                        self.written = 0;
+                    }
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    self.failed(e);
+                    return;
+                }
+            }
+        }
+        if let Some(held) = self.held.take() {
+            let lost = std::mem::take(&mut self.lost);
+            eprintln!(
+                "{}: journal {}: written again ({held} events came late, {lost} were lost)",
+                self.stage,
+                self.path.display()
+            );
+            self.record(&Event::JournalResumed {
+                held,
+                lost,
+                failed_writes: self.failed_writes,
+            });
+        }
+    }
+
+    fn failed(&mut self, e: std::io::Error) {
+        self.failed_writes += 1;
+        let held = self.pending.len() as u64 + self.lost;
+        if self.held.is_none() {
+            // Said once a failure (the next lines may not reach the log either: the heartbeat
+            // carries the counts on).
+            eprintln!(
+                "{}: journal {}: {e}; its events are held in memory (at most {PENDING_LINES}) and written again at the next event and heartbeat",
+                self.stage,
+                self.path.display()
+            );
+        }
+        self.held = Some(held);
+    }
 }
 
 impl Journal {
@@ -49,45 +215,44 @@ impl Journal {
     ) -> Result<Self, JournalError> {
         let out = match path {
             None => None,
-            Some(p) => Some(BufWriter::new(
-                std::fs::OpenOptions::new()
+            Some(p) => {
+                let file = std::fs::OpenOptions::new()
                     .create(true)
                     .append(true)
                     .open(p)
                     .map_err(|source| JournalError {
                         path: p.to_owned(),
                         source,
-                    })?,
-            )),
+                    })?;
+                let writer = Arc::new(Mutex::new(Writer {
+                    file,
+                    path: p.to_owned(),
+                    stage,
+                    instance: instance.to_owned(),
+                    run_id: std::env::var(RUN_ID_ENV).ok().filter(|id| !id.is_empty()),
+                    pending: VecDeque::new(),
+                    written: 0,
+                    failed_writes: 0,
+                    lost: 0,
+                    held: None,
+                    last_retry: None,
+                }));
+                OPEN.lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .push(Arc::downgrade(&writer));
+                Some(writer)
+            }
         };
-        let run_id = std::env::var(RUN_ID_ENV).ok().filter(|id| !id.is_empty());
-        Ok(Self {
-            out,
-            stage,
-            instance: instance.to_owned(),
-            run_id,
-        })
+        Ok(Self { out })
     }
 
-    /// Records `event`, flushed at once (a crash must not lose it).
+    /// Records `event`, written at once (a crash must not lose it); held in memory and written
+    /// again later when the file cannot take it (a journal that cannot be written must not stop
+    /// a safety stage, nor lose its record).
     pub fn event(&mut self, event: &Event) {
-        let Some(out) = self.out.as_mut() else { return };
-        let unix_ns = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map_or(0, |d| d.as_nanos() as u64);
-        let entry = EntryRef {
-            t_ns: ipc_types::monotonic_now_ns(),
-            stage: self.stage,
-            event,
-            unix_ns,
-            instance: &self.instance,
-            run_id: self.run_id.as_deref(),
-        };
-        // A journal that cannot be written must not stop a safety stage.
-        let _ = serde_json::to_writer(&mut *out, &entry)
-            .map_err(std::io::Error::from)
-            .and_then(|()| writeln!(out))
-            .and_then(|()| out.flush());
+        if let Some(out) = self.out.as_ref() {
+            out.lock().unwrap_or_else(|e| e.into_inner()).record(event);
+        }
     }
 }
 
@@ -313,6 +478,26 @@ pub enum Event {
     WatchdogLate {
         /// Its gap, ms.
         gap_ms: f64,
+    },
+
+    // Any writer of a journal, and the recorder.
+    /// The journal is written again after its file could not take it (a full disk): the
+    /// events held in memory meanwhile follow this line's predecessors, written late.
+    JournalResumed {
+        /// Events held in memory and written late.
+        held: u64,
+        /// Events dropped for want of room in memory.
+        lost: u64,
+        /// Writes that failed since the journal was opened.
+        failed_writes: u64,
+    },
+    /// The recorder stopped recording before the run ended (its file complete up to here);
+    /// the pipeline runs on.
+    RecordingStopped {
+        /// Why: the disk's free space under `[record] min_free_mb`, or the write that failed.
+        why: String,
+        /// The free space of the recording's file system then, MB (none when not known).
+        free_mb: Option<f64>,
     },
 }
 
@@ -542,47 +727,80 @@ struct EntryRef<'a> {
 
 /// A journal file that cannot be read.
 #[derive(Debug, thiserror::Error)]
-pub enum ReadError {
-    /// The file cannot be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// What the OS said.
-        source: std::io::Error,
-    },
-    /// A line is not a journal entry of this build.
-    #[error("{path}, line {line}: not a journal entry ({source})")]
-    BadLine {
-        /// The file.
-        path: PathBuf,
-        /// 1-based line number.
-        line: usize,
-        /// What serde said (the unknown event or the missing field).
-        source: serde_json::Error,
-    },
+#[error("{path}: {source}")]
+pub struct ReadError {
+    /// The file.
+    pub path: PathBuf,
+    /// What the OS said.
+    pub source: std::io::Error,
 }
 
-/// Every entry of the journal file `path`, in file order (blank lines skipped).
-pub fn read_file(path: &Path) -> Result<Vec<Entry>, ReadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError::Io {
+/// A line of a journal that is not an entry, which the readers skip.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct SkippedLine {
+    /// 1-based line number.
+    pub line: usize,
+    /// The file's last line, cut short (no newline after it): a writer killed in its write.
+    pub torn: bool,
+    /// What serde said (the unknown event, the missing field, the end of the input).
+    pub why: String,
+}
+
+impl std::fmt::Display for SkippedLine {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.torn {
+            write!(
+                f,
+                "line {}: the last line is torn (its writer was killed in its write, or the power failed); skipped",
+                self.line
+            )
+        } else {
+            write!(
+                f,
+                "line {}: not a journal entry of this build ({}); skipped",
+                self.line, self.why
+            )
+        }
+    }
+}
+
+/// A journal's entries, in file order, and the lines that were none.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct JournalText {
+    /// The entries.
+    pub entries: Vec<Entry>,
+    /// The lines skipped.
+    pub skipped: Vec<SkippedLine>,
+}
+
+/// The journal file `path`: its entries and the lines skipped (blank lines are neither).
+pub fn read_file(path: &Path) -> Result<JournalText, ReadError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ReadError {
         path: path.to_owned(),
         source,
     })?;
-    parse_lines(&text).map_err(|(line, source)| ReadError::BadLine {
-        path: path.to_owned(),
-        line,
-        source,
-    })
+    Ok(parse_lines(&text))
 }
 
-/// Every entry of `text`, or the first bad line (1-based) and why.
-pub fn parse_lines(text: &str) -> Result<Vec<Entry>, (usize, serde_json::Error)> {
-    text.lines()
-        .enumerate()
-        .filter(|(_, l)| !l.trim().is_empty())
-        .map(|(i, l)| Entry::parse(l).map_err(|e| (i + 1, e)))
-        .collect()
+/// The entries of `text` and the lines that are none: a last line with no newline after it
+/// that does not parse is torn, any other that does not parse is malformed.
+pub fn parse_lines(text: &str) -> JournalText {
+    let mut out = JournalText::default();
+    let last = text.lines().count();
+    for (i, l) in text.lines().enumerate() {
+        if l.trim().is_empty() {
+            continue;
+        }
+        match Entry::parse(l) {
+            Ok(entry) => out.entries.push(entry),
+            Err(e) => out.skipped.push(SkippedLine {
+                line: i + 1,
+                torn: i + 1 == last && !text.ends_with('\n'),
+                why: e.to_string(),
+            }),
+        }
+    }
+    out
 }
 
 #[cfg(test)]
@@ -738,7 +956,116 @@ mod tests {
             Event::OverrideLifted { forced_ms: 1200.0 },
             Event::ConfigRefused { subject: s() },
             Event::WatchdogLate { gap_ms: 60.0 },
+            Event::JournalResumed {
+                held: 12,
+                lost: 0,
+                failed_writes: 3,
+            },
+            Event::RecordingStopped {
+                why: "the disk has 63 MB free, under [record] min_free_mb 64".into(),
+                free_mb: Some(63.0),
+            },
         ]
+    }
+
+    #[test]
+    fn a_torn_last_line_and_a_malformed_line_are_skipped_and_named() {
+        let line = |e: &Event| {
+            serde_json::to_string(&EntryRef {
+                t_ns: 5,
+                stage: "control",
+                event: e,
+                unix_ns: 0,
+                instance: "t",
+                run_id: None,
+            })
+            .expect("an entry serialises")
+        };
+        let good = line(&Event::WaypointReached { cycles: 1 });
+        let text = format!(
+            "{good}\n{{\"t_ns\":7,\"event\":\"no_such\"}}\n\n{good}\n{}",
+            &good[..40]
+        );
+        let read = parse_lines(&text);
+        assert_eq!(read.entries.len(), 2);
+        assert_eq!(read.skipped.len(), 2, "{:?}", read.skipped);
+        let (bad, torn) = (&read.skipped[0], &read.skipped[1]);
+        assert_eq!((bad.line, bad.torn), (2, false));
+        assert!(
+            bad.to_string().starts_with("line 2: not a journal entry"),
+            "{bad}"
+        );
+        assert_eq!((torn.line, torn.torn), (5, true));
+        assert!(torn.to_string().contains("torn"), "{torn}");
+        // The same cut line with its newline is no torn line: the writer finished it so.
+        let read = parse_lines(&format!("{good}\n{}\n", &good[..40]));
+        assert_eq!(read.skipped.len(), 1);
+        assert!(!read.skipped[0].torn);
+    }
+
+    #[test]
+    fn a_full_disk_holds_the_events_in_memory_and_writes_them_when_there_is_room() {
+        // /dev/full fails every write with ENOSPC, as a full disk does.
+        if !Path::new("/dev/full").exists() {
+            eprintln!("skipped: no /dev/full here");
+            return;
+        }
+        let mut journal =
+            Journal::open(Some(Path::new("/dev/full")), "control", "t").expect("open");
+        for cycles in 0..3 {
+            journal.event(&Event::WaypointReached { cycles });
+        }
+        let writer = journal.out.clone().expect("a writer");
+        {
+            let w = writer.lock().expect("lock");
+            assert_eq!((w.pending.len(), w.held), (3, Some(3)));
+            assert!(w.failed_writes >= 3);
+        }
+        assert!(health().pending >= 3);
+        // Room again: the file behind the journal becomes a real one.
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("control.journal.jsonl");
+        writer.lock().expect("lock").file = File::create(&path).expect("create");
+        journal.event(&Event::WaypointReached { cycles: 3 });
+        let read = read_file(&path).expect("readable");
+        assert_eq!(read.skipped, []);
+        let events: Vec<&Event> = read.entries.iter().map(|e| &e.event).collect();
+        assert_eq!(events.len(), 5, "{events:?}");
+        for (cycles, e) in events[..4].iter().enumerate() {
+            assert_eq!(
+                **e,
+                Event::WaypointReached {
+                    cycles: cycles as u32
+                }
+            );
+        }
+        assert!(
+            matches!(events[4], Event::JournalResumed { held: 3, lost: 0, failed_writes } if *failed_writes >= 3),
+            "{:?}",
+            events[4]
+        );
+        assert!(writer.lock().expect("lock").pending.is_empty());
+    }
+
+    #[test]
+    fn beyond_its_room_a_failing_journal_drops_the_oldest_events_and_counts_them() {
+        if !Path::new("/dev/full").exists() {
+            eprintln!("skipped: no /dev/full here");
+            return;
+        }
+        let mut journal = Journal::open(Some(Path::new("/dev/full")), "camera", "t").expect("open");
+        for cycles in 0..(PENDING_LINES as u32 + 10) {
+            journal.event(&Event::WaypointReached { cycles });
+        }
+        let writer = journal.out.clone().expect("a writer");
+        let w = writer.lock().expect("lock");
+        assert_eq!((w.pending.len(), w.lost), (PENDING_LINES, 10));
+        // The newest are kept.
+        let newest = String::from_utf8_lossy(w.pending.back().expect("a line")).into_owned();
+        assert!(
+            newest.contains(&format!("\"cycles\":{}", PENDING_LINES + 9)),
+            "{newest}"
+        );
     }
 
     #[test]
@@ -751,7 +1078,9 @@ mod tests {
             journal.event(e);
         }
         let text = std::fs::read_to_string(&path).expect("read");
-        let entries = read_file(&path).expect("every line is an entry");
+        let read = read_file(&path).expect("readable");
+        assert_eq!(read.skipped, [], "every line is an entry");
+        let entries = read.entries;
         assert_eq!(entries.len(), events.len());
         for ((entry, event), line) in entries.iter().zip(&events).zip(text.lines()) {
             assert_eq!(&entry.event, event, "{line}");
@@ -810,12 +1139,20 @@ mod tests {
     }
 
     #[test]
-    fn a_line_that_is_no_event_is_refused_with_its_line_number() {
+    fn a_line_that_is_no_event_is_skipped_with_its_line_number() {
         let text = "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\n\n{\"t_ns\":2,\"stage\":\"x\",\"event\":\"no_such_event\"}\n";
-        let (line, why) = parse_lines(text).expect_err("unknown event");
-        assert_eq!(line, 3);
-        assert!(why.to_string().contains("no_such_event"), "{why}");
-        let missing = "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"mode\"}";
-        assert!(parse_lines(missing).is_err(), "a mode without its mode");
+        let read = parse_lines(text);
+        assert_eq!(read.entries.len(), 1);
+        let [skipped] = read.skipped.as_slice() else {
+            panic!("{:?}", read.skipped)
+        };
+        assert_eq!((skipped.line, skipped.torn), (3, false));
+        assert!(skipped.why.contains("no_such_event"), "{skipped:?}");
+        let missing = "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"mode\"}\n";
+        assert_eq!(
+            parse_lines(missing).skipped.len(),
+            1,
+            "a mode without its mode"
+        );
     }
 }

@@ -262,6 +262,9 @@ impl Stage {
             std::thread::sleep(stall);
         }
         self.heartbeat_seq += 1;
+        // The journal's held lines, written if the file takes them now; then its counts.
+        crate::journal::retry_pending();
+        let journal = crate::journal::health();
         if let Some((n, after)) = self
             .alloc_trace
             .filter(|(_, after)| *after == self.heartbeat_seq)
@@ -287,6 +290,9 @@ impl Stage {
                 succeeded: counters.succeeded,
                 allocations: crate::alloc_count::allocations(),
                 loans: crate::alloc_count::loans(),
+                journal_failed_writes: journal.failed_writes,
+                journal_pending: journal.pending.min(u64::from(u32::MAX)) as u32,
+                journal_lost: journal.lost.min(u64::from(u32::MAX)) as u32,
             });
             let _ = sample.send();
         }

@@ -280,6 +280,18 @@ pub fn config_with(dir: &Path, replacements: &[(&str, &str)]) -> PathBuf {
     path
 }
 
+/// The project's Python (`target/py-venv`, made by `tools/install-deps.sh`, with the `mcap`
+/// reader the suites check recordings with); a missing one fails the test, saying how to make it.
+pub fn python() -> PathBuf {
+    let python = repo_root().join("target/py-venv/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run tools/install-deps.sh (it installs the mcap reader)",
+        python.display()
+    );
+    python
+}
+
 /// Files iceoryx2 keeps in /dev/shm right now.
 pub fn shm_files() -> Vec<String> {
     std::fs::read_dir("/dev/shm")

@@ -27,6 +27,7 @@ use std::path::{Path, PathBuf};
 use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use glide_record::RECORDER_JOURNAL;
 use glide_record::journal_tail::FileTail;
 use glide_runtime::Ipc;
 use glide_runtime::journal::{ActionKind, Entry, Event};
@@ -334,10 +335,43 @@ fn seen<T>(arrived: Arrived<T>, now: Instant) -> Option<Seen<T>> {
 /// The subscribers, opened together.
 struct Subscriptions {
     safety: Subscriber<Ipc, SafetyState, ()>,
-    camera: Subscriber<Ipc, Heartbeat, ()>,
-    detector: Subscriber<Ipc, Heartbeat, ()>,
+    /// Every stage's health, in [`StageId::ALL`]'s order.
+    health: Vec<Subscriber<Ipc, Heartbeat, ()>>,
     // Declared last: dropped after its ports.
     _node: Node<Ipc>,
+}
+
+/// What the console says at once about a stage's journal, from its heartbeats' journal
+/// fields: `None` while its journal writes, else the failed writes it had when said.
+pub fn journal_notice(stage: StageId, said: &mut Option<u64>, beat: &Heartbeat) -> Option<String> {
+    match (*said, beat.journal_pending) {
+        (None, 0) => None,
+        (None, pending) => {
+            *said = Some(beat.journal_failed_writes);
+            Some(format!(
+                "{stage} cannot write its journal ({pending} events held in memory, {} writes failed): is the run folder's disk full? It retries at every heartbeat",
+                beat.journal_failed_writes
+            ))
+        }
+        (Some(_), 0) => {
+            *said = None;
+            Some(format!(
+                "{stage} writes its journal again{}",
+                match beat.journal_lost {
+                    0 => " (no event lost)".to_owned(),
+                    n => format!(" ({n} events lost)"),
+                }
+            ))
+        }
+        (Some(_), _) => None,
+    }
+}
+
+/// Why the recording stopped, from the recorder's `recording_stopped` event.
+pub fn fold_recording(stopped: &mut Option<String>, event: &Event) {
+    if let Event::RecordingStopped { why, .. } = event {
+        *stopped = Some(why.clone());
+    }
 }
 
 /// A subscriber to `name` with the pipeline's QoS.
@@ -380,8 +414,10 @@ impl Subscriptions {
             .map_err(|e| format!("create node: {e:?}"))?;
         Ok(Self {
             safety: subscribe(&node, &names.safety())?,
-            camera: subscribe(&node, &names.health(StageId::Camera))?,
-            detector: subscribe(&node, &names.health(StageId::Detector))?,
+            health: StageId::ALL
+                .iter()
+                .map(|&id| subscribe(&node, &names.health(id)))
+                .collect::<Result<_, _>>()?,
             _node: node,
         })
     }
@@ -396,8 +432,14 @@ pub struct Sources {
     unavailable: Option<String>,
     next_open: Option<Instant>,
     safety: Arrived<SafetyState>,
-    camera: Arrived<Heartbeat>,
-    detector: Arrived<Heartbeat>,
+    /// Every stage's newest heartbeat, in [`StageId::ALL`]'s order.
+    beats: [Arrived<Heartbeat>; StageId::ALL.len()],
+    /// Per stage, whether the console has said its journal cannot be written.
+    journal_said: [Option<u64>; StageId::ALL.len()],
+    recording: JournalFollower<Option<String>>,
+    recording_said: bool,
+    /// What to say at once, beside the status line.
+    notices: Vec<String>,
 }
 
 impl Sources {
@@ -418,9 +460,25 @@ impl Sources {
             unavailable: None,
             next_open: None,
             safety: None,
-            camera: None,
-            detector: None,
+            beats: [None; StageId::ALL.len()],
+            journal_said: [None; StageId::ALL.len()],
+            recording: JournalFollower::new(run_dir.join(RECORDER_JOURNAL), fold_recording),
+            recording_said: false,
+            notices: Vec::new(),
         }
+    }
+
+    /// What to say at once since the last call: a stage's journal failing or back (read with
+    /// the heartbeats, once a second), the recording stopped early (read from the recorder's
+    /// journal at every call: the launcher's tick).
+    pub fn take_notices(&mut self) -> Vec<String> {
+        if let (false, Some(why)) = (self.recording_said, self.recording.poll().flatten()) {
+            self.recording_said = true;
+            self.notices.push(format!(
+                "the recording stopped: {why}; the pipeline runs on"
+            ));
+        }
+        std::mem::take(&mut self.notices)
     }
 
     /// What the sources say at `now` (the subscribers opened first, or again [`REOPEN_PERIOD`]
@@ -439,15 +497,31 @@ impl Sources {
             }
         }
         if let Some(s) = &self.subscriptions {
-            let got = drain(&s.safety, &mut self.safety, now)
-                .and_then(|()| drain(&s.camera, &mut self.camera, now))
-                .and_then(|()| drain(&s.detector, &mut self.detector, now));
+            let mut got = drain(&s.safety, &mut self.safety, now);
+            for (subscriber, beat) in s.health.iter().zip(self.beats.iter_mut()) {
+                got = got.and_then(|()| drain(subscriber, beat, now));
+            }
             if let Err(e) = got {
                 self.subscriptions = None;
                 self.unavailable = Some(e);
                 self.next_open = Some(now + REOPEN_PERIOD);
             }
         }
+        for ((id, beat), said) in StageId::ALL
+            .iter()
+            .zip(&self.beats)
+            .zip(self.journal_said.iter_mut())
+        {
+            if let Some((beat, _)) = beat
+                && let Some(n) = journal_notice(*id, said, beat)
+            {
+                self.notices.push(n);
+            }
+        }
+        let beat = |id: StageId| {
+            let i = StageId::ALL.iter().position(|s| *s == id);
+            i.and_then(|i| seen(self.beats[i], now))
+        };
         Reading {
             elapsed_s: 0.0,
             watchdog_up: true,
@@ -455,8 +529,8 @@ impl Sources {
             safety: seen(self.safety, now),
             task: self.journal.poll(),
             arm: self.arm.poll().flatten(),
-            camera: seen(self.camera, now),
-            detector: seen(self.detector, now),
+            camera: beat(StageId::Camera),
+            detector: beat(StageId::Detector),
         }
     }
 
@@ -715,7 +789,14 @@ impl Console {
     /// `watchdog_up`) and shows the line; returns at once otherwise.
     pub fn tick(&mut self, watchdog_up: bool) {
         let now = Instant::now();
-        if now < self.next_poll || matches!(self.shown, Shown::Finished) {
+        if matches!(self.shown, Shown::Finished) {
+            return;
+        }
+        // Said at once, whatever the line's period.
+        for n in self.sources.take_notices() {
+            crate::say_err!("start.sh: {n}");
+        }
+        if now < self.next_poll {
             return;
         }
         // On the second (a tick late at most), not drifting by a tick each time.
@@ -776,6 +857,54 @@ mod tests {
             fdcm_threshold_m: 0.25,
             ..SafetyState::default()
         }
+    }
+
+    #[test]
+    fn a_stage_whose_journal_fails_is_said_once_and_again_when_it_writes() {
+        let mut said = None;
+        let failing = |pending: u32, failed: u64, lost: u32| Heartbeat {
+            journal_pending: pending,
+            journal_failed_writes: failed,
+            journal_lost: lost,
+            ..Heartbeat::default()
+        };
+        assert_eq!(
+            journal_notice(StageId::Control, &mut said, &failing(0, 0, 0)),
+            None
+        );
+        let n = journal_notice(StageId::Control, &mut said, &failing(3, 2, 0)).expect("said");
+        assert!(
+            n.starts_with(
+                "control cannot write its journal (3 events held in memory, 2 writes failed)"
+            ),
+            "{n}"
+        );
+        // Said once a failure, however long it lasts.
+        assert_eq!(
+            journal_notice(StageId::Control, &mut said, &failing(9, 8, 0)),
+            None
+        );
+        let n = journal_notice(StageId::Control, &mut said, &failing(0, 8, 1)).expect("said");
+        assert_eq!(n, "control writes its journal again (1 events lost)");
+        assert_eq!(
+            journal_notice(StageId::Control, &mut said, &failing(0, 8, 0)),
+            None
+        );
+    }
+
+    #[test]
+    fn the_recording_stop_is_read_from_the_recorders_journal() {
+        let mut stopped = None;
+        fold_recording(&mut stopped, &Event::RobotLinkBack);
+        assert_eq!(stopped, None);
+        fold_recording(
+            &mut stopped,
+            &Event::RecordingStopped {
+                why: "the disk has 3.0 MB free".into(),
+                free_mb: Some(3.0),
+            },
+        );
+        assert_eq!(stopped.as_deref(), Some("the disk has 3.0 MB free"));
     }
 
     fn beat(processed: u64, succeeded: u64) -> Heartbeat {

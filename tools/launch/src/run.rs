@@ -173,12 +173,27 @@ pub fn run(
         .run_dir
         .clone()
         .unwrap_or_else(|| root.join("runs").join(timestamp()));
+    // Refused before anything starts: a run without its folder has nowhere for its record.
     std::fs::create_dir_all(&run_dir).map_err(|e| {
-        Fatal::runtime(format!(
+        Fatal::bad_input(format!(
             "cannot create run folder {}: {e}",
             run_dir.display()
         ))
     })?;
+    if launch.record {
+        // A floor the run folder's whole disk cannot keep free would never let it record.
+        let space = glide_record::disk::disk_space(&run_dir)
+            .map_err(|e| Fatal::bad_input(format!("run folder {}: {e}", run_dir.display())))?;
+        if config.record.min_free_bytes() >= space.total_bytes {
+            return Err(Fatal::bad_input(format!(
+                "{}: [record] min_free_mb = {}: more than the whole file system of the run folder {} ({:.1} MB)",
+                config.source_path.display(),
+                config.record.min_free_mb,
+                run_dir.display(),
+                space.total_bytes as f64 / 1e6
+            )));
+        }
+    }
     let run_dir = std::path::absolute(&run_dir)
         .map_err(|e| Fatal::runtime(format!("run folder {}: {e}", run_dir.display())))?;
     // Every journal line of the run names it (the run folder's name), and so does a recording.
@@ -408,7 +423,9 @@ pub fn run(
             say!(
                 "start.sh: {}",
                 last_line_of(&log, |l| l.starts_with("glide-record: ")
-                    && (l.contains(" messages") || l.contains(" served")))
+                    && (l.contains(" messages")
+                        || l.contains(" served")
+                        || l.contains("ended early")))
             );
             if launch.plots && !run_tool(&report, &report_args(&["--plots"])) {
                 status = EXIT_RUNTIME;
@@ -419,6 +436,20 @@ pub fn run(
                 describe(ended),
                 last_line_of(&log, |l| l.starts_with("glide-record"))
             );
+            // A recorder killed in its work leaves its file unfinished: say how to open it.
+            let file = run_dir.join("run.mcap");
+            if launch.record
+                && std::fs::read(&file).is_ok_and(|b| !glide_record::recover::is_finished(&b))
+            {
+                say_err!(
+                    "start.sh: {} is not finished; recover what it holds with: {} recover {}",
+                    file.display(),
+                    recorder
+                        .as_ref()
+                        .map_or("glide-record".into(), |r| r.display().to_string()),
+                    file.display()
+                );
+            }
             status = EXIT_RUNTIME;
         }
     }
@@ -468,6 +499,8 @@ fn start_recorder(
             run_dir.join("run.mcap").into(),
             "--journal".into(),
             run_dir.join("journal.jsonl").into(),
+            "--events".into(),
+            run_dir.join(glide_record::RECORDER_JOURNAL).into(),
         ]);
     }
     if let Some(port) = launch.live_port {

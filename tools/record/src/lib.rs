@@ -4,6 +4,9 @@
 //!   named by the type's contract name), each message the service's fixed-layout value byte for
 //!   byte, the log time its publish time; the journal's events as log messages.
 //! - [`record`]: writes a recording from values read off the services.
+//! - [`disk`]: the recorder's guard of its file system's free space (`[record] min_free_mb`).
+//! - [`recover`]: a recording whose writer was killed, finished up to its last whole chunk
+//!   (`glide-record recover FILE`).
 //! - [`view`]: the scene (Foxglove's 3D panel) and plottable numbers made from the services'
 //!   values, in the recording and the live view alike.
 //! - [`frames`]: camera frames as JPEGs with the detected marker drawn (`--frames`).
@@ -19,14 +22,20 @@
 //! overwrites the oldest, so a late recorder loses samples, counted, and never holds a
 //! publisher up); `glide-replay` publishes the recorded inputs into a fresh instance.
 
+pub mod disk;
 pub mod format;
 pub mod frames;
 pub mod journal_tail;
 pub mod live;
 pub mod live_client;
 pub mod record;
+pub mod recover;
 pub mod replay;
 pub mod robot_sim;
 pub mod view;
 
 pub use format::{FormatError, Topic};
+
+/// The recorder's own journal in a run folder (`glide-record --events`): its
+/// `recording_stopped` event, merged by `glide-report` with the stages' journals.
+pub const RECORDER_JOURNAL: &str = "record.journal.jsonl";

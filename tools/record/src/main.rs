@@ -1,11 +1,14 @@
 //! `glide-record`: attaches read-only to a running pipeline and records every service, with the
 //! view of it (scene, frames, plots), into an MCAP file (`--out`) and/or serves them live over
 //! Foxglove's WebSocket protocol (`--live-port`), until SIGINT/SIGTERM or `--duration`; then adds
-//! the journal (`--journal`) and prints what it recorded, what it lost and what it cost. See the
-//! crate docs of `glide_record`.
+//! the journal (`--journal`) and prints what it recorded, what it lost and what it cost. It
+//! guards the disk: under `[record] min_free_mb` of free space it does not start recording, or
+//! stops, its file finished and complete, says so and journals it (`--events`); the pipeline
+//! never notices. See the crate docs of `glide_record`.
 //!
 //!   target/release/glide-record --instance cell-2 --out run.mcap --duration 20
 //!   target/release/glide-record --instance cell-2 --live-port 8765
+//!   target/release/glide-record recover run.mcap   (a file whose recorder was killed)
 
 use std::fs::File;
 use std::io::{BufRead, BufReader, BufWriter};
@@ -35,8 +38,15 @@ use ipc_types::{
 
 /// Records a running ArUcoGlide pipeline into an MCAP file.
 #[derive(Parser)]
-#[command(version, about)]
+#[command(
+    version,
+    about,
+    args_conflicts_with_subcommands = true,
+    subcommand_negates_reqs = true
+)]
 struct Args {
+    #[command(subcommand)]
+    command: Option<Command>,
     #[command(flatten)]
     pipeline: glide_config::AttachArgs,
     /// The recording to write (replaced if it exists).
@@ -57,13 +67,72 @@ struct Args {
     /// A run id to keep in the recording's metadata.
     #[arg(long)]
     run_id: Option<String>,
+    /// The recorder's own journal (its `recording_stopped` event), e.g.
+    /// RUN_DIR/record.journal.jsonl.
+    #[arg(long)]
+    events: Option<PathBuf>,
     /// Camera frames: none, all or every:N (JPEG, the detected marker drawn, on /view/camera).
     #[arg(long, default_value = "none")]
     frames: FrameSelection,
 }
 
+#[derive(clap::Subcommand)]
+enum Command {
+    /// Finishes a recording whose recorder was killed (SIGKILL, a power loss) up to its last
+    /// whole chunk, into a new file (the original is left as it is).
+    Recover {
+        /// The recording.
+        file: PathBuf,
+        /// The finished file to write (default: beside it, `<name>-recovered.mcap`).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
 fn main() -> ExitCode {
-    exit_on_error("glide-record", run(Args::parse()))
+    let mut args = Args::parse();
+    match args.command.take() {
+        Some(Command::Recover { file, out }) => exit_on_error("glide-record", recover(&file, out)),
+        None => exit_on_error("glide-record", run(args)),
+    }
+}
+
+/// `glide-record recover FILE [--out OUT]`.
+fn recover(file: &std::path::Path, out: Option<PathBuf>) -> Result<(), Fatal> {
+    use glide_record::recover;
+    let bytes =
+        std::fs::read(file).map_err(|e| Fatal::bad_input(format!("{}: {e}", file.display())))?;
+    if recover::is_finished(&bytes) {
+        println!(
+            "glide-record: {} is finished: nothing to recover (it opens as it is)",
+            file.display()
+        );
+        return Ok(());
+    }
+    let out = out.unwrap_or_else(|| recover::recovered_name(file));
+    if out == file {
+        return Err(Fatal::bad_input(format!(
+            "--out {}: the recovered file must not replace the recording",
+            out.display()
+        )));
+    }
+    let target =
+        File::create(&out).map_err(|e| Fatal::bad_input(format!("{}: {e}", out.display())))?;
+    let got = recover::recover(&bytes, BufWriter::new(target))
+        .map_err(|e| Fatal::bad_input(format!("{}: {e}", file.display())))?;
+    println!(
+        "glide-record: {} recovered into {}: {} messages on {} channels, {} attachments, {} metadata; read up to {}",
+        file.display(),
+        out.display(),
+        got.messages,
+        got.channels,
+        got.attachments,
+        got.metadata,
+        got.cut.map_or("its end".to_owned(), |why| format!(
+            "its first record not whole ({why})"
+        ))
+    );
+    Ok(())
 }
 
 /// Where what is read goes: the recording, the live view, and the view drawn for both.
@@ -76,19 +145,40 @@ struct Outputs {
     /// Frames encoded, and frames that could not be.
     frames_written: u64,
     frame_errors: u64,
-    /// Why the recording ended early (the disk full, the file gone): the recorder stops
-    /// writing, says so, and the live view (if any) goes on; the pipeline never notices.
+    /// Why the recording ended early (the disk under its floor, a write that failed): the
+    /// recorder stops writing, says so, and the live view (if any) goes on; the pipeline never
+    /// notices.
     record_failed: Option<String>,
+    /// Whether the recording that ended early was finished (complete and indexed).
+    stopped_complete: bool,
+    /// The recorder's own journal.
+    events: glide_runtime::journal::Journal,
 }
 
 impl Outputs {
     fn record_failed(&mut self, e: glide_record::record::RecordError) {
-        if self.recorder.take().is_some() {
-            eprintln!(
-                "glide-record: {e}; the recording ends here (the pipeline runs on, unaffected)"
-            );
-            self.record_failed = Some(e.to_string());
-        }
+        self.stop_recording(e.to_string(), None);
+    }
+
+    /// Ends the recording early: finished so it stays complete and indexed (when the disk still
+    /// takes its last bytes), said on stdout and in the recorder's journal.
+    fn stop_recording(&mut self, why: String, free_mb: Option<f64>) {
+        let Some(recorder) = self.recorder.take() else {
+            return;
+        };
+        let finished = recorder.finish();
+        self.stopped_complete = finished.is_ok();
+        let how = match &finished {
+            Ok(_) => "the file is complete up to here".to_owned(),
+            Err(e) => format!("the file could not be finished ({e})"),
+        };
+        println!("glide-record: {why}; {how}; the pipeline runs on, unaffected");
+        self.events
+            .event(&glide_runtime::journal::Event::RecordingStopped {
+                why: why.clone(),
+                free_mb,
+            });
+        self.record_failed = Some(why);
     }
 
     fn write<T: Stamped>(&mut self, topic: Topic, value: &T) {
@@ -236,6 +326,8 @@ fn run(args: Args) -> Result<(), Fatal> {
     glide_runtime::check_duration(args.duration)?;
     let instance = args.pipeline.instance()?;
     let names = ServiceNames::new(&instance).map_err(Fatal::bad_input)?;
+    let events = glide_runtime::journal::Journal::open(args.events.as_deref(), "record", &instance)
+        .map_err(|e| Fatal::bad_input(e.to_string()))?;
     let mut out = Outputs {
         recorder: None,
         live: None,
@@ -244,8 +336,30 @@ fn run(args: Args) -> Result<(), Fatal> {
         frames_written: 0,
         frame_errors: 0,
         record_failed: None,
+        stopped_complete: false,
+        events,
     };
     let config = WorkcellConfig::load(&args.pipeline.config);
+    let floor = config.as_ref().map(|c| c.record).unwrap_or_default();
+    // The file system the recording goes to: its folder's (the file is created below).
+    let record_dir = args.out.as_ref().map(|p| match p.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
+        _ => PathBuf::from("."),
+    });
+    let mut guard = glide_record::disk::DiskGuard::new(floor.min_free_bytes());
+    if let Some(dir) = &record_dir {
+        let space = glide_record::disk::disk_space(dir)
+            .map_err(|e| Fatal::bad_input(format!("{}: {e}", dir.display())))?;
+        if floor.min_free_bytes() >= space.total_bytes {
+            return Err(Fatal::bad_input(format!(
+                "{}: [record] min_free_mb = {}: more than the whole file system of {} ({:.1} MB)",
+                args.pipeline.config.display(),
+                floor.min_free_mb,
+                dir.display(),
+                space.total_bytes as f64 / 1e6
+            )));
+        }
+    }
     // Read once, for the scene's frustum and the frames' marker outline.
     let intrinsics = config.as_ref().ok().map(|c| {
         glide_vision::CameraIntrinsics::load(&c.camera.intrinsics_file).map_err(|e| e.to_string())
@@ -280,7 +394,22 @@ fn run(args: Args) -> Result<(), Fatal> {
                 .map_err(|e| Fatal::runtime(format!("start the frame encoder: {e}")))?,
         );
     }
-    if let Some(path) = &args.out {
+    let room = match &record_dir {
+        Some(dir) => guard.check(Instant::now(), || glide_record::disk::disk_space(dir)),
+        None => glide_record::disk::Verdict::Record,
+    };
+    if let glide_record::disk::Verdict::Stop { why, free_mb } = &room {
+        // Not even started: the record keeps the room; the live view (if any) still runs.
+        let why = why.replace("the recording ends here, complete", "nothing is recorded");
+        println!("glide-record: {why}; the pipeline runs on, unaffected");
+        out.events
+            .event(&glide_runtime::journal::Event::RecordingStopped {
+                why: why.clone(),
+                free_mb: *free_mb,
+            });
+        out.record_failed = Some(why);
+    }
+    if let (Some(path), glide_record::disk::Verdict::Record) = (&args.out, &room) {
         let file =
             File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
         let mut extra = vec![(
@@ -402,8 +531,14 @@ fn run(args: Args) -> Result<(), Fatal> {
         {
             break;
         }
+        if let (Some(dir), true) = (&record_dir, out.recorder.is_some())
+            && let glide_record::disk::Verdict::Stop { why, free_mb } =
+                guard.check(Instant::now(), || glide_record::disk::disk_space(dir))
+        {
+            out.stop_recording(why, free_mb);
+        }
         if out.recorder.is_none() && out.live.is_none() {
-            break; // the recording failed and there is nothing else to do
+            break; // the recording ended and there is nothing else to do
         }
         if let Err(NodeWaitFailure::TerminationRequest) = node.wait(Duration::from_millis(2)) {
             break;
@@ -431,6 +566,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     );
     let Some(mut recorder) = out.recorder.take() else {
         return match out.record_failed {
+            // Stopped by the guard with its file complete: what it was for, not a failure.
+            Some(why) if out.stopped_complete || args.out.is_none() => {
+                println!("glide-record: the recording ended early ({why}); {cost}");
+                Ok(())
+            }
             Some(why) => Err(Fatal::runtime(format!("the recording ended early: {why}"))),
             None => {
                 println!("glide-record: live view served for {wall_s:.1} s; {cost}");

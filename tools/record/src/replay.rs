@@ -41,7 +41,9 @@ impl Recording {
         let summary = mcap::Summary::read(bytes)
             .map_err(not_mcap)?
             .ok_or_else(|| {
-                FormatError::NotMcap("no summary section (cut short while it was written?)".into())
+                FormatError::NotMcap(
+                    "it is not finished (its recorder was killed, or the power failed, before it wrote the summary section); recover what it holds with `glide-record recover FILE`".into(),
+                )
             })?;
         for channel in summary.channels.values() {
             let Some(topic) = Topic::from_name(&channel.topic) else {

@@ -26,7 +26,7 @@ pub enum ReportError {
         /// What the OS said.
         source: std::io::Error,
     },
-    /// A stage journal that cannot be read, or a line of it that is not an entry.
+    /// A stage journal that cannot be read.
     #[error(transparent)]
     Journal(#[from] journal::ReadError),
     /// The baseline's summary is not JSON.
@@ -67,8 +67,28 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
     }
 }
 
-/// Every entry of every stage journal in `run_dir`, in time order.
-pub fn read_journals(run_dir: &Path) -> Result<Vec<Entry>, ReportError> {
+/// A run folder's stage journals, read.
+#[derive(Debug, Clone, Default)]
+pub struct Journals {
+    /// Every entry of every stage journal, in time order.
+    pub entries: Vec<Entry>,
+    /// The lines that were no entry (a torn last line of a killed writer, a malformed line),
+    /// each with its file.
+    pub skipped: Vec<(PathBuf, journal::SkippedLine)>,
+}
+
+impl Journals {
+    /// One warning a skipped line, naming the file and the line.
+    pub fn warnings(&self) -> Vec<String> {
+        self.skipped
+            .iter()
+            .map(|(file, line)| format!("{}, {line}", file.display()))
+            .collect()
+    }
+}
+
+/// Every entry of every stage journal in `run_dir`, in time order, and the lines skipped.
+pub fn read_journals(run_dir: &Path) -> Result<Journals, ReportError> {
     let mut files: Vec<PathBuf> = std::fs::read_dir(run_dir)
         .map_err(io(run_dir))?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -82,12 +102,16 @@ pub fn read_journals(run_dir: &Path) -> Result<Vec<Entry>, ReportError> {
     if files.is_empty() {
         return Err(ReportError::NoJournals(run_dir.to_owned()));
     }
-    let mut entries = Vec::new();
+    let mut journals = Journals::default();
     for file in &files {
-        entries.extend(journal::read_file(file)?);
+        let read = journal::read_file(file)?;
+        journals.entries.extend(read.entries);
+        journals
+            .skipped
+            .extend(read.skipped.into_iter().map(|l| (file.clone(), l)));
     }
-    entries.sort_by_key(|e| e.t_ns);
-    Ok(entries)
+    journals.entries.sort_by_key(|e| e.t_ns);
+    Ok(journals)
 }
 
 /// The summary of a run from its time-ordered journal entries.
@@ -319,10 +343,15 @@ impl RunCounts {
     }
 }
 
-/// Merges the journals of `run_dir` into `journal.jsonl` and writes `summary.json`; returns
-/// the summary.
-pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, ReportError> {
-    let entries = read_journals(run_dir)?;
+/// Merges the journals of `run_dir` into `journal.jsonl` and writes `summary.json` (its
+/// `journal_lines_skipped` counts the lines that were no entry, `journal_skipped_lines` names
+/// them); returns the summary and the journals' warnings, one a skipped line.
+pub fn report(
+    run_dir: &Path,
+    baseline_dir: Option<&Path>,
+) -> Result<(Value, Vec<String>), ReportError> {
+    let journals = read_journals(run_dir)?;
+    let entries = &journals.entries;
     let merged: String = entries.iter().map(|e| e.to_line() + "\n").collect();
     let journal = run_dir.join("journal.jsonl");
     std::fs::write(&journal, merged).map_err(io(&journal))?;
@@ -340,14 +369,27 @@ pub fn report(run_dir: &Path, baseline_dir: Option<&Path>) -> Result<Value, Repo
             )
         }
     };
-    let summary = summarize(&entries, baseline.as_ref());
+    let mut summary = summarize(entries, baseline.as_ref());
+    summary["journal_lines_skipped"] = json!(journals.skipped.len());
+    summary["journal_skipped_lines"] = json!(
+        journals
+            .skipped
+            .iter()
+            .map(|(file, l)| json!({
+                "file": file.file_name().map(|n| n.to_string_lossy()),
+                "line": l.line,
+                "torn": l.torn,
+                "why": l.why,
+            }))
+            .collect::<Vec<_>>()
+    );
     let file = run_dir.join("summary.json");
     let text = serde_json::to_string_pretty(&summary).map_err(|e| ReportError::Io {
         path: file.clone(),
         source: std::io::Error::other(e),
     })?;
     std::fs::write(&file, text + "\n").map_err(io(&file))?;
-    Ok(summary)
+    Ok((summary, journals.warnings()))
 }
 
 /// The series of the recording `file`, for [`plots`].
@@ -469,7 +511,7 @@ mod tests {
             "{\"t_ns\":1500000000,\"stage\":\"control\",\"event\":\"stage_started\"}\n{\"t_ns\":10500000000,\"stage\":\"control\",\"event\":\"stage_stopped\",\"messages\":4500,\"freedrive_commands\":10,\"task_cycles\":2,\"tcp_path_m\":3.0}\n",
         )
         .expect("write");
-        let summary = report(dir.path(), None).expect("report");
+        let (summary, _) = report(dir.path(), None).expect("report");
         let journal = std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal");
         let times: Vec<u64> = journal
             .lines()
@@ -506,7 +548,7 @@ mod tests {
             "{\"tcp_path_per_cycle_m\": 1.2}",
         )
         .expect("write");
-        let summary = report(dir.path(), Some(base.path())).expect("report");
+        let (summary, _) = report(dir.path(), Some(base.path())).expect("report");
         assert!((summary["avoidance_path_m"].as_f64().expect("number") - 0.3).abs() < 1e-12);
     }
 
@@ -519,7 +561,7 @@ mod tests {
             "{\"t_ns\":1000000000,\"stage\":\"control\",\"event\":\"stage_started\"}\n{\"t_ns\":11000000000,\"stage\":\"control\",\"event\":\"stage_stopped\",\"messages\":5000,\"freedrive_commands\":10,\"task_cycles\":1,\"waypoints_reached\":9,\"task_waypoints\":6,\"tcp_path_m\":3.0}\n",
         )
         .expect("write");
-        let summary = report(dir.path(), None).expect("report");
+        let (summary, _) = report(dir.path(), None).expect("report");
         assert_eq!(summary["waypoints_reached"].as_f64(), Some(9.0));
         let cycle = summary["task_cycle_time_s"].as_f64().expect("cycle time");
         assert!((cycle - 10.0 / 1.5).abs() < 1e-9, "{cycle}");
@@ -533,7 +575,7 @@ mod tests {
             "{\"task_cycle_time_s\": 5.0, \"tcp_path_per_cycle_m\": 1.8, \"waypoints_reached\": 24, \"duration_s\": 20.0}",
         )
         .expect("write");
-        let summary = report(dir.path(), Some(base.path())).expect("report");
+        let (summary, _) = report(dir.path(), Some(base.path())).expect("report");
         let number = |key: &str| summary[key].as_f64().unwrap_or(f64::NAN);
         assert!((number("cycle_time_penalty") - (10.0 / 1.5 / 5.0 - 1.0)).abs() < 1e-9);
         assert!((number("avoidance_path_m") - 0.2).abs() < 1e-9);
@@ -541,18 +583,37 @@ mod tests {
     }
 
     #[test]
-    fn bad_folders_and_lines_are_named() {
+    fn a_folder_without_journals_is_refused_and_bad_lines_are_named_and_counted() {
         let dir = tempfile::tempdir().expect("tempdir");
         assert!(matches!(
             report(dir.path(), None),
             Err(ReportError::NoJournals(_))
         ));
+        let good =
+            |t: u64| format!("{{\"t_ns\":{t},\"stage\":\"x\",\"event\":\"robot_link_back\"}}");
+        // A malformed line in the middle, and the last line torn (no newline: a killed writer).
         std::fs::write(
             dir.path().join("x.journal.jsonl"),
-            "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\nnot json\n",
+            format!("{}\nnot json\n{}\n{{\"t_ns\":4,\"sta", good(1), good(3)),
         )
         .expect("write");
-        let err = report(dir.path(), None).expect_err("bad line");
-        assert!(err.to_string().contains("x.journal.jsonl, line 2"), "{err}");
+        let (summary, warnings) = report(dir.path(), None).expect("the run is reported");
+        assert_eq!(summary["journal_lines_skipped"], 2, "{summary}");
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(
+            warnings[0].contains("x.journal.jsonl, line 2: not a journal entry"),
+            "{warnings:?}"
+        );
+        assert!(
+            warnings[1].contains("x.journal.jsonl, line 4: the last line is torn"),
+            "{warnings:?}"
+        );
+        let merged =
+            std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal.jsonl");
+        assert_eq!(merged.lines().count(), 2, "{merged}");
+        assert_eq!(
+            summary["journal_skipped_lines"][1]["torn"], true,
+            "{summary}"
+        );
     }
 }

@@ -39,8 +39,8 @@ fn main() -> ExitCode {
 
 fn run(args: Args) -> Result<(), Fatal> {
     if args.print_summary {
-        let entries = glide_report::read_journals(&args.run_dir).map_err(Fatal::bad_input)?;
-        for line in glide_report::RunCounts::of(&entries).console_lines() {
+        let journals = glide_report::read_journals(&args.run_dir).map_err(Fatal::bad_input)?;
+        for line in glide_report::RunCounts::of(&journals.entries).console_lines() {
             println!("{line}");
         }
         return Ok(());
@@ -51,7 +51,12 @@ fn run(args: Args) -> Result<(), Fatal> {
             .any(|e| e.file_name().to_string_lossy().ends_with(".journal.jsonl"))
     });
     if has_journals || !args.plots {
-        glide_report::report(&args.run_dir, args.baseline.as_deref()).map_err(Fatal::bad_input)?;
+        let (_, warnings) = glide_report::report(&args.run_dir, args.baseline.as_deref())
+            .map_err(Fatal::bad_input)?;
+        // The run is reported from the lines that are entries; the others are named.
+        for w in warnings {
+            eprintln!("glide-report: warning: {w}");
+        }
     }
     if args.plots {
         let recording = args
