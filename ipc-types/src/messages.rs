@@ -765,7 +765,7 @@ pub struct Heartbeat {
     pub journal_failed_writes: u64,
     /// Journal lines held in memory now, not yet written.
     pub journal_pending: u32,
-    /// Journal lines lost for want of room in memory since the journal last wrote.
+    /// Journal lines lost for want of room in memory since start.
     pub journal_lost: u32,
 }
 

@@ -70,10 +70,11 @@ struct Writer {
     written: usize,
     /// Writes that failed since the journal was opened.
     failed_writes: u64,
-    /// Lines dropped because `pending` was full, since it last wrote again.
+    /// Lines dropped because `pending` was full, since the journal was opened.
     lost: u64,
-    /// Lines held in memory in the failure now in progress (None: none in progress).
-    held: Option<u64>,
+    /// The failure now in progress (None: none): the lines held in memory at its last failed
+    /// write, and `lost` when it began.
+    failing: Option<(u64, u64)>,
     last_retry: Option<Instant>,
 }
 
@@ -84,44 +85,44 @@ pub struct JournalHealth {
     pub failed_writes: u64,
     /// Lines held in memory now, not yet written.
     pub pending: u64,
-    /// Lines dropped for want of room in memory.
+    /// Lines dropped for want of room in memory since the journals were opened.
     pub lost: u64,
 }
 
 /// The open journals of this process (the heartbeat retries them and reports their health).
 static OPEN: Mutex<Vec<Weak<Mutex<Writer>>>> = Mutex::new(Vec::new());
 
-fn open_writers() -> Vec<Arc<Mutex<Writer>>> {
+/// Calls `f` on each open journal of this process. Allocates nothing: the stage runtime calls it
+/// with every heartbeat, and a stage's steady state allocates only for what it journals.
+fn for_each_writer(mut f: impl FnMut(&mut Writer)) {
     let mut open = OPEN.lock().unwrap_or_else(|e| e.into_inner());
     open.retain(|w| w.strong_count() > 0);
-    open.iter().filter_map(Weak::upgrade).collect()
+    for w in open.iter().filter_map(Weak::upgrade) {
+        f(&mut w.lock().unwrap_or_else(|e| e.into_inner()));
+    }
 }
 
 /// The journals' counts, summed over this process's open journals.
 pub fn health() -> JournalHealth {
-    open_writers()
-        .iter()
-        .fold(JournalHealth::default(), |h, w| {
-            let w = w.lock().unwrap_or_else(|e| e.into_inner());
-            JournalHealth {
-                failed_writes: h.failed_writes + w.failed_writes,
-                pending: h.pending + w.pending.len() as u64,
-                lost: h.lost + w.lost,
-            }
-        })
+    let mut h = JournalHealth::default();
+    for_each_writer(|w| {
+        h.failed_writes += w.failed_writes;
+        h.pending += w.pending.len() as u64;
+        h.lost += w.lost;
+    });
+    h
 }
 
 /// Writes the lines this process's journals hold in memory, if any, at most every
 /// [`RETRY_EVERY`] (the stage runtime calls it with every heartbeat).
 pub fn retry_pending() {
-    for w in open_writers() {
-        let mut w = w.lock().unwrap_or_else(|e| e.into_inner());
+    for_each_writer(|w| {
         if w.pending.is_empty() || w.last_retry.is_some_and(|t| t.elapsed() < RETRY_EVERY) {
-            continue;
+            return;
         }
         w.last_retry = Some(Instant::now());
         w.flush();
-    }
+    });
 }
 
 impl Writer {
@@ -174,8 +175,8 @@ impl Writer {
                 }
             }
         }
-        if let Some(held) = self.held.take() {
-            let lost = std::mem::take(&mut self.lost);
+        if let Some((held, lost_before)) = self.failing.take() {
+            let lost = self.lost - lost_before;
             eprintln!(
                 "{}: journal {}: written again ({held} events came late, {lost} were lost)",
                 self.stage,
@@ -191,17 +192,21 @@ impl Writer {
 
     fn failed(&mut self, e: std::io::Error) {
         self.failed_writes += 1;
-        let held = self.pending.len() as u64 + self.lost;
-        if self.held.is_none() {
-            // Said once a failure (the next lines may not reach the log either: the heartbeat
-            // carries the counts on).
-            eprintln!(
-                "{}: journal {}: {e}; its events are held in memory (at most {PENDING_LINES}) and written again at the next event and heartbeat",
-                self.stage,
-                self.path.display()
-            );
-        }
-        self.held = Some(held);
+        let held = self.pending.len() as u64;
+        let lost_before = match self.failing {
+            Some((_, before)) => before,
+            None => {
+                // Said once a failure (the next lines may not reach the log either: the heartbeat
+                // carries the counts on).
+                eprintln!(
+                    "{}: journal {}: {e}; its events are held in memory (at most {PENDING_LINES}) and written again at the next event and heartbeat",
+                    self.stage,
+                    self.path.display()
+                );
+                self.lost
+            }
+        };
+        self.failing = Some((held, lost_before));
     }
 }
 
@@ -234,7 +239,7 @@ impl Journal {
                     written: 0,
                     failed_writes: 0,
                     lost: 0,
-                    held: None,
+                    failing: None,
                     last_retry: None,
                 }));
                 OPEN.lock()
@@ -1018,7 +1023,7 @@ mod tests {
         let writer = journal.out.clone().expect("a writer");
         {
             let w = writer.lock().expect("lock");
-            assert_eq!((w.pending.len(), w.held), (3, Some(3)));
+            assert_eq!((w.pending.len(), w.failing), (3, Some((3, 0))));
             assert!(w.failed_writes >= 3);
         }
         assert!(health().pending >= 3);
@@ -1058,14 +1063,33 @@ mod tests {
             journal.event(&Event::WaypointReached { cycles });
         }
         let writer = journal.out.clone().expect("a writer");
-        let w = writer.lock().expect("lock");
-        assert_eq!((w.pending.len(), w.lost), (PENDING_LINES, 10));
-        // The newest are kept.
-        let newest = String::from_utf8_lossy(w.pending.back().expect("a line")).into_owned();
+        {
+            let w = writer.lock().expect("lock");
+            assert_eq!((w.pending.len(), w.lost), (PENDING_LINES, 10));
+            // The newest are kept.
+            let newest = String::from_utf8_lossy(w.pending.back().expect("a line")).into_owned();
+            assert!(
+                newest.contains(&format!("\"cycles\":{}", PENDING_LINES + 9)),
+                "{newest}"
+            );
+        }
+        // Room again: what was kept is written, and the line after it says what was lost.
+        let dir = tempfile::tempdir().expect("temp dir");
+        let path = dir.path().join("camera.journal.jsonl");
+        writer.lock().expect("lock").file = File::create(&path).expect("create");
+        retry_pending();
+        let read = read_file(&path).expect("readable");
+        assert_eq!(read.entries.len(), PENDING_LINES + 1);
         assert!(
-            newest.contains(&format!("\"cycles\":{}", PENDING_LINES + 9)),
-            "{newest}"
+            matches!(
+                read.entries.last().map(|e| &e.event),
+                Some(Event::JournalResumed { held, lost: 10, .. }) if *held == PENDING_LINES as u64
+            ),
+            "{:?}",
+            read.entries.last()
         );
+        // The count since it was opened stays for the heartbeat.
+        assert_eq!(writer.lock().expect("lock").lost, 10);
     }
 
     #[test]

@@ -359,7 +359,7 @@ pub fn journal_notice(stage: StageId, said: &mut Option<u64>, beat: &Heartbeat) 
                 "{stage} writes its journal again{}",
                 match beat.journal_lost {
                     0 => " (no event lost)".to_owned(),
-                    n => format!(" ({n} events lost)"),
+                    n => format!(" ({n} events lost since it started)"),
                 }
             ))
         }
@@ -885,7 +885,10 @@ mod tests {
             None
         );
         let n = journal_notice(StageId::Control, &mut said, &failing(0, 8, 1)).expect("said");
-        assert_eq!(n, "control writes its journal again (1 events lost)");
+        assert_eq!(
+            n,
+            "control writes its journal again (1 events lost since it started)"
+        );
         assert_eq!(
             journal_notice(StageId::Control, &mut said, &failing(0, 8, 0)),
             None
