@@ -49,7 +49,7 @@ pub enum Verdict {
     Record,
     /// Stop: the free space is under the floor (or cannot be known), said why.
     Stop {
-        /// What to say (console, log and journal).
+        /// Why, as the console, the log and the journal say it (the caller says what follows).
         why: String,
         /// The free space, MB, when known.
         free_mb: Option<f64>,
@@ -92,15 +92,13 @@ impl DiskGuard {
             Ok(s) if s.free_bytes >= self.min_free_bytes => Verdict::Record,
             Ok(s) => Verdict::Stop {
                 why: format!(
-                    "the disk has {:.1} MB free, under [record] min_free_mb {floor_mb}: the recording ends here, complete, and the room left keeps the run's journals",
+                    "the disk has {:.1} MB free, under [record] min_free_mb {floor_mb} (the room left is the run's journals')",
                     s.free_mb()
                 ),
                 free_mb: Some(s.free_mb()),
             },
             Err(e) => Verdict::Stop {
-                why: format!(
-                    "the disk's free space cannot be read ({e}): the recording ends here, complete"
-                ),
+                why: format!("the disk's free space cannot be read ({e})"),
                 free_mb: None,
             },
         }

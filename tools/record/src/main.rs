@@ -169,8 +169,8 @@ impl Outputs {
         let finished = recorder.finish();
         self.stopped_complete = finished.is_ok();
         let how = match &finished {
-            Ok(_) => "the file is complete up to here".to_owned(),
-            Err(e) => format!("the file could not be finished ({e})"),
+            Ok(_) => "the recording ends here, its file complete".to_owned(),
+            Err(e) => format!("the recording ends here, its file not finished ({e})"),
         };
         println!("glide-record: {why}; {how}; the pipeline runs on, unaffected");
         self.events
@@ -400,7 +400,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     };
     if let glide_record::disk::Verdict::Stop { why, free_mb } = &room {
         // Not even started: the record keeps the room; the live view (if any) still runs.
-        let why = why.replace("the recording ends here, complete", "nothing is recorded");
+        let why = format!("{why}; nothing is recorded");
         println!("glide-record: {why}; the pipeline runs on, unaffected");
         out.events
             .event(&glide_runtime::journal::Event::RecordingStopped {
