@@ -19,7 +19,6 @@ fn python_mcap_channels(
     file: &std::path::Path,
     images: &std::path::Path,
 ) -> std::collections::BTreeMap<String, serde_json::Value> {
-    let python = glide_harness::python();
     let script = r#"
 import json, os, sys
 from mcap.reader import make_reader
@@ -56,18 +55,8 @@ with open(sys.argv[1], "rb") as f:
         c["last_ns"] = max(c["last_ns"], message.log_time)
 print(json.dumps(channels))
 "#;
-    let out = Command::new(&python)
-        .args(["-c", script])
-        .arg(file)
-        .arg(images)
-        .output()
-        .expect("python");
-    assert!(
-        out.status.success(),
-        "Python's mcap reader: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("the script's JSON")
+    let stdout = glide_harness::run_python(script, &[file.as_os_str(), images.as_os_str()]);
+    serde_json::from_slice(&stdout).expect("the script's JSON")
 }
 
 /// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.

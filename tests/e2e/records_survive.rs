@@ -61,7 +61,6 @@ impl Drop for Tmpfs {
 /// The recording read by Python's `mcap` package: its message count and whether it has the
 /// summary section (an indexed, finished file).
 fn python_reads(file: &Path) -> (u64, bool) {
-    let python = glide_harness::python();
     let script = r#"
 import sys
 from mcap.reader import make_reader
@@ -71,17 +70,8 @@ with open(sys.argv[1], "rb") as f:
     n = sum(1 for _ in reader.iter_messages())
 print(n, summary is not None)
 "#;
-    let out = Command::new(&python)
-        .args(["-c", script])
-        .arg(file)
-        .output()
-        .expect("python");
-    assert!(
-        out.status.success(),
-        "Python's mcap reader: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
+    let stdout = glide_harness::run_python(script, &[file.as_os_str()]);
+    let text = String::from_utf8_lossy(&stdout);
     let mut words = text.split_whitespace();
     let n = words.next().and_then(|w| w.parse().ok()).expect("a count");
     (n, words.next() == Some("True"))

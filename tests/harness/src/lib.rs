@@ -292,6 +292,22 @@ pub fn python() -> PathBuf {
     python
 }
 
+/// Runs `script` with the project's [`python`] and `args`; a failing script fails the test,
+/// saying what it printed on stderr. Returns its standard output.
+pub fn run_python(script: &str, args: &[&std::ffi::OsStr]) -> Vec<u8> {
+    let out = Command::new(python())
+        .args(["-c", script])
+        .args(args)
+        .output()
+        .expect("python");
+    assert!(
+        out.status.success(),
+        "Python's mcap reader: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out.stdout
+}
+
 /// Files iceoryx2 keeps in /dev/shm right now.
 pub fn shm_files() -> Vec<String> {
     std::fs::read_dir("/dev/shm")
