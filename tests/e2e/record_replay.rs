@@ -59,14 +59,49 @@ print(json.dumps(channels))
     serde_json::from_slice(&stdout).expect("the script's JSON")
 }
 
-/// The supervisor's modes in `journal`, consecutive repeats folded, from events in `window`.
+/// The supervisor's modes in `journal` that its inputs' content decided, consecutive repeats
+/// folded, from events in `window`.
+///
+/// An FDCM mode (3 or 4) whose only cause is an input arriving late (the hand or the robot
+/// state stale, the pipeline late; no person too close, no marker lost) says how the host
+/// scheduled the processes at that moment, not what the data said: a stall of the recording
+/// host leaves a gap the replay plays again, and a stall of the replaying host makes one of its
+/// own. Those modes are left out on both sides, so what is compared is what the data decided.
 fn modes(journal: &[Entry], window: std::ops::Range<u64>) -> Vec<u8> {
+    use ipc_types::fdcm_reason::{
+        HAND_STALE, HAND_TOO_CLOSE, MARKER_LOST, PIPELINE_LATE, ROBOT_STATE_STALE, SAFETY_STALE,
+    };
+    let supervisor: Vec<&Entry> = journal.iter().filter(|e| e.stage == "supervisor").collect();
+    // The reason in force once every event of the mode's own step is read (the supervisor
+    // journals a step's mode first, then its FDCM entry, exit or new reason).
+    let reason_after = |i: usize| -> u32 {
+        let mut reason = 0;
+        for e in &supervisor[..i] {
+            match e.event {
+                Event::FdcmLeft { .. } => reason = 0,
+                ref event => reason = event.fdcm_reason().unwrap_or(reason),
+            }
+        }
+        for e in &supervisor[i + 1..] {
+            match e.event {
+                Event::Mode { .. } => break,
+                Event::FdcmLeft { .. } => reason = 0,
+                ref event => reason = event.fdcm_reason().unwrap_or(reason),
+            }
+        }
+        reason
+    };
+    let late_only = |reason: u32| {
+        reason & (HAND_STALE | ROBOT_STATE_STALE | SAFETY_STALE | PIPELINE_LATE) != 0
+            && reason & (HAND_TOO_CLOSE | MARKER_LOST) == 0
+    };
     let mut out: Vec<u8> = Vec::new();
-    for e in journal
-        .iter()
-        .filter(|e| e.stage == "supervisor" && window.contains(&e.t_ns))
-    {
+    for (i, e) in supervisor.iter().enumerate() {
+        if !window.contains(&e.t_ns) {
+            continue;
+        }
         if let Event::Mode { mode, .. } = e.event
+            && !(matches!(mode, 3 | 4) && late_only(reason_after(i)))
             && out.last() != Some(&mode)
         {
             out.push(mode);
