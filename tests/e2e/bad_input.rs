@@ -407,7 +407,7 @@ fn start_sh_refuses_a_bad_config_or_option_before_anything_starts() {
 }
 
 #[test]
-fn a_recording_floor_or_run_folder_that_cannot_work_is_refused_before_anything_starts() {
+fn a_recording_floor_split_size_or_run_folder_that_cannot_work_is_refused_before_anything_starts() {
     let dir = tempfile::tempdir().expect("tempdir");
     let bad = |floor: &str| {
         let sub = dir.path().join(format!("config-{floor}"));
@@ -447,6 +447,33 @@ fn a_recording_floor_or_run_folder_that_cannot_work_is_refused_before_anything_s
     );
     let run_dir = dir.path().join("run-9000000");
     assert!(!run_dir.join("ur-sim.log").exists(), "it started something");
+    // A split size larger than the run folder's disk, or one too small to hold a part.
+    let split_with = |mb: &str| {
+        glide_harness::start_sh(
+            &glide_harness::unique_instance("bad-split"),
+            &dir.path().join(format!("run-split-{mb}")),
+        )
+        .args(["--sim", "--record", "--record-split-mb", mb])
+        .output()
+        .expect("start.sh")
+    };
+    assert_refused(
+        &split_with("9000000000"),
+        2,
+        &[
+            "--record-split-mb 9000000000",
+            "more than the whole file system",
+        ],
+    );
+    assert_refused(
+        &split_with("0"),
+        2,
+        &["--record-split-mb 0", "a size in MB of at least 4"],
+    );
+    assert!(
+        !dir.path().join("run-split-9000000000/ur-sim.log").exists(),
+        "it started something"
+    );
     // A run folder that cannot be created (a file stands where its parent would be).
     let file = dir.path().join("a-file");
     std::fs::write(&file, "").expect("write");

@@ -308,7 +308,9 @@ fn assert_status_view(p: &Pipeline, min_restarts: &[(StageId, u32)]) {
             "{stage}: {restarts} restarts: {row}"
         );
         assert!(row.contains(" ms "), "a heartbeat age in ms: {row}");
+        assert!(row.ends_with("  ok"), "its journal written: {row}");
     }
+    assert!(text.contains("\nwatchdog journal: ok\n"), "{text}");
 }
 
 /// The journal checks for every phase.

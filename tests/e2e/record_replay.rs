@@ -217,11 +217,7 @@ fn a_recorded_run_replays_into_supervisor_and_control_with_the_same_modes() {
     };
     for t in [Topic::RobotState, Topic::GroundTruth] {
         let seqs = seqs(t);
-        let gaps: Vec<(u64, u64)> = seqs
-            .windows(2)
-            .filter(|w| w[1] != w[0] + 1)
-            .map(|w| (w[0], w[1]))
-            .collect();
+        let gaps = glide_harness::sequence_gaps(&seqs);
         assert!(
             gaps.is_empty(),
             "{}: {} messages recorded, sequence gaps (before, after) {gaps:?}",

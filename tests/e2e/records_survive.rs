@@ -6,7 +6,10 @@
 //!   `summary.json`) is written whole; and the recording opens in Python's `mcap` reader;
 //! - a recorder killed mid-run (SIGKILL): its unfinished file, recovered by
 //!   `glide-record recover`, opens in Python's `mcap` reader with the messages up to its last
-//!   whole chunk.
+//!   whole chunk;
+//! - a recording split into parts (`--record-split-s`): each part a finished file Python's
+//!   `mcap` reader opens, none longer than the split, and together the whole run with no robot
+//!   state lost between parts, read as one by our reader and by `glide-report --plots`.
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
@@ -342,4 +345,77 @@ fn a_recording_whose_recorder_was_killed_is_recovered_up_to_its_last_whole_chunk
     // Our replay reads it as a recording of this build's pipeline.
     glide_record::replay::Recording::read(&std::fs::read(&recovered).expect("recovered"))
         .expect("the recovered file is a recording of ours");
+}
+
+#[test]
+fn a_recording_split_into_parts_is_complete_files_that_read_as_one() {
+    let _serial = serial();
+    let instance = unique_instance("recsplit");
+    let run = glide_harness::run_scenario_with(
+        "no-person",
+        12,
+        &instance,
+        &["--record", "--record-split-s", "3", "--plots"],
+        || {},
+    );
+    let whole = run.dir.path().join("run.mcap");
+    assert!(!whole.exists(), "a split recording has no run.mcap");
+    assert!(
+        run.stdout
+            .contains("run-001.mcap, ... (parts of at most 3 s;"),
+        "{}",
+        run.stdout
+    );
+    let files = glide_record::parts::recording_files(&whole);
+    // About 11 s recorded in parts of 3 s.
+    assert!(files.len() >= 3, "{files:?}");
+    for (n, file) in files.iter().enumerate() {
+        assert_eq!(file, &glide_record::parts::part_path(&whole, n as u32 + 1));
+        let (messages, indexed) = python_reads(file);
+        assert!(
+            messages > 500 && indexed,
+            "{}: {messages} messages, indexed {indexed}",
+            file.display()
+        );
+        let part = glide_record::replay::Recording::read(&std::fs::read(file).expect("part"))
+            .expect("a part opens alone");
+        let first = part.messages.first().map_or(0, |m| m.log_time_ns);
+        let last = part.messages.last().map_or(0, |m| m.log_time_ns);
+        // A part closes at the first message 3 s after its first (the journal, added at the
+        // end, is in the last part with its own times).
+        assert!(
+            last - first <= 3_100_000_000,
+            "{}: {:.2} s",
+            file.display(),
+            (last - first) as f64 * 1e-9
+        );
+    }
+    let (recording, read) = glide_record::replay::Recording::open(&whole).expect("as one");
+    assert_eq!(read, files);
+    let seqs: Vec<u64> = recording
+        .messages
+        .iter()
+        .filter(|m| m.topic == glide_record::Topic::RobotState)
+        .map(|m| {
+            glide_record::format::decode::<ipc_types::RobotState>(m.topic, &m.bytes)
+                .expect("a robot state")
+                .stamp
+                .seq
+        })
+        .collect();
+    let gaps = glide_harness::sequence_gaps(&seqs);
+    assert!(
+        seqs.len() > 2000 && gaps.is_empty(),
+        "{} robot states, gaps {gaps:?}",
+        seqs.len()
+    );
+    assert!(
+        recording.journal.iter().any(|e| e.stage == "supervisor"),
+        "the run's journal, in the last part"
+    );
+    assert!(
+        run.dir.path().join("plots/path.png").exists(),
+        "glide-report --plots drew from the parts: {}",
+        run.stdout
+    );
 }

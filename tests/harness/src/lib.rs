@@ -468,6 +468,15 @@ pub fn start_sh_status(instance: &str) -> Command {
     command
 }
 
+/// The gaps in a publisher's sequence numbers as recorded: each (before, after) pair of
+/// neighbours that are not consecutive.
+pub fn sequence_gaps(seqs: &[u64]) -> Vec<(u64, u64)> {
+    seqs.windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect()
+}
+
 /// Runs `services/start.sh --sim --scenario <scenario> --duration <seconds>` under `instance`
 /// (from [`unique_instance`]), calling `poll()` every few milliseconds while it runs; asserts
 /// that it exits 0 and returns its records.

@@ -65,6 +65,13 @@ pub struct Args {
     /// play it back with glide-replay).
     #[arg(long)]
     pub record: bool,
+    /// With --record: split the recording into parts of at most MB megabytes (10^6 bytes;
+    /// at least 4), each a complete file: run-001.mcap, run-002.mcap, ...
+    #[arg(long, value_name = "MB", allow_hyphen_values = true)]
+    pub record_split_mb: Option<String>,
+    /// With --record: split the recording into parts of at most S seconds (at least 1).
+    #[arg(long, value_name = "S", allow_hyphen_values = true)]
+    pub record_split_s: Option<String>,
     /// Serve the run live to Foxglove over its WebSocket protocol on 127.0.0.1:8765 (read-only:
     /// no client can publish or call anything); the same channels as a recording.
     #[arg(long)]
@@ -103,6 +110,9 @@ pub struct Args {
     pub bin_dir: Option<PathBuf>,
 }
 
+/// The launcher's options that split a recording, as its messages name them.
+pub const SPLIT_FLAGS: (&str, &str) = ("--record-split-mb", "--record-split-s");
+
 /// A command line that cannot be run.
 #[derive(Debug, PartialEq, Eq, thiserror::Error)]
 pub enum ArgError {
@@ -127,6 +137,12 @@ pub enum ArgError {
     /// The config file is not there.
     #[error("config file '{0}' does not exist")]
     NoConfig(PathBuf),
+    /// `--record-split-mb` or `--record-split-s` without a recording to split.
+    #[error("{0} splits the run's recording: add --record")]
+    SplitWithoutRecord(&'static str),
+    /// A split size or duration that is no number, or one that cannot work.
+    #[error("{0}")]
+    Split(String),
 }
 
 /// What to do, checked.
@@ -158,6 +174,8 @@ pub struct Launch {
     pub run_dir: Option<PathBuf>,
     /// Record into run.mcap.
     pub record: bool,
+    /// Split the recording (checked; the run folder's disk checked when it is known).
+    pub split: glide_record::parts::SplitPolicy,
     /// Draw the figures at the end (with `record`).
     pub plots: bool,
     /// Serve the live view on this port.
@@ -176,6 +194,29 @@ impl Launch {
 }
 
 impl Args {
+    /// `--record-split-mb` and `--record-split-s`, checked.
+    fn split(&self) -> Result<glide_record::parts::SplitPolicy, ArgError> {
+        let number = |flag: &str, text: &Option<String>| match text {
+            None => Ok(None),
+            Some(t) => t
+                .parse::<f64>()
+                .map(Some)
+                .map_err(|_| ArgError::Split(format!("{flag} '{t}': expected a number"))),
+        };
+        let mb = number(SPLIT_FLAGS.0, &self.record_split_mb)?;
+        let s = number(SPLIT_FLAGS.1, &self.record_split_s)?;
+        if !self.record {
+            if mb.is_some() {
+                return Err(ArgError::SplitWithoutRecord(SPLIT_FLAGS.0));
+            }
+            if s.is_some() {
+                return Err(ArgError::SplitWithoutRecord(SPLIT_FLAGS.1));
+            }
+        }
+        glide_record::parts::SplitPolicy::new(mb, s, SPLIT_FLAGS)
+            .map_err(|e| ArgError::Split(e.to_string()))
+    }
+
     /// Checks the command line; `root` holds the default config.
     pub fn request(&self, root: &std::path::Path) -> Result<Request, ArgError> {
         let default_config = || root.join("config/workcell.toml");
@@ -188,6 +229,7 @@ impl Args {
         if self.plots && !self.record {
             return Err(ArgError::PlotsWithoutRecord);
         }
+        let split = self.split()?;
         let frames = self
             .frames
             .parse::<FrameSelection>()
@@ -231,6 +273,7 @@ impl Args {
             instance: self.instance.clone(),
             run_dir: self.run_dir.clone(),
             record: self.record,
+            split,
             plots: self.plots,
             live_port,
             frames: self.frames.clone(),
@@ -339,5 +382,49 @@ mod tests {
                 .to_string()
                 .contains("1 to 65535")
         );
+    }
+
+    #[test]
+    fn a_split_needs_a_recording_and_a_size_or_duration_that_works() {
+        let l = launch(&[
+            "--sim",
+            "--record",
+            "--record-split-mb",
+            "100",
+            "--record-split-s",
+            "60",
+        ]);
+        assert_eq!(l.split.max_bytes, Some(100_000_000));
+        assert_eq!(l.split.max_span_ns, Some(60_000_000_000));
+        assert!(!launch(&["--sim", "--record"]).split.splits());
+        assert_eq!(
+            request(&["--sim", "--record-split-mb", "100"]).err(),
+            Some(ArgError::SplitWithoutRecord("--record-split-mb"))
+        );
+        for (args, said) in [
+            (
+                ["--record-split-mb", "0"],
+                "--record-split-mb 0: expected a size in MB of at least 4",
+            ),
+            (
+                ["--record-split-mb", "-2"],
+                "--record-split-mb -2: expected a size in MB of at least 4",
+            ),
+            (
+                ["--record-split-mb", "lots"],
+                "--record-split-mb 'lots': expected a number",
+            ),
+            (
+                ["--record-split-s", "0.5"],
+                "--record-split-s 0.5: expected a duration in s of at least 1",
+            ),
+        ] {
+            let mut all = vec!["--sim", "--record"];
+            all.extend(args);
+            let Err(ArgError::Split(why)) = request(&all) else {
+                panic!("{args:?} accepted")
+            };
+            assert!(why.starts_with(said), "{why}");
+        }
     }
 }

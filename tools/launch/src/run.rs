@@ -193,6 +193,10 @@ pub fn run(
                 space.total_bytes as f64 / 1e6
             )));
         }
+        launch
+            .split
+            .check_disk(crate::args::SPLIT_FLAGS.0, &run_dir, space.total_bytes)
+            .map_err(|e| Fatal::bad_input(e.to_string()))?;
     }
     let run_dir = std::path::absolute(&run_dir)
         .map_err(|e| Fatal::runtime(format!("run folder {}: {e}", run_dir.display())))?;
@@ -436,8 +440,10 @@ pub fn run(
                 describe(ended),
                 last_line_of(&log, |l| l.starts_with("glide-record"))
             );
-            // A recorder killed in its work leaves its file unfinished: say how to open it.
-            let file = run_dir.join("run.mcap");
+            // A recorder killed in its work leaves its file (its last part) unfinished: say how
+            // to open it.
+            let files = glide_record::parts::recording_files(&run_dir.join("run.mcap"));
+            let file = files.last().cloned().unwrap_or_default();
             if launch.record
                 && std::fs::read(&file).is_ok_and(|b| !glide_record::recover::is_finished(&b))
             {
@@ -502,6 +508,12 @@ fn start_recorder(
             "--events".into(),
             run_dir.join(glide_record::RECORDER_JOURNAL).into(),
         ]);
+        if let Some(bytes) = launch.split.max_bytes {
+            args.extend(["--split-mb".into(), (bytes as f64 / 1e6).to_string().into()]);
+        }
+        if let Some(ns) = launch.split.max_span_ns {
+            args.extend(["--split-s".into(), (ns as f64 / 1e9).to_string().into()]);
+        }
     }
     if let Some(port) = launch.live_port {
         args.extend([
@@ -528,11 +540,31 @@ fn start_recorder(
     ) {
         Ok(p) => {
             if launch.record {
-                say!(
-                    "start.sh: recording into {} (log {})",
-                    run_dir.join("run.mcap").display(),
-                    log.display()
-                );
+                let whole = run_dir.join("run.mcap");
+                let into = if launch.split.splits() {
+                    let limits: Vec<String> = [
+                        launch
+                            .split
+                            .max_bytes
+                            .map(|b| format!("{} MB", b as f64 / 1e6)),
+                        launch
+                            .split
+                            .max_span_ns
+                            .map(|ns| format!("{} s", ns as f64 / 1e9)),
+                    ]
+                    .into_iter()
+                    .flatten()
+                    .collect();
+                    format!(
+                        "{}, ... (parts of at most {}; glide-replay and glide-report read them as {})",
+                        glide_record::parts::part_path(&whole, 1).display(),
+                        limits.join(" and "),
+                        whole.display()
+                    )
+                } else {
+                    whole.display().to_string()
+                };
+                say!("start.sh: recording into {into} (log {})", log.display());
             }
             if let Some(port) = launch.live_port {
                 say!(

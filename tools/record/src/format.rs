@@ -43,6 +43,9 @@ pub fn journal_schema_data() -> String {
 }
 /// MCAP metadata record of the recording: instance, contract version, recorder version.
 pub const METADATA_NAME: &str = "glide-recording";
+/// The metadata key of a split recording's part number (from 1; absent in a recording of one
+/// file).
+pub const PART_KEY: &str = "part";
 /// The attachment holding the workcell file the pipeline ran with (its thresholds and bands,
 /// for whoever reads the recording later: `glide-report --plots`).
 pub const CONFIG_ATTACHMENT: &str = "workcell.toml";

@@ -4,6 +4,8 @@
 //!   named by the type's contract name), each message the service's fixed-layout value byte for
 //!   byte, the log time its publish time; the journal's events as log messages.
 //! - [`record`]: writes a recording from values read off the services.
+//! - [`parts`]: a recording split into parts by size or duration, each a complete file, and
+//!   the parts found again from the name the recording would have whole.
 //! - [`disk`]: the recorder's guard of its file system's free space (`[record] min_free_mb`).
 //! - [`recover`]: a recording whose writer was killed, finished up to its last whole chunk
 //!   (`glide-record recover FILE`).
@@ -28,6 +30,7 @@ pub mod frames;
 pub mod journal_tail;
 pub mod live;
 pub mod live_client;
+pub mod parts;
 pub mod record;
 pub mod recover;
 pub mod replay;

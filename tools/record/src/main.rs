@@ -22,7 +22,8 @@ use glide_record::Topic;
 use glide_record::format::Stamped;
 use glide_record::frames::{Annotator, FrameCopy, FrameSelection, FrameWorker};
 use glide_record::live::Live;
-use glide_record::record::Recorder;
+use glide_record::parts::SplitPolicy;
+use glide_record::record::{Recorder, Splitting};
 use glide_record::view::{View, Workcell};
 use glide_runtime::stage::{
     RECORDER_BUFFER, SUBSCRIBER_BUFFER, open_frames_service, open_pubsub, quiet_iceoryx2_logs,
@@ -71,6 +72,13 @@ struct Args {
     /// RUN_DIR/record.journal.jsonl.
     #[arg(long)]
     events: Option<PathBuf>,
+    /// Split the recording into parts of at most this many MB (10^6 bytes), each a complete
+    /// file: --out run.mcap writes run-001.mcap, run-002.mcap, ... (at least 4).
+    #[arg(long, allow_negative_numbers = true)]
+    split_mb: Option<f64>,
+    /// Split the recording into parts of at most this many seconds each (at least 1).
+    #[arg(long, allow_negative_numbers = true)]
+    split_s: Option<f64>,
     /// Camera frames: none, all or every:N (JPEG, the detected marker drawn, on /view/camera).
     #[arg(long, default_value = "none")]
     frames: FrameSelection,
@@ -346,6 +354,13 @@ fn run(args: Args) -> Result<(), Fatal> {
         Some(d) if !d.as_os_str().is_empty() => d.to_owned(),
         _ => PathBuf::from("."),
     });
+    let split = SplitPolicy::new(args.split_mb, args.split_s, ("--split-mb", "--split-s"))
+        .map_err(|e| Fatal::bad_input(e.to_string()))?;
+    if split.splits() && args.out.is_none() {
+        return Err(Fatal::bad_input(
+            "--split-mb and --split-s split a recording: add --out FILE",
+        ));
+    }
     let mut guard = glide_record::disk::DiskGuard::new(floor.min_free_bytes());
     if let Some(dir) = &record_dir {
         let space = glide_record::disk::disk_space(dir)
@@ -359,6 +374,9 @@ fn run(args: Args) -> Result<(), Fatal> {
                 space.total_bytes as f64 / 1e6
             )));
         }
+        split
+            .check_disk("--split-mb", dir, space.total_bytes)
+            .map_err(|e| Fatal::bad_input(e.to_string()))?;
     }
     // Read once, for the scene's frustum and the frames' marker outline.
     let intrinsics = config.as_ref().ok().map(|c| {
@@ -409,7 +427,12 @@ fn run(args: Args) -> Result<(), Fatal> {
             });
         out.record_failed = Some(why);
     }
-    if let (Some(path), glide_record::disk::Verdict::Record) = (&args.out, &room) {
+    if let (Some(whole), glide_record::disk::Verdict::Record) = (&args.out, &room) {
+        let path = &if split.splits() {
+            glide_record::parts::part_path(whole, 1)
+        } else {
+            whole.clone()
+        };
         let file =
             File::create(path).map_err(|e| Fatal::bad_input(format!("{}: {e}", path.display())))?;
         let mut extra = vec![(
@@ -424,8 +447,30 @@ fn run(args: Args) -> Result<(), Fatal> {
         if let Some(id) = &args.run_id {
             extra.push(("run_id", id.clone()));
         }
-        let mut recorder = Recorder::new(BufWriter::new(file), &instance, &extra)
-            .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
+        let first = BufWriter::new(file);
+        let started = if split.splits() {
+            let whole = whole.clone();
+            let next = move |n| {
+                let part = glide_record::parts::part_path(&whole, n);
+                println!("glide-record: part {n} into {}", part.display());
+                File::create(&part)
+                    .map(BufWriter::new)
+                    .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", part.display())))
+            };
+            Recorder::split(
+                first,
+                &instance,
+                &extra,
+                Splitting {
+                    policy: split,
+                    next: Box::new(next),
+                },
+            )
+        } else {
+            Recorder::new(first, &instance, &extra)
+        };
+        let mut recorder =
+            started.map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
         match std::fs::read_to_string(&args.pipeline.config) {
             Ok(text) => recorder
                 .attach_config(&text, ipc_types::monotonic_now_ns())
@@ -497,10 +542,19 @@ fn run(args: Args) -> Result<(), Fatal> {
         }
     };
     if let Some(path) = &args.out {
-        println!(
-            "glide-record: recording instance {instance} into {}",
-            path.display()
-        );
+        match (split.max_bytes, split.max_span_ns) {
+            (None, None) => println!(
+                "glide-record: recording instance {instance} into {}",
+                path.display()
+            ),
+            (mb, s) => println!(
+                "glide-record: recording instance {instance} into {} (split{}{}: {}, ...)",
+                path.display(),
+                mb.map_or(String::new(), |b| format!(" at {} MB", b as f64 / 1e6)),
+                s.map_or(String::new(), |ns| format!(" every {} s", ns as f64 / 1e9)),
+                glide_record::parts::part_path(path, 1).display()
+            ),
+        }
     }
     let mut journal_tail = match (&args.journal_dir, &out.live) {
         (Some(dir), Some(_)) => Some(glide_record::journal_tail::JournalTail::new(dir)),
@@ -578,7 +632,13 @@ fn run(args: Args) -> Result<(), Fatal> {
             }
         };
     };
-    let path = args.out.as_deref().unwrap_or(std::path::Path::new("?"));
+    let whole = args.out.as_deref().unwrap_or(std::path::Path::new("?"));
+    let parts = split.splits().then(|| recorder.part());
+    // The file being written: the journal goes into the last part.
+    let path = &parts.map_or_else(
+        || whole.to_owned(),
+        |n| glide_record::parts::part_path(whole, n),
+    );
     if let Some(journal) = &args.journal {
         match File::open(journal) {
             Ok(f) => {
@@ -603,8 +663,17 @@ fn run(args: Args) -> Result<(), Fatal> {
         .values()
         .fold((0, 0), |(m, l), c| (m + c.messages, l + c.lost));
     println!(
-        "glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost; {cost}",
-        counts.len()
+        "glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost{}; {cost}",
+        counts.len(),
+        match parts {
+            None => String::new(),
+            Some(1) => format!(", in one part ({})", path.display()),
+            Some(n) => format!(
+                ", in {n} parts ({} to {})",
+                glide_record::parts::part_path(whole, 1).display(),
+                path.display()
+            ),
+        }
     );
     for (topic, c) in &counts {
         println!(

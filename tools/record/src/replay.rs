@@ -6,8 +6,18 @@ use std::collections::BTreeMap;
 use ipc_types::{HandObservation, Override, RobotState, Stamp, WearableState};
 
 use crate::format::{
-    CONFIG_ATTACHMENT, FormatError, JOURNAL_TOPIC, METADATA_NAME, RAW_ENCODING, Topic,
+    CONFIG_ATTACHMENT, FormatError, JOURNAL_TOPIC, METADATA_NAME, PART_KEY, RAW_ENCODING, Topic,
 };
+
+/// A file of a recording that cannot be read, named.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {why}")]
+pub struct FileError {
+    /// The file.
+    pub file: String,
+    /// What is wrong with it.
+    pub why: String,
+}
 
 /// One recorded service message.
 #[derive(Debug, Clone)]
@@ -37,6 +47,70 @@ impl Recording {
     /// Reads and checks a whole recording: an MCAP file with a summary (a recording cut short
     /// has none), whose channels of ours carry this build's contract types.
     pub fn read(bytes: &[u8]) -> Result<Self, FormatError> {
+        let recording = Self::read_file(bytes)?;
+        if recording.messages.is_empty() {
+            return Err(FormatError::Empty);
+        }
+        Ok(recording)
+    }
+
+    /// The recording `path` names, whole or split ([`crate::parts::recording_files`]): each
+    /// file read and checked as [`Recording::read`] does, the parts of one run numbered 1, 2,
+    /// ... in order, their messages and journals merged in time order, the metadata and
+    /// workcell file the first part's (less its part number). Also the files read.
+    pub fn open(path: &std::path::Path) -> Result<(Self, Vec<std::path::PathBuf>), FileError> {
+        let files = crate::parts::recording_files(path);
+        let mut whole: Option<Recording> = None;
+        for (i, file) in files.iter().enumerate() {
+            let fail = |why: String| FileError {
+                file: file.display().to_string(),
+                why,
+            };
+            let bytes = std::fs::read(file).map_err(|e| fail(e.to_string()))?;
+            let mut part = Self::read_file(&bytes).map_err(|e| fail(e.to_string()))?;
+            let number = part.metadata.remove(PART_KEY);
+            if files.len() > 1 {
+                let expected = (i + 1).to_string();
+                match number {
+                    Some(n) if n == expected => {}
+                    Some(n) => {
+                        return Err(fail(format!(
+                            "part {n} where part {expected} was expected (part {expected} is missing)"
+                        )));
+                    }
+                    None => return Err(fail("not a part of a split recording".into())),
+                }
+            }
+            let Some(first) = whole.as_mut() else {
+                whole = Some(part);
+                continue;
+            };
+            for key in ["instance", "run_id"] {
+                if part.metadata.get(key) != first.metadata.get(key) {
+                    return Err(fail(format!(
+                        "{key} {:?}, the first part's is {:?}: a part of another run",
+                        part.metadata.get(key),
+                        first.metadata.get(key)
+                    )));
+                }
+            }
+            first.messages.append(&mut part.messages);
+            first.journal.append(&mut part.journal);
+        }
+        let mut recording = whole.unwrap_or_default();
+        if recording.messages.is_empty() {
+            return Err(FileError {
+                file: path.display().to_string(),
+                why: FormatError::Empty.to_string(),
+            });
+        }
+        recording.messages.sort_by_key(|m| m.log_time_ns);
+        recording.journal.sort_by_key(|e| e.t_ns);
+        Ok((recording, files))
+    }
+
+    /// One file, perhaps one part of a split recording (with no message of a service then).
+    fn read_file(bytes: &[u8]) -> Result<Self, FormatError> {
         let not_mcap = |e: mcap::McapError| FormatError::NotMcap(e.to_string());
         let summary = mcap::Summary::read(bytes)
             .map_err(not_mcap)?
@@ -113,9 +187,6 @@ impl Recording {
                 log_time_ns: message.log_time,
                 bytes: message.data.into_owned(),
             });
-        }
-        if recording.messages.is_empty() {
-            return Err(FormatError::Empty);
         }
         recording.messages.sort_by_key(|m| m.log_time_ns);
         recording.journal.sort_by_key(|e| e.t_ns);

@@ -39,14 +39,9 @@ pub enum ReportError {
         /// Why.
         why: String,
     },
-    /// A file that is not a recording of this build's pipeline.
-    #[error("{path}: {source}")]
-    Recording {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        source: glide_record::FormatError,
-    },
+    /// A file that is not a recording of this build's pipeline (named in it).
+    #[error(transparent)]
+    Recording(glide_record::replay::FileError),
     /// A recording the figures cannot be drawn from, or a figure not written.
     #[error("{path}: {source}")]
     Plot {
@@ -392,14 +387,10 @@ pub fn report(
     Ok((summary, journals.warnings()))
 }
 
-/// The series of the recording `file`, for [`plots`].
+/// The series of the recording `file` (whole, or its parts when it was split), for [`plots`].
 pub fn plot_data(file: &Path) -> Result<plots::PlotData, ReportError> {
-    let bytes = std::fs::read(file).map_err(io(file))?;
-    let recording =
-        glide_record::replay::Recording::read(&bytes).map_err(|source| ReportError::Recording {
-            path: file.to_owned(),
-            source,
-        })?;
+    let (recording, _) =
+        glide_record::replay::Recording::open(file).map_err(ReportError::Recording)?;
     plots::PlotData::from_recording(&recording).map_err(|source| ReportError::Plot {
         path: file.to_owned(),
         source,

@@ -1,8 +1,9 @@
 //! The health view: reads the watchdog's [`PipelineStatus`] of a running pipeline and prints
 //! each stage's state, pid, restarts, heartbeat age and deadline misses, and beside it what the
 //! robot side really does: the robot link (robot states arriving, their rate, the arm's mode),
-//! the wearable link, the safety mode and the FDCM reasons in force. "Robot may move" is said
-//! only when the override is released, both links are up and no FDCM reason holds.
+//! the wearable link, the safety mode and the FDCM reasons in force, and whether each stage (the
+//! watchdog too) writes its journal, from its heartbeats. "Robot may move" is said only when the
+//! override is released, both links are up and no FDCM reason holds.
 
 use std::fmt::Write as _;
 use std::time::{Duration, Instant};
@@ -11,17 +12,19 @@ use glide_runtime::stage::{SUBSCRIBER_BUFFER, open_pubsub, quiet_iceoryx2_logs};
 use glide_runtime::{Fatal, Ipc};
 use iceoryx2::prelude::*;
 use ipc_types::{
-    OverrideCause, PipelineStatus, RobotLink, RobotMode, RobotState, SafetyMode, SafetyState,
-    ServiceNames, StageId, StageState, WearableState, fdcm_reason, monotonic_now_ns,
+    Heartbeat, OverrideCause, PipelineStatus, RobotLink, RobotMode, RobotState, SafetyMode,
+    SafetyState, ServiceNames, StageId, StageState, WearableState, fdcm_reason, monotonic_now_ns,
 };
 
 /// How long the view listens to the robot side (robot states at 125–500 Hz, safety states with
 /// them, wearable states at 50 Hz): long enough for a rate, short enough to answer at once.
 pub const LINK_WINDOW: Duration = Duration::from_millis(500);
 
-/// What the robot side published while the view listened.
+/// What the robot side and the stages published while the view listened.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Links {
+    /// Each stage's newest heartbeat (in [`StageId::ALL`]'s order), for its journal's health.
+    pub beats: [Option<Heartbeat>; StageId::ALL.len()],
     /// The newest robot state (device-io publishes one per controller cycle while the link is
     /// up, none while it is down).
     pub robot: Option<RobotState>,
@@ -108,9 +111,26 @@ pub fn fetch_links(instance: &str, window: Duration) -> Result<Links, Fatal> {
         .buffer_size(SUBSCRIBER_BUFFER)
         .create()
         .map_err(|e| Fatal::runtime(format!("subscribe to {}: {e:?}", names.safety())))?;
+    let mut beat_subs = Vec::new();
+    for id in StageId::ALL {
+        let name = names.health(id);
+        let service = open_pubsub::<Heartbeat>(&node, &name)?;
+        beat_subs.push(
+            service
+                .subscriber_builder()
+                .buffer_size(SUBSCRIBER_BUFFER)
+                .create()
+                .map_err(|e| Fatal::runtime(format!("subscribe to {name}: {e:?}")))?,
+        );
+    }
     let mut links = Links::default();
     let start = Instant::now();
     while start.elapsed() < window {
+        for (sub, beat) in beat_subs.iter().zip(links.beats.iter_mut()) {
+            while let Ok(Some(sample)) = sub.receive() {
+                *beat = Some(*sample.payload());
+            }
+        }
         while let Ok(Some(sample)) = robot_sub.receive() {
             links.robot = Some(*sample.payload());
             links.robot_states += 1;
@@ -250,6 +270,22 @@ fn link_lines(links: &Links, now_ns: u64) -> (Vec<String>, Vec<String>) {
     (lines, holds)
 }
 
+/// A stage's journal as its newest heartbeat tells it: "ok", or what is held, failed and lost.
+fn journal_cell(beat: Option<&Heartbeat>) -> String {
+    let Some(b) = beat else {
+        return "unknown".to_owned();
+    };
+    let lost = match b.journal_lost {
+        0 => String::new(),
+        n => format!(", {n} lost"),
+    };
+    match (b.journal_pending, b.journal_failed_writes) {
+        (0, 0) => format!("ok{lost}"),
+        (0, failed) => format!("ok ({failed} writes failed{lost})"),
+        (held, failed) => format!("FAILING: {held} held, {failed} writes failed{lost}"),
+    }
+}
+
 fn age(ns: u64) -> String {
     if ns == u64::MAX {
         "none yet".to_owned()
@@ -302,9 +338,15 @@ pub fn render(instance: &str, status: &PipelineStatus, links: &Links, now_ns: u6
     }
     let _ = writeln!(
         out,
-        "{:<11} {:<12} {:>8} {:>9} {:>15} {:>16} {:>12}",
+        "{:<11} {:<12} {:>8} {:>9} {:>15} {:>16} {:>12}  journal",
         "stage", "state", "pid", "restarts", "heartbeat age", "deadline misses", "allocations"
     );
+    let beat = |id: StageId| {
+        StageId::ALL
+            .iter()
+            .position(|s| *s == id)
+            .and_then(|i| links.beats[i].as_ref())
+    };
     for s in &status.stages {
         let Some(id) = StageId::from_u32(s.stage) else {
             continue;
@@ -327,16 +369,23 @@ pub fn render(instance: &str, status: &PipelineStatus, links: &Links, now_ns: u6
         };
         let _ = writeln!(
             out,
-            "{:<11} {:<12} {:>8} {:>9} {:>15} {:>16} {:>12}",
+            "{:<11} {:<12} {:>8} {:>9} {:>15} {:>16} {:>12}  {}",
             id.as_str(),
             state,
             pid,
             s.restarts,
             age(heartbeat_age),
             s.deadline_misses,
-            s.allocations
+            s.allocations,
+            journal_cell(beat(id))
         );
     }
+    // The watchdog supervises, so it has no row: its own journal on a line.
+    let _ = writeln!(
+        out,
+        "watchdog journal: {}",
+        journal_cell(beat(StageId::Watchdog))
+    );
     out
 }
 
@@ -395,8 +444,25 @@ mod tests {
             backoff_ns: 500_000_000,
             allocations: 0,
         };
-        let text = render("cell", &status, &Links::default(), 10_010_000_000);
+        // device-io cannot write its journal; the watchdog's writes again, 10 events lost.
+        let mut links = Links::default();
+        let slot = |id: StageId| StageId::ALL.iter().position(|s| *s == id).expect("a stage");
+        links.beats[slot(StageId::DeviceIo)] = Some(Heartbeat {
+            journal_failed_writes: 3,
+            journal_pending: 12,
+            ..Heartbeat::default()
+        });
+        links.beats[slot(StageId::Watchdog)] = Some(Heartbeat {
+            journal_failed_writes: 14,
+            journal_lost: 10,
+            ..Heartbeat::default()
+        });
+        let text = render("cell", &status, &links, 10_010_000_000);
         assert!(text.contains("watchdog pid 42"), "{text}");
+        assert!(
+            text.contains("watchdog journal: ok (14 writes failed, 10 lost)"),
+            "{text}"
+        );
         assert!(
             text.contains("FDCM forced (detector: Exited) for 2.0 s"),
             "{text}"
@@ -406,7 +472,9 @@ mod tests {
             .find(|l| l.starts_with("device-io"))
             .expect("device-io row");
         assert!(
-            device.contains("healthy") && device.contains("15 ms"),
+            device.contains("healthy")
+                && device.contains("15 ms")
+                && device.ends_with("FAILING: 12 held, 3 writes failed"),
             "{device}"
         );
         let detector = text
@@ -416,7 +484,8 @@ mod tests {
         assert!(
             detector.contains("backing-off 0.5s")
                 && detector.contains("none yet")
-                && detector.contains(" 2 "),
+                && detector.contains(" 2 ")
+                && detector.ends_with("unknown"),
             "{detector}"
         );
     }
@@ -451,6 +520,7 @@ mod tests {
             safety: Some(safety),
             window_s: 0.5,
             link: None,
+            ..Links::default()
         };
         let text = render("cell", &status, &up, 0);
         assert!(

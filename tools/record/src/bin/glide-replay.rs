@@ -36,7 +36,8 @@ use ipc_types::{
 #[derive(Parser)]
 #[command(version, about)]
 struct Args {
-    /// The recording (from glide-record or start.sh --record).
+    /// The recording (from glide-record or start.sh --record): a file, or the name a split
+    /// recording would have whole (run.mcap for run-001.mcap, run-002.mcap, ...).
     file: PathBuf,
     /// The instance to play into (a fresh one: nothing else may publish its inputs).
     #[arg(long)]
@@ -134,10 +135,17 @@ fn run(args: Args) -> Result<(), Fatal> {
             "--config and --log-dir are for --robot sim only",
         ));
     }
-    let bytes = std::fs::read(&args.file)
-        .map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
-    let recording = Recording::read(&bytes)
-        .map_err(|e| Fatal::bad_input(format!("{}: {e}", args.file.display())))?;
+    let (recording, files) =
+        Recording::open(&args.file).map_err(|e| Fatal::bad_input(e.to_string()))?;
+    if files.len() > 1 {
+        println!(
+            "glide-replay: {} is split: {} parts, {} to {}",
+            args.file.display(),
+            files.len(),
+            files[0].display(),
+            files[files.len() - 1].display()
+        );
+    }
     let names = ServiceNames::new(&args.instance).map_err(Fatal::bad_input)?;
     quiet_iceoryx2_logs();
     let node = glide_runtime::stage::node_builder()
