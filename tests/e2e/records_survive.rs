@@ -80,34 +80,11 @@ print(n, summary is not None)
     (n, words.next() == Some("True"))
 }
 
-#[test]
-fn a_recording_on_a_small_disk_stops_before_it_fills_and_the_run_keeps_its_record() {
-    let _serial = serial();
-    // 4 MB, 1.5 of them kept free: the recording (about 0.2 MB a second) reaches the floor
-    // about 10 s into a 25 s run.
-    let Some(disk) = Tmpfs::mount("4m") else {
-        return;
-    };
-    let scratch = tempfile::tempdir().expect("config dir");
-    let config = config_with(scratch.path(), &[("min_free_mb = 64", "min_free_mb = 1.5")]);
-    let run_dir: PathBuf = disk.path().join("run");
-    let instance = unique_instance("diskfull");
-    let mut child = start_sh(&instance, &run_dir)
-        .args([
-            "--sim",
-            "--scenario",
-            "no-person",
-            "--duration",
-            "25",
-            "--record",
-        ])
-        .arg("--config")
-        .arg(&config)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start.sh");
-    // The console's lines, each with the monotonic time it arrived.
+/// Waits for start.sh `child` (stdout and stderr piped) to end: its exit status, the console's
+/// lines each with the monotonic time it arrived, and the console as one text.
+fn to_the_end(
+    mut child: std::process::Child,
+) -> (std::process::ExitStatus, Vec<(u64, String)>, String) {
     let read = |pipe: Box<dyn std::io::Read + Send>| {
         std::thread::spawn(move || {
             BufReader::new(pipe)
@@ -133,6 +110,90 @@ fn a_recording_on_a_small_disk_stops_before_it_fills_and_the_run_keeps_its_recor
     let mut console = out.join().expect("stdout");
     console.extend(err.join().expect("stderr"));
     let text: String = console.iter().map(|(_, l)| format!("{l}\n")).collect();
+    (status, console, text)
+}
+
+/// The pipeline ran on from the arm's first motion to the watchdog's stop: no stage exited or
+/// was killed, and nothing forced FDCM (the watchdog, a late pipeline). Returns when the arm
+/// first moved and when the stop began.
+fn assert_ran_on(journal: &[glide_harness::Entry], text: &str) -> (u64, u64) {
+    let moving_ns = journal
+        .iter()
+        .find(|e| {
+            matches!(
+                e.event,
+                Event::RobotAction {
+                    action: ActionKind::JointSpeed,
+                    ..
+                }
+            )
+        })
+        .map(|e| e.t_ns)
+        .unwrap_or_else(|| panic!("the arm never moved\n{text}"));
+    // The stop begins with the watchdog's own override ("ShuttingDown").
+    let stopping_ns = journal
+        .iter()
+        .find(|e| match &e.event {
+            Event::Stopping { .. } => true,
+            Event::OverrideRaised { cause, .. } => cause == "ShuttingDown",
+            _ => false,
+        })
+        .map_or(u64::MAX, |e| e.t_ns);
+    assert!(moving_ns < stopping_ns, "{text}");
+    for e in journal
+        .iter()
+        .filter(|e| e.t_ns > moving_ns && e.t_ns < stopping_ns)
+    {
+        assert!(
+            !matches!(
+                e.event,
+                Event::StageExited { .. }
+                    | Event::StageKilled { .. }
+                    | Event::OverrideRaised { .. }
+            ),
+            "{e:?}"
+        );
+        if let Event::RobotAction {
+            action: ActionKind::Freedrive,
+            reason,
+        } = e.event
+        {
+            let forced =
+                fdcm_reason::OVERRIDE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::PIPELINE_LATE;
+            assert!(reason & forced == 0, "{e:?}");
+        }
+    }
+    (moving_ns, stopping_ns)
+}
+
+#[test]
+fn a_recording_on_a_small_disk_stops_before_it_fills_and_the_run_keeps_its_record() {
+    let _serial = serial();
+    // 4 MB, 1.5 of them kept free: the recording (about 0.2 MB a second) reaches the floor
+    // about 10 s into a 25 s run.
+    let Some(disk) = Tmpfs::mount("4m") else {
+        return;
+    };
+    let scratch = tempfile::tempdir().expect("config dir");
+    let config = config_with(scratch.path(), &[("min_free_mb = 64", "min_free_mb = 1.5")]);
+    let run_dir: PathBuf = disk.path().join("run");
+    let instance = unique_instance("diskfull");
+    let child = start_sh(&instance, &run_dir)
+        .args([
+            "--sim",
+            "--scenario",
+            "no-person",
+            "--duration",
+            "25",
+            "--record",
+        ])
+        .arg("--config")
+        .arg(&config)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start.sh");
+    let (status, console, text) = to_the_end(child);
     assert_eq!(status.code(), Some(0), "start.sh\n{text}");
 
     // The recorder journalled its stop, and the console said it within a second.
@@ -191,54 +252,12 @@ fn a_recording_on_a_small_disk_stops_before_it_fills_and_the_run_keeps_its_recor
         String::from_utf8_lossy(&report.stderr)
     );
 
-    // The pipeline ran on, from the arm's first motion to the watchdog's stop: no stage exited
-    // or was killed, and nothing forced FDCM (the watchdog, a late pipeline).
-    let moving_ns = journal
-        .iter()
-        .find(|e| {
-            matches!(
-                e.event,
-                Event::RobotAction {
-                    action: ActionKind::JointSpeed,
-                    ..
-                }
-            )
-        })
-        .map(|e| e.t_ns)
-        .unwrap_or_else(|| panic!("the arm never moved\n{text}"));
-    // The stop begins with the watchdog's own override ("ShuttingDown").
-    let stopping_ns = journal
-        .iter()
-        .find(|e| match &e.event {
-            Event::Stopping { .. } => true,
-            Event::OverrideRaised { cause, .. } => cause == "ShuttingDown",
-            _ => false,
-        })
-        .map_or(u64::MAX, |e| e.t_ns);
-    assert!(moving_ns < stopped.t_ns && stopped.t_ns < stopping_ns);
-    for e in journal
-        .iter()
-        .filter(|e| e.t_ns > moving_ns && e.t_ns < stopping_ns)
-    {
-        assert!(
-            !matches!(
-                e.event,
-                Event::StageExited { .. }
-                    | Event::StageKilled { .. }
-                    | Event::OverrideRaised { .. }
-            ),
-            "{e:?}"
-        );
-        if let Event::RobotAction {
-            action: ActionKind::Freedrive,
-            reason,
-        } = e.event
-        {
-            let forced =
-                fdcm_reason::OVERRIDE | fdcm_reason::WATCHDOG_STALE | fdcm_reason::PIPELINE_LATE;
-            assert!(reason & forced == 0, "{e:?}");
-        }
-    }
+    // The pipeline ran on, and the recording stopped while it did.
+    let (moving_ns, stopping_ns) = assert_ran_on(&journal, &text);
+    assert!(
+        moving_ns < stopped.t_ns && stopped.t_ns < stopping_ns,
+        "{text}"
+    );
     assert!(
         journal
             .iter()
@@ -418,4 +437,83 @@ fn a_recording_split_into_parts_is_complete_files_that_read_as_one() {
         "glide-report --plots drew from the parts: {}",
         run.stdout
     );
+}
+
+#[test]
+fn a_journal_and_logs_that_cannot_be_written_are_said_at_once_and_the_run_goes_on() {
+    let _serial = serial();
+    // /dev/full answers every write with ENOSPC, as a full disk does: the supervisor's journal
+    // and every stage's log written to it.
+    if !Path::new("/dev/full").exists() {
+        eprintln!("skipped: no /dev/full here");
+        return;
+    }
+    let run = tempfile::tempdir().expect("run dir");
+    let run_dir = run.path().to_owned();
+    std::os::unix::fs::symlink("/dev/full", run_dir.join("supervisor.journal.jsonl"))
+        .expect("symlink");
+    for stage in ["camera", "detector", "supervisor", "control", "device-io"] {
+        std::os::unix::fs::symlink("/dev/full", run_dir.join(format!("{stage}.log")))
+            .expect("symlink");
+    }
+    let instance = unique_instance("journalfull");
+    let child = start_sh(&instance, &run_dir)
+        .args(["--sim", "--scenario", "occlusion", "--duration", "16"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start.sh");
+    // Mid-run, the status view says it on the supervisor's line.
+    std::thread::sleep(Duration::from_secs(9));
+    let status = glide_harness::start_sh_status(&instance)
+        .output()
+        .expect("start.sh --status");
+    let status = String::from_utf8_lossy(&status.stdout).into_owned();
+    let (exit, console, text) = to_the_end(child);
+    assert_eq!(exit.code(), Some(0), "start.sh\n{text}");
+    let row = |stage: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(&format!("{stage} ")))
+            .unwrap_or_else(|| panic!("no row for {stage}:\n{status}"))
+            .to_owned()
+    };
+    assert!(row("supervisor").contains("FAILING: "), "{status}");
+    assert!(row("control").ends_with("  ok"), "{status}");
+
+    // The console said it within a second of the supervisor's first events (its start: the
+    // pipeline's first second).
+    let first_ns = console.iter().map(|(t, _)| *t).min().unwrap_or(0);
+    let (said_ns, said) = console
+        .iter()
+        .find(|(_, l)| l.starts_with("start.sh: supervisor cannot write its journal ("))
+        .unwrap_or_else(|| panic!("the console never said it\n{text}"));
+    assert!(said.contains("writes failed"), "{said}");
+    assert!(
+        (said_ns - first_ns) as f64 * 1e-9 < 15.0,
+        "said {:.1} s into the run",
+        (said_ns - first_ns) as f64 * 1e-9
+    );
+
+    // The report names the journal it could not read and reports the run from the others.
+    assert!(
+        text.contains("supervisor.journal.jsonl: not a regular file")
+            && text.contains("left out of the report"),
+        "{text}"
+    );
+    let journal = parse_journal(
+        &std::fs::read_to_string(run_dir.join("journal.jsonl")).expect("journal.jsonl"),
+    );
+    assert!(!journal.iter().any(|e| e.stage == "supervisor"), "{text}");
+    let summary: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
+    )
+    .expect("summary.json is JSON");
+    assert_eq!(
+        summary["journals_unreadable"][0]["file"], "supervisor.journal.jsonl",
+        "{summary}"
+    );
+    // No stage died of its log or its journal: the pipeline ran its whole duration.
+    assert_ran_on(&journal, &text);
+    assert!(text.contains("watchdog: 0 stage restarts"), "{text}");
 }

@@ -5,6 +5,7 @@
 //! a real workcell, plugged in as the [`Simulator`] of [`Source`] (the camera stage opens it
 //! when `camera.source = "sim"`).
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 
 use opencv::core::{Mat, ToOutputArray};
@@ -463,7 +464,9 @@ impl DeviceSource {
         if let Some(want) = &dev.fourcc
             && !got_fourcc.eq_ignore_ascii_case(want)
         {
-            eprintln!(
+            // A log that cannot be written (its disk full) loses the line, not the camera.
+            let _ = writeln!(
+                std::io::stderr(),
                 "glide-camera: WARNING: camera device '{device}' gives {got_fourcc}, not the {want} of `camera.device.fourcc`"
             );
         }
@@ -610,7 +613,8 @@ impl FrameSource for DeviceSource {
         if stamp.is_none() {
             self.unstamped_frames += 1;
             if self.unstamped_frames == 1 {
-                eprintln!(
+                let _ = writeln!(
+                    std::io::stderr(),
                     "glide-camera: {}: no usable buffer timestamp from the driver (not CLOCK_MONOTONIC?); frames are stamped when read, so their age leaves out the camera's own latency",
                     self.device
                 );

@@ -36,7 +36,7 @@ fn count() {
             .fetch_update(Ordering::Relaxed, Ordering::Relaxed, |n| n.checked_sub(1))
             .is_ok()
         {
-            eprintln!(
+            crate::say_err!(
                 "allocation traced:\n{}",
                 std::backtrace::Backtrace::force_capture()
             );

@@ -177,7 +177,7 @@ impl Writer {
         }
         if let Some((held, lost_before)) = self.failing.take() {
             let lost = self.lost - lost_before;
-            eprintln!(
+            crate::say_err!(
                 "{}: journal {}: written again ({held} events came late, {lost} were lost)",
                 self.stage,
                 self.path.display()
@@ -198,7 +198,7 @@ impl Writer {
             None => {
                 // Said once a failure (the next lines may not reach the log either: the heartbeat
                 // carries the counts on).
-                eprintln!(
+                crate::say_err!(
                     "{}: journal {}: {e}; its events are held in memory (at most {PENDING_LINES}) and written again at the next event and heartbeat",
                     self.stage,
                     self.path.display()
@@ -780,10 +780,22 @@ pub struct JournalText {
 
 /// The journal file `path`: its entries and the lines skipped (blank lines are neither).
 pub fn read_file(path: &Path) -> Result<JournalText, ReadError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ReadError {
+    use std::io::Read as _;
+    let fail = |source| ReadError {
         path: path.to_owned(),
         source,
-    })?;
+    };
+    let mut file = std::fs::File::open(path).map_err(fail)?;
+    // A device or a pipe where a journal should be would be read for ever (/dev/zero) or wait
+    // for ever (a FIFO): only a regular file is a journal.
+    if !file.metadata().map_err(fail)?.is_file() {
+        return Err(fail(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            "not a regular file (a device, a pipe or a folder)",
+        )));
+    }
+    let mut text = String::new();
+    file.read_to_string(&mut text).map_err(fail)?;
     Ok(parse_lines(&text))
 }
 

@@ -20,6 +20,28 @@ pub use stage::{Flow, HealthCounters, Ipc, Stage, StageError, StageTiming};
 
 use std::process::ExitCode;
 
+/// Prints a line on standard output, as `println!` does, except that a line that cannot be
+/// written (the log's disk full, a closed terminal or pipe) is lost, never the process:
+/// `println!` panics then, and a stage whose log shares the run folder's full disk would crash
+/// and be restarted, with the arm in FDCM, over a log line. Every stage, the watchdog, the
+/// launcher and the recorder print with this and [`say_err!`].
+#[macro_export]
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stdout(), $($arg)*);
+    }};
+}
+
+/// [`say!`] on standard error.
+#[macro_export]
+macro_rules! say_err {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        let _ = writeln!(std::io::stderr(), $($arg)*);
+    }};
+}
+
 /// Exit code for a configuration or input that cannot be used.
 pub const EXIT_BAD_INPUT: u8 = 2;
 /// Exit code for a failure at run time (shared memory, device, I/O).
@@ -65,8 +87,7 @@ pub fn exit_on_error(program: &str, result: Result<(), Fatal>) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(fatal) => {
             // A terminal that has gone must not turn the error into a panic.
-            use std::io::Write as _;
-            let _ = writeln!(std::io::stderr(), "{program}: error: {}", fatal.message);
+            say_err!("{program}: error: {}", fatal.message);
             ExitCode::from(fatal.code)
         }
     }

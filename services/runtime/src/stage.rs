@@ -269,7 +269,7 @@ impl Stage {
             .alloc_trace
             .filter(|(_, after)| *after == self.heartbeat_seq)
         {
-            eprintln!(
+            crate::say_err!(
                 "{}: GLIDE_ALLOC_TRACE: heartbeat {after}, the next {n} allocations' backtraces follow",
                 self.id
             );

@@ -20,6 +20,7 @@
 //! service and on the camera's and the detector's health services, beside the recorder,
 //! `--status` and the latency probe; a failure to subscribe is shown on the line, never fatal.
 
+use glide_runtime::{say, say_err};
 use std::fs::File;
 use std::io::{BufRead, BufReader, IsTerminal, Write};
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
@@ -770,7 +771,7 @@ impl Console {
             match Terminal::start() {
                 Ok(t) => Shown::Terminal(t),
                 Err(e) => {
-                    crate::say_err!("start.sh: the status line is shown as plain lines: {e}");
+                    say_err!("start.sh: the status line is shown as plain lines: {e}");
                     plain()
                 }
             }
@@ -794,7 +795,7 @@ impl Console {
         }
         // Said at once, whatever the line's period.
         for n in self.sources.take_notices() {
-            crate::say_err!("start.sh: {n}");
+            say_err!("start.sh: {n}");
         }
         if now < self.next_poll {
             return;
@@ -819,7 +820,7 @@ impl Console {
             Shown::Plain(next) => {
                 if now >= *next {
                     *next += PLAIN_PERIOD;
-                    crate::say!("start.sh: {}", render(&reading, MAX_WIDTH));
+                    say!("start.sh: {}", render(&reading, MAX_WIDTH));
                 }
             }
             Shown::Finished => {}

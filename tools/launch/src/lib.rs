@@ -15,25 +15,6 @@
 //! processes, files and the journal; the only shared memory it touches is the status line's
 //! read-only subscribers ([`console::Sources`]), whose failure only the line shows.
 
-/// Prints a line on the console (standard output). A terminal that has gone (SIGHUP, a closed
-/// pipe) loses the line, never the run: the stop in order and the records still happen.
-#[macro_export]
-macro_rules! say {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stdout(), $($arg)*);
-    }};
-}
-
-/// [`say!`] on standard error.
-#[macro_export]
-macro_rules! say_err {
-    ($($arg:tt)*) => {{
-        use std::io::Write as _;
-        let _ = writeln!(std::io::stderr(), $($arg)*);
-    }};
-}
-
 pub mod args;
 pub mod console;
 pub mod run;

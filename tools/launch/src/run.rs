@@ -4,6 +4,7 @@
 //! stop on a signal or after `--duration`, the stages a dead watchdog left behind, and the
 //! run's report and summary.
 
+use glide_runtime::{say, say_err};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::process::ExitStatus;

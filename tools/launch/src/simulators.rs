@@ -6,6 +6,7 @@
 //! They run at [`SIMULATOR_REALTIME_PRIORITY`] (its documentation says why); where SCHED_FIFO
 //! is refused (no root, CAP_SYS_NICE or RLIMIT_RTPRIO), on the normal scheduler, said once.
 
+use glide_runtime::{say, say_err};
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 use std::time::Duration;

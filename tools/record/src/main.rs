@@ -111,7 +111,7 @@ fn recover(file: &std::path::Path, out: Option<PathBuf>) -> Result<(), Fatal> {
     let bytes =
         std::fs::read(file).map_err(|e| Fatal::bad_input(format!("{}: {e}", file.display())))?;
     if recover::is_finished(&bytes) {
-        println!(
+        glide_runtime::say!(
             "glide-record: {} is finished: nothing to recover (it opens as it is)",
             file.display()
         );
@@ -128,7 +128,7 @@ fn recover(file: &std::path::Path, out: Option<PathBuf>) -> Result<(), Fatal> {
         File::create(&out).map_err(|e| Fatal::bad_input(format!("{}: {e}", out.display())))?;
     let got = recover::recover(&bytes, BufWriter::new(target))
         .map_err(|e| Fatal::bad_input(format!("{}: {e}", file.display())))?;
-    println!(
+    glide_runtime::say!(
         "glide-record: {} recovered into {}: {} messages on {} channels, {} attachments, {} metadata; read up to {}",
         file.display(),
         out.display(),
@@ -180,7 +180,7 @@ impl Outputs {
             Ok(_) => "the recording ends here, its file complete".to_owned(),
             Err(e) => format!("the recording ends here, its file not finished ({e})"),
         };
-        println!("glide-record: {why}; {how}; the pipeline runs on, unaffected");
+        glide_runtime::say!("glide-record: {why}; {how}; the pipeline runs on, unaffected");
         self.events
             .event(&glide_runtime::journal::Event::RecordingStopped {
                 why: why.clone(),
@@ -241,7 +241,9 @@ impl Outputs {
                 }
                 Err(e) => {
                     if self.frame_errors == 0 {
-                        eprintln!("glide-record: {e} (further frame errors are only counted)");
+                        glide_runtime::say_err!(
+                            "glide-record: {e} (further frame errors are only counted)"
+                        );
                     }
                     self.frame_errors += 1;
                 }
@@ -290,7 +292,7 @@ fn workcell_view(
 ) -> Workcell {
     let camera_in_base = glide_vision::Extrinsics::load(&config.calibration.extrinsics_file)
         .map(|e| e.camera_in_base())
-        .inspect_err(|e| eprintln!("glide-record: {e}; the scene has no camera"))
+        .inspect_err(|e| glide_runtime::say_err!("glide-record: {e}; the scene has no camera"))
         .ok();
     let frustum_half_at_1m = intrinsics.map(|i| {
         (
@@ -389,10 +391,12 @@ fn run(args: Args) -> Result<(), Fatal> {
                 intrinsics.as_ref().and_then(|i| i.as_ref().ok()),
             )))
         }
-        Err(e) => eprintln!("glide-record: {e}; recording without the scene and plots"),
+        Err(e) => {
+            glide_runtime::say_err!("glide-record: {e}; recording without the scene and plots")
+        }
     }
     if let Some(Err(e)) = &intrinsics {
-        eprintln!("glide-record: {e}; the scene has no camera frustum");
+        glide_runtime::say_err!("glide-record: {e}; the scene has no camera frustum");
     }
     if args.frames != FrameSelection::None {
         let config = config.as_ref().map_err(|e| {
@@ -419,7 +423,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     if let glide_record::disk::Verdict::Stop { why, free_mb } = &room {
         // Not even started: the record keeps the room; the live view (if any) still runs.
         let why = format!("{why}; nothing is recorded");
-        println!("glide-record: {why}; the pipeline runs on, unaffected");
+        glide_runtime::say!("glide-record: {why}; the pipeline runs on, unaffected");
         out.events
             .event(&glide_runtime::journal::Event::RecordingStopped {
                 why: why.clone(),
@@ -452,7 +456,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             let whole = whole.clone();
             let next = move |n| {
                 let part = glide_record::parts::part_path(&whole, n);
-                println!("glide-record: part {n} into {}", part.display());
+                glide_runtime::say!("glide-record: part {n} into {}", part.display());
                 File::create(&part)
                     .map(BufWriter::new)
                     .map_err(|e| std::io::Error::new(e.kind(), format!("{}: {e}", part.display())))
@@ -475,7 +479,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             Ok(text) => recorder
                 .attach_config(&text, ipc_types::monotonic_now_ns())
                 .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?,
-            Err(e) => eprintln!(
+            Err(e) => glide_runtime::say_err!(
                 "glide-record: {}: {e}; recorded without the workcell file",
                 args.pipeline.config.display()
             ),
@@ -484,7 +488,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     if let Some(port) = args.live_port {
         let live = Live::start(port, &instance).map_err(|e| Fatal::bad_input(e.to_string()))?;
-        println!(
+        glide_runtime::say!(
             "glide-record: live view on ws://{}:{} (read-only; open it in Foxglove)",
             glide_record::live::HOST,
             live.port()
@@ -543,11 +547,11 @@ fn run(args: Args) -> Result<(), Fatal> {
     };
     if let Some(path) = &args.out {
         match (split.max_bytes, split.max_span_ns) {
-            (None, None) => println!(
+            (None, None) => glide_runtime::say!(
                 "glide-record: recording instance {instance} into {}",
                 path.display()
             ),
-            (mb, s) => println!(
+            (mb, s) => glide_runtime::say!(
                 "glide-record: recording instance {instance} into {} (split{}{}: {}, ...)",
                 path.display(),
                 mb.map_or(String::new(), |b| format!(" at {} MB", b as f64 / 1e6)),
@@ -604,9 +608,10 @@ fn run(args: Args) -> Result<(), Fatal> {
     let frames_dropped = out.frames.as_ref().map_or(0, |w| w.dropped);
     out.write_frames(true);
     if args.frames != FrameSelection::None {
-        println!(
+        glide_runtime::say!(
             "glide-record: {} camera frames recorded, {frames_dropped} dropped (the encoder behind), {} not encodable",
-            out.frames_written, out.frame_errors
+            out.frames_written,
+            out.frame_errors
         );
     }
     let wall_s = started.elapsed().as_secs_f64();
@@ -622,12 +627,12 @@ fn run(args: Args) -> Result<(), Fatal> {
         return match out.record_failed {
             // Stopped by the guard with its file complete: what it was for, not a failure.
             Some(why) if out.stopped_complete || args.out.is_none() => {
-                println!("glide-record: the recording ended early ({why}); {cost}");
+                glide_runtime::say!("glide-record: the recording ended early ({why}); {cost}");
                 Ok(())
             }
             Some(why) => Err(Fatal::runtime(format!("the recording ended early: {why}"))),
             None => {
-                println!("glide-record: live view served for {wall_s:.1} s; {cost}");
+                glide_runtime::say!("glide-record: live view served for {wall_s:.1} s; {cost}");
                 Ok(())
             }
         };
@@ -650,7 +655,7 @@ fn run(args: Args) -> Result<(), Fatal> {
                         .map_err(|e| Fatal::runtime(format!("{}: {e}", path.display())))?;
                 }
             }
-            Err(e) => eprintln!(
+            Err(e) => glide_runtime::say_err!(
                 "glide-record: journal {}: {e}; recorded without it",
                 journal.display()
             ),
@@ -662,7 +667,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     let (messages, lost): (u64, u64) = counts
         .values()
         .fold((0, 0), |(m, l), c| (m + c.messages, l + c.lost));
-    println!(
+    glide_runtime::say!(
         "glide-record: {messages} messages on {} channels in {wall_s:.1} s, {lost} lost{}; {cost}",
         counts.len(),
         match parts {
@@ -676,7 +681,7 @@ fn run(args: Args) -> Result<(), Fatal> {
         }
     );
     for (topic, c) in &counts {
-        println!(
+        glide_runtime::say!(
             "  {topic}: {} messages{}",
             c.messages,
             if c.lost > 0 {

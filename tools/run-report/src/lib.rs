@@ -63,21 +63,29 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> ReportError + '_ {
 }
 
 /// A run folder's stage journals, read.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Default)]
 pub struct Journals {
     /// Every entry of every stage journal, in time order.
     pub entries: Vec<Entry>,
     /// The lines that were no entry (a torn last line of a killed writer, a malformed line),
     /// each with its file.
     pub skipped: Vec<(PathBuf, journal::SkippedLine)>,
+    /// The journals that could not be read at all (not a regular file, no permission): the run
+    /// is reported from the others.
+    pub unreadable: Vec<journal::ReadError>,
 }
 
 impl Journals {
-    /// One warning a skipped line, naming the file and the line.
+    /// One warning a journal not read or a skipped line, naming the file (and the line).
     pub fn warnings(&self) -> Vec<String> {
-        self.skipped
+        self.unreadable
             .iter()
-            .map(|(file, line)| format!("{}, {line}", file.display()))
+            .map(|e| format!("{e}: left out of the report"))
+            .chain(
+                self.skipped
+                    .iter()
+                    .map(|(file, line)| format!("{}, {line}", file.display())),
+            )
             .collect()
     }
 }
@@ -99,7 +107,13 @@ pub fn read_journals(run_dir: &Path) -> Result<Journals, ReportError> {
     }
     let mut journals = Journals::default();
     for file in &files {
-        let read = journal::read_file(file)?;
+        let read = match journal::read_file(file) {
+            Ok(read) => read,
+            Err(e) => {
+                journals.unreadable.push(e);
+                continue;
+            }
+        };
         journals.entries.extend(read.entries);
         journals
             .skipped
@@ -339,8 +353,9 @@ impl RunCounts {
 }
 
 /// Merges the journals of `run_dir` into `journal.jsonl` and writes `summary.json` (its
-/// `journal_lines_skipped` counts the lines that were no entry, `journal_skipped_lines` names
-/// them); returns the summary and the journals' warnings, one a skipped line.
+/// `journals_unreadable` names the journals that could not be read, `journal_lines_skipped`
+/// counts the lines that were no entry, `journal_skipped_lines` names them); returns the
+/// summary and the journals' warnings, one a journal not read or a skipped line.
 pub fn report(
     run_dir: &Path,
     baseline_dir: Option<&Path>,
@@ -365,6 +380,16 @@ pub fn report(
         }
     };
     let mut summary = summarize(entries, baseline.as_ref());
+    summary["journals_unreadable"] = json!(
+        journals
+            .unreadable
+            .iter()
+            .map(|e| json!({
+                "file": e.path.file_name().map(|n| n.to_string_lossy()),
+                "why": e.source.to_string(),
+            }))
+            .collect::<Vec<_>>()
+    );
     summary["journal_lines_skipped"] = json!(journals.skipped.len());
     summary["journal_skipped_lines"] = json!(
         journals
@@ -602,9 +627,41 @@ mod tests {
         let merged =
             std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal.jsonl");
         assert_eq!(merged.lines().count(), 2, "{merged}");
+        assert_eq!(summary["journals_unreadable"], json!([]), "{summary}");
         assert_eq!(
             summary["journal_skipped_lines"][1]["torn"], true,
             "{summary}"
         );
+    }
+
+    #[test]
+    fn a_journal_that_is_no_regular_file_is_named_and_the_run_reported_from_the_others() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        std::fs::write(
+            dir.path().join("x.journal.jsonl"),
+            "{\"t_ns\":1,\"stage\":\"x\",\"event\":\"robot_link_back\"}\n",
+        )
+        .expect("write");
+        // /dev/zero would be read for ever; a folder cannot be read as a file.
+        let odd = if std::path::Path::new("/dev/zero").exists() {
+            std::os::unix::fs::symlink("/dev/zero", dir.path().join("y.journal.jsonl"))
+                .expect("symlink");
+            "y.journal.jsonl"
+        } else {
+            std::fs::create_dir(dir.path().join("y.journal.jsonl")).expect("dir");
+            "y.journal.jsonl"
+        };
+        let (summary, warnings) = report(dir.path(), None).expect("the run is reported");
+        assert_eq!(warnings.len(), 1, "{warnings:?}");
+        assert!(
+            warnings[0].contains(odd)
+                && warnings[0].contains("not a regular file")
+                && warnings[0].ends_with("left out of the report"),
+            "{warnings:?}"
+        );
+        assert_eq!(summary["journals_unreadable"][0]["file"], odd, "{summary}");
+        let merged =
+            std::fs::read_to_string(dir.path().join("journal.jsonl")).expect("journal.jsonl");
+        assert_eq!(merged.lines().count(), 1, "{merged}");
     }
 }

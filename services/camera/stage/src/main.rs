@@ -43,7 +43,7 @@ fn main() -> ExitCode {
     let args = Args::parse();
     if args.list_devices {
         for line in glide_camera::v4l2::list_devices() {
-            println!("{line}");
+            glide_runtime::say!("{line}");
         }
         return ExitCode::SUCCESS;
     }
@@ -67,7 +67,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             args.there_and_back,
         )
         .map_err(Fatal::bad_input)?;
-        println!(
+        glide_runtime::say!(
             "glide-camera: rendered {} frames to {}",
             written.len(),
             dir.display()
@@ -82,9 +82,10 @@ fn run(args: Args) -> Result<(), Fatal> {
     } else {
         0.0
     };
-    println!(
+    glide_runtime::say!(
         "glide-camera: summary frames={} dropped={} rate_hz={rate:.1}",
-        summary.frames, summary.dropped
+        summary.frames,
+        summary.dropped
     );
     journal.event(&Event::StageStopped(StageSummary::Camera {
         messages: summary.frames,

@@ -59,7 +59,7 @@ pub fn run(
         }
     })?;
     if let Source::Device(d) = &source {
-        println!("glide-camera: {}", d.mode_line());
+        glide_runtime::say!("glide-camera: {}", d.mode_line());
     }
     let mut stage = Stage::start(
         StageId::Camera,
@@ -110,7 +110,7 @@ pub fn run(
     };
     let wakeup = stage.wakeup_notifier(&names.frames())?;
 
-    println!(
+    glide_runtime::say!(
         "glide-camera: {} -> {} ({}x{} {:?}, {} Hz)",
         source.describe(),
         names.frames(),
@@ -158,7 +158,7 @@ pub fn run(
             };
             if let Err(e) = sample.send() {
                 counters.dropped += 1;
-                eprintln!("glide-camera: sending frame {seq} failed: {e:?}");
+                glide_runtime::say_err!("glide-camera: sending frame {seq} failed: {e:?}");
             } else {
                 counters.processed += 1;
                 counters.succeeded += 1;
@@ -241,7 +241,9 @@ pub fn run(
             Err(e) => {
                 counters.dropped += 1;
                 // No heartbeat: a camera that publishes nothing is not healthy.
-                eprintln!("glide-camera: no free frame sample ({e:?}); frame {index} dropped");
+                glide_runtime::say_err!(
+                    "glide-camera: no free frame sample ({e:?}); frame {index} dropped"
+                );
                 index += 1;
                 continue;
             }
@@ -257,7 +259,7 @@ pub fn run(
             let grab = source.grab(index, &mut view, format);
             if grab.is_ok() && !mats::still_views(&view, data_ptr, width, height, format) {
                 counters.dropped += 1;
-                eprintln!(
+                glide_runtime::say_err!(
                     "glide-camera: OpenCV reallocated the frame instead of writing into shared memory; frame {index} dropped"
                 );
                 index += 1;
@@ -271,7 +273,7 @@ pub fn run(
         };
         let truth = match grab {
             Grab::Ended => {
-                println!("glide-camera: the input ended after {index} frames");
+                glide_runtime::say!("glide-camera: the input ended after {index} frames");
                 break;
             }
             Grab::Frame(truth) => truth,

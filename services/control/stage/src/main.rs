@@ -31,9 +31,12 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     let mut journal = args.common.open_journal("control", &config)?;
     let s = run::run(&config, &mut journal)?;
-    println!(
+    glide_runtime::say!(
         "glide-control: summary commands={} freedrive={} cycles={} tcp_path_m={:.3}",
-        s.commands, s.freedrive, s.cycles, s.tcp_path_m
+        s.commands,
+        s.freedrive,
+        s.cycles,
+        s.tcp_path_m
     );
     Ok(())
 }

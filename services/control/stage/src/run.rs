@@ -66,7 +66,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<ControlSumm
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
     let safety_listener = stage.wakeup_listener(&names.safety())?;
     let beat_period = Duration::from_secs_f64(config.stages.control.heartbeat_period_s);
-    println!(
+    glide_runtime::say!(
         "glide-control: {} + {} -> {} ({} waypoints, TCP limit {} m/s)",
         names.robot_state(),
         names.safety(),

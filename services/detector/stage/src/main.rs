@@ -71,7 +71,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             let mut journal = args.common.open_journal("detector", &config)?;
             journal.event(&Event::StageStarted(StartDetails::Plain {}));
             let s = run::run(&config, args.frames)?;
-            println!(
+            glide_runtime::say!(
                 "glide-detector: summary frames={} visible={} dropped={} rejected={} searched_whole={} searched_region={} whole_after_region={} region_errors={}",
                 s.frames,
                 s.visible,
@@ -111,7 +111,7 @@ fn run(args: Args) -> Result<(), Fatal> {
                 TrackError::Detect(_) | TrackError::OpenCv(_) => Fatal::runtime(e),
                 other => Fatal::bad_input(other),
             })?;
-            println!(
+            glide_runtime::say!(
                 "glide-detector: tracked {} frames, markers in {}, searched whole {} -> {}",
                 summary.frames,
                 summary.frames_with_markers,

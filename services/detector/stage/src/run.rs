@@ -89,7 +89,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
 
     let beat_period = Duration::from_secs_f64(config.stages.detector.heartbeat_period_s);
 
-    println!(
+    glide_runtime::say!(
         "glide-detector: {} -> {} (marker {} of {}, {} m, corners {:?})",
         names.frames(),
         names.hand(),
@@ -121,7 +121,7 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                 }
                 Ok(None) => break,
                 Err(e) => {
-                    eprintln!("glide-detector: receiving a frame failed: {e:?}");
+                    glide_runtime::say_err!("glide-detector: receiving a frame failed: {e:?}");
                     break;
                 }
             }
@@ -137,7 +137,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                     summary.dropped += 1;
                     if logged_rejections < 5 {
                         logged_rejections += 1;
-                        eprintln!("glide-detector: frame {} dropped: {e}", header.stamp.seq);
+                        glide_runtime::say_err!(
+                            "glide-detector: frame {} dropped: {e}",
+                            header.stamp.seq
+                        );
                     }
                     observer.not_visible(ObservationStatus::FrameRejected)
                 }
@@ -162,7 +165,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                     match observed {
                         Ok(o) => o,
                         Err(e) => {
-                            eprintln!("glide-detector: frame {}: {e}", header.stamp.seq);
+                            glide_runtime::say_err!(
+                                "glide-detector: frame {}: {e}",
+                                header.stamp.seq
+                            );
                             observer.not_visible(ObservationStatus::PoseRejected)
                         }
                     }
@@ -182,10 +188,10 @@ pub fn run(config: &WorkcellConfig, max_frames: Option<u64>) -> Result<DetectorS
                 camera_check = observation.camera_check;
                 let shift_cm = observation.camera_shift_m * 100.0;
                 match camera_check {
-                    c if c == CameraCheck::Moved as u8 => eprintln!(
+                    c if c == CameraCheck::Moved as u8 => glide_runtime::say_err!(
                         "glide-detector: THE CAMERA MOVED: the reference marker is {shift_cm:.1} cm from where the calibration puts it; no hand is trusted until the detector restarts with a calibration that agrees (glide-calibrate)"
                     ),
-                    c if c == CameraCheck::AsCalibrated as u8 => println!(
+                    c if c == CameraCheck::AsCalibrated as u8 => glide_runtime::say!(
                         "glide-detector: camera as calibrated (reference marker {shift_cm:.1} cm from its calibrated place)"
                     ),
                     _ => {}

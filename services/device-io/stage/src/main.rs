@@ -56,9 +56,11 @@ fn run(args: Args) -> Result<(), Fatal> {
         no_wearable: args.no_wearable,
     };
     let s = run::run(&config, &endpoints, &mut journal)?;
-    println!(
+    glide_runtime::say!(
         "glide-device-io: summary cycles={} freedrive_cycles={} brief_stale_recoveries={}",
-        s.cycles, s.freedrive_cycles, s.brief_stale_recoveries
+        s.cycles,
+        s.freedrive_cycles,
+        s.brief_stale_recoveries
     );
     Ok(())
 }

@@ -80,9 +80,11 @@ fn robot_driver(
     let r = &config.robot;
     match r.driver {
         RobotDriverKind::InProcess => {
-            println!(
+            glide_runtime::say!(
                 "glide-device-io: simulated {:?} controller inside device-io at {} Hz running our program, TCP {:?} from the flange",
-                r.model, r.rate_hz, r.tcp_offset
+                r.model,
+                r.rate_hz,
+                r.tcp_offset
             );
             // The controller simulator's own controller, stepped here (tools/sim/ur-controller).
             let setup = r.arm_setup();
@@ -103,9 +105,12 @@ fn robot_driver(
                 glide_runtime::stage::this_thread_on_normal_scheduler,
             )
             .map_err(Fatal::bad_input)?;
-            println!(
+            glide_runtime::say!(
                 "glide-device-io: UR {:?} over RTDE at {} (program upload {}), {} Hz",
-                r.model, settings.rtde, settings.script, r.rate_hz
+                r.model,
+                settings.rtde,
+                settings.script,
+                r.rate_hz
             );
             // The arm stays stopped (the program is not even running) until this succeeds.
             let robot = RtdeUr10::connect(settings).map_err(Fatal::runtime)?;
@@ -121,7 +126,7 @@ fn wearable_driver(
 ) -> Result<Option<Box<dyn WearableDriver>>, Fatal> {
     let w = &config.wearable;
     if endpoints.no_wearable {
-        eprintln!(
+        glide_runtime::say_err!(
             "glide-device-io: WARNING: no wearable here (--no-wearable): another process publishes its state; the supervisor alone judges it"
         );
         return Ok(None);
@@ -144,9 +149,10 @@ fn wearable_driver(
                 .wearable_port
                 .clone()
                 .unwrap_or_else(|| w.port.clone());
-            println!(
+            glide_runtime::say!(
                 "glide-device-io: wearable on {port} ({} baud), firmware {} expected",
-                w.baud, w.firmware_version
+                w.baud,
+                w.firmware_version
             );
             let link = SerialWearable::open(&port, w).map_err(Fatal::runtime)?;
             Ok(Some(Box::new(link)))
@@ -292,7 +298,7 @@ pub fn run(
         Some(_) => Some(stage.publisher::<WearableState>(&names.wearable_state())?),
         None => None,
     };
-    println!(
+    glide_runtime::say!(
         "glide-device-io: commands older than {} s mean freedrive",
         robot_cfg.command_deadline_s
     );
@@ -300,7 +306,7 @@ pub fn run(
         .require_watchdog_override
         .then_some((robot_cfg.override_deadline_s * 1e9) as u64);
     if override_deadline_ns.is_none() {
-        eprintln!(
+        glide_runtime::say_err!(
             "glide-device-io: WARNING: robot.require_watchdog_override is false: a dead or silent watchdog does not stop the arm (only an active override does)"
         );
     }
@@ -404,7 +410,7 @@ pub fn run(
         // newest inputs, so this cycle's action is decided from commands as fresh as can be.
         let measured = robot.read_state();
         for notice in robot.take_notices() {
-            println!("glide-device-io: robot: {notice}");
+            glide_runtime::say!("glide-device-io: robot: {notice}");
             journal.event(&Event::RobotNotice { text: notice });
         }
         let measured = match measured {
@@ -425,12 +431,12 @@ pub fn run(
                 );
                 match (fault, stream_fault_reported) {
                     (Some(f), false) => {
-                        println!("glide-device-io: robot: {f}; holding the arm in FDCM");
+                        glide_runtime::say!("glide-device-io: robot: {f}; holding the arm in FDCM");
                         journal.event(&Event::RobotLinkSlow { why: f.to_string() });
                         stream_fault_reported = true;
                     }
                     (None, true) => {
-                        println!(
+                        glide_runtime::say!(
                             "glide-device-io: robot: the controller's state stream is back to its rate and its clock runs"
                         );
                         journal.event(&Event::RobotLinkRateOk);
@@ -556,7 +562,7 @@ pub fn run(
                 .cycle(fresh_wearable.as_ref(), period_s)
                 .map_err(Fatal::runtime)?;
             for notice in wearable.take_notices() {
-                println!("glide-device-io: wearable: {notice}");
+                glide_runtime::say!("glide-device-io: wearable: {notice}");
                 journal.event(&Event::WearableNotice { text: notice });
             }
             if (wstate.link_up != 0) != wearable_link_up {

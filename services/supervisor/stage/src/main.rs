@@ -31,9 +31,10 @@ fn run(args: Args) -> Result<(), Fatal> {
     }
     let mut journal = args.common.open_journal("supervisor", &config)?;
     let s = run::run(&config, &mut journal)?;
-    println!(
+    glide_runtime::say!(
         "glide-supervisor: summary verdicts={} fdcm_entries={}",
-        s.verdicts, s.fdcm_entries
+        s.verdicts,
+        s.fdcm_entries
     );
     Ok(())
 }

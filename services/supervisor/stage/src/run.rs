@@ -85,7 +85,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
     let robot_listener = stage.wakeup_listener(&names.robot_state())?;
 
     let beat_period = Duration::from_secs_f64(config.stages.supervisor.heartbeat_period_s);
-    println!(
+    glide_runtime::say!(
         "glide-supervisor: {} + {} -> {}, {} (d_ACT {} m, d_AT {} m, d_DCT {} m)",
         names.hand(),
         names.robot_state(),

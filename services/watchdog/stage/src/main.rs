@@ -106,7 +106,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             args.scenario.as_deref(),
             &device_io_args,
         )?;
-        println!(
+        glide_runtime::say!(
             "glide-watchdog: config {} checked: every stage would start",
             config.source_path.display()
         );

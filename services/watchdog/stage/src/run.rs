@@ -48,10 +48,10 @@ const STATUS_PERIOD_NS: u64 = 200_000_000;
 /// other stages anyway.
 const FREEDRIVE_CONFIRM_TIMEOUT: Duration = Duration::from_millis(500);
 
-/// One console line; a closed console (start.sh's tee gone) must not stop the watchdog.
+/// One console line; a closed console (start.sh's tee gone) or a full disk under the log must
+/// not stop the watchdog.
 fn console(line: &str) {
-    use std::io::Write;
-    let _ = writeln!(std::io::stdout(), "glide-watchdog: {line}");
+    glide_runtime::say!("glide-watchdog: {line}");
 }
 
 /// [`console`] with `format!` arguments.
@@ -61,10 +61,9 @@ macro_rules! say {
 
 /// A console line on stderr, as [`console`].
 macro_rules! say_err {
-    ($($t:tt)*) => {{
-        use std::io::Write;
-        let _ = writeln!(std::io::stderr(), "glide-watchdog: {}", format!($($t)*));
-    }};
+    ($($t:tt)*) => {
+        glide_runtime::say_err!("glide-watchdog: {}", format!($($t)*))
+    };
 }
 
 /// One console line and one journal entry per event.

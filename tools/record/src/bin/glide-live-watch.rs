@@ -48,10 +48,10 @@ fn run(args: Args) -> Result<(), Fatal> {
             .map_err(|e| Fatal::runtime(e.to_string()))?
         {
             Some(Event::ServerInfo { name, capabilities }) => {
-                println!("glide-live-watch: {name}; capabilities {capabilities:?}")
+                glide_runtime::say!("glide-live-watch: {name}; capabilities {capabilities:?}")
             }
             Some(Event::Advertised(topics)) => {
-                println!("glide-live-watch: {} channels advertised", topics.len())
+                glide_runtime::say!("glide-live-watch: {} channels advertised", topics.len())
             }
             Some(Event::Message { topic, bytes }) => {
                 let c = counts.entry(topic).or_default();
@@ -59,18 +59,18 @@ fn run(args: Args) -> Result<(), Fatal> {
                 c.1 += bytes as u64;
             }
             Some(Event::Status { level, message }) => {
-                println!("glide-live-watch: status {level}: {message}")
+                glide_runtime::say!("glide-live-watch: status {level}: {message}")
             }
             Some(Event::Closed) => {
-                println!("glide-live-watch: the server closed the connection");
+                glide_runtime::say!("glide-live-watch: the server closed the connection");
                 break;
             }
             None => {}
         }
     }
-    println!("glide-live-watch: received in {:.1} s:", args.duration);
+    glide_runtime::say!("glide-live-watch: received in {:.1} s:", args.duration);
     for (topic, (n, bytes)) in &counts {
-        println!("  {topic}: {n} messages, {:.1} kB", *bytes as f64 / 1e3);
+        glide_runtime::say!("  {topic}: {n} messages, {:.1} kB", *bytes as f64 / 1e3);
     }
     Ok(())
 }

@@ -138,7 +138,7 @@ fn run(args: Args) -> Result<(), Fatal> {
     let (recording, files) =
         Recording::open(&args.file).map_err(|e| Fatal::bad_input(e.to_string()))?;
     if files.len() > 1 {
-        println!(
+        glide_runtime::say!(
             "glide-replay: {} is split: {} parts, {} to {}",
             args.file.display(),
             files.len(),
@@ -190,7 +190,7 @@ fn run(args: Args) -> Result<(), Fatal> {
         speed: args.speed,
     };
     let last_ns = played.last().map_or(first.log_time_ns, |m| m.log_time_ns);
-    println!(
+    glide_runtime::say!(
         "glide-replay: {} messages over {:.1} s of {} into instance {} at {}x",
         played.len(),
         (last_ns - first.log_time_ns) as f64 * 1e-9,
@@ -199,9 +199,10 @@ fn run(args: Args) -> Result<(), Fatal> {
         args.speed
     );
     // For whoever compares the replay's records with the recorded run's.
-    println!(
+    glide_runtime::say!(
         "glide-replay: clock: recorded {} ns is replayed at {} ns",
-        clock.from_ns, clock.to_ns
+        clock.from_ns,
+        clock.to_ns
     );
     let (mut sent, mut dropped) = (0u64, 0u64);
     for m in &played {
@@ -214,7 +215,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             if let Err(NodeWaitFailure::TerminationRequest) =
                 node.wait(Duration::from_nanos((due - now).min(5_000_000)))
             {
-                println!("glide-replay: interrupted after {sent} messages");
+                glide_runtime::say!("glide-replay: interrupted after {sent} messages");
                 return stop_robot_sim(robot_sim);
             }
         }
@@ -229,7 +230,7 @@ fn run(args: Args) -> Result<(), Fatal> {
             dropped += 1;
         }
     }
-    println!("glide-replay: {sent} messages played, {dropped} not sent");
+    glide_runtime::say!("glide-replay: {sent} messages played, {dropped} not sent");
     stop_robot_sim(robot_sim)
 }
 
@@ -287,7 +288,7 @@ fn start_robot_sim(
             ));
         }
     }
-    println!(
+    glide_runtime::say!(
         "glide-replay: robot states from the controller simulator through device-io (logs and device-io's journal in {})",
         log_dir.display()
     );
