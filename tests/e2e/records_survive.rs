@@ -80,11 +80,18 @@ print(n, summary is not None)
     (n, words.next() == Some("True"))
 }
 
-/// Waits for start.sh `child` (stdout and stderr piped) to end: its exit status, the console's
-/// lines each with the monotonic time it arrived, and the console as one text.
-fn to_the_end(
-    mut child: std::process::Child,
-) -> (std::process::ExitStatus, Vec<(u64, String)>, String) {
+/// What start.sh left: its exit status, the console's lines each with the monotonic time it
+/// arrived, the console as one text, and the host's stalls while it ran.
+struct Ended {
+    status: std::process::ExitStatus,
+    console: Vec<(u64, String)>,
+    text: String,
+    host_stalls: Vec<glide_harness::Stall>,
+}
+
+/// Waits for start.sh `child` (stdout and stderr piped) to end, watching the host's stalls.
+fn to_the_end(mut child: std::process::Child) -> Ended {
+    let watch = glide_harness::StallWatch::start();
     let read = |pipe: Box<dyn std::io::Read + Send>| {
         std::thread::spawn(move || {
             BufReader::new(pipe)
@@ -107,16 +114,27 @@ fn to_the_end(
         );
         std::thread::sleep(Duration::from_millis(50));
     };
+    let host_stalls = watch.finish();
     let mut console = out.join().expect("stdout");
     console.extend(err.join().expect("stderr"));
     let text: String = console.iter().map(|(_, l)| format!("{l}\n")).collect();
-    (status, console, text)
+    Ended {
+        status,
+        console,
+        text,
+        host_stalls,
+    }
 }
 
 /// The pipeline ran on from the arm's first motion to the watchdog's stop: no stage exited or
 /// was killed, and nothing forced FDCM (the watchdog, a late pipeline). Returns when the arm
-/// first moved and when the stop began.
-fn assert_ran_on(journal: &[glide_harness::Entry], text: &str) -> (u64, u64) {
+/// first moved and when the stop began; a run in which each override came with a stall of the
+/// host itself ([`glide_harness::stall`]) says nothing about the pipeline and is to be run again.
+fn assert_ran_on(
+    journal: &[glide_harness::Entry],
+    ended: &Ended,
+) -> Result<(u64, u64), glide_harness::HostStalled> {
+    let text = &ended.text;
     let moving_ns = journal
         .iter()
         .find(|e| {
@@ -140,10 +158,23 @@ fn assert_ran_on(journal: &[glide_harness::Entry], text: &str) -> (u64, u64) {
         })
         .map_or(u64::MAX, |e| e.t_ns);
     assert!(moving_ns < stopping_ns, "{text}");
-    for e in journal
+    let window = |e: &&glide_harness::Entry| e.t_ns > moving_ns && e.t_ns < stopping_ns;
+    let overrides: Vec<_> = journal
         .iter()
-        .filter(|e| e.t_ns > moving_ns && e.t_ns < stopping_ns)
+        .filter(window)
+        .filter(|e| matches!(e.event, Event::OverrideRaised { .. }))
+        .collect();
+    if !overrides.is_empty()
+        && overrides.iter().all(|e| {
+            glide_harness::stall::explaining(&ended.host_stalls, e.t_ns, 500_000_000).is_some()
+        })
     {
+        return Err(glide_harness::HostStalled(format!(
+            "the watchdog's overrides {overrides:?} came with the host's stalls {:?}",
+            ended.host_stalls
+        )));
+    }
+    for e in journal.iter().filter(window) {
         assert!(
             !matches!(
                 e.event,
@@ -163,114 +194,118 @@ fn assert_ran_on(journal: &[glide_harness::Entry], text: &str) -> (u64, u64) {
             assert!(reason & forced == 0, "{e:?}");
         }
     }
-    (moving_ns, stopping_ns)
+    Ok((moving_ns, stopping_ns))
 }
 
 #[test]
 fn a_recording_on_a_small_disk_stops_before_it_fills_and_the_run_keeps_its_record() {
     let _serial = serial();
-    // 4 MB, 1.5 of them kept free: the recording (about 0.2 MB a second) reaches the floor
-    // about 10 s into a 25 s run.
-    let Some(disk) = Tmpfs::mount("4m") else {
-        return;
-    };
-    let scratch = tempfile::tempdir().expect("config dir");
-    let config = config_with(scratch.path(), &[("min_free_mb = 64", "min_free_mb = 1.5")]);
-    let run_dir: PathBuf = disk.path().join("run");
-    let instance = unique_instance("diskfull");
-    let child = start_sh(&instance, &run_dir)
-        .args([
-            "--sim",
-            "--scenario",
-            "no-person",
-            "--duration",
-            "25",
-            "--record",
-        ])
-        .arg("--config")
-        .arg(&config)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start.sh");
-    let (status, console, text) = to_the_end(child);
-    assert_eq!(status.code(), Some(0), "start.sh\n{text}");
+    glide_harness::retry_on_host_stall(|| {
+        // 4 MB, 1.5 of them kept free: the recording (about 0.2 MB a second) reaches the floor
+        // about 10 s into a 25 s run.
+        let Some(disk) = Tmpfs::mount("4m") else {
+            return Ok(());
+        };
+        let scratch = tempfile::tempdir().expect("config dir");
+        let config = config_with(scratch.path(), &[("min_free_mb = 64", "min_free_mb = 1.5")]);
+        let run_dir: PathBuf = disk.path().join("run");
+        let instance = unique_instance("diskfull");
+        let child = start_sh(&instance, &run_dir)
+            .args([
+                "--sim",
+                "--scenario",
+                "no-person",
+                "--duration",
+                "25",
+                "--record",
+            ])
+            .arg("--config")
+            .arg(&config)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start.sh");
+        let ended = to_the_end(child);
+        let (status, console, text) = (ended.status, &ended.console, &ended.text);
+        assert_eq!(status.code(), Some(0), "start.sh\n{text}");
 
-    // The recorder journalled its stop, and the console said it within a second.
-    let record_journal = std::fs::read_to_string(run_dir.join(glide_record::RECORDER_JOURNAL))
-        .unwrap_or_else(|e| panic!("the recorder's journal: {e}\n{text}"));
-    let stopped = parse_journal(&record_journal)
-        .into_iter()
-        .find(|e| matches!(e.event, Event::RecordingStopped { .. }))
-        .unwrap_or_else(|| panic!("no recording_stopped event\n{text}"));
-    let Event::RecordingStopped { why, free_mb } = &stopped.event else {
-        unreachable!()
-    };
-    assert!(why.contains("under [record] min_free_mb 1.5"), "{why}");
-    assert!(free_mb.is_some_and(|f| f < 1.5 && f > 0.5), "{free_mb:?}");
-    let (said_ns, said) = console
-        .iter()
-        .find(|(_, l)| l.starts_with("start.sh: the recording stopped: the disk has"))
-        .unwrap_or_else(|| panic!("the console never said the recording stopped\n{text}"));
-    let after_s = (*said_ns as f64 - stopped.t_ns as f64) * 1e-9;
-    assert!(
-        (0.0..1.0).contains(&after_s),
-        "said {after_s:.2} s after the recorder stopped: {said}"
-    );
-
-    // The run's safety record, whole: the merged journal with the supervisor's modes and the
-    // recorder's stop, and the summary; and glide-report reads it again.
-    let journal = parse_journal(
-        &std::fs::read_to_string(run_dir.join("journal.jsonl")).expect("journal.jsonl"),
-    );
-    assert!(
-        journal
+        // The recorder journalled its stop, and the console said it within a second.
+        let record_journal = std::fs::read_to_string(run_dir.join(glide_record::RECORDER_JOURNAL))
+            .unwrap_or_else(|e| panic!("the recorder's journal: {e}\n{text}"));
+        let stopped = parse_journal(&record_journal)
+            .into_iter()
+            .find(|e| matches!(e.event, Event::RecordingStopped { .. }))
+            .unwrap_or_else(|| panic!("no recording_stopped event\n{text}"));
+        let Event::RecordingStopped { why, free_mb } = &stopped.event else {
+            unreachable!()
+        };
+        assert!(why.contains("under [record] min_free_mb 1.5"), "{why}");
+        assert!(free_mb.is_some_and(|f| f < 1.5 && f > 0.5), "{free_mb:?}");
+        let (said_ns, said) = console
             .iter()
-            .any(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. })),
-        "no mode in journal.jsonl"
-    );
-    assert!(
-        journal
-            .iter()
-            .any(|e| matches!(e.event, Event::RecordingStopped { .. })),
-        "the recorder's stop is not in journal.jsonl"
-    );
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
-    )
-    .expect("summary.json is JSON");
-    assert_eq!(summary["journal_lines_skipped"], 0, "{summary}");
-    assert!(summary["fdcm_entries"].as_u64().is_some(), "{summary}");
-    let report = Command::new(bin("glide-report"))
-        .arg("--run-dir")
-        .arg(&run_dir)
-        .output()
-        .expect("glide-report");
-    assert!(
-        report.status.success(),
-        "glide-report: {}",
-        String::from_utf8_lossy(&report.stderr)
-    );
+            .find(|(_, l)| l.starts_with("start.sh: the recording stopped: the disk has"))
+            .unwrap_or_else(|| panic!("the console never said the recording stopped\n{text}"));
+        let after_s = (*said_ns as f64 - stopped.t_ns as f64) * 1e-9;
+        assert!(
+            (0.0..1.0).contains(&after_s),
+            "said {after_s:.2} s after the recorder stopped: {said}"
+        );
 
-    // The pipeline ran on, and the recording stopped while it did.
-    let (moving_ns, stopping_ns) = assert_ran_on(&journal, &text);
-    assert!(
-        moving_ns < stopped.t_ns && stopped.t_ns < stopping_ns,
-        "{text}"
-    );
-    assert!(
-        journal
-            .iter()
-            .any(|e| e.t_ns > stopped.t_ns && matches!(e.event, Event::WaypointReached { .. })),
-        "the task made no progress after the recording stopped\n{text}"
-    );
+        // The run's safety record, whole: the merged journal with the supervisor's modes and the
+        // recorder's stop, and the summary; and glide-report reads it again.
+        let journal = parse_journal(
+            &std::fs::read_to_string(run_dir.join("journal.jsonl")).expect("journal.jsonl"),
+        );
+        assert!(
+            journal
+                .iter()
+                .any(|e| e.stage == "supervisor" && matches!(e.event, Event::Mode { .. })),
+            "no mode in journal.jsonl"
+        );
+        assert!(
+            journal
+                .iter()
+                .any(|e| matches!(e.event, Event::RecordingStopped { .. })),
+            "the recorder's stop is not in journal.jsonl"
+        );
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
+        )
+        .expect("summary.json is JSON");
+        assert_eq!(summary["journal_lines_skipped"], 0, "{summary}");
+        assert!(summary["fdcm_entries"].as_u64().is_some(), "{summary}");
+        let report = Command::new(bin("glide-report"))
+            .arg("--run-dir")
+            .arg(&run_dir)
+            .output()
+            .expect("glide-report");
+        assert!(
+            report.status.success(),
+            "glide-report: {}",
+            String::from_utf8_lossy(&report.stderr)
+        );
 
-    // The recording: finished, indexed, read by an independent reader.
-    let (messages, indexed) = python_reads(&run_dir.join("run.mcap"));
-    assert!(
-        messages > 1000 && indexed,
-        "{messages} messages, indexed {indexed}"
-    );
+        // The pipeline ran on, and the recording stopped while it did.
+        let (moving_ns, stopping_ns) = assert_ran_on(&journal, &ended)?;
+        assert!(
+            moving_ns < stopped.t_ns && stopped.t_ns < stopping_ns,
+            "{text}"
+        );
+        assert!(
+            journal
+                .iter()
+                .any(|e| e.t_ns > stopped.t_ns && matches!(e.event, Event::WaypointReached { .. })),
+            "the task made no progress after the recording stopped\n{text}"
+        );
+
+        // The recording: finished, indexed, read by an independent reader.
+        let (messages, indexed) = python_reads(&run_dir.join("run.mcap"));
+        assert!(
+            messages > 1000 && indexed,
+            "{messages} messages, indexed {indexed}"
+        );
+        Ok(())
+    })
 }
 
 /// The pid of the `glide-record` attached to `instance`, once it runs.
@@ -442,78 +477,82 @@ fn a_recording_split_into_parts_is_complete_files_that_read_as_one() {
 #[test]
 fn a_journal_and_logs_that_cannot_be_written_are_said_at_once_and_the_run_goes_on() {
     let _serial = serial();
-    // /dev/full answers every write with ENOSPC, as a full disk does: the supervisor's journal
-    // and every stage's log written to it.
-    if !Path::new("/dev/full").exists() {
-        eprintln!("skipped: no /dev/full here");
-        return;
-    }
-    let run = tempfile::tempdir().expect("run dir");
-    let run_dir = run.path().to_owned();
-    std::os::unix::fs::symlink("/dev/full", run_dir.join("supervisor.journal.jsonl"))
-        .expect("symlink");
-    for stage in ["camera", "detector", "supervisor", "control", "device-io"] {
-        std::os::unix::fs::symlink("/dev/full", run_dir.join(format!("{stage}.log")))
+    glide_harness::retry_on_host_stall(|| {
+        // /dev/full answers every write with ENOSPC, as a full disk does: the supervisor's journal
+        // and every stage's log written to it.
+        if !Path::new("/dev/full").exists() {
+            eprintln!("skipped: no /dev/full here");
+            return Ok(());
+        }
+        let run = tempfile::tempdir().expect("run dir");
+        let run_dir = run.path().to_owned();
+        std::os::unix::fs::symlink("/dev/full", run_dir.join("supervisor.journal.jsonl"))
             .expect("symlink");
-    }
-    let instance = unique_instance("journalfull");
-    let child = start_sh(&instance, &run_dir)
-        .args(["--sim", "--scenario", "occlusion", "--duration", "16"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start.sh");
-    // Mid-run, the status view says it on the supervisor's line.
-    std::thread::sleep(Duration::from_secs(9));
-    let status = glide_harness::start_sh_status(&instance)
-        .output()
-        .expect("start.sh --status");
-    let status = String::from_utf8_lossy(&status.stdout).into_owned();
-    let (exit, console, text) = to_the_end(child);
-    assert_eq!(exit.code(), Some(0), "start.sh\n{text}");
-    let row = |stage: &str| {
-        status
-            .lines()
-            .find(|l| l.starts_with(&format!("{stage} ")))
-            .unwrap_or_else(|| panic!("no row for {stage}:\n{status}"))
-            .to_owned()
-    };
-    assert!(row("supervisor").contains("FAILING: "), "{status}");
-    assert!(row("control").ends_with("  ok"), "{status}");
+        for stage in ["camera", "detector", "supervisor", "control", "device-io"] {
+            std::os::unix::fs::symlink("/dev/full", run_dir.join(format!("{stage}.log")))
+                .expect("symlink");
+        }
+        let instance = unique_instance("journalfull");
+        let child = start_sh(&instance, &run_dir)
+            .args(["--sim", "--scenario", "occlusion", "--duration", "16"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start.sh");
+        // Mid-run, the status view says it on the supervisor's line.
+        std::thread::sleep(Duration::from_secs(9));
+        let status = glide_harness::start_sh_status(&instance)
+            .output()
+            .expect("start.sh --status");
+        let status = String::from_utf8_lossy(&status.stdout).into_owned();
+        let ended = to_the_end(child);
+        let (exit, console, text) = (ended.status, &ended.console, &ended.text);
+        assert_eq!(exit.code(), Some(0), "start.sh\n{text}");
+        let row = |stage: &str| {
+            status
+                .lines()
+                .find(|l| l.starts_with(&format!("{stage} ")))
+                .unwrap_or_else(|| panic!("no row for {stage}:\n{status}"))
+                .to_owned()
+        };
+        assert!(row("supervisor").contains("FAILING: "), "{status}");
+        assert!(row("control").ends_with("  ok"), "{status}");
 
-    // The console said it within a second of the supervisor's first events (its start: the
-    // pipeline's first second).
-    let first_ns = console.iter().map(|(t, _)| *t).min().unwrap_or(0);
-    let (said_ns, said) = console
-        .iter()
-        .find(|(_, l)| l.starts_with("start.sh: supervisor cannot write its journal ("))
-        .unwrap_or_else(|| panic!("the console never said it\n{text}"));
-    assert!(said.contains("writes failed"), "{said}");
-    assert!(
-        (said_ns - first_ns) as f64 * 1e-9 < 15.0,
-        "said {:.1} s into the run",
-        (said_ns - first_ns) as f64 * 1e-9
-    );
+        // The console said it within a second of the supervisor's first events (its start: the
+        // pipeline's first second).
+        let first_ns = console.iter().map(|(t, _)| *t).min().unwrap_or(0);
+        let (said_ns, said) = console
+            .iter()
+            .find(|(_, l)| l.starts_with("start.sh: supervisor cannot write its journal ("))
+            .unwrap_or_else(|| panic!("the console never said it\n{text}"));
+        assert!(said.contains("writes failed"), "{said}");
+        assert!(
+            (said_ns - first_ns) as f64 * 1e-9 < 15.0,
+            "said {:.1} s into the run",
+            (said_ns - first_ns) as f64 * 1e-9
+        );
 
-    // The report names the journal it could not read and reports the run from the others.
-    assert!(
-        text.contains("supervisor.journal.jsonl: not a regular file")
-            && text.contains("left out of the report"),
-        "{text}"
-    );
-    let journal = parse_journal(
-        &std::fs::read_to_string(run_dir.join("journal.jsonl")).expect("journal.jsonl"),
-    );
-    assert!(!journal.iter().any(|e| e.stage == "supervisor"), "{text}");
-    let summary: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
-    )
-    .expect("summary.json is JSON");
-    assert_eq!(
-        summary["journals_unreadable"][0]["file"], "supervisor.journal.jsonl",
-        "{summary}"
-    );
-    // No stage died of its log or its journal: the pipeline ran its whole duration.
-    assert_ran_on(&journal, &text);
-    assert!(text.contains("watchdog: 0 stage restarts"), "{text}");
+        // The report names the journal it could not read and reports the run from the others.
+        assert!(
+            text.contains("supervisor.journal.jsonl: not a regular file")
+                && text.contains("left out of the report"),
+            "{text}"
+        );
+        let journal = parse_journal(
+            &std::fs::read_to_string(run_dir.join("journal.jsonl")).expect("journal.jsonl"),
+        );
+        assert!(!journal.iter().any(|e| e.stage == "supervisor"), "{text}");
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(run_dir.join("summary.json")).expect("summary.json"),
+        )
+        .expect("summary.json is JSON");
+        assert_eq!(
+            summary["journals_unreadable"][0]["file"], "supervisor.journal.jsonl",
+            "{summary}"
+        );
+        // No stage died of its log or its journal: the pipeline ran its whole duration.
+        assert_ran_on(&journal, &ended)?;
+        assert!(text.contains("watchdog: 0 stage restarts"), "{text}");
+        Ok(())
+    })
 }

@@ -6,6 +6,9 @@
 //! one at a time so their timing does not depend on each other.
 
 pub mod pipeline;
+pub mod stall;
+
+pub use stall::{HostStalled, Stall, StallWatch, retry_on_host_stall};
 
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
@@ -398,6 +401,8 @@ pub struct Run {
     pub summary: serde_json::Value,
     /// `journal.jsonl`, in time order.
     pub journal: Vec<Entry>,
+    /// The host's stalls while it ran ([`stall`]).
+    pub host_stalls: Vec<Stall>,
 }
 
 impl Run {
@@ -495,6 +500,7 @@ pub fn run_scenario_with(
     let instance = instance.to_owned();
     let dir = tempfile::tempdir().expect("run dir");
     let started = Instant::now();
+    let watch = StallWatch::start();
     let mut child = start_sh(&instance, dir.path())
         .args([
             "--sim",
@@ -517,6 +523,7 @@ pub fn run_scenario_with(
         );
     }
     poll();
+    let host_stalls = watch.finish();
     let output = child.wait_with_output().expect("start.sh output");
     let stdout = String::from_utf8_lossy(&output.stdout).into_owned();
     assert_eq!(
@@ -536,6 +543,7 @@ pub fn run_scenario_with(
         stdout,
         summary,
         journal,
+        host_stalls,
     }
 }
 
