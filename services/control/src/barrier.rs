@@ -123,6 +123,7 @@ mod tests {
             max_hand_age_s: 0.2,
             max_robot_state_age_s: 0.05,
             min_confidence: 0.1,
+            marker_lost_grace_s: 0.0,
         };
         assert!((standoff_m(&safety, 0.10) - 0.15).abs() < 1e-12);
         assert!((standoff_m(&safety, 0.04) - 0.15).abs() < 1e-12);

@@ -601,6 +601,9 @@ pub enum StageSummary {
         min_d_ro_m: Option<f64>,
         /// The mean separation, m.
         mean_d_ro_m: Option<f64>,
+        /// Lost frames bridged by the observation before them (`safety.marker_lost_grace_s`).
+        #[serde(default)]
+        lost_frames_bridged: u64,
     },
     /// APF control.
     Control {
@@ -847,6 +850,7 @@ mod tests {
                 mode_time_s: [1.0, 2.0, 0.5, 0.25],
                 min_d_ro_m: None,
                 mean_d_ro_m: Some(0.4),
+                lost_frames_bridged: 3,
             }),
             Event::StageStopped(StageSummary::Control {
                 messages: 9,

@@ -182,6 +182,21 @@ impl SeparationMonitor {
     /// The assessment at `now_ns` for the arm at `q_rad` moving at `qd_rad_s` (both
     /// measured and trusted), if a hand is held.
     pub fn assess(&self, now_ns: u64, q_rad: &[f64; 6], qd_rad_s: &[f64; 6]) -> Option<Assessment> {
+        self.assess_coasting(now_ns, q_rad, qd_rad_s, 0.0)
+    }
+
+    /// [`Self::assess`] while the newest observation said the marker was not found and the
+    /// one before it still stands in (`coast_s`: how much older it is than the lost one, s):
+    /// the reaction time of `S_p` grows by it, since what the person did in that time was not
+    /// seen (ISO/TS 15066's `S_h` covers the hand's motion over the whole time the system
+    /// does not know it).
+    pub fn assess_coasting(
+        &self,
+        now_ns: u64,
+        q_rad: &[f64; 6],
+        qd_rad_s: &[f64; 6],
+        coast_s: f64,
+    ) -> Option<Assessment> {
         let m = &self.model;
         let sample = self.sample?;
         let estimate = self.filter.estimate()?;
@@ -191,7 +206,7 @@ impl SeparationMonitor {
 
         let measured_latency = self.latency.max_s(now_ns);
         let latency_s = measured_latency.unwrap_or(m.ssm.max_reaction_s);
-        let reaction_s = m.frame_period_s + latency_s + m.cycle_s;
+        let reaction_s = m.frame_period_s + latency_s + m.cycle_s + coast_s.max(0.0);
 
         // Where the hand will be when a command sent now takes effect: from its frame's
         // capture, through the reaction, on its filtered velocity.

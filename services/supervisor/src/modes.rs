@@ -69,6 +69,12 @@ pub struct SafetyParams {
     pub max_robot_state_age_s: f64,
     /// Observations with a lower confidence are treated as a lost marker, in [0, 1).
     pub min_confidence: f64,
+    /// How long an observation that says the marker was not found may be bridged by the one
+    /// before it, from that one's capture to the lost frame's, seconds (0: never, the paper's
+    /// rule; at most `max_hand_age_s`). While bridged, `S_p`'s reaction time grows by the
+    /// bridged time; beyond it, or for any other doubt, Mode 4 and FDCM as the paper says.
+    #[serde(default)]
+    pub marker_lost_grace_s: f64,
 }
 
 impl SafetyParams {
@@ -109,6 +115,19 @@ impl SafetyParams {
                 format!(
                     "more than safety.d_act_m ({}): FDCM needs d_DCT > d_ACT for its hysteresis",
                     self.d_act_m
+                ),
+            ));
+        }
+        if !(self.marker_lost_grace_s.is_finite()
+            && (0.0..=self.max_hand_age_s).contains(&self.marker_lost_grace_s))
+        {
+            return Err(ParamError::new(
+                S,
+                "marker_lost_grace_s",
+                self.marker_lost_grace_s,
+                format!(
+                    "0 (never bridge a lost frame) to safety.max_hand_age_s ({})",
+                    self.max_hand_age_s
                 ),
             ));
         }
@@ -157,6 +176,9 @@ pub struct Verdict {
     pub assessment: Option<Assessment>,
     /// The hand point used, base frame, metres (a fresh, usable observation only).
     pub hand_in_base_m: Option<[f64; 3]>,
+    /// True while a lost frame is bridged by the observation before it
+    /// (`safety.marker_lost_grace_s`).
+    pub marker_bridged: bool,
     /// The TCP position used, base frame, metres (a fresh, well-formed robot state only).
     pub tcp_in_base_m: Option<[f64; 3]>,
     /// True while every cause has cleared but the deliberate release has not yet happened
@@ -230,6 +252,10 @@ pub struct ModeMachine {
     servo_history: ServoHistory,
     /// The capture time of the observation last folded into the monitor.
     monitored_capture_ns: Option<u64>,
+    /// The newest trusted observation (it stands in for a briefly lost one).
+    last_trusted_hand: Option<HandObservation>,
+    /// `marker_lost_grace_s` in ns.
+    marker_lost_grace_ns: u64,
     /// The person came within the threshold and has not yet been seen beyond the release
     /// distance.
     too_close_latched: bool,
@@ -334,6 +360,8 @@ impl ModeMachine {
             last_wearable_publish_ns: None,
             servo_history: ServoHistory::default(),
             monitored_capture_ns: None,
+            last_trusted_hand: None,
+            marker_lost_grace_ns: seconds_to_ns(params.marker_lost_grace_s),
             too_close_latched: false,
             fdcm_since_ns: None,
             release_since_ns: None,
@@ -372,7 +400,18 @@ impl ModeMachine {
         let hand = self.assess_hand(inputs.hand, now_ns);
         let robot = self.assess_robot(inputs.robot, now_ns);
         let servo = self.assess_wearable(inputs.wearable, now_ns);
-        reason |= hand.reason | robot.reason | servo.1;
+        // A lost frame bridged by the observation before it, or the hand as assessed.
+        let bridged = self.bridge(&hand, inputs.hand, now_ns);
+        let (hand_trusted, hand_reason, coast_s) = match &bridged {
+            Some((h, coast_s)) => (Some(h), 0, *coast_s),
+            None => {
+                if let Some(h) = hand.trusted {
+                    self.last_trusted_hand = Some(*h);
+                }
+                (hand.trusted, hand.reason, 0.0)
+            }
+        };
+        reason |= hand_reason | robot.reason | servo.1;
 
         // The pipeline's reaction as measured: a frame's capture to the first command derived
         // from it leaving device-io, both stamps in the robot state.
@@ -386,7 +425,7 @@ impl ModeMachine {
 
         // The person model: a trusted observation and the servo angles it was seen with (when
         // its frame was captured; the angles now if the history does not reach back so far).
-        match (hand.trusted, servo.0) {
+        match (hand_trusted, servo.0) {
             (Some(h), Some(servo_now_rad)) => {
                 if self.monitored_capture_ns != Some(h.stamp.origin_capture_ns) {
                     let servo_rad = self
@@ -409,10 +448,13 @@ impl ModeMachine {
 
         let mut assessment = None;
         if let (true, Some(r)) = (
-            hand.trusted.is_some() && servo.0.is_some() && reason & fdcm_reason::BAD_DATA == 0,
+            hand_trusted.is_some() && servo.0.is_some() && reason & fdcm_reason::BAD_DATA == 0,
             robot.trusted,
         ) {
-            match self.monitor.assess(now_ns, &r.q_rad, &r.qd_rad_s) {
+            match self
+                .monitor
+                .assess_coasting(now_ns, &r.q_rad, &r.qd_rad_s, coast_s)
+            {
                 Some(a) if a.separation.separation_m.is_finite() && a.terms.s_p_m.is_finite() => {
                     assessment = Some(a)
                 }
@@ -443,7 +485,7 @@ impl ModeMachine {
             reason |= fdcm_reason::HAND_TOO_CLOSE;
         }
 
-        let mode = match (hand.trusted, d_ro_m) {
+        let mode = match (hand_trusted, d_ro_m) {
             (None, _) => SafetyMode::Lost,
             // Hand known, distance not (robot state or servo angles untrusted): the worst.
             (Some(_), None) => SafetyMode::Critical,
@@ -494,7 +536,8 @@ impl ModeMachine {
             fdcm_since_ns,
             d_ro_m,
             assessment,
-            hand_in_base_m: hand.trusted.map(|h| h.hand_in_base_m),
+            hand_in_base_m: hand_trusted.map(|h| h.hand_in_base_m),
+            marker_bridged: bridged.is_some(),
             tcp_in_base_m: robot.trusted.map(|r| r.tcp_in_base_m),
             release_pending,
             motors_on: if fdcm {
@@ -508,6 +551,27 @@ impl ModeMachine {
     fn lose_hand(&mut self) {
         self.monitor.lose_hand();
         self.monitored_capture_ns = None;
+    }
+
+    /// The observation that bridges a lost frame, with how much older it is than the lost
+    /// one (s): only when the newest observation is well-formed, fresh and says no more than
+    /// "not found" (any other doubt is FDCM at once), the one before it is the hand the
+    /// monitor holds, and it was captured within `marker_lost_grace_s` of the lost frame.
+    fn bridge(
+        &self,
+        hand: &Assessed<'_, HandObservation>,
+        newest: Option<&HandObservation>,
+        now_ns: u64,
+    ) -> Option<(HandObservation, f64)> {
+        if self.marker_lost_grace_ns == 0 || hand.reason != fdcm_reason::MARKER_LOST {
+            return None;
+        }
+        let (lost, last) = (newest?, self.last_trusted_hand?);
+        let (lost_ns, last_ns) = (lost.stamp.origin_capture_ns, last.stamp.origin_capture_ns);
+        let held = self.monitored_capture_ns == Some(last_ns);
+        let within = lost_ns > last_ns && lost_ns - last_ns <= self.marker_lost_grace_ns;
+        let fresh = now_ns.saturating_sub(last_ns) <= self.max_hand_age_ns;
+        (held && within && fresh).then(|| (last, (lost_ns - last_ns) as f64 * 1e-9))
     }
 
     /// The person model's input from a trusted observation and the servo angles: the marker's

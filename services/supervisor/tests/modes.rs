@@ -828,6 +828,21 @@ fn param_validation() {
         named("min_confidence", "1")
     );
     assert_eq!(
+        bad(|p| p.marker_lost_grace_s = -0.01),
+        named("marker_lost_grace_s", "-0.01")
+    );
+    assert_eq!(
+        bad(|p| p.marker_lost_grace_s = f64::NAN),
+        named("marker_lost_grace_s", "NaN")
+    );
+    assert_eq!(
+        bad(|p| p.marker_lost_grace_s = p.max_hand_age_s * 2.0),
+        named(
+            "marker_lost_grace_s",
+            &(ok.max_hand_age_s * 2.0).to_string()
+        )
+    );
+    assert_eq!(
         bad(|p| p.min_confidence = -0.1),
         named("min_confidence", "-0.1")
     );
@@ -904,4 +919,135 @@ fn a_late_frame_places_the_forearm_with_the_servo_angles_of_its_capture() {
         (still.0 - turned.0).abs() < 1e-9 && (still.1 - turned.1).norm() < 1e-9,
         "d_RO and the person's closest point {still:?} with the servos still, {turned:?} with them turned since the capture"
     );
+}
+
+/// An observation captured at `capture_ns` that says the marker was not found.
+fn not_found_at(capture_ns: u64) -> HandObservation {
+    HandObservation {
+        stamp: Stamp {
+            origin_capture_ns: capture_ns,
+            publish_ns: capture_ns,
+            ..Stamp::default()
+        },
+        status: ObservationStatus::NotDetected as u32,
+        ..HandObservation::default()
+    }
+}
+
+/// The machine of the shipped config with `safety.marker_lost_grace_s` = `grace_s`.
+fn machine_with_grace(grace_s: f64) -> ModeMachine {
+    let (mut safety, model, _) = shipped();
+    safety.marker_lost_grace_s = grace_s;
+    ModeMachine::new(safety, model, [0.0; 3]).expect("valid")
+}
+
+#[test]
+fn one_lost_frame_is_bridged_with_a_longer_reaction_and_a_second_is_fdcm() {
+    const FRAME: u64 = 33_333_333;
+    let mut m = machine_with_grace(0.05);
+    let far = step(&mut m, T0, 0.40);
+    assert!(!far.fdcm, "{far:?}");
+    let seen_t_r = far.assessment.expect("assessed").terms.t_r_s;
+    // The next frame lost: bridged by the one before, its mode and motors kept, S_p's reaction
+    // time longer by the frame unseen.
+    let t1 = T0 + FRAME;
+    let lost = not_found_at(t1);
+    let v = run(&mut m, t1 + MS, Some(&lost), Some(&robot_at(t1 + MS)));
+    assert_eq!(
+        (v.mode, v.fdcm, v.fdcm_reason),
+        (SafetyMode::Free, false, 0)
+    );
+    assert!(v.marker_bridged && v.hand_in_base_m.is_some());
+    let t_r = v.assessment.expect("assessed").terms.t_r_s;
+    assert!(
+        (t_r - seen_t_r - FRAME as f64 * 1e-9).abs() < 1e-6,
+        "{t_r} vs {seen_t_r}"
+    );
+    // The frame after it lost too: 67 ms since the hand was seen, beyond the grace.
+    let t2 = t1 + FRAME;
+    let v = run(
+        &mut m,
+        t2 + MS,
+        Some(&not_found_at(t2)),
+        Some(&robot_at(t2 + MS)),
+    );
+    assert_eq!(
+        (v.mode, v.fdcm, v.fdcm_reason),
+        (SafetyMode::Lost, true, MARKER_LOST)
+    );
+    assert!(!v.marker_bridged);
+    assert_eq!(v.motors_on, [true, true]);
+}
+
+#[test]
+fn a_bridged_frame_adds_the_hands_unseen_motion_to_s_p() {
+    const FRAME: u64 = 33_333_333;
+    // A hand moving toward the arm at 1 m/s: the frame unseen adds about 1 m/s x 33 ms to S_p.
+    let mut m = machine_with_grace(0.05);
+    let mut last = None;
+    for k in 0..6u64 {
+        let t = T0 + k * FRAME;
+        last = Some(step(&mut m, t, 0.40 - 0.0333 * k as f64));
+    }
+    let seen = last.expect("stepped");
+    let a = seen.assessment.expect("assessed");
+    assert!(!seen.fdcm, "{seen:?}");
+    let t = T0 + 6 * FRAME;
+    let v = run(
+        &mut m,
+        t + MS,
+        Some(&not_found_at(t)),
+        Some(&robot_at(t + MS)),
+    );
+    let b = v.assessment.expect("bridged: assessed");
+    assert!(v.marker_bridged);
+    assert!(
+        b.terms.s_p_m > a.terms.s_p_m + 0.02,
+        "S_p {} -> {}",
+        a.terms.s_p_m,
+        b.terms.s_p_m
+    );
+    // Which is what the threshold max(d_ACT, S_p) compares the separation with.
+    assert_eq!(b.fdcm_threshold_m, b.terms.s_p_m.max(0.10));
+}
+
+#[test]
+fn only_a_plain_lost_frame_is_bridged_and_never_with_no_grace() {
+    const FRAME: u64 = 33_333_333;
+    let t1 = T0 + FRAME;
+    // The paper's rule: no grace, FDCM at the first lost frame.
+    let mut m = machine_with_grace(0.0);
+    step(&mut m, T0, 0.40);
+    let v = run(&mut m, t1, Some(&not_found_at(t1)), Some(&robot_at(t1)));
+    assert_eq!((v.mode, v.fdcm_reason), (SafetyMode::Lost, MARKER_LOST));
+    // The camera moved, a malformed frame, a stale one: each FDCM at once, whatever the grace.
+    let mut moved = not_found_at(t1);
+    moved.status = ObservationStatus::CameraMoved as u32;
+    let mut nan = not_found_at(t1);
+    nan.confidence = f64::NAN;
+    nan.marker_in_cam_m = [f64::NAN; 3];
+    for (what, h, now) in [
+        ("camera moved", moved, t1),
+        ("malformed", nan, t1),
+        ("stale", not_found_at(t1), t1 + 300 * MS),
+    ] {
+        let mut m = machine_with_grace(0.05);
+        step(&mut m, T0, 0.40);
+        let v = run(&mut m, now, Some(&h), Some(&robot_at(now)));
+        assert!(v.fdcm && !v.marker_bridged, "{what}: {v:?}");
+    }
+    // No hand message at all is no lost frame to bridge.
+    let mut m = machine_with_grace(0.05);
+    step(&mut m, T0, 0.40);
+    let v = run(&mut m, t1, None, Some(&robot_at(t1)));
+    assert_eq!(v.fdcm_reason, MARKER_LOST);
+    // A hand lost and found again: a lost frame is bridged only by the hand the monitor
+    // holds, never by one from before the loss.
+    let mut m = machine_with_grace(0.05);
+    step(&mut m, T0, 0.40);
+    let t3 = T0 + 3 * FRAME;
+    run(&mut m, t3, Some(&not_found_at(t3)), Some(&robot_at(t3)));
+    let t4 = t3 + 10 * MS;
+    let v = run(&mut m, t4, Some(&not_found_at(t4)), Some(&robot_at(t4)));
+    assert!(v.fdcm && !v.marker_bridged, "{v:?}");
 }

@@ -32,9 +32,10 @@ fn run(args: Args) -> Result<(), Fatal> {
     let mut journal = args.common.open_journal("supervisor", &config)?;
     let s = run::run(&config, &mut journal)?;
     glide_runtime::say!(
-        "glide-supervisor: summary verdicts={} fdcm_entries={}",
+        "glide-supervisor: summary verdicts={} fdcm_entries={} lost_frames_bridged={}",
         s.verdicts,
-        s.fdcm_entries
+        s.fdcm_entries,
+        s.lost_frames_bridged
     );
     Ok(())
 }

@@ -27,6 +27,8 @@ pub struct SupervisorSummary {
     pub mode_time_s: [f64; 4],
     /// Smallest `d_RO` seen, metres (infinite when never known).
     pub min_d_ro_m: f64,
+    /// Lost frames bridged by the observation before them.
+    pub lost_frames_bridged: u64,
     /// Time-weighted sum of `d_RO` and the time it was known, for the mean.
     d_ro_integral: f64,
     d_ro_time_s: f64,
@@ -199,6 +201,7 @@ pub fn run(config: &WorkcellConfig, journal: &mut Journal) -> Result<SupervisorS
         mode_time_s: summary.mode_time_s,
         min_d_ro_m: Some(summary.min_d_ro_m).filter(|d| d.is_finite()),
         mean_d_ro_m: summary.mean_d_ro_m(),
+        lost_frames_bridged: summary.lost_frames_bridged,
     }));
     Ok(summary)
 }
@@ -211,6 +214,9 @@ fn record_changes(
     summary: &mut SupervisorSummary,
 ) {
     let d_ro_m = now.d_ro_m;
+    if now.marker_bridged && !last.is_some_and(|l| l.marker_bridged) {
+        summary.lost_frames_bridged += 1;
+    }
     if last.is_none_or(|l| l.mode != now.mode) {
         journal.event(&Event::Mode {
             mode: now.mode as u8,
