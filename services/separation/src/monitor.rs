@@ -187,9 +187,10 @@ impl SeparationMonitor {
 
     /// [`Self::assess`] while the newest observation said the marker was not found and the
     /// one before it still stands in (`coast_s`: how much older it is than the lost one, s):
-    /// the reaction time of `S_p` grows by it, since what the person did in that time was not
-    /// seen (ISO/TS 15066's `S_h` covers the hand's motion over the whole time the system
-    /// does not know it).
+    /// the reaction time of `S_p` grows by it, and the hand's speed toward the arm is taken as
+    /// at least `ssm.onset_hand_speed_m_s` (ISO/TS 15066's 1.6 m/s for a person whose speed is
+    /// not monitored): what the person did since was not seen, and a frame lost to motion blur
+    /// is a fast hand's.
     pub fn assess_coasting(
         &self,
         now_ns: u64,
@@ -228,7 +229,12 @@ impl SeparationMonitor {
             &m.ssm,
             m.stop_decel_rad_s2,
             &SpInputs {
-                hand_speed_toward_m_s: v_hand.dot(&n),
+                // A bridged frame: the person unseen is taken at the unmonitored speed.
+                hand_speed_toward_m_s: if coast_s > 0.0 {
+                    v_hand.dot(&n).max(m.ssm.onset_hand_speed_m_s)
+                } else {
+                    v_hand.dot(&n)
+                },
                 arm_speed_toward_m_s: -v_arm.dot(&n),
                 reaction_s,
                 qd_rad_s: *qd_rad_s,

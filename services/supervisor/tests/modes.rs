@@ -982,7 +982,9 @@ fn one_lost_frame_is_bridged_with_a_longer_reaction_and_a_second_is_fdcm() {
 #[test]
 fn a_bridged_frame_adds_the_hands_unseen_motion_to_s_p() {
     const FRAME: u64 = 33_333_333;
-    // A hand moving toward the arm at 1 m/s: the frame unseen adds about 1 m/s x 33 ms to S_p.
+    // A hand moving toward the arm at about 1 m/s: while a frame is unseen it is taken to move
+    // at the unmonitored person's speed (1.6 m/s) at least, over the reaction time grown by
+    // the frame.
     let mut m = machine_with_grace(0.05);
     let mut last = None;
     for k in 0..6u64 {
@@ -1001,8 +1003,16 @@ fn a_bridged_frame_adds_the_hands_unseen_motion_to_s_p() {
     );
     let b = v.assessment.expect("bridged: assessed");
     assert!(v.marker_bridged);
+    let onset = shipped().1.ssm.onset_hand_speed_m_s;
+    assert!(a.terms.v_h_m_s < onset, "{:?}", a.terms);
+    assert_eq!(b.terms.v_h_m_s, onset);
     assert!(
-        b.terms.s_p_m > a.terms.s_p_m + 0.02,
+        (b.terms.s_h_m - onset * (b.terms.t_r_s + b.terms.t_s_s)).abs() < 1e-9,
+        "{:?}",
+        b.terms
+    );
+    assert!(
+        b.terms.s_p_m > a.terms.s_p_m + 0.05,
         "S_p {} -> {}",
         a.terms.s_p_m,
         b.terms.s_p_m
