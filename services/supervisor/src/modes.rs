@@ -71,8 +71,9 @@ pub struct SafetyParams {
     pub min_confidence: f64,
     /// How long an observation that says the marker was not found may be bridged by the one
     /// before it, from that one's capture to the lost frame's, seconds (0: never, the paper's
-    /// rule; at most `max_hand_age_s`). While bridged, `S_p`'s reaction time grows by the
-    /// bridged time; beyond it, or for any other doubt, Mode 4 and FDCM as the paper says.
+    /// rule; at most `max_hand_age_s`). While bridged, `S_p` is an unmonitored person's (the
+    /// reaction time grown by the bridged time, the hand at least the onset speed) and nothing
+    /// is released; beyond it, or for any other doubt, Mode 4 and FDCM as the paper says.
     #[serde(default)]
     pub marker_lost_grace_s: f64,
 }
@@ -477,7 +478,9 @@ impl ModeMachine {
         if let (Some(a), Some(release)) = (assessment, release_distance_m) {
             if a.separation.separation_m <= a.fdcm_threshold_m {
                 self.too_close_latched = true;
-            } else if a.separation.separation_m > release {
+            } else if a.separation.separation_m > release && bridged.is_none() {
+                // Only a hand seen releases the latch: a bridged one stands in to keep the arm
+                // working, never to let it go again.
                 self.too_close_latched = false;
             }
         }
@@ -504,7 +507,9 @@ impl ModeMachine {
         if reason != 0 {
             self.release_since_ns = None;
         } else if self.fdcm_since_ns.is_some() {
-            let ready = matches!((assessment, d_ro_m, release_distance_m), (Some(a), Some(d), Some(release)) if d > release && a.arm_still);
+            // A bridged frame keeps an episode as it is: the release waits for a hand seen.
+            let ready = bridged.is_none()
+                && matches!((assessment, d_ro_m, release_distance_m), (Some(a), Some(d), Some(release)) if d > release && a.arm_still);
             if ready {
                 let since = *self.release_since_ns.get_or_insert(clock_ns);
                 release_pending = clock_ns.saturating_sub(since)

@@ -1061,3 +1061,48 @@ fn only_a_plain_lost_frame_is_bridged_and_never_with_no_grace() {
     let v = run(&mut m, t4, Some(&not_found_at(t4)), Some(&robot_at(t4)));
     assert!(v.fdcm && !v.marker_bridged, "{v:?}");
 }
+
+#[test]
+fn a_bridged_frame_never_ends_an_fdcm_episode_or_the_latch() {
+    const FRAME: u64 = 33_333_333;
+    // The shipped dwell (0.5 s): a hand too close, then seen far for 0.4 s (release pending),
+    // then one frame lost and bridged, then seen far again. The bridged frame counts for
+    // nothing: the dwell starts again after it, so the release comes 0.5 s after the first
+    // frame seen beyond it, not 0.5 s after the hand first went far.
+    let (mut safety, model, _) = shipped_as_is();
+    safety.marker_lost_grace_s = 0.05;
+    let mut m = ModeMachine::new(safety, model, [0.0; 3]).expect("valid");
+    assert!(step(&mut m, T0, 0.05).fdcm);
+    let mut t = T0;
+    for _ in 0..12 {
+        t += FRAME;
+        let v = step(&mut m, t, 0.45);
+        assert!(v.fdcm && v.fdcm_reason == RELEASE_PENDING, "{v:?}");
+    }
+    t += FRAME;
+    let v = run(&mut m, t, Some(&not_found_at(t)), Some(&robot_at(t)));
+    assert!(v.marker_bridged && v.fdcm, "{v:?}");
+    let seen_again = t + FRAME;
+    t = seen_again;
+    let released = loop {
+        let v = step(&mut m, t, 0.45);
+        if !v.fdcm {
+            break t;
+        }
+        t += 10 * MS;
+        assert!(t < seen_again + 2_000 * MS, "never released");
+    };
+    assert!(
+        released >= seen_again + 500 * MS,
+        "released {:.0} ms after the hand was seen again",
+        (released - seen_again) as f64 / 1e6
+    );
+    // The latch: a close hand latched, its next frame bridged beyond the release distance (a
+    // jump no hand makes in a frame, but the rule is what is tested): still latched.
+    let mut m = machine_with_grace(0.05);
+    step(&mut m, T0, 0.05);
+    assert!(m.too_close_latched());
+    let t1 = T0 + FRAME;
+    run(&mut m, t1, Some(&not_found_at(t1)), Some(&robot_at(t1)));
+    assert!(m.too_close_latched());
+}
