@@ -402,8 +402,8 @@ impl ModeMachine {
         let robot = self.assess_robot(inputs.robot, now_ns);
         let servo = self.assess_wearable(inputs.wearable, now_ns);
         // A lost frame bridged by the observation before it, or the hand as assessed.
-        let bridged = self.bridge(&hand, inputs.hand, now_ns);
-        let (hand_trusted, hand_reason, coast_s) = match &bridged {
+        let mut bridged = self.bridge(&hand, inputs.hand, now_ns);
+        let (mut hand_trusted, hand_reason, coast_s) = match &bridged {
             Some((h, coast_s)) => (Some(h), 0, *coast_s),
             None => {
                 if let Some(h) = hand.trusted {
@@ -462,6 +462,17 @@ impl ModeMachine {
                 // Finite inputs can still overflow (e.g. 1e200 m): not a distance to act on.
                 _ => reason |= fdcm_reason::BAD_DATA,
             }
+        }
+        // A bridge is for a person well clear: one the unmonitored S_p does not clear (or with
+        // no distance to judge) is a lost marker, as the paper has it, not a close hand.
+        if bridged.is_some()
+            && !assessment.is_some_and(|a| a.separation.separation_m > a.fdcm_threshold_m)
+        {
+            bridged = None;
+            hand_trusted = None;
+            assessment = None;
+            reason |= fdcm_reason::MARKER_LOST;
+            self.lose_hand();
         }
         let d_ro_m = assessment.map(|a| a.separation.separation_m);
         if assessment.is_some_and(|a| a.latency_too_long) {

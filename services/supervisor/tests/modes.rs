@@ -982,14 +982,14 @@ fn one_lost_frame_is_bridged_with_a_longer_reaction_and_a_second_is_fdcm() {
 #[test]
 fn a_bridged_frame_adds_the_hands_unseen_motion_to_s_p() {
     const FRAME: u64 = 33_333_333;
-    // A hand moving toward the arm at about 1 m/s: while a frame is unseen it is taken to move
-    // at the unmonitored person's speed (1.6 m/s) at least, over the reaction time grown by
-    // the frame.
+    // A hand well clear, moving toward the arm at 0.15 m/s: while a frame is unseen it is taken
+    // to move at the unmonitored person's speed (1.6 m/s) at least, over the reaction time
+    // grown by the frame.
     let mut m = machine_with_grace(0.05);
     let mut last = None;
     for k in 0..6u64 {
         let t = T0 + k * FRAME;
-        last = Some(step(&mut m, t, 0.40 - 0.0333 * k as f64));
+        last = Some(step(&mut m, t, 0.45 - 0.005 * k as f64));
     }
     let seen = last.expect("stepped");
     let a = seen.assessment.expect("assessed");
@@ -1019,6 +1019,20 @@ fn a_bridged_frame_adds_the_hands_unseen_motion_to_s_p() {
     );
     // Which is what the threshold max(d_ACT, S_p) compares the separation with.
     assert_eq!(b.fdcm_threshold_m, b.terms.s_p_m.max(0.10));
+    assert!(!v.fdcm && b.separation.separation_m > b.fdcm_threshold_m);
+
+    // A hand nearer than that threshold: its lost frame is a lost marker, as the paper has it
+    // (mode 4, MARKER_LOST), not a close hand, and no latch is set.
+    let mut m = machine_with_grace(0.05);
+    let near = step(&mut m, T0, 0.25);
+    assert!(!near.fdcm, "{near:?}");
+    let t1 = T0 + FRAME;
+    let v = run(&mut m, t1, Some(&not_found_at(t1)), Some(&robot_at(t1)));
+    assert_eq!(
+        (v.mode, v.fdcm, v.fdcm_reason, v.marker_bridged),
+        (SafetyMode::Lost, true, MARKER_LOST, false)
+    );
+    assert!(!m.too_close_latched());
 }
 
 #[test]

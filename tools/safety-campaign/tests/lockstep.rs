@@ -89,9 +89,10 @@ fn a_lockstep_campaign_has_no_contact_under_motion() {
     let lingers = groups[1]["ideal_stop_ratio"][0].as_f64();
     assert!(lingers.is_some_and(|r| r > 0.0 && r < 1.0), "{}", groups[1]);
     assert!(stdout.contains("(an ideal stop-and-go arm: "), "{stdout}");
-    // Lost frames stop the arm with nobody near, so one no-person run's ratio to the baseline
-    // (the mean of 32) spreads by about ±25 %; their mean must still be about 1 (seed 7 gives
-    // 1.04), and the baseline must show that lost frames cost the task something.
+    // One no-person run's ratio to the baseline (the mean of 32) spreads with its measurement
+    // noise; their mean must be about 1. With nobody near, a lone lost frame is bridged
+    // ([safety] marker_lost_grace_s), so lost frames cost the task little (under 5 %; with the
+    // paper's rule, every lost frame FDCM, they cost about 30 %).
     let check = &doc["no_person_check"];
     assert_eq!(
         check["verdicts"].as_array().map(Vec::len),
@@ -102,7 +103,7 @@ fn a_lockstep_campaign_has_no_contact_under_motion() {
     assert!(mean.is_some_and(|m| (m - 1.0).abs() < 0.1), "{check}");
     let cost = doc["baseline"]["lost_frames_cost"].as_f64();
     assert!(
-        cost.is_some_and(|c| c > 0.05 && c < 0.9),
+        cost.is_some_and(|c| (-0.05..0.05).contains(&c)),
         "{}",
         doc["baseline"]
     );
