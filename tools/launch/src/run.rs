@@ -543,23 +543,10 @@ fn start_recorder(
             if launch.record {
                 let whole = run_dir.join("run.mcap");
                 let into = if launch.split.splits() {
-                    let limits: Vec<String> = [
-                        launch
-                            .split
-                            .max_bytes
-                            .map(|b| format!("{} MB", b as f64 / 1e6)),
-                        launch
-                            .split
-                            .max_span_ns
-                            .map(|ns| format!("{} s", ns as f64 / 1e9)),
-                    ]
-                    .into_iter()
-                    .flatten()
-                    .collect();
                     format!(
                         "{}, ... (parts of at most {}; glide-replay and glide-report read them as {})",
                         glide_record::parts::part_path(&whole, 1).display(),
-                        limits.join(" and "),
+                        launch.split.limits(),
                         whole.display()
                     )
                 } else {

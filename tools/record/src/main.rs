@@ -546,18 +546,18 @@ fn run(args: Args) -> Result<(), Fatal> {
         }
     };
     if let Some(path) = &args.out {
-        match (split.max_bytes, split.max_span_ns) {
-            (None, None) => glide_runtime::say!(
+        if split.splits() {
+            glide_runtime::say!(
+                "glide-record: recording instance {instance} into {} (parts of at most {}: {}, ...)",
+                path.display(),
+                split.limits(),
+                glide_record::parts::part_path(path, 1).display()
+            );
+        } else {
+            glide_runtime::say!(
                 "glide-record: recording instance {instance} into {}",
                 path.display()
-            ),
-            (mb, s) => glide_runtime::say!(
-                "glide-record: recording instance {instance} into {} (split{}{}: {}, ...)",
-                path.display(),
-                mb.map_or(String::new(), |b| format!(" at {} MB", b as f64 / 1e6)),
-                s.map_or(String::new(), |ns| format!(" every {} s", ns as f64 / 1e9)),
-                glide_record::parts::part_path(path, 1).display()
-            ),
+            );
         }
     }
     let mut journal_tail = match (&args.journal_dir, &out.live) {

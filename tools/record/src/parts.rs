@@ -90,6 +90,18 @@ impl SplitPolicy {
         self.max_bytes.is_some() || self.max_span_ns.is_some()
     }
 
+    /// The limits as a part's description says them: "100 MB", "60 s", "100 MB and 60 s".
+    pub fn limits(&self) -> String {
+        let limits: Vec<String> = [
+            self.max_bytes.map(|b| format!("{} MB", b as f64 / 1e6)),
+            self.max_span_ns.map(|ns| format!("{} s", ns as f64 / 1e9)),
+        ]
+        .into_iter()
+        .flatten()
+        .collect();
+        limits.join(" and ")
+    }
+
     /// Refuses a size larger than the file system the recording goes to (`total_bytes`).
     pub fn check_disk(&self, flag: &str, dir: &Path, total_bytes: u64) -> Result<(), SplitError> {
         match self.max_bytes {
@@ -164,6 +176,11 @@ pub fn recording_files(path: &Path) -> Vec<PathBuf> {
     }
 }
 
+/// Whether the recording `path` names is there, whole or in parts.
+pub fn recording_exists(path: &Path) -> bool {
+    recording_files(path).iter().all(|f| f.exists())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -187,6 +204,7 @@ mod tests {
         assert_eq!(p.max_bytes, Some(100_000_000));
         assert_eq!(p.max_span_ns, Some(60_000_000_000));
         assert!(p.splits());
+        assert_eq!(p.limits(), "100 MB and 60 s");
         assert!(!SplitPolicy::new(None, None, flags).expect("none").splits());
         let e = p
             .check_disk("--record-split-mb", Path::new("/runs"), 50_000_000)
@@ -219,6 +237,7 @@ mod tests {
         assert_eq!(part_path(&whole, 1), dir.path().join("run-001.mcap"));
         assert_eq!(part_path(&whole, 12), dir.path().join("run-012.mcap"));
         assert_eq!(recording_files(&whole), vec![whole.clone()]);
+        assert!(!recording_exists(&whole));
         for n in [1, 2, 4] {
             std::fs::write(part_path(&whole, n), b"").expect("part");
         }

@@ -63,19 +63,14 @@ fn run(args: Args) -> Result<(), Fatal> {
             .recording
             .clone()
             .unwrap_or_else(|| args.run_dir.join("run.mcap"));
-        if !glide_record::parts::recording_files(&recording)
-            .iter()
-            .all(|f| f.exists())
-        {
+        if !glide_record::parts::recording_exists(&recording) {
             return Err(Fatal::bad_input(format!(
                 "{}: no recording to draw from (record the run with services/start.sh --record, or name one with --recording)",
                 recording.display()
             )));
         }
         let baseline = args.baseline.as_ref().map(|b| b.join("run.mcap")).filter(|b| {
-            let there = glide_record::parts::recording_files(b)
-                .iter()
-                .all(|f| f.exists());
+            let there = glide_record::parts::recording_exists(b);
             if !there {
                 eprintln!("glide-report: {}: no recording of the baseline; the path figure shows this run alone", b.display());
             }
